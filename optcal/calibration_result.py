@@ -1,0 +1,228 @@
+"""The result of a calibration: estimates, uncertainties, residuals, convergence, JSON.
+
+Schema ``optcal.calibration/1`` (written by ``optcal calibrate`` as
+``calibration.json``); see the README for every field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .identifiability import Identifiability
+from .identification_problem import IdentificationProblem
+from .parameters import FRAME_COMPONENTS
+from .units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
+
+__all__ = ["ResidualStats", "SolverReport", "CalibrationResult", "residual_stats", "SCHEMA"]
+
+SCHEMA = "optcal.calibration/1"
+
+
+@dataclass(frozen=True)
+class ResidualStats:
+    """Per-pose residual norms: position [mm] and orientation angle [deg].
+
+    Attributes:
+        position_mm: (N,) ``|p_model - p_measured|``.
+        orientation_deg: (N,) angle of ``R_measured^T R_model``, or None (position-only).
+    """
+
+    position_mm: np.ndarray
+    orientation_deg: np.ndarray | None
+
+    @staticmethod
+    def _summary(v: np.ndarray) -> dict:
+        return {"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max())}
+
+    def to_json(self) -> dict:
+        out = {"position_mm": self._summary(self.position_mm)}
+        out["orientation_deg"] = None if self.orientation_deg is None else self._summary(self.orientation_deg)
+        return out
+
+
+def residual_stats(problem: IdentificationProblem, x) -> ResidualStats:
+    """Residual norms of ``problem`` at parameters ``x``."""
+    e_pos, e_ori = problem.pose_errors(x)
+    pos = m_to_mm(np.linalg.norm(e_pos, axis=1))
+    ori = rad_to_deg(np.linalg.norm(e_ori, axis=1)) if problem.use_orientation else None
+    return ResidualStats(pos, ori)
+
+
+@dataclass(frozen=True)
+class SolverReport:
+    """How the solver ended. ``converged`` is checked, never assumed.
+
+    Attributes:
+        converged: solver status OK and a final Gauss-Newton step below
+            ``1e-3`` of every parameter's std.
+        status: the backend's status code; message: its words.
+        n_evaluations: residual evaluations; n_jacobians: Jacobian evaluations.
+        final_step_over_std: max over parameters of |GN step at the solution| / std.
+        optimality: infinity norm of the gradient at the solution.
+    """
+
+    method: str
+    converged: bool
+    status: int
+    message: str
+    n_evaluations: int
+    n_jacobians: int
+    final_step_over_std: float
+    optimality: float
+    iterations: int | None = None
+
+    def to_json(self) -> dict:
+        return {
+            "status": self.status,
+            "message": self.message,
+            "n_evaluations": self.n_evaluations,
+            "n_jacobians": self.n_jacobians,
+            "iterations": self.iterations,
+            "final_step_over_std": self.final_step_over_std,
+            "optimality": self.optimality,
+        }
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """A solved calibration.
+
+    Attributes:
+        problem: the identification problem it solved.
+        identifiability: rank, datum and what determines each parameter.
+        x: (n,) estimate, SI, registry order (convention-held and fixed entries at 0).
+        std: (n,) 1-sigma, SI; NaN where nothing determines it, 0 where fixed.
+        covariance: (n, n) SI; NaN rows/columns where not estimated.
+        solver: the :class:`SolverReport`.
+        before, after: residuals at the nominal start and at the estimate.
+        noise_position_mm, noise_orientation_deg: noise estimated from the residuals.
+        chi2_per_dof: weighted RSS / degrees of freedom (≈ 1 when the noise model fits).
+        std_from: ``"model"`` (noise model, Cramér-Rao) or ``"residuals"`` (scaled by chi2/dof).
+        x0: (n,) where the solver started.
+        start: how the start was found (words).
+    """
+
+    problem: IdentificationProblem
+    identifiability: Identifiability
+    x: np.ndarray
+    std: np.ndarray
+    covariance: np.ndarray
+    solver: SolverReport
+    before: ResidualStats
+    after: ResidualStats
+    noise_position_mm: float
+    noise_orientation_deg: float | None
+    chi2_per_dof: float
+    std_from: str = "model"
+    x0: np.ndarray | None = None
+    start: str = "the setup's nominal base and tool, zero offsets"
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return self.solver.converged
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.problem.parameters.names
+
+    def value(self, name: str) -> float:
+        """Estimate of one parameter in SI (rad, m)."""
+        return float(self.x[self.problem.parameters.index(name)])
+
+    def std_of(self, name: str) -> float:
+        """1-sigma of one parameter in SI (NaN where undetermined)."""
+        return float(self.std[self.problem.parameters.index(name)])
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Calibrated ``(T_world_base, T_foot_tool)``."""
+        return self.problem.frames(self.x)
+
+    def correlation(self) -> tuple[tuple[str, ...], np.ndarray]:
+        """Names and correlation matrix of the estimated parameters."""
+        est = np.flatnonzero(self.identifiability.estimated)
+        C = self.covariance[np.ix_(est, est)]
+        d = np.sqrt(np.diag(C))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            R = C / np.outer(d, d)
+        return tuple(self.names[i] for i in est), R
+
+    def _std_display(self, i: int):
+        s = self.std[i]
+        return None if not np.isfinite(s) else float(s * self.problem.parameters[i].to_display)
+
+    def _frame_json(self, group: str, T: np.ndarray) -> dict:
+        reg = self.problem.parameters
+        xyz, rpy = transform_to_xyz_rpy(T)
+        idx = [reg.index(f"{group}.{c}") for c in FRAME_COMPONENTS]
+        return {
+            "xyz_m": [float(v) for v in xyz],
+            "rpy_rad": [float(v) for v in rpy],
+            "std_xyz_mm": [self._std_display(i) for i in idx[:3]],
+            "std_rot_deg": [self._std_display(i) for i in idx[3:]],
+            "error_xyz_mm": [float(m_to_mm(self.x[i])) for i in idx[:3]],
+            "error_rot_deg": [float(rad_to_deg(self.x[i])) for i in idx[3:]],
+            "determined_by": [self.identifiability.determined_by[i] for i in idx],
+        }
+
+    def to_json(self) -> dict:
+        """The ``optcal.calibration/1`` document."""
+        reg = self.problem.parameters
+        ident = self.identifiability
+        offsets = {}
+        for i in reg.group_indices("offset"):
+            p = reg[i]
+            offsets[p.joint] = {
+                "value_deg": float(rad_to_deg(self.x[i])),
+                "std_deg": self._std_display(i),
+                "identifiable": bool(ident.identifiable[i]),
+                "determined_by": ident.determined_by[i],
+            }
+        params = {}
+        for i, p in enumerate(reg):
+            params[p.name] = {
+                "value": float(self.x[i] * p.to_display),
+                "std": self._std_display(i),
+                "unit": p.unit,
+                "identifiable": bool(ident.identifiable[i]),
+                "determined_by": ident.determined_by[i],
+                "prior_std": None if p.prior_std is None else float(p.prior_std * p.to_display),
+            }
+        names, R = self.correlation()
+        T_wb, T_ft = self.frames()
+        noise = self.problem.noise
+        return {
+            "schema": SCHEMA,
+            "method": self.solver.method,
+            "converged": self.converged,
+            "offsets": offsets,
+            "base": self._frame_json("base", T_wb),
+            "tool": self._frame_json("tool", T_ft),
+            "identifiability": ident.to_json(),
+            "residuals": {"before": self.before.to_json(), "after": self.after.to_json()},
+            "noise_estimate": {
+                "position_mm": self.noise_position_mm,
+                "orientation_deg": self.noise_orientation_deg,
+            },
+            "noise_model": {
+                "position_mm": float(m_to_mm(noise.sigma_position_m)),
+                "orientation_deg": float(rad_to_deg(noise.sigma_orientation_rad)),
+            },
+            "chi2_per_dof": self.chi2_per_dof,
+            "std_from": self.std_from,
+            "start": self.start,
+            "n_poses": self.problem.n_poses,
+            "orientation_measured": self.problem.use_orientation,
+            "solver": self.solver.to_json(),
+            "parameters": params,
+            "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
+            "pose_residuals_after": {
+                "position_mm": [float(v) for v in self.after.position_mm],
+                "orientation_deg": None
+                if self.after.orientation_deg is None
+                else [float(v) for v in self.after.orientation_deg],
+            },
+            **self.extra,
+        }

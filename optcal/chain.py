@@ -1,0 +1,171 @@
+"""A serial chain of revolute joints, loaded from URDF through pinocchio.
+
+The chain maps joint angles ``t`` [rad] to ``T_base_tip`` (4x4) and to the
+tip-frame (LOCAL) Jacobian ``J`` (6 x n_joints, twist ``[v; w]`` of the tip
+in its own axes per rad of each joint). pinocchio parses the URDF, extracts
+the chain between two links (locking every other joint at zero) and is the
+reference implementation; :mod:`optcal.forward_kinematics` evaluates the
+same chain batched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError
+from .models import MODELS, model_path
+
+__all__ = ["Chain", "load_chain", "load_registered_chain"]
+
+
+@dataclass(frozen=True, eq=False)
+class Chain:
+    """A revolute serial chain from ``base_link`` to ``tip_link``.
+
+    Attributes:
+        name: registry name or URDF file name.
+        joint_names: names of the chain's joints, base to tip (CSV column names).
+        lower_rad, upper_rad: joint limits (n_joints,) [rad].
+        placements: (n_joints, 4, 4) joint frame in its parent joint frame at
+            zero angle (the first one in the base frame).
+        axes: (n_joints, 3) unit rotation axes in each joint's own frame.
+        T_last_tip: (4, 4) tip frame in the last joint's frame.
+        urdf_path: the file the chain was read from.
+        base_link, tip_link: link names of the base and tip frames.
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+    placements: np.ndarray
+    axes: np.ndarray
+    T_last_tip: np.ndarray
+    urdf_path: Path
+    base_link: str
+    tip_link: str
+    _pin: tuple = field(repr=False, default=())
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    def with_limits(self, lower_rad, upper_rad) -> Chain:
+        """A copy of the chain with other joint limits (rad)."""
+        return Chain(
+            self.name, self.joint_names, np.array(lower_rad, float), np.array(upper_rad, float),
+            self.placements, self.axes, self.T_last_tip, self.urdf_path, self.base_link,
+            self.tip_link, self._pin,
+        )
+
+    def fk_pinocchio(self, t_rad) -> np.ndarray:
+        """``T_base_tip`` (4, 4) at joint angles ``t_rad`` (n_joints,), by pinocchio."""
+        return self.fk_jacobian_pinocchio(t_rad)[0]
+
+    def fk_jacobian_pinocchio(self, t_rad) -> tuple[np.ndarray, np.ndarray]:
+        """``(T_base_tip (4, 4), J_local (6, n_joints))`` at ``t_rad``, by pinocchio.
+
+        Uses ``computeJointJacobians`` + ``updateFramePlacements`` +
+        ``getFrameJacobian`` (``computeFrameJacobian`` leaves placements stale).
+        """
+        import pinocchio as pin
+
+        model, data, base_id, tip_id = self._pin
+        q = np.asarray(t_rad, dtype=float)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J = pin.getFrameJacobian(model, data, tip_id, pin.ReferenceFrame.LOCAL)
+        T = (data.oMf[base_id].inverse() * data.oMf[tip_id]).homogeneous
+        return np.array(T), np.array(J)
+
+
+def _link_frame(model, name: str, what: str, path: Path) -> int:
+    import pinocchio as pin
+
+    ids = [i for i, f in enumerate(model.frames) if f.name == name and f.type == pin.FrameType.BODY]
+    if not ids:
+        links = sorted(f.name for f in model.frames if f.type == pin.FrameType.BODY)
+        raise ModelError(
+            f"{path}: {what} '{name}' is not a link of this URDF; valid links: {', '.join(links)}"
+        )
+    return ids[0]
+
+
+def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None) -> Chain:
+    """Load the revolute chain from ``base_link`` to ``tip_link`` of a URDF file."""
+    import pinocchio as pin
+
+    path = Path(urdf_path)
+    if not path.is_file():
+        raise ModelError(f"URDF file not found: {path} (give a path relative to the setup file)")
+    try:
+        full = pin.buildModelFromUrdf(str(path))
+    except Exception as err:  # pinocchio raises bare RuntimeError / ValueError
+        raise ModelError(f"{path}: cannot be parsed as URDF ({err})") from err
+    base_f = _link_frame(full, base_link, "base_link", path)
+    tip_f = _link_frame(full, tip_link, "tip_link", path)
+    base_support = set(full.supports[full.frames[base_f].parentJoint])
+    tip_support = list(full.supports[full.frames[tip_f].parentJoint])
+    if not base_support.issubset(tip_support):
+        raise ModelError(
+            f"{path}: tip_link '{tip_link}' is not below base_link '{base_link}' in the tree; "
+            "swap them or pick links on one branch"
+        )
+    chain_ids = [j for j in tip_support if j not in base_support and j != 0]
+    if not chain_ids:
+        raise ModelError(f"{path}: no joint between '{base_link}' and '{tip_link}'")
+    for j in chain_ids:
+        jm = full.joints[j]
+        kind = jm.shortname()
+        if jm.nq != 1 or jm.nv != 1 or ("Revolute" not in kind and "JointModelR" not in kind):
+            raise ModelError(
+                f"{path}: joint '{full.names[j]}' is of type {jm.shortname()}; "
+                "optcal calibrates revolute joints only (mark the others fixed)"
+            )
+    lock = [j for j in range(1, full.njoints) if j not in chain_ids]
+    model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+    data = model.createData()
+    base_id = model.getFrameId(base_link, pin.FrameType.BODY)
+    tip_id = model.getFrameId(tip_link, pin.FrameType.BODY)
+    n = model.njoints - 1
+    q0 = np.zeros(model.nq)
+    pin.forwardKinematics(model, data, q0)
+    pin.updateFramePlacements(model, data)
+    T_world_base = data.oMf[base_id]
+    placements = np.stack([np.array(model.jointPlacements[j].homogeneous) for j in range(1, n + 1)])
+    placements[0] = (T_world_base.inverse() * model.jointPlacements[1]).homogeneous
+    axes = np.zeros((n, 3))
+    for k in range(1, n + 1):
+        Jk = pin.computeJointJacobian(model, data, q0, k)  # LOCAL to joint k
+        axes[k - 1] = Jk[3:, k - 1]
+        if model.parents[k] != k - 1:
+            raise ModelError(f"{path}: the joints between the links do not form one serial chain")
+    if model.frames[tip_id].parentJoint != n:
+        raise ModelError(f"{path}: tip_link '{tip_link}' does not hang from the last chain joint")
+    T_last_tip = np.array(model.frames[tip_id].placement.homogeneous)
+    lower = np.array(model.lowerPositionLimit, dtype=float)
+    upper = np.array(model.upperPositionLimit, dtype=float)
+    return Chain(
+        name=name or path.name,
+        joint_names=tuple(model.names[1:]),
+        lower_rad=lower,
+        upper_rad=upper,
+        placements=placements,
+        axes=axes,
+        T_last_tip=T_last_tip,
+        urdf_path=path,
+        base_link=base_link,
+        tip_link=tip_link,
+        _pin=(model, data, base_id, tip_id),
+    )
+
+
+def load_registered_chain(name: str) -> Chain:
+    """Load a built-in model by registry name (``"ar601m-leg"``, ``"iiwa14"``)."""
+    if name not in MODELS:
+        raise ModelError(f"unknown robot '{name}'; built-in models: {', '.join(sorted(MODELS))}")
+    entry = MODELS[name]
+    return load_chain(model_path(entry), entry.base_link, entry.tip_link, name=entry.name)

@@ -1,0 +1,110 @@
+"""The ``optcal`` command line: parse, build the objects, call the library, print, write.
+
+Every error optcal raises on purpose is printed as one line and exits with
+code 2 (no traceback, no partial output file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import OptcalError
+
+__all__ = ["main"]
+
+
+def _cmd_calibrate(args) -> int:
+    from .atomic_write import write_json_atomic
+    from .calibration import calibrate
+    from .measurement_file import read_poses
+    from .setup_file import load_setup
+    from .summary import calibration_summary
+
+    setup = load_setup(args.setup)
+    poses = read_poses(args.data, setup.chain.joint_names, require_measurements=True)
+    result = calibrate(setup, poses, method=args.method, std_from=args.std_from)
+    out = Path(args.out) / "calibration.json"
+    write_json_atomic(out, result.to_json())
+    print(calibration_summary(result))
+    print(f"wrote {out}")
+    return 0 if result.converged else 1
+
+
+def _cmd_simulate(args) -> int:
+    from .measurement_file import read_poses, write_measurements
+    from .setup_file import load_setup
+    from .simulation import load_truth, simulate_measurements
+
+    setup = load_setup(args.setup)
+    plan = read_poses(args.plan, setup.chain.joint_names)
+    truth = load_truth(args.truth, setup)
+    measured = simulate_measurements(setup, plan, truth, seed=args.seed, orientation=not args.position_only)
+    write_measurements(args.out, measured)
+    print(f"simulated {measured.n_poses} measurements ({'position only' if args.position_only else 'full pose'}, "
+          f"seed {args.seed}) -> {args.out}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    run_demo(args.out, seed=args.seed)
+    return 0
+
+
+def _cmd_models(args) -> int:
+    from .models import MODELS
+
+    for entry in MODELS.values():
+        print(f"{entry.name:<12} {entry.description}")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="optcal", description="Calibrate a robot limb measured by another robot: plan, score, calibrate."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("calibrate", help="estimate offsets, base and tool from measured poses")
+    p.add_argument("--setup", required=True, help="setup file (TOML)")
+    p.add_argument("--data", required=True, help="measurement file (CSV: joints deg, x y z mm, a b c deg)")
+    p.add_argument("--out", required=True, help="output folder (calibration.json)")
+    p.add_argument("--method", default="lm", choices=["lm"], help="solver (default lm)")
+    p.add_argument("--std-from", default="model", choices=["model", "residuals"],
+                   help="stds from the noise model (default) or scaled by the residuals")
+    p.set_defaults(func=_cmd_calibrate)
+
+    p = sub.add_parser("simulate", help="synthetic measurements of a pose list on a known robot")
+    p.add_argument("--setup", required=True, help="setup file (TOML): model and noise")
+    p.add_argument("--plan", required=True, help="pose list (CSV: joints in deg)")
+    p.add_argument("--truth", required=True, help="truth file (TOML: [offsets_deg], optional [base], [tool])")
+    p.add_argument("--out", required=True, help="measurement file to write (CSV)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--position-only", action="store_true", help="write no a, b, c columns")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("demo", help="plan, simulate and calibrate the built-in AR-601M + iiwa default")
+    p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("models", help="list the built-in robot models")
+    p.set_defaults(func=_cmd_models)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit code (0 ok, 1 not converged, 2 bad input)."""
+    args = _parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except OptcalError as err:
+        print(f"optcal: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

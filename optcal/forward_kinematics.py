@@ -1,0 +1,94 @@
+"""Batched forward kinematics and tip-frame Jacobians of a :class:`~optcal.chain.Chain`.
+
+Two backends compute the same thing:
+- ``"numpy"`` (default): all poses at once from the chain's joint placements
+  and axes (extracted from the pinocchio model);
+- ``"pinocchio"``: the reference, one pinocchio call per pose.
+Tests hold them equal to 1e-12.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .chain import Chain
+from .rigid_motion import skew
+
+__all__ = ["BACKENDS", "fk", "fk_jacobian", "joint_axes"]
+
+BACKENDS = ("numpy", "pinocchio")
+
+
+def _check(chain: Chain, t_rad) -> np.ndarray:
+    t = np.asarray(t_rad, dtype=float)
+    if t.ndim != 2 or t.shape[1] != chain.n_joints:
+        raise ValueError(f"t_rad must have shape (N, {chain.n_joints}), got {t.shape}")
+    return t
+
+
+def _joint_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    K = skew(axis)
+    s = np.sin(angle)[:, None, None]
+    c = np.cos(angle)[:, None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def _numpy_chain(chain: Chain, t: np.ndarray):
+    """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3)."""
+    N, n = t.shape
+    R = np.broadcast_to(np.eye(3), (N, 3, 3))
+    p = np.zeros((N, 3))
+    origins = np.empty((n, N, 3))
+    axes_base = np.empty((n, N, 3))
+    for k in range(n):
+        M = chain.placements[k]
+        p = p + R @ M[:3, 3]
+        R = R @ M[:3, :3]
+        origins[k] = p
+        axes_base[k] = R @ chain.axes[k]
+        R = R @ _joint_rotations(chain.axes[k], t[:, k])
+    T = np.zeros((N, 4, 4))
+    T[:, :3, :3] = R @ chain.T_last_tip[:3, :3]
+    T[:, :3, 3] = p + R @ chain.T_last_tip[:3, 3]
+    T[:, 3, 3] = 1.0
+    return T, origins, axes_base
+
+
+def _numpy_fk_jacobian(chain: Chain, t: np.ndarray):
+    T, origins, w = _numpy_chain(chain, t)
+    # Tip twist per joint in base axes: w = axis, v = w x (p_tip - origin); then tip axes.
+    v = np.cross(w, T[None, :, :3, 3] - origins)
+    R_t = np.swapaxes(T[:, :3, :3], 1, 2)
+    J = np.empty((t.shape[0], 6, t.shape[1]))
+    J[:, :3, :] = np.einsum("nij,knj->nik", R_t, v)
+    J[:, 3:, :] = np.einsum("nij,knj->nik", R_t, w)
+    return T, J
+
+
+def joint_axes(chain: Chain, t_rad) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint's axis line in the base frame: origins and unit directions (N, n_joints, 3)."""
+    _, origins, axes_base = _numpy_chain(chain, _check(chain, t_rad))
+    return np.swapaxes(origins, 0, 1), np.swapaxes(axes_base, 0, 1)
+
+
+def fk(chain: Chain, t_rad, backend: str = "numpy") -> np.ndarray:
+    """``T_base_tip`` (N, 4, 4) at joint angles ``t_rad`` (N, n_joints) [rad]."""
+    t = _check(chain, t_rad)
+    if backend == "numpy":
+        return _numpy_chain(chain, t)[0]
+    return fk_jacobian(chain, t, backend)[0]
+
+
+def fk_jacobian(chain: Chain, t_rad, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
+    """``(T_base_tip (N, 4, 4), J_local (N, 6, n_joints))`` at ``t_rad`` (N, n_joints).
+
+    ``J_local[i, :, k]`` is the twist ``[v; w]`` of the tip frame in its own
+    axes per rad of joint k ([m/rad], [rad/rad]).
+    """
+    t = _check(chain, t_rad)
+    if backend == "numpy":
+        return _numpy_fk_jacobian(chain, t)
+    if backend == "pinocchio":
+        out = [chain.fk_jacobian_pinocchio(ti) for ti in t]
+        return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+    raise ValueError(f"unknown kinematics backend '{backend}'; valid: {', '.join(BACKENDS)}")

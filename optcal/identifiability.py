@@ -1,0 +1,238 @@
+"""Identifiability: numerical rank, unidentifiable directions named in words, the datum.
+
+On the column-scaled data Jacobian (each column to unit norm, scale-free):
+- the numerical rank and null space (SVD);
+- a parameter is *identifiable* when the data alone determine it (no null
+  direction touches it);
+- the *datum rule* (DOMAIN.md): the solver estimates a maximal independent
+  set of parameters, chosen greedily with frames (base, tool) before
+  geometry before joint offsets; every other free parameter is held at its
+  nominal (offset 0) "by convention" and the frames absorb the direction.
+  Priors enter as pseudo-observations, so a prior on the base lets the data
+  plus prior determine ``offset.q1`` (``determined_by = "prior"``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import IdentifiabilityError
+from .forward_kinematics import fk, joint_axes
+from .identification_problem import IdentificationProblem
+from .rigid_motion import inverse_transform
+
+__all__ = [
+    "Identifiability",
+    "analyse_identifiability",
+    "generic_rank",
+    "numerical_rank",
+    "require_enough_poses",
+]
+
+RANK_RTOL = 1e-8
+_GROUP_ORDER = ("base", "tool", "geom", "offset")
+
+
+@dataclass(frozen=True)
+class Identifiability:
+    """What the data (and priors) determine.
+
+    Attributes:
+        names: parameter names, registry order.
+        rank: numerical rank of the scaled data Jacobian.
+        singular_values: (n,) of the column-scaled data Jacobian, descending.
+        identifiable: (n,) bool, determined by the data alone.
+        estimated: (n,) bool, estimated by the solver (the rest is held at nominal).
+        determined_by: per parameter ``"data"``, ``"prior"``, ``"fixed"`` (prior std 0)
+            or ``"convention"`` (held at nominal by the datum rule).
+        unidentifiable: sentences naming each unidentifiable direction.
+        datum_of: parameter held by convention -> the estimated parameters that absorb it.
+    """
+
+    names: tuple[str, ...]
+    rank: int
+    singular_values: np.ndarray
+    identifiable: np.ndarray
+    estimated: np.ndarray
+    determined_by: tuple[str, ...]
+    unidentifiable: tuple[str, ...]
+    datum_of: dict
+
+    @property
+    def n_parameters(self) -> int:
+        return len(self.names)
+
+    @property
+    def n_estimated(self) -> int:
+        return int(np.count_nonzero(self.estimated))
+
+    def to_json(self) -> dict:
+        return {
+            "n_parameters": self.n_parameters,
+            "rank": self.rank,
+            "n_estimated": self.n_estimated,
+            "rank_rtol": RANK_RTOL,
+            "scaling": "columns of the noise-weighted data Jacobian scaled to unit norm",
+            "singular_values": [float(s) for s in self.singular_values],
+            "unidentifiable": list(self.unidentifiable),
+            "held_by_convention": {k: list(v) for k, v in self.datum_of.items()},
+        }
+
+
+def _scale_columns(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    norms = np.linalg.norm(J, axis=0)
+    tiny = 1e-12 * max(float(norms.max(initial=0.0)), 1e-300)
+    safe = np.where(norms > tiny, norms, 1.0)
+    Js = J / safe
+    Js[:, norms <= tiny] = 0.0
+    return Js, safe
+
+
+def numerical_rank(J: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """``(rank, singular values, V)`` of the column-scaled ``J`` (scale-free)."""
+    Js, _ = _scale_columns(J)
+    if Js.size == 0:
+        return 0, np.zeros(0), np.zeros((J.shape[1], J.shape[1]))
+    _, s, Vt = np.linalg.svd(Js, full_matrices=True)
+    s_full = np.zeros(J.shape[1])
+    s_full[: len(s)] = s
+    rank = int(np.count_nonzero(s_full > RANK_RTOL * max(s_full[0], 1e-300))) if s_full[0] > 0 else 0
+    return rank, s_full, Vt.T
+
+
+def _r_factor(A: np.ndarray) -> np.ndarray:
+    """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows)."""
+    if A.shape[0] <= A.shape[1]:
+        return A
+    return np.linalg.qr(A, mode="r")
+
+
+def _greedy_independent(A: np.ndarray, order) -> list[int]:
+    chosen: list[int] = []
+    for k in order:
+        trial = chosen + [k]
+        if numerical_rank(A[:, trial])[0] == len(trial):
+            chosen = trial
+    return chosen
+
+
+def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str | None:
+    """Words for 'rotation about the joint's axis' when that axis is fixed in the frame."""
+    t = problem.joint_angles(problem.zero())
+    origin, axis = joint_axes(problem.chain, t)
+    k = problem.chain.joint_names.index(joint)
+    point, axis = origin[:, k], axis[:, k]
+    if group == "tool":  # express the axis line in the tool frame
+        T_tb = inverse_transform(fk(problem.chain, t) @ problem.T_foot_tool0)
+        point = np.einsum("nij,nj->ni", T_tb[:, :3, :3], point) + T_tb[:, :3, 3]
+        axis = np.einsum("nij,nj->ni", T_tb[:, :3, :3], axis)
+    moment = np.cross(point, axis)
+    if not (np.ptp(axis, axis=0).max() < 1e-9 and np.ptp(moment, axis=0).max() < 1e-9):
+        return None
+    a, m = axis[0], moment[0]
+    words = f"the {joint} axis"
+    principal = int(np.argmax(np.abs(a)))
+    if np.linalg.norm(m) < 1e-9 and abs(abs(a[principal]) - 1.0) < 1e-9:
+        sign = "" if a[principal] > 0 else "-"
+        words = f"its own {sign}{'xyz'[principal]} ({words})"
+    return f"{group} rotation about {words}"
+
+
+def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifiability:
+    """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal)."""
+    x = problem.zero() if x is None else np.asarray(x, dtype=float)
+    params = problem.parameters
+    names = params.names
+    n = len(names)
+    # Rank questions about column subsets of a tall matrix are answered on its R factor.
+    J = _r_factor(problem.data_jacobian(x))
+    rank, s, V = numerical_rank(J)
+    null = V[:, rank:]
+    identifiable = np.linalg.norm(null, axis=1) < 1e-6 if null.size else np.ones(n, bool)
+
+    fixed = np.array([p.is_fixed for p in params])
+    A = _r_factor(np.vstack([J, problem.prior_jacobian()]))
+    order = [i for g in _GROUP_ORDER for i in params.group_indices(g) if not fixed[i]]
+    chosen = _greedy_independent(A, order)
+    estimated = np.zeros(n, bool)
+    estimated[chosen] = True
+
+    determined_by = []
+    for i in range(n):
+        if fixed[i]:
+            determined_by.append("fixed")
+        elif not estimated[i]:
+            determined_by.append("convention")
+        elif identifiable[i]:
+            determined_by.append("data")
+        else:
+            # estimated but not by the data alone: a prior resolves its direction, or a
+            # convention-held parameter's direction is absorbed into it.
+            determined_by.append("prior" if _needs_prior(A, J, chosen, i) else "data")
+
+    sentences, datum_of = [], {}
+    As, _ = _scale_columns(A)
+    for i in range(n):
+        if estimated[i] or fixed[i]:
+            continue
+        col = As[:, i]
+        if np.linalg.norm(col) == 0.0:
+            sentences.append(f"{names[i]}: no effect on the measured quantities (held at its nominal)")
+            datum_of[names[i]] = []
+            continue
+        c, *_ = np.linalg.lstsq(As[:, chosen], col, rcond=None)
+        partners = [names[chosen[j]] for j in range(len(chosen)) if abs(c[j]) > 1e-6]
+        datum_of[names[i]] = partners
+        groups = {params[params.index(p)].group for p in partners}
+        words = None
+        p = params[i]
+        if p.group == "offset" and len(groups) == 1 and groups <= {"base", "tool"}:
+            words = _axis_words(problem, p.joint, groups.pop())
+        if words is None:
+            words = "a combination of " + ", ".join(partners)
+        sentences.append(f"{names[i]} ≡ {words}")
+    return Identifiability(
+        names, rank, s, identifiable, estimated, tuple(determined_by), tuple(sentences), datum_of
+    )
+
+
+def _needs_prior(A: np.ndarray, J: np.ndarray, chosen: list[int], i: int) -> bool:
+    """True when parameter ``i`` is determined in the estimated set only thanks to prior rows."""
+    Js_rank = numerical_rank(J[:, chosen])[0]
+    return Js_rank < len(chosen) and not _determined_without_priors(J, chosen, i)
+
+
+def _determined_without_priors(J: np.ndarray, chosen: list[int], i: int) -> bool:
+    rank, _, V = numerical_rank(J[:, chosen])
+    null = V[:, rank:]
+    return np.linalg.norm(null[chosen.index(i)]) < 1e-6 if null.size else True
+
+
+def require_enough_poses(problem: IdentificationProblem, ident: Identifiability, generic_rank: int) -> None:
+    """Raise when the poses determine fewer directions than the model can identify."""
+    rpp = problem.rows_per_pose
+    needed = generic_rank // rpp + 1
+    if ident.rank < generic_rank or problem.n_poses < needed:
+        raise IdentifiabilityError(
+            f"too few poses: {problem.n_poses} pose(s) determine {ident.rank} of the {generic_rank} "
+            f"parameter directions this model can identify from "
+            f"{'full-pose' if rpp == 6 else 'position-only'} data; measure at least {needed} poses "
+            f"spread over the joint ranges ({'30-64' if rpp == 6 else '40-80'} for useful precision)"
+        )
+
+
+def generic_rank(problem: IdentificationProblem, seed: int = 0) -> int:
+    """Rank of the data Jacobian at random poses within the joint limits (the model's best)."""
+    rng = np.random.default_rng(seed)
+    chain = problem.chain
+    n_poses = max(4 * math.ceil(problem.n_parameters / problem.rows_per_pose), 24)
+    q = rng.uniform(chain.lower_rad, chain.upper_rad, size=(n_poses, chain.n_joints))
+    design = IdentificationProblem(
+        chain, problem.parameters, q, problem.T_world_base0, problem.T_foot_tool0, problem.noise,
+        None, problem.use_orientation, problem.backend,
+    )
+    return numerical_rank(design.data_jacobian(design.zero()))[0]
+

@@ -1,0 +1,265 @@
+"""The identification problem: the noise-weighted stacked regression of pose residuals.
+
+Model (DOMAIN.md), for pose i with encoder readings ``q_i``:
+
+    T_world_tool(x) = T_world_base0 · E(rho_b, phi_b) · T_base_foot(q_i + dq) · T_foot_tool0 · E(rho_t, phi_t)
+
+Residuals per pose, weighted by the noise model:
+- position ``(p_model - p_measured) / sigma_position`` in the world (iiwa base) frame [1];
+- orientation ``Log(R_measured^T R_model) / sigma_orientation`` [1] (full-pose data only).
+Rows are pose-major: ``[p_0, o_0, p_1, o_1, …]`` (3 or 6 rows per pose).
+Priors add pseudo-observations ``x_k / prior_std_k`` after the data rows.
+
+Built once by :func:`build_problem`; the calibration solvers, the planner and
+the scorer all use the same object. Without measurements (a pose list being
+planned) the residuals are zero and only the Jacobian is meaningful.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .chain import Chain
+from .forward_kinematics import fk, fk_jacobian
+from .parameters import ParameterRegistry
+from .rigid_motion import (
+    adjoint_inverse,
+    exp_so3,
+    frame_error,
+    log_so3,
+    right_jacobian_inv_so3,
+    right_jacobian_so3,
+)
+
+__all__ = ["IdentificationProblem", "NoiseModel", "build_problem"]
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Measurement noise, 1 sigma per axis.
+
+    Attributes:
+        sigma_position_m: [m] per position axis.
+        sigma_orientation_rad: [rad] per rotation-vector component.
+    """
+
+    sigma_position_m: float
+    sigma_orientation_rad: float
+
+
+class IdentificationProblem:
+    """Residuals and analytic Jacobian of one calibration data set.
+
+    Attributes:
+        chain: the limb being calibrated.
+        parameters: the registry; ``x`` vectors follow its order (SI units).
+        q_rad: (N, n_joints) encoder readings [rad].
+        T_world_tool_measured: (N, 4, 4) measured tool poses, or None (a plan).
+        use_orientation: whether orientation rows are used (6 or 3 rows per pose).
+        T_world_base0, T_foot_tool0: (4, 4) nominal frames.
+        noise: the :class:`NoiseModel` weighting the rows.
+    """
+
+    def __init__(
+        self,
+        chain: Chain,
+        parameters: ParameterRegistry,
+        q_rad,
+        T_world_base0,
+        T_foot_tool0,
+        noise: NoiseModel,
+        T_world_tool_measured=None,
+        use_orientation: bool = True,
+        backend: str = "numpy",
+    ):
+        self.chain = chain
+        self.parameters = parameters
+        self.q_rad = np.asarray(q_rad, dtype=float)
+        self.T_world_base0 = np.asarray(T_world_base0, dtype=float)
+        self.T_foot_tool0 = np.asarray(T_foot_tool0, dtype=float)
+        self.noise = noise
+        self.T_world_tool_measured = (
+            None if T_world_tool_measured is None else np.asarray(T_world_tool_measured, float)
+        )
+        self.use_orientation = bool(use_orientation)
+        self.backend = backend
+        self._offset_idx = parameters.group_indices("offset")
+        self._offset_joints = np.array(
+            [chain.joint_names.index(parameters[i].joint) for i in self._offset_idx], dtype=int
+        )
+        self._base_idx = parameters.group_indices("base")
+        self._tool_idx = parameters.group_indices("tool")
+        if len(self._base_idx) != 6 or len(self._tool_idx) != 6:
+            raise ValueError("the registry needs the six base and six tool parameters")
+        ps = parameters.prior_std()
+        self.prior_index = np.flatnonzero(np.isfinite(ps) & (np.nan_to_num(ps) > 0))
+        self.prior_std = ps[self.prior_index]
+
+    # ----------------------------------------------------------------- sizes
+    @property
+    def n_poses(self) -> int:
+        return self.q_rad.shape[0]
+
+    @property
+    def n_parameters(self) -> int:
+        return len(self.parameters)
+
+    @property
+    def rows_per_pose(self) -> int:
+        return 6 if self.use_orientation else 3
+
+    @property
+    def n_data_rows(self) -> int:
+        return self.n_poses * self.rows_per_pose
+
+    def zero(self) -> np.ndarray:
+        """The nominal parameter vector (all errors and offsets zero)."""
+        return np.zeros(self.n_parameters)
+
+    # ------------------------------------------------------------ kinematics
+    def joint_angles(self, x) -> np.ndarray:
+        """Model joint angles ``t = q + dq`` (N, n_joints) [rad]."""
+        t = self.q_rad.copy()
+        t[:, self._offset_joints] += np.asarray(x)[self._offset_idx]
+        return t
+
+    def frames(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """``(T_world_base, T_foot_tool)`` (4, 4) at parameters ``x``."""
+        x = np.asarray(x, dtype=float)
+        b, t = x[self._base_idx], x[self._tool_idx]
+        return (
+            self.T_world_base0 @ frame_error(b[:3], b[3:]),
+            self.T_foot_tool0 @ frame_error(t[:3], t[3:]),
+        )
+
+    def predict(self, x) -> np.ndarray:
+        """Model tool poses ``T_world_tool`` (N, 4, 4) at parameters ``x``."""
+        T_wb, T_ft = self.frames(x)
+        return T_wb @ fk(self.chain, self.joint_angles(x), self.backend) @ T_ft
+
+    def _measured(self, T_model: np.ndarray) -> np.ndarray:
+        return T_model if self.T_world_tool_measured is None else self.T_world_tool_measured
+
+    def _stack(self, r_pos: np.ndarray, r_ori: np.ndarray) -> np.ndarray:
+        """Pose-major stacking of (N, 3, …) position and orientation blocks."""
+        if not self.use_orientation:
+            return r_pos.reshape((-1,) + r_pos.shape[2:])
+        return np.concatenate([r_pos, r_ori], axis=1).reshape((-1,) + r_pos.shape[2:])
+
+    def pose_errors(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Unweighted errors: position (N, 3) [m] and orientation (N, 3) [rad]."""
+        T = self.predict(x)
+        T_meas = self._measured(T)
+        e_pos = T[:, :3, 3] - T_meas[:, :3, 3]
+        e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
+        return e_pos, e_ori
+
+    def data_residual(self, x) -> np.ndarray:
+        """Weighted data residuals (N * rows_per_pose,) [1]."""
+        e_pos, e_ori = self.pose_errors(x)
+        return self._stack(
+            e_pos / self.noise.sigma_position_m, e_ori / self.noise.sigma_orientation_rad
+        )
+
+    def pose_jacobians(self, x) -> np.ndarray:
+        """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI]."""
+        x = np.asarray(x, dtype=float)
+        N, n = self.n_poses, self.n_parameters
+        T_wb, T_ft = self.frames(x)
+        T_bf, J_tip = fk_jacobian(self.chain, self.joint_angles(x), self.backend)
+        T_bt = T_bf @ T_ft  # base (corrected) -> tool
+        T = T_wb @ T_bt
+        # Local twists of the tool frame [v; w] per unit of each parameter: (N, 6, n).
+        xi = np.zeros((N, 6, n))
+        xi[:, :, self._offset_idx] = adjoint_inverse(T_ft) @ J_tip[:, :, self._offset_joints]
+        phi_t = x[self._tool_idx][3:]
+        xi[:, :3, self._tool_idx[:3]] = exp_so3(phi_t).T
+        xi[:, 3:, self._tool_idx[3:]] = right_jacobian_so3(phi_t)
+        phi_b = x[self._base_idx][3:]
+        xi_base = np.zeros((6, 6))
+        xi_base[:3, :3] = exp_so3(phi_b).T
+        xi_base[3:, 3:] = right_jacobian_so3(phi_b)
+        xi[:, :, self._base_idx] = adjoint_inverse(T_bt) @ xi_base
+        J_pos = T[:, :3, :3] @ xi[:, :3, :] / self.noise.sigma_position_m
+        if not self.use_orientation:
+            return J_pos
+        T_meas = self._measured(T)
+        e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
+        J_ori = right_jacobian_inv_so3(e_ori) @ xi[:, 3:, :] / self.noise.sigma_orientation_rad
+        return np.concatenate([J_pos, J_ori], axis=1)
+
+    def data_jacobian(self, x) -> np.ndarray:
+        """Weighted data Jacobian (N * rows_per_pose, n), rows as :meth:`data_residual`."""
+        return self.pose_jacobians(x).reshape(self.n_data_rows, self.n_parameters)
+
+    # ---------------------------------------------------------------- priors
+    def prior_residual(self, x) -> np.ndarray:
+        """Prior pseudo-observations ``x_k / prior_std_k`` (n_priors,)."""
+        return np.asarray(x, dtype=float)[self.prior_index] / self.prior_std
+
+    def prior_jacobian(self) -> np.ndarray:
+        """Jacobian of :meth:`prior_residual` (n_priors, n)."""
+        P = np.zeros((len(self.prior_index), self.n_parameters))
+        P[np.arange(len(self.prior_index)), self.prior_index] = 1.0 / self.prior_std
+        return P
+
+    def residual(self, x) -> np.ndarray:
+        """Data residuals followed by prior rows."""
+        return np.concatenate([self.data_residual(x), self.prior_residual(x)])
+
+    def jacobian(self, x) -> np.ndarray:
+        """Jacobian of :meth:`residual` (n_data_rows + n_priors, n)."""
+        return np.vstack([self.data_jacobian(x), self.prior_jacobian()])
+
+    def information(self, x=None, include_priors: bool = True) -> np.ndarray:
+        """Fisher information ``J^T J`` (n, n) [1/SI^2] at ``x`` (default nominal)."""
+        x = self.zero() if x is None else x
+        J = self.data_jacobian(x)
+        F = J.T @ J
+        if include_priors:
+            F[self.prior_index, self.prior_index] += 1.0 / self.prior_std**2
+        return F
+
+    def subset(self, pose_index) -> IdentificationProblem:
+        """The same problem restricted to some poses (planner, leverage)."""
+        idx = np.asarray(pose_index)
+        meas = None if self.T_world_tool_measured is None else self.T_world_tool_measured[idx]
+        return IdentificationProblem(
+            self.chain, self.parameters, self.q_rad[idx], self.T_world_base0, self.T_foot_tool0,
+            self.noise, meas, self.use_orientation, self.backend,
+        )
+
+    def with_frames(self, T_world_base0, T_foot_tool0) -> IdentificationProblem:
+        """The same problem re-anchored on other nominal frames."""
+        return IdentificationProblem(
+            self.chain, self.parameters, self.q_rad, T_world_base0, T_foot_tool0, self.noise,
+            self.T_world_tool_measured, self.use_orientation, self.backend,
+        )
+
+
+def build_problem(setup, poses, backend: str = "numpy") -> IdentificationProblem:
+    """Build the identification problem of a :class:`~optcal.setup_file.Setup` and a pose set.
+
+    ``poses`` is a :class:`~optcal.measurement_file.PoseSet` (with or without
+    measurements). Orientation rows are used when the poses carry measured
+    orientations, or for a plan when the setup's noise model has them.
+    """
+    from .errors import SetupError
+
+    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
+        missing = "[base]" if setup.base.T_nominal is None else "[tool]"
+        raise SetupError(f"{setup.path}: {missing} nominal frame is required (xyz_m, rpy_rad)")
+    use_orientation = poses.has_orientation if poses.T_world_tool is not None else True
+    return IdentificationProblem(
+        setup.chain,
+        setup.parameters,
+        poses.q_rad,
+        setup.base.T_nominal,
+        setup.tool.T_nominal,
+        setup.noise,
+        poses.T_world_tool,
+        use_orientation=use_orientation,
+        backend=backend,
+    )

@@ -1,0 +1,58 @@
+"""Built-in robot models: URDF files shipped as package data plus a registry entry.
+
+Robots are data, not code. Every model, built-in or a user's URDF, goes
+through the same loader (:func:`optcal.chain.load_chain`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+__all__ = ["MODELS", "ModelEntry", "model_path"]
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    """One built-in serial chain.
+
+    Attributes:
+        name: registry name used in setup files (``robot = "ar601m-leg"``).
+        urdf_file: file name inside ``optcal/models``.
+        base_link: URDF link whose frame is the chain's base frame.
+        tip_link: URDF link whose frame is the chain's tip frame.
+        description: one line for listings and reports.
+    """
+
+    name: str
+    urdf_file: str
+    base_link: str
+    tip_link: str
+    description: str
+
+
+MODELS: dict[str, ModelEntry] = {
+    entry.name: entry
+    for entry in (
+        ModelEntry(
+            name="ar601m-leg",
+            urdf_file="ar601m_leg.urdf",
+            base_link="hip",
+            tip_link="ankle",
+            description="AR-601M leg, the paper's eq. (4): hip yaw-roll-pitch, knee, ankle pitch-roll",
+        ),
+        ModelEntry(
+            name="iiwa14",
+            urdf_file="iiwa14.urdf",
+            base_link="iiwa_link_0",
+            tip_link="iiwa_flange",
+            description="KUKA LBR iiwa 14 R820, base to flange as KUKA reports it",
+        ),
+    )
+}
+
+
+def model_path(entry: ModelEntry) -> Path:
+    """Filesystem path of a built-in model's URDF file."""
+    return Path(str(resources.files(__package__).joinpath(entry.urdf_file)))

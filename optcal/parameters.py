@@ -1,0 +1,119 @@
+"""The parameter registry: every identified quantity with a name, unit, scale, group and prior.
+
+Names follow DOMAIN.md: ``offset.<joint>``, ``base.x … base.rz``,
+``tool.x … tool.rz`` (and ``geom.<joint>.<component>`` for richer geometry).
+Values are SI inside (rad, m): an offset is ``dq`` in ``t = q + dq``; a
+frame's six values are its error ``(rho, phi)`` right-multiplied onto the
+nominal frame, along the frame's own axes. Jacobian columns, priors, JSON
+and reports all come from this one registry; nothing indexes "column 7".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FRAME_COMPONENTS", "Parameter", "ParameterRegistry", "default_registry"]
+
+FRAME_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
+_DEG_PER_RAD = 180.0 / np.pi
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One identified quantity.
+
+    Attributes:
+        name: ``"offset.q4"``, ``"base.rz"``, …
+        group: ``"offset"``, ``"base"``, ``"tool"`` or ``"geom"``.
+        kind: ``"angle"`` [rad inside, deg at the edges] or ``"length"`` [m inside, mm at the edges].
+        joint: the joint an offset (or geometry) parameter belongs to, else ``""``.
+        prior_std: prior 1-sigma in SI units around the nominal value (0 error);
+            ``None`` = free, ``0.0`` = held fixed at the nominal.
+    """
+
+    name: str
+    group: str
+    kind: str
+    joint: str = ""
+    prior_std: float | None = None
+
+    @property
+    def unit(self) -> str:
+        """Display unit: ``"deg"`` or ``"mm"``."""
+        return "deg" if self.kind == "angle" else "mm"
+
+    @property
+    def to_display(self) -> float:
+        """Factor from SI (rad, m) to the display unit (deg, mm)."""
+        return _DEG_PER_RAD if self.kind == "angle" else 1000.0
+
+    @property
+    def is_fixed(self) -> bool:
+        return self.prior_std is not None and self.prior_std == 0.0
+
+    @property
+    def has_prior(self) -> bool:
+        return self.prior_std is not None and self.prior_std > 0.0
+
+
+class ParameterRegistry:
+    """An ordered, immutable set of :class:`Parameter` with lookups by name and group."""
+
+    def __init__(self, parameters):
+        self._params = tuple(parameters)
+        self._index = {p.name: i for i, p in enumerate(self._params)}
+        if len(self._index) != len(self._params):
+            raise ValueError("parameter names must be unique")
+
+    def __len__(self) -> int:
+        return len(self._params)
+
+    def __iter__(self):
+        return iter(self._params)
+
+    def __getitem__(self, i: int) -> Parameter:
+        return self._params[i]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self._params)
+
+    def index(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"unknown parameter '{name}'; valid: {', '.join(self.names)}") from None
+
+    def group_indices(self, group: str) -> np.ndarray:
+        """Indices of a group's parameters, in registry order."""
+        return np.array([i for i, p in enumerate(self._params) if p.group == group], dtype=int)
+
+    def to_display(self) -> np.ndarray:
+        """Per-parameter SI -> display factors (n,)."""
+        return np.array([p.to_display for p in self._params])
+
+    def prior_std(self) -> np.ndarray:
+        """Prior std per parameter (n,), NaN where free, 0 where fixed."""
+        return np.array([np.nan if p.prior_std is None else p.prior_std for p in self._params])
+
+    def with_priors(self, prior_std: dict[str, float | None]) -> ParameterRegistry:
+        """A copy with the given parameters' ``prior_std`` replaced."""
+        for name in prior_std:
+            self.index(name)
+        return ParameterRegistry(
+            Parameter(p.name, p.group, p.kind, p.joint, prior_std.get(p.name, p.prior_std))
+            if p.name in prior_std
+            else p
+            for p in self._params
+        )
+
+
+def default_registry(joint_names) -> ParameterRegistry:
+    """The paper's parameters: one offset per joint, base (6) and tool (6) errors."""
+    params = [Parameter(f"offset.{j}", "offset", "angle", joint=j) for j in joint_names]
+    for group in ("base", "tool"):
+        for c in FRAME_COMPONENTS:
+            params.append(Parameter(f"{group}.{c}", group, "length" if c in "xyz" else "angle"))
+    return ParameterRegistry(params)

@@ -1,0 +1,116 @@
+"""Rotation vectors and small rigid motions (SO(3) / SE(3) helpers), batched.
+
+The error of a frame is ``E(rho, phi) = [[Exp(phi), rho], [0, 1]]``: a
+translation ``rho`` [m] and a rotation vector ``phi`` [rad], both along the
+frame's own axes, right-multiplied onto the nominal frame (DOMAIN.md).
+
+Twists are ordered ``[v; omega]`` (linear first, as pinocchio does). All
+functions accept a leading batch shape ``(...)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "adjoint_inverse",
+    "exp_so3",
+    "frame_error",
+    "inverse_transform",
+    "log_so3",
+    "right_jacobian_inv_so3",
+    "right_jacobian_so3",
+    "skew",
+]
+
+_SMALL = 1e-6
+
+
+def skew(v) -> np.ndarray:
+    """Skew-symmetric matrices ``[v]x`` (..., 3, 3) of vectors (..., 3)."""
+    v = np.asarray(v, dtype=float)
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1] = -v[..., 2]
+    S[..., 0, 2] = v[..., 1]
+    S[..., 1, 0] = v[..., 2]
+    S[..., 1, 2] = -v[..., 0]
+    S[..., 2, 0] = -v[..., 1]
+    S[..., 2, 1] = v[..., 0]
+    return S
+
+
+def exp_so3(phi) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) [rad]."""
+    phi = np.asarray(phi, dtype=float)
+    return Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(phi.shape[:-1] + (3, 3))
+
+
+def log_so3(R) -> np.ndarray:
+    """Rotation vectors (..., 3) [rad] of rotation matrices (..., 3, 3)."""
+    R = np.asarray(R, dtype=float)
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+
+
+def _coefficients(phi: np.ndarray):
+    theta2 = np.sum(phi * phi, axis=-1)
+    theta = np.sqrt(theta2)
+    small = theta < _SMALL
+    safe = np.where(small, 1.0, theta)
+    return theta, theta2, small, safe
+
+
+def right_jacobian_so3(phi) -> np.ndarray:
+    """Right Jacobian ``Jr(phi)`` with ``Exp(phi + d) ≈ Exp(phi) Exp(Jr(phi) d)``."""
+    phi = np.asarray(phi, dtype=float)
+    theta, theta2, small, safe = _coefficients(phi)
+    a = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    b = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    K = skew(phi)
+    return np.eye(3) - a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def right_jacobian_inv_so3(phi) -> np.ndarray:
+    """Inverse right Jacobian: ``Log(Exp(phi) Exp(w)) ≈ phi + Jr^-1(phi) w``."""
+    phi = np.asarray(phi, dtype=float)
+    theta, theta2, small, safe = _coefficients(phi)
+    c = np.where(
+        small,
+        1.0 / 12.0 + theta2 / 720.0,
+        1.0 / safe**2 - (1.0 + np.cos(safe)) / (2.0 * safe * np.sin(safe)),
+    )
+    K = skew(phi)
+    return np.eye(3) + 0.5 * K + c[..., None, None] * (K @ K)
+
+
+def frame_error(rho_m, phi_rad) -> np.ndarray:
+    """The 4x4 error ``E(rho, phi) = [[Exp(phi), rho], [0, 1]]``."""
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(np.asarray(phi_rad, dtype=float))
+    T[:3, 3] = rho_m
+    return T
+
+
+def inverse_transform(T) -> np.ndarray:
+    """Inverses of homogeneous transforms (..., 4, 4)."""
+    T = np.asarray(T, dtype=float)
+    R_t = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros_like(T)
+    out[..., :3, :3] = R_t
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", R_t, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def adjoint_inverse(T) -> np.ndarray:
+    """``Ad(T^-1)`` (..., 6, 6): maps a twist in frame A to frame B for ``T = T_A_B``.
+
+    For twists ``[v; w]``: ``Ad(T^-1) = [[R^T, -R^T [p]x], [0, R^T]]``.
+    """
+    T = np.asarray(T, dtype=float)
+    R_t = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros(T.shape[:-2] + (6, 6))
+    out[..., :3, :3] = R_t
+    out[..., :3, 3:] = -R_t @ skew(T[..., :3, 3])
+    out[..., 3:, 3:] = R_t
+    return out

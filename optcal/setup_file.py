@@ -1,0 +1,270 @@
+"""The setup file (TOML): robot, measurer, joint limits, nominal frames, priors, noise.
+
+Strict: an unknown key anywhere is an error naming the valid keys. Values
+are converted to SI here (the only place a setup's mm/deg become m/rad).
+
+Example (every key but ``robot`` is optional; ``[base]``/``[tool]`` hold the
+nominal frames, which calibrate needs)::
+
+    robot = "ar601m-leg"          # or { urdf = "arm.urdf", base_link = "...", tip_link = "..." }
+    measurer = "iiwa14"
+
+    [joints]
+    limits_deg = { q1 = [-30, 30], q4 = [0, 120] }   # overrides the model's limits
+
+    [base]                        # nominal T_world_base
+    xyz_m = [0.95, 0.0, 0.55]
+    rpy_rad = [0.0, -1.5708, 0.0]
+    prior_std_xyz_mm = [0.05, 0.05, 0.05]   # optional datum; 0 = fixed; absent = free
+    prior_std_rot_deg = [0.005, 0.005, 0.005]
+
+    [tool]                        # nominal T_foot_tool (same keys as [base])
+
+    [offsets]
+    prior_std_deg = { q1 = 0.1 }  # optional datum on single offsets; 0 = fixed
+
+    [noise]                       # 1 sigma per axis (default: 0.15 mm, 0.01 deg)
+    position_mm = 0.15
+    orientation_deg = 0.01
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .chain import Chain, load_chain, load_registered_chain
+from .errors import OptcalError, SetupError
+from .identification_problem import NoiseModel
+from .parameters import FRAME_COMPONENTS, ParameterRegistry, default_registry
+from .units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
+
+__all__ = ["DEFAULT_NOISE", "FrameSpec", "Setup", "load_setup", "parse_setup"]
+
+DEFAULT_NOISE = {"position_mm": 0.15, "orientation_deg": 0.01}
+
+_SCHEMA: dict[str, object] = {
+    "robot": None,
+    "measurer": None,
+    "joints": {"limits_deg"},
+    "base": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
+    "tool": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
+    "offsets": {"prior_std_deg"},
+    "noise": {"position_mm", "orientation_deg"},
+}
+_URDF_KEYS = {"urdf", "base_link", "tip_link"}
+
+
+@dataclass(frozen=True)
+class FrameSpec:
+    """A nominal frame with its optional prior.
+
+    Attributes:
+        T_nominal: (4, 4) nominal transform, or None when the setup omits it.
+        prior_std_xyz_m: (3,) prior std of rho [m] (0 = fixed) or None (free).
+        prior_std_rot_rad: (3,) prior std of phi [rad] (0 = fixed) or None (free).
+    """
+
+    T_nominal: np.ndarray | None
+    prior_std_xyz_m: np.ndarray | None = None
+    prior_std_rot_rad: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Setup:
+    """A parsed setup file, in SI units.
+
+    Attributes:
+        path: the file (or ``"<string>"``) it came from, for messages.
+        chain: the limb, with the setup's joint limits applied.
+        measurer: the measuring arm's chain, or None.
+        base: nominal ``T_world_base`` (iiwa base -> limb base) and prior.
+        tool: nominal ``T_foot_tool`` (limb tip -> iiwa tool frame) and prior.
+        noise: measurement noise (1 sigma per axis).
+        parameters: the parameter registry with the setup's priors.
+        raw: the parsed TOML, for tables other modules own.
+    """
+
+    path: str
+    chain: Chain
+    measurer: Chain | None
+    base: FrameSpec
+    tool: FrameSpec
+    noise: NoiseModel
+    parameters: ParameterRegistry
+    raw: dict
+
+
+def _check_keys(where: str, table, valid, path: str) -> None:
+    if not isinstance(table, dict):
+        raise SetupError(f"{path}: {where} must be a table")
+    for key in table:
+        if key not in valid:
+            raise SetupError(
+                f"{path}: unknown key '{key}' in {where}; valid keys: {', '.join(sorted(valid))}"
+            )
+
+
+def _finite_vector(value, n: int, what: str, path: str, nonneg: bool = False) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise SetupError(f"{path}: {what} must be a list of {n} numbers, got {value!r}") from None
+    if arr.shape != (n,):
+        raise SetupError(f"{path}: {what} must be a list of {n} numbers, got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise SetupError(f"{path}: {what} must be finite numbers, got {value!r}")
+    if nonneg and np.any(arr < 0):
+        raise SetupError(f"{path}: {what} must be >= 0 (0 = fixed), got {value!r}")
+    return arr
+
+
+def _positive(value, what: str, path: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SetupError(f"{path}: {what} must be a number, got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise SetupError(f"{path}: {what} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _load_robot(spec, key: str, base_dir: Path, path: str) -> Chain:
+    if isinstance(spec, str):
+        return load_registered_chain(spec)
+    if isinstance(spec, dict):
+        _check_keys(f"'{key}'", spec, _URDF_KEYS, path)
+        missing = _URDF_KEYS - set(spec)
+        if missing:
+            raise SetupError(f"{path}: '{key}' table needs keys {', '.join(sorted(missing))}")
+        urdf = Path(spec["urdf"])
+        if not urdf.is_absolute():
+            urdf = base_dir / urdf
+        return load_chain(urdf, spec["base_link"], spec["tip_link"])
+    raise SetupError(
+        f"{path}: '{key}' must be a model name or {{ urdf = ..., base_link = ..., tip_link = ... }}"
+    )
+
+
+def _frame(raw: dict, group: str, path: str) -> tuple[FrameSpec, dict]:
+    table = raw.get(group)
+    if table is None:
+        return FrameSpec(None), {}
+    _check_keys(f"[{group}]", table, _SCHEMA[group], path)
+    T = None
+    if "xyz_m" in table or "rpy_rad" in table:
+        if "xyz_m" not in table or "rpy_rad" not in table:
+            raise SetupError(f"{path}: [{group}] needs both xyz_m and rpy_rad")
+        T = transform_from_xyz_rpy(
+            _finite_vector(table["xyz_m"], 3, f"[{group}] xyz_m", path),
+            _finite_vector(table["rpy_rad"], 3, f"[{group}] rpy_rad", path),
+        )
+    std_xyz = std_rot = None
+    priors: dict[str, float] = {}
+    if "prior_std_xyz_mm" in table:
+        std_xyz = mm_to_m(
+            _finite_vector(table["prior_std_xyz_mm"], 3, f"[{group}] prior_std_xyz_mm", path, True)
+        )
+        priors.update({f"{group}.{c}": float(s) for c, s in zip(FRAME_COMPONENTS[:3], std_xyz)})
+    if "prior_std_rot_deg" in table:
+        std_rot = deg_to_rad(
+            _finite_vector(table["prior_std_rot_deg"], 3, f"[{group}] prior_std_rot_deg", path, True)
+        )
+        priors.update({f"{group}.{c}": float(s) for c, s in zip(FRAME_COMPONENTS[3:], std_rot)})
+    if priors and T is None:
+        raise SetupError(f"{path}: [{group}] has a prior but no nominal xyz_m / rpy_rad to centre it on")
+    return FrameSpec(T, std_xyz, std_rot), priors
+
+
+def _limits(chain: Chain, raw: dict, path: str) -> Chain:
+    table = raw.get("joints")
+    if table is None:
+        return chain
+    _check_keys("[joints]", table, _SCHEMA["joints"], path)
+    limits = table.get("limits_deg", {})
+    if not isinstance(limits, dict):
+        raise SetupError(f"{path}: [joints] limits_deg must be a table joint = [min, max]")
+    lower, upper = chain.lower_rad.copy(), chain.upper_rad.copy()
+    for name, pair in limits.items():
+        if name not in chain.joint_names:
+            raise SetupError(
+                f"{path}: [joints] limits_deg names unknown joint '{name}'; "
+                f"joints of {chain.name}: {', '.join(chain.joint_names)}"
+            )
+        lo, hi = _finite_vector(pair, 2, f"[joints] limits_deg.{name}", path)
+        if lo > hi:
+            raise SetupError(
+                f"{path}: [joints] limits_deg.{name} = [{lo:g}, {hi:g}] has min > max; write [min, max]"
+            )
+        k = chain.joint_names.index(name)
+        lower[k], upper[k] = deg_to_rad(lo), deg_to_rad(hi)
+    return chain.with_limits(lower, upper)
+
+
+def _offset_priors(chain: Chain, raw: dict, path: str) -> dict[str, float]:
+    table = raw.get("offsets")
+    if table is None:
+        return {}
+    _check_keys("[offsets]", table, _SCHEMA["offsets"], path)
+    stds = table.get("prior_std_deg", {})
+    if not isinstance(stds, dict):
+        raise SetupError(f"{path}: [offsets] prior_std_deg must be a table joint = std")
+    out = {}
+    for name, std in stds.items():
+        if name not in chain.joint_names:
+            raise SetupError(
+                f"{path}: [offsets] prior_std_deg names unknown joint '{name}'; "
+                f"joints: {', '.join(chain.joint_names)}"
+            )
+        (s,) = _finite_vector([std], 1, f"[offsets] prior_std_deg.{name}", path, True)
+        out[f"offset.{name}"] = float(deg_to_rad(s))
+    return out
+
+
+def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None) -> Setup:
+    """Build a :class:`Setup` from an already parsed TOML table."""
+    base_dir = Path(".") if base_dir is None else base_dir
+    _check_keys("the setup file", raw, _SCHEMA, path)
+    if "robot" not in raw:
+        raise SetupError(f"{path}: 'robot' is required (a built-in name such as \"ar601m-leg\" or a URDF table)")
+    try:
+        chain = _load_robot(raw["robot"], "robot", base_dir, path)
+        measurer = (
+            _load_robot(raw["measurer"], "measurer", base_dir, path) if "measurer" in raw else None
+        )
+    except OptcalError as err:
+        raise SetupError(f"{path}: {err}") from err
+    chain = _limits(chain, raw, path)
+    base, base_priors = _frame(raw, "base", path)
+    tool, tool_priors = _frame(raw, "tool", path)
+    noise_table = raw.get("noise", {})
+    _check_keys("[noise]", noise_table, _SCHEMA["noise"], path)
+    noise_values = {**DEFAULT_NOISE, **noise_table}
+    noise = NoiseModel(
+        sigma_position_m=float(mm_to_m(_positive(noise_values["position_mm"], "[noise] position_mm", path))),
+        sigma_orientation_rad=float(
+            deg_to_rad(_positive(noise_values["orientation_deg"], "[noise] orientation_deg", path))
+        ),
+    )
+    registry = default_registry(chain.joint_names).with_priors(
+        {**_offset_priors(chain, raw, path), **base_priors, **tool_priors}
+    )
+    return Setup(path, chain, measurer, base, tool, noise, registry, raw)
+
+
+def load_setup(path) -> Setup:
+    """Read and validate a setup file (TOML)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SetupError(f"setup file not found: {p}") from None
+    except OSError as err:
+        raise SetupError(f"cannot read setup file {p}: {err.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SetupError(f"{p}: not valid TOML ({err})") from None
+    return parse_setup(raw, str(p), p.parent)

@@ -1,0 +1,114 @@
+"""Synthetic measurements: a known "true" robot measured with the setup's noise model.
+
+Truth file (TOML)::
+
+    [offsets_deg]        # dq per joint (t = q + dq); joints not named are 0
+    q4 = 6.4
+    [base]               # optional absolute T_world_base (default: the setup's nominal)
+    xyz_m = [0.95, 0.0, 0.55]
+    rpy_rad = [0.0, -1.5708, 0.0]
+    [tool]               # optional absolute T_foot_tool (default: the setup's nominal)
+
+Noise: position ``N(0, sigma_position^2)`` per world axis; orientation
+``R_measured = R_true · Exp(n)``, ``n ~ N(0, sigma_orientation^2 I)``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SetupError
+from .identification_problem import IdentificationProblem
+from .measurement_file import PoseSet
+from .rigid_motion import exp_so3
+from .setup_file import Setup
+from .units import deg_to_rad, transform_from_xyz_rpy
+
+__all__ = ["Truth", "load_truth", "parse_truth", "simulate_measurements"]
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The true robot of a simulation.
+
+    Attributes:
+        offsets_rad: (n_joints,) true dq [rad].
+        T_world_base, T_foot_tool: (4, 4) true frames.
+    """
+
+    offsets_rad: np.ndarray
+    T_world_base: np.ndarray
+    T_foot_tool: np.ndarray
+
+
+def parse_truth(raw: dict, setup: Setup, path: str = "<string>") -> Truth:
+    """Build a :class:`Truth` from a parsed truth table."""
+    valid = {"offsets_deg", "base", "tool"}
+    for key in raw:
+        if key not in valid:
+            raise SetupError(f"{path}: unknown key '{key}'; valid keys: {', '.join(sorted(valid))}")
+    joints = setup.chain.joint_names
+    offsets = np.zeros(len(joints))
+    for name, value in raw.get("offsets_deg", {}).items():
+        if name not in joints:
+            raise SetupError(f"{path}: [offsets_deg] names unknown joint '{name}'; joints: {', '.join(joints)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise SetupError(f"{path}: [offsets_deg] {name} must be a finite number, got {value!r}")
+        offsets[joints.index(name)] = deg_to_rad(value)
+    frames = []
+    for group, spec in (("base", setup.base), ("tool", setup.tool)):
+        table = raw.get(group)
+        if table is None:
+            if spec.T_nominal is None:
+                raise SetupError(f"{path}: give [{group}] xyz_m, rpy_rad (the setup has no nominal)")
+            frames.append(spec.T_nominal)
+            continue
+        for key in table:
+            if key not in ("xyz_m", "rpy_rad"):
+                raise SetupError(f"{path}: unknown key '{key}' in [{group}]; valid keys: rpy_rad, xyz_m")
+        try:
+            frames.append(transform_from_xyz_rpy(table["xyz_m"], table["rpy_rad"]))
+        except (KeyError, ValueError, TypeError):
+            raise SetupError(f"{path}: [{group}] needs xyz_m = [x, y, z] and rpy_rad = [r, p, y]") from None
+    return Truth(offsets, frames[0], frames[1])
+
+
+def load_truth(path, setup: Setup) -> Truth:
+    """Read a truth file (TOML)."""
+    p = Path(path)
+    try:
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SetupError(f"truth file not found: {p}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SetupError(f"{p}: not valid TOML ({err})") from None
+    return parse_truth(raw, setup, str(p))
+
+
+def true_poses(setup: Setup, q_rad, truth: Truth) -> np.ndarray:
+    """Noise-free ``T_world_tool`` (N, 4, 4) of the true robot at encoder readings ``q_rad``."""
+    problem = IdentificationProblem(
+        setup.chain, setup.parameters, q_rad, truth.T_world_base, truth.T_foot_tool, setup.noise
+    )
+    x = problem.zero()
+    x[problem.parameters.group_indices("offset")] = truth.offsets_rad
+    return problem.predict(x)
+
+
+def simulate_measurements(
+    setup: Setup, poses: PoseSet, truth: Truth, seed: int | None = 0, orientation: bool = True
+) -> PoseSet:
+    """Measurements of ``poses`` on the true robot with the setup's noise model."""
+    rng = np.random.default_rng(seed)
+    T = true_poses(setup, poses.q_rad, truth)
+    N = T.shape[0]
+    T[:, :3, 3] += rng.normal(0.0, setup.noise.sigma_position_m, size=(N, 3))
+    n_ori = rng.normal(0.0, setup.noise.sigma_orientation_rad, size=(N, 3))
+    T[:, :3, :3] = T[:, :3, :3] @ exp_so3(n_ori)
+    return PoseSet(
+        poses.joint_names, poses.q_rad.copy(), T, orientation, poses.labels, poses.source, dict(poses.extra)
+    )

@@ -1,0 +1,98 @@
+"""From a solved parameter vector to a :class:`CalibrationResult`: covariance, stds, checks.
+
+Linearised at the estimate, the covariance of the estimated parameters is
+``(J^T J)^-1`` of the noise-weighted Jacobian with prior rows (the
+Cramér-Rao bound for Gaussian noise). With ``std_from="residuals"`` it is
+scaled by ``chi2 / dof``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..calibration_result import CalibrationResult, SolverReport, residual_stats
+from ..errors import SolverError
+from ..identifiability import Identifiability
+from ..identification_problem import IdentificationProblem
+from ..units import m_to_mm, rad_to_deg
+
+__all__ = ["finish_result", "STD_FROM"]
+
+STD_FROM = ("model", "residuals")
+CONVERGED_STEP = 1e-3
+
+
+def finish_result(
+    problem: IdentificationProblem,
+    ident: Identifiability,
+    x: np.ndarray,
+    x0: np.ndarray,
+    method: str,
+    status: int,
+    message: str,
+    n_evaluations: int,
+    n_jacobians: int,
+    iterations: int | None = None,
+    std_from: str = "model",
+    start: str | None = None,
+) -> CalibrationResult:
+    """Covariance, stds, noise estimate and the convergence check at estimate ``x``."""
+    if std_from not in STD_FROM:
+        raise ValueError(f"std_from must be one of {', '.join(STD_FROM)}, got '{std_from}'")
+    est = np.flatnonzero(ident.estimated)
+    n = problem.n_parameters
+    J = problem.jacobian(x)[:, est]
+    r = problem.residual(x)
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    if s.size == 0 or s[-1] <= 1e-12 * s[0]:
+        raise SolverError(
+            f"{method}: the Jacobian of the estimated parameters is singular at the solution "
+            "(condition > 1e12); the poses do not determine them — add poses or priors"
+        )
+    C_est = (Vt.T / s**2) @ Vt
+    m_data = problem.n_data_rows
+    dof = max(m_data + len(problem.prior_index) - len(est), 1)
+    chi2 = float(r @ r) / dof
+    if std_from == "residuals":
+        C_est = C_est * chi2
+    step = -(Vt.T @ ((U.T @ r) / s))
+    std_est = np.sqrt(np.diag(C_est))
+    final_step = float(np.max(np.abs(step) / std_est)) if est.size else 0.0
+    grad = J.T @ r
+    cov = np.full((n, n), np.nan)
+    cov[np.ix_(est, est)] = C_est
+    std = np.full(n, np.nan)
+    std[est] = std_est
+    std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
+    e_pos, e_ori = problem.pose_errors(x)
+    frac = max(m_data - len(est), 1) / m_data
+    noise_pos = float(m_to_mm(np.sqrt(np.mean(e_pos**2) / frac)))
+    noise_ori = float(rad_to_deg(np.sqrt(np.mean(e_ori**2) / frac))) if problem.use_orientation else None
+    report = SolverReport(
+        method=method,
+        converged=bool(status > 0 and final_step < CONVERGED_STEP and np.all(np.isfinite(x))),
+        status=int(status),
+        message=message,
+        n_evaluations=int(n_evaluations),
+        n_jacobians=int(n_jacobians),
+        final_step_over_std=final_step,
+        optimality=float(np.max(np.abs(grad))) if grad.size else 0.0,
+        iterations=iterations,
+    )
+    kwargs = {} if start is None else {"start": start}
+    return CalibrationResult(
+        problem=problem,
+        identifiability=ident,
+        x=np.asarray(x, dtype=float).copy(),
+        std=std,
+        covariance=cov,
+        solver=report,
+        before=residual_stats(problem, x0),
+        after=residual_stats(problem, x),
+        noise_position_mm=noise_pos,
+        noise_orientation_deg=noise_ori,
+        chi2_per_dof=chi2,
+        std_from=std_from,
+        x0=np.asarray(x0, dtype=float).copy(),
+        **kwargs,
+    )

@@ -1,0 +1,93 @@
+"""Human-readable summaries of results (the CLI prints these)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .calibration_result import CalibrationResult, ResidualStats
+from .parameters import FRAME_COMPONENTS
+from .units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
+
+__all__ = ["calibration_summary"]
+
+
+def _fmt_stats(stats: ResidualStats, which: str) -> str:
+    v = stats.position_mm if which == "position" else stats.orientation_deg
+    if v is None:
+        return "        (not measured)        "
+    return f"{v.mean():9.4f} {np.sqrt(np.mean(v**2)):9.4f} {v.max():9.4f}"
+
+
+def _frame_lines(result: CalibrationResult, group: str, T: np.ndarray) -> list[str]:
+    reg = result.problem.parameters
+    xyz, rpy = transform_to_xyz_rpy(T)
+    std = []
+    for c in FRAME_COMPONENTS:
+        i = reg.index(f"{group}.{c}")
+        s = result.std[i] * reg[i].to_display
+        std.append("  —   " if not np.isfinite(s) else f"{s:.4g}")
+    label = "T_world_base" if group == "base" else "T_foot_tool"
+    return [
+        f"  {group} ({label}): xyz_m = [{', '.join(f'{v:.6f}' for v in xyz)}], "
+        f"rpy_rad = [{', '.join(f'{v:.6f}' for v in rpy)}]",
+        f"      ± x, y, z: {', '.join(std[:3])} mm   ± rx, ry, rz: {', '.join(std[3:])} deg",
+    ]
+
+
+def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> str:
+    """The calibration summary: convergence, identifiability, offsets ±, frames, residuals."""
+    p = result.problem
+    ident = result.identifiability
+    s = result.solver
+    status = "converged" if s.converged else "NOT CONVERGED"
+    lines = [
+        f"optcal calibrate ({s.method}): {status} — {s.message} "
+        f"({s.n_evaluations} evaluations, final step {s.final_step_over_std:.1e} σ)",
+        f"{p.n_poses} poses, {'full pose' if p.use_orientation else 'position only'}; "
+        f"rank {ident.rank} of {ident.n_parameters} parameters; start: {result.start}",
+    ]
+    if ident.unidentifiable:
+        lines.append("Not identifiable from the data (resolved by the datum rule or a prior):")
+        lines += [f"  {u}" for u in ident.unidentifiable]
+    header = "Joint offsets dq (t = q + dq), deg:"
+    if truth_offsets_rad is not None:
+        header += "                      true"
+    lines.append(header)
+    for k, i in enumerate(p.parameters.group_indices("offset")):
+        par = p.parameters[i]
+        value = rad_to_deg(result.x[i])
+        how = ident.determined_by[i]
+        if np.isfinite(result.std[i]) and how != "fixed":
+            text = f"{value:+9.4f} ± {rad_to_deg(result.std[i]):.4f}"
+            note = "" if how == "data" else f"  ({how})"
+        else:
+            text = f"{value:+9.4f}         "
+            note = "  (held at 0 by convention: not identifiable)" if how == "convention" else f"  ({how})"
+        row = f"  {par.joint:<6} {text}{note}"
+        if truth_offsets_rad is not None:
+            row = f"{row:<46} {rad_to_deg(truth_offsets_rad[k]):+9.4f}"
+        lines.append(row)
+    T_wb, T_ft = result.frames()
+    lines += _frame_lines(result, "base", T_wb) + _frame_lines(result, "tool", T_ft)
+    lines += [
+        "Residuals per pose            mean       rms       max",
+        f"  position mm     before {_fmt_stats(result.before, 'position')}",
+        f"                  after  {_fmt_stats(result.after, 'position')}",
+        f"  orientation deg before {_fmt_stats(result.before, 'orientation')}",
+        f"                  after  {_fmt_stats(result.after, 'orientation')}",
+    ]
+    noise = p.noise
+    ori = (
+        f", {result.noise_orientation_deg:.4g} deg" if result.noise_orientation_deg is not None else ""
+    )
+    lines.append(
+        f"Noise from residuals: {result.noise_position_mm:.4g} mm{ori} "
+        f"(model {m_to_mm(noise.sigma_position_m):.4g} mm, {rad_to_deg(noise.sigma_orientation_rad):.4g} deg); "
+        f"chi2/dof = {result.chi2_per_dof:.3f}; stds from the {result.std_from}"
+    )
+    if result.std_from == "model" and result.chi2_per_dof > 2.0:
+        lines.append(
+            "  warning: residuals exceed the noise model (chi2/dof > 2): unmodelled geometry or a "
+            "noise model too optimistic; the stds above are too small — rerun with --std-from residuals"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,102 @@
+"""Unit and angle conventions at the edges, converted in one place.
+
+Inside optcal everything is SI (m, rad, rotation matrices). Files, the CLI
+and reports use mm, degrees, KUKA A/B/C and URDF roll-pitch-yaw; this module
+is the only place that converts between the two.
+
+- KUKA A, B, C (deg): ``R = Rz(A) · Ry(B) · Rx(C)`` (intrinsic Z-Y'-X'').
+- URDF rpy (rad): ``R = Rz(yaw) · Ry(pitch) · Rx(roll)``, written ``[roll, pitch, yaw]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "MM_PER_M",
+    "deg_to_rad",
+    "kuka_abc_deg_to_matrix",
+    "m_to_mm",
+    "matrix_to_kuka_abc_deg",
+    "matrix_to_rpy_rad",
+    "mm_to_m",
+    "pose_to_transform",
+    "rad_to_deg",
+    "rpy_rad_to_matrix",
+    "transform_from_xyz_rpy",
+    "transform_to_xyz_rpy",
+]
+
+MM_PER_M = 1000.0
+
+
+def deg_to_rad(value_deg):
+    """Degrees to radians (array-like in, ndarray out)."""
+    return np.deg2rad(np.asarray(value_deg, dtype=float))
+
+
+def rad_to_deg(value_rad):
+    """Radians to degrees (array-like in, ndarray out)."""
+    return np.rad2deg(np.asarray(value_rad, dtype=float))
+
+
+def mm_to_m(value_mm):
+    """Millimetres to metres."""
+    return np.asarray(value_mm, dtype=float) / MM_PER_M
+
+
+def m_to_mm(value_m):
+    """Metres to millimetres."""
+    return np.asarray(value_m, dtype=float) * MM_PER_M
+
+
+def kuka_abc_deg_to_matrix(abc_deg) -> np.ndarray:
+    """KUKA A, B, C in degrees, shape (..., 3), to rotation matrices (..., 3, 3)."""
+    abc = np.asarray(abc_deg, dtype=float)
+    return Rotation.from_euler("ZYX", abc.reshape(-1, 3), degrees=True).as_matrix().reshape(
+        abc.shape[:-1] + (3, 3)
+    )
+
+
+def matrix_to_kuka_abc_deg(R) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) to KUKA A, B, C in degrees (..., 3)."""
+    R = np.asarray(R, dtype=float)
+    abc = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler("ZYX", degrees=True)
+    return abc.reshape(R.shape[:-2] + (3,))
+
+
+def rpy_rad_to_matrix(rpy_rad) -> np.ndarray:
+    """URDF ``[roll, pitch, yaw]`` in rad, shape (..., 3), to rotation matrices."""
+    rpy = np.asarray(rpy_rad, dtype=float)
+    ypr = rpy.reshape(-1, 3)[:, ::-1]
+    return Rotation.from_euler("ZYX", ypr).as_matrix().reshape(rpy.shape[:-1] + (3, 3))
+
+
+def matrix_to_rpy_rad(R) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) to URDF ``[roll, pitch, yaw]`` in rad."""
+    R = np.asarray(R, dtype=float)
+    ypr = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler("ZYX")
+    return ypr[:, ::-1].reshape(R.shape[:-2] + (3,))
+
+
+def pose_to_transform(p_m, R) -> np.ndarray:
+    """Positions (..., 3) in m and rotations (..., 3, 3) to homogeneous (..., 4, 4)."""
+    p_m = np.asarray(p_m, dtype=float)
+    R = np.asarray(R, dtype=float)
+    T = np.zeros(p_m.shape[:-1] + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = p_m
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def transform_from_xyz_rpy(xyz_m, rpy_rad) -> np.ndarray:
+    """A URDF-style origin (xyz in m, rpy in rad) to a 4x4 transform."""
+    return pose_to_transform(np.asarray(xyz_m, dtype=float), rpy_rad_to_matrix(rpy_rad))
+
+
+def transform_to_xyz_rpy(T) -> tuple[np.ndarray, np.ndarray]:
+    """A 4x4 transform to URDF-style (xyz in m, rpy in rad)."""
+    T = np.asarray(T, dtype=float)
+    return T[:3, 3].copy(), matrix_to_rpy_rad(T[:3, :3])
