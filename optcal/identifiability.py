@@ -171,7 +171,7 @@ def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifia
         else:
             # estimated but not by the data alone: a prior resolves its direction, or a
             # convention-held parameter's direction is absorbed into it.
-            determined_by.append("prior" if _needs_prior(A, J, chosen, i) else "data")
+            determined_by.append("prior" if _needs_prior(J, chosen, fixed, i) else "data")
 
     sentences, datum_of = [], {}
     As, _ = _scale_columns(A)
@@ -199,16 +199,16 @@ def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifia
     )
 
 
-def _needs_prior(A: np.ndarray, J: np.ndarray, chosen: list[int], i: int) -> bool:
-    """True when parameter ``i`` is determined in the estimated set only thanks to prior rows."""
-    Js_rank = numerical_rank(J[:, chosen])[0]
-    return Js_rank < len(chosen) and not _determined_without_priors(J, chosen, i)
+def _needs_prior(J: np.ndarray, chosen: list[int], fixed: np.ndarray, i: int) -> bool:
+    """True when parameter ``i`` is determined only thanks to priors or fixed values.
 
-
-def _determined_without_priors(J: np.ndarray, chosen: list[int], i: int) -> bool:
-    rank, _, V = numerical_rank(J[:, chosen])
+    Drop the prior rows and free the fixed parameters, keep the convention
+    holdings: if a null direction then touches ``i``, a prior determined it.
+    """
+    cols = chosen + [k for k in np.flatnonzero(fixed) if k not in chosen]
+    rank, _, V = numerical_rank(J[:, cols])
     null = V[:, rank:]
-    return np.linalg.norm(null[chosen.index(i)]) < 1e-6 if null.size else True
+    return bool(null.size) and np.linalg.norm(null[cols.index(i)]) >= 1e-6
 
 
 def require_enough_poses(problem: IdentificationProblem, ident: Identifiability, generic_rank: int) -> None:

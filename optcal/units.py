@@ -59,11 +59,26 @@ def kuka_abc_deg_to_matrix(abc_deg) -> np.ndarray:
     )
 
 
+def _matrix_to_zyx(R: np.ndarray) -> np.ndarray:
+    """Angles (..., 3) [rad] with ``R = Rz(a) Ry(b) Rx(c)``, exact to rounding even at b = ±90°.
+
+    ``a`` comes from the first column; ``b`` and ``c`` from ``Rz(a)^T R = Ry(b) Rx(c)``,
+    whose entries used here are of order one, so the three angles always
+    reproduce ``R`` (near gimbal lock only a ± c is physical, and it is kept).
+    """
+    a = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    ca, sa = np.cos(a), np.sin(a)
+    # rows of Rz(a)^T R
+    r0 = ca[..., None] * R[..., 0, :] + sa[..., None] * R[..., 1, :]
+    r1 = -sa[..., None] * R[..., 0, :] + ca[..., None] * R[..., 1, :]
+    b = np.arctan2(-R[..., 2, 0], r0[..., 0])
+    c = np.arctan2(-r1[..., 2], r1[..., 1])
+    return np.stack([a, b, c], axis=-1)
+
+
 def matrix_to_kuka_abc_deg(R) -> np.ndarray:
     """Rotation matrices (..., 3, 3) to KUKA A, B, C in degrees (..., 3)."""
-    R = np.asarray(R, dtype=float)
-    abc = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler("ZYX", degrees=True)
-    return abc.reshape(R.shape[:-2] + (3,))
+    return np.rad2deg(_matrix_to_zyx(np.asarray(R, dtype=float)))
 
 
 def rpy_rad_to_matrix(rpy_rad) -> np.ndarray:
@@ -75,9 +90,7 @@ def rpy_rad_to_matrix(rpy_rad) -> np.ndarray:
 
 def matrix_to_rpy_rad(R) -> np.ndarray:
     """Rotation matrices (..., 3, 3) to URDF ``[roll, pitch, yaw]`` in rad."""
-    R = np.asarray(R, dtype=float)
-    ypr = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler("ZYX")
-    return ypr[:, ::-1].reshape(R.shape[:-2] + (3,))
+    return _matrix_to_zyx(np.asarray(R, dtype=float))[..., ::-1]
 
 
 def pose_to_transform(p_m, R) -> np.ndarray:

@@ -1,0 +1,46 @@
+import numpy as np
+import pinocchio as pin
+
+from optcal.rigid_motion import (
+    adjoint_inverse,
+    exp_so3,
+    frame_error,
+    inverse_transform,
+    log_so3,
+    right_jacobian_inv_so3,
+    right_jacobian_so3,
+)
+
+RNG = np.random.default_rng(0)
+PHIS = np.concatenate([RNG.normal(size=(20, 3)), 1e-9 * RNG.normal(size=(3, 3)), np.zeros((1, 3))])
+
+
+def test_exp_log_round_trip():
+    np.testing.assert_allclose(log_so3(exp_so3(PHIS[:20] * 0.5)), PHIS[:20] * 0.5, atol=1e-12)
+
+
+def test_right_jacobian_matches_pinocchio_and_finite_differences():
+    for phi in PHIS:
+        np.testing.assert_allclose(right_jacobian_so3(phi), pin.Jexp3(phi), atol=1e-12)
+        # Exp(phi + h e_k) ≈ Exp(phi) Exp(Jr h e_k)
+        h = 1e-6
+        fd = np.stack(
+            [log_so3(exp_so3(phi).T @ exp_so3(phi + h * e)) / h for e in np.eye(3)], axis=1
+        )
+        np.testing.assert_allclose(right_jacobian_so3(phi), fd, atol=1e-5)
+
+
+def test_inverse_right_jacobian_is_the_inverse():
+    for phi in PHIS:
+        if np.linalg.norm(phi) > 3.0:
+            continue
+        np.testing.assert_allclose(right_jacobian_inv_so3(phi) @ right_jacobian_so3(phi), np.eye(3), atol=1e-10)
+        np.testing.assert_allclose(right_jacobian_inv_so3(phi), pin.Jlog3(exp_so3(phi)), atol=1e-9)
+
+
+def test_adjoint_inverse_moves_twists_between_frames():
+    T = frame_error(RNG.normal(size=3), RNG.normal(size=3))
+    xi = RNG.normal(size=6)
+    ad = pin.SE3(T[:3, :3], T[:3, 3]).inverse().action  # pinocchio orders twists [v; w] too
+    np.testing.assert_allclose(adjoint_inverse(T) @ xi, ad @ xi, atol=1e-12)
+    np.testing.assert_allclose(inverse_transform(T) @ T, np.eye(4), atol=1e-12)
