@@ -15,7 +15,7 @@ from .identification_problem import IdentificationProblem
 from .parameters import FRAME_COMPONENTS
 from .units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 
-__all__ = ["ResidualStats", "SolverReport", "CalibrationResult", "residual_stats", "SCHEMA"]
+__all__ = ["SCHEMA", "CalibrationResult", "ResidualStats", "SolverReport", "residual_stats"]
 
 SCHEMA = "optcal.calibration/1"
 

@@ -56,9 +56,17 @@ class Chain:
     def with_limits(self, lower_rad, upper_rad) -> Chain:
         """A copy of the chain with other joint limits (rad)."""
         return Chain(
-            self.name, self.joint_names, np.array(lower_rad, float), np.array(upper_rad, float),
-            self.placements, self.axes, self.T_last_tip, self.urdf_path, self.base_link,
-            self.tip_link, self._pin,
+            self.name,
+            self.joint_names,
+            np.array(lower_rad, float),
+            np.array(upper_rad, float),
+            self.placements,
+            self.axes,
+            self.T_last_tip,
+            self.urdf_path,
+            self.base_link,
+            self.tip_link,
+            self._pin,
         )
 
     def fk_pinocchio(self, t_rad) -> np.ndarray:

@@ -42,8 +42,10 @@ def _cmd_simulate(args) -> int:
     truth = load_truth(args.truth, setup)
     measured = simulate_measurements(setup, plan, truth, seed=args.seed, orientation=not args.position_only)
     write_measurements(args.out, measured)
-    print(f"simulated {measured.n_poses} measurements ({'position only' if args.position_only else 'full pose'}, "
-          f"seed {args.seed}) -> {args.out}")
+    print(
+        f"simulated {measured.n_poses} measurements ({'position only' if args.position_only else 'full pose'}, "
+        f"seed {args.seed}) -> {args.out}"
+    )
     return 0
 
 
@@ -73,8 +75,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="measurement file (CSV: joints deg, x y z mm, a b c deg)")
     p.add_argument("--out", required=True, help="output folder (calibration.json)")
     p.add_argument("--method", default="lm", choices=["lm"], help="solver (default lm)")
-    p.add_argument("--std-from", default="model", choices=["model", "residuals"],
-                   help="stds from the noise model (default) or scaled by the residuals")
+    p.add_argument(
+        "--std-from",
+        default="model",
+        choices=["model", "residuals"],
+        help="stds from the noise model (default) or scaled by the residuals",
+    )
     p.set_defaults(func=_cmd_calibrate)
 
     p = sub.add_parser("simulate", help="synthetic measurements of a pose list on a known robot")

@@ -35,7 +35,12 @@ DEMO_SETUP = {
     "measurer": "iiwa14",
     "joints": {
         "limits_deg": {
-            "q1": [-30, 30], "q2": [-25, 25], "q3": [-90, 30], "q4": [0, 120], "q5": [-45, 45], "q6": [-25, 25],
+            "q1": [-30, 30],
+            "q2": [-25, 25],
+            "q3": [-90, 30],
+            "q4": [0, 120],
+            "q5": [-45, 45],
+            "q6": [-25, 25],
         }
     },
     "base": {"xyz_m": [0.95, 0.0, 0.55], "rpy_rad": [0.0, -1.5708, 0.0]},
@@ -54,8 +59,10 @@ def _with_datum(raw: dict, truth: Truth, rng) -> dict:
         err = frame_error(rng.normal(0, np.array(std_mm) / 1000.0), deg_to_rad(rng.normal(0, std_deg)))
         xyz, rpy = transform_to_xyz_rpy(T_true @ err)
         raw[group] = {
-            "xyz_m": xyz.tolist(), "rpy_rad": rpy.tolist(),
-            "prior_std_xyz_mm": std_mm, "prior_std_rot_deg": std_deg,
+            "xyz_m": xyz.tolist(),
+            "rpy_rad": rpy.tolist(),
+            "prior_std_xyz_mm": std_mm,
+            "prior_std_rot_deg": std_deg,
         }
     return raw
 
@@ -85,7 +92,9 @@ def run_demo(out_dir="out/demo", seed: int = 0, echo=print) -> dict:
     result = calibrate(setup, measured)
     times["calibrate (data alone)"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    setup_datum = parse_setup(_with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>")
+    setup_datum = parse_setup(
+        _with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>"
+    )
     result_datum = calibrate(setup_datum, measured)
     times["calibrate (with datum)"] = time.perf_counter() - t0
 
@@ -98,11 +107,13 @@ def run_demo(out_dir="out/demo", seed: int = 0, echo=print) -> dict:
     echo(f"plan: the paper's recipe, {len(q)} joint-box corners 5 deg inside the limits")
     echo("\n-- calibration from the data alone --")
     echo(calibration_summary(result, truth_offsets_rad=offsets))
-    echo("\n-- calibration with a lab datum (base touched: 0.05 mm/0.005 deg; tool drawing: 0.1 mm/0.05 deg) --")
+    echo(
+        "\n-- calibration with a lab datum (base touched: 0.05 mm/0.005 deg; tool drawing: 0.1 mm/0.05 deg) --"
+    )
     echo(calibration_summary(result_datum, truth_offsets_rad=offsets))
     echo("\n-- summary: offsets, deg --")
     echo(f"  {'joint':<6} {'true':>8} {'data alone':>22} {'with datum':>22}")
-    for k, j in enumerate(chain.joint_names):
+    for j in chain.joint_names:
         i = setup.parameters.index(f"offset.{j}")
         cells = []
         for r in (result, result_datum):

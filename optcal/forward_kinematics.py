@@ -27,26 +27,45 @@ def _check(chain: Chain, t_rad) -> np.ndarray:
 
 
 def _joint_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotations (N, 3, 3) about a fixed unit ``axis`` by ``angle`` (N,) [rad]."""
+    s, c = np.sin(angle), np.cos(angle)
+    principal = np.flatnonzero(np.abs(axis) == 1.0)
+    if principal.size == 1:  # x, y or z axis (either sign): fill the four entries directly
+        i = int(principal[0])
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = s * axis[i]
+        R = np.zeros((angle.shape[0], 3, 3))
+        R[:, i, i] = 1.0
+        R[:, j, j] = c
+        R[:, k, k] = c
+        R[:, j, k] = -s
+        R[:, k, j] = s
+        return R
     K = skew(axis)
-    s = np.sin(angle)[:, None, None]
-    c = np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    return np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
 
 
 def _numpy_chain(chain: Chain, t: np.ndarray):
     """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3)."""
     N, n = t.shape
-    R = np.broadcast_to(np.eye(3), (N, 3, 3))
+    R = None  # None: identity (skips the products a base-aligned first joint does not need)
     p = np.zeros((N, 3))
     origins = np.empty((n, N, 3))
     axes_base = np.empty((n, N, 3))
     for k in range(n):
         M = chain.placements[k]
-        p = p + R @ M[:3, 3]
-        R = R @ M[:3, :3]
+        if R is None:
+            p = p + M[:3, 3]
+            R = None if np.array_equal(M[:3, :3], np.eye(3)) else np.broadcast_to(M[:3, :3], (N, 3, 3))
+        else:
+            if np.any(M[:3, 3]):
+                p = p + R @ M[:3, 3]
+            if not np.array_equal(M[:3, :3], np.eye(3)):
+                R = R @ M[:3, :3]
         origins[k] = p
-        axes_base[k] = R @ chain.axes[k]
-        R = R @ _joint_rotations(chain.axes[k], t[:, k])
+        axes_base[k] = chain.axes[k] if R is None else R @ chain.axes[k]
+        rot = _joint_rotations(chain.axes[k], t[:, k])
+        R = rot if R is None else R @ rot
     T = np.zeros((N, 4, 4))
     T[:, :3, :3] = R @ chain.T_last_tip[:3, :3]
     T[:, :3, 3] = p + R @ chain.T_last_tip[:3, 3]

@@ -231,8 +231,14 @@ def generic_rank(problem: IdentificationProblem, seed: int = 0) -> int:
     n_poses = max(4 * math.ceil(problem.n_parameters / problem.rows_per_pose), 24)
     q = rng.uniform(chain.lower_rad, chain.upper_rad, size=(n_poses, chain.n_joints))
     design = IdentificationProblem(
-        chain, problem.parameters, q, problem.T_world_base0, problem.T_foot_tool0, problem.noise,
-        None, problem.use_orientation, problem.backend,
+        chain,
+        problem.parameters,
+        q,
+        problem.T_world_base0,
+        problem.T_foot_tool0,
+        problem.noise,
+        None,
+        problem.use_orientation,
+        problem.backend,
     )
     return numerical_rank(design.data_jacobian(design.zero()))[0]
-

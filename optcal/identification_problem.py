@@ -159,9 +159,7 @@ class IdentificationProblem:
     def data_residual(self, x) -> np.ndarray:
         """Weighted data residuals (N * rows_per_pose,) [1]."""
         e_pos, e_ori = self.pose_errors(x)
-        return self._stack(
-            e_pos / self.noise.sigma_position_m, e_ori / self.noise.sigma_orientation_rad
-        )
+        return self._stack(e_pos / self.noise.sigma_position_m, e_ori / self.noise.sigma_orientation_rad)
 
     def pose_jacobians(self, x) -> np.ndarray:
         """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI]."""
@@ -227,15 +225,29 @@ class IdentificationProblem:
         idx = np.asarray(pose_index)
         meas = None if self.T_world_tool_measured is None else self.T_world_tool_measured[idx]
         return IdentificationProblem(
-            self.chain, self.parameters, self.q_rad[idx], self.T_world_base0, self.T_foot_tool0,
-            self.noise, meas, self.use_orientation, self.backend,
+            self.chain,
+            self.parameters,
+            self.q_rad[idx],
+            self.T_world_base0,
+            self.T_foot_tool0,
+            self.noise,
+            meas,
+            self.use_orientation,
+            self.backend,
         )
 
     def with_frames(self, T_world_base0, T_foot_tool0) -> IdentificationProblem:
         """The same problem re-anchored on other nominal frames."""
         return IdentificationProblem(
-            self.chain, self.parameters, self.q_rad, T_world_base0, T_foot_tool0, self.noise,
-            self.T_world_tool_measured, self.use_orientation, self.backend,
+            self.chain,
+            self.parameters,
+            self.q_rad,
+            T_world_base0,
+            T_foot_tool0,
+            self.noise,
+            self.T_world_tool_measured,
+            self.use_orientation,
+            self.backend,
         )
 
 

@@ -89,8 +89,7 @@ def _parse_float(text: str, source: str, line: int, column: str) -> float:
         v = float(text)
     except ValueError:
         raise DataError(
-            f"{source}:{line}: column '{column}' holds '{text}', not a number "
-            "(use '.' as decimal point)"
+            f"{source}:{line}: column '{column}' holds '{text}', not a number (use '.' as decimal point)"
         ) from None
     if not math.isfinite(v):
         raise DataError(f"{source}:{line}: column '{column}' is {text}; every value must be finite")
@@ -113,7 +112,9 @@ def parse_poses(text: str, joint_names, require_measurements: bool = False, sour
     """Parse CSV text into a :class:`PoseSet`."""
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip()]
     if not lines:
-        raise DataError(f"{source}: the file is empty; expected a header row with {', '.join(joint_names)}, x, y, z")
+        raise DataError(
+            f"{source}: the file is empty; expected a header row with {', '.join(joint_names)}, x, y, z"
+        )
     delim = _sniff_delimiter(lines[0][1])
     rows = list(csv.reader(io.StringIO("\n".join(ln for _, ln in lines)), delimiter=delim))
     header = [h.strip().lower() for h in rows[0]]
@@ -147,9 +148,7 @@ def parse_poses(text: str, joint_names, require_measurements: bool = False, sour
     for r, row in enumerate(body):
         line = lines[r + 1][0]
         if len(row) != len(header):
-            raise DataError(
-                f"{source}:{line}: row has {len(row)} fields but the header has {len(header)}"
-            )
+            raise DataError(f"{source}:{line}: row has {len(row)} fields but the header has {len(header)}")
         for k, col in enumerate(numeric):
             values[r, k] = _parse_float(row[seen[col]].strip(), source, line, col)
     q_deg = values[:, : len(joint_names)]
@@ -166,7 +165,9 @@ def parse_poses(text: str, joint_names, require_measurements: bool = False, sour
         T = pose_to_transform(p_m, R)
     used = set(numeric)
     extra = {header[k]: [row[k] for row in body] for k in range(len(header)) if header[k] not in used}
-    labels = tuple(extra["pose"]) if "pose" in extra else tuple(str(lines[r + 1][0]) for r in range(len(body)))
+    labels = (
+        tuple(extra["pose"]) if "pose" in extra else tuple(str(lines[r + 1][0]) for r in range(len(body)))
+    )
     return PoseSet(tuple(joint_names), deg_to_rad(q_deg), T, has_orientation, labels, source, extra)
 
 
@@ -186,7 +187,7 @@ def _csv(header, columns) -> str:
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(header)
-    for row in zip(*columns):
+    for row in zip(*columns, strict=True):
         w.writerow(row)
     return out.getvalue()
 

@@ -41,29 +41,49 @@ def skew(v) -> np.ndarray:
 
 
 def exp_so3(phi) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) [rad]."""
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) [rad] (Rodrigues)."""
     phi = np.asarray(phi, dtype=float)
-    return Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix().reshape(phi.shape[:-1] + (3, 3))
+    theta2, small, safe = _coefficients(phi)
+    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    K = skew(phi)
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
 def log_so3(R) -> np.ndarray:
-    """Rotation vectors (..., 3) [rad] of rotation matrices (..., 3, 3)."""
+    """Rotation vectors (..., 3) [rad] of rotation matrices (..., 3, 3).
+
+    Closed form from the trace and the skew part; rotations within 0.1 rad
+    of pi (where that form loses digits) go through scipy.
+    """
     R = np.asarray(R, dtype=float)
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+    w = 0.5 * np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1
+    )
+    cos = np.clip(0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0), -1.0, 1.0)
+    sin = np.linalg.norm(w, axis=-1)
+    theta = np.arctan2(sin, cos)
+    small = theta < 1e-4
+    factor = np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, sin))
+    phi = w * factor[..., None]
+    near_pi = cos < np.cos(np.pi - 0.1)
+    if np.any(near_pi):
+        phi[near_pi] = Rotation.from_matrix(R[near_pi].reshape(-1, 3, 3)).as_rotvec()
+    return phi
 
 
 def _coefficients(phi: np.ndarray):
+    """``(theta^2, small, safe theta)`` of rotation vectors, for series near zero."""
     theta2 = np.sum(phi * phi, axis=-1)
     theta = np.sqrt(theta2)
     small = theta < _SMALL
-    safe = np.where(small, 1.0, theta)
-    return theta, theta2, small, safe
+    return theta2, small, np.where(small, 1.0, theta)
 
 
 def right_jacobian_so3(phi) -> np.ndarray:
     """Right Jacobian ``Jr(phi)`` with ``Exp(phi + d) ≈ Exp(phi) Exp(Jr(phi) d)``."""
     phi = np.asarray(phi, dtype=float)
-    theta, theta2, small, safe = _coefficients(phi)
+    theta2, small, safe = _coefficients(phi)
     a = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
     b = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (safe - np.sin(safe)) / safe**3)
     K = skew(phi)
@@ -73,7 +93,7 @@ def right_jacobian_so3(phi) -> np.ndarray:
 def right_jacobian_inv_so3(phi) -> np.ndarray:
     """Inverse right Jacobian: ``Log(Exp(phi) Exp(w)) ≈ phi + Jr^-1(phi) w``."""
     phi = np.asarray(phi, dtype=float)
-    theta, theta2, small, safe = _coefficients(phi)
+    theta2, small, safe = _coefficients(phi)
     c = np.where(
         small,
         1.0 / 12.0 + theta2 / 720.0,

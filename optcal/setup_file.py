@@ -167,12 +167,12 @@ def _frame(raw: dict, group: str, path: str) -> tuple[FrameSpec, dict]:
         std_xyz = mm_to_m(
             _finite_vector(table["prior_std_xyz_mm"], 3, f"[{group}] prior_std_xyz_mm", path, True)
         )
-        priors.update({f"{group}.{c}": float(s) for c, s in zip(FRAME_COMPONENTS[:3], std_xyz)})
+        priors.update({f"{group}.{c}": float(s) for c, s in zip(FRAME_COMPONENTS[:3], std_xyz, strict=True)})
     if "prior_std_rot_deg" in table:
         std_rot = deg_to_rad(
             _finite_vector(table["prior_std_rot_deg"], 3, f"[{group}] prior_std_rot_deg", path, True)
         )
-        priors.update({f"{group}.{c}": float(s) for c, s in zip(FRAME_COMPONENTS[3:], std_rot)})
+        priors.update({f"{group}.{c}": float(s) for c, s in zip(FRAME_COMPONENTS[3:], std_rot, strict=True)})
     if priors and T is None:
         raise SetupError(f"{path}: [{group}] has a prior but no nominal xyz_m / rpy_rad to centre it on")
     return FrameSpec(T, std_xyz, std_rot), priors
@@ -228,12 +228,12 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
     base_dir = Path(".") if base_dir is None else base_dir
     _check_keys("the setup file", raw, _SCHEMA, path)
     if "robot" not in raw:
-        raise SetupError(f"{path}: 'robot' is required (a built-in name such as \"ar601m-leg\" or a URDF table)")
+        raise SetupError(
+            f"{path}: 'robot' is required (a built-in name such as \"ar601m-leg\" or a URDF table)"
+        )
     try:
         chain = _load_robot(raw["robot"], "robot", base_dir, path)
-        measurer = (
-            _load_robot(raw["measurer"], "measurer", base_dir, path) if "measurer" in raw else None
-        )
+        measurer = _load_robot(raw["measurer"], "measurer", base_dir, path) if "measurer" in raw else None
     except OptcalError as err:
         raise SetupError(f"{path}: {err}") from err
     chain = _limits(chain, raw, path)

@@ -55,7 +55,9 @@ def parse_truth(raw: dict, setup: Setup, path: str = "<string>") -> Truth:
     offsets = np.zeros(len(joints))
     for name, value in raw.get("offsets_deg", {}).items():
         if name not in joints:
-            raise SetupError(f"{path}: [offsets_deg] names unknown joint '{name}'; joints: {', '.join(joints)}")
+            raise SetupError(
+                f"{path}: [offsets_deg] names unknown joint '{name}'; joints: {', '.join(joints)}"
+            )
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
             raise SetupError(f"{path}: [offsets_deg] {name} must be a finite number, got {value!r}")
         offsets[joints.index(name)] = deg_to_rad(value)

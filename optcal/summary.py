@@ -77,9 +77,7 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
         f"                  after  {_fmt_stats(result.after, 'orientation')}",
     ]
     noise = p.noise
-    ori = (
-        f", {result.noise_orientation_deg:.4g} deg" if result.noise_orientation_deg is not None else ""
-    )
+    ori = f", {result.noise_orientation_deg:.4g} deg" if result.noise_orientation_deg is not None else ""
     lines.append(
         f"Noise from residuals: {result.noise_position_mm:.4g} mm{ori} "
         f"(model {m_to_mm(noise.sigma_position_m):.4g} mm, {rad_to_deg(noise.sigma_orientation_rad):.4g} deg); "

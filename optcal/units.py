@@ -54,8 +54,10 @@ def m_to_mm(value_m):
 def kuka_abc_deg_to_matrix(abc_deg) -> np.ndarray:
     """KUKA A, B, C in degrees, shape (..., 3), to rotation matrices (..., 3, 3)."""
     abc = np.asarray(abc_deg, dtype=float)
-    return Rotation.from_euler("ZYX", abc.reshape(-1, 3), degrees=True).as_matrix().reshape(
-        abc.shape[:-1] + (3, 3)
+    return (
+        Rotation.from_euler("ZYX", abc.reshape(-1, 3), degrees=True)
+        .as_matrix()
+        .reshape(abc.shape[:-1] + (3, 3))
     )
 
 

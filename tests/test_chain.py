@@ -27,8 +27,14 @@ def _tz(d):
 def paper_eq4(t, L1=0.28, L2=0.28):
     X, Y, Z = [1, 0, 0], [0, 1, 0], [0, 0, 1]
     return (
-        _rot(Z, t[0]) @ _rot(X, t[1]) @ _rot(Y, t[2]) @ _tz(L1) @ _rot(Y, t[3]) @ _tz(L2)
-        @ _rot(Y, t[4]) @ _rot(X, t[5])
+        _rot(Z, t[0])
+        @ _rot(X, t[1])
+        @ _rot(Y, t[2])
+        @ _tz(L1)
+        @ _rot(Y, t[3])
+        @ _tz(L2)
+        @ _rot(Y, t[4])
+        @ _rot(X, t[5])
     )
 
 
@@ -102,7 +108,7 @@ def test_any_urdf_subchain_loads_with_other_joints_locked():
 
 
 def test_bad_links_and_names_say_what_is_valid(tmp_path):
-    with pytest.raises(ModelError, match="valid links: .*iiwa_link_3"):
+    with pytest.raises(ModelError, match=r"valid links: .*iiwa_link_3"):
         load_chain(model_path(MODELS["iiwa14"]), "iiwa_link_0", "wrist")
     with pytest.raises(ModelError, match="not below"):
         load_chain(model_path(MODELS["iiwa14"]), "iiwa_link_5", "iiwa_link_2")

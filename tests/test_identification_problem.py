@@ -41,7 +41,9 @@ def test_information_grows_with_poses_and_ignores_order():
     setup = leg_setup()
     problem = build_problem(setup, random_poses(setup, 30, seed=2))
     F_all = problem.information()
-    determined = [i for i, name in enumerate(setup.parameters.names) if name not in ("offset.q1", "offset.q6")]
+    determined = [
+        i for i, name in enumerate(setup.parameters.names) if name not in ("offset.q1", "offset.q6")
+    ]
     logdet = []
     for n in (5, 6, 10, 20, 21, 30):
         F = problem.subset(np.arange(n)).information()[np.ix_(determined, determined)]
@@ -57,8 +59,8 @@ def test_residual_is_zero_at_the_truth_and_rows_are_noise_weighted():
     setup = leg_setup()
     poses = random_poses(setup, 8)
     truth = truth_away(setup)
-    from optcal.simulation import true_poses
     from optcal.measurement_file import PoseSet
+    from optcal.simulation import true_poses
 
     exact = PoseSet(poses.joint_names, poses.q_rad, true_poses(setup, poses.q_rad, truth), True)
     problem = build_problem(setup, exact)

@@ -24,9 +24,7 @@ def test_right_jacobian_matches_pinocchio_and_finite_differences():
         np.testing.assert_allclose(right_jacobian_so3(phi), pin.Jexp3(phi), atol=1e-12)
         # Exp(phi + h e_k) ≈ Exp(phi) Exp(Jr h e_k)
         h = 1e-6
-        fd = np.stack(
-            [log_so3(exp_so3(phi).T @ exp_so3(phi + h * e)) / h for e in np.eye(3)], axis=1
-        )
+        fd = np.stack([log_so3(exp_so3(phi).T @ exp_so3(phi + h * e)) / h for e in np.eye(3)], axis=1)
         np.testing.assert_allclose(right_jacobian_so3(phi), fd, atol=1e-5)
 
 
@@ -34,7 +32,9 @@ def test_inverse_right_jacobian_is_the_inverse():
     for phi in PHIS:
         if np.linalg.norm(phi) > 3.0:
             continue
-        np.testing.assert_allclose(right_jacobian_inv_so3(phi) @ right_jacobian_so3(phi), np.eye(3), atol=1e-10)
+        np.testing.assert_allclose(
+            right_jacobian_inv_so3(phi) @ right_jacobian_so3(phi), np.eye(3), atol=1e-10
+        )
         np.testing.assert_allclose(right_jacobian_inv_so3(phi), pin.Jlog3(exp_so3(phi)), atol=1e-9)
 
 

@@ -64,8 +64,10 @@ def test_priors_on_base_and_tool_determine_all_offsets_with_honest_std():
             err = frame_error(rng.normal(0, std_mm / 1000, 3), np.deg2rad(rng.normal(0, std_deg, 3)))
             xyz, rpy = transform_to_xyz_rpy(T @ err)
             tables[group] = {
-                "xyz_m": xyz.tolist(), "rpy_rad": rpy.tolist(),
-                "prior_std_xyz_mm": [std_mm] * 3, "prior_std_rot_deg": [std_deg] * 3,
+                "xyz_m": xyz.tolist(),
+                "rpy_rad": rpy.tolist(),
+                "prior_std_xyz_mm": [std_mm] * 3,
+                "prior_std_rot_deg": [std_deg] * 3,
             }
         setup = leg_setup(**tables)
         truth = Truth(truth0.offsets_rad, truth0.T_world_base, truth0.T_foot_tool)

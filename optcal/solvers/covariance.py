@@ -16,7 +16,7 @@ from ..identifiability import Identifiability
 from ..identification_problem import IdentificationProblem
 from ..units import m_to_mm, rad_to_deg
 
-__all__ = ["finish_result", "STD_FROM"]
+__all__ = ["STD_FROM", "finish_result"]
 
 STD_FROM = ("model", "residuals")
 CONVERGED_STEP = 1e-3

@@ -55,10 +55,26 @@ def solve_lm(
         return problem.jacobian(full(z))[:, est]
 
     sol = least_squares(
-        fun, x0[est], jac=jac, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+        fun,
+        x0[est],
+        jac=jac,
+        method="lm",
+        x_scale="jac",
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
         max_nfev=max_evaluations,
     )
     return finish_result(
-        problem, ident, full(sol.x), x0, "lm", sol.status, sol.message, counts["f"], counts["j"],
-        std_from=std_from, start=start,
+        problem,
+        ident,
+        full(sol.x),
+        x0,
+        "lm",
+        sol.status,
+        sol.message,
+        counts["f"],
+        counts["j"],
+        std_from=std_from,
+        start=start,
     )

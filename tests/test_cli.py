@@ -1,0 +1,107 @@
+"""The command line, in-process: simulate -> calibrate, JSON schema, errors exit 2 with one line."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optcal.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+
+@pytest.fixture
+def measured(tmp_path):
+    out = tmp_path / "m.csv"
+    rc = main(
+        [
+            "simulate",
+            "--setup",
+            str(EXAMPLES / "setup.toml"),
+            "--plan",
+            str(EXAMPLES / "plan_corners.csv"),
+            "--truth",
+            str(EXAMPLES / "truth.toml"),
+            "--out",
+            str(out),
+            "--seed",
+            "3",
+        ]
+    )
+    assert rc == 0
+    return out
+
+
+def test_simulate_then_calibrate_writes_the_documented_json(tmp_path, measured, capsys):
+    rc = main(
+        [
+            "calibrate",
+            "--setup",
+            str(EXAMPLES / "setup.toml"),
+            "--data",
+            str(measured),
+            "--out",
+            str(tmp_path / "cal"),
+        ]
+    )
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "converged" in text and "offset.q1 ≡ base rotation about its own z (the q1 axis)" in text
+    doc = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    assert doc["schema"] == "optcal.calibration/1" and doc["method"] == "lm" and doc["converged"] is True
+    assert doc["offsets"]["q1"] == {
+        "value_deg": 0.0,
+        "std_deg": None,
+        "identifiable": False,
+        "determined_by": "convention",
+    }
+    q4 = doc["offsets"]["q4"]
+    assert (
+        q4["identifiable"]
+        and q4["determined_by"] == "data"
+        and abs(q4["value_deg"] - 6.4) < 5 * q4["std_deg"]
+    )
+    assert doc["identifiability"]["n_parameters"] == 18 and doc["identifiability"]["rank"] == 16
+    assert len(doc["identifiability"]["unidentifiable"]) == 2
+    for frame in ("base", "tool"):
+        assert set(doc[frame]) >= {"xyz_m", "rpy_rad", "std_xyz_mm", "std_rot_deg"}
+        assert all(s is not None and s > 0 for s in doc[frame]["std_xyz_mm"] + doc[frame]["std_rot_deg"])
+    after = doc["residuals"]["after"]["position_mm"]
+    assert after["rms"] < doc["residuals"]["before"]["position_mm"]["rms"] and after["max"] < 1.0
+    assert 0.1 < doc["noise_estimate"]["position_mm"] < 0.2
+    names = doc["correlation"]["names"]
+    assert len(names) == 16 and np.allclose(np.diag(doc["correlation"]["matrix"]), 1.0)
+
+
+def test_too_few_poses_is_an_error_saying_how_many(tmp_path, measured, capsys):
+    lines = measured.read_text().splitlines()
+    few = tmp_path / "few.csv"
+    few.write_text("\n".join(lines[:3]) + "\n")
+    out = tmp_path / "cal"
+    rc = main(["calibrate", "--setup", str(EXAMPLES / "setup.toml"), "--data", str(few), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "too few poses: 2 pose(s)" in err and "measure at least 3 poses" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("q1,q2,q3,q4,q5,q6,x,y\n1,2,3,4,5,6,7,8\n")
+    out = tmp_path / "cal"
+    rc = main(["calibrate", "--setup", str(EXAMPLES / "setup.toml"), "--data", str(bad), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.startswith("optcal: error: ") and "missing column(s) z" in err
+    assert not out.exists()
+
+
+def test_python_dash_m_runs_the_same_cli():
+    proc = subprocess.run(
+        [sys.executable, "-m", "optcal", "models"], capture_output=True, text=True, check=True
+    )
+    assert "ar601m-leg" in proc.stdout and "iiwa14" in proc.stdout

@@ -1,0 +1,30 @@
+"""The README's commands and file references must not drift from the code."""
+
+import re
+from pathlib import Path
+
+from optcal.cli import _parser
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def test_readme_starts_with_the_two_setup_commands():
+    first_block = re.search(r"```bash\n(.*?)```", README, re.S).group(1).strip().splitlines()
+    assert first_block == [
+        "bash scripts/bootstrap.sh && .venv/bin/optcal demo",
+        "bash scripts/bootstrap.sh && .venv/bin/python -m pytest -q",
+    ]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "bash scripts/bootstrap.sh" in ci and ".venv/bin/python -m pytest -q" in ci
+
+
+def test_every_optcal_subcommand_in_the_readme_exists():
+    subcommands = set(_parser()._subparsers._group_actions[0].choices)
+    used = set(re.findall(r"\.venv/bin/optcal (\w+)", README))
+    assert used and used <= subcommands, used - subcommands
+
+
+def test_files_the_readme_names_exist():
+    for rel in re.findall(r"(examples/[\w.]+|benchmarks/[\w.]+|scripts/[\w.]+)", README):
+        assert (ROOT / rel).exists(), rel
