@@ -75,6 +75,7 @@ def solve_lm(
         sol.message,
         counts["f"],
         counts["j"],
+        iterations=counts["j"],  # MINPACK evaluates one Jacobian per iteration
         std_from=std_from,
         start=start,
     )
