@@ -10,6 +10,7 @@ same chain batched.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,6 +36,8 @@ class Chain:
         T_last_tip: (4, 4) tip frame in the last joint's frame.
         urdf_path: the file the chain was read from.
         base_link, tip_link: link names of the base and tip frames.
+        link_names: (n_joints + 1) links: the base link, then each joint's child link
+            (whose frame is that joint's frame after its rotation).
     """
 
     name: str
@@ -47,6 +50,7 @@ class Chain:
     urdf_path: Path
     base_link: str
     tip_link: str
+    link_names: tuple[str, ...] = ()
     _pin: tuple = field(repr=False, default=())
 
     @property
@@ -55,18 +59,8 @@ class Chain:
 
     def with_limits(self, lower_rad, upper_rad) -> Chain:
         """A copy of the chain with other joint limits (rad)."""
-        return Chain(
-            self.name,
-            self.joint_names,
-            np.array(lower_rad, float),
-            np.array(upper_rad, float),
-            self.placements,
-            self.axes,
-            self.T_last_tip,
-            self.urdf_path,
-            self.base_link,
-            self.tip_link,
-            self._pin,
+        return dataclasses.replace(
+            self, lower_rad=np.array(lower_rad, float), upper_rad=np.array(upper_rad, float)
         )
 
     def fk_pinocchio(self, t_rad) -> np.ndarray:
@@ -156,6 +150,14 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
     T_last_tip = np.array(model.frames[tip_id].placement.homogeneous)
     lower = np.array(model.lowerPositionLimit, dtype=float)
     upper = np.array(model.upperPositionLimit, dtype=float)
+    link_names = [base_link]
+    for k in range(1, n + 1):
+        children = [
+            f.name
+            for f in model.frames
+            if f.type == pin.FrameType.BODY and f.parentJoint == k and f.placement.isIdentity()
+        ]
+        link_names.append(children[0] if children else model.names[k])
     return Chain(
         name=name or path.name,
         joint_names=tuple(model.names[1:]),
@@ -167,6 +169,7 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
         urdf_path=path,
         base_link=base_link,
         tip_link=tip_link,
+        link_names=tuple(link_names),
         _pin=(model, data, base_id, tip_id),
     )
 
