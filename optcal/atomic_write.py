@@ -32,6 +32,11 @@ def write_text_atomic(path, text: str) -> Path:
     return path
 
 
+def json_text(obj) -> str:
+    """``obj`` as indented JSON text (full-precision floats; NaN refused: use null)."""
+    return json.dumps(obj, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+
+
 def write_json_atomic(path, obj) -> Path:
-    """Write ``obj`` as indented JSON (full-precision floats, NaN refused) atomically."""
-    return write_text_atomic(path, json.dumps(obj, indent=2, allow_nan=False, ensure_ascii=False) + "\n")
+    """Write ``obj`` as JSON (:func:`json_text`) atomically."""
+    return write_text_atomic(path, json_text(obj))

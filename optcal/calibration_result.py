@@ -12,6 +12,7 @@ import numpy as np
 
 from .identifiability import Identifiability
 from .identification_problem import IdentificationProblem
+from .outliers import ROBUST_SCALE, OutlierReport
 from .parameters import FRAME_COMPONENTS
 from .units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 
@@ -102,6 +103,8 @@ class CalibrationResult:
         std_from: ``"model"`` (noise model, Cramér-Rao) or ``"residuals"`` (scaled by chi2/dof).
         x0: (n,) where the solver started.
         start: how the start was found (words).
+        outliers: studentised pose residuals and the flagged poses.
+        loss: ``"linear"`` or the robust loss used.
     """
 
     problem: IdentificationProblem
@@ -118,6 +121,8 @@ class CalibrationResult:
     std_from: str = "model"
     x0: np.ndarray | None = None
     start: str = "the setup's nominal base and tool, zero offsets"
+    outliers: OutlierReport | None = None
+    loss: str = "linear"
     extra: dict = field(default_factory=dict)
 
     @property
@@ -141,13 +146,32 @@ class CalibrationResult:
         return self.problem.frames(self.x)
 
     def correlation(self) -> tuple[tuple[str, ...], np.ndarray]:
-        """Names and correlation matrix of the estimated parameters."""
-        est = np.flatnonzero(self.identifiability.estimated)
+        """Names and correlation matrix of the parameters with a (non-zero) std."""
+        est = np.flatnonzero(np.isfinite(self.std) & (self.std > 0))
         C = self.covariance[np.ix_(est, est)]
         d = np.sqrt(np.diag(C))
         with np.errstate(invalid="ignore", divide="ignore"):
             R = C / np.outer(d, d)
         return tuple(self.names[i] for i in est), R
+
+    def outlier_poses(self) -> list[dict]:
+        """The flagged poses, worst first: label, residuals, statistic, p-value."""
+        if self.outliers is None:
+            return []
+        rows = []
+        for i in np.flatnonzero(self.outliers.flagged):
+            ori = self.after.orientation_deg
+            rows.append(
+                {
+                    "pose": self.problem.pose_labels[i],
+                    "index": int(i),
+                    "position_mm": float(self.after.position_mm[i]),
+                    "orientation_deg": None if ori is None else float(ori[i]),
+                    "statistic": float(self.outliers.statistic[i]),
+                    "p_value": float(self.outliers.p_value[i]),
+                }
+            )
+        return sorted(rows, key=lambda r: -r["statistic"])
 
     def _std_display(self, i: int):
         s = self.std[i]
@@ -216,6 +240,16 @@ class CalibrationResult:
             "n_poses": self.problem.n_poses,
             "orientation_measured": self.problem.use_orientation,
             "solver": self.solver.to_json(),
+            "loss": {"name": self.loss, "scale_sigma": ROBUST_SCALE if self.loss != "linear" else None},
+            "outliers": self.outlier_poses(),
+            "outlier_test": None
+            if self.outliers is None
+            else {
+                "statistic": f"studentised pose residual, chi-square with {self.outliers.dof} dof",
+                "alpha": self.outliers.alpha,
+                "threshold_p": self.outliers.alpha / self.problem.n_poses,
+                "statistic_per_pose": [float(v) for v in self.outliers.statistic],
+            },
             "parameters": params,
             "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
             "pose_residuals_after": {

@@ -16,19 +16,42 @@ __all__ = ["main"]
 
 
 def _cmd_calibrate(args) -> int:
-    from .atomic_write import write_json_atomic
+    from .atomic_write import json_text, write_text_atomic
+    from .calibrated_model import calibrated_urdf, offsets_csv
     from .calibration import calibrate
-    from .measurement_file import read_poses
+    from .errors import DataError
+    from .measurement_file import outside_limits, read_poses
     from .setup_file import load_setup
     from .summary import calibration_summary
 
     setup = load_setup(args.setup)
     poses = read_poses(args.data, setup.chain.joint_names, require_measurements=True)
-    result = calibrate(setup, poses, method=args.method, std_from=args.std_from)
-    out = Path(args.out) / "calibration.json"
-    write_json_atomic(out, result.to_json())
+    outside = outside_limits(poses, setup.chain.lower_rad, setup.chain.upper_rad)
+    if outside and args.strict:
+        raise DataError(
+            f"{outside[0]} (and {len(outside) - 1} more); fix the data or the [joints] limits_deg"
+        )
+    for line in outside[:10]:
+        print(f"optcal: warning: {line}", file=sys.stderr)
+    if len(outside) > 10:
+        print(
+            f"optcal: warning: … and {len(outside) - 10} more joint values outside the limits",
+            file=sys.stderr,
+        )
+    result = calibrate(setup, poses, method=args.method, std_from=args.std_from, loss=args.loss)
+    # everything is produced before anything is written: no partial output on error
+    T_wb, T_ft = result.frames()
+    offsets = result.x[result.problem.parameters.group_indices("offset")]
+    files = {
+        "calibration.json": json_text(result.to_json()),
+        "offsets.csv": offsets_csv(result),
+        "calibrated.urdf": calibrated_urdf(setup.chain, T_wb, T_ft, offsets),
+    }
+    out = Path(args.out)
+    for name, content in files.items():
+        write_text_atomic(out / name, content)
     print(calibration_summary(result))
-    print(f"wrote {out}")
+    print(f"wrote {out}/calibration.json, offsets.csv, calibrated.urdf")
     return 0 if result.converged else 1
 
 
@@ -74,7 +97,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--setup", required=True, help="setup file (TOML)")
     p.add_argument("--data", required=True, help="measurement file (CSV: joints deg, x y z mm, a b c deg)")
     p.add_argument("--out", required=True, help="output folder (calibration.json)")
-    p.add_argument("--method", default="lm", choices=["lm"], help="solver (default lm)")
+    p.add_argument(
+        "--method",
+        default="lm",
+        choices=["lm", "two-step"],
+        help="lm: joint weighted least squares (default); two-step: the paper's algorithm (baseline)",
+    )
+    p.add_argument(
+        "--loss",
+        default="linear",
+        choices=["linear", "huber", "soft_l1", "cauchy"],
+        help="robust loss on the data rows, scale 2 sigma of the noise model (lm only; default linear)",
+    )
+    p.add_argument(
+        "--strict", action="store_true", help="a pose outside the joint limits is an error, not a warning"
+    )
     p.add_argument(
         "--std-from",
         default="model",

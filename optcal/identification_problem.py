@@ -58,6 +58,7 @@ class IdentificationProblem:
         q_rad: (N, n_joints) encoder readings [rad].
         T_world_tool_measured: (N, 4, 4) measured tool poses, or None (a plan).
         use_orientation: whether orientation rows are used (6 or 3 rows per pose).
+        pose_labels: (N,) names of the poses for messages (default "1" … "N").
         T_world_base0, T_foot_tool0: (4, 4) nominal frames.
         noise: the :class:`NoiseModel` weighting the rows.
     """
@@ -73,6 +74,7 @@ class IdentificationProblem:
         T_world_tool_measured=None,
         use_orientation: bool = True,
         backend: str = "numpy",
+        pose_labels=None,
     ):
         self.chain = chain
         self.parameters = parameters
@@ -85,6 +87,10 @@ class IdentificationProblem:
         )
         self.use_orientation = bool(use_orientation)
         self.backend = backend
+        n = self.q_rad.shape[0]
+        self.pose_labels = tuple(str(i + 1) for i in range(n)) if not pose_labels else tuple(pose_labels)
+        if len(self.pose_labels) != n:
+            raise ValueError("pose_labels must have one label per pose")
         self._offset_idx = parameters.group_indices("offset")
         self._offset_joints = np.array(
             [chain.joint_names.index(parameters[i].joint) for i in self._offset_idx], dtype=int
@@ -220,35 +226,36 @@ class IdentificationProblem:
             F[self.prior_index, self.prior_index] += 1.0 / self.prior_std**2
         return F
 
+    def _copy(self, **changes) -> IdentificationProblem:
+        kw = {
+            "chain": self.chain,
+            "parameters": self.parameters,
+            "q_rad": self.q_rad,
+            "T_world_base0": self.T_world_base0,
+            "T_foot_tool0": self.T_foot_tool0,
+            "noise": self.noise,
+            "T_world_tool_measured": self.T_world_tool_measured,
+            "use_orientation": self.use_orientation,
+            "backend": self.backend,
+            "pose_labels": self.pose_labels,
+        }
+        kw.update(changes)
+        return IdentificationProblem(**kw)
+
     def subset(self, pose_index) -> IdentificationProblem:
         """The same problem restricted to some poses (planner, leverage)."""
         idx = np.asarray(pose_index)
         meas = None if self.T_world_tool_measured is None else self.T_world_tool_measured[idx]
-        return IdentificationProblem(
-            self.chain,
-            self.parameters,
-            self.q_rad[idx],
-            self.T_world_base0,
-            self.T_foot_tool0,
-            self.noise,
-            meas,
-            self.use_orientation,
-            self.backend,
-        )
+        labels = tuple(np.asarray(self.pose_labels, dtype=object)[idx])
+        return self._copy(q_rad=self.q_rad[idx], T_world_tool_measured=meas, pose_labels=labels)
 
     def with_frames(self, T_world_base0, T_foot_tool0) -> IdentificationProblem:
         """The same problem re-anchored on other nominal frames."""
-        return IdentificationProblem(
-            self.chain,
-            self.parameters,
-            self.q_rad,
-            T_world_base0,
-            T_foot_tool0,
-            self.noise,
-            self.T_world_tool_measured,
-            self.use_orientation,
-            self.backend,
-        )
+        return self._copy(T_world_base0=T_world_base0, T_foot_tool0=T_foot_tool0)
+
+    def with_parameters(self, parameters: ParameterRegistry) -> IdentificationProblem:
+        """The same poses with another parameter registry (other priors or geometry)."""
+        return self._copy(parameters=parameters)
 
 
 def build_problem(setup, poses, backend: str = "numpy") -> IdentificationProblem:
@@ -274,4 +281,5 @@ def build_problem(setup, poses, backend: str = "numpy") -> IdentificationProblem
         poses.T_world_tool,
         use_orientation=use_orientation,
         backend=backend,
+        pose_labels=poses.labels,
     )

@@ -219,3 +219,17 @@ def write_pose_list(path, joint_names, q_rad, extra_columns: dict | None = None)
         header.append(name)
         cols.append([format_float(v) if isinstance(v, float) else v for v in vals])
     return write_text_atomic(path, _csv(header, cols))
+
+
+def outside_limits(poses: PoseSet, lower_rad, upper_rad, tol_rad: float = 1e-9) -> list[str]:
+    """One line per pose and joint outside ``[lower, upper]`` (for warnings or ``--strict``)."""
+    lines = []
+    q = poses.q_rad
+    bad = (q < np.asarray(lower_rad) - tol_rad) | (q > np.asarray(upper_rad) + tol_rad)
+    for i, k in zip(*np.nonzero(bad), strict=True):
+        label = poses.labels[i] if poses.labels else str(i + 1)
+        lines.append(
+            f"{poses.source}: pose {label}: {poses.joint_names[k]} = {rad_to_deg(q[i, k]):.4g} deg is outside "
+            f"the joint limits [{rad_to_deg(lower_rad[k]):.4g}, {rad_to_deg(upper_rad[k]):.4g}] deg"
+        )
+    return lines

@@ -83,6 +83,19 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
         f"(model {m_to_mm(noise.sigma_position_m):.4g} mm, {rad_to_deg(noise.sigma_orientation_rad):.4g} deg); "
         f"chi2/dof = {result.chi2_per_dof:.3f}; stds from the {result.std_from}"
     )
+    flagged = result.outlier_poses()
+    if flagged:
+        loss = "" if result.loss == "linear" else f" (robust loss {result.loss}: they carry little weight)"
+        lines.append(f"Outlier poses (studentised residual, p < {result.outliers.alpha}/{p.n_poses}){loss}:")
+        for o in flagged[:15]:
+            ori = "" if o["orientation_deg"] is None else f", {o['orientation_deg']:.4f} deg"
+            lines.append(
+                f"  pose {o['pose']}: {o['position_mm']:.3f} mm{ori}  (t = {o['statistic']:.1f}, p = {o['p_value']:.1e})"
+            )
+        if len(flagged) > 15:
+            lines.append(f"  … and {len(flagged) - 15} more")
+        if result.loss == "linear":
+            lines.append("  (rerun with --loss huber to keep them from pulling the estimate)")
     if result.std_from == "model" and result.chi2_per_dof > 2.0:
         lines.append(
             "  warning: residuals exceed the noise model (chi2/dof > 2): unmodelled geometry or a "

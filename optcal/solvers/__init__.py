@@ -1,14 +1,16 @@
 """Solvers of the identification problem.
 
 - ``lm``: joint weighted nonlinear least squares over every estimated
-  parameter (scipy), priors as pseudo-observations.
+  parameter (scipy), priors as pseudo-observations;
+- ``two-step``: the paper's alternating algorithm, the baseline to compare with.
 """
 
 from __future__ import annotations
 
 from .covariance import finish_result
 from .lm import solve_lm
+from .two_step import solve_two_step
 
-__all__ = ["SOLVERS", "finish_result", "solve_lm"]
+__all__ = ["SOLVERS", "finish_result", "solve_lm", "solve_two_step"]
 
-SOLVERS = {"lm": solve_lm}
+SOLVERS = {"lm": solve_lm, "two-step": solve_two_step}

@@ -14,6 +14,7 @@ from ..calibration_result import CalibrationResult, SolverReport, residual_stats
 from ..errors import SolverError
 from ..identifiability import Identifiability
 from ..identification_problem import IdentificationProblem
+from ..outliers import loss_weights, studentised_outliers
 from ..units import m_to_mm, rad_to_deg
 
 __all__ = ["STD_FROM", "finish_result"]
@@ -35,14 +36,26 @@ def finish_result(
     iterations: int | None = None,
     std_from: str = "model",
     start: str | None = None,
+    converged: bool | None = None,
+    loss: str = "linear",
 ) -> CalibrationResult:
-    """Covariance, stds, noise estimate and the convergence check at estimate ``x``."""
+    """Covariance, stds, noise estimate and the convergence check at estimate ``x``.
+
+    ``converged`` overrides the default check (status > 0 and a final joint
+    Gauss-Newton step below 1e-3 std) for solvers that do not solve the joint problem.
+    With a robust ``loss`` the rows are weighted by the loss's IRLS weights at
+    the solution (a gross outlier then carries almost no information).
+    """
     if std_from not in STD_FROM:
         raise ValueError(f"std_from must be one of {', '.join(STD_FROM)}, got '{std_from}'")
     est = np.flatnonzero(ident.estimated)
     n = problem.n_parameters
-    J = problem.jacobian(x)[:, est]
-    r = problem.residual(x)
+    m_data = problem.n_data_rows
+    r_raw = problem.residual(x)
+    w = np.ones_like(r_raw)
+    w[:m_data] = loss_weights(r_raw[:m_data], loss)
+    J = problem.jacobian(x)[:, est] * w[:, None]
+    r = r_raw * w
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     if s.size == 0 or s[-1] <= 1e-12 * s[0]:
         raise SolverError(
@@ -50,9 +63,10 @@ def finish_result(
             "(condition > 1e12); the poses do not determine them — add poses or priors"
         )
     C_est = (Vt.T / s**2) @ Vt
-    m_data = problem.n_data_rows
     dof = max(m_data + len(problem.prior_index) - len(est), 1)
     chi2 = float(r @ r) / dof
+    # unweighted residuals (noise units): a down-weighted outlier must still stand out
+    outliers = studentised_outliers(J[:m_data], r_raw[:m_data], C_est, problem.rows_per_pose)
     if std_from == "residuals":
         C_est = C_est * chi2
     step = -(Vt.T @ ((U.T @ r) / s))
@@ -63,6 +77,7 @@ def finish_result(
     cov[np.ix_(est, est)] = C_est
     std = np.full(n, np.nan)
     std[est] = std_est
+    std[[i for i, d in enumerate(ident.determined_by) if d == "initial guess"]] = np.nan
     std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
     e_pos, e_ori = problem.pose_errors(x)
     frac = max(m_data - len(est), 1) / m_data
@@ -70,7 +85,10 @@ def finish_result(
     noise_ori = float(rad_to_deg(np.sqrt(np.mean(e_ori**2) / frac))) if problem.use_orientation else None
     report = SolverReport(
         method=method,
-        converged=bool(status > 0 and final_step < CONVERGED_STEP and np.all(np.isfinite(x))),
+        converged=bool(
+            (status > 0 and final_step < CONVERGED_STEP if converged is None else converged)
+            and np.all(np.isfinite(x))
+        ),
         status=int(status),
         message=message,
         n_evaluations=int(n_evaluations),
@@ -94,5 +112,7 @@ def finish_result(
         chi2_per_dof=chi2,
         std_from=std_from,
         x0=np.asarray(x0, dtype=float).copy(),
+        outliers=outliers,
+        loss=loss,
         **kwargs,
     )

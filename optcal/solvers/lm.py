@@ -2,8 +2,8 @@
 
 Minimises ``|r(x)|^2`` over the estimated parameters (the datum rule holds
 the rest at nominal), with the analytic Jacobian and the prior rows as
-pseudo-observations. Levenberg-Marquardt (MINPACK) for the plain loss;
-scipy's trust-region reflective for robust losses (which MINPACK lacks).
+pseudo-observations. Levenberg-Marquardt (MINPACK); robust losses on the
+data rows by iteratively reweighted least squares around it.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from scipy.optimize import least_squares
 from ..calibration_result import CalibrationResult
 from ..identifiability import Identifiability, analyse_identifiability
 from ..identification_problem import IdentificationProblem
+from ..outliers import LOSSES, loss_weights
 from .covariance import finish_result
 
 __all__ = ["solve_lm"]
@@ -26,6 +27,7 @@ def solve_lm(
     std_from: str = "model",
     max_evaluations: int = 200,
     start: str | None = None,
+    loss: str = "linear",
 ) -> CalibrationResult:
     """Solve ``problem`` jointly over all estimated parameters.
 
@@ -35,7 +37,11 @@ def solve_lm(
         x0: (n,) start in SI (default: nominal, all zeros).
         std_from: ``"model"`` or ``"residuals"`` (see :mod:`.covariance`).
         max_evaluations: cap on residual evaluations; hitting it is reported as not converged.
+        loss: ``"linear"`` (MINPACK LM) or a robust loss ``"huber"``, ``"soft_l1"``,
+            ``"cauchy"`` (scipy TRF) on the data rows, scale ``ROBUST_SCALE`` sigma.
     """
+    if loss not in LOSSES:
+        raise ValueError(f"unknown loss '{loss}'; valid: {', '.join(LOSSES)}")
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
@@ -54,17 +60,29 @@ def solve_lm(
         counts["j"] += 1
         return problem.jacobian(full(z))[:, est]
 
-    sol = least_squares(
-        fun,
-        x0[est],
-        jac=jac,
-        method="lm",
-        x_scale="jac",
-        xtol=1e-12,
-        ftol=1e-12,
-        gtol=1e-12,
-        max_nfev=max_evaluations,
-    )
+    if loss == "linear":
+        sol = least_squares(
+            fun,
+            x0[est],
+            jac=jac,
+            method="lm",
+            x_scale="jac",
+            xtol=1e-12,
+            ftol=1e-12,
+            gtol=1e-12,
+            max_nfev=max_evaluations,
+        )
+    else:
+        m_data = problem.n_data_rows
+
+        def fun_robust(z):
+            # the loss acts on the data rows only: priors stay quadratic
+            r = fun(z)
+            w = np.ones_like(r)
+            w[:m_data] = loss_weights(r[:m_data], loss)
+            return r, w
+
+        sol = _robust(fun_robust, jac, x0[est], max_evaluations)
     return finish_result(
         problem,
         ident,
@@ -78,4 +96,46 @@ def solve_lm(
         iterations=counts["j"],  # MINPACK evaluates one Jacobian per iteration
         std_from=std_from,
         start=start,
+        loss=loss,
     )
+
+
+def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
+    """Iteratively reweighted least squares with MINPACK LM inner solves.
+
+    scipy's robust losses apply to every residual, priors included; optcal
+    robustifies the data rows only, so it reweights itself: solve with the
+    IRLS weights of the current solution, update them, until the estimate
+    stops moving. Returns an object with ``x``, ``status``, ``message``.
+    """
+    z = z0.copy()
+    total = 0
+    for rounds in range(1, 51):
+        _, w = fun_weighted(z)
+
+        def f(zz, w=w):
+            return fun_weighted(zz)[0] * w
+
+        def j(zz, w=w):
+            return jac(zz) * w[:, None]
+
+        sol = least_squares(
+            f,
+            z,
+            jac=j,
+            method="lm",
+            x_scale="jac",
+            xtol=1e-12,
+            ftol=1e-12,
+            gtol=1e-12,
+            max_nfev=max_evaluations,
+        )
+        total += sol.nfev
+        step = np.abs(sol.x - z).max()
+        z = sol.x
+        if step < 1e-12 * max(1.0, np.abs(z).max()) or (rounds > 1 and step < 1e-11):
+            sol.message = f"IRLS converged after {rounds} reweightings ({total} evaluations)"
+            return sol
+    sol.status = 0
+    sol.message = f"IRLS did not settle after {rounds} reweightings"
+    return sol

@@ -1,0 +1,516 @@
+"""Clearance between capsule hulls: the limb, the measuring arm and static obstacles.
+
+Every body is a union of capsules (a segment plus a radius [m]). A capsule
+model holds them in link frames (:func:`load_capsules`, built-in files beside
+the URDFs: :func:`capsules_for`); :func:`world_capsules` places them at joint
+angles; :func:`min_clearance` gives, per pose, the smallest surface distance
+between two sets of capsules (segment distance minus both radii, negative =
+penetration) and the pair achieving it. Static obstacles come from a setup's
+``[[plan.obstacles]]`` (:func:`parse_obstacles`), already in the world frame.
+
+Shapes: N poses, n joints, K and L capsules; segments are ``(..., 2, 3)``
+end points ``[a, b]`` [m].
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from optcal.chain import Chain, load_registered_chain
+from optcal.errors import ModelError, SetupError
+from optcal.models import MODELS
+from optcal.rigid_motion import exp_so3
+
+__all__ = [
+    "CapsuleModel",
+    "Clearance",
+    "Obstacles",
+    "capsules_for",
+    "link_frames",
+    "load_capsules",
+    "min_clearance",
+    "parse_obstacles",
+    "segment_distance",
+    "world_capsules",
+]
+
+_CAPSULE_KEYS = ("a_m", "b_m", "link", "radius_m")
+_OBSTACLE_KEYS = ("a_m", "b_m", "name", "radius_m")
+# A segment shorter than 1e-12 m is a point (its squared length would divide).
+_POINT_LENGTH2_M2 = 1e-24
+# Pose chunks hold about this many capsule pairs: ~30 temporaries of 3 x 8 bytes each
+# stay a few tens of MB and mostly in cache, whatever N is.
+_PAIRS_PER_CHUNK = 1 << 15
+
+
+def _check_capsule_arrays(names, a_m, b_m, radius_m, what: str, error: type[Exception]):
+    names = tuple(names)
+    a = np.array(a_m, dtype=float)
+    b = np.array(b_m, dtype=float)
+    r = np.array(radius_m, dtype=float)
+    k = len(names)
+    if a.shape != (k, 3) or b.shape != (k, 3) or r.shape != (k,):
+        raise error(
+            f"{what}: a_m and b_m must be ({k}, 3) and radius_m ({k},) for {k} capsules, "
+            f"got {a.shape}, {b.shape}, {r.shape}"
+        )
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise error(f"{what}: capsule end points must be finite")
+    if np.any(~np.isfinite(r) | (r <= 0)):
+        raise error(f"{what}: radius_m must be finite and > 0, got {r.tolist()}")
+    return names, a, b, r
+
+
+@dataclass(frozen=True, eq=False)
+class CapsuleModel:
+    """Capsule hulls of a chain's links, each in its link's frame.
+
+    Attributes:
+        links: (K,) link name of each capsule (one of the chain's ``link_names``;
+            a link may carry several capsules).
+        a_m, b_m: (K, 3) segment end points in the link frame [m].
+        radius_m: (K,) capsule radii [m].
+    """
+
+    links: tuple[str, ...]
+    a_m: np.ndarray
+    b_m: np.ndarray
+    radius_m: np.ndarray
+
+    def __post_init__(self):
+        names, a, b, r = _check_capsule_arrays(
+            self.links, self.a_m, self.b_m, self.radius_m, "CapsuleModel", ModelError
+        )
+        for field_name, value in (("links", names), ("a_m", a), ("b_m", b), ("radius_m", r)):
+            object.__setattr__(self, field_name, value)
+
+    def __len__(self) -> int:
+        return len(self.links)
+
+    @property
+    def segments_m(self) -> np.ndarray:
+        """(K, 2, 3) end points ``[a, b]`` in the link frames [m]."""
+        return np.stack([self.a_m, self.b_m], axis=1)
+
+    def indices_of(self, link: str) -> np.ndarray:
+        """Indices (into the K capsules) of the capsules on ``link``, for ``exclude`` pairs."""
+        if link not in self.links:
+            raise ModelError(
+                f"no capsule on link '{link}'; links with capsules: {', '.join(dict.fromkeys(self.links))}"
+            )
+        return np.flatnonzero(np.array(self.links) == link)
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacles:
+    """Static capsules in the world frame (a setup's ``[[plan.obstacles]]``).
+
+    Attributes:
+        names: (L,) obstacle names.
+        a_m, b_m: (L, 3) segment end points in the world frame [m].
+        radius_m: (L,) radii [m].
+    """
+
+    names: tuple[str, ...]
+    a_m: np.ndarray
+    b_m: np.ndarray
+    radius_m: np.ndarray
+
+    def __post_init__(self):
+        names, a, b, r = _check_capsule_arrays(
+            self.names, self.a_m, self.b_m, self.radius_m, "Obstacles", SetupError
+        )
+        for field_name, value in (("names", names), ("a_m", a), ("b_m", b), ("radius_m", r)):
+            object.__setattr__(self, field_name, value)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    @property
+    def segments_m(self) -> np.ndarray:
+        """(L, 2, 3) end points ``[a, b]`` in the world frame [m], the static ``B`` of :func:`min_clearance`."""
+        return np.stack([self.a_m, self.b_m], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Clearance:
+    """The smallest surface distance per pose between two capsule sets.
+
+    Attributes:
+        distance_m: (N,) segment distance minus both radii [m] of the closest
+            pair; negative = penetration depth; ``inf`` when no pair is checked.
+        pair: (N, 2) int indices ``(k, l)`` (capsule k of A, capsule l of B)
+            achieving it; ``(-1, -1)`` when no pair is checked.
+    """
+
+    distance_m: np.ndarray
+    pair: np.ndarray
+
+    def __len__(self) -> int:
+        return self.distance_m.shape[0]
+
+    def is_clear(self, margin_m: float = 0.0) -> np.ndarray:
+        """(N,) bool: every checked pair keeps more than ``margin_m`` [m] between surfaces."""
+        return self.distance_m > margin_m
+
+
+# ---------------------------------------------------------------- model files
+
+
+def _vector3(value, what: str, error: type[Exception]) -> np.ndarray:
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        raise error(f"{what} must be a list of 3 numbers [m], got {value!r}")
+    if any(isinstance(v, bool) or not isinstance(v, int | float) for v in value):
+        raise error(f"{what} must be a list of 3 numbers [m], got {value!r}")
+    arr = np.array(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise error(f"{what} must be finite numbers [m], got {value!r}")
+    return arr
+
+
+def _radius(value, what: str, error: type[Exception]) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise error(f"{what} must be a number [m], got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise error(f"{what} must be a finite number > 0 [m], got {value!r}")
+    return float(value)
+
+
+def _check_table_keys(table, valid: tuple[str, ...], what: str, error: type[Exception]) -> None:
+    if not isinstance(table, dict):
+        raise error(f"{what} must be a table, got {table!r}")
+    for key in table:
+        if key not in valid:
+            raise error(f"{what}: unknown key '{key}'; valid keys: {', '.join(valid)}")
+    missing = [key for key in valid if key not in table]
+    if missing:
+        raise error(f"{what}: missing key(s) {', '.join(missing)}")
+
+
+def _parse_capsules(raw: dict, where: str, chain: Chain) -> CapsuleModel:
+    for key in raw:
+        if key != "capsule":
+            raise ModelError(f"{where}: unknown key '{key}'; valid keys: capsule (as [[capsule]] tables)")
+    tables = raw.get("capsule")
+    if not isinstance(tables, list) or not tables:
+        raise ModelError(f"{where}: needs at least one [[capsule]] table (link, a_m, b_m, radius_m)")
+    links, a, b, r = [], [], [], []
+    for i, table in enumerate(tables, start=1):
+        what = f"{where}: [[capsule]] #{i}"
+        _check_table_keys(table, _CAPSULE_KEYS, what, ModelError)
+        link = table["link"]
+        if link not in chain.link_names:
+            raise ModelError(
+                f"{what}: link {link!r} is not a link of chain {chain.name}; "
+                f"links: {', '.join(chain.link_names)}"
+            )
+        links.append(link)
+        a.append(_vector3(table["a_m"], f"{what} a_m", ModelError))
+        b.append(_vector3(table["b_m"], f"{what} b_m", ModelError))
+        r.append(_radius(table["radius_m"], f"{what} radius_m", ModelError))
+    return CapsuleModel(tuple(links), np.array(a), np.array(b), np.array(r))
+
+
+def _parse_toml(text: str, where: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ModelError(f"{where}: not valid TOML ({err})") from None
+
+
+def load_capsules(path, chain: Chain) -> CapsuleModel:
+    """Read a capsule file (TOML ``[[capsule]]`` tables: link, a_m, b_m, radius_m) for ``chain``.
+
+    Strict: unknown or missing keys, a link that is not one of
+    ``chain.link_names``, or a radius <= 0 raise :class:`~optcal.errors.ModelError`.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ModelError(f"capsule file not found: {p}") from None
+    except OSError as err:
+        raise ModelError(f"cannot read capsule file {p}: {err.strerror}") from None
+    return _parse_capsules(_parse_toml(text, str(p)), str(p), chain)
+
+
+def capsules_for(chain_name: str) -> CapsuleModel | None:
+    """The built-in capsule model of a registered chain (``"ar601m-leg"``, ``"iiwa14"``).
+
+    The file is ``<urdf stem>.capsules.toml`` beside the model's URDF in
+    ``optcal/models``. Returns None for a name that is not a built-in model
+    (a user's URDF chain) or a model without a capsule file.
+    """
+    entry = MODELS.get(chain_name)
+    if entry is None:
+        return None
+    name = f"{Path(entry.urdf_file).stem}.capsules.toml"
+    resource = resources.files("optcal.models").joinpath(name)
+    if not resource.is_file():
+        return None
+    raw = _parse_toml(resource.read_text(encoding="utf-8"), name)
+    return _parse_capsules(raw, name, load_registered_chain(chain_name))
+
+
+def parse_obstacles(obstacles, path: str = "<string>") -> Obstacles:
+    """Static obstacles from a setup's ``[[plan.obstacles]]`` list of tables.
+
+    Each table is ``{ name = "trunk", a_m = [x, y, z], b_m = [x, y, z], radius_m = 0.15 }``
+    in the world frame (the measuring arm's base) [m]; every key is required
+    and names are unique. Bad input raises :class:`~optcal.errors.SetupError`
+    naming ``path`` and the obstacle. An empty list gives no obstacles.
+    """
+    if not isinstance(obstacles, list | tuple):
+        raise SetupError(
+            f"{path}: plan.obstacles must be an array of tables ([[plan.obstacles]]), got {obstacles!r}"
+        )
+    names, a, b, r = [], [], [], []
+    for i, table in enumerate(obstacles, start=1):
+        label = table.get("name") if isinstance(table, dict) else None
+        what = f"{path}: [[plan.obstacles]] #{i}" + (f" ({label!r})" if isinstance(label, str) else "")
+        _check_table_keys(table, _OBSTACLE_KEYS, what, SetupError)
+        name = table["name"]
+        if not isinstance(name, str) or not name:
+            raise SetupError(f"{what}: name must be a non-empty string, got {name!r}")
+        if name in names:
+            raise SetupError(f"{what}: name {name!r} is already used by obstacle #{names.index(name) + 1}")
+        names.append(name)
+        a.append(_vector3(table["a_m"], f"{what} a_m", SetupError))
+        b.append(_vector3(table["b_m"], f"{what} b_m", SetupError))
+        r.append(_radius(table["radius_m"], f"{what} radius_m", SetupError))
+    return Obstacles(tuple(names), np.reshape(a, (-1, 3)), np.reshape(b, (-1, 3)), np.array(r, dtype=float))
+
+
+# ---------------------------------------------------------------- kinematics
+
+
+def _check_angles(chain: Chain, t_rad) -> np.ndarray:
+    t = np.asarray(t_rad, dtype=float)
+    if t.ndim != 2 or t.shape[1] != chain.n_joints:
+        raise ValueError(f"t_rad must have shape (N, {chain.n_joints}) for {chain.name}, got {t.shape}")
+    return t
+
+
+def _iter_link_frames(chain: Chain, t: np.ndarray, R: np.ndarray, p: np.ndarray) -> Iterator:
+    """``(k, R, p)`` of link k = 0..n: rotation (..., 3, 3) and origin (..., 3) in the frame of ``R, p``.
+
+    Composes ``T_k = T_{k-1} placement_k Rot(axis_k, t_k)`` as
+    :mod:`optcal.forward_kinematics` does; one frame alive at a time.
+    """
+    yield 0, R, p
+    for k in range(chain.n_joints):
+        M = chain.placements[k]
+        if np.any(M[:3, 3]):
+            p = p + R @ M[:3, 3]
+        if not np.array_equal(M[:3, :3], np.eye(3)):
+            R = R @ M[:3, :3]
+        R = R @ exp_so3(t[:, k : k + 1] * chain.axes[k])
+        yield k + 1, R, p
+
+
+def link_frames(chain: Chain, t_rad) -> np.ndarray:
+    """``T_base_link`` (N, n + 1, 4, 4) of every link at joint angles ``t_rad`` (N, n) [rad].
+
+    Index 0 is the base link (identity), index k the child link of joint k
+    (``chain.link_names[k]``); ``link_frames(...)[:, -1] @ chain.T_last_tip``
+    equals :func:`optcal.forward_kinematics.fk`.
+    """
+    t = _check_angles(chain, t_rad)
+    N = t.shape[0]
+    T = np.zeros((N, chain.n_joints + 1, 4, 4))
+    T[:, :, 3, 3] = 1.0
+    for k, R, p in _iter_link_frames(chain, t, np.eye(3), np.zeros(3)):
+        T[:, k, :3, :3] = R
+        T[:, k, :3, 3] = p
+    return T
+
+
+def world_capsules(model: CapsuleModel, chain: Chain, T_world_base, t_rad) -> np.ndarray:
+    """Capsule end points (N, K, 2, 3) in the world frame [m].
+
+    Args:
+        model: the chain's capsules (K), in link frames.
+        chain: the chain the capsules hang on.
+        T_world_base: (4, 4) or (N, 4, 4) the chain's base in the world frame.
+        t_rad: (N, n) joint angles [rad].
+    """
+    t = _check_angles(chain, t_rad)
+    N = t.shape[0]
+    T = np.asarray(T_world_base, dtype=float)
+    if T.shape not in ((4, 4), (N, 4, 4)):
+        raise ValueError(f"T_world_base must have shape (4, 4) or ({N}, 4, 4), got {T.shape}")
+    unknown = [link for link in dict.fromkeys(model.links) if link not in chain.link_names]
+    if unknown:
+        raise ModelError(
+            f"capsule link(s) {', '.join(unknown)} are not links of chain {chain.name}; "
+            f"links: {', '.join(chain.link_names)}"
+        )
+    link_of = np.array([chain.link_names.index(link) for link in model.links], dtype=int)
+    ends = model.segments_m  # (K, 2, 3)
+    out = np.empty((N, len(model), 2, 3))
+    for k, R, p in _iter_link_frames(chain, t, T[..., :3, :3], T[..., :3, 3]):
+        on_link = np.flatnonzero(link_of == k)
+        if on_link.size:
+            # (..., 3, 3) x (m, 2, 3) -> (..., m, 2, 3)
+            world = np.einsum("...ij,mej->...mei", R, ends[on_link]) + p[..., None, None, :]
+            out[:, on_link] = world
+    return out
+
+
+# ---------------------------------------------------------------- distances
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Dot product over the leading (component) axis of (3, ...) arrays."""
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
+    """Distance between segments ``p0 + s d1`` and ``q0 + t d2`` (s, t in [0, 1]).
+
+    Component-first arrays (3, ...) with ``a = |d1|^2``, ``e = |d2|^2`` (...),
+    all broadcastable. The closest-point scheme of Ericson, Real-Time Collision
+    Detection, sec. 5.1.9: s from the lines' closest points (clamped), t from
+    s, then s again where t was clamped. For parallel segments any start s is
+    exact after those two projections, so a zero or rounding-level
+    denominator only needs to avoid the division.
+    """
+    r = p0 - q0
+    b = _dot(d1, d2)
+    c = _dot(d1, r)
+    f = _dot(d2, r)
+    point_p = a <= _POINT_LENGTH2_M2
+    point_q = e <= _POINT_LENGTH2_M2
+    degenerate = bool(point_p.any() or point_q.any())
+    if degenerate:
+        a = np.where(point_p, 1.0, a)
+        e = np.where(point_q, 1.0, e)
+    denom = a * e - b * b
+    num = b * f - c * e
+    s = np.divide(num, denom, out=np.zeros(num.shape), where=denom > 0.0)
+    np.clip(s, 0.0, 1.0, out=s)
+    t = (b * s + f) / e
+    low = t < 0.0
+    clamped = low | (t > 1.0)
+    if clamped.any():  # t clamped to an end of Q: s is that end's projection onto P
+        s_end = np.where(low, -c, b - c) / a
+        s = np.where(clamped, np.clip(s_end, 0.0, 1.0), s)
+        np.clip(t, 0.0, 1.0, out=t)
+    if degenerate:  # a point against a segment: project it; two points: their distance
+        s = np.where(point_q, np.clip(-c / a, 0.0, 1.0), s)
+        t = np.where(point_q, 0.0, t)
+        t = np.where(point_p, np.clip(f / e, 0.0, 1.0), t)
+        s = np.where(point_p, 0.0, s)
+    squared = (r[0] + s * d1[0] - t * d2[0]) ** 2
+    squared += (r[1] + s * d1[1] - t * d2[1]) ** 2
+    squared += (r[2] + s * d1[2] - t * d2[2]) ** 2
+    return np.sqrt(squared, out=squared)
+
+
+def _components(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start points and directions (3, ...) and squared lengths (...) of segments (..., 2, 3)."""
+    p0 = np.moveaxis(S[..., 0, :], -1, 0)
+    d = np.moveaxis(S[..., 1, :] - S[..., 0, :], -1, 0)
+    return p0, d, _dot(d, d)
+
+
+def _check_segments(S, what: str) -> np.ndarray:
+    arr = np.asarray(S, dtype=float)
+    if arr.ndim < 2 or arr.shape[-2:] != (2, 3):
+        raise ValueError(f"{what} must have shape (..., 2, 3) (segment end points [a, b]), got {arr.shape}")
+    return arr
+
+
+def segment_distance(P, Q) -> np.ndarray:
+    """Exact minimum distance [m] between segments ``P`` and ``Q`` (..., 2, 3) [m].
+
+    Leading dimensions broadcast. Parallel, intersecting and zero-length
+    (point) segments are handled; the result has the broadcast leading shape.
+    """
+    P = _check_segments(P, "P")
+    Q = _check_segments(Q, "Q")
+    return _segment_distance(*_components(P), *_components(Q))
+
+
+def _check_radii(r, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(r, dtype=float)
+    if arr.shape != (n,):
+        raise ValueError(f"{what} must have shape ({n},) (one radius per capsule), got {arr.shape}")
+    if np.any(~np.isfinite(arr) | (arr < 0)):
+        raise ValueError(f"{what} must be finite and >= 0 [m]")
+    return arr
+
+
+def _pairs(K: int, L: int, exclude: Iterable) -> tuple[np.ndarray, np.ndarray]:
+    keep = np.ones((K, L), dtype=bool)
+    for item in exclude:
+        try:
+            i, j = (int(v) for v in item)
+        except (TypeError, ValueError):
+            raise ValueError(f"exclude must hold (k, l) index pairs, got {item!r}") from None
+        if not (0 <= i < K and 0 <= j < L):
+            raise ValueError(f"exclude pair {(i, j)} is out of range: k in [0, {K}), l in [0, {L})")
+        keep[i, j] = False
+    return np.nonzero(keep)
+
+
+def min_clearance(A, radius_A, B, radius_B, exclude=(), chunk_size: int | None = None) -> Clearance:
+    """Smallest surface distance per pose between capsule sets A and B.
+
+    Args:
+        A: (N, K, 2, 3) capsule segments per pose [m] (e.g. :func:`world_capsules`).
+        radius_A: (K,) radii [m].
+        B: (N, L, 2, 3) moving capsules, or (L, 2, 3) static ones (obstacles) [m].
+        radius_B: (L,) radii [m].
+        exclude: (k, l) pairs not to check (bodies bolted together, adjacent links).
+        chunk_size: poses per chunk; default: about 2^15 capsule pairs per chunk,
+            so memory stays bounded for any N. The result does not depend on it.
+
+    Returns:
+        :class:`Clearance` with ``distance_m`` (N,) [m] and ``pair`` (N, 2).
+    """
+    A = _check_segments(A, "A")
+    if A.ndim != 4:
+        raise ValueError(f"A must have shape (N, K, 2, 3), got {A.shape}")
+    N, K = A.shape[:2]
+    B = _check_segments(B, "B")
+    if B.ndim == 4 and B.shape[0] != N:
+        raise ValueError(f"B has {B.shape[0]} poses but A has {N}; give (N, L, 2, 3) or static (L, 2, 3)")
+    if B.ndim not in (3, 4):
+        raise ValueError(f"B must have shape (N, L, 2, 3) or (L, 2, 3), got {B.shape}")
+    L = B.shape[-3]
+    rA = _check_radii(radius_A, K, "radius_A")
+    rB = _check_radii(radius_B, L, "radius_B")
+    kk, ll = _pairs(K, L, exclude)
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or int(chunk_size) != chunk_size or chunk_size < 1
+    ):
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    distance = np.full(N, np.inf)
+    pair = np.full((N, 2), -1, dtype=int)
+    if kk.size == 0 or N == 0:
+        return Clearance(distance, pair)
+    step = int(chunk_size) if chunk_size is not None else max(1, _PAIRS_PER_CHUNK // kk.size)
+    radii = rA[kk] + rB[ll]
+    if B.ndim == 3:  # static: one (3, 1, P) copy broadcast over every chunk
+        q0, d2, e = _components(B[ll][None])
+    for start in range(0, N, step):
+        stop = min(start + step, N)
+        p0, d1, a = _components(A[start:stop])  # (3, n, K), (n, K)
+        p0, d1, a = p0[:, :, kk], d1[:, :, kk], a[:, kk]
+        if B.ndim == 4:
+            q0, d2, e = _components(B[start:stop])
+            q0, d2, e = q0[:, :, ll], d2[:, :, ll], e[:, ll]
+        surface = _segment_distance(p0, d1, a, q0, d2, e) - radii  # (n, P)
+        j = np.argmin(surface, axis=1)
+        distance[start:stop] = surface[np.arange(stop - start), j]
+        pair[start:stop, 0] = kk[j]
+        pair[start:stop, 1] = ll[j]
+    return Clearance(distance, pair)
