@@ -26,7 +26,7 @@ import numpy as np
 from optcal.chain import Chain, load_registered_chain
 from optcal.errors import ModelError, SetupError
 from optcal.models import MODELS
-from optcal.rigid_motion import exp_so3
+from optcal.rigid_motion import skew
 
 __all__ = [
     "CapsuleModel",
@@ -47,7 +47,7 @@ _OBSTACLE_KEYS = ("a_m", "b_m", "name", "radius_m")
 _POINT_LENGTH2_M2 = 1e-24
 # Pose chunks hold about this many capsule pairs: ~30 temporaries of 3 x 8 bytes each
 # stay a few tens of MB and mostly in cache, whatever N is.
-_PAIRS_PER_CHUNK = 1 << 15
+_PAIRS_PER_CHUNK = 1 << 13
 
 
 def _check_capsule_arrays(names, a_m, b_m, radius_m, what: str, error: type[Exception]):
@@ -295,6 +295,8 @@ def _check_angles(chain: Chain, t_rad) -> np.ndarray:
     t = np.asarray(t_rad, dtype=float)
     if t.ndim != 2 or t.shape[1] != chain.n_joints:
         raise ValueError(f"t_rad must have shape (N, {chain.n_joints}) for {chain.name}, got {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("t_rad must be finite joint angles [rad]")
     return t
 
 
@@ -302,7 +304,8 @@ def _iter_link_frames(chain: Chain, t: np.ndarray, R: np.ndarray, p: np.ndarray)
     """``(k, R, p)`` of link k = 0..n: rotation (..., 3, 3) and origin (..., 3) in the frame of ``R, p``.
 
     Composes ``T_k = T_{k-1} placement_k Rot(axis_k, t_k)`` as
-    :mod:`optcal.forward_kinematics` does; one frame alive at a time.
+    :mod:`optcal.forward_kinematics` does, with ``R Rot = R + sin(t) R K + (1 - cos(t)) R K^2``
+    (Rodrigues, ``K = [axis]x``); one frame alive at a time.
     """
     yield 0, R, p
     for k in range(chain.n_joints):
@@ -311,7 +314,9 @@ def _iter_link_frames(chain: Chain, t: np.ndarray, R: np.ndarray, p: np.ndarray)
             p = p + R @ M[:3, 3]
         if not np.array_equal(M[:3, :3], np.eye(3)):
             R = R @ M[:3, :3]
-        R = R @ exp_so3(t[:, k : k + 1] * chain.axes[k])
+        K = skew(chain.axes[k])
+        sin_t, versin_t = np.sin(t[:, k])[:, None, None], (1.0 - np.cos(t[:, k]))[:, None, None]
+        R = R + sin_t * (R @ K) + versin_t * (R @ (K @ K))
         yield k + 1, R, p
 
 
@@ -358,9 +363,11 @@ def world_capsules(model: CapsuleModel, chain: Chain, T_world_base, t_rad) -> np
     for k, R, p in _iter_link_frames(chain, t, T[..., :3, :3], T[..., :3, 3]):
         on_link = np.flatnonzero(link_of == k)
         if on_link.size:
-            # (..., 3, 3) x (m, 2, 3) -> (..., m, 2, 3)
-            world = np.einsum("...ij,mej->...mei", R, ends[on_link]) + p[..., None, None, :]
-            out[:, on_link] = world
+            pts = ends[on_link].reshape(-1, 3)  # (2m, 3); R x + p, written out: faster than matmul
+            world = p[..., None, :] + R[..., None, :, 0] * pts[:, 0, None]  # (..., 2m, 3)
+            world += R[..., None, :, 1] * pts[:, 1, None]
+            world += R[..., None, :, 2] * pts[:, 2, None]
+            out[:, on_link] = world.reshape(world.shape[:-2] + (on_link.size, 2, 3))
     return out
 
 
@@ -372,6 +379,11 @@ def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
 
 
+def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Cross product of (3, ...) arrays (component-first)."""
+    return np.stack([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
+
+
 def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
     """Distance between segments ``p0 + s d1`` and ``q0 + t d2`` (s, t in [0, 1]).
 
@@ -380,7 +392,8 @@ def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
     Detection, sec. 5.1.9: s from the lines' closest points (clamped), t from
     s, then s again where t was clamped. For parallel segments any start s is
     exact after those two projections, so a zero or rounding-level
-    denominator only needs to avoid the division.
+    denominator only needs to avoid the division; for nearly parallel ones
+    the cross-product form keeps s accurate.
     """
     r = p0 - q0
     b = _dot(d1, d2)
@@ -392,8 +405,11 @@ def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
     if degenerate:
         a = np.where(point_p, 1.0, a)
         e = np.where(point_q, 1.0, e)
-    denom = a * e - b * b
-    num = b * f - c * e
+    # s of the lines' closest points, (b f - c e) / (a e - b^2), in the cross-product form
+    # (d1 x d2).(d2 x r) / |d1 x d2|^2: same value, no cancellation for nearly parallel lines
+    n = _cross(d1, d2)
+    denom = _dot(n, n)
+    num = _dot(n, _cross(d2, r))
     s = np.divide(num, denom, out=np.zeros(num.shape), where=denom > 0.0)
     np.clip(s, 0.0, 1.0, out=s)
     t = (b * s + f) / e
@@ -402,7 +418,7 @@ def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
     if clamped.any():  # t clamped to an end of Q: s is that end's projection onto P
         s_end = np.where(low, -c, b - c) / a
         s = np.where(clamped, np.clip(s_end, 0.0, 1.0), s)
-        np.clip(t, 0.0, 1.0, out=t)
+        t = np.clip(t, 0.0, 1.0)
     if degenerate:  # a point against a segment: project it; two points: their distance
         s = np.where(point_q, np.clip(-c / a, 0.0, 1.0), s)
         t = np.where(point_q, 0.0, t)
@@ -411,7 +427,7 @@ def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
     squared = (r[0] + s * d1[0] - t * d2[0]) ** 2
     squared += (r[1] + s * d1[1] - t * d2[1]) ** 2
     squared += (r[2] + s * d1[2] - t * d2[2]) ** 2
-    return np.sqrt(squared, out=squared)
+    return np.sqrt(squared)
 
 
 def _components(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -425,6 +441,8 @@ def _check_segments(S, what: str) -> np.ndarray:
     arr = np.asarray(S, dtype=float)
     if arr.ndim < 2 or arr.shape[-2:] != (2, 3):
         raise ValueError(f"{what} must have shape (..., 2, 3) (segment end points [a, b]), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} must hold finite end points [m]")
     return arr
 
 
@@ -436,7 +454,11 @@ def segment_distance(P, Q) -> np.ndarray:
     """
     P = _check_segments(P, "P")
     Q = _check_segments(Q, "Q")
-    return _segment_distance(*_components(P), *_components(Q))
+    try:
+        shape = np.broadcast_shapes(P.shape[:-2], Q.shape[:-2]) + (2, 3)
+    except ValueError:
+        raise ValueError(f"P {P.shape} and Q {Q.shape} have leading shapes that do not broadcast") from None
+    return _segment_distance(*_components(np.broadcast_to(P, shape)), *_components(np.broadcast_to(Q, shape)))
 
 
 def _check_radii(r, n: int, what: str) -> np.ndarray:
@@ -470,7 +492,7 @@ def min_clearance(A, radius_A, B, radius_B, exclude=(), chunk_size: int | None =
         B: (N, L, 2, 3) moving capsules, or (L, 2, 3) static ones (obstacles) [m].
         radius_B: (L,) radii [m].
         exclude: (k, l) pairs not to check (bodies bolted together, adjacent links).
-        chunk_size: poses per chunk; default: about 2^15 capsule pairs per chunk,
+        chunk_size: poses per chunk; default: about 2^13 capsule pairs per chunk,
             so memory stays bounded for any N. The result does not depend on it.
 
     Returns:
@@ -490,7 +512,7 @@ def min_clearance(A, radius_A, B, radius_B, exclude=(), chunk_size: int | None =
     rB = _check_radii(radius_B, L, "radius_B")
     kk, ll = _pairs(K, L, exclude)
     if chunk_size is not None and (
-        isinstance(chunk_size, bool) or int(chunk_size) != chunk_size or chunk_size < 1
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or chunk_size < 1
     ):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     distance = np.full(N, np.inf)

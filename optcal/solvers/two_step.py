@@ -29,10 +29,12 @@ import dataclasses
 import numpy as np
 
 from ..calibration_result import CalibrationResult
+from ..datum import to_datum
 from ..forward_kinematics import fk, fk_jacobian
 from ..identifiability import Identifiability, analyse_identifiability
 from ..identification_problem import IdentificationProblem
 from ..rigid_motion import adjoint_inverse, exp_so3, inverse_transform, log_so3, skew
+from ..units import rad_to_deg
 from .covariance import finish_result
 
 __all__ = ["solve_two_step"]
@@ -201,12 +203,32 @@ def solve_two_step(
         lambda z: one_round(z, T_exp), x0.copy(), max_iterations, tol, accelerate
     )
     cov_2s = _estimator_covariance(one_round, x, T_exp) if converged else None
-    # The offsets the datum holds are "estimated" here, but only echo the start.
-    by = tuple(
-        "initial guess" if d == "convention" and reg[i].group == "offset" else d
+    # Each sub-step "estimates" the offsets the data cannot determine: their values only echo
+    # the start. Keep them for the record, then report on optcal's datum like lm.
+    echoed = {
+        reg[i].joint: float(rad_to_deg(x[i]))
         for i, d in enumerate(ident.determined_by)
-    )
-    ident_2s = dataclasses.replace(ident, determined_by=by)
+        if d == "convention" and reg[i].group == "offset"
+    }
+    x_iterated = x
+    x, not_folded = to_datum(problem, ident, x_iterated)
+    ident_2s = ident
+    if not_folded:  # an orbit optcal cannot fold exactly: report the raw values, without std
+        by = tuple(
+            "initial guess" if reg[i].name in not_folded else d for i, d in enumerate(ident.determined_by)
+        )
+        ident_2s = dataclasses.replace(ident, determined_by=by)
+    if cov_2s is not None:
+        # the datum map annihilates the unidentifiable directions: propagate through it
+        h = 1e-7
+        D = np.empty((x.size, x.size))
+        for k in range(x.size):
+            e = np.zeros(x.size)
+            e[k] = h
+            D[:, k] = (
+                to_datum(problem, ident, x_iterated + e)[0] - to_datum(problem, ident, x_iterated - e)[0]
+            ) / (2 * h)
+        cov_2s = D @ cov_2s @ D.T
     message = (
         f"increments below {tol:g} after {iteration} iterations"
         if converged
@@ -228,12 +250,12 @@ def solve_two_step(
         converged=converged,
     )
     if cov_2s is None:
-        return joint
+        return dataclasses.replace(joint, extra={"two_step": {"offsets_as_iterated_deg": echoed}})
     # Report the two-step estimator's own precision where the data determine a parameter;
     # the joint problem's (Cramér-Rao) stds stay in the JSON for comparison.
     if std_from == "residuals":
         cov_2s = cov_2s * joint.chi2_per_dof
-    own = ident.identifiable & ident.estimated
+    own = ident.estimated & np.array([d != "initial guess" for d in ident_2s.determined_by])
     std = np.where(own, np.sqrt(np.clip(np.diag(cov_2s), 0.0, None)), np.nan)
     std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
     cov = np.where(np.outer(own, own), cov_2s, np.nan)
@@ -243,7 +265,10 @@ def solve_two_step(
         covariance=cov,
         extra={
             "two_step": {
-                "std_is": "first-order covariance of the two-step estimator (its own precision)",
+                "std_is": "first-order covariance of the two-step estimator (its own precision), on optcal's datum",
+                "offsets_as_iterated_deg": echoed,
+                "note": "the two-step sub-steps also 'estimate' these offsets; the data cannot, the values "
+                "only echo the initial base and tool; the result above folds them into the frames",
                 "joint_problem_std": {
                     reg[i].name: (
                         None if not np.isfinite(joint.std[i]) else float(joint.std[i] * reg[i].to_display)
