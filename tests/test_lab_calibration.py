@@ -26,7 +26,10 @@ def test_two_step_recovers_noise_free_data_and_keeps_the_q1_q6_echo_apart():
     doc = result.to_json()
     for joint in ("q1", "q6"):
         assert doc["offsets"][joint] == {
-            "value_deg": 0.0, "std_deg": None, "identifiable": False, "determined_by": "convention",
+            "value_deg": 0.0,
+            "std_deg": None,
+            "identifiable": False,
+            "determined_by": "convention",
         }
     # what the sub-steps "estimated" for them is kept apart: not the truth, an echo of the start
     echoed = doc["two_step"]["offsets_as_iterated_deg"]
@@ -64,14 +67,20 @@ def test_two_step_and_lm_agree_within_the_two_step_std_and_its_std_is_honest():
 def test_no_initial_guess_gives_the_same_estimate_as_a_good_nominal(omit, orientation):
     setup = leg_setup()
     truth = truth_away(setup, mm=20.0, deg=5.0)
-    meas = simulate_measurements(setup, random_poses(setup, 64, seed=2), truth, seed=4, orientation=orientation)
+    meas = simulate_measurements(
+        setup, random_poses(setup, 64, seed=2), truth, seed=4, orientation=orientation
+    )
     ref = calibrate(setup, meas)
     raw = leg_raw()
     for group in omit:
         del raw[group]
     bare = parse_setup(raw)
     result = calibrate(bare, meas)
-    assert result.converged and "zero offsets" in result.start and "nominal" not in result.start.split(";")[0][:12]
+    assert (
+        result.converged
+        and "zero offsets" in result.start
+        and "nominal" not in result.start.split(";")[0][:12]
+    )
     est = ref.identifiability.estimated
     np.testing.assert_allclose(result.x[:6][est[:6]], ref.x[:6][est[:6]], atol=1e-6)
     T_ref, T = ref.frames(), result.frames()
