@@ -67,6 +67,13 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
         if truth_offsets_rad is not None:
             row = f"{row:<46} {rad_to_deg(truth_offsets_rad[k]):+9.4f}"
         lines.append(row)
+    echoed = result.extra.get("two_step", {}).get("offsets_as_iterated_deg")
+    if echoed:
+        lines.append(
+            "  two-step's sub-steps also 'estimated' "
+            + ", ".join(f"{j} = {v:+.4f}" for j, v in echoed.items())
+            + " deg: the data cannot; those values only echo the start and are folded into the frames above"
+        )
     T_wb, T_ft = result.frames()
     lines += _frame_lines(result, "base", T_wb) + _frame_lines(result, "tool", T_ft)
     lines += [
