@@ -55,7 +55,10 @@ _SCHEMA: dict[str, object] = {
     "tool": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
     "offsets": {"prior_std_deg"},
     "noise": {"position_mm", "orientation_deg"},
+    "measurer_tcp": {"xyz_m", "rpy_rad"},
+    "plan": {"joint_margin_deg", "measurer_margin_deg", "clearance_mm", "home_deg", "obstacles"},
 }
+PLAN_DEFAULTS = {"joint_margin_deg": 2.0, "measurer_margin_deg": 5.0, "clearance_mm": 20.0}
 _URDF_KEYS = {"urdf", "base_link", "tip_link"}
 
 
@@ -75,6 +78,27 @@ class FrameSpec:
 
 
 @dataclass(frozen=True)
+class PlanSettings:
+    """The setup's optional ``[plan]`` table, in SI.
+
+    Attributes:
+        joint_margin_rad: candidates stay this far inside the limb's limits.
+        measurer_margin_rad: the measurer's joints stay this far inside its hard limits.
+        clearance_m: bodies keep this surface distance (0 disables the check).
+        home_rad: (n_joints,) where the lab session starts, or None (centre of the joint box).
+        obstacles: the ``[[plan.obstacles]]`` capsules (world frame), parsed.
+        T_flange_tcp: (4, 4) the tool frame the measurer reports, in its flange frame.
+    """
+
+    joint_margin_rad: float
+    measurer_margin_rad: float
+    clearance_m: float
+    home_rad: np.ndarray | None
+    obstacles: object
+    T_flange_tcp: np.ndarray
+
+
+@dataclass(frozen=True)
 class Setup:
     """A parsed setup file, in SI units.
 
@@ -86,6 +110,7 @@ class Setup:
         tool: nominal ``T_foot_tool`` (limb tip -> iiwa tool frame) and prior.
         noise: measurement noise (1 sigma per axis).
         parameters: the parameter registry with the setup's priors.
+        plan: the planner's settings (``[plan]``, ``[measurer_tcp]``).
         raw: the parsed TOML, for tables other modules own.
     """
 
@@ -96,6 +121,7 @@ class Setup:
     tool: FrameSpec
     noise: NoiseModel
     parameters: ParameterRegistry
+    plan: PlanSettings
     raw: dict
 
 
@@ -223,6 +249,63 @@ def _offset_priors(chain: Chain, raw: dict, path: str) -> dict[str, float]:
     return out
 
 
+def _nonneg(value, what: str, path: str) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value < 0
+    ):
+        raise SetupError(f"{path}: {what} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def _plan(chain: Chain, raw: dict, path: str) -> PlanSettings:
+    table = raw.get("plan", {})
+    _check_keys("[plan]", table, _SCHEMA["plan"], path)
+    values = {**PLAN_DEFAULTS, **{k: v for k, v in table.items() if k in PLAN_DEFAULTS}}
+    home = None
+    if "home_deg" in table:
+        h = table["home_deg"]
+        if not isinstance(h, dict):
+            raise SetupError(f"{path}: [plan] home_deg must be a table joint = deg, e.g. {{ q4 = 30 }}")
+        home = (chain.lower_rad + chain.upper_rad) / 2
+        for name, v in h.items():
+            if name not in chain.joint_names:
+                raise SetupError(
+                    f"{path}: [plan] home_deg names unknown joint '{name}'; joints: {', '.join(chain.joint_names)}"
+                )
+            (deg,) = _finite_vector([v], 1, f"[plan] home_deg.{name}", path)
+            home[chain.joint_names.index(name)] = deg_to_rad(deg)
+    from planners.clearance import parse_obstacles  # the planner owns the capsule model
+
+    obstacles = table.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise SetupError(f"{path}: [plan] obstacles must be an array of tables: [[plan.obstacles]]")
+    tcp = raw.get("measurer_tcp", {})
+    _check_keys("[measurer_tcp]", tcp, _SCHEMA["measurer_tcp"], path)
+    T_tcp = np.eye(4)
+    if tcp:
+        if "xyz_m" not in tcp or "rpy_rad" not in tcp:
+            raise SetupError(f"{path}: [measurer_tcp] needs both xyz_m and rpy_rad")
+        T_tcp = transform_from_xyz_rpy(
+            _finite_vector(tcp["xyz_m"], 3, "[measurer_tcp] xyz_m", path),
+            _finite_vector(tcp["rpy_rad"], 3, "[measurer_tcp] rpy_rad", path),
+        )
+    return PlanSettings(
+        joint_margin_rad=float(
+            deg_to_rad(_nonneg(values["joint_margin_deg"], "[plan] joint_margin_deg", path))
+        ),
+        measurer_margin_rad=float(
+            deg_to_rad(_nonneg(values["measurer_margin_deg"], "[plan] measurer_margin_deg", path))
+        ),
+        clearance_m=float(mm_to_m(_nonneg(values["clearance_mm"], "[plan] clearance_mm", path))),
+        home_rad=home,
+        obstacles=parse_obstacles(obstacles, path),
+        T_flange_tcp=T_tcp,
+    )
+
+
 def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None) -> Setup:
     """Build a :class:`Setup` from an already parsed TOML table."""
     base_dir = Path(".") if base_dir is None else base_dir
@@ -251,7 +334,7 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
     registry = default_registry(chain.joint_names).with_priors(
         {**_offset_priors(chain, raw, path), **base_priors, **tool_priors}
     )
-    return Setup(path, chain, measurer, base, tool, noise, registry, raw)
+    return Setup(path, chain, measurer, base, tool, noise, registry, _plan(chain, raw, path), raw)
 
 
 def load_setup(path) -> Setup:

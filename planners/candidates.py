@@ -1,0 +1,65 @@
+"""Candidate leg configurations for the planner, biased toward the joint limits.
+
+Observability lives near the limits, so the pool mixes (fractions of ``n``):
+- corners of the joint box (every joint at a limit), all of them when few;
+- faces: each joint at one of its limits with probability 1/2, else uniform;
+- uniform random fill;
+- a scrambled Sobol low-discrepancy fill.
+All inside ``[lower + margin, upper - margin]``, reproducible by seed, and
+vectorised for pools of 1e6.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from scipy.stats import qmc
+
+__all__ = ["MIX", "candidate_pool"]
+
+MIX = {"corners": 0.1, "faces": 0.4, "uniform": 0.25, "sobol": 0.25}
+
+
+def candidate_pool(
+    lower_rad, upper_rad, n: int, margin_rad: float = 0.0, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(q_rad (n, n_joints), source (n,) str)``: a candidate pool inside the shrunk joint box.
+
+    Raises ValueError when the margin leaves no room for a joint.
+    """
+    lo = np.asarray(lower_rad, dtype=float) + margin_rad
+    hi = np.asarray(upper_rad, dtype=float) - margin_rad
+    if np.any(lo > hi):
+        bad = int(np.flatnonzero(lo > hi)[0])
+        raise ValueError(
+            f"the joint margin leaves no range for joint {bad + 1}: lower + margin > upper - margin"
+        )
+    if n < 1:
+        raise ValueError(f"the pool size must be >= 1, got {n}")
+    d = lo.size
+    rng = np.random.default_rng(seed)
+    counts = {k: round(f * n) for k, f in MIX.items()}
+    counts["uniform"] += n - sum(counts.values())
+    parts, sources = [], []
+    n_corners = counts["corners"]
+    if n_corners:
+        if 2**d <= n_corners:
+            bits = np.array(list(itertools.product((0.0, 1.0), repeat=d)))
+            bits = np.concatenate([bits, rng.integers(0, 2, size=(n_corners - len(bits), d)).astype(float)])
+        else:
+            bits = rng.integers(0, 2, size=(n_corners, d)).astype(float)
+        parts.append(bits)
+    if counts["faces"]:
+        u = rng.uniform(size=(counts["faces"], d))
+        at_limit = rng.uniform(size=(counts["faces"], d)) < 0.5
+        parts.append(np.where(at_limit, np.round(rng.uniform(size=u.shape)), u))
+    if counts["uniform"]:
+        parts.append(rng.uniform(size=(counts["uniform"], d)))
+    if counts["sobol"]:
+        m = int(np.ceil(np.log2(counts["sobol"])))  # Sobol is balanced in powers of 2: take a prefix
+        parts.append(qmc.Sobol(d, scramble=True, seed=rng).random_base2(m)[: counts["sobol"]])
+    for key in MIX:
+        sources += [key] * counts[key]
+    unit = np.concatenate(parts)
+    return lo + unit * (hi - lo), np.array(sources)
