@@ -72,6 +72,69 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _progress(label: str):
+    def show(done: int, total: int) -> None:
+        end = "\n" if done >= total else ""
+        print(
+            f"\r{label}: {done}/{total} ({100 * done // max(total, 1)}%)",
+            end=end,
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return show
+
+
+def _parse_sweep(text: str | None):
+    from .errors import SetupError
+
+    if text is None:
+        return None
+    try:
+        lo, hi = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise SetupError(f"--sweep must be MIN:MAX poses, e.g. 10:80, got '{text}'") from None
+    if not 1 <= lo <= hi:
+        raise SetupError(f"--sweep MIN:MAX needs 1 <= MIN <= MAX, got '{text}'")
+    return lo, hi
+
+
+def _cmd_plan(args) -> int:
+    from planners.plan_files import plan_csv, plan_json, sweep_csv
+    from planners.session_plan import plan_session
+
+    from .atomic_write import write_text_atomic
+    from .errors import SetupError
+    from .measurement_file import read_poses
+    from .setup_file import load_setup
+    from .summary import plan_summary
+
+    setup = load_setup(args.setup)
+    if args.poses < 1:
+        raise SetupError(f"--poses must be >= 1, got {args.poses}")
+    test = read_poses(args.test_poses, setup.chain.joint_names).q_rad if args.test_poses else None
+    sweep = _parse_sweep(args.sweep)
+    plan = plan_session(
+        setup,
+        args.poses,
+        pool_size=args.pool,
+        criterion=args.criterion,
+        seed=args.seed,
+        test_poses_rad=test,
+        sweep=sweep,
+        progress=_progress("candidate pool: feasibility"),
+    )
+    files = {"plan.csv": plan_csv(plan), "plan.json": plan_json(plan)}
+    if plan.sweep is not None:
+        files["sweep.csv"] = sweep_csv(plan)
+    out = Path(args.out)
+    for name, text in files.items():
+        write_text_atomic(out / name, text)
+    print(plan_summary(plan))
+    print(f"wrote {out}/" + ", ".join(files))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -128,6 +191,22 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--position-only", action="store_true", help="write no a, b, c columns")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("plan", help="plan the measurement poses of a lab session (the shared workspace)")
+    p.add_argument("--setup", required=True, help="setup file (TOML): robot, measurer, base, tool, [plan]")
+    p.add_argument("--poses", type=int, required=True, help="number of poses to plan")
+    p.add_argument("--out", required=True, help="output folder (plan.csv, plan.json, sweep.csv)")
+    p.add_argument("--pool", type=int, default=20000, help="candidate pool size (default 20000)")
+    p.add_argument(
+        "--criterion",
+        default="D",
+        choices=["D", "A", "E", "O1", "O2", "O3", "O4", "G"],
+        help="selection criterion (default D)",
+    )
+    p.add_argument("--test-poses", help="pose list (CSV) where the calibrated model matters (criterion G)")
+    p.add_argument("--sweep", help="MIN:MAX: predicted std of every parameter against the plan size")
+    p.add_argument("--seed", type=int, default=0, help="candidate pool seed (default 0)")
+    p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("demo", help="plan, simulate and calibrate the built-in AR-601M + iiwa default")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")

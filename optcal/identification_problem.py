@@ -226,7 +226,8 @@ class IdentificationProblem:
             F[self.prior_index, self.prior_index] += 1.0 / self.prior_std**2
         return F
 
-    def _copy(self, **changes) -> IdentificationProblem:
+    def replace(self, **changes) -> IdentificationProblem:
+        """A copy with some constructor arguments changed (e.g. ``T_world_tool_measured=None``)."""
         kw = {
             "chain": self.chain,
             "parameters": self.parameters,
@@ -247,15 +248,15 @@ class IdentificationProblem:
         idx = np.asarray(pose_index)
         meas = None if self.T_world_tool_measured is None else self.T_world_tool_measured[idx]
         labels = tuple(np.asarray(self.pose_labels, dtype=object)[idx])
-        return self._copy(q_rad=self.q_rad[idx], T_world_tool_measured=meas, pose_labels=labels)
+        return self.replace(q_rad=self.q_rad[idx], T_world_tool_measured=meas, pose_labels=labels)
 
     def with_frames(self, T_world_base0, T_foot_tool0) -> IdentificationProblem:
         """The same problem re-anchored on other nominal frames."""
-        return self._copy(T_world_base0=T_world_base0, T_foot_tool0=T_foot_tool0)
+        return self.replace(T_world_base0=T_world_base0, T_foot_tool0=T_foot_tool0)
 
     def with_parameters(self, parameters: ParameterRegistry) -> IdentificationProblem:
         """The same poses with another parameter registry (other priors or geometry)."""
-        return self._copy(parameters=parameters)
+        return self.replace(parameters=parameters)
 
 
 def build_problem(setup, poses, backend: str = "numpy") -> IdentificationProblem:

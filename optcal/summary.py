@@ -8,7 +8,7 @@ from .calibration_result import CalibrationResult, ResidualStats
 from .parameters import FRAME_COMPONENTS
 from .units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 
-__all__ = ["calibration_summary"]
+__all__ = ["calibration_summary", "plan_summary"]
 
 
 def _fmt_stats(stats: ResidualStats, which: str) -> str:
@@ -108,4 +108,46 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
             "  warning: residuals exceed the noise model (chi2/dof > 2): unmodelled geometry or a "
             "noise model too optimistic; the stds above are too small — rerun with --std-from residuals"
         )
+    return "\n".join(lines)
+
+
+def plan_summary(plan) -> str:
+    """The plan summary: pool, certificate, predicted precision, baselines."""
+    pool = plan.pool
+    lines = [
+        f"optcal plan: {plan.q_rad.shape[0]} poses, criterion {plan.criterion}",
+        f"candidates: {pool['size']}, feasible {pool['feasible']} ({100 * pool['feasible_fraction']:.1f} %); "
+        f"reachability: {pool['reachability']}; clearance {'checked' if pool['clearance_checked'] else 'NOT checked'}",
+    ]
+    for why, n in pool["failed"].items():
+        lines.append(f"  {n:7d} failed: {why}")
+    b = plan.bound
+    eff = plan.plan.d_efficiency
+    lines.append(
+        f"D-efficiency {100 * eff:.1f} % of the certified bound ({b.kind}; log det <= {b.logdet_upper:.3f})"
+        if eff is not None
+        else "D-efficiency: not available"
+    )
+    lines.append(f"{'predicted std':<14}" + "".join(f"{d.name:>16}" for d in [plan.plan, *plan.baselines]))
+    designs = [plan.plan, *plan.baselines]
+    lines.append(f"{'(poses)':<14}" + "".join(f"{d.n_poses:>16d}" for d in designs))
+    lines.append(
+        f"{'D-efficiency':<14}"
+        + "".join(
+            f"{'—' if d.d_efficiency is None else f'{100 * d.d_efficiency:.1f} %':>16}" for d in designs
+        )
+    )
+    for name in plan.plan.predicted_std:
+        unit = plan.setup.parameters[plan.setup.parameters.index(name)].unit
+        cells = []
+        for d in designs:
+            v = d.predicted_std.get(name)
+            cells.append(f"{'—' if v is None else f'{v:.4g} {unit}':>16}")
+        lines.append(f"{name:<14}" + "".join(cells))
+    t = plan.travel_rad
+    lines.append(
+        f"measuring order: joint travel {np.rad2deg(t['measuring_order']):.0f} deg "
+        f"(unordered {np.rad2deg(t['selection_order']):.0f} deg)"
+    )
+    lines.append("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in plan.timings_s.items()))
     return "\n".join(lines)
