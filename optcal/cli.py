@@ -22,7 +22,7 @@ def _cmd_calibrate(args) -> int:
     from .errors import DataError
     from .measurement_file import outside_limits, read_poses
     from .setup_file import load_setup
-    from .summary import calibration_summary
+    from .summary import calibration_summary, holdout_summary
 
     setup = load_setup(args.setup)
     poses = read_poses(args.data, setup.chain.joint_names, require_measurements=True)
@@ -42,15 +42,24 @@ def _cmd_calibrate(args) -> int:
     # everything is produced before anything is written: no partial output on error
     T_wb, T_ft = result.frames()
     offsets = result.x[result.problem.parameters.group_indices("offset")]
+    doc = result.to_json()
+    holdout = None
+    if args.holdout:
+        from .holdout import holdout_validation
+
+        holdout = holdout_validation(setup, poses, args.holdout, seed=args.seed, loss=args.loss)
+        doc["holdout"] = holdout
     files = {
-        "calibration.json": json_text(result.to_json()),
+        "calibration.json": json_text(doc),
         "offsets.csv": offsets_csv(result),
-        "calibrated.urdf": calibrated_urdf(setup.chain, T_wb, T_ft, offsets),
+        "calibrated.urdf": calibrated_urdf(result.problem.chain_at(result.x), T_wb, T_ft, offsets),
     }
     out = Path(args.out)
     for name, content in files.items():
         write_text_atomic(out / name, content)
     print(calibration_summary(result))
+    if holdout is not None:
+        print(holdout_summary(holdout))
     print(f"wrote {out}/calibration.json, offsets.csv, calibrated.urdf")
     return 0 if result.converged else 1
 
@@ -175,6 +184,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--strict", action="store_true", help="a pose outside the joint limits is an error, not a warning"
     )
+    p.add_argument(
+        "--holdout",
+        type=float,
+        default=0.0,
+        help="fraction of poses held out to validate every geometry level (e.g. 0.2)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the held-out split (default 0)")
     p.add_argument(
         "--std-from",
         default="model",

@@ -14,7 +14,7 @@ import numpy as np
 from .chain import Chain
 from .rigid_motion import skew
 
-__all__ = ["BACKENDS", "fk", "fk_jacobian", "joint_axes"]
+__all__ = ["BACKENDS", "fk", "fk_jacobian", "joint_axes", "joint_frames"]
 
 BACKENDS = ("numpy", "pinocchio")
 
@@ -45,8 +45,11 @@ def _joint_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
 
 
-def _numpy_chain(chain: Chain, t: np.ndarray):
-    """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3)."""
+def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None):
+    """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3).
+
+    With ``frames`` a list, each joint's rotation before its motion (N, 3, 3) is appended.
+    """
     N, n = t.shape
     R = None  # None: identity (skips the products a base-aligned first joint does not need)
     p = np.zeros((N, 3))
@@ -64,6 +67,8 @@ def _numpy_chain(chain: Chain, t: np.ndarray):
                 R = R @ M[:3, :3]
         origins[k] = p
         axes_base[k] = chain.axes[k] if R is None else R @ chain.axes[k]
+        if frames is not None:
+            frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R)
         rot = _joint_rotations(chain.axes[k], t[:, k])
         R = rot if R is None else R @ rot
     T = np.zeros((N, 4, 4))
@@ -82,6 +87,21 @@ def _numpy_fk_jacobian(chain: Chain, t: np.ndarray):
     J[:, :3, :] = np.einsum("nij,knj->nik", R_t, v)
     J[:, 3:, :] = np.einsum("nij,knj->nik", R_t, w)
     return T, J
+
+
+def joint_frames(chain: Chain, t_rad) -> np.ndarray:
+    """Each joint's frame before its own rotation, in the base frame (N, n_joints, 4, 4).
+
+    Joint k's frame is placement k composed onto joint k-1's frame after its rotation.
+    """
+    t = _check(chain, t_rad)
+    rotations: list = []
+    _, origins, _ = _numpy_chain(chain, t, rotations)
+    F = np.zeros((t.shape[0], t.shape[1], 4, 4))
+    F[:, :, :3, :3] = np.stack(rotations, axis=1)
+    F[:, :, :3, 3] = np.swapaxes(origins, 0, 1)
+    F[:, :, 3, 3] = 1.0
+    return F
 
 
 def joint_axes(chain: Chain, t_rad) -> tuple[np.ndarray, np.ndarray]:

@@ -5,9 +5,10 @@ On the column-scaled data Jacobian (each column to unit norm, scale-free):
 - a parameter is *identifiable* when the data alone determine it (no null
   direction touches it);
 - the *datum rule* (DOMAIN.md): the solver estimates a maximal independent
-  set of parameters, chosen greedily with frames (base, tool) before
-  geometry before joint offsets; every other free parameter is held at its
-  nominal (offset 0) "by convention" and the frames absorb the direction.
+  set of parameters, chosen greedily with frames (base, tool) before joint
+  offsets before geometry; every other free parameter is held at its
+  nominal (offset 0, no geometry error) "by convention" and the frames (or
+  the offsets, for a geometry error that is a joint rotation) absorb it.
   Priors enter as pseudo-observations, so a prior on the base lets the data
   plus prior determine ``offset.q1`` (``determined_by = "prior"``).
 """
@@ -33,7 +34,7 @@ __all__ = [
 ]
 
 RANK_RTOL = 1e-8
-_GROUP_ORDER = ("base", "tool", "geom", "offset")
+_GROUP_ORDER = ("base", "tool", "offset", "geom")
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,7 @@ def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifia
         if p.group == "offset" and len(groups) == 1 and groups <= {"base", "tool"}:
             words = _axis_words(problem, p.joint, groups.pop())
         if words is None:
-            words = "a combination of " + ", ".join(partners)
+            words = partners[0] if len(partners) == 1 else "a combination of " + ", ".join(partners)
         sentences.append(f"{names[i]} ≡ {words}")
     return Identifiability(
         names, rank, s, identifiable, estimated, tuple(determined_by), tuple(sentences), datum_of

@@ -4,6 +4,10 @@ Model (DOMAIN.md), for pose i with encoder readings ``q_i``:
 
     T_world_tool(x) = T_world_base0 · E(rho_b, phi_b) · T_base_foot(q_i + dq) · T_foot_tool0 · E(rho_t, phi_t)
 
+With geometry parameters (``geom.<joint>.*``) each joint's placement in the
+chain becomes ``M_k · E_k`` (a small rigid motion in its own axes; a
+``length`` error moves it along the link).
+
 Residuals per pose, weighted by the noise model:
 - position ``(p_model - p_measured) / sigma_position`` in the world (iiwa base) frame [1];
 - orientation ``Log(R_measured^T R_model) / sigma_orientation`` [1] (full-pose data only).
@@ -17,17 +21,19 @@ planned) the residuals are zero and only the Jacobian is meaningful.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from .chain import Chain
-from .forward_kinematics import fk, fk_jacobian
+from .forward_kinematics import fk, fk_jacobian, joint_frames
 from .parameters import ParameterRegistry
 from .rigid_motion import (
     adjoint_inverse,
     exp_so3,
     frame_error,
+    inverse_transform,
     log_so3,
     right_jacobian_inv_so3,
     right_jacobian_so3,
@@ -95,6 +101,20 @@ class IdentificationProblem:
         self._offset_joints = np.array(
             [chain.joint_names.index(parameters[i].joint) for i in self._offset_idx], dtype=int
         )
+        self._geom_idx = parameters.group_indices("geom")
+        self._geom = []  # per geometry parameter: (joint index, local twist direction (6,) at zero error)
+        for i in self._geom_idx:
+            p = parameters[i]
+            k = chain.joint_names.index(p.joint)
+            twist = np.zeros(6)
+            if p.component == "length":
+                M = chain.placements[k]
+                twist[:3] = M[:3, :3].T @ (M[:3, 3] / np.linalg.norm(M[:3, 3]))
+            else:
+                twist["x y z rx ry rz".split().index(p.component)] = 1.0
+            self._geom.append((k, twist))
+        if self._geom_idx.size and backend != "numpy":
+            raise ValueError("geometry parameters need the numpy kinematics backend")
         self._base_idx = parameters.group_indices("base")
         self._tool_idx = parameters.group_indices("tool")
         if len(self._base_idx) != 6 or len(self._tool_idx) != 6:
@@ -131,6 +151,24 @@ class IdentificationProblem:
         t[:, self._offset_joints] += np.asarray(x)[self._offset_idx]
         return t
 
+    def _joint_errors(self, x) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Joint index -> (rho, phi) of its placement error at ``x``."""
+        errors: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for i, (k, twist) in zip(self._geom_idx, self._geom, strict=True):
+            rho, phi = errors.setdefault(k, (np.zeros(3), np.zeros(3)))
+            rho += twist[:3] * x[i]
+            phi += twist[3:] * x[i]
+        return errors
+
+    def chain_at(self, x) -> Chain:
+        """The chain with the geometry errors of ``x`` folded into its joint placements."""
+        if not self._geom_idx.size:
+            return self.chain
+        placements = self.chain.placements.copy()
+        for k, (rho, phi) in self._joint_errors(np.asarray(x, dtype=float)).items():
+            placements[k] = placements[k] @ frame_error(rho, phi)
+        return dataclasses.replace(self.chain, placements=placements)
+
     def frames(self, x) -> tuple[np.ndarray, np.ndarray]:
         """``(T_world_base, T_foot_tool)`` (4, 4) at parameters ``x``."""
         x = np.asarray(x, dtype=float)
@@ -143,7 +181,7 @@ class IdentificationProblem:
     def predict(self, x) -> np.ndarray:
         """Model tool poses ``T_world_tool`` (N, 4, 4) at parameters ``x``."""
         T_wb, T_ft = self.frames(x)
-        return T_wb @ fk(self.chain, self.joint_angles(x), self.backend) @ T_ft
+        return T_wb @ fk(self.chain_at(x), self.joint_angles(x), self.backend) @ T_ft
 
     def _measured(self, T_model: np.ndarray) -> np.ndarray:
         return T_model if self.T_world_tool_measured is None else self.T_world_tool_measured
@@ -172,12 +210,28 @@ class IdentificationProblem:
         x = np.asarray(x, dtype=float)
         N, n = self.n_poses, self.n_parameters
         T_wb, T_ft = self.frames(x)
-        T_bf, J_tip = fk_jacobian(self.chain, self.joint_angles(x), self.backend)
+        chain = self.chain_at(x)
+        t = self.joint_angles(x)
+        T_bf, J_tip = fk_jacobian(chain, t, self.backend)
         T_bt = T_bf @ T_ft  # base (corrected) -> tool
         T = T_wb @ T_bt
         # Local twists of the tool frame [v; w] per unit of each parameter: (N, 6, n).
         xi = np.zeros((N, 6, n))
         xi[:, :, self._offset_idx] = adjoint_inverse(T_ft) @ J_tip[:, :, self._offset_joints]
+        if self._geom_idx.size:
+            # a placement error of joint k is a twist in joint k's frame (after M_k E_k):
+            # rho along Exp(phi)^T, phi through Jr(phi), as for the base and tool
+            F = joint_frames(chain, t)
+            Ad_tool_from_tip = adjoint_inverse(T_ft)
+            errors = self._joint_errors(x)
+            to_tool = {  # joint k frame -> tool, (N, 6, 6), once per joint
+                k: np.swapaxes(adjoint_inverse(inverse_transform(F[:, k]) @ T_bf), 1, 2) @ Ad_tool_from_tip.T
+                for k in errors
+            }
+            for i, (k, twist) in zip(self._geom_idx, self._geom, strict=True):
+                phi = errors[k][1]
+                local = np.concatenate([exp_so3(phi).T @ twist[:3], right_jacobian_so3(phi) @ twist[3:]])
+                xi[:, :, i] = local @ to_tool[k]
         phi_t = x[self._tool_idx][3:]
         xi[:, :3, self._tool_idx[:3]] = exp_so3(phi_t).T
         xi[:, 3:, self._tool_idx[3:]] = right_jacobian_so3(phi_t)

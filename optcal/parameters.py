@@ -17,6 +17,7 @@ import numpy as np
 __all__ = ["FRAME_COMPONENTS", "Parameter", "ParameterRegistry", "default_registry"]
 
 FRAME_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
+GEOMETRY_LEVELS = ("offsets", "lengths", "full")
 _DEG_PER_RAD = 180.0 / np.pi
 
 
@@ -29,6 +30,9 @@ class Parameter:
         group: ``"offset"``, ``"base"``, ``"tool"`` or ``"geom"``.
         kind: ``"angle"`` [rad inside, deg at the edges] or ``"length"`` [m inside, mm at the edges].
         joint: the joint an offset (or geometry) parameter belongs to, else ``""``.
+        component: a geometry parameter's component: ``"length"`` (along the link
+            to the joint) or ``x y z rx ry rz`` (error of the joint's placement in
+            its own axes, like a frame's), else ``""``.
         prior_std: prior 1-sigma in SI units around the nominal value (0 error);
             ``None`` = free, ``0.0`` = held fixed at the nominal.
     """
@@ -38,6 +42,7 @@ class Parameter:
     kind: str
     joint: str = ""
     prior_std: float | None = None
+    component: str = ""
 
     @property
     def unit(self) -> str:
@@ -103,17 +108,42 @@ class ParameterRegistry:
         for name in prior_std:
             self.index(name)
         return ParameterRegistry(
-            Parameter(p.name, p.group, p.kind, p.joint, prior_std.get(p.name, p.prior_std))
+            Parameter(p.name, p.group, p.kind, p.joint, prior_std.get(p.name, p.prior_std), p.component)
             if p.name in prior_std
             else p
             for p in self._params
         )
 
 
-def default_registry(joint_names) -> ParameterRegistry:
-    """The paper's parameters: one offset per joint, base (6) and tool (6) errors."""
+def default_registry(joint_names, geometry: str = "offsets", placements=None) -> ParameterRegistry:
+    """The parameters of a geometry level.
+
+    - ``"offsets"``: the paper's: one offset per joint, base (6) and tool (6) errors;
+    - ``"lengths"``: plus one length error per link that has a length
+      (``geom.<joint>.length``: along the link from the previous joint to this one);
+    - ``"full"``: plus a complete per-joint error of each joint's placement
+      (``geom.<joint>.x … rz``, a small rigid motion in the joint frame's own axes,
+      like the base and tool). Complete, not minimal: the identifiability
+      analysis keeps a maximal independent set (the parallel q3-q4-q5 of the
+      leg cost no singular fit) and names what it drops.
+    ``placements`` (n, 4, 4) are the chain's, needed for ``"lengths"``.
+    """
+    if geometry not in GEOMETRY_LEVELS:
+        raise ValueError(f"unknown geometry level '{geometry}'; valid: {', '.join(GEOMETRY_LEVELS)}")
     params = [Parameter(f"offset.{j}", "offset", "angle", joint=j) for j in joint_names]
     for group in ("base", "tool"):
         for c in FRAME_COMPONENTS:
             params.append(Parameter(f"{group}.{c}", group, "length" if c in "xyz" else "angle"))
+    if geometry == "lengths":
+        for k, j in enumerate(joint_names):
+            if k > 0 and np.linalg.norm(np.asarray(placements)[k][:3, 3]) > 1e-12:
+                params.append(Parameter(f"geom.{j}.length", "geom", "length", joint=j, component="length"))
+    elif geometry == "full":
+        for j in joint_names:
+            for c in FRAME_COMPONENTS:
+                params.append(
+                    Parameter(
+                        f"geom.{j}.{c}", "geom", "length" if c in "xyz" else "angle", joint=j, component=c
+                    )
+                )
     return ParameterRegistry(params)

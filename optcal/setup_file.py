@@ -26,10 +26,14 @@ nominal frames, which calibrate needs)::
     [noise]                       # 1 sigma per axis (default: 0.15 mm, 0.01 deg)
     position_mm = 0.15
     orientation_deg = 0.01
+
+    [model]
+    geometry = "offsets"          # or "lengths" (link lengths) or "full" (every joint placement)
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -40,7 +44,7 @@ import numpy as np
 from .chain import Chain, load_chain, load_registered_chain
 from .errors import OptcalError, SetupError
 from .identification_problem import NoiseModel
-from .parameters import FRAME_COMPONENTS, ParameterRegistry, default_registry
+from .parameters import FRAME_COMPONENTS, GEOMETRY_LEVELS, ParameterRegistry, default_registry
 from .units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
 
 __all__ = ["DEFAULT_NOISE", "FrameSpec", "Setup", "load_setup", "parse_setup"]
@@ -56,6 +60,7 @@ _SCHEMA: dict[str, object] = {
     "offsets": {"prior_std_deg"},
     "noise": {"position_mm", "orientation_deg"},
     "measurer_tcp": {"xyz_m", "rpy_rad"},
+    "model": {"geometry"},
     "plan": {"joint_margin_deg", "measurer_margin_deg", "clearance_mm", "home_deg", "obstacles"},
 }
 PLAN_DEFAULTS = {"joint_margin_deg": 2.0, "measurer_margin_deg": 5.0, "clearance_mm": 20.0}
@@ -98,6 +103,16 @@ class PlanSettings:
     T_flange_tcp: np.ndarray
 
 
+def with_geometry(setup: Setup, geometry: str) -> Setup:
+    """The same setup at another geometry level (priors kept)."""
+    priors = {p.name: p.prior_std for p in setup.parameters if p.prior_std is not None}
+    chain = setup.chain
+    registry = default_registry(chain.joint_names, geometry, chain.placements).with_priors(
+        {k: v for k, v in priors.items() if not k.startswith("geom.")}
+    )
+    return dataclasses.replace(setup, parameters=registry)
+
+
 @dataclass(frozen=True)
 class Setup:
     """A parsed setup file, in SI units.
@@ -109,7 +124,7 @@ class Setup:
         base: nominal ``T_world_base`` (iiwa base -> limb base) and prior.
         tool: nominal ``T_foot_tool`` (limb tip -> iiwa tool frame) and prior.
         noise: measurement noise (1 sigma per axis).
-        parameters: the parameter registry with the setup's priors.
+        parameters: the parameter registry with the setup's priors (and ``[model] geometry`` level).
         plan: the planner's settings (``[plan]``, ``[measurer_tcp]``).
         raw: the parsed TOML, for tables other modules own.
     """
@@ -331,7 +346,14 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
             deg_to_rad(_positive(noise_values["orientation_deg"], "[noise] orientation_deg", path))
         ),
     )
-    registry = default_registry(chain.joint_names).with_priors(
+    model = raw.get("model", {})
+    _check_keys("[model]", model, _SCHEMA["model"], path)
+    geometry = model.get("geometry", "offsets")
+    if geometry not in GEOMETRY_LEVELS:
+        raise SetupError(
+            f"{path}: [model] geometry = {geometry!r} is not a model level; valid: {', '.join(GEOMETRY_LEVELS)}"
+        )
+    registry = default_registry(chain.joint_names, geometry, chain.placements).with_priors(
         {**_offset_priors(chain, raw, path), **base_priors, **tool_priors}
     )
     return Setup(path, chain, measurer, base, tool, noise, registry, _plan(chain, raw, path), raw)

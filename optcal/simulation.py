@@ -21,9 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .chain import Chain
 from .errors import SetupError
 from .identification_problem import IdentificationProblem
 from .measurement_file import PoseSet
+from .parameters import default_registry
 from .rigid_motion import exp_so3
 from .setup_file import Setup
 from .units import deg_to_rad, transform_from_xyz_rpy
@@ -38,11 +40,14 @@ class Truth:
     Attributes:
         offsets_rad: (n_joints,) true dq [rad].
         T_world_base, T_foot_tool: (4, 4) true frames.
+        chain: the true limb geometry when it differs from the setup's model (link
+            length errors, axis misalignments), else None.
     """
 
     offsets_rad: np.ndarray
     T_world_base: np.ndarray
     T_foot_tool: np.ndarray
+    chain: Chain | None = None
 
 
 def parse_truth(raw: dict, setup: Setup, path: str = "<string>") -> Truth:
@@ -93,8 +98,9 @@ def load_truth(path, setup: Setup) -> Truth:
 
 def true_poses(setup: Setup, q_rad, truth: Truth) -> np.ndarray:
     """Noise-free ``T_world_tool`` (N, 4, 4) of the true robot at encoder readings ``q_rad``."""
+    chain = setup.chain if truth.chain is None else truth.chain
     problem = IdentificationProblem(
-        setup.chain, setup.parameters, q_rad, truth.T_world_base, truth.T_foot_tool, setup.noise
+        chain, default_registry(chain.joint_names), q_rad, truth.T_world_base, truth.T_foot_tool, setup.noise
     )
     x = problem.zero()
     x[problem.parameters.group_indices("offset")] = truth.offsets_rad

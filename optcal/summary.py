@@ -8,7 +8,7 @@ from .calibration_result import CalibrationResult, ResidualStats
 from .parameters import FRAME_COMPONENTS
 from .units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 
-__all__ = ["calibration_summary", "plan_summary"]
+__all__ = ["calibration_summary", "holdout_summary", "plan_summary"]
 
 
 def _fmt_stats(stats: ResidualStats, which: str) -> str:
@@ -150,4 +150,23 @@ def plan_summary(plan) -> str:
         f"(unordered {np.rad2deg(t['selection_order']):.0f} deg)"
     )
     lines.append("time: " + ", ".join(f"{k} {v:.2f} s" for k, v in plan.timings_s.items()))
+    return "\n".join(lines)
+
+
+def holdout_summary(holdout: dict) -> str:
+    """The held-out validation table: fit and prediction residuals per geometry level."""
+    lines = [
+        f"Held-out validation: {holdout['n_test']} of {holdout['n_train'] + holdout['n_test']} poses held out "
+        f"(seed {holdout['seed']})",
+        f"  {'model':<8} {'estimated':>9} {'fit rms mm':>11} {'held-out rms mm':>16} {'held-out max mm':>16}"
+        f" {'held-out rms deg':>17}",
+    ]
+    for level, row in holdout["levels"].items():
+        ho = row["held_out"]
+        ori = "—" if ho["orientation_deg"] is None else f"{ho['orientation_deg']['rms']:.5f}"
+        lines.append(
+            f"  {level:<8} {row['n_estimated']:>4d}/{row['n_parameters']:<4d} {row['fit']['position_mm']['rms']:11.4f}"
+            f" {ho['position_mm']['rms']:16.4f} {ho['position_mm']['max']:16.4f}"
+            f" {ori:>17}"
+        )
     return "\n".join(lines)

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..calibration_result import CalibrationResult
 from ..datum import to_datum
+from ..errors import SetupError
 from ..forward_kinematics import fk, fk_jacobian
 from ..identifiability import Identifiability, analyse_identifiability
 from ..identification_problem import IdentificationProblem
@@ -195,8 +196,13 @@ def solve_two_step(
             coupling of q5 and the tool, often thousands of rounds).
     """
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
-    ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     reg = problem.parameters
+    if reg.group_indices("geom").size:
+        raise SetupError(
+            "the paper's two-step algorithm estimates offsets, base and tool only; use --method lm "
+            'for [model] geometry = "lengths" or "full"'
+        )
+    ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     T_exp = problem.T_world_tool_measured
     one_round = _Round(problem)
     x, converged, largest, iteration = _iterate(
