@@ -54,13 +54,20 @@ def _cmd_calibrate(args) -> int:
         "offsets.csv": offsets_csv(result),
         "calibrated.urdf": calibrated_urdf(result.problem.chain_at(result.x), T_wb, T_ft, offsets),
     }
+    report = None
+    if args.report:
+        from reports.html_report import render_calibration_report  # matplotlib: only when asked
+
+        report = render_calibration_report(result)
     out = Path(args.out)
     for name, content in files.items():
         write_text_atomic(out / name, content)
+    if report is not None:
+        report.write(out)
     print(calibration_summary(result))
     if holdout is not None:
         print(holdout_summary(holdout))
-    print(f"wrote {out}/calibration.json, offsets.csv, calibrated.urdf")
+    print(f"wrote {out}/calibration.json, offsets.csv, calibrated.urdf" + (", report.html" if report else ""))
     return 0 if result.converged else 1
 
 
@@ -191,6 +198,9 @@ def _parser() -> argparse.ArgumentParser:
         help="fraction of poses held out to validate every geometry level (e.g. 0.2)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the held-out split (default 0)")
+    p.add_argument(
+        "--report", action="store_true", help="also write DIR/report.html (self-contained) and figures"
+    )
     p.add_argument(
         "--std-from",
         default="model",

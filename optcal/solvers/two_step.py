@@ -255,6 +255,8 @@ def solve_two_step(
         start=start,
         converged=converged,
     )
+    # the studentised outlier test assumes the weighted joint optimum, which two-step is not
+    joint = dataclasses.replace(joint, outliers=None)
     if cov_2s is None:
         return dataclasses.replace(joint, extra={"two_step": {"offsets_as_iterated_deg": echoed}})
     # Report the two-step estimator's own precision where the data determine a parameter;
