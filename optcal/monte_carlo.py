@@ -52,14 +52,21 @@ class MonteCarlo:
                     "ratio": float(e / p),
                 }
                 for n, p, e, r, f in zip(
-                    self.names, self.predicted_std, self.empirical_std, self.rmse, self.to_display, strict=True
+                    self.names,
+                    self.predicted_std,
+                    self.empirical_std,
+                    self.rmse,
+                    self.to_display,
+                    strict=True,
                 )
             },
             "units": "deg for offsets and rotations, mm for translations",
         }
 
 
-def monte_carlo(problem: IdentificationProblem, n_runs: int, x_true=None, seed: int = 0, progress=None) -> MonteCarlo:
+def monte_carlo(
+    problem: IdentificationProblem, n_runs: int, x_true=None, seed: int = 0, progress=None
+) -> MonteCarlo:
     """Simulate ``n_runs`` sessions of ``problem``'s poses and calibrate each with ``lm``."""
     x_true = problem.zero() if x_true is None else np.asarray(x_true, dtype=float)
     design = problem.replace(T_world_tool_measured=None)
@@ -74,7 +81,9 @@ def monte_carlo(problem: IdentificationProblem, n_runs: int, x_true=None, seed: 
     for run in range(n_runs):
         T = T_true.copy()
         T[:, :3, 3] += rng.normal(0.0, problem.noise.sigma_position_m, size=(N, 3))
-        T[:, :3, :3] = T[:, :3, :3] @ exp_so3(rng.normal(0.0, problem.noise.sigma_orientation_rad, size=(N, 3)))
+        T[:, :3, :3] = T[:, :3, :3] @ exp_so3(
+            rng.normal(0.0, problem.noise.sigma_orientation_rad, size=(N, 3))
+        )
         result = solve_lm(design.replace(T_world_tool_measured=T), ident)
         converged += int(result.converged)
         estimates.append(result.x[est])
