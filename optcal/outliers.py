@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincc
 
 __all__ = ["LOSSES", "ROBUST_SCALE", "OutlierReport", "loss_weights", "studentised_outliers"]
 
@@ -74,5 +74,5 @@ def studentised_outliers(
     # leverage 1 (a pose the estimate fits exactly) carries no residual information
     M = M + 1e-12 * np.eye(rows_per_pose)
     t = np.einsum("ni,ni->n", rb, np.linalg.solve(M, rb[..., None])[..., 0])
-    p = chi2.sf(t, rows_per_pose)
+    p = gammaincc(rows_per_pose / 2.0, t / 2.0)  # chi-square upper tail
     return OutlierReport(t, p, p < ALPHA / N, rows_per_pose)

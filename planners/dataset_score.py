@@ -23,7 +23,6 @@ from scipy.stats import chi2
 
 from optcal.calibration import calibrate
 from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
 from optcal.measurement_file import PoseSet
 from optcal.monte_carlo import monte_carlo
 from optcal.observability import indices_of_jacobian
@@ -35,7 +34,7 @@ from .selection import exchange, greedy
 from .session_plan import design_problem
 from .workspace import shared_workspace
 
-__all__ = ["score_dataset", "SCHEMA"]
+__all__ = ["SCHEMA", "score_dataset"]
 
 SCHEMA = "optcal.score/1"
 
@@ -109,10 +108,12 @@ def score_dataset(
     for k in range(1, min(3, s.size) + 1):
         v = Vt[-k]
         top = np.argsort(-np.abs(v))[:4]
-        weakest.append({
-            "singular_value_scaled": float(s[-k]),
-            "components": {reg[est[j]].name: float(v[j]) for j in top if abs(v[j]) > 0.05},
-        })
+        weakest.append(
+            {
+                "singular_value_scaled": float(s[-k]),
+                "components": {reg[est[j]].name: float(v[j]) for j in top if abs(v[j]) > 0.05},
+            }
+        )
     doc["weakest_directions"] = weakest
 
     # leverage: what removing each pose costs (log det drop, worst std increase)
@@ -128,9 +129,13 @@ def score_dataset(
             Fi = F - blocks[i].T @ blocks[i]
             std_i = np.sqrt(np.diag(np.linalg.inv(Fi)))
             j = int(np.argmax(std_i / std0))
-            entry.update(worst_std_increase_percent=float(100 * (std_i[j] / std0[j] - 1)), parameter=reg[est[j]].name)
+            entry.update(
+                worst_std_increase_percent=float(100 * (std_i[j] / std0[j] - 1)), parameter=reg[est[j]].name
+            )
         else:
-            entry.update(worst_std_increase_percent=None, parameter="the data lose a parameter without this pose")
+            entry.update(
+                worst_std_increase_percent=None, parameter="the data lose a parameter without this pose"
+            )
         leverage.append(entry)
     doc["leverage"] = sorted(leverage, key=lambda e: -e["log_det_drop"])
 
@@ -140,7 +145,8 @@ def score_dataset(
         p_value = float(chi2.sf(rss, dof))
         doc["measurements"] = {
             "noise_estimate": {
-                "position_mm": result.noise_position_mm, "orientation_deg": result.noise_orientation_deg,
+                "position_mm": result.noise_position_mm,
+                "orientation_deg": result.noise_orientation_deg,
             },
             "chi2_per_dof": result.chi2_per_dof,
             "chi2_p_value": p_value,
@@ -152,7 +158,9 @@ def score_dataset(
     if setup.measurer is not None:
         t = time.perf_counter()
         chain = setup.chain
-        q_pool, _ = candidate_pool(chain.lower_rad, chain.upper_rad, pool_size, setup.plan.joint_margin_rad, seed)
+        q_pool, _ = candidate_pool(
+            chain.lower_rad, chain.upper_rad, pool_size, setup.plan.joint_margin_rad, seed
+        )
         feas = shared_workspace(setup, q_pool, progress=progress)
         ok = np.flatnonzero(feas.ok)
         times["pool and feasibility"] = time.perf_counter() - t

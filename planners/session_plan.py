@@ -129,7 +129,9 @@ class SessionPlan:
 def design_problem(setup: Setup, q_rad) -> IdentificationProblem:
     """The setup's identification problem at poses ``q_rad`` without measurements (a design)."""
     if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        raise SetupError(f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)")
+        raise SetupError(
+            f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
+        )
     return IdentificationProblem(
         setup.chain, setup.parameters, q_rad, setup.base.T_nominal, setup.tool.T_nominal, setup.noise
     )
@@ -172,7 +174,9 @@ def plan_session(
     chain, plan = setup.chain, setup.plan
     t = time.perf_counter()
     try:
-        q_pool, source = candidate_pool(chain.lower_rad, chain.upper_rad, pool_size, plan.joint_margin_rad, seed)
+        q_pool, source = candidate_pool(
+            chain.lower_rad, chain.upper_rad, pool_size, plan.joint_margin_rad, seed
+        )
     except ValueError as err:
         raise SetupError(f"{setup.path}: [plan] joint_margin_deg: {err}") from None
     feas = shared_workspace(setup, q_pool, progress=progress)
@@ -215,6 +219,7 @@ def plan_session(
     bound = d_optimal_bound(blocks, n_poses, F0=F0)
     times["bound"] = time.perf_counter() - t
 
+    t = time.perf_counter()
     summary = _summary("optimised", problem, est, F0, picked, bound)
     baselines = [_summary("random", problem, est, F0, random_design(ok.size, n_poses, seed), bound)]
     corners = corner_poses(chain.lower_rad, chain.upper_rad, max(plan.joint_margin_rad, np.deg2rad(5.0)))
@@ -222,9 +227,11 @@ def plan_session(
     if corner_ok.sum() >= 3:
         cp = design_problem(setup, corners[corner_ok])
         k_c = int(corner_ok.sum())
-        b_c = bound if k_c == n_poses else d_optimal_bound(blocks, min(k_c, ok.size), F0=F0)
+        # a looser (still certified) bound is enough to rank a baseline
+        b_c = bound if k_c == n_poses else d_optimal_bound(blocks, min(k_c, ok.size), F0=F0, gap_tol=1e-3)
         baselines.append(_summary("paper recipe", cp, est, F0, np.arange(k_c), b_c))
     pool["paper_recipe_feasible_corners"] = int(corner_ok.sum())
+    times["baselines"] = time.perf_counter() - t
 
     sweep_out = None
     if sweep is not None:
@@ -244,12 +251,25 @@ def plan_session(
     start = plan.home_rad if plan.home_rad is not None else (chain.lower_rad + chain.upper_rad) / 2
     q_sel = q_pool[ok][picked]
     order = travel_order(q_sel, start)
-    travel = {"selection_order": path_length(q_sel, start), "measuring_order": path_length(q_sel[order], start)}
+    travel = {
+        "selection_order": path_length(q_sel, start),
+        "measuring_order": path_length(q_sel[order], start),
+    }
     final = picked[order]
     q_plan = q_pool[ok][final]
     T_pred = setup.base.T_nominal @ fk(chain, q_plan) @ setup.tool.T_nominal
     summary = DesignSummary(**{**summary.__dict__, "indices": ok[final]})
     return SessionPlan(
-        setup, q_plan, feas.q_measurer_rad[ok][final], T_pred, summary, baselines, bound, criterion, pool,
-        sweep_out, travel, times,
+        setup,
+        q_plan,
+        feas.q_measurer_rad[ok][final],
+        T_pred,
+        summary,
+        baselines,
+        bound,
+        criterion,
+        pool,
+        sweep_out,
+        travel,
+        times,
     )
