@@ -1,7 +1,8 @@
 """Lab-ready order: consecutive poses close in joint space, from a start configuration.
 
 Nearest-neighbour tour from the start, improved by 2-opt moves on the open
-path (the session does not return home). Distances are the largest joint
+path (the session does not return home); the first pose stays the one
+nearest to the start. Distances are the largest joint
 motion between two poses [rad] (the slowest joint sets the travel time).
 """
 
@@ -43,7 +44,7 @@ def travel_order(q_rad, start_rad, max_passes: int = 50) -> np.ndarray:
     D = _dist(pts[:, None, :], pts[None, :, :])
     for _ in range(max_passes):
         improved = False
-        for i in range(1, len(path) - 1):
+        for i in range(2, len(path) - 1):  # the first pose stays the one nearest the start
             a, b = path[i - 1], path[i]
             # reverse path[i:j+1]; the last edge may be open (j = end)
             c, dd = path[i:], np.append(path[i + 1 :], -1)

@@ -1,0 +1,177 @@
+"""Issue 4: candidates, the shared workspace, plans with a certificate, baselines, order, files."""
+
+import csv
+import io
+import json
+
+import numpy as np
+import pytest
+
+from optcal.cli import main
+from optcal.forward_kinematics import fk
+from optcal.rigid_motion import inverse_transform
+from optcal.setup_file import load_setup
+from planners.candidates import candidate_pool
+from planners.plan_files import plan_csv
+from planners.session_plan import plan_session
+from planners.travel_order import path_length, travel_order
+from planners.workspace import shared_workspace
+from tests.test_setup_file import EXAMPLE
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return load_setup(EXAMPLE)
+
+
+@pytest.fixture(scope="module")
+def small_plan(setup):
+    return plan_session(setup, 20, pool_size=3000, seed=1, sweep=(18, 24))
+
+
+def test_candidates_are_reproducible_inside_the_margin_and_biased_to_the_limits(setup):
+    lo, hi = setup.chain.lower_rad, setup.chain.upper_rad
+    margin = np.deg2rad(2.0)
+    q, source = candidate_pool(lo, hi, 5000, margin, seed=3)
+    q2, _ = candidate_pool(lo, hi, 5000, margin, seed=3)
+    np.testing.assert_array_equal(q, q2)
+    assert np.all(q >= lo + margin - 1e-12) and np.all(q <= hi - margin + 1e-12)
+    at_limit = np.isclose(q, lo + margin) | np.isclose(q, hi - margin)
+    assert np.all(at_limit[source == "corners"])
+    assert at_limit.mean() > 0.25  # far more than a uniform pool (0)
+    with pytest.raises(ValueError, match="no range"):
+        candidate_pool(lo, hi, 10, margin_rad=1.0)
+
+
+def test_feasible_candidates_are_reachable_within_the_margin_and_clear(setup):
+    q, _ = candidate_pool(
+        setup.chain.lower_rad, setup.chain.upper_rad, 2000, setup.plan.joint_margin_rad, seed=0
+    )
+    feas = shared_workspace(setup, q)
+    ok = feas.ok
+    assert 0.2 < ok.mean() < 0.9
+    arm = setup.measurer
+    qa = feas.q_measurer_rad[ok]
+    m = setup.plan.measurer_margin_rad
+    assert np.all(qa >= arm.lower_rad + m - 1e-9) and np.all(qa <= arm.upper_rad - m + 1e-9)
+    T_target = (
+        setup.base.T_nominal
+        @ fk(setup.chain, q[ok])
+        @ setup.tool.T_nominal
+        @ inverse_transform(setup.plan.T_flange_tcp)
+    )
+    np.testing.assert_allclose(fk(arm, qa), T_target, atol=1e-9)
+    assert np.all(feas.clearance_m[ok] >= setup.plan.clearance_m)
+    assert set(feas.counts()) <= {
+        "ok",
+        "out of reach",
+        "joint limits",
+        "leg-measurer clearance",
+        "obstacle clearance",
+    }
+
+
+def test_an_obstacle_removes_candidates(setup, tmp_path):
+    text = EXAMPLE.read_text() + (
+        '\n[[plan.obstacles]]\nname = "table"\na_m = [0.2, -1.0, 0.35]\nb_m = [0.2, 1.0, 0.35]\nradius_m = 0.1\n'
+    )
+    (tmp_path / "s.toml").write_text(text)
+    with_table = load_setup(tmp_path / "s.toml")
+    q, _ = candidate_pool(
+        setup.chain.lower_rad, setup.chain.upper_rad, 1000, setup.plan.joint_margin_rad, seed=0
+    )
+    a, b = shared_workspace(setup, q), shared_workspace(with_table, q)
+    assert b.ok.sum() < a.ok.sum() and np.all(~b.ok | a.ok)
+    assert b.counts().get("obstacle clearance", 0) > 0
+
+
+def test_plan_is_certified_and_beats_the_baselines(small_plan):
+    doc = small_plan.to_json()
+    eff = doc["D_efficiency"]
+    assert 0.9 < eff <= 1.0
+    assert doc["plan"]["D_log_det"] <= doc["bound"]["D_log_det_upper"]
+    random = doc["baselines"]["random"]
+    assert random["D_efficiency"] < eff
+    assert "paper recipe" in doc["baselines"]
+    for name, std in doc["predicted_std"].items():
+        assert std is None or std <= random["predicted_std"][name] * 1.5, name
+    assert doc["pool"]["feasible"] > 20 and doc["pool"]["failed"]
+    # the sweep is non-increasing in every parameter (nested greedy designs)
+    for name, values in doc["sweep"]["predicted_std"].items():
+        assert np.all(np.diff(values) <= 1e-12), name
+    assert doc["sweep"]["sizes"] == list(range(18, 25))
+
+
+def test_measuring_order_starts_near_the_centre_and_shortens_travel(small_plan, setup):
+    centre = (setup.chain.lower_rad + setup.chain.upper_rad) / 2
+    t = small_plan.travel_rad
+    assert t["measuring_order"] <= t["selection_order"]
+    first = np.abs(small_plan.q_rad - centre).max(axis=1)
+    assert np.argmin(first) == 0  # the session starts at the pose nearest the centre (no home_deg given)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1, 1, (30, 4))
+    order = travel_order(q, np.zeros(4))
+    assert sorted(order) == list(range(30))
+    assert path_length(q[order], np.zeros(4)) < path_length(q, np.zeros(4))
+
+
+def test_plan_csv_is_a_pose_list_with_measurer_joints_and_predicted_pose(small_plan, setup):
+    rows = list(csv.DictReader(io.StringIO(plan_csv(small_plan))))
+    assert len(rows) == 20
+    assert list(rows[0])[:7] == ["pose", "q1", "q2", "q3", "q4", "q5", "q6"]
+    assert {"a1", "a7", "pred_x", "pred_c"} <= set(rows[0])
+    q_deg = np.array([[float(r[j]) for j in setup.chain.joint_names] for r in rows])
+    np.testing.assert_allclose(np.deg2rad(q_deg), small_plan.q_rad, atol=1e-12)
+
+
+def test_plan_then_simulate_then_calibrate_from_the_command_line(tmp_path, capsys):
+    rc = main(
+        ["plan", "--setup", str(EXAMPLE), "--poses", "24", "--pool", "2000", "--out", str(tmp_path / "p")]
+    )
+    assert rc == 0
+    assert "D-efficiency" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "p" / "plan.json").read_text())
+    assert doc["schema"] == "optcal.plan/1" and doc["n_poses"] == 24
+    truth = EXAMPLE.parent / "truth.toml"
+    assert (
+        main(
+            [
+                "simulate",
+                "--setup",
+                str(EXAMPLE),
+                "--plan",
+                str(tmp_path / "p" / "plan.csv"),
+                "--truth",
+                str(truth),
+                "--out",
+                str(tmp_path / "m.csv"),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "calibrate",
+                "--setup",
+                str(EXAMPLE),
+                "--data",
+                str(tmp_path / "m.csv"),
+                "--out",
+                str(tmp_path / "c"),
+            ]
+        )
+        == 0
+    )
+
+
+def test_plan_bad_input_exits_2(tmp_path, capsys):
+    rc = main(
+        ["plan", "--setup", str(EXAMPLE), "--poses", "10", "--criterion", "G", "--out", str(tmp_path / "p")]
+    )
+    assert rc == 2 and "needs --test-poses" in capsys.readouterr().err
+    rc = main(
+        ["plan", "--setup", str(EXAMPLE), "--poses", "10", "--sweep", "9-20", "--out", str(tmp_path / "p")]
+    )
+    assert rc == 2 and "--sweep must be MIN:MAX" in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()
