@@ -13,8 +13,9 @@ signs); the shoulder-elbow-wrist triangle may then turn about the SW line by
 the elbow (arm) angle psi; each spherical joint splits its rotation into three
 angles with two signs of the middle one. A pose has 8 branches per psi,
 indexed ``b = 4 * elbow + 2 * shoulder + wrist`` (0: + sign, 1: - sign of
-the acos). psi = 0 puts the elbow axis along ``SW x axis1`` (axis 2 where SW
-is along axis 1); for the iiwa that is a3 = 0 with a2 > 0.
+the acos). psi = 0 puts the elbow axis (its part normal to SW) along
+``SW x axis 1`` (``SW x axis 2`` where SW is along axis 1); for the iiwa that
+is a3 = 0 with a2 > 0 (a3 = 0 with a2 < 0 is psi = pi).
 
 :func:`reachability` sweeps psi over a grid and keeps the solution with the
 most margin to the joint limits; :func:`numeric_reachability` is the generic
@@ -24,16 +25,15 @@ most margin to the joint limits; :func:`numeric_reachability` is the generic
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from optcal.chain import Chain
 from optcal.errors import ModelError, SolverError
 from optcal.forward_kinematics import fk, fk_jacobian, joint_axes
-from optcal.rigid_motion import log_so3, right_jacobian_inv_so3
+from optcal.rigid_motion import log_so3, right_jacobian_inv_so3, skew
 
 __all__ = [
     "REASONS",
@@ -56,16 +56,36 @@ _LOCK_TOL = 1e-12  # squared size of the off-axis part below which a spherical j
 _EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (rounding at full stretch)
 _SOLUTION_TOL = 1e-9  # [m] and [rad]: a closed-form solution that misses the target by more is a bug
 _TWO_PI = 2.0 * np.pi
+_BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
 
 
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+_BLAS_ONE_THREAD = 200_000  # multiply-adds per call: OpenBLAS threads products above 262144
+
+
+def _times(v, M):
+    """Rows (..., k) times a small matrix (k, m), in BLAS calls small enough to stay on this thread.
+
+    OpenBLAS would run a tall product on its thread pool, whose threads then
+    spin and take the other cores from the caller.
+    """
+    flat = v.reshape(-1, v.shape[-1])
+    rows = max(1, _BLAS_ONE_THREAD // M.size)
+    if flat.shape[0] <= rows:
+        return (flat @ M).reshape(*v.shape[:-1], M.shape[1])
+    out = np.empty((flat.shape[0], M.shape[1]))
+    for k in range(0, flat.shape[0], rows):
+        np.matmul(flat[k : k + rows], M, out=out[k : k + rows])
+    return out.reshape(*v.shape[:-1], M.shape[1])
+
+
 def _rodrigues(axis: np.ndarray, angle, v):
     """``Rot(axis, angle) v`` for a fixed unit axis (3,), angles (...), vectors (..., 3)."""
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    par = (v @ axis)[..., None] * axis
+    par = np.einsum("...i,i->...", v, axis)[..., None] * axis
     return par + c * (v - par) + s * np.cross(axis, v)
 
 
@@ -97,6 +117,21 @@ def _meeting_point(origins: np.ndarray, axes: np.ndarray, names: str) -> np.ndar
     return point
 
 
+def _folds(ea, eb, ec, X, Y, phi):
+    """Off-axis parts of ``Rot(eb, t) ec`` (in X) and ``Rot(eb, -t) ea`` (in Y) at ``t = phi ± delta``.
+
+    Each (2, 3): component k = ``f[k, 0] + f[k, 1] cos(delta) ± f[k, 2] sin(delta)``.
+    """
+    cphi, sphi = np.cos(phi), np.sin(phi)
+
+    def fold(par, perp, side, basis):
+        V = np.stack([par, perp, side]) @ basis[1:].T  # (3, 2): constant, cos t, sin t
+        return np.stack([V[0], V[1] * cphi + V[2] * sphi, V[2] * cphi - V[1] * sphi], axis=1)
+
+    par_c, par_a = (eb @ ec) * eb, (ea @ eb) * eb
+    return fold(par_c, ec - par_c, np.cross(eb, ec), X), fold(par_a, ea - par_a, np.cross(ea, eb), Y)
+
+
 @dataclass(frozen=True, eq=False)
 class _SphericalGroup:
     """Constants to split ``R = Rot(ea, ta) Rot(eb, tb) Rot(ec, tc)`` (axes in base, zero config).
@@ -104,6 +139,9 @@ class _SphericalGroup:
     ``X`` (rows ea, xa, ya) and ``Y`` (rows ec, xc, yc) are the bases the
     five needed entries of ``X R Y^T`` are taken in: ``g = ea·R ec`` gives tb,
     ``u = R ec`` (off ea) gives ta, ``w = R^T ea`` (off ec) gives tc.
+    ``euler``: ec is parallel to ea and eb perpendicular to both (z-y-z like),
+    so the off-axis parts of the + branch lie along xa and xc and each outer
+    angle is one atan2 for both branches.
     """
 
     axes: np.ndarray
@@ -112,60 +150,119 @@ class _SphericalGroup:
     k0: float  # g = k0 + rho cos(tb - phi)
     rho: float
     phi: float
-    v_fold: np.ndarray  # (2, 3): off-ea part of Rot(eb, tb) ec = f0 + f1 x ± f2 sin(delta)
-    z_fold: np.ndarray  # (2, 3): off-ec part of Rot(eb, -tb) ea, same form
+    v_fold: np.ndarray
+    z_fold: np.ndarray
+    euler: bool
 
     @classmethod
-    def build(cls, ea, eb, ec) -> _SphericalGroup:
+    def build(cls, ea, eb, ec, allow_euler: bool = True) -> _SphericalGroup:
         X, Y = _orthonormal_frame(ea), _orthonormal_frame(ec)
-        k0 = (ea @ eb) * (eb @ ec)
+        k0 = float((ea @ eb) * (eb @ ec))
         a, b = ea @ ec - k0, ea @ np.cross(eb, ec)
         rho, phi = float(np.hypot(a, b)), float(np.arctan2(b, a))
-        cphi, sphi = np.cos(phi), np.sin(phi)
-
-        def fold(first, axis, other):
-            # Rot(axis, t) first = par + cos t perp + sin t (axis x first), then t = phi ± delta
-            par = (axis @ first) * axis
-            V = np.stack([par, first - par, np.cross(axis, first)]) @ other[1:].T  # (3, 2)
-            return np.stack([V[0], V[1] * cphi + V[2] * sphi, V[2] * cphi - V[1] * sphi], axis=1)
-
-        v_fold = fold(ec, eb, X)
-        # Rot(eb, -t) ea = par + cos t perp + sin t (ea x eb)
-        par = (ea @ eb) * eb
-        V = np.stack([par, ea - par, np.cross(ea, eb)]) @ Y[1:].T
-        z_fold = np.stack([V[0], V[1] * cphi + V[2] * sphi, V[2] * cphi - V[1] * sphi], axis=1)
-        return cls(np.stack([ea, eb, ec]), X, Y, float(k0), rho, phi, v_fold, z_fold)
+        phi = 0.0 if abs(phi) < 1e-15 else phi
+        v_fold, z_fold = _folds(ea, eb, ec, X, Y, phi)
+        euler = allow_euler and max(np.abs(v_fold[:, :2]).max(), np.abs(z_fold[:, :2]).max()) < 1e-12
+        if euler:
+            xa = _unit(v_fold[0, 2] * X[1] + v_fold[1, 2] * X[2])
+            xc = _unit(z_fold[0, 2] * Y[1] + z_fold[1, 2] * Y[2])
+            # Y left-handed (y = xc x ec) so that tc of the + branch is atan2(w_y, w_x)
+            X, Y = np.stack([ea, xa, np.cross(ea, xa)]), np.stack([ec, xc, np.cross(xc, ec)])
+            v_fold, z_fold = _folds(ea, eb, ec, X, Y, phi)
+        return cls(np.stack([ea, eb, ec]), X, Y, k0, rho, phi, v_fold, z_fold, euler)
 
     def angles(self, vals: np.ndarray):
-        """Three angles (2, ...) [rad], one per sign of the middle one, from the entries (5, ...).
+        """Three angles (2, ...) in [-pi, pi], one per sign of the middle one, from the entries (5, ...).
 
         ``vals`` = (g, u_x, u_y, w_x, w_y). Returns ``(ta, tb, tc, locked)``;
         NaN where the rotation is not of this form. ``locked`` (...) marks
-        entries where ea, eb, ec' are nearly coplanar (tc must be refined).
+        entries where the outer angles are (nearly) undetermined on their own,
+        so that tc must be refined from the whole rotation.
         """
         g, ux, uy, wx, wy = vals
-        uu = ux * ux + uy * uy
-        ww = wx * wx + wy * wy
-        # 1 -+ x from the off-axis parts: acos(g) loses half the digits near g = +-1
-        one_m_g = np.where(g > 0.0, uu / (1.0 + np.abs(g)), 1.0 - g)
-        one_p_g = np.where(g < 0.0, uu / (1.0 + np.abs(g)), 1.0 + g)
-        x = (g - self.k0) / self.rho
-        prod = ((self.k0 + self.rho - 1.0) + one_m_g) * ((self.rho - self.k0 - 1.0) + one_p_g)
-        prod /= self.rho * self.rho
-        prod[prod < -_EDGE_TOL] = np.nan
-        sd = np.sqrt(np.maximum(prod, 0.0))
-        delta = np.arctan2(sd, x)
-        tb = np.stack([self.phi + delta, self.phi - delta])
+        ta, tb, tc = (np.empty((2, *g.shape)) for _ in range(3))
+        if self.euler:
+            delta, locked = self._delta(g, ux, uy)
+            tb[0] = delta
+            for out, (y_, x_) in ((ta, (uy, ux)), (tc, (wy, wx))):  # Y's y axis is flipped
+                np.arctan2(y_, x_, out=out[0])
+                np.copysign(np.pi, out[0], out=out[1])
+                np.subtract(out[0], out[1], out=out[1])
+        else:
+            uu = ux * ux + uy * uy
+            ww = wx * wx + wy * wy
+            # 1 -+ x from the off-axis parts: acos(g) loses half the digits near g = +-1
+            x = (g - self.k0) / self.rho
+            one_m_g = np.where(g > 0.0, uu / (1.0 + np.abs(g)), 1.0 - g)
+            one_p_g = np.where(g < 0.0, uu / (1.0 + np.abs(g)), 1.0 + g)
+            prod = ((self.k0 + self.rho - 1.0) + one_m_g) * ((self.rho - self.k0 - 1.0) + one_p_g)
+            prod /= self.rho * self.rho
+            prod[prod < -_EDGE_TOL] = np.nan
+            sd = np.sqrt(np.maximum(prod, 0.0))
+            locked = np.minimum(uu, ww) < _LOCK_TOL
+            np.arctan2(sd, x, out=tb[0])
+        np.negative(tb[0], out=tb[1])
+        if self.phi != 0.0:
+            tb += self.phi
+            tb[:] = _wrap(tb)
+        if self.euler:
+            return ta, tb, tc, locked
         sd = np.stack([sd, -sd])
         f = self.v_fold
         vx = f[0, 0] + f[0, 1] * x + f[0, 2] * sd
         vy = f[1, 0] + f[1, 1] * x + f[1, 2] * sd
-        ta = np.arctan2(vx * uy - vy * ux, vx * ux + vy * uy)
+        np.arctan2(vx * uy - vy * ux, vx * ux + vy * uy, out=ta)
         f = self.z_fold
         zx = f[0, 0] + f[0, 1] * x + f[0, 2] * sd
         zy = f[1, 0] + f[1, 1] * x + f[1, 2] * sd
-        tc = np.arctan2(wx * zy - wy * zx, wx * zx + wy * zy)
-        return ta, tb, tc, np.minimum(uu, ww) < _LOCK_TOL
+        np.arctan2(wx * zy - wy * zx, wx * zx + wy * zy, out=tc)
+        return ta, tb, tc, locked
+
+    def best_margin(self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray):
+        """The better branch's least margin of the three joints (...) [rad] to ``mid ± half`` (3,).
+
+        Same entries as :meth:`angles`; also returns its ``locked`` mask
+        (there the margin is only approximate). -inf where neither branch
+        makes the rotation; NaN where the entries are NaN.
+        """
+        if not self.euler:
+            ta, tb, tc, locked = self.angles(vals)
+            m = _joint_margin(ta, mid[0], half[0])
+            np.minimum(m, _joint_margin(tb, mid[1], half[1]), out=m)
+            np.minimum(m, _joint_margin(tc, mid[2], half[2]), out=m)
+            m[np.isnan(m)] = -np.inf
+            return np.maximum(m[0], m[1]), locked
+        # Euler form: the - branch turns both outer angles by pi, so |angle - mid| becomes
+        # pi - |angle - mid|; the middle angle is phi ± delta
+        g, ux, uy, wx, wy = vals
+        delta, locked = self._delta(g, ux, uy)
+        da, dc = np.arctan2(uy, ux), np.arctan2(wy, wx)
+        for d, k in ((da, 0), (dc, 2)):
+            if mid[k] != 0.0:
+                d[:] = _wrap(d - mid[k])
+            np.abs(d, out=d)
+        plus = np.minimum(half[0] - da, half[2] - dc)
+        minus = np.minimum(np.add(da, half[0] - np.pi, out=da), np.add(dc, half[2] - np.pi, out=dc), out=da)
+        if self.phi == mid[1]:  # both branches: |tb - mid| = delta
+            best = np.maximum(plus, minus, out=plus)
+            return np.minimum(best, np.subtract(half[1], delta, out=delta), out=best), locked
+        mb = _joint_margin(_wrap(np.stack([self.phi + delta, self.phi - delta])), mid[1], half[1])
+        np.minimum(plus, mb[0], out=plus)
+        np.minimum(minus, mb[1], out=minus)
+        return np.maximum(plus, minus, out=plus), locked
+
+    def _delta(self, g, ux, uy):
+        """Euler form: delta = |tb - phi| (...) in [0, pi] and the locked mask.
+
+        |off-ea part of u| = |off-ea part of v| = |f2| sin(delta): no acos, exact near a lock.
+        """
+        sd = np.hypot(ux, uy)
+        locked = sd < _LOCK_TOL**0.5
+        scale = float(np.hypot(*self.v_fold[:, 2]))
+        if scale != 1.0:
+            sd /= scale
+        x = g if (self.k0 == 0.0 and self.rho == 1.0) else (g - self.k0) / self.rho
+        return np.arctan2(sd, x, out=sd), locked
 
     def refine_last(self, R: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
         """tc (K,) from the rest ``Rot(eb, tb)^T Rot(ea, ta)^T R`` (K, 3, 3): exact in a lock."""
@@ -176,6 +273,37 @@ class _SphericalGroup:
         )
         vee = 0.5 * np.stack([Q[:, 2, 1] - Q[:, 1, 2], Q[:, 0, 2] - Q[:, 2, 0], Q[:, 1, 0] - Q[:, 0, 1]], 1)
         return np.arctan2(vee @ self.axes[2], 0.5 * (np.trace(Q, axis1=1, axis2=2) - 1.0))
+
+
+def _outer_terms(L, R, out):
+    """Constant, cos and sin coefficients (n, 2, 5, 3) of ``a b^T`` sums, from (X a) L and (Y b) R.
+
+    ``L``, ``R``: (n, 1 or 2, 3, 5) entries of the three vectors of each side
+    (SW direction u, psi-0 normal n, binormal b): ``u u'`` + cos (``n n' + b b'``)
+    + sin (``b n' - n b'``).
+    """
+    np.multiply(L[:, :, 0], R[:, :, 0], out=out[..., 0])
+    np.add(L[:, :, 1] * R[:, :, 1], L[:, :, 2] * R[:, :, 2], out=out[..., 1])
+    np.subtract(L[:, :, 2] * R[:, :, 1], L[:, :, 1] * R[:, :, 2], out=out[..., 2])
+
+
+class _Prepared(NamedTuple):
+    """psi-independent data of a batch of n poses (see :meth:`SphericalArm._prepare`)."""
+
+    q4: np.ndarray  # (n, 2) [rad]
+    f0: tuple  # 3 x (n, 3): target SW frame
+    f3: tuple  # 3 x (n, 2, 3): SW frame in the zero-config shoulder, per elbow branch
+    R_G: np.ndarray  # (n, 3, 3): flange rotation times the zero-config one transposed
+    coef: np.ndarray  # (n, 2, 10, 3)
+
+    def rows(self, sl: slice) -> _Prepared:
+        return _Prepared(
+            self.q4[sl],
+            tuple(v[sl] for v in self.f0),
+            tuple(v[sl] for v in self.f3),
+            self.R_G[sl],
+            self.coef[sl],
+        )
 
 
 _ENTRIES_ROW = np.array([0, 1, 2, 0, 0])  # entries (0,0), (1,0), (2,0), (0,1), (0,2) of X R Y^T
@@ -255,7 +383,7 @@ class SphericalArm:
         _, _, _, p, r = self._elbow
         a4 = self.elbow_axis
         u3 = _unit(_rodrigues(a4, q4, r) - p)
-        n3 = a4 - (u3 @ a4)[..., None] * u3
+        n3 = a4 - np.einsum("...i,i->...", u3, a4)[..., None] * u3
         size = np.linalg.norm(n3, axis=-1, keepdims=True)
         fallback = _unit(np.cross(u3, _orthonormal_frame(a4)[1]))  # axis 4 along SW: any normal
         n3 = np.where(size > 1e-6, n3 / np.maximum(size, 1e-300), fallback)
@@ -271,7 +399,7 @@ class SphericalArm:
 
     def _wrist_vector(self, T):
         """Shoulder-to-wrist vectors (N, 3) [m] of flange poses (N, 4, 4)."""
-        return T[:, :3, 3] + T[:, :3, :3] @ self.wrist_in_flange_m - self.shoulder_m
+        return T[:, :3, 3] + np.einsum("nij,j->ni", T[:, :3, :3], self.wrist_in_flange_m) - self.shoulder_m
 
     def _frames(self, T: np.ndarray):
         """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between."""
@@ -280,66 +408,101 @@ class SphericalArm:
         x4 = (d0 - np.einsum("ni,ni->n", v0, v0)) / (2.0 * rho4)
         x4[np.abs(x4) > 1.0 + _EDGE_TOL] = np.nan
         delta4 = np.arccos(np.clip(x4, -1.0, 1.0))
-        q4 = np.stack([phi4 + delta4, phi4 - delta4], axis=1)
-        R_G = T[:, :3, :3] @ self._R_zero.T
+        q4 = _wrap(np.stack([phi4 + delta4, phi4 - delta4], axis=1))
+        R_G = np.einsum("nij,kj->nik", T[:, :3, :3], self._R_zero)
         return q4, self._target_frame(v0), self._elbow_frame(q4), R_G
 
     def _coefficients(self, q4, f0, f3, R_G):
-        """(n, 2, 10, 3): shoulder then wrist entries, each ``k0 + k1 cos psi + k2 sin psi``."""
-        u0, n0, b0 = f0
-        u3, n3, b3 = f3
-        i, j = _ENTRIES_ROW, _ENTRIES_COL
-        sh = self._shoulder
-        X0 = [(v @ sh.X.T)[:, None, i] for v in f0]  # (n, 1, 5)
-        Y3 = [(v @ sh.Y.T)[..., j] for v in f3]  # (n, 2, 5)
-        shoulder = np.stack(
-            [X0[0] * Y3[0], X0[1] * Y3[1] + X0[2] * Y3[2], X0[2] * Y3[1] - X0[1] * Y3[2]], axis=-1
-        )
-        wr = self._wrist
-        # R_w = R4^T R_s^T R_G: entries of X_w R4^T a b^T R_G Y_w^T = (X_w R4^T a)(Y_w R_G^T b)
-        P = [(_rodrigues(self.elbow_axis, -q4, v) @ wr.X.T)[..., i] for v in (u3, n3, b3)]
-        Q = [(np.einsum("nji,nj->ni", R_G, v) @ wr.Y.T)[:, None, j] for v in (u0, n0, b0)]
-        wrist = np.stack([P[0] * Q[0], P[1] * Q[1] + P[2] * Q[2], P[1] * Q[2] - P[2] * Q[1]], axis=-1)
-        return np.concatenate([shoulder, wrist], axis=2)
+        """(n, 2, 10, 3): shoulder then wrist entries, each ``k0 + k1 cos psi + k2 sin psi``.
 
-    def _angles(self, T: np.ndarray, psi: np.ndarray):
-        """Joint angles of a chunk: q4 (n, 2) [elbow branch]; shoulder, wrist: 3 x (2, n, 2, M) [rad].
+        ``R_s(psi) = u0 u3^T + cos psi (n0 n3^T + b0 b3^T) + sin psi (b0 n3^T - n0 b3^T)``
+        and ``R_w = R4^T R_s^T R_G``; the entries of ``X a b^T Y^T`` are ``(X a)_i (Y b)_j``.
+        """
+        n = q4.shape[0]
+        i, j = _ENTRIES_ROW, _ENTRIES_COL
+        F0 = np.stack(f0, axis=1)  # (n, 3, 3): rows u0, n0, b0
+        F3 = np.stack(f3, axis=2)  # (n, 2, 3, 3): rows u3, n3, b3
+        sh, wr = self._shoulder, self._wrist
+        L = _times(F0, sh.X.T)[:, None, :, i]  # (n, 1, 3 vectors, 5)
+        R = _times(F3, sh.Y.T)[..., j]
+        coef = np.empty((n, 2, 10, 3))
+        _outer_terms(L, R, coef[:, :, :5])
+        # wrist: L = X_w R4^T a (a in u3, n3, b3), R = Y_w R_G^T b (b in u0, n0, b0)
+        a4 = self.elbow_axis
+        par = np.outer(wr.X @ a4, a4)
+        A = np.concatenate([par, wr.X - par, wr.X @ skew(a4)]).T  # (3, 9)
+        P = _times(F3, A).reshape(n, 2, 3, 3, 3)
+        c4, s4 = np.cos(q4)[:, :, None, None], np.sin(q4)[:, :, None, None]
+        L = (P[..., 0, :] + c4 * P[..., 1, :] - s4 * P[..., 2, :])[..., i]
+        G = _times(R_G, wr.Y.T)  # R_G Y_w^T
+        R = np.einsum("nij,nki->nkj", G, F0)[:, None, :, j]
+        _outer_terms(L, R, coef[:, :, 5:])
+        coef[:, :, 5:, 2] *= -1.0  # R_s^T turns the sin term round: n3 b0^T - b3 n0^T
+        return coef
+
+    def _prepare(self, T: np.ndarray) -> _Prepared:
+        """Everything of a batch of poses (n, 4, 4) that does not depend on psi."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            q4, f0, f3, R_G = self._frames(T)
+            return _Prepared(q4, f0, f3, R_G, self._coefficients(q4, f0, f3, R_G))
+
+    def _sweep_values(self, prep: _Prepared, psi: np.ndarray) -> np.ndarray:
+        """The ten entries (10, n, 2, M) at each pose, elbow branch and psi (M,)."""
+        basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)])
+        n, M = prep.coef.shape[0], psi.size
+        C = prep.coef.transpose(2, 0, 1, 3).reshape(10, 2 * n, 3)
+        rows = max(1, _BLAS_ONE_THREAD // (3 * M))  # see _times
+        if 2 * n <= rows:
+            return np.matmul(C, basis).reshape(10, n, 2, M)
+        out = np.empty((10, 2 * n, M))
+        for k in range(0, 2 * n, rows):
+            np.matmul(C[:, k : k + rows], basis, out=out[:, k : k + rows])
+        return out.reshape(10, n, 2, M)
+
+    def _angles(self, prep: _Prepared, psi: np.ndarray):
+        """Joint angles: q4 (n, 2) [elbow branch]; shoulder, wrist: 3 x (2, n, 2, M) [rad], in [-pi, pi].
 
         Axes of the shoulder and wrist angles: own branch, target, elbow branch, psi.
         """
         with np.errstate(invalid="ignore", divide="ignore"):
-            q4, f0, f3, R_G = self._frames(T)
-            coef = self._coefficients(q4, f0, f3, R_G)
-            basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)])
-            vals = np.einsum("neki,im->knem", coef, basis)  # (10, n, 2, M)
-            s1, s2, s3, s_lock = self._shoulder.angles(vals[:5])
-            w5, w6, w7, w_lock = self._wrist.angles(vals[5:])
-        if np.any(s_lock) or np.any(w_lock):
-            self._refine_locks(q4, f0, f3, R_G, psi, (s1, s2, s3, s_lock), (w5, w6, w7, w_lock))
-        return q4, (s1, s2, s3), (w5, w6, w7)
+            vals = self._sweep_values(prep, psi)
+            *sh, s_lock = self._shoulder.angles(vals[:5])
+            *wr, w_lock = self._wrist.angles(vals[5:])
+        n, e, m = np.nonzero(s_lock | w_lock)
+        if n.size:
+            _, sh_k, wr_k = self._element_angles(prep, n, e, psi[m])
+            for full, part in zip(sh + wr, sh_k + wr_k, strict=True):
+                full[:, n, e, m] = part
+        return prep.q4, tuple(sh), tuple(wr)
 
-    def _refine_locks(self, q4, f0, f3, R_G, psi, shoulder, wrist):
-        """Recompute the third angle of each spherical group where it is locked (in place)."""
+    def _element_angles(self, prep: _Prepared, n, e, psi):
+        """Exact angles of K single elements (pose n, elbow branch e, psi) (K,), locks refined.
 
-        def R_shoulder(n, e, m):
-            c, s = np.cos(psi[m])[:, None, None], np.sin(psi[m])[:, None, None]
-            u0, n0, b0 = (v[n][:, :, None] for v in f0)
-            u3, n3, b3 = (v[n, e][:, None, :] for v in f3)
-            return u0 * u3 + c * (n0 * n3 + b0 * b3) + s * (b0 * n3 - n0 * b3)
-
-        for group, (ta, tb, tc, lock), is_wrist in (
-            (self._shoulder, shoulder, False),
-            (self._wrist, wrist, True),
+        Returns q4 (K,) and shoulder, wrist: 3 x (2, K) [rad].
+        """
+        basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            vals = np.einsum("kji,ik->jk", prep.coef[n, e], basis)
+            *sh, s_lock = self._shoulder.angles(vals[:5])
+            *wr, w_lock = self._wrist.angles(vals[5:])
+        q4 = prep.q4[n, e]
+        c, s = basis[1][:, None, None], basis[2][:, None, None]
+        for group, (ta, tb, tc), lock, is_wrist in (
+            (self._shoulder, sh, s_lock, False),
+            (self._wrist, wr, w_lock, True),
         ):
-            n, e, m = np.nonzero(lock)
-            if n.size == 0:
+            k = np.flatnonzero(lock)
+            if k.size == 0:
                 continue
-            R = R_shoulder(n, e, m)
-            if is_wrist:
-                R4 = np.swapaxes(_rotations(self.elbow_axis, q4[n, e]), 1, 2)
-                R = R4 @ np.swapaxes(R, 1, 2) @ R_G[n]
-            for k in range(2):
-                tc[k, n, e, m] = group.refine_last(R, ta[k, n, e, m], tb[k, n, e, m])
+            u0, n0, b0 = (v[n[k]][:, :, None] for v in prep.f0)
+            u3, n3, b3 = (v[n[k], e[k]][:, None, :] for v in prep.f3)
+            R = u0 * u3 + c[k] * (n0 * n3 + b0 * b3) + s[k] * (b0 * n3 - n0 * b3)
+            if is_wrist:  # R_w = R4^T R_s^T R_G
+                R4_t = np.swapaxes(_rotations(self.elbow_axis, q4[k]), 1, 2)
+                R = R4_t @ np.swapaxes(R, 1, 2) @ prep.R_G[n[k]]
+            for b in range(2):
+                tc[b, k] = group.refine_last(R, ta[b, k], tb[b, k])
+        return q4, sh, wr
 
     # -- public -----------------------------------------------------------------------------
 
@@ -354,9 +517,10 @@ class SphericalArm:
         T = _check_poses(T_base_flange)
         psi = _check_psi(psi_rad)
         out = np.empty((T.shape[0], psi.size, 8, 7))
-        for start in range(0, T.shape[0], _check_chunk(chunk_size)):
-            sl = slice(start, start + chunk_size)
-            q4, sh, wr = self._angles(T[sl], psi)
+        step = _check_chunk(chunk_size)
+        for start in range(0, T.shape[0], step):
+            sl = slice(start, start + step)
+            q4, sh, wr = self._angles(self._prepare(T[sl]), psi)
             n = q4.shape[0]
             shape = (n, 2, psi.size, 2, 2)
             cols = [np.broadcast_to(q4[:, :, None, None, None], shape)]
@@ -410,8 +574,9 @@ def _check_poses(T_base_flange) -> np.ndarray:
         row = int(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))[0])
         raise ValueError(f"T_base_flange[{row}] is not finite")
     R = T[:, :3, :3]
-    err = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
-    bad = np.flatnonzero((err > 1e-6) | (np.linalg.det(R) < 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1))
+    err = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))
+    det = np.einsum("ni,ni->n", np.cross(R[:, :, 0], R[:, :, 1]), R[:, :, 2])
+    bad = np.flatnonzero((err > 1e-6) | (det < 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1))
     if bad.size:
         raise ValueError(
             f"T_base_flange[{bad[0]}] is not a rigid transform (rotation part not orthonormal "
@@ -458,50 +623,65 @@ def _wrap(x):
 
 
 def _joint_margin(theta, mid: float, half: float):
-    """Distance (...) [rad] of angles to the limits ``mid ± half``, the angle taken modulo 2 pi."""
-    return half - np.abs(_wrap(theta - mid))
+    """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
+    m = np.abs(theta if mid == 0.0 else _wrap(theta - mid))
+    return np.subtract(half, m, out=m)
 
 
-def _reach_chunk(arm: SphericalArm, T, psi, mid, half):
-    """Best (margin, q) per target of a chunk; margin -inf where no solution exists."""
-    q4, sh, wr = arm._angles(T, psi)
-    n = q4.shape[0]
-    m4 = _joint_margin(q4, mid[3], half[3])  # (n, 2)
-    ms = np.minimum(
-        np.minimum(_joint_margin(sh[0], mid[0], half[0]), _joint_margin(sh[1], mid[1], half[1])),
-        _joint_margin(sh[2], mid[2], half[2]),
-    )  # (n, 2, M, 2)
-    mw = np.minimum(
-        np.minimum(_joint_margin(wr[0], mid[4], half[4]), _joint_margin(wr[1], mid[5], half[5])),
-        _joint_margin(wr[2], mid[6], half[6]),
-    )
-    # max over (shoulder, wrist) of min(m4, ms, mw) = min(m4, max ms, max mw)
-    best_s, best_w = np.fmax(ms[0], ms[1]), np.fmax(mw[0], mw[1])
-    inner = np.minimum(best_s, best_w)
-    total = np.minimum(m4[:, :, None], inner).reshape(n, -1)
-    total[np.isnan(total)] = -np.inf
+def _reach_block(arm: SphericalArm, prep: _Prepared, psi, mid, half):
+    """Best margin (n,) [rad] per pose of a block over the sweep, its elbow branch and psi.
+
+    Margins only (-inf where no solution exists); locked elements are
+    recomputed exactly, the winners later by :func:`_reach_winners`.
+    """
+    n = prep.q4.shape[0]
+    m4 = _joint_margin(prep.q4, mid[3], half[3])  # (n, 2); NaN: no q4
+    m4[np.isnan(m4)] = -np.inf
+    with np.errstate(invalid="ignore"):
+        vals = arm._sweep_values(prep, psi)
+        # max over (shoulder, wrist) branches of min(m4, ms, mw) = min(m4, max ms, max mw)
+        ms, s_lock = arm._shoulder.best_margin(vals[:5], mid[:3], half[:3])  # (n, 2, M)
+        mw, w_lock = arm._wrist.best_margin(vals[5:], mid[4:], half[4:])
+    locked = np.nonzero(s_lock | w_lock)
+    if locked[0].size:
+        m_s, m_w, _ = _branch_margins(arm, prep, locked[0], locked[1], psi[locked[2]], mid, half)
+        ms[locked], mw[locked] = m_s.max(axis=0), m_w.max(axis=0)
+    inner = np.minimum(ms, mw, out=ms)
+    total = np.fmin(m4[:, :, None], inner).reshape(n, -1)  # NaN rows (no q4) become -inf
     inner = inner.reshape(n, -1)
-    inner[np.isnan(inner)] = -np.inf
     # ties (a psi-independent elbow margin binds): the psi that leaves the other joints most room
     top = total.max(axis=1)
-    key = np.where(total >= top[:, None] - 1e-12, inner, -np.inf)
-    flat = np.argmax(key, axis=1)
-    e, m = np.unravel_index(flat, (2, psi.size))
-    rows = np.arange(n)
-    s = np.argmax(np.nan_to_num(ms[:, rows, e, m], nan=-np.inf), axis=0)
-    w = np.argmax(np.nan_to_num(mw[:, rows, e, m], nan=-np.inf), axis=0)
-    q = np.stack(
-        [t[s, rows, e, m] for t in sh] + [q4[rows, e]] + [t[w, rows, e, m] for t in wr],
-        axis=1,
-    )
-    return top, mid + _wrap(q - mid)
+    inner[~(total >= top[:, None] - 1e-12)] = -np.inf
+    e, m = np.unravel_index(np.argmax(inner, axis=1), (2, psi.size))
+    return top, e, psi[m]
+
+
+def _reach_winners(arm: SphericalArm, prep: _Prepared, e, psi, mid, half):
+    """The exact solution (n, 7) [rad] and margin (n,) of each pose's winning (elbow branch, psi)."""
+    rows = np.arange(prep.q4.shape[0])
+    m_s, m_w, (q4, sh, wr) = _branch_margins(arm, prep, rows, e, psi, mid, half)
+    s, w = np.argmax(m_s, axis=0), np.argmax(m_w, axis=0)
+    q = np.stack([t[s, rows] for t in sh] + [q4] + [t[w, rows] for t in wr], axis=1)
+    q = mid + _wrap(q - mid)
+    return np.min(half - np.abs(q - mid), axis=1), q
+
+
+def _branch_margins(arm: SphericalArm, prep: _Prepared, n, e, psi, mid, half):
+    """Exact margins (2, K) of the shoulder and wrist branches of K elements, and their angles."""
+    q4, sh, wr = arm._element_angles(prep, n, e, psi)
+    out = []
+    for angles, idx in ((sh, (0, 1, 2)), (wr, (4, 5, 6))):
+        m = np.min([_joint_margin(t, mid[k], half[k]) for t, k in zip(angles, idx, strict=True)], axis=0)
+        m[np.isnan(m)] = -np.inf
+        out.append(m)
+    return out[0], out[1], (q4, sh, wr)
 
 
 def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray):
     """Position [m] and rotation [rad] errors (N,) of ``fk(q)`` against ``T``."""
     F = fk(chain, q)
     dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
-    dR = np.linalg.norm(log_so3(np.swapaxes(T[:, :3, :3], 1, 2) @ F[:, :3, :3]), axis=1)
+    dR = np.linalg.norm(log_so3(np.einsum("nki,nkj->nij", T[:, :3, :3], F[:, :3, :3])), axis=1)
     return dp, dR
 
 
@@ -519,18 +699,20 @@ def reachability(
     upper_rad,
     margin_rad: float = 0.0,
     n_psi: int = 72,
-    chunk_size: int = 512,
-    n_threads: int | None = None,
+    chunk_size: int = 8192,
 ) -> Reachability:
     """Exact reachability of flange poses (N, 4, 4) within ``[lower + margin, upper - margin]`` (7,) [rad].
 
-    Sweeps ``n_psi`` elbow angles evenly over the circle and all 8 branches;
-    keeps, per pose, the solution with the most margin. A pose is out of
+    Sweeps the elbow angles ``psi_k = -pi + 2 pi k / n_psi`` and all 8
+    branches; keeps, per pose, the solution with the most margin (ties, as
+    when the elbow's margin binds, go to the one leaving the other joints
+    the most). A pose is out of
     reach (reason 1) when no branch solves it at any psi, e.g. the wrist
     point is too far from or too close to the shoulder (``arm.reach_m``);
     joint limits (reason 2) when solutions exist but none on the psi grid
-    keeps the margin. Chunks of ``chunk_size`` poses run on ``n_threads``
-    threads (default: the CPUs available, at most 4); results do not depend on either.
+    keeps the margin. Poses are prepared ``chunk_size`` at a time (about
+    1 kB each) and swept 128 at a time (a few MB of work arrays at
+    ``n_psi = 72``); the results do not depend on ``chunk_size``.
     """
     T = _check_poses(T_base_flange)
     lo, hi, margin = _check_limits(lower_rad, upper_rad, margin_rad, 7)
@@ -539,17 +721,18 @@ def reachability(
     psi = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     step = _check_chunk(chunk_size)
-    slices = [slice(k, k + step) for k in range(0, T.shape[0], step)]
-    if n_threads is None:
-        n_threads = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
-    work = lambda sl: _reach_chunk(arm, T[sl], psi, mid, half)  # noqa: E731
-    if n_threads > 1 and len(slices) > 1:
-        with ThreadPoolExecutor(n_threads) as pool:
-            parts = list(pool.map(work, slices))
-    else:
-        parts = [work(sl) for sl in slices]
-    best = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
-    q = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 7))
+    best, q = np.empty(T.shape[0]), np.empty((T.shape[0], 7))
+    for start in range(0, T.shape[0], step):
+        prep = arm._prepare(T[start : start + step])
+        results = [
+            _reach_block(arm, prep.rows(slice(k, k + _BLOCK)), psi, mid, half)
+            for k in range(0, prep.q4.shape[0], _BLOCK)
+        ]
+        top, e, psi_best = (np.concatenate(r) for r in zip(*results, strict=True))
+        m_chunk, q_chunk = _reach_winners(arm, prep, e, psi_best, mid, half)
+        rows = slice(start, start + top.size)
+        best[rows] = np.where(np.isfinite(top), m_chunk, -np.inf)
+        q[rows] = q_chunk
     reachable = np.isfinite(best)
     if np.any(reachable):
         dp, dR = _pose_errors(arm.chain, q[reachable], T[reachable])
@@ -564,6 +747,38 @@ def reachability(
     return _result(ok, q, best, reachable)
 
 
+class _PoseResidual:
+    """Residual [position error in the target frame [m]; rotation vector of ``R_t^T R`` [rad]] and its Jacobian.
+
+    ``fk_jacobian`` is evaluated once per x and shared by both calls.
+    """
+
+    def __init__(self, chain: Chain, T_target: np.ndarray):
+        self.chain, self.R_t, self.p_t = chain, T_target[:3, :3], T_target[:3, 3]
+        self._x = None
+
+    def _update(self, x):
+        if self._x is None or not np.array_equal(x, self._x):
+            F, J = fk_jacobian(self.chain, x[None])
+            R_err = self.R_t.T @ F[0, :3, :3]
+            phi = log_so3(R_err)
+            self._x = x.copy()
+            self._r = np.concatenate([self.R_t.T @ (F[0, :3, 3] - self.p_t), phi])
+            self._J = np.vstack([R_err @ J[0, :3], right_jacobian_inv_so3(phi) @ J[0, 3:]])
+
+    def residual(self, x):
+        self._update(x)
+        return self._r
+
+    def jacobian(self, x):
+        self._update(x)
+        return self._J
+
+    def converged(self, x) -> bool:
+        r = self.residual(x)
+        return bool(np.linalg.norm(r[:3]) < 1e-6 and np.linalg.norm(r[3:]) < 1e-6)
+
+
 def numeric_reachability(
     chain: Chain,
     T_base_flange,
@@ -576,7 +791,8 @@ def numeric_reachability(
     """Reachability of flange poses (N, 4, 4) by bounded least squares from random seeds.
 
     The generic fallback for any chain: ``scipy.optimize.least_squares``
-    (trf) within ``[lower + margin, upper - margin]`` (n_joints,) [rad] from
+    (dogbox, which handles these bounds in far fewer evaluations than trf)
+    within ``[lower + margin, upper - margin]`` (n_joints,) [rad] from
     ``n_seeds`` uniform seeds, with the analytic Jacobian of
     :func:`~optcal.forward_kinematics.fk_jacobian`; a seed succeeds when the
     position error is below 1e-6 m and the rotation error below 1e-6 rad.
@@ -593,53 +809,29 @@ def numeric_reachability(
         raise ValueError(f"n_seeds must be a positive integer, got {n_seeds}")
     rng = np.random.default_rng(seed)
     b_lo, b_hi = lo + margin, hi - margin
-    # least_squares needs lo < hi strictly; a zero-width box pins that joint
-    b_hi = np.where(b_hi > b_lo, b_hi, b_lo + 1e-12)
+    b_hi = np.where(b_hi > b_lo, b_hi, b_lo + 1e-12)  # least_squares needs lo < hi strictly
+    opts = dict(method="dogbox", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=50)
     N = T.shape[0]
-    ok = np.zeros(N, bool)
-    reachable = np.zeros(N, bool)
-    q_best = np.full((N, n), np.nan)
-    m_best = np.full(N, -np.inf)
+    ok, reachable = np.zeros(N, bool), np.zeros(N, bool)
+    q_best, m_best = np.full((N, n), np.nan), np.full(N, -np.inf)
     for i in range(N):
-        R_t, p_t = T[i, :3, :3], T[i, :3, 3]
-
-        def residual(x, R_t=R_t, p_t=p_t):
-            F = fk(chain, x[None])[0]
-            return np.concatenate([R_t.T @ (F[:3, 3] - p_t), log_so3(R_t.T @ F[:3, :3])])
-
-        def jacobian(x, R_t=R_t):
-            F, J = fk_jacobian(chain, x[None])
-            R_err = R_t.T @ F[0, :3, :3]
-            Jr_inv = right_jacobian_inv_so3(log_so3(R_err))
-            return np.vstack([R_err @ J[0, :3], Jr_inv @ J[0, 3:]])
-
-        def converged(x):
-            r = residual(x)
-            return np.linalg.norm(r[:3]) < 1e-6 and np.linalg.norm(r[3:]) < 1e-6
-
+        f = _PoseResidual(chain, T[i])
         seeds = rng.uniform(b_lo, b_hi, size=(int(n_seeds), n))
         for x0 in seeds:
-            sol = least_squares(
-                residual, x0, jac=jacobian, bounds=(b_lo, b_hi), method="trf",
-                ftol=1e-15, xtol=1e-15, gtol=1e-15, max_nfev=100,
-            )  # fmt: skip
-            if converged(sol.x):
-                m = float(np.min(np.minimum(sol.x - lo, hi - sol.x)))
+            x = least_squares(f.residual, x0, jac=f.jacobian, bounds=(b_lo, b_hi), **opts).x
+            if f.converged(x):
+                m = float(np.min(np.minimum(x - lo, hi - x)))
                 if m > m_best[i]:
-                    m_best[i], q_best[i] = m, sol.x
+                    m_best[i], q_best[i] = m, x
                 ok[i] = reachable[i] = True
-        if not ok[i]:
-            for x0 in seeds:
-                sol = least_squares(
-                    residual, x0, jac=jacobian, method="trf", ftol=1e-15, xtol=1e-15, gtol=1e-15, max_nfev=100
-                )
-                if converged(sol.x):
-                    reachable[i] = True
-                    break
+        for x0 in seeds if not ok[i] else ():
+            if f.converged(least_squares(f.residual, x0, jac=f.jacobian, **opts).x):
+                reachable[i] = True
+                break
     return _result(ok, q_best, m_best, reachable)
 
 
-_CLOSED_FORM_KEYS = {"n_psi", "chunk_size", "n_threads"}
+_CLOSED_FORM_KEYS = {"n_psi", "chunk_size"}
 _NUMERIC_KEYS = {"n_seeds", "seed"}
 
 
@@ -650,8 +842,8 @@ def measurer_reachability(
 
     Closed form (:func:`reachability`) when :meth:`SphericalArm.from_chain`
     accepts the chain, else :func:`numeric_reachability`. Keywords of either
-    (``n_psi``, ``chunk_size``, ``n_threads``; ``n_seeds``, ``seed``) are
-    passed to the one used.
+    (``n_psi``, ``chunk_size``; ``n_seeds``, ``seed``) go to the one used;
+    the other's are ignored, so one call suits any measurer.
     """
     unknown = set(kw) - _CLOSED_FORM_KEYS - _NUMERIC_KEYS
     if unknown:
