@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .errors import OptcalError
 
 __all__ = ["main"]
@@ -151,6 +153,53 @@ def _cmd_plan(args) -> int:
     return 0
 
 
+def _cmd_score(args) -> int:
+    from planners.dataset_score import score_dataset
+
+    from .atomic_write import json_text, write_text_atomic
+    from .errors import SetupError
+    from .measurement_file import read_poses, write_pose_list_text
+    from .setup_file import load_setup
+    from .summary import score_summary
+
+    setup = load_setup(args.setup)
+    if args.add < 0 or args.monte_carlo < 0:
+        raise SetupError("--add and --monte-carlo must be >= 0")
+    poses = read_poses(args.data, setup.chain.joint_names)
+    score = score_dataset(
+        setup,
+        poses,
+        add=args.add,
+        pool_size=args.pool,
+        monte_carlo_runs=args.monte_carlo,
+        seed=args.seed,
+        progress=_progress("scoring"),
+    )
+    files = {"score.json": json_text(score.doc)}
+    if score.add_q_rad is not None:
+        files["add.csv"] = write_pose_list_text(
+            setup.chain.joint_names,
+            score.add_q_rad,
+            {
+                n: list(np.rad2deg(score.add_q_measurer_rad[:, k]))
+                for k, n in enumerate(setup.measurer.joint_names)
+            },
+        )
+    report = None
+    if args.report:
+        from reports.html_report import render_score_report
+
+        report = render_score_report(score)
+    out = Path(args.out)
+    for name, text in files.items():
+        write_text_atomic(out / name, text)
+    if report is not None:
+        report.write(out)
+    print(score_summary(score.doc))
+    print(f"wrote {out}/" + ", ".join(files) + (", report.html" if report else ""))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -233,6 +282,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", help="MIN:MAX: predicted std of every parameter against the plan size")
     p.add_argument("--seed", type=int, default=0, help="candidate pool seed (default 0)")
     p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser("score", help="score a pose list or measurement file: precision, gaps, poses to add")
+    p.add_argument("--setup", required=True, help="setup file (TOML)")
+    p.add_argument("--data", required=True, help="pose list or measurement file (CSV)")
+    p.add_argument("--out", required=True, help="output folder (score.json, add.csv)")
+    p.add_argument("--add", type=int, default=0, help="suggest the K best feasible poses to add")
+    p.add_argument("--pool", type=int, default=20000, help="candidate pool for --add and D-efficiency")
+    p.add_argument(
+        "--monte-carlo", type=int, default=0, help="simulate N sessions: empirical vs predicted std"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--report", action="store_true", help="also write DIR/report.html")
+    p.set_defaults(func=_cmd_score)
 
     p = sub.add_parser("demo", help="plan, simulate and calibrate the built-in AR-601M + iiwa default")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")

@@ -211,14 +211,19 @@ def write_measurements(path, poses: PoseSet) -> Path:
 
 def write_pose_list(path, joint_names, q_rad, extra_columns: dict | None = None) -> Path:
     """Write a pose list: ``pose``, joints [deg], then any extra columns (name -> values)."""
+    return write_text_atomic(path, write_pose_list_text(joint_names, q_rad, extra_columns))
+
+
+def write_pose_list_text(joint_names, q_rad, extra_columns: dict | None = None) -> str:
+    """Text of a pose list (see :func:`write_pose_list`)."""
     q_deg = rad_to_deg(np.asarray(q_rad, dtype=float))
     header = ["pose", *joint_names]
     cols = [list(range(1, q_deg.shape[0] + 1))]
     cols += [[format_float(v) for v in q_deg[:, k]] for k in range(q_deg.shape[1])]
     for name, vals in (extra_columns or {}).items():
         header.append(name)
-        cols.append([format_float(v) if isinstance(v, float) else v for v in vals])
-    return write_text_atomic(path, _csv(header, cols))
+        cols.append([format_float(v) if isinstance(v, (float, np.floating)) else v for v in vals])
+    return _csv(header, cols)
 
 
 def outside_limits(poses: PoseSet, lower_rad, upper_rad, tol_rad: float = 1e-9) -> list[str]:

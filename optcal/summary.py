@@ -8,7 +8,7 @@ from .calibration_result import CalibrationResult, ResidualStats
 from .parameters import FRAME_COMPONENTS
 from .units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 
-__all__ = ["calibration_summary", "holdout_summary", "plan_summary"]
+__all__ = ["calibration_summary", "holdout_summary", "plan_summary", "score_summary"]
 
 
 def _fmt_stats(stats: ResidualStats, which: str) -> str:
@@ -168,5 +168,65 @@ def holdout_summary(holdout: dict) -> str:
             f"  {level:<8} {row['n_estimated']:>4d}/{row['n_parameters']:<4d} {row['fit']['position_mm']['rms']:11.4f}"
             f" {ho['position_mm']['rms']:16.4f} {ho['position_mm']['max']:16.4f}"
             f" {ori:>17}"
+        )
+    return "\n".join(lines)
+
+
+def score_summary(doc: dict) -> str:
+    """The score summary: what the data determine, how well, what to add."""
+    data, ident, crit = doc["data"], doc["identifiability"], doc["criteria"]
+    lines = [
+        f"optcal score: {data['n_poses']} poses from {data['source']} "
+        f"({'measured' if data['measured'] else 'pose list'}; at {data['evaluated_at']})",
+        f"rank {ident['rank']} of {ident['n_parameters']}; condition number {crit['condition_number']:.1f} "
+        f"(scaled); O1 {crit['O1']:.4g}, O3 {crit['O3']:.4g}; log det {crit['D_log_det']:.2f}",
+    ]
+    if ident["unidentifiable"]:
+        lines.append("Not identifiable from these poses:")
+        lines += [f"  {u}" for u in ident["unidentifiable"]]
+    eff = doc.get("d_efficiency")
+    if eff:
+        lines.append(
+            f"D-efficiency {100 * eff['vs_optimised_plan']:.1f} % of an optimised plan of the same size, "
+            f"{100 * eff['vs_bound']:.1f} % of the certified bound "
+            f"({data.get('in_shared_workspace', '?')} of the {data['n_poses']} poses lie in the shared workspace)"
+        )
+    add = doc.get("add")
+    lines.append("Predicted std (noise model and priors)" + ("          after adding" if add else ""))
+    for name, v in doc["predicted_std"].items():
+        if v is None:
+            continue
+        row = f"  {name:<14} {v:.4g}"
+        if add:
+            row = f"{row:<40} {add['predicted_std_after'][name]:.4g}"
+        lines.append(row)
+    weak = doc["weakest_directions"][0]
+    lines.append(
+        "Weakest direction (scaled singular value "
+        f"{weak['singular_value_scaled']:.3g}): "
+        + ", ".join(f"{k} {v:+.2f}" for k, v in weak["components"].items())
+    )
+    top = doc["leverage"][:3]
+    lines.append(
+        "Poses the precision leans on most: "
+        + ", ".join(f"pose {e['pose']} (log det -{e['log_det_drop']:.3f})" for e in top)
+    )
+    meas = doc.get("measurements")
+    if meas:
+        ori = meas["noise_estimate"]["orientation_deg"]
+        lines.append(
+            f"Noise from residuals: {meas['noise_estimate']['position_mm']:.4g} mm"
+            + ("" if ori is None else f", {ori:.4g} deg")
+            + f"; chi2/dof {meas['chi2_per_dof']:.3f} (p = {meas['chi2_p_value']:.3g}): noise model "
+            + ("consistent" if meas["noise_model_consistent"] else "NOT consistent with the residuals")
+        )
+        if meas["outliers"]:
+            lines.append("Outlier poses: " + ", ".join(str(o["pose"]) for o in meas["outliers"]))
+    mc = doc.get("monte_carlo")
+    if mc:
+        ratios = [p["ratio"] for p in mc["parameters"].values()]
+        lines.append(
+            f"Monte Carlo ({mc['n_runs']} sessions): empirical / predicted std between "
+            f"{min(ratios):.3f} and {max(ratios):.3f}"
         )
     return "\n".join(lines)

@@ -17,9 +17,10 @@ estimate when the file has measurements, else at the nominal model):
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincc
 
 from optcal.calibration import calibrate
 from optcal.identifiability import analyse_identifiability
@@ -34,9 +35,26 @@ from .selection import exchange, greedy
 from .session_plan import design_problem
 from .workspace import shared_workspace
 
-__all__ = ["SCHEMA", "score_dataset"]
+__all__ = ["SCHEMA", "DatasetScore", "score_dataset"]
 
 SCHEMA = "optcal.score/1"
+
+
+@dataclass(frozen=True)
+class DatasetScore:
+    """A scored dataset.
+
+    Attributes:
+        doc: the ``optcal.score/1`` document (``score.json``).
+        add_q_rad: (K, n) the poses to add (``--add K``), or None.
+        add_q_measurer_rad: (K, n_measurer) a measurer configuration for each, or None.
+        calibration: the calibration of a measurement file, or None for a pose list.
+    """
+
+    doc: dict
+    add_q_rad: np.ndarray | None = None
+    add_q_measurer_rad: np.ndarray | None = None
+    calibration: object = None
 
 
 def _std_table(reg, est, C) -> dict:
@@ -54,10 +72,11 @@ def score_dataset(
     monte_carlo_runs: int = 0,
     seed: int = 0,
     progress=None,
-) -> dict:
-    """The ``optcal.score/1`` document of a pose list or measurement file."""
+) -> DatasetScore:
+    """Score a pose list or measurement file (see the module docstring)."""
     times = {}
     t = time.perf_counter()
+    add_q = add_qm = None
     measured = poses.T_world_tool is not None
     result = None
     if measured:
@@ -142,7 +161,7 @@ def score_dataset(
     if measured:
         dof = problem.n_data_rows - est.size
         rss = result.chi2_per_dof * max(dof, 1)
-        p_value = float(chi2.sf(rss, dof))
+        p_value = float(gammaincc(dof / 2.0, rss / 2.0))  # chi-square upper tail
         doc["measurements"] = {
             "noise_estimate": {
                 "position_mm": result.noise_position_mm,
@@ -173,15 +192,19 @@ def score_dataset(
             Fb = F0 + np.einsum("kri,krj->ij", pool_blocks[best], pool_blocks[best])
             ld_best = float(np.linalg.slogdet(Fb)[1])
             bound = d_optimal_bound(pool_blocks, k, F0=F0)
-            ld = float(np.linalg.slogdet(F)[1])
+            # the pool lives at the nominal model: compare the dataset there too
+            Fn = F0 + np.einsum("kri,krj->ij", *(2 * [design.pose_jacobians(design.zero())[:, :, est]]))
+            ld = float(np.linalg.slogdet(Fn)[1])
+            own = shared_workspace(setup, poses.q_rad)
+            doc["data"]["in_shared_workspace"] = int(own.ok.sum())
             doc["d_efficiency"] = {
                 "vs_optimised_plan": float(np.exp((ld - ld_best) / est.size)),
                 "vs_bound": float(d_efficiency(ld, bound, est.size)),
                 "optimised_plan_vs_bound": float(d_efficiency(ld_best, bound, est.size)),
                 "bound_kind": bound.kind,
                 "pool": {"size": pool_size, "feasible": int(ok.size)},
-                "note": "evaluated at the nominal model for the pool; the dataset at "
-                + doc["data"]["evaluated_at"],
+                "note": "all at the nominal model; the bound covers designs drawn from the feasible pool: "
+                "a dataset with poses outside the shared workspace can exceed it",
             }
             times["optimised plan and bound"] = time.perf_counter() - t
         if add > 0 and ok.size >= add:
@@ -201,7 +224,7 @@ def score_dataset(
                 "measurer_deg": [[float(v) for v in np.rad2deg(feas.q_measurer_rad[ok][i])] for i in new],
                 "predicted_std_after": _std_table(reg, est, Ca),
             }
-            doc["_add_q_rad"] = q_pool[ok][new]
+            add_q, add_qm = q_pool[ok][new], feas.q_measurer_rad[ok][new]
             times["poses to add"] = time.perf_counter() - t
 
     if monte_carlo_runs > 0:
@@ -210,4 +233,4 @@ def score_dataset(
         doc["monte_carlo"] = mc.to_json()
         times["monte carlo"] = time.perf_counter() - t
     doc["timings_s"] = times
-    return doc
+    return DatasetScore(doc, add_q, add_qm, result)
