@@ -1,12 +1,17 @@
-"""``optcal demo``: the whole path on the built-in default, with a known answer.
+"""``optcal demo``: the whole lab workflow on the built-in default, with a known answer.
 
-AR-601M leg beside an iiwa 14 (the setup of the issue/README example), the
-paper's recipe of 64 near-limit poses, a true robot with the paper's Table II
-offsets and base/tool 10 mm / 2° away from the nominal, the iiwa's noise.
-Calibrated twice: from the data alone (offset.q1 and offset.q6 held by the
-datum convention) and with the priors a lab has (trunk frame touched with the
-iiwa: 0.05 mm / 0.005°; adapter drawing: 0.1 mm / 0.05°), which determine all
-six offsets.
+AR-601M leg beside an iiwa 14 (the README's setup: hip 0.95 m in front of the
+iiwa base, 0.55 m up, leg horizontal toward the arm):
+1. plan 30 poses in the shared workspace (certified D-efficiency, baselines);
+2. score the plan before the session;
+3. simulate the session: a true robot with the paper's Table II offsets and
+   base/tool 10 mm / 2° from the nominal, the iiwa's noise;
+4. calibrate with ``lm`` and the paper's ``two-step`` from the data alone
+   (offset.q1 and offset.q6 held by the datum convention), and with ``lm`` and
+   the priors a lab has (trunk frame touched with the iiwa: 0.05 mm / 0.005°;
+   the adapter's drawing: 0.1 mm / 0.05°), which determine all six offsets;
+5. the HTML report of the last one; a final table of true against estimated
+   offsets, residuals before/after and the time per stage.
 """
 
 from __future__ import annotations
@@ -17,11 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from planners import corner_poses
-
-from .atomic_write import write_json_atomic
+from .atomic_write import json_text, write_text_atomic
 from .calibration import calibrate
-from .measurement_file import PoseSet, write_measurements, write_pose_list
+from .measurement_file import PoseSet, write_measurements
 from .rigid_motion import frame_error
 from .setup_file import parse_setup
 from .simulation import Truth, simulate_measurements
@@ -67,16 +70,35 @@ def _with_datum(raw: dict, truth: Truth, rng) -> dict:
     return raw
 
 
-def run_demo(out_dir="out/demo", seed: int = 0, echo=print) -> dict:
+def _offset_cells(result, setup) -> list[str]:
+    cells = []
+    for j in setup.chain.joint_names:
+        i = setup.parameters.index(f"offset.{j}")
+        v, sd = rad_to_deg(result.x[i]), result.std[i]
+        cells.append(f"{v:+8.4f} ± {rad_to_deg(sd):.4f}" if np.isfinite(sd) else f"{v:+8.4f} (convention)")
+    return cells
+
+
+def run_demo(
+    out_dir="out/demo", seed: int = 0, n_poses: int = 30, pool_size: int = 10000, echo=print
+) -> dict:
     """Run the demo, write its files under ``out_dir`` and return the timings [s]."""
+    from planners.dataset_score import score_dataset
+    from planners.plan_files import plan_csv, plan_json
+    from planners.session_plan import plan_session
+
+    from .calibrated_model import calibrated_urdf, offsets_csv
+    from .summary import plan_summary, score_summary
+
     out = Path(out_dir)
     times = {}
-    t0 = time.perf_counter()
     setup = parse_setup(DEMO_SETUP, "<built-in demo setup>")
     chain = setup.chain
-    q = corner_poses(chain.lower_rad, chain.upper_rad, deg_to_rad(5.0))
-    plan = PoseSet(chain.joint_names, q, labels=tuple(str(i + 1) for i in range(len(q))))
+
+    t0 = time.perf_counter()
+    plan = plan_session(setup, n_poses, pool_size=pool_size, seed=seed, sweep=(12, 60))
     times["plan"] = time.perf_counter() - t0
+    poses = PoseSet(chain.joint_names, plan.q_rad, labels=tuple(str(i + 1) for i in range(n_poses)))
 
     t0 = time.perf_counter()
     offsets = deg_to_rad([PAPER_OFFSETS_DEG[j] for j in chain.joint_names])
@@ -85,45 +107,83 @@ def run_demo(out_dir="out/demo", seed: int = 0, echo=print) -> dict:
         setup.base.T_nominal @ frame_error([0.008, -0.006, 0.0], deg_to_rad([1.2, -1.0, 0.8])),
         setup.tool.T_nominal @ frame_error([0.004, 0.005, -0.006], deg_to_rad([-1.0, 1.2, 1.0])),
     )
-    measured = simulate_measurements(setup, plan, truth, seed=seed)
+    measured = simulate_measurements(setup, poses, truth, seed=seed)
     times["simulate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    score = score_dataset(setup, poses, pool_size=pool_size // 2, seed=seed)
+    times["score the plan"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
     result = calibrate(setup, measured)
-    times["calibrate (data alone)"] = time.perf_counter() - t0
+    times["calibrate lm (data alone)"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    two_step = calibrate(setup, measured, method="two-step")
+    times["calibrate two-step"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     setup_datum = parse_setup(
         _with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>"
     )
     result_datum = calibrate(setup_datum, measured)
-    times["calibrate (with datum)"] = time.perf_counter() - t0
+    times["calibrate lm (with datum)"] = time.perf_counter() - t0
 
-    write_pose_list(out / "plan.csv", chain.joint_names, q)
+    t0 = time.perf_counter()
+    from reports.html_report import render_calibration_report
+
+    report = render_calibration_report(result_datum)
+    times["report"] = time.perf_counter() - t0
+
+    T_wb, T_ft = result_datum.frames()
+    files = {
+        "plan.csv": plan_csv(plan),
+        "plan.json": plan_json(plan),
+        "score.json": json_text(score.doc),
+        "calibration.json": json_text(result.to_json()),
+        "calibration_two_step.json": json_text(two_step.to_json()),
+        "calibration_with_datum.json": json_text(result_datum.to_json()),
+        "offsets.csv": offsets_csv(result_datum),
+        "calibrated.urdf": calibrated_urdf(chain, T_wb, T_ft, result_datum.x[:6]),
+    }
+    for name, text in files.items():
+        write_text_atomic(out / name, text)
     write_measurements(out / "measurements.csv", measured)
-    write_json_atomic(out / "calibration.json", result.to_json())
-    write_json_atomic(out / "calibration_with_datum.json", result_datum.to_json())
+    report.write(out)
 
     echo("== optcal demo: AR-601M leg measured by an iiwa 14 (simulated lab session) ==")
-    echo(f"plan: the paper's recipe, {len(q)} joint-box corners 5 deg inside the limits")
-    echo("\n-- calibration from the data alone --")
+    echo("placement: the README's setup (hip 0.95 m in front of the iiwa base, 0.55 m up, leg horizontal)")
+    echo("\n-- 1. plan --")
+    echo(plan_summary(plan))
+    echo("\n-- 2. score the plan before the session --")
+    echo(score_summary(score.doc))
+    echo("\n-- 3. calibrate the simulated session (truth: the paper's Table II offsets) --")
     echo(calibration_summary(result, truth_offsets_rad=offsets))
-    echo(
-        "\n-- calibration with a lab datum (base touched: 0.05 mm/0.005 deg; tool drawing: 0.1 mm/0.05 deg) --"
-    )
+    echo("\n-- 4. with the datum a lab has (trunk frame touched with the iiwa: 0.05 mm / 0.005 deg;")
+    echo("      the adapter's drawing: 0.1 mm / 0.05 deg) all six offsets are determined --")
     echo(calibration_summary(result_datum, truth_offsets_rad=offsets))
-    echo("\n-- summary: offsets, deg --")
-    echo(f"  {'joint':<6} {'true':>8} {'data alone':>22} {'with datum':>22}")
-    for j in chain.joint_names:
-        i = setup.parameters.index(f"offset.{j}")
-        cells = []
-        for r in (result, result_datum):
-            s = r.std[i]
-            v = rad_to_deg(r.x[i])
-            cells.append(f"{v:+8.4f} ± {rad_to_deg(s):.4f}" if np.isfinite(s) else f"{v:+8.4f} (convention)")
-        echo(f"  {j:<6} {PAPER_OFFSETS_DEG[j]:+8.4f} {cells[0]:>22} {cells[1]:>22}")
-    echo("  (data alone: q1 and q6 cannot be told apart from the base and tool; the datum resolves them)")
+    echo("\n== summary: offsets dq [deg] (t = q + dq) ==")
+    cols = (_offset_cells(result, setup), _offset_cells(two_step, setup), _offset_cells(result_datum, setup))
+    echo(
+        f"  {'joint':<6} {'true':>8} {'lm, data alone':>22} {'two-step, data alone':>22} {'lm with datum':>22}"
+    )
+    for k, j in enumerate(chain.joint_names):
+        echo(f"  {j:<6} {PAPER_OFFSETS_DEG[j]:+8.4f} {cols[0][k]:>22} {cols[1][k]:>22} {cols[2][k]:>22}")
+    echo("  (from the data alone q1 and q6 cannot be told apart from the base and tool rotations: held at 0;")
+    echo(
+        "   two-step's sub-steps 'estimate' them anyway — an echo of its start, folded back into the frames)"
+    )
+    echo(
+        f"\n  residual per pose, position mm     before {result.before.position_mm.mean():9.3f}"
+        f"   after lm {result.after.position_mm.mean():7.3f}   after two-step {two_step.after.position_mm.mean():7.3f}"
+    )
+    echo(
+        f"  residual per pose, orientation deg before {result.before.orientation_deg.mean():9.4f}"
+        f"   after lm {result.after.orientation_deg.mean():7.4f}   after two-step"
+        f" {two_step.after.orientation_deg.mean():7.4f}"
+    )
+    echo(f"  noise floor (mean norm of a 0.15 mm / axis error) {1.596 * 0.15:.3f} mm")
     echo("\n-- time per stage --")
     for k, v in times.items():
-        echo(f"  {k:<24} {v * 1000:8.1f} ms")
-    echo(f"\nfiles: {out}/plan.csv, measurements.csv, calibration.json, calibration_with_datum.json")
+        echo(f"  {k:<28} {v:7.2f} s")
+    echo(f"  {'total':<28} {sum(times.values()):7.2f} s")
+    echo(f"\nfiles in {out}: " + ", ".join([*files, "measurements.csv", "report.html", "figures/"]))
     return times

@@ -105,3 +105,34 @@ def test_python_dash_m_runs_the_same_cli():
         [sys.executable, "-m", "optcal", "models"], capture_output=True, text=True, check=True
     )
     assert "ar601m-leg" in proc.stdout and "iiwa14" in proc.stdout
+
+
+def test_demo_runs_the_whole_workflow(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
+    text = capsys.readouterr().out
+    for stage in (
+        "1. plan",
+        "2. score",
+        "3. calibrate",
+        "4. with the datum",
+        "summary: offsets",
+        "time per stage",
+    ):
+        assert stage in text, stage
+    for name in (
+        "plan.csv",
+        "plan.json",
+        "score.json",
+        "calibration.json",
+        "calibration_two_step.json",
+        "calibration_with_datum.json",
+        "offsets.csv",
+        "calibrated.urdf",
+        "measurements.csv",
+        "report.html",
+    ):
+        assert (tmp_path / "demo" / name).exists(), name
+    doc = json.loads((tmp_path / "demo" / "calibration_with_datum.json").read_text())
+    for joint, true in (("q1", 1.0), ("q4", 6.4), ("q5", -8.4), ("q6", -1.2)):
+        o = doc["offsets"][joint]
+        assert o["std_deg"] is not None and abs(o["value_deg"] - true) < 4 * o["std_deg"], joint
