@@ -63,7 +63,8 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
         else:
             text = f"{value:+9.4f}         "
             note = "  (held at 0 by convention: not identifiable)" if how == "convention" else f"  ({how})"
-        row = f"  {par.joint:<6} {text}{note}"
+        width = max(6, *(len(j) for j in p.chain.joint_names))
+        row = f"  {par.joint:<{width}} {text}{note}"
         if truth_offsets_rad is not None:
             row = f"{row:<46} {rad_to_deg(truth_offsets_rad[k]):+9.4f}"
         lines.append(row)

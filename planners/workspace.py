@@ -33,7 +33,7 @@ __all__ = ["REASON_WORDS", "Feasibility", "shared_workspace"]
 
 REASON_WORDS = {
     "ok": "feasible",
-    "out of reach": "the measurer cannot reach the foot",
+    "out of reach": "the measurer cannot reach the limb's tip",
     "joint limits": "the measurer would pass its joint limits (minus margin)",
     "leg-measurer clearance": "the leg and the measurer come closer than the clearance",
     "obstacle clearance": "a body comes closer than the clearance to an obstacle",
