@@ -97,7 +97,8 @@ def numerical_rank(J: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     Js, _ = _scale_columns(J)
     if Js.size == 0:
         return 0, np.zeros(0), np.zeros((J.shape[1], J.shape[1]))
-    _, s, Vt = np.linalg.svd(Js, full_matrices=True)
+    # V must be square (the null space); U only needs to be when there are fewer rows than columns
+    _, s, Vt = np.linalg.svd(Js, full_matrices=Js.shape[0] < Js.shape[1])
     s_full = np.zeros(J.shape[1])
     s_full[: len(s)] = s
     rank = int(np.count_nonzero(s_full > RANK_RTOL * max(s_full[0], 1e-300))) if s_full[0] > 0 else 0
@@ -242,4 +243,4 @@ def generic_rank(problem: IdentificationProblem, seed: int = 0) -> int:
         problem.use_orientation,
         problem.backend,
     )
-    return numerical_rank(design.data_jacobian(design.zero()))[0]
+    return numerical_rank(_r_factor(design.data_jacobian(design.zero())))[0]

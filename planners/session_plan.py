@@ -240,10 +240,15 @@ def plan_session(
         if hi > ok.size:
             hi = ok.size
         nested = greedy(blocks, hi, F0=F0, criterion=criterion, test_blocks=test_blocks)
-        sweep_out = {"sizes": [], "predicted_std": {problem.parameters[i].name: [] for i in est}}
+        sweep_out = {
+            "sizes": [],
+            "log_det": [],
+            "predicted_std": {problem.parameters[i].name: [] for i in est},
+        }
         for k in range(max(lo, 1), hi + 1):
             s = _summary("sweep", problem, est, F0, nested[:k])
             sweep_out["sizes"].append(k)
+            sweep_out["log_det"].append(s.log_det)
             for name, v in s.predicted_std.items():
                 sweep_out["predicted_std"][name].append(v)
         times["sweep"] = time.perf_counter() - t
