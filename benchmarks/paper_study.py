@@ -148,8 +148,12 @@ def table_designs(setup):
     ratio = max(same.plan.predicted_std[n] / recipe.predicted_std[n] for n in names)
     print(f"  the optimised plan of the recipe's size: worst std ratio to the recipe {ratio:.2f}")
     print(
-        f"  smallest optimised plan with every std <= the recipe's: {smallest} poses "
+        f"  smallest optimised plan with log det >= the recipe's (same D-precision): {d_equal} poses "
         f"(the recipe needs {k_recipe})"
+    )
+    print(
+        f"  smallest optimised plan with every std <= the recipe's: {smallest} poses "
+        "(D-optimal plans trade a little q3 for everything else)"
     )
     return plan64, recipe, smallest, k_recipe
 
