@@ -202,6 +202,12 @@ def plan_session(
     problem = design_problem(setup, q_pool[ok])
     ident = analyse_identifiability(problem)
     est = np.flatnonzero(ident.estimated)
+    minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1
+    if n_poses < minimum:
+        raise IdentifiabilityError(
+            f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
+            f"({problem.rows_per_pose} rows per pose): plan at least {minimum} poses (30-64 for useful precision)"
+        )
     blocks = problem.pose_jacobians(problem.zero())[:, :, est]
     P = problem.prior_jacobian()[:, est]
     F0 = P.T @ P

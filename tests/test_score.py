@@ -1,0 +1,77 @@
+"""Issue 6: predicted precision against Monte Carlo, leverage, poses to add, score = plan."""
+
+import numpy as np
+import pytest
+
+from optcal.identification_problem import build_problem
+from optcal.measurement_file import PoseSet, read_poses
+from optcal.monte_carlo import monte_carlo
+from optcal.setup_file import load_setup
+from planners.dataset_score import score_dataset
+from planners.session_plan import plan_session
+from tests.conftest import random_poses
+from tests.test_setup_file import EXAMPLE
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return load_setup(EXAMPLE)
+
+
+def test_predicted_std_matches_a_monte_carlo_of_500_runs_within_15_percent(setup):
+    poses = read_poses(EXAMPLE.parent / "plan.csv", setup.chain.joint_names)
+    mc = monte_carlo(build_problem(setup, poses), 500, seed=3)
+    assert mc.n_converged == 500
+    np.testing.assert_allclose(mc.empirical_std / mc.predicted_std, 1.0, atol=0.15)
+
+
+def test_score_of_a_plan_reports_the_plans_criteria(setup):
+    plan = plan_session(setup, 20, pool_size=2000, seed=2)
+    poses = PoseSet(setup.chain.joint_names, plan.q_rad, labels=tuple(str(i + 1) for i in range(20)))
+    doc = score_dataset(setup, poses, pool_size=2000, seed=2).doc
+    ours, theirs = doc["criteria"], plan.plan.observability
+    for key in ("O1", "O2", "O3", "O4", "condition_number", "D_log_det", "A_trace_inverse"):
+        np.testing.assert_allclose(ours[key], theirs[key], rtol=1e-9, err_msg=key)
+    for name, value in plan.plan.predicted_std.items():
+        np.testing.assert_allclose(doc["predicted_std"][name], value, rtol=1e-9)
+    # the same pool and selection: the plan is (close to) the optimised plan of its size
+    assert doc["d_efficiency"]["vs_optimised_plan"] == pytest.approx(1.0, abs=2e-3)
+    assert doc["data"]["in_shared_workspace"] == 20
+
+
+def test_leverage_ranks_poses_by_what_removing_them_costs(setup):
+    poses = random_poses(setup, 25, seed=4)
+    doc = score_dataset(setup, poses, pool_size=1000).doc
+    problem = build_problem(setup, poses)
+    est = [i for i, n in enumerate(setup.parameters.names) if doc["predicted_std"][n] is not None]
+
+    def logdet(index):
+        J = problem.subset(index).data_jacobian(problem.zero())[:, est]
+        return np.linalg.slogdet(J.T @ J)[1]
+
+    full = logdet(np.arange(25))
+    drops = {poses.labels[i]: full - logdet(np.delete(np.arange(25), i)) for i in range(25)}
+    top = doc["leverage"][0]["pose"]
+    assert max(drops, key=drops.get) == top
+    for entry in doc["leverage"]:
+        np.testing.assert_allclose(entry["log_det_drop"], drops[entry["pose"]], rtol=1e-8)
+
+
+def test_poses_to_add_raise_log_det_by_what_they_claim(setup):
+    poses = random_poses(setup, 20, seed=5)
+    score = score_dataset(setup, poses, add=4, pool_size=2000)
+    doc = score.doc
+    assert score.add_q_rad.shape == (4, 6)
+    before = {n: v for n, v in doc["predicted_std"].items() if v is not None}
+    after = doc["add"]["predicted_std_after"]
+    problem = build_problem(
+        setup, PoseSet(setup.chain.joint_names, np.vstack([poses.q_rad, score.add_q_rad]))
+    )
+    est = [i for i, n in enumerate(setup.parameters.names) if n in before]
+    J = problem.data_jacobian(problem.zero())[:, est]
+    C = np.linalg.inv(J.T @ J)
+    for j, i in enumerate(est):
+        name = setup.parameters[i].name
+        scale = setup.parameters[i].to_display
+        np.testing.assert_allclose(after[name], np.sqrt(C[j, j]) * scale, rtol=1e-8)
+        assert after[name] <= before[name] + 1e-12
