@@ -145,9 +145,17 @@ def _cmd_plan(args) -> int:
     files = {"plan.csv": plan_csv(plan), "plan.json": plan_json(plan)}
     if plan.sweep is not None:
         files["sweep.csv"] = sweep_csv(plan)
+    report = None
+    if args.report:
+        from reports.html_report import render_plan_report
+
+        report = render_plan_report(plan)
     out = Path(args.out)
     for name, text in files.items():
         write_text_atomic(out / name, text)
+    if report is not None:
+        report.write(out)
+        files["report.html"] = ""
     print(plan_summary(plan))
     print(f"wrote {out}/" + ", ".join(files))
     return 0
@@ -189,7 +197,7 @@ def _cmd_score(args) -> int:
     if args.report:
         from reports.html_report import render_score_report
 
-        report = render_score_report(score)
+        report = render_score_report(score, setup=setup, poses=poses)
     out = Path(args.out)
     for name, text in files.items():
         write_text_atomic(out / name, text)
@@ -281,6 +289,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--test-poses", help="pose list (CSV) where the calibrated model matters (criterion G)")
     p.add_argument("--sweep", help="MIN:MAX: predicted std of every parameter against the plan size")
     p.add_argument("--seed", type=int, default=0, help="candidate pool seed (default 0)")
+    p.add_argument("--report", action="store_true", help="also write DIR/report.html")
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("score", help="score a pose list or measurement file: precision, gaps, poses to add")

@@ -210,7 +210,12 @@ def score_summary(doc: dict) -> str:
     top = doc["leverage"][:3]
     lines.append(
         "Poses the precision leans on most: "
-        + ", ".join(f"pose {e['pose']} (log det -{e['log_det_drop']:.3f})" for e in top)
+        + ", ".join(
+            f"pose {e['pose']} ("
+            + ("indispensable" if e["log_det_drop"] is None else f"log det -{e['log_det_drop']:.3f}")
+            + ")"
+            for e in top
+        )
     )
     meas = doc.get("measurements")
     if meas:

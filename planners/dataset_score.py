@@ -143,20 +143,27 @@ def score_dataset(
     std0 = np.sqrt(np.diag(C))
     leverage = []
     for i in range(problem.n_poses):
-        entry = {"pose": problem.pose_labels[i], "log_det_drop": float(drop[i])}
-        if np.isfinite(drop[i]):
+        entry = {
+            "pose": problem.pose_labels[i],
+            "log_det_drop": float(drop[i]) if np.isfinite(drop[i]) else None,
+        }
+        if np.isfinite(drop[i]) and drop[i] < 30.0:
             Fi = F - blocks[i].T @ blocks[i]
             std_i = np.sqrt(np.diag(np.linalg.inv(Fi)))
             j = int(np.argmax(std_i / std0))
             entry.update(
                 worst_std_increase_percent=float(100 * (std_i[j] / std0[j] - 1)), parameter=reg[est[j]].name
             )
-        else:
+        else:  # indispensable: without it the data lose a parameter (log det -> -inf)
             entry.update(
-                worst_std_increase_percent=None, parameter="the data lose a parameter without this pose"
+                log_det_drop=None,
+                worst_std_increase_percent=None,
+                parameter="indispensable: without this pose the data lose a parameter",
             )
         leverage.append(entry)
-    doc["leverage"] = sorted(leverage, key=lambda e: -e["log_det_drop"])
+    doc["leverage"] = sorted(
+        leverage, key=lambda e: -np.inf if e["log_det_drop"] is None else -e["log_det_drop"]
+    )
 
     if measured:
         dof = problem.n_data_rows - est.size

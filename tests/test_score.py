@@ -75,3 +75,12 @@ def test_poses_to_add_raise_log_det_by_what_they_claim(setup):
         scale = setup.parameters[i].to_display
         np.testing.assert_allclose(after[name], np.sqrt(C[j, j]) * scale, rtol=1e-8)
         assert after[name] <= before[name] + 1e-12
+
+
+def test_a_tiny_dataset_scores_with_indispensable_poses_and_valid_json(setup, tmp_path):
+    from optcal.atomic_write import json_text
+
+    poses = read_poses(EXAMPLE.parent / "plan.csv", setup.chain.joint_names).subset([0, 1, 2])
+    doc = score_dataset(setup, poses, pool_size=500).doc
+    json_text(doc)  # refuses NaN and inf
+    assert all(e["log_det_drop"] is None and "indispensable" in e["parameter"] for e in doc["leverage"])

@@ -1,0 +1,363 @@
+"""The calibration report: one self-contained HTML file, its figures as PNGs beside it.
+
+``report.html`` embeds every figure as a base64 PNG data URI and carries its
+CSS inline (:mod:`.html_page`). The report only reads the result object: the
+verdict at the top is :func:`.verdict.calibration_verdict`, then the figures,
+the offsets (Table II), the base and tool (Table I), residuals, outlier poses,
+what the data cannot identify and the solver's report.
+"""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import numpy as np
+
+from optcal.calibration_result import CalibrationResult
+from optcal.parameters import FRAME_COMPONENTS
+from optcal.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
+
+from . import figures
+from .html_page import (
+    RenderedReport,
+    cards_html,
+    decimals_for_std,
+    figure_html,
+    figure_png,
+    html_table,
+    plus_minus,
+    render_page,
+    signed,
+    verdict_html,
+)
+from .verdict import Finding, calibration_headline, calibration_verdict, next_steps
+
+__all__ = ["render_calibration_report", "write_calibration_report"]
+
+
+# ---------------------------------------------------------------- report sections
+
+
+def _e(text) -> str:
+    return html.escape(str(text))
+
+
+_HOW = {
+    "data": "data",
+    "prior": "data + prior",
+    "fixed": "fixed (prior std 0)",
+    "convention": "not identifiable: held at 0 by convention",
+}
+
+
+def _unidentifiable_words(result: CalibrationResult) -> dict[str, str]:
+    """Parameter name -> its sentence from the identifiability analysis."""
+    out = {}
+    for sentence in result.identifiability.unidentifiable:
+        name = sentence.split(" ", 1)[0].rstrip(":")
+        out[name] = sentence
+    return out
+
+
+def _verdict_section(result: CalibrationResult, findings: list[Finding]) -> str:
+    level, headline = calibration_headline(findings)
+    box = verdict_html(
+        level,
+        headline,
+        [(f.level, f.message) for f in findings],
+        next_steps(findings),
+        "nothing; use the offsets and frames below.",
+    )
+    after = result.after
+    cards = [
+        ("position residual after (rms)", f"{_rms(after.position_mm):.3g} mm"),
+        (
+            "orientation residual after (rms)",
+            "not measured" if after.orientation_deg is None else f"{_rms(after.orientation_deg):.3g}°",
+        ),
+        ("chi² / dof", f"{result.chi2_per_dof:.3g}"),
+        ("rank / parameters", f"{result.identifiability.rank} / {result.identifiability.n_parameters}"),
+        ("outlier poses", f"{len(result.outlier_poses())} of {result.problem.n_poses}"),
+    ]
+    return box + cards_html(cards)
+
+
+def _rms(v: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(v))))
+
+
+def _offsets_table(result: CalibrationResult) -> str:
+    reg = result.problem.parameters
+    by = result.identifiability.determined_by
+    words = _unidentifiable_words(result)
+    rows = []
+    for i in reg.group_indices("offset"):
+        p = reg[i]
+        value = float(rad_to_deg(result.x[i]))
+        std = float(rad_to_deg(result.std[i]))
+        if by[i] in ("data", "prior") and np.isfinite(std):
+            d = decimals_for_std(std)
+            rows.append((p.joint, signed(value, d), f"{std:.{d}f}", _HOW[by[i]]))
+        elif by[i] == "fixed":
+            rows.append((p.joint, signed(value, 4), "0 (fixed)", _HOW["fixed"]))
+        else:
+            reason = _HOW.get(by[i], by[i])
+            if p.name in words:
+                reason += f" ({words[p.name].split('≡', 1)[-1].strip()})"
+            rows.append((p.joint, "—", "—", reason))
+    note = (
+        '<p class="note">dq in t = q + dq (t the joint angle of the model, q the encoder reading), as '
+        "<code>offsets.csv</code> gives it to a controller.</p>"
+    )
+    return html_table(("joint", "offset dq [deg]", "±1σ [deg]", "determined by"), rows, numeric=(1, 2)) + note
+
+
+def _frames_tables(result: CalibrationResult) -> str:
+    reg = result.problem.parameters
+    by = result.identifiability.determined_by
+    T_wb, T_ft = result.frames()
+    rows_abs, rows_err = [], []
+    for group, label, T in (("base", "base T_world_base", T_wb), ("tool", "tool T_foot_tool", T_ft)):
+        xyz, rpy = transform_to_xyz_rpy(T)
+        rows_abs.append((label, *(f"{v:+.6f}" for v in xyz), *(f"{v:+.6f}" for v in rpy)))
+        cells = []
+        for c in FRAME_COMPONENTS:
+            i = reg.index(f"{group}.{c}")
+            value = float(result.x[i] * reg[i].to_display)
+            std = float(result.std[i] * reg[i].to_display)
+            if by[i] == "fixed":
+                cells.append(f"{signed(value, 4)} (fixed)")
+            elif np.isfinite(std):
+                cells.append(plus_minus(value, std) + (" †" if by[i] == "prior" else ""))
+            else:
+                cells.append(f"— ({by[i]})")
+        rows_err.append((label, *cells))
+    absorbed = sorted({q for partners in result.identifiability.datum_of.values() for q in partners})
+    note_abs = (
+        '<p class="note">Calibrated frames. Base: iiwa base → leg base (hip); tool: ankle → iiwa tool '
+        "frame. rpy as in URDF: R = Rz(yaw)·Ry(pitch)·Rx(roll).</p>"
+    )
+    note_err = (
+        "<p class=\"note\">The frames' error E(ρ, φ) from the setup's nominal, right-multiplied, along the "
+        "frame's own axes (ρ translation, φ rotation vector), ±1σ; these are the estimated parameters and "
+        "their stds. † data + prior."
+        + (
+            f" {_e(', '.join(absorbed))} absorb the convention-held parameters: estimated relative to that datum."
+            if absorbed
+            else ""
+        )
+        + "</p>"
+    )
+    return (
+        "<h3>Frames (Table I)</h3>"
+        + html_table(
+            ("frame", "x [m]", "y [m]", "z [m]", "roll [rad]", "pitch [rad]", "yaw [rad]"),
+            rows_abs,
+            range(1, 7),
+        )
+        + note_abs
+        + "<h3>Frame corrections from the nominal, ±1σ</h3>"
+        + html_table(
+            ("frame", "ρx [mm]", "ρy [mm]", "ρz [mm]", "φx [deg]", "φy [deg]", "φz [deg]"),
+            rows_err,
+            range(1, 7),
+        )
+        + note_err
+    )
+
+
+def _residuals_table(result: CalibrationResult) -> str:
+    noise = result.problem.noise
+    rows = []
+    for name, unit, b, a, seen, model in (
+        (
+            "position",
+            "mm",
+            result.before.position_mm,
+            result.after.position_mm,
+            result.noise_position_mm,
+            m_to_mm(noise.sigma_position_m),
+        ),
+        (
+            "orientation",
+            "deg",
+            result.before.orientation_deg,
+            result.after.orientation_deg,
+            result.noise_orientation_deg,
+            rad_to_deg(noise.sigma_orientation_rad),
+        ),
+    ):
+        if a is None:
+            rows.append((f"{name} [{unit}]: not measured", *("—" * 7), f"{model:.4g}"))
+            continue
+        stats = [f"{f(v):.4g}" for v in (b, a) for f in (np.mean, _rms, np.max)]
+        rows.append((f"{name} [{unit}]", *stats, f"{seen:.4g}", f"{model:.4g}"))
+    header = (
+        "per-pose norm",
+        "before mean",
+        "before rms",
+        "before max",
+        "after mean",
+        "after rms",
+        "after max",
+        "noise seen σ",
+        "noise model σ",
+    )
+    note = (
+        f'<p class="note">chi²/dof = {result.chi2_per_dof:.4g} (≈ 1 when the noise model fits); stds from the '
+        f"{_e(result.std_from)}. Noise σ per axis; noise seen = from the residuals, dof-corrected.</p>"
+    )
+    return html_table(header, rows, numeric=range(1, 9)) + note
+
+
+def _outliers_table(result: CalibrationResult) -> str:
+    flagged = result.outlier_poses()
+    if not flagged:
+        return "<p>None flagged.</p>"
+    rows = [
+        (
+            o["pose"],
+            f"{o['position_mm']:.4g}",
+            "—" if o["orientation_deg"] is None else f"{o['orientation_deg']:.4g}",
+            f"{o['statistic']:.1f}",
+            f"{o['p_value']:.2e}",
+        )
+        for o in flagged
+    ]
+    t = result.outliers
+    note = (
+        f'<p class="note">Studentised pose residual r_iᵀ(I − H_ii)⁻¹r_i, chi-square with {t.dof} dof under the '
+        f"noise model; flagged at p &lt; {t.alpha:g}/{result.problem.n_poses} (Bonferroni). Loss: "
+        f"{_e(result.loss)}.</p>"
+    )
+    return (
+        html_table(
+            ("pose", "position [mm]", "orientation [deg]", "statistic", "p-value"), rows, numeric=(1, 2, 3, 4)
+        )
+        + note
+    )
+
+
+def _identifiability_section(result: CalibrationResult) -> str:
+    ident = result.identifiability
+    head = (
+        f"<p>Rank {ident.rank} of {ident.n_parameters} parameters; {ident.n_estimated} estimated "
+        f"({'full pose' if result.problem.use_orientation else 'position-only'} data).</p>"
+    )
+    reg = result.problem.parameters
+    by_prior = [reg[i].name for i in range(len(reg)) if ident.determined_by[i] == "prior"]
+    prior_note = (
+        f"<p>Not identifiable from the data alone, determined with the datum (the priors): "
+        f"{_e(', '.join(by_prior))}.</p>"
+        if by_prior
+        else ""
+    )
+    if not ident.unidentifiable:
+        if not by_prior:
+            return head + "<p>Every parameter is determined by the data.</p>"
+        return head + prior_note
+    items = []
+    for sentence in ident.unidentifiable:
+        name = sentence.split(" ", 1)[0].rstrip(":")
+        partners = ident.datum_of.get(name, [])
+        extra = f". Held at its nominal; absorbed by {', '.join(partners)}." if partners else "."
+        items.append(f"<li>{_e(sentence)}{_e(extra)}</li>")
+    echoed = result.extra.get("two_step", {}).get("offsets_as_iterated_deg") if result.extra else None
+    note = ""
+    if echoed:
+        values = ", ".join(f"{j} = {v:+.4f}°" for j, v in echoed.items())
+        note = (
+            f'<p class="note">The two-step\'s sub-steps also "estimated" {_e(values)}: the data cannot; these '
+            "values only echo the start and are folded into the frames.</p>"
+        )
+    return (
+        head
+        + prior_note
+        + "<p>The data cannot tell these directions apart from others (the datum rule holds them):</p>"
+        + f"<ul>{''.join(items)}</ul>"
+        + '<p class="note">To determine a held offset give a datum in the setup: a prior on the base '
+        "(<code>[base] prior_std_xyz_mm</code>, <code>prior_std_rot_deg</code>), on the tool, or on the "
+        "offset itself (<code>[offsets] prior_std_deg</code>).</p>" + note
+    )
+
+
+def _solver_section(result: CalibrationResult) -> str:
+    s = result.solver
+    rows = [
+        ("method", s.method),
+        ("converged", "yes" if s.converged else "NO"),
+        ("status", f"{s.status}: {s.message}"),
+        ("evaluations / Jacobians", f"{s.n_evaluations} / {s.n_jacobians}"),
+        ("iterations", "—" if s.iterations is None else str(s.iterations)),
+        ("final Gauss-Newton step / std", f"{s.final_step_over_std:.2e}"),
+        ("optimality (‖gradient‖∞)", f"{s.optimality:.2e}"),
+        ("loss", result.loss),
+        ("stds from", result.std_from),
+        ("start", result.start),
+    ]
+    body = "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in rows)
+    return f'<table class="kv"><tbody>{body}</tbody></table>'
+
+
+_FIGURES = (
+    (
+        "residual_histograms",
+        "Per-pose residual norms before and after calibration (log scale). Green: the noise model's "
+        "expected level (mean norm, dashed; 5–95 % band).",
+        None,
+    ),
+    (
+        "pose_residual_bars",
+        "Residual of every pose after calibration; outlier poses in red, labelled.",
+        None,
+    ),
+    (
+        "offset_errorbars",
+        "Joint offsets with ±1σ error bars (value ± σ beside each point); hollow: not identifiable.",
+        None,
+    ),
+    ("correlation_heatmap", "Correlation of the estimated parameters; |r| ≥ 0.5 written, > 0.95 bold.", 820),
+    ("joint_coverage", "Encoder readings of the measured poses against the joint limits.", None),
+    ("tool_positions_3d", "Measured tool positions in the iiwa base frame, coloured by residual.", 760),
+)
+
+
+def render_calibration_report(result: CalibrationResult) -> RenderedReport:
+    """Render the report of ``result`` (figures and HTML) without writing anything."""
+    pngs = {name: figure_png(getattr(figures, name)(result)) for name, _, _ in _FIGURES}
+    findings = calibration_verdict(result)
+    fig_html = "".join(
+        figure_html(pngs[name], name.replace("_", " "), caption, width) for name, caption, width in _FIGURES
+    )
+    p = result.problem
+    sections = [
+        ("", _verdict_section(result, findings)),
+        ("Figures", fig_html),
+        ("Joint offsets (Table II)", _offsets_table(result)),
+        ("Base and tool", _frames_tables(result)),
+        ("Residuals", _residuals_table(result)),
+        ("Outlier poses", _outliers_table(result)),
+        ("What the data cannot identify", _identifiability_section(result)),
+        ("Solver", _solver_section(result)),
+    ]
+    subtitle = (
+        f"{p.n_poses} poses, {'full pose' if p.use_orientation else 'position only'}; joints "
+        f"{', '.join(p.chain.joint_names)}; method {result.solver.method}"
+    )
+    page = render_page(
+        "Calibration report",
+        sections,
+        subtitle,
+        footer="optcal calibration report. Figures also saved as PNG in figures/ beside this file.",
+    )
+    return RenderedReport(page, pngs)
+
+
+def write_calibration_report(result: CalibrationResult, out_dir) -> Path:
+    """Write ``out_dir/report.html`` (self-contained) and ``out_dir/figures/*.png``.
+
+    Everything is rendered before anything is written (:func:`render_calibration_report`);
+    each file is written atomically. Returns the path of ``report.html``.
+    """
+    return render_calibration_report(result).write(out_dir)

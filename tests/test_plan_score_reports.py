@@ -1,0 +1,389 @@
+"""Plan and score reports: self-contained, the numbers they print are the plan's and the score's, a browser renders them."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.container import BarContainer
+
+from optcal.measurement_file import read_poses
+from optcal.setup_file import load_setup
+from planners.dataset_score import score_dataset
+from planners.session_plan import plan_session
+from reports import figures
+from reports.html_report import (
+    RenderedReport,
+    figure_png,
+    plan_verdict,
+    render_plan_report,
+    render_score_report,
+    score_verdict,
+)
+from reports.plan_report import SIZE_GAIN, plan_size_advice
+from tests.test_reports import _images, _parse, _pixels, _probe, _run_chromium, _table_rows
+
+ROOT = Path(__file__).resolve().parents[1]
+EVIL = '<script>alert("x")</script>&'
+POOL = 2000  # small pools keep the module under ~30 s
+
+
+# ---------------------------------------------------------------- a plan and two scores
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return load_setup(ROOT / "examples" / "setup.toml")
+
+
+@pytest.fixture(scope="module")
+def plan(setup):
+    return plan_session(setup, 20, pool_size=POOL, sweep=(15, 30))
+
+
+@pytest.fixture(scope="module")
+def measured(setup):
+    """The example measurements of an optimised plan: calibrated, 5 poses to add, a Monte Carlo."""
+    poses = read_poses(ROOT / "examples" / "measurements_plan.csv", setup.chain.joint_names)
+    return score_dataset(setup, poses, add=5, pool_size=POOL, monte_carlo_runs=20, seed=1)
+
+
+@pytest.fixture(scope="module")
+def pose_list(setup):
+    poses = read_poses(ROOT / "examples" / "plan.csv", setup.chain.joint_names)
+    poses = dataclasses.replace(poses, source=EVIL)  # must come out escaped
+    return poses, score_dataset(setup, poses, pool_size=POOL)
+
+
+def _written(report: RenderedReport, tmp_path_factory, name: str) -> Path:
+    assert isinstance(report, RenderedReport)
+    return report.write(tmp_path_factory.mktemp(name))
+
+
+@pytest.fixture(scope="module")
+def plan_report(plan, tmp_path_factory):
+    return _written(render_plan_report(plan), tmp_path_factory, "plan_report")
+
+
+@pytest.fixture(scope="module")
+def measured_report(measured, setup, tmp_path_factory):
+    return _written(render_score_report(measured, setup=setup), tmp_path_factory, "score_report")
+
+
+@pytest.fixture(scope="module")
+def pose_list_report(pose_list, setup, tmp_path_factory):
+    poses, score = pose_list
+    return _written(render_score_report(score, setup=setup, poses=poses), tmp_path_factory, "list_report")
+
+
+REPORTS = {"plan_report": 4, "measured_report": 6, "pose_list_report": 2}  # report -> its figures
+
+
+def _plain(text: str) -> str:
+    return " ".join(" ".join(_parse(text).text).split())
+
+
+def _cards(text: str) -> dict[str, str]:
+    found = re.findall(r'<div class="k">(.*?)</div><div class="v">(.*?)</div>', text)
+    return {_plain(k): _plain(v) for k, v in found}
+
+
+def _headings(text: str) -> list[str]:
+    return [_plain(h) for h in re.findall(r"<h2[^>]*>(.*?)</h2>", text)]
+
+
+def _pct(cell: str) -> float:
+    assert cell.endswith(" %"), cell
+    return float(cell[:-2]) / 100
+
+
+# ---------------------------------------------------------------- self-contained, valid images
+
+
+@pytest.mark.parametrize("report", list(REPORTS))
+def test_report_is_one_self_contained_file(report, request):
+    path = request.getfixturevalue(report)
+    text = path.read_text(encoding="utf-8")
+    assert "http://" not in text and "https://" not in text
+    for m in re.finditer(r"""\b(?:src|href|srcset|poster|data)\s*=\s*["']?([^"'\s>]*)""", text, re.I):
+        assert m.group(1).startswith(("data:image/png;base64,", "#")), (
+            f"external reference: {m.group(0)[:80]}"
+        )
+    assert "url(" not in text and "@import" not in text
+    assert not {tag for tag, _ in _parse(text).tags} & {"script", "link", "iframe", "object", "embed"}
+    assert not list(path.parent.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("report", list(REPORTS))
+def test_every_image_is_a_non_blank_png_saved_beside_the_report(report, request):
+    path = request.getfixturevalue(report)
+    images = _images(path.read_text(encoding="utf-8"))
+    assert len(images) == REPORTS[report]
+    saved = sorted((path.parent / "figures").glob("*.png"))
+    assert {p.read_bytes() for p in saved} == {png for png, _ in images} and len(saved) == len(images)
+    for png, attrs in images:
+        pixels = _pixels(png)
+        assert pixels.std() > 0.02, f"blank image: {attrs['alt']}"
+        assert (int(attrs["width"]), int(attrs["height"])) == (pixels.shape[1], pixels.shape[0])
+        assert attrs["alt"]
+
+
+# ---------------------------------------------------------------- the plan report
+
+
+def test_plan_report_prints_the_plans_numbers(plan, plan_report):
+    text = plan_report.read_text(encoding="utf-8")
+    plain = _plain(text)
+    assert _headings(text) == [
+        "Predicted precision",
+        "Plan size",
+        "Coverage",
+        "Pose list",
+        "Candidate pool and certificate",
+    ]
+    # the verdict: D-efficiency to the shown precision, the bound's kind, the pool and why candidates failed
+    cards = _cards(text)
+    np.testing.assert_allclose(
+        _pct(cards["D-efficiency vs certified bound"]), plan.plan.d_efficiency, atol=5e-4
+    )
+    assert (
+        f"D-efficiency {100 * plan.plan.d_efficiency:.1f} % of the certified bound ({plan.bound.kind}"
+        in plain
+    )
+    pool = plan.pool
+    assert (
+        f"{pool['feasible']} of {pool['size']} candidates ({100 * pool['feasible_fraction']:.1f} %)" in plain
+    )
+    for reason, n in pool["failed"].items():
+        assert f"{reason} ({n})" in plain
+    assert "offset.q1 ≡ base rotation about its own z (the q1 axis)" in plain
+    advice = plan_size_advice(plan.sweep, 20)
+    assert (
+        f"beyond {advice.n_poses} poses, each added pose improves every predicted std by less than 5 %"
+        in plain
+    )
+    # the precision table: the plan and both baselines, to two significant digits
+    designs = [plan.plan, *plan.baselines]
+    rows = {r[0]: r for r in _table_rows(text)}
+    assert [d.name for d in designs] == ["optimised", "random", "paper recipe"]
+    for d in designs:
+        np.testing.assert_allclose(_pct(rows[d.name][2]), d.d_efficiency, atol=5e-4)
+        for name, std in d.predicted_std.items():
+            cell = rows[name][2 + designs.index(d)]
+            np.testing.assert_allclose(float(cell), std, rtol=0.05, err_msg=f"{d.name} {name}")
+    # the pose list: limb and measurer joints in deg, in measuring order
+    q, qm = np.rad2deg(plan.q_rad), np.rad2deg(plan.q_measurer_rad)
+    for i in range(q.shape[0]):
+        row = rows[str(i + 1)]
+        np.testing.assert_allclose([float(v) for v in row[1:7]], q[i], atol=0.005)
+        np.testing.assert_allclose([float(v) for v in row[7:]], qm[i], atol=0.05)
+
+
+def test_plan_report_without_a_sweep(plan):
+    report = render_plan_report(dataclasses.replace(plan, sweep=None))
+    assert "Plan size" not in _headings(report.html)
+    assert sorted(report.figures) == ["joint_coverage", "tool_positions_3d"]
+    assert "No sweep: rerun with --sweep MIN:MAX" in _plain(report.html)
+
+
+def test_plan_verdict_rules(plan):
+    levels = {f.topic: f.level for f in plan_verdict(plan)}
+    assert levels["efficiency"] == "ok" and levels["feasibility"] == "ok" and levels["datum"] == "info"
+    weak = dataclasses.replace(plan, plan=dataclasses.replace(plan.plan, d_efficiency=0.7))
+    (eff,) = [f for f in plan_verdict(weak) if f.topic == "efficiency"]
+    assert eff.level == "warn" and "--pool" in eff.actions[0]
+    cramped = dataclasses.replace(
+        plan, pool={**plan.pool, "feasible_fraction": 0.05, "clearance_checked": False}
+    )
+    (feas,) = [f for f in plan_verdict(cramped) if f.topic == "feasibility"]
+    assert feas.level == "warn" and "NOT checked" in feas.message and len(feas.actions) == 2
+    singular = dataclasses.replace(
+        plan, plan=dataclasses.replace(plan.plan, d_efficiency=None, log_det=float("-inf"))
+    )
+    assert "Do not measure" in render_plan_report(singular).html
+
+
+def test_plan_size_advice_known_answers():
+    sizes = list(range(10, 21))
+    k = np.array(sizes, dtype=float)
+    steep = np.where(k <= 14, 2.0 ** -(k - 10), 2.0**-4)  # halves per pose up to 14, then flat
+    sweep = {"sizes": sizes, "predicted_std": {"a": list(1 / np.sqrt(k)), "b": list(steep)}}
+    adv = plan_size_advice(sweep, 12)
+    assert adv.n_poses == 14 and not adv.still_improving and adv.gain == SIZE_GAIN
+    assert adv.plan_parameter == "b"
+    np.testing.assert_allclose(adv.plan_excess, 3.0, rtol=1e-12)  # std(12) / std(14) = 4
+    # 1/sqrt(k) alone gains 1/(2k) < 5 % per pose from 10 on; a parameter first determined at 11 counts
+    only_sqrt = {
+        "sizes": sizes,
+        "predicted_std": {"a": list(1 / np.sqrt(k)), "c": [None, *(1 / np.sqrt(k[1:]))]},
+    }
+    assert plan_size_advice(only_sqrt, 20).n_poses == 11
+    still = {"sizes": sizes, "predicted_std": {"a": list(0.5**k)}}
+    assert plan_size_advice(still, 15).still_improving
+    assert plan_size_advice({"sizes": [10], "predicted_std": {"a": [1.0]}}, 10) is None
+
+
+# ---------------------------------------------------------------- the score report
+
+
+def test_score_report_prints_the_scores_numbers(measured, measured_report):
+    text = measured_report.read_text(encoding="utf-8")
+    plain, doc = _plain(text), measured.doc
+    assert _headings(text) == [
+        "Predicted precision",
+        "Weakest directions",
+        "Leverage of each pose",
+        "Poses to add (5)",
+        "Joint coverage",
+        "Monte Carlo",
+        "Calibration of the measurements",
+    ]
+    cards = _cards(text)
+    eff = doc["d_efficiency"]
+    np.testing.assert_allclose(
+        _pct(cards["D-efficiency vs optimised plan"]), eff["vs_optimised_plan"], atol=5e-4
+    )
+    np.testing.assert_allclose(_pct(cards["D-efficiency vs certified bound"]), eff["vs_bound"], atol=5e-4)
+    assert cards["chi² / dof"] == f"{doc['measurements']['chi2_per_dof']:.3g}"
+    assert "offset.q6 ≡ tool rotation about the q6 axis" in plain
+    assert f"chi²/dof = {doc['measurements']['chi2_per_dof']:.3g}" in plain
+    assert f"Monte Carlo ({doc['monte_carlo']['n_runs']} simulated sessions" in plain
+    # predicted std, after adding, Monte Carlo: to their printed precision
+    tables = [_table_rows(t) for t in re.findall(r"<table.*?</table>", text, re.S)]
+    precision = {r[0]: r for r in tables[0]}
+    for name, std in doc["predicted_std"].items():
+        if std is None:
+            assert precision[name][3] == "—"
+            continue
+        np.testing.assert_allclose(float(precision[name][3]), std, rtol=0.05)
+        np.testing.assert_allclose(
+            float(precision[name][4]), doc["add"]["predicted_std_after"][name], rtol=0.05
+        )
+    monte = {
+        r[0]: r
+        for t in tables
+        if t[0][:4] == ["parameter", "unit", "predicted 1σ", "empirical 1σ"]
+        for r in t
+    }
+    for name, p in doc["monte_carlo"]["parameters"].items():
+        np.testing.assert_allclose(float(monte[name][3]), p["empirical_std"], rtol=0.05)
+        np.testing.assert_allclose(float(monte[name][4]), p["ratio"], atol=0.005)
+    # leverage: the ten poses the precision leans on most, worst first; the poses to add in deg
+    lev = next(t for t in tables if t[0][:2] == ["pose", "log det drop"])[1:]
+    assert [r[0] for r in lev] == [str(e["pose"]) for e in doc["leverage"][:10]]
+    add = {r[0]: r for t in tables if t[0][:2] == ["pose", "q1"] for r in t}
+    for i, q in enumerate(np.rad2deg(measured.add_q_rad)):
+        np.testing.assert_allclose([float(v) for v in add[f"A{i + 1}"][1:7]], q, atol=0.005)
+
+
+def test_score_report_of_a_pose_list_escapes_and_leaves_out_what_it_lacks(pose_list, pose_list_report):
+    _, score = pose_list
+    text = pose_list_report.read_text(encoding="utf-8")
+    assert EVIL not in text and EVIL in " ".join(_parse(text).text)
+    headings = _headings(text)
+    assert "Monte Carlo" not in headings and "Calibration of the measurements" not in headings
+    assert "chi² / dof" not in _cards(text)
+    # without setup and poses the score alone still renders: units from its rule, no coverage
+    bare = render_score_report(score)
+    assert sorted(bare.figures) == ["leverage"]
+    assert "Joint coverage" not in _headings(bare.html)
+
+
+def test_score_verdict_rules(measured):
+    levels = {f.topic: f.level for f in score_verdict(measured)}
+    assert levels == {
+        "identifiability": "info",
+        "precision": "ok",
+        "efficiency": "ok",
+        "noise": "ok",
+        "outliers": "ok",
+        "monte carlo": "ok",
+        "add": "info",
+    }
+    doc = copy.deepcopy(measured.doc)
+    doc["measurements"].update(chi2_per_dof=3.0, chi2_p_value=1e-9, noise_model_consistent=False)
+    doc["measurements"]["outliers"] = [{"pose": EVIL}]
+    doc["monte_carlo"]["parameters"]["offset.q4"]["ratio"] = 2.0
+    doc["predicted_std"]["offset.q5"] = 1.0  # weak: far above the median of the degrees
+    bad = {f.topic: f for f in score_verdict(dataclasses.replace(measured, doc=doc))}
+    assert {t: bad[t].level for t in ("noise", "outliers", "monte carlo", "precision")} == dict.fromkeys(
+        ("noise", "outliers", "monte carlo", "precision"), "warn"
+    )
+    assert "offset.q4" in bad["monte carlo"].message and "offset.q5" in bad["precision"].message
+    assert bad["outliers"].actions[0] == f"check or re-measure poses {EVIL}"
+    doc["measurements"]["converged"] = False
+    failed = render_score_report(dataclasses.replace(measured, doc=doc))
+    assert "Do not use: the calibration of these measurements did not converge." in failed.html
+    steps = re.findall(r"<ol class='next'>(.*?)</ol>", failed.html)[0]
+    assert steps.startswith("<li>Run optcal calibrate")  # the solver first, then the outliers
+
+
+# ---------------------------------------------------------------- generic figures
+
+
+def test_joint_strips_draw_the_given_angles_and_the_highlighted_poses():
+    q = np.array([[0.0, 10.0], [5.0, -20.0], [9.0, 50.0]])
+    fig = figures.joint_strips(q, [-10, -30], [10, 40], ["a", "b"], highlight=[False, True, False])
+    assert [ax.get_ylabel() for ax in fig.axes] == ["a", "b"]
+    plain, marked, outside = fig.axes[1].collections
+    np.testing.assert_array_equal(plain.get_offsets()[:, 0], [10.0])
+    np.testing.assert_array_equal(marked.get_offsets()[:, 0], [-20.0])
+    np.testing.assert_array_equal(outside.get_offsets()[:, 0], [50.0])  # beyond the limit
+    assert _pixels(figure_png(fig)).std() > 0.02
+    with pytest.raises(ValueError, match=r"`q_deg` must have shape \(k, 2\), got \(3,\)"):
+        figures.joint_strips(q[:, 0], [-10, -30], [10, 40], ["a", "b"])
+    with pytest.raises(ValueError, match=r"`highlight` must be a boolean mask of shape \(3,\)"):
+        figures.joint_strips(q, [-10, -30], [10, 40], ["a", "b"], highlight=[True])
+
+
+def test_positions_3d_and_pose_bars():
+    p = np.array([[0.0, 0.0, 0.0], [100.0, 50.0, 20.0], [200.0, -30.0, 80.0]])
+    fig = figures.positions_3d(
+        p, [1, 2, 3], value_label="order", path="order", landmarks={"origin": [0, 0, 0]}
+    )
+    ax = fig.axes[0]
+    assert ax.name == "3d" and len(fig.axes) == 2  # + colour bar
+    np.testing.assert_array_equal(ax.collections[0].get_array(), [1, 2, 3])
+    assert [t.get_text() for t in ax.texts] == ["  origin"]
+    with pytest.raises(ValueError, match=r"`values` must have one value per point \(3\)"):
+        figures.positions_3d(p, [1, 2])
+    fig = figures.pose_bars(["1", "2", "3"], {"drop": [0.5, np.inf, 0.2], "pct": [1.0, 2.0, 3.0]})
+    drop, pct = (next(c for c in a.containers if isinstance(c, BarContainer)) for a in fig.axes)
+    heights = [b.get_height() for b in drop]
+    assert heights[1] == max(heights) and drop[1].get_hatch() == "///"  # infinite: hatched to the top
+    np.testing.assert_allclose([b.get_height() for b in pct], [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"`panels\['pct'\]` has 2 values; `labels` has 3"):
+        figures.pose_bars(["1", "2", "3"], {"pct": [1.0, 2.0]})
+
+
+def test_sweep_plot_marks_sizes():
+    fig = figures.sweep_plot([10, 20, 30], {"a": [1.0, 0.5, 0.4]}, marks={"plan: 20": 20})
+    ax = fig.axes[0]
+    assert [ln.get_xdata()[0] for ln in ax.get_lines()[1:]] == [20.0]
+    assert [t.get_text() for t in ax.texts] == ["plan: 20"]
+
+
+# ---------------------------------------------------------------- a real browser
+
+
+@pytest.mark.parametrize("report", ["plan_report", "measured_report"])
+def test_chromium_renders_the_report(report, request, tmp_path):
+    path = request.getfixturevalue(report)
+    shot = tmp_path / "shot.png"
+    _run_chromium(tmp_path, f"--screenshot={shot}", "--window-size=1200,2000", path.as_uri())
+    pixels = _pixels(shot.read_bytes())[..., :3]
+    assert pixels.shape[:2] == (2000, 1200)
+    assert pixels.std() > 0.08, f"screenshot looks blank (pixel std {pixels.std():.3f})"
+    background = np.median(pixels.reshape(-1, 3), axis=0)
+    assert np.mean(np.abs(pixels - background).max(axis=2) > 0.1) > 0.05  # content, not a bare page
+
+    record, errors, dom = _probe(tmp_path, path)
+    assert errors == [], "console output from the report:\n" + "\n".join(errors)
+    assert record["resources"] == [], f"the report fetched {record['resources']}"
+    expected = [(int(a["width"]), int(a["height"])) for _, a in _images(path.read_text("utf-8"))]
+    assert [(w, h) for complete, w, h in record["images"] if complete] == expected  # all decoded
+    assert len(_images(dom)) == REPORTS[report]
