@@ -141,6 +141,7 @@ def _cmd_plan(args) -> int:
         test_poses_rad=test,
         sweep=sweep,
         progress=_progress("candidate pool: feasibility"),
+        backend=args.backend,
     )
     files = {"plan.csv": plan_csv(plan), "plan.json": plan_json(plan)}
     if plan.sweep is not None:
@@ -290,6 +291,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", help="MIN:MAX: predicted std of every parameter against the plan size")
     p.add_argument("--seed", type=int, default=0, help="candidate pool seed (default 0)")
     p.add_argument("--report", action="store_true", help="also write DIR/report.html")
+    p.add_argument(
+        "--backend",
+        choices=["numpy", "torch"],
+        default=None,
+        help="kinematics of the pool's information blocks (default: the fastest available)",
+    )
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("score", help="score a pose list or measurement file: precision, gaps, poses to add")

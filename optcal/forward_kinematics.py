@@ -1,10 +1,12 @@
 """Batched forward kinematics and tip-frame Jacobians of a :class:`~optcal.chain.Chain`.
 
-Two backends compute the same thing:
+Three backends compute the same thing:
 - ``"numpy"`` (default): all poses at once from the chain's joint placements
   and axes (extracted from the pinocchio model);
-- ``"pinocchio"``: the reference, one pinocchio call per pose.
-Tests hold them equal to 1e-12.
+- ``"pinocchio"``: the reference, one pinocchio call per pose;
+- ``"torch"``: batched in torch float64 (:mod:`optcal.torch_kinematics`,
+  optional, imported only when asked; GPU-ready).
+Tests hold them equal to 1e-12 (torch: 1e-10).
 """
 
 from __future__ import annotations
@@ -14,9 +16,20 @@ import numpy as np
 from .chain import Chain
 from .rigid_motion import skew
 
-__all__ = ["BACKENDS", "fk", "fk_jacobian", "joint_axes", "joint_frames"]
+__all__ = ["BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames"]
 
-BACKENDS = ("numpy", "pinocchio")
+BACKENDS = ("numpy", "pinocchio", "torch")
+
+
+def fastest_backend(n_poses: int) -> str:
+    """The fastest available backend for ``n_poses`` configurations (never imports torch itself).
+
+    torch (float64, CPU or GPU) from 256 poses when it is installed; numpy below,
+    where importing torch (about 1 s) would cost more than it saves.
+    """
+    import importlib.util
+
+    return "torch" if n_poses >= 256 and importlib.util.find_spec("torch") is not None else "numpy"
 
 
 def _check(chain: Chain, t_rad) -> np.ndarray:
@@ -115,6 +128,10 @@ def fk(chain: Chain, t_rad, backend: str = "numpy") -> np.ndarray:
     t = _check(chain, t_rad)
     if backend == "numpy":
         return _numpy_chain(chain, t)[0]
+    if backend == "torch":
+        from .torch_kinematics import fk_torch  # lazy: torch is optional
+
+        return fk_torch(chain, t)
     return fk_jacobian(chain, t, backend)[0]
 
 
@@ -130,4 +147,8 @@ def fk_jacobian(chain: Chain, t_rad, backend: str = "numpy") -> tuple[np.ndarray
     if backend == "pinocchio":
         out = [chain.fk_jacobian_pinocchio(ti) for ti in t]
         return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+    if backend == "torch":
+        from .torch_kinematics import fk_jacobian_torch  # lazy: torch is optional
+
+        return fk_jacobian_torch(chain, t)
     raise ValueError(f"unknown kinematics backend '{backend}'; valid: {', '.join(BACKENDS)}")

@@ -118,7 +118,8 @@ def plan_summary(plan) -> str:
     lines = [
         f"optcal plan: {plan.q_rad.shape[0]} poses, criterion {plan.criterion}",
         f"candidates: {pool['size']}, feasible {pool['feasible']} ({100 * pool['feasible_fraction']:.1f} %); "
-        f"reachability: {pool['reachability']}; clearance {'checked' if pool['clearance_checked'] else 'NOT checked'}",
+        f"reachability: {pool['reachability']}; clearance {'checked' if pool['clearance_checked'] else 'NOT checked'};"
+        f" information blocks: {pool.get('backend', 'numpy')} backend",
     ]
     for why, n in pool["failed"].items():
         lines.append(f"  {n:7d} failed: {why}")

@@ -1,7 +1,7 @@
 """Candidate leg configurations for the planner, biased toward the joint limits.
 
 Observability lives near the limits, so the pool mixes (fractions of ``n``):
-- corners of the joint box (every joint at a limit), all of them when few;
+- corners of the joint box (every joint at a limit), each once when they are few;
 - faces: each joint at one of its limits with probability 1/2, else uniform;
 - uniform random fill;
 - a scrambled Sobol low-discrepancy fill.
@@ -41,12 +41,14 @@ def candidate_pool(
     rng = np.random.default_rng(seed)
     counts = {k: round(f * n) for k, f in MIX.items()}
     counts["uniform"] += n - sum(counts.values())
+    if 2**d <= counts["corners"]:  # every corner once; the rest of their share goes to the faces
+        counts["faces"] += counts["corners"] - 2**d
+        counts["corners"] = 2**d
     parts, sources = [], []
     n_corners = counts["corners"]
     if n_corners:
-        if 2**d <= n_corners:
+        if 2**d == n_corners:
             bits = np.array(list(itertools.product((0.0, 1.0), repeat=d)))
-            bits = np.concatenate([bits, rng.integers(0, 2, size=(n_corners - len(bits), d)).astype(float)])
         else:
             bits = rng.integers(0, 2, size=(n_corners, d)).astype(float)
         parts.append(bits)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optcal.errors import IdentifiabilityError, SetupError
-from optcal.forward_kinematics import fk
+from optcal.forward_kinematics import fastest_backend, fk
 from optcal.identifiability import analyse_identifiability
 from optcal.identification_problem import IdentificationProblem
 from optcal.observability import indices_of_jacobian
@@ -126,14 +126,22 @@ class SessionPlan:
         }
 
 
-def design_problem(setup: Setup, q_rad) -> IdentificationProblem:
+def design_problem(setup: Setup, q_rad, backend: str = "numpy") -> IdentificationProblem:
     """The setup's identification problem at poses ``q_rad`` without measurements (a design)."""
     if setup.base.T_nominal is None or setup.tool.T_nominal is None:
         raise SetupError(
             f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
         )
+    if setup.parameters.group_indices("geom").size:
+        backend = "numpy"  # geometry errors change the chain each evaluation
     return IdentificationProblem(
-        setup.chain, setup.parameters, q_rad, setup.base.T_nominal, setup.tool.T_nominal, setup.noise
+        setup.chain,
+        setup.parameters,
+        q_rad,
+        setup.base.T_nominal,
+        setup.tool.T_nominal,
+        setup.noise,
+        backend=backend,
     )
 
 
@@ -164,8 +172,13 @@ def plan_session(
     test_poses_rad=None,
     sweep: tuple[int, int] | None = None,
     progress=None,
+    backend: str | None = None,
 ) -> SessionPlan:
-    """Plan ``n_poses`` measurement poses for the setup (see the module docstring)."""
+    """Plan ``n_poses`` measurement poses for the setup (see the module docstring).
+
+    ``backend`` evaluates the pool's information blocks (default: the fastest
+    available for the pool size, :func:`optcal.forward_kinematics.fastest_backend`).
+    """
     if criterion not in CRITERIA:
         raise SetupError(f"unknown criterion '{criterion}'; valid: {', '.join(CRITERIA)}")
     if criterion == "G" and test_poses_rad is None:
@@ -199,7 +212,9 @@ def plan_session(
             "--pool, or move the limb base ([base] xyz_m) within the measurer's reach"
         )
     t = time.perf_counter()
-    problem = design_problem(setup, q_pool[ok])
+    backend = fastest_backend(ok.size) if backend is None else backend
+    pool["backend"] = backend
+    problem = design_problem(setup, q_pool[ok], backend)
     ident = analyse_identifiability(problem)
     est = np.flatnonzero(ident.estimated)
     minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1

@@ -175,3 +175,33 @@ def test_plan_bad_input_exits_2(tmp_path, capsys):
     )
     assert rc == 2 and "--sweep must be MIN:MAX" in capsys.readouterr().err
     assert not (tmp_path / "p").exists()
+
+
+def test_the_torch_backend_plans_the_same_session(setup):
+    pytest.importorskip("torch")
+    a = plan_session(setup, 12, pool_size=1500, seed=5, backend="numpy")
+    b = plan_session(setup, 12, pool_size=1500, seed=5, backend="torch")
+    assert a.pool["backend"] == "numpy" and b.pool["backend"] == "torch"
+    np.testing.assert_array_equal(a.plan.indices, b.plan.indices)
+    np.testing.assert_allclose(a.plan.log_det, b.plan.log_det, rtol=1e-10)
+
+
+def test_selection_does_not_depend_on_the_pool_order(setup):
+    from planners.selection import exchange, greedy
+
+    q, _ = candidate_pool(
+        setup.chain.lower_rad, setup.chain.upper_rad, 1500, setup.plan.joint_margin_rad, seed=2
+    )
+    feas = shared_workspace(setup, q)
+    from planners.session_plan import design_problem
+
+    problem = design_problem(setup, q[feas.ok])
+    est = [i for i, n in enumerate(setup.parameters.names) if n not in ("offset.q1", "offset.q6")]
+    blocks = problem.pose_jacobians(problem.zero())[:, :, est]
+    perm = np.random.default_rng(0).permutation(blocks.shape[0])
+    a = exchange(blocks, greedy(blocks, 15))
+    b = perm[exchange(blocks[perm], greedy(blocks[perm], 15))]
+    # the pool repeats some corners: compare the chosen configurations, not their row numbers
+    qa = {tuple(np.round(r, 12)) for r in q[feas.ok][a]}
+    qb = {tuple(np.round(r, 12)) for r in q[feas.ok][b]}
+    assert qa == qb
