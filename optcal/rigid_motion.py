@@ -11,7 +11,6 @@ functions accept a leading batch shape ``(...)``.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 __all__ = [
     "adjoint_inverse",
@@ -54,7 +53,8 @@ def log_so3(R) -> np.ndarray:
     """Rotation vectors (..., 3) [rad] of rotation matrices (..., 3, 3).
 
     Closed form from the trace and the skew part; rotations within 0.1 rad
-    of pi (where that form loses digits) go through scipy.
+    of pi (where that form loses digits) take the axis from the symmetric
+    part ``(R + R^T)/2 - cos(theta) I = (1 - cos(theta)) a a^T`` instead.
     """
     R = np.asarray(R, dtype=float)
     w = 0.5 * np.stack(
@@ -68,7 +68,14 @@ def log_so3(R) -> np.ndarray:
     phi = w * factor[..., None]
     near_pi = cos < np.cos(np.pi - 0.1)
     if np.any(near_pi):
-        phi[near_pi] = Rotation.from_matrix(R[near_pi].reshape(-1, 3, 3)).as_rotvec()
+        Rn, th, wn = R[near_pi], theta[near_pi], w[near_pi]
+        S = 0.5 * (Rn + np.swapaxes(Rn, -1, -2)) - cos[near_pi][..., None, None] * np.eye(3)
+        S = S / (1.0 - cos[near_pi])[..., None, None]  # = a a^T
+        k = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
+        a = np.take_along_axis(S, k[..., None, None], axis=-1)[..., 0]
+        a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+        sign = np.where(np.sum(a * wn, axis=-1) < 0, -1.0, 1.0)  # w = sin(theta) a picks the sign
+        phi[near_pi] = a * (sign * th)[..., None]
     return phi
 
 

@@ -4,14 +4,15 @@ Inside optcal everything is SI (m, rad, rotation matrices). Files, the CLI
 and reports use mm, degrees, KUKA A/B/C and URDF roll-pitch-yaw; this module
 is the only place that converts between the two.
 
-- KUKA A, B, C (deg): ``R = Rz(A) · Ry(B) · Rx(C)`` (intrinsic Z-Y'-X'').
+- KUKA A, B, C (deg): ``R = Rz(A) · Ry(B) · Rx(C)`` (intrinsic Z-Y'-X'', as scipy's
+  ``Rotation.from_euler("ZYX", [A, B, C], degrees=True)``; written out here so the
+  core does not import scipy.spatial).
 - URDF rpy (rad): ``R = Rz(yaw) · Ry(pitch) · Rx(roll)``, written ``[roll, pitch, yaw]``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 __all__ = [
     "MM_PER_M",
@@ -51,14 +52,26 @@ def m_to_mm(value_m):
     return np.asarray(value_m, dtype=float) * MM_PER_M
 
 
+def _zyx_to_matrix(a, b, c) -> np.ndarray:
+    """``Rz(a) Ry(b) Rx(c)`` for angle arrays [rad] of one shape (...,) -> (..., 3, 3)."""
+    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    R = np.empty((*np.shape(a), 3, 3))
+    R[..., 0, 0] = ca * cb
+    R[..., 0, 1] = ca * sb * sc - sa * cc
+    R[..., 0, 2] = ca * sb * cc + sa * sc
+    R[..., 1, 0] = sa * cb
+    R[..., 1, 1] = sa * sb * sc + ca * cc
+    R[..., 1, 2] = sa * sb * cc - ca * sc
+    R[..., 2, 0] = -sb
+    R[..., 2, 1] = cb * sc
+    R[..., 2, 2] = cb * cc
+    return R
+
+
 def kuka_abc_deg_to_matrix(abc_deg) -> np.ndarray:
     """KUKA A, B, C in degrees, shape (..., 3), to rotation matrices (..., 3, 3)."""
-    abc = np.asarray(abc_deg, dtype=float)
-    return (
-        Rotation.from_euler("ZYX", abc.reshape(-1, 3), degrees=True)
-        .as_matrix()
-        .reshape(abc.shape[:-1] + (3, 3))
-    )
+    abc = np.deg2rad(np.asarray(abc_deg, dtype=float))
+    return _zyx_to_matrix(abc[..., 0], abc[..., 1], abc[..., 2])
 
 
 def _matrix_to_zyx(R: np.ndarray) -> np.ndarray:
@@ -86,8 +99,7 @@ def matrix_to_kuka_abc_deg(R) -> np.ndarray:
 def rpy_rad_to_matrix(rpy_rad) -> np.ndarray:
     """URDF ``[roll, pitch, yaw]`` in rad, shape (..., 3), to rotation matrices."""
     rpy = np.asarray(rpy_rad, dtype=float)
-    ypr = rpy.reshape(-1, 3)[:, ::-1]
-    return Rotation.from_euler("ZYX", ypr).as_matrix().reshape(rpy.shape[:-1] + (3, 3))
+    return _zyx_to_matrix(rpy[..., 2], rpy[..., 1], rpy[..., 0])
 
 
 def matrix_to_rpy_rad(R) -> np.ndarray:

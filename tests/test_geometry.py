@@ -42,7 +42,9 @@ def test_geometry_jacobian_matches_finite_differences(level):
     x = np.random.default_rng(3).normal(0, 0.02, problem.n_parameters)
     J = problem.jacobian(x)
     h = 1e-7
-    J_fd = np.stack([(problem.residual(x + h * e) - problem.residual(x - h * e)) / (2 * h) for e in np.eye(x.size)], 1)
+    J_fd = np.stack(
+        [(problem.residual(x + h * e) - problem.residual(x - h * e)) / (2 * h) for e in np.eye(x.size)], 1
+    )
     scale = np.maximum(np.abs(J).max(axis=0), 1.0)
     np.testing.assert_allclose(J / scale, J_fd / scale, atol=1e-7)
 
@@ -67,7 +69,9 @@ def test_lengths_model_recovers_link_length_errors_within_their_std():
     result = calibrate(setup, simulate_measurements(setup, random_poses(setup, 64, seed=2), truth, seed=3))
     for joint in ("q4", "q5"):
         k = setup.chain.joint_names.index(joint)
-        true_err = np.linalg.norm(truth.chain.placements[k][:3, 3]) - np.linalg.norm(setup.chain.placements[k][:3, 3])
+        true_err = np.linalg.norm(truth.chain.placements[k][:3, 3]) - np.linalg.norm(
+            setup.chain.placements[k][:3, 3]
+        )
         name = f"geom.{joint}.length"
         assert abs(result.value(name) - true_err) < 4 * result.std_of(name), name
         assert abs(true_err) > 50 * result.std_of(name)  # and it is clearly resolved

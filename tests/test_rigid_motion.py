@@ -44,3 +44,17 @@ def test_adjoint_inverse_moves_twists_between_frames():
     ad = pin.SE3(T[:3, :3], T[:3, 3]).inverse().action  # pinocchio orders twists [v; w] too
     np.testing.assert_allclose(adjoint_inverse(T) @ xi, ad @ xi, atol=1e-12)
     np.testing.assert_allclose(inverse_transform(T) @ T, np.eye(4), atol=1e-12)
+
+
+def test_log_is_exact_near_pi_and_matches_scipy():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(5)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([np.pi - rng.uniform(0, 0.2, 100), rng.uniform(0, np.pi, 100)])
+    phi = axes * angles[:, None]
+    R = exp_so3(phi)
+    np.testing.assert_allclose(exp_so3(log_so3(R)), R, atol=1e-12)
+    ref = Rotation.from_matrix(R).as_rotvec()
+    np.testing.assert_allclose(log_so3(R), ref, atol=1e-9)

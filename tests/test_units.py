@@ -44,3 +44,10 @@ def test_round_trips_are_exact_as_matrices_even_near_gimbal_lock():
     R = np.concatenate([R, kuka_abc_deg_to_matrix(abc)])
     np.testing.assert_allclose(kuka_abc_deg_to_matrix(matrix_to_kuka_abc_deg(R)), R, atol=1e-12)
     np.testing.assert_allclose(rpy_rad_to_matrix(matrix_to_rpy_rad(R)), R, atol=1e-12)
+
+
+def test_kuka_abc_matches_scipys_intrinsic_zyx():
+    abc = np.random.default_rng(2).uniform(-180, 180, size=(50, 3))
+    np.testing.assert_allclose(
+        kuka_abc_deg_to_matrix(abc), Rotation.from_euler("ZYX", abc, degrees=True).as_matrix(), atol=1e-14
+    )
