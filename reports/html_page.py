@@ -12,16 +12,14 @@ from __future__ import annotations
 
 import base64
 import html
-import os
 import struct
-import tempfile
 from io import BytesIO
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from optcal.atomic_write import write_text_atomic
+from optcal.atomic_write import write_bytes_atomic, write_text_atomic
 
 __all__ = [
     "LEVELS",
@@ -248,22 +246,6 @@ def write_html(path, title: str, sections, subtitle: str = "", footer: str = "")
     return write_text_atomic(path, render_page(title, sections, subtitle, footer))
 
 
-def _write_bytes_atomic(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 class RenderedReport(NamedTuple):
     """A report rendered in memory, not yet written.
 
@@ -279,5 +261,5 @@ class RenderedReport(NamedTuple):
         """Write ``out_dir/figures/*.png``, then ``out_dir/report.html``, each atomically."""
         out = Path(out_dir)
         for name, png in self.figures.items():
-            _write_bytes_atomic(out / "figures" / f"{name}.png", png)
+            write_bytes_atomic(out / "figures" / f"{name}.png", png)
         return write_text_atomic(out / "report.html", self.html)
