@@ -111,7 +111,7 @@ def run_demo(
     times["simulate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    score = score_dataset(setup, poses, pool_size=pool_size // 2, seed=seed)
+    score = score_dataset(setup, poses, pool_size=pool_size, seed=seed)  # the planner's own pool
     times["score the plan"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -193,6 +193,11 @@ def score_summary(doc: dict) -> str:
             f"{100 * eff['vs_bound']:.1f} % of the certified bound "
             f"({data.get('in_shared_workspace', '?')} of the {data['n_poses']} poses lie in the shared workspace)"
         )
+        if eff["vs_bound"] > 1.0:
+            lines.append(
+                "  (above 100 %: the bound covers designs drawn from the scored pool, and these poses are not "
+                "all from it)"
+            )
     add = doc.get("add")
     lines.append("Predicted std (noise model and priors)" + ("          after adding" if add else ""))
     for name, v in doc["predicted_std"].items():
