@@ -130,6 +130,11 @@ def parse_poses(text: str, joint_names, require_measurements: bool = False, sour
     if require_measurements:
         needed += list(_POSITION)
     missing = [c for c in needed if c not in seen]
+    if missing and require_measurements and "pred_x" in seen and "x" not in seen:
+        raise DataError(
+            f"{source}: this is a pose list (a plan: pred_x … but no measured x, y, z); measure its poses in the "
+            "lab (or `optcal simulate` them) and calibrate on the measurement file"
+        )
     if missing:
         raise DataError(
             f"{source}: missing column(s) {', '.join(missing)}; found: {', '.join(header)} "

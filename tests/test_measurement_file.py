@@ -61,3 +61,9 @@ def test_write_read_round_trip_is_full_precision(tmp_path):
 def test_bad_files_name_the_row_and_column(text, message):
     with pytest.raises(DataError, match=message):
         parse_poses(text, JOINTS, require_measurements=True)
+
+
+def test_a_plan_given_as_measurements_says_what_it_is():
+    text = "pose,q1,q2,q3,q4,q5,q6,a1,pred_x,pred_y,pred_z\n1,1,2,3,40,5,6,0,800,0,0\n"
+    with pytest.raises(DataError, match="this is a pose list"):
+        parse_poses(text, JOINTS, require_measurements=True)
