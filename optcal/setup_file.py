@@ -61,9 +61,21 @@ _SCHEMA: dict[str, object] = {
     "noise": {"position_mm", "orientation_deg"},
     "measurer_tcp": {"xyz_m", "rpy_rad"},
     "model": {"geometry"},
-    "plan": {"joint_margin_deg", "measurer_margin_deg", "clearance_mm", "home_deg", "obstacles"},
+    "plan": {
+        "joint_margin_deg",
+        "measurer_margin_deg",
+        "clearance_mm",
+        "home_deg",
+        "obstacles",
+        "min_manipulability",
+    },
 }
-PLAN_DEFAULTS = {"joint_margin_deg": 2.0, "measurer_margin_deg": 5.0, "clearance_mm": 20.0}
+PLAN_DEFAULTS = {
+    "joint_margin_deg": 2.0,
+    "measurer_margin_deg": 5.0,
+    "clearance_mm": 20.0,
+    "min_manipulability": 0.0,
+}
 _URDF_KEYS = {"urdf", "base_link", "tip_link"}
 
 
@@ -90,6 +102,9 @@ class PlanSettings:
         joint_margin_rad: candidates stay this far inside the limb's limits.
         measurer_margin_rad: the measurer's joints stay this far inside its hard limits.
         clearance_m: bodies keep this surface distance (0 disables the check).
+        min_manipulability: floor on the measurer's Yoshikawa manipulability
+            ``sqrt(det(J J^T))`` (flange Jacobian, m and rad) at its configuration,
+            away from its singularities (0 disables; the iiwa reaches about 0.15).
         home_rad: (n_joints,) where the lab session starts, or None (centre of the joint box).
         obstacles: the ``[[plan.obstacles]]`` capsules (world frame), parsed.
         T_flange_tcp: (4, 4) the tool frame the measurer reports, in its flange frame.
@@ -98,6 +113,7 @@ class PlanSettings:
     joint_margin_rad: float
     measurer_margin_rad: float
     clearance_m: float
+    min_manipulability: float
     home_rad: np.ndarray | None
     obstacles: object
     T_flange_tcp: np.ndarray
@@ -315,6 +331,7 @@ def _plan(chain: Chain, raw: dict, path: str) -> PlanSettings:
             deg_to_rad(_nonneg(values["measurer_margin_deg"], "[plan] measurer_margin_deg", path))
         ),
         clearance_m=float(mm_to_m(_nonneg(values["clearance_mm"], "[plan] clearance_mm", path))),
+        min_manipulability=_nonneg(values["min_manipulability"], "[plan] min_manipulability", path),
         home_rad=home,
         obstacles=parse_obstacles(obstacles, path),
         T_flange_tcp=T_tcp,

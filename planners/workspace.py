@@ -9,7 +9,9 @@ For each candidate leg configuration q:
 2. the leg, the measurer (at that configuration) and the setup's obstacles
    keep ``clearance`` between their capsule hulls; pairs next to the
    foot/flange contact (at most two joints apart around the closed loop) are
-   excluded.
+   excluded;
+3. optionally, the measurer's manipulability ``sqrt(det(J J^T))`` stays above
+   ``[plan] min_manipulability`` (away from its singularities).
 Vectorised, in chunks, with an optional progress callback.
 """
 
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.errors import SetupError
-from optcal.forward_kinematics import fk
+from optcal.forward_kinematics import fk, fk_jacobian
 from optcal.rigid_motion import inverse_transform
 from optcal.setup_file import Setup
 
@@ -35,6 +37,7 @@ REASON_WORDS = {
     "ok": "feasible",
     "out of reach": "the measurer cannot reach the limb's tip",
     "joint limits": "the measurer would pass its joint limits (minus margin)",
+    "singularity": "the measurer would be too close to a singularity (manipulability below the floor)",
     "leg-measurer clearance": "the leg and the measurer come closer than the clearance",
     "obstacle clearance": "a body comes closer than the clearance to an obstacle",
 }
@@ -121,6 +124,13 @@ def shared_workspace(setup: Setup, q_rad, chunk_size: int = 20000, progress=None
         )
         q_arm[sl], margin[sl] = reach.q_rad, reach.margin_rad
         reason[sl] = [REASONS[int(k)] for k in reach.reason]
+        if plan.min_manipulability > 0 and reach.ok.any():
+            rows = np.flatnonzero(reach.ok)
+            J = fk_jacobian(arm, reach.q_rad[rows])[1]
+            w = np.sqrt(np.clip(np.linalg.det(J @ np.swapaxes(J, 1, 2)), 0.0, None))
+            low = rows[w < plan.min_manipulability]
+            reason[start + low] = "singularity"
+            reach.ok[low] = False
         good = np.flatnonzero(reach.ok) + start
         if check and good.size:
             legs = world_capsules(leg_caps, leg, setup.base.T_nominal, q[good])

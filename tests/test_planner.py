@@ -205,3 +205,19 @@ def test_selection_does_not_depend_on_the_pool_order(setup):
     qa = {tuple(np.round(r, 12)) for r in q[feas.ok][a]}
     qb = {tuple(np.round(r, 12)) for r in q[feas.ok][b]}
     assert qa == qb
+
+
+def test_a_manipulability_floor_keeps_the_measurer_away_from_singularities(setup, tmp_path):
+    (tmp_path / "s.toml").write_text(EXAMPLE.read_text() + "\n[plan]\nmin_manipulability = 0.05\n")
+    floored = load_setup(tmp_path / "s.toml")
+    q, _ = candidate_pool(
+        setup.chain.lower_rad, setup.chain.upper_rad, 1000, setup.plan.joint_margin_rad, seed=0
+    )
+    a, b = shared_workspace(setup, q), shared_workspace(floored, q)
+    assert 0 < b.ok.sum() < a.ok.sum() and np.all(~b.ok | a.ok)
+    # every pose the floor removes is named a singularity (it is checked before the clearance)
+    assert b.counts().get("singularity", 0) >= a.ok.sum() - b.ok.sum() > 0
+    from optcal.forward_kinematics import fk_jacobian
+
+    Jb = fk_jacobian(setup.measurer, b.q_measurer_rad[b.ok])[1]
+    assert np.all(np.sqrt(np.linalg.det(Jb @ np.swapaxes(Jb, 1, 2))) >= 0.05)
