@@ -16,7 +16,7 @@ import numpy as np
 from .chain import Chain
 from .rigid_motion import skew
 
-__all__ = ["BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames"]
+__all__ = ["BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames", "link_frames"]
 
 BACKENDS = ("numpy", "pinocchio", "torch")
 
@@ -58,10 +58,11 @@ def _joint_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
 
 
-def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None):
+def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links: list | None = None):
     """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3).
 
-    With ``frames`` a list, each joint's rotation before its motion (N, 3, 3) is appended.
+    With ``frames`` a list, each joint's rotation before its motion (N, 3, 3) is appended;
+    with ``links`` a list, each joint's child link frame ``(R (N, 3, 3), p (N, 3))`` after it.
     """
     N, n = t.shape
     R = None  # None: identity (skips the products a base-aligned first joint does not need)
@@ -84,6 +85,8 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None):
             frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R)
         rot = _joint_rotations(chain.axes[k], t[:, k])
         R = rot if R is None else R @ rot
+        if links is not None:
+            links.append((R, p))
     T = np.zeros((N, 4, 4))
     T[:, :3, :3] = R @ chain.T_last_tip[:3, :3]
     T[:, :3, 3] = p + R @ chain.T_last_tip[:3, 3]
@@ -115,6 +118,22 @@ def joint_frames(chain: Chain, t_rad) -> np.ndarray:
     F[:, :, :3, 3] = np.swapaxes(origins, 0, 1)
     F[:, :, 3, 3] = 1.0
     return F
+
+
+def link_frames(chain: Chain, t_rad) -> np.ndarray:
+    """``T_base_link`` (N, n_joints + 1, 4, 4) of every link: index 0 the base (identity),
+    index k the child link of joint k (``chain.link_names[k]``); the last one times
+    ``chain.T_last_tip`` is :func:`fk`."""
+    t = _check(chain, t_rad)
+    links: list = []
+    _numpy_chain(chain, t, links=links)
+    T = np.zeros((t.shape[0], t.shape[1] + 1, 4, 4))
+    T[:, 0] = np.eye(4)
+    for k, (R, p) in enumerate(links, start=1):
+        T[:, k, :3, :3] = R
+        T[:, k, :3, 3] = p
+    T[:, 1:, 3, 3] = 1.0
+    return T
 
 
 def joint_axes(chain: Chain, t_rad) -> tuple[np.ndarray, np.ndarray]:

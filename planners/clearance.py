@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -25,8 +25,8 @@ import numpy as np
 
 from optcal.chain import Chain, load_registered_chain
 from optcal.errors import ModelError, SetupError
+from optcal.forward_kinematics import link_frames as fk_link_frames
 from optcal.models import MODELS
-from optcal.rigid_motion import skew
 
 __all__ = [
     "CapsuleModel",
@@ -300,41 +300,9 @@ def _check_angles(chain: Chain, t_rad) -> np.ndarray:
     return t
 
 
-def _iter_link_frames(chain: Chain, t: np.ndarray, R: np.ndarray, p: np.ndarray) -> Iterator:
-    """``(k, R, p)`` of link k = 0..n: rotation (..., 3, 3) and origin (..., 3) in the frame of ``R, p``.
-
-    Composes ``T_k = T_{k-1} placement_k Rot(axis_k, t_k)`` as
-    :mod:`optcal.forward_kinematics` does, with ``R Rot = R + sin(t) R K + (1 - cos(t)) R K^2``
-    (Rodrigues, ``K = [axis]x``); one frame alive at a time.
-    """
-    yield 0, R, p
-    for k in range(chain.n_joints):
-        M = chain.placements[k]
-        if np.any(M[:3, 3]):
-            p = p + R @ M[:3, 3]
-        if not np.array_equal(M[:3, :3], np.eye(3)):
-            R = R @ M[:3, :3]
-        K = skew(chain.axes[k])
-        sin_t, versin_t = np.sin(t[:, k])[:, None, None], (1.0 - np.cos(t[:, k]))[:, None, None]
-        R = R + sin_t * (R @ K) + versin_t * (R @ (K @ K))
-        yield k + 1, R, p
-
-
 def link_frames(chain: Chain, t_rad) -> np.ndarray:
-    """``T_base_link`` (N, n + 1, 4, 4) of every link at joint angles ``t_rad`` (N, n) [rad].
-
-    Index 0 is the base link (identity), index k the child link of joint k
-    (``chain.link_names[k]``); ``link_frames(...)[:, -1] @ chain.T_last_tip``
-    equals :func:`optcal.forward_kinematics.fk`.
-    """
-    t = _check_angles(chain, t_rad)
-    N = t.shape[0]
-    T = np.zeros((N, chain.n_joints + 1, 4, 4))
-    T[:, :, 3, 3] = 1.0
-    for k, R, p in _iter_link_frames(chain, t, np.eye(3), np.zeros(3)):
-        T[:, k, :3, :3] = R
-        T[:, k, :3, 3] = p
-    return T
+    """``T_base_link`` (N, n + 1, 4, 4) of every link (:func:`optcal.forward_kinematics.link_frames`)."""
+    return fk_link_frames(chain, _check_angles(chain, t_rad))
 
 
 def world_capsules(model: CapsuleModel, chain: Chain, T_world_base, t_rad) -> np.ndarray:
@@ -360,8 +328,10 @@ def world_capsules(model: CapsuleModel, chain: Chain, T_world_base, t_rad) -> np
     link_of = np.array([chain.link_names.index(link) for link in model.links], dtype=int)
     ends = model.segments_m  # (K, 2, 3)
     out = np.empty((N, len(model), 2, 3))
-    for k, R, p in _iter_link_frames(chain, t, T[..., :3, :3], T[..., :3, 3]):
+    T_links = T[..., None, :, :] @ fk_link_frames(chain, t)  # (N, n + 1, 4, 4) in the world
+    for k in np.unique(link_of):
         on_link = np.flatnonzero(link_of == k)
+        R, p = T_links[:, k, :3, :3], T_links[:, k, :3, 3]
         if on_link.size:
             pts = ends[on_link].reshape(-1, 3)  # (2m, 3); R x + p, written out: faster than matmul
             world = p[..., None, :] + R[..., None, :, 0] * pts[:, 0, None]  # (..., 2m, 3)

@@ -116,3 +116,15 @@ def test_bad_links_and_names_say_what_is_valid(tmp_path):
         load_registered_chain("iiwa7")
     with pytest.raises(ModelError, match="not found"):
         load_chain(tmp_path / "missing.urdf", "a", "b")
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_link_frames_end_at_the_tip(name):
+    from optcal.forward_kinematics import link_frames
+
+    chain = load_registered_chain(name)
+    t = np.random.default_rng(6).uniform(-2, 2, size=(7, chain.n_joints))
+    L = link_frames(chain, t)
+    assert L.shape == (7, chain.n_joints + 1, 4, 4)
+    np.testing.assert_allclose(L[:, 0], np.broadcast_to(np.eye(4), (7, 4, 4)))
+    np.testing.assert_allclose(L[:, -1] @ chain.T_last_tip, fk(chain, t), atol=1e-14)
