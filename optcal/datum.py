@@ -15,15 +15,9 @@ import numpy as np
 
 from .identifiability import Identifiability
 from .identification_problem import IdentificationProblem
-from .rigid_motion import exp_so3, inverse_transform, log_so3
+from .rigid_motion import frame_error, inverse_transform, log_so3
 
 __all__ = ["to_datum"]
-
-
-def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = exp_so3(axis * angle)
-    return T
 
 
 def to_datum(
@@ -42,10 +36,10 @@ def to_datum(
         groups = {reg[reg.index(n)].group for n in ident.datum_of.get(p.name, [])}
         if k == 0 and groups == {"base"}:
             P0 = chain.placements[0]
-            T_wb = T_wb @ P0 @ _rot(chain.axes[0], x[i]) @ inverse_transform(P0)
+            T_wb = T_wb @ P0 @ frame_error(np.zeros(3), chain.axes[0] * x[i]) @ inverse_transform(P0)
         elif k == chain.n_joints - 1 and groups == {"tool"}:
             L = chain.T_last_tip
-            T_ft = inverse_transform(L) @ _rot(chain.axes[k], x[i]) @ L @ T_ft
+            T_ft = inverse_transform(L) @ frame_error(np.zeros(3), chain.axes[k] * x[i]) @ L @ T_ft
         else:
             left.append(p.name)
             continue

@@ -19,21 +19,14 @@ import numpy as np
 from .chain import Chain
 from .errors import IdentifiabilityError
 from .forward_kinematics import fk
-from .rigid_motion import log_so3
+from .rigid_motion import log_so3, project_so3
 
 __all__ = ["initial_frames"]
 
 
 def _kabsch(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Rotation R minimising sum |R a_k - b_k|^2 (rows of A, B)."""
-    U, _, Vt = np.linalg.svd(B.T @ A)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
-
-
-def _project(M: np.ndarray) -> np.ndarray:
-    U, _, Vt = np.linalg.svd(M)
-    return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return project_so3(B.T @ A)
 
 
 def _translations(R_X, T_r, p_m):
@@ -68,7 +61,7 @@ def initial_frames(
     if T_world_base is not None:  # only the tool is unknown: Y = (X T_r)^-1 T_m, averaged
         Y = np.linalg.inv(T_world_base @ T_r) @ T_world_tool
         T_y = np.eye(4)
-        T_y[:3, :3] = _project(Y[:, :3, :3].mean(axis=0)) if has_orientation else np.eye(3)
+        T_y[:3, :3] = project_so3(Y[:, :3, :3].mean(axis=0)) if has_orientation else np.eye(3)
         T_y[:3, 3] = _translations(T_world_base[:3, :3], T_r, p_m - T_world_base[:3, 3])[1]
         return T_world_base, T_y, "the setup's nominal base; the tool by least squares on the data"
     if has_orientation:
@@ -85,7 +78,7 @@ def initial_frames(
             )
         R_X = _kabsch(b[ok], a[ok])
         if T_foot_tool is None:
-            R_Y = _project(np.mean(np.swapaxes(T_r[:, :3, :3], 1, 2) @ R_X.T @ R_m, axis=0))
+            R_Y = project_so3(np.mean(np.swapaxes(T_r[:, :3, :3], 1, 2) @ R_X.T @ R_m, axis=0))
         else:
             R_Y = T_foot_tool[:3, :3]
         how = "closed form X·T_robot·Y from the measured rotations and positions"

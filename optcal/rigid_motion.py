@@ -18,6 +18,7 @@ __all__ = [
     "frame_error",
     "inverse_transform",
     "log_so3",
+    "project_so3",
     "right_jacobian_inv_so3",
     "right_jacobian_so3",
     "skew",
@@ -108,6 +109,12 @@ def right_jacobian_inv_so3(phi) -> np.ndarray:
     )
     K = skew(phi)
     return np.eye(3) + 0.5 * K + c[..., None, None] * (K @ K)
+
+
+def project_so3(M) -> np.ndarray:
+    """The rotation nearest to a 3x3 matrix (Frobenius norm; SVD, determinant +1)."""
+    U, _, Vt = np.linalg.svd(np.asarray(M, dtype=float))
+    return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
 
 def frame_error(rho_m, phi_rad) -> np.ndarray:

@@ -677,9 +677,9 @@ def _branch_margins(arm: SphericalArm, prep: _Prepared, n, e, psi, mid, half):
     return out[0], out[1], (q4, sh, wr)
 
 
-def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray):
-    """Position [m] and rotation [rad] errors (N,) of ``fk(q)`` against ``T``."""
-    F = fk(chain, q)
+def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
+    """Position [m] and rotation [rad] errors (N,) of ``fk_fn(q)`` against ``T``."""
+    F = fk_fn(chain, q)
     dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
     dR = np.linalg.norm(log_so3(np.einsum("nki,nkj->nij", T[:, :3, :3], F[:, :3, :3])), axis=1)
     return dp, dR
@@ -690,6 +690,23 @@ def _result(ok, q, margin, reachable) -> Reachability:
     margin = np.where(ok, margin, -np.inf)
     reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)
     return Reachability(ok=ok, q_rad=q, margin_rad=margin, reason=reason)
+
+
+def _checked_result(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reachability:
+    """The :class:`Reachability` of closed-form solutions ``q`` with margins ``best``
+    (-inf = unreachable), after checking every solution reproduces its target by
+    ``fk_fn`` (a miss is a bug, raised loudly)."""
+    reachable = np.isfinite(best)
+    if np.any(reachable):
+        dp, dR = _pose_errors(chain, q[reachable], T[reachable], fk_fn)
+        worst = int(np.argmax(np.maximum(dp, dR)))
+        if max(dp[worst], dR[worst]) > _SOLUTION_TOL:
+            row = int(np.flatnonzero(reachable)[worst])
+            raise SolverError(
+                f"closed-form IK of pose {row} misses it by {dp[worst]:.2e} m / {dR[worst]:.2e} rad "
+                "(a bug: please report the pose)"
+            )
+    return _result(reachable & (best >= margin), q, best, reachable)
 
 
 def reachability(
@@ -733,18 +750,7 @@ def reachability(
         rows = slice(start, start + top.size)
         best[rows] = np.where(np.isfinite(top), m_chunk, -np.inf)
         q[rows] = q_chunk
-    reachable = np.isfinite(best)
-    if np.any(reachable):
-        dp, dR = _pose_errors(arm.chain, q[reachable], T[reachable])
-        worst = int(np.argmax(np.maximum(dp, dR)))
-        if max(dp[worst], dR[worst]) > _SOLUTION_TOL:
-            row = int(np.flatnonzero(reachable)[worst])
-            raise SolverError(
-                f"closed-form IK of pose {row} misses it by {dp[worst]:.2e} m / {dR[worst]:.2e} rad "
-                "(a bug: please report the pose)"
-            )
-    ok = reachable & (best >= margin)
-    return _result(ok, q, best, reachable)
+    return _checked_result(arm.chain, q, T, best, margin)
 
 
 class _PoseResidual:

@@ -30,12 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optcal.errors import SolverError
 from optcal.forward_kinematics import fk, joint_axes
-from optcal.rigid_motion import log_so3
 from optcal.torch_kinematics import fk_torch, require_torch
 
-from .spherical_arm_ik import Reachability, SphericalArm, _check_limits, _check_poses
+from .spherical_arm_ik import Reachability, SphericalArm, _check_limits, _check_poses, _checked_result
 
 torch = require_torch()
 
@@ -44,7 +42,6 @@ __all__ = ["reachability_torch"]
 _EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (as the numpy version)
 _LOCK_TOL = 1e-12  # squared off-axis size below which a group's outer angles are coupled
 _TIE_TOL = 1e-12  # [rad] totals this close to the best count as ties
-_SOLUTION_TOL = 1e-9  # [m] and [rad]: a closed-form solution that misses its target is a bug
 _TWO_PI = 2.0 * math.pi
 
 
@@ -385,20 +382,4 @@ def reachability_torch(
             top, q_c, m_c = _best(tarm, tarm.prepare(T_t[sl]), psi, mid, half)
             best[sl] = torch.where(torch.isfinite(top), m_c, -math.inf).cpu().numpy()
             q[sl] = q_c.cpu().numpy()
-    reachable = np.isfinite(best)
-    if np.any(reachable):
-        F = fk_torch(arm.chain, q[reachable], device=dev)
-        Tr = T[reachable]
-        dp = np.linalg.norm(F[:, :3, 3] - Tr[:, :3, 3], axis=1)
-        dR = np.linalg.norm(log_so3(np.swapaxes(Tr[:, :3, :3], 1, 2) @ F[:, :3, :3]), axis=1)
-        worst = int(np.argmax(np.maximum(dp, dR)))
-        if max(dp[worst], dR[worst]) > _SOLUTION_TOL:
-            row = int(np.flatnonzero(reachable)[worst])
-            raise SolverError(
-                f"closed-form IK of pose {row} misses it by {dp[worst]:.2e} m / {dR[worst]:.2e} rad "
-                "(a bug: please report the pose)"
-            )
-    ok = reachable & (best >= margin)
-    q = np.where(ok[:, None], q, np.nan)
-    reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)
-    return Reachability(ok=ok, q_rad=q, margin_rad=np.where(ok, best, -np.inf), reason=reason)
+    return _checked_result(arm.chain, q, T, best, margin, lambda chain, qq: fk_torch(chain, qq, device=dev))

@@ -19,6 +19,9 @@ from .covariance import finish_result
 
 __all__ = ["solve_lm"]
 
+# MINPACK Levenberg-Marquardt, scaled by the Jacobian's columns, run to machine-level tolerances
+_MINPACK = {"method": "lm", "x_scale": "jac", "xtol": 1e-12, "ftol": 1e-12, "gtol": 1e-12}
+
 
 def solve_lm(
     problem: IdentificationProblem,
@@ -61,17 +64,7 @@ def solve_lm(
         return problem.jacobian(full(z))[:, est]
 
     if loss == "linear":
-        sol = least_squares(
-            fun,
-            x0[est],
-            jac=jac,
-            method="lm",
-            x_scale="jac",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=max_evaluations,
-        )
+        sol = least_squares(fun, x0[est], jac=jac, max_nfev=max_evaluations, **_MINPACK)
     else:
         m_data = problem.n_data_rows
 
@@ -119,17 +112,7 @@ def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
         def j(zz, w=w):
             return jac(zz) * w[:, None]
 
-        sol = least_squares(
-            f,
-            z,
-            jac=j,
-            method="lm",
-            x_scale="jac",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=max_evaluations,
-        )
+        sol = least_squares(f, z, jac=j, max_nfev=max_evaluations, **_MINPACK)
         total += sol.nfev
         step = np.abs(sol.x - z).max()
         z = sol.x

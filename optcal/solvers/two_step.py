@@ -34,17 +34,11 @@ from ..errors import SetupError
 from ..forward_kinematics import fk, fk_jacobian
 from ..identifiability import Identifiability, analyse_identifiability
 from ..identification_problem import IdentificationProblem
-from ..rigid_motion import adjoint_inverse, exp_so3, inverse_transform, log_so3, skew
+from ..rigid_motion import adjoint_inverse, exp_so3, inverse_transform, log_so3, project_so3, skew
 from ..units import rad_to_deg
 from .covariance import finish_result
 
 __all__ = ["solve_two_step"]
-
-
-def _project_so3(M: np.ndarray) -> np.ndarray:
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
 
 
 def _step1(T_base_tool, T_d, use_orientation: bool):
@@ -62,7 +56,7 @@ def _step1(T_base_tool, T_d, use_orientation: bool):
     p_tool = R_base.T @ u_tool
     R_tool = np.eye(3)
     if use_orientation:
-        R_tool = _project_so3(np.mean(np.swapaxes(R_r, 1, 2) @ R_base.T @ T_d[:, :3, :3], axis=0))
+        R_tool = project_so3(np.mean(np.swapaxes(R_r, 1, 2) @ R_base.T @ T_d[:, :3, :3], axis=0))
     return p_base, phi_base, p_tool, R_tool
 
 
