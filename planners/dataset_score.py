@@ -200,7 +200,8 @@ def score_dataset(
             ld_best = float(np.linalg.slogdet(Fb)[1])
             bound = d_optimal_bound(pool_blocks, k, F0=F0)
             # the pool lives at the nominal model: compare the dataset there too
-            Fn = F0 + np.einsum("kri,krj->ij", *(2 * [design.pose_jacobians(design.zero())[:, :, est]]))
+            nominal = design.pose_jacobians(design.zero())[:, :, est] if measured else blocks  # x is nominal
+            Fn = F0 + np.einsum("kri,krj->ij", nominal, nominal)
             ld = float(np.linalg.slogdet(Fn)[1])
             own = shared_workspace(setup, poses.q_rad)
             doc["data"]["in_shared_workspace"] = int(own.ok.sum())

@@ -145,13 +145,12 @@ def design_problem(setup: Setup, q_rad, backend: str = "numpy") -> Identificatio
     )
 
 
-def _summary(name, problem, est, F0, idx, bound=None) -> DesignSummary:
-    sub = problem.subset(idx)
-    J = np.vstack([sub.data_jacobian(sub.zero())[:, est], problem.prior_jacobian()[:, est]])
+def _summary(name, blocks, P, reg, est, idx, bound=None) -> DesignSummary:
+    """Score the design ``idx`` of candidate ``blocks`` (N, r, m) with prior rows ``P`` (p, m)."""
+    J = np.vstack([blocks[idx].reshape(-1, blocks.shape[2]), P])
     F = J.T @ J
     sign, log_det = np.linalg.slogdet(F)
     log_det = float(log_det) if sign > 0 else float("-inf")
-    reg = problem.parameters
     std = {}
     C = np.linalg.pinv(F) if np.isfinite(log_det) else None
     for j, i in enumerate(est):
@@ -241,8 +240,9 @@ def plan_session(
     times["bound"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    summary = _summary("optimised", problem, est, F0, picked, bound)
-    baselines = [_summary("random", problem, est, F0, random_design(ok.size, n_poses, seed), bound)]
+    reg = problem.parameters
+    summary = _summary("optimised", blocks, P, reg, est, picked, bound)
+    baselines = [_summary("random", blocks, P, reg, est, random_design(ok.size, n_poses, seed), bound)]
     corners = corner_poses(chain.lower_rad, chain.upper_rad, max(plan.joint_margin_rad, np.deg2rad(5.0)))
     corner_ok = shared_workspace(setup, corners).ok
     if corner_ok.sum() >= 3:
@@ -250,7 +250,8 @@ def plan_session(
         k_c = int(corner_ok.sum())
         # a looser (still certified) bound is enough to rank a baseline
         b_c = bound if k_c == n_poses else d_optimal_bound(blocks, min(k_c, ok.size), F0=F0, gap_tol=1e-3)
-        baselines.append(_summary("paper recipe", cp, est, F0, np.arange(k_c), b_c))
+        c_blocks = cp.pose_jacobians(cp.zero())[:, :, est]
+        baselines.append(_summary("paper recipe", c_blocks, P, reg, est, np.arange(k_c), b_c))
     pool["paper_recipe_feasible_corners"] = int(corner_ok.sum())
     times["baselines"] = time.perf_counter() - t
 
@@ -267,7 +268,7 @@ def plan_session(
             "predicted_std": {problem.parameters[i].name: [] for i in est},
         }
         for k in range(max(lo, 1), hi + 1):
-            s = _summary("sweep", problem, est, F0, nested[:k])
+            s = _summary("sweep", blocks, P, reg, est, nested[:k])
             sweep_out["sizes"].append(k)
             sweep_out["log_det"].append(s.log_det)
             for name, v in s.predicted_std.items():
