@@ -18,7 +18,7 @@ __all__ = ["main"]
 
 
 def _cmd_calibrate(args) -> int:
-    from .atomic_write import json_text, write_text_atomic
+    from .atomic_write import json_text
     from .calibrated_model import calibrated_urdf, offsets_csv
     from .calibration import calibrate
     from .errors import DataError
@@ -61,15 +61,11 @@ def _cmd_calibrate(args) -> int:
         from reports.html_report import render_calibration_report  # matplotlib: only when asked
 
         report = render_calibration_report(result)
-    out = Path(args.out)
-    for name, content in files.items():
-        write_text_atomic(out / name, content)
-    if report is not None:
-        report.write(out)
+    written = _write_outputs(args.out, files, report)
     print(calibration_summary(result))
     if holdout is not None:
         print(holdout_summary(holdout))
-    print(f"wrote {out}/calibration.json, offsets.csv, calibrated.urdf" + (", report.html" if report else ""))
+    print(written)
     return 0 if result.converged else 1
 
 
@@ -88,6 +84,20 @@ def _cmd_simulate(args) -> int:
         f"seed {args.seed}) -> {args.out}"
     )
     return 0
+
+
+def _write_outputs(out_dir, files: dict, report=None) -> str:
+    """Write every produced text file (then the report) atomically; returns what was written, in words."""
+    from .atomic_write import write_text_atomic
+
+    out = Path(out_dir)
+    for name, text in files.items():
+        write_text_atomic(out / name, text)
+    names = list(files)
+    if report is not None:
+        report.write(out)
+        names.append("report.html")
+    return f"wrote {out}/" + ", ".join(names)
 
 
 def _progress(label: str):
@@ -121,7 +131,6 @@ def _cmd_plan(args) -> int:
     from planners.plan_files import plan_csv, plan_json, sweep_csv
     from planners.session_plan import plan_session
 
-    from .atomic_write import write_text_atomic
     from .errors import SetupError
     from .measurement_file import read_poses
     from .setup_file import load_setup
@@ -151,21 +160,16 @@ def _cmd_plan(args) -> int:
         from reports.html_report import render_plan_report
 
         report = render_plan_report(plan)
-    out = Path(args.out)
-    for name, text in files.items():
-        write_text_atomic(out / name, text)
-    if report is not None:
-        report.write(out)
-        files["report.html"] = ""
+    written = _write_outputs(args.out, files, report)
     print(plan_summary(plan))
-    print(f"wrote {out}/" + ", ".join(files))
+    print(written)
     return 0
 
 
 def _cmd_score(args) -> int:
     from planners.dataset_score import score_dataset
 
-    from .atomic_write import json_text, write_text_atomic
+    from .atomic_write import json_text
     from .errors import SetupError
     from .measurement_file import read_poses, write_pose_list_text
     from .setup_file import load_setup
@@ -199,13 +203,9 @@ def _cmd_score(args) -> int:
         from reports.html_report import render_score_report
 
         report = render_score_report(score, setup=setup, poses=poses)
-    out = Path(args.out)
-    for name, text in files.items():
-        write_text_atomic(out / name, text)
-    if report is not None:
-        report.write(out)
+    written = _write_outputs(args.out, files, report)
     print(score_summary(score.doc))
-    print(f"wrote {out}/" + ", ".join(files) + (", report.html" if report else ""))
+    print(written)
     return 0
 
 
