@@ -25,7 +25,15 @@ from reports.html_report import (
     score_verdict,
 )
 from reports.plan_report import SIZE_GAIN, plan_size_advice
-from tests.test_reports import _images, _parse, _pixels, _probe, _run_chromium, _table_rows
+from tests.test_reports import (
+    _assert_images_decode,
+    _images,
+    _parse,
+    _pixels,
+    _probe,
+    _run_chromium,
+    _table_rows,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 EVIL = '<script>alert("x")</script>&'
@@ -125,11 +133,7 @@ def test_every_image_is_a_non_blank_png_saved_beside_the_report(report, request)
     assert len(images) == REPORTS[report]
     saved = sorted((path.parent / "figures").glob("*.png"))
     assert {p.read_bytes() for p in saved} == {png for png, _ in images} and len(saved) == len(images)
-    for png, attrs in images:
-        pixels = _pixels(png)
-        assert pixels.std() > 0.02, f"blank image: {attrs['alt']}"
-        assert (int(attrs["width"]), int(attrs["height"])) == (pixels.shape[1], pixels.shape[0])
-        assert attrs["alt"]
+    _assert_images_decode(images)
 
 
 # ---------------------------------------------------------------- the plan report

@@ -282,6 +282,11 @@ def test_every_image_is_a_valid_non_blank_png_and_saved_beside_the_report(report
     saved = sorted((path.parent / "figures").glob("*.png"))
     assert len(saved) == N_REPORT_FIGURES
     assert {p.read_bytes() for p in saved} == {png for png, _ in images}
+    _assert_images_decode(images)
+
+
+def _assert_images_decode(images) -> None:
+    """Every embedded image is a non-blank PNG of its stated size, with alt text."""
     for png, attrs in images:
         pixels = _pixels(png)
         assert pixels.std() > 0.02, f"blank image: {attrs['alt']}"
