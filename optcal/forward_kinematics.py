@@ -58,6 +58,34 @@ def _joint_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
 
 
+def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R @ v`` (N, 3) for rotations (N, 3, 3) and one vector (3,), as a sum of columns
+    (a batched matrix-vector product is several times slower for 3 x 3)."""
+    nz = np.flatnonzero(v)
+    if nz.size == 0:
+        return np.zeros(R.shape[:-1])
+    out = R[..., nz[0]] * v[nz[0]]
+    for i in nz[1:]:
+        out += R[..., i] * v[i]
+    return out
+
+
+def _times_joint_rotation(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """``R @ Rot(axis, angle)`` (N, 3, 3), a new array; about a principal axis by mixing two columns."""
+    principal = np.flatnonzero(np.abs(axis) == 1.0)
+    if principal.size != 1:
+        return R @ _joint_rotations(axis, angle)
+    i = int(principal[0])
+    j, k = (i + 1) % 3, (i + 2) % 3
+    c, s = np.cos(angle)[:, None], (np.sin(angle) * axis[i])[:, None]
+    out = np.empty(np.broadcast_shapes(R.shape, (angle.shape[0], 3, 3)))
+    Rj, Rk = R[..., j], R[..., k]
+    out[..., i] = R[..., i]
+    out[..., j] = c * Rj + s * Rk  # Rot e_j = c e_j + s e_k
+    out[..., k] = c * Rk - s * Rj  # Rot e_k = c e_k - s e_j
+    return out
+
+
 def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links: list | None = None):
     """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3).
 
@@ -76,20 +104,26 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links:
             R = None if np.array_equal(M[:3, :3], np.eye(3)) else np.broadcast_to(M[:3, :3], (N, 3, 3))
         else:
             if np.any(M[:3, 3]):
-                p = p + R @ M[:3, 3]
+                p = p + _rotate(R, M[:3, 3])
             if not np.array_equal(M[:3, :3], np.eye(3)):
-                R = R @ M[:3, :3]
+                R = np.stack([_rotate(R, col) for col in M[:3, :3].T], axis=-1)
         origins[k] = p
-        axes_base[k] = chain.axes[k] if R is None else R @ chain.axes[k]
+        axes_base[k] = chain.axes[k] if R is None else _rotate(R, chain.axes[k])
         if frames is not None:
             frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R)
-        rot = _joint_rotations(chain.axes[k], t[:, k])
-        R = rot if R is None else R @ rot
+        R = (
+            _joint_rotations(chain.axes[k], t[:, k])
+            if R is None
+            else _times_joint_rotation(R, chain.axes[k], t[:, k])
+        )
         if links is not None:
             links.append((R, p))
     T = np.zeros((N, 4, 4))
-    T[:, :3, :3] = R @ chain.T_last_tip[:3, :3]
-    T[:, :3, 3] = p + R @ chain.T_last_tip[:3, 3]
+    if R is None:
+        R = np.broadcast_to(np.eye(3), (N, 3, 3))
+    for c in range(3):
+        T[:, :3, c] = _rotate(R, chain.T_last_tip[:3, c])
+    T[:, :3, 3] = p + _rotate(R, chain.T_last_tip[:3, 3])
     T[:, 3, 3] = 1.0
     return T, origins, axes_base
 

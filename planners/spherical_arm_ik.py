@@ -56,7 +56,22 @@ _LOCK_TOL = 1e-12  # squared size of the off-axis part below which a spherical j
 _EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (rounding at full stretch)
 _SOLUTION_TOL = 1e-9  # [m] and [rad]: a closed-form solution that misses the target by more is a bug
 _TWO_PI = 2.0 * np.pi
+_SWEEP_DTYPE = np.float32  # the psi sweep only ranks solutions: the winner is recomputed in float64
 _BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
+
+
+def _lock_size(dtype) -> float:
+    """Size of the off-axis part below which a spherical joint counts as locked, for ``dtype``.
+
+    A float32 sweep loses ~1e-7 absolute in that part: its outer angles are
+    trusted only above 1e-3 (errors <= 1e-4 rad); below, the element is
+    recomputed exactly in float64.
+    """
+    return _LOCK_TOL**0.5 if np.dtype(dtype) == np.float64 else 1e-3
+
+
+def _edge_tol(dtype) -> float:
+    return _EDGE_TOL if np.dtype(dtype) == np.float64 else 1e-5
 
 
 def _unit(v):
@@ -80,6 +95,15 @@ def _times(v, M):
     for k in range(0, flat.shape[0], rows):
         np.matmul(flat[k : k + rows], M, out=out[k : k + rows])
     return out.reshape(*v.shape[:-1], M.shape[1])
+
+
+def _bmm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` for stacks of 3 x 3 matrices, as three broadcast products (a batched
+    matmul or einsum of 3 x 3 blocks is several times slower)."""
+    out = A[..., :, 0, None] * B[..., None, 0, :]
+    out += A[..., :, 1, None] * B[..., None, 1, :]
+    out += A[..., :, 2, None] * B[..., None, 2, :]
+    return out
 
 
 def _rodrigues(axis: np.ndarray, angle, v):
@@ -197,9 +221,9 @@ class _SphericalGroup:
             one_p_g = np.where(g < 0.0, uu / (1.0 + np.abs(g)), 1.0 + g)
             prod = ((self.k0 + self.rho - 1.0) + one_m_g) * ((self.rho - self.k0 - 1.0) + one_p_g)
             prod /= self.rho * self.rho
-            prod[prod < -_EDGE_TOL] = np.nan
+            prod[prod < -_edge_tol(prod.dtype)] = np.nan
             sd = np.sqrt(np.maximum(prod, 0.0))
-            locked = np.minimum(uu, ww) < _LOCK_TOL
+            locked = np.minimum(uu, ww) < _lock_size(uu.dtype) ** 2
             np.arctan2(sd, x, out=tb[0])
         np.negative(tb[0], out=tb[1])
         if self.phi != 0.0:
@@ -223,8 +247,10 @@ class _SphericalGroup:
 
         Same entries as :meth:`angles`; also returns its ``locked`` mask
         (there the margin is only approximate). -inf where neither branch
-        makes the rotation; NaN where the entries are NaN.
+        makes the rotation; NaN where the entries are NaN. Computed in the
+        entries' dtype.
         """
+        mid, half = np.asarray(mid).tolist(), np.asarray(half).tolist()  # Python floats keep float32
         if not self.euler:
             ta, tb, tc, locked = self.angles(vals)
             m = _joint_margin(ta, mid[0], half[0])
@@ -256,8 +282,8 @@ class _SphericalGroup:
 
         |off-ea part of u| = |off-ea part of v| = |f2| sin(delta): no acos, exact near a lock.
         """
-        sd = np.hypot(ux, uy)
-        locked = sd < _LOCK_TOL**0.5
+        sd = np.sqrt(ux * ux + uy * uy)  # np.hypot is ~10x slower; no overflow at these sizes
+        locked = sd < _lock_size(sd.dtype)
         scale = float(np.hypot(*self.v_fold[:, 2]))
         if scale != 1.0:
             sd /= scale
@@ -399,17 +425,23 @@ class SphericalArm:
 
     def _wrist_vector(self, T):
         """Shoulder-to-wrist vectors (N, 3) [m] of flange poses (N, 4, 4)."""
-        return T[:, :3, 3] + np.einsum("nij,j->ni", T[:, :3, :3], self.wrist_in_flange_m) - self.shoulder_m
+        w = self.wrist_in_flange_m
+        R = T[:, :3, :3]
+        return T[:, :3, 3] + (R[:, :, 0] * w[0] + R[:, :, 1] * w[1] + R[:, :, 2] * w[2]) - self.shoulder_m
 
-    def _frames(self, T: np.ndarray):
-        """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between."""
+    def _elbow_angles(self, T: np.ndarray):
+        """Per-target elbow angles q4 (n, 2) [rad] (NaN: out of reach) and wrist vectors (n, 3) [m]."""
         d0, rho4, phi4, _, _ = self._elbow
         v0 = self._wrist_vector(T)
         x4 = (d0 - np.einsum("ni,ni->n", v0, v0)) / (2.0 * rho4)
         x4[np.abs(x4) > 1.0 + _EDGE_TOL] = np.nan
         delta4 = np.arccos(np.clip(x4, -1.0, 1.0))
-        q4 = _wrap(np.stack([phi4 + delta4, phi4 - delta4], axis=1))
-        R_G = np.einsum("nij,kj->nik", T[:, :3, :3], self._R_zero)
+        return _wrap(np.stack([phi4 + delta4, phi4 - delta4], axis=1)), v0
+
+    def _frames(self, T: np.ndarray):
+        """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between."""
+        q4, v0 = self._elbow_angles(T)
+        R_G = _bmm(T[:, :3, :3], self._R_zero.T)
         return q4, self._target_frame(v0), self._elbow_frame(q4), R_G
 
     def _coefficients(self, q4, f0, f3, R_G):
@@ -435,7 +467,7 @@ class SphericalArm:
         c4, s4 = np.cos(q4)[:, :, None, None], np.sin(q4)[:, :, None, None]
         L = (P[..., 0, :] + c4 * P[..., 1, :] - s4 * P[..., 2, :])[..., i]
         G = _times(R_G, wr.Y.T)  # R_G Y_w^T
-        R = np.einsum("nij,nki->nkj", G, F0)[:, None, :, j]
+        R = _bmm(F0, G)[:, None, :, j]
         _outer_terms(L, R, coef[:, :, 5:])
         coef[:, :, 5:, 2] *= -1.0  # R_s^T turns the sin term round: n3 b0^T - b3 n0^T
         return coef
@@ -446,15 +478,15 @@ class SphericalArm:
             q4, f0, f3, R_G = self._frames(T)
             return _Prepared(q4, f0, f3, R_G, self._coefficients(q4, f0, f3, R_G))
 
-    def _sweep_values(self, prep: _Prepared, psi: np.ndarray) -> np.ndarray:
-        """The ten entries (10, n, 2, M) at each pose, elbow branch and psi (M,)."""
-        basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)])
+    def _sweep_values(self, prep: _Prepared, psi: np.ndarray, dtype=np.float64) -> np.ndarray:
+        """The ten entries (10, n, 2, M) at each pose, elbow branch and psi (M,), in ``dtype``."""
+        basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)]).astype(dtype, copy=False)
         n, M = prep.coef.shape[0], psi.size
-        C = prep.coef.transpose(2, 0, 1, 3).reshape(10, 2 * n, 3)
+        C = prep.coef.transpose(2, 0, 1, 3).reshape(10, 2 * n, 3).astype(dtype, copy=False)
         rows = max(1, _BLAS_ONE_THREAD // (3 * M))  # see _times
         if 2 * n <= rows:
             return np.matmul(C, basis).reshape(10, n, 2, M)
-        out = np.empty((10, 2 * n, M))
+        out = np.empty((10, 2 * n, M), dtype=dtype)
         for k in range(0, 2 * n, rows):
             np.matmul(C[:, k : k + rows], basis, out=out[:, k : k + rows])
         return out.reshape(10, n, 2, M)
@@ -482,7 +514,8 @@ class SphericalArm:
         """
         basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)])
         with np.errstate(invalid="ignore", divide="ignore"):
-            vals = np.einsum("kji,ik->jk", prep.coef[n, e], basis)
+            C = prep.coef[n, e]  # (K, 10, 3)
+            vals = (C[..., 0] + C[..., 1] * basis[1][:, None] + C[..., 2] * basis[2][:, None]).T
             *sh, s_lock = self._shoulder.angles(vals[:5])
             *wr, w_lock = self._wrist.angles(vals[5:])
         q4 = prep.q4[n, e]
@@ -574,7 +607,7 @@ def _check_poses(T_base_flange) -> np.ndarray:
         row = int(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))[0])
         raise ValueError(f"T_base_flange[{row}] is not finite")
     R = T[:, :3, :3]
-    err = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))
+    err = np.abs(_bmm(np.swapaxes(R, 1, 2), R) - np.eye(3)).max(axis=(1, 2))
     det = np.einsum("ni,ni->n", np.cross(R[:, :, 0], R[:, :, 1]), R[:, :, 2])
     bad = np.flatnonzero((err > 1e-6) | (det < 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1))
     if bad.size:
@@ -638,20 +671,20 @@ def _reach_block(arm: SphericalArm, prep: _Prepared, psi, mid, half):
     m4 = _joint_margin(prep.q4, mid[3], half[3])  # (n, 2); NaN: no q4
     m4[np.isnan(m4)] = -np.inf
     with np.errstate(invalid="ignore"):
-        vals = arm._sweep_values(prep, psi)
+        vals = arm._sweep_values(prep, psi, _SWEEP_DTYPE)
         # max over (shoulder, wrist) branches of min(m4, ms, mw) = min(m4, max ms, max mw)
         ms, s_lock = arm._shoulder.best_margin(vals[:5], mid[:3], half[:3])  # (n, 2, M)
         mw, w_lock = arm._wrist.best_margin(vals[5:], mid[4:], half[4:])
-    locked = np.nonzero(s_lock | w_lock)
-    if locked[0].size:
+    if s_lock.any() or w_lock.any():
+        locked = np.nonzero(s_lock | w_lock)
         m_s, m_w, _ = _branch_margins(arm, prep, locked[0], locked[1], psi[locked[2]], mid, half)
         ms[locked], mw[locked] = m_s.max(axis=0), m_w.max(axis=0)
     inner = np.minimum(ms, mw, out=ms)
-    total = np.fmin(m4[:, :, None], inner).reshape(n, -1)  # NaN rows (no q4) become -inf
-    inner = inner.reshape(n, -1)
-    # ties (a psi-independent elbow margin binds): the psi that leaves the other joints most room
+    total = np.fmin(m4.astype(inner.dtype)[:, :, None], inner).reshape(n, -1)  # NaN (no q4): -inf
+    # ties (a psi-independent elbow margin binds, equal in the sweep's dtype): the psi that leaves
+    # the other joints the most room
     top = total.max(axis=1)
-    inner[~(total >= top[:, None] - 1e-12)] = -np.inf
+    inner = np.where(total >= top[:, None], inner.reshape(n, -1), -np.inf)
     e, m = np.unravel_index(np.argmax(inner, axis=1), (2, psi.size))
     return top, e, psi[m]
 
@@ -681,7 +714,7 @@ def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
     """Position [m] and rotation [rad] errors (N,) of ``fk_fn(q)`` against ``T``."""
     F = fk_fn(chain, q)
     dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
-    dR = np.linalg.norm(log_so3(np.einsum("nki,nkj->nij", T[:, :3, :3], F[:, :3, :3])), axis=1)
+    dR = np.linalg.norm(log_so3(_bmm(np.swapaxes(T[:, :3, :3], 1, 2), F[:, :3, :3])), axis=1)
     return dp, dR
 
 
@@ -697,16 +730,17 @@ def _checked_result(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reacha
     (-inf = unreachable), after checking every solution reproduces its target by
     ``fk_fn`` (a miss is a bug, raised loudly)."""
     reachable = np.isfinite(best)
-    if np.any(reachable):
-        dp, dR = _pose_errors(chain, q[reachable], T[reachable], fk_fn)
+    ok = reachable & (best >= margin)
+    if np.any(ok):  # the solutions returned (the others are NaN'd)
+        dp, dR = _pose_errors(chain, q[ok], T[ok], fk_fn)
         worst = int(np.argmax(np.maximum(dp, dR)))
-        if max(dp[worst], dR[worst]) > _SOLUTION_TOL:
-            row = int(np.flatnonzero(reachable)[worst])
+        if not max(dp[worst], dR[worst]) <= _SOLUTION_TOL:
+            row = int(np.flatnonzero(ok)[worst])
             raise SolverError(
                 f"closed-form IK of pose {row} misses it by {dp[worst]:.2e} m / {dR[worst]:.2e} rad "
                 "(a bug: please report the pose)"
             )
-    return _result(reachable & (best >= margin), q, best, reachable)
+    return _result(ok, q, best, reachable)
 
 
 def reachability(
@@ -738,19 +772,38 @@ def reachability(
     psi = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     step = _check_chunk(chunk_size)
-    best, q = np.empty(T.shape[0]), np.empty((T.shape[0], 7))
-    for start in range(0, T.shape[0], step):
-        prep = arm._prepare(T[start : start + step])
+    best, q = _elbow_verdicts(arm, T, mid, half, margin)
+    live = np.flatnonzero(np.isnan(best))
+    for start in range(0, live.size, step):
+        rows = live[start : start + step]
+        prep = arm._prepare(T[rows])
         results = [
             _reach_block(arm, prep.rows(slice(k, k + _BLOCK)), psi, mid, half)
-            for k in range(0, prep.q4.shape[0], _BLOCK)
+            for k in range(0, rows.size, _BLOCK)
         ]
         top, e, psi_best = (np.concatenate(r) for r in zip(*results, strict=True))
-        m_chunk, q_chunk = _reach_winners(arm, prep, e, psi_best, mid, half)
-        rows = slice(start, start + top.size)
+        m_chunk, q[rows] = _reach_winners(arm, prep, e, psi_best, mid, half)
         best[rows] = np.where(np.isfinite(top), m_chunk, -np.inf)
-        q[rows] = q_chunk
     return _checked_result(arm.chain, q, T, best, margin)
+
+
+def _elbow_verdicts(arm: SphericalArm, T: np.ndarray, mid, half, margin: float):
+    """Margins (N,) and solutions (N, 7) of the poses the elbow alone decides; NaN margins: sweep these.
+
+    The elbow angle is fixed by the pose: no q4 is out of reach (-inf);
+    where neither q4 keeps the margin, and both spherical groups solve any
+    rotation (Euler form), solutions exist at every psi but none within the
+    limits (the elbow's margin, below ``margin``).
+    """
+    with np.errstate(invalid="ignore"):
+        q4, _ = arm._elbow_angles(T)
+    m4 = np.fmax(*(_joint_margin(q4, mid[3], half[3])).T)  # NaN only where both branches are NaN
+    best = np.full(T.shape[0], np.nan)
+    best[np.isnan(m4)] = -np.inf
+    if arm._shoulder.euler and arm._wrist.euler:
+        short = m4 < margin
+        best[short] = m4[short]
+    return best, np.full((T.shape[0], 7), np.nan)
 
 
 class _PoseResidual:
