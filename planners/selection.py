@@ -49,6 +49,7 @@ G_MODES = ("max", "mean")
 _SINGULAR_EIG = 1e-12
 # Candidate chunks hold about this many floats per temporary (32 MB), whatever N is.
 _CHUNK_FLOATS = 1 << 22
+_GAIN_CHUNK_FLOATS = 1 << 18  # candidates per gain batch: its work arrays stay in cache
 # A swap must raise log det by more than this (rounding of the closed form is ~1e-13).
 _LOGDET_TOL = 1e-9
 # A swap must raise any other criterion by more than this, relative to its magnitude.
@@ -237,8 +238,8 @@ def _gram(A: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------- greedy
 
 
-def _chunks(n: int, floats_per_item: int):
-    step = max(1, _CHUNK_FLOATS // max(1, floats_per_item))
+def _chunks(n: int, floats_per_item: int, floats: int = _CHUNK_FLOATS):
+    step = max(1, floats // max(1, floats_per_item))
     for start in range(0, n, step):
         yield slice(start, min(n, start + step))
 
@@ -256,6 +257,24 @@ def _ridge_start(A, M, k_left, ridge) -> np.ndarray:
     return M + ridge * np.diag(d)
 
 
+def _logdet_unit_spd(S: np.ndarray) -> np.ndarray:
+    """log det (n,) of symmetric matrices (n, r, r) with ``S ⪰ I`` (e.g. ``I + W Wᵀ``).
+
+    Gaussian elimination without pivoting (the pivots are >= 1, so it is stable),
+    vectorised over the stack with the stack axis last: ~3x faster than
+    ``np.linalg.slogdet``, which factors one small matrix at a time.
+    """
+    n, r, _ = S.shape
+    L = np.ascontiguousarray(S.transpose(1, 2, 0))
+    out = np.zeros(n)
+    for j in range(r):
+        d = L[j, j]
+        out += np.log(d)
+        if j < r - 1:
+            L[j + 1 :, j + 1 :] -= (L[j + 1 :, j] / d)[:, None, :] * L[j, None, j + 1 :]
+    return out
+
+
 def _add_gains(A, idx, K, Qhalf=None) -> np.ndarray:
     """Gain of adding each candidate ``idx`` (n,) (None = all): log det(I + A_i M⁻¹ A_iᵀ), M⁻¹ = K Kᵀ.
 
@@ -267,12 +286,12 @@ def _add_gains(A, idx, K, Qhalf=None) -> np.ndarray:
     gains = np.empty(n)
     if Qhalf is not None:
         MQ = K @ (K.T @ Qhalf)
-    for sl in _chunks(n, r * (m + r)):
+    for sl in _chunks(n, r * (m + r), _GAIN_CHUNK_FLOATS):
         flat = (A[sl] if idx is None else A[idx[sl]]).reshape(-1, m)
         W = (flat @ K).reshape(-1, r, m)
         S = np.eye(r) + np.matmul(W, W.transpose(0, 2, 1))
         if Qhalf is None:
-            gains[sl] = np.linalg.slogdet(S)[1]
+            gains[sl] = _logdet_unit_spd(S)
         else:
             Y = (flat @ MQ).reshape(-1, r, MQ.shape[1])
             gains[sl] = np.einsum("nij,nij->n", np.linalg.solve(S, Y), Y)
@@ -284,19 +303,24 @@ def _lazy_best(A, K, upper, batch: int = 256) -> int:
 
     ``upper`` (N,): gains at an earlier, smaller M (-inf = excluded), updated in place. log det
     is submodular, so a gain only falls as M grows: a stale gain bounds the fresh one (Minoux's
-    lazy greedy), and the pick is exactly the one a full evaluation makes.
+    lazy greedy). Candidates are refreshed best stale gain first, in doubling batches, until no
+    stale gain beats the best fresh one: the pick is exactly the one a full evaluation makes
+    (ties to the lower index).
     """
-    n_live = int(np.isfinite(upper).sum())
+    fresh = ~np.isfinite(upper)  # excluded candidates are never refreshed
+    best, best_gain = -1, -np.inf
     while True:
-        batch = min(batch, n_live)
-        top = np.argpartition(-upper, batch - 1)[:batch]
-        upper[top] = _add_gains(A, top, K)
-        best = int(top[np.argmax(upper[top])])
-        rest = upper.copy()
-        rest[top] = -np.inf
-        if batch == n_live or upper[best] >= rest.max():
+        live = np.flatnonzero((upper >= best_gain) & ~fresh)
+        if live.size == 0:
             return best
-        batch *= 4
+        if live.size > batch:
+            live = live[np.argpartition(-upper[live], batch - 1)[:batch]]
+        upper[live] = _add_gains(A, live, K)
+        fresh[live] = True
+        for i in live[upper[live] == upper[live].max()]:
+            if upper[i] > best_gain or (upper[i] == best_gain and i < best):
+                best, best_gain = int(i), float(upper[i])
+        batch *= 2
 
 
 def greedy(
