@@ -27,10 +27,12 @@ from optcal.identifiability import analyse_identifiability  # noqa: E402
 from optcal.setup_file import load_setup  # noqa: E402
 from planners.candidates import candidate_pool  # noqa: E402
 from planners.design_bound import d_efficiency, d_optimal_bound  # noqa: E402
+from planners.numeric_ik import numeric_reachability  # noqa: E402
 from planners.paper_recipe import corner_poses  # noqa: E402
+from planners.relaxation_rounding import round_relaxation  # noqa: E402
 from planners.selection import exchange, greedy, information_matrix, random_design  # noqa: E402
 from planners.session_plan import design_problem  # noqa: E402
-from planners.spherical_arm_ik import measurer_reachability, numeric_reachability  # noqa: E402
+from planners.spherical_arm_ik import measurer_reachability  # noqa: E402
 from planners.workspace import shared_workspace  # noqa: E402
 
 K = 30
@@ -39,24 +41,29 @@ K = 30
 def main() -> None:
     setup = load_setup(ROOT / "examples" / "setup.toml")
     chain, arm = setup.chain, setup.measurer
-    q, _ = candidate_pool(chain.lower_rad, chain.upper_rad, 100, setup.plan.joint_margin_rad, seed=9)
+    q, _ = candidate_pool(chain.lower_rad, chain.upper_rad, 1000, setup.plan.joint_margin_rad, seed=9)
     T = setup.base.T_nominal @ fk(chain, q) @ setup.tool.T_nominal
     t = time.perf_counter()
     numeric_reachability(arm, T, arm.lower_rad, arm.upper_rad, setup.plan.measurer_margin_rad)
-    numeric_rate = 100 / (time.perf_counter() - t)
-    print(f"numeric IK baseline (8 seeds, bounded least squares): {numeric_rate:.0f} targets/s")
+    numeric_rate = 1000 / (time.perf_counter() - t)
+    print(
+        f"numeric IK baseline (8 seeds, batched projected Levenberg-Marquardt): {numeric_rate:.0f} targets/s"
+    )
     print(
         f"{'pool':>7} {'IK targets/s':>13} {'x numeric':>10} {'workspace cand/s':>17} {'feasible':>9}"
-        f" {'greedy s':>9} {'+exch s':>8} {'bound s':>8} {'bound kind':<30} {'D-eff greedy':>12}"
-        f" {'+exchange':>10} {'random':>7} {'recipe':>7}"
+        f" {'greedy s':>9} {'+exch s':>8} {'bound s':>8} {'+round s':>9} {'bound kind':<30} {'D-eff greedy':>12}"
+        f" {'+exchange':>10} {'+rounding':>10} {'random':>7} {'recipe':>7}"
     )
     corners = corner_poses(chain.lower_rad, chain.upper_rad, np.deg2rad(5.0))
     for n in (2000, 20000, 200000):
         q, _ = candidate_pool(chain.lower_rad, chain.upper_rad, n, setup.plan.joint_margin_rad, seed=0)
         T = setup.base.T_nominal @ fk(chain, q) @ setup.tool.T_nominal
-        t = time.perf_counter()
-        measurer_reachability(arm, T, arm.lower_rad, arm.upper_rad, setup.plan.measurer_margin_rad)
-        ik_rate = n / (time.perf_counter() - t)
+        ik_s = []
+        for _ in range(3):  # best of 3: a shared machine's other load only slows a run down
+            t = time.perf_counter()
+            measurer_reachability(arm, T, arm.lower_rad, arm.upper_rad, setup.plan.measurer_margin_rad)
+            ik_s.append(time.perf_counter() - t)
+        ik_rate = n / min(ik_s)
         t = time.perf_counter()
         feas = shared_workspace(setup, q)
         ws_rate = n / (time.perf_counter() - t)
@@ -73,6 +80,9 @@ def main() -> None:
         t = time.perf_counter()
         bound = d_optimal_bound(blocks, K)
         t_bound = time.perf_counter() - t
+        t = time.perf_counter()
+        gr = round_relaxation(blocks, bound.weights, gx)
+        t_round = time.perf_counter() - t
         m = est.size
 
         def eff(idx, b=blocks, bound=bound, m=m):
@@ -87,8 +97,8 @@ def main() -> None:
         recipe = d_efficiency(np.linalg.slogdet(information_matrix(cblocks, np.arange(k_c)))[1], b_c, m)
         print(
             f"{n:7d} {ik_rate:13.0f} {ik_rate / numeric_rate:10.0f} {ws_rate:17.0f} {ok.size:9d}"
-            f" {t_greedy:9.2f} {t_exchange:8.2f} {t_bound:8.2f} {bound.kind[:30]:<30} {eff(g):12.4f}"
-            f" {eff(gx):10.4f} {rnd:7.3f} {recipe:7.3f}"
+            f" {t_greedy:9.2f} {t_exchange:8.2f} {t_bound:8.2f} {t_round:9.2f} {bound.kind[:30]:<30} {eff(g):12.4f}"
+            f" {eff(gx):10.4f} {eff(gr):10.4f} {rnd:7.3f} {recipe:7.3f}"
         )
     print(
         f"(recipe: the {k_c} feasible corners of the 64, against the bound for {k_c} poses; random: mean of 5)"

@@ -6,7 +6,8 @@
 3. the identification problem of the setup on the feasible pool (the
    calibration core's Jacobian, noise weighting, priors and datum: the
    planner never re-derives it), one information block per candidate;
-4. greedy selection on the criterion, improved by exchange (:mod:`.selection`);
+4. greedy selection on the criterion, improved by exchange (:mod:`.selection`) and,
+   for D, by exchange-polished roundings of the relaxation (:mod:`.relaxation_rounding`);
 5. a certified upper bound on log det over all designs of that size drawn
    from the pool (:mod:`.design_bound`): every plan reports its D-efficiency;
 6. baselines side by side: random feasible poses and the paper's recipe
@@ -32,6 +33,7 @@ from optcal.setup_file import Setup
 from .candidates import candidate_pool
 from .design_bound import d_efficiency, d_optimal_bound
 from .paper_recipe import corner_poses
+from .relaxation_rounding import round_relaxation
 from .selection import CRITERIA, exchange, greedy, random_design
 from .travel_order import path_length, travel_order
 from .workspace import REASON_WORDS, shared_workspace
@@ -238,6 +240,10 @@ def plan_session(
     t = time.perf_counter()
     bound = d_optimal_bound(blocks, n_poses, F0=F0)
     times["bound"] = time.perf_counter() - t
+    if criterion in ("D", "O1"):  # O1 orders designs of one size as D does
+        t = time.perf_counter()
+        picked = round_relaxation(blocks, bound.weights, picked, F0=F0, seed=seed)
+        times["selection"] += time.perf_counter() - t
 
     t = time.perf_counter()
     reg = problem.parameters

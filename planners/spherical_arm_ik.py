@@ -18,9 +18,9 @@ the acos). psi = 0 puts the elbow axis (its part normal to SW) along
 is a3 = 0 with a2 > 0 (a3 = 0 with a2 < 0 is psi = pi).
 
 :func:`reachability` sweeps psi over a grid and keeps the solution with the
-most margin to the joint limits; :func:`numeric_reachability` is the generic
-(iterative, seeded) fallback for measurers outside the class, and
-:func:`measurer_reachability` picks between them.
+most margin to the joint limits; :func:`planners.numeric_ik.numeric_reachability`
+is the generic (iterative, seeded) fallback for measurers outside the class,
+and :func:`measurer_reachability` picks between them.
 """
 
 from __future__ import annotations
@@ -32,15 +32,14 @@ import numpy as np
 
 from optcal.chain import Chain
 from optcal.errors import ModelError, SolverError
-from optcal.forward_kinematics import fk, fk_jacobian, joint_axes
-from optcal.rigid_motion import log_so3, right_jacobian_inv_so3, skew
+from optcal.forward_kinematics import fk, joint_axes
+from optcal.rigid_motion import log_so3, skew
 
 __all__ = [
     "REASONS",
     "Reachability",
     "SphericalArm",
     "measurer_reachability",
-    "numeric_reachability",
     "reachability",
 ]
 
@@ -806,92 +805,8 @@ def _elbow_verdicts(arm: SphericalArm, T: np.ndarray, mid, half, margin: float):
     return best, np.full((T.shape[0], 7), np.nan)
 
 
-class _PoseResidual:
-    """Residual [position error in the target frame [m]; rotation vector of ``R_t^T R`` [rad]] and its Jacobian.
-
-    ``fk_jacobian`` is evaluated once per x and shared by both calls.
-    """
-
-    def __init__(self, chain: Chain, T_target: np.ndarray):
-        self.chain, self.R_t, self.p_t = chain, T_target[:3, :3], T_target[:3, 3]
-        self._x = None
-
-    def _update(self, x):
-        if self._x is None or not np.array_equal(x, self._x):
-            F, J = fk_jacobian(self.chain, x[None])
-            R_err = self.R_t.T @ F[0, :3, :3]
-            phi = log_so3(R_err)
-            self._x = x.copy()
-            self._r = np.concatenate([self.R_t.T @ (F[0, :3, 3] - self.p_t), phi])
-            self._J = np.vstack([R_err @ J[0, :3], right_jacobian_inv_so3(phi) @ J[0, 3:]])
-
-    def residual(self, x):
-        self._update(x)
-        return self._r
-
-    def jacobian(self, x):
-        self._update(x)
-        return self._J
-
-    def converged(self, x) -> bool:
-        r = self.residual(x)
-        return bool(np.linalg.norm(r[:3]) < 1e-6 and np.linalg.norm(r[3:]) < 1e-6)
-
-
-def numeric_reachability(
-    chain: Chain,
-    T_base_flange,
-    lower_rad,
-    upper_rad,
-    margin_rad: float = 0.0,
-    n_seeds: int = 8,
-    seed: int = 0,
-) -> Reachability:
-    """Reachability of flange poses (N, 4, 4) by bounded least squares from random seeds.
-
-    The generic fallback for any chain: ``scipy.optimize.least_squares``
-    (dogbox, which handles these bounds in far fewer evaluations than trf)
-    within ``[lower + margin, upper - margin]`` (n_joints,) [rad] from
-    ``n_seeds`` uniform seeds, with the analytic Jacobian of
-    :func:`~optcal.forward_kinematics.fk_jacobian`; a seed succeeds when the
-    position error is below 1e-6 m and the rotation error below 1e-6 rad.
-    The best margin among successes is kept. When none succeeds, the same
-    seeds are run without limits: success there gives reason 2 (joint
-    limits), failure reason 1 (out of reach) -- as far as the seeds found.
-    """
-    from scipy.optimize import least_squares
-
-    T = _check_poses(T_base_flange)
-    n = chain.n_joints
-    lo, hi, margin = _check_limits(lower_rad, upper_rad, margin_rad, n)
-    if int(n_seeds) < 1:
-        raise ValueError(f"n_seeds must be a positive integer, got {n_seeds}")
-    rng = np.random.default_rng(seed)
-    b_lo, b_hi = lo + margin, hi - margin
-    b_hi = np.where(b_hi > b_lo, b_hi, b_lo + 1e-12)  # least_squares needs lo < hi strictly
-    opts = dict(method="dogbox", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=50)
-    N = T.shape[0]
-    ok, reachable = np.zeros(N, bool), np.zeros(N, bool)
-    q_best, m_best = np.full((N, n), np.nan), np.full(N, -np.inf)
-    for i in range(N):
-        f = _PoseResidual(chain, T[i])
-        seeds = rng.uniform(b_lo, b_hi, size=(int(n_seeds), n))
-        for x0 in seeds:
-            x = least_squares(f.residual, x0, jac=f.jacobian, bounds=(b_lo, b_hi), **opts).x
-            if f.converged(x):
-                m = float(np.min(np.minimum(x - lo, hi - x)))
-                if m > m_best[i]:
-                    m_best[i], q_best[i] = m, x
-                ok[i] = reachable[i] = True
-        for x0 in seeds if not ok[i] else ():
-            if f.converged(least_squares(f.residual, x0, jac=f.jacobian, **opts).x):
-                reachable[i] = True
-                break
-    return _result(ok, q_best, m_best, reachable)
-
-
 _CLOSED_FORM_KEYS = {"n_psi", "chunk_size"}
-_NUMERIC_KEYS = {"n_seeds", "seed"}
+_NUMERIC_KEYS = {"n_seeds", "seed", "max_iter"}
 
 
 def measurer_reachability(
@@ -900,7 +815,7 @@ def measurer_reachability(
     """Reachability by the best method the measurer's chain allows, and that method's name.
 
     Closed form (:func:`reachability`) when :meth:`SphericalArm.from_chain`
-    accepts the chain, else :func:`numeric_reachability`. Keywords of either
+    accepts the chain, else :func:`planners.numeric_ik.numeric_reachability`. Keywords of either
     (``n_psi``, ``chunk_size``; ``n_seeds``, ``seed``) go to the one used;
     the other's are ignored, so one call suits any measurer.
     """
@@ -913,6 +828,8 @@ def measurer_reachability(
     try:
         arm = SphericalArm.from_chain(chain)
     except ModelError:
+        from .numeric_ik import numeric_reachability  # it builds on this module's result type
+
         opts = {k: v for k, v in kw.items() if k in _NUMERIC_KEYS}
         return numeric_reachability(
             chain, T_base_flange, lower_rad, upper_rad, margin_rad, **opts

@@ -9,12 +9,12 @@ from optcal.chain import load_registered_chain
 from optcal.errors import ModelError
 from optcal.forward_kinematics import fk
 from optcal.rigid_motion import exp_so3, log_so3
+from planners.numeric_ik import numeric_reachability
 from planners.spherical_arm_ik import (
     REASONS,
     SphericalArm,
     _SphericalGroup,
     measurer_reachability,
-    numeric_reachability,
     reachability,
 )
 
@@ -316,6 +316,38 @@ def test_numeric_fallback_agrees_with_the_closed_form(iiwa, arm):
     np.testing.assert_array_less(branch_of(arm, q)[1], 1e-5)
     # ... so the sweep's best is at least its margin less the grid loss
     np.testing.assert_array_less(margin_of(q, lo, hi) - grid_loss(arm, q, 72) - 1e-9, closed.margin_rad[:12])
+
+
+def test_closed_form_and_numeric_ik_agree_on_1000_random_targets(iiwa, arm):
+    """Reachability verdicts of the two methods on 1e3 targets: 800 made by the arm from
+    configurations up to 20 degrees beyond its limits, 200 random poses in a box around it.
+    A disagreement must be one method's known weakness, shown by the other's evidence: a
+    numeric miss (more seeds find the solution), or a closed-form miss between grid elbow
+    angles (the numeric solution's margin is below the grid's loss there)."""
+    rng = np.random.default_rng(3)
+    lo, hi = iiwa.lower_rad, iiwa.upper_rad
+    T = np.tile(np.eye(4), (1000, 1, 1))
+    T[:800] = fk(iiwa, rng.uniform(lo - 20 * DEG, hi + 20 * DEG, (800, 7)))
+    T[800:, :3, :3] = exp_so3(rng.normal(size=(200, 3)))
+    T[800:, :3, 3] = rng.uniform([-1.5, -1.5, -1.0], [1.5, 1.5, 2.0], (200, 3))
+    closed = reachability(arm, T, lo, hi)
+    numeric = numeric_reachability(iiwa, T, lo, hi, n_seeds=8, seed=0)
+    assert min(np.bincount(closed.reason, minlength=3)) > 100  # all three verdicts well represented
+    differ = np.flatnonzero(closed.reason != numeric.reason)
+    assert differ.size <= 5, f"{differ.size} of 1000 verdicts differ"
+    for i in differ:
+        if closed.ok[i]:
+            again = numeric_reachability(iiwa, T[i : i + 1], lo, hi, n_seeds=64, seed=1)
+            assert again.ok[0], f"target {i}: the closed form's solution is not found by 64 seeds"
+        else:
+            assert numeric.ok[i] and closed.reason[i] == 2, f"target {i}"
+            q = numeric.q_rad[i : i + 1]
+            assert numeric.margin_rad[i] <= grid_loss(arm, q, 72)[0] + 1e-9, f"target {i}"
+    ok = numeric.ok
+    dp, dR = pose_errors(iiwa, numeric.q_rad[ok], T[ok])
+    np.testing.assert_array_less(dp, 1e-6)
+    np.testing.assert_array_less(dR, 1e-6)
+    assert np.all((numeric.q_rad[ok] >= lo) & (numeric.q_rad[ok] <= hi))
 
 
 def test_inputs_are_checked(iiwa, arm):
