@@ -3,10 +3,13 @@
 Prints targets/s, all measured in this run on the same random reachable
 targets (KUKA iiwa 14, configurations uniform within the hard limits):
 - closed form (:func:`planners.spherical_arm_ik.reachability`), n_psi = 36 and 72, 1e4 targets;
-- numeric fallback (:func:`planners.spherical_arm_ik.numeric_reachability`, 8 seeds), 100 targets.
-Target: >= 1e5 targets/s for the closed form at n_psi = 72. Both run on one
-thread; "per CPU-s" divides by the process's CPU time, which other processes
-on a shared machine do not inflate.
+- numeric fallback (:func:`planners.numeric_ik.numeric_reachability`, 8 seeds), 1000 targets.
+Every target here is reachable, so each goes through the whole elbow-angle
+sweep: the closed form's worst case. On the planner's pool (``benchmarks/plan.py``,
+target >= 2e5 targets/s) a third of the targets are out of reach or fail
+on the elbow alone and skip the sweep. Both run on one thread; "per CPU-s"
+divides by the process's CPU time, which other processes on a shared machine
+do not inflate.
 
 Run: ``.venv/bin/python benchmarks/ik.py``
 """
@@ -55,7 +58,7 @@ def main() -> None:
             f"  closed form, n_psi = {n_psi:2d}: {len(T) / t:9.0f} targets/s ({len(T) / cpu:7.0f} per CPU-s)"
             f"  {len(T)} targets in {t * 1e3:6.1f} ms, {r.ok.mean():.1%} found within the limits"
         )
-    n = 100
+    n = 1000
     t, cpu, r = best_of(lambda: numeric_reachability(chain, T[:n], lo, hi, n_seeds=8), 1)
     closed = reachability(arm, T[:n], lo, hi)
     d = closed.margin_rad - r.margin_rad

@@ -2,9 +2,11 @@
 
 Prints per pool: feasibility throughput (the closed-form IK alone, and the
 whole shared-workspace check with clearance) against the numeric IK baseline
-(measured on 100 targets in the same run), and for 30 poses the selection time
-and D-efficiency against the certified bound of greedy, greedy + exchange and
-both baselines (random feasible poses, the paper's recipe).
+(measured on 1000 targets in the same run; the IK best of 3 runs), and for 30
+poses the selection time and D-efficiency against the certified bound of
+greedy, greedy + exchange, + the relaxation's exchange-polished roundings (what
+``optcal plan`` does for D) and both baselines (random feasible poses, the
+paper's recipe).
 Targets (issue 4): IK >= 2e5 targets/s; 30 of 2e5 selected in <= 2 s; at 2e4,
 D-efficiency >= 0.999 of the certified bound.
 

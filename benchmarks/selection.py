@@ -4,9 +4,10 @@ Synthetic pools shaped like calibration Jacobians: each candidate's block
 (6 x 18) is a fixed random linear map of smooth trigonometric features of six
 random joint angles, with column scales spread over three decades (mixed units,
 as m and rad columns are). Prints, per pool size N (k = 30 poses):
-- wall time of greedy (D), of exchange started from greedy, of the bound;
+- wall time of greedy (D), of exchange started from greedy, of the bound, of
+  the relaxation's 16 exchange-polished roundings;
 - the bound's kind and status;
-- D-efficiency against the bound of greedy, greedy + exchange and the random
+- D-efficiency against the bound of greedy, greedy + exchange, + rounding and the random
   baseline (mean and best of 5 random designs), measured in the same run.
 
 Run: ``.venv/bin/python benchmarks/selection.py``
@@ -24,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from planners.design_bound import d_efficiency, d_optimal_bound  # noqa: E402
+from planners.relaxation_rounding import round_relaxation  # noqa: E402
 from planners.selection import criterion_value, exchange, greedy, information_matrix, random_design  # noqa: E402
 
 M, R, K = 18, 6, 30
@@ -57,15 +59,18 @@ def main() -> None:
         g, t_greedy = timed(lambda A=A: greedy(A, K))
         x, t_exchange = timed(lambda A=A, g=g: exchange(A, g))
         bound = d_optimal_bound(A, K)
+        xr, t_round = timed(lambda A=A, x=x, w=bound.weights: round_relaxation(A, w, x))
         eff_random = [d_efficiency(logdet(random_design(n, K, seed)), bound, M) for seed in range(5)]
         print(f"N = {n:>7d}")
         print(
             f"  greedy {t_greedy:6.2f} s   exchange {t_exchange:6.2f} s ({int((x != g).sum())} poses swapped)"
             f"   bound {bound.seconds:6.2f} s: {bound.kind}, {bound.status}, gap {bound.gap:.1e}"
+            f"   rounding {t_round:6.2f} s"
         )
         print(
             f"  D-efficiency: greedy {d_efficiency(logdet(g), bound, M):.4f}"
             f"   greedy+exchange {d_efficiency(logdet(x), bound, M):.4f}"
+            f"   +rounding {d_efficiency(logdet(xr), bound, M):.4f}"
             f"   random mean {np.mean(eff_random):.4f} (best of 5 {max(eff_random):.4f})"
         )
         if n == 1_000:

@@ -756,7 +756,11 @@ def reachability(
     Sweeps the elbow angles ``psi_k = -pi + 2 pi k / n_psi`` and all 8
     branches; keeps, per pose, the solution with the most margin (ties, as
     when the elbow's margin binds, go to the one leaving the other joints
-    the most). A pose is out of
+    the most). The sweep ranks solutions in float32 (4x faster; near-locks
+    are recomputed in float64), so the kept solution is the grid's best to
+    ~1e-7 rad; it is then recomputed in float64 and its margin is exact.
+    Poses the elbow angle alone decides (out of reach, or neither elbow
+    sign within the limits) skip the sweep. A pose is out of
     reach (reason 1) when no branch solves it at any psi, e.g. the wrist
     point is too far from or too close to the shoulder (``arm.reach_m``);
     joint limits (reason 2) when solutions exist but none on the psi grid

@@ -3,7 +3,9 @@
 The same maths and the same answers as
 :func:`planners.spherical_arm_ik.reachability` (its ``psi`` grid, branch
 order, tie rule and :class:`~planners.spherical_arm_ik.Reachability`
-result), written from the equations, for large candidate pools and GPUs.
+result; that one ranks the sweep in float32, so where two grid solutions'
+margins are within ~1e-7 rad the two may keep different ones), written from
+the equations, for large candidate pools and GPUs.
 Only the public geometry of a :class:`~planners.spherical_arm_ik.SphericalArm`
 is read (shoulder and wrist points, elbow axis, joint axes at zero)::
 
