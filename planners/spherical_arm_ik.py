@@ -678,14 +678,21 @@ def _reach_block(arm: SphericalArm, prep: _Prepared, psi, mid, half):
         locked = np.nonzero(s_lock | w_lock)
         m_s, m_w, _ = _branch_margins(arm, prep, locked[0], locked[1], psi[locked[2]], mid, half)
         ms[locked], mw[locked] = m_s.max(axis=0), m_w.max(axis=0)
-    inner = np.minimum(ms, mw, out=ms)
-    total = np.fmin(m4.astype(inner.dtype)[:, :, None], inner).reshape(n, -1)  # NaN (no q4): -inf
-    # ties (a psi-independent elbow margin binds, equal in the sweep's dtype): the psi that leaves
-    # the other joints the most room
-    top = total.max(axis=1)
-    inner = np.where(total >= top[:, None], inner.reshape(n, -1), -np.inf)
-    e, m = np.unravel_index(np.argmax(inner, axis=1), (2, psi.size))
-    return top, e, psi[m]
+    inner = np.minimum(ms, mw, out=ms)  # (n, 2, M): margin of all joints but the elbow
+    # total = min(m4, inner) with ties (the psi-independent elbow margin binds) going to the psi
+    # that leaves the other joints the most room: within an elbow branch that is always the psi
+    # of the largest inner margin, so only the two branches' best are compared
+    m_arg = np.argmax(inner, axis=2)  # (n, 2)
+    rows = np.arange(n)[:, None]
+    inner_best = inner[rows, np.arange(2), m_arg].astype(float)
+    total = np.fmin(m4, inner_best)  # (n, 2); -inf where there is no q4
+    e = np.where(
+        (total[:, 1] > total[:, 0]) | ((total[:, 1] == total[:, 0]) & (inner_best[:, 1] > inner_best[:, 0])),
+        1,
+        0,
+    )
+    top = total[rows[:, 0], e]
+    return top, e, psi[m_arg[rows[:, 0], e]]
 
 
 def _reach_winners(arm: SphericalArm, prep: _Prepared, e, psi, mid, half):
