@@ -1,6 +1,6 @@
 """Numeric inverse kinematics for any measurer chain: batched, bounded, multi-start Levenberg-Marquardt.
 
-The generic fallback of :func:`planners.spherical_arm_ik.measurer_reachability`
+The generic fallback of :func:`planners.measurer.measurer_reachability`
 for arms outside the closed-form class (and the baseline the closed form is
 checked against). Every target is started from ``n_seeds`` uniform seeds and
 all (target, seed) pairs iterate together, vectorised::
@@ -22,7 +22,7 @@ from optcal.chain import Chain
 from optcal.forward_kinematics import fk_jacobian
 from optcal.rigid_motion import log_so3, right_jacobian_inv_so3
 
-from .spherical_arm_ik import Reachability, _check_limits, _check_poses, _result
+from .reachability import Reachability, _check_limits, _check_poses, _result
 
 __all__ = ["CONVERGED_M_RAD", "numeric_reachability"]
 

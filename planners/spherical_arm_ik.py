@@ -18,9 +18,10 @@ the acos). psi = 0 puts the elbow axis (its part normal to SW) along
 is a3 = 0 with a2 > 0 (a3 = 0 with a2 < 0 is psi = pi).
 
 :func:`reachability` sweeps psi over a grid and keeps the solution with the
-most margin to the joint limits; :func:`planners.numeric_ik.numeric_reachability`
-is the generic (iterative, seeded) fallback for measurers outside the class,
-and :func:`measurer_reachability` picks between them.
+most margin to the joint limits (a :class:`planners.reachability.Reachability`);
+:func:`planners.numeric_ik.numeric_reachability` is the generic (iterative,
+seeded) fallback for measurers outside the class, and
+:func:`planners.measurer.measurer_reachability` picks between them.
 """
 
 from __future__ import annotations
@@ -31,29 +32,18 @@ from typing import NamedTuple
 import numpy as np
 
 from optcal.chain import Chain
-from optcal.errors import ModelError, SolverError
+from optcal.errors import ModelError
 from optcal.forward_kinematics import fk, joint_axes
-from optcal.rigid_motion import log_so3, skew
+from optcal.rigid_motion import skew
 
-__all__ = [
-    "REASONS",
-    "Reachability",
-    "SphericalArm",
-    "measurer_reachability",
-    "reachability",
-]
+from .reachability import Reachability, _bmm, _check_limits, _check_poses, _checked_result
 
-REASONS: dict[int, str] = {0: "ok", 1: "out of reach", 2: "joint limits"}
-"""Words of :attr:`Reachability.reason` codes."""
-
-CLOSED_FORM_METHOD = "closed-form (spherical shoulder and wrist, elbow angle swept)"
-NUMERIC_METHOD = "numeric"
+__all__ = ["SphericalArm", "reachability"]
 
 _MEET_TOL_M = 1e-9  # axes "meet" when the point is this close to each line
 _PARALLEL_TOL = 1e-6  # |a x b| below this: parallel axes
 _LOCK_TOL = 1e-12  # squared size of the off-axis part below which a spherical joint is "locked"
 _EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (rounding at full stretch)
-_SOLUTION_TOL = 1e-9  # [m] and [rad]: a closed-form solution that misses the target by more is a bug
 _TWO_PI = 2.0 * np.pi
 _SWEEP_DTYPE = np.float32  # the psi sweep only ranks solutions: the winner is recomputed in float64
 _BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
@@ -94,15 +84,6 @@ def _times(v, M):
     for k in range(0, flat.shape[0], rows):
         np.matmul(flat[k : k + rows], M, out=out[k : k + rows])
     return out.reshape(*v.shape[:-1], M.shape[1])
-
-
-def _bmm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` for stacks of 3 x 3 matrices, as three broadcast products (a batched
-    matmul or einsum of 3 x 3 blocks is several times slower)."""
-    out = A[..., :, 0, None] * B[..., None, 0, :]
-    out += A[..., :, 1, None] * B[..., None, 1, :]
-    out += A[..., :, 2, None] * B[..., None, 2, :]
-    return out
 
 
 def _rodrigues(axis: np.ndarray, angle, v):
@@ -574,54 +555,6 @@ class SphericalArm:
         return np.arctan2(np.einsum("ni,ni->n", n, b0), np.einsum("ni,ni->n", n, n0))
 
 
-@dataclass(frozen=True, eq=False)
-class Reachability:
-    """Which flange poses an arm can reach within its limits, and how.
-
-    Attributes:
-        ok: (N,) a solution within ``[lower + margin, upper - margin]`` exists.
-        q_rad: (N, 7) the solution with the most margin [rad] (nearest the middle
-            of the limits modulo 2 pi); NaN rows where not ok.
-        margin_rad: (N,) min over joints of that solution's distance to the
-            limits [rad]; -inf where not ok.
-        reason: (N,) code, words in :data:`REASONS` (0 ok, 1 out of reach, 2 joint limits).
-    """
-
-    ok: np.ndarray
-    q_rad: np.ndarray
-    margin_rad: np.ndarray
-    reason: np.ndarray
-
-    @property
-    def reason_words(self) -> tuple[str, ...]:
-        """:attr:`reason` as words, one per pose."""
-        return tuple(REASONS[int(k)] for k in self.reason)
-
-
-def _check_poses(T_base_flange) -> np.ndarray:
-    T = np.asarray(T_base_flange, dtype=float)
-    if T.ndim != 3 or T.shape[1:] != (4, 4):
-        raise ValueError(f"T_base_flange must have shape (N, 4, 4), got {T.shape}")
-    if not np.all(np.isfinite(T)):
-        row = int(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))[0])
-        raise ValueError(f"T_base_flange[{row}] is not finite")
-    R = T[:, :3, :3]
-    err = np.abs(_bmm(np.swapaxes(R, 1, 2), R) - np.eye(3)).max(axis=(1, 2))
-    det = np.einsum("ni,ni->n", np.cross(R[:, :, 0], R[:, :, 1]), R[:, :, 2])
-    bad = np.flatnonzero((err > 1e-6) | (det < 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1))
-    if bad.size:
-        raise ValueError(
-            f"T_base_flange[{bad[0]}] is not a rigid transform (rotation part not orthonormal "
-            "to 1e-6, or last row not [0, 0, 0, 1])"
-        )
-    off = np.flatnonzero(err > 1e-13)
-    if off.size:  # nearest rotation: the closed form reproduces an exact rigid motion
-        T = T.copy()
-        U, _, Vt = np.linalg.svd(R[off])
-        T[off, :3, :3] = U @ Vt
-    return T
-
-
 def _check_psi(psi_rad) -> np.ndarray:
     psi = np.asarray(psi_rad, dtype=float)
     if psi.ndim != 1 or psi.size == 0 or not np.all(np.isfinite(psi)):
@@ -633,20 +566,6 @@ def _check_chunk(chunk_size: int) -> int:
     if int(chunk_size) < 1:
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size}")
     return int(chunk_size)
-
-
-def _check_limits(lower_rad, upper_rad, margin_rad: float, n: int):
-    lo = np.asarray(lower_rad, dtype=float)
-    hi = np.asarray(upper_rad, dtype=float)
-    if lo.shape != (n,) or hi.shape != (n,):
-        raise ValueError(f"lower_rad and upper_rad must have shape ({n},), got {lo.shape} and {hi.shape}")
-    margin = float(margin_rad)
-    if not np.isfinite(margin) or margin < 0.0:
-        raise ValueError(f"margin_rad must be finite and >= 0, got {margin_rad}")
-    narrow = np.flatnonzero(hi - lo < 2.0 * margin)
-    if narrow.size:
-        raise ValueError(f"joint {narrow[0] + 1}: upper_rad - lower_rad is below 2 * margin_rad")
-    return lo, hi, margin
 
 
 def _wrap(x):
@@ -716,39 +635,6 @@ def _branch_margins(arm: SphericalArm, prep: _Prepared, n, e, psi, mid, half):
     return out[0], out[1], (q4, sh, wr)
 
 
-def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
-    """Position [m] and rotation [rad] errors (N,) of ``fk_fn(q)`` against ``T``."""
-    F = fk_fn(chain, q)
-    dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
-    dR = np.linalg.norm(log_so3(_bmm(np.swapaxes(T[:, :3, :3], 1, 2), F[:, :3, :3])), axis=1)
-    return dp, dR
-
-
-def _result(ok, q, margin, reachable) -> Reachability:
-    q = np.where(ok[:, None], q, np.nan)
-    margin = np.where(ok, margin, -np.inf)
-    reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)
-    return Reachability(ok=ok, q_rad=q, margin_rad=margin, reason=reason)
-
-
-def _checked_result(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reachability:
-    """The :class:`Reachability` of closed-form solutions ``q`` with margins ``best``
-    (-inf = unreachable), after checking every solution reproduces its target by
-    ``fk_fn`` (a miss is a bug, raised loudly)."""
-    reachable = np.isfinite(best)
-    ok = reachable & (best >= margin)
-    if np.any(ok):  # the solutions returned (the others are NaN'd)
-        dp, dR = _pose_errors(chain, q[ok], T[ok], fk_fn)
-        worst = int(np.argmax(np.maximum(dp, dR)))
-        if not max(dp[worst], dR[worst]) <= _SOLUTION_TOL:
-            row = int(np.flatnonzero(ok)[worst])
-            raise SolverError(
-                f"closed-form IK of pose {row} misses it by {dp[worst]:.2e} m / {dR[worst]:.2e} rad "
-                "(a bug: please report the pose)"
-            )
-    return _result(ok, q, best, reachable)
-
-
 def reachability(
     arm: SphericalArm,
     T_base_flange,
@@ -814,36 +700,3 @@ def _elbow_verdicts(arm: SphericalArm, T: np.ndarray, mid, half, margin: float):
         short = m4 < margin
         best[short] = m4[short]
     return best, np.full((T.shape[0], 7), np.nan)
-
-
-_CLOSED_FORM_KEYS = {"n_psi", "chunk_size"}
-_NUMERIC_KEYS = {"n_seeds", "seed", "max_iter"}
-
-
-def measurer_reachability(
-    chain: Chain, T_base_flange, lower_rad, upper_rad, margin_rad: float = 0.0, **kw
-) -> tuple[Reachability, str]:
-    """Reachability by the best method the measurer's chain allows, and that method's name.
-
-    Closed form (:func:`reachability`) when :meth:`SphericalArm.from_chain`
-    accepts the chain, else :func:`planners.numeric_ik.numeric_reachability`. Keywords of either
-    (``n_psi``, ``chunk_size``; ``n_seeds``, ``seed``) go to the one used;
-    the other's are ignored, so one call suits any measurer.
-    """
-    unknown = set(kw) - _CLOSED_FORM_KEYS - _NUMERIC_KEYS
-    if unknown:
-        raise TypeError(
-            f"unknown keyword(s) {', '.join(sorted(unknown))}; valid: "
-            f"{', '.join(sorted(_CLOSED_FORM_KEYS | _NUMERIC_KEYS))}"
-        )
-    try:
-        arm = SphericalArm.from_chain(chain)
-    except ModelError:
-        from .numeric_ik import numeric_reachability  # it builds on this module's result type
-
-        opts = {k: v for k, v in kw.items() if k in _NUMERIC_KEYS}
-        return numeric_reachability(
-            chain, T_base_flange, lower_rad, upper_rad, margin_rad, **opts
-        ), NUMERIC_METHOD
-    opts = {k: v for k, v in kw.items() if k in _CLOSED_FORM_KEYS}
-    return reachability(arm, T_base_flange, lower_rad, upper_rad, margin_rad, **opts), CLOSED_FORM_METHOD

@@ -2,7 +2,7 @@
 
 The same maths and the same answers as
 :func:`planners.spherical_arm_ik.reachability` (its ``psi`` grid, branch
-order, tie rule and :class:`~planners.spherical_arm_ik.Reachability`
+order, tie rule and :class:`~planners.reachability.Reachability`
 result; that one ranks the sweep in float32, so where two grid solutions'
 margins are within ~1e-7 rad the two may keep different ones), written from
 the equations, for large candidate pools and GPUs.
@@ -35,7 +35,8 @@ import numpy as np
 from optcal.forward_kinematics import fk, joint_axes
 from optcal.torch_kinematics import fk_torch, require_torch
 
-from .spherical_arm_ik import Reachability, SphericalArm, _check_limits, _check_poses, _checked_result
+from .reachability import Reachability, _check_limits, _check_poses, _checked_result
+from .spherical_arm_ik import SphericalArm
 
 torch = require_torch()
 

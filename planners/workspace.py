@@ -29,7 +29,8 @@ from optcal.rigid_motion import inverse_transform
 from optcal.setup_file import Setup
 
 from .clearance import capsules_for, min_clearance, world_capsules
-from .spherical_arm_ik import REASONS, measurer_reachability
+from .measurer import measurer_reachability
+from .reachability import REASONS
 
 __all__ = ["REASON_WORDS", "Feasibility", "shared_workspace"]
 
