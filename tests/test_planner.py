@@ -221,3 +221,31 @@ def test_a_manipulability_floor_keeps_the_measurer_away_from_singularities(setup
 
     Jb = fk_jacobian(setup.measurer, b.q_measurer_rad[b.ok])[1]
     assert np.all(np.sqrt(np.linalg.det(Jb @ np.swapaxes(Jb, 1, 2))) >= 0.05)
+
+
+def test_a_measurer_outside_the_closed_form_class_plans_through_the_numeric_ik(tmp_path):
+    """An iiwa with a 20 mm offset at a6 (no spherical wrist): `optcal plan` says the numeric
+    IK was used, and every planned a1..a7 puts that arm's flange on the planned foot pose."""
+    from optcal.models import MODELS, model_path
+
+    urdf = model_path(MODELS["iiwa14"]).read_text()
+    offset = urdf.replace(
+        '<origin xyz="0 0 0.2155" rpy="0 0 0"/><axis xyz="0 1 0"/>',
+        '<origin xyz="0.02 0 0.2155" rpy="0 0 0"/><axis xyz="0 1 0"/>',
+    )
+    assert offset != urdf
+    (tmp_path / "offset_iiwa.urdf").write_text(offset)
+    text = EXAMPLE.read_text().replace(
+        'measurer = "iiwa14"',
+        'measurer = { urdf = "offset_iiwa.urdf", base_link = "iiwa_link_0", tip_link = "iiwa_flange" }',
+    )
+    (tmp_path / "s.toml").write_text(text)
+    setup = load_setup(tmp_path / "s.toml")
+    plan = plan_session(setup, 12, pool_size=400, seed=1)
+    assert plan.pool["reachability"] == "numeric"
+    T_flange = setup.base.T_nominal @ fk(setup.chain, plan.q_rad) @ setup.tool.T_nominal
+    F = fk(setup.measurer, plan.q_measurer_rad)
+    np.testing.assert_allclose(F, T_flange, atol=1e-6)
+    lo, hi = setup.measurer.lower_rad, setup.measurer.upper_rad
+    margin = setup.plan.measurer_margin_rad
+    assert np.all((plan.q_measurer_rad >= lo + margin - 1e-12) & (plan.q_measurer_rad <= hi - margin + 1e-12))
