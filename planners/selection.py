@@ -446,11 +446,9 @@ class _SwapScorer:
         self.K = np.linalg.cholesky(_symmetric_inverse(M))  # M⁻¹ = K Kᵀ
         self.W = np.empty((allowed.size, r, m))  # A_i K, so G_ab = W_a W_bᵀ
         self.add = np.empty(allowed.size)  # log det S_i
-        for sl in _chunks(allowed.size, r * (m + r)):
+        for sl in _chunks(allowed.size, r * (m + r), _GAIN_CHUNK_FLOATS):
             self.W[sl] = (A[allowed[sl]].reshape(-1, m) @ self.K).reshape(-1, r, m)
-            self.add[sl] = np.linalg.slogdet(
-                np.eye(r) + np.matmul(self.W[sl], self.W[sl].transpose(0, 2, 1))
-            )[1]
+            self.add[sl] = _logdet_unit_spd(np.eye(r) + np.matmul(self.W[sl], self.W[sl].transpose(0, 2, 1)))
         self.lev = np.einsum("nrm,nrm->n", self.W, self.W)  # trace G_ii
 
     def _exact(self, wj: np.ndarray, Gjj: np.ndarray, sub: np.ndarray) -> np.ndarray:
@@ -462,8 +460,7 @@ class _SwapScorer:
         if lam[0] > 1e-6:
             R = np.linalg.cholesky(np.linalg.inv(rest))
             H = (W.reshape(-1, m) @ (wj.T @ R)).reshape(-1, r, len(Gjj))
-            sign, logdet = np.linalg.slogdet(S + np.matmul(H, H.transpose(0, 2, 1)))
-            return np.where(sign > 0, logdet + float(np.log(lam).sum()), -np.inf)
+            return _logdet_unit_spd(S + np.matmul(H, H.transpose(0, 2, 1))) + float(np.log(lam).sum())
         Gij = (W.reshape(-1, m) @ wj.T).reshape(-1, r, len(Gjj))
         sign, logdet = np.linalg.slogdet(rest + np.matmul(Gij.transpose(0, 2, 1), np.linalg.solve(S, Gij)))
         return np.where(sign > 0, logdet, -np.inf) + self.add[sub]
