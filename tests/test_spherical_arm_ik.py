@@ -263,6 +263,28 @@ def test_results_do_not_depend_on_chunking(iiwa, arm):
 # -- model checks and the numeric fallback -----------------------------------------------------
 
 
+@pytest.mark.parametrize("tilt", [0.0, 0.4])
+def test_the_float32_sweep_keeps_the_float64_answers(iiwa, tilt, monkeypatch):
+    """The sweep ranks in float32: verdicts and exact margins match a float64 sweep, for the
+    orthogonal (Euler) groups and for tilted ones (the general split, with unmakeable rotations)."""
+    import planners.spherical_arm_ik as ik
+
+    rng = np.random.default_rng(12)
+    chain = reframed(iiwa, rng, tilt)
+    arm = SphericalArm.from_chain(chain)
+    lo, hi = chain.lower_rad, chain.upper_rad
+    T = fk(chain, rng.uniform(lo - 15 * DEG, hi + 15 * DEG, (400, 7)))
+    fast = reachability(arm, T, lo, hi, margin_rad=2 * DEG)
+    monkeypatch.setattr(ik, "_SWEEP_DTYPE", np.float64)
+    exact = reachability(arm, T, lo, hi, margin_rad=2 * DEG)
+    assert 50 < fast.ok.sum() < 400
+    np.testing.assert_array_equal(fast.reason, exact.reason)
+    # float32 may keep another grid solution whose margin is within its rounding of the best
+    np.testing.assert_allclose(fast.margin_rad[fast.ok], exact.margin_rad[exact.ok], atol=1e-6)
+    dp, dR = pose_errors(chain, fast.q_rad[fast.ok], T[fast.ok])
+    np.testing.assert_array_less(np.maximum(dp, dR), 1e-9)
+
+
 def test_chains_outside_the_class_are_refused_with_the_reason(iiwa):
     with pytest.raises(ModelError, match="has 6 joints"):
         SphericalArm.from_chain(load_registered_chain("ar601m-leg"))
