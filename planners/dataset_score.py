@@ -31,6 +31,7 @@ from optcal.setup_file import Setup
 
 from .candidates import candidate_pool
 from .design_bound import d_efficiency, d_optimal_bound
+from .relaxation_rounding import round_relaxation
 from .selection import exchange, greedy
 from .session_plan import design_problem
 from .workspace import shared_workspace
@@ -195,10 +196,11 @@ def score_dataset(
             pool_problem = design_problem(setup, q_pool[ok])
             pool_blocks = pool_problem.pose_jacobians(pool_problem.zero())[:, :, est]
             k = poses.n_poses
-            best = exchange(pool_blocks, greedy(pool_blocks, k, F0=F0), F0=F0)
+            bound = d_optimal_bound(pool_blocks, k, F0=F0)
+            best = exchange(pool_blocks, greedy(pool_blocks, k, F0=F0), F0=F0)  # as `optcal plan` does
+            best = round_relaxation(pool_blocks, bound.weights, best, F0=F0, seed=seed)
             Fb = F0 + np.einsum("kri,krj->ij", pool_blocks[best], pool_blocks[best])
             ld_best = float(np.linalg.slogdet(Fb)[1])
-            bound = d_optimal_bound(pool_blocks, k, F0=F0)
             # the pool lives at the nominal model: compare the dataset there too
             nominal = design.pose_jacobians(design.zero())[:, :, est] if measured else blocks  # x is nominal
             Fn = F0 + np.einsum("kri,krj->ij", nominal, nominal)
