@@ -39,6 +39,11 @@ def test_candidates_are_reproducible_inside_the_margin_and_biased_to_the_limits(
     at_limit = np.isclose(q, lo + margin) | np.isclose(q, hi - margin)
     assert np.all(at_limit[source == "corners"])
     assert at_limit.mean() > 0.25  # far more than a uniform pool (0)
+    assert len(np.unique(q, axis=0)) == len(q)  # no configuration twice (faces never repeat a corner)
+    assert at_limit[source == "corners"].all(axis=1).sum() == (source == "corners").sum()
+    assert not at_limit[source == "faces"].all(axis=1).any()
+    big, big_source = candidate_pool(np.zeros(12), np.ones(12), 20000, 0.0, seed=1)  # 2^12 > 1000 corners
+    assert len(np.unique(big[big_source == "corners"], axis=0)) == (big_source == "corners").sum()
     with pytest.raises(ValueError, match="no range"):
         candidate_pool(lo, hi, 10, margin_rad=1.0)
 
