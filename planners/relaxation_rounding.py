@@ -2,15 +2,16 @@
 
 Greedy + exchange stops at a local optimum of log det. The relaxation's
 weights ``w`` (:func:`planners.design_bound.d_optimal_bound`) say where the
-optimum's information lives: designs of k poses drawn with probabilities
-``∝ w`` from the relaxation's support, each improved by the D exchange
+optimum's information lives: designs of k poses drawn from the relaxation's
+support with probabilities ``∝ w`` (every other round ``∝ sqrt(w)``, which
+reaches local optima the sharper draw misses), each improved by the D exchange
 restricted to that support (plus the incumbent design), land in other,
 often better, local optima. The best of the incumbent and every rounding
 is kept, so the result never scores below the incumbent.
 
 Reproducible and independent of the pool's order: candidates are ranked by
-their content (a fixed projection of their blocks), the probabilities are the
-weights rounded to 1e-3, and the random draws come from ``seed``.
+their content (a fixed projection of their blocks), the probabilities come from
+the weights rounded to 1e-3, and the random draws from ``seed``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from .selection import _as_blocks, _as_indices, _as_int, _as_prior, _gram, excha
 __all__ = ["round_relaxation"]
 
 _SUPPORT_TOL = 1e-4  # weights above this are the relaxation's support
+_SHARPNESS = (1.0, 0.5)  # rounds alternate p ∝ w and p ∝ sqrt(w): the flatter one reaches other optima
 
 
 def _logdet(A, F0, design) -> float:
@@ -36,7 +38,7 @@ def _content_order(A: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return idx[np.argsort(key, kind="stable")]
 
 
-def round_relaxation(blocks, weights, design, F0=None, rounds: int = 16, seed: int = 0) -> np.ndarray:
+def round_relaxation(blocks, weights, design, F0=None, rounds: int = 32, seed: int = 0) -> np.ndarray:
     """The best D design (k,) among ``design`` and ``rounds`` exchange-polished roundings of ``weights``.
 
     blocks: (N, r, m) candidate blocks; weights: (N,) relaxed weights (``Σ w = k``,
@@ -55,12 +57,15 @@ def round_relaxation(blocks, weights, design, F0=None, rounds: int = 16, seed: i
     allowed = _content_order(A, np.union1d(np.flatnonzero(w > _SUPPORT_TOL), incumbent))
     if allowed.size <= k or rounds == 0:
         return incumbent
-    p = np.round(np.clip(w[allowed], 0.0, 1.0), 3) + 1e-6
-    p /= p.sum()
+    w_r = np.round(np.clip(w[allowed], 0.0, 1.0), 3)
+    probs = []
+    for alpha in _SHARPNESS:
+        p = w_r**alpha + 1e-6
+        probs.append(p / p.sum())
     rng = np.random.default_rng(seed)
     best, best_value = incumbent, _logdet(A, F0, incumbent)
-    for _ in range(rounds):
-        start = rng.choice(allowed, size=k, replace=False, p=p)
+    for r in range(rounds):
+        start = rng.choice(allowed, size=k, replace=False, p=probs[r % len(probs)])
         candidate = exchange(A, start, F0, candidate_subset=allowed)
         value = _logdet(A, F0, candidate)
         if value > best_value + 1e-12 * abs(best_value):
