@@ -126,7 +126,7 @@ def plan_summary(plan) -> str:
     b = plan.bound
     eff = plan.plan.d_efficiency
     lines.append(
-        f"D-efficiency {100 * eff:.1f} % of the certified bound ({b.kind}; log det <= {b.logdet_upper:.3f})"
+        f"D-efficiency {100 * eff:.2f} % of the certified bound ({b.kind}; log det <= {b.logdet_upper:.3f})"
         if eff is not None
         else "D-efficiency: not available"
     )
