@@ -51,7 +51,8 @@ class Chain:
     base_link: str
     tip_link: str
     link_names: tuple[str, ...] = ()
-    _pin: tuple = field(repr=False, default=())
+    _pin: tuple = field(repr=False, default=())  # (model, data, base_id, tip_id, placements it has)
+    _pin_moved: dict = field(repr=False, default_factory=dict)  # models for other placements
 
     @property
     def n_joints(self) -> int:
@@ -75,13 +76,50 @@ class Chain:
         """
         import pinocchio as pin
 
-        model, data, base_id, tip_id = self._pin
+        model, data, base_id, tip_id = self._pinocchio()
         q = np.asarray(t_rad, dtype=float)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         J = pin.getFrameJacobian(model, data, tip_id, pin.ReferenceFrame.LOCAL)
         T = (data.oMf[base_id].inverse() * data.oMf[tip_id]).homogeneous
         return np.array(T), np.array(J)
+
+
+    def _pinocchio(self) -> tuple:
+        """``(model, data, base_id, tip_id)`` with this chain's placements.
+
+        A chain copied with other ``placements`` (``dataclasses.replace``, as the geometry
+        levels do) gets a pinocchio model with those joint placements, built once and kept
+        (the last few, keyed by the placements) in a cache its copies share.
+        """
+        model, data, base_id, tip_id, built_for = self._pin
+        if np.array_equal(self.placements, built_for):
+            return model, data, base_id, tip_id
+        key = np.ascontiguousarray(self.placements).tobytes()
+        moved = self._pin_moved.get(key)
+        if moved is None:
+            moved = _moved_model(model, base_id, self.placements)
+            while len(self._pin_moved) >= _MOVED_MODELS:
+                self._pin_moved.pop(next(iter(self._pin_moved)))
+            self._pin_moved[key] = moved
+        return (*moved, base_id, tip_id)
+
+
+_MOVED_MODELS = 4  # pinocchio models kept per chain for other placements
+
+
+def _moved_model(model, base_id: int, placements: np.ndarray) -> tuple:
+    """A copy of the reduced ``model`` (and its data) whose joints sit at ``placements`` (n, 4, 4)."""
+    import pinocchio as pin
+
+    if model.frames[base_id].parentJoint != 0:
+        raise ModelError("the base link does not hang from the universe: cannot move the joint placements")
+    moved = pin.Model(model)
+    T_world_base = model.frames[base_id].placement
+    for k, M in enumerate(placements, start=1):
+        se3 = pin.SE3(np.array(M[:3, :3]), np.array(M[:3, 3]))
+        moved.jointPlacements[k] = T_world_base * se3 if k == 1 else se3
+    return moved, moved.createData()
 
 
 def _link_frame(model, name: str, what: str, path: Path) -> int:
@@ -170,7 +208,7 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
         base_link=base_link,
         tip_link=tip_link,
         link_names=tuple(link_names),
-        _pin=(model, data, base_id, tip_id),
+        _pin=(model, data, base_id, tip_id, placements.copy()),
     )
 
 

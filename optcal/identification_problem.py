@@ -113,8 +113,6 @@ class IdentificationProblem:
             else:
                 twist["x y z rx ry rz".split().index(p.component)] = 1.0
             self._geom.append((k, twist))
-        if self._geom_idx.size and backend != "numpy":
-            raise ValueError("geometry parameters need the numpy kinematics backend")
         self._base_idx = parameters.group_indices("base")
         self._tool_idx = parameters.group_indices("tool")
         if len(self._base_idx) != 6 or len(self._tool_idx) != 6:

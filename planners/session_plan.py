@@ -135,7 +135,7 @@ def design_problem(setup: Setup, q_rad, backend: str = "numpy") -> Identificatio
             f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
         )
     if setup.parameters.group_indices("geom").size:
-        backend = "numpy"  # geometry errors change the chain each evaluation
+        backend = "numpy"  # faster here: geometry errors make a new chain at each evaluation
     return IdentificationProblem(
         setup.chain,
         setup.parameters,
@@ -214,8 +214,8 @@ def plan_session(
         )
     t = time.perf_counter()
     backend = fastest_backend(ok.size) if backend is None else backend
-    pool["backend"] = backend
     problem = design_problem(setup, q_pool[ok], backend)
+    pool["backend"] = problem.backend
     ident = analyse_identifiability(problem)
     est = np.flatnonzero(ident.estimated)
     minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1

@@ -1,5 +1,6 @@
 """Models as data: the leg is exactly eq. (4), the iiwa matches a public URDF, any URDF chain loads."""
 
+import dataclasses
 import os
 
 import numpy as np
@@ -9,7 +10,7 @@ from optcal.chain import load_chain, load_registered_chain
 from optcal.errors import ModelError
 from optcal.forward_kinematics import fk, fk_jacobian
 from optcal.models import MODELS, model_path
-from optcal.rigid_motion import exp_so3
+from optcal.rigid_motion import exp_so3, frame_error
 
 
 def _rot(axis, a):
@@ -57,6 +58,18 @@ def test_numpy_backend_equals_pinocchio(name):
     T_pin, J_pin = fk_jacobian(chain, t, backend="pinocchio")
     np.testing.assert_allclose(T_np, T_pin, atol=1e-12)
     np.testing.assert_allclose(J_np, J_pin, atol=1e-12)
+    # a copy with other joint placements: pinocchio evaluates those, not the loaded ones
+    rng = np.random.default_rng(2)
+    moved = chain.placements.copy()
+    for k in range(chain.n_joints):
+        moved[k] = moved[k] @ frame_error(rng.normal(0, 0.01, 3), rng.normal(0, 0.02, 3))
+    other = dataclasses.replace(chain, placements=moved)
+    T_np2, J_np2 = fk_jacobian(other, t, backend="numpy")
+    T_pin2, J_pin2 = fk_jacobian(other, t, backend="pinocchio")
+    assert np.abs(T_np2 - T_np).max() > 1e-3
+    np.testing.assert_allclose(T_np2, T_pin2, atol=1e-12)
+    np.testing.assert_allclose(J_np2, J_pin2, atol=1e-12)
+    np.testing.assert_allclose(fk_jacobian(chain, t, backend="pinocchio")[0], T_pin, atol=0)  # original kept
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))

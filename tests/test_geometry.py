@@ -49,6 +49,22 @@ def test_geometry_jacobian_matches_finite_differences(level):
     np.testing.assert_allclose(J / scale, J_fd / scale, atol=1e-7)
 
 
+@pytest.mark.parametrize("backend", ["pinocchio", "torch"])
+def test_geometry_problems_evaluate_alike_on_every_backend(backend):
+    """Chains with moved joint placements (each geometry step) are evaluated by the backend's
+    own model of those placements: pinocchio rebuilds its model, torch its tensors."""
+    if backend == "torch":
+        pytest.importorskip("torch")
+    setup = with_geometry(leg_setup(), "full")
+    meas = simulate_measurements(setup, random_poses(setup, 8), geometric_truth(setup), seed=1)
+    ref = build_problem(setup, meas)
+    other = build_problem(setup, meas, backend=backend)
+    for seed in (3, 4):  # two geometry errors in a row: no stale model is reused
+        x = np.random.default_rng(seed).normal(0, 0.02, ref.n_parameters)
+        np.testing.assert_allclose(other.residual(x), ref.residual(x), atol=1e-10)
+        np.testing.assert_allclose(other.jacobian(x), ref.jacobian(x), atol=1e-8)
+
+
 def test_full_model_of_the_leg_keeps_30_parameters_and_says_what_it_drops():
     setup = with_geometry(leg_setup(), "full")
     problem = build_problem(setup, random_poses(setup, 60))
