@@ -45,8 +45,11 @@ def _residuals(chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray):
     return r, Jr
 
 
-def _solve(chain: Chain, T: np.ndarray, q0: np.ndarray, lo, hi, max_iter: int) -> np.ndarray:
-    """Final configurations (B, n) of projected LM from q0 (B, n) toward targets T (B, 4, 4)."""
+def _solve(
+    chain: Chain, T: np.ndarray, q0: np.ndarray, lo, hi, max_iter: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Final configurations (B, n) of projected LM from q0 (B, n) toward targets T (B, 4, 4), and
+    their residuals (B, 6)."""
     q = np.clip(q0, lo, hi)
     R_t, p_t = T[:, :3, :3], T[:, :3, 3]
     r, J = _residuals(chain, q, R_t, p_t)
