@@ -87,6 +87,11 @@ def _check_limits(lower_rad, upper_rad, margin_rad: float, n: int):
     hi = np.asarray(upper_rad, dtype=float)
     if lo.shape != (n,) or hi.shape != (n,):
         raise ValueError(f"lower_rad and upper_rad must have shape ({n},), got {lo.shape} and {hi.shape}")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        bad = int(np.flatnonzero(~(np.isfinite(lo) & np.isfinite(hi)))[0])
+        raise ValueError(
+            f"joint {bad + 1}: the limits must be finite (for a joint that turns freely give -pi, pi)"
+        )
     margin = float(margin_rad)
     if not np.isfinite(margin) or margin < 0.0:
         raise ValueError(f"margin_rad must be finite and >= 0, got {margin_rad}")

@@ -382,3 +382,8 @@ def test_inputs_are_checked(iiwa, arm):
         reachability(arm, T, iiwa.lower_rad[:6], iiwa.upper_rad)
     with pytest.raises(ValueError, match="2 \\* margin_rad"):
         reachability(arm, T, iiwa.lower_rad, iiwa.upper_rad, margin_rad=2.5)
+    free = iiwa.upper_rad.copy()
+    free[6] = np.inf
+    for method in (reachability, numeric_reachability):
+        with pytest.raises(ValueError, match="joint 7: the limits must be finite"):
+            method(arm if method is reachability else iiwa, T, iiwa.lower_rad, free)
