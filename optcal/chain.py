@@ -84,7 +84,6 @@ class Chain:
         T = (data.oMf[base_id].inverse() * data.oMf[tip_id]).homogeneous
         return np.array(T), np.array(J)
 
-
     def _pinocchio(self) -> tuple:
         """``(model, data, base_id, tip_id)`` with this chain's placements.
 

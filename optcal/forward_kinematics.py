@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .chain import Chain
-from .rigid_motion import skew
+from .rigid_motion import matmul3, rotate, skew
 
 __all__ = ["BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames", "link_frames"]
 
@@ -58,18 +58,6 @@ def _joint_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
 
 
-def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``R @ v`` (N, 3) for rotations (N, 3, 3) and one vector (3,), as a sum of columns
-    (a batched matrix-vector product is several times slower for 3 x 3)."""
-    nz = np.flatnonzero(v)
-    if nz.size == 0:
-        return np.zeros(R.shape[:-1])
-    out = R[..., nz[0]] * v[nz[0]]
-    for i in nz[1:]:
-        out += R[..., i] * v[i]
-    return out
-
-
 def _times_joint_rotation(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """``R @ Rot(axis, angle)`` (N, 3, 3), a new array; about a principal axis by mixing two columns."""
     principal = np.flatnonzero(np.abs(axis) == 1.0)
@@ -104,11 +92,11 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links:
             R = None if np.array_equal(M[:3, :3], np.eye(3)) else np.broadcast_to(M[:3, :3], (N, 3, 3))
         else:
             if np.any(M[:3, 3]):
-                p = p + _rotate(R, M[:3, 3])
+                p = p + rotate(R, M[:3, 3])
             if not np.array_equal(M[:3, :3], np.eye(3)):
-                R = np.stack([_rotate(R, col) for col in M[:3, :3].T], axis=-1)
+                R = matmul3(R, M[:3, :3])
         origins[k] = p
-        axes_base[k] = chain.axes[k] if R is None else _rotate(R, chain.axes[k])
+        axes_base[k] = chain.axes[k] if R is None else rotate(R, chain.axes[k])
         if frames is not None:
             frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R)
         R = (
@@ -121,9 +109,8 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links:
     T = np.zeros((N, 4, 4))
     if R is None:
         R = np.broadcast_to(np.eye(3), (N, 3, 3))
-    for c in range(3):
-        T[:, :3, c] = _rotate(R, chain.T_last_tip[:3, c])
-    T[:, :3, 3] = p + _rotate(R, chain.T_last_tip[:3, 3])
+    T[:, :3, :3] = matmul3(R, chain.T_last_tip[:3, :3])
+    T[:, :3, 3] = p + rotate(R, chain.T_last_tip[:3, 3])
     T[:, 3, 3] = 1.0
     return T, origins, axes_base
 

@@ -18,13 +18,36 @@ __all__ = [
     "frame_error",
     "inverse_transform",
     "log_so3",
+    "matmul3",
     "project_so3",
     "right_jacobian_inv_so3",
     "right_jacobian_so3",
+    "rotate",
     "skew",
 ]
 
 _SMALL = 1e-6
+
+
+def matmul3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` for (stacks of) 3 x 3 matrices, as three broadcast products: a batched
+    matmul or einsum of 3 x 3 blocks is several times slower in numpy."""
+    out = A[..., :, 0, None] * B[..., None, 0, :]
+    out += A[..., :, 1, None] * B[..., None, 1, :]
+    out += A[..., :, 2, None] * B[..., None, 2, :]
+    return out
+
+
+def rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R @ v`` (..., 3) for matrices (..., 3, 3) and one vector (3,), as a sum of the columns
+    ``v`` weights (its zero entries cost nothing; a batched matrix-vector product is slower)."""
+    nz = np.flatnonzero(v)
+    if nz.size == 0:
+        return np.zeros(R.shape[:-1])
+    out = R[..., nz[0]] * v[nz[0]]
+    for i in nz[1:]:
+        out += R[..., i] * v[i]
+    return out
 
 
 def skew(v) -> np.ndarray:

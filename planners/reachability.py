@@ -15,7 +15,7 @@ import numpy as np
 from optcal.chain import Chain
 from optcal.errors import SolverError
 from optcal.forward_kinematics import fk
-from optcal.rigid_motion import log_so3
+from optcal.rigid_motion import log_so3, matmul3
 
 __all__ = ["REASONS", "Reachability"]
 
@@ -23,15 +23,6 @@ REASONS: dict[int, str] = {0: "ok", 1: "out of reach", 2: "joint limits"}
 """Words of :attr:`Reachability.reason` codes."""
 
 _SOLUTION_TOL = 1e-9  # [m] and [rad]: a closed-form solution that misses the target by more is a bug
-
-
-def _bmm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` for stacks of 3 x 3 matrices, as three broadcast products (a batched
-    matmul or einsum of 3 x 3 blocks is several times slower)."""
-    out = A[..., :, 0, None] * B[..., None, 0, :]
-    out += A[..., :, 1, None] * B[..., None, 1, :]
-    out += A[..., :, 2, None] * B[..., None, 2, :]
-    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,7 +57,7 @@ def _check_poses(T_base_flange) -> np.ndarray:
         row = int(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))[0])
         raise ValueError(f"T_base_flange[{row}] is not finite")
     R = T[:, :3, :3]
-    err = np.abs(_bmm(np.swapaxes(R, 1, 2), R) - np.eye(3)).max(axis=(1, 2))
+    err = np.abs(matmul3(np.swapaxes(R, 1, 2), R) - np.eye(3)).max(axis=(1, 2))
     det = np.einsum("ni,ni->n", np.cross(R[:, :, 0], R[:, :, 1]), R[:, :, 2])
     bad = np.flatnonzero((err > 1e-6) | (det < 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1))
     if bad.size:
@@ -105,7 +96,7 @@ def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
     """Position [m] and rotation [rad] errors (N,) of ``fk_fn(q)`` against ``T``."""
     F = fk_fn(chain, q)
     dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
-    dR = np.linalg.norm(log_so3(_bmm(np.swapaxes(T[:, :3, :3], 1, 2), F[:, :3, :3])), axis=1)
+    dR = np.linalg.norm(log_so3(matmul3(np.swapaxes(T[:, :3, :3], 1, 2), F[:, :3, :3])), axis=1)
     return dp, dR
 
 

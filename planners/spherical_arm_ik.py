@@ -34,9 +34,9 @@ import numpy as np
 from optcal.chain import Chain
 from optcal.errors import ModelError
 from optcal.forward_kinematics import fk, joint_axes
-from optcal.rigid_motion import skew
+from optcal.rigid_motion import matmul3, rotate, skew
 
-from .reachability import Reachability, _bmm, _check_limits, _check_poses, _checked_result
+from .reachability import Reachability, _check_limits, _check_poses, _checked_result
 
 __all__ = ["SphericalArm", "reachability"]
 
@@ -405,9 +405,7 @@ class SphericalArm:
 
     def _wrist_vector(self, T):
         """Shoulder-to-wrist vectors (N, 3) [m] of flange poses (N, 4, 4)."""
-        w = self.wrist_in_flange_m
-        R = T[:, :3, :3]
-        return T[:, :3, 3] + (R[:, :, 0] * w[0] + R[:, :, 1] * w[1] + R[:, :, 2] * w[2]) - self.shoulder_m
+        return T[:, :3, 3] + rotate(T[:, :3, :3], self.wrist_in_flange_m) - self.shoulder_m
 
     def _elbow_angles(self, T: np.ndarray):
         """Per-target elbow angles q4 (n, 2) [rad] (NaN: out of reach) and wrist vectors (n, 3) [m]."""
@@ -421,7 +419,7 @@ class SphericalArm:
     def _frames(self, T: np.ndarray):
         """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between."""
         q4, v0 = self._elbow_angles(T)
-        R_G = _bmm(T[:, :3, :3], self._R_zero.T)
+        R_G = matmul3(T[:, :3, :3], self._R_zero.T)
         return q4, self._target_frame(v0), self._elbow_frame(q4), R_G
 
     def _coefficients(self, q4, f0, f3, R_G):
@@ -447,7 +445,7 @@ class SphericalArm:
         c4, s4 = np.cos(q4)[:, :, None, None], np.sin(q4)[:, :, None, None]
         L = (P[..., 0, :] + c4 * P[..., 1, :] - s4 * P[..., 2, :])[..., i]
         G = _times(R_G, wr.Y.T)  # R_G Y_w^T
-        R = _bmm(F0, G)[:, None, :, j]
+        R = matmul3(F0, G)[:, None, :, j]
         _outer_terms(L, R, coef[:, :, 5:])
         coef[:, :, 5:, 2] *= -1.0  # R_s^T turns the sin term round: n3 b0^T - b3 n0^T
         return coef

@@ -7,8 +7,10 @@ from optcal.rigid_motion import (
     frame_error,
     inverse_transform,
     log_so3,
+    matmul3,
     right_jacobian_inv_so3,
     right_jacobian_so3,
+    rotate,
 )
 
 RNG = np.random.default_rng(0)
@@ -58,3 +60,12 @@ def test_log_is_exact_near_pi_and_matches_scipy():
     np.testing.assert_allclose(exp_so3(log_so3(R)), R, atol=1e-12)
     ref = Rotation.from_matrix(R).as_rotvec()
     np.testing.assert_allclose(log_so3(R), ref, atol=1e-9)
+
+
+def test_stacked_3x3_products_equal_matmul():
+    rng = np.random.default_rng(4)
+    A, B = rng.normal(size=(5, 2, 3, 3)), rng.normal(size=(5, 2, 3, 3))
+    np.testing.assert_allclose(matmul3(A, B), A @ B, atol=1e-14)
+    np.testing.assert_allclose(matmul3(A, B[0, 0]), A @ B[0, 0], atol=1e-14)  # one matrix, broadcast
+    for v in (rng.normal(size=3), np.array([0.0, 0.0, 0.3]), np.zeros(3)):
+        np.testing.assert_allclose(rotate(A, v), A @ v, atol=1e-14)
