@@ -30,10 +30,9 @@ from optcal.observability import indices_of_jacobian
 from optcal.setup_file import Setup
 
 from .candidates import candidate_pool
-from .design_bound import d_efficiency, d_optimal_bound
-from .relaxation_rounding import round_relaxation
-from .selection import exchange, greedy
-from .session_plan import design_problem
+from .design_bound import d_efficiency
+from .selection import greedy
+from .session_plan import design_problem, optimised_design
 from .workspace import shared_workspace
 
 __all__ = ["SCHEMA", "DatasetScore", "score_dataset"]
@@ -196,9 +195,7 @@ def score_dataset(
             pool_problem = design_problem(setup, q_pool[ok])
             pool_blocks = pool_problem.pose_jacobians(pool_problem.zero())[:, :, est]
             k = poses.n_poses
-            bound = d_optimal_bound(pool_blocks, k, F0=F0)
-            best = exchange(pool_blocks, greedy(pool_blocks, k, F0=F0), F0=F0)  # as `optcal plan` does
-            best = round_relaxation(pool_blocks, bound.weights, best, F0=F0, seed=seed)
+            best, bound = optimised_design(pool_blocks, k, F0, seed=seed)  # as `optcal plan` makes it
             Fb = F0 + np.einsum("kri,krj->ij", pool_blocks[best], pool_blocks[best])
             ld_best = float(np.linalg.slogdet(Fb)[1])
             # the pool lives at the nominal model: compare the dataset there too

@@ -147,6 +147,30 @@ def design_problem(setup: Setup, q_rad, backend: str = "numpy") -> Identificatio
     )
 
 
+def optimised_design(
+    blocks, k: int, F0, criterion: str = "D", test_blocks=None, seed: int = 0, times: dict | None = None
+):
+    """``(design (k,), bound)``: the pool's best k poses on ``criterion`` and the certified D bound.
+
+    Greedy, then exchange; for D (and O1, which orders designs of one size as D does) also
+    the relaxation's exchange-polished roundings. ``times`` (if given) gets the seconds of
+    "selection" and "bound".
+    """
+    times = {} if times is None else times
+    t = time.perf_counter()
+    picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
+    picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
+    times["selection"] = time.perf_counter() - t
+    t = time.perf_counter()
+    bound = d_optimal_bound(blocks, k, F0=F0)
+    times["bound"] = time.perf_counter() - t
+    if criterion in ("D", "O1"):
+        t = time.perf_counter()
+        picked = round_relaxation(blocks, bound.weights, picked, F0=F0, seed=seed)
+        times["selection"] += time.perf_counter() - t
+    return picked, bound
+
+
 def _summary(name, blocks, P, reg, est, idx, bound=None) -> DesignSummary:
     """Score the design ``idx`` of candidate ``blocks`` (N, r, m) with prior rows ``P`` (p, m)."""
     J = np.vstack([blocks[idx].reshape(-1, blocks.shape[2]), P])
@@ -233,17 +257,7 @@ def plan_session(
         test_blocks = tp.pose_jacobians(tp.zero())[:, :, est]
     times["information blocks"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    picked = greedy(blocks, n_poses, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    times["selection"] = time.perf_counter() - t
-    t = time.perf_counter()
-    bound = d_optimal_bound(blocks, n_poses, F0=F0)
-    times["bound"] = time.perf_counter() - t
-    if criterion in ("D", "O1"):  # O1 orders designs of one size as D does
-        t = time.perf_counter()
-        picked = round_relaxation(blocks, bound.weights, picked, F0=F0, seed=seed)
-        times["selection"] += time.perf_counter() - t
+    picked, bound = optimised_design(blocks, n_poses, F0, criterion, test_blocks, seed, times)
 
     t = time.perf_counter()
     reg = problem.parameters
