@@ -416,9 +416,12 @@ class SphericalArm:
         delta4 = np.arccos(np.clip(x4, -1.0, 1.0))
         return _wrap(np.stack([phi4 + delta4, phi4 - delta4], axis=1)), v0
 
-    def _frames(self, T: np.ndarray):
-        """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between."""
-        q4, v0 = self._elbow_angles(T)
+    def _frames(self, T: np.ndarray, elbow=None):
+        """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between.
+
+        ``elbow``: ``(q4, v0)`` of :meth:`_elbow_angles` when already computed for ``T``.
+        """
+        q4, v0 = self._elbow_angles(T) if elbow is None else elbow
         R_G = matmul3(T[:, :3, :3], self._R_zero.T)
         return q4, self._target_frame(v0), self._elbow_frame(q4), R_G
 
@@ -450,10 +453,11 @@ class SphericalArm:
         coef[:, :, 5:, 2] *= -1.0  # R_s^T turns the sin term round: n3 b0^T - b3 n0^T
         return coef
 
-    def _prepare(self, T: np.ndarray) -> _Prepared:
-        """Everything of a batch of poses (n, 4, 4) that does not depend on psi."""
+    def _prepare(self, T: np.ndarray, elbow=None) -> _Prepared:
+        """Everything of a batch of poses (n, 4, 4) that does not depend on psi (``elbow``: see
+        :meth:`_frames`)."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            q4, f0, f3, R_G = self._frames(T)
+            q4, f0, f3, R_G = self._frames(T, elbow)
             return _Prepared(q4, f0, f3, R_G, self._coefficients(q4, f0, f3, R_G))
 
     def _sweep_values(self, prep: _Prepared, psi: np.ndarray, dtype=np.float64) -> np.ndarray:
@@ -666,11 +670,13 @@ def reachability(
     psi = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     step = _check_chunk(chunk_size)
-    best, q = _elbow_verdicts(arm, T, mid, half, margin)
+    with np.errstate(invalid="ignore"):
+        q4, v0 = arm._elbow_angles(T)
+    best, q = _elbow_verdicts(arm, q4, mid, half, margin)
     live = np.flatnonzero(np.isnan(best))
     for start in range(0, live.size, step):
         rows = live[start : start + step]
-        prep = arm._prepare(T[rows])
+        prep = arm._prepare(T[rows], (q4[rows], v0[rows]))
         results = [
             _reach_block(arm, prep.rows(slice(k, k + _BLOCK)), psi, mid, half)
             for k in range(0, rows.size, _BLOCK)
@@ -681,20 +687,19 @@ def reachability(
     return _checked_result(arm.chain, q, T, best, margin)
 
 
-def _elbow_verdicts(arm: SphericalArm, T: np.ndarray, mid, half, margin: float):
-    """Margins (N,) and solutions (N, 7) of the poses the elbow alone decides; NaN margins: sweep these.
+def _elbow_verdicts(arm: SphericalArm, q4: np.ndarray, mid, half, margin: float):
+    """Margins (N,) and solutions (N, 7) of the poses their elbow angles q4 (N, 2) alone decide;
+    NaN margins: sweep these.
 
     The elbow angle is fixed by the pose: no q4 is out of reach (-inf);
     where neither q4 keeps the margin, and both spherical groups solve any
     rotation (Euler form), solutions exist at every psi but none within the
     limits (the elbow's margin, below ``margin``).
     """
-    with np.errstate(invalid="ignore"):
-        q4, _ = arm._elbow_angles(T)
     m4 = np.fmax(*(_joint_margin(q4, mid[3], half[3])).T)  # NaN only where both branches are NaN
-    best = np.full(T.shape[0], np.nan)
+    best = np.full(q4.shape[0], np.nan)
     best[np.isnan(m4)] = -np.inf
     if arm._shoulder.euler and arm._wrist.euler:
         short = m4 < margin
         best[short] = m4[short]
-    return best, np.full((T.shape[0], 7), np.nan)
+    return best, np.full((q4.shape[0], 7), np.nan)
