@@ -44,7 +44,8 @@ STD_KINDS = {
     "cramer_rao": "Cramér–Rao: (JᵀJ)⁻¹ of the joint problem under the noise model",
     "residual_scaled": "Cramér–Rao scaled by chi2/dof (noise taken from the residuals)",
     "robust": "(JᵀWJ)⁻¹ with the robust loss's weights at the solution",
-    "two_step_own": "the two-step estimator's own first-order covariance (not the joint problem's)",
+    "two_step_own": "the two-step estimator's own covariance (first order, its flat valley by a score-type "
+    "interval; not the joint problem's)",
     "none": "no stds: the solver did not reach a fixed point",
 }
 

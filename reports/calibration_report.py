@@ -18,6 +18,7 @@ import numpy as np
 from optcal.calibration_result import STD_KINDS, CalibrationResult
 from optcal.compliance_result import joint_compliances, loaded_deflections
 from optcal.parameters import FRAME_COMPONENTS
+from optcal.solvers.two_step_valley import valley_note
 from optcal.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 
 from . import calibration_figures, pose_figures
@@ -328,6 +329,9 @@ def _solver_section(result: CalibrationResult) -> str:
         ("std kind", f"{result.std_kind}: {STD_KINDS[result.std_kind]}"),
         ("start", result.start),
     ]
+    valley = valley_note(result.extra.get("two_step", {}) if result.extra else {})
+    if valley:
+        rows.insert(-1, ("two-step stds", valley))
     body = "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in rows)
     return f'<table class="kv"><tbody>{body}</tbody></table>'
 

@@ -59,6 +59,24 @@ def truth_away(setup, mm: float = 20.0, deg: float = 5.0, seed: int = 3, offsets
     return Truth(np.asarray(offsets, float).copy(), away(setup.base.T_nominal), away(setup.tool.T_nominal))
 
 
+def corner_session(seed: int):
+    """Issue 19's recipe, one placement: the 2^6 joint-box corners, each joint 0.5-5 deg inside
+    its limits (drawn per placement), the base 5 mm / 1 deg and the tool 3 mm / 1 deg away from
+    the nominal. Returns ``(setup, truth, poses)``."""
+    import itertools
+
+    setup = leg_setup()
+    c = setup.chain
+    rng = np.random.default_rng(1000 + seed)
+    bits = np.array(list(itertools.product((0, 1), repeat=c.n_joints)))
+    inset = np.deg2rad(rng.uniform(0.5, 5.0, size=bits.shape))
+    q = np.where(bits == 0, c.lower_rad + inset, c.upper_rad - inset)
+    poses = PoseSet(c.joint_names, q, labels=tuple(str(i + 1) for i in range(len(q))))
+    base = truth_away(setup, mm=5.0, deg=1.0, seed=seed)
+    tool = truth_away(setup, mm=3.0, deg=1.0, seed=10**6 + seed)
+    return setup, Truth(base.offsets_rad, base.T_world_base, tool.T_foot_tool), poses
+
+
 def datum_truth(setup, truth: Truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The truth in optcal's datum convention for the leg: dq1 into the base, dq6 into the tool."""
     c = setup.chain

@@ -1,6 +1,5 @@
 """Issue 19: the two-step baseline's fixed point, its own covariance, spurious fixed points, std kinds."""
 
-import itertools
 import json
 from pathlib import Path
 
@@ -13,9 +12,9 @@ from optcal.calibration import calibrate
 from optcal.calibration_result import STD_KINDS
 from optcal.identifiability import analyse_identifiability
 from optcal.identification_problem import build_problem
-from optcal.measurement_file import PoseSet, write_measurements
+from optcal.measurement_file import write_measurements
 from optcal.rigid_motion import exp_so3
-from optcal.simulation import Truth, simulate_measurements
+from optcal.simulation import simulate_measurements
 from optcal.solvers import solve_lm, solve_two_step
 from optcal.solvers.two_step_equations import (
     fixed_point_covariance,
@@ -23,25 +22,16 @@ from optcal.solvers.two_step_equations import (
     fixed_point_sensitivity,
     solve_fixed_points,
 )
+from optcal.solvers.two_step_valley import valley_covariance
 from reports.calibration_report import render_calibration_report
-from tests.helpers import datum_truth, leg_setup, random_poses, truth_away, truth_vector
+from tests.helpers import corner_session, datum_truth, leg_setup, random_poses, truth_away, truth_vector
 
 ROOT_EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def _corner_session(seed: int):
-    """The issue's recipe: 64 poses near the joint limits (the 2^6 corners, each joint 0.5-5 deg
-    inside), noise 0.15 mm / 0.01 deg, the nominal base 5 mm / 1 deg and tool 3 mm / 1 deg off."""
-    setup = leg_setup()
-    c = setup.chain
-    rng = np.random.default_rng(1000 + seed)
-    bits = np.array(list(itertools.product((0, 1), repeat=c.n_joints)))
-    inset = np.deg2rad(rng.uniform(0.5, 5.0, size=bits.shape))
-    q = np.where(bits == 0, c.lower_rad + inset, c.upper_rad - inset)
-    poses = PoseSet(c.joint_names, q, labels=tuple(str(i + 1) for i in range(len(q))))
-    base = truth_away(setup, mm=5.0, deg=1.0, seed=seed)
-    tool = truth_away(setup, mm=3.0, deg=1.0, seed=10**6 + seed)
-    truth = Truth(base.offsets_rad, base.T_world_base, tool.T_foot_tool)
+    """The issue's recipe (:func:`tests.helpers.corner_session`), noise 0.15 mm / 0.01 deg."""
+    setup, truth, poses = corner_session(seed)
     return setup, truth, simulate_measurements(setup, poses, truth, seed=seed)
 
 
@@ -116,11 +106,17 @@ def test_the_batch_solver_is_the_alternation_and_the_solver_reports_its_covarian
     X, ok = solve_fixed_points(problems[0], T, own, x0=x_true)
     C = fixed_point_covariance(problems[0], X, T, own)
     assert ok.all()
+    reg = problems[0].parameters
     for k, p in enumerate(problems):
         two = solve_two_step(p, ident)
         assert two.converged and two.std_kind == "two_step_own"
         np.testing.assert_allclose(X[k], two.x, atol=1e-10)  # the same fixed point (m, rad)
-        np.testing.assert_allclose(np.sqrt(np.diag(C[k]))[own], two.std[own], rtol=1e-5)
+        first = two.to_json()["two_step"]["first_order_std"]
+        reported = np.array([first[reg[i].name] / reg[i].to_display for i in own])
+        np.testing.assert_allclose(np.sqrt(np.diag(C[k]))[own], reported, rtol=1e-5)
+        # where first order holds (this design) the valley correction moves it by the difference
+        # between the estimate's own std and a nearby truth's (its predicted poses): a few %
+        np.testing.assert_allclose(two.std[own], reported, rtol=0.07)
 
 
 def test_the_two_step_own_stds_are_honest_over_4000_seeds():
@@ -158,6 +154,66 @@ def test_the_two_step_own_stds_are_honest_over_4000_seeds():
     )[:, own]
     rms = np.sqrt(np.mean(((X - x_true)[:, own] / std) ** 2, axis=0))
     np.testing.assert_allclose(rms, 1.0, atol=0.05)
+
+
+def test_the_valley_covariance_is_the_first_order_where_first_order_holds():
+    """On the random design (first-order stds honest to 1 % over 4000 seeds) the score interval
+    is one first-order std on each side and the covariance is the first order's, but for the
+    few % between the std at the estimate (its residuals) and at a truth (its predicted poses)."""
+    *_, problem = _session()
+    two = solve_two_step(problem)
+    own = np.flatnonzero(np.isfinite(two.std) & (two.std > 0))
+    C = fixed_point_covariance(problem, two.x, problem.T_world_tool_measured[None], own)[0][np.ix_(own, own)]
+    valley = valley_covariance(problem, two.x, own, C)
+    np.testing.assert_allclose(valley.interval, 1.0, atol=0.08)
+    assert not valley.capped
+    np.testing.assert_allclose(np.sqrt(np.diag(valley.covariance)), np.sqrt(np.diag(C)), rtol=0.07)
+    assert np.linalg.eigvalsh(valley.covariance).min() > -1e-12 * np.abs(C).max()  # a covariance
+
+
+def test_the_valley_interval_ends_where_a_hypothesised_truth_is_one_own_std_away():
+    """A known answer for the construction, recomputed independently on a corner session: at each
+    end of the interval, the full alternation run on the model's poses moved along the valley's
+    noise direction lands at a fixed point whose own first-order std of q5 (from its own predicted
+    poses) equals its distance from the estimate (q5 is the parameter the valley moves most)."""
+    setup, _, meas = _corner_session(1)
+    problem = build_problem(setup, meas)
+    two = solve_two_step(problem)
+    assert two.converged
+    own = np.flatnonzero(np.isfinite(two.std) & (two.std > 0))
+    T = problem.T_world_tool_measured
+    C = fixed_point_covariance(problem, two.x, T[None], own)[0][np.ix_(own, own)]
+    valley = valley_covariance(problem, two.x, own, C)
+    t_minus, t_plus = valley.interval
+    assert not valley.capped and max(t_minus, t_plus) > 1.02  # the valley is re-measured here
+    s = np.sqrt(np.diag(C))
+    lam, V = np.linalg.eigh(C / np.outer(s, s))
+    v = V[:, -1] * s * np.sqrt(lam[-1])
+    j = int(np.argmax(np.abs(v) / s))
+    assert problem.parameters[own[j]].name == "offset.q5"
+    T_model = problem.predict(two.x)
+    w = np.linalg.lstsq(fixed_point_sensitivity(problem, two.x, T_model[None], own)[0], v, rcond=None)[0]
+    sig_p, sig_o = problem.noise.sigma_position_m, problem.noise.sigma_orientation_rad
+    ends = []
+    for t in (t_plus, -t_minus):
+        y = (t * w).reshape(problem.n_poses, 6)
+        Tt = T_model.copy()
+        Tt[:, :3, 3] += sig_p * y[:, :3]
+        Tt[:, :3, :3] = Tt[:, :3, :3] @ exp_so3(sig_o * y[:, 3:])
+        end = solve_two_step(problem.replace(T_world_tool_measured=Tt))
+        assert end.converged
+        C_end = fixed_point_covariance(problem, end.x, problem.predict(end.x)[None], own)[0]
+        i = own[j]
+        np.testing.assert_allclose(abs(end.x[i] - two.x[i]), np.sqrt(C_end[i, i]), rtol=5e-3)
+        ends.append(end.x[own])
+    # the chord through both ends carries the valley: q5's std is tau |beta_q5|
+    beta = (ends[0] - ends[1]) / (t_plus + t_minus)
+    expected = np.sqrt(C[j, j] - v[j] ** 2 + max(t_plus, t_minus) ** 2 * beta[j] ** 2)
+    np.testing.assert_allclose(np.sqrt(valley.covariance[j, j]), expected, rtol=1e-3)
+    np.testing.assert_allclose(two.std[own[j]], expected, rtol=1e-3)  # what the solver reports
+    doc = two.to_json()["two_step"]
+    assert doc["valley_corrected"] and doc["valley_interval_over_first_order"]["plus"] == t_plus
+    assert "re-measured by a score-type interval" in calibration_summary(two)
 
 
 def test_a_spurious_fixed_point_of_a_seeded_session_is_reported_not_converged(tmp_path, capsys):
@@ -235,7 +291,10 @@ def test_every_result_names_its_std_kind_in_json_summary_and_report(kwargs, kind
     assert result.to_json()["std_kind"] == kind
     assert f"kind {kind}: {STD_KINDS[kind]}" in calibration_summary(result)
     if kind == "two_step_own":  # the report's line (rendering figures takes seconds: once)
-        assert f"<th>std kind</th><td>{kind}: " in render_calibration_report(result).html
+        html = render_calibration_report(result).html
+        assert f"<th>std kind</th><td>{kind}: " in html
+        assert "<th>two-step stds</th><td>first order" in html  # how they were made
+        assert "two-step stds: first order" in calibration_summary(result)
 
 
 def test_lm_is_untouched_by_the_two_step_checks():

@@ -12,6 +12,7 @@ from ..calibration_result import STD_KINDS, CalibrationResult, ResidualStats
 from ..compliance_result import compliance_lines
 from ..noise_check import CHI2_HIGH
 from ..parameters import FRAME_COMPONENTS
+from ..solvers.two_step_valley import valley_note
 from ..units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 
 __all__ = ["calibration_summary", "comparison_summary", "holdout_summary", "plan_summary", "score_summary"]
@@ -123,6 +124,9 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
         f"chi2/dof = {result.chi2_per_dof:.3f}; stds from the {result.std_from}, "
         f"kind {result.std_kind}: {STD_KINDS[result.std_kind]}"
     )
+    valley = valley_note(result.extra.get("two_step", {}))
+    if valley:
+        lines.append(f"  two-step stds: {valley}")
     estimated = result.extra.get("noise_from_data")
     if estimated:
         model = estimated["setup_noise_model"]

@@ -21,7 +21,9 @@ base and tool. optcal reports them with ``determined_by: "initial guess"``,
 
 The stds are the two-step estimator's own (``std_kind: "two_step_own"``): the
 first-order covariance of its fixed point, the root of the estimating
-equations of :mod:`.two_step_equations`, on optcal's datum. Converged means a
+equations of :mod:`.two_step_equations`, on optcal's datum, with the part its
+nearly flat valley carries re-measured by a score-type interval
+(:mod:`.two_step_valley`; where first order holds, the first order itself). Converged means a
 fixed point that is not spurious: least squares on the alternation's own
 objective (the position residuals) from the fixed point, the start and the
 closed-form frames must not find it lower, and the joint problem's
@@ -49,6 +51,7 @@ from ..rigid_motion import adjoint_inverse, exp_so3, inverse_transform, log_so3,
 from ..units import rad_to_deg
 from .covariance import finish_result
 from .two_step_equations import fixed_point_covariance
+from .two_step_valley import valley_covariance
 
 __all__ = ["SPURIOUS_STEP_OVER_STD", "solve_two_step"]
 
@@ -361,17 +364,23 @@ def solve_two_step(
             std_kind="none",
             extra={"two_step": {"offsets_as_iterated_deg": echoed}},
         )
-    cov_2s = fixed_point_covariance(problem, x, T_exp[None], np.flatnonzero(own))[0]
+    idx = np.flatnonzero(own)
+    cov_first = fixed_point_covariance(problem, x, T_exp[None], idx)[0]
+    valley = valley_covariance(problem, x, idx, cov_first[np.ix_(idx, idx)])
+    cov_2s = np.zeros_like(cov_first)
+    cov_2s[np.ix_(idx, idx)] = valley.covariance
     if std_from == "residuals":
         cov_2s = cov_2s * joint.chi2_per_dof
+        cov_first = cov_first * joint.chi2_per_dof
     std = np.where(own, np.sqrt(np.clip(np.diag(cov_2s), 0.0, None)), np.nan)
+    std_first = np.where(own, np.sqrt(np.clip(np.diag(cov_first), 0.0, None)), np.nan)
     std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
     cov = np.where(np.outer(own, own), cov_2s, np.nan)
     z, name = _joint_step_over_own_std(problem, ident, x, std, own)
     spurious = _position_objective_check(problem, x, x0, own)
     if spurious is None and not len(problem.prior_index):  # priors pull lm, not two-step: no Hausman
         spurious = _spurious_fixed_point(z, name)
-    change = _std_change_per_sigma(problem, x, cov_2s, own)
+    change = _std_change_per_sigma(problem, x, cov_first, own)
     solver = joint.solver
     if spurious is not None:
         solver = dataclasses.replace(solver, converged=False, message=f"{message}, but {spurious}")
@@ -385,7 +394,14 @@ def solve_two_step(
         std_kind="two_step_own",
         extra={
             "two_step": {
-                "std_is": "first-order covariance of the two-step estimator (its own precision), on optcal's datum",
+                "std_is": "the two-step estimator's own covariance on optcal's datum: first order, its valley "
+                "re-measured by a score-type interval (optcal/solvers/two_step_valley.py)",
+                "valley_interval_over_first_order": {"minus": valley.interval[0], "plus": valley.interval[1]},
+                "valley_interval_capped": valley.capped,
+                "valley_corrected": valley.corrected,
+                "first_order_std": {
+                    reg[i].name: float(std_first[i] * reg[i].to_display) for i in idx
+                },
                 "offsets_as_iterated_deg": echoed,
                 "note": "the two-step sub-steps also 'estimate' these offsets; the data cannot, the values "
                 "only echo the initial base and tool; the result above folds them into the frames",

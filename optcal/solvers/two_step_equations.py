@@ -192,6 +192,8 @@ def solve_fixed_points(
     for the sessions still moving after half of ``max_iterations``. ``T_exp`` (S, N, 4, 4);
     ``x0`` (n,) or one start per session (S, n) (default zeros; the Jacobian
     is taken at the first); converged when every increment is below ``tol`` (m, rad).
+    A session whose iterates leave the finite numbers (no fixed point near its
+    start: the iteration diverges) stops there, not converged.
     """
     T_exp = np.asarray(T_exp, dtype=float)
     S = T_exp.shape[0]
@@ -200,16 +202,25 @@ def solve_fixed_points(
     X = np.tile(x0, (S, 1)) if x0.ndim == 1 else x0.copy()
     K = np.linalg.pinv(_psi_x(problem, X[:1], T_exp[:1], unknowns)[0], rcond=1e-10)
     done = np.zeros(S, dtype=bool)
+    diverged = np.zeros(S, dtype=bool)
     for k in range(max_iterations):
-        todo = np.flatnonzero(~done)
+        todo = np.flatnonzero(~done & ~diverged)
         if not todo.size:
             break
         Xt, Tt = X[todo], T_exp[todo]
-        if k < max_iterations // 2:
-            step = -_Terms(problem, Xt, Tt).psi() @ K.T
-        else:  # sessions the chord leaves behind (estimates far from x0): Newton's method
-            J = np.linalg.pinv(_psi_x(problem, Xt, Tt, unknowns), rcond=1e-10)
-            step = -(J @ _Terms(problem, Xt, Tt).psi()[..., None])[..., 0]
+        with np.errstate(all="ignore"):  # a diverging session overflows: caught below
+            if k < max_iterations // 2:
+                step = -_Terms(problem, Xt, Tt).psi() @ K.T
+            else:  # sessions the chord leaves behind (estimates far from x0): Newton's method
+                J = _psi_x(problem, Xt, Tt, unknowns)
+                finite = np.isfinite(J).all(axis=(1, 2))
+                step = np.full((todo.size, unknowns.size), np.nan)
+                if finite.any():
+                    Jp = np.linalg.pinv(J[finite], rcond=1e-10)
+                    step[finite] = -(Jp @ _Terms(problem, Xt[finite], Tt[finite]).psi()[..., None])[..., 0]
+        bad = ~np.isfinite(step).all(axis=1) | (np.abs(step).max(axis=1, initial=0.0) > 1e3)
+        diverged[todo[bad]] = True
+        step[bad] = 0.0
         X[todo[:, None], unknowns[None, :]] += step
-        done[todo] = np.abs(step).max(axis=1) < tol
-    return X, done
+        done[todo] = ~bad & (np.abs(step).max(axis=1) < tol)
+    return X, done & ~diverged
