@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 
@@ -41,18 +42,50 @@ def _with_base_priors():
     return leg_setup(base={**base, "prior_std_xyz_mm": [0.05] * 3, "prior_std_rot_deg": [0.005] * 3})
 
 
+def _two_sessions():
+    """Two mountings of the base (200 poses each), one tool."""
+    setup = leg_setup()
+    a, b = (truth_away(setup, mm=5.0, deg=1.0, seed=s) for s in (2, 3))
+    truth = dataclasses.replace(
+        a, session_frames={"day1": (a.T_world_base, a.T_foot_tool), "day2": (b.T_world_base, a.T_foot_tool)}
+    )
+    poses = dataclasses.replace(random_poses(setup, 400, seed=2), extra={"session": ["day1"] * 200 + ["day2"] * 200})
+    return setup, simulate_measurements(setup, poses, truth, seed=2)
+
+
+def _loaded_compliant_joints():
+    """Joint compliances with a wrench at the tool on every pose (issue 18's model)."""
+    setup = leg_setup(model={"compliance": True})
+    rng = np.random.default_rng(5)
+    wrench = np.concatenate([rng.normal(0, 20.0, (400, 3)), rng.normal(0, 3.0, (400, 3))], axis=1)
+    poses = dataclasses.replace(random_poses(setup, 400, seed=2), wrench=wrench)
+    truth = dataclasses.replace(
+        truth_away(setup, mm=5.0, deg=1.0, seed=2), compliance=np.array([1.0, 2.0, 1.5, 1.0, 3.0, 2.0]) * 1e-4
+    )
+    return setup, simulate_measurements(setup, poses, truth, seed=2)
+
+
+def _case(make, orientation=True):
+    def build():
+        setup = make()
+        return setup, _measured(setup, 400, seed=2, orientation=orientation)
+
+    return build
+
+
 CASES = {
-    "full pose": (leg_setup, True),
-    "priors on the base": (_with_base_priors, True),
-    "position only": (leg_setup, False),
+    "full pose": _case(leg_setup),
+    "priors on the base": _case(_with_base_priors),
+    "position only": _case(leg_setup, orientation=False),
+    "two sessions": _two_sessions,
+    "wrenches and joint compliance": _loaded_compliant_joints,
 }
 
 
 @pytest.mark.parametrize("case", CASES)
 def test_stacked_lm_agrees_with_dense_minpack(case, monkeypatch):
-    make, orientation = CASES[case]
-    setup = make()
-    problem = build_problem(setup, _measured(setup, 400, seed=2, orientation=orientation))
+    setup, measured = CASES[case]()
+    problem = build_problem(setup, measured)
     ident = analyse_identifiability(problem)
     dense = solve_lm(problem, ident, stacked=False)
     # chunks of 64 poses: the R factor really is accumulated over several blocks

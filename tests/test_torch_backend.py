@@ -458,3 +458,14 @@ def test_the_torch_backend_keeps_numeric_ik_outside_the_closed_form_and_is_check
         measurer_reachability(iiwa, fk(iiwa, q0), iiwa.lower_rad, iiwa.upper_rad, backend="jax")
     with pytest.raises(ArgumentError, match="`backend`"):
         shared_workspace(load_setup(EXAMPLE), np.zeros((0, 6)), backend="cuda")
+
+
+def test_the_planner_picks_torch_only_where_a_gpu_is_visible(monkeypatch):
+    """On a CPU numpy's information blocks beat torch's at every pool size (benchmarks/plan_backend.py:
+    0.30 s against 1.33 s at 16 000 poses, torch's import 1 s of it); with a GPU, torch from 256."""
+    import optcal.forward_kinematics as fk_module
+
+    monkeypatch.setattr(fk_module, "_cuda_device_visible", lambda: False)
+    assert {fk_module.fastest_backend(n) for n in (10, 256, 10**4, 10**6)} == {"numpy"}
+    monkeypatch.setattr(fk_module, "_cuda_device_visible", lambda: True)
+    assert fk_module.fastest_backend(255) == "numpy" and fk_module.fastest_backend(256) == "torch"
