@@ -25,7 +25,7 @@ from optcal.holdout import holdout_validation  # noqa: E402
 from optcal.parameters import GEOMETRY_LEVELS  # noqa: E402
 from optcal.setup_file import with_geometry  # noqa: E402
 from optcal.simulation import simulate_measurements  # noqa: E402
-from tests.conftest import leg_setup, random_poses  # noqa: E402
+from tests.helpers import leg_setup, random_poses  # noqa: E402
 from tests.test_geometry import geometric_truth  # noqa: E402
 
 

@@ -23,7 +23,7 @@ from optcal.identifiability import analyse_identifiability  # noqa: E402
 from optcal.identification_problem import build_problem  # noqa: E402
 from optcal.simulation import simulate_measurements  # noqa: E402
 from optcal.solvers import solve_lm, solve_two_step  # noqa: E402
-from tests.conftest import datum_truth, leg_setup, random_poses, truth_away, truth_vector  # noqa: E402
+from tests.helpers import datum_truth, leg_setup, random_poses, truth_away, truth_vector  # noqa: E402
 
 
 def main(n_seeds: int = 200) -> None:
