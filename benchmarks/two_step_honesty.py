@@ -177,8 +177,7 @@ def corners(n_placements: int = 1000, first: int = 0, solver: bool = False) -> N
     )
 
 
-if __name__ == "__main__":
-    args = sys.argv[1:]
+def main(args: list[str]) -> None:
     kind = args[0] if args else "random"
     numbers = [int(a) for a in args[1:]]
     with threadpool_limits(1):
@@ -188,3 +187,7 @@ if __name__ == "__main__":
             corners(*numbers, solver=kind == "corners-solver")
         else:
             sys.exit(f"unknown design {kind!r}: random, corners or corners-solver")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
