@@ -23,6 +23,7 @@ import numpy as np
 from optcal.calibration import calibrate
 from optcal.design_information import DesignInformation, design_information
 from optcal.errors import ArgumentError, IdentifiabilityError
+from optcal.identification_problem import build_problem
 from optcal.measurement_file import PoseSet
 from optcal.monte_carlo import monte_carlo
 from optcal.setup_file import Setup
@@ -33,7 +34,7 @@ from .feasible_pool import feasible_pool
 from .greedy_design import greedy
 from .plan_settings import plan_settings
 from .score_result import DatasetScore, Efficiency, MeasurementCheck, PoseLeverage, PosesToAdd, WeakDirection
-from .session_plan import design_problem, optimised_design
+from .session_plan import optimised_design
 from .workspace import REASON_WORDS, shared_workspace
 
 __all__ = ["DatasetScore", "score_dataset"]
@@ -85,6 +86,15 @@ def _check_score_arguments(add, pool_size, monte_carlo_runs) -> None:
         raise ArgumentError("pool_size", f"must be a whole number >= 1, got {pool_size!r}")
 
 
+def _pool_blind_spots(info: DesignInformation, pool_info: DesignInformation | None) -> list[str]:
+    """Parameters the dataset determines that no candidate of the pool carries information on."""
+    if pool_info is None or not pool_info.n_poses:
+        return []
+    seen = np.abs(pool_info.blocks).max(axis=(0, 1)) > 0
+    reg = info.problem.parameters
+    return [reg[i].name for j, i in enumerate(info.estimated) if not seen[j]]
+
+
 def score_dataset(
     setup: Setup,
     poses: PoseSet,
@@ -115,7 +125,9 @@ def score_dataset(
     if result is not None:
         problem, x, ident = result.problem, result.x, result.identifiability
     else:
-        problem = design_problem(setup, poses.q_rad).replace(pose_labels=poses.labels or None)
+        # the pose list as calibrate would see it: its loads (wrench columns) and gravity too, or
+        # the compliances it determines under load would read as undetermined
+        problem = build_problem(setup, poses)
         x, ident = problem.zero(), None
     info = design_information(problem, x, ident)
     ident = info.identifiability
@@ -135,7 +147,7 @@ def score_dataset(
 
     in_ws = efficiency = to_add = None
     outside = ()
-    add_note = None
+    add_note = efficiency_note = None
     if setup.measurer is not None:
         t = time.perf_counter()
         pool = feasible_pool(setup, pool_size, seed, progress=lambda d, n: say("candidate pool: feasibility", d, n))
@@ -148,7 +160,14 @@ def score_dataset(
         if pool.size >= poses.n_poses or (add > 0 and pool.size >= add):
             # the pool lives at the nominal model
             pool_info = info.evaluated(q_rad=pool.q_rad, x=info.problem.zero())
-        if pool.size >= poses.n_poses:
+        blind = _pool_blind_spots(info, pool_info)
+        if blind:
+            efficiency_note = (
+                f"not compared with an optimised plan: the candidate pool's poses are unloaded and cannot "
+                f"determine {', '.join(blind)} (the dataset's loads do); optcal plan with [plan] wrench_N / "
+                "wrench_Nm plans loaded poses"
+            )
+        elif pool.size >= poses.n_poses:
             t = time.perf_counter()
             say("optimised plan of the same size and bound", 0, 1)
             best, bound = optimised_design(pool_info.blocks, poses.n_poses, info.F0, seed=seed)  # as `optcal plan`
@@ -233,6 +252,7 @@ def score_dataset(
         add=to_add,
         add_note=add_note,
         calibration_note=calibration_note,
+        efficiency_note=efficiency_note,
         measurements=checks,
         calibration=result,
         monte_carlo=mc,

@@ -200,6 +200,7 @@ class DatasetScore:
             or with too few feasible candidates).
         add: the poses to add (None unless asked and possible).
         add_note: why poses were not added, or how they were chosen, in words (or None).
+        efficiency_note: why there is no efficiency against an optimised plan, in words (or None).
         calibration_note: why a measurement file was scored as a pose list (too few poses to
             calibrate), or None.
         measurements: what the measurements say (None for a pose list).
@@ -226,6 +227,7 @@ class DatasetScore:
     add: PosesToAdd | None = None
     add_note: str | None = None
     calibration_note: str | None = None
+    efficiency_note: str | None = None
     measurements: MeasurementCheck | None = None
     calibration: CalibrationResult | None = None
     monte_carlo: MonteCarlo | None = None
@@ -267,6 +269,7 @@ class DatasetScore:
             "d_efficiency": None if self.efficiency is None else self.efficiency.to_json(),
             "add": None if self.add is None else self.add.to_json(),
             "add_note": self.add_note,
+            "efficiency_note": self.efficiency_note,
             "calibration_note": self.calibration_note,
             "measurements": None if self.measurements is None else self.measurements.to_json(),
             "monte_carlo": None if self.monte_carlo is None else self.monte_carlo.to_json(),

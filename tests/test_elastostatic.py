@@ -440,3 +440,30 @@ def test_the_report_shows_the_compliances_and_the_deflection_a_rigid_model_leave
     assert deflection.mean() > 3 * residual.mean()  # the compliances explain far more than is left
     page = render_calibration_report(result)
     assert "Joint compliance and deflection under load" in page.html and "loaded_deflection" in page.figures
+
+
+def test_score_reads_a_pose_lists_loads():
+    """A planned pose list with wrench columns determines the compliances; the score sees them
+    (the same predicted stds as the design problem with the loads), and without the loads it
+    names them undetermined."""
+    import optcal
+    from optcal.design_information import design_information
+
+    setup, poses, truth, _ = _compliant_case(n=40, seed=3)
+    names = [p.name for p in setup.parameters if p.group == "compliance"]
+    scored = optcal.score(setup, poses).score
+    loaded = scored.predicted_std
+    # the unloaded candidate pool cannot rate a loaded dataset: said, not a singular-bound crash
+    assert scored.efficiency is None and "unloaded" in scored.efficiency_note and names[0] in scored.efficiency_note
+    assert f"Efficiency: {scored.efficiency_note}" in optcal.score(setup, poses).summary()
+    assert all(loaded[n] is not None and np.isfinite(loaded[n]) for n in names), loaded
+    expected = design_information(build_problem(setup, poses)).predicted_std(every_parameter=True)
+    for n in names:
+        np.testing.assert_allclose(loaded[n], expected[n], rtol=1e-9)
+    unloaded = optcal.score(setup, dataclasses.replace(poses, wrench=None)).score.predicted_std
+    assert all(unloaded[n] is None for n in names), unloaded
+    # measured under load: calibrated (compliances estimated), and the same note, no crash
+    measured = optcal.score(setup, simulate_measurements(setup, poses, truth, seed=1)).score
+    assert measured.measured and measured.calibration.converged
+    assert all(np.isfinite(measured.predicted_std[n]) for n in names)
+    assert "unloaded" in measured.efficiency_note

@@ -280,6 +280,8 @@ def score_summary(score) -> str:
         lines.append(row)
     if score.add_note:
         lines.append(f"Poses to add: {score.add_note}")
+    if score.efficiency_note:
+        lines.append(f"Efficiency: {score.efficiency_note}")
     weak = score.weakest[0]
     lines.append(
         "Weakest direction (scaled singular value "
