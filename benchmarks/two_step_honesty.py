@@ -37,7 +37,6 @@ sys.path.insert(0, str(ROOT))
 
 from optcal.identifiability import analyse_identifiability  # noqa: E402
 from optcal.identification_problem import build_problem  # noqa: E402
-from optcal.rigid_motion import exp_so3  # noqa: E402
 from optcal.solvers import solve_two_step  # noqa: E402
 from optcal.solvers.two_step_equations import (  # noqa: E402
     fixed_point_covariance,
@@ -53,13 +52,6 @@ from tests.helpers import (  # noqa: E402
     truth_away,
     truth_vector,
 )
-
-
-def _noisy(design, T_true, y):
-    T = T_true.copy()
-    T[..., :3, 3] += design.noise.sigma_position_m * y[..., :3]
-    T[..., :3, :3] = T[..., :3, :3] @ exp_so3(design.noise.sigma_orientation_rad * y[..., 3:])
-    return T
 
 
 def _table(names, units, displays, columns: dict[str, np.ndarray], spread) -> None:
@@ -81,7 +73,7 @@ def random_design(n_seeds: int = 4000, n_poses: int = 24, n_valley: int = 500) -
     S, N = n_seeds, design.n_poses
     T_true = design.predict(x_true)
     y = np.random.default_rng(19).normal(size=(S, N, 6))
-    T = _noisy(design, np.tile(T_true, (S, 1, 1, 1)), y)
+    T = design.noise.perturb(np.tile(T_true, (S, 1, 1, 1)), y)
     problem = design.replace(T_world_tool_measured=T[0])
     t = time.perf_counter()
     D0 = fixed_point_sensitivity(problem, x_true, T_true[None], own)[0]
@@ -122,7 +114,7 @@ def _corner_case(seed: int):
     x_true = truth_vector(setup, *datum_truth(setup, truth))
     T_true = design.predict(x_true)
     y = np.random.default_rng(5000 + seed).normal(size=(design.n_poses, 6))
-    return setup, design.replace(T_world_tool_measured=_noisy(design, T_true, y)), x_true, T_true, y
+    return setup, design.replace(T_world_tool_measured=design.noise.perturb(T_true, y)), x_true, T_true, y
 
 
 def corners(n_placements: int = 1000, first: int = 0, solver: bool = False) -> None:

@@ -79,6 +79,19 @@ class NoiseModel:
     sigma_position_m: float
     sigma_orientation_rad: float
 
+    def perturb(self, T_world_tool: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Poses ``T_world_tool`` (..., 4, 4) moved by noise ``y`` (..., 6) or (..., 3) in sigma units.
+
+        Positions along the world axes (``+ sigma_position_m y[:3]``), rotations on the
+        right (``R Exp(sigma_orientation_rad y[3:])``): the convention of the residuals.
+        """
+        T = np.array(T_world_tool, dtype=float, copy=True)
+        y = np.asarray(y, dtype=float)
+        T[..., :3, 3] += self.sigma_position_m * y[..., :3]
+        if y.shape[-1] == 6:
+            T[..., :3, :3] = T[..., :3, :3] @ exp_so3(self.sigma_orientation_rad * y[..., 3:])
+        return T
+
 
 class IdentificationProblem:
     """Residuals and analytic Jacobian of one calibration data set.

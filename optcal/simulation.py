@@ -50,7 +50,6 @@ from .identification_problem import IdentificationProblem
 from .input_file import read_input_text
 from .measurement_file import PoseSet
 from .parameters import default_registry
-from .rigid_motion import exp_so3
 from .setup_file import MAX_LENGTH_M, MAX_RPY_RAD, Setup, finite_vector
 from .units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
 
@@ -265,9 +264,8 @@ def simulate_measurements(
         p_markers = T[:, None, :3, 3] + np.einsum("nij,kj->nki", T[:, :3, :3], m)
         p_markers += rng.normal(0.0, setup.noise.sigma_position_m, size=p_markers.shape)
         labels = tuple(str(k + 1) for k in range(m.shape[0]))
-    T[:, :3, 3] += rng.normal(0.0, setup.noise.sigma_position_m, size=(N, 3))
-    n_ori = rng.normal(0.0, setup.noise.sigma_orientation_rad, size=(N, 3))
-    T[:, :3, :3] = T[:, :3, :3] @ exp_so3(n_ori)
+    y = np.concatenate([rng.normal(size=(N, 3)), rng.normal(size=(N, 3))], axis=1)  # the same draws as before
+    T = setup.noise.perturb(T, y)
     if p_markers is not None:
         T[:, :3, 3] = p_markers[:, 0]
     return PoseSet(

@@ -7,7 +7,6 @@ import numpy as np
 
 from optcal.identifiability import analyse_identifiability
 from optcal.identification_problem import build_problem
-from optcal.rigid_motion import exp_so3
 from optcal.solvers.two_step_equations import (
     fixed_point_covariance,
     fixed_point_sensitivity,
@@ -41,9 +40,7 @@ def test_the_two_step_own_stds_are_honest_on_the_corner_recipe_over_1000_placeme
         x_true = truth_vector(setup, *datum_truth(setup, truth))
         T_true = design.predict(x_true)
         y = np.random.default_rng(5000 + seed).normal(size=(design.n_poses, 6))
-        T = T_true.copy()
-        T[:, :3, 3] += design.noise.sigma_position_m * y[:, :3]
-        T[:, :3, :3] = T[:, :3, :3] @ exp_so3(design.noise.sigma_orientation_rad * y[:, 3:])
+        T = design.noise.perturb(T_true, y)
         problem = design.replace(T_world_tool_measured=T)
         x0 = x_true.copy()
         x0[own] += fixed_point_sensitivity(problem, x_true, T_true[None], own)[0] @ y.ravel()

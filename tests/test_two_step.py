@@ -193,13 +193,9 @@ def test_the_valley_interval_ends_where_a_hypothesised_truth_is_one_own_std_away
     assert problem.parameters[own[j]].name == "offset.q5"
     T_model = problem.predict(two.x)
     w = np.linalg.lstsq(fixed_point_sensitivity(problem, two.x, T_model[None], own)[0], v, rcond=None)[0]
-    sig_p, sig_o = problem.noise.sigma_position_m, problem.noise.sigma_orientation_rad
     ends = []
     for t in (t_plus, -t_minus):
-        y = (t * w).reshape(problem.n_poses, 6)
-        Tt = T_model.copy()
-        Tt[:, :3, 3] += sig_p * y[:, :3]
-        Tt[:, :3, :3] = Tt[:, :3, :3] @ exp_so3(sig_o * y[:, 3:])
+        Tt = problem.noise.perturb(T_model, (t * w).reshape(problem.n_poses, 6))
         end = solve_two_step(problem.replace(T_world_tool_measured=Tt))
         assert end.converged
         C_end = fixed_point_covariance(problem, end.x, problem.predict(end.x)[None], own)[0]

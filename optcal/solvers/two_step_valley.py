@@ -45,7 +45,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..identification_problem import IdentificationProblem
-from ..rigid_motion import exp_so3
 from .two_step_equations import fixed_point_sensitivity, solve_fixed_points
 
 __all__ = ["FIRST_ORDER_BAND", "VALLEY_T_MAX", "ValleyCovariance", "valley_covariance", "valley_note"]
@@ -79,17 +78,6 @@ class ValleyCovariance:
     corrected: bool
 
 
-def _noisy_poses(problem: IdentificationProblem, T_model: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Poses ``T_model`` (N, 4, 4) perturbed by noise ``y`` (B, N * rows) in sigma units."""
-    noise = problem.noise
-    y = y.reshape(y.shape[0], problem.n_poses, -1)
-    T = np.tile(T_model, (y.shape[0], 1, 1, 1))
-    T[..., :3, 3] += noise.sigma_position_m * y[..., :3]
-    if y.shape[-1] == 6:
-        T[..., :3, :3] = T[..., :3, :3] @ exp_so3(noise.sigma_orientation_rad * y[..., 3:])
-    return T
-
-
 def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -> ValleyCovariance:
     """The valley-corrected covariance at the two-step estimate ``x`` (n,) [SI].
 
@@ -109,7 +97,8 @@ def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -
 
     def path(t: np.ndarray, X0: np.ndarray):
         """Path points ``x(t)`` (m, n) solved from ``X0``, their valley coordinate, its std, finite mask."""
-        T = _noisy_poses(problem, T_model, t[:, None] * w[None])
+        y = (t[:, None] * w[None]).reshape(t.size, problem.n_poses, -1)
+        T = problem.noise.perturb(np.broadcast_to(T_model, (t.size,) + T_model.shape), y)
         X, ok = X0.copy(), np.zeros(t.size, dtype=bool)
         for k in range(t.size):  # one side at a time: the chord matrix is taken at its own start
             X[k : k + 1], ok[k : k + 1] = solve_fixed_points(
