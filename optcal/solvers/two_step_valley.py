@@ -87,7 +87,9 @@ def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -
     x = np.asarray(x, dtype=float)
     unknowns = np.asarray(unknowns, dtype=int)
     C = np.asarray(covariance, dtype=float)
-    s = np.sqrt(np.diag(C))
+    s = np.sqrt(np.clip(np.diag(C), 0.0, None))
+    if not s.size or np.any(s <= 0) or not np.all(np.isfinite(C)):  # nothing to re-measure
+        return ValleyCovariance(C.copy(), (1.0, 1.0), False, False)
     lam, V = np.linalg.eigh(C / np.outer(s, s))
     v = V[:, -1] * s * np.sqrt(lam[-1])  # the valley: a 1-sigma move along the principal axis
     j = int(np.argmax(np.abs(v) / s))  # the parameter the valley moves most, in its own stds
