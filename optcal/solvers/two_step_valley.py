@@ -140,6 +140,9 @@ def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -
             break
         X_end[:, unknowns] += (new - t)[:, None] * v
         t = new
+    else:  # out of rounds: the ends where t stopped, solved
+        X, *_, ok = path(t, X_end)
+        X_end[ok] = X[ok]
     t_plus, t_minus = float(abs(t[0])), float(abs(t[1]))
     if max(abs(t_plus - 1.0), abs(t_minus - 1.0)) <= FIRST_ORDER_BAND and not capped.any():
         return ValleyCovariance(C.copy(), (t_minus, t_plus), False, False)
