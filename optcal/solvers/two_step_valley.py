@@ -35,7 +35,7 @@ semidefinite: ``v = C b`` with ``b^T C b = 1``), so ``C_valley`` is a
 covariance. Where first order holds the interval is 1 on both sides to a few
 % and the first order is kept (:data:`FIRST_ORDER_BAND`). Over the 1941
 placements every one of the 16 parameters has rms(error / std) within
-0.975-1.017 and 95 % coverage within 0.941-0.956 (``benchmarks/two_step_honesty.py``).
+0.975-1.017 and 95 % coverage within 0.941-0.957 (``benchmarks/two_step_honesty.py``).
 """
 
 from __future__ import annotations
