@@ -45,12 +45,13 @@ from optcal.solvers.two_step_equations import (  # noqa: E402
 )
 from optcal.solvers.two_step_valley import valley_covariance  # noqa: E402
 from tests.helpers import (  # noqa: E402
-    corner_session,
+    corner_measured,
     datum_truth,
     leg_setup,
     random_poses,
     truth_away,
     truth_vector,
+    two_step_fast_path,
 )
 
 
@@ -108,26 +109,16 @@ def random_design(n_seeds: int = 4000, n_poses: int = 24, n_valley: int = 500) -
     _table(names, units, displays, {"first order": z[:m], "reported": (X - x_true)[:m, own] / std_valley}, std_valley)
 
 
-def _corner_case(seed: int):
-    setup, truth, poses = corner_session(seed)
-    design = build_problem(setup, poses)
-    x_true = truth_vector(setup, *datum_truth(setup, truth))
-    T_true = design.predict(x_true)
-    y = np.random.default_rng(5000 + seed).normal(size=(design.n_poses, 6))
-    return setup, design.replace(T_world_tool_measured=design.noise.perturb(T_true, y)), x_true, T_true, y
-
-
 def corners(n_placements: int = 1000, first: int = 0, solver: bool = False) -> None:
     own = None
     z_first, z, spread = [], [], []
     n_out = 0
     t = time.perf_counter()
     for seed in range(first, first + n_placements):
-        setup, problem, x_true, T_true, y = _corner_case(seed)
+        setup, problem, x_true, T_true, y = corner_measured(seed)
         if own is None:
             own = np.flatnonzero(analyse_identifiability(problem).estimated)
             reg = setup.parameters
-        T = problem.T_world_tool_measured
         if solver:
             result = solve_two_step(problem)
             if not result.converged:
@@ -138,16 +129,11 @@ def corners(n_placements: int = 1000, first: int = 0, solver: bool = False) -> N
             s_first = np.array([first_order[reg[i].name] / reg[i].to_display for i in own])
             s = result.std[own]
         else:
-            x0 = x_true.copy()
-            x0[own] += fixed_point_sensitivity(problem, x_true, T_true[None], own)[0] @ y.ravel()
-            X, ok = solve_fixed_points(problem, T[None], own, x0=x0[None], tol=1e-10)
-            if not ok[0]:
+            found = two_step_fast_path(problem, x_true, T_true, y, own)
+            if found is None:
                 n_out += 1
                 continue
-            x = X[0]
-            C = fixed_point_covariance(problem, X, T[None], own)[0][np.ix_(own, own)]
-            s_first = np.sqrt(np.diag(C))
-            s = np.sqrt(np.diag(valley_covariance(problem, x, own, C).covariance))
+            x, s_first, s = found
         error = (x - x_true)[own]
         z_first.append(error / s_first)
         z.append(error / s)

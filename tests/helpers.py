@@ -77,6 +77,42 @@ def corner_session(seed: int):
     return setup, Truth(base.offsets_rad, base.T_world_base, tool.T_foot_tool), poses
 
 
+def corner_measured(seed: int):
+    """:func:`corner_session` measured (noise seed ``5000 + seed``): ``(setup, problem, x_true,
+    T_true, y)`` with ``y`` (N, 6) the noise in sigma units and ``x_true`` on the datum."""
+    from optcal.identification_problem import build_problem
+
+    setup, truth, poses = corner_session(seed)
+    design = build_problem(setup, poses)
+    x_true = truth_vector(setup, *datum_truth(setup, truth))
+    T_true = design.predict(x_true)
+    y = np.random.default_rng(5000 + seed).normal(size=(design.n_poses, 6))
+    return setup, design.replace(T_world_tool_measured=design.noise.perturb(T_true, y)), x_true, T_true, y
+
+
+def two_step_fast_path(problem, x_true, T_true, y, own):
+    """The two-step's fixed point of one session by the batched solver from a first-order start
+    (the alternation's fixed point, held equal in tests/test_two_step.py) and its stds as
+    ``solve_two_step`` computes them: ``(x, std_first_order, std_reported)`` over ``own``, or None
+    where no fixed point lies near the truth."""
+    from optcal.solvers.two_step_equations import (
+        fixed_point_covariance,
+        fixed_point_sensitivity,
+        solve_fixed_points,
+    )
+    from optcal.solvers.two_step_valley import valley_covariance
+
+    T = problem.T_world_tool_measured
+    x0 = x_true.copy()
+    x0[own] += fixed_point_sensitivity(problem, x_true, T_true[None], own)[0] @ y.ravel()
+    X, ok = solve_fixed_points(problem, T[None], own, x0=x0[None], tol=1e-10)
+    if not ok[0]:
+        return None
+    C = fixed_point_covariance(problem, X, T[None], own)[0][np.ix_(own, own)]
+    C_valley = valley_covariance(problem, X[0], own, C).covariance
+    return X[0], np.sqrt(np.diag(C)), np.sqrt(np.diag(C_valley))
+
+
 def datum_truth(setup, truth: Truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The truth in optcal's datum convention for the leg: dq1 into the base, dq6 into the tool."""
     c = setup.chain

@@ -6,14 +6,7 @@ Its own module so that the longest test of the suite (about 2 min) starts early 
 import numpy as np
 
 from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.solvers.two_step_equations import (
-    fixed_point_covariance,
-    fixed_point_sensitivity,
-    solve_fixed_points,
-)
-from optcal.solvers.two_step_valley import valley_covariance
-from tests.helpers import corner_session, datum_truth, leg_setup, truth_vector
+from tests.helpers import corner_measured, two_step_fast_path
 
 
 def test_the_two_step_own_stds_are_honest_on_the_corner_recipe_over_1000_placements():
@@ -23,36 +16,24 @@ def test_the_two_step_own_stds_are_honest_on_the_corner_recipe_over_1000_placeme
     its valley by the score interval), where first order alone is optimistic (rms 1.15-1.19 for
     q5, tool.x, tool.ry, tool.rz). The sampling std of an rms over 1000 sessions is about 0.022.
 
-    The fast path per session: the fixed point by :func:`solve_fixed_points` from a first-order
-    start (the alternation's fixed point, held equal in tests/test_two_step.py), its first-order covariance and
-    :func:`valley_covariance`, as the solver computes them (about 0.1 s a session).
+    The fast path per session (:func:`tests.helpers.two_step_fast_path`, about 0.1 s): the
+    fixed point from a first-order start, its first-order covariance and the valley's.
     """
-    setup = leg_setup()
-    ident = own = None
+    own = None
     z_first, z = [], []
     n_failed = 0
     for seed in range(1000):
-        _, truth, poses = corner_session(seed)
-        design = build_problem(setup, poses)
+        setup, problem, x_true, T_true, y = corner_measured(seed)
         if own is None:
-            ident = analyse_identifiability(design)
-            own = np.flatnonzero(ident.estimated)
-        x_true = truth_vector(setup, *datum_truth(setup, truth))
-        T_true = design.predict(x_true)
-        y = np.random.default_rng(5000 + seed).normal(size=(design.n_poses, 6))
-        T = design.noise.perturb(T_true, y)
-        problem = design.replace(T_world_tool_measured=T)
-        x0 = x_true.copy()
-        x0[own] += fixed_point_sensitivity(problem, x_true, T_true[None], own)[0] @ y.ravel()
-        X, ok = solve_fixed_points(problem, T[None], own, x0=x0[None], tol=1e-10)
-        if not ok[0]:  # no fixed point near the truth (the alternation would not converge there)
+            own = np.flatnonzero(analyse_identifiability(problem).estimated)
+        found = two_step_fast_path(problem, x_true, T_true, y, own)
+        if found is None:  # no fixed point near the truth (the alternation would not converge there)
             n_failed += 1
             continue
-        C = fixed_point_covariance(problem, X, T[None], own)[0][np.ix_(own, own)]
-        C_valley = valley_covariance(problem, X[0], own, C).covariance
-        error = (X[0] - x_true)[own]
-        z_first.append(error / np.sqrt(np.diag(C)))
-        z.append(error / np.sqrt(np.diag(C_valley)))
+        x, std_first, std = found
+        error = (x - x_true)[own]
+        z_first.append(error / std_first)
+        z.append(error / std)
     assert n_failed <= 30, n_failed
     rms_first = np.sqrt(np.mean(np.square(z_first), axis=0))
     rms = np.sqrt(np.mean(np.square(z), axis=0))
