@@ -34,14 +34,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.app.setup_loading import load_setup  # noqa: E402
-from optcal.calibration import calibrate  # noqa: E402
-from optcal.design_information import design_information  # noqa: E402
-from optcal.measurement_file import PoseSet  # noqa: E402
-from optcal.simulation import load_truth, simulate_measurements  # noqa: E402
-from planners.feasible_pool import feasible_pool  # noqa: E402
-from planners.greedy_design import greedy  # noqa: E402
-from planners.next_best_poses import next_best_poses  # noqa: E402
-from planners.session_plan import design_problem  # noqa: E402
+from optcal.files.measurement_file import PoseSet  # noqa: E402
+from optcal.identification.design_information import design_information  # noqa: E402
+from optcal.planners.design.greedy_design import greedy  # noqa: E402
+from optcal.planners.plan.session_plan import design_problem  # noqa: E402
+from optcal.planners.pool.feasible_pool import feasible_pool  # noqa: E402
+from optcal.planners.scoring.next_best_poses import next_best_poses  # noqa: E402
+from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.synthetic.simulation import load_truth, simulate_measurements  # noqa: E402
 
 TARGET_DEG = 0.01
 POOL = 3000

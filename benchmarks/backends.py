@@ -4,7 +4,7 @@ Prints, for the AR-601M leg (6 joints) and the iiwa 14 (7 joints, N up to 1e5):
 - configurations per second for FK and for the LOCAL tip Jacobian at
   N = 1e3, 1e4, 1e5, 1e6, for the pinocchio per-pose loop (up to 1e4 only:
   "—" beyond, nothing extrapolated), optcal numpy, optcal torch
-  (:class:`optcal.torch_kinematics.TorchChain`, float64) and
+  (:class:`optcal.kinematics.torch_kinematics.TorchChain`, float64) and
   pytorch-kinematics as is (its URDF loader, float64, ``jacobian`` turned
   into the tip's axes), on CUDA too where present;
 - the peak memory of each: tracemalloc (numpy, pinocchio), growth of the
@@ -40,7 +40,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.chain import load_registered_chain  # noqa: E402
+from optcal.kinematics.chain import load_registered_chain  # noqa: E402
 
 SIZES = (10**3, 10**4, 10**5, 10**6)
 PINOCCHIO_MAX = 10**4
@@ -116,14 +116,14 @@ def worker(backend: str, chain_name: str) -> dict:
     sizes = [n for n in SIZES if n <= top]
     out = {}
     if backend in ("numpy", "pinocchio"):
-        from optcal.forward_kinematics import fk, fk_jacobian
+        from optcal.kinematics.forward_kinematics import fk, fk_jacobian
 
         def calls(t):
             return {"fk": lambda: fk(chain, t, backend), "jac": lambda: fk_jacobian(chain, t, backend)}
     else:
         import torch
 
-        from optcal.torch_kinematics import TorchChain
+        from optcal.kinematics.torch_kinematics import TorchChain
         from tests.pk_compare import pk_chain, pk_fk, pk_fk_jacobian
 
         device = "cuda" if backend.endswith("-cuda") else "cpu"
@@ -216,11 +216,11 @@ def identification_jacobian(n: int = 10**5) -> None:
 
     DEMO_SETUP = default_setup_raw()
 
-    import optcal.forward_kinematics as fkm
-    import optcal.identification_problem as idp
-    from optcal.identification_problem import build_problem
-    from optcal.measurement_file import PoseSet
-    from optcal.setup_file import parse_setup
+    import optcal.identification.identification_problem as idp
+    import optcal.kinematics.forward_kinematics as fkm
+    from optcal.files.measurement_file import PoseSet
+    from optcal.files.setup_file import parse_setup
+    from optcal.identification.identification_problem import build_problem
 
     setup = parse_setup(DEMO_SETUP)
     chain = setup.chain
@@ -229,7 +229,7 @@ def identification_jacobian(n: int = 10**5) -> None:
     wired = "torch" in fkm.BACKENDS
     original = idp.fk_jacobian
     if not wired:
-        from optcal.torch_kinematics import fk_jacobian_torch
+        from optcal.kinematics.torch_kinematics import fk_jacobian_torch
 
         def dispatching(chain, t_rad, backend="numpy"):
             return fk_jacobian_torch(chain, t_rad) if backend == "torch" else original(chain, t_rad, backend)
@@ -246,7 +246,7 @@ def identification_jacobian(n: int = 10**5) -> None:
     finally:
         idp.fk_jacobian = original
     how = (
-        "dispatch in optcal.forward_kinematics"
+        "dispatch in optcal.kinematics.forward_kinematics"
         if wired
         else "NOT wired yet: measured through a local monkeypatch"
     )
@@ -265,10 +265,10 @@ def reachability_throughput(n: int = 10**4) -> None:
     """Closed-form reachability of iiwa flange targets: the numpy version vs the torch one."""
     import torch
 
-    from optcal.forward_kinematics import fk
-    from planners.elbow_sweep import reachability
-    from planners.spherical_arm_ik import SphericalArm
-    from planners.torch_reachability import reachability_torch
+    from optcal.kinematics.forward_kinematics import fk
+    from optcal.planners.reachability.elbow_sweep import reachability
+    from optcal.planners.reachability.spherical_arm_ik import SphericalArm
+    from optcal.planners.reachability.torch_reachability import reachability_torch
 
     chain = load_registered_chain("iiwa14")
     arm = SphericalArm.from_chain(chain)

@@ -1,7 +1,7 @@
 """Elastostatic calibration of the example leg, one run.
 
 1. Predicted compliance std (Cramér-Rao, the setup's noise model) of 40 (pose, load)
-   rows: the greedy D-optimal load plan (:func:`planners.load_design.plan_loads`)
+   rows: the greedy D-optimal load plan (:func:`optcal.planners.design.load_design.plan_loads`)
    against random feasible loads at random poses and a single load direction
    (+z of the tool, the same magnitude) at random poses. Candidates: reachable poses
    of the example setup, loads ``± 40 N`` along and ``± 8 N·m`` about the tool's axes
@@ -27,23 +27,23 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.app.setup_loading import load_setup  # noqa: E402
-from optcal.calibration import calibrate  # noqa: E402
-from optcal.forward_kinematics import fk  # noqa: E402
-from optcal.identification_problem import build_problem  # noqa: E402
-from optcal.measurement_file import PoseSet  # noqa: E402
-from optcal.rigid_motion import frame_error, inverse_transform  # noqa: E402
-from optcal.setup_file import parse_setup  # noqa: E402
-from optcal.simulation import Truth, simulate_measurements, true_poses  # noqa: E402
-from planners.candidates import candidate_pool  # noqa: E402
-from planners.load_design import (  # noqa: E402
+from optcal.files.measurement_file import PoseSet  # noqa: E402
+from optcal.files.setup_file import parse_setup  # noqa: E402
+from optcal.identification.identification_problem import build_problem  # noqa: E402
+from optcal.kinematics.forward_kinematics import fk  # noqa: E402
+from optcal.kinematics.rigid_motion import frame_error, inverse_transform  # noqa: E402
+from optcal.planners.design.load_design import (  # noqa: E402
     candidate_wrenches,
     feasible_loads,
     loaded_problem,
     plan_loads,
     predicted_std,
 )
-from planners.measurer import measurer_reachability  # noqa: E402
-from planners.plan_settings import plan_settings  # noqa: E402
+from optcal.planners.plan.plan_settings import plan_settings  # noqa: E402
+from optcal.planners.pool.candidates import candidate_pool  # noqa: E402
+from optcal.planners.reachability.measurer import measurer_reachability  # noqa: E402
+from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses  # noqa: E402
 
 K = 40
 C_TRUE = 1e-4  # rad/(N·m)

@@ -20,11 +20,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.calibration import calibrate  # noqa: E402
-from optcal.holdout import holdout_validation  # noqa: E402
-from optcal.parameters import GEOMETRY_LEVELS  # noqa: E402
-from optcal.setup_file import with_geometry  # noqa: E402
-from optcal.simulation import simulate_measurements  # noqa: E402
+from optcal.files.setup_file import with_geometry  # noqa: E402
+from optcal.identification.parameters import GEOMETRY_LEVELS  # noqa: E402
+from optcal.results.holdout import holdout_validation  # noqa: E402
+from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.synthetic.simulation import simulate_measurements  # noqa: E402
 from tests.helpers import leg_setup, random_poses  # noqa: E402
 from tests.test_geometry import geometric_truth  # noqa: E402
 

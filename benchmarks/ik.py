@@ -2,8 +2,8 @@
 
 Prints targets/s, all measured in this run on the same random reachable
 targets (KUKA iiwa 14, configurations uniform within the hard limits):
-- closed form (:func:`planners.spherical_arm_ik.reachability`), n_psi = 36 and 72, 1e4 targets;
-- numeric fallback (:func:`planners.numeric_ik.numeric_reachability`, 8 seeds), 1000 targets.
+- closed form (:func:`optcal.planners.reachability.spherical_arm_ik.reachability`), n_psi = 36 and 72, 1e4 targets;
+- numeric fallback (:func:`optcal.planners.reachability.numeric_ik.numeric_reachability`, 8 seeds), 1000 targets.
 Every target here is reachable, so each goes through the whole elbow-angle
 sweep: the closed form's worst case. On the planner's pool (``benchmarks/plan.py``,
 target >= 2e5 targets/s) a third of the targets are out of reach or fail
@@ -26,11 +26,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.chain import load_registered_chain  # noqa: E402
-from optcal.forward_kinematics import fk  # noqa: E402
-from planners.elbow_sweep import reachability  # noqa: E402
-from planners.numeric_ik import numeric_reachability  # noqa: E402
-from planners.spherical_arm_ik import SphericalArm  # noqa: E402
+from optcal.kinematics.chain import load_registered_chain  # noqa: E402
+from optcal.kinematics.forward_kinematics import fk  # noqa: E402
+from optcal.planners.reachability.elbow_sweep import reachability  # noqa: E402
+from optcal.planners.reachability.numeric_ik import numeric_reachability  # noqa: E402
+from optcal.planners.reachability.spherical_arm_ik import SphericalArm  # noqa: E402
 
 
 def best_of(fn, repeat: int) -> tuple[float, float, object]:

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.app import jobs  # noqa: E402
-from optcal.measurement_file import write_pose_list  # noqa: E402
+from optcal.files.measurement_file import write_pose_list  # noqa: E402
 
 SETUP = ROOT / "examples" / "setup.toml"
 TRUTH = ROOT / "examples" / "truth.toml"
@@ -39,7 +39,7 @@ TRUTH = ROOT / "examples" / "truth.toml"
 _CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
-import optcal.stacked_qr as stacked_qr
+import optcal.identification.stacked_qr as stacked_qr
 from optcal.app import jobs
 if sys.argv[4] == "dense":
     stacked_qr.DENSE_MAX_ROWS = 10**12

@@ -29,15 +29,15 @@ from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw  # noqa: E402
 
 DEMO_SETUP = default_setup_raw()
 
-from optcal.calibration import calibrate  # noqa: E402
-from optcal.measurement_file import PoseSet  # noqa: E402
-from optcal.rigid_motion import frame_error  # noqa: E402
-from optcal.setup_file import parse_setup  # noqa: E402
-from optcal.simulation import Truth, simulate_measurements, true_poses  # noqa: E402
-from optcal.units import transform_to_xyz_rpy  # noqa: E402
-from planners.paper_recipe import corner_poses  # noqa: E402
-from planners.session_plan import plan_session  # noqa: E402
-from planners.workspace import shared_workspace  # noqa: E402
+from optcal.files.measurement_file import PoseSet  # noqa: E402
+from optcal.files.setup_file import parse_setup  # noqa: E402
+from optcal.files.units import transform_to_xyz_rpy  # noqa: E402
+from optcal.kinematics.rigid_motion import frame_error  # noqa: E402
+from optcal.planners.plan.session_plan import plan_session  # noqa: E402
+from optcal.planners.pool.paper_recipe import corner_poses  # noqa: E402
+from optcal.planners.pool.shared_workspace import shared_workspace  # noqa: E402
+from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "out"
 JOINTS = ("q1", "q2", "q3", "q4", "q5", "q6")

@@ -24,21 +24,21 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.forward_kinematics import fk  # noqa: E402
-from optcal.identifiability import analyse_identifiability  # noqa: E402
-from optcal.setup_file import load_setup  # noqa: E402
-from planners.candidates import candidate_pool  # noqa: E402
-from planners.design_bound import d_efficiency, d_optimal_bound  # noqa: E402
-from planners.design_criteria import information_matrix  # noqa: E402
-from planners.fedorov_exchange import exchange  # noqa: E402
-from planners.greedy_design import greedy, random_design  # noqa: E402
-from planners.measurer import measurer_reachability  # noqa: E402
-from planners.numeric_ik import numeric_reachability  # noqa: E402
-from planners.paper_recipe import corner_poses  # noqa: E402
-from planners.plan_settings import plan_settings  # noqa: E402
-from planners.relaxation_rounding import round_relaxation  # noqa: E402
-from planners.session_plan import design_problem  # noqa: E402
-from planners.workspace import shared_workspace  # noqa: E402
+from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
+from optcal.kinematics.forward_kinematics import fk  # noqa: E402
+from optcal.planners.design.design_bound import d_efficiency, d_optimal_bound  # noqa: E402
+from optcal.planners.design.design_criteria import information_matrix  # noqa: E402
+from optcal.planners.design.fedorov_exchange import exchange  # noqa: E402
+from optcal.planners.design.greedy_design import greedy, random_design  # noqa: E402
+from optcal.planners.design.relaxation_rounding import round_relaxation  # noqa: E402
+from optcal.planners.plan.plan_settings import plan_settings  # noqa: E402
+from optcal.planners.plan.session_plan import design_problem  # noqa: E402
+from optcal.planners.pool.candidates import candidate_pool  # noqa: E402
+from optcal.planners.pool.paper_recipe import corner_poses  # noqa: E402
+from optcal.planners.pool.shared_workspace import shared_workspace  # noqa: E402
+from optcal.planners.reachability.measurer import measurer_reachability  # noqa: E402
+from optcal.planners.reachability.numeric_ik import numeric_reachability  # noqa: E402
 
 K = 30
 

@@ -22,8 +22,8 @@ import sys, time
 t0 = time.perf_counter()
 sys.path.insert(0, {root!r})
 import numpy as np
-from optcal.design_information import design_information
-from planners.session_plan import design_problem
+from optcal.identification.design_information import design_information
+from optcal.planners.plan.session_plan import design_problem
 from tests.helpers import leg_setup
 backend, n = sys.argv[1], int(sys.argv[2])
 setup = leg_setup()

@@ -16,11 +16,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.identification_problem import build_problem  # noqa: E402
-from optcal.measurement_file import read_poses  # noqa: E402
-from optcal.monte_carlo import monte_carlo  # noqa: E402
-from optcal.setup_file import load_setup  # noqa: E402
-from planners.dataset_score import score_dataset  # noqa: E402
+from optcal.files.measurement_file import read_poses  # noqa: E402
+from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.identification.identification_problem import build_problem  # noqa: E402
+from optcal.planners.scoring.dataset_score import score_dataset  # noqa: E402
+from optcal.synthetic.monte_carlo import monte_carlo  # noqa: E402
 
 
 def main(n_runs: int = 2000) -> None:

@@ -24,11 +24,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from planners.design_bound import d_efficiency, d_optimal_bound  # noqa: E402
-from planners.design_criteria import criterion_value, information_matrix  # noqa: E402
-from planners.fedorov_exchange import exchange  # noqa: E402
-from planners.greedy_design import greedy, random_design  # noqa: E402
-from planners.relaxation_rounding import round_relaxation  # noqa: E402
+from optcal.planners.design.design_bound import d_efficiency, d_optimal_bound  # noqa: E402
+from optcal.planners.design.design_criteria import criterion_value, information_matrix  # noqa: E402
+from optcal.planners.design.fedorov_exchange import exchange  # noqa: E402
+from optcal.planners.design.greedy_design import greedy, random_design  # noqa: E402
+from optcal.planners.design.relaxation_rounding import round_relaxation  # noqa: E402
 
 M, R, K = 18, 6, 30
 

@@ -5,7 +5,7 @@ Prints:
   <= 1 deg with the closed-form IK tracked along it), and waypoints per second;
 - the session time of the time-optimised order (``optcal plan``) against
   today's order (nearest neighbour + 2-opt on joint travel,
-  :func:`planners.travel_order.travel_order`) and a pure nearest neighbour on
+  :func:`optcal.planners.session.travel_order.travel_order`) and a pure nearest neighbour on
   joint travel, all timed on the same move model (moves that are infeasible
   directly take their quickest chain of feasible moves) and with the same dwell;
 - how many of each order's direct moves are infeasible (the moves that left the
@@ -25,12 +25,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.setup_file import load_setup  # noqa: E402
-from planners.session_chaining import _arm, _moves, session_settings_of  # noqa: E402
-from planners.session_order import session_order, tour_time  # noqa: E402
-from planners.session_plan import plan_session  # noqa: E402
-from planners.transition_check import pose_states  # noqa: E402
-from planners.travel_order import travel_order  # noqa: E402
+from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.planners.plan.session_plan import plan_session  # noqa: E402
+from optcal.planners.session.session_chaining import _arm, _moves, session_settings_of  # noqa: E402
+from optcal.planners.session.session_order import session_order, tour_time  # noqa: E402
+from optcal.planners.session.transition_check import pose_states  # noqa: E402
+from optcal.planners.session.travel_order import travel_order  # noqa: E402
 
 
 def _nearest_neighbour(q: np.ndarray, start: np.ndarray) -> np.ndarray:

@@ -35,8 +35,8 @@ from threadpoolctl import threadpool_limits
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.identifiability import analyse_identifiability  # noqa: E402
-from optcal.identification_problem import build_problem  # noqa: E402
+from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
+from optcal.identification.identification_problem import build_problem  # noqa: E402
 from optcal.solvers import solve_two_step  # noqa: E402
 from optcal.solvers.two_step_equations import (  # noqa: E402
     fixed_point_covariance,

@@ -17,14 +17,14 @@ optcal loads neither the planner nor the reports.
 
 from __future__ import annotations
 
-from .calibration_result import CalibrationResult
-from .chain import Chain, load_chain, load_registered_chain
-from .errors import ArgumentError, OptcalError
-from .identifiability import Identifiability, analyse_identifiability
-from .identification_problem import IdentificationProblem, NoiseModel, build_problem
-from .measurement_file import PoseSet, read_poses
-from .setup_file import Setup
-from .solvers import solve_lm
+from optcal.errors import ArgumentError, OptcalError
+from optcal.files.measurement_file import PoseSet, read_poses
+from optcal.files.setup_file import Setup
+from optcal.identification.identifiability import Identifiability, analyse_identifiability
+from optcal.identification.identification_problem import IdentificationProblem, NoiseModel, build_problem
+from optcal.kinematics.chain import Chain, load_chain, load_registered_chain
+from optcal.results.calibration_result import CalibrationResult
+from optcal.solvers import solve_lm
 
 __version__ = "0.2.0"
 
@@ -85,7 +85,7 @@ __all__ = [
 
 def __getattr__(name: str):
     if name in _APP:
-        from . import app
+        from optcal import app
 
         return getattr(app, name)
     raise AttributeError(f"module 'optcal' has no attribute '{name}'")

@@ -1,7 +1,7 @@
 """Figures of a calibration result: residuals against the noise model, offsets, correlations, coverage.
 
-Each reads a :class:`optcal.calibration_result.CalibrationResult` and draws it
-(through the generic figures of :mod:`reports.pose_figures` where they share a
+Each reads a :class:`optcal.results.calibration_result.CalibrationResult` and draws it
+(through the generic figures of :mod:`optcal.reports.pose_figures` where they share a
 layout); none estimates anything. Units: positions in mm, angles in degrees
 (converted from the SI result through the parameter registry's display factors).
 
@@ -22,10 +22,8 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 from scipy.stats import chi
 
-from optcal.calibration_result import CalibrationResult
-from optcal.units import m_to_mm, rad_to_deg
-
-from .figure_style import (
+from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.reports.figure_style import (
     AFTER,
     BEFORE,
     INK,
@@ -38,9 +36,10 @@ from .figure_style import (
     pose_ticks,
     style_axes,
 )
-from .html_page import decimals_for_std
-from .pose_figures import _spread_picks, joint_strips, positions_3d
-from .robot_sticks import chain_sticks_mm
+from optcal.reports.html_page import decimals_for_std
+from optcal.reports.pose_figures import _spread_picks, joint_strips, positions_3d
+from optcal.reports.robot_sticks import chain_sticks_mm
+from optcal.results.calibration_result import CalibrationResult
 
 __all__ = [
     "correlation_heatmap",
@@ -362,7 +361,7 @@ def limb_sticks_mm(result: CalibrationResult, poses) -> list[np.ndarray]:
     """The calibrated limb as stick figures at ``poses`` (indices): (n_joints + 2, 3) polylines [mm].
 
     Each runs from the limb's base through its joint frames' origins (at t = q + dq)
-    to the tool, in the iiwa base frame (:func:`reports.robot_sticks.chain_sticks_mm`).
+    to the tool, in the iiwa base frame (:func:`optcal.reports.robot_sticks.chain_sticks_mm`).
     """
     problem = result.problem
     idx = np.asarray(list(poses), dtype=int)

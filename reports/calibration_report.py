@@ -15,14 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from optcal.calibration_result import STD_KINDS, CalibrationResult
-from optcal.compliance_result import joint_compliances, loaded_deflections
-from optcal.parameters import FRAME_COMPONENTS
-from optcal.solvers.two_step_valley import valley_note
-from optcal.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
-
-from . import calibration_figures, pose_figures
-from .html_page import (
+from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
+from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.reports import calibration_figures, pose_figures
+from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
     decimals_for_std,
@@ -34,7 +30,10 @@ from .html_page import (
     signed,
     verdict_html,
 )
-from .verdict import Finding, calibration_headline, calibration_verdict, next_steps
+from optcal.reports.verdict import Finding, calibration_headline, calibration_verdict, next_steps
+from optcal.results.calibration_result import STD_KINDS, CalibrationResult
+from optcal.results.compliance_result import joint_compliances, loaded_deflections
+from optcal.solvers.two_step_valley import valley_note
 
 __all__ = ["calibration_sections", "render_calibration_report", "write_calibration_report"]
 

@@ -4,8 +4,8 @@
 page can show what a lab never sees: each method's estimates against the
 truth, with their errors in their own stds. The plan's, the score's and the
 chosen calibration's sections follow, as their own reports show them
-(:func:`reports.plan_report.plan_sections`, :func:`reports.score_report.score_sections`,
-:func:`reports.calibration_report.calibration_sections`).
+(:func:`optcal.reports.plan_report.plan_sections`, :func:`optcal.reports.score_report.score_sections`,
+:func:`optcal.reports.calibration_report.calibration_sections`).
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .calibration_report import calibration_sections
-from .html_page import RenderedReport, html_table, render_page
-from .plan_report import plan_sections
-from .score_report import score_sections
+from optcal.reports.calibration_report import calibration_sections
+from optcal.reports.html_page import RenderedReport, html_table, render_page
+from optcal.reports.plan_report import plan_sections
+from optcal.reports.score_report import score_sections
 
 if TYPE_CHECKING:
-    from optcal.calibration_result import CalibrationResult
+    from optcal.results.calibration_result import CalibrationResult
 
 __all__ = ["render_demo_report"]
 
@@ -80,7 +80,7 @@ def _truth_section(fits: dict, truth_deg: dict, main: str) -> str:
 
 
 def render_demo_report(plan, score, fits: dict, truth_offsets_deg: dict, main: str) -> RenderedReport:
-    """The demo's page: ``fits`` label -> :class:`~optcal.calibration_result.CalibrationResult` (``main`` is
+    """The demo's page: ``fits`` label -> :class:`~optcal.results.calibration_result.CalibrationResult` (``main`` is
     the one whose sections are shown), ``truth_offsets_deg`` joint -> the simulated robot's offset [deg]."""
     sections = [("Every fit against the truth", _truth_section(fits, truth_offsets_deg, main))]
     pngs: dict[str, bytes] = {}

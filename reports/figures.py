@@ -1,19 +1,19 @@
 """Every figure of the reports, by name: the facade over the figure modules.
 
-- :mod:`reports.calibration_figures`: figures of a calibration result (residual
+- :mod:`optcal.reports.calibration_figures`: figures of a calibration result (residual
   histograms, offsets with error bars, correlations, residual per pose, joint
   coverage, tool positions);
-- :mod:`reports.pose_figures`: the generic figures over plain arrays
+- :mod:`optcal.reports.pose_figures`: the generic figures over plain arrays
   (:func:`joint_strips`, :func:`positions_3d`, :func:`pose_bars`);
-- :mod:`reports.sweep_figure`: :func:`sweep_plot`;
-- :mod:`reports.figure_style`: colours and the pyplot-free Agg figure they share.
+- :mod:`optcal.reports.sweep_figure`: :func:`sweep_plot`;
+- :mod:`optcal.reports.figure_style`: colours and the pyplot-free Agg figure they share.
 
 Each returns a :class:`matplotlib.figure.Figure` drawn by the Agg canvas; none estimates anything.
 """
 
 from __future__ import annotations
 
-from .calibration_figures import (
+from optcal.reports.calibration_figures import (
     correlation_heatmap,
     joint_coverage,
     offset_errorbars,
@@ -21,8 +21,8 @@ from .calibration_figures import (
     residual_histograms,
     tool_positions_3d,
 )
-from .pose_figures import joint_strips, pose_bars, positions_3d
-from .sweep_figure import sweep_plot
+from optcal.reports.pose_figures import joint_strips, pose_bars, positions_3d
+from optcal.reports.sweep_figure import sweep_plot
 
 __all__ = [
     "correlation_heatmap",

@@ -19,8 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from optcal.atomic_write import write_bytes_atomic, write_text_atomic
 from optcal.errors import ArgumentError
+from optcal.files.atomic_write import write_bytes_atomic, write_text_atomic
 
 __all__ = [
     "LEVELS",

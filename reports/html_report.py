@@ -11,13 +11,13 @@ only re-exports; the parts live in their own modules:
 
 from __future__ import annotations
 
-from .calibration_report import render_calibration_report, write_calibration_report
-from .html_page import PNG_SIGNATURE, RenderedReport, figure_png, png_data_uri, write_html
-from .plan_report import render_plan_report
-from .plan_verdict_rules import plan_verdict
-from .score_report import render_score_report
-from .score_verdict_rules import score_verdict
-from .verdict import (
+from optcal.reports.calibration_report import render_calibration_report, write_calibration_report
+from optcal.reports.html_page import PNG_SIGNATURE, RenderedReport, figure_png, png_data_uri, write_html
+from optcal.reports.plan_report import render_plan_report
+from optcal.reports.plan_verdict_rules import plan_verdict
+from optcal.reports.score_report import render_score_report
+from optcal.reports.score_verdict_rules import score_verdict
+from optcal.reports.verdict import (
     CHI2_FAR,
     CHI2_HIGH,
     CHI2_LOW,

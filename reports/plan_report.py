@@ -1,7 +1,7 @@
 """The plan report: a planned session on one self-contained page, its figures as PNGs beside it.
 
-The report only reads the :class:`~planners.session_plan.SessionPlan`; its
-verdict is :func:`reports.plan_verdict_rules.plan_verdict`.
+The report only reads the :class:`~optcal.planners.plan.session_plan.SessionPlan`; its
+verdict is :func:`optcal.reports.plan_verdict_rules.plan_verdict`.
 """
 
 from __future__ import annotations
@@ -11,10 +11,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planners.plan_settings import plan_settings
-
-from . import figures
-from .html_page import (
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.reports import figures
+from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
     figure_html,
@@ -23,7 +22,7 @@ from .html_page import (
     render_page,
     verdict_html,
 )
-from .plan_verdict_rules import (
+from optcal.reports.plan_verdict_rules import (
     ACTION_ORDER,
     SIZE_GAIN,
     _pct,
@@ -33,12 +32,12 @@ from .plan_verdict_rules import (
     plan_size_advice,
     plan_verdict,
 )
-from .robot_sticks import session_sticks_mm
-from .session_report import session_section
-from .verdict import Finding, next_steps
+from optcal.reports.robot_sticks import session_sticks_mm
+from optcal.reports.session_report import session_section
+from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
-    from planners.session_plan import SessionPlan
+    from optcal.planners.plan.session_plan import SessionPlan
 
 __all__ = ["plan_sections", "render_plan_report"]
 

@@ -1,6 +1,6 @@
 """The plan verdict: a fixed set of rules over a planned session (the plan report and summary read it).
 
-The rules only read the :class:`~planners.session_plan.SessionPlan` (and,
+The rules only read the :class:`~optcal.planners.plan.session_plan.SessionPlan` (and,
 for the words on what no plan can determine, the identifiability analysis of
 the planned poses). The verdict at the top is a fixed set of rules
 (:func:`plan_verdict`):
@@ -24,10 +24,10 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from .verdict import WEAK_STD_RATIO, Finding, worst_level
+from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
 if TYPE_CHECKING:
-    from planners.session_plan import SessionPlan
+    from optcal.planners.plan.session_plan import SessionPlan
 
 __all__ = [
     "ACTION_ORDER",
@@ -228,8 +228,10 @@ def _datum_findings(plan: SessionPlan) -> list[Finding]:
     held = [p.name for p in missing if not p.is_fixed]
     out = []
     if held:
-        from optcal.identifiability import analyse_identifiability  # the planner's dependencies: lazily
-        from planners.session_plan import design_problem
+        from optcal.identification.identifiability import (
+            analyse_identifiability,  # the planner's dependencies: lazily
+        )
+        from optcal.planners.plan.session_plan import design_problem
 
         ident = analyse_identifiability(design_problem(plan.setup, plan.q_rad))
         words = {s.split(" ", 1)[0].rstrip(":"): s for s in ident.unidentifiable}

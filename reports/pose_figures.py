@@ -13,8 +13,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from optcal.errors import ArgumentError
-
-from .figure_style import (
+from optcal.reports.figure_style import (
     AFTER,
     HIGHLIGHT,
     INK,

@@ -1,19 +1,19 @@
 """Stick figures of a serial robot for the 3-D views: base, joint origins, tip, as polylines [mm].
 
 A stick figure is drawn with lines only (no meshes): from the robot's base through
-the origin of every joint frame (:func:`optcal.forward_kinematics.joint_frames`) to
-its tip (:func:`optcal.forward_kinematics.fk`), optionally on to a tool frame
-fixed on the tip. :func:`reports.pose_figures.positions_3d` draws them (``sticks``).
+the origin of every joint frame (:func:`optcal.kinematics.forward_kinematics.joint_frames`) to
+its tip (:func:`optcal.kinematics.forward_kinematics.fk`), optionally on to a tool frame
+fixed on the tip. :func:`optcal.reports.pose_figures.positions_3d` draws them (``sticks``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from optcal.chain import Chain
 from optcal.errors import ArgumentError
-from optcal.forward_kinematics import fk, joint_frames
-from optcal.units import m_to_mm
+from optcal.files.units import m_to_mm
+from optcal.kinematics.chain import Chain
+from optcal.kinematics.forward_kinematics import fk, joint_frames
 
 __all__ = ["chain_sticks_mm", "session_sticks_mm"]
 
@@ -39,10 +39,10 @@ def chain_sticks_mm(chain: Chain, t_rad, T_world_base=None, T_tip_end=None) -> l
 
 
 def session_sticks_mm(setup, q_rad, q_measurer_rad, poses) -> dict[str, list[np.ndarray]]:
-    """Both robots at ``poses`` (indices) of a session, for :func:`reports.pose_figures.positions_3d`'s ``sticks``.
+    """Both robots at ``poses`` (indices) of a session, for :func:`optcal.reports.pose_figures.positions_3d`'s ``sticks``.
 
     Args:
-        setup: the setup (:class:`optcal.setup_file.Setup`): the limb at its nominal base and
+        setup: the setup (:class:`optcal.files.setup_file.Setup`): the limb at its nominal base and
             tool, the measurer (when it names one) from the world's origin to its TCP
             (the setup's ``[measurer_tcp]``).
         q_rad: (k, n_joints) the limb's joint angles [rad]; q_measurer_rad: (k, n_measurer)
@@ -50,7 +50,7 @@ def session_sticks_mm(setup, q_rad, q_measurer_rad, poses) -> dict[str, list[np.
     Returns legend label -> polylines [mm]: the measurer's TCP meets the limb's tool
     point at each planned pose.
     """
-    from planners.plan_settings import plan_settings  # the [measurer_tcp] table is the planner's
+    from optcal.planners.plan.plan_settings import plan_settings  # the [measurer_tcp] table is the planner's
 
     idx = np.asarray(list(poses), dtype=int)
     if idx.size == 0:

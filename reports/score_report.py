@@ -1,11 +1,11 @@
 """The score report: a scored dataset on one self-contained page, its figures as PNGs beside it.
 
-The report only reads the :class:`~planners.dataset_score.DatasetScore` (its
+The report only reads the :class:`~optcal.planners.scoring.dataset_score.DatasetScore` (its
 ``optcal.score/2`` document (:meth:`DatasetScore.to_json`) and, for a measurement file, its calibration).
 The score carries neither the setup nor a pose list's joint angles: pass
 ``setup`` and ``poses`` for the units from the registry, the joint limits
 and the joint coverage of a pose list. The verdict at the top is the fixed set
-of rules of :mod:`reports.score_verdict_rules`; then one section each for the
+of rules of :mod:`optcal.reports.score_verdict_rules`; then one section each for the
 predicted precision, the weakest directions, the leverage of each pose, the
 poses to add, the joint coverage, the Monte Carlo and the calibration's figures.
 """
@@ -17,10 +17,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planners.plan_settings import plan_settings
-
-from . import calibration_figures
-from .html_page import (
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.reports import calibration_figures
+from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
     figure_html,
@@ -29,14 +28,20 @@ from .html_page import (
     render_page,
     verdict_html,
 )
-from .pose_figures import joint_strips, pose_bars
-from .score_verdict_rules import ScoreContext, format_pct, format_std, score_headline, score_verdict
-from .verdict import Finding, next_steps
+from optcal.reports.pose_figures import joint_strips, pose_bars
+from optcal.reports.score_verdict_rules import (
+    ScoreContext,
+    format_pct,
+    format_std,
+    score_headline,
+    score_verdict,
+)
+from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
-    from optcal.measurement_file import PoseSet
-    from optcal.setup_file import Setup
-    from planners.score_result import DatasetScore
+    from optcal.files.measurement_file import PoseSet
+    from optcal.files.setup_file import Setup
+    from optcal.planners.scoring.score_result import DatasetScore
 
 __all__ = ["render_score_report", "score_sections"]
 
@@ -282,7 +287,7 @@ def score_sections(
     """``(sections, figures, subtitle)`` of the score report.
 
     Args:
-        score: the scored dataset (:func:`planners.dataset_score.score_dataset`).
+        score: the scored dataset (:func:`optcal.planners.scoring.dataset_score.score_dataset`).
         setup: optional, the setup it was scored with: units from its registry, the
             joint limits and the measurer's joint names (a measurement file's
             calibration carries all but the measurer's names).

@@ -1,6 +1,6 @@
 """The score verdict: the fixed rules that read a scored dataset, and the headline they give.
 
-The report only reads the :class:`~planners.dataset_score.DatasetScore` (its
+The report only reads the :class:`~optcal.planners.scoring.dataset_score.DatasetScore` (its
 ``optcal.score/2`` document (:meth:`DatasetScore.to_json`) and, for a measurement file, its calibration).
 The score carries neither the setup nor a pose list's joint angles: pass
 ``setup`` and ``poses`` for the units from the registry, the joint limits
@@ -29,13 +29,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .plan_verdict_rules import EFFICIENCY_GOOD, EFFICIENCY_LOW
-from .verdict import WEAK_STD_RATIO, Finding, worst_level
+from optcal.reports.plan_verdict_rules import EFFICIENCY_GOOD, EFFICIENCY_LOW
+from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
 if TYPE_CHECKING:
-    from optcal.measurement_file import PoseSet
-    from optcal.setup_file import Setup
-    from planners.score_result import DatasetScore
+    from optcal.files.measurement_file import PoseSet
+    from optcal.files.setup_file import Setup
+    from optcal.planners.scoring.score_result import DatasetScore
 
 __all__ = ["ScoreContext", "format_pct", "format_std", "score_headline", "score_verdict"]
 

@@ -1,6 +1,6 @@
 """The plan report's session section: the time line, each move's margin and clearance, the start.
 
-Reads a :class:`planners.runnable_session.RunnableSession`; draws two figures
+Reads a :class:`optcal.planners.session.runnable_session.RunnableSession`; draws two figures
 (the time line of the session: the joints against time with the measurements
 marked; each move's least measurer margin [deg] and least body clearance [mm]
 against the setup's floors) and a table of the measurer's start configuration
@@ -14,14 +14,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from optcal.units import m_to_mm, rad_to_deg
-from planners.plan_settings import plan_settings
-
-from .figure_style import AFTER, HIGHLIGHT, INK, MUTED, new_figure, style_axes
-from .html_page import figure_html, figure_png
+from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.reports.figure_style import AFTER, HIGHLIGHT, INK, MUTED, new_figure, style_axes
+from optcal.reports.html_page import figure_html, figure_png
 
 if TYPE_CHECKING:  # pragma: no cover
-    from planners.session_plan import SessionPlan
+    from optcal.planners.plan.session_plan import SessionPlan
 
 __all__ = ["session_section"]
 

@@ -14,8 +14,16 @@ from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormat
 from matplotlib.transforms import blended_transform_factory
 
 from optcal.errors import ArgumentError
-
-from .figure_style import INK, MUTED, TEXT_PT, TITLE_PT, new_figure, spread_positions, style_axes, text_box
+from optcal.reports.figure_style import (
+    INK,
+    MUTED,
+    TEXT_PT,
+    TITLE_PT,
+    new_figure,
+    spread_positions,
+    style_axes,
+    text_box,
+)
 
 __all__ = ["sweep_plot"]
 

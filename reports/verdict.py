@@ -11,7 +11,7 @@ object (:func:`calibration_verdict`):
   (more poses cannot help);
 - datum: parameters held by convention (not identifiable) -> info, naming the
   prior that would determine each;
-- noise floor (the one rule, :mod:`optcal.noise_check`): far above (``chi2/dof >
+- noise floor (the one rule, :mod:`optcal.results.noise_check`): far above (``chi2/dof >
   CHI2_FAR``) -> warn, model more geometry; above (``> CHI2_HIGH``) -> warn, stds
   too small (``--std-from residuals``); below (``< CHI2_LOW``) -> info, noise model
   pessimistic; far below (``< CHI2_FAR_LOW``) -> warn, noise model many times too
@@ -31,11 +31,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from optcal.calibration_result import CalibrationResult
-from optcal.noise_check import CHI2_FAR, CHI2_FAR_LOW, CHI2_HIGH, CHI2_LOW
-from optcal.units import m_to_mm, rad_to_deg
-
-from .html_page import LEVELS
+from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.reports.html_page import LEVELS
+from optcal.results.calibration_result import CalibrationResult
+from optcal.results.noise_check import CHI2_FAR, CHI2_FAR_LOW, CHI2_HIGH, CHI2_LOW
 
 __all__ = [
     "CHI2_FAR",
@@ -261,7 +260,7 @@ def _noise_findings(result: CalibrationResult) -> list[Finding]:
         seen += (
             f", {result.noise_orientation_deg:.3g}° (model {rad_to_deg(noise.sigma_orientation_rad):.3g}°)"
         )
-    check = result.noise_check  # the one rule (optcal.noise_check)
+    check = result.noise_check  # the one rule (optcal.results.noise_check)
     c = check.chi2_per_dof
     head = f"Residuals against the noise floor: chi²/dof = {c:.3g}; noise seen in the residuals {seen}."
     scaled = (

@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 
 from optcal.app.setup_loading import parse_setup
-from optcal.measurement_file import PoseSet
+from optcal.files.measurement_file import PoseSet
+from optcal.kinematics.rigid_motion import frame_error, log_so3
 from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw
-from optcal.rigid_motion import frame_error, log_so3
-from optcal.simulation import Truth
-from reports.html_page import PNG_SIGNATURE
+from optcal.reports.html_page import PNG_SIGNATURE
+from optcal.synthetic.simulation import Truth
 
 DEMO_SETUP = default_setup_raw()
 TABLE_II_RAD = np.deg2rad([PAPER_OFFSETS_DEG[f"q{k}"] for k in range(1, 7)])
@@ -80,7 +80,7 @@ def corner_session(seed: int):
 def corner_measured(seed: int):
     """:func:`corner_session` measured (noise seed ``5000 + seed``): ``(setup, problem, x_true,
     T_true, y)`` with ``y`` (N, 6) the noise in sigma units and ``x_true`` on the datum."""
-    from optcal.identification_problem import build_problem
+    from optcal.identification.identification_problem import build_problem
 
     setup, truth, poses = corner_session(seed)
     design = build_problem(setup, poses)

@@ -11,9 +11,9 @@ import numpy as np
 import pytorch_kinematics as pk
 import torch
 
-from optcal.chain import Chain
 from optcal.errors import ModelError
-from optcal.units import transform_from_xyz_rpy
+from optcal.files.units import transform_from_xyz_rpy
+from optcal.kinematics.chain import Chain
 
 __all__ = ["pk_chain", "pk_fk", "pk_fk_jacobian"]
 

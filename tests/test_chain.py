@@ -6,11 +6,11 @@ import os
 import numpy as np
 import pytest
 
-from optcal.chain import load_chain, load_registered_chain
 from optcal.errors import ModelError
-from optcal.forward_kinematics import fk, fk_jacobian
+from optcal.kinematics.chain import load_chain, load_registered_chain
+from optcal.kinematics.forward_kinematics import fk, fk_jacobian
+from optcal.kinematics.rigid_motion import exp_so3, frame_error
 from optcal.models import MODELS, model_path
-from optcal.rigid_motion import exp_so3, frame_error
 
 
 def _rot(axis, a):
@@ -133,7 +133,7 @@ def test_bad_links_and_names_say_what_is_valid(tmp_path):
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_link_frames_end_at_the_tip(name):
-    from optcal.forward_kinematics import link_frames
+    from optcal.kinematics.forward_kinematics import link_frames
 
     chain = load_registered_chain(name)
     t = np.random.default_rng(6).uniform(-2, 2, size=(7, chain.n_joints))

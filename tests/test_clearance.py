@@ -5,12 +5,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from optcal.chain import load_registered_chain
 from optcal.errors import ModelError, SetupError
-from optcal.forward_kinematics import fk
-from optcal.units import transform_from_xyz_rpy
-from planners.capsule_model import CapsuleModel, capsules_for, load_capsules, parse_obstacles
-from planners.clearance import Clearance, link_frames, min_clearance, segment_distance, world_capsules
+from optcal.files.units import transform_from_xyz_rpy
+from optcal.kinematics.chain import load_registered_chain
+from optcal.kinematics.forward_kinematics import fk
+from optcal.planners.clearance.capsule_clearance import (
+    Clearance,
+    link_frames,
+    min_clearance,
+    segment_distance,
+    world_capsules,
+)
+from optcal.planners.clearance.capsule_model import CapsuleModel, capsules_for, load_capsules, parse_obstacles
 from tests.helpers import DEMO_SETUP
 
 CHAINS = ("ar601m-leg", "iiwa14")

@@ -70,7 +70,7 @@ def test_simulate_then_calibrate_writes_the_documented_json(tmp_path, measured, 
     for frame in ("base", "tool"):
         assert set(doc[frame]) >= {"xyz_mm", "rpy_deg", "rotation_matrix", "std_xyz_mm", "std_rot_deg"}
         # files carry mm and deg; the matrix says the same rotation as the angles
-        from optcal.units import rpy_rad_to_matrix
+        from optcal.files.units import rpy_rad_to_matrix
 
         np.testing.assert_allclose(
             rpy_rad_to_matrix(np.deg2rad(doc[frame]["rpy_deg"])), doc[frame]["rotation_matrix"], atol=1e-12

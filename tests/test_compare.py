@@ -12,12 +12,12 @@ from helpers import leg_setup, random_poses, truth_away
 
 from optcal.app.cli import main
 from optcal.app.jobs import compare
-from optcal.calibration import calibrate
-from optcal.calibration_comparison import compare_calibrations
 from optcal.errors import DataError
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.simulation import simulate_measurements
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.results.calibration_comparison import compare_calibrations
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import simulate_measurements
 
 
 def test_compare_flags_a_5_sigma_change_and_not_a_half_sigma_one():

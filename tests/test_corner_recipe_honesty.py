@@ -5,7 +5,7 @@ Its own module so that the longest test of the suite (about 2 min) starts early 
 
 import numpy as np
 
-from optcal.identifiability import analyse_identifiability
+from optcal.identification.identifiability import analyse_identifiability
 from tests.helpers import corner_measured, two_step_fast_path
 
 

@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 
 from optcal.app.cli import main
-from optcal.calibration import calibrate
 from optcal.errors import DataError, SetupError
-from optcal.forward_kinematics import fk
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.joint_torque import joint_torques
-from optcal.measurement_file import parse_poses, write_pose_list
-from optcal.rigid_motion import frame_error, log_so3
-from optcal.setup_file import parse_setup
-from optcal.simulation import Truth, simulate_measurements, true_poses
+from optcal.files.measurement_file import parse_poses, write_pose_list
+from optcal.files.setup_file import parse_setup
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.kinematics.forward_kinematics import fk
+from optcal.kinematics.rigid_motion import frame_error, log_so3
 from optcal.solvers import solve_lm
+from optcal.solvers.calibration import calibrate
+from optcal.statics.joint_torque import joint_torques
+from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses
 from tests.helpers import EXAMPLE, datum_truth, leg_raw, leg_setup, random_poses, truth_away, truth_vector
 
 EXAMPLES = EXAMPLE.parent
@@ -305,7 +305,7 @@ def test_simulate_applies_the_pose_lists_wrench_and_calibrate_writes_compliance_
 
 def test_a_prismatic_joints_compliance_is_in_mm_per_N_and_recovered_with_full_geometry():
     """Any URDF chain: a slide's compliance (m/N inside) next to revolute ones, geometry 'full' too."""
-    from optcal.compliance_result import compliance_csv, compliance_json
+    from optcal.results.compliance_result import compliance_csv, compliance_json
 
     raw = {
         "robot": {"urdf": str(DATA / "prismatic_arm.urdf"), "base_link": "base_link", "tip_link": "tip"},
@@ -366,8 +366,8 @@ def _heavy_leg(tmp_path):
 
 
 def test_gravity_torques_are_the_gradient_of_the_links_potential(tmp_path):
-    from optcal.forward_kinematics import link_frames
-    from optcal.gravity_torque import G_WORLD, gravity_torques, link_masses
+    from optcal.kinematics.forward_kinematics import link_frames
+    from optcal.statics.gravity_torque import G_WORLD, gravity_torques, link_masses
 
     setup = _heavy_leg(tmp_path)
     masses = link_masses(setup.chain)
@@ -423,9 +423,9 @@ def test_gravity_needs_compliance_and_masses():
 
 
 def test_the_report_shows_the_compliances_and_the_deflection_a_rigid_model_leaves():
-    from optcal.calibration import calibrate
-    from optcal.compliance_result import loaded_deflections
-    from reports.calibration_report import render_calibration_report
+    from optcal.reports.calibration_report import render_calibration_report
+    from optcal.results.compliance_result import loaded_deflections
+    from optcal.solvers.calibration import calibrate
 
     setup = leg_setup(model={"compliance": True})
     poses = random_poses(setup, 40, seed=8)
@@ -447,7 +447,7 @@ def test_score_reads_a_pose_lists_loads():
     (the same predicted stds as the design problem with the loads), and without the loads it
     names them undetermined."""
     import optcal
-    from optcal.design_information import design_information
+    from optcal.identification.design_information import design_information
 
     setup, poses, truth, _ = _compliant_case(n=40, seed=3)
     names = [p.name for p in setup.parameters if p.group == "compliance"]

@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from optcal.calibration import calibrate
-from optcal.measurement_file import read_poses
-from optcal.setup_file import load_setup
-from planners.dataset_score import score_dataset
-from planners.session_plan import plan_session
-from reports import calibration_report, html_page, plan_report, score_report
-from reports.figure_style import PAGE_WIDTH_PX, PNG_DPI, text_box
+from optcal.files.measurement_file import read_poses
+from optcal.files.setup_file import load_setup
+from optcal.planners.plan.session_plan import plan_session
+from optcal.planners.scoring.dataset_score import score_dataset
+from optcal.reports import calibration_report, html_page, plan_report, score_report
+from optcal.reports.figure_style import PAGE_WIDTH_PX, PNG_DPI, text_box
+from optcal.solvers.calibration import calibrate
 from tests.helpers import leg_setup
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,7 +161,7 @@ def test_score_report_figures_are_readable(example_setup, monkeypatch):
 
 
 def test_the_check_catches_overlap_small_text_and_clipping():
-    from reports.figure_style import new_figure
+    from optcal.reports.figure_style import new_figure
 
     fig = new_figure(4.0, 3.0)
     ax = fig.add_subplot()

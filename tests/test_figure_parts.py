@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from matplotlib.container import BarContainer
 
-from optcal.calibration import calibrate
-from optcal.measurement_file import read_poses
-from reports import calibration_figures, pose_figures
-from reports.calibration_report import render_calibration_report
-from reports.figure_style import HIGHLIGHT, spread_positions
+from optcal.files.measurement_file import read_poses
+from optcal.reports import calibration_figures, pose_figures
+from optcal.reports.calibration_report import render_calibration_report
+from optcal.reports.figure_style import HIGHLIGHT, spread_positions
+from optcal.solvers.calibration import calibrate
 from tests.helpers import _table_rows, leg_setup
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,9 +109,9 @@ def test_table_one_in_mm_and_deg_with_the_matrix_near_pitch_90(result):
 
 
 def test_both_robots_meet_at_the_planned_tool_point():
-    from optcal.setup_file import load_setup
-    from planners.session_plan import plan_session
-    from reports.robot_sticks import session_sticks_mm
+    from optcal.files.setup_file import load_setup
+    from optcal.planners.plan.session_plan import plan_session
+    from optcal.reports.robot_sticks import session_sticks_mm
 
     setup = load_setup(ROOT / "examples" / "setup.toml")
     plan = plan_session(setup, 6, pool_size=300)

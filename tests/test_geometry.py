@@ -6,13 +6,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from optcal.calibrated_model import calibrated_urdf
-from optcal.calibration import calibrate
-from optcal.holdout import holdout_validation
-from optcal.identification_problem import build_problem
-from optcal.rigid_motion import frame_error
-from optcal.setup_file import with_geometry
-from optcal.simulation import Truth, simulate_measurements, true_poses
+from optcal.files.setup_file import with_geometry
+from optcal.identification.identification_problem import build_problem
+from optcal.kinematics.rigid_motion import frame_error
+from optcal.results.calibrated_model import calibrated_urdf
+from optcal.results.holdout import holdout_validation
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses
 from tests.helpers import leg_setup, random_poses, truth_away
 
 

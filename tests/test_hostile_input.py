@@ -193,8 +193,8 @@ def test_the_calibrated_urdf_is_written_by_an_xml_writer_and_refuses_markup_in_n
 
     import numpy as np
 
-    from optcal.calibrated_model import calibrated_urdf
     from optcal.errors import ModelError
+    from optcal.results.calibrated_model import calibrated_urdf
     from tests.helpers import leg_setup
 
     chain = leg_setup().chain
@@ -220,7 +220,7 @@ def test_duplicates_are_accepted_when_asked_and_score_diagnoses_data_too_few_to_
 
 def test_joints_named_like_measurement_columns_are_refused_with_the_fix():
     from optcal.errors import DataError
-    from optcal.measurement_file import parse_poses
+    from optcal.files.measurement_file import parse_poses
 
     with pytest.raises(DataError, match=r'joint\(s\) a have the names of measurement columns.*columns = \{ a = '):
         parse_poses("pose,a,q2\n1,0,0\n", ("a", "q2"))

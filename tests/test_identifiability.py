@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from optcal.identifiability import analyse_identifiability, generic_rank
-from optcal.identification_problem import build_problem
-from optcal.simulation import simulate_measurements
+from optcal.identification.identifiability import analyse_identifiability, generic_rank
+from optcal.identification.identification_problem import build_problem
+from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import leg_setup, random_poses, truth_away
 
 BASE = {"xyz_m": [0.95, 0.0, 0.55], "rpy_rad": [0.0, -1.5708, 0.0]}

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from optcal.identification_problem import build_problem
-from optcal.simulation import simulate_measurements
+from optcal.identification.identification_problem import build_problem
+from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import _fd_jacobian, leg_setup, random_poses, truth_away
 
 
@@ -50,8 +50,8 @@ def test_residual_is_zero_at_the_truth_and_rows_are_noise_weighted():
     setup = leg_setup()
     poses = random_poses(setup, 8)
     truth = truth_away(setup)
-    from optcal.measurement_file import PoseSet
-    from optcal.simulation import true_poses
+    from optcal.files.measurement_file import PoseSet
+    from optcal.synthetic.simulation import true_poses
 
     exact = PoseSet(poses.joint_names, poses.q_rad, true_poses(setup, poses.q_rad, truth), True)
     problem = build_problem(setup, exact)

@@ -4,13 +4,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from optcal.calibrated_model import calibrated_urdf, offsets_csv
-from optcal.calibration import calibrate
-from optcal.identification_problem import build_problem
-from optcal.measurement_file import PoseSet
-from optcal.setup_file import parse_setup
-from optcal.simulation import simulate_measurements, true_poses
+from optcal.files.measurement_file import PoseSet
+from optcal.files.setup_file import parse_setup
+from optcal.identification.identification_problem import build_problem
+from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
 from optcal.solvers import solve_lm, solve_two_step
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import simulate_measurements, true_poses
 from tests.helpers import datum_truth, leg_raw, leg_setup, random_poses, truth_away, truth_vector
 
 

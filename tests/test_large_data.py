@@ -10,21 +10,21 @@ import json
 import numpy as np
 import pytest
 
-import optcal.calibration_result as calibration_result
-import optcal.measurement_file as measurement_file
-import optcal.stacked_qr as stacked_qr
+import optcal.files.measurement_file as measurement_file
+import optcal.identification.stacked_qr as stacked_qr
+import optcal.results.calibration_result as calibration_result
 from optcal.app import jobs
 from optcal.app.cli import main
-from optcal.calibration import calibrate
 from optcal.errors import DataError
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.measurement_file import parse_poses
-from optcal.simulation import simulate_measurements
+from optcal.files.measurement_file import parse_poses
+from optcal.files.units import transform_to_xyz_rpy
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.identification.stacked_qr import stacked_r
+from optcal.solvers.calibration import calibrate
 from optcal.solvers.covariance import finish_result
 from optcal.solvers.lm import solve_lm
-from optcal.stacked_qr import stacked_r
-from optcal.units import transform_to_xyz_rpy
+from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import EXAMPLE, leg_setup, random_poses, truth_away
 
 

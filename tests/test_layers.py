@@ -1,108 +1,86 @@
-"""The layers hold: every import, lazy ones included, read from the source with ``ast``.
+"""The layers hold, read from the source (:mod:`tests.source_rules`): core < planners < reports < app.
 
-- the core (``optcal`` but its application layer ``optcal.app`` and the facades
-  ``optcal/__init__.py``, ``optcal/__main__.py``) imports neither ``planners`` nor ``reports`` nor ``optcal.app``;
-- ``planners`` never imports ``reports`` nor ``optcal.app``;
-- ``reports`` never imports ``optcal.app``;
-- only the application layer imports all three.
+Every rule is also run on a planted tree in ``tmp_path`` with one violation, which it must find,
+and the scans assert how many files they read, so no rule passes by reading nothing.
 """
 
 from __future__ import annotations
 
-import ast
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
 
+from tests import source_rules as rules
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
-    if parts[-1] == "__init__":
-        parts = parts[:-1]
-    return ".".join(parts)
+def test_the_scan_reads_every_source_file():
+    mods = rules.modules(ROOT)
+    on_disk = sum(1 for f in rules.FOLDERS for _ in (ROOT / f).rglob("*.py"))
+    assert len(mods) == on_disk and len(mods) > 100
+    assert {rules.layer(m.name) for m in mods} == {"core", "planners", "reports", "app"}
 
 
-def _imports(path: Path) -> set[str]:
-    """Every module ``path`` imports, anywhere in the file (functions included), as absolute names."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    package = _module_name(path).split(".")
-    if path.name != "__init__.py":
-        package = package[:-1]
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out |= {alias.name for alias in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package[: len(package) - node.level + 1]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
-            out.add(mod)
-            out |= {f"{mod}.{alias.name}" for alias in node.names}  # `from optcal import app`
-        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
-            "import_module",
-            "__import__",
-        ):
-            if node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str):
-                out.add(node.args[0].value)
-    return out
-
-
-def _layer(name: str) -> str:
-    if name in ("optcal", "optcal.__main__") or name == "optcal.app" or name.startswith("optcal.app."):
-        return "app"
-    return name.split(".")[0]
-
-
-def _violations(folder: str, forbidden: tuple[str, ...]) -> list[str]:
-    bad = []
-    for path in sorted((ROOT / folder).rglob("*.py")):
-        if _layer(_module_name(path)) != folder:
-            continue  # the application layer inside optcal/ and the facade are checked elsewhere
-        for mod in sorted(_imports(path)):
-            if mod.split(".")[0] in ("planners", "reports") and mod.split(".")[0] in forbidden:
-                bad.append(f"{path.relative_to(ROOT)} imports {mod}")
-            if "app" in forbidden and (mod == "optcal.app" or mod.startswith("optcal.app.")):
-                bad.append(f"{path.relative_to(ROOT)} imports {mod}")
-    return bad
-
-
-@pytest.mark.parametrize(
-    ("folder", "forbidden"),
-    [("optcal", ("planners", "reports", "app")), ("planners", ("reports", "app")), ("reports", ("app",))],
-)
-def test_a_layer_imports_no_layer_above_it(folder, forbidden):
-    assert _violations(folder, forbidden) == []
-
-
-def test_the_checker_sees_lazy_and_relative_imports(tmp_path):
-    """The rule is only as good as its reader: a function-level relative import is found."""
-    fake = ROOT / "optcal" / "_layer_probe.py"
-    fake.write_text("def f():\n    from planners.workspace import shared_workspace\n    from .app import jobs\n")
-    try:
-        found = _imports(fake)
-    finally:
-        fake.unlink()
-    assert "planners.workspace" in found and "optcal.app" in found
+def test_a_layer_imports_no_layer_above_it():
+    assert rules.layer_violations(ROOT) == []
 
 
 def test_the_application_layer_uses_all_three():
-    used = set()
-    for path in (ROOT / "optcal" / "app").rglob("*.py"):
-        used |= {_layer(m) for m in _imports(path)}
-    assert {"planners", "reports"} <= used
+    used = {
+        rules.layer(imp.module)
+        for m in rules.modules(ROOT)
+        if rules.layer(m.name) == "app"
+        for imp in rules.imports(m)
+    }
+    assert {"core", "planners", "reports"} <= used
+
+
+def _plant(root: Path, files: dict[str, str]) -> Path:
+    for folder in rules.FOLDERS:
+        (root / folder).mkdir(parents=True, exist_ok=True)
+        (root / folder / "__init__.py").touch()
+    for rel, text in files.items():
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text), encoding="utf-8")
+    return root
+
+
+@pytest.mark.parametrize(
+    ("rel", "text", "found"),
+    [
+        # a lazy, relative import from the core into the application layer
+        ("optcal/kin/chain.py", "def f():\n    from ..app import jobs\n", "optcal.app"),
+        # a core module reaching the planner by its installed name
+        ("optcal/kin/chain.py", "from optcal.planners.pool import workspace\n", "optcal.planners"),
+        # the planner reaching the reports through import_module
+        ("planners/pool/x.py", "import importlib\nimportlib.import_module('optcal.reports.page')\n", "optcal.reports"),
+        # the facade's eager imports run whenever the core is imported: they obey the core's rule
+        ("optcal/__init__.py", "from optcal.app import jobs\n", "optcal.app"),
+    ],
+)
+def test_the_layer_rule_finds_a_planted_violation(tmp_path, rel, text, found):
+    root = _plant(tmp_path, {"optcal/app/jobs.py": "", "optcal/kin/__init__.py": "",
+                             "planners/pool/__init__.py": "", "reports/page.py": "", rel: text})
+    bad = rules.layer_violations(root)
+    assert len(bad) == 1 and found in bad[0], bad
+
+
+def test_the_facades_lazy_calls_may_reach_the_application_layer(tmp_path):
+    root = _plant(tmp_path, {"optcal/app/jobs.py": "",
+                             "optcal/__init__.py": "def __getattr__(name):\n    from optcal.app import jobs\n"})
+    assert rules.layer_violations(root) == []
 
 
 def test_importing_optcal_and_calibrating_loads_neither_planner_nor_reports():
     code = (
-        "import sys, optcal; from optcal.calibration import calibrate; import optcal.setup_file; "
-        "print(sorted({m.split('.')[0] for m in sys.modules} & {'planners', 'reports', 'matplotlib'}), "
-        "'optcal.app' in sys.modules)"
+        "import sys, optcal; from optcal.solvers.calibration import calibrate; import optcal.files.setup_file; "
+        "print(sorted({m for m in sys.modules if m.startswith(('optcal.planners', 'optcal.reports', 'optcal.app'))}"
+        " | ({'matplotlib'} & set(sys.modules))))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
-    assert out.stdout.split() == ["[]", "False"]
+    assert out.stdout.split() == ["[]"]

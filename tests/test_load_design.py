@@ -5,15 +5,21 @@ import dataclasses
 import numpy as np
 import pytest
 
-from optcal.effort_limits import effort_limits
 from optcal.errors import ArgumentError
-from optcal.forward_kinematics import fk
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.joint_torque import joint_torques
-from optcal.measurement_file import PoseSet
-from planners.load_design import candidate_wrenches, feasible_loads, loaded_problem, plan_loads, predicted_std
-from planners.measurer import measurer_reachability
+from optcal.files.measurement_file import PoseSet
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.kinematics.forward_kinematics import fk
+from optcal.planners.design.load_design import (
+    candidate_wrenches,
+    feasible_loads,
+    loaded_problem,
+    plan_loads,
+    predicted_std,
+)
+from optcal.planners.reachability.measurer import measurer_reachability
+from optcal.statics.effort_limits import effort_limits
+from optcal.statics.joint_torque import joint_torques
 from tests.helpers import leg_setup, random_poses
 
 
@@ -81,7 +87,7 @@ def test_the_load_plan_determines_every_compliance_better_than_one_load_directio
 def test_plan_with_loads_writes_wrench_rows_that_simulate_and_calibrate_use(tmp_path):
     from optcal.app import jobs
     from optcal.app.setup_loading import parse_setup
-    from optcal.simulation import Truth
+    from optcal.synthetic.simulation import Truth
     from tests.helpers import leg_raw
 
     raw = leg_raw(model={"compliance": True})

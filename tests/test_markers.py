@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from optcal.calibration import calibrate
 from optcal.errors import DataError
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.measurement_file import measurements_text, parse_poses
-from optcal.measurement_format import parse_measurement_format
-from optcal.parameters import default_registry
-from optcal.simulation import simulate_measurements
+from optcal.files.measurement_file import measurements_text, parse_poses
+from optcal.files.measurement_format import parse_measurement_format
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.identification.parameters import default_registry
 from optcal.solvers import solve_lm
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import _fd_jacobian, assert_standard_normal, leg_setup, random_poses, truth_away
 
 MARKERS_M = np.array([[0.05, 0.0, 0.02], [-0.03, 0.06, 0.0], [0.0, -0.04, 0.07]])  # non-collinear
@@ -123,7 +123,7 @@ def _known_marker_problem(markers_m):
 
 def _tool_rank(problem):
     """Rank of the position-only data Jacobian in the base, tool and offset columns (markers known)."""
-    from optcal.identifiability import numerical_rank
+    from optcal.identification.identifiability import numerical_rank
 
     cols = [i for i, p in enumerate(problem.parameters) if p.group != "marker"]
     return numerical_rank(problem.data_jacobian(problem.zero())[:, cols])[0]

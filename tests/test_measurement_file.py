@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from optcal.errors import DataError
-from optcal.measurement_file import PoseSet, parse_poses, read_poses, write_measurements
-from optcal.units import kuka_abc_deg_to_matrix
+from optcal.files.measurement_file import PoseSet, parse_poses, read_poses, write_measurements
+from optcal.files.units import kuka_abc_deg_to_matrix
 
 JOINTS = ("q1", "q2", "q3", "q4", "q5", "q6")
 GOOD = "pose;Q1;Q2;Q3;Q4;Q5;Q6;X;Y;Z;A;B;C;note\n1;1;2;3;40;5;6;800;10;20;30;-89.999;10;ok\n2;-1;-2;-3;50;-5;-6;810;11;21;31;-45;11;\n"

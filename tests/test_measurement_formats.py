@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from optcal.calibration import calibrate
 from optcal.errors import ConventionError, DataError, SetupError
-from optcal.measurement_file import measurements_text, parse_poses
-from optcal.measurement_format import parse_measurement_format
-from optcal.simulation import simulate_measurements
+from optcal.files.measurement_file import measurements_text, parse_poses
+from optcal.files.measurement_format import parse_measurement_format
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import leg_setup, random_poses, truth_away
 
 FORMATS = {

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from optcal.app.next_job import next_poses
-from optcal.design_information import design_information
 from optcal.errors import SetupError
-from optcal.forward_kinematics import fk
-from optcal.measurement_file import PoseSet
-from planners.feasible_pool import feasible_pool
-from planners.greedy_design import greedy
-from planners.session_plan import design_problem
+from optcal.files.measurement_file import PoseSet
+from optcal.identification.design_information import design_information
+from optcal.kinematics.forward_kinematics import fk
+from optcal.planners.design.greedy_design import greedy
+from optcal.planners.plan.session_plan import design_problem
+from optcal.planners.pool.feasible_pool import feasible_pool
 from tests.helpers import leg_setup, random_poses
 
 
@@ -55,7 +55,7 @@ def test_loose_targets_stop_and_tight_targets_predict_a_count_that_meets_them():
     assert not nb.stop and nb.more_needed is not None and nb.more_needed >= 1
     assert f"about {nb.more_needed} more poses" in tight.summary()
     # the count is the first greedy prefix that meets the targets: one pose fewer does not
-    from planners.next_best_poses import next_best_poses
+    from optcal.planners.scoring.next_best_poses import next_best_poses
 
     r = tight.calibration
     at = next_best_poses(tight.setup, r.problem, r.x, nb.more_needed, r.identifiability, pool_size=1500)
@@ -88,7 +88,7 @@ def test_bad_targets_name_the_key(target, words):
 
 
 def test_keep_forces_the_kept_poses_into_the_design_and_plans_new_ones():
-    from planners.session_plan import plan_session
+    from optcal.planners.plan.session_plan import plan_session
 
     setup = leg_setup()
     first = plan_session(setup, 10, pool_size=1500, seed=3)
@@ -129,7 +129,7 @@ def test_the_commands_write_next_csv_and_a_plan_with_kept_poses(tmp_path, capsys
     import json
 
     from optcal.app.cli import main
-    from optcal.measurement_file import read_poses
+    from optcal.files.measurement_file import read_poses
     from tests.helpers import EXAMPLE
 
     data = EXAMPLE.parent / "measurements.csv"

@@ -10,13 +10,12 @@ import numpy as np
 import pytest
 from matplotlib.container import BarContainer
 
-from optcal.measurement_file import read_poses
-from optcal.noise_check import noise_check
-from optcal.setup_file import load_setup
-from planners.dataset_score import score_dataset
-from planners.session_plan import SizeSweep, plan_session
-from reports import pose_figures, sweep_figure
-from reports.html_report import (
+from optcal.files.measurement_file import read_poses
+from optcal.files.setup_file import load_setup
+from optcal.planners.plan.session_plan import SizeSweep, plan_session
+from optcal.planners.scoring.dataset_score import score_dataset
+from optcal.reports import pose_figures, sweep_figure
+from optcal.reports.html_report import (
     RenderedReport,
     calibration_verdict,
     figure_png,
@@ -25,7 +24,8 @@ from reports.html_report import (
     render_score_report,
     score_verdict,
 )
-from reports.plan_verdict_rules import SIZE_GAIN, plan_size_advice
+from optcal.reports.plan_verdict_rules import SIZE_GAIN, plan_size_advice
+from optcal.results.noise_check import noise_check
 from tests.helpers import (
     EXAMPLE,
     _assert_images_decode,
@@ -428,7 +428,7 @@ def test_summaries_give_the_right_advice_for_the_two_step_and_for_outliers():
     """Issue 16 (10): the two-step's excess residuals are the method's; outliers advise the robust refit first."""
     import optcal
     from optcal.app.summary import calibration_summary
-    from optcal.simulation import simulate_measurements
+    from optcal.synthetic.simulation import simulate_measurements
     from tests.helpers import leg_setup, random_poses, truth_away
 
     setup = leg_setup()

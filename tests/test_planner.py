@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from optcal.app.cli import main
-from optcal.forward_kinematics import fk
-from optcal.rigid_motion import inverse_transform
-from optcal.setup_file import load_setup
-from planners.candidates import candidate_pool
-from planners.plan_files import plan_csv
-from planners.plan_settings import plan_settings
-from planners.session_plan import plan_session
-from planners.travel_order import path_length, travel_order
-from planners.workspace import shared_workspace
+from optcal.files.setup_file import load_setup
+from optcal.kinematics.forward_kinematics import fk
+from optcal.kinematics.rigid_motion import inverse_transform
+from optcal.planners.plan.plan_files import plan_csv
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.session_plan import plan_session
+from optcal.planners.pool.candidates import candidate_pool
+from optcal.planners.pool.shared_workspace import shared_workspace
+from optcal.planners.session.travel_order import path_length, travel_order
 from tests.helpers import EXAMPLE
 
 
@@ -193,14 +193,14 @@ def test_the_torch_backend_plans_the_same_session(setup):
 
 
 def test_selection_does_not_depend_on_the_pool_order(setup):
-    from planners.fedorov_exchange import exchange
-    from planners.greedy_design import greedy
+    from optcal.planners.design.fedorov_exchange import exchange
+    from optcal.planners.design.greedy_design import greedy
 
     q, _ = candidate_pool(
         setup.chain.lower_rad, setup.chain.upper_rad, 1500, plan_settings(setup).joint_margin_rad, seed=2
     )
     feas = shared_workspace(setup, q)
-    from planners.session_plan import design_problem
+    from optcal.planners.plan.session_plan import design_problem
 
     problem = design_problem(setup, q[feas.ok])
     est = [i for i, n in enumerate(setup.parameters.names) if n not in ("offset.q1", "offset.q6")]
@@ -224,7 +224,7 @@ def test_a_manipulability_floor_keeps_the_measurer_away_from_singularities(setup
     assert 0 < b.ok.sum() < a.ok.sum() and np.all(~b.ok | a.ok)
     # every pose the floor removes is named a singularity (it is checked before the clearance)
     assert b.counts().get("singularity", 0) >= a.ok.sum() - b.ok.sum() > 0
-    from optcal.forward_kinematics import fk_jacobian
+    from optcal.kinematics.forward_kinematics import fk_jacobian
 
     Jb = fk_jacobian(setup.measurer, b.q_measurer_rad[b.ok])[1]
     assert np.all(np.sqrt(np.linalg.det(Jb @ np.swapaxes(Jb, 1, 2))) >= 0.05)

@@ -5,17 +5,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from optcal.calibrated_model import calibrated_urdf, offsets_csv
-from optcal.calibration import calibrate
-from optcal.chain import load_chain
-from optcal.forward_kinematics import fk_jacobian
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.measurement_file import measurements_text, parse_poses
-from optcal.measurement_format import parse_measurement_format
-from optcal.setup_file import parse_setup
-from optcal.simulation import Truth, simulate_measurements
+from optcal.files.measurement_file import measurements_text, parse_poses
+from optcal.files.measurement_format import parse_measurement_format
+from optcal.files.setup_file import parse_setup
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.kinematics.chain import load_chain
+from optcal.kinematics.forward_kinematics import fk_jacobian
+from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
 from optcal.solvers import solve_lm
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import Truth, simulate_measurements
 from tests.helpers import _fd_jacobian, assert_standard_normal, random_poses
 
 URDF = Path(__file__).parent / "data" / "prismatic_arm.urdf"
@@ -34,7 +34,7 @@ def arm_setup(**tables):
 
 
 def arm_truth(setup, seed=4):
-    from optcal.rigid_motion import frame_error
+    from optcal.kinematics.rigid_motion import frame_error
 
     rng = np.random.default_rng(seed)
     return Truth(
@@ -193,7 +193,7 @@ def test_cli_simulates_and_calibrates_a_prismatic_arm_in_the_figaroh_layout(tmp_
     import json
 
     from optcal.app.cli import main
-    from optcal.measurement_file import write_pose_list
+    from optcal.files.measurement_file import write_pose_list
 
     base = f'robot = {{ urdf = "{URDF.as_posix()}", base_link = "base_link", tip_link = "tip" }}\n'
     frames = (
@@ -257,8 +257,8 @@ def test_cli_simulates_and_calibrates_a_prismatic_arm_in_the_figaroh_layout(tmp_
 def test_torch_backend_hands_a_prismatic_chain_to_numpy_and_refuses_it_by_name():
     pytest.importorskip("torch")
     from optcal.errors import ModelError
-    from optcal.forward_kinematics import fk
-    from optcal.torch_kinematics import TorchChain
+    from optcal.kinematics.forward_kinematics import fk
+    from optcal.kinematics.torch_kinematics import TorchChain
 
     chain = load_chain(URDF, "base_link", "tip")
     t = np.random.default_rng(3).uniform(chain.lower_rad, chain.upper_rad, size=(7, chain.n_joints))

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from optcal.calibration import calibrate
-from optcal.measurement_file import PoseSet
-from optcal.simulation import true_poses
+from optcal.files.measurement_file import PoseSet
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import true_poses
 from tests.helpers import datum_truth, leg_setup, random_poses, truth_away, truth_vector
 
 
@@ -41,7 +41,7 @@ def test_exact_priors_on_base_and_tool_recover_all_six_offsets():
     raw_base = {"prior_std_xyz_mm": [0.0] * 3, "prior_std_rot_deg": [0.0] * 3}
     nominal = leg_setup()
     truth = truth_away(nominal, mm=20.0, deg=5.0)
-    from optcal.units import transform_to_xyz_rpy
+    from optcal.files.units import transform_to_xyz_rpy
 
     tables = {}
     for group, T in (("base", truth.T_world_base), ("tool", truth.T_foot_tool)):

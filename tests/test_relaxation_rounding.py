@@ -5,11 +5,11 @@ import itertools
 import numpy as np
 import pytest
 
-from planners.design_bound import d_optimal_bound
-from planners.design_criteria import information_matrix
-from planners.fedorov_exchange import exchange
-from planners.greedy_design import greedy, random_design
-from planners.relaxation_rounding import round_relaxation
+from optcal.planners.design.design_bound import d_optimal_bound
+from optcal.planners.design.design_criteria import information_matrix
+from optcal.planners.design.fedorov_exchange import exchange
+from optcal.planners.design.greedy_design import greedy, random_design
+from optcal.planners.design.relaxation_rounding import round_relaxation
 
 
 def synthetic_pool(n: int, seed: int, r: int = 6, m: int = 12) -> np.ndarray:

@@ -13,11 +13,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.container import BarContainer, ErrorbarContainer
 from matplotlib.figure import Figure
 
-from optcal.calibration import calibrate
-from optcal.measurement_file import read_poses
-from optcal.simulation import Truth, simulate_measurements
-from reports import calibration_figures, sweep_figure
-from reports.html_report import (
+from optcal.files.measurement_file import read_poses
+from optcal.reports import calibration_figures, sweep_figure
+from optcal.reports.html_report import (
     PNG_SIGNATURE,
     calibration_verdict,
     figure_png,
@@ -25,6 +23,8 @@ from reports.html_report import (
     write_calibration_report,
     write_html,
 )
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import Truth, simulate_measurements
 from tests.helpers import (
     DEMO_SETUP,
     TABLE_II_RAD,

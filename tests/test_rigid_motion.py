@@ -1,7 +1,7 @@
 import numpy as np
 import pinocchio as pin
 
-from optcal.rigid_motion import (
+from optcal.kinematics.rigid_motion import (
     adjoint_inverse,
     exp_so3,
     frame_error,

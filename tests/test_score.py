@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from optcal.identification_problem import build_problem
-from optcal.measurement_file import PoseSet, read_poses
-from optcal.monte_carlo import monte_carlo
-from optcal.setup_file import load_setup, parse_setup
-from planners.dataset_score import score_dataset
-from planners.session_plan import plan_session
+from optcal.files.measurement_file import PoseSet, read_poses
+from optcal.files.setup_file import load_setup, parse_setup
+from optcal.identification.identification_problem import build_problem
+from optcal.planners.plan.session_plan import plan_session
+from optcal.planners.scoring.dataset_score import score_dataset
+from optcal.synthetic.monte_carlo import monte_carlo
 from tests.helpers import EXAMPLE, leg_raw, random_poses
 
 
@@ -77,7 +77,7 @@ def test_poses_to_add_raise_log_det_by_what_they_claim(setup):
 
 
 def test_a_tiny_dataset_scores_with_indispensable_poses_and_valid_json(setup, tmp_path):
-    from optcal.atomic_write import json_text
+    from optcal.files.atomic_write import json_text
 
     poses = read_poses(EXAMPLE.parent / "plan.csv", setup.chain.joint_names).subset([0, 1, 2])
     doc = score_dataset(setup, poses, pool_size=500).to_json()

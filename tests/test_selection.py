@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from optcal.errors import SolverError
-from planners.design_arguments import CRITERIA
-from planners.design_bound import Bound, _certificate, d_efficiency, d_optimal_bound
-from planners.design_criteria import criterion_value, information_matrix
-from planners.fedorov_exchange import exchange
-from planners.greedy_design import greedy, random_design
+from optcal.planners.design.design_arguments import CRITERIA
+from optcal.planners.design.design_bound import Bound, _certificate, d_efficiency, d_optimal_bound
+from optcal.planners.design.design_criteria import criterion_value, information_matrix
+from optcal.planners.design.fedorov_exchange import exchange
+from optcal.planners.design.greedy_design import greedy, random_design
 
 R, M = 6, 12
 
@@ -292,7 +292,7 @@ def test_stopped_early_the_bound_is_looser_but_still_certified(pool, bounds):
 
 
 def test_a_failed_conic_solve_is_loud_or_falls_back(pool, monkeypatch):
-    import planners.design_bound as design_bound
+    import optcal.planners.design.design_bound as design_bound
 
     def fail(*args):
         raise SolverError("CLARABEL returned status 'solver_error'")
@@ -357,11 +357,11 @@ def test_clarabel_bounds_a_planner_pool_of_a_few_hundred_candidates():
     poses. Clarabel's default chordal decomposition of cvxpy's log-det cone stalled on it
     ("InsufficientProgress") and the planner fell back to Frank-Wolfe; solved as one dense PSD
     cone it is optimal, valid and as tight as a Frank-Wolfe run to a 1e-7 gap."""
-    from optcal.identifiability import analyse_identifiability
-    from planners.candidates import candidate_pool
-    from planners.plan_settings import plan_settings
-    from planners.session_plan import design_problem
-    from planners.workspace import shared_workspace
+    from optcal.identification.identifiability import analyse_identifiability
+    from optcal.planners.plan.plan_settings import plan_settings
+    from optcal.planners.plan.session_plan import design_problem
+    from optcal.planners.pool.candidates import candidate_pool
+    from optcal.planners.pool.shared_workspace import shared_workspace
     from tests.helpers import leg_setup
 
     setup = leg_setup()

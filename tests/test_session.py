@@ -12,19 +12,19 @@ import yaml
 
 from optcal.app.cli import main
 from optcal.errors import SetupError
-from optcal.forward_kinematics import fk
-from optcal.measurement_file import parse_poses
-from optcal.setup_file import load_setup
-from planners.capsule_model import capsules_for
-from planners.clearance import min_clearance, world_capsules
-from planners.plan_settings import plan_settings
-from planners.session_chaining import _arm, _moves, check_session, session_settings_of
-from planners.session_export import leg_trajectory_yaml, measurements_template_csv, session_csv
-from planners.session_order import session_order, shortest_moves, tour_time
-from planners.session_plan import plan_session
-from planners.session_settings import parse_session
-from planners.transition_check import check_transitions, pose_states
-from planners.workspace import _contact_pairs
+from optcal.files.measurement_file import parse_poses
+from optcal.files.setup_file import load_setup
+from optcal.kinematics.forward_kinematics import fk
+from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
+from optcal.planners.clearance.capsule_model import capsules_for
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.session_plan import plan_session
+from optcal.planners.pool.shared_workspace import _contact_pairs
+from optcal.planners.session.session_chaining import _arm, _moves, check_session, session_settings_of
+from optcal.planners.session.session_export import leg_trajectory_yaml, measurements_template_csv, session_csv
+from optcal.planners.session.session_order import session_order, shortest_moves, tour_time
+from optcal.planners.session.session_settings import parse_session
+from optcal.planners.session.transition_check import check_transitions, pose_states
 from tests.test_setup_file import EXAMPLE
 
 
@@ -126,7 +126,7 @@ def test_the_checker_agrees_with_dense_sampling_of_each_move(planned, setup):
     assert 0 < v.ok.sum() < v.ok.size  # both verdicts occur
     fine = _arm(setup, st, s.branch)
     fine = type(fine)(setup, fine.arm, s.branch, np.deg2rad(0.1), fine.speed_rad_s)
-    from planners.spherical_arm_ik import _wrap
+    from optcal.planners.reachability.spherical_arm_ik import _wrap
 
     for t in range(i.size):
         sgrid = np.linspace(0, 1, 2001)

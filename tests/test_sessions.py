@@ -10,14 +10,14 @@ from helpers import frame_params, leg_raw, leg_setup, random_poses, truth_away
 
 from optcal.app.cli import main
 from optcal.app.setup_loading import parse_setup
-from optcal.calibration import calibrate
 from optcal.errors import IdentifiabilityError, SetupError
-from optcal.identifiability import analyse_identifiability, generic_rank
-from optcal.identification_problem import build_problem
-from optcal.measurement_file import measurements_text, read_poses
-from optcal.rigid_motion import frame_error
-from optcal.sessions import concatenate_sessions, minimum_session_poses, pose_sessions
-from optcal.simulation import Truth, parse_truth, simulate_measurements
+from optcal.files.measurement_file import measurements_text, read_poses
+from optcal.identification.identifiability import analyse_identifiability, generic_rank
+from optcal.identification.identification_problem import build_problem
+from optcal.identification.sessions import concatenate_sessions, minimum_session_poses, pose_sessions
+from optcal.kinematics.rigid_motion import frame_error
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import Truth, parse_truth, simulate_measurements
 
 
 def _two_session_truth(setup, seed: int = 3) -> Truth:
@@ -228,7 +228,7 @@ def test_session_with_too_few_poses_exits_2_naming_it(tmp_path, capsys):
 
 def test_tool_per_session_key_is_read_and_checked():
     raw = leg_raw(session={"tool_per_session": True, "target_std": {"offset_deg": 0.01}})
-    from optcal.setup_file import parse_setup as parse_core_tables
+    from optcal.files.setup_file import parse_setup as parse_core_tables
 
     assert parse_core_tables(raw, "<t>").tool_per_session is True  # the core leaves the planner's keys to it
     assert parse_setup(leg_raw(), "<t>").tool_per_session is False
@@ -257,7 +257,7 @@ def test_simulate_truth_file_with_sessions_writes_a_two_session_file(tmp_path):
         '[sessions.day2.base]\nxyz_m = [0.96, 0.01, 0.52]\nrpy_rad = [0.02, -1.55, 0.01]\n'
     )
     plan = tmp_path / "plan.csv"
-    from optcal.measurement_file import write_pose_list
+    from optcal.files.measurement_file import write_pose_list
 
     write_pose_list(plan, setup.chain.joint_names, random_poses(setup, 15, seed=4).q_rad)
     out = tmp_path / "m.csv"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from optcal.errors import SetupError
-from optcal.setup_file import load_setup
-from optcal.units import transform_from_xyz_rpy
+from optcal.files.setup_file import load_setup
+from optcal.files.units import transform_from_xyz_rpy
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "setup.toml"
 

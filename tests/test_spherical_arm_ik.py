@@ -5,16 +5,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from optcal.chain import load_registered_chain
 from optcal.errors import ModelError
-from optcal.forward_kinematics import fk
-from optcal.rigid_motion import exp_so3, log_so3
-from planners.elbow_sweep import reachability
-from planners.measurer import measurer_reachability
-from planners.numeric_ik import numeric_reachability
-from planners.reachability import REASONS
-from planners.spherical_arm_ik import SphericalArm
-from planners.spherical_group import _SphericalGroup
+from optcal.kinematics.chain import load_registered_chain
+from optcal.kinematics.forward_kinematics import fk
+from optcal.kinematics.rigid_motion import exp_so3, log_so3
+from optcal.planners.reachability.elbow_sweep import reachability
+from optcal.planners.reachability.measurer import measurer_reachability
+from optcal.planners.reachability.numeric_ik import numeric_reachability
+from optcal.planners.reachability.reachability import REASONS
+from optcal.planners.reachability.spherical_arm_ik import SphericalArm
+from optcal.planners.reachability.spherical_group import _SphericalGroup
 
 DEG = np.pi / 180.0
 
@@ -269,7 +269,7 @@ def test_results_do_not_depend_on_chunking(iiwa, arm):
 def test_the_float32_sweep_keeps_the_float64_answers(iiwa, tilt, monkeypatch):
     """The sweep ranks in float32: verdicts and exact margins match a float64 sweep, for the
     orthogonal (Euler) groups and for tilted ones (the general split, with unmakeable rotations)."""
-    import planners.spherical_arm_ik as ik
+    import optcal.planners.reachability.spherical_arm_ik as ik
 
     rng = np.random.default_rng(12)
     chain = reframed(iiwa, rng, tilt)

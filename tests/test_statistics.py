@@ -7,12 +7,12 @@ sizes are chosen so that a 10 % band is >= 4 standard errors of an RMS
 
 import numpy as np
 
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.rigid_motion import frame_error
-from optcal.simulation import Truth, simulate_measurements
+from optcal.files.units import transform_to_xyz_rpy
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.kinematics.rigid_motion import frame_error
 from optcal.solvers import solve_lm
-from optcal.units import transform_to_xyz_rpy
+from optcal.synthetic.simulation import Truth, simulate_measurements
 from tests.helpers import datum_truth, leg_setup, random_poses, truth_away, truth_vector
 
 NOISE_LEVELS_MM = (0.1, 0.25, 0.5, 1.0)

@@ -15,30 +15,30 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("pytorch_kinematics")
 
-from optcal.chain import load_chain, load_registered_chain  # noqa: E402
 from optcal.errors import ArgumentError  # noqa: E402
-from optcal.forward_kinematics import BACKENDS, fk, fk_jacobian  # noqa: E402
-from optcal.rigid_motion import exp_so3, log_so3  # noqa: E402
-from optcal.setup_file import load_setup  # noqa: E402
-from optcal.torch_kinematics import (  # noqa: E402
+from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.kinematics.chain import load_chain, load_registered_chain  # noqa: E402
+from optcal.kinematics.forward_kinematics import BACKENDS, fk, fk_jacobian  # noqa: E402
+from optcal.kinematics.rigid_motion import exp_so3, log_so3  # noqa: E402
+from optcal.kinematics.torch_kinematics import (  # noqa: E402
     INSTALL_HINT,
     TorchChain,
     _cached,
     fk_jacobian_torch,
     fk_torch,
 )
-from planners.candidates import candidate_pool  # noqa: E402
-from planners.elbow_sweep import reachability  # noqa: E402
-from planners.measurer import (  # noqa: E402
+from optcal.planners.plan.plan_settings import plan_settings  # noqa: E402
+from optcal.planners.pool.candidates import candidate_pool  # noqa: E402
+from optcal.planners.pool.shared_workspace import shared_workspace  # noqa: E402
+from optcal.planners.reachability.elbow_sweep import reachability  # noqa: E402
+from optcal.planners.reachability.measurer import (  # noqa: E402
     CLOSED_FORM_METHOD,
     CLOSED_FORM_TORCH_METHOD,
     NUMERIC_METHOD,
     measurer_reachability,
 )
-from planners.plan_settings import plan_settings  # noqa: E402
-from planners.spherical_arm_ik import SphericalArm  # noqa: E402
-from planners.torch_reachability import reachability_torch  # noqa: E402
-from planners.workspace import shared_workspace  # noqa: E402
+from optcal.planners.reachability.spherical_arm_ik import SphericalArm  # noqa: E402
+from optcal.planners.reachability.torch_reachability import reachability_torch  # noqa: E402
 from tests.helpers import EXAMPLE  # noqa: E402
 from tests.pk_compare import pk_chain, pk_fk, pk_fk_jacobian  # noqa: E402
 
@@ -237,7 +237,7 @@ def test_torch_chain_is_cached_per_chain_and_dropped_with_it(chains):
     first = _cached(chain, torch.float64, "cpu")
     assert _cached(chain, torch.float64, "cpu") is first
     assert _cached(chain.with_limits(chain.lower_rad, chain.upper_rad), torch.float64, "cpu") is not first
-    from optcal import torch_kinematics
+    from optcal.kinematics import torch_kinematics
 
     before = len(torch_kinematics._CACHE)
     del chain, first
@@ -247,7 +247,7 @@ def test_torch_chain_is_cached_per_chain_and_dropped_with_it(chains):
 
 def test_backend_torch_through_forward_kinematics(chains):
     if "torch" not in BACKENDS:
-        pytest.skip("optcal.forward_kinematics does not dispatch backend='torch' yet")
+        pytest.skip("optcal.kinematics.forward_kinematics does not dispatch backend='torch' yet")
     chain = chains["ar601m-leg"]
     t = configurations(chain, 50, seed=10)
     assert errors(*fk_jacobian(chain, t, backend="torch"), *reference(chain, t)) < 1e-10
@@ -262,7 +262,7 @@ def _python(code: str) -> subprocess.CompletedProcess:
 
 def test_optcal_and_calibrating_do_not_import_torch():
     run = _python(
-        "import optcal, sys; from optcal.calibration import calibrate; assert 'torch' not in sys.modules"
+        "import optcal, sys; from optcal.solvers.calibration import calibrate; assert 'torch' not in sys.modules"
     )
     assert run.returncode == 0, run.stderr
 
@@ -277,7 +277,7 @@ def test_missing_torch_is_an_optcal_error_with_the_install_hint():
         "sys.meta_path.insert(0, NoTorch())\n"
         "from optcal.errors import OptcalError\n"
         "try:\n"
-        "    import optcal.torch_kinematics\n"
+        "    import optcal.kinematics.torch_kinematics\n"
         "except OptcalError as err:\n"
         "    print(err)\n"
         "else:\n"
@@ -297,8 +297,8 @@ def test_without_torch_the_workspace_runs_on_numpy_and_backend_torch_says_how_to
         "sys.meta_path.insert(0, NoTorch())\n"
         "import numpy as np\n"
         "from optcal.errors import OptcalError\n"
-        "from optcal.setup_file import load_setup\n"
-        "from planners.workspace import shared_workspace\n"
+        "from optcal.files.setup_file import load_setup\n"
+        "from optcal.planners.pool.shared_workspace import shared_workspace\n"
         f"setup = load_setup({str(EXAMPLE)!r})\n"
         "q = np.zeros((3, setup.chain.n_joints))\n"
         "print(shared_workspace(setup, q).reason.tolist())\n"
@@ -463,7 +463,7 @@ def test_the_torch_backend_keeps_numeric_ik_outside_the_closed_form_and_is_check
 def test_the_planner_picks_torch_only_where_a_gpu_is_visible(monkeypatch):
     """On a CPU numpy's information blocks beat torch's at every pool size (benchmarks/plan_backend.py:
     0.30 s against 1.33 s at 16 000 poses, torch's import 1 s of it); with a GPU, torch from 256."""
-    import optcal.forward_kinematics as fk_module
+    import optcal.kinematics.forward_kinematics as fk_module
 
     monkeypatch.setattr(fk_module, "_cuda_device_visible", lambda: False)
     assert {fk_module.fastest_backend(n) for n in (10, 256, 10**4, 10**6)} == {"numpy"}

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from optcal.app.cli import main
-from optcal.calibration import calibrate
 from optcal.errors import SetupError
-from optcal.holdout import holdout_validation
-from optcal.measurement_file import PoseSet, write_measurements
-from optcal.simulation import simulate_measurements
+from optcal.files.measurement_file import PoseSet, write_measurements
+from optcal.results.holdout import holdout_validation
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import leg_setup, random_poses, truth_away
 
 EXAMPLES_SETUP = Path(__file__).resolve().parents[1] / "examples" / "setup.toml"
@@ -137,7 +137,7 @@ def test_holdout_records_the_split_and_does_not_rank_levels_that_did_not_converg
 
 
 def test_cli_flags_noise_from_data_and_max_evaluations(tmp_path, capsys):
-    from optcal.setup_file import load_setup
+    from optcal.files.setup_file import load_setup
 
     setup = load_setup(EXAMPLES_SETUP)
     meas = simulate_measurements(setup, random_poses(setup, 30, seed=3), truth_away(setup), seed=0)

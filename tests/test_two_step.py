@@ -8,14 +8,14 @@ import pytest
 
 from optcal.app.cli import main
 from optcal.app.summary import calibration_summary
-from optcal.calibration import calibrate
-from optcal.calibration_result import STD_KINDS
-from optcal.identifiability import analyse_identifiability
-from optcal.identification_problem import build_problem
-from optcal.measurement_file import write_measurements
-from optcal.rigid_motion import exp_so3
-from optcal.simulation import simulate_measurements
+from optcal.files.measurement_file import write_measurements
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import build_problem
+from optcal.kinematics.rigid_motion import exp_so3
+from optcal.reports.calibration_report import render_calibration_report
+from optcal.results.calibration_result import STD_KINDS
 from optcal.solvers import solve_lm, solve_two_step
+from optcal.solvers.calibration import calibrate
 from optcal.solvers.two_step_equations import (
     fixed_point_covariance,
     fixed_point_equations,
@@ -23,7 +23,7 @@ from optcal.solvers.two_step_equations import (
     solve_fixed_points,
 )
 from optcal.solvers.two_step_valley import valley_covariance
-from reports.calibration_report import render_calibration_report
+from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import corner_session, datum_truth, leg_setup, random_poses, truth_away, truth_vector
 
 ROOT_EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -314,7 +314,7 @@ def test_the_result_says_where_first_order_stds_are_not_enough():
 def test_an_offset_only_a_prior_resolves_is_an_echo_for_the_two_step():
     """The two-step ignores priors: with a base prior (which resolves q1 for lm), its q1 still only
     echoes the start, so it gets no std (it had a meaningless ±0.002 deg)."""
-    from optcal.setup_file import parse_setup
+    from optcal.files.setup_file import parse_setup
     from tests.helpers import leg_raw
 
     raw = leg_raw()

@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from optcal.units import (
+from optcal.files.units import (
     kuka_abc_deg_to_matrix,
     matrix_to_kuka_abc_deg,
     matrix_to_rpy_rad,

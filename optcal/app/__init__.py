@@ -8,7 +8,7 @@ at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
 
 from __future__ import annotations
 
-from .jobs import (
+from optcal.app.jobs import (
     Calibration,
     Comparison,
     Plan,
@@ -22,8 +22,8 @@ from .jobs import (
     score,
     simulate,
 )
-from .next_job import NextPoses, next_poses
-from .setup_loading import load_setup, parse_setup
+from optcal.app.next_job import NextPoses, next_poses
+from optcal.app.setup_loading import load_setup, parse_setup
 
 __all__ = [
     "Calibration",

@@ -13,7 +13,7 @@ import re
 import sys
 import traceback
 
-from ..errors import ArgumentError, OptcalError
+from optcal.errors import ArgumentError, OptcalError
 
 __all__ = ["main"]
 
@@ -57,7 +57,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _version() -> str:
-    from .. import __version__
+    from optcal import __version__
 
     return f"optcal {__version__}"
 
@@ -96,7 +96,7 @@ def _sweep(text: str) -> tuple[int, int]:
 
 
 def _progress(args, label: str):
-    from .progress import Progress
+    from optcal.app.progress import Progress
 
     return Progress(label, enabled=True if args.progress else None)
 
@@ -114,7 +114,7 @@ def _print_written(out, names) -> None:
 
 
 def _cmd_calibrate(args) -> int:
-    from .jobs import calibrate
+    from optcal.app.jobs import calibrate
 
     job = calibrate(
         args.setup,
@@ -134,7 +134,7 @@ def _cmd_calibrate(args) -> int:
     files = job.files()
     if args.report:
         files.update(_rendered(job, _progress(args, "calibrate")))
-    from .output_set import write_output_set
+    from optcal.app.output_set import write_output_set
 
     write_output_set(args.out, files, job.inputs)
     print(job.summary())
@@ -143,7 +143,7 @@ def _cmd_calibrate(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from .jobs import simulate
+    from optcal.app.jobs import simulate
 
     sim = simulate(args.setup, args.plan, truth=args.truth, seed=args.seed, position_only=args.position_only)
     sim.write(args.out)
@@ -155,8 +155,8 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_plan(args) -> int:
-    from .jobs import check_session, plan
-    from .output_set import write_output_set
+    from optcal.app.jobs import check_session, plan
+    from optcal.app.output_set import write_output_set
 
     if args.check:
         checked = check_session(args.setup, args.check)
@@ -190,8 +190,8 @@ def _cmd_plan(args) -> int:
 
 
 def _cmd_score(args) -> int:
-    from .jobs import score
-    from .output_set import write_output_set
+    from optcal.app.jobs import score
+    from optcal.app.output_set import write_output_set
 
     job = score(
         args.setup,
@@ -213,7 +213,7 @@ def _cmd_score(args) -> int:
 
 
 def _cmd_next(args) -> int:
-    from .next_job import next_poses
+    from optcal.app.next_job import next_poses
 
     job = next_poses(
         args.setup, args.data, n_next=args.poses, pool=args.pool, seed=args.seed, allow_duplicates=args.allow_duplicates
@@ -225,7 +225,7 @@ def _cmd_next(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .jobs import compare
+    from optcal.app.jobs import compare
 
     job = compare(args.a, args.b, alpha=args.alpha)
     if args.out:
@@ -247,14 +247,14 @@ def _alpha(text: str) -> float:
 
 
 def _cmd_demo(args) -> int:
-    from .demo import run_demo
+    from optcal.app.demo import run_demo
 
     run_demo(args.out, seed=args.seed)
     return 0
 
 
 def _cmd_models(args) -> int:
-    from ..models import MODELS
+    from optcal.models import MODELS
 
     for entry in MODELS.values():
         print(f"{entry.name:<12} {entry.description}")

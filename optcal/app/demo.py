@@ -25,14 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..measurement_file import measurements_text
-from ..models import PAPER_OFFSETS_DEG, default_setup_raw
-from ..rigid_motion import frame_error
-from ..simulation import Truth, simulate_measurements
-from ..units import deg_to_rad, rad_to_deg, transform_to_xyz_rpy
-from .jobs import Calibration, Plan, Score
-from .output_set import write_output_set
-from .setup_loading import parse_setup
+from optcal.app.jobs import Calibration, Plan, Score
+from optcal.app.output_set import write_output_set
+from optcal.app.setup_loading import parse_setup
+from optcal.files.measurement_file import measurements_text
+from optcal.files.units import deg_to_rad, rad_to_deg, transform_to_xyz_rpy
+from optcal.kinematics.rigid_motion import frame_error
+from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw
+from optcal.synthetic.simulation import Truth, simulate_measurements
 
 __all__ = ["DEMO_SETUP", "PAPER_OFFSETS_DEG", "run_demo"]
 
@@ -69,10 +69,9 @@ def run_demo(
     out_dir="out/demo", seed: int = 0, n_poses: int = 30, pool_size: int = 10000, echo=print
 ) -> dict:
     """Run the demo, write its files under ``out_dir`` and return the timings [s]."""
-    from planners.dataset_score import score_dataset
-    from planners.session_plan import plan_session
-
-    from ..calibration import calibrate
+    from optcal.planners.plan.session_plan import plan_session
+    from optcal.planners.scoring.dataset_score import score_dataset
+    from optcal.solvers.calibration import calibrate
 
     out = Path(out_dir)
     times = {}
@@ -111,7 +110,7 @@ def run_demo(
     with_datum = Calibration(setup_datum, measured, result_datum)
 
     t0 = time.perf_counter()
-    from reports.demo_report import render_demo_report
+    from optcal.reports.demo_report import render_demo_report
 
     fits = {"lm, data alone": result, "two-step, data alone": two_step, "lm with datum": result_datum}
     report = render_demo_report(plan.session, score, fits, dict(PAPER_OFFSETS_DEG), main="lm with datum")

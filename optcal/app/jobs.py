@@ -10,7 +10,7 @@
     cal.write("out/cal"); cal.report("out/cal")
 
 Each argument that names a file may also be the object itself (a
-:class:`~optcal.setup_file.Setup`, a :class:`~optcal.measurement_file.PoseSet`,
+:class:`~optcal.files.setup_file.Setup`, a :class:`~optcal.files.measurement_file.PoseSet`,
 a :class:`Plan` or :class:`Simulation`). ``write(out_dir)`` writes exactly
 the files the command line writes, all produced before any is written;
 ``report(out_dir)`` writes ``report.html`` and its figures.
@@ -24,16 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic_write import json_text
-from ..calibrated_model import calibrated_urdf, offsets_csv
-from ..calibration import calibrate as _calibrate
-from ..calibration_comparison import CalibrationComparison, compare_calibrations
-from ..calibration_result import POSE_RESIDUALS_FILE, CalibrationResult
-from ..compliance_result import compliance_csv, compliance_yaml
-from ..errors import ArgumentError, DataError, OutputError
-from ..holdout import HoldoutValidation, holdout_validation
-from ..input_file import read_input_text
-from ..measurement_file import (
+from optcal.app.output_set import write_output_set
+from optcal.app.setup_loading import load_setup
+from optcal.errors import ArgumentError, DataError, OutputError
+from optcal.files.atomic_write import json_text
+from optcal.files.input_file import read_input_text
+from optcal.files.measurement_file import (
     PoseSet,
     duplicate_rows,
     measurements_text,
@@ -42,11 +38,15 @@ from ..measurement_file import (
     read_poses,
     write_pose_list_text,
 )
-from ..sessions import concatenate_sessions, pose_sessions
-from ..setup_file import Setup
-from ..simulation import Truth, load_truth, simulate_measurements
-from .output_set import write_output_set
-from .setup_loading import load_setup
+from optcal.files.setup_file import Setup
+from optcal.identification.sessions import concatenate_sessions, pose_sessions
+from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
+from optcal.results.calibration_comparison import CalibrationComparison, compare_calibrations
+from optcal.results.calibration_result import POSE_RESIDUALS_FILE, CalibrationResult
+from optcal.results.compliance_result import compliance_csv, compliance_yaml
+from optcal.results.holdout import HoldoutValidation, holdout_validation
+from optcal.solvers.calibration import calibrate as _calibrate
+from optcal.synthetic.simulation import Truth, load_truth, simulate_measurements
 
 __all__ = [
     "Calibration",
@@ -137,7 +137,7 @@ class Calibration:
     def files(self) -> dict:
         """File name -> text: ``calibration.json``, ``offsets.csv``, ``calibrated.urdf`` (one per session
         with several), with ``[model] compliance`` ``compliance.csv`` and ``compliance.yaml``, and above
-        :data:`~optcal.calibration_result.JSON_MAX_POSES` poses ``pose_residuals.csv`` (named in the JSON)."""
+        :data:`~optcal.results.calibration_result.JSON_MAX_POSES` poses ``pose_residuals.csv`` (named in the JSON)."""
         r = self.result
         offsets = r.x[r.problem.parameters.group_indices("offset")]
         out = {"calibration.json": json_text(self.to_json()), "offsets.csv": offsets_csv(r)}
@@ -168,7 +168,7 @@ class Calibration:
         return write_output_set(out_dir, self.files(), self.inputs)
 
     def render_report(self):
-        from reports.calibration_report import render_calibration_report
+        from optcal.reports.calibration_report import render_calibration_report
 
         return render_calibration_report(self.result)
 
@@ -178,7 +178,7 @@ class Calibration:
         return Path(out_dir) / "report.html"
 
     def summary(self, truth_offsets_rad=None) -> str:
-        from .summary import calibration_summary, holdout_summary
+        from optcal.app.summary import calibration_summary, holdout_summary
 
         text = calibration_summary(self.result, truth_offsets_rad)
         return text if self.holdout is None else text + "\n" + holdout_summary(self.holdout)
@@ -201,9 +201,9 @@ def calibrate(
     """Calibrate on measured poses (``optcal calibrate``).
 
     Args:
-        setup: a setup file (TOML) or :class:`~optcal.setup_file.Setup`.
-        data: a measurement file (CSV), a :class:`~optcal.measurement_file.PoseSet` or a :class:`Simulation`;
-            or a list of them, each its own session (:mod:`optcal.sessions`; a file's ``session``
+        setup: a setup file (TOML) or :class:`~optcal.files.setup_file.Setup`.
+        data: a measurement file (CSV), a :class:`~optcal.files.measurement_file.PoseSet` or a :class:`Simulation`;
+            or a list of them, each its own session (:mod:`optcal.identification.sessions`; a file's ``session``
             column, when it has one, names its sessions instead).
         method: ``"lm"`` (joint weighted least squares) or ``"two-step"`` (the paper's baseline).
         loss: ``"linear"``, ``"huber"``, ``"soft_l1"`` or ``"cauchy"`` (lm only).
@@ -260,8 +260,8 @@ def calibrate(
 
 @dataclass(frozen=True)
 class Plan:
-    """The ``plan`` job's result: the planned session (:class:`planners.session_plan.SessionPlan`)
-    and, with ``[plan] wrench_N, wrench_Nm``, its loads (:class:`planners.load_design.LoadPlan`)."""
+    """The ``plan`` job's result: the planned session (:class:`optcal.planners.plan.session_plan.SessionPlan`)
+    and, with ``[plan] wrench_N, wrench_Nm``, its loads (:class:`optcal.planners.design.load_design.LoadPlan`)."""
 
     session: object
     loads: object = None
@@ -274,7 +274,7 @@ class Plan:
             return PoseSet(
                 s.setup.chain.joint_names, s.q_rad, labels=tuple(str(i + 1) for i in range(s.n_poses)), source="plan"
             )
-        from planners.plan_files import plan_csv
+        from optcal.planners.plan.plan_files import plan_csv
 
         text = plan_csv(s, self.loads)
         return parse_poses(text, s.setup.chain.joint_names, source="plan", prismatic=s.setup.chain.prismatic)
@@ -287,13 +287,13 @@ class Plan:
 
     def files(self) -> dict:
         """File name -> text: ``plan.csv``, ``plan.json`` and, with a sweep, ``sweep.csv``."""
-        from planners.plan_files import plan_csv, sweep_csv
+        from optcal.planners.plan.plan_files import plan_csv, sweep_csv
 
         out = {"plan.csv": plan_csv(self.session, self.loads), "plan.json": json_text(self.to_json())}
         if self.session.sweep is not None:
             out["sweep.csv"] = sweep_csv(self.session)
         if self.session.session is not None:
-            from planners.session_export import session_files
+            from optcal.planners.session.session_export import session_files
 
             out.update(session_files(self.session.session))
         return out
@@ -306,7 +306,7 @@ class Plan:
         return write_output_set(out_dir, self.files(), self.inputs)
 
     def render_report(self):
-        from reports.plan_report import render_plan_report
+        from optcal.reports.plan_report import render_plan_report
 
         return render_plan_report(self.session)
 
@@ -316,7 +316,7 @@ class Plan:
         return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
-        from .summary import plan_summary
+        from optcal.app.summary import plan_summary
 
         text = plan_summary(self.session)
         kept = self.session.kept
@@ -327,7 +327,7 @@ class Plan:
                 f"{self.session.n_poses} new poses planned{start}"
             )
         if self.session.session is not None:
-            from planners.session_export import session_summary
+            from optcal.planners.session.session_export import session_summary
 
             text += "\n" + session_summary(self.session.session)
         return text
@@ -356,7 +356,7 @@ def plan(
     False: poses only); ``keep``: poses already measured (a pose list or measurement file,
     or a :class:`PoseSet`), forced into the design: ``n_poses`` new poses are planned after them.
     """
-    from planners.session_plan import plan_session
+    from optcal.planners.plan.session_plan import plan_session
 
     setup = _setup(setup)
     test_set = None if test_poses is None else _poses(test_poses, setup)
@@ -375,12 +375,12 @@ def plan(
         session=session,
         keep_q_rad=kept,
     )
-    from planners.plan_settings import plan_settings
+    from optcal.planners.plan.plan_settings import plan_settings
 
     settings = plan_settings(setup)
     loads = None
     if settings.plans_loads:
-        from planners.load_design import plan_session_loads
+        from optcal.planners.design.load_design import plan_session_loads
 
         loads = plan_session_loads(setup, planned.q_rad, planned.q_measurer_rad, settings, test_poses=test_set)
     return Plan(planned, loads)
@@ -394,7 +394,7 @@ class SessionCheck:
     inputs: tuple[str, ...] = ()
 
     def files(self) -> dict:
-        from planners.session_export import session_files
+        from optcal.planners.session.session_export import session_files
 
         return session_files(self.session)
 
@@ -402,14 +402,14 @@ class SessionCheck:
         return write_output_set(out_dir, self.files(), self.inputs)
 
     def summary(self) -> str:
-        from planners.session_export import session_summary
+        from optcal.planners.session.session_export import session_summary
 
         return session_summary(self.session)
 
 
 def check_session(setup, poses) -> SessionCheck:
     """Check a pose list's order as a session (``optcal plan --check``); a SessionError names the first bad move."""
-    from planners.session_chaining import check_session as _check
+    from optcal.planners.session.session_chaining import check_session as _check
 
     setup = _setup(setup)
     pose_set = _poses(poses, setup)
@@ -421,7 +421,7 @@ def check_session(setup, poses) -> SessionCheck:
 
 @dataclass(frozen=True)
 class Score:
-    """The ``score`` job's result: the scored dataset (:class:`planners.dataset_score.DatasetScore`)."""
+    """The ``score`` job's result: the scored dataset (:class:`optcal.planners.scoring.dataset_score.DatasetScore`)."""
 
     score: object
     poses: PoseSet
@@ -450,7 +450,7 @@ class Score:
         return write_output_set(out_dir, self.files(), self.inputs)
 
     def render_report(self):
-        from reports.score_report import render_score_report
+        from optcal.reports.score_report import render_score_report
 
         return render_score_report(self.score, setup=self.score.setup, poses=self.poses)
 
@@ -460,7 +460,7 @@ class Score:
         return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
-        from .summary import score_summary
+        from optcal.app.summary import score_summary
 
         return score_summary(self.score)
 
@@ -477,7 +477,7 @@ def score(
     allow_duplicates: bool = False,
 ) -> Score:
     """Score a pose list or measurement file (``optcal score``): precision, gaps, poses to add."""
-    from planners.dataset_score import score_dataset
+    from optcal.planners.scoring.dataset_score import score_dataset
 
     setup = _setup(setup)
     poses = _poses(data, setup)
@@ -532,7 +532,7 @@ class Simulation:
 def simulate(setup, poses, *, truth, seed: int = 0, position_only: bool = False) -> Simulation:
     """Synthetic measurements of ``poses`` (a pose list, :class:`PoseSet` or :class:`Plan`) on ``truth``.
 
-    ``truth``: a truth file (TOML) or a :class:`~optcal.simulation.Truth`.
+    ``truth``: a truth file (TOML) or a :class:`~optcal.synthetic.simulation.Truth`.
     """
     setup = _setup(setup)
     pose_set = _poses(poses, setup)
@@ -548,7 +548,7 @@ def simulate(setup, poses, *, truth, seed: int = 0, position_only: bool = False)
 @dataclass(frozen=True)
 class Comparison:
     """The ``compare`` job's result: two calibrations compared
-    (:class:`~optcal.calibration_comparison.CalibrationComparison`)."""
+    (:class:`~optcal.results.calibration_comparison.CalibrationComparison`)."""
 
     comparison: CalibrationComparison
     inputs: tuple[str, ...] = ()
@@ -564,7 +564,7 @@ class Comparison:
         return write_output_set(out_dir, self.files(), self.inputs)
 
     def summary(self) -> str:
-        from .summary import comparison_summary
+        from optcal.app.summary import comparison_summary
 
         return comparison_summary(self.comparison)
 

@@ -15,15 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic_write import json_text
-from ..calibration import calibrate as _calibrate
-from ..calibration_result import CalibrationResult
-from ..errors import DataError
-from ..measurement_file import PoseSet, write_pose_list_text
-from ..sessions import pose_sessions
-from ..setup_file import Setup
-from .jobs import _no_copies, _poses, _setup
-from .output_set import write_output_set
+from optcal.app.jobs import _no_copies, _poses, _setup
+from optcal.app.output_set import write_output_set
+from optcal.errors import DataError
+from optcal.files.atomic_write import json_text
+from optcal.files.measurement_file import PoseSet, write_pose_list_text
+from optcal.files.setup_file import Setup
+from optcal.identification.sessions import pose_sessions
+from optcal.results.calibration_result import CalibrationResult
+from optcal.solvers.calibration import calibrate as _calibrate
 
 __all__ = ["NextPoses", "next_poses"]
 
@@ -34,7 +34,7 @@ class NextPoses:
 
     Attributes:
         setup: the setup; poses: the measured poses; calibration: their calibration (lm, the setup's datum).
-        next: the next best poses and the stopping rule (:class:`planners.next_best_poses.NextBest`).
+        next: the next best poses and the stopping rule (:class:`optcal.planners.scoring.next_best_poses.NextBest`).
     """
 
     setup: Setup
@@ -96,7 +96,7 @@ class NextPoses:
 
 def next_poses(setup, data, *, n_next: int = 1, pool: int = 20000, seed: int = 0, allow_duplicates: bool = False):
     """Calibrate the measured poses ``data`` (lm, datum rule), then the ``n_next`` best next poses (``optcal next``)."""
-    from planners.next_best_poses import next_best_poses
+    from optcal.planners.scoring.next_best_poses import next_best_poses
 
     setup = _setup(setup)
     poses = _poses(data, setup, require_measurements=True)

@@ -32,7 +32,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..errors import OutputError
+from optcal.errors import OutputError
 
 __all__ = ["LOCK_NAME", "MANIFEST_NAME", "OutputSet", "write_output_set"]
 

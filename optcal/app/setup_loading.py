@@ -1,25 +1,25 @@
 """Load a setup with every table checked: the core's and those the planner owns.
 
-The core (:func:`optcal.setup_file.load_setup`) reads the robots, frames,
+The core (:func:`optcal.files.setup_file.load_setup`) reads the robots, frames,
 priors and noise and keeps the planner's tables as written; this loader also
-runs the planner's checks (:func:`planners.plan_settings.plan_settings`, the ``[session]`` table's
-:func:`planners.session_settings.parse_session`), so
+runs the planner's checks (:func:`optcal.planners.plan.plan_settings.plan_settings`, the ``[session]`` table's
+:func:`optcal.planners.session.session_settings.parse_session`), so
 a mistake anywhere in the file is reported before any work, by every command.
 """
 
 from __future__ import annotations
 
-from ..setup_file import Setup
-from ..setup_file import load_setup as _load_core
-from ..setup_file import parse_setup as _parse_core
+from optcal.files.setup_file import Setup
+from optcal.files.setup_file import load_setup as _load_core
+from optcal.files.setup_file import parse_setup as _parse_core
 
 __all__ = ["check_setup", "load_setup", "parse_setup"]
 
 
 def check_setup(setup: Setup) -> Setup:
     """Run the planner's checks of ``setup``'s tables; returns ``setup``."""
-    from planners.plan_settings import plan_settings
-    from planners.session_settings import parse_session
+    from optcal.planners.plan.plan_settings import plan_settings
+    from optcal.planners.session.session_settings import parse_session
 
     plan_settings(setup)
     if setup.measurer is not None and "session" in setup.raw:

@@ -1,19 +1,19 @@
 """Human-readable summaries of results (the command line prints these).
 
 The judgements in them (is the noise model consistent, ...) come from the
-same rules as the reports' verdicts (:mod:`optcal.noise_check`, :mod:`reports.verdict`).
+same rules as the reports' verdicts (:mod:`optcal.results.noise_check`, :mod:`optcal.reports.verdict`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..calibration_result import STD_KINDS, CalibrationResult, ResidualStats
-from ..compliance_result import compliance_lines
-from ..noise_check import CHI2_HIGH
-from ..parameters import FRAME_COMPONENTS
-from ..solvers.two_step_valley import valley_note
-from ..units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
+from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
+from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.results.calibration_result import STD_KINDS, CalibrationResult, ResidualStats
+from optcal.results.compliance_result import compliance_lines
+from optcal.results.noise_check import CHI2_HIGH
+from optcal.solvers.two_step_valley import valley_note
 
 __all__ = ["calibration_summary", "comparison_summary", "holdout_summary", "plan_summary", "score_summary"]
 
@@ -219,7 +219,7 @@ def plan_summary(plan) -> str:
 
 
 def holdout_summary(holdout) -> str:
-    """The held-out validation table (:class:`optcal.holdout.HoldoutValidation`): fit and prediction per level."""
+    """The held-out validation table (:class:`optcal.results.holdout.HoldoutValidation`): fit and prediction per level."""
     lines = [
         f"Held-out validation: {holdout.n_test} of {holdout.n_train + holdout.n_test} poses held out "
         f"(seed {holdout.seed})",
@@ -242,7 +242,7 @@ def holdout_summary(holdout) -> str:
 
 
 def score_summary(score) -> str:
-    """The score summary (:class:`planners.dataset_score.DatasetScore`): what the data determine, how well, what to add."""
+    """The score summary (:class:`optcal.planners.scoring.dataset_score.DatasetScore`): what the data determine, how well, what to add."""
     ident, crit = score.identifiability, score.criteria
     reg = score.information.problem.parameters
     lines = [

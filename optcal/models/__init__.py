@@ -1,7 +1,7 @@
 """Built-in robot models: URDF files shipped as package data plus a registry entry.
 
 Robots are data, not code. Every model, built-in or a user's URDF, goes
-through the same loader (:func:`optcal.chain.load_chain`).
+through the same loader (:func:`optcal.kinematics.chain.load_chain`).
 """
 
 from __future__ import annotations

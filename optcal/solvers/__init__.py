@@ -7,9 +7,9 @@
 
 from __future__ import annotations
 
-from .covariance import finish_result
-from .lm import solve_lm
-from .two_step import solve_two_step
+from optcal.solvers.covariance import finish_result
+from optcal.solvers.lm import solve_lm
+from optcal.solvers.two_step import solve_two_step
 
 __all__ = ["SOLVERS", "finish_result", "solve_lm", "solve_two_step"]
 

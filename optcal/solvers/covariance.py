@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..calibration_result import CalibrationResult, SolverReport, residual_stats
-from ..errors import ArgumentError, SolverError
-from ..identifiability import Identifiability
-from ..identification_problem import IdentificationProblem
-from ..outliers import loss_weights, outlier_report, studentised_outliers, studentised_statistic
-from ..stacked_qr import is_large, pose_chunks, stacked_r
-from ..units import m_to_mm, rad_to_deg
+from optcal.errors import ArgumentError, SolverError
+from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.identification.identifiability import Identifiability
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.stacked_qr import is_large, pose_chunks, stacked_r
+from optcal.results.calibration_result import CalibrationResult, SolverReport, residual_stats
+from optcal.results.outliers import loss_weights, outlier_report, studentised_outliers, studentised_statistic
 
 __all__ = ["STD_FROM", "finish_result"]
 
@@ -50,7 +50,7 @@ def finish_result(
     With a robust ``loss`` the rows are weighted by the loss's IRLS weights at
     the solution (a gross outlier then carries almost no information).
 
-    ``stacked`` (default: above :data:`~optcal.stacked_qr.DENSE_MAX_ROWS` data rows)
+    ``stacked`` (default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows)
     takes the same quantities from the R factor of ``[J r]`` accumulated over pose
     chunks (``r_factor``, when the solver has it at ``x``), never the whole Jacobian.
     """
@@ -146,7 +146,7 @@ def finish_result(
 
 
 def _chunked_outliers(problem: IdentificationProblem, x, est, C_est: np.ndarray, loss: str):
-    """:func:`~optcal.outliers.studentised_outliers` of all poses, one pose chunk at a time."""
+    """:func:`~optcal.results.outliers.studentised_outliers` of all poses, one pose chunk at a time."""
     t = []
     for part in pose_chunks(problem):
         r_raw = part.data_residual(x)

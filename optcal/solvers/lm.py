@@ -11,14 +11,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..calibration_result import CalibrationResult
-from ..errors import ArgumentError
-from ..identifiability import Identifiability, analyse_identifiability
-from ..identification_problem import IdentificationProblem
-from ..outliers import LOSSES, loss_weights
-from ..stacked_qr import is_large
-from .covariance import finish_result
-from .lm_stacked import solve_stacked
+from optcal.errors import ArgumentError
+from optcal.identification.identifiability import Identifiability, analyse_identifiability
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.stacked_qr import is_large
+from optcal.results.calibration_result import CalibrationResult
+from optcal.results.outliers import LOSSES, loss_weights
+from optcal.solvers.covariance import finish_result
+from optcal.solvers.lm_stacked import solve_stacked
 
 __all__ = ["solve_lm"]
 
@@ -48,7 +48,7 @@ def solve_lm(
             ``"cauchy"`` (scipy TRF) on the data rows, scale ``ROBUST_SCALE`` sigma.
         stacked: solve on the R factor accumulated over pose chunks
             (:mod:`.lm_stacked`, memory of one chunk) instead of MINPACK on the dense
-            Jacobian; default: above :data:`~optcal.stacked_qr.DENSE_MAX_ROWS` data rows
+            Jacobian; default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows
             with the linear loss (robust losses always take the dense path).
     """
     if loss not in LOSSES:

@@ -1,7 +1,7 @@
 """Levenberg-Marquardt on the stacked R factor, for data sets too large for a dense Jacobian.
 
 Each iteration accumulates the R factor of ``[J r]`` over pose chunks
-(:func:`optcal.stacked_qr.stacked_r`) and takes the damped step
+(:func:`optcal.identification.stacked_qr.stacked_r`) and takes the damped step
 
     min_d |R_J d + c|^2 + lambda |D d|^2
 
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..identification_problem import IdentificationProblem
-from ..stacked_qr import stacked_r
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.stacked_qr import stacked_r
 
 __all__ = ["STOP_STEP", "WARM_START_POSES", "StackedSolution", "solve_stacked"]
 

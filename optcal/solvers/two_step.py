@@ -40,18 +40,25 @@ import dataclasses
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..calibration_result import CalibrationResult
-from ..datum import to_datum
-from ..errors import OptcalError, SetupError
-from ..forward_kinematics import fk, fk_jacobian
-from ..identifiability import Identifiability, analyse_identifiability
-from ..identification_problem import IdentificationProblem
-from ..initialisation import initial_frames
-from ..rigid_motion import adjoint_inverse, exp_so3, inverse_transform, log_so3, project_so3, skew
-from ..units import rad_to_deg
-from .covariance import finish_result
-from .two_step_equations import fixed_point_covariance
-from .two_step_valley import valley_covariance
+from optcal.errors import OptcalError, SetupError
+from optcal.files.units import rad_to_deg
+from optcal.identification.datum import to_datum
+from optcal.identification.identifiability import Identifiability, analyse_identifiability
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.initialisation import initial_frames
+from optcal.kinematics.forward_kinematics import fk, fk_jacobian
+from optcal.kinematics.rigid_motion import (
+    adjoint_inverse,
+    exp_so3,
+    inverse_transform,
+    log_so3,
+    project_so3,
+    skew,
+)
+from optcal.results.calibration_result import CalibrationResult
+from optcal.solvers.covariance import finish_result
+from optcal.solvers.two_step_equations import fixed_point_covariance
+from optcal.solvers.two_step_valley import valley_covariance
 
 __all__ = ["SPURIOUS_STEP_OVER_STD", "solve_two_step"]
 
@@ -162,7 +169,7 @@ def _std_change_per_sigma(problem, x, cov, own) -> float:
 
 
 def _closed_form_start(problem: IdentificationProblem) -> np.ndarray | None:
-    """The parameters of the closed-form frames from the data (:mod:`optcal.initialisation`), or None."""
+    """The parameters of the closed-form frames from the data (:mod:`optcal.identification.initialisation`), or None."""
     if not problem.use_orientation:
         return None
     try:

@@ -27,9 +27,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..forward_kinematics import fk_jacobian
-from ..identification_problem import IdentificationProblem
-from ..rigid_motion import adjoint_inverse, exp_so3, skew
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.kinematics.forward_kinematics import fk_jacobian
+from optcal.kinematics.rigid_motion import adjoint_inverse, exp_so3, skew
 
 __all__ = ["fixed_point_covariance", "fixed_point_equations", "fixed_point_sensitivity", "solve_fixed_points"]
 

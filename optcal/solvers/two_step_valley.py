@@ -44,8 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..identification_problem import IdentificationProblem
-from .two_step_equations import fixed_point_sensitivity, solve_fixed_points
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.solvers.two_step_equations import fixed_point_sensitivity, solve_fixed_points
 
 __all__ = ["FIRST_ORDER_BAND", "VALLEY_T_MAX", "ValleyCovariance", "valley_covariance", "valley_note"]
 

@@ -1,0 +1,1 @@
+"""The identification problem: parameters, the noise-weighted stacked regression, identifiability, the datum, sessions, observability."""

@@ -1,0 +1,100 @@
+"""The R factor of the stacked regression ``[J r]``, accumulated over pose chunks.
+
+For the weighted Jacobian ``J`` (m x k, m = N · rows_per_pose + priors) of
+some parameter columns and the weighted residual ``r`` (m,), the upper
+triangular R factor of ``[J r]`` ((k + 1) x (k + 1)) holds everything least
+squares needs:
+
+    R = [[R_J, c], [0, rho]],   J = Q R_J,   Q^T r = c,   |r|^2 = |c|^2 + rho^2
+
+so ``J^T J = R_J^T R_J``, the singular values and right singular vectors of
+``J`` are those of ``R_J``, and ``J^T r = R_J^T c``. It is built chunk by
+chunk, ``R <- R factor of [R; J_chunk r_chunk]``, so a large data set's
+Jacobian (10^6 poses: 6·10^6 x 16) is never in memory; only one chunk of
+:data:`CHUNK_POSES` poses is. Orthogonal updates: as accurate as a QR of the
+whole matrix (no squared condition number, unlike summing ``J^T J``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.results.outliers import loss_weights
+
+__all__ = ["CHUNK_POSES", "DENSE_MAX_ROWS", "is_large", "pose_chunks", "stacked_r"]
+
+CHUNK_POSES = 20_000  # poses per chunk: 20000 x 6 rows x 19 columns x 8 B = 18 MB per block
+# Above this many data rows (10000 full poses) the lm solver, its covariance and the
+# identifiability analysis work on the stacked R factor instead of the dense Jacobian
+# (which at 10^6 poses would take 0.9 GB, and MINPACK copies it).
+DENSE_MAX_ROWS = 60_000
+
+
+def is_large(problem: IdentificationProblem) -> bool:
+    """Whether ``problem`` has more than :data:`DENSE_MAX_ROWS` data rows (the stacked path)."""
+    return problem.n_data_rows > DENSE_MAX_ROWS
+
+
+def pose_chunks(
+    problem: IdentificationProblem, chunk_poses: int | None = None
+) -> Iterator[IdentificationProblem]:
+    """The problem restricted to consecutive blocks of ``chunk_poses`` (default
+    :data:`CHUNK_POSES`) poses (views, no copies)."""
+    chunk_poses = CHUNK_POSES if chunk_poses is None else chunk_poses
+    for a in range(0, problem.n_poses, chunk_poses):
+        yield problem.pose_block(a, a + chunk_poses)
+
+
+def _triangular(A: np.ndarray) -> np.ndarray:
+    return np.linalg.qr(A, mode="r") if A.shape[0] > A.shape[1] else A
+
+
+def stacked_r(
+    problem: IdentificationProblem,
+    x,
+    columns=None,
+    loss: str = "linear",
+    with_priors: bool = True,
+    with_residual: bool = True,
+    chunk_poses: int | None = None,
+) -> np.ndarray:
+    """The R factor of ``[J r]`` (or of ``J`` alone) at parameters ``x``.
+
+    Args:
+        x: (n,) parameters [SI].
+        columns: indices of the Jacobian's columns (default: all n parameters).
+        loss: rows weighted by :func:`~optcal.results.outliers.loss_weights` of the data residuals
+            (``"linear"``: unweighted), as the robust IRLS solve weights them.
+        with_priors: append the prior rows (never loss-weighted).
+        with_residual: append the residual column (``(k + 1) x (k + 1)``; else ``k x k``).
+        chunk_poses: poses per chunk (default :data:`CHUNK_POSES`).
+
+    Returns:
+        (k + 1, k + 1) upper triangular (rows beyond the data are zero-padded
+        when there are fewer rows than columns), k = ``len(columns)``.
+    """
+    x = np.asarray(x, dtype=float)
+    cols = np.arange(problem.n_parameters) if columns is None else np.asarray(columns, dtype=int)
+    width = cols.size + int(with_residual)
+    R = np.zeros((0, width))
+    for part in pose_chunks(problem, chunk_poses):
+        J = part.data_jacobian(x)[:, cols]
+        if with_residual or loss != "linear":
+            r = part.data_residual(x)
+            w = loss_weights(r, loss)
+            if loss != "linear":
+                J *= w[:, None]
+            block = np.column_stack([J, r * w]) if with_residual else J
+        else:
+            block = J
+        R = _triangular(np.vstack([R, block]))
+    if with_priors and problem.prior_index.size:
+        P = problem.prior_jacobian()[:, cols]
+        block = np.column_stack([P, problem.prior_residual(x)]) if with_residual else P
+        R = _triangular(np.vstack([R, block]))
+    if R.shape[0] < width:
+        R = np.vstack([R, np.zeros((width - R.shape[0], width))])
+    return R

@@ -1,0 +1,138 @@
+"""The calibrated model out: ``offsets.csv`` for a controller and ``calibrated.urdf``.
+
+``calibrated.urdf`` is a kinematic URDF of the calibrated chain: a root link
+for the measuring arm's base (``world``), the calibrated base as a fixed
+joint, each joint's offset folded into its origin (``origin · Rot(axis, dq)``, or
+``origin · Trans(axis · dq)`` for a prismatic joint, which stays prismatic), so the
+joint variable is the encoder reading q, and the calibrated tool as a
+fixed joint to a ``tool`` link. Joint limits are kept as given (in encoder
+terms). Visual and collision geometry are not carried over.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from optcal.errors import ModelError
+from optcal.files.measurement_file import format_float
+from optcal.files.units import transform_to_xyz_rpy
+from optcal.kinematics.chain import Chain
+from optcal.kinematics.rigid_motion import exp_so3
+from optcal.results.calibration_result import CalibrationResult
+
+__all__ = ["calibrated_urdf", "offsets_csv"]
+
+
+def offsets_csv(result: CalibrationResult) -> str:
+    """CSV ``joint, offset_deg, std_deg, determined_by`` (t = q + offset; empty std = undetermined).
+
+    A chain with prismatic joints gets two more columns, ``offset_mm, std_mm``, filled on
+    their rows (the deg columns are then empty there, and the reverse on revolute rows).
+    """
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    reg = result.problem.parameters
+    idx = reg.group_indices("offset")
+    slides = any(reg[i].kind == "length" for i in idx)
+    w.writerow(
+        ["joint", "offset_deg", "std_deg", "determined_by"] + (["offset_mm", "std_mm"] if slides else [])
+    )
+    for i in idx:
+        std = result.std[i]
+        shown = [
+            format_float(result.x[i] * reg[i].to_display),
+            format_float(std * reg[i].to_display) if np.isfinite(std) else "",
+        ]
+        angle = reg[i].kind == "angle"
+        row = [reg[i].joint, *(shown if angle else ["", ""]), result.identifiability.determined_by[i]]
+        w.writerow(row + ((["", ""] if angle else shown) if slides else []))
+    return out.getvalue()
+
+
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-/]*\Z")  # URDF names optcal writes: no markup, no spaces
+
+
+def _checked_name(name: str, what: str) -> str:
+    """A link, joint or robot name safe to write: URDF-like (letters, digits, ``_ . - /``), else an error."""
+    if not isinstance(name, str) or not _NAME.match(name) or len(name) > 200:
+        raise ModelError(
+            f"{what} name {name!r} cannot be written into the calibrated URDF: use letters, digits and _ . - / "
+            "only (rename it in the model's URDF)"
+        )
+    return name
+
+
+def _origin(parent: ET.Element, T: np.ndarray) -> None:
+    xyz, rpy = transform_to_xyz_rpy(T)
+    ET.SubElement(
+        parent, "origin", xyz=" ".join(format_float(v) for v in xyz), rpy=" ".join(format_float(v) for v in rpy)
+    )
+
+
+def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str, T: np.ndarray) -> ET.Element:
+    joint = ET.SubElement(robot, "joint", name=_checked_name(name, "joint"), type=kind)
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=child)
+    _origin(joint, T)
+    return joint
+
+
+def calibrated_urdf(
+    chain: Chain,
+    T_world_base: np.ndarray,
+    T_foot_tool: np.ndarray,
+    offsets_rad,
+    robot_name: str | None = None,
+) -> str:
+    """URDF text of the calibrated chain (see the module docstring).
+
+    Written by an XML writer (every attribute escaped), names checked against
+    URDF-like rules, and the text parsed back before it is returned.
+    """
+    links = list(chain.link_names)
+    if chain.tip_link not in links:
+        links.append(chain.tip_link)
+    world = "world" if "world" not in links else "calibration_world"
+    tool = "tool" if "tool" not in links else "calibration_tool"
+    name = robot_name or f"{chain.name.removesuffix('.urdf')}_calibrated".replace(" ", "_")
+    robot = ET.Element("robot", name=_checked_name(name, "robot"))
+    robot.append(ET.Comment(f" calibrated by optcal from {chain.urdf_path.name!r} ".replace("--", "- -")))
+    for n in [world, *links, tool]:
+        ET.SubElement(robot, "link", name=_checked_name(n, "link"))
+    _joint(robot, "world_to_base", "fixed", world, chain.base_link, T_world_base)
+    offsets = np.asarray(offsets_rad, dtype=float)
+    prismatic = chain.prismatic
+    for k, joint_name in enumerate(chain.joint_names):
+        R = np.eye(4)
+        if prismatic[k]:
+            R[:3, 3] = chain.axes[k] * offsets[k]
+        else:
+            R[:3, :3] = exp_so3(chain.axes[k] * offsets[k])
+        kind = "prismatic" if prismatic[k] else "revolute"
+        joint = _joint(
+            robot, joint_name, kind, chain.link_names[k], chain.link_names[k + 1], chain.placements[k] @ R
+        )
+        ET.SubElement(joint, "axis", xyz=" ".join(format_float(v) for v in chain.axes[k]))
+        ET.SubElement(
+            joint,
+            "limit",
+            lower=format_float(chain.lower_rad[k]),
+            upper=format_float(chain.upper_rad[k]),
+            effort="100",
+            velocity="1",
+        )
+    last = chain.link_names[-1]
+    if chain.tip_link != last:
+        _joint(robot, "last_to_tip", "fixed", last, chain.tip_link, chain.T_last_tip)
+    _joint(robot, "tip_to_tool", "fixed", chain.tip_link, tool, T_foot_tool)
+    ET.indent(robot, space="  ")
+    text = '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+    parsed = ET.fromstring(text)  # what we write must read back as the robot we built
+    if parsed.tag != "robot" or len(parsed.findall("joint")) != len(robot.findall("joint")):
+        raise ModelError("the calibrated URDF did not parse back as written (please report it)")
+    return text

@@ -1,0 +1,428 @@
+"""The result of a calibration: estimates, uncertainties, residuals, convergence, JSON.
+
+Schema ``optcal.calibration/2`` (written by ``optcal calibrate`` as
+``calibration.json``); see the README for every field.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optcal.files.frame_names import FrameNames, frame_names
+from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
+from optcal.identification.identifiability import Identifiability
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.results.noise_check import NoiseCheck, noise_check
+from optcal.results.outliers import ROBUST_SCALE, OutlierReport
+
+__all__ = [
+    "JSON_MAX_POSES",
+    "POSE_RESIDUALS_FILE",
+    "SCHEMA",
+    "STD_KINDS",
+    "CalibrationResult",
+    "ResidualStats",
+    "SolverReport",
+    "residual_stats",
+]
+
+SCHEMA = "optcal.calibration/2"
+# Per-pose arrays (residuals after, outlier statistics) go into the JSON up to this many
+# poses; above it into POSE_RESIDUALS_FILE beside it, which the JSON names (10^6 poses
+# would make an 80 MB JSON).
+JSON_MAX_POSES = 10_000
+POSE_RESIDUALS_FILE = "pose_residuals.csv"
+RPY_SINGULAR_DEG = 1.0  # |pitch| this close to 90 deg: rpy angles are ill-defined, read the matrix
+
+# What a reported std is: one of these, named in the result, its JSON, summary and report.
+STD_KINDS = {
+    "cramer_rao": "Cramér–Rao: (JᵀJ)⁻¹ of the joint problem under the noise model",
+    "residual_scaled": "Cramér–Rao scaled by chi2/dof (noise taken from the residuals)",
+    "robust": "(JᵀWJ)⁻¹ with the robust loss's weights at the solution",
+    "two_step_own": "the two-step estimator's own covariance (first order, its flat valley by a score-type "
+    "interval; not the joint problem's)",
+    "none": "no stds: the solver did not reach a fixed point",
+}
+
+
+@dataclass(frozen=True)
+class ResidualStats:
+    """Per-pose residual norms: position [mm] and orientation angle [deg].
+
+    Attributes:
+        position_mm: (N,) ``|p_model - p_measured|``.
+        orientation_deg: (N,) angle of ``R_measured^T R_model``, or None (position-only).
+    """
+
+    position_mm: np.ndarray
+    orientation_deg: np.ndarray | None
+
+    @staticmethod
+    def _summary(v: np.ndarray) -> dict:
+        return {"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max())}
+
+    def to_json(self) -> dict:
+        out = {"position_mm": self._summary(self.position_mm)}
+        out["orientation_deg"] = None if self.orientation_deg is None else self._summary(self.orientation_deg)
+        return out
+
+
+def residual_stats(problem: IdentificationProblem, x) -> ResidualStats:
+    """Residual norms of ``problem`` at parameters ``x``.
+
+    With several markers a pose's position residual is the rms over its measured
+    markers of ``|p_model - p_measured|``.
+    """
+    e_pos, e_ori = problem.pose_errors(x)
+    seen = problem.marker_seen.sum(axis=1)
+    pos = m_to_mm(np.sqrt(np.sum(e_pos**2, axis=1) / seen))
+    ori = rad_to_deg(np.linalg.norm(e_ori, axis=1)) if problem.use_orientation else None
+    return ResidualStats(pos, ori)
+
+
+@dataclass(frozen=True)
+class SolverReport:
+    """How the solver ended. ``converged`` is checked, never assumed.
+
+    Attributes:
+        converged: solver status OK and a final Gauss-Newton step below
+            ``1e-3`` of every parameter's std.
+        status: the backend's status code; message: its words.
+        n_evaluations: residual evaluations; n_jacobians: Jacobian evaluations.
+        final_step_over_std: max over parameters of |GN step at the solution| / std.
+        optimality: infinity norm of the gradient at the solution.
+    """
+
+    method: str
+    converged: bool
+    status: int
+    message: str
+    n_evaluations: int
+    n_jacobians: int
+    final_step_over_std: float
+    optimality: float
+    iterations: int | None = None
+
+    def to_json(self) -> dict:
+        return {
+            "status": self.status,
+            "message": self.message,
+            "n_evaluations": self.n_evaluations,
+            "n_jacobians": self.n_jacobians,
+            "iterations": self.iterations,
+            "final_step_over_std": self.final_step_over_std,
+            "optimality": self.optimality,
+        }
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """A solved calibration.
+
+    Attributes:
+        problem: the identification problem it solved.
+        identifiability: rank, datum and what determines each parameter.
+        x: (n,) estimate, SI, registry order (convention-held and fixed entries at 0).
+        std: (n,) 1-sigma, SI; NaN where nothing determines it, 0 where fixed.
+        covariance: (n, n) SI; NaN rows/columns where not estimated.
+        solver: the :class:`SolverReport`.
+        before, after: residuals at the nominal start and at the estimate.
+        noise_position_mm, noise_orientation_deg: noise estimated from the residuals.
+        chi2_per_dof: weighted RSS / degrees of freedom (≈ 1 when the noise model fits).
+        std_from: ``"model"`` (noise model, Cramér-Rao) or ``"residuals"`` (scaled by chi2/dof).
+        x0: (n,) where the solver started.
+        start: how the start was found (words).
+        outliers: studentised pose residuals and the flagged poses.
+        loss: ``"linear"`` or the robust loss used.
+        extra: method-specific entries of calibration.json (the two-step's).
+        words: what to call the robots and frames (set by :func:`optcal.solvers.calibration.calibrate`).
+        std_kind: what ``std`` and ``covariance`` are, a key of :data:`STD_KINDS`.
+    """
+
+    problem: IdentificationProblem
+    identifiability: Identifiability
+    x: np.ndarray
+    std: np.ndarray
+    covariance: np.ndarray
+    solver: SolverReport
+    before: ResidualStats
+    after: ResidualStats
+    noise_position_mm: float
+    noise_orientation_deg: float | None
+    chi2_per_dof: float
+    std_from: str = "model"
+    x0: np.ndarray | None = None
+    start: str = "the setup's nominal base and tool, zero offsets"
+    outliers: OutlierReport | None = None
+    loss: str = "linear"
+    std_kind: str = "cramer_rao"
+    extra: dict = field(default_factory=dict)
+    words: FrameNames | None = None
+
+    @property
+    def frame_names(self) -> FrameNames:
+        """What to call the robots and frames (from the setup; the measurer unnamed without it)."""
+        return self.words if self.words is not None else frame_names(self.problem.chain)
+
+    @property
+    def converged(self) -> bool:
+        return self.solver.converged
+
+    @property
+    def dof(self) -> int:
+        """Residual degrees of freedom: data and prior rows minus estimated parameters."""
+        n_est = int(np.count_nonzero(self.identifiability.estimated))
+        return max(self.problem.n_data_rows + len(self.problem.prior_index) - n_est, 1)
+
+    @property
+    def noise_check(self) -> NoiseCheck:
+        """Does the noise model fit the residuals (:mod:`optcal.results.noise_check`, the one rule)."""
+        return noise_check(self.chi2_per_dof, self.dof)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.problem.parameters.names
+
+    def value(self, name: str) -> float:
+        """Estimate of one parameter in SI (rad, m)."""
+        return float(self.x[self.problem.parameters.index(name)])
+
+    def std_of(self, name: str) -> float:
+        """1-sigma of one parameter in SI (NaN where undetermined)."""
+        return float(self.std[self.problem.parameters.index(name)])
+
+    def frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Calibrated ``(T_world_base, T_foot_tool)`` (one session; else :meth:`frame_list`)."""
+        return self.problem.frames(self.x)
+
+    def frame_list(self) -> list[tuple[str, str, str, np.ndarray]]:
+        """Every calibrated frame: ``(parameter prefix, group, session, T (4, 4))``, e.g.
+        ``("base.day1", "base", "day1", T_world_base)``; one base and one tool for one session."""
+        p = self.problem
+        T_wb, T_ft = p.session_frames(self.x)
+        sessions = p.session_names or ("",)
+        out = []
+        for group, Ts in (("base", T_wb), ("tool", T_ft)):
+            own = len(Ts) > 1
+            for s, T in enumerate(Ts):
+                name = sessions[s] if own else ""
+                out.append((f"{group}.{name}" if name else group, group, name, T))
+        return out
+
+    def session_residuals(self) -> dict[str, tuple[ResidualStats, ResidualStats]]:
+        """Session name -> residuals ``(before, after)`` of its poses (several sessions only)."""
+        p = self.problem
+        out = {}
+        for s, name in enumerate(p.session_names):
+            rows = p.session_index == s
+            out[name] = tuple(
+                ResidualStats(r.position_mm[rows], None if r.orientation_deg is None else r.orientation_deg[rows])
+                for r in (self.before, self.after)
+            )
+        return out
+
+    def robot(self) -> dict:
+        """What was calibrated (``robot`` in calibration.json, checked by ``optcal compare``)."""
+        chain, words = self.problem.chain, self.frame_names
+        return {
+            "limb": words.limb,
+            "joints": list(chain.joint_names),
+            "joint_types": ["prismatic" if v else "revolute" for v in chain.prismatic],
+            "base_link": chain.base_link,
+            "tip_link": chain.tip_link,
+            "measurer": words.measurer,
+        }
+
+    def correlation(self) -> tuple[tuple[str, ...], np.ndarray]:
+        """Names and correlation matrix of the parameters with a (non-zero) std."""
+        est = np.flatnonzero(np.isfinite(self.std) & (self.std > 0))
+        C = self.covariance[np.ix_(est, est)]
+        d = np.sqrt(np.diag(C))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            R = C / np.outer(d, d)
+        return tuple(self.names[i] for i in est), R
+
+    def outlier_poses(self) -> list[dict]:
+        """The flagged poses, worst first: label, residuals, statistic, p-value."""
+        if self.outliers is None:
+            return []
+        rows = []
+        for i in np.flatnonzero(self.outliers.flagged):
+            ori = self.after.orientation_deg
+            rows.append(
+                {
+                    "pose": self.problem.pose_labels[i],
+                    "index": int(i),
+                    "position_mm": float(self.after.position_mm[i]),
+                    "orientation_deg": None if ori is None else float(ori[i]),
+                    "statistic": float(self.outliers.statistic[i]),
+                    "p_value": float(self.outliers.p_value[i]),
+                }
+            )
+        return sorted(rows, key=lambda r: -r["statistic"])
+
+    @property
+    def per_pose_in_json(self) -> bool:
+        """Whether the per-pose arrays are in :meth:`to_json` (at most :data:`JSON_MAX_POSES`
+        poses), else in :meth:`pose_residuals_csv`."""
+        return self.problem.n_poses <= JSON_MAX_POSES
+
+    def pose_residuals_csv(self) -> str:
+        """``pose_residuals.csv``: one row per pose (label, residuals after [mm, deg], outlier
+        statistic and p-value; empty cells where there are none)."""
+        ori = self.after.orientation_deg
+        out = self.outliers
+        columns = {"pose": np.asarray(self.problem.pose_labels, dtype=object)}
+        columns["position_mm"] = _numbers(self.after.position_mm)
+        columns["orientation_deg"] = _numbers(ori) if ori is not None else _empty(self.problem.n_poses)
+        columns["outlier_statistic"] = _numbers(out.statistic) if out is not None else _empty(self.problem.n_poses)
+        columns["outlier_p_value"] = _numbers(out.p_value) if out is not None else _empty(self.problem.n_poses)
+        text = io.StringIO()
+        writer = csv.writer(text, lineterminator="\n")  # quotes a label with a comma or a quote
+        writer.writerow(columns)
+        writer.writerows(zip(*columns.values(), strict=True))
+        return text.getvalue()
+
+    def _per_pose_json(self) -> tuple[dict, object]:
+        """``(pose_residuals_after, statistic_per_pose)`` of the JSON: arrays, or the CSV's name."""
+        if not self.per_pose_in_json:
+            ref = {"file": POSE_RESIDUALS_FILE, "n_poses": self.problem.n_poses}
+            return (
+                {**ref, "columns": ["pose", "position_mm", "orientation_deg"]},
+                {**ref, "column": "outlier_statistic"},
+            )
+        after = {
+            "position_mm": [float(v) for v in self.after.position_mm],
+            "orientation_deg": None
+            if self.after.orientation_deg is None
+            else [float(v) for v in self.after.orientation_deg],
+        }
+        stats = None if self.outliers is None else [float(v) for v in self.outliers.statistic]
+        return after, stats
+
+    def _std_display(self, i: int):
+        s = self.std[i]
+        return None if not np.isfinite(s) else float(s * self.problem.parameters[i].to_display)
+
+    def _frame_json(self, prefix: str, T: np.ndarray) -> dict:
+        reg = self.problem.parameters
+        xyz, rpy = transform_to_xyz_rpy(T)
+        idx = [reg.index(f"{prefix}.{c}") for c in FRAME_COMPONENTS]
+        return {
+            "xyz_mm": [float(v) for v in m_to_mm(xyz)],
+            "rpy_deg": [float(v) for v in rad_to_deg(rpy)],
+            "rpy_near_singular": bool(abs(abs(rad_to_deg(rpy[1])) - 90.0) < RPY_SINGULAR_DEG),
+            "rotation_matrix": [[float(v) for v in row] for row in T[:3, :3]],
+            "std_xyz_mm": [self._std_display(i) for i in idx[:3]],
+            "std_rot_deg": [self._std_display(i) for i in idx[3:]],
+            "error_xyz_mm": [float(m_to_mm(self.x[i])) for i in idx[:3]],
+            "error_rot_deg": [float(rad_to_deg(self.x[i])) for i in idx[3:]],
+            "determined_by": [self.identifiability.determined_by[i] for i in idx],
+        }
+
+    def to_json(self) -> dict:
+        """The ``optcal.calibration/2`` document (lengths in mm, angles in deg)."""
+        reg = self.problem.parameters
+        ident = self.identifiability
+        offsets = {}
+        for i in reg.group_indices("offset"):
+            p = reg[i]
+            unit = p.unit  # deg, or mm for a prismatic joint
+            offsets[p.joint] = {
+                f"value_{unit}": float(self.x[i] * p.to_display),
+                f"std_{unit}": self._std_display(i),
+                "identifiable": bool(ident.identifiable[i]),
+                "determined_by": ident.determined_by[i],
+            }
+        params = {}
+        for i, p in enumerate(reg):
+            params[p.name] = {
+                "value": float(self.x[i] * p.to_display),
+                "std": self._std_display(i),
+                "unit": p.unit,
+                "identifiable": bool(ident.identifiable[i]),
+                "determined_by": ident.determined_by[i],
+                "prior_std": None if p.prior_std is None else float(p.prior_std * p.to_display),
+            }
+        names, R = self.correlation()
+        frames = {prefix: self._frame_json(prefix, T) for prefix, _, _, T in self.frame_list()}
+        sessions = {}
+        for s, (name, (before, after)) in enumerate(self.session_residuals().items()):
+            sessions[name] = {
+                "n_poses": int(np.count_nonzero(self.problem.session_index == s)),
+                "base": frames[f"base.{name}"],
+                **({"tool": frames[f"tool.{name}"]} if f"tool.{name}" in frames else {}),
+                "residuals": {"before": before.to_json(), "after": after.to_json()},
+            }
+        per_pose_after, per_pose_statistic = self._per_pose_json()
+        noise = self.problem.noise
+        markers = {}
+        for k, label in enumerate(self.problem.marker_labels):
+            idx = [reg.index(f"marker.{label}.{c}") for c in "xyz"]
+            markers[label] = {
+                "xyz_mm": [float(v) for v in m_to_mm(self.problem.marker_xyz(self.x)[k])],
+                "std_mm": [self._std_display(i) for i in idx],
+                "determined_by": [ident.determined_by[i] for i in idx],
+            }
+        compliance = {}
+        if reg.group_indices("compliance").size:
+            from optcal.results.compliance_result import compliance_json  # it builds on this module
+
+            compliance = {"compliance": compliance_json(self)}
+        return {
+            "schema": SCHEMA,
+            "method": self.solver.method,
+            "converged": self.converged,
+            "offsets": offsets,
+            "robot": self.robot(),
+            **compliance,
+            "base": frames.get("base"),
+            "tool": frames.get("tool"),
+            **({"sessions": sessions} if sessions else {}),
+            **({"markers": markers} if markers else {}),
+            "identifiability": ident.to_json(),
+            "residuals": {"before": self.before.to_json(), "after": self.after.to_json()},
+            "noise_estimate": {
+                "position_mm": self.noise_position_mm,
+                "orientation_deg": self.noise_orientation_deg,
+            },
+            "noise_model": {
+                "position_mm": float(m_to_mm(noise.sigma_position_m)),
+                "orientation_deg": float(rad_to_deg(noise.sigma_orientation_rad)),
+            },
+            "chi2_per_dof": self.chi2_per_dof,
+            "std_from": self.std_from,
+            "std_kind": self.std_kind,
+            "start": self.start,
+            "n_poses": self.problem.n_poses,
+            "orientation_measured": self.problem.use_orientation,
+            "solver": self.solver.to_json(),
+            "loss": {"name": self.loss, "scale_sigma": ROBUST_SCALE if self.loss != "linear" else None},
+            "outliers": self.outlier_poses(),
+            "outlier_test": None
+            if self.outliers is None
+            else {
+                "statistic": f"studentised pose residual, chi-square with {self.outliers.dof} dof",
+                "alpha": self.outliers.alpha,
+                "threshold_p": self.outliers.alpha / self.problem.n_poses,
+                "statistic_per_pose": per_pose_statistic,
+            },
+            "parameters": params,
+            "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
+            "pose_residuals_after": per_pose_after,
+            **self.extra,
+        }
+
+
+def _numbers(v: np.ndarray) -> list[str]:
+    """Shortest round-trip text of each float (as the JSON writes them)."""
+    return list(map(repr, np.asarray(v, dtype=float).tolist()))
+
+
+def _empty(n: int) -> list[str]:
+    return [""] * n

@@ -1,0 +1,245 @@
+"""The quick call: setup + poses in, :class:`CalibrationResult` out.
+
+For the full picture build the problem yourself (:func:`build_problem`),
+inspect it, then call a solver from :mod:`optcal.solvers`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from optcal.errors import ArgumentError, SetupError
+from optcal.files.convention_check import check_conventions
+from optcal.files.frame_names import frame_names
+from optcal.files.measurement_file import PoseSet
+from optcal.files.setup_file import Setup
+from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.identification.excitation import excitation_warnings
+from optcal.identification.identifiability import analyse_identifiability, generic_rank, require_enough_poses
+from optcal.identification.identification_problem import build_problem
+from optcal.identification.initialisation import initial_frames
+from optcal.identification.sessions import pose_sessions, require_session_poses
+from optcal.kinematics.markers import marker_start, most_seen_marker
+from optcal.results.calibration_result import CalibrationResult
+from optcal.results.noise_estimate import METHOD as NOISE_METHOD
+from optcal.results.noise_estimate import robust_noise
+from optcal.solvers import SOLVERS
+
+__all__ = ["calibrate"]
+
+
+def calibrate(
+    setup: Setup,
+    poses: PoseSet,
+    method: str = "lm",
+    std_from: str = "model",
+    backend: str = "numpy",
+    loss: str = "linear",
+    max_evaluations: int | None = None,
+    noise_from_data: bool | None = None,
+    check_units: bool = True,
+) -> CalibrationResult:
+    """Calibrate the setup's limb on measured poses.
+
+    A setup without ``[base]`` and/or ``[tool]`` starts from frames found in
+    closed form from the data (:mod:`optcal.identification.initialisation`); the result's
+    ``start`` says how.
+
+    Args:
+        max_evaluations: cap on the ``lm`` solver's residual evaluations (default: the
+            setup's ``[model] max_evaluations``, else 200); hitting it is "not converged".
+        noise_from_data: stds and the outlier test from a robust scale of the residuals
+            (:mod:`optcal.results.noise_estimate`), reported next to the model's (default: the
+            setup's ``[noise] estimate``).
+        check_units: before the fit, when the declared reading of the file fits far above
+            the noise, try the likely unit and convention mistakes
+            (:mod:`optcal.files.convention_check`).
+
+    Raises :class:`~optcal.errors.IdentifiabilityError` when the poses
+    determine fewer parameter directions than the model can identify, and
+    :class:`~optcal.errors.ConventionError` when the data fit ten times better
+    read with other units or another orientation convention (naming the setup keys).
+    Warnings (a reading that fits better, a joint too little excited for the
+    geometry level) are in ``result.extra["warnings"]``.
+    """
+    if method not in SOLVERS:
+        raise SetupError(f"unknown method '{method}'; valid: {', '.join(SOLVERS)}")
+    if poses.T_world_tool is None:
+        raise SetupError(f"{poses.source}: calibration needs measured poses (columns x, y, z, and a, b, c)")
+    if setup.parameters.group_indices("compliance").size:
+        _check_loads(setup, poses, method)  # with [model] gravity the limb's weight loads it too
+    if poses.p_markers_m is not None and method != "lm":
+        raise SetupError(
+            f"--method {method} fits one measured point per pose; with several markers use --method lm"
+        )
+    start = None
+    point = poses  # one measured point per pose: with markers, the one seen in most poses
+    if poses.p_markers_m is not None:
+        k, seen = most_seen_marker(poses.p_markers_m)
+        point = dataclasses.replace(poses.subset(np.flatnonzero(seen)), p_markers_m=None, marker_labels=())
+        T_point = point.T_world_tool.copy()
+        T_point[:, :3, 3] = poses.p_markers_m[seen, k]
+        point = dataclasses.replace(point, T_world_tool=T_point)
+    session_names, session_index = pose_sessions(poses)
+    if session_names and method != "lm":
+        raise SetupError(f"--method {method} fits one base frame; with several sessions use --method lm")
+    if session_names:  # the unit and convention checks fit one base: run them on the largest session
+        point_names, point_index = pose_sessions(point)
+        if point_names:
+            biggest = int(np.argmax(np.bincount(point_index)))
+            point = point.subset(np.flatnonzero(point_index == biggest))
+            largest = session_names.index(point_names[biggest])
+        else:  # the point poses are of one session already
+            largest = session_names.index(str(point.extra["session"][0]).strip())
+    q_init, T_init = point.q_rad, point.T_world_tool
+    warnings: list[str] = []
+    if check_units:
+        warnings += check_conventions(setup, point)[1]
+    warnings += excitation_warnings(setup, poses.q_rad)
+    session_base0 = None
+    if session_names and setup.base.T_nominal is None:
+        session_base0, start = _session_bases(setup, poses, session_names, session_index)
+        # the tool is then fitted on the largest session (``point``) with that session's base
+        setup = dataclasses.replace(setup, base=dataclasses.replace(setup.base, T_nominal=session_base0[largest]))
+    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
+        T_wb, T_ft, how = initial_frames(
+            setup.chain,
+            q_init,
+            T_init,
+            poses.has_orientation,
+            setup.base.T_nominal,
+            setup.tool.T_nominal,
+        )
+        setup = dataclasses.replace(
+            setup,
+            base=dataclasses.replace(setup.base, T_nominal=T_wb),
+            tool=dataclasses.replace(setup.tool, T_nominal=T_ft),
+        )
+        start = f"{how}, zero offsets"
+    problem = build_problem(setup, poses, backend=backend)
+    if session_base0 is not None:
+        problem = problem.replace(T_world_base0=session_base0)
+    if problem.n_markers:
+        problem = _marker_nominals(setup, problem)
+        start = (start or "the setup's nominal base and tool, zero offsets") + (
+            "; marker positions in closed form from the data"
+        )
+    require_session_poses(problem)
+    ident = analyse_identifiability(problem)
+    require_session_poses(problem, ident)
+    require_enough_poses(problem, ident, generic_rank(problem))
+    estimate_noise = setup.noise_from_data if noise_from_data is None else noise_from_data
+    cap = max_evaluations if max_evaluations is not None else setup.max_evaluations
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
+        raise ArgumentError("max_evaluations", f"must be a whole number >= 1, got {cap!r}")
+    if method == "lm":
+        kwargs = {} if cap is None else {"max_evaluations": cap}
+        result = SOLVERS[method](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
+        if problem.parameters.group_indices("compliance").size:
+            result = _torques_at_estimate(result, ident, std_from, start, loss, kwargs)
+        if estimate_noise:
+            result = _with_noise_from_data(result, ident, std_from, start, loss, kwargs)
+    else:
+        if loss != "linear":
+            raise SetupError(
+                f"--loss {loss} needs --method lm (the paper's two-step algorithm has no robust loss)"
+            )
+        if estimate_noise or max_evaluations is not None:
+            raise SetupError("--noise-from-data and --max-evaluations need --method lm")
+        result = SOLVERS[method](problem, ident, std_from=std_from, start=start)
+    result = dataclasses.replace(result, words=frame_names(setup.chain, setup.measurer))
+    if warnings:
+        result.extra["warnings"] = result.extra.get("warnings", []) + warnings
+    return result
+
+
+TORQUE_ITERATIONS = 5  # re-evaluations of tau at the estimate (each contracts by about c·|dtau/dx|)
+
+
+def _check_loads(setup: Setup, poses: PoseSet, method: str) -> None:
+    """Compliance needs loaded poses and the joint solver."""
+    wrench = getattr(poses, "wrench", None)
+    if (wrench is None or not np.any(wrench)) and not getattr(setup, "gravity", False):
+        raise SetupError(
+            f"{setup.path}: [model] compliance = true needs loaded poses, but {poses.source} has "
+            f"{'no wrench columns' if wrench is None else 'no non-zero wrench'}; add the applied wrench "
+            "as columns fx, fy, fz [N] (and mx, my, mz [N·m]) to the loaded rows, or set "
+            "[model] compliance = false"
+        )
+    if method != "lm":
+        raise SetupError(f"--method {method} does not identify compliances; use --method lm")
+
+
+def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss, kwargs) -> CalibrationResult:
+    """Refit with ``tau`` re-evaluated at the estimate until it is steady (module
+    :mod:`optcal.identification.identification_problem`: tau is data of each fit)."""
+    from optcal.solvers import solve_lm
+
+    first, refits = result, 0
+    for _ in range(TORQUE_ITERATIONS):
+        refits += 1
+        problem = result.problem.with_torques_at(result.x)
+        change = float(np.abs(problem.tau_Nm - result.problem.tau_Nm).max(initial=0.0))
+        result = solve_lm(problem, ident, x0=result.x, std_from=std_from, start=start, loss=loss, **kwargs)
+        if change <= 1e-9 * max(float(np.abs(problem.tau_Nm).max(initial=0.0)), 1.0):
+            break
+    result = dataclasses.replace(result, before=first.before, x0=first.x0)
+    result.extra["applied_torques"] = {
+        "evaluated_at": "the estimate (re-evaluated after each fit until steady)",
+        "refits": refits,
+        "last_change_Nm": change,
+    }
+    return result
+
+
+def _with_noise_from_data(
+    result: CalibrationResult, ident, std_from, start, loss, kwargs
+) -> CalibrationResult:
+    """Refit with the robust noise of the residuals (two rounds), recording both noise models."""
+    model_noise = result.problem.noise
+    for _ in range(2):
+        noise = robust_noise(result.problem, result.x, ident.n_estimated)
+        problem = result.problem.replace(noise=noise)
+        result = SOLVERS["lm"](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
+    result.extra["noise_from_data"] = {
+        "method": NOISE_METHOD,
+        "position_mm": float(m_to_mm(noise.sigma_position_m)),
+        "orientation_deg": float(rad_to_deg(noise.sigma_orientation_rad))
+        if problem.use_orientation
+        else None,
+        "setup_noise_model": {
+            "position_mm": float(m_to_mm(model_noise.sigma_position_m)),
+            "orientation_deg": float(rad_to_deg(model_noise.sigma_orientation_rad)),
+        },
+        "used_for": "the fit's weights, the stds and the outlier test",
+    }
+    return result
+
+
+def _marker_nominals(setup: Setup, problem):
+    """The problem with each marker's nominal position: the setup's, else the closed-form start."""
+    m0 = marker_start(problem.predict(problem.zero()), problem.p_markers_measured, problem.marker_labels)
+    given = getattr(setup, "marker_xyz_m", {}) or {}
+    for k, label in enumerate(problem.marker_labels):
+        if label in given:
+            m0[k] = given[label]
+    return problem.replace(marker_xyz0=m0)
+
+
+def _session_bases(setup: Setup, poses: PoseSet, names, index):
+    """Each session's base frame in closed form from its own poses (S, 4, 4), and the words."""
+    bases = []
+    for s, name in enumerate(names):
+        part = poses.subset(np.flatnonzero(index == s))
+        if part.p_markers_m is not None or part.n_poses < 3:
+            raise SetupError(
+                f"{setup.path}: session '{name}' needs a [base] nominal to start from (its "
+                f"{part.n_poses} pose(s) cannot give one in closed form); add [base] xyz_m, rpy_rad"
+            )
+        T_wb, _, how = initial_frames(
+            setup.chain, part.q_rad, part.T_world_tool, part.has_orientation, None, setup.tool.T_nominal
+        )
+        bases.append(T_wb)
+    return np.stack(bases), f"each session's base {how.split(',')[0]} from its own poses, zero offsets"

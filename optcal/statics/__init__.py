@@ -1,0 +1,1 @@
+"""Statics of the limb: joint torques of a tool wrench, gravity torques, effort limits."""

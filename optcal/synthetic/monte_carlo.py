@@ -1,0 +1,102 @@
+"""Monte Carlo of lab sessions: the same poses, the noise model, calibrated each time.
+
+Compares the empirical spread of each estimate with the predicted std
+(Cramér-Rao from the noise model and priors). The true robot is the
+problem's model at ``x_true`` (by default its nominal).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.kinematics.rigid_motion import exp_so3
+from optcal.solvers import solve_lm
+
+__all__ = ["MonteCarlo", "monte_carlo"]
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """Empirical against predicted precision.
+
+    Attributes:
+        names: the determined parameters.
+        predicted_std: (m,) SI, from the information at the truth.
+        empirical_std: (m,) SI, std of the estimates over the runs.
+        rmse: (m,) SI, RMS error against the truth.
+        n_runs: runs; n_converged: of which converged.
+        to_display: (m,) SI -> display unit factors.
+    """
+
+    names: tuple[str, ...]
+    predicted_std: np.ndarray
+    empirical_std: np.ndarray
+    rmse: np.ndarray
+    n_runs: int
+    n_converged: int
+    to_display: np.ndarray
+
+    def to_json(self) -> dict:
+        return {
+            "n_runs": self.n_runs,
+            "n_converged": self.n_converged,
+            "parameters": {
+                n: {
+                    "predicted_std": float(p * f),
+                    "empirical_std": float(e * f),
+                    "rmse": float(r * f),
+                    "ratio": float(e / p),
+                }
+                for n, p, e, r, f in zip(
+                    self.names,
+                    self.predicted_std,
+                    self.empirical_std,
+                    self.rmse,
+                    self.to_display,
+                    strict=True,
+                )
+            },
+            "units": "deg for offsets and rotations, mm for translations",
+        }
+
+
+def monte_carlo(
+    problem: IdentificationProblem, n_runs: int, x_true=None, seed: int = 0, progress=None
+) -> MonteCarlo:
+    """Simulate ``n_runs`` sessions of ``problem``'s poses and calibrate each with ``lm``."""
+    x_true = problem.zero() if x_true is None else np.asarray(x_true, dtype=float)
+    design = problem.replace(T_world_tool_measured=None)
+    ident = analyse_identifiability(design, x_true)
+    est = np.flatnonzero(ident.estimated)
+    J = design.jacobian(x_true)[:, est]
+    predicted = np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+    T_true = design.predict(x_true)
+    rng = np.random.default_rng(seed)
+    N = problem.n_poses
+    estimates, converged = [], 0
+    for run in range(n_runs):
+        T = T_true.copy()
+        T[:, :3, 3] += rng.normal(0.0, problem.noise.sigma_position_m, size=(N, 3))
+        T[:, :3, :3] = T[:, :3, :3] @ exp_so3(
+            rng.normal(0.0, problem.noise.sigma_orientation_rad, size=(N, 3))
+        )
+        result = solve_lm(design.replace(T_world_tool_measured=T), ident)
+        converged += int(result.converged)
+        estimates.append(result.x[est])
+        if progress is not None:
+            progress(run + 1, n_runs)
+    E = np.array(estimates)
+    reg = problem.parameters
+    return MonteCarlo(
+        names=tuple(reg[i].name for i in est),
+        predicted_std=predicted,
+        empirical_std=E.std(axis=0, ddof=1),
+        rmse=np.sqrt(np.mean((E - x_true[est]) ** 2, axis=0)),
+        n_runs=n_runs,
+        n_converged=converged,
+        to_display=np.array([reg[i].to_display for i in est]),
+    )

@@ -1,0 +1,1 @@
+"""Clearance between the robots' bodies: capsule hulls and their distances."""

@@ -1,0 +1,274 @@
+"""Clearance between capsule hulls: the limb, the measuring arm and static obstacles.
+
+Every body is a union of capsules (a segment plus a radius [m]), modelled in
+:mod:`optcal.planners.clearance.capsule_model`; :func:`world_capsules` places a model at joint
+angles; :func:`min_clearance` gives, per pose, the smallest surface distance
+between two sets of capsules (segment distance minus both radii, negative =
+penetration) and the pair achieving it. Static obstacles come from a setup's
+``[[plan.obstacles]]`` (:func:`parse_obstacles`), already in the world frame.
+
+Shapes: N poses, n joints, K and L capsules; segments are ``(..., 2, 3)``
+end points ``[a, b]`` [m].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.errors import ArgumentError, ModelError
+from optcal.kinematics.chain import Chain
+from optcal.kinematics.forward_kinematics import link_frames as fk_link_frames
+from optcal.planners.clearance.capsule_model import CapsuleModel
+
+__all__ = ["Clearance", "link_frames", "min_clearance", "segment_distance", "world_capsules"]
+
+# A segment shorter than 1e-12 m is a point (its squared length would divide).
+_POINT_LENGTH2_M2 = 1e-24
+# Pose chunks hold about this many capsule pairs: ~30 temporaries of 3 x 8 bytes each
+# stay a few tens of MB and mostly in cache, whatever N is.
+_PAIRS_PER_CHUNK = 1 << 13
+
+
+@dataclass(frozen=True, eq=False)
+class Clearance:
+    """The smallest surface distance per pose between two capsule sets.
+
+    Attributes:
+        distance_m: (N,) segment distance minus both radii [m] of the closest
+            pair; negative = penetration depth; ``inf`` when no pair is checked.
+        pair: (N, 2) int indices ``(k, l)`` (capsule k of A, capsule l of B)
+            achieving it; ``(-1, -1)`` when no pair is checked.
+    """
+
+    distance_m: np.ndarray
+    pair: np.ndarray
+
+    def __len__(self) -> int:
+        return self.distance_m.shape[0]
+
+    def is_clear(self, margin_m: float = 0.0) -> np.ndarray:
+        """(N,) bool: every checked pair keeps more than ``margin_m`` [m] between surfaces."""
+        return self.distance_m > margin_m
+
+
+# ---------------------------------------------------------------- kinematics
+
+
+def _check_angles(chain: Chain, t_rad) -> np.ndarray:
+    t = np.asarray(t_rad, dtype=float)
+    if t.ndim != 2 or t.shape[1] != chain.n_joints:
+        raise ArgumentError(f"t_rad must have shape (N, {chain.n_joints}) for {chain.name}, got {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ArgumentError("t_rad must be finite joint angles [rad]")
+    return t
+
+
+def link_frames(chain: Chain, t_rad) -> np.ndarray:
+    """``T_base_link`` (N, n + 1, 4, 4) of every link (:func:`optcal.kinematics.forward_kinematics.link_frames`)."""
+    return fk_link_frames(chain, _check_angles(chain, t_rad))
+
+
+def world_capsules(model: CapsuleModel, chain: Chain, T_world_base, t_rad) -> np.ndarray:
+    """Capsule end points (N, K, 2, 3) in the world frame [m].
+
+    Args:
+        model: the chain's capsules (K), in link frames.
+        chain: the chain the capsules hang on.
+        T_world_base: (4, 4) or (N, 4, 4) the chain's base in the world frame.
+        t_rad: (N, n) joint angles [rad].
+    """
+    t = _check_angles(chain, t_rad)
+    N = t.shape[0]
+    T = np.asarray(T_world_base, dtype=float)
+    if T.shape not in ((4, 4), (N, 4, 4)):
+        raise ArgumentError(f"T_world_base must have shape (4, 4) or ({N}, 4, 4), got {T.shape}")
+    unknown = [link for link in dict.fromkeys(model.links) if link not in chain.link_names]
+    if unknown:
+        raise ModelError(
+            f"capsule link(s) {', '.join(unknown)} are not links of chain {chain.name}; "
+            f"links: {', '.join(chain.link_names)}"
+        )
+    link_of = np.array([chain.link_names.index(link) for link in model.links], dtype=int)
+    ends = model.segments_m  # (K, 2, 3)
+    out = np.empty((N, len(model), 2, 3))
+    T_links = T[..., None, :, :] @ fk_link_frames(chain, t)  # (N, n + 1, 4, 4) in the world
+    for k in np.unique(link_of):
+        on_link = np.flatnonzero(link_of == k)
+        R, p = T_links[:, k, :3, :3], T_links[:, k, :3, 3]
+        if on_link.size:
+            pts = ends[on_link].reshape(-1, 3)  # (2m, 3); R x + p, written out: faster than matmul
+            world = p[..., None, :] + R[..., None, :, 0] * pts[:, 0, None]  # (..., 2m, 3)
+            world += R[..., None, :, 1] * pts[:, 1, None]
+            world += R[..., None, :, 2] * pts[:, 2, None]
+            out[:, on_link] = world.reshape(world.shape[:-2] + (on_link.size, 2, 3))
+    return out
+
+
+# ---------------------------------------------------------------- distances
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Dot product over the leading (component) axis of (3, ...) arrays."""
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Cross product of (3, ...) arrays (component-first)."""
+    return np.stack([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
+
+
+def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
+    """Distance between segments ``p0 + s d1`` and ``q0 + t d2`` (s, t in [0, 1]).
+
+    Component-first arrays (3, ...) with ``a = |d1|^2``, ``e = |d2|^2`` (...),
+    all broadcastable. The closest-point scheme of Ericson, Real-Time Collision
+    Detection, sec. 5.1.9: s from the lines' closest points (clamped), t from
+    s, then s again where t was clamped. For parallel segments any start s is
+    exact after those two projections, so a zero or rounding-level
+    denominator only needs to avoid the division; for nearly parallel ones
+    the cross-product form keeps s accurate.
+    """
+    r = p0 - q0
+    b = _dot(d1, d2)
+    c = _dot(d1, r)
+    f = _dot(d2, r)
+    point_p = a <= _POINT_LENGTH2_M2
+    point_q = e <= _POINT_LENGTH2_M2
+    degenerate = bool(point_p.any() or point_q.any())
+    if degenerate:
+        a = np.where(point_p, 1.0, a)
+        e = np.where(point_q, 1.0, e)
+    # s of the lines' closest points, (b f - c e) / (a e - b^2), in the cross-product form
+    # (d1 x d2).(d2 x r) / |d1 x d2|^2: same value, no cancellation for nearly parallel lines
+    n = _cross(d1, d2)
+    denom = _dot(n, n)
+    num = _dot(n, _cross(d2, r))
+    s = np.divide(num, denom, out=np.zeros(num.shape), where=denom > 0.0)
+    np.clip(s, 0.0, 1.0, out=s)
+    t = (b * s + f) / e
+    low = t < 0.0
+    clamped = low | (t > 1.0)
+    if clamped.any():  # t clamped to an end of Q: s is that end's projection onto P
+        s_end = np.where(low, -c, b - c) / a
+        s = np.where(clamped, np.clip(s_end, 0.0, 1.0), s)
+        t = np.clip(t, 0.0, 1.0)
+    if degenerate:  # a point against a segment: project it; two points: their distance
+        s = np.where(point_q, np.clip(-c / a, 0.0, 1.0), s)
+        t = np.where(point_q, 0.0, t)
+        t = np.where(point_p, np.clip(f / e, 0.0, 1.0), t)
+        s = np.where(point_p, 0.0, s)
+    squared = (r[0] + s * d1[0] - t * d2[0]) ** 2
+    squared += (r[1] + s * d1[1] - t * d2[1]) ** 2
+    squared += (r[2] + s * d1[2] - t * d2[2]) ** 2
+    return np.sqrt(squared)
+
+
+def _components(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start points and directions (3, ...) and squared lengths (...) of segments (..., 2, 3)."""
+    p0 = np.moveaxis(S[..., 0, :], -1, 0)
+    d = np.moveaxis(S[..., 1, :] - S[..., 0, :], -1, 0)
+    return p0, d, _dot(d, d)
+
+
+def _check_segments(S, what: str) -> np.ndarray:
+    arr = np.asarray(S, dtype=float)
+    if arr.ndim < 2 or arr.shape[-2:] != (2, 3):
+        raise ArgumentError(f"{what} must have shape (..., 2, 3) (segment end points [a, b]), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ArgumentError(f"{what} must hold finite end points [m]")
+    return arr
+
+
+def segment_distance(P, Q) -> np.ndarray:
+    """Exact minimum distance [m] between segments ``P`` and ``Q`` (..., 2, 3) [m].
+
+    Leading dimensions broadcast. Parallel, intersecting and zero-length
+    (point) segments are handled; the result has the broadcast leading shape.
+    """
+    P = _check_segments(P, "P")
+    Q = _check_segments(Q, "Q")
+    try:
+        shape = np.broadcast_shapes(P.shape[:-2], Q.shape[:-2]) + (2, 3)
+    except ValueError:
+        raise ArgumentError(f"P {P.shape} and Q {Q.shape} have leading shapes that do not broadcast") from None
+    return _segment_distance(*_components(np.broadcast_to(P, shape)), *_components(np.broadcast_to(Q, shape)))
+
+
+def _check_radii(r, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(r, dtype=float)
+    if arr.shape != (n,):
+        raise ArgumentError(f"{what} must have shape ({n},) (one radius per capsule), got {arr.shape}")
+    if np.any(~np.isfinite(arr) | (arr < 0)):
+        raise ArgumentError(f"{what} must be finite and >= 0 [m]")
+    return arr
+
+
+def _pairs(K: int, L: int, exclude: Iterable) -> tuple[np.ndarray, np.ndarray]:
+    keep = np.ones((K, L), dtype=bool)
+    for item in exclude:
+        try:
+            i, j = (int(v) for v in item)
+        except (TypeError, ValueError):
+            raise ArgumentError(f"exclude must hold (k, l) index pairs, got {item!r}") from None
+        if not (0 <= i < K and 0 <= j < L):
+            raise ArgumentError(f"exclude pair {(i, j)} is out of range: k in [0, {K}), l in [0, {L})")
+        keep[i, j] = False
+    return np.nonzero(keep)
+
+
+def min_clearance(A, radius_A, B, radius_B, exclude=(), chunk_size: int | None = None) -> Clearance:
+    """Smallest surface distance per pose between capsule sets A and B.
+
+    Args:
+        A: (N, K, 2, 3) capsule segments per pose [m] (e.g. :func:`world_capsules`).
+        radius_A: (K,) radii [m].
+        B: (N, L, 2, 3) moving capsules, or (L, 2, 3) static ones (obstacles) [m].
+        radius_B: (L,) radii [m].
+        exclude: (k, l) pairs not to check (bodies bolted together, adjacent links).
+        chunk_size: poses per chunk; default: about 2^13 capsule pairs per chunk,
+            so memory stays bounded for any N. The result does not depend on it.
+
+    Returns:
+        :class:`Clearance` with ``distance_m`` (N,) [m] and ``pair`` (N, 2).
+    """
+    A = _check_segments(A, "A")
+    if A.ndim != 4:
+        raise ArgumentError(f"A must have shape (N, K, 2, 3), got {A.shape}")
+    N, K = A.shape[:2]
+    B = _check_segments(B, "B")
+    if B.ndim == 4 and B.shape[0] != N:
+        raise ArgumentError(f"B has {B.shape[0]} poses but A has {N}; give (N, L, 2, 3) or static (L, 2, 3)")
+    if B.ndim not in (3, 4):
+        raise ArgumentError(f"B must have shape (N, L, 2, 3) or (L, 2, 3), got {B.shape}")
+    L = B.shape[-3]
+    rA = _check_radii(radius_A, K, "radius_A")
+    rB = _check_radii(radius_B, L, "radius_B")
+    kk, ll = _pairs(K, L, exclude)
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or chunk_size < 1
+    ):
+        raise ArgumentError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    distance = np.full(N, np.inf)
+    pair = np.full((N, 2), -1, dtype=int)
+    if kk.size == 0 or N == 0:
+        return Clearance(distance, pair)
+    step = int(chunk_size) if chunk_size is not None else max(1, _PAIRS_PER_CHUNK // kk.size)
+    radii = rA[kk] + rB[ll]
+    if B.ndim == 3:  # static: one (3, 1, P) copy broadcast over every chunk
+        q0, d2, e = _components(B[ll][None])
+    for start in range(0, N, step):
+        stop = min(start + step, N)
+        p0, d1, a = _components(A[start:stop])  # (3, n, K), (n, K)
+        p0, d1, a = p0[:, :, kk], d1[:, :, kk], a[:, kk]
+        if B.ndim == 4:
+            q0, d2, e = _components(B[start:stop])
+            q0, d2, e = q0[:, :, ll], d2[:, :, ll], e[:, ll]
+        surface = _segment_distance(p0, d1, a, q0, d2, e) - radii  # (n, P)
+        j = np.argmin(surface, axis=1)
+        distance[start:stop] = surface[np.arange(stop - start), j]
+        pair[start:stop, 0] = kk[j]
+        pair[start:stop, 1] = ll[j]
+    return Clearance(distance, pair)

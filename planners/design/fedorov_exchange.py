@@ -1,0 +1,239 @@
+"""Fedorov exchange (modified, DETMAX-like) of a k-pose design: closed-form rank-2r swap ratios.
+
+Shapes, criteria and units as in :mod:`optcal.planners.design.design_criteria`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optcal.errors import ArgumentError
+from optcal.planners.design.design_arguments import (
+    as_blocks,
+    as_indices,
+    as_int,
+    as_prior,
+    as_scale,
+    check_criterion,
+    check_ridge,
+)
+from optcal.planners.design.design_criteria import design_value, gram
+from optcal.planners.design.information_updates import (
+    GAIN_CHUNK_FLOATS,
+    chunks,
+    logdet_unit_spd,
+    ridge_start,
+    symmetric_inverse,
+)
+
+__all__ = ["exchange"]
+
+# A swap must raise log det by more than this (rounding of the closed form is ~1e-13).
+_LOGDET_TOL = 1e-9
+# A swap must raise any other criterion by more than this, relative to its magnitude.
+_REL_TOL = 1e-9
+# Shortlist of swap-in candidates (best by D ratio) evaluated directly for non-D criteria.
+_SHORTLIST = 32
+
+
+class _SwapScorer:
+    """Best swaps ``j -> i`` by ``log det(M - F_j + F_i) - log det M`` at one M (rank-2r closed form).
+
+    With ``G_ab = A_a M⁻¹ A_bᵀ``, ``S_i = I + G_ii`` and ``rem_j = log det(I - G_jj)`` (the
+    cost of removing j), Woodbury for ``(M - F_j)⁻¹`` gives the ratio
+    ``rem_j + log det(S_i + H Hᵀ)`` with ``H = G_ij R``, ``R Rᵀ = (I - G_jj)⁻¹``. When j is
+    the only pose informing some direction (``I - G_jj`` singular) the equivalent
+    ``log det S_i + log det(I - G_jj + G_ijᵀ S_i⁻¹ G_ij)`` (add i, then remove j) is used.
+
+    Exact ratios are computed best-first under two cheap upper bounds, so candidates that
+    cannot beat the best found are never evaluated (the answer is that of evaluating all):
+    ``M + F_i ⪯ (1 + tr G_ii) M`` bounds the removal term by ``Σ log(1 - γ/(1 + tr G_ii))``
+    (γ: eigenvalues of ``G_jj``), and ``M - F_j ⪰ (1 - γ_max) M`` bounds the gain by
+    ``Σ log(1 + λ/(1 - γ_max))`` (λ: eigenvalues of ``G_ii``).
+    """
+
+    def __init__(self, A: np.ndarray, allowed: np.ndarray, M: np.ndarray):
+        self.A, self.allowed = A, allowed
+        _, r, m = A.shape
+        self.K = np.linalg.cholesky(symmetric_inverse(M))  # M⁻¹ = K Kᵀ
+        self.W = np.empty((allowed.size, r, m))  # A_i K, so G_ab = W_a W_bᵀ
+        self.add = np.empty(allowed.size)  # log det S_i
+        for sl in chunks(allowed.size, r * (m + r), GAIN_CHUNK_FLOATS):
+            self.W[sl] = (A[allowed[sl]].reshape(-1, m) @ self.K).reshape(-1, r, m)
+            self.add[sl] = logdet_unit_spd(np.eye(r) + np.matmul(self.W[sl], self.W[sl].transpose(0, 2, 1)))
+        self.lev = np.einsum("nrm,nrm->n", self.W, self.W)  # trace G_ii
+
+    def _exact(self, wj: np.ndarray, Gjj: np.ndarray, sub: np.ndarray) -> np.ndarray:
+        _, r, m = self.A.shape
+        W = self.W[sub]
+        S = np.eye(r) + np.matmul(W, W.transpose(0, 2, 1))
+        rest = np.eye(len(Gjj)) - Gjj
+        lam = np.linalg.eigvalsh(rest)
+        if lam[0] > 1e-6:
+            R = np.linalg.cholesky(np.linalg.inv(rest))
+            H = (W.reshape(-1, m) @ (wj.T @ R)).reshape(-1, r, len(Gjj))
+            return logdet_unit_spd(S + np.matmul(H, H.transpose(0, 2, 1))) + float(np.log(lam).sum())
+        Gij = (W.reshape(-1, m) @ wj.T).reshape(-1, r, len(Gjj))
+        sign, logdet = np.linalg.slogdet(rest + np.matmul(Gij.transpose(0, 2, 1), np.linalg.solve(S, Gij)))
+        return np.where(sign > 0, logdet, -np.inf) + self.add[sub]
+
+    def best(self, j: int, blocked: np.ndarray, count: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
+        """Up to ``count`` positions in ``allowed`` (and their ratios, best first) with ratio > floor.
+
+        blocked: (len(allowed),) bool, candidates not to consider (those in the design).
+        """
+        wj = self.A[j] @ self.K
+        Gjj = wj @ wj.T
+        gamma = np.clip(np.linalg.eigvalsh(Gjj), 0.0, 1.0)
+        with np.errstate(divide="ignore"):
+            bound = self.add + np.log1p(-gamma[:, None] / (1.0 + self.lev)).sum(axis=0)
+            if gamma[-1] < 1.0:
+                c = 1.0 / (1.0 - gamma[-1])
+                extra = np.minimum((c - 1.0) * self.lev, len(gamma) * np.log(c))
+                bound = np.minimum(bound, np.log1p(-gamma).sum() + self.add + extra)
+        bound += 1e-9 * (1.0 + np.abs(bound))  # rounding slack: the bound must not undercut
+        bound[blocked] = -np.inf
+        live = np.flatnonzero(bound > floor)
+        live = live[np.argsort(-bound[live], kind="stable")]
+        found_pos, found_val = np.zeros(0, dtype=np.intp), np.zeros(0)
+        start, batch = 0, 256
+        while start < live.size:
+            sub = live[start : start + batch]
+            found_pos = np.concatenate([found_pos, sub])
+            found_val = np.concatenate([found_val, self._exact(wj, Gjj, sub)])
+            order = np.argsort(-found_val, kind="stable")[:count]
+            found_pos, found_val = found_pos[order], found_val[order]
+            start, batch = start + batch, 4 * batch
+            if start >= live.size or (found_val.size == count and found_val[-1] >= bound[live[start]]):
+                break
+        keep = found_val > floor
+        return found_pos[keep], found_val[keep]
+
+
+def exchange(
+    blocks,
+    selected,
+    F0=None,
+    criterion: str = "D",
+    max_sweeps: int = 50,
+    candidate_subset=None,
+    forced=(),
+    scale=None,
+    test_blocks=None,
+    g_mode: str = "max",
+    ridge: float = 1e-9,
+    shortlist: int = _SHORTLIST,
+) -> np.ndarray:
+    """Fedorov exchange (modified, DETMAX-like): swap poses while the criterion improves.
+
+    blocks: (N, r, m); selected: (k,) distinct indices, the starting design;
+    returns (k,) indices, each swap replacing its pose in place. A sweep visits
+    every position whose pose is not in ``forced`` (which must be in
+    ``selected``) and swaps in the best candidate of ``candidate_subset``
+    (indices, default the whole pool) if it improves the criterion; it stops
+    after a sweep with no improving swap or ``max_sweeps`` sweeps.
+
+    - D / O1: the closed-form log-determinant ratio of the rank-2r swap
+      ``M - F_j + F_i``, for all allowed candidates at once (``ridge`` as in
+      :func:`greedy` while the design is singular).
+    - others: the ``shortlist`` best candidates by that D ratio are scored directly
+      with :func:`criterion_value`; a singular start is first made regular by D.
+
+    The output never scores worse than the input on ``criterion`` (checked on the
+    exact matrices at the end; the input is returned otherwise).
+    """
+    A = as_blocks(blocks)
+    N, _, m = A.shape
+    sel = as_indices(selected, N, "selected")
+    if sel.size == 0:
+        raise ArgumentError("`selected` must hold at least one index")
+    F0 = as_prior(F0, m)
+    max_sweeps = as_int(max_sweeps, "max_sweeps", 0)
+    shortlist = as_int(shortlist, "shortlist", 1)
+    forced = as_indices(forced, N, "forced")
+    if not np.isin(forced, sel).all():
+        raise ArgumentError("every index in `forced` must be in `selected`")
+    allowed = (
+        np.arange(N) if candidate_subset is None else as_indices(candidate_subset, N, "candidate_subset")
+    )
+    scale = as_scale(scale, m)
+    tb = check_criterion(criterion, test_blocks, g_mode, m)
+    check_ridge(ridge)
+
+    def score(design):
+        return design_value(F0 + gram(A[design]), criterion, len(design), scale, tb, g_mode)
+
+    start = score(sel)
+    fixed = set(forced.tolist())
+    free = [p for p in range(sel.size) if int(sel[p]) not in fixed]
+    out = sel.copy()
+    if criterion in ("D", "O1") or not np.isfinite(start):
+        out = _exchange_logdet(A, out, free, F0, allowed, ridge, max_sweeps)
+    if criterion not in ("D", "O1"):
+        out = _exchange_direct(A, out, free, F0, allowed, max_sweeps, shortlist, score)
+    return out if score(out) >= start else sel.copy()
+
+
+def _sweep_swaps(A, sel, free, allowed, max_sweeps, information, pick) -> np.ndarray:
+    """Sweeps over the positions ``free`` of ``sel`` until one swaps nothing (or ``max_sweeps``).
+
+    ``pick(scorer, sel, p, blocked)`` returns the candidate to swap in for ``sel[p]``, or -1
+    (sel: the design so far; blocked: which of ``allowed`` are in it); the scorer is built at
+    ``information(sel)`` (m, m) and again after every swap.
+    """
+    sel = sel.copy()
+    in_design = np.zeros(A.shape[0], dtype=bool)
+    in_design[sel] = True
+    scorer = None
+    for _ in range(max_sweeps):
+        improved = False
+        for p in free:
+            if scorer is None:
+                scorer = _SwapScorer(A, allowed, information(sel))
+            j = sel[p]
+            i = pick(scorer, sel, p, in_design[allowed])
+            if i >= 0:
+                in_design[i], in_design[j] = True, False
+                sel[p] = i
+                scorer, improved = None, True
+        if not improved:
+            break
+    return sel
+
+
+def _exchange_logdet(A, sel, free, F0, allowed, ridge, max_sweeps) -> np.ndarray:
+    M = ridge_start(A, F0 + gram(A[sel]), 0, ridge)  # updated by each swap: the ridge stays
+
+    def pick(scorer, sel, p, blocked) -> int:
+        nonlocal M
+        j = sel[p]
+        pos, _ = scorer.best(j, blocked, 1, _LOGDET_TOL)
+        if not pos.size:
+            return -1
+        i = int(allowed[pos[0]])
+        M = M + A[i].T @ A[i] - A[j].T @ A[j]
+        return i
+
+    return _sweep_swaps(A, sel, free, allowed, max_sweeps, lambda _: M, pick)
+
+
+def _exchange_direct(A, sel, free, F0, allowed, max_sweeps, shortlist, score) -> np.ndarray:
+    current = score(sel)
+    if not np.isfinite(current):
+        return sel.copy()
+
+    def pick(scorer, sel, p, blocked) -> int:
+        nonlocal current
+        pos, _ = scorer.best(sel[p], blocked, shortlist, -np.inf)
+        best_value, best_i = current, -1
+        for i in allowed[pos]:
+            trial = sel.copy()
+            trial[p] = i
+            v = score(trial)
+            if v > best_value + _REL_TOL * max(1.0, abs(best_value)):
+                best_value, best_i = v, int(i)
+        if best_i >= 0:
+            current = best_value
+        return best_i
+
+    return _sweep_swaps(A, sel, free, allowed, max_sweeps, lambda s: F0 + gram(A[s]), pick)

@@ -1,0 +1,451 @@
+"""Plan a lab session: the pose list that best determines the calibration, with its certificate.
+
+1. A candidate pool biased toward the limb's joint limits (:mod:`.candidates`);
+2. kept where the measurer can follow the foot and the bodies keep clear
+   (:mod:`.workspace`);
+3. the identification problem of the setup on the feasible pool (the
+   calibration core's Jacobian, noise weighting, priors and datum: the
+   planner never re-derives it), one information block per candidate;
+4. greedy selection on the criterion, improved by exchange (:mod:`.selection`) and,
+   for D, by exchange-polished roundings of the relaxation (:mod:`.relaxation_rounding`);
+5. a certified upper bound on log det over all designs of that size drawn
+   from the pool (:mod:`.design_bound`): every plan reports its D-efficiency;
+6. baselines side by side: random feasible poses and the paper's recipe
+   (the joint-box corners shrunk by a margin, kept where feasible);
+7. predicted std of every parameter, against the plan size if asked;
+8. a lab-ready order (:mod:`.travel_order`); with ``session=True``, a runnable
+   session instead: one measurer branch, every move checked, the order of least
+   time, repairs priced in D-efficiency (:mod:`.session_chaining`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
+from optcal.files.setup_file import Setup
+from optcal.identification.design_information import DesignInformation, design_information
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.kinematics.forward_kinematics import fastest_backend, fk
+from optcal.planners.design.design_arguments import CRITERIA
+from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
+from optcal.planners.design.fedorov_exchange import exchange
+from optcal.planners.design.greedy_design import greedy, random_design
+from optcal.planners.design.relaxation_rounding import round_relaxation
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
+from optcal.planners.pool.paper_recipe import corner_poses
+from optcal.planners.pool.shared_workspace import shared_workspace
+from optcal.planners.session.runnable_session import RunnableSession, SessionError
+from optcal.planners.session.session_chaining import chain_design
+from optcal.planners.session.travel_order import path_length, travel_order
+
+__all__ = [
+    "DesignSummary",
+    "KeptPoses",
+    "SessionPlan",
+    "SizeSweep",
+    "TravelLength",
+    "design_problem",
+    "optimised_design",
+    "plan_session",
+    "summarise_design",
+]
+
+SCHEMA = "optcal.plan/2"
+STD_UNITS = "deg for offsets and rotations, mm for translations"
+
+
+@dataclass(frozen=True)
+class DesignSummary:
+    """One design (the plan or a baseline) scored on the common problem.
+
+    Attributes:
+        name: ``"optimised"``, ``"random"``, ``"paper recipe"``.
+        n_poses: its size.
+        log_det: D criterion (unscaled SI).
+        d_efficiency: against the bound for designs of the same size (None when not computed).
+        predicted_std: parameter name -> predicted 1-sigma in display units (deg, mm).
+        observability: O1-O4, condition number, A (:class:`optcal.identification.observability.ObservabilityIndices`).
+        indices: (k,) rows of the feasible pool (or None for the paper recipe's own poses).
+    """
+
+    name: str
+    n_poses: int
+    log_det: float
+    d_efficiency: float | None
+    predicted_std: dict
+    observability: object
+    indices: np.ndarray | None = None
+
+    def to_json(self) -> dict:
+        return {
+            "n_poses": self.n_poses,
+            "D_log_det": self.log_det,
+            "D_efficiency": self.d_efficiency,
+            "predicted_std": self.predicted_std,
+            "observability": self.observability.to_json(),
+        }
+
+
+@dataclass(frozen=True)
+class SizeSweep:
+    """Predicted precision against the plan size (nested greedy designs).
+
+    Attributes:
+        sizes: plan sizes.
+        log_det: (len(sizes),) D criterion of each.
+        predicted_std: parameter name -> list of predicted 1-sigma [deg, mm], one per size.
+    """
+
+    sizes: tuple[int, ...]
+    log_det: tuple[float, ...]
+    predicted_std: dict
+
+    def to_json(self) -> dict:
+        return {"sizes": list(self.sizes), "log_det": list(self.log_det), "predicted_std": self.predicted_std}
+
+
+@dataclass(frozen=True)
+class TravelLength:
+    """The largest-joint-motion path length of the plan [rad], as selected and in measuring order."""
+
+    selection_order_rad: float
+    measuring_order_rad: float
+
+    def to_json(self) -> dict:
+        return {"selection_order": self.selection_order_rad, "measuring_order": self.measuring_order_rad}
+
+
+@dataclass(frozen=True)
+class KeptPoses:
+    """Poses already measured, forced into the design (``optcal plan --keep``).
+
+    Attributes:
+        q_rad: (k, n) their configurations [rad], in file order.
+        session_start: where the runnable session of the new poses starts: ``"last kept pose"``,
+            ``"home"`` (the measurer cannot follow at the last kept pose) or None (no session).
+    """
+
+    q_rad: np.ndarray
+    session_start: str | None = None
+
+    @property
+    def n_poses(self) -> int:
+        return int(self.q_rad.shape[0])
+
+    def to_json(self) -> dict:
+        return {
+            "n_poses": self.n_poses,
+            "q_deg": np.rad2deg(self.q_rad).tolist(),
+            "session_start": self.session_start,
+            "note": "the plan's poses are new ones; its stds and criteria include the kept poses",
+        }
+
+
+@dataclass(frozen=True)
+class SessionPlan:
+    """A planned session.
+
+    Attributes:
+        setup: the setup it was planned for.
+        q_rad: (k, n) limb configurations in measuring order.
+        q_measurer_rad: (k, n_measurer) a measurer configuration for each (most margin).
+        T_world_tool: (k, 4, 4) predicted tool poses at the nominal model.
+        plan: the optimised design's summary; baselines: the others.
+        bound: the certificate on every design of k poses from the pool.
+        criterion: the selection criterion.
+        pool: sizes and why candidates failed.
+        sweep: plan size -> predicted stds, or None.
+        travel: joint travel of the plan before and after ordering.
+        information: the feasible pool's information blocks (the design problem), for
+            reports and further designs.
+        seed: the candidate pool's (and the rounding's) seed.
+        timings_s: per stage.
+        session: the checked session (:class:`~optcal.planners.session.runnable_session.RunnableSession`), when asked.
+        kept: the poses already measured and forced into the design (:class:`KeptPoses`), or None.
+    """
+
+    setup: Setup
+    q_rad: np.ndarray
+    q_measurer_rad: np.ndarray
+    T_world_tool: np.ndarray
+    plan: DesignSummary
+    baselines: tuple[DesignSummary, ...]
+    bound: Bound
+    criterion: str
+    pool: PoolSummary
+    sweep: SizeSweep | None
+    travel: TravelLength
+    information: DesignInformation | None = None
+    seed: int = 0
+    timings_s: dict = field(default_factory=dict)
+    session: RunnableSession | None = None
+    kept: KeptPoses | None = None
+
+    @property
+    def n_poses(self) -> int:
+        return int(self.q_rad.shape[0])
+
+    def to_json(self) -> dict:
+        """The ``optcal.plan/2`` document (``plan.json``).
+
+        No wall-clock figure is in it (timings are printed, not written), so the same
+        inputs and seed give the same bytes on any machine and load.
+        """
+        extra = {} if self.session is None else {"session": self.session.to_json()}
+        if self.kept is not None:
+            extra["kept"] = self.kept.to_json()
+        return {
+            "schema": SCHEMA,
+            "criterion": self.criterion,
+            "n_poses": self.n_poses,
+            "seed": self.seed,
+            "plan": self.plan.to_json(),
+            "bound": self.bound.to_json(),
+            "D_efficiency": self.plan.d_efficiency,
+            "predicted_std": self.plan.predicted_std,
+            "baselines": {d.name: d.to_json() for d in self.baselines},
+            "pool": self.pool.to_json(),
+            "sweep": None if self.sweep is None else self.sweep.to_json(),
+            "travel_rad": self.travel.to_json(),
+            "units": {"predicted_std": STD_UNITS},
+            **extra,
+        }
+
+
+def design_problem(setup: Setup, q_rad, backend: str = "numpy") -> IdentificationProblem:
+    """The setup's identification problem at poses ``q_rad`` without measurements (a design)."""
+    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
+        raise SetupError(
+            f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
+        )
+    if setup.parameters.group_indices("geom").size:
+        backend = "numpy"  # faster here: geometry errors make a new chain at each evaluation
+    return IdentificationProblem(
+        setup.chain,
+        setup.parameters,
+        q_rad,
+        setup.base.T_nominal,
+        setup.tool.T_nominal,
+        setup.noise,
+        backend=backend,
+    )
+
+
+def optimised_design(
+    blocks, k: int, F0, criterion: str = "D", test_blocks=None, seed: int = 0, times: dict | None = None
+):
+    """``(design (k,), bound)``: the pool's best k poses on ``criterion`` and the certified D bound.
+
+    Greedy, then exchange; for D (and O1, which orders designs of one size as D does) also
+    the relaxation's exchange-polished roundings. ``times`` (if given) gets the seconds of
+    "selection" and "bound".
+    """
+    times = {} if times is None else times
+    t = time.perf_counter()
+    picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
+    picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
+    times["selection"] = time.perf_counter() - t
+    t = time.perf_counter()
+    bound = d_optimal_bound(blocks, k, F0=F0)
+    times["bound"] = time.perf_counter() - t
+    if criterion in ("D", "O1"):
+        t = time.perf_counter()
+        picked = round_relaxation(blocks, bound.weights, picked, F0=F0, seed=seed)
+        times["selection"] += time.perf_counter() - t
+    return picked, bound
+
+
+def summarise_design(name: str, info: DesignInformation, idx, bound: Bound | None = None) -> DesignSummary:
+    """Score the design ``idx`` (rows of ``info``'s poses): log det, D-efficiency, stds, indices."""
+    idx = np.asarray(idx, dtype=int)
+    log_det = info.log_det(idx)
+    eff = None
+    if bound is not None and np.isfinite(log_det):
+        eff = float(d_efficiency(log_det, bound, info.estimated.size))
+    return DesignSummary(
+        name, int(idx.size), log_det, eff, info.predicted_std(idx), info.observability(idx), idx
+    )
+
+
+def _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep) -> None:
+    if isinstance(n_poses, bool) or not isinstance(n_poses, int | np.integer) or n_poses < 1:
+        raise ArgumentError("n_poses", f"must be a whole number >= 1, got {n_poses!r}")
+    if criterion not in CRITERIA:
+        raise ArgumentError("criterion", f"must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    if criterion == "G" and test_poses_rad is None:
+        raise ArgumentError(
+            "criterion",
+            "G needs --test-poses FILE (test_poses_rad in Python): the poses where the calibrated model matters",
+        )
+    if sweep is not None:
+        lo, hi = sweep
+        if not 1 <= lo <= hi:
+            raise ArgumentError("sweep", f"must be (MIN, MAX) poses with 1 <= MIN <= MAX, got {sweep!r}")
+
+
+def _size_sweep(info: DesignInformation, F0, criterion, test_blocks, sweep) -> SizeSweep:
+    lo, hi = sweep
+    hi = min(hi, info.n_poses)
+    nested = greedy(info.blocks, hi, F0=F0, criterion=criterion, test_blocks=test_blocks)
+    sizes, log_det = [], []
+    stds = {name: [] for name in info.names}
+    for k in range(max(lo, 1), hi + 1):
+        sizes.append(k)
+        log_det.append(info.log_det(nested[:k]))
+        for name, v in info.predicted_std(nested[:k]).items():
+            stds[name].append(v)
+    return SizeSweep(tuple(sizes), tuple(log_det), stds)
+
+
+def plan_session(
+    setup: Setup,
+    n_poses: int,
+    pool_size: int = 20000,
+    criterion: str = "D",
+    seed: int = 0,
+    test_poses_rad=None,
+    sweep: tuple[int, int] | None = None,
+    progress=None,
+    backend: str | None = None,
+    session: bool = False,
+    keep_q_rad=None,
+) -> SessionPlan:
+    """Plan ``n_poses`` measurement poses for the setup (see the module docstring).
+
+    ``session``: chain the poses into a runnable session (:func:`.session_chaining.chain_design`):
+    the measuring order, ``q_measurer_rad`` and the design come from it.
+
+    ``keep_q_rad`` (k, n): poses already measured, forced into the design: their
+    information blocks are folded into the prior information F0 (so the selection, the
+    bound, the baselines and every reported std and criterion include them) and the
+    ``n_poses`` new poses are chosen from the pool; with ``session`` the new poses are
+    chained from the last kept pose when the measurer can follow there, else from home
+    (``plan.kept.session_start`` says which).
+
+    ``backend`` evaluates the pool's information blocks (default: the fastest
+    available for the pool size, :func:`optcal.kinematics.forward_kinematics.fastest_backend`).
+    ``progress(step, done, total)``, if given, hears of each step.
+    """
+    _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep)
+    say = progress or (lambda step, done, total: None)
+    times = {}
+    chain, settings = setup.chain, plan_settings(setup)
+    t = time.perf_counter()
+    pool = feasible_pool(
+        setup, pool_size, seed, progress=lambda done, total: say("candidate pool: feasibility", done, total)
+    )
+    times["pool and feasibility"] = time.perf_counter() - t
+    if keep_q_rad is not None and np.ndim(keep_q_rad) == 2 and np.shape(keep_q_rad)[1] == chain.n_joints:
+        pool = without_poses(pool, keep_q_rad)  # a new pose is a new pose, not a repeat
+    if pool.size < n_poses:
+        why = ", ".join(f"{v} {k}" for k, v in pool.summary.failed.items())
+        raise IdentifiabilityError(
+            f"only {pool.size} of {pool_size} candidates are feasible ({why}); ask for fewer poses, a larger "
+            "--pool, or move the limb base ([base] xyz_m) within the measurer's reach"
+        )
+    t = time.perf_counter()
+    say("information blocks", 0, 1)
+    backend = fastest_backend(pool.size) if backend is None else backend
+    problem = design_problem(setup, pool.q_rad, backend)
+    info = design_information(problem)
+    est = info.estimated
+    minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1
+    kept = None
+    if keep_q_rad is not None:
+        q_keep = np.asarray(keep_q_rad, dtype=float)
+        if q_keep.ndim != 2 or q_keep.shape[1] != chain.n_joints or q_keep.shape[0] < 1:
+            raise ArgumentError("keep", f"must be poses (k, {chain.n_joints}) of the limb, got shape {q_keep.shape}")
+        rows = info.evaluated(q_rad=q_keep).blocks.reshape(-1, est.size)
+        info = replace(info, prior_rows=np.vstack([info.prior_rows, rows]))  # the kept poses folded into F0
+        minimum = max(1, minimum - q_keep.shape[0])
+        kept = KeptPoses(q_keep)
+    if n_poses < minimum:
+        raise IdentifiabilityError(
+            f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
+            f"({problem.rows_per_pose} rows per pose): plan at least {minimum} poses (30-64 for useful precision)"
+        )
+    F0 = info.F0
+    test_blocks = None
+    if test_poses_rad is not None:
+        test_blocks = info.evaluated(q_rad=test_poses_rad).blocks
+    times["information blocks"] = time.perf_counter() - t
+    say("information blocks", 1, 1)
+
+    say("selection and bound", 0, 1)
+    picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times)
+    say("selection and bound", 1, 1)
+
+    t = time.perf_counter()
+    say("baselines (random, paper recipe)", 0, 1)
+    baselines = [summarise_design("random", info, random_design(pool.size, n_poses, seed), bound)]
+    corners = corner_poses(chain.lower_rad, chain.upper_rad, max(settings.joint_margin_rad, np.deg2rad(5.0)))
+    corner_ok = shared_workspace(setup, corners).ok
+    k_c = int(corner_ok.sum())
+    if k_c >= 3:
+        # a looser (still certified) bound is enough to rank a baseline
+        b_c = bound if k_c == n_poses else d_optimal_bound(info.blocks, min(k_c, pool.size), F0=F0, gap_tol=1e-3)
+        recipe = info.evaluated(q_rad=corners[corner_ok])
+        baselines.append(summarise_design("paper recipe", recipe, np.arange(k_c), b_c))
+    times["baselines"] = time.perf_counter() - t
+    say("baselines (random, paper recipe)", 1, 1)
+
+    sweep_out = None
+    if sweep is not None:
+        t = time.perf_counter()
+        say("size sweep", 0, 1)
+        sweep_out = _size_sweep(info, F0, criterion, test_blocks, sweep)
+        times["sweep"] = time.perf_counter() - t
+        say("size sweep", 1, 1)
+
+    start = settings.home_rad if settings.home_rad is not None else (chain.lower_rad + chain.upper_rad) / 2
+    q_sel = pool.q_rad[picked]
+    order = travel_order(q_sel, start)
+    travel = TravelLength(path_length(q_sel, start), path_length(q_sel[order], start))
+    final = np.asarray(picked)[order]
+    runnable = None
+    if session:
+        t = time.perf_counter()
+        say("session: chaining the poses (every move checked)", 0, 1)
+        chained = None
+        if kept is not None:
+            try:  # resume where the measuring stopped
+                chained = chain_design(
+                    setup, pool.q_rad, info.blocks, F0, picked, bound, info.estimated.size, start_rad=kept.q_rad[-1]
+                )
+                kept = replace(kept, session_start="last kept pose")
+            except (SetupError, SessionError):
+                kept = replace(kept, session_start="home")
+        if chained is None:
+            chained = chain_design(setup, pool.q_rad, info.blocks, F0, picked, bound, info.estimated.size)
+        runnable, final = chained
+        travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
+        times["session"] = time.perf_counter() - t
+        say("session: chaining the poses (every move checked)", 1, 1)
+    q_plan = pool.q_rad[final]
+    T_pred = setup.base.T_nominal @ fk(chain, q_plan) @ setup.tool.T_nominal
+    summary = summarise_design("optimised", info, final, bound)
+    summary = replace(summary, indices=pool.index[final])
+    pool_summary = replace(pool.summary, backend=problem.backend, paper_recipe_feasible_corners=k_c)
+    return SessionPlan(
+        setup,
+        q_plan,
+        pool.q_measurer_rad[final] if runnable is None else runnable.q_measurer_rad,
+        T_pred,
+        summary,
+        tuple(baselines),
+        bound,
+        criterion,
+        pool_summary,
+        sweep_out,
+        travel,
+        info,
+        seed,
+        times,
+        runnable,
+        kept,
+    )

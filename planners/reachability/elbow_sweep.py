@@ -1,0 +1,150 @@
+"""Reachability of a spherical-shoulder, spherical-wrist arm: its closed form swept over the elbow angle.
+
+For every target the sweep ranks the solutions of every branch over a grid of
+elbow angles psi (in float32: it only ranks) and keeps the one with the most
+margin to the joint limits, recomputed exactly in float64; poses the elbow
+alone decides (out of reach, or neither elbow sign within the limits) skip the
+sweep. The answer is a :class:`optcal.planners.reachability.reachability.Reachability`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optcal.errors import ArgumentError
+from optcal.planners.reachability.reachability import (
+    Reachability,
+    _check_limits,
+    _check_poses,
+    _checked_result,
+)
+from optcal.planners.reachability.spherical_arm_ik import _SWEEP_DTYPE, SphericalArm, _check_chunk, _Prepared
+from optcal.planners.reachability.spherical_group import _joint_margin, _wrap
+
+__all__ = ["reachability"]
+
+_BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
+
+
+def _reach_block(arm: SphericalArm, prep: _Prepared, psi, mid, half):
+    """Best margin (n,) [rad] per pose of a block over the sweep, its elbow branch and psi.
+
+    Margins only (-inf where no solution exists); locked elements are
+    recomputed exactly, the winners later by :func:`_reach_winners`.
+    """
+    n = prep.q4.shape[0]
+    m4 = _joint_margin(prep.q4, mid[3], half[3])  # (n, 2); NaN: no q4
+    m4[np.isnan(m4)] = -np.inf
+    with np.errstate(invalid="ignore"):
+        vals = arm._sweep_values(prep, psi, _SWEEP_DTYPE)
+        # max over (shoulder, wrist) branches of min(m4, ms, mw) = min(m4, max ms, max mw)
+        ms, s_lock = arm._shoulder.best_margin(vals[:5], mid[:3], half[:3])  # (n, 2, M)
+        mw, w_lock = arm._wrist.best_margin(vals[5:], mid[4:], half[4:])
+    if s_lock.any() or w_lock.any():
+        locked = np.nonzero(s_lock | w_lock)
+        m_s, m_w, _ = _branch_margins(arm, prep, locked[0], locked[1], psi[locked[2]], mid, half)
+        ms[locked], mw[locked] = m_s.max(axis=0), m_w.max(axis=0)
+    inner = np.minimum(ms, mw, out=ms)  # (n, 2, M): margin of all joints but the elbow
+    # total = min(m4, inner) with ties (the psi-independent elbow margin binds) going to the psi
+    # that leaves the other joints the most room: within an elbow branch that is always the psi
+    # of the largest inner margin, so only the two branches' best are compared
+    m_arg = np.argmax(inner, axis=2)  # (n, 2)
+    rows = np.arange(n)[:, None]
+    inner_best = inner[rows, np.arange(2), m_arg].astype(float)
+    total = np.fmin(m4, inner_best)  # (n, 2); -inf where there is no q4
+    e = np.where(
+        (total[:, 1] > total[:, 0]) | ((total[:, 1] == total[:, 0]) & (inner_best[:, 1] > inner_best[:, 0])),
+        1,
+        0,
+    )
+    top = total[rows[:, 0], e]
+    return top, e, psi[m_arg[rows[:, 0], e]]
+
+
+def _reach_winners(arm: SphericalArm, prep: _Prepared, e, psi, mid, half):
+    """The exact solution (n, 7) [rad] and margin (n,) of each pose's winning (elbow branch, psi)."""
+    rows = np.arange(prep.q4.shape[0])
+    m_s, m_w, (q4, sh, wr) = _branch_margins(arm, prep, rows, e, psi, mid, half)
+    s, w = np.argmax(m_s, axis=0), np.argmax(m_w, axis=0)
+    q = np.stack([t[s, rows] for t in sh] + [q4] + [t[w, rows] for t in wr], axis=1)
+    q = mid + _wrap(q - mid)
+    return np.min(half - np.abs(q - mid), axis=1), q
+
+
+def _branch_margins(arm: SphericalArm, prep: _Prepared, n, e, psi, mid, half):
+    """Exact margins (2, K) of the shoulder and wrist branches of K elements, and their angles."""
+    q4, sh, wr = arm._element_angles(prep, n, e, psi)
+    out = []
+    for angles, idx in ((sh, (0, 1, 2)), (wr, (4, 5, 6))):
+        m = np.min([_joint_margin(t, mid[k], half[k]) for t, k in zip(angles, idx, strict=True)], axis=0)
+        m[np.isnan(m)] = -np.inf
+        out.append(m)
+    return out[0], out[1], (q4, sh, wr)
+
+
+def reachability(
+    arm: SphericalArm,
+    T_base_flange,
+    lower_rad,
+    upper_rad,
+    margin_rad: float = 0.0,
+    n_psi: int = 72,
+    chunk_size: int = 8192,
+) -> Reachability:
+    """Exact reachability of flange poses (N, 4, 4) within ``[lower + margin, upper - margin]`` (7,) [rad].
+
+    Sweeps the elbow angles ``psi_k = -pi + 2 pi k / n_psi`` and all 8
+    branches; keeps, per pose, the solution with the most margin (ties, as
+    when the elbow's margin binds, go to the one leaving the other joints
+    the most). The sweep ranks solutions in float32 (4x faster; near-locks
+    are recomputed in float64), so the kept solution is the grid's best to
+    ~1e-7 rad; it is then recomputed in float64 and its margin is exact.
+    Poses the elbow angle alone decides (out of reach, or neither elbow
+    sign within the limits) skip the sweep. A pose is out of
+    reach (reason 1) when no branch solves it at any psi, e.g. the wrist
+    point is too far from or too close to the shoulder (``arm.reach_m``);
+    joint limits (reason 2) when solutions exist but none on the psi grid
+    keeps the margin. Poses are prepared ``chunk_size`` at a time (about
+    1 kB each) and swept 128 at a time (a few MB of work arrays at
+    ``n_psi = 72``); the results do not depend on ``chunk_size``.
+    """
+    T = _check_poses(T_base_flange)
+    lo, hi, margin = _check_limits(lower_rad, upper_rad, margin_rad, 7)
+    if int(n_psi) < 1:
+        raise ArgumentError(f"n_psi must be a positive integer, got {n_psi}")
+    psi = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    step = _check_chunk(chunk_size)
+    with np.errstate(invalid="ignore"):
+        q4, v0 = arm._elbow_angles(T)
+    best, q = _elbow_verdicts(arm, q4, mid, half, margin)
+    live = np.flatnonzero(np.isnan(best))
+    for start in range(0, live.size, step):
+        rows = live[start : start + step]
+        prep = arm._prepare(T[rows], (q4[rows], v0[rows]))
+        results = [
+            _reach_block(arm, prep.rows(slice(k, k + _BLOCK)), psi, mid, half)
+            for k in range(0, rows.size, _BLOCK)
+        ]
+        top, e, psi_best = (np.concatenate(r) for r in zip(*results, strict=True))
+        m_chunk, q[rows] = _reach_winners(arm, prep, e, psi_best, mid, half)
+        best[rows] = np.where(np.isfinite(top), m_chunk, -np.inf)
+    return _checked_result(arm.chain, q, T, best, margin)
+
+
+def _elbow_verdicts(arm: SphericalArm, q4: np.ndarray, mid, half, margin: float):
+    """Margins (N,) and solutions (N, 7) of the poses their elbow angles q4 (N, 2) alone decide;
+    NaN margins: sweep these.
+
+    The elbow angle is fixed by the pose: no q4 is out of reach (-inf);
+    where neither q4 keeps the margin, and both spherical groups solve any
+    rotation (Euler form), solutions exist at every psi but none within the
+    limits (the elbow's margin, below ``margin``).
+    """
+    m4 = np.fmax(*(_joint_margin(q4, mid[3], half[3])).T)  # NaN only where both branches are NaN
+    best = np.full(q4.shape[0], np.nan)
+    best[np.isnan(m4)] = -np.inf
+    if arm._shoulder.euler and arm._wrist.euler:
+        short = m4 < margin
+        best[short] = m4[short]
+    return best, np.full((q4.shape[0], 7), np.nan)

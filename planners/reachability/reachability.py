@@ -1,0 +1,125 @@
+"""The answer of a reachability query: which flange poses a measurer reaches within its limits.
+
+Shared by the closed form (:mod:`.spherical_arm_ik`), the numeric IK
+(:mod:`.numeric_ik`) and the torch sweep (:mod:`.torch_reachability`): the
+result type, the checks of their inputs, and the check that every returned
+solution reproduces its target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.errors import ArgumentError, SolverError
+from optcal.kinematics.chain import Chain
+from optcal.kinematics.forward_kinematics import fk
+from optcal.kinematics.rigid_motion import log_so3, matmul3
+
+__all__ = ["REASONS", "Reachability"]
+
+REASONS: dict[int, str] = {0: "ok", 1: "out of reach", 2: "joint limits"}
+"""Words of :attr:`Reachability.reason` codes."""
+
+_SOLUTION_TOL = 1e-9  # [m] and [rad]: a closed-form solution that misses the target by more is a bug
+
+
+@dataclass(frozen=True, eq=False)
+class Reachability:
+    """Which flange poses an arm can reach within its limits, and how.
+
+    Attributes:
+        ok: (N,) a solution within ``[lower + margin, upper - margin]`` exists.
+        q_rad: (N, 7) the solution with the most margin [rad] (nearest the middle
+            of the limits modulo 2 pi); NaN rows where not ok.
+        margin_rad: (N,) min over joints of that solution's distance to the
+            limits [rad]; -inf where not ok.
+        reason: (N,) code, words in :data:`REASONS` (0 ok, 1 out of reach, 2 joint limits).
+    """
+
+    ok: np.ndarray
+    q_rad: np.ndarray
+    margin_rad: np.ndarray
+    reason: np.ndarray
+
+    @property
+    def reason_words(self) -> tuple[str, ...]:
+        """:attr:`reason` as words, one per pose."""
+        return tuple(REASONS[int(k)] for k in self.reason)
+
+
+def _check_poses(T_base_flange) -> np.ndarray:
+    T = np.asarray(T_base_flange, dtype=float)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ArgumentError(f"T_base_flange must have shape (N, 4, 4), got {T.shape}")
+    if not np.all(np.isfinite(T)):
+        row = int(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))[0])
+        raise ArgumentError(f"T_base_flange[{row}] is not finite")
+    R = T[:, :3, :3]
+    err = np.abs(matmul3(np.swapaxes(R, 1, 2), R) - np.eye(3)).max(axis=(1, 2))
+    det = np.einsum("ni,ni->n", np.cross(R[:, :, 0], R[:, :, 1]), R[:, :, 2])
+    bad = np.flatnonzero((err > 1e-6) | (det < 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1))
+    if bad.size:
+        raise ArgumentError(
+            f"T_base_flange[{bad[0]}] is not a rigid transform (rotation part not orthonormal "
+            "to 1e-6, or last row not [0, 0, 0, 1])"
+        )
+    off = np.flatnonzero(err > 1e-13)
+    if off.size:  # nearest rotation: the closed form reproduces an exact rigid motion
+        T = T.copy()
+        U, _, Vt = np.linalg.svd(R[off])
+        T[off, :3, :3] = U @ Vt
+    return T
+
+
+def _check_limits(lower_rad, upper_rad, margin_rad: float, n: int):
+    lo = np.asarray(lower_rad, dtype=float)
+    hi = np.asarray(upper_rad, dtype=float)
+    if lo.shape != (n,) or hi.shape != (n,):
+        raise ArgumentError(f"lower_rad and upper_rad must have shape ({n},), got {lo.shape} and {hi.shape}")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        bad = int(np.flatnonzero(~(np.isfinite(lo) & np.isfinite(hi)))[0])
+        raise ArgumentError(
+            f"joint {bad + 1}: the limits must be finite (for a joint that turns freely give -pi, pi)"
+        )
+    margin = float(margin_rad)
+    if not np.isfinite(margin) or margin < 0.0:
+        raise ArgumentError(f"margin_rad must be finite and >= 0, got {margin_rad}")
+    narrow = np.flatnonzero(hi - lo < 2.0 * margin)
+    if narrow.size:
+        raise ArgumentError(f"joint {narrow[0] + 1}: upper_rad - lower_rad is below 2 * margin_rad")
+    return lo, hi, margin
+
+
+def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
+    """Position [m] and rotation [rad] errors (N,) of ``fk_fn(q)`` against ``T``."""
+    F = fk_fn(chain, q)
+    dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
+    dR = np.linalg.norm(log_so3(matmul3(np.swapaxes(T[:, :3, :3], 1, 2), F[:, :3, :3])), axis=1)
+    return dp, dR
+
+
+def _result(ok, q, margin, reachable) -> Reachability:
+    q = np.where(ok[:, None], q, np.nan)
+    margin = np.where(ok, margin, -np.inf)
+    reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)
+    return Reachability(ok=ok, q_rad=q, margin_rad=margin, reason=reason)
+
+
+def _checked_result(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reachability:
+    """The :class:`Reachability` of closed-form solutions ``q`` with margins ``best``
+    (-inf = unreachable), after checking every solution reproduces its target by
+    ``fk_fn`` (a miss is a bug, raised loudly)."""
+    reachable = np.isfinite(best)
+    ok = reachable & (best >= margin)
+    if np.any(ok):  # the solutions returned (the others are NaN'd)
+        dp, dR = _pose_errors(chain, q[ok], T[ok], fk_fn)
+        worst = int(np.argmax(np.maximum(dp, dR)))
+        if not max(dp[worst], dR[worst]) <= _SOLUTION_TOL:
+            row = int(np.flatnonzero(ok)[worst])
+            raise SolverError(
+                f"closed-form IK of pose {row} misses it by {dp[worst]:.2e} m / {dR[worst]:.2e} rad "
+                "(a bug: please report the pose)"
+            )
+    return _result(ok, q, best, reachable)

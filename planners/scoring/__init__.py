@@ -1,0 +1,1 @@
+"""Scoring a dataset and the next best poses of an adaptive session."""

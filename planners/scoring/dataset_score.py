@@ -1,0 +1,268 @@
+"""Score an existing dataset: how good it is, what it cannot identify, what to add.
+
+On the setup's identification problem at the data's poses (at the calibrated
+estimate when the file has measurements, else at the nominal model):
+- the observability indices and the identifiability (rank, directions in words);
+- every parameter's predicted std from the noise model and priors (null where
+  nothing determines it);
+- D-efficiency against an optimised plan of the same size for the same setup
+  and against the planner's certified bound (when the setup has a measurer);
+- the weakest parameter directions; each pose's leverage (how much the
+  precision drops without it); the best feasible poses to add;
+- with measurements: the residual-based noise estimate, outliers and whether
+  the noise model is consistent with the residuals (:mod:`optcal.results.noise_check`);
+- optionally a Monte Carlo of the same poses (empirical against predicted std).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from optcal.errors import ArgumentError, IdentifiabilityError
+from optcal.files.measurement_file import PoseSet
+from optcal.files.setup_file import Setup
+from optcal.identification.design_information import DesignInformation, design_information
+from optcal.identification.identification_problem import build_problem
+from optcal.planners.design.design_bound import d_efficiency
+from optcal.planners.design.greedy_design import greedy
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.session_plan import optimised_design
+from optcal.planners.pool.candidates import candidate_pool
+from optcal.planners.pool.feasible_pool import feasible_pool
+from optcal.planners.pool.shared_workspace import REASON_WORDS, shared_workspace
+from optcal.planners.scoring.score_result import (
+    DatasetScore,
+    Efficiency,
+    MeasurementCheck,
+    PoseLeverage,
+    PosesToAdd,
+    WeakDirection,
+)
+from optcal.solvers.calibration import calibrate
+from optcal.synthetic.monte_carlo import monte_carlo
+
+__all__ = ["DatasetScore", "score_dataset"]
+
+def _weakest(info: DesignInformation) -> tuple[WeakDirection, ...]:
+    """The three smallest singular directions of the column-scaled J."""
+    J = info.jacobian()
+    norms = np.linalg.norm(J, axis=0)
+    _, s, Vt = np.linalg.svd(J / np.where(norms > 0, norms, 1.0), full_matrices=False)
+    out = []
+    for k in range(1, min(3, s.size) + 1):
+        v = Vt[-k]
+        top = np.argsort(-np.abs(v))[:4]
+        out.append(WeakDirection(float(s[-k]), {info.names[j]: float(v[j]) for j in top if abs(v[j]) > 0.05}))
+    return tuple(out)
+
+
+def _leverage(info: DesignInformation, labels) -> tuple[PoseLeverage, ...]:
+    """What removing each pose costs: log det drop (determinant lemma) and the worst std increase."""
+    F = info.information()
+    C = np.linalg.inv(F)
+    B = info.blocks
+    H = B @ C @ np.swapaxes(B, 1, 2)
+    sign, ld = np.linalg.slogdet(np.eye(B.shape[1]) - H)
+    drop = np.where(sign > 0, -ld, np.inf)
+    std0 = np.sqrt(np.diag(C))
+    rows = []
+    for i in range(info.n_poses):
+        if np.isfinite(drop[i]) and drop[i] < 30.0:
+            std_i = np.sqrt(np.diag(np.linalg.inv(F - B[i].T @ B[i])))
+            j = int(np.argmax(std_i / std0))
+            rows.append(
+                PoseLeverage(labels[i], i, float(drop[i]), float(100 * (std_i[j] / std0[j] - 1)), info.names[j])
+            )
+        else:  # indispensable: without it the data lose a parameter (log det -> -inf)
+            rows.append(
+                PoseLeverage(
+                    labels[i], i, None, None, "indispensable: without this pose the data lose a parameter"
+                )
+            )
+    return tuple(sorted(rows, key=lambda e: -np.inf if e.log_det_drop is None else -e.log_det_drop))
+
+
+def _check_score_arguments(add, pool_size, monte_carlo_runs) -> None:
+    for name, v in (("add", add), ("monte_carlo_runs", monte_carlo_runs)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+            raise ArgumentError(name, f"must be a whole number >= 0, got {v!r}")
+    if isinstance(pool_size, bool) or not isinstance(pool_size, int | np.integer) or pool_size < 1:
+        raise ArgumentError("pool_size", f"must be a whole number >= 1, got {pool_size!r}")
+
+
+def _pool_blind_spots(info: DesignInformation, pool_info: DesignInformation | None) -> list[str]:
+    """Parameters the dataset determines that no candidate of the pool carries information on."""
+    if pool_info is None or not pool_info.n_poses:
+        return []
+    seen = np.abs(pool_info.blocks).max(axis=(0, 1)) > 0
+    reg = info.problem.parameters
+    return [reg[i].name for j, i in enumerate(info.estimated) if not seen[j]]
+
+
+def score_dataset(
+    setup: Setup,
+    poses: PoseSet,
+    add: int = 0,
+    pool_size: int = 20000,
+    monte_carlo_runs: int = 0,
+    seed: int = 0,
+    progress=None,
+) -> DatasetScore:
+    """Score a pose list or measurement file (see the module docstring).
+
+    ``progress(step, done, total)``, if given, hears of each step.
+    """
+    _check_score_arguments(add, pool_size, monte_carlo_runs)
+    say = progress or (lambda step, done, total: None)
+    times = {}
+    t = time.perf_counter()
+    measured = poses.T_world_tool is not None
+    result = None
+    calibration_note = None
+    if measured:
+        say("calibration", 0, 1)
+        try:
+            result = calibrate(setup, poses)
+        except IdentifiabilityError as err:  # the score exists to diagnose such data: go on at the nominal model
+            calibration_note = f"not calibrated ({err}); scored as a pose list at the nominal model"
+            measured = False
+    if result is not None:
+        problem, x, ident = result.problem, result.x, result.identifiability
+    else:
+        # the pose list as calibrate would see it: its loads (wrench columns) and gravity too, or
+        # the compliances it determines under load would read as undetermined
+        problem = build_problem(setup, poses)
+        x, ident = problem.zero(), None
+    info = design_information(problem, x, ident)
+    ident = info.identifiability
+    criteria = info.observability()
+    C = info.covariance()
+    times["problem and indices"] = time.perf_counter() - t
+
+    checks = None
+    if measured:
+        checks = MeasurementCheck(
+            result.noise_position_mm,
+            result.noise_orientation_deg,
+            result.noise_check,
+            result.outlier_poses(),
+            result.converged,
+        )
+
+    in_ws = efficiency = to_add = None
+    outside = ()
+    add_note = efficiency_note = None
+    if setup.measurer is not None:
+        t = time.perf_counter()
+        pool = feasible_pool(setup, pool_size, seed, progress=lambda d, n: say("candidate pool: feasibility", d, n))
+        times["pool and feasibility"] = time.perf_counter() - t
+        own = shared_workspace(setup, poses.q_rad)
+        in_ws = int(own.ok.sum())
+        labels = problem.pose_labels
+        outside = tuple(f"{labels[i]} ({REASON_WORDS.get(own.reason[i], own.reason[i])})" for i in np.flatnonzero(~own.ok))
+        pool_info = None
+        if pool.size >= poses.n_poses or (add > 0 and pool.size >= add):
+            # the pool lives at the nominal model
+            pool_info = info.evaluated(q_rad=pool.q_rad, x=info.problem.zero())
+        blind = _pool_blind_spots(info, pool_info)
+        if blind:
+            efficiency_note = (
+                f"not compared with an optimised plan: the candidate pool's poses are unloaded and cannot "
+                f"determine {', '.join(blind)} (the dataset's loads do); optcal plan with [plan] wrench_N / "
+                "wrench_Nm plans loaded poses"
+            )
+        elif pool.size >= poses.n_poses:
+            t = time.perf_counter()
+            say("optimised plan of the same size and bound", 0, 1)
+            best, bound = optimised_design(pool_info.blocks, poses.n_poses, info.F0, seed=seed)  # as `optcal plan`
+            ld_best = pool_info.log_det(best)
+            # compare the dataset at the nominal model too
+            nominal_ld = info.evaluated(x=info.problem.zero()).log_det() if measured else info.log_det()
+            m = info.estimated.size
+            efficiency = Efficiency(
+                float(np.exp((nominal_ld - ld_best) / m)),
+                float(d_efficiency(nominal_ld, bound, m)),
+                float(d_efficiency(ld_best, bound, m)),
+                bound.kind,
+                pool_size,
+                pool.size,
+            )
+            times["optimised plan and bound"] = time.perf_counter() - t
+            say("optimised plan of the same size and bound", 1, 1)
+        if add > 0 and pool.size >= add:
+            t = time.perf_counter()
+            all_blocks = np.concatenate([info.blocks, pool_info.blocks])
+            forced = np.arange(info.n_poses)
+            picked = greedy(all_blocks, info.n_poses + add, F0=info.F0, forced=forced)
+            new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
+            Fa = info.F0 + np.einsum("kri,krj->ij", all_blocks[picked], all_blocks[picked])
+            to_add = PosesToAdd(
+                pool.q_rad[new],
+                pool.q_measurer_rad[new],
+                info.std_table(np.linalg.inv(Fa), every_parameter=True),
+                setup.chain.joint_names,
+                setup.measurer.joint_names,
+            )
+            times["poses to add"] = time.perf_counter() - t
+        elif add > 0:
+            add_note = (
+                f"only {pool.size} of {pool_size} candidates are feasible, fewer than the {add} poses asked for: "
+                "ask for fewer (--add) or a larger pool (--pool)"
+            )
+
+    elif add > 0:  # no measurer: choose within the limb's joint limits only, and say so
+        t = time.perf_counter()
+        chain = setup.chain
+        q_pool, _ = candidate_pool(chain.lower_rad, chain.upper_rad, pool_size, plan_settings(setup).joint_margin_rad, seed)
+        pool_info = info.evaluated(q_rad=q_pool, x=x)
+        all_blocks = np.concatenate([info.blocks, pool_info.blocks])
+        picked = greedy(all_blocks, info.n_poses + add, F0=info.F0, forced=np.arange(info.n_poses))
+        new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
+        Fa = info.F0 + np.einsum("kri,krj->ij", all_blocks[picked], all_blocks[picked])
+        to_add = PosesToAdd(
+            q_pool[new], np.zeros((new.size, 0)), info.std_table(np.linalg.inv(Fa), every_parameter=True),
+            chain.joint_names, (),
+        )
+        add_note = (
+            "the setup names no measurer: the poses to add are chosen within the limb's joint limits only "
+            "(reachability and clearance NOT checked; add measurer = ... to the setup to check them)"
+        )
+        times["poses to add"] = time.perf_counter() - t
+
+    mc = None
+    if monte_carlo_runs > 0:
+        t = time.perf_counter()
+        mc = monte_carlo(
+            info.problem, monte_carlo_runs, x_true=x, seed=seed,
+            progress=lambda d, n: say("Monte Carlo sessions", d, n),
+        )
+        times["monte carlo"] = time.perf_counter() - t
+
+    return DatasetScore(
+        setup=setup,
+        source=poses.source,
+        n_poses=poses.n_poses,
+        measured=measured,
+        use_orientation=bool(problem.use_orientation),
+        information=info,
+        identifiability=ident,
+        criteria=criteria,
+        predicted_std=info.std_table(C, every_parameter=True),
+        weakest=_weakest(info),
+        leverage=_leverage(info, problem.pose_labels),
+        in_shared_workspace=in_ws,
+        outside_workspace=outside,
+        efficiency=efficiency,
+        add=to_add,
+        add_note=add_note,
+        calibration_note=calibration_note,
+        efficiency_note=efficiency_note,
+        measurements=checks,
+        calibration=result,
+        monte_carlo=mc,
+        seed=seed,
+        pool_size=pool_size,
+        timings_s=times,
+    )

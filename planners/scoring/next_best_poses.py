@@ -1,0 +1,204 @@
+"""The next best poses of an adaptive session, and the stopping rule.
+
+What has been measured is calibrated first (by the caller); the design problem is
+nonlinear, so the information blocks of the measured poses and of a fresh feasible
+pool (:mod:`.feasible_pool`) are evaluated at the current estimate ``x``
+(:func:`optcal.identification.design_information.design_information`, then ``.evaluated``). The
+measured poses are forced into a greedy D design (:func:`.greedy_design.greedy`)
+and the K best pool poses follow; they are put in measuring order from the last
+measured pose (:func:`.travel_order.travel_order`).
+
+The stopping rule ``[session] target_std`` (:func:`.session_settings.parse_target_std`)
+gives a target 1-sigma per group (``offset_deg``, ``base_mm``, ...) or per parameter
+name. The data meet it when every targeted parameter's predicted std (the information
+of the measured poses at ``x``) is at most its target; otherwise the same greedy is
+continued, pose after pose, until the prediction meets every target or a cap is hit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
+from optcal.files.setup_file import Setup
+from optcal.identification.design_information import DesignInformation, design_information
+from optcal.identification.identifiability import Identifiability
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.planners.design.greedy_design import greedy
+from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
+from optcal.planners.session.session_settings import TARGET_GROUPS, parse_target_std
+from optcal.planners.session.travel_order import travel_order
+
+__all__ = ["DEFAULT_CAP", "NextBest", "next_best_poses", "parameter_targets", "poses_to_targets", "unmet_targets"]
+
+DEFAULT_CAP = 200
+"""Most further poses the stopping rule's prediction looks ahead."""
+
+
+@dataclass(frozen=True)
+class NextBest:
+    """The next best poses after the measured ones.
+
+    Attributes:
+        q_rad: (K, n) the next limb configurations [rad], in measuring order from the last measured pose.
+        q_measurer_rad: (K, n_measurer) a measurer configuration for each [rad].
+        joint_names, measurer_joint_names: the two chains' joint names.
+        n_measured: poses already measured (forced into the design).
+        std_now: determined parameter name -> predicted 1-sigma of the measured poses at ``x`` [deg, mm].
+        std_after: the same with the K next poses added.
+        targets: parameter name -> target 1-sigma [deg, mm] (the determined parameters the rule targets).
+        unmet: names whose ``std_now`` exceeds their target (empty: stop).
+        more_needed: predicted further poses until every target is met (0 when met; None without
+            targets, or when the cap is hit first).
+        cap: the most further poses the prediction looked at.
+        pool: the fresh feasible pool's summary.
+    """
+
+    q_rad: np.ndarray
+    q_measurer_rad: np.ndarray
+    joint_names: tuple[str, ...]
+    measurer_joint_names: tuple[str, ...]
+    n_measured: int
+    std_now: dict
+    std_after: dict
+    targets: dict
+    unmet: tuple[str, ...]
+    more_needed: int | None
+    cap: int
+    pool: PoolSummary
+
+    @property
+    def stop(self) -> bool:
+        """Whether the data already meet every target (False without targets)."""
+        return bool(self.targets) and not self.unmet
+
+    @property
+    def cap_hit(self) -> bool:
+        return bool(self.unmet) and self.more_needed is None
+
+    def to_json(self) -> dict:
+        return {
+            "n_measured": self.n_measured,
+            "n_next": int(self.q_rad.shape[0]),
+            "predicted_std_now": self.std_now,
+            "predicted_std_after": self.std_after,
+            "target_std": self.targets,
+            "unmet": list(self.unmet),
+            "stop": self.stop,
+            "more_needed": self.more_needed,
+            "cap": self.cap,
+            "cap_hit": self.cap_hit,
+            "pool": self.pool.to_json(),
+            "units": {"predicted_std": "deg for offsets and rotations, mm for translations"},
+        }
+
+
+def parameter_targets(table: dict, info: DesignInformation, where: str = "<string>") -> dict[str, float]:
+    """Determined parameter name -> target 1-sigma [deg, mm] from a checked ``target_std`` table.
+
+    A group key (``offset_deg``) targets the group's parameters in that unit; a parameter
+    name wins over its group. A name the model does not have raises :class:`SetupError`.
+    """
+    reg = info.problem.parameters
+    known = {p.name for p in reg}
+    for key in table:
+        if key not in TARGET_GROUPS and key not in known:
+            raise SetupError(
+                f"{where}: [session] target_std names '{key}', not a parameter of this model; "
+                f"parameters: {', '.join(sorted(known))}"
+            )
+    out = {}
+    for i in info.estimated:
+        p = reg[i]
+        target = table.get(p.name, table.get(f"{p.group}_{p.unit}"))
+        if target is not None:
+            out[p.name] = float(target)
+    return out
+
+
+def unmet_targets(std: dict, targets: dict) -> tuple[str, ...]:
+    """Names whose predicted std (None = undetermined) exceeds the target."""
+    return tuple(n for n, t in targets.items() if std.get(n) is None or std[n] > t)
+
+
+def poses_to_targets(info: DesignInformation, picked, n_forced: int, targets: dict) -> int | None:
+    """Fewest poses of the nested design ``picked`` after its ``n_forced`` first that meet every target, or None."""
+    F = info.information(np.asarray(picked[:n_forced], dtype=int))
+    for j in range(n_forced, len(picked) + 1):
+        if j > n_forced:
+            B = info.blocks[picked[j - 1]]
+            F = F + B.T @ B
+        sign, _ = np.linalg.slogdet(F)
+        if sign > 0 and not unmet_targets(info.std_table(np.linalg.inv(F)), targets):
+            return j - n_forced
+    return None
+
+
+def next_best_poses(
+    setup: Setup,
+    problem: IdentificationProblem,
+    x,
+    n_next: int,
+    identifiability: Identifiability | None = None,
+    pool_size: int = 20000,
+    seed: int = 0,
+    cap: int = DEFAULT_CAP,
+) -> NextBest:
+    """The ``n_next`` best poses after those of ``problem`` (measured), with the blocks at ``x``.
+
+    ``problem``: the calibration's identification problem (its poses are the measured ones);
+    ``x``: (n,) the current estimate (SI); ``identifiability``: the calibration's (default:
+    analysed at ``x``). The stopping rule is the setup's ``[session] target_std``.
+    """
+    for name, v, low in (("poses", n_next, 1), ("cap", cap, 1)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
+            raise ArgumentError(name, f"must be a whole number >= {low}, got {v!r}")
+    if setup.measurer is None:
+        raise SetupError(f"{setup.path}: next poses need a measurer (measurer = \"...\") to check they can be measured")
+    table = parse_target_std((setup.raw.get("session") or {}).get("target_std"), setup.path)
+    measured = design_information(problem, x, identifiability)
+    pool = without_poses(feasible_pool(setup, pool_size, seed), problem.q_rad)  # new poses, not repeats
+    if pool.size < n_next:
+        raise IdentifiabilityError(
+            f"only {pool.size} of {pool_size} candidates are feasible, fewer than the {n_next} poses asked "
+            "for: ask for fewer (--poses) or a larger pool (--pool)"
+        )
+    candidates = measured.evaluated(q_rad=pool.q_rad)
+    n = measured.n_poses
+    both = DesignInformation(
+        measured.problem,
+        measured.identifiability,
+        measured.x,
+        measured.estimated,
+        np.concatenate([measured.blocks, candidates.blocks]),
+        measured.prior_rows,
+    )
+    forced = np.arange(n)
+    targets = parameter_targets(table, measured, setup.path)
+    std_now = measured.predicted_std()
+    unmet = unmet_targets(std_now, targets)
+    cap = int(min(cap, pool.size))
+    look = max(n_next, cap if unmet else 0)
+    picked = greedy(both.blocks, n + look, F0=both.F0, forced=forced)
+    more = None if not targets else 0 if not unmet else poses_to_targets(both, picked, n, targets)
+    new = np.asarray(picked[n : n + n_next]) - n
+    start = np.asarray(problem.q_rad, dtype=float)[-1]
+    order = travel_order(pool.q_rad[new], start)
+    new = new[order]
+    return NextBest(
+        pool.q_rad[new],
+        pool.q_measurer_rad[new],
+        tuple(setup.chain.joint_names),
+        tuple(setup.measurer.joint_names),
+        n,
+        std_now,
+        both.predicted_std(np.asarray(picked[: n + n_next])),
+        targets,
+        unmet,
+        more,
+        cap,
+        pool.summary,
+    )
+

@@ -1,0 +1,174 @@
+"""The setup's ``[session]`` table: how fast the lab session may move and how long it measures.
+
+Keys (all optional)::
+
+    [session]
+    speed_deg_s = { q4 = 40, a4 = 60 }  # joint speed limits [deg/s]: the limb's (default 60 each),
+                                        # the measurer's (default: its model data beside the URDF)
+    speed_fraction = 0.2                # share of the speed limits the session uses, (0, 1]
+    dwell_s = 5                         # standing time per measurement [s], >= 0
+    resolution_deg = 1                  # largest joint step between checked waypoints, (0, 1]
+    target_std = { offset_deg = 0.01, base_mm = 0.05, "offset.q4" = 0.02 }
+                                        # the stopping rule of `optcal next` [deg, mm], > 0: per group
+                                        # (offset_deg, offset_mm, base_mm, base_deg, tool_mm, tool_deg,
+                                        # geom_mm, geom_deg) or per parameter name (wins over its group)
+
+The measurer's speed limits are model data (``optcal/models/<name>.speeds.toml``,
+named by the registry entry); a measurer without them needs all its joints in
+``speed_deg_s``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.errors import SetupError
+from optcal.files.units import deg_to_rad
+from optcal.kinematics.chain import Chain
+from optcal.models import MODELS, speeds_path
+
+__all__ = [
+    "DEFAULT_DWELL_S",
+    "DEFAULT_LIMB_SPEED_DEG_S",
+    "DEFAULT_RESOLUTION_DEG",
+    "DEFAULT_SPEED_FRACTION",
+    "TARGET_GROUPS",
+    "SessionSettings",
+    "model_speed_limits_deg_s",
+    "parse_session",
+    "parse_target_std",
+]
+
+DEFAULT_LIMB_SPEED_DEG_S = 60.0
+"""A limb joint's speed limit when the setup gives none [deg/s] (a humanoid leg's servo, conservative)."""
+DEFAULT_SPEED_FRACTION = 0.2
+DEFAULT_DWELL_S = 5.0
+DEFAULT_RESOLUTION_DEG = 1.0
+
+_KEYS = ("dwell_s", "resolution_deg", "speed_deg_s", "speed_fraction", "target_std", "tool_per_session")
+TARGET_GROUPS = ("offset_deg", "offset_mm", "base_mm", "base_deg", "tool_mm", "tool_deg", "geom_mm", "geom_deg")
+"""``target_std`` group keys: ``<parameter group>_<display unit>`` (deg for angles, mm for lengths)."""
+_NAME_GROUPS = ("offset", "base", "tool", "geom", "marker", "compliance")
+# tool_per_session belongs to the core's model (optcal/files/setup_file.py reads it); it is accepted here
+
+
+@dataclass(frozen=True)
+class SessionSettings:
+    """The ``[session]`` table in SI.
+
+    Attributes:
+        limb_speed_rad_s: (n_limb,) the limb's joint speed limits [rad/s].
+        measurer_speed_rad_s: (n_measurer,) the measurer's [rad/s].
+        speed_fraction: share of the limits the session moves at.
+        dwell_s: standing time per measurement [s].
+        resolution_rad: largest joint step between checked waypoints [rad].
+    """
+
+    limb_speed_rad_s: np.ndarray
+    measurer_speed_rad_s: np.ndarray
+    speed_fraction: float
+    dwell_s: float
+    resolution_rad: float
+
+    @property
+    def usable_speed_rad_s(self) -> np.ndarray:
+        """(n_limb + n_measurer,) the speeds the session moves at [rad/s], limb first."""
+        return self.speed_fraction * np.concatenate([self.limb_speed_rad_s, self.measurer_speed_rad_s])
+
+
+def model_speed_limits_deg_s(chain: Chain) -> dict[str, float] | None:
+    """A built-in model's joint speed limits (joint name -> deg/s), or None when it has none."""
+    entry = MODELS.get(chain.name)
+    path = None if entry is None else speeds_path(entry)
+    if path is None:
+        return None
+    with open(path, "rb") as f:
+        table = tomllib.load(f)["speed_deg_s"]
+    return {str(k): float(v) for k, v in table.items()}
+
+
+def _number(value, what: str, where: str, low: float, high: float, low_open: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise SetupError(f"{where}: [session] {what} must be a finite number, got {value!r}")
+    if (value <= low if low_open else value < low) or value > high:
+        lo = f"> {low:g}" if low_open else f">= {low:g}"
+        hi = "" if math.isinf(high) else f" and <= {high:g}"
+        raise SetupError(f"{where}: [session] {what} must be {lo}{hi}, got {value!r}")
+    return float(value)
+
+
+def parse_target_std(table, where: str = "<string>") -> dict[str, float]:
+    """``[session] target_std`` (the raw table or None) checked: key -> target 1-sigma [deg, mm].
+
+    Keys are :data:`TARGET_GROUPS` or parameter names (``"offset.q4"``); whether a name
+    exists in the setup's model is checked where the model is known
+    (:func:`optcal.planners.scoring.next_best_poses.parameter_targets`).
+    """
+    table = {} if table is None else table
+    if not isinstance(table, dict):
+        raise SetupError(
+            f"{where}: [session] target_std must be a table, e.g. {{ offset_deg = 0.01, base_mm = 0.05 }}"
+        )
+    out = {}
+    for key, v in table.items():
+        if key not in TARGET_GROUPS and key.split(".")[0] not in _NAME_GROUPS:
+            raise SetupError(
+                f"{where}: unknown key '{key}' in [session] target_std; valid keys: {', '.join(TARGET_GROUPS)}, "
+                'or a parameter name such as "offset.q4"'
+            )
+        out[str(key)] = _number(v, f"target_std.{key}", where, 0.0, math.inf, True)
+    return out
+
+
+def parse_session(table, limb: Chain, measurer: Chain, where: str = "<string>") -> SessionSettings:
+    """Parse the raw ``[session]`` TOML table (or None) for the limb and the measurer chains."""
+    table = {} if table is None else table
+    if not isinstance(table, dict):
+        raise SetupError(f"{where}: [session] must be a table")
+    for key in table:
+        if key not in _KEYS:
+            raise SetupError(f"{where}: unknown key '{key}' in [session]; valid keys: {', '.join(_KEYS)}")
+    parse_target_std(table.get("target_std"), where)
+    speeds = table.get("speed_deg_s", {})
+    if not isinstance(speeds, dict):
+        raise SetupError(f"{where}: [session] speed_deg_s must be a table joint = deg/s, e.g. {{ q4 = 40 }}")
+    names = list(limb.joint_names) + list(measurer.joint_names)
+    for name, v in speeds.items():
+        if name not in names:
+            raise SetupError(
+                f"{where}: [session] speed_deg_s names unknown joint '{name}'; joints: {', '.join(names)}"
+            )
+        _number(v, f"speed_deg_s.{name}", where, 0.0, math.inf, True)
+    limb_deg = [float(speeds.get(n, DEFAULT_LIMB_SPEED_DEG_S)) for n in limb.joint_names]
+    model = model_speed_limits_deg_s(measurer) or {}
+    missing = [n for n in measurer.joint_names if n not in speeds and n not in model]
+    if missing:
+        raise SetupError(
+            f"{where}: the measurer '{measurer.name}' has no speed limits in its model data: give "
+            f"[session] speed_deg_s = {{ {', '.join(f'{n} = ...' for n in missing)} }}"
+        )
+    arm_deg = [float(speeds.get(n, model.get(n, 0.0))) for n in measurer.joint_names]
+    return SessionSettings(
+        limb_speed_rad_s=deg_to_rad(np.array(limb_deg)),
+        measurer_speed_rad_s=deg_to_rad(np.array(arm_deg)),
+        speed_fraction=_number(
+            table.get("speed_fraction", DEFAULT_SPEED_FRACTION), "speed_fraction", where, 0.0, 1.0, True
+        ),
+        dwell_s=_number(table.get("dwell_s", DEFAULT_DWELL_S), "dwell_s", where, 0.0, math.inf, False),
+        resolution_rad=float(
+            deg_to_rad(
+                _number(
+                    table.get("resolution_deg", DEFAULT_RESOLUTION_DEG),
+                    "resolution_deg",
+                    where,
+                    0.0,
+                    1.0,
+                    True,
+                )
+            )
+        ),
+    )
