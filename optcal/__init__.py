@@ -32,20 +32,24 @@ __version__ = "0.2.0"
 _APP = (
     "Calibration",
     "Comparison",
+    "Compensation",
     "NextPoses",
     "Plan",
     "Score",
     "SessionCheck",
     "Simulation",
+    "Validation",
     "calibrate",
     "check_session",
     "compare",
+    "compensate",
     "load_setup",
     "next_poses",
     "parse_setup",
     "plan",
     "score",
     "simulate",
+    "validate",
 )
 
 __all__ = [
@@ -54,6 +58,7 @@ __all__ = [
     "CalibrationResult",
     "Chain",
     "Comparison",
+    "Compensation",
     "Identifiability",
     "IdentificationProblem",
     "NextPoses",
@@ -65,11 +70,13 @@ __all__ = [
     "SessionCheck",
     "Setup",
     "Simulation",
+    "Validation",
     "analyse_identifiability",
     "build_problem",
     "calibrate",
     "check_session",
     "compare",
+    "compensate",
     "load_chain",
     "load_registered_chain",
     "load_setup",
@@ -80,6 +87,7 @@ __all__ = [
     "score",
     "simulate",
     "solve_lm",
+    "validate",
 ]
 
 

@@ -3,11 +3,12 @@
 The only layer that imports optcal's core, ``planners`` and ``reports``
 (``tests/test_layers.py`` holds the layers). Its public calls are re-exported
 at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
-``optcal.simulate``, ``optcal.compare``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
+``optcal.simulate``, ``optcal.compare``, ``optcal.validate``, ``optcal.compensate``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
 """
 
 from __future__ import annotations
 
+from optcal.app.compensate_job import Compensation, compensate
 from optcal.app.jobs import (
     Calibration,
     Comparison,
@@ -24,22 +25,27 @@ from optcal.app.jobs import (
 )
 from optcal.app.next_job import NextPoses, next_poses
 from optcal.app.setup_loading import load_setup, parse_setup
+from optcal.app.validate_job import Validation, validate
 
 __all__ = [
     "Calibration",
     "Comparison",
+    "Compensation",
     "NextPoses",
     "Plan",
     "Score",
     "SessionCheck",
     "Simulation",
+    "Validation",
     "calibrate",
     "check_session",
     "compare",
+    "compensate",
     "load_setup",
     "next_poses",
     "parse_setup",
     "plan",
     "score",
     "simulate",
+    "validate",
 ]

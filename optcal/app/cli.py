@@ -44,6 +44,8 @@ _FLAGS = {
     "poses": "--poses",
     "n_next": "--poses",
     "keep": "--keep",
+    "session": "--session",
+    "targets": "--targets",
 }
 
 
@@ -128,6 +130,7 @@ def _cmd_calibrate(args) -> int:
         noise_from_data=True if args.noise_from_data else None,  # None: the setup's [noise] estimate
         max_evaluations=args.max_evaluations,
         allow_duplicates=args.allow_duplicates,
+        base_joint=args.base_joint,
     )
     for line in job.warnings:
         print(f"optcal: warning: {line}", file=sys.stderr)
@@ -233,6 +236,36 @@ def _cmd_compare(args) -> int:
     print(job.summary())
     if args.out:
         _print_written(args.out, list(job.files()))
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from optcal.app.output_set import write_output_set
+    from optcal.app.validate_job import validate
+
+    if args.report and args.out is None:
+        raise ArgumentError("--report", "needs --out DIR (the folder of report.html)")
+    job = validate(args.setup, args.calibration, args.data, session=args.session)
+    files = job.files()
+    if args.report:
+        files.update(_rendered(job, _progress(args, "validate")))
+    if args.out is not None:
+        write_output_set(args.out, files, job.inputs)
+    print(job.summary())
+    if args.out is not None:
+        _print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    return 0
+
+
+def _cmd_compensate(args) -> int:
+    from optcal.app.compensate_job import compensate
+
+    job = compensate(
+        args.setup, args.calibration, targets=args.targets, trajectory=args.trajectory, session=args.session
+    )
+    job.write(args.out)
+    print(job.summary())
+    _print_written(args.out, list(job.files()))
     return 0
 
 
@@ -344,9 +377,59 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--allow-duplicates", action="store_true", help="accept identical measured rows (default: an error)"
     )
+    p.add_argument(
+        "--base-joint",
+        action="store_true",
+        help="calibrated_full.urdf gets the measured base as a fixed joint from a 'world' link to the URDF's root",
+    )
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     _common(p, "seed of the held-out split (default 0)")
     p.set_defaults(func=_cmd_calibrate)
+
+    p = _sub(
+        sub,
+        "validate",
+        "a calibration's errors on independent poses: as is, re-registered, and the nominal (before)",
+        "Validate a calibration on measurements it has not seen (another session, another day): per pose the "
+        "position and orientation errors of the calibrated model as is, of the calibrated robot with base and "
+        "tool re-registered on these poses (robot parameters fixed), and of the nominal robot re-registered "
+        "the same way (the before); mean, rms, max and 95th percentile against the noise floor. A 'cycle' "
+        "column or repeated pose labels add the ISO 9283 figures (AP, RP per pose, AD, RD between poses), "
+        "before and after. Writes validation.json into --out.",
+        "optcal validate --setup examples/setup.toml --calibration out/cal/calibration.json "
+        "--data out/day2.csv --out out/val --report",
+    )
+    p.add_argument("--setup", required=True, help="setup file (TOML): the calibration's")
+    p.add_argument("--calibration", required=True, help="calibration.json (or the folder holding it)")
+    p.add_argument("--data", required=True, help="measurement file of the validation poses (CSV)")
+    p.add_argument("--out", default=None, help="output folder for validation.json (default: print only)")
+    p.add_argument("--session", default=None, help="the calibration's session whose base 'as is' uses (with several)")
+    p.add_argument("--report", action="store_true", help="also write report.html and figures/ (needs --out)")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    p.set_defaults(func=_cmd_validate)
+
+    p = _sub(
+        sub,
+        "compensate",
+        "joint commands that bring the calibrated limb where the nominal model would put it",
+        "Compensate joint commands with the calibrated model: per target the encoder commands (t = q + dq) that "
+        "bring the calibrated limb to the nominal model's tool pose at the commanded joints (or to given tool "
+        "poses: x, y, z, a, b, c columns), within the joint limits or refused with the target named; with "
+        "[model] compliance the load (fx … mz columns) and gravity deflection compensated too. Writes "
+        "compensated.csv and compensation.json (with --trajectory also compensated_trajectory.yaml) into --out.",
+        "optcal compensate --setup examples/setup.toml --calibration out/cal/calibration.json "
+        "--trajectory out/plan/leg_trajectory.yaml --out out/comp",
+    )
+    p.add_argument("--setup", required=True, help="setup file (TOML): the calibration's")
+    p.add_argument("--calibration", required=True, help="calibration.json (or the folder holding it)")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--targets", help="CSV of commanded joints (and optional tool poses), the setup's units")
+    what.add_argument("--trajectory", help="a ROS 2 JointTrajectory YAML (leg_trajectory.yaml)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--session", default=None, help="the calibration's session (mounting) to compensate for")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    p.set_defaults(func=_cmd_compensate)
 
     p = _sub(
         sub,

@@ -18,7 +18,6 @@ the files the command line writes, all produced before any is written;
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +27,6 @@ from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
-from optcal.files.input_file import read_input_text
 from optcal.files.measurement_file import (
     PoseSet,
     duplicate_rows,
@@ -40,8 +38,10 @@ from optcal.files.measurement_file import (
 )
 from optcal.files.setup_file import Setup
 from optcal.identification.sessions import concatenate_sessions, pose_sessions
-from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
+from optcal.results.calibrated_full_urdf import calibrated_full_urdf
+from optcal.results.calibrated_model import calibrated_urdf, controller_offsets_yaml, offsets_csv
 from optcal.results.calibration_comparison import CalibrationComparison, compare_calibrations
+from optcal.results.calibration_file import encoder_words, read_calibration_json
 from optcal.results.calibration_result import POSE_RESIDUALS_FILE, CalibrationResult
 from optcal.results.compliance_result import compliance_csv, compliance_yaml
 from optcal.results.holdout import HoldoutValidation, holdout_validation
@@ -66,6 +66,17 @@ __all__ = [
 
 def _setup(setup) -> Setup:
     return setup if isinstance(setup, Setup) else load_setup(setup)
+
+
+def as_setup(setup) -> Setup:
+    """A job's ``setup`` argument (a file or a :class:`Setup`) as a :class:`Setup`."""
+    return _setup(setup)
+
+
+def as_poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
+    """A job's ``data`` argument (a file, :class:`PoseSet`, :class:`Simulation` or :class:`Plan`) as a
+    :class:`PoseSet` of the setup's limb (a measurement file read with the setup's ``[measurements]``)."""
+    return _poses(data, setup, require_measurements)
 
 
 def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
@@ -115,6 +126,7 @@ class Calibration:
         result: the calibration (estimate, stds, identifiability, residuals, solver).
         holdout: the held-out validation of every geometry level, or None.
         warnings: lines the command prints as warnings (poses outside the joint limits).
+        base_joint: ``calibrated_full.urdf`` gets the measured base as a fixed joint from a ``world`` link.
     """
 
     setup: Setup
@@ -122,6 +134,7 @@ class Calibration:
     result: CalibrationResult
     holdout: HoldoutValidation | None = None
     warnings: tuple[str, ...] = ()
+    base_joint: bool = False
 
     @property
     def converged(self) -> bool:
@@ -132,15 +145,22 @@ class Calibration:
         doc = self.result.to_json()
         if self.holdout is not None:
             doc["holdout"] = self.holdout.to_json()
+        doc["encoders"] = encoder_words(self.setup)
         return doc
 
     def files(self) -> dict:
-        """File name -> text: ``calibration.json``, ``offsets.csv``, ``calibrated.urdf`` (one per session
-        with several), with ``[model] compliance`` ``compliance.csv`` and ``compliance.yaml``, and above
+        """File name -> text: ``calibration.json``, ``offsets.csv``, ``controller_offsets.yaml``,
+        ``calibrated.urdf`` (one per session with several), ``calibrated_full.urdf`` (the model's whole URDF,
+        the chain's origins calibrated; with ``base_joint`` and several sessions one per session), with
+        ``[model] compliance`` ``compliance.csv`` and ``compliance.yaml``, and above
         :data:`~optcal.results.calibration_result.JSON_MAX_POSES` poses ``pose_residuals.csv`` (named in the JSON)."""
         r = self.result
         offsets = r.x[r.problem.parameters.group_indices("offset")]
-        out = {"calibration.json": json_text(self.to_json()), "offsets.csv": offsets_csv(r)}
+        out = {
+            "calibration.json": json_text(self.to_json()),
+            "offsets.csv": offsets_csv(r),
+            "controller_offsets.yaml": controller_offsets_yaml(r),
+        }
         if r.problem.parameters.group_indices("compliance").size:
             out["compliance.csv"] = compliance_csv(r)
             out["compliance.yaml"] = compliance_yaml(r)
@@ -150,12 +170,18 @@ class Calibration:
         if r.problem.n_sessions == 1:
             T_wb, T_ft = r.frames()
             out["calibrated.urdf"] = calibrated_urdf(chain, T_wb, T_ft, offsets)
+            base = T_wb if self.base_joint else None
+            out["calibrated_full.urdf"] = calibrated_full_urdf(r.problem.chain, chain, offsets, base)
             return out
         # several sessions: one URDF per mounting (its own base, the shared or its own tool)
         T_wb, T_ft = r.problem.session_frames(r.x)
+        if not self.base_joint:
+            out["calibrated_full.urdf"] = calibrated_full_urdf(r.problem.chain, chain, offsets)
         for s, name in enumerate(r.problem.session_names):
             tool = T_ft[s] if len(T_ft) > 1 else T_ft[0]
             out[f"calibrated.{name}.urdf"] = calibrated_urdf(chain, T_wb[s], tool, offsets)
+            if self.base_joint:
+                out[f"calibrated_full.{name}.urdf"] = calibrated_full_urdf(r.problem.chain, chain, offsets, T_wb[s])
         return out
 
     @property
@@ -197,6 +223,7 @@ def calibrate(
     noise_from_data: bool | None = None,
     max_evaluations: int | None = None,
     allow_duplicates: bool = False,
+    base_joint: bool = False,
 ) -> Calibration:
     """Calibrate on measured poses (``optcal calibrate``).
 
@@ -215,6 +242,7 @@ def calibrate(
             (None: the setup's ``[noise] estimate``).
         max_evaluations: cap on the lm solver's residual evaluations (None: ``[model] max_evaluations``).
         allow_duplicates: accept identical measured rows (by default an error: copies are not measurements).
+        base_joint: add the measured base to ``calibrated_full.urdf`` as a fixed joint from a ``world`` link.
     """
     setup = _setup(setup)
     if isinstance(data, list | tuple):  # several measurement files: each its own session
@@ -252,7 +280,7 @@ def calibrate(
             max_evaluations=max_evaluations,
             noise_from_data=noise_from_data,
         )
-    return Calibration(setup, poses, result, validation, tuple(warnings))
+    return Calibration(setup, poses, result, validation, tuple(warnings), base_joint)
 
 
 # ---------------------------------------------------------------- plan
@@ -576,14 +604,7 @@ def _calibration_json(doc, label: str) -> tuple[dict, str]:
         return doc.to_json(), label
     if isinstance(doc, dict):
         return doc, label
-    path = Path(doc)
-    if path.is_dir():
-        path = path / "calibration.json"
-    text = read_input_text(path, "calibration file", DataError)
-    try:
-        return json.loads(text), str(path)
-    except json.JSONDecodeError as err:
-        raise DataError(f"{path}: not valid JSON ({err.msg} at line {err.lineno}); give a calibration.json") from None
+    return read_calibration_json(doc)
 
 
 def compare(a, b, *, alpha: float = 0.01) -> Comparison:

@@ -10,6 +10,7 @@ The setup's ``[measurements]`` table (all keys optional)::
     columns = { x = "PX", a = "A" }   # canonical name -> the file's column
     markers = [1, 2]              # which markers x<k>, y<k>, z<k> to use (default: all present)
     wrench_frame = "world"        # or "tool": the axes of the wrench columns fx, fy, fz, mx, my, mz
+    encoder_side = "link"         # or "motor": which side of a series-elastic joint the readings are
 
 Canonical columns: the joints by name; ``x, y, z`` (the measured point: the tool
 frame's origin) or ``x1, y1, z1, x2, …`` (several markers on the tool body);
@@ -44,8 +45,9 @@ PRESETS: dict[str, dict] = {
         "columns": {"x": "x1", "y": "y1", "z": "z1", "roll": "phix1", "pitch": "phiy1", "yaw": "phiz1"},
     },
 }
-_KEYS = {"format", "length_unit", "angle_unit", "orientation", "columns", "markers", "wrench_frame"}
+_KEYS = {"format", "length_unit", "angle_unit", "orientation", "columns", "markers", "wrench_frame", "encoder_side"}
 WRENCH_FRAMES = ("world", "tool")
+ENCODER_SIDES = ("link", "motor")
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,8 @@ class MeasurementFormat:
         markers: marker numbers to use, or None (all present).
         preset: the ``format`` it started from.
         wrench_frame: the axes of the wrench columns, ``"world"`` (the measurer's base) or ``"tool"``.
+        encoder_side: ``"link"`` (the readings are the joints' output angles) or ``"motor"`` (the
+            motor side of a series-elastic joint: the link angle adds the joint's deflection).
     """
 
     length_unit: str = "mm"
@@ -69,6 +73,7 @@ class MeasurementFormat:
     markers: tuple[int, ...] | None = None
     preset: str = "optcal"
     wrench_frame: str = "world"
+    encoder_side: str = "link"
 
     def column(self, canonical: str) -> str:
         """The file's name (lower case) of a canonical column."""
@@ -135,4 +140,5 @@ def parse_measurement_format(table, path: str = "<string>") -> MeasurementFormat
         markers=markers,
         preset=preset,
         wrench_frame=_choice(values.get("wrench_frame", "world"), WRENCH_FRAMES, "wrench_frame", path),
+        encoder_side=_choice(values.get("encoder_side", "link"), ENCODER_SIDES, "encoder_side", path),
     )

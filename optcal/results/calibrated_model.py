@@ -1,4 +1,4 @@
-"""The calibrated model out: ``offsets.csv`` for a controller and ``calibrated.urdf``.
+"""The calibrated model out: ``offsets.csv`` and ``controller_offsets.yaml`` for a controller, ``calibrated.urdf``.
 
 ``calibrated.urdf`` is a kinematic URDF of the calibrated chain: a root link
 for the measuring arm's base (``world``), the calibrated base as a fixed
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import re
 import xml.etree.ElementTree as ET
 
@@ -25,7 +26,7 @@ from optcal.kinematics.chain import Chain
 from optcal.kinematics.rigid_motion import exp_so3
 from optcal.results.calibration_result import CalibrationResult
 
-__all__ = ["calibrated_urdf", "offsets_csv"]
+__all__ = ["calibrated_urdf", "controller_offsets_yaml", "offsets_csv"]
 
 
 def offsets_csv(result: CalibrationResult) -> str:
@@ -52,6 +53,51 @@ def offsets_csv(result: CalibrationResult) -> str:
         row = [reg[i].joint, *(shown if angle else ["", ""]), result.identifiability.determined_by[i]]
         w.writerow(row + ((["", ""] if angle else shown) if slides else []))
     return out.getvalue()
+
+
+def controller_offsets_yaml(result: CalibrationResult) -> str:
+    """``controller_offsets.yaml``: each joint's encoder offset as a controller configuration takes it.
+
+    SI values (rad; m for a prismatic joint) under ``joint_offsets`` (a flat map joint -> dq, for a
+    parameter file) and per joint with its type, the value in deg (mm), its std (null: not determined)
+    and what determined it. The sign convention is spelled out in the file: ``t = q + dq``.
+    """
+
+    def num(v: float) -> str:
+        return "null" if not np.isfinite(v) else format_float(v)
+
+    reg = result.problem.parameters
+    idx = reg.group_indices("offset")
+    determined = result.identifiability.determined_by
+    lines = [
+        "# encoder offsets identified by optcal (calibration.json), per joint of the calibrated chain.",
+        "# Convention: t = q + dq. q is the encoder reading, t the joint's true position (the calibrated",
+        "# model's joint variable), dq the offset below. A controller that reports q corrects it to q + dq;",
+        "# to put the joint at a true position t, command the encoder value q = t - dq. ros2_control's",
+        "# SimpleTransmission computes joint = actuator / reduction + offset: add dq to each joint's",
+        "# <offset> (on top of the offset it applied while the data were recorded).",
+        "# determined_by: convention = not identifiable from the data, held at 0 (its effect is in the",
+        "# base or tool frame): write 0, do not invent a value.",
+        "convention: t = q + dq",
+        "units: {revolute: rad, prismatic: m}",
+        "joint_offsets:",
+    ]
+    lines += [f"  {json.dumps(reg[i].joint)}: {format_float(result.x[i])}" for i in idx]  # quoted: any name reads
+    lines.append("joints:")
+    for i in idx:
+        p = reg[i]
+        prismatic = p.kind == "length"
+        unit = "mm" if prismatic else "deg"
+        lines += [
+            f"  {json.dumps(p.joint)}:",
+            f"    type: {'prismatic' if prismatic else 'revolute'}",
+            f"    offset: {format_float(result.x[i])}",
+            f"    std: {num(result.std[i])}",
+            f"    offset_{unit}: {format_float(result.x[i] * p.to_display)}",
+            f"    std_{unit}: {num(result.std[i] * p.to_display)}",
+            f"    determined_by: {determined[i]}",
+        ]
+    return "\n".join(lines) + "\n"
 
 
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-/]*\Z")  # URDF names optcal writes: no markup, no spaces

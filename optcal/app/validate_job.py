@@ -1,0 +1,135 @@
+"""The ``validate`` job: a calibration's errors on independent poses, three ways, with ISO 9283 figures.
+
+::
+
+    import optcal
+    val = optcal.validate("examples/setup.toml", "out/cal/calibration.json", "day2.csv")
+    val.write("out/val")                 # validation.json (schema optcal.validation/1)
+    print(val.summary())
+
+The three predictions (:mod:`optcal.results.validation`): the calibrated model
+as is, the calibrated robot with base and tool re-registered on the data, and
+the nominal robot re-registered the same way (the "before").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from optcal.app.jobs import as_poses, as_setup
+from optcal.app.output_set import write_output_set
+from optcal.files.atomic_write import json_text
+from optcal.files.measurement_file import PoseSet
+from optcal.files.setup_file import Setup
+from optcal.results.calibration_file import CalibratedModel, calibrated_model
+from optcal.results.validation import ValidationResult, validate_model
+
+__all__ = ["Validation", "validate", "validation_table"]
+
+CASE_WORDS = {
+    "nominal_reregistered": "before: nominal, re-registered",
+    "calibrated_as_is": "calibrated, as is",
+    "calibrated_reregistered": "calibrated, re-registered",
+}
+
+
+def _cell(v, digits: int = 3) -> str:
+    return "-" if v is None else f"{v:.{digits}g}"
+
+
+def validation_table(result: ValidationResult) -> list[str]:
+    """The before/after table: per case mean, rms, max, p95 of the position [mm] and orientation [deg] errors."""
+    head = f"{'':<32}{'position mm':^32}{'orientation deg':^32}"
+    cols = "".join(f"{k:>8}" for k in ("mean", "rms", "max", "p95"))
+    lines = [head, f"{'':<32}{cols}{cols}"]
+    for name in CASE_WORDS:
+        j = result.case(name).to_json()
+        row = f"{CASE_WORDS[name]:<32}"
+        for key in ("position_mm", "orientation_deg"):
+            fig = j[key] or {}
+            row += "".join(f"{_cell(fig.get(k)):>8}" for k in ("mean", "rms", "max", "p95"))
+        lines.append(row)
+    lines.append(
+        f"{'noise floor (sigma*sqrt(3))':<32}{'':>8}{_cell(result.noise_floor_mm):>8}{'':>16}"
+        f"{'':>8}{_cell(result.noise_floor_deg):>8}"
+    )
+    return lines
+
+
+@dataclass(frozen=True)
+class Validation:
+    """The ``validate`` job's result.
+
+    Attributes:
+        setup: the setup; poses: the validation measurements; model: the calibration read back.
+        result: the three predictions (:class:`~optcal.results.validation.ValidationResult`).
+    """
+
+    setup: Setup
+    poses: PoseSet
+    model: CalibratedModel
+    result: ValidationResult
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        return tuple(p for p in (self.setup.path, self.poses.source, self.model.source) if p != "<memory>")
+
+    def to_json(self) -> dict:
+        """``validation.json`` (schema ``optcal.validation/1``)."""
+        return self.result.to_json()
+
+    def files(self) -> dict:
+        """File name -> text: ``validation.json``."""
+        return {"validation.json": json_text(self.to_json())}
+
+    def write(self, out_dir) -> list[Path]:
+        return write_output_set(out_dir, self.files(), self.inputs)
+
+    def render_report(self):
+        from optcal.reports.validation_report import render_validation_report
+
+        return render_validation_report(self.result)
+
+    def report(self, out_dir) -> Path:
+        """Write ``out_dir/report.html`` and its figures with ``validation.json``; returns the page's path."""
+        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
+        return Path(out_dir) / "report.html"
+
+    def summary(self) -> str:
+        r = self.result
+        lines = [f"validation on {len(r.labels)} poses of {r.source} (calibration {r.calibration}):"]
+        lines += ["  " + line for line in validation_table(r)]
+        for name in ("calibrated_reregistered", "nominal_reregistered"):
+            case = r.case(name)
+            if not case.converged:
+                lines.append(f"  WARNING: the re-registration of '{CASE_WORDS[name]}' did not converge ({case.solver_message})")
+        for prefix, mm, deg in r.case("calibrated_reregistered").shift:
+            lines.append(f"  re-registered {prefix}: {mm:.3g} mm, {deg:.3g} deg from the calibration's")
+        iso = r.case("calibrated_reregistered").iso
+        if iso is not None:
+            before = r.case("nominal_reregistered").iso
+            lines.append(
+                f"  ISO 9283 ({len(iso.poses)} poses, {min(p.n_cycles for p in iso.poses)}+ cycles): "
+                f"max AP {max(p.AP_mm for p in before.poses):.3g} mm before -> {max(p.AP_mm for p in iso.poses):.3g} mm "
+                f"after; max RP {max(p.RP_mm for p in iso.poses):.3g} mm"
+            )
+        return "\n".join(lines)
+
+
+def validate(setup, calibration, data, *, session: str | None = None, max_evaluations: int = 200) -> Validation:
+    """Validate a calibration on independent measured poses (``optcal validate``).
+
+    Args:
+        setup: a setup file (TOML) or :class:`~optcal.files.setup_file.Setup` (the calibration's).
+        calibration: a ``calibration.json`` (or its folder), a :class:`~optcal.app.jobs.Calibration`,
+            a :class:`~optcal.results.calibration_result.CalibrationResult` or a parsed document.
+        data: the validation measurements (file, :class:`PoseSet` or :class:`~optcal.app.jobs.Simulation`);
+            a ``cycle`` column or repeated pose labels add the ISO 9283 figures.
+        session: the calibration's session whose base the "as is" case uses (needed with several).
+        max_evaluations: cap on each re-registration's residual evaluations.
+    """
+    setup = as_setup(setup)
+    model = calibrated_model(setup, calibration)
+    poses = as_poses(data, setup, require_measurements=True)
+    return Validation(setup, poses, model, validate_model(setup, model, poses, session, max_evaluations))

@@ -1,0 +1,181 @@
+"""Compensated joint commands: the encoder values that bring the calibrated limb to target tool poses.
+
+A target is a tool pose ``T*`` in the measurer's base frame: given, or where
+the nominal model puts the tool at commanded joints ``q_c`` (the nominal robot
+in the calibrated frames, rigid): ``T* = T_world_base · FK_nominal(q_c) · T_foot_tool``.
+The calibrated model at encoder commands ``q`` predicts
+``T(q) = T_world_base · FK_calibrated(q + dq + C·tau(q)) · T_foot_tool``
+(:class:`~optcal.identification.identification_problem.IdentificationProblem`
+on the calibrated registry: offsets, geometry and, with compliance, the
+deflection of the loads and the limb's own weight at ``q``). Per target,
+Gauss-Newton from ``q_c`` with damped minimum-norm steps (a redundant limb's
+joints move least), clipped to the joint limits::
+
+    e(q) = [p(q) - p*;  Log(R*ᵀ R(q))]            (orientation rows dropped for position-only targets)
+    dq = -Jᵀ (J Jᵀ + λ² I)⁻¹ e,   q <- clip(q + dq, lower, upper)
+
+``J`` is the problem's offset columns (``t = q + dq``: d/d(offset) is d/dq),
+``tau`` is re-evaluated at each new ``q`` (its change with ``q`` is left out
+of ``J``: the fixed point is the same). A target not reached within
+``tolerance`` inside the limits is refused, named, with the joint at its limit.
+
+The predicted error of each compensated pose is the calibration's covariance
+propagated to it: ``J_x C J_xᵀ`` with ``J_x`` the pose's Jacobian over every
+parameter (frames included) at the compensated joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.errors import ArgumentError, DataError
+from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.identification.identification_problem import IdentificationProblem
+
+__all__ = ["CompensationResult", "compensate_targets", "predicted_pose_std"]
+
+TOLERANCE_M_RAD = 1e-6  # a target is reached when its position [m] and rotation [rad] errors are below this
+_DONE = 1e-12  # errors at which a target stops iterating
+_MAX_ITERATIONS = 60
+_LAMBDA = 1e-6  # damping of the steps [m or rad]: negligible against any reachable step
+
+
+@dataclass(frozen=True)
+class CompensationResult:
+    """Compensated commands for N targets of an n-joint limb.
+
+    Attributes:
+        labels: (N,) the targets' names.
+        q_commanded_rad: (N, n) the start (the commanded joints, or the given start) [rad; m].
+        q_rad: (N, n) the compensated encoder commands [rad; m].
+        position_error_mm: (N,) residual ``|p(q) - p*|`` at ``q_rad``.
+        orientation_error_deg: (N,) residual angle of ``R*ᵀ R(q)`` (None: position-only targets).
+        predicted_std_mm: (N, 3) predicted 1-sigma of the compensated tool position per world axis.
+        predicted_std_deg: (N, 3) the same of its orientation (rotation vector components).
+        deflection_rad: (N, n) the joints' load and gravity deflection ``C·tau`` at ``q_rad``
+            (zeros for a rigid model).
+        iterations: Gauss-Newton steps taken.
+        T_target: (N, 4, 4) the targets in the measurer's base [m].
+    """
+
+    labels: tuple[str, ...]
+    q_commanded_rad: np.ndarray
+    q_rad: np.ndarray
+    position_error_mm: np.ndarray
+    orientation_error_deg: np.ndarray | None
+    predicted_std_mm: np.ndarray
+    predicted_std_deg: np.ndarray
+    deflection_rad: np.ndarray
+    iterations: int
+    T_target: np.ndarray
+
+    @property
+    def correction_rad(self) -> np.ndarray:
+        """(N, n) ``q - q_commanded``."""
+        return self.q_rad - self.q_commanded_rad
+
+
+def _errors(problem: IdentificationProblem, x, position_only: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Errors (N, 6 or 3) [m, rad] and their Jacobian (N, 6 or 3, n_joints) over the encoder values."""
+    e_pos, e_ori = problem.pose_errors(x)
+    J = problem.pose_jacobians(x)
+    reg = problem.parameters
+    cols = [reg.index(f"offset.{j}") for j in problem.chain.joint_names]
+    sigma = np.array([problem.noise.sigma_position_m] * 3 + [problem.noise.sigma_orientation_rad] * 3)
+    J = J[:, :, cols] * sigma[: J.shape[1], None]  # back to m and rad
+    if position_only:
+        return e_pos, J[:, :3]
+    return np.concatenate([e_pos, e_ori], axis=1), J
+
+
+def predicted_pose_std(problem: IdentificationProblem, x, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted 1-sigma (N, 3) [m] and (N, 3) [rad] of the model's tool position and orientation
+    at ``problem``'s poses, from the parameters' ``covariance`` (n, n) [SI]."""
+    p = problem.replace(use_orientation=True)
+    J = p.pose_jacobians(x)
+    sigma = np.array([p.noise.sigma_position_m] * 3 + [p.noise.sigma_orientation_rad] * 3)
+    J = J * sigma[None, :, None]
+    var = np.einsum("nip,pq,niq->ni", J, np.nan_to_num(covariance), J)
+    std = np.sqrt(np.clip(var, 0.0, None))
+    return std[:, :3], std[:, 3:]
+
+
+def compensate_targets(
+    problem: IdentificationProblem,
+    x,
+    q_start_rad,
+    covariance: np.ndarray | None = None,
+    position_only: bool = False,
+    tolerance: float = TOLERANCE_M_RAD,
+) -> CompensationResult:
+    """Compensated commands (see the module docstring).
+
+    Args:
+        problem: the calibrated model on the targets: ``T_world_tool_measured`` (N, 4, 4) the targets,
+            its wrench the loads at each target, its registry the calibration's (one offset per joint).
+        x: (n,) the calibrated parameters on ``problem``'s registry [SI].
+        q_start_rad: (N, n_joints) where each target's search starts (the commanded joints).
+        covariance: (n, n) the parameters' covariance [SI] for the predicted errors (None: zeros).
+        position_only: targets without orientation (the limb's extra freedom kept nearest the start).
+        tolerance: the largest position [m] and rotation [rad] error of a reached target.
+    """
+    if problem.T_world_tool_measured is None:
+        raise ArgumentError("problem", "needs the targets as T_world_tool_measured")
+    chain = problem.chain
+    q = np.clip(np.array(q_start_rad, dtype=float), chain.lower_rad, chain.upper_rad)
+    if q.shape != (problem.n_poses, chain.n_joints):
+        raise ArgumentError("q_start_rad", f"must have shape ({problem.n_poses}, {chain.n_joints}), got {q.shape}")
+    lam = np.full(q.shape[0], _LAMBDA)
+    e, J = _errors(problem.replace(q_rad=q), x, position_only)
+    cost = np.einsum("ni,ni->n", e, e)
+    steps = 0
+    while steps < _MAX_ITERATIONS:
+        live = np.flatnonzero(np.abs(e).max(axis=1) > _DONE)
+        if not live.size:
+            break
+        steps += 1
+        Jl = J[live]
+        A = Jl @ np.swapaxes(Jl, 1, 2) + (lam[live] ** 2)[:, None, None] * np.eye(Jl.shape[1])
+        dq = -np.einsum("nji,nj->ni", Jl, np.linalg.solve(A, e[live][..., None])[..., 0])
+        trial = q.copy()
+        trial[live] = np.clip(q[live] + dq, chain.lower_rad, chain.upper_rad)
+        e_new, J_new = _errors(problem.replace(q_rad=trial), x, position_only)
+        new_cost = np.einsum("ni,ni->n", e_new, e_new)
+        better = np.zeros(q.shape[0], bool)
+        better[live] = new_cost[live] < cost[live]
+        q[better], e[better], J[better], cost[better] = trial[better], e_new[better], J_new[better], new_cost[better]
+        worse = np.setdiff1d(live, np.flatnonzero(better))
+        lam[worse] *= 100.0  # a step that did not help: shorter, along the gradient
+        lam[better] = np.maximum(lam[better] / 10.0, _LAMBDA)
+    final = problem.replace(q_rad=q)
+    e_pos, e_ori = final.pose_errors(x)
+    pos, ori = np.linalg.norm(e_pos, axis=1), np.linalg.norm(e_ori, axis=1)
+    missed = np.flatnonzero((pos > tolerance) | ((ori > tolerance) & (not position_only)))
+    if missed.size:
+        i = int(missed[0])
+        at = [
+            chain.joint_names[k]
+            for k in range(chain.n_joints)
+            if min(abs(q[i, k] - chain.lower_rad[k]), abs(q[i, k] - chain.upper_rad[k])) < 1e-9
+        ]
+        where = f"; joint(s) {', '.join(at)} at their limits" if at else ""
+        raise DataError(
+            f"target {problem.pose_labels[i]} is not reached within the joint limits (left {m_to_mm(pos[i]):.3g} mm, "
+            f"{rad_to_deg(ori[i]):.3g} deg{where}; {missed.size} target(s) in all): move it inside the workspace"
+        )
+    n = problem.n_parameters
+    std_p, std_o = predicted_pose_std(final, x, np.zeros((n, n)) if covariance is None else covariance)
+    return CompensationResult(
+        problem.pose_labels,
+        np.array(q_start_rad, dtype=float),
+        q,
+        m_to_mm(pos),
+        None if position_only else rad_to_deg(ori),
+        m_to_mm(std_p),
+        rad_to_deg(std_o),
+        final.deflection_rad(x),
+        steps,
+        problem.T_world_tool_measured,
+    )
