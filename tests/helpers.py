@@ -141,6 +141,51 @@ def truth_vector(setup, offsets, T_wb, T_ft) -> np.ndarray:
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "setup.toml"
 
 
+# ---------------------------------------------------------------- URDF files compared
+
+
+def xml_tree(text: str):
+    """The XML element tree of ``text``, its comments kept (ElementTree drops them by default)."""
+    import xml.etree.ElementTree as ET
+
+    return ET.fromstring(text, parser=ET.XMLParser(target=ET.TreeBuilder(insert_comments=True)))
+
+
+def assert_same_element(a, b, where: str) -> None:
+    """Two XML elements equal: tag, attributes, text, tail (whitespace aside) and children, recursively."""
+    assert (a.tag, a.attrib, (a.text or "").strip(), (a.tail or "").strip()) == (
+        b.tag,
+        b.attrib,
+        (b.text or "").strip(),
+        (b.tail or "").strip(),
+    ), where
+    assert len(a) == len(b), where
+    for k, (ca, cb) in enumerate(zip(a, b, strict=True)):
+        assert_same_element(ca, cb, f"{where}/{ca.tag}[{k}]")
+
+
+def assert_only_chain_origins_changed(original: str, calibrated: str, chain_joints) -> int:
+    """Element by element, ``calibrated`` is ``original`` but for the ``<origin>`` of the top-level
+    joints named ``chain_joints`` (each keeps its other children and gets exactly one origin) and
+    what is appended after the original's last element. Returns the number of chain joints seen."""
+    before, after = xml_tree(original), xml_tree(calibrated)
+    assert after.tag == before.tag and after.attrib == before.attrib
+    changed = 0
+    for k, (a, b) in enumerate(zip(before, after, strict=False)):
+        if a.tag == "joint" and a.get("name") in chain_joints:
+            assert (a.tag, a.attrib) == (b.tag, b.attrib)
+            kept_a = [c for c in a if c.tag != "origin"]
+            kept_b = [c for c in b if c.tag != "origin"]
+            assert len(kept_a) == len(kept_b)
+            for ca, cb in zip(kept_a, kept_b, strict=True):
+                assert_same_element(ca, cb, f"joint {a.get('name')}/{ca.tag}")
+            assert len(b.findall("origin")) == 1
+            changed += 1
+        else:
+            assert_same_element(a, b, f"robot/{a.tag}[{k}] {a.get('name', '')}")
+    return changed
+
+
 # ---------------------------------------------------------------- statistics over seeds
 
 

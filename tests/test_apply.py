@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,14 @@ from optcal.results.calibrated_model import controller_offsets_yaml
 from optcal.results.calibration_file import calibrated_model
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses
-from tests.helpers import EXAMPLE, leg_setup, random_poses, truth_away
+from tests.helpers import (
+    EXAMPLE,
+    assert_only_chain_origins_changed,
+    leg_setup,
+    random_poses,
+    truth_away,
+    xml_tree,
+)
 
 DATA = Path(__file__).parent / "data"
 ROBOT = DATA / "two_arm_robot.urdf"
@@ -52,22 +58,6 @@ def _calibrated_arm(seed: int = 0):
     return setup, problem, x, q
 
 
-def _tree(text: str) -> ET.Element:
-    return ET.fromstring(text, parser=ET.XMLParser(target=ET.TreeBuilder(insert_comments=True)))
-
-
-def _same(a: ET.Element, b: ET.Element, where: str) -> None:
-    assert (a.tag, a.attrib, (a.text or "").strip(), (a.tail or "").strip()) == (
-        b.tag,
-        b.attrib,
-        (b.text or "").strip(),
-        (b.tail or "").strip(),
-    ), where
-    assert len(a) == len(b), where
-    for k, (ca, cb) in enumerate(zip(a, b, strict=True)):
-        _same(ca, cb, f"{where}/{ca.tag}[{k}]")
-
-
 @pytest.mark.parametrize("base_joint", [False, True])
 def test_calibrated_full_urdf_changes_only_the_chain_origins(base_joint):
     """Element by element: every element outside the chain's joint origins as written (comments,
@@ -77,34 +67,20 @@ def test_calibrated_full_urdf_changes_only_the_chain_origins(base_joint):
     T_wb, _ = problem.frames(x)
     offsets = x[problem.parameters.group_indices("offset")]
     text = calibrated_full_urdf(setup.chain, problem.chain_at(x), offsets, T_wb if base_joint else None)
-    before, after = _tree(ROBOT.read_text()), _tree(text)
-    assert after.tag == "robot" and after.attrib == before.attrib
+    before, after = xml_tree(ROBOT.read_text()), xml_tree(text)
     extra = list(after)[len(before) :]
     if base_joint:  # appended: a comment, the world link, the fixed joint to the root
         assert [e.tag for e in extra][1:] == ["link", "joint"] and extra[1].get("name") == WORLD_LINK
         assert extra[2].get("name") == BASE_JOINT and extra[2].find("child").get("link") == "base_link"
     else:
         assert extra == []
-    changed = 0
-    for k, (a, b) in enumerate(zip(before, after, strict=False)):
-        if a.tag == "joint" and a.get("name") in CHAIN:
-            assert (a.tag, a.attrib) == (b.tag, b.attrib)
-            kept_a = [c for c in a if c.tag != "origin"]
-            kept_b = [c for c in b if c.tag != "origin"]
-            assert len(kept_a) == len(kept_b)
-            for ca, cb in zip(kept_a, kept_b, strict=True):
-                _same(ca, cb, f"joint {a.get('name')}/{ca.tag}")
-            assert len(b.findall("origin")) == 1
-            changed += 1
-        else:
-            _same(a, b, f"robot/{a.tag}[{k}] {a.get('name', '')}")
-    assert changed == len(CHAIN)
+    assert assert_only_chain_origins_changed(ROBOT.read_text(), text, CHAIN) == len(CHAIN)
     # the same-named joints inside <transmission> and <ros2_control> are untouched (compared above)
     assert after.find("ros2_control/joint").attrib == {"name": "r_elbow"}
     assert text.count("calibrated by optcal") == 1
 
 
-def test_calibrated_full_urdf_in_pinocchio_is_the_calibrated_model():
+def test_calibrated_full_urdf_in_pinocchio_is_the_calibrated_model(tmp_path):
     """Loaded by pinocchio, the whole file's chain gives the calibrated model's FK to 1e-9: from the
     chain's base (offsets and geometry folded) and, with the base joint, from the world link."""
     setup, problem, x, q = _calibrated_arm(seed=1)
@@ -112,25 +88,21 @@ def test_calibrated_full_urdf_in_pinocchio_is_the_calibrated_model():
     offsets = x[problem.parameters.group_indices("offset")]
     cal = problem.chain_at(x)
     for base_joint in (False, True):
-        path = Path(setup.chain.urdf_path).with_name(f".pin_check_{base_joint}.urdf")
-        try:
-            path.write_text(calibrated_full_urdf(setup.chain, cal, offsets, T_wb if base_joint else None))
-            if base_joint:
-                chain = load_chain(path, WORLD_LINK, "r_tool_link")
-                expected = problem.predict(x) @ inverse_transform(T_ft)
-            else:
-                chain = load_chain(path, "torso_link", "r_tool_link")
-                expected = fk(cal, q + offsets)
-            got = np.stack([chain.fk_pinocchio(qi) for qi in q])
-            np.testing.assert_allclose(got, expected, atol=1e-9)
-            assert chain.joint_names == CHAIN and list(chain.prismatic) == [True, False, False, False]
-            np.testing.assert_allclose(chain.lower_rad, setup.chain.lower_rad)  # limits as written
-            import pinocchio as pin
+        path = tmp_path / f"calibrated_full_{base_joint}.urdf"  # meshes are package:// URIs: no folder needed
+        path.write_text(calibrated_full_urdf(setup.chain, cal, offsets, T_wb if base_joint else None))
+        if base_joint:
+            chain = load_chain(path, WORLD_LINK, "r_tool_link")
+            expected = problem.predict(x) @ inverse_transform(T_ft)
+        else:
+            chain = load_chain(path, "torso_link", "r_tool_link")
+            expected = fk(cal, q + offsets)
+        got = np.stack([chain.fk_pinocchio(qi) for qi in q])
+        np.testing.assert_allclose(got, expected, atol=1e-9)
+        assert chain.joint_names == CHAIN and list(chain.prismatic) == [True, False, False, False]
+        np.testing.assert_allclose(chain.lower_rad, setup.chain.lower_rad)  # limits as written
+        import pinocchio as pin
 
-            whole = pin.buildModelFromUrdf(str(path))
-            assert whole.njoints == pin.buildModelFromUrdf(str(ROBOT)).njoints
-        finally:
-            path.unlink(missing_ok=True)
+        assert pin.buildModelFromUrdf(str(path)).njoints == pin.buildModelFromUrdf(str(ROBOT)).njoints
     # a base link below a moving joint cannot take the measured base as a fixed joint
     moving = dataclasses.replace(setup.chain, base_link="l_upper")
     with pytest.raises(ModelError, match="hangs below the moving joint"):
