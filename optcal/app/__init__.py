@@ -9,6 +9,7 @@ at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
 from __future__ import annotations
 
 from optcal.app.compensate_job import Compensation, compensate
+from optcal.app.iso9283_job import Iso9283Test, plan_iso9283
 from optcal.app.jobs import (
     Calibration,
     Comparison,
@@ -31,6 +32,7 @@ __all__ = [
     "Calibration",
     "Comparison",
     "Compensation",
+    "Iso9283Test",
     "NextPoses",
     "Plan",
     "Score",
@@ -45,6 +47,7 @@ __all__ = [
     "next_poses",
     "parse_setup",
     "plan",
+    "plan_iso9283",
     "score",
     "simulate",
     "validate",

@@ -46,6 +46,7 @@ _FLAGS = {
     "keep": "--keep",
     "session": "--session",
     "targets": "--targets",
+    "cycles": "--cycles",
 }
 
 
@@ -168,6 +169,8 @@ def _cmd_plan(args) -> int:
             write_output_set(args.out, checked.files(), checked.inputs)
             _print_written(args.out, list(checked.files()))
         return 0
+    if args.iso9283:
+        return _plan_iso9283(args)
     if args.poses is None or args.out is None:
         raise ArgumentError("--poses N and --out DIR", "are required (or --check LIST.csv to check an existing order)")
     job = plan(
@@ -189,6 +192,19 @@ def _cmd_plan(args) -> int:
     write_output_set(args.out, files, (*job.inputs, args.test_poses, args.keep))
     print(job.summary())
     _print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    return 0
+
+
+def _plan_iso9283(args) -> int:
+    from optcal.app.iso9283_job import plan_iso9283
+    from optcal.app.output_set import write_output_set
+
+    if args.out is None:
+        raise ArgumentError("--iso9283", "needs --out DIR (the folder of the plan and its session)")
+    job = plan_iso9283(args.setup, cycles=args.cycles, seed=args.seed)
+    write_output_set(args.out, job.files(), job.inputs)
+    print(job.summary())
+    _print_written(args.out, list(job.files()))
     return 0
 
 
@@ -486,6 +502,13 @@ def _parser() -> argparse.ArgumentParser:
         "poses are planned after them (the session starts at the last kept pose when the measurer can follow)",
     )
     p.add_argument("--sweep", type=_sweep, help="MIN:MAX: predicted std of every parameter against the plan size")
+    p.add_argument(
+        "--iso9283",
+        action="store_true",
+        help="plan the ISO 9283 pose test instead: the largest cube in the shared workspace, P1-P5 on a diagonal "
+        "plane at one orientation, --cycles cycles chained as a session (no --poses)",
+    )
+    p.add_argument("--cycles", type=_count(2), default=30, help="cycles of the ISO 9283 test (default 30, the standard's)")
     p.add_argument("--report", action="store_true", help="also write report.html and figures/")
     p.add_argument(
         "--backend",

@@ -8,16 +8,10 @@ The calibrated model at encoder commands ``q`` predicts
 (:class:`~optcal.identification.identification_problem.IdentificationProblem`
 on the calibrated registry: offsets, geometry and, with compliance, the
 deflection of the loads and the limb's own weight at ``q``). Per target,
-Gauss-Newton from ``q_c`` with damped minimum-norm steps (a redundant limb's
-joints move least), clipped to the joint limits::
-
-    e(q) = [p(q) - p*;  Log(R*ᵀ R(q))]            (orientation rows dropped for position-only targets)
-    dq = -Jᵀ (J Jᵀ + λ² I)⁻¹ e,   q <- clip(q + dq, lower, upper)
-
-``J`` is the problem's offset columns (``t = q + dq``: d/d(offset) is d/dq),
-``tau`` is re-evaluated at each new ``q`` (its change with ``q`` is left out
-of ``J``: the fixed point is the same). A target not reached within
-``tolerance`` inside the limits is refused, named, with the joint at its limit.
+damped Gauss-Newton from ``q_c`` within the joint limits
+(:func:`~optcal.identification.target_joints.target_joints`). A target not
+reached within ``tolerance`` inside the limits is refused, named, with the
+joint at its limit.
 
 The predicted error of each compensated pose is the calibration's covariance
 propagated to it: ``J_x C J_xᵀ`` with ``J_x`` the pose's Jacobian over every
@@ -30,16 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optcal.errors import ArgumentError, DataError
+from optcal.errors import DataError
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.target_joints import target_joints
 
 __all__ = ["CompensationResult", "compensate_targets", "predicted_pose_std"]
 
 TOLERANCE_M_RAD = 1e-6  # a target is reached when its position [m] and rotation [rad] errors are below this
-_DONE = 1e-12  # errors at which a target stops iterating
-_MAX_ITERATIONS = 60
-_LAMBDA = 1e-6  # damping of the steps [m or rad]: negligible against any reachable step
 
 
 @dataclass(frozen=True)
@@ -77,19 +69,6 @@ class CompensationResult:
         return self.q_rad - self.q_commanded_rad
 
 
-def _errors(problem: IdentificationProblem, x, position_only: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Errors (N, 6 or 3) [m, rad] and their Jacobian (N, 6 or 3, n_joints) over the encoder values."""
-    e_pos, e_ori = problem.pose_errors(x)
-    J = problem.pose_jacobians(x)
-    reg = problem.parameters
-    cols = [reg.index(f"offset.{j}") for j in problem.chain.joint_names]
-    sigma = np.array([problem.noise.sigma_position_m] * 3 + [problem.noise.sigma_orientation_rad] * 3)
-    J = J[:, :, cols] * sigma[: J.shape[1], None]  # back to m and rad
-    if position_only:
-        return e_pos, J[:, :3]
-    return np.concatenate([e_pos, e_ori], axis=1), J
-
-
 def predicted_pose_std(problem: IdentificationProblem, x, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Predicted 1-sigma (N, 3) [m] and (N, 3) [rad] of the model's tool position and orientation
     at ``problem``'s poses, from the parameters' ``covariance`` (n, n) [SI]."""
@@ -121,34 +100,8 @@ def compensate_targets(
         position_only: targets without orientation (the limb's extra freedom kept nearest the start).
         tolerance: the largest position [m] and rotation [rad] error of a reached target.
     """
-    if problem.T_world_tool_measured is None:
-        raise ArgumentError("problem", "needs the targets as T_world_tool_measured")
     chain = problem.chain
-    q = np.clip(np.array(q_start_rad, dtype=float), chain.lower_rad, chain.upper_rad)
-    if q.shape != (problem.n_poses, chain.n_joints):
-        raise ArgumentError("q_start_rad", f"must have shape ({problem.n_poses}, {chain.n_joints}), got {q.shape}")
-    lam = np.full(q.shape[0], _LAMBDA)
-    e, J = _errors(problem.replace(q_rad=q), x, position_only)
-    cost = np.einsum("ni,ni->n", e, e)
-    steps = 0
-    while steps < _MAX_ITERATIONS:
-        live = np.flatnonzero(np.abs(e).max(axis=1) > _DONE)
-        if not live.size:
-            break
-        steps += 1
-        Jl = J[live]
-        A = Jl @ np.swapaxes(Jl, 1, 2) + (lam[live] ** 2)[:, None, None] * np.eye(Jl.shape[1])
-        dq = -np.einsum("nji,nj->ni", Jl, np.linalg.solve(A, e[live][..., None])[..., 0])
-        trial = q.copy()
-        trial[live] = np.clip(q[live] + dq, chain.lower_rad, chain.upper_rad)
-        e_new, J_new = _errors(problem.replace(q_rad=trial), x, position_only)
-        new_cost = np.einsum("ni,ni->n", e_new, e_new)
-        better = np.zeros(q.shape[0], bool)
-        better[live] = new_cost[live] < cost[live]
-        q[better], e[better], J[better], cost[better] = trial[better], e_new[better], J_new[better], new_cost[better]
-        worse = np.setdiff1d(live, np.flatnonzero(better))
-        lam[worse] *= 100.0  # a step that did not help: shorter, along the gradient
-        lam[better] = np.maximum(lam[better] / 10.0, _LAMBDA)
+    q, steps = target_joints(problem, x, q_start_rad, position_only)
     final = problem.replace(q_rad=q)
     e_pos, e_ori = final.pose_errors(x)
     pos, ori = np.linalg.norm(e_pos, axis=1), np.linalg.norm(e_ori, axis=1)
