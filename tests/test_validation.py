@@ -186,3 +186,20 @@ def test_encoder_side_is_recorded_and_checked():
     assert calibrated_model(setup, doc).encoder_side == "motor"
     with pytest.raises(SetupError, match=r"encoder_side = 'both' is not valid; valid: 'link', 'motor'"):
         optcal.parse_setup(leg_raw(measurements={"encoder_side": "both"}))
+
+
+def test_the_validation_report(tmp_path):
+    """report.html: the before/after table and the per-pose figures; with cycles the ISO 9283 tables."""
+    from optcal.reports.html_page import PNG_SIGNATURE
+
+    setup, _, day2, cal, _ = _remounted(n_val=3)
+    five = random_poses(setup, 3, seed=9)
+    cycles = PoseSet(five.joint_names, np.tile(five.q_rad, (4, 1)), labels=("P1", "P2", "P3") * 4)
+    job = optcal.validate(setup, cal, simulate_measurements(setup, cycles, day2, seed=5))
+    page = job.report(tmp_path / "val")
+    text = page.read_text()
+    for words in ("Before and after", "calibrated, re-registered", "noise floor", "ISO 9283", "AP after [mm]", "P1–P2"):
+        assert words in text, words
+    for name in ("validation_position", "validation_orientation"):
+        assert (tmp_path / "val" / "figures" / f"{name}.png").read_bytes().startswith(PNG_SIGNATURE)
+    assert (tmp_path / "val" / "validation.json").exists()
