@@ -33,6 +33,7 @@ _WORDS = {
     "calibrated_as_is": "calibrated, as is",
     "calibrated_reregistered": "calibrated, re-registered",
 }
+_SHORT = {"nominal_reregistered": "before", "calibrated_as_is": "as is", "calibrated_reregistered": "re-registered"}
 
 
 def _cell(v) -> str:
@@ -105,7 +106,7 @@ def _iso_section(result: ValidationResult) -> str:
 def render_validation_report(result: ValidationResult) -> RenderedReport:
     """The validation report, rendered in memory (``report.html`` and ``figures/*.png``)."""
     figures = {}
-    panels = {f"{_WORDS[n]} [mm]": result.case(n).errors.position_mm for n in _WORDS}
+    panels = {f"{_SHORT[n]} [mm]": result.case(n).errors.position_mm for n in _WORDS}
     figures["validation_position"] = figure_png(pose_bars(result.labels, panels, title="Position error per pose"))
     sections = [("Before and after", _summary(result))]
     fragments = [
@@ -116,7 +117,7 @@ def render_validation_report(result: ValidationResult) -> RenderedReport:
         )
     ]  # fmt: skip
     if result.noise_floor_deg is not None:
-        panels = {f"{_WORDS[n]} [deg]": result.case(n).errors.orientation_deg for n in _WORDS}
+        panels = {f"{_SHORT[n]} [deg]": result.case(n).errors.orientation_deg for n in _WORDS}
         figures["validation_orientation"] = figure_png(pose_bars(result.labels, panels, title="Orientation error per pose"))
         fragments.append(
             figure_html(figures["validation_orientation"], "orientation error per pose", "Angle of R_measuredᵀ R_model per pose.")

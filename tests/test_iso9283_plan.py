@@ -71,7 +71,10 @@ def test_the_cycles_are_chained_and_read_back_as_cycles(iso):
     truth = truth_away(setup, mm=2.0, deg=0.3)
     cal = optcal.calibrate(setup, simulate_measurements(setup, random_poses(setup, 30, seed=1), truth, seed=2))
     v = optcal.validate(setup, cal, simulate_measurements(setup, plan, truth, seed=3)).result
-    assert [f.label for f in v.case("calibrated_reregistered").iso.poses] == list(CYCLE_ORDER)
+    rr = v.case("calibrated_reregistered")
+    assert [f.label for f in rr.iso.poses] == list(CYCLE_ORDER)
+    # five poses in a small cube at one orientation barely determine base and tool: said, not hidden
+    assert rr.frames_determined(v.sigma_position_mm, v.sigma_orientation_deg) is False
     assert job.to_json()["n_measurements"] == 10
 
 

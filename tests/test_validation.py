@@ -40,6 +40,7 @@ def test_validation_of_a_remounted_second_session():
     rr, as_is, before = (v.case(k) for k in ("calibrated_reregistered", "calibrated_as_is", "nominal_reregistered"))
     rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
     assert rr.converged and before.converged
+    assert rr.frames_determined(v.sigma_position_mm, v.sigma_orientation_deg) and as_is.frame_std is None
     # 40 poses, 12 frame parameters of 240 rows: the floor's expected rms is 0.97 sigma*sqrt(3)
     assert 0.75 < rms(rr.errors.position_mm) / v.noise_floor_mm < 1.2
     assert 0.75 < rms(rr.errors.orientation_deg) / v.noise_floor_deg < 1.2

@@ -161,7 +161,8 @@ def trajectory_yaml(traj) -> str:
         point["time_from_start"] = {"sec": sec, "nanosec": round((traj.t_s[k] - sec) * 1e9)}
         points.append(point)
     doc = {"header": {"frame_id": ""}, "joint_names": list(traj.joint_names), "points": points}
-    return yaml.safe_dump(doc, default_flow_style=None, sort_keys=False, width=1 << 16)
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's emitter: 1e4 points in a second, not a minute
+    return yaml.dump(doc, Dumper=dumper, default_flow_style=None, sort_keys=False, width=1 << 16)
 
 
 def _problem(setup: Setup, model: CalibratedModel, poses: PoseSet, session) -> tuple[IdentificationProblem, str]:

@@ -104,8 +104,15 @@ class Validation:
             case = r.case(name)
             if not case.converged:
                 lines.append(f"  WARNING: the re-registration of '{CASE_WORDS[name]}' did not converge ({case.solver_message})")
-        for prefix, mm, deg in r.case("calibrated_reregistered").shift:
+        rr = r.case("calibrated_reregistered")
+        for prefix, mm, deg in rr.shift:
             lines.append(f"  re-registered {prefix}: {mm:.3g} mm, {deg:.3g} deg from the calibration's")
+        if rr.frames_determined(r.sigma_position_mm, r.sigma_orientation_deg) is False:
+            lines.append(
+                f"  WARNING: these poses determine base and tool poorly (std up to {rr.frame_std[0]:.3g} mm, "
+                f"{rr.frame_std[1]:.3g} deg): the re-registered errors are optimistic for every model; re-register "
+                "on poses spread in position and orientation, or read 'as is'"
+            )
         iso = r.case("calibrated_reregistered").iso
         if iso is not None:
             before = r.case("nominal_reregistered").iso

@@ -81,6 +81,9 @@ class ValidationCase:
         shift: per base, ``(prefix, shift [mm], rotation [deg])`` of the re-registered base
             against the calibrated one (empty when nothing was re-registered).
         iso: ISO 9283 figures of this prediction, or None (no repeated cycles).
+        frame_std: ``(largest translation std [mm], largest rotation std [deg])`` of the re-registered
+            frames (None when nothing was re-registered): poses that barely determine them (a small
+            cube at one orientation) let base and tool absorb much of any model's error.
     """
 
     name: str
@@ -92,6 +95,13 @@ class ValidationCase:
     shift: tuple = ()
     iso: Iso9283 | None = None
     solver_message: str = ""
+    frame_std: tuple[float, float] | None = None
+
+    def frames_determined(self, sigma_position_mm: float, sigma_orientation_deg: float) -> bool | None:
+        """Whether the re-registered frames are known to within 10 noise sigmas (None: not re-registered)."""
+        if self.frame_std is None:
+            return None
+        return self.frame_std[0] <= 10 * sigma_position_mm and self.frame_std[1] <= 10 * sigma_orientation_deg
 
     def to_json(self) -> dict:
         frames = {}
@@ -110,6 +120,9 @@ class ValidationCase:
             "solver_message": self.solver_message,
             "frames": frames,
             "base_shift": [{"frame": p, "shift_mm": s, "rotation_deg": r} for p, s, r in self.shift],
+            "frames_std": None
+            if self.frame_std is None
+            else {"max_xyz_mm": self.frame_std[0], "max_rot_deg": self.frame_std[1]},
             "iso9283": None if self.iso is None else self.iso.to_json(),
         }
 
@@ -162,7 +175,13 @@ class ValidationResult:
                 "orientation_deg": self.noise_floor_deg,
                 "meaning": "sigma * sqrt(3): the rms of |noise| of one pose under the noise model",
             },
-            "cases": {c.name: c.to_json() for c in self.cases},
+            "cases": {
+                c.name: {
+                    **c.to_json(),
+                    "frames_determined": c.frames_determined(self.sigma_position_mm, self.sigma_orientation_deg),
+                }
+                for c in self.cases
+            },
             "per_pose": per_pose,
         }
 
@@ -205,6 +224,17 @@ def _shift(result, reference: np.ndarray) -> tuple:
             angle = np.linalg.norm(log_so3((inverse_transform(reference) @ T)[:3, :3]))
             out.append((prefix, float(m_to_mm(np.linalg.norm(T[:3, 3] - reference[:3, 3]))), float(rad_to_deg(angle))))
     return tuple(out)
+
+
+def _frame_std(result) -> tuple[float, float]:
+    """Largest std of the re-registered frames' translations [mm] and rotations [deg] (inf: undetermined)."""
+    reg = result.problem.parameters
+    idx = [i for i, p in enumerate(reg) if p.group in ("base", "tool")]
+    std = np.where(np.isfinite(result.std[idx]), result.std[idx], np.inf) * reg.to_display()[idx]
+    length = np.array([reg[i].kind == "length" for i in idx])
+    held = np.array([result.identifiability.determined_by[i] == "convention" for i in idx])
+    std = np.where(held, 0.0, std)  # a datum-held component: the data say nothing, the fit moves nothing
+    return float(std[length].max(initial=0.0)), float(std[~length].max(initial=0.0))
 
 
 def _iso(problem: IdentificationProblem, x, poses: PoseSet, groups) -> Iso9283 | None:
@@ -264,6 +294,7 @@ def validate_model(
                 _shift(fit, _start_base(model, session)),
                 _iso(fit.problem, fit.x, poses, groups),
                 fit.solver.message,
+                _frame_std(fit),
             )
         )
     noise = setup.noise
