@@ -264,3 +264,42 @@ def test_a_target_beyond_the_joint_limits_is_refused_by_name(tmp_path):
         optcal.compensate(setup, cal, targets=PoseSet(setup.chain.joint_names, q_c, labels=("1", "2", "3")))
     with pytest.raises(optcal.ArgumentError, match="give exactly one"):
         optcal.compensate(setup, cal)
+
+
+def test_target_joints_recover_known_joints():
+    """Targets at the model's own poses of known joints, searched from 5 deg away: found to 1e-9
+    (a 6-joint leg: one solution nearby); position-only targets on the 4-joint arm: reached."""
+    from optcal.identification.target_joints import target_joints
+
+    setup = leg_setup()
+    q_true = _mid_range(setup, 20, seed=11)
+    problem = build_problem(setup, PoseSet(setup.chain.joint_names, q_true))
+    x = np.random.default_rng(2).normal(0, 0.01, problem.n_parameters)  # any model: offsets, frames
+    targets = problem.replace(T_world_tool_measured=problem.predict(x))
+    start = q_true + np.deg2rad(5.0) * np.random.default_rng(3).choice([-1, 1], size=q_true.shape)
+    q, steps = target_joints(targets, x, start)
+    np.testing.assert_allclose(q, q_true, atol=1e-9)
+    assert steps < 20
+    arm = _arm_setup("offsets")
+    q_arm = random_poses(arm, 8, seed=4).q_rad
+    arm_problem = build_problem(arm, PoseSet(arm.chain.joint_names, q_arm))
+    T = arm_problem.predict(arm_problem.zero())
+    pos_only = arm_problem.replace(T_world_tool_measured=T, use_orientation=False)
+    q2, _ = target_joints(pos_only, pos_only.zero(), np.clip(q_arm + 0.05, arm.chain.lower_rad, arm.chain.upper_rad), position_only=True)
+    e_pos, _ = pos_only.replace(q_rad=q2).pose_errors(pos_only.zero())
+    assert np.abs(e_pos).max() < 1e-9
+
+
+def test_calibrated_full_urdf_refuses_what_it_cannot_edit(tmp_path):
+    setup, problem, x, _ = _calibrated_arm()
+    cal, offsets = problem.chain_at(x), x[problem.parameters.group_indices("offset")]
+    latin = tmp_path / "latin.urdf"
+    latin.write_bytes(ROBOT.read_bytes().replace(b'encoding="utf-8"', b'encoding="ISO-8859-1"'))
+    with pytest.raises(ModelError, match="re-save the URDF as UTF-8"):
+        calibrated_full_urdf(dataclasses.replace(setup.chain, urdf_path=latin), cal, offsets)
+    other = tmp_path / "other.urdf"
+    other.write_text(ROBOT.read_text().replace('name="r_wrist"', 'name="r_wrist_renamed"'))
+    with pytest.raises(ModelError, match="r_wrist"):
+        calibrated_full_urdf(dataclasses.replace(setup.chain, urdf_path=other), cal, offsets)
+    with pytest.raises(ModelError, match="already has a link 'torso_link'"):
+        calibrated_full_urdf(setup.chain, cal, offsets, np.eye(4), world_link="torso_link")
