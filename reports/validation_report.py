@@ -67,6 +67,13 @@ def _summary(result: ValidationResult) -> str:
         f"{rms['nominal_reregistered'] / result.noise_floor_mm:.2g} ×. The as-is model also carries any move of "
         "the base or tool since the calibration."
     )
+    rr = result.case("calibrated_reregistered")
+    if rr.frames_determined(result.sigma_position_mm, result.sigma_orientation_deg) is False:
+        words += (
+            f" These poses determine base and tool poorly (std up to {rr.frame_std[0]:.3g} mm, {rr.frame_std[1]:.3g}°): "
+            "re-registered on them, the frames absorb much of any model's error, so both re-registered rows are "
+            "optimistic; re-register on poses spread in position and orientation, or read the 'as is' row."
+        )
     shifts = "".join(
         f"<li>re-registered {html.escape(p)}: {mm:.3g} mm, {deg:.3g}° from the calibration's</li>"
         for p, mm, deg in result.case("calibrated_reregistered").shift

@@ -66,13 +66,13 @@ def test_the_cycles_are_chained_and_read_back_as_cycles(iso):
     plan = parse_poses(files["plan.csv"], setup.chain.joint_names)
     np.testing.assert_allclose(plan.q_rad, p.order_q_rad, atol=1e-12)
     groups = cycle_groups(plan)
-    assert groups.labels == CYCLE_ORDER and list(groups.cycle_index) == [0] * 5 + [1] * 5
+    assert groups.labels == ("P1", "P2", "P3", "P4", "P5") and list(groups.cycle_index) == [0] * 5 + [1] * 5
     # measured (simulated) and validated: the ISO figures of P1..P5
     truth = truth_away(setup, mm=2.0, deg=0.3)
     cal = optcal.calibrate(setup, simulate_measurements(setup, random_poses(setup, 30, seed=1), truth, seed=2))
     v = optcal.validate(setup, cal, simulate_measurements(setup, plan, truth, seed=3)).result
     rr = v.case("calibrated_reregistered")
-    assert [f.label for f in rr.iso.poses] == list(CYCLE_ORDER)
+    assert [f.label for f in rr.iso.poses] == ["P1", "P2", "P3", "P4", "P5"]
     # five poses in a small cube at one orientation barely determine base and tool: said, not hidden
     assert rr.frames_determined(v.sigma_position_mm, v.sigma_orientation_deg) is False
     assert job.to_json()["n_measurements"] == 10

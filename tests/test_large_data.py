@@ -194,7 +194,9 @@ def test_per_pose_arrays_move_to_a_csv_above_the_threshold(monkeypatch, tmp_path
     ) in (0, 1)
     assert sorted(p.name for p in (tmp_path / "cal").iterdir() if not p.name.startswith(".")) == [
         "calibrated.urdf",
+        "calibrated_full.urdf",
         "calibration.json",
+        "controller_offsets.yaml",
         "offsets.csv",
         "pose_residuals.csv",
     ]

@@ -204,3 +204,18 @@ def test_the_validation_report(tmp_path):
     for name in ("validation_position", "validation_orientation"):
         assert (tmp_path / "val" / "figures" / f"{name}.png").read_bytes().startswith(PNG_SIGNATURE)
     assert (tmp_path / "val" / "validation.json").exists()
+
+
+def test_position_only_validation():
+    """Without orientations: position errors only, the tool's rotation held by the datum, ISO without angles."""
+    setup, _, day2, cal, _ = _remounted(n_val=3)
+    poses = random_poses(setup, 4, seed=21)
+    cycles = PoseSet(poses.joint_names, np.tile(poses.q_rad, (5, 1)), labels=("A", "B", "C", "D") * 5)
+    measured = simulate_measurements(setup, cycles, day2, seed=22, orientation=False)
+    v = optcal.validate(setup, cal, measured).result
+    doc = v.to_json()
+    assert doc["orientation_measured"] is False and doc["noise_floor"]["orientation_deg"] is None
+    rr = v.case("calibrated_reregistered")
+    assert rr.errors.orientation_deg is None and doc["cases"]["calibrated_reregistered"]["orientation_deg"] is None
+    assert rr.iso.poses[0].AP_abc_deg is None and rr.iso.to_json()["poses"][0]["RP_a_deg"] is None
+    assert np.sqrt(np.mean(rr.errors.position_mm**2)) < 2 * v.noise_floor_mm

@@ -26,6 +26,7 @@ commands).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +46,7 @@ class CycleGroups:
     """Which row is which pose in which cycle.
 
     Attributes:
-        labels: (P,) the poses' labels, in order of first appearance.
+        labels: (P,) the poses' labels, sorted (digits as numbers: P1, P2, …, P10).
         pose_index: (N,) each row's pose (index into ``labels``), -1 for a pose measured once.
         cycle_index: (N,) each row's cycle (0, 1, …).
     """
@@ -53,6 +54,11 @@ class CycleGroups:
     labels: tuple[str, ...]
     pose_index: np.ndarray
     cycle_index: np.ndarray
+
+
+def _natural(label: str) -> tuple:
+    """Sort key of a label: its digits as numbers (P2 before P10)."""
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", label))
 
 
 def cycle_groups(poses) -> CycleGroups | None:
@@ -90,7 +96,7 @@ def cycle_groups(poses) -> CycleGroups | None:
             seen[label] = cycle_index[i] + 1
     else:
         return None
-    order = list(dict.fromkeys(labels))
+    order = sorted(dict.fromkeys(labels), key=_natural)  # P1, P2, …, P10 (not the cycle's order)
     counts = {k: labels.count(k) for k in order}
     kept = [k for k in order if counts[k] >= 2]
     if not kept:
