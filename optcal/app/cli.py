@@ -325,6 +325,13 @@ def _common(p, seed_help: str = "seed (default 0)") -> None:
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
 
 
+def _calibrated(p, session_help: str) -> None:
+    """The arguments of a command on a finished calibration: its setup, its file, which session."""
+    p.add_argument("--setup", required=True, help="setup file (TOML): the calibration's")
+    p.add_argument("--calibration", required=True, help="calibration.json (or the folder holding it)")
+    p.add_argument("--session", default=None, help=session_help)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="optcal",
@@ -415,11 +422,9 @@ def _parser() -> argparse.ArgumentParser:
         "optcal validate --setup examples/setup.toml --calibration out/cal/calibration.json "
         "--data out/day2.csv --out out/val --report",
     )
-    p.add_argument("--setup", required=True, help="setup file (TOML): the calibration's")
-    p.add_argument("--calibration", required=True, help="calibration.json (or the folder holding it)")
+    _calibrated(p, "the calibration's session whose base 'as is' uses (with several)")
     p.add_argument("--data", required=True, help="measurement file of the validation poses (CSV)")
     p.add_argument("--out", default=None, help="output folder for validation.json (default: print only)")
-    p.add_argument("--session", default=None, help="the calibration's session whose base 'as is' uses (with several)")
     p.add_argument("--report", action="store_true", help="also write report.html and figures/ (needs --out)")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
@@ -435,15 +440,13 @@ def _parser() -> argparse.ArgumentParser:
         "[model] compliance the load (fx … mz columns) and gravity deflection compensated too. Writes "
         "compensated.csv and compensation.json (with --trajectory also compensated_trajectory.yaml) into --out.",
         "optcal compensate --setup examples/setup.toml --calibration out/cal/calibration.json "
-        "--trajectory out/plan/leg_trajectory.yaml --out out/comp",
+        "--trajectory out/iso/leg_trajectory.yaml --out out/comp",
     )
-    p.add_argument("--setup", required=True, help="setup file (TOML): the calibration's")
-    p.add_argument("--calibration", required=True, help="calibration.json (or the folder holding it)")
+    _calibrated(p, "the calibration's session (mounting) to compensate for (with several)")
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--targets", help="CSV of commanded joints (and optional tool poses), the setup's units")
     what.add_argument("--trajectory", help="a ROS 2 JointTrajectory YAML (leg_trajectory.yaml)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--session", default=None, help="the calibration's session (mounting) to compensate for")
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
     p.set_defaults(func=_cmd_compensate)
 
