@@ -219,3 +219,15 @@ def test_position_only_validation():
     assert rr.errors.orientation_deg is None and doc["cases"]["calibrated_reregistered"]["orientation_deg"] is None
     assert rr.iso.poses[0].AP_abc_deg is None and rr.iso.to_json()["poses"][0]["RP_a_deg"] is None
     assert np.sqrt(np.mean(rr.errors.position_mm**2)) < 2 * v.noise_floor_mm
+
+
+def test_a_calibration_of_two_sessions_validates_one_mounting():
+    setup, truth, day2, _, measured = _remounted(n_val=10)
+    poses = random_poses(setup, 40, seed=31)
+    poses = dataclasses.replace(poses, extra={"session": ["a"] * 20 + ["b"] * 20})
+    two = dataclasses.replace(truth, session_frames={"a": (truth.T_world_base, truth.T_foot_tool), "b": (day2.T_world_base, truth.T_foot_tool)})
+    cal = optcal.calibrate(setup, simulate_measurements(setup, poses, two, seed=32))
+    with pytest.raises(optcal.ArgumentError, match="session is needed: the calibration's sessions are a, b"):
+        optcal.validate(setup, cal, measured)
+    v = optcal.validate(setup, cal, measured, session="b").result  # day 2 is mounted as session b was
+    assert np.sqrt(np.mean(v.case("calibrated_as_is").errors.position_mm ** 2)) < 2 * v.noise_floor_mm
