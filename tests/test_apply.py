@@ -264,6 +264,14 @@ def test_a_target_beyond_the_joint_limits_is_refused_by_name(tmp_path):
         optcal.compensate(setup, cal, targets=PoseSet(setup.chain.joint_names, q_c, labels=("1", "2", "3")))
     with pytest.raises(optcal.ArgumentError, match="give exactly one"):
         optcal.compensate(setup, cal)
+    # the command: exit 2, one line naming the file and the target, nothing written
+    from optcal.files.measurement_file import write_pose_list
+
+    targets = write_pose_list(tmp_path / "targets.csv", setup.chain.joint_names, q_c)
+    cal.write(tmp_path / "cal")
+    out = tmp_path / "comp"
+    args = ["compensate", "--setup", str(EXAMPLE), "--calibration", str(tmp_path / "cal"), "--targets", str(targets)]
+    assert main([*args, "--out", str(out)]) == 2 and not out.exists()
 
 
 def test_target_joints_recover_known_joints():

@@ -177,10 +177,11 @@ def _problem(setup: Setup, model: CalibratedModel, poses: PoseSet, session) -> t
 def _solve(setup, model, poses, session) -> tuple[CompensationResult, str]:
     problem, source = _problem(setup, model, poses, session)
     x = model.x_on(problem)
-    return (
-        compensate_targets(problem, x, poses.q_rad, model.covariance_on(problem), not problem.use_orientation),
-        source,
-    )
+    try:
+        result = compensate_targets(problem, x, poses.q_rad, model.covariance_on(problem), not problem.use_orientation)
+    except DataError as err:  # name the file the target came from
+        raise DataError(f"{poses.source}: {err}") from None
+    return result, source
 
 
 def _trajectory(setup: Setup, model: CalibratedModel, path, session):
