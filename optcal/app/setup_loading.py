@@ -3,7 +3,8 @@
 The core (:func:`optcal.files.setup_file.load_setup`) reads the robots, frames,
 priors and noise and keeps the planner's tables as written; this loader also
 runs the planner's checks (:func:`optcal.planners.plan.plan_settings.plan_settings`, the ``[session]`` table's
-:func:`optcal.planners.session.session_settings.parse_session`), so
+:func:`optcal.planners.session.session_settings.parse_session`) and the ``[recording]`` table's
+(:func:`optcal.recording.recording_settings.recording_settings`), so
 a mistake anywhere in the file is reported before any work, by every command.
 """
 
@@ -20,8 +21,11 @@ def check_setup(setup: Setup) -> Setup:
     """Run the planner's checks of ``setup``'s tables; returns ``setup``."""
     from optcal.planners.plan.plan_settings import plan_settings
     from optcal.planners.session.session_settings import parse_session
+    from optcal.recording.recording_settings import recording_settings
 
     plan_settings(setup)
+    if "recording" in setup.raw:
+        recording_settings(setup)
     if setup.measurer is not None and "session" in setup.raw:
         parse_session(setup.raw.get("session"), setup.chain, setup.measurer, setup.path)
     return setup

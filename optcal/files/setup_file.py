@@ -100,8 +100,8 @@ _SCHEMA: dict[str, object] = {
 }
 # tables other layers own: kept as written (``Setup.raw``), checked by their owner
 # (the planner's ``[plan]``, ``[measurer_tcp]`` and ``[session]``: optcal.planners.plan.plan_settings),
-# which optcal.load_setup runs when it loads a setup
-FOREIGN_TABLES = ("plan", "measurer_tcp", "session")
+# which optcal.load_setup runs when it loads a setup; [recording]: optcal.recording.recording_settings
+FOREIGN_TABLES = ("plan", "measurer_tcp", "session", "recording")
 _URDF_KEYS = {"urdf", "base_link", "tip_link"}
 
 

@@ -1,0 +1,284 @@
+"""From a recording to measurements: the streams read and cleaned, the clocks aligned, the plateaus averaged.
+
+1. read the ``[recording]`` streams (:mod:`optcal.recording.recorded_streams`) and clean
+   them (:mod:`optcal.recording.stream_faults`);
+2. find where each is still (:mod:`optcal.recording.plateau_detection`): a limb that
+   never stops is an error;
+3. the coarse clock offset from the speed profiles (:mod:`optcal.recording.clock_offset`),
+   unless ``[recording] clock_offset_s`` gives it;
+4. remove the measurer's frozen runs (repeats while the limb moves), then the
+   plateaus on the limb's clock, averaged (:mod:`optcal.recording.plateau_average`);
+5. calibrate the setup's model (offsets, base, tool) on the kept plateaus and
+   refine the offset against the poses it predicts along the moves; then 4 again
+   at the refined offset;
+6. match the kept plateaus to a plan (:mod:`optcal.recording.plan_matching`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from optcal.errors import DataError, OptcalError
+from optcal.files.measurement_file import PoseSet
+from optcal.files.setup_file import Setup, with_geometry
+from optcal.kinematics.forward_kinematics import fk
+from optcal.recording.clock_offset import (
+    AMBIGUITY_RATIO,
+    GRID_S,
+    coarse_clock_offset,
+    refine_clock_offset,
+    velocity_on_grid,
+)
+from optcal.recording.extraction_result import ClockOffset, Extraction, SpeedTrace, StreamReport
+from optcal.recording.plan_matching import match_to_plan
+from optcal.recording.plateau_average import average_plateau
+from optcal.recording.plateau_detection import Stillness, plateau_intervals, still_intervals
+from optcal.recording.recorded_streams import read_streams
+from optcal.recording.recording_settings import RecordingSettings, recording_settings
+from optcal.recording.stream_faults import CleanStream, clean_stream, frozen_runs
+
+__all__ = ["MAX_REFINED_JUMP_S", "TRACE_POINTS", "extract_measurements", "speed_trace"]
+
+MAX_REFINED_JUMP_S = 0.5
+"""A refined offset this far from the coarse one means the correlation picked a wrong peak: refused."""
+TRACE_POINTS = 20_000  # points of the report's speed trace at most
+TRACE_STEP_S = 0.02  # its finest step [s]
+FROZEN_MARGIN_S = 0.1  # the limb's still stretches widened by this when telling frozen runs from rest [s]
+MIN_CALIBRATION_PLATEAUS = 4  # kept plateaus the refinement's calibration needs at least
+
+
+def _limb_thresholds(setup: Setup, settings: RecordingSettings) -> np.ndarray:
+    return np.where(setup.chain.prismatic, settings.still_position_m, settings.still_joint_rad)
+
+
+def _pose_thresholds(settings: RecordingSettings) -> np.ndarray:
+    return np.r_[np.full(3, settings.still_position_m), np.full(9, settings.still_orientation_rad)]
+
+
+def _still(stream: CleanStream, thresholds, settings: RecordingSettings) -> Stillness:
+    return still_intervals(stream.time_s, stream.values, thresholds, settings.window_s, stream.gaps)
+
+
+def _never_stops(setup: Setup, limb: Stillness, settings: RecordingSettings) -> DataError:
+    if not np.isfinite(limb.stillest_ratio):
+        where = "no window fits between the limb stream's gaps"
+    else:
+        name = setup.chain.joint_names[limb.stillest_column]
+        where = (
+            f"the stillest window, at t = {limb.stillest_time_s:.2f} s, has {name} moving "
+            f"{np.degrees(limb.stillest_ptp):.3g} deg peak to peak"
+        )
+    return DataError(
+        f"the limb never stops: no {settings.min_dwell_s:g} s with every joint within still_joint_deg = "
+        f"{np.degrees(settings.still_joint_rad):.3g} deg over window_s = {settings.window_s:g} s ({where}); "
+        "raise [recording] still_joint_deg if its encoders are noisier, or check limb_joint_states"
+    )
+
+
+def _no_plateau(limb: Stillness, measurer: Stillness, offset_s: float, settings: RecordingSettings) -> DataError:
+    col = measurer.stillest_column
+    what = (
+        f"position {'xyz'[col]} moved {measurer.stillest_ptp * 1e3:.3g} mm"
+        if 0 <= col < 3
+        else f"orientation moved {np.degrees(measurer.stillest_ptp):.3g} deg (matrix entry)"
+    )
+    return DataError(
+        f"no plateau found: the limb and the measurer are never still together for min_dwell_s = "
+        f"{settings.min_dwell_s:g} s at clock offset {offset_s:.3f} s (limb still {limb.intervals.shape[0]} times; "
+        f"the measurer's stillest window, at t = {measurer.stillest_time_s:.2f} s, {what} peak to peak, against "
+        f"still_position_mm = {settings.still_position_m * 1e3:.3g}, still_orientation_deg = "
+        f"{np.degrees(settings.still_orientation_rad):.3g}); raise those [recording] thresholds, or set clock_offset_s"
+    )
+
+
+def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, settings: RecordingSettings):
+    """The coarse offset (speed correlation), or a DataError when it is ambiguous."""
+    t0 = min(limb.time_s[0], measurer.time_s[0])
+    t1 = max(limb.time_s[-1], measurer.time_s[-1])
+    grid = np.arange(t0, t1 + GRID_S, GRID_S)
+    q = np.stack([np.interp(grid, limb.time_s, limb.values[:, k]) for k in range(limb.values.shape[1])], axis=1)
+    T_ft = setup.tool.T_nominal if setup.tool.T_nominal is not None else np.eye(4)
+    p_limb = np.concatenate([(fk(setup.chain, q[a : a + 200_000]) @ T_ft)[:, :3, 3] for a in range(0, grid.size, 200_000)])
+    fresh = ~measurer.repeat  # a frozen run would read as a stop: its samples are left out
+    v_limb = velocity_on_grid(grid, p_limb, limb.gaps, grid)
+    v_meas = velocity_on_grid(measurer.time_s[fresh], measurer.values[fresh, :3], measurer.gaps, grid)
+    if setup.base.T_nominal is not None:  # velocities in the world frame: directions tell moves apart
+        v_limb = v_limb @ setup.base.T_nominal[:3, :3].T
+    else:  # no nominal base: only the speeds compare
+        v_limb, v_meas = np.linalg.norm(v_limb, axis=1), np.linalg.norm(v_meas, axis=1)
+    coarse = coarse_clock_offset(grid, v_limb, v_meas, settings.max_clock_offset_s)
+    if coarse.second_ratio >= AMBIGUITY_RATIO:
+        raise DataError(
+            f"ambiguous clock offset: the speed profiles correlate almost as well at {coarse.second_offset_s:.3f} s "
+            f"as at {coarse.offset_s:.3f} s ({coarse.second_ratio:.0%} of the peak: periodic moves); set [recording] "
+            "clock_offset_s, or narrow max_clock_offset_s"
+        )
+    return coarse
+
+
+def _dilate(intervals: np.ndarray, margin: float) -> np.ndarray:
+    return intervals + np.array([-margin, margin]) if intervals.size else intervals
+
+
+def _moving(still: np.ndarray, offset_s: float):
+    """``moving(t)`` of measurer stamps: the limb is not in a still stretch at ``t - offset_s``."""
+
+    def moving(t: np.ndarray) -> np.ndarray:
+        tl = t - offset_s
+        k = np.searchsorted(still[:, 0], tl, "right") - 1
+        inside = (k >= 0) & (tl <= still[np.clip(k, 0, None), 1]) if still.size else np.zeros(t.shape, bool)
+        return ~inside
+
+    return moving
+
+
+def _plateaus(setup, limb, measurer, wrench, limb_still, offset_s, settings):
+    """``(measurer without frozen runs, untrimmed (P, 2), plateaus)`` at ``offset_s``."""
+    margin = FROZEN_MARGIN_S  # a stop's edges within the coarse offset's error are not motion
+    frozen = frozen_runs(measurer, _moving(_dilate(limb_still.intervals, margin), offset_s))
+    measurer = measurer.without(frozen, "frozen")
+    meas_still = _still(measurer, _pose_thresholds(settings), settings)
+    stretches = [limb_still.intervals, meas_still.intervals - offset_s]
+    if wrench is not None:
+        thr = np.r_[np.full(3, settings.still_force_N), np.full(3, settings.still_moment_Nm)]
+        stretches.append(_still(wrench, thr, settings).intervals - offset_s)
+    still, trimmed = plateau_intervals(stretches, settings.min_dwell_s, settings.trim_s)
+    if not still.shape[0]:
+        raise _no_plateau(limb_still, meas_still, offset_s, settings)
+    plateaus = [average_plateau(s, w, limb, measurer, wrench, offset_s, settings) for s, w in zip(still, trimmed, strict=True)]
+    return measurer, still, plateaus
+
+
+def _predictor(setup: Setup, plateaus) -> tuple:
+    """``(predict q -> T_world_tool, None)`` of the model calibrated on the kept plateaus, or ``(None, why)``."""
+    from optcal.solvers.calibration import calibrate
+
+    kept = [p for p in plateaus if p.kept]
+    if len(kept) < MIN_CALIBRATION_PLATEAUS:
+        return None, f"{len(kept)} kept plateaus, the refinement's calibration needs {MIN_CALIBRATION_PLATEAUS}"
+    plain = dataclasses.replace(setup, compliance=False, gravity=False)
+    plain = with_geometry(plain, "offsets")
+    poses = PoseSet(
+        setup.chain.joint_names, np.array([p.q_rad for p in kept]), np.array([p.T_world_tool for p in kept]), True
+    )
+    try:
+        result = calibrate(plain, poses, check_units=False)
+    except OptcalError as err:
+        return None, f"the calibration on the plateaus failed ({err})"
+    problem, x = result.problem, result.x
+
+    def predict(q: np.ndarray) -> np.ndarray:
+        return problem.replace(q_rad=q, T_world_tool_measured=None, pose_labels=None).predict(x)
+
+    return predict, None
+
+
+def _refine(setup, limb, measurer, still, plateaus, coarse_s):
+    """The refined offset (or ``(None, why)``) against the calibrated model's poses along the moves."""
+    predict, why = _predictor(setup, plateaus)
+    if predict is None:
+        return None, why
+    tl = measurer.time_s - coarse_s
+    k = np.searchsorted(still[:, 0], tl, "right") - 1
+    in_plateau = (k >= 0) & (tl <= still[np.clip(k, 0, None), 1])
+    inside = (tl > limb.time_s[0]) & (tl < limb.time_s[-1])
+    for a, b in limb.gaps:
+        inside &= (tl < a) | (tl > b)
+    use = inside & ~in_plateau
+    if np.count_nonzero(use) < 10:
+        return None, "too few measurer samples between the plateaus"
+    T = np.zeros((int(use.sum()), 4, 4))
+    T[:, :3, 3] = measurer.values[use, :3]
+    T[:, :3, :3] = measurer.values[use, 3:].reshape(-1, 3, 3)
+    T[:, 3, 3] = 1.0
+    n = setup.noise
+    refined = refine_clock_offset(
+        predict, limb.time_s, limb.values, measurer.time_s[use], T, k[use] + 1, coarse_s, n.sigma_position_m, n.sigma_orientation_rad
+    )
+    if abs(refined.offset_s - coarse_s) > MAX_REFINED_JUMP_S:
+        raise DataError(
+            f"ambiguous clock offset: the speed profiles say {coarse_s:.3f} s, the poses along the moves "
+            f"{refined.offset_s:.3f} s; set [recording] clock_offset_s"
+        )
+    return refined, None
+
+
+def extract_measurements(
+    setup: Setup, recordings, *, settings: RecordingSettings | None = None, plan: PoseSet | None = None, T_flange_tcp=None
+) -> Extraction:
+    """Measurements from ``recordings`` (bag folders, ``.mcap``, ``.bag`` or CSV logs), by the module's steps.
+
+    ``plan``: the planned pose list (``plan.csv``) to match the plateaus to; ``T_flange_tcp``:
+    the tool frame the measurer reports in its flange frame (joint-state measurers; default identity).
+    """
+    settings = recording_settings(setup) if settings is None else settings
+    streams = read_streams(setup, settings, recordings, T_flange_tcp)
+    gap = settings.max_gap_s
+    limb = clean_stream(streams.limb.time_s, streams.limb.values, gap)
+    measurer = clean_stream(streams.measurer.time_s, streams.measurer.values, gap)
+    wrench = None if streams.wrench is None else clean_stream(streams.wrench.time_s, streams.wrench.values, gap)
+    for s, name in ((limb, "limb"), (measurer, "measurer")):
+        if s.n_samples < 3:
+            raise DataError(f"the {name} stream has {s.n_samples} usable samples; a recording needs many")
+    limb_still = _still(limb, _limb_thresholds(setup, settings), settings)
+    if not np.any(limb_still.intervals[:, 1] - limb_still.intervals[:, 0] >= settings.min_dwell_s):
+        raise _never_stops(setup, limb_still, settings)
+    warnings: list[str] = []
+    coarse = refined = None
+    if settings.clock_offset_s is None:
+        coarse = _coarse(setup, limb, measurer, settings)
+        offset = coarse.offset_s
+    else:
+        offset = settings.clock_offset_s
+    cleaned, still, plateaus = _plateaus(setup, limb, measurer, wrench, limb_still, offset, settings)
+    if coarse is not None:
+        refined, why = _refine(setup, limb, cleaned, still, plateaus, coarse.offset_s)
+        if refined is None:
+            warnings.append(f"the clock offset is the coarse speed correlation's, not refined: {why}")
+        else:
+            offset = refined.offset_s
+            cleaned, still, plateaus = _plateaus(setup, limb, measurer, wrench, limb_still, offset, settings)
+    clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
+    match = None
+    if plan is not None:
+        kept = [p for p in plateaus if p.kept]
+        if kept:
+            from optcal.recording.extraction_result import wrench_in_frame
+
+            w = None if wrench is None else np.array([wrench_in_frame(p, settings.wrench_frame, setup.measurements.wrench_frame) for p in kept])
+            match = match_to_plan(np.array([p.q_rad for p in kept]), plan.q_rad, settings.match_tolerance_rad, w, plan.wrench)
+    reports = tuple(
+        StreamReport.of(s, c)
+        for s, c in ((streams.limb, limb), (streams.measurer, cleaned), (streams.wrench, wrench))
+        if s is not None
+    )
+    return Extraction(
+        setup,
+        settings,
+        tuple(str(r) for r in recordings),
+        reports,
+        streams.epoch_ns,
+        streams.stamps,
+        clock,
+        tuple(plateaus),
+        plan,
+        match,
+        tuple(warnings),
+        speed_trace(limb, cleaned, offset),
+    )
+
+
+def speed_trace(limb: CleanStream, measurer: CleanStream, offset_s: float) -> SpeedTrace:
+    """The limb's joint speed and the measured tool speed on the limb's clock, at most
+    :data:`TRACE_POINTS` points (for the report's figure)."""
+    t0, t1 = limb.time_s[0], limb.time_s[-1]
+    dt = max(TRACE_STEP_S, (t1 - t0) / TRACE_POINTS)
+    grid = np.arange(t0, t1, dt)
+    if grid.size < 2:
+        grid = np.array([t0, t1])
+    q = np.stack([np.interp(grid, limb.time_s, limb.values[:, k]) for k in range(limb.values.shape[1])], axis=1)
+    joint = np.linalg.norm(np.gradient(q, grid, axis=0), axis=1)
+    v = velocity_on_grid(measurer.time_s - offset_s, measurer.values[:, :3], measurer.gaps - offset_s, grid)
+    return SpeedTrace(grid, joint, np.nan_to_num(np.linalg.norm(v, axis=1)))
