@@ -32,6 +32,7 @@ __version__ = "0.2.0"
 _APP = (
     "Calibration",
     "Comparison",
+    "Extract",
     "NextPoses",
     "Plan",
     "Score",
@@ -40,6 +41,7 @@ _APP = (
     "calibrate",
     "check_session",
     "compare",
+    "extract",
     "load_setup",
     "next_poses",
     "parse_setup",

@@ -48,6 +48,8 @@ class Session:
     swaps: list = field(default_factory=list)  # measurer sample indices written after their successor
     frozen: tuple = ()  # (start, end) measurer indices of the frozen run
     limb_names: tuple = ()
+    limb_latency_s: float = 0.002  # receive time - header stamp
+    measurer_latency_s: float = 0.002
 
 
 def _min_jerk(u: np.ndarray) -> np.ndarray:
@@ -78,7 +80,7 @@ def motion(q_poses: np.ndarray, dwell_s: float, speed_rad_s: float, lead_s: floa
             q[active] = q_poses[k - 1] + _min_jerk(u[active])[:, None] * d
             after = time - (t0 + T)
             wob = (after > 0) & (after < 0.4)
-            if wob.any():
+            if wob.any() and np.any(d):
                 amp = np.deg2rad(0.02) * np.exp(-after[wob] / 0.03) * np.sin(2 * np.pi * 8 * after[wob])
                 q[wob] += amp[:, None] * d / np.linalg.norm(d)
         return q
@@ -239,38 +241,64 @@ def _wrench(ts, t, w):
     return g["geometry_msgs/msg/WrenchStamped"](header=_header(ts, t, "tool"), wrench=wrench)
 
 
-def session_messages(s: Session, ts, latency_s: float = 0.002):
+TF_TOPIC, TF_STATIC = "/tf", "/tf_static"
+TF_FRAMES = ("lbr_link_0", "lbr_link_ee")
+_X = np.eye(4)
+_X[:3, :3], _X[:3, 3] = exp_so3([0.2, -0.1, 0.4]), [0.01, 0.02, 0.126]  # lbr_link_4 -> lbr_link_ee, static
+
+
+def _transform(ts, t, parent, child, T):
+    from optcal.files.units import matrix_to_quaternion
+
+    g = ts.types
+    qw, qx, qy, qz = matrix_to_quaternion(T[:3, :3])
+    V, Q = g["geometry_msgs/msg/Vector3"], g["geometry_msgs/msg/Quaternion"]
+    tr = g["geometry_msgs/msg/Transform"](translation=V(x=T[0, 3], y=T[1, 3], z=T[2, 3]), rotation=Q(x=qx, y=qy, z=qz, w=qw))
+    return g["geometry_msgs/msg/TransformStamped"](header=_header(ts, t, parent), child_frame_id=child, transform=tr)
+
+
+def _measurer_message(s: Session, ts, i: int, t: float, as_tf: bool):
+    r = t + s.measurer_latency_s
+    if as_tf:  # the pose as the product of a moving and a static edge, beside an unrelated edge
+        TF = ts.types["tf2_msgs/msg/TFMessage"]
+        moving = s.meas_T[i] @ np.linalg.inv(_X)
+        msg = TF(transforms=[_transform(ts, t, TF_FRAMES[0], "lbr_link_4", moving), _transform(ts, t, "world", "other", np.eye(4))])
+        return (TF_TOPIC, "tf2_msgs/msg/TFMessage", r, msg)
+    if s.meas_T is not None:
+        return (POSE_TOPIC, "geometry_msgs/msg/PoseStamped", r, _pose(ts, t, s.meas_T[i]))
+    return (JOINTS_TOPIC, "sensor_msgs/msg/JointState", r, _joint_state(ts, t, LBR_NAMES, s.meas_a[i]))
+
+
+def session_messages(s: Session, ts, as_tf: bool = False):
     """``[(topic, msgtype, receive time [s], message)]`` in write order (duplicates and swaps included)."""
     out = [
-        (LIMB_TOPIC, "sensor_msgs/msg/JointState", t + latency_s, _joint_state(ts, t, s.limb_names, q))
+        (LIMB_TOPIC, "sensor_msgs/msg/JointState", t + s.limb_latency_s, _joint_state(ts, t, s.limb_names, q))
         for t, q in zip(s.limb_t, s.limb_q, strict=True)
     ]
-    meas = []
-    for i, t in enumerate(s.meas_t):
-        if s.meas_T is not None:
-            msg = (POSE_TOPIC, "geometry_msgs/msg/PoseStamped", t + latency_s, _pose(ts, t, s.meas_T[i]))
-        else:
-            msg = (JOINTS_TOPIC, "sensor_msgs/msg/JointState", t + latency_s, _joint_state(ts, t, LBR_NAMES, s.meas_a[i]))
-        meas.append(msg)
+    meas = [_measurer_message(s, ts, i, t, as_tf) for i, t in enumerate(s.meas_t)]
     for i in s.swaps:  # received out of order: the later message arrives first
         (ta, ma), (tb, mb) = meas[i][2:], meas[i + 1][2:]
         meas[i], meas[i + 1] = (*meas[i][:2], tb + 1e-4, ma), (*meas[i + 1][:2], ta, mb)
     for i in reversed(s.duplicates):  # recorded twice
         meas.insert(i + 1, meas[i])
     out += meas
+    if as_tf:
+        TF = ts.types["tf2_msgs/msg/TFMessage"]
+        out.append((TF_STATIC, "tf2_msgs/msg/TFMessage", 0.0, TF(transforms=[_transform(ts, 0.0, "lbr_link_4", TF_FRAMES[1], _X)])))
     if s.wrench is not None:
         out += [
-            (WRENCH_TOPIC, "geometry_msgs/msg/WrenchStamped", t + latency_s, _wrench(ts, t, w))
+            (WRENCH_TOPIC, "geometry_msgs/msg/WrenchStamped", t + s.measurer_latency_s, _wrench(ts, t, w))
             for t, w in zip(s.wrench_t, s.wrench, strict=True)
         ]
     return out
 
 
-def write_bag(s: Session, path: Path, storage: str = "mcap") -> Path:
-    """Write the session with rosbags: ``storage`` ``"mcap"`` or ``"sqlite3"`` (ROS 2) or ``"ros1"``."""
+def write_bag(s: Session, path: Path, storage: str = "mcap", as_tf: bool = False) -> Path:
+    """Write the session with rosbags: ``storage`` ``"mcap"`` or ``"sqlite3"`` (ROS 2) or ``"ros1"``;
+    ``as_tf``: the measured pose as a /tf chain (:data:`TF_FRAMES`) instead of a PoseStamped."""
     ros1 = storage == "ros1"
     ts = _typestore(ros1)
-    messages = session_messages(s, ts)
+    messages = session_messages(s, ts, as_tf)
     if ros1:
         from rosbags.rosbag1 import Writer
 
@@ -288,16 +316,35 @@ def write_bag(s: Session, path: Path, storage: str = "mcap") -> Path:
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
         for topic, msgtype, t, msg in messages:
-            msg.header.stamp.sec += epoch
+            headers = [tr.header for tr in msg.transforms] if hasattr(msg, "transforms") else [msg.header]
+            for h in headers:
+                h.stamp.sec += epoch
             writer.write(conns[topic], round((float(t) + epoch) * 1e9), serialize(msg, msgtype))
-            msg.header.stamp.sec -= epoch
+            for h in headers:
+                h.stamp.sec -= epoch
     return path
 
 
-def recording_table(s: Session) -> dict:
+def write_csv_logs(s: Session, folder: Path) -> list[Path]:
+    """The session as two CSV logs, ``leg.csv`` (time, joints deg) and ``tool.csv`` (time, x y z mm, a b c deg)."""
+    from optcal.files.units import matrix_to_kuka_abc_deg
+
+    folder.mkdir(parents=True, exist_ok=True)
+    leg, tool = folder / "leg.csv", folder / "tool.csv"
+    rows = np.c_[s.limb_t, np.rad2deg(s.limb_q)]
+    np.savetxt(leg, rows, delimiter=",", header=",".join(["time", *s.limb_names]), comments="", fmt="%.17g")
+    T = s.meas_T
+    rows = np.c_[s.meas_t, T[:, :3, 3] * 1e3, matrix_to_kuka_abc_deg(T[:, :3, :3])]
+    np.savetxt(tool, rows, delimiter=";", header="Time;X;Y;Z;A;B;C", comments="", fmt="%.17g")
+    return [leg, tool]
+
+
+def recording_table(s: Session, as_tf: bool = False) -> dict:
     """The ``[recording]`` table that reads a bag of ``s``."""
     table = {"limb_joint_states": LIMB_TOPIC}
-    if s.meas_T is not None:
+    if as_tf:
+        table["measurer_tf"] = {"parent": TF_FRAMES[0], "child": TF_FRAMES[1]}
+    elif s.meas_T is not None:
         table["measurer_pose"] = POSE_TOPIC
     else:
         table["measurer_joint_states"] = JOINTS_TOPIC

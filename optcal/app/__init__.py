@@ -3,11 +3,12 @@
 The only layer that imports optcal's core, ``planners`` and ``reports``
 (``tests/test_layers.py`` holds the layers). Its public calls are re-exported
 at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
-``optcal.simulate``, ``optcal.compare``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
+``optcal.simulate``, ``optcal.compare``, ``optcal.extract``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
 """
 
 from __future__ import annotations
 
+from optcal.app.extract_job import Extract, extract
 from optcal.app.jobs import (
     Calibration,
     Comparison,
@@ -28,6 +29,7 @@ from optcal.app.setup_loading import load_setup, parse_setup
 __all__ = [
     "Calibration",
     "Comparison",
+    "Extract",
     "NextPoses",
     "Plan",
     "Score",
@@ -36,6 +38,7 @@ __all__ = [
     "calibrate",
     "check_session",
     "compare",
+    "extract",
     "load_setup",
     "next_poses",
     "parse_setup",

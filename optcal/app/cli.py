@@ -236,6 +236,20 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_extract(args) -> int:
+    from optcal.app.extract_job import extract
+    from optcal.app.output_set import write_output_set
+
+    job = extract(args.setup, args.recording, plan=args.plan)
+    files = job.files()
+    if args.report:
+        files.update(_rendered(job, _progress(args, "extract")))
+    write_output_set(args.out, files, job.inputs)
+    print(job.summary())
+    _print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    return 0
+
+
 def _alpha(text: str) -> float:
     try:
         value = float(text)
@@ -487,6 +501,32 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=_alpha, default=0.01, help="level of every test (default 0.01)")
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
     p.set_defaults(func=_cmd_compare)
+
+    p = _sub(
+        sub,
+        "extract",
+        "measurements from a lab's recording: ROS bags or logs, still poses, clocks aligned",
+        "Read a recording (ROS 2 bag folder or .mcap/.db3, ROS 1 .bag, CSV logs) as the setup's [recording] "
+        "table names it: the limb's joint states, the measurer's joint states (pose by its model) or pose "
+        "(PoseStamped or /tf), an optional wrench. Find the plateaus where both are still, average them "
+        "(rotations by a proper mean), estimate the clock offset between the streams, remove frozen, "
+        "duplicated and out-of-order samples, and with --plan match each plateau to a planned pose. Writes "
+        "measurements.csv (as calibrate, score and next read it) and extract.json into --out.",
+        "optcal extract --setup setup.toml --recording session_bag --plan out/plan --out out/extract --report",
+    )
+    p.add_argument("--setup", required=True, help="setup file (TOML) with a [recording] table (defaults: docs/extract.md)")
+    p.add_argument(
+        "--recording",
+        required=True,
+        nargs="+",
+        help="the recording(s): ROS 2 bag folder, .mcap or .db3 file, ROS 1 .bag, CSV logs (one stream each)",
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--plan", help="the planned session (a plan folder or its plan.csv): label the plateaus by it")
+    p.add_argument("--report", action="store_true", help="also write report.html and figures/ (speeds, plateaus, offset)")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    p.set_defaults(func=_cmd_extract)
 
     p = _sub(
         sub,

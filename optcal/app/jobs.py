@@ -82,6 +82,10 @@ def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
 
 
 def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
+    from optcal.app.extract_job import Extract
+
+    if isinstance(data, Extract):
+        data = data.measurements
     if isinstance(data, PoseSet):
         poses = data
     elif isinstance(data, Simulation):

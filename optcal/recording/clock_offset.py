@@ -46,7 +46,7 @@ DERIVATIVE_S = 0.002  # half step of the central difference of the prediction in
 
 @dataclass(frozen=True)
 class CoarseOffset:
-    """The speed correlation's answer.
+    """The velocity correlation's answer.
 
     Attributes:
         offset_s: measurer clock - limb clock at the correlation peak [s].

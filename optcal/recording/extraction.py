@@ -4,7 +4,7 @@
    them (:mod:`optcal.recording.stream_faults`);
 2. find where each is still (:mod:`optcal.recording.plateau_detection`): a limb that
    never stops is an error;
-3. the coarse clock offset from the speed profiles (:mod:`optcal.recording.clock_offset`),
+3. the coarse clock offset from the tool velocity profiles (:mod:`optcal.recording.clock_offset`),
    unless ``[recording] clock_offset_s`` gives it;
 4. remove the measurer's frozen runs (repeats while the limb moves), then the
    plateaus on the limb's clock, averaged (:mod:`optcal.recording.plateau_average`);
@@ -94,7 +94,7 @@ def _no_plateau(limb: Stillness, measurer: Stillness, offset_s: float, settings:
 
 
 def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, settings: RecordingSettings):
-    """The coarse offset (speed correlation), or a DataError when it is ambiguous."""
+    """The coarse offset (velocity correlation), or a DataError when it is ambiguous."""
     t0 = min(limb.time_s[0], measurer.time_s[0])
     t1 = max(limb.time_s[-1], measurer.time_s[-1])
     grid = np.arange(t0, t1 + GRID_S, GRID_S)
@@ -111,7 +111,7 @@ def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, settings: Re
     coarse = coarse_clock_offset(grid, v_limb, v_meas, settings.max_clock_offset_s)
     if coarse.second_ratio >= AMBIGUITY_RATIO:
         raise DataError(
-            f"ambiguous clock offset: the speed profiles correlate almost as well at {coarse.second_offset_s:.3f} s "
+            f"ambiguous clock offset: the tool velocity predicted from the limb and the measured one correlate almost as well at {coarse.second_offset_s:.3f} s "
             f"as at {coarse.offset_s:.3f} s ({coarse.second_ratio:.0%} of the peak: periodic moves); set [recording] "
             "clock_offset_s, or narrow max_clock_offset_s"
         )
@@ -151,13 +151,24 @@ def _plateaus(setup, limb, measurer, wrench, limb_still, offset_s, settings):
     return measurer, still, plateaus
 
 
-def _predictor(setup: Setup, plateaus) -> tuple:
+def _distinct(plateaus, tolerance_rad: float) -> list:
+    """The plateaus at distinct configurations: one per pose (loads at one pose add no geometry)."""
+    out: list = []
+    for p in plateaus:
+        if all(np.abs(p.q_rad - o.q_rad).max() > tolerance_rad for o in out):
+            out.append(p)
+    return out
+
+
+def _predictor(setup: Setup, plateaus, tolerance_rad: float) -> tuple:
     """``(predict q -> T_world_tool, None)`` of the model calibrated on the kept plateaus, or ``(None, why)``."""
     from optcal.solvers.calibration import calibrate
 
-    kept = [p for p in plateaus if p.kept]
+    kept = _distinct([p for p in plateaus if p.kept], tolerance_rad)
     if len(kept) < MIN_CALIBRATION_PLATEAUS:
-        return None, f"{len(kept)} kept plateaus, the refinement's calibration needs {MIN_CALIBRATION_PLATEAUS}"
+        return None, (
+            f"{len(kept)} kept plateaus at distinct poses; the refinement's calibration needs {MIN_CALIBRATION_PLATEAUS}"
+        )
     plain = dataclasses.replace(setup, compliance=False, gravity=False)
     plain = with_geometry(plain, "offsets")
     poses = PoseSet(
@@ -175,9 +186,9 @@ def _predictor(setup: Setup, plateaus) -> tuple:
     return predict, None
 
 
-def _refine(setup, limb, measurer, still, plateaus, coarse_s):
+def _refine(setup, limb, measurer, still, plateaus, coarse_s, tolerance_rad):
     """The refined offset (or ``(None, why)``) against the calibrated model's poses along the moves."""
-    predict, why = _predictor(setup, plateaus)
+    predict, why = _predictor(setup, plateaus, tolerance_rad)
     if predict is None:
         return None, why
     tl = measurer.time_s - coarse_s
@@ -199,7 +210,7 @@ def _refine(setup, limb, measurer, still, plateaus, coarse_s):
     )
     if abs(refined.offset_s - coarse_s) > MAX_REFINED_JUMP_S:
         raise DataError(
-            f"ambiguous clock offset: the speed profiles say {coarse_s:.3f} s, the poses along the moves "
+            f"ambiguous clock offset: the velocity correlation says {coarse_s:.3f} s, the poses along the moves "
             f"{refined.offset_s:.3f} s; set [recording] clock_offset_s"
         )
     return refined, None
@@ -234,9 +245,9 @@ def extract_measurements(
         offset = settings.clock_offset_s
     cleaned, still, plateaus = _plateaus(setup, limb, measurer, wrench, limb_still, offset, settings)
     if coarse is not None:
-        refined, why = _refine(setup, limb, cleaned, still, plateaus, coarse.offset_s)
+        refined, why = _refine(setup, limb, cleaned, still, plateaus, coarse.offset_s, settings.match_tolerance_rad)
         if refined is None:
-            warnings.append(f"the clock offset is the coarse speed correlation's, not refined: {why}")
+            warnings.append(f"the clock offset is the coarse velocity correlation's, not refined: {why}")
         else:
             offset = refined.offset_s
             cleaned, still, plateaus = _plateaus(setup, limb, measurer, wrench, limb_still, offset, settings)
@@ -281,4 +292,4 @@ def speed_trace(limb: CleanStream, measurer: CleanStream, offset_s: float) -> Sp
     q = np.stack([np.interp(grid, limb.time_s, limb.values[:, k]) for k in range(limb.values.shape[1])], axis=1)
     joint = np.linalg.norm(np.gradient(q, grid, axis=0), axis=1)
     v = velocity_on_grid(measurer.time_s - offset_s, measurer.values[:, :3], measurer.gaps - offset_s, grid)
-    return SpeedTrace(grid, joint, np.nan_to_num(np.linalg.norm(v, axis=1)))
+    return SpeedTrace(grid, joint, np.linalg.norm(v, axis=1))

@@ -94,7 +94,8 @@ class SpeedTrace:
 
     Attributes:
         time_s: (G,) [s after the epoch]; joint_speed_rad_s: (G,) the norm of the limb's joint
-            velocity [rad/s]; tool_speed_m_s: (G,) the measured tool speed at the clock offset [m/s].
+            velocity [rad/s]; tool_speed_m_s: (G,) the measured tool speed at the clock offset [m/s]
+            (NaN in the measurer's gaps).
     """
 
     time_s: np.ndarray
@@ -108,7 +109,7 @@ class ClockOffset:
 
     Attributes:
         offset_s: the value [s]; std_s: its std [s] (None: given, or coarse only).
-        coarse: the speed correlation's answer, or None (given); refined: the refinement's, or None.
+        coarse: the velocity correlation's answer, or None (given); refined: the refinement's, or None.
         given: ``[recording] clock_offset_s`` set it.
     """
 
@@ -124,7 +125,7 @@ class ClockOffset:
             return "given ([recording] clock_offset_s)"
         if self.refined is not None:
             return "refined against the calibrated model's poses along the moves"
-        return "speed correlation (coarse)"
+        return "velocity correlation (coarse: no std; tens of ms on smooth moves)"
 
     def to_json(self) -> dict:
         return {
@@ -206,7 +207,8 @@ class Extraction:
         )
 
     def repeatability(self) -> dict | None:
-        """The kept plateaus' pooled per-axis sample std (the instrument's repeatability at rest)."""
+        """The kept plateaus' pooled per-axis sample std (the instrument's repeatability at rest), and
+        what it makes of an averaged pose's noise (``/ sqrt(samples)``, for independent samples)."""
         kept = self.kept
         if not kept:
             return None
@@ -216,16 +218,21 @@ class Extraction:
         w = (n - 1)[:, None]
         pos_std = np.sqrt(np.sum(w * pos**2, axis=0) / np.sum(w))
         ori_std = np.sqrt(np.sum(w * ori**2, axis=0) / np.sum(w))
+        n_typical = float(np.median(n))
         return {
             "position_mm": [float(v) * 1e3 for v in pos_std],
             "orientation_deg": [math.degrees(v) for v in ori_std],
+            "median_samples": n_typical,
+            "averaged_pose_mm": float(np.mean(pos_std)) * 1e3 / math.sqrt(n_typical),
+            "averaged_pose_deg": math.degrees(float(np.mean(ori_std))) / math.sqrt(n_typical),
             "noise_model": {
                 "position_mm": self.setup.noise.sigma_position_m * 1e3,
                 "orientation_deg": math.degrees(self.setup.noise.sigma_orientation_rad),
             },
         }
 
-    def _plan_json(self) -> dict | None:
+    def plan_json(self) -> dict | None:
+        """The plan's rows found, missing, repeated and far (extract.json's ``plan``), or None."""
         if self.plan is None:
             return None
         labels = self.plan.labels or tuple(str(i + 1) for i in range(self.plan.n_poses))
@@ -293,7 +300,7 @@ class Extraction:
             "clock_offset": self.clock.to_json(),
             "plateaus": self._plateaus_json(),
             "measurements": {"rows": len(rows), "labels": [label for label, _, _ in rows]},
-            "plan": self._plan_json(),
+            "plan": self.plan_json(),
             "repeatability": self.repeatability(),
             "warnings": list(self.warnings),
         }

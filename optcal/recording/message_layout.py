@@ -76,7 +76,7 @@ class Layout:
 
 class _Cursor:
     def __init__(self, raw: bytes, ros1: bool):
-        self.raw, self.ros1 = raw, ros1
+        self.raw, self.ros1 = bytes(raw), ros1
         if ros1:
             self.pos = self.origin = 0
         else:
