@@ -28,6 +28,7 @@ JOINTS_TOPIC = "/lbr/joint_states"
 POSE_TOPIC = "/mocap/tool_pose"
 WRENCH_TOPIC = "/lbr/wrench"
 LBR_NAMES = [f"lbr_A{k}" for k in range(1, 8)]
+BLOCK = 200_000  # samples per kinematics call
 
 
 @dataclass
@@ -59,33 +60,33 @@ def _min_jerk(u: np.ndarray) -> np.ndarray:
 
 def motion(q_poses: np.ndarray, dwell_s: float, speed_rad_s: float, lead_s: float = 0.0):
     """``(q(t), dwells (P, 2), end)``: the session's joint path as a function of time."""
-    starts, durations = [], []
-    t = lead_s + dwell_s
-    dwells = [(0.0, t)]
-    for k in range(1, q_poses.shape[0]):
-        dq = np.abs(q_poses[k] - q_poses[k - 1]).max()
-        T = max(0.8, 1.875 * dq / speed_rad_s)
-        starts.append(t)
-        durations.append(T)
-        dwells.append((t + T, t + T + dwell_s))
-        t += T + dwell_s
+    dq = np.abs(np.diff(q_poses, axis=0)).max(axis=1) if q_poses.shape[0] > 1 else np.zeros(0)
+    durations = np.maximum(0.8, 1.875 * dq / speed_rad_s)
+    starts = lead_s + dwell_s + np.r_[0.0, np.cumsum(durations + dwell_s)[:-1]] if durations.size else np.zeros(0)
+    arrivals = starts + durations
+    dwells = np.r_[[[0.0, lead_s + dwell_s]], np.stack([arrivals, arrivals + dwell_s], axis=1)] if durations.size else np.array([[0.0, lead_s + dwell_s]])
+    end = float(dwells[-1, 1])
+    steps = np.diff(q_poses, axis=0)
+    norms = np.linalg.norm(steps, axis=1)
+    units = np.divide(steps, norms[:, None], out=np.zeros_like(steps), where=norms[:, None] > 0)
 
     def q_of(time: np.ndarray) -> np.ndarray:
         time = np.asarray(time, dtype=float)
-        q = np.broadcast_to(q_poses[0], (time.size, q_poses.shape[1])).copy()
-        for k, (t0, T) in enumerate(zip(starts, durations, strict=True), start=1):
-            u = (time - t0) / T
-            active = u > 0
-            d = q_poses[k] - q_poses[k - 1]
-            q[active] = q_poses[k - 1] + _min_jerk(u[active])[:, None] * d
-            after = time - (t0 + T)
-            wob = (after > 0) & (after < 0.4)
-            if wob.any() and np.any(d):
-                amp = np.deg2rad(0.02) * np.exp(-after[wob] / 0.03) * np.sin(2 * np.pi * 8 * after[wob])
-                q[wob] += amp[:, None] * d / np.linalg.norm(d)
+        k = np.searchsorted(starts, time, "right") - 1  # the move begun last (-1: before the first)
+        q = q_poses[np.clip(k + 1, 0, None)].copy()  # at rest: the pose that move reached
+        m = k >= 0
+        u = (time[m] - starts[k[m]]) / durations[k[m]]
+        moving = u < 1
+        km = k[m][moving]
+        q_m = q_poses[km] + _min_jerk(u[moving])[:, None] * steps[km]
+        after = time[m][~moving] - arrivals[k[m][~moving]]
+        wob = np.deg2rad(0.02) * np.exp(-after / 0.03) * np.sin(2 * np.pi * 8 * after) * (after < 0.4)
+        rows = np.flatnonzero(m)
+        q[rows[moving]] = q_m
+        q[rows[~moving]] += wob[:, None] * units[k[m][~moving]]
         return q
 
-    return q_of, np.array(dwells), t
+    return q_of, dwells, end
 
 
 def simulate_session(
@@ -119,7 +120,7 @@ def simulate_session(
     limb_t = np.arange(0.0, end, 1.0 / limb_hz)
     limb_q = q_of(limb_t) + limb_noise_rad * rng.standard_normal((limb_t.size, q_poses.shape[1]))
     true_t = np.arange(0.0013, end, 1.0 / measurer_hz)  # its own phase
-    T_true = true_poses(setup, q_of(true_t), truth)
+    T_true = np.concatenate([true_poses(setup, q_of(true_t[a : a + BLOCK]), truth) for a in range(0, true_t.size, BLOCK)])
     s = Session(q_poses, dwells, limb_t, limb_q, true_t + offset_s, offset_s=offset_s, limb_names=setup.chain.joint_names)
     if measurer == "pose":
         n = setup.noise
@@ -156,7 +157,10 @@ def _iiwa_joints(setup, T_world_tool, a_start) -> np.ndarray:
     psi = arm.arm_angle(a_start)
     sols = arm.solve(fk_flange(setup, a_start), psi)[0, 0]  # (8, 7)
     branch = int(np.nanargmin(np.nansum(np.abs(sols - a_start[0]), axis=1)))
-    a = branch_solution(arm, T_world_tool, branch, np.full(T_world_tool.shape[0], psi[0]))
+    a = np.concatenate([
+        branch_solution(arm, T_world_tool[i : i + BLOCK], branch, np.full(T_world_tool[i : i + BLOCK].shape[0], psi[0]))
+        for i in range(0, T_world_tool.shape[0], BLOCK)
+    ])
     assert np.isfinite(a).all(), "the iiwa cannot follow this session on the start's branch"
     return np.unwrap(a, axis=0)
 

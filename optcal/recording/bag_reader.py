@@ -98,12 +98,17 @@ def read_bag_topics(path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES) -
                 if c.msgtype != expected:
                     raise DataError(f"{p}: topic {c.topic} is {c.msgtype}; optcal reads it as {expected}")
             state = {c.topic: _TopicChunks(wanted[c.topic], ros1, c.msgtype) for c in connections}
-            for conn, time_ns, raw in reader.messages(connections=connections) if connections else ():
-                held = state[conn.topic]
+            sinks = {id(c): state[c.topic] for c in connections}
+            # one bag file: its own reader's messages (AnyReader merges several files by time, 1 µs a message)
+            source = reader.readers[0] if len(reader.readers) == 1 else reader
+            for k, (conn, time_ns, raw) in enumerate(source.messages(connections=connections) if connections else ()):
+                held = sinks[id(conn)]
                 held.raws.append(raw)
                 held.times.append(time_ns)
-                if len(held.raws) >= chunk:
-                    held.flush()
+                if not k % 4096:
+                    for held in state.values():
+                        if len(held.raws) >= chunk:
+                            held.flush()
     except DataError:
         raise
     except _errors() as err:

@@ -40,7 +40,7 @@ __all__ = [
 AMBIGUITY_RATIO = 0.9
 """A second correlation peak above this fraction of the first makes the offset ambiguous."""
 GRID_S = 0.005  # the coarse correlation's grid [s]
-MAX_REFINE_SAMPLES = 60_000  # measurer samples the refinement uses at most (evenly strided)
+MAX_REFINE_SAMPLES = 30_000  # measurer samples the refinement uses at most (evenly strided)
 DERIVATIVE_S = 0.002  # half step of the central difference of the prediction in time [s]
 
 
@@ -209,34 +209,35 @@ def refine_clock_offset(
         take = np.linspace(0, measured_time_s.size - 1, MAX_REFINE_SAMPLES).astype(int)
         measured_time_s, T_world_tool, move_index = measured_time_s[take], T_world_tool[take], move_index[take]
     offset = float(offset0_s)
-    h = DERIVATIVE_S
+
+    def residuals(o: float) -> np.ndarray:
+        return _pose_residuals(predict, _limb_at(limb_time_s, limb_q_rad, measured_time_s - o), T_world_tool, sigma_p, sigma_o)
+
+    def derivative(o: float) -> np.ndarray:  # d r / d offset: a larger offset reads the limb earlier
+        return (residuals(o + DERIVATIVE_S) - residuals(o - DERIVATIVE_S)) / (2 * DERIVATIVE_S)
+
+    g = derivative(offset)  # kept while the steps shrink (the chord method), refreshed at the end
+    info = float(np.sum(g * g))
+    if info <= 0.0:
+        raise DataError("the clock offset cannot be refined: the limb does not move between the plateaus")
     for _ in range(iterations):
-        t = measured_time_s - offset
-        r = _pose_residuals(predict, _limb_at(limb_time_s, limb_q_rad, t), T_world_tool, sigma_p, sigma_o)
-        earlier = _pose_residuals(predict, _limb_at(limb_time_s, limb_q_rad, t - h), T_world_tool, sigma_p, sigma_o)
-        later = _pose_residuals(predict, _limb_at(limb_time_s, limb_q_rad, t + h), T_world_tool, sigma_p, sigma_o)
-        g = (earlier - later) / (2 * h)  # d r / d offset: a larger offset reads the limb earlier
-        info = float(np.sum(g * g))
-        if info <= 0.0:
-            raise DataError("the clock offset cannot be refined: the limb does not move between the plateaus")
-        step = -float(np.sum(g * r)) / info
+        step = -float(np.sum(g * residuals(offset))) / info
         offset += step
         if abs(step) < 1e-6:
             break
+    g = derivative(offset)
+    info = float(np.sum(g * g))
+    r = residuals(offset)
     t = measured_time_s - offset
-    r = _pose_residuals(predict, _limb_at(limb_time_s, limb_q_rad, t), T_world_tool, sigma_p, sigma_o)
     dof = max(r.size - 1, 1)
     scale = float(np.sqrt(np.sum(r * r) / dof))
     formal = scale / np.sqrt(info)
-    moves = np.unique(move_index)
-    per_move, weights = [], []
-    for k in moves:
-        m = move_index == k
-        w = float(np.sum(g[m] * g[m]))
-        if w > 0:
-            per_move.append(offset - float(np.sum(g[m] * r[m])) / w)
-            weights.append(w)
-    per_move_arr, w_arr = np.array(per_move), np.array(weights)
+    _, move = np.unique(move_index, return_inverse=True)
+    w_all = np.bincount(move, np.sum(g * g, axis=1))
+    gr = np.bincount(move, np.sum(g * r, axis=1))
+    informative = w_all > 0
+    per_move_arr = offset - gr[informative] / w_all[informative]
+    w_arr = w_all[informative]
     per_move_std = None
     if per_move_arr.size >= 3:
         mean = float(np.sum(w_arr * per_move_arr) / w_arr.sum())

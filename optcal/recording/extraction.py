@@ -134,21 +134,30 @@ def _moving(still: np.ndarray, offset_s: float):
     return moving
 
 
-def _plateaus(setup, limb, measurer, wrench, limb_still, offset_s, settings):
-    """``(measurer without frozen runs, untrimmed (P, 2), plateaus)`` at ``offset_s``."""
+def _measurer_stillness(measurer, wrench, limb_still, offset_s, settings):
+    """``(measurer without its frozen runs, its Stillness, the wrench's still stretches or None)``,
+    each on its own clock; frozen runs are told from rest at ``offset_s`` (within the margin)."""
     margin = FROZEN_MARGIN_S  # a stop's edges within the coarse offset's error are not motion
     frozen = frozen_runs(measurer, _moving(_dilate(limb_still.intervals, margin), offset_s))
-    measurer = measurer.without(frozen, "frozen")
+    measurer = measurer.without(frozen, "frozen") if frozen.any() else measurer
     meas_still = _still(measurer, _pose_thresholds(settings), settings)
-    stretches = [limb_still.intervals, meas_still.intervals - offset_s]
+    wrench_still = None
     if wrench is not None:
         thr = np.r_[np.full(3, settings.still_force_N), np.full(3, settings.still_moment_Nm)]
-        stretches.append(_still(wrench, thr, settings).intervals - offset_s)
+        wrench_still = _still(wrench, thr, settings).intervals
+    return measurer, meas_still, wrench_still
+
+
+def _plateaus(limb, measurer, wrench, limb_still, meas_still, wrench_still, offset_s, settings):
+    """``(untrimmed (P, 2), plateaus)`` where every stream is still, read at ``offset_s``."""
+    stretches = [limb_still.intervals, meas_still.intervals - offset_s]
+    if wrench_still is not None:
+        stretches.append(wrench_still - offset_s)
     still, trimmed = plateau_intervals(stretches, settings.min_dwell_s, settings.trim_s)
     if not still.shape[0]:
         raise _no_plateau(limb_still, meas_still, offset_s, settings)
     plateaus = [average_plateau(s, w, limb, measurer, wrench, offset_s, settings) for s, w in zip(still, trimmed, strict=True)]
-    return measurer, still, plateaus
+    return still, plateaus
 
 
 def _distinct(plateaus, tolerance_rad: float) -> list:
@@ -179,9 +188,14 @@ def _predictor(setup: Setup, plateaus, tolerance_rad: float) -> tuple:
     except OptcalError as err:
         return None, f"the calibration on the plateaus failed ({err})"
     problem, x = result.problem, result.x
+    T_wb, T_ft = problem.frames(x)
+    chain = problem.chain_at(x)
+    dq = np.zeros(chain.n_joints)  # t = q + dq (no compliance here)
+    for i in problem.parameters.group_indices("offset"):
+        dq[chain.joint_names.index(problem.parameters[i].joint)] = x[i]
 
     def predict(q: np.ndarray) -> np.ndarray:
-        return problem.replace(q_rad=q, T_world_tool_measured=None, pose_labels=None).predict(x)
+        return T_wb @ fk(chain, q + dq) @ T_ft
 
     return predict, None
 
@@ -216,6 +230,30 @@ def _refine(setup, limb, measurer, still, plateaus, coarse_s, tolerance_rad):
     return refined, None
 
 
+def _clean(streams, settings):
+    """The three streams cleaned (:func:`clean_stream`), the wrench's None when not recorded."""
+    gap = settings.max_gap_s
+    limb = clean_stream(streams.limb.time_s, streams.limb.values, gap)
+    measurer = clean_stream(streams.measurer.time_s, streams.measurer.values, gap)
+    wrench = None if streams.wrench is None else clean_stream(streams.wrench.time_s, streams.wrench.values, gap)
+    for s, name in ((limb, "limb"), (measurer, "measurer")):
+        if s.n_samples < 3:
+            raise DataError(f"the {name} stream has {s.n_samples} usable samples; a recording needs many")
+    return limb, measurer, wrench
+
+
+def _plan_match(setup, settings, plan, plateaus, wrench):
+    kept = [p for p in plateaus if p.kept]
+    if plan is None or not kept:
+        return None
+    from optcal.recording.extraction_result import wrench_in_frame
+
+    w = None
+    if wrench is not None:
+        w = np.array([wrench_in_frame(p, settings.wrench_frame, setup.measurements.wrench_frame) for p in kept])
+    return match_to_plan(np.array([p.q_rad for p in kept]), plan.q_rad, settings.match_tolerance_rad, w, plan.wrench)
+
+
 def extract_measurements(
     setup: Setup, recordings, *, settings: RecordingSettings | None = None, plan: PoseSet | None = None, T_flange_tcp=None
 ) -> Extraction:
@@ -226,13 +264,10 @@ def extract_measurements(
     """
     settings = recording_settings(setup) if settings is None else settings
     streams = read_streams(setup, settings, recordings, T_flange_tcp)
-    gap = settings.max_gap_s
-    limb = clean_stream(streams.limb.time_s, streams.limb.values, gap)
-    measurer = clean_stream(streams.measurer.time_s, streams.measurer.values, gap)
-    wrench = None if streams.wrench is None else clean_stream(streams.wrench.time_s, streams.wrench.values, gap)
-    for s, name in ((limb, "limb"), (measurer, "measurer")):
-        if s.n_samples < 3:
-            raise DataError(f"the {name} stream has {s.n_samples} usable samples; a recording needs many")
+    limb, measurer, wrench = _clean(streams, settings)
+    raw = (streams.limb, dataclasses.replace(streams.measurer, time_s=None, values=None), streams.wrench)
+    epoch_ns, stamps = streams.epoch_ns, streams.stamps
+    del streams  # the raw measurer samples: an hour at 1 kHz is 350 MB
     limb_still = _still(limb, _limb_thresholds(setup, settings), settings)
     if not np.any(limb_still.intervals[:, 1] - limb_still.intervals[:, 0] >= settings.min_dwell_s):
         raise _never_stops(setup, limb_still, settings)
@@ -243,41 +278,30 @@ def extract_measurements(
         offset = coarse.offset_s
     else:
         offset = settings.clock_offset_s
-    cleaned, still, plateaus = _plateaus(setup, limb, measurer, wrench, limb_still, offset, settings)
+    measurer, meas_still, wrench_still = _measurer_stillness(measurer, wrench, limb_still, offset, settings)
+    still, plateaus = _plateaus(limb, measurer, wrench, limb_still, meas_still, wrench_still, offset, settings)
     if coarse is not None:
-        refined, why = _refine(setup, limb, cleaned, still, plateaus, coarse.offset_s, settings.match_tolerance_rad)
+        refined, why = _refine(setup, limb, measurer, still, plateaus, coarse.offset_s, settings.match_tolerance_rad)
         if refined is None:
             warnings.append(f"the clock offset is the coarse velocity correlation's, not refined: {why}")
         else:
             offset = refined.offset_s
-            cleaned, still, plateaus = _plateaus(setup, limb, measurer, wrench, limb_still, offset, settings)
+            still, plateaus = _plateaus(limb, measurer, wrench, limb_still, meas_still, wrench_still, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
-    match = None
-    if plan is not None:
-        kept = [p for p in plateaus if p.kept]
-        if kept:
-            from optcal.recording.extraction_result import wrench_in_frame
-
-            w = None if wrench is None else np.array([wrench_in_frame(p, settings.wrench_frame, setup.measurements.wrench_frame) for p in kept])
-            match = match_to_plan(np.array([p.q_rad for p in kept]), plan.q_rad, settings.match_tolerance_rad, w, plan.wrench)
-    reports = tuple(
-        StreamReport.of(s, c)
-        for s, c in ((streams.limb, limb), (streams.measurer, cleaned), (streams.wrench, wrench))
-        if s is not None
-    )
+    reports = tuple(StreamReport.of(s, c) for s, c in zip(raw, (limb, measurer, wrench), strict=True) if s is not None)
     return Extraction(
         setup,
         settings,
         tuple(str(r) for r in recordings),
         reports,
-        streams.epoch_ns,
-        streams.stamps,
+        epoch_ns,
+        stamps,
         clock,
         tuple(plateaus),
         plan,
-        match,
+        _plan_match(setup, settings, plan, plateaus, wrench),
         tuple(warnings),
-        speed_trace(limb, cleaned, offset),
+        speed_trace(limb, measurer, offset),
     )
 
 

@@ -49,6 +49,15 @@ def _read(rows: np.ndarray, layout: Layout) -> list[tuple[object, np.ndarray, np
     return out
 
 
+def _fixed_bytes_match(rows: np.ndarray, layout: Layout) -> np.ndarray:
+    """(m,) bool: the rows (m, size) whose fixed bytes equal the first row's, compared 8 bytes at a time."""
+    pad = -layout.size % 8
+    mask = np.concatenate([np.where(layout.fixed, 0xFF, 0).astype(np.uint8), np.zeros(pad, np.uint8)]).view(np.uint64)
+    words = np.ascontiguousarray(np.pad(rows, ((0, 0), (0, pad)))) if pad else np.ascontiguousarray(rows)
+    words = words.view(np.uint64)
+    return ~np.any((words ^ words[0]) & mask, axis=1)
+
+
 def decode_messages(raws: list, kind: str, ros1: bool) -> tuple[dict, int]:
     """``({key: Decoded}, malformed)`` of serialized messages ``raws`` of one ``kind``.
 
@@ -69,10 +78,16 @@ def decode_messages(raws: list, kind: str, ros1: bool) -> tuple[dict, int]:
             pending = pending[1:]
             continue
         layouts += 1
-        same = pending[lengths[pending] == layout.size] if layouts <= MAX_LAYOUTS else pending[:1]
-        rows = np.frombuffer(b"".join(raws[i] for i in same), dtype=np.uint8).reshape(same.size, layout.size)
-        match = np.all(rows[:, layout.fixed] == rows[0, layout.fixed], axis=1)
-        members, rows = same[match], rows[match]
+        if layouts > MAX_LAYOUTS:
+            same = pending[:1]
+        elif layouts == 1 and np.all(lengths == layout.size):  # the usual topic: one length throughout
+            same = pending
+        else:
+            same = pending[lengths[pending] == layout.size]
+        data = b"".join(raws) if same.size == n else b"".join(raws[i] for i in same)
+        rows = np.frombuffer(data, dtype=np.uint8).reshape(same.size, layout.size)
+        match = _fixed_bytes_match(rows, layout)
+        members, rows = (same, rows) if match.all() else (same[match], rows[match])
         for key, stamp_ns, values in _read(rows, layout):
             parts.setdefault(key, []).append((members, stamp_ns, values))
         pending = pending[~np.isin(pending, members, assume_unique=True)] if members.size > 1 else pending[1:]

@@ -18,7 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
-__all__ = ["Stillness", "intersect_intervals", "plateau_intervals", "still_intervals"]
+__all__ = ["BLOCKS_PER_WINDOW", "Stillness", "intersect_intervals", "plateau_intervals", "still_intervals"]
+
+BLOCKS_PER_WINDOW = 20
+"""A window of more samples is slid in blocks of ``window / BLOCKS_PER_WINDOW`` samples."""
 
 
 @dataclass(frozen=True)
@@ -48,15 +51,34 @@ def _segments(time_s: np.ndarray, gaps: np.ndarray) -> list[tuple[int, int]]:
     return [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
 
 
+def _blocks(t: np.ndarray, v: np.ndarray, size: int):
+    """Blocks of ``size`` consecutive samples: first and last stamps (B,), max and min (B, k)."""
+    n = t.size
+    full = n // size * size
+    starts = np.arange(0, n, size)
+    vmax = np.empty((starts.size, v.shape[1]))
+    vmin = np.empty_like(vmax)
+    if full:
+        body = v[:full].reshape(-1, size, v.shape[1])
+        vmax[: full // size], vmin[: full // size] = body.max(axis=1), body.min(axis=1)
+    if full < n:
+        vmax[-1], vmin[-1] = v[full:].max(axis=0), v[full:].min(axis=0)
+    return t[starts], t[np.minimum(starts + size, n) - 1], vmax, vmin
+
+
 def still_intervals(time_s, values, thresholds, window_s: float, gaps) -> Stillness:
     """The still stretches of a stream (module docstring).
+
+    A high-rate stream is first cut into blocks of a twentieth of the window (their max and
+    min), and the window slides block by block: the same test on windows a block longer at
+    most, at a twentieth of the cost (1 kHz over an hour: 3.6 million samples, 18 000 windows).
 
     Args:
         time_s: (N,) sorted stamps [s]; values: (N, k); thresholds: (k,) peak-to-peak limits
             (same units as ``values``); window_s: the window [s]; gaps: (G, 2) its gaps.
     """
     time_s = np.asarray(time_s, dtype=float)
-    values = np.asarray(values, dtype=float)
+    values = np.asarray(values)
     thr = np.asarray(thresholds, dtype=float)
     intervals = []
     best = (np.inf, np.nan, -1, np.nan)
@@ -64,29 +86,31 @@ def still_intervals(time_s, values, thresholds, window_s: float, gaps) -> Stilln
         t = time_s[a:b]
         if t.size < 3 or t[-1] - t[0] < window_s:
             continue
-        w = max(3, round(window_s / float(np.median(np.diff(t)))))
-        w = min(w, t.size)
-        ratio = np.zeros(t.size)
-        worst = np.zeros(t.size, dtype=int)
+        w = min(max(3, round(window_s / float(np.median(np.diff(t))))), t.size)
+        size = max(1, w // BLOCKS_PER_WINDOW)
+        first, last, vmax, vmin = _blocks(t, values[a:b], size)
+        wb = min(max(1, -(-w // size)), first.size)  # the window in blocks
+        ratio = np.zeros(first.size)
+        worst = np.zeros(first.size, dtype=int)
         for k in range(values.shape[1]):
-            col = values[a:b, k]
-            r = (maximum_filter1d(col, w, mode="nearest") - minimum_filter1d(col, w, mode="nearest")) / thr[k]
+            r = (maximum_filter1d(vmax[:, k], wb, mode="nearest") - minimum_filter1d(vmin[:, k], wb, mode="nearest")) / thr[k]
             worse = r > ratio
             ratio[worse], worst[worse] = r[worse], k
-        lo, hi = w // 2, (w - 1) // 2  # the centred window of sample i: i - lo .. i + hi
-        inner = ratio[lo : t.size - hi] if t.size - hi > lo else ratio[:0]
+        lo, hi = wb // 2, (wb - 1) // 2  # the centred window of block i: i - lo .. i + hi
+        inner = ratio[lo : first.size - hi] if first.size - hi > lo else ratio[:0]
         if inner.size:
             i = int(np.argmin(inner)) + lo
             if inner[i - lo] < best[0]:
-                col = values[a + max(0, i - lo) : a + i + hi + 1, worst[i]]
-                best = (float(ratio[i]), float(t[i]), int(worst[i]), float(col.max() - col.min()))
+                k = worst[i]
+                ptp = vmax[i - lo : i + hi + 1, k].max() - vmin[i - lo : i + hi + 1, k].min()
+                best = (float(ratio[i]), float(0.5 * (first[i - lo] + last[i + hi])), int(k), float(ptp))
         still = ratio <= 1.0
         still[:lo] = False
         if hi:
-            still[t.size - hi :] = False
+            still[first.size - hi :] = False
         edges = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
-        for s, e in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True):
-            intervals.append((t[max(0, s - lo)], t[min(t.size - 1, e + hi)]))
+        for s_, e in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True):
+            intervals.append((first[max(0, s_ - lo)], last[min(first.size - 1, e + hi)]))
     return Stillness(np.array(intervals, dtype=float).reshape(-1, 2), *best)
 
 

@@ -126,7 +126,9 @@ def _joints(parts: list[TopicData], chain, explicit, what, key, stamps, fmt) -> 
             if not all(w in index for w in lower):
                 missing += d.index.size
                 continue
-            q = d.values[:, [index[w] for w in lower]]
+            cols = [index[w] for w in lower]
+            contiguous = cols == list(range(cols[0], cols[0] + len(cols)))
+            q = d.values[:, cols[0] : cols[0] + len(cols)] if contiguous else d.values[:, cols]  # a view when it can
             if td.msgtype == CSV_TYPE:  # a log's numbers in the setup's [measurements] units
                 q = np.where(chain.prismatic, length_to_m(q, fmt.length_unit), angle_to_rad(q, fmt.angle_unit))
             t_parts.append(_stamps(td, d, stamps))

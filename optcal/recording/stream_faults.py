@@ -76,15 +76,21 @@ def clean_stream(time_s: np.ndarray, values: np.ndarray, max_gap_s: float | None
     values = np.asarray(values, dtype=float)
     finite = np.isfinite(values).all(axis=1) & np.isfinite(time_s)
     counts = {"non_finite": int((~finite).sum())}
-    time_s, values = time_s[finite], values[finite]
-    counts["out_of_order"] = int(np.count_nonzero(time_s[1:] < np.maximum.accumulate(time_s)[:-1]))
-    order = np.argsort(time_s, kind="stable")
-    time_s, values = time_s[order], values[order]
+    if counts["non_finite"]:  # each step copies only when it changes something (an hour at 1 kHz: 350 MB)
+        time_s, values = time_s[finite], values[finite]
+    late = time_s[1:] < np.maximum.accumulate(time_s)[:-1]
+    counts["out_of_order"] = int(np.count_nonzero(late))
+    if counts["out_of_order"]:
+        order = np.argsort(time_s, kind="stable")
+        time_s, values = time_s[order], values[order]
     same_time = np.concatenate([[False], np.diff(time_s) == 0])
-    same_values = np.concatenate([[False], np.all(values[1:] == values[:-1], axis=1)])
-    counts["duplicates"] = int(np.count_nonzero(same_time & same_values))
-    counts["same_stamp"] = int(np.count_nonzero(same_time & ~same_values))
-    time_s, values = time_s[~same_time], values[~same_time]
+    if same_time.any():
+        same_values = np.concatenate([[False], np.all(values[1:] == values[:-1], axis=1)])
+        counts["duplicates"] = int(np.count_nonzero(same_time & same_values))
+        counts["same_stamp"] = int(np.count_nonzero(same_time & ~same_values))
+        time_s, values = time_s[~same_time], values[~same_time]
+    else:
+        counts["duplicates"] = counts["same_stamp"] = 0
     repeat = np.concatenate([[False], np.all(values[1:] == values[:-1], axis=1)])
     period = float(np.median(np.diff(time_s))) if time_s.size > 1 else 0.0
     gap = float(max_gap_s) if max_gap_s is not None else GAP_PERIODS * period
