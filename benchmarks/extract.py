@@ -16,7 +16,8 @@ each in a fresh process, timed with its peak RSS (``VmHWM``):
 
 Target (issue 25): one hour (limb 500 Hz, measurer 1 kHz) in <= 60 s and <= 2 GB.
 
-Run: ``.venv/bin/python benchmarks/extract.py [--minutes 60]`` (pin BLAS threads: ``OPENBLAS_NUM_THREADS=1``).
+Run: ``.venv/bin/python benchmarks/extract.py [--minutes 60] [--bag DIR]`` (pin BLAS threads:
+``OPENBLAS_NUM_THREADS=1``; ``--bag`` keeps the recording, and reuses it when it exists).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ t0 = time.perf_counter()
 from rosbags.highlevel import AnyReader
 n = size = 0
 with AnyReader([Path(sys.argv[1])]) as reader:
-    for _, _, raw in reader.messages():
+    for _, _, raw in reader.readers[0].messages():  # the bag file's own reader, as optcal reads one bag
         n += 1
         size += len(raw)
 hwm = next(int(ln.split()[1]) for ln in open("/proc/self/status") if ln.startswith("VmHWM:"))
@@ -172,25 +173,28 @@ def _child(code: str, *args) -> dict:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="length of the recording (default 60)")
+    ap.add_argument("--bag", type=Path, help="write the recording here and keep it; an existing one is reused")
     args = ap.parse_args(argv)
     setup = load_setup(SETUP)
     truth = load_truth(TRUTH, setup)
     t0 = time.perf_counter()
     q = _poses(setup, truth, args.minutes)
-    session = simulate_session(setup, truth, q, measurer="joints", measurer_hz=1000.0, limb_hz=500.0, dwell_s=5.0)
-    session.duplicates, session.swaps = [], []  # the fast writer writes each sample once, in order
     with tempfile.TemporaryDirectory() as tmp:
-        bag = Path(tmp) / "session"
-        n = _write(session, bag)
-        size_mb = sum(f.stat().st_size for f in bag.iterdir()) / 1e6
-        made = time.perf_counter() - t0
-        print(
-            f"recording: {session.limb_t[-1] / 60:.1f} min, {q.shape[0]} poses, {n} messages "
-            f"(limb {session.limb_t.size} at 500 Hz, iiwa {session.meas_t.size} at 1 kHz), mcap {size_mb:.0f} MB "
-            f"(simulated and written in {made:.0f} s)"
-        )
+        bag = args.bag or Path(tmp) / "session"
+        if not bag.exists():
+            session = simulate_session(setup, truth, q, measurer="joints", measurer_hz=1000.0, limb_hz=500.0, dwell_s=5.0)
+            session.duplicates, session.swaps = [], []  # the fast writer writes each sample once, in order
+            n = _write(session, bag)
+            print(
+                f"recording: {session.limb_t[-1] / 60:.1f} min, {q.shape[0]} poses, {n} messages "
+                f"(limb {session.limb_t.size} at 500 Hz, iiwa {session.meas_t.size} at 1 kHz), "
+                f"simulated and written in {time.perf_counter() - t0:.0f} s"
+            )
+            del session
+        print(f"mcap: {sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.0f} MB")
         floor = _child(_FLOOR, bag)
         run = _child(_EXTRACT, SETUP, bag, Path(tmp) / "out")
+    print(f"messages: {floor['messages']}")
     found = sum(np.abs(np.array(run["q_kept"]) - p).max(axis=1).min() < np.deg2rad(2) for p in q) if run["q_kept"] else 0
     print(f"{'':24} {'seconds':>8} {'peak RSS MB':>12}")
     print(f"{'floor: read the bag':24} {floor['seconds']:>8.1f} {floor['peak_rss_mb']:>12.0f}")

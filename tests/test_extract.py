@@ -260,14 +260,21 @@ def test_periodic_moves_make_an_ambiguous_clock_offset(tmp_path, capsys):
     assert ex.clock.offset_s == 0.4 and ex.clock.given and len(ex.kept) == 8
 
 
-def test_loads_are_labelled_with_the_plan_rows_by_the_recorded_wrench(tmp_path):
+@pytest.mark.parametrize("while_loaded", [False, True])
+def test_loads_are_labelled_with_the_plan_rows_by_the_recorded_wrench(tmp_path, while_loaded):
     """A plan with loads (rows k and k.1 at one pose): the wrench stream splits the still pose in two and
-    labels each part with its plan row; the wrench is written in [measurements] wrench_frame's axes."""
+    labels each part with its plan row; the wrench is written in [measurements] wrench_frame's axes.
+    A wrench published only while loaded leaves the unloaded rows at zero."""
     base = _setup({})
     q = read_poses(EXAMPLES / "plan.csv", base.chain.joint_names).q_rad[[3, 3, 5, 5]]
     w_tool = np.array([[0] * 6, [40, 0, 0, 0, 0, 2], [0] * 6, [0, 0, -40, 1, 0, 0]], float)
     s = simulate_session(base, load_truth(EXAMPLES / "truth.toml", base), q, limb_hz=200.0, measurer_hz=100.0,
                          dwell_s=1.5, faults=False, wrench_poses=w_tool, seed=4)
+    if while_loaded:
+        on = np.zeros(s.wrench_t.size, bool)
+        for (a, b), w in zip(s.dwell_s, w_tool, strict=True):
+            on |= (s.wrench_t - 0.4 >= a) & (s.wrench_t - 0.4 <= b) & bool(np.any(w))
+        s.wrench_t, s.wrench = s.wrench_t[on], s.wrench[on]
     bag = write_bag(s, tmp_path / "bag")
     setup = _setup(recording_table(s), measurements={"wrench_frame": "world"})
     T_true = true_poses(setup, q, load_truth(EXAMPLES / "truth.toml", base))

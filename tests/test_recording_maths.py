@@ -11,7 +11,12 @@ from optcal.errors import DataError, SetupError
 from optcal.kinematics.rigid_motion import exp_so3, log_so3
 from optcal.recording.clock_offset import coarse_clock_offset, refine_clock_offset, velocity_on_grid
 from optcal.recording.plan_matching import match_to_plan
-from optcal.recording.plateau_detection import intersect_intervals, plateau_intervals, still_intervals
+from optcal.recording.plateau_detection import (
+    intersect_intervals,
+    plateau_intervals,
+    still_intervals,
+    union_intervals,
+)
 from optcal.recording.recording_settings import recording_settings
 from optcal.recording.rotation_mean import rotation_mean
 from optcal.recording.stream_faults import clean_stream, frozen_runs
@@ -70,6 +75,8 @@ def test_plateaus_are_common_still_stretches_long_enough_and_trimmed():
     a = np.array([[0.0, 2.0], [3.0, 8.0]])
     b = np.array([[0.5, 4.0], [4.2, 4.6], [6.0, 9.0]])
     np.testing.assert_allclose(intersect_intervals(a, b), [[0.5, 2.0], [3.0, 4.0], [4.2, 4.6], [6.0, 8.0]])
+    np.testing.assert_allclose(union_intervals(np.r_[b, a]), [[0.0, 9.0]])
+    np.testing.assert_allclose(union_intervals([[5, 6], [0, 1], [0.5, 2]]), [[0, 2], [5, 6]])
     still, trimmed = plateau_intervals([a, b], 1.0, 0.25)
     np.testing.assert_allclose(still, [[0.5, 2.0], [3.0, 4.0], [6.0, 8.0]])
     np.testing.assert_allclose(trimmed, [[0.75, 1.75], [3.25, 3.75], [6.25, 7.75]])

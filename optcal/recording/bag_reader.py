@@ -20,7 +20,7 @@ from optcal.recording.message_layout import KINDS
 
 __all__ = ["CHUNK_MESSAGES", "TopicData", "bag_files", "bag_topics", "is_bag", "read_bag_topics"]
 
-CHUNK_MESSAGES = 200_000
+CHUNK_MESSAGES = 100_000
 """Raw messages of a topic held before they are decoded."""
 
 

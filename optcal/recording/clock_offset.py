@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.errors import DataError
-from optcal.kinematics.rigid_motion import log_so3
+from optcal.kinematics.rigid_motion import log_so3, matmul3
 
 __all__ = [
     "AMBIGUITY_RATIO",
@@ -39,7 +39,7 @@ __all__ = [
 
 AMBIGUITY_RATIO = 0.9
 """A second correlation peak above this fraction of the first makes the offset ambiguous."""
-GRID_S = 0.005  # the coarse correlation's grid [s]
+GRID_S = 0.01  # the coarse correlation's grid [s] (its peak interpolated; refined after)
 MAX_REFINE_SAMPLES = 30_000  # measurer samples the refinement uses at most (evenly strided)
 DERIVATIVE_S = 0.002  # half step of the central difference of the prediction in time [s]
 
@@ -176,7 +176,7 @@ def _pose_residuals(predict, q: np.ndarray, T_meas: np.ndarray, sigma_p: float, 
     T = predict(q)
     r = np.empty((q.shape[0], 6))
     r[:, :3] = (T_meas[:, :3, 3] - T[:, :3, 3]) / sigma_p
-    r[:, 3:] = log_so3(np.swapaxes(T[:, :3, :3], 1, 2) @ T_meas[:, :3, :3]) / sigma_o
+    r[:, 3:] = log_so3(matmul3(np.swapaxes(T[:, :3, :3], 1, 2), T_meas[:, :3, :3])) / sigma_o
     return r
 
 

@@ -9,8 +9,8 @@
 4. remove the measurer's frozen runs (repeats while the limb moves), then the
    plateaus on the limb's clock, averaged (:mod:`optcal.recording.plateau_average`);
 5. calibrate the setup's model (offsets, base, tool) on the kept plateaus and
-   refine the offset against the poses it predicts along the moves; then 4 again
-   at the refined offset;
+   refine the offset against the poses it predicts along the moves; then the
+   plateaus again at the refined offset;
 6. match the kept plateaus to a plan (:mod:`optcal.recording.plan_matching`).
 """
 
@@ -27,14 +27,22 @@ from optcal.kinematics.forward_kinematics import fk
 from optcal.recording.clock_offset import (
     AMBIGUITY_RATIO,
     GRID_S,
+    MAX_REFINE_SAMPLES,
     coarse_clock_offset,
     refine_clock_offset,
     velocity_on_grid,
 )
-from optcal.recording.extraction_result import ClockOffset, Extraction, SpeedTrace, StreamReport
+from optcal.recording.extraction_result import (
+    ClockOffset,
+    Extraction,
+    SpeedTrace,
+    StreamReport,
+    wrench_in_frame,
+)
+from optcal.recording.measured_pose import MeasuredPose
 from optcal.recording.plan_matching import match_to_plan
 from optcal.recording.plateau_average import average_plateau
-from optcal.recording.plateau_detection import Stillness, plateau_intervals, still_intervals
+from optcal.recording.plateau_detection import Stillness, plateau_intervals, still_intervals, union_intervals
 from optcal.recording.recorded_streams import read_streams
 from optcal.recording.recording_settings import RecordingSettings, recording_settings
 from optcal.recording.stream_faults import CleanStream, clean_stream, frozen_runs
@@ -51,10 +59,6 @@ MIN_CALIBRATION_PLATEAUS = 4  # kept plateaus the refinement's calibration needs
 
 def _limb_thresholds(setup: Setup, settings: RecordingSettings) -> np.ndarray:
     return np.where(setup.chain.prismatic, settings.still_position_m, settings.still_joint_rad)
-
-
-def _pose_thresholds(settings: RecordingSettings) -> np.ndarray:
-    return np.r_[np.full(3, settings.still_position_m), np.full(9, settings.still_orientation_rad)]
 
 
 def _still(stream: CleanStream, thresholds, settings: RecordingSettings) -> Stillness:
@@ -77,23 +81,44 @@ def _never_stops(setup: Setup, limb: Stillness, settings: RecordingSettings) -> 
     )
 
 
-def _no_plateau(limb: Stillness, measurer: Stillness, offset_s: float, settings: RecordingSettings) -> DataError:
+def _no_plateau(limb: Stillness, measurer: Stillness, pose: MeasuredPose, offset_s: float, settings) -> DataError:
     col = measurer.stillest_column
-    what = (
-        f"position {'xyz'[col]} moved {measurer.stillest_ptp * 1e3:.3g} mm"
-        if 0 <= col < 3
-        else f"orientation moved {np.degrees(measurer.stillest_ptp):.3g} deg (matrix entry)"
-    )
+    if pose.from_joints:
+        name = pose.chain.joint_names[col] if col >= 0 else "?"
+        what = f"joint {name} moved {np.degrees(measurer.stillest_ptp):.3g} deg"
+        limits = (
+            f"still_position_mm = {settings.still_position_m * 1e3:.3g} (each measurer joint within "
+            f"{np.degrees(settings.still_position_m / pose.reach_m):.3g} deg at its reach)"
+        )
+    else:
+        what = (
+            f"position {'xyz'[col]} moved {measurer.stillest_ptp * 1e3:.3g} mm"
+            if 0 <= col < 3
+            else f"orientation moved {np.degrees(measurer.stillest_ptp):.3g} deg (matrix entry)"
+        )
+        limits = (
+            f"still_position_mm = {settings.still_position_m * 1e3:.3g}, still_orientation_deg = "
+            f"{np.degrees(settings.still_orientation_rad):.3g}"
+        )
     return DataError(
         f"no plateau found: the limb and the measurer are never still together for min_dwell_s = "
         f"{settings.min_dwell_s:g} s at clock offset {offset_s:.3f} s (limb still {limb.intervals.shape[0]} times; "
         f"the measurer's stillest window, at t = {measurer.stillest_time_s:.2f} s, {what} peak to peak, against "
-        f"still_position_mm = {settings.still_position_m * 1e3:.3g}, still_orientation_deg = "
-        f"{np.degrees(settings.still_orientation_rad):.3g}); raise those [recording] thresholds, or set clock_offset_s"
+        f"{limits}); raise those [recording] thresholds, or set clock_offset_s"
     )
 
 
-def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, settings: RecordingSettings):
+def _grid_positions(stream: CleanStream, pose: MeasuredPose, grid: np.ndarray, keep=None) -> np.ndarray:
+    """Tool positions (G, 3) [m] on ``grid`` [s, the stream's clock]: the samples ``keep`` (default all)
+    interpolated there (a joint-state measurer's joints, then its forward kinematics)."""
+    t = stream.time_s if keep is None else stream.time_s[keep]
+    v = stream.values if keep is None else stream.values[keep]
+    cols = v.shape[1] if pose.from_joints else 3
+    at = np.stack([np.interp(grid, t, v[:, k]) for k in range(cols)], axis=1)
+    return pose.positions(at) if pose.from_joints else at
+
+
+def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, settings: RecordingSettings):
     """The coarse offset (velocity correlation), or a DataError when it is ambiguous."""
     t0 = min(limb.time_s[0], measurer.time_s[0])
     t1 = max(limb.time_s[-1], measurer.time_s[-1])
@@ -103,7 +128,8 @@ def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, settings: Re
     p_limb = np.concatenate([(fk(setup.chain, q[a : a + 200_000]) @ T_ft)[:, :3, 3] for a in range(0, grid.size, 200_000)])
     fresh = ~measurer.repeat  # a frozen run would read as a stop: its samples are left out
     v_limb = velocity_on_grid(grid, p_limb, limb.gaps, grid)
-    v_meas = velocity_on_grid(measurer.time_s[fresh], measurer.values[fresh, :3], measurer.gaps, grid)
+    p_meas = _grid_positions(measurer, pose, grid, fresh)
+    v_meas = velocity_on_grid(grid, p_meas, _outside(measurer, grid), grid)
     if setup.base.T_nominal is not None:  # velocities in the world frame: directions tell moves apart
         v_limb = v_limb @ setup.base.T_nominal[:3, :3].T
     else:  # no nominal base: only the speeds compare
@@ -116,6 +142,11 @@ def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, settings: Re
             "clock_offset_s, or narrow max_clock_offset_s"
         )
     return coarse
+
+
+def _outside(stream: CleanStream, grid: np.ndarray) -> np.ndarray:
+    """The stream's gaps and the spans before and after it, as gaps (G, 2) [s]."""
+    return np.r_[[[grid[0] - 1.0, stream.time_s[0]]], stream.gaps, [[stream.time_s[-1], grid[-1] + 1.0]]]
 
 
 def _dilate(intervals: np.ndarray, margin: float) -> np.ndarray:
@@ -134,29 +165,34 @@ def _moving(still: np.ndarray, offset_s: float):
     return moving
 
 
-def _measurer_stillness(measurer, wrench, limb_still, offset_s, settings):
+def _measurer_stillness(measurer, pose, wrench, limb_still, offset_s, settings):
     """``(measurer without its frozen runs, its Stillness, the wrench's still stretches or None)``,
     each on its own clock; frozen runs are told from rest at ``offset_s`` (within the margin)."""
     margin = FROZEN_MARGIN_S  # a stop's edges within the coarse offset's error are not motion
     frozen = frozen_runs(measurer, _moving(_dilate(limb_still.intervals, margin), offset_s))
     measurer = measurer.without(frozen, "frozen") if frozen.any() else measurer
-    meas_still = _still(measurer, _pose_thresholds(settings), settings)
+    meas_still = _still(measurer, pose.still_thresholds(settings), settings)
     wrench_still = None
-    if wrench is not None:
+    if wrench is not None:  # where the wrench has no samples it does not cut plateaus (published while loaded)
         thr = np.r_[np.full(3, settings.still_force_N), np.full(3, settings.still_moment_Nm)]
-        wrench_still = _still(wrench, thr, settings).intervals
+        m = settings.window_s  # the silence starts or ends a load: it does not join the still stretches
+        silent = np.r_[[[-np.inf, wrench.time_s[0] - m]], wrench.gaps + [m, -m], [[wrench.time_s[-1] + m, np.inf]]]
+        silent = silent[silent[:, 1] > silent[:, 0]]
+        wrench_still = union_intervals(np.r_[_still(wrench, thr, settings).intervals, silent])
     return measurer, meas_still, wrench_still
 
 
-def _plateaus(limb, measurer, wrench, limb_still, meas_still, wrench_still, offset_s, settings):
+def _plateaus(limb, measurer, pose, wrench, limb_still, meas_still, wrench_still, offset_s, settings):
     """``(untrimmed (P, 2), plateaus)`` where every stream is still, read at ``offset_s``."""
     stretches = [limb_still.intervals, meas_still.intervals - offset_s]
     if wrench_still is not None:
         stretches.append(wrench_still - offset_s)
     still, trimmed = plateau_intervals(stretches, settings.min_dwell_s, settings.trim_s)
     if not still.shape[0]:
-        raise _no_plateau(limb_still, meas_still, offset_s, settings)
-    plateaus = [average_plateau(s, w, limb, measurer, wrench, offset_s, settings) for s, w in zip(still, trimmed, strict=True)]
+        raise _no_plateau(limb_still, meas_still, pose, offset_s, settings)
+    plateaus = [
+        average_plateau(s, w, limb, measurer, wrench, offset_s, settings, pose) for s, w in zip(still, trimmed, strict=True)
+    ]
     return still, plateaus
 
 
@@ -200,7 +236,7 @@ def _predictor(setup: Setup, plateaus, tolerance_rad: float) -> tuple:
     return predict, None
 
 
-def _refine(setup, limb, measurer, still, plateaus, coarse_s, tolerance_rad):
+def _refine(setup, limb, measurer, pose, still, plateaus, coarse_s, tolerance_rad):
     """The refined offset (or ``(None, why)``) against the calibrated model's poses along the moves."""
     predict, why = _predictor(setup, plateaus, tolerance_rad)
     if predict is None:
@@ -211,16 +247,15 @@ def _refine(setup, limb, measurer, still, plateaus, coarse_s, tolerance_rad):
     inside = (tl > limb.time_s[0]) & (tl < limb.time_s[-1])
     for a, b in limb.gaps:
         inside &= (tl < a) | (tl > b)
-    use = inside & ~in_plateau
-    if np.count_nonzero(use) < 10:
+    use = np.flatnonzero(inside & ~in_plateau)
+    if use.size < 10:
         return None, "too few measurer samples between the plateaus"
-    T = np.zeros((int(use.sum()), 4, 4))
-    T[:, :3, 3] = measurer.values[use, :3]
-    T[:, :3, :3] = measurer.values[use, 3:].reshape(-1, 3, 3)
-    T[:, 3, 3] = 1.0
+    if use.size > MAX_REFINE_SAMPLES:  # evenly strided, before any forward kinematics
+        use = use[np.linspace(0, use.size - 1, MAX_REFINE_SAMPLES).astype(int)]
     n = setup.noise
     refined = refine_clock_offset(
-        predict, limb.time_s, limb.values, measurer.time_s[use], T, k[use] + 1, coarse_s, n.sigma_position_m, n.sigma_orientation_rad
+        predict, limb.time_s, limb.values, measurer.time_s[use], pose.poses(measurer.values[use]), k[use] + 1,
+        coarse_s, n.sigma_position_m, n.sigma_orientation_rad,
     )
     if abs(refined.offset_s - coarse_s) > MAX_REFINED_JUMP_S:
         raise DataError(
@@ -246,8 +281,6 @@ def _plan_match(setup, settings, plan, plateaus, wrench):
     kept = [p for p in plateaus if p.kept]
     if plan is None or not kept:
         return None
-    from optcal.recording.extraction_result import wrench_in_frame
-
     w = None
     if wrench is not None:
         w = np.array([wrench_in_frame(p, settings.wrench_frame, setup.measurements.wrench_frame) for p in kept])
@@ -266,7 +299,7 @@ def extract_measurements(
     streams = read_streams(setup, settings, recordings, T_flange_tcp)
     limb, measurer, wrench = _clean(streams, settings)
     raw = (streams.limb, dataclasses.replace(streams.measurer, time_s=None, values=None), streams.wrench)
-    epoch_ns, stamps = streams.epoch_ns, streams.stamps
+    epoch_ns, stamps, pose = streams.epoch_ns, streams.stamps, streams.pose
     del streams  # the raw measurer samples: an hour at 1 kHz is 350 MB
     limb_still = _still(limb, _limb_thresholds(setup, settings), settings)
     if not np.any(limb_still.intervals[:, 1] - limb_still.intervals[:, 0] >= settings.min_dwell_s):
@@ -274,19 +307,20 @@ def extract_measurements(
     warnings: list[str] = []
     coarse = refined = None
     if settings.clock_offset_s is None:
-        coarse = _coarse(setup, limb, measurer, settings)
+        coarse = _coarse(setup, limb, measurer, pose, settings)
         offset = coarse.offset_s
     else:
         offset = settings.clock_offset_s
-    measurer, meas_still, wrench_still = _measurer_stillness(measurer, wrench, limb_still, offset, settings)
-    still, plateaus = _plateaus(limb, measurer, wrench, limb_still, meas_still, wrench_still, offset, settings)
+    measurer, meas_still, wrench_still = _measurer_stillness(measurer, pose, wrench, limb_still, offset, settings)
+    stills = (limb_still, meas_still, wrench_still)
+    still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     if coarse is not None:
-        refined, why = _refine(setup, limb, measurer, still, plateaus, coarse.offset_s, settings.match_tolerance_rad)
+        refined, why = _refine(setup, limb, measurer, pose, still, plateaus, coarse.offset_s, settings.match_tolerance_rad)
         if refined is None:
             warnings.append(f"the clock offset is the coarse velocity correlation's, not refined: {why}")
         else:
             offset = refined.offset_s
-            still, plateaus = _plateaus(limb, measurer, wrench, limb_still, meas_still, wrench_still, offset, settings)
+            still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
     reports = tuple(StreamReport.of(s, c) for s, c in zip(raw, (limb, measurer, wrench), strict=True) if s is not None)
     return Extraction(
@@ -301,11 +335,11 @@ def extract_measurements(
         plan,
         _plan_match(setup, settings, plan, plateaus, wrench),
         tuple(warnings),
-        speed_trace(limb, measurer, offset),
+        speed_trace(limb, measurer, pose, offset),
     )
 
 
-def speed_trace(limb: CleanStream, measurer: CleanStream, offset_s: float) -> SpeedTrace:
+def speed_trace(limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, offset_s: float) -> SpeedTrace:
     """The limb's joint speed and the measured tool speed on the limb's clock, at most
     :data:`TRACE_POINTS` points (for the report's figure)."""
     t0, t1 = limb.time_s[0], limb.time_s[-1]
@@ -315,5 +349,6 @@ def speed_trace(limb: CleanStream, measurer: CleanStream, offset_s: float) -> Sp
         grid = np.array([t0, t1])
     q = np.stack([np.interp(grid, limb.time_s, limb.values[:, k]) for k in range(limb.values.shape[1])], axis=1)
     joint = np.linalg.norm(np.gradient(q, grid, axis=0), axis=1)
-    v = velocity_on_grid(measurer.time_s - offset_s, measurer.values[:, :3], measurer.gaps - offset_s, grid)
+    p = _grid_positions(measurer, pose, grid + offset_s)
+    v = velocity_on_grid(grid, p, _outside(measurer, grid + offset_s) - offset_s, grid)
     return SpeedTrace(grid, joint, np.linalg.norm(v, axis=1))

@@ -95,19 +95,29 @@ def decode_messages(raws: list, kind: str, ros1: bool) -> tuple[dict, int]:
 
 
 def _concatenate(parts: list) -> Decoded:
-    index = np.concatenate([p[0] for p in parts])
-    order = np.argsort(index, kind="stable")
-    return Decoded(
-        index[order],
-        np.concatenate([p[1] for p in parts])[order],
-        np.concatenate([p[2] for p in parts])[order],
-    )
+    """The parts ``[(index, stamp_ns, values)]`` as one :class:`Decoded` in index order; each part is
+    released as soon as it is copied (an hour of a 1 kHz topic is 250 MB: never held twice)."""
+    n = sum(p[0].size for p in parts)
+    index = np.empty(n, dtype=np.int64)
+    stamp_ns = np.empty(n, dtype=np.int64)
+    values = np.empty((n, parts[0][2].shape[1]))
+    at = 0
+    while parts:
+        i, t, v = parts.pop(0)
+        index[at : at + i.size], stamp_ns[at : at + i.size], values[at : at + i.size] = i, t, v
+        at += i.size
+    if n > 1 and np.any(index[1:] < index[:-1]):  # several layouts interleaved: back in recording order
+        order = np.argsort(index, kind="stable")
+        index, stamp_ns, values = index[order], stamp_ns[order], values[order]
+    return Decoded(index, stamp_ns, values)
 
 
 def merge_decoded(chunks: list[dict], offsets: list[int]) -> dict:
-    """One ``{key: Decoded}`` of several chunks' results, their indices shifted by each chunk's ``offsets``."""
+    """One ``{key: Decoded}`` of several chunks' results, their indices shifted by each chunk's ``offsets``
+    (the chunks are emptied as they are merged)."""
     parts: dict[object, list] = {}
     for chunk, offset in zip(chunks, offsets, strict=True):
-        for key, d in chunk.items():
+        for key in list(chunk):
+            d = chunk.pop(key)
             parts.setdefault(key, []).append((d.index + offset, d.stamp_ns, d.values))
     return {key: _concatenate(p) for key, p in parts.items()}

@@ -3,9 +3,12 @@
 Each stream's samples inside the trimmed plateau (the measurer's and the
 wrench's read on the limb's clock through the clock offset) are averaged:
 joints and positions arithmetically, rotations by
-:func:`~optcal.recording.rotation_mean.rotation_mean`. Per plateau the sample
+:func:`~optcal.recording.rotation_mean.rotation_mean` (a joint-state measurer:
+the pose of its mean joints, :mod:`optcal.recording.measured_pose`). Per plateau the sample
 counts and the scatter (per-axis sample std) are kept: the scatter is the
-instrument's repeatability at rest. A plateau is dropped, with the reason,
+instrument's repeatability at rest. A plateau without a wrench sample is
+unloaded (a wrench stream may be published during the loads only). A
+plateau is dropped, with the reason,
 when it has fewer than ``min_samples`` measurer samples or a scatter above
 ``max_scatter_*``.
 """
@@ -17,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optcal.recording.measured_pose import MeasuredPose
 from optcal.recording.recording_settings import RecordingSettings
-from optcal.recording.rotation_mean import rotation_mean
 from optcal.recording.stream_faults import CleanStream
 
 __all__ = ["Plateau", "average_plateau"]
@@ -35,8 +38,8 @@ class Plateau:
         T_world_tool: (4, 4) the mean measured pose; position_std_m: (3,) per-axis sample std [m];
             orientation_std_rad: (3,) per-axis std of the deviations from the mean rotation [rad];
             n_measurer: samples.
-        wrench: (6,) mean recorded wrench [N, N·m] in its recorded axes, or None; wrench_std: (6,);
-            n_wrench: samples.
+        wrench: (6,) mean recorded wrench [N, N·m] in its recorded axes (zero without a sample: unloaded),
+            or None (no wrench stream); wrench_std: (6,); n_wrench: samples.
         dropped: why the plateau is not kept, or None.
     """
 
@@ -91,9 +94,10 @@ def _std(v: np.ndarray) -> np.ndarray:
 
 def average_plateau(
     still_s, window_s, limb: CleanStream, measurer: CleanStream, wrench: CleanStream | None, offset_s: float,
-    settings: RecordingSettings,
+    settings: RecordingSettings, pose: MeasuredPose | None = None,
 ) -> Plateau:
-    """The plateau ``window_s`` (limb clock) averaged over each stream (module docstring)."""
+    """The plateau ``window_s`` (limb clock) averaged over each stream (module docstring); ``pose``:
+    how the measurer's samples become poses (default: they are poses)."""
     a, b = window_s
     q = limb.values[_inside(limb, a, b)]
     m = measurer.values[_inside(measurer, a + offset_s, b + offset_s)]
@@ -101,23 +105,18 @@ def average_plateau(
     T = np.eye(4)
     p_std = o_std = np.full(3, np.nan)
     if n_m:
-        T[:3, 3] = m[:, :3].mean(axis=0)
-        R = m[:, 3:].reshape(-1, 3, 3)
-        T[:3, :3], dev = rotation_mean(R)
-        p_std, o_std = _std(m[:, :3]), _std(dev)
+        T, p_std, o_std = (pose or MeasuredPose()).average(m)
     w = w_std = None
     n_w = 0
     if wrench is not None:
         wv = wrench.values[_inside(wrench, a + offset_s, b + offset_s)]
         n_w = wv.shape[0]
-        w, w_std = (wv.mean(axis=0), _std(wv)) if n_w else (np.full(6, np.nan), np.full(6, np.nan))
+        w, w_std = (wv.mean(axis=0), _std(wv)) if n_w else (np.zeros(6), np.zeros(6))  # no sample: unloaded
     dropped = None
     if n_m < settings.min_samples or n_l < 2:
         dropped = (
             f"too few samples: {n_m} of the measurer, {n_l} of the limb (min_samples = {settings.min_samples})"
         )
-    elif wrench is not None and n_w == 0:
-        dropped = "no wrench sample in it"
     elif p_std.max() > settings.max_scatter_position_m:
         k = int(np.argmax(p_std))
         dropped = (

@@ -18,7 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
-__all__ = ["BLOCKS_PER_WINDOW", "Stillness", "intersect_intervals", "plateau_intervals", "still_intervals"]
+__all__ = [
+    "BLOCKS_PER_WINDOW",
+    "Stillness",
+    "intersect_intervals",
+    "plateau_intervals",
+    "still_intervals",
+    "union_intervals",
+]
 
 BLOCKS_PER_WINDOW = 20
 """A window of more samples is slid in blocks of ``window / BLOCKS_PER_WINDOW`` samples."""
@@ -126,6 +133,19 @@ def intersect_intervals(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             i += 1
         else:
             j += 1
+    return np.array(out, dtype=float).reshape(-1, 2)
+
+
+def union_intervals(intervals: np.ndarray) -> np.ndarray:
+    """(K, 2) sorted disjoint intervals covering the intervals (M, 2) given in any order."""
+    iv = np.asarray(intervals, dtype=float).reshape(-1, 2)
+    iv = iv[np.argsort(iv[:, 0], kind="stable")]
+    out: list[list[float]] = []
+    for a, b in iv:
+        if out and a <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
     return np.array(out, dtype=float).reshape(-1, 2)
 
 

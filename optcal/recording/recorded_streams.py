@@ -7,9 +7,9 @@ message headers or the receive times (``[recording] stamps``):
 
 - the limb: its model's joints (``limb_joint_names`` maps them), rad;
 - the measurer: the tool pose in the world frame as ``[x, y, z, R row-major]``
-  (N, 12) [m, 1], from a PoseStamped, from a ``/tf`` chain, or from its joint
-  states by the measurer model's forward kinematics times the measured tool
-  frame in the flange (``[measurer_tcp]``, identity by default);
+  (N, 12) [m, 1], from a PoseStamped or a ``/tf`` chain; or its joint states
+  (N, n) [rad] in its model's order, the pose then by the model's forward
+  kinematics where needed (:mod:`optcal.recording.measured_pose`);
 - the wrench: ``[fx, fy, fz, mx, my, mz]`` [N, N·m].
 
 A topic or joint that is not recorded is an error listing what is.
@@ -25,15 +25,14 @@ import numpy as np
 from optcal.errors import DataError
 from optcal.files.setup_file import Setup
 from optcal.files.units import angle_to_rad, length_to_m, quaternion_to_matrix
-from optcal.kinematics.forward_kinematics import fk
 from optcal.recording.bag_reader import TopicData, bag_topics, is_bag, read_bag_topics
 from optcal.recording.csv_log import CSV_TYPE, is_csv_log, read_csv_log
+from optcal.recording.measured_pose import MeasuredPose
 from optcal.recording.recording_settings import RecordingSettings
 from optcal.recording.tf_chain import compose_tf_path, tf_path
 
-__all__ = ["FK_CHUNK", "RecordedStreams", "Stream", "read_streams", "resolve_joint_names"]
+__all__ = ["RecordedStreams", "Stream", "read_streams", "resolve_joint_names"]
 
-FK_CHUNK = 100_000  # measurer joint samples per forward-kinematics call
 TF_STATIC = "/tf_static"
 
 
@@ -67,6 +66,7 @@ class RecordedStreams:
 
     Attributes:
         limb, measurer: the two clocks' streams; wrench: or None.
+        pose: how the measurer's samples become tool poses.
         epoch_ns: the stamp [ns] every ``time_s`` counts from (the earliest sample).
         stamps: ``"header"`` or ``"receive"``.
         topics: every recorded topic -> ``(type, messages)`` (for messages).
@@ -75,6 +75,7 @@ class RecordedStreams:
     limb: Stream
     measurer: Stream
     wrench: Stream | None
+    pose: MeasuredPose
     epoch_ns: int
     stamps: str
     topics: dict
@@ -135,7 +136,9 @@ def _joints(parts: list[TopicData], chain, explicit, what, key, stamps, fmt) -> 
             q_parts.append(q)
     if not q_parts:
         raise DataError(f"no message of {topic} carries every joint of the {what} ({', '.join(wanted)})")
-    return np.concatenate(t_parts), np.concatenate(q_parts), {"missing joints": missing} if missing else {}
+    one = len(q_parts) == 1  # the usual case: no copy of an hour of samples
+    t, q = (t_parts[0], q_parts[0]) if one else (np.concatenate(t_parts), np.concatenate(q_parts))
+    return t, q, {"missing joints": missing} if missing else {}
 
 
 def _records(parts: list[TopicData], stamps: str) -> tuple[np.ndarray, np.ndarray]:
@@ -146,14 +149,6 @@ def _records(parts: list[TopicData], stamps: str) -> tuple[np.ndarray, np.ndarra
 
 def _pose_values(p: np.ndarray, R: np.ndarray) -> np.ndarray:
     return np.hstack([p, R.reshape(-1, 9)])
-
-
-def _measurer_joints(setup: Setup, q, T_flange_tcp) -> np.ndarray:
-    out = np.empty((q.shape[0], 12))
-    for a in range(0, q.shape[0], FK_CHUNK):
-        T = fk(setup.measurer, q[a : a + FK_CHUNK]) @ T_flange_tcp
-        out[a : a + FK_CHUNK] = _pose_values(T[:, :3, 3], T[:, :3, :3])
-    return out
 
 
 def _tf(parts: list[TopicData], static: list[TopicData], frames, stamps: str) -> tuple[np.ndarray, np.ndarray]:
@@ -229,15 +224,18 @@ def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange
     meas = found[settings.measurer_topic]
     drop_m: dict = {}
     if settings.measurer_kind == "joint_states":
-        t_m, a, drop_m = _joints(
+        t_m, v_m, drop_m = _joints(
             meas, setup.measurer, settings.measurer_joint_names, "measurer", "measurer_joint_names", stamps, setup.measurements
         )
-        v_m = _measurer_joints(setup, a, np.eye(4) if T_flange_tcp is None else np.asarray(T_flange_tcp))
+        pose = MeasuredPose(setup.measurer, np.eye(4) if T_flange_tcp is None else np.asarray(T_flange_tcp, dtype=float))
+        columns = tuple(setup.measurer.joint_names)
     elif settings.measurer_kind == "pose":
         t_m, raw = _records(meas, stamps)
         v_m = _pose_values(raw[:, :3], quaternion_to_matrix(raw[:, [6, 3, 4, 5]]))
     else:
         t_m, v_m = _tf(meas, found.get(TF_STATIC, []), settings.tf_frames, stamps)
+    if settings.measurer_kind != "joint_states":
+        pose, columns = MeasuredPose(), ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3)))
     t_w = v_w = None
     if settings.wrench_topic is not None:
         t_w, v_w = _records(found[settings.wrench_topic], stamps)
@@ -252,13 +250,13 @@ def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange
         n = sum(td.receive_ns.size for td in parts)
         return Stream(role, parts[0].topic, parts[0].msgtype, (t - epoch) / 1e9, v, columns, n, drops)
 
-    pose_cols = ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3)))
     return RecordedStreams(
         stream("limb", limb, t_l, q_l, tuple(setup.chain.joint_names), drop_l),
-        stream("measurer", meas, t_m, v_m, pose_cols, drop_m),
+        stream("measurer", meas, t_m, v_m, columns, drop_m),
         None
         if t_w is None
         else stream("wrench", found[settings.wrench_topic], t_w, v_w, ("fx", "fy", "fz", "mx", "my", "mz"), {}),
+        pose,
         epoch,
         stamps,
         topics,

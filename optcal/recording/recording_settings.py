@@ -31,7 +31,7 @@ limb publishing its joint states (docs/extract.md)::
     max_scatter_orientation_deg = 0.03
     max_gap_s = 0.05         # a longer silence in a stream is a gap (default 10 sample periods)
     max_clock_offset_s = 5.0 # the clock offset is searched within +-this [s]
-    clock_offset_s = 0.4     # give it instead of estimating it (measurer clock - limb clock) [s]
+    # clock_offset_s = 0.4   # give it instead of estimating it (measurer clock - limb clock) [s]
     match_tolerance_deg = 2.0  # a plateau farther from every planned pose (largest joint
                                # difference) is listed as far, not matched
 
@@ -40,7 +40,9 @@ Defaults from the instrument noise (the setup's ``[noise]`` sigma per axis):
 sigma_orientation (the peak-to-peak of a few hundred Gaussian samples stays
 under 8 sigma); ``max_scatter_*`` = 3 sigma; ``still_joint_deg`` = the joint
 angle that moves the tool by ``still_position_mm`` at the limb's reach (the
-sum of its link lengths and the tool's). A recorded joint name defaults to the
+sum of its link lengths and the tool's); a joint-state measurer's stillness is
+tested on its joints, each within ``still_position_mm`` over its reach
+(:mod:`optcal.recording.measured_pose`). A recorded joint name defaults to the
 model's name, else to the one recorded name ending in ``_<name>`` (any case):
 ``lbr_A1`` for the iiwa's ``a1``.
 """

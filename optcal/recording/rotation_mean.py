@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from optcal.kinematics.rigid_motion import log_so3
+from optcal.kinematics.rigid_motion import log_so3, matmul3
 
 __all__ = ["rotation_mean"]
 
@@ -24,4 +24,4 @@ def rotation_mean(R) -> tuple[np.ndarray, np.ndarray]:
     R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
     U, _, Vt = np.linalg.svd(R.mean(axis=0))
     mean = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    return mean, log_so3(mean.T[None] @ R)
+    return mean, log_so3(matmul3(mean.T, R))
