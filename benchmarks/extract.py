@@ -199,10 +199,10 @@ def main(argv=None) -> None:
     print(f"{'':24} {'seconds':>8} {'peak RSS MB':>12}")
     print(f"{'floor: read the bag':24} {floor['seconds']:>8.1f} {floor['peak_rss_mb']:>12.0f}")
     print(f"{'optcal extract':24} {run['seconds']:>8.1f} {run['peak_rss_mb']:>12.0f}   ({run['seconds'] / floor['seconds']:.2f}x the floor)")
-    std = "-" if run["std_s"] is None else f"{run['std_s'] * 1e3:.3f} ms"
+    std = "-" if run["std_s"] is None else f"{run['std_s'] * 1e6:.2g} µs"
     print(
         f"plateaus: {run['kept']} kept of {run['plateaus']}, {found} of {q.shape[0]} poses found; clock offset "
-        f"{run['offset_s']:.5f} s (truth 0.4; {abs(run['offset_s'] - 0.4) * 1e3:.3f} ms off, std {std}: {run['method']})"
+        f"{run['offset_s']:.6f} s (truth 0.4: {abs(run['offset_s'] - 0.4) * 1e6:.2g} µs off, std {std}; {run['method']})"
     )
     print("target: <= 60 s and <= 2048 MB for 60 minutes")
 

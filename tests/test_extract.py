@@ -203,6 +203,12 @@ def test_iiwa_joint_states_at_1khz_give_the_pose_by_forward_kinematics_on_receiv
     sigma = 2e-5 * np.sqrt(np.einsum("nik,nik->ni", Jw, Jw)) / np.sqrt([[p.n_measurer] for p in ex.kept])
     z = (m.T_world_tool[:, :3, 3] - T_true[:, :3, 3]) / sigma
     assert np.abs(z).max() < 4.0 and 0.2 < np.mean(z**2) < 2.5  # chi2(15) / 15 within its 99.9 % interval
+    # each plateau's scatter: the joint noise through the pose's Jacobian (finite differences there,
+    # the analytic tip Jacobian here), within the sampling error of a std over ~800 samples
+    per_sample = 2e-5 * np.sqrt(np.einsum("nik,nik->ni", Jw, Jw))
+    np.testing.assert_allclose([p.position_std_m for p in ex.kept], per_sample, rtol=0.12)
+    Jo = J[:, 3:]  # rotation rows in the tool's own axes
+    np.testing.assert_allclose([p.orientation_std_rad for p in ex.kept], 2e-5 * np.sqrt(np.einsum("nik,nik->ni", Jo, Jo)), rtol=0.12)
 
 
 # ---------------------------------------------------------------- bad input: exit 2, one line, nothing written
@@ -289,3 +295,10 @@ def test_loads_are_labelled_with_the_plan_rows_by_the_recorded_wrench(tmp_path, 
     job.write(path)
     back = read_poses(path / "measurements.csv", base.chain.joint_names, True, fmt=setup.measurements)
     np.testing.assert_allclose(back.wrench, m.wrench, rtol=1e-12)
+
+
+def test_the_extract_help_has_a_description_an_example_and_the_exit_codes(capsys):
+    assert main(["extract", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "example:" in out and "optcal extract --setup" in out.split("example:")[1]
+    assert "exit codes:" in out and "2  bad input" in out and "--recording" in out and "--plan" in out
