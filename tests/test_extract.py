@@ -81,6 +81,18 @@ def test_every_planned_pose_is_found_and_each_average_lies_within_its_noise_of_t
     np.testing.assert_allclose(rep["orientation_deg"], 0.01, rtol=0.1)
 
 
+def test_a_planned_pose_not_measured_is_listed_missing_and_the_inputs_carry_their_sha256(lab):
+    import hashlib
+
+    setup, _, _, _, bag, _ = lab
+    bigger = read_poses(EXAMPLES / "plan.csv", setup.chain.joint_names).subset(np.arange(N_POSES + 2))
+    doc = optcal.extract(setup, bag, plan=bigger).to_json()
+    assert doc["plan"]["missing"] == [str(N_POSES + 1), str(N_POSES + 2)] and len(doc["plan"]["found"]) == N_POSES
+    files = {Path(f["path"]).name: f["sha256"] for f in doc["inputs"]}
+    mcap = next(bag.glob("*.mcap"))
+    assert files[mcap.name] == hashlib.sha256(mcap.read_bytes()).hexdigest() and "metadata.yaml" in files
+
+
 def test_calibrate_on_the_extracted_file_recovers_the_offsets_within_4_sigma(lab, tmp_path):
     setup, truth, _, _, _, job = lab
     job.write(tmp_path)

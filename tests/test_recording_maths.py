@@ -235,3 +235,20 @@ def test_recording_settings_defaults_derive_from_the_noise_and_refuse_mistakes()
     for table, message in bad:
         with pytest.raises(SetupError, match=message):
             recording_settings(leg_setup(recording=table))
+
+
+def test_a_plateau_with_too_few_samples_or_too_much_scatter_is_dropped_with_the_reason():
+    from optcal.recording.plateau_average import average_plateau
+
+    settings = recording_settings(leg_setup())
+    t = np.arange(0, 4, 0.01)
+    limb = clean_stream(t, np.zeros((t.size, 6)))
+    R = np.broadcast_to(np.eye(3).ravel(), (t.size, 9))
+    calm = np.c_[1e-4 * RNG.normal(size=(t.size, 3)), R]
+    shaky = np.c_[2e-3 * RNG.normal(size=(t.size, 3)), R]  # 2 mm: above 3 sigma = 0.45 mm
+    ok = average_plateau((0, 4), (0.5, 3.5), limb, clean_stream(t, calm), None, 0.0, settings)
+    assert ok.kept and ok.n_measurer == 301 and np.all(ok.position_std_m < 2e-4)
+    bad = average_plateau((0, 4), (0.5, 3.5), limb, clean_stream(t, shaky), None, 0.0, settings)
+    assert bad.dropped.startswith("too much scatter: position std") and "max_scatter_position_mm = 0.45" in bad.dropped
+    few = average_plateau((0, 4), (0.5, 0.6), limb, clean_stream(t, calm), None, 0.0, settings)
+    assert few.dropped == "too few samples: 11 of the measurer, 11 of the limb (min_samples = 20)"
