@@ -107,7 +107,7 @@ def resolve_joint_names(model_names, recorded, explicit: dict, what: str, topic:
 
 
 def _listing(topics: dict) -> str:
-    return "; ".join(f"{t} ({m}, {n} messages)" for t, (m, n) in sorted(topics.items())) or "none"
+    return "; ".join(f"{t} ({m}, {n} messages)" if n >= 0 else f"{t} ({m})" for t, (m, n) in sorted(topics.items())) or "none"
 
 
 def _stamps(td: TopicData, decoded, stamps: str) -> np.ndarray:
@@ -193,6 +193,23 @@ def _read_all(recordings, wanted: dict, fmt) -> tuple[dict, dict]:
     return found, topics
 
 
+def _measurer(setup: Setup, settings: RecordingSettings, parts, static, T_flange_tcp) -> tuple:
+    """``(stamps_ns, samples, columns, MeasuredPose, dropped)`` of the measurer's topic."""
+    stamps = settings.stamps
+    if settings.measurer_kind == "joint_states":
+        t, q, dropped = _joints(
+            parts, setup.measurer, settings.measurer_joint_names, "measurer", "measurer_joint_names", stamps, setup.measurements
+        )
+        tcp = np.eye(4) if T_flange_tcp is None else np.asarray(T_flange_tcp, dtype=float)
+        return t, q, tuple(setup.measurer.joint_names), MeasuredPose(setup.measurer, tcp), dropped
+    if settings.measurer_kind == "pose":
+        t, raw = _records(parts, stamps)
+        v = _pose_values(raw[:, :3], quaternion_to_matrix(raw[:, [6, 3, 4, 5]]))
+    else:
+        t, v = _tf(parts, static, settings.tf_frames, stamps)
+    return t, v, ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3))), MeasuredPose(), {}
+
+
 def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange_tcp=None) -> RecordedStreams:
     """The limb, measurer and wrench streams of ``recordings`` (paths) as ``settings`` names them."""
     if not recordings:
@@ -203,9 +220,8 @@ def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange
         wanted[TF_STATIC] = "tf"
     if settings.wrench_topic is not None:
         wanted[settings.wrench_topic] = "wrench"
-    if len({settings.limb_topic, settings.measurer_topic, settings.wrench_topic} - {None}) < len(
-        [t for t in (settings.limb_topic, settings.measurer_topic, settings.wrench_topic) if t]
-    ):
+    named = [t for t in (settings.limb_topic, settings.measurer_topic, settings.wrench_topic) if t is not None]
+    if len(set(named)) < len(named):
         raise DataError(f"{setup.path}: [recording] names one topic for two streams; each stream has its own topic")
     found, topics = _read_all(recordings, wanted, setup.measurements)
     keys = {settings.limb_topic: "limb_joint_states", settings.measurer_topic: f"measurer_{settings.measurer_kind}"}
@@ -222,20 +238,7 @@ def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange
     limb = found[settings.limb_topic]
     t_l, q_l, drop_l = _joints(limb, setup.chain, settings.limb_joint_names, "limb", "limb_joint_names", stamps, setup.measurements)
     meas = found[settings.measurer_topic]
-    drop_m: dict = {}
-    if settings.measurer_kind == "joint_states":
-        t_m, v_m, drop_m = _joints(
-            meas, setup.measurer, settings.measurer_joint_names, "measurer", "measurer_joint_names", stamps, setup.measurements
-        )
-        pose = MeasuredPose(setup.measurer, np.eye(4) if T_flange_tcp is None else np.asarray(T_flange_tcp, dtype=float))
-        columns = tuple(setup.measurer.joint_names)
-    elif settings.measurer_kind == "pose":
-        t_m, raw = _records(meas, stamps)
-        v_m = _pose_values(raw[:, :3], quaternion_to_matrix(raw[:, [6, 3, 4, 5]]))
-    else:
-        t_m, v_m = _tf(meas, found.get(TF_STATIC, []), settings.tf_frames, stamps)
-    if settings.measurer_kind != "joint_states":
-        pose, columns = MeasuredPose(), ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3)))
+    t_m, v_m, columns, pose, drop_m = _measurer(setup, settings, meas, found.get(TF_STATIC, []), T_flange_tcp)
     t_w = v_w = None
     if settings.wrench_topic is not None:
         t_w, v_w = _records(found[settings.wrench_topic], stamps)
