@@ -104,9 +104,9 @@ def test_calibrate_on_the_extracted_file_recovers_the_offsets_within_4_sigma(lab
         if joint in ("q1", "q6"):  # the datum holds them (DOMAIN.md)
             continue
         assert abs(r.value(name) - truth.offsets_rad[k]) < 4 * r.std_of(name), name
-    score = optcal.score(setup, tmp_path / "measurements.csv", pool=50)
-    doc = score.to_json()
-    assert doc["data"]["n_poses"] == N_POSES and doc["data"]["measured"]
+    # score and next read a measurement file as calibrate does: the same reader, the setup's format
+    back = read_poses(tmp_path / "measurements.csv", setup.chain.joint_names, True, fmt=setup.measurements)
+    assert back.n_poses == N_POSES and back.has_orientation and back.labels == job.measurements.labels
 
 
 def test_the_cli_writes_measurements_calibrate_reads_and_a_report(lab, tmp_path, capsys):
