@@ -3,12 +3,13 @@
 The only layer that imports optcal's core, ``planners`` and ``reports``
 (``tests/test_layers.py`` holds the layers). Its public calls are re-exported
 at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
-``optcal.simulate``, ``optcal.compare``, ``optcal.validate``, ``optcal.compensate``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
+``optcal.simulate``, ``optcal.compare``, ``optcal.validate``, ``optcal.compensate``, ``optcal.extract``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
 """
 
 from __future__ import annotations
 
 from optcal.app.compensate_job import Compensation, compensate
+from optcal.app.extract_job import Extract, extract
 from optcal.app.iso9283_job import Iso9283Test, plan_iso9283
 from optcal.app.jobs import (
     Calibration,
@@ -32,6 +33,7 @@ __all__ = [
     "Calibration",
     "Comparison",
     "Compensation",
+    "Extract",
     "Iso9283Test",
     "NextPoses",
     "Plan",
@@ -43,6 +45,7 @@ __all__ = [
     "check_session",
     "compare",
     "compensate",
+    "extract",
     "load_setup",
     "next_poses",
     "parse_setup",
