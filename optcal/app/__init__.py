@@ -3,7 +3,7 @@
 The only layer that imports optcal's core, ``planners`` and ``reports``
 (``tests/test_layers.py`` holds the layers). Its public calls are re-exported
 at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
-``optcal.simulate``, ``optcal.compare``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
+``optcal.simulate``, ``optcal.compare``, ``optcal.rehearse``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from optcal.app.jobs import (
     simulate,
 )
 from optcal.app.next_job import NextPoses, next_poses
+from optcal.app.rehearse_job import Rehearsal, rehearse
 from optcal.app.setup_loading import load_setup, parse_setup
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "Comparison",
     "NextPoses",
     "Plan",
+    "Rehearsal",
     "Score",
     "SessionCheck",
     "Simulation",
@@ -40,6 +42,7 @@ __all__ = [
     "next_poses",
     "parse_setup",
     "plan",
+    "rehearse",
     "score",
     "simulate",
 ]

@@ -44,6 +44,7 @@ _FLAGS = {
     "poses": "--poses",
     "n_next": "--poses",
     "keep": "--keep",
+    "elbow_stiffness_Nm_rad": "--elbow-stiffness",
 }
 
 
@@ -222,6 +223,39 @@ def _cmd_next(args) -> int:
     print(job.summary())
     _print_written(args.out, list(job.files()))
     return 0 if job.calibration.converged else 1
+
+
+def _cmd_rehearse(args) -> int:
+    from optcal.app.rehearse_job import rehearse
+
+    job = rehearse(
+        args.setup,
+        args.plan,
+        truth=args.truth,
+        unchecked=args.unchecked,
+        seed=args.seed,
+        elbow_stiffness_Nm_rad=args.elbow_stiffness,
+        record=not args.no_recording,
+    )
+    files = job.files()
+    if args.report:
+        files.update(_rendered(job, _progress(args, "rehearse")))
+    from optcal.app.output_set import write_output_set
+
+    write_output_set(args.out, files, job.inputs)
+    print(job.summary())
+    _print_written(args.out, [n for n in files if not n.startswith(("figures/", "recording/"))] + (["recording/"] if job.bag else []))
+    return job.exit_code
+
+
+def _stiffness(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 [N·m/rad], got {text!r}") from None
+    if not value >= 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 [N·m/rad], got {text!r}")
+    return value
 
 
 def _cmd_compare(args) -> int:
@@ -467,6 +501,41 @@ def _parser() -> argparse.ArgumentParser:
     )
     _common(p, "candidate pool seed (default 0)")
     p.set_defaults(func=_cmd_next)
+
+    p = _sub(
+        sub,
+        "rehearse",
+        "run a planned session in MuJoCo before the robots move",
+        "Rehearse the session of a plan folder in the MuJoCo physics engine: both robots from their URDFs, "
+        "the planner's capsules as collision bodies, the foot welded to the flange, the limb driven along "
+        "leg_trajectory.yaml as a joint_trajectory_controller plays it, the measurer in zero-impedance mode "
+        "(gravity compensated, damped, the elbow free unless --elbow-stiffness holds it). Reports each move's "
+        "deviation from the planned a1..a7, the least distance between the bodies and every contact, the "
+        "torques against their limits and whether the measurer kept its branch; records the session as a "
+        "ROS 2 bag (mcap) with the setup's instrument noise. Writes rehearsal.json, rehearsal_model.xml, "
+        "recording/ and recording.toml into --out. Exit 1 when a contact, a limit or a branch change "
+        "occurred (files written, flagged); 2 when the planner refuses the session (--unchecked rehearses it).",
+        "optcal rehearse --setup examples/setup.toml --plan out/plan --out out/rehearsal --report",
+    )
+    p.add_argument("--setup", required=True, help="setup file (TOML)")
+    p.add_argument("--plan", required=True, help="plan folder (leg_trajectory.yaml, session.csv; plan.json, plan.csv)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--truth", help="truth file (TOML: [offsets_deg], [base], [tool]): the robot as it really is")
+    p.add_argument(
+        "--unchecked", action="store_true", help="rehearse a session the planner's check refuses (to see what happens)"
+    )
+    p.add_argument(
+        "--elbow-stiffness",
+        type=_stiffness,
+        default=None,
+        metavar="K",
+        help="null-space stiffness [N·m/rad] holding the measurer's elbow on the planned path (default 0: free)",
+    )
+    p.add_argument("--no-recording", action="store_true", help="write no ROS 2 bag")
+    p.add_argument("--report", action="store_true", help="also write report.html and figures/")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
+    _common(p, "seed of the recording's instrument noise (default 0)")
+    p.set_defaults(func=_cmd_rehearse)
 
     p = _sub(
         sub,

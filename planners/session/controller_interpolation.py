@@ -29,6 +29,8 @@ from optcal.errors import DataError
 
 __all__ = ["JointTrajectory", "parse_joint_trajectory_yaml", "sample_trajectory"]
 
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's safe loader: ~20x faster on long trajectories
+
 
 @dataclass(frozen=True)
 class JointTrajectory:
@@ -82,7 +84,7 @@ def _as_matrix(points: list[dict], key: str, n: int) -> np.ndarray | None:
 def parse_joint_trajectory_yaml(text: str) -> JointTrajectory:
     """A ``trajectory_msgs/JointTrajectory`` in YAML (as ``optcal plan`` writes ``leg_trajectory.yaml``)."""
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_LOADER)
     except yaml.YAMLError as err:
         raise DataError(f"the joint trajectory is not valid YAML: {err}") from err
     if not isinstance(doc, dict) or not isinstance(doc.get("points"), list) or not doc["points"]:

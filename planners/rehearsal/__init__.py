@@ -1,0 +1,1 @@
+"""Rehearsing a session in a physics engine (MuJoCo) before the robots move: the model, the drive, what happened, the recording."""
