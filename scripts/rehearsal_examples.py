@@ -6,17 +6,20 @@
   planner's own choice at each); ``optcal plan --check examples/through_iiwa/poses.csv``
   refuses that move, ``optcal rehearse --unchecked`` shows the contact.
 - ``tests/data/rehearsal_session/``: a short session (from pose 8 of ``examples/plan.csv`` to poses 9 and 22 and back,
-  checked by the planner, moving at the full speed limits, 0.4 s dwells) for the tests.
+  checked by the planner, at 40 % of the speed limits, 1.2 s dwells, still: zero speed at both points of
+  each dwell) for the tests.
 
 Usage: ``.venv/bin/python scripts/rehearsal_examples.py``
 """
 
 from __future__ import annotations
 
+import itertools
 import tomllib
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from optcal.app.setup_loading import load_setup, parse_setup
 from optcal.files.measurement_file import read_poses, write_pose_list_text
@@ -33,6 +36,7 @@ THROUGH_DEG = (
 )  # found by a search: the straight path between them runs the ankle into iiwa_link_4
 THROUGH_BRANCH = 1
 SETTLE_S = 0.5  # the session stands this long at home before the first measurement
+THROUGH_DWELL_S = 1.0  # short dwells: the example is rehearsed by the tests
 
 
 def _session(names, q_leg, q_arm, t, measure) -> RunnableSession:
@@ -65,7 +69,7 @@ def through_iiwa() -> None:
     step = np.abs(np.diff(np.concatenate([q_leg, q_arm], axis=1), axis=0))
     dt = (step / settings.usable_speed_rad_s).max(axis=1)
     go_t = np.concatenate([[0.0], np.cumsum(dt)])
-    dwell = settings.dwell_s
+    dwell = THROUGH_DWELL_S
     rows_leg = [A, A, A, *q_leg[1:], C, *q_leg[::-1][1:]]
     rows_arm = [q_arm[0], q_arm[0], q_arm[0], *q_arm[1:], q_arm[-1], *q_arm[::-1][1:]]
     t1 = SETTLE_S
@@ -89,16 +93,34 @@ def short_session() -> None:
 
     (Home is given: with home = the first pose, ``check_session`` writes two trajectory points at 0 s.)"""
     text = (ROOT / "examples" / "setup.toml").read_text(encoding="utf-8")
-    text += "\n[session]\nspeed_fraction = 0.4\ndwell_s = 0.5\n"
+    text += "\n[session]\nspeed_fraction = 0.4\ndwell_s = 1.2\n"
     out = ROOT / "tests" / "data" / "rehearsal_session"
     out.mkdir(parents=True, exist_ok=True)
     (out / "setup.toml").write_text(text, encoding="utf-8")
     setup = parse_setup(tomllib.loads(text), str(out / "setup.toml"))
     poses = read_poses(ROOT / "examples" / "plan.csv", setup.chain.joint_names)
     session = check_session(setup, poses.q_rad[[8, 21]], home_rad=poses.q_rad[7])
-    for name, content in session_files(session).items():
-        if name != "measurements_template.csv":
-            (out / name).write_text(content, encoding="utf-8")
+    files = session_files(session)
+    (out / "session.csv").write_text(files["session.csv"], encoding="utf-8")
+    (out / "leg_trajectory.yaml").write_text(_still_dwells(files["leg_trajectory.yaml"]), encoding="utf-8")
+
+
+def _still_dwells(text: str) -> str:
+    """The trajectory with zero velocity at both points of every dwell (today's planner gives the second
+    point the next move's speed, and the controller's spline then drifts through the dwell)."""
+    doc = yaml.safe_load(text)
+    points = doc["points"]
+    for a, b in itertools.pairwise(points):
+        if a["positions"] == b["positions"]:
+            a["velocities"] = [0.0] * len(a["positions"])
+            b["velocities"] = [0.0] * len(b["positions"])
+    lines = text.split("points:")[0].splitlines() + ["points:"]
+    for p in points:
+        lines.append("  - positions: [" + ", ".join(repr(float(v)) for v in p["positions"]) + "]")
+        lines.append("    velocities: [" + ", ".join(repr(float(v)) for v in p["velocities"]) + "]")
+        t = p["time_from_start"]
+        lines.append(f"    time_from_start: {{sec: {t['sec']}, nanosec: {t['nanosec']}}}")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
