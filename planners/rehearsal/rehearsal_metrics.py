@@ -5,8 +5,10 @@ as it comes (a second at a time) and keeps only the running extremes, the
 contacts and a 100 Hz time line, so a session of any length fits in memory.
 Per step: the measurer's deviation from the planned ``a1 … a7`` (linear
 between the waypoints of ``session.csv``), the distances of the checked body
-pairs (contact: below 0), each joint's torque and limits, the limb's
-tracking error and the weld's gap. Per control period (100 Hz): the elbow
+pairs (contact: below 0; touches of one pair less than 0.1 s apart are one
+contact), each joint's torque and limits (the limb's from the setup, the
+measurer's hard ones; 0.01° of overshoot is the servo's, not a limit passed),
+the limb's tracking error and the weld's gap. Per control period (100 Hz): the elbow
 angle against the plan's, the branch (the configuration must stay the
 closed-form solution of the session's branch at its own elbow angle, to
 0.06°), and the foot's commanded against its actual tool frame.
