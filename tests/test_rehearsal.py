@@ -298,15 +298,23 @@ def test_cdr_template_writes_what_rosbags_serialises():
 def test_cli_rehearse_exit_codes(tmp_path, capsys):
     out = tmp_path / "out"
     args = ["rehearse", "--setup", str(SHORT / "setup.toml"), "--plan", str(SHORT), "--out", str(out)]
-    assert main([*args, "--elbow-stiffness", "50", "--no-recording"]) == 0
+    assert main([*args, "--elbow-stiffness", "50", "--no-recording", "--progress"]) == 0
+    said = capsys.readouterr()
+    assert "clear: no contact" in said.out and "rehearse: rehearsing the session: done" in said.err
     assert {"rehearsal.json", "rehearsal_model.xml"} <= {p.name for p in out.iterdir()}
-    assert "clear: no contact" in capsys.readouterr().out
     bad = ["rehearse", "--setup", str(SHORT / "setup.toml"), "--plan", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o2")]
     assert main(bad) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not a folder" in err and not (tmp_path / "o2").exists()
     assert main([*args, "--elbow-stiffness", "-1"]) == 2
     assert "--elbow-stiffness" in capsys.readouterr().err
+
+
+def test_rehearse_help_has_a_description_an_example_and_the_exit_codes(capsys):
+    assert main(["rehearse", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "example:" in out and "optcal rehearse" in out.split("example:")[1]
+    assert "exit codes:" in out and "Exit 1 when a contact" in " ".join(out.split())
 
 
 def test_a_plan_folder_that_does_not_hold_together_is_refused(setup, tmp_path):

@@ -236,6 +236,7 @@ def _cmd_rehearse(args) -> int:
         seed=args.seed,
         elbow_stiffness_Nm_rad=args.elbow_stiffness,
         record=not args.no_recording,
+        progress=_progress(args, "rehearse"),
     )
     files = job.files()
     if args.report:

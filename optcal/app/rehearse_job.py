@@ -92,6 +92,7 @@ def rehearse(
     elbow_stiffness_Nm_rad: float | None = None,
     settings=None,
     record: bool = True,
+    progress=None,
 ) -> Rehearsal:
     """Rehearse the session of the plan folder ``plan`` in MuJoCo (``optcal rehearse``).
 
@@ -106,6 +107,7 @@ def rehearse(
             [N·m/rad]; None or 0: a free elbow (overrides ``settings``).
         settings: :class:`~optcal.planners.rehearsal.rehearsal_settings.RehearsalSettings` (defaults).
         record: write the recording (the ROS 2 bag).
+        progress: ``progress(step, done, total)`` callback (:class:`optcal.app.progress.Progress`), or None.
     """
     import dataclasses
 
@@ -132,7 +134,11 @@ def rehearse(
     limb, T_wb, T_ft, dq = true_robot(setup, truth_obj)
     physics = build_physics_model(setup, limb, T_wb, T_ft, settings)
     recorder = SessionRecorder(setup, session, settings, dq, seed=seed) if record else None
-    result = rehearse_session(setup, session, truth_obj, settings, [recorder] if recorder else [], physics)
+    consumers = [recorder] if recorder else []
+    if progress is not None:
+        total_ms = round(1000 * session.duration_s)
+        consumers.append(lambda block: progress("rehearsing the session", min(round(1000 * block.t_s[-1]), total_ms), total_ms))
+    result = rehearse_session(setup, session, truth_obj, settings, consumers, physics)
     bag, table = {}, ""
     if recorder is not None:
         bag, summary = recorder.close()
