@@ -4,7 +4,9 @@ verdict, the contact a refused session makes, the loads' statics, and the record
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,7 @@ import pytest
 
 from optcal.app.cli import main
 from optcal.app.jobs import check_session
-from optcal.app.rehearse_job import rehearse
+from optcal.app.rehearse_job import rehearse, rehearse_plan_folder
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError
 from optcal.files.units import quaternion_to_matrix
@@ -308,6 +310,16 @@ def test_cli_rehearse_exit_codes(tmp_path, capsys):
     assert err.count("\n") == 1 and "not a folder" in err and not (tmp_path / "o2").exists()
     assert main([*args, "--elbow-stiffness", "-1"]) == 2
     assert "--elbow-stiffness" in capsys.readouterr().err
+
+
+def test_rehearse_plan_folder_writes_the_job_and_returns_the_bag(tmp_path):
+    """The lab loop's first half: plan folder in, the bag's folder out (for ``optcal extract``)."""
+    bag = rehearse_plan_folder(SHORT / "setup.toml", SHORT, tmp_path / "r", elbow_stiffness_Nm_rad=50.0, seed=2)
+    assert bag == tmp_path / "r" / "recording" and (bag / "recording.mcap").is_file() and (bag / "metadata.yaml").is_file()
+    table = tomllib.loads((tmp_path / "r" / "recording.toml").read_text())["recording"]
+    assert table["measurer"]["topic"] == "/lbr/joint_states" and table["limb"]["joints"]["q4"] == "q4"
+    doc = json.loads((tmp_path / "r" / "rehearsal.json").read_text())
+    assert doc["recording"]["seed"] == 2 and doc["recording"]["topics"]["/leg/joint_states"]["rate_hz"] == pytest.approx(500)
 
 
 def test_rehearse_help_has_a_description_an_example_and_the_exit_codes(capsys):

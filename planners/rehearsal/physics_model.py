@@ -229,7 +229,13 @@ def _mjcf(setup: Setup, limb: Chain, T_world_base, T_foot_tool, settings: Rehear
     for a, b in excluded:
         ET.SubElement(contact, "exclude", body1=f"{LIMB}/{a}", body2=f"{MEASURER}/{b}")
     ET.SubElement(root, "equality").append(
-        ET.Element("weld", site1=f"{LIMB}/tool", site2=f"{MEASURER}/tool", solref=_fmt([settings.weld_time_constant_s, 1.0]))
+        ET.Element(
+            "weld",
+            site1=f"{LIMB}/tool",
+            site2=f"{MEASURER}/tool",
+            solref=_fmt([settings.weld_time_constant_s, 1.0]),
+            solimp=_fmt([settings.weld_impedance, settings.weld_impedance, 0.001, 0.5, 2.0]),
+        )
     )
     actuator = ET.SubElement(root, "actuator")
     for j in limb.joint_names:

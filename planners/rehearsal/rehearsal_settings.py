@@ -45,7 +45,8 @@ class RehearsalSettings:
         armature_kg_m2: reflected rotor inertia of every joint [kg·m²].
         density_kg_m3: density of the capsules of links without an ``<inertial>`` [kg/m³].
         min_link_mass_kg: mass of a link with neither an inertial nor a capsule [kg].
-        weld_time_constant_s: time constant of the foot-flange weld (MuJoCo ``solref``) [s].
+        weld_time_constant_s, weld_impedance: the foot-flange weld's time constant [s] and impedance
+            (MuJoCo ``solref`` and ``solimp``: a bolted flange is stiff, so as stiff as the step allows).
         distance_cutoff_m: distances between bodies farther apart than this read as this [m].
         limb_rate_hz, measurer_rate_hz, pose_rate_hz: rates of the recorded topics [Hz].
         limb_jitter_rad, measurer_jitter_rad: white noise per recorded joint sample [rad].
@@ -60,7 +61,8 @@ class RehearsalSettings:
     armature_kg_m2: float = 0.1
     density_kg_m3: float = 1000.0
     min_link_mass_kg: float = 0.01
-    weld_time_constant_s: float = 0.004
+    weld_time_constant_s: float = 0.002
+    weld_impedance: float = 0.999
     distance_cutoff_m: float = 1.0
     limb_rate_hz: float = 500.0
     measurer_rate_hz: float = 1000.0
@@ -77,7 +79,9 @@ class RehearsalSettings:
                 raise ArgumentError(f.name, f"must be a finite number, got {v!r}")
             if v < 0 or (v == 0 and f.name not in zero_ok):
                 raise ArgumentError(f.name, f"must be {'>= 0' if f.name in zero_ok else '> 0'}, got {v!r}")
-        if self.weld_time_constant_s < 2 * self.timestep_s:
+        if not 0.0 < self.weld_impedance < 1.0:
+            raise ArgumentError("weld_impedance", f"must lie in (0, 1), got {self.weld_impedance!r}")
+        if self.weld_time_constant_s < 2 * self.timestep_s - 1e-15:
             raise ArgumentError(
                 "weld_time_constant_s", f"must be at least twice timestep_s ({2 * self.timestep_s:g} s) to be stable"
             )
