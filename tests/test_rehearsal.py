@@ -131,6 +131,23 @@ def test_masses_are_the_capsules_at_the_density_unless_the_urdf_gives_them(setup
     assert not any("thigh" in n for n in pm.notes)
 
 
+def test_the_branch_of_a_configuration_is_the_one_that_made_it(setup):
+    """Known answer: closed-form solutions of each of the 8 branches are found on their branch."""
+    from optcal.planners.reachability.spherical_arm_ik import SphericalArm
+    from optcal.planners.rehearsal.rehearsal_metrics import configuration_branch
+    from optcal.planners.session.transition_check import branch_solution
+
+    arm = SphericalArm.from_chain(setup.measurer)
+    rng = np.random.default_rng(4)
+    T = fk(setup.measurer, rng.uniform(-1.5, 1.5, (40, 7)))
+    psi = rng.uniform(-np.pi, np.pi, 40)
+    for b in range(8):
+        q = branch_solution(arm, T, b, psi)
+        ok = np.all(np.isfinite(q), axis=1) & (np.abs(q[:, [1, 3, 5]]).min(axis=1) > 0.05)  # off the singularities
+        assert ok.sum() > 20
+        np.testing.assert_array_equal(configuration_branch(arm, q[ok]), b)
+
+
 def test_bolt_up_puts_the_flange_on_a_true_foot(setup, physics):
     """With the paper's offsets the foot is centimetres from the plan's: the flange is moved onto it."""
     session = read_planned_session(SHORT, setup)

@@ -51,15 +51,15 @@ def _wrap(x: np.ndarray) -> np.ndarray:
     return (x + np.pi) % (2 * np.pi) - np.pi
 
 
-def _branch_distance(arm: SphericalArm, q: np.ndarray) -> np.ndarray:
-    """(K, 8): how far [rad] each configuration (K, 7) is from each branch's solution at its own elbow angle."""
+def _branch_distance(arm: SphericalArm, q: np.ndarray, branches=range(8), psi=None) -> np.ndarray:
+    """(K, B): how far [rad] each configuration (K, 7) is from each branch's solution at its own elbow angle."""
     T = fk(arm.chain, q)
-    psi = arm.arm_angle(q)
-    out = np.empty((q.shape[0], 8))
-    for b in range(8):
+    psi = arm.arm_angle(q) if psi is None else psi
+    out = np.empty((q.shape[0], len(branches)))
+    for k, b in enumerate(branches):
         with np.errstate(invalid="ignore"):
             d = np.max(np.abs(_wrap(branch_solution(arm, T, b, psi) - q)), axis=1)
-        out[:, b] = np.where(np.isfinite(d), d, np.inf)
+        out[:, k] = np.where(np.isfinite(d), d, np.inf)
     return out
 
 
@@ -220,18 +220,19 @@ class RehearsalMetrics:
         if self.arm is None or sub.size == 0:
             return np.full(sub.size, np.nan)
         q = block.q_measurer_rad[sub]
-        drift = _wrap(self.arm.arm_angle(q) - self.arm.arm_angle(a_plan))
+        psi = self.arm.arm_angle(q)
+        drift = _wrap(psi - self.arm.arm_angle(a_plan))
         for s in np.unique(seg):
             top = np.abs(drift[seg == s]).max()
             self.drift[s] = top if np.isnan(self.drift[s]) else max(self.drift[s], top)
         b = self.branch.session_branch
         if b is not None and self.branch.left_at_s is None:
-            dist = _branch_distance(self.arm, q)
-            off = np.flatnonzero(dist[:, b] > _ON_BRANCH_RAD)
+            off = np.flatnonzero(_branch_distance(self.arm, q, (b,), psi)[:, 0] > _ON_BRANCH_RAD)
             if off.size:
                 i = int(off[0])
                 t = float(block.t_s[sub[i]])
-                self.branch = BranchCheck(b, t, int(np.argmin(dist[i])), self.where(t))
+                nearest = int(np.argmin(_branch_distance(self.arm, q[i : i + 1])[0]))
+                self.branch = BranchCheck(b, t, nearest, self.where(t))
         return drift
 
     def _foot(self, block: DriveBlock, sub, seg) -> None:

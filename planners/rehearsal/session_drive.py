@@ -164,11 +164,11 @@ def drive_session(
     for b0 in range(0, n_steps, block):
         b1 = min(n_steps, b0 + block)
         t_start = np.arange(b0, b1) * dt  # the time at each step's start: its reference
-        q_ref, qd_ref, _ = sample_trajectory(traj, t_start)
+        q_ref, qd_ref, _ = sample_trajectory(traj, np.arange(b0, b1 + 1) * dt)  # and one step on, at its end
         a_plan = session.planned_measurer_rad(t_start[::period]) if settings.elbow_held else None
         ctrl = np.zeros((b1 - b0, model.nu))
-        ctrl[:, act["limb_position"]] = q_ref + dq
-        ctrl[:, act["limb_velocity"]] = qd_ref
+        ctrl[:, act["limb_position"]] = q_ref[:-1] + dq
+        ctrl[:, act["limb_velocity"]] = qd_ref[:-1]
         qpos, qvel = np.empty((b1 - b0, model.nq)), np.empty((b1 - b0, model.nv))
         sensordata = np.empty((b1 - b0, model.nsensordata))
         wrench = np.zeros((b1 - b0, 6))
@@ -186,7 +186,7 @@ def drive_session(
             t_s=t_end,
             q_limb_rad=qpos[:, pm.limb_qpos],
             qd_limb_rad_s=qvel[:, pm.limb_qpos],
-            q_limb_ref_rad=sample_trajectory(traj, t_end)[0],
+            q_limb_ref_rad=q_ref[1:],
             q_measurer_rad=qpos[:, pm.measurer_qpos],
             qd_measurer_rad_s=qvel[:, pm.measurer_qpos],
             tau_limb_Nm=sensordata[:, sens["limb_torque"]],
