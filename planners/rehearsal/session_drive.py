@@ -120,11 +120,11 @@ def bolt_up(pm: PhysicsModel, q_limb_rad: np.ndarray, q_measurer_rad: np.ndarray
     return data
 
 
-def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, t: float, settings, a_plan) -> tuple:
-    """The measurer's motor torques (m,) over the next control period, and the applied wrench (6,)."""
+def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, seg, settings, a_plan) -> tuple:
+    """The measurer's motor torques (m,) over the next control period in segment ``seg`` (or None), and the
+    applied wrench (6,)."""
     tau = np.zeros(pm.measurer_qpos.size)
     wrench = np.zeros(6)
-    seg = next((s for s in session.segments if s.start_s <= t < s.end_s), None)
     loaded = seg is not None and seg.wrench is not None
     if not (loaded or settings.elbow_held):
         return tau, wrench
@@ -161,11 +161,15 @@ def drive_session(
     block = max(period, period * round(_BLOCK_S / (period * dt)))
     sens, act = pm.sensors, pm.actuators
     torque = act["measurer_torque"]
+    starts = np.array([s.start_s for s in session.segments])
+    ends = np.array([s.end_s for s in session.segments])
     for b0 in range(0, n_steps, block):
         b1 = min(n_steps, b0 + block)
         t_start = np.arange(b0, b1) * dt  # the time at each step's start: its reference
         q_ref, qd_ref, _ = sample_trajectory(traj, np.arange(b0, b1 + 1) * dt)  # and one step on, at its end
         a_plan = session.planned_measurer_rad(t_start[::period]) if settings.elbow_held else None
+        k = np.searchsorted(starts, t_start[::period], side="right") - 1  # the segment of each period
+        within = (k >= 0) & (t_start[::period] < ends[np.maximum(k, 0)])
         ctrl = np.zeros((b1 - b0, model.nu))
         ctrl[:, act["limb_position"]] = q_ref[:-1] + dq
         ctrl[:, act["limb_velocity"]] = qd_ref[:-1]
@@ -174,8 +178,9 @@ def drive_session(
         wrench = np.zeros((b1 - b0, 6))
         for i in range(b1 - b0):
             if i % period == 0:  # the measurer's controller: its torques for the next period
-                plan_now = None if a_plan is None else a_plan[i // period]
-                tau, w = _segment_torque(pm, data, session, float(t_start[i]), settings, plan_now)
+                j = i // period
+                seg = session.segments[k[j]] if within[j] else None
+                tau, w = _segment_torque(pm, data, session, seg, settings, None if a_plan is None else a_plan[j])
                 ctrl[i : i + period, torque] = tau
                 wrench[i : i + period] = w
             data.ctrl[:] = ctrl[i]
