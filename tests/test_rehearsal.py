@@ -167,6 +167,7 @@ def test_the_short_session_with_a_held_elbow_is_clear(held):
     assert result.min_clearance_m > 0.02 and not result.contacts
     doc = result.to_json()
     assert doc["schema"] == "optcal.rehearsal/1" and doc["verdict"] == "clear"
+    assert "wall_s" not in doc["engine"] and doc["engine"]["steps"] == int(np.ceil(result.duration_s / 1e-3))  # reproducible
     assert set(doc["torques"]["measurer"]) == {f"a{k}" for k in range(1, 8)}
     assert doc["tracking"]["foot_max_error_mm"] < 5.0
     assert result.timeline.t_s.size == pytest.approx(result.duration_s * 100, abs=2)

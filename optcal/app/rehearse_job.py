@@ -165,7 +165,7 @@ def _summary(result, checked: bool) -> str:
     dev = max(result.moves, key=lambda m: m.max_deviation_rad, default=None)
     lines = [
         f"optcal rehearse: {result.duration_s:.1f} s session ({len(result.moves)} moves, {len(result.dwells)} dwells) "
-        f"in MuJoCo {doc['engine']['mujoco']}, {doc['engine']['real_time_factor']:.0f}x real time"
+        f"in MuJoCo {result.engine['mujoco']}, {result.engine['real_time_factor']:.0f}x real time"
         + ("" if checked else " (unchecked: the planner's check was skipped)"),
         f"  elbow {result.elbow}",
     ]

@@ -26,6 +26,7 @@ __all__ = [
 ]
 
 SCHEMA = "optcal.rehearsal/1"
+_WALL_CLOCK = ("wall_s", "real_time_factor")  # in the summary, not the file: the same inputs give the same file
 
 
 @dataclass(frozen=True)
@@ -362,7 +363,7 @@ class RehearsalResult:
             "weld": {"max_error_mm": float(m_to_mm(self.weld_error_m)), "max_error_deg": float(rad_to_deg(self.weld_error_rad))},
             "model_notes": list(self.notes),
             "settings": self.settings,
-            "engine": self.engine,
+            "engine": {k: v for k, v in self.engine.items() if k not in _WALL_CLOCK},
             "recording": self.recording,
             "units": {
                 "angles": "deg",
