@@ -107,6 +107,25 @@ def test_distance_sensors_are_the_planners_clearance(setup, physics, held):
     np.testing.assert_allclose(engine, planner, atol=1e-9)
 
 
+def test_setup_obstacles_are_geoms_measured_as_the_planner_measures_them(setup):
+    import mujoco
+
+    from optcal.app.setup_loading import parse_setup
+
+    raw = tomllib.loads((SHORT / "setup.toml").read_text())
+    raw["plan"] = {"obstacles": [{"name": "trunk", "a_m": [0.95, 0.0, 0.62], "b_m": [0.95, 0.0, 0.95], "radius_m": 0.12}]}
+    with_trunk = parse_setup(raw, "<test>")
+    pm = build_physics_model(with_trunk, with_trunk.chain, with_trunk.base.T_nominal, with_trunk.tool.T_nominal, RehearsalSettings())
+    rows = [k for k, pair in enumerate(pm.distance_pairs) if pair[1] == "obstacle/trunk"]
+    assert {pm.distance_pairs[k][0] for k in rows} >= {"limb/thigh", "measurer/iiwa_link_3"}
+    session = read_planned_session(SHORT, setup)
+    data = mujoco.MjData(pm.model)
+    data.qpos[pm.limb_qpos], data.qpos[pm.measurer_qpos] = session.q_limb_rad[0], session.q_measurer_rad[0]
+    mujoco.mj_forward(pm.model, data)
+    planner, _ = body_clearance(with_trunk, session.q_limb_rad[:1], session.q_measurer_rad[:1])
+    np.testing.assert_allclose(data.sensordata[pm.sensors["distance"]].min(), planner[0], atol=1e-9)
+
+
 def test_masses_are_the_capsules_at_the_density_unless_the_urdf_gives_them(setup, physics, tmp_path):
     from optcal.planners.clearance.capsule_model import capsules_for
 
