@@ -353,8 +353,9 @@ def test_rehearse_plan_folder_writes_the_job_and_returns_the_bag(tmp_path):
     """The lab loop's first half: plan folder in, the bag's folder out (for ``optcal extract``)."""
     bag = rehearse_plan_folder(SHORT / "setup.toml", SHORT, tmp_path / "r", elbow_stiffness_Nm_rad=50.0, seed=2)
     assert bag == tmp_path / "r" / "recording" and (bag / "recording.mcap").is_file() and (bag / "metadata.yaml").is_file()
-    table = tomllib.loads((tmp_path / "r" / "recording.toml").read_text())["recording"]
-    assert table["measurer"]["topic"] == "/lbr/joint_states" and table["limb"]["joints"]["q4"] == "q4"
+    table = tomllib.loads((tmp_path / "r" / "recording.toml").read_text())["recording"]  # optcal extract's keys
+    assert table["measurer_joint_states"] == "/lbr/joint_states" and table["limb_joint_names"]["q4"] == "q4"
+    assert table["measurer_joint_names"]["a7"] == "lbr_A7" and table["stamps"] == "header" and "wrench" not in table
     doc = json.loads((tmp_path / "r" / "rehearsal.json").read_text())
     assert doc["recording"]["seed"] == 2 and doc["recording"]["topics"]["/leg/joint_states"]["rate_hz"] == pytest.approx(500)
 

@@ -143,7 +143,8 @@ def rehearse(
     if recorder is not None:
         bag, summary = recorder.close()
         result.recording.update({**summary, "seed": seed})
-        table = recording_toml(setup, loads=any(s.wrench is not None for s in session.segments))
+        loads = any(s.wrench is not None for s in session.segments)
+        table = recording_toml(setup, loads, session.wrench_frame)
     inputs = (setup.path, *session.inputs, *(() if truth is None or isinstance(truth, Truth) else (str(truth),)))
     return Rehearsal(result, physics.mjcf, bag, table, not unchecked, inputs)
 

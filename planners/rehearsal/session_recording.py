@@ -239,31 +239,22 @@ class SessionRecorder:
         return files, summary
 
 
-def recording_toml(setup: Setup, loads: bool) -> str:
-    """``recording.toml``: the ``[recording]`` table that tells ``optcal extract`` how to read the bag."""
+def recording_toml(setup: Setup, loads: bool, wrench_frame: str = "world") -> str:
+    """``recording.toml``: the ``[recording]`` table with which ``optcal extract`` reads the bag (its keys:
+    ``docs/extract.md``); ``wrench_frame``: the axes the wrench topic is published in."""
     limb = ", ".join(f'{n} = "{n}"' for n in setup.chain.joint_names)
     meas = ", ".join(f'{n} = "{t}"' for n, t in zip(setup.measurer.joint_names, measurer_topic_names(setup), strict=True))
     lines = [
         "# How `optcal extract` reads this rehearsal's recording (the bag in recording/): copy it into the setup.",
         "[recording]",
-        'stamps = "header"  # header stamps: the simulation clock (equal to the bag\'s receive times here)',
-        "",
-        "[recording.limb]",
-        f'topic = "{TOPICS["limb"][0]}"',
-        f'type = "{TOPICS["limb"][1]}"',
-        f"joints = {{ {limb} }}",
-        "",
-        "[recording.measurer]",
-        f'topic = "{TOPICS["measurer"][0]}"',
-        f'type = "{TOPICS["measurer"][1]}"',
-        f"joints = {{ {meas} }}",
-        "",
-        "# the same poses already computed (forward kinematics of the recorded joints), 100 Hz: an alternative",
-        "[recording.measurer_pose]",
-        f'topic = "{TOPICS["pose"][0]}"',
-        f'type = "{TOPICS["pose"][1]}"',
-        'frame = "flange"',
+        f'limb_joint_states = "{TOPICS["limb"][0]}"',
+        f"limb_joint_names = {{ {limb} }}",
+        f'measurer_joint_states = "{TOPICS["measurer"][0]}"',
+        f"measurer_joint_names = {{ {meas} }}",
+        f'# measurer_pose = "{TOPICS["pose"][0]}"  # instead: the same poses, 100 Hz (the flange: the tool frame',
+        "#                                         # only without [measurer_tcp])",
+        'stamps = "header"  # the simulation clock (equal to the bag\'s receive times here)',
     ]
     if loads:
-        lines += ["", "[recording.wrench]", f'topic = "{TOPICS["wrench"][0]}"', f'type = "{TOPICS["wrench"][1]}"']
+        lines += [f'wrench = "{TOPICS["wrench"][0]}"', f'wrench_frame = "{wrench_frame}"']
     return "\n".join(lines) + "\n"
