@@ -3,7 +3,7 @@
 The only layer that imports optcal's core, ``planners`` and ``reports``
 (``tests/test_layers.py`` holds the layers). Its public calls are re-exported
 at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
-``optcal.simulate``, ``optcal.compare``, ``optcal.validate``, ``optcal.compensate``, ``optcal.extract``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
+``optcal.simulate``, ``optcal.compare``, ``optcal.validate``, ``optcal.compensate``, ``optcal.extract``, ``optcal.rehearse``, ``optcal.load_setup``); see :mod:`optcal.app.jobs`.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from optcal.app.jobs import (
     simulate,
 )
 from optcal.app.next_job import NextPoses, next_poses
+from optcal.app.rehearse_job import Rehearsal, rehearse
 from optcal.app.setup_loading import load_setup, parse_setup
 from optcal.app.validate_job import Validation, validate
 
@@ -37,6 +38,7 @@ __all__ = [
     "Iso9283Test",
     "NextPoses",
     "Plan",
+    "Rehearsal",
     "Score",
     "SessionCheck",
     "Simulation",
@@ -51,6 +53,7 @@ __all__ = [
     "parse_setup",
     "plan",
     "plan_iso9283",
+    "rehearse",
     "score",
     "simulate",
     "validate",
