@@ -220,7 +220,7 @@ def identification_jacobian(n: int = 10**5) -> None:
     import optcal.kinematics.forward_kinematics as fkm
     from optcal.files.measurement_file import PoseSet
     from optcal.files.setup_file import parse_setup
-    from optcal.identification.identification_problem import build_problem
+    from optcal.identification.problem_from_setup import build_problem
 
     setup = parse_setup(DEMO_SETUP)
     chain = setup.chain

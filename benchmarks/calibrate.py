@@ -30,7 +30,7 @@ DEMO_SETUP = default_setup_raw()
 from optcal.files.measurement_file import PoseSet, write_measurements  # noqa: E402
 from optcal.files.setup_file import parse_setup  # noqa: E402
 from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
-from optcal.identification.identification_problem import build_problem  # noqa: E402
+from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.kinematics.rigid_motion import frame_error  # noqa: E402
 from optcal.solvers import solve_lm  # noqa: E402
 from optcal.synthetic.simulation import Truth, simulate_measurements  # noqa: E402

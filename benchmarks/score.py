@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from optcal.files.measurement_file import read_poses  # noqa: E402
 from optcal.files.setup_file import load_setup  # noqa: E402
-from optcal.identification.identification_problem import build_problem  # noqa: E402
+from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.planners.scoring.dataset_score import score_dataset  # noqa: E402
 from optcal.synthetic.monte_carlo import monte_carlo  # noqa: E402
 

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
-from optcal.identification.identification_problem import build_problem  # noqa: E402
+from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.solvers import solve_lm, solve_two_step  # noqa: E402
 from optcal.synthetic.simulation import simulate_measurements  # noqa: E402
 from tests.helpers import datum_truth, leg_setup, random_poses, truth_away, truth_vector  # noqa: E402

@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
-from optcal.identification.identification_problem import build_problem  # noqa: E402
+from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.solvers import solve_two_step  # noqa: E402
 from optcal.solvers.two_step_equations import (  # noqa: E402
     fixed_point_covariance,

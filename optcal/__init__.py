@@ -21,7 +21,9 @@ from optcal.errors import ArgumentError, OptcalError
 from optcal.files.measurement_file import PoseSet, read_poses
 from optcal.files.setup_file import Setup
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
-from optcal.identification.identification_problem import IdentificationProblem, NoiseModel, build_problem
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.noise_model import NoiseModel
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.chain import Chain, load_chain, load_registered_chain
 from optcal.results.calibration_result import CalibrationResult
 from optcal.solvers import solve_lm

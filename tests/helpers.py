@@ -80,7 +80,7 @@ def corner_session(seed: int):
 def corner_measured(seed: int):
     """:func:`corner_session` measured (noise seed ``5000 + seed``): ``(setup, problem, x_true,
     T_true, y)`` with ``y`` (N, 6) the noise in sigma units and ``x_true`` on the datum."""
-    from optcal.identification.identification_problem import build_problem
+    from optcal.identification.problem_from_setup import build_problem
 
     setup, truth, poses = corner_session(seed)
     design = build_problem(setup, poses)

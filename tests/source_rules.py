@@ -53,6 +53,8 @@ class Import:
     lazy: bool
     """Inside a function (run on call, not on import)."""
     line: int
+    type_only: bool = False
+    """Under ``if TYPE_CHECKING:`` (read by a type checker, never run)."""
 
 
 def modules(root: Path) -> list[Module]:
@@ -89,24 +91,36 @@ def _function_nodes(tree: ast.Module) -> set[int]:
     return inside
 
 
+def _type_checking_nodes(tree: ast.Module) -> set[int]:
+    """The nodes under ``if TYPE_CHECKING:`` (or ``typing.TYPE_CHECKING``)."""
+    inside = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", "")) == "TYPE_CHECKING":
+            for stmt in node.body:
+                inside |= {id(sub) for sub in ast.walk(stmt)}
+    return inside
+
+
 def imports(module: Module) -> Iterator[Import]:
     """Every import of a module, with absolute names."""
     package = module.name.split(".")
     if module.path.name != "__init__.py":
         package = package[:-1]
     lazy_nodes = _function_nodes(module.tree)
+    typing_nodes = _type_checking_nodes(module.tree)
     for node in ast.walk(module.tree):
         lazy = id(node) in lazy_nodes
+        typed = id(node) in typing_nodes
         if isinstance(node, ast.Import):
             for alias in node.names:
-                yield Import(alias.name, (), lazy, node.lineno)
+                yield Import(alias.name, (), lazy, node.lineno, typed)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package[: len(package) - node.level + 1]
                 name = ".".join(base + ([node.module] if node.module else []))
             else:
                 name = node.module or ""
-            yield Import(name, tuple(alias.name for alias in node.names), lazy, node.lineno)
+            yield Import(name, tuple(alias.name for alias in node.names), lazy, node.lineno, typed)
         elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
             "import_module",
             "__import__",
@@ -171,14 +185,15 @@ def private_imports(root: Path) -> list[str]:
 
 
 def import_cycles(root: Path) -> list[list[str]]:
-    """Circles in the graph of project imports (lazy ones included; a package's own lazy map aside)."""
+    """Circles in the graph of project imports that run: lazy ones included; a package's own lazy
+    map and the imports under ``if TYPE_CHECKING:`` (for annotations, never run) aside."""
     mods = modules(root)
     known = {m.name for m in mods}
     graph: dict[str, set[str]] = {m.name: set() for m in mods}
     for m in mods:
         for imp in imports(m):
             for t in _targets(imp, known):
-                if t != m.name and not (imp.lazy and m.path.name == "__init__.py"):
+                if t != m.name and not imp.type_only and not (imp.lazy and m.path.name == "__init__.py"):
                     graph[m.name].add(t)
     # Tarjan's strongly connected components
     index: dict[str, int] = {}

@@ -14,7 +14,7 @@ from optcal.app.cli import main
 from optcal.app.jobs import compare
 from optcal.errors import DataError
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.results.calibration_comparison import compare_calibrations
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.simulation import simulate_measurements

@@ -12,7 +12,7 @@ from optcal.errors import DataError, SetupError
 from optcal.files.measurement_file import parse_poses, write_pose_list
 from optcal.files.setup_file import parse_setup
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import frame_error, log_so3
 from optcal.solvers import solve_lm

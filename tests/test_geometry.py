@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from optcal.files.setup_file import with_geometry
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import frame_error
 from optcal.results.calibrated_model import calibrated_urdf
 from optcal.results.holdout import holdout_validation

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import _fd_jacobian, leg_setup, random_poses, truth_away
 

@@ -6,7 +6,7 @@ import pytest
 
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import parse_setup
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
 from optcal.solvers import solve_lm, solve_two_step
 from optcal.solvers.calibration import calibrate

@@ -19,7 +19,7 @@ from optcal.errors import DataError
 from optcal.files.measurement_file import parse_poses
 from optcal.files.units import transform_to_xyz_rpy
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.stacked_qr import stacked_r
 from optcal.solvers.calibration import calibrate
 from optcal.solvers.covariance import finish_result

@@ -8,7 +8,7 @@ import pytest
 from optcal.errors import ArgumentError
 from optcal.files.measurement_file import PoseSet
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.design.load_design import (
     candidate_wrenches,

@@ -7,8 +7,8 @@ from optcal.errors import DataError
 from optcal.files.measurement_file import measurements_text, parse_poses
 from optcal.files.measurement_format import parse_measurement_format
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
 from optcal.identification.parameters import default_registry
+from optcal.identification.problem_from_setup import build_problem
 from optcal.solvers import solve_lm
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.simulation import simulate_measurements

@@ -9,7 +9,7 @@ from optcal.files.measurement_file import measurements_text, parse_poses
 from optcal.files.measurement_format import parse_measurement_format
 from optcal.files.setup_file import parse_setup
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.chain import load_chain
 from optcal.kinematics.forward_kinematics import fk_jacobian
 from optcal.results.calibrated_model import calibrated_urdf, offsets_csv

@@ -5,7 +5,7 @@ import pytest
 
 from optcal.files.measurement_file import PoseSet, read_poses
 from optcal.files.setup_file import load_setup, parse_setup
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
 from optcal.synthetic.monte_carlo import monte_carlo

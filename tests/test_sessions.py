@@ -13,8 +13,9 @@ from optcal.app.setup_loading import parse_setup
 from optcal.errors import IdentifiabilityError, SetupError
 from optcal.files.measurement_file import measurements_text, read_poses
 from optcal.identification.identifiability import analyse_identifiability, generic_rank
-from optcal.identification.identification_problem import build_problem
-from optcal.identification.sessions import concatenate_sessions, minimum_session_poses, pose_sessions
+from optcal.identification.problem_from_setup import build_problem
+from optcal.identification.session_rank import minimum_session_poses
+from optcal.identification.sessions import concatenate_sessions, pose_sessions
 from optcal.kinematics.rigid_motion import frame_error
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.simulation import Truth, parse_truth, simulate_measurements

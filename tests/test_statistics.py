@@ -9,7 +9,7 @@ import numpy as np
 
 from optcal.files.units import transform_to_xyz_rpy
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import frame_error
 from optcal.solvers import solve_lm
 from optcal.synthetic.simulation import Truth, simulate_measurements

@@ -10,7 +10,7 @@ from optcal.app.cli import main
 from optcal.app.summary import calibration_summary
 from optcal.files.measurement_file import write_measurements
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import exp_so3
 from optcal.reports.calibration_report import render_calibration_report
 from optcal.results.calibration_result import STD_KINDS

@@ -59,7 +59,7 @@ from optcal.errors import OptcalError, SetupError
 from optcal.files.input_file import read_input_text
 from optcal.files.measurement_format import DEFAULT_FORMAT, MeasurementFormat, parse_measurement_format
 from optcal.files.units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
-from optcal.identification.identification_problem import NoiseModel
+from optcal.identification.noise_model import NoiseModel
 from optcal.identification.parameters import (
     FRAME_COMPONENTS,
     GEOMETRY_LEVELS,

@@ -26,7 +26,7 @@ import numpy as np
 
 from optcal.errors import IdentifiabilityError
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.stacked_qr import is_large, stacked_r
+from optcal.identification.stacked_qr import is_large, r_factor, stacked_r
 from optcal.kinematics.forward_kinematics import fk, joint_axes
 from optcal.kinematics.rigid_motion import inverse_transform
 
@@ -115,13 +115,6 @@ def numerical_rank(J: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     return rank, s_full, Vt.T
 
 
-def _r_factor(A: np.ndarray) -> np.ndarray:
-    """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows)."""
-    if A.shape[0] <= A.shape[1]:
-        return A
-    return np.linalg.qr(A, mode="r")
-
-
 def _greedy_independent(A: np.ndarray, order) -> list[int]:
     chosen: list[int] = []
     for k in order:
@@ -175,13 +168,13 @@ def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifia
     if is_large(problem):  # accumulated over pose chunks: the same R, never the whole Jacobian
         J = stacked_r(problem, x, with_priors=False, with_residual=False)
     else:
-        J = _r_factor(problem.data_jacobian(x))
+        J = r_factor(problem.data_jacobian(x))
     rank, s, V = numerical_rank(J)
     null = V[:, rank:]
     identifiable = np.linalg.norm(null, axis=1) < 1e-6 if null.size else np.ones(n, bool)
 
     fixed = np.array([p.is_fixed for p in params])
-    A = _r_factor(np.vstack([J, problem.prior_jacobian()]))
+    A = r_factor(np.vstack([J, problem.prior_jacobian()]))
     order = [i for g in _GROUP_ORDER for i in params.group_indices(g) if not fixed[i]]
     chosen = _greedy_independent(A, order)
     estimated = np.zeros(n, bool)
@@ -274,7 +267,7 @@ def require_enough_poses(problem: IdentificationProblem, ident: Identifiability,
     comp = problem.parameters.group_indices("compliance")
     if comp.size:  # the loads' directions are judged (and named) separately: the rigid model's rank
         rigid = np.setdiff1d(np.arange(problem.n_parameters), comp)
-        rank = numerical_rank(_r_factor(problem.data_jacobian(problem.zero())[:, rigid]))[0]
+        rank = numerical_rank(r_factor(problem.data_jacobian(problem.zero())[:, rigid]))[0]
     if rank < generic_rank or problem.n_poses < needed:
         raise IdentifiabilityError(
             f"too few poses: {problem.n_poses} pose(s) determine {rank} of the {generic_rank} "
@@ -301,4 +294,4 @@ def generic_rank(problem: IdentificationProblem, seed: int = 0) -> int:
         session_index=np.arange(n_poses) % problem.n_sessions if problem.session_names else None,
     )
     rigid = np.setdiff1d(np.arange(problem.n_parameters), problem.parameters.group_indices("compliance"))
-    return numerical_rank(_r_factor(design.data_jacobian(design.zero())[:, rigid]))[0]
+    return numerical_rank(r_factor(design.data_jacobian(design.zero())[:, rigid]))[0]

@@ -33,64 +33,31 @@ the offsets and geometry; each session ``s`` has its own base error
 pose i of session s(i) uses ``T_world_base0[s] · E(base.<s>)``. With one
 session the names stay ``base.*`` / ``tool.*``.
 
-Built once by :func:`build_problem`; the calibration solvers, the planner and
+Built once by :func:`~optcal.identification.problem_from_setup.build_problem`; the calibration solvers, the planner and
 the scorer all use the same object. Without measurements (a pose list being
 planned) the residuals are zero and only the Jacobian is meaningful.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
+import inspect
 
 import numpy as np
 
 from optcal.errors import ArgumentError
-from optcal.identification.parameters import FRAME_COMPONENTS, ParameterRegistry
+from optcal.identification.identification_jacobian import pose_jacobians
+from optcal.identification.noise_model import NoiseModel
+from optcal.identification.parameter_columns import parameter_columns
+from optcal.identification.parameters import ParameterRegistry
 from optcal.kinematics.chain import Chain
-from optcal.kinematics.forward_kinematics import fk, fk_jacobian, joint_frames
-from optcal.kinematics.rigid_motion import (
-    adjoint_inverse,
-    exp_so3,
-    frame_error,
-    inverse_transform,
-    log_so3,
-    right_jacobian_inv_so3,
-    right_jacobian_so3,
-    skew,
-)
-from optcal.statics.gravity_torque import gravity_torques, link_masses
+from optcal.kinematics.forward_kinematics import fk
+from optcal.kinematics.rigid_motion import frame_error, log_so3
+from optcal.statics.gravity_torque import gravity_torques
 from optcal.statics.joint_torque import joint_torques
 
-__all__ = ["POSE_BLOCK", "IdentificationProblem", "NoiseModel", "build_problem", "with_markers"]
+__all__ = ["POSE_BLOCK", "IdentificationProblem", "NoiseModel"]
 
 POSE_BLOCK = 20_000  # poses per block of the residual evaluation (bounded temporaries)
-
-
-@dataclass(frozen=True)
-class NoiseModel:
-    """Measurement noise, 1 sigma per axis.
-
-    Attributes:
-        sigma_position_m: [m] per position axis.
-        sigma_orientation_rad: [rad] per rotation-vector component.
-    """
-
-    sigma_position_m: float
-    sigma_orientation_rad: float
-
-    def perturb(self, T_world_tool: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Poses ``T_world_tool`` (..., 4, 4) moved by noise ``y`` (..., 6) or (..., 3) in sigma units.
-
-        Positions along the world axes (``+ sigma_position_m y[:3]``), rotations on the
-        right (``R Exp(sigma_orientation_rad y[3:])``): the convention of the residuals.
-        """
-        T = np.array(T_world_tool, dtype=float, copy=True)
-        y = np.asarray(y, dtype=float)
-        T[..., :3, 3] += self.sigma_position_m * y[..., :3]
-        if y.shape[-1] == 6:
-            T[..., :3, :3] = T[..., :3, :3] @ exp_so3(self.sigma_orientation_rad * y[..., 3:])
-        return T
 
 
 class IdentificationProblem:
@@ -158,23 +125,7 @@ class IdentificationProblem:
         n = self.q_rad.shape[0]
         self.pose_labels = tuple(str(i + 1) for i in range(n)) if not pose_labels else tuple(pose_labels)
         if len(self.pose_labels) != n:
-            raise ArgumentError("pose_labels must have one label per pose")
-        self._offset_idx = parameters.group_indices("offset")
-        self._offset_joints = np.array(
-            [chain.joint_names.index(parameters[i].joint) for i in self._offset_idx], dtype=int
-        )
-        self._geom_idx = parameters.group_indices("geom")
-        self._geom = []  # per geometry parameter: (joint index, local twist direction (6,) at zero error)
-        for i in self._geom_idx:
-            p = parameters[i]
-            k = chain.joint_names.index(p.joint)
-            twist = np.zeros(6)
-            if p.component == "length":
-                M = chain.placements[k]
-                twist[:3] = M[:3, :3].T @ (M[:3, 3] / np.linalg.norm(M[:3, 3]))
-            else:
-                twist["x y z rx ry rz".split().index(p.component)] = 1.0
-            self._geom.append((k, twist))
+            raise ArgumentError("pose_labels", "must have one label per pose")
         self.marker_labels = tuple(str(k) for k in marker_labels)
         K = len(self.marker_labels)
         self.marker_xyz0 = np.zeros((K, 3)) if marker_xyz0 is None else np.asarray(marker_xyz0, float)
@@ -182,52 +133,30 @@ class IdentificationProblem:
             None if p_markers_measured is None else np.asarray(p_markers_measured, float)
         )
         if K and self.p_markers_measured is not None and self.p_markers_measured.shape != (n, K, 3):
-            raise ValueError(f"p_markers_measured must have shape ({n}, {K}, 3)")
-        self._marker_idx = np.zeros((K, 3), dtype=int)
-        for k, label in enumerate(self.marker_labels):
-            self._marker_idx[k] = [parameters.index(f"marker.{label}.{c}") for c in "xyz"]
-        if parameters.group_indices("marker").size != 3 * K:
-            raise ValueError("the registry's marker parameters must match marker_labels")
-        self._comp_idx = parameters.group_indices("compliance")
-        self._comp_joints = np.array(
-            [chain.joint_names.index(parameters[i].joint) for i in self._comp_idx], dtype=int
-        )
+            raise ArgumentError("p_markers_measured", f"must have shape ({n}, {K}, 3)")
         self.wrench = None if wrench is None else np.asarray(wrench, dtype=float)
         if self.wrench is not None and self.wrench.shape != (n, 6):
             raise ArgumentError("wrench", f"must have shape ({n}, 6), got {self.wrench.shape}")
         self.wrench_frame = wrench_frame
         self.torque_point = None if torque_point is None else np.asarray(torque_point, dtype=float)
         self.link_masses = link_masses
-        self.tau_Nm = np.zeros((n, chain.n_joints))
         self.session_names = tuple(str(v) for v in session_names)
-        S = max(len(self.session_names), 1)
         self.session_index = (
             np.zeros(n, dtype=int) if session_index is None else np.asarray(session_index, dtype=int)
         )
+        S = self.n_sessions
         if self.session_index.shape != (n,) or (n and not 0 <= self.session_index.min() <= self.session_index.max() < S):
-            raise ArgumentError(f"session_index must have one session index in [0, {S}) per pose")
-        self._base_idx = self._frame_indices("base")
-        self._tool_idx = self._frame_indices("tool")
-        self._tool_session = self.session_index if len(self._tool_idx) > 1 else np.zeros(n, dtype=int)
+            raise ArgumentError("session_index", f"must hold one session index in [0, {S}) per pose")
+        self.columns = parameter_columns(chain, parameters, self.marker_labels, self.session_names)
+        """Where each parameter acts (:class:`~optcal.identification.parameter_columns.ParameterColumns`)."""
+        self.tool_session_index = self.session_index if self.tool_per_session else np.zeros(n, dtype=int)
+        """(N,) each pose's row of :attr:`columns` ``.tool`` (all 0 with one tool shared)."""
+        self.tau_Nm = np.zeros((n, chain.n_joints))
         if (self.wrench is not None and np.any(self.wrench)) or link_masses is not None:
             self.tau_Nm = self.applied_torques(self.zero() if torque_point is None else self.torque_point)
         ps = parameters.prior_std()
         self.prior_index = np.flatnonzero(np.isfinite(ps) & (np.nan_to_num(ps) > 0))
         self.prior_std = ps[self.prior_index]
-
-    def _frame_indices(self, group: str) -> np.ndarray:
-        """(1 or S, 6) registry indices of a frame group, one row per session that has its own."""
-        reg = self.parameters
-        idx = reg.group_indices(group)
-        sessions = list(dict.fromkeys(reg[i].session for i in idx))
-        if sessions == [""] and len(idx) == 6:
-            return idx[None, :]
-        if self.session_names and sessions == list(self.session_names) and len(idx) == 6 * len(sessions):
-            return np.array([[reg.index(f"{group}.{s}.{c}") for c in FRAME_COMPONENTS] for s in sessions])
-        raise ArgumentError(
-            f"the registry needs the six {group} parameters, once or once per session "
-            f"({', '.join(self.session_names) or 'one session'})"
-        )
 
     @property
     def n_sessions(self) -> int:
@@ -236,12 +165,13 @@ class IdentificationProblem:
 
     @property
     def tool_per_session(self) -> bool:
-        return len(self._tool_idx) > 1
+        """Whether each session has its own tool frame (``tool.<session>.*``)."""
+        return len(self.columns.tool) > 1
 
     def session_nominal(self, group: str) -> np.ndarray:
         """Nominal frames (S or 1, 4, 4) of ``"base"`` or ``"tool"``, one per row of its parameters."""
         T0 = self.T_world_base0 if group == "base" else self.T_foot_tool0
-        rows = len(self._base_idx if group == "base" else self._tool_idx)
+        rows = len(self.columns.base if group == "base" else self.columns.tool)
         return np.broadcast_to(T0, (rows, 4, 4)) if T0.ndim == 2 else T0
 
     # ----------------------------------------------------------------- sizes
@@ -280,7 +210,7 @@ class IdentificationProblem:
 
     def marker_xyz(self, x) -> np.ndarray:
         """Marker positions in the tool frame (K, 3) [m] at parameters ``x``."""
-        return self.marker_xyz0 + np.asarray(x, dtype=float)[self._marker_idx]
+        return self.marker_xyz0 + np.asarray(x, dtype=float)[self.columns.markers]
 
     def predict_markers(self, x) -> np.ndarray:
         """Model marker positions in the world frame (N, K, 3) [m] at parameters ``x``."""
@@ -297,9 +227,10 @@ class IdentificationProblem:
         ``q + dq``, the configuration the torques are evaluated at)."""
         x = np.asarray(x, dtype=float)
         t = self.q_rad.copy()
-        t[:, self._offset_joints] += x[self._offset_idx]
-        if deflected and self._comp_idx.size:
-            t[:, self._comp_joints] += self.tau_Nm[:, self._comp_joints] * x[self._comp_idx]
+        cols = self.columns
+        t[:, cols.offset_joints] += x[cols.offset]
+        if deflected and cols.compliance.size:
+            t[:, cols.compliance_joints] += self.tau_Nm[:, cols.compliance_joints] * x[cols.compliance]
         return t
 
     @property
@@ -330,29 +261,15 @@ class IdentificationProblem:
         """Joint deflections ``C·tau`` (N, n_joints) [rad; m for a prismatic joint] at ``x``."""
         return self.joint_angles(x) - self.joint_angles(x, deflected=False)
 
-    def _joint_errors(self, x) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """Joint index -> (rho, phi) of its placement error at ``x``."""
-        errors: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        for i, (k, twist) in zip(self._geom_idx, self._geom, strict=True):
-            rho, phi = errors.setdefault(k, (np.zeros(3), np.zeros(3)))
-            rho += twist[:3] * x[i]
-            phi += twist[3:] * x[i]
-        return errors
-
     def chain_at(self, x) -> Chain:
         """The chain with the geometry errors of ``x`` folded into its joint placements."""
-        if not self._geom_idx.size:
-            return self.chain
-        placements = self.chain.placements.copy()
-        for k, (rho, phi) in self._joint_errors(np.asarray(x, dtype=float)).items():
-            placements[k] = placements[k] @ frame_error(rho, phi)
-        return dataclasses.replace(self.chain, placements=placements)
+        return self.columns.chain_at(self.chain, x)
 
     def session_frames(self, x) -> tuple[np.ndarray, np.ndarray]:
         """``(T_world_base (S, 4, 4), T_foot_tool (S or 1, 4, 4))`` at parameters ``x``, per session."""
         x = np.asarray(x, dtype=float)
         out = []
-        for group, idx in (("base", self._base_idx), ("tool", self._tool_idx)):
+        for group, idx in (("base", self.columns.base), ("tool", self.columns.tool)):
             T0 = self.session_nominal(group)
             out.append(np.stack([T0[s] @ frame_error(x[row[:3]], x[row[3:]]) for s, row in enumerate(idx)]))
         return out[0], out[1]
@@ -373,7 +290,7 @@ class IdentificationProblem:
         T_wb, T_ft = self.session_frames(x)
         return (
             T_wb[0] if len(T_wb) == 1 else T_wb[self.session_index],
-            T_ft[0] if len(T_ft) == 1 else T_ft[self._tool_session],
+            T_ft[0] if len(T_ft) == 1 else T_ft[self.tool_session_index],
         )
 
     def predict(self, x) -> np.ndarray:
@@ -381,7 +298,8 @@ class IdentificationProblem:
         T_wb, T_ft = self.pose_frames(x)
         return T_wb @ fk(self.chain_at(x), self.joint_angles(x), self.backend) @ T_ft
 
-    def _measured(self, T_model: np.ndarray) -> np.ndarray:
+    def measured_poses(self, T_model: np.ndarray) -> np.ndarray:
+        """The measured tool poses (N, 4, 4); for a plan (none measured) ``T_model`` itself."""
         return T_model if self.T_world_tool_measured is None else self.T_world_tool_measured
 
     def _stack(self, r_pos: np.ndarray, r_ori: np.ndarray) -> np.ndarray:
@@ -401,7 +319,7 @@ class IdentificationProblem:
             parts = [self.pose_block(a, a + POSE_BLOCK).pose_errors(x) for a in blocks]
             return np.concatenate([p for p, _ in parts]), np.concatenate([o for _, o in parts])
         T = self.predict(x)
-        T_meas = self._measured(T)
+        T_meas = self.measured_poses(T)
         if self.n_markers:
             p = T[:, None, :3, 3] + np.einsum("nij,kj->nki", T[:, :3, :3], self.marker_xyz(x))
             meas = p if self.p_markers_measured is None else self.p_markers_measured
@@ -418,72 +336,9 @@ class IdentificationProblem:
         return self._stack(e_pos / self.noise.sigma_position_m, e_ori / self.noise.sigma_orientation_rad)
 
     def pose_jacobians(self, x) -> np.ndarray:
-        """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI]."""
-        x = np.asarray(x, dtype=float)
-        N, n = self.n_poses, self.n_parameters
-        T_wb, T_ft = self.pose_frames(x)
-        chain = self.chain_at(x)
-        t = self.joint_angles(x)
-        T_bf, J_tip = fk_jacobian(chain, t, self.backend)
-        T_bt = T_bf @ T_ft  # base (corrected) -> tool
-        T = T_wb @ T_bt
-        # Local twists of the tool frame [v; w] per unit of each parameter: (N, 6, n).
-        xi = np.zeros((N, 6, n))
-        xi[:, :, self._offset_idx] = adjoint_inverse(T_ft) @ J_tip[:, :, self._offset_joints]
-        if self._comp_idx.size:  # d t_k / d c_k = tau_k: joint k's column times its torque
-            tau = self.tau_Nm[:, self._comp_joints]
-            xi[:, :, self._comp_idx] = (adjoint_inverse(T_ft) @ J_tip[:, :, self._comp_joints]) * tau[:, None, :]
-        if self._geom_idx.size:
-            # a placement error of joint k is a twist in joint k's frame (after M_k E_k):
-            # rho along Exp(phi)^T, phi through Jr(phi), as for the base and tool
-            F = joint_frames(chain, t)
-            Ad_tool_from_tip = adjoint_inverse(T_ft)
-            errors = self._joint_errors(x)
-            to_tool = {  # joint k frame -> tool, (N, 6, 6), once per joint
-                k: np.swapaxes(adjoint_inverse(inverse_transform(F[:, k]) @ T_bf), 1, 2) @ Ad_tool_from_tip.T
-                for k in errors
-            }
-            for i, (k, twist) in zip(self._geom_idx, self._geom, strict=True):
-                phi = errors[k][1]
-                local = np.concatenate([exp_so3(phi).T @ twist[:3], right_jacobian_so3(phi) @ twist[3:]])
-                xi[:, :, i] = local @ to_tool[k]
-        # each session's frame columns act on that session's poses only (zero elsewhere)
-        for s, idx in enumerate(self._tool_idx):
-            phi_t = x[idx[3:]]
-            if len(self._tool_idx) == 1:
-                xi[:, :3, idx[:3]] = exp_so3(phi_t).T
-                xi[:, 3:, idx[3:]] = right_jacobian_so3(phi_t)
-            else:
-                rows = np.flatnonzero(self._tool_session == s)
-                xi[np.ix_(rows, np.arange(3), idx[:3])] = exp_so3(phi_t).T
-                xi[np.ix_(rows, np.arange(3, 6), idx[3:])] = right_jacobian_so3(phi_t)
-        Ad_bt = adjoint_inverse(T_bt)
-        for s, idx in enumerate(self._base_idx):
-            phi_b = x[idx[3:]]
-            xi_base = np.zeros((6, 6))
-            xi_base[:3, :3] = exp_so3(phi_b).T
-            xi_base[3:, 3:] = right_jacobian_so3(phi_b)
-            if len(self._base_idx) == 1:
-                xi[:, :, idx] = Ad_bt @ xi_base
-            else:
-                rows = np.flatnonzero(self.session_index == s)
-                xi[np.ix_(rows, np.arange(6), idx)] = Ad_bt[rows] @ xi_base
-        if self.n_markers:
-            # marker k at m_k in the tool frame moves by v + w x m_k per tool twist [v; w]
-            m = self.marker_xyz(x)
-            local = xi[:, None, :3, :] - np.einsum("kij,njp->nkip", skew(m), xi[:, 3:, :])
-            local[:, np.arange(self.n_markers)[:, None], np.arange(3)[None, :], self._marker_idx] += 1.0
-            J_pos = np.einsum("nij,nkjp->nkip", T[:, :3, :3], local)
-            J_pos *= self.marker_seen[:, :, None, None]
-            J_pos = J_pos.reshape(N, 3 * self.n_markers, n) / self.noise.sigma_position_m
-        else:
-            J_pos = T[:, :3, :3] @ xi[:, :3, :] / self.noise.sigma_position_m
-        if not self.use_orientation:
-            return J_pos
-        T_meas = self._measured(T)
-        e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
-        J_ori = right_jacobian_inv_so3(e_ori) @ xi[:, 3:, :] / self.noise.sigma_orientation_rad
-        return np.concatenate([J_pos, J_ori], axis=1)
+        """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI]
+        (:mod:`optcal.identification.identification_jacobian`)."""
+        return pose_jacobians(self, x)
 
     def data_jacobian(self, x) -> np.ndarray:
         """Weighted data Jacobian (N * rows_per_pose, n), rows as :meth:`data_residual`."""
@@ -519,27 +374,8 @@ class IdentificationProblem:
 
     def replace(self, **changes) -> IdentificationProblem:
         """A copy with some constructor arguments changed (e.g. ``T_world_tool_measured=None``)."""
-        kw = {
-            "chain": self.chain,
-            "parameters": self.parameters,
-            "q_rad": self.q_rad,
-            "T_world_base0": self.T_world_base0,
-            "T_foot_tool0": self.T_foot_tool0,
-            "noise": self.noise,
-            "T_world_tool_measured": self.T_world_tool_measured,
-            "use_orientation": self.use_orientation,
-            "backend": self.backend,
-            "pose_labels": self.pose_labels,
-            "marker_labels": self.marker_labels,
-            "marker_xyz0": self.marker_xyz0,
-            "p_markers_measured": self.p_markers_measured,
-            "session_names": self.session_names,
-            "session_index": self.session_index if self.session_names else None,
-            "wrench": self.wrench,
-            "wrench_frame": self.wrench_frame,
-            "torque_point": self.torque_point,
-            "link_masses": self.link_masses,
-        }
+        kw = {name: getattr(self, name) for name in _ARGUMENTS}
+        kw["session_index"] = self.session_index if self.session_names else None
         kw.update(changes)
         if "q_rad" in changes and "wrench" not in changes and self.wrench is not None:
             if np.shape(changes["q_rad"])[0] != self.n_poses:  # other poses: the loads were this set's
@@ -557,10 +393,7 @@ class IdentificationProblem:
         idx = pose_index if isinstance(pose_index, slice) else np.asarray(pose_index)
         meas = None if self.T_world_tool_measured is None else self.T_world_tool_measured[idx]
         markers = None if self.p_markers_measured is None else self.p_markers_measured[idx]
-        if isinstance(idx, slice):
-            labels = self.pose_labels[idx]
-        else:
-            labels = tuple(np.asarray(self.pose_labels, dtype=object)[idx])
+        labels = self.pose_labels[idx] if isinstance(idx, slice) else tuple(np.asarray(self.pose_labels, dtype=object)[idx])
         return self.replace(
             q_rad=self.q_rad[idx],
             T_world_tool_measured=meas,
@@ -574,71 +407,5 @@ class IdentificationProblem:
         """The same problem on the consecutive poses ``start:stop`` (views of the arrays, no copies)."""
         return self.subset(slice(start, stop))
 
-    def with_frames(self, T_world_base0, T_foot_tool0) -> IdentificationProblem:
-        """The same problem re-anchored on other nominal frames."""
-        return self.replace(T_world_base0=T_world_base0, T_foot_tool0=T_foot_tool0)
 
-    def with_parameters(self, parameters: ParameterRegistry) -> IdentificationProblem:
-        """The same poses with another parameter registry (other priors or geometry)."""
-        return self.replace(parameters=parameters)
-
-
-def build_problem(setup, poses, backend: str = "numpy") -> IdentificationProblem:
-    """Build the identification problem of a :class:`~optcal.files.setup_file.Setup` and a pose set.
-
-    ``poses`` is a :class:`~optcal.files.measurement_file.PoseSet` (with or without
-    measurements). Orientation rows are used when the poses carry measured
-    orientations, or for a plan when the setup's noise model has them.
-    """
-    from optcal.errors import SetupError
-
-    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        missing = "[base]" if setup.base.T_nominal is None else "[tool]"
-        raise SetupError(f"{setup.path}: {missing} nominal frame is required (xyz_m, rpy_rad)")
-    use_orientation = poses.has_orientation if poses.T_world_tool is not None else True
-    registry = setup.parameters
-    markers = tuple(getattr(poses, "marker_labels", ()) or ())
-    given = getattr(setup, "marker_xyz_m", {}) or {}
-    marker_xyz0 = np.array([given.get(k, np.zeros(3)) for k in markers]).reshape(len(markers), 3)
-    if markers and not registry.group_indices("marker").size:
-        registry = with_markers(registry, markers)
-        std = getattr(setup, "marker_prior_std_m", None)
-        if std is not None:
-            registry = registry.with_priors(
-                {f"marker.{k}.{c}": std for k in markers if k in given for c in "xyz"}
-            )
-    from optcal.identification.sessions import pose_sessions, session_registry
-
-    names, index = pose_sessions(poses)
-    if names:
-        registry = session_registry(registry, names, getattr(setup, "tool_per_session", False))
-    return IdentificationProblem(
-        setup.chain,
-        registry,
-        poses.q_rad,
-        setup.base.T_nominal,
-        setup.tool.T_nominal,
-        setup.noise,
-        poses.T_world_tool,
-        use_orientation=use_orientation,
-        backend=backend,
-        pose_labels=poses.labels,
-        marker_labels=markers,
-        marker_xyz0=marker_xyz0,
-        p_markers_measured=getattr(poses, "p_markers_m", None),
-        session_names=names,
-        session_index=index,
-        wrench=getattr(poses, "wrench", None),
-        wrench_frame=setup.measurements.wrench_frame,
-        link_masses=link_masses(setup.chain) if getattr(setup, "gravity", False) else None,
-    )
-
-
-def with_markers(parameters: ParameterRegistry, marker_labels) -> ParameterRegistry:
-    """The registry plus ``marker.<k>.x/y/z`` (free) for each marker label."""
-    from optcal.identification.parameters import Parameter
-
-    extra = [
-        Parameter(f"marker.{k}.{c}", "marker", "length", component=c) for k in marker_labels for c in "xyz"
-    ]
-    return ParameterRegistry([*parameters, *extra])
+_ARGUMENTS = tuple(inspect.signature(IdentificationProblem).parameters)  # what replace() copies

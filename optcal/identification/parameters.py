@@ -21,7 +21,7 @@ import numpy as np
 
 from optcal.errors import ArgumentError
 
-__all__ = ["FRAME_COMPONENTS", "Parameter", "ParameterRegistry", "default_registry"]
+__all__ = ["FRAME_COMPONENTS", "Parameter", "ParameterRegistry", "default_registry", "with_markers"]
 
 FRAME_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
 GEOMETRY_LEVELS = ("offsets", "lengths", "full")
@@ -191,3 +191,11 @@ def default_registry(
             for j, slide in zip(joint_names, slides, strict=True)
         ]
     return ParameterRegistry(params)
+
+
+def with_markers(parameters: ParameterRegistry, marker_labels) -> ParameterRegistry:
+    """The registry plus ``marker.<k>.x/y/z`` (free) for each marker label."""
+    extra = [
+        Parameter(f"marker.{k}.{c}", "marker", "length", component=c) for k in marker_labels for c in "xyz"
+    ]
+    return ParameterRegistry([*parameters, *extra])

@@ -16,7 +16,8 @@ Datum with several bases: ``T_base_s · Rz(dq1)`` is another base for every
 session at once, so ``offset.q1`` is absorbed by the bases' rotations about
 the q1 axis jointly (still one direction, one convention: held at 0, every
 base absorbs it); ``offset.q6`` likewise by the tool (by each tool with
-``tool_per_session``). The rank is that of one session plus 6 per extra base.
+``tool_per_session``). The rank is that of one session plus 6 per extra base
+(:mod:`optcal.identification.session_rank`: how many poses a session needs).
 """
 
 from __future__ import annotations
@@ -26,18 +27,10 @@ import re
 
 import numpy as np
 
-from optcal.errors import DataError, IdentifiabilityError
-from optcal.identification.identification_problem import IdentificationProblem
+from optcal.errors import DataError
 from optcal.identification.parameters import FRAME_COMPONENTS, Parameter, ParameterRegistry
 
-__all__ = [
-    "SESSION_COLUMN",
-    "concatenate_sessions",
-    "minimum_session_poses",
-    "pose_sessions",
-    "require_session_poses",
-    "session_registry",
-]
+__all__ = ["SESSION_COLUMN", "concatenate_sessions", "pose_sessions", "session_registry"]
 
 SESSION_COLUMN = "session"
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -82,62 +75,6 @@ def session_registry(registry: ParameterRegistry, names, tool_per_session: bool 
                 src = registry[registry.index(f"{p.group}.{comp}")]
                 out.append(dataclasses.replace(src, name=f"{p.group}.{s}.{comp}", component=comp, session=s))
     return ParameterRegistry(out)
-
-
-def minimum_session_poses(problem: IdentificationProblem, seed: int = 0) -> int:
-    """The fewest poses one session needs for its own frames to be determined (the others
-    measured well): the smallest m for which m random poses in one session (24 in each other)
-    reach the rank of a rich design, found numerically on the problem's model."""
-    from optcal.identification.identifiability import _r_factor, numerical_rank
-
-    if problem.n_sessions < 2:
-        return 1
-    rng = np.random.default_rng(seed)
-    c = problem.chain
-    rich = 24
-
-    def rank(m: int) -> int:
-        counts = [m] + [rich] * (problem.n_sessions - 1)
-        index = np.repeat(np.arange(problem.n_sessions), counts)
-        q = rng.uniform(c.lower_rad, c.upper_rad, size=(index.size, c.n_joints))
-        design = problem.replace(
-            q_rad=q, T_world_tool_measured=None, p_markers_measured=None, pose_labels=None, session_index=index
-        )
-        return numerical_rank(_r_factor(design.data_jacobian(design.zero())))[0]
-
-    full = rank(rich)
-    for m in range(1, rich):
-        if rank(m) == full:
-            return m
-    return rich
-
-
-def require_session_poses(problem: IdentificationProblem, identifiability=None) -> None:
-    """Raise :class:`~optcal.errors.IdentifiabilityError` naming a session that has fewer poses
-    than its base frame needs, or whose poses leave its frame undetermined."""
-    if problem.n_sessions < 2:
-        return
-    minimum = minimum_session_poses(problem)
-    counts = np.bincount(problem.session_index, minlength=problem.n_sessions)
-    data = "full-pose" if problem.use_orientation else "position-only"
-    frames = "base and tool frames" if problem.tool_per_session else "base frame"
-    for s, name in enumerate(problem.session_names):
-        if counts[s] < minimum:
-            raise IdentifiabilityError(
-                f"session '{name}' has {counts[s]} pose(s); its {frames} need at least {minimum} "
-                f"({data} data): measure more poses in session {name} or remove its rows"
-            )
-    if identifiability is None:
-        return
-    reg = problem.parameters
-    for name in problem.session_names:
-        own = [i for i, p in enumerate(reg) if p.session == name and not p.is_fixed]
-        bad = [reg[i].name for i in own if identifiability.determined_by[i] == "convention"]
-        if bad:
-            raise IdentifiabilityError(
-                f"session '{name}': its poses do not determine {', '.join(bad)}; measure at least "
-                f"{minimum} poses spread over the joint ranges in session {name}"
-            )
 
 
 def concatenate_sessions(pose_sets) -> object:

@@ -24,7 +24,7 @@ import numpy as np
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.outliers import loss_weights
 
-__all__ = ["CHUNK_POSES", "DENSE_MAX_ROWS", "is_large", "pose_chunks", "stacked_r"]
+__all__ = ["CHUNK_POSES", "DENSE_MAX_ROWS", "is_large", "pose_chunks", "r_factor", "stacked_r"]
 
 CHUNK_POSES = 20_000  # poses per chunk: 20000 x 6 rows x 19 columns x 8 B = 18 MB per block
 # Above this many data rows (10000 full poses) the lm solver, its covariance and the
@@ -48,7 +48,9 @@ def pose_chunks(
         yield problem.pose_block(a, a + chunk_poses)
 
 
-def _triangular(A: np.ndarray) -> np.ndarray:
+def r_factor(A: np.ndarray) -> np.ndarray:
+    """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows);
+    ``A`` itself when it has no more rows than columns."""
     return np.linalg.qr(A, mode="r") if A.shape[0] > A.shape[1] else A
 
 
@@ -90,11 +92,11 @@ def stacked_r(
             block = np.column_stack([J, r * w]) if with_residual else J
         else:
             block = J
-        R = _triangular(np.vstack([R, block]))
+        R = r_factor(np.vstack([R, block]))
     if with_priors and problem.prior_index.size:
         P = problem.prior_jacobian()[:, cols]
         block = np.column_stack([P, problem.prior_residual(x)]) if with_residual else P
-        R = _triangular(np.vstack([R, block]))
+        R = r_factor(np.vstack([R, block]))
     if R.shape[0] < width:
         R = np.vstack([R, np.zeros((width - R.shape[0], width))])
     return R

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from optcal.identification.identification_problem import IdentificationProblem, NoiseModel
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.noise_model import NoiseModel
 
 __all__ = ["MAD_TO_SIGMA", "METHOD", "robust_noise"]
 

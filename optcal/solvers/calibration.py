@@ -18,9 +18,10 @@ from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.excitation import excitation_warnings
 from optcal.identification.identifiability import analyse_identifiability, generic_rank, require_enough_poses
-from optcal.identification.identification_problem import build_problem
 from optcal.identification.initialisation import initial_frames
-from optcal.identification.sessions import pose_sessions, require_session_poses
+from optcal.identification.problem_from_setup import build_problem
+from optcal.identification.session_rank import require_session_poses
+from optcal.identification.sessions import pose_sessions
 from optcal.kinematics.markers import marker_start, most_seen_marker
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.noise_estimate import METHOD as NOISE_METHOD

@@ -256,7 +256,7 @@ def plan_session_loads(
     ``test_poses`` (a :class:`~optcal.files.measurement_file.PoseSet` with a wrench, in the axes of
     ``[measurements] wrench_frame``) by the test-pose criterion G instead."""
     from optcal.files.measurement_file import PoseSet
-    from optcal.identification.identification_problem import build_problem
+    from optcal.identification.problem_from_setup import build_problem
 
     q = np.asarray(q_rad, dtype=float)
     W = candidate_wrenches(settings.wrench_N or 0.0, settings.wrench_Nm or 0.0)

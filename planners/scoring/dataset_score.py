@@ -24,7 +24,7 @@ from optcal.errors import ArgumentError, IdentifiabilityError
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation, design_information
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.design.design_bound import d_efficiency
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_settings import plan_settings

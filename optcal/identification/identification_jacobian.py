@@ -1,0 +1,122 @@
+"""The identification Jacobian: each pose's noise-weighted residual rows on every parameter.
+
+For pose i the tool frame moves by a local twist ``xi = [v; w]`` (tool axes) per unit of
+each parameter: an offset or a compliance turns its joint (the compliance by the joint's
+torque), a geometry error moves its joint's placement, a base or tool error its frame
+(``rho`` along ``Exp(phi)^T``, ``phi`` through ``Jr(phi)``), each session's frames acting
+on that session's poses only. A marker k at ``m_k`` in the tool frame moves by
+``v + w x m_k`` plus its own error. Position rows are those twists in the world frame over
+``sigma_position``; orientation rows ``Jr^-1(e) w / sigma_orientation`` at the pose's
+orientation error ``e`` (DOMAIN.md, the residuals of
+:mod:`optcal.identification.identification_problem`).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from optcal.kinematics.forward_kinematics import fk_jacobian, joint_frames
+from optcal.kinematics.rigid_motion import (
+    adjoint_inverse,
+    exp_so3,
+    inverse_transform,
+    log_so3,
+    right_jacobian_inv_so3,
+    right_jacobian_so3,
+    skew,
+)
+
+if TYPE_CHECKING:  # the type only: the problem's methods call this module
+    from optcal.identification.identification_problem import IdentificationProblem
+
+__all__ = ["pose_jacobians"]
+
+
+def _geometry_twists(problem: IdentificationProblem, x: np.ndarray, chain, t, T_bf, T_ft, xi) -> None:
+    """Fill ``xi``'s geometry columns: a placement error of joint k is a twist in joint k's
+    frame (after ``M_k E_k``), carried to the tool."""
+    cols = problem.columns
+    F = joint_frames(chain, t)
+    Ad_tool_from_tip = adjoint_inverse(T_ft)
+    errors = cols.joint_errors(x)
+    to_tool = {  # joint k frame -> tool, (N, 6, 6), once per joint
+        k: np.swapaxes(adjoint_inverse(inverse_transform(F[:, k]) @ T_bf), 1, 2) @ Ad_tool_from_tip.T
+        for k in errors
+    }
+    for i, k, twist in zip(cols.geometry, cols.geometry_joints, cols.geometry_twists, strict=True):
+        phi = errors[int(k)][1]
+        local = np.concatenate([exp_so3(phi).T @ twist[:3], right_jacobian_so3(phi) @ twist[3:]])
+        xi[:, :, i] = local @ to_tool[int(k)]
+
+
+def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt, xi) -> None:
+    """Fill ``xi``'s base and tool columns, each session's on that session's poses only."""
+    cols = problem.columns
+    for s, idx in enumerate(cols.tool):
+        phi_t = x[idx[3:]]
+        if len(cols.tool) == 1:
+            xi[:, :3, idx[:3]] = exp_so3(phi_t).T
+            xi[:, 3:, idx[3:]] = right_jacobian_so3(phi_t)
+        else:
+            rows = np.flatnonzero(problem.tool_session_index == s)
+            xi[np.ix_(rows, np.arange(3), idx[:3])] = exp_so3(phi_t).T
+            xi[np.ix_(rows, np.arange(3, 6), idx[3:])] = right_jacobian_so3(phi_t)
+    Ad_bt = adjoint_inverse(T_bt)
+    for s, idx in enumerate(cols.base):
+        phi_b = x[idx[3:]]
+        xi_base = np.zeros((6, 6))
+        xi_base[:3, :3] = exp_so3(phi_b).T
+        xi_base[3:, 3:] = right_jacobian_so3(phi_b)
+        if len(cols.base) == 1:
+            xi[:, :, idx] = Ad_bt @ xi_base
+        else:
+            rows = np.flatnonzero(problem.session_index == s)
+            xi[np.ix_(rows, np.arange(6), idx)] = Ad_bt[rows] @ xi_base
+
+
+def _tool_twists(problem: IdentificationProblem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(xi (N, 6, n), T_world_tool (N, 4, 4))``: the local twists of the tool frame ``[v; w]``
+    per unit of each parameter, and the model poses at ``x``."""
+    cols = problem.columns
+    N, n = problem.n_poses, problem.n_parameters
+    T_wb, T_ft = problem.pose_frames(x)
+    t = problem.joint_angles(x)
+    chain = problem.chain_at(x)
+    T_bf, J_tip = fk_jacobian(chain, t, problem.backend)
+    T_bt = T_bf @ T_ft  # base (corrected) -> tool
+    xi = np.zeros((N, 6, n))
+    xi[:, :, cols.offset] = adjoint_inverse(T_ft) @ J_tip[:, :, cols.offset_joints]
+    if cols.compliance.size:  # d t_k / d c_k = tau_k: joint k's column times its torque
+        tau = problem.tau_Nm[:, cols.compliance_joints]
+        xi[:, :, cols.compliance] = (adjoint_inverse(T_ft) @ J_tip[:, :, cols.compliance_joints]) * tau[:, None, :]
+    if cols.geometry.size:
+        _geometry_twists(problem, x, chain, t, T_bf, T_ft, xi)
+    _frame_twists(problem, x, T_bt, xi)
+    return xi, T_wb @ T_bt
+
+
+def pose_jacobians(problem: IdentificationProblem, x) -> np.ndarray:
+    """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI] at parameters ``x``,
+    rows as :meth:`~optcal.identification.identification_problem.IdentificationProblem.data_residual`."""
+    x = np.asarray(x, dtype=float)
+    N, n = problem.n_poses, problem.n_parameters
+    xi, T = _tool_twists(problem, x)
+    sigma_p = problem.noise.sigma_position_m
+    if problem.n_markers:
+        # marker k at m_k in the tool frame moves by v + w x m_k per tool twist [v; w]
+        m = problem.marker_xyz(x)
+        local = xi[:, None, :3, :] - np.einsum("kij,njp->nkip", skew(m), xi[:, 3:, :])
+        local[:, np.arange(problem.n_markers)[:, None], np.arange(3)[None, :], problem.columns.markers] += 1.0
+        J_pos = np.einsum("nij,nkjp->nkip", T[:, :3, :3], local)
+        J_pos *= problem.marker_seen[:, :, None, None]
+        J_pos = J_pos.reshape(N, 3 * problem.n_markers, n) / sigma_p
+    else:
+        J_pos = T[:, :3, :3] @ xi[:, :3, :] / sigma_p
+    if not problem.use_orientation:
+        return J_pos
+    T_meas = problem.measured_poses(T)
+    e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
+    J_ori = right_jacobian_inv_so3(e_ori) @ xi[:, 3:, :] / problem.noise.sigma_orientation_rad
+    return np.concatenate([J_pos, J_ori], axis=1)
