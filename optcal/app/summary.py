@@ -10,9 +10,10 @@ import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.parameters import FRAME_COMPONENTS
-from optcal.results.calibration_result import STD_KINDS, CalibrationResult, ResidualStats
+from optcal.results.calibration_result import STD_KINDS, CalibrationResult
 from optcal.results.compliance_result import compliance_lines
 from optcal.results.noise_check import CHI2_HIGH
+from optcal.results.residual_stats import ResidualStats
 from optcal.solvers.two_step_valley import valley_note
 
 __all__ = ["calibration_summary", "comparison_summary", "holdout_summary", "plan_summary", "score_summary"]

@@ -17,19 +17,13 @@ from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.results.joint_compliance import compliance_section
 from optcal.results.noise_check import NoiseCheck, noise_check
 from optcal.results.outliers import ROBUST_SCALE, OutlierReport
+from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
+from optcal.results.solver_report import SolverReport
 
-__all__ = [
-    "JSON_MAX_POSES",
-    "POSE_RESIDUALS_FILE",
-    "SCHEMA",
-    "STD_KINDS",
-    "CalibrationResult",
-    "ResidualStats",
-    "SolverReport",
-    "residual_stats",
-]
+__all__ = ["JSON_MAX_POSES", "POSE_RESIDUALS_FILE", "SCHEMA", "STD_KINDS", "CalibrationResult"]
 
 SCHEMA = "optcal.calibration/2"
 # Per-pose arrays (residuals after, outlier statistics) go into the JSON up to this many
@@ -48,76 +42,6 @@ STD_KINDS = {
     "interval; not the joint problem's)",
     "none": "no stds: the solver did not reach a fixed point",
 }
-
-
-@dataclass(frozen=True)
-class ResidualStats:
-    """Per-pose residual norms: position [mm] and orientation angle [deg].
-
-    Attributes:
-        position_mm: (N,) ``|p_model - p_measured|``.
-        orientation_deg: (N,) angle of ``R_measured^T R_model``, or None (position-only).
-    """
-
-    position_mm: np.ndarray
-    orientation_deg: np.ndarray | None
-
-    @staticmethod
-    def _summary(v: np.ndarray) -> dict:
-        return {"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max())}
-
-    def to_json(self) -> dict:
-        out = {"position_mm": self._summary(self.position_mm)}
-        out["orientation_deg"] = None if self.orientation_deg is None else self._summary(self.orientation_deg)
-        return out
-
-
-def residual_stats(problem: IdentificationProblem, x) -> ResidualStats:
-    """Residual norms of ``problem`` at parameters ``x``.
-
-    With several markers a pose's position residual is the rms over its measured
-    markers of ``|p_model - p_measured|``.
-    """
-    e_pos, e_ori = problem.pose_errors(x)
-    seen = problem.marker_seen.sum(axis=1)
-    pos = m_to_mm(np.sqrt(np.sum(e_pos**2, axis=1) / seen))
-    ori = rad_to_deg(np.linalg.norm(e_ori, axis=1)) if problem.use_orientation else None
-    return ResidualStats(pos, ori)
-
-
-@dataclass(frozen=True)
-class SolverReport:
-    """How the solver ended. ``converged`` is checked, never assumed.
-
-    Attributes:
-        converged: solver status OK and a final Gauss-Newton step below
-            ``1e-3`` of every parameter's std.
-        status: the backend's status code; message: its words.
-        n_evaluations: residual evaluations; n_jacobians: Jacobian evaluations.
-        final_step_over_std: max over parameters of |GN step at the solution| / std.
-        optimality: infinity norm of the gradient at the solution.
-    """
-
-    method: str
-    converged: bool
-    status: int
-    message: str
-    n_evaluations: int
-    n_jacobians: int
-    final_step_over_std: float
-    optimality: float
-    iterations: int | None = None
-
-    def to_json(self) -> dict:
-        return {
-            "status": self.status,
-            "message": self.message,
-            "n_evaluations": self.n_evaluations,
-            "n_jacobians": self.n_jacobians,
-            "iterations": self.iterations,
-            "final_step_over_std": self.final_step_over_std,
-            "optimality": self.optimality,
-        }
 
 
 @dataclass(frozen=True)
@@ -325,8 +249,8 @@ class CalibrationResult:
             "determined_by": [self.identifiability.determined_by[i] for i in idx],
         }
 
-    def to_json(self) -> dict:
-        """The ``optcal.calibration/2`` document (lengths in mm, angles in deg)."""
+    def _estimates_json(self) -> tuple[dict, dict]:
+        """``(offsets, parameters)`` of the JSON: each offset and each parameter in display units."""
         reg = self.problem.parameters
         ident = self.identifiability
         offsets = {}
@@ -349,8 +273,10 @@ class CalibrationResult:
                 "determined_by": ident.determined_by[i],
                 "prior_std": None if p.prior_std is None else float(p.prior_std * p.to_display),
             }
-        names, R = self.correlation()
-        frames = {prefix: self._frame_json(prefix, T) for prefix, _, _, T in self.frame_list()}
+        return offsets, params
+
+    def _sessions_json(self, frames: dict) -> dict:
+        """Session name -> its poses, frames and residuals (empty for one session)."""
         sessions = {}
         for s, (name, (before, after)) in enumerate(self.session_residuals().items()):
             sessions[name] = {
@@ -359,21 +285,45 @@ class CalibrationResult:
                 **({"tool": frames[f"tool.{name}"]} if f"tool.{name}" in frames else {}),
                 "residuals": {"before": before.to_json(), "after": after.to_json()},
             }
-        per_pose_after, per_pose_statistic = self._per_pose_json()
-        noise = self.problem.noise
+        return sessions
+
+    def _markers_json(self) -> dict:
+        """Marker label -> its calibrated position in the tool frame [mm] and std."""
+        reg = self.problem.parameters
         markers = {}
         for k, label in enumerate(self.problem.marker_labels):
             idx = [reg.index(f"marker.{label}.{c}") for c in "xyz"]
             markers[label] = {
                 "xyz_mm": [float(v) for v in m_to_mm(self.problem.marker_xyz(self.x)[k])],
                 "std_mm": [self._std_display(i) for i in idx],
-                "determined_by": [ident.determined_by[i] for i in idx],
+                "determined_by": [self.identifiability.determined_by[i] for i in idx],
             }
+        return markers
+
+    def _outlier_test_json(self, per_pose_statistic) -> dict | None:
+        if self.outliers is None:
+            return None
+        return {
+            "statistic": f"studentised pose residual, chi-square with {self.outliers.dof} dof",
+            "alpha": self.outliers.alpha,
+            "threshold_p": self.outliers.alpha / self.problem.n_poses,
+            "statistic_per_pose": per_pose_statistic,
+        }
+
+    def to_json(self) -> dict:
+        """The ``optcal.calibration/2`` document (lengths in mm, angles in deg)."""
+        reg = self.problem.parameters
+        ident = self.identifiability
+        offsets, params = self._estimates_json()
+        names, R = self.correlation()
+        frames = {prefix: self._frame_json(prefix, T) for prefix, _, _, T in self.frame_list()}
+        sessions = self._sessions_json(frames)
+        per_pose_after, per_pose_statistic = self._per_pose_json()
+        noise = self.problem.noise
+        markers = self._markers_json()
         compliance = {}
         if reg.group_indices("compliance").size:
-            from optcal.results.compliance_result import compliance_json  # it builds on this module
-
-            compliance = {"compliance": compliance_json(self)}
+            compliance = {"compliance": compliance_section(reg, self.x, self.std, ident)}
         return {
             "schema": SCHEMA,
             "method": self.solver.method,
@@ -404,14 +354,7 @@ class CalibrationResult:
             "solver": self.solver.to_json(),
             "loss": {"name": self.loss, "scale_sigma": ROBUST_SCALE if self.loss != "linear" else None},
             "outliers": self.outlier_poses(),
-            "outlier_test": None
-            if self.outliers is None
-            else {
-                "statistic": f"studentised pose residual, chi-square with {self.outliers.dof} dof",
-                "alpha": self.outliers.alpha,
-                "threshold_p": self.outliers.alpha / self.problem.n_poses,
-                "statistic_per_pose": per_pose_statistic,
-            },
+            "outlier_test": self._outlier_test_json(per_pose_statistic),
             "parameters": params,
             "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
             "pose_residuals_after": per_pose_after,

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.files.measurement_file import format_float
 from optcal.results.calibration_result import CalibrationResult
+from optcal.results.joint_compliance import JointCompliance, compliance_section, compliances_at
 
 __all__ = [
     "JointCompliance",
@@ -31,84 +31,15 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class JointCompliance:
-    """One joint's identified compliance.
-
-    Attributes:
-        joint: the joint's name.
-        prismatic: whether it slides (units m/N and mm/N) rather than turns.
-        compliance_si: c [rad/(N·m); m/N]; std_si: its 1-sigma (NaN where undetermined).
-        compliance_display, std_display: the same in deg/(N·m) [mm/N].
-        unit: ``"deg/(N·m)"`` or ``"mm/N"``.
-        determined_by: ``"data"``, ``"prior"``, ``"fixed"`` or ``"convention"`` (held at 0).
-    """
-
-    joint: str
-    prismatic: bool
-    compliance_si: float
-    std_si: float
-    compliance_display: float
-    std_display: float
-    unit: str
-    determined_by: str
-
-    @property
-    def stiffness_si(self) -> float:
-        """``1/c`` [N·m/rad; N/m]; inf where c is 0."""
-        return float(np.inf) if self.compliance_si == 0.0 else 1.0 / self.compliance_si
-
-    @property
-    def stiffness_display(self) -> float:
-        """``1/c`` [N·m/deg; N/mm]; inf where c is 0."""
-        return float(np.inf) if self.compliance_display == 0.0 else 1.0 / self.compliance_display
-
-    @property
-    def stiffness_unit(self) -> str:
-        return "N/mm" if self.prismatic else "N·m/deg"
-
-
 def joint_compliances(result: CalibrationResult) -> list[JointCompliance]:
     """The compliances of ``result``, chain order (empty without ``[model] compliance``)."""
-    reg = result.problem.parameters
-    out = []
-    for i in reg.group_indices("compliance"):
-        p = reg[i]
-        out.append(
-            JointCompliance(
-                p.joint,
-                p.kind == "compliance_length",
-                float(result.x[i]),
-                float(result.std[i]),
-                float(result.x[i] * p.to_display),
-                float(result.std[i] * p.to_display),
-                p.unit,
-                result.identifiability.determined_by[i],
-            )
-        )
-    return out
-
-
-def _num(v: float):
-    return None if not np.isfinite(v) else float(v)
+    return compliances_at(result.problem.parameters, result.x, result.std, result.identifiability)
 
 
 def compliance_json(result: CalibrationResult) -> dict:
     """``joint -> {value_deg_per_Nm, std_deg_per_Nm, stiffness_Nm_per_deg, identifiable, determined_by}``
     (``mm_per_N`` and ``N_per_mm`` for a prismatic joint)."""
-    reg = result.problem.parameters
-    doc = {}
-    for c in joint_compliances(result):
-        i = reg.index(f"compliance.{c.joint}")
-        unit, stiff = ("mm_per_N", "N_per_mm") if c.prismatic else ("deg_per_Nm", "Nm_per_deg")
-        doc[c.joint] = {
-            f"value_{unit}": c.compliance_display,
-            f"std_{unit}": _num(c.std_display),
-            f"stiffness_{stiff}": _num(c.stiffness_display),
-            "identifiable": bool(result.identifiability.identifiable[i]),
-            "determined_by": c.determined_by,
-        }
-    return doc
+    return compliance_section(result.problem.parameters, result.x, result.std, result.identifiability)
 
 
 def compliance_csv(result: CalibrationResult) -> str:

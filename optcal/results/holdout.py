@@ -19,7 +19,7 @@ from optcal.errors import ArgumentError, IdentifiabilityError
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup, with_geometry
 from optcal.identification.parameters import GEOMETRY_LEVELS
-from optcal.results.calibration_result import ResidualStats, residual_stats
+from optcal.results.residual_stats import ResidualStats, residual_stats
 from optcal.solvers.calibration import calibrate
 
 __all__ = ["HoldoutLevel", "HoldoutValidation", "holdout_validation"]

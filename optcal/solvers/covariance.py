@@ -16,8 +16,10 @@ from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import is_large, pose_chunks, stacked_r
-from optcal.results.calibration_result import CalibrationResult, SolverReport, residual_stats
+from optcal.results.calibration_result import CalibrationResult
 from optcal.results.outliers import loss_weights, outlier_report, studentised_outliers, studentised_statistic
+from optcal.results.residual_stats import residual_stats
+from optcal.results.solver_report import SolverReport
 
 __all__ = ["STD_FROM", "finish_result"]
 
