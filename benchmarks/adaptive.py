@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.app.setup_loading import load_setup  # noqa: E402
-from optcal.files.measurement_file import PoseSet  # noqa: E402
+from optcal.files.pose_set import PoseSet  # noqa: E402
 from optcal.identification.design_information import design_information  # noqa: E402
 from optcal.planners.design.greedy_design import greedy  # noqa: E402
 from optcal.planners.plan.session_plan import design_problem  # noqa: E402

@@ -218,7 +218,7 @@ def identification_jacobian(n: int = 10**5) -> None:
 
     import optcal.identification.identification_problem as idp
     import optcal.kinematics.forward_kinematics as fkm
-    from optcal.files.measurement_file import PoseSet
+    from optcal.files.pose_set import PoseSet
     from optcal.files.setup_file import parse_setup
     from optcal.identification.problem_from_setup import build_problem
 

@@ -27,7 +27,8 @@ from optcal.models import default_setup_raw  # noqa: E402
 
 DEMO_SETUP = default_setup_raw()
 
-from optcal.files.measurement_file import PoseSet, write_measurements  # noqa: E402
+from optcal.files.measurement_file import write_measurements  # noqa: E402
+from optcal.files.pose_set import PoseSet  # noqa: E402
 from optcal.files.setup_file import parse_setup  # noqa: E402
 from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
 from optcal.identification.problem_from_setup import build_problem  # noqa: E402

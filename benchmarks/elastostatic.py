@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.app.setup_loading import load_setup  # noqa: E402
-from optcal.files.measurement_file import PoseSet  # noqa: E402
+from optcal.files.pose_set import PoseSet  # noqa: E402
 from optcal.files.setup_file import parse_setup  # noqa: E402
 from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.kinematics.forward_kinematics import fk  # noqa: E402

@@ -29,7 +29,7 @@ from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw  # noqa: E402
 
 DEMO_SETUP = default_setup_raw()
 
-from optcal.files.measurement_file import PoseSet  # noqa: E402
+from optcal.files.pose_set import PoseSet  # noqa: E402
 from optcal.files.setup_file import parse_setup  # noqa: E402
 from optcal.files.units import transform_to_xyz_rpy  # noqa: E402
 from optcal.kinematics.rigid_motion import frame_error  # noqa: E402

@@ -18,7 +18,8 @@ optcal loads neither the planner nor the reports.
 from __future__ import annotations
 
 from optcal.errors import ArgumentError, OptcalError
-from optcal.files.measurement_file import PoseSet, read_poses
+from optcal.files.measurement_file import read_poses
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem

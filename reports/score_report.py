@@ -39,7 +39,7 @@ from optcal.reports.score_verdict_rules import (
 from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
-    from optcal.files.measurement_file import PoseSet
+    from optcal.files.pose_set import PoseSet
     from optcal.files.setup_file import Setup
     from optcal.planners.scoring.score_result import DatasetScore
 

@@ -33,7 +33,7 @@ from optcal.reports.plan_verdict_rules import EFFICIENCY_GOOD, EFFICIENCY_LOW
 from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
 if TYPE_CHECKING:
-    from optcal.files.measurement_file import PoseSet
+    from optcal.files.pose_set import PoseSet
     from optcal.files.setup_file import Setup
     from optcal.planners.scoring.score_result import DatasetScore
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from optcal.app.setup_loading import parse_setup
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.kinematics.rigid_motion import frame_error, log_so3
 from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw
 from optcal.reports.html_page import PNG_SIGNATURE

@@ -50,7 +50,7 @@ def test_residual_is_zero_at_the_truth_and_rows_are_noise_weighted():
     setup = leg_setup()
     poses = random_poses(setup, 8)
     truth = truth_away(setup)
-    from optcal.files.measurement_file import PoseSet
+    from optcal.files.pose_set import PoseSet
     from optcal.synthetic.simulation import true_poses
 
     exact = PoseSet(poses.joint_names, poses.q_rad, true_poses(setup, poses.q_rad, truth), True)

@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import parse_setup
 from optcal.identification.problem_from_setup import build_problem
 from optcal.results.calibrated_model import calibrated_urdf, offsets_csv

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from optcal.errors import ArgumentError
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.forward_kinematics import fk

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from optcal.errors import DataError
-from optcal.files.measurement_file import PoseSet, parse_poses, read_poses, write_measurements
+from optcal.files.measurement_file import parse_poses, read_poses, write_measurements
+from optcal.files.pose_set import PoseSet
 from optcal.files.units import kuka_abc_deg_to_matrix
 
 JOINTS = ("q1", "q2", "q3", "q4", "q5", "q6")

@@ -7,7 +7,7 @@ import pytest
 
 from optcal.app.next_job import next_poses
 from optcal.errors import SetupError
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.identification.design_information import design_information
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.design.greedy_design import greedy

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.simulation import true_poses
 from tests.helpers import datum_truth, leg_setup, random_poses, truth_away, truth_vector

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from optcal.files.measurement_file import PoseSet, read_poses
+from optcal.files.measurement_file import read_poses
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import load_setup, parse_setup
 from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.plan.session_plan import plan_session

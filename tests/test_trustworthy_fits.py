@@ -9,7 +9,8 @@ import pytest
 
 from optcal.app.cli import main
 from optcal.errors import SetupError
-from optcal.files.measurement_file import PoseSet, write_measurements
+from optcal.files.measurement_file import write_measurements
+from optcal.files.pose_set import PoseSet
 from optcal.results.holdout import holdout_validation
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.simulation import simulate_measurements

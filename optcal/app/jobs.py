@@ -29,15 +29,8 @@ from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
 from optcal.files.input_file import read_input_text
-from optcal.files.measurement_file import (
-    PoseSet,
-    duplicate_rows,
-    measurements_text,
-    outside_limits,
-    parse_poses,
-    read_poses,
-    write_pose_list_text,
-)
+from optcal.files.measurement_file import measurements_text, parse_poses, read_poses, write_pose_list_text
+from optcal.files.pose_set import PoseSet, duplicate_rows, outside_limits
 from optcal.files.setup_file import Setup
 from optcal.identification.sessions import concatenate_sessions, pose_sessions
 from optcal.results.calibrated_model import calibrated_urdf, offsets_csv

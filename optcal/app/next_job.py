@@ -19,7 +19,8 @@ from optcal.app.jobs import _no_copies, _poses, _setup
 from optcal.app.output_set import write_output_set
 from optcal.errors import DataError
 from optcal.files.atomic_write import json_text
-from optcal.files.measurement_file import PoseSet, write_pose_list_text
+from optcal.files.measurement_file import write_pose_list_text
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.sessions import pose_sessions
 from optcal.results.calibration_result import CalibrationResult

@@ -82,7 +82,7 @@ def concatenate_sessions(pose_sets) -> object:
     session (named after the file's stem) unless the file has a ``session`` column."""
     from pathlib import Path
 
-    from optcal.files.measurement_file import PoseSet
+    from optcal.files.pose_set import PoseSet
 
     sets = list(pose_sets)
     first = sets[0]

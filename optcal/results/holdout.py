@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.errors import ArgumentError, IdentifiabilityError
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup, with_geometry
 from optcal.identification.parameters import GEOMETRY_LEVELS
 from optcal.results.residual_stats import ResidualStats, residual_stats

@@ -13,7 +13,7 @@ import numpy as np
 from optcal.errors import ArgumentError, SetupError
 from optcal.files.convention_check import check_conventions
 from optcal.files.frame_names import frame_names
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.excitation import excitation_warnings

@@ -45,8 +45,10 @@ import numpy as np
 
 from optcal.errors import SetupError
 from optcal.files.input_file import read_input_text
-from optcal.files.measurement_file import PoseSet
-from optcal.files.setup_file import MAX_LENGTH_M, MAX_RPY_RAD, Setup, finite_vector
+from optcal.files.pose_set import PoseSet
+from optcal.files.setup_file import Setup
+from optcal.files.setup_tables import MAX_LENGTH_M, MAX_RPY_RAD
+from optcal.files.toml_values import finite_vector
 from optcal.files.units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import default_registry

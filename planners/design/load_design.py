@@ -255,7 +255,7 @@ def plan_session_loads(
     poses chosen by greedy D-optimality within both robots' torque limits; with
     ``test_poses`` (a :class:`~optcal.files.measurement_file.PoseSet` with a wrench, in the axes of
     ``[measurements] wrench_frame``) by the test-pose criterion G instead."""
-    from optcal.files.measurement_file import PoseSet
+    from optcal.files.pose_set import PoseSet
     from optcal.identification.problem_from_setup import build_problem
 
     q = np.asarray(q_rad, dtype=float)

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.errors import SetupError
-from optcal.files.setup_file import Setup, check_keys, finite_vector
+from optcal.files.setup_file import Setup
+from optcal.files.toml_values import check_keys, finite_vector
 from optcal.files.units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
 from optcal.planners.clearance.capsule_model import Obstacles, parse_obstacles
 

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from optcal.errors import ArgumentError, IdentifiabilityError
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation, design_information
 from optcal.identification.problem_from_setup import build_problem
