@@ -20,13 +20,8 @@ from optcal.files.setup_file import load_setup  # noqa: E402
 from optcal.kinematics.chain import load_chain, load_registered_chain  # noqa: E402
 from optcal.kinematics.forward_kinematics import BACKENDS, fk, fk_jacobian  # noqa: E402
 from optcal.kinematics.rigid_motion import exp_so3, log_so3  # noqa: E402
-from optcal.kinematics.torch_kinematics import (  # noqa: E402
-    INSTALL_HINT,
-    TorchChain,
-    _cached,
-    fk_jacobian_torch,
-    fk_torch,
-)
+from optcal.kinematics.torch_import import INSTALL_HINT  # noqa: E402
+from optcal.kinematics.torch_kinematics import TorchChain, _cached, fk_jacobian_torch, fk_torch  # noqa: E402
 from optcal.planners.plan.plan_settings import plan_settings  # noqa: E402
 from optcal.planners.pool.candidates import candidate_pool  # noqa: E402
 from optcal.planners.pool.shared_workspace import shared_workspace  # noqa: E402

@@ -184,11 +184,10 @@ def _captured_stderr():
             lines.extend(tmp.read().decode("utf-8", "replace").splitlines())
 
 
-def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None) -> Chain:
-    """Load the chain (revolute and prismatic joints) from ``base_link`` to ``tip_link`` of a URDF file."""
+def _parsed_urdf(path: Path):
+    """The whole URDF as a pinocchio model; a parse failure as one line with urdfdom's reasons."""
     import pinocchio as pin
 
-    path = Path(urdf_path)
     if not path.is_file():
         raise ModelError(f"URDF file not found: {path} (give a path relative to the setup file)")
     with _captured_stderr() as noise:  # urdfdom prints its reasons on the C stderr: keep them for one line
@@ -202,6 +201,11 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
         reasons = [ln.split("Error:", 1)[1].strip() for ln in noise if "Error:" in ln]
         why = "; ".join(reasons[:2]) or str(failed)
         raise ModelError(f"{path}: cannot be parsed as URDF ({why})") from failed
+    return full
+
+
+def _chain_joints(full, base_link: str, tip_link: str, path: Path) -> tuple[list[int], list[str]]:
+    """``(joint ids, joint types)`` from ``base_link`` down to ``tip_link``: revolute and prismatic only."""
     base_f = _link_frame(full, base_link, "base_link", path)
     tip_f = _link_frame(full, tip_link, "tip_link", path)
     base_support = set(full.supports[full.frames[base_f].parentJoint])
@@ -223,6 +227,31 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
                 f"{path}: joint '{full.names[j]}' is of type {jm.shortname()}; optcal calibrates "
                 'revolute and prismatic joints (make a joint that never moves type="fixed")'
             )
+    return chain_ids, types
+
+
+def _link_names(model, base_link: str, n: int) -> tuple[str, ...]:
+    """The base link and, per joint, the link it carries (the first body frame at its origin)."""
+    import pinocchio as pin
+
+    names = [base_link]
+    for k in range(1, n + 1):
+        children = [
+            f.name
+            for f in model.frames
+            if f.type == pin.FrameType.BODY and f.parentJoint == k and f.placement.isIdentity()
+        ]
+        names.append(children[0] if children else model.names[k])
+    return tuple(names)
+
+
+def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None) -> Chain:
+    """Load the chain (revolute and prismatic joints) from ``base_link`` to ``tip_link`` of a URDF file."""
+    import pinocchio as pin
+
+    path = Path(urdf_path)
+    full = _parsed_urdf(path)
+    chain_ids, types = _chain_joints(full, base_link, tip_link, path)
     lock = [j for j in range(1, full.njoints) if j not in chain_ids]
     model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
     data = model.createData()
@@ -246,14 +275,6 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
     T_last_tip = np.array(model.frames[tip_id].placement.homogeneous)
     lower = np.array(model.lowerPositionLimit, dtype=float)
     upper = np.array(model.upperPositionLimit, dtype=float)
-    link_names = [base_link]
-    for k in range(1, n + 1):
-        children = [
-            f.name
-            for f in model.frames
-            if f.type == pin.FrameType.BODY and f.parentJoint == k and f.placement.isIdentity()
-        ]
-        link_names.append(children[0] if children else model.names[k])
     return Chain(
         name=name or path.name,
         joint_names=tuple(model.names[1:]),
@@ -265,7 +286,7 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
         urdf_path=path,
         base_link=base_link,
         tip_link=tip_link,
-        link_names=tuple(link_names),
+        link_names=_link_names(model, base_link, n),
         joint_types=tuple(types),
         _pin=(model, data, base_id, tip_id, placements.copy()),
     )

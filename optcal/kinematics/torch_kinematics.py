@@ -8,9 +8,9 @@ take and return numpy, with one cached :class:`TorchChain` per chain (what
 ``backend="torch"`` dispatches to). The comparison with pytorch_kinematics
 lives beside the tests and benchmarks that use it (``tests/pk_compare.py``).
 
-torch is optional: this module is the only one of optcal that imports it,
-and importing it without torch raises :class:`TorchUnavailableError` with
-the install hint. ``import optcal`` and calibrating never import it.
+torch is optional: importing this module without it raises
+:class:`~optcal.kinematics.torch_import.TorchUnavailableError` with the install
+hint (:mod:`optcal.kinematics.torch_import`). ``import optcal`` and calibrating never import it.
 
 Threads are torch's (never set here). On a CPU shared with other busy
 processes its OpenMP workers can cost milliseconds per operation (measured on
@@ -27,37 +27,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optcal.errors import ArgumentError, OptcalError
+from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
+from optcal.kinematics.torch_graph_pass import graph_pass
+from optcal.kinematics.torch_import import require_torch
 
-__all__ = [
-    "INSTALL_HINT",
-    "TorchChain",
-    "TorchUnavailableError",
-    "fk_jacobian_torch",
-    "fk_torch",
-    "require_torch",
-]
-
-INSTALL_HINT = 'pip install -c constraints.txt -e ".[torch]"'
-"""How to install the optional torch backend (the CPU build pinned in constraints.txt)."""
-
-
-class TorchUnavailableError(OptcalError, ImportError):
-    """torch is needed for this and is not installed."""
-
-
-def require_torch():
-    """The ``torch`` module; :class:`TorchUnavailableError` with the install hint if absent."""
-    try:
-        import torch
-    except ImportError as err:
-        raise TorchUnavailableError(
-            f"the torch kinematics backend needs torch, which is not installed: {INSTALL_HINT} "
-            "(from the repository root; takes the CPU build pinned in constraints.txt)"
-        ) from err
-    return torch
-
+__all__ = ["TorchChain", "fk_jacobian_torch", "fk_torch"]
 
 torch = require_torch()
 
@@ -197,7 +172,7 @@ class TorchChain:
     def _run(self, t_rad, jacobian: bool):
         t = self._angles(t_rad)
         if self._needs_graph(t):  # out-of-place products of the tensors: autograd sees every one
-            return _graph_pass(self, t, jacobian)
+            return graph_pass(self.placements, self.axes, self.T_last_tip, t, jacobian)
         N, n = t.shape
         with torch.inference_mode():
             T = torch.empty((N, 4, 4), dtype=self.dtype, device=self.device)
@@ -318,61 +293,6 @@ def _left_axis_turn_(B: torch.Tensor, axis: np.ndarray, c, s) -> None:
                 row.addcmul_(old[q], s, value=float(K[r, q]))
             if KK[r, q] != 0.0:
                 row.addcmul_(old[q], 1.0 - c, value=float(KK[r, q]))
-
-
-def _graph_pass(chain: TorchChain, t: torch.Tensor, jacobian: bool):
-    """FK (and the Jacobian) with out-of-place products of the chain's tensors (autograd)."""
-    N = t.shape[0]
-    tt = t.T
-    cos, sin = torch.cos(tt), torch.sin(tt)
-    eye = torch.eye(3, dtype=t.dtype, device=t.device)
-    R = eye[:, :, None].expand(3, 3, N)
-    p = torch.zeros((3, 1), dtype=t.dtype, device=t.device)
-    origins, w_axes = [], []
-    for k in range(chain.n_joints):
-        M = chain.placements[k]
-        p = p + _rotate(R, M[:3, 3])
-        R = _times(R, M[:3, :3])
-        origins.append(p)
-        axis = chain.axes[k]
-        w_axes.append(_rotate(R, axis))
-        K = _skew(axis)
-        KK = K @ K
-        R = R + _times(R, K) * sin[k] + _times(R, KK) * (1.0 - cos[k])
-    L = chain.T_last_tip
-    p = (p + _rotate(R, L[:3, 3])).expand(3, N)
-    R = _times(R, L[:3, :3])
-    bottom = (
-        torch.zeros((1, 4, N), dtype=t.dtype, device=t.device)
-        + torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=t.dtype, device=t.device)[None, :, None]
-    )
-    T = torch.cat([torch.cat([R, p[:, None, :]], dim=1), bottom], dim=0).permute(2, 0, 1)
-    if not jacobian:
-        return T, None
-    W = torch.stack([w.expand(3, N) for w in w_axes], dim=1)  # (3, n, N), base axes
-    D = p[:, None, :] - torch.stack([o.expand(3, N) for o in origins], dim=1)
-    V = torch.linalg.cross(W, D, dim=0)
-    Rt = R[:, :, None, :]
-    v_loc = Rt[0] * V[0] + Rt[1] * V[1] + Rt[2] * V[2]
-    w_loc = Rt[0] * W[0] + Rt[1] * W[1] + Rt[2] * W[2]
-    return T, torch.cat([v_loc, w_loc], dim=0).permute(2, 0, 1)
-
-
-def _rotate(R: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """``R v`` (3, N) for rotations R (3, 3, N) and a vector v (3,)."""
-    return R[:, 0] * v[0] + R[:, 1] * v[1] + R[:, 2] * v[2]
-
-
-def _times(R: torch.Tensor, M: torch.Tensor) -> torch.Tensor:
-    """``R M`` (3, 3, N) for R (3, 3, N) and a matrix M (3, 3)."""
-    return torch.einsum("acn,cb->abn", R, M)
-
-
-def _skew(a: torch.Tensor) -> torch.Tensor:
-    z = torch.zeros((), dtype=a.dtype, device=a.device)
-    return torch.stack(
-        [torch.stack([z, -a[2], a[1]]), torch.stack([a[2], z, -a[0]]), torch.stack([-a[1], a[0], z])]
-    )
 
 
 # ---------------------------------------------------------------------- numpy in, numpy out

@@ -36,7 +36,8 @@ import numpy as np
 
 from optcal.errors import ArgumentError
 from optcal.kinematics.forward_kinematics import fk, joint_axes
-from optcal.kinematics.torch_kinematics import fk_torch, require_torch
+from optcal.kinematics.torch_import import require_torch
+from optcal.kinematics.torch_kinematics import fk_torch
 from optcal.planners.reachability.reachability import (
     Reachability,
     _check_limits,
