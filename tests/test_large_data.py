@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+import optcal.files.csv_numbers as csv_numbers
 import optcal.files.measurement_file as measurement_file
 import optcal.identification.stacked_qr as stacked_qr
 import optcal.results.calibration_result as calibration_result
@@ -224,14 +225,14 @@ def test_block_reader_reads_what_the_cell_reader_reads(monkeypatch):
     names = [f"q{k}" for k in range(1, 7)]
     text = _file(23)
     whole = parse_poses(text, names)
-    monkeypatch.setattr(measurement_file, "_BLOCK_ROWS", 5)
+    monkeypatch.setattr(measurement_file, "BLOCK_ROWS", 5)
     blocks = parse_poses(text, names)
     np.testing.assert_array_equal(blocks.q_rad, whole.q_rad)
     np.testing.assert_array_equal(blocks.T_world_tool, whole.T_world_tool)
     assert blocks.labels == whole.labels
     np.testing.assert_allclose(blocks.q_rad[3], np.deg2rad([3, 3, -0.0, 13, 3, 1.5]), rtol=1e-15)
     # CRLF line ends and blank lines, split a few characters at a time: the same rows and line numbers
-    monkeypatch.setattr(measurement_file, "_SPLIT_CHARS", 16)
+    monkeypatch.setattr(csv_numbers, "_SPLIT_CHARS", 16)
     crlf = text.replace("\n", "\r\n").replace("\r\n1,", "\r\n\r\n1,")
     again = parse_poses(crlf, names)
     np.testing.assert_array_equal(again.q_rad, whole.q_rad)
@@ -257,6 +258,6 @@ def test_block_reader_names_the_first_bad_cell(monkeypatch, bad_cells, message):
         fields = rows[r + 1].split(",")
         fields[c] = cell
         rows[r + 1] = ",".join(fields)
-    monkeypatch.setattr(measurement_file, "_BLOCK_ROWS", 5)
+    monkeypatch.setattr(measurement_file, "BLOCK_ROWS", 5)
     with pytest.raises(DataError, match=message.replace("(", r"\(")):
         parse_poses("\n".join(rows) + "\n", names, source="f.csv")

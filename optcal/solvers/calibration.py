@@ -65,60 +65,14 @@ def calibrate(
     Warnings (a reading that fits better, a joint too little excited for the
     geometry level) are in ``result.extra["warnings"]``.
     """
-    if method not in SOLVERS:
-        raise SetupError(f"unknown method '{method}'; valid: {', '.join(SOLVERS)}")
-    if poses.T_world_tool is None:
-        raise SetupError(f"{poses.source}: calibration needs measured poses (columns x, y, z, and a, b, c)")
-    if setup.parameters.group_indices("compliance").size:
-        _check_loads(setup, poses, method)  # with [model] gravity the limb's weight loads it too
-    if poses.p_markers_m is not None and method != "lm":
-        raise SetupError(
-            f"--method {method} fits one measured point per pose; with several markers use --method lm"
-        )
-    start = None
-    point = poses  # one measured point per pose: with markers, the one seen in most poses
-    if poses.p_markers_m is not None:
-        k, seen = most_seen_marker(poses.p_markers_m)
-        point = dataclasses.replace(poses.subset(np.flatnonzero(seen)), p_markers_m=None, marker_labels=())
-        T_point = point.T_world_tool.copy()
-        T_point[:, :3, 3] = poses.p_markers_m[seen, k]
-        point = dataclasses.replace(point, T_world_tool=T_point)
+    _check_method(setup, poses, method)
     session_names, session_index = pose_sessions(poses)
-    if session_names and method != "lm":
-        raise SetupError(f"--method {method} fits one base frame; with several sessions use --method lm")
-    if session_names:  # the unit and convention checks fit one base: run them on the largest session
-        point_names, point_index = pose_sessions(point)
-        if point_names:
-            biggest = int(np.argmax(np.bincount(point_index)))
-            point = point.subset(np.flatnonzero(point_index == biggest))
-            largest = session_names.index(point_names[biggest])
-        else:  # the point poses are of one session already
-            largest = session_names.index(str(point.extra["session"][0]).strip())
-    q_init, T_init = point.q_rad, point.T_world_tool
+    point, largest = _measured_point(poses, session_names)
     warnings: list[str] = []
     if check_units:
         warnings += check_conventions(setup, point)[1]
     warnings += excitation_warnings(setup, poses.q_rad)
-    session_base0 = None
-    if session_names and setup.base.T_nominal is None:
-        session_base0, start = _session_bases(setup, poses, session_names, session_index)
-        # the tool is then fitted on the largest session (``point``) with that session's base
-        setup = dataclasses.replace(setup, base=dataclasses.replace(setup.base, T_nominal=session_base0[largest]))
-    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        T_wb, T_ft, how = initial_frames(
-            setup.chain,
-            q_init,
-            T_init,
-            poses.has_orientation,
-            setup.base.T_nominal,
-            setup.tool.T_nominal,
-        )
-        setup = dataclasses.replace(
-            setup,
-            base=dataclasses.replace(setup.base, T_nominal=T_wb),
-            tool=dataclasses.replace(setup.tool, T_nominal=T_ft),
-        )
-        start = f"{how}, zero offsets"
+    setup, session_base0, start = _start_frames(setup, poses, point, session_names, session_index, largest)
     problem = build_problem(setup, poses, backend=backend)
     if session_base0 is not None:
         problem = problem.replace(T_world_base0=session_base0)
@@ -154,6 +108,68 @@ def calibrate(
     if warnings:
         result.extra["warnings"] = result.extra.get("warnings", []) + warnings
     return result
+
+
+def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:
+    """Refuse what ``method`` cannot fit on these poses, before any work."""
+    if method not in SOLVERS:
+        raise SetupError(f"unknown method '{method}'; valid: {', '.join(SOLVERS)}")
+    if poses.T_world_tool is None:
+        raise SetupError(f"{poses.source}: calibration needs measured poses (columns x, y, z, and a, b, c)")
+    if setup.parameters.group_indices("compliance").size:
+        _check_loads(setup, poses, method)  # with [model] gravity the limb's weight loads it too
+    if poses.p_markers_m is not None and method != "lm":
+        raise SetupError(
+            f"--method {method} fits one measured point per pose; with several markers use --method lm"
+        )
+    if pose_sessions(poses)[0] and method != "lm":
+        raise SetupError(f"--method {method} fits one base frame; with several sessions use --method lm")
+
+
+def _measured_point(poses: PoseSet, session_names) -> tuple[PoseSet, int | None]:
+    """The poses with one measured point each (with markers, the one seen in most poses) and, with
+    several sessions, only the largest session's (the unit and convention checks fit one base);
+    with the index of that session."""
+    point = poses
+    if poses.p_markers_m is not None:
+        k, seen = most_seen_marker(poses.p_markers_m)
+        point = dataclasses.replace(poses.subset(np.flatnonzero(seen)), p_markers_m=None, marker_labels=())
+        T_point = point.T_world_tool.copy()
+        T_point[:, :3, 3] = poses.p_markers_m[seen, k]
+        point = dataclasses.replace(point, T_world_tool=T_point)
+    if not session_names:
+        return point, None
+    point_names, point_index = pose_sessions(point)
+    if not point_names:  # the point poses are of one session already
+        return point, session_names.index(str(point.extra["session"][0]).strip())
+    biggest = int(np.argmax(np.bincount(point_index)))
+    return point.subset(np.flatnonzero(point_index == biggest)), session_names.index(point_names[biggest])
+
+
+def _start_frames(setup: Setup, poses: PoseSet, point: PoseSet, session_names, session_index, largest):
+    """``(setup with nominal base and tool, each session's base (S, 4, 4) or None, how the start was
+    found or None)``: the setup's frames, else found in closed form from the data."""
+    start = session_base0 = None
+    if session_names and setup.base.T_nominal is None:
+        session_base0, start = _session_bases(setup, poses, session_names, session_index)
+        # the tool is then fitted on the largest session (``point``) with that session's base
+        setup = dataclasses.replace(setup, base=dataclasses.replace(setup.base, T_nominal=session_base0[largest]))
+    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
+        T_wb, T_ft, how = initial_frames(
+            setup.chain,
+            point.q_rad,
+            point.T_world_tool,
+            poses.has_orientation,
+            setup.base.T_nominal,
+            setup.tool.T_nominal,
+        )
+        setup = dataclasses.replace(
+            setup,
+            base=dataclasses.replace(setup.base, T_nominal=T_wb),
+            tool=dataclasses.replace(setup.tool, T_nominal=T_ft),
+        )
+        start = f"{how}, zero offsets"
+    return setup, session_base0, start
 
 
 TORQUE_ITERATIONS = 5  # re-evaluations of tau at the estimate (each contracts by about c·|dtau/dx|)

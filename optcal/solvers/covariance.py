@@ -9,6 +9,8 @@ scaled by ``chi2 / dof``. The result's ``std_kind`` says which: ``"cramer_rao"``
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from optcal.errors import ArgumentError, SolverError
@@ -57,76 +59,37 @@ def finish_result(
     chunks (``r_factor``, when the solver has it at ``x``), never the whole Jacobian.
     """
     if std_from not in STD_FROM:
-        raise ArgumentError(f"std_from must be one of {', '.join(STD_FROM)}, got '{std_from}'")
+        raise ArgumentError("std_from", f"must be one of {', '.join(STD_FROM)}, got '{std_from}'")
     est = np.flatnonzero(ident.estimated)
-    n = problem.n_parameters
     m_data = problem.n_data_rows
     m_seen = problem.n_observed_rows  # the zero rows of missing markers carry nothing
     dof = max(m_seen + len(problem.prior_index) - len(est), 1)
     stacked = is_large(problem) if stacked is None else stacked
-    if stacked:  # J = Q R_J, Q^T r = c: the SVD of R_J is that of J (U = Q U_R)
-        R = stacked_r(problem, x, est, loss) if r_factor is None else r_factor
-        U_R, s, Vt = np.linalg.svd(R[:-1, :-1])
-        Utr = U_R.T @ R[:-1, -1]
-        rr = float(R[:, -1] @ R[:, -1])
-        grad = R[:-1, :-1].T @ R[:-1, -1]
-    else:
-        r_raw = problem.residual(x)
-        w = np.ones_like(r_raw)
-        w[:m_data] = loss_weights(r_raw[:m_data], loss)
-        J = problem.jacobian(x)[:, est] * w[:, None]
-        r = r_raw * w
-        U, s, Vt = np.linalg.svd(J, full_matrices=False)
-        Utr = U.T @ r
-        rr = float(r @ r)
-        grad = J.T @ r
-    if s.size == 0 or s[-1] <= 1e-12 * s[0]:
-        raise SolverError(
-            f"{method}: the Jacobian of the estimated parameters is singular at the solution "
-            "(condition > 1e12); the poses do not determine them — add poses or priors"
-        )
+    lin = _linearised(problem, x, est, loss, stacked, r_factor, method)
+    s, Vt = lin.s, lin.Vt
     C_est = (Vt.T / s**2) @ Vt
-    chi2 = rr / dof
+    chi2 = lin.rr / dof
     # unweighted residuals (noise units): a down-weighted outlier must still stand out
     if stacked:
         outliers = _chunked_outliers(problem, x, est, C_est, loss)
     else:
-        outliers = studentised_outliers(J[:m_data], r_raw[:m_data], C_est, problem.rows_per_pose)
+        outliers = studentised_outliers(lin.J[:m_data], lin.r_raw[:m_data], C_est, problem.rows_per_pose)
     if std_from == "residuals":
         C_est = C_est * chi2
-    step = -(Vt.T @ (Utr / s))
+    step = -(Vt.T @ (lin.Utr / s))
     std_est = np.sqrt(np.diag(C_est))
     final_step = float(np.max(np.abs(step) / std_est)) if est.size else 0.0
-    cov = np.full((n, n), np.nan)
-    cov[np.ix_(est, est)] = C_est
-    std = np.full(n, np.nan)
-    std[est] = std_est
-    std[[i for i, d in enumerate(ident.determined_by) if d == "initial guess"]] = np.nan
-    std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
-    e_pos, e_ori = problem.pose_errors(x)
-    frac = max(m_seen - len(est), 1) / m_seen
-    n_pos = 3 * int(problem.marker_seen.sum())
-    noise_pos = float(m_to_mm(np.sqrt(np.sum(e_pos**2) / n_pos / frac)))
-    noise_ori = float(rad_to_deg(np.sqrt(np.mean(e_ori**2) / frac))) if problem.use_orientation else None
+    cov, std = _full_covariance(problem.n_parameters, est, C_est, std_est, ident)
+    noise_pos, noise_ori = _residual_noise(problem, x, len(est))
+    ok = status > 0 and final_step < CONVERGED_STEP if converged is None else converged
+    optimality = float(np.max(np.abs(lin.grad))) if lin.grad.size else 0.0
     report = SolverReport(
-        method=method,
-        converged=bool(
-            (status > 0 and final_step < CONVERGED_STEP if converged is None else converged)
-            and np.all(np.isfinite(x))
-        ),
-        status=int(status),
-        message=message,
-        n_evaluations=int(n_evaluations),
-        n_jacobians=int(n_jacobians),
-        final_step_over_std=final_step,
-        optimality=float(np.max(np.abs(grad))) if grad.size else 0.0,
-        iterations=iterations,
+        method, bool(ok and np.all(np.isfinite(x))), int(status), message, int(n_evaluations),
+        int(n_jacobians), final_step, optimality, iterations,
     )
     kwargs = {} if start is None else {"start": start}
-    if loss != "linear":
-        kwargs["std_kind"] = "robust"
-    elif std_from == "residuals":
-        kwargs["std_kind"] = "residual_scaled"
+    if loss != "linear" or std_from == "residuals":
+        kwargs["std_kind"] = "robust" if loss != "linear" else "residual_scaled"
     return CalibrationResult(
         problem=problem,
         identifiability=ident,
@@ -145,6 +108,72 @@ def finish_result(
         loss=loss,
         **kwargs,
     )
+
+
+def _full_covariance(n: int, est, C_est, std_est, ident: Identifiability) -> tuple[np.ndarray, np.ndarray]:
+    """``(covariance (n, n), std (n,))`` over the whole registry: NaN where not estimated (and for
+    a start value the data do not move), 0 where fixed."""
+    cov = np.full((n, n), np.nan)
+    cov[np.ix_(est, est)] = C_est
+    std = np.full(n, np.nan)
+    std[est] = std_est
+    std[[i for i, d in enumerate(ident.determined_by) if d == "initial guess"]] = np.nan
+    std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
+    return cov, std
+
+
+class _Linearised(NamedTuple):
+    """The weighted regression of the estimated parameters at the estimate, by its SVD ``J = U S V^T``.
+
+    ``s`` (k,), ``Vt`` (k, k); ``Utr``: ``U^T r``; ``rr``: ``|r|^2``; ``grad``: ``J^T r``;
+    ``J`` and ``r_raw`` (the unweighted residual): the dense rows, None on the stacked path.
+    """
+
+    s: np.ndarray
+    Vt: np.ndarray
+    Utr: np.ndarray
+    rr: float
+    grad: np.ndarray
+    J: np.ndarray | None
+    r_raw: np.ndarray | None
+
+
+def _linearised(problem: IdentificationProblem, x, est, loss: str, stacked: bool, r_factor, method: str) -> _Linearised:
+    """The SVD of the weighted Jacobian on ``est`` at ``x``: dense, or from the stacked R factor
+    (``J = Q R_J``, ``Q^T r = c``: the SVD of ``R_J`` is that of ``J``, ``U = Q U_R``).
+    :class:`~optcal.errors.SolverError` where it is singular."""
+    if stacked:
+        R = stacked_r(problem, x, est, loss) if r_factor is None else r_factor
+        U_R, s, Vt = np.linalg.svd(R[:-1, :-1])
+        grad = R[:-1, :-1].T @ R[:-1, -1]
+        lin = _Linearised(s, Vt, U_R.T @ R[:-1, -1], float(R[:, -1] @ R[:, -1]), grad, None, None)
+    else:
+        m_data = problem.n_data_rows
+        r_raw = problem.residual(x)
+        w = np.ones_like(r_raw)
+        w[:m_data] = loss_weights(r_raw[:m_data], loss)
+        J = problem.jacobian(x)[:, est] * w[:, None]
+        r = r_raw * w
+        U, s, Vt = np.linalg.svd(J, full_matrices=False)
+        lin = _Linearised(s, Vt, U.T @ r, float(r @ r), J.T @ r, J, r_raw)
+    if s.size == 0 or s[-1] <= 1e-12 * s[0]:
+        raise SolverError(
+            f"{method}: the Jacobian of the estimated parameters is singular at the solution "
+            "(condition > 1e12); the poses do not determine them — add poses or priors"
+        )
+    return lin
+
+
+def _residual_noise(problem: IdentificationProblem, x, n_estimated: int) -> tuple[float, float | None]:
+    """Noise seen in the residuals at ``x``: position [mm] and orientation [deg] (None: position-only),
+    corrected for the degrees of freedom the fit used."""
+    m_seen = problem.n_observed_rows
+    e_pos, e_ori = problem.pose_errors(x)
+    frac = max(m_seen - n_estimated, 1) / m_seen
+    n_pos = 3 * int(problem.marker_seen.sum())
+    noise_pos = float(m_to_mm(np.sqrt(np.sum(e_pos**2) / n_pos / frac)))
+    noise_ori = float(rad_to_deg(np.sqrt(np.mean(e_ori**2) / frac))) if problem.use_orientation else None
+    return noise_pos, noise_ori
 
 
 def _chunked_outliers(problem: IdentificationProblem, x, est, C_est: np.ndarray, loss: str):

@@ -52,7 +52,7 @@ def solve_lm(
             with the linear loss (robust losses always take the dense path).
     """
     if loss not in LOSSES:
-        raise ArgumentError(f"unknown loss '{loss}'; valid: {', '.join(LOSSES)}")
+        raise ArgumentError("loss", f"must be one of {', '.join(LOSSES)}, got '{loss}'")
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
@@ -76,23 +76,7 @@ def solve_lm(
     if stacked and loss != "linear":
         raise ArgumentError("loss", f"'{loss}' needs the dense solver; the stacked one fits the linear loss only")
     if stacked:
-        big = solve_stacked(problem, x0, est, max_evaluations)
-        return finish_result(
-            problem,
-            ident,
-            big.x,
-            x0,
-            "lm",
-            big.status,
-            big.message,
-            big.n_evaluations,
-            big.n_evaluations,
-            iterations=big.n_evaluations,
-            std_from=std_from,
-            start=start,
-            stacked=True,
-            r_factor=big.R,
-        )
+        return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start)
     if loss == "linear":
         sol = least_squares(fun, x0[est], jac=jac, max_nfev=max_evaluations, **_MINPACK)
     else:
@@ -120,6 +104,27 @@ def solve_lm(
         std_from=std_from,
         start=start,
         loss=loss,
+    )
+
+
+def _solve_stacked_lm(problem, ident, x0, est, max_evaluations: int, std_from: str, start) -> CalibrationResult:
+    """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
+    big = solve_stacked(problem, x0, est, max_evaluations)
+    return finish_result(
+        problem,
+        ident,
+        big.x,
+        x0,
+        "lm",
+        big.status,
+        big.message,
+        big.n_evaluations,
+        big.n_evaluations,
+        iterations=big.n_evaluations,
+        std_from=std_from,
+        start=start,
+        stacked=True,
+        r_factor=big.R,
     )
 
 

@@ -38,14 +38,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.optimize import least_squares
 
-from optcal.errors import OptcalError, SetupError
+from optcal.errors import SetupError
 from optcal.files.units import rad_to_deg
 from optcal.identification.datum import to_datum
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.initialisation import initial_frames
 from optcal.kinematics.forward_kinematics import fk, fk_jacobian
 from optcal.kinematics.rigid_motion import (
     adjoint_inverse,
@@ -57,6 +55,14 @@ from optcal.kinematics.rigid_motion import (
 )
 from optcal.results.calibration_result import CalibrationResult
 from optcal.solvers.covariance import finish_result
+from optcal.solvers.two_step_checks import (
+    FIRST_ORDER_STD_CHANGE,
+    SPURIOUS_STEP_OVER_STD,
+    joint_step_over_own_std,
+    position_objective_check,
+    spurious_fixed_point,
+    std_change_per_sigma,
+)
 from optcal.solvers.two_step_equations import fixed_point_covariance
 from optcal.solvers.two_step_valley import valley_covariance
 
@@ -121,135 +127,6 @@ class _Round:
         return out
 
 
-# A converged two-step estimate further than this from the joint optimum, in its own stds, is spurious
-SPURIOUS_STEP_OVER_STD = 10.0
-# ... and so is one whose position objective (chi2) a local solve lowers by this, relative (at least 1)
-SPURIOUS_RSS_DROP = 1e-6
-
-# Above this relative change of the own stds within one std, first order is not enough (see below)
-FIRST_ORDER_STD_CHANGE = 0.1
-
-
-def _joint_step_over_own_std(problem, ident, x, std, own) -> tuple[float, str]:
-    """Largest |joint Gauss-Newton step at ``x``| / the two-step's own std, and its parameter.
-
-    The step estimates ``x_lm - x`` (the joint problem's optimum, priors included).
-    """
-    est = np.flatnonzero(ident.estimated)
-    step = np.zeros(problem.n_parameters)
-    step[est] = -np.linalg.lstsq(problem.jacobian(x)[:, est], problem.residual(x), rcond=None)[0]
-    z = np.where(own & (std > 0), np.abs(step) / np.where(std > 0, std, 1.0), 0.0)
-    k = int(np.argmax(z))
-    return float(z[k]), problem.parameters[k].name
-
-
-def _std_change_per_sigma(problem, x, cov, own) -> float:
-    """Largest relative change of an own std when ``x`` moves 1 sigma along the covariance's principal axis.
-
-    A first-order covariance is only as good as the linearisation: where the
-    two-step's objective is nearly flat (q5 with the tool's x and ry on corner
-    designs) the covariance changes within one std and the first-order stds
-    are optimistic. Measured: 0.03-0.05 where they are honest to 1 % over
-    4000 seeds, 0.27-1.6 on the paper's corner recipe (rms z up to 1.16).
-    """
-    idx = np.flatnonzero(own)
-    C = cov[np.ix_(idx, idx)]
-    s = np.sqrt(np.diag(C))
-    if not idx.size or np.any(s <= 0):
-        return 0.0
-    lam, V = np.linalg.eigh(C / np.outer(s, s))
-    v = np.zeros(x.size)
-    v[idx] = V[:, -1] * s * np.sqrt(max(lam[-1], 0.0))
-    T = problem.T_world_tool_measured[None]
-    plus, minus = (
-        np.sqrt(np.clip(np.diag(fixed_point_covariance(problem, x + sgn * v, T, idx)[0])[idx], 0.0, None))
-        for sgn in (1.0, -1.0)
-    )
-    return float(np.max(np.abs(plus - minus) / (2.0 * s)))
-
-
-def _closed_form_start(problem: IdentificationProblem) -> np.ndarray | None:
-    """The parameters of the closed-form frames from the data (:mod:`optcal.identification.initialisation`), or None."""
-    if not problem.use_orientation:
-        return None
-    try:
-        T_wb, T_ft, _ = initial_frames(problem.chain, problem.q_rad, problem.T_world_tool_measured, True)
-    except OptcalError:  # poses that barely rotate the limb: no closed form to restart from
-        return None
-    x = problem.zero()
-    reg = problem.parameters
-    for group, T0, T in (("base", problem.T_world_base0, T_wb), ("tool", problem.T_foot_tool0, T_ft)):
-        E = inverse_transform(T0) @ T
-        x[reg.group_indices(group)] = np.concatenate([E[:3, 3], log_so3(E[:3, :3])])
-    return x
-
-
-def _position_objective_check(problem: IdentificationProblem, x, x0, own) -> str | None:
-    """Words saying why ``x`` is not the minimum of the two-step's own objective, or None.
-
-    A fixed point of the alternation is a stationary point of the unweighted
-    position residuals over the base, the tool origin and the offsets (Step 1's
-    normal equations and Step 2's are that objective's gradient; the tool rotation
-    only fits the orientations). Local least squares on that objective from the
-    fixed point itself (a saddle moves), from the start and from the closed-form
-    frames must not find it lower.
-    """
-    pp = problem.replace(use_orientation=False)
-    J = pp.data_jacobian(x)
-    norms = np.linalg.norm(J, axis=0)
-    cols = np.flatnonzero(own & (norms > 1e-9 * norms.max()))
-
-    def full(z, base=x):
-        out = base.copy()
-        out[cols] = z
-        return out
-
-    rss_at = float(np.sum(pp.data_residual(x) ** 2))
-    starts = [("the fixed point itself", x), ("the start", x0)]
-    closed = _closed_form_start(problem)
-    if closed is not None:
-        starts.append(("the closed-form frames", closed))
-    for name, start in starts:
-        sol = least_squares(
-            lambda z: pp.data_residual(full(z)),
-            start[cols],
-            jac=lambda z: pp.data_jacobian(full(z))[:, cols],
-            method="lm",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=200,
-        )
-        rss = 2.0 * float(sol.cost)
-        if np.isfinite(rss) and rss < rss_at - SPURIOUS_RSS_DROP * max(rss_at, 1.0):
-            return (
-                f"at a spurious fixed point: its own objective (position residuals, chi2 {rss_at:.6g}) "
-                f"drops to {rss:.6g} by least squares from {name} — a saddle or a non-global minimum, "
-                "not the data's optimum; use --method lm"
-            )
-    return None
-
-
-def _spurious_fixed_point(z: float, name: str) -> str | None:
-    """Why the fixed point is spurious (words), or None, from :func:`_joint_step_over_own_std`.
-
-    Under the noise model ``lm`` is the efficient estimator, so ``x_lm -
-    x_two_step`` has covariance ``C_two_step - C_lm`` (Hausman), each component
-    within the two-step's own std. A joint Gauss-Newton step above
-    ``SPURIOUS_STEP_OVER_STD`` of it (a normal deviate past 10: never by chance;
-    the two-step's tail is heavier than Gaussian, up to 5.7 in 1500 simulated
-    sessions) says the fixed point is far from the data's optimum. Not applied
-    with priors: they pull ``lm``'s estimate, never the two-step's.
-    """
-    if z <= SPURIOUS_STEP_OVER_STD:
-        return None
-    return (
-        f"at a spurious fixed point: the joint problem's Gauss-Newton step there is {z:.3g} of the "
-        f"two-step's own std ({name}; a genuine two-step estimate stays within {SPURIOUS_STEP_OVER_STD:g}) "
-        "— not the data's optimum; use --method lm"
-    )
-
-
 def _iterate(round_fn, x: np.ndarray, max_iterations: int, tol: float, accelerate: bool, memory: int = 6):
     """Fixed-point iteration ``x <- round_fn(x)``, optionally Anderson-accelerated (type II).
 
@@ -286,6 +163,76 @@ def _iterate(round_fn, x: np.ndarray, max_iterations: int, tol: float, accelerat
     return x, False, largest, max_iterations
 
 
+def _on_datum(problem: IdentificationProblem, ident: Identifiability, x: np.ndarray):
+    """``(x on optcal's datum, the identifiability with echoed values as "initial guess", the
+    parameters the two-step determines (n,) bool, the offsets as iterated [deg])``.
+
+    Each sub-step "estimates" the offsets the data cannot determine: their values only echo
+    the start. Kept for the record, then reported on optcal's datum like lm.
+    """
+    reg = problem.parameters
+    echoed = {
+        reg[i].joint: float(rad_to_deg(x[i]))
+        for i, d in enumerate(ident.determined_by)
+        if d == "convention" and reg[i].group == "offset"
+    }
+    x, not_folded = to_datum(problem, ident, x)
+    # an orbit optcal cannot fold exactly, or one only a prior resolves (the two-step ignores
+    # priors, so its value there is an echo of the start too): the raw values, without std
+    echo = set(not_folded) | {
+        reg[i].name
+        for i, d in enumerate(ident.determined_by)
+        if d == "prior" and reg[i].group == "offset" and not ident.identifiable[i]
+    }
+    ident_2s = ident
+    if echo:
+        by = tuple("initial guess" if reg[i].name in echo else d for i, d in enumerate(ident.determined_by))
+        ident_2s = dataclasses.replace(ident, determined_by=by)
+    own = ident.estimated & np.array([d != "initial guess" for d in ident_2s.determined_by])
+    return x, ident_2s, own, echoed
+
+
+def _own_covariance(problem, ident: Identifiability, x, own, std_from: str, chi2_per_dof: float):
+    """``(std, first-order std, covariance, first-order covariance, valley)`` of the two-step
+    estimator itself at its fixed point ``x`` (NaN where it determines nothing, 0 where fixed)."""
+    idx = np.flatnonzero(own)
+    cov_first = fixed_point_covariance(problem, x, problem.T_world_tool_measured[None], idx)[0]
+    valley = valley_covariance(problem, x, idx, cov_first[np.ix_(idx, idx)])
+    cov_2s = np.zeros_like(cov_first)
+    cov_2s[np.ix_(idx, idx)] = valley.covariance
+    if std_from == "residuals":
+        cov_2s = cov_2s * chi2_per_dof
+        cov_first = cov_first * chi2_per_dof
+    std = np.where(own, np.sqrt(np.clip(np.diag(cov_2s), 0.0, None)), np.nan)
+    std_first = np.where(own, np.sqrt(np.clip(np.diag(cov_first), 0.0, None)), np.nan)
+    std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
+    cov = np.where(np.outer(own, own), cov_2s, np.nan)
+    return std, std_first, cov, cov_first, valley
+
+
+def _record(reg, joint: CalibrationResult, valley, std_first, idx, echoed, z, change, spurious) -> dict:
+    """calibration.json's ``two_step``: what the stds are, the valley, the checks, the joint problem's stds."""
+    return {
+        "std_is": "the two-step estimator's own covariance on optcal's datum: first order, its valley "
+        "re-measured by a score-type interval (optcal/solvers/two_step_valley.py)",
+        "valley_interval_over_first_order": {"minus": valley.interval[0], "plus": valley.interval[1]},
+        "valley_interval_capped": valley.capped,
+        "valley_corrected": valley.corrected,
+        "first_order_std": {reg[i].name: float(std_first[i] * reg[i].to_display) for i in idx},
+        "offsets_as_iterated_deg": echoed,
+        "note": "the two-step sub-steps also 'estimate' these offsets; the data cannot, the values "
+        "only echo the initial base and tool; the result above folds them into the frames",
+        "joint_gauss_newton_step_over_own_std": z,
+        "first_order_std_change_per_sigma": change,
+        "first_order_std_reliable": change <= FIRST_ORDER_STD_CHANGE,
+        "spurious_fixed_point": spurious is not None,
+        "joint_problem_std": {
+            reg[i].name: (None if not np.isfinite(joint.std[i]) else float(joint.std[i] * reg[i].to_display))
+            for i in range(len(reg))
+        },
+    }
+
+
 def solve_two_step(
     problem: IdentificationProblem,
     identifiability: Identifiability | None = None,
@@ -318,26 +265,7 @@ def solve_two_step(
     x, converged, largest, iteration = _iterate(
         lambda z: one_round(z, T_exp), x0.copy(), max_iterations, tol, accelerate
     )
-    # Each sub-step "estimates" the offsets the data cannot determine: their values only echo
-    # the start. Keep them for the record, then report on optcal's datum like lm.
-    echoed = {
-        reg[i].joint: float(rad_to_deg(x[i]))
-        for i, d in enumerate(ident.determined_by)
-        if d == "convention" and reg[i].group == "offset"
-    }
-    x, not_folded = to_datum(problem, ident, x)
-    # an orbit optcal cannot fold exactly, or one only a prior resolves (the two-step ignores
-    # priors, so its value there is an echo of the start too): the raw values, without std
-    echo = set(not_folded) | {
-        reg[i].name
-        for i, d in enumerate(ident.determined_by)
-        if d == "prior" and reg[i].group == "offset" and not ident.identifiable[i]
-    }
-    ident_2s = ident
-    if echo:
-        by = tuple("initial guess" if reg[i].name in echo else d for i, d in enumerate(ident.determined_by))
-        ident_2s = dataclasses.replace(ident, determined_by=by)
-    own = ident.estimated & np.array([d != "initial guess" for d in ident_2s.determined_by])
+    x, ident_2s, own, echoed = _on_datum(problem, ident, x)
     message = (
         f"increments below {tol:g} after {iteration} iterations"
         if converged
@@ -372,22 +300,12 @@ def solve_two_step(
             extra={"two_step": {"offsets_as_iterated_deg": echoed}},
         )
     idx = np.flatnonzero(own)
-    cov_first = fixed_point_covariance(problem, x, T_exp[None], idx)[0]
-    valley = valley_covariance(problem, x, idx, cov_first[np.ix_(idx, idx)])
-    cov_2s = np.zeros_like(cov_first)
-    cov_2s[np.ix_(idx, idx)] = valley.covariance
-    if std_from == "residuals":
-        cov_2s = cov_2s * joint.chi2_per_dof
-        cov_first = cov_first * joint.chi2_per_dof
-    std = np.where(own, np.sqrt(np.clip(np.diag(cov_2s), 0.0, None)), np.nan)
-    std_first = np.where(own, np.sqrt(np.clip(np.diag(cov_first), 0.0, None)), np.nan)
-    std[[i for i, d in enumerate(ident.determined_by) if d == "fixed"]] = 0.0
-    cov = np.where(np.outer(own, own), cov_2s, np.nan)
-    z, name = _joint_step_over_own_std(problem, ident, x, std, own)
-    spurious = _position_objective_check(problem, x, x0, own)
+    std, std_first, cov, cov_first, valley = _own_covariance(problem, ident, x, own, std_from, joint.chi2_per_dof)
+    z, name = joint_step_over_own_std(problem, ident, x, std, own)
+    spurious = position_objective_check(problem, x, x0, own)
     if spurious is None and not len(problem.prior_index):  # priors pull lm, not two-step: no Hausman
-        spurious = _spurious_fixed_point(z, name)
-    change = _std_change_per_sigma(problem, x, cov_first, own)
+        spurious = spurious_fixed_point(z, name)
+    change = std_change_per_sigma(problem, x, cov_first, own)
     solver = joint.solver
     if spurious is not None:
         solver = dataclasses.replace(solver, converged=False, message=f"{message}, but {spurious}")
@@ -399,29 +317,5 @@ def solve_two_step(
         covariance=cov,
         solver=solver,
         std_kind="two_step_own",
-        extra={
-            "two_step": {
-                "std_is": "the two-step estimator's own covariance on optcal's datum: first order, its valley "
-                "re-measured by a score-type interval (optcal/solvers/two_step_valley.py)",
-                "valley_interval_over_first_order": {"minus": valley.interval[0], "plus": valley.interval[1]},
-                "valley_interval_capped": valley.capped,
-                "valley_corrected": valley.corrected,
-                "first_order_std": {
-                    reg[i].name: float(std_first[i] * reg[i].to_display) for i in idx
-                },
-                "offsets_as_iterated_deg": echoed,
-                "note": "the two-step sub-steps also 'estimate' these offsets; the data cannot, the values "
-                "only echo the initial base and tool; the result above folds them into the frames",
-                "joint_gauss_newton_step_over_own_std": z,
-                "first_order_std_change_per_sigma": change,
-                "first_order_std_reliable": change <= FIRST_ORDER_STD_CHANGE,
-                "spurious_fixed_point": spurious is not None,
-                "joint_problem_std": {
-                    reg[i].name: (
-                        None if not np.isfinite(joint.std[i]) else float(joint.std[i] * reg[i].to_display)
-                    )
-                    for i in range(len(reg))
-                },
-            }
-        },
+        extra={"two_step": _record(reg, joint, valley, std_first, idx, echoed, z, change, spurious)},
     )
