@@ -7,10 +7,11 @@ import pytest
 
 from optcal.errors import SolverError
 from optcal.planners.design.design_arguments import CRITERIA
-from optcal.planners.design.design_bound import Bound, _certificate, d_efficiency, d_optimal_bound
+from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
 from optcal.planners.design.design_criteria import criterion_value, information_matrix
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy, random_design
+from optcal.planners.design.relaxation_certificate import certificate
 
 R, M = 6, 12
 
@@ -259,7 +260,7 @@ def test_certificate_holds_for_any_feasible_weights(pool, bounds):
     for w in (uniform, 0.5 * random_vertex + 0.5 * uniform, rng.dirichlet(np.ones(300)) * 20):
         w = np.minimum(w, 1.0)
         w *= 20 / w.sum()
-        f, gap, _ = _certificate(pool, np.zeros((M, M)), w, 20)
+        f, gap, _ = certificate(pool, np.zeros((M, M)), w, 20)
         assert f + gap >= bounds["conic"].logdet_upper - 1e-9 >= best_known
 
 

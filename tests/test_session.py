@@ -19,7 +19,7 @@ from optcal.planners.clearance.capsule_clearance import min_clearance, world_cap
 from optcal.planners.clearance.capsule_model import capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.session_plan import plan_session
-from optcal.planners.pool.shared_workspace import _contact_pairs
+from optcal.planners.pool.shared_workspace import contact_pairs
 from optcal.planners.session.session_chaining import _arm, _moves, check_session, session_settings_of
 from optcal.planners.session.session_export import leg_trajectory_yaml, measurements_template_csv, session_csv
 from optcal.planners.session.session_order import session_order, shortest_moves, tour_time
@@ -83,7 +83,7 @@ def test_limits_and_clearance_hold_at_every_waypoint(planned, setup):
         legc.radius_m,
         world_capsules(armc, setup.measurer, np.eye(4), qa),
         armc.radius_m,
-        exclude=_contact_pairs(legc, armc, setup.chain, setup.measurer),
+        exclude=contact_pairs(legc, armc, setup.chain, setup.measurer),
     ).distance_m
     assert d.min() >= plan.clearance_m
     np.testing.assert_allclose(s.move_min_clearance_m.min(), d.min(), rtol=1e-9)
@@ -126,7 +126,7 @@ def test_the_checker_agrees_with_dense_sampling_of_each_move(planned, setup):
     assert 0 < v.ok.sum() < v.ok.size  # both verdicts occur
     fine = _arm(setup, st, s.branch)
     fine = type(fine)(setup, fine.arm, s.branch, np.deg2rad(0.1), fine.speed_rad_s)
-    from optcal.planners.reachability.spherical_arm_ik import _wrap
+    from optcal.planners.reachability.ik_vectors import wrap_angle as _wrap
 
     for t in range(i.size):
         sgrid = np.linspace(0, 1, 2001)

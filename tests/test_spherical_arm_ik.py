@@ -14,7 +14,7 @@ from optcal.planners.reachability.measurer import measurer_reachability
 from optcal.planners.reachability.numeric_ik import numeric_reachability
 from optcal.planners.reachability.reachability import REASONS
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
-from optcal.planners.reachability.spherical_group import _SphericalGroup
+from optcal.planners.reachability.spherical_group import SphericalGroup
 
 DEG = np.pi / 180.0
 
@@ -178,8 +178,8 @@ def test_any_arm_of_the_class_is_read_from_its_chain(iiwa, tilt):
 def test_euler_shortcut_matches_the_general_split(iiwa, arm):
     general = dataclasses.replace(
         arm,
-        _shoulder=_SphericalGroup.build(*arm._axes[:3], allow_euler=False),
-        _wrist=_SphericalGroup.build(*arm._axes[4:], allow_euler=False),
+        _shoulder=SphericalGroup.build(*arm._axes[:3], allow_euler=False),
+        _wrist=SphericalGroup.build(*arm._axes[4:], allow_euler=False),
     )
     assert arm._shoulder.euler and not general._shoulder.euler
     rng = np.random.default_rng(2)
@@ -277,7 +277,7 @@ def test_the_float32_sweep_keeps_the_float64_answers(iiwa, tilt, monkeypatch):
     lo, hi = chain.lower_rad, chain.upper_rad
     T = fk(chain, rng.uniform(lo - 15 * DEG, hi + 15 * DEG, (400, 7)))
     fast = reachability(arm, T, lo, hi, margin_rad=2 * DEG)
-    monkeypatch.setattr(ik, "_SWEEP_DTYPE", np.float64)
+    monkeypatch.setattr(ik, "SWEEP_DTYPE", np.float64)
     exact = reachability(arm, T, lo, hi, margin_rad=2 * DEG)
     assert 50 < fast.ok.sum() < 400
     np.testing.assert_array_equal(fast.reason, exact.reason)

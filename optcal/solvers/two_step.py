@@ -273,32 +273,16 @@ def solve_two_step(
         "no stds (there is no fixed point to linearise) — use --method lm"
     )
     joint = finish_result(
-        problem,
-        ident_2s,
-        x,
-        x0,
-        "two-step",
-        1 if converged else 0,
-        message,
-        n_evaluations=iteration,
-        n_jacobians=iteration,
-        iterations=iteration,
-        std_from=std_from,
-        start=start,
-        converged=converged,
+        problem, ident_2s, x, x0, "two-step", 1 if converged else 0, message, n_evaluations=iteration,
+        n_jacobians=iteration, iterations=iteration, std_from=std_from, start=start, converged=converged,
     )
     # the studentised outlier test assumes the weighted joint optimum, which two-step is not
     joint = dataclasses.replace(joint, outliers=None)
-    if not converged:
-        # never the joint problem's (Cramér-Rao) stds in place of the estimator's own
+    if not converged:  # never the joint problem's (Cramér-Rao) stds in place of the estimator's own
         std = np.where([d == "fixed" for d in ident.determined_by], 0.0, np.nan)
-        return dataclasses.replace(
-            joint,
-            std=std,
-            covariance=np.full_like(joint.covariance, np.nan),
-            std_kind="none",
-            extra={"two_step": {"offsets_as_iterated_deg": echoed}},
-        )
+        nan = np.full_like(joint.covariance, np.nan)
+        record = {"two_step": {"offsets_as_iterated_deg": echoed}}
+        return dataclasses.replace(joint, std=std, covariance=nan, std_kind="none", extra=record)
     idx = np.flatnonzero(own)
     std, std_first, cov, cov_first, valley = _own_covariance(problem, ident, x, own, std_from, joint.chi2_per_dof)
     z, name = joint_step_over_own_std(problem, ident, x, std, own)

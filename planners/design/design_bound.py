@@ -24,7 +24,8 @@ from scipy.linalg import solve_triangular
 
 from optcal.errors import ArgumentError, SolverError
 from optcal.planners.design.design_arguments import as_blocks, as_int, as_prior
-from optcal.planners.design.information_updates import chunks
+from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
+from optcal.planners.design.relaxation_certificate import certificate, project_capped_simplex, weighted_gram
 
 __all__ = ["Bound", "d_efficiency", "d_optimal_bound"]
 
@@ -33,10 +34,6 @@ METHODS = ("auto", "conic", "frank-wolfe")
 _USABLE = ("optimal", "optimal_inaccurate")
 # Relative slack added to the certificate for floating-point rounding of log det and ∇f.
 _ROUNDING = 1e-10
-# Weights this close to 0 or 1 are snapped there (keeps the face of w, hence away steps, exact).
-_SNAP = 1e-12
-# Frank-Wolfe's working set starts with this many candidates per pose of the design (and >= 256).
-_WORKING_PER_POSE = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,7 +128,7 @@ def d_optimal_bound(
 
     # Whiten by the uniform design M_ref = F0 + (k/N) Σ F_i: M_ref -> I, so both methods see a
     # well-conditioned problem (Clarabel fails on raw log-det designs of 2e3+ candidates).
-    M_ref = F0 + (k / N) * _weighted_gram(A, np.ones(N))
+    M_ref = F0 + (k / N) * weighted_gram(A, np.ones(N))
     T, logdet_ref = _whitener(M_ref, m)
     Aw = (A.reshape(-1, m) @ T).reshape(N, r, m)
     F0w = T.T @ F0 @ T
@@ -147,9 +144,9 @@ def d_optimal_bound(
             note = f"conic failed ({err}); "
             use_conic = False
     if not use_conic:
-        w, status = _frank_wolfe(Aw, F0w, k, gap_tol * m, deadline)
+        w, status = frank_wolfe(Aw, F0w, k, gap_tol * m, deadline)
         kind, used = "Frank-Wolfe relaxation, duality-gap certificate", "numpy"
-    f, gap, _ = _certificate(Aw, F0w, w, k)
+    f, gap, _ = certificate(Aw, F0w, w, k)
     slack = _ROUNDING * (abs(f) + abs(logdet_ref) + m + gap)
     w = w.copy()
     w.flags.writeable = False
@@ -199,61 +196,6 @@ def _whitener(M_ref: np.ndarray, m: int) -> tuple[np.ndarray, float]:
     return T, 2.0 * float(np.log(np.diag(L)).sum() + np.log(d).sum())
 
 
-def _weighted_gram(A: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``Σ w_i A_iᵀ A_i`` (m, m), chunked over candidates."""
-    _, r, m = A.shape
-    out = np.zeros((m, m))
-    nz = np.flatnonzero(w)
-    for sl in chunks(nz.size, 2 * r * m):
-        idx = nz[sl]
-        flat = A[idx].reshape(-1, m)
-        out += flat.T @ (flat * np.repeat(w[idx], r)[:, None])
-    return 0.5 * (out + out.T)
-
-
-def _gradient(A: np.ndarray, Linv: np.ndarray) -> np.ndarray:
-    """``∇f_i = trace(M⁻¹ F_i) = ‖A_i L⁻ᵀ‖²`` (N,) with ``M = L Lᵀ``, chunked."""
-    N, r, m = A.shape
-    g = np.empty(N)
-    for sl in chunks(N, 2 * r * m):
-        W = A[sl].reshape(-1, m) @ Linv.T
-        g[sl] = np.einsum("ij,ij->i", W, W).reshape(-1, r).sum(axis=1)
-    return g
-
-
-def _factor(M: np.ndarray) -> tuple[np.ndarray, float]:
-    """``L⁻¹`` and ``log det M`` for a PD M (whitened, so plain Cholesky is well conditioned)."""
-    try:
-        L = np.linalg.cholesky(M)
-    except np.linalg.LinAlgError as err:
-        raise SolverError("relaxed information matrix M(w) is not positive definite") from err
-    return solve_triangular(L, np.eye(len(M)), lower=True), 2.0 * float(np.log(np.diag(L)).sum())
-
-
-def _top_k_sum(g: np.ndarray, k: int) -> float:
-    return float(np.partition(g, g.size - k)[g.size - k :].sum())
-
-
-def _certificate(A, F0, w, k) -> tuple[float, float, np.ndarray]:
-    """``f(w)``, the gap ``Σ top-k ∇f - ∇f·w`` (>= 0 when w is feasible) and ∇f (N,)."""
-    Linv, f = _factor(F0 + _weighted_gram(A, w))
-    g = _gradient(A, Linv)
-    return f, max(0.0, _top_k_sum(g, k) - float(g @ w)), g
-
-
-def _project_capped_simplex(v: np.ndarray, k: int) -> np.ndarray:
-    """Euclidean projection of v onto ``{0 <= w <= 1, Σ w = k}`` (bisection on the shift)."""
-    lo, hi = float(v.min()) - 1.0, float(v.max())
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if np.clip(v - mid, 0.0, 1.0).sum() > k:
-            lo = mid
-        else:
-            hi = mid
-    w = np.clip(v - 0.5 * (lo + hi), 0.0, 1.0)
-    return w * (k / w.sum())  # a relative 1e-15 fix-up of the sum; the certificate needs no exactness
-
-
 # ---------------------------------------------------------------- conic
 
 
@@ -281,124 +223,8 @@ def _conic(Aw, F0w, k, solver, seconds_left) -> tuple[np.ndarray, str]:
         raise SolverError(f"{solver} failed on the D-optimal relaxation: {err}") from err
     if problem.status not in _USABLE or w.value is None:
         raise SolverError(f"{solver} returned status {problem.status!r} on the D-optimal relaxation")
-    wv = _project_capped_simplex(np.asarray(w.value, dtype=float), k)
-    if np.linalg.eigvalsh(F0w + _weighted_gram(Aw, wv))[0] <= 0:
+    wv = project_capped_simplex(np.asarray(w.value, dtype=float), k)
+    if np.linalg.eigvalsh(F0w + weighted_gram(Aw, wv))[0] <= 0:
         # A degenerate vertex; mixing in the uniform design keeps w feasible and M(w) ≻ 0.
         wv = 0.999 * wv + 0.001 * k / N
     return wv, str(problem.status)
-
-
-# ---------------------------------------------------------------- Frank-Wolfe
-
-
-def _line_search(mu: np.ndarray, step_max: float) -> tuple[float, float]:
-    """Maximise ``φ(γ) = Σ log(1 + γ μ)`` on [0, step_max]; returns (γ, φ(γ)). φ'(0) > 0 assumed."""
-
-    def slope(x):
-        den = 1.0 + x * mu
-        return -np.inf if (den <= 0).any() else float((mu / den).sum())
-
-    if slope(step_max) >= 0:
-        step = step_max
-    else:
-        lo, hi = 0.0, step_max
-        step = 0.5 * step_max
-        for _ in range(100):
-            s = slope(step)
-            if s > 0:
-                lo = step
-            else:
-                hi = step
-            den = 1.0 + step * mu
-            curv = float((mu**2 / den**2).sum())
-            newton = step + s / curv if np.isfinite(s) and curv > 0 else -1.0
-            step = newton if lo < newton < hi else 0.5 * (lo + hi)
-            if hi - lo <= 1e-12 * step_max or abs(s) <= 1e-14:
-                break
-    return step, float(np.log1p(step * mu).sum())
-
-
-def _fw_inner(A, F0, k, w, tol, deadline, max_iter=20000) -> tuple[np.ndarray, float]:
-    """Pairwise / away-step Frank-Wolfe on a working set A (n, r, m) from feasible w (n,)."""
-    n, r, m = A.shape
-    F = np.einsum("nri,nrj->nij", A, A)
-    gap = np.inf
-    for it in range(max_iter):
-        Linv, _ = _factor(F0 + np.tensordot(w, F, 1))
-        Z = A.reshape(-1, m) @ Linv.T
-        g = np.einsum("ij,ij->i", Z, Z).reshape(n, r).sum(axis=1)
-        order = np.argsort(-g, kind="stable")
-        s = np.zeros(n)
-        s[order[:k]] = 1.0
-        gap = float(g @ (s - w))
-        if gap <= tol or (it % 64 == 0 and time.perf_counter() > deadline):
-            break
-        # Away vertex: the vertex of w's face (its 0s and 1s kept) with the least ∇f·v.
-        v = (w >= 1.0).astype(float)
-        frac = np.flatnonzero((w > 0.0) & (w < 1.0))
-        need = k - int(v.sum())
-        if need > 0 and frac.size:
-            v[frac[np.argsort(g[frac], kind="stable")[:need]]] = 1.0
-        best = (0.0, 0.0, None)
-        for d, step_max in ((s - w, 1.0), (s - v, _pairwise_max(w, s - v))):
-            if step_max <= 0 or float(g @ d) <= 0:
-                continue
-            nz = np.flatnonzero(d)
-            Delta = np.tensordot(d[nz], F[nz], 1)
-            mu = np.linalg.eigvalsh(Linv @ Delta @ Linv.T)
-            step, rise = _line_search(mu, step_max)
-            if rise > best[0]:
-                best = (rise, step, d)
-        if best[2] is None:
-            break
-        w = w + best[1] * best[2]
-        w[w < _SNAP] = 0.0
-        w[w > 1.0 - _SNAP] = 1.0
-    return w, gap
-
-
-def _pairwise_max(w: np.ndarray, d: np.ndarray) -> float:
-    up, down = d > 0, d < 0
-    limits = np.concatenate([(1.0 - w[up]) / d[up], w[down] / -d[down]])
-    return float(limits.min()) if limits.size else 0.0
-
-
-def _frank_wolfe(Aw, F0w, k, tol, deadline) -> tuple[np.ndarray, str]:
-    """Frank-Wolfe with a working set: inner pairwise FW on few candidates, full-pool gradient outside.
-
-    The optimum is mostly 0/1 with few fractional weights, so the inner problem
-    runs on the candidates that can matter; each outer round evaluates ∇f on the
-    full pool (chunked) and adds the candidates whose gradient would enter the
-    top k. The returned w's certificate is always the full pool's.
-    """
-    N = Aw.shape[0]
-    size = min(N, max(_WORKING_PER_POSE * k, 256))
-    g = _gradient(Aw, np.eye(Aw.shape[2]))  # at the uniform design, M = I after whitening
-    while True:
-        work = np.sort(np.argsort(-g, kind="stable")[:size])
-        ww = np.full(work.size, k / work.size)
-        if np.linalg.eigvalsh(F0w + _weighted_gram(Aw[work], ww))[0] > 1e-9 or size == N:
-            break
-        size = min(N, 2 * size)
-    status = "max iterations"
-    for _ in range(1000):
-        ww, _ = _fw_inner(Aw[work], F0w, k, ww, 0.25 * tol, deadline)
-        w = np.zeros(N)
-        w[work] = ww
-        _, gap, g = _certificate(Aw, F0w, w, k)
-        if gap <= tol:
-            status = "converged"
-            break
-        if time.perf_counter() > deadline:
-            status = "time limit"
-            break
-        threshold = np.partition(g[work], work.size - k)[work.size - k]  # k-th best inside
-        outside = np.ones(N, dtype=bool)
-        outside[work] = False
-        new = np.flatnonzero(outside & (g > threshold))
-        new = new[np.argsort(-g[new], kind="stable")[:size]]
-        keep = (ww > 0) | (g[work] >= threshold)
-        work, ww = np.concatenate([work[keep], new]), np.concatenate([ww[keep], np.zeros(new.size)])
-        order = np.argsort(work)
-        work, ww = work[order], ww[order]
-    return w, status

@@ -79,6 +79,42 @@ def _lazy_best(A, K, upper, batch: int = 256) -> int:
         batch *= 2
 
 
+def _trace_weight_root(criterion: str, g_mode: str, scale, tb, m: int) -> np.ndarray | None:
+    """``Q^(1/2)`` of the trace gains (A: ``diag(scale)``, mean-G: of ``mean_t B_tᵀB_t``), None for D."""
+    if criterion == "A":
+        return np.diag(scale) if scale is not None else np.eye(m)
+    if criterion == "G" and g_mode == "mean":
+        lam, V = np.linalg.eigh(gram(tb) / len(tb))
+        return V * np.sqrt(np.clip(lam, 0.0, None))
+    return None
+
+
+def _picks(A: np.ndarray, M: np.ndarray, picked: list, k: int, Qhalf) -> list:
+    """``picked`` extended to k poses, one best gain at a time (lazy for the D gain), ``M⁻¹`` by Woodbury."""
+    Minv = symmetric_inverse(M)
+    upper = None
+    while len(picked) < k:
+        try:
+            K = np.linalg.cholesky(Minv)
+        except np.linalg.LinAlgError:  # Woodbury drift broke M⁻¹'s definiteness: restart from M
+            Minv = symmetric_inverse(M)
+            K = np.linalg.cholesky(Minv)
+        if upper is None or Qhalf is not None:  # the trace gain is not submodular: no lazy steps
+            upper = _add_gains(A, None, K, Qhalf)
+            upper[picked] = -np.inf
+            i = int(np.argmax(upper))
+        else:
+            i = _lazy_best(A, K, upper)
+        Ai = A[i]
+        P = Ai @ Minv
+        Minv = Minv - P.T @ np.linalg.solve(np.eye(len(Ai)) + P @ Ai.T, P)
+        Minv = 0.5 * (Minv + Minv.T)
+        M = M + Ai.T @ Ai
+        upper[i] = -np.inf
+        picked.append(i)
+    return picked
+
+
 def greedy(
     blocks,
     k: int,
@@ -131,35 +167,9 @@ def greedy(
     tb = check_criterion(criterion, test_blocks, g_mode, m)
     check_ridge(ridge)
 
-    Qhalf = None
-    if criterion == "A":
-        Qhalf = np.diag(scale) if scale is not None else np.eye(m)
-    elif criterion == "G" and g_mode == "mean":
-        lam, V = np.linalg.eigh(gram(tb) / len(tb))
-        Qhalf = V * np.sqrt(np.clip(lam, 0.0, None))
+    Qhalf = _trace_weight_root(criterion, g_mode, scale, tb, m)
     M = ridge_start(A, F0 + gram(A[forced]), k - forced.size, ridge)
-    Minv = symmetric_inverse(M)
-    picked = list(forced)
-    upper = None
-    for _ in range(k - forced.size):
-        try:
-            K = np.linalg.cholesky(Minv)
-        except np.linalg.LinAlgError:  # Woodbury drift broke M⁻¹'s definiteness: restart from M
-            Minv = symmetric_inverse(M)
-            K = np.linalg.cholesky(Minv)
-        if upper is None or Qhalf is not None:  # the trace gain is not submodular: no lazy steps
-            upper = _add_gains(A, None, K, Qhalf)
-            upper[picked] = -np.inf
-            i = int(np.argmax(upper))
-        else:
-            i = _lazy_best(A, K, upper)
-        Ai = A[i]
-        P = Ai @ Minv
-        Minv = Minv - P.T @ np.linalg.solve(np.eye(len(Ai)) + P @ Ai.T, P)
-        Minv = 0.5 * (Minv + Minv.T)
-        M = M + Ai.T @ Ai
-        upper[i] = -np.inf
-        picked.append(i)
+    picked = _picks(A, M, list(forced), k, Qhalf)
     design = np.array(picked, dtype=np.intp)
     if criterion in ("E", "O2", "O3", "O4") or (criterion == "G" and g_mode == "max"):
         design = exchange(

@@ -77,7 +77,7 @@ class Feasibility:
 CONTACT_JOINTS = 2
 
 
-def _contact_pairs(leg_caps, arm_caps, leg, arm) -> set:
+def contact_pairs(leg_caps, arm_caps, leg, arm) -> set:
     """Capsule pairs next to the foot/flange contact, excluded from the clearance check.
 
     The limb's tip and the measurer's flange are bolted together, which closes a
@@ -117,7 +117,7 @@ def shared_workspace(
     N = q.shape[0]
     leg_caps, arm_caps = capsules_for(leg.name), capsules_for(arm.name)
     check = plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None
-    exclude = _contact_pairs(leg_caps, arm_caps, leg, arm) if check else set()
+    exclude = contact_pairs(leg_caps, arm_caps, leg, arm) if check else set()
     obstacles = plan.obstacles
     ok = np.zeros(N, bool)
     q_arm = np.full((N, arm.n_joints), np.nan)

@@ -12,31 +12,36 @@ from __future__ import annotations
 import numpy as np
 
 from optcal.errors import ArgumentError
+from optcal.planners.reachability.ik_vectors import joint_margin, wrap_angle
 from optcal.planners.reachability.reachability import (
     Reachability,
-    _check_limits,
-    _check_poses,
-    _checked_result,
+    check_flange_poses,
+    check_joint_limits,
+    checked_reachability,
 )
-from optcal.planners.reachability.spherical_arm_ik import _SWEEP_DTYPE, SphericalArm, _check_chunk, _Prepared
-from optcal.planners.reachability.spherical_group import _joint_margin, _wrap
+from optcal.planners.reachability.spherical_arm_ik import (
+    SWEEP_DTYPE,
+    PreparedPoses,
+    SphericalArm,
+    check_chunk_size,
+)
 
 __all__ = ["reachability"]
 
 _BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
 
 
-def _reach_block(arm: SphericalArm, prep: _Prepared, psi, mid, half):
+def _reach_block(arm: SphericalArm, prep: PreparedPoses, psi, mid, half):
     """Best margin (n,) [rad] per pose of a block over the sweep, its elbow branch and psi.
 
     Margins only (-inf where no solution exists); locked elements are
     recomputed exactly, the winners later by :func:`_reach_winners`.
     """
     n = prep.q4.shape[0]
-    m4 = _joint_margin(prep.q4, mid[3], half[3])  # (n, 2); NaN: no q4
+    m4 = joint_margin(prep.q4, mid[3], half[3])  # (n, 2); NaN: no q4
     m4[np.isnan(m4)] = -np.inf
     with np.errstate(invalid="ignore"):
-        vals = arm._sweep_values(prep, psi, _SWEEP_DTYPE)
+        vals = arm._sweep_values(prep, psi, SWEEP_DTYPE)
         # max over (shoulder, wrist) branches of min(m4, ms, mw) = min(m4, max ms, max mw)
         ms, s_lock = arm._shoulder.best_margin(vals[:5], mid[:3], half[:3])  # (n, 2, M)
         mw, w_lock = arm._wrist.best_margin(vals[5:], mid[4:], half[4:])
@@ -61,22 +66,22 @@ def _reach_block(arm: SphericalArm, prep: _Prepared, psi, mid, half):
     return top, e, psi[m_arg[rows[:, 0], e]]
 
 
-def _reach_winners(arm: SphericalArm, prep: _Prepared, e, psi, mid, half):
+def _reach_winners(arm: SphericalArm, prep: PreparedPoses, e, psi, mid, half):
     """The exact solution (n, 7) [rad] and margin (n,) of each pose's winning (elbow branch, psi)."""
     rows = np.arange(prep.q4.shape[0])
     m_s, m_w, (q4, sh, wr) = _branch_margins(arm, prep, rows, e, psi, mid, half)
     s, w = np.argmax(m_s, axis=0), np.argmax(m_w, axis=0)
     q = np.stack([t[s, rows] for t in sh] + [q4] + [t[w, rows] for t in wr], axis=1)
-    q = mid + _wrap(q - mid)
+    q = mid + wrap_angle(q - mid)
     return np.min(half - np.abs(q - mid), axis=1), q
 
 
-def _branch_margins(arm: SphericalArm, prep: _Prepared, n, e, psi, mid, half):
+def _branch_margins(arm: SphericalArm, prep: PreparedPoses, n, e, psi, mid, half):
     """Exact margins (2, K) of the shoulder and wrist branches of K elements, and their angles."""
     q4, sh, wr = arm._element_angles(prep, n, e, psi)
     out = []
     for angles, idx in ((sh, (0, 1, 2)), (wr, (4, 5, 6))):
-        m = np.min([_joint_margin(t, mid[k], half[k]) for t, k in zip(angles, idx, strict=True)], axis=0)
+        m = np.min([joint_margin(t, mid[k], half[k]) for t, k in zip(angles, idx, strict=True)], axis=0)
         m[np.isnan(m)] = -np.inf
         out.append(m)
     return out[0], out[1], (q4, sh, wr)
@@ -108,13 +113,13 @@ def reachability(
     1 kB each) and swept 128 at a time (a few MB of work arrays at
     ``n_psi = 72``); the results do not depend on ``chunk_size``.
     """
-    T = _check_poses(T_base_flange)
-    lo, hi, margin = _check_limits(lower_rad, upper_rad, margin_rad, 7)
+    T = check_flange_poses(T_base_flange)
+    lo, hi, margin = check_joint_limits(lower_rad, upper_rad, margin_rad, 7)
     if int(n_psi) < 1:
         raise ArgumentError(f"n_psi must be a positive integer, got {n_psi}")
     psi = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    step = _check_chunk(chunk_size)
+    step = check_chunk_size(chunk_size)
     with np.errstate(invalid="ignore"):
         q4, v0 = arm._elbow_angles(T)
     best, q = _elbow_verdicts(arm, q4, mid, half, margin)
@@ -129,7 +134,7 @@ def reachability(
         top, e, psi_best = (np.concatenate(r) for r in zip(*results, strict=True))
         m_chunk, q[rows] = _reach_winners(arm, prep, e, psi_best, mid, half)
         best[rows] = np.where(np.isfinite(top), m_chunk, -np.inf)
-    return _checked_result(arm.chain, q, T, best, margin)
+    return checked_reachability(arm.chain, q, T, best, margin)
 
 
 def _elbow_verdicts(arm: SphericalArm, q4: np.ndarray, mid, half, margin: float):
@@ -141,7 +146,7 @@ def _elbow_verdicts(arm: SphericalArm, q4: np.ndarray, mid, half, margin: float)
     rotation (Euler form), solutions exist at every psi but none within the
     limits (the elbow's margin, below ``margin``).
     """
-    m4 = np.fmax(*(_joint_margin(q4, mid[3], half[3])).T)  # NaN only where both branches are NaN
+    m4 = np.fmax(*(joint_margin(q4, mid[3], half[3])).T)  # NaN only where both branches are NaN
     best = np.full(q4.shape[0], np.nan)
     best[np.isnan(m4)] = -np.inf
     if arm._shoulder.euler and arm._wrist.euler:

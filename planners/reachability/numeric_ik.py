@@ -22,7 +22,12 @@ from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk_jacobian
 from optcal.kinematics.rigid_motion import log_so3, right_jacobian_inv_so3
-from optcal.planners.reachability.reachability import Reachability, _check_limits, _check_poses, _result
+from optcal.planners.reachability.reachability import (
+    Reachability,
+    check_flange_poses,
+    check_joint_limits,
+    reachability_result,
+)
 
 __all__ = ["CONVERGED_M_RAD", "numeric_reachability"]
 
@@ -121,9 +126,9 @@ def numeric_reachability(
     limits: success there gives reason 2 (joint limits), failure reason 1
     (out of reach) -- as far as the seeds found.
     """
-    T = _check_poses(T_base_flange)
+    T = check_flange_poses(T_base_flange)
     n = chain.n_joints
-    lo, hi, margin = _check_limits(lower_rad, upper_rad, margin_rad, n)
+    lo, hi, margin = check_joint_limits(lower_rad, upper_rad, margin_rad, n)
     if int(n_seeds) < 1:
         raise ArgumentError(f"n_seeds must be a positive integer, got {n_seeds}")
     if int(max_iter) < 1:
@@ -140,4 +145,4 @@ def numeric_reachability(
     if rest.size:
         _, free_success = _multistart(chain, T[rest], seeds[rest], -np.inf, np.inf, int(max_iter))
         reachable[rest] = free_success.any(axis=1)
-    return _result(ok, q[rows, best], m[rows, best], reachable)
+    return reachability_result(ok, q[rows, best], m[rows, best], reachable)

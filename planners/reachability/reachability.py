@@ -17,7 +17,14 @@ from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import log_so3, matmul3
 
-__all__ = ["REASONS", "Reachability"]
+__all__ = [
+    "REASONS",
+    "Reachability",
+    "check_flange_poses",
+    "check_joint_limits",
+    "checked_reachability",
+    "reachability_result",
+]
 
 REASONS: dict[int, str] = {0: "ok", 1: "out of reach", 2: "joint limits"}
 """Words of :attr:`Reachability.reason` codes."""
@@ -49,7 +56,7 @@ class Reachability:
         return tuple(REASONS[int(k)] for k in self.reason)
 
 
-def _check_poses(T_base_flange) -> np.ndarray:
+def check_flange_poses(T_base_flange) -> np.ndarray:
     T = np.asarray(T_base_flange, dtype=float)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise ArgumentError(f"T_base_flange must have shape (N, 4, 4), got {T.shape}")
@@ -73,7 +80,7 @@ def _check_poses(T_base_flange) -> np.ndarray:
     return T
 
 
-def _check_limits(lower_rad, upper_rad, margin_rad: float, n: int):
+def check_joint_limits(lower_rad, upper_rad, margin_rad: float, n: int):
     lo = np.asarray(lower_rad, dtype=float)
     hi = np.asarray(upper_rad, dtype=float)
     if lo.shape != (n,) or hi.shape != (n,):
@@ -100,14 +107,14 @@ def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
     return dp, dR
 
 
-def _result(ok, q, margin, reachable) -> Reachability:
+def reachability_result(ok, q, margin, reachable) -> Reachability:
     q = np.where(ok[:, None], q, np.nan)
     margin = np.where(ok, margin, -np.inf)
     reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)
     return Reachability(ok=ok, q_rad=q, margin_rad=margin, reason=reason)
 
 
-def _checked_result(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reachability:
+def checked_reachability(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reachability:
     """The :class:`Reachability` of closed-form solutions ``q`` with margins ``best``
     (-inf = unreachable), after checking every solution reproduces its target by
     ``fk_fn`` (a miss is a bug, raised loudly)."""
@@ -122,4 +129,4 @@ def _checked_result(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reacha
                 f"closed-form IK of pose {row} misses it by {dp[worst]:.2e} m / {dR[worst]:.2e} rad "
                 "(a bug: please report the pose)"
             )
-    return _result(ok, q, best, reachable)
+    return reachability_result(ok, q, best, reachable)

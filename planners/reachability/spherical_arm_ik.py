@@ -35,28 +35,26 @@ from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk, joint_axes
 from optcal.kinematics.rigid_motion import matmul3, rotate, skew
-from optcal.planners.reachability.reachability import _check_poses
-from optcal.planners.reachability.spherical_group import (
-    _BLAS_ONE_THREAD,
-    _EDGE_TOL,
-    _MEET_TOL_M,
-    _meeting_point,
-    _orthonormal_frame,
-    _outer_terms,
-    _rodrigues,
-    _rotations,
-    _SphericalGroup,
-    _times,
-    _unit,
-    _wrap,
+from optcal.planners.reachability.ik_vectors import (
+    BLAS_ONE_THREAD,
+    EDGE_TOL,
+    axis_rotations,
+    orthonormal_frame,
+    outer_terms,
+    rodrigues,
+    small_matmul,
+    unit,
+    wrap_angle,
 )
+from optcal.planners.reachability.reachability import check_flange_poses
+from optcal.planners.reachability.spherical_group import MEET_TOL_M, SphericalGroup, meeting_point
 
-__all__ = ["SphericalArm"]
+__all__ = ["SWEEP_DTYPE", "PreparedPoses", "SphericalArm", "check_chunk_size"]
 
-_SWEEP_DTYPE = np.float32  # the psi sweep only ranks solutions: the winner is recomputed in float64
+SWEEP_DTYPE = np.float32  # the psi sweep only ranks solutions: the winner is recomputed in float64
 
 
-class _Prepared(NamedTuple):
+class PreparedPoses(NamedTuple):
     """psi-independent data of a batch of n poses (see :meth:`SphericalArm._prepare`)."""
 
     q4: np.ndarray  # (n, 2) [rad]
@@ -65,8 +63,8 @@ class _Prepared(NamedTuple):
     R_G: np.ndarray  # (n, 3, 3): flange rotation times the zero-config one transposed
     coef: np.ndarray  # (n, 2, 10, 3)
 
-    def rows(self, sl: slice) -> _Prepared:
-        return _Prepared(
+    def rows(self, sl: slice) -> PreparedPoses:
+        return PreparedPoses(
             self.q4[sl],
             tuple(v[sl] for v in self.f0),
             tuple(v[sl] for v in self.f3),
@@ -102,8 +100,8 @@ class SphericalArm:
     _axes: np.ndarray = field(repr=False)
     _R_zero: np.ndarray = field(repr=False)
     _elbow: tuple = field(repr=False)
-    _shoulder: _SphericalGroup = field(repr=False)
-    _wrist: _SphericalGroup = field(repr=False)
+    _shoulder: SphericalGroup = field(repr=False)
+    _wrist: SphericalGroup = field(repr=False)
 
     @classmethod
     def from_chain(cls, chain: Chain) -> SphericalArm:
@@ -114,15 +112,15 @@ class SphericalArm:
                 "spherical-wrist arm has 7"
             )
         origins, axes = (a[0] for a in joint_axes(chain, np.zeros((1, 7))))
-        S = _meeting_point(origins[:3], axes[:3], "123")
-        W = _meeting_point(origins[4:], axes[4:], "567")
+        S = meeting_point(origins[:3], axes[:3], "123")
+        W = meeting_point(origins[4:], axes[4:], "567")
         M = fk(chain, np.zeros((1, 7)))[0]
         a4, o4 = axes[3], origins[3]
         p, r = S - o4, W - o4
         r_perp = r - (r @ a4) * a4
         alpha, beta = p @ r_perp, p @ np.cross(a4, r)
         rho4 = float(np.hypot(alpha, beta))
-        if rho4 < _MEET_TOL_M:
+        if rho4 < MEET_TOL_M:
             raise ModelError(
                 "joint 4 does not change the shoulder-wrist distance (axis 4 passes through "
                 "the shoulder or the wrist point): the elbow cannot be solved in closed form"
@@ -141,8 +139,8 @@ class SphericalArm:
             _axes=axes,
             _R_zero=M[:3, :3],
             _elbow=(d0, rho4, float(np.arctan2(beta, alpha)), p, r),
-            _shoulder=_SphericalGroup.build(*axes[:3]),
-            _wrist=_SphericalGroup.build(*axes[4:]),
+            _shoulder=SphericalGroup.build(*axes[:3]),
+            _wrist=SphericalGroup.build(*axes[4:]),
         )
 
     # -- the per-target geometry ------------------------------------------------------------
@@ -151,19 +149,19 @@ class SphericalArm:
         """(u3, n3, b3) (..., 3): SW direction and the elbow-axis normal in the zero-config shoulder frame."""
         _, _, _, p, r = self._elbow
         a4 = self.elbow_axis
-        u3 = _unit(_rodrigues(a4, q4, r) - p)
+        u3 = unit(rodrigues(a4, q4, r) - p)
         n3 = a4 - np.einsum("...i,i->...", u3, a4)[..., None] * u3
         size = np.linalg.norm(n3, axis=-1, keepdims=True)
-        fallback = _unit(np.cross(u3, _orthonormal_frame(a4)[1]))  # axis 4 along SW: any normal
+        fallback = unit(np.cross(u3, orthonormal_frame(a4)[1]))  # axis 4 along SW: any normal
         n3 = np.where(size > 1e-6, n3 / np.maximum(size, 1e-300), fallback)
         return u3, n3, np.cross(u3, n3)
 
     def _target_frame(self, v0):
         """(u0, n0, b0) (N, 3): target SW direction and the psi = 0 normal (SW x axis 1, or axis 2)."""
-        u0 = _unit(v0)
+        u0 = unit(v0)
         n0 = np.cross(u0, self._axes[0])
         n0_alt = np.cross(u0, self._axes[1])
-        n0 = _unit(np.where(np.linalg.norm(n0, axis=1, keepdims=True) > 1e-3, n0, n0_alt))
+        n0 = unit(np.where(np.linalg.norm(n0, axis=1, keepdims=True) > 1e-3, n0, n0_alt))
         return u0, n0, np.cross(u0, n0)
 
     def _wrist_vector(self, T):
@@ -175,9 +173,9 @@ class SphericalArm:
         d0, rho4, phi4, _, _ = self._elbow
         v0 = self._wrist_vector(T)
         x4 = (d0 - np.einsum("ni,ni->n", v0, v0)) / (2.0 * rho4)
-        x4[np.abs(x4) > 1.0 + _EDGE_TOL] = np.nan
+        x4[np.abs(x4) > 1.0 + EDGE_TOL] = np.nan
         delta4 = np.arccos(np.clip(x4, -1.0, 1.0))
-        return _wrap(np.stack([phi4 + delta4, phi4 - delta4], axis=1)), v0
+        return wrap_angle(np.stack([phi4 + delta4, phi4 - delta4], axis=1)), v0
 
     def _frames(self, T: np.ndarray, elbow=None):
         """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between.
@@ -199,36 +197,36 @@ class SphericalArm:
         F0 = np.stack(f0, axis=1)  # (n, 3, 3): rows u0, n0, b0
         F3 = np.stack(f3, axis=2)  # (n, 2, 3, 3): rows u3, n3, b3
         sh, wr = self._shoulder, self._wrist
-        L = _times(F0, sh.X.T)[:, None, :, i]  # (n, 1, 3 vectors, 5)
-        R = _times(F3, sh.Y.T)[..., j]
+        L = small_matmul(F0, sh.X.T)[:, None, :, i]  # (n, 1, 3 vectors, 5)
+        R = small_matmul(F3, sh.Y.T)[..., j]
         coef = np.empty((n, 2, 10, 3))
-        _outer_terms(L, R, coef[:, :, :5])
+        outer_terms(L, R, coef[:, :, :5])
         # wrist: L = X_w R4^T a (a in u3, n3, b3), R = Y_w R_G^T b (b in u0, n0, b0)
         a4 = self.elbow_axis
         par = np.outer(wr.X @ a4, a4)
         A = np.concatenate([par, wr.X - par, wr.X @ skew(a4)]).T  # (3, 9)
-        P = _times(F3, A).reshape(n, 2, 3, 3, 3)
+        P = small_matmul(F3, A).reshape(n, 2, 3, 3, 3)
         c4, s4 = np.cos(q4)[:, :, None, None], np.sin(q4)[:, :, None, None]
         L = (P[..., 0, :] + c4 * P[..., 1, :] - s4 * P[..., 2, :])[..., i]
-        G = _times(R_G, wr.Y.T)  # R_G Y_w^T
+        G = small_matmul(R_G, wr.Y.T)  # R_G Y_w^T
         R = matmul3(F0, G)[:, None, :, j]
-        _outer_terms(L, R, coef[:, :, 5:])
+        outer_terms(L, R, coef[:, :, 5:])
         coef[:, :, 5:, 2] *= -1.0  # R_s^T turns the sin term round: n3 b0^T - b3 n0^T
         return coef
 
-    def _prepare(self, T: np.ndarray, elbow=None) -> _Prepared:
+    def _prepare(self, T: np.ndarray, elbow=None) -> PreparedPoses:
         """Everything of a batch of poses (n, 4, 4) that does not depend on psi (``elbow``: see
         :meth:`_frames`)."""
         with np.errstate(invalid="ignore", divide="ignore"):
             q4, f0, f3, R_G = self._frames(T, elbow)
-            return _Prepared(q4, f0, f3, R_G, self._coefficients(q4, f0, f3, R_G))
+            return PreparedPoses(q4, f0, f3, R_G, self._coefficients(q4, f0, f3, R_G))
 
-    def _sweep_values(self, prep: _Prepared, psi: np.ndarray, dtype=np.float64) -> np.ndarray:
+    def _sweep_values(self, prep: PreparedPoses, psi: np.ndarray, dtype=np.float64) -> np.ndarray:
         """The ten entries (10, n, 2, M) at each pose, elbow branch and psi (M,), in ``dtype``."""
         basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)]).astype(dtype, copy=False)
         n, M = prep.coef.shape[0], psi.size
         C = prep.coef.transpose(2, 0, 1, 3).reshape(10, 2 * n, 3).astype(dtype, copy=False)
-        rows = max(1, _BLAS_ONE_THREAD // (3 * M))  # see _times
+        rows = max(1, BLAS_ONE_THREAD // (3 * M))  # see small_matmul
         if 2 * n <= rows:
             return np.matmul(C, basis).reshape(10, n, 2, M)
         out = np.empty((10, 2 * n, M), dtype=dtype)
@@ -236,7 +234,7 @@ class SphericalArm:
             np.matmul(C[:, k : k + rows], basis, out=out[:, k : k + rows])
         return out.reshape(10, n, 2, M)
 
-    def _angles(self, prep: _Prepared, psi: np.ndarray):
+    def _angles(self, prep: PreparedPoses, psi: np.ndarray):
         """Joint angles: q4 (n, 2) [elbow branch]; shoulder, wrist: 3 x (2, n, 2, M) [rad], in [-pi, pi].
 
         Axes of the shoulder and wrist angles: own branch, target, elbow branch, psi.
@@ -252,7 +250,7 @@ class SphericalArm:
                 full[:, n, e, m] = part
         return prep.q4, tuple(sh), tuple(wr)
 
-    def _element_angles(self, prep: _Prepared, n, e, psi):
+    def _element_angles(self, prep: PreparedPoses, n, e, psi):
         """Exact angles of K single elements (pose n, elbow branch e, psi) (K,), locks refined.
 
         Returns q4 (K,) and shoulder, wrist: 3 x (2, K) [rad].
@@ -276,7 +274,7 @@ class SphericalArm:
             u3, n3, b3 = (v[n[k], e[k]][:, None, :] for v in prep.f3)
             R = u0 * u3 + c[k] * (n0 * n3 + b0 * b3) + s[k] * (b0 * n3 - n0 * b3)
             if is_wrist:  # R_w = R4^T R_s^T R_G
-                R4_t = np.swapaxes(_rotations(self.elbow_axis, q4[k]), 1, 2)
+                R4_t = np.swapaxes(axis_rotations(self.elbow_axis, q4[k]), 1, 2)
                 R = R4_t @ np.swapaxes(R, 1, 2) @ prep.R_G[n[k]]
             for b in range(2):
                 tc[b, k] = group.refine_last(R, ta[b, k], tb[b, k])
@@ -292,10 +290,10 @@ class SphericalArm:
         reach, or a non-orthogonal spherical group cannot make that rotation).
         Joint limits are not applied.
         """
-        T = _check_poses(T_base_flange)
+        T = check_flange_poses(T_base_flange)
         psi = _check_psi(psi_rad)
         out = np.empty((T.shape[0], psi.size, 8, 7))
-        step = _check_chunk(chunk_size)
+        step = check_chunk_size(chunk_size)
         for start in range(0, T.shape[0], step):
             sl = slice(start, start + step)
             q4, sh, wr = self._angles(self._prepare(T[sl]), psi)
@@ -305,7 +303,7 @@ class SphericalArm:
             cols[:0] = [np.broadcast_to(np.moveaxis(t, 0, -1)[..., :, None], shape) for t in sh]
             cols += [np.broadcast_to(np.moveaxis(t, 0, -1)[..., None, :], shape) for t in wr]
             q = np.stack(cols, axis=-1).transpose(0, 2, 1, 3, 4, 5).reshape(n, psi.size, 8, 7)
-            out[sl] = _wrap(q)
+            out[sl] = wrap_angle(q)
         return out
 
     def arm_angle(self, q_rad) -> np.ndarray:
@@ -316,11 +314,11 @@ class SphericalArm:
         _, n0, b0 = self._target_frame(self._wrist_vector(fk(self.chain, q)))
         n = self._elbow_frame(q[:, 3])[1]
         for k in (2, 1, 0):  # the shoulder rotation Rot(a1, q1) Rot(a2, q2) Rot(a3, q3)
-            n = _rodrigues(self._axes[k], q[:, k], n)
+            n = rodrigues(self._axes[k], q[:, k], n)
         return np.arctan2(np.einsum("ni,ni->n", n, b0), np.einsum("ni,ni->n", n, n0))
 
 
-def _check_chunk(chunk_size: int) -> int:
+def check_chunk_size(chunk_size: int) -> int:
     if int(chunk_size) < 1:
         raise ArgumentError(f"chunk_size must be a positive integer, got {chunk_size}")
     return int(chunk_size)

@@ -4,7 +4,7 @@ The shoulder (axes 1-2-3) and the wrist (axes 5-6-7) of a
 :class:`optcal.planners.reachability.spherical_arm_ik.SphericalArm` are each a group
 ``Rot(ea, ta) Rot(eb, tb) Rot(ec, tc)``: ``tb`` from ``ea·R ec`` (two signs of an
 acos), then ``ta`` and ``tc`` by one atan2 each; locked where the outer axes
-align. Also the small vector helpers the arm and the elbow sweep share.
+align (the vector algebra they share: :mod:`~optcal.planners.reachability.ik_vectors`).
 """
 
 from __future__ import annotations
@@ -14,20 +14,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.errors import ModelError
+from optcal.planners.reachability.ik_vectors import (
+    EDGE_TOL,
+    axis_rotations,
+    joint_margin,
+    orthonormal_frame,
+    unit,
+    wrap_angle,
+)
 
-_MEET_TOL_M = 1e-9  # axes "meet" when the point is this close to each line
+__all__ = ["MEET_TOL_M", "SphericalGroup", "meeting_point"]
+
+MEET_TOL_M = 1e-9  # axes "meet" when the point is this close to each line
 
 
 _PARALLEL_TOL = 1e-6  # |a x b| below this: parallel axes
 
 
 _LOCK_TOL = 1e-12  # squared size of the off-axis part below which a spherical joint is "locked"
-
-
-_EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (rounding at full stretch)
-
-
-_TWO_PI = 2.0 * np.pi
 
 
 def _lock_size(dtype) -> float:
@@ -41,52 +45,10 @@ def _lock_size(dtype) -> float:
 
 
 def _edge_tol(dtype) -> float:
-    return _EDGE_TOL if np.dtype(dtype) == np.float64 else 1e-5
+    return EDGE_TOL if np.dtype(dtype) == np.float64 else 1e-5
 
 
-def _unit(v):
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-_BLAS_ONE_THREAD = 200_000  # multiply-adds per call: OpenBLAS threads products above 262144
-
-
-def _times(v, M):
-    """Rows (..., k) times a small matrix (k, m), in BLAS calls small enough to stay on this thread.
-
-    OpenBLAS would run a tall product on its thread pool, whose threads then
-    spin and take the other cores from the caller.
-    """
-    flat = v.reshape(-1, v.shape[-1])
-    rows = max(1, _BLAS_ONE_THREAD // M.size)
-    if flat.shape[0] <= rows:
-        return (flat @ M).reshape(*v.shape[:-1], M.shape[1])
-    out = np.empty((flat.shape[0], M.shape[1]))
-    for k in range(0, flat.shape[0], rows):
-        np.matmul(flat[k : k + rows], M, out=out[k : k + rows])
-    return out.reshape(*v.shape[:-1], M.shape[1])
-
-
-def _rodrigues(axis: np.ndarray, angle, v):
-    """``Rot(axis, angle) v`` for a fixed unit axis (3,), angles (...), vectors (..., 3)."""
-    c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    par = np.einsum("...i,i->...", v, axis)[..., None] * axis
-    return par + c * (v - par) + s * np.cross(axis, v)
-
-
-def _rotations(axis: np.ndarray, angle) -> np.ndarray:
-    """Rotation matrices (K, 3, 3) about a fixed unit axis by angles (K,)."""
-    return np.swapaxes(_rodrigues(axis, np.asarray(angle)[:, None], np.eye(3)[None]), 1, 2)
-
-
-def _orthonormal_frame(e: np.ndarray) -> np.ndarray:
-    """Rows ``e, x, y``: a right-handed orthonormal basis with ``x × y = e``."""
-    h = np.eye(3)[np.argmin(np.abs(e))]
-    x = _unit(h - (h @ e) * e)
-    return np.stack([e, x, np.cross(e, x)])
-
-
-def _meeting_point(origins: np.ndarray, axes: np.ndarray, names: str) -> np.ndarray:
+def meeting_point(origins: np.ndarray, axes: np.ndarray, names: str) -> np.ndarray:
     """The point nearest to three lines; ModelError unless they meet and are pairwise distinct."""
     for i in range(2):
         if np.linalg.norm(np.cross(axes[i], axes[i + 1])) < _PARALLEL_TOL:
@@ -94,7 +56,7 @@ def _meeting_point(origins: np.ndarray, axes: np.ndarray, names: str) -> np.ndar
     P = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]
     point = np.linalg.solve(P.sum(0), np.einsum("kij,kj->i", P, origins))
     miss = np.linalg.norm(np.einsum("kij,kj->ki", P, point - origins), axis=1)
-    if miss.max() > _MEET_TOL_M:
+    if miss.max() > MEET_TOL_M:
         raise ModelError(
             f"axes {names[0]}-{names[2]} do not meet in one point "
             f"(closest point misses them by up to {miss.max():.3g} m)"
@@ -118,7 +80,7 @@ def _folds(ea, eb, ec, X, Y, phi):
 
 
 @dataclass(frozen=True, eq=False)
-class _SphericalGroup:
+class SphericalGroup:
     """Constants to split ``R = Rot(ea, ta) Rot(eb, tb) Rot(ec, tc)`` (axes in base, zero config).
 
     ``X`` (rows ea, xa, ya) and ``Y`` (rows ec, xc, yc) are the bases the
@@ -140,8 +102,8 @@ class _SphericalGroup:
     euler: bool
 
     @classmethod
-    def build(cls, ea, eb, ec, allow_euler: bool = True) -> _SphericalGroup:
-        X, Y = _orthonormal_frame(ea), _orthonormal_frame(ec)
+    def build(cls, ea, eb, ec, allow_euler: bool = True) -> SphericalGroup:
+        X, Y = orthonormal_frame(ea), orthonormal_frame(ec)
         k0 = float((ea @ eb) * (eb @ ec))
         a, b = ea @ ec - k0, ea @ np.cross(eb, ec)
         rho, phi = float(np.hypot(a, b)), float(np.arctan2(b, a))
@@ -149,8 +111,8 @@ class _SphericalGroup:
         v_fold, z_fold = _folds(ea, eb, ec, X, Y, phi)
         euler = allow_euler and max(np.abs(v_fold[:, :2]).max(), np.abs(z_fold[:, :2]).max()) < 1e-12
         if euler:
-            xa = _unit(v_fold[0, 2] * X[1] + v_fold[1, 2] * X[2])
-            xc = _unit(z_fold[0, 2] * Y[1] + z_fold[1, 2] * Y[2])
+            xa = unit(v_fold[0, 2] * X[1] + v_fold[1, 2] * X[2])
+            xc = unit(z_fold[0, 2] * Y[1] + z_fold[1, 2] * Y[2])
             # Y left-handed (y = xc x ec) so that tc of the + branch is atan2(w_y, w_x)
             X, Y = np.stack([ea, xa, np.cross(ea, xa)]), np.stack([ec, xc, np.cross(xc, ec)])
             v_fold, z_fold = _folds(ea, eb, ec, X, Y, phi)
@@ -189,7 +151,7 @@ class _SphericalGroup:
         np.negative(tb[0], out=tb[1])
         if self.phi != 0.0:
             tb += self.phi
-            tb[:] = _wrap(tb)
+            tb[:] = wrap_angle(tb)
         if self.euler:
             return ta, tb, tc, locked
         sd = np.stack([sd, -sd])
@@ -214,9 +176,9 @@ class _SphericalGroup:
         mid, half = np.asarray(mid).tolist(), np.asarray(half).tolist()  # Python floats keep float32
         if not self.euler:
             ta, tb, tc, locked = self.angles(vals)
-            m = _joint_margin(ta, mid[0], half[0])
-            np.minimum(m, _joint_margin(tb, mid[1], half[1]), out=m)
-            np.minimum(m, _joint_margin(tc, mid[2], half[2]), out=m)
+            m = joint_margin(ta, mid[0], half[0])
+            np.minimum(m, joint_margin(tb, mid[1], half[1]), out=m)
+            np.minimum(m, joint_margin(tc, mid[2], half[2]), out=m)
             m[np.isnan(m)] = -np.inf
             return np.maximum(m[0], m[1]), locked
         # Euler form: the - branch turns both outer angles by pi, so |angle - mid| becomes
@@ -226,14 +188,14 @@ class _SphericalGroup:
         da, dc = np.arctan2(uy, ux), np.arctan2(wy, wx)
         for d, k in ((da, 0), (dc, 2)):
             if mid[k] != 0.0:
-                d[:] = _wrap(d - mid[k])
+                d[:] = wrap_angle(d - mid[k])
             np.abs(d, out=d)
         plus = np.minimum(half[0] - da, half[2] - dc)
         minus = np.minimum(np.add(da, half[0] - np.pi, out=da), np.add(dc, half[2] - np.pi, out=dc), out=da)
         if self.phi == mid[1]:  # both branches: |tb - mid| = delta
             best = np.maximum(plus, minus, out=plus)
             return np.minimum(best, np.subtract(half[1], delta, out=delta), out=best), locked
-        mb = _joint_margin(_wrap(np.stack([self.phi + delta, self.phi - delta])), mid[1], half[1])
+        mb = joint_margin(wrap_angle(np.stack([self.phi + delta, self.phi - delta])), mid[1], half[1])
         np.minimum(plus, mb[0], out=plus)
         np.minimum(minus, mb[1], out=minus)
         return np.maximum(plus, minus, out=plus), locked
@@ -254,32 +216,9 @@ class _SphericalGroup:
     def refine_last(self, R: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
         """tc (K,) from the rest ``Rot(eb, tb)^T Rot(ea, ta)^T R`` (K, 3, 3): exact in a lock."""
         Q = (
-            np.swapaxes(_rotations(self.axes[1], tb), 1, 2)
-            @ np.swapaxes(_rotations(self.axes[0], ta), 1, 2)
+            np.swapaxes(axis_rotations(self.axes[1], tb), 1, 2)
+            @ np.swapaxes(axis_rotations(self.axes[0], ta), 1, 2)
             @ R
         )
         vee = 0.5 * np.stack([Q[:, 2, 1] - Q[:, 1, 2], Q[:, 0, 2] - Q[:, 2, 0], Q[:, 1, 0] - Q[:, 0, 1]], 1)
         return np.arctan2(vee @ self.axes[2], 0.5 * (np.trace(Q, axis1=1, axis2=2) - 1.0))
-
-
-def _outer_terms(L, R, out):
-    """Constant, cos and sin coefficients (n, 2, 5, 3) of ``a b^T`` sums, from (X a) L and (Y b) R.
-
-    ``L``, ``R``: (n, 1 or 2, 3, 5) entries of the three vectors of each side
-    (SW direction u, psi-0 normal n, binormal b): ``u u'`` + cos (``n n' + b b'``)
-    + sin (``b n' - n b'``).
-    """
-    np.multiply(L[:, :, 0], R[:, :, 0], out=out[..., 0])
-    np.add(L[:, :, 1] * R[:, :, 1], L[:, :, 2] * R[:, :, 2], out=out[..., 1])
-    np.subtract(L[:, :, 2] * R[:, :, 1], L[:, :, 1] * R[:, :, 2], out=out[..., 2])
-
-
-def _wrap(x):
-    """Angles (...) wrapped into [-pi, pi]."""
-    return x - _TWO_PI * np.round(x / _TWO_PI)
-
-
-def _joint_margin(theta, mid: float, half: float):
-    """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
-    m = np.abs(theta if mid == 0.0 else _wrap(theta - mid))
-    return np.subtract(half, m, out=m)

@@ -40,9 +40,9 @@ from optcal.kinematics.torch_import import require_torch
 from optcal.kinematics.torch_kinematics import fk_torch
 from optcal.planners.reachability.reachability import (
     Reachability,
-    _check_limits,
-    _check_poses,
-    _checked_result,
+    check_flange_poses,
+    check_joint_limits,
+    checked_reachability,
 )
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 
@@ -370,8 +370,8 @@ def reachability_torch(
     its target by more than 1e-9 m / rad). On a 2-core CPU the numpy version
     is faster (its in-place, threaded sweep); this one is for GPUs.
     """
-    T = _check_poses(T_base_flange)
-    lo, hi, margin = _check_limits(lower_rad, upper_rad, margin_rad, 7)
+    T = check_flange_poses(T_base_flange)
+    lo, hi, margin = check_joint_limits(lower_rad, upper_rad, margin_rad, 7)
     if int(n_psi) < 1:
         raise ArgumentError(f"n_psi must be a positive integer, got {n_psi}")
     tarm = _torch_arm(arm, device)
@@ -393,4 +393,4 @@ def reachability_torch(
             top, q_c, m_c = _best(tarm, tarm.prepare(T_t[sl]), psi, mid, half)
             best[sl] = torch.where(torch.isfinite(top), m_c, -math.inf).cpu().numpy()
             q[sl] = q_c.cpu().numpy()
-    return _checked_result(arm.chain, q, T, best, margin, lambda chain, qq: fk_torch(chain, qq, device=dev))
+    return checked_reachability(arm.chain, q, T, best, margin, lambda chain, qq: fk_torch(chain, qq, device=dev))

@@ -101,6 +101,117 @@ def _pool_blind_spots(info: DesignInformation, pool_info: DesignInformation | No
     return [reg[i].name for j, i in enumerate(info.estimated) if not seen[j]]
 
 
+def _calibrated(setup: Setup, poses: PoseSet, say):
+    """``(calibration or None, problem, x, identifiability or None, measured, note)``: a measurement
+    file calibrated (scored at its estimate), else the pose list at the nominal model."""
+    measured = poses.T_world_tool is not None
+    result = note = None
+    if measured:
+        say("calibration", 0, 1)
+        try:
+            result = calibrate(setup, poses)
+        except IdentifiabilityError as err:  # the score exists to diagnose such data: go on at the nominal model
+            note = f"not calibrated ({err}); scored as a pose list at the nominal model"
+            measured = False
+    if result is not None:
+        return result, result.problem, result.x, result.identifiability, measured, note
+    # the pose list as calibrate would see it: its loads (wrench columns) and gravity too, or
+    # the compliances it determines under load would read as undetermined
+    problem = build_problem(setup, poses)
+    return None, problem, problem.zero(), None, measured, note
+
+
+def _std_after(info: DesignInformation, all_blocks: np.ndarray, picked) -> dict[str, float | None]:
+    """Predicted stds [deg, mm] of the determined parameters from the ``picked`` rows of ``all_blocks``."""
+    Fa = info.F0 + np.einsum("kri,krj->ij", all_blocks[picked], all_blocks[picked])
+    return info.std_table(np.linalg.inv(Fa), every_parameter=True)
+
+
+def _efficiency(info: DesignInformation, pool_info: DesignInformation, pool, n: int, measured, pool_size, seed):
+    """D-efficiency of the dataset against an optimised plan of its size (as ``optcal plan``) and the bound."""
+    best, bound = optimised_design(pool_info.blocks, n, info.F0, seed=seed)
+    ld_best = pool_info.log_det(best)
+    # compare the dataset at the nominal model too
+    nominal_ld = info.evaluated(x=info.problem.zero()).log_det() if measured else info.log_det()
+    m = info.estimated.size
+    return Efficiency(
+        float(np.exp((nominal_ld - ld_best) / m)),
+        float(d_efficiency(nominal_ld, bound, m)),
+        float(d_efficiency(ld_best, bound, m)),
+        bound.kind,
+        pool_size,
+        pool.size,
+    )
+
+
+def _against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, times) -> dict:
+    """With a measurer: the shared workspace, the efficiency and the feasible poses to add (the
+    :class:`DatasetScore` fields, by name)."""
+    out = {"efficiency": None, "add": None, "add_note": None, "efficiency_note": None}
+    t = time.perf_counter()
+    pool = feasible_pool(setup, pool_size, seed, progress=lambda d, n: say("candidate pool: feasibility", d, n))
+    times["pool and feasibility"] = time.perf_counter() - t
+    own = shared_workspace(setup, poses.q_rad)
+    out["in_shared_workspace"] = int(own.ok.sum())
+    labels = info.problem.pose_labels
+    out["outside_workspace"] = tuple(
+        f"{labels[i]} ({REASON_WORDS.get(own.reason[i], own.reason[i])})" for i in np.flatnonzero(~own.ok)
+    )
+    pool_info = None
+    if pool.size >= poses.n_poses or (add > 0 and pool.size >= add):
+        pool_info = info.evaluated(q_rad=pool.q_rad, x=info.problem.zero())  # the pool lives at the nominal model
+    blind = _pool_blind_spots(info, pool_info)
+    if blind:
+        out["efficiency_note"] = (
+            f"not compared with an optimised plan: the candidate pool's poses are unloaded and cannot "
+            f"determine {', '.join(blind)} (the dataset's loads do); optcal plan with [plan] wrench_N / "
+            "wrench_Nm plans loaded poses"
+        )
+    elif pool.size >= poses.n_poses:
+        t = time.perf_counter()
+        say("optimised plan of the same size and bound", 0, 1)
+        out["efficiency"] = _efficiency(info, pool_info, pool, poses.n_poses, measured, pool_size, seed)
+        times["optimised plan and bound"] = time.perf_counter() - t
+        say("optimised plan of the same size and bound", 1, 1)
+    if add > 0 and pool.size >= add:
+        t = time.perf_counter()
+        all_blocks = np.concatenate([info.blocks, pool_info.blocks])
+        picked = greedy(all_blocks, info.n_poses + add, F0=info.F0, forced=np.arange(info.n_poses))
+        new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
+        out["add"] = PosesToAdd(
+            pool.q_rad[new],
+            pool.q_measurer_rad[new],
+            _std_after(info, all_blocks, picked),
+            setup.chain.joint_names,
+            setup.measurer.joint_names,
+        )
+        times["poses to add"] = time.perf_counter() - t
+    elif add > 0:
+        out["add_note"] = (
+            f"only {pool.size} of {pool_size} candidates are feasible, fewer than the {add} poses asked for: "
+            "ask for fewer (--add) or a larger pool (--pool)"
+        )
+    return out
+
+
+def _within_the_limits(setup: Setup, info: DesignInformation, x, add: int, pool_size: int, seed: int) -> dict:
+    """Without a measurer: the poses to add chosen within the limb's joint limits only, and the note saying so."""
+    chain = setup.chain
+    q_pool, _ = candidate_pool(chain.lower_rad, chain.upper_rad, pool_size, plan_settings(setup).joint_margin_rad, seed)
+    pool_info = info.evaluated(q_rad=q_pool, x=x)
+    all_blocks = np.concatenate([info.blocks, pool_info.blocks])
+    picked = greedy(all_blocks, info.n_poses + add, F0=info.F0, forced=np.arange(info.n_poses))
+    new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
+    to_add = PosesToAdd(
+        q_pool[new], np.zeros((new.size, 0)), _std_after(info, all_blocks, picked), chain.joint_names, (),
+    )
+    note = (
+        "the setup names no measurer: the poses to add are chosen within the limb's joint limits only "
+        "(reachability and clearance NOT checked; add measurer = ... to the setup to check them)"
+    )
+    return {"add": to_add, "add_note": note}
+
+
 def score_dataset(
     setup: Setup,
     poses: PoseSet,
@@ -118,29 +229,11 @@ def score_dataset(
     say = progress or (lambda step, done, total: None)
     times = {}
     t = time.perf_counter()
-    measured = poses.T_world_tool is not None
-    result = None
-    calibration_note = None
-    if measured:
-        say("calibration", 0, 1)
-        try:
-            result = calibrate(setup, poses)
-        except IdentifiabilityError as err:  # the score exists to diagnose such data: go on at the nominal model
-            calibration_note = f"not calibrated ({err}); scored as a pose list at the nominal model"
-            measured = False
-    if result is not None:
-        problem, x, ident = result.problem, result.x, result.identifiability
-    else:
-        # the pose list as calibrate would see it: its loads (wrench columns) and gravity too, or
-        # the compliances it determines under load would read as undetermined
-        problem = build_problem(setup, poses)
-        x, ident = problem.zero(), None
+    result, problem, x, ident, measured, calibration_note = _calibrated(setup, poses, say)
     info = design_information(problem, x, ident)
-    ident = info.identifiability
     criteria = info.observability()
     C = info.covariance()
     times["problem and indices"] = time.perf_counter() - t
-
     checks = None
     if measured:
         checks = MeasurementCheck(
@@ -150,87 +243,14 @@ def score_dataset(
             result.outlier_poses(),
             result.converged,
         )
-
-    in_ws = efficiency = to_add = None
-    outside = ()
-    add_note = efficiency_note = None
+    found = {"in_shared_workspace": None, "outside_workspace": (), "efficiency": None, "add": None,
+             "add_note": None, "efficiency_note": None}
     if setup.measurer is not None:
+        found.update(_against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, times))
+    elif add > 0:
         t = time.perf_counter()
-        pool = feasible_pool(setup, pool_size, seed, progress=lambda d, n: say("candidate pool: feasibility", d, n))
-        times["pool and feasibility"] = time.perf_counter() - t
-        own = shared_workspace(setup, poses.q_rad)
-        in_ws = int(own.ok.sum())
-        labels = problem.pose_labels
-        outside = tuple(f"{labels[i]} ({REASON_WORDS.get(own.reason[i], own.reason[i])})" for i in np.flatnonzero(~own.ok))
-        pool_info = None
-        if pool.size >= poses.n_poses or (add > 0 and pool.size >= add):
-            # the pool lives at the nominal model
-            pool_info = info.evaluated(q_rad=pool.q_rad, x=info.problem.zero())
-        blind = _pool_blind_spots(info, pool_info)
-        if blind:
-            efficiency_note = (
-                f"not compared with an optimised plan: the candidate pool's poses are unloaded and cannot "
-                f"determine {', '.join(blind)} (the dataset's loads do); optcal plan with [plan] wrench_N / "
-                "wrench_Nm plans loaded poses"
-            )
-        elif pool.size >= poses.n_poses:
-            t = time.perf_counter()
-            say("optimised plan of the same size and bound", 0, 1)
-            best, bound = optimised_design(pool_info.blocks, poses.n_poses, info.F0, seed=seed)  # as `optcal plan`
-            ld_best = pool_info.log_det(best)
-            # compare the dataset at the nominal model too
-            nominal_ld = info.evaluated(x=info.problem.zero()).log_det() if measured else info.log_det()
-            m = info.estimated.size
-            efficiency = Efficiency(
-                float(np.exp((nominal_ld - ld_best) / m)),
-                float(d_efficiency(nominal_ld, bound, m)),
-                float(d_efficiency(ld_best, bound, m)),
-                bound.kind,
-                pool_size,
-                pool.size,
-            )
-            times["optimised plan and bound"] = time.perf_counter() - t
-            say("optimised plan of the same size and bound", 1, 1)
-        if add > 0 and pool.size >= add:
-            t = time.perf_counter()
-            all_blocks = np.concatenate([info.blocks, pool_info.blocks])
-            forced = np.arange(info.n_poses)
-            picked = greedy(all_blocks, info.n_poses + add, F0=info.F0, forced=forced)
-            new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
-            Fa = info.F0 + np.einsum("kri,krj->ij", all_blocks[picked], all_blocks[picked])
-            to_add = PosesToAdd(
-                pool.q_rad[new],
-                pool.q_measurer_rad[new],
-                info.std_table(np.linalg.inv(Fa), every_parameter=True),
-                setup.chain.joint_names,
-                setup.measurer.joint_names,
-            )
-            times["poses to add"] = time.perf_counter() - t
-        elif add > 0:
-            add_note = (
-                f"only {pool.size} of {pool_size} candidates are feasible, fewer than the {add} poses asked for: "
-                "ask for fewer (--add) or a larger pool (--pool)"
-            )
-
-    elif add > 0:  # no measurer: choose within the limb's joint limits only, and say so
-        t = time.perf_counter()
-        chain = setup.chain
-        q_pool, _ = candidate_pool(chain.lower_rad, chain.upper_rad, pool_size, plan_settings(setup).joint_margin_rad, seed)
-        pool_info = info.evaluated(q_rad=q_pool, x=x)
-        all_blocks = np.concatenate([info.blocks, pool_info.blocks])
-        picked = greedy(all_blocks, info.n_poses + add, F0=info.F0, forced=np.arange(info.n_poses))
-        new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
-        Fa = info.F0 + np.einsum("kri,krj->ij", all_blocks[picked], all_blocks[picked])
-        to_add = PosesToAdd(
-            q_pool[new], np.zeros((new.size, 0)), info.std_table(np.linalg.inv(Fa), every_parameter=True),
-            chain.joint_names, (),
-        )
-        add_note = (
-            "the setup names no measurer: the poses to add are chosen within the limb's joint limits only "
-            "(reachability and clearance NOT checked; add measurer = ... to the setup to check them)"
-        )
+        found.update(_within_the_limits(setup, info, x, add, pool_size, seed))
         times["poses to add"] = time.perf_counter() - t
-
     mc = None
     if monte_carlo_runs > 0:
         t = time.perf_counter()
@@ -239,7 +259,6 @@ def score_dataset(
             progress=lambda d, n: say("Monte Carlo sessions", d, n),
         )
         times["monte carlo"] = time.perf_counter() - t
-
     return DatasetScore(
         setup=setup,
         source=poses.source,
@@ -247,22 +266,17 @@ def score_dataset(
         measured=measured,
         use_orientation=bool(problem.use_orientation),
         information=info,
-        identifiability=ident,
+        identifiability=info.identifiability,
         criteria=criteria,
         predicted_std=info.std_table(C, every_parameter=True),
         weakest=_weakest(info),
         leverage=_leverage(info, problem.pose_labels),
-        in_shared_workspace=in_ws,
-        outside_workspace=outside,
-        efficiency=efficiency,
-        add=to_add,
-        add_note=add_note,
         calibration_note=calibration_note,
-        efficiency_note=efficiency_note,
         measurements=checks,
         calibration=result,
         monte_carlo=mc,
         seed=seed,
         pool_size=pool_size,
         timings_s=times,
+        **found,
     )

@@ -37,8 +37,10 @@ from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
 from optcal.planners.clearance.capsule_model import capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
-from optcal.planners.pool.shared_workspace import REASON_WORDS, _contact_pairs
-from optcal.planners.reachability.spherical_arm_ik import SphericalArm, _wrap
+from optcal.planners.pool.shared_workspace import REASON_WORDS
+from optcal.planners.pool.shared_workspace import contact_pairs as _contact_pairs
+from optcal.planners.reachability.ik_vectors import wrap_angle as _wrap
+from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 
 __all__ = [
     "ELBOW_BENDS_RAD",

@@ -1,0 +1,140 @@
+"""Frank-Wolfe on the D-optimal relaxation: pairwise and away steps on a working set, certified on the whole pool.
+
+For pools of 1e4-1e5+ candidates where a conic solve is too large
+(:func:`optcal.planners.design.design_bound.d_optimal_bound`, ``method="frank-wolfe"``).
+Works on whitened blocks (``M_ref = I``); every returned weight vector is certified by
+:func:`~optcal.planners.design.relaxation_certificate.certificate` on the full pool.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from optcal.planners.design.relaxation_certificate import (
+    certificate,
+    information_factor,
+    relaxation_gradient,
+    weighted_gram,
+)
+
+__all__ = ["frank_wolfe"]
+
+# Weights this close to 0 or 1 are snapped there (keeps the face of w, hence away steps, exact).
+_SNAP = 1e-12
+# Frank-Wolfe's working set starts with this many candidates per pose of the design (and >= 256).
+_WORKING_PER_POSE = 8
+
+
+def _line_search(mu: np.ndarray, step_max: float) -> tuple[float, float]:
+    """Maximise ``φ(γ) = Σ log(1 + γ μ)`` on [0, step_max]; returns (γ, φ(γ)). φ'(0) > 0 assumed."""
+
+    def slope(x):
+        den = 1.0 + x * mu
+        return -np.inf if (den <= 0).any() else float((mu / den).sum())
+
+    if slope(step_max) >= 0:
+        step = step_max
+    else:
+        lo, hi = 0.0, step_max
+        step = 0.5 * step_max
+        for _ in range(100):
+            s = slope(step)
+            if s > 0:
+                lo = step
+            else:
+                hi = step
+            den = 1.0 + step * mu
+            curv = float((mu**2 / den**2).sum())
+            newton = step + s / curv if np.isfinite(s) and curv > 0 else -1.0
+            step = newton if lo < newton < hi else 0.5 * (lo + hi)
+            if hi - lo <= 1e-12 * step_max or abs(s) <= 1e-14:
+                break
+    return step, float(np.log1p(step * mu).sum())
+
+
+def _fw_inner(A, F0, k, w, tol, deadline, max_iter=20000) -> tuple[np.ndarray, float]:
+    """Pairwise / away-step Frank-Wolfe on a working set A (n, r, m) from feasible w (n,)."""
+    n, r, m = A.shape
+    F = np.einsum("nri,nrj->nij", A, A)
+    gap = np.inf
+    for it in range(max_iter):
+        Linv, _ = information_factor(F0 + np.tensordot(w, F, 1))
+        Z = A.reshape(-1, m) @ Linv.T
+        g = np.einsum("ij,ij->i", Z, Z).reshape(n, r).sum(axis=1)
+        order = np.argsort(-g, kind="stable")
+        s = np.zeros(n)
+        s[order[:k]] = 1.0
+        gap = float(g @ (s - w))
+        if gap <= tol or (it % 64 == 0 and time.perf_counter() > deadline):
+            break
+        # Away vertex: the vertex of w's face (its 0s and 1s kept) with the least ∇f·v.
+        v = (w >= 1.0).astype(float)
+        frac = np.flatnonzero((w > 0.0) & (w < 1.0))
+        need = k - int(v.sum())
+        if need > 0 and frac.size:
+            v[frac[np.argsort(g[frac], kind="stable")[:need]]] = 1.0
+        best = (0.0, 0.0, None)
+        for d, step_max in ((s - w, 1.0), (s - v, _pairwise_max(w, s - v))):
+            if step_max <= 0 or float(g @ d) <= 0:
+                continue
+            nz = np.flatnonzero(d)
+            Delta = np.tensordot(d[nz], F[nz], 1)
+            mu = np.linalg.eigvalsh(Linv @ Delta @ Linv.T)
+            step, rise = _line_search(mu, step_max)
+            if rise > best[0]:
+                best = (rise, step, d)
+        if best[2] is None:
+            break
+        w = w + best[1] * best[2]
+        w[w < _SNAP] = 0.0
+        w[w > 1.0 - _SNAP] = 1.0
+    return w, gap
+
+
+def _pairwise_max(w: np.ndarray, d: np.ndarray) -> float:
+    up, down = d > 0, d < 0
+    limits = np.concatenate([(1.0 - w[up]) / d[up], w[down] / -d[down]])
+    return float(limits.min()) if limits.size else 0.0
+
+
+def frank_wolfe(Aw, F0w, k, tol, deadline) -> tuple[np.ndarray, str]:
+    """Frank-Wolfe with a working set: inner pairwise FW on few candidates, full-pool gradient outside.
+
+    The optimum is mostly 0/1 with few fractional weights, so the inner problem
+    runs on the candidates that can matter; each outer round evaluates ∇f on the
+    full pool (chunked) and adds the candidates whose gradient would enter the
+    top k. The returned w's certificate is always the full pool's.
+    """
+    N = Aw.shape[0]
+    size = min(N, max(_WORKING_PER_POSE * k, 256))
+    g = relaxation_gradient(Aw, np.eye(Aw.shape[2]))  # at the uniform design, M = I after whitening
+    while True:
+        work = np.sort(np.argsort(-g, kind="stable")[:size])
+        ww = np.full(work.size, k / work.size)
+        if np.linalg.eigvalsh(F0w + weighted_gram(Aw[work], ww))[0] > 1e-9 or size == N:
+            break
+        size = min(N, 2 * size)
+    status = "max iterations"
+    for _ in range(1000):
+        ww, _ = _fw_inner(Aw[work], F0w, k, ww, 0.25 * tol, deadline)
+        w = np.zeros(N)
+        w[work] = ww
+        _, gap, g = certificate(Aw, F0w, w, k)
+        if gap <= tol:
+            status = "converged"
+            break
+        if time.perf_counter() > deadline:
+            status = "time limit"
+            break
+        threshold = np.partition(g[work], work.size - k)[work.size - k]  # k-th best inside
+        outside = np.ones(N, dtype=bool)
+        outside[work] = False
+        new = np.flatnonzero(outside & (g > threshold))
+        new = new[np.argsort(-g[new], kind="stable")[:size]]
+        keep = (ww > 0) | (g[work] >= threshold)
+        work, ww = np.concatenate([work[keep], new]), np.concatenate([ww[keep], np.zeros(new.size)])
+        order = np.argsort(work)
+        work, ww = work[order], ww[order]
+    return w, status
