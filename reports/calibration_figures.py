@@ -1,4 +1,5 @@
-"""Figures of a calibration result: residuals against the noise model, offsets, correlations, coverage.
+"""Figures of a calibration result: residuals against the noise model, correlations, coverage (the offsets:
+:mod:`optcal.reports.offset_figure`).
 
 Each reads a :class:`optcal.results.calibration_result.CalibrationResult` and draws it
 (through the generic figures of :mod:`optcal.reports.pose_figures` where they share a
@@ -13,11 +14,8 @@ is drawn as a dashed line and its 5-95 % range as a band.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 from scipy.stats import chi
@@ -27,7 +25,6 @@ from optcal.reports.figure_style import (
     AFTER,
     BEFORE,
     INK,
-    MUTED,
     NOISE,
     OUTLIER,
     TEXT_PT,
@@ -36,8 +33,8 @@ from optcal.reports.figure_style import (
     pose_ticks,
     style_axes,
 )
-from optcal.reports.html_page import decimals_for_std
-from optcal.reports.pose_figures import _spread_picks, joint_strips, positions_3d
+from optcal.reports.pose_figures import joint_strips
+from optcal.reports.positions_figure import positions_3d, spread_picks
 from optcal.reports.robot_sticks import chain_sticks_mm
 from optcal.results.calibration_result import CalibrationResult
 
@@ -45,7 +42,6 @@ __all__ = [
     "correlation_heatmap",
     "joint_coverage",
     "limb_sticks_mm",
-    "offset_errorbars",
     "pose_residual_bars",
     "residual_histograms",
     "tool_positions_3d",
@@ -130,129 +126,6 @@ def residual_histograms(result: CalibrationResult) -> Figure:
 
 def _rms(v: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(v))))
-
-
-def offset_errorbars(
-    result: CalibrationResult,
-    reference_deg: Mapping[str, float] | None = None,
-    reference_label: str = "reference",
-) -> Figure:
-    """One small panel per joint: the offset dq [deg], ±1σ (thick) and ±2σ (thin), each on its own scale.
-
-    Args:
-        reference_deg: joint name -> a reference offset [deg] (the truth of a
-            simulation, the paper's Table II, a previous calibration), drawn as a
-            black diamond labelled ``reference_label`` in the joint's panel, or None.
-
-    Each panel's scale fits its own estimate ± 2.5σ (and the reference), so a ±0.01°
-    bar is as visible as a ±1° one; the value ± σ is written under it. Offsets held by
-    the datum convention are hollow circles at 0 labelled "not identifiable (held at 0)";
-    offsets fixed by a zero prior std are hollow squares labelled "fixed".
-    """
-    reg = result.problem.parameters
-    by = result.identifiability.determined_by
-    idx = reg.group_indices("offset")
-    reference = dict(reference_deg or {})
-    n = len(idx)
-    per_row = min(max(n, 1), 6)
-    rows = int(np.ceil(n / per_row)) if n else 1
-    fig = new_figure(9.0, 2.55 * rows + 0.7)
-    axes = fig.subplots(rows, per_row, squeeze=False).ravel()
-    for ax in axes[n:]:
-        ax.set_axis_off()
-    shown_reference = False
-    for ax, i in zip(axes, idx, strict=False):
-        p = reg[i]
-        value = float(result.x[i] * p.to_display)
-        std = float(result.std[i] * p.to_display)
-        ref = reference.get(p.joint)
-        span = []
-        if by[i] == "convention":
-            ax.plot([0], [value], "o", markerfacecolor="none", markeredgecolor=MUTED, markersize=9)
-            ax.text(
-                0.5,
-                0.78,
-                "not\nidentifiable:\nheld at 0",
-                transform=ax.transAxes,
-                ha="center",
-                va="center",
-                fontsize=TEXT_PT,
-                color=MUTED,
-            )
-            words = "convention"
-            span = [value - 1.0, value + 1.0]
-        elif by[i] == "fixed" or not np.isfinite(std):
-            ax.plot([0], [value], "s", markerfacecolor="none", markeredgecolor=MUTED, markersize=8)
-            words = f"{value:+.4f}\nfixed"
-            span = [value - 1e-3, value + 1e-3]
-        else:
-            ax.errorbar(
-                [0], [value], yerr=[2 * std], fmt="none", ecolor=AFTER, elinewidth=1.0, capsize=7, alpha=0.6
-            )
-            ax.errorbar(
-                [0],
-                [value],
-                yerr=[std],
-                fmt="o",
-                color=AFTER,
-                ecolor=AFTER,
-                elinewidth=3.0,
-                capsize=0,
-                markersize=6,
-            )
-            d = decimals_for_std(std)
-            words = f"{value:+.{d}f}\n± {std:.{d}f}" + (" (prior)" if by[i] == "prior" else "")
-            span = [value - 2.5 * std, value + 2.5 * std]
-        if ref is not None:
-            ax.plot([0.32], [float(ref)], "D", color=INK, markersize=5)
-            ax.annotate(
-                "",
-                (0.32, float(ref)),
-                xytext=(0.0, float(ref)),
-                arrowprops={"arrowstyle": "-", "color": INK, "linewidth": 0.8, "linestyle": ":"},
-            )
-            span += [float(ref)]
-            shown_reference = True
-        lo, hi = min(span), max(span)
-        pad = 0.12 * (hi - lo)
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.set_xlim(-0.6, 0.6)
-        ax.set_xticks([])
-        ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
-        if by[i] == "convention" and ref is None:
-            ax.set_yticks([0.0])
-        ax.yaxis.get_major_formatter().set_useOffset(False)
-        ax.set_title(p.joint, fontsize=TITLE_PT, color=INK)
-        ax.set_xlabel(words, fontsize=TEXT_PT, color=MUTED if by[i] in ("convention", "fixed") else INK)
-        style_axes(ax)
-        ax.grid(False, axis="x")
-    if n:
-        axes[0].set_ylabel("offset dq [deg]", fontsize=TEXT_PT)
-    handles = [
-        Line2D([], [], color=AFTER, marker="o", linewidth=3.0, label="estimate ±1σ"),
-        Line2D([], [], color=AFTER, alpha=0.6, linewidth=1.0, label="±2σ"),
-    ]
-    if shown_reference:
-        handles.append(
-            Line2D([], [], color=INK, marker="D", linestyle="none", markersize=5, label=reference_label)
-        )
-    if any(by[i] == "convention" for i in idx):
-        handles.append(
-            Line2D(
-                [],
-                [],
-                marker="o",
-                markerfacecolor="none",
-                markeredgecolor=MUTED,
-                linestyle="none",
-                label="held at 0 by convention",
-            )
-        )
-    fig.legend(
-        handles=handles, loc="outside lower center", ncols=len(handles), fontsize=TEXT_PT, frameon=False
-    )
-    fig.suptitle("Joint offsets dq [deg] (t = q + dq), each on its own scale", fontsize=TITLE_PT, color=INK)
-    return fig
 
 
 def correlation_heatmap(result: CalibrationResult) -> Figure:
@@ -386,7 +259,7 @@ def tool_positions_3d(result: CalibrationResult, stick_poses=None) -> Figure:
     )
     p_mm = m_to_mm(T[:, :3, 3])
     if stick_poses is None:
-        stick_poses = _spread_picks(p_mm, min(2, len(p_mm)), np.zeros(0, int))
+        stick_poses = spread_picks(p_mm, min(2, len(p_mm)), np.zeros(0, int))
     sticks = limb_sticks_mm(result, stick_poses)
     words = ", ".join(str(result.problem.pose_labels[i]) for i in stick_poses)
     return positions_3d(

@@ -22,12 +22,11 @@ from optcal.reports.html_page import (
     render_page,
     verdict_html,
 )
+from optcal.reports.number_text import percent, std_text
 from optcal.reports.plan_verdict_rules import (
     ACTION_ORDER,
     SIZE_GAIN,
-    _pct,
-    _sig2,
-    _units,
+    parameter_units,
     plan_headline,
     plan_size_advice,
     plan_verdict,
@@ -57,21 +56,17 @@ def _verdict_section(plan: SessionPlan, findings: list[Finding]) -> str:
     d = plan.plan
     base = {x.name: x for x in plan.baselines}
     vs = " / ".join(
-        "—" if base.get(k) is None or base[k].d_efficiency is None else _pct(base[k].d_efficiency)
+        "—" if base.get(k) is None or base[k].d_efficiency is None else percent(base[k].d_efficiency)
         for k in ("random", "paper recipe")
     )
     cards = [
         ("poses (criterion)", f"{d.n_poses} ({plan.criterion})"),
-        ("D-efficiency vs certified bound", "—" if d.d_efficiency is None else _pct(d.d_efficiency)),
+        ("D-efficiency vs certified bound", "—" if d.d_efficiency is None else percent(d.d_efficiency)),
         ("random / paper recipe", vs),
         ("feasible candidates", f"{plan.pool.feasible} / {plan.pool.size}"),
         ("joint travel, measuring order", f"{np.rad2deg(plan.travel.measuring_order_rad):.0f}°"),
     ]
     return box + cards_html(cards)
-
-
-def _std(v) -> str:
-    return "—" if v is None or not np.isfinite(v) else _sig2(v)
 
 
 def _designs_section(plan: SessionPlan) -> str:
@@ -80,7 +75,7 @@ def _designs_section(plan: SessionPlan) -> str:
         (
             x.name,
             x.n_poses,
-            "—" if x.d_efficiency is None else _pct(x.d_efficiency),
+            "—" if x.d_efficiency is None else percent(x.d_efficiency),
             f"{x.log_det:.2f}",
             f"{x.observability.condition_number:.1f}",
             f"{x.observability.O1:.3g}",
@@ -90,9 +85,9 @@ def _designs_section(plan: SessionPlan) -> str:
     compare = html_table(
         ("design", "poses", "D-efficiency", "log det", "condition number", "O1"), rows, numeric=range(1, 6)
     )
-    units = _units(plan)
+    units = parameter_units(plan)
     std_rows = [
-        (name, units.get(name, ""), *(_std(x.predicted_std.get(name)) for x in designs))
+        (name, units.get(name, ""), *(std_text(x.predicted_std.get(name)) for x in designs))
         for name in plan.plan.predicted_std
     ]
     table = html_table(
@@ -113,7 +108,7 @@ def _designs_section(plan: SessionPlan) -> str:
 def _sweep_figures(plan: SessionPlan) -> list[tuple[str, bytes, str]]:
     if plan.sweep is None:
         return []
-    units = _units(plan)
+    units = parameter_units(plan)
     n = int(plan.q_rad.shape[0])
     adv = plan_size_advice(plan.sweep, n)
     marks = {f"plan: {n}": n}

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from optcal.reports.number_text import percent, two_digits
 from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
 if TYPE_CHECKING:
@@ -111,18 +112,10 @@ def plan_size_advice(sweep: dict, n_plan: int, gain: float = SIZE_GAIN) -> SizeA
 # ---------------------------------------------------------------- verdict rules
 
 
-def _units(plan: SessionPlan) -> dict[str, str]:
+def parameter_units(plan: SessionPlan) -> dict[str, str]:
+    """Parameter name -> its display unit (``"deg"``, ``"mm"``) in the plan's registry."""
     reg = plan.setup.parameters
     return {p.name: p.unit for p in reg}
-
-
-def _pct(v: float) -> str:
-    return f"{100 * v:.1f} %"
-
-
-def _sig2(v: float) -> str:
-    """Two significant digits, trailing zeros kept (``0.010``, not ``0.01``)."""
-    return f"{v:#.2g}".rstrip(".")
 
 
 def _efficiency_finding(plan: SessionPlan) -> Finding:
@@ -139,11 +132,11 @@ def _efficiency_finding(plan: SessionPlan) -> Finding:
         "" if b.status in ("optimal", "converged") else f" (bound status: {b.status}; the bound is looser)"
     )
     others = "; ".join(
-        f"{x.name} ({x.n_poses} poses) {'—' if x.d_efficiency is None else _pct(x.d_efficiency)}"
+        f"{x.name} ({x.n_poses} poses) {'—' if x.d_efficiency is None else percent(x.d_efficiency)}"
         for x in plan.baselines
     )
     head = (
-        f"D-efficiency {_pct(eff)} of the certified bound ({b.kind}, gap {b.gap:.1e}){loose}: no "
+        f"D-efficiency {percent(eff)} of the certified bound ({b.kind}, gap {b.gap:.1e}){loose}: no "
         f"{d.n_poses}-pose design from this pool has a confidence ellipsoid whose geometric-mean axis is more "
         f"than {100 * (1 - np.sqrt(eff)):.1f} % shorter."
     )
@@ -169,7 +162,7 @@ def _feasibility_finding(plan: SessionPlan) -> Finding:
     failed = sorted(pool.failed.items(), key=lambda kv: -kv[1])
     why = "; ".join(f"{reason} ({n})" for reason, n in failed if n)
     msg = (
-        f"{pool.feasible} of {pool.size} candidates ({_pct(pool.feasible_fraction)}) are feasible"
+        f"{pool.feasible} of {pool.size} candidates ({percent(pool.feasible_fraction)}) are feasible"
         + (f"; the others fail because {why}" if why else "")
         + f". Reachability: {pool.reachability}; clearance "
         + ("checked." if pool.clearance_checked else "NOT checked (no capsule model of the bodies).")
@@ -185,7 +178,7 @@ def _feasibility_finding(plan: SessionPlan) -> Finding:
 
 
 def _precision_findings(plan: SessionPlan) -> list[Finding]:
-    units = _units(plan)
+    units = parameter_units(plan)
     std = {n: v for n, v in plan.plan.predicted_std.items() if v is not None and np.isfinite(v)}
     rand = next((x for x in plan.baselines if x.name == "random"), None)
     largest, weak = [], []
@@ -196,8 +189,8 @@ def _precision_findings(plan: SessionPlan) -> list[Finding]:
         worst = max(names, key=std.get)
         vs = ""
         if rand is not None and rand.predicted_std.get(worst):
-            vs = f" (random poses: ± {_sig2(rand.predicted_std[worst])} {unit})"
-        largest.append(f"{worst} ± {_sig2(std[worst])} {unit}{vs}")
+            vs = f" (random poses: ± {two_digits(rand.predicted_std[worst])} {unit})"
+        largest.append(f"{worst} ± {two_digits(std[worst])} {unit}{vs}")
         if len(names) >= 3:
             median = float(np.median([std[n] for n in names]))
             weak += [n for n in names if std[n] > WEAK_STD_RATIO * median]
@@ -316,5 +309,5 @@ def plan_headline(plan: SessionPlan, findings: list[Finding]) -> tuple[str, str]
         return "warn", f"{n} poses planned, with {n_warn} point(s) to check before measuring."
     return (
         "ok",
-        f"{n} poses planned, ready to measure: D-efficiency {_pct(plan.plan.d_efficiency)} of the bound.",
+        f"{n} poses planned, ready to measure: D-efficiency {percent(plan.plan.d_efficiency)} of the bound.",
     )

@@ -3,7 +3,7 @@
 A stick figure is drawn with lines only (no meshes): from the robot's base through
 the origin of every joint frame (:func:`optcal.kinematics.forward_kinematics.joint_frames`) to
 its tip (:func:`optcal.kinematics.forward_kinematics.fk`), optionally on to a tool frame
-fixed on the tip. :func:`optcal.reports.pose_figures.positions_3d` draws them (``sticks``).
+fixed on the tip. :func:`optcal.reports.positions_figure.positions_3d` draws them (``sticks``).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def chain_sticks_mm(chain: Chain, t_rad, T_world_base=None, T_tip_end=None) -> l
 
 
 def session_sticks_mm(setup, q_rad, q_measurer_rad, poses) -> dict[str, list[np.ndarray]]:
-    """Both robots at ``poses`` (indices) of a session, for :func:`optcal.reports.pose_figures.positions_3d`'s ``sticks``.
+    """Both robots at ``poses`` (indices) of a session, for :func:`optcal.reports.positions_figure.positions_3d`'s ``sticks``.
 
     Args:
         setup: the setup (:class:`optcal.files.setup_file.Setup`): the limb at its nominal base and

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optcal.planners.plan.plan_settings import plan_settings
-from optcal.reports import calibration_figures
+from optcal.reports import figures
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -28,14 +28,9 @@ from optcal.reports.html_page import (
     render_page,
     verdict_html,
 )
+from optcal.reports.number_text import percent, std_text
 from optcal.reports.pose_figures import joint_strips, pose_bars
-from optcal.reports.score_verdict_rules import (
-    ScoreContext,
-    format_pct,
-    format_std,
-    score_headline,
-    score_verdict,
-)
+from optcal.reports.score_verdict_rules import ScoreContext, score_headline, score_verdict
 from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
@@ -82,8 +77,8 @@ def _verdict_section(doc: dict, findings: list[Finding]) -> str:
     cards = [
         ("poses", f"{doc['data']['n_poses']} ({'measured' if doc['data']['measured'] else 'pose list'})"),
         ("rank / parameters", f"{ident['rank']} / {ident['n_parameters']}"),
-        ("D-efficiency vs optimised plan", "—" if not eff else format_pct(eff["vs_optimised_plan"])),
-        ("D-efficiency vs certified bound", "—" if not eff else format_pct(eff["vs_bound"])),
+        ("D-efficiency vs optimised plan", "—" if not eff else percent(eff["vs_optimised_plan"])),
+        ("D-efficiency vs certified bound", "—" if not eff else percent(eff["vs_bound"])),
     ]
     if meas:
         cards += [
@@ -101,11 +96,11 @@ def _precision_section(doc: dict, ctx: ScoreContext) -> str:
     after = add["predicted_std_after"] if add else {}
     rows = []
     for name, v in doc["predicted_std"].items():
-        row = [name, ctx.unit(name), _HOW.get(by.get(name, ""), by.get(name, "")), format_std(v)]
+        row = [name, ctx.unit(name), _HOW.get(by.get(name, ""), by.get(name, "")), std_text(v)]
         if add:
             a = after.get(name)
             change = "—" if v is None or a is None else f"{100 * (a / v - 1):+.0f} %"
-            row += [format_std(a), change]
+            row += [std_text(a), change]
         rows.append(row)
     header = ["parameter", "unit", "determined by", "predicted 1σ"]
     if add:
@@ -281,6 +276,48 @@ def render_score_report(
     return RenderedReport(page, pngs)
 
 
+def _coverage_section(score: DatasetScore, ctx: ScoreContext, setup: Setup | None, pngs: dict) -> str:
+    """The joint coverage of the data and the poses to add against the limits ("" without joint angles);
+    adds its figure to ``pngs``."""
+    add_q = None if score.add is None else score.add.q_rad
+    if ctx.chain is None or (ctx.q_rad is None and add_q is None):
+        return ""
+    parts = [q for q in (ctx.q_rad, add_q) if q is not None]
+    q_deg = np.rad2deg(np.vstack(parts))
+    n_data = 0 if ctx.q_rad is None else ctx.q_rad.shape[0]
+    added = np.arange(q_deg.shape[0]) >= n_data
+    fig = joint_strips(
+        q_deg,
+        np.rad2deg(ctx.chain.lower_rad),
+        np.rad2deg(ctx.chain.upper_rad),
+        ctx.chain.joint_names,
+        highlight=added if added.any() else None,
+        highlight_label="poses to add",
+        margin_deg=None if setup is None else float(np.rad2deg(plan_settings(setup).joint_margin_rad)),
+        title=f"Joint coverage: {n_data} poses" + (f" and {int(added.sum())} to add" if added.any() else ""),
+    )
+    pngs["joint_coverage"] = figure_png(fig)
+    return figure_html(
+        pngs["joint_coverage"],
+        "joint coverage",
+        "Joint angles of the data (and the poses to add) against the limits"
+        + ("; dotted: the planner's joint margin." if setup is not None else "."),
+    )
+
+
+def _calibration_section(score: DatasetScore, pngs: dict) -> str:
+    """The figures of the measurement file's calibration (adds them to ``pngs``)."""
+    cal_html = []
+    for name, caption, width in _CALIBRATION_FIGURES:
+        pngs[name] = figure_png(getattr(figures, name)(score.calibration))
+        cal_html.append(figure_html(pngs[name], name.replace("_", " "), caption, width))
+    note = (
+        '<p class="note">The calibration of the measurement file with the setup (method lm); '
+        "<code>optcal calibrate --report</code> gives its full report.</p>"
+    )
+    return note + "".join(cal_html)
+
+
 def score_sections(
     score: DatasetScore, setup: Setup | None = None, poses: PoseSet | None = None
 ) -> tuple[list, dict, str]:
@@ -315,47 +352,13 @@ def score_sections(
     ]
     if doc.get("add"):
         sections.append((f"Poses to add ({doc['add']['k']})", _add_section(score, ctx)))
-    add_q = None if score.add is None else score.add.q_rad
-    if ctx.chain is not None and (ctx.q_rad is not None or add_q is not None):
-        parts = [q for q in (ctx.q_rad, add_q) if q is not None]
-        q_deg = np.rad2deg(np.vstack(parts))
-        n_data = 0 if ctx.q_rad is None else ctx.q_rad.shape[0]
-        added = np.arange(q_deg.shape[0]) >= n_data
-        fig = joint_strips(
-            q_deg,
-            np.rad2deg(ctx.chain.lower_rad),
-            np.rad2deg(ctx.chain.upper_rad),
-            ctx.chain.joint_names,
-            highlight=added if added.any() else None,
-            highlight_label="poses to add",
-            margin_deg=None if setup is None else float(np.rad2deg(plan_settings(setup).joint_margin_rad)),
-            title=f"Joint coverage: {n_data} poses"
-            + (f" and {int(added.sum())} to add" if added.any() else ""),
-        )
-        pngs["joint_coverage"] = figure_png(fig)
-        sections.append(
-            (
-                "Joint coverage",
-                figure_html(
-                    pngs["joint_coverage"],
-                    "joint coverage",
-                    "Joint angles of the data (and the poses to add) against the limits"
-                    + ("; dotted: the planner's joint margin." if setup is not None else "."),
-                ),
-            )
-        )
+    coverage = _coverage_section(score, ctx, setup, pngs)
+    if coverage:
+        sections.append(("Joint coverage", coverage))
     if doc.get("monte_carlo"):
         sections.append(("Monte Carlo", _monte_carlo_section(doc, ctx)))
     if score.calibration is not None:
-        cal_html = []
-        for name, caption, width in _CALIBRATION_FIGURES:
-            pngs[name] = figure_png(getattr(calibration_figures, name)(score.calibration))
-            cal_html.append(figure_html(pngs[name], name.replace("_", " "), caption, width))
-        note = (
-            '<p class="note">The calibration of the measurement file with the setup (method lm); '
-            "<code>optcal calibrate --report</code> gives its full report.</p>"
-        )
-        sections.append(("Calibration of the measurements", note + "".join(cal_html)))
+        sections.append(("Calibration of the measurements", _calibration_section(score, pngs)))
     data = doc["data"]
     subtitle = (
         f"{data['n_poses']} poses from {data['source']} ({'measured' if data['measured'] else 'pose list'}, "

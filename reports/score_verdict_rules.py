@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from optcal.reports.number_text import percent, two_digits
 from optcal.reports.plan_verdict_rules import EFFICIENCY_GOOD, EFFICIENCY_LOW
 from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
@@ -37,7 +38,7 @@ if TYPE_CHECKING:
     from optcal.files.setup_file import Setup
     from optcal.planners.scoring.score_result import DatasetScore
 
-__all__ = ["ScoreContext", "format_pct", "format_std", "score_headline", "score_verdict"]
+__all__ = ["ScoreContext", "score_headline", "score_verdict"]
 
 _LENGTH_COMPONENTS = ("x", "y", "z", "length")
 
@@ -67,21 +68,6 @@ class ScoreContext:
         if self.registry is not None and name in self.registry.names:
             return self.registry[self.registry.index(name)].unit
         return "mm" if name.rsplit(".", 1)[-1] in _LENGTH_COMPONENTS else "deg"
-
-
-def format_pct(v: float) -> str:
-    """A fraction as a percentage with one decimal (``0.123`` -> ``12.3 %``)."""
-    return f"{100 * v:.1f} %"
-
-
-def _sig2(v: float) -> str:
-    """Two significant digits, trailing zeros kept (``0.010``, not ``0.01``)."""
-    return f"{v:#.2g}".rstrip(".")
-
-
-def format_std(v) -> str:
-    """A std with two significant digits, ``—`` when missing or not finite."""
-    return "—" if v is None or not np.isfinite(v) else _sig2(v)
 
 
 # ---------------------------------------------------------------- verdict rules
@@ -121,7 +107,7 @@ def _precision_finding(doc: dict, ctx: ScoreContext) -> Finding:
         if not names:
             continue
         worst = max(names, key=std.get)
-        largest.append(f"{worst} ± {_sig2(std[worst])} {unit}")
+        largest.append(f"{worst} ± {two_digits(std[worst])} {unit}")
         if len(names) >= 3:
             median = float(np.median([std[n] for n in names]))
             weak += [n for n in names if std[n] > WEAK_STD_RATIO * median]
@@ -156,8 +142,8 @@ def _efficiency_finding(doc: dict) -> Finding:
     n = doc["data"]["n_poses"]
     inside = doc["data"].get("in_shared_workspace")
     msg = (
-        f"D-efficiency {format_pct(eff['vs_optimised_plan'])} of an optimised plan of the same size ({n} poses; it "
-        f"reaches {format_pct(eff['optimised_plan_vs_bound'])} of the bound), {format_pct(eff['vs_bound'])} of the certified "
+        f"D-efficiency {percent(eff['vs_optimised_plan'])} of an optimised plan of the same size ({n} poses; it "
+        f"reaches {percent(eff['optimised_plan_vs_bound'])} of the bound), {percent(eff['vs_bound'])} of the certified "
         f"bound ({eff['bound_kind']}; feasible pool {eff['pool']['feasible']} of {eff['pool']['size']})."
     )
     if inside is not None and inside < n:
@@ -322,7 +308,7 @@ def _add_finding(doc: dict, ctx: ScoreContext) -> list[Finding]:
             worst = max(names, key=before.get)
             gain = 1 - after[worst] / before[worst]
             parts.append(
-                f"{worst} {_sig2(before[worst])} → {_sig2(after[worst])} {unit} (−{100 * gain:.0f} %)"
+                f"{worst} {two_digits(before[worst])} → {two_digits(after[worst])} {unit} (−{100 * gain:.0f} %)"
             )
     return [
         Finding(

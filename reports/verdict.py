@@ -96,16 +96,8 @@ def _solver_finding(result: CalibrationResult) -> Finding:
     )
 
 
-def _precision_findings(result: CalibrationResult) -> list[Finding]:
-    """Weak and strongly correlated parameters, split by what limits them.
-
-    A parameter determined by the data is limited by the poses (add poses); one
-    the data cannot identify and a prior determines (``determined_by == "prior"``)
-    is limited by that datum (tighten the prior: more poses cannot help).
-    """
-    reg = result.problem.parameters
-    std = result.std * reg.to_display()
-    by = result.identifiability.determined_by
+def _weak(reg, std: np.ndarray, by) -> tuple[list[tuple[int, float]], list[str]]:
+    """``([(index, median of its unit)] of the weak parameters, the largest std the data give per unit)``."""
     estimated = [i for i in range(len(reg)) if np.isfinite(std[i]) and std[i] > 0 and by[i] != "fixed"]
     weak, largest = [], []
     for unit in ("deg", "mm"):
@@ -121,23 +113,60 @@ def _precision_findings(result: CalibrationResult) -> list[Finding]:
             weak += [
                 (i, median) for i in sorted(idx, key=lambda i: -std[i]) if std[i] > WEAK_STD_RATIO * median
             ]
+    return weak, largest
+
+
+def _correlated(result: CalibrationResult) -> list[tuple[int, int, float]]:
+    """``(i, j, r)`` of the parameter pairs with ``|r| > HIGH_CORRELATION``."""
+    reg = result.problem.parameters
     names, R = result.correlation()
-    pairs = [
+    return [
         (reg.index(names[a]), reg.index(names[b]), float(R[a, b]))
         for a in range(len(names))
         for b in range(a + 1, len(names))
         if np.isfinite(R[a, b]) and abs(R[a, b]) > HIGH_CORRELATION
     ]
 
-    def weak_words(items):
-        return "; ".join(
-            f"{reg[i].name} ± {std[i]:.2g} {reg[i].unit} ({std[i] / m:.0f}× the median {m:.2g} {reg[i].unit})"
-            for i, m in items
-        )
 
-    def pair_words(items):
-        return "; ".join(f"{reg[i].name} / {reg[j].name} (r = {r:+.3f})" for i, j, r in items)
+def _weak_words(reg, std, items) -> str:
+    return "; ".join(
+        f"{reg[i].name} ± {std[i]:.2g} {reg[i].unit} ({std[i] / m:.0f}× the median {m:.2g} {reg[i].unit})"
+        for i, m in items
+    )
 
+
+def _pair_words(reg, items) -> str:
+    return "; ".join(f"{reg[i].name} / {reg[j].name} (r = {r:+.3f})" for i, j, r in items)
+
+
+def _set_by_the_datum(reg, std, by_prior, pairs_prior) -> Finding:
+    """The weak or correlated parameters a prior determines: tighten it (more poses cannot help)."""
+    involved = {i for i, _ in by_prior} | {k for i, j, _ in pairs_prior for k in (i, j)}
+    groups = sorted({reg[i].group for i in involved if reg[i].has_prior})
+    which = f"the {' and '.join(groups)} prior{'s' * (len(groups) > 1)}" if groups else "the priors"
+    parts = [f"weak: {_weak_words(reg, std, by_prior)}"] if by_prior else []
+    parts += [f"correlated: {_pair_words(reg, pairs_prior)}"] if pairs_prior else []
+    return Finding(
+        "info",
+        "precision",
+        "Set by the datum, not the data (the data alone cannot identify them; more poses will not "
+        f"help): {'; '.join(parts)}.",
+        (f"tighten {which} if these need to be more precise",),
+    )
+
+
+def _precision_findings(result: CalibrationResult) -> list[Finding]:
+    """Weak and strongly correlated parameters, split by what limits them.
+
+    A parameter determined by the data is limited by the poses (add poses); one
+    the data cannot identify and a prior determines (``determined_by == "prior"``)
+    is limited by that datum (tighten the prior: more poses cannot help).
+    """
+    reg = result.problem.parameters
+    std = result.std * reg.to_display()
+    by = result.identifiability.determined_by
+    weak, largest = _weak(reg, std, by)
+    pairs = _correlated(result)
     by_data = [(i, m) for i, m in weak if by[i] != "prior"]
     by_prior = [(i, m) for i, m in weak if by[i] == "prior"]
     pairs_data = [(i, j, r) for i, j, r in pairs if "data" in (by[i], by[j])]
@@ -152,7 +181,8 @@ def _precision_findings(result: CalibrationResult) -> list[Finding]:
             Finding(
                 "warn",
                 "precision",
-                f"Weak parameters (std above {WEAK_STD_RATIO:g}× the median of its unit): {weak_words(by_data)}.",
+                f"Weak parameters (std above {WEAK_STD_RATIO:g}× the median of its unit): "
+                f"{_weak_words(reg, std, by_data)}.",
                 (f"add poses spread over the joint ranges{where}",),
             )
         )
@@ -161,27 +191,14 @@ def _precision_findings(result: CalibrationResult) -> list[Finding]:
             Finding(
                 "warn",
                 "precision",
-                f"Strongly correlated (|r| > {HIGH_CORRELATION}): {pair_words(pairs_data)}.",
+                f"Strongly correlated (|r| > {HIGH_CORRELATION}): {_pair_words(reg, pairs_data)}.",
                 (
                     "add poses that move the correlated parameters independently, or give a prior on one of each pair",
                 ),
             )
         )
     if by_prior or pairs_prior:
-        involved = {i for i, _ in by_prior} | {k for i, j, _ in pairs_prior for k in (i, j)}
-        groups = sorted({reg[i].group for i in involved if reg[i].has_prior})
-        which = f"the {' and '.join(groups)} prior{'s' * (len(groups) > 1)}" if groups else "the priors"
-        parts = [f"weak: {weak_words(by_prior)}"] if by_prior else []
-        parts += [f"correlated: {pair_words(pairs_prior)}"] if pairs_prior else []
-        out.append(
-            Finding(
-                "info",
-                "precision",
-                "Set by the datum, not the data (the data alone cannot identify them; more poses will not "
-                f"help): {'; '.join(parts)}.",
-                (f"tighten {which} if these need to be more precise",),
-            )
-        )
+        out.append(_set_by_the_datum(reg, std, by_prior, pairs_prior))
     if not (by_data or pairs_data):
         worst = "; largest: " + ", ".join(largest) if largest else ""
         out.insert(

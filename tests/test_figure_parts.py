@@ -10,7 +10,7 @@ import pytest
 from matplotlib.container import BarContainer
 
 from optcal.files.measurement_file import read_poses
-from optcal.reports import calibration_figures, pose_figures
+from optcal.reports import calibration_figures, pose_figures, positions_figure
 from optcal.reports.calibration_report import render_calibration_report
 from optcal.reports.figure_style import HIGHLIGHT, spread_positions
 from optcal.solvers.calibration import calibrate
@@ -123,7 +123,7 @@ def test_both_robots_meet_at_the_planned_tool_point():
         np.testing.assert_allclose(b[0], 0.0, atol=1e-12)  # the measurer's base: the world's origin
         np.testing.assert_allclose(a[-1], 1000.0 * plan.T_world_tool[i, :3, 3], atol=1e-6)
         np.testing.assert_allclose(b[-1], a[-1], atol=1e-6)  # the TCP holds the limb's tool
-    fig = pose_figures.positions_3d(
+    fig = positions_figure.positions_3d(
         1000.0 * plan.T_world_tool[:, :3, 3], labels=[str(i + 1) for i in range(6)], sticks=sticks
     )
     assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == list(sticks)

@@ -14,7 +14,7 @@ from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import load_setup
 from optcal.planners.plan.session_plan import SizeSweep, plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
-from optcal.reports import pose_figures, sweep_figure
+from optcal.reports import pose_figures, positions_figure, sweep_figure
 from optcal.reports.html_report import (
     RenderedReport,
     calibration_verdict,
@@ -362,7 +362,7 @@ def test_joint_strips_draw_the_given_angles_and_the_highlighted_poses():
 
 def test_positions_3d_and_pose_bars():
     p = np.array([[0.0, 0.0, 0.0], [100.0, 50.0, 20.0], [200.0, -30.0, 80.0]])
-    fig = pose_figures.positions_3d(
+    fig = positions_figure.positions_3d(
         p, [1, 2, 3], value_label="order", path="order", landmarks={"origin": [0, 0, 0]}
     )
     ax = fig.axes[0]
@@ -370,7 +370,7 @@ def test_positions_3d_and_pose_bars():
     np.testing.assert_array_equal(ax.collections[0].get_array(), [1, 2, 3])
     assert [t.get_text() for t in ax.texts] == ["  origin"]
     with pytest.raises(ValueError, match=r"`values` must have one value per point \(3\)"):
-        pose_figures.positions_3d(p, [1, 2])
+        positions_figure.positions_3d(p, [1, 2])
     fig = pose_figures.pose_bars(["1", "2", "3"], {"drop": [0.5, np.inf, 0.2], "pct": [1.0, 2.0, 3.0]})
     drop, pct = (next(c for c in a.containers if isinstance(c, BarContainer)) for a in fig.axes)
     heights = [b.get_height() for b in drop]

@@ -14,7 +14,7 @@ from matplotlib.container import BarContainer, ErrorbarContainer
 from matplotlib.figure import Figure
 
 from optcal.files.measurement_file import read_poses
-from optcal.reports import calibration_figures, sweep_figure
+from optcal.reports import calibration_figures, offset_figure, sweep_figure
 from optcal.reports.html_report import (
     PNG_SIGNATURE,
     calibration_verdict,
@@ -135,7 +135,7 @@ def test_offset_errorbars_mark_what_is_not_identifiable(kind, request):
     reg = result.problem.parameters
     idx = reg.group_indices("offset")
     by = [result.identifiability.determined_by[i] for i in idx]
-    fig = _check(calibration_figures.offset_errorbars(result), len(idx))  # one panel per joint
+    fig = _check(offset_figure.offset_errorbars(result), len(idx))  # one panel per joint
     assert [ax.get_title() for ax in fig.axes] == list(result.problem.chain.joint_names)
     n_held = 0
     for ax, i, how in zip(fig.axes, idx, by, strict=True):
@@ -158,7 +158,7 @@ def test_offset_errorbars_mark_what_is_not_identifiable(kind, request):
         )  # its own scale: the bar is visible
     assert n_held == by.count("convention")
     # a reference is drawn in its joint's panel
-    fig = calibration_figures.offset_errorbars(result, {"q3": 0.0}, "paper")
+    fig = offset_figure.offset_errorbars(result, {"q3": 0.0}, "paper")
     (q3,) = [ax for ax in fig.axes if ax.get_title() == "q3"]
     assert [ln.get_ydata()[0] for ln in q3.get_lines() if ln.get_marker() == "D"] == [0.0]
 
