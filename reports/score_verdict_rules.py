@@ -15,8 +15,8 @@ of rules (:func:`score_verdict`):
 - efficiency: D-efficiency against an optimised plan of the same size
   ``>= EFFICIENCY_GOOD`` -> ok, ``>= EFFICIENCY_LOW`` -> info, below -> warn;
   and against the certified bound;
-- noise (measured): the chi-square test of the residuals against the noise
-  model -> warn when inconsistent (info when the residuals are too small);
+- noise (measured): the one rule and its words, as the calibration report and the summaries
+  give them (:func:`optcal.results.noise_check.noise_verdict`);
 - outliers (measured): any flagged pose -> warn;
 - Monte Carlo: every empirical / predicted std within ``1 ± 3/sqrt(2 N)``
   (N runs: three sampling standard errors of a std) -> ok, else warn;
@@ -210,33 +210,8 @@ def _measurement_findings(score: DatasetScore, ctx: ScoreContext) -> list[Findin
             seen += f" (model {np.rad2deg(ctx.noise.sigma_orientation_rad):.3g}°)"
     c, p = meas["chi2_per_dof"], meas["chi2_p_value"]
     head = f"Residuals against the noise model: chi²/dof = {c:.3g} (p = {p:.3g}); noise seen {seen}."
-    if meas["noise_model_consistent"]:
-        out.append(Finding("ok", "noise", head + " Consistent with the noise model."))
-    elif c > 1:
-        cause = (
-            " Outlier poses (below) contribute."
-            if meas["outliers"]
-            else " Unmodelled geometry, or a noise model too optimistic."
-        )
-        out.append(
-            Finding(
-                "warn",
-                "noise",
-                head + " Above the noise model: the predicted stds are too small." + cause,
-                (
-                    "calibrate with --std-from residuals for honest stds, or model more geometry ([model] geometry)",
-                ),
-            )
-        )
-    else:
-        out.append(
-            Finding(
-                "info",
-                "noise",
-                head + " Below the noise model: it is pessimistic and the predicted stds conservative.",
-                ("lower [noise] in the setup towards the level seen",),
-            )
-        )
+    verdict = score.measurements.noise_verdict  # the one rule's words (optcal.results.noise_check)
+    out.append(Finding(verdict.level, "noise", f"{head} {verdict.text}", verdict.actions))
     flagged = meas["outliers"]
     if not flagged:
         out.append(Finding("ok", "outliers", "No outlier poses (studentised pose residual, Bonferroni)."))

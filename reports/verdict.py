@@ -11,13 +11,10 @@ object (:func:`calibration_verdict`):
   (more poses cannot help);
 - datum: parameters held by convention (not identifiable) -> info, naming the
   prior that would determine each;
-- noise floor (the one rule, :mod:`optcal.results.noise_check`): far above (``chi2/dof >
-  CHI2_FAR``) -> warn, model more geometry; above (``> CHI2_HIGH``) -> warn, stds
-  too small (``--std-from residuals``); below (``< CHI2_LOW``) -> info, noise model
-  pessimistic; far below (``< CHI2_FAR_LOW``) -> warn, noise model many times too
-  large; otherwise ok. With outlier
-  poses flagged the robust refit comes first; with a method other than
-  ``lm`` (the unweighted two-step) the excess says little about the model;
+- noise floor: the one rule and its words, as the summaries and the score report print them
+  (:func:`optcal.results.noise_check.noise_verdict`: far below -> warn, the noise model many
+  times too large; below -> info; above -> warn, with the robust refit first when outlier poses
+  are flagged and a word on an estimator other than ``lm``);
 - outliers: any flagged pose -> warn (``--loss huber`` when the loss is plain).
 
 "What to do next" lists the actions in the order solver, outliers, noise,
@@ -34,7 +31,7 @@ import numpy as np
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.reports.html_page import LEVELS
 from optcal.results.calibration_result import CalibrationResult
-from optcal.results.noise_check import CHI2_FAR, CHI2_FAR_LOW, CHI2_HIGH, CHI2_LOW
+from optcal.results.noise_check import CHI2_FAR, CHI2_HIGH, CHI2_LOW
 
 __all__ = [
     "CHI2_FAR",
@@ -271,69 +268,16 @@ def _datum_findings(result: CalibrationResult) -> list[Finding]:
 
 
 def _noise_findings(result: CalibrationResult) -> list[Finding]:
+    """The noise floor: the one rule and its words (:func:`optcal.results.noise_check.noise_verdict`)."""
     noise = result.problem.noise
     seen = f"{result.noise_position_mm:.3g} mm (model {m_to_mm(noise.sigma_position_m):.3g} mm)"
     if result.noise_orientation_deg is not None:
         seen += (
             f", {result.noise_orientation_deg:.3g}° (model {rad_to_deg(noise.sigma_orientation_rad):.3g}°)"
         )
-    check = result.noise_check  # the one rule (optcal.results.noise_check)
-    c = check.chi2_per_dof
-    head = f"Residuals against the noise floor: chi²/dof = {c:.3g}; noise seen in the residuals {seen}."
-    scaled = (
-        " The stds are scaled by the residuals (--std-from residuals)."
-        if result.std_from == "residuals"
-        else ""
-    )
-    if check.verdict == "far below":
-        return [
-            Finding(
-                "warn",
-                "noise",
-                head
-                + f" Far below the noise model (chi²/dof < {CHI2_FAR_LOW:g}): it is many times too large and the "
-                "stds are as many times too large." + scaled,
-                ("lower [noise] in the setup to the level seen (or rerun with --std-from residuals)",),
-            )
-        ]
-    if check.verdict == "below":
-        return [
-            Finding(
-                "info",
-                "noise",
-                head + " Well below the noise model: it is pessimistic and the stds conservative." + scaled,
-                ("lower [noise] in the setup towards the level seen",),
-            )
-        ]
-    if check.consistent:
-        return [Finding("ok", "noise", head + " Consistent with the noise model." + scaled)]
-    level = check.verdict
-    if result.solver.method != "lm":
-        # the baseline ignores the weights (and orientations for the offsets): its residuals
-        # exceed the noise by construction and say little about the model
-        msg = (
-            f"{head} {level.capitalize()} the noise model; the {result.solver.method} estimate is not the "
-            "weighted least-squares optimum, so this says little about the model."
-        )
-        return [Finding("warn", "noise", msg + scaled, ("compare with --method lm (the weighted optimum)",))]
-    actions = []
-    if result.outliers is not None and result.outliers.flagged.any() and result.loss == "linear":
-        cause = " Outlier poses (below) contribute: refit with --loss huber before judging the model."
-    elif c > CHI2_FAR:
-        cause = " The model misses geometry, or the measurements are bad."
-        actions.append(
-            "residuals far above the noise: model more geometry (link lengths, axis directions) "
-            "or check the measurement set-up"
-        )
-    else:
-        cause = " Unmodelled geometry, or a noise model too optimistic."
-    msg = f"{head} {level.capitalize()} the noise model.{cause}"
-    if result.std_from == "model":
-        msg += " The model-based stds are too small."
-        actions.append(
-            f"rerun with --std-from residuals for honest stds (if chi²/dof stays above {CHI2_HIGH:g})"
-        )
-    return [Finding("warn", "noise", msg + scaled, tuple(actions))]
+    head = f"Residuals against the noise floor: chi²/dof = {result.chi2_per_dof:.3g}; noise seen in the residuals {seen}."
+    verdict = result.noise_verdict
+    return [Finding(verdict.level, "noise", f"{head} {verdict.text}", verdict.actions)]
 
 
 def _outlier_findings(result: CalibrationResult) -> list[Finding]:

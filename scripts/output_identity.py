@@ -4,7 +4,7 @@
 
 Checks out BASE_REF in a temporary git worktree, runs the same commands (plan, plan --check, score,
 calibrate with both solvers, next, simulate, demo) with this checkout's virtualenv on both trees
-(the base tree first on ``PYTHONPATH``), and compares every file they write byte by byte. Only
+(each tree's own ``optcal/``, ``planners/`` and ``reports/``), and compares every file they write byte by byte. Only
 wall-clock timings (``12.49 s``) and the output folder's own path are masked, in the printed text
 and the HTML report; every data file (CSV, JSON, YAML, URDF) must match exactly. Exit 1 on a
 difference (each one listed), 0 when identical. Used for refactors (issue 23) and the speed work
@@ -34,6 +34,23 @@ COMMANDS = [
     ("demo", "demo --out {o}/demo"),
 ]
 _TIMING = re.compile(r"\d+(\.\d+)? s\b")
+# Runs ``python -m optcal`` from the tree given first: ``optcal`` from it (PYTHONPATH), and
+# ``optcal.planners`` / ``optcal.reports`` from its own planners/ and reports/ folders, which the
+# editable install would otherwise take from this checkout whatever PYTHONPATH says.
+_FROM_TREE = """
+import importlib.util, runpy, sys
+tree = sys.argv.pop(1)
+class TreeFolders:
+    def find_spec(self, name, path=None, target=None):
+        folder = {"optcal.planners": "planners", "optcal.reports": "reports"}.get(name)
+        if folder is None:
+            return None
+        init = f"{tree}/{folder}/__init__.py"
+        return importlib.util.spec_from_file_location(name, init, submodule_search_locations=[f"{tree}/{folder}"])
+sys.meta_path.insert(0, TreeFolders())
+sys.argv[0] = "optcal"
+runpy.run_module("optcal", run_name="__main__", alter_sys=True)
+"""
 _MASKED = (".stdout", ".html")
 
 
@@ -41,7 +58,7 @@ def run_all(tree: Path, out: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     out.mkdir(parents=True)
     for name, cmd in COMMANDS:
-        args = [sys.executable, "-m", "optcal", *cmd.format(o=out).split()]
+        args = [sys.executable, "-c", _FROM_TREE, str(tree), *cmd.format(o=out).split()]
         done = subprocess.run(args, cwd=tree, env=env, capture_output=True, text=True)
         (out / f"{name}.stdout").write_text(f"exit {done.returncode}\n{done.stdout}{done.stderr}", encoding="utf-8")
 

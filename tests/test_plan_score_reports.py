@@ -441,4 +441,4 @@ def test_summaries_give_the_right_advice_for_the_two_step_and_for_outliers():
     bad[[3, 11, 17], :3, 3] += 0.01  # three 10 mm outliers
     lm = optcal.calibrate(setup, dataclasses.replace(meas, T_world_tool=bad)).result
     text = calibration_summary(lm)
-    assert "refit with --loss huber first" in text and "--std-from residuals" not in text
+    assert "refit with --loss huber before judging the model" in text and "--std-from residuals" not in text

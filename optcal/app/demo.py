@@ -15,6 +15,9 @@ iiwa base, 0.55 m up, leg horizontal toward the arm):
    every fit against the truth and the calibration with the datum; a final
    table of true against estimated offsets, residuals before/after and the time
    per stage.
+
+Each stage runs the job a lab runs (:mod:`optcal.app.jobs`: ``plan``, ``simulate``, ``score``,
+``calibrate``), so the demo's files are the jobs' own.
 """
 
 from __future__ import annotations
@@ -25,14 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from optcal.app.jobs import Calibration, Plan, Score
+from optcal.app import jobs
 from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import parse_setup
-from optcal.files.measurement_file import measurements_text
 from optcal.files.units import deg_to_rad, rad_to_deg, transform_to_xyz_rpy
 from optcal.kinematics.rigid_motion import frame_error
 from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw
-from optcal.synthetic.simulation import Truth, simulate_measurements
+from optcal.synthetic.simulation import Truth
 
 __all__ = ["DEMO_SETUP", "PAPER_OFFSETS_DEG", "run_demo"]
 
@@ -65,70 +67,52 @@ def _offset_cells(result, setup) -> list[str]:
     return cells
 
 
-def run_demo(
-    out_dir="out/demo", seed: int = 0, n_poses: int = 30, pool_size: int = 10000, echo=print
-) -> dict:
-    """Run the demo, write its files under ``out_dir`` and return the timings [s]."""
-    from optcal.planners.plan.session_plan import plan_session
-    from optcal.planners.scoring.dataset_score import score_dataset
-    from optcal.solvers.calibration import calibrate
-
-    out = Path(out_dir)
-    times = {}
-    setup = parse_setup(DEMO_SETUP, "<built-in demo setup>")
-    chain = setup.chain
-
-    t0 = time.perf_counter()
-    plan = Plan(plan_session(setup, n_poses, pool_size=pool_size, seed=seed, sweep=(12, 60), session=True))
-    times["plan"] = time.perf_counter() - t0
-    poses = plan.poses
-
-    t0 = time.perf_counter()
-    offsets = deg_to_rad([PAPER_OFFSETS_DEG[j] for j in chain.joint_names])
-    truth = Truth(
+def _truth(setup) -> Truth:
+    """The simulated robot: the paper's Table II offsets, base and tool 10 mm / 2° from the nominal."""
+    offsets = deg_to_rad([PAPER_OFFSETS_DEG[j] for j in setup.chain.joint_names])
+    return Truth(
         offsets,
         setup.base.T_nominal @ frame_error([0.008, -0.006, 0.0], deg_to_rad([1.2, -1.0, 0.8])),
         setup.tool.T_nominal @ frame_error([0.004, 0.005, -0.006], deg_to_rad([-1.0, 1.2, 1.0])),
     )
-    measured = simulate_measurements(setup, poses, truth, seed=seed)
-    times["simulate"] = time.perf_counter() - t0
 
+
+def _timed(times: dict, stage: str, job):
+    """``job()``, its wall time recorded under ``stage``."""
     t0 = time.perf_counter()
-    score = Score(score_dataset(setup, poses, pool_size=pool_size, seed=seed), poses)  # the planner's own pool
-    times["score the plan"] = time.perf_counter() - t0
+    out = job()
+    times[stage] = time.perf_counter() - t0
+    return out
 
-    t0 = time.perf_counter()
-    result = calibrate(setup, measured)
-    times["calibrate lm (data alone)"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    two_step = calibrate(setup, measured, method="two-step")
-    times["calibrate two-step"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    setup_datum = parse_setup(_with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>")
-    result_datum = calibrate(setup_datum, measured)
-    times["calibrate lm (with datum)"] = time.perf_counter() - t0
-    with_datum = Calibration(setup_datum, measured, result_datum)
 
-    t0 = time.perf_counter()
-    from optcal.reports.demo_report import render_demo_report
+def _echo_offsets(echo, setup, fits: dict) -> None:
+    """The final table: true against estimated offsets, residuals before and after."""
+    lm, two_step, datum = (fit.result for fit in fits.values())
+    echo("\n== summary: offsets dq [deg] (t = q + dq) ==")
+    cols = (_offset_cells(lm, setup), _offset_cells(two_step, setup), _offset_cells(datum, setup))
+    echo(
+        f"  {'joint':<6} {'true':>8} {'lm, data alone':>22} {'two-step, data alone':>22} {'lm with datum':>22}"
+    )
+    for k, j in enumerate(setup.chain.joint_names):
+        echo(f"  {j:<6} {PAPER_OFFSETS_DEG[j]:+8.4f} {cols[0][k]:>22} {cols[1][k]:>22} {cols[2][k]:>22}")
+    echo("  (from the data alone q1 and q6 cannot be told apart from the base and tool rotations: held at 0;")
+    echo(
+        "   two-step's sub-steps 'estimate' them anyway — an echo of its start, folded back into the frames)"
+    )
+    echo(
+        f"\n  residual per pose, position mm     before {lm.before.position_mm.mean():9.3f}"
+        f"   after lm {lm.after.position_mm.mean():7.3f}   after two-step {two_step.after.position_mm.mean():7.3f}"
+    )
+    echo(
+        f"  residual per pose, orientation deg before {lm.before.orientation_deg.mean():9.4f}"
+        f"   after lm {lm.after.orientation_deg.mean():7.4f}   after two-step"
+        f" {two_step.after.orientation_deg.mean():7.4f}"
+    )
+    echo(f"  noise floor (mean norm of a 0.15 mm / axis error) {1.596 * 0.15:.3f} mm")
 
-    fits = {"lm, data alone": result, "two-step, data alone": two_step, "lm with datum": result_datum}
-    report = render_demo_report(plan.session, score, fits, dict(PAPER_OFFSETS_DEG), main="lm with datum")
-    times["report"] = time.perf_counter() - t0
 
-    # every fit in its own folder; the plan and the score in theirs; one report for all
-    files = {f"plan/{name}": text for name, text in plan.files().items()}
-    files.update({f"score/{name}": text for name, text in score.files().items()})
-    files["measurements.csv"] = measurements_text(measured)
-    for folder, fit in (
-        ("lm", Calibration(setup, measured, result)),
-        ("two_step", Calibration(setup, measured, two_step)),
-        ("lm_with_datum", with_datum),
-    ):
-        files.update({f"{folder}/{name}": text for name, text in fit.files().items()})
-    files.update(report.files())
-    write_output_set(out, files)
-
+def _echo_stages(echo, plan, score, fits: dict, truth: Truth) -> None:
+    """The jobs' own summaries, stage by stage."""
     echo("== optcal demo: AR-601M leg measured by an iiwa 14 (simulated lab session) ==")
     echo("placement: the README's setup (hip 0.95 m in front of the iiwa base, 0.55 m up, leg horizontal)")
     echo("\n-- 1. plan --")
@@ -136,31 +120,59 @@ def run_demo(
     echo("\n-- 2. score the plan before the session --")
     echo(score.summary())
     echo("\n-- 3. calibrate the simulated session (truth: the paper's Table II offsets) --")
-    echo(Calibration(setup, measured, result).summary(truth_offsets_rad=offsets))
+    echo(fits["lm"].summary(truth_offsets_rad=truth.offsets_rad))
     echo("\n-- 4. with the datum a lab has (trunk frame touched with the iiwa: 0.05 mm / 0.005 deg;")
     echo("      the adapter's drawing: 0.1 mm / 0.05 deg) all six offsets are determined --")
-    echo(with_datum.summary(truth_offsets_rad=offsets))
-    echo("\n== summary: offsets dq [deg] (t = q + dq) ==")
-    cols = (_offset_cells(result, setup), _offset_cells(two_step, setup), _offset_cells(result_datum, setup))
-    echo(
-        f"  {'joint':<6} {'true':>8} {'lm, data alone':>22} {'two-step, data alone':>22} {'lm with datum':>22}"
+    echo(fits["lm_with_datum"].summary(truth_offsets_rad=truth.offsets_rad))
+
+
+def run_demo(
+    out_dir="out/demo", seed: int = 0, n_poses: int = 30, pool_size: int = 10000, echo=print
+) -> dict:
+    """Run the demo, write its files under ``out_dir`` and return the timings [s].
+
+    Each stage is the job a lab runs (:mod:`optcal.app.jobs`): plan, simulate, score, calibrate.
+    """
+    out = Path(out_dir)
+    times: dict[str, float] = {}
+    setup = parse_setup(DEMO_SETUP, "<built-in demo setup>")
+    plan = _timed(times, "plan", lambda: jobs.plan(setup, n_poses, pool=pool_size, seed=seed, sweep=(12, 60)))
+    truth = _truth(setup)
+    simulation = _timed(times, "simulate", lambda: jobs.simulate(setup, plan, truth=truth, seed=seed))
+    # the planner's own pool
+    score = _timed(times, "score the plan", lambda: jobs.score(setup, plan, pool=pool_size, seed=seed))
+    fits = {
+        "lm": _timed(times, "calibrate lm (data alone)", lambda: jobs.calibrate(setup, simulation)),
+        "two_step": _timed(
+            times, "calibrate two-step", lambda: jobs.calibrate(setup, simulation, method="two-step")
+        ),
+    }
+    t0 = time.perf_counter()
+    setup_datum = parse_setup(_with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>")
+    fits["lm_with_datum"] = jobs.calibrate(setup_datum, simulation)
+    times["calibrate lm (with datum)"] = time.perf_counter() - t0
+
+    from optcal.reports.demo_report import render_demo_report
+
+    labelled = dict(zip(("lm, data alone", "two-step, data alone", "lm with datum"), fits.values(), strict=True))
+    report = _timed(
+        times,
+        "report",
+        lambda: render_demo_report(
+            plan.session, score, {k: f.result for k, f in labelled.items()}, dict(PAPER_OFFSETS_DEG), "lm with datum"
+        ),
     )
-    for k, j in enumerate(chain.joint_names):
-        echo(f"  {j:<6} {PAPER_OFFSETS_DEG[j]:+8.4f} {cols[0][k]:>22} {cols[1][k]:>22} {cols[2][k]:>22}")
-    echo("  (from the data alone q1 and q6 cannot be told apart from the base and tool rotations: held at 0;")
-    echo(
-        "   two-step's sub-steps 'estimate' them anyway — an echo of its start, folded back into the frames)"
-    )
-    echo(
-        f"\n  residual per pose, position mm     before {result.before.position_mm.mean():9.3f}"
-        f"   after lm {result.after.position_mm.mean():7.3f}   after two-step {two_step.after.position_mm.mean():7.3f}"
-    )
-    echo(
-        f"  residual per pose, orientation deg before {result.before.orientation_deg.mean():9.4f}"
-        f"   after lm {result.after.orientation_deg.mean():7.4f}   after two-step"
-        f" {two_step.after.orientation_deg.mean():7.4f}"
-    )
-    echo(f"  noise floor (mean norm of a 0.15 mm / axis error) {1.596 * 0.15:.3f} mm")
+    # every fit in its own folder; the plan and the score in theirs; one report for all
+    files = {f"plan/{name}": text for name, text in plan.files().items()}
+    files.update({f"score/{name}": text for name, text in score.files().items()})
+    files.update(simulation.files())
+    for folder, fit in fits.items():
+        files.update({f"{folder}/{name}": text for name, text in fit.files().items()})
+    files.update(report.files())
+    write_output_set(out, files)
+
+    _echo_stages(echo, plan, score, fits, truth)
+    _echo_offsets(echo, setup, fits)
     echo("\n-- time per stage --")
     for k, v in times.items():
         echo(f"  {k:<28} {v:7.2f} s")

@@ -1,7 +1,7 @@
 """Human-readable summaries of results (the command line prints these).
 
 The judgements in them (is the noise model consistent, ...) come from the
-same rules as the reports' verdicts (:mod:`optcal.results.noise_check`, :mod:`optcal.reports.verdict`).
+same rules as the reports' verdicts, in the same words (:func:`optcal.results.noise_check.noise_verdict`).
 """
 
 from __future__ import annotations
@@ -12,11 +12,18 @@ from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.parameters import FRAME_COMPONENTS
 from optcal.results.calibration_result import STD_KINDS, CalibrationResult
 from optcal.results.compliance_result import compliance_lines
-from optcal.results.noise_check import CHI2_HIGH
+from optcal.results.noise_check import NoiseVerdict
 from optcal.results.residual_stats import ResidualStats
 from optcal.solvers.two_step_valley import valley_note
 
-__all__ = ["calibration_summary", "comparison_summary", "holdout_summary", "plan_summary", "score_summary"]
+__all__ = [
+    "calibration_summary",
+    "comparison_summary",
+    "holdout_summary",
+    "plan_summary",
+    "score_summary",
+    "verdict_lines",
+]
 
 
 def _fmt_stats(stats: ResidualStats, which: str) -> str:
@@ -53,8 +60,20 @@ def _above(result: CalibrationResult) -> bool:
     return result.noise_check.verdict in ("above", "far above")
 
 
-def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> str:
-    """The calibration summary: convergence, identifiability, offsets ±, frames, residuals."""
+def verdict_lines(verdict: NoiseVerdict) -> list[str]:
+    """The noise verdict as the command line prints it (nothing when it is ok): the same text as the
+    reports' (:func:`optcal.results.noise_check.noise_verdict`)."""
+    if verdict.level == "ok":
+        return []
+    word = "warning" if verdict.level == "warn" else "note"
+    lines = [f"  {word}: {verdict.text}"]
+    if verdict.actions:
+        lines.append(f"    what to do: {'; '.join(verdict.actions)}")
+    return lines
+
+
+def _status_lines(result: CalibrationResult) -> list[str]:
+    """How the solver ended, the data, the rank and the start; what the data cannot identify."""
     p = result.problem
     ident = result.identifiability
     s = result.solver
@@ -72,10 +91,17 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
     if ident.unidentifiable:
         lines.append("Not identifiable from the data (resolved by the datum rule or a prior):")
         lines += [f"  {u}" for u in ident.unidentifiable]
+    return lines
+
+
+def _offset_lines(result: CalibrationResult, truth_offsets_rad) -> list[str]:
+    """Each joint offset ± std and what determines it (with the truth beside it when known)."""
+    p = result.problem
+    ident = result.identifiability
     header = "Joint offsets dq (t = q + dq), deg" + (" (prismatic: mm):" if p.chain.prismatic.any() else ":")
     if truth_offsets_rad is not None:
         header += "                      true"
-    lines.append(header)
+    lines = [header]
     for k, i in enumerate(p.parameters.group_indices("offset")):
         par = p.parameters[i]
         value = result.x[i] * par.to_display  # deg, or mm for a prismatic joint
@@ -98,10 +124,13 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
             + ", ".join(f"{j} = {v:+.4f}" for j, v in echoed.items())
             + " deg: the data cannot; those values only echo the start and are folded into the frames above"
         )
-    lines += compliance_lines(result)
-    for prefix, group, _, T in result.frame_list():
-        lines += _frame_lines(result, group, T, prefix)
-    lines += [
+    return lines
+
+
+def _residual_lines(result: CalibrationResult) -> list[str]:
+    """Residuals per pose before and after, for all poses and per session."""
+    p = result.problem
+    lines = [
         "Residuals per pose            mean       rms       max",
         f"  position mm     before {_fmt_stats(result.before, 'position')}",
         f"                  after  {_fmt_stats(result.after, 'position')}",
@@ -117,14 +146,19 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
             f"    orientation deg before {_fmt_stats(before, 'orientation')}",
             f"                    after  {_fmt_stats(after, 'orientation')}",
         ]
-    noise = p.noise
+    return lines
+
+
+def _noise_lines(result: CalibrationResult) -> list[str]:
+    """The noise seen against the model, chi²/dof, what the stds are."""
+    noise = result.problem.noise
     ori = f", {result.noise_orientation_deg:.4g} deg" if result.noise_orientation_deg is not None else ""
-    lines.append(
+    lines = [
         f"Noise from residuals: {result.noise_position_mm:.4g} mm{ori} "
         f"(model {m_to_mm(noise.sigma_position_m):.4g} mm, {rad_to_deg(noise.sigma_orientation_rad):.4g} deg); "
         f"chi2/dof = {result.chi2_per_dof:.3f}; stds from the {result.std_from}, "
         f"kind {result.std_kind}: {STD_KINDS[result.std_kind]}"
-    )
+    ]
     valley = valley_note(result.extra.get("two_step", {}))
     if valley:
         lines.append(f"  two-step stds: {valley}")
@@ -137,42 +171,35 @@ def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> st
             f"{estimated['position_mm']:.4g} mm{ori} (the setup's model: {model['position_mm']:.4g} mm, "
             f"{model['orientation_deg']:.4g} deg)"
         )
+    return lines
+
+
+def _outlier_lines(result: CalibrationResult) -> list[str]:
     flagged = result.outlier_poses()
-    if flagged:
-        loss = "" if result.loss == "linear" else f" (robust loss {result.loss}: they carry little weight)"
-        lines.append(f"Outlier poses (studentised residual, p < {result.outliers.alpha}/{p.n_poses}){loss}:")
-        for o in flagged[:15]:
-            ori = "" if o["orientation_deg"] is None else f", {o['orientation_deg']:.4f} deg"
-            lines.append(
-                f"  pose {o['pose']}: {o['position_mm']:.3f} mm{ori}  (t = {o['statistic']:.1f}, p = {o['p_value']:.1e})"
-            )
-        if len(flagged) > 15:
-            lines.append(f"  … and {len(flagged) - 15} more")
-        if result.loss == "linear" and not _above(result):
-            lines.append("  (rerun with --loss huber to keep them from pulling the estimate)")
-    check = result.noise_check
-    if check.verdict in ("above", "far above") and s.method != "lm":
+    if not flagged:
+        return []
+    p = result.problem
+    loss = "" if result.loss == "linear" else f" (robust loss {result.loss}: they carry little weight)"
+    lines = [f"Outlier poses (studentised residual, p < {result.outliers.alpha}/{p.n_poses}){loss}:"]
+    for o in flagged[:15]:
+        ori = "" if o["orientation_deg"] is None else f", {o['orientation_deg']:.4f} deg"
         lines.append(
-            f"  note: residuals exceed the noise model (chi2/dof = {check.chi2_per_dof:.3g}): the {s.method} "
-            "estimator is unweighted and not the weighted optimum, so this is the method's, not the model's — "
-            "compare with --method lm"
+            f"  pose {o['pose']}: {o['position_mm']:.3f} mm{ori}  (t = {o['statistic']:.1f}, p = {o['p_value']:.1e})"
         )
-    elif check.verdict in ("above", "far above") and flagged and result.loss == "linear":
-        lines.append(
-            f"  warning: residuals exceed the noise model (chi2/dof = {check.chi2_per_dof:.3g}) with outlier poses "
-            "flagged: refit with --loss huber first, then judge the noise model"
-        )
-    elif result.std_from == "model" and check.verdict in ("above", "far above"):
-        lines.append(
-            f"  warning: residuals exceed the noise model (chi2/dof > {CHI2_HIGH:g}): unmodelled geometry or a "
-            "noise model too optimistic; the stds above are too small — rerun with --std-from residuals"
-            + (" or model more geometry ([model] geometry)" if check.verdict == "far above" else "")
-        )
-    elif check.verdict in ("below", "far below"):
-        lines.append(
-            f"  note: residuals are well below the noise model (chi2/dof = {check.chi2_per_dof:.3g}): the noise "
-            "model is pessimistic and the stds above are too large — set [noise] closer to the residuals' noise"
-        )
+    if len(flagged) > 15:
+        lines.append(f"  … and {len(flagged) - 15} more")
+    if result.loss == "linear" and not _above(result):
+        lines.append("  (rerun with --loss huber to keep them from pulling the estimate)")
+    return lines
+
+
+def calibration_summary(result: CalibrationResult, truth_offsets_rad=None) -> str:
+    """The calibration summary: convergence, identifiability, offsets ±, frames, residuals, the noise verdict."""
+    lines = _status_lines(result) + _offset_lines(result, truth_offsets_rad) + compliance_lines(result)
+    for prefix, group, _, T in result.frame_list():
+        lines += _frame_lines(result, group, T, prefix)
+    lines += _residual_lines(result) + _noise_lines(result) + _outlier_lines(result)
+    lines += verdict_lines(result.noise_verdict)
     return "\n".join(lines)
 
 
@@ -307,6 +334,7 @@ def score_summary(score) -> str:
             + f"; chi2/dof {n.chi2_per_dof:.3f} (p = {n.p_value:.3g}): noise model "
             + ("consistent" if n.consistent else f"NOT consistent with the residuals (residuals {n.verdict} it)")
         )
+        lines += verdict_lines(meas.noise_verdict)
         if meas.outliers:
             lines.append("Outlier poses: " + ", ".join(str(o["pose"]) for o in meas.outliers))
     mc = score.monte_carlo

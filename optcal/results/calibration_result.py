@@ -18,7 +18,7 @@ from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import FRAME_COMPONENTS
 from optcal.results.joint_compliance import compliance_section
-from optcal.results.noise_check import NoiseCheck, noise_check
+from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_check, noise_verdict
 from optcal.results.outliers import ROBUST_SCALE, OutlierReport
 from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
 from optcal.results.solver_report import SolverReport
@@ -107,6 +107,13 @@ class CalibrationResult:
     def noise_check(self) -> NoiseCheck:
         """Does the noise model fit the residuals (:mod:`optcal.results.noise_check`, the one rule)."""
         return noise_check(self.chi2_per_dof, self.dof)
+
+    @property
+    def noise_verdict(self) -> NoiseVerdict:
+        """:attr:`noise_check` in words, for this fit's method, stds, outliers and loss (the one text
+        the summaries and the reports print)."""
+        flagged = self.outliers is not None and bool(self.outliers.flagged.any())
+        return noise_verdict(self.noise_check, self.solver.method, self.std_from, flagged, self.loss)
 
     @property
     def names(self) -> tuple[str, ...]:

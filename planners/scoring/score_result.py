@@ -16,7 +16,7 @@ from optcal.identification.identifiability import Identifiability
 from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.plan.session_plan import STD_UNITS
 from optcal.results.calibration_result import CalibrationResult
-from optcal.results.noise_check import NoiseCheck
+from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_verdict
 from optcal.synthetic.monte_carlo import MonteCarlo
 
 __all__ = [
@@ -163,6 +163,12 @@ class MeasurementCheck:
     noise: NoiseCheck
     outliers: list
     converged: bool
+
+    @property
+    def noise_verdict(self) -> NoiseVerdict:
+        """:attr:`noise` in words, for the score's own fit (lm, stds from the noise model, the plain
+        loss): the one text the calibration report and the summaries print too."""
+        return noise_verdict(self.noise, outliers_flagged=bool(self.outliers))
 
     def to_json(self) -> dict:
         return {
