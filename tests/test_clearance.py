@@ -404,7 +404,7 @@ def test_load_capsules_reads_a_file(tmp_path, chains):
             GOOD.replace('"thigh"', '"knee"'),
             "link 'knee' is not a link of chain ar601m-leg; links: hip, hip_yaw, ",
         ),
-        (GOOD.replace("radius_m", "radius"), "unknown key 'radius'; valid keys: a_m, b_m, link, radius_m"),
+        (GOOD.replace("radius_m", "radius"), r"unknown key 'radius' in \[\[capsule\]\] #1; valid keys: a_m, b_m, link, radius_m"),
         (GOOD.replace("a_m = [0, 0, 0]\n", ""), r"#1: missing key\(s\) a_m"),
         (GOOD.replace("0.06", "0"), "radius_m must be a finite number > 0"),
         (GOOD.replace("[0, 0, 0.28]", "[0, 0.28]"), "b_m must be a list of 3 numbers"),
@@ -456,7 +456,7 @@ def test_parse_obstacles():
         ),
         (
             [{**TRUNK, "colour": 1}],
-            r"#1 \('trunk'\): unknown key 'colour'; valid keys: a_m, b_m, name, radius_m",
+            r"unknown key 'colour' in \[\[plan.obstacles\]\] #1 \('trunk'\); valid keys: a_m, b_m, name, radius_m",
         ),
         ([{k: v for k, v in TRUNK.items() if k != "radius_m"}], r"missing key\(s\) radius_m"),
         ([TRUNK, TRUNK], r"#2 \('trunk'\): name 'trunk' is already used by obstacle #1"),

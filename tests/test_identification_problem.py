@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
+from optcal.identification.design_information import design_information
 from optcal.identification.problem_from_setup import build_problem
+from optcal.planners.design.design_criteria import information_matrix
 from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import _fd_jacobian, leg_setup, random_poses, truth_away
 
@@ -29,21 +31,23 @@ def test_analytic_jacobian_matches_finite_differences(orientation, backend):
 
 
 def test_information_grows_with_poses_and_ignores_order():
+    """On the information the planner and the scorer use (DesignInformation, the planner's array API)."""
     setup = leg_setup()
     problem = build_problem(setup, random_poses(setup, 30, seed=2))
-    F_all = problem.information()
-    determined = [
-        i for i, name in enumerate(setup.parameters.names) if name not in ("offset.q1", "offset.q6")
-    ]
+    info = design_information(problem)
+    assert set(info.names) == set(setup.parameters.names) - {"offset.q1", "offset.q6"}
+    F_all = info.information()
     logdet = []
     for n in (5, 6, 10, 20, 21, 30):
-        F = problem.subset(np.arange(n)).information()[np.ix_(determined, determined)]
+        F = info.information(np.arange(n))
+        np.testing.assert_array_equal(F, information_matrix(info.blocks, np.arange(n), info.F0))
         sign, ld = np.linalg.slogdet(F)
         assert sign > 0
         logdet.append(ld)
     assert np.all(np.diff(logdet) > 0)
     perm = np.random.default_rng(0).permutation(30)
-    np.testing.assert_allclose(problem.subset(perm).information(), F_all, rtol=1e-12, atol=1e-6)
+    shuffled = design_information(problem.subset(perm), identifiability=info.identifiability)
+    np.testing.assert_allclose(shuffled.information(), F_all, rtol=1e-12, atol=1e-6)
 
 
 def test_residual_is_zero_at_the_truth_and_rows_are_noise_weighted():

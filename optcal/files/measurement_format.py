@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from optcal.errors import SetupError
+from optcal.files.toml_values import check_keys
 from optcal.files.units import ANGLE_UNITS, LENGTH_UNITS, ORIENTATION_COLUMNS, ORIENTATIONS
 
 __all__ = ["DEFAULT_FORMAT", "PRESETS", "MeasurementFormat", "parse_measurement_format"]
@@ -99,13 +100,7 @@ def _choice(value, valid, key: str, path: str) -> str:
 
 def parse_measurement_format(table, path: str = "<string>") -> MeasurementFormat:
     """The ``[measurements]`` table (a dict, possibly empty) as a :class:`MeasurementFormat`."""
-    if not isinstance(table, dict):
-        raise SetupError(f"{path}: [measurements] must be a table")
-    for key in table:
-        if key not in _KEYS:
-            raise SetupError(
-                f"{path}: unknown key '{key}' in [measurements]; valid keys: {', '.join(sorted(_KEYS))}"
-            )
+    check_keys("[measurements]", table, _KEYS, path)
     preset = _choice(table.get("format", "optcal"), tuple(PRESETS), "format", path)
     values = {**PRESETS[preset], **{k: v for k, v in table.items() if k != "format"}}
     columns = values.get("columns", {})

@@ -10,19 +10,26 @@ import math
 
 import numpy as np
 
-from optcal.errors import SetupError
+from optcal.errors import OptcalError, SetupError
 
 __all__ = ["check_keys", "finite_vector", "nonneg_number", "positive_number"]
 
 
-def check_keys(where: str, table, valid, path: str) -> None:
+def check_keys(
+    where: str, table, valid, path: str, error: type[OptcalError] = SetupError
+) -> None:
+    """Strict keys: ``table`` must be a table whose every key is in ``valid``.
+
+    The one strict-keys check of every TOML file optcal reads (the setup's tables, a truth
+    file, a capsule model, the planner's tables). Raises ``error`` naming the file ``path``,
+    the table ``where`` (``""``: the file's top level), the unknown key and the valid keys.
+    """
     if not isinstance(table, dict):
-        raise SetupError(f"{path}: {where} must be a table")
+        raise error(f"{path}: {where or 'the file'} must be a table, got {table!r}")
     for key in table:
         if key not in valid:
-            raise SetupError(
-                f"{path}: unknown key '{key}' in {where}; valid keys: {', '.join(sorted(valid))}"
-            )
+            place = f" in {where}" if where else ""
+            raise error(f"{path}: unknown key '{key}'{place}; valid keys: {', '.join(sorted(valid))}")
 
 
 def finite_vector(

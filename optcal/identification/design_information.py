@@ -20,7 +20,20 @@ from optcal.identification.identifiability import Identifiability, analyse_ident
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.observability import ObservabilityIndices, indices_of_jacobian
 
-__all__ = ["DesignInformation", "design_information"]
+__all__ = ["DesignInformation", "design_information", "information_matrix", "predicted_covariance"]
+
+
+def information_matrix(blocks: np.ndarray, F0: np.ndarray) -> np.ndarray:
+    """``F0 + Σ_i B_iᵀ B_i`` (m, m) of noise-weighted blocks (k, r, m) and prior information F0 (m, m):
+    the information matrix of a design [1/SI²], the one every planner, scorer and test computes."""
+    return F0 + np.einsum("kri,krj->ij", blocks, blocks)
+
+
+def predicted_covariance(F: np.ndarray) -> np.ndarray | None:
+    """``F⁻¹`` (m, m) [SI²]: the predicted covariance (Cramér-Rao) of an information matrix, or None
+    where F is singular (a direction nothing determines)."""
+    sign, _ = np.linalg.slogdet(F)
+    return np.linalg.inv(F) if sign > 0 else None
 
 
 @dataclass(frozen=True)
@@ -71,10 +84,8 @@ class DesignInformation:
         return np.vstack([self.blocks[idx].reshape(-1, self.blocks.shape[2]), self.prior_rows])
 
     def information(self, idx=None) -> np.ndarray:
-        """(m, m) ``F0 + Σ_{i in idx} B_iᵀ B_i``."""
-        idx = self._rows(idx)
-        B = self.blocks[idx]
-        return self.F0 + np.einsum("kri,krj->ij", B, B)
+        """(m, m) ``F0 + Σ_{i in idx} B_iᵀ B_i`` (:func:`information_matrix`)."""
+        return information_matrix(self.blocks[self._rows(idx)], self.F0)
 
     def log_det(self, idx=None) -> float:
         """D criterion ``log det F`` of poses ``idx`` (-inf where singular), unscaled SI."""
@@ -82,10 +93,9 @@ class DesignInformation:
         return float(value) if sign > 0 else float("-inf")
 
     def covariance(self, idx=None) -> np.ndarray | None:
-        """(m, m) predicted covariance ``F⁻¹`` of poses ``idx`` (SI), or None where F is singular."""
-        F = self.information(idx)
-        sign, _ = np.linalg.slogdet(F)
-        return np.linalg.inv(F) if sign > 0 else None
+        """(m, m) predicted covariance ``F⁻¹`` of poses ``idx`` (SI), or None where F is singular
+        (:func:`predicted_covariance`)."""
+        return predicted_covariance(self.information(idx))
 
     def std_table(self, C: np.ndarray | None, every_parameter: bool = False) -> dict[str, float | None]:
         """Parameter name -> 1-sigma in display units (deg, mm) from a covariance ``C`` (m, m).

@@ -174,7 +174,6 @@ class IdentificationProblem:
         rows = len(self.columns.base if group == "base" else self.columns.tool)
         return np.broadcast_to(T0, (rows, 4, 4)) if T0.ndim == 2 else T0
 
-    # ----------------------------------------------------------------- sizes
     @property
     def n_poses(self) -> int:
         return self.q_rad.shape[0]
@@ -221,7 +220,6 @@ class IdentificationProblem:
         """The nominal parameter vector (all errors and offsets zero)."""
         return np.zeros(self.n_parameters)
 
-    # ------------------------------------------------------------ kinematics
     def joint_angles(self, x, deflected: bool = True) -> np.ndarray:
         """Model joint angles ``t = q + dq + C·tau`` (N, n_joints) [rad] (``deflected=False``:
         ``q + dq``, the configuration the torques are evaluated at)."""
@@ -344,7 +342,6 @@ class IdentificationProblem:
         """Weighted data Jacobian (N * rows_per_pose, n), rows as :meth:`data_residual`."""
         return self.pose_jacobians(x).reshape(self.n_data_rows, self.n_parameters)
 
-    # ---------------------------------------------------------------- priors
     def prior_residual(self, x) -> np.ndarray:
         """Prior pseudo-observations ``x_k / prior_std_k`` (n_priors,)."""
         return np.asarray(x, dtype=float)[self.prior_index] / self.prior_std
@@ -362,15 +359,6 @@ class IdentificationProblem:
     def jacobian(self, x) -> np.ndarray:
         """Jacobian of :meth:`residual` (n_data_rows + n_priors, n)."""
         return np.vstack([self.data_jacobian(x), self.prior_jacobian()])
-
-    def information(self, x=None, include_priors: bool = True) -> np.ndarray:
-        """Fisher information ``J^T J`` (n, n) [1/SI^2] at ``x`` (default nominal)."""
-        x = self.zero() if x is None else x
-        J = self.data_jacobian(x)
-        F = J.T @ J
-        if include_priors:
-            F[self.prior_index, self.prior_index] += 1.0 / self.prior_std**2
-        return F
 
     def replace(self, **changes) -> IdentificationProblem:
         """A copy with some constructor arguments changed (e.g. ``T_world_tool_measured=None``)."""

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optcal.identification.design_information import design_information
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.kinematics.rigid_motion import exp_so3
 from optcal.solvers import solve_lm
 
 __all__ = ["MonteCarlo", "monte_carlo"]
@@ -71,19 +71,16 @@ def monte_carlo(
     x_true = problem.zero() if x_true is None else np.asarray(x_true, dtype=float)
     design = problem.replace(T_world_tool_measured=None)
     ident = analyse_identifiability(design, x_true)
-    est = np.flatnonzero(ident.estimated)
-    J = design.jacobian(x_true)[:, est]
-    predicted = np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+    info = design_information(design, x_true, ident)
+    est = info.estimated
+    predicted = np.sqrt(np.diag(info.covariance()))
     T_true = design.predict(x_true)
     rng = np.random.default_rng(seed)
     N = problem.n_poses
     estimates, converged = [], 0
     for run in range(n_runs):
-        T = T_true.copy()
-        T[:, :3, 3] += rng.normal(0.0, problem.noise.sigma_position_m, size=(N, 3))
-        T[:, :3, :3] = T[:, :3, :3] @ exp_so3(
-            rng.normal(0.0, problem.noise.sigma_orientation_rad, size=(N, 3))
-        )
+        y = np.concatenate([rng.normal(size=(N, 3)), rng.normal(size=(N, 3))], axis=1)  # position, then rotation
+        T = problem.noise.perturb(T_true, y)  # the residuals' convention (NoiseModel.perturb)
         result = solve_lm(design.replace(T_world_tool_measured=T), ident)
         converged += int(result.converged)
         estimates.append(result.x[est])

@@ -48,7 +48,7 @@ from optcal.files.input_file import read_input_text
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.setup_tables import MAX_LENGTH_M, MAX_RPY_RAD
-from optcal.files.toml_values import finite_vector
+from optcal.files.toml_values import check_keys, finite_vector
 from optcal.files.units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import default_registry
@@ -94,9 +94,7 @@ def parse_truth(raw: dict, setup: Setup, path: str = "<string>") -> Truth:
         "compliance_deg_per_Nm",
         "compliance_mm_per_N",
     }
-    for key in raw:
-        if key not in valid:
-            raise SetupError(f"{path}: unknown key '{key}'; valid keys: {', '.join(sorted(valid))}")
+    check_keys("", raw, valid, path)
     offsets = _per_joint(
         raw, setup, path, ("offsets_deg", deg_to_rad, 180.0), ("offsets_mm", mm_to_m, 1000.0 * MAX_LENGTH_M)
     )
@@ -128,9 +126,7 @@ def _truth_frame(table, group: str, default, path: str) -> np.ndarray:
         if default is None:
             raise SetupError(f"{path}: give [{group}] xyz_m, rpy_rad (the setup has no nominal)")
         return default
-    for key in table:
-        if key not in ("xyz_m", "rpy_rad"):
-            raise SetupError(f"{path}: unknown key '{key}' in [{group}]; valid keys: rpy_rad, xyz_m")
+    check_keys(f"[{group}]", table, ("xyz_m", "rpy_rad"), path)
     if "xyz_m" not in table or "rpy_rad" not in table:
         raise SetupError(f"{path}: [{group}] needs xyz_m = [x, y, z] and rpy_rad = [r, p, y]")
     return transform_from_xyz_rpy(

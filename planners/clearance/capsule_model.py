@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from optcal.errors import ModelError, SetupError
+from optcal.errors import ModelError, OptcalError, SetupError
+from optcal.files.toml_values import check_keys
 from optcal.kinematics.chain import Chain, load_registered_chain
 from optcal.models import MODELS
 
@@ -138,28 +139,23 @@ def _radius(value, what: str, error: type[Exception]) -> float:
     return float(value)
 
 
-def _check_table_keys(table, valid: tuple[str, ...], what: str, error: type[Exception]) -> None:
-    if not isinstance(table, dict):
-        raise error(f"{what} must be a table, got {table!r}")
-    for key in table:
-        if key not in valid:
-            raise error(f"{what}: unknown key '{key}'; valid keys: {', '.join(valid)}")
+def _check_table_keys(table, valid: tuple[str, ...], where: str, path: str, error: type[OptcalError]) -> None:
+    """Strict keys (:func:`~optcal.files.toml_values.check_keys`), and every one of ``valid`` given."""
+    check_keys(where, table, valid, path, error)
     missing = [key for key in valid if key not in table]
     if missing:
-        raise error(f"{what}: missing key(s) {', '.join(missing)}")
+        raise error(f"{path}: {where}: missing key(s) {', '.join(missing)}")
 
 
 def _parse_capsules(raw: dict, where: str, chain: Chain) -> CapsuleModel:
-    for key in raw:
-        if key != "capsule":
-            raise ModelError(f"{where}: unknown key '{key}'; valid keys: capsule (as [[capsule]] tables)")
+    check_keys("", raw, ("capsule",), where, ModelError)
     tables = raw.get("capsule")
     if not isinstance(tables, list) or not tables:
         raise ModelError(f"{where}: needs at least one [[capsule]] table (link, a_m, b_m, radius_m)")
     links, a, b, r = [], [], [], []
     for i, table in enumerate(tables, start=1):
         what = f"{where}: [[capsule]] #{i}"
-        _check_table_keys(table, _CAPSULE_KEYS, what, ModelError)
+        _check_table_keys(table, _CAPSULE_KEYS, f"[[capsule]] #{i}", where, ModelError)
         link = table["link"]
         if link not in chain.link_names:
             raise ModelError(
@@ -229,8 +225,9 @@ def parse_obstacles(obstacles, path: str = "<string>") -> Obstacles:
     names, a, b, r = [], [], [], []
     for i, table in enumerate(obstacles, start=1):
         label = table.get("name") if isinstance(table, dict) else None
-        what = f"{path}: [[plan.obstacles]] #{i}" + (f" ({label!r})" if isinstance(label, str) else "")
-        _check_table_keys(table, _OBSTACLE_KEYS, what, SetupError)
+        which = f"[[plan.obstacles]] #{i}" + (f" ({label!r})" if isinstance(label, str) else "")
+        what = f"{path}: {which}"
+        _check_table_keys(table, _OBSTACLE_KEYS, which, path, SetupError)
         name = table["name"]
         if not isinstance(name, str) or not name:
             raise SetupError(f"{what}: name must be a non-empty string, got {name!r}")

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from optcal.errors import ArgumentError
+from optcal.identification.design_information import information_matrix as core_information_matrix
 from optcal.planners.design.design_arguments import (
     as_blocks,
     as_indices,
@@ -134,12 +135,14 @@ def criterion_value(
 
 
 def information_matrix(blocks, selected, F0=None) -> np.ndarray:
-    """``M(S) = F0 + Σ_{i∈S} A_iᵀ A_i`` (m, m) for blocks (N, r, m) and indices ``selected`` (k,)."""
+    """``M(S) = F0 + Σ_{i∈S} A_iᵀ A_i`` (m, m) for blocks (N, r, m) and indices ``selected`` (k,):
+    the arguments checked, then the core's one information matrix
+    (:func:`optcal.identification.design_information.information_matrix`)."""
     A = as_blocks(blocks)
     sel = as_indices(selected, A.shape[0], "selected")
-    return as_prior(F0, A.shape[2]) + gram(A[sel])
+    return core_information_matrix(A[sel], as_prior(F0, A.shape[2]))
 
 
 def gram(A: np.ndarray) -> np.ndarray:
-    flat = A.reshape(-1, A.shape[-1])
-    return flat.T @ flat
+    """``Σ_i A_iᵀ A_i`` (m, m) of blocks (k, r, m): the one information matrix without a prior."""
+    return core_information_matrix(A, np.zeros((A.shape[-1], A.shape[-1])))

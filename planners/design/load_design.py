@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.errors import ArgumentError
+from optcal.identification.design_information import design_information
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.kinematics.forward_kinematics import fk
@@ -138,13 +139,13 @@ class LoadPlan:
 
     def test_position_std_m(self) -> np.ndarray | None:
         """(T,) predicted std of the tool position at each test pose under its test wrench [m]
-        (``sqrt(trace(Σ_p) / 3)``, the deflection-compensation error per axis), or None."""
-        if self.test_problem is None:
+        (``sqrt(trace(Σ_p) / 3)``, the deflection-compensation error per axis), or None (no test
+        poses, or a design that leaves a direction undetermined)."""
+        info = None if self.test_problem is None else design_information(self.problem)
+        C = None if info is None else info.covariance()
+        if C is None:
             return None
-        ident = analyse_identifiability(self.problem)
-        est = np.flatnonzero(ident.estimated)
-        J = self.problem.jacobian(self.problem.zero())[:, est]
-        C = np.linalg.inv(J.T @ J)
+        est = info.estimated
         B = (
             self.test_problem.pose_jacobians(self.test_problem.zero())[:, :3, est]
             * self.problem.noise.sigma_position_m
@@ -183,12 +184,12 @@ class LoadPlan:
 def predicted_std(problem: IdentificationProblem, group: str) -> np.ndarray:
     """Predicted 1-sigma (Cramér-Rao, priors included) of one group's parameters; NaN where the
     design leaves them to the datum rule."""
-    ident = analyse_identifiability(problem)
-    est = np.flatnonzero(ident.estimated)
-    J = problem.jacobian(problem.zero())[:, est]
-    C = np.linalg.inv(J.T @ J)
+    info = design_information(problem)
+    est = info.estimated
+    C = info.covariance()
     std = np.full(problem.n_parameters, np.nan)
-    std[est] = np.sqrt(np.diag(C))
+    if C is not None:
+        std[est] = np.sqrt(np.diag(C))
     return std[problem.parameters.group_indices(group)]
 
 

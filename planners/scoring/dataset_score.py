@@ -23,7 +23,12 @@ import numpy as np
 from optcal.errors import ArgumentError, IdentifiabilityError
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
-from optcal.identification.design_information import DesignInformation, design_information
+from optcal.identification.design_information import (
+    DesignInformation,
+    design_information,
+    information_matrix,
+    predicted_covariance,
+)
 from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.design.design_bound import d_efficiency
 from optcal.planners.design.greedy_design import greedy
@@ -61,7 +66,7 @@ def _weakest(info: DesignInformation) -> tuple[WeakDirection, ...]:
 def _leverage(info: DesignInformation, labels) -> tuple[PoseLeverage, ...]:
     """What removing each pose costs: log det drop (determinant lemma) and the worst std increase."""
     F = info.information()
-    C = np.linalg.inv(F)
+    C = info.covariance()
     B = info.blocks
     H = B @ C @ np.swapaxes(B, 1, 2)
     sign, ld = np.linalg.slogdet(np.eye(B.shape[1]) - H)
@@ -123,8 +128,8 @@ def _calibrated(setup: Setup, poses: PoseSet, say):
 
 def _std_after(info: DesignInformation, all_blocks: np.ndarray, picked) -> dict[str, float | None]:
     """Predicted stds [deg, mm] of the determined parameters from the ``picked`` rows of ``all_blocks``."""
-    Fa = info.F0 + np.einsum("kri,krj->ij", all_blocks[picked], all_blocks[picked])
-    return info.std_table(np.linalg.inv(Fa), every_parameter=True)
+    F = information_matrix(all_blocks[picked], info.F0)
+    return info.std_table(predicted_covariance(F), every_parameter=True)
 
 
 def _efficiency(info: DesignInformation, pool_info: DesignInformation, pool, n: int, measured, pool_size, seed):
