@@ -56,7 +56,7 @@ def figure_png(fig, dpi: int = 110) -> bytes:
 def png_data_uri(png: bytes) -> str:
     """``data:image/png;base64,…`` of PNG bytes."""
     if not png.startswith(PNG_SIGNATURE):
-        raise ArgumentError("`png` is not PNG data (missing the PNG signature)")
+        raise ArgumentError("png", "is not PNG data (missing the PNG signature)")
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
@@ -130,7 +130,7 @@ def verdict_html(level: str, headline: str, lines, actions, nothing_to_do: str) 
     most urgent first) become a numbered list, or ``nothing_to_do`` when empty.
     """
     if level not in LEVELS:
-        raise ArgumentError(f"`level` must be one of {', '.join(LEVELS)}; got {level!r}")
+        raise ArgumentError("level", f"must be one of {', '.join(LEVELS)}; got {level!r}")
     items = "".join(
         f'<li><span class="badge {html.escape(lv)}">{html.escape(lv)}</span>{html.escape(msg)}</li>'
         for lv, msg in lines

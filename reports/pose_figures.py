@@ -34,7 +34,7 @@ def as_matrix(q_deg, n_cols: int | None, name: str) -> np.ndarray:
     q = np.asarray(q_deg, dtype=float)
     if q.ndim != 2 or (n_cols is not None and q.shape[1] != n_cols):
         want = f"(k, {n_cols})" if n_cols is not None else "(k, n)"
-        raise ArgumentError(f"`{name}` must have shape {want}, got {q.shape}")
+        raise ArgumentError(name, f"must have shape {want}, got {q.shape}")
     return q
 
 
@@ -44,7 +44,7 @@ def as_mask(mask, k: int, name: str) -> np.ndarray:
         return np.zeros(k, bool)
     m = np.asarray(mask, dtype=bool)
     if m.shape != (k,):
-        raise ArgumentError(f"`{name}` must be a boolean mask of shape ({k},), got {m.shape}")
+        raise ArgumentError(name, f"must be a boolean mask of shape ({k},), got {m.shape}")
     return m
 
 
@@ -141,7 +141,7 @@ def joint_strips(
     lower, upper = (np.asarray(v, dtype=float).reshape(-1) for v in (lower_deg, upper_deg))
     if lower.shape != (len(names),) or upper.shape != (len(names),):
         raise ArgumentError(
-            f"`lower_deg` and `upper_deg` must have one limit per joint ({len(names)}), "
+            "lower_deg", f"and `upper_deg` must have one limit per joint ({len(names)}), "
             f"got {lower.shape} and {upper.shape}"
         )
     marked = as_mask(highlight, q_deg.shape[0], "highlight")
@@ -184,7 +184,7 @@ def pose_bars(
     labels = [str(v) for v in labels]
     k = len(labels)
     if not panels:
-        raise ArgumentError("`panels` is empty: give at least one quantity to draw")
+        raise ArgumentError("panels", "is empty: give at least one quantity to draw")
     given = as_mask(highlight, k, "highlight")
     fig = new_figure(9.0, 2.1 * len(panels) + 0.9)
     any_marked = False
@@ -193,9 +193,7 @@ def pose_bars(
     for ax, (ylabel, values) in zip(axes, panels.items(), strict=True):
         v = np.asarray(values, dtype=float).reshape(-1)
         if v.shape != (k,):
-            raise ArgumentError(
-                f"`panels['{ylabel}']` has {v.size} values; `labels` has {k}: they must match"
-            )
+            raise ArgumentError("panels", f"entry '{ylabel}' has {v.size} values; `labels` has {k}: they must match")
         marked = _tallest(v, top) if top > 0 else given
         any_marked |= bool(marked.any())
         finite = np.isfinite(v)

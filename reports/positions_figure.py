@@ -106,7 +106,7 @@ def positions_3d(
     k = p_mm.shape[0]
     flagged = as_mask(highlight, k, "highlight")
     if labels is not None and len(labels) != k:
-        raise ArgumentError(f"`labels` has {len(labels)} entries; `p_mm` has {k} points: they must match")
+        raise ArgumentError("labels", f"has {len(labels)} entries; `p_mm` has {k} points: they must match")
     marks = {name: np.asarray(xyz, dtype=float).reshape(3) for name, xyz in (landmarks or {}).items()}
     lines = {
         name: [as_matrix(line, 3, f"sticks['{name}']") for line in polylines]
@@ -141,7 +141,7 @@ def _points(ax, p_mm: np.ndarray, values, flagged: np.ndarray, cmap: str, vmin):
         return ax.scatter(p_mm[:, 0], p_mm[:, 1], p_mm[:, 2], color=AFTER, **style)
     k = p_mm.shape[0]
     if values.shape != (k,):
-        raise ArgumentError(f"`values` must have one value per point ({k}), got {values.shape}")
+        raise ArgumentError("values", f"must have one value per point ({k}), got {values.shape}")
     inliers = values[~flagged] if (~flagged).any() else values
     vmin = float(inliers.min()) if vmin is None else float(vmin)
     vmax = float(inliers.max())

@@ -30,7 +30,7 @@ def chain_sticks_mm(chain: Chain, t_rad, T_world_base=None, T_tip_end=None) -> l
     """
     t = np.atleast_2d(np.asarray(t_rad, dtype=float))
     if t.ndim != 2 or t.shape[1] != chain.n_joints:
-        raise ArgumentError(f"`t_rad` must have shape (k, {chain.n_joints}), got {np.shape(t_rad)}")
+        raise ArgumentError("t_rad", f"must have shape (k, {chain.n_joints}), got {np.shape(t_rad)}")
     T0 = np.eye(4) if T_world_base is None else np.asarray(T_world_base, dtype=float)
     T_end = np.eye(4) if T_tip_end is None else np.asarray(T_tip_end, dtype=float)
     origins = (T0 @ joint_frames(chain, t))[:, :, :3, 3]

@@ -65,11 +65,11 @@ def sweep_plot(
     """
     sizes = np.asarray(sizes, dtype=float)
     if sizes.ndim != 1 or sizes.size == 0:
-        raise ArgumentError(f"`sizes` must be a non-empty 1-D sequence, got shape {sizes.shape}")
+        raise ArgumentError("sizes", f"must be a non-empty 1-D sequence, got shape {sizes.shape}")
     for name, values in predicted_std.items():
         if len(values) != sizes.size:
             raise ArgumentError(
-                f"`predicted_std['{name}']` has {len(values)} values; `sizes` has {sizes.size}: they must match"
+                "predicted_std", f"entry '{name}' has {len(values)} values; `sizes` has {sizes.size}: they must match"
             )
     panels = _panels(predicted_std) or [("", {})]
     fig = new_figure(9.0, 0.9 + 3.3 * len(panels))

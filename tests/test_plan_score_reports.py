@@ -354,9 +354,9 @@ def test_joint_strips_draw_the_given_angles_and_the_highlighted_poses():
     np.testing.assert_array_equal(marked.get_offsets()[:, 0], [-20.0])
     np.testing.assert_array_equal(outside.get_offsets()[:, 0], [50.0])  # beyond the limit
     assert _pixels(figure_png(fig)).std() > 0.02
-    with pytest.raises(ValueError, match=r"`q_deg` must have shape \(k, 2\), got \(3,\)"):
+    with pytest.raises(ValueError, match=r"q_deg must have shape \(k, 2\), got \(3,\)"):
         pose_figures.joint_strips(q[:, 0], [-10, -30], [10, 40], ["a", "b"])
-    with pytest.raises(ValueError, match=r"`highlight` must be a boolean mask of shape \(3,\)"):
+    with pytest.raises(ValueError, match=r"highlight must be a boolean mask of shape \(3,\)"):
         pose_figures.joint_strips(q, [-10, -30], [10, 40], ["a", "b"], highlight=[True])
 
 
@@ -369,14 +369,14 @@ def test_positions_3d_and_pose_bars():
     assert ax.name == "3d" and len(fig.axes) == 2  # + colour bar
     np.testing.assert_array_equal(ax.collections[0].get_array(), [1, 2, 3])
     assert [t.get_text() for t in ax.texts] == ["  origin"]
-    with pytest.raises(ValueError, match=r"`values` must have one value per point \(3\)"):
+    with pytest.raises(ValueError, match=r"values must have one value per point \(3\)"):
         positions_figure.positions_3d(p, [1, 2])
     fig = pose_figures.pose_bars(["1", "2", "3"], {"drop": [0.5, np.inf, 0.2], "pct": [1.0, 2.0, 3.0]})
     drop, pct = (next(c for c in a.containers if isinstance(c, BarContainer)) for a in fig.axes)
     heights = [b.get_height() for b in drop]
     assert heights[1] == max(heights) and drop[1].get_hatch() == "///"  # infinite: hatched to the top
     np.testing.assert_allclose([b.get_height() for b in pct], [1.0, 2.0, 3.0])
-    with pytest.raises(ValueError, match=r"`panels\['pct'\]` has 2 values; `labels` has 3"):
+    with pytest.raises(ValueError, match=r"panels entry 'pct' has 2 values; `labels` has 3"):
         pose_figures.pose_bars(["1", "2", "3"], {"pct": [1.0, 2.0]})
 
 

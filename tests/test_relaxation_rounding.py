@@ -66,7 +66,7 @@ def test_rounding_does_not_depend_on_the_pool_order(pool):
 
 def test_rounding_inputs_are_checked(pool):
     A, bound = pool
-    with pytest.raises(ValueError, match=r"`weights` must be a finite array of shape \(300,\)"):
+    with pytest.raises(ValueError, match=r"weights must be a finite array of shape \(300,\)"):
         round_relaxation(A, bound.weights[:10], np.arange(20))
     with pytest.raises(ValueError, match="rounds"):
         round_relaxation(A, bound.weights, np.arange(20), rounds=-1)

@@ -231,7 +231,7 @@ def test_sweep_plot_one_log_line_per_parameter():
     names = {t.get_text(): t for t in offsets.texts}
     assert set(names) == {"offset.q2", "offset.q5"}
     assert names["offset.q5"].xy == (40.0, 0.01)
-    with pytest.raises(ValueError, match=r"predicted_std\['base.x'\].*2 values.*`sizes` has 3"):
+    with pytest.raises(ValueError, match=r"predicted_std entry 'base.x' has 2 values.*`sizes` has 3"):
         sweep_figure.sweep_plot([10, 20, 40], {"base.x": [1.0, 0.5]})
 
 

@@ -10,7 +10,7 @@ from helpers import frame_params, leg_raw, leg_setup, random_poses, truth_away
 
 from optcal.app.cli import main
 from optcal.app.setup_loading import parse_setup
-from optcal.errors import IdentifiabilityError, SetupError
+from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
 from optcal.files.measurement_file import measurements_text, read_poses
 from optcal.identification.identifiability import analyse_identifiability, generic_rank
 from optcal.identification.problem_from_setup import build_problem
@@ -297,5 +297,6 @@ def test_holdout_and_score_with_sessions(tmp_path, capsys):
 def test_two_step_refuses_several_sessions():
     setup = leg_setup()
     meas = simulate_measurements(setup, _session_poses(setup, 10), _two_session_truth(setup), seed=1)
-    with pytest.raises(SetupError, match="with several sessions use --method lm"):
+    with pytest.raises(ArgumentError, match="method 'two-step' fits one base frame; with several sessions use 'lm'") as err:
         calibrate(setup, meas, method="two-step")
+    assert err.value.argument == "method"  # the command line names its flag: --method 'two-step' fits …

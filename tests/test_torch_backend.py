@@ -449,9 +449,9 @@ def test_the_torch_backend_keeps_numeric_ik_outside_the_closed_form_and_is_check
         other, fk(other, q0), other.lower_rad, other.upper_rad, backend="torch", n_seeds=3
     )
     assert method == NUMERIC_METHOD and r.ok.all()
-    with pytest.raises(ArgumentError, match="`backend` must be one of numpy, torch; got 'jax'"):
+    with pytest.raises(ArgumentError, match="backend must be one of numpy, torch; got 'jax'"):
         measurer_reachability(iiwa, fk(iiwa, q0), iiwa.lower_rad, iiwa.upper_rad, backend="jax")
-    with pytest.raises(ArgumentError, match="`backend`"):
+    with pytest.raises(ArgumentError, match="backend must be one of"):
         shared_workspace(load_setup(EXAMPLE), np.zeros((0, 6)), backend="cuda")
 
 

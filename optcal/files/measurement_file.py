@@ -285,7 +285,7 @@ def write_measurements(path, poses: PoseSet, fmt: MeasurementFormat | None = Non
 def measurements_text(poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic=None) -> str:
     """Text of a measurement file (see :func:`write_measurements`)."""
     if poses.T_world_tool is None:
-        raise ArgumentError("write_measurements needs measured tool poses")
+        raise ArgumentError("poses", "must carry measured tool poses (T_world_tool) to be written as measurements")
     fmt = DEFAULT_FORMAT if fmt is None else fmt
     slides = np.zeros(len(poses.joint_names), bool) if prismatic is None else np.asarray(prismatic, bool)
     q = np.where(slides, m_to_length(poses.q_rad, fmt.length_unit), rad_to_angle(poses.q_rad, fmt.angle_unit))

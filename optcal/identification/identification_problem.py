@@ -277,8 +277,9 @@ class IdentificationProblem:
         :meth:`session_frames`)."""
         if self.n_sessions > 1:
             raise ArgumentError(
-                f"the problem has {self.n_sessions} sessions ({', '.join(self.session_names)}), one base "
-                "frame each: use session_frames(x)"
+                "problem",
+                f"has {self.n_sessions} sessions ({', '.join(self.session_names)}), one base frame each: "
+                "use session_frames(x)",
             )
         T_wb, T_ft = self.session_frames(x)
         return T_wb[0], T_ft[0]

@@ -90,7 +90,7 @@ class ParameterRegistry:
         self._params = tuple(parameters)
         self._index = {p.name: i for i, p in enumerate(self._params)}
         if len(self._index) != len(self._params):
-            raise ArgumentError("parameter names must be unique")
+            raise ArgumentError("parameters", "must have unique names")
 
     def __len__(self) -> int:
         return len(self._params)
@@ -161,7 +161,7 @@ def default_registry(
     (``t = q + dq + c·tau``, :mod:`optcal.statics.joint_torque`).
     """
     if geometry not in GEOMETRY_LEVELS:
-        raise ArgumentError(f"unknown geometry level '{geometry}'; valid: {', '.join(GEOMETRY_LEVELS)}")
+        raise ArgumentError("geometry", f"must be one of {', '.join(GEOMETRY_LEVELS)}, got '{geometry}'")
     slides = [False] * len(joint_names) if prismatic is None else [bool(v) for v in prismatic]
     params = [
         Parameter(f"offset.{j}", "offset", "length" if slide else "angle", joint=j)

@@ -57,7 +57,7 @@ def fastest_backend(n_poses: int) -> str:
 def _check(chain: Chain, t_rad) -> np.ndarray:
     t = np.asarray(t_rad, dtype=float)
     if t.ndim != 2 or t.shape[1] != chain.n_joints:
-        raise ArgumentError(f"t_rad must have shape (N, {chain.n_joints}), got {t.shape}")
+        raise ArgumentError("t_rad", f"must have shape (N, {chain.n_joints}), got {t.shape}")
     return t
 
 
@@ -225,4 +225,4 @@ def fk_jacobian(chain: Chain, t_rad, backend: str = "numpy") -> tuple[np.ndarray
         from optcal.kinematics.torch_kinematics import fk_jacobian_torch  # lazy: torch is optional
 
         return fk_jacobian_torch(chain, t)
-    raise ArgumentError(f"unknown kinematics backend '{backend}'; valid: {', '.join(BACKENDS)}")
+    raise ArgumentError("backend", f"must be one of {', '.join(BACKENDS)} (a kinematics backend), got '{backend}'")

@@ -102,7 +102,7 @@ class TorchChain:
         T_last_tip = np.array(T_last_tip, dtype=float)
         if placements.ndim != 3 or placements.shape[1:] != (4, 4) or axes.shape != (placements.shape[0], 3):
             raise ArgumentError(
-                f"placements must be (n, 4, 4) and axes (n, 3), got {placements.shape} and {axes.shape}"
+                "placements", f"must be (n, 4, 4) and axes (n, 3), got {placements.shape} and {axes.shape}"
             )
         tensors = [
             torch.as_tensor(a, dtype=dtype, device=device).clone() for a in (placements, axes, T_last_tip)
@@ -159,7 +159,7 @@ class TorchChain:
     def _angles(self, t_rad) -> torch.Tensor:
         t = torch.as_tensor(t_rad, dtype=self.dtype, device=self.device)
         if t.ndim != 2 or t.shape[1] != self.n_joints:
-            raise ArgumentError(f"t_rad must have shape (N, {self.n_joints}), got {tuple(t.shape)}")
+            raise ArgumentError("t_rad", f"must have shape (N, {self.n_joints}), got {tuple(t.shape)}")
         return t
 
     def _needs_graph(self, t: torch.Tensor) -> bool:

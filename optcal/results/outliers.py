@@ -43,7 +43,7 @@ def loss_weights(residual: np.ndarray, loss: str, f_scale: float = ROBUST_SCALE)
     elif loss == "cauchy":
         d = 1.0 / (1.0 + z)
     else:
-        raise ArgumentError(f"unknown loss '{loss}'; valid: {', '.join(LOSSES)}")
+        raise ArgumentError("loss", f"must be one of {', '.join(LOSSES)}, got '{loss}'")
     return np.sqrt(d)
 
 

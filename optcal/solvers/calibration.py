@@ -97,12 +97,7 @@ def calibrate(
         if estimate_noise:
             result = _with_noise_from_data(result, ident, std_from, start, loss, kwargs)
     else:
-        if loss != "linear":
-            raise SetupError(
-                f"--loss {loss} needs --method lm (the paper's two-step algorithm has no robust loss)"
-            )
-        if estimate_noise or max_evaluations is not None:
-            raise SetupError("--noise-from-data and --max-evaluations need --method lm")
+        _lm_only(setup, method, loss, noise_from_data, max_evaluations)
         result = SOLVERS[method](problem, ident, std_from=std_from, start=start)
     result = dataclasses.replace(result, words=frame_names(setup.chain, setup.measurer))
     if warnings:
@@ -113,17 +108,21 @@ def calibrate(
 def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:
     """Refuse what ``method`` cannot fit on these poses, before any work."""
     if method not in SOLVERS:
-        raise SetupError(f"unknown method '{method}'; valid: {', '.join(SOLVERS)}")
+        raise ArgumentError("method", f"must be one of {', '.join(SOLVERS)}, got '{method}'")
     if poses.T_world_tool is None:
         raise SetupError(f"{poses.source}: calibration needs measured poses (columns x, y, z, and a, b, c)")
     if setup.parameters.group_indices("compliance").size:
         _check_loads(setup, poses, method)  # with [model] gravity the limb's weight loads it too
     if poses.p_markers_m is not None and method != "lm":
-        raise SetupError(
-            f"--method {method} fits one measured point per pose; with several markers use --method lm"
-        )
+        raise ArgumentError("method", f"'{method}' fits one measured point per pose; with several markers use 'lm'")
     if pose_sessions(poses)[0] and method != "lm":
-        raise SetupError(f"--method {method} fits one base frame; with several sessions use --method lm")
+        raise ArgumentError("method", f"'{method}' fits one base frame; with several sessions use 'lm'")
+    if method == "two-step" and setup.parameters.group_indices("geom").size:
+        raise ArgumentError(
+            "method",
+            "'two-step' (the paper's algorithm) estimates offsets, base and tool only; use 'lm' for "
+            '[model] geometry = "lengths" or "full"',
+        )
 
 
 def _measured_point(poses: PoseSet, session_names) -> tuple[PoseSet, int | None]:
@@ -172,6 +171,18 @@ def _start_frames(setup: Setup, poses: PoseSet, point: PoseSet, session_names, s
     return setup, session_base0, start
 
 
+def _lm_only(setup: Setup, method: str, loss: str, noise_from_data, max_evaluations) -> None:
+    """What only the ``lm`` solver has: a robust loss, noise from the data, an evaluation cap."""
+    if loss != "linear":
+        raise ArgumentError("loss", f"'{loss}' needs method 'lm' (the paper's two-step algorithm has no robust loss)")
+    if noise_from_data:
+        raise ArgumentError("noise_from_data", f"needs method 'lm', not '{method}'")
+    if noise_from_data is None and setup.noise_from_data:
+        raise SetupError(f"{setup.path}: [noise] estimate = true needs method 'lm', not '{method}'")
+    if max_evaluations is not None:
+        raise ArgumentError("max_evaluations", f"caps the 'lm' solver; method '{method}' has none")
+
+
 TORQUE_ITERATIONS = 5  # re-evaluations of tau at the estimate (each contracts by about c·|dtau/dx|)
 
 
@@ -186,7 +197,7 @@ def _check_loads(setup: Setup, poses: PoseSet, method: str) -> None:
             "[model] compliance = false"
         )
     if method != "lm":
-        raise SetupError(f"--method {method} does not identify compliances; use --method lm")
+        raise ArgumentError("method", f"'{method}' does not identify compliances ([model] compliance); use 'lm'")
 
 
 def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss, kwargs) -> CalibrationResult:

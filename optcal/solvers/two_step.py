@@ -39,7 +39,7 @@ import dataclasses
 
 import numpy as np
 
-from optcal.errors import SetupError
+from optcal.errors import ArgumentError
 from optcal.files.units import rad_to_deg
 from optcal.identification.datum import to_datum
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
@@ -255,9 +255,10 @@ def solve_two_step(
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     reg = problem.parameters
     if reg.group_indices("geom").size:
-        raise SetupError(
-            "the paper's two-step algorithm estimates offsets, base and tool only; use --method lm "
-            'for [model] geometry = "lengths" or "full"'
+        raise ArgumentError(
+            "problem",
+            "has geometry parameters; the paper's two-step algorithm estimates offsets, base and tool only: "
+            'solve it with solve_lm ([model] geometry = "lengths" or "full")',
         )
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     T_exp = problem.T_world_tool_measured

@@ -60,9 +60,9 @@ class Clearance:
 def _check_angles(chain: Chain, t_rad) -> np.ndarray:
     t = np.asarray(t_rad, dtype=float)
     if t.ndim != 2 or t.shape[1] != chain.n_joints:
-        raise ArgumentError(f"t_rad must have shape (N, {chain.n_joints}) for {chain.name}, got {t.shape}")
+        raise ArgumentError("t_rad", f"must have shape (N, {chain.n_joints}) for {chain.name}, got {t.shape}")
     if not np.all(np.isfinite(t)):
-        raise ArgumentError("t_rad must be finite joint angles [rad]")
+        raise ArgumentError("t_rad", "must be finite joint angles [rad]")
     return t
 
 
@@ -84,7 +84,7 @@ def world_capsules(model: CapsuleModel, chain: Chain, T_world_base, t_rad) -> np
     N = t.shape[0]
     T = np.asarray(T_world_base, dtype=float)
     if T.shape not in ((4, 4), (N, 4, 4)):
-        raise ArgumentError(f"T_world_base must have shape (4, 4) or ({N}, 4, 4), got {T.shape}")
+        raise ArgumentError("T_world_base", f"must have shape (4, 4) or ({N}, 4, 4), got {T.shape}")
     unknown = [link for link in dict.fromkeys(model.links) if link not in chain.link_names]
     if unknown:
         raise ModelError(
@@ -176,9 +176,9 @@ def _components(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _check_segments(S, what: str) -> np.ndarray:
     arr = np.asarray(S, dtype=float)
     if arr.ndim < 2 or arr.shape[-2:] != (2, 3):
-        raise ArgumentError(f"{what} must have shape (..., 2, 3) (segment end points [a, b]), got {arr.shape}")
+        raise ArgumentError(what, f"must have shape (..., 2, 3) (segment end points [a, b]), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ArgumentError(f"{what} must hold finite end points [m]")
+        raise ArgumentError(what, "must hold finite end points [m]")
     return arr
 
 
@@ -193,16 +193,16 @@ def segment_distance(P, Q) -> np.ndarray:
     try:
         shape = np.broadcast_shapes(P.shape[:-2], Q.shape[:-2]) + (2, 3)
     except ValueError:
-        raise ArgumentError(f"P {P.shape} and Q {Q.shape} have leading shapes that do not broadcast") from None
+        raise ArgumentError("P", f"{P.shape} and Q {Q.shape} have leading shapes that do not broadcast") from None
     return _segment_distance(*_components(np.broadcast_to(P, shape)), *_components(np.broadcast_to(Q, shape)))
 
 
 def _check_radii(r, n: int, what: str) -> np.ndarray:
     arr = np.asarray(r, dtype=float)
     if arr.shape != (n,):
-        raise ArgumentError(f"{what} must have shape ({n},) (one radius per capsule), got {arr.shape}")
+        raise ArgumentError(what, f"must have shape ({n},) (one radius per capsule), got {arr.shape}")
     if np.any(~np.isfinite(arr) | (arr < 0)):
-        raise ArgumentError(f"{what} must be finite and >= 0 [m]")
+        raise ArgumentError(what, "must be finite and >= 0 [m]")
     return arr
 
 
@@ -212,9 +212,9 @@ def _pairs(K: int, L: int, exclude: Iterable) -> tuple[np.ndarray, np.ndarray]:
         try:
             i, j = (int(v) for v in item)
         except (TypeError, ValueError):
-            raise ArgumentError(f"exclude must hold (k, l) index pairs, got {item!r}") from None
+            raise ArgumentError("exclude", f"must hold (k, l) index pairs, got {item!r}") from None
         if not (0 <= i < K and 0 <= j < L):
-            raise ArgumentError(f"exclude pair {(i, j)} is out of range: k in [0, {K}), l in [0, {L})")
+            raise ArgumentError("exclude", f"pair {(i, j)} is out of range: k in [0, {K}), l in [0, {L})")
         keep[i, j] = False
     return np.nonzero(keep)
 
@@ -236,13 +236,13 @@ def min_clearance(A, radius_A, B, radius_B, exclude=(), chunk_size: int | None =
     """
     A = _check_segments(A, "A")
     if A.ndim != 4:
-        raise ArgumentError(f"A must have shape (N, K, 2, 3), got {A.shape}")
+        raise ArgumentError("A", f"must have shape (N, K, 2, 3), got {A.shape}")
     N, K = A.shape[:2]
     B = _check_segments(B, "B")
     if B.ndim == 4 and B.shape[0] != N:
-        raise ArgumentError(f"B has {B.shape[0]} poses but A has {N}; give (N, L, 2, 3) or static (L, 2, 3)")
+        raise ArgumentError("B", f"has {B.shape[0]} poses but A has {N}; give (N, L, 2, 3) or static (L, 2, 3)")
     if B.ndim not in (3, 4):
-        raise ArgumentError(f"B must have shape (N, L, 2, 3) or (L, 2, 3), got {B.shape}")
+        raise ArgumentError("B", f"must have shape (N, L, 2, 3) or (L, 2, 3), got {B.shape}")
     L = B.shape[-3]
     rA = _check_radii(radius_A, K, "radius_A")
     rB = _check_radii(radius_B, L, "radius_B")
@@ -250,7 +250,7 @@ def min_clearance(A, radius_A, B, radius_B, exclude=(), chunk_size: int | None =
     if chunk_size is not None and (
         isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or chunk_size < 1
     ):
-        raise ArgumentError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+        raise ArgumentError("chunk_size", f"must be a positive integer, got {chunk_size!r}")
     distance = np.full(N, np.inf)
     pair = np.full((N, 2), -1, dtype=int)
     if kk.size == 0 or N == 0:

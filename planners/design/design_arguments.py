@@ -33,21 +33,21 @@ def as_blocks(blocks, name: str = "blocks") -> np.ndarray:
     try:
         a = np.asarray(blocks, dtype=float)
     except (TypeError, ValueError) as err:
-        raise ArgumentError(f"`{name}` must be a numeric array of shape (N, r, m)") from err
+        raise ArgumentError(name, "must be a numeric array of shape (N, r, m)") from err
     if a.ndim != 3 or min(a.shape) < 1:
-        raise ArgumentError(f"`{name}` must have shape (N, r, m) with N, r, m >= 1, got shape {a.shape}")
+        raise ArgumentError(name, f"must have shape (N, r, m) with N, r, m >= 1, got shape {a.shape}")
     if not np.isfinite(a).all():
-        raise ArgumentError(f"`{name}` has non-finite entries (nan or inf)")
+        raise ArgumentError(name, "has non-finite entries (nan or inf)")
     return a
 
 
 def as_int(value, name: str, low: int, high: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ArgumentError(f"`{name}` must be an integer, got {value!r}")
+        raise ArgumentError(name, f"must be an integer, got {value!r}")
     value = int(value)
     if value < low or (high is not None and value > high):
         rule = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ArgumentError(f"`{name}` must be {rule}, got {value}")
+        raise ArgumentError(name, f"must be {rule}, got {value}")
     return value
 
 
@@ -57,12 +57,12 @@ def as_indices(indices, n: int, name: str) -> np.ndarray:
         return np.zeros(0, dtype=np.intp)
     if a.ndim != 1 or not np.issubdtype(a.dtype, np.integer):
         raise ArgumentError(
-            f"`{name}` must be a 1-D sequence of integer indices, got {a.dtype} of shape {a.shape}"
+            name, f"must be a 1-D sequence of integer indices, got {a.dtype} of shape {a.shape}"
         )
     if a.min() < 0 or a.max() >= n:
-        raise ArgumentError(f"`{name}` has indices outside [0, {n - 1}]: {a[(a < 0) | (a >= n)].tolist()}")
+        raise ArgumentError(name, f"has indices outside [0, {n - 1}]: {a[(a < 0) | (a >= n)].tolist()}")
     if np.unique(a).size != a.size:
-        raise ArgumentError(f"`{name}` has repeated indices (a design holds distinct poses)")
+        raise ArgumentError(name, "has repeated indices (a design holds distinct poses)")
     return a.astype(np.intp)
 
 
@@ -71,15 +71,15 @@ def as_prior(F0, m: int) -> np.ndarray:
         return np.zeros((m, m))
     f = np.asarray(F0, dtype=float)
     if f.shape != (m, m):
-        raise ArgumentError(f"`F0` must have shape (m, m) = ({m}, {m}), got {f.shape}")
+        raise ArgumentError("F0", f"must have shape (m, m) = ({m}, {m}), got {f.shape}")
     if not np.isfinite(f).all():
-        raise ArgumentError("`F0` has non-finite entries")
+        raise ArgumentError("F0", "has non-finite entries")
     size = np.abs(f).max()
     if np.abs(f - f.T).max() > _PRIOR_TOL * size:
-        raise ArgumentError("`F0` must be symmetric")
+        raise ArgumentError("F0", "must be symmetric")
     f = 0.5 * (f + f.T)
     if size > 0 and np.linalg.eigvalsh(f)[0] < -_PRIOR_TOL * m * size:
-        raise ArgumentError("`F0` must be positive semidefinite (it is an information matrix)")
+        raise ArgumentError("F0", "must be positive semidefinite (it is an information matrix)")
     return f
 
 
@@ -88,28 +88,28 @@ def as_scale(scale, m: int) -> np.ndarray | None:
         return None
     s = np.asarray(scale, dtype=float)
     if s.shape != (m,):
-        raise ArgumentError(f"`scale` must have shape (m,) = ({m},), got {s.shape}")
+        raise ArgumentError("scale", f"must have shape (m,) = ({m},), got {s.shape}")
     if not (np.isfinite(s).all() and (s > 0).all()):
-        raise ArgumentError("`scale` must be finite and > 0 (it divides the Jacobian's columns)")
+        raise ArgumentError("scale", "must be finite and > 0 (it divides the Jacobian's columns)")
     return s
 
 
 def check_criterion(criterion, test_blocks, g_mode, m: int) -> np.ndarray | None:
     if criterion not in CRITERIA:
-        raise ArgumentError(f"`criterion` must be one of {', '.join(CRITERIA)}; got {criterion!r}")
+        raise ArgumentError("criterion", f"must be one of {', '.join(CRITERIA)}; got {criterion!r}")
     if g_mode not in G_MODES:
-        raise ArgumentError(f"`g_mode` must be 'max' or 'mean', got {g_mode!r}")
+        raise ArgumentError("g_mode", f"must be 'max' or 'mean', got {g_mode!r}")
     if criterion != "G":
         return None
     if test_blocks is None:
-        raise ArgumentError("`test_blocks` (T, r, m) is required for criterion 'G'")
+        raise ArgumentError("test_blocks", "(T, r, m) is required for criterion 'G'")
     b = as_blocks(test_blocks, "test_blocks")
     if b.shape[2] != m:
-        raise ArgumentError(f"`test_blocks` must have m = {m} columns like the blocks, got shape {b.shape}")
+        raise ArgumentError("test_blocks", f"must have m = {m} columns like the blocks, got shape {b.shape}")
     return b
 
 
 def check_ridge(ridge) -> None:
     """Refuse a ridge (relative to each column's information) that is not finite and > 0."""
     if not (np.isfinite(ridge) and ridge > 0):
-        raise ArgumentError(f"`ridge` must be finite and > 0, got {ridge!r}")
+        raise ArgumentError("ridge", f"must be finite and > 0, got {ridge!r}")

@@ -74,9 +74,9 @@ def d_efficiency(logdet_design: float, bound: Bound, m: int) -> float:
     """D-efficiency ``exp((logdet_design - bound.logdet_upper) / m)`` in [0, 1] (m parameters)."""
     m = as_int(m, "m", 1)
     if not isinstance(bound, Bound):
-        raise ArgumentError(f"`bound` must be a Bound (from d_optimal_bound), got {type(bound).__name__}")
+        raise ArgumentError("bound", f"must be a Bound (from d_optimal_bound), got {type(bound).__name__}")
     if np.isnan(logdet_design):
-        raise ArgumentError("`logdet_design` is nan")
+        raise ArgumentError("logdet_design", "is nan")
     return float(np.exp((logdet_design - bound.logdet_upper) / m))
 
 
@@ -115,12 +115,12 @@ def d_optimal_bound(
     k = as_int(k, "k", 1, N)
     F0 = as_prior(F0, m)
     if method not in METHODS:
-        raise ArgumentError(f"`method` must be one of {', '.join(METHODS)}; got {method!r}")
+        raise ArgumentError("method", f"must be one of {', '.join(METHODS)}; got {method!r}")
     max_conic_candidates = as_int(max_conic_candidates, "max_conic_candidates", 1)
     if time_limit_s is not None and not (np.isfinite(time_limit_s) and time_limit_s > 0):
-        raise ArgumentError(f"`time_limit_s` must be None or finite and > 0, got {time_limit_s!r}")
+        raise ArgumentError("time_limit_s", f"must be None or finite and > 0, got {time_limit_s!r}")
     if not (np.isfinite(gap_tol) and gap_tol > 0):
-        raise ArgumentError(f"`gap_tol` must be finite and > 0, got {gap_tol!r}")
+        raise ArgumentError("gap_tol", f"must be finite and > 0, got {gap_tol!r}")
     use_conic = method == "conic" or (method == "auto" and N <= max_conic_candidates)
     if use_conic:
         solver = _check_solver(solver)
@@ -166,11 +166,11 @@ def _check_solver(solver) -> str:
     import cvxpy as cp  # lazily: the selection core does not need cvxpy
 
     if not isinstance(solver, str):
-        raise ArgumentError(f"`solver` must be a cvxpy solver name such as 'CLARABEL' or 'SCS', got {solver!r}")
+        raise ArgumentError("solver", f"must be a cvxpy solver name such as 'CLARABEL' or 'SCS', got {solver!r}")
     name = solver.upper()
     installed = cp.installed_solvers()
     if name not in installed:
-        raise ArgumentError(f"`solver` {solver!r} is not installed for cvxpy; installed: {', '.join(installed)}")
+        raise ArgumentError("solver", f"{solver!r} is not installed for cvxpy; installed: {', '.join(installed)}")
     return name
 
 
@@ -180,7 +180,7 @@ def _whitener(M_ref: np.ndarray, m: int) -> tuple[np.ndarray, float]:
     undetermined = np.flatnonzero(d2 <= 0)
     if undetermined.size:
         raise ArgumentError(
-            f"`blocks` and `F0` carry no information on parameter column(s) {undetermined.tolist()}: "
+            "blocks", f"and `F0` carry no information on parameter column(s) {undetermined.tolist()}: "
             "every design is singular"
         )
     d = np.sqrt(d2)
@@ -188,7 +188,7 @@ def _whitener(M_ref: np.ndarray, m: int) -> tuple[np.ndarray, float]:
     lam = np.linalg.eigvalsh(Me)
     if lam[0] < 1e-12:
         raise ArgumentError(
-            f"`blocks` and `F0` together determine only {int((lam >= 1e-12).sum())} of {m} parameter "
+            "blocks", f"and `F0` together determine only {int((lam >= 1e-12).sum())} of {m} parameter "
             "directions: every design is singular"
         )
     L = np.linalg.cholesky(Me)

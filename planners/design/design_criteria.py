@@ -123,11 +123,11 @@ def criterion_value(
     try:
         Mv = np.asarray(M, dtype=float)
     except (TypeError, ValueError) as err:
-        raise ArgumentError("`M` must be a numeric (m, m) array") from err
+        raise ArgumentError("M", "must be a numeric (m, m) array") from err
     if Mv.ndim != 2 or Mv.shape[0] != Mv.shape[1] or Mv.shape[0] < 1:
-        raise ArgumentError(f"`M` must be a square (m, m) matrix, got shape {Mv.shape}")
+        raise ArgumentError("M", f"must be a square (m, m) matrix, got shape {Mv.shape}")
     if not np.isfinite(Mv).all():
-        raise ArgumentError("`M` has non-finite entries")
+        raise ArgumentError("M", "has non-finite entries")
     m = Mv.shape[0]
     n_poses = as_int(n_poses, "n_poses", 1)
     tb = check_criterion(criterion, test_blocks, g_mode, m)

@@ -146,13 +146,13 @@ def exchange(
     N, _, m = A.shape
     sel = as_indices(selected, N, "selected")
     if sel.size == 0:
-        raise ArgumentError("`selected` must hold at least one index")
+        raise ArgumentError("selected", "must hold at least one index")
     F0 = as_prior(F0, m)
     max_sweeps = as_int(max_sweeps, "max_sweeps", 0)
     shortlist = as_int(shortlist, "shortlist", 1)
     forced = as_indices(forced, N, "forced")
     if not np.isin(forced, sel).all():
-        raise ArgumentError("every index in `forced` must be in `selected`")
+        raise ArgumentError("forced", "must be a subset of `selected`")
     allowed = (
         np.arange(N) if candidate_subset is None else as_indices(candidate_subset, N, "candidate_subset")
     )

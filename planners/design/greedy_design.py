@@ -162,7 +162,7 @@ def greedy(
     F0 = as_prior(F0, m)
     forced = as_indices(forced, N, "forced")
     if forced.size > k:
-        raise ArgumentError(f"`forced` has {forced.size} poses, more than the design size `k` = {k}")
+        raise ArgumentError("forced", f"has {forced.size} poses, more than the design size `k` = {k}")
     scale = as_scale(scale, m)
     tb = check_criterion(criterion, test_blocks, g_mode, m)
     check_ridge(ridge)

@@ -60,6 +60,6 @@ def logdet_unit_spd(S: np.ndarray) -> np.ndarray:
 def symmetric_inverse(M: np.ndarray) -> np.ndarray:
     factor = inverse_factor(M, check=False)
     if factor is None:
-        raise ArgumentError("the information matrix is singular even with the ridge; raise `ridge`")
+        raise ArgumentError("ridge", "is too small: the information matrix is singular even with it; raise it")
     K = factor[0]
     return K @ K.T

@@ -53,7 +53,7 @@ def round_relaxation(blocks, weights, design, F0=None, rounds: int = 32, seed: i
     incumbent = as_indices(design, N, "design")
     w = np.asarray(weights, dtype=float)
     if w.shape != (N,) or not np.all(np.isfinite(w)):
-        raise ArgumentError(f"`weights` must be a finite array of shape ({N},), got shape {w.shape}")
+        raise ArgumentError("weights", f"must be a finite array of shape ({N},), got shape {w.shape}")
     rounds = as_int(rounds, "rounds", 0)
     F0 = as_prior(F0, m)
     k = incumbent.size

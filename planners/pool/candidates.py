@@ -43,10 +43,10 @@ def candidate_pool(
     if np.any(lo > hi):
         bad = int(np.flatnonzero(lo > hi)[0])
         raise ArgumentError(
-            f"the joint margin leaves no range for joint {bad + 1}: lower + margin > upper - margin"
+            "margin_rad", f"leaves no range for joint {bad + 1}: lower + margin > upper - margin"
         )
     if n < 1:
-        raise ArgumentError(f"the pool size must be >= 1, got {n}")
+        raise ArgumentError("n", f"(the pool size) must be >= 1, got {n}")
     d = lo.size
     rng = np.random.default_rng(seed)
     counts = {k: round(f * n) for k, f in MIX.items()}

@@ -21,6 +21,6 @@ def corner_poses(lower_rad, upper_rad, margin_rad: float) -> np.ndarray:
     lo = np.asarray(lower_rad, dtype=float) + margin_rad
     hi = np.asarray(upper_rad, dtype=float) - margin_rad
     if np.any(lo > hi):
-        raise ArgumentError("margin_rad is larger than half a joint range")
+        raise ArgumentError("margin_rad", "is larger than half a joint range")
     bits = np.array(list(itertools.product((0, 1), repeat=lo.size)), dtype=float)
     return lo + bits * (hi - lo)

@@ -116,7 +116,7 @@ def reachability(
     T = check_flange_poses(T_base_flange)
     lo, hi, margin = check_joint_limits(lower_rad, upper_rad, margin_rad, 7)
     if int(n_psi) < 1:
-        raise ArgumentError(f"n_psi must be a positive integer, got {n_psi}")
+        raise ArgumentError("n_psi", f"must be a positive integer, got {n_psi}")
     psi = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     step = check_chunk_size(chunk_size)

@@ -32,7 +32,7 @@ _NUMERIC_KEYS = {"n_seeds", "seed", "max_iter"}
 def check_reachability_backend(backend) -> str:
     """``backend`` if it is one of :data:`REACHABILITY_BACKENDS`, else ArgumentError naming them."""
     if not isinstance(backend, str) or backend not in REACHABILITY_BACKENDS:
-        raise ArgumentError(f"`backend` must be one of {', '.join(REACHABILITY_BACKENDS)}; got {backend!r}")
+        raise ArgumentError("backend", f"must be one of {', '.join(REACHABILITY_BACKENDS)}; got {backend!r}")
     return backend
 
 

@@ -130,9 +130,9 @@ def numeric_reachability(
     n = chain.n_joints
     lo, hi, margin = check_joint_limits(lower_rad, upper_rad, margin_rad, n)
     if int(n_seeds) < 1:
-        raise ArgumentError(f"n_seeds must be a positive integer, got {n_seeds}")
+        raise ArgumentError("n_seeds", f"must be a positive integer, got {n_seeds}")
     if int(max_iter) < 1:
-        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
+        raise ArgumentError("max_iter", f"must be a positive integer, got {max_iter}")
     b_lo, b_hi = lo + margin, hi - margin
     seeds = np.random.default_rng(seed).uniform(b_lo, b_hi, size=(T.shape[0], int(n_seeds), n))
     q, success = _multistart(chain, T, seeds, b_lo, b_hi, int(max_iter))

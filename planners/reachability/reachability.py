@@ -59,18 +59,19 @@ class Reachability:
 def check_flange_poses(T_base_flange) -> np.ndarray:
     T = np.asarray(T_base_flange, dtype=float)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
-        raise ArgumentError(f"T_base_flange must have shape (N, 4, 4), got {T.shape}")
+        raise ArgumentError("T_base_flange", f"must have shape (N, 4, 4), got {T.shape}")
     if not np.all(np.isfinite(T)):
         row = int(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2)))[0])
-        raise ArgumentError(f"T_base_flange[{row}] is not finite")
+        raise ArgumentError("T_base_flange", f"is not finite at row {row}")
     R = T[:, :3, :3]
     err = np.abs(matmul3(np.swapaxes(R, 1, 2), R) - np.eye(3)).max(axis=(1, 2))
     det = np.einsum("ni,ni->n", np.cross(R[:, :, 0], R[:, :, 1]), R[:, :, 2])
     bad = np.flatnonzero((err > 1e-6) | (det < 0) | np.any(T[:, 3] != [0, 0, 0, 1], axis=1))
     if bad.size:
         raise ArgumentError(
-            f"T_base_flange[{bad[0]}] is not a rigid transform (rotation part not orthonormal "
-            "to 1e-6, or last row not [0, 0, 0, 1])"
+            "T_base_flange",
+            f"is not a rigid transform at row {bad[0]} (rotation part not orthonormal to 1e-6, or last row "
+            "not [0, 0, 0, 1])",
         )
     off = np.flatnonzero(err > 1e-13)
     if off.size:  # nearest rotation: the closed form reproduces an exact rigid motion
@@ -84,18 +85,20 @@ def check_joint_limits(lower_rad, upper_rad, margin_rad: float, n: int):
     lo = np.asarray(lower_rad, dtype=float)
     hi = np.asarray(upper_rad, dtype=float)
     if lo.shape != (n,) or hi.shape != (n,):
-        raise ArgumentError(f"lower_rad and upper_rad must have shape ({n},), got {lo.shape} and {hi.shape}")
+        raise ArgumentError("lower_rad", f"and upper_rad must have shape ({n},), got {lo.shape} and {hi.shape}")
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         bad = int(np.flatnonzero(~(np.isfinite(lo) & np.isfinite(hi)))[0])
         raise ArgumentError(
-            f"joint {bad + 1}: the limits must be finite (for a joint that turns freely give -pi, pi)"
+            "lower_rad", f"and upper_rad, joint {bad + 1}: the limits must be finite (a joint that turns freely: -pi, pi)"
         )
     margin = float(margin_rad)
     if not np.isfinite(margin) or margin < 0.0:
-        raise ArgumentError(f"margin_rad must be finite and >= 0, got {margin_rad}")
+        raise ArgumentError("margin_rad", f"must be finite and >= 0, got {margin_rad}")
     narrow = np.flatnonzero(hi - lo < 2.0 * margin)
     if narrow.size:
-        raise ArgumentError(f"joint {narrow[0] + 1}: upper_rad - lower_rad is below 2 * margin_rad")
+        raise ArgumentError(
+            "margin_rad", f"is more than half the range of joint {narrow[0] + 1}: upper_rad - lower_rad < 2 * margin_rad"
+        )
     return lo, hi, margin
 
 

@@ -310,7 +310,7 @@ class SphericalArm:
         """Elbow angle psi (N,) [rad] of configurations (N, 7), as :meth:`solve` measures it."""
         q = np.asarray(q_rad, dtype=float)
         if q.ndim != 2 or q.shape[1] != 7:
-            raise ArgumentError(f"q_rad must have shape (N, 7), got {q.shape}")
+            raise ArgumentError("q_rad", f"must have shape (N, 7), got {q.shape}")
         _, n0, b0 = self._target_frame(self._wrist_vector(fk(self.chain, q)))
         n = self._elbow_frame(q[:, 3])[1]
         for k in (2, 1, 0):  # the shoulder rotation Rot(a1, q1) Rot(a2, q2) Rot(a3, q3)
@@ -320,14 +320,14 @@ class SphericalArm:
 
 def check_chunk_size(chunk_size: int) -> int:
     if int(chunk_size) < 1:
-        raise ArgumentError(f"chunk_size must be a positive integer, got {chunk_size}")
+        raise ArgumentError("chunk_size", f"must be a positive integer, got {chunk_size}")
     return int(chunk_size)
 
 
 def _check_psi(psi_rad) -> np.ndarray:
     psi = np.asarray(psi_rad, dtype=float)
     if psi.ndim != 1 or psi.size == 0 or not np.all(np.isfinite(psi)):
-        raise ArgumentError(f"psi_rad must be a non-empty finite array of shape (M,), got shape {psi.shape}")
+        raise ArgumentError("psi_rad", f"must be a non-empty finite array of shape (M,), got shape {psi.shape}")
     return psi
 
 

@@ -373,13 +373,13 @@ def reachability_torch(
     T = check_flange_poses(T_base_flange)
     lo, hi, margin = check_joint_limits(lower_rad, upper_rad, margin_rad, 7)
     if int(n_psi) < 1:
-        raise ArgumentError(f"n_psi must be a positive integer, got {n_psi}")
+        raise ArgumentError("n_psi", f"must be a positive integer, got {n_psi}")
     tarm = _torch_arm(arm, device)
     dev = tarm.device
     if chunk_size is None:
         chunk_size = 1024 if dev.type == "cpu" else 16384
     if int(chunk_size) < 1:
-        raise ArgumentError(f"chunk_size must be a positive integer, got {chunk_size}")
+        raise ArgumentError("chunk_size", f"must be a positive integer, got {chunk_size}")
     step = int(chunk_size)
     N = T.shape[0]
     best = np.empty(N)
