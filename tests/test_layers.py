@@ -84,3 +84,102 @@ def test_importing_optcal_and_calibrating_loads_neither_planner_nor_reports():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.split() == ["[]"]
+
+
+# ---------------------------------------------------------------- size, private names, cycles
+
+# Owned by issues 24/28 (hands-off while they run): split after merge.
+LONG_MODULES_ALLOWED = {
+    "optcal/app/cli.py",
+    "optcal/app/jobs.py",
+    "planners/plan/session_plan.py",
+    "planners/session/session_chaining.py",
+    "planners/session/transition_check.py",
+}
+LONG_FUNCTIONS_ALLOWED = {
+    ("optcal/app/cli.py", "_parser"),
+    ("planners/plan/session_plan.py", "plan_session"),
+    ("planners/session/session_chaining.py", "chain_design"),
+}
+# Owned by issues 24/28 too: the private names are defined in files hands-off while they run.
+PRIVATE_IMPORTS_ALLOWED = {
+    ("optcal/app/next_job.py", "optcal.app.jobs._no_copies"),
+    ("optcal/app/next_job.py", "optcal.app.jobs._poses"),
+    ("optcal/app/next_job.py", "optcal.app.jobs._setup"),
+    ("planners/session/session_chaining.py", "optcal.planners.session.session_order._path"),
+}
+
+
+def _module_of(finding: str) -> str:
+    return finding.split(":", 1)[0]
+
+
+def test_no_module_over_400_lines():
+    found = rules.long_modules(ROOT)
+    assert {_module_of(f) for f in found} >= LONG_MODULES_ALLOWED, "an allowed long module was split: drop it"
+    assert [f for f in found if _module_of(f) not in LONG_MODULES_ALLOWED] == []
+
+
+def test_no_function_over_80_lines():
+    found = {(_module_of(f), f.split(" ")[1].rstrip(":")): f for f in rules.long_functions(ROOT)}
+    assert set(found) >= LONG_FUNCTIONS_ALLOWED, "an allowed long function was split: drop it"
+    assert [f for key, f in found.items() if key not in LONG_FUNCTIONS_ALLOWED] == []
+
+
+def test_no_private_name_is_imported_from_another_module():
+    found = {(_module_of(f), f.rsplit(" ", 1)[1]): f for f in rules.private_imports(ROOT)}
+    assert set(found) >= PRIVATE_IMPORTS_ALLOWED, "an allowed private import was made public: drop it"
+    assert [f for key, f in found.items() if key not in PRIVATE_IMPORTS_ALLOWED] == []
+
+
+def test_no_import_cycle():
+    assert rules.import_cycles(ROOT) == []
+
+
+def _lines(n: int, indent: str = "") -> str:
+    return "".join(f"{indent}x{k} = {k}\n" for k in range(n))
+
+
+def test_the_size_rules_find_a_planted_module_and_function(tmp_path):
+    root = _plant(
+        tmp_path,
+        {
+            "optcal/kin/long.py": _lines(401),
+            "optcal/kin/just.py": _lines(400),
+            "planners/pool/f.py": "def long():\n" + _lines(80, "    ") + "\n\ndef just():\n" + _lines(79, "    "),
+        },
+    )
+    assert rules.long_modules(root) == ["optcal/kin/long.py: 401 lines"]
+    assert rules.long_functions(root) == ["planners/pool/f.py:1 long: 81 lines"]
+
+
+def test_the_private_name_rule_finds_a_planted_import(tmp_path):
+    root = _plant(
+        tmp_path,
+        {
+            "optcal/kin/__init__.py": "",
+            "optcal/kin/chain.py": "_helper = 1\n__version__ = 2\n",
+            "optcal/kin/user.py": "from optcal.kin.chain import __version__\nfrom .chain import _helper as h\n",
+            "reports/page.py": "def f():\n    from optcal.kin.chain import _helper\n",
+        },
+    )
+    assert rules.private_imports(root) == [
+        "optcal/kin/user.py:2 takes optcal.kin.chain._helper",
+        "reports/page.py:2 takes optcal.kin.chain._helper",
+    ]
+
+
+def test_the_cycle_rule_finds_a_planted_circle_but_not_a_type_only_import(tmp_path):
+    type_only = "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from optcal.kin import a\n"
+    root = _plant(
+        tmp_path,
+        {
+            "optcal/kin/__init__.py": "",
+            "optcal/kin/a.py": "from optcal.kin import b\n",
+            "optcal/kin/b.py": "def f():\n    from optcal.kin.c import g\n",  # lazy: still runs
+            "optcal/kin/c.py": "from optcal.kin.a import x\n",
+            "optcal/kin/d.py": "from optcal.kin import e\n",
+            "optcal/kin/e.py": type_only.replace("import a", "import d"),
+        },
+    )
+    assert rules.import_cycles(root) == [["optcal.kin.a", "optcal.kin.b", "optcal.kin.c"]]
