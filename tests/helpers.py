@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from optcal.app.setup_loading import parse_setup
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.kinematics.rigid_motion import frame_error, log_so3
 from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw
 from optcal.reports.html_page import PNG_SIGNATURE
@@ -80,7 +80,7 @@ def corner_session(seed: int):
 def corner_measured(seed: int):
     """:func:`corner_session` measured (noise seed ``5000 + seed``): ``(setup, problem, x_true,
     T_true, y)`` with ``y`` (N, 6) the noise in sigma units and ``x_true`` on the datum."""
-    from optcal.identification.identification_problem import build_problem
+    from optcal.identification.problem_from_setup import build_problem
 
     setup, truth, poses = corner_session(seed)
     design = build_problem(setup, poses)

@@ -15,7 +15,7 @@ from optcal.app.cli import main
 from optcal.errors import DataError, ModelError
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import parse_setup
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.chain import load_chain
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import inverse_transform

@@ -7,10 +7,11 @@ import pytest
 
 from optcal.errors import SolverError
 from optcal.planners.design.design_arguments import CRITERIA
-from optcal.planners.design.design_bound import Bound, _certificate, d_efficiency, d_optimal_bound
+from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
 from optcal.planners.design.design_criteria import criterion_value, information_matrix
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy, random_design
+from optcal.planners.design.relaxation_certificate import certificate
 
 R, M = 6, 12
 
@@ -259,7 +260,7 @@ def test_certificate_holds_for_any_feasible_weights(pool, bounds):
     for w in (uniform, 0.5 * random_vertex + 0.5 * uniform, rng.dirichlet(np.ones(300)) * 20):
         w = np.minimum(w, 1.0)
         w *= 20 / w.sum()
-        f, gap, _ = _certificate(pool, np.zeros((M, M)), w, 20)
+        f, gap, _ = certificate(pool, np.zeros((M, M)), w, 20)
         assert f + gap >= bounds["conic"].logdet_upper - 1e-9 >= best_known
 
 
@@ -310,41 +311,41 @@ def test_a_failed_conic_solve_is_loud_or_falls_back(pool, monkeypatch):
 @pytest.mark.parametrize(
     ("call", "message"),
     [
-        (lambda A: greedy(A[0], 3), r"`blocks` must have shape \(N, r, m\)"),
-        (lambda A: greedy(A, 0), r"`k` must be in \[1, 30\]"),
-        (lambda A: greedy(A, 31), r"`k` must be in \[1, 30\]"),
-        (lambda A: greedy(A, 2.5), r"`k` must be an integer"),
-        (lambda A: greedy(A, 3, np.eye(5)), r"`F0` must have shape \(m, m\)"),
-        (lambda A: greedy(A, 3, -np.eye(M)), r"`F0` must be positive semidefinite"),
-        (lambda A: greedy(A, 3, criterion="Z"), r"`criterion` must be one of"),
-        (lambda A: greedy(A, 3, criterion="G"), r"`test_blocks` \(T, r, m\) is required"),
+        (lambda A: greedy(A[0], 3), r"blocks must have shape \(N, r, m\)"),
+        (lambda A: greedy(A, 0), r"k must be in \[1, 30\]"),
+        (lambda A: greedy(A, 31), r"k must be in \[1, 30\]"),
+        (lambda A: greedy(A, 2.5), r"k must be an integer"),
+        (lambda A: greedy(A, 3, np.eye(5)), r"F0 must have shape \(m, m\)"),
+        (lambda A: greedy(A, 3, -np.eye(M)), r"F0 must be positive semidefinite"),
+        (lambda A: greedy(A, 3, criterion="Z"), r"criterion must be one of"),
+        (lambda A: greedy(A, 3, criterion="G"), r"test_blocks \(T, r, m\) is required"),
         (
             lambda A: greedy(A, 3, criterion="G", test_blocks=np.ones((2, 3, 4))),
-            r"`test_blocks` must have m = 12",
+            r"test_blocks must have m = 12",
         ),
-        (lambda A: greedy(A, 3, g_mode="min"), r"`g_mode` must be 'max' or 'mean'"),
-        (lambda A: greedy(A, 2, forced=[1, 2, 3]), r"`forced` has 3 poses, more than"),
-        (lambda A: greedy(A, 3, forced=[1, 1]), r"`forced` has repeated indices"),
-        (lambda A: greedy(A, 3, scale=np.zeros(M)), r"`scale` must be finite and > 0"),
-        (lambda A: greedy(A, 3, ridge=0.0), r"`ridge` must be finite and > 0"),
-        (lambda A: exchange(A, [0, 40]), r"`selected` has indices outside \[0, 29\]"),
-        (lambda A: exchange(A, [0, 1], forced=[2]), r"every index in `forced` must be in `selected`"),
-        (lambda A: exchange(A, [0, 1], max_sweeps=-1), r"`max_sweeps` must be >= 0"),
-        (lambda A: exchange(A, [0, 1], candidate_subset=[0.5]), r"`candidate_subset` must be a 1-D"),
-        (lambda A: criterion_value(np.ones((2, 3)), "D", 1), r"`M` must be a square"),
-        (lambda A: criterion_value(np.eye(2), "D", 0), r"`n_poses` must be >= 1"),
-        (lambda A: random_design(10, 11, 0), r"`k` must be in \[1, 10\]"),
-        (lambda A: d_optimal_bound(A, 3, method="newton"), r"`method` must be one of"),
+        (lambda A: greedy(A, 3, g_mode="min"), r"g_mode must be 'max' or 'mean'"),
+        (lambda A: greedy(A, 2, forced=[1, 2, 3]), r"forced has 3 poses, more than"),
+        (lambda A: greedy(A, 3, forced=[1, 1]), r"forced has repeated indices"),
+        (lambda A: greedy(A, 3, scale=np.zeros(M)), r"scale must be finite and > 0"),
+        (lambda A: greedy(A, 3, ridge=0.0), r"ridge must be finite and > 0"),
+        (lambda A: exchange(A, [0, 40]), r"selected has indices outside \[0, 29\]"),
+        (lambda A: exchange(A, [0, 1], forced=[2]), r"forced must be a subset of `selected`"),
+        (lambda A: exchange(A, [0, 1], max_sweeps=-1), r"max_sweeps must be >= 0"),
+        (lambda A: exchange(A, [0, 1], candidate_subset=[0.5]), r"candidate_subset must be a 1-D"),
+        (lambda A: criterion_value(np.ones((2, 3)), "D", 1), r"M must be a square"),
+        (lambda A: criterion_value(np.eye(2), "D", 0), r"n_poses must be >= 1"),
+        (lambda A: random_design(10, 11, 0), r"k must be in \[1, 10\]"),
+        (lambda A: d_optimal_bound(A, 3, method="newton"), r"method must be one of"),
         (
             lambda A: d_optimal_bound(A, 3, method="conic", solver="MOSEKX"),
-            r"`solver` 'MOSEKX' is not installed",
+            r"solver 'MOSEKX' is not installed",
         ),
-        (lambda A: d_optimal_bound(A, 3, time_limit_s=0), r"`time_limit_s` must be None or finite and > 0"),
+        (lambda A: d_optimal_bound(A, 3, time_limit_s=0), r"time_limit_s must be None or finite and > 0"),
         (
             lambda A: d_optimal_bound(A * np.r_[np.ones(M - 1), 0.0], 3),
             r"no information on parameter column\(s\) \[11\]",
         ),
-        (lambda A: d_efficiency(1.0, "bound", M), r"`bound` must be a Bound"),
+        (lambda A: d_efficiency(1.0, "bound", M), r"bound must be a Bound"),
     ],
 )
 def test_bad_arguments_raise_value_error_naming_the_argument(call, message):

@@ -44,6 +44,7 @@ _FLAGS = {
     "poses": "--poses",
     "n_next": "--poses",
     "keep": "--keep",
+    "noise_from_data": "--noise-from-data",
     "session": "--session",
     "targets": "--targets",
     "cycles": "--cycles",

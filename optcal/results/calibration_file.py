@@ -26,8 +26,8 @@ from optcal.errors import ArgumentError, DataError
 from optcal.files.input_file import read_input_text
 from optcal.files.setup_file import FrameSpec, Setup
 from optcal.files.units import mm_to_m
-from optcal.identification.identification_problem import build_problem
 from optcal.identification.parameters import ParameterRegistry, default_registry
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import project_so3
 
 __all__ = ["ROBOT_GROUPS", "CalibratedModel", "calibrated_model", "encoder_words", "read_calibration_json"]

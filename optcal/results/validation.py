@@ -36,7 +36,8 @@ from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import analyse_identifiability
-from optcal.identification.identification_problem import IdentificationProblem, build_problem
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.sessions import SESSION_COLUMN
 from optcal.kinematics.rigid_motion import inverse_transform, log_so3
 from optcal.results.calibration_file import ROBOT_GROUPS, CalibratedModel

@@ -33,7 +33,7 @@ import numpy as np
 from optcal.errors import ArgumentError, SetupError
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup
-from optcal.identification.identification_problem import build_problem
+from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.target_joints import target_joints
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.plan.plan_settings import plan_settings
