@@ -14,6 +14,7 @@ import pytest
 
 from optcal.app import output_set
 from optcal.app.cli import main
+from optcal.app.output_manifest import read_manifest
 from optcal.app.output_set import LOCK_NAME, MANIFEST_NAME, write_output_set
 from optcal.errors import OutputError
 
@@ -22,7 +23,8 @@ ROOT = EXAMPLES.parent
 
 
 def _leftovers(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir() if ".staging-" in p.name)
+    """Staging folders left beside or inside the output folders under ``folder``."""
+    return sorted(p.name for p in folder.rglob("*") if ".staging-" in p.name)
 
 
 def test_a_new_folder_appears_whole_with_umask_permissions(tmp_path):
@@ -34,7 +36,7 @@ def test_a_new_folder_appears_whole_with_umask_permissions(tmp_path):
     assert [p.name for p in written] == ["a.txt", "b.png"]
     assert (tmp_path / "out" / "a.txt").read_text() == "A"
     assert stat.S_IMODE((tmp_path / "out" / "a.txt").stat().st_mode) == 0o644
-    assert (tmp_path / "out" / MANIFEST_NAME).read_text().split() == ["a.txt", "figures/b.png"]
+    assert read_manifest(tmp_path / "out") == {"a.txt": ["a.txt", "figures/b.png"]}
     assert _leftovers(tmp_path) == []
 
 
@@ -81,15 +83,84 @@ def test_a_second_run_removes_the_first_runs_files_it_does_not_write(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "mine.txt", "score.json"]
 
 
-def test_a_live_lock_refuses_and_a_stale_one_is_taken_over(tmp_path):
+def test_a_lock_held_by_a_live_run_refuses_and_any_other_lock_file_is_taken_over(tmp_path):
+    """The lock is the kernel's, held as long as its run lives: a lock file naming a live but unrelated
+    process (pid 1, a pid reused after a crash) or a process that is gone does not block."""
     out = tmp_path / "out"
     out.mkdir()
-    (out / LOCK_NAME).write_text("1\n")  # init: always alive
-    with pytest.raises(OutputError, match=r"another optcal run \(process 1\)"):
-        write_output_set(out, {"a.txt": "A"})
-    (out / LOCK_NAME).write_text(f"{2**22 + 4321}\n")  # beyond pid_max: gone
-    write_output_set(out, {"a.txt": "A"})
-    assert (out / "a.txt").read_text() == "A" and not (out / LOCK_NAME).exists()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom pathlib import Path\nfrom optcal.app.folder_lock import folder_lock\n"
+         f"with folder_lock(Path({str(out)!r})):\n    print('held', flush=True)\n    time.sleep(60)\n"],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(OutputError, match=rf"another optcal run \(process {holder.pid}\)"):
+            write_output_set(out, {"a.txt": "A"})
+        assert not (out / "a.txt").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    for stale in ("1\n", f"{2**22 + 4321}\n", "not a pid\n", ""):  # alive but unrelated; gone; unreadable
+        (out / LOCK_NAME).write_text(stale)
+        write_output_set(out, {"a.txt": stale})
+        assert (out / "a.txt").read_text() == stale and not (out / LOCK_NAME).exists()
+
+
+def test_an_existing_folder_is_staged_inside_itself_so_a_mount_point_or_a_read_only_parent_works(tmp_path, monkeypatch):
+    """A new folder is staged beside itself (it appears whole); an existing one inside itself: on its own file
+    system (an empty mount point: no rename across devices) and writable where its parent is not."""
+    seen = []
+    real = output_set.tempfile.mkdtemp
+    monkeypatch.setattr(output_set.tempfile, "mkdtemp", lambda **kw: seen.append(Path(kw["dir"])) or real(**kw))
+    out = tmp_path / "mount"
+    write_output_set(out, {"a.txt": "new"})
+    write_output_set(out, {"a.txt": "again"})
+    assert seen == [tmp_path, out] and (out / "a.txt").read_text() == "again" and _leftovers(tmp_path) == []
+    if os.geteuid() == 0:
+        return  # root writes into a read-only folder anyway
+    parent = tmp_path / "read_only"
+    (parent / "out").mkdir(parents=True)
+    parent.chmod(0o555)
+    try:
+        write_output_set(parent / "out", {"a.txt": "A", "figures/b.png": b"png"})
+        assert (parent / "out" / "a.txt").read_text() == "A" and _leftovers(parent) == []
+        with pytest.raises(OutputError, match="Permission denied; check the permissions"):
+            write_output_set(parent / "new", {"a.txt": "A"})  # a new folder there cannot be made: said so
+    finally:
+        parent.chmod(0o755)
+
+
+def test_a_command_removes_only_its_own_earlier_files_never_another_commands(tmp_path):
+    """Each command's run is known by its principal file: rerun, its stale files go; another command
+    writing into the same folder (compare --out into a calibration's folder) removes nothing of it."""
+    out = tmp_path / "out"
+    calibration = {"calibration.json": "{}", "offsets.csv": "q", "report.html": "<html>"}
+    write_output_set(out, calibration)
+    write_output_set(out, {"compare.json": "{}"})
+    write_output_set(out, {"score.json": "{}", "add.csv": "pose"})
+    assert {p.name for p in out.iterdir()} == {MANIFEST_NAME, *calibration, "compare.json", "score.json", "add.csv"}
+    write_output_set(out, {"calibration.json": "{}", "offsets.csv": "q"})  # rerun without --report
+    write_output_set(out, {"score.json": "{}"})  # rerun without --add
+    assert {p.name for p in out.iterdir()} == {MANIFEST_NAME, "calibration.json", "offsets.csv", "compare.json", "score.json"}
+    assert read_manifest(out) == {
+        "compare.json": ["compare.json"], "calibration.json": ["calibration.json", "offsets.csv"], "score.json": ["score.json"]
+    }
+    (out / MANIFEST_NAME).write_text("calibration.json\noffsets.csv\nold.csv\n")  # an earlier optcal's manifest
+    (out / "old.csv").write_text("stale")
+    write_output_set(out, {"calibration.json": "{}", "offsets.csv": "q"})
+    assert not (out / "old.csv").exists() and (out / "compare.json").exists()
+
+
+def test_compare_into_a_calibration_folder_leaves_the_calibration_as_it_was(tmp_path, capsys):
+    cal = tmp_path / "cal"
+    argv = ["calibrate", "--setup", str(EXAMPLES / "setup.toml"), "--data", str(EXAMPLES / "measurements.csv")]
+    assert main([*argv, "--out", str(cal)]) == 0
+    assert main([*argv, "--out", str(tmp_path / "cal2")]) == 0
+    before = {p.name: p.read_bytes() for p in cal.iterdir() if p.name != MANIFEST_NAME}
+    assert main(["compare", str(tmp_path / "cal2"), str(cal), "--out", str(cal)]) == 0, capsys.readouterr().err
+    after = {p.name: p.read_bytes() for p in cal.iterdir() if p.name not in (MANIFEST_NAME, "compare.json")}
+    assert after == before and (cal / "compare.json").exists()
 
 
 def test_sigterm_mid_write_leaves_no_partial_set(tmp_path):

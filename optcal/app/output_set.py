@@ -4,18 +4,20 @@
 2. the output folder is checked: it must be a folder (or not exist yet), every
    target a regular file (or absent) and none of them one of the command's
    inputs (a FIFO, a device or the measurements themselves are never replaced);
-3. a lock file in the output folder (``.optcal.lock``, holding the process id)
-   keeps a second run out while this one writes; a lock whose process is gone
-   is taken over;
-4. the files are written into a staging folder beside the output folder
-   (created with the permissions the umask allows) and moved into place: the
-   whole folder with one rename when the output folder is new, else one rename
-   per file; a failure or a signal (SIGINT, SIGTERM) before the moves leaves
-   the output folder as it was, and the staging folder is removed;
-5. files an earlier optcal run wrote into the folder that this run does not
-   write (``add.csv`` of an earlier score, say) are removed, so a folder never
-   mixes two runs: the folder's manifest ``.optcal-manifest`` lists what the
-   last run wrote. Other files in the folder are left alone.
+3. the lock of the output folder (:mod:`optcal.app.folder_lock`) keeps a second
+   run out while this one writes; a lock its run no longer holds is taken over;
+4. the files are written into a staging folder (created with the permissions
+   the umask allows) and moved into place: a new output folder is staged beside
+   itself and appears whole with one rename; an existing one (an empty mount
+   point, a writable folder in a read-only parent) is staged inside itself,
+   on its own file system, and filled with one rename per file; a failure or a
+   signal (SIGINT, SIGTERM) before the moves leaves the output folder as it
+   was, and the staging folder is removed;
+5. files the same command's earlier run wrote into the folder that this run
+   does not write (``add.csv`` of an earlier score, say) are removed, so a
+   command's files never mix two of its runs; another command's files, and
+   files of the user's, are left alone (the folder's manifest
+   :mod:`optcal.app.output_manifest`).
 
 Every OS error is raised as :class:`~optcal.errors.OutputError` naming the
 path and the fix.
@@ -32,13 +34,14 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from optcal.app.folder_lock import LOCK_NAME, folder_lock
+from optcal.app.output_manifest import MANIFEST_NAME, manifest_text, read_manifest, stale_names
 from optcal.errors import OutputError
 
 __all__ = ["LOCK_NAME", "MANIFEST_NAME", "OutputSet", "write_output_set"]
 
 OutputSet = dict  # file name (relative; may hold one sub-folder) -> str (UTF-8 text) or bytes
-LOCK_NAME = ".optcal.lock"
-MANIFEST_NAME = ".optcal-manifest"
+STAGING_PREFIX = ".optcal.staging-"
 
 
 def _as_bytes(content) -> bytes:
@@ -60,45 +63,6 @@ def os_error_words(err: OSError, path) -> str:
     }
     what = err.strerror or type(err).__name__
     return f"{path}: {what}; {fixes.get(err.errno, 'check the path')}"
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-@contextmanager
-def _lock(out: Path):
-    path = out / LOCK_NAME
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(path.read_text().strip() or "0")
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid != os.getpid() and _pid_alive(pid):
-                raise OutputError(
-                    f"{out}: another optcal run (process {pid}) is writing into this folder (lock {path}); "
-                    "wait for it, or choose another --out"
-                ) from None
-            path.unlink(missing_ok=True)  # stale: its process is gone
-            continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"{os.getpid()}\n")
-        break
-    else:  # pragma: no cover - a race lost twice
-        raise OutputError(f"{out}: cannot take the lock {path}; choose another --out")
-    try:
-        yield
-    finally:
-        path.unlink(missing_ok=True)
 
 
 @contextmanager
@@ -147,15 +111,9 @@ def _check_targets(out: Path, names, inputs) -> None:
                 )
 
 
-def _stale(out: Path, names, inputs) -> list[Path]:
-    """Files the folder's last optcal run wrote that this one does not (never an input)."""
-    manifest = out / MANIFEST_NAME
-    try:
-        earlier = [line for line in manifest.read_text(encoding="utf-8").splitlines() if line]
-    except (OSError, UnicodeDecodeError):
-        return []
-    keep = set(names) | {MANIFEST_NAME}
-    stale = [out / n for n in earlier if n not in keep and ".." not in Path(n).parts and not Path(n).is_absolute()]
+def _stale(out: Path, blocks, names, inputs) -> list[Path]:
+    """Files this command's last run wrote into the folder that this run does not (never an input)."""
+    stale = [out / n for n in stale_names(blocks, names)]
     return [p for p in stale if not any(s is not None and _same_file(p, Path(s)) for s in inputs)]
 
 
@@ -172,38 +130,54 @@ def write_output_set(out_dir, files: OutputSet, inputs=(), owned: bool = True) -
     try:
         _check_targets(out, names, inputs)
         data = {name: _as_bytes(content) for name, content in files.items()}
-        if owned:
-            data[MANIFEST_NAME] = ("\n".join(names) + "\n").encode("utf-8")
         parent = out.parent if str(out.parent) else Path(".")
-        parent.mkdir(parents=True, exist_ok=True)
+        fresh = not out.exists() and owned
+        (parent if fresh else out).mkdir(parents=True, exist_ok=True)
         with _signals_raise():
-            staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=parent))
+            # a new folder is staged beside it and appears with one rename; an existing one (perhaps a mount
+            # point, perhaps in a read-only parent) is staged inside itself, on its own file system
+            staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-" if fresh else STAGING_PREFIX,
+                                            dir=parent if fresh else out))
             try:
                 os.chmod(staging, 0o777 & ~_umask())
-                for name, content in data.items():
-                    path = staging / name
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    with open(path, "wb") as fh:
-                        fh.write(content)
-                        fh.flush()
-                        os.fsync(fh.fileno())
-                if not out.exists() and owned:
+                if fresh:
+                    _stage(staging, {**data, MANIFEST_NAME: manifest_text({}, names).encode("utf-8")})
                     os.rename(staging, out)  # the whole set appears at once
                     return [out / n for n in names]
-                out.mkdir(parents=True, exist_ok=True)
-                with _lock(out):
-                    for path in _stale(out, names, inputs) if owned else []:
-                        if path.is_file() and not path.is_symlink():
-                            path.unlink()
-                    for name in data:
-                        target = out / name
-                        target.parent.mkdir(parents=True, exist_ok=True)
-                        os.replace(staging / name, target)
+                _stage(staging, data)
+                with folder_lock(out):
+                    _move_into(out, staging, data, names, inputs, owned)
                 return [out / n for n in names]
             finally:
                 shutil.rmtree(staging, ignore_errors=True)
     except OSError as err:
         raise OutputError(os_error_words(err, err.filename or out)) from None
+
+
+def _stage(staging: Path, data: dict) -> None:
+    for name, content in data.items():
+        path = staging / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:
+            fh.write(content)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def _move_into(out: Path, staging: Path, data: dict, names, inputs, owned: bool) -> None:
+    """Under the folder's lock: remove this command's stale files, move the staged ones in, the manifest last."""
+    blocks = read_manifest(out) if owned else {}
+    for path in _stale(out, blocks, names, inputs) if owned else []:
+        if path.is_file() and not path.is_symlink():
+            path.unlink()
+    for name in data:
+        target = out / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging / name, target)
+    if owned:
+        manifest = staging / MANIFEST_NAME
+        manifest.write_text(manifest_text(blocks, names), encoding="utf-8")
+        os.replace(manifest, out / MANIFEST_NAME)
 
 
 def _umask() -> int:

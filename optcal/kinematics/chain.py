@@ -266,7 +266,8 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
     placements[0] = (T_world_base.inverse() * model.jointPlacements[1]).homogeneous
     axes = np.zeros((n, 3))
     for k in range(1, n + 1):
-        Jk = pin.computeJointJacobian(model, data, q0, k)  # LOCAL to joint k
+        # LOCAL to joint k; (6, nv), which pinocchio returns as (6,) when the chain has one joint
+        Jk = np.asarray(pin.computeJointJacobian(model, data, q0, k)).reshape(6, -1)
         axes[k - 1] = Jk[:3, k - 1] if types[k - 1] == "prismatic" else Jk[3:, k - 1]
         if model.parents[k] != k - 1:
             raise ModelError(f"{path}: the joints between the links do not form one serial chain")
