@@ -727,7 +727,16 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point; returns the exit code (0 ok, 1 not converged, 2 bad input, 3 unexpected error)."""
+    """Entry point; returns the exit code (0 ok, 1 not converged, 2 bad input, 3 unexpected error).
+
+    Output into a pipe its reader closed (``| head -1``) is dropped quietly: the command's own code."""
+    from optcal.app.closed_pipe import closed_pipe_tolerated
+
+    with closed_pipe_tolerated():
+        return _run(argv)
+
+
+def _run(argv) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)

@@ -30,7 +30,7 @@ from optcal.app.jobs import as_setup
 from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_file import PoseSet, read_poses, write_pose_list_text
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg
@@ -187,7 +187,7 @@ def _solve(setup, model, poses, session) -> tuple[CompensationResult, str]:
 def _trajectory(setup: Setup, model: CalibratedModel, path, session):
     from optcal.planners.session.controller_interpolation import JointTrajectory, parse_joint_trajectory_yaml
 
-    text = read_input_text(Path(path), "trajectory file", DataError)
+    text = read_input_text(input_path(path, "trajectory", "a joint trajectory YAML (leg_trajectory.yaml)"), "trajectory file", DataError)
     try:
         traj = parse_joint_trajectory_yaml(text)
     except DataError as err:
@@ -231,6 +231,8 @@ def compensate(setup, calibration, *, targets=None, trajectory=None, session: st
     if isinstance(targets, PoseSet):
         poses = targets
     else:
-        poses = read_poses(targets, setup.chain.joint_names, fmt=setup.measurements, prismatic=setup.chain.prismatic)
+        poses = read_poses(
+            targets, setup.chain.joint_names, fmt=setup.measurements, prismatic=setup.chain.prismatic, argument="targets"
+        )
     result, source = _solve(setup, model, poses, session)
     return Compensation(setup, model, result, source, None, (*inputs, poses.source))

@@ -22,6 +22,7 @@ from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
+from optcal.files.input_file import input_path
 from optcal.files.measurement_file import PoseSet, measurements_text, read_poses
 from optcal.files.setup_file import Setup
 from optcal.recording.bag_reader import bag_files
@@ -80,7 +81,7 @@ def _plan_poses(plan, setup: Setup) -> PoseSet | None:
         return plan
     if isinstance(getattr(plan, "poses", None), PoseSet):  # a Plan job's result (optcal.app.jobs)
         return plan.poses
-    path = Path(plan)
+    path = input_path(plan, "plan", "a plan folder, its plan.csv, a Plan or a PoseSet")
     if path.is_dir():
         path = path / PLAN_FILE
     return read_poses(path, setup.chain.joint_names, prismatic=setup.chain.prismatic)
@@ -100,7 +101,9 @@ def extract(setup, recordings, *, plan=None) -> Extract:
     from optcal.planners.plan.plan_settings import plan_settings
 
     setup = setup if isinstance(setup, Setup) else load_setup(setup)
-    paths = [recordings] if isinstance(recordings, str | Path) else list(recordings)
+    many = isinstance(recordings, list | tuple)
+    paths = [input_path(p, "recordings", "a recording (a bag folder, .mcap, .db3, .bag or a CSV log) or a list of them")
+             for p in (recordings if many else [recordings])]
     if not paths:
         raise ArgumentError("recordings", "must name at least one recording (a bag, a .mcap file or CSV logs)")
     poses = _plan_poses(plan, setup)

@@ -85,7 +85,7 @@ def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
         )
 
 
-def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
+def _poses(data, setup: Setup, require_measurements: bool = False, argument: str = "data") -> PoseSet:
     from optcal.app.extract_job import Extract
 
     if isinstance(data, Extract):
@@ -98,10 +98,11 @@ def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
         poses = data.poses
     elif require_measurements:  # a measurement file, read with the setup's [measurements]
         return read_poses(
-            data, setup.chain.joint_names, True, fmt=setup.measurements, prismatic=setup.chain.prismatic
+            data, setup.chain.joint_names, True, fmt=setup.measurements, prismatic=setup.chain.prismatic,
+            argument=argument,
         )
     else:
-        return read_poses(data, setup.chain.joint_names, prismatic=setup.chain.prismatic)
+        return read_poses(data, setup.chain.joint_names, prismatic=setup.chain.prismatic, argument=argument)
     if tuple(poses.joint_names) != tuple(setup.chain.joint_names):
         raise ArgumentError(
             "data", f"has joints {', '.join(poses.joint_names)}, the setup's limb {', '.join(setup.chain.joint_names)}"
@@ -384,7 +385,7 @@ def plan(
     from optcal.planners.plan.session_plan import plan_session
 
     setup = _setup(setup)
-    test_set = None if test_poses is None else _poses(test_poses, setup)
+    test_set = None if test_poses is None else _poses(test_poses, setup, argument="test_poses")
     test = None if test_set is None else test_set.q_rad
     kept = None if keep is None else _poses(keep, setup).q_rad
     planned = plan_session(
@@ -601,7 +602,7 @@ def _calibration_json(doc, label: str) -> tuple[dict, str]:
         return doc.to_json(), label
     if isinstance(doc, dict):
         return doc, label
-    return read_calibration_json(doc)
+    return read_calibration_json(doc, label.lower())
 
 
 def compare(a, b, *, alpha: float = 0.01) -> Comparison:

@@ -9,11 +9,26 @@ file, :class:`~optcal.errors.DataError` for a CSV) with one line.
 from __future__ import annotations
 
 import errno
+import os
 from pathlib import Path
 
-__all__ = ["MAX_INPUT_BYTES", "read_input_text"]
+from optcal.errors import ArgumentError
+
+__all__ = ["MAX_INPUT_BYTES", "input_path", "read_input_text"]
 
 MAX_INPUT_BYTES = 2 * 1024**3  # 2 GiB: about 1e7 measured rows
+
+
+def input_path(value, argument: str, expected: str = "a file") -> Path:
+    """``value`` (a library call's ``argument``) as a path, or :class:`ArgumentError` naming what it must be.
+
+    ``expected`` says what else the argument takes (``"a setup file (TOML) or a Setup"``): a dict,
+    None or a number where a file is expected is the caller's mistake, said in one line, not a TypeError.
+    """
+    if isinstance(value, str | os.PathLike) and str(os.fspath(value)).strip():
+        return Path(value)
+    got = "an empty name" if isinstance(value, str | os.PathLike) else f"a {type(value).__name__}"
+    raise ArgumentError(argument, f"must be {expected}, got {got}")
 
 
 def read_input_text(path, what: str, error, encoding: str = "utf-8") -> str:

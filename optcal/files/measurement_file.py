@@ -31,7 +31,7 @@ import numpy as np
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import write_text_atomic
 from optcal.files.csv_numbers import BLOCK_ROWS, csv_rows, numbered_lines, parse_block, sniff_delimiter
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_columns import (
     FORCE_COLUMNS,
     MOMENT_COLUMNS,
@@ -76,13 +76,15 @@ def read_poses(
     require_measurements: bool = False,
     fmt: MeasurementFormat | None = None,
     prismatic=None,
+    argument: str = "data",
 ) -> PoseSet:
     """Read a pose list or measurement file (see the module docstring for columns).
 
     ``fmt`` is the setup's ``[measurements]`` (default: joints deg, mm, KUKA A/B/C);
-    ``prismatic`` (n_joints,) bool marks the joints read as lengths.
+    ``prismatic`` (n_joints,) bool marks the joints read as lengths; ``argument`` names ``path``
+    in the error when it is not a path.
     """
-    p = Path(path)
+    p = input_path(path, argument, "a pose list or measurement file (CSV) or a PoseSet")
     text = read_input_text(p, "data file", DataError, encoding="utf-8-sig")
     return parse_poses(text, joint_names, require_measurements, source=str(p), fmt=fmt, prismatic=prismatic)
 

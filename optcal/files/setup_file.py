@@ -54,7 +54,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from optcal.errors import OptcalError, SetupError
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_format import DEFAULT_FORMAT, MeasurementFormat, parse_measurement_format
 from optcal.files.setup_tables import (
     TABLE_KEYS,
@@ -212,7 +212,7 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
 
 def load_setup(path) -> Setup:
     """Read and validate a setup file (TOML)."""
-    p = Path(path)
+    p = input_path(path, "setup", "a setup file (TOML) or a Setup")
     text = read_input_text(p, "setup file", SetupError)
     try:
         raw = tomllib.loads(text)

@@ -22,6 +22,7 @@ from optcal.statics.gravity_torque import link_masses
 
 __all__ = [
     "DEFAULT_NOISE",
+    "MAX_EVALUATIONS",
     "MAX_JOINT_DEG",
     "MAX_LENGTH_M",
     "MAX_NOISE",
@@ -45,6 +46,7 @@ MAX_LENGTH_M = 100.0  # frame translations [m]
 MAX_RPY_RAD = 4 * np.pi  # frame angles [rad]
 MAX_JOINT_DEG = 3600.0  # joint limits [deg] (ten turns)
 MAX_NOISE = {"position_mm": 1000.0, "orientation_deg": 90.0}
+MAX_EVALUATIONS = 1_000_000  # the lm solver's cap: far beyond any fit (a few hundred), within a C int
 
 TABLE_KEYS: dict[str, object] = {  # each table's valid keys (None: checked elsewhere)
     "robot": None,
@@ -230,9 +232,14 @@ def model_table(raw: dict, chain: Chain, path: str) -> ModelTable:
         )
     if "max_evaluations" in model:
         max_evaluations = model["max_evaluations"]
-        if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, int) or max_evaluations < 1:
+        if (
+            isinstance(max_evaluations, bool)
+            or not isinstance(max_evaluations, int)
+            or not 1 <= max_evaluations <= MAX_EVALUATIONS
+        ):
             raise SetupError(
-                f"{path}: [model] max_evaluations must be a whole number >= 1, got {max_evaluations!r}"
+                f"{path}: [model] max_evaluations must be a whole number in [1, {MAX_EVALUATIONS}], "
+                f"got {max_evaluations!r}"
             )
     compliance = _flag(model, "compliance", path)
     gravity = _flag(model, "gravity", path)

@@ -18,12 +18,11 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from optcal.errors import ArgumentError, DataError
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.setup_file import FrameSpec, Setup
 from optcal.files.units import mm_to_m
 from optcal.identification.parameters import ParameterRegistry, default_registry
@@ -153,9 +152,10 @@ def encoder_words(setup: Setup) -> dict:
     return {"side": side, "compliance_term": term}
 
 
-def read_calibration_json(path) -> tuple[dict, str]:
-    """``(document, source)`` of a ``calibration.json`` (or the folder holding it)."""
-    p = Path(path)
+def read_calibration_json(path, argument: str = "calibration") -> tuple[dict, str]:
+    """``(document, source)`` of a ``calibration.json`` (or the folder holding it); ``argument`` names
+    ``path`` in the error when it is not a path."""
+    p = input_path(path, argument, "a calibration.json (or its folder), a Calibration or its document")
     if p.is_dir():
         p = p / "calibration.json"
     text = read_input_text(p, "calibration file", DataError)

@@ -15,6 +15,7 @@ from optcal.files.convention_check import check_conventions
 from optcal.files.frame_names import frame_names
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
+from optcal.files.setup_tables import MAX_EVALUATIONS
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.excitation import excitation_warnings
 from optcal.identification.identifiability import analyse_identifiability, generic_rank, require_enough_poses
@@ -87,8 +88,8 @@ def calibrate(
     require_enough_poses(problem, ident, generic_rank(problem))
     estimate_noise = setup.noise_from_data if noise_from_data is None else noise_from_data
     cap = max_evaluations if max_evaluations is not None else setup.max_evaluations
-    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
-        raise ArgumentError("max_evaluations", f"must be a whole number >= 1, got {cap!r}")
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or not 1 <= cap <= MAX_EVALUATIONS):
+        raise ArgumentError("max_evaluations", f"must be a whole number in [1, {MAX_EVALUATIONS}], got {cap!r}")
     if method == "lm":
         kwargs = {} if cap is None else {"max_evaluations": cap}
         result = SOLVERS[method](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)

@@ -39,12 +39,11 @@ import dataclasses
 import re
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from optcal.errors import SetupError
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.setup_tables import MAX_LENGTH_M, MAX_RPY_RAD
@@ -161,7 +160,7 @@ def _per_joint(raw: dict, setup: Setup, path: str, revolute: tuple, prismatic_ta
 
 def load_truth(path, setup: Setup) -> Truth:
     """Read a truth file (TOML)."""
-    p = Path(path)
+    p = input_path(path, "truth", "a truth file (TOML) or a Truth")
     try:
         raw = tomllib.loads(read_input_text(p, "truth file", SetupError))
     except tomllib.TOMLDecodeError as err:

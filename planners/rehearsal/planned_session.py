@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from optcal.errors import DataError
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import Setup
 from optcal.files.units import deg_to_rad
@@ -202,7 +202,7 @@ def _plan_json(path: Path) -> dict:
 
 def read_planned_session(folder, setup: Setup) -> PlannedSession:
     """Read a plan folder (see the module docstring) for ``setup``'s limb and measurer."""
-    root = Path(folder)
+    root = input_path(folder, "plan", "a plan folder (the folder optcal plan wrote)")
     if not root.is_dir():
         raise DataError(f"{root}: not a folder; --plan names the folder optcal plan wrote (leg_trajectory.yaml, session.csv)")
     for name in ("leg_trajectory.yaml", "session.csv"):
