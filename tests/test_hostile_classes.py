@@ -6,10 +6,12 @@ the one case that was reported; the one-line CLI cases are in ``test_hostile_inp
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import optcal
@@ -85,3 +87,68 @@ def test_output_into_a_closed_pipe_is_dropped_quietly_with_the_commands_own_exit
     assert run.wait(timeout=120) == 0 and err == "", err
     if "--out" in argv:
         assert (tmp_path / "out" / "calibration.json").exists()
+
+
+# ---------------------------------------------------------------- names optcal derives from a file's name
+
+
+@pytest.mark.parametrize("file_name", ["leg&co.urdf", "my leg (v2).urdf", "-bein-ü'\".urdf", "l" * 240 + ".urdf"])
+def test_a_urdf_of_any_file_name_calibrates_and_its_calibrated_urdf_reads_back(file_name, tmp_path):
+    """The calibrated robot's name is optcal's choice (from the file name): never a reason to refuse the robot;
+    pinocchio reads the calibrated URDF back."""
+    import shutil
+    import xml.etree.ElementTree as ET
+
+    from optcal.kinematics.chain import load_chain
+
+    shutil.copy(ROOT / "optcal" / "models" / "ar601m_leg.urdf", tmp_path / file_name)
+    robot = f'robot = {{ urdf = {json.dumps(file_name, ensure_ascii=False)}, base_link = "hip", tip_link = "ankle" }}'
+    (tmp_path / "setup.toml").write_text((EXAMPLES / "setup.toml").read_text().replace('robot = "ar601m-leg"', robot))
+    cal = optcal.calibrate(str(tmp_path / "setup.toml"), MEAS)
+    text = cal.files()["calibrated.urdf"]
+    name = ET.fromstring(text).get("name")
+    assert name.endswith("_calibrated") and len(name) <= 200 and all(c.isalnum() or c in "_.-/" for c in name), name
+    (tmp_path / "out.urdf").write_text(text)
+    chain = load_chain(tmp_path / "out.urdf", "world", "tool")
+    assert chain.joint_names == cal.setup.chain.joint_names
+
+
+# ---------------------------------------------------------------- held-out poses scored with their own session's base
+
+
+def test_the_holdout_split_keeps_every_session_in_the_fit_and_holds_out_each_sessions_share():
+    """Over seeds, sizes and fractions: every session lends round(f·n_s) poses (never all of its poses), so a
+    held-out pose is always predicted with its own session's fitted base."""
+    import dataclasses
+
+    from optcal.results.holdout import holdout_split
+    from tests.helpers import leg_setup, random_poses
+
+    base = random_poses(leg_setup(), 60)
+    for sizes in ((57, 3), (40, 10, 10), (2, 2, 56), (30, 30)):
+        labels = [f"s{k}" for k, m in enumerate(sizes) for _ in range(m)]
+        poses = dataclasses.replace(base.subset(range(len(labels))), extra={"session": labels})
+        index = np.array([int(v[1:]) for v in labels])
+        for fraction in (0.1, 0.3, 0.5, 0.9):
+            for seed in range(25):
+                test, train = holdout_split(poses, fraction, seed)
+                assert np.array_equal(np.sort(np.concatenate([test, train])), np.arange(len(labels)))
+                assert set(index[train]) == set(range(len(sizes))), (sizes, fraction, seed)
+                held = np.bincount(index[test], minlength=len(sizes))
+                assert held.tolist() == [min(round(fraction * m), m - 1) for m in sizes] or held.sum() == 1
+
+
+def test_holdout_on_two_sessions_predicts_each_held_out_pose_with_its_own_base(tmp_path):
+    """The reported case: a 3-pose second session and --holdout 0.3 (seed 10) once held all three out and
+    predicted them with the first session's base (4.3 mm held out against 0.22 mm fitted)."""
+    day1, day2 = tmp_path / "day1.csv", tmp_path / "day2.csv"
+    plan = str(EXAMPLES / "plan.csv")
+    optcal.simulate(SETUP, plan, truth=str(EXAMPLES / "truth.toml"), seed=1).write(day1)
+    optcal.simulate(SETUP, plan, truth=str(EXAMPLES / "truth_remounted.toml"), seed=2).write(day2)
+    day2.write_text("\n".join(day2.read_text().splitlines()[:4]) + "\n")
+    cal = optcal.calibrate(SETUP, [str(day1), str(day2)], holdout=0.3, seed=10)
+    h = cal.holdout
+    assert any(label.startswith("day2:") for label in h.train_labels)
+    for level in h.levels:
+        rms_fit, rms_held = (float(np.sqrt(np.mean(s.position_mm**2))) for s in (level.fit, level.held_out))
+        assert rms_held < 3 * rms_fit, (level.level, rms_fit, rms_held)

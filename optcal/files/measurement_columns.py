@@ -23,6 +23,7 @@ __all__ = [
     "POSITION_COLUMNS",
     "check_degrees",
     "check_markers",
+    "check_quaternions",
     "check_ranges",
     "marker_columns",
     "wrench_columns",
@@ -144,6 +145,23 @@ def check_ranges(q_rad, slides, joint_names, values, numeric, point, fmt, line_n
                 f"{source}:{line_no[r + 1]}: {point[k]} is {p_m[r, k]:.4g} m from the measurer's base, beyond "
                 f"{MAX_POSITION_M:g} m: a typo or a unit mistake (the file's units: {fmt.describe()})"
             )
+
+
+QUATERNION_NORM_TOLERANCE = 0.01  # a unit quaternion written to 3 digits or more; further off is not one
+
+
+def check_quaternions(q: np.ndarray, columns, line_no, source: str) -> None:
+    """Refuse quaternion rows (N, 4) that are not unit quaternions: all zeros (no rotation at all) or a norm
+    more than 1 % from 1 (another quantity in the columns, or a column missing from the four)."""
+    norms = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(~(np.abs(norms - 1.0) <= QUATERNION_NORM_TOLERANCE))
+    if bad.size:
+        r = bad[0]
+        raise DataError(
+            f"{source}:{line_no[r + 1]}: columns {', '.join(columns)} hold [{', '.join(f'{v:g}' for v in q[r])}], "
+            f"of norm {norms[r]:.4g}: not a unit quaternion [qw, qx, qy, qz] ({bad.size} row(s) so); write the "
+            "measured rotation there, or set [measurements] orientation to the file's format"
+        )
 
 
 def check_degrees(q_deg: np.ndarray, joint_names, source: str) -> None:

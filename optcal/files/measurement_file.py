@@ -38,6 +38,7 @@ from optcal.files.measurement_columns import (
     POSITION_COLUMNS,
     check_degrees,
     check_markers,
+    check_quaternions,
     check_ranges,
     marker_columns,
     wrench_columns,
@@ -249,6 +250,9 @@ def parse_poses(
     if layout.markers:
         p_markers = length_to_m(mvalues.reshape(values.shape[0], len(layout.markers), 3), fmt.length_unit)
         check_markers(p_markers, layout.markers, line_no, source)
+    if fmt.orientation == "quaternion" and layout.has_xyz and layout.orientation:
+        i0 = layout.numeric.index(layout.orientation[0])
+        check_quaternions(values[:, i0 : i0 + 4], layout.orientation, line_no, source)
     T, has_orientation, raw_orientation = _tool_poses(values, p_markers, layout, fmt)
     labels = tuple(extra["pose"]) if "pose" in extra else tuple(str(n) for n in line_no[1:])
     return PoseSet(

@@ -113,6 +113,15 @@ def _checked_name(name: str, what: str) -> str:
     return name
 
 
+def _derived_name(file_name: str) -> str:
+    """The calibrated robot's name made from its URDF's file name (``leg&co.urdf`` -> ``leg_co_calibrated``):
+    optcal's own choice, so any character a name cannot hold becomes ``_`` (a name the user wrote is checked)."""
+    stem = re.sub(r"[^A-Za-z0-9_.\-/]", "_", file_name.removesuffix(".urdf"))
+    if not stem or not re.match(r"[A-Za-z0-9_]", stem):
+        stem = "_" + stem
+    return stem[:180] + "_calibrated"
+
+
 def _origin(parent: ET.Element, T: np.ndarray) -> None:
     xyz, rpy = transform_to_xyz_rpy(T)
     ET.SubElement(
@@ -145,7 +154,7 @@ def calibrated_urdf(
         links.append(chain.tip_link)
     world = "world" if "world" not in links else "calibration_world"
     tool = "tool" if "tool" not in links else "calibration_tool"
-    name = robot_name or f"{chain.name.removesuffix('.urdf')}_calibrated".replace(" ", "_")
+    name = robot_name or _derived_name(chain.name)
     robot = ET.Element("robot", name=_checked_name(name, "robot"))
     robot.append(ET.Comment(f" calibrated by optcal from {chain.urdf_path.name!r} ".replace("--", "- -")))
     for n in [world, *links, tool]:

@@ -7,6 +7,10 @@ better but predicts worse over-fits. The table records the split (the labels
 of the training and held-out poses) and each level's convergence; a level
 whose fit did not converge is not ranked (``best_level`` is the converged
 level with the lowest held-out position rms).
+
+With several sessions the split is drawn within each session (the same fraction
+of each): a held-out pose is predicted with its own session's base, which only
+that session's fitted poses determine, so every session keeps poses in the fit.
 """
 
 from __future__ import annotations
@@ -19,10 +23,11 @@ from optcal.errors import ArgumentError, IdentifiabilityError
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup, with_geometry
 from optcal.identification.parameters import GEOMETRY_LEVELS
+from optcal.identification.sessions import pose_sessions
 from optcal.results.residual_stats import ResidualStats, residual_stats
 from optcal.solvers.calibration import calibrate
 
-__all__ = ["HoldoutLevel", "HoldoutValidation", "holdout_validation"]
+__all__ = ["HoldoutLevel", "HoldoutValidation", "holdout_split", "holdout_validation"]
 
 
 @dataclass(frozen=True)
@@ -133,9 +138,7 @@ def holdout_validation(
     if isinstance(fraction, bool) or not isinstance(fraction, int | float) or not 0.0 < fraction < 1.0:
         raise ArgumentError("fraction", f"must be a fraction of the poses in (0, 1), e.g. 0.2, got {fraction!r}")
     n = poses.n_poses
-    n_test = max(1, round(fraction * n))
-    perm = np.random.default_rng(seed).permutation(n)
-    test, train = np.sort(perm[:n_test]), np.sort(perm[n_test:])
+    test, train = holdout_split(poses, fraction, seed)
     labels = poses.labels or tuple(str(i + 1) for i in range(n))
     rows = []
     for level in levels:
@@ -183,6 +186,26 @@ def holdout_validation(
         tuple(rows),
         tuple(str(labels[i]) for i in train),
     )
+
+
+def holdout_split(poses: PoseSet, fraction: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``(test, train)`` sorted pose indices: ``round(fraction · n)`` poses held out at random (at least one,
+    never all), with several sessions ``round(fraction · n_s)`` of each session ``s``, never all of one."""
+    rng = np.random.default_rng(seed)
+    names, index = pose_sessions(poses)
+    n = poses.n_poses
+    if not names:
+        perm = rng.permutation(n)
+        n_test = min(max(1, round(fraction * n)), n - 1)
+        return np.sort(perm[:n_test]), np.sort(perm[n_test:])
+    test: list[int] = []
+    for s in range(len(names)):
+        members = rng.permutation(np.flatnonzero(index == s))
+        test.extend(members[: min(round(fraction * members.size), members.size - 1)])
+    if not test:  # every session too small to lend a pose: one from the largest
+        test = [int(rng.choice(np.flatnonzero(index == np.argmax(np.bincount(index)))))]
+    held = np.sort(np.asarray(test, dtype=int))
+    return held, np.setdiff1d(np.arange(n), held)
 
 
 def _held_sessions(names, poses: PoseSet, test: np.ndarray, fraction: float):
