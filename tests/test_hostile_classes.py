@@ -152,3 +152,36 @@ def test_holdout_on_two_sessions_predicts_each_held_out_pose_with_its_own_base(t
     for level in h.levels:
         rms_fit, rms_held = (float(np.sqrt(np.mean(s.position_mm**2))) for s in (level.fit, level.held_out))
         assert rms_held < 3 * rms_fit, (level.level, rms_fit, rms_held)
+
+
+# ---------------------------------------------------------------- noise from the data, at any noise level
+
+
+@pytest.mark.parametrize("scale", [0.0, 0.01, 10.0], ids=["noise-free", "hundredth", "tenfold"])
+def test_noise_from_the_data_tracks_the_true_noise_at_any_level_even_none(scale):
+    """The noise the residuals show is the noise the data have (an exact fit: none), whatever the model says;
+    the estimate stays the fit's (each reweighted round starts from it). Noise-free data once gave 13-34 mm."""
+    import dataclasses
+
+    from optcal.solvers.calibration import calibrate
+    from optcal.synthetic.simulation import simulate_measurements
+    from tests.helpers import leg_setup, random_poses, truth_away
+
+    setup = leg_setup()
+    true = dataclasses.replace(
+        setup.noise, sigma_position_m=scale * setup.noise.sigma_position_m,
+        sigma_orientation_rad=scale * setup.noise.sigma_orientation_rad,
+    )
+    poses = simulate_measurements(dataclasses.replace(setup, noise=true), random_poses(setup, 30, seed=2),
+                                  truth_away(setup), seed=5)
+    plain, robust = calibrate(setup, poses), calibrate(setup, poses, noise_from_data=True)
+    got = robust.extra["noise_from_data"]
+    want_mm, want_deg = 1e3 * true.sigma_position_m, np.rad2deg(true.sigma_orientation_rad)
+    if scale == 0.0:
+        assert got["position_mm"] < 1e-6 and got["orientation_deg"] < 1e-6, got
+    else:
+        np.testing.assert_allclose([got["position_mm"], got["orientation_deg"]], [want_mm, want_deg], rtol=0.3)
+    i = plain.problem.parameters.index("offset.q4")
+    assert abs(robust.x[i] - plain.x[i]) <= max(plain.std[i], 1e-12), (robust.x[i], plain.x[i], plain.std[i])
+    ratio = robust.std[i] / plain.std[i]  # the stds follow the data's noise, not the model's
+    assert ratio < 1e-6 if scale == 0.0 else 0.5 * scale < ratio < 2 * scale, ratio

@@ -21,9 +21,11 @@ import numpy as np
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.noise_model import NoiseModel
 
-__all__ = ["MAD_TO_SIGMA", "METHOD", "robust_noise"]
+__all__ = ["FLOOR", "MAD_TO_SIGMA", "METHOD", "robust_noise"]
 
 MAD_TO_SIGMA = 1.4826  # 1 / Phi^-1(3/4): the MAD of a Gaussian times this is its sigma
+# the least noise the residuals can show: a picometre, a picoradian (double rounding of the model is ~1e-15)
+FLOOR = {"position_m": 1e-12, "orientation_rad": 1e-12}
 METHOD = "1.4826 × median absolute deviation of the residual components, × sqrt(m / (m − p))"
 
 
@@ -35,7 +37,7 @@ def robust_noise(problem: IdentificationProblem, x, n_estimated: int) -> NoiseMo
     """The :class:`NoiseModel` the residuals of ``problem`` at ``x`` show (see the module docstring).
 
     Where a kind has no rows (position-only data: orientation) the model's value is kept;
-    a scale of zero (an exact fit) is floored at 1e-12 of the model's.
+    a scale below :data:`FLOOR` (an exact fit: the residuals are rounding, not noise) is floored there.
     """
     e_pos, e_ori = problem.pose_errors(x)
     seen = np.repeat(problem.marker_seen, 3, axis=1)
@@ -43,8 +45,8 @@ def robust_noise(problem: IdentificationProblem, x, n_estimated: int) -> NoiseMo
     m = problem.n_observed_rows
     correction = np.sqrt(m / max(m - n_estimated, 1))
     noise = problem.noise
-    sigma_p = max(_mad_sigma(pos) * correction, 1e-12 * noise.sigma_position_m)
+    sigma_p = max(_mad_sigma(pos) * correction, FLOOR["position_m"])
     sigma_o = noise.sigma_orientation_rad
     if problem.use_orientation:
-        sigma_o = max(_mad_sigma(e_ori.ravel()) * correction, 1e-12 * noise.sigma_orientation_rad)
+        sigma_o = max(_mad_sigma(e_ori.ravel()) * correction, FLOOR["orientation_rad"])
     return NoiseModel(sigma_position_m=sigma_p, sigma_orientation_rad=sigma_o)

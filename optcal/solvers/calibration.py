@@ -226,12 +226,17 @@ def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss
 def _with_noise_from_data(
     result: CalibrationResult, ident, std_from, start, loss, kwargs
 ) -> CalibrationResult:
-    """Refit with the robust noise of the residuals (two rounds), recording both noise models."""
-    model_noise = result.problem.noise
+    """Refit with the robust noise of the residuals (two rounds), recording both noise models.
+
+    Each round starts from the estimate it reweights: only the weights between position and orientation
+    change, so the estimate moves little (restarted from the nominal with weights a million times the
+    model's, an exact fit's refit stalled far from it)."""
+    model_noise, first = result.problem.noise, result
     for _ in range(2):
         noise = robust_noise(result.problem, result.x, ident.n_estimated)
         problem = result.problem.replace(noise=noise)
-        result = SOLVERS["lm"](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
+        result = SOLVERS["lm"](problem, ident, x0=result.x, std_from=std_from, start=start, loss=loss, **kwargs)
+    result = dataclasses.replace(result, before=first.before, x0=first.x0)
     result.extra["noise_from_data"] = {
         "method": NOISE_METHOD,
         "position_mm": float(m_to_mm(noise.sigma_position_m)),
