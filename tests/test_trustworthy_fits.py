@@ -119,7 +119,7 @@ def test_max_evaluations_caps_the_solver_and_is_reported_as_not_converged():
     assert not capped.converged and capped.solver.n_evaluations <= 3
     keyed = calibrate(leg_setup(noise=TRUE_NOISE, model={"max_evaluations": 2}), meas)
     assert not keyed.converged
-    with pytest.raises(SetupError, match="max_evaluations must be a whole number >= 1"):
+    with pytest.raises(SetupError, match=r"max_evaluations must be a whole number in \[1, 1000000\]"):
         leg_setup(model={"max_evaluations": 0})
     with pytest.raises(SetupError, match="geometry_prior_mm must be a finite number > 0"):
         leg_setup(model={"geometry_prior_mm": -1})
