@@ -185,3 +185,68 @@ def test_noise_from_the_data_tracks_the_true_noise_at_any_level_even_none(scale)
     assert abs(robust.x[i] - plain.x[i]) <= max(plain.std[i], 1e-12), (robust.x[i], plain.x[i], plain.std[i])
     ratio = robust.std[i] / plain.std[i]  # the stds follow the data's noise, not the model's
     assert ratio < 1e-6 if scale == 0.0 else 0.5 * scale < ratio < 2 * scale, ratio
+
+
+# ---------------------------------------------------------------- every reader of a measurement file honours [measurements]
+
+_LAB = """
+[measurements]
+length_unit = "m"
+angle_unit = "rad"
+orientation = "rpy"
+columns = { x = "PX", y = "PY", z = "PZ", roll = "R", pitch = "P", yaw = "W", q4 = "knee" }
+"""
+
+
+@pytest.fixture(scope="module")
+def two_formats(tmp_path_factory):
+    """The same measurements as optcal writes them (mm, deg, A B C) and in a lab's own format (m, rad, rpy,
+    its column names), each with its setup."""
+    from optcal.files.measurement_file import measurements_text
+
+    d = tmp_path_factory.mktemp("formats")
+    own = optcal.load_setup(SETUP)
+    (d / "lab.toml").write_text((EXAMPLES / "setup.toml").read_text() + _LAB)
+    lab = optcal.load_setup(d / "lab.toml")
+    poses = optcal.calibrate(own, MEAS).poses
+    (d / "own.csv").write_text(measurements_text(poses))
+    (d / "lab.csv").write_text(measurements_text(poses, lab.measurements, lab.chain.prismatic))
+    assert (d / "lab.csv").read_text().startswith("pose,q1,q2,q3,knee,q5,q6,px,py,pz,r,p,w\n")
+    return (own, str(d / "own.csv")), (lab, str(d / "lab.csv"))
+
+
+def _same(a, b, path=""):
+    """Two JSON documents equal but for file names (sources)."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            if k not in ("source", "data", "inputs", "solver"):  # file names; how the solver stopped
+                _same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{path}[{k}]")
+    elif isinstance(a, float):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-9, err_msg=path)  # rounding through rpy
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("job", ["calibrate", "score", "simulate", "validate", "compensate"])
+def test_every_job_reads_a_measurement_file_in_the_setups_format_as_calibrate_does(job, two_formats):
+    """A file in metres that calibrate fits to 0.2 mm was scored as 'noise 116 mm': each job that reads
+    a measurement file gives the same answer on the lab's format as on optcal's own."""
+    (own, own_csv), (lab, lab_csv) = two_formats
+    if job == "calibrate":
+        run = lambda s, f: optcal.calibrate(s, f).to_json()  # noqa: E731
+    elif job == "score":
+        run = lambda s, f: optcal.score(s, f, pool=20).to_json()  # noqa: E731
+    elif job == "simulate":  # a measurement file as the poses to simulate
+        run = lambda s, f: {"T": optcal.simulate(s, f, truth=str(EXAMPLES / "truth.toml")).measurements.T_world_tool.tolist()}  # noqa: E731
+    elif job == "validate":
+        cal = optcal.calibrate(own, own_csv).result
+        run = lambda s, f: optcal.validate(s, cal, f).to_json()  # noqa: E731
+    else:
+        cal = optcal.calibrate(own, own_csv).result
+        run = lambda s, f: optcal.compensate(s, cal, targets=f).to_json()  # noqa: E731
+    _same(run(own, own_csv), run(lab, lab_csv))

@@ -27,6 +27,7 @@ from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
+from optcal.files.dataset_file import read_dataset
 from optcal.files.measurement_file import measurements_text, parse_poses, read_poses, write_pose_list_text
 from optcal.files.pose_set import PoseSet, duplicate_rows, outside_limits
 from optcal.files.setup_file import Setup
@@ -101,8 +102,8 @@ def _poses(data, setup: Setup, require_measurements: bool = False, argument: str
             data, setup.chain.joint_names, True, fmt=setup.measurements, prismatic=setup.chain.prismatic,
             argument=argument,
         )
-    else:
-        return read_poses(data, setup.chain.joint_names, prismatic=setup.chain.prismatic, argument=argument)
+    else:  # a measurement file in the setup's [measurements] format, or optcal's pose list
+        return read_dataset(data, setup.chain.joint_names, setup.measurements, setup.chain.prismatic, argument)
     if tuple(poses.joint_names) != tuple(setup.chain.joint_names):
         raise ArgumentError(
             "data", f"has joints {', '.join(poses.joint_names)}, the setup's limb {', '.join(setup.chain.joint_names)}"
