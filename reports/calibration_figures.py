@@ -33,7 +33,7 @@ from optcal.reports.figure_style import (
     pose_ticks,
     style_axes,
 )
-from optcal.reports.pose_figures import joint_strips
+from optcal.reports.pose_figures import joint_strip_values, joint_strips
 from optcal.reports.positions_figure import positions_3d, spread_picks
 from optcal.reports.robot_sticks import chain_sticks_mm
 from optcal.results.calibration_result import CalibrationResult
@@ -220,13 +220,12 @@ def pose_residual_bars(result: CalibrationResult) -> Figure:
 def joint_coverage(result: CalibrationResult) -> Figure:
     """One strip per joint: the measured encoder readings [deg] against the joint limits."""
     chain = result.problem.chain
-    q_deg = rad_to_deg(result.problem.q_rad)
+    q, lower, upper, names = joint_strip_values(
+        result.problem.q_rad, chain.lower_rad, chain.upper_rad, chain.joint_names, chain.prismatic
+    )
     return joint_strips(
-        q_deg,
-        rad_to_deg(chain.lower_rad),
-        rad_to_deg(chain.upper_rad),
-        chain.joint_names,
-        title=f"Joint coverage: {q_deg.shape[0]} poses (encoder readings) against the joint limits",
+        q, lower, upper, names,
+        title=f"Joint coverage: {q.shape[0]} poses (encoder readings) against the joint limits",
     )
 
 

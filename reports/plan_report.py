@@ -31,6 +31,7 @@ from optcal.reports.plan_verdict_rules import (
     plan_size_advice,
     plan_verdict,
 )
+from optcal.reports.pose_figures import joint_strip_values
 from optcal.reports.robot_sticks import session_sticks_mm
 from optcal.reports.session_report import session_section
 from optcal.reports.verdict import Finding, next_steps
@@ -139,10 +140,7 @@ def _coverage_figures(plan: SessionPlan) -> list[tuple[str, bytes, str]]:
     chain = plan.setup.chain
     k = plan.q_rad.shape[0]
     strips = figures.joint_strips(
-        np.rad2deg(plan.q_rad),
-        np.rad2deg(chain.lower_rad),
-        np.rad2deg(chain.upper_rad),
-        chain.joint_names,
+        *joint_strip_values(plan.q_rad, chain.lower_rad, chain.upper_rad, chain.joint_names, chain.prismatic),
         title=f"Joint coverage: the {k} planned poses against the joint limits",
         margin_deg=float(np.rad2deg(plan_settings(plan.setup).joint_margin_rad)),
     )

@@ -13,6 +13,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from optcal.errors import ArgumentError
+from optcal.files.units import joint_to_display
 from optcal.reports.figure_style import (
     AFTER,
     HIGHLIGHT,
@@ -26,7 +27,7 @@ from optcal.reports.figure_style import (
     style_axes,
 )
 
-__all__ = ["as_mask", "as_matrix", "joint_strips", "pose_bars"]
+__all__ = ["as_mask", "as_matrix", "joint_strip_values", "joint_strips", "pose_bars"]
 
 
 def as_matrix(q_deg, n_cols: int | None, name: str) -> np.ndarray:
@@ -111,6 +112,18 @@ def _strip_legend(ax, highlight_label: str) -> None:
     )
 
 
+def joint_strip_values(q_rad, lower_rad, upper_rad, names, prismatic=None):
+    """``(q, lower, upper, names)`` for :func:`joint_strips` from SI values: revolute joints in deg, prismatic
+    ones in mm, their names marked ``[mm]`` (a lift's 300 mm is not 17 degrees)."""
+    slides = np.zeros(len(names), bool) if prismatic is None else np.asarray(prismatic, bool)
+    return (
+        joint_to_display(q_rad, slides),
+        joint_to_display(lower_rad, slides),
+        joint_to_display(upper_rad, slides),
+        [f"{n} [mm]" if s else n for n, s in zip(names, slides, strict=True)],
+    )
+
+
 def joint_strips(
     q_deg,
     lower_deg,
@@ -155,7 +168,8 @@ def joint_strips(
     fig.suptitle(title, fontsize=TITLE_PT, color=INK)
     if marked.any():
         _strip_legend(axes[0], highlight_label)
-    xlabel = "joint angle [deg]; grey band: the limits" + (
+    unit = "joint angle [deg]" + ("; [mm] where marked" if any(str(n).endswith("[mm]") for n in names) else "")
+    xlabel = f"{unit}; grey band: the limits" + (
         "; dotted: the planning margin" if margin is not None else ""
     )
     axes[-1].set_xlabel(xlabel, fontsize=TEXT_PT)

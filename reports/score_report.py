@@ -29,7 +29,7 @@ from optcal.reports.html_page import (
     verdict_html,
 )
 from optcal.reports.number_text import percent, std_text
-from optcal.reports.pose_figures import joint_strips, pose_bars
+from optcal.reports.pose_figures import joint_strip_values, joint_strips, pose_bars
 from optcal.reports.score_verdict_rules import ScoreContext, score_headline, score_verdict
 from optcal.reports.verdict import Finding, next_steps
 
@@ -283,14 +283,16 @@ def _coverage_section(score: DatasetScore, ctx: ScoreContext, setup: Setup | Non
     if ctx.chain is None or (ctx.q_rad is None and add_q is None):
         return ""
     parts = [q for q in (ctx.q_rad, add_q) if q is not None]
-    q_deg = np.rad2deg(np.vstack(parts))
+    q_deg, lower, upper, names = joint_strip_values(
+        np.vstack(parts), ctx.chain.lower_rad, ctx.chain.upper_rad, ctx.chain.joint_names, ctx.chain.prismatic
+    )
     n_data = 0 if ctx.q_rad is None else ctx.q_rad.shape[0]
     added = np.arange(q_deg.shape[0]) >= n_data
     fig = joint_strips(
         q_deg,
-        np.rad2deg(ctx.chain.lower_rad),
-        np.rad2deg(ctx.chain.upper_rad),
-        ctx.chain.joint_names,
+        lower,
+        upper,
+        names,
         highlight=added if added.any() else None,
         highlight_label="poses to add",
         margin_deg=None if setup is None else float(np.rad2deg(plan_settings(setup).joint_margin_rad)),

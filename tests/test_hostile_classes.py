@@ -250,3 +250,50 @@ def test_every_job_reads_a_measurement_file_in_the_setups_format_as_calibrate_do
         cal = optcal.calibrate(own, own_csv).result
         run = lambda s, f: optcal.compensate(s, cal, targets=f).to_json()  # noqa: E731
     _same(run(own, own_csv), run(lab, lab_csv))
+
+
+# ---------------------------------------------------------------- a prismatic joint's values are millimetres, never degrees
+
+
+def _prismatic_setup(**tables):
+    from optcal.app.setup_loading import parse_setup
+
+    raw = {
+        "robot": {"urdf": str(ROOT / "tests" / "data" / "prismatic_arm.urdf"), "base_link": "base_link", "tip_link": "tip"},
+        "measurer": "iiwa14",
+        "base": {"xyz_m": [1.1, 0.2, 0.1], "rpy_rad": [0.1, -0.2, 2.9]},
+        "tool": {"xyz_m": [0.01, 0.02, -0.05], "rpy_rad": [0.0, 0.3, 0.0]},
+    }
+    return parse_setup({**raw, **tables}, "<prismatic>")
+
+
+@pytest.mark.parametrize(
+    "tables, fix",
+    [
+        ({"joints": {"limits_deg": {"torso_lift": [0, 300]}}}, "[joints] limits_deg.torso_lift: torso_lift is prismatic; give it in limits_mm"),
+        ({"joints": {"limits_mm": {"arm_1_joint": [-90, 90]}}}, "[joints] limits_mm.arm_1_joint: arm_1_joint is revolute; give it in limits_deg"),
+        ({"plan": {"home_deg": {"torso_lift": 150}}}, "[plan] home_deg.torso_lift: torso_lift is prismatic; give it in home_mm"),
+        ({"plan": {"home_mm": {"arm_2_joint": 10}}}, "[plan] home_mm.arm_2_joint: arm_2_joint is revolute; give it in home_deg"),
+        ({"offsets": {"prior_std_deg": {"torso_lift": 1}}}, "[offsets] prior_std_deg.torso_lift: torso_lift is prismatic; give it in prior_std_mm"),
+        ({"plan": {"home_mm": {"torso_lift": 400}}}, "[plan] home_mm.torso_lift = 400 is outside the joint limits [0, 350] mm"),
+    ],
+)
+def test_every_per_joint_setup_value_is_read_in_its_joints_kind_of_unit(tables, fix):
+    """limits_deg of a lift once read 300 as 5.236 m; each per-joint key now takes one kind of joint."""
+    with pytest.raises(optcal.OptcalError) as err:
+        _prismatic_setup(**tables)
+    assert fix in str(err.value), err.value
+
+
+def test_a_prismatic_joints_limits_home_and_messages_are_in_millimetres():
+    from optcal.files.pose_set import PoseSet, outside_limits
+    from optcal.planners.plan.plan_settings import plan_settings
+
+    setup = _prismatic_setup(joints={"limits_mm": {"torso_lift": [10, 300]}}, plan={"home_mm": {"torso_lift": 150}})
+    c = setup.chain
+    np.testing.assert_allclose([c.lower_rad[0], c.upper_rad[0]], [0.010, 0.300], rtol=0, atol=1e-15)
+    assert plan_settings(setup).home_rad[0] == pytest.approx(0.150)
+    q = np.zeros((1, c.n_joints))
+    q[0, 0] = 0.320
+    (line,) = outside_limits(PoseSet(c.joint_names, q, source="d.csv"), c.lower_rad, c.upper_rad, prismatic=c.prismatic)
+    assert "torso_lift = 320 mm is outside the joint limits [10, 300] mm" in line

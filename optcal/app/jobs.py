@@ -252,9 +252,9 @@ def calibrate(
     else:
         poses = _poses(data, setup, require_measurements=True)
     _no_copies(poses, allow_duplicates)
-    outside = outside_limits(poses, setup.chain.lower_rad, setup.chain.upper_rad)
+    outside = outside_limits(poses, setup.chain.lower_rad, setup.chain.upper_rad, prismatic=setup.chain.prismatic)
     if outside and strict:
-        raise DataError(f"{outside[0]} (and {len(outside) - 1} more); fix the data or the [joints] limits_deg")
+        raise DataError(f"{outside[0]} (and {len(outside) - 1} more); fix the data or the [joints] limits_deg / limits_mm")
     warnings = outside[:10]
     if len(outside) > 10:
         warnings.append(f"… and {len(outside) - 10} more joint values outside the limits")

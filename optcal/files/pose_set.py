@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optcal.files.units import rad_to_deg
+from optcal.files.units import joint_to_display, joint_unit
 
 __all__ = ["PoseSet", "duplicate_rows", "outside_limits"]
 
@@ -92,15 +92,19 @@ def duplicate_rows(poses: PoseSet) -> list[tuple[str, str]]:
     return pairs
 
 
-def outside_limits(poses: PoseSet, lower_rad, upper_rad, tol_rad: float = 1e-9) -> list[str]:
-    """One line per pose and joint outside ``[lower, upper]`` (for warnings or ``--strict``)."""
+def outside_limits(poses: PoseSet, lower_rad, upper_rad, tol_rad: float = 1e-9, prismatic=None) -> list[str]:
+    """One line per pose and joint outside ``[lower, upper]`` (for warnings or ``--strict``), in deg
+    (mm for the ``prismatic`` joints)."""
     lines = []
     q = poses.q_rad
+    slides = np.zeros(q.shape[1], bool) if prismatic is None else np.asarray(prismatic, bool)
     bad = (q < np.asarray(lower_rad) - tol_rad) | (q > np.asarray(upper_rad) + tol_rad)
     for i, k in zip(*np.nonzero(bad), strict=True):
         label = poses.labels[i] if poses.labels else str(i + 1)
+        v, lo, hi = joint_to_display([q[i, k], lower_rad[k], upper_rad[k]], slides[k])
+        unit = joint_unit(slides[k])
         lines.append(
-            f"{poses.source}: pose {label}: {poses.joint_names[k]} = {rad_to_deg(q[i, k]):.4g} deg is outside "
-            f"the joint limits [{rad_to_deg(lower_rad[k]):.4g}, {rad_to_deg(upper_rad[k]):.4g}] deg"
+            f"{poses.source}: pose {label}: {poses.joint_names[k]} = {v:.4g} {unit} is outside "
+            f"the joint limits [{lo:.4g}, {hi:.4g}] {unit}"
         )
     return lines

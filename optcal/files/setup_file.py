@@ -11,7 +11,8 @@ nominal frames, which calibrate needs)::
     measurer = "iiwa14"
 
     [joints]
-    limits_deg = { q1 = [-30, 30], q4 = [0, 120] }   # overrides the model's limits
+    limits_deg = { q1 = [-30, 30], q4 = [0, 120] }   # overrides the model's limits (revolute joints)
+    limits_mm = { d1 = [0, 300] }                    # the same for prismatic joints
 
     [base]                        # nominal T_world_base
     xyz_m = [0.95, 0.0, 0.55]

@@ -36,6 +36,7 @@ __all__ = [
     "model_table",
     "noise_table",
     "offset_priors",
+    "per_joint_entries",
     "robot_chain",
     "tool_per_session",
 ]
@@ -45,13 +46,14 @@ DEFAULT_NOISE = {"position_mm": 0.15, "orientation_deg": 0.01}
 MAX_LENGTH_M = 100.0  # frame translations [m]
 MAX_RPY_RAD = 4 * np.pi  # frame angles [rad]
 MAX_JOINT_DEG = 3600.0  # joint limits [deg] (ten turns)
+MAX_JOINT_MM = 1e5  # prismatic joint limits [mm] (100 m)
 MAX_NOISE = {"position_mm": 1000.0, "orientation_deg": 90.0}
 MAX_EVALUATIONS = 1_000_000  # the lm solver's cap: far beyond any fit (a few hundred), within a C int
 
 TABLE_KEYS: dict[str, object] = {  # each table's valid keys (None: checked elsewhere)
     "robot": None,
     "measurer": None,
-    "joints": {"limits_deg"},
+    "joints": {"limits_deg", "limits_mm"},
     "base": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
     "tool": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
     "offsets": {"prior_std_deg", "prior_std_mm"},
@@ -126,28 +128,40 @@ def frame_table(raw: dict, group: str, path: str) -> tuple[FrameSpec, dict]:
     return FrameSpec(T, std_xyz, std_rot), priors
 
 
+def per_joint_entries(chain: Chain, table: dict, where: str, keys: tuple[str, str], example: str, path: str):
+    """``(key, joint name, joint index, value)`` of a table's per-joint keys ``keys = (revolute key, prismatic
+    key)`` (``limits_deg``, ``limits_mm``): each names joints of the chain, each joint of its own kind (a
+    prismatic joint's values in mm, never read as degrees), else a :class:`SetupError` naming the fix."""
+    for key, prismatic in zip(keys, (False, True), strict=True):
+        entries = table.get(key, {})
+        if not isinstance(entries, dict):
+            raise SetupError(f"{path}: {where} {key} must be a table joint = {example}")
+        for name, value in entries.items():
+            if name not in chain.joint_names:
+                raise SetupError(
+                    f"{path}: {where} {key} names unknown joint '{name}'; "
+                    f"joints of {chain.name}: {', '.join(chain.joint_names)}"
+                )
+            if chain.is_prismatic(name) != prismatic:
+                kind, other = ("prismatic", keys[1]) if chain.is_prismatic(name) else ("revolute", keys[0])
+                raise SetupError(f"{path}: {where} {key}.{name}: {name} is {kind}; give it in {other}")
+            yield key, name, chain.joint_names.index(name), value
+
+
 def joint_limits(chain: Chain, raw: dict, path: str) -> Chain:
+    """The chain with ``[joints] limits_deg`` (revolute joints) and ``limits_mm`` (prismatic ones)."""
     table = raw.get("joints")
     if table is None:
         return chain
     check_keys("[joints]", table, TABLE_KEYS["joints"], path)
-    limits = table.get("limits_deg", {})
-    if not isinstance(limits, dict):
-        raise SetupError(f"{path}: [joints] limits_deg must be a table joint = [min, max]")
     lower, upper = chain.lower_rad.copy(), chain.upper_rad.copy()
-    for name, pair in limits.items():
-        if name not in chain.joint_names:
-            raise SetupError(
-                f"{path}: [joints] limits_deg names unknown joint '{name}'; "
-                f"joints of {chain.name}: {', '.join(chain.joint_names)}"
-            )
-        lo, hi = finite_vector(pair, 2, f"[joints] limits_deg.{name}", path, bound=MAX_JOINT_DEG)
+    convert = {"limits_deg": (deg_to_rad, MAX_JOINT_DEG), "limits_mm": (mm_to_m, MAX_JOINT_MM)}
+    for key, name, k, pair in per_joint_entries(chain, table, "[joints]", tuple(convert), "[min, max]", path):
+        to_si, bound = convert[key]
+        lo, hi = finite_vector(pair, 2, f"[joints] {key}.{name}", path, bound=bound)
         if lo > hi:
-            raise SetupError(
-                f"{path}: [joints] limits_deg.{name} = [{lo:g}, {hi:g}] has min > max; write [min, max]"
-            )
-        k = chain.joint_names.index(name)
-        lower[k], upper[k] = deg_to_rad(lo), deg_to_rad(hi)
+            raise SetupError(f"{path}: [joints] {key}.{name} = [{lo:g}, {hi:g}] has min > max; write [min, max]")
+        lower[k], upper[k] = to_si(lo), to_si(hi)
     return chain.with_limits(lower, upper)
 
 
@@ -156,26 +170,12 @@ def offset_priors(chain: Chain, raw: dict, path: str) -> dict[str, float]:
     if table is None:
         return {}
     check_keys("[offsets]", table, TABLE_KEYS["offsets"], path)
+    convert = {"prior_std_deg": (deg_to_rad, 180.0), "prior_std_mm": (mm_to_m, 1000.0 * MAX_LENGTH_M)}
     out = {}
-    for key, prismatic, to_si, bound in (
-        ("prior_std_deg", False, deg_to_rad, 180.0),
-        ("prior_std_mm", True, mm_to_m, 1000.0 * MAX_LENGTH_M),
-    ):
-        stds = table.get(key, {})
-        if not isinstance(stds, dict):
-            raise SetupError(f"{path}: [offsets] {key} must be a table joint = std")
-        for name, std in stds.items():
-            if name not in chain.joint_names:
-                raise SetupError(
-                    f"{path}: [offsets] {key} names unknown joint '{name}'; "
-                    f"joints: {', '.join(chain.joint_names)}"
-                )
-            if chain.is_prismatic(name) != prismatic:
-                other = "prior_std_mm" if chain.is_prismatic(name) else "prior_std_deg"
-                kind = "prismatic" if chain.is_prismatic(name) else "revolute"
-                raise SetupError(f"{path}: [offsets] {key}.{name}: {name} is {kind}; give it in {other}")
-            (s,) = finite_vector([std], 1, f"[offsets] {key}.{name}", path, True, bound)
-            out[f"offset.{name}"] = float(to_si(s))
+    for key, name, _, std in per_joint_entries(chain, table, "[offsets]", tuple(convert), "std", path):
+        to_si, bound = convert[key]
+        (s,) = finite_vector([std], 1, f"[offsets] {key}.{name}", path, True, bound)
+        out[f"offset.{name}"] = float(to_si(s))
     return out
 
 

@@ -34,6 +34,9 @@ __all__ = [
     "ORIENTATION_COLUMNS",
     "angle_to_rad",
     "deg_to_rad",
+    "joint_from_display",
+    "joint_to_display",
+    "joint_unit",
     "kuka_abc_deg_to_matrix",
     "length_to_m",
     "m_to_length",
@@ -161,6 +164,23 @@ def matrix_to_orientation(R, orientation: str, angle_unit: str = "deg") -> np.nd
     if orientation == "rotvec":
         return rad_to_angle(log_so3(R), angle_unit)
     raise ValueError(f"unknown orientation format '{orientation}'; valid: {', '.join(ORIENTATIONS)}")
+
+
+def joint_unit(prismatic: bool) -> str:
+    """The display unit of a joint's values: ``"mm"`` for a prismatic joint, ``"deg"`` for a revolute one."""
+    return "mm" if prismatic else "deg"
+
+
+def joint_to_display(value_si, prismatic):
+    """Joint values in SI (rad; m where ``prismatic``) to display units (deg; mm), array-like in, ndarray out."""
+    v = np.asarray(value_si, dtype=float)
+    return np.where(prismatic, v * MM_PER_M, np.rad2deg(v))
+
+
+def joint_from_display(value, prismatic):
+    """Joint values in display units (deg; mm where ``prismatic``) to SI (rad; m)."""
+    v = np.asarray(value, dtype=float)
+    return np.where(prismatic, v / MM_PER_M, np.deg2rad(v))
 
 
 def deg_to_rad(value_deg):

@@ -16,8 +16,16 @@ import numpy as np
 
 from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
+from optcal.files.setup_tables import per_joint_entries
 from optcal.files.toml_values import check_keys, finite_vector
-from optcal.files.units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
+from optcal.files.units import (
+    deg_to_rad,
+    joint_from_display,
+    joint_to_display,
+    joint_unit,
+    mm_to_m,
+    transform_from_xyz_rpy,
+)
 from optcal.planners.clearance.capsule_model import Obstacles, parse_obstacles
 
 __all__ = ["PLAN_DEFAULTS", "PLAN_KEYS", "TCP_KEYS", "PlanSettings", "plan_settings"]
@@ -29,7 +37,7 @@ PLAN_DEFAULTS = {
     "min_manipulability": 0.0,
 }
 LOAD_KEYS = ("wrench_N", "wrench_Nm", "n_loads", "load_margin")
-PLAN_KEYS = frozenset({*PLAN_DEFAULTS, "home_deg", "obstacles", *LOAD_KEYS})
+PLAN_KEYS = frozenset({*PLAN_DEFAULTS, "home_deg", "home_mm", "obstacles", *LOAD_KEYS})
 DEFAULT_LOAD_MARGIN = 0.2
 TCP_KEYS = frozenset({"xyz_m", "rpy_rad"})
 
@@ -77,26 +85,22 @@ def _nonneg(value, what: str, path: str) -> float:
     return float(value)
 
 
-def _home(setup: Setup, h, path: str) -> np.ndarray:
+def _home(setup: Setup, table: dict, path: str) -> np.ndarray:
+    """``[plan] home_deg`` (revolute joints, deg) and ``home_mm`` (prismatic joints, mm) in SI; others mid-range."""
     chain = setup.chain
-    if not isinstance(h, dict):
-        raise SetupError(f"{path}: [plan] home_deg must be a table joint = deg, e.g. {{ q4 = 30 }}")
     home = (chain.lower_rad + chain.upper_rad) / 2
-    for name, v in h.items():
-        if name not in chain.joint_names:
+    keys = ("home_deg", "home_mm")
+    for key, name, k, v in per_joint_entries(chain, table, "[plan]", keys, "deg, e.g. { q4 = 30 }", path):
+        (value,) = finite_vector([v], 1, f"[plan] {key}.{name}", path)
+        prismatic = key == "home_mm"
+        si = float(joint_from_display(value, prismatic))
+        if not chain.lower_rad[k] - 1e-12 <= si <= chain.upper_rad[k] + 1e-12:
+            lo, hi = joint_to_display([chain.lower_rad[k], chain.upper_rad[k]], prismatic)
             raise SetupError(
-                f"{path}: [plan] home_deg names unknown joint '{name}'; joints: {', '.join(chain.joint_names)}"
+                f"{path}: [plan] {key}.{name} = {value:g} is outside the joint limits [{lo:g}, {hi:g}] "
+                f"{joint_unit(prismatic)}; give a home pose within them"
             )
-        (deg,) = finite_vector([v], 1, f"[plan] home_deg.{name}", path)
-        k = chain.joint_names.index(name)
-        rad = float(deg_to_rad(deg))
-        if not chain.lower_rad[k] - 1e-12 <= rad <= chain.upper_rad[k] + 1e-12:
-            raise SetupError(
-                f"{path}: [plan] home_deg.{name} = {deg:g} is outside the joint limits "
-                f"[{np.rad2deg(chain.lower_rad[k]):g}, {np.rad2deg(chain.upper_rad[k]):g}] deg; "
-                "give a home pose within them"
-            )
-        home[k] = rad
+        home[k] = si
     return home
 
 
@@ -134,7 +138,7 @@ def plan_settings(setup: Setup) -> PlanSettings:
     table = raw.get("plan", {})
     check_keys("[plan]", table, PLAN_KEYS, path)
     values = {**PLAN_DEFAULTS, **{k: v for k, v in table.items() if k in PLAN_DEFAULTS}}
-    home = _home(setup, table["home_deg"], path) if "home_deg" in table else None
+    home = _home(setup, table, path) if {"home_deg", "home_mm"} & set(table) else None
     obstacles = table.get("obstacles", [])
     if not isinstance(obstacles, list):
         raise SetupError(f"{path}: [plan] obstacles must be an array of tables: [[plan.obstacles]]")

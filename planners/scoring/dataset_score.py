@@ -189,6 +189,7 @@ def _against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, t
             _std_after(info, all_blocks, picked),
             setup.chain.joint_names,
             setup.measurer.joint_names,
+            tuple(setup.chain.prismatic.tolist()),
         )
         times["poses to add"] = time.perf_counter() - t
     elif add > 0:
@@ -209,6 +210,7 @@ def _within_the_limits(setup: Setup, info: DesignInformation, x, add: int, pool_
     new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
     to_add = PosesToAdd(
         q_pool[new], np.zeros((new.size, 0)), _std_after(info, all_blocks, picked), chain.joint_names, (),
+        tuple(chain.prismatic.tolist()),
     )
     note = (
         "the setup names no measurer: the poses to add are chosen within the limb's joint limits only "

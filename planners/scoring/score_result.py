@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optcal.files.setup_file import Setup
+from optcal.files.units import joint_to_display
 from optcal.identification.design_information import DesignInformation
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.observability import ObservabilityIndices
@@ -124,6 +125,7 @@ class PosesToAdd:
         q_measurer_rad: (K, n_measurer) a measurer configuration for each [rad].
         predicted_std_after: parameter name -> predicted 1-sigma [deg, mm] with them (None: undetermined).
         joint_names, measurer_joint_names: the columns.
+        prismatic: (n,) the limb's prismatic joints (their values in m, displayed in mm); empty: none.
     """
 
     q_rad: np.ndarray
@@ -131,6 +133,7 @@ class PosesToAdd:
     predicted_std_after: dict
     joint_names: tuple[str, ...]
     measurer_joint_names: tuple[str, ...]
+    prismatic: tuple[bool, ...] = ()
 
     @property
     def k(self) -> int:
@@ -139,8 +142,9 @@ class PosesToAdd:
     def to_json(self) -> dict:
         return {
             "k": self.k,
-            "poses_deg": [
-                {j: float(np.rad2deg(v)) for j, v in zip(self.joint_names, q, strict=True)} for q in self.q_rad
+            "poses_deg": [  # deg; mm for a prismatic joint (as add.csv)
+                {j: float(v) for j, v in zip(self.joint_names, joint_to_display(q, np.asarray(self.prismatic or [False] * len(q), bool)), strict=True)}
+                for q in self.q_rad
             ],
             "measurer_deg": [[float(v) for v in np.rad2deg(q)] for q in self.q_measurer_rad],
             "predicted_std_after": self.predicted_std_after,
