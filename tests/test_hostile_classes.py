@@ -297,3 +297,55 @@ def test_a_prismatic_joints_limits_home_and_messages_are_in_millimetres():
     q[0, 0] = 0.320
     (line,) = outside_limits(PoseSet(c.joint_names, q, source="d.csv"), c.lower_rad, c.upper_rad, prismatic=c.prismatic)
     assert "torso_lift = 320 mm is outside the joint limits [10, 300] mm" in line
+
+
+# ---------------------------------------------------------------- [measurements] columns: every mapping read, one column per quantity
+
+
+@pytest.mark.parametrize(
+    "columns, orientation, fix",
+    [
+        ('{ x = "x", y = "x" }', None, "reads the file's column 'x' as both x and y"),
+        ('{ x = "a" }', None, "reads the file's column 'a' as both x and a"),
+        ('{ q2 = "Q1" }', None, "reads the file's column 'q1' as both q1 and q2"),
+        ('{ fx = "F", fy = "F" }', None, "as both fx and fy"),
+        ('{ roll = "R", pitch = "P", yaw = "Y" }', None, "maps 'roll', an orientation column of 'rpy', but orientation = 'kuka_abc'"),
+        ('{ qw = "w" }', "rotvec", "maps 'qw', an orientation column of 'quaternion', but orientation = 'rotvec'"),
+        ('{ session = "day" }', None, "maps 'session', which is no column optcal reads"),
+        ('{ knee = "q4" }', None, "maps 'knee', which is no column optcal reads"),
+    ],
+)
+def test_a_columns_mapping_the_reader_would_misread_is_refused_naming_the_key(columns, orientation, fix, tmp_path):
+    """Two quantities from one column, or a mapping the reader never uses (ignored without a word before)."""
+    text = (EXAMPLES / "setup.toml").read_text() + f"\n[measurements]\ncolumns = {columns}\n"
+    if orientation:
+        text += f'orientation = "{orientation}"\n'
+    (tmp_path / "setup.toml").write_text(text)
+    with pytest.raises(optcal.OptcalError) as err:
+        optcal.load_setup(tmp_path / "setup.toml")
+    assert fix in str(err.value), err.value
+
+
+def test_swapped_columns_are_valid_and_read_swapped(tmp_path):
+    """Valid but unusual: x and y exchanged by the mapping read each from the other's column."""
+    (tmp_path / "setup.toml").write_text(
+        (EXAMPLES / "setup.toml").read_text() + '\n[measurements]\ncolumns = { x = "y", y = "x" }\n'
+    )
+    from optcal.app.jobs import as_poses
+
+    swapped = as_poses(MEAS, optcal.load_setup(tmp_path / "setup.toml"), require_measurements=True)
+    plain = as_poses(MEAS, optcal.load_setup(SETUP), require_measurements=True)
+    np.testing.assert_array_equal(swapped.T_world_tool[:, :3, 3], plain.T_world_tool[:, :3, 3][:, [1, 0, 2]])
+
+
+def test_a_wrench_the_rigid_model_ignores_is_said_with_the_fix(tmp_path, capsys):
+    """Loaded rows calibrated without [model] compliance: a warning naming them and the key, not only
+    'outliers, try huber'."""
+    from optcal.app.cli import main
+
+    lines = (EXAMPLES / "measurements.csv").read_text().splitlines()
+    rows = [lines[0] + ",fx,fy,fz"] + [r + (",10,0,5" if k % 2 else ",,,") for k, r in enumerate(lines[1:])]
+    (tmp_path / "loaded.csv").write_text("\n".join(rows) + "\n")
+    rc = main(["calibrate", "--setup", SETUP, "--data", str(tmp_path / "loaded.csv"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc in (0, 1) and "32 of 64 poses carry a wrench" in err and "set [model] compliance = true" in err, err

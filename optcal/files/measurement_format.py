@@ -35,7 +35,7 @@ from optcal.errors import SetupError
 from optcal.files.toml_values import check_keys
 from optcal.files.units import ANGLE_UNITS, LENGTH_UNITS, ORIENTATION_COLUMNS, ORIENTATIONS
 
-__all__ = ["DEFAULT_FORMAT", "PRESETS", "MeasurementFormat", "parse_measurement_format"]
+__all__ = ["DEFAULT_FORMAT", "PRESETS", "MeasurementFormat", "check_columns", "parse_measurement_format"]
 
 PRESETS: dict[str, dict] = {
     "optcal": {"length_unit": "mm", "angle_unit": "deg", "orientation": "kuka_abc", "columns": {}},
@@ -101,6 +101,48 @@ def _choice(value, valid, key: str, path: str) -> str:
             f"{path}: [measurements] {key} = {value!r} is not valid; valid: {', '.join(map(repr, valid))}"
         )
     return value
+
+
+_POINT = ("x", "y", "z")
+_WRENCH = ("fx", "fy", "fz", "mx", "my", "mz")
+
+
+def _marker_key(key: str) -> bool:
+    return len(key) > 1 and key[0] in "xyz" and key[1:].isdigit() and int(key[1:]) >= 1
+
+
+def check_columns(fmt: MeasurementFormat, joint_names, path: str) -> None:
+    """Refuse a ``[measurements] columns`` table the reader would misread: a key that names no column
+    optcal reads, orientation columns of another format than ``orientation`` (they would be ignored), or
+    two quantities read from one file column."""
+    joints = [j.lower() for j in joint_names]
+    orientation = set(fmt.orientation_columns)
+    other = {c: f for f, cols in ORIENTATION_COLUMNS.items() if f != fmt.orientation for c in cols}
+    for key in fmt.columns:
+        if key in other and fmt.orientation != "none" and key not in orientation:
+            raise SetupError(
+                f"{path}: [measurements] columns maps {key!r}, an orientation column of {other[key]!r}, but "
+                f"orientation = {fmt.orientation!r} reads {', '.join(fmt.orientation_columns)}: set "
+                f'orientation = "{other[key]}" (or drop the key); it would be ignored'
+            )
+        if key not in other and key not in orientation and key not in (*joints, *_POINT, *_WRENCH) and not _marker_key(key):
+            raise SetupError(
+                f"{path}: [measurements] columns maps {key!r}, which is no column optcal reads; the keys are "
+                f"optcal's names: the joints ({', '.join(joints)}), x, y, z (x1, y1, z1, … for markers), "
+                f"{', '.join(fmt.orientation_columns) or 'no orientation'} and fx … mz, each = the file's column"
+            )
+    read = [*joints, *_POINT, *fmt.orientation_columns, *_WRENCH]
+    read += [k for k in fmt.columns if _marker_key(k)] + [f"{c}{k}" for k in fmt.markers or () for c in _POINT]
+    seen: dict[str, str] = {}
+    for canonical in dict.fromkeys(read):
+        column = fmt.column(canonical)
+        mapped = canonical in fmt.columns or seen.get(column) in fmt.columns  # else: the reader names the clash
+        if column in seen and seen[column] != canonical and mapped:
+            raise SetupError(
+                f"{path}: [measurements] columns reads the file's column {column!r} as both {seen[column]} and "
+                f"{canonical}; map each quantity to a column of its own"
+            )
+        seen[column] = canonical
 
 
 def parse_measurement_format(table, path: str = "<string>") -> MeasurementFormat:

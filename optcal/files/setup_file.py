@@ -56,7 +56,12 @@ from pathlib import Path
 
 from optcal.errors import OptcalError, SetupError
 from optcal.files.input_file import input_path, read_input_text
-from optcal.files.measurement_format import DEFAULT_FORMAT, MeasurementFormat, parse_measurement_format
+from optcal.files.measurement_format import (
+    DEFAULT_FORMAT,
+    MeasurementFormat,
+    check_columns,
+    parse_measurement_format,
+)
 from optcal.files.setup_tables import (
     TABLE_KEYS,
     FrameSpec,
@@ -174,6 +179,8 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
     except OptcalError as err:
         raise SetupError(f"{path}: {err}") from err
     chain = joint_limits(chain, raw, path)
+    measurements = parse_measurement_format(raw.get("measurements", {}), path)
+    check_columns(measurements, chain.joint_names, path)
     base, base_priors = frame_table(raw, "base", path)
     tool, tool_priors = frame_table(raw, "tool", path)
     noise, estimate = noise_table(raw, path)
@@ -199,7 +206,7 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
         noise,
         registry,
         raw,
-        measurements=parse_measurement_format(raw.get("measurements", {}), path),
+        measurements=measurements,
         noise_from_data=estimate,
         geometry_prior_m=model.geometry_prior_m,
         geometry_prior_rad=model.geometry_prior_rad,

@@ -73,6 +73,7 @@ def calibrate(
     if check_units:
         warnings += check_conventions(setup, point)[1]
     warnings += excitation_warnings(setup, poses.q_rad)
+    warnings += _unmodelled_loads(setup, poses)
     setup, session_base0, start = _start_frames(setup, poses, point, session_names, session_index, largest)
     problem = build_problem(setup, poses, backend=backend)
     if session_base0 is not None:
@@ -199,6 +200,24 @@ def _check_loads(setup: Setup, poses: PoseSet, method: str) -> None:
         )
     if method != "lm":
         raise ArgumentError("method", f"'{method}' does not identify compliances ([model] compliance); use 'lm'")
+
+
+def _unmodelled_loads(setup: Setup, poses: PoseSet) -> list[str]:
+    """A word when the file's wrench columns load rows the rigid model cannot explain ([model] compliance off)."""
+    wrench = getattr(poses, "wrench", None)
+    if wrench is None or setup.parameters.group_indices("compliance").size:
+        return []
+    loaded = np.flatnonzero(np.any(wrench != 0.0, axis=1))
+    if not loaded.size:
+        return []
+    labels = poses.labels or tuple(str(i + 1) for i in range(poses.n_poses))
+    shown = ", ".join(labels[i] for i in loaded[:5]) + (f" and {loaded.size - 5} more" if loaded.size > 5 else "")
+    return [
+        f"{poses.source}: {loaded.size} of {poses.n_poses} poses carry a wrench (fx … mz: poses {shown}) but "
+        "[model] compliance = false: the rigid model ignores it, so their deflection shows as residual (outliers "
+        "there are the load, not bad measurements); set [model] compliance = true to identify the joints' "
+        "compliance, or calibrate on the unloaded poses"
+    ]
 
 
 def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss, kwargs) -> CalibrationResult:
