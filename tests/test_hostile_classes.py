@@ -349,3 +349,61 @@ def test_a_wrench_the_rigid_model_ignores_is_said_with_the_fix(tmp_path, capsys)
     rc = main(["calibrate", "--setup", SETUP, "--data", str(tmp_path / "loaded.csv"), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc in (0, 1) and "32 of 64 poses carry a wrench" in err and "set [model] compliance = true" in err, err
+
+
+# ---------------------------------------------------------------- too few poses: the message says the fix that helps
+
+
+def _rows(lines, keep):
+    return [lines[0], *(line for k, line in enumerate(lines[1:]) if keep(k, line.split(",")))]
+
+
+@pytest.mark.parametrize(
+    "keep, position_only, words",
+    [
+        (lambda k, c: k < 2, False, ["too few poses: 2 pose(s)", "measure at least 3 poses"]),
+        (lambda k, c: k < 5, False, ["degenerate poses: 5 poses determine 13 of the 16", "will not help",
+                                     "offset.q4 ≡ base rotation about the q4 axis", "q1, q2, q3 hardly move"]),
+        (lambda k, c: c[4] == "5.0" and k < 16, False, ["degenerate poses: 8 poses determine 14 of the 16",
+                                                        "offset.q3 ≡ base rotation about the q3 axis", "q1, q2, q4 hardly move"]),
+        (lambda k, c: True, True, ["degenerate poses: 64 poses determine 12 of the 13", "position-only",
+                                   "offset.q5 ≡ a combination of tool.x, tool.z"]),
+    ],
+    ids=["two poses", "five corners", "eight corners, knee still", "corners, position only"],
+)
+def test_poses_that_cannot_calibrate_are_told_apart_too_few_from_degenerate(keep, position_only, words, tmp_path):
+    """'Measure at least 3 poses' was said to 5 degenerate poses: more of them would not help, and the message
+    now says so, naming what they leave undetermined. The claim is checked: 4x as many poses like them (each
+    joint at the values it takes in the data, in random combinations) determine no more."""
+    from optcal.errors import IdentifiabilityError
+    from optcal.identification.identifiability import analyse_identifiability
+    from optcal.identification.problem_from_setup import build_problem
+
+    lines = _rows((EXAMPLES / "measurements.csv").read_text().splitlines(), keep)
+    if position_only:
+        lines = [",".join(line.split(",")[:10]) for line in lines]
+    (tmp_path / "d.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(IdentifiabilityError) as err:
+        optcal.calibrate(SETUP, str(tmp_path / "d.csv"))
+    for w in words:
+        assert w in str(err.value), err.value
+    if words[0].startswith("degenerate"):
+        setup = optcal.load_setup(SETUP)
+        problem = build_problem(setup, optcal.read_poses(tmp_path / "d.csv", setup.chain.joint_names, True))
+        rng = np.random.default_rng(0)
+        n = 4 * problem.n_poses
+        q = np.column_stack([rng.choice(np.unique(col), n) for col in problem.q_rad.T])
+        more = problem.replace(q_rad=q, T_world_tool_measured=None, pose_labels=None)
+        assert analyse_identifiability(more).rank == analyse_identifiability(problem).rank
+
+
+def test_a_setup_that_fixes_everything_is_told_so_not_to_add_poses(tmp_path):
+    text = (EXAMPLES / "setup.toml").read_text().replace("# prior_std_xyz_mm = [0.05, 0.05, 0.05]", "prior_std_xyz_mm = [0, 0, 0]")
+    text = text.replace("# prior_std_rot_deg = [0.005, 0.005, 0.005]", "prior_std_rot_deg = [0, 0, 0]")
+    text = text.replace("rpy_rad = [0.0, 3.14159, 0.0]", "rpy_rad = [0.0, 3.14159, 0.0]\nprior_std_xyz_mm = [0, 0, 0]\nprior_std_rot_deg = [0, 0, 0]")
+    text += "\n[offsets]\nprior_std_deg = { q1 = 0, q2 = 0, q3 = 0, q4 = 0, q5 = 0, q6 = 0 }\n"
+    (tmp_path / "setup.toml").write_text(text)
+    with pytest.raises(optcal.OptcalError) as err:
+        optcal.calibrate(str(tmp_path / "setup.toml"), MEAS)
+    assert "nothing to estimate: the setup fixes every parameter (18 with a prior std of 0" in str(err.value)
+    assert "add poses" not in str(err.value)

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from optcal.identification.identifiability import analyse_identifiability, generic_rank
+from optcal.identification.enough_poses import generic_rank
+from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem
 from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import leg_setup, random_poses, truth_away

@@ -12,7 +12,8 @@ from optcal.app.cli import main
 from optcal.app.setup_loading import parse_setup
 from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
 from optcal.files.measurement_file import measurements_text, read_poses
-from optcal.identification.identifiability import analyse_identifiability, generic_rank
+from optcal.identification.enough_poses import generic_rank
+from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.session_rank import minimum_session_poses
 from optcal.identification.sessions import concatenate_sessions, pose_sessions

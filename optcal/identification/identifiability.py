@@ -19,12 +19,10 @@ On the column-scaled data Jacobian (each column to unit norm, scale-free):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from optcal.errors import IdentifiabilityError
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import is_large, r_factor, stacked_r
 from optcal.kinematics.forward_kinematics import fk, joint_axes
@@ -33,9 +31,7 @@ from optcal.kinematics.rigid_motion import inverse_transform
 __all__ = [
     "Identifiability",
     "analyse_identifiability",
-    "generic_rank",
     "numerical_rank",
-    "require_enough_poses",
 ]
 
 RANK_RTOL = 1e-8
@@ -257,41 +253,3 @@ def _needs_prior(J: np.ndarray, chosen: list[int], fixed: np.ndarray, i: int) ->
     rank, _, V = numerical_rank(J[:, cols])
     null = V[:, rank:]
     return bool(null.size) and np.linalg.norm(null[cols.index(i)]) >= 1e-6
-
-
-def require_enough_poses(problem: IdentificationProblem, ident: Identifiability, generic_rank: int) -> None:
-    """Raise when the poses determine fewer directions than the model can identify."""
-    rpp = problem.rows_per_pose
-    needed = generic_rank // rpp + 1
-    rank = ident.rank
-    comp = problem.parameters.group_indices("compliance")
-    if comp.size:  # the loads' directions are judged (and named) separately: the rigid model's rank
-        rigid = np.setdiff1d(np.arange(problem.n_parameters), comp)
-        rank = numerical_rank(r_factor(problem.data_jacobian(problem.zero())[:, rigid]))[0]
-    if rank < generic_rank or problem.n_poses < needed:
-        raise IdentifiabilityError(
-            f"too few poses: {problem.n_poses} pose(s) determine {rank} of the {generic_rank} "
-            f"parameter directions this model can identify from "
-            f"{'full-pose' if rpp == 6 else 'position-only'} data; measure at least {needed} poses "
-            f"spread over the joint ranges ({'30-64' if rpp == 6 else '40-80'} for useful precision)"
-        )
-
-
-def generic_rank(problem: IdentificationProblem, seed: int = 0) -> int:
-    """Rank of the data Jacobian at random poses within the joint limits (the model's best),
-    without the compliance columns: their directions are the loads' to determine, and named
-    where they do not."""
-    rng = np.random.default_rng(seed)
-    chain = problem.chain
-    n_poses = max(4 * math.ceil(problem.n_parameters / problem.rows_per_pose), 24, 12 * problem.n_sessions)
-    q = rng.uniform(chain.lower_rad, chain.upper_rad, size=(n_poses, chain.n_joints))
-    design = problem.replace(
-        q_rad=q,
-        T_world_tool_measured=None,
-        p_markers_measured=None,
-        pose_labels=None,
-        wrench=None,
-        session_index=np.arange(n_poses) % problem.n_sessions if problem.session_names else None,
-    )
-    rigid = np.setdiff1d(np.arange(problem.n_parameters), problem.parameters.group_indices("compliance"))
-    return numerical_rank(r_factor(design.data_jacobian(design.zero())[:, rigid]))[0]

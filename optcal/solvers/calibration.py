@@ -17,8 +17,9 @@ from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.setup_tables import MAX_EVALUATIONS
 from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.identification.enough_poses import generic_rank, require_enough_poses
 from optcal.identification.excitation import excitation_warnings
-from optcal.identification.identifiability import analyse_identifiability, generic_rank, require_enough_poses
+from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.initialisation import initial_frames
 from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.session_rank import require_session_poses
@@ -85,6 +86,7 @@ def calibrate(
         )
     require_session_poses(problem)
     ident = analyse_identifiability(problem)
+    _something_to_estimate(setup, ident)
     require_session_poses(problem, ident)
     require_enough_poses(problem, ident, generic_rank(problem))
     estimate_noise = setup.noise_from_data if noise_from_data is None else noise_from_data
@@ -105,6 +107,18 @@ def calibrate(
     if warnings:
         result.extra["warnings"] = result.extra.get("warnings", []) + warnings
     return result
+
+
+def _something_to_estimate(setup: Setup, ident) -> None:
+    """Refuse a setup that fixes everything: there is nothing to calibrate (not a lack of poses)."""
+    if ident.n_estimated:
+        return
+    fixed = [n for n, how in zip(ident.names, ident.determined_by, strict=True) if how == "fixed"]
+    raise SetupError(
+        f"{setup.path}: nothing to estimate: the setup fixes every parameter ({len(fixed)} with a prior std of 0"
+        f"{', e.g. ' + ', '.join(fixed[:3]) if fixed else ''}) and the datum holds the rest; remove the 0 priors of "
+        "what to calibrate"
+    )
 
 
 def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:

@@ -156,7 +156,9 @@ def _linearised(problem: IdentificationProblem, x, est, loss: str, stacked: bool
         r = r_raw * w
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
         lin = _Linearised(s, Vt, U.T @ r, float(r @ r), J.T @ r, J, r_raw)
-    if s.size == 0 or s[-1] <= 1e-12 * s[0]:
+    if s.size == 0:
+        raise SolverError(f"{method}: nothing to estimate: every parameter is fixed (a prior std of 0) or held by convention")
+    if s[-1] <= 1e-12 * s[0]:
         raise SolverError(
             f"{method}: the Jacobian of the estimated parameters is singular at the solution "
             "(condition > 1e12); the poses do not determine them — add poses or priors"
