@@ -407,3 +407,108 @@ def test_a_setup_that_fixes_everything_is_told_so_not_to_add_poses(tmp_path):
         optcal.calibrate(str(tmp_path / "setup.toml"), MEAS)
     assert "nothing to estimate: the setup fixes every parameter (18 with a prior std of 0" in str(err.value)
     assert "add poses" not in str(err.value)
+
+
+# ---------------------------------------------------------------- compare: documents checked, dependence refused
+
+
+def _corrupted():
+    """(what, edit of a calibration.json document, words of the error): every key compare reads, made wrong."""
+    out = []
+    for field, values in {
+        "value": [float("nan"), float("inf"), "abc", None, True, [1.0]],
+        "std": [float("nan"), -1.0, "0.1", True, None],
+        "determined_by": ["measured", None],
+        "unit": [None, 3],
+    }.items():
+        for v in values:
+            def edit(d, field=field, v=v):
+                d["parameters"]["offset.q4"][field] = v
+            out.append((f"{field}={v!r}", edit, "parameters.offset.q4"))
+    out.append(("no value", lambda d: d["parameters"]["offset.q4"].pop("value"), "parameters.offset.q4.value"))
+    out.append(("a parameter not a table", lambda d: d["parameters"].update({"offset.q4": 6.4}), "parameters.offset.q4"))
+    for key in ("limb", "joints", "joint_types", "base_link", "tip_link", "measurer"):
+        out.append((f"no robot.{key}", lambda d, key=key: d["robot"].pop(key), f"robot has no {key}"))
+
+    def matrix(f):
+        def edit(d):
+            R = np.array(d["correlation"]["matrix"])
+            d["correlation"]["matrix"] = f(R)
+        return edit
+
+    i, j, k = 1, 2, 3  # offset.q3, q4, q5 in the correlation block
+    def npsd(R):
+        R[i, j] = R[j, i] = R[i, k] = R[k, i] = 0.99
+        R[j, k] = R[k, j] = -0.99
+        return R.tolist()
+    for what, f, words in [
+        ("rows cut", lambda R: R[:3].tolist(), "must be 16 x 16"),
+        ("a column cut", lambda R: R[:, :-1].tolist(), "must be 16 x 16"),
+        ("a NaN", lambda R: np.where(np.eye(len(R), k=1) > 0, np.nan, R).tolist(), "not finite"),
+        ("text", lambda R: [[str(v) for v in row] for row in R.tolist()], "not numbers"),
+        ("asymmetric", lambda R: (R + np.triu(np.full_like(R, 0.1), 1)).tolist(), "not symmetric"),
+        ("diagonal 2", lambda R: (R + np.eye(len(R))).tolist(), "diagonal other than 1"),
+        ("an entry 5", lambda R: np.where((np.eye(len(R), k=1) + np.eye(len(R), k=-1)) > 0, 5.0, R).tolist(), "beyond ±1"),
+        ("not positive semi-definite", npsd, "not positive semi-definite"),
+    ]:
+        out.append((f"correlation {what}", matrix(f), words))
+    out.append(("correlation names unknown", lambda d: d["correlation"]["names"].__setitem__(0, "offset.q9"), "which is no parameter"))
+    out.append(("correlation names twice", lambda d: d["correlation"]["names"].__setitem__(0, "offset.q3"), "twice"))
+    out.append(("correlation not a table", lambda d: d.update({"correlation": [1, 2]}), "correlation must hold"))
+    return out
+
+
+@pytest.fixture(scope="module")
+def two_sessions():
+    other = optcal.calibrate(SETUP, str(EXAMPLES / "measurements_plan.csv")).result.to_json()
+    return CAL.to_json(), other
+
+
+@pytest.mark.parametrize("what, edit, words", _corrupted(), ids=[w for w, _, _ in _corrupted()])
+def test_compare_refuses_a_document_it_would_misread_naming_the_key(what, edit, words, two_sessions):
+    """NaN values, impossible correlation matrices, missing keys gave verdicts or exit 3: each is a DataError
+    naming the key, on either side."""
+    import copy
+
+    from optcal.errors import DataError
+
+    for side in (0, 1):
+        docs = [copy.deepcopy(d) for d in two_sessions]
+        edit(docs[side])
+        with pytest.raises(DataError) as err:
+            optcal.compare(*docs)
+        assert words in str(err.value) and ("A" if side == 0 else "B") in str(err.value).split(":")[0], err.value
+
+
+def test_compare_refuses_calibrations_that_share_measured_poses(two_sessions, tmp_path):
+    """A file against itself, or against a calibration that contains its data, is not two independent sessions."""
+    from optcal.errors import DataError
+
+    a, b = two_sessions
+    sub = optcal.calibrate(SETUP, optcal.calibrate(SETUP, MEAS).poses.subset(np.arange(40))).result.to_json()
+    for x, y, words in [(a, a, "the same 64 measured poses"), (a, sub, "share 40 measured poses"),
+                        (sub, a, "share 40 measured poses")]:
+        with pytest.raises(DataError, match=words):
+            optcal.compare(x, y)
+    assert optcal.compare(a, b).comparison.independence == "checked"
+    old = {k: v for k, v in b.items() if k != "data"}  # an earlier optcal's file: compared, said unchecked
+    result = optcal.compare(a, old)
+    assert result.comparison.independence == "not checked" and "not checked" in result.summary()
+
+
+@pytest.mark.parametrize("job", ["validate", "compensate"])
+@pytest.mark.parametrize("what, edit, words", [c for c in _corrupted() if "robot" not in c[2]], ids=[w for w, _, x in _corrupted() if "robot" not in x])
+def test_validate_and_compensate_refuse_the_same_documents(job, what, edit, words, two_sessions):
+    """A NaN offset in calibration.json was compensated with, silently: the readers share the document check."""
+    import copy
+
+    from optcal.errors import DataError
+
+    doc = copy.deepcopy(two_sessions[0])
+    edit(doc)
+    with pytest.raises(DataError, match=None) as err:
+        if job == "validate":
+            optcal.validate(SETUP, doc, MEAS)
+        else:
+            optcal.compensate(SETUP, doc, targets=str(EXAMPLES / "targets.csv"))
+    assert words in str(err.value), err.value

@@ -154,9 +154,9 @@ def test_a_command_removes_only_its_own_earlier_files_never_another_commands(tmp
 
 def test_compare_into_a_calibration_folder_leaves_the_calibration_as_it_was(tmp_path, capsys):
     cal = tmp_path / "cal"
-    argv = ["calibrate", "--setup", str(EXAMPLES / "setup.toml"), "--data", str(EXAMPLES / "measurements.csv")]
-    assert main([*argv, "--out", str(cal)]) == 0
-    assert main([*argv, "--out", str(tmp_path / "cal2")]) == 0
+    argv = ["calibrate", "--setup", str(EXAMPLES / "setup.toml"), "--data"]
+    assert main([*argv, str(EXAMPLES / "measurements.csv"), "--out", str(cal)]) == 0
+    assert main([*argv, str(EXAMPLES / "measurements_plan.csv"), "--out", str(tmp_path / "cal2")]) == 0  # another session
     before = {p.name: p.read_bytes() for p in cal.iterdir() if p.name != MANIFEST_NAME}
     assert main(["compare", str(tmp_path / "cal2"), str(cal), "--out", str(cal)]) == 0, capsys.readouterr().err
     after = {p.name: p.read_bytes() for p in cal.iterdir() if p.name not in (MANIFEST_NAME, "compare.json")}

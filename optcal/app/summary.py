@@ -378,4 +378,6 @@ def comparison_summary(c) -> str:
         )
     differing = [p.name for p in c.differing()]
     lines.append("Parameters that differ: " + (", ".join(differing) if differing else "none"))
+    if getattr(c, "independence", "checked") != "checked":
+        lines.append("Independence of the two data sets: not checked (a file without its data's digests: recalibrate it)")
     return "\n".join(lines)

@@ -34,13 +34,14 @@ import numpy as np
 from scipy.special import erfc, gammaincc
 
 from optcal.errors import DataError
+from optcal.results.calibration_document import ROBOT_KEYS, check_calibration_document
+from optcal.results.data_fingerprint import shared_poses
 
 __all__ = ["SCHEMA", "BlockTest", "CalibrationComparison", "ParameterDifference", "compare_calibrations"]
 
 SCHEMA = "optcal.compare/1"
 ROBOT_GROUPS = ("offset", "geom")
 FRAME_GROUPS = ("base", "tool", "marker")
-_ROBOT_KEYS = ("limb", "joints", "joint_types", "base_link", "tip_link", "measurer")
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,8 @@ class CalibrationComparison:
         parameters: every parameter both name, robot's first.
         only_in_a, only_in_b: frame parameters one calibration has and the other not (sessions).
         alpha: the level of every test.
+        independence: ``"checked"`` (no measured pose in both: the files' data digests) or ``"not checked"``
+            (a file without them, written by an older optcal).
     """
 
     labels: tuple[str, str]
@@ -123,6 +126,7 @@ class CalibrationComparison:
     only_in_a: tuple[str, ...]
     only_in_b: tuple[str, ...]
     alpha: float
+    independence: str = "not checked"
 
     @property
     def same_robot_calibration(self) -> bool:
@@ -148,20 +152,27 @@ class CalibrationComparison:
             "parameters": [p.to_json() for p in self.parameters],
             "only_in_a": list(self.only_in_a),
             "only_in_b": list(self.only_in_b),
+            "independence": self.independence,
             "method": "difference B - A with std sqrt(std_A^2 + std_B^2) (independent calibrations); chi-square "
             "on the parameters the data determine in both; per parameter two-sided z test at alpha / k (Bonferroni)",
         }
 
 
-def _check(doc: dict, label: str) -> dict:
-    if not isinstance(doc, dict) or doc.get("schema") != "optcal.calibration/2":
-        raise DataError(f"{label}: not an optcal calibration (schema optcal.calibration/2); give a calibration.json")
-    robot = doc.get("robot")
-    if not isinstance(robot, dict) or not isinstance(doc.get("parameters"), dict):
+def _independence(a: dict, b: dict, labels) -> str:
+    """Refuse calibrations that share measured poses (the combined std assumes independent data); returns
+    ``"checked"`` or ``"not checked"`` (a file without its data's digests)."""
+    how, k = shared_poses(a.get("data"), b.get("data"))
+    if how == "same":
         raise DataError(
-            f"{label}: has no 'robot' block (written by an older optcal); recalibrate it to compare"
+            f"{labels[0]} and {labels[1]} are calibrations of the same {k} measured poses: not independent, so "
+            "the test cannot tell anything; compare calibrations of separate sessions (another day, a re-mount)"
         )
-    return robot
+    if how == "shared":
+        raise DataError(
+            f"{labels[0]} and {labels[1]} share {k} measured poses (one's data contain the other's): not "
+            "independent, the test's combined std does not hold; compare calibrations of separate sessions"
+        )
+    return "checked" if how == "independent" else "not checked"
 
 
 def _group(name: str) -> str:
@@ -207,13 +218,14 @@ def compare_calibrations(a: dict, b: dict, labels=("A", "B"), alpha: float = 0.0
         from optcal.errors import ArgumentError
 
         raise ArgumentError("alpha", f"must lie in (0, 1), got {alpha!r}")
-    ra, rb = _check(a, labels[0]), _check(b, labels[1])
-    for key in _ROBOT_KEYS:
+    ra, rb = check_calibration_document(a, labels[0]), check_calibration_document(b, labels[1])
+    for key in ROBOT_KEYS:
         if ra.get(key) != rb.get(key):
             raise DataError(
                 f"{labels[0]} and {labels[1]} calibrate different robots: robot.{key} is {ra.get(key)!r} "
                 f"in one and {rb.get(key)!r} in the other; compare calibrations of the same limb and measurer"
             )
+    independence = _independence(a, b, labels)
     pa, pb = a["parameters"], b["parameters"]
     own_a = {n for n in pa if _group(n) in ROBOT_GROUPS}
     own_b = {n for n in pb if _group(n) in ROBOT_GROUPS}
@@ -259,5 +271,6 @@ def compare_calibrations(a: dict, b: dict, labels=("A", "B"), alpha: float = 0.0
     only_a = tuple(n for n in pa if n not in pb)
     only_b = tuple(n for n in pb if n not in pa)
     return CalibrationComparison(
-        (str(labels[0]), str(labels[1])), ra, tests["robot"], tests["frames"], tuple(out), only_a, only_b, alpha
+        (str(labels[0]), str(labels[1])), ra, tests["robot"], tests["frames"], tuple(out), only_a, only_b, alpha,
+        independence,
     )

@@ -28,6 +28,7 @@ from optcal.files.units import mm_to_m
 from optcal.identification.parameters import ParameterRegistry, default_registry
 from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import project_so3
+from optcal.results.calibration_document import check_estimates
 
 __all__ = ["ROBOT_GROUPS", "CalibratedModel", "calibrated_model", "encoder_words", "read_calibration_json"]
 
@@ -189,8 +190,7 @@ def _check_robot(doc: dict, setup: Setup, source: str) -> dict:
                 f"{source}: calibrates another limb than the setup's ({key} {robot[key]!r}, the setup's "
                 f"{value!r}); give the calibration of {setup.path}'s robot"
             )
-    if not isinstance(doc.get("parameters"), dict):
-        raise DataError(f"{source}: has no 'parameters' table; give a calibration.json written by optcal calibrate")
+    check_estimates(doc, source)
     return robot
 
 

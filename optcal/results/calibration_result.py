@@ -17,6 +17,7 @@ from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.results.data_fingerprint import data_fingerprint
 from optcal.results.joint_compliance import compliance_section
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_check, noise_verdict
 from optcal.results.outliers import ROBUST_SCALE, OutlierReport
@@ -365,6 +366,7 @@ class CalibrationResult:
             "parameters": params,
             "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
             "pose_residuals_after": per_pose_after,
+            "data": data_fingerprint(self.problem),
             **self.extra,
         }
 
