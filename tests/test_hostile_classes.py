@@ -512,3 +512,65 @@ def test_validate_and_compensate_refuse_the_same_documents(job, what, edit, word
         else:
             optcal.compensate(SETUP, doc, targets=str(EXAMPLES / "targets.csv"))
     assert words in str(err.value), err.value
+
+
+# ---------------------------------------------------------------- the length unit, whatever the model's fit
+
+TIAGO = ROOT / "tests" / "data" / "tiago_pro"
+TIAGO_CSV = TIAGO / "calibration_samples_20260805_1246.csv"
+
+
+def _tiago_setup(tmp_path, old: str, new: str) -> Path:
+    import shutil
+
+    for name in ("tiago_pro_local.urdf",):
+        shutil.copy(TIAGO / name, tmp_path / name)
+    text = (TIAGO / "setup.toml").read_text()
+    assert old in text
+    (tmp_path / "setup.toml").write_text(text.replace(old, new))
+    return tmp_path / "setup.toml"
+
+
+@pytest.mark.parametrize(
+    "setup_edit, data, unit",
+    [
+        (('length_unit = "m"', 'length_unit = "mm"'), "tiago", "m"),  # the issue's case: NOT CONVERGED, 14 outliers
+        (('orientation = "rpy"', 'orientation = "none"\nlength_unit = "mm"'), "tiago", "m"),  # position only
+        (("[noise]", '[measurements]\nlength_unit = "m"\n\n[noise]'), "leg", "mm"),  # mm read as m
+    ],
+    ids=["tiago m as mm", "tiago position only m as mm", "leg mm as m"],
+)
+def test_a_file_in_another_length_unit_is_named_even_where_the_model_fits_badly(setup_edit, data, unit, tmp_path):
+    """Real data fit to 7 mm (unmodelled geometry), so a residual ratio cannot tell the unit; the scale of the
+    similarity fit of measured to predicted points can: a ConventionError naming the key."""
+    from optcal.errors import ConventionError
+
+    if data == "tiago":
+        setup, csv = _tiago_setup(tmp_path, *setup_edit), TIAGO_CSV
+        if "orientation" in setup_edit[0]:
+            text = setup.read_text().replace(', roll = "phix1", pitch = "phiy1", yaw = "phiz1"', "")
+            setup.write_text(text.replace('length_unit = "m"\n', "", 1))
+    else:
+        (tmp_path / "setup.toml").write_text((EXAMPLES / "setup.toml").read_text().replace(*setup_edit))
+        setup, csv = tmp_path / "setup.toml", MEAS
+    with pytest.raises(ConventionError) as err:
+        optcal.calibrate(str(setup), str(csv))
+    assert f'set [measurements] length_unit = "{unit}"' in str(err.value), err.value
+
+
+def test_the_length_check_holds_its_tongue_on_the_right_unit_and_on_another_mistake(tmp_path):
+    """No alarm where the lengths are right (the TIAGo as published, the leg), nor a length fix proposed for a
+    joint-angle mistake (the clouds then differ in shape, not in scale)."""
+    from optcal.files.convention_check import SCALE_OFF, length_unit_scale
+
+    tiago = optcal.load_setup(TIAGO / "setup.toml")
+    poses = optcal.read_poses(TIAGO_CSV, tiago.chain.joint_names, True, fmt=tiago.measurements, prismatic=tiago.chain.prismatic)
+    fit = length_unit_scale(tiago, poses)
+    assert fit is not None and 0.9 < fit.scale < 1.1 and fit.rms < 0.05 * fit.spread_q, fit
+    leg = optcal.load_setup(SETUP)
+    fit = length_unit_scale(leg, optcal.read_poses(MEAS, leg.chain.joint_names, True))
+    assert fit is not None and 0.95 < fit.scale < 1.05, fit  # the offsets (6-8 deg) bend the cloud a little
+    wrong = optcal.load_setup(_tiago_setup(tmp_path, 'angle_unit = "rad"', 'angle_unit = "deg"'))
+    poses = optcal.read_poses(TIAGO_CSV, wrong.chain.joint_names, True, fmt=wrong.measurements, prismatic=wrong.chain.prismatic)
+    fit = length_unit_scale(wrong, poses)
+    assert fit is None or 1 / SCALE_OFF <= fit.scale <= SCALE_OFF, fit

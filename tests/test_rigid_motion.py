@@ -1,5 +1,6 @@
 import numpy as np
 import pinocchio as pin
+import pytest
 
 from optcal.kinematics.rigid_motion import (
     adjoint_inverse,
@@ -69,3 +70,25 @@ def test_stacked_3x3_products_equal_matmul():
     np.testing.assert_allclose(matmul3(A, B[0, 0]), A @ B[0, 0], atol=1e-14)  # one matrix, broadcast
     for v in (rng.normal(size=3), np.array([0.0, 0.0, 0.3]), np.zeros(3)):
         np.testing.assert_allclose(rotate(A, v), A @ v, atol=1e-14)
+
+
+def test_the_similarity_fit_recovers_a_known_scale_rotation_and_translation():
+    """Umeyama's closed form on a known answer: scale, rotation and translation to rounding; a mirrored set
+    still gets a rotation (no reflection), with the misfit it leaves."""
+    from optcal.errors import ArgumentError
+    from optcal.kinematics.rigid_motion import exp_so3
+    from optcal.kinematics.similarity_fit import similarity_fit
+
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(40, 3))
+    R = exp_so3(np.array([0.3, -1.2, 0.7]))
+    Q = 1000.0 * P @ R.T + np.array([1.0, -2.0, 3.0])
+    fit = similarity_fit(P, Q)
+    np.testing.assert_allclose(fit.scale, 1000.0, rtol=1e-12)
+    np.testing.assert_allclose(fit.R, R, atol=1e-12)
+    np.testing.assert_allclose(fit.t, [1.0, -2.0, 3.0], atol=1e-9)
+    assert fit.rms < 1e-9 and abs(np.linalg.det(fit.R) - 1) < 1e-12
+    mirrored = similarity_fit(P, P * np.array([1.0, 1.0, -1.0]))
+    assert abs(np.linalg.det(mirrored.R) - 1) < 1e-12 and mirrored.rms > 0.1  # no reflection is fitted
+    with pytest.raises(ArgumentError, match="no spread"):
+        similarity_fit(np.ones((5, 3)), P[:5])

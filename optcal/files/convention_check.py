@@ -15,6 +15,16 @@ score of a reading is the rms of its noise-weighted residuals.
   comes within a factor 2 of it: :class:`~optcal.errors.ConventionError` naming
   the setup keys that give it.
 - Better but by less, or two readings alike: a warning (returned, in words).
+
+Before those scores, one test that survives a model that fits badly (real
+data, unmodelled geometry): the **scale** of the similarity fit of the
+measured points to the model's predicted tool points
+(:mod:`optcal.kinematics.similarity_fit`). A correct length unit scales the
+cloud by about 1 whatever the model's errors; a file in metres read as mm by
+1000. A scale beyond ``SCALE_OFF`` (100) that another length unit brings within
+``SCALE_OK`` (3) of 1, with the two clouds alike in shape (the fit's rms under
+``SHAPE_OK`` of their spread: only the unit differs, not the joints' reading), is
+a :class:`~optcal.errors.ConventionError` naming ``[measurements] length_unit``.
 """
 
 from __future__ import annotations
@@ -34,13 +44,17 @@ from optcal.files.units import (
     orientation_to_matrix,
 )
 
-__all__ = ["FAR_ABOVE_NOISE", "RATIO", "Reading", "check_conventions"]
+__all__ = ["FAR_ABOVE_NOISE", "RATIO", "SCALE_OFF", "SCALE_OK", "Reading", "check_conventions", "length_unit_scale"]
 
 FAR_ABOVE_NOISE = 20.0  # rms weighted residual of the declared reading that triggers the check
 RATIO = 10.0
 _EVALUATIONS = 40
 _MAX_POSES = 60
 _ANGLE_FORMATS = ("kuka_abc", "rpy", "rotvec")
+SCALE_OFF = 100.0  # a similarity scale this far from 1 is a unit mistake, not a model error
+SCALE_OK = 3.0  # a reading whose scale is within this factor of 1 is the file's unit
+SHAPE_OK = 0.25  # the similarity fit's rms over the points' spread below which the two clouds are one shape
+_MIN_SPREAD_M = 0.01  # predicted tool points closer together than this say nothing about the unit
 
 
 @dataclass(frozen=True)
@@ -135,6 +149,46 @@ def _score(setup, q, T, has_orientation: bool) -> float:
     return float(np.sqrt(np.mean(r**2))) if np.all(np.isfinite(r)) else np.inf
 
 
+def length_unit_scale(setup, poses):
+    """The similarity fit (:class:`~optcal.kinematics.similarity_fit.SimilarityFit`) of the measured points
+    onto the model's tool points (nominal tool, zero offsets), or None where it says nothing about the unit
+    (fewer than 3 poses, the predicted points within 1 cm, clouds of other shapes)."""
+    from optcal.kinematics.forward_kinematics import fk
+    from optcal.kinematics.similarity_fit import similarity_fit
+
+    if poses.T_world_tool is None or poses.n_poses < 3:
+        return None
+    tool = np.eye(4) if setup.tool.T_nominal is None else setup.tool.T_nominal
+    predicted = (fk(setup.chain, poses.q_rad) @ tool)[:, :3, 3]
+    measured = poses.T_world_tool[:, :3, 3]
+    if not (np.all(np.isfinite(predicted)) and np.all(np.isfinite(measured))):
+        return None
+    try:
+        fit = similarity_fit(measured, predicted)
+    except OptcalError:
+        return None
+    alike = fit.scale > 0 and fit.rms <= SHAPE_OK * fit.spread_q
+    return fit if fit.spread_q >= _MIN_SPREAD_M and alike else None
+
+
+def _check_length_unit(setup, poses) -> None:
+    """The similarity scale's verdict on the declared length unit (see the module docstring)."""
+    declared = setup.measurements.length_unit
+    fit = length_unit_scale(setup, poses)
+    if fit is None or 1.0 / SCALE_OFF <= fit.scale <= SCALE_OFF:
+        return
+    s = fit.scale
+    for unit, factor in LENGTH_UNITS.items():
+        other = s * LENGTH_UNITS[declared] / factor  # the scale had the file been read in ``unit``
+        if unit != declared and 1.0 / SCALE_OK <= other <= SCALE_OK:
+            raise ConventionError(
+                f"{poses.source}: its positions, read in {declared} as declared, must be scaled by {s:.3g} to match "
+                f"the model's tool positions (a similarity fit of the measured points to the predicted ones; by "
+                f"{other:.3g} read in {unit}): the file's lengths are in {unit}; set "
+                f'[measurements] length_unit = "{unit}" in the setup'
+            )
+
+
 def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
     """Score the declared reading and, if it fits far above the noise, the likely mistakes.
 
@@ -143,6 +197,7 @@ def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
     :class:`~optcal.errors.ConventionError` when another reading fits ``RATIO`` times better.
     """
     declared = setup.measurements
+    _check_length_unit(setup, poses)
     q, T = poses.q_rad, poses.T_world_tool
     if q.shape[0] > _MAX_POSES:  # a spread subset is enough to tell readings apart
         keep = np.linspace(0, q.shape[0] - 1, _MAX_POSES).round().astype(int)
