@@ -574,3 +574,52 @@ def test_the_length_check_holds_its_tongue_on_the_right_unit_and_on_another_mist
     poses = optcal.read_poses(TIAGO_CSV, wrong.chain.joint_names, True, fmt=wrong.measurements, prismatic=wrong.chain.prismatic)
     fit = length_unit_scale(wrong, poses)
     assert fit is None or 1 / SCALE_OFF <= fit.scale <= SCALE_OFF, fit
+
+
+# ---------------------------------------------------------------- extract: a recording that gives no measurement file
+
+
+@pytest.fixture(scope="module")
+def session_logs(tmp_path_factory):
+    """A five-pose session (the examples' first planned poses) as two CSV logs: leg.csv, tool.csv."""
+    from optcal.files.measurement_file import read_poses
+    from optcal.synthetic.simulation import load_truth
+    from tests.recording_session import simulate_session, write_csv_logs
+
+    setup = optcal.load_setup(SETUP)
+    plan = read_poses(EXAMPLES / "plan.csv", setup.chain.joint_names).subset(np.arange(5))
+    session = simulate_session(setup, load_truth(EXAMPLES / "truth.toml", setup), plan.q_rad, seed=1)
+    return write_csv_logs(session, tmp_path_factory.mktemp("logs"))
+
+
+@pytest.mark.parametrize(
+    "recording, tool_edit, plan, words",
+    [
+        ("min_samples = 1000000", None, None, "no measurement: all 5 plateaus were dropped (5 too few samples"),
+        ("", None, "measurements.csv", "no measurement: none of the 5 kept plateaus is within match_tolerance_deg = 2"),
+        ("", "metres", None, 'the file\'s lengths are in m; set [measurements] length_unit = "m"'),
+    ],
+    ids=["every plateau dropped", "none matches the plan", "the tracker in metres"],
+)
+def test_an_extraction_that_gives_no_usable_measurement_is_exit_2_and_writes_nothing(
+    recording, tool_edit, plan, words, session_logs, tmp_path, capsys
+):
+    """An empty measurements.csv was written with exit 0 when every plateau was dropped or none matched
+    the plan; a tracker logging metres was extracted as mm (calibrate found out later)."""
+    from optcal.app.cli import main
+
+    leg, tool = session_logs
+    if tool_edit:
+        lines = tool.read_text().splitlines()
+        rows = [";".join(c if k in (0, 4, 5, 6) else repr(float(c) / 1000) for k, c in enumerate(r.split(";"))) for r in lines[1:]]
+        tool = tmp_path / "tool.csv"
+        tool.write_text("\n".join([lines[0], *rows]) + "\n")
+    (tmp_path / "setup.toml").write_text(
+        (EXAMPLES / "setup.toml").read_text()
+        + f'\n[recording]\nlimb_joint_states = "leg.csv"\nmeasurer_pose = "tool.csv"\n{recording}\n'
+    )
+    argv = ["extract", "--setup", str(tmp_path / "setup.toml"), "--recording", str(leg), str(tool), "--out", str(tmp_path / "out")]
+    rc = main(argv + (["--plan", str(EXAMPLES / plan)] if plan else []))
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and words in err, err
+    assert not (tmp_path / "out").exists()

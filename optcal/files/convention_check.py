@@ -44,7 +44,7 @@ from optcal.files.units import (
     orientation_to_matrix,
 )
 
-__all__ = ["FAR_ABOVE_NOISE", "RATIO", "SCALE_OFF", "SCALE_OK", "Reading", "check_conventions", "length_unit_scale"]
+__all__ = ["FAR_ABOVE_NOISE", "RATIO", "SCALE_OFF", "SCALE_OK", "Reading", "check_conventions", "check_length_unit", "length_unit_scale"]
 
 FAR_ABOVE_NOISE = 20.0  # rms weighted residual of the declared reading that triggers the check
 RATIO = 10.0
@@ -171,8 +171,9 @@ def length_unit_scale(setup, poses):
     return fit if fit.spread_q >= _MIN_SPREAD_M and alike else None
 
 
-def _check_length_unit(setup, poses) -> None:
-    """The similarity scale's verdict on the declared length unit (see the module docstring)."""
+def check_length_unit(setup, poses) -> None:
+    """The similarity scale's verdict on the declared length unit (see the module docstring): a
+    :class:`~optcal.errors.ConventionError` naming ``[measurements] length_unit``, or nothing."""
     declared = setup.measurements.length_unit
     fit = length_unit_scale(setup, poses)
     if fit is None or 1.0 / SCALE_OFF <= fit.scale <= SCALE_OFF:
@@ -197,7 +198,7 @@ def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
     :class:`~optcal.errors.ConventionError` when another reading fits ``RATIO`` times better.
     """
     declared = setup.measurements
-    _check_length_unit(setup, poses)
+    check_length_unit(setup, poses)
     q, T = poses.q_rad, poses.T_world_tool
     if q.shape[0] > _MAX_POSES:  # a spread subset is enough to tell readings apart
         keep = np.linspace(0, q.shape[0] - 1, _MAX_POSES).round().astype(int)

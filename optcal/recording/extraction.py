@@ -17,10 +17,12 @@
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
 
 import numpy as np
 
 from optcal.errors import DataError, OptcalError
+from optcal.files.convention_check import check_length_unit
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup, with_geometry
 from optcal.kinematics.forward_kinematics import fk
@@ -102,7 +104,7 @@ def _no_plateau(limb: Stillness, measurer: Stillness, pose: MeasuredPose, offset
         )
     return DataError(
         f"no plateau found: the limb and the measurer are never still together for min_dwell_s = "
-        f"{settings.min_dwell_s:g} s at clock offset {offset_s:.3f} s (limb still {limb.intervals.shape[0]} times; "
+        f"{settings.min_dwell_s:g} s at clock offset {offset_s:.10g} s (limb still {limb.intervals.shape[0]} times; "
         f"the measurer's stillest window, at t = {measurer.stillest_time_s:.2f} s, {what} peak to peak, against "
         f"{limits}); raise those [recording] thresholds, or set clock_offset_s"
     )
@@ -322,6 +324,11 @@ def extract_measurements(
             offset = refined.offset_s
             still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
+    match = _plan_match(setup, settings, plan, plateaus, wrench)
+    _require_measurements(plateaus, match, settings)
+    kept = [p for p in plateaus if p.kept]  # the recording's lengths in another unit: said before the file is
+    check_length_unit(setup, PoseSet(setup.chain.joint_names, np.array([p.q_rad for p in kept]),
+                                     np.array([p.T_world_tool for p in kept]), True, source=", ".join(map(str, recordings))))
     reports = tuple(StreamReport.of(s, c) for s, c in zip(raw, (limb, measurer, wrench), strict=True) if s is not None)
     return Extraction(
         setup,
@@ -333,10 +340,29 @@ def extract_measurements(
         clock,
         tuple(plateaus),
         plan,
-        _plan_match(setup, settings, plan, plateaus, wrench),
+        match,
         tuple(warnings),
         speed_trace(limb, measurer, pose, offset),
     )
+
+
+def _require_measurements(plateaus, match, settings: RecordingSettings) -> None:
+    """Refuse an extraction that would write no measurement: every plateau dropped, or none matching the plan."""
+    kept = [p for p in plateaus if p.kept]
+    if not kept:
+        reasons = Counter(p.dropped.split(":")[0] for p in plateaus)
+        first = next(p.dropped for p in plateaus)
+        raise DataError(
+            f"no measurement: all {len(plateaus)} plateaus were dropped ({', '.join(f'{n} {r}' for r, n in reasons.items())}; "
+            f"the first: {first}); loosen the [recording] key it names, or record longer dwells"
+        )
+    if match is not None and not np.any(match.row >= 0):
+        nearest = float(np.degrees(np.min(match.distance_rad)))
+        raise DataError(
+            f"no measurement: none of the {len(kept)} kept plateaus is within match_tolerance_deg = "
+            f"{np.degrees(settings.match_tolerance_rad):g} of a planned pose (the nearest {nearest:.3g} deg away): "
+            "give the plan this session ran (--plan), raise [recording] match_tolerance_deg, or run without --plan"
+        )
 
 
 def speed_trace(limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, offset_s: float) -> SpeedTrace:
