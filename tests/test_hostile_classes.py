@@ -623,3 +623,62 @@ def test_an_extraction_that_gives_no_usable_measurement_is_exit_2_and_writes_not
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and words in err, err
     assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------- a plan folder's files as a hand or another tool left them
+
+REHEARSAL = ROOT / "tests" / "data" / "rehearsal_session"
+_POINT = "  - positions: [0.48869219055841223, -0.4014257279586958, -1.53588974175501, 0.930225897245012, -0.7504915783575618, 0.4014257279586958]\n"
+
+
+@pytest.mark.parametrize(
+    "file, edit, words",
+    [
+        ("leg_trajectory.yaml", lambda t: t.replace("{sec: 0, nanosec: 0}", "{sec: zero, nanosec: 0}", 1), "time_from_start needs whole numbers"),
+        ("leg_trajectory.yaml", lambda t: t.replace(_POINT, _POINT.replace("0.930225897245012", ".nan"), 1), "has positions nan for joint q4"),
+        ("leg_trajectory.yaml", lambda t: t.replace("velocities: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "velocities: [0.0, .inf, 0.0, 0.0, 0.0, 0.0]", 1), "has velocities inf for joint q2"),
+        ("leg_trajectory.yaml", lambda t: t.replace("  - q2\n", "  - q1\n", 1), "joint_names names q1 twice"),
+        ("plan.json", lambda t: "[1, 2]", "not a plan.json"),
+        ("plan.json", lambda t: '{"session": {"transitions": [{"min_clearance_mm": "far"}]}}', "min_clearance_mm a number or null"),
+        ("plan.json", lambda t: '{"session": {"measurer_branch": "left"}}', "measurer_branch must be a whole number or null"),
+    ],
+)
+def test_the_files_of_a_plan_folder_read_by_rehearse_and_compensate_are_checked_naming_the_point(file, edit, words, tmp_path):
+    """A time 'zero', a NaN position, a joint named twice in leg_trajectory.yaml or plan.json of the wrong
+    shape crashed rehearse and compensate (exit 3): each is a DataError naming the file and the point."""
+    import shutil
+
+    from optcal.errors import DataError
+    from optcal.planners.rehearsal.planned_session import read_planned_session
+
+    shutil.copytree(REHEARSAL, tmp_path / "plan")
+    path = tmp_path / "plan" / file
+    path.write_text(edit(path.read_text() if path.exists() else ""))
+    setup = optcal.load_setup(REHEARSAL / "setup.toml")
+    with pytest.raises(DataError) as err:
+        read_planned_session(tmp_path / "plan", setup)
+    assert words in str(err.value) and file in str(err.value), err.value
+    if file == "leg_trajectory.yaml":
+        with pytest.raises(DataError, match=words.replace("(", r"\(")):
+            optcal.compensate(setup, CAL, trajectory=path)
+
+
+def test_a_rehearsal_whose_simulation_goes_unstable_is_an_error_not_results(tmp_path, capsys):
+    """An elbow stiffness far too stiff for the engine's step: MuJoCo warned on stderr, reset and went on, and
+    the rehearsal reported from the reset state (or crashed in a singular solve)."""
+    from optcal.app.cli import main
+
+    argv = ["rehearse", "--setup", str(REHEARSAL / "setup.toml"), "--plan", str(REHEARSAL), "--out", str(tmp_path / "o")]
+    assert main([*argv, "--no-recording", "--elbow-stiffness", "200000"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the rehearsal's simulation went unstable by t = " in err and "lower --elbow-stiffness" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_validate_on_the_calibrations_own_poses_says_they_are_fit_residuals(two_sessions):
+    """Not an error (the before on the same poses is a use), but never figures passed off as predictions."""
+    own = optcal.validate(SETUP, two_sessions[0], MEAS)
+    assert own.shared_poses == 64 and "64 of these 64 poses are the calibration's own" in own.summary()
+    assert own.to_json()["shared_poses"] == 64
+    other = optcal.validate(SETUP, two_sessions[0], str(EXAMPLES / "measurements_plan.csv"))
+    assert other.shared_poses == 0 and "WARNING: " not in other.summary().split("\n")[1]

@@ -30,7 +30,6 @@ from optcal.app.jobs import as_setup
 from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
-from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_file import PoseSet, read_poses, write_pose_list_text
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg
@@ -185,18 +184,11 @@ def _solve(setup, model, poses, session) -> tuple[CompensationResult, str]:
 
 
 def _trajectory(setup: Setup, model: CalibratedModel, path, session):
-    from optcal.planners.session.controller_interpolation import JointTrajectory, parse_joint_trajectory_yaml
+    from optcal.planners.plan.trajectory_file import read_joint_trajectory
+    from optcal.planners.session.controller_interpolation import JointTrajectory
 
-    text = read_input_text(input_path(path, "trajectory", "a joint trajectory YAML (leg_trajectory.yaml)"), "trajectory file", DataError)
-    try:
-        traj = parse_joint_trajectory_yaml(text)
-    except DataError as err:
-        raise DataError(f"{path}: {err}") from None
     names = setup.chain.joint_names
-    missing = [n for n in names if n not in traj.joint_names]
-    if missing:
-        raise DataError(f"{path}: the trajectory has no joint {missing[0]}; its joints: {', '.join(traj.joint_names)}")
-    cols = [traj.joint_names.index(n) for n in names]
+    traj, cols = read_joint_trajectory(path, names)
     labels = tuple(f"point {k + 1} (t = {t:.9g} s)" for k, t in enumerate(traj.t_s))
     q_c = traj.positions[:, cols]
     result, _ = _solve(setup, model, PoseSet(names, q_c, labels=labels, source=str(path)), session)

@@ -23,6 +23,7 @@ from optcal.files.atomic_write import json_text
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
+from optcal.results.data_fingerprint import pose_digests
 from optcal.results.validation import ValidationResult, validate_model
 
 __all__ = ["Validation", "validate", "validation_table"]
@@ -75,9 +76,19 @@ class Validation:
     def inputs(self) -> tuple[str, ...]:
         return tuple(p for p in (self.setup.path, self.poses.source, self.model.source) if p != "<memory>")
 
+    @property
+    def shared_poses(self) -> int | None:
+        """How many validation poses the calibration fitted (0: independent; None: the file keeps no digests)."""
+        fitted = (self.model.data or {}).get("pose_digests")
+        if not isinstance(fitted, list):
+            return None
+        p = self.poses
+        return len(set(pose_digests(p.q_rad, p.T_world_tool, p.p_markers_m)) & set(map(str, fitted)))
+
     def to_json(self) -> dict:
-        """``validation.json`` (schema ``optcal.validation/1``)."""
-        return self.result.to_json()
+        """``validation.json`` (schema ``optcal.validation/1``), with ``shared_poses``: the validation poses the
+        calibration fitted (null: not known)."""
+        return {**self.result.to_json(), "shared_poses": self.shared_poses}
 
     def files(self) -> dict:
         """File name -> text: ``validation.json``."""
@@ -99,6 +110,11 @@ class Validation:
     def summary(self) -> str:
         r = self.result
         lines = [f"validation on {len(r.labels)} poses of {r.source} (calibration {r.calibration}):"]
+        if self.shared_poses:
+            lines.append(
+                f"  WARNING: {self.shared_poses} of these {len(r.labels)} poses are the calibration's own (its data): "
+                "on them the figures are fit residuals, not predictions; validate on poses it has not seen"
+            )
         lines += ["  " + line for line in validation_table(r)]
         for name in ("calibrated_reregistered", "nominal_reregistered"):
             case = r.case(name)

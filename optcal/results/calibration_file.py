@@ -52,6 +52,7 @@ class CalibratedModel:
         source: the file (or ``"<memory>"``).
         robot: the file's ``robot`` block.
         encoder_side: ``"link"`` or ``"motor"`` as the calibration recorded it (``"link"`` if absent).
+        data: the file's ``data`` block (which poses it fitted: :mod:`optcal.results.data_fingerprint`), or None.
     """
 
     parameters: ParameterRegistry
@@ -64,6 +65,7 @@ class CalibratedModel:
     source: str = "<memory>"
     robot: dict = field(default_factory=dict)
     encoder_side: str = "link"
+    data: dict | None = None
 
     @property
     def robot_mask(self) -> np.ndarray:
@@ -282,4 +284,5 @@ def calibrated_model(setup: Setup, calibration) -> CalibratedModel:
         source,
         robot,
         str(doc.get("encoders", {}).get("side", "link")) if isinstance(doc.get("encoders"), dict) else "link",
+        doc.get("data") if isinstance(doc.get("data"), dict) else None,
     )

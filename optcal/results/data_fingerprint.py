@@ -15,16 +15,18 @@ import hashlib
 
 import numpy as np
 
-__all__ = ["MAX_POSE_DIGESTS", "data_fingerprint", "shared_poses"]
+__all__ = ["MAX_POSE_DIGESTS", "data_fingerprint", "pose_digests", "shared_poses"]
 
 MAX_POSE_DIGESTS = 10_000  # 17 bytes of JSON each
 
 
-def _pose_digests(problem) -> list[str]:
-    parts = [np.ascontiguousarray(problem.q_rad, dtype=float).reshape(problem.n_poses, -1)]
-    for measured in (problem.T_world_tool_measured, problem.p_markers_measured):
+def pose_digests(q_rad, T_world_tool=None, p_markers_m=None) -> list[str]:
+    """One digest per pose (N,) of its joints (N, n) [SI] and measurement (N, 4, 4) or markers (N, M, 3)."""
+    q = np.asarray(q_rad, dtype=float)
+    parts = [q.reshape(q.shape[0], -1)]
+    for measured in (T_world_tool, p_markers_m):
         if measured is not None:
-            parts.append(np.nan_to_num(np.asarray(measured, dtype=float).reshape(problem.n_poses, -1), nan=np.inf))
+            parts.append(np.nan_to_num(np.asarray(measured, dtype=float).reshape(q.shape[0], -1), nan=np.inf))
     rows = np.ascontiguousarray(np.hstack(parts))
     return [hashlib.blake2b(row.tobytes(), digest_size=8).hexdigest() for row in rows]
 
@@ -32,7 +34,7 @@ def _pose_digests(problem) -> list[str]:
 def data_fingerprint(problem) -> dict:
     """The ``data`` block of ``calibration.json``: ``n_poses``, the set's ``digest`` and the ``pose_digests``
     (None above :data:`MAX_POSE_DIGESTS` poses)."""
-    digests = _pose_digests(problem)
+    digests = pose_digests(problem.q_rad, problem.T_world_tool_measured, problem.p_markers_measured)
     whole = hashlib.sha256("\n".join(sorted(digests)).encode()).hexdigest()
     return {
         "n_poses": len(digests),

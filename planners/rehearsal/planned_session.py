@@ -31,7 +31,8 @@ from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import Setup
 from optcal.files.units import deg_to_rad
-from optcal.planners.session.controller_interpolation import JointTrajectory, parse_joint_trajectory_yaml
+from optcal.planners.plan.trajectory_file import read_joint_trajectory
+from optcal.planners.session.controller_interpolation import JointTrajectory
 
 __all__ = ["PlannedSession", "Segment", "read_planned_session"]
 
@@ -131,8 +132,8 @@ def _waypoints(path: Path, setup: Setup):
 
 
 def _trajectory(path: Path, setup: Setup) -> JointTrajectory:
-    traj = parse_joint_trajectory_yaml(read_input_text(path, "trajectory file", DataError))
     names = setup.chain.joint_names
+    traj, _ = read_joint_trajectory(path, (), "plan")  # the joints are checked as a set below
     if sorted(traj.joint_names) != sorted(names):
         raise DataError(
             f"{path}: joint_names {', '.join(traj.joint_names)} are not the setup's limb joints {', '.join(names)}"
@@ -197,7 +198,20 @@ def _plan_json(path: Path) -> dict:
         doc = json.loads(read_input_text(path, "plan file", DataError))
     except json.JSONDecodeError as err:
         raise DataError(f"{path}: not valid JSON ({err})") from None
-    return doc.get("session") or {} if isinstance(doc, dict) else {}
+    if not isinstance(doc, dict):
+        raise DataError(f"{path}: not a plan.json (a table with 'session'); give the file optcal plan wrote")
+    session = doc.get("session") or {}
+    if not isinstance(session, dict):
+        raise DataError(f"{path}: 'session' must be a table (optcal plan's), got {type(session).__name__}")
+    moves = session.get("transitions") or []
+    ok = isinstance(moves, list) and all(isinstance(m, dict) for m in moves)
+    clear = [m.get("min_clearance_mm") for m in moves] if ok else []
+    if not ok or not all(c is None or (isinstance(c, int | float) and not isinstance(c, bool)) for c in clear):
+        raise DataError(f"{path}: session.transitions must be a list of tables with min_clearance_mm a number or null")
+    branch = session.get("measurer_branch")
+    if branch is not None and (isinstance(branch, bool) or not isinstance(branch, int)):
+        raise DataError(f"{path}: session.measurer_branch must be a whole number or null, got {branch!r}")
+    return session
 
 
 def read_planned_session(folder, setup: Setup) -> PlannedSession:

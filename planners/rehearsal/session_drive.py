@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optcal.errors import SetupError
+from optcal.errors import SetupError, SolverError
 from optcal.files.units import m_to_mm, quaternion_to_matrix, rad_to_deg
 from optcal.planners.rehearsal.physics_model import PhysicsModel
 from optcal.planners.rehearsal.planned_session import PlannedSession
@@ -132,7 +132,8 @@ def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, seg, settin
     if settings.elbow_held:
         error = a_plan - data.qpos[pm.measurer_qpos]
         # the part of the error that moves no tool frame: (I - J^T (J J^T)^-1 J) error
-        tau += settings.elbow_stiffness_Nm_rad * (error - J.T @ np.linalg.solve(J @ J.T, J @ error))
+        # (least squares: at a singular configuration J J^T has no inverse, the projection still holds)
+        tau += settings.elbow_stiffness_Nm_rad * (error - J.T @ np.linalg.lstsq(J @ J.T, J @ error, rcond=None)[0])
     if loaded:
         wrench = np.asarray(seg.wrench, float)
         w = wrench
@@ -148,8 +149,38 @@ def drive_session(
 ) -> Iterator[DriveBlock]:
     """Drive the session (module docstring); yields :class:`DriveBlock` in time order.
 
-    ``offsets_rad`` (n,): the limb's true joint offsets (t = q + dq), zero by default.
+    ``offsets_rad`` (n,): the limb's true joint offsets (t = q + dq), zero by default. A simulation that
+    goes unstable (MuJoCo's bad-state warnings: it would reset and go on) is a :class:`SolverError`.
     """
+    import mujoco
+
+    quiet = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)  # counted in data.warning, said once by the error
+    try:
+        yield from _drive(pm, session, settings, offsets_rad)
+    finally:
+        mujoco.set_mju_user_warning(quiet)
+
+
+_UNSTABLE = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
+
+
+def _unstable(data, t_s: float, settings: RehearsalSettings) -> SolverError | None:
+    import mujoco
+
+    bad = [w[7:].lower() for w in _UNSTABLE if data.warning[int(getattr(mujoco.mjtWarning, w))].number > 0]
+    if not np.all(np.isfinite(data.qpos)) or not np.all(np.isfinite(data.qvel)):
+        bad.append("a state not finite")
+    if not bad:
+        return None
+    return SolverError(
+        f"the rehearsal's simulation went unstable by t = {t_s:.3f} s (MuJoCo: {', '.join(bad)}): "
+        f"a stiffness too high for the engine's {settings.timestep_s:g} s step and {settings.control_period_s:g} s "
+        f"control period (elbow {settings.elbow_stiffness_Nm_rad:g} N·m/rad); lower --elbow-stiffness"
+    )
+
+
+def _drive(pm: PhysicsModel, session: PlannedSession, settings: RehearsalSettings, offsets_rad) -> Iterator[DriveBlock]:
     import mujoco
 
     model, traj = pm.model, session.trajectory
@@ -178,6 +209,9 @@ def drive_session(
         wrench = np.zeros((b1 - b0, 6))
         for i in range(b1 - b0):
             if i % period == 0:  # the measurer's controller: its torques for the next period
+                failed = _unstable(data, (b0 + i) * dt, settings)
+                if failed is not None:
+                    raise failed
                 j = i // period
                 seg = session.segments[k[j]] if within[j] else None
                 tau, w = _segment_torque(pm, data, session, seg, settings, None if a_plan is None else a_plan[j])
@@ -187,6 +221,9 @@ def drive_session(
             mujoco.mj_step(model, data)
             qpos[i], qvel[i], sensordata[i] = data.qpos, data.qvel, data.sensordata
         t_end = (np.arange(b0, b1) + 1) * dt
+        failed = _unstable(data, float(t_end[-1]), settings)
+        if failed is not None:
+            raise failed
         yield DriveBlock(
             t_s=t_end,
             q_limb_rad=qpos[:, pm.limb_qpos],
