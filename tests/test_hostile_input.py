@@ -172,6 +172,139 @@ CASES = {
 }
 
 
+# ---------------------------------------------------------------- third round (issue 29): the cases of each class
+
+ROOT = EXAMPLES.parent
+_CALIBRATION: dict = {}
+
+
+def _calibration(tmp: Path, edit=None, name: str = "cal.json") -> str:
+    """A calibration.json of the examples' measurements (computed once), edited, written into ``tmp``."""
+    import copy
+    import json
+
+    import optcal
+
+    if not _CALIBRATION:
+        _CALIBRATION["doc"] = optcal.calibrate(str(EXAMPLES / "setup.toml"), str(EXAMPLES / "measurements.csv")).to_json()
+    doc = copy.deepcopy(_CALIBRATION["doc"])
+    if edit:
+        edit(doc)
+    (tmp / name).write_text(json.dumps(doc))
+    return str(tmp / name)
+
+
+def _quaternions(tmp: Path) -> list[str]:
+    rows = [MEAS[0].replace(",a,b,c", ",qw,qx,qy,qz")]
+    rows += [",".join(r.split(",")[:10] + (["0", "0", "0", "0"] if k == 3 else ["1", "0", "0", "0"])) for k, r in enumerate(MEAS[1:])]
+    return _calibrate(_append(tmp, '[measurements]\norientation = "quaternion"\n'), _data(tmp, rows))
+
+
+def _prismatic(tmp: Path, joints: str) -> str:
+    p = tmp / "setup.toml"
+    urdf = ROOT / "tests" / "data" / "prismatic_arm.urdf"
+    p.write_text(f'robot = {{ urdf = "{urdf}", base_link = "base_link", tip_link = "tip" }}\n[joints]\n{joints}\n')
+    return str(p)
+
+
+def _nan_trajectory(tmp: Path) -> str:
+    text = (ROOT / "tests" / "data" / "rehearsal_session" / "leg_trajectory.yaml").read_text()
+    (tmp / "traj.yaml").write_text(text.replace("[0.48869219055841223,", "[.nan,", 1))
+    return str(tmp / "traj.yaml")
+
+
+def _nan_value(doc):
+    doc["parameters"]["offset.q4"]["value"] = float("nan")
+
+
+def _impossible_correlation(doc):
+    doc["correlation"]["matrix"][1][2] = doc["correlation"]["matrix"][2][1] = 1.5
+
+
+def _all_fixed() -> str:
+    text = SETUP.replace("# prior_std_xyz_mm = [0.05, 0.05, 0.05]", "prior_std_xyz_mm = [0, 0, 0]")
+    text = text.replace("# prior_std_rot_deg = [0.005, 0.005, 0.005]", "prior_std_rot_deg = [0, 0, 0]")
+    text = text.replace("rpy_rad = [0.0, 3.14159, 0.0]", "rpy_rad = [0.0, 3.14159, 0.0]\nprior_std_xyz_mm = [0, 0, 0]\nprior_std_rot_deg = [0, 0, 0]")
+    return text + "\n[offsets]\nprior_std_deg = { q1 = 0, q2 = 0, q3 = 0, q4 = 0, q5 = 0, q6 = 0 }\n"
+
+
+def _written(tmp: Path, name: str, text: str) -> str:
+    (tmp / name).write_text(text)
+    return str(tmp / name)
+
+
+CASES.update({
+    "a quaternion of zeros": (_quaternions, ":5: columns qw, qx, qy, qz hold [0, 0, 0, 0], of norm 0: not a unit quaternion"),
+    "--max-evaluations above 2^31": (
+        lambda t: [*_calibrate(str(EXAMPLES / "setup.toml")), "--max-evaluations", str(2**32)],
+        "--max-evaluations must be a whole number in [1, 1000000]",
+    ),
+    "--monte-carlo of a billion": (
+        lambda t: ["score", "--setup", str(EXAMPLES / "setup.toml"), "--data", str(EXAMPLES / "plan.csv"), "--monte-carlo", "1000000000"],
+        "--monte-carlo must be at most 10000",
+    ),
+    "two quantities from one column": (
+        lambda t: _calibrate(_append(t, '[measurements]\ncolumns = { x = "x", y = "x" }\n')),
+        "[measurements] columns reads the file's column 'x' as both x and y",
+    ),
+    "rpy columns under kuka_abc": (
+        lambda t: _calibrate(_append(t, '[measurements]\ncolumns = { roll = "a", pitch = "b", yaw = "c" }\n')),
+        "maps 'roll', an orientation column of 'rpy', but orientation = 'kuka_abc'",
+    ),
+    "limits_deg on a prismatic joint": (
+        lambda t: _calibrate(_prismatic(t, "limits_deg = { torso_lift = [0, 300] }")),
+        "limits_deg.torso_lift: torso_lift is prismatic; give it in limits_mm",
+    ),
+    "degenerate poses": (
+        lambda t: _calibrate(str(EXAMPLES / "setup.toml"), _data(t, MEAS[:6])),
+        "degenerate poses: 5 poses determine 13 of the 16 parameter directions",
+    ),
+    "a setup that fixes everything": (
+        lambda t: _calibrate(_written(t, "setup.toml", _all_fixed())),
+        "nothing to estimate: the setup fixes every parameter",
+    ),
+    "the TIAGo file declared in mm": (
+        lambda t: [
+            "calibrate", "--setup", _written(t, "setup.toml", (ROOT / "tests/data/tiago_pro/setup.toml").read_text()
+                                             .replace('length_unit = "m"', 'length_unit = "mm"').replace(
+                                                 '"tiago_pro_local.urdf"', f'"{ROOT}/tests/data/tiago_pro/tiago_pro_local.urdf"')),
+            "--data", str(ROOT / "tests/data/tiago_pro/calibration_samples_20260805_1246.csv"),
+        ],
+        'the file\'s lengths are in m; set [measurements] length_unit = "m"',
+    ),
+    "compare a NaN value": (
+        lambda t: ["compare", _calibration(t), _calibration(t, _nan_value, "b.json")],
+        "parameters.offset.q4.value is nan, not a finite number",
+    ),
+    "compare an impossible correlation": (
+        lambda t: ["compare", _calibration(t), _calibration(t, _impossible_correlation, "b.json")],
+        "correlation.matrix has entries beyond ±1",
+    ),
+    "compare a calibration with itself": (
+        lambda t: ["compare", _calibration(t), _calibration(t, None, "b.json")],
+        "are calibrations of the same 64 measured poses: not independent",
+    ),
+    "--cycles without --iso9283": (
+        lambda t: ["plan", "--setup", str(EXAMPLES / "setup.toml"), "--poses", "5", "--cycles", "3"],
+        "--cycles does not apply without --iso9283",
+    ),
+    "--poses with --iso9283": (
+        lambda t: ["plan", "--setup", str(EXAMPLES / "setup.toml"), "--iso9283", "--poses", "5"],
+        "--poses does not apply with --iso9283",
+    ),
+    "a trajectory with a NaN": (
+        lambda t: ["compensate", "--setup", str(EXAMPLES / "setup.toml"), "--calibration", _calibration(t),
+                   "--trajectory", _nan_trajectory(t)],
+        "point 1 of the joint trajectory has positions nan for joint q1",
+    ),
+    "an elbow stiffness the engine cannot take": (
+        lambda t: ["rehearse", "--setup", str(ROOT / "tests/data/rehearsal_session/setup.toml"), "--plan",
+                   str(ROOT / "tests/data/rehearsal_session"), "--no-recording", "--elbow-stiffness", "200000"],
+        "the rehearsal's simulation went unstable",
+    ),
+})
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_hostile_input_is_one_line_exit_2_and_writes_nothing(case, tmp_path, capsys):
     make, expected = CASES[case]
@@ -212,10 +345,10 @@ def test_duplicates_are_accepted_when_asked_and_score_diagnoses_data_too_few_to_
     data = _data(tmp_path, [*MEAS, MEAS[5]])
     rc = main([*_calibrate(str(EXAMPLES / "setup.toml"), data), "--out", str(tmp_path / "c"), "--allow-duplicates"])
     assert rc == 0
-    few = _data(tmp_path, MEAS[:4])  # three measured poses: too few to calibrate, not too few to score
+    few = _data(tmp_path, MEAS[:4])  # three measured corners: degenerate to calibrate, not to score
     rc = main(["score", "--setup", str(EXAMPLES / "setup.toml"), "--data", few, "--out", str(tmp_path / "s")])
     out = capsys.readouterr().out
-    assert rc == 0 and "not calibrated (too few poses" in out and "Not identifiable from these poses" in out
+    assert rc == 0 and "not calibrated (degenerate poses: 3 poses" in out and "Not identifiable from these poses" in out
 
 
 def test_joints_named_like_measurement_columns_are_refused_with_the_fix():

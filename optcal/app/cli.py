@@ -160,9 +160,26 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _plan_mode_flags(args) -> None:
+    """Refuse flags the chosen mode of ``plan`` would ignore (--check, --iso9283 or planning poses)."""
+    given = {
+        "--poses": args.poses is not None, "--keep": args.keep is not None, "--sweep": args.sweep is not None,
+        "--test-poses": args.test_poses is not None, "--criterion": args.criterion != "D", "--no-session": args.no_session,
+        "--cycles": args.cycles is not None, "--check": args.check is not None, "--iso9283": args.iso9283,
+    }
+    mode = "--check" if args.check else "--iso9283" if args.iso9283 else None
+    takes = {"--check": set(), "--iso9283": {"--cycles"}, None: set(given) - {"--cycles", "--check", "--iso9283"}}[mode]
+    ignored = [flag for flag, on in given.items() if on and flag != mode and flag not in takes]
+    if ignored:
+        what = f"with {mode}" if mode else "without --iso9283"
+        raise ArgumentError(ignored[0], f"does not apply {what} (it would be ignored); drop it")
+
+
 def _cmd_plan(args) -> int:
     from optcal.app.jobs import check_session, plan
     from optcal.app.output_set import write_output_set
+
+    _plan_mode_flags(args)
 
     if args.check:
         checked = check_session(args.setup, args.check)
@@ -203,7 +220,7 @@ def _plan_iso9283(args) -> int:
 
     if args.out is None:
         raise ArgumentError("--iso9283", "needs --out DIR (the folder of the plan and its session)")
-    job = plan_iso9283(args.setup, cycles=args.cycles, seed=args.seed)
+    job = plan_iso9283(args.setup, cycles=30 if args.cycles is None else args.cycles, seed=args.seed)
     write_output_set(args.out, job.files(), job.inputs)
     print(job.summary())
     _print_written(args.out, list(job.files()))
@@ -561,7 +578,7 @@ def _parser() -> argparse.ArgumentParser:
         help="plan the ISO 9283 pose test instead: the largest cube in the shared workspace, P1-P5 on a diagonal "
         "plane at one orientation, --cycles cycles chained as a session (no --poses)",
     )
-    p.add_argument("--cycles", type=_count(2), default=30, help="cycles of the ISO 9283 test (default 30, the standard's)")
+    p.add_argument("--cycles", type=_count(2), default=None, help="cycles of the ISO 9283 test (default 30, the standard's)")
     p.add_argument("--report", action="store_true", help="also write report.html and figures/")
     p.add_argument(
         "--backend",

@@ -48,7 +48,7 @@ from optcal.planners.scoring.score_result import (
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.monte_carlo import monte_carlo
 
-__all__ = ["DatasetScore", "score_dataset"]
+__all__ = ["MAX_MONTE_CARLO", "DatasetScore", "score_dataset"]
 
 def _weakest(info: DesignInformation) -> tuple[WeakDirection, ...]:
     """The three smallest singular directions of the column-scaled J."""
@@ -89,10 +89,18 @@ def _leverage(info: DesignInformation, labels) -> tuple[PoseLeverage, ...]:
     return tuple(sorted(rows, key=lambda e: -np.inf if e.log_det_drop is None else -e.log_det_drop))
 
 
+MAX_MONTE_CARLO = 10_000  # simulated sessions: each is one fit (10 000 take minutes; more say nothing new)
+
+
 def _check_score_arguments(add, pool_size, monte_carlo_runs) -> None:
     for name, v in (("add", add), ("monte_carlo_runs", monte_carlo_runs)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ArgumentError(name, f"must be a whole number >= 0, got {v!r}")
+    if monte_carlo_runs > MAX_MONTE_CARLO:
+        raise ArgumentError(
+            "monte_carlo_runs", f"must be at most {MAX_MONTE_CARLO} (each is a fit; the std of a std over n runs is "
+            f"1/sqrt(2n): 0.7 % at the cap), got {monte_carlo_runs!r}"
+        )
     if isinstance(pool_size, bool) or not isinstance(pool_size, int | np.integer) or pool_size < 1:
         raise ArgumentError("pool_size", f"must be a whole number >= 1, got {pool_size!r}")
 
