@@ -70,23 +70,27 @@ def test_a_job_given_the_wrong_type_for_a_file_raises_argumenterror_naming_it(jo
 # ---------------------------------------------------------------- output into a pipe its reader closed
 
 
-@pytest.mark.parametrize(
-    "argv",
-    [["models"], ["calibrate", "--help"], ["calibrate", "--setup", SETUP, "--data", MEAS, "--out", "{out}"]],
-    ids=["models", "help", "calibrate"],
-)
-def test_output_into_a_closed_pipe_is_dropped_quietly_with_the_commands_own_exit_code(argv, tmp_path):
-    """``optcal ... | head -1``: the reader gone, the command still ends with its own code, no traceback, its
-    files written."""
-    argv = [a.replace("{out}", str(tmp_path / "out")) for a in argv]
-    run = subprocess.Popen(
-        [sys.executable, "-m", "optcal", *argv], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE
-    )
-    run.stdout.close()  # the reader leaves before the first line
-    err = run.stderr.read().decode()
-    assert run.wait(timeout=120) == 0 and err == "", err
-    if "--out" in argv:
-        assert (tmp_path / "out" / "calibration.json").exists()
+_CLOSED_PIPE = """
+import os, sys
+from optcal.app.cli import main
+argv = sys.argv[1:]
+for cmd in (["models"], ["calibrate", "--help"], argv):
+    r, w = os.pipe()
+    os.close(r)  # the reader leaves before the first line
+    os.dup2(w, 1)
+    os.close(w)
+    rc = main(cmd)
+    print(f"rc {cmd[0]} {rc}", file=sys.stderr)
+"""
+
+
+def test_output_into_a_closed_pipe_is_dropped_quietly_with_the_commands_own_exit_code(tmp_path):
+    """``optcal ... | head -1``: the reader gone, each command still ends with its own code, no traceback,
+    its files written (models, --help and calibrate in one interpreter)."""
+    argv = ["calibrate", "--setup", SETUP, "--data", MEAS, "--out", str(tmp_path / "out")]
+    run = subprocess.run([sys.executable, "-c", _CLOSED_PIPE, *argv], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0 and run.stderr.splitlines() == ["rc models 0", "rc calibrate 0", "rc calibrate 0"], run.stderr
+    assert (tmp_path / "out" / "calibration.json").exists()
 
 
 # ---------------------------------------------------------------- names optcal derives from a file's name
@@ -220,7 +224,7 @@ def _same(a, b, path=""):
     if isinstance(a, dict):
         assert a.keys() == b.keys(), path
         for k in a:
-            if k not in ("source", "data", "inputs", "solver"):  # file names; how the solver stopped
+            if k not in ("source", "data", "inputs", "solver", "shared_poses"):  # files, digests; how the solver stopped
                 _same(a[k], b[k], f"{path}.{k}")
     elif isinstance(a, list):
         assert len(a) == len(b), path
@@ -682,3 +686,49 @@ def test_validate_on_the_calibrations_own_poses_says_they_are_fit_residuals(two_
     assert own.to_json()["shared_poses"] == 64
     other = optcal.validate(SETUP, two_sessions[0], str(EXAMPLES / "measurements_plan.csv"))
     assert other.shared_poses == 0 and "WARNING: " not in other.summary().split("\n")[1]
+
+
+# ---------------------------------------------------------------- valid but unusual input works
+
+
+def test_a_one_joint_robot_loads_and_calibrates(tmp_path):
+    """A one-joint URDF crashed the chain loader (pinocchio's joint Jacobian is (6,) there): the smallest robot
+    is a robot, its offset named as the base rotation it is."""
+    from optcal.app.setup_loading import parse_setup
+    from optcal.files.pose_set import PoseSet
+    from optcal.kinematics.forward_kinematics import fk
+    from optcal.synthetic.simulation import Truth, simulate_measurements
+
+    (tmp_path / "one.urdf").write_text(
+        '<robot name="one"><link name="a"/><link name="b"/><joint name="j1" type="revolute"><parent link="a"/>'
+        '<child link="b"/><origin xyz="0 0 0.5"/><axis xyz="0 0 1"/><limit lower="-1.5" upper="1.5" effort="1" '
+        'velocity="1"/></joint></robot>'
+    )
+    setup = parse_setup({"robot": {"urdf": str(tmp_path / "one.urdf"), "base_link": "a", "tip_link": "b"},
+                         "base": {"xyz_m": [1.0, 0.0, 0.2], "rpy_rad": [0.0, 0.0, 0.3]},
+                         "tool": {"xyz_m": [0.2, 0.05, 0.0], "rpy_rad": [0.1, 0.0, 0.0]}}, "<one joint>")
+    c = setup.chain
+    q = np.linspace(-1.4, 1.4, 12)[:, None]
+    np.testing.assert_allclose(fk(c, q), np.stack([c.fk_pinocchio(v) for v in q]), atol=1e-12)
+    truth = Truth(np.array([0.02]), setup.base.T_nominal, setup.tool.T_nominal)
+    poses = simulate_measurements(setup, PoseSet(c.joint_names, q, labels=tuple(map(str, range(12)))), truth, seed=1)
+    cal = optcal.calibrate(setup, poses)
+    assert cal.converged and cal.result.chi2_per_dof < 3
+    assert any(s.startswith("offset.j1 ≡ base rotation") for s in cal.result.identifiability.unidentifiable)
+    assert "calibrated.urdf" in cal.files()
+
+
+def test_a_quaternion_written_to_a_few_digits_and_its_negative_read_as_the_same_rotation(tmp_path):
+    """Unit quaternions rounded to 4 digits (norm 1 ± 1e-4) are accepted; q and -q are one rotation."""
+    from optcal.files.measurement_file import parse_poses
+    from optcal.files.measurement_format import parse_measurement_format
+
+    fmt = parse_measurement_format({"orientation": "quaternion"})
+    head = "pose,q1,q2,q3,q4,q5,q6,x,y,z,qw,qx,qy,qz\n"
+    a = parse_poses(head + "1,0,0,0,60,0,0,1,2,3,0.7071,0.7071,0,0\n", SETUP_JOINTS, True, fmt=fmt)
+    b = parse_poses(head + "1,0,0,0,60,0,0,1,2,3,-0.7071,-0.7071,-0,-0\n", SETUP_JOINTS, True, fmt=fmt)
+    np.testing.assert_allclose(a.T_world_tool, b.T_world_tool, atol=1e-15)
+    np.testing.assert_allclose(a.T_world_tool[0, :3, :3] @ a.T_world_tool[0, :3, :3].T, np.eye(3), atol=1e-12)
+
+
+SETUP_JOINTS = ("q1", "q2", "q3", "q4", "q5", "q6")
