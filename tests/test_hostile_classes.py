@@ -732,3 +732,52 @@ def test_a_quaternion_written_to_a_few_digits_and_its_negative_read_as_the_same_
 
 
 SETUP_JOINTS = ("q1", "q2", "q3", "q4", "q5", "q6")
+
+
+# ---------------------------------------------------------------- every number of a setup, at the ends of the doubles
+
+_SCALARS = {  # table -> its scalar number keys (vectors and tables of joints have their own cases)
+    "noise": ["position_mm", "orientation_deg"],
+    "model": ["geometry_prior_mm", "geometry_prior_deg", "max_evaluations"],
+    "plan": ["joint_margin_deg", "measurer_margin_deg", "clearance_mm", "min_manipulability"],
+    "recording": ["window_s", "min_dwell_s", "trim_s", "still_position_mm", "still_orientation_deg", "still_joint_deg",
+                  "max_scatter_position_mm", "max_scatter_orientation_deg", "max_gap_s", "max_clock_offset_s",
+                  "clock_offset_s", "match_tolerance_deg", "min_samples"],
+}
+_FRAME_VECTORS = ["prior_std_xyz_mm", "prior_std_rot_deg"]
+_SCALARS["markers"] = ["prior_std_mm"]
+
+
+def test_every_setup_number_at_the_ends_of_the_doubles_is_refused_or_calibrates():
+    """1e-300 as a noise or a prior std overflowed the weights (exit 3, or overflow in the rank): every scalar of the core's and the planner's tables,
+    and the frames' priors, set to 1e300, 1e-300, -1, 0 or NaN, is either a SetupError naming its key or a
+    setup that loads and (for the core's tables) calibrates the examples, never another exception."""
+    import math
+    import tomllib
+    import warnings
+
+    from optcal.errors import OptcalError, SetupError
+
+    base = tomllib.loads((EXAMPLES / "setup.toml").read_text())
+    accepted = []
+    for table, keys in {**_SCALARS, "base": _FRAME_VECTORS}.items():
+        for key in keys:
+            for value in (1e300, 1e-300, -1.0, 0.0, math.nan):
+                raw = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}
+                raw[table] = {**raw.get(table, {}), key: [value] * 3 if key in _FRAME_VECTORS else value}
+                try:
+                    setup = optcal.parse_setup(raw, "<sweep>")
+                except SetupError as err:
+                    assert key in str(err), (table, key, value, err)
+                    continue
+                accepted.append((table, key, value))
+                if table in ("noise", "model", "base", "markers"):
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("error", RuntimeWarning)  # an overflow is a defect here
+                        try:
+                            optcal.calibrate(setup, MEAS)
+                        except OptcalError:
+                            pass
+    # what is accepted is valid: a fixed frame (prior 0), 0 margins and clearances, no tiny noise at all
+    assert ("noise", "position_mm", 1e-300) not in accepted and ("base", "prior_std_xyz_mm", 0.0) in accepted
+    assert ("base", "prior_std_rot_deg", 1e-300) not in accepted

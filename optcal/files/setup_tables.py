@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from optcal.errors import SetupError
-from optcal.files.toml_values import check_keys, finite_vector, nonneg_number, positive_number
+from optcal.files.toml_values import MIN_PRIOR_STD, check_keys, finite_vector, positive_number
 from optcal.files.units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
 from optcal.identification.noise_model import NoiseModel
 from optcal.identification.parameters import FRAME_COMPONENTS, GEOMETRY_LEVELS
@@ -27,6 +27,7 @@ __all__ = [
     "MAX_LENGTH_M",
     "MAX_NOISE",
     "MAX_RPY_RAD",
+    "MIN_NOISE",
     "TABLE_KEYS",
     "FrameSpec",
     "ModelTable",
@@ -48,6 +49,8 @@ MAX_RPY_RAD = 4 * np.pi  # frame angles [rad]
 MAX_JOINT_DEG = 3600.0  # joint limits [deg] (ten turns)
 MAX_JOINT_MM = 1e5  # prismatic joint limits [mm] (100 m)
 MAX_NOISE = {"position_mm": 1000.0, "orientation_deg": 90.0}
+# below: weights beyond the doubles' range (1e-300 overflowed); a picometre, a nano-degree are far below any instrument
+MIN_NOISE = {"position_mm": 1e-9, "orientation_deg": 1e-9}
 MAX_EVALUATIONS = 1_000_000  # the lm solver's cap: far beyond any fit (a few hundred), within a C int
 
 TABLE_KEYS: dict[str, object] = {  # each table's valid keys (None: checked elsewhere)
@@ -188,9 +191,11 @@ def noise_table(raw: dict, path: str) -> tuple[NoiseModel, bool]:
     estimate = values.pop("estimate", False)
     if not isinstance(estimate, bool):
         raise SetupError(f"{path}: [noise] estimate must be true or false, got {estimate!r}")
-    position = positive_number(values["position_mm"], "[noise] position_mm", path, MAX_NOISE["position_mm"])
+    position = positive_number(
+        values["position_mm"], "[noise] position_mm", path, MAX_NOISE["position_mm"], MIN_NOISE["position_mm"]
+    )
     orientation = positive_number(
-        values["orientation_deg"], "[noise] orientation_deg", path, MAX_NOISE["orientation_deg"]
+        values["orientation_deg"], "[noise] orientation_deg", path, MAX_NOISE["orientation_deg"], MIN_NOISE["orientation_deg"]
     )
     return NoiseModel(float(mm_to_m(position)), float(deg_to_rad(orientation))), estimate
 
@@ -225,10 +230,12 @@ def model_table(raw: dict, chain: Chain, path: str) -> ModelTable:
         )
     prior_m = prior_rad = max_evaluations = None
     if "geometry_prior_mm" in model:
-        prior_m = float(mm_to_m(positive_number(model["geometry_prior_mm"], "[model] geometry_prior_mm", path)))
+        prior_m = float(mm_to_m(positive_number(
+            model["geometry_prior_mm"], "[model] geometry_prior_mm", path, 1000 * MAX_LENGTH_M, MIN_PRIOR_STD
+        )))
     if "geometry_prior_deg" in model:
         prior_rad = float(
-            deg_to_rad(positive_number(model["geometry_prior_deg"], "[model] geometry_prior_deg", path))
+            deg_to_rad(positive_number(model["geometry_prior_deg"], "[model] geometry_prior_deg", path, 180.0, MIN_PRIOR_STD))
         )
     if "max_evaluations" in model:
         max_evaluations = model["max_evaluations"]
@@ -265,10 +272,11 @@ def marker_table(raw: dict, path: str) -> tuple[dict, float | None]:
     for label, v in xyz.items():
         if not str(label).isdigit():
             raise SetupError(f"{path}: [markers] xyz_mm: '{label}' is not a marker number (1, 2, …)")
-        out[str(int(label))] = mm_to_m(finite_vector(v, 3, f"[markers] xyz_mm.{label}", path))
+        out[str(int(label))] = mm_to_m(finite_vector(v, 3, f"[markers] xyz_mm.{label}", path, bound=1000 * MAX_LENGTH_M))
     std = None
     if "prior_std_mm" in table:
-        std = float(mm_to_m(nonneg_number(table["prior_std_mm"], "[markers] prior_std_mm", path)))
+        (std,) = mm_to_m(finite_vector([table["prior_std_mm"]], 1, "[markers] prior_std_mm", path, True, 1000 * MAX_LENGTH_M))
+        std = float(std)
         if not out:
             raise SetupError(f"{path}: [markers] prior_std_mm needs xyz_mm, the positions it is centred on")
     return out, std

@@ -12,7 +12,9 @@ import numpy as np
 
 from optcal.errors import OptcalError, SetupError
 
-__all__ = ["check_keys", "finite_vector", "nonneg_number", "positive_number"]
+__all__ = ["MIN_PRIOR_STD", "check_keys", "finite_vector", "nonneg_number", "positive_number"]
+
+MIN_PRIOR_STD = 1e-9  # a prior std [mm, deg] below this is a fixed value: write 0
 
 
 def check_keys(
@@ -46,6 +48,11 @@ def finite_vector(
         raise SetupError(f"{path}: {what} must be finite numbers, got {value!r}")
     if nonneg and np.any(arr < 0):
         raise SetupError(f"{path}: {what} must be >= 0 (0 = fixed), got {value!r}")
+    if nonneg and np.any((arr > 0) & (arr < MIN_PRIOR_STD)):
+        raise SetupError(
+            f"{path}: {what} must be 0 (fixed) or at least {MIN_PRIOR_STD:g} (below, its weight leaves the "
+            f"doubles' range), got {value!r}"
+        )
     if bound is not None and np.any(np.abs(arr) > bound):
         raise SetupError(f"{path}: {what} must lie within ±{bound:g} (a physical value), got {value!r}")
     return arr
@@ -57,11 +64,14 @@ def nonneg_number(value, what: str, path: str) -> float:
     return float(value)
 
 
-def positive_number(value, what: str, path: str, bound: float | None = None) -> float:
+def positive_number(value, what: str, path: str, bound: float | None = None, least: float | None = None) -> float:
+    """``value`` as a finite float > 0, at most ``bound`` and at least ``least`` (the physical range)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise SetupError(f"{path}: {what} must be a number, got {value!r}")
     if not math.isfinite(value) or value <= 0:
         raise SetupError(f"{path}: {what} must be a finite number > 0, got {value!r}")
     if bound is not None and value > bound:
         raise SetupError(f"{path}: {what} must be at most {bound:g} (a physical value), got {value!r}")
+    if least is not None and value < least:
+        raise SetupError(f"{path}: {what} must be at least {least:g} (a physical value), got {value!r}")
     return float(value)
