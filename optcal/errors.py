@@ -77,7 +77,7 @@ class ArgumentError(OptcalError, ValueError):
         rule: what it must be (the message without the name).
     """
 
-    def __init__(self, argument: str, rule: str | None = None):
+    def __init__(self, argument: str, rule: str | None = None) -> None:
         if rule is None:
             self.argument, self.rule = None, argument
             super().__init__(argument)

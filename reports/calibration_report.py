@@ -94,7 +94,7 @@ def _identifiability_section(result: CalibrationResult) -> str:
         partners = ident.datum_of.get(name, [])
         extra = f". Held at its nominal; absorbed by {', '.join(partners)}." if partners else "."
         items.append(f"<li>{_e(sentence)}{_e(extra)}</li>")
-    echoed = result.extra.get("two_step", {}).get("offsets_as_iterated_deg") if result.extra else None
+    echoed = None if result.two_step is None else result.two_step.offsets_as_iterated_deg
     note = ""
     if echoed:
         values = ", ".join(f"{j} = {v:+.4f}°" for j, v in echoed.items())
@@ -128,7 +128,7 @@ def _solver_section(result: CalibrationResult) -> str:
         ("std kind", f"{result.std_kind}: {STD_KINDS[result.std_kind]}"),
         ("start", result.start),
     ]
-    valley = valley_note(result.extra.get("two_step", {}) if result.extra else {})
+    valley = valley_note(result.two_step)
     if valley:
         rows.insert(-1, ("two-step stds", valley))
     body = "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in rows)

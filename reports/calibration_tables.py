@@ -207,11 +207,11 @@ def outliers_table(result: CalibrationResult) -> str:
         return "<p>None flagged.</p>"
     rows = [
         (
-            o["pose"],
-            f"{o['position_mm']:.4g}",
-            "—" if o["orientation_deg"] is None else f"{o['orientation_deg']:.4g}",
-            f"{o['statistic']:.1f}",
-            f"{o['p_value']:.2e}",
+            o.pose,
+            f"{o.position_mm:.4g}",
+            "—" if o.orientation_deg is None else f"{o.orientation_deg:.4g}",
+            f"{o.statistic:.1f}",
+            f"{o.p_value:.2e}",
         )
         for o in flagged
     ]

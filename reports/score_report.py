@@ -1,7 +1,7 @@
 """The score report: a scored dataset on one self-contained page, its figures as PNGs beside it.
 
-The report only reads the :class:`~optcal.planners.scoring.dataset_score.DatasetScore` (its
-``optcal.score/2`` document (:meth:`DatasetScore.to_json`) and, for a measurement file, its calibration).
+The report reads the typed :class:`~optcal.planners.scoring.score_result.DatasetScore` (never its
+``optcal.score/2`` document) and, for a measurement file, its calibration.
 The score carries neither the setup nor a pose list's joint angles: pass
 ``setup`` and ``poses`` for the units from the registry, the joint limits
 and the joint coverage of a pose list. The verdict at the top is the fixed set
@@ -13,6 +13,7 @@ poses to add, the joint coverage, the Monte Carlo and the calibration's figures.
 from __future__ import annotations
 
 import html
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -36,7 +37,8 @@ from optcal.reports.verdict import Finding, next_steps
 if TYPE_CHECKING:
     from optcal.files.pose_set import PoseSet
     from optcal.files.setup_file import Setup
-    from optcal.planners.scoring.score_result import DatasetScore
+    from optcal.planners.scoring.score_result import DatasetScore, PoseLeverage, PosesToAdd
+    from optcal.synthetic.monte_carlo import MonteCarlo
 
 __all__ = ["render_score_report", "score_sections"]
 
@@ -59,8 +61,8 @@ _HOW = {
 }
 
 
-def _verdict_section(doc: dict, findings: list[Finding]) -> str:
-    level, headline = score_headline(doc, findings)
+def _verdict_section(score: DatasetScore, findings: list[Finding]) -> str:
+    level, headline = score_headline(score, findings)
     box = verdict_html(
         level,
         headline,
@@ -68,80 +70,79 @@ def _verdict_section(doc: dict, findings: list[Finding]) -> str:
         next_steps(findings, _ACTION_ORDER),
         "nothing; the data are as good as the setup allows.",
     )
-    ident, crit, eff, meas = (
-        doc["identifiability"],
-        doc["criteria"],
-        doc.get("d_efficiency"),
-        doc.get("measurements"),
-    )
+    ident, crit, eff, meas = score.identifiability, score.criteria, score.efficiency, score.measurements
     cards = [
-        ("poses", f"{doc['data']['n_poses']} ({'measured' if doc['data']['measured'] else 'pose list'})"),
-        ("rank / parameters", f"{ident['rank']} / {ident['n_parameters']}"),
-        ("D-efficiency vs optimised plan", "—" if not eff else percent(eff["vs_optimised_plan"])),
-        ("D-efficiency vs certified bound", "—" if not eff else percent(eff["vs_bound"])),
+        ("poses", f"{score.n_poses} ({'measured' if score.measured else 'pose list'})"),
+        ("rank / parameters", f"{ident.rank} / {ident.n_parameters}"),
+        ("D-efficiency vs optimised plan", "—" if eff is None else percent(eff.vs_optimised_plan)),
+        ("D-efficiency vs certified bound", "—" if eff is None else percent(eff.vs_bound)),
     ]
-    if meas:
+    if meas is not None:
         cards += [
-            ("chi² / dof", f"{meas['chi2_per_dof']:.3g}"),
-            ("outlier poses", str(len(meas["outliers"]))),
+            ("chi² / dof", f"{meas.noise.chi2_per_dof:.3g}"),
+            ("outlier poses", str(len(meas.outliers))),
         ]
     else:
-        cards.append(("condition number (scaled)", f"{crit['condition_number']:.1f}"))
+        cards.append(("condition number (scaled)", f"{crit.condition_number:.1f}"))
     return box + cards_html(cards)
 
 
-def _precision_section(doc: dict, ctx: ScoreContext) -> str:
-    by = {n: p["determined_by"] for n, p in doc["identifiability"]["parameters"].items()}
-    add = doc.get("add")
-    after = add["predicted_std_after"] if add else {}
+def _precision_section(score: DatasetScore, ctx: ScoreContext) -> str:
+    names = score.information.problem.parameters.names
+    by = dict(zip(names, score.identifiability.determined_by, strict=True))
+    add = score.add
+    after = add.predicted_std_after if add is not None else {}
     rows = []
-    for name, v in doc["predicted_std"].items():
+    for name, v in score.predicted_std.items():
         row = [name, ctx.unit(name), _HOW.get(by.get(name, ""), by.get(name, "")), std_text(v)]
-        if add:
+        if add is not None:
             a = after.get(name)
             change = "—" if v is None or a is None else f"{100 * (a / v - 1):+.0f} %"
             row += [std_text(a), change]
         rows.append(row)
     header = ["parameter", "unit", "determined by", "predicted 1σ"]
-    if add:
-        header += [f"after adding {add['k']}", "change"]
+    if add is not None:
+        header += [f"after adding {add.k}", "change"]
     note = (
-        f'<p class="note">Predicted 1σ from the noise model and priors at {html.escape(doc["data"]["evaluated_at"])} '
+        f'<p class="note">Predicted 1σ from the noise model and priors at {html.escape(score.evaluated_at)} '
         "(the Cramér–Rao bound of a calibration from these poses); — where nothing determines the parameter."
-        + (f" After adding: with the {add['k']} poses to add below." if add else "")
+        + (f" After adding: with the {add.k} poses to add below." if add is not None else "")
         + "</p>"
     )
     return html_table(header, rows, numeric=range(3, len(header))) + note
 
 
-def _weakest_section(doc: dict) -> str:
+def _weakest_section(score: DatasetScore) -> str:
     rows = [
         (
             str(k + 1),
-            f"{w['singular_value_scaled']:#.3g}",
-            ", ".join(f"{n} {v:+.2f}" for n, v in w["components"].items()),
+            f"{w.singular_value_scaled:#.3g}",
+            ", ".join(f"{n} {v:+.2f}" for n, v in w.components.items()),
         )
-        for k, w in enumerate(doc["weakest_directions"])
+        for k, w in enumerate(score.weakest)
     ]
-    crit = doc["criteria"]
+    crit = score.criteria
     note = (
         '<p class="note">The smallest singular values of the noise-weighted Jacobian with its columns scaled '
         "to unit norm, and their directions (components above 0.05): the combinations of parameters the data "
-        f"determine worst. Condition number {crit['condition_number']:.1f}; O1 {crit['O1']:.4g}, O2 "
-        f"{crit['O2']:.4g}, O3 {crit['O3']:.4g}, O4 {crit['O4']:.4g}; log det {crit['D_log_det']:.2f}.</p>"
+        f"determine worst. Condition number {crit.condition_number:.1f}; O1 {crit.O1:.4g}, O2 "
+        f"{crit.O2:.4g}, O3 {crit.O3:.4g}, O4 {crit.O4:.4g}; log det {crit.log_det:.2f}.</p>"
     )
     return html_table(("direction", "scaled singular value", "components"), rows, numeric=(1,)) + note
 
 
-def _drop(entry: dict) -> float:
-    """log det drop of a leverage entry; null in the JSON means indispensable (infinite)."""
-    return np.inf if entry["log_det_drop"] is None else entry["log_det_drop"]
+def _drop(entry: PoseLeverage) -> float:
+    """log det drop of a leverage entry; None means indispensable (infinite)."""
+    return np.inf if entry.log_det_drop is None else entry.log_det_drop
 
 
-def _leverage(doc: dict, ctx: ScoreContext):
+def _leverage(
+    score: DatasetScore, ctx: ScoreContext
+) -> tuple[Sequence[PoseLeverage], list[int], str]:
     """Leverage entries in the data's order when it is known (else worst first), the top 3, and which order."""
-    entries, order = doc["leverage"], "most leverage first"
-    by_label = {str(e["pose"]): e for e in entries}
+    entries: Sequence[PoseLeverage] = score.leverage
+    order = "most leverage first"
+    by_label = {e.pose: e for e in entries}
     if ctx.labels is not None and len(by_label) == len(entries) == len(ctx.labels):
         if set(by_label) == {str(v) for v in ctx.labels}:
             entries, order = [by_label[str(v)] for v in ctx.labels], "in the data's order"
@@ -149,14 +150,11 @@ def _leverage(doc: dict, ctx: ScoreContext):
     return entries, top, order
 
 
-def _leverage_figure(doc: dict, ctx: ScoreContext) -> tuple[bytes, str]:
-    entries, top, order = _leverage(doc, ctx)
-    pct = [
-        np.inf if e["worst_std_increase_percent"] is None else e["worst_std_increase_percent"]
-        for e in entries
-    ]
+def _leverage_figure(score: DatasetScore, ctx: ScoreContext) -> tuple[bytes, str]:
+    entries, top, order = _leverage(score, ctx)
+    pct = [np.inf if e.worst_std_increase_percent is None else e.worst_std_increase_percent for e in entries]
     fig = pose_bars(
-        [e["pose"] for e in entries],
+        [e.pose for e in entries],
         {
             "log det drop\nwithout the pose": [_drop(e) for e in entries],
             "worst std increase\nwithout it [%]": pct,
@@ -177,19 +175,19 @@ def _increase(pct) -> str:
     return "—" if pct is None or not np.isfinite(pct) else f"{pct:+.1f} %"
 
 
-def _leverage_table(doc: dict) -> str:
+def _leverage_table(score: DatasetScore) -> str:
     rows = [
         (
-            e["pose"],
+            e.pose,
             f"{_drop(e):.3f}" if np.isfinite(_drop(e)) else "∞",
-            _increase(e["worst_std_increase_percent"]),
-            e["parameter"],
+            _increase(e.worst_std_increase_percent),
+            e.parameter,
         )
-        for e in doc["leverage"][:10]
+        for e in score.leverage[:10]
     ]
     note = (
         '<p class="note">The poses the precision leans on most (the ten largest log det drops of '
-        f"{len(doc['leverage'])}): the drop of log det M without the pose, and the largest relative increase of "
+        f"{len(score.leverage)}): the drop of log det M without the pose, and the largest relative increase of "
         "a predicted std, with its parameter. ∞: the data lose a parameter without the pose.</p>"
     )
     return (
@@ -203,47 +201,46 @@ def _leverage_table(doc: dict) -> str:
     )
 
 
-def _add_section(score: DatasetScore, ctx: ScoreContext) -> str:
-    add = score.add.to_json()
-    joints = list(add["poses_deg"][0]) if add["poses_deg"] else []
-    n_m = len(add["measurer_deg"][0]) if add["measurer_deg"] else 0
+def _add_section(add: PosesToAdd, ctx: ScoreContext) -> str:
+    q_deg, m_deg = np.rad2deg(add.q_rad), np.rad2deg(add.q_measurer_rad)
+    joints = list(add.joint_names) if add.k else []
+    n_m = m_deg.shape[1] if add.k else 0
     m_names = (
         list(ctx.measurer.joint_names)
         if ctx.measurer is not None and len(ctx.measurer.joint_names) == n_m
         else [f"m{j + 1}" for j in range(n_m)]
     )
     rows = [
-        (f"add {i + 1}", *(f"{q[j]:.2f}" for j in joints), *(f"{v:.1f}" for v in m))
-        for i, (q, m) in enumerate(zip(add["poses_deg"], add["measurer_deg"], strict=True))
+        (f"add {i + 1}", *(f"{v:.2f}" for v in q), *(f"{v:.1f}" for v in m))
+        for i, (q, m) in enumerate(zip(q_deg, m_deg, strict=True))
     ]
     table = html_table(
         ("pose", *joints, *m_names), rows, numeric=range(1, 1 + len(joints) + n_m), classes="compact"
     )
     note = (
-        f'<p class="note">The {add["k"]} feasible poses that, added to the data, raise log det most (greedy, the '
+        f'<p class="note">The {add.k} feasible poses that, added to the data, raise log det most (greedy, the '
         "data kept): limb joints and a measurer configuration for each, in deg; the same list is "
         "<code>add.csv</code>.</p>"
     )
     return f'<div class="scroll">{table}</div>{note}'
 
 
-def _monte_carlo_section(doc: dict, ctx: ScoreContext) -> str:
-    mc = doc["monte_carlo"]
+def _monte_carlo_section(mc: MonteCarlo, ctx: ScoreContext) -> str:
     rows = [
         (
-            n,
-            ctx.unit(n),
-            f"{p['predicted_std']:.2g}",
-            f"{p['empirical_std']:.2g}",
-            f"{p['ratio']:.2f}",
-            f"{p['rmse']:.2g}",
+            p.name,
+            ctx.unit(p.name),
+            f"{p.predicted_std:.2g}",
+            f"{p.empirical_std:.2g}",
+            f"{p.ratio:.2f}",
+            f"{p.rmse:.2g}",
         )
-        for n, p in mc["parameters"].items()
+        for p in mc.parameters()
     ]
-    tol = 3.0 / np.sqrt(2.0 * max(mc["n_converged"], 1))
+    tol = 3.0 / np.sqrt(2.0 * max(mc.n_converged, 1))
     note = (
-        f'<p class="note">{mc["n_runs"]} simulated sessions at the same poses with the noise model, each calibrated '
-        f"({mc['n_converged']} converged). A std estimated from N runs has a relative standard error of about "
+        f'<p class="note">{mc.n_runs} simulated sessions at the same poses with the noise model, each calibrated '
+        f"({mc.n_converged} converged). A std estimated from N runs has a relative standard error of about "
         f"1/√(2N): ratios within ±{100 * tol:.0f} % agree at 3σ.</p>"
     )
     header = ("parameter", "unit", "predicted 1σ", "empirical 1σ", "empirical / predicted", "rmse")
@@ -337,31 +334,29 @@ def score_sections(
     ``.write(out_dir)`` writes ``report.html`` and ``figures/``.
     """
     ctx = ScoreContext(score, setup, poses)
-    doc = score.to_json()
     findings = score_verdict(score, setup)
-    leverage_png, leverage_caption = _leverage_figure(doc, ctx)
+    leverage_png, leverage_caption = _leverage_figure(score, ctx)
     pngs = {"leverage": leverage_png}
     sections = [
-        ("", _verdict_section(doc, findings)),
-        ("Predicted precision", _precision_section(doc, ctx)),
-        ("Weakest directions", _weakest_section(doc)),
+        ("", _verdict_section(score, findings)),
+        ("Predicted precision", _precision_section(score, ctx)),
+        ("Weakest directions", _weakest_section(score)),
         (
             "Leverage of each pose",
-            figure_html(leverage_png, "leverage", leverage_caption) + _leverage_table(doc),
+            figure_html(leverage_png, "leverage", leverage_caption) + _leverage_table(score),
         ),
     ]
-    if doc.get("add"):
-        sections.append((f"Poses to add ({doc['add']['k']})", _add_section(score, ctx)))
+    if score.add is not None:
+        sections.append((f"Poses to add ({score.add.k})", _add_section(score.add, ctx)))
     coverage = _coverage_section(score, ctx, setup, pngs)
     if coverage:
         sections.append(("Joint coverage", coverage))
-    if doc.get("monte_carlo"):
-        sections.append(("Monte Carlo", _monte_carlo_section(doc, ctx)))
+    if score.monte_carlo is not None:
+        sections.append(("Monte Carlo", _monte_carlo_section(score.monte_carlo, ctx)))
     if score.calibration is not None:
         sections.append(("Calibration of the measurements", _calibration_section(score, pngs)))
-    data = doc["data"]
     subtitle = (
-        f"{data['n_poses']} poses from {data['source']} ({'measured' if data['measured'] else 'pose list'}, "
-        f"{'full pose' if data['orientation'] else 'position only'}); evaluated at {data['evaluated_at']}"
+        f"{score.n_poses} poses from {score.source} ({'measured' if score.measured else 'pose list'}, "
+        f"{'full pose' if score.use_orientation else 'position only'}); evaluated at {score.evaluated_at}"
     )
     return sections, pngs, subtitle

@@ -1,7 +1,7 @@
 """The score verdict: the fixed rules that read a scored dataset, and the headline they give.
 
-The report only reads the :class:`~optcal.planners.scoring.dataset_score.DatasetScore` (its
-``optcal.score/2`` document (:meth:`DatasetScore.to_json`) and, for a measurement file, its calibration).
+The rules read the typed :class:`~optcal.planners.scoring.score_result.DatasetScore` (never its
+``optcal.score/2`` document) and, for a measurement file, its calibration.
 The score carries neither the setup nor a pose list's joint angles: pass
 ``setup`` and ``poses`` for the units from the registry, the joint limits
 and the joint coverage of a pose list. The verdict at the top is a fixed set
@@ -73,40 +73,46 @@ class ScoreContext:
 # ---------------------------------------------------------------- verdict rules
 
 
-def _identifiability_finding(doc: dict) -> Finding:
-    ident = doc["identifiability"]
-    by = {n: p["determined_by"] for n, p in ident["parameters"].items()}
+def _determined_by(score: DatasetScore) -> dict[str, str]:
+    """Parameter name -> what determines it (data, prior, fixed, convention)."""
+    names = score.information.problem.parameters.names
+    return dict(zip(names, score.identifiability.determined_by, strict=True))
+
+
+def _identifiability_finding(score: DatasetScore) -> Finding:
+    ident = score.identifiability
+    by = _determined_by(score)
     n_data = sum(v == "data" for v in by.values())
     with_prior = [n for n, v in by.items() if v == "prior"]
     fixed = [n for n, v in by.items() if v == "fixed"]
     msg = (
-        f"Rank {ident['rank']} of {ident['n_parameters']} parameters "
-        f"({'full pose' if doc['data']['orientation'] else 'position-only'} data): {n_data} determined by the data"
+        f"Rank {ident.rank} of {ident.n_parameters} parameters "
+        f"({'full pose' if score.use_orientation else 'position-only'} data): {n_data} determined by the data"
         + (f", {len(with_prior)} with a prior ({', '.join(with_prior)})" if with_prior else "")
         + (f", {len(fixed)} fixed ({', '.join(fixed)})" if fixed else "")
         + "."
     )
-    if not ident["unidentifiable"]:
+    if not ident.unidentifiable:
         return Finding("ok", "identifiability", msg + " Every other parameter is identifiable.")
     return Finding(
         "info",
         "identifiability",
         msg
         + " Not identifiable from these data: "
-        + "; ".join(ident["unidentifiable"])
+        + "; ".join(ident.unidentifiable)
         + " (held at the nominal; the frames absorb them, the predictions are unaffected).",
         ("give a prior on the base or the tool (a lab datum) if the held parameters matter",),
     )
 
 
-def _precision_finding(doc: dict, ctx: ScoreContext) -> Finding:
-    std = {n: v for n, v in doc["predicted_std"].items() if v is not None}
+def _precision_finding(score: DatasetScore, ctx: ScoreContext) -> Finding:
+    std = {n: v for n, v in score.predicted_std.items() if v is not None}
     largest, weak = [], []
     for unit in ("deg", "mm"):
         names = [n for n in std if ctx.unit(n) == unit]
         if not names:
             continue
-        worst = max(names, key=std.get)
+        worst = max(names, key=std.__getitem__)
         largest.append(f"{worst} ± {two_digits(std[worst])} {unit}")
         if len(names) >= 3:
             median = float(np.median([std[n] for n in names]))
@@ -120,7 +126,7 @@ def _precision_finding(doc: dict, ctx: ScoreContext) -> Finding:
         )
     action = (
         "measure the poses to add below and calibrate again"
-        if doc.get("add")
+        if score.add is not None
         else "rerun optcal score with --add K for the poses that help most, and measure them"
     )
     return Finding(
@@ -131,26 +137,26 @@ def _precision_finding(doc: dict, ctx: ScoreContext) -> Finding:
     )
 
 
-def _efficiency_finding(doc: dict) -> Finding:
-    eff = doc.get("d_efficiency")
-    if not eff:
+def _efficiency_finding(score: DatasetScore) -> Finding:
+    eff = score.efficiency
+    if eff is None:
         return Finding(
             "info",
             "efficiency",
             "No D-efficiency: the setup has no measurer to plan an optimised session with.",
         )
-    n = doc["data"]["n_poses"]
-    inside = doc["data"].get("in_shared_workspace")
+    n = score.n_poses
+    inside = score.in_shared_workspace
     msg = (
-        f"D-efficiency {percent(eff['vs_optimised_plan'])} of an optimised plan of the same size ({n} poses; it "
-        f"reaches {percent(eff['optimised_plan_vs_bound'])} of the bound), {percent(eff['vs_bound'])} of the certified "
-        f"bound ({eff['bound_kind']}; feasible pool {eff['pool']['feasible']} of {eff['pool']['size']})."
+        f"D-efficiency {percent(eff.vs_optimised_plan)} of an optimised plan of the same size ({n} poses; it "
+        f"reaches {percent(eff.optimised_plan_vs_bound)} of the bound), {percent(eff.vs_bound)} of the certified "
+        f"bound ({eff.bound_kind}; feasible pool {eff.pool_feasible} of {eff.pool_size})."
     )
     if inside is not None and inside < n:
         msg += (
             f" Only {inside} of the {n} poses lie in the shared workspace: the dataset can exceed the bound."
         )
-    v = eff["vs_optimised_plan"]
+    v = eff.vs_optimised_plan
     if v >= EFFICIENCY_GOOD:
         return Finding("ok", "efficiency", msg)
     action = (
@@ -159,17 +165,17 @@ def _efficiency_finding(doc: dict) -> Finding:
     return Finding("info" if v >= EFFICIENCY_LOW else "warn", "efficiency", msg, action)
 
 
-def _workspace_finding(doc: dict) -> list[Finding]:
+def _workspace_finding(score: DatasetScore) -> list[Finding]:
     """Poses outside the setup's shared workspace: the placement or the data are not what the setup says."""
-    inside = doc["data"].get("in_shared_workspace")
+    inside = score.in_shared_workspace
     if inside is None:
         return []
-    n = doc["data"]["n_poses"]
+    n = score.n_poses
     if inside == n:
         return [Finding("ok", "workspace", f"All {n} poses lie in the shared workspace of this setup.")]
-    outside = doc["data"].get("outside_shared_workspace", [])
+    outside = score.outside_workspace
     shown = ", ".join(outside[:6]) + (", …" if len(outside) > 6 else "")
-    verb = "were measured" if doc["data"]["measured"] else "are planned"
+    verb = "were measured" if score.measured else "are planned"
     return [
         Finding(
             "warn",
@@ -186,11 +192,11 @@ def _workspace_finding(doc: dict) -> list[Finding]:
 
 
 def _measurement_findings(score: DatasetScore, ctx: ScoreContext) -> list[Finding]:
-    meas = score.to_json().get("measurements")
-    if not meas:
+    meas = score.measurements
+    if meas is None:
         return []
     out = []
-    if not meas["converged"]:
+    if not meas.converged:
         out.append(
             Finding(
                 "fail",
@@ -200,23 +206,22 @@ def _measurement_findings(score: DatasetScore, ctx: ScoreContext) -> list[Findin
                 ("run optcal calibrate on the file and follow its report",),
             )
         )
-    est = meas["noise_estimate"]
-    seen = f"{est['position_mm']:.3g} mm"
+    seen = f"{meas.noise_position_mm:.3g} mm"
     if ctx.noise is not None:
         seen += f" (model {1000 * ctx.noise.sigma_position_m:.3g} mm)"
-    if est.get("orientation_deg") is not None:
-        seen += f", {est['orientation_deg']:.3g}°"
+    if meas.noise_orientation_deg is not None:
+        seen += f", {meas.noise_orientation_deg:.3g}°"
         if ctx.noise is not None:
             seen += f" (model {np.rad2deg(ctx.noise.sigma_orientation_rad):.3g}°)"
-    c, p = meas["chi2_per_dof"], meas["chi2_p_value"]
+    c, p = meas.noise.chi2_per_dof, meas.noise.p_value
     head = f"Residuals against the noise model: chi²/dof = {c:.3g} (p = {p:.3g}); noise seen {seen}."
-    verdict = score.measurements.noise_verdict  # the one rule's words (optcal.results.noise_check)
+    verdict = meas.noise_verdict  # the one rule's words (optcal.results.noise_check)
     out.append(Finding(verdict.level, "noise", f"{head} {verdict.text}", verdict.actions))
-    flagged = meas["outliers"]
+    flagged = meas.outliers
     if not flagged:
         out.append(Finding("ok", "outliers", "No outlier poses (studentised pose residual, Bonferroni)."))
     else:
-        labels = ", ".join(str(o["pose"]) for o in flagged[:5]) + (", …" if len(flagged) > 5 else "")
+        labels = ", ".join(o.pose for o in flagged[:5]) + (", …" if len(flagged) > 5 else "")
         out.append(
             Finding(
                 "warn",
@@ -228,13 +233,13 @@ def _measurement_findings(score: DatasetScore, ctx: ScoreContext) -> list[Findin
     return out
 
 
-def _monte_carlo_finding(doc: dict) -> list[Finding]:
-    mc = doc.get("monte_carlo")
-    if not mc:
+def _monte_carlo_finding(score: DatasetScore) -> list[Finding]:
+    mc = score.monte_carlo
+    if mc is None:
         return []
-    n, ok = mc["n_runs"], mc["n_converged"]
+    n, ok = mc.n_runs, mc.n_converged
     tol = 3.0 / np.sqrt(2.0 * max(ok, 1))
-    ratios = {k: p["ratio"] for k, p in mc["parameters"].items()}
+    ratios = {p.name: p.ratio for p in mc.parameters()}
     off = [k for k, r in ratios.items() if not (1 - tol <= r <= 1 + tol)]
     msg = (
         f"Monte Carlo ({n} simulated sessions, {ok} converged): empirical / predicted std "
@@ -269,18 +274,17 @@ def _monte_carlo_finding(doc: dict) -> list[Finding]:
     ]
 
 
-def _add_finding(doc: dict, ctx: ScoreContext) -> list[Finding]:
-    add = doc.get("add")
-    if not add:
+def _add_finding(score: DatasetScore, ctx: ScoreContext) -> list[Finding]:
+    add = score.add
+    if add is None:
         return []
-    before, after = doc["predicted_std"], add["predicted_std_after"]
+    before = {n: v for n, v in score.predicted_std.items() if v is not None}
+    after = {n: v for n, v in add.predicted_std_after.items() if v is not None}
     parts = []
     for unit in ("deg", "mm"):
-        names = [
-            n for n, v in before.items() if v is not None and ctx.unit(n) == unit and after.get(n) is not None
-        ]
+        names = [n for n in before if ctx.unit(n) == unit and n in after]
         if names:
-            worst = max(names, key=before.get)
+            worst = max(names, key=before.__getitem__)
             gain = 1 - after[worst] / before[worst]
             parts.append(
                 f"{worst} {two_digits(before[worst])} → {two_digits(after[worst])} {unit} (−{100 * gain:.0f} %)"
@@ -289,7 +293,7 @@ def _add_finding(doc: dict, ctx: ScoreContext) -> list[Finding]:
         Finding(
             "info",
             "add",
-            f"Adding the {add['k']} poses listed below (feasible for the measurer) lowers the weakest stds: "
+            f"Adding the {add.k} poses listed below (feasible for the measurer) lowers the weakest stds: "
             + "; ".join(parts)
             + ".",
         )
@@ -299,25 +303,24 @@ def _add_finding(doc: dict, ctx: ScoreContext) -> list[Finding]:
 def score_verdict(score: DatasetScore, setup: Setup | None = None) -> list[Finding]:
     """The score verdict's findings, in reading order (see the module docstring)."""
     ctx = ScoreContext(score, setup, None)
-    doc = score.to_json()
     measured = _measurement_findings(score, ctx)
     return [
         *[f for f in measured if f.topic == "solver"],
-        _identifiability_finding(doc),
-        _precision_finding(doc, ctx),
-        _efficiency_finding(doc),
-        *_workspace_finding(doc),
+        _identifiability_finding(score),
+        _precision_finding(score, ctx),
+        _efficiency_finding(score),
+        *_workspace_finding(score),
         *[f for f in measured if f.topic != "solver"],
-        *_monte_carlo_finding(doc),
-        *_add_finding(doc, ctx),
+        *_monte_carlo_finding(score),
+        *_add_finding(score, ctx),
     ]
 
 
-def score_headline(doc: dict, findings: list[Finding]) -> tuple[str, str]:
+def score_headline(score: DatasetScore, findings: list[Finding]) -> tuple[str, str]:
     """``(level, sentence)`` at the top of the report: the worst finding's level, in words."""
     level = worst_level(findings)
-    n, ident = doc["data"]["n_poses"], doc["identifiability"]
-    what = "measured poses" if doc["data"]["measured"] else "poses"
+    n, ident = score.n_poses, score.identifiability
+    what = "measured poses" if score.measured else "poses"
     if level == "fail":
         return "fail", "Do not use: the calibration of these measurements did not converge."
     if level == "warn":
@@ -325,5 +328,5 @@ def score_headline(doc: dict, findings: list[Finding]) -> tuple[str, str]:
         return "warn", f"{n} {what} scored, with {n_warn} point(s) to check."
     return (
         "ok",
-        f"{n} {what} scored: they determine {ident['n_estimated']} of {ident['n_parameters']} parameters well.",
+        f"{n} {what} scored: they determine {ident.n_estimated} of {ident.n_parameters} parameters well.",
     )

@@ -290,10 +290,10 @@ def _outlier_findings(result: CalibrationResult) -> list[Finding]:
         return [Finding("ok", "outliers", f"No outlier poses ({test}).")]
     listed = []
     for o in flagged[:5]:
-        ori = "" if o["orientation_deg"] is None else f", {o['orientation_deg']:.3g}°"
-        listed.append(f"pose {o['pose']} ({o['position_mm']:.3g} mm{ori}, p = {o['p_value']:.1e})")
+        ori = "" if o.orientation_deg is None else f", {o.orientation_deg:.3g}°"
+        listed.append(f"pose {o.pose} ({o.position_mm:.3g} mm{ori}, p = {o.p_value:.1e})")
     more = f" and {len(flagged) - 5} more" if len(flagged) > 5 else ""
-    labels = ("pose " if len(flagged) == 1 else "poses ") + ", ".join(o["pose"] for o in flagged[:5])
+    labels = ("pose " if len(flagged) == 1 else "poses ") + ", ".join(o.pose for o in flagged[:5])
     labels += ", …" if more else ""
     if result.solver.method != "lm":
         actions = ("rerun with --method lm: the outlier test assumes the weighted optimum",)

@@ -110,9 +110,9 @@ def test_robust_loss_resists_three_10mm_outliers_and_lists_them(loss):
     est = clean.identifiability.estimated
     assert robust.converged
     assert np.all(np.abs((robust.x - clean.x)[est]) < 2 * clean.std[est])
-    assert sorted(o["pose"] for o in robust.outlier_poses()) == ["21", "41", "6"]
+    assert sorted(o.pose for o in robust.outlier_poses()) == ["21", "41", "6"]
     plain = calibrate(setup, bad)
-    assert {"21", "41", "6"} <= {o["pose"] for o in plain.outlier_poses()}  # flagged all the same
+    assert {"21", "41", "6"} <= {o.pose for o in plain.outlier_poses()}  # flagged all the same
     assert np.any(np.abs((plain.x - clean.x)[est]) > 2 * clean.std[est])  # and they do pull
     assert clean.outlier_poses() == []
 

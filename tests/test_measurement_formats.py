@@ -114,7 +114,7 @@ def test_a_figaroh_file_read_with_the_defaults_names_the_units_to_set():
 def test_correct_readings_pass_the_check_silently():
     setup, meas = _data()
     result = calibrate(setup, meas)
-    assert "warnings" not in result.extra
+    assert not result.warnings
 
 
 @pytest.mark.parametrize(

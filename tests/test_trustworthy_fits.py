@@ -95,9 +95,9 @@ def test_a_joint_too_little_excited_warns_before_lengths_and_full_with_the_fix()
     truth_setup = leg_setup()
     meas = simulate_measurements(truth_setup, _unexcited(), truth_away(truth_setup), seed=1)
     result = calibrate(leg_setup(model={"geometry": "full"}), meas)
-    warned = [w for w in result.extra.get("warnings", []) if w.startswith("joint q3 moves over 1 %")]
+    warned = [w for w in result.warnings if w.startswith("joint q3 moves over 1 %")]
     assert warned and "geometry_prior_mm" in warned[0] and 'geometry = "offsets"' in warned[0]
-    assert "warnings" not in calibrate(leg_setup(), meas).extra  # offsets only: nothing to warn
+    assert not calibrate(leg_setup(), meas).warnings  # offsets only: nothing to warn
     # free, its geometry is barely determined (stds of millimetres); the priors keep it to their size
     free = result.to_json()["parameters"]
     assert max(free[f"geom.q3.{c}"]["std"] or 0 for c in ("x", "y", "z")) > 3.0

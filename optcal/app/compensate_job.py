@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yaml
@@ -31,12 +32,16 @@ from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.input_file import read_input_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import PoseSet, read_poses, write_pose_list_text
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
 from optcal.results.compensation import CompensationResult, compensate_targets
+
+if TYPE_CHECKING:
+    from optcal.planners.session.controller_interpolation import JointTrajectory
 
 __all__ = ["SCHEMA", "Compensation", "compensate"]
 
@@ -60,14 +65,14 @@ class Compensation:
     model: CalibratedModel
     result: CompensationResult
     targets_from: str
-    trajectory: object = None
+    trajectory: JointTrajectory | None = None
     inputs: tuple[str, ...] = ()
 
     def _display(self, q: np.ndarray) -> np.ndarray:
         slides = self.setup.chain.prismatic
         return np.where(slides, m_to_mm(q), rad_to_deg(q))
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``compensation.json`` (schema ``optcal.compensation/1``; deg, mm for prismatic joints)."""
         r, chain = self.result, self.setup.chain
         units = ["mm" if s else "deg" for s in chain.prismatic]

@@ -22,6 +22,7 @@ from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import PoseSet, measurements_text, read_poses
 from optcal.files.setup_file import Setup
 from optcal.recording.bag_reader import bag_files
@@ -45,7 +46,7 @@ class Extract:
         """The extracted measurements (what ``measurements.csv`` holds); calibrate takes this job too."""
         return self.extraction.measurements()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return self.extraction.to_json()
 
     def files(self) -> dict:

@@ -17,15 +17,20 @@ import csv
 import io
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.app.jobs import as_setup
 from optcal.app.output_set import write_output_set
 from optcal.files.atomic_write import json_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import format_float
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
+
+if TYPE_CHECKING:
+    from optcal.planners.plan.iso9283_plan import Iso9283Plan
 
 __all__ = ["SCHEMA", "Iso9283Test", "plan_iso9283"]
 
@@ -38,7 +43,7 @@ class Iso9283Test:
     (:class:`~optcal.planners.plan.iso9283_plan.Iso9283Plan`)."""
 
     setup: Setup
-    plan: object
+    plan: Iso9283Plan
 
     def _display(self, q: np.ndarray) -> np.ndarray:
         return np.where(self.setup.chain.prismatic, m_to_mm(q), rad_to_deg(q))
@@ -55,7 +60,7 @@ class Iso9283Test:
             w.writerow([label, str(int(cycle)), *map(format_float, q[i]), *map(format_float, a[i]), *[""] * len(tail)])
         return out.getvalue()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``plan.json`` (schema ``optcal.iso9283_plan/1``; mm and deg, positions in the measurer's base)."""
         p, chain = self.plan, self.setup.chain
         q = self._display(p.q_rad)

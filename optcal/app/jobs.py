@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import measurements_text, parse_poses, read_poses, write_pose_list_text
 from optcal.files.pose_set import PoseSet, duplicate_rows, outside_limits
 from optcal.files.setup_file import Setup
@@ -40,6 +42,9 @@ from optcal.results.compliance_result import compliance_csv, compliance_yaml
 from optcal.results.holdout import HoldoutValidation, holdout_validation
 from optcal.solvers.calibration import calibrate as _calibrate
 from optcal.synthetic.simulation import Truth, load_truth, simulate_measurements
+
+if TYPE_CHECKING:
+    from optcal.planners.scoring.score_result import DatasetScore
 
 __all__ = [
     "Calibration",
@@ -137,7 +142,7 @@ class Calibration:
     def converged(self) -> bool:
         return self.result.converged
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``calibration.json`` (schema ``optcal.calibration/2``)."""
         doc = self.result.to_json()
         if self.holdout is not None:
@@ -265,7 +270,7 @@ def calibrate(
         max_evaluations=max_evaluations,
         noise_from_data=noise_from_data,
     )
-    warnings += list(result.extra.get("warnings", []))
+    warnings += list(result.warnings)
     validation = None
     if holdout:
         validation = holdout_validation(
@@ -304,7 +309,7 @@ class Plan:
         text = plan_csv(s, self.loads)
         return parse_poses(text, s.setup.chain.joint_names, source="plan", prismatic=s.setup.chain.prismatic)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         doc = self.session.to_json()
         if self.loads is not None:
             doc["loads"] = self.loads.to_json(self.session.setup)
@@ -448,10 +453,10 @@ def check_session(setup, poses) -> SessionCheck:
 class Score:
     """The ``score`` job's result: the scored dataset (:class:`optcal.planners.scoring.dataset_score.DatasetScore`)."""
 
-    score: object
+    score: DatasetScore
     poses: PoseSet
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return self.score.to_json()
 
     def files(self) -> dict:
@@ -578,7 +583,7 @@ class Comparison:
     comparison: CalibrationComparison
     inputs: tuple[str, ...] = ()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return self.comparison.to_json()
 
     def files(self) -> dict:

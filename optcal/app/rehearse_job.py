@@ -17,13 +17,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
+from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup
 from optcal.synthetic.simulation import Truth, load_truth
+
+if TYPE_CHECKING:
+    from optcal.planners.rehearsal.rehearsal_result import RehearsalResult
 
 __all__ = ["Rehearsal", "rehearse", "rehearse_plan_folder"]
 
@@ -41,9 +46,9 @@ class Rehearsal:
         inputs: the files read.
     """
 
-    result: object
+    result: RehearsalResult
     mjcf: str
-    bag: dict
+    bag: dict[str, bytes]
     recording: str
     checked: bool
     inputs: tuple[str, ...]
@@ -53,7 +58,7 @@ class Rehearsal:
         """0 clear, 1 flagged (contact, limit, branch change): the files are written either way."""
         return self.result.exit_code
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         doc = self.result.to_json()
         doc["checked"] = self.checked
         return doc

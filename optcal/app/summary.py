@@ -117,7 +117,7 @@ def _offset_lines(result: CalibrationResult, truth_offsets_rad) -> list[str]:
         if truth_offsets_rad is not None:
             row = f"{row:<46} {truth_offsets_rad[k] * par.to_display:+9.4f}"
         lines.append(row)
-    echoed = result.extra.get("two_step", {}).get("offsets_as_iterated_deg")
+    echoed = None if result.two_step is None else result.two_step.offsets_as_iterated_deg
     if echoed:
         lines.append(
             "  two-step's sub-steps also 'estimated' "
@@ -159,17 +159,16 @@ def _noise_lines(result: CalibrationResult) -> list[str]:
         f"chi2/dof = {result.chi2_per_dof:.3f}; stds from the {result.std_from}, "
         f"kind {result.std_kind}: {STD_KINDS[result.std_kind]}"
     ]
-    valley = valley_note(result.extra.get("two_step", {}))
+    valley = valley_note(result.two_step)
     if valley:
         lines.append(f"  two-step stds: {valley}")
-    estimated = result.extra.get("noise_from_data")
-    if estimated:
-        model = estimated["setup_noise_model"]
-        ori = "" if estimated["orientation_deg"] is None else f", {estimated['orientation_deg']:.4g} deg"
+    estimated = result.noise_from_data
+    if estimated is not None:
+        ori = "" if estimated.orientation_deg is None else f", {estimated.orientation_deg:.4g} deg"
         lines.append(
             f"Noise from the data (robust, used for the weights, stds and outlier test): "
-            f"{estimated['position_mm']:.4g} mm{ori} (the setup's model: {model['position_mm']:.4g} mm, "
-            f"{model['orientation_deg']:.4g} deg)"
+            f"{estimated.position_mm:.4g} mm{ori} (the setup's model: {estimated.setup_position_mm:.4g} mm, "
+            f"{estimated.setup_orientation_deg:.4g} deg)"
         )
     return lines
 
@@ -182,10 +181,8 @@ def _outlier_lines(result: CalibrationResult) -> list[str]:
     loss = "" if result.loss == "linear" else f" (robust loss {result.loss}: they carry little weight)"
     lines = [f"Outlier poses (studentised residual, p < {result.outliers.alpha}/{p.n_poses}){loss}:"]
     for o in flagged[:15]:
-        ori = "" if o["orientation_deg"] is None else f", {o['orientation_deg']:.4f} deg"
-        lines.append(
-            f"  pose {o['pose']}: {o['position_mm']:.3f} mm{ori}  (t = {o['statistic']:.1f}, p = {o['p_value']:.1e})"
-        )
+        ori = "" if o.orientation_deg is None else f", {o.orientation_deg:.4f} deg"
+        lines.append(f"  pose {o.pose}: {o.position_mm:.3f} mm{ori}  (t = {o.statistic:.1f}, p = {o.p_value:.1e})")
     if len(flagged) > 15:
         lines.append(f"  … and {len(flagged) - 15} more")
     if result.loss == "linear" and not _above(result):
@@ -336,7 +333,7 @@ def score_summary(score) -> str:
         )
         lines += verdict_lines(meas.noise_verdict)
         if meas.outliers:
-            lines.append("Outlier poses: " + ", ".join(str(o["pose"]) for o in meas.outliers))
+            lines.append("Outlier poses: " + ", ".join(o.pose for o in meas.outliers))
     mc = score.monte_carlo
     if mc is not None:
         ratios = mc.empirical_std / mc.predicted_std

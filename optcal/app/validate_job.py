@@ -20,6 +20,7 @@ from pathlib import Path
 from optcal.app.jobs import as_poses, as_setup
 from optcal.app.output_set import write_output_set
 from optcal.files.atomic_write import json_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
@@ -75,7 +76,7 @@ class Validation:
     def inputs(self) -> tuple[str, ...]:
         return tuple(p for p in (self.setup.path, self.poses.source, self.model.source) if p != "<memory>")
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``validation.json`` (schema ``optcal.validation/1``)."""
         return self.result.to_json()
 

@@ -14,7 +14,7 @@ from pathlib import Path
 __all__ = ["write_json_atomic", "write_text_atomic"]
 
 
-def write_bytes_atomic(path, data: bytes) -> Path:
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (creating parent folders)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -32,7 +32,7 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     return path
 
 
-def write_text_atomic(path, text: str) -> Path:
+def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8, newlines as given) to ``path`` atomically."""
     return write_bytes_atomic(path, text.encode("utf-8"))
 
@@ -42,6 +42,6 @@ def json_text(obj) -> str:
     return json.dumps(obj, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
 
 
-def write_json_atomic(path, obj) -> Path:
+def write_json_atomic(path: str | Path, obj) -> Path:
     """Write ``obj`` as JSON (:func:`json_text`) atomically."""
     return write_text_atomic(path, json_text(obj))

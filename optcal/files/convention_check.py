@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,10 @@ from optcal.files.units import (
     matrix_to_orientation,
     orientation_to_matrix,
 )
+
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
+    from optcal.files.setup_file import Setup
 
 __all__ = ["FAR_ABOVE_NOISE", "RATIO", "Reading", "check_conventions"]
 
@@ -90,7 +95,7 @@ def _hypotheses(declared: MeasurementFormat, has_orientation: bool):
     yield from itertools.product(lengths, angles, formats)
 
 
-def _reread(poses, prismatic, declared: MeasurementFormat, lu: str, au: str, of: str):
+def _reread(poses: PoseSet, prismatic, declared: MeasurementFormat, lu: str, au: str, of: str):
     """``(q_rad, T_world_tool)`` of the file's numbers read with another unit or convention."""
     q = poses.q_rad.copy()
     length = LENGTH_UNITS[lu] / LENGTH_UNITS[declared.length_unit]
@@ -107,7 +112,7 @@ def _reread(poses, prismatic, declared: MeasurementFormat, lu: str, au: str, of:
     return q, T
 
 
-def _score(setup, q, T, has_orientation: bool) -> float:
+def _score(setup: Setup, q: np.ndarray, T: np.ndarray, has_orientation: bool) -> float:
     """rms weighted residual after the closed-form start and a short offsets-only fit."""
     from optcal.identification.identifiability import analyse_identifiability
     from optcal.identification.identification_problem import IdentificationProblem
@@ -135,7 +140,7 @@ def _score(setup, q, T, has_orientation: bool) -> float:
     return float(np.sqrt(np.mean(r**2))) if np.all(np.isfinite(r)) else np.inf
 
 
-def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
+def check_conventions(setup: Setup, poses: PoseSet) -> tuple[list[Reading], list[str]]:
     """Score the declared reading and, if it fits far above the noise, the likely mistakes.
 
     ``poses`` with one measured point per pose (calibrate passes the marker seen in most

@@ -76,7 +76,7 @@ def numbered_lines(text: str) -> Iterator[tuple[int, str]]:
         pos = end
 
 
-def parse_block(block, line_no, header, seen, numeric, marker_cols, source) -> tuple[np.ndarray, np.ndarray]:
+def parse_block(block, line_no, header, seen, numeric, marker_cols, source: str) -> tuple[np.ndarray, np.ndarray]:
     """``(values, marker values)`` of the CSV rows ``block`` (file lines ``line_no``).
 
     Column-wise when every cell is a number; otherwise the cell-by-cell reading

@@ -16,7 +16,7 @@ __all__ = ["MAX_INPUT_BYTES", "read_input_text"]
 MAX_INPUT_BYTES = 2 * 1024**3  # 2 GiB: about 1e7 measured rows
 
 
-def read_input_text(path, what: str, error, encoding: str = "utf-8") -> str:
+def read_input_text(path: str | Path, what: str, error, encoding: str = "utf-8") -> str:
     """The text of input file ``path`` (``what``: "setup file", "data file", ...), or ``error`` with one line."""
     p = Path(path)
     try:

@@ -8,6 +8,8 @@ refuse what no robot reads: joint readings beyond ten thousand turns, positions 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from optcal.errors import DataError
@@ -123,7 +125,7 @@ def check_markers(p: np.ndarray, markers, line_no, source: str) -> None:
                 )
 
 
-def check_ranges(q_rad, slides, joint_names, values, numeric, point, fmt, line_no, source) -> None:
+def check_ranges(q_rad: np.ndarray, slides, joint_names: Sequence[str], values, numeric, point, fmt: MeasurementFormat, line_no, source: str) -> None:
     """Refuse joint readings and positions far beyond any robot (1e300°, a position of 1e9 mm)."""
     bound = np.where(slides, MAX_JOINT_READING["length"], MAX_JOINT_READING["angle"])
     bad = np.argwhere(np.abs(q_rad) > bound)
@@ -146,7 +148,7 @@ def check_ranges(q_rad, slides, joint_names, values, numeric, point, fmt, line_n
             )
 
 
-def check_degrees(q_deg: np.ndarray, joint_names, source: str) -> None:
+def check_degrees(q_deg: np.ndarray, joint_names: Sequence[str], source: str) -> None:
     """Refuse joint columns that look like radians (all values within ±π, several joints moving)."""
     if q_deg.shape[0] < 3:
         return

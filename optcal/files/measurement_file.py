@@ -23,10 +23,12 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import write_text_atomic
@@ -71,8 +73,8 @@ def format_float(v: float) -> str:
 
 
 def read_poses(
-    path,
-    joint_names,
+    path: str | Path,
+    joint_names: Sequence[str],
     require_measurements: bool = False,
     fmt: MeasurementFormat | None = None,
     prismatic=None,
@@ -122,7 +124,7 @@ def _header(first: tuple[int, str], source: str) -> tuple[str, list[str], dict[s
     return delim, header, seen
 
 
-def _layout(header, seen, joint_names, fmt: MeasurementFormat, require_measurements: bool, source: str) -> _Layout:
+def _layout(header, seen, joint_names: Sequence[str], fmt: MeasurementFormat, require_measurements: bool, source: str) -> _Layout:
     """The file's columns read against the format, with every missing or clashing column refused."""
     joint_cols = [fmt.column(j.lower()) for j in joint_names]
     point = [fmt.column(c) for c in POSITION_COLUMNS]
@@ -217,9 +219,9 @@ def _tool_poses(values: np.ndarray, p_markers, layout: _Layout, fmt: Measurement
 
 def parse_poses(
     text: str,
-    joint_names,
+    joint_names: Sequence[str],
     require_measurements: bool = False,
-    source="<string>",
+    source: str="<string>",
     fmt: MeasurementFormat | None = None,
     prismatic=None,
 ) -> PoseSet:
@@ -273,7 +275,7 @@ def _csv(header, columns) -> str:
     return out.getvalue()
 
 
-def write_measurements(path, poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic=None) -> Path:
+def write_measurements(path: str | Path, poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic=None) -> Path:
     """Write a measurement file: ``pose``, joints, positions (or markers), orientation.
 
     In ``fmt``'s units, orientation format and column names (default: joints deg
@@ -314,12 +316,12 @@ def measurements_text(poses: PoseSet, fmt: MeasurementFormat | None = None, pris
     return _csv(header, cols)
 
 
-def write_pose_list(path, joint_names, q_rad, extra_columns: dict | None = None, prismatic=None) -> Path:
+def write_pose_list(path: str | Path, joint_names: Sequence[str], q_rad: np.ndarray, extra_columns: dict | None = None, prismatic=None) -> Path:
     """Write a pose list: ``pose``, joints [deg; mm for ``prismatic`` ones], then any extra columns."""
     return write_text_atomic(path, write_pose_list_text(joint_names, q_rad, extra_columns, prismatic))
 
 
-def write_pose_list_text(joint_names, q_rad, extra_columns: dict | None = None, prismatic=None) -> str:
+def write_pose_list_text(joint_names: Sequence[str], q_rad: npt.ArrayLike, extra_columns: dict | None = None, prismatic=None) -> str:
     """Text of a pose list (see :func:`write_pose_list`)."""
     q = np.asarray(q_rad, dtype=float)
     slides = np.zeros(q.shape[1], bool) if prismatic is None else np.asarray(prismatic, bool)

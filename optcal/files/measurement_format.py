@@ -29,7 +29,9 @@ columns named after the URDF joints in rad (m for prismatic joints).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from optcal.errors import SetupError
 from optcal.files.toml_values import check_keys
@@ -103,7 +105,7 @@ def _choice(value, valid, key: str, path: str) -> str:
     return value
 
 
-def parse_measurement_format(table, path: str = "<string>") -> MeasurementFormat:
+def parse_measurement_format(table: Mapping[str, Any], path: str = "<string>") -> MeasurementFormat:
     """The ``[measurements]`` table (a dict, possibly empty) as a :class:`MeasurementFormat`."""
     check_keys("[measurements]", table, _KEYS, path)
     preset = _choice(table.get("format", "optcal"), tuple(PRESETS), "format", path)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.files.units import rad_to_deg
 
@@ -92,7 +93,7 @@ def duplicate_rows(poses: PoseSet) -> list[tuple[str, str]]:
     return pairs
 
 
-def outside_limits(poses: PoseSet, lower_rad, upper_rad, tol_rad: float = 1e-9) -> list[str]:
+def outside_limits(poses: PoseSet, lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, tol_rad: float = 1e-9) -> list[str]:
     """One line per pose and joint outside ``[lower, upper]`` (for warnings or ``--strict``)."""
     lines = []
     q = poses.q_rad

@@ -210,7 +210,7 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
     )
 
 
-def load_setup(path) -> Setup:
+def load_setup(path: str | Path) -> Setup:
     """Read and validate a setup file (TOML)."""
     p = Path(path)
     text = read_input_text(p, "setup file", SetupError)

@@ -7,6 +7,8 @@ rule it breaks (the valid keys, the count and range of numbers).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +18,7 @@ __all__ = ["check_keys", "finite_vector", "nonneg_number", "positive_number"]
 
 
 def check_keys(
-    where: str, table, valid, path: str, error: type[OptcalError] = SetupError
+    where: str, table: Mapping[str, Any], valid, path: str, error: type[OptcalError] = SetupError
 ) -> None:
     """Strict keys: ``table`` must be a table whose every key is in ``valid``.
 

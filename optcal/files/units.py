@@ -23,6 +23,7 @@ write them.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.kinematics.rigid_motion import exp_so3, log_so3
 
@@ -66,27 +67,27 @@ ORIENTATION_COLUMNS = {  # canonical column names of each orientation format
 ORIENTATIONS = tuple(ORIENTATION_COLUMNS)
 
 
-def length_to_m(value, unit: str):
+def length_to_m(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Lengths in ``unit`` (``"mm"`` or ``"m"``) to metres."""
     return np.asarray(value, dtype=float) * LENGTH_UNITS[unit]
 
 
-def m_to_length(value_m, unit: str):
+def m_to_length(value_m: npt.ArrayLike, unit: str) -> np.ndarray:
     """Metres to lengths in ``unit``."""
     return np.asarray(value_m, dtype=float) / LENGTH_UNITS[unit]
 
 
-def angle_to_rad(value, unit: str):
+def angle_to_rad(value: npt.ArrayLike, unit: str) -> np.ndarray:
     """Angles in ``unit`` (``"deg"`` or ``"rad"``) to radians."""
     return np.asarray(value, dtype=float) * ANGLE_UNITS[unit]
 
 
-def rad_to_angle(value_rad, unit: str):
+def rad_to_angle(value_rad: npt.ArrayLike, unit: str) -> np.ndarray:
     """Radians to angles in ``unit``."""
     return np.asarray(value_rad, dtype=float) / ANGLE_UNITS[unit]
 
 
-def quaternion_to_matrix(q) -> np.ndarray:
+def quaternion_to_matrix(q: npt.ArrayLike) -> np.ndarray:
     """Quaternions ``[qw, qx, qy, qz]`` (..., 4), normalised here, to rotations (..., 3, 3)."""
     q = np.asarray(q, dtype=float)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
@@ -104,7 +105,7 @@ def quaternion_to_matrix(q) -> np.ndarray:
     return R
 
 
-def matrix_to_quaternion(R) -> np.ndarray:
+def matrix_to_quaternion(R: npt.ArrayLike) -> np.ndarray:
     """Rotations (..., 3, 3) to unit quaternions ``[qw, qx, qy, qz]`` with ``qw >= 0``.
 
     Shepperd's method: each rotation from the largest of ``4qw², 4qx², 4qy², 4qz²``
@@ -131,7 +132,7 @@ def matrix_to_quaternion(R) -> np.ndarray:
     return q.reshape(R.shape[:-2] + (4,))
 
 
-def orientation_to_matrix(values, orientation: str, angle_unit: str = "deg") -> np.ndarray:
+def orientation_to_matrix(values: npt.ArrayLike, orientation: str, angle_unit: str = "deg") -> np.ndarray:
     """Orientation columns (..., 3 or 4) in ``orientation``'s format to rotations (..., 3, 3).
 
     ``angle_unit`` applies to the angles of ``kuka_abc``, ``rpy`` and ``rotvec``.
@@ -149,7 +150,7 @@ def orientation_to_matrix(values, orientation: str, angle_unit: str = "deg") -> 
     raise ValueError(f"unknown orientation format '{orientation}'; valid: {', '.join(ORIENTATIONS)}")
 
 
-def matrix_to_orientation(R, orientation: str, angle_unit: str = "deg") -> np.ndarray:
+def matrix_to_orientation(R: npt.ArrayLike, orientation: str, angle_unit: str = "deg") -> np.ndarray:
     """Rotations (..., 3, 3) to orientation columns in ``orientation``'s format."""
     R = np.asarray(R, dtype=float)
     if orientation == "quaternion":
@@ -163,27 +164,27 @@ def matrix_to_orientation(R, orientation: str, angle_unit: str = "deg") -> np.nd
     raise ValueError(f"unknown orientation format '{orientation}'; valid: {', '.join(ORIENTATIONS)}")
 
 
-def deg_to_rad(value_deg):
+def deg_to_rad(value_deg: npt.ArrayLike) -> np.ndarray:
     """Degrees to radians (array-like in, ndarray out)."""
     return np.deg2rad(np.asarray(value_deg, dtype=float))
 
 
-def rad_to_deg(value_rad):
+def rad_to_deg(value_rad: npt.ArrayLike) -> np.ndarray:
     """Radians to degrees (array-like in, ndarray out)."""
     return np.rad2deg(np.asarray(value_rad, dtype=float))
 
 
-def mm_to_m(value_mm):
+def mm_to_m(value_mm: npt.ArrayLike) -> np.ndarray:
     """Millimetres to metres."""
     return np.asarray(value_mm, dtype=float) / MM_PER_M
 
 
-def m_to_mm(value_m):
+def m_to_mm(value_m: npt.ArrayLike) -> np.ndarray:
     """Metres to millimetres."""
     return np.asarray(value_m, dtype=float) * MM_PER_M
 
 
-def _zyx_to_matrix(a, b, c) -> np.ndarray:
+def _zyx_to_matrix(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """``Rz(a) Ry(b) Rx(c)`` for angle arrays [rad] of one shape (...,) -> (..., 3, 3)."""
     ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
     R = np.empty((*np.shape(a), 3, 3))
@@ -199,7 +200,7 @@ def _zyx_to_matrix(a, b, c) -> np.ndarray:
     return R
 
 
-def kuka_abc_deg_to_matrix(abc_deg) -> np.ndarray:
+def kuka_abc_deg_to_matrix(abc_deg: npt.ArrayLike) -> np.ndarray:
     """KUKA A, B, C in degrees, shape (..., 3), to rotation matrices (..., 3, 3)."""
     abc = np.deg2rad(np.asarray(abc_deg, dtype=float))
     return _zyx_to_matrix(abc[..., 0], abc[..., 1], abc[..., 2])
@@ -222,23 +223,23 @@ def _matrix_to_zyx(R: np.ndarray) -> np.ndarray:
     return np.stack([a, b, c], axis=-1)
 
 
-def matrix_to_kuka_abc_deg(R) -> np.ndarray:
+def matrix_to_kuka_abc_deg(R: npt.ArrayLike) -> np.ndarray:
     """Rotation matrices (..., 3, 3) to KUKA A, B, C in degrees (..., 3)."""
     return np.rad2deg(_matrix_to_zyx(np.asarray(R, dtype=float)))
 
 
-def rpy_rad_to_matrix(rpy_rad) -> np.ndarray:
+def rpy_rad_to_matrix(rpy_rad: npt.ArrayLike) -> np.ndarray:
     """URDF ``[roll, pitch, yaw]`` in rad, shape (..., 3), to rotation matrices."""
     rpy = np.asarray(rpy_rad, dtype=float)
     return _zyx_to_matrix(rpy[..., 2], rpy[..., 1], rpy[..., 0])
 
 
-def matrix_to_rpy_rad(R) -> np.ndarray:
+def matrix_to_rpy_rad(R: npt.ArrayLike) -> np.ndarray:
     """Rotation matrices (..., 3, 3) to URDF ``[roll, pitch, yaw]`` in rad."""
     return _matrix_to_zyx(np.asarray(R, dtype=float))[..., ::-1]
 
 
-def pose_to_transform(p_m, R) -> np.ndarray:
+def pose_to_transform(p_m: npt.ArrayLike, R: npt.ArrayLike) -> np.ndarray:
     """Positions (..., 3) in m and rotations (..., 3, 3) to homogeneous (..., 4, 4)."""
     p_m = np.asarray(p_m, dtype=float)
     R = np.asarray(R, dtype=float)
@@ -249,12 +250,12 @@ def pose_to_transform(p_m, R) -> np.ndarray:
     return T
 
 
-def transform_from_xyz_rpy(xyz_m, rpy_rad) -> np.ndarray:
+def transform_from_xyz_rpy(xyz_m: npt.ArrayLike, rpy_rad: npt.ArrayLike) -> np.ndarray:
     """A URDF-style origin (xyz in m, rpy in rad) to a 4x4 transform."""
     return pose_to_transform(np.asarray(xyz_m, dtype=float), rpy_rad_to_matrix(rpy_rad))
 
 
-def transform_to_xyz_rpy(T) -> tuple[np.ndarray, np.ndarray]:
+def transform_to_xyz_rpy(T: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """A 4x4 transform to URDF-style (xyz in m, rpy in rad)."""
     T = np.asarray(T, dtype=float)
     return T[:3, 3].copy(), matrix_to_rpy_rad(T[:3, :3])

@@ -9,14 +9,21 @@ over the poses (a joint with infinite limits: over one turn, or 1 m).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from optcal.files.setup_file import Setup
+    from optcal.kinematics.chain import Chain
 
 __all__ = ["MIN_FRACTION", "excitation_warnings", "joint_excitation"]
 
 MIN_FRACTION = 0.05  # below this fraction of its range a joint is "too little excited"
 
 
-def joint_excitation(chain, q_rad) -> np.ndarray:
+def joint_excitation(chain: Chain, q_rad: npt.ArrayLike) -> np.ndarray:
     """(n_joints,) fraction of each joint's range the poses ``q_rad`` (N, n_joints) cover."""
     q = np.asarray(q_rad, dtype=float)
     span = np.ptp(q, axis=0)
@@ -26,7 +33,7 @@ def joint_excitation(chain, q_rad) -> np.ndarray:
     return span / full
 
 
-def excitation_warnings(setup, q_rad) -> list[str]:
+def excitation_warnings(setup: Setup, q_rad: np.ndarray) -> list[str]:
     """One sentence per joint too little excited for the setup's geometry level (none at ``offsets``)."""
     reg = setup.parameters
     geom_joints = {p.joint for p in reg if p.group == "geom"}

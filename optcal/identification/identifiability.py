@@ -23,8 +23,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import IdentifiabilityError
+from optcal.files.json_document import JsonObject
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import is_large, r_factor, stacked_r
 from optcal.kinematics.forward_kinematics import fk, joint_axes
@@ -77,7 +79,7 @@ class Identifiability:
     def n_estimated(self) -> int:
         return int(np.count_nonzero(self.estimated))
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_parameters": self.n_parameters,
             "rank": self.rank,
@@ -158,7 +160,7 @@ def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str |
     return f"{group} rotation about {words}"
 
 
-def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifiability:
+def analyse_identifiability(problem: IdentificationProblem, x: npt.ArrayLike=None) -> Identifiability:
     """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal)."""
     x = problem.zero() if x is None else np.asarray(x, dtype=float)
     params = problem.parameters

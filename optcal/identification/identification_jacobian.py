@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.kinematics.forward_kinematics import fk_jacobian, joint_frames
 from optcal.kinematics.rigid_motion import (
@@ -30,11 +31,12 @@ from optcal.kinematics.rigid_motion import (
 
 if TYPE_CHECKING:  # the type only: the problem's methods call this module
     from optcal.identification.identification_problem import IdentificationProblem
+    from optcal.kinematics.chain import Chain
 
 __all__ = ["pose_jacobians"]
 
 
-def _geometry_twists(problem: IdentificationProblem, x: np.ndarray, chain, t, T_bf, T_ft, xi) -> None:
+def _geometry_twists(problem: IdentificationProblem, x: np.ndarray, chain: Chain, t: np.ndarray, T_bf, T_ft, xi: np.ndarray) -> None:
     """Fill ``xi``'s geometry columns: a placement error of joint k is a twist in joint k's
     frame (after ``M_k E_k``), carried to the tool."""
     cols = problem.columns
@@ -51,7 +53,7 @@ def _geometry_twists(problem: IdentificationProblem, x: np.ndarray, chain, t, T_
         xi[:, :, i] = local @ to_tool[int(k)]
 
 
-def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt, xi) -> None:
+def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt, xi: np.ndarray) -> None:
     """Fill ``xi``'s base and tool columns, each session's on that session's poses only."""
     cols = problem.columns
     for s, idx in enumerate(cols.tool):
@@ -97,7 +99,7 @@ def _tool_twists(problem: IdentificationProblem, x: np.ndarray) -> tuple[np.ndar
     return xi, T_wb @ T_bt
 
 
-def pose_jacobians(problem: IdentificationProblem, x) -> np.ndarray:
+def pose_jacobians(problem: IdentificationProblem, x: npt.ArrayLike) -> np.ndarray:
     """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI] at parameters ``x``,
     rows as :meth:`~optcal.identification.identification_problem.IdentificationProblem.data_residual`."""
     x = np.asarray(x, dtype=float)

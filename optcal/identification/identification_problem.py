@@ -41,8 +41,11 @@ planned) the residuals are zero and only the Jacobian is meaningful.
 from __future__ import annotations
 
 import inspect
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.identification.identification_jacobian import pose_jacobians
@@ -93,7 +96,7 @@ class IdentificationProblem:
         self,
         chain: Chain,
         parameters: ParameterRegistry,
-        q_rad,
+        q_rad: npt.ArrayLike,
         T_world_base0,
         T_foot_tool0,
         noise: NoiseModel,
@@ -101,16 +104,16 @@ class IdentificationProblem:
         use_orientation: bool = True,
         backend: str = "numpy",
         pose_labels=None,
-        marker_labels=(),
+        marker_labels: Sequence[str]=(),
         marker_xyz0=None,
         p_markers_measured=None,
-        session_names=(),
-        session_index=None,
-        wrench=None,
+        session_names: Sequence[str]=(),
+        session_index: npt.ArrayLike=None,
+        wrench: npt.ArrayLike=None,
         wrench_frame: str = "world",
         torque_point=None,
         link_masses=None,
-    ):
+    ) -> None:
         self.chain = chain
         self.parameters = parameters
         self.q_rad = np.asarray(q_rad, dtype=float)
@@ -207,11 +210,11 @@ class IdentificationProblem:
         """Data rows that carry a measurement (the zero rows of missing markers excluded)."""
         return int(3 * self.marker_seen.sum() + (3 * self.n_poses if self.use_orientation else 0))
 
-    def marker_xyz(self, x) -> np.ndarray:
+    def marker_xyz(self, x: npt.ArrayLike) -> np.ndarray:
         """Marker positions in the tool frame (K, 3) [m] at parameters ``x``."""
         return self.marker_xyz0 + np.asarray(x, dtype=float)[self.columns.markers]
 
-    def predict_markers(self, x) -> np.ndarray:
+    def predict_markers(self, x: np.ndarray) -> np.ndarray:
         """Model marker positions in the world frame (N, K, 3) [m] at parameters ``x``."""
         T = self.predict(x)
         return T[:, None, :3, 3] + np.einsum("nij,kj->nki", T[:, :3, :3], self.marker_xyz(x))
@@ -220,7 +223,7 @@ class IdentificationProblem:
         """The nominal parameter vector (all errors and offsets zero)."""
         return np.zeros(self.n_parameters)
 
-    def joint_angles(self, x, deflected: bool = True) -> np.ndarray:
+    def joint_angles(self, x: npt.ArrayLike, deflected: bool = True) -> np.ndarray:
         """Model joint angles ``t = q + dq + C·tau`` (N, n_joints) [rad] (``deflected=False``:
         ``q + dq``, the configuration the torques are evaluated at)."""
         x = np.asarray(x, dtype=float)
@@ -236,7 +239,7 @@ class IdentificationProblem:
         """Poses with a non-zero applied wrench."""
         return 0 if self.wrench is None else int(np.count_nonzero(np.any(self.wrench != 0, axis=1)))
 
-    def applied_torques(self, x) -> np.ndarray:
+    def applied_torques(self, x: np.ndarray) -> np.ndarray:
         """Joint torques ``J_limb^T w`` (N, n_joints) [N·m] of the wrench at parameters ``x``
         (undeflected angles, the chain, base and tool at ``x``; zeros when unloaded), plus the
         limb's gravity torques with :attr:`link_masses`."""
@@ -251,19 +254,19 @@ class IdentificationProblem:
             tau += gravity_torques(chain, t0, T_wb[:3, :3], self.link_masses)
         return tau
 
-    def with_torques_at(self, x) -> IdentificationProblem:
+    def with_torques_at(self, x: npt.ArrayLike) -> IdentificationProblem:
         """The same problem with ``tau`` evaluated at parameters ``x`` (see the module docstring)."""
         return self.replace(torque_point=np.asarray(x, dtype=float).copy())
 
-    def deflection_rad(self, x) -> np.ndarray:
+    def deflection_rad(self, x: np.ndarray) -> np.ndarray:
         """Joint deflections ``C·tau`` (N, n_joints) [rad; m for a prismatic joint] at ``x``."""
         return self.joint_angles(x) - self.joint_angles(x, deflected=False)
 
-    def chain_at(self, x) -> Chain:
+    def chain_at(self, x: np.ndarray) -> Chain:
         """The chain with the geometry errors of ``x`` folded into its joint placements."""
         return self.columns.chain_at(self.chain, x)
 
-    def session_frames(self, x) -> tuple[np.ndarray, np.ndarray]:
+    def session_frames(self, x: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(T_world_base (S, 4, 4), T_foot_tool (S or 1, 4, 4))`` at parameters ``x``, per session."""
         x = np.asarray(x, dtype=float)
         out = []
@@ -272,7 +275,7 @@ class IdentificationProblem:
             out.append(np.stack([T0[s] @ frame_error(x[row[:3]], x[row[3:]]) for s, row in enumerate(idx)]))
         return out[0], out[1]
 
-    def frames(self, x) -> tuple[np.ndarray, np.ndarray]:
+    def frames(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(T_world_base, T_foot_tool)`` (4, 4) at parameters ``x`` (one session; else
         :meth:`session_frames`)."""
         if self.n_sessions > 1:
@@ -284,7 +287,7 @@ class IdentificationProblem:
         T_wb, T_ft = self.session_frames(x)
         return T_wb[0], T_ft[0]
 
-    def pose_frames(self, x) -> tuple[np.ndarray, np.ndarray]:
+    def pose_frames(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each pose's ``(T_world_base, T_foot_tool)``: (N, 4, 4), or (4, 4) shared by every pose."""
         T_wb, T_ft = self.session_frames(x)
         return (
@@ -292,7 +295,7 @@ class IdentificationProblem:
             T_ft[0] if len(T_ft) == 1 else T_ft[self.tool_session_index],
         )
 
-    def predict(self, x) -> np.ndarray:
+    def predict(self, x: np.ndarray) -> np.ndarray:
         """Model tool poses ``T_world_tool`` (N, 4, 4) at parameters ``x``."""
         T_wb, T_ft = self.pose_frames(x)
         return T_wb @ fk(self.chain_at(x), self.joint_angles(x), self.backend) @ T_ft
@@ -307,7 +310,7 @@ class IdentificationProblem:
             return r_pos.reshape((-1,) + r_pos.shape[2:])
         return np.concatenate([r_pos, r_ori], axis=1).reshape((-1,) + r_pos.shape[2:])
 
-    def pose_errors(self, x) -> tuple[np.ndarray, np.ndarray]:
+    def pose_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unweighted errors: position (N, 3) [m] (with K markers (N, 3K), zero where a
         marker is missing: see :attr:`marker_seen`) and orientation (N, 3) [rad].
 
@@ -329,21 +332,21 @@ class IdentificationProblem:
         e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
         return e_pos, e_ori
 
-    def data_residual(self, x) -> np.ndarray:
+    def data_residual(self, x: np.ndarray) -> np.ndarray:
         """Weighted data residuals (N * rows_per_pose,) [1]."""
         e_pos, e_ori = self.pose_errors(x)
         return self._stack(e_pos / self.noise.sigma_position_m, e_ori / self.noise.sigma_orientation_rad)
 
-    def pose_jacobians(self, x) -> np.ndarray:
+    def pose_jacobians(self, x: np.ndarray) -> np.ndarray:
         """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI]
         (:mod:`optcal.identification.identification_jacobian`)."""
         return pose_jacobians(self, x)
 
-    def data_jacobian(self, x) -> np.ndarray:
+    def data_jacobian(self, x: np.ndarray) -> np.ndarray:
         """Weighted data Jacobian (N * rows_per_pose, n), rows as :meth:`data_residual`."""
         return self.pose_jacobians(x).reshape(self.n_data_rows, self.n_parameters)
 
-    def prior_residual(self, x) -> np.ndarray:
+    def prior_residual(self, x: npt.ArrayLike) -> np.ndarray:
         """Prior pseudo-observations ``x_k / prior_std_k`` (n_priors,)."""
         return np.asarray(x, dtype=float)[self.prior_index] / self.prior_std
 
@@ -353,15 +356,15 @@ class IdentificationProblem:
         P[np.arange(len(self.prior_index)), self.prior_index] = 1.0 / self.prior_std
         return P
 
-    def residual(self, x) -> np.ndarray:
+    def residual(self, x: np.ndarray) -> np.ndarray:
         """Data residuals followed by prior rows."""
         return np.concatenate([self.data_residual(x), self.prior_residual(x)])
 
-    def jacobian(self, x) -> np.ndarray:
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
         """Jacobian of :meth:`residual` (n_data_rows + n_priors, n)."""
         return np.vstack([self.data_jacobian(x), self.prior_jacobian()])
 
-    def replace(self, **changes) -> IdentificationProblem:
+    def replace(self, **changes: Any) -> IdentificationProblem:
         """A copy with some constructor arguments changed (e.g. ``T_world_tool_measured=None``)."""
         kw = {name: getattr(self, name) for name in _ARGUMENTS}
         kw["session_index"] = self.session_index if self.session_names else None

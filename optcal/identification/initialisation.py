@@ -45,8 +45,8 @@ def initial_frames(
     q_rad: np.ndarray,
     T_world_tool: np.ndarray,
     has_orientation: bool,
-    T_world_base=None,
-    T_foot_tool=None,
+    T_world_base: np.ndarray=None,
+    T_foot_tool: np.ndarray=None,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """``(T_world_base, T_foot_tool, how)`` from measurements; a given frame is kept as it is."""
     T_r = fk(chain, q_rad)

@@ -11,10 +11,12 @@ Singular values are those of ``J`` (never of ``J^T J``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 
@@ -55,7 +57,7 @@ class ObservabilityIndices:
     log_det: float
     A: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "parameters": list(self.names),
             "n_poses": self.n_poses,
@@ -71,7 +73,7 @@ class ObservabilityIndices:
         }
 
 
-def indices_of_jacobian(J: np.ndarray, names, n_poses: int) -> ObservabilityIndices:
+def indices_of_jacobian(J: np.ndarray, names: Sequence[str], n_poses: int) -> ObservabilityIndices:
     """Indices of a stacked, noise-weighted Jacobian with prior rows (rows, m)."""
     norms = np.linalg.norm(J, axis=0)
     s = np.linalg.svd(J / np.where(norms > 0, norms, 1.0), compute_uv=False)
@@ -96,7 +98,7 @@ def indices_of_jacobian(J: np.ndarray, names, n_poses: int) -> ObservabilityIndi
 
 
 def observability(
-    problem: IdentificationProblem, x=None, identifiability: Identifiability | None = None
+    problem: IdentificationProblem, x: np.ndarray=None, identifiability: Identifiability | None = None
 ) -> ObservabilityIndices:
     """Indices of ``problem`` at ``x`` (default nominal) on its determined parameters."""
     x = problem.zero() if x is None else x

@@ -15,6 +15,7 @@ and reports all come from this one registry; nothing indexes "column 7".
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,7 +87,7 @@ class Parameter:
 class ParameterRegistry:
     """An ordered, immutable set of :class:`Parameter` with lookups by name and group."""
 
-    def __init__(self, parameters):
+    def __init__(self, parameters) -> None:
         self._params = tuple(parameters)
         self._index = {p.name: i for i, p in enumerate(self._params)}
         if len(self._index) != len(self._params):
@@ -136,7 +137,7 @@ class ParameterRegistry:
 
 
 def default_registry(
-    joint_names,
+    joint_names: Sequence[str],
     geometry: str = "offsets",
     placements=None,
     prismatic=None,
@@ -193,7 +194,7 @@ def default_registry(
     return ParameterRegistry(params)
 
 
-def with_markers(parameters: ParameterRegistry, marker_labels) -> ParameterRegistry:
+def with_markers(parameters: ParameterRegistry, marker_labels: Sequence[str]) -> ParameterRegistry:
     """The registry plus ``marker.<k>.x/y/z`` (free) for each marker label."""
     extra = [
         Parameter(f"marker.{k}.{c}", "marker", "length", component=c) for k in marker_labels for c in "xyz"

@@ -7,6 +7,8 @@ positions, gravity) into one :class:`~optcal.identification.identification_probl
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from optcal.errors import SetupError
@@ -15,10 +17,14 @@ from optcal.identification.parameters import with_markers
 from optcal.identification.sessions import pose_sessions, session_registry
 from optcal.statics.gravity_torque import link_masses
 
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
+    from optcal.files.setup_file import Setup
+
 __all__ = ["build_problem"]
 
 
-def build_problem(setup, poses, backend: str = "numpy") -> IdentificationProblem:
+def build_problem(setup: Setup, poses: PoseSet, backend: str = "numpy") -> IdentificationProblem:
     """Build the identification problem of a :class:`~optcal.files.setup_file.Setup` and a pose set.
 
     ``poses`` is a :class:`~optcal.files.measurement_file.PoseSet` (with or without

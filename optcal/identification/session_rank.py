@@ -7,12 +7,17 @@ too few, or too poorly spread, poses leaves its frame to the datum rule.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from optcal.errors import IdentifiabilityError
 from optcal.identification.identifiability import numerical_rank
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import r_factor
+
+if TYPE_CHECKING:
+    from optcal.identification.identifiability import Identifiability
 
 __all__ = ["minimum_session_poses", "require_session_poses"]
 
@@ -43,7 +48,7 @@ def minimum_session_poses(problem: IdentificationProblem, seed: int = 0) -> int:
     return rich
 
 
-def require_session_poses(problem: IdentificationProblem, identifiability=None) -> None:
+def require_session_poses(problem: IdentificationProblem, identifiability: Identifiability=None) -> None:
     """Raise :class:`~optcal.errors.IdentifiabilityError` naming a session that has fewer poses
     than its base frame needs, or whose poses leave its frame undetermined."""
     if problem.n_sessions < 2:

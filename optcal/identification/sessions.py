@@ -24,11 +24,16 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.errors import DataError
 from optcal.identification.parameters import FRAME_COMPONENTS, Parameter, ParameterRegistry
+
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
 
 __all__ = ["SESSION_COLUMN", "concatenate_sessions", "pose_sessions", "session_registry"]
 
@@ -36,7 +41,7 @@ SESSION_COLUMN = "session"
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
-def pose_sessions(poses) -> tuple[tuple[str, ...], np.ndarray | None]:
+def pose_sessions(poses: PoseSet) -> tuple[tuple[str, ...], np.ndarray | None]:
     """``(session names in order of first appearance, (N,) index)`` of a pose set's ``session``
     column; ``((), None)`` without the column or with one value in it (one session)."""
     values = (getattr(poses, "extra", None) or {}).get(SESSION_COLUMN)
@@ -56,7 +61,7 @@ def pose_sessions(poses) -> tuple[tuple[str, ...], np.ndarray | None]:
     return names, np.array([names.index(v) for v in labels], dtype=int)
 
 
-def session_registry(registry: ParameterRegistry, names, tool_per_session: bool = False) -> ParameterRegistry:
+def session_registry(registry: ParameterRegistry, names: Sequence[str], tool_per_session: bool = False) -> ParameterRegistry:
     """``registry`` with ``base.*`` replaced by ``base.<s>.*`` for each session ``s`` (and
     ``tool.*`` by ``tool.<s>.*`` with ``tool_per_session``), each keeping the frame's prior."""
     groups = ("base", "tool") if tool_per_session else ("base",)

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.outliers import loss_weights
@@ -56,7 +57,7 @@ def r_factor(A: np.ndarray) -> np.ndarray:
 
 def stacked_r(
     problem: IdentificationProblem,
-    x,
+    x: npt.ArrayLike,
     columns=None,
     loss: str = "linear",
     with_priors: bool = True,

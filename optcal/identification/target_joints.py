@@ -32,7 +32,7 @@ _LAMBDA = 1e-6  # damping of the steps [m or rad]: negligible against any reacha
 _STALLED = 1e4  # damping at which a target's steps no longer move it (unreachable, or held at a limit)
 
 
-def _errors(problem: IdentificationProblem, x, position_only: bool) -> tuple[np.ndarray, np.ndarray]:
+def _errors(problem: IdentificationProblem, x: np.ndarray, position_only: bool) -> tuple[np.ndarray, np.ndarray]:
     """Errors (N, 6 or 3) [m, rad] and their Jacobian (N, 6 or 3, n_joints) over the encoder values."""
     e_pos, e_ori = problem.pose_errors(x)
     J = problem.pose_jacobians(x)
@@ -45,7 +45,7 @@ def _errors(problem: IdentificationProblem, x, position_only: bool) -> tuple[np.
     return np.concatenate([e_pos, e_ori], axis=1), J
 
 
-def target_joints(problem: IdentificationProblem, x, q0_rad, position_only: bool = False) -> tuple[np.ndarray, int]:
+def target_joints(problem: IdentificationProblem, x: np.ndarray, q0_rad, position_only: bool = False) -> tuple[np.ndarray, int]:
     """``(q (N, n_joints), steps)``: joint values [rad; m] reaching ``problem``'s targets from ``q0_rad``
     (see the module docstring); the errors left are ``problem.replace(q_rad=q).pose_errors(x)``."""
     if problem.T_world_tool_measured is None:

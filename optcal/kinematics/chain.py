@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.models import MODELS, model_path
@@ -76,17 +77,17 @@ class Chain:
         """Whether the named joint is prismatic."""
         return bool(self.prismatic[self.joint_names.index(joint)])
 
-    def with_limits(self, lower_rad, upper_rad) -> Chain:
+    def with_limits(self, lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike) -> Chain:
         """A copy of the chain with other joint limits (rad)."""
         return dataclasses.replace(
             self, lower_rad=np.array(lower_rad, float), upper_rad=np.array(upper_rad, float)
         )
 
-    def fk_pinocchio(self, t_rad) -> np.ndarray:
+    def fk_pinocchio(self, t_rad: np.ndarray) -> np.ndarray:
         """``T_base_tip`` (4, 4) at joint angles ``t_rad`` (n_joints,), by pinocchio."""
         return self.fk_jacobian_pinocchio(t_rad)[0]
 
-    def fk_jacobian_pinocchio(self, t_rad) -> tuple[np.ndarray, np.ndarray]:
+    def fk_jacobian_pinocchio(self, t_rad: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(T_base_tip (4, 4), J_local (6, n_joints))`` at ``t_rad``, by pinocchio.
 
         Uses ``computeJointJacobians`` + ``updateFramePlacements`` +

@@ -19,6 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
@@ -54,7 +55,7 @@ def fastest_backend(n_poses: int) -> str:
     return "torch" if _cuda_device_visible() else "numpy"
 
 
-def _check(chain: Chain, t_rad) -> np.ndarray:
+def _check(chain: Chain, t_rad: npt.ArrayLike) -> np.ndarray:
     t = np.asarray(t_rad, dtype=float)
     if t.ndim != 2 or t.shape[1] != chain.n_joints:
         raise ArgumentError("t_rad", f"must have shape (N, {chain.n_joints}), got {t.shape}")
@@ -158,7 +159,7 @@ def _numpy_fk_jacobian(chain: Chain, t: np.ndarray):
     return T, J
 
 
-def joint_frames(chain: Chain, t_rad) -> np.ndarray:
+def joint_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     """Each joint's frame before its own rotation, in the base frame (N, n_joints, 4, 4).
 
     Joint k's frame is placement k composed onto joint k-1's frame after its rotation.
@@ -173,7 +174,7 @@ def joint_frames(chain: Chain, t_rad) -> np.ndarray:
     return F
 
 
-def link_frames(chain: Chain, t_rad) -> np.ndarray:
+def link_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     """``T_base_link`` (N, n_joints + 1, 4, 4) of every link: index 0 the base (identity),
     index k the child link of joint k (``chain.link_names[k]``); the last one times
     ``chain.T_last_tip`` is :func:`fk`."""
@@ -189,13 +190,13 @@ def link_frames(chain: Chain, t_rad) -> np.ndarray:
     return T
 
 
-def joint_axes(chain: Chain, t_rad) -> tuple[np.ndarray, np.ndarray]:
+def joint_axes(chain: Chain, t_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each joint's axis line in the base frame: origins and unit directions (N, n_joints, 3)."""
     _, origins, axes_base = _numpy_chain(chain, _check(chain, t_rad))
     return np.swapaxes(origins, 0, 1), np.swapaxes(axes_base, 0, 1)
 
 
-def fk(chain: Chain, t_rad, backend: str = "numpy") -> np.ndarray:
+def fk(chain: Chain, t_rad: np.ndarray, backend: str = "numpy") -> np.ndarray:
     """``T_base_tip`` (N, 4, 4) at joint angles ``t_rad`` (N, n_joints) [rad]."""
     t = _check(chain, t_rad)
     if backend == "numpy":
@@ -209,7 +210,7 @@ def fk(chain: Chain, t_rad, backend: str = "numpy") -> np.ndarray:
     return fk_jacobian(chain, t, backend)[0]
 
 
-def fk_jacobian(chain: Chain, t_rad, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
+def fk_jacobian(chain: Chain, t_rad: np.ndarray, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
     """``(T_base_tip (N, 4, 4), J_local (N, 6, n_joints))`` at ``t_rad`` (N, n_joints).
 
     ``J_local[i, :, k]`` is the twist ``[v; w]`` of the tip frame in its own

@@ -19,6 +19,8 @@ while three known, non-collinear markers determine it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from optcal.errors import IdentifiabilityError
@@ -33,7 +35,7 @@ def most_seen_marker(p_markers_m: np.ndarray) -> tuple[int, np.ndarray]:
     return k, seen[:, k]
 
 
-def marker_start(T_world_tool: np.ndarray, p_markers_m: np.ndarray, labels) -> np.ndarray:
+def marker_start(T_world_tool: np.ndarray, p_markers_m: np.ndarray, labels: Sequence[str]) -> np.ndarray:
     """Marker positions in the tool frame (K, 3) [m] from model tool poses (N, 4, 4) and
     measured marker positions (N, K, 3) (NaN where missing)."""
     R, t = T_world_tool[:, :3, :3], T_world_tool[:, :3, 3]

@@ -11,6 +11,7 @@ functions accept a leading batch shape ``(...)``.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "adjoint_inverse",
@@ -50,7 +51,7 @@ def rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
-def skew(v) -> np.ndarray:
+def skew(v: npt.ArrayLike) -> np.ndarray:
     """Skew-symmetric matrices ``[v]x`` (..., 3, 3) of vectors (..., 3)."""
     v = np.asarray(v, dtype=float)
     S = np.zeros(v.shape[:-1] + (3, 3))
@@ -63,7 +64,7 @@ def skew(v) -> np.ndarray:
     return S
 
 
-def exp_so3(phi) -> np.ndarray:
+def exp_so3(phi: npt.ArrayLike) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) [rad] (Rodrigues)."""
     phi = np.asarray(phi, dtype=float)
     theta2, small, safe = _coefficients(phi)
@@ -73,7 +74,7 @@ def exp_so3(phi) -> np.ndarray:
     return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
-def log_so3(R) -> np.ndarray:
+def log_so3(R: npt.ArrayLike) -> np.ndarray:
     """Rotation vectors (..., 3) [rad] of rotation matrices (..., 3, 3).
 
     Closed form from the trace and the skew part; rotations within 0.1 rad
@@ -111,7 +112,7 @@ def _coefficients(phi: np.ndarray):
     return theta2, small, np.where(small, 1.0, theta)
 
 
-def right_jacobian_so3(phi) -> np.ndarray:
+def right_jacobian_so3(phi: npt.ArrayLike) -> np.ndarray:
     """Right Jacobian ``Jr(phi)`` with ``Exp(phi + d) ≈ Exp(phi) Exp(Jr(phi) d)``."""
     phi = np.asarray(phi, dtype=float)
     theta2, small, safe = _coefficients(phi)
@@ -121,7 +122,7 @@ def right_jacobian_so3(phi) -> np.ndarray:
     return np.eye(3) - a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
-def right_jacobian_inv_so3(phi) -> np.ndarray:
+def right_jacobian_inv_so3(phi: npt.ArrayLike) -> np.ndarray:
     """Inverse right Jacobian: ``Log(Exp(phi) Exp(w)) ≈ phi + Jr^-1(phi) w``."""
     phi = np.asarray(phi, dtype=float)
     theta2, small, safe = _coefficients(phi)
@@ -134,13 +135,13 @@ def right_jacobian_inv_so3(phi) -> np.ndarray:
     return np.eye(3) + 0.5 * K + c[..., None, None] * (K @ K)
 
 
-def project_so3(M) -> np.ndarray:
+def project_so3(M: npt.ArrayLike) -> np.ndarray:
     """The rotation nearest to a 3x3 matrix (Frobenius norm; SVD, determinant +1)."""
     U, _, Vt = np.linalg.svd(np.asarray(M, dtype=float))
     return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
 
-def frame_error(rho_m, phi_rad) -> np.ndarray:
+def frame_error(rho_m: np.ndarray, phi_rad: npt.ArrayLike) -> np.ndarray:
     """The 4x4 error ``E(rho, phi) = [[Exp(phi), rho], [0, 1]]``."""
     T = np.eye(4)
     T[:3, :3] = exp_so3(np.asarray(phi_rad, dtype=float))
@@ -148,7 +149,7 @@ def frame_error(rho_m, phi_rad) -> np.ndarray:
     return T
 
 
-def inverse_transform(T) -> np.ndarray:
+def inverse_transform(T: npt.ArrayLike) -> np.ndarray:
     """Inverses of homogeneous transforms (..., 4, 4)."""
     T = np.asarray(T, dtype=float)
     R_t = np.swapaxes(T[..., :3, :3], -1, -2)
@@ -159,7 +160,7 @@ def inverse_transform(T) -> np.ndarray:
     return out
 
 
-def adjoint_inverse(T) -> np.ndarray:
+def adjoint_inverse(T: npt.ArrayLike) -> np.ndarray:
     """``Ad(T^-1)`` (..., 6, 6): maps a twist in frame A to frame B for ``T = T_A_B``.
 
     For twists ``[v; w]``: ``Ad(T^-1) = [[R^T, -R^T [p]x], [0, R^T]]``.

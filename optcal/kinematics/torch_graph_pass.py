@@ -8,6 +8,8 @@ Jacobian, twist ``[v; w]`` in the tip's axes.
 
 from __future__ import annotations
 
+import numpy as np
+
 from optcal.kinematics.torch_import import require_torch
 
 torch = require_torch()
@@ -15,7 +17,7 @@ torch = require_torch()
 __all__ = ["graph_pass"]
 
 
-def graph_pass(placements, axes, T_last_tip, t: torch.Tensor, jacobian: bool):
+def graph_pass(placements, axes: np.ndarray, T_last_tip: np.ndarray, t: torch.Tensor, jacobian: bool):
     """``(T_base_tip (N, 4, 4), J_local (N, 6, n) or None)`` at joint values ``t`` (N, n), with
     out-of-place products of the tensors ``placements`` (n, 4, 4), unit ``axes`` (n, 3) and
     ``T_last_tip`` (4, 4) (a :class:`~optcal.kinematics.torch_kinematics.TorchChain`'s), so

@@ -23,9 +23,11 @@ from __future__ import annotations
 
 import threading
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
@@ -84,7 +86,7 @@ class TorchChain:
     _versions: tuple[int, ...] = field(repr=False)
 
     @classmethod
-    def from_chain(cls, chain: Chain, dtype=torch.float64, device="cpu") -> TorchChain:
+    def from_chain(cls, chain: Chain, dtype: npt.DTypeLike=torch.float64, device="cpu") -> TorchChain:
         """The chain's placements and axes as tensors of ``dtype`` on ``device`` (revolute joints only)."""
         if chain.prismatic.any():
             from optcal.errors import ModelError
@@ -96,7 +98,7 @@ class TorchChain:
         return cls._build(chain.joint_names, chain.placements, chain.axes, chain.T_last_tip, dtype, device)
 
     @classmethod
-    def _build(cls, joint_names, placements, axes, T_last_tip, dtype, device) -> TorchChain:
+    def _build(cls, joint_names: Sequence[str], placements, axes: npt.ArrayLike, T_last_tip: npt.ArrayLike, dtype: npt.DTypeLike, device) -> TorchChain:
         placements = np.array(placements, dtype=float)
         axes = np.array(axes, dtype=float)
         T_last_tip = np.array(T_last_tip, dtype=float)
@@ -127,10 +129,10 @@ class TorchChain:
     def device(self):
         return self.placements.device
 
-    def to(self, dtype=None, device=None) -> TorchChain:
+    def to(self, dtype: npt.DTypeLike=None, device=None) -> TorchChain:
         """A copy (no grad) with the current numbers in another dtype and/or on another device."""
 
-        def numbers(x):
+        def numbers(x: np.ndarray):
             return x.detach().to("cpu", torch.float64).numpy()
 
         return TorchChain._build(
@@ -143,11 +145,11 @@ class TorchChain:
         )
 
     # ------------------------------------------------------------------ public
-    def fk(self, t_rad) -> torch.Tensor:
+    def fk(self, t_rad: np.ndarray) -> torch.Tensor:
         """``T_base_tip`` (N, 4, 4) at joint angles ``t_rad`` (N, n_joints) [rad]."""
         return self._run(t_rad, jacobian=False)[0]
 
-    def fk_jacobian(self, t_rad) -> tuple[torch.Tensor, torch.Tensor]:
+    def fk_jacobian(self, t_rad: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """``(T_base_tip (N, 4, 4), J_local (N, 6, n_joints))`` at ``t_rad`` (N, n_joints) [rad].
 
         ``J_local[i, :, k]`` is the twist ``[v; w]`` of the tip frame in its
@@ -156,7 +158,7 @@ class TorchChain:
         return self._run(t_rad, jacobian=True)
 
     # ----------------------------------------------------------------- helpers
-    def _angles(self, t_rad) -> torch.Tensor:
+    def _angles(self, t_rad: np.ndarray) -> torch.Tensor:
         t = torch.as_tensor(t_rad, dtype=self.dtype, device=self.device)
         if t.ndim != 2 or t.shape[1] != self.n_joints:
             raise ArgumentError("t_rad", f"must have shape (N, {self.n_joints}), got {tuple(t.shape)}")
@@ -169,7 +171,7 @@ class TorchChain:
             return True
         return t.requires_grad and torch.is_grad_enabled()
 
-    def _run(self, t_rad, jacobian: bool):
+    def _run(self, t_rad: np.ndarray, jacobian: bool):
         t = self._angles(t_rad)
         if self._needs_graph(t):  # out-of-place products of the tensors: autograd sees every one
             return graph_pass(self.placements, self.axes, self.T_last_tip, t, jacobian)
@@ -189,7 +191,7 @@ class TorchChain:
 class _Workspace:
     """Buffers of one pass, components first (batch last), reused from pass to pass."""
 
-    def __init__(self, N: int, n: int, jacobian: bool, dtype, device):
+    def __init__(self, N: int, n: int, jacobian: bool, dtype: npt.DTypeLike, device) -> None:
         self.frame = torch.empty((4, 4, N), dtype=dtype, device=device)
         self.tmp = torch.empty((4, N), dtype=dtype, device=device)
         self.cs = torch.empty((2, n, N), dtype=dtype, device=device)
@@ -281,7 +283,7 @@ def _left_constant_(B: torch.Tensor, M: np.ndarray) -> None:
             B[r, 3].add_(float(M[r, 3]))
 
 
-def _left_axis_turn_(B: torch.Tensor, axis: np.ndarray, c, s) -> None:
+def _left_axis_turn_(B: torch.Tensor, axis: np.ndarray, c, s: np.ndarray) -> None:
     """``B <- Rot(axis, t) B`` in place for a general unit axis: (I + s K + (1 - c) K^2) B."""
     K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
     KK = K @ K
@@ -300,7 +302,7 @@ _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _CACHE_LOCK = threading.Lock()
 
 
-def _cached(chain: Chain, dtype, device) -> TorchChain:
+def _cached(chain: Chain, dtype: npt.DTypeLike, device) -> TorchChain:
     key = (dtype, str(torch.device(device)))
     with _CACHE_LOCK:
         per_chain = _CACHE.setdefault(chain, {})
@@ -314,13 +316,13 @@ def _to_numpy(x: torch.Tensor) -> np.ndarray:
     return x.detach().to("cpu", torch.float64).numpy()
 
 
-def fk_torch(chain: Chain, t_rad, device="cpu") -> np.ndarray:
+def fk_torch(chain: Chain, t_rad: npt.ArrayLike, device="cpu") -> np.ndarray:
     """``T_base_tip`` (N, 4, 4) float64 numpy at ``t_rad`` (N, n_joints) [rad], by torch."""
     t = np.asarray(t_rad, dtype=float)
     return _to_numpy(_cached(chain, torch.float64, device).fk(torch.from_numpy(t)))
 
 
-def fk_jacobian_torch(chain: Chain, t_rad, device="cpu") -> tuple[np.ndarray, np.ndarray]:
+def fk_jacobian_torch(chain: Chain, t_rad: npt.ArrayLike, device="cpu") -> tuple[np.ndarray, np.ndarray]:
     """``(T_base_tip (N, 4, 4), J_local (N, 6, n_joints))`` float64 numpy, by torch.
 
     The :class:`TorchChain` of ``chain`` is built once per (chain, device)

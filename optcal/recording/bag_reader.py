@@ -42,13 +42,13 @@ class TopicData:
     malformed: int = 0
 
 
-def is_bag(path) -> bool:
+def is_bag(path: str | Path) -> bool:
     """Whether ``path`` looks like a bag: a ROS 1 ``.bag``, a ``.mcap`` file, or a folder with ``metadata.yaml``."""
     p = Path(path)
     return p.suffix in (".bag", ".mcap", ".db3") or (p.is_dir() and (p / "metadata.yaml").is_file())
 
 
-def bag_files(path) -> list[Path]:
+def bag_files(path: str | Path) -> list[Path]:
     """The files of a recording (a bag folder's every file; a file itself), for their sha256."""
     p = Path(path)
     return sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
@@ -70,7 +70,7 @@ def _errors() -> tuple:
     return (AnyReaderError, Reader1Error, Reader2Error, KeyError, ValueError, OSError)
 
 
-def bag_topics(path) -> dict[str, tuple[str, int]]:
+def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
     """Topic -> ``(message type, message count)`` of the bag at ``path``."""
     p = Path(path)
     try:
@@ -83,7 +83,7 @@ def bag_topics(path) -> dict[str, tuple[str, int]]:
                         "a .mcap file or a ROS 1 .bag") from None
 
 
-def read_bag_topics(path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES) -> dict[str, TopicData]:
+def read_bag_topics(path: str | Path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES) -> dict[str, TopicData]:
     """Topic -> :class:`TopicData` of the ``wanted`` topics (topic -> kind of :data:`KINDS`) in one pass.
 
     A wanted topic of another message type is an error naming both types.
@@ -119,7 +119,7 @@ def read_bag_topics(path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES) -
 class _TopicChunks:
     """A topic's raw messages held until a chunk is full, and the chunks decoded so far."""
 
-    def __init__(self, kind: str, ros1: bool, msgtype: str):
+    def __init__(self, kind: str, ros1: bool, msgtype: str) -> None:
         self.kind, self.ros1, self.msgtype = kind, ros1, msgtype
         self.raws: list = []
         self.times: list[int] = []

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.errors import DataError
+from optcal.files.json_document import JsonObject
 from optcal.kinematics.rigid_motion import log_so3, matmul3
 
 __all__ = [
@@ -60,7 +61,7 @@ class CoarseOffset:
     second_ratio: float
     second_offset_s: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "offset_s": self.offset_s,
             "peak_correlation": self.peak,
@@ -89,7 +90,7 @@ class RefinedOffset:
     n_samples: int
     rms_residual: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "offset_s": self.offset_s,
             "std_s": self.std_s,

@@ -34,7 +34,7 @@ CSV_TYPE = "csv log"
 _WRENCH = ("fx", "fy", "fz", "mx", "my", "mz")
 
 
-def is_csv_log(path) -> bool:
+def is_csv_log(path: str | Path) -> bool:
     return Path(path).suffix.lower() == ".csv"
 
 
@@ -85,13 +85,13 @@ def _columns(path: Path, header: list[str], wanted: list[str], what: str) -> lis
     return [header.index(c) for c in wanted]
 
 
-def csv_log_columns(path) -> list[str]:
+def csv_log_columns(path: str | Path) -> list[str]:
     """The value columns of a log (its header without ``time``, lower case)."""
     header, _ = _table(Path(path))
     return [h for h in header if h != TIME_COLUMN]
 
 
-def read_csv_log(path, kind: str, fmt: MeasurementFormat) -> TopicData:
+def read_csv_log(path: str | Path, kind: str, fmt: MeasurementFormat) -> TopicData:
     """The log at ``path`` as a :class:`~optcal.recording.bag_reader.TopicData` of ``kind``.
 
     Joint states keep the file's numbers (the joint mapping converts them with

@@ -165,7 +165,7 @@ def _moving(still: np.ndarray, offset_s: float):
     return moving
 
 
-def _measurer_stillness(measurer, pose, wrench, limb_still, offset_s, settings):
+def _measurer_stillness(measurer, pose, wrench: np.ndarray, limb_still, offset_s, settings):
     """``(measurer without its frozen runs, its Stillness, the wrench's still stretches or None)``,
     each on its own clock; frozen runs are told from rest at ``offset_s`` (within the margin)."""
     margin = FROZEN_MARGIN_S  # a stop's edges within the coarse offset's error are not motion
@@ -182,7 +182,7 @@ def _measurer_stillness(measurer, pose, wrench, limb_still, offset_s, settings):
     return measurer, meas_still, wrench_still
 
 
-def _plateaus(limb, measurer, pose, wrench, limb_still, meas_still, wrench_still, offset_s, settings):
+def _plateaus(limb, measurer, pose, wrench: np.ndarray, limb_still, meas_still, wrench_still, offset_s, settings):
     """``(untrimmed (P, 2), plateaus)`` where every stream is still, read at ``offset_s``."""
     stretches = [limb_still.intervals, meas_still.intervals - offset_s]
     if wrench_still is not None:
@@ -236,7 +236,7 @@ def _predictor(setup: Setup, plateaus, tolerance_rad: float) -> tuple:
     return predict, None
 
 
-def _refine(setup, limb, measurer, pose, still, plateaus, coarse_s, tolerance_rad):
+def _refine(setup: Setup, limb, measurer, pose, still, plateaus, coarse_s, tolerance_rad):
     """The refined offset (or ``(None, why)``) against the calibrated model's poses along the moves."""
     predict, why = _predictor(setup, plateaus, tolerance_rad)
     if predict is None:
@@ -277,7 +277,7 @@ def _clean(streams, settings):
     return limb, measurer, wrench
 
 
-def _plan_match(setup, settings, plan, plateaus, wrench):
+def _plan_match(setup: Setup, settings, plan, plateaus, wrench: np.ndarray):
     kept = [p for p in plateaus if p.kept]
     if plan is None or not kept:
         return None
@@ -288,7 +288,7 @@ def _plan_match(setup, settings, plan, plateaus, wrench):
 
 
 def extract_measurements(
-    setup: Setup, recordings, *, settings: RecordingSettings | None = None, plan: PoseSet | None = None, T_flange_tcp=None
+    setup: Setup, recordings, *, settings: RecordingSettings | None = None, plan: PoseSet | None = None, T_flange_tcp: np.ndarray=None
 ) -> Extraction:
     """Measurements from ``recordings`` (bag folders, ``.mcap``, ``.bag`` or CSV logs), by the module's steps.
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.recording.bag_reader import bag_files
@@ -32,7 +33,7 @@ __all__ = ["SCHEMA", "ClockOffset", "Extraction", "SpeedTrace", "StreamReport", 
 SCHEMA = "optcal.extract/1"
 
 
-def file_sha256(path) -> str:
+def file_sha256(path: str | Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -75,7 +76,7 @@ class StreamReport:
         rate = 1.0 / clean.period_s if clean.period_s > 0 else 0.0
         return cls(stream.role, stream.topic, stream.msgtype, stream.n_messages, clean.n_samples, rate, faults, clean.gaps)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "role": self.role,
             "topic": self.topic,
@@ -127,7 +128,7 @@ class ClockOffset:
             return "refined against the calibrated model's poses along the moves"
         return "velocity correlation (coarse: no std; tens of ms on smooth moves)"
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "definition": "measurer clock - limb clock",
             "offset_s": self.offset_s,
@@ -286,7 +287,7 @@ class Extraction:
             files.append(Path(self.plan.source))
         return [{"path": str(f), "sha256": file_sha256(f), "bytes": f.stat().st_size} for f in files]
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``extract.json`` (schema ``optcal.extract/1``)."""
         rows = self._rows()
         return {

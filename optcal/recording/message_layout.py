@@ -75,7 +75,7 @@ class Layout:
 
 
 class _Cursor:
-    def __init__(self, raw: bytes, ros1: bool):
+    def __init__(self, raw: bytes, ros1: bool) -> None:
         self.raw, self.ros1 = bytes(raw), ros1
         if ros1:
             self.pos = self.origin = 0

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.recording.measured_pose import MeasuredPose
 from optcal.recording.recording_settings import RecordingSettings
 from optcal.recording.stream_faults import CleanStream
@@ -61,7 +62,7 @@ class Plateau:
     def kept(self) -> bool:
         return self.dropped is None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """The plateau in extract.json's units (s, deg, mm)."""
         out = {
             "still_s": list(self.still_s),

@@ -19,8 +19,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import DataError
 from optcal.files.setup_file import Setup
@@ -30,6 +32,10 @@ from optcal.recording.csv_log import CSV_TYPE, is_csv_log, read_csv_log
 from optcal.recording.measured_pose import MeasuredPose
 from optcal.recording.recording_settings import RecordingSettings
 from optcal.recording.tf_chain import compose_tf_path, tf_path
+
+if TYPE_CHECKING:
+    from optcal.files.measurement_format import MeasurementFormat
+    from optcal.kinematics.chain import Chain
 
 __all__ = ["RecordedStreams", "Stream", "read_streams", "resolve_joint_names"]
 
@@ -114,7 +120,7 @@ def _stamps(td: TopicData, decoded, stamps: str) -> np.ndarray:
     return decoded.stamp_ns if stamps == "header" or td.msgtype == CSV_TYPE else td.receive_ns[decoded.index]
 
 
-def _joints(parts: list[TopicData], chain, explicit, what, key, stamps, fmt) -> tuple:
+def _joints(parts: list[TopicData], chain: Chain, explicit, what, key, stamps, fmt: MeasurementFormat) -> tuple:
     """``(stamp_ns, q (N, n) [rad], dropped)`` of a JointState topic in the model's joint order."""
     topic = parts[0].topic
     recorded = list(dict.fromkeys(n for td in parts for names in td.decoded for n in names))
@@ -164,7 +170,7 @@ def _tf(parts: list[TopicData], static: list[TopicData], frames, stamps: str) ->
     return t.astype(np.int64), _pose_values(T[:, :3, 3], T[:, :3, :3])
 
 
-def _read_all(recordings, wanted: dict, fmt) -> tuple[dict, dict]:
+def _read_all(recordings, wanted: dict, fmt: MeasurementFormat) -> tuple[dict, dict]:
     """``({topic: [TopicData]}, {topic: (type, count)})`` of the wanted topics in every recording."""
     found: dict[str, list] = {}
     topics: dict[str, tuple] = {}
@@ -193,7 +199,7 @@ def _read_all(recordings, wanted: dict, fmt) -> tuple[dict, dict]:
     return found, topics
 
 
-def _measurer(setup: Setup, settings: RecordingSettings, parts, static, T_flange_tcp) -> tuple:
+def _measurer(setup: Setup, settings: RecordingSettings, parts, static, T_flange_tcp: npt.ArrayLike) -> tuple:
     """``(stamps_ns, samples, columns, MeasuredPose, dropped)`` of the measurer's topic."""
     stamps = settings.stamps
     if settings.measurer_kind == "joint_states":
@@ -210,7 +216,7 @@ def _measurer(setup: Setup, settings: RecordingSettings, parts, static, T_flange
     return t, v, ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3))), MeasuredPose(), {}
 
 
-def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange_tcp=None) -> RecordedStreams:
+def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange_tcp: np.ndarray=None) -> RecordedStreams:
     """The limb, measurer and wrench streams of ``recordings`` (paths) as ``settings`` names them."""
     if not recordings:
         raise DataError("no recording given: give a ROS bag, a .mcap file or CSV logs")
@@ -247,7 +253,7 @@ def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange
         raise DataError('every header stamp of the recording is 0 (a driver that does not stamp): set [recording] stamps = "receive"')
     epoch = min(firsts)
 
-    def stream(role, parts, t, v, columns, dropped):
+    def stream(role, parts, t: np.ndarray, v: np.ndarray, columns, dropped):
         malformed = sum(td.malformed for td in parts)
         drops = {**dropped, **({"malformed": malformed} if malformed else {})}
         n = sum(td.receive_ns.size for td in parts)

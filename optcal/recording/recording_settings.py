@@ -52,12 +52,17 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.errors import SetupError
+from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup, check_keys
 from optcal.files.units import deg_to_rad, mm_to_m
+
+if TYPE_CHECKING:
+    from optcal.kinematics.chain import Chain
 
 __all__ = [
     "DEFAULTS",
@@ -172,7 +177,7 @@ class RecordingSettings:
     match_tolerance_rad: float
     given: tuple[str, ...] = field(default=())
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """The settings as used, in the table's units (mm, deg, s)."""
         out = {
             "limb_joint_states": self.limb_topic,
@@ -228,7 +233,7 @@ def _positive(table: dict, key: str, path: str, zero_ok: bool = False) -> float:
     return float(value)
 
 
-def _names(table: dict, key: str, chain, path: str) -> dict:
+def _names(table: dict, key: str, chain: Chain, path: str) -> dict:
     names = table.get(key, {})
     if not isinstance(names, dict):
         raise SetupError(f'{path}: [recording] {key} must be a table model_joint = "recorded name"')

@@ -13,13 +13,14 @@ rotation vector in the mean frame's axes.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.kinematics.rigid_motion import log_so3, matmul3
 
 __all__ = ["rotation_mean"]
 
 
-def rotation_mean(R) -> tuple[np.ndarray, np.ndarray]:
+def rotation_mean(R: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """``(R_mean (3, 3), deviation_rad (n, 3))`` of rotations ``R`` (n, 3, 3), n >= 1."""
     R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
     U, _, Vt = np.linalg.svd(R.mean(axis=0))

@@ -12,6 +12,7 @@ as tf2 does.
 from __future__ import annotations
 
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -75,7 +76,7 @@ def _at(times: np.ndarray, stamps: np.ndarray, values: np.ndarray) -> np.ndarray
     return T
 
 
-def compose_tf_path(path, moving: dict, static: dict) -> tuple[np.ndarray, np.ndarray]:
+def compose_tf_path(path: str | Path, moving: dict, static: dict) -> tuple[np.ndarray, np.ndarray]:
     """``(stamps (N,) [s], T_parent_child (N, 4, 4))`` along ``path`` (:func:`tf_path`).
 
     ``moving``: edge -> ``(stamps (m,) [s], values (m, 7))`` from ``/tf``; ``static``:

@@ -30,6 +30,7 @@ from pathlib import Path
 from xml.parsers import expat
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.files.measurement_file import format_float
@@ -59,7 +60,7 @@ class _Layout:
     encoding: str | None = None
 
 
-def _tag_end(data: bytes, start: int, path) -> tuple[int, bool]:
+def _tag_end(data: bytes, start: int, path: str | Path) -> tuple[int, bool]:
     """End of the start tag at ``start`` and whether it closes itself (``/>``)."""
     m = _START_TAG.match(data, start)
     if m is None:
@@ -67,16 +68,16 @@ def _tag_end(data: bytes, start: int, path) -> tuple[int, bool]:
     return m.end(), m.group(1) == b"/"
 
 
-def _layout(data: bytes, joints: set, path) -> _Layout:
+def _layout(data: bytes, joints: set, path: str | Path) -> _Layout:
     out = _Layout()
     stack: list[str] = []
     current: list[str | None] = [None]  # the chain joint being read
     parser = expat.ParserCreate()
 
-    def decl(version, encoding, standalone):
+    def decl(version, encoding, standalone) -> None:
         out.encoding = encoding
 
-    def start(name, attrs):
+    def start(name: str, attrs) -> None:
         i = parser.CurrentByteIndex
         if not stack and name == "robot":
             out.robot_start = i
@@ -94,7 +95,7 @@ def _layout(data: bytes, joints: set, path) -> _Layout:
             out.origin_attrs[current[0]] = dict(attrs)
         stack.append(name)
 
-    def end(name):
+    def end(name: str) -> None:
         stack.pop()
         i = parser.CurrentByteIndex
         if len(stack) == 2 and name == "origin" and current[0] in out.origin and out.origin[current[0]][1] is None:
@@ -115,7 +116,7 @@ def _layout(data: bytes, joints: set, path) -> _Layout:
     return out
 
 
-def _numbers(text: str | None, what: str, path) -> np.ndarray:
+def _numbers(text: str | None, what: str, path: str | Path) -> np.ndarray:
     try:
         v = np.array([float(t) for t in (text or "0 0 0").split()], dtype=float)
     except ValueError:
@@ -125,7 +126,7 @@ def _numbers(text: str | None, what: str, path) -> np.ndarray:
     return v
 
 
-def origin_changes(chain: Chain, chain_calibrated: Chain, offsets_rad) -> list[np.ndarray]:
+def origin_changes(chain: Chain, chain_calibrated: Chain, offsets_rad: npt.ArrayLike) -> list[np.ndarray]:
     """Per chain joint, ``E_k · Rot(axis_k, dq_k)`` (4, 4): what multiplies its URDF origin on the right."""
     dq = np.asarray(offsets_rad, dtype=float)
     out = []
@@ -165,7 +166,7 @@ def _root_to_base(path: Path, base_link: str) -> np.ndarray:
 def calibrated_full_urdf(
     chain: Chain,
     chain_calibrated: Chain,
-    offsets_rad,
+    offsets_rad: np.ndarray,
     T_world_base: np.ndarray | None = None,
     world_link: str = WORLD_LINK,
 ) -> str:

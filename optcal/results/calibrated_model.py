@@ -18,6 +18,7 @@ import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.files.measurement_file import format_float
@@ -132,7 +133,7 @@ def calibrated_urdf(
     chain: Chain,
     T_world_base: np.ndarray,
     T_foot_tool: np.ndarray,
-    offsets_rad,
+    offsets_rad: npt.ArrayLike,
     robot_name: str | None = None,
 ) -> str:
     """URDF text of the calibrated chain (see the module docstring).

@@ -28,12 +28,15 @@ within each parameter, so no conversion is needed.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.special import erfc, gammaincc
 
 from optcal.errors import DataError
+from optcal.files.json_document import JsonObject
 
 __all__ = ["SCHEMA", "BlockTest", "CalibrationComparison", "ParameterDifference", "compare_calibrations"]
 
@@ -71,7 +74,7 @@ class ParameterDifference:
     differs: bool
     reason: str = ""
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
@@ -97,7 +100,7 @@ class BlockTest:
     covariance: str
     alpha_per_parameter: float | None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         out = {k: getattr(self, k) for k in self.__dataclass_fields__}
         out["names"] = list(self.names)
         return out
@@ -134,7 +137,7 @@ class CalibrationComparison:
         groups = {"robot": ROBOT_GROUPS, "frames": FRAME_GROUPS, None: ROBOT_GROUPS + FRAME_GROUPS}[block]
         return [p for p in self.parameters if p.differs and p.group in groups]
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "schema": SCHEMA,
             "a": self.labels[0],
@@ -196,7 +199,37 @@ def _block(block: str, names: list[str], d: np.ndarray, docs, std: np.ndarray, a
     return BlockTest(block, tuple(names), chi2, k, p, alpha, p >= alpha, how, alpha / k)
 
 
-def compare_calibrations(a: dict, b: dict, labels=("A", "B"), alpha: float = 0.01) -> CalibrationComparison:
+@dataclass(frozen=True)
+class _Pair:
+    """One parameter as both files give it (display units), before the tests."""
+
+    name: str
+    group: str
+    unit: str
+    value_a: float
+    value_b: float
+    std_a: float | None
+    std_b: float | None
+    std_combined: float | None
+    tested: bool
+    reason: str
+
+
+def _pair(name: str, x: Mapping[str, Any], y: Mapping[str, Any], labels: Sequence[str]) -> _Pair:
+    """``name``'s entries of the two files' ``parameters`` paired: tested when the data determine it in both."""
+    if x.get("unit") != y.get("unit"):
+        raise DataError(f"{labels[0]} and {labels[1]} give {name} in {x.get('unit')} and {y.get('unit')}")
+    sa, sb = x.get("std"), y.get("std")
+    ok = x.get("determined_by") == "data" == y.get("determined_by") and bool(sa) and bool(sb)
+    reason = ""
+    if not ok:
+        hows = {x.get("determined_by"), y.get("determined_by")} - {"data"}
+        reason = f"determined by {' and '.join(sorted(h for h in hows if h)) or 'no std'}, not by the data in both"
+    sc = float(np.hypot(sa, sb)) if sa is not None and sb is not None else None
+    return _Pair(name, _group(name), x.get("unit"), float(x["value"]), float(y["value"]), sa, sb, sc, ok, reason)
+
+
+def compare_calibrations(a: dict, b: dict, labels: Sequence[str]=("A", "B"), alpha: float = 0.01) -> CalibrationComparison:
     """Compare two ``calibration.json`` documents (see the module docstring).
 
     Raises :class:`~optcal.errors.DataError` naming the difference when they calibrate
@@ -225,37 +258,28 @@ def compare_calibrations(a: dict, b: dict, labels=("A", "B"), alpha: float = 0.0
         )
     common = [n for n in pa if n in pb]
     common.sort(key=lambda n: _group(n) not in ROBOT_GROUPS)  # robot's own first, order kept
-    rows, tested = [], {"robot": [], "frames": []}
-    for n in common:
-        x, y = pa[n], pb[n]
-        if x.get("unit") != y.get("unit"):
-            raise DataError(f"{labels[0]} and {labels[1]} give {n} in {x.get('unit')} and {y.get('unit')}")
-        sa, sb = x.get("std"), y.get("std")
-        ok = x.get("determined_by") == "data" == y.get("determined_by") and bool(sa) and bool(sb)
-        reason = ""
-        if not ok:
-            hows = {x.get("determined_by"), y.get("determined_by")} - {"data"}
-            reason = f"determined by {' and '.join(sorted(h for h in hows if h)) or 'no std'}, not by the data in both"
-        sc = float(np.hypot(sa, sb)) if sa is not None and sb is not None else None
-        rows.append([n, _group(n), x.get("unit"), float(x["value"]), float(y["value"]), sa, sb, sc, ok, reason])
-        if ok:
-            tested["robot" if _group(n) in ROBOT_GROUPS else "frames"].append(len(rows) - 1)
+    pairs = [_pair(n, pa[n], pb[n], labels) for n in common]
     tests = {}
-    for block, idx in tested.items():
-        names = [rows[i][0] for i in idx]
-        d = np.array([rows[i][4] - rows[i][3] for i in idx])
-        std = np.array([rows[i][7] for i in idx])
-        tests[block] = _block(block, names, d, (a, b), std, alpha)
+    for block in ("robot", "frames"):
+        rows = [r for r in pairs if r.tested and (r.group in ROBOT_GROUPS) == (block == "robot")]
+        d = np.array([r.value_b - r.value_a for r in rows])
+        std = np.array([r.std_combined for r in rows])
+        tests[block] = _block(block, [r.name for r in rows], d, (a, b), std, alpha)
     out = []
-    for n, group, unit, va, vb, sa, sb, sc, ok, reason in rows:
+    for r in pairs:
         z = p = None
         differs = False
-        if ok:
-            z = (vb - va) / sc
+        if r.tested and r.std_combined is not None:
+            z = (r.value_b - r.value_a) / r.std_combined
             p = float(erfc(abs(z) / np.sqrt(2.0)))
-            block = tests["robot" if group in ROBOT_GROUPS else "frames"]
-            differs = p < block.alpha_per_parameter
-        out.append(ParameterDifference(n, group, unit, va, vb, vb - va, sa, sb, sc, z, p, ok, differs, reason))
+            alpha_k = tests["robot" if r.group in ROBOT_GROUPS else "frames"].alpha_per_parameter
+            differs = alpha_k is not None and p < alpha_k
+        out.append(
+            ParameterDifference(
+                r.name, r.group, r.unit, r.value_a, r.value_b, r.value_b - r.value_a, r.std_a, r.std_b,
+                r.std_combined, z, p, r.tested, differs, r.reason,
+            )
+        )  # fmt: skip
     only_a = tuple(n for n in pa if n not in pb)
     only_b = tuple(n for n in pb if n not in pa)
     return CalibrationComparison(

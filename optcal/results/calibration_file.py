@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +31,10 @@ from optcal.files.units import mm_to_m
 from optcal.identification.parameters import ParameterRegistry, default_registry
 from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import project_so3
+
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
+    from optcal.identification.identification_problem import IdentificationProblem
 
 __all__ = ["ROBOT_GROUPS", "CalibratedModel", "calibrated_model", "encoder_words", "read_calibration_json"]
 
@@ -79,7 +85,7 @@ class CalibratedModel:
         """The same frames with the robot's parameters at nominal (the model before calibration)."""
         return dataclasses.replace(self, x=np.zeros_like(self.x), covariance=np.zeros_like(self.covariance))
 
-    def problem(self, setup: Setup, poses, session: str | None = None):
+    def problem(self, setup: Setup, poses: PoseSet, session: str | None = None):
         """The identification problem of ``poses`` on this model: its registry, the frames of
         ``session`` (the only one by default) as nominals, tau at the calibrated parameters."""
         problem = build_problem(self.on_setup(setup, self.base(session)), poses)
@@ -87,7 +93,7 @@ class CalibratedModel:
             problem = problem.with_torques_at(self.x_on(problem))
         return problem
 
-    def covariance_on(self, problem) -> np.ndarray:
+    def covariance_on(self, problem: IdentificationProblem) -> np.ndarray:
         """The covariance (n, n) [SI] on ``problem``'s registry, by name (0 for parameters it lacks)."""
         names = self.parameters.names
         idx = np.array([names.index(n) if n in names else -1 for n in problem.parameters.names])
@@ -96,7 +102,7 @@ class CalibratedModel:
         C[np.ix_(have, have)] = self.covariance[np.ix_(idx[have], idx[have])]
         return C
 
-    def x_on(self, problem) -> np.ndarray:
+    def x_on(self, problem: IdentificationProblem) -> np.ndarray:
         """The robot's parameters on ``problem``'s registry, by name (frames, markers: 0)."""
         x = problem.zero()
         for i, p in enumerate(problem.parameters):
@@ -153,7 +159,7 @@ def encoder_words(setup: Setup) -> dict:
     return {"side": side, "compliance_term": term}
 
 
-def read_calibration_json(path) -> tuple[dict, str]:
+def read_calibration_json(path: str | Path) -> tuple[dict, str]:
     """``(document, source)`` of a ``calibration.json`` (or the folder holding it)."""
     p = Path(path)
     if p.is_dir():
@@ -165,7 +171,7 @@ def read_calibration_json(path) -> tuple[dict, str]:
         raise DataError(f"{p}: not valid JSON ({err.msg} at line {err.lineno}); give a calibration.json") from None
 
 
-def _level(names) -> str:
+def _level(names: Sequence[str]) -> str:
     geom = [n.split(".")[-1] for n in names if n.startswith("geom.")]
     if not geom:
         return "offsets"
@@ -194,7 +200,7 @@ def _check_robot(doc: dict, setup: Setup, source: str) -> dict:
     return robot
 
 
-def _frame(table, what: str, source: str) -> np.ndarray:
+def _frame(table: Mapping[str, Any], what: str, source: str) -> np.ndarray:
     try:
         T = np.eye(4)
         T[:3, :3] = project_so3(np.array(table["rotation_matrix"], dtype=float).reshape(3, 3))

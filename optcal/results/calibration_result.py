@@ -8,18 +8,20 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.files.frame_names import FrameNames, frame_names
+from optcal.files.json_document import JsonObject
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.results.fit_records import AppliedTorques, NoiseFromData, TwoStepRecord
 from optcal.results.joint_compliance import compliance_section
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_check, noise_verdict
-from optcal.results.outliers import ROBUST_SCALE, OutlierReport
+from optcal.results.outliers import ROBUST_SCALE, FlaggedPose, OutlierReport
 from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
 from optcal.results.solver_report import SolverReport
 
@@ -63,7 +65,11 @@ class CalibrationResult:
         start: how the start was found (words).
         outliers: studentised pose residuals and the flagged poses.
         loss: ``"linear"`` or the robust loss used.
-        extra: method-specific entries of calibration.json (the two-step's).
+        warnings: what the fit warns of (a reading of the file that fits better, a joint too
+            little excited for the geometry level), set by :func:`optcal.solvers.calibration.calibrate`.
+        two_step: the two-step's record (its echoed offsets and checks); None for ``lm``.
+        applied_torques: how the loads' torques were re-evaluated (a compliance fit), or None.
+        noise_from_data: the noise from the residuals the fit used instead of the setup's, or None.
         words: what to call the robots and frames (set by :func:`optcal.solvers.calibration.calibrate`).
         std_kind: what ``std`` and ``covariance`` are, a key of :data:`STD_KINDS`.
     """
@@ -85,7 +91,10 @@ class CalibrationResult:
     outliers: OutlierReport | None = None
     loss: str = "linear"
     std_kind: str = "cramer_rao"
-    extra: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    two_step: TwoStepRecord | None = None
+    applied_torques: AppliedTorques | None = None
+    noise_from_data: NoiseFromData | None = None
     words: FrameNames | None = None
 
     @property
@@ -178,24 +187,23 @@ class CalibrationResult:
             R = C / np.outer(d, d)
         return tuple(self.names[i] for i in est), R
 
-    def outlier_poses(self) -> list[dict]:
+    def outlier_poses(self) -> list[FlaggedPose]:
         """The flagged poses, worst first: label, residuals, statistic, p-value."""
         if self.outliers is None:
             return []
-        rows = []
-        for i in np.flatnonzero(self.outliers.flagged):
-            ori = self.after.orientation_deg
-            rows.append(
-                {
-                    "pose": self.problem.pose_labels[i],
-                    "index": int(i),
-                    "position_mm": float(self.after.position_mm[i]),
-                    "orientation_deg": None if ori is None else float(ori[i]),
-                    "statistic": float(self.outliers.statistic[i]),
-                    "p_value": float(self.outliers.p_value[i]),
-                }
+        ori = self.after.orientation_deg
+        rows = [
+            FlaggedPose(
+                pose=self.problem.pose_labels[i],
+                index=int(i),
+                position_mm=float(self.after.position_mm[i]),
+                orientation_deg=None if ori is None else float(ori[i]),
+                statistic=float(self.outliers.statistic[i]),
+                p_value=float(self.outliers.p_value[i]),
             )
-        return sorted(rows, key=lambda r: -r["statistic"])
+            for i in np.flatnonzero(self.outliers.flagged)
+        ]
+        return sorted(rows, key=lambda r: -r.statistic)
 
     @property
     def per_pose_in_json(self) -> bool:
@@ -317,7 +325,7 @@ class CalibrationResult:
             "statistic_per_pose": per_pose_statistic,
         }
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """The ``optcal.calibration/2`` document (lengths in mm, angles in deg)."""
         reg = self.problem.parameters
         ident = self.identifiability
@@ -360,13 +368,26 @@ class CalibrationResult:
             "orientation_measured": self.problem.use_orientation,
             "solver": self.solver.to_json(),
             "loss": {"name": self.loss, "scale_sigma": ROBUST_SCALE if self.loss != "linear" else None},
-            "outliers": self.outlier_poses(),
+            "outliers": [o.to_json() for o in self.outlier_poses()],
             "outlier_test": self._outlier_test_json(per_pose_statistic),
             "parameters": params,
             "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
             "pose_residuals_after": per_pose_after,
-            **self.extra,
+            **self._fit_records_json(),
         }
+
+    def _fit_records_json(self) -> JsonObject:
+        """The method's sections of the JSON, in the order the solvers recorded them."""
+        out: JsonObject = {}
+        if self.applied_torques is not None:
+            out["applied_torques"] = self.applied_torques.to_json()
+        if self.noise_from_data is not None:
+            out["noise_from_data"] = self.noise_from_data.to_json()
+        if self.two_step is not None:
+            out["two_step"] = self.two_step.to_json()
+        if self.warnings:
+            out["warnings"] = list(self.warnings)
+        return out
 
 
 def _numbers(v: np.ndarray) -> list[str]:

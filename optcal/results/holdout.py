@@ -11,11 +11,13 @@ level with the lowest held-out position rms).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.errors import ArgumentError, IdentifiabilityError
+from optcal.files.json_document import JsonObject
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup, with_geometry
 from optcal.identification.parameters import GEOMETRY_LEVELS
@@ -51,7 +53,7 @@ class HoldoutLevel:
     solver_message: str = ""
     warnings: tuple[str, ...] = ()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_parameters": self.n_parameters,
             "n_estimated": self.n_estimated,
@@ -105,7 +107,7 @@ class HoldoutValidation:
     def n_test(self) -> int:
         return int(self.test.size)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "fraction": self.fraction,
             "seed": self.seed,
@@ -171,7 +173,7 @@ def holdout_validation(
                 result.chi2_per_dof,
                 result.solver.n_evaluations,
                 result.solver.message,
-                tuple(result.extra.get("warnings", [])),
+                result.warnings,
             )
         )
     return HoldoutValidation(
@@ -185,7 +187,7 @@ def holdout_validation(
     )
 
 
-def _held_sessions(names, poses: PoseSet, test: np.ndarray, fraction: float):
+def _held_sessions(names: Sequence[str], poses: PoseSet, test: np.ndarray, fraction: float):
     """The held-out poses' session indices in the fitted problem (None: one session)."""
     if not names:
         return None

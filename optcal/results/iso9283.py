@@ -28,12 +28,17 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.errors import DataError
+from optcal.files.json_document import JsonObject
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.kinematics.rigid_motion import log_so3
+
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
 
 __all__ = ["CYCLE_COLUMN", "CycleGroups", "DistanceFigures", "Iso9283", "PoseFigures", "cycle_groups", "iso9283"]
 
@@ -61,7 +66,7 @@ def _natural(label: str) -> tuple:
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", label))
 
 
-def cycle_groups(poses) -> CycleGroups | None:
+def cycle_groups(poses: PoseSet) -> CycleGroups | None:
     """The repeated poses of a pose set (None: no pose is measured twice).
 
     With a ``cycle`` column, a pose is its label when labels repeat, else its
@@ -134,7 +139,7 @@ class PoseFigures:
     S_l_mm: float
     RP_abc_deg: np.ndarray | None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         ori = self.AP_abc_deg is not None
         return {
             "pose": self.label,
@@ -168,7 +173,7 @@ class DistanceFigures:
     AD_mm: float
     RD_mm: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
@@ -179,7 +184,7 @@ class Iso9283:
     poses: tuple[PoseFigures, ...]
     distances: tuple[DistanceFigures, ...]
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "poses": [p.to_json() for p in self.poses],
             "distances": [d.to_json() for d in self.distances],

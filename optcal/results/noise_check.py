@@ -36,6 +36,8 @@ from dataclasses import dataclass
 
 from scipy.special import gammaincc
 
+from optcal.files.json_document import JsonObject
+
 __all__ = [
     "CHI2_FAR",
     "CHI2_FAR_LOW",
@@ -73,7 +75,7 @@ class NoiseCheck:
     def consistent(self) -> bool:
         return self.verdict == "consistent"
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "chi2_per_dof": self.chi2_per_dof,
             "dof": self.dof,

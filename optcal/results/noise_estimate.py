@@ -31,7 +31,7 @@ def _mad_sigma(e: np.ndarray) -> float:
     return float(MAD_TO_SIGMA * np.median(np.abs(e - np.median(e))))
 
 
-def robust_noise(problem: IdentificationProblem, x, n_estimated: int) -> NoiseModel:
+def robust_noise(problem: IdentificationProblem, x: np.ndarray, n_estimated: int) -> NoiseModel:
     """The :class:`NoiseModel` the residuals of ``problem`` at ``x`` show (see the module docstring).
 
     Where a kind has no rows (position-only data: orientation) the model's value is kept;

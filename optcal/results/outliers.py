@@ -15,10 +15,12 @@ import numpy as np
 from scipy.special import gammaincc
 
 from optcal.errors import ArgumentError
+from optcal.files.json_document import JsonObject
 
 __all__ = [
     "LOSSES",
     "ROBUST_SCALE",
+    "FlaggedPose",
     "OutlierReport",
     "loss_weights",
     "outlier_report",
@@ -29,6 +31,34 @@ __all__ = [
 LOSSES = ("linear", "huber", "soft_l1", "cauchy")
 ROBUST_SCALE = 2.0  # robust loss scale in units of the noise model's sigma
 ALPHA = 0.01
+
+
+@dataclass(frozen=True)
+class FlaggedPose:
+    """A pose the outlier test flagged.
+
+    Attributes:
+        pose: its label; index: its row among the fitted poses.
+        position_mm, orientation_deg: its residuals after the fit (orientation None: position-only).
+        statistic: studentised pose residual (chi-square under the noise model); p_value: its p-value.
+    """
+
+    pose: str
+    index: int
+    position_mm: float
+    orientation_deg: float | None
+    statistic: float
+    p_value: float
+
+    def to_json(self) -> JsonObject:
+        return {
+            "pose": self.pose,
+            "index": self.index,
+            "position_mm": self.position_mm,
+            "orientation_deg": self.orientation_deg,
+            "statistic": self.statistic,
+            "p_value": self.p_value,
+        }
 
 
 def loss_weights(residual: np.ndarray, loss: str, f_scale: float = ROBUST_SCALE) -> np.ndarray:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
 
@@ -28,13 +29,13 @@ class ResidualStats:
     def _summary(v: np.ndarray) -> dict:
         return {"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max())}
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         out = {"position_mm": self._summary(self.position_mm)}
         out["orientation_deg"] = None if self.orientation_deg is None else self._summary(self.orientation_deg)
         return out
 
 
-def residual_stats(problem: IdentificationProblem, x) -> ResidualStats:
+def residual_stats(problem: IdentificationProblem, x: np.ndarray) -> ResidualStats:
     """Residual norms of ``problem`` at parameters ``x``.
 
     With several markers a pose's position residual is the rms over its measured

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from optcal.files.json_document import JsonObject
+
 __all__ = ["SolverReport"]
 
 
@@ -30,7 +32,7 @@ class SolverReport:
     optimality: float
     iterations: int | None = None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "status": self.status,
             "message": self.message,

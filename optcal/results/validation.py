@@ -28,10 +28,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.errors import ArgumentError
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
@@ -44,6 +46,9 @@ from optcal.results.calibration_file import ROBOT_GROUPS, CalibratedModel
 from optcal.results.calibration_result import ResidualStats, residual_stats
 from optcal.results.iso9283 import Iso9283, cycle_groups, iso9283
 from optcal.solvers.lm import solve_lm
+
+if TYPE_CHECKING:
+    from optcal.results.calibration_result import CalibrationResult
 
 __all__ = ["CASES", "SCHEMA", "ValidationCase", "ValidationResult", "error_figures", "reregister", "validate_model"]
 
@@ -104,7 +109,7 @@ class ValidationCase:
             return None
         return self.frame_std[0] <= 10 * sigma_position_mm and self.frame_std[1] <= 10 * sigma_orientation_deg
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         frames = {}
         for prefix, T in self.frames:
             xyz, rpy = transform_to_xyz_rpy(T)
@@ -155,7 +160,7 @@ class ValidationResult:
                 return c
         raise KeyError(f"unknown case {name!r}; valid: {', '.join(CASES)}")
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         per_pose = {"pose": list(self.labels)}
         for c in self.cases:
             ori = c.errors.orientation_deg
@@ -217,7 +222,7 @@ def reregister(
     return result
 
 
-def _shift(result, reference: np.ndarray) -> tuple:
+def _shift(result: CalibrationResult, reference: np.ndarray) -> tuple:
     """Each re-registered base against ``reference`` (4, 4): ``(prefix, shift [mm], rotation [deg])``."""
     out = []
     for prefix, group, _, T in result.frame_list():
@@ -227,7 +232,7 @@ def _shift(result, reference: np.ndarray) -> tuple:
     return tuple(out)
 
 
-def _frame_std(result) -> tuple[float, float]:
+def _frame_std(result: CalibrationResult) -> tuple[float, float]:
     """Largest std of the re-registered frames' translations [mm] and rotations [deg] (inf: undetermined)."""
     reg = result.problem.parameters
     idx = [i for i, p in enumerate(reg) if p.group in ("base", "tool")]
@@ -238,7 +243,7 @@ def _frame_std(result) -> tuple[float, float]:
     return float(std[length].max(initial=0.0)), float(std[~length].max(initial=0.0))
 
 
-def _iso(problem: IdentificationProblem, x, poses: PoseSet, groups) -> Iso9283 | None:
+def _iso(problem: IdentificationProblem, x: np.ndarray, poses: PoseSet, groups) -> Iso9283 | None:
     """ISO 9283 figures of ``problem`` at ``x``: the commanded pose of each is the prediction at its mean joints."""
     if groups is None:
         return None

@@ -7,6 +7,8 @@ inspect it, then call a solver from :mod:`optcal.solvers`.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,9 +26,14 @@ from optcal.identification.session_rank import require_session_poses
 from optcal.identification.sessions import pose_sessions
 from optcal.kinematics.markers import marker_start, most_seen_marker
 from optcal.results.calibration_result import CalibrationResult
+from optcal.results.fit_records import AppliedTorques, NoiseFromData
 from optcal.results.noise_estimate import METHOD as NOISE_METHOD
 from optcal.results.noise_estimate import robust_noise
 from optcal.solvers import SOLVERS
+
+if TYPE_CHECKING:
+    from optcal.identification.identifiability import Identifiability
+    from optcal.identification.identification_problem import IdentificationProblem
 
 __all__ = ["calibrate"]
 
@@ -63,7 +70,7 @@ def calibrate(
     :class:`~optcal.errors.ConventionError` when the data fit ten times better
     read with other units or another orientation convention (naming the setup keys).
     Warnings (a reading that fits better, a joint too little excited for the
-    geometry level) are in ``result.extra["warnings"]``.
+    geometry level) are in ``result.warnings``.
     """
     _check_method(setup, poses, method)
     session_names, session_index = pose_sessions(poses)
@@ -101,7 +108,7 @@ def calibrate(
         result = SOLVERS[method](problem, ident, std_from=std_from, start=start)
     result = dataclasses.replace(result, words=frame_names(setup.chain, setup.measurer))
     if warnings:
-        result.extra["warnings"] = result.extra.get("warnings", []) + warnings
+        result = dataclasses.replace(result, warnings=(*result.warnings, *warnings))
     return result
 
 
@@ -125,7 +132,7 @@ def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:
         )
 
 
-def _measured_point(poses: PoseSet, session_names) -> tuple[PoseSet, int | None]:
+def _measured_point(poses: PoseSet, session_names: Sequence[str]) -> tuple[PoseSet, int | None]:
     """The poses with one measured point each (with markers, the one seen in most poses) and, with
     several sessions, only the largest session's (the unit and convention checks fit one base);
     with the index of that session."""
@@ -145,7 +152,7 @@ def _measured_point(poses: PoseSet, session_names) -> tuple[PoseSet, int | None]
     return point.subset(np.flatnonzero(point_index == biggest)), session_names.index(point_names[biggest])
 
 
-def _start_frames(setup: Setup, poses: PoseSet, point: PoseSet, session_names, session_index, largest):
+def _start_frames(setup: Setup, poses: PoseSet, point: PoseSet, session_names: Sequence[str], session_index: np.ndarray, largest):
     """``(setup with nominal base and tool, each session's base (S, 4, 4) or None, how the start was
     found or None)``: the setup's frames, else found in closed form from the data."""
     start = session_base0 = None
@@ -200,7 +207,7 @@ def _check_loads(setup: Setup, poses: PoseSet, method: str) -> None:
         raise ArgumentError("method", f"'{method}' does not identify compliances ([model] compliance); use 'lm'")
 
 
-def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss, kwargs) -> CalibrationResult:
+def _torques_at_estimate(result: CalibrationResult, ident: Identifiability, std_from: str, start: str | None, loss: str, kwargs: Any) -> CalibrationResult:
     """Refit with ``tau`` re-evaluated at the estimate until it is steady (module
     :mod:`optcal.identification.identification_problem`: tau is data of each fit)."""
     from optcal.solvers import solve_lm
@@ -214,16 +221,11 @@ def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss
         if change <= 1e-9 * max(float(np.abs(problem.tau_Nm).max(initial=0.0)), 1.0):
             break
     result = dataclasses.replace(result, before=first.before, x0=first.x0)
-    result.extra["applied_torques"] = {
-        "evaluated_at": "the estimate (re-evaluated after each fit until steady)",
-        "refits": refits,
-        "last_change_Nm": change,
-    }
-    return result
+    return dataclasses.replace(result, applied_torques=AppliedTorques(refits, change))
 
 
 def _with_noise_from_data(
-    result: CalibrationResult, ident, std_from, start, loss, kwargs
+    result: CalibrationResult, ident: Identifiability, std_from: str, start: str | None, loss: str, kwargs: Any
 ) -> CalibrationResult:
     """Refit with the robust noise of the residuals (two rounds), recording both noise models."""
     model_noise = result.problem.noise
@@ -231,22 +233,17 @@ def _with_noise_from_data(
         noise = robust_noise(result.problem, result.x, ident.n_estimated)
         problem = result.problem.replace(noise=noise)
         result = SOLVERS["lm"](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
-    result.extra["noise_from_data"] = {
-        "method": NOISE_METHOD,
-        "position_mm": float(m_to_mm(noise.sigma_position_m)),
-        "orientation_deg": float(rad_to_deg(noise.sigma_orientation_rad))
-        if problem.use_orientation
-        else None,
-        "setup_noise_model": {
-            "position_mm": float(m_to_mm(model_noise.sigma_position_m)),
-            "orientation_deg": float(rad_to_deg(model_noise.sigma_orientation_rad)),
-        },
-        "used_for": "the fit's weights, the stds and the outlier test",
-    }
-    return result
+    recorded = NoiseFromData(
+        method=NOISE_METHOD,
+        position_mm=float(m_to_mm(noise.sigma_position_m)),
+        orientation_deg=float(rad_to_deg(noise.sigma_orientation_rad)) if problem.use_orientation else None,
+        setup_position_mm=float(m_to_mm(model_noise.sigma_position_m)),
+        setup_orientation_deg=float(rad_to_deg(model_noise.sigma_orientation_rad)),
+    )
+    return dataclasses.replace(result, noise_from_data=recorded)
 
 
-def _marker_nominals(setup: Setup, problem):
+def _marker_nominals(setup: Setup, problem: IdentificationProblem):
     """The problem with each marker's nominal position: the setup's, else the closed-form start."""
     m0 = marker_start(problem.predict(problem.zero()), problem.p_markers_measured, problem.marker_labels)
     given = getattr(setup, "marker_xyz_m", {}) or {}
@@ -256,7 +253,7 @@ def _marker_nominals(setup: Setup, problem):
     return problem.replace(marker_xyz0=m0)
 
 
-def _session_bases(setup: Setup, poses: PoseSet, names, index):
+def _session_bases(setup: Setup, poses: PoseSet, names: Sequence[str], index):
     """Each session's base frame in closed form from its own poses (S, 4, 4), and the words."""
     bases = []
     for s, name in enumerate(names):

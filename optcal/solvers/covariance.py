@@ -110,7 +110,7 @@ def finish_result(
     )
 
 
-def _full_covariance(n: int, est, C_est, std_est, ident: Identifiability) -> tuple[np.ndarray, np.ndarray]:
+def _full_covariance(n: int, est: np.ndarray, C_est: np.ndarray, std_est: np.ndarray, ident: Identifiability) -> tuple[np.ndarray, np.ndarray]:
     """``(covariance (n, n), std (n,))`` over the whole registry: NaN where not estimated (and for
     a start value the data do not move), 0 where fixed."""
     cov = np.full((n, n), np.nan)
@@ -138,7 +138,7 @@ class _Linearised(NamedTuple):
     r_raw: np.ndarray | None
 
 
-def _linearised(problem: IdentificationProblem, x, est, loss: str, stacked: bool, r_factor, method: str) -> _Linearised:
+def _linearised(problem: IdentificationProblem, x: np.ndarray, est: np.ndarray, loss: str, stacked: bool, r_factor, method: str) -> _Linearised:
     """The SVD of the weighted Jacobian on ``est`` at ``x``: dense, or from the stacked R factor
     (``J = Q R_J``, ``Q^T r = c``: the SVD of ``R_J`` is that of ``J``, ``U = Q U_R``).
     :class:`~optcal.errors.SolverError` where it is singular."""
@@ -164,7 +164,7 @@ def _linearised(problem: IdentificationProblem, x, est, loss: str, stacked: bool
     return lin
 
 
-def _residual_noise(problem: IdentificationProblem, x, n_estimated: int) -> tuple[float, float | None]:
+def _residual_noise(problem: IdentificationProblem, x: np.ndarray, n_estimated: int) -> tuple[float, float | None]:
     """Noise seen in the residuals at ``x``: position [mm] and orientation [deg] (None: position-only),
     corrected for the degrees of freedom the fit used."""
     m_seen = problem.n_observed_rows
@@ -176,7 +176,7 @@ def _residual_noise(problem: IdentificationProblem, x, n_estimated: int) -> tupl
     return noise_pos, noise_ori
 
 
-def _chunked_outliers(problem: IdentificationProblem, x, est, C_est: np.ndarray, loss: str):
+def _chunked_outliers(problem: IdentificationProblem, x: np.ndarray, est: np.ndarray, C_est: np.ndarray, loss: str):
     """:func:`~optcal.results.outliers.studentised_outliers` of all poses, one pose chunk at a time."""
     t = []
     for part in pose_chunks(problem):

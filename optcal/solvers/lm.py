@@ -9,6 +9,7 @@ data rows by iteratively reweighted least squares around it.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from optcal.errors import ArgumentError
@@ -29,7 +30,7 @@ _MINPACK = {"method": "lm", "x_scale": "jac", "xtol": 1e-12, "ftol": 1e-12, "gto
 def solve_lm(
     problem: IdentificationProblem,
     identifiability: Identifiability | None = None,
-    x0=None,
+    x0: npt.ArrayLike=None,
     std_from: str = "model",
     max_evaluations: int = 200,
     start: str | None = None,
@@ -58,16 +59,16 @@ def solve_lm(
     est = np.flatnonzero(ident.estimated)
     counts = {"f": 0, "j": 0}
 
-    def full(z):
+    def full(z: np.ndarray):
         x = x0.copy()
         x[est] = z
         return x
 
-    def fun(z):
+    def fun(z: np.ndarray):
         counts["f"] += 1
         return problem.residual(full(z))
 
-    def jac(z):
+    def jac(z: np.ndarray):
         counts["j"] += 1
         return problem.jacobian(full(z))[:, est]
 
@@ -82,7 +83,7 @@ def solve_lm(
     else:
         m_data = problem.n_data_rows
 
-        def fun_robust(z):
+        def fun_robust(z: np.ndarray):
             # the loss acts on the data rows only: priors stay quadratic
             r = fun(z)
             w = np.ones_like(r)
@@ -107,7 +108,7 @@ def solve_lm(
     )
 
 
-def _solve_stacked_lm(problem, ident, x0, est, max_evaluations: int, std_from: str, start) -> CalibrationResult:
+def _solve_stacked_lm(problem: IdentificationProblem, ident: Identifiability, x0: np.ndarray, est: np.ndarray, max_evaluations: int, std_from: str, start: str | None) -> CalibrationResult:
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
     return finish_result(
@@ -141,10 +142,10 @@ def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
     for rounds in range(1, 51):
         _, w = fun_weighted(z)
 
-        def f(zz, w=w):
+        def f(zz: np.ndarray, w: np.ndarray=w):
             return fun_weighted(zz)[0] * w
 
-        def j(zz, w=w):
+        def j(zz: np.ndarray, w: np.ndarray=w):
             return jac(zz) * w[:, None]
 
         sol = least_squares(f, z, jac=j, max_nfev=max_evaluations, **_MINPACK)

@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import stacked_r
@@ -93,7 +94,7 @@ def _solve(problem: IdentificationProblem, x0: np.ndarray, est: np.ndarray, max_
             lam = min(lam * 4.0, 1e12)
 
 
-def solve_stacked(problem: IdentificationProblem, x0, est, max_evaluations: int = 200) -> StackedSolution:
+def solve_stacked(problem: IdentificationProblem, x0: npt.ArrayLike, est: npt.ArrayLike, max_evaluations: int = 200) -> StackedSolution:
     """Minimise ``|r(x)|^2`` over the columns ``est`` from ``x0`` (the rest held), chunk-wise.
 
     Args:

@@ -36,8 +36,10 @@ joint problem's Cramér-Rao ones in their place.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.files.units import rad_to_deg
@@ -54,6 +56,7 @@ from optcal.kinematics.rigid_motion import (
     skew,
 )
 from optcal.results.calibration_result import CalibrationResult
+from optcal.results.fit_records import TwoStepChecks, TwoStepRecord
 from optcal.solvers.covariance import finish_result
 from optcal.solvers.two_step_checks import (
     FIRST_ORDER_STD_CHANGE,
@@ -65,6 +68,9 @@ from optcal.solvers.two_step_checks import (
 )
 from optcal.solvers.two_step_equations import fixed_point_covariance
 from optcal.solvers.two_step_valley import valley_covariance
+
+if TYPE_CHECKING:
+    from optcal.identification.parameters import ParameterRegistry
 
 __all__ = ["SPURIOUS_STEP_OVER_STD", "solve_two_step"]
 
@@ -91,7 +97,7 @@ def _step1(T_base_tool, T_d, use_orientation: bool):
 class _Round:
     """One Step 1 + Step 2 round of ``problem`` as a map of parameters and measurements."""
 
-    def __init__(self, problem: IdentificationProblem):
+    def __init__(self, problem: IdentificationProblem) -> None:
         self.problem = problem
         reg = problem.parameters
         self.off_idx = reg.group_indices("offset")
@@ -192,7 +198,7 @@ def _on_datum(problem: IdentificationProblem, ident: Identifiability, x: np.ndar
     return x, ident_2s, own, echoed
 
 
-def _own_covariance(problem, ident: Identifiability, x, own, std_from: str, chi2_per_dof: float):
+def _own_covariance(problem: IdentificationProblem, ident: Identifiability, x: np.ndarray, own: np.ndarray, std_from: str, chi2_per_dof: float):
     """``(std, first-order std, covariance, first-order covariance, valley)`` of the two-step
     estimator itself at its fixed point ``x`` (NaN where it determines nothing, 0 where fixed)."""
     idx = np.flatnonzero(own)
@@ -210,33 +216,28 @@ def _own_covariance(problem, ident: Identifiability, x, own, std_from: str, chi2
     return std, std_first, cov, cov_first, valley
 
 
-def _record(reg, joint: CalibrationResult, valley, std_first, idx, echoed, z, change, spurious) -> dict:
-    """calibration.json's ``two_step``: what the stds are, the valley, the checks, the joint problem's stds."""
-    return {
-        "std_is": "the two-step estimator's own covariance on optcal's datum: first order, its valley "
-        "re-measured by a score-type interval (optcal/solvers/two_step_valley.py)",
-        "valley_interval_over_first_order": {"minus": valley.interval[0], "plus": valley.interval[1]},
-        "valley_interval_capped": valley.capped,
-        "valley_corrected": valley.corrected,
-        "first_order_std": {reg[i].name: float(std_first[i] * reg[i].to_display) for i in idx},
-        "offsets_as_iterated_deg": echoed,
-        "note": "the two-step sub-steps also 'estimate' these offsets; the data cannot, the values "
-        "only echo the initial base and tool; the result above folds them into the frames",
-        "joint_gauss_newton_step_over_own_std": z,
-        "first_order_std_change_per_sigma": change,
-        "first_order_std_reliable": change <= FIRST_ORDER_STD_CHANGE,
-        "spurious_fixed_point": spurious is not None,
-        "joint_problem_std": {
+def _checks(reg: ParameterRegistry, joint: CalibrationResult, valley, std_first, idx: np.ndarray, z: np.ndarray, change, spurious) -> TwoStepChecks:
+    """What the stds are, the valley, the checks, the joint problem's stds (calibration.json's ``two_step``)."""
+    return TwoStepChecks(
+        valley_interval=(valley.interval[0], valley.interval[1]),
+        valley_capped=valley.capped,
+        valley_corrected=valley.corrected,
+        first_order_std={reg[i].name: float(std_first[i] * reg[i].to_display) for i in idx},
+        step_over_own_std=z,
+        std_change_per_sigma=change,
+        first_order_std_reliable=change <= FIRST_ORDER_STD_CHANGE,
+        spurious_fixed_point=spurious is not None,
+        joint_problem_std={
             reg[i].name: (None if not np.isfinite(joint.std[i]) else float(joint.std[i] * reg[i].to_display))
             for i in range(len(reg))
         },
-    }
+    )
 
 
 def solve_two_step(
     problem: IdentificationProblem,
     identifiability: Identifiability | None = None,
-    x0=None,
+    x0: npt.ArrayLike=None,
     std_from: str = "model",
     max_iterations: int = 500,
     tol: float = 1e-12,
@@ -282,8 +283,8 @@ def solve_two_step(
     if not converged:  # never the joint problem's (Cramér-Rao) stds in place of the estimator's own
         std = np.where([d == "fixed" for d in ident.determined_by], 0.0, np.nan)
         nan = np.full_like(joint.covariance, np.nan)
-        record = {"two_step": {"offsets_as_iterated_deg": echoed}}
-        return dataclasses.replace(joint, std=std, covariance=nan, std_kind="none", extra=record)
+        record = TwoStepRecord(echoed)
+        return dataclasses.replace(joint, std=std, covariance=nan, std_kind="none", two_step=record)
     idx = np.flatnonzero(own)
     std, std_first, cov, cov_first, valley = _own_covariance(problem, ident, x, own, std_from, joint.chi2_per_dof)
     z, name = joint_step_over_own_std(problem, ident, x, std, own)
@@ -302,5 +303,5 @@ def solve_two_step(
         covariance=cov,
         solver=solver,
         std_kind="two_step_own",
-        extra={"two_step": _record(reg, joint, valley, std_first, idx, echoed, z, change, spurious)},
+        two_step=TwoStepRecord(echoed, _checks(reg, joint, valley, std_first, idx, z, change, spurious)),
     )

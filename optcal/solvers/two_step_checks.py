@@ -9,6 +9,8 @@ covariance changes within one std and is optimistic.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy.optimize import least_squares
 
@@ -17,6 +19,9 @@ from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.initialisation import initial_frames
 from optcal.kinematics.rigid_motion import inverse_transform, log_so3
 from optcal.solvers.two_step_equations import fixed_point_covariance
+
+if TYPE_CHECKING:
+    from optcal.identification.identifiability import Identifiability
 
 __all__ = [
     "FIRST_ORDER_STD_CHANGE",
@@ -37,7 +42,7 @@ SPURIOUS_RSS_DROP = 1e-6
 FIRST_ORDER_STD_CHANGE = 0.1
 
 
-def joint_step_over_own_std(problem, ident, x, std, own) -> tuple[float, str]:
+def joint_step_over_own_std(problem: IdentificationProblem, ident: Identifiability, x: np.ndarray, std, own: np.ndarray) -> tuple[float, str]:
     """Largest |joint Gauss-Newton step at ``x``| / the two-step's own std, and its parameter.
 
     The step estimates ``x_lm - x`` (the joint problem's optimum, priors included).
@@ -50,7 +55,7 @@ def joint_step_over_own_std(problem, ident, x, std, own) -> tuple[float, str]:
     return float(z[k]), problem.parameters[k].name
 
 
-def std_change_per_sigma(problem, x, cov, own) -> float:
+def std_change_per_sigma(problem: IdentificationProblem, x: np.ndarray, cov, own: np.ndarray) -> float:
     """Largest relative change of an own std when ``x`` moves 1 sigma along the covariance's principal axis.
 
     A first-order covariance is only as good as the linearisation: where the
@@ -91,7 +96,7 @@ def _closed_form_start(problem: IdentificationProblem) -> np.ndarray | None:
     return x
 
 
-def position_objective_check(problem: IdentificationProblem, x, x0, own) -> str | None:
+def position_objective_check(problem: IdentificationProblem, x: np.ndarray, x0: np.ndarray, own: np.ndarray) -> str | None:
     """Words saying why ``x`` is not the minimum of the two-step's own objective, or None.
 
     A fixed point of the alternation is a stationary point of the unweighted
@@ -106,7 +111,7 @@ def position_objective_check(problem: IdentificationProblem, x, x0, own) -> str 
     norms = np.linalg.norm(J, axis=0)
     cols = np.flatnonzero(own & (norms > 1e-9 * norms.max()))
 
-    def full(z, base=x):
+    def full(z: np.ndarray, base=x):
         out = base.copy()
         out[cols] = z
         return out

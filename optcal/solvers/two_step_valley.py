@@ -43,8 +43,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
+from optcal.results.fit_records import TwoStepRecord
 from optcal.solvers.two_step_equations import fixed_point_sensitivity, solve_fixed_points
 
 __all__ = ["FIRST_ORDER_BAND", "VALLEY_T_MAX", "ValleyCovariance", "valley_covariance", "valley_note"]
@@ -78,7 +80,7 @@ class ValleyCovariance:
     corrected: bool
 
 
-def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -> ValleyCovariance:
+def valley_covariance(problem: IdentificationProblem, x: npt.ArrayLike, unknowns, covariance) -> ValleyCovariance:
     """The valley-corrected covariance at the two-step estimate ``x`` (n,) [SI].
 
     ``unknowns``: the parameters the fixed point solves for; ``covariance``
@@ -152,15 +154,16 @@ def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -
     return ValleyCovariance(C_valley, (t_minus, t_plus), bool(capped.any()), True)
 
 
-def valley_note(two_step: dict) -> str | None:
-    """One line on how a two-step result's stds were made, from its JSON's ``two_step`` block, or None."""
-    interval = two_step.get("valley_interval_over_first_order")
-    if not interval:
+def valley_note(two_step: TwoStepRecord | None) -> str | None:
+    """One line on how a two-step result's stds were made (its record's checks), or None."""
+    checks = None if two_step is None else two_step.checks
+    if checks is None:
         return None
-    span = f"-{interval['minus']:.3g} / +{interval['plus']:.3g} first-order stds"
-    if not two_step.get("valley_corrected"):
+    minus, plus = checks.valley_interval
+    span = f"-{minus:.3g} / +{plus:.3g} first-order stds"
+    if not checks.valley_corrected:
         return f"first order (its flattest direction's score interval is {span}: first order holds)"
-    capped = " (capped: wider still)" if two_step.get("valley_interval_capped") else ""
+    capped = " (capped: wider still)" if checks.valley_capped else ""
     return (
         f"first order, with its flattest direction re-measured by a score-type interval of {span}{capped}; "
         "the first-order stds are kept in two_step.first_order_std"

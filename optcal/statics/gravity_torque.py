@@ -16,6 +16,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import joint_axes, link_frames
@@ -29,7 +30,7 @@ class LinkMasses:
     """Masses [kg] (n_joints + 1,) and centres of mass [m] (n_joints + 1, 3) of a chain's links,
     in ``chain.link_names`` order (index 0 the base link, which carries no joint)."""
 
-    def __init__(self, mass_kg, com_m):
+    def __init__(self, mass_kg, com_m) -> None:
         self.mass_kg = np.asarray(mass_kg, dtype=float)
         self.com_m = np.asarray(com_m, dtype=float)
 
@@ -56,7 +57,7 @@ def link_masses(chain: Chain) -> LinkMasses:
     return LinkMasses(mass, com)
 
 
-def gravity_torques(chain: Chain, t_rad, R_world_base, masses: LinkMasses) -> np.ndarray:
+def gravity_torques(chain: Chain, t_rad: npt.ArrayLike, R_world_base, masses: LinkMasses) -> np.ndarray:
     """Joint torques (N, n_joints) [N·m; N] of the links' weights at joint angles ``t_rad``.
 
     ``R_world_base`` (3, 3) orients the limb's base in the measurer's base frame.

@@ -17,6 +17,7 @@ axis ``a_k`` through ``o_k`` this is ``tau_k = a_k · (m + (p_tool - o_k) × f)`
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
@@ -28,7 +29,7 @@ __all__ = ["WRENCH_FRAMES", "joint_torques", "tool_wrench"]
 WRENCH_FRAMES = ("world", "tool")
 
 
-def tool_wrench(wrench, R_world_tool, frame: str = "world") -> np.ndarray:
+def tool_wrench(wrench: npt.ArrayLike, R_world_tool, frame: str = "world") -> np.ndarray:
     """The wrench (N, 6) ``[f; m]`` in the tool frame's axes, from ``frame`` axes.
 
     ``R_world_tool`` (N, 3, 3) is the tool's orientation (used only when ``frame = "world"``).
@@ -43,7 +44,7 @@ def tool_wrench(wrench, R_world_tool, frame: str = "world") -> np.ndarray:
 
 
 def joint_torques(
-    chain: Chain, t_rad, T_world_base, T_foot_tool, wrench, frame: str = "world", backend: str = "numpy"
+    chain: Chain, t_rad: np.ndarray, T_world_base: npt.ArrayLike, T_foot_tool: npt.ArrayLike, wrench: np.ndarray, frame: str = "world", backend: str = "numpy"
 ) -> np.ndarray:
     """Joint torques (N, n_joints) [N·m; N for a prismatic joint] of ``wrench`` (N, 6).
 

@@ -10,13 +10,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
+from optcal.files.json_document import JsonObject
 from optcal.identification.design_information import design_information
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.solvers import solve_lm
 
-__all__ = ["MonteCarlo", "monte_carlo"]
+__all__ = ["MonteCarlo", "MonteCarloParameter", "monte_carlo"]
+
+
+@dataclass(frozen=True)
+class MonteCarloParameter:
+    """One parameter's Monte Carlo figures, in display units (deg for offsets and rotations, mm
+    for translations): predicted and empirical 1-sigma, RMS error, empirical / predicted."""
+
+    name: str
+    predicted_std: float
+    empirical_std: float
+    rmse: float
+    ratio: float
 
 
 @dataclass(frozen=True)
@@ -40,32 +54,32 @@ class MonteCarlo:
     n_converged: int
     to_display: np.ndarray
 
-    def to_json(self) -> dict:
+    def parameters(self) -> list[MonteCarloParameter]:
+        """Each determined parameter's figures in display units."""
+        rows = zip(self.names, self.predicted_std, self.empirical_std, self.rmse, self.to_display, strict=True)
+        return [
+            MonteCarloParameter(n, float(p * f), float(e * f), float(r * f), float(e / p)) for n, p, e, r, f in rows
+        ]
+
+    def to_json(self) -> JsonObject:
         return {
             "n_runs": self.n_runs,
             "n_converged": self.n_converged,
             "parameters": {
-                n: {
-                    "predicted_std": float(p * f),
-                    "empirical_std": float(e * f),
-                    "rmse": float(r * f),
-                    "ratio": float(e / p),
+                p.name: {
+                    "predicted_std": p.predicted_std,
+                    "empirical_std": p.empirical_std,
+                    "rmse": p.rmse,
+                    "ratio": p.ratio,
                 }
-                for n, p, e, r, f in zip(
-                    self.names,
-                    self.predicted_std,
-                    self.empirical_std,
-                    self.rmse,
-                    self.to_display,
-                    strict=True,
-                )
+                for p in self.parameters()
             },
             "units": "deg for offsets and rotations, mm for translations",
         }
 
 
 def monte_carlo(
-    problem: IdentificationProblem, n_runs: int, x_true=None, seed: int = 0, progress=None
+    problem: IdentificationProblem, n_runs: int, x_true: npt.ArrayLike=None, seed: int = 0, progress=None
 ) -> MonteCarlo:
     """Simulate ``n_runs`` sessions of ``problem``'s poses and calibrate each with ``lm``."""
     x_true = problem.zero() if x_true is None else np.asarray(x_true, dtype=float)

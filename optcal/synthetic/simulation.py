@@ -38,10 +38,13 @@ from __future__ import annotations
 import dataclasses
 import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import SetupError
 from optcal.files.input_file import read_input_text
@@ -120,7 +123,7 @@ def parse_truth(raw: dict, setup: Setup, path: str = "<string>") -> Truth:
     return Truth(offsets, frames[0], frames[1], session_frames=session_frames, compliance=compliance)
 
 
-def _truth_frame(table, group: str, default, path: str) -> np.ndarray:
+def _truth_frame(table: Mapping[str, Any], group: str, default, path: str) -> np.ndarray:
     """A truth file's absolute frame table (xyz_m, rpy_rad), else ``default``."""
     if table is None:
         if default is None:
@@ -159,7 +162,7 @@ def _per_joint(raw: dict, setup: Setup, path: str, revolute: tuple, prismatic_ta
     return offsets
 
 
-def load_truth(path, setup: Setup) -> Truth:
+def load_truth(path: str | Path, setup: Setup) -> Truth:
     """Read a truth file (TOML)."""
     p = Path(path)
     try:
@@ -169,7 +172,7 @@ def load_truth(path, setup: Setup) -> Truth:
     return parse_truth(raw, setup, str(p))
 
 
-def true_poses(setup: Setup, q_rad, truth: Truth, wrench=None, sessions=None) -> np.ndarray:
+def true_poses(setup: Setup, q_rad: npt.ArrayLike, truth: Truth, wrench: npt.ArrayLike=None, sessions=None) -> np.ndarray:
     """Noise-free ``T_world_tool`` (N, 4, 4) of the true robot at encoder readings ``q_rad``,
     deflected by ``wrench`` (N, 6) [N, N·m] (see the module docstring) where the truth is compliant;
     ``sessions`` (N,) names each pose's session in ``truth.session_frames`` (None: one session)."""

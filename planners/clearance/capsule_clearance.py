@@ -17,6 +17,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
@@ -57,7 +58,7 @@ class Clearance:
 # ---------------------------------------------------------------- kinematics
 
 
-def _check_angles(chain: Chain, t_rad) -> np.ndarray:
+def _check_angles(chain: Chain, t_rad: npt.ArrayLike) -> np.ndarray:
     t = np.asarray(t_rad, dtype=float)
     if t.ndim != 2 or t.shape[1] != chain.n_joints:
         raise ArgumentError("t_rad", f"must have shape (N, {chain.n_joints}) for {chain.name}, got {t.shape}")
@@ -66,12 +67,12 @@ def _check_angles(chain: Chain, t_rad) -> np.ndarray:
     return t
 
 
-def link_frames(chain: Chain, t_rad) -> np.ndarray:
+def link_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     """``T_base_link`` (N, n + 1, 4, 4) of every link (:func:`optcal.kinematics.forward_kinematics.link_frames`)."""
     return fk_link_frames(chain, _check_angles(chain, t_rad))
 
 
-def world_capsules(model: CapsuleModel, chain: Chain, T_world_base, t_rad) -> np.ndarray:
+def world_capsules(model: CapsuleModel, chain: Chain, T_world_base: npt.ArrayLike, t_rad: np.ndarray) -> np.ndarray:
     """Capsule end points (N, K, 2, 3) in the world frame [m].
 
     Args:
@@ -120,7 +121,7 @@ def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.stack([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
 
 
-def _segment_distance(p0, d1, a, q0, d2, e) -> np.ndarray:
+def _segment_distance(p0, d1, a, q0, d2, e: np.ndarray) -> np.ndarray:
     """Distance between segments ``p0 + s d1`` and ``q0 + t d2`` (s, t in [0, 1]).
 
     Component-first arrays (3, ...) with ``a = |d1|^2``, ``e = |d2|^2`` (...),
@@ -173,7 +174,7 @@ def _components(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return p0, d, _dot(d, d)
 
 
-def _check_segments(S, what: str) -> np.ndarray:
+def _check_segments(S: npt.ArrayLike, what: str) -> np.ndarray:
     arr = np.asarray(S, dtype=float)
     if arr.ndim < 2 or arr.shape[-2:] != (2, 3):
         raise ArgumentError(what, f"must have shape (..., 2, 3) (segment end points [a, b]), got {arr.shape}")
@@ -182,7 +183,7 @@ def _check_segments(S, what: str) -> np.ndarray:
     return arr
 
 
-def segment_distance(P, Q) -> np.ndarray:
+def segment_distance(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """Exact minimum distance [m] between segments ``P`` and ``Q`` (..., 2, 3) [m].
 
     Leading dimensions broadcast. Parallel, intersecting and zero-length
@@ -197,7 +198,7 @@ def segment_distance(P, Q) -> np.ndarray:
     return _segment_distance(*_components(np.broadcast_to(P, shape)), *_components(np.broadcast_to(Q, shape)))
 
 
-def _check_radii(r, n: int, what: str) -> np.ndarray:
+def _check_radii(r: npt.ArrayLike, n: int, what: str) -> np.ndarray:
     arr = np.asarray(r, dtype=float)
     if arr.shape != (n,):
         raise ArgumentError(what, f"must have shape ({n},) (one radius per capsule), got {arr.shape}")
@@ -219,7 +220,7 @@ def _pairs(K: int, L: int, exclude: Iterable) -> tuple[np.ndarray, np.ndarray]:
     return np.nonzero(keep)
 
 
-def min_clearance(A, radius_A, B, radius_B, exclude=(), chunk_size: int | None = None) -> Clearance:
+def min_clearance(A: np.ndarray, radius_A, B: np.ndarray, radius_B, exclude=(), chunk_size: int | None = None) -> Clearance:
     """Smallest surface distance per pose between capsule sets A and B.
 
     Args:

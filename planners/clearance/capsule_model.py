@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +33,7 @@ _CAPSULE_KEYS = ("a_m", "b_m", "link", "radius_m")
 _OBSTACLE_KEYS = ("a_m", "b_m", "name", "radius_m")
 
 
-def _check_capsule_arrays(names, a_m, b_m, radius_m, what: str, error: type[Exception]):
+def _check_capsule_arrays(names: Sequence[str], a_m, b_m, radius_m, what: str, error: type[Exception]):
     names = tuple(names)
     a = np.array(a_m, dtype=float)
     b = np.array(b_m, dtype=float)
@@ -65,7 +67,7 @@ class CapsuleModel:
     b_m: np.ndarray
     radius_m: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         names, a, b, r = _check_capsule_arrays(
             self.links, self.a_m, self.b_m, self.radius_m, "CapsuleModel", ModelError
         )
@@ -104,7 +106,7 @@ class Obstacles:
     b_m: np.ndarray
     radius_m: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         names, a, b, r = _check_capsule_arrays(
             self.names, self.a_m, self.b_m, self.radius_m, "Obstacles", SetupError
         )
@@ -139,7 +141,7 @@ def _radius(value, what: str, error: type[Exception]) -> float:
     return float(value)
 
 
-def _check_table_keys(table, valid: tuple[str, ...], where: str, path: str, error: type[OptcalError]) -> None:
+def _check_table_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str, path: str, error: type[OptcalError]) -> None:
     """Strict keys (:func:`~optcal.files.toml_values.check_keys`), and every one of ``valid`` given."""
     check_keys(where, table, valid, path, error)
     missing = [key for key in valid if key not in table]
@@ -176,7 +178,7 @@ def _parse_toml(text: str, where: str) -> dict:
         raise ModelError(f"{where}: not valid TOML ({err})") from None
 
 
-def load_capsules(path, chain: Chain) -> CapsuleModel:
+def load_capsules(path: str | Path, chain: Chain) -> CapsuleModel:
     """Read a capsule file (TOML ``[[capsule]]`` tables: link, a_m, b_m, radius_m) for ``chain``.
 
     Strict: unknown or missing keys, a link that is not one of

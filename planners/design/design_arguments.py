@@ -8,6 +8,7 @@ F0 (m, m), a column scaling (m,), test blocks (T, r', m). Every check raises
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 
@@ -29,7 +30,7 @@ G_MODES = ("max", "mean")
 _PRIOR_TOL = 1e-9
 
 
-def as_blocks(blocks, name: str = "blocks") -> np.ndarray:
+def as_blocks(blocks: npt.ArrayLike, name: str = "blocks") -> np.ndarray:
     try:
         a = np.asarray(blocks, dtype=float)
     except (TypeError, ValueError) as err:
@@ -66,7 +67,7 @@ def as_indices(indices, n: int, name: str) -> np.ndarray:
     return a.astype(np.intp)
 
 
-def as_prior(F0, m: int) -> np.ndarray:
+def as_prior(F0: npt.ArrayLike, m: int) -> np.ndarray:
     if F0 is None:
         return np.zeros((m, m))
     f = np.asarray(F0, dtype=float)
@@ -94,7 +95,7 @@ def as_scale(scale, m: int) -> np.ndarray | None:
     return s
 
 
-def check_criterion(criterion, test_blocks, g_mode, m: int) -> np.ndarray | None:
+def check_criterion(criterion, test_blocks: np.ndarray, g_mode, m: int) -> np.ndarray | None:
     if criterion not in CRITERIA:
         raise ArgumentError("criterion", f"must be one of {', '.join(CRITERIA)}; got {criterion!r}")
     if g_mode not in G_MODES:

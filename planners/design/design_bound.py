@@ -23,6 +23,7 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from optcal.errors import ArgumentError, SolverError
+from optcal.files.json_document import JsonObject
 from optcal.planners.design.design_arguments import as_blocks, as_int, as_prior
 from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
 from optcal.planners.design.relaxation_certificate import certificate, project_capped_simplex, weighted_gram
@@ -59,7 +60,7 @@ class Bound:
     solver: str
     seconds: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "D_log_det_upper": self.logdet_upper,
             "kind": self.kind,
@@ -81,9 +82,9 @@ def d_efficiency(logdet_design: float, bound: Bound, m: int) -> float:
 
 
 def d_optimal_bound(
-    blocks,
+    blocks: np.ndarray,
     k: int,
-    F0=None,
+    F0: np.ndarray=None,
     method: str = "auto",
     solver: str = "CLARABEL",
     max_conic_candidates: int = 2000,
@@ -199,7 +200,7 @@ def _whitener(M_ref: np.ndarray, m: int) -> tuple[np.ndarray, float]:
 # ---------------------------------------------------------------- conic
 
 
-def _conic(Aw, F0w, k, solver, seconds_left) -> tuple[np.ndarray, str]:
+def _conic(Aw: np.ndarray, F0w: np.ndarray, k: int, solver, seconds_left) -> tuple[np.ndarray, str]:
     import cvxpy as cp
 
     N, _, m = Aw.shape

@@ -32,6 +32,7 @@ parameter nothing informs) scores ``-inf`` on every criterion.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from scipy.linalg import solve_triangular
 
 from optcal.errors import ArgumentError
@@ -78,7 +79,7 @@ def inverse_factor(M: np.ndarray, check: bool = True) -> tuple[np.ndarray, float
     return K, 2.0 * float(np.log(np.diag(L)).sum() + np.log(d).sum())
 
 
-def design_value(M, criterion, n_poses, scale, test_blocks, g_mode) -> float:
+def design_value(M: np.ndarray, criterion, n_poses, scale, test_blocks: np.ndarray, g_mode) -> float:
     """Criterion of M (inputs already validated); larger is better, -inf when singular."""
     factor = inverse_factor(M)
     if factor is None:
@@ -109,7 +110,7 @@ def design_value(M, criterion, n_poses, scale, test_blocks, g_mode) -> float:
 
 
 def criterion_value(
-    M, criterion: str, n_poses: int, scale=None, test_blocks=None, g_mode: str = "max"
+    M: npt.ArrayLike, criterion: str, n_poses: int, scale=None, test_blocks: np.ndarray=None, g_mode: str = "max"
 ) -> float:
     """Score of an information matrix; LARGER IS BETTER, ``-inf`` for a singular one.
 
@@ -134,7 +135,7 @@ def criterion_value(
     return design_value(0.5 * (Mv + Mv.T), criterion, n_poses, as_scale(scale, m), tb, g_mode)
 
 
-def information_matrix(blocks, selected, F0=None) -> np.ndarray:
+def information_matrix(blocks: np.ndarray, selected: np.ndarray, F0: np.ndarray=None) -> np.ndarray:
     """``M(S) = F0 + Σ_{i∈S} A_iᵀ A_i`` (m, m) for blocks (N, r, m) and indices ``selected`` (k,):
     the arguments checked, then the core's one information matrix
     (:func:`optcal.identification.design_information.information_matrix`)."""

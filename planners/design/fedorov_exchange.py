@@ -52,7 +52,7 @@ class _SwapScorer:
     ``Σ log(1 + λ/(1 - γ_max))`` (λ: eigenvalues of ``G_ii``).
     """
 
-    def __init__(self, A: np.ndarray, allowed: np.ndarray, M: np.ndarray):
+    def __init__(self, A: np.ndarray, allowed: np.ndarray, M: np.ndarray) -> None:
         self.A, self.allowed = A, allowed
         _, r, m = A.shape
         self.K = np.linalg.cholesky(symmetric_inverse(M))  # M⁻¹ = K Kᵀ
@@ -111,15 +111,15 @@ class _SwapScorer:
 
 
 def exchange(
-    blocks,
-    selected,
-    F0=None,
+    blocks: np.ndarray,
+    selected: np.ndarray,
+    F0: np.ndarray=None,
     criterion: str = "D",
     max_sweeps: int = 50,
     candidate_subset=None,
     forced=(),
     scale=None,
-    test_blocks=None,
+    test_blocks: np.ndarray=None,
     g_mode: str = "max",
     ridge: float = 1e-9,
     shortlist: int = _SHORTLIST,
@@ -174,7 +174,7 @@ def exchange(
     return out if score(out) >= start else sel.copy()
 
 
-def _sweep_swaps(A, sel, free, allowed, max_sweeps, information, pick) -> np.ndarray:
+def _sweep_swaps(A: np.ndarray, sel: np.ndarray, free, allowed, max_sweeps, information, pick) -> np.ndarray:
     """Sweeps over the positions ``free`` of ``sel`` until one swaps nothing (or ``max_sweeps``).
 
     ``pick(scorer, sel, p, blocked)`` returns the candidate to swap in for ``sel[p]``, or -1
@@ -201,10 +201,10 @@ def _sweep_swaps(A, sel, free, allowed, max_sweeps, information, pick) -> np.nda
     return sel
 
 
-def _exchange_logdet(A, sel, free, F0, allowed, ridge, max_sweeps) -> np.ndarray:
+def _exchange_logdet(A: np.ndarray, sel: np.ndarray, free, F0: np.ndarray, allowed, ridge, max_sweeps) -> np.ndarray:
     M = ridge_start(A, F0 + gram(A[sel]), 0, ridge)  # updated by each swap: the ridge stays
 
-    def pick(scorer, sel, p, blocked) -> int:
+    def pick(scorer, sel: np.ndarray, p, blocked) -> int:
         nonlocal M
         j = sel[p]
         pos, _ = scorer.best(j, blocked, 1, _LOGDET_TOL)
@@ -217,12 +217,12 @@ def _exchange_logdet(A, sel, free, F0, allowed, ridge, max_sweeps) -> np.ndarray
     return _sweep_swaps(A, sel, free, allowed, max_sweeps, lambda _: M, pick)
 
 
-def _exchange_direct(A, sel, free, F0, allowed, max_sweeps, shortlist, score) -> np.ndarray:
+def _exchange_direct(A: np.ndarray, sel: np.ndarray, free, F0: np.ndarray, allowed, max_sweeps, shortlist, score) -> np.ndarray:
     current = score(sel)
     if not np.isfinite(current):
         return sel.copy()
 
-    def pick(scorer, sel, p, blocked) -> int:
+    def pick(scorer, sel: np.ndarray, p, blocked) -> int:
         nonlocal current
         pos, _ = scorer.best(sel[p], blocked, shortlist, -np.inf)
         best_value, best_i = current, -1

@@ -31,7 +31,7 @@ from optcal.planners.design.information_updates import (
 __all__ = ["greedy", "random_design"]
 
 
-def _add_gains(A, idx, K, Qhalf=None) -> np.ndarray:
+def _add_gains(A: np.ndarray, idx: np.ndarray, K: np.ndarray, Qhalf: np.ndarray=None) -> np.ndarray:
     """Gain of adding each candidate ``idx`` (n,) (None = all): log det(I + A_i M⁻¹ A_iᵀ), M⁻¹ = K Kᵀ.
 
     With ``Qhalf`` (m, q), the drop of ``trace(M⁻¹ Q)``, ``Q = Qhalf Qhalfᵀ``, instead:
@@ -54,7 +54,7 @@ def _add_gains(A, idx, K, Qhalf=None) -> np.ndarray:
     return gains
 
 
-def _lazy_best(A, K, upper, batch: int = 256) -> int:
+def _lazy_best(A: np.ndarray, K: np.ndarray, upper, batch: int = 256) -> int:
     """Index of the best D gain, refreshing only the candidates whose stale gain could still win.
 
     ``upper`` (N,): gains at an earlier, smaller M (-inf = excluded), updated in place. log det
@@ -79,7 +79,7 @@ def _lazy_best(A, K, upper, batch: int = 256) -> int:
         batch *= 2
 
 
-def _trace_weight_root(criterion: str, g_mode: str, scale, tb, m: int) -> np.ndarray | None:
+def _trace_weight_root(criterion: str, g_mode: str, scale, tb: np.ndarray, m: int) -> np.ndarray | None:
     """``Q^(1/2)`` of the trace gains (A: ``diag(scale)``, mean-G: of ``mean_t B_tᵀB_t``), None for D."""
     if criterion == "A":
         return np.diag(scale) if scale is not None else np.eye(m)
@@ -89,7 +89,7 @@ def _trace_weight_root(criterion: str, g_mode: str, scale, tb, m: int) -> np.nda
     return None
 
 
-def _picks(A: np.ndarray, M: np.ndarray, picked: list, k: int, Qhalf) -> list:
+def _picks(A: np.ndarray, M: np.ndarray, picked: list, k: int, Qhalf: np.ndarray) -> list:
     """``picked`` extended to k poses, one best gain at a time (lazy for the D gain), ``M⁻¹`` by Woodbury."""
     Minv = symmetric_inverse(M)
     upper = None
@@ -116,13 +116,13 @@ def _picks(A: np.ndarray, M: np.ndarray, picked: list, k: int, Qhalf) -> list:
 
 
 def greedy(
-    blocks,
+    blocks: np.ndarray,
     k: int,
-    F0=None,
+    F0: np.ndarray=None,
     criterion: str = "D",
     forced=(),
     scale=None,
-    test_blocks=None,
+    test_blocks: np.ndarray=None,
     g_mode: str = "max",
     ridge: float = 1e-9,
 ) -> np.ndarray:

@@ -26,7 +26,7 @@ def chunks(n: int, floats_per_item: int, floats: int = _CHUNK_FLOATS):
         yield slice(start, min(n, start + step))
 
 
-def ridge_start(A, M, k_left, ridge) -> np.ndarray:
+def ridge_start(A: np.ndarray, M: np.ndarray, k_left, ridge) -> np.ndarray:
     """M, plus ``ridge · diag(d)`` when singular; d: the diagonal expected of the final design.
 
     ``d = diag(M) + k_left · mean_i diag(F_i)``, so the ridge is ``ridge`` relative to each

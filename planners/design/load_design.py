@@ -16,8 +16,10 @@ several loads measured without moving.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.identification.design_information import design_information
@@ -28,6 +30,9 @@ from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_settings import DEFAULT_LOAD_MARGIN, PlanSettings
 from optcal.statics.effort_limits import effort_limits
 from optcal.statics.joint_torque import joint_torques
+
+if TYPE_CHECKING:
+    from optcal.files.setup_file import Setup
 
 __all__ = [
     "LoadPlan",
@@ -58,7 +63,7 @@ def candidate_wrenches(wrench_N: float, wrench_Nm: float) -> np.ndarray:
 
 
 def feasible_loads(
-    setup, q_rad, a_rad, wrenches_tool, T_flange_tcp=None, margin: float = DEFAULT_LOAD_MARGIN
+    setup: Setup, q_rad: npt.ArrayLike, a_rad: npt.ArrayLike, wrenches_tool: npt.ArrayLike, T_flange_tcp: npt.ArrayLike=None, margin: float = DEFAULT_LOAD_MARGIN
 ) -> np.ndarray:
     """(N, L) bool: wrench l (tool axes, (L, 6)) is within both robots' torque limits at pose i.
 
@@ -91,7 +96,7 @@ def feasible_loads(
 
 
 def loaded_problem(
-    problem: IdentificationProblem, q_rad, wrenches, wrench_frame: str = "world"
+    problem: IdentificationProblem, q_rad: npt.ArrayLike, wrenches, wrench_frame: str = "world"
 ) -> IdentificationProblem:
     """The design problem of rows ``(q_rad[i], wrenches[i])`` (a plan: no measurements)."""
     return problem.replace(
@@ -105,7 +110,7 @@ def loaded_problem(
     )
 
 
-def _world(problem: IdentificationProblem, q_rad, wrenches_tool) -> np.ndarray:
+def _world(problem: IdentificationProblem, q_rad: np.ndarray, wrenches_tool: npt.ArrayLike) -> np.ndarray:
     """Tool-axes wrenches (N, 6) expressed in the world frame on the nominal model."""
     T = problem.T_world_base0 @ fk(problem.chain, q_rad) @ problem.T_foot_tool0
     R = T[:, :3, :3]
@@ -156,7 +161,7 @@ class LoadPlan:
     def n_loaded(self) -> int:
         return int(np.count_nonzero(np.any(self.wrench_tool != 0, axis=1)))
 
-    def to_json(self, setup=None) -> dict:
+    def to_json(self, setup: Setup=None) -> dict:
         """``plan.json``'s ``loads``: rows, loaded rows, candidates, predicted compliance stds [deg/(N·m)]."""
         reg = self.problem.parameters
         std = self.compliance_std()
@@ -195,9 +200,9 @@ def predicted_std(problem: IdentificationProblem, group: str) -> np.ndarray:
 
 def plan_loads(
     problem: IdentificationProblem,
-    q_rad,
+    q_rad: npt.ArrayLike,
     feasible: np.ndarray,
-    wrenches_tool,
+    wrenches_tool: npt.ArrayLike,
     k: int,
     criterion: str = "D",
     keep_unloaded: bool = False,
@@ -249,7 +254,7 @@ def plan_loads(
 
 
 def plan_session_loads(
-    setup, q_rad, q_measurer_rad, settings: PlanSettings, n_loads: int | None = None, test_poses=None
+    setup: Setup, q_rad: npt.ArrayLike, q_measurer_rad: np.ndarray, settings: PlanSettings, n_loads: int | None = None, test_poses=None
 ) -> LoadPlan:
     """Loads for planned poses (``[plan] wrench_N, wrench_Nm``): each pose measured unloaded,
     plus ``n_loads`` loaded rows (default ``settings.n_loads``, else one per pose) at those

@@ -59,7 +59,7 @@ def top_k_sum(g: np.ndarray, k: int) -> float:
     return float(np.partition(g, g.size - k)[g.size - k :].sum())
 
 
-def certificate(A, F0, w, k) -> tuple[float, float, np.ndarray]:
+def certificate(A: np.ndarray, F0: np.ndarray, w: np.ndarray, k: int) -> tuple[float, float, np.ndarray]:
     """``f(w)``, the gap ``Σ top-k ∇f - ∇f·w`` (>= 0 when w is feasible) and ∇f (N,)."""
     Linv, f = information_factor(F0 + weighted_gram(A, w))
     g = relaxation_gradient(A, Linv)

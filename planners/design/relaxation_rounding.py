@@ -29,7 +29,7 @@ _SUPPORT_TOL = 1e-4  # weights above this are the relaxation's support
 _SHARPNESS = (1.0, 0.5)  # rounds alternate p ∝ w and p ∝ sqrt(w): the flatter one reaches other optima
 
 
-def _logdet(A, F0, design) -> float:
+def _logdet(A: np.ndarray, F0: np.ndarray, design) -> float:
     sign, value = np.linalg.slogdet(F0 + gram(A[design]))
     return float(value) if sign > 0 else -np.inf
 
@@ -41,7 +41,7 @@ def _content_order(A: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return idx[np.argsort(key, kind="stable")]
 
 
-def round_relaxation(blocks, weights, design, F0=None, rounds: int = 32, seed: int = 0) -> np.ndarray:
+def round_relaxation(blocks: np.ndarray, weights, design, F0: np.ndarray=None, rounds: int = 32, seed: int = 0) -> np.ndarray:
     """The best D design (k,) among ``design`` and ``rounds`` exchange-polished roundings of ``weights``.
 
     blocks: (N, r, m) candidate blocks; weights: (N,) relaxed weights (``Σ w = k``,

@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import numpy.typing as npt
 from scipy.stats import qmc
 
 from optcal.errors import ArgumentError
@@ -32,7 +33,7 @@ poses)."""
 
 
 def candidate_pool(
-    lower_rad, upper_rad, n: int, margin_rad: float = 0.0, seed: int = 0
+    lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, n: int, margin_rad: float = 0.0, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(q_rad (n, n_joints), source (n,) str)``: a candidate pool inside the shrunk joint box.
 

@@ -11,8 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError, SetupError
+from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.pool.candidates import candidate_pool
@@ -51,7 +53,7 @@ class PoolSummary:
     def feasible_fraction(self) -> float:
         return self.feasible / self.size if self.size else 0.0
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "size": self.size,
             "feasible": self.feasible,
@@ -118,7 +120,7 @@ def feasible_pool(setup: Setup, pool_size: int, seed: int = 0, progress=None) ->
     return FeasiblePool(q_pool[ok], feas.q_measurer_rad[ok], ok, feas, summary)
 
 
-def without_poses(pool: FeasiblePool, q_rad, tol_rad: float = 1e-9) -> FeasiblePool:
+def without_poses(pool: FeasiblePool, q_rad: npt.ArrayLike, tol_rad: float = 1e-9) -> FeasiblePool:
     """The pool less its candidates at any of the poses ``q_rad`` (k, n) (within ``tol_rad`` per joint):
     a pose measured already is not a new pose."""
     q = np.asarray(q_rad, dtype=float).reshape(-1, pool.q_rad.shape[1])

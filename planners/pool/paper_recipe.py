@@ -10,13 +10,14 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 
 __all__ = ["corner_poses"]
 
 
-def corner_poses(lower_rad, upper_rad, margin_rad: float) -> np.ndarray:
+def corner_poses(lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, margin_rad: float) -> np.ndarray:
     """All ``2^n`` corners of ``[lower + margin, upper - margin]`` (2^n, n) [rad]."""
     lo = np.asarray(lower_rad, dtype=float) + margin_rad
     hi = np.asarray(upper_rad, dtype=float) - margin_rad

@@ -22,6 +22,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
@@ -98,7 +99,7 @@ def contact_pairs(leg_caps, arm_caps, leg, arm) -> set:
 
 
 def shared_workspace(
-    setup: Setup, q_rad, chunk_size: int = 20000, progress=None, backend: str = "numpy"
+    setup: Setup, q_rad: npt.ArrayLike, chunk_size: int = 20000, progress=None, backend: str = "numpy"
 ) -> Feasibility:
     """Feasibility of leg configurations ``q_rad`` (N, n) [rad] in the setup's shared workspace.
 

@@ -31,7 +31,7 @@ __all__ = ["reachability"]
 _BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
 
 
-def _reach_block(arm: SphericalArm, prep: PreparedPoses, psi, mid, half):
+def _reach_block(arm: SphericalArm, prep: PreparedPoses, psi: np.ndarray, mid, half):
     """Best margin (n,) [rad] per pose of a block over the sweep, its elbow branch and psi.
 
     Margins only (-inf where no solution exists); locked elements are
@@ -66,7 +66,7 @@ def _reach_block(arm: SphericalArm, prep: PreparedPoses, psi, mid, half):
     return top, e, psi[m_arg[rows[:, 0], e]]
 
 
-def _reach_winners(arm: SphericalArm, prep: PreparedPoses, e, psi, mid, half):
+def _reach_winners(arm: SphericalArm, prep: PreparedPoses, e: np.ndarray, psi: np.ndarray, mid, half):
     """The exact solution (n, 7) [rad] and margin (n,) of each pose's winning (elbow branch, psi)."""
     rows = np.arange(prep.q4.shape[0])
     m_s, m_w, (q4, sh, wr) = _branch_margins(arm, prep, rows, e, psi, mid, half)
@@ -76,7 +76,7 @@ def _reach_winners(arm: SphericalArm, prep: PreparedPoses, e, psi, mid, half):
     return np.min(half - np.abs(q - mid), axis=1), q
 
 
-def _branch_margins(arm: SphericalArm, prep: PreparedPoses, n, e, psi, mid, half):
+def _branch_margins(arm: SphericalArm, prep: PreparedPoses, n: int, e: np.ndarray, psi: np.ndarray, mid, half):
     """Exact margins (2, K) of the shoulder and wrist branches of K elements, and their angles."""
     q4, sh, wr = arm._element_angles(prep, n, e, psi)
     out = []
@@ -89,9 +89,9 @@ def _branch_margins(arm: SphericalArm, prep: PreparedPoses, n, e, psi, mid, half
 
 def reachability(
     arm: SphericalArm,
-    T_base_flange,
-    lower_rad,
-    upper_rad,
+    T_base_flange: np.ndarray,
+    lower_rad: np.ndarray,
+    upper_rad: np.ndarray,
     margin_rad: float = 0.0,
     n_psi: int = 72,
     chunk_size: int = 8192,

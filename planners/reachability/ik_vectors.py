@@ -30,14 +30,14 @@ EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (rounding at 
 TWO_PI = 2.0 * np.pi
 
 
-def unit(v):
+def unit(v: np.ndarray):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 BLAS_ONE_THREAD = 200_000  # multiply-adds per call: OpenBLAS threads products above 262144
 
 
-def small_matmul(v, M):
+def small_matmul(v: np.ndarray, M: np.ndarray):
     """Rows (..., k) times a small matrix (k, m), in BLAS calls small enough to stay on this thread.
 
     OpenBLAS would run a tall product on its thread pool, whose threads then
@@ -53,7 +53,7 @@ def small_matmul(v, M):
     return out.reshape(*v.shape[:-1], M.shape[1])
 
 
-def rodrigues(axis: np.ndarray, angle, v):
+def rodrigues(axis: np.ndarray, angle, v: np.ndarray):
     """``Rot(axis, angle) v`` for a fixed unit axis (3,), angles (...), vectors (..., 3)."""
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
     par = np.einsum("...i,i->...", v, axis)[..., None] * axis
@@ -72,7 +72,7 @@ def orthonormal_frame(e: np.ndarray) -> np.ndarray:
     return np.stack([e, x, np.cross(e, x)])
 
 
-def outer_terms(L, R, out):
+def outer_terms(L, R: np.ndarray, out) -> None:
     """Constant, cos and sin coefficients (n, 2, 5, 3) of ``a b^T`` sums, from (X a) L and (Y b) R.
 
     ``L``, ``R``: (n, 1 or 2, 3, 5) entries of the three vectors of each side
@@ -84,12 +84,12 @@ def outer_terms(L, R, out):
     np.subtract(L[:, :, 2] * R[:, :, 1], L[:, :, 1] * R[:, :, 2], out=out[..., 2])
 
 
-def wrap_angle(x):
+def wrap_angle(x: np.ndarray):
     """Angles (...) wrapped into [-pi, pi]."""
     return x - TWO_PI * np.round(x / TWO_PI)
 
 
-def joint_margin(theta, mid: float, half: float):
+def joint_margin(theta: np.ndarray, mid: float, half: float):
     """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
     m = np.abs(theta if mid == 0.0 else wrap_angle(theta - mid))
     return np.subtract(half, m, out=m)

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
 from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
 from optcal.planners.reachability.elbow_sweep import reachability
@@ -37,7 +41,7 @@ def check_reachability_backend(backend) -> str:
 
 
 def measurer_reachability(
-    chain: Chain, T_base_flange, lower_rad, upper_rad, margin_rad: float = 0.0, backend: str = "numpy", **kw
+    chain: Chain, T_base_flange: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray, margin_rad: float = 0.0, backend: str = "numpy", **kw: Any
 ) -> tuple[Reachability, str]:
     """Reachability by the best method the measurer's chain allows, and that method's name.
 

@@ -92,7 +92,7 @@ def _converged(r: np.ndarray) -> np.ndarray:
     )
 
 
-def _multistart(chain, T, seeds, lo, hi, max_iter):
+def _multistart(chain: Chain, T: np.ndarray, seeds, lo, hi, max_iter):
     """Final configurations (N, S, n) and success (N, S) of every (target, seed) pair."""
     N, S, n = seeds.shape
     q = np.empty((N * S, n))
@@ -108,9 +108,9 @@ def _multistart(chain, T, seeds, lo, hi, max_iter):
 
 def numeric_reachability(
     chain: Chain,
-    T_base_flange,
-    lower_rad,
-    upper_rad,
+    T_base_flange: np.ndarray,
+    lower_rad: np.ndarray,
+    upper_rad: np.ndarray,
     margin_rad: float = 0.0,
     n_seeds: int = 8,
     seed: int = 0,

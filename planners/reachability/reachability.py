@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError, SolverError
 from optcal.kinematics.chain import Chain
@@ -56,7 +57,7 @@ class Reachability:
         return tuple(REASONS[int(k)] for k in self.reason)
 
 
-def check_flange_poses(T_base_flange) -> np.ndarray:
+def check_flange_poses(T_base_flange: npt.ArrayLike) -> np.ndarray:
     T = np.asarray(T_base_flange, dtype=float)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise ArgumentError("T_base_flange", f"must have shape (N, 4, 4), got {T.shape}")
@@ -81,7 +82,7 @@ def check_flange_poses(T_base_flange) -> np.ndarray:
     return T
 
 
-def check_joint_limits(lower_rad, upper_rad, margin_rad: float, n: int):
+def check_joint_limits(lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, margin_rad: float, n: int):
     lo = np.asarray(lower_rad, dtype=float)
     hi = np.asarray(upper_rad, dtype=float)
     if lo.shape != (n,) or hi.shape != (n,):
@@ -110,14 +111,14 @@ def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
     return dp, dR
 
 
-def reachability_result(ok, q, margin, reachable) -> Reachability:
+def reachability_result(ok, q: np.ndarray, margin, reachable) -> Reachability:
     q = np.where(ok[:, None], q, np.nan)
     margin = np.where(ok, margin, -np.inf)
     reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)
     return Reachability(ok=ok, q_rad=q, margin_rad=margin, reason=reason)
 
 
-def checked_reachability(chain: Chain, q, T, best, margin: float, fk_fn=fk) -> Reachability:
+def checked_reachability(chain: Chain, q: np.ndarray, T: np.ndarray, best, margin: float, fk_fn=fk) -> Reachability:
     """The :class:`Reachability` of closed-form solutions ``q`` with margins ``best``
     (-inf = unreachable), after checking every solution reproduces its target by
     ``fk_fn`` (a miss is a bug, raised loudly)."""

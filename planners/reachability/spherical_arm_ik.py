@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
@@ -145,7 +146,7 @@ class SphericalArm:
 
     # -- the per-target geometry ------------------------------------------------------------
 
-    def _elbow_frame(self, q4):
+    def _elbow_frame(self, q4: np.ndarray):
         """(u3, n3, b3) (..., 3): SW direction and the elbow-axis normal in the zero-config shoulder frame."""
         _, _, _, p, r = self._elbow
         a4 = self.elbow_axis
@@ -164,7 +165,7 @@ class SphericalArm:
         n0 = unit(np.where(np.linalg.norm(n0, axis=1, keepdims=True) > 1e-3, n0, n0_alt))
         return u0, n0, np.cross(u0, n0)
 
-    def _wrist_vector(self, T):
+    def _wrist_vector(self, T: np.ndarray):
         """Shoulder-to-wrist vectors (N, 3) [m] of flange poses (N, 4, 4)."""
         return T[:, :3, 3] + rotate(T[:, :3, :3], self.wrist_in_flange_m) - self.shoulder_m
 
@@ -186,7 +187,7 @@ class SphericalArm:
         R_G = matmul3(T[:, :3, :3], self._R_zero.T)
         return q4, self._target_frame(v0), self._elbow_frame(q4), R_G
 
-    def _coefficients(self, q4, f0, f3, R_G):
+    def _coefficients(self, q4: np.ndarray, f0, f3, R_G):
         """(n, 2, 10, 3): shoulder then wrist entries, each ``k0 + k1 cos psi + k2 sin psi``.
 
         ``R_s(psi) = u0 u3^T + cos psi (n0 n3^T + b0 b3^T) + sin psi (b0 n3^T - n0 b3^T)``
@@ -221,7 +222,7 @@ class SphericalArm:
             q4, f0, f3, R_G = self._frames(T, elbow)
             return PreparedPoses(q4, f0, f3, R_G, self._coefficients(q4, f0, f3, R_G))
 
-    def _sweep_values(self, prep: PreparedPoses, psi: np.ndarray, dtype=np.float64) -> np.ndarray:
+    def _sweep_values(self, prep: PreparedPoses, psi: np.ndarray, dtype: npt.DTypeLike=np.float64) -> np.ndarray:
         """The ten entries (10, n, 2, M) at each pose, elbow branch and psi (M,), in ``dtype``."""
         basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)]).astype(dtype, copy=False)
         n, M = prep.coef.shape[0], psi.size
@@ -250,7 +251,7 @@ class SphericalArm:
                 full[:, n, e, m] = part
         return prep.q4, tuple(sh), tuple(wr)
 
-    def _element_angles(self, prep: PreparedPoses, n, e, psi):
+    def _element_angles(self, prep: PreparedPoses, n: int, e: np.ndarray, psi: np.ndarray):
         """Exact angles of K single elements (pose n, elbow branch e, psi) (K,), locks refined.
 
         Returns q4 (K,) and shoulder, wrist: 3 x (2, K) [rad].
@@ -282,7 +283,7 @@ class SphericalArm:
 
     # -- public -----------------------------------------------------------------------------
 
-    def solve(self, T_base_flange, psi_rad, chunk_size: int = 512) -> np.ndarray:
+    def solve(self, T_base_flange: np.ndarray, psi_rad: np.ndarray, chunk_size: int = 512) -> np.ndarray:
         """All solutions ``q`` (N, M, 8, 7) [rad] for flange poses (N, 4, 4) and elbow angles (M,).
 
         Branch ``b = 4 * elbow + 2 * shoulder + wrist`` (see the module docstring);
@@ -306,7 +307,7 @@ class SphericalArm:
             out[sl] = wrap_angle(q)
         return out
 
-    def arm_angle(self, q_rad) -> np.ndarray:
+    def arm_angle(self, q_rad: npt.ArrayLike) -> np.ndarray:
         """Elbow angle psi (N,) [rad] of configurations (N, 7), as :meth:`solve` measures it."""
         q = np.asarray(q_rad, dtype=float)
         if q.ndim != 2 or q.shape[1] != 7:
@@ -324,7 +325,7 @@ def check_chunk_size(chunk_size: int) -> int:
     return int(chunk_size)
 
 
-def _check_psi(psi_rad) -> np.ndarray:
+def _check_psi(psi_rad: npt.ArrayLike) -> np.ndarray:
     psi = np.asarray(psi_rad, dtype=float)
     if psi.ndim != 1 or psi.size == 0 or not np.all(np.isfinite(psi)):
         raise ArgumentError("psi_rad", f"must be a non-empty finite array of shape (M,), got shape {psi.shape}")

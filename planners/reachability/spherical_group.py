@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.planners.reachability.ik_vectors import (
@@ -34,7 +35,7 @@ _PARALLEL_TOL = 1e-6  # |a x b| below this: parallel axes
 _LOCK_TOL = 1e-12  # squared size of the off-axis part below which a spherical joint is "locked"
 
 
-def _lock_size(dtype) -> float:
+def _lock_size(dtype: npt.DTypeLike) -> float:
     """Size of the off-axis part below which a spherical joint counts as locked, for ``dtype``.
 
     A float32 sweep loses ~1e-7 absolute in that part: its outer angles are
@@ -44,7 +45,7 @@ def _lock_size(dtype) -> float:
     return _LOCK_TOL**0.5 if np.dtype(dtype) == np.float64 else 1e-3
 
 
-def _edge_tol(dtype) -> float:
+def _edge_tol(dtype: npt.DTypeLike) -> float:
     return EDGE_TOL if np.dtype(dtype) == np.float64 else 1e-5
 
 
@@ -64,7 +65,7 @@ def meeting_point(origins: np.ndarray, axes: np.ndarray, names: str) -> np.ndarr
     return point
 
 
-def _folds(ea, eb, ec, X, Y, phi):
+def _folds(ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, X: np.ndarray, Y, phi: np.ndarray):
     """Off-axis parts of ``Rot(eb, t) ec`` (in X) and ``Rot(eb, -t) ea`` (in Y) at ``t = phi ± delta``.
 
     Each (2, 3): component k = ``f[k, 0] + f[k, 1] cos(delta) ± f[k, 2] sin(delta)``.
@@ -102,7 +103,7 @@ class SphericalGroup:
     euler: bool
 
     @classmethod
-    def build(cls, ea, eb, ec, allow_euler: bool = True) -> SphericalGroup:
+    def build(cls, ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, allow_euler: bool = True) -> SphericalGroup:
         X, Y = orthonormal_frame(ea), orthonormal_frame(ec)
         k0 = float((ea @ eb) * (eb @ ec))
         a, b = ea @ ec - k0, ea @ np.cross(eb, ec)
@@ -200,7 +201,7 @@ class SphericalGroup:
         np.minimum(minus, mb[1], out=minus)
         return np.maximum(plus, minus, out=plus), locked
 
-    def _delta(self, g, ux, uy):
+    def _delta(self, g: np.ndarray, ux, uy):
         """Euler form: delta = |tb - phi| (...) in [0, pi] and the locked mask.
 
         |off-ea part of u| = |off-ea part of v| = |f2| sin(delta): no acos, exact near a lock.

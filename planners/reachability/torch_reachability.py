@@ -89,7 +89,7 @@ class _Group:
     euler: bool  # ec = +-ea, eb perpendicular (z-y-z like): only the sin tb parts of v and z remain
 
     @classmethod
-    def build(cls, ea, eb, ec) -> _Group:
+    def build(cls, ea: np.ndarray, eb: np.ndarray, ec: np.ndarray) -> _Group:
         xa, ya = _perp_basis(ea)
         xc, yc = _perp_basis(ec)
         k0 = float((ea @ eb) * (eb @ ec))
@@ -158,7 +158,7 @@ class _Group:
         tc = torch.atan2(wx * zy - wy * zx, wx * zx + wy * zy)  # Rot(ec, tc) w = z
         return ta, tb, tc, locked
 
-    def refine_last(self, R, ta, tb, axes_t):
+    def refine_last(self, R: np.ndarray, ta, tb: np.ndarray, axes_t):
         """tc (K,) from the rest ``Rot(eb, tb)^T Rot(ea, ta)^T R`` (R (K, 3, 3)): exact in a lock."""
         Q = _rotations(axes_t[1], tb).transpose(1, 2) @ _rotations(axes_t[0], ta).transpose(1, 2) @ R
         vee = 0.5 * torch.stack(
@@ -170,7 +170,7 @@ class _Group:
 class _TorchArm:
     """The arm's constants as tensors of one dtype on one device."""
 
-    def __init__(self, arm: SphericalArm, device):
+    def __init__(self, arm: SphericalArm, device) -> None:
         f64 = torch.float64
         self.device = torch.device(device)
         chain = arm.chain
@@ -201,7 +201,7 @@ class _TorchArm:
         self.sh_axes, self.wr_axes = t(self.shoulder.axes), t(self.wrist.axes)
 
     # -- per pose ------------------------------------------------------------------------------
-    def prepare(self, T):
+    def prepare(self, T: np.ndarray):
         """psi-independent data of poses T (n, 4, 4): q4 (n, 2), frames, R_G, coefficients (n, 2, 10, 3)."""
         v0 = T[:, :3, 3] + T[:, :3, :3] @ self.wrist_in_flange - self.S
         x4 = (self.d0 - (v0 * v0).sum(1)) / (2.0 * self.rho4)
@@ -237,7 +237,7 @@ class _TorchArm:
         return q4, f0, f3, R_G, torch.cat([shoulder, wrist], 2)
 
     # -- over the sweep ---------------------------------------------------------------------------
-    def angles(self, prep, psi):
+    def angles(self, prep, psi: np.ndarray):
         """q4 (n, 2); shoulder and wrist angles 3 x (2 [own sign], n, 2 [elbow], M) [rad], locks refined."""
         q4, f0, f3, R_G, coef = prep
         basis = torch.stack([torch.ones_like(psi), torch.cos(psi), torch.sin(psi)])  # (3, M)
@@ -272,29 +272,29 @@ def _coefficients(L, Rr):
     return torch.stack([k0, k1, k2], -1)
 
 
-def _unit(v):
+def _unit(v: np.ndarray):
     return v / v.norm(dim=-1, keepdim=True)
 
 
-def _wrap(x):
+def _wrap(x: np.ndarray):
     """Angles (...) wrapped into [-pi, pi]."""
     return x - _TWO_PI * torch.round(x / _TWO_PI)
 
 
-def _rodrigues(axis, angle, v):
+def _rodrigues(axis: np.ndarray, angle, v: np.ndarray):
     """``Rot(axis, angle) v`` for a unit axis (3,), angles (...) and vectors (..., 3)."""
     c, s = torch.cos(angle)[..., None], torch.sin(angle)[..., None]
     par = (v @ axis)[..., None] * axis
     return par + c * (v - par) + s * torch.linalg.cross(axis.expand_as(v), v)
 
 
-def _rotations(axis, angle):
+def _rotations(axis: np.ndarray, angle):
     """Rotation matrices (K, 3, 3) about a unit axis (3,) by angles (K,)."""
     eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
     return _rodrigues(axis, angle[:, None], eye[None].expand(angle.shape[0], 3, 3)).transpose(1, 2)
 
 
-def _margin(theta, mid: float, half: float):
+def _margin(theta: np.ndarray, mid: float, half: float):
     """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
     return half - (theta if mid == 0.0 else _wrap(theta - mid)).abs()
 
@@ -307,7 +307,7 @@ def _group_margins(angles, mid: np.ndarray, half: np.ndarray, first: int):
     return torch.nan_to_num(m, nan=-math.inf)
 
 
-def _best(tarm: _TorchArm, prep, psi, mid: np.ndarray, half: np.ndarray):
+def _best(tarm: _TorchArm, prep, psi: np.ndarray, mid: np.ndarray, half: np.ndarray):
     """Per pose of a chunk: the best total margin (n,) over the sweep (-inf: out of reach), and
     the winning solution (n, 7) [rad] (nearest the middle of the limits modulo 2 pi) with its margin (n,).
     """
@@ -351,9 +351,9 @@ def _torch_arm(arm: SphericalArm, device) -> _TorchArm:
 
 def reachability_torch(
     arm: SphericalArm,
-    T_base_flange,
-    lower_rad,
-    upper_rad,
+    T_base_flange: np.ndarray,
+    lower_rad: np.ndarray,
+    upper_rad: np.ndarray,
     margin_rad: float = 0.0,
     n_psi: int = 72,
     chunk_size: int | None = None,

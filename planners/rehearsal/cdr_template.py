@@ -34,7 +34,7 @@ class CdrTemplate:
         fields: field name -> ``("i4" | "u4" | "f8", count)``.
     """
 
-    def __init__(self, typestore, msgtype: str, build: Callable[[dict], object], fields: dict[str, tuple[str, int]]):
+    def __init__(self, typestore, msgtype: str, build: Callable[[dict], object], fields: dict[str, tuple[str, int]]) -> None:
         self.typestore, self.msgtype, self.build, self.fields = typestore, msgtype, build, fields
         sentinels, k = {}, 0
         for name, (kind, count) in fields.items():

@@ -28,6 +28,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.files.setup_file import Setup
@@ -108,7 +109,7 @@ def _urdf_inertials(chain: Chain) -> dict:
 class _Builder:
     """Writes one robot's bodies into the world body, and collects its notes."""
 
-    def __init__(self, world: ET.Element, settings: RehearsalSettings):
+    def __init__(self, world: ET.Element, settings: RehearsalSettings) -> None:
         self.world, self.settings = world, settings
         self.notes: list[str] = []
 
@@ -206,7 +207,7 @@ def _checked_pairs(setup: Setup, limb: Chain, obstacles) -> tuple[list, list]:
     return pairs, sorted(excluded)
 
 
-def _mjcf(setup: Setup, limb: Chain, T_world_base, T_foot_tool, settings: RehearsalSettings):
+def _mjcf(setup: Setup, limb: Chain, T_world_base: np.ndarray, T_foot_tool: np.ndarray, settings: RehearsalSettings):
     plan = plan_settings(setup)
     root = ET.Element("mujoco", model="optcal rehearsal")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="auto", autolimits="true")
@@ -263,7 +264,7 @@ def _mjcf(setup: Setup, limb: Chain, T_world_base, T_foot_tool, settings: Rehear
 
 
 def build_physics_model(
-    setup: Setup, limb: Chain, T_world_base, T_foot_tool, settings: RehearsalSettings
+    setup: Setup, limb: Chain, T_world_base: npt.ArrayLike, T_foot_tool: npt.ArrayLike, settings: RehearsalSettings
 ) -> PhysicsModel:
     """The MuJoCo model of the setup's two robots (module docstring), with the limb ``limb`` placed at
     ``T_world_base`` (4, 4) and its tool at ``T_foot_tool`` (4, 4) (the truth, or the setup's nominal)."""

@@ -163,7 +163,7 @@ def _loads(path: Path, setup: Setup) -> dict[int, np.ndarray]:
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _segments(t, q, measure, end_s: float, loads: dict) -> tuple[Segment, ...]:
+def _segments(t: np.ndarray, q: np.ndarray, measure, end_s: float, loads: dict) -> tuple[Segment, ...]:
     rows = np.flatnonzero(measure > 0)
     segments: list[Segment] = []
     here, since = 0, float(t[0])

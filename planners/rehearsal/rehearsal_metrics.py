@@ -17,6 +17,7 @@ closed-form solution of the session's branch at its own elbow angle, to
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.files.setup_file import Setup
@@ -51,7 +52,7 @@ def _wrap(x: np.ndarray) -> np.ndarray:
     return (x + np.pi) % (2 * np.pi) - np.pi
 
 
-def _branch_distance(arm: SphericalArm, q: np.ndarray, branches=range(8), psi=None) -> np.ndarray:
+def _branch_distance(arm: SphericalArm, q: np.ndarray, branches=range(8), psi: np.ndarray=None) -> np.ndarray:
     """(K, B): how far [rad] each configuration (K, 7) is from each branch's solution at its own elbow angle."""
     T = fk(arm.chain, q)
     psi = arm.arm_angle(q) if psi is None else psi
@@ -63,7 +64,7 @@ def _branch_distance(arm: SphericalArm, q: np.ndarray, branches=range(8), psi=No
     return out
 
 
-def configuration_branch(arm: SphericalArm, q_rad) -> np.ndarray:
+def configuration_branch(arm: SphericalArm, q_rad: npt.ArrayLike) -> np.ndarray:
     """The branch (K,) each configuration (K, 7) [rad] sits on (the nearest branch's solution)."""
     return np.argmin(_branch_distance(arm, np.atleast_2d(np.asarray(q_rad, float))), axis=1)
 
@@ -86,7 +87,7 @@ class RehearsalMetrics:
         T_foot_tool: np.ndarray,
         offsets_rad: np.ndarray,
         period_steps: int,
-    ):
+    ) -> None:
         self.setup, self.session, self.pm, self.limb = setup, session, pm, limb
         self.T_world_base, self.T_foot_tool, self.dq = T_world_base, T_foot_tool, offsets_rad
         self.period = period_steps
@@ -135,7 +136,7 @@ class RehearsalMetrics:
         self._foot(block, sub, seg[sub])
         self._timeline(block, dev.max(axis=1), drift, sub)
 
-    def _per_segment(self, seg, dev, block: DriveBlock) -> None:
+    def _per_segment(self, seg: np.ndarray, dev, block: DriveBlock) -> None:
         row = dev.max(axis=1)
         for s in np.unique(seg):
             rows = np.flatnonzero(seg == s)
@@ -216,7 +217,7 @@ class RehearsalMetrics:
         self.last_contact[p] = len(self.contacts)
         self.contacts.append(Contact(start_t, end_t, bodies, depth, self.where(start_t)))
 
-    def _elbow_and_branch(self, block: DriveBlock, sub, a_plan, seg) -> np.ndarray:
+    def _elbow_and_branch(self, block: DriveBlock, sub, a_plan, seg: np.ndarray) -> np.ndarray:
         if self.arm is None or sub.size == 0:
             return np.full(sub.size, np.nan)
         q = block.q_measurer_rad[sub]
@@ -235,7 +236,7 @@ class RehearsalMetrics:
                 self.branch = BranchCheck(b, t, nearest, self.where(t))
         return drift
 
-    def _foot(self, block: DriveBlock, sub, seg) -> None:
+    def _foot(self, block: DriveBlock, sub, seg: np.ndarray) -> None:
         if sub.size == 0:
             return
         T_cmd = self.T_world_base @ fk(self.limb, block.q_limb_ref_rad[sub] + self.dq) @ self.T_foot_tool

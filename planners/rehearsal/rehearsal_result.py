@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.files.units import m_to_mm, rad_to_deg
 
 __all__ = [
@@ -59,7 +60,7 @@ class MoveReport:
     max_foot_error_m: float
     max_foot_error_rad: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "label": self.label,
             "from": self.from_pose,
@@ -96,7 +97,7 @@ class DwellReport:
     limb_motion_rad: float
     measurer_motion_rad: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "label": self.label,
             "pose": self.pose,
@@ -123,7 +124,7 @@ class Contact:
     max_depth_m: float
     move: str
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "start_s": self.start_s,
             "end_s": self.end_s,
@@ -159,7 +160,7 @@ class TorquePeak:
     def fraction(self) -> float | None:
         return None if not np.isfinite(self.limit_Nm) else self.peak_Nm / self.limit_Nm
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "peak_Nm": self.peak_Nm,
             "limit_Nm": None if not np.isfinite(self.limit_Nm) else self.limit_Nm,
@@ -180,7 +181,7 @@ class LimitEvent:
     limit_rad: float
     move: str
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "robot": self.robot,
             "joint": self.joint,
@@ -212,7 +213,7 @@ class BranchCheck:
     def kept(self) -> bool | None:
         return None if self.session_branch is None else self.left_at_s is None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "session_branch": self.session_branch,
             "kept": self.kept,
@@ -326,7 +327,7 @@ class RehearsalResult:
         flags = self.flags()
         return f"flagged: {flags[0]}" + (f" (and {len(flags) - 1} more)" if len(flags) > 1 else "")
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``rehearsal.json`` (schema :data:`SCHEMA`; deg, mm, N·m, s)."""
         peaks: dict = {"limb": {}, "measurer": {}}
         for p in self.torques:

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass, fields
 
 from optcal.errors import ArgumentError
+from optcal.files.json_document import JsonObject
 
 __all__ = ["RehearsalSettings"]
 
@@ -102,5 +103,5 @@ class RehearsalSettings:
     def elbow_held(self) -> bool:
         return self.elbow_stiffness_Nm_rad > 0
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {f.name: getattr(self, f.name) for f in fields(self)}

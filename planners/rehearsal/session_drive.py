@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import SetupError
 from optcal.files.units import m_to_mm, quaternion_to_matrix, rad_to_deg
@@ -120,7 +121,7 @@ def bolt_up(pm: PhysicsModel, q_limb_rad: np.ndarray, q_measurer_rad: np.ndarray
     return data
 
 
-def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, seg, settings, a_plan) -> tuple:
+def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, seg: npt.ArrayLike, settings, a_plan) -> tuple:
     """The measurer's motor torques (m,) over the next control period in segment ``seg`` (or None), and the
     applied wrench (6,)."""
     tau = np.zeros(pm.measurer_qpos.size)
@@ -144,7 +145,7 @@ def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, seg, settin
 
 
 def drive_session(
-    pm: PhysicsModel, session: PlannedSession, settings: RehearsalSettings, offsets_rad=None
+    pm: PhysicsModel, session: PlannedSession, settings: RehearsalSettings, offsets_rad: npt.ArrayLike=None
 ) -> Iterator[DriveBlock]:
     """Drive the session (module docstring); yields :class:`DriveBlock` in time order.
 

@@ -33,9 +33,11 @@ one draw of the setup's noise model, as ``optcal simulate`` would measure it.
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.files.setup_file import Setup
 from optcal.files.units import matrix_to_quaternion
@@ -74,8 +76,8 @@ def _templates(typestore, setup: Setup, frames: dict) -> dict[str, CdrTemplate]:
     types = typestore.types
     stamp = {"sec": ("i4", 1), "nanosec": ("u4", 1)}
 
-    def joints(names):
-        def build(v):
+    def joints(names: Sequence[str]):
+        def build(v: npt.ArrayLike):
             return types["sensor_msgs/msg/JointState"](
                 header=_stamp(types, {**v, "frame": ""}),
                 name=list(names),
@@ -87,7 +89,7 @@ def _templates(typestore, setup: Setup, frames: dict) -> dict[str, CdrTemplate]:
         n = len(names)
         return build, {**stamp, "position": ("f8", n), "velocity": ("f8", n), "effort": ("f8", n)}
 
-    def pose(v):
+    def pose(v: np.ndarray):
         p, q = v["position"], v["orientation"]
         return types["geometry_msgs/msg/PoseStamped"](
             header=_stamp(types, {**v, "frame": frames["pose"]}),
@@ -97,7 +99,7 @@ def _templates(typestore, setup: Setup, frames: dict) -> dict[str, CdrTemplate]:
             ),
         )
 
-    def wrench(v):
+    def wrench(v: np.ndarray):
         f, m = v["force"], v["torque"]
         return types["geometry_msgs/msg/WrenchStamped"](
             header=_stamp(types, {**v, "frame": frames["wrench"]}),
@@ -147,7 +149,7 @@ def _pose_errors(setup: Setup, session: PlannedSession, rng) -> tuple[np.ndarray
 class SessionRecorder:
     """Writes the bag (module docstring) from the drive's blocks: call it on each block, then :meth:`close`."""
 
-    def __init__(self, setup: Setup, session: PlannedSession, settings: RehearsalSettings, offsets_rad, seed: int = 0):
+    def __init__(self, setup: Setup, session: PlannedSession, settings: RehearsalSettings, offsets_rad: npt.ArrayLike, seed: int = 0) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
 

@@ -17,6 +17,7 @@ estimate when the file has measurements, else at the nominal model):
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -63,7 +64,7 @@ def _weakest(info: DesignInformation) -> tuple[WeakDirection, ...]:
     return tuple(out)
 
 
-def _leverage(info: DesignInformation, labels) -> tuple[PoseLeverage, ...]:
+def _leverage(info: DesignInformation, labels: Sequence[str]) -> tuple[PoseLeverage, ...]:
     """What removing each pose costs: log det drop (determinant lemma) and the worst std increase."""
     F = info.information()
     C = info.covariance()
@@ -132,7 +133,7 @@ def _std_after(info: DesignInformation, all_blocks: np.ndarray, picked) -> dict[
     return info.std_table(predicted_covariance(F), every_parameter=True)
 
 
-def _efficiency(info: DesignInformation, pool_info: DesignInformation, pool, n: int, measured, pool_size, seed):
+def _efficiency(info: DesignInformation, pool_info: DesignInformation, pool, n: int, measured, pool_size, seed: int):
     """D-efficiency of the dataset against an optimised plan of its size (as ``optcal plan``) and the bound."""
     best, bound = optimised_design(pool_info.blocks, n, info.F0, seed=seed)
     ld_best = pool_info.log_det(best)
@@ -149,7 +150,7 @@ def _efficiency(info: DesignInformation, pool_info: DesignInformation, pool, n: 
     )
 
 
-def _against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, times) -> dict:
+def _against_the_pool(setup: Setup, poses: PoseSet, info, measured, add, pool_size, seed: int, say, times) -> dict:
     """With a measurer: the shared workspace, the efficiency and the feasible poses to add (the
     :class:`DatasetScore` fields, by name)."""
     out = {"efficiency": None, "add": None, "add_note": None, "efficiency_note": None}
@@ -199,7 +200,7 @@ def _against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, t
     return out
 
 
-def _within_the_limits(setup: Setup, info: DesignInformation, x, add: int, pool_size: int, seed: int) -> dict:
+def _within_the_limits(setup: Setup, info: DesignInformation, x: np.ndarray, add: int, pool_size: int, seed: int) -> dict:
     """Without a measurer: the poses to add chosen within the limb's joint limits only, and the note saying so."""
     chain = setup.chain
     q_pool, _ = candidate_pool(chain.lower_rad, chain.upper_rad, pool_size, plan_settings(setup).joint_margin_rad, seed)

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation
 from optcal.identification.identifiability import Identifiability
@@ -17,6 +18,7 @@ from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.plan.session_plan import STD_UNITS
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_verdict
+from optcal.results.outliers import FlaggedPose
 from optcal.synthetic.monte_carlo import MonteCarlo
 
 __all__ = [
@@ -42,9 +44,9 @@ class WeakDirection:
     """
 
     singular_value_scaled: float
-    components: dict
+    components: dict[str, float]
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {"singular_value_scaled": self.singular_value_scaled, "components": dict(self.components)}
 
 
@@ -70,7 +72,7 @@ class PoseLeverage:
     def indispensable(self) -> bool:
         return self.log_det_drop is None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "pose": self.pose,
             "index": self.index,
@@ -103,7 +105,7 @@ class Efficiency:
     def beats_the_bound(self) -> bool:
         return self.vs_bound > 1.0
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "vs_optimised_plan": self.vs_optimised_plan,
             "vs_bound": self.vs_bound,
@@ -128,7 +130,7 @@ class PosesToAdd:
 
     q_rad: np.ndarray
     q_measurer_rad: np.ndarray
-    predicted_std_after: dict
+    predicted_std_after: dict[str, float | None]
     joint_names: tuple[str, ...]
     measurer_joint_names: tuple[str, ...]
 
@@ -136,7 +138,7 @@ class PosesToAdd:
     def k(self) -> int:
         return int(self.q_rad.shape[0])
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "k": self.k,
             "poses_deg": [
@@ -161,7 +163,7 @@ class MeasurementCheck:
     noise_position_mm: float
     noise_orientation_deg: float | None
     noise: NoiseCheck
-    outliers: list
+    outliers: tuple[FlaggedPose, ...]
     converged: bool
 
     @property
@@ -170,7 +172,7 @@ class MeasurementCheck:
         loss): the one text the calibration report and the summaries print too."""
         return noise_verdict(self.noise, outliers_flagged=bool(self.outliers))
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "noise_estimate": {
                 "position_mm": self.noise_position_mm,
@@ -180,7 +182,7 @@ class MeasurementCheck:
             "chi2_p_value": self.noise.p_value,
             "noise_model": self.noise.to_json(),
             "noise_model_consistent": self.noise.consistent,
-            "outliers": self.outliers,
+            "outliers": [o.to_json() for o in self.outliers],
             "converged": self.converged,
         }
 
@@ -223,7 +225,7 @@ class DatasetScore:
     information: DesignInformation
     identifiability: Identifiability
     criteria: ObservabilityIndices
-    predicted_std: dict
+    predicted_std: dict[str, float | None]
     weakest: tuple[WeakDirection, ...]
     leverage: tuple[PoseLeverage, ...]
     in_shared_workspace: int | None = None
@@ -238,13 +240,13 @@ class DatasetScore:
     monte_carlo: MonteCarlo | None = None
     seed: int = 0
     pool_size: int = 0
-    timings_s: dict = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
 
     @property
     def evaluated_at(self) -> str:
         return "the calibrated estimate" if self.measured else "the nominal model"
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """The ``optcal.score/2`` document."""
         reg = self.information.problem.parameters
         ident = self.identifiability
