@@ -269,3 +269,19 @@ def test_torch_backend_hands_a_prismatic_chain_to_numpy_and_refuses_it_by_name()
     np.testing.assert_allclose(fk(chain, t, "torch"), T, atol=0)
     with pytest.raises(ModelError, match="torso_lift is prismatic; use backend='numpy'"):
         TorchChain.from_chain(chain)
+
+
+def test_link_frames_of_a_chain_starting_with_a_prismatic_joint():
+    """Each link's frame is a rigid motion (a first prismatic joint on a base-aligned chain moves
+    no rotation: the link keeps the identity, never NaN), and the last link's frame times the
+    tip offset is the forward kinematics (found by mypy: the identity was left as None)."""
+    from optcal.kinematics.forward_kinematics import fk, link_frames
+
+    chain = load_chain(URDF, "base_link", "tip")
+    rng = np.random.default_rng(1)
+    t = rng.uniform(chain.lower_rad, chain.upper_rad, size=(5, chain.n_joints))
+    T = link_frames(chain, t)
+    assert np.isfinite(T).all()
+    R = T[..., :3, :3]
+    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(T[:, -1] @ chain.T_last_tip, fk(chain, t), atol=1e-12)

@@ -144,7 +144,7 @@ class Calibration:
 
     def to_json(self) -> JsonObject:
         """``calibration.json`` (schema ``optcal.calibration/2``)."""
-        doc = self.result.to_json()
+        doc = dict(self.result.to_json())
         if self.holdout is not None:
             doc["holdout"] = self.holdout.to_json()
         doc["encoders"] = encoder_words(self.setup)

@@ -59,7 +59,7 @@ class Rehearsal:
         return self.result.exit_code
 
     def to_json(self) -> JsonObject:
-        doc = self.result.to_json()
+        doc = dict(self.result.to_json())
         doc["checked"] = self.checked
         return doc
 

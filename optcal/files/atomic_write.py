@@ -11,6 +11,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from optcal.files.json_document import JsonValue
+
 __all__ = ["write_json_atomic", "write_text_atomic"]
 
 
@@ -37,11 +39,11 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"))
 
 
-def json_text(obj) -> str:
+def json_text(obj: JsonValue) -> str:
     """``obj`` as indented JSON text (full-precision floats; NaN refused: use null)."""
     return json.dumps(obj, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
 
 
-def write_json_atomic(path: str | Path, obj) -> Path:
+def write_json_atomic(path: str | Path, obj: JsonValue) -> Path:
     """Write ``obj`` as JSON (:func:`json_text`) atomically."""
     return write_text_atomic(path, json_text(obj))

@@ -20,6 +20,7 @@ score of a reading is the rms of its noise-weighted residuals.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -85,7 +86,7 @@ class Reading:
         return "[measurements] " + ", ".join(keys)
 
 
-def _hypotheses(declared: MeasurementFormat, has_orientation: bool):
+def _hypotheses(declared: MeasurementFormat, has_orientation: bool) -> Iterator[tuple[str, str, str]]:
     lengths = list(LENGTH_UNITS)
     angles = list(ANGLE_UNITS)
     if has_orientation and declared.orientation in _ANGLE_FORMATS:
@@ -95,14 +96,16 @@ def _hypotheses(declared: MeasurementFormat, has_orientation: bool):
     yield from itertools.product(lengths, angles, formats)
 
 
-def _reread(poses: PoseSet, prismatic, declared: MeasurementFormat, lu: str, au: str, of: str):
+def _reread(
+    poses: PoseSet, prismatic: np.ndarray, declared: MeasurementFormat, lu: str, au: str, of: str
+) -> tuple[np.ndarray, np.ndarray]:
     """``(q_rad, T_world_tool)`` of the file's numbers read with another unit or convention."""
     q = poses.q_rad.copy()
     length = LENGTH_UNITS[lu] / LENGTH_UNITS[declared.length_unit]
     angle = ANGLE_UNITS[au] / ANGLE_UNITS[declared.angle_unit]
     q[:, prismatic] *= length
     q[:, ~prismatic] *= angle
-    T = poses.T_world_tool.copy()
+    T = poses.measured_T_world_tool.copy()
     T[:, :3, 3] *= length
     if poses.has_orientation and (of != declared.orientation or au != declared.angle_unit):
         raw = poses.orientation_values  # angles wrap: they cannot be re-read from the matrices
@@ -148,7 +151,7 @@ def check_conventions(setup: Setup, poses: PoseSet) -> tuple[list[Reading], list
     :class:`~optcal.errors.ConventionError` when another reading fits ``RATIO`` times better.
     """
     declared = setup.measurements
-    q, T = poses.q_rad, poses.T_world_tool
+    q, T = poses.q_rad, poses.measured_T_world_tool
     if q.shape[0] > _MAX_POSES:  # a spread subset is enough to tell readings apart
         keep = np.linspace(0, q.shape[0] - 1, _MAX_POSES).round().astype(int)
         q, T = q[keep], T[keep]
@@ -183,7 +186,7 @@ def check_conventions(setup: Setup, poses: PoseSet) -> tuple[list[Reading], list
     )
     if best.score * RATIO <= base.score and unique:
         raise ConventionError(f"{words}: set {best.fix(declared)} in the setup")
-    if best.score * RATIO <= base.score:
+    if best.score * RATIO <= base.score and second is not None:
         return readings, [
             f"{words}, and with {second.fix(declared)} to {second.score:.3g}: check the file's units"
         ]

@@ -11,7 +11,7 @@ import csv
 import io
 import math
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -47,7 +47,7 @@ _NUMBER_TEXT = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _NUMBERS = re.compile(rf"(?:{_NUMBER_TEXT}\n)*{_NUMBER_TEXT}\Z")  # a column of numbers, one per line
 
 
-def csv_rows(lines, delim: str, source: str) -> list[list[str]]:
+def csv_rows(lines: Iterable[tuple[int, str]], delim: str, source: str) -> list[list[str]]:
     try:
         return list(csv.reader(io.StringIO("\n".join(ln for _, ln in lines)), delimiter=delim))
     except csv.Error as err:
@@ -76,7 +76,15 @@ def numbered_lines(text: str) -> Iterator[tuple[int, str]]:
         pos = end
 
 
-def parse_block(block, line_no, header, seen, numeric, marker_cols, source: str) -> tuple[np.ndarray, np.ndarray]:
+def parse_block(
+    block: Sequence[Sequence[str]],
+    line_no: Sequence[int],
+    header: Sequence[str],
+    seen: Mapping[str, int],
+    numeric: Sequence[str],
+    marker_cols: Sequence[str],
+    source: str,
+) -> tuple[np.ndarray, np.ndarray]:
     """``(values, marker values)`` of the CSV rows ``block`` (file lines ``line_no``).
 
     Column-wise when every cell is a number; otherwise the cell-by-cell reading

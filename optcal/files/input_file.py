@@ -11,12 +11,16 @@ from __future__ import annotations
 import errno
 from pathlib import Path
 
+from optcal.errors import OptcalError
+
 __all__ = ["MAX_INPUT_BYTES", "read_input_text"]
 
 MAX_INPUT_BYTES = 2 * 1024**3  # 2 GiB: about 1e7 measured rows
 
 
-def read_input_text(path: str | Path, what: str, error, encoding: str = "utf-8") -> str:
+def read_input_text(
+    path: str | Path, what: str, error: type[OptcalError], encoding: str = "utf-8"
+) -> str:
     """The text of input file ``path`` (``what``: "setup file", "data file", ...), or ``error`` with one line."""
     p = Path(path)
     try:
@@ -38,5 +42,5 @@ def read_input_text(path: str | Path, what: str, error, encoding: str = "utf-8")
             errno.EISDIR: "it is a folder: give the file inside it",
             errno.ENOTDIR: "a part of the path is a file, not a folder",
         }
-        fix = fixes.get(err.errno, "check the path")
+        fix = fixes.get(err.errno or 0, "check the path")
         raise error(f"cannot read {what} {p}: {err.strerror}; {fix}") from None

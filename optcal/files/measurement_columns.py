@@ -8,7 +8,7 @@ refuse what no robot reads: joint readings beyond ten thousand turns, positions 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -40,7 +40,7 @@ MAX_JOINT_READING = {"angle": np.deg2rad(1e5), "length": 1e4}  # [rad], [m]
 MAX_POSITION_M = 1e5  # measured positions [m]
 
 
-def marker_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[tuple[str, list[str]]]:
+def marker_columns(fmt: MeasurementFormat, seen: Mapping[str, int], source: str) -> list[tuple[str, list[str]]]:
     """``[(label, [file x, y, z columns])]`` of the markers to read (empty: none present)."""
     present = [k for k in range(1, _MAX_MARKERS + 1) if all(fmt.column(f"{c}{k}") in seen for c in POSITION_COLUMNS)]
     if fmt.markers is None:
@@ -58,7 +58,7 @@ def marker_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[tupl
     return [(str(k), [fmt.column(f"{c}{k}") for c in POSITION_COLUMNS]) for k in use]
 
 
-def wrench_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[str]:
+def wrench_columns(fmt: MeasurementFormat, seen: Mapping[str, int], source: str) -> list[str]:
     """The file's wrench columns (empty: unloaded), checked all-or-none (rules: the module docstring)."""
     force = [fmt.column(c) for c in FORCE_COLUMNS]
     moment = [fmt.column(c) for c in MOMENT_COLUMNS]
@@ -78,7 +78,9 @@ def wrench_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[str]
     return force + (moment if has_moment else []) if has_force else []
 
 
-def wrench_rows(rows, numbers, cols: list[str], seen: dict, source: str) -> np.ndarray:
+def wrench_rows(
+    rows: Sequence[Sequence[str]], numbers: Sequence[int], cols: list[str], seen: Mapping[str, int], source: str
+) -> np.ndarray:
     """(rows, 6) wrench of a block of rows [N, N·m]: an all-empty row is unloaded, a moment missing is 0."""
     w = np.zeros((len(rows), 6))
     for r, row in enumerate(rows):
@@ -97,7 +99,9 @@ def wrench_rows(rows, numbers, cols: list[str], seen: dict, source: str) -> np.n
     return w
 
 
-def check_markers(p: np.ndarray, markers, line_no, source: str) -> None:
+def check_markers(
+    p: np.ndarray, markers: Sequence[tuple[str, list[str]]], line_no: Sequence[int], source: str
+) -> None:
     """Refuse a pose with no marker and markers whose columns are identical."""
     seen = np.all(np.isfinite(p), axis=2)
     partial = np.any(np.isfinite(p), axis=2) & ~seen
@@ -125,7 +129,17 @@ def check_markers(p: np.ndarray, markers, line_no, source: str) -> None:
                 )
 
 
-def check_ranges(q_rad: np.ndarray, slides, joint_names: Sequence[str], values, numeric, point, fmt: MeasurementFormat, line_no, source: str) -> None:
+def check_ranges(
+    q_rad: np.ndarray,
+    slides: np.ndarray,
+    joint_names: Sequence[str],
+    values: np.ndarray,
+    numeric: Sequence[str],
+    point: Sequence[str],
+    fmt: MeasurementFormat,
+    line_no: Sequence[int],
+    source: str,
+) -> None:
     """Refuse joint readings and positions far beyond any robot (1e300°, a position of 1e9 mm)."""
     bound = np.where(slides, MAX_JOINT_READING["length"], MAX_JOINT_READING["angle"])
     bad = np.argwhere(np.abs(q_rad) > bound)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,7 +77,7 @@ def read_poses(
     joint_names: Sequence[str],
     require_measurements: bool = False,
     fmt: MeasurementFormat | None = None,
-    prismatic=None,
+    prismatic: npt.ArrayLike | None = None,
 ) -> PoseSet:
     """Read a pose list or measurement file (see the module docstring for columns).
 
@@ -124,7 +124,14 @@ def _header(first: tuple[int, str], source: str) -> tuple[str, list[str], dict[s
     return delim, header, seen
 
 
-def _layout(header, seen, joint_names: Sequence[str], fmt: MeasurementFormat, require_measurements: bool, source: str) -> _Layout:
+def _layout(
+    header: list[str],
+    seen: dict[str, int],
+    joint_names: Sequence[str],
+    fmt: MeasurementFormat,
+    require_measurements: bool,
+    source: str,
+) -> _Layout:
     """The file's columns read against the format, with every missing or clashing column refused."""
     joint_cols = [fmt.column(j.lower()) for j in joint_names]
     point = [fmt.column(c) for c in POSITION_COLUMNS]
@@ -173,7 +180,9 @@ def _layout(header, seen, joint_names: Sequence[str], fmt: MeasurementFormat, re
     )
 
 
-def _read_rows(lines, delim: str, layout: _Layout, source: str):
+def _read_rows(
+    lines: Iterable[tuple[int, str]], delim: str, layout: _Layout, source: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, list[int], dict[str, list[str]]]:
     """``(values, marker values, wrench or None, file line of each row, other columns)`` of the data rows,
     read in blocks of :data:`~optcal.files.csv_numbers.BLOCK_ROWS` (bounded memory)."""
     header, seen = layout.header, layout.seen
@@ -198,12 +207,14 @@ def _read_rows(lines, delim: str, layout: _Layout, source: str):
     return values, mvalues, wrench, line_no, extra
 
 
-def _tool_poses(values: np.ndarray, p_markers, layout: _Layout, fmt: MeasurementFormat):
+def _tool_poses(
+    values: np.ndarray, p_markers: np.ndarray | None, layout: _Layout, fmt: MeasurementFormat
+) -> tuple[np.ndarray | None, bool, np.ndarray | None]:
     """``(T_world_tool (N, 4, 4) or None, has_orientation, the orientation numbers as written or None)``."""
     if not layout.has_xyz:
         return None, False, None
     numeric, point = layout.numeric, layout.point
-    if layout.markers:
+    if p_markers is not None:  # the markers' columns (layout.markers)
         p_m = p_markers[:, 0]
     else:
         p_m = length_to_m(values[:, numeric.index(point[0]) : numeric.index(point[0]) + 3], fmt.length_unit)
@@ -221,9 +232,9 @@ def parse_poses(
     text: str,
     joint_names: Sequence[str],
     require_measurements: bool = False,
-    source: str="<string>",
+    source: str = "<string>",
     fmt: MeasurementFormat | None = None,
-    prismatic=None,
+    prismatic: npt.ArrayLike | None = None,
 ) -> PoseSet:
     """Parse CSV text into a :class:`PoseSet` (arguments as :func:`read_poses`)."""
     fmt = DEFAULT_FORMAT if fmt is None else fmt
@@ -266,7 +277,7 @@ def parse_poses(
     )
 
 
-def _csv(header, columns) -> str:
+def _csv(header: Sequence[str], columns: Sequence[Sequence[object]]) -> str:
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(header)
@@ -275,7 +286,9 @@ def _csv(header, columns) -> str:
     return out.getvalue()
 
 
-def write_measurements(path: str | Path, poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic=None) -> Path:
+def write_measurements(
+    path: str | Path, poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic: npt.ArrayLike | None = None
+) -> Path:
     """Write a measurement file: ``pose``, joints, positions (or markers), orientation.
 
     In ``fmt``'s units, orientation format and column names (default: joints deg
@@ -284,7 +297,9 @@ def write_measurements(path: str | Path, poses: PoseSet, fmt: MeasurementFormat 
     return write_text_atomic(path, measurements_text(poses, fmt, prismatic))
 
 
-def measurements_text(poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic=None) -> str:
+def measurements_text(
+    poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic: npt.ArrayLike | None = None
+) -> str:
     """Text of a measurement file (see :func:`write_measurements`)."""
     if poses.T_world_tool is None:
         raise ArgumentError("poses", "must carry measured tool poses (T_world_tool) to be written as measurements")
@@ -316,20 +331,31 @@ def measurements_text(poses: PoseSet, fmt: MeasurementFormat | None = None, pris
     return _csv(header, cols)
 
 
-def write_pose_list(path: str | Path, joint_names: Sequence[str], q_rad: np.ndarray, extra_columns: dict | None = None, prismatic=None) -> Path:
+def write_pose_list(
+    path: str | Path,
+    joint_names: Sequence[str],
+    q_rad: npt.ArrayLike,
+    extra_columns: Mapping[str, Sequence[object]] | None = None,
+    prismatic: npt.ArrayLike | None = None,
+) -> Path:
     """Write a pose list: ``pose``, joints [deg; mm for ``prismatic`` ones], then any extra columns."""
     return write_text_atomic(path, write_pose_list_text(joint_names, q_rad, extra_columns, prismatic))
 
 
-def write_pose_list_text(joint_names: Sequence[str], q_rad: npt.ArrayLike, extra_columns: dict | None = None, prismatic=None) -> str:
+def write_pose_list_text(
+    joint_names: Sequence[str],
+    q_rad: npt.ArrayLike,
+    extra_columns: Mapping[str, Sequence[object]] | None = None,
+    prismatic: npt.ArrayLike | None = None,
+) -> str:
     """Text of a pose list (see :func:`write_pose_list`)."""
     q = np.asarray(q_rad, dtype=float)
     slides = np.zeros(q.shape[1], bool) if prismatic is None else np.asarray(prismatic, bool)
     q_deg = np.where(slides, m_to_length(q, "mm"), rad_to_deg(q))  # deg, or mm for a prismatic joint
     header = ["pose", *joint_names]
-    cols = [list(range(1, q_deg.shape[0] + 1))]
+    cols: list[list[object]] = [list(range(1, q_deg.shape[0] + 1))]
     cols += [[format_float(v) for v in q_deg[:, k]] for k in range(q_deg.shape[1])]
     for name, vals in (extra_columns or {}).items():
         header.append(name)
-        cols.append([format_float(v) if isinstance(v, (float, np.floating)) else v for v in vals])
+        cols.append([format_float(float(v)) if isinstance(v, (float, np.floating)) else v for v in vals])
     return _csv(header, cols)

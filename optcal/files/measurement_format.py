@@ -29,7 +29,7 @@ columns named after the URDF joints in rad (m for prismatic joints).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,7 +39,7 @@ from optcal.files.units import ANGLE_UNITS, LENGTH_UNITS, ORIENTATION_COLUMNS, O
 
 __all__ = ["DEFAULT_FORMAT", "PRESETS", "MeasurementFormat", "parse_measurement_format"]
 
-PRESETS: dict[str, dict] = {
+PRESETS: dict[str, dict[str, Any]] = {
     "optcal": {"length_unit": "mm", "angle_unit": "deg", "orientation": "kuka_abc", "columns": {}},
     "figaroh": {
         "length_unit": "m",
@@ -72,7 +72,7 @@ class MeasurementFormat:
     length_unit: str = "mm"
     angle_unit: str = "deg"
     orientation: str = "kuka_abc"
-    columns: dict = field(default_factory=dict)
+    columns: dict[str, str] = field(default_factory=dict)
     markers: tuple[int, ...] | None = None
     preset: str = "optcal"
     wrench_frame: str = "world"
@@ -97,12 +97,12 @@ class MeasurementFormat:
 DEFAULT_FORMAT = MeasurementFormat()
 
 
-def _choice(value, valid, key: str, path: str) -> str:
+def _choice(value: object, valid: Collection[str], key: str, path: str) -> str:
     if value not in valid:
         raise SetupError(
             f"{path}: [measurements] {key} = {value!r} is not valid; valid: {', '.join(map(repr, valid))}"
         )
-    return value
+    return str(value)
 
 
 def parse_measurement_format(table: Mapping[str, Any], path: str = "<string>") -> MeasurementFormat:

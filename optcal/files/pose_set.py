@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from optcal.errors import DataError
 from optcal.files.units import rad_to_deg
 
 __all__ = ["PoseSet", "duplicate_rows", "outside_limits"]
@@ -46,7 +47,7 @@ class PoseSet:
     has_orientation: bool = False
     labels: tuple[str, ...] = ()
     source: str = "<memory>"
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, list[str]] = field(default_factory=dict)
     p_markers_m: np.ndarray | None = None
     marker_labels: tuple[str, ...] = ()
     orientation_values: np.ndarray | None = None
@@ -56,7 +57,15 @@ class PoseSet:
     def n_poses(self) -> int:
         return self.q_rad.shape[0]
 
-    def subset(self, index) -> PoseSet:
+    @property
+    def measured_T_world_tool(self) -> np.ndarray:
+        """``T_world_tool`` (N, 4, 4) of measured poses; :class:`~optcal.errors.DataError` for a pose
+        list without measurements."""
+        if self.T_world_tool is None:
+            raise DataError(f"{self.source}: needs measured poses (columns x, y, z, and a, b, c)")
+        return self.T_world_tool
+
+    def subset(self, index: npt.ArrayLike) -> PoseSet:
         idx = np.asarray(index)
         return PoseSet(
             self.joint_names,
@@ -93,11 +102,14 @@ def duplicate_rows(poses: PoseSet) -> list[tuple[str, str]]:
     return pairs
 
 
-def outside_limits(poses: PoseSet, lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, tol_rad: float = 1e-9) -> list[str]:
+def outside_limits(
+    poses: PoseSet, lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, tol_rad: float = 1e-9
+) -> list[str]:
     """One line per pose and joint outside ``[lower, upper]`` (for warnings or ``--strict``)."""
     lines = []
     q = poses.q_rad
-    bad = (q < np.asarray(lower_rad) - tol_rad) | (q > np.asarray(upper_rad) + tol_rad)
+    lower_rad, upper_rad = np.asarray(lower_rad), np.asarray(upper_rad)
+    bad = (q < lower_rad - tol_rad) | (q > upper_rad + tol_rad)
     for i, k in zip(*np.nonzero(bad), strict=True):
         label = poses.labels[i] if poses.labels else str(i + 1)
         lines.append(

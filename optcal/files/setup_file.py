@@ -50,8 +50,12 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from optcal.errors import OptcalError, SetupError
 from optcal.files.input_file import read_input_text
@@ -96,7 +100,12 @@ def with_geometry(setup: Setup, geometry: str) -> Setup:
 
 
 def _registry(
-    chain: Chain, geometry: str, priors: dict, prior_m, prior_rad, compliance: bool = False
+    chain: Chain,
+    geometry: str,
+    priors: Mapping[str, float],
+    prior_m: float | None,
+    prior_rad: float | None,
+    compliance: bool = False,
 ) -> ParameterRegistry:
     """The registry of a geometry level with the given priors and the ``[model]`` geometry priors."""
     registry = default_registry(
@@ -146,20 +155,20 @@ class Setup:
     tool: FrameSpec
     noise: NoiseModel
     parameters: ParameterRegistry
-    raw: dict
+    raw: dict[str, Any]
     measurements: MeasurementFormat = DEFAULT_FORMAT
     noise_from_data: bool = False
     geometry_prior_m: float | None = None
     geometry_prior_rad: float | None = None
     max_evaluations: int | None = None
-    marker_xyz_m: dict = dataclasses.field(default_factory=dict)
+    marker_xyz_m: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     marker_prior_std_m: float | None = None
     tool_per_session: bool = False
     compliance: bool = False
     gravity: bool = False
 
 
-def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None) -> Setup:
+def parse_setup(raw: dict[str, Any], path: str = "<string>", base_dir: Path | None = None) -> Setup:
     """Build a :class:`Setup` from an already parsed TOML table."""
     base_dir = Path(".") if base_dir is None else base_dir
     check_keys("the setup file", raw, {*TABLE_KEYS, *FOREIGN_TABLES}, path)
@@ -189,6 +198,8 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
         model.geometry_prior_rad,
         model.compliance,
     )
+    measurements = parse_measurement_format(raw.get("measurements", {}), path)
+    marker_xyz_m, marker_prior_std_m = marker_table(raw, path)
     return Setup(
         path,
         chain,
@@ -198,12 +209,13 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
         noise,
         registry,
         raw,
-        measurements=parse_measurement_format(raw.get("measurements", {}), path),
+        measurements=measurements,
         noise_from_data=estimate,
         geometry_prior_m=model.geometry_prior_m,
         geometry_prior_rad=model.geometry_prior_rad,
         max_evaluations=model.max_evaluations,
-        **dict(zip(("marker_xyz_m", "marker_prior_std_m"), marker_table(raw, path), strict=True)),
+        marker_xyz_m=marker_xyz_m,
+        marker_prior_std_m=marker_prior_std_m,
         tool_per_session=one_tool_each,
         compliance=model.compliance,
         gravity=model.gravity,

@@ -7,8 +7,10 @@ typos or unit mistakes, refused with the key named.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +48,7 @@ MAX_RPY_RAD = 4 * np.pi  # frame angles [rad]
 MAX_JOINT_DEG = 3600.0  # joint limits [deg] (ten turns)
 MAX_NOISE = {"position_mm": 1000.0, "orientation_deg": 90.0}
 
-TABLE_KEYS: dict[str, object] = {  # each table's valid keys (None: checked elsewhere)
+TABLE_KEYS: dict[str, set[str] | None] = {  # each table's valid keys (None: checked elsewhere)
     "robot": None,
     "measurer": None,
     "joints": {"limits_deg"},
@@ -77,7 +79,7 @@ class FrameSpec:
 
 
 
-def robot_chain(spec, key: str, base_dir: Path, path: str) -> Chain:
+def robot_chain(spec: object, key: str, base_dir: Path, path: str) -> Chain:
     if isinstance(spec, str):
         return load_registered_chain(spec)
     if isinstance(spec, dict):
@@ -94,7 +96,7 @@ def robot_chain(spec, key: str, base_dir: Path, path: str) -> Chain:
     )
 
 
-def frame_table(raw: dict, group: str, path: str) -> tuple[FrameSpec, dict]:
+def frame_table(raw: Mapping[str, Any], group: str, path: str) -> tuple[FrameSpec, dict[str, Any]]:
     table = raw.get(group)
     if table is None:
         return FrameSpec(None), {}
@@ -124,7 +126,7 @@ def frame_table(raw: dict, group: str, path: str) -> tuple[FrameSpec, dict]:
     return FrameSpec(T, std_xyz, std_rot), priors
 
 
-def joint_limits(chain: Chain, raw: dict, path: str) -> Chain:
+def joint_limits(chain: Chain, raw: Mapping[str, Any], path: str) -> Chain:
     table = raw.get("joints")
     if table is None:
         return chain
@@ -149,7 +151,7 @@ def joint_limits(chain: Chain, raw: dict, path: str) -> Chain:
     return chain.with_limits(lower, upper)
 
 
-def offset_priors(chain: Chain, raw: dict, path: str) -> dict[str, float]:
+def offset_priors(chain: Chain, raw: Mapping[str, Any], path: str) -> dict[str, float]:
     table = raw.get("offsets")
     if table is None:
         return {}
@@ -178,7 +180,7 @@ def offset_priors(chain: Chain, raw: dict, path: str) -> dict[str, float]:
 
 
 
-def noise_table(raw: dict, path: str) -> tuple[NoiseModel, bool]:
+def noise_table(raw: Mapping[str, Any], path: str) -> tuple[NoiseModel, bool]:
     """``([noise] as a noise model in SI, [noise] estimate)``."""
     table = raw.get("noise", {})
     check_keys("[noise]", table, TABLE_KEYS["noise"], path)
@@ -205,14 +207,14 @@ class ModelTable:
     gravity: bool = False
 
 
-def _flag(model: dict, key: str, path: str) -> bool:
+def _flag(model: Mapping[str, Any], key: str, path: str) -> bool:
     value = model.get(key, False)
     if not isinstance(value, bool):
         raise SetupError(f"{path}: [model] {key} must be true or false, got {value!r}")
     return value
 
 
-def model_table(raw: dict, chain: Chain, path: str) -> ModelTable:
+def model_table(raw: Mapping[str, Any], chain: Chain, path: str) -> ModelTable:
     """The ``[model]`` table: geometry level, geometry priors, the solver's cap, compliance, gravity."""
     model = raw.get("model", {})
     check_keys("[model]", model, TABLE_KEYS["model"], path)
@@ -246,7 +248,7 @@ def model_table(raw: dict, chain: Chain, path: str) -> ModelTable:
     return ModelTable(geometry, prior_m, prior_rad, max_evaluations, compliance, gravity)
 
 
-def marker_table(raw: dict, path: str) -> tuple[dict, float | None]:
+def marker_table(raw: Mapping[str, Any], path: str) -> tuple[dict[str, np.ndarray], float | None]:
     table = raw.get("markers", {})
     check_keys("[markers]", table, TABLE_KEYS["markers"], path)
     xyz = table.get("xyz_mm", {})
@@ -268,7 +270,7 @@ def marker_table(raw: dict, path: str) -> tuple[dict, float | None]:
 
 
 
-def tool_per_session(raw: dict, path: str) -> bool:
+def tool_per_session(raw: Mapping[str, Any], path: str) -> bool:
     """``[session] tool_per_session`` (the core's one key in the planner's ``[session]`` table;
     its other keys are the planner's to check)."""
     value = raw.get("session", {}).get("tool_per_session", False) if isinstance(raw.get("session"), dict) else False

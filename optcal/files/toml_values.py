@@ -7,8 +7,7 @@ rule it breaks (the valid keys, the count and range of numbers).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Collection
 
 import numpy as np
 
@@ -18,7 +17,7 @@ __all__ = ["check_keys", "finite_vector", "nonneg_number", "positive_number"]
 
 
 def check_keys(
-    where: str, table: Mapping[str, Any], valid, path: str, error: type[OptcalError] = SetupError
+    where: str, table: object, valid: Collection[str] | None, path: str, error: type[OptcalError] = SetupError
 ) -> None:
     """Strict keys: ``table`` must be a table whose every key is in ``valid``.
 
@@ -35,7 +34,7 @@ def check_keys(
 
 
 def finite_vector(
-    value, n: int, what: str, path: str, nonneg: bool = False, bound: float | None = None
+    value: object, n: int, what: str, path: str, nonneg: bool = False, bound: float | None = None
 ) -> np.ndarray:
     """``value`` as (n,) floats: TOML numbers only (no strings, no booleans), finite, within ``±bound``."""
     if not isinstance(value, list | tuple) or len(value) != n:
@@ -53,13 +52,13 @@ def finite_vector(
     return arr
 
 
-def nonneg_number(value, what: str, path: str) -> float:
+def nonneg_number(value: object, what: str, path: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
         raise SetupError(f"{path}: {what} must be a finite number >= 0, got {value!r}")
     return float(value)
 
 
-def positive_number(value, what: str, path: str, bound: float | None = None) -> float:
+def positive_number(value: object, what: str, path: str, bound: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise SetupError(f"{path}: {what} must be a number, got {value!r}")
     if not math.isfinite(value) or value <= 0:

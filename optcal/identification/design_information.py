@@ -73,27 +73,27 @@ class DesignInformation:
         """(m, m) the priors' information."""
         return self.prior_rows.T @ self.prior_rows
 
-    def _rows(self, idx: npt.ArrayLike) -> np.ndarray:
+    def _rows(self, idx: npt.ArrayLike | None) -> np.ndarray:
         idx = np.arange(self.n_poses) if idx is None else np.asarray(idx, dtype=int)
         if idx.ndim != 1 or (idx.size and (idx.min() < 0 or idx.max() >= self.n_poses)):
             raise ArgumentError("idx", f"must be pose indices in [0, {self.n_poses}), got {idx!r}")
         return idx
 
-    def jacobian(self, idx: np.ndarray=None) -> np.ndarray:
+    def jacobian(self, idx: np.ndarray | None = None) -> np.ndarray:
         """(k r + p, m) the stacked noise-weighted Jacobian of poses ``idx`` (default all) with the prior rows."""
         idx = self._rows(idx)
         return np.vstack([self.blocks[idx].reshape(-1, self.blocks.shape[2]), self.prior_rows])
 
-    def information(self, idx: np.ndarray=None) -> np.ndarray:
+    def information(self, idx: np.ndarray | None = None) -> np.ndarray:
         """(m, m) ``F0 + Σ_{i in idx} B_iᵀ B_i`` (:func:`information_matrix`)."""
         return information_matrix(self.blocks[self._rows(idx)], self.F0)
 
-    def log_det(self, idx: np.ndarray=None) -> float:
+    def log_det(self, idx: np.ndarray | None = None) -> float:
         """D criterion ``log det F`` of poses ``idx`` (-inf where singular), unscaled SI."""
         sign, value = np.linalg.slogdet(self.information(idx))
         return float(value) if sign > 0 else float("-inf")
 
-    def covariance(self, idx: np.ndarray=None) -> np.ndarray | None:
+    def covariance(self, idx: np.ndarray | None = None) -> np.ndarray | None:
         """(m, m) predicted covariance ``F⁻¹`` of poses ``idx`` (SI), or None where F is singular
         (:func:`predicted_covariance`)."""
         return predicted_covariance(self.information(idx))
@@ -105,21 +105,21 @@ class DesignInformation:
         registry's (None for those nothing determines). ``C`` None gives None everywhere.
         """
         reg = self.problem.parameters
-        out = {p.name: None for p in reg} if every_parameter else {}
+        out: dict[str, float | None] = {p.name: None for p in reg} if every_parameter else {}
         for j, i in enumerate(self.estimated):
             out[reg[i].name] = None if C is None else float(np.sqrt(C[j, j]) * reg[i].to_display)
         return out
 
-    def predicted_std(self, idx: np.ndarray=None, every_parameter: bool = False) -> dict[str, float | None]:
+    def predicted_std(self, idx: np.ndarray | None = None, every_parameter: bool = False) -> dict[str, float | None]:
         """Predicted 1-sigma [deg, mm] of the determined parameters from poses ``idx`` (see :meth:`std_table`)."""
         return self.std_table(self.covariance(idx), every_parameter)
 
-    def observability(self, idx: np.ndarray=None) -> ObservabilityIndices:
+    def observability(self, idx: np.ndarray | None = None) -> ObservabilityIndices:
         """O1-O4, D, A and the condition number of poses ``idx`` (:mod:`optcal.identification.observability`)."""
         idx = self._rows(idx)
         return indices_of_jacobian(self.jacobian(idx), self.names, int(idx.size))
 
-    def evaluated(self, q_rad: npt.ArrayLike=None, x: npt.ArrayLike=None) -> DesignInformation:
+    def evaluated(self, q_rad: npt.ArrayLike | None = None, x: npt.ArrayLike | None = None) -> DesignInformation:
         """The same determined parameters' blocks at other poses ``q_rad`` and/or another estimate ``x``
         (with several sessions, poses ``q_rad`` belong to the last session)."""
         problem = self.problem
@@ -134,7 +134,7 @@ class DesignInformation:
 
 
 def design_information(
-    problem: IdentificationProblem, x: npt.ArrayLike=None, identifiability: Identifiability | None = None
+    problem: IdentificationProblem, x: npt.ArrayLike | None = None, identifiability: Identifiability | None = None
 ) -> DesignInformation:
     """The information blocks of ``problem``'s poses at ``x`` (default nominal) on its determined parameters.
 

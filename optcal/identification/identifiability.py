@@ -20,6 +20,7 @@ On the column-scaled data Jacobian (each column to unit norm, scale-free):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,7 +70,7 @@ class Identifiability:
     estimated: np.ndarray
     determined_by: tuple[str, ...]
     unidentifiable: tuple[str, ...]
-    datum_of: dict
+    datum_of: dict[str, list[str]]
 
     @property
     def n_parameters(self) -> int:
@@ -117,7 +118,7 @@ def numerical_rank(J: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     return rank, s_full, Vt.T
 
 
-def _greedy_independent(A: np.ndarray, order) -> list[int]:
+def _greedy_independent(A: np.ndarray, order: Iterable[int]) -> list[int]:
     chosen: list[int] = []
     for k in order:
         trial = chosen + [k]
@@ -160,7 +161,7 @@ def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str |
     return f"{group} rotation about {words}"
 
 
-def analyse_identifiability(problem: IdentificationProblem, x: npt.ArrayLike=None) -> Identifiability:
+def analyse_identifiability(problem: IdentificationProblem, x: npt.ArrayLike | None = None) -> Identifiability:
     """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal)."""
     x = problem.zero() if x is None else np.asarray(x, dtype=float)
     params = problem.parameters
@@ -195,7 +196,8 @@ def analyse_identifiability(problem: IdentificationProblem, x: npt.ArrayLike=Non
             # convention-held parameter's direction is absorbed into it.
             determined_by.append("prior" if _needs_prior(J, chosen, fixed, i) else "data")
 
-    sentences, datum_of = [], {}
+    sentences: list[str] = []
+    datum_of: dict[str, list[str]] = {}
     As, _ = _scale_columns(A)
     for i in range(n):
         if estimated[i] or fixed[i]:
@@ -255,10 +257,10 @@ def _needs_prior(J: np.ndarray, chosen: list[int], fixed: np.ndarray, i: int) ->
     Drop the prior rows and free the fixed parameters, keep the convention
     holdings: if a null direction then touches ``i``, a prior determined it.
     """
-    cols = chosen + [k for k in np.flatnonzero(fixed) if k not in chosen]
+    cols = chosen + [int(k) for k in np.flatnonzero(fixed) if k not in chosen]
     rank, _, V = numerical_rank(J[:, cols])
     null = V[:, rank:]
-    return bool(null.size) and np.linalg.norm(null[cols.index(i)]) >= 1e-6
+    return bool(null.size) and bool(np.linalg.norm(null[cols.index(i)]) >= 1e-6)
 
 
 def require_enough_poses(problem: IdentificationProblem, ident: Identifiability, generic_rank: int) -> None:

@@ -36,7 +36,15 @@ if TYPE_CHECKING:  # the type only: the problem's methods call this module
 __all__ = ["pose_jacobians"]
 
 
-def _geometry_twists(problem: IdentificationProblem, x: np.ndarray, chain: Chain, t: np.ndarray, T_bf, T_ft, xi: np.ndarray) -> None:
+def _geometry_twists(
+    problem: IdentificationProblem,
+    x: np.ndarray,
+    chain: Chain,
+    t: np.ndarray,
+    T_bf: np.ndarray,
+    T_ft: np.ndarray,
+    xi: np.ndarray,
+) -> None:
     """Fill ``xi``'s geometry columns: a placement error of joint k is a twist in joint k's
     frame (after ``M_k E_k``), carried to the tool."""
     cols = problem.columns
@@ -53,7 +61,7 @@ def _geometry_twists(problem: IdentificationProblem, x: np.ndarray, chain: Chain
         xi[:, :, i] = local @ to_tool[int(k)]
 
 
-def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt, xi: np.ndarray) -> None:
+def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt: np.ndarray, xi: np.ndarray) -> None:
     """Fill ``xi``'s base and tool columns, each session's on that session's poses only."""
     cols = problem.columns
     for s, idx in enumerate(cols.tool):

@@ -55,7 +55,7 @@ from optcal.identification.parameters import ParameterRegistry
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import frame_error, log_so3
-from optcal.statics.gravity_torque import gravity_torques
+from optcal.statics.gravity_torque import LinkMasses, gravity_torques
 from optcal.statics.joint_torque import joint_torques
 
 __all__ = ["POSE_BLOCK", "IdentificationProblem", "NoiseModel"]
@@ -97,22 +97,22 @@ class IdentificationProblem:
         chain: Chain,
         parameters: ParameterRegistry,
         q_rad: npt.ArrayLike,
-        T_world_base0,
-        T_foot_tool0,
+        T_world_base0: npt.ArrayLike,
+        T_foot_tool0: npt.ArrayLike,
         noise: NoiseModel,
-        T_world_tool_measured=None,
+        T_world_tool_measured: npt.ArrayLike | None = None,
         use_orientation: bool = True,
         backend: str = "numpy",
-        pose_labels=None,
-        marker_labels: Sequence[str]=(),
-        marker_xyz0=None,
-        p_markers_measured=None,
-        session_names: Sequence[str]=(),
-        session_index: npt.ArrayLike=None,
-        wrench: npt.ArrayLike=None,
+        pose_labels: Sequence[str] | None = None,
+        marker_labels: Sequence[str] = (),
+        marker_xyz0: npt.ArrayLike | None = None,
+        p_markers_measured: npt.ArrayLike | None = None,
+        session_names: Sequence[str] = (),
+        session_index: npt.ArrayLike | None = None,
+        wrench: npt.ArrayLike | None = None,
         wrench_frame: str = "world",
-        torque_point=None,
-        link_masses=None,
+        torque_point: npt.ArrayLike | None = None,
+        link_masses: LinkMasses | None = None,
     ) -> None:
         self.chain = chain
         self.parameters = parameters
@@ -156,10 +156,24 @@ class IdentificationProblem:
         """(N,) each pose's row of :attr:`columns` ``.tool`` (all 0 with one tool shared)."""
         self.tau_Nm = np.zeros((n, chain.n_joints))
         if (self.wrench is not None and np.any(self.wrench)) or link_masses is not None:
-            self.tau_Nm = self.applied_torques(self.zero() if torque_point is None else self.torque_point)
+            self.tau_Nm = self.applied_torques(self.zero() if self.torque_point is None else self.torque_point)
         ps = parameters.prior_std()
         self.prior_index = np.flatnonzero(np.isfinite(ps) & (np.nan_to_num(ps) > 0))
         self.prior_std = ps[self.prior_index]
+
+    @property
+    def measured_tool_poses(self) -> np.ndarray:
+        """:attr:`T_world_tool_measured` (N, 4, 4); :class:`~optcal.errors.ArgumentError` for a plan."""
+        if self.T_world_tool_measured is None:
+            raise ArgumentError("problem", "has no measured tool poses (a plan): give T_world_tool_measured")
+        return self.T_world_tool_measured
+
+    @property
+    def measured_markers(self) -> np.ndarray:
+        """:attr:`p_markers_measured` (N, K, 3); :class:`~optcal.errors.ArgumentError` without them."""
+        if self.p_markers_measured is None:
+            raise ArgumentError("problem", "has no measured marker positions: give p_markers_measured")
+        return self.p_markers_measured
 
     @property
     def n_sessions(self) -> int:
@@ -379,7 +393,7 @@ class IdentificationProblem:
             kw["torque_point"] = np.array([old.get(name, 0.0) for name in new.names])
         return IdentificationProblem(**kw)
 
-    def subset(self, pose_index) -> IdentificationProblem:
+    def subset(self, pose_index: npt.ArrayLike | slice) -> IdentificationProblem:
         """The same problem restricted to some poses (planner, leverage); ``pose_index``
         indices, a boolean mask or a slice (then the arrays are views)."""
         idx = pose_index if isinstance(pose_index, slice) else np.asarray(pose_index)

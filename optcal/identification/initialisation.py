@@ -29,7 +29,7 @@ def _kabsch(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return project_so3(B.T @ A)
 
 
-def _translations(R_X, T_r, p_m):
+def _translations(R_X: np.ndarray, T_r: np.ndarray, p_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least squares of ``p_m - R_X p_r = p_X + R_X R_r p_Y`` for (p_X, p_Y)."""
     N = p_m.shape[0]
     A = np.zeros((N, 3, 6))
@@ -45,8 +45,8 @@ def initial_frames(
     q_rad: np.ndarray,
     T_world_tool: np.ndarray,
     has_orientation: bool,
-    T_world_base: np.ndarray=None,
-    T_foot_tool: np.ndarray=None,
+    T_world_base: np.ndarray | None = None,
+    T_foot_tool: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """``(T_world_base, T_foot_tool, how)`` from measurements; a given frame is kept as it is."""
     T_r = fk(chain, q_rad)

@@ -15,10 +15,11 @@ and reports all come from this one registry; nothing indexes "column 7".
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 
@@ -87,7 +88,7 @@ class Parameter:
 class ParameterRegistry:
     """An ordered, immutable set of :class:`Parameter` with lookups by name and group."""
 
-    def __init__(self, parameters) -> None:
+    def __init__(self, parameters: Iterable[Parameter]) -> None:
         self._params = tuple(parameters)
         self._index = {p.name: i for i, p in enumerate(self._params)}
         if len(self._index) != len(self._params):
@@ -96,7 +97,7 @@ class ParameterRegistry:
     def __len__(self) -> int:
         return len(self._params)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Parameter]:
         return iter(self._params)
 
     def __getitem__(self, i: int) -> Parameter:
@@ -139,9 +140,9 @@ class ParameterRegistry:
 def default_registry(
     joint_names: Sequence[str],
     geometry: str = "offsets",
-    placements=None,
-    prismatic=None,
-    markers=(),
+    placements: npt.ArrayLike | None = None,
+    prismatic: npt.ArrayLike | None = None,
+    markers: Sequence[str] = (),
     compliance: bool = False,
 ) -> ParameterRegistry:
     """The parameters of a geometry level.

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -82,7 +82,7 @@ def session_registry(registry: ParameterRegistry, names: Sequence[str], tool_per
     return ParameterRegistry(out)
 
 
-def concatenate_sessions(pose_sets) -> object:
+def concatenate_sessions(pose_sets: Iterable[PoseSet]) -> PoseSet:
     """One :class:`~optcal.files.measurement_file.PoseSet` of several measurement files, each its own
     session (named after the file's stem) unless the file has a ``session`` column."""
     from pathlib import Path
@@ -101,7 +101,8 @@ def concatenate_sessions(pose_sets) -> object:
             )
         if p.marker_labels != first.marker_labels:
             raise DataError(f"{p.source}: markers {p.marker_labels} differ from {first.source}'s")
-    sessions, stems = [], {}
+    sessions: list[str] = []
+    stems: dict[str, int] = {}
     for p in sets:
         stem = re.sub(r"[^A-Za-z0-9_-]", "_", Path(p.source).stem) or "session"
         if SESSION_COLUMN in p.extra:

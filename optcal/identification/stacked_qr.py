@@ -52,13 +52,16 @@ def pose_chunks(
 def r_factor(A: np.ndarray) -> np.ndarray:
     """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows);
     ``A`` itself when it has no more rows than columns."""
-    return np.linalg.qr(A, mode="r") if A.shape[0] > A.shape[1] else A
+    if A.shape[0] <= A.shape[1]:
+        return A
+    R: np.ndarray = np.linalg.qr(A, mode="r")
+    return R
 
 
 def stacked_r(
     problem: IdentificationProblem,
     x: npt.ArrayLike,
-    columns=None,
+    columns: npt.ArrayLike | None = None,
     loss: str = "linear",
     with_priors: bool = True,
     with_residual: bool = True,

@@ -20,6 +20,7 @@ checked here, callers read the errors at the result.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.identification.identification_problem import IdentificationProblem
@@ -45,7 +46,9 @@ def _errors(problem: IdentificationProblem, x: np.ndarray, position_only: bool) 
     return np.concatenate([e_pos, e_ori], axis=1), J
 
 
-def target_joints(problem: IdentificationProblem, x: np.ndarray, q0_rad, position_only: bool = False) -> tuple[np.ndarray, int]:
+def target_joints(
+    problem: IdentificationProblem, x: np.ndarray, q0_rad: npt.ArrayLike, position_only: bool = False
+) -> tuple[np.ndarray, int]:
     """``(q (N, n_joints), steps)``: joint values [rad; m] reaching ``problem``'s targets from ``q0_rad``
     (see the module docstring); the errors left are ``problem.replace(q_rad=q).pose_errors(x)``."""
     if problem.T_world_tool_measured is None:

@@ -16,9 +16,11 @@ import dataclasses
 import os
 import sys
 import tempfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -27,6 +29,9 @@ from optcal.errors import ModelError
 from optcal.models import MODELS, model_path
 
 __all__ = ["Chain", "load_chain", "load_registered_chain"]
+
+PinModel = Any
+"""A pinocchio model, data or joint model (pinocchio ships no type information)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,8 +66,10 @@ class Chain:
     tip_link: str
     link_names: tuple[str, ...] = ()
     joint_types: tuple[str, ...] = ()
-    _pin: tuple = field(repr=False, default=())  # (model, data, base_id, tip_id, placements it has)
-    _pin_moved: dict = field(repr=False, default_factory=dict)  # models for other placements
+    _pin: tuple[PinModel, PinModel, int, int, np.ndarray] | tuple[()] = field(repr=False, default=())
+    """``(model, data, base_id, tip_id, placements it has)``."""
+    _pin_moved: dict[bytes, tuple[PinModel, PinModel]] = field(repr=False, default_factory=dict)
+    """Models for other placements, keyed by the placements' bytes."""
 
     @property
     def n_joints(self) -> int:
@@ -103,13 +110,15 @@ class Chain:
         T = (data.oMf[base_id].inverse() * data.oMf[tip_id]).homogeneous
         return np.array(T), np.array(J)
 
-    def _pinocchio(self) -> tuple:
+    def _pinocchio(self) -> tuple[PinModel, PinModel, int, int]:
         """``(model, data, base_id, tip_id)`` with this chain's placements.
 
         A chain copied with other ``placements`` (``dataclasses.replace``, as the geometry
         levels do) gets a pinocchio model with those joint placements, built once and kept
         (the last few, keyed by the placements) in a cache its copies share.
         """
+        if not self._pin:
+            raise ModelError(f"{self.name}: built without its pinocchio model; load it with load_chain")
         model, data, base_id, tip_id, built_for = self._pin
         if np.array_equal(self.placements, built_for):
             return model, data, base_id, tip_id
@@ -126,7 +135,7 @@ class Chain:
 _MOVED_MODELS = 4  # pinocchio models kept per chain for other placements
 
 
-def _moved_model(model, base_id: int, placements: np.ndarray) -> tuple:
+def _moved_model(model: PinModel, base_id: int, placements: np.ndarray) -> tuple[PinModel, PinModel]:
     """A copy of the reduced ``model`` (and its data) whose joints sit at ``placements`` (n, 4, 4)."""
     import pinocchio as pin
 
@@ -140,7 +149,7 @@ def _moved_model(model, base_id: int, placements: np.ndarray) -> tuple:
     return moved, moved.createData()
 
 
-def _joint_type(jm) -> str | None:
+def _joint_type(jm: PinModel) -> str | None:
     """``"revolute"``, ``"prismatic"`` or None (any other pinocchio joint model)."""
     kind = jm.shortname()
     if jm.nq != 1 or jm.nv != 1:
@@ -152,7 +161,7 @@ def _joint_type(jm) -> str | None:
     return None
 
 
-def _link_frame(model, name: str, what: str, path: Path) -> int:
+def _link_frame(model: PinModel, name: str, what: str, path: Path) -> int:
     import pinocchio as pin
 
     ids = [i for i, f in enumerate(model.frames) if f.name == name and f.type == pin.FrameType.BODY]
@@ -165,7 +174,7 @@ def _link_frame(model, name: str, what: str, path: Path) -> int:
 
 
 @contextmanager
-def _captured_stderr():
+def _captured_stderr() -> Iterator[list[str]]:
     """Collect what C libraries write on file descriptor 2 while the block runs (a list of lines)."""
     lines: list[str] = []
     try:
@@ -185,7 +194,7 @@ def _captured_stderr():
             lines.extend(tmp.read().decode("utf-8", "replace").splitlines())
 
 
-def _parsed_urdf(path: Path):
+def _parsed_urdf(path: Path) -> PinModel:
     """The whole URDF as a pinocchio model; a parse failure as one line with urdfdom's reasons."""
     import pinocchio as pin
 
@@ -195,7 +204,7 @@ def _parsed_urdf(path: Path):
         try:
             full = pin.buildModelFromUrdf(str(path))
         except Exception as err:  # pinocchio raises bare RuntimeError / ValueError
-            failed = err
+            failed: Exception | None = err
         else:
             failed = None
     if failed is not None:
@@ -205,7 +214,7 @@ def _parsed_urdf(path: Path):
     return full
 
 
-def _chain_joints(full, base_link: str, tip_link: str, path: Path) -> tuple[list[int], list[str]]:
+def _chain_joints(full: PinModel, base_link: str, tip_link: str, path: Path) -> tuple[list[int], list[str]]:
     """``(joint ids, joint types)`` from ``base_link`` down to ``tip_link``: revolute and prismatic only."""
     base_f = _link_frame(full, base_link, "base_link", path)
     tip_f = _link_frame(full, tip_link, "tip_link", path)
@@ -222,16 +231,17 @@ def _chain_joints(full, base_link: str, tip_link: str, path: Path) -> tuple[list
     types = []
     for j in chain_ids:
         jm = full.joints[j]
-        types.append(_joint_type(jm))
-        if types[-1] is None:
+        kind = _joint_type(jm)
+        if kind is None:
             raise ModelError(
                 f"{path}: joint '{full.names[j]}' is of type {jm.shortname()}; optcal calibrates "
                 'revolute and prismatic joints (make a joint that never moves type="fixed")'
             )
+        types.append(kind)
     return chain_ids, types
 
 
-def _link_names(model, base_link: str, n: int) -> tuple[str, ...]:
+def _link_names(model: PinModel, base_link: str, n: int) -> tuple[str, ...]:
     """The base link and, per joint, the link it carries (the first body frame at its origin)."""
     import pinocchio as pin
 
@@ -246,7 +256,7 @@ def _link_names(model, base_link: str, n: int) -> tuple[str, ...]:
     return tuple(names)
 
 
-def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None) -> Chain:
+def load_chain(urdf_path: str | Path, base_link: str, tip_link: str, name: str | None = None) -> Chain:
     """Load the chain (revolute and prismatic joints) from ``base_link`` to ``tip_link`` of a URDF file."""
     import pinocchio as pin
 

@@ -97,7 +97,12 @@ def _times_joint_rotation(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) ->
     return out
 
 
-def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links: list | None = None):
+def _numpy_chain(
+    chain: Chain,
+    t: np.ndarray,
+    frames: list[np.ndarray] | None = None,
+    links: list[tuple[np.ndarray, np.ndarray]] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3).
 
     With ``frames`` a list, each joint's rotation before its motion (N, 3, 3) is appended;
@@ -131,8 +136,8 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links:
                 if R is None
                 else _times_joint_rotation(R, chain.axes[k], t[:, k])
             )
-        if links is not None:
-            links.append((R, p))
+        if links is not None:  # (a first prismatic joint on a base-aligned chain leaves R at identity)
+            links.append((np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R, p))
     T = np.zeros((N, 4, 4))
     if R is None:
         R = np.broadcast_to(np.eye(3), (N, 3, 3))
@@ -142,7 +147,7 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links:
     return T, origins, axes_base
 
 
-def _numpy_fk_jacobian(chain: Chain, t: np.ndarray):
+def _numpy_fk_jacobian(chain: Chain, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     T, origins, w = _numpy_chain(chain, t)
     # Tip twist per joint in base axes: w = axis, v = w x (p_tip - origin); then tip axes.
     # A prismatic joint: v = axis, w = 0.
@@ -165,7 +170,7 @@ def joint_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     Joint k's frame is placement k composed onto joint k-1's frame after its rotation.
     """
     t = _check(chain, t_rad)
-    rotations: list = []
+    rotations: list[np.ndarray] = []
     _, origins, _ = _numpy_chain(chain, t, rotations)
     F = np.zeros((t.shape[0], t.shape[1], 4, 4))
     F[:, :, :3, :3] = np.stack(rotations, axis=1)
@@ -179,7 +184,7 @@ def link_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     index k the child link of joint k (``chain.link_names[k]``); the last one times
     ``chain.T_last_tip`` is :func:`fk`."""
     t = _check(chain, t_rad)
-    links: list = []
+    links: list[tuple[np.ndarray, np.ndarray]] = []
     _numpy_chain(chain, t, links=links)
     T = np.zeros((t.shape[0], t.shape[1] + 1, 4, 4))
     T[:, 0] = np.eye(4)

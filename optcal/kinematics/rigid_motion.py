@@ -104,7 +104,7 @@ def log_so3(R: npt.ArrayLike) -> np.ndarray:
     return phi
 
 
-def _coefficients(phi: np.ndarray):
+def _coefficients(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(theta^2, small, safe theta)`` of rotation vectors, for series near zero."""
     theta2 = np.sum(phi * phi, axis=-1)
     theta = np.sqrt(theta2)

@@ -8,16 +8,21 @@ Jacobian, twist ``[v; w]`` in the tip's axes.
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
 from optcal.kinematics.torch_import import require_torch
 
-torch = require_torch()
+if TYPE_CHECKING:
+    import torch
+else:
+    torch = require_torch()  # TorchUnavailableError with the install hint when absent
 
 __all__ = ["graph_pass"]
 
 
-def graph_pass(placements, axes: np.ndarray, T_last_tip: np.ndarray, t: torch.Tensor, jacobian: bool):
+def graph_pass(
+    placements: torch.Tensor, axes: torch.Tensor, T_last_tip: torch.Tensor, t: torch.Tensor, jacobian: bool
+) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``(T_base_tip (N, 4, 4), J_local (N, 6, n) or None)`` at joint values ``t`` (N, n), with
     out-of-place products of the tensors ``placements`` (n, 4, 4), unit ``axes`` (n, 3) and
     ``T_last_tip`` (4, 4) (a :class:`~optcal.kinematics.torch_kinematics.TorchChain`'s), so

@@ -6,6 +6,8 @@ planner's torch reachability do, through :func:`require_torch`.
 
 from __future__ import annotations
 
+from types import ModuleType
+
 from optcal.errors import OptcalError
 
 __all__ = ["INSTALL_HINT", "TorchUnavailableError", "require_torch"]
@@ -18,7 +20,7 @@ class TorchUnavailableError(OptcalError, ImportError):
     """torch is needed for this and is not installed."""
 
 
-def require_torch():
+def require_torch() -> ModuleType:
     """The ``torch`` module; :class:`TorchUnavailableError` with the install hint if absent."""
     try:
         import torch

@@ -25,6 +25,7 @@ import threading
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -36,7 +37,10 @@ from optcal.kinematics.torch_import import require_torch
 
 __all__ = ["TorchChain", "fk_jacobian_torch", "fk_torch"]
 
-torch = require_torch()
+if TYPE_CHECKING:
+    import torch
+else:
+    torch = require_torch()  # TorchUnavailableError with the install hint when absent
 
 _CHUNK = 16384  # poses per CPU pass: keeps the (4, 4, chunk) and (n, 6, chunk) buffers in cache
 
@@ -86,7 +90,9 @@ class TorchChain:
     _versions: tuple[int, ...] = field(repr=False)
 
     @classmethod
-    def from_chain(cls, chain: Chain, dtype: npt.DTypeLike=torch.float64, device="cpu") -> TorchChain:
+    def from_chain(
+        cls, chain: Chain, dtype: torch.dtype = torch.float64, device: str | torch.device = "cpu"
+    ) -> TorchChain:
         """The chain's placements and axes as tensors of ``dtype`` on ``device`` (revolute joints only)."""
         if chain.prismatic.any():
             from optcal.errors import ModelError
@@ -98,7 +104,15 @@ class TorchChain:
         return cls._build(chain.joint_names, chain.placements, chain.axes, chain.T_last_tip, dtype, device)
 
     @classmethod
-    def _build(cls, joint_names: Sequence[str], placements, axes: npt.ArrayLike, T_last_tip: npt.ArrayLike, dtype: npt.DTypeLike, device) -> TorchChain:
+    def _build(
+        cls,
+        joint_names: Sequence[str],
+        placements: npt.ArrayLike,
+        axes: npt.ArrayLike,
+        T_last_tip: npt.ArrayLike,
+        dtype: torch.dtype,
+        device: str | torch.device,
+    ) -> TorchChain:
         placements = np.array(placements, dtype=float)
         axes = np.array(axes, dtype=float)
         T_last_tip = np.array(T_last_tip, dtype=float)
@@ -111,7 +125,9 @@ class TorchChain:
         ]
         return cls(
             tuple(joint_names),
-            *tensors,
+            tensors[0],
+            tensors[1],
+            tensors[2],
             _plan=tuple(_plan_joint(M, a) for M, a in zip(placements, axes, strict=True)),
             _tip=T_last_tip,
             _versions=tuple(x._version for x in tensors),
@@ -122,17 +138,17 @@ class TorchChain:
         return len(self.joint_names)
 
     @property
-    def dtype(self):
+    def dtype(self) -> torch.dtype:
         return self.placements.dtype
 
     @property
-    def device(self):
+    def device(self) -> torch.device:
         return self.placements.device
 
-    def to(self, dtype: npt.DTypeLike=None, device=None) -> TorchChain:
+    def to(self, dtype: torch.dtype | None = None, device: str | torch.device | None = None) -> TorchChain:
         """A copy (no grad) with the current numbers in another dtype and/or on another device."""
 
-        def numbers(x: np.ndarray):
+        def numbers(x: torch.Tensor) -> np.ndarray:
             return x.detach().to("cpu", torch.float64).numpy()
 
         return TorchChain._build(
@@ -145,20 +161,23 @@ class TorchChain:
         )
 
     # ------------------------------------------------------------------ public
-    def fk(self, t_rad: np.ndarray) -> torch.Tensor:
+    def fk(self, t_rad: npt.ArrayLike | torch.Tensor) -> torch.Tensor:
         """``T_base_tip`` (N, 4, 4) at joint angles ``t_rad`` (N, n_joints) [rad]."""
         return self._run(t_rad, jacobian=False)[0]
 
-    def fk_jacobian(self, t_rad: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    def fk_jacobian(self, t_rad: npt.ArrayLike | torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(T_base_tip (N, 4, 4), J_local (N, 6, n_joints))`` at ``t_rad`` (N, n_joints) [rad].
 
         ``J_local[i, :, k]`` is the twist ``[v; w]`` of the tip frame in its
         own axes per rad of joint k ([m/rad], [rad/rad]).
         """
-        return self._run(t_rad, jacobian=True)
+        T, J = self._run(t_rad, jacobian=True)
+        if J is None:  # never: the pass was asked for the Jacobian
+            raise RuntimeError("the Jacobian pass returned no Jacobian")
+        return T, J
 
     # ----------------------------------------------------------------- helpers
-    def _angles(self, t_rad: np.ndarray) -> torch.Tensor:
+    def _angles(self, t_rad: npt.ArrayLike | torch.Tensor) -> torch.Tensor:
         t = torch.as_tensor(t_rad, dtype=self.dtype, device=self.device)
         if t.ndim != 2 or t.shape[1] != self.n_joints:
             raise ArgumentError("t_rad", f"must have shape (N, {self.n_joints}), got {tuple(t.shape)}")
@@ -171,7 +190,7 @@ class TorchChain:
             return True
         return t.requires_grad and torch.is_grad_enabled()
 
-    def _run(self, t_rad: np.ndarray, jacobian: bool):
+    def _run(self, t_rad: npt.ArrayLike | torch.Tensor, jacobian: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
         t = self._angles(t_rad)
         if self._needs_graph(t):  # out-of-place products of the tensors: autograd sees every one
             return graph_pass(self.placements, self.axes, self.T_last_tip, t, jacobian)
@@ -184,21 +203,23 @@ class TorchChain:
             work = _Workspace(step, n, jacobian, self.dtype, self.device)
             for start in range(0, N, step):
                 sl = slice(start, start + step)
-                _fast_pass(self, t[sl], work, T[sl], J[sl] if jacobian else None)
+                _fast_pass(self, t[sl], work, T[sl], None if J is None else J[sl])
         return T, J
 
 
 class _Workspace:
     """Buffers of one pass, components first (batch last), reused from pass to pass."""
 
-    def __init__(self, N: int, n: int, jacobian: bool, dtype: npt.DTypeLike, device) -> None:
+    def __init__(self, N: int, n: int, jacobian: bool, dtype: torch.dtype, device: torch.device) -> None:
         self.frame = torch.empty((4, 4, N), dtype=dtype, device=device)
         self.tmp = torch.empty((4, N), dtype=dtype, device=device)
         self.cs = torch.empty((2, n, N), dtype=dtype, device=device)
         self.jac = torch.empty((n, 6, N), dtype=dtype, device=device) if jacobian else None
 
 
-def _fast_pass(chain: TorchChain, t: torch.Tensor, work: _Workspace, T_out, J_out) -> None:
+def _fast_pass(
+    chain: TorchChain, t: torch.Tensor, work: _Workspace, T_out: torch.Tensor, J_out: torch.Tensor | None
+) -> None:
     """FK (and the Jacobian) of one batch into ``T_out`` (N, 4, 4) and ``J_out`` (N, 6, n).
 
     Tip to base: ``B_k = Rot_k(t_k) M_(k+1) ... Rot_(n-1) L`` (the tip in
@@ -218,7 +239,7 @@ def _fast_pass(chain: TorchChain, t: torch.Tensor, work: _Workspace, T_out, J_ou
     for r in range(4):
         for c in range(4):
             B[r, c].fill_(float(L[r, c]))
-    jac = work.jac[..., :N] if J_out is not None else None
+    jac = work.jac[..., :N] if J_out is not None and work.jac is not None else None
     for k in range(chain.n_joints - 1, -1, -1):
         plan = chain._plan[k]
         c, s = cos[k], sin[k]
@@ -283,7 +304,7 @@ def _left_constant_(B: torch.Tensor, M: np.ndarray) -> None:
             B[r, 3].add_(float(M[r, 3]))
 
 
-def _left_axis_turn_(B: torch.Tensor, axis: np.ndarray, c, s: np.ndarray) -> None:
+def _left_axis_turn_(B: torch.Tensor, axis: np.ndarray, c: torch.Tensor, s: torch.Tensor) -> None:
     """``B <- Rot(axis, t) B`` in place for a general unit axis: (I + s K + (1 - c) K^2) B."""
     K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
     KK = K @ K
@@ -298,11 +319,11 @@ def _left_axis_turn_(B: torch.Tensor, axis: np.ndarray, c, s: np.ndarray) -> Non
 
 
 # ---------------------------------------------------------------------- numpy in, numpy out
-_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary[Chain, dict[tuple[torch.dtype, str], TorchChain]] = weakref.WeakKeyDictionary()
 _CACHE_LOCK = threading.Lock()
 
 
-def _cached(chain: Chain, dtype: npt.DTypeLike, device) -> TorchChain:
+def _cached(chain: Chain, dtype: torch.dtype, device: str | torch.device) -> TorchChain:
     key = (dtype, str(torch.device(device)))
     with _CACHE_LOCK:
         per_chain = _CACHE.setdefault(chain, {})
@@ -316,13 +337,15 @@ def _to_numpy(x: torch.Tensor) -> np.ndarray:
     return x.detach().to("cpu", torch.float64).numpy()
 
 
-def fk_torch(chain: Chain, t_rad: npt.ArrayLike, device="cpu") -> np.ndarray:
+def fk_torch(chain: Chain, t_rad: npt.ArrayLike, device: str | torch.device = "cpu") -> np.ndarray:
     """``T_base_tip`` (N, 4, 4) float64 numpy at ``t_rad`` (N, n_joints) [rad], by torch."""
     t = np.asarray(t_rad, dtype=float)
     return _to_numpy(_cached(chain, torch.float64, device).fk(torch.from_numpy(t)))
 
 
-def fk_jacobian_torch(chain: Chain, t_rad: npt.ArrayLike, device="cpu") -> tuple[np.ndarray, np.ndarray]:
+def fk_jacobian_torch(
+    chain: Chain, t_rad: npt.ArrayLike, device: str | torch.device = "cpu"
+) -> tuple[np.ndarray, np.ndarray]:
     """``(T_base_tip (N, 4, 4), J_local (N, 6, n_joints))`` float64 numpy, by torch.
 
     The :class:`TorchChain` of ``chain`` is built once per (chain, device)

@@ -288,7 +288,7 @@ def _plan_match(setup: Setup, settings, plan, plateaus, wrench: np.ndarray):
 
 
 def extract_measurements(
-    setup: Setup, recordings, *, settings: RecordingSettings | None = None, plan: PoseSet | None = None, T_flange_tcp: np.ndarray=None
+    setup: Setup, recordings, *, settings: RecordingSettings | None = None, plan: PoseSet | None = None, T_flange_tcp: np.ndarray | None = None
 ) -> Extraction:
     """Measurements from ``recordings`` (bag folders, ``.mcap``, ``.bag`` or CSV logs), by the module's steps.
 

@@ -216,7 +216,7 @@ def _measurer(setup: Setup, settings: RecordingSettings, parts, static, T_flange
     return t, v, ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3))), MeasuredPose(), {}
 
 
-def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange_tcp: np.ndarray=None) -> RecordedStreams:
+def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange_tcp: np.ndarray | None = None) -> RecordedStreams:
     """The limb, measurer and wrench streams of ``recordings`` (paths) as ``settings`` names them."""
     if not recordings:
         raise DataError("no recording given: give a ROS bag, a .mcap file or CSV logs")

@@ -50,13 +50,13 @@ _UTF8 = {"utf-8", "utf8", "us-ascii", "ascii"}
 class _Layout:
     """Where things are in the URDF's bytes (from expat's events)."""
 
-    joint_tag_end: dict = field(default_factory=dict)  # chain joint -> end of its start tag
-    origin: dict = field(default_factory=dict)  # chain joint -> (start, end) of its <origin>
-    origin_attrs: dict = field(default_factory=dict)  # chain joint -> the origin's attributes
+    joint_tag_end: dict[str, int] = field(default_factory=dict)  # chain joint -> end of its start tag
+    origin: dict[str, tuple[int, int]] = field(default_factory=dict)  # chain joint -> (start, end) of its <origin>
+    origin_attrs: dict[str, dict[str, str]] = field(default_factory=dict)  # chain joint -> the origin's attributes
     robot_start: int = -1
     robot_end: int = -1  # start of </robot>
-    links: list = field(default_factory=list)
-    children: set = field(default_factory=set)
+    links: list[str] = field(default_factory=list)
+    children: set[str] = field(default_factory=set)
     encoding: str | None = None
 
 
@@ -68,16 +68,16 @@ def _tag_end(data: bytes, start: int, path: str | Path) -> tuple[int, bool]:
     return m.end(), m.group(1) == b"/"
 
 
-def _layout(data: bytes, joints: set, path: str | Path) -> _Layout:
+def _layout(data: bytes, joints: set[str], path: str | Path) -> _Layout:
     out = _Layout()
     stack: list[str] = []
     current: list[str | None] = [None]  # the chain joint being read
     parser = expat.ParserCreate()
 
-    def decl(version, encoding, standalone) -> None:
+    def decl(version: str, encoding: str | None, standalone: int) -> None:
         out.encoding = encoding
 
-    def start(name: str, attrs) -> None:
+    def start(name: str, attrs: dict[str, str]) -> None:
         i = parser.CurrentByteIndex
         if not stack and name == "robot":
             out.robot_start = i

@@ -119,7 +119,7 @@ class CalibrationComparison:
     """
 
     labels: tuple[str, str]
-    robot: dict
+    robot: dict[str, Any]
     robot_test: BlockTest
     frames_test: BlockTest
     parameters: tuple[ParameterDifference, ...]
@@ -156,7 +156,7 @@ class CalibrationComparison:
         }
 
 
-def _check(doc: dict, label: str) -> dict:
+def _check(doc: object, label: str) -> dict[str, Any]:
     if not isinstance(doc, dict) or doc.get("schema") != "optcal.calibration/2":
         raise DataError(f"{label}: not an optcal calibration (schema optcal.calibration/2); give a calibration.json")
     robot = doc.get("robot")
@@ -171,7 +171,7 @@ def _group(name: str) -> str:
     return name.split(".", 1)[0]
 
 
-def _covariance(doc: dict, names: list[str]) -> np.ndarray | None:
+def _covariance(doc: Mapping[str, Any], names: list[str]) -> np.ndarray | None:
     """The covariance of ``names`` (display units) from the file's correlation and stds, or None."""
     corr = doc.get("correlation") or {}
     index = {n: i for i, n in enumerate(corr.get("names", []))}
@@ -184,7 +184,14 @@ def _covariance(doc: dict, names: list[str]) -> np.ndarray | None:
     return R * np.outer(s, s)
 
 
-def _block(block: str, names: list[str], d: np.ndarray, docs, std: np.ndarray, alpha: float) -> BlockTest:
+def _block(
+    block: str,
+    names: list[str],
+    d: np.ndarray,
+    docs: tuple[Mapping[str, Any], Mapping[str, Any]],
+    std: np.ndarray,
+    alpha: float,
+) -> BlockTest:
     k = len(names)
     if k == 0:
         return BlockTest(block, (), 0.0, 0, None, alpha, True, "diagonal", None)
@@ -205,7 +212,7 @@ class _Pair:
 
     name: str
     group: str
-    unit: str
+    unit: Any  # as the files give it
     value_a: float
     value_b: float
     std_a: float | None
@@ -229,7 +236,9 @@ def _pair(name: str, x: Mapping[str, Any], y: Mapping[str, Any], labels: Sequenc
     return _Pair(name, _group(name), x.get("unit"), float(x["value"]), float(y["value"]), sa, sb, sc, ok, reason)
 
 
-def compare_calibrations(a: dict, b: dict, labels: Sequence[str]=("A", "B"), alpha: float = 0.01) -> CalibrationComparison:
+def compare_calibrations(
+    a: Mapping[str, Any], b: Mapping[str, Any], labels: Sequence[str] = ("A", "B"), alpha: float = 0.01
+) -> CalibrationComparison:
     """Compare two ``calibration.json`` documents (see the module docstring).
 
     Raises :class:`~optcal.errors.DataError` naming the difference when they calibrate

@@ -17,16 +17,19 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from optcal.errors import ArgumentError, DataError
 from optcal.files.input_file import read_input_text
-from optcal.files.setup_file import FrameSpec, Setup
+from optcal.files.json_document import JsonObject
+from optcal.files.setup_file import Setup
+from optcal.files.setup_tables import FrameSpec
 from optcal.files.units import mm_to_m
 from optcal.identification.parameters import ParameterRegistry, default_registry
 from optcal.identification.problem_from_setup import build_problem
@@ -36,7 +39,14 @@ if TYPE_CHECKING:
     from optcal.files.pose_set import PoseSet
     from optcal.identification.identification_problem import IdentificationProblem
 
-__all__ = ["ROBOT_GROUPS", "CalibratedModel", "calibrated_model", "encoder_words", "read_calibration_json"]
+__all__ = [
+    "ROBOT_GROUPS",
+    "CalibratedModel",
+    "CalibrationDocument",
+    "calibrated_model",
+    "encoder_words",
+    "read_calibration_json",
+]
 
 ROBOT_GROUPS = ("offset", "geom", "compliance")
 """The robot's own parameter groups: what stays when the limb is re-mounted."""
@@ -65,10 +75,10 @@ class CalibratedModel:
     covariance: np.ndarray
     T_world_base: np.ndarray | None
     T_foot_tool: np.ndarray
-    session_bases: dict = field(default_factory=dict)
-    marker_xyz_m: dict = field(default_factory=dict)
+    session_bases: dict[str, np.ndarray] = field(default_factory=dict)
+    marker_xyz_m: dict[str, np.ndarray] = field(default_factory=dict)
     source: str = "<memory>"
-    robot: dict = field(default_factory=dict)
+    robot: dict[str, Any] = field(default_factory=dict)
     encoder_side: str = "link"
 
     @property
@@ -85,7 +95,7 @@ class CalibratedModel:
         """The same frames with the robot's parameters at nominal (the model before calibration)."""
         return dataclasses.replace(self, x=np.zeros_like(self.x), covariance=np.zeros_like(self.covariance))
 
-    def problem(self, setup: Setup, poses: PoseSet, session: str | None = None):
+    def problem(self, setup: Setup, poses: PoseSet, session: str | None = None) -> IdentificationProblem:
         """The identification problem of ``poses`` on this model: its registry, the frames of
         ``session`` (the only one by default) as nominals, tau at the calibrated parameters."""
         problem = build_problem(self.on_setup(setup, self.base(session)), poses)
@@ -137,7 +147,7 @@ class CalibratedModel:
         )
 
 
-def encoder_words(setup: Setup) -> dict:
+def encoder_words(setup: Setup) -> dict[str, str]:
     """The ``encoders`` entry of calibration.json: which side the readings are, and what the
     compliance term then means (``[measurements] encoder_side`` with ``[model] compliance``)."""
     side = setup.measurements.encoder_side
@@ -159,7 +169,7 @@ def encoder_words(setup: Setup) -> dict:
     return {"side": side, "compliance_term": term}
 
 
-def read_calibration_json(path: str | Path) -> tuple[dict, str]:
+def read_calibration_json(path: str | os.PathLike[str]) -> tuple[dict[str, Any], str]:
     """``(document, source)`` of a ``calibration.json`` (or the folder holding it)."""
     p = Path(path)
     if p.is_dir():
@@ -178,7 +188,7 @@ def _level(names: Sequence[str]) -> str:
     return "lengths" if set(geom) == {"length"} else "full"
 
 
-def _check_robot(doc: dict, setup: Setup, source: str) -> dict:
+def _check_robot(doc: Mapping[str, Any], setup: Setup, source: str) -> dict[str, Any]:
     if not isinstance(doc, dict) or not str(doc.get("schema", "")).startswith("optcal.calibration/"):
         raise DataError(f"{source}: not an optcal calibration (schema optcal.calibration/2); give a calibration.json")
     robot = doc.get("robot") or {}
@@ -212,7 +222,7 @@ def _frame(table: Mapping[str, Any], what: str, source: str) -> np.ndarray:
     return T
 
 
-def _values(doc: dict, registry: ParameterRegistry, source: str) -> tuple[np.ndarray, np.ndarray]:
+def _values(doc: Mapping[str, Any], registry: ParameterRegistry, source: str) -> tuple[np.ndarray, np.ndarray]:
     """``(x, covariance)`` in SI: the robot's parameters (frames 0: their errors about the calibrated
     frames), the covariance of every parameter the file gives a std for (frames included)."""
     params = doc["parameters"]
@@ -246,17 +256,30 @@ def _values(doc: dict, registry: ParameterRegistry, source: str) -> tuple[np.nda
     return x, np.nan_to_num(C)
 
 
-def calibrated_model(setup: Setup, calibration) -> CalibratedModel:
+def _document(
+    calibration: str | os.PathLike[str] | dict[str, Any] | CalibrationDocument,
+) -> tuple[Mapping[str, Any], str]:
+    """``(calibration.json's document, its source)`` of what :func:`calibrated_model` takes."""
+    if isinstance(calibration, str | os.PathLike):
+        return read_calibration_json(calibration)
+    if isinstance(calibration, dict):
+        return calibration, "<memory>"
+    return calibration.to_json(), "<memory>"  # a CalibrationResult (or a job's result)
+
+
+class CalibrationDocument(Protocol):
+    """Anything that gives a ``calibration.json`` document (a calibration result, a job's result)."""
+
+    def to_json(self) -> JsonObject: ...
+
+
+def calibrated_model(
+    setup: Setup, calibration: str | os.PathLike[str] | dict[str, Any] | CalibrationDocument
+) -> CalibratedModel:
     """The calibrated model of ``setup``'s limb from ``calibration``: a ``calibration.json`` path
     (or its folder), its parsed document, or an object whose ``to_json()`` gives it (a
     :class:`~optcal.results.calibration_result.CalibrationResult`)."""
-    source = "<memory>"
-    if hasattr(calibration, "to_json"):  # a CalibrationResult (or a job result that writes calibration.json)
-        doc = calibration.to_json()
-    elif isinstance(calibration, dict):
-        doc = calibration
-    else:
-        doc, source = read_calibration_json(calibration)
+    doc, source = _document(calibration)
     robot = _check_robot(doc, setup, source)
     chain = setup.chain
     names = list(doc["parameters"])

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.files.frame_names import FrameNames, frame_names
-from optcal.files.json_document import JsonObject
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
@@ -160,13 +161,14 @@ class CalibrationResult:
         out = {}
         for s, name in enumerate(p.session_names):
             rows = p.session_index == s
-            out[name] = tuple(
+            before, after = (
                 ResidualStats(r.position_mm[rows], None if r.orientation_deg is None else r.orientation_deg[rows])
                 for r in (self.before, self.after)
             )
+            out[name] = (before, after)
         return out
 
-    def robot(self) -> dict:
+    def robot(self) -> JsonObject:
         """What was calibrated (``robot`` in calibration.json, checked by ``optcal compare``)."""
         chain, words = self.problem.chain, self.frame_names
         return {
@@ -216,7 +218,7 @@ class CalibrationResult:
         statistic and p-value; empty cells where there are none)."""
         ori = self.after.orientation_deg
         out = self.outliers
-        columns = {"pose": np.asarray(self.problem.pose_labels, dtype=object)}
+        columns: dict[str, Sequence[str]] = {"pose": self.problem.pose_labels}
         columns["position_mm"] = _numbers(self.after.position_mm)
         columns["orientation_deg"] = _numbers(ori) if ori is not None else _empty(self.problem.n_poses)
         columns["outlier_statistic"] = _numbers(out.statistic) if out is not None else _empty(self.problem.n_poses)
@@ -227,15 +229,15 @@ class CalibrationResult:
         writer.writerows(zip(*columns.values(), strict=True))
         return text.getvalue()
 
-    def _per_pose_json(self) -> tuple[dict, object]:
+    def _per_pose_json(self) -> tuple[JsonObject, JsonValue]:
         """``(pose_residuals_after, statistic_per_pose)`` of the JSON: arrays, or the CSV's name."""
         if not self.per_pose_in_json:
-            ref = {"file": POSE_RESIDUALS_FILE, "n_poses": self.problem.n_poses}
+            ref: JsonObject = {"file": POSE_RESIDUALS_FILE, "n_poses": self.problem.n_poses}
             return (
                 {**ref, "columns": ["pose", "position_mm", "orientation_deg"]},
                 {**ref, "column": "outlier_statistic"},
             )
-        after = {
+        after: JsonObject = {
             "position_mm": [float(v) for v in self.after.position_mm],
             "orientation_deg": None
             if self.after.orientation_deg is None
@@ -244,11 +246,11 @@ class CalibrationResult:
         stats = None if self.outliers is None else [float(v) for v in self.outliers.statistic]
         return after, stats
 
-    def _std_display(self, i: int):
+    def _std_display(self, i: int) -> float | None:
         s = self.std[i]
         return None if not np.isfinite(s) else float(s * self.problem.parameters[i].to_display)
 
-    def _frame_json(self, prefix: str, T: np.ndarray) -> dict:
+    def _frame_json(self, prefix: str, T: np.ndarray) -> JsonObject:
         reg = self.problem.parameters
         xyz, rpy = transform_to_xyz_rpy(T)
         idx = [reg.index(f"{prefix}.{c}") for c in FRAME_COMPONENTS]
@@ -264,7 +266,7 @@ class CalibrationResult:
             "determined_by": [self.identifiability.determined_by[i] for i in idx],
         }
 
-    def _estimates_json(self) -> tuple[dict, dict]:
+    def _estimates_json(self) -> tuple[JsonObject, JsonObject]:
         """``(offsets, parameters)`` of the JSON: each offset and each parameter in display units."""
         reg = self.problem.parameters
         ident = self.identifiability
@@ -290,7 +292,7 @@ class CalibrationResult:
             }
         return offsets, params
 
-    def _sessions_json(self, frames: dict) -> dict:
+    def _sessions_json(self, frames: Mapping[str, JsonValue]) -> JsonObject:
         """Session name -> its poses, frames and residuals (empty for one session)."""
         sessions = {}
         for s, (name, (before, after)) in enumerate(self.session_residuals().items()):
@@ -302,7 +304,7 @@ class CalibrationResult:
             }
         return sessions
 
-    def _markers_json(self) -> dict:
+    def _markers_json(self) -> JsonObject:
         """Marker label -> its calibrated position in the tool frame [mm] and std."""
         reg = self.problem.parameters
         markers = {}
@@ -315,7 +317,7 @@ class CalibrationResult:
             }
         return markers
 
-    def _outlier_test_json(self, per_pose_statistic) -> dict | None:
+    def _outlier_test_json(self, per_pose_statistic: JsonValue) -> JsonObject | None:
         if self.outliers is None:
             return None
         return {
@@ -378,7 +380,7 @@ class CalibrationResult:
 
     def _fit_records_json(self) -> JsonObject:
         """The method's sections of the JSON, in the order the solvers recorded them."""
-        out: JsonObject = {}
+        out: dict[str, JsonValue] = {}
         if self.applied_torques is not None:
             out["applied_torques"] = self.applied_torques.to_json()
         if self.noise_from_data is not None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import DataError
 from optcal.files.units import m_to_mm, rad_to_deg
@@ -84,7 +85,7 @@ def predicted_pose_std(problem: IdentificationProblem, x: np.ndarray, covariance
 def compensate_targets(
     problem: IdentificationProblem,
     x: np.ndarray,
-    q_start_rad,
+    q_start_rad: npt.ArrayLike,
     covariance: np.ndarray | None = None,
     position_only: bool = False,
     tolerance: float = TOLERANCE_M_RAD,
@@ -130,5 +131,5 @@ def compensate_targets(
         rad_to_deg(std_o),
         final.deflection_rad(x),
         steps,
-        problem.T_world_tool_measured,
+        problem.measured_tool_poses,
     )

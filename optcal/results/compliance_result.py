@@ -16,6 +16,7 @@ import io
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import format_float
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.joint_compliance import JointCompliance, compliance_section, compliances_at
@@ -36,7 +37,7 @@ def joint_compliances(result: CalibrationResult) -> list[JointCompliance]:
     return compliances_at(result.problem.parameters, result.x, result.std, result.identifiability)
 
 
-def compliance_json(result: CalibrationResult) -> dict:
+def compliance_json(result: CalibrationResult) -> JsonObject:
     """``joint -> {value_deg_per_Nm, std_deg_per_Nm, stiffness_Nm_per_deg, identifiable, determined_by}``
     (``mm_per_N`` and ``N_per_mm`` for a prismatic joint)."""
     return compliance_section(result.problem.parameters, result.x, result.std, result.identifiability)

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import DataError
 from optcal.files.json_document import JsonObject
@@ -61,7 +62,7 @@ class CycleGroups:
     cycle_index: np.ndarray
 
 
-def _natural(label: str) -> tuple:
+def _natural(label: str) -> tuple[int | str, ...]:
     """Sort key of a label: its digits as numbers (P2 before P10)."""
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", label))
 
@@ -140,7 +141,7 @@ class PoseFigures:
     RP_abc_deg: np.ndarray | None
 
     def to_json(self) -> JsonObject:
-        ori = self.AP_abc_deg is not None
+        ap, rp = self.AP_abc_deg, self.RP_abc_deg
         return {
             "pose": self.label,
             "n_cycles": self.n_cycles,
@@ -148,11 +149,11 @@ class PoseFigures:
             "AP_x_mm": float(self.AP_xyz_mm[0]),
             "AP_y_mm": float(self.AP_xyz_mm[1]),
             "AP_z_mm": float(self.AP_xyz_mm[2]),
-            **{f"AP_{k}_deg": float(self.AP_abc_deg[i]) if ori else None for i, k in enumerate("abc")},
+            **{f"AP_{k}_deg": float(ap[i]) if ap is not None else None for i, k in enumerate("abc")},
             "RP_mm": self.RP_mm,
             "l_mean_mm": self.l_mean_mm,
             "S_l_mm": self.S_l_mm,
-            **{f"RP_{k}_deg": float(self.RP_abc_deg[i]) if ori else None for i, k in enumerate("abc")},
+            **{f"RP_{k}_deg": float(rp[i]) if rp is not None else None for i, k in enumerate("abc")},
         }
 
 
@@ -201,7 +202,7 @@ def _pose(label: str, p: np.ndarray, R: np.ndarray | None, p_c: np.ndarray, R_c:
     bary = p.mean(axis=0)
     l_m = np.linalg.norm(p - bary, axis=1)  # the standard's l_j
     ap_abc = rp_abc = None
-    if R is not None:
+    if R is not None and R_c is not None:
         dev = log_so3(R @ R_c.T)
         ap_abc, rp_abc = rad_to_deg(dev.mean(axis=0)), rad_to_deg(3.0 * _std(dev))
     return PoseFigures(
@@ -217,7 +218,9 @@ def _pose(label: str, p: np.ndarray, R: np.ndarray | None, p_c: np.ndarray, R_c:
     )
 
 
-def iso9283(T_attained, T_commanded, groups: CycleGroups, orientation: bool = True) -> Iso9283:
+def iso9283(
+    T_attained: npt.ArrayLike, T_commanded: npt.ArrayLike, groups: CycleGroups, orientation: bool = True
+) -> Iso9283:
     """ISO 9283 figures (see the module docstring).
 
     Args:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.parameters import ParameterRegistry
 
@@ -78,13 +79,13 @@ def compliances_at(
     return out
 
 
-def _num(v: float):
+def _num(v: float) -> float | None:
     return None if not np.isfinite(v) else float(v)
 
 
 def compliance_section(
     parameters: ParameterRegistry, x: np.ndarray, std: np.ndarray, identifiability: Identifiability
-) -> dict:
+) -> JsonObject:
     """calibration.json's ``compliance``: ``joint -> {value_deg_per_Nm, std_deg_per_Nm,
     stiffness_Nm_per_deg, identifiable, determined_by}`` (``mm_per_N`` and ``N_per_mm`` for a
     prismatic joint)."""

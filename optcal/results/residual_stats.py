@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optcal.files.json_document import JsonObject
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
 
@@ -26,11 +26,11 @@ class ResidualStats:
     orientation_deg: np.ndarray | None
 
     @staticmethod
-    def _summary(v: np.ndarray) -> dict:
+    def _summary(v: np.ndarray) -> dict[str, float]:
         return {"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max())}
 
     def to_json(self) -> JsonObject:
-        out = {"position_mm": self._summary(self.position_mm)}
+        out: dict[str, JsonValue] = {"position_mm": self._summary(self.position_mm)}
         out["orientation_deg"] = None if self.orientation_deg is None else self._summary(self.orientation_deg)
         return out
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from optcal.errors import ArgumentError
 from optcal.files.json_document import JsonObject
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import analyse_identifiability
@@ -43,8 +43,8 @@ from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.sessions import SESSION_COLUMN
 from optcal.kinematics.rigid_motion import inverse_transform, log_so3
 from optcal.results.calibration_file import ROBOT_GROUPS, CalibratedModel
-from optcal.results.calibration_result import ResidualStats, residual_stats
 from optcal.results.iso9283 import Iso9283, cycle_groups, iso9283
+from optcal.results.residual_stats import ResidualStats, residual_stats
 from optcal.solvers.lm import solve_lm
 
 if TYPE_CHECKING:

@@ -140,23 +140,31 @@ def _measured_point(poses: PoseSet, session_names: Sequence[str]) -> tuple[PoseS
     if poses.p_markers_m is not None:
         k, seen = most_seen_marker(poses.p_markers_m)
         point = dataclasses.replace(poses.subset(np.flatnonzero(seen)), p_markers_m=None, marker_labels=())
-        T_point = point.T_world_tool.copy()
+        T_point = point.measured_T_world_tool.copy()
         T_point[:, :3, 3] = poses.p_markers_m[seen, k]
         point = dataclasses.replace(point, T_world_tool=T_point)
     if not session_names:
         return point, None
     point_names, point_index = pose_sessions(point)
-    if not point_names:  # the point poses are of one session already
+    if point_index is None:  # the point poses are of one session already
         return point, session_names.index(str(point.extra["session"][0]).strip())
     biggest = int(np.argmax(np.bincount(point_index)))
     return point.subset(np.flatnonzero(point_index == biggest)), session_names.index(point_names[biggest])
 
 
-def _start_frames(setup: Setup, poses: PoseSet, point: PoseSet, session_names: Sequence[str], session_index: np.ndarray, largest):
+def _start_frames(
+    setup: Setup,
+    poses: PoseSet,
+    point: PoseSet,
+    session_names: Sequence[str],
+    session_index: np.ndarray | None,
+    largest: int | None,
+) -> tuple[Setup, np.ndarray | None, str | None]:
     """``(setup with nominal base and tool, each session's base (S, 4, 4) or None, how the start was
     found or None)``: the setup's frames, else found in closed form from the data."""
     start = session_base0 = None
-    if session_names and setup.base.T_nominal is None:
+    # with several sessions (names, each pose's session and the largest one's all given)
+    if session_index is not None and largest is not None and setup.base.T_nominal is None:
         session_base0, start = _session_bases(setup, poses, session_names, session_index)
         # the tool is then fitted on the largest session (``point``) with that session's base
         setup = dataclasses.replace(setup, base=dataclasses.replace(setup.base, T_nominal=session_base0[largest]))
@@ -164,7 +172,7 @@ def _start_frames(setup: Setup, poses: PoseSet, point: PoseSet, session_names: S
         T_wb, T_ft, how = initial_frames(
             setup.chain,
             point.q_rad,
-            point.T_world_tool,
+            point.measured_T_world_tool,
             poses.has_orientation,
             setup.base.T_nominal,
             setup.tool.T_nominal,
@@ -178,7 +186,9 @@ def _start_frames(setup: Setup, poses: PoseSet, point: PoseSet, session_names: S
     return setup, session_base0, start
 
 
-def _lm_only(setup: Setup, method: str, loss: str, noise_from_data, max_evaluations) -> None:
+def _lm_only(
+    setup: Setup, method: str, loss: str, noise_from_data: bool | None, max_evaluations: int | None
+) -> None:
     """What only the ``lm`` solver has: a robust loss, noise from the data, an evaluation cap."""
     if loss != "linear":
         raise ArgumentError("loss", f"'{loss}' needs method 'lm' (the paper's two-step algorithm has no robust loss)")
@@ -243,9 +253,9 @@ def _with_noise_from_data(
     return dataclasses.replace(result, noise_from_data=recorded)
 
 
-def _marker_nominals(setup: Setup, problem: IdentificationProblem):
+def _marker_nominals(setup: Setup, problem: IdentificationProblem) -> IdentificationProblem:
     """The problem with each marker's nominal position: the setup's, else the closed-form start."""
-    m0 = marker_start(problem.predict(problem.zero()), problem.p_markers_measured, problem.marker_labels)
+    m0 = marker_start(problem.predict(problem.zero()), problem.measured_markers, problem.marker_labels)
     given = getattr(setup, "marker_xyz_m", {}) or {}
     for k, label in enumerate(problem.marker_labels):
         if label in given:
@@ -253,7 +263,9 @@ def _marker_nominals(setup: Setup, problem: IdentificationProblem):
     return problem.replace(marker_xyz0=m0)
 
 
-def _session_bases(setup: Setup, poses: PoseSet, names: Sequence[str], index):
+def _session_bases(
+    setup: Setup, poses: PoseSet, names: Sequence[str], index: np.ndarray
+) -> tuple[np.ndarray, str]:
     """Each session's base frame in closed form from its own poses (S, 4, 4), and the words."""
     bases = []
     for s, name in enumerate(names):
@@ -264,7 +276,7 @@ def _session_bases(setup: Setup, poses: PoseSet, names: Sequence[str], index):
                 f"{part.n_poses} pose(s) cannot give one in closed form); add [base] xyz_m, rpy_rad"
             )
         T_wb, _, how = initial_frames(
-            setup.chain, part.q_rad, part.T_world_tool, part.has_orientation, None, setup.tool.T_nominal
+            setup.chain, part.q_rad, part.measured_T_world_tool, part.has_orientation, None, setup.tool.T_nominal
         )
         bases.append(T_wb)
     return np.stack(bases), f"each session's base {how.split(',')[0]} from its own poses, zero offsets"

@@ -24,13 +24,11 @@ from optcal.solvers.lm_stacked import solve_stacked
 __all__ = ["solve_lm"]
 
 # MINPACK Levenberg-Marquardt, scaled by the Jacobian's columns, run to machine-level tolerances
-_MINPACK = {"method": "lm", "x_scale": "jac", "xtol": 1e-12, "ftol": 1e-12, "gtol": 1e-12}
-
 
 def solve_lm(
     problem: IdentificationProblem,
     identifiability: Identifiability | None = None,
-    x0: npt.ArrayLike=None,
+    x0: npt.ArrayLike | None = None,
     std_from: str = "model",
     max_evaluations: int = 200,
     start: str | None = None,
@@ -79,7 +77,7 @@ def solve_lm(
     if stacked:
         return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start)
     if loss == "linear":
-        sol = least_squares(fun, x0[est], jac=jac, max_nfev=max_evaluations, **_MINPACK)
+        sol = least_squares(fun, x0[est], jac=jac, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
     else:
         m_data = problem.n_data_rows
 
@@ -142,13 +140,13 @@ def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
     for rounds in range(1, 51):
         _, w = fun_weighted(z)
 
-        def f(zz: np.ndarray, w: np.ndarray=w):
+        def f(zz: np.ndarray, w: np.ndarray = w):
             return fun_weighted(zz)[0] * w
 
-        def j(zz: np.ndarray, w: np.ndarray=w):
+        def j(zz: np.ndarray, w: np.ndarray = w):
             return jac(zz) * w[:, None]
 
-        sol = least_squares(f, z, jac=j, max_nfev=max_evaluations, **_MINPACK)
+        sol = least_squares(f, z, jac=j, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
         total += sol.nfev
         step = np.abs(sol.x - z).max()
         z = sol.x

@@ -237,7 +237,7 @@ def _checks(reg: ParameterRegistry, joint: CalibrationResult, valley, std_first,
 def solve_two_step(
     problem: IdentificationProblem,
     identifiability: Identifiability | None = None,
-    x0: npt.ArrayLike=None,
+    x0: npt.ArrayLike | None = None,
     std_from: str = "model",
     max_iterations: int = 500,
     tol: float = 1e-12,

@@ -181,7 +181,7 @@ def fixed_point_covariance(problem: IdentificationProblem, X: npt.ArrayLike, T_e
 
 
 def solve_fixed_points(
-    problem: IdentificationProblem, T_exp: npt.ArrayLike, unknowns, x0: npt.ArrayLike=None, tol: float = 1e-12, max_iterations: int = 50
+    problem: IdentificationProblem, T_exp: npt.ArrayLike, unknowns, x0: npt.ArrayLike | None = None, tol: float = 1e-12, max_iterations: int = 50
 ) -> tuple[np.ndarray, np.ndarray]:
     """Roots of ``psi`` for many sessions at once: ``(X (S, n), converged (S,))``.
 

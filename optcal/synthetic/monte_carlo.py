@@ -79,7 +79,7 @@ class MonteCarlo:
 
 
 def monte_carlo(
-    problem: IdentificationProblem, n_runs: int, x_true: npt.ArrayLike=None, seed: int = 0, progress=None
+    problem: IdentificationProblem, n_runs: int, x_true: npt.ArrayLike | None = None, seed: int = 0, progress=None
 ) -> MonteCarlo:
     """Simulate ``n_runs`` sessions of ``problem``'s poses and calibrate each with ``lm``."""
     x_true = problem.zero() if x_true is None else np.asarray(x_true, dtype=float)

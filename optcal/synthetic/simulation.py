@@ -172,7 +172,7 @@ def load_truth(path: str | Path, setup: Setup) -> Truth:
     return parse_truth(raw, setup, str(p))
 
 
-def true_poses(setup: Setup, q_rad: npt.ArrayLike, truth: Truth, wrench: npt.ArrayLike=None, sessions=None) -> np.ndarray:
+def true_poses(setup: Setup, q_rad: npt.ArrayLike, truth: Truth, wrench: npt.ArrayLike | None = None, sessions=None) -> np.ndarray:
     """Noise-free ``T_world_tool`` (N, 4, 4) of the true robot at encoder readings ``q_rad``,
     deflected by ``wrench`` (N, 6) [N, N·m] (see the module docstring) where the truth is compliant;
     ``sessions`` (N,) names each pose's session in ``truth.session_frames`` (None: one session)."""

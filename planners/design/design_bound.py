@@ -84,7 +84,7 @@ def d_efficiency(logdet_design: float, bound: Bound, m: int) -> float:
 def d_optimal_bound(
     blocks: np.ndarray,
     k: int,
-    F0: np.ndarray=None,
+    F0: np.ndarray | None = None,
     method: str = "auto",
     solver: str = "CLARABEL",
     max_conic_candidates: int = 2000,

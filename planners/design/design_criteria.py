@@ -110,7 +110,7 @@ def design_value(M: np.ndarray, criterion, n_poses, scale, test_blocks: np.ndarr
 
 
 def criterion_value(
-    M: npt.ArrayLike, criterion: str, n_poses: int, scale=None, test_blocks: np.ndarray=None, g_mode: str = "max"
+    M: npt.ArrayLike, criterion: str, n_poses: int, scale=None, test_blocks: np.ndarray | None = None, g_mode: str = "max"
 ) -> float:
     """Score of an information matrix; LARGER IS BETTER, ``-inf`` for a singular one.
 
@@ -135,7 +135,7 @@ def criterion_value(
     return design_value(0.5 * (Mv + Mv.T), criterion, n_poses, as_scale(scale, m), tb, g_mode)
 
 
-def information_matrix(blocks: np.ndarray, selected: np.ndarray, F0: np.ndarray=None) -> np.ndarray:
+def information_matrix(blocks: np.ndarray, selected: np.ndarray, F0: np.ndarray | None = None) -> np.ndarray:
     """``M(S) = F0 + Σ_{i∈S} A_iᵀ A_i`` (m, m) for blocks (N, r, m) and indices ``selected`` (k,):
     the arguments checked, then the core's one information matrix
     (:func:`optcal.identification.design_information.information_matrix`)."""

@@ -31,7 +31,7 @@ from optcal.planners.design.information_updates import (
 __all__ = ["greedy", "random_design"]
 
 
-def _add_gains(A: np.ndarray, idx: np.ndarray, K: np.ndarray, Qhalf: np.ndarray=None) -> np.ndarray:
+def _add_gains(A: np.ndarray, idx: np.ndarray, K: np.ndarray, Qhalf: np.ndarray | None = None) -> np.ndarray:
     """Gain of adding each candidate ``idx`` (n,) (None = all): log det(I + A_i M⁻¹ A_iᵀ), M⁻¹ = K Kᵀ.
 
     With ``Qhalf`` (m, q), the drop of ``trace(M⁻¹ Q)``, ``Q = Qhalf Qhalfᵀ``, instead:
@@ -118,11 +118,11 @@ def _picks(A: np.ndarray, M: np.ndarray, picked: list, k: int, Qhalf: np.ndarray
 def greedy(
     blocks: np.ndarray,
     k: int,
-    F0: np.ndarray=None,
+    F0: np.ndarray | None = None,
     criterion: str = "D",
     forced=(),
     scale=None,
-    test_blocks: np.ndarray=None,
+    test_blocks: np.ndarray | None = None,
     g_mode: str = "max",
     ridge: float = 1e-9,
 ) -> np.ndarray:

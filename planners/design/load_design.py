@@ -63,7 +63,7 @@ def candidate_wrenches(wrench_N: float, wrench_Nm: float) -> np.ndarray:
 
 
 def feasible_loads(
-    setup: Setup, q_rad: npt.ArrayLike, a_rad: npt.ArrayLike, wrenches_tool: npt.ArrayLike, T_flange_tcp: npt.ArrayLike=None, margin: float = DEFAULT_LOAD_MARGIN
+    setup: Setup, q_rad: npt.ArrayLike, a_rad: npt.ArrayLike, wrenches_tool: npt.ArrayLike, T_flange_tcp: npt.ArrayLike | None = None, margin: float = DEFAULT_LOAD_MARGIN
 ) -> np.ndarray:
     """(N, L) bool: wrench l (tool axes, (L, 6)) is within both robots' torque limits at pose i.
 
@@ -161,7 +161,7 @@ class LoadPlan:
     def n_loaded(self) -> int:
         return int(np.count_nonzero(np.any(self.wrench_tool != 0, axis=1)))
 
-    def to_json(self, setup: Setup=None) -> dict:
+    def to_json(self, setup: Setup | None = None) -> dict:
         """``plan.json``'s ``loads``: rows, loaded rows, candidates, predicted compliance stds [deg/(N·m)]."""
         reg = self.problem.parameters
         std = self.compliance_std()

@@ -41,7 +41,7 @@ def _content_order(A: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return idx[np.argsort(key, kind="stable")]
 
 
-def round_relaxation(blocks: np.ndarray, weights, design, F0: np.ndarray=None, rounds: int = 32, seed: int = 0) -> np.ndarray:
+def round_relaxation(blocks: np.ndarray, weights, design, F0: np.ndarray | None = None, rounds: int = 32, seed: int = 0) -> np.ndarray:
     """The best D design (k,) among ``design`` and ``rounds`` exchange-polished roundings of ``weights``.
 
     blocks: (N, r, m) candidate blocks; weights: (N,) relaxed weights (``Σ w = k``,

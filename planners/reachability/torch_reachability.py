@@ -31,6 +31,7 @@ import math
 import threading
 import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -46,7 +47,10 @@ from optcal.planners.reachability.reachability import (
 )
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 
-torch = require_torch()
+if TYPE_CHECKING:
+    import torch
+else:
+    torch = require_torch()  # TorchUnavailableError with the install hint when absent
 
 __all__ = ["reachability_torch"]
 

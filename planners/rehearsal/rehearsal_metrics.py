@@ -52,7 +52,7 @@ def _wrap(x: np.ndarray) -> np.ndarray:
     return (x + np.pi) % (2 * np.pi) - np.pi
 
 
-def _branch_distance(arm: SphericalArm, q: np.ndarray, branches=range(8), psi: np.ndarray=None) -> np.ndarray:
+def _branch_distance(arm: SphericalArm, q: np.ndarray, branches=range(8), psi: np.ndarray | None = None) -> np.ndarray:
     """(K, B): how far [rad] each configuration (K, 7) is from each branch's solution at its own elbow angle."""
     T = fk(arm.chain, q)
     psi = arm.arm_angle(q) if psi is None else psi

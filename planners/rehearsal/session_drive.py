@@ -145,7 +145,7 @@ def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, seg: npt.Ar
 
 
 def drive_session(
-    pm: PhysicsModel, session: PlannedSession, settings: RehearsalSettings, offsets_rad: npt.ArrayLike=None
+    pm: PhysicsModel, session: PlannedSession, settings: RehearsalSettings, offsets_rad: npt.ArrayLike | None = None
 ) -> Iterator[DriveBlock]:
     """Drive the session (module docstring); yields :class:`DriveBlock` in time order.
 
