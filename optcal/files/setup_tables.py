@@ -28,6 +28,7 @@ __all__ = [
     "MAX_LENGTH_M",
     "MAX_NOISE",
     "MAX_RPY_RAD",
+    "TABLE_CHECKS",
     "TABLE_KEYS",
     "FrameSpec",
     "ModelTable",
@@ -48,18 +49,18 @@ MAX_RPY_RAD = 4 * np.pi  # frame angles [rad]
 MAX_JOINT_DEG = 3600.0  # joint limits [deg] (ten turns)
 MAX_NOISE = {"position_mm": 1000.0, "orientation_deg": 90.0}
 
-TABLE_KEYS: dict[str, set[str] | None] = {  # each table's valid keys (None: checked elsewhere)
-    "robot": None,
-    "measurer": None,
+TABLE_CHECKS: dict[str, set[str]] = {  # the valid keys of each table checked here
     "joints": {"limits_deg"},
     "base": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
     "tool": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
     "offsets": {"prior_std_deg", "prior_std_mm"},
     "noise": {"position_mm", "orientation_deg", "estimate"},
     "model": {"geometry", "geometry_prior_mm", "geometry_prior_deg", "max_evaluations", "compliance", "gravity"},
-    "measurements": None,  # keys checked by optcal.files.measurement_format
     "markers": {"xyz_mm", "prior_std_mm"},
 }
+# each table of the core with its valid keys (None: checked elsewhere; [measurements] by
+# optcal.files.measurement_format)
+TABLE_KEYS: dict[str, set[str] | None] = {"robot": None, "measurer": None, **TABLE_CHECKS, "measurements": None}
 URDF_KEYS = {"urdf", "base_link", "tip_link"}
 
 
@@ -100,7 +101,7 @@ def frame_table(raw: Mapping[str, Any], group: str, path: str) -> tuple[FrameSpe
     table = raw.get(group)
     if table is None:
         return FrameSpec(None), {}
-    check_keys(f"[{group}]", table, TABLE_KEYS[group], path)
+    check_keys(f"[{group}]", table, TABLE_CHECKS[group], path)
     T = None
     if "xyz_m" in table or "rpy_rad" in table:
         if "xyz_m" not in table or "rpy_rad" not in table:
@@ -130,7 +131,7 @@ def joint_limits(chain: Chain, raw: Mapping[str, Any], path: str) -> Chain:
     table = raw.get("joints")
     if table is None:
         return chain
-    check_keys("[joints]", table, TABLE_KEYS["joints"], path)
+    check_keys("[joints]", table, TABLE_CHECKS["joints"], path)
     limits = table.get("limits_deg", {})
     if not isinstance(limits, dict):
         raise SetupError(f"{path}: [joints] limits_deg must be a table joint = [min, max]")
@@ -155,7 +156,7 @@ def offset_priors(chain: Chain, raw: Mapping[str, Any], path: str) -> dict[str, 
     table = raw.get("offsets")
     if table is None:
         return {}
-    check_keys("[offsets]", table, TABLE_KEYS["offsets"], path)
+    check_keys("[offsets]", table, TABLE_CHECKS["offsets"], path)
     out = {}
     for key, prismatic, to_si, bound in (
         ("prior_std_deg", False, deg_to_rad, 180.0),
@@ -183,7 +184,7 @@ def offset_priors(chain: Chain, raw: Mapping[str, Any], path: str) -> dict[str, 
 def noise_table(raw: Mapping[str, Any], path: str) -> tuple[NoiseModel, bool]:
     """``([noise] as a noise model in SI, [noise] estimate)``."""
     table = raw.get("noise", {})
-    check_keys("[noise]", table, TABLE_KEYS["noise"], path)
+    check_keys("[noise]", table, TABLE_CHECKS["noise"], path)
     values = {**DEFAULT_NOISE, **table}
     estimate = values.pop("estimate", False)
     if not isinstance(estimate, bool):
@@ -217,7 +218,7 @@ def _flag(model: Mapping[str, Any], key: str, path: str) -> bool:
 def model_table(raw: Mapping[str, Any], chain: Chain, path: str) -> ModelTable:
     """The ``[model]`` table: geometry level, geometry priors, the solver's cap, compliance, gravity."""
     model = raw.get("model", {})
-    check_keys("[model]", model, TABLE_KEYS["model"], path)
+    check_keys("[model]", model, TABLE_CHECKS["model"], path)
     geometry = model.get("geometry", "offsets")
     if geometry not in GEOMETRY_LEVELS:
         raise SetupError(
@@ -250,7 +251,7 @@ def model_table(raw: Mapping[str, Any], chain: Chain, path: str) -> ModelTable:
 
 def marker_table(raw: Mapping[str, Any], path: str) -> tuple[dict[str, np.ndarray], float | None]:
     table = raw.get("markers", {})
-    check_keys("[markers]", table, TABLE_KEYS["markers"], path)
+    check_keys("[markers]", table, TABLE_CHECKS["markers"], path)
     xyz = table.get("xyz_mm", {})
     if not isinstance(xyz, dict):
         raise SetupError(

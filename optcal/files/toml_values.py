@@ -17,7 +17,7 @@ __all__ = ["check_keys", "finite_vector", "nonneg_number", "positive_number"]
 
 
 def check_keys(
-    where: str, table: object, valid: Collection[str] | None, path: str, error: type[OptcalError] = SetupError
+    where: str, table: object, valid: Collection[str], path: str, error: type[OptcalError] = SetupError
 ) -> None:
     """Strict keys: ``table`` must be a table whose every key is in ``valid``.
 

@@ -164,7 +164,7 @@ def default_registry(
     """
     if geometry not in GEOMETRY_LEVELS:
         raise ArgumentError("geometry", f"must be one of {', '.join(GEOMETRY_LEVELS)}, got '{geometry}'")
-    slides = [False] * len(joint_names) if prismatic is None else [bool(v) for v in prismatic]
+    slides = [False] * len(joint_names) if prismatic is None else [bool(v) for v in np.asarray(prismatic)]
     params = [
         Parameter(f"offset.{j}", "offset", "length" if slide else "angle", joint=j)
         for j, slide in zip(joint_names, slides, strict=True)
@@ -184,9 +184,9 @@ def default_registry(
                         f"geom.{j}.{c}", "geom", "length" if c in "xyz" else "angle", joint=j, component=c
                     )
                 )
-    for k in markers:
+    for label in markers:
         for c in "xyz":
-            params.append(Parameter(f"marker.{k}.{c}", "marker", "length", component=c))
+            params.append(Parameter(f"marker.{label}.{c}", "marker", "length", component=c))
     if compliance:
         params += [
             Parameter(f"compliance.{j}", "compliance", "compliance_length" if slide else "compliance", joint=j)

@@ -102,7 +102,7 @@ def concatenate_sessions(pose_sets: Iterable[PoseSet]) -> PoseSet:
         if p.marker_labels != first.marker_labels:
             raise DataError(f"{p.source}: markers {p.marker_labels} differ from {first.source}'s")
     sessions: list[str] = []
-    stems: dict[str, int] = {}
+    stems: dict[str, str] = {}
     for p in sets:
         stem = re.sub(r"[^A-Za-z0-9_-]", "_", Path(p.source).stem) or "session"
         if SESSION_COLUMN in p.extra:

@@ -54,7 +54,8 @@ def r_factor(A: np.ndarray) -> np.ndarray:
     ``A`` itself when it has no more rows than columns."""
     if A.shape[0] <= A.shape[1]:
         return A
-    R: np.ndarray = np.linalg.qr(A, mode="r")
+    # numpy's stubs type every mode as a QRResult; mode "r" returns the R factor alone
+    R: np.ndarray = np.linalg.qr(A, mode="r")  # type: ignore[assignment]
     return R
 
 

@@ -237,8 +237,8 @@ def _fast_pass(
     torch.sin(t.T, out=sin)
     L = chain._tip
     for r in range(4):
-        for c in range(4):
-            B[r, c].fill_(float(L[r, c]))
+        for col in range(4):
+            B[r, col].fill_(float(L[r, col]))
     jac = work.jac[..., :N] if J_out is not None and work.jac is not None else None
     for k in range(chain.n_joints - 1, -1, -1):
         plan = chain._plan[k]
@@ -278,7 +278,7 @@ def _fast_pass(
                 col[:3].addcmul_(R[1], u[1]).addcmul_(R[2], u[2])
         _left_constant_(B, plan.placement)
     T_out.copy_(B.permute(2, 0, 1))
-    if jac is not None:
+    if jac is not None and J_out is not None:
         J_out.copy_(jac.permute(2, 1, 0))
 
 

@@ -10,6 +10,7 @@ import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 __all__ = [
     "DEFAULT_SETUP_FILE",
@@ -82,7 +83,7 @@ PAPER_OFFSETS_DEG = {"q1": 1.0, "q2": -0.2, "q3": -0.3, "q4": 6.4, "q5": -8.4, "
 """The paper's Table II joint offsets [deg] (the demo's truth)."""
 
 
-def default_setup_raw() -> dict:
+def default_setup_raw() -> dict[str, Any]:
     """The built-in default setup as a parsed TOML table (a fresh copy each call)."""
     text = resources.files(__package__).joinpath(DEFAULT_SETUP_FILE).read_text(encoding="utf-8")
     return tomllib.loads(text)

@@ -210,7 +210,8 @@ def _check_robot(doc: Mapping[str, Any], setup: Setup, source: str) -> dict[str,
     return robot
 
 
-def _frame(table: Mapping[str, Any], what: str, source: str) -> np.ndarray:
+def _frame(table: Any, what: str, source: str) -> np.ndarray:
+    """A frame of the file (any JSON value: what is not one is a DataError naming ``what``)."""
     try:
         T = np.eye(4)
         T[:3, :3] = project_so3(np.array(table["rotation_matrix"], dtype=float).reshape(3, 3))

@@ -26,7 +26,7 @@ from optcal.results.outliers import ROBUST_SCALE, FlaggedPose, OutlierReport
 from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
 from optcal.results.solver_report import SolverReport
 
-__all__ = ["JSON_MAX_POSES", "POSE_RESIDUALS_FILE", "SCHEMA", "STD_KINDS", "CalibrationResult"]
+__all__ = ["JSON_MAX_POSES", "NOMINAL_START", "POSE_RESIDUALS_FILE", "SCHEMA", "STD_KINDS", "CalibrationResult"]
 
 SCHEMA = "optcal.calibration/2"
 # Per-pose arrays (residuals after, outlier statistics) go into the JSON up to this many
@@ -37,6 +37,8 @@ POSE_RESIDUALS_FILE = "pose_residuals.csv"
 RPY_SINGULAR_DEG = 1.0  # |pitch| this close to 90 deg: rpy angles are ill-defined, read the matrix
 
 # What a reported std is: one of these, named in the result, its JSON, summary and report.
+NOMINAL_START = "the setup's nominal base and tool, zero offsets"
+"""How a fit started without frames found from the data (:attr:`CalibrationResult.start`)."""
 STD_KINDS = {
     "cramer_rao": "Cramér–Rao: (JᵀJ)⁻¹ of the joint problem under the noise model",
     "residual_scaled": "Cramér–Rao scaled by chi2/dof (noise taken from the residuals)",
@@ -88,7 +90,7 @@ class CalibrationResult:
     chi2_per_dof: float
     std_from: str = "model"
     x0: np.ndarray | None = None
-    start: str = "the setup's nominal base and tool, zero offsets"
+    start: str = NOMINAL_START
     outliers: OutlierReport | None = None
     loss: str = "linear"
     std_kind: str = "cramer_rao"
@@ -307,7 +309,7 @@ class CalibrationResult:
     def _markers_json(self) -> JsonObject:
         """Marker label -> its calibrated position in the tool frame [mm] and std."""
         reg = self.problem.parameters
-        markers = {}
+        markers: dict[str, JsonValue] = {}
         for k, label in enumerate(self.problem.marker_labels):
             idx = [reg.index(f"marker.{label}.{c}") for c in "xyz"]
             markers[label] = {

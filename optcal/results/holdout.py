@@ -126,7 +126,7 @@ def holdout_validation(
     poses: PoseSet,
     fraction: float,
     seed: int = 0,
-    levels=GEOMETRY_LEVELS,
+    levels: Sequence[str] = GEOMETRY_LEVELS,
     loss: str = "linear",
     max_evaluations: int | None = None,
     noise_from_data: bool | None = None,
@@ -157,7 +157,7 @@ def holdout_validation(
             ) from None
         held = result.problem.replace(
             q_rad=poses.q_rad[test],
-            T_world_tool_measured=poses.T_world_tool[test],
+            T_world_tool_measured=poses.measured_T_world_tool[test],
             pose_labels=tuple(labels[i] for i in test),
             p_markers_measured=None if poses.p_markers_m is None else poses.p_markers_m[test],
             session_index=_held_sessions(result.problem.session_names, poses, test, fraction),
@@ -187,7 +187,7 @@ def holdout_validation(
     )
 
 
-def _held_sessions(names: Sequence[str], poses: PoseSet, test: np.ndarray, fraction: float):
+def _held_sessions(names: Sequence[str], poses: PoseSet, test: np.ndarray, fraction: float) -> np.ndarray | None:
     """The held-out poses' session indices in the fitted problem (None: one session)."""
     if not names:
         return None

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optcal.errors import ArgumentError
-from optcal.files.json_document import JsonObject
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
@@ -43,7 +43,7 @@ from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.sessions import SESSION_COLUMN
 from optcal.kinematics.rigid_motion import inverse_transform, log_so3
 from optcal.results.calibration_file import ROBOT_GROUPS, CalibratedModel
-from optcal.results.iso9283 import Iso9283, cycle_groups, iso9283
+from optcal.results.iso9283 import CycleGroups, Iso9283, cycle_groups, iso9283
 from optcal.results.residual_stats import ResidualStats, residual_stats
 from optcal.solvers.lm import solve_lm
 
@@ -61,7 +61,7 @@ CASES = {
 MIN_POSES = 3  # fewest poses that re-register a base and a tool
 
 
-def error_figures(v: np.ndarray | None) -> dict | None:
+def error_figures(v: np.ndarray | None) -> dict[str, float] | None:
     """Mean, rms, max and 95th percentile of per-pose errors (None stays None)."""
     if v is None:
         return None
@@ -97,8 +97,8 @@ class ValidationCase:
     x: np.ndarray
     errors: ResidualStats
     converged: bool | None
-    frames: tuple
-    shift: tuple = ()
+    frames: tuple[tuple[str, np.ndarray], ...]
+    shift: tuple[tuple[str, float, float], ...] = ()
     iso: Iso9283 | None = None
     solver_message: str = ""
     frame_std: tuple[float, float] | None = None
@@ -110,7 +110,7 @@ class ValidationCase:
         return self.frame_std[0] <= 10 * sigma_position_mm and self.frame_std[1] <= 10 * sigma_orientation_deg
 
     def to_json(self) -> JsonObject:
-        frames = {}
+        frames: dict[str, JsonValue] = {}
         for prefix, T in self.frames:
             xyz, rpy = transform_to_xyz_rpy(T)
             frames[prefix] = {
@@ -161,7 +161,7 @@ class ValidationResult:
         raise KeyError(f"unknown case {name!r}; valid: {', '.join(CASES)}")
 
     def to_json(self) -> JsonObject:
-        per_pose = {"pose": list(self.labels)}
+        per_pose: dict[str, JsonValue] = {"pose": list(self.labels)}
         for c in self.cases:
             ori = c.errors.orientation_deg
             per_pose[c.name] = {
@@ -200,7 +200,7 @@ def _start_base(model: CalibratedModel, session: str | None) -> np.ndarray:
 
 def reregister(
     setup: Setup, model: CalibratedModel, poses: PoseSet, session: str | None = None, max_evaluations: int = 200
-):
+) -> CalibrationResult:
     """Base and tool (and markers) re-registered on ``poses`` with the robot held at ``model``.
 
     Returns the :class:`~optcal.results.calibration_result.CalibrationResult` of the frames-only fit
@@ -222,7 +222,7 @@ def reregister(
     return result
 
 
-def _shift(result: CalibrationResult, reference: np.ndarray) -> tuple:
+def _shift(result: CalibrationResult, reference: np.ndarray) -> tuple[tuple[str, float, float], ...]:
     """Each re-registered base against ``reference`` (4, 4): ``(prefix, shift [mm], rotation [deg])``."""
     out = []
     for prefix, group, _, T in result.frame_list():
@@ -243,7 +243,7 @@ def _frame_std(result: CalibrationResult) -> tuple[float, float]:
     return float(std[length].max(initial=0.0)), float(std[~length].max(initial=0.0))
 
 
-def _iso(problem: IdentificationProblem, x: np.ndarray, poses: PoseSet, groups) -> Iso9283 | None:
+def _iso(problem: IdentificationProblem, x: np.ndarray, poses: PoseSet, groups: CycleGroups | None) -> Iso9283 | None:
     """ISO 9283 figures of ``problem`` at ``x``: the commanded pose of each is the prediction at its mean joints."""
     if groups is None:
         return None
@@ -252,7 +252,7 @@ def _iso(problem: IdentificationProblem, x: np.ndarray, poses: PoseSet, groups) 
     part = problem.subset(first).replace(q_rad=q_mean, T_world_tool_measured=None, p_markers_measured=None)
     if part.parameters.group_indices("compliance").size:
         part = part.with_torques_at(x)
-    return iso9283(poses.T_world_tool, part.predict(x), groups, problem.use_orientation)
+    return iso9283(poses.measured_T_world_tool, part.predict(x), groups, problem.use_orientation)
 
 
 def validate_model(

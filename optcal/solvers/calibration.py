@@ -25,7 +25,7 @@ from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.session_rank import require_session_poses
 from optcal.identification.sessions import pose_sessions
 from optcal.kinematics.markers import marker_start, most_seen_marker
-from optcal.results.calibration_result import CalibrationResult
+from optcal.results.calibration_result import NOMINAL_START, CalibrationResult
 from optcal.results.fit_records import AppliedTorques, NoiseFromData
 from optcal.results.noise_estimate import METHOD as NOISE_METHOD
 from optcal.results.noise_estimate import robust_noise
@@ -85,7 +85,7 @@ def calibrate(
         problem = problem.replace(T_world_base0=session_base0)
     if problem.n_markers:
         problem = _marker_nominals(setup, problem)
-        start = (start or "the setup's nominal base and tool, zero offsets") + (
+        start = (start or NOMINAL_START) + (
             "; marker positions in closed form from the data"
         )
     require_session_poses(problem)

@@ -18,8 +18,14 @@ from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import is_large, pose_chunks, stacked_r
-from optcal.results.calibration_result import CalibrationResult
-from optcal.results.outliers import loss_weights, outlier_report, studentised_outliers, studentised_statistic
+from optcal.results.calibration_result import NOMINAL_START, CalibrationResult
+from optcal.results.outliers import (
+    OutlierReport,
+    loss_weights,
+    outlier_report,
+    studentised_outliers,
+    studentised_statistic,
+)
 from optcal.results.residual_stats import residual_stats
 from optcal.results.solver_report import SolverReport
 
@@ -70,7 +76,7 @@ def finish_result(
     C_est = (Vt.T / s**2) @ Vt
     chi2 = lin.rr / dof
     # unweighted residuals (noise units): a down-weighted outlier must still stand out
-    if stacked:
+    if stacked or lin.J is None or lin.r_raw is None:  # the stacked path keeps no dense rows
         outliers = _chunked_outliers(problem, x, est, C_est, loss)
     else:
         outliers = studentised_outliers(lin.J[:m_data], lin.r_raw[:m_data], C_est, problem.rows_per_pose)
@@ -87,9 +93,9 @@ def finish_result(
         method, bool(ok and np.all(np.isfinite(x))), int(status), message, int(n_evaluations),
         int(n_jacobians), final_step, optimality, iterations,
     )
-    kwargs = {} if start is None else {"start": start}
+    std_kind = "cramer_rao"
     if loss != "linear" or std_from == "residuals":
-        kwargs["std_kind"] = "robust" if loss != "linear" else "residual_scaled"
+        std_kind = "robust" if loss != "linear" else "residual_scaled"
     return CalibrationResult(
         problem=problem,
         identifiability=ident,
@@ -106,7 +112,8 @@ def finish_result(
         x0=np.asarray(x0, dtype=float).copy(),
         outliers=outliers,
         loss=loss,
-        **kwargs,
+        start=NOMINAL_START if start is None else start,
+        std_kind=std_kind,
     )
 
 
@@ -138,7 +145,15 @@ class _Linearised(NamedTuple):
     r_raw: np.ndarray | None
 
 
-def _linearised(problem: IdentificationProblem, x: np.ndarray, est: np.ndarray, loss: str, stacked: bool, r_factor, method: str) -> _Linearised:
+def _linearised(
+    problem: IdentificationProblem,
+    x: np.ndarray,
+    est: np.ndarray,
+    loss: str,
+    stacked: bool,
+    r_factor: np.ndarray | None,
+    method: str,
+) -> _Linearised:
     """The SVD of the weighted Jacobian on ``est`` at ``x``: dense, or from the stacked R factor
     (``J = Q R_J``, ``Q^T r = c``: the SVD of ``R_J`` is that of ``J``, ``U = Q U_R``).
     :class:`~optcal.errors.SolverError` where it is singular."""
@@ -176,7 +191,9 @@ def _residual_noise(problem: IdentificationProblem, x: np.ndarray, n_estimated: 
     return noise_pos, noise_ori
 
 
-def _chunked_outliers(problem: IdentificationProblem, x: np.ndarray, est: np.ndarray, C_est: np.ndarray, loss: str):
+def _chunked_outliers(
+    problem: IdentificationProblem, x: np.ndarray, est: np.ndarray, C_est: np.ndarray, loss: str
+) -> OutlierReport:
     """:func:`~optcal.results.outliers.studentised_outliers` of all poses, one pose chunk at a time."""
     t = []
     for part in pose_chunks(problem):

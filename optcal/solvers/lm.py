@@ -8,9 +8,11 @@ data rows by iteratively reweighted least squares around it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
+from scipy.optimize import OptimizeResult, least_squares
 
 from optcal.errors import ArgumentError
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
@@ -57,16 +59,16 @@ def solve_lm(
     est = np.flatnonzero(ident.estimated)
     counts = {"f": 0, "j": 0}
 
-    def full(z: np.ndarray):
+    def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
         x[est] = z
         return x
 
-    def fun(z: np.ndarray):
+    def fun(z: np.ndarray) -> np.ndarray:
         counts["f"] += 1
         return problem.residual(full(z))
 
-    def jac(z: np.ndarray):
+    def jac(z: np.ndarray) -> np.ndarray:
         counts["j"] += 1
         return problem.jacobian(full(z))[:, est]
 
@@ -76,12 +78,15 @@ def solve_lm(
         raise ArgumentError("loss", f"'{loss}' needs the dense solver; the stacked one fits the linear loss only")
     if stacked:
         return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start)
+    sol: OptimizeResult
     if loss == "linear":
-        sol = least_squares(fun, x0[est], jac=jac, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        sol = least_squares(
+            fun, x0[est], jac=jac, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12
+        )
     else:
         m_data = problem.n_data_rows
 
-        def fun_robust(z: np.ndarray):
+        def fun_robust(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             # the loss acts on the data rows only: priors stay quadratic
             r = fun(z)
             w = np.ones_like(r)
@@ -127,7 +132,12 @@ def _solve_stacked_lm(problem: IdentificationProblem, ident: Identifiability, x0
     )
 
 
-def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
+def _robust(
+    fun_weighted: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    jac: Callable[[np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    max_evaluations: int,
+) -> OptimizeResult:
     """Iteratively reweighted least squares with MINPACK LM inner solves.
 
     scipy's robust losses apply to every residual, priors included; optcal
@@ -140,13 +150,15 @@ def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
     for rounds in range(1, 51):
         _, w = fun_weighted(z)
 
-        def f(zz: np.ndarray, w: np.ndarray = w):
+        def f(zz: np.ndarray, w: np.ndarray = w) -> np.ndarray:
             return fun_weighted(zz)[0] * w
 
-        def j(zz: np.ndarray, w: np.ndarray = w):
+        def j(zz: np.ndarray, w: np.ndarray = w) -> np.ndarray:
             return jac(zz) * w[:, None]
 
-        sol = least_squares(f, z, jac=j, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        sol = least_squares(
+            f, z, jac=j, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12
+        )
         total += sol.nfev
         step = np.abs(sol.x - z).max()
         z = sol.x

@@ -60,7 +60,9 @@ def _gn_step_over_std(R: np.ndarray) -> float:
     return float(np.max(np.abs(d) / np.where(std > 0, std, np.inf))) if d.size else 0.0
 
 
-def _solve(problem: IdentificationProblem, x0: np.ndarray, est: np.ndarray, max_evaluations: int):
+def _solve(
+    problem: IdentificationProblem, x0: np.ndarray, est: np.ndarray, max_evaluations: int
+) -> tuple[np.ndarray, int, str, int, np.ndarray]:
     x = x0.copy()
     R = stacked_r(problem, x, est)
     n_eval = 1

@@ -36,6 +36,7 @@ joint problem's Cramér-Rao ones in their place.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -67,7 +68,7 @@ from optcal.solvers.two_step_checks import (
     std_change_per_sigma,
 )
 from optcal.solvers.two_step_equations import fixed_point_covariance
-from optcal.solvers.two_step_valley import valley_covariance
+from optcal.solvers.two_step_valley import ValleyCovariance, valley_covariance
 
 if TYPE_CHECKING:
     from optcal.identification.parameters import ParameterRegistry
@@ -75,7 +76,9 @@ if TYPE_CHECKING:
 __all__ = ["SPURIOUS_STEP_OVER_STD", "solve_two_step"]
 
 
-def _step1(T_base_tool, T_d, use_orientation: bool):
+def _step1(
+    T_base_tool: np.ndarray, T_d: np.ndarray, use_orientation: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Base error (p, phi) and tool error (p, R) from eq. 9-13."""
     p_r, R_r = T_base_tool[:, :3, 3], T_base_tool[:, :3, :3]
     N = p_r.shape[0]
@@ -133,7 +136,14 @@ class _Round:
         return out
 
 
-def _iterate(round_fn, x: np.ndarray, max_iterations: int, tol: float, accelerate: bool, memory: int = 6):
+def _iterate(
+    round_fn: Callable[[np.ndarray], np.ndarray],
+    x: np.ndarray,
+    max_iterations: int,
+    tol: float,
+    accelerate: bool,
+    memory: int = 6,
+) -> tuple[np.ndarray, bool, float, int]:
     """Fixed-point iteration ``x <- round_fn(x)``, optionally Anderson-accelerated (type II).
 
     Returns ``(x, converged, largest increment, rounds)``. Anderson mixing
@@ -169,7 +179,9 @@ def _iterate(round_fn, x: np.ndarray, max_iterations: int, tol: float, accelerat
     return x, False, largest, max_iterations
 
 
-def _on_datum(problem: IdentificationProblem, ident: Identifiability, x: np.ndarray):
+def _on_datum(
+    problem: IdentificationProblem, ident: Identifiability, x: np.ndarray
+) -> tuple[np.ndarray, Identifiability, np.ndarray, dict[str, float]]:
     """``(x on optcal's datum, the identifiability with echoed values as "initial guess", the
     parameters the two-step determines (n,) bool, the offsets as iterated [deg])``.
 
@@ -198,11 +210,18 @@ def _on_datum(problem: IdentificationProblem, ident: Identifiability, x: np.ndar
     return x, ident_2s, own, echoed
 
 
-def _own_covariance(problem: IdentificationProblem, ident: Identifiability, x: np.ndarray, own: np.ndarray, std_from: str, chi2_per_dof: float):
+def _own_covariance(
+    problem: IdentificationProblem,
+    ident: Identifiability,
+    x: np.ndarray,
+    own: np.ndarray,
+    std_from: str,
+    chi2_per_dof: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, ValleyCovariance]:
     """``(std, first-order std, covariance, first-order covariance, valley)`` of the two-step
     estimator itself at its fixed point ``x`` (NaN where it determines nothing, 0 where fixed)."""
     idx = np.flatnonzero(own)
-    cov_first = fixed_point_covariance(problem, x, problem.T_world_tool_measured[None], idx)[0]
+    cov_first = fixed_point_covariance(problem, x, problem.measured_tool_poses[None], idx)[0]
     valley = valley_covariance(problem, x, idx, cov_first[np.ix_(idx, idx)])
     cov_2s = np.zeros_like(cov_first)
     cov_2s[np.ix_(idx, idx)] = valley.covariance
@@ -216,7 +235,16 @@ def _own_covariance(problem: IdentificationProblem, ident: Identifiability, x: n
     return std, std_first, cov, cov_first, valley
 
 
-def _checks(reg: ParameterRegistry, joint: CalibrationResult, valley, std_first, idx: np.ndarray, z: np.ndarray, change, spurious) -> TwoStepChecks:
+def _checks(
+    reg: ParameterRegistry,
+    joint: CalibrationResult,
+    valley: ValleyCovariance,
+    std_first: np.ndarray,
+    idx: np.ndarray,
+    z: float,
+    change: float,
+    spurious: str | None,
+) -> TwoStepChecks:
     """What the stds are, the valley, the checks, the joint problem's stds (calibration.json's ``two_step``)."""
     return TwoStepChecks(
         valley_interval=(valley.interval[0], valley.interval[1]),
@@ -262,7 +290,7 @@ def solve_two_step(
             'solve it with solve_lm ([model] geometry = "lengths" or "full")',
         )
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
-    T_exp = problem.T_world_tool_measured
+    T_exp = problem.measured_tool_poses
     one_round = _Round(problem)
     x, converged, largest, iteration = _iterate(
         lambda z: one_round(z, T_exp), x0.copy(), max_iterations, tol, accelerate

@@ -42,7 +42,9 @@ SPURIOUS_RSS_DROP = 1e-6
 FIRST_ORDER_STD_CHANGE = 0.1
 
 
-def joint_step_over_own_std(problem: IdentificationProblem, ident: Identifiability, x: np.ndarray, std, own: np.ndarray) -> tuple[float, str]:
+def joint_step_over_own_std(
+    problem: IdentificationProblem, ident: Identifiability, x: np.ndarray, std: np.ndarray, own: np.ndarray
+) -> tuple[float, str]:
     """Largest |joint Gauss-Newton step at ``x``| / the two-step's own std, and its parameter.
 
     The step estimates ``x_lm - x`` (the joint problem's optimum, priors included).
@@ -55,7 +57,7 @@ def joint_step_over_own_std(problem: IdentificationProblem, ident: Identifiabili
     return float(z[k]), problem.parameters[k].name
 
 
-def std_change_per_sigma(problem: IdentificationProblem, x: np.ndarray, cov, own: np.ndarray) -> float:
+def std_change_per_sigma(problem: IdentificationProblem, x: np.ndarray, cov: np.ndarray, own: np.ndarray) -> float:
     """Largest relative change of an own std when ``x`` moves 1 sigma along the covariance's principal axis.
 
     A first-order covariance is only as good as the linearisation: where the
@@ -72,7 +74,7 @@ def std_change_per_sigma(problem: IdentificationProblem, x: np.ndarray, cov, own
     lam, V = np.linalg.eigh(C / np.outer(s, s))
     v = np.zeros(x.size)
     v[idx] = V[:, -1] * s * np.sqrt(max(lam[-1], 0.0))
-    T = problem.T_world_tool_measured[None]
+    T = problem.measured_tool_poses[None]
     plus, minus = (
         np.sqrt(np.clip(np.diag(fixed_point_covariance(problem, x + sgn * v, T, idx)[0])[idx], 0.0, None))
         for sgn in (1.0, -1.0)
@@ -85,7 +87,7 @@ def _closed_form_start(problem: IdentificationProblem) -> np.ndarray | None:
     if not problem.use_orientation:
         return None
     try:
-        T_wb, T_ft, _ = initial_frames(problem.chain, problem.q_rad, problem.T_world_tool_measured, True)
+        T_wb, T_ft, _ = initial_frames(problem.chain, problem.q_rad, problem.measured_tool_poses, True)
     except OptcalError:  # poses that barely rotate the limb: no closed form to restart from
         return None
     x = problem.zero()
@@ -111,7 +113,7 @@ def position_objective_check(problem: IdentificationProblem, x: np.ndarray, x0: 
     norms = np.linalg.norm(J, axis=0)
     cols = np.flatnonzero(own & (norms > 1e-9 * norms.max()))
 
-    def full(z: np.ndarray, base=x):
+    def full(z: np.ndarray, base: np.ndarray = x) -> np.ndarray:
         out = base.copy()
         out[cols] = z
         return out
@@ -121,11 +123,17 @@ def position_objective_check(problem: IdentificationProblem, x: np.ndarray, x0: 
     closed = _closed_form_start(problem)
     if closed is not None:
         starts.append(("the closed-form frames", closed))
+    def residual(z: np.ndarray) -> np.ndarray:
+        return pp.data_residual(full(z))
+
+    def jacobian(z: np.ndarray) -> np.ndarray:
+        return pp.data_jacobian(full(z))[:, cols]
+
     for name, start in starts:
         sol = least_squares(
-            lambda z: pp.data_residual(full(z)),
+            residual,
             start[cols],
-            jac=lambda z: pp.data_jacobian(full(z))[:, cols],
+            jac=jacobian,
             method="lm",
             xtol=1e-12,
             ftol=1e-12,

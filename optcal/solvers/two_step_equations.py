@@ -25,6 +25,8 @@ are one computation.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 
@@ -69,7 +71,13 @@ def _kinematics(problem: IdentificationProblem, X: np.ndarray) -> tuple[np.ndarr
 class _Terms:
     """The pieces of ``psi`` at parameters ``X`` (S, n) and measurements ``T_exp`` (S, N, 4, 4)."""
 
-    def __init__(self, problem: IdentificationProblem, X: np.ndarray, T_exp: np.ndarray, kinematics=None) -> None:
+    def __init__(
+        self,
+        problem: IdentificationProblem,
+        X: np.ndarray,
+        T_exp: np.ndarray,
+        kinematics: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         reg, chain = problem.parameters, problem.chain
         off = reg.group_indices("offset")
         joints = [chain.joint_names.index(reg[i].joint) for i in off]
@@ -136,7 +144,9 @@ def fixed_point_equations(problem: IdentificationProblem, X: npt.ArrayLike, T_ex
     return _Terms(problem, np.atleast_2d(X), np.asarray(T_exp, dtype=float)).psi()
 
 
-def _psi_x(problem: IdentificationProblem, X: np.ndarray, T_exp: np.ndarray, unknowns, h: float = 1e-7) -> np.ndarray:
+def _psi_x(
+    problem: IdentificationProblem, X: np.ndarray, T_exp: np.ndarray, unknowns: Sequence[int] | np.ndarray, h: float = 1e-7
+) -> np.ndarray:
     """(S, m, len(unknowns)) by forward differences (the limb's FK reused where offsets stay).
 
     ``psi`` is smooth on the scale of ``h`` [m, rad]: the truncation error, about ``h`` relative
@@ -153,7 +163,9 @@ def _psi_x(problem: IdentificationProblem, X: np.ndarray, T_exp: np.ndarray, unk
     return np.stack(cols, axis=2)
 
 
-def fixed_point_sensitivity(problem: IdentificationProblem, X: npt.ArrayLike, T_exp: npt.ArrayLike, unknowns) -> np.ndarray:
+def fixed_point_sensitivity(
+    problem: IdentificationProblem, X: npt.ArrayLike, T_exp: npt.ArrayLike, unknowns: Sequence[int] | np.ndarray
+) -> np.ndarray:
     """``D = -psi_x^+ psi_y`` (S, len(unknowns), N * rows_per_pose): the fixed point's first-order
     change per unit of noise (sigma units; per pose: world-axis positions, then the rotation
     vector of ``R_measured Exp(.)``), the other parameters held."""
@@ -165,7 +177,9 @@ def fixed_point_sensitivity(problem: IdentificationProblem, X: npt.ArrayLike, T_
     return -np.linalg.pinv(_psi_x(problem, X, T_exp, unknowns), rcond=1e-10) @ psi_y
 
 
-def fixed_point_covariance(problem: IdentificationProblem, X: npt.ArrayLike, T_exp: np.ndarray, unknowns) -> np.ndarray:
+def fixed_point_covariance(
+    problem: IdentificationProblem, X: npt.ArrayLike, T_exp: np.ndarray, unknowns: Sequence[int] | np.ndarray
+) -> np.ndarray:
     """First-order covariance (S, n, n) [SI] of the two-step fixed point at ``X`` (S, n).
 
     ``unknowns``: indices of the parameters the equations solve for (the
@@ -181,7 +195,12 @@ def fixed_point_covariance(problem: IdentificationProblem, X: npt.ArrayLike, T_e
 
 
 def solve_fixed_points(
-    problem: IdentificationProblem, T_exp: npt.ArrayLike, unknowns, x0: npt.ArrayLike | None = None, tol: float = 1e-12, max_iterations: int = 50
+    problem: IdentificationProblem,
+    T_exp: npt.ArrayLike,
+    unknowns: Sequence[int] | np.ndarray,
+    x0: npt.ArrayLike | None = None,
+    tol: float = 1e-12,
+    max_iterations: int = 50,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Roots of ``psi`` for many sessions at once: ``(X (S, n), converged (S,))``.
 

@@ -80,7 +80,9 @@ class ValleyCovariance:
     corrected: bool
 
 
-def valley_covariance(problem: IdentificationProblem, x: npt.ArrayLike, unknowns, covariance) -> ValleyCovariance:
+def valley_covariance(
+    problem: IdentificationProblem, x: npt.ArrayLike, unknowns: np.ndarray, covariance: np.ndarray
+) -> ValleyCovariance:
     """The valley-corrected covariance at the two-step estimate ``x`` (n,) [SI].
 
     ``unknowns``: the parameters the fixed point solves for; ``covariance``
@@ -99,7 +101,7 @@ def valley_covariance(problem: IdentificationProblem, x: npt.ArrayLike, unknowns
     D = fixed_point_sensitivity(problem, x, T_model[None], unknowns)[0]
     w = np.linalg.lstsq(D, v, rcond=None)[0]  # the noise that moves the estimate by v (first order)
 
-    def path(t: np.ndarray, X0: np.ndarray):
+    def path(t: np.ndarray, X0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Path points ``x(t)`` (m, n) solved from ``X0``, their valley coordinate, its std, finite mask."""
         y = (t[:, None] * w[None]).reshape(t.size, problem.n_poses, -1)
         T = problem.noise.perturb(np.broadcast_to(T_model, (t.size,) + T_model.shape), y)

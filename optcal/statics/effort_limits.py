@@ -20,7 +20,7 @@ from optcal.kinematics.chain import Chain
 __all__ = ["effort_limits"]
 
 
-def _sidecar(chain: Chain) -> dict | None:
+def _sidecar(chain: Chain) -> dict[str, float] | None:
     path = chain.urdf_path.with_name(chain.urdf_path.stem + ".torque_limits.toml")
     if not path.is_file():
         return None
@@ -39,8 +39,9 @@ def effort_limits(chain: Chain) -> np.ndarray:
         root = ET.parse(chain.urdf_path).getroot()
         for joint in root.iter("joint"):
             limit = joint.find("limit")
-            if limit is not None and limit.get("effort") is not None:
-                given[joint.get("name")] = float(limit.get("effort"))
+            effort = None if limit is None else limit.get("effort")
+            if effort is not None:
+                given[joint.get("name", "")] = float(effort)
     out = np.full(chain.n_joints, np.inf)
     for k, name in enumerate(chain.joint_names):
         v = given.get(name)

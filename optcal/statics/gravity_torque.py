@@ -30,7 +30,7 @@ class LinkMasses:
     """Masses [kg] (n_joints + 1,) and centres of mass [m] (n_joints + 1, 3) of a chain's links,
     in ``chain.link_names`` order (index 0 the base link, which carries no joint)."""
 
-    def __init__(self, mass_kg, com_m) -> None:
+    def __init__(self, mass_kg: npt.ArrayLike, com_m: npt.ArrayLike) -> None:
         self.mass_kg = np.asarray(mass_kg, dtype=float)
         self.com_m = np.asarray(com_m, dtype=float)
 
@@ -46,18 +46,20 @@ def link_masses(chain: Chain) -> LinkMasses:
     mass = np.zeros(len(chain.link_names))
     com = np.zeros((len(chain.link_names), 3))
     for k, name in enumerate(chain.link_names):
-        inertial = links.get(name).find("inertial") if name in links else None
+        link = links.get(name)
+        inertial = None if link is None else link.find("inertial")
         if inertial is None:
             continue
         m = inertial.find("mass")
         mass[k] = float(m.get("value", 0.0)) if m is not None else 0.0
         origin = inertial.find("origin")
-        if origin is not None and origin.get("xyz"):
-            com[k] = [float(v) for v in origin.get("xyz").split()]
+        xyz = None if origin is None else origin.get("xyz")
+        if xyz:
+            com[k] = [float(v) for v in xyz.split()]
     return LinkMasses(mass, com)
 
 
-def gravity_torques(chain: Chain, t_rad: npt.ArrayLike, R_world_base, masses: LinkMasses) -> np.ndarray:
+def gravity_torques(chain: Chain, t_rad: npt.ArrayLike, R_world_base: npt.ArrayLike, masses: LinkMasses) -> np.ndarray:
     """Joint torques (N, n_joints) [N·m; N] of the links' weights at joint angles ``t_rad``.
 
     ``R_world_base`` (3, 3) orients the limb's base in the measurer's base frame.

@@ -29,7 +29,7 @@ __all__ = ["WRENCH_FRAMES", "joint_torques", "tool_wrench"]
 WRENCH_FRAMES = ("world", "tool")
 
 
-def tool_wrench(wrench: npt.ArrayLike, R_world_tool, frame: str = "world") -> np.ndarray:
+def tool_wrench(wrench: npt.ArrayLike, R_world_tool: np.ndarray, frame: str = "world") -> np.ndarray:
     """The wrench (N, 6) ``[f; m]`` in the tool frame's axes, from ``frame`` axes.
 
     ``R_world_tool`` (N, 3, 3) is the tool's orientation (used only when ``frame = "world"``).

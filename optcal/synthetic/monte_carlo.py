@@ -7,11 +7,13 @@ problem's model at ``x_true`` (by default its nominal).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
+from optcal.errors import ArgumentError
 from optcal.files.json_document import JsonObject
 from optcal.identification.design_information import design_information
 from optcal.identification.identifiability import analyse_identifiability
@@ -79,7 +81,11 @@ class MonteCarlo:
 
 
 def monte_carlo(
-    problem: IdentificationProblem, n_runs: int, x_true: npt.ArrayLike | None = None, seed: int = 0, progress=None
+    problem: IdentificationProblem,
+    n_runs: int,
+    x_true: npt.ArrayLike | None = None,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> MonteCarlo:
     """Simulate ``n_runs`` sessions of ``problem``'s poses and calibrate each with ``lm``."""
     x_true = problem.zero() if x_true is None else np.asarray(x_true, dtype=float)
@@ -87,7 +93,10 @@ def monte_carlo(
     ident = analyse_identifiability(design, x_true)
     info = design_information(design, x_true, ident)
     est = info.estimated
-    predicted = np.sqrt(np.diag(info.covariance()))
+    C = info.covariance()
+    if C is None:
+        raise ArgumentError("problem", "its poses determine no covariance (the information matrix is singular)")
+    predicted = np.sqrt(np.diag(C))
     T_true = design.predict(x_true)
     rng = np.random.default_rng(seed)
     N = problem.n_poses

@@ -38,7 +38,7 @@ from __future__ import annotations
 import dataclasses
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,11 +82,11 @@ class Truth:
     T_world_base: np.ndarray
     T_foot_tool: np.ndarray
     chain: Chain | None = None
-    session_frames: dict = field(default_factory=dict)
+    session_frames: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     compliance: np.ndarray | None = None
 
 
-def parse_truth(raw: dict, setup: Setup, path: str = "<string>") -> Truth:
+def parse_truth(raw: dict[str, Any], setup: Setup, path: str = "<string>") -> Truth:
     """Build a :class:`Truth` from a parsed truth table."""
     valid = {
         "offsets_deg",
@@ -116,14 +116,14 @@ def parse_truth(raw: dict, setup: Setup, path: str = "<string>") -> Truth:
             raise SetupError(f"{path}: [sessions.{name}] may hold only [sessions.{name}.base] and [sessions.{name}.tool]")
         if not _SESSION_NAME.match(name):
             raise SetupError(f"{path}: session name '{name}' must be letters, digits, '_' or '-'")
-        session_frames[name] = tuple(
-            _truth_frame(table.get(group), f"sessions.{name}.{group}", T, path)
-            for group, T in (("base", frames[0]), ("tool", frames[1]))
+        session_frames[name] = (
+            _truth_frame(table.get("base"), f"sessions.{name}.base", frames[0], path),
+            _truth_frame(table.get("tool"), f"sessions.{name}.tool", frames[1], path),
         )
     return Truth(offsets, frames[0], frames[1], session_frames=session_frames, compliance=compliance)
 
 
-def _truth_frame(table: Mapping[str, Any], group: str, default, path: str) -> np.ndarray:
+def _truth_frame(table: Any, group: str, default: np.ndarray | None, path: str) -> np.ndarray:
     """A truth file's absolute frame table (xyz_m, rpy_rad), else ``default``."""
     if table is None:
         if default is None:
@@ -138,7 +138,13 @@ def _truth_frame(table: Mapping[str, Any], group: str, default, path: str) -> np
     )
 
 
-def _per_joint(raw: dict, setup: Setup, path: str, revolute: tuple, prismatic_table: tuple) -> np.ndarray:
+def _per_joint(
+    raw: Mapping[str, Any],
+    setup: Setup,
+    path: str,
+    revolute: tuple[str, Callable[[float], npt.ArrayLike], float],
+    prismatic_table: tuple[str, Callable[[float], npt.ArrayLike], float],
+) -> np.ndarray:
     """(n_joints,) SI values of a revolute table and its prismatic twin, ``(name, to_si, bound)``."""
     joints = setup.chain.joint_names
     offsets = np.zeros(len(joints))
@@ -172,16 +178,22 @@ def load_truth(path: str | Path, setup: Setup) -> Truth:
     return parse_truth(raw, setup, str(p))
 
 
-def true_poses(setup: Setup, q_rad: npt.ArrayLike, truth: Truth, wrench: npt.ArrayLike | None = None, sessions=None) -> np.ndarray:
+def true_poses(
+    setup: Setup,
+    q_rad: npt.ArrayLike,
+    truth: Truth,
+    wrench: npt.ArrayLike | None = None,
+    sessions: Sequence[str] | None = None,
+) -> np.ndarray:
     """Noise-free ``T_world_tool`` (N, 4, 4) of the true robot at encoder readings ``q_rad``,
     deflected by ``wrench`` (N, 6) [N, N·m] (see the module docstring) where the truth is compliant;
     ``sessions`` (N,) names each pose's session in ``truth.session_frames`` (None: one session)."""
     if sessions is not None:  # each session measured on its own mounting
         q_rad = np.asarray(q_rad, dtype=float)
         out = np.empty((q_rad.shape[0], 4, 4))
-        sessions = np.asarray(sessions, dtype=object)
+        session_of = np.asarray(sessions, dtype=object)
         for name, (T_wb, T_ft) in truth.session_frames.items():
-            rows = np.flatnonzero(sessions == name)
+            rows = np.flatnonzero(session_of == name)
             if rows.size:
                 one = dataclasses.replace(truth, T_world_base=T_wb, T_foot_tool=T_ft, session_frames={})
                 load = None if wrench is None else np.asarray(wrench)[rows]
@@ -210,7 +222,7 @@ def true_poses(setup: Setup, q_rad: npt.ArrayLike, truth: Truth, wrench: npt.Arr
     return problem.predict(x)
 
 
-def _session_poses(poses: PoseSet, truth: Truth, source: str) -> tuple[PoseSet, list | None]:
+def _session_poses(poses: PoseSet, truth: Truth, source: str) -> tuple[PoseSet, list[str] | None]:
     """The poses to measure and each one's session (None: one session)."""
     if not truth.session_frames:
         return poses, None
@@ -246,7 +258,7 @@ def simulate_measurements(
     truth: Truth,
     seed: int | None = 0,
     orientation: bool = True,
-    marker_xyz_m=None,
+    marker_xyz_m: npt.ArrayLike | None = None,
 ) -> PoseSet:
     """Measurements of ``poses`` on the true robot with the setup's noise model.
 
@@ -259,7 +271,8 @@ def simulate_measurements(
     wrench = getattr(poses, "wrench", None)
     T = true_poses(setup, poses.q_rad, truth, wrench, sessions)
     N = T.shape[0]
-    p_markers, labels = None, ()
+    p_markers = None
+    labels: tuple[str, ...] = ()
     if marker_xyz_m is not None:
         m = np.asarray(marker_xyz_m, dtype=float)
         p_markers = T[:, None, :3, 3] + np.einsum("nij,kj->nki", T[:, :3, :3], m)
