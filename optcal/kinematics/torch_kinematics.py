@@ -237,8 +237,8 @@ def _fast_pass(
     torch.sin(t.T, out=sin)
     L = chain._tip
     for r in range(4):
-        for col in range(4):
-            B[r, col].fill_(float(L[r, col]))
+        for q in range(4):
+            B[r, q].fill_(float(L[r, q]))
     jac = work.jac[..., :N] if J_out is not None and work.jac is not None else None
     for k in range(chain.n_joints - 1, -1, -1):
         plan = chain._plan[k]

@@ -11,12 +11,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.errors import DataError
 from optcal.recording.message_decoding import decode_messages, merge_decoded
 from optcal.recording.message_layout import KINDS
+
+if TYPE_CHECKING:
+    from rosbags.highlevel import AnyReader
+from optcal.recording.message_decoding import Decoded
+from optcal.recording.message_layout import RecordKey
 
 __all__ = ["CHUNK_MESSAGES", "TopicData", "bag_files", "bag_topics", "is_bag", "read_bag_topics"]
 
@@ -38,7 +44,7 @@ class TopicData:
     topic: str
     msgtype: str
     receive_ns: np.ndarray
-    decoded: dict
+    decoded: dict[RecordKey, Decoded]
     malformed: int = 0
 
 
@@ -54,7 +60,7 @@ def bag_files(path: str | Path) -> list[Path]:
     return sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
 
 
-def _open(path: Path):
+def _open(path: Path) -> AnyReader:
     from rosbags.highlevel import AnyReader
 
     if not path.exists():
@@ -62,7 +68,7 @@ def _open(path: Path):
     return AnyReader([path])
 
 
-def _errors() -> tuple:
+def _errors() -> tuple[type[Exception], ...]:
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Reader1Error
     from rosbags.rosbag2 import ReaderError as Reader2Error
@@ -121,9 +127,9 @@ class _TopicChunks:
 
     def __init__(self, kind: str, ros1: bool, msgtype: str) -> None:
         self.kind, self.ros1, self.msgtype = kind, ros1, msgtype
-        self.raws: list = []
+        self.raws: list[bytes] = []
         self.times: list[int] = []
-        self.chunks: list[dict] = []
+        self.chunks: list[dict[RecordKey, Decoded]] = []
         self.offsets: list[int] = []
         self.time_chunks: list[np.ndarray] = []
         self.malformed = self.n = 0

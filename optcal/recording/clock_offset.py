@@ -21,6 +21,7 @@ stamped ``t`` was taken at limb time ``t - offset_s``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,7 +141,9 @@ def coarse_clock_offset(grid: np.ndarray, limb: np.ndarray, measured: np.ndarray
         b = np.where(mb[:, None], b - b[mb].mean(), 0.0)
     n = 1 << int(np.ceil(np.log2(2 * grid.size)))
     fa, fb = ma.astype(float), mb.astype(float)
-    num = sum(_correlate(a[:, d], b[:, d], n) for d in range(a.shape[1]))
+    num = _correlate(a[:, 0], b[:, 0], n)
+    for d in range(1, a.shape[1]):  # summed in order, as sum() would
+        num = num + _correlate(a[:, d], b[:, d], n)
     energy_a = _correlate((a * a).sum(axis=1), fb, n)
     energy_b = _correlate(fa, (b * b).sum(axis=1), n)
     den = np.sqrt(np.clip(energy_a, 0, None) * np.clip(energy_b, 0, None))
@@ -172,7 +175,9 @@ def coarse_clock_offset(grid: np.ndarray, limb: np.ndarray, measured: np.ndarray
     return CoarseOffset(float((lags[i] + frac) * dt), peak, max(second, 0.0), float(lags[j] * dt))
 
 
-def _pose_residuals(predict, q: np.ndarray, T_meas: np.ndarray, sigma_p: float, sigma_o: float) -> np.ndarray:
+def _pose_residuals(
+    predict: Callable[[np.ndarray], np.ndarray],
+    q: np.ndarray, T_meas: np.ndarray, sigma_p: float, sigma_o: float) -> np.ndarray:
     """(M, 6) weighted residuals ``measured - model`` (position / sigma_p, orientation / sigma_o)."""
     T = predict(q)
     r = np.empty((q.shape[0], 6))
@@ -186,7 +191,7 @@ def _limb_at(time_s: np.ndarray, q_rad: np.ndarray, t: np.ndarray) -> np.ndarray
 
 
 def refine_clock_offset(
-    predict,
+    predict: Callable[[np.ndarray], np.ndarray],
     limb_time_s: np.ndarray,
     limb_q_rad: np.ndarray,
     measured_time_s: np.ndarray,

@@ -16,7 +16,9 @@ Comma or semicolon delimited, header names case-insensitive.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -60,7 +62,7 @@ def _table(path: Path) -> tuple[list[str], np.ndarray]:
     return header, values
 
 
-def _first_bad_cell(path: Path, rows, header, delim: str) -> None:
+def _first_bad_cell(path: Path, rows: Sequence[tuple[int, str]], header: Sequence[str], delim: str) -> NoReturn:
     for line, text in rows:
         cells = text.split(delim)
         if len(cells) != len(header):

@@ -17,17 +17,21 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
 from optcal.errors import DataError, OptcalError
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup, with_geometry
 from optcal.kinematics.forward_kinematics import fk
 from optcal.recording.clock_offset import (
     AMBIGUITY_RATIO,
     GRID_S,
     MAX_REFINE_SAMPLES,
+    CoarseOffset,
+    RefinedOffset,
     coarse_clock_offset,
     refine_clock_offset,
     velocity_on_grid,
@@ -40,10 +44,10 @@ from optcal.recording.extraction_result import (
     wrench_in_frame,
 )
 from optcal.recording.measured_pose import MeasuredPose
-from optcal.recording.plan_matching import match_to_plan
-from optcal.recording.plateau_average import average_plateau
+from optcal.recording.plan_matching import PlanMatch, match_to_plan
+from optcal.recording.plateau_average import Plateau, average_plateau
 from optcal.recording.plateau_detection import Stillness, plateau_intervals, still_intervals, union_intervals
-from optcal.recording.recorded_streams import read_streams
+from optcal.recording.recorded_streams import RecordedStreams, read_streams
 from optcal.recording.recording_settings import RecordingSettings, recording_settings
 from optcal.recording.stream_faults import CleanStream, clean_stream, frozen_runs
 
@@ -61,7 +65,7 @@ def _limb_thresholds(setup: Setup, settings: RecordingSettings) -> np.ndarray:
     return np.where(setup.chain.prismatic, settings.still_position_m, settings.still_joint_rad)
 
 
-def _still(stream: CleanStream, thresholds, settings: RecordingSettings) -> Stillness:
+def _still(stream: CleanStream, thresholds: np.ndarray, settings: RecordingSettings) -> Stillness:
     return still_intervals(stream.time_s, stream.values, thresholds, settings.window_s, stream.gaps)
 
 
@@ -81,10 +85,12 @@ def _never_stops(setup: Setup, limb: Stillness, settings: RecordingSettings) -> 
     )
 
 
-def _no_plateau(limb: Stillness, measurer: Stillness, pose: MeasuredPose, offset_s: float, settings) -> DataError:
+def _no_plateau(
+    limb: Stillness, measurer: Stillness, pose: MeasuredPose, offset_s: float, settings: RecordingSettings
+) -> DataError:
     col = measurer.stillest_column
     if pose.from_joints:
-        name = pose.chain.joint_names[col] if col >= 0 else "?"
+        name = pose.joints.joint_names[col] if col >= 0 else "?"
         what = f"joint {name} moved {np.degrees(measurer.stillest_ptp):.3g} deg"
         limits = (
             f"still_position_mm = {settings.still_position_m * 1e3:.3g} (each measurer joint within "
@@ -108,7 +114,7 @@ def _no_plateau(limb: Stillness, measurer: Stillness, pose: MeasuredPose, offset
     )
 
 
-def _grid_positions(stream: CleanStream, pose: MeasuredPose, grid: np.ndarray, keep=None) -> np.ndarray:
+def _grid_positions(stream: CleanStream, pose: MeasuredPose, grid: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
     """Tool positions (G, 3) [m] on ``grid`` [s, the stream's clock]: the samples ``keep`` (default all)
     interpolated there (a joint-state measurer's joints, then its forward kinematics)."""
     t = stream.time_s if keep is None else stream.time_s[keep]
@@ -118,7 +124,9 @@ def _grid_positions(stream: CleanStream, pose: MeasuredPose, grid: np.ndarray, k
     return pose.positions(at) if pose.from_joints else at
 
 
-def _coarse(setup: Setup, limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, settings: RecordingSettings):
+def _coarse(
+    setup: Setup, limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, settings: RecordingSettings
+) -> CoarseOffset:
     """The coarse offset (velocity correlation), or a DataError when it is ambiguous."""
     t0 = min(limb.time_s[0], measurer.time_s[0])
     t1 = max(limb.time_s[-1], measurer.time_s[-1])
@@ -153,7 +161,7 @@ def _dilate(intervals: np.ndarray, margin: float) -> np.ndarray:
     return intervals + np.array([-margin, margin]) if intervals.size else intervals
 
 
-def _moving(still: np.ndarray, offset_s: float):
+def _moving(still: np.ndarray, offset_s: float) -> Callable[[np.ndarray], np.ndarray]:
     """``moving(t)`` of measurer stamps: the limb is not in a still stretch at ``t - offset_s``."""
 
     def moving(t: np.ndarray) -> np.ndarray:
@@ -165,7 +173,14 @@ def _moving(still: np.ndarray, offset_s: float):
     return moving
 
 
-def _measurer_stillness(measurer, pose, wrench: np.ndarray, limb_still, offset_s, settings):
+def _measurer_stillness(
+    measurer: CleanStream,
+    pose: MeasuredPose,
+    wrench: CleanStream | None,
+    limb_still: Stillness,
+    offset_s: float,
+    settings: RecordingSettings,
+) -> tuple[CleanStream, Stillness, np.ndarray | None]:
     """``(measurer without its frozen runs, its Stillness, the wrench's still stretches or None)``,
     each on its own clock; frozen runs are told from rest at ``offset_s`` (within the margin)."""
     margin = FROZEN_MARGIN_S  # a stop's edges within the coarse offset's error are not motion
@@ -182,7 +197,17 @@ def _measurer_stillness(measurer, pose, wrench: np.ndarray, limb_still, offset_s
     return measurer, meas_still, wrench_still
 
 
-def _plateaus(limb, measurer, pose, wrench: np.ndarray, limb_still, meas_still, wrench_still, offset_s, settings):
+def _plateaus(
+    limb: CleanStream,
+    measurer: CleanStream,
+    pose: MeasuredPose,
+    wrench: CleanStream | None,
+    limb_still: Stillness,
+    meas_still: Stillness,
+    wrench_still: np.ndarray | None,
+    offset_s: float,
+    settings: RecordingSettings,
+) -> tuple[np.ndarray, list[Plateau]]:
     """``(untrimmed (P, 2), plateaus)`` where every stream is still, read at ``offset_s``."""
     stretches = [limb_still.intervals, meas_still.intervals - offset_s]
     if wrench_still is not None:
@@ -196,16 +221,18 @@ def _plateaus(limb, measurer, pose, wrench: np.ndarray, limb_still, meas_still, 
     return still, plateaus
 
 
-def _distinct(plateaus, tolerance_rad: float) -> list:
+def _distinct(plateaus: Sequence[Plateau], tolerance_rad: float) -> list[Plateau]:
     """The plateaus at distinct configurations: one per pose (loads at one pose add no geometry)."""
-    out: list = []
+    out: list[Plateau] = []
     for p in plateaus:
         if all(np.abs(p.q_rad - o.q_rad).max() > tolerance_rad for o in out):
             out.append(p)
     return out
 
 
-def _predictor(setup: Setup, plateaus, tolerance_rad: float) -> tuple:
+def _predictor(
+    setup: Setup, plateaus: Sequence[Plateau], tolerance_rad: float
+) -> tuple[Callable[[np.ndarray], np.ndarray] | None, str | None]:
     """``(predict q -> T_world_tool, None)`` of the model calibrated on the kept plateaus, or ``(None, why)``."""
     from optcal.solvers.calibration import calibrate
 
@@ -236,7 +263,16 @@ def _predictor(setup: Setup, plateaus, tolerance_rad: float) -> tuple:
     return predict, None
 
 
-def _refine(setup: Setup, limb, measurer, pose, still, plateaus, coarse_s, tolerance_rad):
+def _refine(
+    setup: Setup,
+    limb: CleanStream,
+    measurer: CleanStream,
+    pose: MeasuredPose,
+    still: np.ndarray,
+    plateaus: Sequence[Plateau],
+    coarse_s: float,
+    tolerance_rad: float,
+) -> tuple[RefinedOffset | None, str | None]:
     """The refined offset (or ``(None, why)``) against the calibrated model's poses along the moves."""
     predict, why = _predictor(setup, plateaus, tolerance_rad)
     if predict is None:
@@ -265,7 +301,9 @@ def _refine(setup: Setup, limb, measurer, pose, still, plateaus, coarse_s, toler
     return refined, None
 
 
-def _clean(streams, settings):
+def _clean(
+    streams: RecordedStreams, settings: RecordingSettings
+) -> tuple[CleanStream, CleanStream, CleanStream | None]:
     """The three streams cleaned (:func:`clean_stream`), the wrench's None when not recorded."""
     gap = settings.max_gap_s
     limb = clean_stream(streams.limb.time_s, streams.limb.values, gap)
@@ -277,7 +315,13 @@ def _clean(streams, settings):
     return limb, measurer, wrench
 
 
-def _plan_match(setup: Setup, settings, plan, plateaus, wrench: np.ndarray):
+def _plan_match(
+    setup: Setup,
+    settings: RecordingSettings,
+    plan: PoseSet | None,
+    plateaus: Sequence[Plateau],
+    wrench: CleanStream | None,
+) -> PlanMatch | None:
     kept = [p for p in plateaus if p.kept]
     if plan is None or not kept:
         return None
@@ -288,7 +332,12 @@ def _plan_match(setup: Setup, settings, plan, plateaus, wrench: np.ndarray):
 
 
 def extract_measurements(
-    setup: Setup, recordings, *, settings: RecordingSettings | None = None, plan: PoseSet | None = None, T_flange_tcp: np.ndarray | None = None
+    setup: Setup,
+    recordings: Sequence[str | Path],
+    *,
+    settings: RecordingSettings | None = None,
+    plan: PoseSet | None = None,
+    T_flange_tcp: np.ndarray | None = None,
 ) -> Extraction:
     """Measurements from ``recordings`` (bag folders, ``.mcap``, ``.bag`` or CSV logs), by the module's steps.
 
@@ -298,7 +347,7 @@ def extract_measurements(
     settings = recording_settings(setup) if settings is None else settings
     streams = read_streams(setup, settings, recordings, T_flange_tcp)
     limb, measurer, wrench = _clean(streams, settings)
-    raw = (streams.limb, dataclasses.replace(streams.measurer, time_s=None, values=None), streams.wrench)
+    raw = (streams.limb, dataclasses.replace(streams.measurer, time_s=np.empty(0), values=np.empty((0, 0))), streams.wrench)
     epoch_ns, stamps, pose = streams.epoch_ns, streams.stamps, streams.pose
     del streams  # the raw measurer samples: an hour at 1 kHz is 350 MB
     limb_still = _still(limb, _limb_thresholds(setup, settings), settings)
@@ -322,7 +371,7 @@ def extract_measurements(
             offset = refined.offset_s
             still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
-    reports = tuple(StreamReport.of(s, c) for s, c in zip(raw, (limb, measurer, wrench), strict=True) if s is not None)
+    reports = tuple(StreamReport.of(s, c) for s, c in zip(raw, (limb, measurer, wrench), strict=True) if s is not None and c is not None)
     return Extraction(
         setup,
         settings,

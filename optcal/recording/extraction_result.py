@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from optcal.files.json_document import JsonObject
-from optcal.files.measurement_file import PoseSet
+from optcal.files.json_document import JsonObject, JsonValue
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.recording.bag_reader import bag_files
 from optcal.recording.clock_offset import CoarseOffset, RefinedOffset
@@ -67,7 +67,7 @@ class StreamReport:
     messages: int
     samples: int
     rate_hz: float
-    faults: dict
+    faults: dict[str, int]
     gaps_s: np.ndarray
 
     @classmethod
@@ -180,7 +180,7 @@ class Extraction:
     def _rows(self) -> list[tuple[str, Plateau, int]]:
         """``(label, plateau, plan row or -1)`` of the rows of measurements.csv, in plan (or time) order."""
         kept = self.kept
-        if self.match is None:
+        if self.match is None or self.plan is None:  # a match is made only against a plan
             return [(str(k + 1), p, -1) for k, p in enumerate(kept)]
         labels = self.plan.labels or tuple(str(i + 1) for i in range(self.plan.n_poses))
         rows = [(labels[r], p, int(r)) for p, r in zip(kept, self.match.row, strict=True) if r >= 0]
@@ -207,7 +207,7 @@ class Extraction:
             wrench=wrench,
         )
 
-    def repeatability(self) -> dict | None:
+    def repeatability(self) -> JsonObject | None:
         """The kept plateaus' pooled per-axis sample std (the instrument's repeatability at rest), and
         what it makes of an averaged pose's noise (``/ sqrt(samples)``, for independent samples)."""
         kept = self.kept
@@ -232,7 +232,7 @@ class Extraction:
             },
         }
 
-    def plan_json(self) -> dict | None:
+    def plan_json(self) -> JsonObject | None:
         """The plan's rows found, missing, repeated and far (extract.json's ``plan``), or None."""
         if self.plan is None:
             return None
@@ -261,12 +261,13 @@ class Extraction:
             ],
         }
 
-    def _plateaus_json(self) -> list[dict]:
-        out, k = [], 0
+    def _plateaus_json(self) -> list[JsonObject]:
+        out: list[JsonObject] = []
+        k = 0
         labels = None if self.plan is None else (self.plan.labels or tuple(str(i + 1) for i in range(self.plan.n_poses)))
         for i, p in enumerate(self.plateaus):
-            doc = {"plateau": i + 1, **p.to_json()}
-            if p.kept and self.match is not None:
+            doc: dict[str, JsonValue] = {"plateau": i + 1, **p.to_json()}
+            if p.kept and self.match is not None and labels is not None:
                 r = int(self.match.row[k])
                 doc["match"] = {
                     "status": self.match.status[k],
@@ -278,7 +279,7 @@ class Extraction:
             out.append(doc)
         return out
 
-    def inputs(self) -> list[dict]:
+    def inputs(self) -> list[JsonObject]:
         """Every input file with its sha256: the setup, each recording's files, the plan."""
         files = [Path(self.setup.path)] if Path(self.setup.path).is_file() else []
         for r in self.recordings:
@@ -290,7 +291,7 @@ class Extraction:
     def to_json(self) -> JsonObject:
         """``extract.json`` (schema ``optcal.extract/1``)."""
         rows = self._rows()
-        return {
+        doc: dict[str, JsonValue] = {
             "schema": SCHEMA,
             "inputs": self.inputs(),
             "session": self.session,
@@ -305,3 +306,4 @@ class Extraction:
             "repeatability": self.repeatability(),
             "warnings": list(self.warnings),
         }
+        return doc

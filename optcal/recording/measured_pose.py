@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import log_so3, matmul3
@@ -52,9 +53,17 @@ class MeasuredPose:
         return self.chain is not None
 
     @property
+    def joints(self) -> Chain:
+        """The measurer's chain, whose joints the samples are; :class:`~optcal.errors.ArgumentError`
+        when the samples are poses."""
+        if self.chain is None:
+            raise ArgumentError("pose", "its samples are poses, not a measurer's joints")
+        return self.chain
+
+    @property
     def reach_m(self) -> float:
         """The measurer's reach [m]: its link lengths and the tool frame's offset, summed."""
-        c = self.chain
+        c = self.joints
         reach = np.linalg.norm(c.placements[:, :3, 3], axis=1).sum() + np.linalg.norm(c.T_last_tip[:3, 3])
         return float(reach + np.linalg.norm(self.T_flange_tcp[:3, 3]))
 
@@ -63,7 +72,7 @@ class MeasuredPose:
         values = np.asarray(values, dtype=float)
         if self.from_joints:
             return np.concatenate(
-                [fk(self.chain, values[a : a + FK_CHUNK]) @ self.T_flange_tcp for a in range(0, len(values), FK_CHUNK)]
+                [fk(self.joints, values[a : a + FK_CHUNK]) @ self.T_flange_tcp for a in range(0, len(values), FK_CHUNK)]
             ) if len(values) else np.zeros((0, 4, 4))
         T = np.zeros((values.shape[0], 4, 4))
         T[:, :3, 3] = values[:, :3]
@@ -80,7 +89,7 @@ class MeasuredPose:
     def still_thresholds(self, settings: RecordingSettings) -> np.ndarray:
         """The peak-to-peak of each sample column that is still (module docstring)."""
         if self.from_joints:
-            return np.full(self.chain.n_joints, settings.still_position_m / self.reach_m)
+            return np.full(self.joints.n_joints, settings.still_position_m / self.reach_m)
         return np.r_[np.full(3, settings.still_position_m), np.full(9, settings.still_orientation_rad)]
 
     def average(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -10,13 +10,17 @@ fixed bytes match it is read by numpy views, and the rest start the next group.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 
-from optcal.recording.message_layout import Layout, LayoutError, message_layout
+from optcal.recording.message_layout import Layout, LayoutError, RecordKey, message_layout
 
 __all__ = ["MAX_LAYOUTS", "Decoded", "decode_messages", "merge_decoded"]
+
+_Part: TypeAlias = "tuple[np.ndarray, np.ndarray, np.ndarray]"  # (index, stamp_ns, values) of one layout
 
 MAX_LAYOUTS = 64
 """Layouts tried in groups per call; beyond them each remaining message is walked on its own."""
@@ -37,7 +41,7 @@ class Decoded:
     values: np.ndarray
 
 
-def _read(rows: np.ndarray, layout: Layout) -> list[tuple[object, np.ndarray, np.ndarray]]:
+def _read(rows: np.ndarray, layout: Layout) -> list[tuple[RecordKey, np.ndarray, np.ndarray]]:
     """``[(key, stamp_ns, values)]`` of the rows (m, size) of one layout."""
     out = []
     sec_type = "<i4" if layout.signed_sec else "<u4"
@@ -58,7 +62,7 @@ def _fixed_bytes_match(rows: np.ndarray, layout: Layout) -> np.ndarray:
     return ~np.any((words ^ words[0]) & mask, axis=1)
 
 
-def decode_messages(raws: list, kind: str, ros1: bool) -> tuple[dict, int]:
+def decode_messages(raws: Sequence[bytes], kind: str, ros1: bool) -> tuple[dict[RecordKey, Decoded], int]:
     """``({key: Decoded}, malformed)`` of serialized messages ``raws`` of one ``kind``.
 
     ``malformed``: how many messages were not of the kind (truncated, inconsistent);
@@ -67,7 +71,7 @@ def decode_messages(raws: list, kind: str, ros1: bool) -> tuple[dict, int]:
     n = len(raws)
     lengths = np.fromiter(map(len, raws), dtype=np.int64, count=n)
     pending = np.arange(n)
-    parts: dict[object, list] = {}
+    parts: dict[RecordKey, list[_Part]] = {}
     malformed = layouts = 0
     while pending.size:
         first = int(pending[0])
@@ -94,7 +98,7 @@ def decode_messages(raws: list, kind: str, ros1: bool) -> tuple[dict, int]:
     return {key: _concatenate(p) for key, p in parts.items()}, malformed
 
 
-def _concatenate(parts: list) -> Decoded:
+def _concatenate(parts: list[_Part]) -> Decoded:
     """The parts ``[(index, stamp_ns, values)]`` as one :class:`Decoded` in index order; each part is
     released as soon as it is copied (an hour of a 1 kHz topic is 250 MB: never held twice)."""
     n = sum(p[0].size for p in parts)
@@ -112,10 +116,10 @@ def _concatenate(parts: list) -> Decoded:
     return Decoded(index, stamp_ns, values)
 
 
-def merge_decoded(chunks: list[dict], offsets: list[int]) -> dict:
+def merge_decoded(chunks: list[dict[RecordKey, Decoded]], offsets: list[int]) -> dict[RecordKey, Decoded]:
     """One ``{key: Decoded}`` of several chunks' results, their indices shifted by each chunk's ``offsets``
     (the chunks are emptied as they are merged)."""
-    parts: dict[object, list] = {}
+    parts: dict[RecordKey, list[_Part]] = {}
     for chunk, offset in zip(chunks, offsets, strict=True):
         for key in list(chunk):
             d = chunk.pop(key)

@@ -19,6 +19,7 @@ rosbags' own deserializer is the reference the tests hold this to.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 
@@ -32,6 +33,11 @@ KINDS = {
 }
 """Message kind -> the ROS message type it reads."""
 _FIXED_COUNT = {"pose": 7, "wrench": 6}
+
+
+RecordKey: TypeAlias = "tuple[str, ...] | str"
+"""What a record's values are: a JointState's joint names, a pose's or wrench's frame id, a
+transform's ``(parent, child)``."""
 
 
 class LayoutError(ValueError):
@@ -49,7 +55,7 @@ class Record:
         values: byte offset of the first float64; count: how many.
     """
 
-    key: object
+    key: RecordKey
     sec: int
     nsec: int
     values: int

@@ -41,7 +41,13 @@ class PlanMatch:
     missing: np.ndarray
 
 
-def match_to_plan(q_rad: npt.ArrayLike, plan_q_rad, tolerance_rad: float, wrench: npt.ArrayLike | None = None, plan_wrench=None) -> PlanMatch:
+def match_to_plan(
+    q_rad: npt.ArrayLike,
+    plan_q_rad: npt.ArrayLike,
+    tolerance_rad: float,
+    wrench: npt.ArrayLike | None = None,
+    plan_wrench: npt.ArrayLike | None = None,
+) -> PlanMatch:
     """Match plateaus ``q_rad`` (P, n), in measuring order, to the plan's rows ``plan_q_rad`` (R, n).
 
     ``wrench`` (P, 6) and ``plan_wrench`` (R, 6): the recorded and planned loads in one frame's

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optcal.files.json_document import JsonObject
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.recording.measured_pose import MeasuredPose
 from optcal.recording.recording_settings import RecordingSettings
 from optcal.recording.stream_faults import CleanStream
@@ -64,24 +64,26 @@ class Plateau:
 
     def to_json(self) -> JsonObject:
         """The plateau in extract.json's units (s, deg, mm)."""
-        out = {
+        samples: dict[str, JsonValue] = {"limb": self.n_limb, "measurer": self.n_measurer}
+        scatter: dict[str, JsonValue] = {
+            "joints_deg": [math.degrees(v) for v in self.q_std_rad],
+            "position_mm": [v * 1e3 for v in self.position_std_m],
+            "orientation_deg": [math.degrees(v) for v in self.orientation_std_rad],
+        }
+        out: dict[str, JsonValue] = {
             "still_s": list(self.still_s),
             "start_s": self.window_s[0],
             "end_s": self.window_s[1],
-            "samples": {"limb": self.n_limb, "measurer": self.n_measurer},
+            "samples": samples,
             "q_deg": [math.degrees(v) for v in self.q_rad],
-            "scatter": {
-                "joints_deg": [math.degrees(v) for v in self.q_std_rad],
-                "position_mm": [v * 1e3 for v in self.position_std_m],
-                "orientation_deg": [math.degrees(v) for v in self.orientation_std_rad],
-            },
+            "scatter": scatter,
             "kept": self.kept,
             "dropped": self.dropped,
         }
         if self.wrench is not None:
-            out["samples"]["wrench"] = self.n_wrench
+            samples["wrench"] = self.n_wrench
             out["wrench"] = [float(v) for v in self.wrench]
-            out["scatter"]["wrench"] = [float(v) for v in self.wrench_std]
+            scatter["wrench"] = [] if self.wrench_std is None else [float(v) for v in self.wrench_std]
         return out
 
 
@@ -94,7 +96,7 @@ def _std(v: np.ndarray) -> np.ndarray:
 
 
 def average_plateau(
-    still_s, window_s, limb: CleanStream, measurer: CleanStream, wrench: CleanStream | None, offset_s: float,
+    still_s: tuple[float, float], window_s: tuple[float, float], limb: CleanStream, measurer: CleanStream, wrench: CleanStream | None, offset_s: float,
     settings: RecordingSettings, pose: MeasuredPose | None = None,
 ) -> Plateau:
     """The plateau ``window_s`` (limb clock) averaged over each stream (module docstring); ``pose``:

@@ -13,6 +13,7 @@ arrival and the start of the departure).
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,7 +59,7 @@ def _segments(time_s: np.ndarray, gaps: np.ndarray) -> list[tuple[int, int]]:
     return [(a, b) for a, b in itertools.pairwise(bounds) if b > a]
 
 
-def _blocks(t: np.ndarray, v: np.ndarray, size: int):
+def _blocks(t: np.ndarray, v: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Blocks of ``size`` consecutive samples: first and last stamps (B,), max and min (B, k)."""
     n = t.size
     full = n // size * size
@@ -73,7 +74,9 @@ def _blocks(t: np.ndarray, v: np.ndarray, size: int):
     return t[starts], t[np.minimum(starts + size, n) - 1], vmax, vmin
 
 
-def still_intervals(time_s, values, thresholds, window_s: float, gaps) -> Stillness:
+def still_intervals(
+    time_s: np.ndarray, values: np.ndarray, thresholds: np.ndarray, window_s: float, gaps: np.ndarray
+) -> Stillness:
     """The still stretches of a stream (module docstring).
 
     A high-rate stream is first cut into blocks of a twentieth of the window (their max and
@@ -117,7 +120,7 @@ def still_intervals(time_s, values, thresholds, window_s: float, gaps) -> Stilln
             still[first.size - hi :] = False
         edges = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
         for s_, e in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True):
-            intervals.append((first[max(0, s_ - lo)], last[min(first.size - 1, e + hi)]))
+            intervals.append((first[max(0, int(s_) - lo)], last[min(first.size - 1, int(e) + hi)]))
     return Stillness(np.array(intervals, dtype=float).reshape(-1, 2), *best)
 
 
@@ -149,7 +152,9 @@ def union_intervals(intervals: np.ndarray) -> np.ndarray:
     return np.array(out, dtype=float).reshape(-1, 2)
 
 
-def plateau_intervals(stretches, min_dwell_s: float, trim_s: float) -> tuple[np.ndarray, np.ndarray]:
+def plateau_intervals(
+    stretches: Sequence[np.ndarray], min_dwell_s: float, trim_s: float
+) -> tuple[np.ndarray, np.ndarray]:
     """``(untrimmed (P, 2), trimmed (P, 2))`` plateaus where every stream of ``stretches`` is still.
 
     ``stretches``: still intervals (K_i, 2) per stream, all on one clock [s].

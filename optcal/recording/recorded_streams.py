@@ -17,6 +17,7 @@ A topic or joint that is not recorded is an error listing what is.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -30,8 +31,10 @@ from optcal.files.units import angle_to_rad, length_to_m, quaternion_to_matrix
 from optcal.recording.bag_reader import TopicData, bag_topics, is_bag, read_bag_topics
 from optcal.recording.csv_log import CSV_TYPE, is_csv_log, read_csv_log
 from optcal.recording.measured_pose import MeasuredPose
+from optcal.recording.message_decoding import Decoded
+from optcal.recording.message_layout import RecordKey
 from optcal.recording.recording_settings import RecordingSettings
-from optcal.recording.tf_chain import compose_tf_path, tf_path
+from optcal.recording.tf_chain import Edge, compose_tf_path, tf_path
 
 if TYPE_CHECKING:
     from optcal.files.measurement_format import MeasurementFormat
@@ -63,7 +66,7 @@ class Stream:
     values: np.ndarray
     columns: tuple[str, ...]
     n_messages: int
-    dropped: dict = field(default_factory=dict)
+    dropped: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -84,10 +87,12 @@ class RecordedStreams:
     pose: MeasuredPose
     epoch_ns: int
     stamps: str
-    topics: dict
+    topics: dict[str, tuple[str, int]]
 
 
-def resolve_joint_names(model_names, recorded, explicit: dict, what: str, topic: str, key: str) -> list[str]:
+def resolve_joint_names(
+    model_names: Iterable[str], recorded: Iterable[str], explicit: Mapping[str, str], what: str, topic: str, key: str
+) -> list[str]:
     """The recorded name of each model joint: ``explicit`` first, then the same name (any case),
     then the one recorded name ending in ``_<name>`` (any case)."""
     recorded = list(recorded)
@@ -112,15 +117,23 @@ def resolve_joint_names(model_names, recorded, explicit: dict, what: str, topic:
     return out
 
 
-def _listing(topics: dict) -> str:
+def _listing(topics: Mapping[str, tuple[str, int]]) -> str:
     return "; ".join(f"{t} ({m}, {n} messages)" if n >= 0 else f"{t} ({m})" for t, (m, n) in sorted(topics.items())) or "none"
 
 
-def _stamps(td: TopicData, decoded, stamps: str) -> np.ndarray:
+def _stamps(td: TopicData, decoded: Decoded, stamps: str) -> np.ndarray:
     return decoded.stamp_ns if stamps == "header" or td.msgtype == CSV_TYPE else td.receive_ns[decoded.index]
 
 
-def _joints(parts: list[TopicData], chain: Chain, explicit, what, key, stamps, fmt: MeasurementFormat) -> tuple:
+def _joints(
+    parts: list[TopicData],
+    chain: Chain,
+    explicit: Mapping[str, str],
+    what: str,
+    key: str,
+    stamps: str,
+    fmt: MeasurementFormat,
+) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
     """``(stamp_ns, q (N, n) [rad], dropped)`` of a JointState topic in the model's joint order."""
     topic = parts[0].topic
     recorded = list(dict.fromkeys(n for td in parts for names in td.decoded for n in names))
@@ -157,23 +170,37 @@ def _pose_values(p: np.ndarray, R: np.ndarray) -> np.ndarray:
     return np.hstack([p, R.reshape(-1, 9)])
 
 
-def _tf(parts: list[TopicData], static: list[TopicData], frames, stamps: str) -> tuple[np.ndarray, np.ndarray]:
-    moving = {}
+def _tf(
+    parts: list[TopicData], static: list[TopicData], frames: tuple[str, str] | None, stamps: str
+) -> tuple[np.ndarray, np.ndarray]:
+    if frames is None:  # never: a tf measurer has its frames ([recording] measurer_tf)
+        raise DataError("[recording] measurer_tf needs parent and child frames")
+    moving: dict[Edge, tuple[np.ndarray, np.ndarray]] = {}
     for td in parts:
-        for edge, d in td.decoded.items():
+        for key, d in td.decoded.items():
+            edge = _edge(key)
             t = _stamps(td, d, stamps).astype(float)
             old = moving.get(edge)
             moving[edge] = (t, d.values) if old is None else (np.concatenate([old[0], t]), np.concatenate([old[1], d.values]))
-    fixed = {edge: d.values[-1] for td in static for edge, d in td.decoded.items()}
+    fixed = {_edge(key): d.values[-1] for td in static for key, d in td.decoded.items()}
     path = tf_path([*moving, *fixed], frames[0], frames[1], parts[0].topic)
     t, T = compose_tf_path(path, moving, fixed)
     return t.astype(np.int64), _pose_values(T[:, :3, 3], T[:, :3, :3])
 
 
-def _read_all(recordings, wanted: dict, fmt: MeasurementFormat) -> tuple[dict, dict]:
+def _edge(key: RecordKey) -> Edge:
+    """A transform's record key as its ``(parent, child)`` edge."""
+    if isinstance(key, str) or len(key) != 2:
+        raise DataError(f"a transform's record names no (parent, child) frames: {key!r}")
+    return key[0], key[1]
+
+
+def _read_all(
+    recordings: Iterable[str | Path], wanted: Mapping[str, str], fmt: MeasurementFormat
+) -> tuple[dict[str, list[TopicData]], dict[str, tuple[str, int]]]:
     """``({topic: [TopicData]}, {topic: (type, count)})`` of the wanted topics in every recording."""
-    found: dict[str, list] = {}
-    topics: dict[str, tuple] = {}
+    found: dict[str, list[TopicData]] = {}
+    topics: dict[str, tuple[str, int]] = {}
     for path in recordings:
         p = Path(path)
         if is_csv_log(p):
@@ -199,10 +226,18 @@ def _read_all(recordings, wanted: dict, fmt: MeasurementFormat) -> tuple[dict, d
     return found, topics
 
 
-def _measurer(setup: Setup, settings: RecordingSettings, parts, static, T_flange_tcp: npt.ArrayLike) -> tuple:
+def _measurer(
+    setup: Setup,
+    settings: RecordingSettings,
+    parts: list[TopicData],
+    static: list[TopicData],
+    T_flange_tcp: npt.ArrayLike | None,
+) -> tuple[np.ndarray, np.ndarray, tuple[str, ...], MeasuredPose, dict[str, int]]:
     """``(stamps_ns, samples, columns, MeasuredPose, dropped)`` of the measurer's topic."""
     stamps = settings.stamps
     if settings.measurer_kind == "joint_states":
+        if setup.measurer is None:  # never: recording_settings refuses joint states without a measurer
+            raise DataError(f"{setup.path}: [recording] reads the measurer's joint states: give the setup's measurer")
         t, q, dropped = _joints(
             parts, setup.measurer, settings.measurer_joint_names, "measurer", "measurer_joint_names", stamps, setup.measurements
         )
@@ -216,7 +251,9 @@ def _measurer(setup: Setup, settings: RecordingSettings, parts, static, T_flange
     return t, v, ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3))), MeasuredPose(), {}
 
 
-def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange_tcp: np.ndarray | None = None) -> RecordedStreams:
+def read_streams(
+    setup: Setup, settings: RecordingSettings, recordings: Sequence[str | Path], T_flange_tcp: np.ndarray | None = None
+) -> RecordedStreams:
     """The limb, measurer and wrench streams of ``recordings`` (paths) as ``settings`` names them."""
     if not recordings:
         raise DataError("no recording given: give a ROS bag, a .mcap file or CSV logs")
@@ -253,7 +290,9 @@ def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange
         raise DataError('every header stamp of the recording is 0 (a driver that does not stamp): set [recording] stamps = "receive"')
     epoch = min(firsts)
 
-    def stream(role, parts, t: np.ndarray, v: np.ndarray, columns, dropped):
+    def stream(
+        role: str, parts: list[TopicData], t: np.ndarray, v: np.ndarray, columns: tuple[str, ...], dropped: dict[str, int]
+    ) -> Stream:
         malformed = sum(td.malformed for td in parts)
         drops = {**dropped, **({"malformed": malformed} if malformed else {})}
         n = sum(td.receive_ns.size for td in parts)
@@ -263,7 +302,7 @@ def read_streams(setup: Setup, settings: RecordingSettings, recordings, T_flange
         stream("limb", limb, t_l, q_l, tuple(setup.chain.joint_names), drop_l),
         stream("measurer", meas, t_m, v_m, columns, drop_m),
         None
-        if t_w is None
+        if t_w is None or v_w is None or settings.wrench_topic is None
         else stream("wrench", found[settings.wrench_topic], t_w, v_w, ("fx", "fy", "fz", "mx", "my", "mz"), {}),
         pose,
         epoch,

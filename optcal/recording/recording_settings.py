@@ -51,14 +51,16 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from optcal.errors import SetupError
-from optcal.files.json_document import JsonObject
-from optcal.files.setup_file import Setup, check_keys
+from optcal.files.json_document import JsonObject, JsonValue
+from optcal.files.setup_file import Setup
+from optcal.files.toml_values import check_keys
 from optcal.files.units import deg_to_rad, mm_to_m
 
 if TYPE_CHECKING:
@@ -73,20 +75,23 @@ __all__ = [
     "recording_settings",
 ]
 
-DEFAULTS = {
+_TEXT_DEFAULTS = {
     "limb_joint_states": "/leg/joint_states",
     "measurer_joint_states": "/lbr/joint_states",
     "wrench_frame": "tool",
     "stamps": "header",
+}
+_NUMBER_DEFAULTS = {
     "window_s": 0.25,
     "min_dwell_s": 1.0,
     "trim_s": 0.25,
-    "min_samples": 20,
     "still_force_N": 10.0,
     "still_moment_Nm": 1.0,
     "max_clock_offset_s": 5.0,
     "match_tolerance_deg": 2.0,
 }
+_MIN_SAMPLES = 20
+DEFAULTS: dict[str, str | float] = {**_TEXT_DEFAULTS, **_NUMBER_DEFAULTS, "min_samples": _MIN_SAMPLES}
 STILL_SIGMAS = 10.0  # still_* = this many noise sigmas, peak to peak
 SCATTER_SIGMAS = 3.0  # max_scatter_* = this many noise sigmas
 MEASURER_KINDS = {"measurer_joint_states": "joint_states", "measurer_pose": "pose", "measurer_tf": "tf"}
@@ -151,10 +156,10 @@ class RecordingSettings:
     """
 
     limb_topic: str
-    limb_joint_names: dict
+    limb_joint_names: dict[str, str]
     measurer_kind: str
     measurer_topic: str
-    measurer_joint_names: dict
+    measurer_joint_names: dict[str, str]
     tf_frames: tuple[str, str] | None
     wrench_topic: str | None
     wrench_frame: str
@@ -179,9 +184,10 @@ class RecordingSettings:
 
     def to_json(self) -> JsonObject:
         """The settings as used, in the table's units (mm, deg, s)."""
-        out = {
+        measurer: dict[str, JsonValue] = {"kind": self.measurer_kind, "topic": self.measurer_topic}
+        out: dict[str, JsonValue] = {
             "limb_joint_states": self.limb_topic,
-            "measurer": {"kind": self.measurer_kind, "topic": self.measurer_topic},
+            "measurer": measurer,
             "wrench": self.wrench_topic,
             "wrench_frame": self.wrench_frame,
             "stamps": self.stamps,
@@ -203,7 +209,7 @@ class RecordingSettings:
             "set_in_setup": list(self.given),
         }
         if self.tf_frames is not None:
-            out["measurer"].update(parent=self.tf_frames[0], child=self.tf_frames[1])
+            measurer.update(parent=self.tf_frames[0], child=self.tf_frames[1])
         return out
 
 
@@ -217,14 +223,14 @@ def limb_reach_m(setup: Setup) -> float:
     return max(reach, 0.1)
 
 
-def _text(table: dict, key: str, path: str) -> str:
+def _text(table: Mapping[str, Any], key: str, path: str) -> str:
     value = table[key]
     if not isinstance(value, str) or not value.strip():
         raise SetupError(f'{path}: [recording] {key} must be a topic name (text), e.g. "/lbr/joint_states", got {value!r}')
     return value.strip()
 
 
-def _positive(table: dict, key: str, path: str, zero_ok: bool = False) -> float:
+def _positive(table: Mapping[str, Any], key: str, path: str, zero_ok: bool = False) -> float:
     value = table[key]
     ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     if not ok or value < 0 or (value == 0 and not zero_ok):
@@ -233,7 +239,7 @@ def _positive(table: dict, key: str, path: str, zero_ok: bool = False) -> float:
     return float(value)
 
 
-def _names(table: dict, key: str, chain: Chain, path: str) -> dict:
+def _names(table: Mapping[str, Any], key: str, chain: Chain | None, path: str) -> dict[str, str]:
     names = table.get(key, {})
     if not isinstance(names, dict):
         raise SetupError(f'{path}: [recording] {key} must be a table model_joint = "recorded name"')
@@ -246,7 +252,7 @@ def _names(table: dict, key: str, chain: Chain, path: str) -> dict:
     return dict(names)
 
 
-def _measurer(table: dict, setup: Setup, path: str) -> tuple[str, str, tuple[str, str] | None]:
+def _measurer(table: Mapping[str, Any], setup: Setup, path: str) -> tuple[str, str, tuple[str, str] | None]:
     given = [k for k in MEASURER_KINDS if k in table]
     if len(given) > 1:
         raise SetupError(
@@ -256,7 +262,7 @@ def _measurer(table: dict, setup: Setup, path: str) -> tuple[str, str, tuple[str
     key = given[0] if given else "measurer_joint_states"
     kind = MEASURER_KINDS[key]
     if kind == "joint_states":
-        topic = _text(table, key, path) if given else DEFAULTS[key]
+        topic = _text(table, key, path) if given else _TEXT_DEFAULTS[key]
         if setup.measurer is None:
             raise SetupError(
                 f"{path}: [recording] reads the measurer's joint states ({topic}), which needs the setup's "
@@ -279,8 +285,8 @@ def _measurer(table: dict, setup: Setup, path: str) -> tuple[str, str, tuple[str
     return kind, topic, (tf["parent"], tf["child"])
 
 
-def _choice(table: dict, key: str, valid: tuple[str, ...], path: str) -> str:
-    value = table.get(key, DEFAULTS[key])
+def _choice(table: Mapping[str, Any], key: str, valid: tuple[str, ...], path: str) -> str:
+    value = table.get(key, _TEXT_DEFAULTS[key])
     if value not in valid:
         raise SetupError(f"{path}: [recording] {key} = {value!r}; valid: {', '.join(map(repr, valid))}")
     return value
@@ -293,7 +299,7 @@ def recording_settings(setup: Setup) -> RecordingSettings:
     check_keys("[recording]", table, RECORDING_KEYS, path)
     nums = {k: _positive(table, k, path, zero_ok=k == "trim_s") for k in _NUMBERS if k in table}
     kind, topic, tf = _measurer(table, setup, path)
-    min_samples = table.get("min_samples", DEFAULTS["min_samples"])
+    min_samples = table.get("min_samples", _MIN_SAMPLES)
     if isinstance(min_samples, bool) or not isinstance(min_samples, int) or min_samples < 2:
         raise SetupError(f"{path}: [recording] min_samples must be a whole number >= 2, got {min_samples!r}")
     offset = table.get("clock_offset_s")
@@ -302,9 +308,9 @@ def recording_settings(setup: Setup) -> RecordingSettings:
     session = table.get("session")
     if session is not None and (not isinstance(session, str) or not _SESSION.match(session)):
         raise SetupError(f"{path}: [recording] session must be letters, digits, '_' or '-', got {session!r}")
-    window = nums.get("window_s", DEFAULTS["window_s"])
-    dwell = nums.get("min_dwell_s", DEFAULTS["min_dwell_s"])
-    trim = nums.get("trim_s", DEFAULTS["trim_s"])
+    window = nums.get("window_s", _NUMBER_DEFAULTS["window_s"])
+    dwell = nums.get("min_dwell_s", _NUMBER_DEFAULTS["min_dwell_s"])
+    trim = nums.get("trim_s", _NUMBER_DEFAULTS["trim_s"])
     if dwell <= 2 * trim or dwell < window:
         raise SetupError(
             f"{path}: [recording] min_dwell_s = {dwell:g} s must exceed 2 trim_s = {2 * trim:g} s and window_s = "
@@ -315,7 +321,7 @@ def recording_settings(setup: Setup) -> RecordingSettings:
     still_o = deg_to_rad(nums["still_orientation_deg"]) if "still_orientation_deg" in nums else STILL_SIGMAS * sigma_o
     still_q = deg_to_rad(nums["still_joint_deg"]) if "still_joint_deg" in nums else still_p / limb_reach_m(setup)
     return RecordingSettings(
-        limb_topic=_text(table, "limb_joint_states", path) if "limb_joint_states" in table else DEFAULTS["limb_joint_states"],
+        limb_topic=_text(table, "limb_joint_states", path) if "limb_joint_states" in table else _TEXT_DEFAULTS["limb_joint_states"],
         limb_joint_names=_names(table, "limb_joint_names", setup.chain, path),
         measurer_kind=kind,
         measurer_topic=topic,
@@ -332,8 +338,8 @@ def recording_settings(setup: Setup) -> RecordingSettings:
         still_position_m=float(still_p),
         still_orientation_rad=float(still_o),
         still_joint_rad=float(still_q),
-        still_force_N=nums.get("still_force_N", DEFAULTS["still_force_N"]),
-        still_moment_Nm=nums.get("still_moment_Nm", DEFAULTS["still_moment_Nm"]),
+        still_force_N=nums.get("still_force_N", _NUMBER_DEFAULTS["still_force_N"]),
+        still_moment_Nm=nums.get("still_moment_Nm", _NUMBER_DEFAULTS["still_moment_Nm"]),
         max_scatter_position_m=float(
             mm_to_m(nums["max_scatter_position_mm"]) if "max_scatter_position_mm" in nums else SCATTER_SIGMAS * sigma_p
         ),
@@ -343,8 +349,8 @@ def recording_settings(setup: Setup) -> RecordingSettings:
             else SCATTER_SIGMAS * sigma_o
         ),
         max_gap_s=nums.get("max_gap_s"),
-        max_clock_offset_s=nums.get("max_clock_offset_s", DEFAULTS["max_clock_offset_s"]),
+        max_clock_offset_s=nums.get("max_clock_offset_s", _NUMBER_DEFAULTS["max_clock_offset_s"]),
         clock_offset_s=None if offset is None else float(offset),
-        match_tolerance_rad=float(deg_to_rad(nums.get("match_tolerance_deg", DEFAULTS["match_tolerance_deg"]))),
+        match_tolerance_rad=float(deg_to_rad(nums.get("match_tolerance_deg", _NUMBER_DEFAULTS["match_tolerance_deg"]))),
         given=tuple(sorted(table)),
     )

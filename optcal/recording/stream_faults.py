@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,7 +46,7 @@ class CleanStream:
     period_s: float
     max_gap_s: float
     gaps: np.ndarray
-    counts: dict
+    counts: dict[str, int]
 
     @property
     def n_samples(self) -> int:
@@ -97,7 +98,7 @@ def clean_stream(time_s: np.ndarray, values: np.ndarray, max_gap_s: float | None
     return CleanStream(time_s, values, repeat, period, gap, stream_gaps(time_s, gap), counts)
 
 
-def frozen_runs(stream: CleanStream, moving) -> np.ndarray:
+def frozen_runs(stream: CleanStream, moving: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
     """(N,) bool: the repeats of every run of exact repeats during which the limb moved.
 
     ``moving(t)``: (M,) bool of stamps ``t`` (M,) [s, this stream's clock]: whether the

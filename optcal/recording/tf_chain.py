@@ -12,19 +12,23 @@ as tf2 does.
 from __future__ import annotations
 
 from collections import deque
-from pathlib import Path
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TypeAlias
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from optcal.errors import DataError
 
-__all__ = ["compose_tf_path", "tf_path"]
+__all__ = ["Edge", "compose_tf_path", "tf_path"]
+
+Edge: TypeAlias = "tuple[str, str]"
+"""A transform of the tree: ``(parent frame, child frame)``."""
 
 
-def tf_path(edges, parent: str, child: str, topic: str) -> list[tuple[tuple[str, str], bool]]:
+def tf_path(edges: Iterable[Edge], parent: str, child: str, topic: str) -> list[tuple[Edge, bool]]:
     """The edges from ``parent`` to ``child``: ``[((parent, child) of the edge, walked forward)]``."""
-    neighbours: dict[str, list] = {}
+    neighbours: dict[str, list[tuple[str, Edge, bool]]] = {}
     for a, b in edges:
         neighbours.setdefault(a, []).append((b, (a, b), True))
         neighbours.setdefault(b, []).append((a, (a, b), False))
@@ -34,7 +38,7 @@ def tf_path(edges, parent: str, child: str, topic: str) -> list[tuple[tuple[str,
             raise DataError(
                 f"frame '{frame}' of [recording] measurer_tf is not in {topic}; its frames: {frames}"
             )
-    came: dict[str, tuple] = {parent: ()}
+    came: dict[str, tuple[str, Edge, bool] | None] = {parent: None}
     todo = deque([parent])
     while todo:
         frame = todo.popleft()
@@ -44,9 +48,13 @@ def tf_path(edges, parent: str, child: str, topic: str) -> list[tuple[tuple[str,
                 todo.append(nxt)
     if child not in came:
         raise DataError(f"{topic} has no chain of transforms from '{parent}' to '{child}' (two separate trees)")
-    path, frame = [], child
+    path: list[tuple[Edge, bool]] = []
+    frame = child
     while frame != parent:
-        prev, edge, forward = came[frame]
+        step = came[frame]
+        if step is None:  # never: only the parent has no step before it
+            break
+        prev, edge, forward = step
         path.append((edge, forward))
         frame = prev
     return path[::-1]
@@ -76,7 +84,11 @@ def _at(times: np.ndarray, stamps: np.ndarray, values: np.ndarray) -> np.ndarray
     return T
 
 
-def compose_tf_path(path: str | Path, moving: dict, static: dict) -> tuple[np.ndarray, np.ndarray]:
+def compose_tf_path(
+    path: Sequence[tuple[Edge, bool]],
+    moving: Mapping[Edge, tuple[np.ndarray, np.ndarray]],
+    static: Mapping[Edge, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
     """``(stamps (N,) [s], T_parent_child (N, 4, 4))`` along ``path`` (:func:`tf_path`).
 
     ``moving``: edge -> ``(stamps (m,) [s], values (m, 7))`` from ``/tf``; ``static``:
