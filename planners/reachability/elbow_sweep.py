@@ -31,7 +31,9 @@ __all__ = ["reachability"]
 _BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
 
 
-def _reach_block(arm: SphericalArm, prep: PreparedPoses, psi: np.ndarray, mid, half):
+def _reach_block(
+    arm: SphericalArm, prep: PreparedPoses, psi: np.ndarray, mid: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Best margin (n,) [rad] per pose of a block over the sweep, its elbow branch and psi.
 
     Margins only (-inf where no solution exists); locked elements are
@@ -66,7 +68,9 @@ def _reach_block(arm: SphericalArm, prep: PreparedPoses, psi: np.ndarray, mid, h
     return top, e, psi[m_arg[rows[:, 0], e]]
 
 
-def _reach_winners(arm: SphericalArm, prep: PreparedPoses, e: np.ndarray, psi: np.ndarray, mid, half):
+def _reach_winners(
+    arm: SphericalArm, prep: PreparedPoses, e: np.ndarray, psi: np.ndarray, mid: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The exact solution (n, 7) [rad] and margin (n,) of each pose's winning (elbow branch, psi)."""
     rows = np.arange(prep.q4.shape[0])
     m_s, m_w, (q4, sh, wr) = _branch_margins(arm, prep, rows, e, psi, mid, half)
@@ -76,7 +80,15 @@ def _reach_winners(arm: SphericalArm, prep: PreparedPoses, e: np.ndarray, psi: n
     return np.min(half - np.abs(q - mid), axis=1), q
 
 
-def _branch_margins(arm: SphericalArm, prep: PreparedPoses, n: int, e: np.ndarray, psi: np.ndarray, mid, half):
+def _branch_margins(
+    arm: SphericalArm,
+    prep: PreparedPoses,
+    n: np.ndarray,
+    e: np.ndarray,
+    psi: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]]:
     """Exact margins (2, K) of the shoulder and wrist branches of K elements, and their angles."""
     q4, sh, wr = arm._element_angles(prep, n, e, psi)
     out = []
@@ -137,7 +149,9 @@ def reachability(
     return checked_reachability(arm.chain, q, T, best, margin)
 
 
-def _elbow_verdicts(arm: SphericalArm, q4: np.ndarray, mid, half, margin: float):
+def _elbow_verdicts(
+    arm: SphericalArm, q4: np.ndarray, mid: np.ndarray, half: np.ndarray, margin: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Margins (N,) and solutions (N, 7) of the poses their elbow angles q4 (N, 2) alone decide;
     NaN margins: sweep these.
 

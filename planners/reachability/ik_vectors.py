@@ -9,6 +9,7 @@ to stay on the caller's thread.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "BLAS_ONE_THREAD",
@@ -30,14 +31,14 @@ EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (rounding at 
 TWO_PI = 2.0 * np.pi
 
 
-def unit(v: np.ndarray):
+def unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 BLAS_ONE_THREAD = 200_000  # multiply-adds per call: OpenBLAS threads products above 262144
 
 
-def small_matmul(v: np.ndarray, M: np.ndarray):
+def small_matmul(v: np.ndarray, M: np.ndarray) -> np.ndarray:
     """Rows (..., k) times a small matrix (k, m), in BLAS calls small enough to stay on this thread.
 
     OpenBLAS would run a tall product on its thread pool, whose threads then
@@ -53,14 +54,14 @@ def small_matmul(v: np.ndarray, M: np.ndarray):
     return out.reshape(*v.shape[:-1], M.shape[1])
 
 
-def rodrigues(axis: np.ndarray, angle, v: np.ndarray):
+def rodrigues(axis: np.ndarray, angle: npt.ArrayLike, v: np.ndarray) -> np.ndarray:
     """``Rot(axis, angle) v`` for a fixed unit axis (3,), angles (...), vectors (..., 3)."""
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
     par = np.einsum("...i,i->...", v, axis)[..., None] * axis
     return par + c * (v - par) + s * np.cross(axis, v)
 
 
-def axis_rotations(axis: np.ndarray, angle) -> np.ndarray:
+def axis_rotations(axis: np.ndarray, angle: npt.ArrayLike) -> np.ndarray:
     """Rotation matrices (K, 3, 3) about a fixed unit axis by angles (K,)."""
     return np.swapaxes(rodrigues(axis, np.asarray(angle)[:, None], np.eye(3)[None]), 1, 2)
 
@@ -72,7 +73,7 @@ def orthonormal_frame(e: np.ndarray) -> np.ndarray:
     return np.stack([e, x, np.cross(e, x)])
 
 
-def outer_terms(L, R: np.ndarray, out) -> None:
+def outer_terms(L: np.ndarray, R: np.ndarray, out: np.ndarray) -> None:
     """Constant, cos and sin coefficients (n, 2, 5, 3) of ``a b^T`` sums, from (X a) L and (Y b) R.
 
     ``L``, ``R``: (n, 1 or 2, 3, 5) entries of the three vectors of each side
@@ -84,12 +85,12 @@ def outer_terms(L, R: np.ndarray, out) -> None:
     np.subtract(L[:, :, 2] * R[:, :, 1], L[:, :, 1] * R[:, :, 2], out=out[..., 2])
 
 
-def wrap_angle(x: np.ndarray):
+def wrap_angle(x: np.ndarray) -> np.ndarray:
     """Angles (...) wrapped into [-pi, pi]."""
     return x - TWO_PI * np.round(x / TWO_PI)
 
 
-def joint_margin(theta: np.ndarray, mid: float, half: float):
+def joint_margin(theta: np.ndarray, mid: float, half: float) -> np.ndarray:
     """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
     m = np.abs(theta if mid == 0.0 else wrap_angle(theta - mid))
     return np.subtract(half, m, out=m)

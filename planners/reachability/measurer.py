@@ -33,7 +33,7 @@ _TORCH_KEYS = {"device"}
 _NUMERIC_KEYS = {"n_seeds", "seed", "max_iter"}
 
 
-def check_reachability_backend(backend) -> str:
+def check_reachability_backend(backend: object) -> str:
     """``backend`` if it is one of :data:`REACHABILITY_BACKENDS`, else ArgumentError naming them."""
     if not isinstance(backend, str) or backend not in REACHABILITY_BACKENDS:
         raise ArgumentError("backend", f"must be one of {', '.join(REACHABILITY_BACKENDS)}; got {backend!r}")

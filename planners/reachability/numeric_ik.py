@@ -39,7 +39,7 @@ _LAMBDA_START, _LAMBDA_STALL = 1e-3, 1e8
 _BATCH_PAIRS = 4096  # (target, seed) pairs per batch: FK work arrays of a few MB
 
 
-def _residuals(chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray):
+def _residuals(chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Residuals (B, 6) and their Jacobians (B, 6, n) at configurations q (B, n)."""
     F, J = fk_jacobian(chain, q)
     R_t_T = np.swapaxes(R_t, 1, 2)
@@ -51,7 +51,7 @@ def _residuals(chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray):
 
 
 def _solve(
-    chain: Chain, T: np.ndarray, q0: np.ndarray, lo, hi, max_iter: int
+    chain: Chain, T: np.ndarray, q0: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, max_iter: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Final configurations (B, n) of projected LM from q0 (B, n) toward targets T (B, 4, 4), and
     their residuals (B, 6)."""
@@ -92,7 +92,9 @@ def _converged(r: np.ndarray) -> np.ndarray:
     )
 
 
-def _multistart(chain: Chain, T: np.ndarray, seeds, lo, hi, max_iter):
+def _multistart(
+    chain: Chain, T: np.ndarray, seeds: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, max_iter: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Final configurations (N, S, n) and success (N, S) of every (target, seed) pair."""
     N, S, n = seeds.shape
     q = np.empty((N * S, n))
@@ -139,7 +141,7 @@ def numeric_reachability(
     m = np.where(success, np.min(np.minimum(q - lo, hi - q), axis=2), -np.inf)
     best = np.argmax(m, axis=1)
     rows = np.arange(T.shape[0])
-    ok = success.any(axis=1)
+    ok = np.asarray(success.any(axis=1))
     reachable = ok.copy()
     rest = np.flatnonzero(~ok)
     if rest.size:

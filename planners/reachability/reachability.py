@@ -8,6 +8,7 @@ solution reproduces its target.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,9 @@ from optcal.errors import ArgumentError, SolverError
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import log_so3, matmul3
+
+ForwardKinematics = Callable[[Chain, np.ndarray], np.ndarray]
+"""``T_base_tip`` (N, 4, 4) of a chain at joint values (N, n): :func:`~optcal.kinematics.forward_kinematics.fk` or a twin."""
 
 __all__ = [
     "REASONS",
@@ -82,7 +86,9 @@ def check_flange_poses(T_base_flange: npt.ArrayLike) -> np.ndarray:
     return T
 
 
-def check_joint_limits(lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, margin_rad: float, n: int):
+def check_joint_limits(
+    lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, margin_rad: float, n: int
+) -> tuple[np.ndarray, np.ndarray, float]:
     lo = np.asarray(lower_rad, dtype=float)
     hi = np.asarray(upper_rad, dtype=float)
     if lo.shape != (n,) or hi.shape != (n,):
@@ -103,7 +109,7 @@ def check_joint_limits(lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, margi
     return lo, hi, margin
 
 
-def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
+def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn: ForwardKinematics = fk) -> tuple[np.ndarray, np.ndarray]:
     """Position [m] and rotation [rad] errors (N,) of ``fk_fn(q)`` against ``T``."""
     F = fk_fn(chain, q)
     dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
@@ -111,14 +117,16 @@ def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn=fk):
     return dp, dR
 
 
-def reachability_result(ok, q: np.ndarray, margin, reachable) -> Reachability:
+def reachability_result(ok: np.ndarray, q: np.ndarray, margin: np.ndarray, reachable: np.ndarray) -> Reachability:
     q = np.where(ok[:, None], q, np.nan)
     margin = np.where(ok, margin, -np.inf)
     reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)
     return Reachability(ok=ok, q_rad=q, margin_rad=margin, reason=reason)
 
 
-def checked_reachability(chain: Chain, q: np.ndarray, T: np.ndarray, best, margin: float, fk_fn=fk) -> Reachability:
+def checked_reachability(
+    chain: Chain, q: np.ndarray, T: np.ndarray, best: np.ndarray, margin: float, fk_fn: ForwardKinematics = fk
+) -> Reachability:
     """The :class:`Reachability` of closed-form solutions ``q`` with margins ``best``
     (-inf = unreachable), after checking every solution reproduces its target by
     ``fk_fn`` (a miss is a bug, raised loudly)."""

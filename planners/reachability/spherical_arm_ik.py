@@ -59,8 +59,8 @@ class PreparedPoses(NamedTuple):
     """psi-independent data of a batch of n poses (see :meth:`SphericalArm._prepare`)."""
 
     q4: np.ndarray  # (n, 2) [rad]
-    f0: tuple  # 3 x (n, 3): target SW frame
-    f3: tuple  # 3 x (n, 2, 3): SW frame in the zero-config shoulder, per elbow branch
+    f0: tuple[np.ndarray, ...]  # 3 x (n, 3): target SW frame
+    f3: tuple[np.ndarray, ...]  # 3 x (n, 2, 3): SW frame in the zero-config shoulder, per elbow branch
     R_G: np.ndarray  # (n, 3, 3): flange rotation times the zero-config one transposed
     coef: np.ndarray  # (n, 2, 10, 3)
 
@@ -100,7 +100,7 @@ class SphericalArm:
     reach_m: tuple[float, float]
     _axes: np.ndarray = field(repr=False)
     _R_zero: np.ndarray = field(repr=False)
-    _elbow: tuple = field(repr=False)
+    _elbow: tuple[float, float, float, np.ndarray, np.ndarray] = field(repr=False)
     _shoulder: SphericalGroup = field(repr=False)
     _wrist: SphericalGroup = field(repr=False)
 
@@ -146,7 +146,7 @@ class SphericalArm:
 
     # -- the per-target geometry ------------------------------------------------------------
 
-    def _elbow_frame(self, q4: np.ndarray):
+    def _elbow_frame(self, q4: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u3, n3, b3) (..., 3): SW direction and the elbow-axis normal in the zero-config shoulder frame."""
         _, _, _, p, r = self._elbow
         a4 = self.elbow_axis
@@ -157,7 +157,7 @@ class SphericalArm:
         n3 = np.where(size > 1e-6, n3 / np.maximum(size, 1e-300), fallback)
         return u3, n3, np.cross(u3, n3)
 
-    def _target_frame(self, v0):
+    def _target_frame(self, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u0, n0, b0) (N, 3): target SW direction and the psi = 0 normal (SW x axis 1, or axis 2)."""
         u0 = unit(v0)
         n0 = np.cross(u0, self._axes[0])
@@ -165,11 +165,11 @@ class SphericalArm:
         n0 = unit(np.where(np.linalg.norm(n0, axis=1, keepdims=True) > 1e-3, n0, n0_alt))
         return u0, n0, np.cross(u0, n0)
 
-    def _wrist_vector(self, T: np.ndarray):
+    def _wrist_vector(self, T: np.ndarray) -> np.ndarray:
         """Shoulder-to-wrist vectors (N, 3) [m] of flange poses (N, 4, 4)."""
         return T[:, :3, 3] + rotate(T[:, :3, :3], self.wrist_in_flange_m) - self.shoulder_m
 
-    def _elbow_angles(self, T: np.ndarray):
+    def _elbow_angles(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per-target elbow angles q4 (n, 2) [rad] (NaN: out of reach) and wrist vectors (n, 3) [m]."""
         d0, rho4, phi4, _, _ = self._elbow
         v0 = self._wrist_vector(T)
@@ -178,7 +178,9 @@ class SphericalArm:
         delta4 = np.arccos(np.clip(x4, -1.0, 1.0))
         return wrap_angle(np.stack([phi4 + delta4, phi4 - delta4], axis=1)), v0
 
-    def _frames(self, T: np.ndarray, elbow=None):
+    def _frames(
+        self, T: np.ndarray, elbow: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
         """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between.
 
         ``elbow``: ``(q4, v0)`` of :meth:`_elbow_angles` when already computed for ``T``.
@@ -187,7 +189,9 @@ class SphericalArm:
         R_G = matmul3(T[:, :3, :3], self._R_zero.T)
         return q4, self._target_frame(v0), self._elbow_frame(q4), R_G
 
-    def _coefficients(self, q4: np.ndarray, f0, f3, R_G):
+    def _coefficients(
+        self, q4: np.ndarray, f0: tuple[np.ndarray, ...], f3: tuple[np.ndarray, ...], R_G: np.ndarray
+    ) -> np.ndarray:
         """(n, 2, 10, 3): shoulder then wrist entries, each ``k0 + k1 cos psi + k2 sin psi``.
 
         ``R_s(psi) = u0 u3^T + cos psi (n0 n3^T + b0 b3^T) + sin psi (b0 n3^T - n0 b3^T)``
@@ -215,7 +219,7 @@ class SphericalArm:
         coef[:, :, 5:, 2] *= -1.0  # R_s^T turns the sin term round: n3 b0^T - b3 n0^T
         return coef
 
-    def _prepare(self, T: np.ndarray, elbow=None) -> PreparedPoses:
+    def _prepare(self, T: np.ndarray, elbow: tuple[np.ndarray, np.ndarray] | None = None) -> PreparedPoses:
         """Everything of a batch of poses (n, 4, 4) that does not depend on psi (``elbow``: see
         :meth:`_frames`)."""
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -235,7 +239,9 @@ class SphericalArm:
             np.matmul(C[:, k : k + rows], basis, out=out[:, k : k + rows])
         return out.reshape(10, n, 2, M)
 
-    def _angles(self, prep: PreparedPoses, psi: np.ndarray):
+    def _angles(
+        self, prep: PreparedPoses, psi: np.ndarray
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
         """Joint angles: q4 (n, 2) [elbow branch]; shoulder, wrist: 3 x (2, n, 2, M) [rad], in [-pi, pi].
 
         Axes of the shoulder and wrist angles: own branch, target, elbow branch, psi.
@@ -251,7 +257,9 @@ class SphericalArm:
                 full[:, n, e, m] = part
         return prep.q4, tuple(sh), tuple(wr)
 
-    def _element_angles(self, prep: PreparedPoses, n: int, e: np.ndarray, psi: np.ndarray):
+    def _element_angles(
+        self, prep: PreparedPoses, n: np.ndarray, e: np.ndarray, psi: np.ndarray
+    ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
         """Exact angles of K single elements (pose n, elbow branch e, psi) (K,), locks refined.
 
         Returns q4 (K,) and shoulder, wrist: 3 x (2, K) [rad].

@@ -65,14 +65,16 @@ def meeting_point(origins: np.ndarray, axes: np.ndarray, names: str) -> np.ndarr
     return point
 
 
-def _folds(ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, X: np.ndarray, Y, phi: np.ndarray):
+def _folds(
+    ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, X: np.ndarray, Y: np.ndarray, phi: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Off-axis parts of ``Rot(eb, t) ec`` (in X) and ``Rot(eb, -t) ea`` (in Y) at ``t = phi ± delta``.
 
     Each (2, 3): component k = ``f[k, 0] + f[k, 1] cos(delta) ± f[k, 2] sin(delta)``.
     """
     cphi, sphi = np.cos(phi), np.sin(phi)
 
-    def fold(par, perp, side, basis):
+    def fold(par: np.ndarray, perp: np.ndarray, side: np.ndarray, basis: np.ndarray) -> np.ndarray:
         V = np.stack([par, perp, side]) @ basis[1:].T  # (3, 2): constant, cos t, sin t
         return np.stack([V[0], V[1] * cphi + V[2] * sphi, V[2] * cphi - V[1] * sphi], axis=1)
 
@@ -119,7 +121,7 @@ class SphericalGroup:
             v_fold, z_fold = _folds(ea, eb, ec, X, Y, phi)
         return cls(np.stack([ea, eb, ec]), X, Y, k0, rho, phi, v_fold, z_fold, euler)
 
-    def angles(self, vals: np.ndarray):
+    def angles(self, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Three angles (2, ...) in [-pi, pi], one per sign of the middle one, from the entries (5, ...).
 
         ``vals`` = (g, u_x, u_y, w_x, w_y). Returns ``(ta, tb, tc, locked)``;
@@ -166,7 +168,7 @@ class SphericalGroup:
         np.arctan2(wx * zy - wy * zx, wx * zx + wy * zy, out=tc)
         return ta, tb, tc, locked
 
-    def best_margin(self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray):
+    def best_margin(self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The better branch's least margin of the three joints (...) [rad] to ``mid ± half`` (3,).
 
         Same entries as :meth:`angles`; also returns its ``locked`` mask
@@ -201,7 +203,7 @@ class SphericalGroup:
         np.minimum(minus, mb[1], out=minus)
         return np.maximum(plus, minus, out=plus), locked
 
-    def _delta(self, g: np.ndarray, ux, uy):
+    def _delta(self, g: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Euler form: delta = |tb - phi| (...) in [0, pi] and the locked mask.
 
         |off-ea part of u| = |off-ea part of v| = |f2| sin(delta): no acos, exact near a lock.

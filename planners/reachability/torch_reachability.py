@@ -30,10 +30,12 @@ from __future__ import annotations
 import math
 import threading
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.kinematics.forward_kinematics import fk, joint_axes
@@ -58,6 +60,8 @@ _EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (as the nump
 _LOCK_TOL = 1e-12  # squared off-axis size below which a group's outer angles are coupled
 _TIE_TOL = 1e-12  # [rad] totals this close to the best count as ties
 _TWO_PI = 2.0 * math.pi
+_Prepared: TypeAlias = "tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]"
+"""A chunk's psi-independent data (:meth:`_TorchArm.prepare`): q4, frames, R_G, coefficients."""
 
 
 def _unit_np(v: np.ndarray) -> np.ndarray:
@@ -116,7 +120,7 @@ class _Group:
             bool(euler),
         )
 
-    def angles(self, vals):
+    def angles(self, vals: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(ta, tb, tc)`` each (2, ...) [rad] in [-pi, pi], one per sign of tb, and ``locked`` (...).
 
         ``vals`` (5, ...) = (g, u_x, u_y, w_x, w_y). NaN where the group
@@ -162,7 +166,7 @@ class _Group:
         tc = torch.atan2(wx * zy - wy * zx, wx * zx + wy * zy)  # Rot(ec, tc) w = z
         return ta, tb, tc, locked
 
-    def refine_last(self, R: np.ndarray, ta, tb: np.ndarray, axes_t):
+    def refine_last(self, R: torch.Tensor, ta: torch.Tensor, tb: torch.Tensor, axes_t: torch.Tensor) -> torch.Tensor:
         """tc (K,) from the rest ``Rot(eb, tb)^T Rot(ea, ta)^T R`` (R (K, 3, 3)): exact in a lock."""
         Q = _rotations(axes_t[1], tb).transpose(1, 2) @ _rotations(axes_t[0], ta).transpose(1, 2) @ R
         vee = 0.5 * torch.stack(
@@ -174,7 +178,7 @@ class _Group:
 class _TorchArm:
     """The arm's constants as tensors of one dtype on one device."""
 
-    def __init__(self, arm: SphericalArm, device) -> None:
+    def __init__(self, arm: SphericalArm, device: str | torch.device) -> None:
         f64 = torch.float64
         self.device = torch.device(device)
         chain = arm.chain
@@ -190,7 +194,7 @@ class _TorchArm:
         self.rho4 = float(np.hypot(alpha, beta))
         self.phi4 = float(np.arctan2(beta, alpha))
 
-        def t(a):
+        def t(a: npt.ArrayLike) -> torch.Tensor:
             return torch.as_tensor(np.asarray(a, dtype=float), dtype=f64, device=self.device)
 
         self.axes = t(axes)
@@ -205,7 +209,7 @@ class _TorchArm:
         self.sh_axes, self.wr_axes = t(self.shoulder.axes), t(self.wrist.axes)
 
     # -- per pose ------------------------------------------------------------------------------
-    def prepare(self, T: np.ndarray):
+    def prepare(self, T: torch.Tensor) -> _Prepared:
         """psi-independent data of poses T (n, 4, 4): q4 (n, 2), frames, R_G, coefficients (n, 2, 10, 3)."""
         v0 = T[:, :3, 3] + T[:, :3, :3] @ self.wrist_in_flange - self.S
         x4 = (self.d0 - (v0 * v0).sum(1)) / (2.0 * self.rho4)
@@ -241,7 +245,7 @@ class _TorchArm:
         return q4, f0, f3, R_G, torch.cat([shoulder, wrist], 2)
 
     # -- over the sweep ---------------------------------------------------------------------------
-    def angles(self, prep, psi: np.ndarray):
+    def angles(self, prep: _Prepared, psi: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
         """q4 (n, 2); shoulder and wrist angles 3 x (2 [own sign], n, 2 [elbow], M) [rad], locks refined."""
         q4, f0, f3, R_G, coef = prep
         basis = torch.stack([torch.ones_like(psi), torch.cos(psi), torch.sin(psi)])  # (3, M)
@@ -268,7 +272,7 @@ class _TorchArm:
         return q4, sh, wr
 
 
-def _coefficients(L, Rr):
+def _coefficients(L: torch.Tensor, Rr: torch.Tensor) -> torch.Tensor:
     """(n, 2, 5, 3): ``[k0, k1, k2]`` of each entry from the frame projections (n, ., 3, 5)."""
     k0 = L[:, :, 0] * Rr[:, :, 0]
     k1 = L[:, :, 1] * Rr[:, :, 1] + L[:, :, 2] * Rr[:, :, 2]
@@ -276,34 +280,34 @@ def _coefficients(L, Rr):
     return torch.stack([k0, k1, k2], -1)
 
 
-def _unit(v: np.ndarray):
+def _unit(v: torch.Tensor) -> torch.Tensor:
     return v / v.norm(dim=-1, keepdim=True)
 
 
-def _wrap(x: np.ndarray):
+def _wrap(x: torch.Tensor) -> torch.Tensor:
     """Angles (...) wrapped into [-pi, pi]."""
     return x - _TWO_PI * torch.round(x / _TWO_PI)
 
 
-def _rodrigues(axis: np.ndarray, angle, v: np.ndarray):
+def _rodrigues(axis: torch.Tensor, angle: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """``Rot(axis, angle) v`` for a unit axis (3,), angles (...) and vectors (..., 3)."""
     c, s = torch.cos(angle)[..., None], torch.sin(angle)[..., None]
     par = (v @ axis)[..., None] * axis
     return par + c * (v - par) + s * torch.linalg.cross(axis.expand_as(v), v)
 
 
-def _rotations(axis: np.ndarray, angle):
+def _rotations(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     """Rotation matrices (K, 3, 3) about a unit axis (3,) by angles (K,)."""
     eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
     return _rodrigues(axis, angle[:, None], eye[None].expand(angle.shape[0], 3, 3)).transpose(1, 2)
 
 
-def _margin(theta: np.ndarray, mid: float, half: float):
+def _margin(theta: torch.Tensor, mid: float, half: float) -> torch.Tensor:
     """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
     return half - (theta if mid == 0.0 else _wrap(theta - mid)).abs()
 
 
-def _group_margins(angles, mid: np.ndarray, half: np.ndarray, first: int):
+def _group_margins(angles: Sequence[torch.Tensor], mid: np.ndarray, half: np.ndarray, first: int) -> torch.Tensor:
     """Least margin (2, ...) of a group's three joints, per sign of its middle angle; -inf: no solution."""
     m = _margin(angles[0], float(mid[first]), float(half[first]))
     for k in (1, 2):
@@ -311,7 +315,9 @@ def _group_margins(angles, mid: np.ndarray, half: np.ndarray, first: int):
     return torch.nan_to_num(m, nan=-math.inf)
 
 
-def _best(tarm: _TorchArm, prep, psi: np.ndarray, mid: np.ndarray, half: np.ndarray):
+def _best(
+    tarm: _TorchArm, prep: _Prepared, psi: torch.Tensor, mid: np.ndarray, half: np.ndarray
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Per pose of a chunk: the best total margin (n,) over the sweep (-inf: out of reach), and
     the winning solution (n, 7) [rad] (nearest the middle of the limits modulo 2 pi) with its margin (n,).
     """
@@ -340,11 +346,11 @@ def _best(tarm: _TorchArm, prep, psi: np.ndarray, mid: np.ndarray, half: np.ndar
     return top, q, (half_t - (q - mid_t).abs()).min(1).values
 
 
-_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary[SphericalArm, dict[str, _TorchArm]] = weakref.WeakKeyDictionary()
 _CACHE_LOCK = threading.Lock()
 
 
-def _torch_arm(arm: SphericalArm, device) -> _TorchArm:
+def _torch_arm(arm: SphericalArm, device: str | torch.device) -> _TorchArm:
     key = str(torch.device(device))
     with _CACHE_LOCK:
         per_arm = _CACHE.setdefault(arm, {})
@@ -361,7 +367,7 @@ def reachability_torch(
     margin_rad: float = 0.0,
     n_psi: int = 72,
     chunk_size: int | None = None,
-    device="cpu",
+    device: str | torch.device = "cpu",
 ) -> Reachability:
     """Exact reachability of flange poses (N, 4, 4) within ``[lower + margin, upper - margin]`` (7,) [rad].
 
