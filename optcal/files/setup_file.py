@@ -167,6 +167,20 @@ class Setup:
     compliance: bool = False
     gravity: bool = False
 
+    def planning_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal ``(T_world_base, T_foot_tool)`` (4, 4) each; :class:`~optcal.errors.SetupError`
+        naming the tables when the setup gives none (planning needs them)."""
+        base, tool = self.base.T_nominal, self.tool.T_nominal
+        if base is None or tool is None:
+            raise SetupError(f"{self.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)")
+        return base, tool
+
+    def planning_measurer(self) -> Chain:
+        """The measurer's chain; :class:`~optcal.errors.SetupError` naming the key when the setup has none."""
+        if self.measurer is None:
+            raise SetupError(f'{self.path}: planning needs a measurer (e.g. measurer = "iiwa14")')
+        return self.measurer
+
 
 def parse_setup(raw: dict[str, Any], path: str = "<string>", base_dir: Path | None = None) -> Setup:
     """Build a :class:`Setup` from an already parsed TOML table."""

@@ -42,17 +42,17 @@ def as_blocks(blocks: npt.ArrayLike, name: str = "blocks") -> np.ndarray:
     return a
 
 
-def as_int(value, name: str, low: int, high: int | None = None) -> int:
+def as_int(value: object, name: str, low: int, high: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise ArgumentError(name, f"must be an integer, got {value!r}")
-    value = int(value)
-    if value < low or (high is not None and value > high):
+    number = int(value)
+    if number < low or (high is not None and number > high):
         rule = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ArgumentError(name, f"must be {rule}, got {value}")
-    return value
+        raise ArgumentError(name, f"must be {rule}, got {number}")
+    return number
 
 
-def as_indices(indices, n: int, name: str) -> np.ndarray:
+def as_indices(indices: npt.ArrayLike, n: int, name: str) -> np.ndarray:
     a = np.asarray(indices)
     if a.size == 0:
         return np.zeros(0, dtype=np.intp)
@@ -67,7 +67,7 @@ def as_indices(indices, n: int, name: str) -> np.ndarray:
     return a.astype(np.intp)
 
 
-def as_prior(F0: npt.ArrayLike, m: int) -> np.ndarray:
+def as_prior(F0: npt.ArrayLike | None, m: int) -> np.ndarray:
     if F0 is None:
         return np.zeros((m, m))
     f = np.asarray(F0, dtype=float)
@@ -84,7 +84,7 @@ def as_prior(F0: npt.ArrayLike, m: int) -> np.ndarray:
     return f
 
 
-def as_scale(scale, m: int) -> np.ndarray | None:
+def as_scale(scale: npt.ArrayLike | None, m: int) -> np.ndarray | None:
     if scale is None:
         return None
     s = np.asarray(scale, dtype=float)
@@ -95,7 +95,7 @@ def as_scale(scale, m: int) -> np.ndarray | None:
     return s
 
 
-def check_criterion(criterion, test_blocks: np.ndarray, g_mode, m: int) -> np.ndarray | None:
+def check_criterion(criterion: str, test_blocks: npt.ArrayLike | None, g_mode: str, m: int) -> np.ndarray | None:
     if criterion not in CRITERIA:
         raise ArgumentError("criterion", f"must be one of {', '.join(CRITERIA)}; got {criterion!r}")
     if g_mode not in G_MODES:
@@ -110,7 +110,7 @@ def check_criterion(criterion, test_blocks: np.ndarray, g_mode, m: int) -> np.nd
     return b
 
 
-def check_ridge(ridge) -> None:
+def check_ridge(ridge: float) -> None:
     """Refuse a ridge (relative to each column's information) that is not finite and > 0."""
     if not (np.isfinite(ridge) and ridge > 0):
         raise ArgumentError("ridge", f"must be finite and > 0, got {ridge!r}")

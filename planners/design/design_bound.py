@@ -163,7 +163,7 @@ def d_optimal_bound(
     )
 
 
-def _check_solver(solver) -> str:
+def _check_solver(solver: object) -> str:
     import cvxpy as cp  # lazily: the selection core does not need cvxpy
 
     if not isinstance(solver, str):
@@ -200,7 +200,7 @@ def _whitener(M_ref: np.ndarray, m: int) -> tuple[np.ndarray, float]:
 # ---------------------------------------------------------------- conic
 
 
-def _conic(Aw: np.ndarray, F0w: np.ndarray, k: int, solver, seconds_left) -> tuple[np.ndarray, str]:
+def _conic(Aw: np.ndarray, F0w: np.ndarray, k: int, solver: str, seconds_left: float) -> tuple[np.ndarray, str]:
     import cvxpy as cp
 
     N, _, m = Aw.shape

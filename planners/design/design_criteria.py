@@ -79,7 +79,9 @@ def inverse_factor(M: np.ndarray, check: bool = True) -> tuple[np.ndarray, float
     return K, 2.0 * float(np.log(np.diag(L)).sum() + np.log(d).sum())
 
 
-def design_value(M: np.ndarray, criterion, n_poses, scale, test_blocks: np.ndarray, g_mode) -> float:
+def design_value(
+    M: np.ndarray, criterion: str, n_poses: int, scale: np.ndarray | None, test_blocks: np.ndarray | None, g_mode: str
+) -> float:
     """Criterion of M (inputs already validated); larger is better, -inf when singular."""
     factor = inverse_factor(M)
     if factor is None:
@@ -96,6 +98,8 @@ def design_value(M: np.ndarray, criterion, n_poses, scale, test_blocks: np.ndarr
         var = np.einsum("ij,ij->i", K, K)  # diag(M⁻¹)
         return -float(var @ (scale**2)) if scale is not None else -float(var.sum())
     if criterion == "G":
+        if test_blocks is None:
+            raise ArgumentError("test_blocks", "(T, r, m) is required for criterion 'G'")
         Y = test_blocks.reshape(-1, m) @ K
         var = np.einsum("ij,ij->i", Y, Y).reshape(len(test_blocks), -1).sum(axis=1)
         return -float(var.max() if g_mode == "max" else var.mean())
@@ -110,7 +114,12 @@ def design_value(M: np.ndarray, criterion, n_poses, scale, test_blocks: np.ndarr
 
 
 def criterion_value(
-    M: npt.ArrayLike, criterion: str, n_poses: int, scale=None, test_blocks: np.ndarray | None = None, g_mode: str = "max"
+    M: npt.ArrayLike,
+    criterion: str,
+    n_poses: int,
+    scale: npt.ArrayLike | None = None,
+    test_blocks: np.ndarray | None = None,
+    g_mode: str = "max",
 ) -> float:
     """Score of an information matrix; LARGER IS BETTER, ``-inf`` for a singular one.
 

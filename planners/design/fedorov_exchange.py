@@ -5,7 +5,10 @@ Shapes, criteria and units as in :mod:`optcal.planners.design.design_criteria`.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.planners.design.design_arguments import (
@@ -116,9 +119,9 @@ def exchange(
     F0: np.ndarray | None = None,
     criterion: str = "D",
     max_sweeps: int = 50,
-    candidate_subset=None,
-    forced=(),
-    scale=None,
+    candidate_subset: npt.ArrayLike | None = None,
+    forced: npt.ArrayLike = (),
+    scale: npt.ArrayLike | None = None,
     test_blocks: np.ndarray | None = None,
     g_mode: str = "max",
     ridge: float = 1e-9,
@@ -160,7 +163,7 @@ def exchange(
     tb = check_criterion(criterion, test_blocks, g_mode, m)
     check_ridge(ridge)
 
-    def score(design):
+    def score(design: np.ndarray) -> float:
         return design_value(F0 + gram(A[design]), criterion, len(design), scale, tb, g_mode)
 
     start = score(sel)
@@ -174,7 +177,19 @@ def exchange(
     return out if score(out) >= start else sel.copy()
 
 
-def _sweep_swaps(A: np.ndarray, sel: np.ndarray, free, allowed, max_sweeps, information, pick) -> np.ndarray:
+_Pick = Callable[["_SwapScorer", np.ndarray, int, np.ndarray], int]
+"""``pick(scorer, sel, p, blocked)``: the candidate to swap in for ``sel[p]``, or -1."""
+
+
+def _sweep_swaps(
+    A: np.ndarray,
+    sel: np.ndarray,
+    free: Sequence[int],
+    allowed: np.ndarray,
+    max_sweeps: int,
+    information: Callable[[np.ndarray], np.ndarray],
+    pick: _Pick,
+) -> np.ndarray:
     """Sweeps over the positions ``free`` of ``sel`` until one swaps nothing (or ``max_sweeps``).
 
     ``pick(scorer, sel, p, blocked)`` returns the candidate to swap in for ``sel[p]``, or -1
@@ -201,10 +216,12 @@ def _sweep_swaps(A: np.ndarray, sel: np.ndarray, free, allowed, max_sweeps, info
     return sel
 
 
-def _exchange_logdet(A: np.ndarray, sel: np.ndarray, free, F0: np.ndarray, allowed, ridge, max_sweeps) -> np.ndarray:
+def _exchange_logdet(
+    A: np.ndarray, sel: np.ndarray, free: Sequence[int], F0: np.ndarray, allowed: np.ndarray, ridge: float, max_sweeps: int
+) -> np.ndarray:
     M = ridge_start(A, F0 + gram(A[sel]), 0, ridge)  # updated by each swap: the ridge stays
 
-    def pick(scorer, sel: np.ndarray, p, blocked) -> int:
+    def pick(scorer: _SwapScorer, sel: np.ndarray, p: int, blocked: np.ndarray) -> int:
         nonlocal M
         j = sel[p]
         pos, _ = scorer.best(j, blocked, 1, _LOGDET_TOL)
@@ -217,12 +234,21 @@ def _exchange_logdet(A: np.ndarray, sel: np.ndarray, free, F0: np.ndarray, allow
     return _sweep_swaps(A, sel, free, allowed, max_sweeps, lambda _: M, pick)
 
 
-def _exchange_direct(A: np.ndarray, sel: np.ndarray, free, F0: np.ndarray, allowed, max_sweeps, shortlist, score) -> np.ndarray:
+def _exchange_direct(
+    A: np.ndarray,
+    sel: np.ndarray,
+    free: Sequence[int],
+    F0: np.ndarray,
+    allowed: np.ndarray,
+    max_sweeps: int,
+    shortlist: int,
+    score: Callable[[np.ndarray], float],
+) -> np.ndarray:
     current = score(sel)
     if not np.isfinite(current):
         return sel.copy()
 
-    def pick(scorer, sel: np.ndarray, p, blocked) -> int:
+    def pick(scorer: _SwapScorer, sel: np.ndarray, p: int, blocked: np.ndarray) -> int:
         nonlocal current
         pos, _ = scorer.best(sel[p], blocked, shortlist, -np.inf)
         best_value, best_i = current, -1

@@ -30,7 +30,7 @@ _WORKING_PER_POSE = 8
 def _line_search(mu: np.ndarray, step_max: float) -> tuple[float, float]:
     """Maximise ``φ(γ) = Σ log(1 + γ μ)`` on [0, step_max]; returns (γ, φ(γ)). φ'(0) > 0 assumed."""
 
-    def slope(x: np.ndarray):
+    def slope(x: float) -> float:
         den = 1.0 + x * mu
         return -np.inf if (den <= 0).any() else float((mu / den).sum())
 
@@ -54,7 +54,9 @@ def _line_search(mu: np.ndarray, step_max: float) -> tuple[float, float]:
     return step, float(np.log1p(step * mu).sum())
 
 
-def _fw_inner(A: np.ndarray, F0: np.ndarray, k: int, w: np.ndarray, tol: float, deadline, max_iter=20000) -> tuple[np.ndarray, float]:
+def _fw_inner(
+    A: np.ndarray, F0: np.ndarray, k: int, w: np.ndarray, tol: float, deadline: float, max_iter: int = 20000
+) -> tuple[np.ndarray, float]:
     """Pairwise / away-step Frank-Wolfe on a working set A (n, r, m) from feasible w (n,)."""
     n, r, m = A.shape
     F = np.einsum("nri,nrj->nij", A, A)
@@ -99,7 +101,7 @@ def _pairwise_max(w: np.ndarray, d: np.ndarray) -> float:
     return float(limits.min()) if limits.size else 0.0
 
 
-def frank_wolfe(Aw: np.ndarray, F0w: np.ndarray, k: int, tol: float, deadline) -> tuple[np.ndarray, str]:
+def frank_wolfe(Aw: np.ndarray, F0w: np.ndarray, k: int, tol: float, deadline: float) -> tuple[np.ndarray, str]:
     """Frank-Wolfe with a working set: inner pairwise FW on few candidates, full-pool gradient outside.
 
     The optimum is mostly 0/1 with few fractional weights, so the inner problem

@@ -7,6 +7,7 @@ Shapes, criteria and units as in :mod:`optcal.planners.design.design_criteria`.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.planners.design.design_arguments import (
@@ -31,7 +32,7 @@ from optcal.planners.design.information_updates import (
 __all__ = ["greedy", "random_design"]
 
 
-def _add_gains(A: np.ndarray, idx: np.ndarray, K: np.ndarray, Qhalf: np.ndarray | None = None) -> np.ndarray:
+def _add_gains(A: np.ndarray, idx: np.ndarray | None, K: np.ndarray, Qhalf: np.ndarray | None = None) -> np.ndarray:
     """Gain of adding each candidate ``idx`` (n,) (None = all): log det(I + A_i M⁻¹ A_iᵀ), M⁻¹ = K Kᵀ.
 
     With ``Qhalf`` (m, q), the drop of ``trace(M⁻¹ Q)``, ``Q = Qhalf Qhalfᵀ``, instead:
@@ -54,7 +55,7 @@ def _add_gains(A: np.ndarray, idx: np.ndarray, K: np.ndarray, Qhalf: np.ndarray 
     return gains
 
 
-def _lazy_best(A: np.ndarray, K: np.ndarray, upper, batch: int = 256) -> int:
+def _lazy_best(A: np.ndarray, K: np.ndarray, upper: np.ndarray, batch: int = 256) -> int:
     """Index of the best D gain, refreshing only the candidates whose stale gain could still win.
 
     ``upper`` (N,): gains at an earlier, smaller M (-inf = excluded), updated in place. log det
@@ -79,17 +80,21 @@ def _lazy_best(A: np.ndarray, K: np.ndarray, upper, batch: int = 256) -> int:
         batch *= 2
 
 
-def _trace_weight_root(criterion: str, g_mode: str, scale, tb: np.ndarray, m: int) -> np.ndarray | None:
+def _trace_weight_root(
+    criterion: str, g_mode: str, scale: np.ndarray | None, tb: np.ndarray | None, m: int
+) -> np.ndarray | None:
     """``Q^(1/2)`` of the trace gains (A: ``diag(scale)``, mean-G: of ``mean_t B_tᵀB_t``), None for D."""
     if criterion == "A":
         return np.diag(scale) if scale is not None else np.eye(m)
     if criterion == "G" and g_mode == "mean":
+        if tb is None:
+            raise ArgumentError("test_blocks", "(T, r, m) is required for criterion 'G'")
         lam, V = np.linalg.eigh(gram(tb) / len(tb))
         return V * np.sqrt(np.clip(lam, 0.0, None))
     return None
 
 
-def _picks(A: np.ndarray, M: np.ndarray, picked: list, k: int, Qhalf: np.ndarray) -> list:
+def _picks(A: np.ndarray, M: np.ndarray, picked: list[int], k: int, Qhalf: np.ndarray | None) -> list[int]:
     """``picked`` extended to k poses, one best gain at a time (lazy for the D gain), ``M⁻¹`` by Woodbury."""
     Minv = symmetric_inverse(M)
     upper = None
@@ -120,8 +125,8 @@ def greedy(
     k: int,
     F0: np.ndarray | None = None,
     criterion: str = "D",
-    forced=(),
-    scale=None,
+    forced: npt.ArrayLike = (),
+    scale: npt.ArrayLike | None = None,
     test_blocks: np.ndarray | None = None,
     g_mode: str = "max",
     ridge: float = 1e-9,

@@ -7,6 +7,8 @@ Shapes as in :mod:`optcal.planners.design.design_criteria`: blocks ``A`` (N, r, 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from optcal.errors import ArgumentError
@@ -19,14 +21,14 @@ _CHUNK_FLOATS = 1 << 22
 GAIN_CHUNK_FLOATS = 1 << 18  # candidates per gain batch: its work arrays stay in cache
 
 
-def chunks(n: int, floats_per_item: int, floats: int = _CHUNK_FLOATS):
+def chunks(n: int, floats_per_item: int, floats: int = _CHUNK_FLOATS) -> Iterator[slice]:
     """Slices covering ``range(n)``, each of about ``floats / floats_per_item`` items (at least one)."""
     step = max(1, floats // max(1, floats_per_item))
     for start in range(0, n, step):
         yield slice(start, min(n, start + step))
 
 
-def ridge_start(A: np.ndarray, M: np.ndarray, k_left, ridge) -> np.ndarray:
+def ridge_start(A: np.ndarray, M: np.ndarray, k_left: int, ridge: float) -> np.ndarray:
     """M, plus ``ridge · diag(d)`` when singular; d: the diagonal expected of the final design.
 
     ``d = diag(M) + k_left · mean_i diag(F_i)``, so the ridge is ``ridge`` relative to each

@@ -22,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ArgumentError
+from optcal.files.json_document import JsonObject
 from optcal.identification.design_information import design_information
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
@@ -32,6 +33,7 @@ from optcal.statics.effort_limits import effort_limits
 from optcal.statics.joint_torque import joint_torques
 
 if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
     from optcal.files.setup_file import Setup
 
 __all__ = [
@@ -78,15 +80,16 @@ def feasible_loads(
     N, L = q.shape[0], W.shape[0]
     ok = np.ones((N, L), bool)
     limb_limit = (1.0 - margin) * effort_limits(setup.chain)
+    T_world_base, T_foot_tool = setup.planning_frames()
     T_tcp = np.eye(4) if T_flange_tcp is None else np.asarray(T_flange_tcp, dtype=float)
     arm = setup.measurer
     a = None if arm is None else np.asarray(a_rad, dtype=float)
     known = np.ones(N, bool) if a is None else np.all(np.isfinite(a), axis=1)
     for c in range(L):
         w = np.broadcast_to(W[c], (N, 6))
-        tau = joint_torques(setup.chain, q, setup.base.T_nominal, setup.tool.T_nominal, w, "tool")
+        tau = joint_torques(setup.chain, q, T_world_base, T_foot_tool, w, "tool")
         ok[:, c] &= np.all(np.abs(tau) <= limb_limit, axis=1)
-        if arm is not None and np.any(W[c]):
+        if arm is not None and a is not None and np.any(W[c]):
             arm_limit = (1.0 - margin) * effort_limits(arm)
             tau_arm = np.zeros((N, arm.n_joints))
             if known.any():
@@ -96,7 +99,7 @@ def feasible_loads(
 
 
 def loaded_problem(
-    problem: IdentificationProblem, q_rad: npt.ArrayLike, wrenches, wrench_frame: str = "world"
+    problem: IdentificationProblem, q_rad: npt.ArrayLike, wrenches: npt.ArrayLike, wrench_frame: str = "world"
 ) -> IdentificationProblem:
     """The design problem of rows ``(q_rad[i], wrenches[i])`` (a plan: no measurements)."""
     return problem.replace(
@@ -146,8 +149,10 @@ class LoadPlan:
         """(T,) predicted std of the tool position at each test pose under its test wrench [m]
         (``sqrt(trace(Σ_p) / 3)``, the deflection-compensation error per axis), or None (no test
         poses, or a design that leaves a direction undetermined)."""
-        info = None if self.test_problem is None else design_information(self.problem)
-        C = None if info is None else info.covariance()
+        if self.test_problem is None:
+            return None
+        info = design_information(self.problem)
+        C = info.covariance()
         if C is None:
             return None
         est = info.estimated
@@ -161,19 +166,18 @@ class LoadPlan:
     def n_loaded(self) -> int:
         return int(np.count_nonzero(np.any(self.wrench_tool != 0, axis=1)))
 
-    def to_json(self, setup: Setup | None = None) -> dict:
+    def to_json(self, setup: Setup | None = None) -> JsonObject:
         """``plan.json``'s ``loads``: rows, loaded rows, candidates, predicted compliance stds [deg/(N·m)]."""
         reg = self.problem.parameters
         std = self.compliance_std()
+        test_std = None if self.test_problem is None else self.test_position_std_m()
         return {
             "n_rows": int(self.pose_index.size),
             "n_loaded": self.n_loaded,
             "n_candidates": self.n_candidates,
             "wrench_frame": None if setup is None else setup.measurements.wrench_frame,
             "criterion": f"{self.criterion} (greedy, every pose's unloaded row kept)",
-            "test_position_std_mm": None
-            if self.test_problem is None
-            else [float(v * 1e3) for v in self.test_position_std_m()],
+            "test_position_std_mm": None if test_std is None else [float(v * 1e3) for v in test_std],
             "predicted_compliance_std": {
                 reg[i].joint: None if not np.isfinite(v) else float(v * reg[i].to_display)
                 for i, v in zip(reg.group_indices("compliance"), std, strict=True)
@@ -233,7 +237,7 @@ def plan_loads(
     prior = np.zeros(cand.n_parameters)
     prior[cand.prior_index] = 1.0 / cand.prior_std**2
     F0 = np.diag(prior[est])
-    forced = ()
+    forced = np.zeros(0, dtype=int)
     if keep_unloaded:
         if np.any(W[0]):
             raise ArgumentError("wrenches_tool", "row 0 must be the unloaded candidate (zeros) to keep it")
@@ -250,11 +254,17 @@ def plan_loads(
     if keep_unloaded:  # measuring order: pose by pose, the unloaded row first
         picked = picked[np.lexsort((load[picked], pose[picked]))]
     rows = cand.subset(picked)
-    return LoadPlan(pose[picked], W[load[picked]], rows.wrench, rows, int(pose.size), criterion, test_problem)
+    wrench = rows.wrench if rows.wrench is not None else np.zeros((rows.n_poses, 6))  # the candidates carry theirs
+    return LoadPlan(pose[picked], W[load[picked]], wrench, rows, int(pose.size), criterion, test_problem)
 
 
 def plan_session_loads(
-    setup: Setup, q_rad: npt.ArrayLike, q_measurer_rad: np.ndarray, settings: PlanSettings, n_loads: int | None = None, test_poses=None
+    setup: Setup,
+    q_rad: npt.ArrayLike,
+    q_measurer_rad: np.ndarray,
+    settings: PlanSettings,
+    n_loads: int | None = None,
+    test_poses: PoseSet | None = None,
 ) -> LoadPlan:
     """Loads for planned poses (``[plan] wrench_N, wrench_Nm``): each pose measured unloaded,
     plus ``n_loads`` loaded rows (default ``settings.n_loads``, else one per pose) at those
@@ -271,6 +281,6 @@ def plan_session_loads(
     n = min(n, int(ok[:, 1:].sum()))
     design = build_problem(setup, PoseSet(setup.chain.joint_names, q[:1]))
     test = None
-    if test_poses is not None and getattr(test_poses, "wrench", None) is not None:
+    if test_poses is not None and test_poses.wrench is not None:
         test = loaded_problem(design, test_poses.q_rad, test_poses.wrench, setup.measurements.wrench_frame)
     return plan_loads(design, q, ok, W, len(q) + n, keep_unloaded=True, test_problem=test)

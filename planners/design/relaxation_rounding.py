@@ -17,6 +17,7 @@ the weights rounded to 1e-3, and the random draws from ``seed``.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.planners.design.design_arguments import as_blocks, as_indices, as_int, as_prior
@@ -29,7 +30,7 @@ _SUPPORT_TOL = 1e-4  # weights above this are the relaxation's support
 _SHARPNESS = (1.0, 0.5)  # rounds alternate p ∝ w and p ∝ sqrt(w): the flatter one reaches other optima
 
 
-def _logdet(A: np.ndarray, F0: np.ndarray, design) -> float:
+def _logdet(A: np.ndarray, F0: np.ndarray, design: np.ndarray) -> float:
     sign, value = np.linalg.slogdet(F0 + gram(A[design]))
     return float(value) if sign > 0 else -np.inf
 
@@ -41,7 +42,14 @@ def _content_order(A: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return idx[np.argsort(key, kind="stable")]
 
 
-def round_relaxation(blocks: np.ndarray, weights, design, F0: np.ndarray | None = None, rounds: int = 32, seed: int = 0) -> np.ndarray:
+def round_relaxation(
+    blocks: np.ndarray,
+    weights: npt.ArrayLike,
+    design: npt.ArrayLike,
+    F0: np.ndarray | None = None,
+    rounds: int = 32,
+    seed: int = 0,
+) -> np.ndarray:
     """The best D design (k,) among ``design`` and ``rounds`` exchange-polished roundings of ``weights``.
 
     blocks: (N, r, m) candidate blocks; weights: (N,) relaxed weights (``Σ w = k``,
