@@ -13,7 +13,7 @@ __all__ = ["SessionPlan", "corner_poses", "plan_session"]
 _WHERE = {"SessionPlan": "plan.session_plan", "plan_session": "plan.session_plan", "corner_poses": "pool.paper_recipe"}
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name in _WHERE:
         from importlib import import_module
 

@@ -121,7 +121,9 @@ def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.stack([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
 
 
-def _segment_distance(p0, d1, a, q0, d2, e: np.ndarray) -> np.ndarray:
+def _segment_distance(
+    p0: np.ndarray, d1: np.ndarray, a: np.ndarray, q0: np.ndarray, d2: np.ndarray, e: np.ndarray
+) -> np.ndarray:
     """Distance between segments ``p0 + s d1`` and ``q0 + t d2`` (s, t in [0, 1]).
 
     Component-first arrays (3, ...) with ``a = |d1|^2``, ``e = |d2|^2`` (...),
@@ -207,7 +209,7 @@ def _check_radii(r: npt.ArrayLike, n: int, what: str) -> np.ndarray:
     return arr
 
 
-def _pairs(K: int, L: int, exclude: Iterable) -> tuple[np.ndarray, np.ndarray]:
+def _pairs(K: int, L: int, exclude: Iterable[Iterable[int]]) -> tuple[np.ndarray, np.ndarray]:
     keep = np.ones((K, L), dtype=bool)
     for item in exclude:
         try:
@@ -217,10 +219,18 @@ def _pairs(K: int, L: int, exclude: Iterable) -> tuple[np.ndarray, np.ndarray]:
         if not (0 <= i < K and 0 <= j < L):
             raise ArgumentError("exclude", f"pair {(i, j)} is out of range: k in [0, {K}), l in [0, {L})")
         keep[i, j] = False
-    return np.nonzero(keep)
+    rows, cols = np.nonzero(keep)
+    return rows, cols
 
 
-def min_clearance(A: np.ndarray, radius_A, B: np.ndarray, radius_B, exclude=(), chunk_size: int | None = None) -> Clearance:
+def min_clearance(
+    A: np.ndarray,
+    radius_A: npt.ArrayLike,
+    B: np.ndarray,
+    radius_B: npt.ArrayLike,
+    exclude: Iterable[Iterable[int]] = (),
+    chunk_size: int | None = None,
+) -> Clearance:
     """Smallest surface distance per pose between capsule sets A and B.
 
     Args:

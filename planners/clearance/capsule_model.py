@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError, OptcalError, SetupError
 from optcal.files.toml_values import check_keys
@@ -33,7 +34,14 @@ _CAPSULE_KEYS = ("a_m", "b_m", "link", "radius_m")
 _OBSTACLE_KEYS = ("a_m", "b_m", "name", "radius_m")
 
 
-def _check_capsule_arrays(names: Sequence[str], a_m, b_m, radius_m, what: str, error: type[Exception]):
+def _check_capsule_arrays(
+    names: Sequence[str],
+    a_m: npt.ArrayLike,
+    b_m: npt.ArrayLike,
+    radius_m: npt.ArrayLike,
+    what: str,
+    error: type[Exception],
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
     names = tuple(names)
     a = np.array(a_m, dtype=float)
     b = np.array(b_m, dtype=float)
@@ -122,7 +130,7 @@ class Obstacles:
         return np.stack([self.a_m, self.b_m], axis=1)
 
 
-def _vector3(value, what: str, error: type[Exception]) -> np.ndarray:
+def _vector3(value: object, what: str, error: type[Exception]) -> np.ndarray:
     if not isinstance(value, list | tuple) or len(value) != 3:
         raise error(f"{what} must be a list of 3 numbers [m], got {value!r}")
     if any(isinstance(v, bool) or not isinstance(v, int | float) for v in value):
@@ -133,7 +141,7 @@ def _vector3(value, what: str, error: type[Exception]) -> np.ndarray:
     return arr
 
 
-def _radius(value, what: str, error: type[Exception]) -> float:
+def _radius(value: object, what: str, error: type[Exception]) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise error(f"{what} must be a number [m], got {value!r}")
     if not math.isfinite(value) or value <= 0:
@@ -149,7 +157,7 @@ def _check_table_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: s
         raise error(f"{path}: {where}: missing key(s) {', '.join(missing)}")
 
 
-def _parse_capsules(raw: dict, where: str, chain: Chain) -> CapsuleModel:
+def _parse_capsules(raw: Mapping[str, Any], where: str, chain: Chain) -> CapsuleModel:
     check_keys("", raw, ("capsule",), where, ModelError)
     tables = raw.get("capsule")
     if not isinstance(tables, list) or not tables:
@@ -171,7 +179,7 @@ def _parse_capsules(raw: dict, where: str, chain: Chain) -> CapsuleModel:
     return CapsuleModel(tuple(links), np.array(a), np.array(b), np.array(r))
 
 
-def _parse_toml(text: str, where: str) -> dict:
+def _parse_toml(text: str, where: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -212,7 +220,7 @@ def capsules_for(chain_name: str) -> CapsuleModel | None:
     return _parse_capsules(raw, name, load_registered_chain(chain_name))
 
 
-def parse_obstacles(obstacles, path: str = "<string>") -> Obstacles:
+def parse_obstacles(obstacles: object, path: str = "<string>") -> Obstacles:
     """Static obstacles from a setup's ``[[plan.obstacles]]`` list of tables.
 
     Each table is ``{ name = "trunk", a_m = [x, y, z], b_m = [x, y, z], radius_m = 0.15 }``
@@ -224,7 +232,10 @@ def parse_obstacles(obstacles, path: str = "<string>") -> Obstacles:
         raise SetupError(
             f"{path}: plan.obstacles must be an array of tables ([[plan.obstacles]]), got {obstacles!r}"
         )
-    names, a, b, r = [], [], [], []
+    names: list[str] = []
+    a: list[np.ndarray] = []
+    b: list[np.ndarray] = []
+    r: list[float] = []
     for i, table in enumerate(obstacles, start=1):
         label = table.get("name") if isinstance(table, dict) else None
         which = f"[[plan.obstacles]] #{i}" + (f" ({label!r})" if isinstance(label, str) else "")

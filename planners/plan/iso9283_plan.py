@@ -26,12 +26,13 @@ then chained as a session the robots can run
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.errors import ArgumentError, SetupError
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.target_joints import target_joints
@@ -113,21 +114,27 @@ def _reach(setup: Setup, q_start: np.ndarray, T_targets: np.ndarray) -> tuple[np
     return q, ok
 
 
-def _targets(setup: Setup, T_centre: np.ndarray, plane, edge_m: float) -> np.ndarray:
+def _targets(setup: Setup, T_centre: np.ndarray, plane: tuple[str, int], edge_m: float) -> np.ndarray:
     """(13, 4, 4) tool poses: the corners and P1–P5 at the centre pose's orientation."""
-    R_wb = setup.base.T_nominal[:3, :3]
+    R_wb = setup.planning_frames()[0][:3, :3]
     T = np.repeat(T_centre[None], 13, axis=0)
     T[:, :3, 3] = T_centre[:3, 3] + _offsets(plane, edge_m) @ R_wb.T
     return T
 
 
-def _cubes(setup: Setup, q_centres: np.ndarray, T_centres: np.ndarray, cases, edges_m) -> np.ndarray:
+def _cubes(
+    setup: Setup,
+    q_centres: np.ndarray,
+    T_centres: np.ndarray,
+    cases: Sequence[tuple[int, tuple[str, int]]],
+    edges_m: np.ndarray,
+) -> np.ndarray:
     """(len(cases), len(edges)) bool: which cube of each ``(centre, plane)`` case and edge fits, all its
     13 targets solved at once (vectorised)."""
     T = np.stack([_targets(setup, T_centres[k], plane, e) for k, plane in cases for e in edges_m])
     q0 = np.repeat(np.repeat(q_centres[[k for k, _ in cases]], len(edges_m), axis=0), 13, axis=0)
     _, ok = _reach(setup, q0, T.reshape(-1, 4, 4))
-    return ok.reshape(len(cases), len(edges_m), 13).all(axis=2)
+    return np.asarray(ok.reshape(len(cases), len(edges_m), 13).all(axis=2))
 
 
 def _largest_prefix(fits: np.ndarray) -> np.ndarray:
@@ -153,19 +160,17 @@ def iso9283_plan(setup: Setup, cycles: int = 30, seed: int = 0, centres: int = C
         raise ArgumentError("cycles", f"must be a whole number of cycles in [2, 1000] (the standard: 30), got {cycles!r}")
     if isinstance(centres, bool) or not isinstance(centres, int | np.integer) or centres < 1:
         raise ArgumentError("centres", f"must be a whole number >= 1, got {centres!r}")
-    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        raise SetupError(f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)")
-    n_centres = centres
-    centres = _centres(setup, seed, n_centres)
-    if not centres.shape[0]:
+    T_world_base, T_foot_tool = setup.planning_frames()
+    q_centres = _centres(setup, seed, centres)
+    if not q_centres.shape[0]:
         raise SetupError(
             f"{setup.path}: neither the home pose nor any pose near the joint box's centre is in the shared "
             "workspace; set [plan] home_deg to a pose the measurer can follow"
         )
-    T_c = setup.base.T_nominal @ fk(setup.chain, centres) @ setup.tool.T_nominal
-    cases = [(k, plane) for k in range(centres.shape[0]) for plane in PLANES]
+    T_c = T_world_base @ fk(setup.chain, q_centres) @ T_foot_tool
+    cases = [(k, plane) for k in range(q_centres.shape[0]) for plane in PLANES]
     coarse = np.geomspace(MIN_EDGE_M, MAX_EDGE_M, _COARSE)
-    last = _largest_prefix(_cubes(setup, centres, T_c, cases, coarse))
+    last = _largest_prefix(_cubes(setup, q_centres, T_c, cases, coarse))
     if last.max() < 0:
         raise SetupError(
             f"{setup.path}: no cube of {1000 * MIN_EDGE_M:g} mm or more around a central pose fits the shared "
@@ -175,9 +180,9 @@ def iso9283_plan(setup: Setup, cycles: int = 30, seed: int = 0, centres: int = C
     k, plane = cases[best]
     top = coarse[min(last[best] + 1, coarse.size - 1)]
     fine = np.linspace(coarse[last[best]], top, _FINE)
-    edge = float(fine[max(_largest_prefix(_cubes(setup, centres, T_c, [(k, plane)], fine))[0], 0)])
+    edge = float(fine[max(_largest_prefix(_cubes(setup, q_centres, T_c, [(k, plane)], fine))[0], 0)])
     T = _targets(setup, T_c[k], plane, edge)
-    q, ok = _reach(setup, np.repeat(centres[k][None], 13, axis=0), T)
+    q, ok = _reach(setup, np.repeat(q_centres[k][None], 13, axis=0), T)
     if not ok.all():  # the same targets from the same start fitted a moment ago
         raise SetupError(f"{setup.path}: the ISO 9283 cube's poses could not be solved again (please report it)")
     labels = CYCLE_ORDER * cycles
@@ -193,6 +198,6 @@ def iso9283_plan(setup: Setup, cycles: int = 30, seed: int = 0, centres: int = C
         labels,
         np.repeat(np.arange(1, cycles + 1), len(CYCLE_ORDER)),
         session,
-        int(centres.shape[0]),
+        int(q_centres.shape[0]),
         q[:8],
     )

@@ -15,28 +15,34 @@ from __future__ import annotations
 
 import csv
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
 from optcal.files.measurement_file import format_float
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
 from optcal.planners.plan.session_plan import SessionPlan
 
+if TYPE_CHECKING:
+    from optcal.planners.design.load_design import LoadPlan
+
 __all__ = ["plan_csv", "plan_json", "sweep_csv"]
 
 
-def plan_csv(plan: SessionPlan, loads=None) -> str:
+def plan_csv(plan: SessionPlan, loads: LoadPlan | None = None) -> str:
     """The pose list text (see the module docstring); ``loads`` a
     :class:`~optcal.planners.design.load_design.LoadPlan` over the plan's poses, or None."""
     setup = plan.setup
-    header = ["pose", *setup.chain.joint_names, *setup.measurer.joint_names]
+    header = ["pose", *setup.chain.joint_names, *setup.planning_measurer().joint_names]
     header += ["pred_x", "pred_y", "pred_z", "pred_a", "pred_b", "pred_c"]
     rows_of = [(str(i + 1), i, None) for i in range(plan.q_rad.shape[0])]
     if loads is not None:
         header += ["fx", "fy", "fz", "mx", "my", "mz"]
         tool = setup.measurements.wrench_frame == "tool"
-        rows_of, count = [], {}
+        rows_of = []
+        count: dict[int, int] = {}
         for r, i in enumerate(loads.pose_index):
             j = count.get(int(i), 0)
             count[int(i)] = j + 1
@@ -74,6 +80,8 @@ def plan_json(plan: SessionPlan) -> str:
 def sweep_csv(plan: SessionPlan) -> str:
     """``n_poses`` then one column per parameter: predicted std [deg or mm] against plan size."""
     sweep = plan.sweep
+    if sweep is None:
+        raise ArgumentError("plan", "has no size sweep: plan it with a sweep of sizes")
     names = list(sweep.predicted_std)
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")

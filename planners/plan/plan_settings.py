@@ -10,7 +10,9 @@ setup, so a mistake in ``[plan]`` is reported before any work, by every command.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -71,13 +73,13 @@ class PlanSettings:
         return self.wrench_N is not None or self.wrench_Nm is not None
 
 
-def _nonneg(value, what: str, path: str) -> float:
+def _nonneg(value: object, what: str, path: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
         raise SetupError(f"{path}: {what} must be a finite number >= 0, got {value!r}")
     return float(value)
 
 
-def _home(setup: Setup, h, path: str) -> np.ndarray:
+def _home(setup: Setup, h: object, path: str) -> np.ndarray:
     chain = setup.chain
     if not isinstance(h, dict):
         raise SetupError(f"{path}: [plan] home_deg must be a table joint = deg, e.g. {{ q4 = 30 }}")
@@ -100,9 +102,9 @@ def _home(setup: Setup, h, path: str) -> np.ndarray:
     return home
 
 
-def _loads(setup: Setup, table: dict, path: str) -> dict:
+def _loads(setup: Setup, table: Mapping[str, Any], path: str) -> dict[str, Any]:
     """The ``[plan]`` load keys, checked (see :class:`PlanSettings`)."""
-    out: dict = {}
+    out: dict[str, Any] = {}
     for key in ("wrench_N", "wrench_Nm"):
         if key in table:
             out[key] = _nonneg(table[key], f"[plan] {key}", path)

@@ -8,6 +8,7 @@ the adaptive session draw their poses from the same pool:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -42,8 +43,8 @@ class PoolSummary:
 
     size: int
     feasible: int
-    failed: dict
-    feasible_by_source: dict
+    failed: dict[str, int]
+    feasible_by_source: dict[str, int]
     reachability: str
     clearance_checked: bool
     backend: str | None = None
@@ -90,7 +91,9 @@ class FeasiblePool:
         return int(self.q_rad.shape[0])
 
 
-def feasible_pool(setup: Setup, pool_size: int, seed: int = 0, progress=None) -> FeasiblePool:
+def feasible_pool(
+    setup: Setup, pool_size: int, seed: int = 0, progress: Callable[[int, int], None] | None = None
+) -> FeasiblePool:
     """Draw ``pool_size`` candidates (seeded) and keep those in the setup's shared workspace."""
     if isinstance(pool_size, bool) or not isinstance(pool_size, int | np.integer):
         raise ArgumentError("pool_size", f"must be a whole number of candidates, got {pool_size!r}")

@@ -19,17 +19,18 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
+from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk, fk_jacobian
 from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
-from optcal.planners.clearance.capsule_model import capsules_for
+from optcal.planners.clearance.capsule_model import CapsuleModel, capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.reachability.measurer import check_reachability_backend, measurer_reachability
 from optcal.planners.reachability.reachability import REASONS
@@ -78,7 +79,7 @@ class Feasibility:
 CONTACT_JOINTS = 2
 
 
-def contact_pairs(leg_caps, arm_caps, leg, arm) -> set:
+def contact_pairs(leg_caps: CapsuleModel, arm_caps: CapsuleModel, leg: Chain, arm: Chain) -> set[tuple[int, int]]:
     """Capsule pairs next to the foot/flange contact, excluded from the clearance check.
 
     The limb's tip and the measurer's flange are bolted together, which closes a
@@ -99,7 +100,11 @@ def contact_pairs(leg_caps, arm_caps, leg, arm) -> set:
 
 
 def shared_workspace(
-    setup: Setup, q_rad: npt.ArrayLike, chunk_size: int = 20000, progress=None, backend: str = "numpy"
+    setup: Setup,
+    q_rad: npt.ArrayLike,
+    chunk_size: int = 20000,
+    progress: Callable[[int, int], None] | None = None,
+    backend: str = "numpy",
 ) -> Feasibility:
     """Feasibility of leg configurations ``q_rad`` (N, n) [rad] in the setup's shared workspace.
 
@@ -108,19 +113,17 @@ def shared_workspace(
     a measurer outside the closed form's class uses numeric IK either way.
     """
     check_reachability_backend(backend)
-    if setup.measurer is None:
-        raise SetupError(f'{setup.path}: planning needs a measurer (e.g. measurer = "iiwa14")')
-    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        raise SetupError(
-            f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
-        )
+    arm = setup.planning_measurer()
+    T_world_base, T_foot_tool = setup.planning_frames()
     t0 = time.perf_counter()
-    leg, arm, plan = setup.chain, setup.measurer, plan_settings(setup)
+    leg, plan = setup.chain, plan_settings(setup)
     q = np.asarray(q_rad, dtype=float)
     N = q.shape[0]
     leg_caps, arm_caps = capsules_for(leg.name), capsules_for(arm.name)
     check = plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None
-    exclude = contact_pairs(leg_caps, arm_caps, leg, arm) if check else set()
+    exclude: set[tuple[int, int]] = set()
+    if check and leg_caps is not None and arm_caps is not None:
+        exclude = contact_pairs(leg_caps, arm_caps, leg, arm)
     obstacles = plan.obstacles
     ok = np.zeros(N, bool)
     q_arm = np.full((N, arm.n_joints), np.nan)
@@ -131,7 +134,7 @@ def shared_workspace(
     method = ""
     for start in range(0, N, chunk_size):
         sl = slice(start, min(start + chunk_size, N))
-        T_target = setup.base.T_nominal @ fk(leg, q[sl]) @ setup.tool.T_nominal @ T_tcp_inv
+        T_target = T_world_base @ fk(leg, q[sl]) @ T_foot_tool @ T_tcp_inv
         reach, method = measurer_reachability(
             arm, T_target, arm.lower_rad, arm.upper_rad, margin_rad=plan.measurer_margin_rad, backend=backend
         )
@@ -145,8 +148,8 @@ def shared_workspace(
             reason[start + low] = "singularity"
             reach.ok[low] = False
         good = np.flatnonzero(reach.ok) + start
-        if check and good.size:
-            legs = world_capsules(leg_caps, leg, setup.base.T_nominal, q[good])
+        if check and leg_caps is not None and arm_caps is not None and good.size:
+            legs = world_capsules(leg_caps, leg, T_world_base, q[good])
             arms = world_capsules(arm_caps, arm, np.eye(4), q_arm[good])
             c_body = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=exclude)
             dist = c_body.distance_m.copy()

@@ -17,11 +17,12 @@ estimate when the file has measurements, else at the nominal model):
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import TypedDict
 
 import numpy as np
 
-from optcal.errors import ArgumentError, IdentifiabilityError
+from optcal.errors import ArgumentError, IdentifiabilityError, SolverError
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import (
@@ -30,13 +31,15 @@ from optcal.identification.design_information import (
     information_matrix,
     predicted_covariance,
 )
+from optcal.identification.identifiability import Identifiability
+from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.design.design_bound import d_efficiency
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.session_plan import optimised_design
 from optcal.planners.pool.candidates import candidate_pool
-from optcal.planners.pool.feasible_pool import feasible_pool
+from optcal.planners.pool.feasible_pool import FeasiblePool, feasible_pool
 from optcal.planners.pool.shared_workspace import REASON_WORDS, shared_workspace
 from optcal.planners.scoring.score_result import (
     DatasetScore,
@@ -46,10 +49,14 @@ from optcal.planners.scoring.score_result import (
     PosesToAdd,
     WeakDirection,
 )
+from optcal.results.calibration_result import CalibrationResult
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.monte_carlo import monte_carlo
 
-__all__ = ["DatasetScore", "score_dataset"]
+__all__ = ["DatasetScore", "Progress", "score_dataset"]
+
+Progress = Callable[[str, int, int], None]
+"""``progress(step, done, total)``: hears of each step of the scoring."""
 
 def _weakest(info: DesignInformation) -> tuple[WeakDirection, ...]:
     """The three smallest singular directions of the column-scaled J."""
@@ -68,6 +75,8 @@ def _leverage(info: DesignInformation, labels: Sequence[str]) -> tuple[PoseLever
     """What removing each pose costs: log det drop (determinant lemma) and the worst std increase."""
     F = info.information()
     C = info.covariance()
+    if C is None:  # the determined parameters are determined: never singular but by round-off
+        raise SolverError("the information matrix of the determined parameters is singular: no leverage")
     B = info.blocks
     H = B @ C @ np.swapaxes(B, 1, 2)
     sign, ld = np.linalg.slogdet(np.eye(B.shape[1]) - H)
@@ -90,7 +99,18 @@ def _leverage(info: DesignInformation, labels: Sequence[str]) -> tuple[PoseLever
     return tuple(sorted(rows, key=lambda e: -np.inf if e.log_det_drop is None else -e.log_det_drop))
 
 
-def _check_score_arguments(add, pool_size, monte_carlo_runs) -> None:
+class _PoolFindings(TypedDict, total=False):
+    """What the candidate pool says of a dataset (the :class:`DatasetScore` fields of that name)."""
+
+    in_shared_workspace: int | None
+    outside_workspace: tuple[str, ...]
+    efficiency: Efficiency | None
+    add: PosesToAdd | None
+    add_note: str | None
+    efficiency_note: str | None
+
+
+def _check_score_arguments(add: object, pool_size: object, monte_carlo_runs: object) -> None:
     for name, v in (("add", add), ("monte_carlo_runs", monte_carlo_runs)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ArgumentError(name, f"must be a whole number >= 0, got {v!r}")
@@ -107,11 +127,14 @@ def _pool_blind_spots(info: DesignInformation, pool_info: DesignInformation | No
     return [reg[i].name for j, i in enumerate(info.estimated) if not seen[j]]
 
 
-def _calibrated(setup: Setup, poses: PoseSet, say):
+def _calibrated(
+    setup: Setup, poses: PoseSet, say: Progress
+) -> tuple[CalibrationResult | None, IdentificationProblem, np.ndarray, Identifiability | None, bool, str | None]:
     """``(calibration or None, problem, x, identifiability or None, measured, note)``: a measurement
     file calibrated (scored at its estimate), else the pose list at the nominal model."""
     measured = poses.T_world_tool is not None
-    result = note = None
+    result: CalibrationResult | None = None
+    note: str | None = None
     if measured:
         say("calibration", 0, 1)
         try:
@@ -127,13 +150,21 @@ def _calibrated(setup: Setup, poses: PoseSet, say):
     return None, problem, problem.zero(), None, measured, note
 
 
-def _std_after(info: DesignInformation, all_blocks: np.ndarray, picked) -> dict[str, float | None]:
+def _std_after(info: DesignInformation, all_blocks: np.ndarray, picked: np.ndarray) -> dict[str, float | None]:
     """Predicted stds [deg, mm] of the determined parameters from the ``picked`` rows of ``all_blocks``."""
     F = information_matrix(all_blocks[picked], info.F0)
     return info.std_table(predicted_covariance(F), every_parameter=True)
 
 
-def _efficiency(info: DesignInformation, pool_info: DesignInformation, pool, n: int, measured, pool_size, seed: int):
+def _efficiency(
+    info: DesignInformation,
+    pool_info: DesignInformation,
+    pool: FeasiblePool,
+    n: int,
+    measured: bool,
+    pool_size: int,
+    seed: int,
+) -> Efficiency:
     """D-efficiency of the dataset against an optimised plan of its size (as ``optcal plan``) and the bound."""
     best, bound = optimised_design(pool_info.blocks, n, info.F0, seed=seed)
     ld_best = pool_info.log_det(best)
@@ -150,10 +181,20 @@ def _efficiency(info: DesignInformation, pool_info: DesignInformation, pool, n: 
     )
 
 
-def _against_the_pool(setup: Setup, poses: PoseSet, info, measured, add, pool_size, seed: int, say, times) -> dict:
+def _against_the_pool(
+    setup: Setup,
+    poses: PoseSet,
+    info: DesignInformation,
+    measured: bool,
+    add: int,
+    pool_size: int,
+    seed: int,
+    say: Progress,
+    times: dict[str, float],
+) -> _PoolFindings:
     """With a measurer: the shared workspace, the efficiency and the feasible poses to add (the
     :class:`DatasetScore` fields, by name)."""
-    out = {"efficiency": None, "add": None, "add_note": None, "efficiency_note": None}
+    out: _PoolFindings = {"efficiency": None, "add": None, "add_note": None, "efficiency_note": None}
     t = time.perf_counter()
     pool = feasible_pool(setup, pool_size, seed, progress=lambda d, n: say("candidate pool: feasibility", d, n))
     times["pool and feasibility"] = time.perf_counter() - t
@@ -173,13 +214,13 @@ def _against_the_pool(setup: Setup, poses: PoseSet, info, measured, add, pool_si
             f"determine {', '.join(blind)} (the dataset's loads do); optcal plan with [plan] wrench_N / "
             "wrench_Nm plans loaded poses"
         )
-    elif pool.size >= poses.n_poses:
+    elif pool.size >= poses.n_poses and pool_info is not None:
         t = time.perf_counter()
         say("optimised plan of the same size and bound", 0, 1)
         out["efficiency"] = _efficiency(info, pool_info, pool, poses.n_poses, measured, pool_size, seed)
         times["optimised plan and bound"] = time.perf_counter() - t
         say("optimised plan of the same size and bound", 1, 1)
-    if add > 0 and pool.size >= add:
+    if add > 0 and pool.size >= add and pool_info is not None:
         t = time.perf_counter()
         all_blocks = np.concatenate([info.blocks, pool_info.blocks])
         picked = greedy(all_blocks, info.n_poses + add, F0=info.F0, forced=np.arange(info.n_poses))
@@ -189,7 +230,7 @@ def _against_the_pool(setup: Setup, poses: PoseSet, info, measured, add, pool_si
             pool.q_measurer_rad[new],
             _std_after(info, all_blocks, picked),
             setup.chain.joint_names,
-            setup.measurer.joint_names,
+            setup.planning_measurer().joint_names,
         )
         times["poses to add"] = time.perf_counter() - t
     elif add > 0:
@@ -200,7 +241,9 @@ def _against_the_pool(setup: Setup, poses: PoseSet, info, measured, add, pool_si
     return out
 
 
-def _within_the_limits(setup: Setup, info: DesignInformation, x: np.ndarray, add: int, pool_size: int, seed: int) -> dict:
+def _within_the_limits(
+    setup: Setup, info: DesignInformation, x: np.ndarray, add: int, pool_size: int, seed: int
+) -> _PoolFindings:
     """Without a measurer: the poses to add chosen within the limb's joint limits only, and the note saying so."""
     chain = setup.chain
     q_pool, _ = candidate_pool(chain.lower_rad, chain.upper_rad, pool_size, plan_settings(setup).joint_margin_rad, seed)
@@ -225,15 +268,15 @@ def score_dataset(
     pool_size: int = 20000,
     monte_carlo_runs: int = 0,
     seed: int = 0,
-    progress=None,
+    progress: Progress | None = None,
 ) -> DatasetScore:
     """Score a pose list or measurement file (see the module docstring).
 
     ``progress(step, done, total)``, if given, hears of each step.
     """
     _check_score_arguments(add, pool_size, monte_carlo_runs)
-    say = progress or (lambda step, done, total: None)
-    times = {}
+    say: Progress = progress or (lambda step, done, total: None)
+    times: dict[str, float] = {}
     t = time.perf_counter()
     result, problem, x, ident, measured, calibration_note = _calibrated(setup, poses, say)
     info = design_information(problem, x, ident)
@@ -241,16 +284,16 @@ def score_dataset(
     C = info.covariance()
     times["problem and indices"] = time.perf_counter() - t
     checks = None
-    if measured:
+    if measured and result is not None:  # measured: calibrated
         checks = MeasurementCheck(
             result.noise_position_mm,
             result.noise_orientation_deg,
             result.noise_check,
-            result.outlier_poses(),
+            tuple(result.outlier_poses()),
             result.converged,
         )
-    found = {"in_shared_workspace": None, "outside_workspace": (), "efficiency": None, "add": None,
-             "add_note": None, "efficiency_note": None}
+    found: _PoolFindings = {"in_shared_workspace": None, "outside_workspace": (), "efficiency": None, "add": None,
+                            "add_note": None, "efficiency_note": None}
     if setup.measurer is not None:
         found.update(_against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, times))
     elif add > 0:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optcal.files.json_document import JsonObject
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation
 from optcal.identification.identifiability import Identifiability
@@ -250,7 +250,7 @@ class DatasetScore:
         """The ``optcal.score/2`` document."""
         reg = self.information.problem.parameters
         ident = self.identifiability
-        doc = {
+        doc: dict[str, JsonValue] = {
             "schema": SCHEMA,
             "data": {
                 "source": self.source,
