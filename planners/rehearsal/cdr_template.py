@@ -13,11 +13,21 @@ compares them with ``serialize_cdr`` and reads them back with ``deserialize_cdr`
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 
-__all__ = ["CdrTemplate"]
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Msg, Typestore
+
+__all__ = ["CdrTemplate", "FieldValues", "Message"]
+
+FieldValues: TypeAlias = "Mapping[str, Any]"
+"""Field name -> its numbers: an int (``sec``, ``nanosec``) or a float array of the field's fixed length,
+or N of each (what rosbags' message constructors take: untyped there)."""
+Message: TypeAlias = "Msg"
+"""A rosbags message instance (rosbags' protocol for type checkers)."""
 
 _INT_SENTINEL = 0x5A3C0000  # + k: 4-byte patterns that no header or string holds
 _FLOAT_SENTINEL = 1.234567890123e300  # * (1 + k 1e-9): 8-byte patterns
@@ -34,9 +44,16 @@ class CdrTemplate:
         fields: field name -> ``("i4" | "u4" | "f8", count)``.
     """
 
-    def __init__(self, typestore, msgtype: str, build: Callable[[dict], object], fields: dict[str, tuple[str, int]]) -> None:
+    def __init__(
+        self,
+        typestore: Typestore,
+        msgtype: str,
+        build: Callable[[FieldValues], Message],
+        fields: dict[str, tuple[str, int]],
+    ) -> None:
         self.typestore, self.msgtype, self.build, self.fields = typestore, msgtype, build, fields
-        sentinels, k = {}, 0
+        sentinels: dict[str, np.ndarray | int] = {}
+        k = 0
         for name, (kind, count) in fields.items():
             if kind == "f8":
                 sentinels[name] = _FLOAT_SENTINEL * (1 + 1e-9 * np.arange(k, k + count))
@@ -61,7 +78,7 @@ class CdrTemplate:
         """Bytes per message."""
         return self.template.size
 
-    def pack(self, values: dict) -> list[bytes]:
+    def pack(self, values: FieldValues) -> list[bytes]:
         """N serialised messages; ``values`` maps each field to (N,) or (N, count) numbers."""
         n = len(next(iter(values.values())))
         buf = np.empty((n, self.size), dtype=np.uint8)

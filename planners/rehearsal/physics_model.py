@@ -25,7 +25,9 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
@@ -34,13 +36,18 @@ from optcal.errors import ModelError
 from optcal.files.setup_file import Setup
 from optcal.files.units import matrix_to_quaternion, transform_from_xyz_rpy
 from optcal.kinematics.chain import Chain
-from optcal.planners.clearance.capsule_model import CapsuleModel, capsules_for
+from optcal.planners.clearance.capsule_model import CapsuleModel, Obstacles, capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.pool.shared_workspace import contact_pairs
 from optcal.planners.rehearsal.rehearsal_settings import RehearsalSettings
 from optcal.statics.gravity_torque import G_WORLD
 
-__all__ = ["LIMB", "MEASURER", "PhysicsModel", "build_physics_model"]
+__all__ = ["LIMB", "MEASURER", "MjData", "MjModel", "PhysicsModel", "build_physics_model"]
+
+MjModel = Any
+"""A ``mujoco.MjModel`` (mujoco ships no type information)."""
+MjData = Any
+"""A ``mujoco.MjData`` (mujoco ships no type information)."""
 
 LIMB, MEASURER = "limb", "measurer"
 """Name prefixes of the two robots' bodies, joints and sites in the MuJoCo model (``limb/thigh``)."""
@@ -69,30 +76,31 @@ class PhysicsModel:
     """
 
     mjcf: str
-    model: object
+    model: MjModel
     limb_qpos: np.ndarray
     measurer_qpos: np.ndarray
-    actuators: dict
-    sensors: dict
-    distance_pairs: tuple
+    actuators: dict[str, np.ndarray]
+    sensors: dict[str, slice]
+    distance_pairs: tuple[tuple[str, str], ...]
     measurer_tool_site: int
     notes: tuple[str, ...]
 
 
-def _fmt(values) -> str:
+def _fmt(values: npt.ArrayLike) -> str:
     return " ".join(f"{float(v):.17g}" for v in np.ravel(values))
 
 
-def _pose_attrs(T: np.ndarray) -> dict:
+def _pose_attrs(T: np.ndarray) -> dict[str, str]:
     return {"pos": _fmt(T[:3, 3]), "quat": _fmt(matrix_to_quaternion(T[:3, :3]))}
 
 
-def _urdf_inertials(chain: Chain) -> dict:
+def _urdf_inertials(chain: Chain) -> dict[str, _Inertial]:
     """Link name -> ``(T_link_inertial (4, 4), mass [kg], inertia (3, 3) [kg·m²])`` of the URDF's ``<inertial>`` tags."""
     out = {}
     for link in ET.parse(chain.urdf_path).getroot().iter("link"):
         inertial = link.find("inertial")
-        if inertial is None or inertial.find("mass") is None:
+        mass = None if inertial is None else inertial.find("mass")
+        if inertial is None or mass is None:
             continue
         origin = inertial.find("origin")
         xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
@@ -102,8 +110,11 @@ def _urdf_inertials(chain: Chain) -> dict:
         inertia = np.array(
             [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
         )
-        out[link.get("name")] = (transform_from_xyz_rpy(xyz, rpy), float(inertial.find("mass").get("value")), inertia)
+        out[link.get("name", "")] = (transform_from_xyz_rpy(xyz, rpy), float(mass.get("value", "")), inertia)
     return out
+
+
+_Inertial: TypeAlias = "tuple[np.ndarray, float, np.ndarray]"  # T_link_inertial, mass [kg], inertia [kg·m²]
 
 
 class _Builder:
@@ -133,7 +144,7 @@ class _Builder:
             )
         return rows.size
 
-    def inertial(self, body: ET.Element, given: dict, link: str, n_geoms: int) -> str:
+    def inertial(self, body: ET.Element, given: Mapping[str, _Inertial], link: str, n_geoms: int) -> str:
         """The link's inertial tag (URDF, else its capsules, else the minimum): which one it used."""
         if link in given:
             T, mass, inertia = given[link]
@@ -156,7 +167,7 @@ class _Builder:
     def chain(self, prefix: str, chain: Chain, T_world_base: np.ndarray, T_tip_tool: np.ndarray) -> None:
         caps = capsules_for(chain.name)
         given = _urdf_inertials(chain)
-        body = ET.SubElement(self.world, "body", name=f"{prefix}/{chain.link_names[0]}", **_pose_attrs(T_world_base))
+        body = ET.SubElement(self.world, "body", {"name": f"{prefix}/{chain.link_names[0]}", **_pose_attrs(T_world_base)})
         self.geoms(body, prefix, caps, chain.link_names[0])
         used = {}
         for k in range(chain.n_joints):
@@ -164,7 +175,7 @@ class _Builder:
             attrs = _pose_attrs(chain.placements[k])
             if prefix == MEASURER:
                 attrs["gravcomp"] = "1"
-            body = ET.SubElement(body, "body", name=f"{prefix}/{link}", **attrs)
+            body = ET.SubElement(body, "body", {"name": f"{prefix}/{link}", **attrs})
             joint = {
                 "name": f"{prefix}/{chain.joint_names[k]}",
                 "type": "slide" if chain.prismatic[k] else "hinge",
@@ -173,9 +184,9 @@ class _Builder:
             }
             if prefix == MEASURER:
                 joint["actuatorgravcomp"] = "true"
-            ET.SubElement(body, "joint", **joint)
+            ET.SubElement(body, "joint", joint)
             used[link] = self.inertial(body, given, link, self.geoms(body, prefix, caps, link))
-        ET.SubElement(body, "site", name=f"{prefix}/tool", **_pose_attrs(chain.T_last_tip @ T_tip_tool))
+        ET.SubElement(body, "site", {"name": f"{prefix}/tool", **_pose_attrs(chain.T_last_tip @ T_tip_tool)})
         words = {
             "capsules": f"the mass of their capsules at {self.settings.density_kg_m3:g} kg/m³",
             "minimum": f"{self.settings.min_link_mass_kg:g} kg (no capsule either)",
@@ -186,16 +197,18 @@ class _Builder:
                 self.notes.append(f"{chain.urdf_path.name} has no <inertial> for {', '.join(links)}: {said}")
 
 
-def _checked_pairs(setup: Setup, limb: Chain, obstacles) -> tuple[list, list]:
+def _checked_pairs(
+    limb: Chain, measurer: Chain, obstacles: Obstacles
+) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
     """(body, body) pairs the distance sensors read, and the limb-measurer pairs MuJoCo must not collide."""
-    leg_caps, arm_caps = capsules_for(limb.name), capsules_for(setup.measurer.name)
+    leg_caps, arm_caps = capsules_for(limb.name), capsules_for(measurer.name)
     if leg_caps is None or arm_caps is None:
-        missing = limb.name if leg_caps is None else setup.measurer.name
+        missing = limb.name if leg_caps is None else measurer.name
         raise ModelError(
             f"the rehearsal needs the planner's capsules of both robots; '{missing}' has none "
             "(give it a <urdf stem>.capsules.toml beside its URDF)"
         )
-    excluded = {(leg_caps.links[i], arm_caps.links[j]) for i, j in contact_pairs(leg_caps, arm_caps, limb, setup.measurer)}
+    excluded = {(leg_caps.links[i], arm_caps.links[j]) for i, j in contact_pairs(leg_caps, arm_caps, limb, measurer)}
     pairs = []
     for a in dict.fromkeys(leg_caps.links):
         for b in dict.fromkeys(arm_caps.links):
@@ -207,7 +220,14 @@ def _checked_pairs(setup: Setup, limb: Chain, obstacles) -> tuple[list, list]:
     return pairs, sorted(excluded)
 
 
-def _mjcf(setup: Setup, limb: Chain, T_world_base: np.ndarray, T_foot_tool: np.ndarray, settings: RehearsalSettings):
+def _mjcf(
+    setup: Setup,
+    measurer: Chain,
+    limb: Chain,
+    T_world_base: np.ndarray,
+    T_foot_tool: np.ndarray,
+    settings: RehearsalSettings,
+) -> tuple[str, tuple[tuple[str, str], ...], tuple[str, ...]]:
     plan = plan_settings(setup)
     root = ET.Element("mujoco", model="optcal rehearsal")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="auto", autolimits="true")
@@ -216,7 +236,7 @@ def _mjcf(setup: Setup, limb: Chain, T_world_base: np.ndarray, T_foot_tool: np.n
     )
     world = ET.SubElement(root, "worldbody")
     build = _Builder(world, settings)
-    build.chain(MEASURER, setup.measurer, np.eye(4), plan.T_flange_tcp)
+    build.chain(MEASURER, measurer, np.eye(4), plan.T_flange_tcp)
     build.chain(LIMB, limb, T_world_base, T_foot_tool)
     obstacles = plan.obstacles
     contype, conaffinity = _GROUP["obstacle"]
@@ -225,7 +245,7 @@ def _mjcf(setup: Setup, limb: Chain, T_world_base: np.ndarray, T_foot_tool: np.n
             world, "geom", name=f"obstacle/{name}", type="capsule", fromto=_fmt(np.concatenate([a, b])),
             size=_fmt([r]), contype=str(contype), conaffinity=str(conaffinity), rgba=_COLOUR["obstacle"],
         )  # fmt: skip
-    pairs, excluded = _checked_pairs(setup, limb, obstacles)
+    pairs, excluded = _checked_pairs(limb, measurer, obstacles)
     contact = ET.SubElement(root, "contact")
     for a, b in excluded:
         ET.SubElement(contact, "exclude", body1=f"{LIMB}/{a}", body2=f"{MEASURER}/{b}")
@@ -243,18 +263,18 @@ def _mjcf(setup: Setup, limb: Chain, T_world_base: np.ndarray, T_foot_tool: np.n
         ET.SubElement(actuator, "position", joint=f"{LIMB}/{j}", kp=_fmt([settings.limb_stiffness_Nm_rad]))
     for j in limb.joint_names:
         ET.SubElement(actuator, "velocity", joint=f"{LIMB}/{j}", kv=_fmt([settings.limb_damping_Nms_rad]))
-    for j in setup.measurer.joint_names:
+    for j in measurer.joint_names:
         ET.SubElement(actuator, "velocity", joint=f"{MEASURER}/{j}", kv=_fmt([settings.measurer_damping_Nms_rad]))
-    for j in setup.measurer.joint_names:
+    for j in measurer.joint_names:
         ET.SubElement(actuator, "motor", joint=f"{MEASURER}/{j}")
     sensor = ET.SubElement(root, "sensor")
-    for prefix, chain in ((LIMB, limb), (MEASURER, setup.measurer)):
+    for prefix, chain in ((LIMB, limb), (MEASURER, measurer)):
         for j in chain.joint_names:
             ET.SubElement(sensor, "jointactuatorfrc", joint=f"{prefix}/{j}")
     cutoff = _fmt([settings.distance_cutoff_m])
     for a, b in pairs:
         second = {"geom2": b} if b.startswith("obstacle/") else {"body2": b}
-        ET.SubElement(sensor, "distance", body1=a, cutoff=cutoff, **second)
+        ET.SubElement(sensor, "distance", {"body1": a, "cutoff": cutoff, **second})
     for prefix in (LIMB, MEASURER):
         ET.SubElement(sensor, "framepos", objtype="site", objname=f"{prefix}/tool")
     for prefix in (LIMB, MEASURER):
@@ -270,17 +290,18 @@ def build_physics_model(
     ``T_world_base`` (4, 4) and its tool at ``T_foot_tool`` (4, 4) (the truth, or the setup's nominal)."""
     import mujoco
 
-    if setup.measurer is None:
+    measurer = setup.measurer
+    if measurer is None:
         raise ModelError(f'{setup.path}: a rehearsal needs a measurer (e.g. measurer = "iiwa14")')
-    text, pairs, notes = _mjcf(setup, limb, np.asarray(T_world_base, float), np.asarray(T_foot_tool, float), settings)
+    text, pairs, notes = _mjcf(setup, measurer, limb, np.asarray(T_world_base, float), np.asarray(T_foot_tool, float), settings)
     try:
         model = mujoco.MjModel.from_xml_string(text)
     except ValueError as err:  # MuJoCo's compiler names the element it refused
         raise ModelError(f"MuJoCo refuses the rehearsal's model: {' '.join(str(err).split())}") from err
-    n, m, p = limb.n_joints, setup.measurer.n_joints, len(pairs)
+    n, m, p = limb.n_joints, measurer.n_joints, len(pairs)
     qpos = {
         prefix: np.array([model.joint(f"{prefix}/{j}").qposadr[0] for j in chain.joint_names], dtype=int)
-        for prefix, chain in ((LIMB, limb), (MEASURER, setup.measurer))
+        for prefix, chain in ((LIMB, limb), (MEASURER, measurer))
     }
     start = np.cumsum([0, n, n, m, m])
     actuators = {
@@ -288,7 +309,7 @@ def build_physics_model(
         for k, name in enumerate(("limb_position", "limb_velocity", "measurer_damping", "measurer_torque"))
     }
     edges = np.cumsum([0, n, m, p, 3, 3, 4, 4])
-    names = ("limb_torque", "measurer_torque", "distance", "limb_tool_pos", "measurer_tool_pos")
+    names: tuple[str, ...] = ("limb_torque", "measurer_torque", "distance", "limb_tool_pos", "measurer_tool_pos")
     names += ("limb_tool_quat", "measurer_tool_quat")
     sensors = {name: slice(int(edges[k]), int(edges[k + 1])) for k, name in enumerate(names)}
     if edges[-1] != model.nsensordata:  # pragma: no cover - the layout above and the MJCF disagree

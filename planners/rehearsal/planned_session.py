@@ -21,8 +21,10 @@ A plan folder (what ``optcal plan`` writes, or a hand-made one) holds
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -103,7 +105,7 @@ class PlannedSession:
         return np.stack([np.interp(t_s, self.t_s, col) for col in self.q_measurer_rad.T], axis=1)
 
 
-def _column(values, name: str, source: str, parse):
+def _column(values: Sequence[str], name: str, source: str, parse: Callable[[str], float]) -> np.ndarray:
     out = []
     for row, text in enumerate(values):
         try:
@@ -113,16 +115,17 @@ def _column(values, name: str, source: str, parse):
     return np.asarray(out)
 
 
-def _waypoints(path: Path, setup: Setup):
+def _waypoints(path: Path, setup: Setup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     poses = read_poses(path, setup.chain.joint_names, prismatic=setup.chain.prismatic)
-    missing = [c for c in ("t_s", "measure", *setup.measurer.joint_names) if c not in poses.extra]
+    measurer = setup.planning_measurer()
+    missing = [c for c in ("t_s", "measure", *measurer.joint_names) if c not in poses.extra]
     if missing:
         raise DataError(
-            f"{path}: session.csv needs the columns t_s, the limb's joints, {', '.join(setup.measurer.joint_names)} "
+            f"{path}: session.csv needs the columns t_s, the limb's joints, {', '.join(measurer.joint_names)} "
             f"and measure; missing: {', '.join(missing)}"
         )
     t = _column(poses.extra["t_s"], "t_s", str(path), float)
-    a = np.stack([_column(poses.extra[j], j, str(path), float) for j in setup.measurer.joint_names], axis=1)
+    a = np.stack([_column(poses.extra[j], j, str(path), float) for j in measurer.joint_names], axis=1)
     measure = _column(poses.extra["measure"], "measure", str(path), lambda s: int(s) if s.strip() else 0)
     if np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
         row = int(np.flatnonzero(~(np.diff(t) >= 0))[0]) + 3 if t.size > 1 else 2
@@ -155,7 +158,7 @@ def _loads(path: Path, setup: Setup) -> dict[int, np.ndarray]:
     poses = read_poses(path, setup.chain.joint_names, prismatic=setup.chain.prismatic)
     if poses.wrench is None:
         return {}
-    out: dict[int, list] = {}
+    out: dict[int, list[np.ndarray]] = {}
     for label, w in zip(poses.labels, poses.wrench, strict=True):
         head, _, tail = str(label).partition(".")
         if tail and head.isdigit() and np.any(w != 0):
@@ -163,7 +166,9 @@ def _loads(path: Path, setup: Setup) -> dict[int, np.ndarray]:
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _segments(t: np.ndarray, q: np.ndarray, measure, end_s: float, loads: dict) -> tuple[Segment, ...]:
+def _segments(
+    t: np.ndarray, q: np.ndarray, measure: np.ndarray, end_s: float, loads: Mapping[int, np.ndarray]
+) -> tuple[Segment, ...]:
     rows = np.flatnonzero(measure > 0)
     segments: list[Segment] = []
     here, since = 0, float(t[0])
@@ -175,7 +180,7 @@ def _segments(t: np.ndarray, q: np.ndarray, measure, end_s: float, loads: dict) 
         start, stop = float(t[r]), float(t[last])
         if start > since:
             segments.append(Segment("move", f"{_node(here)} -> {_node(pose)}", since, start, here, pose))
-        parts = [None, *loads.get(pose, [])]
+        parts: list[np.ndarray | None] = [None, *loads.get(pose, [])]
         edges = np.linspace(start, stop, len(parts) + 1)
         for k, w in enumerate(parts):
             label = f"pose {pose}" if w is None else f"pose {pose} load {k}"
@@ -190,7 +195,7 @@ def _node(pose: int) -> str:
     return "home" if pose == 0 else f"pose {pose}"
 
 
-def _plan_json(path: Path) -> dict:
+def _plan_json(path: Path) -> dict[str, Any]:
     if not path.is_file():
         return {}
     try:
@@ -200,7 +205,7 @@ def _plan_json(path: Path) -> dict:
     return doc.get("session") or {} if isinstance(doc, dict) else {}
 
 
-def read_planned_session(folder, setup: Setup) -> PlannedSession:
+def read_planned_session(folder: str | Path, setup: Setup) -> PlannedSession:
     """Read a plan folder (see the module docstring) for ``setup``'s limb and measurer."""
     root = Path(folder)
     if not root.is_dir():

@@ -16,10 +16,13 @@ closed-form solution of the session's branch at its own elbow angle, to
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ModelError
+from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk
@@ -52,7 +55,9 @@ def _wrap(x: np.ndarray) -> np.ndarray:
     return (x + np.pi) % (2 * np.pi) - np.pi
 
 
-def _branch_distance(arm: SphericalArm, q: np.ndarray, branches=range(8), psi: np.ndarray | None = None) -> np.ndarray:
+def _branch_distance(
+    arm: SphericalArm, q: np.ndarray, branches: Sequence[int] = range(8), psi: np.ndarray | None = None
+) -> np.ndarray:
     """(K, B): how far [rad] each configuration (K, 7) is from each branch's solution at its own elbow angle."""
     T = fk(arm.chain, q)
     psi = arm.arm_angle(q) if psi is None else psi
@@ -92,25 +97,29 @@ class RehearsalMetrics:
         self.T_world_base, self.T_foot_tool, self.dq = T_world_base, T_foot_tool, offsets_rad
         self.period = period_steps
         self.starts = np.array([s.start_s for s in session.segments])
-        S, n, m = len(session.segments), limb.n_joints, setup.measurer.n_joints
+        self.measurer = setup.planning_measurer()
+        S, n, m = len(session.segments), limb.n_joints, self.measurer.n_joints
         self.dev, self.dev_joint = np.zeros(S), np.zeros(S, int)
         self.drift = np.full(S, np.nan)
         self.clear, self.clear_pair = np.full(S, np.inf), np.full(S, -1)
         self.foot_m, self.foot_rad = np.zeros(S), np.zeros(S)
         self.limb_lo, self.limb_hi = np.full((S, n), np.inf), np.full((S, n), -np.inf)
         self.arm_lo, self.arm_hi = np.full((S, m), np.inf), np.full((S, m), -np.inf)
-        self.limits = np.concatenate([effort_limits(setup.chain), effort_limits(setup.measurer)])
+        self.limits = np.concatenate([effort_limits(setup.chain), effort_limits(self.measurer)])
         self.peak, self.peak_t = np.zeros(n + m), np.zeros(n + m)
         self.limb_err = np.zeros(n)
         self.weld_m = self.weld_rad = 0.0
-        self.min_clear, self.min_clear_t, self.min_clear_pair = np.inf, None, -1
-        self.open: dict[int, list] = {}  # pair -> [start_s, depth, where]
+        self.min_clear = np.inf
+        self.min_clear_t: float | None = None
+        self.min_clear_pair = -1
+        self.open: dict[int, list[float]] = {}  # pair -> [start_s, depth, where]
         self.contacts: list[Contact] = []
         self.last_contact: dict[int, int] = {}  # pair -> index of its latest contact
         self.limit_events: dict[tuple[str, str], LimitEvent] = {}
         self.series: list[np.ndarray] = []
+        self.arm: SphericalArm | None
         try:
-            self.arm = SphericalArm.from_chain(setup.measurer)
+            self.arm = SphericalArm.from_chain(self.measurer)
         except ModelError:
             self.arm = None
         branch = session.branch
@@ -136,7 +145,7 @@ class RehearsalMetrics:
         self._foot(block, sub, seg[sub])
         self._timeline(block, dev.max(axis=1), drift, sub)
 
-    def _per_segment(self, seg: np.ndarray, dev, block: DriveBlock) -> None:
+    def _per_segment(self, seg: np.ndarray, dev: np.ndarray, block: DriveBlock) -> None:
         row = dev.max(axis=1)
         for s in np.unique(seg):
             rows = np.flatnonzero(seg == s)
@@ -156,7 +165,7 @@ class RehearsalMetrics:
         if block.distance_m.shape[1]:
             j = np.unravel_index(np.argmin(block.distance_m), block.distance_m.shape)
             if block.distance_m[j] < self.min_clear:
-                self.min_clear, self.min_clear_t, self.min_clear_pair = float(block.distance_m[j]), float(block.t_s[j[0]]), j[1]
+                self.min_clear, self.min_clear_t, self.min_clear_pair = float(block.distance_m[j]), float(block.t_s[j[0]]), int(j[1])
         err = np.abs(block.q_limb_rad - self.dq - block.q_limb_ref_rad).max(axis=0)
         self.limb_err = np.maximum(self.limb_err, err)
         gap = np.linalg.norm(block.limb_tool_m - block.measurer_tool_m, axis=1).max()
@@ -171,7 +180,7 @@ class RehearsalMetrics:
         self.peak[better], self.peak_t[better] = top[better], block.t_s[k[better]]
         for robot, chain, q in (
             ("limb", self.setup.chain, block.q_limb_rad - self.dq),
-            ("measurer", self.setup.measurer, block.q_measurer_rad),
+            ("measurer", self.measurer, block.q_measurer_rad),
         ):
             below = q < chain.lower_rad - _LIMIT_TOL_RAD
             above = q > chain.upper_rad + _LIMIT_TOL_RAD
@@ -193,13 +202,13 @@ class RehearsalMetrics:
         for p in sorted(set(np.flatnonzero(inside.any(axis=0)).tolist()) | set(self.open)):
             was = self.open.pop(p, None)  # [start_s, depth_m, last_s] of a run from an earlier block
             edges = np.diff(np.concatenate([[was is not None], inside[:, p]]).astype(np.int8))
-            starts = list(np.flatnonzero(edges == 1))
-            ends = list(np.flatnonzero(edges == -1))  # the first clear step after each run
+            starts = [int(i) for i in np.flatnonzero(edges == 1)]
+            ends = [int(i) for i in np.flatnonzero(edges == -1)]  # the first clear step after each run
             if was is not None:
                 starts.insert(0, -1)
             for k, s in enumerate(starts):
                 lo, hi = max(s, 0), ends[k] if k < len(ends) else block.t_s.size
-                run = was if s < 0 else [float(block.t_s[lo]), 0.0, float(block.t_s[lo])]
+                run = was if s < 0 and was is not None else [float(block.t_s[lo]), 0.0, float(block.t_s[lo])]
                 if hi > lo:
                     run = [run[0], max(run[1], -float(block.distance_m[lo:hi, p].min())), float(block.t_s[hi - 1])]
                 if k < len(ends):
@@ -208,7 +217,7 @@ class RehearsalMetrics:
                     self.open[p] = run
 
     def _close(self, p: int, start_t: float, depth: float, end_t: float) -> None:
-        bodies = tuple(self.pm.distance_pairs[p])
+        bodies = self.pm.distance_pairs[p]
         k = self.last_contact.get(p)
         if k is not None and start_t - self.contacts[k].end_s < _MERGE_GAP_S:  # the same touch, bouncing
             c = self.contacts[k]
@@ -217,7 +226,7 @@ class RehearsalMetrics:
         self.last_contact[p] = len(self.contacts)
         self.contacts.append(Contact(start_t, end_t, bodies, depth, self.where(start_t)))
 
-    def _elbow_and_branch(self, block: DriveBlock, sub, a_plan, seg: np.ndarray) -> np.ndarray:
+    def _elbow_and_branch(self, block: DriveBlock, sub: np.ndarray, a_plan: np.ndarray, seg: np.ndarray) -> np.ndarray:
         if self.arm is None or sub.size == 0:
             return np.full(sub.size, np.nan)
         q = block.q_measurer_rad[sub]
@@ -236,7 +245,7 @@ class RehearsalMetrics:
                 self.branch = BranchCheck(b, t, nearest, self.where(t))
         return drift
 
-    def _foot(self, block: DriveBlock, sub, seg: np.ndarray) -> None:
+    def _foot(self, block: DriveBlock, sub: np.ndarray, seg: np.ndarray) -> None:
         if sub.size == 0:
             return
         T_cmd = self.T_world_base @ fk(self.limb, block.q_limb_ref_rad[sub] + self.dq) @ self.T_foot_tool
@@ -245,7 +254,7 @@ class RehearsalMetrics:
         np.maximum.at(self.foot_m, seg, err_m)
         np.maximum.at(self.foot_rad, seg, err_rad)
 
-    def _timeline(self, block: DriveBlock, dev, drift, sub) -> None:
+    def _timeline(self, block: DriveBlock, dev: np.ndarray, drift: np.ndarray, sub: np.ndarray) -> None:
         starts = np.arange(0, block.t_s.size, self.period)
         clear = block.distance_m.min(axis=1) if block.distance_m.shape[1] else np.full(block.t_s.size, np.inf)
         n = self.setup.chain.n_joints
@@ -278,12 +287,20 @@ class RehearsalMetrics:
         self.contacts.sort(key=lambda c: (c.start_s, c.bodies))
         self.last_contact.clear()
 
-    def report(self, engine: dict, elbow: str, settings: dict, notes, truth_offsets_rad=None) -> RehearsalResult:
+    def report(
+        self,
+        engine: dict[str, str | float | None],
+        elbow: str,
+        settings: JsonObject,
+        notes: Sequence[str],
+        truth_offsets_rad: np.ndarray | None = None,
+    ) -> RehearsalResult:
         """The :class:`RehearsalResult` of everything added (call after the last block)."""
         session, pairs = self.session, self.pm.distance_pairs
         self.close_open_contacts(session.duration_s)
-        meas = self.setup.measurer.joint_names
-        moves, dwells = [], []
+        meas = self.measurer.joint_names
+        moves: list[MoveReport] = []
+        dwells: list[DwellReport] = []
         planned = session.planned_clearance_m
         for s, seg in enumerate(session.segments):
             if seg.kind == "dwell":
@@ -327,7 +344,7 @@ class RehearsalMetrics:
             contacts=tuple(self.contacts),
             min_clearance_m=self.min_clear,
             min_clearance_t_s=self.min_clear_t,
-            min_clearance_pair=tuple(pairs[self.min_clear_pair]) if self.min_clear_pair >= 0 else None,
+            min_clearance_pair=pairs[self.min_clear_pair] if self.min_clear_pair >= 0 else None,
             torques=torques,
             limit_events=tuple(sorted(self.limit_events.values(), key=lambda e: e.t_s)),
             branch=self.branch,

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optcal.files.json_document import JsonObject
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.units import m_to_mm, rad_to_deg
 
 __all__ = [
@@ -278,12 +278,12 @@ class RehearsalResult:
     weld_error_m: float
     weld_error_rad: float
     elbow: str
-    settings: dict
+    settings: JsonObject
     notes: tuple[str, ...]
-    engine: dict
+    engine: dict[str, str | float | None]
     timeline: Timeline
     truth_offsets_rad: np.ndarray | None = None
-    recording: dict = field(default_factory=dict)
+    recording: dict[str, JsonValue] = field(default_factory=dict)
 
     def flags(self) -> list[str]:
         """One line per finding that makes the rehearsal flagged (empty: clear)."""
@@ -329,10 +329,10 @@ class RehearsalResult:
 
     def to_json(self) -> JsonObject:
         """``rehearsal.json`` (schema :data:`SCHEMA`; deg, mm, N·m, s)."""
-        peaks: dict = {"limb": {}, "measurer": {}}
+        peaks: dict[str, dict[str, JsonValue]] = {"limb": {}, "measurer": {}}
         for p in self.torques:
             peaks[p.robot][p.joint] = p.to_json()
-        return {
+        doc: dict[str, JsonValue] = {
             "schema": SCHEMA,
             "verdict": "clear" if self.clear else "flagged",
             "headline": self.headline(),
@@ -374,6 +374,7 @@ class RehearsalResult:
                 "pose ids": "0 = home, 1..k the poses of the plan",
             },
         }
+        return doc
 
 
 def _mm(v: float | None) -> float | None:

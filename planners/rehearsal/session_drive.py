@@ -28,8 +28,8 @@ import numpy.typing as npt
 
 from optcal.errors import SetupError
 from optcal.files.units import m_to_mm, quaternion_to_matrix, rad_to_deg
-from optcal.planners.rehearsal.physics_model import PhysicsModel
-from optcal.planners.rehearsal.planned_session import PlannedSession
+from optcal.planners.rehearsal.physics_model import MjData, MjModel, PhysicsModel
+from optcal.planners.rehearsal.planned_session import PlannedSession, Segment
 from optcal.planners.rehearsal.rehearsal_settings import RehearsalSettings
 from optcal.planners.session.controller_interpolation import sample_trajectory
 
@@ -75,7 +75,7 @@ class DriveBlock:
     wrench: np.ndarray
 
 
-def _tool_jacobian(pm: PhysicsModel, data) -> np.ndarray:
+def _tool_jacobian(pm: PhysicsModel, data: MjData) -> np.ndarray:
     """(6, m) Jacobian of the measurer's tool frame (linear; angular, world axes) over its joints."""
     import mujoco
 
@@ -84,7 +84,7 @@ def _tool_jacobian(pm: PhysicsModel, data) -> np.ndarray:
     return np.vstack([jacp, jacr])[:, pm.measurer_qpos]
 
 
-def _site_pose_error(model, data, a: str, b: str) -> np.ndarray:
+def _site_pose_error(model: MjModel, data: MjData, a: str, b: str) -> np.ndarray:
     """(6,) position [m] and rotation-vector [rad] error taking site ``b`` onto site ``a``, world axes."""
     from optcal.kinematics.rigid_motion import log_so3
 
@@ -93,7 +93,7 @@ def _site_pose_error(model, data, a: str, b: str) -> np.ndarray:
     return np.concatenate([data.site_xpos[ia] - data.site_xpos[ib], Rb @ log_so3(Rb.T @ Ra)])
 
 
-def bolt_up(pm: PhysicsModel, q_limb_rad: np.ndarray, q_measurer_rad: np.ndarray):
+def bolt_up(pm: PhysicsModel, q_limb_rad: np.ndarray, q_measurer_rad: np.ndarray) -> MjData:
     """A ``mujoco.MjData`` with the limb at ``q_limb_rad`` (n,) and the measurer moved from
     ``q_measurer_rad`` (m,) until its tool frame is the limb's; SetupError when it cannot reach it."""
     import mujoco
@@ -121,21 +121,29 @@ def bolt_up(pm: PhysicsModel, q_limb_rad: np.ndarray, q_measurer_rad: np.ndarray
     return data
 
 
-def _segment_torque(pm: PhysicsModel, data, session: PlannedSession, seg: npt.ArrayLike, settings, a_plan) -> tuple:
+def _segment_torque(
+    pm: PhysicsModel,
+    data: MjData,
+    session: PlannedSession,
+    seg: Segment | None,
+    settings: RehearsalSettings,
+    a_plan: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
     """The measurer's motor torques (m,) over the next control period in segment ``seg`` (or None), and the
     applied wrench (6,)."""
     tau = np.zeros(pm.measurer_qpos.size)
     wrench = np.zeros(6)
     loaded = seg is not None and seg.wrench is not None
+    seg_wrench = None if seg is None else seg.wrench
     if not (loaded or settings.elbow_held):
         return tau, wrench
     J = _tool_jacobian(pm, data)
-    if settings.elbow_held:
+    if settings.elbow_held and a_plan is not None:  # a_plan: the planned measurer, given when held
         error = a_plan - data.qpos[pm.measurer_qpos]
         # the part of the error that moves no tool frame: (I - J^T (J J^T)^-1 J) error
         tau += settings.elbow_stiffness_Nm_rad * (error - J.T @ np.linalg.solve(J @ J.T, J @ error))
-    if loaded:
-        wrench = np.asarray(seg.wrench, float)
+    if seg_wrench is not None:  # loaded
+        wrench = np.asarray(seg_wrench, dtype=float)
         w = wrench
         if session.wrench_frame == "tool":
             R = data.site_xmat[pm.measurer_tool_site].reshape(3, 3)

@@ -33,21 +33,27 @@ one draw of the setup's noise model, as ``optcal simulate`` would measure it.
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
+from optcal.files.json_document import JsonValue
 from optcal.files.setup_file import Setup
 from optcal.files.units import matrix_to_quaternion
 from optcal.kinematics.forward_kinematics import fk, fk_jacobian
 from optcal.kinematics.rigid_motion import skew
 from optcal.planners.plan.plan_settings import plan_settings
-from optcal.planners.rehearsal.cdr_template import CdrTemplate
+from optcal.planners.rehearsal.cdr_template import CdrTemplate, FieldValues, Message
 from optcal.planners.rehearsal.planned_session import PlannedSession
 from optcal.planners.rehearsal.rehearsal_settings import RehearsalSettings
 from optcal.planners.rehearsal.session_drive import DriveBlock
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Connection
+    from rosbags.typesys.store import Typestore
 
 __all__ = ["BAG_FOLDER", "START_STAMP_NS", "TOPICS", "SessionRecorder", "measurer_topic_names", "recording_toml"]
 
@@ -63,21 +69,21 @@ TOPICS = {
 
 def measurer_topic_names(setup: Setup) -> list[str]:
     """The measurer's joint names on ``/lbr/joint_states``: ``lbr_`` + the model's names in capitals."""
-    return [f"lbr_{n.upper()}" for n in setup.measurer.joint_names]
+    return [f"lbr_{n.upper()}" for n in setup.planning_measurer().joint_names]
 
 
-def _stamp(types, v: dict):
+def _stamp(types: Mapping[str, Any], v: FieldValues) -> Message:
     return types["std_msgs/msg/Header"](
         stamp=types["builtin_interfaces/msg/Time"](sec=int(v["sec"]), nanosec=int(v["nanosec"])), frame_id=v["frame"]
     )
 
 
-def _templates(typestore, setup: Setup, frames: dict) -> dict[str, CdrTemplate]:
+def _templates(typestore: Typestore, setup: Setup, frames: Mapping[str, str]) -> dict[str, CdrTemplate]:
     types = typestore.types
     stamp = {"sec": ("i4", 1), "nanosec": ("u4", 1)}
 
-    def joints(names: Sequence[str]):
-        def build(v: npt.ArrayLike):
+    def joints(names: Sequence[str]) -> tuple[Callable[[FieldValues], Message], dict[str, tuple[str, int]]]:
+        def build(v: FieldValues) -> Message:
             return types["sensor_msgs/msg/JointState"](
                 header=_stamp(types, {**v, "frame": ""}),
                 name=list(names),
@@ -89,7 +95,7 @@ def _templates(typestore, setup: Setup, frames: dict) -> dict[str, CdrTemplate]:
         n = len(names)
         return build, {**stamp, "position": ("f8", n), "velocity": ("f8", n), "effort": ("f8", n)}
 
-    def pose(v: np.ndarray):
+    def pose(v: FieldValues) -> Message:
         p, q = v["position"], v["orientation"]
         return types["geometry_msgs/msg/PoseStamped"](
             header=_stamp(types, {**v, "frame": frames["pose"]}),
@@ -99,7 +105,7 @@ def _templates(typestore, setup: Setup, frames: dict) -> dict[str, CdrTemplate]:
             ),
         )
 
-    def wrench(v: np.ndarray):
+    def wrench(v: FieldValues) -> Message:
         f, m = v["force"], v["torque"]
         return types["geometry_msgs/msg/WrenchStamped"](
             header=_stamp(types, {**v, "frame": frames["wrench"]}),
@@ -118,14 +124,14 @@ def _templates(typestore, setup: Setup, frames: dict) -> dict[str, CdrTemplate]:
     return {k: CdrTemplate(typestore, TOPICS[k][1], build, fields) for k, (build, fields) in specs.items()}
 
 
-def _pose_errors(setup: Setup, session: PlannedSession, rng) -> tuple[np.ndarray, np.ndarray]:
+def _pose_errors(setup: Setup, session: PlannedSession, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Knot times (K,) [s] and measurer joint errors (K, m) [rad]: one draw per dwell, 0 at the ends."""
     dwells = [s for s in session.segments if s.kind == "dwell"]
-    m = setup.measurer.n_joints
+    m = setup.planning_measurer().n_joints
     if not dwells:
         return np.array([0.0, session.duration_s]), np.zeros((2, m))
     a = session.planned_measurer_rad(np.array([d.start_s for d in dwells]))
-    T_f, J_local = fk_jacobian(setup.measurer, a)
+    T_f, J_local = fk_jacobian(setup.planning_measurer(), a)
     x = plan_settings(setup).T_flange_tcp[:3, 3]
     R = T_f[:, :3, :3]
     J = np.zeros((len(dwells), 6, m))
@@ -157,7 +163,9 @@ class SessionRecorder:
         self.dq = np.asarray(offsets_rad, float)
         self.rng = np.random.default_rng(seed)
         self.knots, self.errors = _pose_errors(setup, session, self.rng)
-        frames = {"pose": setup.measurer.base_link, "wrench": "tool" if session.wrench_frame == "tool" else setup.measurer.base_link}
+        self.measurer = setup.planning_measurer()
+        base = self.measurer.base_link
+        frames = {"pose": base, "wrench": "tool" if session.wrench_frame == "tool" else base}
         self.frames = frames
         typestore = get_typestore(Stores.ROS2_HUMBLE)
         self.templates = _templates(typestore, setup, frames)
@@ -165,20 +173,20 @@ class SessionRecorder:
         self.path = Path(self._tmp.name) / BAG_FOLDER
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
-        self.connections = {}
+        self.connections: dict[str, Connection] = {}
         self.counts = dict.fromkeys(TOPICS, 0)
-        self.first = dict.fromkeys(TOPICS)
-        self.last = dict.fromkeys(TOPICS)
+        self.first: dict[str, int | None] = dict.fromkeys(TOPICS)
+        self.last: dict[str, int] = dict.fromkeys(TOPICS, 0)
         self.typestore = typestore
         self.step = 0
 
-    def _connection(self, key: str):
+    def _connection(self, key: str) -> Connection:
         if key not in self.connections:
             topic, msgtype = TOPICS[key]
             self.connections[key] = self.writer.add_connection(topic, msgtype, typestore=self.typestore)
         return self.connections[key]
 
-    def _write(self, key: str, ns: np.ndarray, values: dict) -> None:
+    def _write(self, key: str, ns: np.ndarray, values: FieldValues) -> None:
         if ns.size == 0:
             return
         values = {"sec": ns // 10**9, "nanosec": ns % 10**9, **values}
@@ -202,22 +210,23 @@ class SessionRecorder:
         a = block.q_measurer_rad[rows] + err + s.measurer_jitter_rad * self.rng.standard_normal(err.shape)
         self._write("measurer", ns[rows], {"position": a, "velocity": block.qd_measurer_rad_s[rows], "effort": block.tau_measurer_Nm[rows]})
         keep = ((k[rows] + 1) % s.steps_per("pose_rate_hz")) == 0
-        T = fk(self.setup.measurer, a[keep])
+        T = fk(self.measurer, a[keep])
         q_xyzw = matrix_to_quaternion(T[:, :3, :3])[:, [1, 2, 3, 0]]
         self._write("pose", ns[rows][keep], {"position": T[:, :3, 3], "orientation": q_xyzw})
         rows = np.flatnonzero(((k + 1) % s.steps_per("pose_rate_hz") == 0) & np.any(block.wrench != 0, axis=1))
         self._write("wrench", ns[rows], {"force": block.wrench[rows, :3], "torque": block.wrench[rows, 3:]})
 
-    def close(self) -> tuple[dict[str, bytes], dict]:
+    def close(self) -> tuple[dict[str, bytes], dict[str, JsonValue]]:
         """The bag's files (name under the output folder -> bytes) and its summary for ``rehearsal.json``."""
         self.writer.close()
         files = {f"{BAG_FOLDER}/{p.name}": p.read_bytes() for p in sorted(self.path.iterdir())}
         self._tmp.cleanup()
-        topics = {}
+        topics: dict[str, JsonValue] = {}
         for key, (topic, msgtype) in TOPICS.items():
             n = self.counts[key]
             if n:
-                span = (self.last[key] - self.first[key]) / 1e9
+                first = self.first[key] or 0  # n > 0: written, so stamped
+                span = (self.last[key] - first) / 1e9
                 topics[topic] = {
                     "type": msgtype,
                     "messages": n,
@@ -225,7 +234,7 @@ class SessionRecorder:
                     "first_stamp_ns": self.first[key],
                     "last_stamp_ns": self.last[key],
                 }
-        summary = {
+        summary: dict[str, JsonValue] = {
             "bag": BAG_FOLDER,
             "storage": "mcap",
             "topics": topics,
@@ -245,7 +254,7 @@ def recording_toml(setup: Setup, loads: bool, wrench_frame: str = "world") -> st
     """``recording.toml``: the ``[recording]`` table with which ``optcal extract`` reads the bag (its keys:
     ``docs/extract.md``); ``wrench_frame``: the axes the wrench topic is published in."""
     limb = ", ".join(f'{n} = "{n}"' for n in setup.chain.joint_names)
-    meas = ", ".join(f'{n} = "{t}"' for n, t in zip(setup.measurer.joint_names, measurer_topic_names(setup), strict=True))
+    meas = ", ".join(f'{n} = "{t}"' for n, t in zip(setup.planning_measurer().joint_names, measurer_topic_names(setup), strict=True))
     lines = [
         "# How `optcal extract` reads this rehearsal's recording (the bag in recording/): copy it into the setup.",
         "[recording]",

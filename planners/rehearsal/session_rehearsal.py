@@ -23,13 +23,14 @@ import numpy as np
 from optcal.errors import ModelError, SetupError
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm
+from optcal.kinematics.chain import Chain
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 from optcal.planners.rehearsal.physics_model import PhysicsModel, build_physics_model
 from optcal.planners.rehearsal.planned_session import PlannedSession
 from optcal.planners.rehearsal.rehearsal_metrics import RehearsalMetrics, configuration_branch
 from optcal.planners.rehearsal.rehearsal_result import RehearsalResult
 from optcal.planners.rehearsal.rehearsal_settings import RehearsalSettings
-from optcal.planners.rehearsal.session_drive import drive_session
+from optcal.planners.rehearsal.session_drive import DriveBlock, drive_session
 from optcal.planners.session.runnable_session import SessionError
 from optcal.planners.session.session_chaining import session_settings_of
 from optcal.planners.session.transition_check import TRANSITION_REASONS, SessionArm
@@ -41,7 +42,7 @@ __all__ = ["check_planned_session", "rehearse_session", "true_robot"]
 def check_planned_session(setup: Setup, session: PlannedSession) -> None:
     """The planner's checks at every waypoint; a SessionError names the first failing one and its move."""
     try:
-        arm = SphericalArm.from_chain(setup.measurer)
+        arm = SphericalArm.from_chain(setup.planning_measurer())
     except ModelError as err:
         raise SetupError(
             f"{setup.path}: the session check needs the measurer's closed form ({err}); "
@@ -64,12 +65,13 @@ def check_planned_session(setup: Setup, session: PlannedSession) -> None:
         )
 
 
-def true_robot(setup: Setup, truth: Truth | None):
+def true_robot(setup: Setup, truth: Truth | None) -> tuple[Chain, np.ndarray, np.ndarray, np.ndarray]:
     """``(limb chain, T_world_base, T_foot_tool, offsets_rad)`` of the robot the rehearsal drives."""
     if truth is None:
-        if setup.base.T_nominal is None or setup.tool.T_nominal is None:
+        T_world_base, T_foot_tool = setup.base.T_nominal, setup.tool.T_nominal
+        if T_world_base is None or T_foot_tool is None:
             raise SetupError(f"{setup.path}: the rehearsal places the limb at the nominal [base] and [tool]: give both")
-        return setup.chain, setup.base.T_nominal, setup.tool.T_nominal, np.zeros(setup.chain.n_joints)
+        return setup.chain, T_world_base, T_foot_tool, np.zeros(setup.chain.n_joints)
     if truth.session_frames or truth.compliance is not None:
         raise SetupError(
             "the rehearsal drives one rigid robot: a truth file with [sessions] or compliances is not modelled; "
@@ -83,7 +85,7 @@ def rehearse_session(
     session: PlannedSession,
     truth: Truth | None = None,
     settings: RehearsalSettings | None = None,
-    consumers: Iterable[Callable] = (),
+    consumers: Iterable[Callable[[DriveBlock], None]] = (),
     physics: PhysicsModel | None = None,
 ) -> RehearsalResult:
     """Rehearse ``session`` (module docstring); ``consumers`` are called with every drive block;
@@ -105,7 +107,7 @@ def rehearse_session(
             consume(block)
         steps += block.t_s.size
     wall = time.perf_counter() - t0
-    engine = {
+    engine: dict[str, str | float | None] = {
         "mujoco": mujoco.__version__,
         "timestep_s": settings.timestep_s,
         "integrator": "implicitfast",
