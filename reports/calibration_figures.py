@@ -63,13 +63,14 @@ def _channels(result: CalibrationResult):
             float(m_to_mm(noise.sigma_position_m)),
         )
     ]
-    if result.after.orientation_deg is not None:
+    before_deg, after_deg = result.before.orientation_deg, result.after.orientation_deg
+    if before_deg is not None and after_deg is not None:
         out.append(
             (
                 "orientation",
                 "deg",
-                result.before.orientation_deg,
-                result.after.orientation_deg,
+                before_deg,
+                after_deg,
                 float(rad_to_deg(noise.sigma_orientation_rad)),
             )
         )
@@ -252,7 +253,7 @@ def tool_positions_3d(result: CalibrationResult, stick_poses=None) -> Figure:
             stick figure (base, joint origins, tool); None: the first pose and the two
             farthest from it and each other; ``()`` draws none.
     """
-    T = result.problem.T_world_tool_measured
+    T = result.problem.measured_tool_poses
     resid = result.after.position_mm
     flagged = (
         np.zeros(len(resid), bool) if result.outliers is None else np.asarray(result.outliers.flagged, bool)

@@ -177,7 +177,7 @@ def residuals_table(result: CalibrationResult) -> str:
             rad_to_deg(noise.sigma_orientation_rad),
         ),
     ):
-        if a is None:
+        if a is None or b is None:  # orientation not measured: neither before nor after
             rows.append((f"{name} [{unit}]: not measured", *("—" * 7), f"{model:.4g}"))
             continue
         stats = [f"{f(v):.4g}" for v in (b, a) for f in (np.mean, rms, np.max)]
@@ -202,8 +202,8 @@ def residuals_table(result: CalibrationResult) -> str:
 
 def outliers_table(result: CalibrationResult) -> str:
     """The flagged poses, worst first, with the test that flagged them."""
-    flagged = result.outlier_poses()
-    if not flagged:
+    flagged, t = result.outlier_poses(), result.outliers
+    if not flagged or t is None:  # no outlier test: none flagged
         return "<p>None flagged.</p>"
     rows = [
         (
@@ -215,7 +215,6 @@ def outliers_table(result: CalibrationResult) -> str:
         )
         for o in flagged
     ]
-    t = result.outliers
     note = (
         f'<p class="note">Studentised pose residual r_iᵀ(I − H_ii)⁻¹r_i, chi-square with {t.dof} dof under the '
         f"noise model; flagged at p &lt; {t.alpha:g}/{result.problem.n_poses} (Bonferroni). Loss: "

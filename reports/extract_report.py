@@ -9,6 +9,7 @@ page adds the clock offset, the streams and their faults, and the plateaus.
 from __future__ import annotations
 
 import html
+import math
 
 import numpy as np
 
@@ -49,8 +50,9 @@ def extract_timeline(ex: Extraction):
                 ax.axvspan(a, b, color=NOISE, alpha=0.18, lw=0)
             else:
                 ax.axvspan(a, b, facecolor="none", edgecolor=OUTLIER, hatch="///", lw=0)
-    ax_q.plot(tr.time_s, np.degrees(tr.joint_speed_rad_s), color=AFTER, lw=0.9)
-    ax_p.plot(tr.time_s, tr.tool_speed_m_s * 1e3, color=HIGHLIGHT, lw=0.9)
+    if tr is not None:  # always there in an extraction's result
+        ax_q.plot(tr.time_s, np.degrees(tr.joint_speed_rad_s), color=AFTER, lw=0.9)
+        ax_p.plot(tr.time_s, tr.tool_speed_m_s * 1e3, color=HIGHLIGHT, lw=0.9)
     ax_q.set_ylabel("limb joint speed [deg/s]", fontsize=TEXT_PT, color=INK)
     ax_p.set_ylabel("measured tool speed [mm/s]", fontsize=TEXT_PT, color=INK)
     ax_p.set_xlabel("time on the limb's clock [s]", fontsize=TEXT_PT, color=INK)
@@ -81,20 +83,18 @@ def _stream_rows(ex: Extraction) -> list:
     ]
 
 
-def _plateau_rows(ex: Extraction) -> list:
-    doc = ex.to_json()["plateaus"]
-    rows = []
-    for d in doc:
-        match = d.get("match", {})
+def _plateau_rows(ex: Extraction) -> list[tuple[object, ...]]:
+    rows: list[tuple[object, ...]] = []
+    for i, (p, match) in enumerate(zip(ex.plateaus, ex.plateau_matches(), strict=True)):
         rows.append(
             (
-                d["plateau"],
-                f"{d['start_s']:.2f}-{d['end_s']:.2f}",
-                d["samples"]["measurer"],
-                f"{max(d['scatter']['position_mm']):.3g}",
-                f"{max(d['scatter']['orientation_deg']):.3g}",
-                match.get("pose") or match.get("status", "") or "",
-                "kept" if d["kept"] else d["dropped"],
+                i + 1,
+                f"{p.window_s[0]:.2f}-{p.window_s[1]:.2f}",
+                p.n_measurer,
+                f"{max(v * 1e3 for v in p.position_std_m):.3g}",
+                f"{max(math.degrees(v) for v in p.orientation_std_rad):.3g}",
+                "" if match is None else match.pose or match.status or "",
+                "kept" if p.kept else p.dropped,
             )
         )
     return rows
@@ -120,9 +120,9 @@ def render_extract_report(ex: Extraction) -> RenderedReport:
     if rep is not None:
         rep_text = (
             f"<p>Plateau scatter, pooled per axis (the instrument's repeatability at rest): "
-            f"{', '.join(f'{v:.3g}' for v in rep['position_mm'])} mm, "
-            f"{', '.join(f'{v:.3g}' for v in rep['orientation_deg'])} deg; the noise model: "
-            f"{rep['noise_model']['position_mm']:.3g} mm, {rep['noise_model']['orientation_deg']:.3g} deg.</p>"
+            f"{', '.join(f'{v:.3g}' for v in rep.position_mm)} mm, "
+            f"{', '.join(f'{v:.3g}' for v in rep.orientation_deg)} deg; the noise model: "
+            f"{rep.noise_position_mm:.3g} mm, {rep.noise_orientation_deg:.3g} deg.</p>"
         )
     sections = [
         ("", cards_html(cards)),

@@ -258,9 +258,9 @@ class RenderedReport(NamedTuple):
     html: str
     figures: dict[str, bytes]
 
-    def files(self) -> dict:
+    def files(self) -> dict[str, str | bytes]:
         """File name -> content: ``report.html`` and ``figures/<name>.png`` (for an output set)."""
-        out = {f"figures/{name}.png": png for name, png in self.figures.items()}
+        out: dict[str, str | bytes] = {f"figures/{name}.png": png for name, png in self.figures.items()}
         out["report.html"] = self.html
         return out
 

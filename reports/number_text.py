@@ -7,9 +7,9 @@ import numpy as np
 __all__ = ["percent", "std_text", "two_digits"]
 
 
-def percent(v: float) -> str:
-    """A fraction as a percentage with one decimal (``0.123`` -> ``12.3 %``)."""
-    return f"{100 * v:.1f} %"
+def percent(v: float | None) -> str:
+    """A fraction as a percentage with one decimal (``0.123`` -> ``12.3 %``); a dash for None."""
+    return "—" if v is None else f"{100 * v:.1f} %"
 
 
 def two_digits(v: float) -> str:

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
 from optcal.reports.html_page import (
@@ -36,7 +37,7 @@ from optcal.reports.session_report import session_section
 from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
-    from optcal.planners.plan.session_plan import SessionPlan
+    from optcal.planners.plan.session_plan import DesignSummary, SessionPlan
 
 __all__ = ["plan_sections", "render_plan_report"]
 
@@ -69,6 +70,15 @@ def _verdict_section(plan: SessionPlan, findings: list[Finding]) -> str:
     return box + cards_html(cards)
 
 
+def _indices(design: DesignSummary) -> ObservabilityIndices:
+    """A design's observability indices (typed ``object`` in :mod:`~optcal.planners.plan.session_plan`
+    until issue 24's rewrite: checked here)."""
+    obs = design.observability
+    if not isinstance(obs, ObservabilityIndices):
+        raise TypeError(f"a design's observability is a {type(obs).__name__}, not ObservabilityIndices")
+    return obs
+
+
 def _designs_section(plan: SessionPlan) -> str:
     designs = [plan.plan, *plan.baselines]
     rows = [
@@ -77,8 +87,8 @@ def _designs_section(plan: SessionPlan) -> str:
             x.n_poses,
             "—" if x.d_efficiency is None else percent(x.d_efficiency),
             f"{x.log_det:.2f}",
-            f"{x.observability.condition_number:.1f}",
-            f"{x.observability.O1:.3g}",
+            f"{_indices(x).condition_number:.1f}",
+            f"{_indices(x).O1:.3g}",
         )
         for x in designs
     ]

@@ -28,7 +28,7 @@ from optcal.reports.number_text import percent, two_digits
 from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
 if TYPE_CHECKING:
-    from optcal.planners.plan.session_plan import SessionPlan
+    from optcal.planners.plan.session_plan import SessionPlan, SizeSweep
 
 __all__ = [
     "ACTION_ORDER",
@@ -72,7 +72,7 @@ class SizeAdvice(NamedTuple):
     plan_parameter: str | None
 
 
-def plan_size_advice(sweep: dict, n_plan: int, gain: float = SIZE_GAIN) -> SizeAdvice | None:
+def plan_size_advice(sweep: SizeSweep, n_plan: int, gain: float = SIZE_GAIN) -> SizeAdvice | None:
     """The plan-size advice of a sweep (``SessionPlan.sweep``), or None with under two sizes.
 
     Along the sweep's nested greedy designs, the gain of one more pose is
@@ -87,7 +87,7 @@ def plan_size_advice(sweep: dict, n_plan: int, gain: float = SIZE_GAIN) -> SizeA
         return None
     names = list(sweep.predicted_std)
     S = np.array(
-        [[np.nan if v is None else float(v) for v in sweep.predicted_std[n]] for n in names], dtype=float
+        [[np.nan if v is None else float(v) for v in sweep.predicted_std[n]] for n in names], dtype=np.float64
     ).reshape(len(names), len(sizes))
     per_pose = 1.0 / np.maximum(np.diff(sizes), 1)  # a step of several poses: its gain per pose
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -186,7 +186,7 @@ def _precision_findings(plan: SessionPlan) -> list[Finding]:
         names = [n for n in std if units.get(n) == unit]
         if not names:
             continue
-        worst = max(names, key=std.get)
+        worst = max(names, key=std.__getitem__)
         vs = ""
         if rand is not None and rand.predicted_std.get(worst):
             vs = f" (random poses: ± {two_digits(rand.predicted_std[worst])} {unit})"

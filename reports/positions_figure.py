@@ -128,7 +128,7 @@ def positions_3d(
     extent = np.vstack([p_mm, *marks.values(), *(line for ls in lines.values() for line in ls)])
     _axes_3d(ax, extent, title)
     if values is not None:
-        _colour_bar(fig, ax, points, values, value_label, flagged.any())
+        _colour_bar(fig, ax, points, values, value_label, bool(flagged.any()))
     if numbers:
         _drop_overlapping(fig, [t for t in ax.texts if t not in numbers], numbers)
     return fig
@@ -192,10 +192,10 @@ def _labels(ax, p_mm: np.ndarray, flagged: np.ndarray, labels, numbered: int, hi
             for i in np.flatnonzero(flagged):
                 ax.text(*p_mm[i], f"  pose {labels[i]}", color=OUTLIER, fontsize=TEXT_PT)
     if labels is not None and numbered > 0:
-        for i in spread_picks(p_mm, numbered + int(flagged.sum()), np.flatnonzero(flagged))[
+        for pick in spread_picks(p_mm, numbered + int(flagged.sum()), np.flatnonzero(flagged))[
             int(flagged.sum()) :
         ]:
-            numbers.append(ax.text(*p_mm[i], f" {labels[i]}", color=INK, fontsize=TEXT_PT))
+            numbers.append(ax.text(*p_mm[pick], f" {labels[pick]}", color=INK, fontsize=TEXT_PT))
     return numbers
 
 

@@ -10,10 +10,12 @@ torque of each robot as a share of its limit [%]; a table per move.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg
-from optcal.planners.rehearsal.rehearsal_result import RehearsalResult
+from optcal.planners.rehearsal.rehearsal_result import MoveReport, RehearsalResult
 from optcal.reports.figure_style import AFTER, HIGHLIGHT, MUTED, OUTLIER, new_figure, style_axes
 from optcal.reports.html_page import (
     RenderedReport,
@@ -67,18 +69,18 @@ def _fmt(v, digits: int = 1) -> str:
     return "–" if v is None else f"{v:.{digits}f}"
 
 
-def _moves_table(doc: dict) -> str:
+def _moves_table(moves: Sequence[MoveReport]) -> str:
     rows = [
         [
-            m["label"],
-            f"{m['start_s']:.1f}–{m['end_s']:.1f}",
-            f"{m['max_measurer_deviation_deg']:.2f} ({m['deviation_joint']})",
-            _fmt(m["max_elbow_drift_deg"], 2),
-            _fmt(m["min_clearance_mm"]),
-            _fmt(m["planned_min_clearance_mm"]),
-            f"{m['max_foot_error_mm']:.2f}",
+            m.label,
+            f"{m.start_s:.1f}–{m.end_s:.1f}",
+            f"{m.max_measurer_deviation_deg:.2f} ({m.deviation_joint})",
+            _fmt(m.max_elbow_drift_deg, 2),
+            _fmt(m.min_clearance_mm),
+            _fmt(m.planned_min_clearance_mm),
+            f"{m.max_foot_error_mm:.2f}",
         ]
-        for m in doc["moves"]
+        for m in moves
     ]
     header = ["move", "time [s]", "measurer from plan [deg]", "elbow drift [deg]", "least distance [mm]"]
     header += ["planned clearance [mm]", "foot error [mm]"]
@@ -87,7 +89,6 @@ def _moves_table(doc: dict) -> str:
 
 def render_rehearsal_report(result: RehearsalResult) -> RenderedReport:
     """Render the report of ``result`` (figures and HTML) without writing anything."""
-    doc = result.to_json()
     png = figure_png(rehearsal_timeline_figure(result))
     lines = [("fail", f) for f in result.flags()] or [("ok", "no contact, no limit passed, the measurer on its branch")]
     lines += [("info", note) for note in result.notes]
@@ -104,8 +105,8 @@ def render_rehearsal_report(result: RehearsalResult) -> RenderedReport:
                 "as a share of its limit, over the session.",
             ),
         ),
-        ("Moves", _moves_table(doc)),
+        ("Moves", _moves_table(result.moves)),
     ]
-    subtitle = f"{doc['plan']}: {result.duration_s:.1f} s rehearsed in MuJoCo {doc['engine']['mujoco']}; elbow {result.elbow}"
+    subtitle = f"{result.plan}: {result.duration_s:.1f} s rehearsed in MuJoCo {result.engine['mujoco']}; elbow {result.elbow}"
     page = render_page("Session rehearsal", sections, subtitle, footer="optcal rehearse report. Figures also saved as PNG in figures/.")
     return RenderedReport(page, {"rehearsal_timeline": png})

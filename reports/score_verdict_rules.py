@@ -55,6 +55,8 @@ class ScoreContext:
         self.chain = setup.chain if setup is not None else (None if problem is None else problem.chain)
         self.measurer = None if setup is None else setup.measurer
         self.noise = setup.noise if setup is not None else (None if problem is None else problem.noise)
+        self.q_rad: np.ndarray | None
+        self.labels: list[str] | None
         if problem is not None:
             self.q_rad, self.labels = problem.q_rad, list(problem.pose_labels)
         elif poses is not None:

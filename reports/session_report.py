@@ -94,12 +94,13 @@ def session_section(plan: SessionPlan) -> tuple[str, dict[str, bytes]]:
             ", ".join(f"{k.upper()} {bolt[k]:.2f}" for k in ("x", "y", "z", "a", "b", "c")),
         ),
     ]
-    if s.d_efficiency_cost is not None:
+    selected, chained = s.d_efficiency_selected, s.d_efficiency_session
+    if selected is not None and chained is not None:  # the chaining cost's two ends
         kv.append(
             (
                 "chaining cost",
-                f"{len(s.swaps)} pose(s) swapped: D-efficiency {100 * s.d_efficiency_selected:.2f} % -> "
-                f"{100 * s.d_efficiency_session:.2f} %",
+                f"{len(s.swaps)} pose(s) swapped: D-efficiency {100 * selected:.2f} % -> "
+                f"{100 * chained:.2f} %",
             )
         )
     body = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in kv)

@@ -23,7 +23,8 @@ from optcal.reports.html_page import (
     render_page,
 )
 from optcal.reports.pose_figures import pose_bars
-from optcal.results.validation import ValidationResult
+from optcal.results.residual_stats import ResidualStats
+from optcal.results.validation import ValidationResult, error_figures
 
 __all__ = ["VALIDATION_FIGURES", "render_validation_report"]
 
@@ -45,9 +46,9 @@ def _table(result: ValidationResult) -> str:
     header += [f"orientation {k} [deg]" for k in ("mean", "rms", "max", "p95")]
     rows = []
     for name, words in _WORDS.items():
-        j = result.case(name).to_json()
-        pos, ori = j["position_mm"], j["orientation_deg"] or {}
-        rows.append([words, *(_cell(pos[k]) for k in ("mean", "rms", "max", "p95")), *(_cell(ori.get(k)) for k in ("mean", "rms", "max", "p95"))])
+        errors = result.case(name).errors
+        pos, ori = error_figures(errors.position_mm) or {}, error_figures(errors.orientation_deg) or {}
+        rows.append([words, *(_cell(pos.get(k)) for k in ("mean", "rms", "max", "p95")), *(_cell(ori.get(k)) for k in ("mean", "rms", "max", "p95"))])
     rows.append(["noise floor (σ·√3)", "", _cell(result.noise_floor_mm), "", "", "", _cell(result.noise_floor_deg), "", ""])
     return html_table(header, rows, numeric=range(1, 9), classes="compact")
 
@@ -68,9 +69,10 @@ def _summary(result: ValidationResult) -> str:
         "the base or tool since the calibration."
     )
     rr = result.case("calibrated_reregistered")
-    if rr.frames_determined(result.sigma_position_mm, result.sigma_orientation_deg) is False:
+    std = rr.frame_std
+    if rr.frames_determined(result.sigma_position_mm, result.sigma_orientation_deg) is False and std is not None:
         words += (
-            f" These poses determine base and tool poorly (std up to {rr.frame_std[0]:.3g} mm, {rr.frame_std[1]:.3g}°): "
+            f" These poses determine base and tool poorly (std up to {std[0]:.3g} mm, {std[1]:.3g}°): "
             "re-registered on them, the frames absorb much of any model's error, so both re-registered rows are "
             "optimistic; re-register on poses spread in position and orientation, or read the 'as is' row."
         )
@@ -81,8 +83,15 @@ def _summary(result: ValidationResult) -> str:
     return cards_html(cards) + f"<p>{html.escape(words)}</p>" + (f"<ul>{shifts}</ul>" if shifts else "") + _table(result)
 
 
+def _orientation(errors: ResidualStats) -> np.ndarray:
+    """The orientation errors (the data have orientation where the report shows them)."""
+    return errors.orientation_deg if errors.orientation_deg is not None else np.full(errors.position_mm.shape, np.nan)
+
+
 def _iso_section(result: ValidationResult) -> str:
     before, after = result.case("nominal_reregistered").iso, result.case("calibrated_reregistered").iso
+    if before is None or after is None:  # both, or neither: the data's cycles
+        return ""
     rows = []
     for b, a in zip(before.poses, after.poses, strict=True):
         rp_abc = "—" if a.RP_abc_deg is None else " / ".join(f"±{v:.3g}" for v in a.RP_abc_deg)
@@ -124,7 +133,7 @@ def render_validation_report(result: ValidationResult) -> RenderedReport:
         )
     ]  # fmt: skip
     if result.noise_floor_deg is not None:
-        panels = {f"{_SHORT[n]} [deg]": result.case(n).errors.orientation_deg for n in _WORDS}
+        panels = {f"{_SHORT[n]} [deg]": _orientation(result.case(n).errors) for n in _WORDS}
         figures["validation_orientation"] = figure_png(pose_bars(result.labels, panels, title="Orientation error per pose"))
         fragments.append(
             figure_html(figures["validation_orientation"], "orientation error per pose", "Angle of R_measuredᵀ R_model per pose.")

@@ -295,6 +295,7 @@ def _outlier_findings(result: CalibrationResult) -> list[Finding]:
     more = f" and {len(flagged) - 5} more" if len(flagged) > 5 else ""
     labels = ("pose " if len(flagged) == 1 else "poses ") + ", ".join(o.pose for o in flagged[:5])
     labels += ", …" if more else ""
+    actions: tuple[str, ...]
     if result.solver.method != "lm":
         actions = ("rerun with --method lm: the outlier test assumes the weighted optimum",)
     elif result.loss == "linear":

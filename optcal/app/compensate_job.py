@@ -32,8 +32,9 @@ from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.input_file import read_input_text
-from optcal.files.json_document import JsonObject
-from optcal.files.measurement_file import PoseSet, read_poses, write_pose_list_text
+from optcal.files.json_document import JsonObject, JsonValue
+from optcal.files.measurement_file import read_poses, write_pose_list_text
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
@@ -78,7 +79,7 @@ class Compensation:
         units = ["mm" if s else "deg" for s in chain.prismatic]
         ori = r.orientation_error_deg
         q_c, q, defl = self._display(r.q_commanded_rad), self._display(r.q_rad), self._display(r.deflection_rad)
-        targets = []
+        targets: list[JsonValue] = []
         for i, label in enumerate(r.labels):
             targets.append(
                 {
@@ -107,7 +108,7 @@ class Compensation:
             "iterations": r.iterations,
             "max_residual_position_mm": float(r.position_error_mm.max()),
             "max_residual_orientation_deg": None if ori is None else float(ori.max()),
-            "max_correction": dict(zip(chain.joint_names, np.abs(q - q_c).max(axis=0).tolist(), strict=True)),
+            "max_correction": self._max_correction(),
             "targets": targets,
         }
 
@@ -133,19 +134,23 @@ class Compensation:
     def write(self, out_dir) -> list[Path]:
         return write_output_set(out_dir, self.files(), self.inputs)
 
-    def summary(self) -> str:
-        j = self.to_json()
+    def _max_correction(self) -> dict[str, float]:
+        """Joint -> the largest correction over the targets [deg; mm for a prismatic joint]."""
         r = self.result
-        worst = ", ".join(
-            f"{k} {v:.3g} {j['units'][k]}" for k, v in j["max_correction"].items() if v > 0
-        ) or "none"
-        ori = j["max_residual_orientation_deg"]
+        q_c, q = self._display(r.q_commanded_rad), self._display(r.q_rad)
+        return dict(zip(self.setup.chain.joint_names, np.abs(q - q_c).max(axis=0).tolist(), strict=True))
+
+    def summary(self) -> str:
+        r, chain = self.result, self.setup.chain
+        units = dict(zip(chain.joint_names, ["mm" if s else "deg" for s in chain.prismatic], strict=True))
+        worst = ", ".join(f"{k} {v:.3g} {units[k]}" for k, v in self._max_correction().items() if v > 0) or "none"
+        ori = None if r.orientation_error_deg is None else float(r.orientation_error_deg.max())
         return "\n".join(
             [
-                f"compensated {j['n_targets']} targets ({'the nominal model at the commanded joints' if self.targets_from == 'nominal' else 'given tool poses'}) "
+                f"compensated {len(r.labels)} targets ({'the nominal model at the commanded joints' if self.targets_from == 'nominal' else 'given tool poses'}) "
                 f"in {r.iterations} Gauss-Newton steps, every joint within its limits",
                 f"  largest correction per joint: {worst}",
-                f"  residual: max {j['max_residual_position_mm']:.3g} mm"
+                f"  residual: max {float(r.position_error_mm.max()):.3g} mm"
                 + ("" if ori is None else f", {ori:.3g} deg")
                 + f"; predicted error of the compensated poses (calibration's covariance): up to "
                 f"{np.linalg.norm(r.predicted_std_mm, axis=1).max():.3g} mm",
@@ -153,12 +158,12 @@ class Compensation:
         )
 
 
-def trajectory_yaml(traj) -> str:
+def trajectory_yaml(traj: JointTrajectory) -> str:
     """A :class:`JointTrajectory` as ROS 2 ``trajectory_msgs/JointTrajectory`` YAML (the fields it carries)."""
     points = []
     for k in range(traj.t_s.size):
         sec = int(np.floor(traj.t_s[k]))
-        point = {"positions": [float(v) for v in traj.positions[k]]}
+        point: dict[str, object] = {"positions": [float(v) for v in traj.positions[k]]}
         for key in ("velocities", "accelerations"):
             arr = getattr(traj, key)
             if arr is not None:

@@ -23,7 +23,8 @@ from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
-from optcal.files.measurement_file import PoseSet, measurements_text, read_poses
+from optcal.files.measurement_file import measurements_text, read_poses
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.recording.bag_reader import bag_files
 from optcal.recording.extraction import extract_measurements

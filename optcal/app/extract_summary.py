@@ -51,28 +51,28 @@ def extract_summary(ex: Extraction) -> str:
         *(_stream_line(s) for s in ex.streams),
     ]
     if ex.plan is not None:
-        doc = ex.plan_json()
-        found, missing = len(doc["found"]), doc["missing"]
+        cover = ex.plan_coverage()
+        found = 0 if cover is None else len(cover.found)
+        missing = () if cover is None else cover.missing
         text = f"plan ({ex.plan.source}): {found} of {ex.plan.n_poses} planned rows found"
         if missing:
             text += f"; not found: {', '.join(missing[:10])}" + (" …" if len(missing) > 10 else "")
-        if doc["repeats"]:
-            text += f"; {len(doc['repeats'])} repeated plateaus (not written)"
-        if doc["far"]:
-            far = ", ".join(f"plateau {f['plateau']} ({f['distance_deg']:.3g} deg from pose {f['nearest_pose']})" for f in doc["far"][:5])
+        if cover is not None and cover.repeats:
+            text += f"; {len(cover.repeats)} repeated plateaus (not written)"
+        if cover is not None and cover.far:
+            far = ", ".join(f"plateau {f.plateau} ({f.distance_deg:.3g} deg from pose {f.nearest_pose})" for f in cover.far[:5])
             text += f"; far from every planned pose: {far}"
         lines.append(text)
     rep = ex.repeatability()
     if rep is not None:
-        noise = rep["noise_model"]
         lines.append(
-            f"repeatability (plateau scatter per axis, pooled): {np.mean(rep['position_mm']):.3g} mm, "
-            f"{np.mean(rep['orientation_deg']):.3g} deg (the noise model: {noise['position_mm']:.3g} mm, "
-            f"{noise['orientation_deg']:.3g} deg)"
+            f"repeatability (plateau scatter per axis, pooled): {np.mean(rep.position_mm):.3g} mm, "
+            f"{np.mean(rep.orientation_deg):.3g} deg (the noise model: {rep.noise_position_mm:.3g} mm, "
+            f"{rep.noise_orientation_deg:.3g} deg)"
         )
         lines.append(
-            f"  an averaged pose's noise: about {rep['averaged_pose_mm']:.2g} mm, {rep['averaged_pose_deg']:.2g} deg "
-            f"(scatter / sqrt({rep['median_samples']:.0f}) if the samples are independent); calibrate "
+            f"  an averaged pose's noise: about {rep.averaged_pose_mm:.2g} mm, {rep.averaged_pose_deg:.2g} deg "
+            f"(scatter / sqrt({rep.median_samples:.0f}) if the samples are independent); calibrate "
             "--noise-from-data takes the noise from the fit's residuals instead of [noise]"
         )
     for i, p in enumerate(ex.plateaus):

@@ -114,14 +114,16 @@ class Iso9283Test:
     def summary(self) -> str:
         from optcal.planners.session.session_export import session_summary
 
-        j = self.to_json()
-        cube = j["cube"]
+        p = self.plan
+        axis, rise = p.plane
+        centre = ", ".join(f"{float(v):.1f}" for v in m_to_mm(p.centre_world_m))
+        abc = ", ".join(f"{float(v):.2f}" for v in matrix_to_kuka_abc_deg(p.T_world_tool[:1, :3, :3])[0])
         return "\n".join(
             [
-                f"ISO 9283 pose test: a {cube['edge_mm']:.1f} mm cube at {', '.join(f'{v:.1f}' for v in cube['centre_mm'])} mm "
-                f"(measurer's base), P1-P5 on its diagonal plane along {j['plane']['edge_axis']} rising {j['plane']['rise']}, "
-                f"one tool orientation (A B C {', '.join(f'{v:.2f}' for v in j['orientation']['abc_deg'])} deg)",
-                f"  {j['cycles']} cycles from P1: {' -> '.join(j['cycle_order'][1:])}, {j['n_measurements']} measurements",
+                f"ISO 9283 pose test: a {float(m_to_mm(p.edge_m)):.1f} mm cube at {centre} mm "
+                f"(measurer's base), P1-P5 on its diagonal plane along {axis} rising {'+z' if rise > 0 else '-z'}, "
+                f"one tool orientation (A B C {abc} deg)",
+                f"  {p.cycles} cycles from P1: {' -> '.join(p.labels[:5])}, {len(p.labels)} measurements",
                 session_summary(self.plan.session),
             ]
         )

@@ -18,9 +18,10 @@ the files the command line writes, all produced before any is written;
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,7 +45,10 @@ from optcal.solvers.calibration import calibrate as _calibrate
 from optcal.synthetic.simulation import Truth, load_truth, simulate_measurements
 
 if TYPE_CHECKING:
+    from optcal.planners.design.load_design import LoadPlan
+    from optcal.planners.plan.session_plan import SessionPlan
     from optcal.planners.scoring.score_result import DatasetScore
+    from optcal.planners.session.runnable_session import RunnableSession
 
 __all__ = [
     "Calibration",
@@ -293,8 +297,8 @@ class Plan:
     """The ``plan`` job's result: the planned session (:class:`optcal.planners.plan.session_plan.SessionPlan`)
     and, with ``[plan] wrench_N, wrench_Nm``, its loads (:class:`optcal.planners.design.load_design.LoadPlan`)."""
 
-    session: object
-    loads: object = None
+    session: SessionPlan
+    loads: LoadPlan | None = None
 
     @property
     def poses(self) -> PoseSet:
@@ -420,7 +424,7 @@ def plan(
 class SessionCheck:
     """The ``plan --check`` job's result: an existing pose order checked as a session."""
 
-    session: object
+    session: RunnableSession
     inputs: tuple[str, ...] = ()
 
     def files(self) -> dict:
@@ -599,7 +603,7 @@ class Comparison:
         return comparison_summary(self.comparison)
 
 
-def _calibration_json(doc, label: str) -> tuple[dict, str]:
+def _calibration_json(doc, label: str) -> tuple[Mapping[str, Any], str]:
     if isinstance(doc, Calibration):
         return doc.to_json(), label
     if isinstance(doc, CalibrationResult):

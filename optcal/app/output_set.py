@@ -59,7 +59,7 @@ def os_error_words(err: OSError, path) -> str:
         errno.EISDIR: "it is a folder: give a file",
     }
     what = err.strerror or type(err).__name__
-    return f"{path}: {what}; {fixes.get(err.errno, 'check the path')}"
+    return f"{path}: {what}; {fixes.get(err.errno or 0, 'check the path')}"
 
 
 def _pid_alive(pid: int) -> bool:

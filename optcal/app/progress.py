@@ -28,7 +28,7 @@ class Progress:
         self.is_tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.enabled = self.is_tty if enabled is None else enabled
         self.label = label
-        self._step = None
+        self._step: str | None = None
         self._t0 = 0.0
         self._last = 0.0
 

@@ -15,6 +15,7 @@ with ``report``: ``report.html`` and ``figures/``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -29,6 +30,7 @@ from optcal.synthetic.simulation import Truth, load_truth
 
 if TYPE_CHECKING:
     from optcal.planners.rehearsal.rehearsal_result import RehearsalResult
+    from optcal.planners.rehearsal.session_drive import DriveBlock
 
 __all__ = ["Rehearsal", "rehearse", "rehearse_plan_folder"]
 
@@ -63,8 +65,8 @@ class Rehearsal:
         doc["checked"] = self.checked
         return doc
 
-    def files(self) -> dict:
-        out = {"rehearsal.json": json_text(self.to_json()), "rehearsal_model.xml": self.mjcf}
+    def files(self) -> dict[str, str | bytes]:
+        out: dict[str, str | bytes] = {"rehearsal.json": json_text(self.to_json()), "rehearsal_model.xml": self.mjcf}
         if self.bag:
             out.update(self.bag)
             out["recording.toml"] = self.recording
@@ -139,12 +141,13 @@ def rehearse(
     limb, T_wb, T_ft, dq = true_robot(setup, truth_obj)
     physics = build_physics_model(setup, limb, T_wb, T_ft, settings)
     recorder = SessionRecorder(setup, session, settings, dq, seed=seed) if record else None
-    consumers = [recorder] if recorder else []
+    consumers: list[Callable[[DriveBlock], None]] = [recorder] if recorder else []
     if progress is not None:
         total_ms = round(1000 * session.duration_s)
         consumers.append(lambda block: progress("rehearsing the session", min(round(1000 * block.t_s[-1]), total_ms), total_ms))
     result = rehearse_session(setup, session, truth_obj, settings, consumers, physics)
-    bag, table = {}, ""
+    bag: dict[str, bytes] = {}
+    table = ""
     if recorder is not None:
         bag, summary = recorder.close()
         result.recording.update({**summary, "seed": seed})

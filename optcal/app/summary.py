@@ -179,7 +179,8 @@ def _outlier_lines(result: CalibrationResult) -> list[str]:
         return []
     p = result.problem
     loss = "" if result.loss == "linear" else f" (robust loss {result.loss}: they carry little weight)"
-    lines = [f"Outlier poses (studentised residual, p < {result.outliers.alpha}/{p.n_poses}){loss}:"]
+    alpha = "?" if result.outliers is None else result.outliers.alpha  # flagged: there is an outlier test
+    lines = [f"Outlier poses (studentised residual, p < {alpha}/{p.n_poses}){loss}:"]
     for o in flagged[:15]:
         ori = "" if o.orientation_deg is None else f", {o.orientation_deg:.4f} deg"
         lines.append(f"  pose {o.pose}: {o.position_mm:.3f} mm{ori}  (t = {o.statistic:.1f}, p = {o.p_value:.1e})")

@@ -21,10 +21,10 @@ from optcal.app.jobs import as_poses, as_setup
 from optcal.app.output_set import write_output_set
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
-from optcal.results.validation import ValidationResult, validate_model
+from optcal.results.validation import ValidationResult, error_figures, validate_model
 
 __all__ = ["Validation", "validate", "validation_table"]
 
@@ -45,10 +45,10 @@ def validation_table(result: ValidationResult) -> list[str]:
     cols = "".join(f"{k:>8}" for k in ("mean", "rms", "max", "p95"))
     lines = [head, f"{'':<32}{cols}{cols}"]
     for name in CASE_WORDS:
-        j = result.case(name).to_json()
+        errors = result.case(name).errors
         row = f"{CASE_WORDS[name]:<32}"
-        for key in ("position_mm", "orientation_deg"):
-            fig = j[key] or {}
+        for values in (errors.position_mm, errors.orientation_deg):
+            fig = error_figures(values) or {}
             row += "".join(f"{_cell(fig.get(k)):>8}" for k in ("mean", "rms", "max", "p95"))
         lines.append(row)
     lines.append(
@@ -108,15 +108,15 @@ class Validation:
         rr = r.case("calibrated_reregistered")
         for prefix, mm, deg in rr.shift:
             lines.append(f"  re-registered {prefix}: {mm:.3g} mm, {deg:.3g} deg from the calibration's")
-        if rr.frames_determined(r.sigma_position_mm, r.sigma_orientation_deg) is False:
+        std = rr.frame_std
+        if rr.frames_determined(r.sigma_position_mm, r.sigma_orientation_deg) is False and std is not None:
             lines.append(
-                f"  WARNING: these poses determine base and tool poorly (std up to {rr.frame_std[0]:.3g} mm, "
-                f"{rr.frame_std[1]:.3g} deg): the re-registered errors are optimistic for every model; re-register "
+                f"  WARNING: these poses determine base and tool poorly (std up to {std[0]:.3g} mm, "
+                f"{std[1]:.3g} deg): the re-registered errors are optimistic for every model; re-register "
                 "on poses spread in position and orientation, or read 'as is'"
             )
-        iso = r.case("calibrated_reregistered").iso
-        if iso is not None:
-            before = r.case("nominal_reregistered").iso
+        iso, before = r.case("calibrated_reregistered").iso, r.case("nominal_reregistered").iso
+        if iso is not None and before is not None:
             lines.append(
                 f"  ISO 9283 ({len(iso.poses)} poses, {min(p.n_cycles for p in iso.poses)}+ cycles): "
                 f"max AP {max(p.AP_mm for p in before.poses):.3g} mm before -> {max(p.AP_mm for p in iso.poses):.3g} mm "

@@ -141,7 +141,7 @@ def project_so3(M: npt.ArrayLike) -> np.ndarray:
     return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
 
-def frame_error(rho_m: np.ndarray, phi_rad: npt.ArrayLike) -> np.ndarray:
+def frame_error(rho_m: npt.ArrayLike, phi_rad: npt.ArrayLike) -> np.ndarray:
     """The 4x4 error ``E(rho, phi) = [[Exp(phi), rho], [0, 1]]``."""
     T = np.eye(4)
     T[:3, :3] = exp_so3(np.asarray(phi_rad, dtype=float))

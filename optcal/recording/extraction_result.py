@@ -11,7 +11,6 @@ the pooled repeatability of the kept plateaus.
 from __future__ import annotations
 
 import hashlib
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +23,14 @@ from optcal.recording.bag_reader import bag_files
 from optcal.recording.clock_offset import CoarseOffset, RefinedOffset
 from optcal.recording.plan_matching import PlanMatch
 from optcal.recording.plateau_average import Plateau
+from optcal.recording.plateau_statistics import (
+    PlanCoverage,
+    PlateauMatch,
+    Repeatability,
+    plan_coverage,
+    plateau_matches,
+    repeatability,
+)
 from optcal.recording.recorded_streams import Stream
 from optcal.recording.recording_settings import RecordingSettings
 from optcal.recording.stream_faults import CleanStream
@@ -207,75 +214,31 @@ class Extraction:
             wrench=wrench,
         )
 
-    def repeatability(self) -> JsonObject | None:
-        """The kept plateaus' pooled per-axis sample std (the instrument's repeatability at rest), and
-        what it makes of an averaged pose's noise (``/ sqrt(samples)``, for independent samples)."""
-        kept = self.kept
-        if not kept:
-            return None
-        n = np.array([p.n_measurer for p in kept], dtype=float)
-        pos = np.array([p.position_std_m for p in kept])
-        ori = np.array([p.orientation_std_rad for p in kept])
-        w = (n - 1)[:, None]
-        pos_std = np.sqrt(np.sum(w * pos**2, axis=0) / np.sum(w))
-        ori_std = np.sqrt(np.sum(w * ori**2, axis=0) / np.sum(w))
-        n_typical = float(np.median(n))
-        return {
-            "position_mm": [float(v) * 1e3 for v in pos_std],
-            "orientation_deg": [math.degrees(v) for v in ori_std],
-            "median_samples": n_typical,
-            "averaged_pose_mm": float(np.mean(pos_std)) * 1e3 / math.sqrt(n_typical),
-            "averaged_pose_deg": math.degrees(float(np.mean(ori_std))) / math.sqrt(n_typical),
-            "noise_model": {
-                "position_mm": self.setup.noise.sigma_position_m * 1e3,
-                "orientation_deg": math.degrees(self.setup.noise.sigma_orientation_rad),
-            },
-        }
+    def _plan_labels(self) -> tuple[str, ...]:
+        if self.plan is None:
+            return ()
+        return self.plan.labels or tuple(str(i + 1) for i in range(self.plan.n_poses))
 
-    def plan_json(self) -> JsonObject | None:
-        """The plan's rows found, missing, repeated and far (extract.json's ``plan``), or None."""
+    def repeatability(self) -> Repeatability | None:
+        """The kept plateaus' pooled scatter and what it makes of an averaged pose's noise (None: none kept)."""
+        return repeatability(self.kept, self.setup.noise)
+
+    def plan_coverage(self) -> PlanCoverage | None:
+        """The plan's rows found, missing, repeated and far, or None without a plan."""
         if self.plan is None:
             return None
-        labels = self.plan.labels or tuple(str(i + 1) for i in range(self.plan.n_poses))
-        m = self.match
-        if m is None:
-            return {"source": self.plan.source, "found": [], "missing": list(labels), "repeats": [], "far": []}
-        kept_index = [i for i, p in enumerate(self.plateaus) if p.kept]
-        return {
-            "source": self.plan.source,
-            "found": [labels[r] for r in sorted(int(r) for r in m.row if r >= 0)],
-            "missing": [labels[r] for r in m.missing],
-            "repeats": [
-                {"plateau": kept_index[k] + 1, "pose": labels[m.nearest[k]]}
-                for k, st in enumerate(m.status)
-                if st == "repeat"
-            ],
-            "far": [
-                {
-                    "plateau": kept_index[k] + 1,
-                    "nearest_pose": labels[m.nearest[k]],
-                    "distance_deg": math.degrees(m.distance_rad[k]),
-                }
-                for k, st in enumerate(m.status)
-                if st == "far"
-            ],
-        }
+        return plan_coverage(self.plan.source, self._plan_labels(), self.plateaus, self.match)
+
+    def plateau_matches(self) -> list[PlateauMatch | None]:
+        """Each plateau's place in the plan (None: dropped, or no plan)."""
+        return plateau_matches(self.plateaus, self.match, self._plan_labels())
 
     def _plateaus_json(self) -> list[JsonObject]:
         out: list[JsonObject] = []
-        k = 0
-        labels = None if self.plan is None else (self.plan.labels or tuple(str(i + 1) for i in range(self.plan.n_poses)))
-        for i, p in enumerate(self.plateaus):
+        for i, (p, m) in enumerate(zip(self.plateaus, self.plateau_matches(), strict=True)):
             doc: dict[str, JsonValue] = {"plateau": i + 1, **p.to_json()}
-            if p.kept and self.match is not None and labels is not None:
-                r = int(self.match.row[k])
-                doc["match"] = {
-                    "status": self.match.status[k],
-                    "pose": labels[r] if r >= 0 else None,
-                    "nearest_pose": labels[self.match.nearest[k]],
-                    "distance_deg": math.degrees(self.match.distance_rad[k]),
-                }
-            k += p.kept
+            if m is not None:
+                doc["match"] = m.to_json()
             out.append(doc)
         return out
 
@@ -291,6 +254,7 @@ class Extraction:
     def to_json(self) -> JsonObject:
         """``extract.json`` (schema ``optcal.extract/1``)."""
         rows = self._rows()
+        coverage, rep = self.plan_coverage(), self.repeatability()
         doc: dict[str, JsonValue] = {
             "schema": SCHEMA,
             "inputs": self.inputs(),
@@ -302,8 +266,8 @@ class Extraction:
             "clock_offset": self.clock.to_json(),
             "plateaus": self._plateaus_json(),
             "measurements": {"rows": len(rows), "labels": [label for label, _, _ in rows]},
-            "plan": self.plan_json(),
-            "repeatability": self.repeatability(),
+            "plan": None if coverage is None else coverage.to_json(),
+            "repeatability": None if rep is None else rep.to_json(),
             "warnings": list(self.warnings),
         }
         return doc

@@ -60,6 +60,26 @@ class MoveReport:
     max_foot_error_m: float
     max_foot_error_rad: float
 
+    @property
+    def max_measurer_deviation_deg(self) -> float:
+        return float(rad_to_deg(self.max_deviation_rad))
+
+    @property
+    def max_elbow_drift_deg(self) -> float | None:
+        return _deg(self.max_elbow_drift_rad)
+
+    @property
+    def min_clearance_mm(self) -> float | None:
+        return _mm(self.min_clearance_m)
+
+    @property
+    def planned_min_clearance_mm(self) -> float | None:
+        return _mm(self.planned_min_clearance_m)
+
+    @property
+    def max_foot_error_mm(self) -> float:
+        return float(m_to_mm(self.max_foot_error_m))
+
     def to_json(self) -> JsonObject:
         return {
             "label": self.label,
@@ -67,13 +87,13 @@ class MoveReport:
             "to": self.to_pose,
             "start_s": self.start_s,
             "end_s": self.end_s,
-            "max_measurer_deviation_deg": float(rad_to_deg(self.max_deviation_rad)),
+            "max_measurer_deviation_deg": self.max_measurer_deviation_deg,
             "deviation_joint": self.deviation_joint,
-            "max_elbow_drift_deg": _deg(self.max_elbow_drift_rad),
-            "min_clearance_mm": _mm(self.min_clearance_m),
+            "max_elbow_drift_deg": self.max_elbow_drift_deg,
+            "min_clearance_mm": self.min_clearance_mm,
             "closest_bodies": None if self.closest_pair is None else list(self.closest_pair),
-            "planned_min_clearance_mm": _mm(self.planned_min_clearance_m),
-            "max_foot_error_mm": float(m_to_mm(self.max_foot_error_m)),
+            "planned_min_clearance_mm": self.planned_min_clearance_mm,
+            "max_foot_error_mm": self.max_foot_error_mm,
             "max_foot_error_deg": float(rad_to_deg(self.max_foot_error_rad)),
         }
 
