@@ -26,6 +26,7 @@ from optcal.reports.html_report import (
 )
 from optcal.reports.plan_verdict_rules import SIZE_GAIN, plan_size_advice
 from optcal.results.noise_check import noise_check
+from optcal.results.outliers import FlaggedPose
 from tests.helpers import (
     EXAMPLE,
     _assert_images_decode,
@@ -318,7 +319,9 @@ def test_score_verdict_rules(measured):
     bad_score = dataclasses.replace(
         measured,
         measurements=dataclasses.replace(
-            meas, noise=noise_check(3.0, meas.noise.dof), outliers=[{"pose": EVIL}]
+            meas,
+            noise=noise_check(3.0, meas.noise.dof),
+            outliers=(FlaggedPose(EVIL, 0, 1.0, None, 50.0, 1e-9),),
         ),
         monte_carlo=dataclasses.replace(mc, empirical_std=empirical),
         predicted_std={
