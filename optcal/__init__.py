@@ -17,8 +17,6 @@ optcal loads neither the planner nor the reports.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from optcal.errors import ArgumentError, OptcalError
 from optcal.files.measurement_file import read_poses
 from optcal.files.pose_set import PoseSet
@@ -30,36 +28,6 @@ from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.chain import Chain, load_chain, load_registered_chain
 from optcal.results.calibration_result import CalibrationResult
 from optcal.solvers import solve_lm
-
-if TYPE_CHECKING:  # what a type checker sees of the lazy names (never run: the layers hold at run time)
-    from optcal.app import (
-        Calibration,
-        Comparison,
-        Compensation,
-        Iso9283Test,
-        NextPoses,
-        Plan,
-        Rehearsal,
-        Score,
-        SessionCheck,
-        Simulation,
-        Validation,
-        calibrate,
-        check_session,
-        compare,
-        compensate,
-        load_setup,
-        next_poses,
-        parse_setup,
-        plan,
-        plan_iso9283,
-        rehearse,
-        score,
-        simulate,
-        validate,
-    )
-    from optcal.app import Extract as Extract  # lazy, not in __all__
-    from optcal.app import extract as extract  # lazy, not in __all__
 
 __version__ = "0.2.0"
 

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg
-from optcal.planners.rehearsal.rehearsal_result import MoveReport, RehearsalResult
+from optcal.planners.rehearsal.rehearsal_result import MoveReport, RehearsalResult, deg_or_none, mm_or_none
 from optcal.reports.figure_style import AFTER, HIGHLIGHT, MUTED, OUTLIER, new_figure, style_axes
 from optcal.reports.html_page import (
     RenderedReport,
@@ -74,11 +74,11 @@ def _moves_table(moves: Sequence[MoveReport]) -> str:
         [
             m.label,
             f"{m.start_s:.1f}–{m.end_s:.1f}",
-            f"{m.max_measurer_deviation_deg:.2f} ({m.deviation_joint})",
-            _fmt(m.max_elbow_drift_deg, 2),
-            _fmt(m.min_clearance_mm),
-            _fmt(m.planned_min_clearance_mm),
-            f"{m.max_foot_error_mm:.2f}",
+            f"{float(rad_to_deg(m.max_deviation_rad)):.2f} ({m.deviation_joint})",
+            _fmt(deg_or_none(m.max_elbow_drift_rad), 2),
+            _fmt(mm_or_none(m.min_clearance_m)),
+            _fmt(mm_or_none(m.planned_min_clearance_m)),
+            f"{float(m_to_mm(m.max_foot_error_m)):.2f}",
         ]
         for m in moves
     ]

@@ -48,7 +48,13 @@ def _table(result: ValidationResult) -> str:
     for name, words in _WORDS.items():
         errors = result.case(name).errors
         pos, ori = error_figures(errors.position_mm) or {}, error_figures(errors.orientation_deg) or {}
-        rows.append([words, *(_cell(pos.get(k)) for k in ("mean", "rms", "max", "p95")), *(_cell(ori.get(k)) for k in ("mean", "rms", "max", "p95"))])
+        rows.append(
+            [
+                words,
+                *(_cell(pos.get(k)) for k in ("mean", "rms", "max", "p95")),
+                *(_cell(ori.get(k)) for k in ("mean", "rms", "max", "p95")),
+            ]
+        )
     rows.append(["noise floor (σ·√3)", "", _cell(result.noise_floor_mm), "", "", "", _cell(result.noise_floor_deg), "", ""])
     return html_table(header, rows, numeric=range(1, 9), classes="compact")
 
@@ -70,7 +76,10 @@ def _summary(result: ValidationResult) -> str:
     )
     rr = result.case("calibrated_reregistered")
     std = rr.frame_std
-    if rr.frames_determined(result.sigma_position_mm, result.sigma_orientation_deg) is False and std is not None:
+    if (
+        rr.frames_determined(result.sigma_position_mm, result.sigma_orientation_deg) is False
+        and std is not None
+    ):
         words += (
             f" These poses determine base and tool poorly (std up to {std[0]:.3g} mm, {std[1]:.3g}°): "
             "re-registered on them, the frames absorb much of any model's error, so both re-registered rows are "
@@ -85,7 +94,11 @@ def _summary(result: ValidationResult) -> str:
 
 def _orientation(errors: ResidualStats) -> np.ndarray:
     """The orientation errors (the data have orientation where the report shows them)."""
-    return errors.orientation_deg if errors.orientation_deg is not None else np.full(errors.position_mm.shape, np.nan)
+    return (
+        errors.orientation_deg
+        if errors.orientation_deg is not None
+        else np.full(errors.position_mm.shape, np.nan)
+    )
 
 
 def _iso_section(result: ValidationResult) -> str:

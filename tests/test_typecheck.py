@@ -31,7 +31,9 @@ def _settings(module: str) -> dict:
     """The flags mypy applies to ``module``: globs first, then the longer patterns, concrete names last."""
     out: dict = {}
     matching = [o for o in _overrides() for p in o["module"] if fnmatch(module, p) or module == p]
-    for o in sorted(matching, key=lambda o: max(len(p) for p in o["module"] if fnmatch(module, p) or module == p)):
+    for o in sorted(
+        matching, key=lambda o: max(len(p) for p in o["module"] if fnmatch(module, p) or module == p)
+    ):
         out.update({k: v for k, v in o.items() if k != "module"})
     return out
 
@@ -55,7 +57,10 @@ def test_the_tree_is_the_installed_layout(tmp_path):
         ("optcal/planners/pool/candidates.py:3: error: x", "planners/pool/candidates.py:3: error: x"),
         ("optcal/reports/verdict.py:9: note: y", "reports/verdict.py:9: note: y"),
         ("optcal/files/units.py:1: error: z", "optcal/files/units.py:1: error: z"),
-        ("Found 1 error in 1 file (checked 2 source files)", "Found 1 error in 1 file (checked 2 source files)"),
+        (
+            "Found 1 error in 1 file (checked 2 source files)",
+            "Found 1 error in 1 file (checked 2 source files)",
+        ),
     ],
 )
 def test_paths_are_mapped_back_to_the_repository(line, expected):

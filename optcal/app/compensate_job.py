@@ -143,7 +143,9 @@ class Compensation:
     def summary(self) -> str:
         r, chain = self.result, self.setup.chain
         units = dict(zip(chain.joint_names, ["mm" if s else "deg" for s in chain.prismatic], strict=True))
-        worst = ", ".join(f"{k} {v:.3g} {units[k]}" for k, v in self._max_correction().items() if v > 0) or "none"
+        worst = (
+            ", ".join(f"{k} {v:.3g} {units[k]}" for k, v in self._max_correction().items() if v > 0) or "none"
+        )
         ori = None if r.orientation_error_deg is None else float(r.orientation_error_deg.max())
         return "\n".join(
             [

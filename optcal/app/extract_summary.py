@@ -60,7 +60,10 @@ def extract_summary(ex: Extraction) -> str:
         if cover is not None and cover.repeats:
             text += f"; {len(cover.repeats)} repeated plateaus (not written)"
         if cover is not None and cover.far:
-            far = ", ".join(f"plateau {f.plateau} ({f.distance_deg:.3g} deg from pose {f.nearest_pose})" for f in cover.far[:5])
+            far = ", ".join(
+                f"plateau {f.plateau} ({f.distance_deg:.3g} deg from pose {f.nearest_pose})"
+                for f in cover.far[:5]
+            )
             text += f"; far from every planned pose: {far}"
         lines.append(text)
     rep = ex.repeatability()

@@ -66,7 +66,10 @@ class Rehearsal:
         return doc
 
     def files(self) -> dict[str, str | bytes]:
-        out: dict[str, str | bytes] = {"rehearsal.json": json_text(self.to_json()), "rehearsal_model.xml": self.mjcf}
+        out: dict[str, str | bytes] = {
+            "rehearsal.json": json_text(self.to_json()),
+            "rehearsal_model.xml": self.mjcf,
+        }
         if self.bag:
             out.update(self.bag)
             out["recording.toml"] = self.recording

@@ -183,7 +183,9 @@ def _outlier_lines(result: CalibrationResult) -> list[str]:
     lines = [f"Outlier poses (studentised residual, p < {alpha}/{p.n_poses}){loss}:"]
     for o in flagged[:15]:
         ori = "" if o.orientation_deg is None else f", {o.orientation_deg:.4f} deg"
-        lines.append(f"  pose {o.pose}: {o.position_mm:.3f} mm{ori}  (t = {o.statistic:.1f}, p = {o.p_value:.1e})")
+        lines.append(
+            f"  pose {o.pose}: {o.position_mm:.3f} mm{ori}  (t = {o.statistic:.1f}, p = {o.p_value:.1e})"
+        )
     if len(flagged) > 15:
         lines.append(f"  … and {len(flagged) - 15} more")
     if result.loss == "linear" and not _above(result):

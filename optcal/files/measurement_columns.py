@@ -40,7 +40,9 @@ MAX_JOINT_READING = {"angle": np.deg2rad(1e5), "length": 1e4}  # [rad], [m]
 MAX_POSITION_M = 1e5  # measured positions [m]
 
 
-def marker_columns(fmt: MeasurementFormat, seen: Mapping[str, int], source: str) -> list[tuple[str, list[str]]]:
+def marker_columns(
+    fmt: MeasurementFormat, seen: Mapping[str, int], source: str
+) -> list[tuple[str, list[str]]]:
     """``[(label, [file x, y, z columns])]`` of the markers to read (empty: none present)."""
     present = [k for k in range(1, _MAX_MARKERS + 1) if all(fmt.column(f"{c}{k}") in seen for c in POSITION_COLUMNS)]
     if fmt.markers is None:
@@ -79,7 +81,11 @@ def wrench_columns(fmt: MeasurementFormat, seen: Mapping[str, int], source: str)
 
 
 def wrench_rows(
-    rows: Sequence[Sequence[str]], numbers: Sequence[int], cols: list[str], seen: Mapping[str, int], source: str
+    rows: Sequence[Sequence[str]],
+    numbers: Sequence[int],
+    cols: list[str],
+    seen: Mapping[str, int],
+    source: str,
 ) -> np.ndarray:
     """(rows, 6) wrench of a block of rows [N, N·m]: an all-empty row is unloaded, a moment missing is 0."""
     w = np.zeros((len(rows), 6))

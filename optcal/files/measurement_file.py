@@ -287,7 +287,10 @@ def _csv(header: Sequence[str], columns: Sequence[Sequence[object]]) -> str:
 
 
 def write_measurements(
-    path: str | Path, poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic: npt.ArrayLike | None = None
+    path: str | Path,
+    poses: PoseSet,
+    fmt: MeasurementFormat | None = None,
+    prismatic: npt.ArrayLike | None = None,
 ) -> Path:
     """Write a measurement file: ``pose``, joints, positions (or markers), orientation.
 

@@ -172,7 +172,9 @@ class Setup:
         naming the tables when the setup gives none (planning needs them)."""
         base, tool = self.base.T_nominal, self.tool.T_nominal
         if base is None or tool is None:
-            raise SetupError(f"{self.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)")
+            raise SetupError(
+                f"{self.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
+            )
         return base, tool
 
     def planning_measurer(self) -> Chain:

@@ -60,7 +60,12 @@ TABLE_CHECKS: dict[str, set[str]] = {  # the valid keys of each table checked he
 }
 # each table of the core with its valid keys (None: checked elsewhere; [measurements] by
 # optcal.files.measurement_format)
-TABLE_KEYS: dict[str, set[str] | None] = {"robot": None, "measurer": None, **TABLE_CHECKS, "measurements": None}
+TABLE_KEYS: dict[str, set[str] | None] = {
+    "robot": None,
+    "measurer": None,
+    **TABLE_CHECKS,
+    "measurements": None,
+}
 URDF_KEYS = {"urdf", "base_link", "tip_link"}
 
 

@@ -110,7 +110,9 @@ class DesignInformation:
             out[reg[i].name] = None if C is None else float(np.sqrt(C[j, j]) * reg[i].to_display)
         return out
 
-    def predicted_std(self, idx: np.ndarray | None = None, every_parameter: bool = False) -> dict[str, float | None]:
+    def predicted_std(
+        self, idx: np.ndarray | None = None, every_parameter: bool = False
+    ) -> dict[str, float | None]:
         """Predicted 1-sigma [deg, mm] of the determined parameters from poses ``idx`` (see :meth:`std_table`)."""
         return self.std_table(self.covariance(idx), every_parameter)
 
@@ -119,7 +121,9 @@ class DesignInformation:
         idx = self._rows(idx)
         return indices_of_jacobian(self.jacobian(idx), self.names, int(idx.size))
 
-    def evaluated(self, q_rad: npt.ArrayLike | None = None, x: npt.ArrayLike | None = None) -> DesignInformation:
+    def evaluated(
+        self, q_rad: npt.ArrayLike | None = None, x: npt.ArrayLike | None = None
+    ) -> DesignInformation:
         """The same determined parameters' blocks at other poses ``q_rad`` and/or another estimate ``x``
         (with several sessions, poses ``q_rad`` belong to the last session)."""
         problem = self.problem
@@ -134,7 +138,9 @@ class DesignInformation:
 
 
 def design_information(
-    problem: IdentificationProblem, x: npt.ArrayLike | None = None, identifiability: Identifiability | None = None
+    problem: IdentificationProblem,
+    x: npt.ArrayLike | None = None,
+    identifiability: Identifiability | None = None,
 ) -> DesignInformation:
     """The information blocks of ``problem``'s poses at ``x`` (default nominal) on its determined parameters.
 

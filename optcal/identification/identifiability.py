@@ -161,7 +161,9 @@ def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str |
     return f"{group} rotation about {words}"
 
 
-def analyse_identifiability(problem: IdentificationProblem, x: npt.ArrayLike | None = None) -> Identifiability:
+def analyse_identifiability(
+    problem: IdentificationProblem, x: npt.ArrayLike | None = None
+) -> Identifiability:
     """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal)."""
     x = problem.zero() if x is None else np.asarray(x, dtype=float)
     params = problem.parameters

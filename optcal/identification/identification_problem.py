@@ -40,7 +40,6 @@ planned) the residuals are zero and only the Jacobian is meaningful.
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Sequence
 from typing import Any
 
@@ -52,6 +51,7 @@ from optcal.identification.identification_jacobian import pose_jacobians
 from optcal.identification.noise_model import NoiseModel
 from optcal.identification.parameter_columns import parameter_columns
 from optcal.identification.parameters import ParameterRegistry
+from optcal.identification.problem_copies import pose_subset, replaced
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import frame_error, log_so3
@@ -156,7 +156,9 @@ class IdentificationProblem:
         """(N,) each pose's row of :attr:`columns` ``.tool`` (all 0 with one tool shared)."""
         self.tau_Nm = np.zeros((n, chain.n_joints))
         if (self.wrench is not None and np.any(self.wrench)) or link_masses is not None:
-            self.tau_Nm = self.applied_torques(self.zero() if self.torque_point is None else self.torque_point)
+            self.tau_Nm = self.applied_torques(
+                self.zero() if self.torque_point is None else self.torque_point
+            )
         ps = parameters.prior_std()
         self.prior_index = np.flatnonzero(np.isfinite(ps) & (np.nan_to_num(ps) > 0))
         self.prior_std = ps[self.prior_index]
@@ -379,39 +381,16 @@ class IdentificationProblem:
         return np.vstack([self.data_jacobian(x), self.prior_jacobian()])
 
     def replace(self, **changes: Any) -> IdentificationProblem:
-        """A copy with some constructor arguments changed (e.g. ``T_world_tool_measured=None``)."""
-        kw = {name: getattr(self, name) for name in _ARGUMENTS}
-        kw["session_index"] = self.session_index if self.session_names else None
-        kw.update(changes)
-        if "q_rad" in changes and "wrench" not in changes and self.wrench is not None:
-            if np.shape(changes["q_rad"])[0] != self.n_poses:  # other poses: the loads were this set's
-                kw["wrench"] = None
-        new = kw["parameters"]
-        if kw["torque_point"] is not None and new is not self.parameters and "torque_point" not in changes:
-            # another registry: carry the torque point over by name (new parameters at nominal)
-            old = dict(zip(self.parameters.names, kw["torque_point"], strict=True))
-            kw["torque_point"] = np.array([old.get(name, 0.0) for name in new.names])
-        return IdentificationProblem(**kw)
+        """A copy with some constructor arguments changed (e.g. ``T_world_tool_measured=None``;
+        :func:`~optcal.identification.problem_copies.replaced`)."""
+        return replaced(self, **changes)
 
     def subset(self, pose_index: npt.ArrayLike | slice) -> IdentificationProblem:
         """The same problem restricted to some poses (planner, leverage); ``pose_index``
         indices, a boolean mask or a slice (then the arrays are views)."""
-        idx = pose_index if isinstance(pose_index, slice) else np.asarray(pose_index)
-        meas = None if self.T_world_tool_measured is None else self.T_world_tool_measured[idx]
-        markers = None if self.p_markers_measured is None else self.p_markers_measured[idx]
-        labels = self.pose_labels[idx] if isinstance(idx, slice) else tuple(np.asarray(self.pose_labels, dtype=object)[idx])
-        return self.replace(
-            q_rad=self.q_rad[idx],
-            T_world_tool_measured=meas,
-            pose_labels=labels,
-            p_markers_measured=markers,
-            session_index=self.session_index[idx],
-            wrench=None if self.wrench is None else self.wrench[idx],
-        )
+        return pose_subset(self, pose_index)
 
     def pose_block(self, start: int, stop: int) -> IdentificationProblem:
         """The same problem on the consecutive poses ``start:stop`` (views of the arrays, no copies)."""
         return self.subset(slice(start, stop))
 
-
-_ARGUMENTS = tuple(inspect.signature(IdentificationProblem).parameters)  # what replace() copies

@@ -98,7 +98,9 @@ def indices_of_jacobian(J: np.ndarray, names: Sequence[str], n_poses: int) -> Ob
 
 
 def observability(
-    problem: IdentificationProblem, x: np.ndarray | None = None, identifiability: Identifiability | None = None
+    problem: IdentificationProblem,
+    x: np.ndarray | None = None,
+    identifiability: Identifiability | None = None,
 ) -> ObservabilityIndices:
     """Indices of ``problem`` at ``x`` (default nominal) on its determined parameters."""
     x = problem.zero() if x is None else x

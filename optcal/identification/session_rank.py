@@ -48,7 +48,9 @@ def minimum_session_poses(problem: IdentificationProblem, seed: int = 0) -> int:
     return rich
 
 
-def require_session_poses(problem: IdentificationProblem, identifiability: Identifiability | None = None) -> None:
+def require_session_poses(
+    problem: IdentificationProblem, identifiability: Identifiability | None = None
+) -> None:
     """Raise :class:`~optcal.errors.IdentifiabilityError` naming a session that has fewer poses
     than its base frame needs, or whose poses leave its frame undetermined."""
     if problem.n_sessions < 2:

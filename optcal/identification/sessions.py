@@ -61,7 +61,9 @@ def pose_sessions(poses: PoseSet) -> tuple[tuple[str, ...], np.ndarray | None]:
     return names, np.array([names.index(v) for v in labels], dtype=int)
 
 
-def session_registry(registry: ParameterRegistry, names: Sequence[str], tool_per_session: bool = False) -> ParameterRegistry:
+def session_registry(
+    registry: ParameterRegistry, names: Sequence[str], tool_per_session: bool = False
+) -> ParameterRegistry:
     """``registry`` with ``base.*`` replaced by ``base.<s>.*`` for each session ``s`` (and
     ``tool.*`` by ``tool.<s>.*`` with ``tool_per_session``), each keeping the frame's prior."""
     groups = ("base", "tool") if tool_per_session else ("base",)

@@ -33,7 +33,9 @@ _LAMBDA = 1e-6  # damping of the steps [m or rad]: negligible against any reacha
 _STALLED = 1e4  # damping at which a target's steps no longer move it (unreachable, or held at a limit)
 
 
-def _errors(problem: IdentificationProblem, x: np.ndarray, position_only: bool) -> tuple[np.ndarray, np.ndarray]:
+def _errors(
+    problem: IdentificationProblem, x: np.ndarray, position_only: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """Errors (N, 6 or 3) [m, rad] and their Jacobian (N, 6 or 3, n_joints) over the encoder values."""
     e_pos, e_ori = problem.pose_errors(x)
     J = problem.pose_jacobians(x)

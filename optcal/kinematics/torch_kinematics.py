@@ -190,7 +190,9 @@ class TorchChain:
             return True
         return t.requires_grad and torch.is_grad_enabled()
 
-    def _run(self, t_rad: npt.ArrayLike | torch.Tensor, jacobian: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def _run(
+        self, t_rad: npt.ArrayLike | torch.Tensor, jacobian: bool
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
         t = self._angles(t_rad)
         if self._needs_graph(t):  # out-of-place products of the tensors: autograd sees every one
             return graph_pass(self.placements, self.axes, self.T_last_tip, t, jacobian)
@@ -319,7 +321,9 @@ def _left_axis_turn_(B: torch.Tensor, axis: np.ndarray, c: torch.Tensor, s: torc
 
 
 # ---------------------------------------------------------------------- numpy in, numpy out
-_CACHE: weakref.WeakKeyDictionary[Chain, dict[tuple[torch.dtype, str], TorchChain]] = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary[Chain, dict[tuple[torch.dtype, str], TorchChain]] = (
+    weakref.WeakKeyDictionary()
+)
 _CACHE_LOCK = threading.Lock()
 
 

@@ -89,7 +89,9 @@ def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
                         "a .mcap file or a ROS 1 .bag") from None
 
 
-def read_bag_topics(path: str | Path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES) -> dict[str, TopicData]:
+def read_bag_topics(
+    path: str | Path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES
+) -> dict[str, TopicData]:
     """Topic -> :class:`TopicData` of the ``wanted`` topics (topic -> kind of :data:`KINDS`) in one pass.
 
     A wanted topic of another message type is an error naming both types.

@@ -62,7 +62,9 @@ def _table(path: Path) -> tuple[list[str], np.ndarray]:
     return header, values
 
 
-def _first_bad_cell(path: Path, rows: Sequence[tuple[int, str]], header: Sequence[str], delim: str) -> NoReturn:
+def _first_bad_cell(
+    path: Path, rows: Sequence[tuple[int, str]], header: Sequence[str], delim: str
+) -> NoReturn:
     for line, text in rows:
         cells = text.split(delim)
         if len(cells) != len(header):

@@ -114,7 +114,9 @@ def _no_plateau(
     )
 
 
-def _grid_positions(stream: CleanStream, pose: MeasuredPose, grid: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+def _grid_positions(
+    stream: CleanStream, pose: MeasuredPose, grid: np.ndarray, keep: np.ndarray | None = None
+) -> np.ndarray:
     """Tool positions (G, 3) [m] on ``grid`` [s, the stream's clock]: the samples ``keep`` (default all)
     interpolated there (a joint-state measurer's joints, then its forward kinematics)."""
     t = stream.time_s if keep is None else stream.time_s[keep]
@@ -174,12 +176,8 @@ def _moving(still: np.ndarray, offset_s: float) -> Callable[[np.ndarray], np.nda
 
 
 def _measurer_stillness(
-    measurer: CleanStream,
-    pose: MeasuredPose,
-    wrench: CleanStream | None,
-    limb_still: Stillness,
-    offset_s: float,
-    settings: RecordingSettings,
+    measurer: CleanStream, pose: MeasuredPose, wrench: CleanStream | None, limb_still: Stillness,
+    offset_s: float, settings: RecordingSettings,
 ) -> tuple[CleanStream, Stillness, np.ndarray | None]:
     """``(measurer without its frozen runs, its Stillness, the wrench's still stretches or None)``,
     each on its own clock; frozen runs are told from rest at ``offset_s`` (within the margin)."""
@@ -198,14 +196,8 @@ def _measurer_stillness(
 
 
 def _plateaus(
-    limb: CleanStream,
-    measurer: CleanStream,
-    pose: MeasuredPose,
-    wrench: CleanStream | None,
-    limb_still: Stillness,
-    meas_still: Stillness,
-    wrench_still: np.ndarray | None,
-    offset_s: float,
+    limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, wrench: CleanStream | None,
+    limb_still: Stillness, meas_still: Stillness, wrench_still: np.ndarray | None, offset_s: float,
     settings: RecordingSettings,
 ) -> tuple[np.ndarray, list[Plateau]]:
     """``(untrimmed (P, 2), plateaus)`` where every stream is still, read at ``offset_s``."""
@@ -264,14 +256,8 @@ def _predictor(
 
 
 def _refine(
-    setup: Setup,
-    limb: CleanStream,
-    measurer: CleanStream,
-    pose: MeasuredPose,
-    still: np.ndarray,
-    plateaus: Sequence[Plateau],
-    coarse_s: float,
-    tolerance_rad: float,
+    setup: Setup, limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, still: np.ndarray,
+    plateaus: Sequence[Plateau], coarse_s: float, tolerance_rad: float,
 ) -> tuple[RefinedOffset | None, str | None]:
     """The refined offset (or ``(None, why)``) against the calibrated model's poses along the moves."""
     predict, why = _predictor(setup, plateaus, tolerance_rad)
@@ -316,10 +302,7 @@ def _clean(
 
 
 def _plan_match(
-    setup: Setup,
-    settings: RecordingSettings,
-    plan: PoseSet | None,
-    plateaus: Sequence[Plateau],
+    setup: Setup, settings: RecordingSettings, plan: PoseSet | None, plateaus: Sequence[Plateau],
     wrench: CleanStream | None,
 ) -> PlanMatch | None:
     kept = [p for p in plateaus if p.kept]
@@ -332,12 +315,8 @@ def _plan_match(
 
 
 def extract_measurements(
-    setup: Setup,
-    recordings: Sequence[str | Path],
-    *,
-    settings: RecordingSettings | None = None,
-    plan: PoseSet | None = None,
-    T_flange_tcp: np.ndarray | None = None,
+    setup: Setup, recordings: Sequence[str | Path], *, settings: RecordingSettings | None = None,
+    plan: PoseSet | None = None, T_flange_tcp: np.ndarray | None = None,
 ) -> Extraction:
     """Measurements from ``recordings`` (bag folders, ``.mcap``, ``.bag`` or CSV logs), by the module's steps.
 
@@ -347,7 +326,11 @@ def extract_measurements(
     settings = recording_settings(setup) if settings is None else settings
     streams = read_streams(setup, settings, recordings, T_flange_tcp)
     limb, measurer, wrench = _clean(streams, settings)
-    raw = (streams.limb, dataclasses.replace(streams.measurer, time_s=np.empty(0), values=np.empty((0, 0))), streams.wrench)
+    raw = (
+        streams.limb,
+        dataclasses.replace(streams.measurer, time_s=np.empty(0), values=np.empty((0, 0))),
+        streams.wrench,
+    )
     epoch_ns, stamps, pose = streams.epoch_ns, streams.stamps, streams.pose
     del streams  # the raw measurer samples: an hour at 1 kHz is 350 MB
     limb_still = _still(limb, _limb_thresholds(setup, settings), settings)
@@ -371,7 +354,11 @@ def extract_measurements(
             offset = refined.offset_s
             still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
-    reports = tuple(StreamReport.of(s, c) for s, c in zip(raw, (limb, measurer, wrench), strict=True) if s is not None and c is not None)
+    reports = tuple(
+        StreamReport.of(s, c)
+        for s, c in zip(raw, (limb, measurer, wrench), strict=True)
+        if s is not None and c is not None
+    )
     return Extraction(
         setup,
         settings,

@@ -71,9 +71,16 @@ class MeasuredPose:
         """``T_world_tool`` (N, 4, 4) of samples (N, 7 or 12)."""
         values = np.asarray(values, dtype=float)
         if self.from_joints:
-            return np.concatenate(
-                [fk(self.joints, values[a : a + FK_CHUNK]) @ self.T_flange_tcp for a in range(0, len(values), FK_CHUNK)]
-            ) if len(values) else np.zeros((0, 4, 4))
+            return (
+                np.concatenate(
+                    [
+                        fk(self.joints, values[a : a + FK_CHUNK]) @ self.T_flange_tcp
+                        for a in range(0, len(values), FK_CHUNK)
+                    ]
+                )
+                if len(values)
+                else np.zeros((0, 4, 4))
+            )
         T = np.zeros((values.shape[0], 4, 4))
         T[:, :3, 3] = values[:, :3]
         T[:, :3, :3] = values[:, 3:].reshape(-1, 3, 3)

@@ -96,8 +96,14 @@ def _std(v: np.ndarray) -> np.ndarray:
 
 
 def average_plateau(
-    still_s: tuple[float, float], window_s: tuple[float, float], limb: CleanStream, measurer: CleanStream, wrench: CleanStream | None, offset_s: float,
-    settings: RecordingSettings, pose: MeasuredPose | None = None,
+    still_s: tuple[float, float],
+    window_s: tuple[float, float],
+    limb: CleanStream,
+    measurer: CleanStream,
+    wrench: CleanStream | None,
+    offset_s: float,
+    settings: RecordingSettings,
+    pose: MeasuredPose | None = None,
 ) -> Plateau:
     """The plateau ``window_s`` (limb clock) averaged over each stream (module docstring); ``pose``:
     how the measurer's samples become poses (default: they are poses)."""

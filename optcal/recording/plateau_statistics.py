@@ -55,7 +55,10 @@ class Repeatability:
             "median_samples": self.median_samples,
             "averaged_pose_mm": self.averaged_pose_mm,
             "averaged_pose_deg": self.averaged_pose_deg,
-            "noise_model": {"position_mm": self.noise_position_mm, "orientation_deg": self.noise_orientation_deg},
+            "noise_model": {
+                "position_mm": self.noise_position_mm,
+                "orientation_deg": self.noise_orientation_deg,
+            },
         }
 
 
@@ -154,7 +157,8 @@ class PlanCoverage:
             "missing": list(self.missing),
             "repeats": [{"plateau": k, "pose": pose} for k, pose in self.repeats],
             "far": [
-                {"plateau": f.plateau, "nearest_pose": f.nearest_pose, "distance_deg": f.distance_deg} for f in self.far
+                {"plateau": f.plateau, "nearest_pose": f.nearest_pose, "distance_deg": f.distance_deg}
+                for f in self.far
             ],
         }
 
@@ -170,7 +174,11 @@ def plan_coverage(
         source,
         tuple(labels[r] for r in sorted(int(r) for r in match.row if r >= 0)),
         tuple(labels[r] for r in match.missing),
-        tuple((kept_index[k] + 1, labels[match.nearest[k]]) for k, st in enumerate(match.status) if st == "repeat"),
+        tuple(
+            (kept_index[k] + 1, labels[match.nearest[k]])
+            for k, st in enumerate(match.status)
+            if st == "repeat"
+        ),
         tuple(
             FarPlateau(kept_index[k] + 1, labels[match.nearest[k]], math.degrees(match.distance_rad[k]))
             for k, st in enumerate(match.status)

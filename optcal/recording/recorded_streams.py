@@ -91,7 +91,12 @@ class RecordedStreams:
 
 
 def resolve_joint_names(
-    model_names: Iterable[str], recorded: Iterable[str], explicit: Mapping[str, str], what: str, topic: str, key: str
+    model_names: Iterable[str],
+    recorded: Iterable[str],
+    explicit: Mapping[str, str],
+    what: str,
+    topic: str,
+    key: str,
 ) -> list[str]:
     """The recorded name of each model joint: ``explicit`` first, then the same name (any case),
     then the one recorded name ending in ``_<name>`` (any case)."""
@@ -237,7 +242,9 @@ def _measurer(
     stamps = settings.stamps
     if settings.measurer_kind == "joint_states":
         if setup.measurer is None:  # never: recording_settings refuses joint states without a measurer
-            raise DataError(f"{setup.path}: [recording] reads the measurer's joint states: give the setup's measurer")
+            raise DataError(
+                f"{setup.path}: [recording] reads the measurer's joint states: give the setup's measurer"
+            )
         t, q, dropped = _joints(
             parts, setup.measurer, settings.measurer_joint_names, "measurer", "measurer_joint_names", stamps, setup.measurements
         )
@@ -252,7 +259,10 @@ def _measurer(
 
 
 def read_streams(
-    setup: Setup, settings: RecordingSettings, recordings: Sequence[str | Path], T_flange_tcp: np.ndarray | None = None
+    setup: Setup,
+    settings: RecordingSettings,
+    recordings: Sequence[str | Path],
+    T_flange_tcp: np.ndarray | None = None,
 ) -> RecordedStreams:
     """The limb, measurer and wrench streams of ``recordings`` (paths) as ``settings`` names them."""
     if not recordings:
@@ -291,7 +301,12 @@ def read_streams(
     epoch = min(firsts)
 
     def stream(
-        role: str, parts: list[TopicData], t: np.ndarray, v: np.ndarray, columns: tuple[str, ...], dropped: dict[str, int]
+        role: str,
+        parts: list[TopicData],
+        t: np.ndarray,
+        v: np.ndarray,
+        columns: tuple[str, ...],
+        dropped: dict[str, int],
     ) -> Stream:
         malformed = sum(td.malformed for td in parts)
         drops = {**dropped, **({"malformed": malformed} if malformed else {})}

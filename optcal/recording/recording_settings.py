@@ -321,7 +321,9 @@ def recording_settings(setup: Setup) -> RecordingSettings:
     still_o = deg_to_rad(nums["still_orientation_deg"]) if "still_orientation_deg" in nums else STILL_SIGMAS * sigma_o
     still_q = deg_to_rad(nums["still_joint_deg"]) if "still_joint_deg" in nums else still_p / limb_reach_m(setup)
     return RecordingSettings(
-        limb_topic=_text(table, "limb_joint_states", path) if "limb_joint_states" in table else _TEXT_DEFAULTS["limb_joint_states"],
+        limb_topic=_text(table, "limb_joint_states", path)
+        if "limb_joint_states" in table
+        else _TEXT_DEFAULTS["limb_joint_states"],
         limb_joint_names=_names(table, "limb_joint_names", setup.chain, path),
         measurer_kind=kind,
         measurer_topic=topic,
@@ -341,7 +343,9 @@ def recording_settings(setup: Setup) -> RecordingSettings:
         still_force_N=nums.get("still_force_N", _NUMBER_DEFAULTS["still_force_N"]),
         still_moment_Nm=nums.get("still_moment_Nm", _NUMBER_DEFAULTS["still_moment_Nm"]),
         max_scatter_position_m=float(
-            mm_to_m(nums["max_scatter_position_mm"]) if "max_scatter_position_mm" in nums else SCATTER_SIGMAS * sigma_p
+            mm_to_m(nums["max_scatter_position_mm"])
+            if "max_scatter_position_mm" in nums
+            else SCATTER_SIGMAS * sigma_p
         ),
         max_scatter_orientation_rad=float(
             deg_to_rad(nums["max_scatter_orientation_deg"])
@@ -351,6 +355,8 @@ def recording_settings(setup: Setup) -> RecordingSettings:
         max_gap_s=nums.get("max_gap_s"),
         max_clock_offset_s=nums.get("max_clock_offset_s", _NUMBER_DEFAULTS["max_clock_offset_s"]),
         clock_offset_s=None if offset is None else float(offset),
-        match_tolerance_rad=float(deg_to_rad(nums.get("match_tolerance_deg", _NUMBER_DEFAULTS["match_tolerance_deg"]))),
+        match_tolerance_rad=float(
+            deg_to_rad(nums.get("match_tolerance_deg", _NUMBER_DEFAULTS["match_tolerance_deg"]))
+        ),
         given=tuple(sorted(table)),
     )

@@ -51,8 +51,12 @@ class _Layout:
     """Where things are in the URDF's bytes (from expat's events)."""
 
     joint_tag_end: dict[str, int] = field(default_factory=dict)  # chain joint -> end of its start tag
-    origin: dict[str, tuple[int, int | None]] = field(default_factory=dict)  # chain joint -> (start, end) of its <origin>
-    origin_attrs: dict[str, dict[str, str]] = field(default_factory=dict)  # chain joint -> the origin's attributes
+    origin: dict[str, tuple[int, int | None]] = field(
+        default_factory=dict
+    )  # chain joint -> (start, end) of its <origin>
+    origin_attrs: dict[str, dict[str, str]] = field(
+        default_factory=dict
+    )  # chain joint -> the origin's attributes
     robot_start: int = -1
     robot_end: int = -1  # start of </robot>
     links: list[str] = field(default_factory=list)

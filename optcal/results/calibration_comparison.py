@@ -231,9 +231,13 @@ def _pair(name: str, x: Mapping[str, Any], y: Mapping[str, Any], labels: Sequenc
     reason = ""
     if not ok:
         hows = {x.get("determined_by"), y.get("determined_by")} - {"data"}
-        reason = f"determined by {' and '.join(sorted(h for h in hows if h)) or 'no std'}, not by the data in both"
+        reason = (
+            f"determined by {' and '.join(sorted(h for h in hows if h)) or 'no std'}, not by the data in both"
+        )
     sc = float(np.hypot(sa, sb)) if sa is not None and sb is not None else None
-    return _Pair(name, _group(name), x.get("unit"), float(x["value"]), float(y["value"]), sa, sb, sc, ok, reason)
+    return _Pair(
+        name, _group(name), x.get("unit"), float(x["value"]), float(y["value"]), sa, sb, sc, ok, reason
+    )
 
 
 def compare_calibrations(

@@ -223,7 +223,9 @@ def _frame(table: Any, what: str, source: str) -> np.ndarray:
     return T
 
 
-def _values(doc: Mapping[str, Any], registry: ParameterRegistry, source: str) -> tuple[np.ndarray, np.ndarray]:
+def _values(
+    doc: Mapping[str, Any], registry: ParameterRegistry, source: str
+) -> tuple[np.ndarray, np.ndarray]:
     """``(x, covariance)`` in SI: the robot's parameters (frames 0: their errors about the calibrated
     frames), the covariance of every parameter the file gives a std for (frames included)."""
     params = doc["parameters"]

@@ -19,14 +19,21 @@ from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import FRAME_COMPONENTS
-from optcal.results.fit_records import AppliedTorques, NoiseFromData, TwoStepRecord
+from optcal.results.fit_records import AppliedTorques, NoiseFromData, TwoStepRecord, fit_records_json
 from optcal.results.joint_compliance import compliance_section
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_check, noise_verdict
 from optcal.results.outliers import ROBUST_SCALE, FlaggedPose, OutlierReport
 from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
 from optcal.results.solver_report import SolverReport
 
-__all__ = ["JSON_MAX_POSES", "NOMINAL_START", "POSE_RESIDUALS_FILE", "SCHEMA", "STD_KINDS", "CalibrationResult"]
+__all__ = [
+    "JSON_MAX_POSES",
+    "NOMINAL_START",
+    "POSE_RESIDUALS_FILE",
+    "SCHEMA",
+    "STD_KINDS",
+    "CalibrationResult",
+]
 
 SCHEMA = "optcal.calibration/2"
 # Per-pose arrays (residuals after, outlier statistics) go into the JSON up to this many
@@ -377,21 +384,8 @@ class CalibrationResult:
             "parameters": params,
             "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
             "pose_residuals_after": per_pose_after,
-            **self._fit_records_json(),
+            **fit_records_json(self.applied_torques, self.noise_from_data, self.two_step, self.warnings),
         }
-
-    def _fit_records_json(self) -> JsonObject:
-        """The method's sections of the JSON, in the order the solvers recorded them."""
-        out: dict[str, JsonValue] = {}
-        if self.applied_torques is not None:
-            out["applied_torques"] = self.applied_torques.to_json()
-        if self.noise_from_data is not None:
-            out["noise_from_data"] = self.noise_from_data.to_json()
-        if self.two_step is not None:
-            out["two_step"] = self.two_step.to_json()
-        if self.warnings:
-            out["warnings"] = list(self.warnings)
-        return out
 
 
 def _numbers(v: np.ndarray) -> list[str]:

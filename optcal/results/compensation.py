@@ -70,7 +70,9 @@ class CompensationResult:
         return self.q_rad - self.q_commanded_rad
 
 
-def predicted_pose_std(problem: IdentificationProblem, x: np.ndarray, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def predicted_pose_std(
+    problem: IdentificationProblem, x: np.ndarray, covariance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Predicted 1-sigma (N, 3) [m] and (N, 3) [rad] of the model's tool position and orientation
     at ``problem``'s poses, from the parameters' ``covariance`` (n, n) [SI]."""
     p = problem.replace(use_orientation=True)

@@ -3,11 +3,12 @@ estimate, the noise taken from the data (sections of ``calibration.json``)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-from optcal.files.json_document import JsonObject
+from optcal.files.json_document import JsonObject, JsonValue
 
-__all__ = ["AppliedTorques", "NoiseFromData", "TwoStepChecks", "TwoStepRecord"]
+__all__ = ["AppliedTorques", "NoiseFromData", "TwoStepChecks", "TwoStepRecord", "fit_records_json"]
 
 
 @dataclass(frozen=True)
@@ -118,3 +119,22 @@ class NoiseFromData:
             },
             "used_for": "the fit's weights, the stds and the outlier test",
         }
+
+
+def fit_records_json(
+    applied_torques: AppliedTorques | None,
+    noise_from_data: NoiseFromData | None,
+    two_step: TwoStepRecord | None,
+    warnings: Sequence[str],
+) -> JsonObject:
+    """A fit's sections of ``calibration.json``, in the order the solvers record them."""
+    out: dict[str, JsonValue] = {}
+    if applied_torques is not None:
+        out["applied_torques"] = applied_torques.to_json()
+    if noise_from_data is not None:
+        out["noise_from_data"] = noise_from_data.to_json()
+    if two_step is not None:
+        out["two_step"] = two_step.to_json()
+    if warnings:
+        out["warnings"] = list(warnings)
+    return out

@@ -187,7 +187,9 @@ def holdout_validation(
     )
 
 
-def _held_sessions(names: Sequence[str], poses: PoseSet, test: np.ndarray, fraction: float) -> np.ndarray | None:
+def _held_sessions(
+    names: Sequence[str], poses: PoseSet, test: np.ndarray, fraction: float
+) -> np.ndarray | None:
     """The held-out poses' session indices in the fitted problem (None: one session)."""
     if not names:
         return None

@@ -243,7 +243,9 @@ def _frame_std(result: CalibrationResult) -> tuple[float, float]:
     return float(std[length].max(initial=0.0)), float(std[~length].max(initial=0.0))
 
 
-def _iso(problem: IdentificationProblem, x: np.ndarray, poses: PoseSet, groups: CycleGroups | None) -> Iso9283 | None:
+def _iso(
+    problem: IdentificationProblem, x: np.ndarray, poses: PoseSet, groups: CycleGroups | None
+) -> Iso9283 | None:
     """ISO 9283 figures of ``problem`` at ``x``: the commanded pose of each is the prediction at its mean joints."""
     if groups is None:
         return None

@@ -217,7 +217,14 @@ def _check_loads(setup: Setup, poses: PoseSet, method: str) -> None:
         raise ArgumentError("method", f"'{method}' does not identify compliances ([model] compliance); use 'lm'")
 
 
-def _torques_at_estimate(result: CalibrationResult, ident: Identifiability, std_from: str, start: str | None, loss: str, kwargs: Any) -> CalibrationResult:
+def _torques_at_estimate(
+    result: CalibrationResult,
+    ident: Identifiability,
+    std_from: str,
+    start: str | None,
+    loss: str,
+    kwargs: Any,
+) -> CalibrationResult:
     """Refit with ``tau`` re-evaluated at the estimate until it is steady (module
     :mod:`optcal.identification.identification_problem`: tau is data of each fit)."""
     from optcal.solvers import solve_lm
@@ -235,7 +242,12 @@ def _torques_at_estimate(result: CalibrationResult, ident: Identifiability, std_
 
 
 def _with_noise_from_data(
-    result: CalibrationResult, ident: Identifiability, std_from: str, start: str | None, loss: str, kwargs: Any
+    result: CalibrationResult,
+    ident: Identifiability,
+    std_from: str,
+    start: str | None,
+    loss: str,
+    kwargs: Any,
 ) -> CalibrationResult:
     """Refit with the robust noise of the residuals (two rounds), recording both noise models."""
     model_noise = result.problem.noise
@@ -276,7 +288,12 @@ def _session_bases(
                 f"{part.n_poses} pose(s) cannot give one in closed form); add [base] xyz_m, rpy_rad"
             )
         T_wb, _, how = initial_frames(
-            setup.chain, part.q_rad, part.measured_T_world_tool, part.has_orientation, None, setup.tool.T_nominal
+            setup.chain,
+            part.q_rad,
+            part.measured_T_world_tool,
+            part.has_orientation,
+            None,
+            setup.tool.T_nominal,
         )
         bases.append(T_wb)
     return np.stack(bases), f"each session's base {how.split(',')[0]} from its own poses, zero offsets"

@@ -117,7 +117,9 @@ def finish_result(
     )
 
 
-def _full_covariance(n: int, est: np.ndarray, C_est: np.ndarray, std_est: np.ndarray, ident: Identifiability) -> tuple[np.ndarray, np.ndarray]:
+def _full_covariance(
+    n: int, est: np.ndarray, C_est: np.ndarray, std_est: np.ndarray, ident: Identifiability
+) -> tuple[np.ndarray, np.ndarray]:
     """``(covariance (n, n), std (n,))`` over the whole registry: NaN where not estimated (and for
     a start value the data do not move), 0 where fixed."""
     cov = np.full((n, n), np.nan)
@@ -179,7 +181,9 @@ def _linearised(
     return lin
 
 
-def _residual_noise(problem: IdentificationProblem, x: np.ndarray, n_estimated: int) -> tuple[float, float | None]:
+def _residual_noise(
+    problem: IdentificationProblem, x: np.ndarray, n_estimated: int
+) -> tuple[float, float | None]:
     """Noise seen in the residuals at ``x``: position [mm] and orientation [deg] (None: position-only),
     corrected for the degrees of freedom the fit used."""
     m_seen = problem.n_observed_rows

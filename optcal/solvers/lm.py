@@ -9,10 +9,11 @@ data rows by iteratively reweighted least squares around it.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import OptimizeResult, least_squares
+from scipy.optimize import least_squares
 
 from optcal.errors import ArgumentError
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
@@ -22,6 +23,9 @@ from optcal.results.calibration_result import CalibrationResult
 from optcal.results.outliers import LOSSES, loss_weights
 from optcal.solvers.covariance import finish_result
 from optcal.solvers.lm_stacked import solve_stacked
+
+if TYPE_CHECKING:  # scipy-stubs names least_squares' result (status, message, nfev) only in its own module
+    from scipy.optimize._lsq.least_squares import OptimizeResult as LeastSquaresResult
 
 __all__ = ["solve_lm"]
 
@@ -78,11 +82,9 @@ def solve_lm(
         raise ArgumentError("loss", f"'{loss}' needs the dense solver; the stacked one fits the linear loss only")
     if stacked:
         return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start)
-    sol: OptimizeResult
+    sol: LeastSquaresResult
     if loss == "linear":
-        sol = least_squares(
-            fun, x0[est], jac=jac, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12
-        )
+        sol = _minpack(fun, x0[est], jac, max_evaluations)
     else:
         m_data = problem.n_data_rows
 
@@ -111,7 +113,15 @@ def solve_lm(
     )
 
 
-def _solve_stacked_lm(problem: IdentificationProblem, ident: Identifiability, x0: np.ndarray, est: np.ndarray, max_evaluations: int, std_from: str, start: str | None) -> CalibrationResult:
+def _solve_stacked_lm(
+    problem: IdentificationProblem,
+    ident: Identifiability,
+    x0: np.ndarray,
+    est: np.ndarray,
+    max_evaluations: int,
+    std_from: str,
+    start: str | None,
+) -> CalibrationResult:
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
     return finish_result(
@@ -132,12 +142,21 @@ def _solve_stacked_lm(problem: IdentificationProblem, ident: Identifiability, x0
     )
 
 
+def _minpack(
+    fun: Callable[[np.ndarray], np.ndarray], z0: np.ndarray, jac: Callable[[np.ndarray], np.ndarray], max_nfev: int | None
+) -> LeastSquaresResult:
+    """MINPACK's Levenberg-Marquardt from ``z0``, scaled by the Jacobian's columns, to tight tolerances."""
+    return least_squares(
+        fun, z0, jac=jac, max_nfev=max_nfev, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12
+    )
+
+
 def _robust(
     fun_weighted: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     jac: Callable[[np.ndarray], np.ndarray],
     z0: np.ndarray,
     max_evaluations: int,
-) -> OptimizeResult:
+) -> LeastSquaresResult:
     """Iteratively reweighted least squares with MINPACK LM inner solves.
 
     scipy's robust losses apply to every residual, priors included; optcal
@@ -156,9 +175,7 @@ def _robust(
         def j(zz: np.ndarray, w: np.ndarray = w) -> np.ndarray:
             return jac(zz) * w[:, None]
 
-        sol = least_squares(
-            f, z, jac=j, max_nfev=max_evaluations, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12
-        )
+        sol = _minpack(f, z, j, max_evaluations)
         total += sol.nfev
         step = np.abs(sol.x - z).max()
         z = sol.x

@@ -96,7 +96,9 @@ def _solve(
             lam = min(lam * 4.0, 1e12)
 
 
-def solve_stacked(problem: IdentificationProblem, x0: npt.ArrayLike, est: npt.ArrayLike, max_evaluations: int = 200) -> StackedSolution:
+def solve_stacked(
+    problem: IdentificationProblem, x0: npt.ArrayLike, est: npt.ArrayLike, max_evaluations: int = 200
+) -> StackedSolution:
     """Minimise ``|r(x)|^2`` over the columns ``est`` from ``x0`` (the rest held), chunk-wise.
 
     Args:

@@ -57,7 +57,9 @@ def joint_step_over_own_std(
     return float(z[k]), problem.parameters[k].name
 
 
-def std_change_per_sigma(problem: IdentificationProblem, x: np.ndarray, cov: np.ndarray, own: np.ndarray) -> float:
+def std_change_per_sigma(
+    problem: IdentificationProblem, x: np.ndarray, cov: np.ndarray, own: np.ndarray
+) -> float:
     """Largest relative change of an own std when ``x`` moves 1 sigma along the covariance's principal axis.
 
     A first-order covariance is only as good as the linearisation: where the
@@ -98,7 +100,9 @@ def _closed_form_start(problem: IdentificationProblem) -> np.ndarray | None:
     return x
 
 
-def position_objective_check(problem: IdentificationProblem, x: np.ndarray, x0: np.ndarray, own: np.ndarray) -> str | None:
+def position_objective_check(
+    problem: IdentificationProblem, x: np.ndarray, x0: np.ndarray, own: np.ndarray
+) -> str | None:
     """Words saying why ``x`` is not the minimum of the two-step's own objective, or None.
 
     A fixed point of the alternation is a stationary point of the unweighted

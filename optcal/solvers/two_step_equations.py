@@ -139,13 +139,19 @@ class _Terms:
         return np.swapaxes(both, 1, 2).reshape(S, pos.shape[2], N * 6)
 
 
-def fixed_point_equations(problem: IdentificationProblem, X: npt.ArrayLike, T_exp: npt.ArrayLike) -> np.ndarray:
+def fixed_point_equations(
+    problem: IdentificationProblem, X: npt.ArrayLike, T_exp: npt.ArrayLike
+) -> np.ndarray:
     """``psi`` (S, m) at parameters ``X`` (S, n) [SI] and measurements ``T_exp`` (S, N, 4, 4)."""
     return _Terms(problem, np.atleast_2d(X), np.asarray(T_exp, dtype=float)).psi()
 
 
 def _psi_x(
-    problem: IdentificationProblem, X: np.ndarray, T_exp: np.ndarray, unknowns: Sequence[int] | np.ndarray, h: float = 1e-7
+    problem: IdentificationProblem,
+    X: np.ndarray,
+    T_exp: np.ndarray,
+    unknowns: Sequence[int] | np.ndarray,
+    h: float = 1e-7,
 ) -> np.ndarray:
     """(S, m, len(unknowns)) by forward differences (the limb's FK reused where offsets stay).
 
@@ -164,7 +170,10 @@ def _psi_x(
 
 
 def fixed_point_sensitivity(
-    problem: IdentificationProblem, X: npt.ArrayLike, T_exp: npt.ArrayLike, unknowns: Sequence[int] | np.ndarray
+    problem: IdentificationProblem,
+    X: npt.ArrayLike,
+    T_exp: npt.ArrayLike,
+    unknowns: Sequence[int] | np.ndarray,
 ) -> np.ndarray:
     """``D = -psi_x^+ psi_y`` (S, len(unknowns), N * rows_per_pose): the fixed point's first-order
     change per unit of noise (sigma units; per pose: world-axis positions, then the rotation

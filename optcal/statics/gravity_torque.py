@@ -59,7 +59,9 @@ def link_masses(chain: Chain) -> LinkMasses:
     return LinkMasses(mass, com)
 
 
-def gravity_torques(chain: Chain, t_rad: npt.ArrayLike, R_world_base: npt.ArrayLike, masses: LinkMasses) -> np.ndarray:
+def gravity_torques(
+    chain: Chain, t_rad: npt.ArrayLike, R_world_base: npt.ArrayLike, masses: LinkMasses
+) -> np.ndarray:
     """Joint torques (N, n_joints) [N·m; N] of the links' weights at joint angles ``t_rad``.
 
     ``R_world_base`` (3, 3) orients the limb's base in the measurer's base frame.

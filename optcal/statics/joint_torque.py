@@ -44,7 +44,13 @@ def tool_wrench(wrench: npt.ArrayLike, R_world_tool: np.ndarray, frame: str = "w
 
 
 def joint_torques(
-    chain: Chain, t_rad: np.ndarray, T_world_base: npt.ArrayLike, T_foot_tool: npt.ArrayLike, wrench: np.ndarray, frame: str = "world", backend: str = "numpy"
+    chain: Chain,
+    t_rad: np.ndarray,
+    T_world_base: npt.ArrayLike,
+    T_foot_tool: npt.ArrayLike,
+    wrench: np.ndarray,
+    frame: str = "world",
+    backend: str = "numpy",
 ) -> np.ndarray:
     """Joint torques (N, n_joints) [N·m; N for a prismatic joint] of ``wrench`` (N, 6).
 

@@ -58,9 +58,12 @@ class MonteCarlo:
 
     def parameters(self) -> list[MonteCarloParameter]:
         """Each determined parameter's figures in display units."""
-        rows = zip(self.names, self.predicted_std, self.empirical_std, self.rmse, self.to_display, strict=True)
+        rows = zip(
+            self.names, self.predicted_std, self.empirical_std, self.rmse, self.to_display, strict=True
+        )
         return [
-            MonteCarloParameter(n, float(p * f), float(e * f), float(r * f), float(e / p)) for n, p, e, r, f in rows
+            MonteCarloParameter(n, float(p * f), float(e * f), float(r * f), float(e / p))
+            for n, p, e, r, f in rows
         ]
 
     def to_json(self) -> JsonObject:
@@ -95,7 +98,9 @@ def monte_carlo(
     est = info.estimated
     C = info.covariance()
     if C is None:
-        raise ArgumentError("problem", "its poses determine no covariance (the information matrix is singular)")
+        raise ArgumentError(
+            "problem", "its poses determine no covariance (the information matrix is singular)"
+        )
     predicted = np.sqrt(np.diag(C))
     T_true = design.predict(x_true)
     rng = np.random.default_rng(seed)

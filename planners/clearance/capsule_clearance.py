@@ -72,7 +72,9 @@ def link_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     return fk_link_frames(chain, _check_angles(chain, t_rad))
 
 
-def world_capsules(model: CapsuleModel, chain: Chain, T_world_base: npt.ArrayLike, t_rad: np.ndarray) -> np.ndarray:
+def world_capsules(
+    model: CapsuleModel, chain: Chain, T_world_base: npt.ArrayLike, t_rad: np.ndarray
+) -> np.ndarray:
     """Capsule end points (N, K, 2, 3) in the world frame [m].
 
     Args:

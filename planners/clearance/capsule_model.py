@@ -149,7 +149,9 @@ def _radius(value: object, what: str, error: type[Exception]) -> float:
     return float(value)
 
 
-def _check_table_keys(table: Mapping[str, Any], valid: tuple[str, ...], where: str, path: str, error: type[OptcalError]) -> None:
+def _check_table_keys(
+    table: Mapping[str, Any], valid: tuple[str, ...], where: str, path: str, error: type[OptcalError]
+) -> None:
     """Strict keys (:func:`~optcal.files.toml_values.check_keys`), and every one of ``valid`` given."""
     check_keys(where, table, valid, path, error)
     missing = [key for key in valid if key not in table]

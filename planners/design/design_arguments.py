@@ -95,7 +95,9 @@ def as_scale(scale: npt.ArrayLike | None, m: int) -> np.ndarray | None:
     return s
 
 
-def check_criterion(criterion: str, test_blocks: npt.ArrayLike | None, g_mode: str, m: int) -> np.ndarray | None:
+def check_criterion(
+    criterion: str, test_blocks: npt.ArrayLike | None, g_mode: str, m: int
+) -> np.ndarray | None:
     if criterion not in CRITERIA:
         raise ArgumentError("criterion", f"must be one of {', '.join(CRITERIA)}; got {criterion!r}")
     if g_mode not in G_MODES:

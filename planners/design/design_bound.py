@@ -200,7 +200,9 @@ def _whitener(M_ref: np.ndarray, m: int) -> tuple[np.ndarray, float]:
 # ---------------------------------------------------------------- conic
 
 
-def _conic(Aw: np.ndarray, F0w: np.ndarray, k: int, solver: str, seconds_left: float) -> tuple[np.ndarray, str]:
+def _conic(
+    Aw: np.ndarray, F0w: np.ndarray, k: int, solver: str, seconds_left: float
+) -> tuple[np.ndarray, str]:
     import cvxpy as cp
 
     N, _, m = Aw.shape

@@ -80,7 +80,12 @@ def inverse_factor(M: np.ndarray, check: bool = True) -> tuple[np.ndarray, float
 
 
 def design_value(
-    M: np.ndarray, criterion: str, n_poses: int, scale: np.ndarray | None, test_blocks: np.ndarray | None, g_mode: str
+    M: np.ndarray,
+    criterion: str,
+    n_poses: int,
+    scale: np.ndarray | None,
+    test_blocks: np.ndarray | None,
+    g_mode: str,
 ) -> float:
     """Criterion of M (inputs already validated); larger is better, -inf when singular."""
     factor = inverse_factor(M)

@@ -217,7 +217,13 @@ def _sweep_swaps(
 
 
 def _exchange_logdet(
-    A: np.ndarray, sel: np.ndarray, free: Sequence[int], F0: np.ndarray, allowed: np.ndarray, ridge: float, max_sweeps: int
+    A: np.ndarray,
+    sel: np.ndarray,
+    free: Sequence[int],
+    F0: np.ndarray,
+    allowed: np.ndarray,
+    ridge: float,
+    max_sweeps: int,
 ) -> np.ndarray:
     M = ridge_start(A, F0 + gram(A[sel]), 0, ridge)  # updated by each swap: the ridge stays
 

@@ -101,7 +101,9 @@ def _pairwise_max(w: np.ndarray, d: np.ndarray) -> float:
     return float(limits.min()) if limits.size else 0.0
 
 
-def frank_wolfe(Aw: np.ndarray, F0w: np.ndarray, k: int, tol: float, deadline: float) -> tuple[np.ndarray, str]:
+def frank_wolfe(
+    Aw: np.ndarray, F0w: np.ndarray, k: int, tol: float, deadline: float
+) -> tuple[np.ndarray, str]:
     """Frank-Wolfe with a working set: inner pairwise FW on few candidates, full-pool gradient outside.
 
     The optimum is mostly 0/1 with few fractional weights, so the inner problem

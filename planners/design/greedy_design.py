@@ -32,7 +32,9 @@ from optcal.planners.design.information_updates import (
 __all__ = ["greedy", "random_design"]
 
 
-def _add_gains(A: np.ndarray, idx: np.ndarray | None, K: np.ndarray, Qhalf: np.ndarray | None = None) -> np.ndarray:
+def _add_gains(
+    A: np.ndarray, idx: np.ndarray | None, K: np.ndarray, Qhalf: np.ndarray | None = None
+) -> np.ndarray:
     """Gain of adding each candidate ``idx`` (n,) (None = all): log det(I + A_i M⁻¹ A_iᵀ), M⁻¹ = K Kᵀ.
 
     With ``Qhalf`` (m, q), the drop of ``trace(M⁻¹ Q)``, ``Q = Qhalf Qhalfᵀ``, instead:

@@ -65,7 +65,12 @@ def candidate_wrenches(wrench_N: float, wrench_Nm: float) -> np.ndarray:
 
 
 def feasible_loads(
-    setup: Setup, q_rad: npt.ArrayLike, a_rad: npt.ArrayLike, wrenches_tool: npt.ArrayLike, T_flange_tcp: npt.ArrayLike | None = None, margin: float = DEFAULT_LOAD_MARGIN
+    setup: Setup,
+    q_rad: npt.ArrayLike,
+    a_rad: npt.ArrayLike,
+    wrenches_tool: npt.ArrayLike,
+    T_flange_tcp: npt.ArrayLike | None = None,
+    margin: float = DEFAULT_LOAD_MARGIN,
 ) -> np.ndarray:
     """(N, L) bool: wrench l (tool axes, (L, 6)) is within both robots' torque limits at pose i.
 
@@ -254,7 +259,9 @@ def plan_loads(
     if keep_unloaded:  # measuring order: pose by pose, the unloaded row first
         picked = picked[np.lexsort((load[picked], pose[picked]))]
     rows = cand.subset(picked)
-    wrench = rows.wrench if rows.wrench is not None else np.zeros((rows.n_poses, 6))  # the candidates carry theirs
+    wrench = (
+        rows.wrench if rows.wrench is not None else np.zeros((rows.n_poses, 6))
+    )  # the candidates carry theirs
     return LoadPlan(pose[picked], W[load[picked]], wrench, rows, int(pose.size), criterion, test_problem)
 
 

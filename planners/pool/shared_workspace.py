@@ -79,7 +79,9 @@ class Feasibility:
 CONTACT_JOINTS = 2
 
 
-def contact_pairs(leg_caps: CapsuleModel, arm_caps: CapsuleModel, leg: Chain, arm: Chain) -> set[tuple[int, int]]:
+def contact_pairs(
+    leg_caps: CapsuleModel, arm_caps: CapsuleModel, leg: Chain, arm: Chain
+) -> set[tuple[int, int]]:
     """Capsule pairs next to the foot/flange contact, excluded from the clearance check.
 
     The limb's tip and the measurer's flange are bolted together, which closes a

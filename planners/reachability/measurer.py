@@ -41,7 +41,13 @@ def check_reachability_backend(backend: object) -> str:
 
 
 def measurer_reachability(
-    chain: Chain, T_base_flange: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray, margin_rad: float = 0.0, backend: str = "numpy", **kw: Any
+    chain: Chain,
+    T_base_flange: np.ndarray,
+    lower_rad: np.ndarray,
+    upper_rad: np.ndarray,
+    margin_rad: float = 0.0,
+    backend: str = "numpy",
+    **kw: Any,
 ) -> tuple[Reachability, str]:
     """Reachability by the best method the measurer's chain allows, and that method's name.
 

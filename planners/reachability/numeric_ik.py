@@ -39,7 +39,9 @@ _LAMBDA_START, _LAMBDA_STALL = 1e-3, 1e8
 _BATCH_PAIRS = 4096  # (target, seed) pairs per batch: FK work arrays of a few MB
 
 
-def _residuals(chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _residuals(
+    chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Residuals (B, 6) and their Jacobians (B, 6, n) at configurations q (B, n)."""
     F, J = fk_jacobian(chain, q)
     R_t_T = np.swapaxes(R_t, 1, 2)
@@ -93,7 +95,12 @@ def _converged(r: np.ndarray) -> np.ndarray:
 
 
 def _multistart(
-    chain: Chain, T: np.ndarray, seeds: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, max_iter: int
+    chain: Chain,
+    T: np.ndarray,
+    seeds: np.ndarray,
+    lo: np.ndarray | float,
+    hi: np.ndarray | float,
+    max_iter: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Final configurations (N, S, n) and success (N, S) of every (target, seed) pair."""
     N, S, n = seeds.shape

@@ -109,7 +109,9 @@ def check_joint_limits(
     return lo, hi, margin
 
 
-def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn: ForwardKinematics = fk) -> tuple[np.ndarray, np.ndarray]:
+def _pose_errors(
+    chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn: ForwardKinematics = fk
+) -> tuple[np.ndarray, np.ndarray]:
     """Position [m] and rotation [rad] errors (N,) of ``fk_fn(q)`` against ``T``."""
     F = fk_fn(chain, q)
     dp = np.linalg.norm(F[:, :3, 3] - T[:, :3, 3], axis=1)
@@ -117,7 +119,9 @@ def _pose_errors(chain: Chain, q: np.ndarray, T: np.ndarray, fk_fn: ForwardKinem
     return dp, dR
 
 
-def reachability_result(ok: np.ndarray, q: np.ndarray, margin: np.ndarray, reachable: np.ndarray) -> Reachability:
+def reachability_result(
+    ok: np.ndarray, q: np.ndarray, margin: np.ndarray, reachable: np.ndarray
+) -> Reachability:
     q = np.where(ok[:, None], q, np.nan)
     margin = np.where(ok, margin, -np.inf)
     reason = np.where(ok, 0, np.where(reachable, 2, 1)).astype(np.int8)

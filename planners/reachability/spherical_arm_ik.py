@@ -180,7 +180,12 @@ class SphericalArm:
 
     def _frames(
         self, T: np.ndarray, elbow: tuple[np.ndarray, np.ndarray] | None = None
-    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    ) -> tuple[
+        np.ndarray,
+        tuple[np.ndarray, np.ndarray, np.ndarray],
+        tuple[np.ndarray, np.ndarray, np.ndarray],
+        np.ndarray,
+    ]:
         """Per-target elbow angles (n, 2) and the frames the shoulder rotation maps between.
 
         ``elbow``: ``(q4, v0)`` of :meth:`_elbow_angles` when already computed for ``T``.
@@ -226,7 +231,9 @@ class SphericalArm:
             q4, f0, f3, R_G = self._frames(T, elbow)
             return PreparedPoses(q4, f0, f3, R_G, self._coefficients(q4, f0, f3, R_G))
 
-    def _sweep_values(self, prep: PreparedPoses, psi: np.ndarray, dtype: npt.DTypeLike = np.float64) -> np.ndarray:
+    def _sweep_values(
+        self, prep: PreparedPoses, psi: np.ndarray, dtype: npt.DTypeLike = np.float64
+    ) -> np.ndarray:
         """The ten entries (10, n, 2, M) at each pose, elbow branch and psi (M,), in ``dtype``."""
         basis = np.stack([np.ones_like(psi), np.cos(psi), np.sin(psi)]).astype(dtype, copy=False)
         n, M = prep.coef.shape[0], psi.size

@@ -105,7 +105,9 @@ class SphericalGroup:
     euler: bool
 
     @classmethod
-    def build(cls, ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, allow_euler: bool = True) -> SphericalGroup:
+    def build(
+        cls, ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, allow_euler: bool = True
+    ) -> SphericalGroup:
         X, Y = orthonormal_frame(ea), orthonormal_frame(ec)
         k0 = float((ea @ eb) * (eb @ ec))
         a, b = ea @ ec - k0, ea @ np.cross(eb, ec)
@@ -168,7 +170,9 @@ class SphericalGroup:
         np.arctan2(wx * zy - wy * zx, wx * zx + wy * zy, out=tc)
         return ta, tb, tc, locked
 
-    def best_margin(self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def best_margin(
+        self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The better branch's least margin of the three joints (...) [rad] to ``mid ± half`` (3,).
 
         Same entries as :meth:`angles`; also returns its ``locked`` mask

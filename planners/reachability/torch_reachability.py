@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
-import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.kinematics.forward_kinematics import fk, joint_axes
@@ -60,8 +59,8 @@ _EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (as the nump
 _LOCK_TOL = 1e-12  # squared off-axis size below which a group's outer angles are coupled
 _TIE_TOL = 1e-12  # [rad] totals this close to the best count as ties
 _TWO_PI = 2.0 * math.pi
-_Prepared: TypeAlias = "tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]"
-"""A chunk's psi-independent data (:meth:`_TorchArm.prepare`): q4, frames, R_G, coefficients."""
+Tensor: TypeAlias = "torch.Tensor"
+_Prepared: TypeAlias = "tuple[Tensor, Tensor, Tensor, Tensor, Tensor]"  # q4, frames, R_G, coefficients
 
 
 def _unit_np(v: np.ndarray) -> np.ndarray:
@@ -120,7 +119,7 @@ class _Group:
             bool(euler),
         )
 
-    def angles(self, vals: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def angles(self, vals: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """``(ta, tb, tc)`` each (2, ...) [rad] in [-pi, pi], one per sign of tb, and ``locked`` (...).
 
         ``vals`` (5, ...) = (g, u_x, u_y, w_x, w_y). NaN where the group
@@ -166,7 +165,7 @@ class _Group:
         tc = torch.atan2(wx * zy - wy * zx, wx * zx + wy * zy)  # Rot(ec, tc) w = z
         return ta, tb, tc, locked
 
-    def refine_last(self, R: torch.Tensor, ta: torch.Tensor, tb: torch.Tensor, axes_t: torch.Tensor) -> torch.Tensor:
+    def refine_last(self, R: Tensor, ta: Tensor, tb: Tensor, axes_t: Tensor) -> Tensor:
         """tc (K,) from the rest ``Rot(eb, tb)^T Rot(ea, ta)^T R`` (R (K, 3, 3)): exact in a lock."""
         Q = _rotations(axes_t[1], tb).transpose(1, 2) @ _rotations(axes_t[0], ta).transpose(1, 2) @ R
         vee = 0.5 * torch.stack(
@@ -194,7 +193,7 @@ class _TorchArm:
         self.rho4 = float(np.hypot(alpha, beta))
         self.phi4 = float(np.arctan2(beta, alpha))
 
-        def t(a: npt.ArrayLike) -> torch.Tensor:
+        def t(a: np.ndarray) -> Tensor:
             return torch.as_tensor(np.asarray(a, dtype=float), dtype=f64, device=self.device)
 
         self.axes = t(axes)
@@ -209,7 +208,7 @@ class _TorchArm:
         self.sh_axes, self.wr_axes = t(self.shoulder.axes), t(self.wrist.axes)
 
     # -- per pose ------------------------------------------------------------------------------
-    def prepare(self, T: torch.Tensor) -> _Prepared:
+    def prepare(self, T: Tensor) -> _Prepared:
         """psi-independent data of poses T (n, 4, 4): q4 (n, 2), frames, R_G, coefficients (n, 2, 10, 3)."""
         v0 = T[:, :3, 3] + T[:, :3, :3] @ self.wrist_in_flange - self.S
         x4 = (self.d0 - (v0 * v0).sum(1)) / (2.0 * self.rho4)
@@ -245,7 +244,7 @@ class _TorchArm:
         return q4, f0, f3, R_G, torch.cat([shoulder, wrist], 2)
 
     # -- over the sweep ---------------------------------------------------------------------------
-    def angles(self, prep: _Prepared, psi: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
+    def angles(self, prep: _Prepared, psi: Tensor) -> tuple[Tensor, list[Tensor], list[Tensor]]:
         """q4 (n, 2); shoulder and wrist angles 3 x (2 [own sign], n, 2 [elbow], M) [rad], locks refined."""
         q4, f0, f3, R_G, coef = prep
         basis = torch.stack([torch.ones_like(psi), torch.cos(psi), torch.sin(psi)])  # (3, M)
@@ -272,7 +271,7 @@ class _TorchArm:
         return q4, sh, wr
 
 
-def _coefficients(L: torch.Tensor, Rr: torch.Tensor) -> torch.Tensor:
+def _coefficients(L: Tensor, Rr: Tensor) -> Tensor:
     """(n, 2, 5, 3): ``[k0, k1, k2]`` of each entry from the frame projections (n, ., 3, 5)."""
     k0 = L[:, :, 0] * Rr[:, :, 0]
     k1 = L[:, :, 1] * Rr[:, :, 1] + L[:, :, 2] * Rr[:, :, 2]
@@ -280,34 +279,34 @@ def _coefficients(L: torch.Tensor, Rr: torch.Tensor) -> torch.Tensor:
     return torch.stack([k0, k1, k2], -1)
 
 
-def _unit(v: torch.Tensor) -> torch.Tensor:
+def _unit(v: Tensor) -> Tensor:
     return v / v.norm(dim=-1, keepdim=True)
 
 
-def _wrap(x: torch.Tensor) -> torch.Tensor:
+def _wrap(x: Tensor) -> Tensor:
     """Angles (...) wrapped into [-pi, pi]."""
     return x - _TWO_PI * torch.round(x / _TWO_PI)
 
 
-def _rodrigues(axis: torch.Tensor, angle: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+def _rodrigues(axis: Tensor, angle: Tensor, v: Tensor) -> Tensor:
     """``Rot(axis, angle) v`` for a unit axis (3,), angles (...) and vectors (..., 3)."""
     c, s = torch.cos(angle)[..., None], torch.sin(angle)[..., None]
     par = (v @ axis)[..., None] * axis
     return par + c * (v - par) + s * torch.linalg.cross(axis.expand_as(v), v)
 
 
-def _rotations(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+def _rotations(axis: Tensor, angle: Tensor) -> Tensor:
     """Rotation matrices (K, 3, 3) about a unit axis (3,) by angles (K,)."""
     eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
     return _rodrigues(axis, angle[:, None], eye[None].expand(angle.shape[0], 3, 3)).transpose(1, 2)
 
 
-def _margin(theta: torch.Tensor, mid: float, half: float) -> torch.Tensor:
+def _margin(theta: Tensor, mid: float, half: float) -> Tensor:
     """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
     return half - (theta if mid == 0.0 else _wrap(theta - mid)).abs()
 
 
-def _group_margins(angles: Sequence[torch.Tensor], mid: np.ndarray, half: np.ndarray, first: int) -> torch.Tensor:
+def _group_margins(angles: Sequence[Tensor], mid: np.ndarray, half: np.ndarray, first: int) -> Tensor:
     """Least margin (2, ...) of a group's three joints, per sign of its middle angle; -inf: no solution."""
     m = _margin(angles[0], float(mid[first]), float(half[first]))
     for k in (1, 2):
@@ -316,8 +315,8 @@ def _group_margins(angles: Sequence[torch.Tensor], mid: np.ndarray, half: np.nda
 
 
 def _best(
-    tarm: _TorchArm, prep: _Prepared, psi: torch.Tensor, mid: np.ndarray, half: np.ndarray
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    tarm: _TorchArm, prep: _Prepared, psi: Tensor, mid: np.ndarray, half: np.ndarray
+) -> tuple[Tensor, Tensor, Tensor]:
     """Per pose of a chunk: the best total margin (n,) over the sweep (-inf: out of reach), and
     the winning solution (n, 7) [rad] (nearest the middle of the limits modulo 2 pi) with its margin (n,).
     """
@@ -360,13 +359,8 @@ def _torch_arm(arm: SphericalArm, device: str | torch.device) -> _TorchArm:
 
 
 def reachability_torch(
-    arm: SphericalArm,
-    T_base_flange: np.ndarray,
-    lower_rad: np.ndarray,
-    upper_rad: np.ndarray,
-    margin_rad: float = 0.0,
-    n_psi: int = 72,
-    chunk_size: int | None = None,
+    arm: SphericalArm, T_base_flange: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray,
+    margin_rad: float = 0.0, n_psi: int = 72, chunk_size: int | None = None,
     device: str | torch.device = "cpu",
 ) -> Reachability:
     """Exact reachability of flange poses (N, 4, 4) within ``[lower + margin, upper - margin]`` (7,) [rad].

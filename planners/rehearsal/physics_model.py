@@ -167,7 +167,9 @@ class _Builder:
     def chain(self, prefix: str, chain: Chain, T_world_base: np.ndarray, T_tip_tool: np.ndarray) -> None:
         caps = capsules_for(chain.name)
         given = _urdf_inertials(chain)
-        body = ET.SubElement(self.world, "body", {"name": f"{prefix}/{chain.link_names[0]}", **_pose_attrs(T_world_base)})
+        body = ET.SubElement(
+            self.world, "body", {"name": f"{prefix}/{chain.link_names[0]}", **_pose_attrs(T_world_base)}
+        )
         self.geoms(body, prefix, caps, chain.link_names[0])
         used = {}
         for k in range(chain.n_joints):
@@ -208,7 +210,9 @@ def _checked_pairs(
             f"the rehearsal needs the planner's capsules of both robots; '{missing}' has none "
             "(give it a <urdf stem>.capsules.toml beside its URDF)"
         )
-    excluded = {(leg_caps.links[i], arm_caps.links[j]) for i, j in contact_pairs(leg_caps, arm_caps, limb, measurer)}
+    excluded = {
+        (leg_caps.links[i], arm_caps.links[j]) for i, j in contact_pairs(leg_caps, arm_caps, limb, measurer)
+    }
     pairs = []
     for a in dict.fromkeys(leg_caps.links):
         for b in dict.fromkeys(arm_caps.links):
@@ -284,7 +288,11 @@ def _mjcf(
 
 
 def build_physics_model(
-    setup: Setup, limb: Chain, T_world_base: npt.ArrayLike, T_foot_tool: npt.ArrayLike, settings: RehearsalSettings
+    setup: Setup,
+    limb: Chain,
+    T_world_base: npt.ArrayLike,
+    T_foot_tool: npt.ArrayLike,
+    settings: RehearsalSettings,
 ) -> PhysicsModel:
     """The MuJoCo model of the setup's two robots (module docstring), with the limb ``limb`` placed at
     ``T_world_base`` (4, 4) and its tool at ``T_foot_tool`` (4, 4) (the truth, or the setup's nominal)."""
@@ -293,7 +301,9 @@ def build_physics_model(
     measurer = setup.measurer
     if measurer is None:
         raise ModelError(f'{setup.path}: a rehearsal needs a measurer (e.g. measurer = "iiwa14")')
-    text, pairs, notes = _mjcf(setup, measurer, limb, np.asarray(T_world_base, float), np.asarray(T_foot_tool, float), settings)
+    text, pairs, notes = _mjcf(
+        setup, measurer, limb, np.asarray(T_world_base, float), np.asarray(T_foot_tool, float), settings
+    )
     try:
         model = mujoco.MjModel.from_xml_string(text)
     except ValueError as err:  # MuJoCo's compiler names the element it refused
@@ -309,7 +319,13 @@ def build_physics_model(
         for k, name in enumerate(("limb_position", "limb_velocity", "measurer_damping", "measurer_torque"))
     }
     edges = np.cumsum([0, n, m, p, 3, 3, 4, 4])
-    names: tuple[str, ...] = ("limb_torque", "measurer_torque", "distance", "limb_tool_pos", "measurer_tool_pos")
+    names: tuple[str, ...] = (
+        "limb_torque",
+        "measurer_torque",
+        "distance",
+        "limb_tool_pos",
+        "measurer_tool_pos",
+    )
     names += ("limb_tool_quat", "measurer_tool_quat")
     sensors = {name: slice(int(edges[k]), int(edges[k + 1])) for k, name in enumerate(names)}
     if edges[-1] != model.nsensordata:  # pragma: no cover - the layout above and the MJCF disagree

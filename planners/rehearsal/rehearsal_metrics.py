@@ -165,7 +165,11 @@ class RehearsalMetrics:
         if block.distance_m.shape[1]:
             j = np.unravel_index(np.argmin(block.distance_m), block.distance_m.shape)
             if block.distance_m[j] < self.min_clear:
-                self.min_clear, self.min_clear_t, self.min_clear_pair = float(block.distance_m[j]), float(block.t_s[j[0]]), int(j[1])
+                self.min_clear, self.min_clear_t, self.min_clear_pair = (
+                    float(block.distance_m[j]),
+                    float(block.t_s[j[0]]),
+                    int(j[1]),
+                )
         err = np.abs(block.q_limb_rad - self.dq - block.q_limb_ref_rad).max(axis=0)
         self.limb_err = np.maximum(self.limb_err, err)
         gap = np.linalg.norm(block.limb_tool_m - block.measurer_tool_m, axis=1).max()
@@ -226,7 +230,9 @@ class RehearsalMetrics:
         self.last_contact[p] = len(self.contacts)
         self.contacts.append(Contact(start_t, end_t, bodies, depth, self.where(start_t)))
 
-    def _elbow_and_branch(self, block: DriveBlock, sub: np.ndarray, a_plan: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    def _elbow_and_branch(
+        self, block: DriveBlock, sub: np.ndarray, a_plan: np.ndarray, seg: np.ndarray
+    ) -> np.ndarray:
         if self.arm is None or sub.size == 0:
             return np.full(sub.size, np.nan)
         q = block.q_measurer_rad[sub]

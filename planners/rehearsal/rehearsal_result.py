@@ -24,6 +24,8 @@ __all__ = [
     "RehearsalResult",
     "Timeline",
     "TorquePeak",
+    "deg_or_none",
+    "mm_or_none",
 ]
 
 SCHEMA = "optcal.rehearsal/1"
@@ -60,26 +62,6 @@ class MoveReport:
     max_foot_error_m: float
     max_foot_error_rad: float
 
-    @property
-    def max_measurer_deviation_deg(self) -> float:
-        return float(rad_to_deg(self.max_deviation_rad))
-
-    @property
-    def max_elbow_drift_deg(self) -> float | None:
-        return _deg(self.max_elbow_drift_rad)
-
-    @property
-    def min_clearance_mm(self) -> float | None:
-        return _mm(self.min_clearance_m)
-
-    @property
-    def planned_min_clearance_mm(self) -> float | None:
-        return _mm(self.planned_min_clearance_m)
-
-    @property
-    def max_foot_error_mm(self) -> float:
-        return float(m_to_mm(self.max_foot_error_m))
-
     def to_json(self) -> JsonObject:
         return {
             "label": self.label,
@@ -87,13 +69,13 @@ class MoveReport:
             "to": self.to_pose,
             "start_s": self.start_s,
             "end_s": self.end_s,
-            "max_measurer_deviation_deg": self.max_measurer_deviation_deg,
+            "max_measurer_deviation_deg": float(rad_to_deg(self.max_deviation_rad)),
             "deviation_joint": self.deviation_joint,
-            "max_elbow_drift_deg": self.max_elbow_drift_deg,
-            "min_clearance_mm": self.min_clearance_mm,
+            "max_elbow_drift_deg": deg_or_none(self.max_elbow_drift_rad),
+            "min_clearance_mm": mm_or_none(self.min_clearance_m),
             "closest_bodies": None if self.closest_pair is None else list(self.closest_pair),
-            "planned_min_clearance_mm": self.planned_min_clearance_mm,
-            "max_foot_error_mm": self.max_foot_error_mm,
+            "planned_min_clearance_mm": mm_or_none(self.planned_min_clearance_m),
+            "max_foot_error_mm": float(m_to_mm(self.max_foot_error_m)),
             "max_foot_error_deg": float(rad_to_deg(self.max_foot_error_rad)),
         }
 
@@ -366,7 +348,7 @@ class RehearsalResult:
             "moves": [m.to_json() for m in self.moves],
             "dwells": [d.to_json() for d in self.dwells],
             "clearance": {
-                "min_mm": _mm(self.min_clearance_m),
+                "min_mm": mm_or_none(self.min_clearance_m),
                 "t_s": self.min_clearance_t_s,
                 "bodies": None if self.min_clearance_pair is None else list(self.min_clearance_pair),
             },
@@ -397,9 +379,11 @@ class RehearsalResult:
         return doc
 
 
-def _mm(v: float | None) -> float | None:
+def mm_or_none(v: float | None) -> float | None:
+    """[m] -> [mm], None where not finite (the JSON's null)."""
     return None if v is None or not np.isfinite(v) else float(m_to_mm(v))
 
 
-def _deg(v: float | None) -> float | None:
+def deg_or_none(v: float | None) -> float | None:
+    """[rad] -> [deg], None where not finite (the JSON's null)."""
     return None if v is None or not np.isfinite(v) else float(rad_to_deg(v))

@@ -153,7 +153,10 @@ def _segment_torque(
 
 
 def drive_session(
-    pm: PhysicsModel, session: PlannedSession, settings: RehearsalSettings, offsets_rad: npt.ArrayLike | None = None
+    pm: PhysicsModel,
+    session: PlannedSession,
+    settings: RehearsalSettings,
+    offsets_rad: npt.ArrayLike | None = None,
 ) -> Iterator[DriveBlock]:
     """Drive the session (module docstring); yields :class:`DriveBlock` in time order.
 

@@ -124,7 +124,9 @@ def _templates(typestore: Typestore, setup: Setup, frames: Mapping[str, str]) ->
     return {k: CdrTemplate(typestore, TOPICS[k][1], build, fields) for k, (build, fields) in specs.items()}
 
 
-def _pose_errors(setup: Setup, session: PlannedSession, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _pose_errors(
+    setup: Setup, session: PlannedSession, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """Knot times (K,) [s] and measurer joint errors (K, m) [rad]: one draw per dwell, 0 at the ends."""
     dwells = [s for s in session.segments if s.kind == "dwell"]
     m = setup.planning_measurer().n_joints
@@ -155,7 +157,14 @@ def _pose_errors(setup: Setup, session: PlannedSession, rng: np.random.Generator
 class SessionRecorder:
     """Writes the bag (module docstring) from the drive's blocks: call it on each block, then :meth:`close`."""
 
-    def __init__(self, setup: Setup, session: PlannedSession, settings: RehearsalSettings, offsets_rad: npt.ArrayLike, seed: int = 0) -> None:
+    def __init__(
+        self,
+        setup: Setup,
+        session: PlannedSession,
+        settings: RehearsalSettings,
+        offsets_rad: npt.ArrayLike,
+        seed: int = 0,
+    ) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
 
@@ -254,7 +263,10 @@ def recording_toml(setup: Setup, loads: bool, wrench_frame: str = "world") -> st
     """``recording.toml``: the ``[recording]`` table with which ``optcal extract`` reads the bag (its keys:
     ``docs/extract.md``); ``wrench_frame``: the axes the wrench topic is published in."""
     limb = ", ".join(f'{n} = "{n}"' for n in setup.chain.joint_names)
-    meas = ", ".join(f'{n} = "{t}"' for n, t in zip(setup.planning_measurer().joint_names, measurer_topic_names(setup), strict=True))
+    meas = ", ".join(
+        f'{n} = "{t}"'
+        for n, t in zip(setup.planning_measurer().joint_names, measurer_topic_names(setup), strict=True)
+    )
     lines = [
         "# How `optcal extract` reads this rehearsal's recording (the bag in recording/): copy it into the setup.",
         "[recording]",

@@ -129,7 +129,9 @@ def _pool_blind_spots(info: DesignInformation, pool_info: DesignInformation | No
 
 def _calibrated(
     setup: Setup, poses: PoseSet, say: Progress
-) -> tuple[CalibrationResult | None, IdentificationProblem, np.ndarray, Identifiability | None, bool, str | None]:
+) -> tuple[
+    CalibrationResult | None, IdentificationProblem, np.ndarray, Identifiability | None, bool, str | None
+]:
     """``(calibration or None, problem, x, identifiability or None, measured, note)``: a measurement
     file calibrated (scored at its estimate), else the pose list at the nominal model."""
     measured = poses.T_world_tool is not None
@@ -150,7 +152,9 @@ def _calibrated(
     return None, problem, problem.zero(), None, measured, note
 
 
-def _std_after(info: DesignInformation, all_blocks: np.ndarray, picked: np.ndarray) -> dict[str, float | None]:
+def _std_after(
+    info: DesignInformation, all_blocks: np.ndarray, picked: np.ndarray
+) -> dict[str, float | None]:
     """Predicted stds [deg, mm] of the determined parameters from the ``picked`` rows of ``all_blocks``."""
     F = information_matrix(all_blocks[picked], info.F0)
     return info.std_table(predicted_covariance(F), every_parameter=True)
@@ -292,8 +296,14 @@ def score_dataset(
             tuple(result.outlier_poses()),
             result.converged,
         )
-    found: _PoolFindings = {"in_shared_workspace": None, "outside_workspace": (), "efficiency": None, "add": None,
-                            "add_note": None, "efficiency_note": None}
+    found: _PoolFindings = {
+        "in_shared_workspace": None,
+        "outside_workspace": (),
+        "efficiency": None,
+        "add": None,
+        "add_note": None,
+        "efficiency_note": None,
+    }
     if setup.measurer is not None:
         found.update(_against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, times))
     elif add > 0:
