@@ -104,7 +104,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name in _APP:
         from optcal import app
 

@@ -20,11 +20,14 @@ On the column-scaled data Jacobian (each column to unit norm, scale-free):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import IdentifiabilityError
+from optcal.files.json_document import JsonObject
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import is_large, r_factor, stacked_r
 from optcal.kinematics.forward_kinematics import fk, joint_axes
@@ -67,7 +70,7 @@ class Identifiability:
     estimated: np.ndarray
     determined_by: tuple[str, ...]
     unidentifiable: tuple[str, ...]
-    datum_of: dict
+    datum_of: dict[str, list[str]]
 
     @property
     def n_parameters(self) -> int:
@@ -77,7 +80,7 @@ class Identifiability:
     def n_estimated(self) -> int:
         return int(np.count_nonzero(self.estimated))
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_parameters": self.n_parameters,
             "rank": self.rank,
@@ -115,7 +118,7 @@ def numerical_rank(J: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     return rank, s_full, Vt.T
 
 
-def _greedy_independent(A: np.ndarray, order) -> list[int]:
+def _greedy_independent(A: np.ndarray, order: Iterable[int]) -> list[int]:
     chosen: list[int] = []
     for k in order:
         trial = chosen + [k]
@@ -158,7 +161,9 @@ def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str |
     return f"{group} rotation about {words}"
 
 
-def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifiability:
+def analyse_identifiability(
+    problem: IdentificationProblem, x: npt.ArrayLike | None = None
+) -> Identifiability:
     """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal)."""
     x = problem.zero() if x is None else np.asarray(x, dtype=float)
     params = problem.parameters
@@ -193,7 +198,8 @@ def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifia
             # convention-held parameter's direction is absorbed into it.
             determined_by.append("prior" if _needs_prior(J, chosen, fixed, i) else "data")
 
-    sentences, datum_of = [], {}
+    sentences: list[str] = []
+    datum_of: dict[str, list[str]] = {}
     As, _ = _scale_columns(A)
     for i in range(n):
         if estimated[i] or fixed[i]:
@@ -253,10 +259,10 @@ def _needs_prior(J: np.ndarray, chosen: list[int], fixed: np.ndarray, i: int) ->
     Drop the prior rows and free the fixed parameters, keep the convention
     holdings: if a null direction then touches ``i``, a prior determined it.
     """
-    cols = chosen + [k for k in np.flatnonzero(fixed) if k not in chosen]
+    cols = chosen + [int(k) for k in np.flatnonzero(fixed) if k not in chosen]
     rank, _, V = numerical_rank(J[:, cols])
     null = V[:, rank:]
-    return bool(null.size) and np.linalg.norm(null[cols.index(i)]) >= 1e-6
+    return bool(null.size) and bool(np.linalg.norm(null[cols.index(i)]) >= 1e-6)
 
 
 def require_enough_poses(problem: IdentificationProblem, ident: Identifiability, generic_rank: int) -> None:

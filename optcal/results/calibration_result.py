@@ -8,22 +8,32 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.files.frame_names import FrameNames, frame_names
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.results.fit_records import AppliedTorques, NoiseFromData, TwoStepRecord, fit_records_json
 from optcal.results.joint_compliance import compliance_section
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_check, noise_verdict
-from optcal.results.outliers import ROBUST_SCALE, OutlierReport
+from optcal.results.outliers import ROBUST_SCALE, FlaggedPose, OutlierReport
 from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
 from optcal.results.solver_report import SolverReport
 
-__all__ = ["JSON_MAX_POSES", "POSE_RESIDUALS_FILE", "SCHEMA", "STD_KINDS", "CalibrationResult"]
+__all__ = [
+    "JSON_MAX_POSES",
+    "NOMINAL_START",
+    "POSE_RESIDUALS_FILE",
+    "SCHEMA",
+    "STD_KINDS",
+    "CalibrationResult",
+]
 
 SCHEMA = "optcal.calibration/2"
 # Per-pose arrays (residuals after, outlier statistics) go into the JSON up to this many
@@ -34,6 +44,8 @@ POSE_RESIDUALS_FILE = "pose_residuals.csv"
 RPY_SINGULAR_DEG = 1.0  # |pitch| this close to 90 deg: rpy angles are ill-defined, read the matrix
 
 # What a reported std is: one of these, named in the result, its JSON, summary and report.
+NOMINAL_START = "the setup's nominal base and tool, zero offsets"
+"""How a fit started without frames found from the data (:attr:`CalibrationResult.start`)."""
 STD_KINDS = {
     "cramer_rao": "Cramér–Rao: (JᵀJ)⁻¹ of the joint problem under the noise model",
     "residual_scaled": "Cramér–Rao scaled by chi2/dof (noise taken from the residuals)",
@@ -63,7 +75,11 @@ class CalibrationResult:
         start: how the start was found (words).
         outliers: studentised pose residuals and the flagged poses.
         loss: ``"linear"`` or the robust loss used.
-        extra: method-specific entries of calibration.json (the two-step's).
+        warnings: what the fit warns of (a reading of the file that fits better, a joint too
+            little excited for the geometry level), set by :func:`optcal.solvers.calibration.calibrate`.
+        two_step: the two-step's record (its echoed offsets and checks); None for ``lm``.
+        applied_torques: how the loads' torques were re-evaluated (a compliance fit), or None.
+        noise_from_data: the noise from the residuals the fit used instead of the setup's, or None.
         words: what to call the robots and frames (set by :func:`optcal.solvers.calibration.calibrate`).
         std_kind: what ``std`` and ``covariance`` are, a key of :data:`STD_KINDS`.
     """
@@ -81,11 +97,14 @@ class CalibrationResult:
     chi2_per_dof: float
     std_from: str = "model"
     x0: np.ndarray | None = None
-    start: str = "the setup's nominal base and tool, zero offsets"
+    start: str = NOMINAL_START
     outliers: OutlierReport | None = None
     loss: str = "linear"
     std_kind: str = "cramer_rao"
-    extra: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    two_step: TwoStepRecord | None = None
+    applied_torques: AppliedTorques | None = None
+    noise_from_data: NoiseFromData | None = None
     words: FrameNames | None = None
 
     @property
@@ -151,13 +170,14 @@ class CalibrationResult:
         out = {}
         for s, name in enumerate(p.session_names):
             rows = p.session_index == s
-            out[name] = tuple(
+            before, after = (
                 ResidualStats(r.position_mm[rows], None if r.orientation_deg is None else r.orientation_deg[rows])
                 for r in (self.before, self.after)
             )
+            out[name] = (before, after)
         return out
 
-    def robot(self) -> dict:
+    def robot(self) -> JsonObject:
         """What was calibrated (``robot`` in calibration.json, checked by ``optcal compare``)."""
         chain, words = self.problem.chain, self.frame_names
         return {
@@ -178,24 +198,23 @@ class CalibrationResult:
             R = C / np.outer(d, d)
         return tuple(self.names[i] for i in est), R
 
-    def outlier_poses(self) -> list[dict]:
+    def outlier_poses(self) -> list[FlaggedPose]:
         """The flagged poses, worst first: label, residuals, statistic, p-value."""
         if self.outliers is None:
             return []
-        rows = []
-        for i in np.flatnonzero(self.outliers.flagged):
-            ori = self.after.orientation_deg
-            rows.append(
-                {
-                    "pose": self.problem.pose_labels[i],
-                    "index": int(i),
-                    "position_mm": float(self.after.position_mm[i]),
-                    "orientation_deg": None if ori is None else float(ori[i]),
-                    "statistic": float(self.outliers.statistic[i]),
-                    "p_value": float(self.outliers.p_value[i]),
-                }
+        ori = self.after.orientation_deg
+        rows = [
+            FlaggedPose(
+                pose=self.problem.pose_labels[i],
+                index=int(i),
+                position_mm=float(self.after.position_mm[i]),
+                orientation_deg=None if ori is None else float(ori[i]),
+                statistic=float(self.outliers.statistic[i]),
+                p_value=float(self.outliers.p_value[i]),
             )
-        return sorted(rows, key=lambda r: -r["statistic"])
+            for i in np.flatnonzero(self.outliers.flagged)
+        ]
+        return sorted(rows, key=lambda r: -r.statistic)
 
     @property
     def per_pose_in_json(self) -> bool:
@@ -208,7 +227,7 @@ class CalibrationResult:
         statistic and p-value; empty cells where there are none)."""
         ori = self.after.orientation_deg
         out = self.outliers
-        columns = {"pose": np.asarray(self.problem.pose_labels, dtype=object)}
+        columns: dict[str, Sequence[str]] = {"pose": self.problem.pose_labels}
         columns["position_mm"] = _numbers(self.after.position_mm)
         columns["orientation_deg"] = _numbers(ori) if ori is not None else _empty(self.problem.n_poses)
         columns["outlier_statistic"] = _numbers(out.statistic) if out is not None else _empty(self.problem.n_poses)
@@ -219,15 +238,15 @@ class CalibrationResult:
         writer.writerows(zip(*columns.values(), strict=True))
         return text.getvalue()
 
-    def _per_pose_json(self) -> tuple[dict, object]:
+    def _per_pose_json(self) -> tuple[JsonObject, JsonValue]:
         """``(pose_residuals_after, statistic_per_pose)`` of the JSON: arrays, or the CSV's name."""
         if not self.per_pose_in_json:
-            ref = {"file": POSE_RESIDUALS_FILE, "n_poses": self.problem.n_poses}
+            ref: JsonObject = {"file": POSE_RESIDUALS_FILE, "n_poses": self.problem.n_poses}
             return (
                 {**ref, "columns": ["pose", "position_mm", "orientation_deg"]},
                 {**ref, "column": "outlier_statistic"},
             )
-        after = {
+        after: JsonObject = {
             "position_mm": [float(v) for v in self.after.position_mm],
             "orientation_deg": None
             if self.after.orientation_deg is None
@@ -236,11 +255,11 @@ class CalibrationResult:
         stats = None if self.outliers is None else [float(v) for v in self.outliers.statistic]
         return after, stats
 
-    def _std_display(self, i: int):
+    def _std_display(self, i: int) -> float | None:
         s = self.std[i]
         return None if not np.isfinite(s) else float(s * self.problem.parameters[i].to_display)
 
-    def _frame_json(self, prefix: str, T: np.ndarray) -> dict:
+    def _frame_json(self, prefix: str, T: np.ndarray) -> JsonObject:
         reg = self.problem.parameters
         xyz, rpy = transform_to_xyz_rpy(T)
         idx = [reg.index(f"{prefix}.{c}") for c in FRAME_COMPONENTS]
@@ -256,7 +275,7 @@ class CalibrationResult:
             "determined_by": [self.identifiability.determined_by[i] for i in idx],
         }
 
-    def _estimates_json(self) -> tuple[dict, dict]:
+    def _estimates_json(self) -> tuple[JsonObject, JsonObject]:
         """``(offsets, parameters)`` of the JSON: each offset and each parameter in display units."""
         reg = self.problem.parameters
         ident = self.identifiability
@@ -282,7 +301,7 @@ class CalibrationResult:
             }
         return offsets, params
 
-    def _sessions_json(self, frames: dict) -> dict:
+    def _sessions_json(self, frames: Mapping[str, JsonValue]) -> JsonObject:
         """Session name -> its poses, frames and residuals (empty for one session)."""
         sessions = {}
         for s, (name, (before, after)) in enumerate(self.session_residuals().items()):
@@ -294,10 +313,10 @@ class CalibrationResult:
             }
         return sessions
 
-    def _markers_json(self) -> dict:
+    def _markers_json(self) -> JsonObject:
         """Marker label -> its calibrated position in the tool frame [mm] and std."""
         reg = self.problem.parameters
-        markers = {}
+        markers: dict[str, JsonValue] = {}
         for k, label in enumerate(self.problem.marker_labels):
             idx = [reg.index(f"marker.{label}.{c}") for c in "xyz"]
             markers[label] = {
@@ -307,7 +326,7 @@ class CalibrationResult:
             }
         return markers
 
-    def _outlier_test_json(self, per_pose_statistic) -> dict | None:
+    def _outlier_test_json(self, per_pose_statistic: JsonValue) -> JsonObject | None:
         if self.outliers is None:
             return None
         return {
@@ -317,7 +336,7 @@ class CalibrationResult:
             "statistic_per_pose": per_pose_statistic,
         }
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """The ``optcal.calibration/2`` document (lengths in mm, angles in deg)."""
         reg = self.problem.parameters
         ident = self.identifiability
@@ -360,12 +379,12 @@ class CalibrationResult:
             "orientation_measured": self.problem.use_orientation,
             "solver": self.solver.to_json(),
             "loss": {"name": self.loss, "scale_sigma": ROBUST_SCALE if self.loss != "linear" else None},
-            "outliers": self.outlier_poses(),
+            "outliers": [o.to_json() for o in self.outlier_poses()],
             "outlier_test": self._outlier_test_json(per_pose_statistic),
             "parameters": params,
             "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
             "pose_residuals_after": per_pose_after,
-            **self.extra,
+            **fit_records_json(self.applied_torques, self.noise_from_data, self.two_step, self.warnings),
         }
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import DataError
 from optcal.files.units import m_to_mm, rad_to_deg
@@ -69,7 +70,9 @@ class CompensationResult:
         return self.q_rad - self.q_commanded_rad
 
 
-def predicted_pose_std(problem: IdentificationProblem, x, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def predicted_pose_std(
+    problem: IdentificationProblem, x: np.ndarray, covariance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Predicted 1-sigma (N, 3) [m] and (N, 3) [rad] of the model's tool position and orientation
     at ``problem``'s poses, from the parameters' ``covariance`` (n, n) [SI]."""
     p = problem.replace(use_orientation=True)
@@ -83,8 +86,8 @@ def predicted_pose_std(problem: IdentificationProblem, x, covariance: np.ndarray
 
 def compensate_targets(
     problem: IdentificationProblem,
-    x,
-    q_start_rad,
+    x: np.ndarray,
+    q_start_rad: npt.ArrayLike,
     covariance: np.ndarray | None = None,
     position_only: bool = False,
     tolerance: float = TOLERANCE_M_RAD,
@@ -130,5 +133,5 @@ def compensate_targets(
         rad_to_deg(std_o),
         final.deflection_rad(x),
         steps,
-        problem.T_world_tool_measured,
+        problem.measured_tool_poses,
     )

@@ -11,11 +11,13 @@ level with the lowest held-out position rms).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.errors import ArgumentError, IdentifiabilityError
+from optcal.files.json_document import JsonObject
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup, with_geometry
 from optcal.identification.parameters import GEOMETRY_LEVELS
@@ -51,7 +53,7 @@ class HoldoutLevel:
     solver_message: str = ""
     warnings: tuple[str, ...] = ()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_parameters": self.n_parameters,
             "n_estimated": self.n_estimated,
@@ -105,7 +107,7 @@ class HoldoutValidation:
     def n_test(self) -> int:
         return int(self.test.size)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "fraction": self.fraction,
             "seed": self.seed,
@@ -124,7 +126,7 @@ def holdout_validation(
     poses: PoseSet,
     fraction: float,
     seed: int = 0,
-    levels=GEOMETRY_LEVELS,
+    levels: Sequence[str] = GEOMETRY_LEVELS,
     loss: str = "linear",
     max_evaluations: int | None = None,
     noise_from_data: bool | None = None,
@@ -155,7 +157,7 @@ def holdout_validation(
             ) from None
         held = result.problem.replace(
             q_rad=poses.q_rad[test],
-            T_world_tool_measured=poses.T_world_tool[test],
+            T_world_tool_measured=poses.measured_T_world_tool[test],
             pose_labels=tuple(labels[i] for i in test),
             p_markers_measured=None if poses.p_markers_m is None else poses.p_markers_m[test],
             session_index=_held_sessions(result.problem.session_names, poses, test, fraction),
@@ -171,7 +173,7 @@ def holdout_validation(
                 result.chi2_per_dof,
                 result.solver.n_evaluations,
                 result.solver.message,
-                tuple(result.extra.get("warnings", [])),
+                result.warnings,
             )
         )
     return HoldoutValidation(
@@ -185,7 +187,9 @@ def holdout_validation(
     )
 
 
-def _held_sessions(names, poses: PoseSet, test: np.ndarray, fraction: float):
+def _held_sessions(
+    names: Sequence[str], poses: PoseSet, test: np.ndarray, fraction: float
+) -> np.ndarray | None:
     """The held-out poses' session indices in the fitted problem (None: one session)."""
     if not names:
         return None

@@ -8,7 +8,11 @@ data rows by iteratively reweighted least squares around it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from optcal.errors import ArgumentError
@@ -20,16 +24,17 @@ from optcal.results.outliers import LOSSES, loss_weights
 from optcal.solvers.covariance import finish_result
 from optcal.solvers.lm_stacked import solve_stacked
 
+if TYPE_CHECKING:  # scipy-stubs names least_squares' result (status, message, nfev) only in its own module
+    from scipy.optimize._lsq.least_squares import OptimizeResult as LeastSquaresResult
+
 __all__ = ["solve_lm"]
 
 # MINPACK Levenberg-Marquardt, scaled by the Jacobian's columns, run to machine-level tolerances
-_MINPACK = {"method": "lm", "x_scale": "jac", "xtol": 1e-12, "ftol": 1e-12, "gtol": 1e-12}
-
 
 def solve_lm(
     problem: IdentificationProblem,
     identifiability: Identifiability | None = None,
-    x0=None,
+    x0: npt.ArrayLike | None = None,
     std_from: str = "model",
     max_evaluations: int = 200,
     start: str | None = None,
@@ -58,16 +63,16 @@ def solve_lm(
     est = np.flatnonzero(ident.estimated)
     counts = {"f": 0, "j": 0}
 
-    def full(z):
+    def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
         x[est] = z
         return x
 
-    def fun(z):
+    def fun(z: np.ndarray) -> np.ndarray:
         counts["f"] += 1
         return problem.residual(full(z))
 
-    def jac(z):
+    def jac(z: np.ndarray) -> np.ndarray:
         counts["j"] += 1
         return problem.jacobian(full(z))[:, est]
 
@@ -77,12 +82,13 @@ def solve_lm(
         raise ArgumentError("loss", f"'{loss}' needs the dense solver; the stacked one fits the linear loss only")
     if stacked:
         return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start)
+    sol: LeastSquaresResult
     if loss == "linear":
-        sol = least_squares(fun, x0[est], jac=jac, max_nfev=max_evaluations, **_MINPACK)
+        sol = _minpack(fun, x0[est], jac, max_evaluations)
     else:
         m_data = problem.n_data_rows
 
-        def fun_robust(z):
+        def fun_robust(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             # the loss acts on the data rows only: priors stay quadratic
             r = fun(z)
             w = np.ones_like(r)
@@ -107,7 +113,15 @@ def solve_lm(
     )
 
 
-def _solve_stacked_lm(problem, ident, x0, est, max_evaluations: int, std_from: str, start) -> CalibrationResult:
+def _solve_stacked_lm(
+    problem: IdentificationProblem,
+    ident: Identifiability,
+    x0: np.ndarray,
+    est: np.ndarray,
+    max_evaluations: int,
+    std_from: str,
+    start: str | None,
+) -> CalibrationResult:
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
     return finish_result(
@@ -128,7 +142,21 @@ def _solve_stacked_lm(problem, ident, x0, est, max_evaluations: int, std_from: s
     )
 
 
-def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
+def _minpack(
+    fun: Callable[[np.ndarray], np.ndarray], z0: np.ndarray, jac: Callable[[np.ndarray], np.ndarray], max_nfev: int | None
+) -> LeastSquaresResult:
+    """MINPACK's Levenberg-Marquardt from ``z0``, scaled by the Jacobian's columns, to tight tolerances."""
+    return least_squares(
+        fun, z0, jac=jac, max_nfev=max_nfev, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12
+    )
+
+
+def _robust(
+    fun_weighted: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    jac: Callable[[np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    max_evaluations: int,
+) -> LeastSquaresResult:
     """Iteratively reweighted least squares with MINPACK LM inner solves.
 
     scipy's robust losses apply to every residual, priors included; optcal
@@ -141,13 +169,13 @@ def _robust(fun_weighted, jac, z0: np.ndarray, max_evaluations: int):
     for rounds in range(1, 51):
         _, w = fun_weighted(z)
 
-        def f(zz, w=w):
+        def f(zz: np.ndarray, w: np.ndarray = w) -> np.ndarray:
             return fun_weighted(zz)[0] * w
 
-        def j(zz, w=w):
+        def j(zz: np.ndarray, w: np.ndarray = w) -> np.ndarray:
             return jac(zz) * w[:, None]
 
-        sol = least_squares(f, z, jac=j, max_nfev=max_evaluations, **_MINPACK)
+        sol = _minpack(f, z, j, max_evaluations)
         total += sol.nfev
         step = np.abs(sol.x - z).max()
         z = sol.x

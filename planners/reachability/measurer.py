@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
 from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
 from optcal.planners.reachability.elbow_sweep import reachability
@@ -29,7 +33,7 @@ _TORCH_KEYS = {"device"}
 _NUMERIC_KEYS = {"n_seeds", "seed", "max_iter"}
 
 
-def check_reachability_backend(backend) -> str:
+def check_reachability_backend(backend: object) -> str:
     """``backend`` if it is one of :data:`REACHABILITY_BACKENDS`, else ArgumentError naming them."""
     if not isinstance(backend, str) or backend not in REACHABILITY_BACKENDS:
         raise ArgumentError("backend", f"must be one of {', '.join(REACHABILITY_BACKENDS)}; got {backend!r}")
@@ -37,7 +41,13 @@ def check_reachability_backend(backend) -> str:
 
 
 def measurer_reachability(
-    chain: Chain, T_base_flange, lower_rad, upper_rad, margin_rad: float = 0.0, backend: str = "numpy", **kw
+    chain: Chain,
+    T_base_flange: np.ndarray,
+    lower_rad: np.ndarray,
+    upper_rad: np.ndarray,
+    margin_rad: float = 0.0,
+    backend: str = "numpy",
+    **kw: Any,
 ) -> tuple[Reachability, str]:
     """Reachability by the best method the measurer's chain allows, and that method's name.
 

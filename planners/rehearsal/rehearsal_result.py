@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.units import m_to_mm, rad_to_deg
 
 __all__ = [
@@ -23,6 +24,8 @@ __all__ = [
     "RehearsalResult",
     "Timeline",
     "TorquePeak",
+    "deg_or_none",
+    "mm_or_none",
 ]
 
 SCHEMA = "optcal.rehearsal/1"
@@ -59,7 +62,7 @@ class MoveReport:
     max_foot_error_m: float
     max_foot_error_rad: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "label": self.label,
             "from": self.from_pose,
@@ -68,10 +71,10 @@ class MoveReport:
             "end_s": self.end_s,
             "max_measurer_deviation_deg": float(rad_to_deg(self.max_deviation_rad)),
             "deviation_joint": self.deviation_joint,
-            "max_elbow_drift_deg": _deg(self.max_elbow_drift_rad),
-            "min_clearance_mm": _mm(self.min_clearance_m),
+            "max_elbow_drift_deg": deg_or_none(self.max_elbow_drift_rad),
+            "min_clearance_mm": mm_or_none(self.min_clearance_m),
             "closest_bodies": None if self.closest_pair is None else list(self.closest_pair),
-            "planned_min_clearance_mm": _mm(self.planned_min_clearance_m),
+            "planned_min_clearance_mm": mm_or_none(self.planned_min_clearance_m),
             "max_foot_error_mm": float(m_to_mm(self.max_foot_error_m)),
             "max_foot_error_deg": float(rad_to_deg(self.max_foot_error_rad)),
         }
@@ -96,7 +99,7 @@ class DwellReport:
     limb_motion_rad: float
     measurer_motion_rad: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "label": self.label,
             "pose": self.pose,
@@ -123,7 +126,7 @@ class Contact:
     max_depth_m: float
     move: str
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "start_s": self.start_s,
             "end_s": self.end_s,
@@ -159,7 +162,7 @@ class TorquePeak:
     def fraction(self) -> float | None:
         return None if not np.isfinite(self.limit_Nm) else self.peak_Nm / self.limit_Nm
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "peak_Nm": self.peak_Nm,
             "limit_Nm": None if not np.isfinite(self.limit_Nm) else self.limit_Nm,
@@ -180,7 +183,7 @@ class LimitEvent:
     limit_rad: float
     move: str
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "robot": self.robot,
             "joint": self.joint,
@@ -212,7 +215,7 @@ class BranchCheck:
     def kept(self) -> bool | None:
         return None if self.session_branch is None else self.left_at_s is None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "session_branch": self.session_branch,
             "kept": self.kept,
@@ -277,12 +280,12 @@ class RehearsalResult:
     weld_error_m: float
     weld_error_rad: float
     elbow: str
-    settings: dict
+    settings: JsonObject
     notes: tuple[str, ...]
-    engine: dict
+    engine: dict[str, str | float | None]
     timeline: Timeline
     truth_offsets_rad: np.ndarray | None = None
-    recording: dict = field(default_factory=dict)
+    recording: dict[str, JsonValue] = field(default_factory=dict)
 
     def flags(self) -> list[str]:
         """One line per finding that makes the rehearsal flagged (empty: clear)."""
@@ -326,12 +329,12 @@ class RehearsalResult:
         flags = self.flags()
         return f"flagged: {flags[0]}" + (f" (and {len(flags) - 1} more)" if len(flags) > 1 else "")
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``rehearsal.json`` (schema :data:`SCHEMA`; deg, mm, N·m, s)."""
-        peaks: dict = {"limb": {}, "measurer": {}}
+        peaks: dict[str, dict[str, JsonValue]] = {"limb": {}, "measurer": {}}
         for p in self.torques:
             peaks[p.robot][p.joint] = p.to_json()
-        return {
+        doc: dict[str, JsonValue] = {
             "schema": SCHEMA,
             "verdict": "clear" if self.clear else "flagged",
             "headline": self.headline(),
@@ -345,7 +348,7 @@ class RehearsalResult:
             "moves": [m.to_json() for m in self.moves],
             "dwells": [d.to_json() for d in self.dwells],
             "clearance": {
-                "min_mm": _mm(self.min_clearance_m),
+                "min_mm": mm_or_none(self.min_clearance_m),
                 "t_s": self.min_clearance_t_s,
                 "bodies": None if self.min_clearance_pair is None else list(self.min_clearance_pair),
             },
@@ -373,11 +376,14 @@ class RehearsalResult:
                 "pose ids": "0 = home, 1..k the poses of the plan",
             },
         }
+        return doc
 
 
-def _mm(v: float | None) -> float | None:
+def mm_or_none(v: float | None) -> float | None:
+    """[m] -> [mm], None where not finite (the JSON's null)."""
     return None if v is None or not np.isfinite(v) else float(m_to_mm(v))
 
 
-def _deg(v: float | None) -> float | None:
+def deg_or_none(v: float | None) -> float | None:
+    """[rad] -> [deg], None where not finite (the JSON's null)."""
     return None if v is None or not np.isfinite(v) else float(rad_to_deg(v))
