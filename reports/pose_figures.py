@@ -7,7 +7,10 @@ returns a :class:`matplotlib.figure.Figure` drawn by the Agg canvas.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+import numpy.typing as npt
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -112,7 +115,13 @@ def _strip_legend(ax, highlight_label: str) -> None:
     )
 
 
-def joint_strip_values(q_rad, lower_rad, upper_rad, names, prismatic=None):
+def joint_strip_values(
+    q_rad: npt.ArrayLike,
+    lower_rad: npt.ArrayLike,
+    upper_rad: npt.ArrayLike,
+    names: Sequence[str],
+    prismatic: npt.ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """``(q, lower, upper, names)`` for :func:`joint_strips` from SI values: revolute joints in deg, prismatic
     ones in mm, their names marked ``[mm]`` (a lift's 300 mm is not 17 degrees)."""
     slides = np.zeros(len(names), bool) if prismatic is None else np.asarray(prismatic, bool)

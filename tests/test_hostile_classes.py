@@ -179,12 +179,13 @@ def test_noise_from_the_data_tracks_the_true_noise_at_any_level_even_none(scale)
     poses = simulate_measurements(dataclasses.replace(setup, noise=true), random_poses(setup, 30, seed=2),
                                   truth_away(setup), seed=5)
     plain, robust = calibrate(setup, poses), calibrate(setup, poses, noise_from_data=True)
-    got = robust.extra["noise_from_data"]
+    got = robust.noise_from_data
+    assert got is not None and got.orientation_deg is not None
     want_mm, want_deg = 1e3 * true.sigma_position_m, np.rad2deg(true.sigma_orientation_rad)
     if scale == 0.0:
-        assert got["position_mm"] < 1e-6 and got["orientation_deg"] < 1e-6, got
+        assert got.position_mm < 1e-6 and got.orientation_deg < 1e-6, got
     else:
-        np.testing.assert_allclose([got["position_mm"], got["orientation_deg"]], [want_mm, want_deg], rtol=0.3)
+        np.testing.assert_allclose([got.position_mm, got.orientation_deg], [want_mm, want_deg], rtol=0.3)
     i = plain.problem.parameters.index("offset.q4")
     assert abs(robust.x[i] - plain.x[i]) <= max(plain.std[i], 1e-12), (robust.x[i], plain.x[i], plain.std[i])
     ratio = robust.std[i] / plain.std[i]  # the stds follow the data's noise, not the model's

@@ -20,7 +20,7 @@ from optcal.errors import OutputError
 try:  # POSIX
     import fcntl
 except ImportError:  # pragma: no cover - Windows
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]  # no flock: the lock file alone
 
 __all__ = ["LOCK_NAME", "folder_lock"]
 

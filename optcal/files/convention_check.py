@@ -30,7 +30,9 @@ a :class:`~optcal.errors.ConventionError` naming ``[measurements] length_unit``.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,6 +45,11 @@ from optcal.files.units import (
     matrix_to_orientation,
     orientation_to_matrix,
 )
+
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
+    from optcal.files.setup_file import Setup
+    from optcal.kinematics.similarity_fit import SimilarityFit
 
 __all__ = ["FAR_ABOVE_NOISE", "RATIO", "SCALE_OFF", "SCALE_OK", "Reading", "check_conventions", "check_length_unit", "length_unit_scale"]
 
@@ -94,7 +101,7 @@ class Reading:
         return "[measurements] " + ", ".join(keys)
 
 
-def _hypotheses(declared: MeasurementFormat, has_orientation: bool):
+def _hypotheses(declared: MeasurementFormat, has_orientation: bool) -> Iterator[tuple[str, str, str]]:
     lengths = list(LENGTH_UNITS)
     angles = list(ANGLE_UNITS)
     if has_orientation and declared.orientation in _ANGLE_FORMATS:
@@ -104,14 +111,16 @@ def _hypotheses(declared: MeasurementFormat, has_orientation: bool):
     yield from itertools.product(lengths, angles, formats)
 
 
-def _reread(poses, prismatic, declared: MeasurementFormat, lu: str, au: str, of: str):
+def _reread(
+    poses: PoseSet, prismatic: np.ndarray, declared: MeasurementFormat, lu: str, au: str, of: str
+) -> tuple[np.ndarray, np.ndarray]:
     """``(q_rad, T_world_tool)`` of the file's numbers read with another unit or convention."""
     q = poses.q_rad.copy()
     length = LENGTH_UNITS[lu] / LENGTH_UNITS[declared.length_unit]
     angle = ANGLE_UNITS[au] / ANGLE_UNITS[declared.angle_unit]
     q[:, prismatic] *= length
     q[:, ~prismatic] *= angle
-    T = poses.T_world_tool.copy()
+    T = poses.measured_T_world_tool.copy()
     T[:, :3, 3] *= length
     if poses.has_orientation and (of != declared.orientation or au != declared.angle_unit):
         raw = poses.orientation_values  # angles wrap: they cannot be re-read from the matrices
@@ -121,7 +130,7 @@ def _reread(poses, prismatic, declared: MeasurementFormat, lu: str, au: str, of:
     return q, T
 
 
-def _score(setup, q, T, has_orientation: bool) -> float:
+def _score(setup: Setup, q: np.ndarray, T: np.ndarray, has_orientation: bool) -> float:
     """rms weighted residual after the closed-form start and a short offsets-only fit."""
     from optcal.identification.identifiability import analyse_identifiability
     from optcal.identification.identification_problem import IdentificationProblem
@@ -149,7 +158,7 @@ def _score(setup, q, T, has_orientation: bool) -> float:
     return float(np.sqrt(np.mean(r**2))) if np.all(np.isfinite(r)) else np.inf
 
 
-def length_unit_scale(setup, poses):
+def length_unit_scale(setup: Setup, poses: PoseSet) -> SimilarityFit | None:
     """The similarity fit (:class:`~optcal.kinematics.similarity_fit.SimilarityFit`) of the measured points
     onto the model's tool points (nominal tool, zero offsets), or None where it says nothing about the unit
     (fewer than 3 poses, the predicted points within 1 cm, clouds of other shapes)."""
@@ -171,7 +180,7 @@ def length_unit_scale(setup, poses):
     return fit if fit.spread_q >= _MIN_SPREAD_M and alike else None
 
 
-def check_length_unit(setup, poses) -> None:
+def check_length_unit(setup: Setup, poses: PoseSet) -> None:
     """The similarity scale's verdict on the declared length unit (see the module docstring): a
     :class:`~optcal.errors.ConventionError` naming ``[measurements] length_unit``, or nothing."""
     declared = setup.measurements.length_unit
@@ -190,7 +199,7 @@ def check_length_unit(setup, poses) -> None:
             )
 
 
-def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
+def check_conventions(setup: Setup, poses: PoseSet) -> tuple[list[Reading], list[str]]:
     """Score the declared reading and, if it fits far above the noise, the likely mistakes.
 
     ``poses`` with one measured point per pose (calibrate passes the marker seen in most
@@ -199,7 +208,7 @@ def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
     """
     declared = setup.measurements
     check_length_unit(setup, poses)
-    q, T = poses.q_rad, poses.T_world_tool
+    q, T = poses.q_rad, poses.measured_T_world_tool
     if q.shape[0] > _MAX_POSES:  # a spread subset is enough to tell readings apart
         keep = np.linspace(0, q.shape[0] - 1, _MAX_POSES).round().astype(int)
         q, T = q[keep], T[keep]
@@ -234,7 +243,7 @@ def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
     )
     if best.score * RATIO <= base.score and unique:
         raise ConventionError(f"{words}: set {best.fix(declared)} in the setup")
-    if best.score * RATIO <= base.score:
+    if best.score * RATIO <= base.score and second is not None:
         return readings, [
             f"{words}, and with {second.fix(declared)} to {second.score:.3g}: check the file's units"
         ]

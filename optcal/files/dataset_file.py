@@ -16,6 +16,10 @@ So a file that ``calibrate`` reads in metres is scored in metres too.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import numpy.typing as npt
+
 from optcal.errors import DataError
 from optcal.files.csv_numbers import csv_rows, numbered_lines, sniff_delimiter
 from optcal.files.input_file import input_path, read_input_text
@@ -27,7 +31,7 @@ from optcal.files.pose_set import PoseSet
 __all__ = ["is_in_format", "read_dataset"]
 
 
-def is_in_format(header, joint_names, fmt: MeasurementFormat) -> bool:
+def is_in_format(header: Sequence[str], joint_names: Sequence[str], fmt: MeasurementFormat) -> bool:
     """Whether a file with ``header`` (its column names) is written in ``fmt`` rather than optcal's format."""
     seen = {h.strip().lower(): k for k, h in enumerate(header)}
     points = [[fmt.column(f"{c}{k}") for c in POSITION_COLUMNS] for k in ("", *range(1, 100))]
@@ -38,7 +42,13 @@ def is_in_format(header, joint_names, fmt: MeasurementFormat) -> bool:
     return mapped != own and all(c in seen for c in mapped) and not all(c in seen for c in own)
 
 
-def read_dataset(path, joint_names, fmt: MeasurementFormat | None, prismatic=None, argument: str = "data") -> PoseSet:
+def read_dataset(
+    path: object,
+    joint_names: Sequence[str],
+    fmt: MeasurementFormat | None,
+    prismatic: npt.ArrayLike | None = None,
+    argument: str = "data",
+) -> PoseSet:
     """A pose list or measurement file (see the module docstring), as a :class:`PoseSet`."""
     p = input_path(path, argument, "a pose list or measurement file (CSV) or a PoseSet")
     text = read_input_text(p, "data file", DataError, encoding="utf-8-sig")

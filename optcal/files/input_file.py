@@ -12,14 +12,14 @@ import errno
 import os
 from pathlib import Path
 
-from optcal.errors import ArgumentError
+from optcal.errors import ArgumentError, OptcalError
 
 __all__ = ["MAX_INPUT_BYTES", "input_path", "read_input_text"]
 
 MAX_INPUT_BYTES = 2 * 1024**3  # 2 GiB: about 1e7 measured rows
 
 
-def input_path(value, argument: str, expected: str = "a file") -> Path:
+def input_path(value: object, argument: str, expected: str = "a file") -> Path:
     """``value`` (a library call's ``argument``) as a path, or :class:`ArgumentError` naming what it must be.
 
     ``expected`` says what else the argument takes (``"a setup file (TOML) or a Setup"``): a dict,
@@ -31,7 +31,9 @@ def input_path(value, argument: str, expected: str = "a file") -> Path:
     raise ArgumentError(argument, f"must be {expected}, got {got}")
 
 
-def read_input_text(path, what: str, error, encoding: str = "utf-8") -> str:
+def read_input_text(
+    path: str | Path, what: str, error: type[OptcalError], encoding: str = "utf-8"
+) -> str:
     """The text of input file ``path`` (``what``: "setup file", "data file", ...), or ``error`` with one line."""
     p = Path(path)
     try:
@@ -53,5 +55,5 @@ def read_input_text(path, what: str, error, encoding: str = "utf-8") -> str:
             errno.EISDIR: "it is a folder: give the file inside it",
             errno.ENOTDIR: "a part of the path is a file, not a folder",
         }
-        fix = fixes.get(err.errno, "check the path")
+        fix = fixes.get(err.errno or 0, "check the path")
         raise error(f"cannot read {what} {p}: {err.strerror}; {fix}") from None

@@ -8,6 +8,8 @@ refuse what no robot reads: joint readings beyond ten thousand turns, positions 
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 
 from optcal.errors import DataError
@@ -39,7 +41,9 @@ MAX_JOINT_READING = {"angle": np.deg2rad(1e5), "length": 1e4}  # [rad], [m]
 MAX_POSITION_M = 1e5  # measured positions [m]
 
 
-def marker_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[tuple[str, list[str]]]:
+def marker_columns(
+    fmt: MeasurementFormat, seen: Mapping[str, int], source: str
+) -> list[tuple[str, list[str]]]:
     """``[(label, [file x, y, z columns])]`` of the markers to read (empty: none present)."""
     present = [k for k in range(1, _MAX_MARKERS + 1) if all(fmt.column(f"{c}{k}") in seen for c in POSITION_COLUMNS)]
     if fmt.markers is None:
@@ -57,7 +61,7 @@ def marker_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[tupl
     return [(str(k), [fmt.column(f"{c}{k}") for c in POSITION_COLUMNS]) for k in use]
 
 
-def wrench_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[str]:
+def wrench_columns(fmt: MeasurementFormat, seen: Mapping[str, int], source: str) -> list[str]:
     """The file's wrench columns (empty: unloaded), checked all-or-none (rules: the module docstring)."""
     force = [fmt.column(c) for c in FORCE_COLUMNS]
     moment = [fmt.column(c) for c in MOMENT_COLUMNS]
@@ -77,7 +81,13 @@ def wrench_columns(fmt: MeasurementFormat, seen: dict, source: str) -> list[str]
     return force + (moment if has_moment else []) if has_force else []
 
 
-def wrench_rows(rows, numbers, cols: list[str], seen: dict, source: str) -> np.ndarray:
+def wrench_rows(
+    rows: Sequence[Sequence[str]],
+    numbers: Sequence[int],
+    cols: list[str],
+    seen: Mapping[str, int],
+    source: str,
+) -> np.ndarray:
     """(rows, 6) wrench of a block of rows [N, N·m]: an all-empty row is unloaded, a moment missing is 0."""
     w = np.zeros((len(rows), 6))
     for r, row in enumerate(rows):
@@ -96,7 +106,9 @@ def wrench_rows(rows, numbers, cols: list[str], seen: dict, source: str) -> np.n
     return w
 
 
-def check_markers(p: np.ndarray, markers, line_no, source: str) -> None:
+def check_markers(
+    p: np.ndarray, markers: Sequence[tuple[str, list[str]]], line_no: Sequence[int], source: str
+) -> None:
     """Refuse a pose with no marker and markers whose columns are identical."""
     seen = np.all(np.isfinite(p), axis=2)
     partial = np.any(np.isfinite(p), axis=2) & ~seen
@@ -124,7 +136,17 @@ def check_markers(p: np.ndarray, markers, line_no, source: str) -> None:
                 )
 
 
-def check_ranges(q_rad, slides, joint_names, values, numeric, point, fmt, line_no, source) -> None:
+def check_ranges(
+    q_rad: np.ndarray,
+    slides: np.ndarray,
+    joint_names: Sequence[str],
+    values: np.ndarray,
+    numeric: Sequence[str],
+    point: Sequence[str],
+    fmt: MeasurementFormat,
+    line_no: Sequence[int],
+    source: str,
+) -> None:
     """Refuse joint readings and positions far beyond any robot (1e300°, a position of 1e9 mm)."""
     bound = np.where(slides, MAX_JOINT_READING["length"], MAX_JOINT_READING["angle"])
     bad = np.argwhere(np.abs(q_rad) > bound)
@@ -150,7 +172,7 @@ def check_ranges(q_rad, slides, joint_names, values, numeric, point, fmt, line_n
 QUATERNION_NORM_TOLERANCE = 0.01  # a unit quaternion written to 3 digits or more; further off is not one
 
 
-def check_quaternions(q: np.ndarray, columns, line_no, source: str) -> None:
+def check_quaternions(q: np.ndarray, columns: Sequence[str], line_no: Sequence[int], source: str) -> None:
     """Refuse quaternion rows (N, 4) that are not unit quaternions: all zeros (no rotation at all) or a norm
     more than 1 % from 1 (another quantity in the columns, or a column missing from the four)."""
     norms = np.linalg.norm(q, axis=1)
@@ -164,7 +186,7 @@ def check_quaternions(q: np.ndarray, columns, line_no, source: str) -> None:
         )
 
 
-def check_degrees(q_deg: np.ndarray, joint_names, source: str) -> None:
+def check_degrees(q_deg: np.ndarray, joint_names: Sequence[str], source: str) -> None:
     """Refuse joint columns that look like radians (all values within ±π, several joints moving)."""
     if q_deg.shape[0] < 3:
         return

@@ -29,7 +29,9 @@ columns named after the URDF joints in rad (m for prismatic joints).
 
 from __future__ import annotations
 
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from optcal.errors import SetupError
 from optcal.files.toml_values import check_keys
@@ -37,7 +39,7 @@ from optcal.files.units import ANGLE_UNITS, LENGTH_UNITS, ORIENTATION_COLUMNS, O
 
 __all__ = ["DEFAULT_FORMAT", "PRESETS", "MeasurementFormat", "check_columns", "parse_measurement_format"]
 
-PRESETS: dict[str, dict] = {
+PRESETS: dict[str, dict[str, Any]] = {
     "optcal": {"length_unit": "mm", "angle_unit": "deg", "orientation": "kuka_abc", "columns": {}},
     "figaroh": {
         "length_unit": "m",
@@ -70,7 +72,7 @@ class MeasurementFormat:
     length_unit: str = "mm"
     angle_unit: str = "deg"
     orientation: str = "kuka_abc"
-    columns: dict = field(default_factory=dict)
+    columns: dict[str, str] = field(default_factory=dict)
     markers: tuple[int, ...] | None = None
     preset: str = "optcal"
     wrench_frame: str = "world"
@@ -95,12 +97,12 @@ class MeasurementFormat:
 DEFAULT_FORMAT = MeasurementFormat()
 
 
-def _choice(value, valid, key: str, path: str) -> str:
+def _choice(value: object, valid: Collection[str], key: str, path: str) -> str:
     if value not in valid:
         raise SetupError(
             f"{path}: [measurements] {key} = {value!r} is not valid; valid: {', '.join(map(repr, valid))}"
         )
-    return value
+    return str(value)
 
 
 _POINT = ("x", "y", "z")
@@ -111,7 +113,7 @@ def _marker_key(key: str) -> bool:
     return len(key) > 1 and key[0] in "xyz" and key[1:].isdigit() and int(key[1:]) >= 1
 
 
-def check_columns(fmt: MeasurementFormat, joint_names, path: str) -> None:
+def check_columns(fmt: MeasurementFormat, joint_names: Sequence[str], path: str) -> None:
     """Refuse a ``[measurements] columns`` table the reader would misread: a key that names no column
     optcal reads, orientation columns of another format than ``orientation`` (they would be ignored), or
     two quantities read from one file column."""
@@ -145,7 +147,7 @@ def check_columns(fmt: MeasurementFormat, joint_names, path: str) -> None:
         seen[column] = canonical
 
 
-def parse_measurement_format(table, path: str = "<string>") -> MeasurementFormat:
+def parse_measurement_format(table: Mapping[str, Any], path: str = "<string>") -> MeasurementFormat:
     """The ``[measurements]`` table (a dict, possibly empty) as a :class:`MeasurementFormat`."""
     check_keys("[measurements]", table, _KEYS, path)
     preset = _choice(table.get("format", "optcal"), tuple(PRESETS), "format", path)

@@ -51,8 +51,12 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from optcal.errors import OptcalError, SetupError
 from optcal.files.input_file import input_path, read_input_text
@@ -102,7 +106,12 @@ def with_geometry(setup: Setup, geometry: str) -> Setup:
 
 
 def _registry(
-    chain: Chain, geometry: str, priors: dict, prior_m, prior_rad, compliance: bool = False
+    chain: Chain,
+    geometry: str,
+    priors: Mapping[str, float],
+    prior_m: float | None,
+    prior_rad: float | None,
+    compliance: bool = False,
 ) -> ParameterRegistry:
     """The registry of a geometry level with the given priors and the ``[model]`` geometry priors."""
     registry = default_registry(
@@ -152,20 +161,36 @@ class Setup:
     tool: FrameSpec
     noise: NoiseModel
     parameters: ParameterRegistry
-    raw: dict
+    raw: dict[str, Any]
     measurements: MeasurementFormat = DEFAULT_FORMAT
     noise_from_data: bool = False
     geometry_prior_m: float | None = None
     geometry_prior_rad: float | None = None
     max_evaluations: int | None = None
-    marker_xyz_m: dict = dataclasses.field(default_factory=dict)
+    marker_xyz_m: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     marker_prior_std_m: float | None = None
     tool_per_session: bool = False
     compliance: bool = False
     gravity: bool = False
 
+    def planning_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal ``(T_world_base, T_foot_tool)`` (4, 4) each; :class:`~optcal.errors.SetupError`
+        naming the tables when the setup gives none (planning needs them)."""
+        base, tool = self.base.T_nominal, self.tool.T_nominal
+        if base is None or tool is None:
+            raise SetupError(
+                f"{self.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
+            )
+        return base, tool
 
-def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None) -> Setup:
+    def planning_measurer(self) -> Chain:
+        """The measurer's chain; :class:`~optcal.errors.SetupError` naming the key when the setup has none."""
+        if self.measurer is None:
+            raise SetupError(f'{self.path}: planning needs a measurer (e.g. measurer = "iiwa14")')
+        return self.measurer
+
+
+def parse_setup(raw: dict[str, Any], path: str = "<string>", base_dir: Path | None = None) -> Setup:
     """Build a :class:`Setup` from an already parsed TOML table."""
     base_dir = Path(".") if base_dir is None else base_dir
     check_keys("the setup file", raw, {*TABLE_KEYS, *FOREIGN_TABLES}, path)
@@ -197,6 +222,8 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
         model.geometry_prior_rad,
         model.compliance,
     )
+    measurements = parse_measurement_format(raw.get("measurements", {}), path)
+    marker_xyz_m, marker_prior_std_m = marker_table(raw, path)
     return Setup(
         path,
         chain,
@@ -211,14 +238,15 @@ def parse_setup(raw: dict, path: str = "<string>", base_dir: Path | None = None)
         geometry_prior_m=model.geometry_prior_m,
         geometry_prior_rad=model.geometry_prior_rad,
         max_evaluations=model.max_evaluations,
-        **dict(zip(("marker_xyz_m", "marker_prior_std_m"), marker_table(raw, path), strict=True)),
+        marker_xyz_m=marker_xyz_m,
+        marker_prior_std_m=marker_prior_std_m,
         tool_per_session=one_tool_each,
         compliance=model.compliance,
         gravity=model.gravity,
     )
 
 
-def load_setup(path) -> Setup:
+def load_setup(path: str | Path) -> Setup:
     """Read and validate a setup file (TOML)."""
     p = input_path(path, "setup", "a setup file (TOML) or a Setup")
     text = read_input_text(p, "setup file", SetupError)

@@ -15,9 +15,11 @@ and reports all come from this one registry; nothing indexes "column 7".
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 
@@ -86,7 +88,7 @@ class Parameter:
 class ParameterRegistry:
     """An ordered, immutable set of :class:`Parameter` with lookups by name and group."""
 
-    def __init__(self, parameters):
+    def __init__(self, parameters: Iterable[Parameter]) -> None:
         self._params = tuple(parameters)
         self._index = {p.name: i for i, p in enumerate(self._params)}
         if len(self._index) != len(self._params):
@@ -95,7 +97,7 @@ class ParameterRegistry:
     def __len__(self) -> int:
         return len(self._params)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Parameter]:
         return iter(self._params)
 
     def __getitem__(self, i: int) -> Parameter:
@@ -136,11 +138,11 @@ class ParameterRegistry:
 
 
 def default_registry(
-    joint_names,
+    joint_names: Sequence[str],
     geometry: str = "offsets",
-    placements=None,
-    prismatic=None,
-    markers=(),
+    placements: npt.ArrayLike | None = None,
+    prismatic: npt.ArrayLike | None = None,
+    markers: Sequence[str] = (),
     compliance: bool = False,
 ) -> ParameterRegistry:
     """The parameters of a geometry level.
@@ -162,7 +164,7 @@ def default_registry(
     """
     if geometry not in GEOMETRY_LEVELS:
         raise ArgumentError("geometry", f"must be one of {', '.join(GEOMETRY_LEVELS)}, got '{geometry}'")
-    slides = [False] * len(joint_names) if prismatic is None else [bool(v) for v in prismatic]
+    slides = [False] * len(joint_names) if prismatic is None else [bool(v) for v in np.asarray(prismatic)]
     params = [
         Parameter(f"offset.{j}", "offset", "length" if slide else "angle", joint=j)
         for j, slide in zip(joint_names, slides, strict=True)
@@ -182,9 +184,9 @@ def default_registry(
                         f"geom.{j}.{c}", "geom", "length" if c in "xyz" else "angle", joint=j, component=c
                     )
                 )
-    for k in markers:
+    for label in markers:
         for c in "xyz":
-            params.append(Parameter(f"marker.{k}.{c}", "marker", "length", component=c))
+            params.append(Parameter(f"marker.{label}.{c}", "marker", "length", component=c))
     if compliance:
         params += [
             Parameter(f"compliance.{j}", "compliance", "compliance_length" if slide else "compliance", joint=j)
@@ -193,7 +195,7 @@ def default_registry(
     return ParameterRegistry(params)
 
 
-def with_markers(parameters: ParameterRegistry, marker_labels) -> ParameterRegistry:
+def with_markers(parameters: ParameterRegistry, marker_labels: Sequence[str]) -> ParameterRegistry:
     """The registry plus ``marker.<k>.x/y/z`` (free) for each marker label."""
     extra = [
         Parameter(f"marker.{k}.{c}", "marker", "length", component=c) for k in marker_labels for c in "xyz"

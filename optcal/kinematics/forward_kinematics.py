@@ -19,6 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
@@ -54,7 +55,7 @@ def fastest_backend(n_poses: int) -> str:
     return "torch" if _cuda_device_visible() else "numpy"
 
 
-def _check(chain: Chain, t_rad) -> np.ndarray:
+def _check(chain: Chain, t_rad: npt.ArrayLike) -> np.ndarray:
     t = np.asarray(t_rad, dtype=float)
     if t.ndim != 2 or t.shape[1] != chain.n_joints:
         raise ArgumentError("t_rad", f"must have shape (N, {chain.n_joints}), got {t.shape}")
@@ -96,7 +97,12 @@ def _times_joint_rotation(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) ->
     return out
 
 
-def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links: list | None = None):
+def _numpy_chain(
+    chain: Chain,
+    t: np.ndarray,
+    frames: list[np.ndarray] | None = None,
+    links: list[tuple[np.ndarray, np.ndarray]] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3).
 
     With ``frames`` a list, each joint's rotation before its motion (N, 3, 3) is appended;
@@ -130,8 +136,8 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links:
                 if R is None
                 else _times_joint_rotation(R, chain.axes[k], t[:, k])
             )
-        if links is not None:
-            links.append((R, p))
+        if links is not None:  # (a first prismatic joint on a base-aligned chain leaves R at identity)
+            links.append((np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R, p))
     T = np.zeros((N, 4, 4))
     if R is None:
         R = np.broadcast_to(np.eye(3), (N, 3, 3))
@@ -141,7 +147,7 @@ def _numpy_chain(chain: Chain, t: np.ndarray, frames: list | None = None, links:
     return T, origins, axes_base
 
 
-def _numpy_fk_jacobian(chain: Chain, t: np.ndarray):
+def _numpy_fk_jacobian(chain: Chain, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     T, origins, w = _numpy_chain(chain, t)
     # Tip twist per joint in base axes: w = axis, v = w x (p_tip - origin); then tip axes.
     # A prismatic joint: v = axis, w = 0.
@@ -158,13 +164,13 @@ def _numpy_fk_jacobian(chain: Chain, t: np.ndarray):
     return T, J
 
 
-def joint_frames(chain: Chain, t_rad) -> np.ndarray:
+def joint_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     """Each joint's frame before its own rotation, in the base frame (N, n_joints, 4, 4).
 
     Joint k's frame is placement k composed onto joint k-1's frame after its rotation.
     """
     t = _check(chain, t_rad)
-    rotations: list = []
+    rotations: list[np.ndarray] = []
     _, origins, _ = _numpy_chain(chain, t, rotations)
     F = np.zeros((t.shape[0], t.shape[1], 4, 4))
     F[:, :, :3, :3] = np.stack(rotations, axis=1)
@@ -173,12 +179,12 @@ def joint_frames(chain: Chain, t_rad) -> np.ndarray:
     return F
 
 
-def link_frames(chain: Chain, t_rad) -> np.ndarray:
+def link_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     """``T_base_link`` (N, n_joints + 1, 4, 4) of every link: index 0 the base (identity),
     index k the child link of joint k (``chain.link_names[k]``); the last one times
     ``chain.T_last_tip`` is :func:`fk`."""
     t = _check(chain, t_rad)
-    links: list = []
+    links: list[tuple[np.ndarray, np.ndarray]] = []
     _numpy_chain(chain, t, links=links)
     T = np.zeros((t.shape[0], t.shape[1] + 1, 4, 4))
     T[:, 0] = np.eye(4)
@@ -189,13 +195,13 @@ def link_frames(chain: Chain, t_rad) -> np.ndarray:
     return T
 
 
-def joint_axes(chain: Chain, t_rad) -> tuple[np.ndarray, np.ndarray]:
+def joint_axes(chain: Chain, t_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each joint's axis line in the base frame: origins and unit directions (N, n_joints, 3)."""
     _, origins, axes_base = _numpy_chain(chain, _check(chain, t_rad))
     return np.swapaxes(origins, 0, 1), np.swapaxes(axes_base, 0, 1)
 
 
-def fk(chain: Chain, t_rad, backend: str = "numpy") -> np.ndarray:
+def fk(chain: Chain, t_rad: np.ndarray, backend: str = "numpy") -> np.ndarray:
     """``T_base_tip`` (N, 4, 4) at joint angles ``t_rad`` (N, n_joints) [rad]."""
     t = _check(chain, t_rad)
     if backend == "numpy":
@@ -209,7 +215,7 @@ def fk(chain: Chain, t_rad, backend: str = "numpy") -> np.ndarray:
     return fk_jacobian(chain, t, backend)[0]
 
 
-def fk_jacobian(chain: Chain, t_rad, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
+def fk_jacobian(chain: Chain, t_rad: np.ndarray, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
     """``(T_base_tip (N, 4, 4), J_local (N, 6, n_joints))`` at ``t_rad`` (N, n_joints).
 
     ``J_local[i, :, k]`` is the twist ``[v; w]`` of the tip frame in its own

@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 
@@ -37,7 +38,7 @@ class SimilarityFit(NamedTuple):
     spread_q: float
 
 
-def similarity_fit(P, Q) -> SimilarityFit:
+def similarity_fit(P: npt.ArrayLike, Q: npt.ArrayLike) -> SimilarityFit:
     """The least-squares similarity ``Q ≈ s R P + t`` of two (N, 3) point sets (see the module docstring).
 
     Raises :class:`~optcal.errors.ArgumentError` for mismatched shapes, fewer than 3 points,

@@ -13,6 +13,8 @@ hand-edited or truncated file is refused, never turned into a verdict.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -25,11 +27,11 @@ DETERMINED_BY = ("data", "prior", "fixed", "convention")
 _TOLERANCE = 1e-6  # the file's correlations are written with full precision; this is rounding
 
 
-def _number(v) -> bool:
+def _number(v: object) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _parameter(name, p, label: str) -> None:
+def _parameter(name: str, p: object, label: str) -> None:
     where = f"{label}: parameters.{name}"
     if not isinstance(p, dict):
         raise DataError(f"{where} must be a table with value, std, unit and determined_by")
@@ -46,7 +48,7 @@ def _parameter(name, p, label: str) -> None:
         raise DataError(f"{where}.unit is {p.get('unit')!r}, not a unit (deg, mm, ...)")
 
 
-def _correlation(doc: dict, label: str) -> None:
+def _correlation(doc: Mapping[str, Any], label: str) -> None:
     corr = doc.get("correlation")
     if corr is None:
         return
@@ -78,7 +80,7 @@ def _correlation(doc: dict, label: str) -> None:
         raise DataError(f"{label}: correlation.matrix {rule}: not a correlation matrix; recalibrate to get the file back")
 
 
-def check_estimates(doc: dict, label: str) -> None:
+def check_estimates(doc: Mapping[str, Any], label: str) -> None:
     """Check a document's ``parameters`` and ``correlation`` (see the module docstring)."""
     if not isinstance(doc.get("parameters"), dict):
         raise DataError(f"{label}: has no 'parameters' table; give a calibration.json written by optcal calibrate")
@@ -87,7 +89,7 @@ def check_estimates(doc: dict, label: str) -> None:
     _correlation(doc, label)
 
 
-def check_calibration_document(doc, label: str) -> dict:
+def check_calibration_document(doc: object, label: str) -> dict[str, Any]:
     """Check ``doc`` (a parsed ``calibration.json``; ``label`` names it in errors); returns its ``robot`` block."""
     if not isinstance(doc, dict) or doc.get("schema") != "optcal.calibration/2":
         raise DataError(f"{label}: not an optcal calibration (schema optcal.calibration/2); give a calibration.json")

@@ -14,8 +14,13 @@ test's combined std (``sqrt(std_A² + std_B²)``) does not hold.
 from __future__ import annotations
 
 import hashlib
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from optcal.identification.identification_problem import IdentificationProblem
 
 __all__ = ["MAX_POSE_DIGESTS", "data_fingerprint", "pose_digests", "shared_poses"]
 
@@ -33,7 +38,9 @@ def _mix(h: np.ndarray) -> np.ndarray:
     return h ^ (h >> np.uint64(31))
 
 
-def _digests(q_rad, T_world_tool=None, p_markers_m=None) -> np.ndarray:
+def _digests(
+    q_rad: npt.ArrayLike, T_world_tool: npt.ArrayLike | None = None, p_markers_m: npt.ArrayLike | None = None
+) -> np.ndarray:
     """(N,) uint64: each pose's digest (see the module docstring)."""
     q = np.asarray(q_rad, dtype=float)
     n = q.shape[0]
@@ -50,13 +57,15 @@ def _digests(q_rad, T_world_tool=None, p_markers_m=None) -> np.ndarray:
     return out
 
 
-def pose_digests(q_rad, T_world_tool=None, p_markers_m=None) -> list[str]:
+def pose_digests(
+    q_rad: npt.ArrayLike, T_world_tool: npt.ArrayLike | None = None, p_markers_m: npt.ArrayLike | None = None
+) -> list[str]:
     """One digest per pose (N,), 16 hex digits, of its joints (N, n) [SI] and measurement (N, 4, 4) or
     markers (N, M, 3)."""
     return [f"{int(v):016x}" for v in _digests(q_rad, T_world_tool, p_markers_m)]
 
 
-def data_fingerprint(problem) -> dict:
+def data_fingerprint(problem: IdentificationProblem) -> dict[str, Any]:
     """The ``data`` block of ``calibration.json``: ``n_poses``, the set's ``digest`` and the ``pose_digests``
     (None above :data:`MAX_POSE_DIGESTS` poses)."""
     digests = _digests(problem.q_rad, problem.T_world_tool_measured, problem.p_markers_measured)
@@ -71,7 +80,7 @@ def data_fingerprint(problem) -> dict:
     }
 
 
-def shared_poses(a: dict | None, b: dict | None) -> tuple[str, int | None]:
+def shared_poses(a: object, b: object) -> tuple[str, int | None]:
     """How two ``data`` blocks relate: ``("same", n)`` the same data, ``("shared", k)`` k poses in both,
     ``("independent", 0)`` none shared, ``("unknown", None)`` a block missing or without pose digests."""
     if not isinstance(a, dict) or not isinstance(b, dict):

@@ -16,10 +16,13 @@ several loads measured without moving.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
+from optcal.files.json_document import JsonObject
 from optcal.identification.design_information import design_information
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
@@ -28,6 +31,10 @@ from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_settings import DEFAULT_LOAD_MARGIN, PlanSettings
 from optcal.statics.effort_limits import effort_limits
 from optcal.statics.joint_torque import joint_torques
+
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
+    from optcal.files.setup_file import Setup
 
 __all__ = [
     "LoadPlan",
@@ -58,7 +65,12 @@ def candidate_wrenches(wrench_N: float, wrench_Nm: float) -> np.ndarray:
 
 
 def feasible_loads(
-    setup, q_rad, a_rad, wrenches_tool, T_flange_tcp=None, margin: float = DEFAULT_LOAD_MARGIN
+    setup: Setup,
+    q_rad: npt.ArrayLike,
+    a_rad: npt.ArrayLike,
+    wrenches_tool: npt.ArrayLike,
+    T_flange_tcp: npt.ArrayLike | None = None,
+    margin: float = DEFAULT_LOAD_MARGIN,
 ) -> np.ndarray:
     """(N, L) bool: wrench l (tool axes, (L, 6)) is within both robots' torque limits at pose i.
 
@@ -73,15 +85,16 @@ def feasible_loads(
     N, L = q.shape[0], W.shape[0]
     ok = np.ones((N, L), bool)
     limb_limit = (1.0 - margin) * effort_limits(setup.chain)
+    T_world_base, T_foot_tool = setup.planning_frames()
     T_tcp = np.eye(4) if T_flange_tcp is None else np.asarray(T_flange_tcp, dtype=float)
     arm = setup.measurer
     a = None if arm is None else np.asarray(a_rad, dtype=float)
     known = np.ones(N, bool) if a is None else np.all(np.isfinite(a), axis=1)
     for c in range(L):
         w = np.broadcast_to(W[c], (N, 6))
-        tau = joint_torques(setup.chain, q, setup.base.T_nominal, setup.tool.T_nominal, w, "tool")
+        tau = joint_torques(setup.chain, q, T_world_base, T_foot_tool, w, "tool")
         ok[:, c] &= np.all(np.abs(tau) <= limb_limit, axis=1)
-        if arm is not None and np.any(W[c]):
+        if arm is not None and a is not None and np.any(W[c]):
             arm_limit = (1.0 - margin) * effort_limits(arm)
             tau_arm = np.zeros((N, arm.n_joints))
             if known.any():
@@ -91,7 +104,7 @@ def feasible_loads(
 
 
 def loaded_problem(
-    problem: IdentificationProblem, q_rad, wrenches, wrench_frame: str = "world"
+    problem: IdentificationProblem, q_rad: npt.ArrayLike, wrenches: npt.ArrayLike, wrench_frame: str = "world"
 ) -> IdentificationProblem:
     """The design problem of rows ``(q_rad[i], wrenches[i])`` (a plan: no measurements)."""
     return problem.replace(
@@ -105,7 +118,7 @@ def loaded_problem(
     )
 
 
-def _world(problem: IdentificationProblem, q_rad, wrenches_tool) -> np.ndarray:
+def _world(problem: IdentificationProblem, q_rad: np.ndarray, wrenches_tool: npt.ArrayLike) -> np.ndarray:
     """Tool-axes wrenches (N, 6) expressed in the world frame on the nominal model."""
     T = problem.T_world_base0 @ fk(problem.chain, q_rad) @ problem.T_foot_tool0
     R = T[:, :3, :3]
@@ -141,8 +154,10 @@ class LoadPlan:
         """(T,) predicted std of the tool position at each test pose under its test wrench [m]
         (``sqrt(trace(Σ_p) / 3)``, the deflection-compensation error per axis), or None (no test
         poses, or a design that leaves a direction undetermined)."""
-        info = None if self.test_problem is None else design_information(self.problem)
-        C = None if info is None else info.covariance()
+        if self.test_problem is None:
+            return None
+        info = design_information(self.problem)
+        C = info.covariance()
         if C is None:
             return None
         est = info.estimated
@@ -156,19 +171,18 @@ class LoadPlan:
     def n_loaded(self) -> int:
         return int(np.count_nonzero(np.any(self.wrench_tool != 0, axis=1)))
 
-    def to_json(self, setup=None) -> dict:
+    def to_json(self, setup: Setup | None = None) -> JsonObject:
         """``plan.json``'s ``loads``: rows, loaded rows, candidates, predicted compliance stds [deg/(N·m)]."""
         reg = self.problem.parameters
         std = self.compliance_std()
+        test_std = None if self.test_problem is None else self.test_position_std_m()
         return {
             "n_rows": int(self.pose_index.size),
             "n_loaded": self.n_loaded,
             "n_candidates": self.n_candidates,
             "wrench_frame": None if setup is None else setup.measurements.wrench_frame,
             "criterion": f"{self.criterion} (greedy, every pose's unloaded row kept)",
-            "test_position_std_mm": None
-            if self.test_problem is None
-            else [float(v * 1e3) for v in self.test_position_std_m()],
+            "test_position_std_mm": None if test_std is None else [float(v * 1e3) for v in test_std],
             "predicted_compliance_std": {
                 reg[i].joint: None if not np.isfinite(v) else float(v * reg[i].to_display)
                 for i, v in zip(reg.group_indices("compliance"), std, strict=True)
@@ -195,9 +209,9 @@ def predicted_std(problem: IdentificationProblem, group: str) -> np.ndarray:
 
 def plan_loads(
     problem: IdentificationProblem,
-    q_rad,
+    q_rad: npt.ArrayLike,
     feasible: np.ndarray,
-    wrenches_tool,
+    wrenches_tool: npt.ArrayLike,
     k: int,
     criterion: str = "D",
     keep_unloaded: bool = False,
@@ -228,7 +242,7 @@ def plan_loads(
     prior = np.zeros(cand.n_parameters)
     prior[cand.prior_index] = 1.0 / cand.prior_std**2
     F0 = np.diag(prior[est])
-    forced = ()
+    forced = np.zeros(0, dtype=int)
     if keep_unloaded:
         if np.any(W[0]):
             raise ArgumentError("wrenches_tool", "row 0 must be the unloaded candidate (zeros) to keep it")
@@ -245,11 +259,19 @@ def plan_loads(
     if keep_unloaded:  # measuring order: pose by pose, the unloaded row first
         picked = picked[np.lexsort((load[picked], pose[picked]))]
     rows = cand.subset(picked)
-    return LoadPlan(pose[picked], W[load[picked]], rows.wrench, rows, int(pose.size), criterion, test_problem)
+    wrench = (
+        rows.wrench if rows.wrench is not None else np.zeros((rows.n_poses, 6))
+    )  # the candidates carry theirs
+    return LoadPlan(pose[picked], W[load[picked]], wrench, rows, int(pose.size), criterion, test_problem)
 
 
 def plan_session_loads(
-    setup, q_rad, q_measurer_rad, settings: PlanSettings, n_loads: int | None = None, test_poses=None
+    setup: Setup,
+    q_rad: npt.ArrayLike,
+    q_measurer_rad: np.ndarray,
+    settings: PlanSettings,
+    n_loads: int | None = None,
+    test_poses: PoseSet | None = None,
 ) -> LoadPlan:
     """Loads for planned poses (``[plan] wrench_N, wrench_Nm``): each pose measured unloaded,
     plus ``n_loads`` loaded rows (default ``settings.n_loads``, else one per pose) at those
@@ -266,6 +288,6 @@ def plan_session_loads(
     n = min(n, int(ok[:, 1:].sum()))
     design = build_problem(setup, PoseSet(setup.chain.joint_names, q[:1]))
     test = None
-    if test_poses is not None and getattr(test_poses, "wrench", None) is not None:
+    if test_poses is not None and test_poses.wrench is not None:
         test = loaded_problem(design, test_poses.q_rad, test_poses.wrench, setup.measurements.wrench_frame)
     return plan_loads(design, q, ok, W, len(q) + n, keep_unloaded=True, test_problem=test)

@@ -11,17 +11,24 @@ a :class:`~optcal.errors.DataError` naming the file and the point; ``compensate
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.errors import DataError
 from optcal.files.input_file import input_path, read_input_text
 
+if TYPE_CHECKING:
+    from optcal.planners.session.controller_interpolation import JointTrajectory
+
 __all__ = ["read_joint_trajectory"]
 
 
-def read_joint_trajectory(path, joint_names, argument: str = "trajectory"):
+def read_joint_trajectory(
+    path: object, joint_names: Sequence[str], argument: str = "trajectory"
+) -> tuple[JointTrajectory, list[int]]:
     """``(trajectory, columns)``: the file's :class:`JointTrajectory` and the column of each of the limb's
     ``joint_names`` in it (the file may name more joints, each once)."""
     from optcal.planners.session.controller_interpolation import parse_joint_trajectory_yaml
@@ -48,7 +55,7 @@ def read_joint_trajectory(path, joint_names, argument: str = "trajectory"):
     return traj, [names.index(n) for n in joint_names]
 
 
-def _check_values(traj, path: Path) -> None:
+def _check_values(traj: JointTrajectory, path: Path) -> None:
     for what, values in (("positions", traj.positions), ("velocities", traj.velocities), ("accelerations", traj.accelerations)):
         if values is None:
             continue

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.planners.reachability.ik_vectors import (
@@ -34,7 +35,7 @@ _PARALLEL_TOL = 1e-6  # |a x b| below this: parallel axes
 _LOCK_TOL = 1e-12  # squared size of the off-axis part below which a spherical joint is "locked"
 
 
-def _lock_size(dtype) -> float:
+def _lock_size(dtype: npt.DTypeLike) -> float:
     """Size of the off-axis part below which a spherical joint counts as locked, for ``dtype``.
 
     A float32 sweep loses ~1e-7 absolute in that part: its outer angles are
@@ -44,7 +45,7 @@ def _lock_size(dtype) -> float:
     return _LOCK_TOL**0.5 if np.dtype(dtype) == np.float64 else 1e-3
 
 
-def _edge_tol(dtype) -> float:
+def _edge_tol(dtype: npt.DTypeLike) -> float:
     return EDGE_TOL if np.dtype(dtype) == np.float64 else 1e-5
 
 
@@ -64,14 +65,16 @@ def meeting_point(origins: np.ndarray, axes: np.ndarray, names: str) -> np.ndarr
     return point
 
 
-def _folds(ea, eb, ec, X, Y, phi):
+def _folds(
+    ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, X: np.ndarray, Y: np.ndarray, phi: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Off-axis parts of ``Rot(eb, t) ec`` (in X) and ``Rot(eb, -t) ea`` (in Y) at ``t = phi ± delta``.
 
     Each (2, 3): component k = ``f[k, 0] + f[k, 1] cos(delta) ± f[k, 2] sin(delta)``.
     """
     cphi, sphi = np.cos(phi), np.sin(phi)
 
-    def fold(par, perp, side, basis):
+    def fold(par: np.ndarray, perp: np.ndarray, side: np.ndarray, basis: np.ndarray) -> np.ndarray:
         V = np.stack([par, perp, side]) @ basis[1:].T  # (3, 2): constant, cos t, sin t
         return np.stack([V[0], V[1] * cphi + V[2] * sphi, V[2] * cphi - V[1] * sphi], axis=1)
 
@@ -102,7 +105,9 @@ class SphericalGroup:
     euler: bool
 
     @classmethod
-    def build(cls, ea, eb, ec, allow_euler: bool = True) -> SphericalGroup:
+    def build(
+        cls, ea: np.ndarray, eb: np.ndarray, ec: np.ndarray, allow_euler: bool = True
+    ) -> SphericalGroup:
         X, Y = orthonormal_frame(ea), orthonormal_frame(ec)
         k0 = float((ea @ eb) * (eb @ ec))
         a, b = ea @ ec - k0, ea @ np.cross(eb, ec)
@@ -118,7 +123,7 @@ class SphericalGroup:
             v_fold, z_fold = _folds(ea, eb, ec, X, Y, phi)
         return cls(np.stack([ea, eb, ec]), X, Y, k0, rho, phi, v_fold, z_fold, euler)
 
-    def angles(self, vals: np.ndarray):
+    def angles(self, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Three angles (2, ...) in [-pi, pi], one per sign of the middle one, from the entries (5, ...).
 
         ``vals`` = (g, u_x, u_y, w_x, w_y). Returns ``(ta, tb, tc, locked)``;
@@ -165,7 +170,9 @@ class SphericalGroup:
         np.arctan2(wx * zy - wy * zx, wx * zx + wy * zy, out=tc)
         return ta, tb, tc, locked
 
-    def best_margin(self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray):
+    def best_margin(
+        self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The better branch's least margin of the three joints (...) [rad] to ``mid ± half`` (3,).
 
         Same entries as :meth:`angles`; also returns its ``locked`` mask
@@ -200,7 +207,7 @@ class SphericalGroup:
         np.minimum(minus, mb[1], out=minus)
         return np.maximum(plus, minus, out=plus), locked
 
-    def _delta(self, g, ux, uy):
+    def _delta(self, g: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Euler form: delta = |tb - phi| (...) in [0, pi] and the locked mask.
 
         |off-ea part of u| = |off-ea part of v| = |f2| sin(delta): no acos, exact near a lock.
