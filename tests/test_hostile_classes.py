@@ -581,6 +581,59 @@ def test_the_length_check_holds_its_tongue_on_the_right_unit_and_on_another_mist
     assert fit is None or 1 / SCALE_OFF <= fit.scale <= SCALE_OFF, fit
 
 
+def _in_metres(tmp_path, rows: slice) -> str:
+    """The examples' measurement rows ``rows`` with x, y, z written in metres (the setup says mm)."""
+    lines = Path(MEAS).read_text().splitlines()
+    out = [lines[0]]
+    for line in lines[1:][rows]:
+        cells = line.split(",")
+        cells[7:10] = [repr(float(c) / 1000) for c in cells[7:10]]
+        out.append(",".join(cells))
+    (tmp_path / "metres.csv").write_text("\n".join(out) + "\n")
+    return str(tmp_path / "metres.csv")
+
+
+@pytest.mark.parametrize("job", ["calibrate", "score", "validate", "compensate"])
+def test_every_job_that_reads_measured_positions_names_a_file_in_another_length_unit(job, tmp_path):
+    """validate gave 320 mm 'errors' (exit 0) and compensate 'target not reached' on a file in metres read as
+    mm: every job that reads measured tool positions says the unit, as calibrate does (extract: below)."""
+    from optcal.errors import ConventionError
+
+    data = _in_metres(tmp_path, slice(0, 12))
+    calls = {
+        "calibrate": lambda: optcal.calibrate(SETUP, data),
+        "score": lambda: optcal.score(SETUP, data, pool=20),
+        "validate": lambda: optcal.validate(SETUP, CAL, data),
+        "compensate": lambda: optcal.compensate(SETUP, CAL, targets=data),
+    }
+    with pytest.raises(ConventionError, match=r'set \[measurements\] length_unit = "m"'):
+        calls[job]()
+
+
+def test_validate_refuses_copied_rows_and_counts_the_calibrations_own_poses_one_by_one(tmp_path):
+    """Three copies of one pose were 'validated' to 1e-14 mm (the re-registration fits one pose exactly) and
+    counted as 1 pose of the calibration's own; a copy is refused, a shared pose counted per row."""
+    from optcal.errors import DataError
+
+    lines = Path(MEAS).read_text().splitlines()
+    (tmp_path / "copies.csv").write_text("\n".join([lines[0], lines[1], "2" + lines[1][1:], *lines[5:9]]) + "\n")
+    with pytest.raises(DataError, match="poses 1 and 2 are identical rows"):
+        optcal.validate(SETUP, CAL, str(tmp_path / "copies.csv"))
+    own = optcal.validate(SETUP, CAL, _rows_file(tmp_path, lines, [1, 2, 40, 41]))
+    assert own.shared_poses == 4, own.shared_poses
+    from optcal.app.validate_job import CASE_WORDS
+
+    summary = own.summary()
+    for words in CASE_WORDS.values():  # 8 figures a row, never two run together (8.67e-148.67e-14)
+        row = next(line.strip() for line in summary.splitlines() if line.strip().startswith(words))
+        assert len(row[len(words):].split()) == 8, row
+
+
+def _rows_file(tmp_path, lines, rows) -> str:
+    (tmp_path / "rows.csv").write_text("\n".join([lines[0], *(lines[r] for r in rows)]) + "\n")
+    return str(tmp_path / "rows.csv")
+
+
 # ---------------------------------------------------------------- extract: a recording that gives no measurement file
 
 
@@ -603,8 +656,9 @@ def session_logs(tmp_path_factory):
         ("min_samples = 1000000", None, None, "no measurement: all 5 plateaus were dropped (5 too few samples"),
         ("", None, "measurements.csv", "no measurement: none of the 5 kept plateaus is within match_tolerance_deg = 2"),
         ("", "metres", None, 'the file\'s lengths are in m; set [measurements] length_unit = "m"'),
+        ("", "radians", None, 'look like radians (all within ±π) but are read in degrees; set [measurements] angle_unit = "rad"'),
     ],
-    ids=["every plateau dropped", "none matches the plan", "the tracker in metres"],
+    ids=["every plateau dropped", "none matches the plan", "the tracker in metres", "the joints in radians"],
 )
 def test_an_extraction_that_gives_no_usable_measurement_is_exit_2_and_writes_nothing(
     recording, tool_edit, plan, words, session_logs, tmp_path, capsys
@@ -614,7 +668,12 @@ def test_an_extraction_that_gives_no_usable_measurement_is_exit_2_and_writes_not
     from optcal.app.cli import main
 
     leg, tool = session_logs
-    if tool_edit:
+    if tool_edit == "radians":  # the limb's log in rad, read in the setup's deg: extracted as 0.5 deg joints
+        lines = leg.read_text().splitlines()
+        rows = [",".join(c if k == 0 else repr(float(np.deg2rad(float(c)))) for k, c in enumerate(r.split(","))) for r in lines[1:]]
+        leg = tmp_path / "leg.csv"
+        leg.write_text("\n".join([lines[0], *rows]) + "\n")
+    elif tool_edit:
         lines = tool.read_text().splitlines()
         rows = [";".join(c if k in (0, 4, 5, 6) else repr(float(c) / 1000) for k, c in enumerate(r.split(";"))) for r in lines[1:]]
         tool = tmp_path / "tool.csv"
@@ -636,6 +695,16 @@ REHEARSAL = ROOT / "tests" / "data" / "rehearsal_session"
 _POINT = "  - positions: [0.48869219055841223, -0.4014257279586958, -1.53588974175501, 0.930225897245012, -0.7504915783575618, 0.4014257279586958]\n"
 
 
+def _cell_of(text: str, row: int, column: str, value: str) -> str:
+    """``text`` (a CSV) with the cell of data row ``row`` (1-based) in ``column`` replaced by ``value``."""
+    lines = text.splitlines()
+    k = lines[0].split(",").index(column)
+    cells = lines[row].split(",")
+    cells[k] = value
+    lines[row] = ",".join(cells)
+    return "\n".join(lines) + "\n"
+
+
 @pytest.mark.parametrize(
     "file, edit, words",
     [
@@ -643,6 +712,9 @@ _POINT = "  - positions: [0.48869219055841223, -0.4014257279586958, -1.535889741
         ("leg_trajectory.yaml", lambda t: t.replace(_POINT, _POINT.replace("0.930225897245012", ".nan"), 1), "has positions nan for joint q4"),
         ("leg_trajectory.yaml", lambda t: t.replace("velocities: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "velocities: [0.0, .inf, 0.0, 0.0, 0.0, 0.0]", 1), "has velocities inf for joint q2"),
         ("leg_trajectory.yaml", lambda t: t.replace("  - q2\n", "  - q1\n", 1), "joint_names names q1 twice"),
+        ("leg_trajectory.yaml", lambda t: t.replace("{sec: 0, nanosec: 0}", "{sec: -1, nanosec: 0}", 1), "before the start; time_from_start must be >= 0"),
+        ("session.csv", lambda t: _cell_of(t, 4, "a2", "nan"), "session.csv:5: column 'a2' is nan; every value must be finite"),
+        ("session.csv", lambda t: _cell_of(t, 3, "t_s", "inf"), "session.csv:4: column 't_s' is inf; every value must be finite"),
         ("plan.json", lambda t: "[1, 2]", "not a plan.json"),
         ("plan.json", lambda t: '{"session": {"transitions": [{"min_clearance_mm": "far"}]}}', "min_clearance_mm a number or null"),
         ("plan.json", lambda t: '{"session": {"measurer_branch": "left"}}', "measurer_branch must be a whole number or null"),

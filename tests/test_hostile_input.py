@@ -228,6 +228,31 @@ def _all_fixed() -> str:
     return text + "\n[offsets]\nprior_std_deg = { q1 = 0, q2 = 0, q3 = 0, q4 = 0, q5 = 0, q6 = 0 }\n"
 
 
+def _metres(tmp: Path) -> str:
+    """The first 12 measured rows with x, y, z in metres (the setup says mm)."""
+    rows = []
+    for line in MEAS[1:13]:
+        cells = line.split(",")
+        cells[7:10] = [repr(float(c) / 1000) for c in cells[7:10]]
+        rows.append(",".join(cells))
+    return _data(tmp, [MEAS[0], *rows])
+
+
+def _plan_with_nan(tmp: Path) -> str:
+    """The rehearsal plan folder with a2 of session.csv's fourth waypoint NaN."""
+    import shutil
+
+    folder = tmp / "plan"
+    shutil.copytree(ROOT / "tests/data/rehearsal_session", folder)
+    lines = (folder / "session.csv").read_text().splitlines()
+    k = lines[0].split(",").index("a2")
+    cells = lines[4].split(",")
+    cells[k] = "nan"
+    lines[4] = ",".join(cells)
+    (folder / "session.csv").write_text("\n".join(lines) + "\n")
+    return str(folder)
+
+
 def _written(tmp: Path, name: str, text: str) -> str:
     (tmp / name).write_text(text)
     return str(tmp / name)
@@ -296,6 +321,32 @@ CASES.update({
         lambda t: ["compensate", "--setup", str(EXAMPLES / "setup.toml"), "--calibration", _calibration(t),
                    "--trajectory", _nan_trajectory(t)],
         "point 1 of the joint trajectory has positions nan for joint q1",
+    ),
+    "validate a file in metres declared mm": (
+        lambda t: ["validate", "--setup", str(EXAMPLES / "setup.toml"), "--calibration", _calibration(t),
+                   "--data", _metres(t)],
+        'the file\'s lengths are in m; set [measurements] length_unit = "m"',
+    ),
+    "compensate targets in metres declared mm": (
+        lambda t: ["compensate", "--setup", str(EXAMPLES / "setup.toml"), "--calibration", _calibration(t),
+                   "--targets", _metres(t)],
+        'the file\'s lengths are in m; set [measurements] length_unit = "m"',
+    ),
+    "validate on copies of one pose": (
+        lambda t: ["validate", "--setup", str(EXAMPLES / "setup.toml"), "--calibration", _calibration(t),
+                   "--data", _data(t, [MEAS[0], MEAS[1], "2" + MEAS[1][1:], "3" + MEAS[1][1:]])],
+        "poses 1 and 2 are identical rows (joints and measurement; 2 copied row(s) in all)",
+    ),
+    "a NaN measurer joint in session.csv": (
+        lambda t: ["rehearse", "--setup", str(ROOT / "tests/data/rehearsal_session/setup.toml"), "--plan",
+                   _plan_with_nan(t), "--no-recording", "--unchecked"],
+        "session.csv:5: column 'a2' is nan; every value must be finite",
+    ),
+    "a trajectory that starts before its start": (
+        lambda t: ["compensate", "--setup", str(EXAMPLES / "setup.toml"), "--calibration", _calibration(t),
+                   "--trajectory", _written(t, "traj.yaml", (ROOT / "tests/data/rehearsal_session/leg_trajectory.yaml")
+                                            .read_text().replace("{sec: 0, nanosec: 0}", "{sec: -1, nanosec: 0}", 1))],
+        "point 1 of the joint trajectory is at -1 s, before the start",
     ),
     "an elbow stiffness the engine cannot take": (
         lambda t: ["rehearse", "--setup", str(ROOT / "tests/data/rehearsal_session/setup.toml"), "--plan",

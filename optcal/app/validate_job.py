@@ -19,9 +19,10 @@ from pathlib import Path
 
 from optcal.app.jobs import as_poses, as_setup
 from optcal.app.output_set import write_output_set
+from optcal.errors import DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
-from optcal.files.pose_set import PoseSet
+from optcal.files.pose_set import PoseSet, duplicate_rows
 from optcal.files.setup_file import Setup
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
 from optcal.results.data_fingerprint import pose_digests
@@ -42,19 +43,20 @@ def _cell(v, digits: int = 3) -> str:
 
 def validation_table(result: ValidationResult) -> list[str]:
     """The before/after table: per case mean, rms, max, p95 of the position [mm] and orientation [deg] errors."""
-    head = f"{'':<32}{'position mm':^32}{'orientation deg':^32}"
-    cols = "".join(f"{k:>8}" for k in ("mean", "rms", "max", "p95"))
+    # 9 wide: a 3-digit figure in exponent form (8.67e-14, 1.01e+03) keeps a space before it
+    head = f"{'':<32}{'position mm':^36}{'orientation deg':^36}"
+    cols = "".join(f"{k:>9}" for k in ("mean", "rms", "max", "p95"))
     lines = [head, f"{'':<32}{cols}{cols}"]
     for name in CASE_WORDS:
         errors = result.case(name).errors
         row = f"{CASE_WORDS[name]:<32}"
         for values in (errors.position_mm, errors.orientation_deg):
             fig = error_figures(values) or {}
-            row += "".join(f"{_cell(fig.get(k)):>8}" for k in ("mean", "rms", "max", "p95"))
+            row += "".join(f"{_cell(fig.get(k)):>9}" for k in ("mean", "rms", "max", "p95"))
         lines.append(row)
     lines.append(
-        f"{'noise floor (sigma*sqrt(3))':<32}{'':>8}{_cell(result.noise_floor_mm):>8}{'':>16}"
-        f"{'':>8}{_cell(result.noise_floor_deg):>8}"
+        f"{'noise floor (sigma*sqrt(3))':<32}{'':>9}{_cell(result.noise_floor_mm):>9}{'':>18}"
+        f"{'':>9}{_cell(result.noise_floor_deg):>9}"
     )
     return lines
 
@@ -83,8 +85,8 @@ class Validation:
         fitted = (self.model.data or {}).get("pose_digests")
         if not isinstance(fitted, list):
             return None
-        p = self.poses
-        return len(set(pose_digests(p.q_rad, p.T_world_tool, p.p_markers_m)) & set(map(str, fitted)))
+        p, known = self.poses, set(map(str, fitted))
+        return sum(d in known for d in pose_digests(p.q_rad, p.T_world_tool, p.p_markers_m))
 
     def to_json(self) -> JsonObject:
         """``validation.json`` (schema ``optcal.validation/1``), with ``shared_poses``: the validation poses the
@@ -156,4 +158,11 @@ def validate(setup, calibration, data, *, session: str | None = None, max_evalua
     setup = as_setup(setup)
     model = calibrated_model(setup, calibration)
     poses = as_poses(data, setup, require_measurements=True)
+    copies = duplicate_rows(poses)
+    if copies:  # a copy would count one measured pose twice in every figure (and fit it twice when re-registering)
+        a, b = copies[0]
+        raise DataError(
+            f"{poses.source}: poses {a} and {b} are identical rows (joints and measurement; {len(copies)} copied row(s) in "
+            "all): a copy, not a second measurement; remove the copies (repeated cycles of a pose differ by their noise)"
+        )
     return Validation(setup, poses, model, validate_model(setup, model, poses, session, max_evaluations))

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import DataError
+from optcal.files.measurement_columns import check_degrees
 from optcal.files.setup_file import Setup
 from optcal.files.units import angle_to_rad, length_to_m, quaternion_to_matrix
 from optcal.recording.bag_reader import TopicData, bag_topics, is_bag, read_bag_topics
@@ -155,6 +156,9 @@ def _joints(
             contiguous = cols == list(range(cols[0], cols[0] + len(cols)))
             q = d.values[:, cols[0] : cols[0] + len(cols)] if contiguous else d.values[:, cols]  # a view when it can
             if td.msgtype == CSV_TYPE:  # a log's numbers in the setup's [measurements] units
+                turning = ~np.asarray(chain.prismatic, bool)
+                if fmt.angle_unit == "deg" and turning.any():  # a log in radians read as degrees: said, not used
+                    check_degrees(q[:, turning], [w for w, t in zip(wanted, turning, strict=True) if t], td.topic)
                 q = np.where(chain.prismatic, length_to_m(q, fmt.length_unit), angle_to_rad(q, fmt.angle_unit))
             t_parts.append(_stamps(td, d, stamps))
             q_parts.append(q)

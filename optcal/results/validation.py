@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optcal.errors import ArgumentError
+from optcal.files.convention_check import check_length_unit
 from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
@@ -271,6 +272,7 @@ def validate_model(
     """
     if poses.T_world_tool is None:
         raise ArgumentError("data", "must be a measurement file (measured x, y, z), not a pose list")
+    check_length_unit(setup, poses)  # a file in metres read as mm: its errors would be the unit, not the model
     unknown = [k for k in poses.marker_labels if k not in model.marker_xyz_m]
     if unknown:
         raise ArgumentError("data", f"has marker {unknown[0]}, which the calibration does not give; measure the calibrated markers")

@@ -3,7 +3,7 @@
 :func:`~optcal.planners.session.controller_interpolation.parse_joint_trajectory_yaml`
 reads the ``trajectory_msgs/JointTrajectory`` YAML; here, around it, what a
 hand-edited or foreign file can hold besides: times that are not whole
-numbers (``sec: abc``), positions, velocities or accelerations that are not
+numbers (``sec: abc``) or before the start, positions, velocities or accelerations that are not
 finite (``.nan``), a joint named twice, and the limb's joints missing. Each is
 a :class:`~optcal.errors.DataError` naming the file and the point; ``compensate
 --trajectory`` and ``rehearse`` read the file through this.
@@ -56,6 +56,11 @@ def read_joint_trajectory(
 
 
 def _check_values(traj: JointTrajectory, path: Path) -> None:
+    if traj.t_s.size and traj.t_s[0] < 0:  # time_from_start counts from the trajectory's start
+        raise DataError(
+            f"{path}: point 1 of the joint trajectory is at {traj.t_s[0]:g} s, before the start; "
+            "time_from_start must be >= 0"
+        )
     for what, values in (("positions", traj.positions), ("velocities", traj.velocities), ("accelerations", traj.accelerations)):
         if values is None:
             continue

@@ -21,6 +21,7 @@ A plan folder (what ``optcal plan`` writes, or a hand-made one) holds
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,9 +111,12 @@ def _column(values: Sequence[str], name: str, source: str, parse: Callable[[str]
     out = []
     for row, text in enumerate(values):
         try:
-            out.append(parse(text))
+            value = parse(text)
         except ValueError:
             raise DataError(f"{source}:{row + 2}: column '{name}' holds {text!r}; give a number") from None
+        if not math.isfinite(value):  # a NaN waypoint would be driven (or refused as out of reach)
+            raise DataError(f"{source}:{row + 2}: column '{name}' is {text.strip()}; every value must be finite")
+        out.append(value)
     return np.asarray(out)
 
 
