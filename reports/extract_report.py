@@ -92,7 +92,7 @@ def _plateau_rows(ex: Extraction) -> list[tuple[object, ...]]:
                 f"{p.window_s[0]:.2f}-{p.window_s[1]:.2f}",
                 p.n_measurer,
                 f"{max(v * 1e3 for v in p.position_std_m):.3g}",
-                f"{max(math.degrees(v) for v in p.orientation_std_rad):.3g}",
+                f"{max(math.degrees(v) for v in p.orientation_std_rad):.3g}" if p.orientation_std_rad.size else "-",
                 "" if match is None else match.pose or match.status or "",
                 "kept" if p.kept else p.dropped,
             )
@@ -118,10 +118,10 @@ def render_extract_report(ex: Extraction) -> RenderedReport:
     rep = ex.repeatability()
     rep_text = ""
     if rep is not None:
+        ori = f", {', '.join(f'{v:.3g}' for v in rep.orientation_deg)} deg" if rep.orientation_deg else " (positions only)"
         rep_text = (
             f"<p>Plateau scatter, pooled per axis (the instrument's repeatability at rest): "
-            f"{', '.join(f'{v:.3g}' for v in rep.position_mm)} mm, "
-            f"{', '.join(f'{v:.3g}' for v in rep.orientation_deg)} deg; the noise model: "
+            f"{', '.join(f'{v:.3g}' for v in rep.position_mm)} mm{ori}; the noise model: "
             f"{rep.noise_position_mm:.3g} mm, {rep.noise_orientation_deg:.3g} deg.</p>"
         )
     sections = [

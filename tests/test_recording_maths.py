@@ -9,7 +9,12 @@ from scipy.spatial.transform import Rotation
 
 from optcal.errors import DataError, SetupError
 from optcal.kinematics.rigid_motion import exp_so3, log_so3
-from optcal.recording.clock_offset import coarse_clock_offset, refine_clock_offset, velocity_on_grid
+from optcal.recording.clock_offset import (
+    coarse_clock_offset,
+    pose_residuals,
+    refine_clock_offset,
+    velocity_on_grid,
+)
 from optcal.recording.plan_matching import match_to_plan
 from optcal.recording.plateau_detection import (
     intersect_intervals,
@@ -163,7 +168,7 @@ def test_the_refined_offset_is_the_least_squares_one_with_an_honest_std():
     T[:, :3, 3] += sigma * RNG.normal(size=(meas_t.size, 3))
     T[:, :3, :3] = exp_so3(1e-3 * RNG.normal(size=(meas_t.size, 3)))  # orientation noise (no information here)
     moves = (meas_t // 2).astype(int)
-    r = refine_clock_offset(predict, limb_t, q, meas_t, T, moves, 0.38, sigma, 1e-3)
+    r = refine_clock_offset(pose_residuals(predict, T, sigma, 1e-3), limb_t, q, meas_t, moves, 0.38)
     grid = np.linspace(r.offset_s - 5e-5, r.offset_s + 5e-5, 201)
     cost = [np.sum((T[:, :3, 3] - predict(np.stack([np.interp(meas_t - o, limb_t, q[:, k]) for k in range(2)], 1))[:, :3, 3]) ** 2) for o in grid]
     assert abs(grid[int(np.argmin(cost))] - r.offset_s) <= 1e-6
@@ -173,7 +178,7 @@ def test_the_refined_offset_is_the_least_squares_one_with_an_honest_std():
         noisy, rng = true.copy(), np.random.default_rng(seed)
         noisy[:, :3, 3] += sigma * rng.normal(size=(meas_t.size, 3))
         noisy[:, :3, :3] = exp_so3(1e-3 * rng.normal(size=(meas_t.size, 3)))
-        est = refine_clock_offset(predict, limb_t, q, meas_t, noisy, moves, 0.38, sigma, 1e-3)
+        est = refine_clock_offset(pose_residuals(predict, noisy, sigma, 1e-3), limb_t, q, meas_t, moves, 0.38)
         z.append((est.offset_s - 0.4) / est.formal_std_s)
     assert 0.6 < np.std(z) < 1.4 and abs(np.mean(z)) < 0.6
 

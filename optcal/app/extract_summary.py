@@ -68,13 +68,14 @@ def extract_summary(ex: Extraction) -> str:
         lines.append(text)
     rep = ex.repeatability()
     if rep is not None:
+        ori = f", {np.mean(rep.orientation_deg):.3g} deg" if rep.orientation_deg else " (positions only)"
         lines.append(
-            f"repeatability (plateau scatter per axis, pooled): {np.mean(rep.position_mm):.3g} mm, "
-            f"{np.mean(rep.orientation_deg):.3g} deg (the noise model: {rep.noise_position_mm:.3g} mm, "
-            f"{rep.noise_orientation_deg:.3g} deg)"
+            f"repeatability (plateau scatter per axis, pooled): {np.mean(rep.position_mm):.3g} mm{ori} "
+            f"(the noise model: {rep.noise_position_mm:.3g} mm, {rep.noise_orientation_deg:.3g} deg)"
         )
+        ori = "" if rep.averaged_pose_deg is None else f", {rep.averaged_pose_deg:.2g} deg"
         lines.append(
-            f"  an averaged pose's noise: about {rep.averaged_pose_mm:.2g} mm, {rep.averaged_pose_deg:.2g} deg "
+            f"  an averaged pose's noise: about {rep.averaged_pose_mm:.2g} mm{ori} "
             f"(scatter / sqrt({rep.median_samples:.0f}) if the samples are independent); calibrate "
             "--noise-from-data takes the noise from the fit's residuals instead of [noise]"
         )

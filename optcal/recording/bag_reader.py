@@ -17,7 +17,7 @@ import numpy as np
 
 from optcal.errors import DataError
 from optcal.recording.message_decoding import decode_messages, merge_decoded
-from optcal.recording.message_layout import KINDS
+from optcal.recording.message_layout import KINDS, MARKER_KINDS
 
 if TYPE_CHECKING:
     from rosbags.highlevel import AnyReader
@@ -92,7 +92,8 @@ def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
 def read_bag_topics(
     path: str | Path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES
 ) -> dict[str, TopicData]:
-    """Topic -> :class:`TopicData` of the ``wanted`` topics (topic -> kind of :data:`KINDS`) in one pass.
+    """Topic -> :class:`TopicData` of the ``wanted`` topics (topic -> kind of :data:`KINDS`, or
+    ``"marker"``: a PointStamped or a PoseStamped) in one pass.
 
     A wanted topic of another message type is an error naming both types.
     """
@@ -101,11 +102,8 @@ def read_bag_topics(
         with _open(p) as reader:
             ros1 = not reader.is2
             connections = [c for c in reader.connections if c.topic in wanted]
-            for c in connections:
-                expected = KINDS[wanted[c.topic]]
-                if c.msgtype != expected:
-                    raise DataError(f"{p}: topic {c.topic} is {c.msgtype}; optcal reads it as {expected}")
-            state = {c.topic: _TopicChunks(wanted[c.topic], ros1, c.msgtype) for c in connections}
+            kinds = {c.topic: _layout_kind(wanted[c.topic], c.msgtype, c.topic, p) for c in connections}
+            state = {c.topic: _TopicChunks(kinds[c.topic], ros1, c.msgtype) for c in connections}
             sinks = {id(c): state[c.topic] for c in connections}
             # one bag file: its own reader's messages (AnyReader merges several files by time, 1 µs a message)
             source = reader.readers[0] if len(reader.readers) == 1 else reader
@@ -122,6 +120,15 @@ def read_bag_topics(
     except _errors() as err:
         raise DataError(f"{p}: not a readable ROS bag ({type(err).__name__}: {err})") from None
     return {topic: held.topic_data(topic) for topic, held in state.items()}
+
+
+def _layout_kind(kind: str, msgtype: str, topic: str, path: Path) -> str:
+    """The layout kind of a wanted topic's type (a marker's: point or pose); an error naming both types."""
+    accepted = MARKER_KINDS if kind == "marker" else (kind,)
+    for k in accepted:
+        if KINDS[k] == msgtype:
+            return k
+    raise DataError(f"{path}: topic {topic} is {msgtype}; optcal reads it as {' or '.join(KINDS[k] for k in accepted)}")
 
 
 class _TopicChunks:

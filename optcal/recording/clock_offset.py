@@ -13,7 +13,9 @@ stamped ``t`` was taken at limb time ``t - offset_s``.
    ``offset_s`` of the noise-weighted residuals between the measured poses
    during the moves and the poses predicted from the limb's joints interpolated
    at ``t - offset_s``, the prediction by the model calibrated on the
-   plateaus (so its errors do not bias the offset). Each move also gives its
+   plateaus (so its errors do not bias the offset); for markers, the measured
+   marker positions against the model's points ``T_world_tool · m_k``
+   (:func:`point_residuals`). Each move also gives its
    own estimate; the reported std is the larger of the formal one and the
    scatter of the per-move estimates (residuals along a move are correlated,
    which the formal std ignores).
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 
@@ -35,6 +38,8 @@ __all__ = [
     "CoarseOffset",
     "RefinedOffset",
     "coarse_clock_offset",
+    "point_residuals",
+    "pose_residuals",
     "refine_clock_offset",
     "velocity_on_grid",
 ]
@@ -175,15 +180,37 @@ def coarse_clock_offset(grid: np.ndarray, limb: np.ndarray, measured: np.ndarray
     return CoarseOffset(float((lags[i] + frac) * dt), peak, max(second, 0.0), float(lags[j] * dt))
 
 
-def _pose_residuals(
-    predict: Callable[[np.ndarray], np.ndarray],
-    q: np.ndarray, T_meas: np.ndarray, sigma_p: float, sigma_o: float) -> np.ndarray:
-    """(M, 6) weighted residuals ``measured - model`` (position / sigma_p, orientation / sigma_o)."""
-    T = predict(q)
-    r = np.empty((q.shape[0], 6))
-    r[:, :3] = (T_meas[:, :3, 3] - T[:, :3, 3]) / sigma_p
-    r[:, 3:] = log_so3(matmul3(np.swapaxes(T[:, :3, :3], 1, 2), T_meas[:, :3, :3])) / sigma_o
-    return r
+Residuals: TypeAlias = "Callable[[np.ndarray], np.ndarray]"
+"""``q (M, n) [rad] -> (M, d)`` the measured samples' weighted residuals ``measured - model`` at those joints."""
+
+
+def pose_residuals(
+    predict: Callable[[np.ndarray], np.ndarray], T_meas: np.ndarray, sigma_p: float, sigma_o: float
+) -> Residuals:
+    """(M, 6) residuals of measured poses ``T_meas`` (M, 4, 4): position / sigma_p [m], orientation
+    ``Log(R_modelᵀ R_meas)`` / sigma_o [rad]; ``predict``: ``q -> T_world_tool (M, 4, 4)``."""
+
+    def residuals(q: np.ndarray) -> np.ndarray:
+        T = predict(q)
+        r = np.empty((q.shape[0], 6))
+        r[:, :3] = (T_meas[:, :3, 3] - T[:, :3, 3]) / sigma_p
+        r[:, 3:] = log_so3(matmul3(np.swapaxes(T[:, :3, :3], 1, 2), T_meas[:, :3, :3])) / sigma_o
+        return r
+
+    return residuals
+
+
+def point_residuals(
+    predict: Callable[[np.ndarray], np.ndarray], p_meas_m: np.ndarray, xyz_tool_m: np.ndarray, sigma_p: float
+) -> Residuals:
+    """(M, 3) residuals of measured points ``p_meas_m`` (M, 3) [m] (markers) against the model's
+    ``T_world_tool(q) · m`` with ``xyz_tool_m`` (M, 3) each sample's point in the tool frame, / sigma_p."""
+
+    def residuals(q: np.ndarray) -> np.ndarray:
+        T = predict(q)
+        return (p_meas_m - T[:, :3, 3] - np.einsum("mij,mj->mi", T[:, :3, :3], xyz_tool_m)) / sigma_p
+
+    return residuals
 
 
 def _limb_at(time_s: np.ndarray, q_rad: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -191,33 +218,29 @@ def _limb_at(time_s: np.ndarray, q_rad: np.ndarray, t: np.ndarray) -> np.ndarray
 
 
 def refine_clock_offset(
-    predict: Callable[[np.ndarray], np.ndarray],
+    measured: Residuals,
     limb_time_s: np.ndarray,
     limb_q_rad: np.ndarray,
     measured_time_s: np.ndarray,
-    T_world_tool: np.ndarray,
     move_index: np.ndarray,
     offset0_s: float,
-    sigma_p: float,
-    sigma_o: float,
     iterations: int = 8,
 ) -> RefinedOffset:
     """Gauss-Newton on the clock offset (module docstring, step 2).
 
     Args:
-        predict: ``q (M, n) [rad] -> T_world_tool (M, 4, 4)``, the calibrated model.
+        measured: the measured samples' weighted residuals at given limb joints, the model
+            calibrated on the plateaus (:func:`pose_residuals`, :func:`point_residuals`).
         limb_time_s, limb_q_rad: the limb's stamps (N,) [s] and joints (N, n) [rad].
-        measured_time_s, T_world_tool: the measurer's samples during the moves (M,), (M, 4, 4).
+        measured_time_s: (M,) the stamps of the measurer's samples during the moves [s] (at most
+            :data:`MAX_REFINE_SAMPLES`: the caller strides them before building ``measured``).
         move_index: (M,) which move each sample belongs to (for the per-move estimates).
-        offset0_s: the start (the coarse offset) [s]; sigma_p [m], sigma_o [rad]: the noise model.
+        offset0_s: the start (the coarse offset) [s].
     """
-    if measured_time_s.size > MAX_REFINE_SAMPLES:
-        take = np.linspace(0, measured_time_s.size - 1, MAX_REFINE_SAMPLES).astype(int)
-        measured_time_s, T_world_tool, move_index = measured_time_s[take], T_world_tool[take], move_index[take]
     offset = float(offset0_s)
 
     def residuals(o: float) -> np.ndarray:
-        return _pose_residuals(predict, _limb_at(limb_time_s, limb_q_rad, measured_time_s - o), T_world_tool, sigma_p, sigma_o)
+        return measured(_limb_at(limb_time_s, limb_q_rad, measured_time_s - o))
 
     def derivative(o: float) -> np.ndarray:  # d r / d offset: a larger offset reads the limb earlier
         return (residuals(o + DERIVATIVE_S) - residuals(o - DERIVATIVE_S)) / (2 * DERIVATIVE_S)

@@ -9,6 +9,7 @@ its topic: ``limb_joint_states = "leg_log.csv"``):
 - a pose: ``x, y, z`` in ``length_unit`` and the orientation columns of
   ``[measurements] orientation`` (``a, b, c`` KUKA A/B/C by default), with
   ``[measurements] columns`` renaming them as in a measurement file;
+- a marker's position: ``x, y, z`` in ``length_unit`` (renamed by ``[measurements] columns``);
 - a wrench: ``fx, fy, fz`` [N], ``mx, my, mz`` [N·m].
 
 Comma or semicolon delimited, header names case-insensitive.
@@ -100,7 +101,8 @@ def read_csv_log(path: str | Path, kind: str, fmt: MeasurementFormat) -> TopicDa
 
     Joint states keep the file's numbers (the joint mapping converts them with
     ``fmt``: it knows which joints are prismatic); a pose becomes
-    ``x, y, z`` [m], ``qx, qy, qz, qw`` as a PoseStamped; a wrench ``fx … mz``.
+    ``x, y, z`` [m], ``qx, qy, qz, qw`` as a PoseStamped; a marker ``x, y, z`` [m] as a
+    PointStamped; a wrench ``fx … mz``.
     """
     p = Path(path)
     if kind == "tf":
@@ -115,11 +117,13 @@ def read_csv_log(path: str | Path, kind: str, fmt: MeasurementFormat) -> TopicDa
     if kind == "wrench":
         cols = _columns(p, header, [fmt.column(c) for c in _WRENCH], "wrench")
         return TopicData(p.name, CSV_TYPE, stamp_ns, {"": Decoded(index, stamp_ns, values[:, cols])})
-    cols = _columns(p, header, [fmt.column(c) for c in ("x", "y", "z")], "pose")
+    cols = _columns(p, header, [fmt.column(c) for c in ("x", "y", "z")], kind if kind == "marker" else "pose")
+    xyz = length_to_m(values[:, cols], fmt.length_unit)
+    if kind == "marker":  # x, y, z as a PointStamped
+        return TopicData(p.name, CSV_TYPE, stamp_ns, {"": Decoded(index, stamp_ns, xyz)})
     ori = _columns(p, header, [fmt.column(c) for c in fmt.orientation_columns], "pose")
     if not ori:
         raise DataError(f'{p}: a pose log needs the orientation; [measurements] orientation = "none" has none')
-    xyz = length_to_m(values[:, cols], fmt.length_unit)
     quat = matrix_to_quaternion(orientation_to_matrix(values[:, ori], fmt.orientation, fmt.angle_unit))
     pose = np.hstack([xyz, quat[:, 1:], quat[:, :1]])  # x, y, z, qx, qy, qz, qw as a PoseStamped
     return TopicData(p.name, CSV_TYPE, stamp_ns, {"": Decoded(index, stamp_ns, pose)})

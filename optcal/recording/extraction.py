@@ -7,10 +7,12 @@
 3. the coarse clock offset from the tool velocity profiles (:mod:`optcal.recording.clock_offset`),
    unless ``[recording] clock_offset_s`` gives it;
 4. remove the measurer's frozen runs (repeats while the limb moves), then the
-   plateaus on the limb's clock, averaged (:mod:`optcal.recording.plateau_average`);
+   plateaus on the limb's clock, averaged (:mod:`optcal.recording.plateau_average`;
+   markers on the tool body each on their own, :mod:`optcal.recording.marker_streams`);
 5. calibrate the setup's model (offsets, base, tool) on the kept plateaus and
-   refine the offset against the poses it predicts along the moves; then the
-   plateaus again at the refined offset;
+   refine the offset against the poses (or marker points) it predicts along the
+   moves (:mod:`optcal.recording.offset_refinement`); then the plateaus again at
+   the refined offset;
 6. match the kept plateaus to a plan (:mod:`optcal.recording.plan_matching`).
 """
 
@@ -19,23 +21,15 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TypeAlias
 
 import numpy as np
 
-from optcal.errors import DataError, OptcalError
+from optcal.errors import DataError
 from optcal.files.pose_set import PoseSet
-from optcal.files.setup_file import Setup, with_geometry
+from optcal.files.setup_file import Setup
 from optcal.kinematics.forward_kinematics import fk
-from optcal.recording.clock_offset import (
-    AMBIGUITY_RATIO,
-    GRID_S,
-    MAX_REFINE_SAMPLES,
-    CoarseOffset,
-    RefinedOffset,
-    coarse_clock_offset,
-    refine_clock_offset,
-    velocity_on_grid,
-)
+from optcal.recording.clock_offset import AMBIGUITY_RATIO, GRID_S, CoarseOffset, coarse_clock_offset, velocity_on_grid
 from optcal.recording.extraction_result import (
     ClockOffset,
     Extraction,
@@ -43,7 +37,9 @@ from optcal.recording.extraction_result import (
     StreamReport,
     wrench_in_frame,
 )
+from optcal.recording.marker_streams import MarkerStreams
 from optcal.recording.measured_pose import MeasuredPose
+from optcal.recording.offset_refinement import refine_offset
 from optcal.recording.plan_matching import PlanMatch, match_to_plan
 from optcal.recording.plateau_average import Plateau, average_plateau
 from optcal.recording.plateau_detection import Stillness, plateau_intervals, still_intervals, union_intervals
@@ -51,14 +47,13 @@ from optcal.recording.recorded_streams import RecordedStreams, read_streams
 from optcal.recording.recording_settings import RecordingSettings, recording_settings
 from optcal.recording.stream_faults import CleanStream, clean_stream, frozen_runs
 
-__all__ = ["MAX_REFINED_JUMP_S", "TRACE_POINTS", "extract_measurements", "speed_trace"]
+__all__ = ["TRACE_POINTS", "Measurer", "extract_measurements", "speed_trace"]
 
-MAX_REFINED_JUMP_S = 0.5
-"""A refined offset this far from the coarse one means the correlation picked a wrong peak: refused."""
+Measurer: TypeAlias = "CleanStream | MarkerStreams"
+"""The measurer's cleaned samples: one stream (poses or joints), or one per marker."""
 TRACE_POINTS = 20_000  # points of the report's speed trace at most
 TRACE_STEP_S = 0.02  # its finest step [s]
 FROZEN_MARGIN_S = 0.1  # the limb's still stretches widened by this when telling frozen runs from rest [s]
-MIN_CALIBRATION_PLATEAUS = 4  # kept plateaus the refinement's calibration needs at least
 
 
 def _limb_thresholds(setup: Setup, settings: RecordingSettings) -> np.ndarray:
@@ -85,9 +80,8 @@ def _never_stops(setup: Setup, limb: Stillness, settings: RecordingSettings) -> 
     )
 
 
-def _no_plateau(
-    limb: Stillness, measurer: Stillness, pose: MeasuredPose, offset_s: float, settings: RecordingSettings
-) -> DataError:
+def _stillest_text(measurer: Stillness, pose: MeasuredPose, settings: RecordingSettings) -> str:
+    """What moved most in the measurer's stillest window, against which thresholds."""
     col = measurer.stillest_column
     if pose.from_joints:
         name = pose.joints.joint_names[col] if col >= 0 else "?"
@@ -106,11 +100,14 @@ def _no_plateau(
             f"still_position_mm = {settings.still_position_m * 1e3:.3g}, still_orientation_deg = "
             f"{np.degrees(settings.still_orientation_rad):.3g}"
         )
+    return f"the measurer's stillest window, at t = {measurer.stillest_time_s:.2f} s, {what} peak to peak, against {limits}"
+
+
+def _no_plateau(limb: Stillness, stillest: str, offset_s: float, settings: RecordingSettings) -> DataError:
     return DataError(
         f"no plateau found: the limb and the measurer are never still together for min_dwell_s = "
         f"{settings.min_dwell_s:g} s at clock offset {offset_s:.3f} s (limb still {limb.intervals.shape[0]} times; "
-        f"the measurer's stillest window, at t = {measurer.stillest_time_s:.2f} s, {what} peak to peak, against "
-        f"{limits}); raise those [recording] thresholds, or set clock_offset_s"
+        f"{stillest}); raise those [recording] thresholds, or set clock_offset_s"
     )
 
 
@@ -126,20 +123,36 @@ def _grid_positions(
     return pose.positions(at) if pose.from_joints else at
 
 
+def _measured_velocity(measurer: Measurer, pose: MeasuredPose, grid: np.ndarray) -> np.ndarray:
+    """(G, 3) the measured tool velocity [m/s] on ``grid`` [s, measurer clock] (markers: their mean's),
+    without the exact repeats (a frozen run would read as a stop); NaN where there are no samples."""
+    if isinstance(measurer, MarkerStreams):
+        return measurer.velocity_on_grid(grid)
+    p = _grid_positions(measurer, pose, grid, ~measurer.repeat)
+    return velocity_on_grid(grid, p, _outside(measurer, grid), grid)
+
+
+def _marker_centre_m(setup: Setup, measurer: Measurer) -> np.ndarray:
+    """(3,) the markers' mean nominal position in the tool frame (``[markers] xyz_mm``; zero when not all given)."""
+    given = setup.marker_xyz_m
+    if not isinstance(measurer, MarkerStreams) or not all(k in given for k in measurer.labels):
+        return np.zeros(3)
+    return np.mean([given[k] for k in measurer.labels], axis=0)
+
+
 def _coarse(
-    setup: Setup, limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, settings: RecordingSettings
+    setup: Setup, limb: CleanStream, measurer: Measurer, pose: MeasuredPose, settings: RecordingSettings
 ) -> CoarseOffset:
     """The coarse offset (velocity correlation), or a DataError when it is ambiguous."""
     t0 = min(limb.time_s[0], measurer.time_s[0])
     t1 = max(limb.time_s[-1], measurer.time_s[-1])
     grid = np.arange(t0, t1 + GRID_S, GRID_S)
     q = np.stack([np.interp(grid, limb.time_s, limb.values[:, k]) for k in range(limb.values.shape[1])], axis=1)
-    T_ft = setup.tool.T_nominal if setup.tool.T_nominal is not None else np.eye(4)
+    T_ft = np.array(setup.tool.T_nominal if setup.tool.T_nominal is not None else np.eye(4))
+    T_ft[:3, 3] += T_ft[:3, :3] @ _marker_centre_m(setup, measurer)  # the point measured
     p_limb = np.concatenate([(fk(setup.chain, q[a : a + 200_000]) @ T_ft)[:, :3, 3] for a in range(0, grid.size, 200_000)])
-    fresh = ~measurer.repeat  # a frozen run would read as a stop: its samples are left out
     v_limb = velocity_on_grid(grid, p_limb, limb.gaps, grid)
-    p_meas = _grid_positions(measurer, pose, grid, fresh)
-    v_meas = velocity_on_grid(grid, p_meas, _outside(measurer, grid), grid)
+    v_meas = _measured_velocity(measurer, pose, grid)
     if setup.base.T_nominal is not None:  # velocities in the world frame: directions tell moves apart
         v_limb = v_limb @ setup.base.T_nominal[:3, :3].T
     else:  # no nominal base: only the speeds compare
@@ -176,15 +189,22 @@ def _moving(still: np.ndarray, offset_s: float) -> Callable[[np.ndarray], np.nda
 
 
 def _measurer_stillness(
-    measurer: CleanStream, pose: MeasuredPose, wrench: CleanStream | None, limb_still: Stillness,
+    measurer: Measurer, pose: MeasuredPose, wrench: CleanStream | None, limb_still: Stillness,
     offset_s: float, settings: RecordingSettings,
-) -> tuple[CleanStream, Stillness, np.ndarray | None]:
-    """``(measurer without its frozen runs, its Stillness, the wrench's still stretches or None)``,
-    each on its own clock; frozen runs are told from rest at ``offset_s`` (within the margin)."""
-    margin = FROZEN_MARGIN_S  # a stop's edges within the coarse offset's error are not motion
-    frozen = frozen_runs(measurer, _moving(_dilate(limb_still.intervals, margin), offset_s))
-    measurer = measurer.without(frozen, "frozen") if frozen.any() else measurer
-    meas_still = _still(measurer, pose.still_thresholds(settings), settings)
+) -> tuple[Measurer, list[np.ndarray], str, np.ndarray | None]:
+    """``(measurer without its frozen runs, its still stretches (one list per marker), what moved most in
+    its stillest window, the wrench's still stretches or None)``, each on its own clock; frozen runs are
+    told from rest at ``offset_s`` (within the margin)."""
+    moving = _moving(_dilate(limb_still.intervals, FROZEN_MARGIN_S), offset_s)  # a stop's edges within the
+    if isinstance(measurer, MarkerStreams):  # coarse offset's error are not motion
+        measurer = measurer.without_frozen(moving)
+        stretches, each = measurer.stillness(settings)
+        stillest = measurer.stillest_text(each, settings)
+    else:
+        frozen = frozen_runs(measurer, moving)
+        measurer = measurer.without(frozen, "frozen") if frozen.any() else measurer
+        meas_still = _still(measurer, pose.still_thresholds(settings), settings)
+        stretches, stillest = [meas_still.intervals], _stillest_text(meas_still, pose, settings)
     wrench_still = None
     if wrench is not None:  # where the wrench has no samples it does not cut plateaus (published while loaded)
         thr = np.r_[np.full(3, settings.still_force_N), np.full(3, settings.still_moment_Nm)]
@@ -192,113 +212,40 @@ def _measurer_stillness(
         silent = np.r_[[[-np.inf, wrench.time_s[0] - m]], wrench.gaps + [m, -m], [[wrench.time_s[-1] + m, np.inf]]]
         silent = silent[silent[:, 1] > silent[:, 0]]
         wrench_still = union_intervals(np.r_[_still(wrench, thr, settings).intervals, silent])
-    return measurer, meas_still, wrench_still
+    return measurer, stretches, stillest, wrench_still
 
 
 def _plateaus(
-    limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, wrench: CleanStream | None,
-    limb_still: Stillness, meas_still: Stillness, wrench_still: np.ndarray | None, offset_s: float,
-    settings: RecordingSettings,
+    limb: CleanStream, measurer: Measurer, pose: MeasuredPose, wrench: CleanStream | None,
+    limb_still: Stillness, meas_still: list[np.ndarray], stillest: str, wrench_still: np.ndarray | None,
+    offset_s: float, settings: RecordingSettings,
 ) -> tuple[np.ndarray, list[Plateau]]:
     """``(untrimmed (P, 2), plateaus)`` where every stream is still, read at ``offset_s``."""
-    stretches = [limb_still.intervals, meas_still.intervals - offset_s]
+    stretches = [limb_still.intervals, *(m - offset_s for m in meas_still)]
     if wrench_still is not None:
         stretches.append(wrench_still - offset_s)
     still, trimmed = plateau_intervals(stretches, settings.min_dwell_s, settings.trim_s)
     if not still.shape[0]:
-        raise _no_plateau(limb_still, meas_still, pose, offset_s, settings)
+        raise _no_plateau(limb_still, stillest, offset_s, settings)
     plateaus = [
         average_plateau(s, w, limb, measurer, wrench, offset_s, settings, pose) for s, w in zip(still, trimmed, strict=True)
     ]
     return still, plateaus
 
 
-def _distinct(plateaus: Sequence[Plateau], tolerance_rad: float) -> list[Plateau]:
-    """The plateaus at distinct configurations: one per pose (loads at one pose add no geometry)."""
-    out: list[Plateau] = []
-    for p in plateaus:
-        if all(np.abs(p.q_rad - o.q_rad).max() > tolerance_rad for o in out):
-            out.append(p)
-    return out
-
-
-def _predictor(
-    setup: Setup, plateaus: Sequence[Plateau], tolerance_rad: float
-) -> tuple[Callable[[np.ndarray], np.ndarray] | None, str | None]:
-    """``(predict q -> T_world_tool, None)`` of the model calibrated on the kept plateaus, or ``(None, why)``."""
-    from optcal.solvers.calibration import calibrate
-
-    kept = _distinct([p for p in plateaus if p.kept], tolerance_rad)
-    if len(kept) < MIN_CALIBRATION_PLATEAUS:
-        return None, (
-            f"{len(kept)} kept plateaus at distinct poses; the refinement's calibration needs {MIN_CALIBRATION_PLATEAUS}"
-        )
-    plain = dataclasses.replace(setup, compliance=False, gravity=False)
-    plain = with_geometry(plain, "offsets")
-    poses = PoseSet(
-        setup.chain.joint_names, np.array([p.q_rad for p in kept]), np.array([p.T_world_tool for p in kept]), True
-    )
-    try:
-        result = calibrate(plain, poses, check_units=False)
-    except OptcalError as err:
-        return None, f"the calibration on the plateaus failed ({err})"
-    problem, x = result.problem, result.x
-    T_wb, T_ft = problem.frames(x)
-    chain = problem.chain_at(x)
-    dq = np.zeros(chain.n_joints)  # t = q + dq (no compliance here)
-    for i in problem.parameters.group_indices("offset"):
-        dq[chain.joint_names.index(problem.parameters[i].joint)] = x[i]
-
-    def predict(q: np.ndarray) -> np.ndarray:
-        return T_wb @ fk(chain, q + dq) @ T_ft
-
-    return predict, None
-
-
-def _refine(
-    setup: Setup, limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, still: np.ndarray,
-    plateaus: Sequence[Plateau], coarse_s: float, tolerance_rad: float,
-) -> tuple[RefinedOffset | None, str | None]:
-    """The refined offset (or ``(None, why)``) against the calibrated model's poses along the moves."""
-    predict, why = _predictor(setup, plateaus, tolerance_rad)
-    if predict is None:
-        return None, why
-    tl = measurer.time_s - coarse_s
-    k = np.searchsorted(still[:, 0], tl, "right") - 1
-    in_plateau = (k >= 0) & (tl <= still[np.clip(k, 0, None), 1])
-    inside = (tl > limb.time_s[0]) & (tl < limb.time_s[-1])
-    for a, b in limb.gaps:
-        inside &= (tl < a) | (tl > b)
-    use = np.flatnonzero(inside & ~in_plateau)
-    if use.size < 10:
-        return None, "too few measurer samples between the plateaus"
-    if use.size > MAX_REFINE_SAMPLES:  # evenly strided, before any forward kinematics
-        use = use[np.linspace(0, use.size - 1, MAX_REFINE_SAMPLES).astype(int)]
-    n = setup.noise
-    refined = refine_clock_offset(
-        predict, limb.time_s, limb.values, measurer.time_s[use], pose.poses(measurer.values[use]), k[use] + 1,
-        coarse_s, n.sigma_position_m, n.sigma_orientation_rad,
-    )
-    if abs(refined.offset_s - coarse_s) > MAX_REFINED_JUMP_S:
-        raise DataError(
-            f"ambiguous clock offset: the velocity correlation says {coarse_s:.3f} s, the poses along the moves "
-            f"{refined.offset_s:.3f} s; set [recording] clock_offset_s"
-        )
-    return refined, None
-
-
 def _clean(
     streams: RecordedStreams, settings: RecordingSettings
-) -> tuple[CleanStream, CleanStream, CleanStream | None]:
-    """The three streams cleaned (:func:`clean_stream`), the wrench's None when not recorded."""
+) -> tuple[CleanStream, tuple[CleanStream, ...], CleanStream | None]:
+    """The streams cleaned (:func:`clean_stream`): the limb, the measurer's (one per marker), the
+    wrench (None when not recorded)."""
     gap = settings.max_gap_s
     limb = clean_stream(streams.limb.time_s, streams.limb.values, gap)
-    measurer = clean_stream(streams.measurer.time_s, streams.measurer.values, gap)
+    measurers = tuple(clean_stream(m.time_s, m.values, gap) for m in streams.measurers)
     wrench = None if streams.wrench is None else clean_stream(streams.wrench.time_s, streams.wrench.values, gap)
-    for s, name in ((limb, "limb"), (measurer, "measurer")):
+    for s, name in ((limb, "limb"), *zip(measurers, (m.role for m in streams.measurers), strict=True)):
         if s.n_samples < 3:
             raise DataError(f"the {name} stream has {s.n_samples} usable samples; a recording needs many")
-    return limb, measurer, wrench
+    return limb, measurers, wrench
 
 
 def _plan_match(
@@ -325,10 +272,11 @@ def extract_measurements(
     """
     settings = recording_settings(setup) if settings is None else settings
     streams = read_streams(setup, settings, recordings, T_flange_tcp)
-    limb, measurer, wrench = _clean(streams, settings)
+    limb, cleaned, wrench = _clean(streams, settings)
+    measurer: Measurer = MarkerStreams(streams.marker_labels, cleaned) if streams.marker_labels else cleaned[0]
     raw = (
         streams.limb,
-        dataclasses.replace(streams.measurer, time_s=np.empty(0), values=np.empty((0, 0))),
+        *(dataclasses.replace(m, time_s=np.empty(0), values=np.empty((0, 0))) for m in streams.measurers),
         streams.wrench,
     )
     epoch_ns, stamps, pose = streams.epoch_ns, streams.stamps, streams.pose
@@ -343,20 +291,22 @@ def extract_measurements(
         offset = coarse.offset_s
     else:
         offset = settings.clock_offset_s
-    measurer, meas_still, wrench_still = _measurer_stillness(measurer, pose, wrench, limb_still, offset, settings)
-    stills = (limb_still, meas_still, wrench_still)
+    measurer, meas_still, stillest, wrench_still = _measurer_stillness(measurer, pose, wrench, limb_still, offset, settings)
+    stills = (limb_still, meas_still, stillest, wrench_still)
     still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     if coarse is not None:
-        refined, why = _refine(setup, limb, measurer, pose, still, plateaus, coarse.offset_s, settings.match_tolerance_rad)
+        tolerance = settings.match_tolerance_rad
+        refined, why = refine_offset(setup, limb, measurer, pose, still, plateaus, coarse.offset_s, tolerance)
         if refined is None:
             warnings.append(f"the clock offset is the coarse velocity correlation's, not refined: {why}")
         else:
             offset = refined.offset_s
             still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
+    cleaned = measurer.streams if isinstance(measurer, MarkerStreams) else (measurer,)
     reports = tuple(
         StreamReport.of(s, c)
-        for s, c in zip(raw, (limb, measurer, wrench), strict=True)
+        for s, c in zip(raw, (limb, *cleaned, wrench), strict=True)
         if s is not None and c is not None
     )
     return Extraction(
@@ -375,7 +325,7 @@ def extract_measurements(
     )
 
 
-def speed_trace(limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, offset_s: float) -> SpeedTrace:
+def speed_trace(limb: CleanStream, measurer: Measurer, pose: MeasuredPose, offset_s: float) -> SpeedTrace:
     """The limb's joint speed and the measured tool speed on the limb's clock, at most
     :data:`TRACE_POINTS` points (for the report's figure)."""
     t0, t1 = limb.time_s[0], limb.time_s[-1]
@@ -385,6 +335,9 @@ def speed_trace(limb: CleanStream, measurer: CleanStream, pose: MeasuredPose, of
         grid = np.array([t0, t1])
     q = np.stack([np.interp(grid, limb.time_s, limb.values[:, k]) for k in range(limb.values.shape[1])], axis=1)
     joint = np.linalg.norm(np.gradient(q, grid, axis=0), axis=1)
-    p = _grid_positions(measurer, pose, grid + offset_s)
-    v = velocity_on_grid(grid, p, _outside(measurer, grid + offset_s) - offset_s, grid)
+    if isinstance(measurer, MarkerStreams):
+        v = measurer.velocity_on_grid(grid + offset_s, fresh_only=False)
+    else:
+        p = _grid_positions(measurer, pose, grid + offset_s)
+        v = velocity_on_grid(grid, p, _outside(measurer, grid + offset_s) - offset_s, grid)
     return SpeedTrace(grid, joint, np.linalg.norm(v, axis=1))

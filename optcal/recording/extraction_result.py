@@ -22,7 +22,7 @@ from optcal.files.setup_file import Setup
 from optcal.recording.bag_reader import bag_files
 from optcal.recording.clock_offset import CoarseOffset, RefinedOffset
 from optcal.recording.plan_matching import PlanMatch
-from optcal.recording.plateau_average import Plateau
+from optcal.recording.plateau_average import Plateau, plateau_poses
 from optcal.recording.plateau_statistics import (
     PlanCoverage,
     PlateauMatch,
@@ -194,7 +194,8 @@ class Extraction:
         return sorted(rows, key=lambda x: x[2])
 
     def measurements(self) -> PoseSet:
-        """The measured poses (calibrate's format): kept plateaus (with a plan: matched ones, its labels)."""
+        """The measured poses (calibrate's format): kept plateaus (with a plan: matched ones, its labels);
+        with markers their positions (a marker left out of a plateau: NaN, empty cells in the file)."""
         rows = self._rows()
         chain = self.setup.chain
         wrench = None
@@ -203,15 +204,13 @@ class Extraction:
             wrench = np.array([wrench_in_frame(p, self.settings.wrench_frame, frame) for _, p, _ in rows])
         elif self.plan is not None and self.plan.wrench is not None and rows:
             wrench = self.plan.wrench[[r for _, _, r in rows]]  # the session's planned loads
-        return PoseSet(
+        return plateau_poses(
             chain.joint_names,
-            np.array([p.q_rad for _, p, _ in rows]).reshape(-1, chain.n_joints),
-            np.array([p.T_world_tool for _, p, _ in rows]).reshape(-1, 4, 4),
-            True,
+            [p for _, p, _ in rows],
             tuple(label for label, _, _ in rows),
             "extract",
             {"session": [self.session] * len(rows)},
-            wrench=wrench,
+            wrench,
         )
 
     def _plan_labels(self) -> tuple[str, ...]:

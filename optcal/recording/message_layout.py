@@ -6,6 +6,7 @@ serialization (packed, a ``seq`` in the header):
 
 - ``joint_state``: ``sensor_msgs/msg/JointState`` (one record: the names, ``position``);
 - ``pose``: ``geometry_msgs/msg/PoseStamped`` (x, y, z, qx, qy, qz, qw);
+- ``point``: ``geometry_msgs/msg/PointStamped`` (x, y, z: a motion-capture marker);
 - ``wrench``: ``geometry_msgs/msg/WrenchStamped`` (fx, fy, fz, mx, my, mz);
 - ``tf``: ``tf2_msgs/msg/TFMessage`` (one record per transform: x, y, z, qx, qy, qz, qw).
 
@@ -23,16 +24,19 @@ from typing import TypeAlias
 
 import numpy as np
 
-__all__ = ["KINDS", "Layout", "LayoutError", "Record", "message_layout"]
+__all__ = ["KINDS", "MARKER_KINDS", "Layout", "LayoutError", "Record", "message_layout"]
 
 KINDS = {
     "joint_state": "sensor_msgs/msg/JointState",
     "pose": "geometry_msgs/msg/PoseStamped",
+    "point": "geometry_msgs/msg/PointStamped",
     "wrench": "geometry_msgs/msg/WrenchStamped",
     "tf": "tf2_msgs/msg/TFMessage",
 }
 """Message kind -> the ROS message type it reads."""
-_FIXED_COUNT = {"pose": 7, "wrench": 6}
+MARKER_KINDS = ("point", "pose")
+"""The kinds a marker's topic may have: its position is their first three values."""
+_FIXED_COUNT = {"pose": 7, "point": 3, "wrench": 6}
 
 
 RecordKey: TypeAlias = "tuple[str, ...] | str"

@@ -34,9 +34,11 @@ class Repeatability:
     what it makes of an averaged pose's noise (``/ sqrt(samples)``, for independent samples).
 
     Attributes:
-        position_mm, orientation_deg: (3,) the pooled scatter per axis.
+        position_mm, orientation_deg: (3,) the pooled scatter per axis (markers: positions only,
+            orientation_deg empty).
         median_samples: the median number of measurer samples per plateau.
-        averaged_pose_mm, averaged_pose_deg: the mean scatter over ``sqrt(median_samples)``.
+        averaged_pose_mm, averaged_pose_deg: the mean scatter over ``sqrt(median_samples)``
+            (averaged_pose_deg None without orientation).
         noise_position_mm, noise_orientation_deg: the setup's noise model, to compare.
     """
 
@@ -44,7 +46,7 @@ class Repeatability:
     orientation_deg: tuple[float, ...]
     median_samples: float
     averaged_pose_mm: float
-    averaged_pose_deg: float
+    averaged_pose_deg: float | None
     noise_position_mm: float
     noise_orientation_deg: float
 
@@ -78,7 +80,7 @@ def repeatability(kept: Sequence[Plateau], noise: NoiseModel) -> Repeatability |
         tuple(math.degrees(v) for v in ori_std),
         n_typical,
         float(np.mean(pos_std)) * 1e3 / math.sqrt(n_typical),
-        math.degrees(float(np.mean(ori_std))) / math.sqrt(n_typical),
+        math.degrees(float(np.mean(ori_std))) / math.sqrt(n_typical) if ori_std.size else None,
         noise.sigma_position_m * 1e3,
         math.degrees(noise.sigma_orientation_rad),
     )

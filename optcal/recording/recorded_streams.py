@@ -9,7 +9,9 @@ message headers or the receive times (``[recording] stamps``):
 - the measurer: the tool pose in the world frame as ``[x, y, z, R row-major]``
   (N, 12) [m, 1], from a PoseStamped or a ``/tf`` chain; or its joint states
   (N, n) [rad] in its model's order, the pose then by the model's forward
-  kinematics where needed (:mod:`optcal.recording.measured_pose`);
+  kinematics where needed (:mod:`optcal.recording.measured_pose`); or markers on
+  the tool body, one stream per marker of its positions ``[x, y, z]`` (N, 3) [m]
+  in the world frame (a PointStamped's point, a PoseStamped's position);
 - the wrench: ``[fx, fy, fz, mx, my, mz]`` [N, N·m].
 
 A topic or joint that is not recorded is an error listing what is.
@@ -50,7 +52,7 @@ class Stream:
     """One recorded stream in SI, on its own clock.
 
     Attributes:
-        role: ``"limb"``, ``"measurer"`` or ``"wrench"``.
+        role: ``"limb"``, ``"measurer"``, ``"marker <number>"`` or ``"wrench"``.
         topic, msgtype: where it was read (a CSV log's topic is its file name).
         time_s: (N,) stamps [s] after the recording's epoch (unsorted, as recorded).
         values: (N, k) in SI (see the module docstring).
@@ -74,7 +76,8 @@ class RecordedStreams:
     """The recording's streams.
 
     Attributes:
-        limb, measurer: the two clocks' streams; wrench: or None.
+        limb: the limb clock's stream; measurers: the measurer clock's, one (a pose or joints) or
+            one per marker (in ``marker_labels``' order); wrench: or None.
         pose: how the measurer's samples become tool poses.
         epoch_ns: the stamp [ns] every ``time_s`` counts from (the earliest sample).
         stamps: ``"header"`` or ``"receive"``.
@@ -82,12 +85,18 @@ class RecordedStreams:
     """
 
     limb: Stream
-    measurer: Stream
+    measurers: tuple[Stream, ...]
     wrench: Stream | None
     pose: MeasuredPose
     epoch_ns: int
     stamps: str
     topics: dict[str, tuple[str, int]]
+    marker_labels: tuple[str, ...] = ()
+
+    @property
+    def measurer(self) -> Stream:
+        """The measurer's (first) stream."""
+        return self.measurers[0]
 
 
 def resolve_joint_names(
@@ -268,16 +277,19 @@ def read_streams(
     if not recordings:
         raise DataError("no recording given: give a ROS bag, a .mcap file or CSV logs")
     kinds = {"joint_states": "joint_state", "pose": "pose", "tf": "tf"}
-    wanted = {settings.limb_topic: "joint_state", settings.measurer_topic: kinds[settings.measurer_kind]}
+    markers = dict(settings.marker_topics)  # number -> topic
+    measured = list(markers.values()) if markers else [settings.measurer_topic]
+    wanted = {settings.limb_topic: "joint_state", **{t: kinds.get(settings.measurer_kind, "marker") for t in measured}}
     if settings.measurer_kind == "tf":
         wanted[TF_STATIC] = "tf"
     if settings.wrench_topic is not None:
         wanted[settings.wrench_topic] = "wrench"
-    named = [t for t in (settings.limb_topic, settings.measurer_topic, settings.wrench_topic) if t is not None]
+    named = [t for t in (settings.limb_topic, *measured, settings.wrench_topic) if t is not None]
     if len(set(named)) < len(named):
         raise DataError(f"{setup.path}: [recording] names one topic for two streams; each stream has its own topic")
     found, topics = _read_all(recordings, wanted, setup.measurements)
     keys = {settings.limb_topic: "limb_joint_states", settings.measurer_topic: f"measurer_{settings.measurer_kind}"}
+    keys.update({t: f"measurer_markers.{k}" for k, t in markers.items()})
     if settings.wrench_topic:
         keys[settings.wrench_topic] = "wrench"
     for topic, key in keys.items():
@@ -290,13 +302,17 @@ def read_streams(
     stamps = settings.stamps
     limb = found[settings.limb_topic]
     t_l, q_l, drop_l = _joints(limb, setup.chain, settings.limb_joint_names, "limb", "limb_joint_names", stamps, setup.measurements)
-    meas = found[settings.measurer_topic]
-    t_m, v_m, columns, pose, drop_m = _measurer(setup, settings, meas, found.get(TF_STATIC, []), T_flange_tcp)
+    if markers:
+        read = [(*_records(found[t], stamps), ("x", "y", "z"), MeasuredPose(), {}) for t in markers.values()]
+        read = [(t, v[:, :3], *rest) for t, v, *rest in read]  # a PoseStamped's position
+    else:
+        read = [_measurer(setup, settings, found[settings.measurer_topic], found.get(TF_STATIC, []), T_flange_tcp)]
+    pose = read[0][3]
     t_w = v_w = None
     if settings.wrench_topic is not None:
         t_w, v_w = _records(found[settings.wrench_topic], stamps)
-    firsts = [int(t.min()) for t in (t_l, t_m, t_w) if t is not None and t.size]
-    if stamps == "header" and all(np.all(t == 0) for t in (t_l, t_m) if t.size):
+    firsts = [int(t.min()) for t in (t_l, *(r[0] for r in read), t_w) if t is not None and t.size]
+    if stamps == "header" and all(np.all(t == 0) for t in (t_l, *(r[0] for r in read)) if t.size):
         raise DataError('every header stamp of the recording is 0 (a driver that does not stamp): set [recording] stamps = "receive"')
     epoch = min(firsts)
 
@@ -313,9 +329,13 @@ def read_streams(
         n = sum(td.receive_ns.size for td in parts)
         return Stream(role, parts[0].topic, parts[0].msgtype, (t - epoch) / 1e9, v, columns, n, drops)
 
+    roles = [f"marker {k}" for k in markers] or ["measurer"]
     return RecordedStreams(
         stream("limb", limb, t_l, q_l, tuple(setup.chain.joint_names), drop_l),
-        stream("measurer", meas, t_m, v_m, columns, drop_m),
+        tuple(
+            stream(role, found[topic], t, v, columns, drop)
+            for role, topic, (t, v, columns, _, drop) in zip(roles, measured, read, strict=True)
+        ),
         None
         if t_w is None or v_w is None or settings.wrench_topic is None
         else stream("wrench", found[settings.wrench_topic], t_w, v_w, ("fx", "fy", "fz", "mx", "my", "mz"), {}),
@@ -323,5 +343,6 @@ def read_streams(
         epoch,
         stamps,
         topics,
+        tuple(markers),
     )
 

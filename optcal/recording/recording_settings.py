@@ -13,6 +13,9 @@ limb publishing its joint states (docs/extract.md)::
                                                 # frame in the measurer's base (world) frame
     # measurer_tf = { parent = "lbr_link_0", child = "lbr_link_ee" }   # instead: from /tf (and
                                                 # /tf_static); optional topic = "/tf"
+    # measurer_markers = { 1 = "/mocap/marker_1", 2 = "/mocap/marker_2" }  # instead: markers on the
+                                                # tool body, marker number = its PointStamped (or
+                                                # PoseStamped: its position) topic, in the world frame
     # wrench = "/lbr/wrench"                    # geometry_msgs/msg/WrenchStamped at the tool
     wrench_frame = "tool"                       # the axes of the recorded wrench: "tool" or "world"
     stamps = "header"                           # message header stamps, or "receive" (the bag's times)
@@ -94,7 +97,12 @@ _MIN_SAMPLES = 20
 DEFAULTS: dict[str, str | float] = {**_TEXT_DEFAULTS, **_NUMBER_DEFAULTS, "min_samples": _MIN_SAMPLES}
 STILL_SIGMAS = 10.0  # still_* = this many noise sigmas, peak to peak
 SCATTER_SIGMAS = 3.0  # max_scatter_* = this many noise sigmas
-MEASURER_KINDS = {"measurer_joint_states": "joint_states", "measurer_pose": "pose", "measurer_tf": "tf"}
+MEASURER_KINDS = {
+    "measurer_joint_states": "joint_states",
+    "measurer_pose": "pose",
+    "measurer_tf": "tf",
+    "measurer_markers": "markers",
+}
 _NUMBERS = (
     "window_s",
     "min_dwell_s",
@@ -136,10 +144,12 @@ class RecordingSettings:
     Attributes:
         limb_topic: the limb's JointState topic (or CSV log name).
         limb_joint_names: model joint -> recorded name, as given (the rest by the default rule).
-        measurer_kind: ``"joint_states"``, ``"pose"`` or ``"tf"``.
-        measurer_topic: the measurer's topic (for ``"tf"`` the transform topic, ``/tf`` by default).
+        measurer_kind: ``"joint_states"``, ``"pose"``, ``"tf"`` or ``"markers"``.
+        measurer_topic: the measurer's topic (for ``"tf"`` the transform topic, ``/tf`` by default;
+            for ``"markers"`` the first marker's).
         measurer_joint_names: model joint -> recorded name, as given.
         tf_frames: ``(parent, child)`` for ``"tf"``, else None.
+        marker_topics: ``((marker number, topic), …)`` for ``"markers"`` in number order, else empty.
         wrench_topic: the WrenchStamped topic, or None.
         wrench_frame: ``"tool"`` or ``"world"``: the axes the recorded wrench is given in.
         stamps: ``"header"`` or ``"receive"``.
@@ -181,6 +191,7 @@ class RecordingSettings:
     clock_offset_s: float | None
     match_tolerance_rad: float
     given: tuple[str, ...] = field(default=())
+    marker_topics: tuple[tuple[str, str], ...] = field(default=())
 
     def to_json(self) -> JsonObject:
         """The settings as used, in the table's units (mm, deg, s)."""
@@ -210,6 +221,8 @@ class RecordingSettings:
         }
         if self.tf_frames is not None:
             measurer.update(parent=self.tf_frames[0], child=self.tf_frames[1])
+        if self.marker_topics:
+            measurer.update(topic=None, markers=dict(self.marker_topics))
         return out
 
 
@@ -252,6 +265,24 @@ def _names(table: Mapping[str, Any], key: str, chain: Chain | None, path: str) -
     return dict(names)
 
 
+def _markers(table: Mapping[str, Any], path: str) -> tuple[tuple[str, str], ...]:
+    """``((number, topic), …)`` of ``measurer_markers``, in number order."""
+    markers = table["measurer_markers"]
+    example = '{ 1 = "/mocap/marker_1", 2 = "/mocap/marker_2" }'
+    if not isinstance(markers, dict) or not markers:
+        raise SetupError(f"{path}: [recording] measurer_markers must be a table marker number = \"topic\", e.g. {example}")
+    out = {}
+    for label, topic in markers.items():
+        if not str(label).isdigit() or int(label) < 1:
+            raise SetupError(f"{path}: [recording] measurer_markers: '{label}' is not a marker number (1, 2, …), e.g. {example}")
+        if not isinstance(topic, str) or not topic.strip():
+            raise SetupError(f"{path}: [recording] measurer_markers.{label} must be a topic name (text), got {topic!r}")
+        out[int(label)] = topic.strip()
+    if len(set(out.values())) < len(out):
+        raise SetupError(f"{path}: [recording] measurer_markers names one topic for two markers; each has its own")
+    return tuple((str(k), out[k]) for k in sorted(out))
+
+
 def _measurer(table: Mapping[str, Any], setup: Setup, path: str) -> tuple[str, str, tuple[str, str] | None]:
     given = [k for k in MEASURER_KINDS if k in table]
     if len(given) > 1:
@@ -271,6 +302,8 @@ def _measurer(table: Mapping[str, Any], setup: Setup, path: str) -> tuple[str, s
         return kind, topic, None
     if kind == "pose":
         return kind, _text(table, key, path), None
+    if kind == "markers":
+        return kind, _markers(table, path)[0][1], None
     tf = table[key]
     check_keys("[recording] measurer_tf", tf, _TF_KEYS, path)
     for k in ("parent", "child"):
@@ -359,4 +392,5 @@ def recording_settings(setup: Setup) -> RecordingSettings:
             deg_to_rad(nums.get("match_tolerance_deg", _NUMBER_DEFAULTS["match_tolerance_deg"]))
         ),
         given=tuple(sorted(table)),
+        marker_topics=_markers(table, path) if kind == "markers" else (),
     )
