@@ -6,7 +6,9 @@ the speed limit), settles (a damped 8 Hz wobble of 0.02 deg along the move)
 and dwells. The true robot (a :class:`~optcal.synthetic.simulation.Truth`)
 gives the tool pose; the measurer reports it on its own clock, ``offset_s``
 ahead of the limb's, either as a pose with the setup's ``[noise]`` (isotropic,
-per axis) or as the iiwa's joints (closed-form IK on the start configuration's
+per axis), as the positions of markers on the tool body (one PointStamped topic
+per marker, the position noise per axis; a hidden marker is not published) or
+as the iiwa's joints (closed-form IK on the start configuration's
 branch, its elbow angle held) with joint noise. Faults:
 dropped samples, a frozen run mid-move, a tracking-loss gap mid-move,
 duplicated and out-of-order messages. Bags are written with rosbags' own
@@ -26,6 +28,7 @@ from optcal.synthetic.simulation import true_poses
 LIMB_TOPIC = "/leg/joint_states"
 JOINTS_TOPIC = "/lbr/joint_states"
 POSE_TOPIC = "/mocap/tool_pose"
+MARKER_TOPIC = "/mocap/marker_{}"
 WRENCH_TOPIC = "/lbr/wrench"
 LBR_NAMES = [f"lbr_A{k}" for k in range(1, 8)]
 BLOCK = 200_000  # samples per kinematics call
@@ -42,6 +45,7 @@ class Session:
     meas_t: np.ndarray  # (M,) measurer header stamps [s] (measurer clock)
     meas_T: np.ndarray | None = None  # (M, 4, 4) measured pose (pose mode)
     meas_a: np.ndarray | None = None  # (M, 7) measured iiwa joints (joint mode)
+    meas_p: np.ndarray | None = None  # (M, K, 3) measured marker positions, NaN: hidden (marker mode)
     wrench_t: np.ndarray | None = None
     wrench: np.ndarray | None = None  # (W, 6) [N, N·m], tool axes
     offset_s: float = 0.4
@@ -105,11 +109,13 @@ def simulate_session(
     joint_noise_rad: float = 2e-5,
     limb_noise_rad: float = 2e-5,
     wrench_poses=None,
+    marker_xyz_m=None,
     seed: int = 0,
 ) -> Session:
     """A session through ``q_poses_rad`` (P, n) on ``truth`` (module docstring).
 
-    ``measurer``: ``"pose"`` (a pose stream with the setup's noise) or ``"joints"`` (the iiwa's
+    ``measurer``: ``"pose"`` (a pose stream with the setup's noise), ``"markers"`` (the positions of
+    markers at ``marker_xyz_m`` (K, 3) [m, tool frame] with the setup's position noise) or ``"joints"`` (the iiwa's
     joints on the branch and at the elbow angle of ``measurer_start_rad`` (7,), its configuration
     at the first pose (default: the one with the most margin), with ``joint_noise_rad``); ``wrench_poses``:
     (P, 6) a wrench held during each dwell (recorded at the limb's rate).
@@ -128,6 +134,10 @@ def simulate_session(
         T[:, :3, 3] += n.sigma_position_m * rng.standard_normal((true_t.size, 3))
         T[:, :3, :3] = T[:, :3, :3] @ exp_so3(n.sigma_orientation_rad * rng.standard_normal((true_t.size, 3)))
         s.meas_T = T
+    elif measurer == "markers":
+        m = np.asarray(marker_xyz_m, dtype=float)
+        p = T_true[:, None, :3, 3] + np.einsum("nij,kj->nki", T_true[:, :3, :3], m)
+        s.meas_p = p + setup.noise.sigma_position_m * rng.standard_normal(p.shape)
     else:
         s.meas_a = _iiwa_joints(setup, T_true, measurer_start_rad)
         s.meas_a += joint_noise_rad * rng.standard_normal(s.meas_a.shape)
@@ -175,7 +185,7 @@ def _faults(s: Session, rng, dwells) -> None:
     """Drop 2 % of each stream, freeze the measurer mid-move, cut a gap mid-move, mark duplicates and swaps."""
     moves = np.stack([dwells[:-1, 1], dwells[1:, 0]], axis=1)
     meas_true = s.meas_t - s.offset_s
-    values = s.meas_T if s.meas_T is not None else s.meas_a
+    values = next(v for v in (s.meas_T, s.meas_p, s.meas_a) if v is not None)
     # a frozen run: 0.25 s in the middle of the longest move, the last pose republished
     mid = moves[int(np.argmax(moves[:, 1] - moves[:, 0]))].mean()
     i0, i1 = np.searchsorted(meas_true, [mid - 0.125, mid + 0.125])
@@ -191,6 +201,8 @@ def _faults(s: Session, rng, dwells) -> None:
     s.meas_t = s.meas_t[keep]
     if s.meas_T is not None:
         s.meas_T = s.meas_T[keep]
+    elif s.meas_p is not None:
+        s.meas_p = s.meas_p[keep]
     else:
         s.meas_a = s.meas_a[keep]
     frozen_kept = np.cumsum(keep) - 1
@@ -238,6 +250,16 @@ def _pose(ts, t, T):
     return g["geometry_msgs/msg/PoseStamped"](header=_header(ts, t, "world"), pose=pose)
 
 
+def _point(ts, t, p, as_pose: bool):
+    """A marker's position as a PointStamped, or as a PoseStamped (a rigid body's, identity rotation)."""
+    g = ts.types
+    point = g["geometry_msgs/msg/Point"](x=p[0], y=p[1], z=p[2])
+    if as_pose:
+        pose = g["geometry_msgs/msg/Pose"](position=point, orientation=g["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+        return g["geometry_msgs/msg/PoseStamped"](header=_header(ts, t, "world"), pose=pose)
+    return g["geometry_msgs/msg/PointStamped"](header=_header(ts, t, "world"), point=point)
+
+
 def _wrench(ts, t, w):
     g = ts.types
     V = g["geometry_msgs/msg/Vector3"]
@@ -273,19 +295,42 @@ def _measurer_message(s: Session, ts, i: int, t: float, as_tf: bool):
     return (JOINTS_TOPIC, "sensor_msgs/msg/JointState", r, _joint_state(ts, t, LBR_NAMES, s.meas_a[i]))
 
 
-def session_messages(s: Session, ts, as_tf: bool = False):
+def _with_faults(s: Session, meas: list) -> list:
+    """The measurer's messages with the session's swaps and duplicates (None: not published)."""
+    for i in s.swaps:  # received out of order: the later message arrives first
+        if meas[i] is not None and meas[i + 1] is not None:
+            (ta, ma), (tb, mb) = meas[i][2:], meas[i + 1][2:]
+            meas[i], meas[i + 1] = (*meas[i][:2], tb + 1e-4, ma), (*meas[i + 1][:2], ta, mb)
+    for i in reversed(s.duplicates):  # recorded twice
+        meas.insert(i + 1, meas[i])
+    return [m for m in meas if m is not None]
+
+
+def _marker_messages(s: Session, ts, pose_markers=()) -> list:
+    """Each marker's messages on its own topic (a hidden marker's samples not published);
+    ``pose_markers``: the marker indices published as PoseStamped."""
+    out = []
+    for k in range(s.meas_p.shape[1]):
+        kind = "geometry_msgs/msg/PoseStamped" if k in pose_markers else "geometry_msgs/msg/PointStamped"
+        meas = [
+            (MARKER_TOPIC.format(k + 1), kind, t + s.measurer_latency_s, _point(ts, t, p, k in pose_markers))
+            if np.isfinite(p).all() else None
+            for t, p in zip(s.meas_t, s.meas_p[:, k], strict=True)
+        ]
+        out += _with_faults(s, meas)
+    return out
+
+
+def session_messages(s: Session, ts, as_tf: bool = False, pose_markers=()):
     """``[(topic, msgtype, receive time [s], message)]`` in write order (duplicates and swaps included)."""
     out = [
         (LIMB_TOPIC, "sensor_msgs/msg/JointState", t + s.limb_latency_s, _joint_state(ts, t, s.limb_names, q))
         for t, q in zip(s.limb_t, s.limb_q, strict=True)
     ]
-    meas = [_measurer_message(s, ts, i, t, as_tf) for i, t in enumerate(s.meas_t)]
-    for i in s.swaps:  # received out of order: the later message arrives first
-        (ta, ma), (tb, mb) = meas[i][2:], meas[i + 1][2:]
-        meas[i], meas[i + 1] = (*meas[i][:2], tb + 1e-4, ma), (*meas[i + 1][:2], ta, mb)
-    for i in reversed(s.duplicates):  # recorded twice
-        meas.insert(i + 1, meas[i])
-    out += meas
+    if s.meas_p is not None:
+        out += _marker_messages(s, ts, pose_markers)
+    else:
+        out += _with_faults(s, [_measurer_message(s, ts, i, t, as_tf) for i, t in enumerate(s.meas_t)])
     if as_tf:
         TF = ts.types["tf2_msgs/msg/TFMessage"]
         out.append((TF_STATIC, "tf2_msgs/msg/TFMessage", 0.0, TF(transforms=[_transform(ts, 0.0, "lbr_link_4", TF_FRAMES[1], _X)])))
@@ -297,12 +342,13 @@ def session_messages(s: Session, ts, as_tf: bool = False):
     return out
 
 
-def write_bag(s: Session, path: Path, storage: str = "mcap", as_tf: bool = False) -> Path:
+def write_bag(s: Session, path: Path, storage: str = "mcap", as_tf: bool = False, pose_markers=()) -> Path:
     """Write the session with rosbags: ``storage`` ``"mcap"`` or ``"sqlite3"`` (ROS 2) or ``"ros1"``;
-    ``as_tf``: the measured pose as a /tf chain (:data:`TF_FRAMES`) instead of a PoseStamped."""
+    ``as_tf``: the measured pose as a /tf chain (:data:`TF_FRAMES`) instead of a PoseStamped;
+    ``pose_markers``: the marker indices written as PoseStamped (a rigid body's position)."""
     ros1 = storage == "ros1"
     ts = _typestore(ros1)
-    messages = session_messages(s, ts, as_tf)
+    messages = session_messages(s, ts, as_tf, pose_markers)
     if ros1:
         from rosbags.rosbag1 import Writer
 
@@ -350,6 +396,8 @@ def recording_table(s: Session, as_tf: bool = False) -> dict:
         table["measurer_tf"] = {"parent": TF_FRAMES[0], "child": TF_FRAMES[1]}
     elif s.meas_T is not None:
         table["measurer_pose"] = POSE_TOPIC
+    elif s.meas_p is not None:
+        table["measurer_markers"] = {str(k + 1): MARKER_TOPIC.format(k + 1) for k in range(s.meas_p.shape[1])}
     else:
         table["measurer_joint_states"] = JOINTS_TOPIC
     if s.wrench is not None:

@@ -29,7 +29,13 @@ from optcal.errors import DataError
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.kinematics.forward_kinematics import fk
-from optcal.recording.clock_offset import AMBIGUITY_RATIO, GRID_S, CoarseOffset, coarse_clock_offset, velocity_on_grid
+from optcal.recording.clock_offset import (
+    AMBIGUITY_RATIO,
+    GRID_S,
+    CoarseOffset,
+    coarse_clock_offset,
+    velocity_on_grid,
+)
 from optcal.recording.extraction_result import (
     ClockOffset,
     Extraction,
@@ -144,8 +150,8 @@ def _coarse(
     setup: Setup, limb: CleanStream, measurer: Measurer, pose: MeasuredPose, settings: RecordingSettings
 ) -> CoarseOffset:
     """The coarse offset (velocity correlation), or a DataError when it is ambiguous."""
-    t0 = min(limb.time_s[0], measurer.time_s[0])
-    t1 = max(limb.time_s[-1], measurer.time_s[-1])
+    t0 = min(limb.time_s[0], measurer.span_s[0])
+    t1 = max(limb.time_s[-1], measurer.span_s[1])
     grid = np.arange(t0, t1 + GRID_S, GRID_S)
     q = np.stack([np.interp(grid, limb.time_s, limb.values[:, k]) for k in range(limb.values.shape[1])], axis=1)
     T_ft = np.array(setup.tool.T_nominal if setup.tool.T_nominal is not None else np.eye(4))

@@ -85,6 +85,11 @@ class MarkerStreams:
     labels: tuple[str, ...]
     streams: tuple[CleanStream, ...]
 
+    @property
+    def span_s(self) -> tuple[float, float]:
+        """``(first, last)`` stamp of any marker [s]."""
+        return min(s.span_s[0] for s in self.streams), max(s.span_s[1] for s in self.streams)
+
     def without_frozen(self, moving: Callable[[np.ndarray], np.ndarray]) -> MarkerStreams:
         """The markers without their frozen runs (:func:`~optcal.recording.stream_faults.frozen_runs`)."""
         out = []

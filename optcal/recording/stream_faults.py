@@ -52,6 +52,11 @@ class CleanStream:
     def n_samples(self) -> int:
         return int(self.time_s.size)
 
+    @property
+    def span_s(self) -> tuple[float, float]:
+        """``(first, last)`` stamp [s]."""
+        return float(self.time_s[0]), float(self.time_s[-1])
+
     def without(self, remove: np.ndarray, fault: str) -> CleanStream:
         """The stream without the samples ``remove`` (bool (N,)), counted as ``fault``; gaps recomputed."""
         keep = ~remove
