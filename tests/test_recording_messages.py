@@ -64,16 +64,17 @@ def test_joint_states_of_mixed_layouts_decode_as_rosbags_deserializes_them(ros1)
 
 
 @pytest.mark.parametrize("ros1", [False, True])
-def test_poses_wrenches_and_transforms_decode_as_rosbags_deserializes_them(ros1):
+def test_poses_points_wrenches_and_transforms_decode_as_rosbags_deserializes_them(ros1):
     ts = _store(ros1)
     g = ts.types
     V, P, Q = g["geometry_msgs/msg/Vector3"], g["geometry_msgs/msg/Point"], g["geometry_msgs/msg/Quaternion"]
-    poses, wrenches, tfs = [], [], []
+    poses, points, wrenches, tfs = [], [], [], []
     for k in range(40):
         h = _header(ts, 1_700_000_000 + k, 1000 * k, "world" if k % 2 else "w")
         x = RNG.normal(size=7)
         pose = g["geometry_msgs/msg/Pose"](position=P(x=x[0], y=x[1], z=x[2]), orientation=Q(x=x[3], y=x[4], z=x[5], w=x[6]))
         poses.append(g["geometry_msgs/msg/PoseStamped"](header=h, pose=pose))
+        points.append(g["geometry_msgs/msg/PointStamped"](header=h, point=P(x=x[4], y=x[5], z=x[6])))
         w = g["geometry_msgs/msg/Wrench"](force=V(x=x[0], y=x[1], z=x[2]), torque=V(x=x[3], y=x[4], z=x[5]))
         wrenches.append(g["geometry_msgs/msg/WrenchStamped"](header=h, wrench=w))
         edges = [("link_0", "link_1"), ("link_1", "link_ee")][: 1 + k % 2]
@@ -91,7 +92,7 @@ def test_poses_wrenches_and_transforms_decode_as_rosbags_deserializes_them(ros1)
                 ]
             )
         )
-    for kind, msgs in (("pose", poses), ("wrench", wrenches), ("tf", tfs)):
+    for kind, msgs in (("pose", poses), ("point", points), ("wrench", wrenches), ("tf", tfs)):
         raws = [_serialize(ts, m, ros1) for m in msgs]
         decoded, bad = decode_messages(raws, kind, ros1)
         assert bad == 0
@@ -101,6 +102,9 @@ def test_poses_wrenches_and_transforms_decode_as_rosbags_deserializes_them(ros1)
                 if kind == "pose":
                     p, o = m.pose.position, m.pose.orientation
                     want, stamp, frame = [p.x, p.y, p.z, o.x, o.y, o.z, o.w], m.header.stamp, m.header.frame_id
+                elif kind == "point":
+                    p = m.point
+                    want, stamp, frame = [p.x, p.y, p.z], m.header.stamp, m.header.frame_id
                 elif kind == "wrench":
                     f, t = m.wrench.force, m.wrench.torque
                     want, stamp, frame = [f.x, f.y, f.z, t.x, t.y, t.z], m.header.stamp, m.header.frame_id

@@ -134,7 +134,8 @@ def average_plateau(
     n_l = q.shape[0]
     T = np.eye(4)
     p_std = o_std = scatter = np.full(3, np.nan)
-    markers, marker_labels = None, ()
+    markers = None
+    marker_labels: tuple[str, ...] = ()
     if isinstance(measurer, MarkerStreams):
         marker_labels = measurer.labels
         markers = measurer.average(a + offset_s, b + offset_s, settings.min_samples)
@@ -159,7 +160,7 @@ def average_plateau(
     dropped = None
     if n_m < settings.min_samples or n_l < 2:
         what = f"{n_m} of the measurer" if markers is None else ", ".join(
-            f"{n} of marker {k}" for k, n in zip(marker_labels, markers.n, strict=True)
+            f"{n} of marker {label}" for label, n in zip(marker_labels, markers.n, strict=True)
         )
         dropped = f"too few samples: {what}, {n_l} of the limb (min_samples = {settings.min_samples})"
     elif scatter.max() > settings.max_scatter_position_m:

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from optcal.errors import DataError
+from optcal.errors import DataError, SetupError
 from optcal.files.setup_file import Setup
 from optcal.files.units import angle_to_rad, length_to_m, quaternion_to_matrix
 from optcal.recording.bag_reader import TopicData, bag_topics, is_bag, read_bag_topics
@@ -287,6 +287,11 @@ def read_streams(
     named = [t for t in (settings.limb_topic, *measured, settings.wrench_topic) if t is not None]
     if len(set(named)) < len(named):
         raise DataError(f"{setup.path}: [recording] names one topic for two streams; each stream has its own topic")
+    if markers and settings.wrench_topic is not None and settings.wrench_frame != setup.measurements.wrench_frame:
+        raise SetupError(
+            f"{setup.path}: [recording] wrench_frame = {settings.wrench_frame!r} differs from [measurements] wrench_frame = "
+            f"{setup.measurements.wrench_frame!r}: markers measure no orientation to turn the wrench by; record it in those axes"
+        )
     found, topics = _read_all(recordings, wanted, setup.measurements)
     keys = {settings.limb_topic: "limb_joint_states", settings.measurer_topic: f"measurer_{settings.measurer_kind}"}
     keys.update({t: f"measurer_markers.{k}" for k, t in markers.items()})
@@ -302,9 +307,11 @@ def read_streams(
     stamps = settings.stamps
     limb = found[settings.limb_topic]
     t_l, q_l, drop_l = _joints(limb, setup.chain, settings.limb_joint_names, "limb", "limb_joint_names", stamps, setup.measurements)
+    read: list[tuple[np.ndarray, np.ndarray, tuple[str, ...], MeasuredPose, dict[str, int]]] = []
     if markers:
-        read = [(*_records(found[t], stamps), ("x", "y", "z"), MeasuredPose(), {}) for t in markers.values()]
-        read = [(t, v[:, :3], *rest) for t, v, *rest in read]  # a PoseStamped's position
+        for topic in markers.values():
+            t_k, v_k = _records(found[topic], stamps)
+            read.append((t_k, v_k[:, :3], ("x", "y", "z"), MeasuredPose(), {}))  # a PoseStamped's: its position
     else:
         read = [_measurer(setup, settings, found[settings.measurer_topic], found.get(TF_STATIC, []), T_flange_tcp)]
     pose = read[0][3]
