@@ -267,6 +267,19 @@ def _measurer(
     return t, v, ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3))), MeasuredPose(), {}
 
 
+def _measurers(
+    setup: Setup, settings: RecordingSettings, found: dict[str, list[TopicData]], T_flange_tcp: np.ndarray | None
+) -> list[tuple[np.ndarray, np.ndarray, tuple[str, ...], MeasuredPose, dict[str, int]]]:
+    """``[(stamps_ns, samples, columns, MeasuredPose, dropped)]`` of the measurer: one, or one per marker."""
+    if not settings.marker_topics:
+        return [_measurer(setup, settings, found[settings.measurer_topic], found.get(TF_STATIC, []), T_flange_tcp)]
+    read = []
+    for _, topic in settings.marker_topics:
+        t, v = _records(found[topic], settings.stamps)
+        read.append((t, v[:, :3], ("x", "y", "z"), MeasuredPose(), {}))  # a PoseStamped's: its position
+    return read
+
+
 def read_streams(
     setup: Setup,
     settings: RecordingSettings,
@@ -307,13 +320,7 @@ def read_streams(
     stamps = settings.stamps
     limb = found[settings.limb_topic]
     t_l, q_l, drop_l = _joints(limb, setup.chain, settings.limb_joint_names, "limb", "limb_joint_names", stamps, setup.measurements)
-    read: list[tuple[np.ndarray, np.ndarray, tuple[str, ...], MeasuredPose, dict[str, int]]] = []
-    if markers:
-        for topic in markers.values():
-            t_k, v_k = _records(found[topic], stamps)
-            read.append((t_k, v_k[:, :3], ("x", "y", "z"), MeasuredPose(), {}))  # a PoseStamped's: its position
-    else:
-        read = [_measurer(setup, settings, found[settings.measurer_topic], found.get(TF_STATIC, []), T_flange_tcp)]
+    read = _measurers(setup, settings, found, T_flange_tcp)
     pose = read[0][3]
     t_w = v_w = None
     if settings.wrench_topic is not None:
