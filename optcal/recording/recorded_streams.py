@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
@@ -267,13 +267,16 @@ def _measurer(
     return t, v, ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3))), MeasuredPose(), {}
 
 
+_Measured: TypeAlias = "tuple[np.ndarray, np.ndarray, tuple[str, ...], MeasuredPose, dict[str, int]]"
+
+
 def _measurers(
     setup: Setup, settings: RecordingSettings, found: dict[str, list[TopicData]], T_flange_tcp: np.ndarray | None
-) -> list[tuple[np.ndarray, np.ndarray, tuple[str, ...], MeasuredPose, dict[str, int]]]:
+) -> list[_Measured]:
     """``[(stamps_ns, samples, columns, MeasuredPose, dropped)]`` of the measurer: one, or one per marker."""
     if not settings.marker_topics:
         return [_measurer(setup, settings, found[settings.measurer_topic], found.get(TF_STATIC, []), T_flange_tcp)]
-    read = []
+    read: list[_Measured] = []
     for _, topic in settings.marker_topics:
         t, v = _records(found[topic], settings.stamps)
         read.append((t, v[:, :3], ("x", "y", "z"), MeasuredPose(), {}))  # a PoseStamped's: its position
