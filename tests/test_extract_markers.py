@@ -80,9 +80,13 @@ def test_every_pose_is_found_each_marker_within_its_noise_and_the_hidden_one_lef
     assert doc["repeatability"]["orientation_deg"] == [] and doc["repeatability"]["averaged_pose_deg"] is None
 
 
-def test_calibrate_on_the_extracted_markers_recovers_the_offsets_within_4_sigma(mocap, tmp_path):
-    setup, truth, _, _, _, job = mocap
-    job.write(tmp_path)
+def test_calibrate_on_the_extracted_markers_recovers_the_offsets_within_4_sigma(mocap, tmp_path, capsys):
+    setup, truth, _, s, bag, _ = mocap
+    setup_file = tmp_path / "setup.toml"
+    setup_file.write_text(_toml(leg_raw(recording=recording_table(s), markers=MARKERS_TABLE)))
+    assert main(["extract", "--setup", str(setup_file), "--recording", str(bag), "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "marker 2: /mocap/marker_2 (geometry_msgs/msg/PointStamped)" in text and "(positions only)" in text
     header = (tmp_path / "measurements.csv").read_text().splitlines()[0].split(",")
     assert header[-9:] == ["x1", "y1", "z1", "x2", "y2", "z2", "x3", "y3", "z3"] and "a" not in header
     cal = optcal.calibrate(setup, tmp_path / "measurements.csv", noise_from_data=True)

@@ -257,3 +257,28 @@ def test_a_plateau_with_too_few_samples_or_too_much_scatter_is_dropped_with_the_
     assert bad.dropped.startswith("too much scatter: position std") and "max_scatter_position_mm = 0.45" in bad.dropped
     few = average_plateau((0, 4), (0.5, 0.6), limb, clean_stream(t, calm), None, 0.0, settings)
     assert few.dropped == "too few samples: 11 of the measurer, 11 of the limb (min_samples = 20)"
+
+
+def test_a_hidden_marker_neither_cuts_the_plateau_nor_counts_and_a_plateau_without_markers_is_dropped():
+    from optcal.recording.marker_streams import MarkerStreams
+    from optcal.recording.plateau_average import average_plateau
+    from optcal.recording.plateau_detection import plateau_intervals
+
+    settings = recording_settings(leg_setup())
+    t = np.arange(0, 4, 0.01)
+    limb = clean_stream(t, np.zeros((t.size, 6)))
+    p1 = np.array([0.5, 0.1, 0.9]) + 1e-4 * RNG.normal(size=(t.size, 3))
+    p2 = np.array([0.4, 0.1, 0.9]) + 1e-4 * RNG.normal(size=(t.size, 3))
+    seen = (t < 1.5) | (t > 2.5)  # marker 2 hidden for 1 s mid-plateau
+    markers = MarkerStreams(("1", "2"), (clean_stream(t, p1), clean_stream(t[seen], p2[seen])))
+    stretches, _ = markers.stillness(settings)
+    limb_still = np.array([[0.0, 4.0]])
+    still, _ = plateau_intervals([limb_still, *stretches], 1.0, 0.25)
+    np.testing.assert_allclose(still, limb_still, atol=0.15)  # one plateau across the silence
+    p = average_plateau((0, 4), (1.6, 2.4), limb, markers, None, 0.0, settings)  # marker 2 hidden all along
+    assert p.kept and p.n_markers.tolist() == [81, 0] and np.isnan(p.p_markers_m[1]).all()
+    np.testing.assert_allclose(p.p_markers_m[0], p1[160:241].mean(axis=0), rtol=1e-12)
+    assert p.orientation_std_rad.size == 0 and np.all(p.position_std_m < 2e-4)
+    hidden = MarkerStreams(("1", "2"), (clean_stream(t[seen], p1[seen]), clean_stream(t[seen], p2[seen])))
+    none = average_plateau((0, 4), (1.6, 2.4), limb, hidden, None, 0.0, settings)
+    assert none.dropped == "too few samples: 0 of marker 1, 0 of marker 2, 81 of the limb (min_samples = 20)"
