@@ -8,7 +8,8 @@ rosbags' own writer: marker 1 as a rigid body's PoseStamped, markers 2 and 3 as
 PointStamped; marker 2 hidden through one dwell. Every planned pose must be
 found, each averaged marker lie within 4 σ/√n of the truth, the hidden one
 left empty, the offset within 5 ms, and calibrate on the extracted file (with
-the setup's ``[markers]``) recover the joint offsets within 4σ.
+the setup's ``[markers]``) recover the joint offsets within 4σ. The same
+session as CSV logs (one per marker) extracts the same.
 """
 
 from __future__ import annotations
@@ -121,3 +122,23 @@ def test_a_marker_topic_not_recorded_and_two_measurer_kinds_are_refused(mocap, t
     assert "measurer_markers: 'x' is not a marker number" in err
     err = _cli_error(tmp_path, capsys, {**table, "measurer_markers": {"1": "/leg/joint_states"}, "limb_joint_states": "/leg/joint_states"}, bag)
     assert "names one topic for two streams" in err
+
+
+def test_marker_csv_logs_extract_as_the_bag_does(mocap, tmp_path):
+    setup, _, plan, s, _, job = mocap
+    np.savetxt(tmp_path / "leg.csv", np.c_[s.limb_t, np.rad2deg(s.limb_q)], delimiter=",", comments="",
+               header=",".join(["time", *s.limb_names]), fmt="%.17g")
+    logs = [tmp_path / "leg.csv"]
+    for k in range(s.meas_p.shape[1]):
+        seen = np.isfinite(s.meas_p[:, k]).all(axis=1)  # a hidden marker: no row
+        logs.append(tmp_path / f"marker_{k + 1}.csv")
+        np.savetxt(logs[-1], np.c_[s.meas_t[seen], 1e3 * s.meas_p[seen, k]], delimiter=";", comments="",
+                   header="Time;X;Y;Z", fmt="%.17g")
+    table = {"limb_joint_states": "leg.csv", "measurer_markers": {str(k): f"marker_{k}.csv" for k in (1, 2, 3)}}
+    ex, ref = optcal.extract(_setup(table), logs, plan=plan).extraction, job.extraction
+    assert abs(ex.clock.offset_s - ref.clock.offset_s) < 0.2 * ref.clock.std_s
+    m, mr = ex.measurements(), ref.measurements()
+    np.testing.assert_array_equal(np.isnan(m.p_markers_m), np.isnan(mr.p_markers_m))
+    n = np.array([p.n_markers for p in ref.kept])[..., None]  # an edge sample in or out: 1/n of the noise
+    close = np.abs(m.p_markers_m - mr.p_markers_m) < 8 * setup.noise.sigma_position_m / np.maximum(n, 1)
+    assert np.all(close | np.isnan(mr.p_markers_m))
