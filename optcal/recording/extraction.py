@@ -201,8 +201,9 @@ def _measurer_stillness(
     """``(measurer without its frozen runs, its still stretches (one list per marker), what moved most in
     its stillest window, the wrench's still stretches or None)``, each on its own clock; frozen runs are
     told from rest at ``offset_s`` (within the margin)."""
-    moving = _moving(_dilate(limb_still.intervals, FROZEN_MARGIN_S), offset_s)  # a stop's edges within the
-    if isinstance(measurer, MarkerStreams):  # coarse offset's error are not motion
+    # a stop's edges within the coarse offset's error are not motion
+    moving = _moving(_dilate(limb_still.intervals, FROZEN_MARGIN_S), offset_s)
+    if isinstance(measurer, MarkerStreams):
         measurer = measurer.without_frozen(moving)
         stretches, each = measurer.stillness(settings)
         stillest = measurer.stillest_text(each, settings)
