@@ -142,3 +142,10 @@ def test_marker_csv_logs_extract_as_the_bag_does(mocap, tmp_path):
     n = np.array([p.n_markers for p in ref.kept])[..., None]  # an edge sample in or out: 1/n of the noise
     close = np.abs(m.p_markers_m - mr.p_markers_m) < 8 * setup.noise.sigma_position_m / np.maximum(n, 1)
     assert np.all(close | np.isnan(mr.p_markers_m))
+    # one marker is the measured point: x, y, z (calibrate's one-point format), position only
+    one = optcal.extract(_setup({**table, "measurer_markers": {"1": "marker_1.csv"}}), logs[:2], plan=plan)
+    single = one.measurements
+    assert single.p_markers_m is None and not single.has_orientation and single.marker_labels == ()
+    close = np.abs(single.T_world_tool[:, :3, 3] - mr.p_markers_m[:, 0]) < 8 * setup.noise.sigma_position_m / n[:, 0]
+    assert close.all()
+    assert one.files()["measurements.csv"].splitlines()[0].endswith(",q6,x,y,z")
