@@ -9,7 +9,12 @@ from scipy.spatial.transform import Rotation
 
 from optcal.errors import DataError, SetupError
 from optcal.kinematics.rigid_motion import exp_so3, log_so3
-from optcal.recording.clock_offset import coarse_clock_offset, refine_clock_offset, velocity_on_grid
+from optcal.recording.clock_offset import (
+    coarse_clock_offset,
+    pose_residuals,
+    refine_clock_offset,
+    velocity_on_grid,
+)
 from optcal.recording.plan_matching import match_to_plan
 from optcal.recording.plateau_detection import (
     intersect_intervals,
@@ -163,7 +168,7 @@ def test_the_refined_offset_is_the_least_squares_one_with_an_honest_std():
     T[:, :3, 3] += sigma * RNG.normal(size=(meas_t.size, 3))
     T[:, :3, :3] = exp_so3(1e-3 * RNG.normal(size=(meas_t.size, 3)))  # orientation noise (no information here)
     moves = (meas_t // 2).astype(int)
-    r = refine_clock_offset(predict, limb_t, q, meas_t, T, moves, 0.38, sigma, 1e-3)
+    r = refine_clock_offset(pose_residuals(predict, T, sigma, 1e-3), limb_t, q, meas_t, moves, 0.38)
     grid = np.linspace(r.offset_s - 5e-5, r.offset_s + 5e-5, 201)
     cost = [np.sum((T[:, :3, 3] - predict(np.stack([np.interp(meas_t - o, limb_t, q[:, k]) for k in range(2)], 1))[:, :3, 3]) ** 2) for o in grid]
     assert abs(grid[int(np.argmin(cost))] - r.offset_s) <= 1e-6
@@ -173,7 +178,7 @@ def test_the_refined_offset_is_the_least_squares_one_with_an_honest_std():
         noisy, rng = true.copy(), np.random.default_rng(seed)
         noisy[:, :3, 3] += sigma * rng.normal(size=(meas_t.size, 3))
         noisy[:, :3, :3] = exp_so3(1e-3 * rng.normal(size=(meas_t.size, 3)))
-        est = refine_clock_offset(predict, limb_t, q, meas_t, noisy, moves, 0.38, sigma, 1e-3)
+        est = refine_clock_offset(pose_residuals(predict, noisy, sigma, 1e-3), limb_t, q, meas_t, moves, 0.38)
         z.append((est.offset_s - 0.4) / est.formal_std_s)
     assert 0.6 < np.std(z) < 1.4 and abs(np.mean(z)) < 0.6
 
@@ -252,3 +257,28 @@ def test_a_plateau_with_too_few_samples_or_too_much_scatter_is_dropped_with_the_
     assert bad.dropped.startswith("too much scatter: position std") and "max_scatter_position_mm = 0.45" in bad.dropped
     few = average_plateau((0, 4), (0.5, 0.6), limb, clean_stream(t, calm), None, 0.0, settings)
     assert few.dropped == "too few samples: 11 of the measurer, 11 of the limb (min_samples = 20)"
+
+
+def test_a_hidden_marker_neither_cuts_the_plateau_nor_counts_and_a_plateau_without_markers_is_dropped():
+    from optcal.recording.marker_streams import MarkerStreams
+    from optcal.recording.plateau_average import average_plateau
+    from optcal.recording.plateau_detection import plateau_intervals
+
+    settings = recording_settings(leg_setup())
+    t = np.arange(0, 4, 0.01)
+    limb = clean_stream(t, np.zeros((t.size, 6)))
+    p1 = np.array([0.5, 0.1, 0.9]) + 1e-4 * RNG.normal(size=(t.size, 3))
+    p2 = np.array([0.4, 0.1, 0.9]) + 1e-4 * RNG.normal(size=(t.size, 3))
+    seen = (t < 1.5) | (t > 2.5)  # marker 2 hidden for 1 s mid-plateau
+    markers = MarkerStreams(("1", "2"), (clean_stream(t, p1), clean_stream(t[seen], p2[seen])))
+    stretches, _ = markers.stillness(settings)
+    limb_still = np.array([[0.0, 4.0]])
+    still, _ = plateau_intervals([limb_still, *stretches], 1.0, 0.25)
+    np.testing.assert_allclose(still, limb_still, atol=0.15)  # one plateau across the silence
+    p = average_plateau((0, 4), (1.6, 2.4), limb, markers, None, 0.0, settings)  # marker 2 hidden all along
+    assert p.kept and p.n_markers.tolist() == [81, 0] and np.isnan(p.p_markers_m[1]).all()
+    np.testing.assert_allclose(p.p_markers_m[0], p1[160:241].mean(axis=0), rtol=1e-12)
+    assert p.orientation_std_rad.size == 0 and np.all(p.position_std_m < 2e-4)
+    hidden = MarkerStreams(("1", "2"), (clean_stream(t[seen], p1[seen]), clean_stream(t[seen], p2[seen])))
+    none = average_plateau((0, 4), (1.6, 2.4), limb, hidden, None, 0.0, settings)
+    assert none.dropped == "too few samples: 0 of marker 1, 0 of marker 2, 81 of the limb (min_samples = 20)"

@@ -9,7 +9,9 @@ message headers or the receive times (``[recording] stamps``):
 - the measurer: the tool pose in the world frame as ``[x, y, z, R row-major]``
   (N, 12) [m, 1], from a PoseStamped or a ``/tf`` chain; or its joint states
   (N, n) [rad] in its model's order, the pose then by the model's forward
-  kinematics where needed (:mod:`optcal.recording.measured_pose`);
+  kinematics where needed (:mod:`optcal.recording.measured_pose`); or markers on
+  the tool body, one stream per marker of its positions ``[x, y, z]`` (N, 3) [m]
+  in the world frame (a PointStamped's point, a PoseStamped's position);
 - the wrench: ``[fx, fy, fz, mx, my, mz]`` [N, N·m].
 
 A topic or joint that is not recorded is an error listing what is.
@@ -20,12 +22,12 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
 
-from optcal.errors import DataError
+from optcal.errors import DataError, SetupError
 from optcal.files.measurement_columns import check_degrees
 from optcal.files.setup_file import Setup
 from optcal.files.units import angle_to_rad, length_to_m, quaternion_to_matrix
@@ -51,7 +53,7 @@ class Stream:
     """One recorded stream in SI, on its own clock.
 
     Attributes:
-        role: ``"limb"``, ``"measurer"`` or ``"wrench"``.
+        role: ``"limb"``, ``"measurer"``, ``"marker <number>"`` or ``"wrench"``.
         topic, msgtype: where it was read (a CSV log's topic is its file name).
         time_s: (N,) stamps [s] after the recording's epoch (unsorted, as recorded).
         values: (N, k) in SI (see the module docstring).
@@ -75,7 +77,8 @@ class RecordedStreams:
     """The recording's streams.
 
     Attributes:
-        limb, measurer: the two clocks' streams; wrench: or None.
+        limb: the limb clock's stream; measurers: the measurer clock's, one (a pose or joints) or
+            one per marker (in ``marker_labels``' order); wrench: or None.
         pose: how the measurer's samples become tool poses.
         epoch_ns: the stamp [ns] every ``time_s`` counts from (the earliest sample).
         stamps: ``"header"`` or ``"receive"``.
@@ -83,12 +86,18 @@ class RecordedStreams:
     """
 
     limb: Stream
-    measurer: Stream
+    measurers: tuple[Stream, ...]
     wrench: Stream | None
     pose: MeasuredPose
     epoch_ns: int
     stamps: str
     topics: dict[str, tuple[str, int]]
+    marker_labels: tuple[str, ...] = ()
+
+    @property
+    def measurer(self) -> Stream:
+        """The measurer's (first) stream."""
+        return self.measurers[0]
 
 
 def resolve_joint_names(
@@ -262,6 +271,22 @@ def _measurer(
     return t, v, ("x", "y", "z", *(f"r{i}{j}" for i in range(3) for j in range(3))), MeasuredPose(), {}
 
 
+_Measured: TypeAlias = "tuple[np.ndarray, np.ndarray, tuple[str, ...], MeasuredPose, dict[str, int]]"
+
+
+def _measurers(
+    setup: Setup, settings: RecordingSettings, found: dict[str, list[TopicData]], T_flange_tcp: np.ndarray | None
+) -> list[_Measured]:
+    """``[(stamps_ns, samples, columns, MeasuredPose, dropped)]`` of the measurer: one, or one per marker."""
+    if not settings.marker_topics:
+        return [_measurer(setup, settings, found[settings.measurer_topic], found.get(TF_STATIC, []), T_flange_tcp)]
+    read: list[_Measured] = []
+    for _, topic in settings.marker_topics:
+        t, v = _records(found[topic], settings.stamps)
+        read.append((t, v[:, :3], ("x", "y", "z"), MeasuredPose(), {}))  # a PoseStamped's: its position
+    return read
+
+
 def read_streams(
     setup: Setup,
     settings: RecordingSettings,
@@ -272,16 +297,24 @@ def read_streams(
     if not recordings:
         raise DataError("no recording given: give a ROS bag, a .mcap file or CSV logs")
     kinds = {"joint_states": "joint_state", "pose": "pose", "tf": "tf"}
-    wanted = {settings.limb_topic: "joint_state", settings.measurer_topic: kinds[settings.measurer_kind]}
+    markers = dict(settings.marker_topics)  # number -> topic
+    measured = list(markers.values()) if markers else [settings.measurer_topic]
+    wanted = {settings.limb_topic: "joint_state", **{t: kinds.get(settings.measurer_kind, "marker") for t in measured}}
     if settings.measurer_kind == "tf":
         wanted[TF_STATIC] = "tf"
     if settings.wrench_topic is not None:
         wanted[settings.wrench_topic] = "wrench"
-    named = [t for t in (settings.limb_topic, settings.measurer_topic, settings.wrench_topic) if t is not None]
+    named = [t for t in (settings.limb_topic, *measured, settings.wrench_topic) if t is not None]
     if len(set(named)) < len(named):
         raise DataError(f"{setup.path}: [recording] names one topic for two streams; each stream has its own topic")
+    if markers and settings.wrench_topic is not None and settings.wrench_frame != setup.measurements.wrench_frame:
+        raise SetupError(
+            f"{setup.path}: [recording] wrench_frame = {settings.wrench_frame!r} differs from [measurements] wrench_frame = "
+            f"{setup.measurements.wrench_frame!r}: markers measure no orientation to turn the wrench by; record it in those axes"
+        )
     found, topics = _read_all(recordings, wanted, setup.measurements)
     keys = {settings.limb_topic: "limb_joint_states", settings.measurer_topic: f"measurer_{settings.measurer_kind}"}
+    keys.update({t: f"measurer_markers.{k}" for k, t in markers.items()})
     if settings.wrench_topic:
         keys[settings.wrench_topic] = "wrench"
     for topic, key in keys.items():
@@ -294,13 +327,13 @@ def read_streams(
     stamps = settings.stamps
     limb = found[settings.limb_topic]
     t_l, q_l, drop_l = _joints(limb, setup.chain, settings.limb_joint_names, "limb", "limb_joint_names", stamps, setup.measurements)
-    meas = found[settings.measurer_topic]
-    t_m, v_m, columns, pose, drop_m = _measurer(setup, settings, meas, found.get(TF_STATIC, []), T_flange_tcp)
+    read = _measurers(setup, settings, found, T_flange_tcp)
+    pose = read[0][3]
     t_w = v_w = None
     if settings.wrench_topic is not None:
         t_w, v_w = _records(found[settings.wrench_topic], stamps)
-    firsts = [int(t.min()) for t in (t_l, t_m, t_w) if t is not None and t.size]
-    if stamps == "header" and all(np.all(t == 0) for t in (t_l, t_m) if t.size):
+    firsts = [int(t.min()) for t in (t_l, *(r[0] for r in read), t_w) if t is not None and t.size]
+    if stamps == "header" and all(np.all(t == 0) for t in (t_l, *(r[0] for r in read)) if t.size):
         raise DataError('every header stamp of the recording is 0 (a driver that does not stamp): set [recording] stamps = "receive"')
     epoch = min(firsts)
 
@@ -317,9 +350,13 @@ def read_streams(
         n = sum(td.receive_ns.size for td in parts)
         return Stream(role, parts[0].topic, parts[0].msgtype, (t - epoch) / 1e9, v, columns, n, drops)
 
+    roles = [f"marker {k}" for k in markers] or ["measurer"]
     return RecordedStreams(
         stream("limb", limb, t_l, q_l, tuple(setup.chain.joint_names), drop_l),
-        stream("measurer", meas, t_m, v_m, columns, drop_m),
+        tuple(
+            stream(role, found[topic], t, v, columns, drop)
+            for role, topic, (t, v, columns, _, drop) in zip(roles, measured, read, strict=True)
+        ),
         None
         if t_w is None or v_w is None or settings.wrench_topic is None
         else stream("wrench", found[settings.wrench_topic], t_w, v_w, ("fx", "fy", "fz", "mx", "my", "mz"), {}),
@@ -327,5 +364,6 @@ def read_streams(
         epoch,
         stamps,
         topics,
+        tuple(markers),
     )
 
