@@ -581,33 +581,46 @@ def test_the_length_check_holds_its_tongue_on_the_right_unit_and_on_another_mist
     assert fit is None or 1 / SCALE_OFF <= fit.scale <= SCALE_OFF, fit
 
 
-def _in_metres(tmp_path, rows: slice) -> str:
-    """The examples' measurement rows ``rows`` with x, y, z written in metres (the setup says mm)."""
+def _misread(tmp_path, rows: slice, mistake: str) -> str:
+    """The examples' measurement rows ``rows`` with x, y, z written in metres, or the orientation in
+    roll-pitch-yaw, where the setup says mm and KUKA A, B, C."""
+    from optcal.files.units import matrix_to_orientation, orientation_to_matrix
+
     lines = Path(MEAS).read_text().splitlines()
     out = [lines[0]]
     for line in lines[1:][rows]:
         cells = line.split(",")
-        cells[7:10] = [repr(float(c) / 1000) for c in cells[7:10]]
+        if mistake == "metres":
+            cells[7:10] = [repr(float(c) / 1000) for c in cells[7:10]]
+        else:
+            R = orientation_to_matrix(np.array([[float(c) for c in cells[10:13]]]), "kuka_abc", "deg")
+            cells[10:13] = [repr(float(v)) for v in matrix_to_orientation(R, "rpy", "deg")[0]]
         out.append(",".join(cells))
-    (tmp_path / "metres.csv").write_text("\n".join(out) + "\n")
-    return str(tmp_path / "metres.csv")
+    (tmp_path / "misread.csv").write_text("\n".join(out) + "\n")
+    return str(tmp_path / "misread.csv")
 
 
-@pytest.mark.parametrize("job", ["calibrate", "score", "validate", "compensate"])
-def test_every_job_that_reads_measured_positions_names_a_file_in_another_length_unit(job, tmp_path):
-    """validate gave 320 mm 'errors' (exit 0) and compensate 'target not reached' on a file in metres read as
-    mm: every job that reads measured tool positions says the unit, as calibrate does (extract: below)."""
+@pytest.mark.parametrize(
+    "job, mistake, fix",
+    [(job, "metres", 'length_unit = "m"') for job in ("calibrate", "score", "validate", "compensate")]
+    + [(job, "rpy", 'orientation = "rpy"') for job in ("validate", "compensate")],  # calibrate's: test_measurement_formats
+)
+def test_every_job_that_reads_measured_poses_names_a_file_in_another_unit_or_convention(job, mistake, fix, tmp_path):
+    """validate gave 320 mm or 47 deg 'errors' (exit 0) and compensate 'target not reached' on a file in metres
+    read as mm or in rpy read as KUKA A, B, C: every job that reads measured tool poses runs calibrate's unit
+    and convention check and names the key (extract: below)."""
     from optcal.errors import ConventionError
 
-    data = _in_metres(tmp_path, slice(0, 12))
+    data = _misread(tmp_path, slice(0, 12) if mistake == "metres" else slice(0, 64, 8), mistake)
     calls = {
         "calibrate": lambda: optcal.calibrate(SETUP, data),
         "score": lambda: optcal.score(SETUP, data, pool=20),
         "validate": lambda: optcal.validate(SETUP, CAL, data),
         "compensate": lambda: optcal.compensate(SETUP, CAL, targets=data),
     }
-    with pytest.raises(ConventionError, match=r'set \[measurements\] length_unit = "m"'):
+    with pytest.raises(ConventionError) as err:
         calls[job]()
+    assert f"set [measurements] {fix}" in str(err.value), err.value
 
 
 def test_validate_refuses_copied_rows_and_counts_the_calibrations_own_poses_one_by_one(tmp_path):

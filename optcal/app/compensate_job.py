@@ -31,7 +31,6 @@ from optcal.app.jobs import as_setup
 from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
-from optcal.files.convention_check import check_length_unit
 from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.measurement_file import read_poses, write_pose_list_text
 from optcal.files.pose_set import PoseSet
@@ -40,6 +39,7 @@ from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
 from optcal.results.compensation import CompensationResult, compensate_targets
+from optcal.solvers.calibration import check_file_conventions
 
 if TYPE_CHECKING:
     from optcal.planners.session.controller_interpolation import JointTrajectory
@@ -181,7 +181,7 @@ def _problem(setup: Setup, model: CalibratedModel, poses: PoseSet, session) -> t
     """The calibrated model on the targets (given tool poses, else the nominal model's at the joints)."""
     problem = model.problem(setup, poses, session)
     if poses.T_world_tool is not None:
-        check_length_unit(setup, poses)  # targets in metres read as mm: "not reached" would hide the unit
+        check_file_conventions(setup, poses)  # targets in metres read as mm: "not reached" would hide the unit
         return problem, "poses"
     T = problem.predict(problem.zero())  # nominal robot (rigid), calibrated frames, at the commanded joints
     return problem.replace(T_world_tool_measured=T, use_orientation=True), "nominal"

@@ -118,6 +118,7 @@ class Validation:
                 f"  WARNING: {self.shared_poses} of these {len(r.labels)} poses are the calibration's own (its data): "
                 "on them the figures are fit residuals, not predictions; validate on poses it has not seen"
             )
+        lines += [f"  warning: {w}" for w in r.warnings]
         lines += ["  " + line for line in validation_table(r)]
         for name in ("calibrated_reregistered", "nominal_reregistered"):
             case = r.case(name)

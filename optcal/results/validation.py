@@ -33,7 +33,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optcal.errors import ArgumentError
-from optcal.files.convention_check import check_length_unit
 from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
@@ -46,6 +45,7 @@ from optcal.kinematics.rigid_motion import inverse_transform, log_so3
 from optcal.results.calibration_file import ROBOT_GROUPS, CalibratedModel
 from optcal.results.iso9283 import CycleGroups, Iso9283, cycle_groups, iso9283
 from optcal.results.residual_stats import ResidualStats, residual_stats
+from optcal.solvers.calibration import check_file_conventions
 from optcal.solvers.lm import solve_lm
 
 if TYPE_CHECKING:
@@ -143,6 +143,8 @@ class ValidationResult:
         labels: (N,) the poses; source: the data file; calibration: the calibration's file.
         noise_floor_mm, noise_floor_deg: ``σ·√3`` of the setup's noise model (None: position-only).
         encoder_side: what the encoders read (``[measurements] encoder_side``).
+        warnings: what the file's unit and convention check says short of an error (a reading that
+            fits better by less than the error's margin), in words.
     """
 
     cases: tuple[ValidationCase, ...]
@@ -154,6 +156,7 @@ class ValidationResult:
     sigma_position_mm: float
     sigma_orientation_deg: float
     encoder_side: str = "link"
+    warnings: tuple[str, ...] = ()
 
     def case(self, name: str) -> ValidationCase:
         for c in self.cases:
@@ -190,6 +193,7 @@ class ValidationResult:
                 for c in self.cases
             },
             "per_pose": per_pose,
+            "warnings": list(self.warnings),
         }
 
 
@@ -272,7 +276,7 @@ def validate_model(
     """
     if poses.T_world_tool is None:
         raise ArgumentError("data", "must be a measurement file (measured x, y, z), not a pose list")
-    check_length_unit(setup, poses)  # a file in metres read as mm: its errors would be the unit, not the model
+    warnings = check_file_conventions(setup, poses)  # a file in metres read as mm: errors of the unit, not the model
     unknown = [k for k in poses.marker_labels if k not in model.marker_xyz_m]
     if unknown:
         raise ArgumentError("data", f"has marker {unknown[0]}, which the calibration does not give; measure the calibrated markers")
@@ -319,4 +323,5 @@ def validate_model(
         float(m_to_mm(noise.sigma_position_m)),
         float(rad_to_deg(noise.sigma_orientation_rad)),
         setup.measurements.encoder_side,
+        tuple(warnings),
     )

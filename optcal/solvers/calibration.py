@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from optcal.identification.identifiability import Identifiability
     from optcal.identification.identification_problem import IdentificationProblem
 
-__all__ = ["calibrate"]
+__all__ = ["calibrate", "check_file_conventions"]
 
 
 def calibrate(
@@ -146,6 +146,15 @@ def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:
             "'two-step' (the paper's algorithm) estimates offsets, base and tool only; use 'lm' for "
             '[model] geometry = "lengths" or "full"',
         )
+
+
+def check_file_conventions(setup: Setup, poses: PoseSet) -> list[str]:
+    """The unit and convention check ``calibrate`` runs on a measurement file
+    (:func:`~optcal.files.convention_check.check_conventions` on one measured point per pose, one
+    session's poses): its warnings, or a :class:`~optcal.errors.ConventionError` naming the setup key.
+    ``validate`` and ``compensate`` run it on the files they read, so a file in another unit or
+    orientation convention is named there too, not turned into errors of hundreds of mm."""
+    return check_conventions(setup, _measured_point(poses, pose_sessions(poses)[0])[0])[1]
 
 
 def _measured_point(poses: PoseSet, session_names: Sequence[str]) -> tuple[PoseSet, int | None]:
