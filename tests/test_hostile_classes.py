@@ -670,14 +670,16 @@ def session_logs(tmp_path_factory):
         ("", None, "measurements.csv", "no measurement: none of the 5 kept plateaus is within match_tolerance_deg = 2"),
         ("", "metres", None, 'the file\'s lengths are in m; set [measurements] length_unit = "m"'),
         ("", "radians", None, 'look like radians (all within ±π) but are read in degrees; set [measurements] angle_unit = "rad"'),
+        ("", "rpy", None, 'set [measurements] orientation = "rpy"'),
     ],
-    ids=["every plateau dropped", "none matches the plan", "the tracker in metres", "the joints in radians"],
+    ids=["every plateau dropped", "none matches the plan", "the tracker in metres", "the joints in radians", "the tracker in rpy"],
 )
 def test_an_extraction_that_gives_no_usable_measurement_is_exit_2_and_writes_nothing(
     recording, tool_edit, plan, words, session_logs, tmp_path, capsys
 ):
     """An empty measurements.csv was written with exit 0 when every plateau was dropped or none matched
-    the plan; a tracker logging metres was extracted as mm (calibrate found out later)."""
+    the plan; a tracker logging metres or roll-pitch-yaw, a limb logging radians, were extracted as the
+    setup's units (calibrate found out later, or not)."""
     from optcal.app.cli import main
 
     leg, tool = session_logs
@@ -686,6 +688,14 @@ def test_an_extraction_that_gives_no_usable_measurement_is_exit_2_and_writes_not
         rows = [",".join(c if k == 0 else repr(float(np.deg2rad(float(c)))) for k, c in enumerate(r.split(","))) for r in lines[1:]]
         leg = tmp_path / "leg.csv"
         leg.write_text("\n".join([lines[0], *rows]) + "\n")
+    elif tool_edit == "rpy":  # the tracker's orientation in roll-pitch-yaw, read as the setup's KUKA A, B, C
+        from optcal.files.units import matrix_to_orientation, orientation_to_matrix
+
+        lines = tool.read_text().splitlines()
+        values = np.array([[float(c) for c in r.split(";")] for r in lines[1:]])
+        values[:, 4:7] = matrix_to_orientation(orientation_to_matrix(values[:, 4:7], "kuka_abc", "deg"), "rpy", "deg")
+        tool = tmp_path / "tool.csv"
+        tool.write_text("\n".join([lines[0], *(";".join(repr(float(v)) for v in r) for r in values)]) + "\n")
     elif tool_edit:
         lines = tool.read_text().splitlines()
         rows = [";".join(c if k in (0, 4, 5, 6) else repr(float(c) / 1000) for k, c in enumerate(r.split(";"))) for r in lines[1:]]

@@ -312,7 +312,7 @@ def extract_measurements(
             still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
     match = _plan_match(setup, settings, plan, plateaus, wrench)
-    require_measurements(setup, plateaus, match, settings, ", ".join(map(str, recordings)))
+    warnings += require_measurements(setup, plateaus, match, settings, ", ".join(map(str, recordings)))
     cleaned = measurer.streams if isinstance(measurer, MarkerStreams) else (measurer,)
     reports = tuple(
         StreamReport.of(s, c)

@@ -4,9 +4,11 @@ Every plateau dropped (each drop's reason counted and the first named), or a
 plan given and no kept plateau within ``match_tolerance_deg`` of a planned
 pose, would write an empty ``measurements.csv``: a
 :class:`~optcal.errors.DataError` naming the ``[recording]`` key instead. The
-kept plateaus' positions are then checked for their length unit
-(:func:`~optcal.files.convention_check.check_length_unit`: a tracker logging
-metres where the setup says mm), before any file is written.
+kept plateaus are then checked for the units and orientation convention of
+the logs they came from, as ``calibrate`` checks a measurement file
+(:func:`~optcal.solvers.calibration.check_file_conventions`: a tracker logging
+metres where the setup says mm, its angles in radians where it says
+degrees; with markers, the length unit of the points alone), before any file is written.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from optcal.files.setup_file import Setup
 from optcal.recording.plan_matching import PlanMatch
 from optcal.recording.plateau_average import Plateau
 from optcal.recording.recording_settings import RecordingSettings
+from optcal.solvers.calibration import check_file_conventions
 
 __all__ = ["require_measurements"]
 
@@ -33,9 +36,10 @@ def require_measurements(
     match: PlanMatch | None,
     settings: RecordingSettings,
     source: str,
-) -> None:
+) -> list[str]:
     """Refuse an extraction of ``source`` (the recordings, for the messages) that would write no
-    measurement, or whose kept plateaus are in another length unit than the setup's."""
+    measurement, or whose kept plateaus read in another unit or convention than the setup's; returns
+    the convention check's warnings (a reading that fits better by less)."""
     kept = [p for p in plateaus if p.kept]
     if not kept:
         reasons = Counter(str(p.dropped).split(":")[0] for p in plateaus)
@@ -54,4 +58,7 @@ def require_measurements(
         )
     q = np.array([p.q_rad for p in kept])
     T = np.array([p.T_world_tool for p in kept])
-    check_length_unit(setup, PoseSet(setup.chain.joint_names, q, T, True, source=source))
+    if any(p.marker_labels for p in kept):  # markers: a point each, no orientation (NaN where left out)
+        check_length_unit(setup, PoseSet(setup.chain.joint_names, q, T, False, source=source))
+        return []
+    return check_file_conventions(setup, PoseSet(setup.chain.joint_names, q, T, True, source=source))
