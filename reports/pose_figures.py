@@ -7,12 +7,16 @@ returns a :class:`matplotlib.figure.Figure` drawn by the Agg canvas.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+import numpy.typing as npt
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from optcal.errors import ArgumentError
+from optcal.files.units import joint_to_display
 from optcal.reports.figure_style import (
     AFTER,
     HIGHLIGHT,
@@ -26,7 +30,7 @@ from optcal.reports.figure_style import (
     style_axes,
 )
 
-__all__ = ["as_mask", "as_matrix", "joint_strips", "pose_bars"]
+__all__ = ["as_mask", "as_matrix", "joint_strip_values", "joint_strips", "pose_bars"]
 
 
 def as_matrix(q_deg, n_cols: int | None, name: str) -> np.ndarray:
@@ -111,6 +115,24 @@ def _strip_legend(ax, highlight_label: str) -> None:
     )
 
 
+def joint_strip_values(
+    q_rad: npt.ArrayLike,
+    lower_rad: npt.ArrayLike,
+    upper_rad: npt.ArrayLike,
+    names: Sequence[str],
+    prismatic: npt.ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """``(q, lower, upper, names)`` for :func:`joint_strips` from SI values: revolute joints in deg, prismatic
+    ones in mm, their names marked ``[mm]`` (a lift's 300 mm is not 17 degrees)."""
+    slides = np.zeros(len(names), bool) if prismatic is None else np.asarray(prismatic, bool)
+    return (
+        joint_to_display(q_rad, slides),
+        joint_to_display(lower_rad, slides),
+        joint_to_display(upper_rad, slides),
+        [f"{n} [mm]" if s else n for n, s in zip(names, slides, strict=True)],
+    )
+
+
 def joint_strips(
     q_deg,
     lower_deg,
@@ -155,7 +177,8 @@ def joint_strips(
     fig.suptitle(title, fontsize=TITLE_PT, color=INK)
     if marked.any():
         _strip_legend(axes[0], highlight_label)
-    xlabel = "joint angle [deg]; grey band: the limits" + (
+    unit = "joint angle [deg]" + ("; [mm] where marked" if any(str(n).endswith("[mm]") for n in names) else "")
+    xlabel = f"{unit}; grey band: the limits" + (
         "; dotted: the planning margin" if margin is not None else ""
     )
     axes[-1].set_xlabel(xlabel, fontsize=TEXT_PT)

@@ -31,7 +31,6 @@ from optcal.app.jobs import as_setup
 from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
-from optcal.files.input_file import read_input_text
 from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.measurement_file import read_poses, write_pose_list_text
 from optcal.files.pose_set import PoseSet
@@ -40,6 +39,7 @@ from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
 from optcal.results.compensation import CompensationResult, compensate_targets
+from optcal.solvers.calibration import check_file_conventions
 
 if TYPE_CHECKING:
     from optcal.planners.session.controller_interpolation import JointTrajectory
@@ -181,6 +181,7 @@ def _problem(setup: Setup, model: CalibratedModel, poses: PoseSet, session) -> t
     """The calibrated model on the targets (given tool poses, else the nominal model's at the joints)."""
     problem = model.problem(setup, poses, session)
     if poses.T_world_tool is not None:
+        check_file_conventions(setup, poses)  # targets in metres read as mm: "not reached" would hide the unit
         return problem, "poses"
     T = problem.predict(problem.zero())  # nominal robot (rigid), calibrated frames, at the commanded joints
     return problem.replace(T_world_tool_measured=T, use_orientation=True), "nominal"
@@ -197,18 +198,11 @@ def _solve(setup, model, poses, session) -> tuple[CompensationResult, str]:
 
 
 def _trajectory(setup: Setup, model: CalibratedModel, path, session):
-    from optcal.planners.session.controller_interpolation import JointTrajectory, parse_joint_trajectory_yaml
+    from optcal.planners.plan.trajectory_file import read_joint_trajectory
+    from optcal.planners.session.controller_interpolation import JointTrajectory
 
-    text = read_input_text(Path(path), "trajectory file", DataError)
-    try:
-        traj = parse_joint_trajectory_yaml(text)
-    except DataError as err:
-        raise DataError(f"{path}: {err}") from None
     names = setup.chain.joint_names
-    missing = [n for n in names if n not in traj.joint_names]
-    if missing:
-        raise DataError(f"{path}: the trajectory has no joint {missing[0]}; its joints: {', '.join(traj.joint_names)}")
-    cols = [traj.joint_names.index(n) for n in names]
+    traj, cols = read_joint_trajectory(path, names)
     labels = tuple(f"point {k + 1} (t = {t:.9g} s)" for k, t in enumerate(traj.t_s))
     q_c = traj.positions[:, cols]
     result, _ = _solve(setup, model, PoseSet(names, q_c, labels=labels, source=str(path)), session)
@@ -243,6 +237,8 @@ def compensate(setup, calibration, *, targets=None, trajectory=None, session: st
     if isinstance(targets, PoseSet):
         poses = targets
     else:
-        poses = read_poses(targets, setup.chain.joint_names, fmt=setup.measurements, prismatic=setup.chain.prismatic)
+        poses = read_poses(
+            targets, setup.chain.joint_names, fmt=setup.measurements, prismatic=setup.chain.prismatic, argument="targets"
+        )
     result, source = _solve(setup, model, poses, session)
     return Compensation(setup, model, result, source, None, (*inputs, poses.source))

@@ -29,6 +29,7 @@ from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
+from optcal.files.dataset_file import read_dataset
 from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import measurements_text, parse_poses, read_poses, write_pose_list_text
 from optcal.files.pose_set import PoseSet, duplicate_rows, outside_limits
@@ -94,7 +95,7 @@ def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
         )
 
 
-def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
+def _poses(data, setup: Setup, require_measurements: bool = False, argument: str = "data") -> PoseSet:
     from optcal.app.extract_job import Extract
 
     if isinstance(data, Extract):
@@ -107,10 +108,11 @@ def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
         poses = data.poses
     elif require_measurements:  # a measurement file, read with the setup's [measurements]
         return read_poses(
-            data, setup.chain.joint_names, True, fmt=setup.measurements, prismatic=setup.chain.prismatic
+            data, setup.chain.joint_names, True, fmt=setup.measurements, prismatic=setup.chain.prismatic,
+            argument=argument,
         )
-    else:
-        return read_poses(data, setup.chain.joint_names, prismatic=setup.chain.prismatic)
+    else:  # a measurement file in the setup's [measurements] format, or optcal's pose list
+        return read_dataset(data, setup.chain.joint_names, setup.measurements, setup.chain.prismatic, argument)
     if tuple(poses.joint_names) != tuple(setup.chain.joint_names):
         raise ArgumentError(
             "data", f"has joints {', '.join(poses.joint_names)}, the setup's limb {', '.join(setup.chain.joint_names)}"
@@ -259,9 +261,9 @@ def calibrate(
     else:
         poses = _poses(data, setup, require_measurements=True)
     _no_copies(poses, allow_duplicates)
-    outside = outside_limits(poses, setup.chain.lower_rad, setup.chain.upper_rad)
+    outside = outside_limits(poses, setup.chain.lower_rad, setup.chain.upper_rad, prismatic=setup.chain.prismatic)
     if outside and strict:
-        raise DataError(f"{outside[0]} (and {len(outside) - 1} more); fix the data or the [joints] limits_deg")
+        raise DataError(f"{outside[0]} (and {len(outside) - 1} more); fix the data or the [joints] limits_deg / limits_mm")
     warnings = outside[:10]
     if len(outside) > 10:
         warnings.append(f"… and {len(outside) - 10} more joint values outside the limits")
@@ -393,7 +395,7 @@ def plan(
     from optcal.planners.plan.session_plan import plan_session
 
     setup = _setup(setup)
-    test_set = None if test_poses is None else _poses(test_poses, setup)
+    test_set = None if test_poses is None else _poses(test_poses, setup, argument="test_poses")
     test = None if test_set is None else test_set.q_rad
     kept = None if keep is None else _poses(keep, setup).q_rad
     planned = plan_session(
@@ -610,7 +612,7 @@ def _calibration_json(doc, label: str) -> tuple[Mapping[str, Any], str]:
         return doc.to_json(), label
     if isinstance(doc, dict):
         return doc, label
-    return read_calibration_json(doc)
+    return read_calibration_json(doc, label.lower())
 
 
 def compare(a, b, *, alpha: float = 0.01) -> Comparison:

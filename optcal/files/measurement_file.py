@@ -33,13 +33,14 @@ import numpy.typing as npt
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import write_text_atomic
 from optcal.files.csv_numbers import BLOCK_ROWS, csv_rows, numbered_lines, parse_block, sniff_delimiter
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_columns import (
     FORCE_COLUMNS,
     MOMENT_COLUMNS,
     POSITION_COLUMNS,
     check_degrees,
     check_markers,
+    check_quaternions,
     check_ranges,
     marker_columns,
     wrench_columns,
@@ -78,13 +79,15 @@ def read_poses(
     require_measurements: bool = False,
     fmt: MeasurementFormat | None = None,
     prismatic: npt.ArrayLike | None = None,
+    argument: str = "data",
 ) -> PoseSet:
     """Read a pose list or measurement file (see the module docstring for columns).
 
     ``fmt`` is the setup's ``[measurements]`` (default: joints deg, mm, KUKA A/B/C);
-    ``prismatic`` (n_joints,) bool marks the joints read as lengths.
+    ``prismatic`` (n_joints,) bool marks the joints read as lengths; ``argument`` names ``path``
+    in the error when it is not a path.
     """
-    p = Path(path)
+    p = input_path(path, argument, "a pose list or measurement file (CSV) or a PoseSet")
     text = read_input_text(p, "data file", DataError, encoding="utf-8-sig")
     return parse_poses(text, joint_names, require_measurements, source=str(p), fmt=fmt, prismatic=prismatic)
 
@@ -260,6 +263,9 @@ def parse_poses(
     if layout.markers:
         p_markers = length_to_m(mvalues.reshape(values.shape[0], len(layout.markers), 3), fmt.length_unit)
         check_markers(p_markers, layout.markers, line_no, source)
+    if fmt.orientation == "quaternion" and layout.has_xyz and layout.orientation:
+        i0 = layout.numeric.index(layout.orientation[0])
+        check_quaternions(values[:, i0 : i0 + 4], layout.orientation, line_no, source)
     T, has_orientation, raw_orientation = _tool_poses(values, p_markers, layout, fmt)
     labels = tuple(extra["pose"]) if "pose" in extra else tuple(str(n) for n in line_no[1:])
     return PoseSet(

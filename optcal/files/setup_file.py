@@ -11,7 +11,8 @@ nominal frames, which calibrate needs)::
     measurer = "iiwa14"
 
     [joints]
-    limits_deg = { q1 = [-30, 30], q4 = [0, 120] }   # overrides the model's limits
+    limits_deg = { q1 = [-30, 30], q4 = [0, 120] }   # overrides the model's limits (revolute joints)
+    limits_mm = { d1 = [0, 300] }                    # the same for prismatic joints
 
     [base]                        # nominal T_world_base
     xyz_m = [0.95, 0.0, 0.55]
@@ -58,8 +59,13 @@ from typing import Any
 import numpy as np
 
 from optcal.errors import OptcalError, SetupError
-from optcal.files.input_file import read_input_text
-from optcal.files.measurement_format import DEFAULT_FORMAT, MeasurementFormat, parse_measurement_format
+from optcal.files.input_file import input_path, read_input_text
+from optcal.files.measurement_format import (
+    DEFAULT_FORMAT,
+    MeasurementFormat,
+    check_columns,
+    parse_measurement_format,
+)
 from optcal.files.setup_tables import (
     TABLE_KEYS,
     FrameSpec,
@@ -198,6 +204,8 @@ def parse_setup(raw: dict[str, Any], path: str = "<string>", base_dir: Path | No
     except OptcalError as err:
         raise SetupError(f"{path}: {err}") from err
     chain = joint_limits(chain, raw, path)
+    measurements = parse_measurement_format(raw.get("measurements", {}), path)
+    check_columns(measurements, chain.joint_names, path)
     base, base_priors = frame_table(raw, "base", path)
     tool, tool_priors = frame_table(raw, "tool", path)
     noise, estimate = noise_table(raw, path)
@@ -240,7 +248,7 @@ def parse_setup(raw: dict[str, Any], path: str = "<string>", base_dir: Path | No
 
 def load_setup(path: str | Path) -> Setup:
     """Read and validate a setup file (TOML)."""
-    p = Path(path)
+    p = input_path(path, "setup", "a setup file (TOML) or a Setup")
     text = read_input_text(p, "setup file", SetupError)
     try:
         raw = tomllib.loads(text)

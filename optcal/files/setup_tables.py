@@ -7,7 +7,7 @@ typos or unit mistakes, refused with the key named.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from optcal.errors import SetupError
-from optcal.files.toml_values import check_keys, finite_vector, nonneg_number, positive_number
+from optcal.files.toml_values import MIN_PRIOR_STD, check_keys, finite_vector, positive_number
 from optcal.files.units import deg_to_rad, mm_to_m, transform_from_xyz_rpy
 from optcal.identification.noise_model import NoiseModel
 from optcal.identification.parameters import FRAME_COMPONENTS, GEOMETRY_LEVELS
@@ -24,10 +24,12 @@ from optcal.statics.gravity_torque import link_masses
 
 __all__ = [
     "DEFAULT_NOISE",
+    "MAX_EVALUATIONS",
     "MAX_JOINT_DEG",
     "MAX_LENGTH_M",
     "MAX_NOISE",
     "MAX_RPY_RAD",
+    "MIN_NOISE",
     "TABLE_CHECKS",
     "TABLE_KEYS",
     "FrameSpec",
@@ -38,6 +40,7 @@ __all__ = [
     "model_table",
     "noise_table",
     "offset_priors",
+    "per_joint_entries",
     "robot_chain",
     "tool_per_session",
 ]
@@ -47,10 +50,14 @@ DEFAULT_NOISE = {"position_mm": 0.15, "orientation_deg": 0.01}
 MAX_LENGTH_M = 100.0  # frame translations [m]
 MAX_RPY_RAD = 4 * np.pi  # frame angles [rad]
 MAX_JOINT_DEG = 3600.0  # joint limits [deg] (ten turns)
+MAX_JOINT_MM = 1e5  # prismatic joint limits [mm] (100 m)
 MAX_NOISE = {"position_mm": 1000.0, "orientation_deg": 90.0}
+# below: weights beyond the doubles' range (1e-300 overflowed); a picometre, a nano-degree are far below any instrument
+MIN_NOISE = {"position_mm": 1e-9, "orientation_deg": 1e-9}
+MAX_EVALUATIONS = 1_000_000  # the lm solver's cap: far beyond any fit (a few hundred), within a C int
 
 TABLE_CHECKS: dict[str, set[str]] = {  # the valid keys of each table checked here
-    "joints": {"limits_deg"},
+    "joints": {"limits_deg", "limits_mm"},
     "base": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
     "tool": {"xyz_m", "rpy_rad", "prior_std_xyz_mm", "prior_std_rot_deg"},
     "offsets": {"prior_std_deg", "prior_std_mm"},
@@ -132,28 +139,42 @@ def frame_table(raw: Mapping[str, Any], group: str, path: str) -> tuple[FrameSpe
     return FrameSpec(T, std_xyz, std_rot), priors
 
 
+def per_joint_entries(
+    chain: Chain, table: Mapping[str, Any], where: str, keys: tuple[str, ...], example: str, path: str
+) -> Iterator[tuple[str, str, int, Any]]:
+    """``(key, joint name, joint index, value)`` of a table's per-joint keys ``keys = (revolute key, prismatic
+    key)`` (``limits_deg``, ``limits_mm``): each names joints of the chain, each joint of its own kind (a
+    prismatic joint's values in mm, never read as degrees), else a :class:`SetupError` naming the fix."""
+    for key, prismatic in zip(keys, (False, True), strict=True):
+        entries = table.get(key, {})
+        if not isinstance(entries, dict):
+            raise SetupError(f"{path}: {where} {key} must be a table joint = {example}")
+        for name, value in entries.items():
+            if name not in chain.joint_names:
+                raise SetupError(
+                    f"{path}: {where} {key} names unknown joint '{name}'; "
+                    f"joints of {chain.name}: {', '.join(chain.joint_names)}"
+                )
+            if chain.is_prismatic(name) != prismatic:
+                kind, other = ("prismatic", keys[1]) if chain.is_prismatic(name) else ("revolute", keys[0])
+                raise SetupError(f"{path}: {where} {key}.{name}: {name} is {kind}; give it in {other}")
+            yield key, name, chain.joint_names.index(name), value
+
+
 def joint_limits(chain: Chain, raw: Mapping[str, Any], path: str) -> Chain:
+    """The chain with ``[joints] limits_deg`` (revolute joints) and ``limits_mm`` (prismatic ones)."""
     table = raw.get("joints")
     if table is None:
         return chain
     check_keys("[joints]", table, TABLE_CHECKS["joints"], path)
-    limits = table.get("limits_deg", {})
-    if not isinstance(limits, dict):
-        raise SetupError(f"{path}: [joints] limits_deg must be a table joint = [min, max]")
     lower, upper = chain.lower_rad.copy(), chain.upper_rad.copy()
-    for name, pair in limits.items():
-        if name not in chain.joint_names:
-            raise SetupError(
-                f"{path}: [joints] limits_deg names unknown joint '{name}'; "
-                f"joints of {chain.name}: {', '.join(chain.joint_names)}"
-            )
-        lo, hi = finite_vector(pair, 2, f"[joints] limits_deg.{name}", path, bound=MAX_JOINT_DEG)
+    convert = {"limits_deg": (deg_to_rad, MAX_JOINT_DEG), "limits_mm": (mm_to_m, MAX_JOINT_MM)}
+    for key, name, k, pair in per_joint_entries(chain, table, "[joints]", tuple(convert), "[min, max]", path):
+        to_si, bound = convert[key]
+        lo, hi = finite_vector(pair, 2, f"[joints] {key}.{name}", path, bound=bound)
         if lo > hi:
-            raise SetupError(
-                f"{path}: [joints] limits_deg.{name} = [{lo:g}, {hi:g}] has min > max; write [min, max]"
-            )
-        k = chain.joint_names.index(name)
-        lower[k], upper[k] = deg_to_rad(lo), deg_to_rad(hi)
+            raise SetupError(f"{path}: [joints] {key}.{name} = [{lo:g}, {hi:g}] has min > max; write [min, max]")
+        lower[k], upper[k] = to_si(lo), to_si(hi)
     return chain.with_limits(lower, upper)
 
 
@@ -162,26 +183,12 @@ def offset_priors(chain: Chain, raw: Mapping[str, Any], path: str) -> dict[str, 
     if table is None:
         return {}
     check_keys("[offsets]", table, TABLE_CHECKS["offsets"], path)
+    convert = {"prior_std_deg": (deg_to_rad, 180.0), "prior_std_mm": (mm_to_m, 1000.0 * MAX_LENGTH_M)}
     out = {}
-    for key, prismatic, to_si, bound in (
-        ("prior_std_deg", False, deg_to_rad, 180.0),
-        ("prior_std_mm", True, mm_to_m, 1000.0 * MAX_LENGTH_M),
-    ):
-        stds = table.get(key, {})
-        if not isinstance(stds, dict):
-            raise SetupError(f"{path}: [offsets] {key} must be a table joint = std")
-        for name, std in stds.items():
-            if name not in chain.joint_names:
-                raise SetupError(
-                    f"{path}: [offsets] {key} names unknown joint '{name}'; "
-                    f"joints: {', '.join(chain.joint_names)}"
-                )
-            if chain.is_prismatic(name) != prismatic:
-                other = "prior_std_mm" if chain.is_prismatic(name) else "prior_std_deg"
-                kind = "prismatic" if chain.is_prismatic(name) else "revolute"
-                raise SetupError(f"{path}: [offsets] {key}.{name}: {name} is {kind}; give it in {other}")
-            (s,) = finite_vector([std], 1, f"[offsets] {key}.{name}", path, True, bound)
-            out[f"offset.{name}"] = float(to_si(s))
+    for key, name, _, std in per_joint_entries(chain, table, "[offsets]", tuple(convert), "std", path):
+        to_si, bound = convert[key]
+        (s,) = finite_vector([std], 1, f"[offsets] {key}.{name}", path, True, bound)
+        out[f"offset.{name}"] = float(to_si(s))
     return out
 
 
@@ -194,9 +201,11 @@ def noise_table(raw: Mapping[str, Any], path: str) -> tuple[NoiseModel, bool]:
     estimate = values.pop("estimate", False)
     if not isinstance(estimate, bool):
         raise SetupError(f"{path}: [noise] estimate must be true or false, got {estimate!r}")
-    position = positive_number(values["position_mm"], "[noise] position_mm", path, MAX_NOISE["position_mm"])
+    position = positive_number(
+        values["position_mm"], "[noise] position_mm", path, MAX_NOISE["position_mm"], MIN_NOISE["position_mm"]
+    )
     orientation = positive_number(
-        values["orientation_deg"], "[noise] orientation_deg", path, MAX_NOISE["orientation_deg"]
+        values["orientation_deg"], "[noise] orientation_deg", path, MAX_NOISE["orientation_deg"], MIN_NOISE["orientation_deg"]
     )
     return NoiseModel(float(mm_to_m(position)), float(deg_to_rad(orientation))), estimate
 
@@ -231,16 +240,23 @@ def model_table(raw: Mapping[str, Any], chain: Chain, path: str) -> ModelTable:
         )
     prior_m = prior_rad = max_evaluations = None
     if "geometry_prior_mm" in model:
-        prior_m = float(mm_to_m(positive_number(model["geometry_prior_mm"], "[model] geometry_prior_mm", path)))
+        prior_m = float(mm_to_m(positive_number(
+            model["geometry_prior_mm"], "[model] geometry_prior_mm", path, 1000 * MAX_LENGTH_M, MIN_PRIOR_STD
+        )))
     if "geometry_prior_deg" in model:
         prior_rad = float(
-            deg_to_rad(positive_number(model["geometry_prior_deg"], "[model] geometry_prior_deg", path))
+            deg_to_rad(positive_number(model["geometry_prior_deg"], "[model] geometry_prior_deg", path, 180.0, MIN_PRIOR_STD))
         )
     if "max_evaluations" in model:
         max_evaluations = model["max_evaluations"]
-        if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, int) or max_evaluations < 1:
+        if (
+            isinstance(max_evaluations, bool)
+            or not isinstance(max_evaluations, int)
+            or not 1 <= max_evaluations <= MAX_EVALUATIONS
+        ):
             raise SetupError(
-                f"{path}: [model] max_evaluations must be a whole number >= 1, got {max_evaluations!r}"
+                f"{path}: [model] max_evaluations must be a whole number in [1, {MAX_EVALUATIONS}], "
+                f"got {max_evaluations!r}"
             )
     compliance = _flag(model, "compliance", path)
     gravity = _flag(model, "gravity", path)
@@ -266,10 +282,11 @@ def marker_table(raw: Mapping[str, Any], path: str) -> tuple[dict[str, np.ndarra
     for label, v in xyz.items():
         if not str(label).isdigit():
             raise SetupError(f"{path}: [markers] xyz_mm: '{label}' is not a marker number (1, 2, …)")
-        out[str(int(label))] = mm_to_m(finite_vector(v, 3, f"[markers] xyz_mm.{label}", path))
+        out[str(int(label))] = mm_to_m(finite_vector(v, 3, f"[markers] xyz_mm.{label}", path, bound=1000 * MAX_LENGTH_M))
     std = None
     if "prior_std_mm" in table:
-        std = float(mm_to_m(nonneg_number(table["prior_std_mm"], "[markers] prior_std_mm", path)))
+        (std,) = mm_to_m(finite_vector([table["prior_std_mm"]], 1, "[markers] prior_std_mm", path, True, 1000 * MAX_LENGTH_M))
+        std = float(std)
         if not out:
             raise SetupError(f"{path}: [markers] prior_std_mm needs xyz_mm, the positions it is centred on")
     return out, std

@@ -43,6 +43,7 @@ from optcal.recording.extraction_result import (
     StreamReport,
     wrench_in_frame,
 )
+from optcal.recording.extraction_yield import require_measurements
 from optcal.recording.marker_streams import MarkerStreams
 from optcal.recording.measured_pose import MeasuredPose
 from optcal.recording.offset_refinement import refine_offset
@@ -112,7 +113,7 @@ def _stillest_text(measurer: Stillness, pose: MeasuredPose, settings: RecordingS
 def _no_plateau(limb: Stillness, stillest: str, offset_s: float, settings: RecordingSettings) -> DataError:
     return DataError(
         f"no plateau found: the limb and the measurer are never still together for min_dwell_s = "
-        f"{settings.min_dwell_s:g} s at clock offset {offset_s:.3f} s (limb still {limb.intervals.shape[0]} times; "
+        f"{settings.min_dwell_s:g} s at clock offset {offset_s:.10g} s (limb still {limb.intervals.shape[0]} times; "
         f"{stillest}); raise those [recording] thresholds, or set clock_offset_s"
     )
 
@@ -310,6 +311,8 @@ def extract_measurements(
             offset = refined.offset_s
             still, plateaus = _plateaus(limb, measurer, pose, wrench, *stills, offset, settings)
     clock = ClockOffset(offset, None if refined is None else refined.std_s, coarse, refined, settings.clock_offset_s is not None)
+    match = _plan_match(setup, settings, plan, plateaus, wrench)
+    warnings += require_measurements(setup, plateaus, match, settings, ", ".join(map(str, recordings)))
     cleaned = measurer.streams if isinstance(measurer, MarkerStreams) else (measurer,)
     reports = tuple(
         StreamReport.of(s, c)
@@ -326,7 +329,7 @@ def extract_measurements(
         clock,
         tuple(plateaus),
         plan,
-        _plan_match(setup, settings, plan, plateaus, wrench),
+        match,
         tuple(warnings),
         speed_trace(limb, measurer, pose, offset),
     )

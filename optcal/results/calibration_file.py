@@ -20,13 +20,12 @@ import json
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from optcal.errors import ArgumentError, DataError
-from optcal.files.input_file import read_input_text
+from optcal.files.input_file import input_path, read_input_text
 from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup
 from optcal.files.setup_tables import FrameSpec
@@ -34,6 +33,7 @@ from optcal.files.units import mm_to_m
 from optcal.identification.parameters import ParameterRegistry, default_registry
 from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import project_so3
+from optcal.results.calibration_document import check_estimates
 
 if TYPE_CHECKING:
     from optcal.files.pose_set import PoseSet
@@ -68,6 +68,7 @@ class CalibratedModel:
         source: the file (or ``"<memory>"``).
         robot: the file's ``robot`` block.
         encoder_side: ``"link"`` or ``"motor"`` as the calibration recorded it (``"link"`` if absent).
+        data: the file's ``data`` block (which poses it fitted: :mod:`optcal.results.data_fingerprint`), or None.
     """
 
     parameters: ParameterRegistry
@@ -80,6 +81,7 @@ class CalibratedModel:
     source: str = "<memory>"
     robot: dict[str, Any] = field(default_factory=dict)
     encoder_side: str = "link"
+    data: dict[str, Any] | None = None
 
     @property
     def robot_mask(self) -> np.ndarray:
@@ -169,9 +171,10 @@ def encoder_words(setup: Setup) -> dict[str, str]:
     return {"side": side, "compliance_term": term}
 
 
-def read_calibration_json(path: str | os.PathLike[str]) -> tuple[dict[str, Any], str]:
-    """``(document, source)`` of a ``calibration.json`` (or the folder holding it)."""
-    p = Path(path)
+def read_calibration_json(path: object, argument: str = "calibration") -> tuple[dict[str, Any], str]:
+    """``(document, source)`` of a ``calibration.json`` (or the folder holding it); ``argument`` names
+    ``path`` in the error when it is not a path."""
+    p = input_path(path, argument, "a calibration.json (or its folder), a Calibration or its document")
     if p.is_dir():
         p = p / "calibration.json"
     text = read_input_text(p, "calibration file", DataError)
@@ -205,8 +208,7 @@ def _check_robot(doc: Mapping[str, Any], setup: Setup, source: str) -> dict[str,
                 f"{source}: calibrates another limb than the setup's ({key} {robot[key]!r}, the setup's "
                 f"{value!r}); give the calibration of {setup.path}'s robot"
             )
-    if not isinstance(doc.get("parameters"), dict):
-        raise DataError(f"{source}: has no 'parameters' table; give a calibration.json written by optcal calibrate")
+    check_estimates(doc, source)
     return robot
 
 
@@ -263,11 +265,11 @@ def _document(
     calibration: str | os.PathLike[str] | dict[str, Any] | CalibrationDocument,
 ) -> tuple[Mapping[str, Any], str]:
     """``(calibration.json's document, its source)`` of what :func:`calibrated_model` takes."""
-    if isinstance(calibration, str | os.PathLike):
-        return read_calibration_json(calibration)
     if isinstance(calibration, dict):
         return calibration, "<memory>"
-    return calibration.to_json(), "<memory>"  # a CalibrationResult (or a job's result)
+    if hasattr(calibration, "to_json"):  # a CalibrationResult (or a job's result)
+        return calibration.to_json(), "<memory>"
+    return read_calibration_json(calibration)  # a path, else an ArgumentError naming it
 
 
 class CalibrationDocument(Protocol):
@@ -314,4 +316,5 @@ def calibrated_model(
         source,
         robot,
         str(doc.get("encoders", {}).get("side", "link")) if isinstance(doc.get("encoders"), dict) else "link",
+        doc.get("data") if isinstance(doc.get("data"), dict) else None,
     )

@@ -17,9 +17,11 @@ from optcal.files.convention_check import check_conventions
 from optcal.files.frame_names import frame_names
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
+from optcal.files.setup_tables import MAX_EVALUATIONS
 from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.identification.enough_poses import generic_rank, require_enough_poses
 from optcal.identification.excitation import excitation_warnings
-from optcal.identification.identifiability import analyse_identifiability, generic_rank, require_enough_poses
+from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.initialisation import initial_frames
 from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.session_rank import require_session_poses
@@ -35,7 +37,7 @@ if TYPE_CHECKING:
     from optcal.identification.identifiability import Identifiability
     from optcal.identification.identification_problem import IdentificationProblem
 
-__all__ = ["calibrate"]
+__all__ = ["calibrate", "check_file_conventions"]
 
 
 def calibrate(
@@ -79,6 +81,7 @@ def calibrate(
     if check_units:
         warnings += check_conventions(setup, point)[1]
     warnings += excitation_warnings(setup, poses.q_rad)
+    warnings += _unmodelled_loads(setup, poses)
     setup, session_base0, start = _start_frames(setup, poses, point, session_names, session_index, largest)
     problem = build_problem(setup, poses, backend=backend)
     if session_base0 is not None:
@@ -90,12 +93,13 @@ def calibrate(
         )
     require_session_poses(problem)
     ident = analyse_identifiability(problem)
+    _something_to_estimate(setup, ident)
     require_session_poses(problem, ident)
     require_enough_poses(problem, ident, generic_rank(problem))
     estimate_noise = setup.noise_from_data if noise_from_data is None else noise_from_data
     cap = max_evaluations if max_evaluations is not None else setup.max_evaluations
-    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
-        raise ArgumentError("max_evaluations", f"must be a whole number >= 1, got {cap!r}")
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or not 1 <= cap <= MAX_EVALUATIONS):
+        raise ArgumentError("max_evaluations", f"must be a whole number in [1, {MAX_EVALUATIONS}], got {cap!r}")
     if method == "lm":
         kwargs = {} if cap is None else {"max_evaluations": cap}
         result = SOLVERS[method](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
@@ -110,6 +114,18 @@ def calibrate(
     if warnings:
         result = dataclasses.replace(result, warnings=(*result.warnings, *warnings))
     return result
+
+
+def _something_to_estimate(setup: Setup, ident: Identifiability) -> None:
+    """Refuse a setup that fixes everything: there is nothing to calibrate (not a lack of poses)."""
+    if ident.n_estimated:
+        return
+    fixed = [n for n, how in zip(ident.names, ident.determined_by, strict=True) if how == "fixed"]
+    raise SetupError(
+        f"{setup.path}: nothing to estimate: the setup fixes every parameter ({len(fixed)} with a prior std of 0"
+        f"{', e.g. ' + ', '.join(fixed[:3]) if fixed else ''}) and the datum holds the rest; remove the 0 priors of "
+        "what to calibrate"
+    )
 
 
 def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:
@@ -130,6 +146,15 @@ def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:
             "'two-step' (the paper's algorithm) estimates offsets, base and tool only; use 'lm' for "
             '[model] geometry = "lengths" or "full"',
         )
+
+
+def check_file_conventions(setup: Setup, poses: PoseSet) -> list[str]:
+    """The unit and convention check ``calibrate`` runs on a measurement file
+    (:func:`~optcal.files.convention_check.check_conventions` on one measured point per pose, one
+    session's poses): its warnings, or a :class:`~optcal.errors.ConventionError` naming the setup key.
+    ``validate`` and ``compensate`` run it on the files they read, so a file in another unit or
+    orientation convention is named there too, not turned into errors of hundreds of mm."""
+    return check_conventions(setup, _measured_point(poses, pose_sessions(poses)[0])[0])[1]
 
 
 def _measured_point(poses: PoseSet, session_names: Sequence[str]) -> tuple[PoseSet, int | None]:
@@ -217,6 +242,24 @@ def _check_loads(setup: Setup, poses: PoseSet, method: str) -> None:
         raise ArgumentError("method", f"'{method}' does not identify compliances ([model] compliance); use 'lm'")
 
 
+def _unmodelled_loads(setup: Setup, poses: PoseSet) -> list[str]:
+    """A word when the file's wrench columns load rows the rigid model cannot explain ([model] compliance off)."""
+    wrench = getattr(poses, "wrench", None)
+    if wrench is None or setup.parameters.group_indices("compliance").size:
+        return []
+    loaded = np.flatnonzero(np.any(wrench != 0.0, axis=1))
+    if not loaded.size:
+        return []
+    labels = poses.labels or tuple(str(i + 1) for i in range(poses.n_poses))
+    shown = ", ".join(labels[i] for i in loaded[:5]) + (f" and {loaded.size - 5} more" if loaded.size > 5 else "")
+    return [
+        f"{poses.source}: {loaded.size} of {poses.n_poses} poses carry a wrench (fx … mz: poses {shown}) but "
+        "[model] compliance = false: the rigid model ignores it, so their deflection shows as residual (outliers "
+        "there are the load, not bad measurements); set [model] compliance = true to identify the joints' "
+        "compliance, or calibrate on the unloaded poses"
+    ]
+
+
 def _torques_at_estimate(
     result: CalibrationResult,
     ident: Identifiability,
@@ -249,12 +292,16 @@ def _with_noise_from_data(
     loss: str,
     kwargs: Any,
 ) -> CalibrationResult:
-    """Refit with the robust noise of the residuals (two rounds), recording both noise models."""
-    model_noise = result.problem.noise
+    """Refit with the robust noise of the residuals (two rounds), recording both noise models.
+
+    Each round starts from the estimate it reweights: only the weights between position and orientation
+    change, so the estimate moves little (restarted from the nominal with weights a million times the
+    model's, an exact fit's refit stalled far from it)."""
+    model_noise, first = result.problem.noise, result
     for _ in range(2):
         noise = robust_noise(result.problem, result.x, ident.n_estimated)
         problem = result.problem.replace(noise=noise)
-        result = SOLVERS["lm"](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
+        result = SOLVERS["lm"](problem, ident, x0=result.x, std_from=std_from, start=start, loss=loss, **kwargs)
     recorded = NoiseFromData(
         method=NOISE_METHOD,
         position_mm=float(m_to_mm(noise.sigma_position_m)),
@@ -262,7 +309,7 @@ def _with_noise_from_data(
         setup_position_mm=float(m_to_mm(model_noise.sigma_position_m)),
         setup_orientation_deg=float(rad_to_deg(model_noise.sigma_orientation_rad)),
     )
-    return dataclasses.replace(result, noise_from_data=recorded)
+    return dataclasses.replace(result, before=first.before, x0=first.x0, noise_from_data=recorded)
 
 
 def _marker_nominals(setup: Setup, problem: IdentificationProblem) -> IdentificationProblem:

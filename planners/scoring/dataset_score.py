@@ -53,7 +53,7 @@ from optcal.results.calibration_result import CalibrationResult
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.monte_carlo import monte_carlo
 
-__all__ = ["DatasetScore", "Progress", "score_dataset"]
+__all__ = ["MAX_MONTE_CARLO", "DatasetScore", "Progress", "score_dataset"]
 
 Progress = Callable[[str, int, int], None]
 """``progress(step, done, total)``: hears of each step of the scoring."""
@@ -99,6 +99,9 @@ def _leverage(info: DesignInformation, labels: Sequence[str]) -> tuple[PoseLever
     return tuple(sorted(rows, key=lambda e: -np.inf if e.log_det_drop is None else -e.log_det_drop))
 
 
+MAX_MONTE_CARLO = 10_000  # simulated sessions: each is one fit (10 000 take minutes; more say nothing new)
+
+
 class _PoolFindings(TypedDict, total=False):
     """What the candidate pool says of a dataset (the :class:`DatasetScore` fields of that name)."""
 
@@ -114,6 +117,11 @@ def _check_score_arguments(add: object, pool_size: object, monte_carlo_runs: obj
     for name, v in (("add", add), ("monte_carlo_runs", monte_carlo_runs)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ArgumentError(name, f"must be a whole number >= 0, got {v!r}")
+    if isinstance(monte_carlo_runs, int | np.integer) and monte_carlo_runs > MAX_MONTE_CARLO:
+        raise ArgumentError(
+            "monte_carlo_runs", f"must be at most {MAX_MONTE_CARLO} (each is a fit; the std of a std over n runs is "
+            f"1/sqrt(2n): 0.7 % at the cap), got {monte_carlo_runs!r}"
+        )
     if isinstance(pool_size, bool) or not isinstance(pool_size, int | np.integer) or pool_size < 1:
         raise ArgumentError("pool_size", f"must be a whole number >= 1, got {pool_size!r}")
 
@@ -235,6 +243,7 @@ def _against_the_pool(
             _std_after(info, all_blocks, picked),
             setup.chain.joint_names,
             setup.planning_measurer().joint_names,
+            tuple(setup.chain.prismatic.tolist()),
         )
         times["poses to add"] = time.perf_counter() - t
     elif add > 0:
@@ -257,6 +266,7 @@ def _within_the_limits(
     new = np.array([i - info.n_poses for i in picked if i >= info.n_poses], dtype=int)
     to_add = PosesToAdd(
         q_pool[new], np.zeros((new.size, 0)), _std_after(info, all_blocks, picked), chain.joint_names, (),
+        tuple(chain.prismatic.tolist()),
     )
     note = (
         "the setup names no measurer: the poses to add are chosen within the limb's joint limits only "
