@@ -59,13 +59,13 @@ def truth_away(setup, mm: float = 20.0, deg: float = 5.0, seed: int = 3, offsets
     return Truth(np.asarray(offsets, float).copy(), away(setup.base.T_nominal), away(setup.tool.T_nominal))
 
 
-def corner_session(seed: int):
+def corner_session(seed: int, setup=None):
     """Issue 19's recipe, one placement: the 2^6 joint-box corners, each joint 0.5-5 deg inside
     its limits (drawn per placement), the base 5 mm / 1 deg and the tool 3 mm / 1 deg away from
-    the nominal. Returns ``(setup, truth, poses)``."""
+    the nominal. Returns ``(setup, truth, poses)`` (``setup``: the README's leg unless given)."""
     import itertools
 
-    setup = leg_setup()
+    setup = leg_setup() if setup is None else setup
     c = setup.chain
     rng = np.random.default_rng(1000 + seed)
     bits = np.array(list(itertools.product((0, 1), repeat=c.n_joints)))
@@ -111,6 +111,49 @@ def two_step_fast_path(problem, x_true, T_true, y, own):
     C = fixed_point_covariance(problem, X, T[None], own)[0][np.ix_(own, own)]
     C_valley = valley_covariance(problem, X[0], own, C).covariance
     return X[0], np.sqrt(np.diag(C)), np.sqrt(np.diag(C_valley))
+
+
+def corner_placements(seeds):
+    """:func:`corner_measured` of many placements at once: ``(setup, problem, q_rad, x_true, T_true,
+    y)`` with ``problem`` the first placement's (its measurements), each placement's joint readings
+    ``q_rad`` (P, N, n_joints), truths ``x_true`` (P, n), true poses (P, N, 4, 4) and noise ``y``
+    (P, N, 6) in sigma units; the same numbers as :func:`corner_measured` seed by seed."""
+    from optcal.identification.problem_from_setup import build_problem
+    from optcal.solvers.two_step_equations import model_poses
+
+    setup = leg_setup()
+    drawn = [corner_session(seed, setup) for seed in seeds]
+    problem = build_problem(setup, drawn[0][2])
+    q_rad = np.stack([poses.q_rad for _, _, poses in drawn])
+    x_true = np.stack([truth_vector(setup, *datum_truth(setup, truth)) for _, truth, _ in drawn])
+    T_true = model_poses(problem, x_true, q_rad)
+    y = np.stack([np.random.default_rng(5000 + seed).normal(size=(problem.n_poses, 6)) for seed in seeds])
+    return setup, problem.replace(T_world_tool_measured=problem.noise.perturb(T_true[0], y[0])), q_rad, x_true, T_true, y
+
+
+def two_step_fast_paths(problem, q_rad, x_true, T_true, y, own):
+    """:func:`two_step_fast_path` of many placements at once (:func:`corner_placements`):
+    ``(x (P, n), std_first_order (P, k), std_reported (P, k), found (P,))``, NaN where not found."""
+    from optcal.solvers.two_step_equations import (
+        fixed_point_covariance,
+        fixed_point_sensitivity,
+        solve_fixed_points,
+    )
+    from optcal.solvers.two_step_valley import valley_covariances
+
+    T = problem.noise.perturb(T_true, y)
+    X0 = x_true.copy()
+    D = fixed_point_sensitivity(problem, x_true, T_true, own, q_rad)
+    X0[:, own] += np.einsum("pkm,pm->pk", D, y.reshape(y.shape[0], -1))
+    X, ok = solve_fixed_points(problem, T, own, x0=X0, tol=1e-10, q_rad=q_rad)
+    std_first = np.full((X.shape[0], own.size), np.nan)
+    std = np.full_like(std_first, np.nan)
+    if ok.any():
+        C = fixed_point_covariance(problem, X[ok], T[ok], own, q_rad[ok])[:, own[:, None], own[None, :]]
+        valleys = valley_covariances(problem, X[ok], own, C, q_rad[ok])
+        std_first[ok] = np.sqrt(np.einsum("pii->pi", C))
+        std[ok] = np.sqrt(np.stack([np.diag(v.covariance) for v in valleys]))
+    return X, std_first, std, ok
 
 
 def datum_truth(setup, truth: Truth) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -52,11 +52,11 @@ def test_the_fixed_point_solves_the_estimating_equations_and_their_noise_derivat
     assert psi.shape == (1, 9 + 3 + 6)
     np.testing.assert_allclose(psi, 0.0, atol=1e-10)  # m^2 and m rad scale terms, increments below 1e-12
     # the closed-form noise derivative against central differences of psi in the measurements
-    from optcal.solvers.two_step_equations import _Terms
+    from optcal.solvers.two_step_terms import EstimatingTerms
 
     sig_p, sig_o = problem.noise.sigma_position_m, problem.noise.sigma_orientation_rad
     X = two.x[None]
-    psi_y = _Terms(problem, X, T).psi_y(sig_p, sig_o)[0]
+    psi_y = EstimatingTerms(problem, X, T).psi_y(sig_p, sig_o)[0]
     rng = np.random.default_rng(0)
     for col in rng.choice(problem.n_data_rows, 12, replace=False):
         i, axis = divmod(int(col), 6)

@@ -151,10 +151,15 @@ def _numpy_fk_jacobian(chain: Chain, t: np.ndarray):
         v[prismatic] = w[prismatic]
         w = w.copy()
         w[prismatic] = 0.0
-    R_t = np.swapaxes(T[:, :3, :3], 1, 2)
+    # J[n, :3, k] = R_n^T v[k, n] (and w below 3): three broadcast products, as matmul3 does (an
+    # einsum of these small blocks is about 4x slower); the same sums in the same order
     J = np.empty((t.shape[0], 6, t.shape[1]))
-    J[:, :3, :] = np.einsum("nij,knj->nik", R_t, v)
-    J[:, 3:, :] = np.einsum("nij,knj->nik", R_t, w)
+    R = T[:, :3, :3]
+    for rows, x in ((slice(0, 3), np.moveaxis(v, 0, 2)), (slice(3, 6), np.moveaxis(w, 0, 2))):
+        out = R[:, 0, :, None] * x[:, 0, None, :]
+        out += R[:, 1, :, None] * x[:, 1, None, :]
+        out += R[:, 2, :, None] * x[:, 2, None, :]
+        J[:, rows, :] = out
     return T, J
 
 

@@ -45,9 +45,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.solvers.two_step_equations import fixed_point_sensitivity, solve_fixed_points
+from optcal.solvers.two_step_equations import fixed_point_sensitivity, model_poses, solve_fixed_points
 
-__all__ = ["FIRST_ORDER_BAND", "VALLEY_T_MAX", "ValleyCovariance", "valley_covariance", "valley_note"]
+__all__ = [
+    "FIRST_ORDER_BAND",
+    "VALLEY_T_MAX",
+    "ValleyCovariance",
+    "valley_covariance",
+    "valley_covariances",
+    "valley_note",
+]
 
 # The interval search stops this far along the valley (in first-order stds): a larger side is capped
 VALLEY_T_MAX = 6.0
@@ -56,6 +63,8 @@ VALLEY_T_MAX = 6.0
 # 1, 90 % within 0.056; from the std at the estimate, its residuals, to a truth's, its predicted poses)
 FIRST_ORDER_BAND = 0.05
 _ITERATIONS = 8
+# estimates per batch of valley_covariances (bounds the memory of the noise derivatives)
+_BLOCK = 64
 
 
 @dataclass(frozen=True)
@@ -84,65 +93,120 @@ def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -
     ``unknowns``: the parameters the fixed point solves for; ``covariance``
     (k, k): their first-order covariance at ``x`` (as reported).
     """
-    x = np.asarray(x, dtype=float)
+    return valley_covariances(problem, np.asarray(x, dtype=float)[None], unknowns, np.asarray(covariance)[None])[0]
+
+
+def valley_covariances(problem: IdentificationProblem, X, unknowns, covariances, q_rad=None) -> list[ValleyCovariance]:
+    """:func:`valley_covariance` of many estimates ``X`` (S, n) at once (covariances (S, k, k)),
+    each at the problem's measurements or, with ``q_rad`` (S, N, n_joints), each at its own
+    joint readings (placements of one recipe, as in the statistics over seeds); one batch per
+    :data:`_BLOCK` estimates, each estimate's numbers those it gets alone."""
+    X = np.atleast_2d(np.asarray(X, dtype=float))
     unknowns = np.asarray(unknowns, dtype=int)
-    C = np.asarray(covariance, dtype=float)
-    s = np.sqrt(np.clip(np.diag(C), 0.0, None))
-    if not s.size or np.any(s <= 0) or not np.all(np.isfinite(C)):  # nothing to re-measure
-        return ValleyCovariance(C.copy(), (1.0, 1.0), False, False)
-    lam, V = np.linalg.eigh(C / np.outer(s, s))
-    v = V[:, -1] * s * np.sqrt(lam[-1])  # the valley: a 1-sigma move along the principal axis
-    j = int(np.argmax(np.abs(v) / s))  # the parameter the valley moves most, in its own stds
-    T_model = problem.predict(x)
-    D = fixed_point_sensitivity(problem, x, T_model[None], unknowns)[0]
-    w = np.linalg.lstsq(D, v, rcond=None)[0]  # the noise that moves the estimate by v (first order)
+    C = np.asarray(covariances, dtype=float).reshape(X.shape[0], unknowns.size, unknowns.size)
+    s = np.sqrt(np.clip(np.einsum("sii->si", C), 0.0, None))
+    out: list[ValleyCovariance | None] = [None] * X.shape[0]
+    trivial = np.array([not si.size or np.any(si <= 0) or not np.all(np.isfinite(Ci)) for si, Ci in zip(s, C, strict=True)])
+    for i in np.flatnonzero(trivial):  # nothing to re-measure
+        out[i] = ValleyCovariance(C[i].copy(), (1.0, 1.0), False, False)
+    todo = np.flatnonzero(~trivial)
+    for lo in range(0, todo.size, _BLOCK):
+        block = todo[lo : lo + _BLOCK]
+        q = None if q_rad is None else np.asarray(q_rad, dtype=float)[block]
+        for i, found in zip(block, _valley_block(problem, X[block], unknowns, C[block], s[block], q), strict=True):
+            out[i] = found
+    return out
 
-    def path(t: np.ndarray, X0: np.ndarray):
-        """Path points ``x(t)`` (m, n) solved from ``X0``, their valley coordinate, its std, finite mask."""
-        y = (t[:, None] * w[None]).reshape(t.size, problem.n_poses, -1)
-        T = problem.noise.perturb(np.broadcast_to(T_model, (t.size,) + T_model.shape), y)
-        X, ok = X0.copy(), np.zeros(t.size, dtype=bool)
-        for k in range(t.size):  # one side at a time: the chord matrix is taken at its own start
-            X[k : k + 1], ok[k : k + 1] = solve_fixed_points(
-                problem, T[k : k + 1], unknowns, x0=X0[k : k + 1], tol=1e-12, max_iterations=16
-            )
-        rho = np.full(t.size, np.nan)
+
+class _Valley:
+    """The valleys of a block of estimates ``x`` (P, n): their 1-sigma axes ``v`` (P, k), the
+    parameter ``j`` each moves most, the noise direction ``w`` (P, M), and the path ``x(t)``."""
+
+    def __init__(self, problem, x, unknowns, C, s, q_rad):
+        self.problem, self.x, self.unknowns, self.q_rad = problem, x, unknowns, q_rad
+        lam, V = np.linalg.eigh(C / (s[:, :, None] * s[:, None, :]))
+        self.v = V[:, :, -1] * s * np.sqrt(lam[:, -1:])  # the valley: a 1-sigma move along the principal axis
+        self.j = np.argmax(np.abs(self.v) / s, axis=1)  # the parameter the valley moves most, in its own stds
+        self.v_j = self.v[np.arange(x.shape[0]), self.j]
+        self.T_model = model_poses(problem, x, q_rad)
+        D = fixed_point_sensitivity(problem, x, self.T_model, unknowns, q_rad)
+        # the noise that moves the estimate by v (first order)
+        self.w = np.stack([np.linalg.lstsq(Dp, vp, rcond=None)[0] for Dp, vp in zip(D, self.v, strict=True)])
+
+    def path(self, rows: np.ndarray, t: np.ndarray, X0: np.ndarray):
+        """Path points ``x(t)`` (R, 2, n) of the estimates ``rows`` (R,) at ``t`` (R, 2) solved from
+        ``X0`` (R, 2, n), their valley coordinate, its std, finite mask ((R, 2) each)."""
+        problem, unknowns = self.problem, self.unknowns
+        R = rows.size
+        y = (t[:, :, None] * self.w[rows, None]).reshape(R, 2, problem.n_poses, -1)
+        T = problem.noise.perturb(np.broadcast_to(self.T_model[rows, None], (R, 2) + self.T_model.shape[1:]), y)
+        q = None if self.q_rad is None else np.repeat(self.q_rad[rows], 2, axis=0)
+        # each side its own: the chord matrix is taken at its own start
+        X, ok = solve_fixed_points(
+            problem, T.reshape((2 * R,) + T.shape[2:]), unknowns, x0=X0.reshape(2 * R, -1), tol=1e-12,
+            max_iterations=16, q_rad=q, chord_per_session=True,
+        )
+        j = np.repeat(self.j[rows], 2)
+        v_j = np.repeat(self.v_j[rows], 2)
+        rho = np.full(2 * R, np.nan)
         if ok.any():
-            T_at = np.stack([problem.predict(xx) for xx in X[ok]])
-            Dk = fixed_point_sensitivity(problem, X[ok], T_at, unknowns)
-            rho[ok] = np.linalg.norm(Dk[:, j, :], axis=1) / abs(v[j])
-        c = (X - x)[:, unknowns[j]] / v[j]
-        return X, c, rho, ok & np.isfinite(rho)
+            q_ok = None if q is None else q[ok]
+            Dk = fixed_point_sensitivity(problem, X[ok], model_poses(problem, X[ok], q_ok), unknowns, q_ok)
+            rho[ok] = np.linalg.norm(Dk[np.arange(Dk.shape[0]), j[ok], :], axis=1) / np.abs(v_j[ok])
+        c = (X - np.repeat(self.x[rows], 2, axis=0))[np.arange(2 * R), unknowns[j]] / v_j
+        finite = ok & np.isfinite(rho)
+        return X.reshape(R, 2, -1), c.reshape(R, 2), rho.reshape(R, 2), finite.reshape(R, 2)
 
+
+def _valley_block(problem, x, unknowns, C, s, q_rad) -> list[ValleyCovariance]:
+    """The score intervals of a block of estimates ``x`` (P, n) along their valleys."""
+    valley = _Valley(problem, x, unknowns, C, s, q_rad)
+    P, v = x.shape[0], valley.v
     # each side: t <- t * rho / |c| (|c| grows about like t, rho slowly), then secant steps, until
     # it moves < 0.2 %; each path point solved from the last one (a few chord steps)
-    t = np.array([1.0, -1.0])
-    capped = np.zeros(2, dtype=bool)
-    X_end = np.tile(x, (2, 1))
-    X_end[:, unknowns] += t[:, None] * v
-    t_prev = f_prev = None
-    for _ in range(_ITERATIONS):
-        X, c, rho, ok = path(t, X_end)
-        X_end[ok] = X[ok]
+    t = np.tile([1.0, -1.0], (P, 1))
+    capped = np.zeros((P, 2), dtype=bool)
+    X_end = np.repeat(x[:, None], 2, axis=1)
+    X_end[:, :, unknowns] += t[:, :, None] * v[:, None]
+    t_prev, f_prev = np.zeros((P, 2)), np.zeros((P, 2))
+    moving = np.ones(P, dtype=bool)
+    for k in range(_ITERATIONS):
+        rows = np.flatnonzero(moving)
+        if not rows.size:
+            break
+        tr = t[rows]
+        X, c, rho, ok = valley.path(rows, tr, X_end[rows])
+        Xe = X_end[rows]
+        Xe[ok] = X[ok]
+        X_end[rows] = Xe
         f = np.abs(c) - rho  # zero at the interval's end
         grow = np.where(ok & (np.abs(c) > 0), rho / np.where(np.abs(c) > 0, np.abs(c), 1.0), 1.0)
-        new = t * grow
-        if t_prev is not None:  # the secant through the last two points, where it stays sensible
+        new = tr * grow
+        if k:  # the secant through the last two points, where it stays sensible
             with np.errstate(divide="ignore", invalid="ignore"):
-                secant = t - f * (t - t_prev) / (f - f_prev)
-            sensible = np.isfinite(secant) & (secant / t > 0.5) & (secant / t < 2.0)
+                secant = tr - f * (tr - t_prev[rows]) / (f - f_prev[rows])
+            sensible = np.isfinite(secant) & (secant / tr > 0.5) & (secant / tr < 2.0)
             new = np.where(sensible, secant, new)
-        t_prev, f_prev = t, f
+        t_prev[rows], f_prev[rows] = tr, f
         new = np.clip(new, -VALLEY_T_MAX, VALLEY_T_MAX)
-        capped |= ~ok | (np.abs(new) >= VALLEY_T_MAX)  # no fixed point further, or the cap
-        new = np.where(ok & (np.sign(new) == np.sign(t)), new, t)
-        if np.all(np.abs(new - t) < 2e-3 * np.abs(t)):
-            break
-        X_end[:, unknowns] += (new - t)[:, None] * v
-        t = new
-    else:  # out of rounds: the ends where t stopped, solved
-        X, *_, ok = path(t, X_end)
-        X_end[ok] = X[ok]
+        capped[rows] |= ~ok | (np.abs(new) >= VALLEY_T_MAX)  # no fixed point further, or the cap
+        new = np.where(ok & (np.sign(new) == np.sign(tr)), new, tr)
+        settled = np.all(np.abs(new - tr) < 2e-3 * np.abs(tr), axis=1)
+        moving[rows[settled]] = False
+        go = rows[~settled]
+        X_end[go[:, None], :, unknowns[None, :]] += ((new - tr)[~settled][:, :, None] * v[go, None]).swapaxes(1, 2)
+        t[go] = new[~settled]
+    rows = np.flatnonzero(moving)
+    if rows.size:  # out of rounds: the ends where t stopped, solved
+        X, *_, ok = valley.path(rows, t[rows], X_end[rows])
+        Xe = X_end[rows]
+        Xe[ok] = X[ok]
+        X_end[rows] = Xe
+    return [_interval_covariance(C[p], v[p], X_end[p], t[p], capped[p], unknowns) for p in range(P)]
+
+
+def _interval_covariance(C, v, X_end, t, capped, unknowns) -> ValleyCovariance:
+    """One estimate's covariance from its interval's ends ``X_end`` (2, n) at ``t`` (2,)."""
     t_plus, t_minus = float(abs(t[0])), float(abs(t[1]))
     if max(abs(t_plus - 1.0), abs(t_minus - 1.0)) <= FIRST_ORDER_BAND and not capped.any():
         return ValleyCovariance(C.copy(), (t_minus, t_plus), False, False)
