@@ -11,23 +11,46 @@ and ``report(out_dir)``)::
 
 The full picture: :func:`build_problem`, :func:`analyse_identifiability`,
 :func:`solve_lm` on a :class:`Setup` and a :class:`PoseSet`. The jobs live in
-the application layer (:mod:`optcal.app`) and load on first use, so importing
-optcal loads neither the planner nor the reports.
+the application layer (:mod:`optcal.app`); every name loads on first use, so importing
+optcal loads neither the planner nor the reports (nor numpy, until a name needs it).
 """
 
 from __future__ import annotations
 
-from optcal.errors import ArgumentError, OptcalError
-from optcal.files.measurement_file import read_poses
-from optcal.files.pose_set import PoseSet
-from optcal.files.setup_file import Setup
-from optcal.identification.identifiability import Identifiability, analyse_identifiability
-from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.noise_model import NoiseModel
-from optcal.identification.problem_from_setup import build_problem
-from optcal.kinematics.chain import Chain, load_chain, load_registered_chain
-from optcal.results.calibration_result import CalibrationResult
-from optcal.solvers import solve_lm
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # what the names are, for type checkers; at run time each loads on first use
+    from optcal.errors import ArgumentError, OptcalError
+    from optcal.files.measurement_file import read_poses
+    from optcal.files.pose_set import PoseSet
+    from optcal.files.setup_file import Setup
+    from optcal.identification.identifiability import Identifiability, analyse_identifiability
+    from optcal.identification.identification_problem import IdentificationProblem
+    from optcal.identification.noise_model import NoiseModel
+    from optcal.identification.problem_from_setup import build_problem
+    from optcal.kinematics.chain import Chain, load_chain, load_registered_chain
+    from optcal.results.calibration_result import CalibrationResult
+    from optcal.solvers import solve_lm
+
+# every name loads on first use (PEP 562): ``import optcal`` (and the command line's ``--version``
+# and ``--help``) costs no numpy, scipy or pinocchio; the core's names from their modules
+_CORE = {
+    "ArgumentError": "optcal.errors",
+    "OptcalError": "optcal.errors",
+    "read_poses": "optcal.files.measurement_file",
+    "PoseSet": "optcal.files.pose_set",
+    "Setup": "optcal.files.setup_file",
+    "Identifiability": "optcal.identification.identifiability",
+    "analyse_identifiability": "optcal.identification.identifiability",
+    "IdentificationProblem": "optcal.identification.identification_problem",
+    "NoiseModel": "optcal.identification.noise_model",
+    "build_problem": "optcal.identification.problem_from_setup",
+    "Chain": "optcal.kinematics.chain",
+    "load_chain": "optcal.kinematics.chain",
+    "load_registered_chain": "optcal.kinematics.chain",
+    "CalibrationResult": "optcal.results.calibration_result",
+    "solve_lm": "optcal.solvers",
+}
 
 __version__ = "0.2.0"
 
@@ -105,8 +128,17 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    if name in _APP:
-        from optcal import app
+    import importlib
 
-        return getattr(app, name)
-    raise AttributeError(f"module 'optcal' has no attribute '{name}'")
+    if name in _CORE:
+        value = getattr(importlib.import_module(_CORE[name]), name)
+    elif name in _APP:
+        value = getattr(importlib.import_module("optcal.app"), name)
+    else:
+        raise AttributeError(f"module 'optcal' has no attribute '{name}'")
+    globals()[name] = value  # later uses skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -8,27 +8,53 @@ at the top level (``optcal.plan``, ``optcal.score``, ``optcal.calibrate``,
 
 from __future__ import annotations
 
-from optcal.app.compensate_job import Compensation, compensate
-from optcal.app.extract_job import Extract, extract
-from optcal.app.iso9283_job import Iso9283Test, plan_iso9283
-from optcal.app.jobs import (
-    Calibration,
-    Comparison,
-    Plan,
-    Score,
-    SessionCheck,
-    Simulation,
-    calibrate,
-    check_session,
-    compare,
-    plan,
-    score,
-    simulate,
-)
-from optcal.app.next_job import NextPoses, next_poses
-from optcal.app.rehearse_job import Rehearsal, rehearse
-from optcal.app.setup_loading import load_setup, parse_setup
-from optcal.app.validate_job import Validation, validate
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # for type checkers; at run time each name loads with its module on first use
+    from optcal.app.compensate_job import Compensation, compensate
+    from optcal.app.extract_job import Extract, extract
+    from optcal.app.iso9283_job import Iso9283Test, plan_iso9283
+    from optcal.app.jobs import (
+        Calibration,
+        Comparison,
+        Plan,
+        Score,
+        SessionCheck,
+        Simulation,
+        calibrate,
+        check_session,
+        compare,
+        plan,
+        score,
+        simulate,
+    )
+    from optcal.app.next_job import NextPoses, next_poses
+    from optcal.app.rehearse_job import Rehearsal, rehearse
+    from optcal.app.setup_loading import load_setup, parse_setup
+    from optcal.app.validate_job import Validation, validate
+
+# each name's module (PEP 562): a job loads only what it needs (``optcal calibrate`` no planner)
+_MODULES = {
+    "Compensation": "compensate_job",
+    "compensate": "compensate_job",
+    "Extract": "extract_job",
+    "extract": "extract_job",
+    "Iso9283Test": "iso9283_job",
+    "plan_iso9283": "iso9283_job",
+    **dict.fromkeys(
+        ("Calibration", "Comparison", "Plan", "Score", "SessionCheck", "Simulation", "calibrate", "check_session",
+         "compare", "plan", "score", "simulate"),
+        "jobs",
+    ),
+    "NextPoses": "next_job",
+    "next_poses": "next_job",
+    "Rehearsal": "rehearse_job",
+    "rehearse": "rehearse_job",
+    "load_setup": "setup_loading",
+    "parse_setup": "setup_loading",
+    "Validation": "validate_job",
+    "validate": "validate_job",
+}
 
 __all__ = [
     "Calibration",
@@ -58,3 +84,17 @@ __all__ = [
     "simulate",
     "validate",
 ]
+
+
+def __getattr__(name: str):
+    import importlib
+
+    if name not in _MODULES:
+        raise AttributeError(f"module 'optcal.app' has no attribute '{name}'")
+    value = getattr(importlib.import_module(f"optcal.app.{_MODULES[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -18,6 +18,7 @@ the files the command line writes, all produced before any is written;
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,9 +87,8 @@ def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
 
 
 def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
-    from optcal.app.extract_job import Extract
-
-    if isinstance(data, Extract):
+    extract_job = sys.modules.get("optcal.app.extract_job")  # an Extract exists only once it is loaded
+    if extract_job is not None and isinstance(data, extract_job.Extract):
         data = data.measurements
     if isinstance(data, PoseSet):
         poses = data
