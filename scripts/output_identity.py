@@ -33,7 +33,7 @@ COMMANDS = [
     ("sim", "simulate --setup examples/setup.toml --plan examples/plan.csv --truth examples/truth.toml --seed 3 --out {o}/sim.csv"),
     ("demo", "demo --out {o}/demo"),
 ]
-_TIMING = re.compile(r"\d+(\.\d+)? s\b")
+_TIMING = re.compile(r" *\d+(\.\d+)? s\b")  # with its padding: a table's column width follows the number
 # Runs ``python -m optcal`` from the tree given first: ``optcal`` from it (PYTHONPATH), and
 # ``optcal.planners`` / ``optcal.reports`` from its own planners/ and reports/ folders, which the
 # editable install would otherwise take from this checkout whatever PYTHONPATH says.
@@ -65,7 +65,7 @@ def run_all(tree: Path, out: Path) -> None:
 
 def _masked(path: Path, root: Path) -> str:
     text = path.read_text(encoding="utf-8").replace(str(root), "OUT")
-    return _TIMING.sub("T s", text)
+    return _TIMING.sub(" T s", text)
 
 
 def differences(a: Path, b: Path) -> list[str]:

@@ -35,7 +35,9 @@ def test_errors_over_reported_std_are_standard_normal_over_1000_seeds():
                 # Cramér-Rao sigma at the truth
                 F = problem.jacobian(x_true)[:, est]
                 sigma_cr = np.sqrt(np.diag(np.linalg.inv(F.T @ F)))
-            result = solve_lm(problem, ident)
+            # from the truth: the statistics are of the estimate, the same one the nominal start
+            # reaches (the recovery tests start there) in about three times the evaluations
+            result = solve_lm(problem, ident, x0=x_true)
             assert result.converged
             err = result.x[est] - x_true[est]
             z.append(err / result.std[est])
