@@ -455,12 +455,22 @@ def test_the_torch_backend_keeps_numeric_ik_outside_the_closed_form_and_is_check
         shared_workspace(load_setup(EXAMPLE), np.zeros((0, 6)), backend="cuda")
 
 
-def test_the_planner_picks_torch_only_where_a_gpu_is_visible(monkeypatch):
-    """On a CPU numpy's information blocks beat torch's at every pool size (benchmarks/plan_backend.py:
-    0.30 s against 1.33 s at 16 000 poses, torch's import 1 s of it); with a GPU, torch from 256."""
+def test_the_planner_picks_the_backend_of_least_measured_cost_its_import_included(monkeypatch):
+    """numpy wherever torch's import (about 3 s) outweighs what it saves (benchmarks/plan_backend.py:
+    1.4e-5 s per pose numpy, 1.1e-5 torch on the CPU; a GPU at most the kinematics' tenth of
+    numpy's cost): a fresh process plans every pool up to a million poses with numpy, GPU or
+    not; torch only where it is imported already and the pool is large enough to save 0.5 s."""
+    import optcal.kinematics.backend_choice as choice
+
+    monkeypatch.delitem(sys.modules, "torch", raising=False)
+    for gpu in (False, True):
+        monkeypatch.setattr(choice, "cuda_device_visible", lambda gpu=gpu: gpu)
+        assert {choice.fastest_backend(n) for n in (10, 256, 500, 10**4, 10**6)} == {"numpy"}
+        assert choice.backend_seconds(500)["torch"] > 20 * choice.backend_seconds(500)["numpy"]
+    monkeypatch.setitem(sys.modules, "torch", object())  # imported already: no import to pay
+    monkeypatch.setattr(choice, "cuda_device_visible", lambda: False)
+    assert choice.fastest_backend(10**4) == "numpy"  # saves 0.03 s: not worth numbers that differ in the last digits
+    assert choice.fastest_backend(10**6) == "torch"
     import optcal.kinematics.forward_kinematics as fk_module
 
-    monkeypatch.setattr(fk_module, "_cuda_device_visible", lambda: False)
-    assert {fk_module.fastest_backend(n) for n in (10, 256, 10**4, 10**6)} == {"numpy"}
-    monkeypatch.setattr(fk_module, "_cuda_device_visible", lambda: True)
-    assert fk_module.fastest_backend(255) == "numpy" and fk_module.fastest_backend(256) == "torch"
+    assert fk_module.fastest_backend is choice.fastest_backend  # the planner's import
