@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
-from scipy.stats import chi
+from scipy.special import gammaincinv, gammaln
 
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.reports.figure_style import (
@@ -47,8 +47,10 @@ __all__ = [
     "tool_positions_3d",
 ]
 
-_NOISE_MEAN = float(chi.mean(3))  # E|e| / sigma for 3 Gaussian axes
-_NOISE_BAND = (float(chi.ppf(0.05, 3)), float(chi.ppf(0.95, 3)))
+# E|e| / sigma for 3 Gaussian axes and its 5-95 % range: the chi distribution's mean and quantiles
+# with 3 degrees of freedom, in scipy.stats.chi's own closed forms (its import alone costs 0.4 s)
+_NOISE_MEAN = float(np.sqrt(2) * np.exp(gammaln(2.0) - gammaln(1.5)))
+_NOISE_BAND = (float(np.sqrt(2 * gammaincinv(1.5, 0.05))), float(np.sqrt(2 * gammaincinv(1.5, 0.95))))
 
 
 def _channels(result: CalibrationResult):

@@ -23,6 +23,7 @@ from optcal.reports.calibration_tables import (
     residuals_table,
     rms,
 )
+from optcal.reports.figure_workers import render_all
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -229,7 +230,8 @@ def calibration_sections(
     drawn = {
         "offset_errorbars": lambda r: figures.offset_errorbars(r, offset_reference_deg, offset_reference_label)
     }
-    pngs = {name: figure_png(drawn[name](result) if name in drawn else getattr(figures, name)(result)) for name, _, _ in _FIGURES}
+    draw = [drawn.get(name, getattr(figures, name)) for name, _, _ in _FIGURES]
+    pngs = dict(zip([name for name, _, _ in _FIGURES], render_all([lambda d=d: figure_png(d(result)) for d in draw]), strict=True))
     findings = calibration_verdict(result)
     fig_html = "".join(
         figure_html(pngs[name], name.replace("_", " "), caption, width) for name, caption, width in _FIGURES

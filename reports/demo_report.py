@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from optcal.reports.calibration_report import calibration_sections
+from optcal.reports.figure_workers import render_all
 from optcal.reports.html_page import RenderedReport, html_table, render_page
 from optcal.reports.plan_report import plan_sections
 from optcal.reports.score_report import score_sections
@@ -84,11 +85,15 @@ def render_demo_report(plan, score, fits: dict, truth_offsets_deg: dict, main: s
     the one whose sections are shown), ``truth_offsets_deg`` joint -> the simulated robot's offset [deg]."""
     sections = [("Every fit against the truth", _truth_section(fits, truth_offsets_deg, main))]
     pngs: dict[str, bytes] = {}
-    parts = (
-        ("Plan", plan_sections(plan)),
-        ("Score of the plan", score_sections(score.score, setup=score.score.setup, poses=score.poses)),
-        (f"Calibration ({main})", calibration_sections(fits[main], truth_offsets_deg, "truth")),
+    # each part in its own worker (reports/figure_workers.py), its figures drawn there in turn
+    drawn = render_all(
+        [
+            lambda: plan_sections(plan),
+            lambda: score_sections(score.score, setup=score.score.setup, poses=score.poses),
+            lambda: calibration_sections(fits[main], truth_offsets_deg, "truth"),
+        ]
     )
+    parts = tuple(zip(("Plan", "Score of the plan", f"Calibration ({main})"), drawn, strict=True))
     for prefix, (part, figures, _) in parts:
         for heading, body in part:
             sections.append((f"{prefix}: {heading}" if heading else prefix, body))

@@ -13,6 +13,7 @@ import numpy as np
 
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
+from optcal.reports.figure_workers import render_all
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -244,8 +245,10 @@ def plan_sections(plan: SessionPlan) -> tuple[list, dict, str]:
     and the certificate. ``.write(out_dir)`` writes ``report.html`` and ``figures/``.
     """
     findings = plan_verdict(plan)
-    sweep = _sweep_figures(plan)
-    coverage = _coverage_figures(plan)
+    # the figures drawn in parallel (reports/figure_workers.py), the sections assembled after
+    sweep, coverage, (session_html, session_pngs) = render_all(
+        [lambda: _sweep_figures(plan), lambda: _coverage_figures(plan), lambda: session_section(plan)]
+    )
     pngs = {name: png for name, png, _ in (*sweep, *coverage)}
 
     def figs(items, widths=None):
@@ -257,7 +260,6 @@ def plan_sections(plan: SessionPlan) -> tuple[list, dict, str]:
     sections = [("", _verdict_section(plan, findings)), ("Predicted precision", _designs_section(plan))]
     if sweep:
         sections.append(("Plan size", figs(sweep)))
-    session_html, session_pngs = session_section(plan)
     if session_html:
         sections.append(("Session", session_html))
         pngs.update(session_pngs)

@@ -19,6 +19,7 @@ import numpy as np
 
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
+from optcal.reports.figure_workers import render_all
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -318,6 +319,12 @@ def _calibration_section(score: DatasetScore, pngs: dict) -> str:
     return note + "".join(cal_html)
 
 
+def _with_figures(section, *args) -> tuple[str, dict]:
+    """``(html, figures)`` of a section function that adds its figures to a dict it is given."""
+    pngs: dict = {}
+    return section(*args, pngs), pngs
+
+
 def score_sections(
     score: DatasetScore, setup: Setup | None = None, poses: PoseSet | None = None
 ) -> tuple[list, dict, str]:
@@ -339,8 +346,16 @@ def score_sections(
     ctx = ScoreContext(score, setup, poses)
     doc = score.to_json()
     findings = score_verdict(score, setup)
-    leverage_png, leverage_caption = _leverage_figure(doc, ctx)
-    pngs = {"leverage": leverage_png}
+    # the figures drawn in parallel (reports/figure_workers.py), the sections assembled after
+    drawn = render_all(
+        [
+            lambda: _leverage_figure(doc, ctx),
+            lambda: _with_figures(_coverage_section, score, ctx, setup),
+            lambda: _with_figures(_calibration_section, score) if score.calibration is not None else ("", {}),
+        ]
+    )
+    (leverage_png, leverage_caption), (coverage, coverage_pngs), (calibration, calibration_pngs) = drawn
+    pngs = {"leverage": leverage_png, **coverage_pngs}
     sections = [
         ("", _verdict_section(doc, findings)),
         ("Predicted precision", _precision_section(doc, ctx)),
@@ -352,13 +367,13 @@ def score_sections(
     ]
     if doc.get("add"):
         sections.append((f"Poses to add ({doc['add']['k']})", _add_section(score, ctx)))
-    coverage = _coverage_section(score, ctx, setup, pngs)
     if coverage:
         sections.append(("Joint coverage", coverage))
     if doc.get("monte_carlo"):
         sections.append(("Monte Carlo", _monte_carlo_section(doc, ctx)))
     if score.calibration is not None:
-        sections.append(("Calibration of the measurements", _calibration_section(score, pngs)))
+        pngs.update(calibration_pngs)
+        sections.append(("Calibration of the measurements", calibration))
     data = doc["data"]
     subtitle = (
         f"{data['n_poses']} poses from {data['source']} ({'measured' if data['measured'] else 'pose list'}, "

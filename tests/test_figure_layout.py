@@ -15,7 +15,7 @@ from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import load_setup
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
-from optcal.reports import calibration_report, html_page, plan_report, score_report
+from optcal.reports import calibration_report, figure_workers, html_page, plan_report, score_report
 from optcal.reports.figure_style import PAGE_WIDTH_PX, PNG_DPI, text_box
 from optcal.solvers.calibration import calibrate
 from tests.helpers import leg_setup
@@ -41,6 +41,7 @@ def _captured(module, render, monkeypatch):
 
     monkeypatch.setattr(module, "figure_png", png)
     monkeypatch.setattr(module, "figure_html", fig_html)
+    monkeypatch.setattr(figure_workers, "available_cores", lambda: 1)  # drawn here, where they are captured
     report = render()
     out = []
     for name, data in report.figures.items():

@@ -1,8 +1,10 @@
 """Numbers from CSV text: lines split a few MB at a time, blocks read column-wise, the first bad cell named.
 
-A block of rows whose cells are all numbers is read one column at a time (one regular
-expression over the column); otherwise cell by cell, so the error names the file, the
-line and the column of the first cell that is not a finite number.
+A block of plain lines (no quotes, every line its header's number of fields) whose cells
+are all finite numbers is read by numpy's C parser in one call (:func:`number_block`);
+else one column at a time (one regular expression over the column); else cell by cell,
+so the error names the file, the line and the column of the first cell that is not a
+finite number.
 """
 
 from __future__ import annotations
@@ -17,7 +19,15 @@ import numpy as np
 
 from optcal.errors import DataError
 
-__all__ = ["BLOCK_ROWS", "csv_rows", "numbered_lines", "parse_block", "parse_float", "sniff_delimiter"]
+__all__ = [
+    "BLOCK_ROWS",
+    "csv_rows",
+    "number_block",
+    "numbered_lines",
+    "parse_block",
+    "parse_float",
+    "sniff_delimiter",
+]
 
 
 def sniff_delimiter(header: str) -> str:
@@ -62,17 +72,51 @@ def _number_column(cells: list[str]) -> np.ndarray | None:
     return v if np.isfinite(v).all() else None
 
 
-def numbered_lines(text: str) -> Iterator[tuple[int, str]]:
-    """``(line number, line)`` of the non-blank lines, as ``text.splitlines()`` numbers them,
-    split a few MB at a time (never a list of every line of a large file)."""
-    number, pos = 0, 0
-    while pos < len(text):
-        end = text.find("\n", pos + _SPLIT_CHARS)  # cut after a newline: a \r\n pair stays whole
-        end = len(text) if end < 0 else end + 1
-        for line in text[pos:end].splitlines():
+def number_block(lines: list[str], delim: str, n_fields: int, columns: list[int]) -> np.ndarray | None:
+    """The numbers (len(lines), len(columns)) of ``columns`` of plain CSV lines, or None.
+
+    None (read them cell by cell instead, which names what is wrong) unless every line has
+    ``n_fields`` fields and no quote or NUL, and every cell of ``columns`` is a finite number
+    as :data:`_NUMBER` spells one: numpy's parser refuses what the regex does (``1_5``,
+    ``0x10``, ``1d3``, blanks) and reads the rest as Python's ``float`` does (correctly
+    rounded); NaN and infinities are caught after.
+    """
+    text = "\n".join(lines)
+    if '"' in text or "\0" in text or text.count(delim) != len(lines) * (n_fields - 1):
+        return None
+    if any(line.count(delim) != n_fields - 1 for line in lines):
+        return None
+    try:
+        values = np.loadtxt(
+            io.StringIO(text), delimiter=delim, usecols=columns, dtype=float, ndmin=2, comments=None, encoding=None
+        )
+    except ValueError:
+        return None
+    return values if values.shape == (len(lines), len(columns)) and np.isfinite(values).all() else None
+
+
+def numbered_lines(text) -> Iterator[tuple[int, str]]:
+    """``(line number, line)`` of the non-blank lines, as ``str.splitlines`` of the whole text
+    numbers them, split a few MB at a time (never a list of every line of a large file).
+
+    ``text``: the text, or its pieces each ending after a newline
+    (:func:`optcal.files.input_file.input_text_pieces`).
+    """
+    number = 0
+    for piece in _pieces(text) if isinstance(text, str) else text:
+        for line in piece.splitlines():
             number += 1
             if line.strip():
                 yield number, line
+
+
+def _pieces(text: str) -> Iterator[str]:
+    """``text`` a few MB at a time, each piece cut after a newline (a \\r\\n pair stays whole)."""
+    pos = 0
+    while pos < len(text):
+        end = text.find("\n", pos + _SPLIT_CHARS)
+        end = len(text) if end < 0 else end + 1
+        yield text[pos:end]
         pos = end
 
 

@@ -30,8 +30,15 @@ import numpy as np
 
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import write_text_atomic
-from optcal.files.csv_numbers import BLOCK_ROWS, csv_rows, numbered_lines, parse_block, sniff_delimiter
-from optcal.files.input_file import read_input_text
+from optcal.files.csv_numbers import (
+    BLOCK_ROWS,
+    csv_rows,
+    number_block,
+    numbered_lines,
+    parse_block,
+    sniff_delimiter,
+)
+from optcal.files.input_file import input_text_pieces
 from optcal.files.measurement_columns import (
     FORCE_COLUMNS,
     MOMENT_COLUMNS,
@@ -83,7 +90,7 @@ def read_poses(
     ``prismatic`` (n_joints,) bool marks the joints read as lengths.
     """
     p = Path(path)
-    text = read_input_text(p, "data file", DataError, encoding="utf-8-sig")
+    text = input_text_pieces(p, "data file", DataError, encoding="utf-8-sig")  # a few MB at a time
     return parse_poses(text, joint_names, require_measurements, source=str(p), fmt=fmt, prismatic=prismatic)
 
 
@@ -177,14 +184,23 @@ def _read_rows(lines, delim: str, layout: _Layout, source: str):
     header, seen = layout.header, layout.seen
     used = set(layout.numeric) | set(layout.marker_cols) | set(layout.wrench_cols)
     extra: dict[str, list[str]] = {header[k]: [] for k in range(len(header)) if header[k] not in used}
-    parts, wrench_parts, line_no = [], [], []
+    parts, wrench_parts, line_no = [], [], []  # line_no: an array per block (a list of 10^6 ints is 36 MB)
     while block := list(itertools.islice(lines, BLOCK_ROWS)):
-        rows = csv_rows(block, delim, source)
         numbers = [n for n, _ in block]
-        parts.append(parse_block(rows, numbers, header, seen, layout.numeric, layout.marker_cols, source))
+        texts = [ln for _, ln in block]
+        fast = None
+        if not layout.marker_cols:  # plain numbers in one C call; anything else cell by cell
+            fast = number_block(texts, delim, len(header), [seen[c] for c in layout.numeric])
+        if fast is None:
+            rows = csv_rows(block, delim, source)
+            parts.append(parse_block(rows, numbers, header, seen, layout.numeric, layout.marker_cols, source))
+        else:
+            parts.append((fast, np.full((len(block), 0), np.nan)))
+            # plain lines (no quotes): csv's fields are the delimiter's splits
+            rows = [t.split(delim) for t in texts] if layout.wrench_cols or extra else []
         if layout.wrench_cols:
             wrench_parts.append(wrench_rows(rows, numbers, layout.wrench_cols, seen, source))
-        line_no += numbers
+        line_no.append(np.array(numbers))
         for name, cells in extra.items():
             k = seen[name]
             cells.extend(row[k] for row in rows)
@@ -193,7 +209,7 @@ def _read_rows(lines, delim: str, layout: _Layout, source: str):
     values = np.concatenate([v for v, _ in parts])
     mvalues = np.concatenate([m for _, m in parts])
     wrench = None if not wrench_parts else np.concatenate(wrench_parts)
-    return values, mvalues, wrench, line_no, extra
+    return values, mvalues, wrench, np.concatenate(line_no), extra
 
 
 def _tool_poses(values: np.ndarray, p_markers, layout: _Layout, fmt: MeasurementFormat):
@@ -223,7 +239,8 @@ def parse_poses(
     fmt: MeasurementFormat | None = None,
     prismatic=None,
 ) -> PoseSet:
-    """Parse CSV text into a :class:`PoseSet` (arguments as :func:`read_poses`)."""
+    """Parse CSV text (or its pieces, :func:`optcal.files.csv_numbers.numbered_lines`) into a
+    :class:`PoseSet` (arguments as :func:`read_poses`)."""
     fmt = DEFAULT_FORMAT if fmt is None else fmt
     slides = np.zeros(len(joint_names), bool) if prismatic is None else np.asarray(prismatic, bool)
     lines = numbered_lines(text)
@@ -235,7 +252,7 @@ def parse_poses(
     delim, header, seen = _header(first, source)
     layout = _layout(header, seen, joint_names, fmt, require_measurements, source)
     values, mvalues, wrench, rows_at, extra = _read_rows(lines, delim, layout, source)
-    line_no = [first[0], *rows_at]  # the file line of the header and of each data row
+    line_no = np.concatenate([[first[0]], rows_at])  # the file line of the header and of each data row
     q_raw = values[:, : len(joint_names)]
     if fmt.angle_unit == "deg" and not slides.all():
         check_degrees(

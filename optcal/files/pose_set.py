@@ -73,17 +73,27 @@ class PoseSet:
 
 
 def duplicate_rows(poses: PoseSet) -> list[tuple[str, str]]:
-    """Pairs of pose labels whose rows are identical (joints and measurements): copies, not measurements."""
+    """Pairs of pose labels whose rows are identical (joints and measurements): copies, not measurements.
+
+    Each row's bits hashed by column (vectorised); only rows whose hash repeats are compared
+    byte for byte (a 10^6-row file keeps no copy of its rows, nor a key per row)."""
     parts = [poses.q_rad]
     if poses.T_world_tool is not None:
         parts.append(poses.T_world_tool.reshape(poses.n_poses, -1))
     if poses.p_markers_m is not None:
         parts.append(np.nan_to_num(poses.p_markers_m.reshape(poses.n_poses, -1), nan=np.inf))
-    rows = np.ascontiguousarray(np.hstack(parts))
+    h = np.zeros(poses.n_poses, dtype=np.uint64)
+    for part in parts:
+        for col in np.ascontiguousarray(part, dtype=float).view(np.uint64).T:
+            h = (h * np.uint64(0x100000001B3)) ^ col  # FNV-style, wrapping
+    order = np.argsort(h, kind="stable")
+    same = np.flatnonzero(h[order][1:] == h[order][:-1])
+    candidates = np.unique(np.concatenate([order[same], order[same + 1]]))
+    rows = np.ascontiguousarray(np.hstack([p[candidates] for p in parts]))
     first: dict[bytes, int] = {}
     labels = poses.labels or tuple(str(i + 1) for i in range(poses.n_poses))
     pairs = []
-    for i, row in enumerate(rows):
+    for i, row in zip(candidates.tolist(), rows, strict=True):  # in the file's order, as before
         key = row.tobytes()
         if key in first:
             pairs.append((labels[first[key]], labels[i]))

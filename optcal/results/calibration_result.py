@@ -208,15 +208,21 @@ class CalibrationResult:
         statistic and p-value; empty cells where there are none)."""
         ori = self.after.orientation_deg
         out = self.outliers
-        columns = {"pose": np.asarray(self.problem.pose_labels, dtype=object)}
-        columns["position_mm"] = _numbers(self.after.position_mm)
-        columns["orientation_deg"] = _numbers(ori) if ori is not None else _empty(self.problem.n_poses)
-        columns["outlier_statistic"] = _numbers(out.statistic) if out is not None else _empty(self.problem.n_poses)
-        columns["outlier_p_value"] = _numbers(out.p_value) if out is not None else _empty(self.problem.n_poses)
+        n = self.problem.n_poses
+        labels = self.problem.pose_labels
+        values = {
+            "position_mm": self.after.position_mm,
+            "orientation_deg": ori,
+            "outlier_statistic": None if out is None else out.statistic,
+            "outlier_p_value": None if out is None else out.p_value,
+        }
         text = io.StringIO()
         writer = csv.writer(text, lineterminator="\n")  # quotes a label with a comma or a quote
-        writer.writerow(columns)
-        writer.writerows(zip(*columns.values(), strict=True))
+        writer.writerow(["pose", *values])
+        for a in range(0, n, _CSV_BLOCK):  # the cells' text a block at a time (not 4 x 10^6 strings at once)
+            b = min(n, a + _CSV_BLOCK)
+            cells = [_numbers(v[a:b]) if v is not None else _empty(b - a) for v in values.values()]
+            writer.writerows(zip(labels[a:b], *cells, strict=True))
         return text.getvalue()
 
     def _per_pose_json(self) -> tuple[dict, object]:
@@ -367,6 +373,9 @@ class CalibrationResult:
             "pose_residuals_after": per_pose_after,
             **self.extra,
         }
+
+
+_CSV_BLOCK = 50_000  # rows of pose_residuals.csv formatted at a time
 
 
 def _numbers(v: np.ndarray) -> list[str]:

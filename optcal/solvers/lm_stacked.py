@@ -12,9 +12,11 @@ when the Gauss-Newton step is below :data:`STOP_STEP` of every std, far below
 the 1e-3 convergence test of :mod:`.covariance`, so the estimate agrees with
 the dense MINPACK solve to a small fraction of its std.
 
-The start comes from the same solve on an evenly spread subset of
-:data:`WARM_START_POSES` poses: near the optimum, the full data need only
-two or three Gauss-Newton passes.
+The start comes from the same solve on an evenly spread subset of a twentieth of
+the poses (:data:`WARM_START_FRACTION`, at least :data:`WARM_START_POSES`): near
+the optimum, the full data need only two or three Gauss-Newton passes (at 10^6
+poses three from a start on 50 000, four from one on 5 000: each full pass costs
+what twenty passes over the subset do).
 """
 
 from __future__ import annotations
@@ -26,11 +28,12 @@ import numpy as np
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import stacked_r
 
-__all__ = ["STOP_STEP", "WARM_START_POSES", "StackedSolution", "solve_stacked"]
+__all__ = ["STOP_STEP", "WARM_START_FRACTION", "WARM_START_POSES", "StackedSolution", "solve_stacked"]
 
 STOP_STEP = 1e-7  # stop when |Gauss-Newton step| < STOP_STEP * std for every parameter
 FTOL = 1e-12  # or when the actual and predicted relative decreases are both below it (MINPACK's ftol)
 WARM_START_POSES = 5_000
+WARM_START_FRACTION = 0.05
 
 
 @dataclass(frozen=True)
@@ -103,8 +106,9 @@ def solve_stacked(problem: IdentificationProblem, x0, est, max_evaluations: int 
     x0 = np.asarray(x0, dtype=float)
     est = np.asarray(est, dtype=int)
     start = x0
-    if problem.n_poses > 2 * WARM_START_POSES:
-        keep = np.linspace(0, problem.n_poses - 1, WARM_START_POSES).round().astype(int)
+    warm = max(WARM_START_POSES, int(WARM_START_FRACTION * problem.n_poses))
+    if problem.n_poses > 2 * warm:
+        keep = np.linspace(0, problem.n_poses - 1, warm).round().astype(int)
         start = _solve(problem.subset(keep), x0, est, max_evaluations)[0]
     x, status, message, n_eval, R = _solve(problem, start, est, max_evaluations)
     return StackedSolution(x, status, message, n_eval, R)
