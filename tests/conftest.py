@@ -18,3 +18,12 @@ threadpool_limits(1)  # numpy may already be loaded by a plugin: limit its pools
 @pytest.fixture
 def setup():
     return leg_setup()
+
+
+@pytest.fixture(autouse=True)
+def _fresh_designs():
+    """Each test starts with no remembered design (planners/design/design_memo.py): a test that
+    patches the planner's internals computes with them, not an earlier test's stored result."""
+    from optcal.planners.design import design_memo
+
+    design_memo.clear()

@@ -7,11 +7,13 @@ import sys
 from pathlib import Path
 
 from optcal.app.cli import main
+from optcal.planners.design import design_memo
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def _plan(out: Path) -> dict[str, bytes]:
+    design_memo.clear()  # each run computes its design (a process remembers them: design_memo.py)
     rc = main(
         ["plan", "--setup", str(EXAMPLES / "setup.toml"), "--poses", "20", "--pool", "1500", "--seed", "3",
          "--sweep", "16:22", "--out", str(out)]

@@ -24,6 +24,7 @@ from scipy.linalg import solve_triangular
 
 from optcal.errors import ArgumentError, SolverError
 from optcal.planners.design.design_arguments import as_blocks, as_int, as_prior
+from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
 from optcal.planners.design.relaxation_certificate import certificate, project_capped_simplex, weighted_gram
 
@@ -80,6 +81,7 @@ def d_efficiency(logdet_design: float, bound: Bound, m: int) -> float:
     return float(np.exp((logdet_design - bound.logdet_upper) / m))
 
 
+@remembered  # a plan and its score share one bound (design_memo.py)
 def d_optimal_bound(
     blocks,
     k: int,

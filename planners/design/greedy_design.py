@@ -19,6 +19,7 @@ from optcal.planners.design.design_arguments import (
     check_ridge,
 )
 from optcal.planners.design.design_criteria import gram
+from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.information_updates import (
     GAIN_CHUNK_FLOATS,
@@ -115,6 +116,7 @@ def _picks(A: np.ndarray, M: np.ndarray, picked: list, k: int, Qhalf) -> list:
     return picked
 
 
+@remembered  # a plan and its score share one selection (design_memo.py)
 def greedy(
     blocks,
     k: int,

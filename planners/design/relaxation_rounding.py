@@ -21,6 +21,7 @@ import numpy as np
 from optcal.errors import ArgumentError
 from optcal.planners.design.design_arguments import as_blocks, as_indices, as_int, as_prior
 from optcal.planners.design.design_criteria import gram
+from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.fedorov_exchange import exchange
 
 __all__ = ["round_relaxation"]
@@ -41,6 +42,7 @@ def _content_order(A: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return idx[np.argsort(key, kind="stable")]
 
 
+@remembered  # a plan and its score share the roundings (design_memo.py)
 def round_relaxation(blocks, weights, design, F0=None, rounds: int = 32, seed: int = 0) -> np.ndarray:
     """The best D design (k,) among ``design`` and ``rounds`` exchange-polished roundings of ``weights``.
 

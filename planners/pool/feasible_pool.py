@@ -14,6 +14,7 @@ import numpy as np
 
 from optcal.errors import ArgumentError, SetupError
 from optcal.files.setup_file import Setup
+from optcal.planners.design.design_memo import remembered_per_setup
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.pool.candidates import candidate_pool
 from optcal.planners.pool.shared_workspace import REASON_WORDS, Feasibility, shared_workspace
@@ -88,6 +89,7 @@ class FeasiblePool:
         return int(self.q_rad.shape[0])
 
 
+@remembered_per_setup("progress")  # a plan and its score draw one pool (design_memo.py)
 def feasible_pool(setup: Setup, pool_size: int, seed: int = 0, progress=None) -> FeasiblePool:
     """Draw ``pool_size`` candidates (seeded) and keep those in the setup's shared workspace."""
     if isinstance(pool_size, bool) or not isinstance(pool_size, int | np.integer):

@@ -1,0 +1,60 @@
+"""Designs remembered within a process (planners/design/design_memo.py): a repeated call returns the
+stored value (a copy), any change of an argument's content or of the setup object computes anew."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optcal.planners.design import design_memo
+from optcal.planners.design.greedy_design import greedy
+from tests.helpers import leg_setup
+
+
+def test_a_call_is_remembered_by_the_content_of_its_arguments():
+    calls = []
+
+    @design_memo.remembered
+    def twice(a, k=1):
+        calls.append(k)
+        return 2 * a * k
+
+    design_memo.clear()
+    a = np.arange(6.0)
+    first = twice(a, k=3)
+    again = twice(a.copy(), k=3)  # another array, the same content
+    np.testing.assert_array_equal(again, first)
+    assert calls == [3]
+    again[0] = 99.0  # a copy: what is stored is not changed
+    np.testing.assert_array_equal(twice(a, k=3), 6 * a)
+    b = a.copy()
+    b[2] = np.nextafter(b[2], 10.0)  # one bit
+    twice(b, k=3)
+    twice(a, k=4)
+    twice(a.astype(np.float32), k=3)
+    assert calls == [3, 3, 4, 3]
+
+
+def test_a_setup_call_is_remembered_per_setup_object_and_the_ignored_arguments_left_out():
+    calls = []
+
+    @design_memo.remembered_per_setup("progress")
+    def pool(setup, size, progress=None):
+        calls.append(size)
+        return np.full(size, float(len(calls)))
+
+    design_memo.clear()
+    s1, s2 = leg_setup(), leg_setup()
+    pool(s1, 3, progress=print)
+    pool(s1, 3, progress=None)
+    pool(s2, 3)  # an equal setup, another object: computed again
+    pool(s1, 4)
+    assert calls == [3, 3, 4]
+
+
+def test_the_planners_greedy_is_the_same_remembered_or_not():
+    rng = np.random.default_rng(0)
+    blocks = rng.normal(size=(300, 6, 8))
+    design_memo.clear()
+    first = greedy(blocks, 12)
+    np.testing.assert_array_equal(greedy(blocks, 12), first)
+    np.testing.assert_array_equal(greedy.__wrapped__(blocks, 12), first)
