@@ -14,7 +14,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from typing import TypeVar
+from typing import TypeVar, cast
 
 __all__ = ["available_cores", "render_all"]
 
@@ -33,8 +33,10 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _call(i: int):
-    return _CALLS[i]()  # set by render_all before the fork
+def _call(i: int) -> object:
+    if _CALLS is None:  # set by render_all before the fork
+        raise RuntimeError("figure worker started outside render_all")
+    return _CALLS[i]()
 
 
 def render_all(calls: Sequence[Callable[[], T]], workers: int | None = None) -> list[T]:
@@ -49,6 +51,6 @@ def render_all(calls: Sequence[Callable[[], T]], workers: int | None = None) -> 
     _CALLS = calls
     try:
         with multiprocessing.get_context("fork").Pool(workers) as pool:
-            return pool.map(_call, range(n), chunksize=1)
+            return cast(list[T], pool.map(_call, range(n), chunksize=1))
     finally:
         _CALLS = None

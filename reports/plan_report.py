@@ -7,10 +7,12 @@ verdict is :func:`optcal.reports.plan_verdict_rules.plan_verdict`.
 from __future__ import annotations
 
 import html
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
 from optcal.reports.figure_workers import render_all
@@ -37,7 +39,7 @@ from optcal.reports.session_report import session_section
 from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
-    from optcal.planners.plan.session_plan import SessionPlan
+    from optcal.planners.plan.session_plan import DesignSummary, SessionPlan
 
 __all__ = ["plan_sections", "render_plan_report"]
 
@@ -70,6 +72,15 @@ def _verdict_section(plan: SessionPlan, findings: list[Finding]) -> str:
     return box + cards_html(cards)
 
 
+def _indices(design: DesignSummary) -> ObservabilityIndices:
+    """A design's observability indices (typed ``object`` in :mod:`~optcal.planners.plan.session_plan`
+    until issue 24's rewrite: checked here)."""
+    obs = design.observability
+    if not isinstance(obs, ObservabilityIndices):
+        raise TypeError(f"a design's observability is a {type(obs).__name__}, not ObservabilityIndices")
+    return obs
+
+
 def _designs_section(plan: SessionPlan) -> str:
     designs = [plan.plan, *plan.baselines]
     rows = [
@@ -78,8 +89,8 @@ def _designs_section(plan: SessionPlan) -> str:
             x.n_poses,
             "—" if x.d_efficiency is None else percent(x.d_efficiency),
             f"{x.log_det:.2f}",
-            f"{x.observability.condition_number:.1f}",
-            f"{x.observability.O1:.3g}",
+            f"{_indices(x).condition_number:.1f}",
+            f"{_indices(x).O1:.3g}",
         )
         for x in designs
     ]
@@ -246,9 +257,8 @@ def plan_sections(plan: SessionPlan) -> tuple[list, dict, str]:
     """
     findings = plan_verdict(plan)
     # the figures drawn in parallel (reports/figure_workers.py), the sections assembled after
-    sweep, coverage, (session_html, session_pngs) = render_all(
-        [lambda: _sweep_figures(plan), lambda: _coverage_figures(plan), lambda: session_section(plan)]
-    )
+    calls: list[Callable[[], Any]] = [lambda: _sweep_figures(plan), lambda: _coverage_figures(plan), lambda: session_section(plan)]
+    sweep, coverage, (session_html, session_pngs) = render_all(calls)
     pngs = {name: png for name, png, _ in (*sweep, *coverage)}
 
     def figs(items, widths=None):

@@ -17,15 +17,20 @@ import csv
 import io
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.app.jobs import as_setup
 from optcal.app.output_set import write_output_set
 from optcal.files.atomic_write import json_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import format_float
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
+
+if TYPE_CHECKING:
+    from optcal.planners.plan.iso9283_plan import Iso9283Plan
 
 __all__ = ["SCHEMA", "Iso9283Test", "plan_iso9283"]
 
@@ -38,7 +43,7 @@ class Iso9283Test:
     (:class:`~optcal.planners.plan.iso9283_plan.Iso9283Plan`)."""
 
     setup: Setup
-    plan: object
+    plan: Iso9283Plan
 
     def _display(self, q: np.ndarray) -> np.ndarray:
         return np.where(self.setup.chain.prismatic, m_to_mm(q), rad_to_deg(q))
@@ -55,7 +60,7 @@ class Iso9283Test:
             w.writerow([label, str(int(cycle)), *map(format_float, q[i]), *map(format_float, a[i]), *[""] * len(tail)])
         return out.getvalue()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``plan.json`` (schema ``optcal.iso9283_plan/1``; mm and deg, positions in the measurer's base)."""
         p, chain = self.plan, self.setup.chain
         q = self._display(p.q_rad)
@@ -109,14 +114,16 @@ class Iso9283Test:
     def summary(self) -> str:
         from optcal.planners.session.session_export import session_summary
 
-        j = self.to_json()
-        cube = j["cube"]
+        p = self.plan
+        axis, rise = p.plane
+        centre = ", ".join(f"{float(v):.1f}" for v in m_to_mm(p.centre_world_m))
+        abc = ", ".join(f"{float(v):.2f}" for v in matrix_to_kuka_abc_deg(p.T_world_tool[:1, :3, :3])[0])
         return "\n".join(
             [
-                f"ISO 9283 pose test: a {cube['edge_mm']:.1f} mm cube at {', '.join(f'{v:.1f}' for v in cube['centre_mm'])} mm "
-                f"(measurer's base), P1-P5 on its diagonal plane along {j['plane']['edge_axis']} rising {j['plane']['rise']}, "
-                f"one tool orientation (A B C {', '.join(f'{v:.2f}' for v in j['orientation']['abc_deg'])} deg)",
-                f"  {j['cycles']} cycles from P1: {' -> '.join(j['cycle_order'][1:])}, {j['n_measurements']} measurements",
+                f"ISO 9283 pose test: a {float(m_to_mm(p.edge_m)):.1f} mm cube at {centre} mm "
+                f"(measurer's base), P1-P5 on its diagonal plane along {axis} rising {'+z' if rise > 0 else '-z'}, "
+                f"one tool orientation (A B C {abc} deg)",
+                f"  {p.cycles} cycles from P1: {' -> '.join(p.labels[:5])}, {len(p.labels)} measurements",
                 session_summary(self.plan.session),
             ]
         )

@@ -19,8 +19,10 @@ the files the command line writes, all produced before any is written;
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +30,7 @@ from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import measurements_text, parse_poses, read_poses, write_pose_list_text
 from optcal.files.pose_set import PoseSet, duplicate_rows, outside_limits
 from optcal.files.setup_file import Setup
@@ -41,6 +44,12 @@ from optcal.results.compliance_result import compliance_csv, compliance_yaml
 from optcal.results.holdout import HoldoutValidation, holdout_validation
 from optcal.solvers.calibration import calibrate as _calibrate
 from optcal.synthetic.simulation import Truth, load_truth, simulate_measurements
+
+if TYPE_CHECKING:
+    from optcal.planners.design.load_design import LoadPlan
+    from optcal.planners.plan.session_plan import SessionPlan
+    from optcal.planners.scoring.score_result import DatasetScore
+    from optcal.planners.session.runnable_session import RunnableSession
 
 __all__ = [
     "Calibration",
@@ -137,9 +146,9 @@ class Calibration:
     def converged(self) -> bool:
         return self.result.converged
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``calibration.json`` (schema ``optcal.calibration/2``)."""
-        doc = self.result.to_json()
+        doc = dict(self.result.to_json())
         if self.holdout is not None:
             doc["holdout"] = self.holdout.to_json()
         doc["encoders"] = encoder_words(self.setup)
@@ -265,7 +274,7 @@ def calibrate(
         max_evaluations=max_evaluations,
         noise_from_data=noise_from_data,
     )
-    warnings += list(result.extra.get("warnings", []))
+    warnings += list(result.warnings)
     validation = None
     if holdout:
         validation = holdout_validation(
@@ -288,8 +297,8 @@ class Plan:
     """The ``plan`` job's result: the planned session (:class:`optcal.planners.plan.session_plan.SessionPlan`)
     and, with ``[plan] wrench_N, wrench_Nm``, its loads (:class:`optcal.planners.design.load_design.LoadPlan`)."""
 
-    session: object
-    loads: object = None
+    session: SessionPlan
+    loads: LoadPlan | None = None
 
     @property
     def poses(self) -> PoseSet:
@@ -304,7 +313,7 @@ class Plan:
         text = plan_csv(s, self.loads)
         return parse_poses(text, s.setup.chain.joint_names, source="plan", prismatic=s.setup.chain.prismatic)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         doc = self.session.to_json()
         if self.loads is not None:
             doc["loads"] = self.loads.to_json(self.session.setup)
@@ -415,7 +424,7 @@ def plan(
 class SessionCheck:
     """The ``plan --check`` job's result: an existing pose order checked as a session."""
 
-    session: object
+    session: RunnableSession
     inputs: tuple[str, ...] = ()
 
     def files(self) -> dict:
@@ -448,10 +457,10 @@ def check_session(setup, poses) -> SessionCheck:
 class Score:
     """The ``score`` job's result: the scored dataset (:class:`optcal.planners.scoring.dataset_score.DatasetScore`)."""
 
-    score: object
+    score: DatasetScore
     poses: PoseSet
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return self.score.to_json()
 
     def files(self) -> dict:
@@ -578,7 +587,7 @@ class Comparison:
     comparison: CalibrationComparison
     inputs: tuple[str, ...] = ()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return self.comparison.to_json()
 
     def files(self) -> dict:
@@ -594,7 +603,7 @@ class Comparison:
         return comparison_summary(self.comparison)
 
 
-def _calibration_json(doc, label: str) -> tuple[dict, str]:
+def _calibration_json(doc, label: str) -> tuple[Mapping[str, Any], str]:
     if isinstance(doc, Calibration):
         return doc.to_json(), label
     if isinstance(doc, CalibrationResult):

@@ -13,7 +13,7 @@ import csv
 import io
 import math
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -57,7 +57,7 @@ _NUMBER_TEXT = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _NUMBERS = re.compile(rf"(?:{_NUMBER_TEXT}\n)*{_NUMBER_TEXT}\Z")  # a column of numbers, one per line
 
 
-def csv_rows(lines, delim: str, source: str) -> list[list[str]]:
+def csv_rows(lines: Iterable[tuple[int, str]], delim: str, source: str) -> list[list[str]]:
     try:
         return list(csv.reader(io.StringIO("\n".join(ln for _, ln in lines)), delimiter=delim))
     except csv.Error as err:
@@ -95,7 +95,7 @@ def number_block(lines: list[str], delim: str, n_fields: int, columns: list[int]
     return values if values.shape == (len(lines), len(columns)) and np.isfinite(values).all() else None
 
 
-def numbered_lines(text) -> Iterator[tuple[int, str]]:
+def numbered_lines(text: str | Iterable[str]) -> Iterator[tuple[int, str]]:
     """``(line number, line)`` of the non-blank lines, as ``str.splitlines`` of the whole text
     numbers them, split a few MB at a time (never a list of every line of a large file).
 
@@ -120,7 +120,15 @@ def _pieces(text: str) -> Iterator[str]:
         pos = end
 
 
-def parse_block(block, line_no, header, seen, numeric, marker_cols, source) -> tuple[np.ndarray, np.ndarray]:
+def parse_block(
+    block: Sequence[Sequence[str]],
+    line_no: Sequence[int],
+    header: Sequence[str],
+    seen: Mapping[str, int],
+    numeric: Sequence[str],
+    marker_cols: Sequence[str],
+    source: str,
+) -> tuple[np.ndarray, np.ndarray]:
     """``(values, marker values)`` of the CSV rows ``block`` (file lines ``line_no``).
 
     Column-wise when every cell is a number; otherwise the cell-by-cell reading

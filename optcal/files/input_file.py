@@ -12,6 +12,9 @@ import contextlib
 import errno
 from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO
+
+from optcal.errors import OptcalError
 
 __all__ = ["MAX_INPUT_BYTES", "PIECE_BYTES", "input_text_pieces", "read_input_text"]
 
@@ -20,7 +23,7 @@ PIECE_BYTES = 1 << 22  # bytes read (and decoded) at a time by input_text_pieces
 
 
 @contextlib.contextmanager
-def _one_line_errors(p: Path, what: str, error):
+def _one_line_errors(p: Path, what: str, error: type[OptcalError]) -> Iterator[None]:
     """Every way reading ``p`` fails, as ``error`` with one line naming the file and the fix."""
     try:
         yield
@@ -34,11 +37,11 @@ def _one_line_errors(p: Path, what: str, error):
             errno.EISDIR: "it is a folder: give the file inside it",
             errno.ENOTDIR: "a part of the path is a file, not a folder",
         }
-        fix = fixes.get(err.errno, "check the path")
+        fix = fixes.get(err.errno or 0, "check the path")
         raise error(f"cannot read {what} {p}: {err.strerror}; {fix}") from None
 
 
-def _check_file(p: Path, what: str, error) -> None:
+def _check_file(p: Path, what: str, error: type[OptcalError]) -> None:
     size = p.stat().st_size
     if p.is_dir():
         raise error(f"{what} {p} is a folder; give the file inside it")
@@ -46,11 +49,13 @@ def _check_file(p: Path, what: str, error) -> None:
         raise error(f"{what} {p} is {size / 1024**3:.1f} GiB, above the {MAX_INPUT_BYTES // 1024**3} GiB limit")
 
 
-def _not_utf8(p: Path, what: str, error, byte: int):
+def _not_utf8(p: Path, what: str, error: type[OptcalError], byte: int) -> OptcalError:
     return error(f"{what} {p} is not UTF-8 text (byte {byte}); save it as UTF-8")
 
 
-def read_input_text(path, what: str, error, encoding: str = "utf-8") -> str:
+def read_input_text(
+    path: str | Path, what: str, error: type[OptcalError], encoding: str = "utf-8"
+) -> str:
     """The text of input file ``path`` (``what``: "setup file", "data file", ...), or ``error`` with one line."""
     p = Path(path)
     with _one_line_errors(p, what, error):
@@ -61,7 +66,9 @@ def read_input_text(path, what: str, error, encoding: str = "utf-8") -> str:
             raise _not_utf8(p, what, error, err.start) from None
 
 
-def input_text_pieces(path, what: str, error, encoding: str = "utf-8") -> Iterator[str]:
+def input_text_pieces(
+    path: str | Path, what: str, error: type[OptcalError], encoding: str = "utf-8"
+) -> Iterator[str]:
     """The text of input file ``path`` in pieces of a few MB, each ending after a newline: the file
     decoded (newlines as written), so its lines (``str.splitlines`` of each piece) are those of
     :func:`read_input_text`'s text, with its checks and one-line errors, without the whole file in
@@ -77,7 +84,9 @@ def input_text_pieces(path, what: str, error, encoding: str = "utf-8") -> Iterat
     return _pieces(f, p, what, error, encoding)
 
 
-def _pieces(f, p: Path, what: str, error, encoding: str) -> Iterator[str]:
+def _pieces(
+    f: BinaryIO, p: Path, what: str, error: type[OptcalError], encoding: str
+) -> Iterator[str]:
     offset, codec = 0, encoding
     with f, _one_line_errors(p, what, error):
         while data := f.read(PIECE_BYTES):

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.outliers import loss_weights
@@ -51,13 +52,17 @@ def pose_chunks(
 def r_factor(A: np.ndarray) -> np.ndarray:
     """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows);
     ``A`` itself when it has no more rows than columns."""
-    return np.linalg.qr(A, mode="r") if A.shape[0] > A.shape[1] else A
+    if A.shape[0] <= A.shape[1]:
+        return A
+    # numpy's stubs type every mode as a QRResult; mode "r" returns the R factor alone
+    R: np.ndarray = np.linalg.qr(A, mode="r")  # type: ignore[assignment]
+    return R
 
 
 def stacked_r(
     problem: IdentificationProblem,
-    x,
-    columns=None,
+    x: npt.ArrayLike,
+    columns: npt.ArrayLike | None = None,
     loss: str = "linear",
     with_priors: bool = True,
     with_residual: bool = True,

@@ -54,5 +54,5 @@ def fastest_backend(n_poses: int) -> str:
     """The backend of least modelled cost for ``n_poses`` configurations (never imports torch):
     numpy unless another saves more than :data:`MIN_SAVING_S`."""
     costs = backend_seconds(n_poses)
-    best = min(costs, key=costs.get)
+    best = min(costs, key=costs.__getitem__)
     return best if costs["numpy"] - costs[best] > MIN_SAVING_S else "numpy"

@@ -11,12 +11,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.errors import DataError
 from optcal.recording.message_decoding import decode_messages, merge_decoded
 from optcal.recording.message_layout import KINDS
+
+if TYPE_CHECKING:
+    from rosbags.highlevel import AnyReader
+from optcal.recording.message_decoding import Decoded
+from optcal.recording.message_layout import RecordKey
 
 __all__ = ["CHUNK_MESSAGES", "TopicData", "bag_files", "bag_topics", "is_bag", "read_bag_topics"]
 
@@ -38,23 +44,23 @@ class TopicData:
     topic: str
     msgtype: str
     receive_ns: np.ndarray
-    decoded: dict
+    decoded: dict[RecordKey, Decoded]
     malformed: int = 0
 
 
-def is_bag(path) -> bool:
+def is_bag(path: str | Path) -> bool:
     """Whether ``path`` looks like a bag: a ROS 1 ``.bag``, a ``.mcap`` file, or a folder with ``metadata.yaml``."""
     p = Path(path)
     return p.suffix in (".bag", ".mcap", ".db3") or (p.is_dir() and (p / "metadata.yaml").is_file())
 
 
-def bag_files(path) -> list[Path]:
+def bag_files(path: str | Path) -> list[Path]:
     """The files of a recording (a bag folder's every file; a file itself), for their sha256."""
     p = Path(path)
     return sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
 
 
-def _open(path: Path):
+def _open(path: Path) -> AnyReader:
     from rosbags.highlevel import AnyReader
 
     if not path.exists():
@@ -62,7 +68,7 @@ def _open(path: Path):
     return AnyReader([path])
 
 
-def _errors() -> tuple:
+def _errors() -> tuple[type[Exception], ...]:
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag1 import ReaderError as Reader1Error
     from rosbags.rosbag2 import ReaderError as Reader2Error
@@ -70,7 +76,7 @@ def _errors() -> tuple:
     return (AnyReaderError, Reader1Error, Reader2Error, KeyError, ValueError, OSError)
 
 
-def bag_topics(path) -> dict[str, tuple[str, int]]:
+def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
     """Topic -> ``(message type, message count)`` of the bag at ``path``."""
     p = Path(path)
     try:
@@ -83,7 +89,9 @@ def bag_topics(path) -> dict[str, tuple[str, int]]:
                         "a .mcap file or a ROS 1 .bag") from None
 
 
-def read_bag_topics(path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES) -> dict[str, TopicData]:
+def read_bag_topics(
+    path: str | Path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES
+) -> dict[str, TopicData]:
     """Topic -> :class:`TopicData` of the ``wanted`` topics (topic -> kind of :data:`KINDS`) in one pass.
 
     A wanted topic of another message type is an error naming both types.
@@ -119,11 +127,11 @@ def read_bag_topics(path, wanted: dict[str, str], chunk: int = CHUNK_MESSAGES) -
 class _TopicChunks:
     """A topic's raw messages held until a chunk is full, and the chunks decoded so far."""
 
-    def __init__(self, kind: str, ros1: bool, msgtype: str):
+    def __init__(self, kind: str, ros1: bool, msgtype: str) -> None:
         self.kind, self.ros1, self.msgtype = kind, ros1, msgtype
-        self.raws: list = []
+        self.raws: list[bytes] = []
         self.times: list[int] = []
-        self.chunks: list[dict] = []
+        self.chunks: list[dict[RecordKey, Decoded]] = []
         self.offsets: list[int] = []
         self.time_chunks: list[np.ndarray] = []
         self.malformed = self.n = 0

@@ -27,7 +27,10 @@ the model, the frames' nominal and the noise are the problem's).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.kinematics.forward_kinematics import fk
@@ -42,7 +45,9 @@ __all__ = [
 ]
 
 
-def model_poses(problem: IdentificationProblem, X, q_rad=None) -> np.ndarray:
+def model_poses(
+    problem: IdentificationProblem, X: npt.ArrayLike, q_rad: npt.ArrayLike | None = None
+) -> np.ndarray:
     """The model's tool poses ``T_world_tool`` (S, N, 4, 4) at parameters ``X`` (S, n) [SI]: each
     session's :meth:`~optcal.identification.identification_problem.IdentificationProblem.predict`
     (the two-step's model: offsets, base and tool), the limb's FK in one batch."""
@@ -58,7 +63,9 @@ def model_poses(problem: IdentificationProblem, X, q_rad=None) -> np.ndarray:
     return T_wb[:, None] @ T_bf @ T_ft[:, None]
 
 
-def fixed_point_equations(problem: IdentificationProblem, X, T_exp, q_rad=None) -> np.ndarray:
+def fixed_point_equations(
+    problem: IdentificationProblem, X: npt.ArrayLike, T_exp: npt.ArrayLike, q_rad: npt.ArrayLike | None = None
+) -> np.ndarray:
     """``psi`` (S, m) at parameters ``X`` (S, n) [SI] and measurements ``T_exp`` (S, N, 4, 4)."""
     return EstimatingTerms(problem, np.atleast_2d(X), np.asarray(T_exp, dtype=float), q_rad=q_rad).psi()
 
@@ -67,7 +74,13 @@ def fixed_point_equations(problem: IdentificationProblem, X, T_exp, q_rad=None) 
 _BATCH_ROWS = 1 << 16
 
 
-def _psi_x(problem, X, T_exp, unknowns, q_rad=None) -> np.ndarray:
+def _psi_x(
+    problem: IdentificationProblem,
+    X: np.ndarray,
+    T_exp: np.ndarray,
+    unknowns: Sequence[int] | np.ndarray,
+    q_rad: npt.ArrayLike | None = None,
+) -> np.ndarray:
     """(S, m, len(unknowns)): ``psi``'s derivative in the unknowns, in closed form
     (:meth:`~.two_step_terms.EstimatingTerms.psi_x`), in batches of sessions."""
     unknowns = np.asarray(unknowns, dtype=int)
@@ -81,7 +94,13 @@ def _psi_x(problem, X, T_exp, unknowns, q_rad=None) -> np.ndarray:
     )
 
 
-def fixed_point_sensitivity(problem: IdentificationProblem, X, T_exp, unknowns, q_rad=None) -> np.ndarray:
+def fixed_point_sensitivity(
+    problem: IdentificationProblem,
+    X: npt.ArrayLike,
+    T_exp: npt.ArrayLike,
+    unknowns: Sequence[int] | np.ndarray,
+    q_rad: npt.ArrayLike | None = None,
+) -> np.ndarray:
     """``D = -psi_x^+ psi_y`` (S, len(unknowns), N * rows_per_pose): the fixed point's first-order
     change per unit of noise (sigma units; per pose: world-axis positions, then the rotation
     vector of ``R_measured Exp(.)``), the other parameters held."""
@@ -93,7 +112,13 @@ def fixed_point_sensitivity(problem: IdentificationProblem, X, T_exp, unknowns, 
     return -np.linalg.pinv(_psi_x(problem, X, T_exp, unknowns, q_rad=q_rad), rcond=1e-10) @ psi_y
 
 
-def fixed_point_covariance(problem: IdentificationProblem, X, T_exp, unknowns, q_rad=None) -> np.ndarray:
+def fixed_point_covariance(
+    problem: IdentificationProblem,
+    X: npt.ArrayLike,
+    T_exp: npt.ArrayLike,
+    unknowns: Sequence[int] | np.ndarray,
+    q_rad: npt.ArrayLike | None = None,
+) -> np.ndarray:
     """First-order covariance (S, n, n) [SI] of the two-step fixed point at ``X`` (S, n).
 
     ``unknowns``: indices of the parameters the equations solve for (the
@@ -117,12 +142,12 @@ def _chord_steps(psi: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 def solve_fixed_points(
     problem: IdentificationProblem,
-    T_exp,
-    unknowns,
-    x0=None,
+    T_exp: npt.ArrayLike,
+    unknowns: Sequence[int] | np.ndarray,
+    x0: npt.ArrayLike | None = None,
     tol: float = 1e-12,
     max_iterations: int = 50,
-    q_rad=None,
+    q_rad: npt.ArrayLike | None = None,
     chord_per_session: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Roots of ``psi`` for many sessions at once: ``(X (S, n), converged (S,))``.

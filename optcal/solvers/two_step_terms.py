@@ -25,6 +25,7 @@ each session its own joint readings.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.kinematics.forward_kinematics import fk_jacobian
@@ -40,13 +41,15 @@ def vee_skew_part(M: np.ndarray) -> np.ndarray:
     )
 
 
-def joint_readings(problem: IdentificationProblem, S: int, q_rad=None) -> np.ndarray:
+def joint_readings(problem: IdentificationProblem, S: int, q_rad: npt.ArrayLike | None = None) -> np.ndarray:
     """Each session's joint readings (S, N, n_joints) [rad]: its own, or the problem's shared."""
     q = problem.q_rad if q_rad is None else np.asarray(q_rad, dtype=float)
     return np.broadcast_to(q, (S,) + problem.q_rad.shape)
 
 
-def limb_kinematics(problem: IdentificationProblem, X: np.ndarray, q_rad=None) -> tuple[np.ndarray, np.ndarray]:
+def limb_kinematics(
+    problem: IdentificationProblem, X: np.ndarray, q_rad: npt.ArrayLike | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Limb FK and tip Jacobians at the offsets of ``X`` (S, n): (S N, 4, 4), (S N, 6, n_joints)."""
     reg, chain = problem.parameters, problem.chain
     off = reg.group_indices("offset")
@@ -91,7 +94,14 @@ class EstimatingTerms:
     ``kinematics``: the limb's FK and tip Jacobians at ``X`` (:func:`limb_kinematics`), if known.
     """
 
-    def __init__(self, problem: IdentificationProblem, X: np.ndarray, T_exp: np.ndarray, kinematics=None, q_rad=None):
+    def __init__(
+        self,
+        problem: IdentificationProblem,
+        X: np.ndarray,
+        T_exp: np.ndarray,
+        kinematics: tuple[np.ndarray, np.ndarray] | None = None,
+        q_rad: npt.ArrayLike | None = None,
+    ) -> None:
         reg, chain = problem.parameters, problem.chain
         off = reg.group_indices("offset")
         self.joints = np.array([chain.joint_names.index(reg[i].joint) for i in off], dtype=int)
@@ -159,7 +169,7 @@ class EstimatingTerms:
         """(S, N, 3, k): the offsets' joint axes in the base frame (zero for a prismatic joint)."""
         return matmul3(self.R_bf, self._omega_tip)
 
-    def _moves(self, unknowns: np.ndarray):
+    def _moves(self, unknowns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per unknown (last axis, K): ``d dp`` (S, N, 3, K), ``d p_r``, the left increment ``a`` of
         ``R_r``, ``c`` with ``dP = -[c]x P``, and ``d J_pos`` (S, N, 3, k, K)."""
         reg = self.problem.parameters
@@ -196,7 +206,7 @@ class EstimatingTerms:
                 dJ[..., ~after, col] = np.cross(omega[..., ~after], self.J_pos[..., ko, None], axis=2)
         return ddp - dpr, dpr, a, c, dJ
 
-    def psi_x(self, unknowns) -> np.ndarray:
+    def psi_x(self, unknowns: npt.ArrayLike) -> np.ndarray:
         """(S, m, len(unknowns)) derivative of ``psi`` in the parameters ``unknowns`` (module docstring)."""
         unknowns = np.asarray(unknowns, dtype=int)
         ddp, dpr, a, c, dJ = self._moves(unknowns)

@@ -43,8 +43,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
+from optcal.results.fit_records import TwoStepRecord
 from optcal.solvers.two_step_equations import fixed_point_sensitivity, model_poses, solve_fixed_points
 
 __all__ = [
@@ -87,7 +89,9 @@ class ValleyCovariance:
     corrected: bool
 
 
-def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -> ValleyCovariance:
+def valley_covariance(
+    problem: IdentificationProblem, x: npt.ArrayLike, unknowns: np.ndarray, covariance: np.ndarray
+) -> ValleyCovariance:
     """The valley-corrected covariance at the two-step estimate ``x`` (n,) [SI].
 
     ``unknowns``: the parameters the fixed point solves for; ``covariance``
@@ -96,33 +100,47 @@ def valley_covariance(problem: IdentificationProblem, x, unknowns, covariance) -
     return valley_covariances(problem, np.asarray(x, dtype=float)[None], unknowns, np.asarray(covariance)[None])[0]
 
 
-def valley_covariances(problem: IdentificationProblem, X, unknowns, covariances, q_rad=None) -> list[ValleyCovariance]:
+def valley_covariances(
+    problem: IdentificationProblem,
+    X: npt.ArrayLike,
+    unknowns: npt.ArrayLike,
+    covariances: npt.ArrayLike,
+    q_rad: npt.ArrayLike | None = None,
+) -> list[ValleyCovariance]:
     """:func:`valley_covariance` of many estimates ``X`` (S, n) at once (covariances (S, k, k)),
     each at the problem's measurements or, with ``q_rad`` (S, N, n_joints), each at its own
     joint readings (placements of one recipe, as in the statistics over seeds); one batch per
     :data:`_BLOCK` estimates, each estimate's numbers those it gets alone."""
-    X = np.atleast_2d(np.asarray(X, dtype=float))
-    unknowns = np.asarray(unknowns, dtype=int)
-    C = np.asarray(covariances, dtype=float).reshape(X.shape[0], unknowns.size, unknowns.size)
+    Xs = np.atleast_2d(np.asarray(X, dtype=float))
+    unk = np.asarray(unknowns, dtype=int)
+    C = np.asarray(covariances, dtype=float).reshape(Xs.shape[0], unk.size, unk.size)
     s = np.sqrt(np.clip(np.einsum("sii->si", C), 0.0, None))
-    out: list[ValleyCovariance | None] = [None] * X.shape[0]
+    out: dict[int, ValleyCovariance] = {}
     trivial = np.array([not si.size or np.any(si <= 0) or not np.all(np.isfinite(Ci)) for si, Ci in zip(s, C, strict=True)])
     for i in np.flatnonzero(trivial):  # nothing to re-measure
-        out[i] = ValleyCovariance(C[i].copy(), (1.0, 1.0), False, False)
+        out[int(i)] = ValleyCovariance(C[i].copy(), (1.0, 1.0), False, False)
     todo = np.flatnonzero(~trivial)
     for lo in range(0, todo.size, _BLOCK):
         block = todo[lo : lo + _BLOCK]
         q = None if q_rad is None else np.asarray(q_rad, dtype=float)[block]
-        for i, found in zip(block, _valley_block(problem, X[block], unknowns, C[block], s[block], q), strict=True):
-            out[i] = found
-    return out
+        for i, found in zip(block, _valley_block(problem, Xs[block], unk, C[block], s[block], q), strict=True):
+            out[int(i)] = found
+    return [out[i] for i in range(Xs.shape[0])]
 
 
 class _Valley:
     """The valleys of a block of estimates ``x`` (P, n): their 1-sigma axes ``v`` (P, k), the
     parameter ``j`` each moves most, the noise direction ``w`` (P, M), and the path ``x(t)``."""
 
-    def __init__(self, problem, x, unknowns, C, s, q_rad):
+    def __init__(
+        self,
+        problem: IdentificationProblem,
+        x: np.ndarray,
+        unknowns: np.ndarray,
+        C: np.ndarray,
+        s: np.ndarray,
+        q_rad: np.ndarray | None,
+    ) -> None:
         self.problem, self.x, self.unknowns, self.q_rad = problem, x, unknowns, q_rad
         lam, V = np.linalg.eigh(C / (s[:, :, None] * s[:, None, :]))
         self.v = V[:, :, -1] * s * np.sqrt(lam[:, -1:])  # the valley: a 1-sigma move along the principal axis
@@ -133,7 +151,9 @@ class _Valley:
         # the noise that moves the estimate by v (first order)
         self.w = np.stack([np.linalg.lstsq(Dp, vp, rcond=None)[0] for Dp, vp in zip(D, self.v, strict=True)])
 
-    def path(self, rows: np.ndarray, t: np.ndarray, X0: np.ndarray):
+    def path(
+        self, rows: np.ndarray, t: np.ndarray, X0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Path points ``x(t)`` (R, 2, n) of the estimates ``rows`` (R,) at ``t`` (R, 2) solved from
         ``X0`` (R, 2, n), their valley coordinate, its std, finite mask ((R, 2) each)."""
         problem, unknowns = self.problem, self.unknowns
@@ -158,7 +178,14 @@ class _Valley:
         return X.reshape(R, 2, -1), c.reshape(R, 2), rho.reshape(R, 2), finite.reshape(R, 2)
 
 
-def _valley_block(problem, x, unknowns, C, s, q_rad) -> list[ValleyCovariance]:
+def _valley_block(
+    problem: IdentificationProblem,
+    x: np.ndarray,
+    unknowns: np.ndarray,
+    C: np.ndarray,
+    s: np.ndarray,
+    q_rad: np.ndarray | None,
+) -> list[ValleyCovariance]:
     """The score intervals of a block of estimates ``x`` (P, n) along their valleys."""
     valley = _Valley(problem, x, unknowns, C, s, q_rad)
     P, v = x.shape[0], valley.v
@@ -205,7 +232,9 @@ def _valley_block(problem, x, unknowns, C, s, q_rad) -> list[ValleyCovariance]:
     return [_interval_covariance(C[p], v[p], X_end[p], t[p], capped[p], unknowns) for p in range(P)]
 
 
-def _interval_covariance(C, v, X_end, t, capped, unknowns) -> ValleyCovariance:
+def _interval_covariance(
+    C: np.ndarray, v: np.ndarray, X_end: np.ndarray, t: np.ndarray, capped: np.ndarray, unknowns: np.ndarray
+) -> ValleyCovariance:
     """One estimate's covariance from its interval's ends ``X_end`` (2, n) at ``t`` (2,)."""
     t_plus, t_minus = float(abs(t[0])), float(abs(t[1]))
     if max(abs(t_plus - 1.0), abs(t_minus - 1.0)) <= FIRST_ORDER_BAND and not capped.any():
@@ -216,15 +245,16 @@ def _interval_covariance(C, v, X_end, t, capped, unknowns) -> ValleyCovariance:
     return ValleyCovariance(C_valley, (t_minus, t_plus), bool(capped.any()), True)
 
 
-def valley_note(two_step: dict) -> str | None:
-    """One line on how a two-step result's stds were made, from its JSON's ``two_step`` block, or None."""
-    interval = two_step.get("valley_interval_over_first_order")
-    if not interval:
+def valley_note(two_step: TwoStepRecord | None) -> str | None:
+    """One line on how a two-step result's stds were made (its record's checks), or None."""
+    checks = None if two_step is None else two_step.checks
+    if checks is None:
         return None
-    span = f"-{interval['minus']:.3g} / +{interval['plus']:.3g} first-order stds"
-    if not two_step.get("valley_corrected"):
+    minus, plus = checks.valley_interval
+    span = f"-{minus:.3g} / +{plus:.3g} first-order stds"
+    if not checks.valley_corrected:
         return f"first order (its flattest direction's score interval is {span}: first order holds)"
-    capped = " (capped: wider still)" if two_step.get("valley_interval_capped") else ""
+    capped = " (capped: wider still)" if checks.valley_capped else ""
     return (
         f"first order, with its flattest direction re-measured by a score-type interval of {span}{capped}; "
         "the first-order stds are kept in two_step.first_order_std"

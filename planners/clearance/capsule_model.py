@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError, OptcalError, SetupError
 from optcal.files.toml_values import check_keys
@@ -31,7 +34,14 @@ _CAPSULE_KEYS = ("a_m", "b_m", "link", "radius_m")
 _OBSTACLE_KEYS = ("a_m", "b_m", "name", "radius_m")
 
 
-def _check_capsule_arrays(names, a_m, b_m, radius_m, what: str, error: type[Exception]):
+def _check_capsule_arrays(
+    names: Sequence[str],
+    a_m: npt.ArrayLike,
+    b_m: npt.ArrayLike,
+    radius_m: npt.ArrayLike,
+    what: str,
+    error: type[Exception],
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
     names = tuple(names)
     a = np.array(a_m, dtype=float)
     b = np.array(b_m, dtype=float)
@@ -65,7 +75,7 @@ class CapsuleModel:
     b_m: np.ndarray
     radius_m: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         names, a, b, r = _check_capsule_arrays(
             self.links, self.a_m, self.b_m, self.radius_m, "CapsuleModel", ModelError
         )
@@ -104,7 +114,7 @@ class Obstacles:
     b_m: np.ndarray
     radius_m: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         names, a, b, r = _check_capsule_arrays(
             self.names, self.a_m, self.b_m, self.radius_m, "Obstacles", SetupError
         )
@@ -120,7 +130,7 @@ class Obstacles:
         return np.stack([self.a_m, self.b_m], axis=1)
 
 
-def _vector3(value, what: str, error: type[Exception]) -> np.ndarray:
+def _vector3(value: object, what: str, error: type[Exception]) -> np.ndarray:
     if not isinstance(value, list | tuple) or len(value) != 3:
         raise error(f"{what} must be a list of 3 numbers [m], got {value!r}")
     if any(isinstance(v, bool) or not isinstance(v, int | float) for v in value):
@@ -131,7 +141,7 @@ def _vector3(value, what: str, error: type[Exception]) -> np.ndarray:
     return arr
 
 
-def _radius(value, what: str, error: type[Exception]) -> float:
+def _radius(value: object, what: str, error: type[Exception]) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise error(f"{what} must be a number [m], got {value!r}")
     if not math.isfinite(value) or value <= 0:
@@ -139,7 +149,9 @@ def _radius(value, what: str, error: type[Exception]) -> float:
     return float(value)
 
 
-def _check_table_keys(table, valid: tuple[str, ...], where: str, path: str, error: type[OptcalError]) -> None:
+def _check_table_keys(
+    table: Mapping[str, Any], valid: tuple[str, ...], where: str, path: str, error: type[OptcalError]
+) -> None:
     """Strict keys (:func:`~optcal.files.toml_values.check_keys`), and every one of ``valid`` given."""
     check_keys(where, table, valid, path, error)
     missing = [key for key in valid if key not in table]
@@ -147,7 +159,7 @@ def _check_table_keys(table, valid: tuple[str, ...], where: str, path: str, erro
         raise error(f"{path}: {where}: missing key(s) {', '.join(missing)}")
 
 
-def _parse_capsules(raw: dict, where: str, chain: Chain) -> CapsuleModel:
+def _parse_capsules(raw: Mapping[str, Any], where: str, chain: Chain) -> CapsuleModel:
     check_keys("", raw, ("capsule",), where, ModelError)
     tables = raw.get("capsule")
     if not isinstance(tables, list) or not tables:
@@ -169,14 +181,14 @@ def _parse_capsules(raw: dict, where: str, chain: Chain) -> CapsuleModel:
     return CapsuleModel(tuple(links), np.array(a), np.array(b), np.array(r))
 
 
-def _parse_toml(text: str, where: str) -> dict:
+def _parse_toml(text: str, where: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ModelError(f"{where}: not valid TOML ({err})") from None
 
 
-def load_capsules(path, chain: Chain) -> CapsuleModel:
+def load_capsules(path: str | Path, chain: Chain) -> CapsuleModel:
     """Read a capsule file (TOML ``[[capsule]]`` tables: link, a_m, b_m, radius_m) for ``chain``.
 
     Strict: unknown or missing keys, a link that is not one of
@@ -210,7 +222,7 @@ def capsules_for(chain_name: str) -> CapsuleModel | None:
     return _parse_capsules(raw, name, load_registered_chain(chain_name))
 
 
-def parse_obstacles(obstacles, path: str = "<string>") -> Obstacles:
+def parse_obstacles(obstacles: object, path: str = "<string>") -> Obstacles:
     """Static obstacles from a setup's ``[[plan.obstacles]]`` list of tables.
 
     Each table is ``{ name = "trunk", a_m = [x, y, z], b_m = [x, y, z], radius_m = 0.15 }``
@@ -222,7 +234,10 @@ def parse_obstacles(obstacles, path: str = "<string>") -> Obstacles:
         raise SetupError(
             f"{path}: plan.obstacles must be an array of tables ([[plan.obstacles]]), got {obstacles!r}"
         )
-    names, a, b, r = [], [], [], []
+    names: list[str] = []
+    a: list[np.ndarray] = []
+    b: list[np.ndarray] = []
+    r: list[float] = []
     for i, table in enumerate(obstacles, start=1):
         label = table.get("name") if isinstance(table, dict) else None
         which = f"[[plan.obstacles]] #{i}" + (f" ({label!r})" if isinstance(label, str) else "")

@@ -17,13 +17,18 @@ import functools
 import hashlib
 import weakref
 from collections import OrderedDict
+from collections.abc import Callable, Iterable
+from typing import Any, Concatenate, ParamSpec, TypeVar, cast
 
 import numpy as np
 
 __all__ = ["MAX_ENTRIES", "clear", "remembered", "remembered_per_setup"]
 
 MAX_ENTRIES = 16
-_STORE: OrderedDict = OrderedDict()
+_STORE: OrderedDict[tuple[object, ...], tuple[weakref.ref[Any] | None, object]] = OrderedDict()
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+_S = TypeVar("_S")
 
 
 def clear() -> None:
@@ -31,7 +36,7 @@ def clear() -> None:
     _STORE.clear()
 
 
-def _digest(values) -> str:
+def _digest(values: Iterable[object]) -> str:
     h = hashlib.blake2b(digest_size=16)
     for v in values:
         if isinstance(v, np.ndarray):
@@ -44,14 +49,14 @@ def _digest(values) -> str:
     return h.hexdigest()
 
 
-def _fresh(value):
-    return value.copy() if isinstance(value, np.ndarray) else value
+def _fresh(value: _R) -> _R:
+    return cast(_R, value.copy()) if isinstance(value, np.ndarray) else value
 
 
-def _lookup(key, compute):
+def _lookup(key: tuple[object, ...], compute: Callable[[], _R]) -> _R:
     if key in _STORE:
         _STORE.move_to_end(key)
-        return _fresh(_STORE[key][1])
+        return _fresh(cast(_R, _STORE[key][1]))
     value = compute()
     _STORE[key] = (None, value)
     while len(_STORE) > MAX_ENTRIES:
@@ -59,28 +64,30 @@ def _lookup(key, compute):
     return _fresh(value)
 
 
-def remembered(fn):
+def remembered(fn: Callable[_P, _R]) -> Callable[_P, _R]:
     """``fn`` with its calls remembered by the content of every argument."""
 
     @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
         key = (fn.__module__, fn.__qualname__, _digest([*args, *sorted(kwargs.items())]))
         return _lookup(key, lambda: fn(*args, **kwargs))
 
     return wrapper
 
 
-def remembered_per_setup(*ignored: str):
+def remembered_per_setup(
+    *ignored: str,
+) -> Callable[[Callable[Concatenate[_S, _P], _R]], Callable[Concatenate[_S, _P], _R]]:
     """``fn(setup, ...)`` with its calls remembered per setup object and the other arguments' content,
     the keyword arguments named in ``ignored`` (e.g. a progress callback) left out of the key."""
 
-    def decorate(fn):
+    def decorate(fn: Callable[Concatenate[_S, _P], _R]) -> Callable[Concatenate[_S, _P], _R]:
         @functools.wraps(fn)
-        def wrapper(setup, *args, **kwargs):
+        def wrapper(setup: _S, /, *args: _P.args, **kwargs: _P.kwargs) -> _R:
             kept = sorted((k, v) for k, v in kwargs.items() if k not in ignored)
             key = (fn.__module__, fn.__qualname__, id(setup), _digest([*args, *kept]))
             entry = _STORE.get(key)
-            if entry is not None and entry[0]() is not setup:  # another object at a freed one's address
+            if entry is not None and (entry[0] is None or entry[0]() is not setup):  # another object at a freed one's address
                 del _STORE[key]
             if key not in _STORE:
                 value = fn(setup, *args, **kwargs)
@@ -88,7 +95,7 @@ def remembered_per_setup(*ignored: str):
                 while len(_STORE) > MAX_ENTRIES:
                     _STORE.popitem(last=False)
             _STORE.move_to_end(key)
-            return _fresh(_STORE[key][1])
+            return _fresh(cast(_R, _STORE[key][1]))
 
         return wrapper
 

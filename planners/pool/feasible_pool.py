@@ -8,11 +8,14 @@ the adaptive session draw their poses from the same pool:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError, SetupError
+from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup
 from optcal.planners.design.design_memo import remembered_per_setup
 from optcal.planners.plan.plan_settings import plan_settings
@@ -41,8 +44,8 @@ class PoolSummary:
 
     size: int
     feasible: int
-    failed: dict
-    feasible_by_source: dict
+    failed: dict[str, int]
+    feasible_by_source: dict[str, int]
     reachability: str
     clearance_checked: bool
     backend: str | None = None
@@ -52,7 +55,7 @@ class PoolSummary:
     def feasible_fraction(self) -> float:
         return self.feasible / self.size if self.size else 0.0
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "size": self.size,
             "feasible": self.feasible,
@@ -90,7 +93,9 @@ class FeasiblePool:
 
 
 @remembered_per_setup("progress")  # a plan and its score draw one pool (design_memo.py)
-def feasible_pool(setup: Setup, pool_size: int, seed: int = 0, progress=None) -> FeasiblePool:
+def feasible_pool(
+    setup: Setup, pool_size: int, seed: int = 0, progress: Callable[[int, int], None] | None = None
+) -> FeasiblePool:
     """Draw ``pool_size`` candidates (seeded) and keep those in the setup's shared workspace."""
     if isinstance(pool_size, bool) or not isinstance(pool_size, int | np.integer):
         raise ArgumentError("pool_size", f"must be a whole number of candidates, got {pool_size!r}")
@@ -120,7 +125,7 @@ def feasible_pool(setup: Setup, pool_size: int, seed: int = 0, progress=None) ->
     return FeasiblePool(q_pool[ok], feas.q_measurer_rad[ok], ok, feas, summary)
 
 
-def without_poses(pool: FeasiblePool, q_rad, tol_rad: float = 1e-9) -> FeasiblePool:
+def without_poses(pool: FeasiblePool, q_rad: npt.ArrayLike, tol_rad: float = 1e-9) -> FeasiblePool:
     """The pool less its candidates at any of the poses ``q_rad`` (k, n) (within ``tol_rad`` per joint):
     a pose measured already is not a new pose."""
     q = np.asarray(q_rad, dtype=float).reshape(-1, pool.q_rad.shape[1])
