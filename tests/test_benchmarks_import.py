@@ -2,6 +2,7 @@
 moved helper: two of them imported tests.conftest after its helpers moved to tests/helpers.py)."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,5 +14,9 @@ BENCHMARKS = sorted((Path(__file__).resolve().parents[1] / "benchmarks").glob("*
 def test_the_benchmark_imports(script):
     spec = importlib.util.spec_from_file_location(f"benchmark_{script.stem}", script)
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)  # its imports and definitions; main() only runs as __main__
+    sys.modules[spec.name] = module  # as an import does: a dataclass looks its module up there
+    try:
+        spec.loader.exec_module(module)  # its imports and definitions; main() only runs as __main__
+    finally:
+        del sys.modules[spec.name]
     assert callable(getattr(module, "main", None)), f"{script.name} has no main()"

@@ -41,6 +41,7 @@ SCHEMA = "optcal.calibration/2"
 # would make an 80 MB JSON).
 JSON_MAX_POSES = 10_000
 POSE_RESIDUALS_FILE = "pose_residuals.csv"
+_CSV_BLOCK = 50_000  # rows of POSE_RESIDUALS_FILE formatted at a time
 RPY_SINGULAR_DEG = 1.0  # |pitch| this close to 90 deg: rpy angles are ill-defined, read the matrix
 
 # What a reported std is: one of these, named in the result, its JSON, summary and report.
@@ -225,16 +226,11 @@ class CalibrationResult:
     def pose_residuals_csv(self) -> str:
         """``pose_residuals.csv``: one row per pose (label, residuals after [mm, deg], outlier
         statistic and p-value; empty cells where there are none)."""
-        ori = self.after.orientation_deg
-        out = self.outliers
-        n = self.problem.n_poses
-        labels = self.problem.pose_labels
-        values: dict[str, np.ndarray | None] = {
-            "position_mm": self.after.position_mm,
-            "orientation_deg": ori,
-            "outlier_statistic": None if out is None else out.statistic,
-            "outlier_p_value": None if out is None else out.p_value,
-        }
+        out, n, labels = self.outliers, self.problem.n_poses, self.problem.pose_labels
+        values: dict[str, np.ndarray | None] = {"position_mm": self.after.position_mm}
+        values["orientation_deg"] = self.after.orientation_deg
+        values["outlier_statistic"] = None if out is None else out.statistic
+        values["outlier_p_value"] = None if out is None else out.p_value
         text = io.StringIO()
         writer = csv.writer(text, lineterminator="\n")  # quotes a label with a comma or a quote
         writer.writerow(["pose", *values])
@@ -392,9 +388,6 @@ class CalibrationResult:
             "pose_residuals_after": per_pose_after,
             **fit_records_json(self.applied_torques, self.noise_from_data, self.two_step, self.warnings),
         }
-
-
-_CSV_BLOCK = 50_000  # rows of pose_residuals.csv formatted at a time
 
 
 def _numbers(v: np.ndarray) -> list[str]:
