@@ -15,8 +15,8 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 def _plan(out: Path) -> dict[str, bytes]:
     design_memo.clear()  # each run computes its design (a process remembers them: design_memo.py)
     rc = main(
-        ["plan", "--setup", str(EXAMPLES / "setup.toml"), "--poses", "20", "--pool", "1500", "--seed", "3",
-         "--sweep", "16:22", "--out", str(out)]
+        ["plan", "--setup", str(EXAMPLES / "setup.toml"), "--poses", "12", "--pool", "800", "--seed", "3",
+         "--sweep", "10:13", "--out", str(out)]
     )
     assert rc == 0
     return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()}

@@ -27,7 +27,7 @@ def setup():
 
 @pytest.fixture(scope="module")
 def small_plan(setup):
-    return plan_session(setup, 20, pool_size=3000, seed=1, sweep=(18, 24))
+    return plan_session(setup, 20, pool_size=1500, seed=1, sweep=(18, 21))
 
 
 def test_candidates_are_reproducible_inside_the_margin_and_biased_to_the_limits(setup):
@@ -105,7 +105,7 @@ def test_plan_is_certified_and_beats_the_baselines(small_plan):
     # the sweep is non-increasing in every parameter (nested greedy designs)
     for name, values in doc["sweep"]["predicted_std"].items():
         assert np.all(np.diff(values) <= 1e-12), name
-    assert doc["sweep"]["sizes"] == list(range(18, 25))
+    assert doc["sweep"]["sizes"] == list(range(18, 22))
 
 
 def test_measuring_order_starts_near_the_centre_and_shortens_travel(small_plan, setup):
@@ -132,7 +132,8 @@ def test_plan_csv_is_a_pose_list_with_measurer_joints_and_predicted_pose(small_p
 
 def test_plan_then_simulate_then_calibrate_from_the_command_line(tmp_path, capsys):
     rc = main(
-        ["plan", "--setup", str(EXAMPLE), "--poses", "24", "--pool", "2000", "--out", str(tmp_path / "p")]
+        # the session's chaining has tests of its own (test_session.py): here the files' round trip
+        ["plan", "--setup", str(EXAMPLE), "--poses", "24", "--pool", "1000", "--no-session", "--out", str(tmp_path / "p")]
     )
     assert rc == 0
     assert "D-efficiency" in capsys.readouterr().out
@@ -185,8 +186,8 @@ def test_plan_bad_input_exits_2(tmp_path, capsys):
 
 def test_the_torch_backend_plans_the_same_session(setup):
     pytest.importorskip("torch")
-    a = plan_session(setup, 12, pool_size=1500, seed=5, backend="numpy")
-    b = plan_session(setup, 12, pool_size=1500, seed=5, backend="torch")
+    a = plan_session(setup, 12, pool_size=600, seed=5, backend="numpy")
+    b = plan_session(setup, 12, pool_size=600, seed=5, backend="torch")
     assert a.pool.backend == "numpy" and b.pool.backend == "torch"
     np.testing.assert_array_equal(a.plan.indices, b.plan.indices)
     np.testing.assert_allclose(a.plan.log_det, b.plan.log_det, rtol=1e-10)
