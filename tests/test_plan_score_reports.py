@@ -40,7 +40,7 @@ from tests.helpers import (
 
 ROOT = Path(__file__).resolve().parents[1]
 EVIL = '<script>alert("x")</script>&'
-POOL = 2000  # small pools keep the module under ~30 s
+POOL = 1000  # small pools keep the module fast (the conic bound up to 2000 candidates)
 
 
 # ---------------------------------------------------------------- a plan and two scores
