@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from optcal.app.cli import main
 from optcal.planners.design import design_memo
 
@@ -22,6 +24,7 @@ def _plan(out: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()}
 
 
+@pytest.mark.slow  # two plans through the session's chaining (issue 24 rewrites it), one under load
 def test_two_plans_with_one_seed_are_byte_identical_even_under_cpu_load(tmp_path):
     quiet = _plan(tmp_path / "quiet")
     burners = [

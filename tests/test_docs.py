@@ -76,18 +76,35 @@ def test_the_architecture_page_names_every_module():
     assert missing == []
 
 
-def test_the_python_blocks_of_the_docs_run(tmp_path):
-    """Every ```python block of the README and the docs runs as written (a scratch folder with the examples)."""
+def _python_blocks(page: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", PAGES[page], re.S)
+
+
+# the README's tour plans a session (its chaining is the slow part until issue 24 lands): marked slow
+_PYTHON_PAGES = [
+    pytest.param(page, marks=pytest.mark.slow) if page == "README.md" else page
+    for page in sorted(PAGES)
+    if _python_blocks(page)
+]
+
+
+def test_the_pages_with_python_blocks_are_the_ones_run():
+    assert "README.md" in {p if isinstance(p, str) else p.values[0] for p in _PYTHON_PAGES}
+    assert len(_PYTHON_PAGES) >= 2
+
+
+@pytest.mark.parametrize("page", _PYTHON_PAGES)
+def test_the_python_blocks_of_the_docs_run(page, tmp_path):
+    """Every ```python block of a page runs as written (a scratch folder with the examples)."""
     import os
     import subprocess
     import sys
 
-    blocks = [(page, b) for page, text in PAGES.items() for b in re.findall(r"```python\n(.*?)```", text, re.S)]
-    assert len(blocks) >= 2
     (tmp_path / "examples").symlink_to(ROOT / "examples")
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    for page, code in blocks:
+    for code in _python_blocks(page):
         run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env)
         assert run.returncode == 0, f"a python block of {page} failed:\n{run.stderr[-3000:]}"
-    written = {p.name for p in (tmp_path / "out" / "readme").rglob("*") if p.is_file()}
-    assert {"plan.csv", "plan.json", "calibration.json", "offsets.csv", "calibrated.urdf"} <= written
+    if page == "README.md":
+        written = {p.name for p in (tmp_path / "out" / "readme").rglob("*") if p.is_file()}
+        assert {"plan.csv", "plan.json", "calibration.json", "offsets.csv", "calibrated.urdf"} <= written
