@@ -91,9 +91,9 @@ def test_keep_forces_the_kept_poses_into_the_design_and_plans_new_ones():
     from optcal.planners.plan.session_plan import plan_session
 
     setup = leg_setup()
-    first = plan_session(setup, 10, pool_size=1500, seed=3)
+    first = plan_session(setup, 10, pool_size=800, seed=3)
     kept = first.q_rad[:6]
-    plan = plan_session(setup, 8, pool_size=1500, seed=3, keep_q_rad=kept)
+    plan = plan_session(setup, 8, pool_size=800, seed=3, keep_q_rad=kept)
     assert plan.n_poses == 8 and plan.kept.n_poses == 6 and plan.kept.session_start is None
     # the new poses are not the kept ones (the same pool holds them: they are taken out)
     assert not np.any(np.all(np.abs(plan.q_rad[:, None] - kept[None]) < 1e-9, axis=2))
@@ -113,9 +113,9 @@ def test_keep_with_a_session_chains_the_new_poses_and_says_where_it_starts(tmp_p
     from optcal.app.jobs import plan
 
     setup = leg_setup()
-    first = plan(setup, 10, pool=1500, seed=3, session=False)
+    first = plan(setup, 10, pool=800, seed=3, session=False)
     kept = first.poses.q_rad[:5]
-    job = plan(setup, 6, pool=1500, seed=3, keep=PoseSet(setup.chain.joint_names, kept))
+    job = plan(setup, 6, pool=800, seed=3, keep=PoseSet(setup.chain.joint_names, kept))
     s = job.session
     assert s.kept.session_start in ("last kept pose", "home") and s.session is not None
     if s.kept.session_start == "last kept pose":
