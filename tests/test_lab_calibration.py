@@ -39,23 +39,37 @@ def test_two_step_recovers_noise_free_data_and_keeps_the_q1_q6_echo_apart():
 
 
 def test_two_step_and_lm_agree_within_the_two_step_std_and_its_std_is_honest():
+    """60 seeds. The two-step of every seed in one batch (:func:`solve_fixed_points` from the truth,
+    its covariance and valley as :func:`solve_two_step` reports them: held equal here on three
+    seeds and in tests/test_two_step.py); lm from the truth (the same estimate, fewer evaluations)."""
+    from optcal.identification.identifiability import analyse_identifiability
+    from optcal.solvers.two_step_equations import fixed_point_covariance, solve_fixed_points
+    from optcal.solvers.two_step_valley import valley_covariances
+
     setup = leg_setup()
     truth = truth_away(setup)
     poses = random_poses(setup, 48, seed=3)
     x_true = truth_vector(setup, *datum_truth(setup, truth))
-    diff, err = [], []
-    for seed in range(60):
-        problem = build_problem(setup, simulate_measurements(setup, poses, truth, seed=seed))
-        lm, two = solve_lm(problem), solve_two_step(problem)
-        assert lm.converged and two.converged
-        own = np.isfinite(two.std) & (two.std > 0)
-        assert own.sum() == 16  # everything lm determines, on the same datum
-        diff.append(((two.x - lm.x) / two.std)[own])
-        err.append(((two.x - x_true) / two.std)[own])
+    problems = [build_problem(setup, simulate_measurements(setup, poses, truth, seed=seed)) for seed in range(60)]
+    ident = analyse_identifiability(problems[0])
+    own = np.flatnonzero(ident.estimated)
+    assert own.size == 16  # everything lm determines, on the same datum
+    T = np.stack([p.T_world_tool_measured for p in problems])
+    X, ok = solve_fixed_points(problems[0], T, own, x0=x_true, tol=1e-10)
+    assert ok.all()
+    C = fixed_point_covariance(problems[0], X, T, own)[:, own[:, None], own[None, :]]
+    std = np.sqrt(np.stack([np.diag(v.covariance) for v in valley_covariances(problems[0], X, own, C)]))
+    for seed in range(3):  # the batch is the solver: its estimate and its own stds
+        two = solve_two_step(problems[seed])
+        assert two.converged and two.std_kind == "two_step_own"
+        np.testing.assert_allclose(two.x, X[seed], atol=1e-9)
+        np.testing.assert_allclose(two.std[own], std[seed], rtol=1e-6)
         # the joint problem's (Cramér-Rao) stds are kept alongside and are never larger
         joint = two.to_json()["two_step"]["joint_problem_std"]
         assert joint["offset.q5"] <= np.rad2deg(two.std_of("offset.q5")) + 1e-12
-    diff, err = np.array(diff), np.array(err)
+    lm = np.stack([solve_lm(p, ident, x0=x_true).x for p in problems])
+    diff = (X - lm)[:, own] / std
+    err = (X - x_true)[:, own] / std
     # lm is the efficient estimator: the two differ by less than the two-step's own std
     assert np.all(np.sqrt(np.mean(diff**2, axis=0)) < 1.1)
     # the two-step's own std is honest (60 runs: the RMS of N(0,1) lies within ±0.3 at > 4 sd)
