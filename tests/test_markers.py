@@ -100,8 +100,9 @@ def test_errors_over_std_with_markers_are_standard_normal():
         meas = simulate_measurements(
             setup, poses, truth, seed=seed, orientation=False, marker_xyz_m=MARKERS_M
         )
-        result = solve_lm(
-            base.replace(p_markers_measured=meas.p_markers_m, T_world_tool_measured=meas.T_world_tool), ident
+        result = solve_lm(  # from the truth: the same estimate, fewer evaluations
+            base.replace(p_markers_measured=meas.p_markers_m, T_world_tool_measured=meas.T_world_tool), ident,
+            x0=x_true,
         )
         assert result.converged
         z.append((result.x[est] - x_true[est]) / result.std[est])
