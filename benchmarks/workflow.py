@@ -2,7 +2,7 @@
 
 Each command runs as a user runs it, a fresh ``optcal`` process from the tree's root, in
 both trees: this checkout (its ``.venv``) and a git worktree of ``--base`` (default
-``72531a1``, main before issues 24-27) with its own interpreter environment, made once
+``da2c037``, main before this work) with its own interpreter environment, made once
 under ``benchmarks/out/workflow/``: a venv whose site-packages are this venv's (a ``.pth``
 file; this checkout's editable install left out) plus an editable install of the base
 tree. The two trees' runs alternate (base first, then this one first, ...) so that the
@@ -11,12 +11,13 @@ runs, printed as old, new and old / new, with the load average before and after.
 
 Rows: ``--version``, ``--help``; ``calibrate`` on ``examples/measurements.csv`` (with the
 import floor of numpy, scipy.optimize and pinocchio beside it); ``plan --poses 30`` with
-the session and ``--no-session`` (their stage times as the plan prints them); ``score`` of
+the session (left out by ``--no-session-row``: issue 24 rewrites the chaining) and
+``--no-session`` (their stage times as the plan prints them); ``score`` of
 ``examples/plan.csv``; a report (``calibrate --report`` less ``calibrate``; the demo's
 report stage); ``demo``. With ``--large``: ``calibrate`` of 1e6 measured rows (time and
 peak RSS); with ``--tests``: the README's test command (``pytest -q``) in each tree.
 
-Run: ``.venv/bin/python benchmarks/workflow.py [--base REF] [--repeats 3] [--large] [--tests]``
+Run: ``.venv/bin/python benchmarks/workflow.py [--base REF] [--repeats 3] [--no-session-row] [--large] [--tests]``
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "benchmarks" / "out" / "workflow"
-BASE = "72531a1"
+BASE = "da2c037"
 
 # the issue's goals, per row (seconds unless said)
 GOALS = {
@@ -133,7 +134,7 @@ def _stage(text: str, stage: str) -> float | None:
     return float(found.group(1)) if found else None
 
 
-def _rows(trees: list[Tree], repeats: int, say) -> dict[str, dict[str, float]]:
+def _rows(trees: list[Tree], repeats: int, say, session: bool = True) -> dict[str, dict[str, float]]:
     """Each row's median seconds per tree, the trees' runs interleaved."""
     out: dict[str, dict[str, list[float]]] = {}
 
@@ -166,9 +167,10 @@ def _rows(trees: list[Tree], repeats: int, say) -> dict[str, dict[str, float]]:
             note("plan --no-session", tree, p.seconds)
             for stage in ("pool and feasibility", "selection", "bound", "baselines"):
                 note(f"  plan stage: {stage}", tree, _stage(p.stdout, stage))
-            p = run(tree, ["plan", "--setup", "examples/setup.toml", "--poses", "30", "--out", out_dir(tree, "plan")])
-            note("plan --poses 30 (with session)", tree, p.seconds)
-            note("  plan stage: session", tree, _stage(p.stdout, "session"))
+            if session:
+                p = run(tree, ["plan", "--setup", "examples/setup.toml", "--poses", "30", "--out", out_dir(tree, "plan")])
+                note("plan --poses 30 (with session)", tree, p.seconds)
+                note("  plan stage: session", tree, _stage(p.stdout, "session"))
             d = run(tree, ["demo", "--out", out_dir(tree, "demo")])
             note("demo", tree, d.seconds)
             for stage in ("plan", "score the plan", "report"):
@@ -213,6 +215,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default=BASE, help=f"the commit to compare with (default {BASE})")
     ap.add_argument("--repeats", type=int, default=3, help="runs per row and tree; the median is printed (default 3)")
+    ap.add_argument("--no-session-row", action="store_true", help="leave out `plan` with the session (issue 24's)")
     ap.add_argument("--large", action="store_true", help="also calibrate 1e6 measured rows (minutes)")
     ap.add_argument("--tests", action="store_true", help="also run the README's test command in each tree (minutes)")
     args = ap.parse_args(argv)
@@ -228,7 +231,7 @@ def main(argv=None) -> None:
         run(tree, ["--version"])
         run(tree, ["calibrate", "--setup", "examples/setup.toml", "--data", "examples/measurements.csv",
                    "--out", str(WORK / "runs" / "warm"), "--report"])
-    rows = _rows(trees, args.repeats, say)
+    rows = _rows(trees, args.repeats, say, session=not args.no_session_row)
     if args.large:
         rows.update(_large(trees, say))
     if args.tests:
