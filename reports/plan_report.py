@@ -7,13 +7,15 @@ verdict is :func:`optcal.reports.plan_verdict_rules.plan_verdict`.
 from __future__ import annotations
 
 import html
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
+from optcal.reports.figure_workers import render_all
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -252,8 +254,9 @@ def plan_sections(plan: SessionPlan) -> tuple[list, dict, str]:
     and the certificate. ``.write(out_dir)`` writes ``report.html`` and ``figures/``.
     """
     findings = plan_verdict(plan)
-    sweep = _sweep_figures(plan)
-    coverage = _coverage_figures(plan)
+    # the figures drawn in parallel (reports/figure_workers.py), the sections assembled after
+    calls: list[Callable[[], Any]] = [lambda: _sweep_figures(plan), lambda: _coverage_figures(plan), lambda: session_section(plan)]
+    sweep, coverage, (session_html, session_pngs) = render_all(calls)
     pngs = {name: png for name, png, _ in (*sweep, *coverage)}
 
     def figs(items, widths=None):
@@ -265,7 +268,6 @@ def plan_sections(plan: SessionPlan) -> tuple[list, dict, str]:
     sections = [("", _verdict_section(plan, findings)), ("Predicted precision", _designs_section(plan))]
     if sweep:
         sections.append(("Plan size", figs(sweep)))
-    session_html, session_pngs = session_section(plan)
     if session_html:
         sections.append(("Session", session_html))
         pngs.update(session_pngs)

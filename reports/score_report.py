@@ -13,13 +13,14 @@ poses to add, the joint coverage, the Monte Carlo and the calibration's figures.
 from __future__ import annotations
 
 import html
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
+from optcal.reports.figure_workers import render_all
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -317,6 +318,12 @@ def _calibration_section(score: DatasetScore, pngs: dict) -> str:
     return note + "".join(cal_html)
 
 
+def _with_figures(section: Callable[..., str], *args: object) -> tuple[str, dict]:
+    """``(html, figures)`` of a section function that adds its figures to a dict it is given."""
+    pngs: dict = {}
+    return section(*args, pngs), pngs
+
+
 def score_sections(
     score: DatasetScore, setup: Setup | None = None, poses: PoseSet | None = None
 ) -> tuple[list, dict, str]:
@@ -337,8 +344,15 @@ def score_sections(
     """
     ctx = ScoreContext(score, setup, poses)
     findings = score_verdict(score, setup)
-    leverage_png, leverage_caption = _leverage_figure(score, ctx)
-    pngs = {"leverage": leverage_png}
+    # the figures drawn in parallel (reports/figure_workers.py), the sections assembled after
+    calls: list[Callable[[], Any]] = [
+        lambda: _leverage_figure(score, ctx),
+        lambda: _with_figures(_coverage_section, score, ctx, setup),
+        lambda: _with_figures(_calibration_section, score) if score.calibration is not None else ("", {}),
+    ]
+    drawn = render_all(calls)
+    (leverage_png, leverage_caption), (coverage, coverage_pngs), (calibration, calibration_pngs) = drawn
+    pngs = {"leverage": leverage_png, **coverage_pngs}
     sections = [
         ("", _verdict_section(score, findings)),
         ("Predicted precision", _precision_section(score, ctx)),
@@ -350,13 +364,13 @@ def score_sections(
     ]
     if score.add is not None:
         sections.append((f"Poses to add ({score.add.k})", _add_section(score.add, ctx)))
-    coverage = _coverage_section(score, ctx, setup, pngs)
     if coverage:
         sections.append(("Joint coverage", coverage))
     if score.monte_carlo is not None:
         sections.append(("Monte Carlo", _monte_carlo_section(score.monte_carlo, ctx)))
     if score.calibration is not None:
-        sections.append(("Calibration of the measurements", _calibration_section(score, pngs)))
+        pngs.update(calibration_pngs)
+        sections.append(("Calibration of the measurements", calibration))
     subtitle = (
         f"{score.n_poses} poses from {score.source} ({'measured' if score.measured else 'pose list'}, "
         f"{'full pose' if score.use_orientation else 'position only'}); evaluated at {score.evaluated_at}"

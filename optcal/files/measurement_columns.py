@@ -107,7 +107,7 @@ def wrench_rows(
 
 
 def check_markers(
-    p: np.ndarray, markers: Sequence[tuple[str, list[str]]], line_no: Sequence[int], source: str
+    p: np.ndarray, markers: Sequence[tuple[str, list[str]]], line_no: Sequence[int] | np.ndarray, source: str
 ) -> None:
     """Refuse a pose with no marker and markers whose columns are identical."""
     seen = np.all(np.isfinite(p), axis=2)
@@ -144,7 +144,7 @@ def check_ranges(
     numeric: Sequence[str],
     point: Sequence[str],
     fmt: MeasurementFormat,
-    line_no: Sequence[int],
+    line_no: Sequence[int] | np.ndarray,
     source: str,
 ) -> None:
     """Refuse joint readings and positions far beyond any robot (1e300°, a position of 1e9 mm)."""
@@ -172,7 +172,7 @@ def check_ranges(
 QUATERNION_NORM_TOLERANCE = 0.01  # a unit quaternion written to 3 digits or more; further off is not one
 
 
-def check_quaternions(q: np.ndarray, columns: Sequence[str], line_no: Sequence[int], source: str) -> None:
+def check_quaternions(q: np.ndarray, columns: Sequence[str], line_no: Sequence[int] | np.ndarray, source: str) -> None:
     """Refuse quaternion rows (N, 4) that are not unit quaternions: all zeros (no rotation at all) or a norm
     more than 1 % from 1 (another quantity in the columns, or a column missing from the four)."""
     norms = np.linalg.norm(q, axis=1)

@@ -16,43 +16,17 @@ is computed by numpy (same numbers, documented in the README).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ArgumentError
+from optcal.kinematics.backend_choice import fastest_backend
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.rigid_motion import matmul3, rotate, skew
 
 __all__ = ["BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames", "link_frames"]
 
 BACKENDS = ("numpy", "pinocchio", "torch")
-
-
-def _cuda_device_visible() -> bool:
-    """Whether an NVIDIA GPU is visible to this process, read from the driver (never imports torch)."""
-    gpus = Path("/proc/driver/nvidia/gpus")
-    try:
-        return gpus.is_dir() and any(gpus.iterdir())
-    except OSError:
-        return False
-
-
-def fastest_backend(n_poses: int) -> str:
-    """The fastest available backend for ``n_poses`` configurations (never imports torch itself).
-
-    numpy on a CPU: the planner's information blocks take 0.30 s (numpy) against
-    1.33 s (torch, about 1 s of it its import) at 16 000 poses and 2.5 s against
-    3.1 s at 100 000 on a 2-core machine (benchmarks/plan_backend.py): beyond the
-    kinematics, the blocks' algebra is numpy's either way. torch (float64) from
-    256 poses where it is installed and an NVIDIA GPU is visible.
-    """
-    import importlib.util
-
-    if n_poses < 256 or importlib.util.find_spec("torch") is None:
-        return "numpy"
-    return "torch" if _cuda_device_visible() else "numpy"
 
 
 def _check(chain: Chain, t_rad: npt.ArrayLike) -> np.ndarray:
@@ -157,10 +131,15 @@ def _numpy_fk_jacobian(chain: Chain, t: np.ndarray) -> tuple[np.ndarray, np.ndar
         v[prismatic] = w[prismatic]
         w = w.copy()
         w[prismatic] = 0.0
-    R_t = np.swapaxes(T[:, :3, :3], 1, 2)
+    # J[n, :3, k] = R_n^T v[k, n] (and w below 3): three broadcast products, as matmul3 does (an
+    # einsum of these small blocks is about 4x slower); the same sums in the same order
     J = np.empty((t.shape[0], 6, t.shape[1]))
-    J[:, :3, :] = np.einsum("nij,knj->nik", R_t, v)
-    J[:, 3:, :] = np.einsum("nij,knj->nik", R_t, w)
+    R = T[:, :3, :3]
+    for rows, x in ((slice(0, 3), np.moveaxis(v, 0, 2)), (slice(3, 6), np.moveaxis(w, 0, 2))):
+        out = R[:, 0, :, None] * x[:, 0, None, :]
+        out += R[:, 1, :, None] * x[:, 1, None, :]
+        out += R[:, 2, :, None] * x[:, 2, None, :]
+        J[:, rows, :] = out
     return T, J
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +42,7 @@ SCHEMA = "optcal.calibration/2"
 # would make an 80 MB JSON).
 JSON_MAX_POSES = 10_000
 POSE_RESIDUALS_FILE = "pose_residuals.csv"
+_CSV_BLOCK = 50_000  # rows of POSE_RESIDUALS_FILE formatted at a time
 RPY_SINGULAR_DEG = 1.0  # |pitch| this close to 90 deg: rpy angles are ill-defined, read the matrix
 
 # What a reported std is: one of these, named in the result, its JSON, summary and report.
@@ -226,17 +227,17 @@ class CalibrationResult:
     def pose_residuals_csv(self) -> str:
         """``pose_residuals.csv``: one row per pose (label, residuals after [mm, deg], outlier
         statistic and p-value; empty cells where there are none)."""
-        ori = self.after.orientation_deg
-        out = self.outliers
-        columns: dict[str, Sequence[str]] = {"pose": self.problem.pose_labels}
-        columns["position_mm"] = _numbers(self.after.position_mm)
-        columns["orientation_deg"] = _numbers(ori) if ori is not None else _empty(self.problem.n_poses)
-        columns["outlier_statistic"] = _numbers(out.statistic) if out is not None else _empty(self.problem.n_poses)
-        columns["outlier_p_value"] = _numbers(out.p_value) if out is not None else _empty(self.problem.n_poses)
+        out, n, labels = self.outliers, self.problem.n_poses, self.problem.pose_labels
+        values: dict[str, np.ndarray | None] = {"position_mm": self.after.position_mm}
+        values["orientation_deg"] = self.after.orientation_deg
+        values["outlier_statistic"] = None if out is None else out.statistic
+        values["outlier_p_value"] = None if out is None else out.p_value
         text = io.StringIO()
         writer = csv.writer(text, lineterminator="\n")  # quotes a label with a comma or a quote
-        writer.writerow(columns)
-        writer.writerows(zip(*columns.values(), strict=True))
+        writer.writerow(["pose", *values])
+        for a, b in ((a, min(n, a + _CSV_BLOCK)) for a in range(0, n, _CSV_BLOCK)):  # text a block at a time
+            cells = [_numbers(v[a:b]) if v is not None else _empty(b - a) for v in values.values()]
+            writer.writerows(zip(labels[a:b], *cells, strict=True))
         return text.getvalue()
 
     def _per_pose_json(self) -> tuple[JsonObject, JsonValue]:

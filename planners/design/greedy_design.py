@@ -20,6 +20,7 @@ from optcal.planners.design.design_arguments import (
     check_ridge,
 )
 from optcal.planners.design.design_criteria import gram
+from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.information_updates import (
     GAIN_CHUNK_FLOATS,
@@ -122,6 +123,7 @@ def _picks(A: np.ndarray, M: np.ndarray, picked: list[int], k: int, Qhalf: np.nd
     return picked
 
 
+@remembered  # a plan and its score share one selection (design_memo.py)
 def greedy(
     blocks: np.ndarray,
     k: int,

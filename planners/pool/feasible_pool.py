@@ -17,6 +17,7 @@ import numpy.typing as npt
 from optcal.errors import ArgumentError, SetupError
 from optcal.files.json_document import JsonObject
 from optcal.files.setup_file import Setup
+from optcal.planners.design.design_memo import remembered_per_setup
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.pool.candidates import candidate_pool
 from optcal.planners.pool.shared_workspace import REASON_WORDS, Feasibility, shared_workspace
@@ -91,6 +92,7 @@ class FeasiblePool:
         return int(self.q_rad.shape[0])
 
 
+@remembered_per_setup("progress")  # a plan and its score draw one pool (design_memo.py)
 def feasible_pool(
     setup: Setup, pool_size: int, seed: int = 0, progress: Callable[[int, int], None] | None = None
 ) -> FeasiblePool:

@@ -1,0 +1,102 @@
+"""Designs remembered within a process by the content of their inputs: a plan and the score of its poses against the same pool compute the comparison design once.
+
+``optcal demo`` (and a Python session) plans a session and then scores it against
+the same seeded pool: the score's optimised plan of the same size is the plan's own
+greedy selection, certified bound and roundings, from bit-identical blocks.
+:func:`remembered` keys a call by its function and a digest of its arguments
+(arrays by dtype, shape and bytes; other values by ``repr``) and returns the stored
+value of a repeated call (arrays copied, so a caller cannot change what is stored);
+:func:`remembered_per_setup` keys by the setup object itself (alive, the same object:
+a :class:`~optcal.files.setup_file.Setup` is immutable) and the other arguments. Only
+the last :data:`MAX_ENTRIES` calls are kept. Nothing is stored across processes.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import weakref
+from collections import OrderedDict
+from collections.abc import Callable, Iterable
+from typing import Any, Concatenate, ParamSpec, TypeVar, cast
+
+import numpy as np
+
+__all__ = ["MAX_ENTRIES", "clear", "remembered", "remembered_per_setup"]
+
+MAX_ENTRIES = 16
+_STORE: OrderedDict[tuple[object, ...], tuple[weakref.ref[Any] | None, object]] = OrderedDict()
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+_S = TypeVar("_S")
+
+
+def clear() -> None:
+    """Forget every remembered call."""
+    _STORE.clear()
+
+
+def _digest(values: Iterable[object]) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    for v in values:
+        if isinstance(v, np.ndarray):
+            a = np.ascontiguousarray(v)
+            h.update(f"array {a.dtype} {a.shape}".encode())
+            h.update(a.view(np.uint8).reshape(-1).data)
+        else:
+            h.update(repr(v).encode())
+        h.update(b"|")
+    return h.hexdigest()
+
+
+def _fresh(value: _R) -> _R:
+    return cast(_R, value.copy()) if isinstance(value, np.ndarray) else value
+
+
+def _lookup(key: tuple[object, ...], compute: Callable[[], _R]) -> _R:
+    if key in _STORE:
+        _STORE.move_to_end(key)
+        return _fresh(cast(_R, _STORE[key][1]))
+    value = compute()
+    _STORE[key] = (None, value)
+    while len(_STORE) > MAX_ENTRIES:
+        _STORE.popitem(last=False)
+    return _fresh(value)
+
+
+def remembered(fn: Callable[_P, _R]) -> Callable[_P, _R]:
+    """``fn`` with its calls remembered by the content of every argument."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        key = (fn.__module__, fn.__qualname__, _digest([*args, *sorted(kwargs.items())]))
+        return _lookup(key, lambda: fn(*args, **kwargs))
+
+    return wrapper
+
+
+def remembered_per_setup(
+    *ignored: str,
+) -> Callable[[Callable[Concatenate[_S, _P], _R]], Callable[Concatenate[_S, _P], _R]]:
+    """``fn(setup, ...)`` with its calls remembered per setup object and the other arguments' content,
+    the keyword arguments named in ``ignored`` (e.g. a progress callback) left out of the key."""
+
+    def decorate(fn: Callable[Concatenate[_S, _P], _R]) -> Callable[Concatenate[_S, _P], _R]:
+        @functools.wraps(fn)
+        def wrapper(setup: _S, /, *args: _P.args, **kwargs: _P.kwargs) -> _R:
+            kept = sorted((k, v) for k, v in kwargs.items() if k not in ignored)
+            key = (fn.__module__, fn.__qualname__, id(setup), _digest([*args, *kept]))
+            entry = _STORE.get(key)
+            if entry is not None and (entry[0] is None or entry[0]() is not setup):  # another object at a freed one's address
+                del _STORE[key]
+            if key not in _STORE:
+                value = fn(setup, *args, **kwargs)
+                _STORE[key] = (weakref.ref(setup), value)
+                while len(_STORE) > MAX_ENTRIES:
+                    _STORE.popitem(last=False)
+            _STORE.move_to_end(key)
+            return _fresh(cast(_R, _STORE[key][1]))
+
+        return wrapper
+
+    return decorate
