@@ -409,7 +409,7 @@ class SessionCheck:
 
 def check_session(setup, poses) -> SessionCheck:
     """Check a pose list's order as a session (``optcal plan --check``); a SessionError names the first bad move."""
-    from optcal.planners.session.session_chaining import check_session as _check
+    from optcal.planners.session.session_check import check_session as _check
 
     setup = _setup(setup)
     pose_set = _poses(poses, setup)

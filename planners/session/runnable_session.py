@@ -4,8 +4,9 @@
 :mod:`.session_export` writes: the measurer's branch and start configuration
 (set before the flange is bolted to the foot), the foot pose to bolt at, the
 continuous measurer configuration at every pose and waypoint, each move's
-time, least clearance and least measurer margin, and what the chaining cost
-in D-efficiency.
+time (the time law of :mod:`.time_law`), least clearance and least measurer
+margin (over the elbow band), the elbow's room at every pose, the loaded
+measurements, and what the chaining cost in D-efficiency.
 """
 
 from __future__ import annotations
@@ -17,7 +18,16 @@ import numpy as np
 from optcal.errors import OptcalError
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
 
-__all__ = ["RunnableSession", "SessionError"]
+__all__ = ["ELBOW_ASSUMPTION", "RunnableSession", "SessionError"]
+
+ELBOW_ASSUMPTION = (
+    "the iiwa in zero-impedance (gravity compensation, no Cartesian stiffness: the flange follows the foot) "
+    "with the elbow free: nothing commands the elbow angle; set the start configuration before bolting the "
+    "flange to the foot; every move is checked with the elbow anywhere within +/- the elbow band of the "
+    "planned angle; at each pose compare a1..a7 with session.csv and, if the elbow has strayed further, guide "
+    "it back by hand (the flange stays where the foot holds it) before the next move"
+)
+"""What the session assumes of the measurer's elbow, and what the operator does (summary, plan.json, docs)."""
 
 
 class SessionError(OptcalError):
@@ -48,6 +58,23 @@ class RunnableSession:
         waypoint_measure: (W,) pose id measured at that waypoint, 0 elsewhere.
         dwell_s: standing time per measurement [s]; speed_fraction: share of the speed limits.
         resolution_rad: largest joint step between waypoints [rad].
+        waypoint_qd_rad_s, waypoint_qdd_rad_s2: (W, n) the limb's joint velocities and
+            accelerations at each waypoint [rad/s, rad/s²] (the time law's; zero at rest).
+        waypoint_load: (W,) l >= 1 at the waypoint of the l-th loaded measurement of a pose, else 0.
+        move_speed_only_s: (k + 1,) each move's time under the speed limits alone [s] (comparison).
+        acceleration_fraction: share of the acceleration limits; elbow_band_rad: the band
+            every move is checked over [rad].
+        pose_labels: (k,) the poses' labels (plan.csv's ``pose`` column).
+        pose_elbow_rad: (k,) the planned elbow angle at each pose [rad] (the closed form's psi).
+        pose_elbow_room_rad: (k, 2) how far the elbow may turn below / above it at each pose,
+            limits and clearance kept [rad].
+        via_q_rad: (V, n) the via-poses the moves pass [rad]; via_after: (V,) the move each
+            belongs to (index into the moves).
+        end_rad: (n,) where the session ends when not at home (a resumed session), else None.
+        motion: the session at any instant (:class:`~optcal.planners.session.timed_move.SessionMotion`).
+        pose_loads: (k,) loaded measurements at each pose (after its unloaded one).
+        dropped: (label, why) of design poses left out to make the session runnable.
+        warnings: what the summary states as warnings (a shorter session, a re-bolt).
         d_efficiency_selected, d_efficiency_session: D-efficiency of the selected design and of
             the chained one (None when not planned from a pool).
         swaps: (pose id, reason) of the poses the chaining replaced.
@@ -80,6 +107,22 @@ class RunnableSession:
     swaps: tuple = ()
     transitions_checked: int = 0
     check_seconds: float = 0.0
+    waypoint_qd_rad_s: np.ndarray | None = None
+    waypoint_qdd_rad_s2: np.ndarray | None = None
+    waypoint_load: np.ndarray | None = None
+    move_speed_only_s: np.ndarray | None = None
+    acceleration_fraction: float | None = None
+    elbow_band_rad: float = 0.0
+    pose_labels: tuple = ()
+    pose_elbow_rad: np.ndarray | None = None
+    pose_elbow_room_rad: np.ndarray | None = None
+    via_q_rad: np.ndarray | None = None
+    via_after: np.ndarray | None = None
+    end_rad: np.ndarray | None = None
+    motion: object = None
+    pose_loads: np.ndarray | None = None
+    dropped: tuple = ()
+    warnings: tuple = ()
 
     @property
     def n_poses(self) -> int:
@@ -87,8 +130,18 @@ class RunnableSession:
 
     @property
     def total_time_s(self) -> float:
-        """Moves plus dwell at every pose [s]."""
+        """Moves plus dwell at every measurement (loaded ones included) [s]."""
         return float(self.t_s[-1]) if self.t_s.size else 0.0
+
+    @property
+    def n_measurements(self) -> int:
+        """Measurements taken: one per pose plus the loaded ones."""
+        return self.n_poses + (0 if self.pose_loads is None else int(np.sum(self.pose_loads)))
+
+    @property
+    def labels(self) -> tuple:
+        """(k,) the poses' labels (``"1"`` … ``"k"`` unless the session was given others)."""
+        return self.pose_labels or tuple(str(i + 1) for i in range(self.n_poses))
 
     @property
     def d_efficiency_cost(self) -> float | None:
@@ -105,11 +158,28 @@ class RunnableSession:
         def clear(v):
             return None if not np.isfinite(v) else float(m_to_mm(v))
 
+        elbow = None
+        if self.pose_elbow_rad is not None:
+            elbow = [
+                {"pose": label, "psi_deg": float(rad_to_deg(p)), "room_below_deg": float(rad_to_deg(r[0])),
+                 "room_above_deg": float(rad_to_deg(r[1]))}
+                for label, p, r in zip(self.labels, self.pose_elbow_rad, self.pose_elbow_room_rad, strict=True)
+            ]
         return {
             "total_time_s": self.total_time_s,
             "move_time_s": float(self.move_time_s.sum()),
+            "move_time_speed_only_s": None if self.move_speed_only_s is None else float(self.move_speed_only_s.sum()),
+            "n_measurements": self.n_measurements,
+            "n_loaded_measurements": self.n_measurements - self.n_poses,
             "dwell_s": self.dwell_s,
             "speed_fraction": self.speed_fraction,
+            "acceleration_fraction": self.acceleration_fraction,
+            "elbow_band_deg": float(rad_to_deg(self.elbow_band_rad)),
+            "elbow": ELBOW_ASSUMPTION,
+            "pose_elbow": elbow,
+            "ends_at_deg": None
+            if self.end_rad is None
+            else dict(zip(self.limb_joint_names, rad_to_deg(self.end_rad).tolist(), strict=True)),
             "resolution_deg": float(rad_to_deg(self.resolution_rad)),
             "n_waypoints": int(self.t_s.size),
             "measurer_branch": self.branch,
@@ -149,6 +219,8 @@ class RunnableSession:
             "D_efficiency_session": self.d_efficiency_session,
             "D_efficiency_cost": self.d_efficiency_cost,
             "swaps": [{"pose": int(p), "why": w} for p, w in self.swaps],
+            "dropped": [{"pose": str(p), "why": w} for p, w in self.dropped],
+            "warnings": list(self.warnings),
             "transitions_checked": self.transitions_checked,
             "units": {"pose ids": "0 = home, 1..k the poses of plan.csv"},
         }

@@ -1,35 +1,74 @@
 """Files of a runnable session, for the lab and its robots.
 
-- ``session.csv``: one row per waypoint (at the check resolution): ``t_s``, the
-  limb's joints and the measurer's ``a1 … a7`` [deg], and ``measure`` (the
-  pose id measured there, empty elsewhere). Measuring rows are followed, after
-  the dwell, by the same joints at the next move's start.
+- ``session.csv``: one row per waypoint (the check's grid plus the time law's
+  phase ends): ``t_s``, the limb's joints and the measurer's ``a1 … a7`` [deg],
+  and ``measure`` (the label of the row measured there: the pose's, ``k.1``,
+  ``k.2`` … for its loaded measurements; empty elsewhere). A measuring row is
+  followed, one dwell later, by the same joints (the next measurement or the
+  next move's start).
 - ``leg_trajectory.yaml``: the limb's path as a ROS 2
   ``trajectory_msgs/JointTrajectory`` in YAML (``joint_names``, ``points`` with
-  ``positions`` [rad], ``velocities`` [rad/s, zero at poses] and
-  ``time_from_start {sec, nanosec}``).
-- ``measurements_template.csv``: pose id and planned joints, with empty
-  ``x, y, z, a, b, c`` columns for the lab to fill (a measurement file once filled).
+  ``positions`` [rad], ``velocities`` [rad/s], ``accelerations`` [rad/s²] and
+  ``time_from_start {sec, nanosec}``): the same points and times as
+  ``session.csv``, the time law's rates, zero at every dwell; with
+  accelerations given a ``joint_trajectory_controller`` interpolates quintics
+  (:mod:`optcal.planners.session.controller_interpolation` plays it so).
+- ``measurements_template.csv``: the rows to measure in order (``pose`` label,
+  the planned joints of both robots, and with planned loads the wrench to apply
+  ``fx … mz`` [N, N·m] at the tool frame's origin in the axes of
+  ``wrench_frame``), with empty ``x, y, z, a, b, c`` for the lab to fill: a
+  measurement file once filled (a half-filled one too: its empty rows are the
+  poses not measured yet).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.files.measurement_file import format_float
 from optcal.files.units import rad_to_deg
-from optcal.planners.session.runnable_session import RunnableSession
+from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION, RunnableSession
 
 __all__ = [
+    "SessionLoads",
     "leg_trajectory_yaml",
     "measurements_template_csv",
     "session_csv",
     "session_files",
     "session_summary",
 ]
+
+
+@dataclass(frozen=True)
+class SessionLoads:
+    """The loaded measurements of a session, as the template lists them.
+
+    Attributes:
+        pose_index: (L,) the session pose (0-based, measuring order) each loaded row is measured at.
+        wrench: (L, 6) the wrench to apply ``[fx, fy, fz, mx, my, mz]`` [N, N·m].
+        frame: the axes of the wrench, ``"tool"`` or ``"world"`` (``[measurements] wrench_frame``).
+    """
+
+    pose_index: np.ndarray
+    wrench: np.ndarray
+    frame: str
+
+    def per_pose(self, n_poses: int) -> np.ndarray:
+        """(k,) loaded measurements at each pose."""
+        return np.bincount(np.asarray(self.pose_index, int), minlength=n_poses)
+
+
+def _measure_labels(session: RunnableSession) -> list[str]:
+    labels = session.labels
+    load = session.waypoint_load if session.waypoint_load is not None else np.zeros(session.t_s.size, int)
+    out = []
+    for m, lo in zip(session.waypoint_measure, load, strict=True):
+        out.append("" if m == 0 else labels[m - 1] if lo == 0 else f"{labels[m - 1]}.{lo}")
+    return out
 
 
 def session_csv(session: RunnableSession) -> str:
@@ -39,16 +78,8 @@ def session_csv(session: RunnableSession) -> str:
     w.writerow(["t_s", *session.limb_joint_names, *session.measurer_joint_names, "measure"])
     q = rad_to_deg(session.waypoint_q_rad)
     a = rad_to_deg(session.waypoint_q_measurer_rad)
-    for i in range(session.t_s.size):
-        m = int(session.waypoint_measure[i])
-        w.writerow(
-            [
-                format_float(session.t_s[i]),
-                *map(format_float, q[i]),
-                *map(format_float, a[i]),
-                str(m) if m else "",
-            ]
-        )
+    for i, label in enumerate(_measure_labels(session)):
+        w.writerow([format_float(session.t_s[i]), *map(format_float, q[i]), *map(format_float, a[i]), label])
     return out.getvalue()
 
 
@@ -63,70 +94,80 @@ def _time(t: float) -> tuple[int, int]:
 def leg_trajectory_yaml(session: RunnableSession) -> str:
     """The limb's path as a ROS 2 ``trajectory_msgs/JointTrajectory`` message in YAML.
 
-    One point per waypoint whose time is later than the previous one (the dwell
-    at a pose shows as the gap between two points with the same positions).
-    Velocities are the finite-difference speeds between waypoints, zero at the
-    poses and at the ends.
+    The waypoints of ``session.csv`` whose time is later than the previous one (the
+    dwell at a pose shows as two points with the same positions, at rest), each with
+    the time law's velocities and accelerations (zero at rest, at every dwell).
     """
     t, q = session.t_s, session.waypoint_q_rad
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    keep |= session.waypoint_measure > 0
-    idx = np.flatnonzero(keep)
-    qd = np.zeros((idx.size, q.shape[1]))
-    dt = np.diff(t[idx])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        fwd = np.diff(q[idx], axis=0) / dt[:, None]
-    fwd = np.nan_to_num(fwd)
-    qd[1:-1] = 0.5 * (fwd[:-1] + fwd[1:])
-    stop = (session.waypoint_measure[idx] > 0) | np.concatenate([[True], dt == 0])
-    qd[stop] = 0.0
-    qd[-1] = 0.0
+    ns = np.round(t * 1e9)
+    idx = np.flatnonzero(np.concatenate([[True], np.diff(ns) > 0]))
+    qd, qdd = session.waypoint_qd_rad_s, session.waypoint_qdd_rad_s2
     lines = ["header:", "  frame_id: ''", "joint_names:"]
     lines += [f"  - {n}" for n in session.limb_joint_names]
     lines.append("points:")
-    for k, i in enumerate(idx):
+    for i in idx:
         sec, nsec = _time(float(t[i]))
         lines.append("  - positions: [" + ", ".join(format_float(v) for v in q[i]) + "]")
-        lines.append("    velocities: [" + ", ".join(format_float(v) for v in qd[k]) + "]")
+        lines.append("    velocities: [" + ", ".join(format_float(v) for v in qd[i]) + "]")
+        lines.append("    accelerations: [" + ", ".join(format_float(v) for v in qdd[i]) + "]")
         lines.append(f"    time_from_start: {{sec: {sec}, nanosec: {nsec}}}")
     return "\n".join(lines) + "\n"
 
 
-def measurements_template_csv(session: RunnableSession) -> str:
-    """Pose id, the limb's and the measurer's planned joints [deg], empty ``x … c`` to fill."""
+def measurements_template_csv(session: RunnableSession, loads: SessionLoads | None = None) -> str:
+    """The rows to measure: label, both robots' planned joints [deg], the wrench with loads, empty ``x … c``."""
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
-    w.writerow(
-        ["pose", *session.limb_joint_names, *session.measurer_joint_names, "x", "y", "z", "a", "b", "c"]
-    )
+    wrench_cols = ["fx", "fy", "fz", "mx", "my", "mz", "wrench_frame"] if loads is not None else []
+    w.writerow(["pose", *session.limb_joint_names, *session.measurer_joint_names, *wrench_cols,
+                "x", "y", "z", "a", "b", "c"])
     q, a = rad_to_deg(session.q_rad), rad_to_deg(session.q_measurer_rad)
-    for i in range(session.n_poses):
-        w.writerow([str(i + 1), *map(format_float, q[i]), *map(format_float, a[i]), "", "", "", "", "", ""])
+    for i, label in enumerate(session.labels):
+        rows = [(label, [""] * len(wrench_cols))]
+        if loads is not None:
+            mine = np.flatnonzero(np.asarray(loads.pose_index) == i)
+            rows += [(f"{label}.{n + 1}", [*map(format_float, loads.wrench[r]), loads.frame])
+                     for n, r in enumerate(mine)]
+        for name, wrench in rows:
+            w.writerow([name, *map(format_float, q[i]), *map(format_float, a[i]), *wrench, "", "", "", "", "", ""])
     return out.getvalue()
 
 
-def session_files(session: RunnableSession) -> dict[str, str]:
+def session_files(session: RunnableSession, loads: SessionLoads | None = None) -> dict[str, str]:
     """File name -> text of every session file."""
     return {
         "session.csv": session_csv(session),
         "leg_trajectory.yaml": leg_trajectory_yaml(session),
-        "measurements_template.csv": measurements_template_csv(session),
+        "measurements_template.csv": measurements_template_csv(session, loads),
     }
 
 
 def session_summary(session: RunnableSession) -> str:
-    """A few lines for the terminal: time, least margins, the start configuration, repairs."""
+    """A few lines for the terminal: time, least margins, the elbow, the start configuration, repairs."""
     j = session.to_json()
     start = ", ".join(f"{k} {v:.1f}" for k, v in j["measurer_start_deg"].items())
     clear = [c for c in (t["min_clearance_mm"] for t in j["transitions"]) if c is not None]
+    n_meas = session.n_measurements
+    loaded = f" ({n_meas - session.n_poses} of them loaded)" if n_meas > session.n_poses else ""
+    speed_only = j["move_time_speed_only_s"]
     lines = [
-        f"session: {session.n_poses} poses, {j['total_time_s'] / 60:.1f} min "
-        f"({j['move_time_s']:.0f} s moving at {100 * session.speed_fraction:.0f} % of the speed limits, "
-        f"{session.dwell_s:g} s per measurement), every move checked at {j['resolution_deg']:g} deg",
+        f"session: {session.n_poses} poses, {n_meas} measurements{loaded}, {j['total_time_s'] / 60:.1f} min "
+        f"({j['move_time_s']:.0f} s moving at {100 * session.speed_fraction:.0f} % of the speed and "
+        f"{100 * (session.acceleration_fraction or 0):.0f} % of the acceleration limits"
+        + (f", {speed_only:.0f} s at the speeds alone" if speed_only is not None else "")
+        + f"; {session.dwell_s:g} s per measurement), every move checked at {j['resolution_deg']:g} deg",
         f"  least measurer margin {min(t['min_measurer_margin_deg'] for t in j['transitions']):.1f} deg"
-        + (f", least clearance {min(clear):.0f} mm" if clear else ""),
+        + (f", least clearance {min(clear):.0f} mm" if clear else "")
+        + f", over an elbow band of +/- {j['elbow_band_deg']:g} deg",
         f"  measurer start (set before bolting the flange to the foot): {start} deg",
+        f"  elbow: {ELBOW_ASSUMPTION}",
     ]
+    if session.pose_elbow_room_rad is not None and session.n_poses:
+        room = rad_to_deg(session.pose_elbow_room_rad.min(axis=1))
+        k = int(np.argmin(room))
+        lines.append(f"  least elbow room at a pose: {room[k]:.0f} deg (pose {session.labels[k]})")
+    if session.end_rad is not None:
+        lines.append("  the session ends at the pose it began at (not where it starts)")
     n_via = int(session.move_n_via.sum())
     if n_via:
         lines.append(f"  {n_via} via-pose(s) on the way (no measurement there)")

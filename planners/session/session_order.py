@@ -11,6 +11,12 @@ nearest neighbour from home, improved by 2-opt (segment reversal) and
 or-opt (moving one pose) until no move shortens it. Moves that stay
 infeasible cost :data:`INFEASIBLE_S` each, so the search first removes them
 and then shortens the feasible tour.
+
+A session that ends elsewhere than it starts (a resumed one: from where the
+robots stand to where the session began) names its end node: the tour is then
+the open path start -> poses -> end (the closing move end -> start costs
+nothing, every other move into the start is forbidden; moves are reversible,
+so segment reversals stay exact).
 """
 
 from __future__ import annotations
@@ -32,7 +38,8 @@ class SessionOrder:
     Attributes:
         order: (k,) pose indices (0-based, into the k poses) in measuring order.
         paths: k + 1 tuples of nodes, one per move (home -> order[0], ..., order[-1] -> home),
-            ends included; more than two nodes where the move passes others (via-poses).
+            ends included; more than two nodes where the move passes others (via-poses); k
+            tuples for a session with an end node (the last ends there).
         move_time_s: total time of the moves [s] (inf if some move is infeasible).
         infeasible: (i, j) node pairs (0 = home, pose p = p + 1) of moves no chain makes feasible.
     """
@@ -120,16 +127,25 @@ def _improve(C: np.ndarray, tour: list, max_passes: int) -> list:
     return list(t[:-1])
 
 
-def session_order(duration_s, n_required: int | None = None, max_passes: int = 100) -> SessionOrder:
+def session_order(
+    duration_s, n_required: int | None = None, max_passes: int = 100, end: int | None = None
+) -> SessionOrder:
     """The tour of least estimated time over a (N, N) move-time matrix (node 0 = home).
 
     Nodes ``0 .. n_required - 1`` (default all) are visited; the others are via-poses moves may pass.
+    ``end`` (a required node other than 0): the session ends there instead of returning home; it is
+    then the last of :attr:`SessionOrder.order` and the last path ends at it.
     """
     E, nxt = shortest_moves(duration_s)
     n = E.shape[0] if n_required is None else int(n_required)
     C = np.where(np.isfinite(E[:n, :n]), E[:n, :n], INFEASIBLE_S)
+    if end is not None:
+        C[:, 0] = 2 * INFEASIBLE_S  # no move back to the start but the free closing one
+        C[end, 0] = 0.0
     tour = _improve(C, _nearest_neighbour(C), max_passes)
-    ends = np.array(tour + [0])
+    if end is not None and tour[-1] != end:  # the closing move is forbidden elsewhere: rotate is not allowed
+        tour = [0, *[t for t in tour[1:] if t != end], end]
+    ends = np.array(tour + ([] if end is not None else [0]))
     a, b = ends[:-1], ends[1:]
     bad = tuple((int(i), int(j)) for i, j in zip(a, b, strict=True) if not np.isfinite(E[i, j]))
     paths = tuple(

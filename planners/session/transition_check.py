@@ -17,10 +17,17 @@ the redundancy). Every waypoint must keep
    (the grid is refined until they are; a solution that still jumps crosses a
    singularity where the branch would change: the measurer cannot follow).
 
+With a band (``[session] elbow_band_deg``) the refined grid is also checked with
+the elbow angle at both ends of the band, ``psi(s) ± band``: the measurer's
+elbow is not commanded, and the move must stay feasible if it strays that far.
+
 Many transitions are checked at once: every waypoint of every transition is
-one row of a single batch. Transition time is the least time the speed limits
-allow along the path: ``sum_k max_j |dq_j,k| / (fraction v_j)`` over waypoint
-steps ``k`` and joints ``j`` of both arms (no acceleration phases).
+one row of a single batch. A transition's estimated time, what the order is
+searched on, is the least time the speed limits allow along the path:
+``sum_k max_j |dq_j,k| / (fraction v_j)`` over waypoint steps ``k`` and joints
+``j`` of both arms; the session's moves then get their time laws
+(:mod:`optcal.planners.session.timed_move`: accelerations limited, at rest at
+both ends).
 """
 
 from __future__ import annotations
@@ -30,25 +37,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optcal.errors import SetupError
-from optcal.files.setup_file import Setup
-from optcal.kinematics.forward_kinematics import fk
-from optcal.kinematics.rigid_motion import inverse_transform
-from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
-from optcal.planners.clearance.capsule_model import capsules_for
-from optcal.planners.plan.plan_settings import plan_settings
-from optcal.planners.pool.shared_workspace import REASON_WORDS, _contact_pairs
-from optcal.planners.reachability.spherical_arm_ik import SphericalArm, _wrap
+from optcal.planners.pool.shared_workspace import REASON_WORDS
+from optcal.planners.reachability.spherical_arm_ik import _wrap
+from optcal.planners.session.session_arm import SessionArm
 
 __all__ = [
     "ELBOW_BENDS_RAD",
     "TRANSITION_REASONS",
-    "SessionArm",
     "TransitionCheck",
-    "Waypoints",
     "check_transitions",
-    "pose_states",
-    "transition_waypoints",
+    "elbow_change_rad",
+    "elbow_path",
+    "path_points",
 ]
 
 TRANSITION_REASONS = {
@@ -56,6 +56,7 @@ TRANSITION_REASONS = {
     "out of reach": "the measurer cannot follow the foot on its branch (out of reach)",
     "leg joint limits": "the leg would pass its joint limits",
     "branch change": ("the measurer would have to jump between IK branches (the path crosses a singularity)"),
+    "elbow band": "the measurer's elbow has no room to stray from the planned angle here",
 }
 """Words of :attr:`TransitionCheck.reason`."""
 
@@ -63,134 +64,9 @@ _MAX_REFINE = 4  # grid refinements before a jump is called a branch change
 _MAX_WAYPOINTS = 5000  # per transition: beyond, the measurer's joints race near a singularity
 _MAX_GROWTH = 8  # a grid refined past this many times its first estimate is a jump
 _COARSE = 5.0  # the coarse pass steps this many resolutions in the limb's joints
+_BAND_JUMP = 3.0  # a band path stepping more than this many resolutions jumps branch
 ELBOW_BENDS_RAD = np.deg2rad([0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0])
 """Bends c [rad] of the elbow-angle paths tried per transition (0 = straight)."""
-
-
-@dataclass(frozen=True, eq=False)
-class SessionArm:
-    """Everything fixed for a session: the setup's chains, frames, limits and the measurer's branch.
-
-    Attributes:
-        setup: the setup.
-        arm: the measurer in closed form.
-        branch: ``4 * elbow + 2 * shoulder + wrist`` (see :mod:`.spherical_arm_ik`).
-        resolution_rad: largest joint step between waypoints [rad].
-        speed_rad_s: (n_leg + 7,) usable joint speeds (limits times the speed fraction) [rad/s].
-    """
-
-    setup: Setup
-    arm: SphericalArm
-    branch: int
-    resolution_rad: float
-    speed_rad_s: np.ndarray
-
-    @property
-    def n_leg(self) -> int:
-        return self.setup.chain.n_joints
-
-    def flange_targets(self, q_leg_rad: np.ndarray) -> np.ndarray:
-        """Measurer flange poses (K, 4, 4) [m] that follow the foot at limb configurations (K, n)."""
-        s, p = self.setup, plan_settings(self.setup)
-        return (
-            s.base.T_nominal @ fk(s.chain, q_leg_rad) @ s.tool.T_nominal @ inverse_transform(p.T_flange_tcp)
-        )
-
-    def solve(self, q_leg_rad: np.ndarray, psi_rad: np.ndarray) -> np.ndarray:
-        """Measurer configurations (K, 7) [rad] on :attr:`branch` at elbow angles psi (K,); NaN: none."""
-        T = self.flange_targets(q_leg_rad)
-        return branch_solution(self.arm, T, self.branch, psi_rad)
-
-    def evaluate(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray):
-        """Per row (K,): measurer margin [rad], body clearance [m] and the failure reason ("ok")."""
-        setup, plan = self.setup, plan_settings(self.setup)
-        leg, meas = setup.chain, setup.measurer
-        K = q_leg_rad.shape[0]
-        lo, hi = meas.lower_rad, meas.upper_rad
-        solved = np.all(np.isfinite(q_arm_rad), axis=1)
-        with np.errstate(invalid="ignore"):
-            margin = np.min(np.minimum(q_arm_rad - lo, hi - q_arm_rad), axis=1)
-        margin = np.where(solved, margin, -np.inf)
-        tol = 1e-12
-        leg_out = np.any((q_leg_rad < leg.lower_rad - tol) | (q_leg_rad > leg.upper_rad + tol), axis=1)
-        reason = np.full(K, "ok", dtype=object)
-        reason[leg_out] = "leg joint limits"
-        reason[margin < plan.measurer_margin_rad - tol] = "joint limits"
-        reason[~solved] = "out of reach"
-        clearance = np.full(K, np.inf)
-        rows = np.flatnonzero(reason == "ok")
-        if rows.size:
-            clearance[rows], why = body_clearance(setup, q_leg_rad[rows], q_arm_rad[rows])
-            reason[rows] = why
-        return margin, clearance, reason
-
-
-def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> np.ndarray:
-    """The closed-form solution (K, 7) [rad] on one branch at one elbow angle per target (K,).
-
-    ``branch = 4 * elbow + 2 * shoulder + wrist``; NaN rows where the branch has no
-    solution (target out of reach).
-    """
-    T = np.asarray(T_base_flange, dtype=float)
-    psi = np.asarray(psi_rad, dtype=float)
-    K = T.shape[0]
-    elbow, shoulder, wrist = branch // 4, (branch // 2) % 2, branch % 2
-    prep = arm._prepare(T)
-    rows = np.arange(K)
-    q4, sh, wr = arm._element_angles(prep, rows, np.full(K, elbow), psi)
-    q = np.stack([t[shoulder] for t in sh] + [q4] + [t[wrist] for t in wr], axis=1)
-    return _wrap(q)
-
-
-def body_clearance(setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray):
-    """Smallest surface distance (K,) [m] between leg, measurer and obstacles, and the reason (K,).
-
-    The same bodies, contact exclusions and obstacles as :func:`optcal.planners.pool.shared_workspace.shared_workspace`;
-    ``inf`` and "ok" everywhere when the setup checks no clearance.
-    """
-    leg, meas, plan = setup.chain, setup.measurer, plan_settings(setup)
-    K = q_leg_rad.shape[0]
-    leg_caps, arm_caps = capsules_for(leg.name), capsules_for(meas.name)
-    why = np.full(K, "ok", dtype=object)
-    if not (plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None):
-        return np.full(K, np.inf), why
-    exclude = _contact_pairs(leg_caps, arm_caps, leg, meas)
-    legs = world_capsules(leg_caps, leg, setup.base.T_nominal, q_leg_rad)
-    arms = world_capsules(arm_caps, meas, np.eye(4), q_arm_rad)
-    dist = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=exclude).distance_m.copy()
-    why[dist < plan.clearance_m] = "leg-measurer clearance"
-    obstacles = plan.obstacles
-    if len(obstacles):
-        for caps, r in ((legs, leg_caps.radius_m), (arms, arm_caps.radius_m)):
-            d = min_clearance(caps, r, obstacles.segments_m, obstacles.radius_m).distance_m
-            why[(d < plan.clearance_m) & (why == "ok")] = "obstacle clearance"
-            dist = np.minimum(dist, d)
-    return dist, why
-
-
-def pose_states(session: SessionArm, q_leg_rad, n_psi: int = 72):
-    """The measurer's state at each pose on the session's branch: the elbow angle with most margin.
-
-    Sweeps ``n_psi`` elbow angles; among those that keep limits and clearance, the one with
-    the largest joint margin. Returns ``psi (k,)`` [rad], ``q_arm (k, 7)`` [rad] (NaN where
-    no elbow angle works) and the reason (k,) of the best elbow angle where none works.
-    """
-    q = np.atleast_2d(np.asarray(q_leg_rad, dtype=float))
-    k = q.shape[0]
-    grid = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
-    Q = np.repeat(q, grid.size, axis=0)
-    psi = np.tile(grid, k)
-    q_arm = session.solve(Q, psi)
-    margin, _, reason = session.evaluate(Q, q_arm)
-    score = np.where(reason == "ok", margin, -np.inf).reshape(k, grid.size)
-    best = np.argmax(score, axis=1)
-    pick = np.arange(k) * grid.size + best
-    ok = np.isfinite(score[np.arange(k), best])
-    # where nothing works, the reason of the angle with the largest margin
-    fallback = np.arange(k) * grid.size + np.argmax(margin.reshape(k, grid.size), axis=1)
-    why = np.where(ok, "ok", reason[fallback]).astype(str)
-    q_out = np.where(ok[:, None], q_arm[pick], np.nan)
-    return np.where(ok, psi[pick], np.nan), q_out, why
 
 
 @dataclass(frozen=True)
@@ -198,15 +74,18 @@ class TransitionCheck:
     """Verdicts of T transitions.
 
     Attributes:
-        ok: (T,) every waypoint feasible.
+        ok: (T,) every waypoint feasible (over the elbow band when one is checked).
         reason: (T,) keys of :data:`TRANSITION_REASONS` ("ok", or why the first bad waypoint fails).
         fail_fraction: (T,) path parameter s in [0, 1] of the first bad waypoint (NaN if ok).
         min_margin_rad: (T,) least distance of the measurer's joints to its hard limits [rad].
         min_clearance_m: (T,) least body clearance along the path [m] (inf if unchecked).
-        duration_s: (T,) least time the speed limits allow along the path [s] (inf if not ok).
+        duration_s: (T,) the estimated time of the move [s] (inf if not ok): the speed-only time,
+            what the order is searched on (the session's moves then get their time laws).
         n_waypoints: (T,) waypoints (both ends included).
         n_points_checked: total waypoints evaluated, refinements included.
         bend_rad: (T,) the bend of the elbow-angle path kept (see :func:`check_transitions`).
+        speed_only_s: (T,) the least time under the speed limits alone [s] (inf if not ok).
+        in_band: (T,) where a transition fails, whether it fails only with the elbow off the plan.
     """
 
     ok: np.ndarray
@@ -218,27 +97,19 @@ class TransitionCheck:
     n_waypoints: np.ndarray
     n_points_checked: int
     bend_rad: np.ndarray | None = None
+    speed_only_s: np.ndarray | None = None
+    in_band: np.ndarray | None = None
 
     def words(self, t: int) -> str:
         """Why transition ``t`` fails, in words."""
-        return TRANSITION_REASONS.get(str(self.reason[t]), str(self.reason[t]))
+        text = TRANSITION_REASONS.get(str(self.reason[t]), str(self.reason[t]))
+        if self.in_band is not None and self.in_band[t]:
+            text += " with the elbow at the edge of its band"
+        return text
 
 
-@dataclass(frozen=True)
-class Waypoints:
-    """One checked path (M waypoints).
-
-    Attributes:
-        s: (M,) path parameter in [0, 1].
-        q_leg_rad: (M, n) limb joints [rad].
-        q_arm_rad: (M, 7) measurer joints [rad], continuous.
-        t_s: (M,) time from the path's start [s].
-    """
-
-    s: np.ndarray
-    q_leg_rad: np.ndarray
-    q_arm_rad: np.ndarray
-    t_s: np.ndarray
+_FIELDS = ("ok", "reason", "fail_fraction", "min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints",
+           "speed_only_s", "in_band")
 
 
 def _grid(m: np.ndarray):
@@ -249,24 +120,29 @@ def _grid(m: np.ndarray):
     return idx, k / (m[idx] - 1.0)
 
 
-def _points(session: SessionArm, qa, qb, psi_a, dpsi, bend, m):
+def elbow_path(psi_a, dpsi, bend, s):
+    """The planned elbow angle [rad] at path parameters s: ``psi_a + s dpsi + bend sin(pi s)``."""
+    return psi_a + s * dpsi + bend * np.sin(np.pi * s)
+
+
+def path_points(session: SessionArm, qa, qb, psi_a, dpsi, bend, m, shift: float = 0.0):
+    """T paths on uniform grids of m (T,) points: ``(transition index, s, q_leg, q_arm)``, flattened;
+    the elbow at :func:`elbow_path` plus ``shift`` [rad]."""
     idx, s = _grid(m)
     q_leg = qa[idx] + s[:, None] * (qb - qa)[idx]
-    psi = psi_a[idx] + s * dpsi[idx] + bend[idx] * np.sin(np.pi * s)
-    return idx, s, q_leg, session.solve(q_leg, psi)
+    return idx, s, q_leg, session.solve(q_leg, elbow_path(psi_a[idx], dpsi[idx], bend[idx], s) + shift)
 
 
-def _steps(idx, q_leg, q_arm, T: int, speed):
+def _steps(idx, q_leg, q_arm, T: int, session: SessionArm):
     """Per transition: the largest joint step [rad] (inf where a waypoint has no solution) and the
-    time [s] along its grid."""
+    speed-only time [s] along its grid (the order's estimate)."""
     d = np.abs(np.diff(np.concatenate([q_leg, q_arm], axis=1), axis=0))
     same = idx[1:] == idx[:-1]
-    d, at = d[same], idx[1:][same]
-    d = np.where(np.isnan(d), np.inf, d)
+    d, at = np.where(np.isnan(d[same]), np.inf, d[same]), idx[1:][same]
     big = np.zeros(T)
     np.maximum.at(big, at, d.max(axis=1))
     dt = np.zeros(T)
-    np.add.at(dt, at, (d / speed).max(axis=1))
+    np.add.at(dt, at, (d / session.speed_rad_s).max(axis=1))
     return big, dt
 
 
@@ -280,27 +156,57 @@ def _first_failure(idx, reason, T: int) -> np.ndarray:
     return first
 
 
+def _jumps(idx, q_leg, q_arm, limit: float) -> np.ndarray:
+    """(N,) waypoints whose largest joint step from the previous one (same transition) exceeds ``limit``."""
+    step = np.zeros(idx.size)
+    same = idx[1:] == idx[:-1]
+    with np.errstate(invalid="ignore"):
+        step[1:] = np.where(same, np.abs(np.diff(np.concatenate([q_leg, q_arm], 1), axis=0)).max(1), 0)
+    return step > limit
+
+
+def _band_verdict(session: SessionArm, sub, m, idx, q_leg, why):
+    """The refined grid re-checked with the elbow at both ends of the band: ``(why, in_band, margin,
+    clearance)`` per waypoint, the band's failures where the plan's own angle passes."""
+    in_band = np.zeros(idx.size, bool)
+    margins, clears = [], []
+    for shift in (-session.band_rad, session.band_rad):
+        _, _, _, q_arm = path_points(session, *sub, m, shift=shift)
+        margin, clearance, why_b = session.evaluate(q_leg, q_arm)
+        jump = _jumps(idx, q_leg, q_arm, _BAND_JUMP * session.resolution_rad)
+        why_b = np.where((why_b == "ok") & jump, "branch change", why_b)
+        new = (why == "ok") & (why_b != "ok")
+        why, in_band = np.where(new, why_b, why), in_band | new
+        margins.append(margin)
+        clears.append(clearance)
+    return why, in_band, np.minimum(*margins), np.minimum(*clears)
+
+
 def _check_paths(session: SessionArm, qa, qb, psi_a, dpsi, bend):
     """Check T paths (one elbow-angle bend each): coarse pass, then the refined grid of the survivors."""
     T = qa.shape[0]
     res = session.resolution_rad
     span = np.abs(qb - qa).max(axis=1)
-    ok = np.ones(T, bool)
-    reason = np.full(T, "ok", dtype=object)
-    frac = np.full(T, np.nan)
-    min_margin = np.full(T, np.inf)
-    min_clear = np.full(T, np.inf)
-    duration = np.full(T, np.inf)
-    m_out = np.zeros(T, int)
+    out = {
+        "ok": np.ones(T, bool),
+        "reason": np.full(T, "ok", dtype=object),
+        "fail_fraction": np.full(T, np.nan),
+        "min_margin_rad": np.full(T, np.inf),
+        "min_clearance_m": np.full(T, np.inf),
+        "duration_s": np.full(T, np.inf),
+        "n_waypoints": np.zeros(T, int),
+        "speed_only_s": np.full(T, np.inf),
+        "in_band": np.zeros(T, bool),
+    }
     checked = 0
     # coarse pass: a failing waypoint fails the path, whatever the resolution
     m = np.maximum(np.ceil(span / (_COARSE * res)).astype(int) + 1, 3)
-    idx, s, q_leg, q_arm = _points(session, qa, qb, psi_a, dpsi, bend, m)
+    idx, s, q_leg, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m)
     checked += idx.size
     _, _, why = session.evaluate(q_leg, q_arm)
     first = _first_failure(idx, why, T)
     fail = first >= 0
-    ok[fail], reason[fail], frac[fail] = False, why[first[fail]], s[first[fail]]
+    out["ok"][fail], out["reason"][fail], out["fail_fraction"][fail] = False, why[first[fail]], s[first[fail]]
     live = np.flatnonzero(~fail)
     # refine the survivors until no joint of either arm steps more than the resolution
     ends = q_arm[np.concatenate([[0], np.cumsum(m)[:-1]])], q_arm[np.cumsum(m) - 1]
@@ -312,9 +218,9 @@ def _check_paths(session: SessionArm, qa, qb, psi_a, dpsi, bend):
         if live.size == 0:
             break
         sub = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
-        idx, s, q_leg, q_arm = _points(session, *sub, m)
+        idx, s, q_leg, q_arm = path_points(session, *sub, m)
         checked += idx.size
-        big, dt = _steps(idx, q_leg, q_arm, live.size, session.speed_rad_s)
+        big, dt = _steps(idx, q_leg, q_arm, live.size, session)
         coarse = big > res * (1 + 1e-9)
         if not coarse.any():
             break
@@ -327,34 +233,37 @@ def _check_paths(session: SessionArm, qa, qb, psi_a, dpsi, bend):
     if live.size:
         margin, clearance, why = session.evaluate(q_leg, q_arm)
         # still too coarse: the solution jumps (it crosses a singularity where the branch changes)
-        step = np.zeros(idx.size)
-        same = idx[1:] == idx[:-1]
-        with np.errstate(invalid="ignore"):
-            step[1:] = np.where(same, np.abs(np.diff(np.concatenate([q_leg, q_arm], 1), axis=0)).max(1), 0)
-        why = np.where((why == "ok") & (step > res * (1 + 1e-9)), "branch change", why)
+        why = np.where((why == "ok") & _jumps(idx, q_leg, q_arm, res * (1 + 1e-9)), "branch change", why)
+        in_band = np.zeros(idx.size, bool)
+        if session.band_rad > 0:
+            why, in_band, m_b, c_b = _band_verdict(session, sub, m, idx, q_leg, why)
+            margin, clearance = np.minimum(margin, m_b), np.minimum(clearance, c_b)
+            checked += 2 * idx.size
         first = _first_failure(idx, why, live.size)
         bad = first >= 0
-        ok[live[bad]] = False
-        reason[live[bad]] = why[first[bad]]
-        frac[live[bad]] = s[first[bad]]
+        out["ok"][live[bad]] = False
+        out["reason"][live[bad]] = why[first[bad]]
+        out["fail_fraction"][live[bad]] = s[first[bad]]
+        out["in_band"][live[bad]] = in_band[first[bad]]
         mm, cc = np.full(live.size, np.inf), np.full(live.size, np.inf)
         np.minimum.at(mm, idx, margin)
         np.minimum.at(cc, idx, clearance)
-        min_margin[live], min_clear[live] = mm, cc
-        duration[live] = np.where(bad, np.inf, dt)
-        m_out[live] = m
-    return TransitionCheck(ok, reason.astype(str), frac, min_margin, min_clear, duration, m_out, checked)
+        out["min_margin_rad"][live], out["min_clearance_m"][live] = mm, cc
+        out["duration_s"][live] = out["speed_only_s"][live] = np.where(bad, np.inf, dt)
+        out["n_waypoints"][live] = m
+    out["reason"] = out["reason"].astype(str)
+    return TransitionCheck(n_points_checked=checked, **out)
 
 
-def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b, keep: bool = False):
+def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b) -> TransitionCheck:
     """Check T transitions ``qa_leg[t] -> qb_leg[t]`` (T, n) [rad] with elbow angles psi_a -> psi_b (T,).
 
-    The elbow angle follows ``psi_a + s wrap(psi_b - psi_a) + c sin(pi s)`` for each bend ``c`` of
-    :data:`ELBOW_BENDS_RAD`, tried in that order (straight first) until one keeps every waypoint
-    feasible (the bend is kept in :attr:`TransitionCheck.bend_rad`). An infeasible
-    transition reports the straight elbow path's first failure. Returns a
-    :class:`TransitionCheck` and, with ``keep``, the list of T :class:`Waypoints` (None for
-    infeasible ones).
+    The elbow angle follows ``psi_a + s wrap(psi_b - psi_a) + c sin(pi s)`` (:func:`elbow_path`)
+    for each bend ``c`` of :data:`ELBOW_BENDS_RAD`, tried in that order (straight first) until
+    one keeps every waypoint feasible (the bend is kept in :attr:`TransitionCheck.bend_rad`),
+    over the session's elbow band. An infeasible transition reports the straight elbow path's
+    first failure. The timed waypoints of feasible ones:
+    :func:`optcal.planners.session.timed_move.timed_moves`.
     """
     qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
     psi_a = np.asarray(psi_a, float).reshape(-1)
@@ -371,42 +280,15 @@ def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b, keep: b
             verdict = v
         else:
             win = v.ok
-            for name in (
-                "ok",
-                "reason",
-                "fail_fraction",
-                "min_margin_rad",
-                "min_clearance_m",
-                "duration_s",
-                "n_waypoints",
-            ):
+            for name in _FIELDS:
                 getattr(verdict, name)[left[win]] = getattr(v, name)[win]
             bend[left[win]] = c
         left = left[~v.ok]
         if left.size == 0:
             break
-    verdict = dataclasses.replace(verdict, n_points_checked=checked, bend_rad=bend)
-    if not keep:
-        return verdict
-    paths = []
-    for t in range(T):
-        if not verdict.ok[t]:
-            paths.append(None)
-            continue
-        m = verdict.n_waypoints[t : t + 1]
-        one = (qa[t : t + 1], qb[t : t + 1], psi_a[t : t + 1], dpsi[t : t + 1], verdict.bend_rad[t : t + 1])
-        _, s, q_leg, q_arm = _points(session, *one, m)
-        dq = np.abs(np.diff(np.concatenate([q_leg, q_arm], axis=1), axis=0))
-        t_s = np.concatenate([[0.0], np.cumsum((dq / session.speed_rad_s).max(axis=1))])
-        paths.append(Waypoints(s, q_leg, q_arm, t_s))
-    return verdict, paths
+    return dataclasses.replace(verdict, n_points_checked=checked, bend_rad=bend)
 
 
-def transition_waypoints(session: SessionArm, qa_leg, qb_leg, psi_a: float, psi_b: float) -> Waypoints:
-    """The waypoints of one feasible transition; SetupError naming the reason if it is not."""
-    verdict, paths = check_transitions(session, qa_leg, qb_leg, [psi_a], [psi_b], keep=True)
-    if not verdict.ok[0]:
-        raise SetupError(
-            f"the transition is infeasible: {verdict.words(0)} at s = {verdict.fail_fraction[0]:.2f}"
-        )
-    return paths[0]
+def elbow_change_rad(psi_a, psi_b) -> np.ndarray:
+    """The planned elbow path's change ``wrap(psi_b - psi_a)`` [rad] (the straight part of :func:`elbow_path`)."""
+    return _wrap(np.asarray(psi_b, float) - np.asarray(psi_a, float))

@@ -1,0 +1,70 @@
+"""The graph of a session's moves: every pair of nodes checked once, its connected groups, nodes changed.
+
+Nodes are limb poses with the measurer's elbow angle there (home, the poses,
+via-poses); an edge is a feasible move, weighted by its time law's duration
+(moves are reversible: the same path backwards). The chainer builds the graph
+once (:func:`move_times`), then repairs it node by node: another pose or another
+elbow angle at a node (:func:`with_node_moved`), a via-pose added
+(:func:`with_node_added`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optcal.planners.session.session_arm import SessionArm
+from optcal.planners.session.transition_check import check_transitions
+
+__all__ = ["components", "move_times", "with_node_added", "with_node_moved"]
+
+
+def move_times(arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray):
+    """All moves between N nodes: duration (N, N) [s] (inf: infeasible) and ``(i, j, verdict)`` of the pairs."""
+    N = q_nodes.shape[0]
+    i, j = np.triu_indices(N, 1)
+    v = check_transitions(arm, q_nodes[i], q_nodes[j], psi[i], psi[j])
+    D = np.full((N, N), np.inf)
+    D[i, j] = D[j, i] = v.duration_s
+    np.fill_diagonal(D, 0.0)
+    return D, (i, j, v)
+
+
+def components(adjacent: np.ndarray) -> np.ndarray:
+    """Connected component label (N,) of each node of a boolean adjacency matrix (N, N)."""
+    N = adjacent.shape[0]
+    label = np.full(N, -1)
+    for start in range(N):
+        if label[start] >= 0:
+            continue
+        label[start] = start
+        frontier = [start]
+        while frontier:
+            nxt = np.flatnonzero(adjacent[frontier].any(axis=0) & (label < 0))
+            label[nxt] = start
+            frontier = list(nxt)
+    return label
+
+
+def _row(arm: SessionArm, Q, P, i: int, others) -> np.ndarray:
+    v = check_transitions(arm, np.repeat(Q[i][None], others.size, 0), Q[others], np.full(others.size, P[i]), P[others])
+    return v.duration_s
+
+
+def with_node_moved(arm: SessionArm, Q, P, D, i: int, q_new, psi_new):
+    """``(Q, P, D)`` with node i at another pose or elbow angle, its moves recomputed."""
+    Q, P, D = Q.copy(), P.copy(), D.copy()
+    Q[i], P[i] = q_new, psi_new
+    others = np.delete(np.arange(Q.shape[0]), i)
+    D[i, others] = D[others, i] = _row(arm, Q, P, i, others)
+    return Q, P, D
+
+
+def with_node_added(arm: SessionArm, Q, P, D, q_new, psi_new, times=None):
+    """``(Q, P, D)`` with one more node (last), its moves recomputed (or ``times`` (N,) given)."""
+    N = Q.shape[0]
+    Q2, P2 = np.vstack([Q, np.asarray(q_new)[None]]), np.concatenate([P, [psi_new]])
+    D2 = np.full((N + 1, N + 1), np.inf)
+    D2[:N, :N] = D
+    D2[N, :N] = D2[:N, N] = _row(arm, Q2, P2, N, np.arange(N)) if times is None else times
+    D2[N, N] = 0.0
+    return Q2, P2, D2

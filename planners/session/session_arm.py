@@ -1,0 +1,178 @@
+"""The measurer of a session: one IK branch of its closed form, following the foot, checked at each waypoint.
+
+The measurer's flange is bolted to the limb's foot; in zero-impedance mode it
+follows with one continuous configuration on one branch (shoulder, elbow and
+wrist signs) of :mod:`optcal.planners.reachability.spherical_arm_ik`, the elbow
+angle psi being its free parameter. :class:`SessionArm` holds what is fixed for
+a session (the setup, the branch, the resolution, both robots' usable speeds
+and accelerations, the elbow band, the joint offsets of the model the foot
+pose is computed on) and evaluates waypoints: the measurer's margin to its
+limits, the limb's limits, and the body clearance (capsules of
+:mod:`optcal.planners.clearance`, the contact pairs excluded as in
+:mod:`optcal.planners.pool.shared_workspace`, and the obstacles).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.errors import ModelError, SetupError
+from optcal.files.setup_file import Setup
+from optcal.kinematics.forward_kinematics import fk
+from optcal.kinematics.rigid_motion import inverse_transform
+from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
+from optcal.planners.clearance.capsule_model import capsules_for
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.pool.shared_workspace import _contact_pairs
+from optcal.planners.reachability.spherical_arm_ik import SphericalArm, _wrap
+
+__all__ = ["SessionArm", "body_clearance", "branch_of", "branch_solution", "closed_form", "session_arm"]
+
+
+@dataclass(frozen=True, eq=False)
+class SessionArm:
+    """Everything fixed for a session: the setup's chains, frames, limits and the measurer's branch.
+
+    Attributes:
+        setup: the setup.
+        arm: the measurer in closed form.
+        branch: ``4 * elbow + 2 * shoulder + wrist`` (see :mod:`.spherical_arm_ik`).
+        resolution_rad: largest joint step between waypoints [rad].
+        speed_rad_s: (n_leg + 7,) usable joint speeds (limits times the speed fraction) [rad/s].
+        acceleration_rad_s2: (n_leg + 7,) usable joint accelerations [rad/s²] (None: speed-only times).
+        band_rad: how far the elbow angle may stray from the planned one [rad] (0: the plan only).
+        offset_rad: (n_leg,) joint offsets added to the limb's readings for the foot pose (the
+            calibration's estimate; None: the nominal, zero).
+    """
+
+    setup: Setup
+    arm: SphericalArm
+    branch: int
+    resolution_rad: float
+    speed_rad_s: np.ndarray
+    acceleration_rad_s2: np.ndarray | None = None
+    band_rad: float = 0.0
+    offset_rad: np.ndarray | None = None
+
+    @property
+    def n_leg(self) -> int:
+        return self.setup.chain.n_joints
+
+    def flange_targets(self, q_leg_rad: np.ndarray) -> np.ndarray:
+        """Measurer flange poses (K, 4, 4) [m] that follow the foot at limb configurations (K, n)."""
+        s, p = self.setup, plan_settings(self.setup)
+        q = q_leg_rad if self.offset_rad is None else q_leg_rad + self.offset_rad
+        return s.base.T_nominal @ fk(s.chain, q) @ s.tool.T_nominal @ inverse_transform(p.T_flange_tcp)
+
+    def solve(self, q_leg_rad: np.ndarray, psi_rad: np.ndarray) -> np.ndarray:
+        """Measurer configurations (K, 7) [rad] on :attr:`branch` at elbow angles psi (K,); NaN: none."""
+        T = self.flange_targets(q_leg_rad)
+        return branch_solution(self.arm, T, self.branch, psi_rad)
+
+    def evaluate(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray):
+        """Per row (K,): measurer margin [rad], body clearance [m] and the failure reason ("ok")."""
+        setup, plan = self.setup, plan_settings(self.setup)
+        leg, meas = setup.chain, setup.measurer
+        K = q_leg_rad.shape[0]
+        lo, hi = meas.lower_rad, meas.upper_rad
+        solved = np.all(np.isfinite(q_arm_rad), axis=1)
+        with np.errstate(invalid="ignore"):
+            margin = np.min(np.minimum(q_arm_rad - lo, hi - q_arm_rad), axis=1)
+        margin = np.where(solved, margin, -np.inf)
+        tol = 1e-12
+        leg_out = np.any((q_leg_rad < leg.lower_rad - tol) | (q_leg_rad > leg.upper_rad + tol), axis=1)
+        reason = np.full(K, "ok", dtype=object)
+        reason[leg_out] = "leg joint limits"
+        reason[margin < plan.measurer_margin_rad - tol] = "joint limits"
+        reason[~solved] = "out of reach"
+        clearance = np.full(K, np.inf)
+        rows = np.flatnonzero(reason == "ok")
+        if rows.size:
+            q_body = q_leg_rad[rows] if self.offset_rad is None else q_leg_rad[rows] + self.offset_rad
+            clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows])
+            reason[rows] = why
+        return margin, clearance, reason
+
+
+def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> np.ndarray:
+    """The closed-form solution (K, 7) [rad] on one branch at one elbow angle per target (K,).
+
+    ``branch = 4 * elbow + 2 * shoulder + wrist``; NaN rows where the branch has no
+    solution (target out of reach).
+    """
+    T = np.asarray(T_base_flange, dtype=float)
+    psi = np.asarray(psi_rad, dtype=float)
+    K = T.shape[0]
+    elbow, shoulder, wrist = branch // 4, (branch // 2) % 2, branch % 2
+    prep = arm._prepare(T)
+    rows = np.arange(K)
+    q4, sh, wr = arm._element_angles(prep, rows, np.full(K, elbow), psi)
+    q = np.stack([t[shoulder] for t in sh] + [q4] + [t[wrist] for t in wr], axis=1)
+    return _wrap(q)
+
+
+def body_clearance(setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray):
+    """Smallest surface distance (K,) [m] between leg, measurer and obstacles, and the reason (K,).
+
+    The same bodies, contact exclusions and obstacles as :func:`optcal.planners.pool.shared_workspace.shared_workspace`;
+    ``inf`` and "ok" everywhere when the setup checks no clearance.
+    """
+    leg, meas, plan = setup.chain, setup.measurer, plan_settings(setup)
+    K = q_leg_rad.shape[0]
+    leg_caps, arm_caps = capsules_for(leg.name), capsules_for(meas.name)
+    why = np.full(K, "ok", dtype=object)
+    if not (plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None):
+        return np.full(K, np.inf), why
+    exclude = _contact_pairs(leg_caps, arm_caps, leg, meas)
+    legs = world_capsules(leg_caps, leg, setup.base.T_nominal, q_leg_rad)
+    arms = world_capsules(arm_caps, meas, np.eye(4), q_arm_rad)
+    dist = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=exclude).distance_m.copy()
+    why[dist < plan.clearance_m] = "leg-measurer clearance"
+    obstacles = plan.obstacles
+    if len(obstacles):
+        for caps, r in ((legs, leg_caps.radius_m), (arms, arm_caps.radius_m)):
+            d = min_clearance(caps, r, obstacles.segments_m, obstacles.radius_m).distance_m
+            why[(d < plan.clearance_m) & (why == "ok")] = "obstacle clearance"
+            dist = np.minimum(dist, d)
+    return dist, why
+
+
+def closed_form(setup: Setup) -> SphericalArm:
+    """The setup's measurer in closed form; a SetupError naming the fix when it is not of that class."""
+    try:
+        return SphericalArm.from_chain(setup.measurer)
+    except ModelError as err:
+        raise SetupError(
+            f"{setup.path}: the session check tracks the measurer's closed-form IK, which this measurer "
+            f"does not have ({err}); use a spherical-shoulder, spherical-wrist arm such as iiwa14, or plan "
+            "the poses alone (optcal plan --no-session)"
+        ) from None
+
+
+def session_arm(setup: Setup, settings, branch: int, offset_rad=None) -> SessionArm:
+    """The :class:`SessionArm` of a setup's ``[session]`` settings
+    (:class:`~optcal.planners.session.session_settings.SessionSettings`) on one branch."""
+    return SessionArm(
+        setup,
+        closed_form(setup),
+        int(branch),
+        settings.resolution_rad,
+        settings.usable_speed_rad_s,
+        settings.usable_acceleration_rad_s2,
+        settings.elbow_band_rad,
+        None if offset_rad is None else np.asarray(offset_rad, dtype=float),
+    )
+
+
+def branch_of(arm: SphericalArm, q_arm_rad) -> tuple[int, float]:
+    """``(branch, psi)`` of a measurer configuration (7,) [rad]: the branch whose closed form at
+    the configuration's elbow angle gives it back (a measured a1..a7 names the bolt-up's branch)."""
+    q = np.asarray(q_arm_rad, dtype=float).reshape(1, 7)
+    psi = float(arm.arm_angle(q)[0])
+    T = fk(arm.chain, q)
+    err = [
+        np.nan_to_num(np.abs(_wrap(branch_solution(arm, T, b, [psi]) - q)).max(), nan=np.inf) for b in range(8)
+    ]
+    return int(np.argmin(err)), psi

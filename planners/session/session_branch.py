@@ -1,0 +1,79 @@
+"""The measurer's branch for a session: one IK branch serves every move, chosen for the poses to link.
+
+The measurer cannot change branch on the way (shoulder, elbow and wrist signs),
+so one branch serves the whole session. When none is given (a resumed session
+keeps the branch it was bolted on: :func:`optcal.planners.session.session_arm.branch_of`
+of its measured a1..a7), the chosen one keeps every required node feasible
+(home), then links the most nodes by feasible moves (the largest connected
+group, checked at a coarse 5° resolution without the elbow band: a cheap proxy;
+or, given a fixed order, the most of its moves feasible), then has the most
+feasible nodes and the most joint margin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from optcal.files.setup_file import Setup
+from optcal.planners.session.elbow_states import pose_states
+from optcal.planners.session.move_graph import components, move_times
+from optcal.planners.session.session_arm import SessionArm, session_arm
+from optcal.planners.session.session_settings import SessionSettings
+from optcal.planners.session.transition_check import check_transitions
+
+__all__ = ["choose_branch"]
+
+_BRANCH_RESOLUTION_RAD = np.deg2rad(5.0)  # the coarse check that ranks the branches
+
+
+def _key(arm: SessionArm, q_nodes, psi, q_arm, ok, must, moves):
+    """The ranking key of one branch (larger is better)."""
+    setup = arm.setup
+    lo, hi = setup.measurer.lower_rad, setup.measurer.upper_rad
+    if not ok[must].all() or ok.sum() < 2:
+        return (False, 0, int(ok.sum()), 0.0)
+    rows = np.flatnonzero(ok)
+    margin = float(np.sum(np.min(np.minimum(q_arm[rows] - lo, hi - q_arm[rows]), axis=1)))
+    if moves is not None:
+        a, c = moves
+        v = check_transitions(dataclasses.replace(arm, band_rad=0.0), q_nodes[a], q_nodes[c], psi[a], psi[c])
+        return (True, int(v.ok.sum()), int(ok.sum()), margin)
+    coarse = dataclasses.replace(arm, resolution_rad=_BRANCH_RESOLUTION_RAD, band_rad=0.0, acceleration_rad_s2=None)
+    D, _ = move_times(coarse, q_nodes[rows], psi[rows])
+    label = components(np.isfinite(D))
+    if must.size:
+        group = int(np.sum(label == label[np.flatnonzero(rows == must[0])[0]]))
+    else:
+        group = int(np.bincount(np.unique(label, return_inverse=True)[1]).max())
+    return (True, group, int(ok.sum()), margin)
+
+
+def choose_branch(
+    setup: Setup,
+    settings: SessionSettings,
+    q_nodes: np.ndarray,
+    must: np.ndarray,
+    moves=None,
+    branches=range(8),
+    offset_rad=None,
+):
+    """``(arm, psi, q_arm, why)``: the branch's :class:`SessionArm` and its states at the nodes (N,).
+
+    ``must``: nodes that must be feasible (home); ``moves``: (from, to) node arrays of a fixed
+    order, or None (the order is free); ``branches``: those to consider (one for a resumed
+    session); ``offset_rad``: the limb's joint offsets of the model (the calibration's estimate).
+    """
+    branches = list(branches)
+    if len(branches) == 1:  # a resumed session keeps its branch: nothing to rank
+        arm = session_arm(setup, settings, branches[0], offset_rad)
+        return (arm, *pose_states(arm, q_nodes))
+    best = None
+    for b in branches:
+        arm = session_arm(setup, settings, b, offset_rad)
+        psi, q_arm, why = pose_states(arm, q_nodes)
+        key = _key(arm, q_nodes, psi, q_arm, why == "ok", must, moves)
+        if best is None or key > best[0]:
+            best = (key, arm, psi, q_arm, why)
+    return best[1:]

@@ -1,0 +1,180 @@
+"""Check a given pose list as a session (``optcal plan --check``): every move, named by the list's labels.
+
+The list is measured in its order, from home back to home: home is ``[plan]
+home_deg``, else the list's first row when it is not measured (``measure`` 0:
+``plan.csv`` starts with its session's home), else the first row (bolt there).
+Rows with ``measure`` 0 are via-poses: passed, not measured. The measurer's
+branch and its elbow angle at each pose come from the list's ``a1..a7`` where it
+has them (``plan.csv``, ``next.csv``: the session they were planned in), else the
+branch that makes the most of the list's moves feasible.
+
+The check states, naming every pose by its label: a pose outside the limb's
+limits (the joint, the value, the limit) before anything else; every
+infeasible move and why; and, when one exists, a feasible order of the same
+poses (which ``reorder`` returns instead of failing).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+
+import numpy as np
+
+from optcal.files.setup_file import Setup
+from optcal.files.units import rad_to_deg
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.session.elbow_states import elbow_table
+from optcal.planners.session.move_graph import move_times
+from optcal.planners.session.runnable_session import RunnableSession, SessionError
+from optcal.planners.session.session_arm import branch_of, closed_form
+from optcal.planners.session.session_assembly import assemble_session, check_tour
+from optcal.planners.session.session_branch import choose_branch
+from optcal.planners.session.session_chaining import check_home, widen_hint
+from optcal.planners.session.session_order import session_order
+from optcal.planners.session.session_settings import SessionSettings, session_settings_of
+from optcal.planners.session.transition_check import TRANSITION_REASONS
+
+__all__ = ["check_session", "limits_errors"]
+
+_MAX_LISTED = 12  # infeasible moves named in one message
+
+
+def limits_errors(setup: Setup, q_rad, labels) -> list[str]:
+    """One line per joint value of the list outside the limb's limits: the pose, the joint, the value, the limit."""
+    chain = setup.chain
+    lo, hi = chain.lower_rad, chain.upper_rad
+    out = []
+    for r, c in np.argwhere((q_rad < lo - 1e-9) | (q_rad > hi + 1e-9)):
+        scale = rad_to_deg if not chain.prismatic[c] else (lambda v: 1e3 * v)
+        unit = "mm" if chain.prismatic[c] else "deg"
+        out.append(
+            f"pose '{labels[r]}': {chain.joint_names[c]} = {scale(q_rad[r, c]):.4g} {unit} is outside the limb's "
+            f"limits [{scale(lo[c]):.4g}, {scale(hi[c]):.4g}] {unit}"
+        )
+    return out
+
+
+def _elbows(arm, q_nodes, psi, q_measurer):
+    """Elbow angles from the list's a1..a7 where they are usable over the band, else the planner's."""
+    if q_measurer is None:
+        return psi
+    psi = psi.copy()
+    given = np.flatnonzero(np.all(np.isfinite(q_measurer), axis=1))
+    if given.size == 0:
+        return psi
+    listed = arm.arm.arm_angle(q_measurer[given])
+    table = elbow_table(arm, q_nodes[given])
+    cell = np.argmin(np.abs(np.angle(np.exp(1j * (table.psi_rad[None] - listed[:, None])))), axis=1)
+    usable = table.reason[np.arange(given.size), cell] == "ok"
+    psi[given[usable]] = listed[usable]
+    return psi
+
+
+def _paths(measured: np.ndarray) -> tuple[np.ndarray, tuple]:
+    """Nodes 0 (home), 1..N (the rows): the measured nodes in order and each move's chain of nodes."""
+    stops = [0, *[int(i) + 1 for i in np.flatnonzero(measured)], 0]
+    paths, nodes = [], np.arange(1, measured.size + 1)
+    for a, b in itertools.pairwise(stops):
+        lo = a if a > 0 else 0
+        hi = b if b > 0 else measured.size + 1
+        vias = [int(n) for n in nodes[(nodes > lo) & (nodes < hi)]]
+        paths.append((a, *vias, b))
+    return np.array(stops[1:-1]) - 1, tuple(paths)
+
+
+def _proposal(arm, band_arm, nodes, psi, measured, labels) -> tuple[str, object]:
+    """A feasible order of the same measured poses (words, and the tour) or the pose to drop."""
+    keep = np.concatenate([[0], np.flatnonzero(measured) + 1])
+    D, _ = move_times(arm, nodes[keep], psi[keep])
+    for _ in range(keep.size):
+        tour = session_order(D)
+        if not tour.feasible:
+            break
+        v, pa, pb = check_tour(band_arm, nodes[keep], psi[keep], tour.paths)
+        if v.ok.all():
+            names = ", ".join(labels[keep[i + 1] - 1] for i in tour.order)
+            return f"a feasible order of the same poses: {names} (--reorder writes it)", (keep, tour)
+        D[pa[~v.ok], pb[~v.ok]] = D[pb[~v.ok], pa[~v.ok]] = np.inf
+    degree = np.isfinite(D).sum(axis=1) - 1
+    worst = 1 + int(np.argmin(degree[1:]))
+    return (
+        f"drop or replace pose '{labels[keep[worst] - 1]}' (it chains to {degree[worst]} of the other poses), "
+        f"or {widen_hint(band_arm.setup)}",
+        None,
+    )
+
+
+def check_session(
+    setup: Setup,
+    q_rad,
+    home_rad=None,
+    settings: SessionSettings | None = None,
+    *,
+    labels=None,
+    measure=None,
+    q_measurer_rad=None,
+    reorder: bool = False,
+) -> RunnableSession:
+    """Check a given order of poses (N, n) [rad] as a session (see the module docstring).
+
+    ``labels`` (N,): the list's pose labels (default 1..N); ``measure`` (N,): 0 for a via-pose;
+    ``q_measurer_rad`` (N, 7): the list's a1..a7 (NaN rows: none). Raises :class:`SessionError`
+    naming every infeasible move and the fix; with ``reorder`` a feasible order of the same poses
+    is returned instead when one exists (its ``warnings`` say so).
+    """
+    settings = session_settings_of(setup) if settings is None else settings
+    q = np.atleast_2d(np.asarray(q_rad, dtype=float))
+    labels = [str(x) for x in (labels if labels is not None else range(1, q.shape[0] + 1))]
+    measured = np.ones(q.shape[0], bool) if measure is None else np.asarray(measure, bool)
+    a = None if q_measurer_rad is None else np.asarray(q_measurer_rad, dtype=float)
+    bad = limits_errors(setup, q, labels)
+    if bad:
+        raise SessionError("; ".join(bad[:_MAX_LISTED]) + "; fix the list or the setup's [joints] limits_deg")
+    home = check_home(setup, home_rad if home_rad is not None else plan_settings(setup).home_rad)
+    if home is None and not measured[0]:  # plan.csv: its first row is the session's home
+        home, q, labels, measured = q[0], q[1:], labels[1:], measured[1:]
+        a = None if a is None else a[1:]
+    if not measured.any():
+        raise SessionError("the list has no measured pose (every row has measure 0)")
+    home = q[np.argmax(measured)] if home is None else home
+    nodes = np.vstack([home[None], q])
+    t0 = time.perf_counter()
+    order, paths = _paths(measured)
+    pa = np.array([p[m] for p in paths for m in range(len(p) - 1)])
+    pb = np.array([p[m + 1] for p in paths for m in range(len(p) - 1)])
+    given = None if a is None else np.flatnonzero(np.all(np.isfinite(a), axis=1))
+    branches = range(8) if given is None or given.size == 0 else [branch_of(closed_form(setup), a[given[0]])[0]]
+    band_arm, psi, _, why = choose_branch(setup, settings, nodes, np.array([0]), moves=(pa, pb), branches=branches)
+    psi = _elbows(band_arm, nodes, psi, None if a is None else np.vstack([np.full((1, 7), np.nan), a]))
+    if why[0] != "ok":
+        raise SessionError(
+            f"the home pose is outside the shared workspace ({TRANSITION_REASONS[why[0]]}); "
+            "set [plan] home_deg to a feasible pose, e.g. one of the list"
+        )
+    name = ["home", *(f"pose '{x}'" for x in labels)]
+    problems = [f"{name[i]} cannot be measured on the measurer's branch ({TRANSITION_REASONS[why[i]]})"
+                for i in np.flatnonzero(why != "ok")]
+    v = None
+    if not problems:
+        v, pa, pb = check_tour(band_arm, nodes, psi, paths)
+        problems = [f"move {name[pa[t]]} -> {name[pb[t]]}: {v.words(t)} at {100 * v.fail_fraction[t]:.0f} % of "
+                    f"the move" for t in np.flatnonzero(~v.ok)]
+    extra = {"transitions_checked": int(pa.size), "check_seconds": 0.0}
+    if problems:
+        arm = dataclasses.replace(band_arm, band_rad=0.0)
+        fix, found = _proposal(arm, band_arm, nodes, psi, measured, labels) if v is not None else (
+            f"drop or replace {problems[0].split(' cannot')[0]}", None)
+        words = f"{len(problems)} problem(s): " + "; ".join(problems[:_MAX_LISTED])
+        if not (reorder and found is not None):
+            raise SessionError(f"{words}; nearest fix: {fix}")
+        keep, tour = found
+        extra["warnings"] = (f"the list's order is not runnable ({words}); the session is the feasible order "
+                             "of the same poses",)
+        labels = [labels[keep[i + 1] - 1] for i in tour.order]
+        nodes, psi, order, paths = nodes[keep], psi[keep], tour.order, tour.paths
+    else:
+        labels = [labels[i] for i in order]
+    extra["check_seconds"] = time.perf_counter() - t0
+    return assemble_session(band_arm, settings, nodes, psi, order, paths, labels=labels, **extra)

@@ -1,0 +1,197 @@
+"""Repairs of a chain of moves: via-poses, other elbow angles, swapped poses, and dropped ones.
+
+:class:`ChainState` is a design being chained: its nodes (home, an end where a
+resumed session ends elsewhere, the design's poses, via-poses), the elbow angle
+at each, and the move graph between them (:mod:`.move_graph`). When a move that
+the tour needs links no chain of feasible moves, the chainer tries, cheapest
+and least costly in information first:
+
+1. a **via-pose**: a pool pose near the gap that links both sides (not measured);
+2. **another elbow angle** at the pose left out (the elbow table's other usable
+   angles, spread over the turn);
+3. a **swap**: the pool candidate that keeps the most log det among those that
+   chain (rank-one updates), in batches, at least ``[plan] min_separation_deg``
+   from the design's other poses;
+4. as a last resort, **dropping** the pose: a shorter session, its D-efficiency
+   lost stated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optcal.planners.session.elbow_states import elbow_table, pose_states, states_at
+from optcal.planners.session.move_graph import with_node_added, with_node_moved
+from optcal.planners.session.session_arm import SessionArm
+from optcal.planners.session.transition_check import check_transitions
+
+__all__ = ["ChainState", "swap_ranking"]
+
+SWAP_BATCH = 48  # pool candidates (best log det first) checked at a time per swap
+SWAP_CANDIDATES = 192  # pool candidates tried per swap at most
+VIA_CANDIDATES = 24  # pool poses (nearest the gap's midpoint first) tried as a via-pose
+ELBOW_ALTERNATIVES = 6  # other elbow angles tried at a pose that links nothing
+_ELBOW_SPREAD_RAD = np.deg2rad(20.0)  # alternatives at least this far apart
+
+
+def _logdet(F: np.ndarray) -> float:
+    sign, val = np.linalg.slogdet(F)
+    return float(val) if sign > 0 else float("-inf")
+
+
+def swap_ranking(blocks, F0, design: list, drop: int) -> np.ndarray:
+    """Pool rows by log det of the design with ``design[drop]`` replaced by each (best first)."""
+    keep = [p for i, p in enumerate(design) if i != drop]
+    B = blocks[keep].reshape(-1, blocks.shape[2])
+    F = F0 + B.T @ B
+    C = np.linalg.inv(F)
+    S = np.eye(blocks.shape[1]) + blocks @ C @ np.swapaxes(blocks, 1, 2)
+    gain = np.linalg.slogdet(S)[1]
+    gain[design] = -np.inf
+    return np.argsort(-gain)
+
+
+@dataclass
+class ChainState:
+    """A design being chained (mutable: the repairs change it; see the module docstring).
+
+    Attributes:
+        arm: the measurer on the session's branch (band-free: the move graph's checks).
+        q_pool: (M, n) the pool [rad]; blocks (M, r, m), F0 (m, m): its information.
+        design: pool rows of the design's poses (node ``first + i`` is ``design[i]``).
+        Q, P, D: the nodes (N, n) [rad], their elbow angles (N,) [rad], the move graph (N, N) [s].
+        first: index of the first design node (1, or 2 with an end node at 1).
+        vias: pool rows of the via-poses (the last nodes).
+        min_separation_rad: a swapped-in pose keeps this far from the design's others (max joint).
+    """
+
+    arm: SessionArm
+    q_pool: np.ndarray
+    blocks: np.ndarray
+    F0: np.ndarray
+    design: list
+    Q: np.ndarray
+    P: np.ndarray
+    D: np.ndarray
+    first: int = 1
+    vias: list = field(default_factory=list)
+    min_separation_rad: float = 0.0
+    removed: set = field(default_factory=set)
+    swaps: list = field(default_factory=list)
+    dropped: list = field(default_factory=list)
+    labels: list = field(default_factory=list)
+    checked: int = 0
+
+    @property
+    def n_required(self) -> int:
+        return self.first + len(self.design)
+
+    def log_det(self, rows) -> float:
+        B = self.blocks[list(rows)].reshape(-1, self.blocks.shape[2])
+        return _logdet(self.F0 + B.T @ B)
+
+    # ---------------------------------------------------------------- via-poses
+
+    def add_via(self, A: np.ndarray, B: np.ndarray) -> bool:
+        """A pool pose linking node sets A and B by feasible moves (the quickest link wins)."""
+        gap = np.abs(self.Q[A][:, None] - self.Q[B][None]).max(axis=2)
+        x, y = np.unravel_index(np.argmin(gap), gap.shape)
+        mid = 0.5 * (self.Q[A[x]] + self.Q[B[y]])
+        skip = set(self.design) | set(self.vias)
+        near = [int(r) for r in np.argsort(np.abs(self.q_pool - mid).max(axis=1)) if int(r) not in skip]
+        near = near[:VIA_CANDIDATES]
+        c_psi, _, c_why = pose_states(self.arm, self.q_pool[near])
+        good = np.flatnonzero(c_why == "ok")
+        if good.size == 0:
+            return False
+        N = self.Q.shape[0]
+        ci, nj = np.repeat(good, N), np.tile(np.arange(N), good.size)
+        v = check_transitions(self.arm, self.q_pool[np.array(near)[ci]], self.Q[nj], c_psi[ci], self.P[nj])
+        self.checked += ci.size
+        T = v.duration_s.reshape(good.size, N)
+        link = T[:, A].min(axis=1) + T[:, B].min(axis=1)
+        best = int(np.argmin(link))
+        if not np.isfinite(link[best]):
+            return False
+        row = near[good[best]]
+        self.Q, self.P, self.D = with_node_added(self.arm, self.Q, self.P, self.D, self.q_pool[row],
+                                                 c_psi[good[best]], T[best])
+        self.vias.append(row)
+        return True
+
+    # ---------------------------------------------------------------- elbow angles
+
+    def other_elbow(self, node: int, reach: np.ndarray) -> bool:
+        """Another usable elbow angle at ``node`` that links it to a node of ``reach``."""
+        table = elbow_table(self.arm, self.Q[node][None])
+        cells = np.argsort(-table.margin_rad[0])
+        cells = cells[np.isfinite(table.margin_rad[0][cells])]
+        tried = [self.P[node]]
+        for c in cells:
+            psi = table.psi_rad[c]
+            if min(abs(np.angle(np.exp(1j * (psi - t)))) for t in tried) < _ELBOW_SPREAD_RAD:
+                continue
+            if len(tried) > ELBOW_ALTERNATIVES:
+                break
+            tried.append(psi)
+            p, _, _ = states_at(self.arm, self.Q[node][None], table, np.array([c]))
+            Q, P, D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.Q[node], p[0])
+            self.checked += Q.shape[0] - 1
+            if np.isfinite(D[node, reach]).any():
+                self.Q, self.P, self.D = Q, P, D
+                return True
+        return False
+
+    # ---------------------------------------------------------------- swaps and drops
+
+    def _separated(self, rows: np.ndarray, skip: int) -> np.ndarray:
+        """(len(rows),) pool rows at least ``min_separation_rad`` from every design pose but ``skip``."""
+        others = [p for i, p in enumerate(self.design) if i != skip]
+        if self.min_separation_rad <= 0 or not others:
+            return np.ones(rows.size, bool)
+        d = np.abs(self.q_pool[rows][:, None] - self.q_pool[others][None]).max(axis=2)
+        return d.min(axis=1) >= self.min_separation_rad
+
+    def swap(self, i: int, reason: str, reach=None) -> bool:
+        """Replace design pose i by the best-ranked candidate with two feasible moves (one into
+        ``reach`` when given), trying up to :data:`SWAP_CANDIDATES`; False when none chains."""
+        node = self.first + i
+        self.removed.add(self.design[i])
+        ranked = [int(r) for r in swap_ranking(self.blocks, self.F0, self.design, i) if int(r) not in self.removed]
+        ranked = np.array(ranked[:SWAP_CANDIDATES], int)
+        ranked = ranked[self._separated(ranked, i)]
+        others = np.delete(np.arange(self.Q.shape[0]), node)
+        for start in range(0, ranked.size, SWAP_BATCH):
+            batch = ranked[start : start + SWAP_BATCH]
+            c_psi, _, c_why = pose_states(self.arm, self.q_pool[batch])
+            for r in np.flatnonzero(c_why == "ok"):
+                v = check_transitions(
+                    self.arm,
+                    np.repeat(self.q_pool[batch[r]][None], others.size, 0),
+                    self.Q[others],
+                    np.full(others.size, c_psi[r]),
+                    self.P[others],
+                )
+                self.checked += others.size
+                linked = reach is None or bool(np.any(v.ok & np.isin(others, reach)))
+                if v.ok.sum() >= min(2, others.size) and linked:
+                    self.design[i] = int(batch[r])
+                    self.Q, self.P, self.D = self.Q.copy(), self.P.copy(), self.D.copy()
+                    self.Q[node], self.P[node] = self.q_pool[batch[r]], c_psi[r]
+                    self.D[node, others] = self.D[others, node] = v.duration_s
+                    self.swaps.append((node - self.first + 1, reason))
+                    return True
+            self.removed.update(int(r) for r in batch)
+        return False
+
+    def drop(self, i: int, reason: str) -> None:
+        """Leave design pose i out of the session (its node removed)."""
+        node = self.first + i
+        self.dropped.append((self.labels[i] if self.labels else str(i + 1), reason))
+        del self.design[i]
+        if self.labels:
+            del self.labels[i]
+        keep = np.delete(np.arange(self.Q.shape[0]), node)
+        self.Q, self.P, self.D = self.Q[keep], self.P[keep], self.D[np.ix_(keep, keep)]
