@@ -1,21 +1,23 @@
-"""The session check and order on the example setup (30 poses, pool 2e4), in one run.
+"""The runnable session over seeds and placements, and the check's speed, in one run.
 
 Prints:
-- moves checked per second (every pair of the session's nodes, each checked at
-  <= 1 deg with the closed-form IK tracked along it), and waypoints per second;
-- the session time of the time-optimised order (``optcal plan``) against
-  today's order (nearest neighbour + 2-opt on joint travel,
-  :func:`optcal.planners.session.travel_order.travel_order`) and a pure nearest neighbour on
-  joint travel, all timed on the same move model (moves that are infeasible
-  directly take their quickest chain of feasible moves) and with the same dwell;
-- how many of each order's direct moves are infeasible (the moves that left the
-  shared workspace before issue 13).
+- for each of three placements of the limb's base (the README's and two others)
+  and ``--seeds`` candidate-pool seeds (default 50): how often the chainer
+  returns a session for ``--poses`` poses from a pool of ``--pool`` (goal: every
+  time; a shorter session, with poses dropped, counts apart), the D-efficiency
+  it costs (selected design minus chained session: median and worst), the
+  session's move time with the time law (accelerations limited, at rest at
+  every measurement) against the speed-only time of the same moves (the model
+  before issue 24), and the chaining's wall time;
+- the check's rate on the example setup's plan: every pair of its nodes checked
+  over the elbow band, moves and waypoints per second (best of 3).
 
-Run: ``.venv/bin/python benchmarks/session.py``
+Run: ``.venv/bin/python benchmarks/session.py [--seeds 50] [--poses 24] [--pool 5000]``
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -25,62 +27,93 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from optcal.app.setup_loading import parse_setup  # noqa: E402
+from optcal.errors import OptcalError  # noqa: E402
 from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.models import default_setup_raw  # noqa: E402
 from optcal.planners.plan.session_plan import plan_session  # noqa: E402
-from optcal.planners.session.session_chaining import _arm, _moves, session_settings_of  # noqa: E402
-from optcal.planners.session.session_order import session_order, tour_time  # noqa: E402
-from optcal.planners.session.transition_check import pose_states  # noqa: E402
-from optcal.planners.session.travel_order import travel_order  # noqa: E402
+from optcal.planners.session.elbow_states import pose_states  # noqa: E402
+from optcal.planners.session.move_graph import move_times  # noqa: E402
+from optcal.planners.session.session_arm import session_arm  # noqa: E402
+from optcal.planners.session.session_settings import session_settings_of  # noqa: E402
+
+PLACEMENTS = {  # the limb's base in the iiwa's frame [m] (the rotation: the README's)
+    "README [0.95, 0, 0.55]": [0.95, 0.0, 0.55],
+    "left, lower [0.9, 0.12, 0.5]": [0.9, 0.12, 0.5],
+    "right, higher [1.0, -0.1, 0.62]": [1.0, -0.1, 0.62],
+}
 
 
-def _nearest_neighbour(q: np.ndarray, start: np.ndarray) -> np.ndarray:
-    left, order, here = list(range(q.shape[0])), [], start
-    while left:
-        j = left.pop(int(np.argmin(np.abs(q[left] - here).max(axis=1))))
-        order.append(j)
-        here = q[j]
-    return np.array(order)
+def _setup(xyz):
+    raw = default_setup_raw()
+    raw["base"] = {"xyz_m": list(xyz), "rpy_rad": [0.0, -1.5708, 0.0]}
+    return parse_setup(raw, "<benchmark setup>")
 
 
-def main() -> None:
+def _placement(name: str, xyz, seeds: int, poses: int, pool: int) -> None:
+    setup = _setup(xyz)
+    full = short = 0
+    cost, law, speed, wall, failures = [], [], [], [], []
+    for seed in range(seeds):
+        t = time.perf_counter()
+        try:
+            s = plan_session(setup, poses, pool_size=pool, seed=seed, session=True).session
+        except OptcalError as err:
+            failures.append(f"seed {seed}: {' '.join(str(err).split())[:140]}")
+            continue
+        wall.append(time.perf_counter() - t)
+        full += not s.dropped
+        short += bool(s.dropped)
+        cost.append(s.d_efficiency_cost)
+        law.append(float(s.move_time_s.sum()))
+        speed.append(float(s.move_speed_only_s.sum()))
+    n = len(cost)
+    print(f"{name}: sessions {full + short}/{seeds} ({short} shorter, poses dropped), failures {len(failures)}")
+    if n:
+        c = 100 * np.array(cost)
+        ratio = np.array(law) / np.array(speed)
+        print(
+            f"  D-efficiency cost of chaining: median {np.median(c):.2f} points, worst {c.max():.2f} points; "
+            f"move time with the time law {np.mean(law):.0f} s against {np.mean(speed):.0f} s at the speeds alone "
+            f"(ratio median {np.median(ratio):.2f}, worst {ratio.max():.2f}); plan + chain {np.median(wall):.1f} s "
+            "median per seed"
+        )
+    for line in failures[:5]:
+        print(f"  {line}")
+
+
+def _check_rate() -> None:
     setup = load_setup(ROOT / "examples" / "setup.toml")
     settings = session_settings_of(setup)
-    t = time.perf_counter()
-    plan = plan_session(setup, 30, session=True)
-    print(f"plan_session(30 poses, pool 20000, session=True): {time.perf_counter() - t:.1f} s")
-    s = plan.session
-    print(
-        f"  chaining: {s.transitions_checked} moves checked in {s.check_seconds:.1f} s, "
-        f"{len(s.swaps)} swaps, D-efficiency {100 * s.d_efficiency_selected:.2f} % -> "
-        f"{100 * s.d_efficiency_session:.2f} % (cost {100 * s.d_efficiency_cost:.3f} points)"
-    )
-    arm = _arm(setup, settings, s.branch)
+    s = plan_session(setup, 30, session=True).session
+    arm = session_arm(setup, settings, s.branch)
     nodes = np.vstack([s.home_rad[None], s.q_rad])
     psi, _, _ = pose_states(arm, nodes)
     best = np.inf
     for _ in range(3):
         t = time.perf_counter()
-        D, (i, _, v) = _moves(arm, nodes, psi)
+        _, (i, _, v) = move_times(arm, nodes, psi)
         best = min(best, time.perf_counter() - t)
     print(
-        f"check: {i.size} moves in {best:.2f} s = {i.size / best:.0f} moves/s, "
-        f"{v.n_points_checked / best:.0f} waypoints/s (best of 3; {v.ok.sum()} feasible, "
-        f"mean {v.n_waypoints[v.ok].mean():.0f} waypoints per feasible move)"
+        f"example, 30 poses: chaining {s.check_seconds:.1f} s ({s.transitions_checked} moves checked); "
+        f"all {i.size} pairs over the elbow band in {best:.2f} s = {i.size / best:.0f} moves/s, "
+        f"{v.n_points_checked / best:.0f} waypoints/s (best of 3; {int(v.ok.sum())} feasible); session "
+        f"{s.total_time_s / 60:.1f} min, moves {s.move_time_s.sum():.0f} s with the time law, "
+        f"{s.move_speed_only_s.sum():.0f} s at the speeds alone"
     )
-    dwell = s.n_poses * settings.dwell_s
-    orders = {
-        "time-optimised (optcal plan)": session_order(D, nodes.shape[0]).order,
-        "travel order (NN + 2-opt on joint travel)": travel_order(s.q_rad, s.home_rad),
-        "nearest neighbour on joint travel": _nearest_neighbour(s.q_rad, s.home_rad),
-    }
-    for name, order in orders.items():
-        path = np.concatenate([[0], order + 1, [0]])
-        direct_bad = int(np.sum(~np.isfinite(D[path[:-1], path[1:]])))
-        total = tour_time(D, order) + dwell
-        print(
-            f"{name:45s} session {total:7.1f} s ({total / 60:5.1f} min), "
-            f"{direct_bad} of {path.size - 1} direct moves infeasible"
-        )
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=50)
+    parser.add_argument("--poses", type=int, default=24)
+    parser.add_argument("--pool", type=int, default=5000)
+    parser.add_argument("--no-rate", action="store_true", help="skip the check-rate run")
+    args = parser.parse_args(argv)
+    if not args.no_rate:
+        _check_rate()
+    for name, xyz in PLACEMENTS.items():
+        _placement(name, xyz, args.seeds, args.poses, args.pool)
 
 
 if __name__ == "__main__":

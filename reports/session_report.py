@@ -1,4 +1,4 @@
-"""The plan report's session section: the time line, each move's margin and clearance, the start.
+"""The plan report's session section: the time line, each move's margin and clearance, the elbow, the start.
 
 Reads a :class:`optcal.planners.session.runnable_session.RunnableSession`; draws two figures
 (the time line of the session: the joints against time with the measurements
@@ -16,6 +16,7 @@ import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION
 from optcal.reports.figure_style import AFTER, HIGHLIGHT, INK, MUTED, new_figure, style_axes
 from optcal.reports.html_page import figure_html, figure_png
 
@@ -80,13 +81,25 @@ def session_section(plan: SessionPlan) -> tuple[str, dict[str, bytes]]:
     start = ", ".join(f"{k} = {v:.2f}" for k, v in j["measurer_start_deg"].items())
     home = ", ".join(f"{k} = {v:.2f}" for k, v in j["home_deg"].items())
     bolt = j["bolt_at"]
+    loaded = s.n_measurements - s.n_poses
+    speed_only = j["move_time_speed_only_s"]
+    room = "—" if s.pose_elbow_room_rad is None else f"{np.min(rad_to_deg(s.pose_elbow_room_rad)):.0f} deg"
     kv = [
         (
             "total time",
-            f"{j['total_time_s'] / 60:.1f} min ({j['move_time_s']:.0f} s moving, {s.dwell_s:g} s per pose)",
+            f"{j['total_time_s'] / 60:.1f} min ({j['move_time_s']:.0f} s moving"
+            + ("" if speed_only is None else f", {speed_only:.0f} s at the speeds alone")
+            + f"; {s.n_measurements} measurements"
+            + (f", {loaded} of them loaded" if loaded else "")
+            + f", {s.dwell_s:g} s each)",
         ),
-        ("speed", f"{100 * s.speed_fraction:.0f} % of the joint speed limits"),
+        (
+            "time law",
+            f"{100 * s.speed_fraction:.0f} % of the joint speed limits, {100 * (s.acceleration_fraction or 0):.0f} % "
+            "of the acceleration limits, all joints synchronised, at rest at every measurement",
+        ),
         ("checked", f"every move at {j['resolution_deg']:g} deg; {int(s.move_n_via.sum())} via-pose(s)"),
+        ("elbow", f"{ELBOW_ASSUMPTION}; band +/- {j['elbow_band_deg']:g} deg; least room at a pose {room}"),
         ("home (limb) [deg]", home),
         ("measurer start [deg]", start + " (set before bolting the flange to the foot)"),
         (
@@ -102,6 +115,7 @@ def session_section(plan: SessionPlan) -> tuple[str, dict[str, bytes]]:
                 f"{100 * s.d_efficiency_session:.2f} %",
             )
         )
+    kv += [("warning", w) for w in s.warnings]
     body = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in kv)
     text = f'<table class="kv"><tbody>{body}</tbody></table>'
     text += figure_html(

@@ -1,6 +1,7 @@
 """Issue 13: a plan the lab can run (one continuous measurer branch, every move checked, timed, exported)."""
 
 import csv
+import dataclasses
 import io
 import itertools
 import json
@@ -20,11 +21,14 @@ from optcal.planners.clearance.capsule_model import capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.pool.shared_workspace import _contact_pairs
-from optcal.planners.session.session_chaining import _arm, _moves, check_session, session_settings_of
+from optcal.planners.session.elbow_states import pose_states
+from optcal.planners.session.move_graph import move_times as _moves
+from optcal.planners.session.session_arm import session_arm as _arm
+from optcal.planners.session.session_check import check_session
 from optcal.planners.session.session_export import leg_trajectory_yaml, measurements_template_csv, session_csv
 from optcal.planners.session.session_order import session_order, shortest_moves, tour_time
-from optcal.planners.session.session_settings import parse_session
-from optcal.planners.session.transition_check import check_transitions, pose_states
+from optcal.planners.session.session_settings import parse_session, session_settings_of
+from optcal.planners.session.transition_check import check_transitions
 from tests.test_setup_file import EXAMPLE
 
 
@@ -86,7 +90,8 @@ def test_limits_and_clearance_hold_at_every_waypoint(planned, setup):
         exclude=_contact_pairs(legc, armc, setup.chain, setup.measurer),
     ).distance_m
     assert d.min() >= plan.clearance_m
-    np.testing.assert_allclose(s.move_min_clearance_m.min(), d.min(), rtol=1e-9)
+    # the moves' least clearance is over the elbow band: at most the planned elbow's, above the floor
+    assert plan.clearance_m <= s.move_min_clearance_m.min() <= d.min() * (1 + 1e-9)
 
 
 def test_chaining_costs_at_most_half_a_percent_of_d_efficiency(planned):
@@ -96,16 +101,24 @@ def test_chaining_costs_at_most_half_a_percent_of_d_efficiency(planned):
     assert planned.to_json()["session"]["D_efficiency_cost"] == s.d_efficiency_cost
 
 
-def test_session_time_respects_the_speed_limits_and_adds_the_dwell(planned, setup):
+def test_session_time_respects_the_speed_and_acceleration_limits_and_adds_the_dwell(planned, setup):
     s = planned.session
     st = session_settings_of(setup)
+    n = setup.chain.n_joints
     q = np.concatenate([s.waypoint_q_rad, s.waypoint_q_measurer_rad], axis=1)
     dt, dq = np.diff(s.t_s), np.abs(np.diff(q, axis=0))
     moving = dq.max(axis=1) > 1e-12  # the dwell rows repeat the pose
-    speed = dq[moving] / dt[moving, None]
+    speed = dq[moving] / dt[moving, None]  # mean speed over each step: at most the peak
     assert np.all(speed <= st.usable_speed_rad_s * (1 + 1e-9))
-    # the slowest joint sets each step: some joint runs at its usable speed
-    np.testing.assert_allclose((speed / st.usable_speed_rad_s).max(axis=1), 1.0, rtol=1e-9)
+    # the time law's own rates at the waypoints: within the limb's limits, at rest at every measurement
+    assert np.all(np.abs(s.waypoint_qd_rad_s) <= st.usable_speed_rad_s[:n] * (1 + 1e-9))
+    assert np.all(np.abs(s.waypoint_qdd_rad_s2) <= st.usable_acceleration_rad_s2[:n] * (1 + 1e-9))
+    at = s.waypoint_measure > 0
+    np.testing.assert_array_equal(s.waypoint_qd_rad_s[at], 0.0)
+    np.testing.assert_array_equal(s.waypoint_qdd_rad_s2[at], 0.0)
+    # slower than the speed-only model (acceleration phases), not by more than half
+    assert s.move_time_s.sum() > s.move_speed_only_s.sum()
+    assert s.move_time_s.sum() < 1.5 * s.move_speed_only_s.sum()
     np.testing.assert_allclose(s.total_time_s, s.move_time_s.sum() + s.n_poses * st.dwell_s, rtol=1e-12)
     measured = s.waypoint_measure[s.waypoint_measure > 0]
     assert sorted(measured.tolist()) == list(range(1, s.n_poses + 1))
@@ -124,8 +137,7 @@ def test_the_checker_agrees_with_dense_sampling_of_each_move(planned, setup):
     i, j = np.triu_indices(q.shape[0], 1)
     v = check_transitions(arm, q[i], q[j], psi[i], psi[j])
     assert 0 < v.ok.sum() < v.ok.size  # both verdicts occur
-    fine = _arm(setup, st, s.branch)
-    fine = type(fine)(setup, fine.arm, s.branch, np.deg2rad(0.1), fine.speed_rad_s)
+    fine = dataclasses.replace(_arm(setup, st, s.branch), resolution_rad=np.deg2rad(0.1), band_rad=0.0)
     from optcal.planners.reachability.spherical_arm_ik import _wrap
 
     for t in range(i.size):
@@ -208,7 +220,7 @@ def test_check_names_the_first_infeasible_move(planned, setup, tmp_path, capsys)
             main(["plan", "--setup", str(with_home), "--check", str(good), "--out", str(tmp_path / "c")]) == 0
         )
         assert (tmp_path / "c" / "session.csv").exists()
-    checked = check_session(load_setup(with_home), s.q_rad[:3])
+    checked = check_session(load_setup(with_home), s.q_rad[:3], reorder=True)
     np.testing.assert_allclose(checked.home_rad, s.home_rad, atol=1e-9)
     # a pair no move links, as the checker sees it
     arm = _arm(setup, session_settings_of(setup), s.branch)
@@ -224,7 +236,7 @@ def test_check_names_the_first_infeasible_move(planned, setup, tmp_path, capsys)
     else:
         pytest.fail("no infeasible pair found")
     err = capsys.readouterr().err
-    assert "move pose 1 -> pose 2" in err and "nearest fix" in err, err
+    assert "move pose '2' -> pose '3'" in err and "nearest fix" in err, err  # the rows' labels: their file lines
 
 
 def _setup_with(tmp_path, extra: str):
@@ -280,12 +292,15 @@ def test_plan_json_and_files_from_the_cli(tmp_path):
         assert (out / name).stat().st_size > 0
 
 
-def test_no_chainable_order_exits_2_naming_the_move(tmp_path, capsys):
-    """The 6R arm example: its long joint-space moves split the poses into unlinked groups."""
+def test_the_arm_example_says_why_it_does_not_chain_and_what_to_do(tmp_path, capsys):
+    """The 6R arm example: its long joint-space moves between poses at its limits leave the iiwa's
+    workspace (a few moves of 300 feasible): exit 2, the counts by reason and the fixes, none of them
+    a setting already at its limit (its clearance_mm is 0)."""
     arm = str(EXAMPLE.parent / "arm_setup.toml")
     assert (
         main(["plan", "--setup", arm, "--poses", "24", "--pool", "5000", "--out", str(tmp_path / "p")]) == 2
     )
     err = capsys.readouterr().err
-    assert "pose" in err and "nearest fix" in err, err
+    assert "moves between them are feasible" in err and "nearest fix" in err and "--no-session" in err, err
+    assert "clearance_mm" not in err
     assert not (tmp_path / "p" / "plan.csv").exists()

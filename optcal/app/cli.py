@@ -109,6 +109,26 @@ def _rendered(job, progress) -> dict:
     return files
 
 
+# plan --check: the flags it would ignore -> their argparse destinations (None / False: not given)
+_CHECK_IGNORES = {
+    "--poses": "poses",
+    "--keep": "keep",
+    "--sweep": "sweep",
+    "--test-poses": "test_poses",
+    "--no-session": "no_session",
+    "--report": "report",
+    "--backend": "backend",
+    "--criterion": "criterion",
+    "--pool": "pool",
+    "--seed": "seed",
+}
+
+
+def _print_warnings(lines) -> None:
+    for line in lines:
+        print(f"optcal: warning: {line}", file=sys.stderr)
+
+
 def _print_written(out, names) -> None:
     print(f"wrote {out}/" + ", ".join(names))
 
@@ -159,20 +179,30 @@ def _cmd_plan(args) -> int:
     from optcal.app.output_set import write_output_set
 
     if args.check:
-        checked = check_session(args.setup, args.check)
+        ignored = [flag for flag, given in _CHECK_IGNORES.items() if getattr(args, given) not in (None, False)]
+        if ignored:
+            raise ArgumentError(
+                ", ".join(ignored), "would be ignored by --check (it checks the list as it is): drop them"
+            )
+        if args.reorder and args.out is None:
+            raise ArgumentError("--reorder", "needs --out DIR (it writes reordered.csv there)")
+        checked = check_session(args.setup, args.check, reorder=args.reorder)
+        _print_warnings(checked.session.warnings)
         print(checked.summary())
         if args.out is not None:
             write_output_set(args.out, checked.files(), checked.inputs)
             _print_written(args.out, list(checked.files()))
         return 0
+    if args.reorder:
+        raise ArgumentError("--reorder", "goes with --check LIST.csv")
     if args.poses is None or args.out is None:
         raise ArgumentError("--poses N and --out DIR", "are required (or --check LIST.csv to check an existing order)")
     job = plan(
         args.setup,
         args.poses,
-        pool=args.pool,
-        criterion=args.criterion,
-        seed=args.seed,
+        pool=20000 if args.pool is None else args.pool,
+        criterion="D" if args.criterion is None else args.criterion,
+        seed=0 if args.seed is None else args.seed,
         test_poses=args.test_poses,
         sweep=args.sweep,
         backend=args.backend,
@@ -184,6 +214,8 @@ def _cmd_plan(args) -> int:
     if args.report:
         files.update(_rendered(job, _progress(args, "plan")))
     write_output_set(args.out, files, (*job.inputs, args.test_poses, args.keep))
+    if job.session.session is not None:
+        _print_warnings(job.session.session.warnings)
     print(job.summary())
     _print_written(args.out, [n for n in files if not n.startswith("figures/")])
     return 0
@@ -219,6 +251,7 @@ def _cmd_next(args) -> int:
         args.setup, args.data, n_next=args.poses, pool=args.pool, seed=args.seed, allow_duplicates=args.allow_duplicates
     )
     job.write(args.out)
+    _print_warnings(job.warnings)
     print(job.summary())
     _print_written(args.out, list(job.files()))
     return 0 if job.calibration.converged else 1
@@ -383,15 +416,23 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--check",
         metavar="LIST.csv",
-        help="check an existing pose order as a session instead of planning (exit 2 names the first infeasible move)",
+        help="check an existing pose order as a session instead of planning: its labels, its measure column "
+        "(0 = via-pose) and its a1..a7 are read; exit 2 names every infeasible move and a feasible order when "
+        "there is one",
+    )
+    p.add_argument(
+        "--reorder",
+        action="store_true",
+        help="with --check: when the list's order is not runnable but another order of the same poses is, "
+        "check that one and write it to --out as reordered.csv (with the session files; a warning says so)",
     )
     p.add_argument(
         "--no-session", action="store_true", help="poses only: skip chaining them into a checked session"
     )
-    p.add_argument("--pool", type=_count(1), default=20000, help="candidate pool size (default 20000)")
+    p.add_argument("--pool", type=_count(1), default=None, help="candidate pool size (default 20000)")
     p.add_argument(
         "--criterion",
-        default="D",
+        default=None,
         choices=["D", "A", "E", "O1", "O2", "O3", "O4", "G"],
         help="selection criterion (default D)",
     )
@@ -412,7 +453,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     _common(p, "candidate pool seed (default 0)")
-    p.set_defaults(func=_cmd_plan)
+    p.set_defaults(func=_cmd_plan, seed=None)  # None: not given (--check refuses it), else 0
 
     p = _sub(
         sub,

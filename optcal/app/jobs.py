@@ -29,13 +29,13 @@ from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
 from optcal.files.input_file import read_input_text
+from optcal.files.measured_rows import measured_rows
 from optcal.files.measurement_file import (
     PoseSet,
     duplicate_rows,
     measurements_text,
     outside_limits,
     parse_poses,
-    read_poses,
     write_pose_list_text,
 )
 from optcal.files.setup_file import Setup
@@ -81,6 +81,32 @@ def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
         )
 
 
+def _read_measured(path, setup: Setup, require_measurements: bool) -> tuple[PoseSet, tuple[str, ...]]:
+    """A file's measured rows (:mod:`optcal.files.measured_rows`: a half-filled template's empty rows and
+    a session's via-poses left out) and the labels of the rows not measured yet."""
+    text = read_input_text(Path(path), "data file", DataError, encoding="utf-8-sig")
+    fmt = setup.measurements if require_measurements else None
+    rows = measured_rows(text, fmt)
+    poses = parse_poses(
+        rows.text, setup.chain.joint_names, require_measurements, source=str(path), fmt=fmt,
+        prismatic=setup.chain.prismatic,
+    )
+    return poses, rows.not_measured
+
+
+def not_measured_words(labels) -> str:
+    """The line that says which rows of a half-filled file were left out."""
+    shown = ", ".join(labels[:8]) + (", …" if len(labels) > 8 else "")
+    return f"{len(labels)} row(s) not measured yet (every measurement cell empty) left out: {shown}"
+
+
+def _poses_and_skipped(data, setup: Setup, require_measurements: bool = False) -> tuple[PoseSet, tuple[str, ...]]:
+    """The poses of ``data`` and the labels of its rows not measured yet (files only)."""
+    if isinstance(data, PoseSet | Simulation | Plan):
+        return _poses(data, setup, require_measurements), ()
+    return _read_measured(data, setup, require_measurements)
+
+
 def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
     if isinstance(data, PoseSet):
         poses = data
@@ -88,12 +114,8 @@ def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
         poses = data.measurements
     elif isinstance(data, Plan):
         poses = data.poses
-    elif require_measurements:  # a measurement file, read with the setup's [measurements]
-        return read_poses(
-            data, setup.chain.joint_names, True, fmt=setup.measurements, prismatic=setup.chain.prismatic
-        )
-    else:
-        return read_poses(data, setup.chain.joint_names, prismatic=setup.chain.prismatic)
+    else:  # a file: a measurement file read with the setup's [measurements], or a pose list
+        return _read_measured(data, setup, require_measurements)[0]
     if tuple(poses.joint_names) != tuple(setup.chain.joint_names):
         raise ArgumentError(
             "data", f"has joints {', '.join(poses.joint_names)}, the setup's limb {', '.join(setup.chain.joint_names)}"
@@ -220,15 +242,18 @@ def calibrate(
     if isinstance(data, list | tuple):  # several measurement files: each its own session
         if not data:
             raise ArgumentError("data", "give at least one measurement file")
-        parts = [_poses(d, setup, require_measurements=True) for d in data]
+        read = [_poses_and_skipped(d, setup, require_measurements=True) for d in data]
+        parts, skipped = [p for p, _ in read], tuple(x for _, s in read for x in s)
         poses = parts[0] if len(parts) == 1 else concatenate_sessions(parts)
     else:
-        poses = _poses(data, setup, require_measurements=True)
+        poses, skipped = _poses_and_skipped(data, setup, require_measurements=True)
     _no_copies(poses, allow_duplicates)
     outside = outside_limits(poses, setup.chain.lower_rad, setup.chain.upper_rad)
     if outside and strict:
         raise DataError(f"{outside[0]} (and {len(outside) - 1} more); fix the data or the [joints] limits_deg")
     warnings = outside[:10]
+    if skipped:
+        warnings.insert(0, not_measured_words(skipped))
     if len(outside) > 10:
         warnings.append(f"… and {len(outside) - 10} more joint values outside the limits")
     result = _calibrate(
@@ -295,8 +320,19 @@ class Plan:
         if self.session.session is not None:
             from optcal.planners.session.session_export import session_files
 
-            out.update(session_files(self.session.session))
+            out.update(session_files(self.session.session, self._session_loads()))
         return out
+
+    def _session_loads(self):
+        """The loaded rows for the template (:class:`~optcal.planners.session.session_export.SessionLoads`)."""
+        if self.loads is None:
+            return None
+        from optcal.planners.session.session_export import SessionLoads
+
+        loaded = np.flatnonzero(np.any(self.loads.wrench_tool != 0, axis=1))
+        tool = self.session.setup.measurements.wrench_frame == "tool"
+        wrench = (self.loads.wrench_tool if tool else self.loads.wrench_world)[loaded]
+        return SessionLoads(self.loads.pose_index[loaded], wrench, "tool" if tool else "world")
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -322,9 +358,10 @@ class Plan:
         kept = self.session.kept
         if kept is not None:
             start = f"; the session starts at the {kept.session_start}" if kept.session_start else ""
+            branch = f" (the measurer's branch: {kept.branch_from})" if kept.branch_from else ""
             text += (
                 f"\nkept {kept.n_poses} measured poses in the design (stds and criteria include them); "
-                f"{self.session.n_poses} new poses planned{start}"
+                f"{self.session.n_poses} new poses planned{start}{branch}"
             )
         if self.session.session is not None:
             from optcal.planners.session.session_export import session_summary
@@ -361,7 +398,11 @@ def plan(
     setup = _setup(setup)
     test_set = None if test_poses is None else _poses(test_poses, setup)
     test = None if test_set is None else test_set.q_rad
-    kept = None if keep is None else _poses(keep, setup).q_rad
+    kept_poses, taken = (None, ()) if keep is None else _poses_and_skipped(keep, setup)
+    kept = None if kept_poses is None else kept_poses.q_rad
+    resume = None
+    if kept_poses is not None and session and setup.measurer is not None:
+        resume = _resume(setup, kept_poses, taken)
     planned = plan_session(
         setup,
         n_poses,
@@ -374,6 +415,7 @@ def plan(
         backend=backend,
         session=session,
         keep_q_rad=kept,
+        resume=resume,
     )
     from optcal.planners.plan.plan_settings import plan_settings
 
@@ -383,20 +425,66 @@ def plan(
         from optcal.planners.design.load_design import plan_session_loads
 
         loads = plan_session_loads(setup, planned.q_rad, planned.q_measurer_rad, settings, test_poses=test_set)
+        if planned.session is not None:  # the loaded measurements in the session's time line
+            from dataclasses import replace
+
+            from optcal.planners.session.session_assembly import with_loaded_measurements
+
+            per_pose = np.bincount(loads.pose_index, minlength=planned.n_poses) - 1
+            planned = replace(planned, session=with_loaded_measurements(planned.session, per_pose))
+        planned = _with_loaded_stds(planned, loads)
     return Plan(planned, loads)
+
+
+def _with_loaded_stds(planned, loads):
+    """The plan's predicted stds of the rows it measures, loaded ones included (the compliances they
+    determine among them), so that plan.json, the summary and the report say one thing."""
+    from dataclasses import replace
+
+    from optcal.identification.design_information import design_information
+
+    stds = design_information(loads.problem).predicted_std()
+    return replace(planned, plan=replace(planned.plan, predicted_std=stds))
+
+
+def _resume(setup: Setup, kept: PoseSet, taken=()):
+    """Where a session resumed after ``kept`` stands (:func:`optcal.planners.session.resume.resume_from`):
+    at the calibration of the kept measurements when they calibrate, else at the nominal."""
+    from optcal.errors import OptcalError
+    from optcal.planners.session.resume import resume_from
+
+    calibration = None
+    if kept.T_world_tool is not None:
+        try:
+            calibration = _calibrate(setup, kept, method="lm")
+        except OptcalError:
+            calibration = None  # too few to calibrate: the nominal model
+    try:
+        return resume_from(setup, kept, calibration, taken)
+    except OptcalError:  # a measurer without the closed form: planned without a resumed session
+        return None
 
 
 @dataclass(frozen=True)
 class SessionCheck:
-    """The ``plan --check`` job's result: an existing pose order checked as a session."""
+    """The ``plan --check`` job's result: an existing pose order checked as a session (with ``reorder``,
+    maybe a feasible order of the same poses: then ``reordered`` is True and ``reordered.csv`` lists it)."""
 
     session: object
     inputs: tuple[str, ...] = ()
+    setup: Setup | None = None
+
+    @property
+    def reordered(self) -> bool:
+        return bool(self.session.warnings)
 
     def files(self) -> dict:
-        from optcal.planners.session.session_export import session_files
+        from optcal.planners.session.session_export import session_files, session_pose_list_csv
 
-        return session_files(self.session)
+        out = session_files(self.session)
+        if self.reordered:
+            out["reordered.csv"] = session_pose_list_csv(self.session, self.setup)
+        return out
 
     def write(self, out_dir) -> list[Path]:
         return write_output_set(out_dir, self.files(), self.inputs)
@@ -407,13 +495,35 @@ class SessionCheck:
         return session_summary(self.session)
 
 
-def check_session(setup, poses) -> SessionCheck:
-    """Check a pose list's order as a session (``optcal plan --check``); a SessionError names the first bad move."""
+def check_session(setup, poses, *, reorder: bool = False) -> SessionCheck:
+    """Check a pose list's order as a session (``optcal plan --check``): its labels, its ``measure``
+    column (0 = via-pose) and its ``a1..a7`` (the branch and elbow it was planned on) are read; a
+    SessionError names every infeasible move and a feasible order when there is one, which
+    ``reorder`` returns instead."""
+    from optcal.planners.session.resume import measurer_columns
     from optcal.planners.session.session_check import check_session as _check
 
     setup = _setup(setup)
-    pose_set = _poses(poses, setup)
-    return SessionCheck(_check(setup, pose_set.q_rad), (setup.path, pose_set.source))
+    if isinstance(poses, PoseSet | Simulation | Plan):
+        pose_set = _poses(poses, setup)
+    else:  # every row, via-poses too
+        text = read_input_text(Path(poses), "data file", DataError, encoding="utf-8-sig")
+        pose_set = parse_poses(text, setup.chain.joint_names, source=str(poses), prismatic=setup.chain.prismatic)
+    measure = None
+    if "measure" in pose_set.extra:
+        measure = [_measure_flag(v, pose_set.source, label) for v, label in zip(
+            pose_set.extra["measure"], pose_set.labels, strict=True)]
+    a = None if setup.measurer is None else measurer_columns(setup, pose_set)
+    checked = _check(setup, pose_set.q_rad, labels=pose_set.labels, measure=measure, q_measurer_rad=a,
+                     reorder=reorder)
+    return SessionCheck(checked, (setup.path, pose_set.source), setup)
+
+
+def _measure_flag(cell: str, source: str, label: str) -> bool:
+    text = str(cell).strip()
+    if text not in ("0", "1", ""):
+        raise DataError(f"{source}: pose '{label}' has measure = '{text}'; write 1 (measured) or 0 (a via-pose)")
+    return text != "0"
 
 
 # ---------------------------------------------------------------- score
@@ -517,7 +627,8 @@ class Simulation:
         """The measurement file, in the setup's ``[measurements]`` format (as calibrate reads it)."""
         s = self.setup
         fmt, prismatic = (None, None) if s is None else (s.measurements, s.chain.prismatic)
-        return {name: measurements_text(self.measurements, fmt, prismatic)}
+        carry = () if s is None or s.measurer is None else tuple(n.lower() for n in s.measurer.joint_names)
+        return {name: measurements_text(self.measurements, fmt, prismatic, carry)}
 
     def write(self, path) -> Path:
         """Write the measurement file ``path`` (a file, as ``optcal simulate --out`` takes; nothing else
@@ -530,7 +641,8 @@ class Simulation:
 
 
 def simulate(setup, poses, *, truth, seed: int = 0, position_only: bool = False) -> Simulation:
-    """Synthetic measurements of ``poses`` (a pose list, :class:`PoseSet` or :class:`Plan`) on ``truth``.
+    """Synthetic measurements of ``poses`` (a pose list, :class:`PoseSet` or :class:`Plan`) on ``truth``
+    (the pose list's measurer joints, ``a1..a7``, are kept in the file, as a filled template has them).
 
     ``truth``: a truth file (TOML) or a :class:`~optcal.synthetic.simulation.Truth`.
     """

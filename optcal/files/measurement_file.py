@@ -534,8 +534,9 @@ def write_measurements(path, poses: PoseSet, fmt: MeasurementFormat | None = Non
     return write_text_atomic(path, measurements_text(poses, fmt, prismatic))
 
 
-def measurements_text(poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic=None) -> str:
-    """Text of a measurement file (see :func:`write_measurements`)."""
+def measurements_text(poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic=None, carry=()) -> str:
+    """Text of a measurement file (see :func:`write_measurements`); ``carry``: columns of ``poses.extra``
+    written as they are (e.g. the measurer's joints of the pose list, as a filled template has them)."""
     if poses.T_world_tool is None:
         raise ArgumentError("write_measurements needs measured tool poses")
     fmt = DEFAULT_FORMAT if fmt is None else fmt
@@ -563,6 +564,9 @@ def measurements_text(poses: PoseSet, fmt: MeasurementFormat | None = None, pris
     if poses.wrench is not None:
         header += [fmt.column(c) for c in (*_FORCE, *_MOMENT)]
         cols += [[format_float(v) for v in poses.wrench[:, k]] for k in range(6)]
+    for name in (c for c in carry if c in poses.extra and c not in header):
+        header.append(name)
+        cols.append([str(v) for v in poses.extra[name]])
     return _csv(header, cols)
 
 

@@ -8,7 +8,12 @@ simulate`` and ``optcal score`` read it as it is. With planned loads (``[plan]
 wrench_N, wrench_Nm``) it gains ``fx, fy, fz`` [N] and ``mx, my, mz`` [N·m] (the
 wrench the measurer applies to the tool, in the axes of ``[measurements]
 wrench_frame``) and has one row per (pose, load): a pose's unloaded row ``k``
-first, then its loads ``k.1, k.2, …``, measured without moving.
+first, then its loads ``k.1, k.2, …``, measured without moving. With a session
+its first row is where the flange is bolted (home, measured first, unless
+``[plan] home_deg`` puts home elsewhere), and when the session passes via-poses
+it gains a ``measure`` column: 1 for the measured rows, 0 for the via-poses
+(``via1``, ``via2``, … in the order they are passed), which the readers skip and
+``plan --check`` passes through.
 """
 
 from __future__ import annotations
@@ -21,47 +26,62 @@ import numpy as np
 from optcal.files.atomic_write import json_text
 from optcal.files.measurement_file import format_float
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
+from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.plan.session_plan import SessionPlan
 
 __all__ = ["plan_csv", "plan_json", "sweep_csv"]
+
+
+def _rows(plan: SessionPlan, loads) -> list:
+    """``(label, q_rad, q_measurer_rad, measure, wrench or None)`` of every row, in measuring order."""
+    labels = plan.pose_labels
+    tool = plan.setup.measurements.wrench_frame == "tool"
+    by_pose: dict = {i: [(labels[i], None)] for i in range(plan.n_poses)}
+    if loads is not None:
+        by_pose = {i: [] for i in range(plan.n_poses)}
+        for r, i in enumerate(loads.pose_index):
+            j = len(by_pose[int(i)])
+            wrench = (loads.wrench_tool if tool else loads.wrench_world)[r]
+            by_pose[int(i)].append((labels[i] if j == 0 else f"{labels[i]}.{j}", wrench))
+    s = plan.session
+    vias: dict = {}
+    if s is not None and s.via_q_rad is not None:
+        for v, m in enumerate(s.via_after):
+            vias.setdefault(int(m), []).append(v)
+    out = []
+    for m in range(plan.n_poses + 1):
+        for v in vias.get(m, []):
+            out.append((f"via{v + 1}", s.via_q_rad[v], s.via_q_measurer_rad[v], 0, None))
+        if m < plan.n_poses:
+            out += [(label, plan.q_rad[m], plan.q_measurer_rad[m], 1, w) for label, w in by_pose[m]]
+    return out
 
 
 def plan_csv(plan: SessionPlan, loads=None) -> str:
     """The pose list text (see the module docstring); ``loads`` a
     :class:`~optcal.planners.design.load_design.LoadPlan` over the plan's poses, or None."""
     setup = plan.setup
+    rows = _rows(plan, loads)
+    with_measure = any(r[3] == 0 for r in rows)
     header = ["pose", *setup.chain.joint_names, *setup.measurer.joint_names]
     header += ["pred_x", "pred_y", "pred_z", "pred_a", "pred_b", "pred_c"]
-    rows_of = [(str(i + 1), i, None) for i in range(plan.q_rad.shape[0])]
-    if loads is not None:
-        header += ["fx", "fy", "fz", "mx", "my", "mz"]
-        tool = setup.measurements.wrench_frame == "tool"
-        rows_of, count = [], {}
-        for r, i in enumerate(loads.pose_index):
-            j = count.get(int(i), 0)
-            count[int(i)] = j + 1
-            rows_of.append(
-                (
-                    f"{i + 1}" if j == 0 else f"{i + 1}.{j}",
-                    int(i),
-                    (loads.wrench_tool if tool else loads.wrench_world)[r],
-                )
-            )
-    xyz = m_to_mm(plan.T_world_tool[:, :3, 3])
-    abc = matrix_to_kuka_abc_deg(plan.T_world_tool[:, :3, :3])
+    header += ["fx", "fy", "fz", "mx", "my", "mz"] if loads is not None else []
+    header += ["measure"] if with_measure else []
+    q_all = np.array([r[1] for r in rows])
+    T = setup.base.T_nominal @ fk(setup.chain, q_all) @ setup.tool.T_nominal
+    xyz, abc = m_to_mm(T[:, :3, 3]), matrix_to_kuka_abc_deg(T[:, :3, :3])
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(header)
-    for label, i, wrench in rows_of:
+    for k, (label, q, a, measure, wrench) in enumerate(rows):
         row = [label]
-        q = np.where(
-            setup.chain.prismatic, m_to_mm(plan.q_rad[i]), rad_to_deg(plan.q_rad[i])
-        )  # prismatic: mm
-        row += [format_float(v) for v in q]
-        row += [format_float(v) for v in rad_to_deg(plan.q_measurer_rad[i])]
-        row += [format_float(v) for v in np.concatenate([xyz[i], abc[i]])]
-        if wrench is not None:
-            row += [format_float(v) for v in wrench]
+        row += [format_float(v) for v in np.where(setup.chain.prismatic, m_to_mm(q), rad_to_deg(q))]  # prismatic: mm
+        row += [format_float(v) for v in rad_to_deg(a)]
+        row += [format_float(v) for v in np.concatenate([xyz[k], abc[k]])]
+        if loads is not None:
+            row += [format_float(v) for v in wrench] if wrench is not None else [""] * 6
+        if with_measure:
+            row.append(str(measure))
         w.writerow(row)
     return out.getvalue()
 

@@ -26,6 +26,7 @@ PLAN_DEFAULTS = {
     "measurer_margin_deg": 5.0,
     "clearance_mm": 20.0,
     "min_manipulability": 0.0,
+    "min_separation_deg": 2.0,
 }
 LOAD_KEYS = ("wrench_N", "wrench_Nm", "n_loads", "load_margin")
 PLAN_KEYS = frozenset({*PLAN_DEFAULTS, "home_deg", "obstacles", *LOAD_KEYS})
@@ -45,6 +46,8 @@ class PlanSettings:
             ``sqrt(det(J J^T))`` (flange Jacobian, m and rad) at its configuration,
             away from its singularities (0 disables; the iiwa reaches about 0.15).
         home_rad: (n_joints,) where the lab session starts, or None (centre of the joint box).
+        min_separation_rad: any two planned poses differ by at least this much in some joint
+            (the largest joint difference) [rad]; 0 allows near-copies.
         obstacles: the ``[[plan.obstacles]]`` capsules (world frame).
         T_flange_tcp: (4, 4) the tool frame the measurer reports, in its flange frame.
         wrench_N, wrench_Nm: ``[plan]`` load magnitudes the measurer may apply along / about
@@ -64,6 +67,7 @@ class PlanSettings:
     wrench_Nm: float | None = None
     n_loads: int | None = None
     load_margin: float = DEFAULT_LOAD_MARGIN
+    min_separation_rad: float = float(np.deg2rad(PLAN_DEFAULTS["min_separation_deg"]))
 
     @property
     def plans_loads(self) -> bool:
@@ -158,6 +162,9 @@ def plan_settings(setup: Setup) -> PlanSettings:
         ),
         clearance_m=float(mm_to_m(_nonneg(values["clearance_mm"], "[plan] clearance_mm", path))),
         min_manipulability=_nonneg(values["min_manipulability"], "[plan] min_manipulability", path),
+        min_separation_rad=float(
+            deg_to_rad(_nonneg(values["min_separation_deg"], "[plan] min_separation_deg", path))
+        ),
         home_rad=home,
         obstacles=parse_obstacles(obstacles, path),
         T_flange_tcp=T_tcp,

@@ -13,9 +13,12 @@
 6. baselines side by side: random feasible poses and the paper's recipe
    (the joint-box corners shrunk by a margin, kept where feasible);
 7. predicted std of every parameter, against the plan size if asked;
-8. a lab-ready order (:mod:`.travel_order`); with ``session=True``, a runnable
+8. distinct poses: any two at least ``[plan] min_separation_deg`` apart
+   (:mod:`.pose_separation`);
+9. a lab-ready order (:mod:`.travel_order`); with ``session=True``, a runnable
    session instead: one measurer branch, every move checked, the order of least
-   time, repairs priced in D-efficiency (:mod:`.session_chaining`).
+   time, repairs priced in D-efficiency (:mod:`.session_chaining`); resumed
+   (``keep``) on the bolt-up of the kept poses (:mod:`.resume`).
 """
 
 from __future__ import annotations
@@ -36,9 +39,11 @@ from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy, random_design
 from optcal.planners.design.relaxation_rounding import round_relaxation
 from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.pose_separation import separate_poses
 from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
 from optcal.planners.pool.paper_recipe import corner_poses
 from optcal.planners.pool.shared_workspace import shared_workspace
+from optcal.planners.session.resume import Resume, next_labels
 from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_chaining import chain_design
 from optcal.planners.session.travel_order import path_length, travel_order
@@ -127,11 +132,17 @@ class KeptPoses:
     Attributes:
         q_rad: (k, n) their configurations [rad], in file order.
         session_start: where the runnable session of the new poses starts: ``"last kept pose"``,
-            ``"home"`` (the measurer cannot follow at the last kept pose) or None (no session).
+            ``"home"`` (the measurer cannot follow on from the last kept pose: a new bolt-up) or
+            None (no session).
+        labels: the kept rows' labels (the new poses' labels follow them, never the same).
+        branch_from: where the session's measurer branch comes from (``"measured a1..a7"``,
+            ``"chosen"``), or None.
     """
 
     q_rad: np.ndarray
     session_start: str | None = None
+    labels: tuple = ()
+    branch_from: str | None = None
 
     @property
     def n_poses(self) -> int:
@@ -142,6 +153,7 @@ class KeptPoses:
             "n_poses": self.n_poses,
             "q_deg": np.rad2deg(self.q_rad).tolist(),
             "session_start": self.session_start,
+            "measurer_branch_from": self.branch_from,
             "note": "the plan's poses are new ones; its stds and criteria include the kept poses",
         }
 
@@ -167,6 +179,8 @@ class SessionPlan:
         timings_s: per stage.
         session: the checked session (:class:`~optcal.planners.session.runnable_session.RunnableSession`), when asked.
         kept: the poses already measured and forced into the design (:class:`KeptPoses`), or None.
+        separation_swaps: poses replaced to keep every two ``[plan] min_separation_deg`` apart.
+        labels: (k,) the poses' labels (``1..k``; after the kept ones' with ``kept``).
     """
 
     setup: Setup
@@ -185,10 +199,17 @@ class SessionPlan:
     timings_s: dict = field(default_factory=dict)
     session: RunnableSession | None = None
     kept: KeptPoses | None = None
+    separation_swaps: int = 0
+    labels: tuple = ()
 
     @property
     def n_poses(self) -> int:
         return int(self.q_rad.shape[0])
+
+    @property
+    def pose_labels(self) -> tuple:
+        """(k,) the poses' labels in measuring order."""
+        return self.labels or tuple(str(i + 1) for i in range(self.n_poses))
 
     def to_json(self) -> dict:
         """The ``optcal.plan/2`` document (``plan.json``).
@@ -314,6 +335,7 @@ def plan_session(
     backend: str | None = None,
     session: bool = False,
     keep_q_rad=None,
+    resume: Resume | None = None,
 ) -> SessionPlan:
     """Plan ``n_poses`` measurement poses for the setup (see the module docstring).
 
@@ -324,8 +346,9 @@ def plan_session(
     information blocks are folded into the prior information F0 (so the selection, the
     bound, the baselines and every reported std and criterion include them) and the
     ``n_poses`` new poses are chosen from the pool; with ``session`` the new poses are
-    chained from the last kept pose when the measurer can follow there, else from home
-    (``plan.kept.session_start`` says which).
+    chained on the kept poses' bolt-up (``resume``, :func:`.resume.resume_from`: their branch,
+    from the last kept pose back to where they began, at the estimate) when the measurer can
+    follow there, else from home, a new bolt-up (``plan.kept.session_start`` says which).
 
     ``backend`` evaluates the pool's information blocks (default: the fastest
     available for the pool size, :func:`optcal.kinematics.forward_kinematics.fastest_backend`).
@@ -363,7 +386,8 @@ def plan_session(
         rows = info.evaluated(q_rad=q_keep).blocks.reshape(-1, est.size)
         info = replace(info, prior_rows=np.vstack([info.prior_rows, rows]))  # the kept poses folded into F0
         minimum = max(1, minimum - q_keep.shape[0])
-        kept = KeptPoses(q_keep)
+        kept = KeptPoses(q_keep, labels=() if resume is None else resume.labels,
+                         branch_from=None if resume is None else resume.branch_from)
     if n_poses < minimum:
         raise IdentifiabilityError(
             f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
@@ -378,6 +402,9 @@ def plan_session(
 
     say("selection and bound", 0, 1)
     picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times)
+    picked, n_separated = separate_poses(
+        pool.q_rad, info.blocks, F0, picked, settings.min_separation_rad, None if kept is None else kept.q_rad
+    )
     say("selection and bound", 1, 1)
 
     t = time.perf_counter()
@@ -411,18 +438,7 @@ def plan_session(
     if session:
         t = time.perf_counter()
         say("session: chaining the poses (every move checked)", 0, 1)
-        chained = None
-        if kept is not None:
-            try:  # resume where the measuring stopped
-                chained = chain_design(
-                    setup, pool.q_rad, info.blocks, F0, picked, bound, info.estimated.size, start_rad=kept.q_rad[-1]
-                )
-                kept = replace(kept, session_start="last kept pose")
-            except (SetupError, SessionError):
-                kept = replace(kept, session_start="home")
-        if chained is None:
-            chained = chain_design(setup, pool.q_rad, info.blocks, F0, picked, bound, info.estimated.size)
-        runnable, final = chained
+        runnable, final, kept = _chain(setup, pool, info, F0, picked, bound, settings, kept, resume)
         travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
         times["session"] = time.perf_counter() - t
         say("session: chaining the poses (every move checked)", 1, 1)
@@ -448,4 +464,44 @@ def plan_session(
         times,
         runnable,
         kept,
+        n_separated,
+        _labels(runnable, kept, len(final)),
     )
+
+
+def _labels(runnable, kept, k: int) -> tuple:
+    """The new poses' labels: the session's, else after the kept ones', else none (1..k)."""
+    if runnable is not None:
+        return runnable.labels
+    return () if kept is None else next_labels(kept.labels, k)
+
+
+def _chain(setup, pool, info, F0, picked, bound, settings, kept, resume):
+    """``(session, final rows, kept)``: the design chained, resumed on the kept poses' bolt-up when
+    given (from the last kept pose back to where they began), else from home."""
+    n_params = info.estimated.size
+    sep = settings.min_separation_rad
+    if kept is not None:
+        r = resume
+        where = dict(start_rad=kept.q_rad[-1], end_rad=kept.q_rad[0] if settings.home_rad is None else
+                     settings.home_rad)
+        if r is not None:
+            where = dict(start_rad=r.start_rad, end_rad=r.end_rad, branch=r.branch, start_psi=r.start_psi,
+                         offset_rad=r.offset_rad, also_at=None if r.setup is setup else setup)
+        at = setup if r is None else r.setup
+        labels = next_labels(kept.labels, len(picked))
+        try:
+            runnable, final = chain_design(at, pool.q_rad, info.blocks, F0, picked, bound, n_params,
+                                           min_separation_rad=sep, **where)
+            runnable = replace(runnable, pose_labels=labels[: runnable.n_poses])
+            return runnable, final, replace(kept, session_start="last kept pose")
+        except (SetupError, SessionError):
+            kept = replace(kept, session_start="home")
+    runnable, final = chain_design(setup, pool.q_rad, info.blocks, F0, picked, bound, n_params,
+                                   min_separation_rad=sep)
+    if kept is not None:
+        labels = next_labels(kept.labels, runnable.n_poses)
+        runnable = replace(runnable, pose_labels=labels, warnings=(*runnable.warnings, (
+            "the session cannot go on from the last kept pose on its bolt-up: it starts from home, a new "
+            "bolt-up (re-bolting changes the tool frame: calibrate it as a new session)")))
+    return runnable, final, kept

@@ -5,8 +5,17 @@ nonlinear, so the information blocks of the measured poses and of a fresh feasib
 pool (:mod:`.feasible_pool`) are evaluated at the current estimate ``x``
 (:func:`optcal.identification.design_information.design_information`, then ``.evaluated``). The
 measured poses are forced into a greedy D design (:func:`.greedy_design.greedy`)
-and the K best pool poses follow; they are put in measuring order from the last
-measured pose (:func:`.travel_order.travel_order`).
+and the K best pool poses follow, at least ``[plan] min_separation_deg`` from each
+other and from the measured ones (:mod:`optcal.planners.plan.pose_separation`).
+
+Given where the session stands (``resume``, :mod:`optcal.planners.session.resume`),
+they are chained as the rest of the session on the same bolt-up: the measured
+rows' measurer branch, from the last measured pose back to where the session
+began, every move checked at the current estimate, so the measurer's ``a1..a7``
+are those at the estimate; a pose the greedy wants that only another branch
+reaches is named (it needs a re-bolt: a new session). Without ``resume`` (or
+when no chain exists) they are put in measuring order from the last measured
+pose (:func:`.travel_order.travel_order`).
 
 The stopping rule ``[session] target_std`` (:func:`.session_settings.parse_target_std`)
 gives a target 1-sigma per group (``offset_deg``, ``base_mm``, ...) or per parameter
@@ -17,7 +26,7 @@ continued, pose after pose, until the prediction meets every target or a cap is 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -27,7 +36,12 @@ from optcal.identification.design_information import DesignInformation, design_i
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.planners.design.greedy_design import greedy
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.pose_separation import separate_poses
 from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
+from optcal.planners.session.resume import Resume, next_labels, other_branch_poses
+from optcal.planners.session.runnable_session import SessionError
+from optcal.planners.session.session_chaining import chain_design
 from optcal.planners.session.session_settings import TARGET_GROUPS, parse_target_std
 from optcal.planners.session.travel_order import travel_order
 
@@ -54,6 +68,12 @@ class NextBest:
             targets, or when the cap is hit first).
         cap: the most further poses the prediction looked at.
         pool: the fresh feasible pool's summary.
+        labels: (K,) the next poses' labels (after the measured ones', never the same).
+        session: the next poses chained on the measured session's bolt-up
+            (:class:`~optcal.planners.session.runnable_session.RunnableSession`), or None.
+        rebolt_q_rad: (R, n) poses the greedy wanted that only another measurer branch reaches
+            (a new session, a re-bolt) [rad].
+        notes: lines the summary states (where the branch came from, why there is no session).
     """
 
     q_rad: np.ndarray
@@ -68,6 +88,10 @@ class NextBest:
     more_needed: int | None
     cap: int
     pool: PoolSummary
+    labels: tuple = ()
+    session: object = None
+    rebolt_q_rad: np.ndarray | None = None
+    notes: tuple = ()
 
     @property
     def stop(self) -> bool:
@@ -90,6 +114,10 @@ class NextBest:
             "more_needed": self.more_needed,
             "cap": self.cap,
             "cap_hit": self.cap_hit,
+            "labels": list(self.labels),
+            "session": None if self.session is None else self.session.to_json(),
+            "rebolt_q_deg": None if self.rebolt_q_rad is None else np.rad2deg(self.rebolt_q_rad).tolist(),
+            "notes": list(self.notes),
             "pool": self.pool.to_json(),
             "units": {"predicted_std": "deg for offsets and rotations, mm for translations"},
         }
@@ -145,12 +173,14 @@ def next_best_poses(
     pool_size: int = 20000,
     seed: int = 0,
     cap: int = DEFAULT_CAP,
+    resume: Resume | None = None,
 ) -> NextBest:
     """The ``n_next`` best poses after those of ``problem`` (measured), with the blocks at ``x``.
 
     ``problem``: the calibration's identification problem (its poses are the measured ones);
     ``x``: (n,) the current estimate (SI); ``identifiability``: the calibration's (default:
-    analysed at ``x``). The stopping rule is the setup's ``[session] target_std``.
+    analysed at ``x``); ``resume``: where the session stands (the poses are then chained on its
+    bolt-up, see the module docstring). The stopping rule is the setup's ``[session] target_std``.
     """
     for name, v, low in (("poses", n_next, 1), ("cap", cap, 1)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
@@ -183,22 +213,46 @@ def next_best_poses(
     look = max(n_next, cap if unmet else 0)
     picked = greedy(both.blocks, n + look, F0=both.F0, forced=forced)
     more = None if not targets else 0 if not unmet else poses_to_targets(both, picked, n, targets)
-    new = np.asarray(picked[n : n + n_next]) - n
-    start = np.asarray(problem.q_rad, dtype=float)[-1]
-    order = travel_order(pool.q_rad[new], start)
-    new = new[order]
+    F_measured = both.information(forced)
+    sep = plan_settings(setup).min_separation_rad
+    new, _ = separate_poses(pool.q_rad, candidates.blocks, F_measured, np.asarray(picked[n : n + n_next]) - n, sep,
+                            np.asarray(problem.q_rad, dtype=float))
+    labels = next_labels(resume.labels if resume is not None else tuple(problem.pose_labels or ()), n_next)
+    session, notes, rebolt = None, [], None
+    if resume is not None:
+        try:
+            rebolt = pool.q_rad[new][other_branch_poses(resume, pool.q_rad[new])]
+            notes.append(f"the measurer's branch: {resume.branch_from}")
+            session, rows = chain_design(
+                resume.setup, pool.q_rad, candidates.blocks, F_measured, new, None, measured.estimated.size,
+                start_rad=resume.start_rad, end_rad=resume.end_rad, branch=resume.branch,
+                start_psi=resume.start_psi, offset_rad=resume.offset_rad, min_separation_rad=sep,
+                also_at=None if resume.setup is setup else setup,
+            )
+            new = np.asarray(rows, int)
+            labels = labels[: new.size]
+            session = replace(session, pose_labels=labels)
+        except (SessionError, SetupError) as err:
+            notes.append(f"no session on this bolt-up ({err}); the poses in travel order, a1..a7 at the nominal")
+    if session is None:
+        start = np.asarray(problem.q_rad, dtype=float)[-1]
+        new = new[travel_order(pool.q_rad[new], start)]
+    q_measurer = pool.q_measurer_rad[new] if session is None else session.q_measurer_rad
     return NextBest(
         pool.q_rad[new],
-        pool.q_measurer_rad[new],
+        q_measurer,
         tuple(setup.chain.joint_names),
         tuple(setup.measurer.joint_names),
         n,
         std_now,
-        both.predicted_std(np.asarray(picked[: n + n_next])),
+        both.predicted_std(np.concatenate([forced, new + n])),
         targets,
         unmet,
         more,
         cap,
         pool.summary,
+        labels,
+        session,
+        rebolt,
+        tuple(notes),
     )
-

@@ -21,11 +21,9 @@ from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
 __all__ = ["ELBOW_ASSUMPTION", "RunnableSession", "SessionError"]
 
 ELBOW_ASSUMPTION = (
-    "the iiwa in zero-impedance (gravity compensation, no Cartesian stiffness: the flange follows the foot) "
-    "with the elbow free: nothing commands the elbow angle; set the start configuration before bolting the "
-    "flange to the foot; every move is checked with the elbow anywhere within +/- the elbow band of the "
-    "planned angle; at each pose compare a1..a7 with session.csv and, if the elbow has strayed further, guide "
-    "it back by hand (the flange stays where the foot holds it) before the next move"
+    "free: the iiwa in zero-impedance (gravity compensation, no Cartesian or null-space stiffness), nothing "
+    "commands its elbow; every move holds with the elbow anywhere within the elbow band of the planned angle; "
+    "at each pose compare a1..a7 with session.csv and guide the elbow back by hand if it strayed further"
 )
 """What the session assumes of the measurer's elbow, and what the operator does (summary, plan.json, docs)."""
 
@@ -69,7 +67,7 @@ class RunnableSession:
         pose_elbow_room_rad: (k, 2) how far the elbow may turn below / above it at each pose,
             limits and clearance kept [rad].
         via_q_rad: (V, n) the via-poses the moves pass [rad]; via_after: (V,) the move each
-            belongs to (index into the moves).
+            belongs to (index into the moves); via_q_measurer_rad: (V, 7) the measurer there [rad].
         end_rad: (n,) where the session ends when not at home (a resumed session), else None.
         motion: the session at any instant (:class:`~optcal.planners.session.timed_move.SessionMotion`).
         pose_loads: (k,) loaded measurements at each pose (after its unloaded one).
@@ -118,6 +116,7 @@ class RunnableSession:
     pose_elbow_room_rad: np.ndarray | None = None
     via_q_rad: np.ndarray | None = None
     via_after: np.ndarray | None = None
+    via_q_measurer_rad: np.ndarray | None = None
     end_rad: np.ndarray | None = None
     motion: object = None
     pose_loads: np.ndarray | None = None
@@ -222,5 +221,6 @@ class RunnableSession:
             "dropped": [{"pose": str(p), "why": w} for p, w in self.dropped],
             "warnings": list(self.warnings),
             "transitions_checked": self.transitions_checked,
-            "units": {"pose ids": "0 = home, 1..k the poses of plan.csv"},
+            "units": {"pose ids": "0 = home, 1..k the poses of plan.csv in measuring order, k + 1 the end of a "
+                      "resumed session"},
         }

@@ -14,6 +14,7 @@ limits, the limb's limits, and the body clearance (capsules of
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,9 +61,14 @@ class SessionArm:
     def n_leg(self) -> int:
         return self.setup.chain.n_joints
 
+    @functools.cached_property
+    def bodies(self):
+        """The setup's plan settings and capsule models, read once (see :func:`body_clearance`)."""
+        return _bodies(self.setup)
+
     def flange_targets(self, q_leg_rad: np.ndarray) -> np.ndarray:
         """Measurer flange poses (K, 4, 4) [m] that follow the foot at limb configurations (K, n)."""
-        s, p = self.setup, plan_settings(self.setup)
+        s, p = self.setup, self.bodies[0]
         q = q_leg_rad if self.offset_rad is None else q_leg_rad + self.offset_rad
         return s.base.T_nominal @ fk(s.chain, q) @ s.tool.T_nominal @ inverse_transform(p.T_flange_tcp)
 
@@ -73,7 +79,7 @@ class SessionArm:
 
     def evaluate(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray):
         """Per row (K,): measurer margin [rad], body clearance [m] and the failure reason ("ok")."""
-        setup, plan = self.setup, plan_settings(self.setup)
+        setup, plan = self.setup, self.bodies[0]
         leg, meas = setup.chain, setup.measurer
         K = q_leg_rad.shape[0]
         lo, hi = meas.lower_rad, meas.upper_rad
@@ -91,7 +97,7 @@ class SessionArm:
         rows = np.flatnonzero(reason == "ok")
         if rows.size:
             q_body = q_leg_rad[rows] if self.offset_rad is None else q_leg_rad[rows] + self.offset_rad
-            clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows])
+            clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows], self.bodies)
             reason[rows] = why
         return margin, clearance, reason
 
@@ -113,19 +119,28 @@ def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> n
     return _wrap(q)
 
 
-def body_clearance(setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray):
+def _bodies(setup: Setup):
+    """``(plan settings, leg capsules, measurer capsules, excluded pairs)``; the capsules None when unchecked."""
+    leg, meas, plan = setup.chain, setup.measurer, plan_settings(setup)
+    leg_caps, arm_caps = capsules_for(leg.name), capsules_for(meas.name)
+    if not (plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None):
+        return plan, None, None, set()
+    return plan, leg_caps, arm_caps, _contact_pairs(leg_caps, arm_caps, leg, meas)
+
+
+def body_clearance(setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, bodies=None):
     """Smallest surface distance (K,) [m] between leg, measurer and obstacles, and the reason (K,).
 
     The same bodies, contact exclusions and obstacles as :func:`optcal.planners.pool.shared_workspace.shared_workspace`;
-    ``inf`` and "ok" everywhere when the setup checks no clearance.
+    ``inf`` and "ok" everywhere when the setup checks no clearance. ``bodies``: the setup's capsules
+    as :attr:`SessionArm.bodies` holds them (read from the model files when not given).
     """
-    leg, meas, plan = setup.chain, setup.measurer, plan_settings(setup)
+    leg, meas = setup.chain, setup.measurer
+    plan, leg_caps, arm_caps, exclude = _bodies(setup) if bodies is None else bodies
     K = q_leg_rad.shape[0]
-    leg_caps, arm_caps = capsules_for(leg.name), capsules_for(meas.name)
     why = np.full(K, "ok", dtype=object)
-    if not (plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None):
+    if leg_caps is None:
         return np.full(K, np.inf), why
-    exclude = _contact_pairs(leg_caps, arm_caps, leg, meas)
     legs = world_capsules(leg_caps, leg, setup.base.T_nominal, q_leg_rad)
     arms = world_capsules(arm_caps, meas, np.eye(4), q_arm_rad)
     dist = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=exclude).distance_m.copy()

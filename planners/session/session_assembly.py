@@ -119,12 +119,15 @@ def assemble_session(
     layout = _layout(moves, settings.dwell_s, np.zeros(k, int))
     starts, pieces, ways, total = layout.pop("_motion")
     sel = np.asarray(order, int) + 1
+    pose_id = {0: 0, **{int(node): i + 1 for i, node in enumerate(sel)}}  # 0 home, 1..k the poses, k + 1 the end
+    if end is not None:
+        pose_id[int(end)] = k + 1
     q_arm_nodes = arm.solve(q_nodes, psi)
     home = q_nodes[0]
-    via_q, via_after = [], []
+    via_nodes, via_after = [], []
     for m, p in enumerate(paths):
         for node in p[1:-1]:
-            via_q.append(q_nodes[node])
+            via_nodes.append(node)
             via_after.append(m)
     return RunnableSession(
         limb_joint_names=tuple(setup.chain.joint_names),
@@ -135,8 +138,8 @@ def assemble_session(
         T_world_tool_home=(setup.base.T_nominal @ fk(setup.chain, home[None]) @ setup.tool.T_nominal)[0],
         q_rad=q_nodes[sel],
         q_measurer_rad=q_arm_nodes[sel],
-        move_from=np.array([p[0] for p in paths], int),
-        move_to=np.array([p[-1] for p in paths], int),
+        move_from=np.array([pose_id.get(p[0], 0) for p in paths], int),
+        move_to=np.array([pose_id.get(p[-1], 0) for p in paths], int),
         move_min_clearance_m=np.array(move_c),
         move_min_margin_rad=np.array(move_m),
         move_n_via=np.array([len(p) - 2 for p in paths], int),
@@ -149,8 +152,9 @@ def assemble_session(
         pose_labels=tuple(str(x) for x in labels),
         pose_elbow_rad=psi[sel],
         pose_elbow_room_rad=_elbow_room(arm, q_nodes[sel], psi[sel]),
-        via_q_rad=np.array(via_q).reshape(-1, q_nodes.shape[1]),
+        via_q_rad=q_nodes[np.array(via_nodes, int)].reshape(-1, q_nodes.shape[1]),
         via_after=np.array(via_after, int),
+        via_q_measurer_rad=q_arm_nodes[np.array(via_nodes, int)].reshape(-1, 7),
         end_rad=None if end is None else q_nodes[end],
         motion=SessionMotion(arm, starts, pieces, total, ways),
         pose_loads=np.zeros(k, int),

@@ -4,17 +4,20 @@
    serves the whole session (:mod:`.session_branch`); a resumed session keeps
    the one it is bolted on. At each pose the elbow angle with the most margin
    over the elbow band is the pose's state (:mod:`.elbow_states`).
-2. **Home.** ``[plan] home_deg`` (inside the limb's limits and the shared
-   workspace, else a :class:`~optcal.errors.SetupError`); without it, the
-   feasible candidate nearest the centre of the joint box; a resumed session
-   starts where the robots stand and may end elsewhere (where it began).
-3. **Moves.** Every pair of nodes (home and the poses) is checked once
-   (moves are reversible: the same path backwards), vectorised, without the
-   band (:mod:`.move_graph`).
+2. **Home**, where the flange is bolted to the foot and the session ends:
+   ``[plan] home_deg`` (inside the limb's limits and the shared workspace, else
+   a :class:`~optcal.errors.SetupError`); without it, the feasible design pose
+   nearest the centre of the joint box, measured first (so ``plan.csv``'s first
+   row is home, as ``plan --check`` reads a list); a resumed session starts
+   where the robots stand and ends where it began.
+3. **Moves.** Every pair of nodes (home and the poses) is checked once over
+   the elbow band (moves are reversible: the same path backwards), vectorised
+   (:mod:`.move_graph`).
 4. **Order** of least estimated time over feasible moves, via home where a direct
-   move fails (:func:`optcal.planners.session.session_order.session_order`); the
-   tour's moves are then checked over the elbow band, and a move that fails
-   there is taken out of the graph and the order searched again.
+   move fails (:func:`optcal.planners.session.session_order.session_order`); a
+   resumed session's tour is also checked on the nominal model (what ``plan
+   --check`` uses), and a move that fails there is taken out of the graph and
+   the order searched again.
 5. **Repair** (:mod:`.session_repair`): a pose infeasible on the branch is
    swapped; a pose that no feasible tour can visit gets a via-pose, another
    elbow angle, a swap, and as a last resort is dropped (a shorter session,
@@ -23,8 +26,8 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -36,6 +39,7 @@ from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.move_graph import components, move_times
 from optcal.planners.session.runnable_session import SessionError
+from optcal.planners.session.session_arm import session_arm
 from optcal.planners.session.session_assembly import assemble_session, check_tour
 from optcal.planners.session.session_branch import choose_branch
 from optcal.planners.session.session_order import session_order
@@ -46,6 +50,7 @@ from optcal.planners.session.transition_check import TRANSITION_REASONS
 __all__ = ["chain_design", "check_home", "widen_hint"]
 
 _HOME_CANDIDATES = 64  # pool candidates (nearest the centre first) tried as home
+_MAX_VIAS = 12  # via-poses a session may gain; beyond, a pose that links nothing is swapped or dropped
 
 
 def check_home(setup: Setup, home_rad) -> np.ndarray | None:
@@ -102,11 +107,30 @@ def _home_node(setup: Setup, arm, q_pool, home):
     return q_pool[near[ok[0]]], float(h_psi[ok[0]])
 
 
+def _give_up_early(setup: Setup, D: np.ndarray, graph, first: int) -> None:
+    """A SessionError saying why and what to do when repairs cannot help: moves fail almost everywhere
+    (fewer than one in ten feasible) and fewer than a quarter of the design's poses link to home."""
+    comp = components(np.isfinite(D))
+    linked = int(np.sum(comp[first:] == comp[0]))
+    k = D.shape[0] - first
+    if k < 8 or linked >= k / 4 or graph.ok.mean() >= 0.1:
+        return
+    counts = Counter(str(r) for r in graph.reason if r != "ok").most_common(3)
+    why = ", ".join(f"{n} {TRANSITION_REASONS.get(r, r)}" for r, n in counts)
+    raise SessionError(
+        f"no runnable session of these poses: only {int(graph.ok.sum())} of {graph.ok.size} moves between them "
+        f"are feasible on the measurer's branch ({why}); {linked} of the {k} poses link to home; the limb's "
+        "straight joint-space moves between poses near its limits leave the measurer's workspace; nearest fix: "
+        "plan fewer poses, narrower [joints] limits_deg (shorter moves), the limb's base nearer the measurer "
+        f"([base] xyz_m), {widen_hint(setup)}, or the poses alone (optcal plan --no-session)"
+    )
+
+
 def _repair_gap(state: ChainState, a: int, b: int, end) -> None:
     """One repair of the tour's unreachable move a -> b (see :mod:`.session_repair`)."""
     comp = components(np.isfinite(state.D))
     A, B = np.flatnonzero(comp == comp[a]), np.flatnonzero(comp == comp[b])
-    if state.add_via(A, B):
+    if len(state.vias) < _MAX_VIAS and state.add_via(A, B):
         return
     if 0 in A:
         small, main = b, A
@@ -125,23 +149,42 @@ def _repair_gap(state: ChainState, a: int, b: int, end) -> None:
     reason = f"no feasible chain of moves reaches it from {_node_words(b if small == a else a, end)}"
     i = int(small) - state.first
     if not state.swap(i, reason, reach=main):
+        if 2 * (len(state.dropped) + 1) > len(state.dropped) + len(state.design):
+            raise SessionError(
+                f"no runnable session: more than half of the design's poses cannot be chained (the last: "
+                f"{reason}); nearest fix: plan fewer poses, {widen_hint(state.arm.setup)}, or the poses alone "
+                "(optcal plan --no-session)"
+            )
         state.drop(i, reason)
 
 
-def _tour(state: ChainState, band_arm, end):
-    """The order of least time whose moves all hold over the elbow band, repairing the graph as needed."""
+def _first_node(state: ChainState, home_row) -> int | None:
+    """The node of the design pose the session is bolted at (measured first), if it is still in the design."""
+    if home_row is None or home_row not in state.design:
+        return None
+    return state.first + state.design.index(home_row)
+
+
+def _tour(state: ChainState, checkers, end, home_row=None):
+    """The order of least time over the move graph whose moves also hold on every other model of
+    ``checkers`` (:class:`SessionArm`, the nominal of a resumed session), repairing the graph as needed."""
     for _ in range(6 * len(state.design) + 10):
         if len(state.design) == 0:
             break
-        tour = session_order(state.D, state.n_required, end=end)
+        tour = session_order(state.D, state.n_required, end=end, first=_first_node(state, home_row))
         if not tour.feasible:
             _repair_gap(state, *tour.infeasible[0], end)
             continue
-        v, pa, pb = check_tour(band_arm, state.Q, state.P, tour.paths)
-        state.checked += pa.size
-        if v.ok.all():
+        bad = None
+        for arm in checkers:
+            v, pa, pb = check_tour(arm, state.Q, state.P, tour.paths)
+            state.checked += pa.size
+            if not v.ok.all():
+                bad = (pa[~v.ok], pb[~v.ok])
+                break
+        if bad is None:
             return tour
-        state.D[pa[~v.ok], pb[~v.ok]] = state.D[pb[~v.ok], pa[~v.ok]] = np.inf  # not with the elbow astray
+        state.D[bad[0], bad[1]] = state.D[bad[1], bad[0]] = np.inf  # not on the other model
     raise SessionError(
         f"no pose of the design chains into a session from the start pose on the measurer's branch; "
         f"nearest fix: {widen_hint(state.arm.setup)}, or set [plan] home_deg nearer the poses"
@@ -165,6 +208,7 @@ def chain_design(
     offset_rad=None,
     min_separation_rad: float = 0.0,
     labels=None,
+    also_at: Setup | None = None,
 ):
     """Chain the design ``picked`` (k,) (rows of the feasible pool ``q_pool_rad`` (N, n) with
     information blocks (N, r, m) and prior information F0 (m, m)) into a session.
@@ -174,7 +218,9 @@ def chain_design(
     ``branch``/``start_psi``: the measurer's branch and elbow angle at the start (a resumed
     session keeps them); ``offset_rad`` (n,): the limb's joint offsets of the model the foot
     pose is computed on; ``min_separation_rad``: swapped-in poses keep this far from the others;
-    ``labels`` (k,): the design poses' labels (default: ``1..k`` in measuring order).
+    ``labels`` (k,): the design poses' labels (default: ``1..k`` in measuring order); ``also_at``:
+    a second model (the nominal setup, when ``setup`` is at an estimate) every pose and move must
+    hold on too.
 
     Returns ``(session, rows)``: the :class:`RunnableSession` and the pool rows of its poses in
     measuring order (some may be swaps; fewer than k when poses had to be dropped, which
@@ -192,8 +238,15 @@ def chain_design(
     must = np.arange(len(fixed))
     branches = range(8) if branch is None else [int(branch)]
     band_arm, psi, _, why = choose_branch(setup, settings, nodes, must, branches=branches, offset_rad=offset_rad)
-    if home is None:
-        home, h_psi = _home_node(setup, band_arm, q_pool, None)
+    home_pose = None
+    if home is None:  # bolt at the feasible design pose nearest the joint box's centre, measured first
+        centre = 0.5 * (setup.chain.lower_rad + setup.chain.upper_rad)
+        ok = np.flatnonzero(why == "ok")
+        if ok.size:
+            home_pose = int(ok[np.argmin(np.abs(nodes[ok] - centre).max(axis=1))])
+            home, h_psi = nodes[home_pose], float(psi[home_pose])
+        else:
+            home, h_psi = _home_node(setup, band_arm, q_pool, None)
         psi, why = np.concatenate([[h_psi], psi]), np.concatenate([["ok"], why])
     elif why[0] != "ok":
         _home_node(setup, band_arm, q_pool, home)  # raises, naming why
@@ -203,21 +256,31 @@ def chain_design(
     if end is not None and why[1] != "ok":
         end, first = None, 1  # it cannot end there: it returns to its start
         psi, why, nodes = np.delete(psi, 1), np.delete(why, 1), np.delete(nodes, 1, axis=0)
-    arm = dataclasses.replace(band_arm, band_rad=0.0)  # the move graph: without the band (the tour gets it)
+    arm = band_arm  # the move graph checks every move over the elbow band
     Q = np.vstack([home[None], nodes[1:first], q_pool[design]])
-    D, (pi, _, _) = move_times(arm, Q, psi)
+    D, (pi, _, graph) = move_times(arm, Q, psi)
+    _give_up_early(setup, D, graph, first)
     state = ChainState(arm, q_pool, blocks, F0, design, Q, psi.copy(), D, first=first,
                        min_separation_rad=min_separation_rad, labels=list(labels or []), checked=pi.size)
 
     def eff(rows):
-        return float(d_efficiency(state.log_det(rows), bound, n_params))
+        return None if bound is None else float(d_efficiency(state.log_det(rows), bound, n_params))
 
     eff_selected = eff(design)
     for i in reversed(np.flatnonzero(why[first:] != "ok")):
         reason = f"not feasible on the session's measurer branch ({TRANSITION_REASONS[why[first + i]]})"
         if not state.swap(int(i), reason):
             state.drop(int(i), reason)
-    tour = _tour(state, band_arm, 1 if first == 2 else None)
+    home_row = None if home_pose is None else design[home_pose]
+    checkers = []
+    if also_at is not None:  # the moves must hold on that model too (the nominal, which plan --check uses)
+        checkers.append(session_arm(also_at, settings, band_arm.branch))
+        _, _, nominal_why = pose_states(checkers[-1], state.Q[first:])
+        for i in reversed(np.flatnonzero(nominal_why != "ok")):
+            reason = f"not feasible on the nominal model ({TRANSITION_REASONS[nominal_why[i]]})"
+            if not state.swap(int(i), reason):
+                state.drop(int(i), reason)
+    tour = _tour(state, checkers, 1 if first == 2 else None, home_row)
     order = np.asarray(tour.order, int)  # node - 1
     if first == 2:
         order = order[:-1]  # the end node is the last stop, not a pose
@@ -225,10 +288,11 @@ def chain_design(
     pose_labels = [state.labels[i] for i in order + 1 - first] if state.labels else None
     warnings = []
     if state.dropped:
+        cost = "" if bound is None else (
+            f"; D-efficiency {100 * eff_selected:.2f} % -> {100 * eff(list(rows)):.2f} %")
         warnings.append(
             f"the session measures {len(rows)} of the {len(picked)} planned poses: {len(state.dropped)} "
-            f"left out ({state.dropped[0][1]}); D-efficiency {100 * eff_selected:.2f} % -> "
-            f"{100 * eff(list(rows)):.2f} %"
+            f"left out ({state.dropped[0][1]}){cost}"
         )
     session = assemble_session(
         band_arm,

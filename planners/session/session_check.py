@@ -8,15 +8,16 @@ branch and its elbow angle at each pose come from the list's ``a1..a7`` where it
 has them (``plan.csv``, ``next.csv``: the session they were planned in), else the
 branch that makes the most of the list's moves feasible.
 
-The check states, naming every pose by its label: a pose outside the limb's
-limits (the joint, the value, the limit) before anything else; every
-infeasible move and why; and, when one exists, a feasible order of the same
-poses (which ``reorder`` returns instead of failing).
+A move infeasible directly passes other poses of the list where a chain of
+feasible moves links them (the session then shows them as via-poses), as the
+planner's moves do. The check states, naming every pose by its label: a pose
+outside the limb's limits (the joint, the value, the limit) before anything
+else; every move that nothing links and why; and, when one exists, a feasible
+order of the same poses (which ``reorder`` returns instead of failing).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import time
 
@@ -32,7 +33,7 @@ from optcal.planners.session.session_arm import branch_of, closed_form
 from optcal.planners.session.session_assembly import assemble_session, check_tour
 from optcal.planners.session.session_branch import choose_branch
 from optcal.planners.session.session_chaining import check_home, widen_hint
-from optcal.planners.session.session_order import session_order
+from optcal.planners.session.session_order import session_order, shortest_moves, shortest_path
 from optcal.planners.session.session_settings import SessionSettings, session_settings_of
 from optcal.planners.session.transition_check import TRANSITION_REASONS
 
@@ -84,19 +85,41 @@ def _paths(measured: np.ndarray) -> tuple[np.ndarray, tuple]:
     return np.array(stops[1:-1]) - 1, tuple(paths)
 
 
-def _proposal(arm, band_arm, nodes, psi, measured, labels) -> tuple[str, object]:
+def _routed(paths, failing: set, D: np.ndarray) -> tuple[tuple, set]:
+    """The moves' node chains with each failing piece replaced by the quickest chain of feasible moves
+    through other nodes of the list (shortest paths over ``D``), and the pieces no chain links."""
+    E, nxt = shortest_moves(D)
+    out, bad = [], set()
+    for p in paths:
+        chain = [p[0]]
+        for x, y in itertools.pairwise(p):
+            if (x, y) in failing and np.isfinite(E[x, y]):
+                chain += list(shortest_path(nxt, x, y)[1:])
+            else:
+                bad |= {(x, y)} & failing
+                chain.append(y)
+        out.append(tuple(chain))
+    return tuple(out), bad
+
+
+def _proposal(band_arm, nodes, psi, measured, labels, D_all) -> tuple[str, object]:
     """A feasible order of the same measured poses (words, and the tour) or the pose to drop."""
     keep = np.concatenate([[0], np.flatnonzero(measured) + 1])
-    D, _ = move_times(arm, nodes[keep], psi[keep])
-    for _ in range(keep.size):
-        tour = session_order(D)
-        if not tour.feasible:
-            break
-        v, pa, pb = check_tour(band_arm, nodes[keep], psi[keep], tour.paths)
-        if v.ok.all():
-            names = ", ".join(labels[keep[i + 1] - 1] for i in tour.order)
-            return f"a feasible order of the same poses: {names} (--reorder writes it)", (keep, tour)
-        D[pa[~v.ok], pb[~v.ok]] = D[pb[~v.ok], pa[~v.ok]] = np.inf
+    D = D_all[np.ix_(keep, keep)] if D_all is not None else move_times(band_arm, nodes[keep], psi[keep])[0]
+    tour = session_order(D)
+    if tour.feasible:
+
+        def name(node):
+            return "home" if node == 0 else labels[keep[node] - 1]
+
+        steps = [name(0)]
+        for p in tour.paths:
+            steps += [f"({name(n)})" for n in p[1:-1]] + [name(p[-1])]
+        return (
+            f"a feasible order of the same poses: {' -> '.join(steps)} (passing the ones in brackets; "
+            "--reorder writes it)",
+            (keep, tour),
+        )
     degree = np.isfinite(D).sum(axis=1) - 1
     worst = 1 + int(np.argmin(degree[1:]))
     return (
@@ -156,15 +179,18 @@ def check_session(
     name = ["home", *(f"pose '{x}'" for x in labels)]
     problems = [f"{name[i]} cannot be measured on the measurer's branch ({TRANSITION_REASONS[why[i]]})"
                 for i in np.flatnonzero(why != "ok")]
-    v = None
+    v, D = None, None
     if not problems:
         v, pa, pb = check_tour(band_arm, nodes, psi, paths)
-        problems = [f"move {name[pa[t]]} -> {name[pb[t]]}: {v.words(t)} at {100 * v.fail_fraction[t]:.0f} % of "
-                    f"the move" for t in np.flatnonzero(~v.ok)]
+        if not v.ok.all():  # a move infeasible directly may pass other poses of the list
+            D, _ = move_times(band_arm, nodes, psi)
+            paths, bad = _routed(paths, {(int(pa[t]), int(pb[t])) for t in np.flatnonzero(~v.ok)}, D)
+            problems = [f"move {name[x]} -> {name[y]}: {v.words(t)} at {100 * v.fail_fraction[t]:.0f} % of the "
+                        "move, and no chain of the list's other poses links them"
+                        for t, (x, y) in enumerate(zip(pa, pb, strict=True)) if (x, y) in bad]
     extra = {"transitions_checked": int(pa.size), "check_seconds": 0.0}
     if problems:
-        arm = dataclasses.replace(band_arm, band_rad=0.0)
-        fix, found = _proposal(arm, band_arm, nodes, psi, measured, labels) if v is not None else (
+        fix, found = _proposal(band_arm, nodes, psi, measured, labels, D) if v is not None else (
             f"drop or replace {problems[0].split(' cannot')[0]}", None)
         words = f"{len(problems)} problem(s): " + "; ".join(problems[:_MAX_LISTED])
         if not (reorder and found is not None):

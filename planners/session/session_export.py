@@ -37,8 +37,10 @@ __all__ = [
     "SessionLoads",
     "leg_trajectory_yaml",
     "measurements_template_csv",
+    "pose_rows_csv",
     "session_csv",
     "session_files",
+    "session_pose_list_csv",
     "session_summary",
 ]
 
@@ -133,6 +135,40 @@ def measurements_template_csv(session: RunnableSession, loads: SessionLoads | No
     return out.getvalue()
 
 
+def pose_rows_csv(limb_joint_names, measurer_joint_names, rows, prismatic=None) -> str:
+    """A pose list of ``rows`` = ``(label, q_rad (n,), q_measurer_rad (7,), measure)``: label, the limb's
+    joints (deg; mm where ``prismatic``), the measurer's joints (deg), and ``measure`` when a row has 0."""
+    n = len(limb_joint_names)
+    slides = np.zeros(n, bool) if prismatic is None else np.asarray(prismatic, bool)
+    with_measure = any(r[3] == 0 for r in rows)
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(["pose", *limb_joint_names, *measurer_joint_names, *(["measure"] if with_measure else [])])
+    for label, q, a, measure in rows:
+        cells = np.where(slides, 1e3 * np.asarray(q), rad_to_deg(np.asarray(q)))
+        w.writerow([label, *map(format_float, cells), *map(format_float, rad_to_deg(np.asarray(a))),
+                    *([str(measure)] if with_measure else [])])
+    return out.getvalue()
+
+
+def session_pose_list_csv(session: RunnableSession, setup=None, with_home: bool = True) -> str:
+    """The session as a pose list ``plan --check`` passes (:func:`pose_rows_csv`; ``setup`` for its
+    prismatic joints): ``home`` first (measure 0) when home is not the first pose and ``with_home``,
+    then the poses in order with the via-poses (measure 0) where the moves pass them."""
+    rows = []
+    if with_home and (session.n_poses == 0 or np.abs(session.home_rad - session.q_rad[0]).max() > 1e-12):
+        rows.append(("home", session.home_rad, session.measurer_start_rad, 0))
+    vias: dict = {}
+    for v, m in enumerate(session.via_after if session.via_after is not None else []):
+        vias.setdefault(int(m), []).append(v)
+    for m in range(session.n_poses + 1):
+        rows += [(f"via{v + 1}", session.via_q_rad[v], session.via_q_measurer_rad[v], 0) for v in vias.get(m, [])]
+        if m < session.n_poses:
+            rows.append((session.labels[m], session.q_rad[m], session.q_measurer_rad[m], 1))
+    prismatic = None if setup is None else setup.chain.prismatic
+    return pose_rows_csv(session.limb_joint_names, session.measurer_joint_names, rows, prismatic)
+
+
 def session_files(session: RunnableSession, loads: SessionLoads | None = None) -> dict[str, str]:
     """File name -> text of every session file."""
     return {
@@ -159,7 +195,8 @@ def session_summary(session: RunnableSession) -> str:
         f"  least measurer margin {min(t['min_measurer_margin_deg'] for t in j['transitions']):.1f} deg"
         + (f", least clearance {min(clear):.0f} mm" if clear else "")
         + f", over an elbow band of +/- {j['elbow_band_deg']:g} deg",
-        f"  measurer start (set before bolting the flange to the foot): {start} deg",
+        (f"  measurer start (set before bolting the flange to the foot): {start} deg" if session.end_rad is None
+         else f"  the measurer stands at (resumed on its bolt-up, at the current estimate): {start} deg"),
         f"  elbow: {ELBOW_ASSUMPTION}",
     ]
     if session.pose_elbow_room_rad is not None and session.n_poses:
@@ -172,8 +209,7 @@ def session_summary(session: RunnableSession) -> str:
     if n_via:
         lines.append(f"  {n_via} via-pose(s) on the way (no measurement there)")
     if session.swaps:
-        lines.append(
-            f"  {len(session.swaps)} pose(s) swapped to chain the session: D-efficiency "
-            f"{100 * session.d_efficiency_selected:.2f} % -> {100 * session.d_efficiency_session:.2f} %"
-        )
+        cost = "" if session.d_efficiency_selected is None else (
+            f": D-efficiency {100 * session.d_efficiency_selected:.2f} % -> {100 * session.d_efficiency_session:.2f} %")
+        lines.append(f"  {len(session.swaps)} pose(s) swapped to chain the session{cost}")
     return "\n".join(lines)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["INFEASIBLE_S", "SessionOrder", "session_order", "shortest_moves", "tour_time"]
+__all__ = ["INFEASIBLE_S", "SessionOrder", "session_order", "shortest_moves", "shortest_path", "tour_time"]
 
 INFEASIBLE_S = 1e7
 """Cost [s] of an infeasible move in the search (larger than any feasible session)."""
@@ -68,7 +68,8 @@ def shortest_moves(duration_s: np.ndarray):
     return E, nxt
 
 
-def _path(nxt: np.ndarray, i: int, j: int) -> tuple:
+def shortest_path(nxt: np.ndarray, i: int, j: int) -> tuple:
+    """The nodes (i, …, j) of the quickest chain from i to j, from the next hops of :func:`shortest_moves`."""
     out = [i]
     while out[-1] != j:
         out.append(int(nxt[out[-1], j]))
@@ -128,13 +129,18 @@ def _improve(C: np.ndarray, tour: list, max_passes: int) -> list:
 
 
 def session_order(
-    duration_s, n_required: int | None = None, max_passes: int = 100, end: int | None = None
+    duration_s,
+    n_required: int | None = None,
+    max_passes: int = 100,
+    end: int | None = None,
+    first: int | None = None,
 ) -> SessionOrder:
     """The tour of least estimated time over a (N, N) move-time matrix (node 0 = home).
 
     Nodes ``0 .. n_required - 1`` (default all) are visited; the others are via-poses moves may pass.
     ``end`` (a required node other than 0): the session ends there instead of returning home; it is
-    then the last of :attr:`SessionOrder.order` and the last path ends at it.
+    then the last of :attr:`SessionOrder.order` and the last path ends at it. ``first``: the node
+    visited first (the pose measured where the session is bolted up).
     """
     E, nxt = shortest_moves(duration_s)
     n = E.shape[0] if n_required is None else int(n_required)
@@ -142,14 +148,19 @@ def session_order(
     if end is not None:
         C[:, 0] = 2 * INFEASIBLE_S  # no move back to the start but the free closing one
         C[end, 0] = 0.0
+    if first is not None:
+        C[0, :] = 2 * INFEASIBLE_S  # out of home only to the first pose
+        C[0, first] = E[0, first] if np.isfinite(E[0, first]) else INFEASIBLE_S
     tour = _improve(C, _nearest_neighbour(C), max_passes)
-    if end is not None and tour[-1] != end:  # the closing move is forbidden elsewhere: rotate is not allowed
+    if first is not None and tour[1] != first:
+        tour = [0, first, *[t for t in tour[1:] if t != first]]
+    if end is not None and tour[-1] != end:  # the search keeps it last; a safeguard
         tour = [0, *[t for t in tour[1:] if t != end], end]
     ends = np.array(tour + ([] if end is not None else [0]))
     a, b = ends[:-1], ends[1:]
     bad = tuple((int(i), int(j)) for i, j in zip(a, b, strict=True) if not np.isfinite(E[i, j]))
     paths = tuple(
-        _path(nxt, int(i), int(j)) if np.isfinite(E[i, j]) else (int(i), int(j))
+        shortest_path(nxt, int(i), int(j)) if np.isfinite(E[i, j]) else (int(i), int(j))
         for i, j in zip(a, b, strict=True)
     )
     return SessionOrder(np.array(tour[1:], int) - 1, paths, float(E[a, b].sum()), bad)

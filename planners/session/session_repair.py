@@ -18,6 +18,7 @@ and least costly in information first:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,9 +32,28 @@ __all__ = ["ChainState", "swap_ranking"]
 
 SWAP_BATCH = 48  # pool candidates (best log det first) checked at a time per swap
 SWAP_CANDIDATES = 192  # pool candidates tried per swap at most
-VIA_CANDIDATES = 24  # pool poses (nearest the gap's midpoint first) tried as a via-pose
+VIA_CANDIDATES = 16  # pool poses (nearest the gap's midpoint first) tried as a via-pose
+_VIA_TARGETS = 4  # nodes of each side of the gap (nearest its midpoint) a via candidate must link
 ELBOW_ALTERNATIVES = 6  # other elbow angles tried at a pose that links nothing
 _ELBOW_SPREAD_RAD = np.deg2rad(20.0)  # alternatives at least this far apart
+
+
+def _rows(table, n: int):
+    """The one-pose elbow table repeated for n rows (:func:`~optcal.planners.session.elbow_states.states_at`)."""
+    return type(table)(
+        table.psi_rad,
+        np.repeat(table.ok, n, 0),
+        np.repeat(table.margin_rad, n, 0),
+        np.repeat(table.reason, n, 0),
+        table.band_cells,
+        np.repeat(table.why_none, n),
+    )
+
+
+def _batches(n: int):
+    """``(start, stop)`` of the swap candidates' batches: the best few first, then :data:`SWAP_BATCH` at a time."""
+    edges = [0, min(n, 8), *range(8 + SWAP_BATCH, n, SWAP_BATCH), n]
+    return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
 
 
 def _logdet(F: np.ndarray) -> float:
@@ -95,7 +115,8 @@ class ChainState:
     # ---------------------------------------------------------------- via-poses
 
     def add_via(self, A: np.ndarray, B: np.ndarray) -> bool:
-        """A pool pose linking node sets A and B by feasible moves (the quickest link wins)."""
+        """A pool pose linking node sets A and B by feasible moves (the quickest link wins): the pool
+        poses nearest the gap's midpoint, checked against the nodes of each side nearest it."""
         gap = np.abs(self.Q[A][:, None] - self.Q[B][None]).max(axis=2)
         x, y = np.unravel_index(np.argmin(gap), gap.shape)
         mid = 0.5 * (self.Q[A[x]] + self.Q[B[y]])
@@ -106,43 +127,54 @@ class ChainState:
         good = np.flatnonzero(c_why == "ok")
         if good.size == 0:
             return False
-        N = self.Q.shape[0]
-        ci, nj = np.repeat(good, N), np.tile(np.arange(N), good.size)
+        side = [S[np.argsort(np.abs(self.Q[S] - mid).max(axis=1))[:_VIA_TARGETS]] for S in (A, B)]
+        targets = np.concatenate(side)
+        ci, nj = np.repeat(good, targets.size), np.tile(targets, good.size)
         v = check_transitions(self.arm, self.q_pool[np.array(near)[ci]], self.Q[nj], c_psi[ci], self.P[nj])
         self.checked += ci.size
-        T = v.duration_s.reshape(good.size, N)
-        link = T[:, A].min(axis=1) + T[:, B].min(axis=1)
+        T = v.duration_s.reshape(good.size, targets.size)
+        na = side[0].size
+        link = T[:, :na].min(axis=1) + T[:, na:].min(axis=1)
         best = int(np.argmin(link))
         if not np.isfinite(link[best]):
             return False
         row = near[good[best]]
-        self.Q, self.P, self.D = with_node_added(self.arm, self.Q, self.P, self.D, self.q_pool[row],
-                                                 c_psi[good[best]], T[best])
+        self.Q, self.P, self.D = with_node_added(self.arm, self.Q, self.P, self.D, self.q_pool[row], c_psi[good[best]])
+        self.checked += self.Q.shape[0] - 1
         self.vias.append(row)
         return True
 
     # ---------------------------------------------------------------- elbow angles
 
     def other_elbow(self, node: int, reach: np.ndarray) -> bool:
-        """Another usable elbow angle at ``node`` that links it to a node of ``reach``."""
+        """Another usable elbow angle at ``node`` (the best of up to :data:`ELBOW_ALTERNATIVES`, spread
+        over the turn) that links it to a node of ``reach``."""
         table = elbow_table(self.arm, self.Q[node][None])
         cells = np.argsort(-table.margin_rad[0])
         cells = cells[np.isfinite(table.margin_rad[0][cells])]
-        tried = [self.P[node]]
+        tried, picks = [self.P[node]], []
         for c in cells:
             psi = table.psi_rad[c]
-            if min(abs(np.angle(np.exp(1j * (psi - t)))) for t in tried) < _ELBOW_SPREAD_RAD:
-                continue
-            if len(tried) > ELBOW_ALTERNATIVES:
+            if min(abs(np.angle(np.exp(1j * (psi - t)))) for t in tried) >= _ELBOW_SPREAD_RAD:
+                tried.append(psi)
+                picks.append(int(c))
+            if len(picks) == ELBOW_ALTERNATIVES:
                 break
-            tried.append(psi)
-            p, _, _ = states_at(self.arm, self.Q[node][None], table, np.array([c]))
-            Q, P, D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.Q[node], p[0])
-            self.checked += Q.shape[0] - 1
-            if np.isfinite(D[node, reach]).any():
-                self.Q, self.P, self.D = Q, P, D
-                return True
-        return False
+        reach = np.asarray(reach, int)
+        reach = reach[reach != node]
+        if not picks or reach.size == 0:
+            return False
+        p = states_at(self.arm, np.repeat(self.Q[node][None], len(picks), 0), _rows(table, len(picks)),
+                      np.array(picks))[0]
+        ai, rj = np.repeat(np.arange(len(picks)), reach.size), np.tile(reach, len(picks))
+        v = check_transitions(self.arm, np.repeat(self.Q[node][None], ai.size, 0), self.Q[rj], p[ai], self.P[rj])
+        self.checked += ai.size
+        linked = np.flatnonzero(v.ok.reshape(len(picks), reach.size).any(axis=1))
+        if linked.size == 0:
+            return False
+        self.Q, self.P, self.D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.Q[node], p[linked[0]])
+        self.checked += self.Q.shape[0] - 1
+        return True
 
     # ---------------------------------------------------------------- swaps and drops
 
@@ -163,24 +195,24 @@ class ChainState:
         ranked = np.array(ranked[:SWAP_CANDIDATES], int)
         ranked = ranked[self._separated(ranked, i)]
         others = np.delete(np.arange(self.Q.shape[0]), node)
-        for start in range(0, ranked.size, SWAP_BATCH):
-            batch = ranked[start : start + SWAP_BATCH]
+        targets = others if reach is None else np.asarray(reach, int)
+        targets = targets[targets != node]
+        for start, stop in _batches(ranked.size):
+            batch = ranked[start:stop]
             c_psi, _, c_why = pose_states(self.arm, self.q_pool[batch])
-            for r in np.flatnonzero(c_why == "ok"):
-                v = check_transitions(
-                    self.arm,
-                    np.repeat(self.q_pool[batch[r]][None], others.size, 0),
-                    self.Q[others],
-                    np.full(others.size, c_psi[r]),
-                    self.P[others],
-                )
+            good = np.flatnonzero(c_why == "ok")
+            if good.size == 0:
+                continue
+            ci, tj = np.repeat(good, targets.size), np.tile(targets, good.size)
+            v = check_transitions(self.arm, self.q_pool[batch[ci]], self.Q[tj], c_psi[ci], self.P[tj])
+            self.checked += ci.size
+            links = v.ok.reshape(good.size, targets.size).sum(axis=1)
+            for r in good[links >= 1]:  # best-ranked first: its moves to every other node, then the rule
+                Q, P, D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.q_pool[batch[r]], c_psi[r])
                 self.checked += others.size
-                linked = reach is None or bool(np.any(v.ok & np.isin(others, reach)))
-                if v.ok.sum() >= min(2, others.size) and linked:
+                if np.isfinite(D[node, others]).sum() >= min(2, others.size):
                     self.design[i] = int(batch[r])
-                    self.Q, self.P, self.D = self.Q.copy(), self.P.copy(), self.D.copy()
-                    self.Q[node], self.P[node] = self.q_pool[batch[r]], c_psi[r]
-                    self.D[node, others] = self.D[others, node] = v.duration_s
+                    self.Q, self.P, self.D = Q, P, D
                     self.swaps.append((node - self.first + 1, reason))
                     return True
             self.removed.update(int(r) for r in batch)
