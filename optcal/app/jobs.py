@@ -296,12 +296,10 @@ class Plan:
         """The planned rows as a pose list (labels as in ``plan.csv``, with the wrench when loads are planned)."""
         s = self.session
         if self.loads is None:
-            return PoseSet(
-                s.setup.chain.joint_names, s.q_rad, labels=tuple(str(i + 1) for i in range(s.n_poses)), source="plan"
-            )
+            return PoseSet(s.setup.chain.joint_names, s.q_rad, labels=s.pose_labels, source="plan")
         from optcal.planners.plan.plan_files import plan_csv
 
-        text = plan_csv(s, self.loads)
+        text = measured_rows(plan_csv(s, self.loads)).text  # the measured rows, not the via-poses
         return parse_poses(text, s.setup.chain.joint_names, source="plan", prismatic=s.setup.chain.prismatic)
 
     def to_json(self) -> dict:

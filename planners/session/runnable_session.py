@@ -73,6 +73,7 @@ class RunnableSession:
         pose_loads: (k,) loaded measurements at each pose (after its unloaded one).
         dropped: (label, why) of design poses left out to make the session runnable.
         warnings: what the summary states as warnings (a shorter session, a re-bolt).
+        notes: what the summary adds (a quicker order of the same poses).
         d_efficiency_selected, d_efficiency_session: D-efficiency of the selected design and of
             the chained one (None when not planned from a pool).
         swaps: (pose id, reason) of the poses the chaining replaced.
@@ -122,6 +123,7 @@ class RunnableSession:
     pose_loads: np.ndarray | None = None
     dropped: tuple = ()
     warnings: tuple = ()
+    notes: tuple = ()
 
     @property
     def n_poses(self) -> int:
@@ -220,6 +222,7 @@ class RunnableSession:
             "swaps": [{"pose": int(p), "why": w} for p, w in self.swaps],
             "dropped": [{"pose": str(p), "why": w} for p, w in self.dropped],
             "warnings": list(self.warnings),
+            "notes": list(self.notes),
             "transitions_checked": self.transitions_checked,
             "units": {"pose ids": "0 = home, 1..k the poses of plan.csv in measuring order, k + 1 the end of a "
                       "resumed session"},

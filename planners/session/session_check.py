@@ -12,8 +12,11 @@ A move infeasible directly passes other poses of the list where a chain of
 feasible moves links them (the session then shows them as via-poses), as the
 planner's moves do. The check states, naming every pose by its label: a pose
 outside the limb's limits (the joint, the value, the limit) before anything
-else; every move that nothing links and why; and, when one exists, a feasible
-order of the same poses (which ``reorder`` returns instead of failing).
+else; every move that nothing links and why (then no order of the same poses
+runs either: they fall apart into groups no move links, and it names the pose
+to drop). When moves have to pass other poses, it offers the order of least
+time of the same poses (``reorder`` returns that session instead, with a
+warning).
 """
 
 from __future__ import annotations
@@ -123,8 +126,8 @@ def _proposal(band_arm, nodes, psi, measured, labels, D_all) -> tuple[str, objec
     degree = np.isfinite(D).sum(axis=1) - 1
     worst = 1 + int(np.argmin(degree[1:]))
     return (
-        f"drop or replace pose '{labels[keep[worst] - 1]}' (it chains to {degree[worst]} of the other poses), "
-        f"or {widen_hint(band_arm.setup)}",
+        f"no order of these poses is runnable: drop or replace pose '{labels[keep[worst] - 1]}' (it chains to "
+        f"{degree[worst]} of the other poses), or {widen_hint(band_arm.setup)}",
         None,
     )
 
@@ -144,8 +147,9 @@ def check_session(
 
     ``labels`` (N,): the list's pose labels (default 1..N); ``measure`` (N,): 0 for a via-pose;
     ``q_measurer_rad`` (N, 7): the list's a1..a7 (NaN rows: none). Raises :class:`SessionError`
-    naming every infeasible move and the fix; with ``reorder`` a feasible order of the same poses
-    is returned instead when one exists (its ``warnings`` say so).
+    naming every infeasible move and the fix; when moves pass other poses on the way, ``reorder``
+    returns the order of least time of the same poses instead (its ``warnings`` say so; without
+    it, ``notes`` offer it).
     """
     settings = session_settings_of(setup) if settings is None else settings
     q = np.atleast_2d(np.asarray(q_rad, dtype=float))
@@ -179,28 +183,33 @@ def check_session(
     name = ["home", *(f"pose '{x}'" for x in labels)]
     problems = [f"{name[i]} cannot be measured on the measurer's branch ({TRANSITION_REASONS[why[i]]})"
                 for i in np.flatnonzero(why != "ok")]
-    v, D = None, None
+    v, D, routed = None, None, []
     if not problems:
         v, pa, pb = check_tour(band_arm, nodes, psi, paths)
         if not v.ok.all():  # a move infeasible directly may pass other poses of the list
             D, _ = move_times(band_arm, nodes, psi)
-            paths, bad = _routed(paths, {(int(pa[t]), int(pb[t])) for t in np.flatnonzero(~v.ok)}, D)
+            failing = {(int(pa[t]), int(pb[t])) for t in np.flatnonzero(~v.ok)}
+            paths, bad = _routed(paths, failing, D)
+            routed = [f"{name[x]} -> {name[y]}" for x, y in sorted(failing - bad)]
             problems = [f"move {name[x]} -> {name[y]}: {v.words(t)} at {100 * v.fail_fraction[t]:.0f} % of the "
                         "move, and no chain of the list's other poses links them"
                         for t, (x, y) in enumerate(zip(pa, pb, strict=True)) if (x, y) in bad]
     extra = {"transitions_checked": int(pa.size), "check_seconds": 0.0}
     if problems:
-        fix, found = _proposal(band_arm, nodes, psi, measured, labels, D) if v is not None else (
-            f"drop or replace {problems[0].split(' cannot')[0]}", None)
-        words = f"{len(problems)} problem(s): " + "; ".join(problems[:_MAX_LISTED])
-        if not (reorder and found is not None):
-            raise SessionError(f"{words}; nearest fix: {fix}")
-        keep, tour = found
-        extra["warnings"] = (f"the list's order is not runnable ({words}); the session is the feasible order "
-                             "of the same poses",)
-        labels = [labels[keep[i + 1] - 1] for i in tour.order]
-        nodes, psi, order, paths = nodes[keep], psi[keep], tour.order, tour.paths
-    else:
-        labels = [labels[i] for i in order]
+        fix = _proposal(band_arm, nodes, psi, measured, labels, D)[0] if v is not None else (
+            f"drop or replace {problems[0].split(' cannot')[0]}")
+        raise SessionError(f"{len(problems)} problem(s): " + "; ".join(problems[:_MAX_LISTED]) + f"; nearest fix: {fix}")
+    labels_in_order = [labels[i] for i in order]
+    if routed:  # runnable, passing other poses on the way: the order of least time is offered
+        fix, (keep, tour) = _proposal(band_arm, nodes, psi, measured, labels, D)
+        note = (f"{len(routed)} move(s) of the list pass other poses on the way ({', '.join(routed[:6])}); "
+                f"{fix.replace(' (passing', ', of least time (passing')}")
+        if reorder:
+            extra["warnings"] = (note.replace("--reorder writes it", "the session follows it"),)
+            labels_in_order = [labels[keep[i + 1] - 1] for i in tour.order]
+            nodes, psi, order, paths = nodes[keep], psi[keep], tour.order, tour.paths
+        else:
+            extra["notes"] = (note,)
+    labels = labels_in_order
     extra["check_seconds"] = time.perf_counter() - t0
     return assemble_session(band_arm, settings, nodes, psi, order, paths, labels=labels, **extra)

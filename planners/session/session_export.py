@@ -208,6 +208,7 @@ def session_summary(session: RunnableSession) -> str:
     n_via = int(session.move_n_via.sum())
     if n_via:
         lines.append(f"  {n_via} via-pose(s) on the way (no measurement there)")
+    lines += [f"  {note}" for note in session.notes]
     if session.swaps:
         cost = "" if session.d_efficiency_selected is None else (
             f": D-efficiency {100 * session.d_efficiency_selected:.2f} % -> {100 * session.d_efficiency_session:.2f} %")

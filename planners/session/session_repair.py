@@ -18,6 +18,8 @@ and least costly in information first:
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import itertools
 from dataclasses import dataclass, field
 
@@ -32,8 +34,10 @@ __all__ = ["ChainState", "swap_ranking"]
 
 SWAP_BATCH = 48  # pool candidates (best log det first) checked at a time per swap
 SWAP_CANDIDATES = 192  # pool candidates tried per swap at most
+_SWAP_TRIES = 4  # candidates of a batch checked over the elbow band (those that link without it)
 VIA_CANDIDATES = 16  # pool poses (nearest the gap's midpoint first) tried as a via-pose
 _VIA_TARGETS = 4  # nodes of each side of the gap (nearest its midpoint) a via candidate must link
+_VIA_TRIES = 3  # via candidates checked over the elbow band (the quickest links without it first)
 ELBOW_ALTERNATIVES = 6  # other elbow angles tried at a pose that links nothing
 _ELBOW_SPREAD_RAD = np.deg2rad(20.0)  # alternatives at least this far apart
 
@@ -108,6 +112,12 @@ class ChainState:
     def n_required(self) -> int:
         return self.first + len(self.design)
 
+    @functools.cached_property
+    def free(self) -> SessionArm:
+        """The measurer without the elbow band: the cheap first filter of candidates (the graph's rows
+        are then checked with the band)."""
+        return dataclasses.replace(self.arm, band_rad=0.0)
+
     def log_det(self, rows) -> float:
         B = self.blocks[list(rows)].reshape(-1, self.blocks.shape[2])
         return _logdet(self.F0 + B.T @ B)
@@ -130,19 +140,22 @@ class ChainState:
         side = [S[np.argsort(np.abs(self.Q[S] - mid).max(axis=1))[:_VIA_TARGETS]] for S in (A, B)]
         targets = np.concatenate(side)
         ci, nj = np.repeat(good, targets.size), np.tile(targets, good.size)
-        v = check_transitions(self.arm, self.q_pool[np.array(near)[ci]], self.Q[nj], c_psi[ci], self.P[nj])
+        v = check_transitions(self.free, self.q_pool[np.array(near)[ci]], self.Q[nj], c_psi[ci], self.P[nj])
         self.checked += ci.size
         T = v.duration_s.reshape(good.size, targets.size)
         na = side[0].size
         link = T[:, :na].min(axis=1) + T[:, na:].min(axis=1)
-        best = int(np.argmin(link))
-        if not np.isfinite(link[best]):
-            return False
-        row = near[good[best]]
-        self.Q, self.P, self.D = with_node_added(self.arm, self.Q, self.P, self.D, self.q_pool[row], c_psi[good[best]])
-        self.checked += self.Q.shape[0] - 1
-        self.vias.append(row)
-        return True
+        for best in np.argsort(link)[: _VIA_TRIES]:  # the quickest links first, checked over the band
+            if not np.isfinite(link[best]):
+                return False
+            row = near[good[best]]
+            Q, P, D = with_node_added(self.arm, self.Q, self.P, self.D, self.q_pool[row], c_psi[good[best]])
+            self.checked += Q.shape[0] - 1
+            if np.isfinite(D[-1, side[0]]).any() and np.isfinite(D[-1, side[1]]).any():
+                self.Q, self.P, self.D = Q, P, D
+                self.vias.append(row)
+                return True
+        return False
 
     # ---------------------------------------------------------------- elbow angles
 
@@ -167,14 +180,15 @@ class ChainState:
         p = states_at(self.arm, np.repeat(self.Q[node][None], len(picks), 0), _rows(table, len(picks)),
                       np.array(picks))[0]
         ai, rj = np.repeat(np.arange(len(picks)), reach.size), np.tile(reach, len(picks))
-        v = check_transitions(self.arm, np.repeat(self.Q[node][None], ai.size, 0), self.Q[rj], p[ai], self.P[rj])
+        v = check_transitions(self.free, np.repeat(self.Q[node][None], ai.size, 0), self.Q[rj], p[ai], self.P[rj])
         self.checked += ai.size
-        linked = np.flatnonzero(v.ok.reshape(len(picks), reach.size).any(axis=1))
-        if linked.size == 0:
-            return False
-        self.Q, self.P, self.D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.Q[node], p[linked[0]])
-        self.checked += self.Q.shape[0] - 1
-        return True
+        for a in np.flatnonzero(v.ok.reshape(len(picks), reach.size).any(axis=1))[:2]:  # then over the band
+            Q, P, D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.Q[node], p[a])
+            self.checked += Q.shape[0] - 1
+            if np.isfinite(D[node, reach]).any():
+                self.Q, self.P, self.D = Q, P, D
+                return True
+        return False
 
     # ---------------------------------------------------------------- swaps and drops
 
@@ -204,13 +218,14 @@ class ChainState:
             if good.size == 0:
                 continue
             ci, tj = np.repeat(good, targets.size), np.tile(targets, good.size)
-            v = check_transitions(self.arm, self.q_pool[batch[ci]], self.Q[tj], c_psi[ci], self.P[tj])
+            v = check_transitions(self.free, self.q_pool[batch[ci]], self.Q[tj], c_psi[ci], self.P[tj])
             self.checked += ci.size
             links = v.ok.reshape(good.size, targets.size).sum(axis=1)
-            for r in good[links >= 1]:  # best-ranked first: its moves to every other node, then the rule
+            for r in good[links >= 1][:_SWAP_TRIES]:  # best-ranked first: its moves over the band, then the rule
                 Q, P, D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.q_pool[batch[r]], c_psi[r])
                 self.checked += others.size
-                if np.isfinite(D[node, others]).sum() >= min(2, others.size):
+                linked = reach is None or np.isfinite(D[node, targets]).any()
+                if linked and np.isfinite(D[node, others]).sum() >= min(2, others.size):
                     self.design[i] = int(batch[r])
                     self.Q, self.P, self.D = Q, P, D
                     self.swaps.append((node - self.first + 1, reason))
