@@ -10,7 +10,9 @@ Prints:
   every measurement) against the speed-only time of the same moves (the model
   before issue 24), and the chaining's wall time;
 - the check's rate on the example setup's plan: every pair of its nodes checked
-  over the elbow band, moves and waypoints per second (best of 3).
+  over the elbow band, moves and waypoints per second (best of 3); the session
+  time of the time-optimised order against the travel order (nearest
+  neighbour + 2-opt on joint travel) on the same moves.
 
 Run: ``.venv/bin/python benchmarks/session.py [--seeds 50] [--poses 24] [--pool 5000]``
 """
@@ -35,7 +37,9 @@ from optcal.planners.plan.session_plan import plan_session  # noqa: E402
 from optcal.planners.session.elbow_states import pose_states  # noqa: E402
 from optcal.planners.session.move_graph import move_times  # noqa: E402
 from optcal.planners.session.session_arm import session_arm  # noqa: E402
+from optcal.planners.session.session_order import session_order, tour_time  # noqa: E402
 from optcal.planners.session.session_settings import session_settings_of  # noqa: E402
+from optcal.planners.session.travel_order import travel_order  # noqa: E402
 
 PLACEMENTS = {  # the limb's base in the iiwa's frame [m] (the rotation: the README's)
     "README [0.95, 0, 0.55]": [0.95, 0.0, 0.55],
@@ -92,7 +96,7 @@ def _check_rate() -> None:
     best = np.inf
     for _ in range(3):
         t = time.perf_counter()
-        _, (i, _, v) = move_times(arm, nodes, psi)
+        D, (i, _, v) = move_times(arm, nodes, psi)
         best = min(best, time.perf_counter() - t)
     print(
         f"example, 30 poses: chaining {s.check_seconds:.1f} s ({s.transitions_checked} moves checked); "
@@ -101,6 +105,16 @@ def _check_rate() -> None:
         f"{s.total_time_s / 60:.1f} min, moves {s.move_time_s.sum():.0f} s with the time law, "
         f"{s.move_speed_only_s.sum():.0f} s at the speeds alone"
     )
+    orders = {
+        "time-optimised (optcal plan)": session_order(D, nodes.shape[0]).order,
+        "travel order (NN + 2-opt on joint travel)": travel_order(s.q_rad, s.home_rad),
+    }
+    for name, order in orders.items():  # on the speed-only estimate the order is searched on
+        path = np.concatenate([[0], order + 1, [0]])
+        bad = int(np.sum(~np.isfinite(D[path[:-1], path[1:]])))
+        total = tour_time(D, order) + s.n_poses * settings.dwell_s
+        print(f"  {name:45s} session {total / 60:5.1f} min (speed-only moves), {bad} of {path.size - 1} direct "
+              "moves infeasible")
 
 
 def main(argv=None) -> None:

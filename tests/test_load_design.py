@@ -97,6 +97,9 @@ def test_plan_with_loads_writes_wrench_rows_that_simulate_and_calibrate_use(tmp_
     files = planned.files()
     rows = files["plan.csv"].splitlines()
     assert rows[0].split(",")[-6:] == ["fx", "fy", "fz", "mx", "my", "mz"]
+    if "measure" in rows[0].split(","):  # the session's via-poses (measure 0) are not measured rows
+        k = rows[0].split(",").index("measure")
+        rows = [r for r in rows if r.split(",")[k] != "0"]
     assert len(rows) == 1 + 16 + 24
     labels = [r.split(",")[0] for r in rows[1:]]
     assert [lab for lab in labels if "." not in lab] == [

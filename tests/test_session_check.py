@@ -11,7 +11,7 @@ import pytest
 
 from optcal.app.cli import main
 from optcal.app.jobs import plan
-from optcal.errors import SessionError
+from optcal.planners.session.runnable_session import SessionError
 from optcal.planners.session.session_check import check_session
 from optcal.planners.session.session_export import session_pose_list_csv
 from tests.helpers import EXAMPLE, leg_setup

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from optcal.app.measured_input import not_measured_words, read_measured
 from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
@@ -81,30 +82,11 @@ def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
         )
 
 
-def _read_measured(path, setup: Setup, require_measurements: bool) -> tuple[PoseSet, tuple[str, ...]]:
-    """A file's measured rows (:mod:`optcal.files.measured_rows`: a half-filled template's empty rows and
-    a session's via-poses left out) and the labels of the rows not measured yet."""
-    text = read_input_text(Path(path), "data file", DataError, encoding="utf-8-sig")
-    fmt = setup.measurements if require_measurements else None
-    rows = measured_rows(text, fmt)
-    poses = parse_poses(
-        rows.text, setup.chain.joint_names, require_measurements, source=str(path), fmt=fmt,
-        prismatic=setup.chain.prismatic,
-    )
-    return poses, rows.not_measured
-
-
-def not_measured_words(labels) -> str:
-    """The line that says which rows of a half-filled file were left out."""
-    shown = ", ".join(labels[:8]) + (", …" if len(labels) > 8 else "")
-    return f"{len(labels)} row(s) not measured yet (every measurement cell empty) left out: {shown}"
-
-
 def _poses_and_skipped(data, setup: Setup, require_measurements: bool = False) -> tuple[PoseSet, tuple[str, ...]]:
     """The poses of ``data`` and the labels of its rows not measured yet (files only)."""
     if isinstance(data, PoseSet | Simulation | Plan):
         return _poses(data, setup, require_measurements), ()
-    return _read_measured(data, setup, require_measurements)
+    return read_measured(data, setup, require_measurements)
 
 
 def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
@@ -115,7 +97,7 @@ def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
     elif isinstance(data, Plan):
         poses = data.poses
     else:  # a file: a measurement file read with the setup's [measurements], or a pose list
-        return _read_measured(data, setup, require_measurements)[0]
+        return read_measured(data, setup, require_measurements)[0]
     if tuple(poses.joint_names) != tuple(setup.chain.joint_names):
         raise ArgumentError(
             "data", f"has joints {', '.join(poses.joint_names)}, the setup's limb {', '.join(setup.chain.joint_names)}"

@@ -20,7 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from optcal.app.jobs import _no_copies, _poses_and_skipped, _setup, not_measured_words
+from optcal.app.jobs import _no_copies, _poses, _setup
+from optcal.app.measured_input import not_measured_words, read_measured
 from optcal.app.output_set import write_output_set
 from optcal.errors import DataError, SetupError
 from optcal.files.atomic_write import json_text
@@ -136,7 +137,10 @@ def next_poses(setup, data, *, n_next: int = 1, pool: int = 20000, seed: int = 0
     from optcal.planners.session.resume import resume_from
 
     setup = _setup(setup)
-    poses, not_measured = _poses_and_skipped(data, setup, require_measurements=True)
+    if isinstance(data, str | Path):
+        poses, not_measured = read_measured(data, setup, require_measurements=True)
+    else:
+        poses, not_measured = _poses(data, setup, require_measurements=True), ()
     _no_copies(poses, allow_duplicates)
     sessions = pose_sessions(poses)[0]
     if sessions:

@@ -12,8 +12,9 @@ first, then its loads ``k.1, k.2, …``, measured without moving. With a session
 its first row is where the flange is bolted (home, measured first, unless
 ``[plan] home_deg`` puts home elsewhere), and when the session passes via-poses
 it gains a ``measure`` column: 1 for the measured rows, 0 for the via-poses
-(``via1``, ``via2``, … in the order they are passed), which the readers skip and
-``plan --check`` passes through.
+that are not poses of the plan (``via1``, ``via2``, … where they are passed),
+which the readers skip and ``plan --check`` passes through (it passes the
+plan's own poses on the way by itself).
 """
 
 from __future__ import annotations
@@ -45,9 +46,9 @@ def _rows(plan: SessionPlan, loads) -> list:
             by_pose[int(i)].append((labels[i] if j == 0 else f"{labels[i]}.{j}", wrench))
     s = plan.session
     vias: dict = {}
-    if s is not None and s.via_q_rad is not None:
-        for v, m in enumerate(s.via_after):
-            vias.setdefault(int(m), []).append(v)
+    if s is not None:
+        for v in s.listed_vias():
+            vias.setdefault(int(s.via_after[v]), []).append(v)
     out = []
     for m in range(plan.n_poses + 1):
         for v in vias.get(m, []):
@@ -65,8 +66,8 @@ def plan_csv(plan: SessionPlan, loads=None) -> str:
     with_measure = any(r[3] == 0 for r in rows)
     header = ["pose", *setup.chain.joint_names, *setup.measurer.joint_names]
     header += ["pred_x", "pred_y", "pred_z", "pred_a", "pred_b", "pred_c"]
-    header += ["fx", "fy", "fz", "mx", "my", "mz"] if loads is not None else []
     header += ["measure"] if with_measure else []
+    header += ["fx", "fy", "fz", "mx", "my", "mz"] if loads is not None else []
     q_all = np.array([r[1] for r in rows])
     T = setup.base.T_nominal @ fk(setup.chain, q_all) @ setup.tool.T_nominal
     xyz, abc = m_to_mm(T[:, :3, 3]), matrix_to_kuka_abc_deg(T[:, :3, :3])
@@ -78,10 +79,10 @@ def plan_csv(plan: SessionPlan, loads=None) -> str:
         row += [format_float(v) for v in np.where(setup.chain.prismatic, m_to_mm(q), rad_to_deg(q))]  # prismatic: mm
         row += [format_float(v) for v in rad_to_deg(a)]
         row += [format_float(v) for v in np.concatenate([xyz[k], abc[k]])]
-        if loads is not None:
-            row += [format_float(v) for v in wrench] if wrench is not None else [""] * 6
         if with_measure:
             row.append(str(measure))
+        if loads is not None:
+            row += [format_float(v) for v in wrench] if wrench is not None else [""] * 6
         w.writerow(row)
     return out.getvalue()
 

@@ -38,14 +38,14 @@ from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_b
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy, random_design
 from optcal.planners.design.relaxation_rounding import round_relaxation
+from optcal.planners.plan.plan_chaining import chain_plan, plan_labels
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.pose_separation import separate_poses
 from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
 from optcal.planners.pool.paper_recipe import corner_poses
 from optcal.planners.pool.shared_workspace import shared_workspace
-from optcal.planners.session.resume import Resume, next_labels
-from optcal.planners.session.runnable_session import RunnableSession, SessionError
-from optcal.planners.session.session_chaining import chain_design
+from optcal.planners.session.resume import Resume
+from optcal.planners.session.runnable_session import RunnableSession
 from optcal.planners.session.travel_order import path_length, travel_order
 
 __all__ = [
@@ -438,7 +438,7 @@ def plan_session(
     if session:
         t = time.perf_counter()
         say("session: chaining the poses (every move checked)", 0, 1)
-        runnable, final, kept = _chain(setup, pool, info, F0, picked, bound, settings, kept, resume)
+        runnable, final, kept = chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume)
         travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
         times["session"] = time.perf_counter() - t
         say("session: chaining the poses (every move checked)", 1, 1)
@@ -465,43 +465,5 @@ def plan_session(
         runnable,
         kept,
         n_separated,
-        _labels(runnable, kept, len(final)),
+        plan_labels(runnable, kept, len(final)),
     )
-
-
-def _labels(runnable, kept, k: int) -> tuple:
-    """The new poses' labels: the session's, else after the kept ones', else none (1..k)."""
-    if runnable is not None:
-        return runnable.labels
-    return () if kept is None else next_labels(kept.labels, k)
-
-
-def _chain(setup, pool, info, F0, picked, bound, settings, kept, resume):
-    """``(session, final rows, kept)``: the design chained, resumed on the kept poses' bolt-up when
-    given (from the last kept pose back to where they began), else from home."""
-    n_params = info.estimated.size
-    sep = settings.min_separation_rad
-    if kept is not None:
-        r = resume
-        where = dict(start_rad=kept.q_rad[-1], end_rad=kept.q_rad[0] if settings.home_rad is None else
-                     settings.home_rad)
-        if r is not None:
-            where = dict(start_rad=r.start_rad, end_rad=r.end_rad, branch=r.branch, start_psi=r.start_psi,
-                         offset_rad=r.offset_rad, also_at=None if r.setup is setup else setup)
-        at = setup if r is None else r.setup
-        labels = next_labels(kept.labels, len(picked))
-        try:
-            runnable, final = chain_design(at, pool.q_rad, info.blocks, F0, picked, bound, n_params,
-                                           min_separation_rad=sep, **where)
-            runnable = replace(runnable, pose_labels=labels[: runnable.n_poses])
-            return runnable, final, replace(kept, session_start="last kept pose")
-        except (SetupError, SessionError):
-            kept = replace(kept, session_start="home")
-    runnable, final = chain_design(setup, pool.q_rad, info.blocks, F0, picked, bound, n_params,
-                                   min_separation_rad=sep)
-    if kept is not None:
-        labels = next_labels(kept.labels, runnable.n_poses)
-        runnable = replace(runnable, pose_labels=labels, warnings=(*runnable.warnings, (
-            "the session cannot go on from the last kept pose on its bolt-up: it starts from home, a new "
-            "bolt-up (re-bolting changes the tool frame: calibrate it as a new session)")))
-    return runnable, final, kept

@@ -33,7 +33,7 @@ from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.reachability.measurer import check_reachability_backend, measurer_reachability
 from optcal.planners.reachability.reachability import REASONS
 
-__all__ = ["REASON_WORDS", "Feasibility", "shared_workspace"]
+__all__ = ["REASON_WORDS", "Feasibility", "contact_pairs", "shared_workspace"]
 
 REASON_WORDS = {
     "ok": "feasible",
@@ -93,6 +93,10 @@ def _contact_pairs(leg_caps, arm_caps, leg, arm) -> set:
                     for j in arm_caps.indices_of(arm_link) if arm_link in arm_caps.links else []:
                         pairs.add((int(i), int(j)))
     return pairs
+
+
+contact_pairs = _contact_pairs
+"""The capsule pairs next to the foot/flange contact, excluded from the clearance check (public name)."""
 
 
 def shared_workspace(

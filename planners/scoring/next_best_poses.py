@@ -218,22 +218,8 @@ def next_best_poses(
     new, _ = separate_poses(pool.q_rad, candidates.blocks, F_measured, np.asarray(picked[n : n + n_next]) - n, sep,
                             np.asarray(problem.q_rad, dtype=float))
     labels = next_labels(resume.labels if resume is not None else tuple(problem.pose_labels or ()), n_next)
-    session, notes, rebolt = None, [], None
-    if resume is not None:
-        try:
-            rebolt = pool.q_rad[new][other_branch_poses(resume, pool.q_rad[new])]
-            notes.append(f"the measurer's branch: {resume.branch_from}")
-            session, rows = chain_design(
-                resume.setup, pool.q_rad, candidates.blocks, F_measured, new, None, measured.estimated.size,
-                start_rad=resume.start_rad, end_rad=resume.end_rad, branch=resume.branch,
-                start_psi=resume.start_psi, offset_rad=resume.offset_rad, min_separation_rad=sep,
-                also_at=None if resume.setup is setup else setup,
-            )
-            new = np.asarray(rows, int)
-            labels = labels[: new.size]
-            session = replace(session, pose_labels=labels)
-        except (SessionError, SetupError) as err:
-            notes.append(f"no session on this bolt-up ({err}); the poses in travel order, a1..a7 at the nominal")
+    session, new, labels, rebolt, notes = _resumed(setup, resume, pool, candidates.blocks, F_measured, new, labels,
+                                                   measured.estimated.size, sep)
     if session is None:
         start = np.asarray(problem.q_rad, dtype=float)[-1]
         new = new[travel_order(pool.q_rad[new], start)]
@@ -256,3 +242,26 @@ def next_best_poses(
         rebolt,
         tuple(notes),
     )
+
+
+def _resumed(setup, resume, pool, blocks, F_measured, new, labels, n_params, sep):
+    """``(session, rows, labels, rebolt_q_rad, notes)``: the next poses chained on the resumed bolt-up
+    (the session None, with a note, where there is none)."""
+    if resume is None:
+        return None, new, labels, None, []
+    notes = []
+    try:
+        rebolt = pool.q_rad[new][other_branch_poses(resume, pool.q_rad[new])]
+        notes.append(f"the measurer's branch: {resume.branch_from}")
+        session, rows = chain_design(
+            resume.setup, pool.q_rad, blocks, F_measured, new, None, n_params,
+            start_rad=resume.start_rad, end_rad=resume.end_rad, branch=resume.branch,
+            start_psi=resume.start_psi, offset_rad=resume.offset_rad, min_separation_rad=sep,
+            also_at=None if resume.setup is setup else setup,
+        )
+    except (SessionError, SetupError) as err:
+        notes.append(f"no session on this bolt-up ({err}); the poses in travel order, a1..a7 at the nominal")
+        return None, new, labels, None, notes
+    rows = np.asarray(rows, int)
+    labels = labels[: rows.size]
+    return replace(session, pose_labels=labels), rows, labels, rebolt, notes

@@ -139,6 +139,15 @@ class RunnableSession:
         """Measurements taken: one per pose plus the loaded ones."""
         return self.n_poses + (0 if self.pose_loads is None else int(np.sum(self.pose_loads)))
 
+    def listed_vias(self) -> list[int]:
+        """Indices of the via-poses a pose list must carry: those that are not the session's own poses,
+        home or end (``plan --check`` passes a list's own poses on the way by itself)."""
+        if self.via_q_rad is None or not len(self.via_q_rad):
+            return []
+        own = np.vstack([self.q_rad, self.home_rad[None], *([] if self.end_rad is None else [self.end_rad[None]])])
+        far = np.abs(self.via_q_rad[:, None] - own[None]).max(axis=2).min(axis=1) > 1e-9
+        return [int(v) for v in np.flatnonzero(far)]
+
     @property
     def labels(self) -> tuple:
         """(k,) the poses' labels (``"1"`` … ``"k"`` unless the session was given others)."""

@@ -26,10 +26,18 @@ from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
 from optcal.planners.clearance.capsule_model import capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
-from optcal.planners.pool.shared_workspace import _contact_pairs
-from optcal.planners.reachability.spherical_arm_ik import SphericalArm, _wrap
+from optcal.planners.pool.shared_workspace import contact_pairs
+from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 
-__all__ = ["SessionArm", "body_clearance", "branch_of", "branch_solution", "closed_form", "session_arm"]
+__all__ = [
+    "SessionArm",
+    "body_clearance",
+    "branch_of",
+    "branch_solution",
+    "closed_form",
+    "session_arm",
+    "wrap_angle",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,6 +110,12 @@ class SessionArm:
         return margin, clearance, reason
 
 
+def wrap_angle(x):
+    """Angles wrapped into [-pi, pi] [rad] (as the closed form wraps its own)."""
+    x = np.asarray(x, dtype=float)
+    return x - 2 * np.pi * np.round(x / (2 * np.pi))
+
+
 def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> np.ndarray:
     """The closed-form solution (K, 7) [rad] on one branch at one elbow angle per target (K,).
 
@@ -116,7 +130,7 @@ def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> n
     rows = np.arange(K)
     q4, sh, wr = arm._element_angles(prep, rows, np.full(K, elbow), psi)
     q = np.stack([t[shoulder] for t in sh] + [q4] + [t[wrist] for t in wr], axis=1)
-    return _wrap(q)
+    return wrap_angle(q)
 
 
 def _bodies(setup: Setup):
@@ -125,7 +139,7 @@ def _bodies(setup: Setup):
     leg_caps, arm_caps = capsules_for(leg.name), capsules_for(meas.name)
     if not (plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None):
         return plan, None, None, set()
-    return plan, leg_caps, arm_caps, _contact_pairs(leg_caps, arm_caps, leg, meas)
+    return plan, leg_caps, arm_caps, contact_pairs(leg_caps, arm_caps, leg, meas)
 
 
 def body_clearance(setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, bodies=None):
@@ -188,6 +202,6 @@ def branch_of(arm: SphericalArm, q_arm_rad) -> tuple[int, float]:
     psi = float(arm.arm_angle(q)[0])
     T = fk(arm.chain, q)
     err = [
-        np.nan_to_num(np.abs(_wrap(branch_solution(arm, T, b, [psi]) - q)).max(), nan=np.inf) for b in range(8)
+        np.nan_to_num(np.abs(wrap_angle(branch_solution(arm, T, b, [psi]) - q)).max(), nan=np.inf) for b in range(8)
     ]
     return int(np.argmin(err)), psi

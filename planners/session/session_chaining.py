@@ -232,32 +232,9 @@ def chain_design(
     design = [int(p) for p in picked]
     home = check_home(setup, plan_settings(setup).home_rad if start_rad is None else start_rad)
     end = None if end_rad is None else np.asarray(end_rad, dtype=float)
-    fixed = [home[None]] if home is not None else []
-    fixed += [end[None]] if end is not None else []
-    nodes = np.vstack([*fixed, q_pool[design]])
-    must = np.arange(len(fixed))
-    branches = range(8) if branch is None else [int(branch)]
-    band_arm, psi, _, why = choose_branch(setup, settings, nodes, must, branches=branches, offset_rad=offset_rad)
-    home_pose = None
-    if home is None:  # bolt at the feasible design pose nearest the joint box's centre, measured first
-        centre = 0.5 * (setup.chain.lower_rad + setup.chain.upper_rad)
-        ok = np.flatnonzero(why == "ok")
-        if ok.size:
-            home_pose = int(ok[np.argmin(np.abs(nodes[ok] - centre).max(axis=1))])
-            home, h_psi = nodes[home_pose], float(psi[home_pose])
-        else:
-            home, h_psi = _home_node(setup, band_arm, q_pool, None)
-        psi, why = np.concatenate([[h_psi], psi]), np.concatenate([["ok"], why])
-    elif why[0] != "ok":
-        _home_node(setup, band_arm, q_pool, home)  # raises, naming why
-    if start_psi is not None and np.isfinite(start_psi):
-        psi[0] = start_psi  # the robots stand there already, elbow as measured
-    first = 2 if end is not None else 1
-    if end is not None and why[1] != "ok":
-        end, first = None, 1  # it cannot end there: it returns to its start
-        psi, why, nodes = np.delete(psi, 1), np.delete(why, 1), np.delete(nodes, 1, axis=0)
-    arm = band_arm  # the move graph checks every move over the elbow band
-    Q = np.vstack([home[None], nodes[1:first], q_pool[design]])
+    arm, Q, psi, why, first, home_pose = _start(
+        setup, settings, q_pool, design, home, end, branch, start_psi, offset_rad
+    )
     D, (pi, _, graph) = move_times(arm, Q, psi)
     _give_up_early(setup, D, graph, first)
     state = ChainState(arm, q_pool, blocks, F0, design, Q, psi.copy(), D, first=first,
@@ -267,35 +244,17 @@ def chain_design(
         return None if bound is None else float(d_efficiency(state.log_det(rows), bound, n_params))
 
     eff_selected = eff(design)
-    for i in reversed(np.flatnonzero(why[first:] != "ok")):
-        reason = f"not feasible on the session's measurer branch ({TRANSITION_REASONS[why[first + i]]})"
-        if not state.swap(int(i), reason):
-            state.drop(int(i), reason)
     home_row = None if home_pose is None else design[home_pose]
-    checkers = []
-    if also_at is not None:  # the moves must hold on that model too (the nominal, which plan --check uses)
-        checkers.append(session_arm(also_at, settings, band_arm.branch))
-        _, _, nominal_why = pose_states(checkers[-1], state.Q[first:])
-        for i in reversed(np.flatnonzero(nominal_why != "ok")):
-            reason = f"not feasible on the nominal model ({TRANSITION_REASONS[nominal_why[i]]})"
-            if not state.swap(int(i), reason):
-                state.drop(int(i), reason)
+    checkers = _feasible_poses(state, why[first:], settings, also_at)
     tour = _tour(state, checkers, 1 if first == 2 else None, home_row)
     order = np.asarray(tour.order, int)  # node - 1
     if first == 2:
         order = order[:-1]  # the end node is the last stop, not a pose
     rows = np.array(state.design, int)[order + 1 - first]
     pose_labels = [state.labels[i] for i in order + 1 - first] if state.labels else None
-    warnings = []
-    if state.dropped:
-        cost = "" if bound is None else (
-            f"; D-efficiency {100 * eff_selected:.2f} % -> {100 * eff(list(rows)):.2f} %")
-        warnings.append(
-            f"the session measures {len(rows)} of the {len(picked)} planned poses: {len(state.dropped)} "
-            f"left out ({state.dropped[0][1]}){cost}"
-        )
+    warnings = _dropped_warning(state, len(picked), len(rows), eff_selected, eff(list(rows)))
     session = assemble_session(
-        band_arm,
+        arm,
         settings,
         state.Q,
         state.P,
@@ -312,3 +271,64 @@ def chain_design(
         check_seconds=time.perf_counter() - t0,
     )
     return session, rows
+
+
+def _dropped_warning(state: ChainState, k: int, kept: int, eff_selected, eff_session) -> list[str]:
+    """The warning of a shorter session: how many poses it measures, why one was left out, what it costs."""
+    if not state.dropped:
+        return []
+    cost = "" if eff_selected is None else f"; D-efficiency {100 * eff_selected:.2f} % -> {100 * eff_session:.2f} %"
+    return [
+        f"the session measures {kept} of the {k} planned poses: {len(state.dropped)} left out "
+        f"({state.dropped[0][1]}){cost}"
+    ]
+
+
+def _start(setup, settings, q_pool, design, home, end, branch, start_psi, offset_rad):
+    """``(arm, Q, psi, why, first, home_pose)``: the branch, the nodes (home, the end, the design), their
+    elbow angles and states; ``home_pose`` the design pose bolted at (None: a given home)."""
+    fixed = [home[None]] if home is not None else []
+    fixed += [end[None]] if end is not None else []
+    nodes = np.vstack([*fixed, q_pool[design]])
+    branches = range(8) if branch is None else [int(branch)]
+    arm, psi, _, why = choose_branch(
+        setup, settings, nodes, np.arange(len(fixed)), branches=branches, offset_rad=offset_rad
+    )
+    home_pose = None
+    if home is None:  # bolt at the feasible design pose nearest the joint box's centre, measured first
+        centre = 0.5 * (setup.chain.lower_rad + setup.chain.upper_rad)
+        ok = np.flatnonzero(why == "ok")
+        if ok.size:
+            home_pose = int(ok[np.argmin(np.abs(nodes[ok] - centre).max(axis=1))])
+            home, h_psi = nodes[home_pose], float(psi[home_pose])
+        else:
+            home, h_psi = _home_node(setup, arm, q_pool, None)
+        psi, why = np.concatenate([[h_psi], psi]), np.concatenate([["ok"], why])
+    elif why[0] != "ok":
+        _home_node(setup, arm, q_pool, home)  # raises, naming why
+    if start_psi is not None and np.isfinite(start_psi):
+        psi[0] = start_psi  # the robots stand there already, elbow as measured
+    first = 2 if end is not None else 1
+    if end is not None and why[1] != "ok":
+        first = 1  # it cannot end there: it returns to its start
+        psi, why, nodes = np.delete(psi, 1), np.delete(why, 1), np.delete(nodes, 1, axis=0)
+    Q = np.vstack([home[None], nodes[1:first], q_pool[design]])
+    return arm, Q, psi, why, first, home_pose
+
+
+def _feasible_poses(state: ChainState, why, settings, also_at) -> list:
+    """Swap (or drop) the design poses infeasible on the branch (and on ``also_at``'s model, the nominal
+    of a resumed session); returns the other models every move must hold on."""
+    for i in reversed(np.flatnonzero(why != "ok")):
+        reason = f"not feasible on the session's measurer branch ({TRANSITION_REASONS[why[i]]})"
+        if not state.swap(int(i), reason):
+            state.drop(int(i), reason)
+    if also_at is None:
+        return []
+    other = session_arm(also_at, settings, state.arm.branch)
+    _, _, nominal_why = pose_states(other, state.Q[state.first :])
+    for i in reversed(np.flatnonzero(nominal_why != "ok")):
+        reason = f"not feasible on the nominal model ({TRANSITION_REASONS[nominal_why[i]]})"
+        if not state.swap(int(i), reason):
+            state.drop(int(i), reason)
+    return [other]

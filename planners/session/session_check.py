@@ -132,6 +132,40 @@ def _proposal(band_arm, nodes, psi, measured, labels, D_all) -> tuple[str, objec
     )
 
 
+def _list_states(setup: Setup, settings, nodes, paths, a):
+    """``(arm, psi, why)``: the branch (from the list's a1..a7 when it has them) and the nodes' elbows."""
+    pa = np.array([p[m] for p in paths for m in range(len(p) - 1)])
+    pb = np.array([p[m + 1] for p in paths for m in range(len(p) - 1)])
+    given = None if a is None else np.flatnonzero(np.all(np.isfinite(a), axis=1))
+    branches = range(8) if given is None or given.size == 0 else [branch_of(closed_form(setup), a[given[0]])[0]]
+    arm, psi, _, why = choose_branch(setup, settings, nodes, np.array([0]), moves=(pa, pb), branches=branches)
+    psi = _elbows(arm, nodes, psi, None if a is None else np.vstack([np.full((1, 7), np.nan), a]))
+    if why[0] != "ok":
+        raise SessionError(
+            f"the home pose is outside the shared workspace ({TRANSITION_REASONS[why[0]]}); "
+            "set [plan] home_deg to a feasible pose, e.g. one of the list"
+        )
+    return arm, psi, why
+
+
+def _list_moves(arm, nodes, psi, paths, name):
+    """``(paths, problems, routed, D)``: the list's moves checked, routed through its other poses where a
+    direct move fails; the moves no chain links, in words; those routed; the move graph (or None)."""
+    v, pa, pb = check_tour(arm, nodes, psi, paths)
+    if v.ok.all():
+        return paths, [], [], None
+    D, _ = move_times(arm, nodes, psi)
+    failing = {(int(pa[t]), int(pb[t])) for t in np.flatnonzero(~v.ok)}
+    paths, bad = _routed(paths, failing, D)
+    problems = [
+        f"move {name[x]} -> {name[y]}: {v.words(t)} at {100 * v.fail_fraction[t]:.0f} % of the move, and no "
+        "chain of the list's other poses links them"
+        for t, (x, y) in enumerate(zip(pa, pb, strict=True))
+        if (x, y) in bad
+    ]
+    return paths, problems, [f"{name[x]} -> {name[y]}" for x, y in sorted(failing - bad)], D
+
+
 def check_session(
     setup: Setup,
     q_rad,
@@ -165,51 +199,30 @@ def check_session(
         a = None if a is None else a[1:]
     if not measured.any():
         raise SessionError("the list has no measured pose (every row has measure 0)")
-    home = q[np.argmax(measured)] if home is None else home
-    nodes = np.vstack([home[None], q])
+    nodes = np.vstack([(q[np.argmax(measured)] if home is None else home)[None], q])
     t0 = time.perf_counter()
     order, paths = _paths(measured)
-    pa = np.array([p[m] for p in paths for m in range(len(p) - 1)])
-    pb = np.array([p[m + 1] for p in paths for m in range(len(p) - 1)])
-    given = None if a is None else np.flatnonzero(np.all(np.isfinite(a), axis=1))
-    branches = range(8) if given is None or given.size == 0 else [branch_of(closed_form(setup), a[given[0]])[0]]
-    band_arm, psi, _, why = choose_branch(setup, settings, nodes, np.array([0]), moves=(pa, pb), branches=branches)
-    psi = _elbows(band_arm, nodes, psi, None if a is None else np.vstack([np.full((1, 7), np.nan), a]))
-    if why[0] != "ok":
-        raise SessionError(
-            f"the home pose is outside the shared workspace ({TRANSITION_REASONS[why[0]]}); "
-            "set [plan] home_deg to a feasible pose, e.g. one of the list"
-        )
+    arm, psi, why = _list_states(setup, settings, nodes, paths, a)
     name = ["home", *(f"pose '{x}'" for x in labels)]
     problems = [f"{name[i]} cannot be measured on the measurer's branch ({TRANSITION_REASONS[why[i]]})"
                 for i in np.flatnonzero(why != "ok")]
-    v, D, routed = None, None, []
-    if not problems:
-        v, pa, pb = check_tour(band_arm, nodes, psi, paths)
-        if not v.ok.all():  # a move infeasible directly may pass other poses of the list
-            D, _ = move_times(band_arm, nodes, psi)
-            failing = {(int(pa[t]), int(pb[t])) for t in np.flatnonzero(~v.ok)}
-            paths, bad = _routed(paths, failing, D)
-            routed = [f"{name[x]} -> {name[y]}" for x, y in sorted(failing - bad)]
-            problems = [f"move {name[x]} -> {name[y]}: {v.words(t)} at {100 * v.fail_fraction[t]:.0f} % of the "
-                        "move, and no chain of the list's other poses links them"
-                        for t, (x, y) in enumerate(zip(pa, pb, strict=True)) if (x, y) in bad]
-    extra = {"transitions_checked": int(pa.size), "check_seconds": 0.0}
     if problems:
-        fix = _proposal(band_arm, nodes, psi, measured, labels, D)[0] if v is not None else (
-            f"drop or replace {problems[0].split(' cannot')[0]}")
+        raise SessionError("; ".join(problems[:_MAX_LISTED]) + f"; nearest fix: drop or replace {name[np.flatnonzero(why != 'ok')[0]]}")
+    paths, problems, routed, D = _list_moves(arm, nodes, psi, paths, name)
+    if problems:
+        fix = _proposal(arm, nodes, psi, measured, labels, D)[0]
         raise SessionError(f"{len(problems)} problem(s): " + "; ".join(problems[:_MAX_LISTED]) + f"; nearest fix: {fix}")
+    extra = {"transitions_checked": int(sum(len(p) - 1 for p in paths))}
     labels_in_order = [labels[i] for i in order]
     if routed:  # runnable, passing other poses on the way: the order of least time is offered
-        fix, (keep, tour) = _proposal(band_arm, nodes, psi, measured, labels, D)
-        note = (f"{len(routed)} move(s) of the list pass other poses on the way ({', '.join(routed[:6])}); "
-                f"{fix.replace(' (passing', ', of least time (passing')}")
-        if reorder:
-            extra["warnings"] = (note.replace("--reorder writes it", "the session follows it"),)
+        fix, found = _proposal(arm, nodes, psi, measured, labels, D)
+        note = f"{len(routed)} move(s) of the list pass other poses on the way ({', '.join(routed[:6])})"
+        note += "" if found is None else f"; {fix.replace(' (passing', ', of least time (passing')}"
+        extra["notes"] = (note,)
+        if reorder and found is not None:
+            keep, tour = found
+            extra = {**extra, "notes": (), "warnings": (note.replace("--reorder writes it", "the session follows it"),)}
             labels_in_order = [labels[keep[i + 1] - 1] for i in tour.order]
             nodes, psi, order, paths = nodes[keep], psi[keep], tour.order, tour.paths
-        else:
-            extra["notes"] = (note,)
-    labels = labels_in_order
     extra["check_seconds"] = time.perf_counter() - t0
-    return assemble_session(band_arm, settings, nodes, psi, order, paths, labels=labels, **extra)
+    return assemble_session(arm, settings, nodes, psi, order, paths, labels=labels_in_order, **extra)

@@ -154,13 +154,14 @@ def pose_rows_csv(limb_joint_names, measurer_joint_names, rows, prismatic=None) 
 def session_pose_list_csv(session: RunnableSession, setup=None, with_home: bool = True) -> str:
     """The session as a pose list ``plan --check`` passes (:func:`pose_rows_csv`; ``setup`` for its
     prismatic joints): ``home`` first (measure 0) when home is not the first pose and ``with_home``,
-    then the poses in order with the via-poses (measure 0) where the moves pass them."""
+    then the poses in order with the via-poses (measure 0) where the moves pass them (those that
+    are not poses of the session: the check passes those by itself)."""
     rows = []
     if with_home and (session.n_poses == 0 or np.abs(session.home_rad - session.q_rad[0]).max() > 1e-12):
         rows.append(("home", session.home_rad, session.measurer_start_rad, 0))
     vias: dict = {}
-    for v, m in enumerate(session.via_after if session.via_after is not None else []):
-        vias.setdefault(int(m), []).append(v)
+    for v in session.listed_vias():
+        vias.setdefault(int(session.via_after[v]), []).append(v)
     for m in range(session.n_poses + 1):
         rows += [(f"via{v + 1}", session.via_q_rad[v], session.via_q_measurer_rad[v], 0) for v in vias.get(m, [])]
         if m < session.n_poses:

@@ -38,8 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.planners.pool.shared_workspace import REASON_WORDS
-from optcal.planners.reachability.spherical_arm_ik import _wrap
-from optcal.planners.session.session_arm import SessionArm
+from optcal.planners.session.session_arm import SessionArm, wrap_angle
 
 __all__ = [
     "ELBOW_BENDS_RAD",
@@ -267,7 +266,7 @@ def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b) -> Tran
     """
     qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
     psi_a = np.asarray(psi_a, float).reshape(-1)
-    dpsi = _wrap(np.asarray(psi_b, float).reshape(-1) - psi_a)
+    dpsi = wrap_angle(np.asarray(psi_b, float).reshape(-1) - psi_a)
     T = qa.shape[0]
     verdict = None
     bend = np.zeros(T)
@@ -291,4 +290,4 @@ def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b) -> Tran
 
 def elbow_change_rad(psi_a, psi_b) -> np.ndarray:
     """The planned elbow path's change ``wrap(psi_b - psi_a)`` [rad] (the straight part of :func:`elbow_path`)."""
-    return _wrap(np.asarray(psi_b, float) - np.asarray(psi_a, float))
+    return wrap_angle(np.asarray(psi_b, float) - np.asarray(psi_a, float))
