@@ -33,51 +33,25 @@ import numpy as np
 
 from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
-from optcal.files.units import rad_to_deg
 from optcal.planners.design.design_bound import d_efficiency
 from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.session.chain_limits import check_home, widen_hint
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.move_graph import components, move_times
 from optcal.planners.session.runnable_session import SessionError
 from optcal.planners.session.session_arm import session_arm
 from optcal.planners.session.session_assembly import assemble_session, check_tour
 from optcal.planners.session.session_branch import choose_branch
+from optcal.planners.session.session_check import check_session
 from optcal.planners.session.session_order import session_order
 from optcal.planners.session.session_repair import ChainState
 from optcal.planners.session.session_settings import SessionSettings, session_settings_of
 from optcal.planners.session.transition_check import TRANSITION_REASONS
 
-__all__ = ["chain_design", "check_home", "widen_hint"]
+__all__ = ["chain_design", "check_session", "session_settings_of"]  # the last two: where they were
 
 _HOME_CANDIDATES = 64  # pool candidates (nearest the centre first) tried as home
 _MAX_VIAS = 12  # via-poses a session may gain; beyond, a pose that links nothing is swapped or dropped
-
-
-def check_home(setup: Setup, home_rad) -> np.ndarray | None:
-    """The home pose (n,) [rad] checked inside the limb's limits (None passes through)."""
-    if home_rad is None:
-        return None
-    h = np.asarray(home_rad, dtype=float)
-    lo, hi = setup.chain.lower_rad, setup.chain.upper_rad
-    out = np.flatnonzero((h < lo - 1e-12) | (h > hi + 1e-12))
-    if out.size:
-        j = int(out[0])
-        name = setup.chain.joint_names[j]
-        raise SetupError(
-            f"{setup.path}: [plan] home_deg.{name} = {rad_to_deg(h[j]):g} is outside the joint limits "
-            f"[{rad_to_deg(lo[j]):g}, {rad_to_deg(hi[j]):g}] deg; give a home pose inside them"
-        )
-    return h
-
-
-def widen_hint(setup: Setup) -> str:
-    """The settings that would widen the shared workspace, leaving out those already at their limit."""
-    p = plan_settings(setup)
-    keys = [k for k, v in (("clearance_mm", p.clearance_m), ("measurer_margin_deg", p.measurer_margin_rad)) if v > 0]
-    band = (setup.raw.get("session") or {}).get("elbow_band_deg")
-    if band is None or band > 0:
-        keys.append("[session] elbow_band_deg")
-    return ("lower " + ", ".join(keys) + " (the shared workspace)") if keys else "move the limb's base ([base] xyz_m)"
 
 
 def _node_words(i: int, end: int | None = None) -> str:

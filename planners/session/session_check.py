@@ -29,13 +29,13 @@ import numpy as np
 from optcal.files.setup_file import Setup
 from optcal.files.units import rad_to_deg
 from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.session.chain_limits import check_home, widen_hint
 from optcal.planners.session.elbow_states import elbow_table
 from optcal.planners.session.move_graph import move_times
 from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_arm import branch_of, closed_form
 from optcal.planners.session.session_assembly import assemble_session, check_tour
 from optcal.planners.session.session_branch import choose_branch
-from optcal.planners.session.session_chaining import check_home, widen_hint
 from optcal.planners.session.session_order import session_order, shortest_moves, shortest_path
 from optcal.planners.session.session_settings import SessionSettings, session_settings_of
 from optcal.planners.session.transition_check import TRANSITION_REASONS

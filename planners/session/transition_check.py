@@ -38,16 +38,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from optcal.planners.pool.shared_workspace import REASON_WORDS
-from optcal.planners.session.session_arm import SessionArm, wrap_angle
+from optcal.planners.session.elbow_states import pose_states
+from optcal.planners.session.session_arm import SessionArm, body_clearance, branch_solution, wrap_angle
 
-__all__ = [
+__all__ = [  # SessionArm, body_clearance, branch_solution, pose_states: where they were (now session_arm, elbow_states)
     "ELBOW_BENDS_RAD",
     "TRANSITION_REASONS",
+    "SessionArm",
     "TransitionCheck",
+    "body_clearance",
+    "branch_solution",
     "check_transitions",
     "elbow_change_rad",
     "elbow_path",
     "path_points",
+    "pose_states",
 ]
 
 TRANSITION_REASONS = {
