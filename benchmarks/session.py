@@ -34,7 +34,6 @@ from optcal.errors import OptcalError  # noqa: E402
 from optcal.files.setup_file import load_setup  # noqa: E402
 from optcal.models import default_setup_raw  # noqa: E402
 from optcal.planners.plan.session_plan import plan_session  # noqa: E402
-from optcal.planners.session.elbow_states import pose_states  # noqa: E402
 from optcal.planners.session.move_graph import move_times  # noqa: E402
 from optcal.planners.session.session_arm import session_arm  # noqa: E402
 from optcal.planners.session.session_order import session_order, tour_time  # noqa: E402
@@ -84,6 +83,7 @@ def _placement(name: str, xyz, seeds: int, poses: int, pool: int) -> None:
         )
     for line in failures[:5]:
         print(f"  {line}")
+    sys.stdout.flush()
 
 
 def _check_rate() -> None:
@@ -92,7 +92,7 @@ def _check_rate() -> None:
     s = plan_session(setup, 30, session=True).session
     arm = session_arm(setup, settings, s.branch)
     nodes = np.vstack([s.home_rad[None], s.q_rad])
-    psi, _, _ = pose_states(arm, nodes)
+    psi = np.concatenate([arm.arm.arm_angle(s.measurer_start_rad[None]), s.pose_elbow_rad])  # the session's
     best = np.inf
     for _ in range(3):
         t = time.perf_counter()
@@ -114,7 +114,7 @@ def _check_rate() -> None:
         bad = int(np.sum(~np.isfinite(D[path[:-1], path[1:]])))
         total = tour_time(D, order) + s.n_poses * settings.dwell_s
         print(f"  {name:45s} session {total / 60:5.1f} min (speed-only moves), {bad} of {path.size - 1} direct "
-              "moves infeasible")
+              "moves infeasible", flush=True)
 
 
 def main(argv=None) -> None:
@@ -123,9 +123,12 @@ def main(argv=None) -> None:
     parser.add_argument("--poses", type=int, default=24)
     parser.add_argument("--pool", type=int, default=5000)
     parser.add_argument("--no-rate", action="store_true", help="skip the check-rate run")
+    parser.add_argument("--only-rate", action="store_true", help="the check-rate run alone")
     args = parser.parse_args(argv)
     if not args.no_rate:
         _check_rate()
+    if args.only_rate:
+        return
     for name, xyz in PLACEMENTS.items():
         _placement(name, xyz, args.seeds, args.poses, args.pool)
 

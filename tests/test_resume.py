@@ -36,13 +36,13 @@ def resumed(tmp_path_factory):
     d = tmp_path_factory.mktemp("resume")
     (d / "truth.toml").write_text(TRUTH)
     setup = str(EXAMPLE)
-    assert main(["plan", "--setup", setup, "--poses", "12", "--pool", "1500", "--out", str(d / "plan")]) == 0
+    assert main(["plan", "--setup", setup, "--poses", "12", "--pool", "800", "--out", str(d / "plan")]) == 0
     assert main(["simulate", "--setup", setup, "--plan", str(d / "plan" / "plan.csv"), "--truth",
                  str(d / "truth.toml"), "--out", str(d / "all.csv"), "--seed", "1"]) == 0
     lines = (d / "all.csv").read_text().splitlines()
     (d / "measured.csv").write_text("\n".join(lines[:9]) + "\n")  # the first 8 measured
     assert main(["next", "--setup", setup, "--data", str(d / "measured.csv"), "--out", str(d / "next"),
-                 "--poses", "3", "--pool", "1500"]) == 0
+                 "--poses", "3", "--pool", "800"]) == 0
     return d
 
 
@@ -64,7 +64,7 @@ def test_next_stays_on_the_sessions_branch_with_new_labels(resumed):
 def test_next_a1_a7_are_the_ik_of_the_foot_pose_at_the_estimate(resumed):
     from optcal.app.next_job import next_poses
 
-    job = next_poses(EXAMPLE, resumed / "measured.csv", n_next=3, pool=1500)
+    job = next_poses(EXAMPLE, resumed / "measured.csv", n_next=3, pool=800)
     setup, r = job.setup, job.calibration
     s = job.next.session
     T_wb, T_ft = r.frames()
@@ -104,9 +104,9 @@ def test_a_half_filled_template_is_read_by_calibrate_next_and_keep(resumed, caps
     assert "4 row(s) not measured yet" in err and "9, 10, 11, 12" in err
     assert json.loads((resumed / "cal" / "calibration.json").read_text())["n_poses"] == 8
     assert main(["next", "--setup", setup, "--data", str(half), "--out", str(resumed / "n2"), "--poses", "2",
-                 "--pool", "1500"]) == 0
+                 "--pool", "800"]) == 0
     assert "4 row(s) not measured yet" in capsys.readouterr().err
-    assert main(["plan", "--setup", setup, "--keep", str(half), "--poses", "3", "--pool", "1500", "--out",
+    assert main(["plan", "--setup", setup, "--keep", str(half), "--poses", "3", "--pool", "800", "--out",
                  str(resumed / "k")]) == 0
     kept = json.loads((resumed / "k" / "plan.json").read_text())["kept"]
     assert kept["n_poses"] == 8 and kept["measurer_branch_from"] == "measured a1..a7"

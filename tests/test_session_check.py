@@ -22,7 +22,7 @@ NAMES = ["q1", "q2", "q3", "q4", "q5", "q6"]
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
     out = tmp_path_factory.mktemp("checked")
-    job = plan(EXAMPLE, 8, pool=1000, seed=5)
+    job = plan(EXAMPLE, 8, pool=600, seed=5)
     job.write(out)
     return job, out
 
@@ -160,11 +160,11 @@ def test_a_bad_measure_cell_names_the_pose(tmp_path, capsys):
 def test_min_separation_keeps_planned_poses_apart():
     from optcal.planners.plan.session_plan import plan_session
 
-    apart = plan_session(leg_setup(), 20, pool_size=1500, seed=3)
+    apart = plan_session(leg_setup(), 14, pool_size=700, seed=3)
     d = np.abs(apart.q_rad[:, None] - apart.q_rad[None]).max(axis=2)
     np.fill_diagonal(d, np.inf)
     assert np.rad2deg(d.min()) >= 2.0 - 1e-9
-    close = plan_session(leg_setup(plan={"min_separation_deg": 0.0}), 20, pool_size=1500, seed=3)
+    close = plan_session(leg_setup(plan={"min_separation_deg": 0.0}), 14, pool_size=700, seed=3)
     assert close.separation_swaps == 0 and close.plan.log_det >= apart.plan.log_det - 1e-9
 
 

@@ -491,8 +491,12 @@ def _parser() -> argparse.ArgumentParser:
         "the next best poses after those measured, and whether to stop",
         "Adaptive session: calibrate what has been measured (lm, the datum rule), then pick the K best next "
         "poses from a fresh feasible pool with the Jacobians at the current estimate (greedy D, the measured "
-        "poses forced), in measuring order from the last measured pose. Writes next.csv (a pose list with the "
-        "measurer's a1..a7) and next.json into --out and prints the predicted stds after them. With "
+        "poses forced), chained as the rest of the session on the same bolt-up (the measured rows' iiwa "
+        "branch from their a1..a7, from the last measured pose back to where the session began, the iiwa's "
+        "joints at the estimate; new labels after the file's). A half-filled template is read: rows with "
+        "every measurement cell empty are left out (counted). Writes next.csv (a pose list with the "
+        "measurer's a1..a7), next.json and the session files into --out and prints the predicted stds "
+        "after them. With "
         "[session] target_std = { offset_deg = 0.01, base_mm = 0.05 } (per group or per parameter name) it "
         "says 'stop: every target met' or how many more poses it predicts. Exit 1 when the calibration "
         "did not converge (files written).",
