@@ -18,10 +18,13 @@ optcal loads neither the planner nor the reports.
 from __future__ import annotations
 
 from optcal.errors import ArgumentError, OptcalError
-from optcal.files.measurement_file import PoseSet, read_poses
+from optcal.files.measurement_file import read_poses
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
-from optcal.identification.identification_problem import IdentificationProblem, NoiseModel, build_problem
+from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.noise_model import NoiseModel
+from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.chain import Chain, load_chain, load_registered_chain
 from optcal.results.calibration_result import CalibrationResult
 from optcal.solvers import solve_lm
@@ -32,20 +35,30 @@ __version__ = "0.2.0"
 _APP = (
     "Calibration",
     "Comparison",
+    "Compensation",
+    "Iso9283Test",
+    "Extract",
     "NextPoses",
     "Plan",
+    "Rehearsal",
     "Score",
     "SessionCheck",
     "Simulation",
+    "Validation",
     "calibrate",
     "check_session",
     "compare",
+    "compensate",
+    "extract",
     "load_setup",
     "next_poses",
     "parse_setup",
     "plan",
+    "plan_iso9283",
+    "rehearse",
     "score",
     "simulate",
+    "validate",
 )
 
 __all__ = [
@@ -54,36 +67,44 @@ __all__ = [
     "CalibrationResult",
     "Chain",
     "Comparison",
+    "Compensation",
     "Identifiability",
     "IdentificationProblem",
+    "Iso9283Test",
     "NextPoses",
     "NoiseModel",
     "OptcalError",
     "Plan",
     "PoseSet",
+    "Rehearsal",
     "Score",
     "SessionCheck",
     "Setup",
     "Simulation",
+    "Validation",
     "analyse_identifiability",
     "build_problem",
     "calibrate",
     "check_session",
     "compare",
+    "compensate",
     "load_chain",
     "load_registered_chain",
     "load_setup",
     "next_poses",
     "parse_setup",
     "plan",
+    "plan_iso9283",
     "read_poses",
+    "rehearse",
     "score",
     "simulate",
     "solve_lm",
+    "validate",
 ]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name in _APP:
         from optcal import app
 

@@ -11,13 +11,10 @@ object (:func:`calibration_verdict`):
   (more poses cannot help);
 - datum: parameters held by convention (not identifiable) -> info, naming the
   prior that would determine each;
-- noise floor (the one rule, :mod:`optcal.results.noise_check`): far above (``chi2/dof >
-  CHI2_FAR``) -> warn, model more geometry; above (``> CHI2_HIGH``) -> warn, stds
-  too small (``--std-from residuals``); below (``< CHI2_LOW``) -> info, noise model
-  pessimistic; far below (``< CHI2_FAR_LOW``) -> warn, noise model many times too
-  large; otherwise ok. With outlier
-  poses flagged the robust refit comes first; with a method other than
-  ``lm`` (the unweighted two-step) the excess says little about the model;
+- noise floor: the one rule and its words, as the summaries and the score report print them
+  (:func:`optcal.results.noise_check.noise_verdict`: far below -> warn, the noise model many
+  times too large; below -> info; above -> warn, with the robust refit first when outlier poses
+  are flagged and a word on an estimator other than ``lm``);
 - outliers: any flagged pose -> warn (``--loss huber`` when the loss is plain).
 
 "What to do next" lists the actions in the order solver, outliers, noise,
@@ -34,7 +31,7 @@ import numpy as np
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.reports.html_page import LEVELS
 from optcal.results.calibration_result import CalibrationResult
-from optcal.results.noise_check import CHI2_FAR, CHI2_FAR_LOW, CHI2_HIGH, CHI2_LOW
+from optcal.results.noise_check import CHI2_FAR, CHI2_HIGH, CHI2_LOW
 
 __all__ = [
     "CHI2_FAR",
@@ -96,16 +93,8 @@ def _solver_finding(result: CalibrationResult) -> Finding:
     )
 
 
-def _precision_findings(result: CalibrationResult) -> list[Finding]:
-    """Weak and strongly correlated parameters, split by what limits them.
-
-    A parameter determined by the data is limited by the poses (add poses); one
-    the data cannot identify and a prior determines (``determined_by == "prior"``)
-    is limited by that datum (tighten the prior: more poses cannot help).
-    """
-    reg = result.problem.parameters
-    std = result.std * reg.to_display()
-    by = result.identifiability.determined_by
+def _weak(reg, std: np.ndarray, by) -> tuple[list[tuple[int, float]], list[str]]:
+    """``([(index, median of its unit)] of the weak parameters, the largest std the data give per unit)``."""
     estimated = [i for i in range(len(reg)) if np.isfinite(std[i]) and std[i] > 0 and by[i] != "fixed"]
     weak, largest = [], []
     for unit in ("deg", "mm"):
@@ -121,23 +110,60 @@ def _precision_findings(result: CalibrationResult) -> list[Finding]:
             weak += [
                 (i, median) for i in sorted(idx, key=lambda i: -std[i]) if std[i] > WEAK_STD_RATIO * median
             ]
+    return weak, largest
+
+
+def _correlated(result: CalibrationResult) -> list[tuple[int, int, float]]:
+    """``(i, j, r)`` of the parameter pairs with ``|r| > HIGH_CORRELATION``."""
+    reg = result.problem.parameters
     names, R = result.correlation()
-    pairs = [
+    return [
         (reg.index(names[a]), reg.index(names[b]), float(R[a, b]))
         for a in range(len(names))
         for b in range(a + 1, len(names))
         if np.isfinite(R[a, b]) and abs(R[a, b]) > HIGH_CORRELATION
     ]
 
-    def weak_words(items):
-        return "; ".join(
-            f"{reg[i].name} ± {std[i]:.2g} {reg[i].unit} ({std[i] / m:.0f}× the median {m:.2g} {reg[i].unit})"
-            for i, m in items
-        )
 
-    def pair_words(items):
-        return "; ".join(f"{reg[i].name} / {reg[j].name} (r = {r:+.3f})" for i, j, r in items)
+def _weak_words(reg, std, items) -> str:
+    return "; ".join(
+        f"{reg[i].name} ± {std[i]:.2g} {reg[i].unit} ({std[i] / m:.0f}× the median {m:.2g} {reg[i].unit})"
+        for i, m in items
+    )
 
+
+def _pair_words(reg, items) -> str:
+    return "; ".join(f"{reg[i].name} / {reg[j].name} (r = {r:+.3f})" for i, j, r in items)
+
+
+def _set_by_the_datum(reg, std, by_prior, pairs_prior) -> Finding:
+    """The weak or correlated parameters a prior determines: tighten it (more poses cannot help)."""
+    involved = {i for i, _ in by_prior} | {k for i, j, _ in pairs_prior for k in (i, j)}
+    groups = sorted({reg[i].group for i in involved if reg[i].has_prior})
+    which = f"the {' and '.join(groups)} prior{'s' * (len(groups) > 1)}" if groups else "the priors"
+    parts = [f"weak: {_weak_words(reg, std, by_prior)}"] if by_prior else []
+    parts += [f"correlated: {_pair_words(reg, pairs_prior)}"] if pairs_prior else []
+    return Finding(
+        "info",
+        "precision",
+        "Set by the datum, not the data (the data alone cannot identify them; more poses will not "
+        f"help): {'; '.join(parts)}.",
+        (f"tighten {which} if these need to be more precise",),
+    )
+
+
+def _precision_findings(result: CalibrationResult) -> list[Finding]:
+    """Weak and strongly correlated parameters, split by what limits them.
+
+    A parameter determined by the data is limited by the poses (add poses); one
+    the data cannot identify and a prior determines (``determined_by == "prior"``)
+    is limited by that datum (tighten the prior: more poses cannot help).
+    """
+    reg = result.problem.parameters
+    std = result.std * reg.to_display()
+    by = result.identifiability.determined_by
+    weak, largest = _weak(reg, std, by)
+    pairs = _correlated(result)
     by_data = [(i, m) for i, m in weak if by[i] != "prior"]
     by_prior = [(i, m) for i, m in weak if by[i] == "prior"]
     pairs_data = [(i, j, r) for i, j, r in pairs if "data" in (by[i], by[j])]
@@ -152,7 +178,8 @@ def _precision_findings(result: CalibrationResult) -> list[Finding]:
             Finding(
                 "warn",
                 "precision",
-                f"Weak parameters (std above {WEAK_STD_RATIO:g}× the median of its unit): {weak_words(by_data)}.",
+                f"Weak parameters (std above {WEAK_STD_RATIO:g}× the median of its unit): "
+                f"{_weak_words(reg, std, by_data)}.",
                 (f"add poses spread over the joint ranges{where}",),
             )
         )
@@ -161,27 +188,14 @@ def _precision_findings(result: CalibrationResult) -> list[Finding]:
             Finding(
                 "warn",
                 "precision",
-                f"Strongly correlated (|r| > {HIGH_CORRELATION}): {pair_words(pairs_data)}.",
+                f"Strongly correlated (|r| > {HIGH_CORRELATION}): {_pair_words(reg, pairs_data)}.",
                 (
                     "add poses that move the correlated parameters independently, or give a prior on one of each pair",
                 ),
             )
         )
     if by_prior or pairs_prior:
-        involved = {i for i, _ in by_prior} | {k for i, j, _ in pairs_prior for k in (i, j)}
-        groups = sorted({reg[i].group for i in involved if reg[i].has_prior})
-        which = f"the {' and '.join(groups)} prior{'s' * (len(groups) > 1)}" if groups else "the priors"
-        parts = [f"weak: {weak_words(by_prior)}"] if by_prior else []
-        parts += [f"correlated: {pair_words(pairs_prior)}"] if pairs_prior else []
-        out.append(
-            Finding(
-                "info",
-                "precision",
-                "Set by the datum, not the data (the data alone cannot identify them; more poses will not "
-                f"help): {'; '.join(parts)}.",
-                (f"tighten {which} if these need to be more precise",),
-            )
-        )
+        out.append(_set_by_the_datum(reg, std, by_prior, pairs_prior))
     if not (by_data or pairs_data):
         worst = "; largest: " + ", ".join(largest) if largest else ""
         out.insert(
@@ -254,69 +268,16 @@ def _datum_findings(result: CalibrationResult) -> list[Finding]:
 
 
 def _noise_findings(result: CalibrationResult) -> list[Finding]:
+    """The noise floor: the one rule and its words (:func:`optcal.results.noise_check.noise_verdict`)."""
     noise = result.problem.noise
     seen = f"{result.noise_position_mm:.3g} mm (model {m_to_mm(noise.sigma_position_m):.3g} mm)"
     if result.noise_orientation_deg is not None:
         seen += (
             f", {result.noise_orientation_deg:.3g}° (model {rad_to_deg(noise.sigma_orientation_rad):.3g}°)"
         )
-    check = result.noise_check  # the one rule (optcal.results.noise_check)
-    c = check.chi2_per_dof
-    head = f"Residuals against the noise floor: chi²/dof = {c:.3g}; noise seen in the residuals {seen}."
-    scaled = (
-        " The stds are scaled by the residuals (--std-from residuals)."
-        if result.std_from == "residuals"
-        else ""
-    )
-    if check.verdict == "far below":
-        return [
-            Finding(
-                "warn",
-                "noise",
-                head
-                + f" Far below the noise model (chi²/dof < {CHI2_FAR_LOW:g}): it is many times too large and the "
-                "stds are as many times too large." + scaled,
-                ("lower [noise] in the setup to the level seen (or rerun with --std-from residuals)",),
-            )
-        ]
-    if check.verdict == "below":
-        return [
-            Finding(
-                "info",
-                "noise",
-                head + " Well below the noise model: it is pessimistic and the stds conservative." + scaled,
-                ("lower [noise] in the setup towards the level seen",),
-            )
-        ]
-    if check.consistent:
-        return [Finding("ok", "noise", head + " Consistent with the noise model." + scaled)]
-    level = check.verdict
-    if result.solver.method != "lm":
-        # the baseline ignores the weights (and orientations for the offsets): its residuals
-        # exceed the noise by construction and say little about the model
-        msg = (
-            f"{head} {level.capitalize()} the noise model; the {result.solver.method} estimate is not the "
-            "weighted least-squares optimum, so this says little about the model."
-        )
-        return [Finding("warn", "noise", msg + scaled, ("compare with --method lm (the weighted optimum)",))]
-    actions = []
-    if result.outliers is not None and result.outliers.flagged.any() and result.loss == "linear":
-        cause = " Outlier poses (below) contribute: refit with --loss huber before judging the model."
-    elif c > CHI2_FAR:
-        cause = " The model misses geometry, or the measurements are bad."
-        actions.append(
-            "residuals far above the noise: model more geometry (link lengths, axis directions) "
-            "or check the measurement set-up"
-        )
-    else:
-        cause = " Unmodelled geometry, or a noise model too optimistic."
-    msg = f"{head} {level.capitalize()} the noise model.{cause}"
-    if result.std_from == "model":
-        msg += " The model-based stds are too small."
-        actions.append(
-            f"rerun with --std-from residuals for honest stds (if chi²/dof stays above {CHI2_HIGH:g})"
-        )
-    return [Finding("warn", "noise", msg + scaled, tuple(actions))]
+    head = f"Residuals against the noise floor: chi²/dof = {result.chi2_per_dof:.3g}; noise seen in the residuals {seen}."
+    verdict = result.noise_verdict
+    return [Finding(verdict.level, "noise", f"{head} {verdict.text}", verdict.actions)]
 
 
 def _outlier_findings(result: CalibrationResult) -> list[Finding]:
@@ -329,11 +290,12 @@ def _outlier_findings(result: CalibrationResult) -> list[Finding]:
         return [Finding("ok", "outliers", f"No outlier poses ({test}).")]
     listed = []
     for o in flagged[:5]:
-        ori = "" if o["orientation_deg"] is None else f", {o['orientation_deg']:.3g}°"
-        listed.append(f"pose {o['pose']} ({o['position_mm']:.3g} mm{ori}, p = {o['p_value']:.1e})")
+        ori = "" if o.orientation_deg is None else f", {o.orientation_deg:.3g}°"
+        listed.append(f"pose {o.pose} ({o.position_mm:.3g} mm{ori}, p = {o.p_value:.1e})")
     more = f" and {len(flagged) - 5} more" if len(flagged) > 5 else ""
-    labels = ("pose " if len(flagged) == 1 else "poses ") + ", ".join(o["pose"] for o in flagged[:5])
+    labels = ("pose " if len(flagged) == 1 else "poses ") + ", ".join(o.pose for o in flagged[:5])
     labels += ", …" if more else ""
+    actions: tuple[str, ...]
     if result.solver.method != "lm":
         actions = ("rerun with --method lm: the outlier test assumes the weighted optimum",)
     elif result.loss == "linear":

@@ -20,7 +20,7 @@ from optcal.planners.clearance.capsule_clearance import min_clearance, world_cap
 from optcal.planners.clearance.capsule_model import capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.session_plan import plan_session
-from optcal.planners.pool.shared_workspace import _contact_pairs
+from optcal.planners.pool.shared_workspace import contact_pairs
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.move_graph import move_times as _moves
 from optcal.planners.session.session_arm import session_arm as _arm
@@ -87,7 +87,7 @@ def test_limits_and_clearance_hold_at_every_waypoint(planned, setup):
         legc.radius_m,
         world_capsules(armc, setup.measurer, np.eye(4), qa),
         armc.radius_m,
-        exclude=_contact_pairs(legc, armc, setup.chain, setup.measurer),
+        exclude=contact_pairs(legc, armc, setup.chain, setup.measurer),
     ).distance_m
     assert d.min() >= plan.clearance_m
     # the moves' least clearance is over the elbow band: at most the planned elbow's, above the floor
@@ -138,7 +138,7 @@ def test_the_checker_agrees_with_dense_sampling_of_each_move(planned, setup):
     v = check_transitions(arm, q[i], q[j], psi[i], psi[j])
     assert 0 < v.ok.sum() < v.ok.size  # both verdicts occur
     fine = dataclasses.replace(_arm(setup, st, s.branch), resolution_rad=np.deg2rad(0.1), band_rad=0.0)
-    from optcal.planners.reachability.spherical_arm_ik import _wrap
+    from optcal.planners.reachability.ik_vectors import wrap_angle as _wrap
 
     for t in range(i.size):
         sgrid = np.linspace(0, 1, 2001)

@@ -10,11 +10,12 @@ from helpers import frame_params, leg_raw, leg_setup, random_poses, truth_away
 
 from optcal.app.cli import main
 from optcal.app.setup_loading import parse_setup
-from optcal.errors import IdentifiabilityError, SetupError
+from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
 from optcal.files.measurement_file import measurements_text, read_poses
 from optcal.identification.identifiability import analyse_identifiability, generic_rank
-from optcal.identification.identification_problem import build_problem
-from optcal.identification.sessions import concatenate_sessions, minimum_session_poses, pose_sessions
+from optcal.identification.problem_from_setup import build_problem
+from optcal.identification.session_rank import minimum_session_poses
+from optcal.identification.sessions import concatenate_sessions, pose_sessions
 from optcal.kinematics.rigid_motion import frame_error
 from optcal.solvers.calibration import calibrate
 from optcal.synthetic.simulation import Truth, parse_truth, simulate_measurements
@@ -296,5 +297,6 @@ def test_holdout_and_score_with_sessions(tmp_path, capsys):
 def test_two_step_refuses_several_sessions():
     setup = leg_setup()
     meas = simulate_measurements(setup, _session_poses(setup, 10), _two_session_truth(setup), seed=1)
-    with pytest.raises(SetupError, match="with several sessions use --method lm"):
+    with pytest.raises(ArgumentError, match="method 'two-step' fits one base frame; with several sessions use 'lm'") as err:
         calibrate(setup, meas, method="two-step")
+    assert err.value.argument == "method"  # the command line names its flag: --method 'two-step' fits …

@@ -20,13 +20,8 @@ from optcal.files.setup_file import load_setup  # noqa: E402
 from optcal.kinematics.chain import load_chain, load_registered_chain  # noqa: E402
 from optcal.kinematics.forward_kinematics import BACKENDS, fk, fk_jacobian  # noqa: E402
 from optcal.kinematics.rigid_motion import exp_so3, log_so3  # noqa: E402
-from optcal.kinematics.torch_kinematics import (  # noqa: E402
-    INSTALL_HINT,
-    TorchChain,
-    _cached,
-    fk_jacobian_torch,
-    fk_torch,
-)
+from optcal.kinematics.torch_import import INSTALL_HINT  # noqa: E402
+from optcal.kinematics.torch_kinematics import TorchChain, _cached, fk_jacobian_torch, fk_torch  # noqa: E402
 from optcal.planners.plan.plan_settings import plan_settings  # noqa: E402
 from optcal.planners.pool.candidates import candidate_pool  # noqa: E402
 from optcal.planners.pool.shared_workspace import shared_workspace  # noqa: E402
@@ -454,9 +449,9 @@ def test_the_torch_backend_keeps_numeric_ik_outside_the_closed_form_and_is_check
         other, fk(other, q0), other.lower_rad, other.upper_rad, backend="torch", n_seeds=3
     )
     assert method == NUMERIC_METHOD and r.ok.all()
-    with pytest.raises(ArgumentError, match="`backend` must be one of numpy, torch; got 'jax'"):
+    with pytest.raises(ArgumentError, match="backend must be one of numpy, torch; got 'jax'"):
         measurer_reachability(iiwa, fk(iiwa, q0), iiwa.lower_rad, iiwa.upper_rad, backend="jax")
-    with pytest.raises(ArgumentError, match="`backend`"):
+    with pytest.raises(ArgumentError, match="backend must be one of"):
         shared_workspace(load_setup(EXAMPLE), np.zeros((0, 6)), backend="cuda")
 
 

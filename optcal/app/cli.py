@@ -44,6 +44,11 @@ _FLAGS = {
     "poses": "--poses",
     "n_next": "--poses",
     "keep": "--keep",
+    "noise_from_data": "--noise-from-data",
+    "session": "--session",
+    "targets": "--targets",
+    "cycles": "--cycles",
+    "elbow_stiffness_Nm_rad": "--elbow-stiffness",
 }
 
 
@@ -121,6 +126,7 @@ _CHECK_IGNORES = {
     "--criterion": "criterion",
     "--pool": "pool",
     "--seed": "seed",
+    "--iso9283": "iso9283",
 }
 
 
@@ -148,6 +154,7 @@ def _cmd_calibrate(args) -> int:
         noise_from_data=True if args.noise_from_data else None,  # None: the setup's [noise] estimate
         max_evaluations=args.max_evaluations,
         allow_duplicates=args.allow_duplicates,
+        base_joint=args.base_joint,
     )
     for line in job.warnings:
         print(f"optcal: warning: {line}", file=sys.stderr)
@@ -195,6 +202,8 @@ def _cmd_plan(args) -> int:
         return 0
     if args.reorder:
         raise ArgumentError("--reorder", "goes with --check LIST.csv")
+    if args.iso9283:
+        return _plan_iso9283(args)
     if args.poses is None or args.out is None:
         raise ArgumentError("--poses N and --out DIR", "are required (or --check LIST.csv to check an existing order)")
     job = plan(
@@ -218,6 +227,19 @@ def _cmd_plan(args) -> int:
         _print_warnings(job.session.session.warnings)
     print(job.summary())
     _print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    return 0
+
+
+def _plan_iso9283(args) -> int:
+    from optcal.app.iso9283_job import plan_iso9283
+    from optcal.app.output_set import write_output_set
+
+    if args.out is None:
+        raise ArgumentError("--iso9283", "needs --out DIR (the folder of the plan and its session)")
+    job = plan_iso9283(args.setup, cycles=args.cycles, seed=0 if args.seed is None else args.seed)
+    write_output_set(args.out, job.files(), job.inputs)
+    print(job.summary())
+    _print_written(args.out, list(job.files()))
     return 0
 
 
@@ -257,6 +279,40 @@ def _cmd_next(args) -> int:
     return 0 if job.calibration.converged else 1
 
 
+def _cmd_rehearse(args) -> int:
+    from optcal.app.rehearse_job import rehearse
+
+    job = rehearse(
+        args.setup,
+        args.plan,
+        truth=args.truth,
+        unchecked=args.unchecked,
+        seed=args.seed,
+        elbow_stiffness_Nm_rad=args.elbow_stiffness,
+        record=not args.no_recording,
+        progress=_progress(args, "rehearse"),
+    )
+    files = job.files()
+    if args.report:
+        files.update(_rendered(job, _progress(args, "rehearse")))
+    from optcal.app.output_set import write_output_set
+
+    write_output_set(args.out, files, job.inputs)
+    print(job.summary())
+    _print_written(args.out, [n for n in files if not n.startswith(("figures/", "recording/"))] + (["recording/"] if job.bag else []))
+    return job.exit_code
+
+
+def _stiffness(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 [N·m/rad], got {text!r}") from None
+    if not value >= 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 [N·m/rad], got {text!r}")
+    return value
+
+
 def _cmd_compare(args) -> int:
     from optcal.app.jobs import compare
 
@@ -266,6 +322,50 @@ def _cmd_compare(args) -> int:
     print(job.summary())
     if args.out:
         _print_written(args.out, list(job.files()))
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from optcal.app.output_set import write_output_set
+    from optcal.app.validate_job import validate
+
+    if args.report and args.out is None:
+        raise ArgumentError("--report", "needs --out DIR (the folder of report.html)")
+    job = validate(args.setup, args.calibration, args.data, session=args.session)
+    files = job.files()
+    if args.report:
+        files.update(_rendered(job, _progress(args, "validate")))
+    if args.out is not None:
+        write_output_set(args.out, files, job.inputs)
+    print(job.summary())
+    if args.out is not None:
+        _print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    return 0
+
+
+def _cmd_compensate(args) -> int:
+    from optcal.app.compensate_job import compensate
+
+    job = compensate(
+        args.setup, args.calibration, targets=args.targets, trajectory=args.trajectory, session=args.session
+    )
+    job.write(args.out)
+    print(job.summary())
+    _print_written(args.out, list(job.files()))
+    return 0
+
+
+def _cmd_extract(args) -> int:
+    from optcal.app.extract_job import extract
+    from optcal.app.output_set import write_output_set
+
+    job = extract(args.setup, args.recording, plan=args.plan)
+    files = job.files()
+    if args.report:
+        files.update(_rendered(job, _progress(args, "extract")))
+    write_output_set(args.out, files, job.inputs)
+    print(job.summary())
+    _print_written(args.out, [n for n in files if not n.startswith("figures/")])
     return 0
 
 
@@ -307,6 +407,13 @@ def _sub(sub, name: str, help: str, description: str, example: str):
 def _common(p, seed_help: str = "seed (default 0)") -> None:
     p.add_argument("--seed", type=_seed, default=0, help=seed_help)
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+
+
+def _calibrated(p, session_help: str) -> None:
+    """The arguments of a command on a finished calibration: its setup, its file, which session."""
+    p.add_argument("--setup", required=True, help="setup file (TOML): the calibration's")
+    p.add_argument("--calibration", required=True, help="calibration.json (or the folder holding it)")
+    p.add_argument("--session", default=None, help=session_help)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -377,9 +484,55 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--allow-duplicates", action="store_true", help="accept identical measured rows (default: an error)"
     )
+    p.add_argument(
+        "--base-joint",
+        action="store_true",
+        help="calibrated_full.urdf gets the measured base as a fixed joint from a 'world' link to the URDF's root",
+    )
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     _common(p, "seed of the held-out split (default 0)")
     p.set_defaults(func=_cmd_calibrate)
+
+    p = _sub(
+        sub,
+        "validate",
+        "a calibration's errors on independent poses: as is, re-registered, and the nominal (before)",
+        "Validate a calibration on measurements it has not seen (another session, another day): per pose the "
+        "position and orientation errors of the calibrated model as is, of the calibrated robot with base and "
+        "tool re-registered on these poses (robot parameters fixed), and of the nominal robot re-registered "
+        "the same way (the before); mean, rms, max and 95th percentile against the noise floor. A 'cycle' "
+        "column or repeated pose labels add the ISO 9283 figures (AP, RP per pose, AD, RD between poses), "
+        "before and after. Writes validation.json into --out.",
+        "optcal validate --setup examples/setup.toml --calibration out/cal/calibration.json "
+        "--data out/day2.csv --out out/val --report",
+    )
+    _calibrated(p, "the calibration's session whose base 'as is' uses (with several)")
+    p.add_argument("--data", required=True, help="measurement file of the validation poses (CSV)")
+    p.add_argument("--out", default=None, help="output folder for validation.json (default: print only)")
+    p.add_argument("--report", action="store_true", help="also write report.html and figures/ (needs --out)")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    p.set_defaults(func=_cmd_validate)
+
+    p = _sub(
+        sub,
+        "compensate",
+        "joint commands that bring the calibrated limb where the nominal model would put it",
+        "Compensate joint commands with the calibrated model: per target the encoder commands (t = q + dq) that "
+        "bring the calibrated limb to the nominal model's tool pose at the commanded joints (or to given tool "
+        "poses: x, y, z, a, b, c columns), within the joint limits or refused with the target named; with "
+        "[model] compliance the load (fx … mz columns) and gravity deflection compensated too. Writes "
+        "compensated.csv and compensation.json (with --trajectory also compensated_trajectory.yaml) into --out.",
+        "optcal compensate --setup examples/setup.toml --calibration out/cal/calibration.json "
+        "--trajectory out/iso/leg_trajectory.yaml --out out/comp",
+    )
+    _calibrated(p, "the calibration's session (mounting) to compensate for (with several)")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--targets", help="CSV of commanded joints (and optional tool poses), the setup's units")
+    what.add_argument("--trajectory", help="a ROS 2 JointTrajectory YAML (leg_trajectory.yaml)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    p.set_defaults(func=_cmd_compensate)
 
     p = _sub(
         sub,
@@ -444,6 +597,13 @@ def _parser() -> argparse.ArgumentParser:
         "poses are planned after them (the session starts at the last kept pose when the measurer can follow)",
     )
     p.add_argument("--sweep", type=_sweep, help="MIN:MAX: predicted std of every parameter against the plan size")
+    p.add_argument(
+        "--iso9283",
+        action="store_true",
+        help="plan the ISO 9283 pose test instead: the largest cube in the shared workspace, P1-P5 on a diagonal "
+        "plane at one orientation, --cycles cycles chained as a session (no --poses)",
+    )
+    p.add_argument("--cycles", type=_count(2), default=30, help="cycles of the ISO 9283 test (default 30, the standard's)")
     p.add_argument("--report", action="store_true", help="also write report.html and figures/")
     p.add_argument(
         "--backend",
@@ -515,6 +675,41 @@ def _parser() -> argparse.ArgumentParser:
 
     p = _sub(
         sub,
+        "rehearse",
+        "run a planned session in MuJoCo before the robots move",
+        "Rehearse the session of a plan folder in the MuJoCo physics engine: both robots from their URDFs, "
+        "the planner's capsules as collision bodies, the foot welded to the flange, the limb driven along "
+        "leg_trajectory.yaml as a joint_trajectory_controller plays it, the measurer in zero-impedance mode "
+        "(gravity compensated, damped, the elbow free unless --elbow-stiffness holds it). Reports each move's "
+        "deviation from the planned a1..a7, the least distance between the bodies and every contact, the "
+        "torques against their limits and whether the measurer kept its branch; records the session as a "
+        "ROS 2 bag (mcap) with the setup's instrument noise. Writes rehearsal.json, rehearsal_model.xml, "
+        "recording/ and recording.toml into --out. Exit 1 when a contact, a limit or a branch change "
+        "occurred (files written, flagged); 2 when the planner refuses the session (--unchecked rehearses it).",
+        "optcal rehearse --setup examples/setup.toml --plan out/plan --out out/rehearsal --report",
+    )
+    p.add_argument("--setup", required=True, help="setup file (TOML)")
+    p.add_argument("--plan", required=True, help="plan folder (leg_trajectory.yaml, session.csv; plan.json, plan.csv)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--truth", help="truth file (TOML: [offsets_deg], [base], [tool]): the robot as it really is")
+    p.add_argument(
+        "--unchecked", action="store_true", help="rehearse a session the planner's check refuses (to see what happens)"
+    )
+    p.add_argument(
+        "--elbow-stiffness",
+        type=_stiffness,
+        default=None,
+        metavar="K",
+        help="null-space stiffness [N·m/rad] holding the measurer's elbow on the planned path (default 0: free)",
+    )
+    p.add_argument("--no-recording", action="store_true", help="write no ROS 2 bag")
+    p.add_argument("--report", action="store_true", help="also write report.html and figures/")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
+    _common(p, "seed of the recording's instrument noise (default 0)")
+    p.set_defaults(func=_cmd_rehearse)
+
+    p = _sub(
+        sub,
         "compare",
         "compare two calibrations: same robot, same calibration?",
         "Compare two calibrations of one limb (two calibration.json files, or their folders): each "
@@ -532,6 +727,32 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=_alpha, default=0.01, help="level of every test (default 0.01)")
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
     p.set_defaults(func=_cmd_compare)
+
+    p = _sub(
+        sub,
+        "extract",
+        "measurements from a lab's recording: ROS bags or logs, still poses, clocks aligned",
+        "Read a recording (ROS 2 bag folder or .mcap/.db3, ROS 1 .bag, CSV logs) as the setup's [recording] "
+        "table names it: the limb's joint states, the measurer's joint states (pose by its model) or pose "
+        "(PoseStamped or /tf), an optional wrench. Find the plateaus where both are still, average them "
+        "(rotations by a proper mean), estimate the clock offset between the streams, remove frozen, "
+        "duplicated and out-of-order samples, and with --plan match each plateau to a planned pose. Writes "
+        "measurements.csv (as calibrate, score and next read it) and extract.json into --out.",
+        "optcal extract --setup setup.toml --recording session_bag --plan out/plan --out out/extract --report",
+    )
+    p.add_argument("--setup", required=True, help="setup file (TOML) with a [recording] table (defaults: docs/extract.md)")
+    p.add_argument(
+        "--recording",
+        required=True,
+        nargs="+",
+        help="the recording(s): ROS 2 bag folder, .mcap or .db3 file, ROS 1 .bag, CSV logs (one stream each)",
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--plan", help="the planned session (a plan folder or its plan.csv): label the plateaus by it")
+    p.add_argument("--report", action="store_true", help="also write report.html and figures/ (speeds, plateaus, offset)")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    p.set_defaults(func=_cmd_extract)
 
     p = _sub(
         sub,

@@ -18,9 +18,10 @@ the files the command line writes, all produced before any is written;
 
 from __future__ import annotations
 
-import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,24 +31,27 @@ from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError, OutputError
 from optcal.files.atomic_write import json_text
 from optcal.files.input_file import read_input_text
+from optcal.files.json_document import JsonObject
 from optcal.files.measured_rows import measured_rows
-from optcal.files.measurement_file import (
-    PoseSet,
-    duplicate_rows,
-    measurements_text,
-    outside_limits,
-    parse_poses,
-    write_pose_list_text,
-)
+from optcal.files.measurement_file import measurements_text, parse_poses, write_pose_list_text
+from optcal.files.pose_set import PoseSet, duplicate_rows, outside_limits
 from optcal.files.setup_file import Setup
 from optcal.identification.sessions import concatenate_sessions, pose_sessions
-from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
+from optcal.results.calibrated_full_urdf import calibrated_full_urdf
+from optcal.results.calibrated_model import calibrated_urdf, controller_offsets_yaml, offsets_csv
 from optcal.results.calibration_comparison import CalibrationComparison, compare_calibrations
+from optcal.results.calibration_file import encoder_words, read_calibration_json
 from optcal.results.calibration_result import POSE_RESIDUALS_FILE, CalibrationResult
 from optcal.results.compliance_result import compliance_csv, compliance_yaml
 from optcal.results.holdout import HoldoutValidation, holdout_validation
 from optcal.solvers.calibration import calibrate as _calibrate
 from optcal.synthetic.simulation import Truth, load_truth, simulate_measurements
+
+if TYPE_CHECKING:
+    from optcal.planners.design.load_design import LoadPlan
+    from optcal.planners.plan.session_plan import SessionPlan
+    from optcal.planners.scoring.score_result import DatasetScore
+    from optcal.planners.session.runnable_session import RunnableSession
 
 __all__ = [
     "Calibration",
@@ -69,6 +73,17 @@ def _setup(setup) -> Setup:
     return setup if isinstance(setup, Setup) else load_setup(setup)
 
 
+def as_setup(setup) -> Setup:
+    """A job's ``setup`` argument (a file or a :class:`Setup`) as a :class:`Setup`."""
+    return _setup(setup)
+
+
+def as_poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
+    """A job's ``data`` argument (a file, :class:`PoseSet`, :class:`Simulation` or :class:`Plan`) as a
+    :class:`PoseSet` of the setup's limb (a measurement file read with the setup's ``[measurements]``)."""
+    return _poses(data, setup, require_measurements)
+
+
 def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
     """Identical measured rows are copies, not measurements: they would shrink every std (refused by default)."""
     if allow_duplicates or poses.T_world_tool is None:
@@ -84,12 +99,18 @@ def _no_copies(poses: PoseSet, allow_duplicates: bool) -> None:
 
 def _poses_and_skipped(data, setup: Setup, require_measurements: bool = False) -> tuple[PoseSet, tuple[str, ...]]:
     """The poses of ``data`` and the labels of its rows not measured yet (files only)."""
-    if isinstance(data, PoseSet | Simulation | Plan):
+    from optcal.app.extract_job import Extract
+
+    if isinstance(data, PoseSet | Simulation | Plan | Extract):
         return _poses(data, setup, require_measurements), ()
     return read_measured(data, setup, require_measurements)
 
 
 def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
+    from optcal.app.extract_job import Extract
+
+    if isinstance(data, Extract):
+        data = data.measurements
     if isinstance(data, PoseSet):
         poses = data
     elif isinstance(data, Simulation):
@@ -119,6 +140,7 @@ class Calibration:
         result: the calibration (estimate, stds, identifiability, residuals, solver).
         holdout: the held-out validation of every geometry level, or None.
         warnings: lines the command prints as warnings (poses outside the joint limits).
+        base_joint: ``calibrated_full.urdf`` gets the measured base as a fixed joint from a ``world`` link.
     """
 
     setup: Setup
@@ -126,25 +148,33 @@ class Calibration:
     result: CalibrationResult
     holdout: HoldoutValidation | None = None
     warnings: tuple[str, ...] = ()
+    base_joint: bool = False
 
     @property
     def converged(self) -> bool:
         return self.result.converged
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         """``calibration.json`` (schema ``optcal.calibration/2``)."""
-        doc = self.result.to_json()
+        doc = dict(self.result.to_json())
         if self.holdout is not None:
             doc["holdout"] = self.holdout.to_json()
+        doc["encoders"] = encoder_words(self.setup)
         return doc
 
     def files(self) -> dict:
-        """File name -> text: ``calibration.json``, ``offsets.csv``, ``calibrated.urdf`` (one per session
-        with several), with ``[model] compliance`` ``compliance.csv`` and ``compliance.yaml``, and above
+        """File name -> text: ``calibration.json``, ``offsets.csv``, ``controller_offsets.yaml``,
+        ``calibrated.urdf`` (one per session with several), ``calibrated_full.urdf`` (the model's whole URDF,
+        the chain's origins calibrated; with ``base_joint`` and several sessions one per session), with
+        ``[model] compliance`` ``compliance.csv`` and ``compliance.yaml``, and above
         :data:`~optcal.results.calibration_result.JSON_MAX_POSES` poses ``pose_residuals.csv`` (named in the JSON)."""
         r = self.result
         offsets = r.x[r.problem.parameters.group_indices("offset")]
-        out = {"calibration.json": json_text(self.to_json()), "offsets.csv": offsets_csv(r)}
+        out = {
+            "calibration.json": json_text(self.to_json()),
+            "offsets.csv": offsets_csv(r),
+            "controller_offsets.yaml": controller_offsets_yaml(r),
+        }
         if r.problem.parameters.group_indices("compliance").size:
             out["compliance.csv"] = compliance_csv(r)
             out["compliance.yaml"] = compliance_yaml(r)
@@ -154,12 +184,18 @@ class Calibration:
         if r.problem.n_sessions == 1:
             T_wb, T_ft = r.frames()
             out["calibrated.urdf"] = calibrated_urdf(chain, T_wb, T_ft, offsets)
+            base = T_wb if self.base_joint else None
+            out["calibrated_full.urdf"] = calibrated_full_urdf(r.problem.chain, chain, offsets, base)
             return out
         # several sessions: one URDF per mounting (its own base, the shared or its own tool)
         T_wb, T_ft = r.problem.session_frames(r.x)
+        if not self.base_joint:
+            out["calibrated_full.urdf"] = calibrated_full_urdf(r.problem.chain, chain, offsets)
         for s, name in enumerate(r.problem.session_names):
             tool = T_ft[s] if len(T_ft) > 1 else T_ft[0]
             out[f"calibrated.{name}.urdf"] = calibrated_urdf(chain, T_wb[s], tool, offsets)
+            if self.base_joint:
+                out[f"calibrated_full.{name}.urdf"] = calibrated_full_urdf(r.problem.chain, chain, offsets, T_wb[s])
         return out
 
     @property
@@ -201,6 +237,7 @@ def calibrate(
     noise_from_data: bool | None = None,
     max_evaluations: int | None = None,
     allow_duplicates: bool = False,
+    base_joint: bool = False,
 ) -> Calibration:
     """Calibrate on measured poses (``optcal calibrate``).
 
@@ -219,6 +256,7 @@ def calibrate(
             (None: the setup's ``[noise] estimate``).
         max_evaluations: cap on the lm solver's residual evaluations (None: ``[model] max_evaluations``).
         allow_duplicates: accept identical measured rows (by default an error: copies are not measurements).
+        base_joint: add the measured base to ``calibrated_full.urdf`` as a fixed joint from a ``world`` link.
     """
     setup = _setup(setup)
     if isinstance(data, list | tuple):  # several measurement files: each its own session
@@ -247,7 +285,7 @@ def calibrate(
         max_evaluations=max_evaluations,
         noise_from_data=noise_from_data,
     )
-    warnings += list(result.extra.get("warnings", []))
+    warnings += list(result.warnings)
     validation = None
     if holdout:
         validation = holdout_validation(
@@ -259,7 +297,7 @@ def calibrate(
             max_evaluations=max_evaluations,
             noise_from_data=noise_from_data,
         )
-    return Calibration(setup, poses, result, validation, tuple(warnings))
+    return Calibration(setup, poses, result, validation, tuple(warnings), base_joint)
 
 
 # ---------------------------------------------------------------- plan
@@ -270,8 +308,8 @@ class Plan:
     """The ``plan`` job's result: the planned session (:class:`optcal.planners.plan.session_plan.SessionPlan`)
     and, with ``[plan] wrench_N, wrench_Nm``, its loads (:class:`optcal.planners.design.load_design.LoadPlan`)."""
 
-    session: object
-    loads: object = None
+    session: SessionPlan
+    loads: LoadPlan | None = None
 
     @property
     def poses(self) -> PoseSet:
@@ -284,7 +322,7 @@ class Plan:
         text = measured_rows(plan_csv(s, self.loads)).text  # the measured rows, not the via-poses
         return parse_poses(text, s.setup.chain.joint_names, source="plan", prismatic=s.setup.chain.prismatic)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         doc = self.session.to_json()
         if self.loads is not None:
             doc["loads"] = self.loads.to_json(self.session.setup)
@@ -450,7 +488,7 @@ class SessionCheck:
     """The ``plan --check`` job's result: an existing pose order checked as a session (with ``reorder``,
     maybe a feasible order of the same poses: then ``reordered`` is True and ``reordered.csv`` lists it)."""
 
-    session: object
+    session: RunnableSession
     inputs: tuple[str, ...] = ()
     setup: Setup | None = None
 
@@ -513,10 +551,10 @@ def _measure_flag(cell: str, source: str, label: str) -> bool:
 class Score:
     """The ``score`` job's result: the scored dataset (:class:`optcal.planners.scoring.dataset_score.DatasetScore`)."""
 
-    score: object
+    score: DatasetScore
     poses: PoseSet
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return self.score.to_json()
 
     def files(self) -> dict:
@@ -645,7 +683,7 @@ class Comparison:
     comparison: CalibrationComparison
     inputs: tuple[str, ...] = ()
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return self.comparison.to_json()
 
     def files(self) -> dict:
@@ -661,21 +699,14 @@ class Comparison:
         return comparison_summary(self.comparison)
 
 
-def _calibration_json(doc, label: str) -> tuple[dict, str]:
+def _calibration_json(doc, label: str) -> tuple[Mapping[str, Any], str]:
     if isinstance(doc, Calibration):
         return doc.to_json(), label
     if isinstance(doc, CalibrationResult):
         return doc.to_json(), label
     if isinstance(doc, dict):
         return doc, label
-    path = Path(doc)
-    if path.is_dir():
-        path = path / "calibration.json"
-    text = read_input_text(path, "calibration file", DataError)
-    try:
-        return json.loads(text), str(path)
-    except json.JSONDecodeError as err:
-        raise DataError(f"{path}: not valid JSON ({err.msg} at line {err.lineno}); give a calibration.json") from None
+    return read_calibration_json(doc)
 
 
 def compare(a, b, *, alpha: float = 0.01) -> Comparison:

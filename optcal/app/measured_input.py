@@ -14,7 +14,8 @@ from pathlib import Path
 from optcal.errors import DataError
 from optcal.files.input_file import read_input_text
 from optcal.files.measured_rows import measured_rows
-from optcal.files.measurement_file import PoseSet, parse_poses
+from optcal.files.measurement_file import parse_poses
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 
 __all__ = ["not_measured_words", "read_measured"]

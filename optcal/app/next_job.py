@@ -25,7 +25,7 @@ from optcal.app.measured_input import not_measured_words, read_measured
 from optcal.app.output_set import write_output_set
 from optcal.errors import DataError, SetupError
 from optcal.files.atomic_write import json_text
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.sessions import pose_sessions
 from optcal.results.calibration_result import CalibrationResult

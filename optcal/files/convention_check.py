@@ -20,7 +20,9 @@ score of a reading is the rms of its noise-weighted residuals.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +35,10 @@ from optcal.files.units import (
     matrix_to_orientation,
     orientation_to_matrix,
 )
+
+if TYPE_CHECKING:
+    from optcal.files.pose_set import PoseSet
+    from optcal.files.setup_file import Setup
 
 __all__ = ["FAR_ABOVE_NOISE", "RATIO", "Reading", "check_conventions"]
 
@@ -80,7 +86,7 @@ class Reading:
         return "[measurements] " + ", ".join(keys)
 
 
-def _hypotheses(declared: MeasurementFormat, has_orientation: bool):
+def _hypotheses(declared: MeasurementFormat, has_orientation: bool) -> Iterator[tuple[str, str, str]]:
     lengths = list(LENGTH_UNITS)
     angles = list(ANGLE_UNITS)
     if has_orientation and declared.orientation in _ANGLE_FORMATS:
@@ -90,14 +96,16 @@ def _hypotheses(declared: MeasurementFormat, has_orientation: bool):
     yield from itertools.product(lengths, angles, formats)
 
 
-def _reread(poses, prismatic, declared: MeasurementFormat, lu: str, au: str, of: str):
+def _reread(
+    poses: PoseSet, prismatic: np.ndarray, declared: MeasurementFormat, lu: str, au: str, of: str
+) -> tuple[np.ndarray, np.ndarray]:
     """``(q_rad, T_world_tool)`` of the file's numbers read with another unit or convention."""
     q = poses.q_rad.copy()
     length = LENGTH_UNITS[lu] / LENGTH_UNITS[declared.length_unit]
     angle = ANGLE_UNITS[au] / ANGLE_UNITS[declared.angle_unit]
     q[:, prismatic] *= length
     q[:, ~prismatic] *= angle
-    T = poses.T_world_tool.copy()
+    T = poses.measured_T_world_tool.copy()
     T[:, :3, 3] *= length
     if poses.has_orientation and (of != declared.orientation or au != declared.angle_unit):
         raw = poses.orientation_values  # angles wrap: they cannot be re-read from the matrices
@@ -107,7 +115,7 @@ def _reread(poses, prismatic, declared: MeasurementFormat, lu: str, au: str, of:
     return q, T
 
 
-def _score(setup, q, T, has_orientation: bool) -> float:
+def _score(setup: Setup, q: np.ndarray, T: np.ndarray, has_orientation: bool) -> float:
     """rms weighted residual after the closed-form start and a short offsets-only fit."""
     from optcal.identification.identifiability import analyse_identifiability
     from optcal.identification.identification_problem import IdentificationProblem
@@ -135,7 +143,7 @@ def _score(setup, q, T, has_orientation: bool) -> float:
     return float(np.sqrt(np.mean(r**2))) if np.all(np.isfinite(r)) else np.inf
 
 
-def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
+def check_conventions(setup: Setup, poses: PoseSet) -> tuple[list[Reading], list[str]]:
     """Score the declared reading and, if it fits far above the noise, the likely mistakes.
 
     ``poses`` with one measured point per pose (calibrate passes the marker seen in most
@@ -143,7 +151,7 @@ def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
     :class:`~optcal.errors.ConventionError` when another reading fits ``RATIO`` times better.
     """
     declared = setup.measurements
-    q, T = poses.q_rad, poses.T_world_tool
+    q, T = poses.q_rad, poses.measured_T_world_tool
     if q.shape[0] > _MAX_POSES:  # a spread subset is enough to tell readings apart
         keep = np.linspace(0, q.shape[0] - 1, _MAX_POSES).round().astype(int)
         q, T = q[keep], T[keep]
@@ -178,7 +186,7 @@ def check_conventions(setup, poses) -> tuple[list[Reading], list[str]]:
     )
     if best.score * RATIO <= base.score and unique:
         raise ConventionError(f"{words}: set {best.fix(declared)} in the setup")
-    if best.score * RATIO <= base.score:
+    if best.score * RATIO <= base.score and second is not None:
         return readings, [
             f"{words}, and with {second.fix(declared)} to {second.score:.3g}: check the file's units"
         ]

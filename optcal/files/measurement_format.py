@@ -10,6 +10,7 @@ The setup's ``[measurements]`` table (all keys optional)::
     columns = { x = "PX", a = "A" }   # canonical name -> the file's column
     markers = [1, 2]              # which markers x<k>, y<k>, z<k> to use (default: all present)
     wrench_frame = "world"        # or "tool": the axes of the wrench columns fx, fy, fz, mx, my, mz
+    encoder_side = "link"         # or "motor": which side of a series-elastic joint the readings are
 
 Canonical columns: the joints by name; ``x, y, z`` (the measured point: the tool
 frame's origin) or ``x1, y1, z1, x2, …`` (several markers on the tool body);
@@ -28,14 +29,17 @@ columns named after the URDF joints in rad (m for prismatic joints).
 
 from __future__ import annotations
 
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from optcal.errors import SetupError
+from optcal.files.toml_values import check_keys
 from optcal.files.units import ANGLE_UNITS, LENGTH_UNITS, ORIENTATION_COLUMNS, ORIENTATIONS
 
 __all__ = ["DEFAULT_FORMAT", "PRESETS", "MeasurementFormat", "parse_measurement_format"]
 
-PRESETS: dict[str, dict] = {
+PRESETS: dict[str, dict[str, Any]] = {
     "optcal": {"length_unit": "mm", "angle_unit": "deg", "orientation": "kuka_abc", "columns": {}},
     "figaroh": {
         "length_unit": "m",
@@ -44,8 +48,9 @@ PRESETS: dict[str, dict] = {
         "columns": {"x": "x1", "y": "y1", "z": "z1", "roll": "phix1", "pitch": "phiy1", "yaw": "phiz1"},
     },
 }
-_KEYS = {"format", "length_unit", "angle_unit", "orientation", "columns", "markers", "wrench_frame"}
+_KEYS = {"format", "length_unit", "angle_unit", "orientation", "columns", "markers", "wrench_frame", "encoder_side"}
 WRENCH_FRAMES = ("world", "tool")
+ENCODER_SIDES = ("link", "motor")
 
 
 @dataclass(frozen=True)
@@ -60,15 +65,18 @@ class MeasurementFormat:
         markers: marker numbers to use, or None (all present).
         preset: the ``format`` it started from.
         wrench_frame: the axes of the wrench columns, ``"world"`` (the measurer's base) or ``"tool"``.
+        encoder_side: ``"link"`` (the readings are the joints' output angles) or ``"motor"`` (the
+            motor side of a series-elastic joint: the link angle adds the joint's deflection).
     """
 
     length_unit: str = "mm"
     angle_unit: str = "deg"
     orientation: str = "kuka_abc"
-    columns: dict = field(default_factory=dict)
+    columns: dict[str, str] = field(default_factory=dict)
     markers: tuple[int, ...] | None = None
     preset: str = "optcal"
     wrench_frame: str = "world"
+    encoder_side: str = "link"
 
     def column(self, canonical: str) -> str:
         """The file's name (lower case) of a canonical column."""
@@ -89,23 +97,17 @@ class MeasurementFormat:
 DEFAULT_FORMAT = MeasurementFormat()
 
 
-def _choice(value, valid, key: str, path: str) -> str:
+def _choice(value: object, valid: Collection[str], key: str, path: str) -> str:
     if value not in valid:
         raise SetupError(
             f"{path}: [measurements] {key} = {value!r} is not valid; valid: {', '.join(map(repr, valid))}"
         )
-    return value
+    return str(value)
 
 
-def parse_measurement_format(table, path: str = "<string>") -> MeasurementFormat:
+def parse_measurement_format(table: Mapping[str, Any], path: str = "<string>") -> MeasurementFormat:
     """The ``[measurements]`` table (a dict, possibly empty) as a :class:`MeasurementFormat`."""
-    if not isinstance(table, dict):
-        raise SetupError(f"{path}: [measurements] must be a table")
-    for key in table:
-        if key not in _KEYS:
-            raise SetupError(
-                f"{path}: unknown key '{key}' in [measurements]; valid keys: {', '.join(sorted(_KEYS))}"
-            )
+    check_keys("[measurements]", table, _KEYS, path)
     preset = _choice(table.get("format", "optcal"), tuple(PRESETS), "format", path)
     values = {**PRESETS[preset], **{k: v for k, v in table.items() if k != "format"}}
     columns = values.get("columns", {})
@@ -135,4 +137,5 @@ def parse_measurement_format(table, path: str = "<string>") -> MeasurementFormat
         markers=markers,
         preset=preset,
         wrench_frame=_choice(values.get("wrench_frame", "world"), WRENCH_FRAMES, "wrench_frame", path),
+        encoder_side=_choice(values.get("encoder_side", "link"), ENCODER_SIDES, "encoder_side", path),
     )

@@ -14,13 +14,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.observability import ObservabilityIndices, indices_of_jacobian
 
-__all__ = ["DesignInformation", "design_information"]
+__all__ = ["DesignInformation", "design_information", "information_matrix", "predicted_covariance"]
+
+
+def information_matrix(blocks: np.ndarray, F0: np.ndarray) -> np.ndarray:
+    """``F0 + Σ_i B_iᵀ B_i`` (m, m) of noise-weighted blocks (k, r, m) and prior information F0 (m, m):
+    the information matrix of a design [1/SI²], the one every planner, scorer and test computes."""
+    return F0 + np.einsum("kri,krj->ij", blocks, blocks)
+
+
+def predicted_covariance(F: np.ndarray) -> np.ndarray | None:
+    """``F⁻¹`` (m, m) [SI²]: the predicted covariance (Cramér-Rao) of an information matrix, or None
+    where F is singular (a direction nothing determines)."""
+    sign, _ = np.linalg.slogdet(F)
+    return np.linalg.inv(F) if sign > 0 else None
 
 
 @dataclass(frozen=True)
@@ -59,33 +73,30 @@ class DesignInformation:
         """(m, m) the priors' information."""
         return self.prior_rows.T @ self.prior_rows
 
-    def _rows(self, idx) -> np.ndarray:
+    def _rows(self, idx: npt.ArrayLike | None) -> np.ndarray:
         idx = np.arange(self.n_poses) if idx is None else np.asarray(idx, dtype=int)
         if idx.ndim != 1 or (idx.size and (idx.min() < 0 or idx.max() >= self.n_poses)):
             raise ArgumentError("idx", f"must be pose indices in [0, {self.n_poses}), got {idx!r}")
         return idx
 
-    def jacobian(self, idx=None) -> np.ndarray:
+    def jacobian(self, idx: np.ndarray | None = None) -> np.ndarray:
         """(k r + p, m) the stacked noise-weighted Jacobian of poses ``idx`` (default all) with the prior rows."""
         idx = self._rows(idx)
         return np.vstack([self.blocks[idx].reshape(-1, self.blocks.shape[2]), self.prior_rows])
 
-    def information(self, idx=None) -> np.ndarray:
-        """(m, m) ``F0 + Σ_{i in idx} B_iᵀ B_i``."""
-        idx = self._rows(idx)
-        B = self.blocks[idx]
-        return self.F0 + np.einsum("kri,krj->ij", B, B)
+    def information(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """(m, m) ``F0 + Σ_{i in idx} B_iᵀ B_i`` (:func:`information_matrix`)."""
+        return information_matrix(self.blocks[self._rows(idx)], self.F0)
 
-    def log_det(self, idx=None) -> float:
+    def log_det(self, idx: np.ndarray | None = None) -> float:
         """D criterion ``log det F`` of poses ``idx`` (-inf where singular), unscaled SI."""
         sign, value = np.linalg.slogdet(self.information(idx))
         return float(value) if sign > 0 else float("-inf")
 
-    def covariance(self, idx=None) -> np.ndarray | None:
-        """(m, m) predicted covariance ``F⁻¹`` of poses ``idx`` (SI), or None where F is singular."""
-        F = self.information(idx)
-        sign, _ = np.linalg.slogdet(F)
-        return np.linalg.inv(F) if sign > 0 else None
+    def covariance(self, idx: np.ndarray | None = None) -> np.ndarray | None:
+        """(m, m) predicted covariance ``F⁻¹`` of poses ``idx`` (SI), or None where F is singular
+        (:func:`predicted_covariance`)."""
+        return predicted_covariance(self.information(idx))
 
     def std_table(self, C: np.ndarray | None, every_parameter: bool = False) -> dict[str, float | None]:
         """Parameter name -> 1-sigma in display units (deg, mm) from a covariance ``C`` (m, m).
@@ -94,21 +105,25 @@ class DesignInformation:
         registry's (None for those nothing determines). ``C`` None gives None everywhere.
         """
         reg = self.problem.parameters
-        out = {p.name: None for p in reg} if every_parameter else {}
+        out: dict[str, float | None] = {p.name: None for p in reg} if every_parameter else {}
         for j, i in enumerate(self.estimated):
             out[reg[i].name] = None if C is None else float(np.sqrt(C[j, j]) * reg[i].to_display)
         return out
 
-    def predicted_std(self, idx=None, every_parameter: bool = False) -> dict[str, float | None]:
+    def predicted_std(
+        self, idx: np.ndarray | None = None, every_parameter: bool = False
+    ) -> dict[str, float | None]:
         """Predicted 1-sigma [deg, mm] of the determined parameters from poses ``idx`` (see :meth:`std_table`)."""
         return self.std_table(self.covariance(idx), every_parameter)
 
-    def observability(self, idx=None) -> ObservabilityIndices:
+    def observability(self, idx: np.ndarray | None = None) -> ObservabilityIndices:
         """O1-O4, D, A and the condition number of poses ``idx`` (:mod:`optcal.identification.observability`)."""
         idx = self._rows(idx)
         return indices_of_jacobian(self.jacobian(idx), self.names, int(idx.size))
 
-    def evaluated(self, q_rad=None, x=None) -> DesignInformation:
+    def evaluated(
+        self, q_rad: npt.ArrayLike | None = None, x: npt.ArrayLike | None = None
+    ) -> DesignInformation:
         """The same determined parameters' blocks at other poses ``q_rad`` and/or another estimate ``x``
         (with several sessions, poses ``q_rad`` belong to the last session)."""
         problem = self.problem
@@ -123,7 +138,9 @@ class DesignInformation:
 
 
 def design_information(
-    problem: IdentificationProblem, x=None, identifiability: Identifiability | None = None
+    problem: IdentificationProblem,
+    x: npt.ArrayLike | None = None,
+    identifiability: Identifiability | None = None,
 ) -> DesignInformation:
     """The information blocks of ``problem``'s poses at ``x`` (default nominal) on its determined parameters.
 

@@ -20,13 +20,16 @@ On the column-scaled data Jacobian (each column to unit norm, scale-free):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import IdentifiabilityError
+from optcal.files.json_document import JsonObject
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.stacked_qr import is_large, stacked_r
+from optcal.identification.stacked_qr import is_large, r_factor, stacked_r
 from optcal.kinematics.forward_kinematics import fk, joint_axes
 from optcal.kinematics.rigid_motion import inverse_transform
 
@@ -67,7 +70,7 @@ class Identifiability:
     estimated: np.ndarray
     determined_by: tuple[str, ...]
     unidentifiable: tuple[str, ...]
-    datum_of: dict
+    datum_of: dict[str, list[str]]
 
     @property
     def n_parameters(self) -> int:
@@ -77,7 +80,7 @@ class Identifiability:
     def n_estimated(self) -> int:
         return int(np.count_nonzero(self.estimated))
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_parameters": self.n_parameters,
             "rank": self.rank,
@@ -115,14 +118,7 @@ def numerical_rank(J: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     return rank, s_full, Vt.T
 
 
-def _r_factor(A: np.ndarray) -> np.ndarray:
-    """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows)."""
-    if A.shape[0] <= A.shape[1]:
-        return A
-    return np.linalg.qr(A, mode="r")
-
-
-def _greedy_independent(A: np.ndarray, order) -> list[int]:
+def _greedy_independent(A: np.ndarray, order: Iterable[int]) -> list[int]:
     chosen: list[int] = []
     for k in order:
         trial = chosen + [k]
@@ -165,7 +161,9 @@ def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str |
     return f"{group} rotation about {words}"
 
 
-def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifiability:
+def analyse_identifiability(
+    problem: IdentificationProblem, x: npt.ArrayLike | None = None
+) -> Identifiability:
     """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal)."""
     x = problem.zero() if x is None else np.asarray(x, dtype=float)
     params = problem.parameters
@@ -175,13 +173,13 @@ def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifia
     if is_large(problem):  # accumulated over pose chunks: the same R, never the whole Jacobian
         J = stacked_r(problem, x, with_priors=False, with_residual=False)
     else:
-        J = _r_factor(problem.data_jacobian(x))
+        J = r_factor(problem.data_jacobian(x))
     rank, s, V = numerical_rank(J)
     null = V[:, rank:]
     identifiable = np.linalg.norm(null, axis=1) < 1e-6 if null.size else np.ones(n, bool)
 
     fixed = np.array([p.is_fixed for p in params])
-    A = _r_factor(np.vstack([J, problem.prior_jacobian()]))
+    A = r_factor(np.vstack([J, problem.prior_jacobian()]))
     order = [i for g in _GROUP_ORDER for i in params.group_indices(g) if not fixed[i]]
     chosen = _greedy_independent(A, order)
     estimated = np.zeros(n, bool)
@@ -200,7 +198,8 @@ def analyse_identifiability(problem: IdentificationProblem, x=None) -> Identifia
             # convention-held parameter's direction is absorbed into it.
             determined_by.append("prior" if _needs_prior(J, chosen, fixed, i) else "data")
 
-    sentences, datum_of = [], {}
+    sentences: list[str] = []
+    datum_of: dict[str, list[str]] = {}
     As, _ = _scale_columns(A)
     for i in range(n):
         if estimated[i] or fixed[i]:
@@ -260,10 +259,10 @@ def _needs_prior(J: np.ndarray, chosen: list[int], fixed: np.ndarray, i: int) ->
     Drop the prior rows and free the fixed parameters, keep the convention
     holdings: if a null direction then touches ``i``, a prior determined it.
     """
-    cols = chosen + [k for k in np.flatnonzero(fixed) if k not in chosen]
+    cols = chosen + [int(k) for k in np.flatnonzero(fixed) if k not in chosen]
     rank, _, V = numerical_rank(J[:, cols])
     null = V[:, rank:]
-    return bool(null.size) and np.linalg.norm(null[cols.index(i)]) >= 1e-6
+    return bool(null.size) and bool(np.linalg.norm(null[cols.index(i)]) >= 1e-6)
 
 
 def require_enough_poses(problem: IdentificationProblem, ident: Identifiability, generic_rank: int) -> None:
@@ -274,7 +273,7 @@ def require_enough_poses(problem: IdentificationProblem, ident: Identifiability,
     comp = problem.parameters.group_indices("compliance")
     if comp.size:  # the loads' directions are judged (and named) separately: the rigid model's rank
         rigid = np.setdiff1d(np.arange(problem.n_parameters), comp)
-        rank = numerical_rank(_r_factor(problem.data_jacobian(problem.zero())[:, rigid]))[0]
+        rank = numerical_rank(r_factor(problem.data_jacobian(problem.zero())[:, rigid]))[0]
     if rank < generic_rank or problem.n_poses < needed:
         raise IdentifiabilityError(
             f"too few poses: {problem.n_poses} pose(s) determine {rank} of the {generic_rank} "
@@ -301,4 +300,4 @@ def generic_rank(problem: IdentificationProblem, seed: int = 0) -> int:
         session_index=np.arange(n_poses) % problem.n_sessions if problem.session_names else None,
     )
     rigid = np.setdiff1d(np.arange(problem.n_parameters), problem.parameters.group_indices("compliance"))
-    return numerical_rank(_r_factor(design.data_jacobian(design.zero())[:, rigid]))[0]
+    return numerical_rank(r_factor(design.data_jacobian(design.zero())[:, rigid]))[0]

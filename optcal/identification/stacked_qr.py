@@ -20,11 +20,12 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.outliers import loss_weights
 
-__all__ = ["CHUNK_POSES", "DENSE_MAX_ROWS", "is_large", "pose_chunks", "stacked_r"]
+__all__ = ["CHUNK_POSES", "DENSE_MAX_ROWS", "is_large", "pose_chunks", "r_factor", "stacked_r"]
 
 CHUNK_POSES = 20_000  # poses per chunk: 20000 x 6 rows x 19 columns x 8 B = 18 MB per block
 # Above this many data rows (10000 full poses) the lm solver, its covariance and the
@@ -48,14 +49,20 @@ def pose_chunks(
         yield problem.pose_block(a, a + chunk_poses)
 
 
-def _triangular(A: np.ndarray) -> np.ndarray:
-    return np.linalg.qr(A, mode="r") if A.shape[0] > A.shape[1] else A
+def r_factor(A: np.ndarray) -> np.ndarray:
+    """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows);
+    ``A`` itself when it has no more rows than columns."""
+    if A.shape[0] <= A.shape[1]:
+        return A
+    # numpy's stubs type every mode as a QRResult; mode "r" returns the R factor alone
+    R: np.ndarray = np.linalg.qr(A, mode="r")  # type: ignore[assignment]
+    return R
 
 
 def stacked_r(
     problem: IdentificationProblem,
-    x,
-    columns=None,
+    x: npt.ArrayLike,
+    columns: npt.ArrayLike | None = None,
     loss: str = "linear",
     with_priors: bool = True,
     with_residual: bool = True,
@@ -90,11 +97,11 @@ def stacked_r(
             block = np.column_stack([J, r * w]) if with_residual else J
         else:
             block = J
-        R = _triangular(np.vstack([R, block]))
+        R = r_factor(np.vstack([R, block]))
     if with_priors and problem.prior_index.size:
         P = problem.prior_jacobian()[:, cols]
         block = np.column_stack([P, problem.prior_residual(x)]) if with_residual else P
-        R = _triangular(np.vstack([R, block]))
+        R = r_factor(np.vstack([R, block]))
     if R.shape[0] < width:
         R = np.vstack([R, np.zeros((width - R.shape[0], width))])
     return R

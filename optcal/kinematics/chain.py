@@ -16,16 +16,22 @@ import dataclasses
 import os
 import sys
 import tempfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError
 from optcal.models import MODELS, model_path
 
 __all__ = ["Chain", "load_chain", "load_registered_chain"]
+
+PinModel = Any
+"""A pinocchio model, data or joint model (pinocchio ships no type information)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,8 +66,10 @@ class Chain:
     tip_link: str
     link_names: tuple[str, ...] = ()
     joint_types: tuple[str, ...] = ()
-    _pin: tuple = field(repr=False, default=())  # (model, data, base_id, tip_id, placements it has)
-    _pin_moved: dict = field(repr=False, default_factory=dict)  # models for other placements
+    _pin: tuple[PinModel, PinModel, int, int, np.ndarray] | tuple[()] = field(repr=False, default=())
+    """``(model, data, base_id, tip_id, placements it has)``."""
+    _pin_moved: dict[bytes, tuple[PinModel, PinModel]] = field(repr=False, default_factory=dict)
+    """Models for other placements, keyed by the placements' bytes."""
 
     @property
     def n_joints(self) -> int:
@@ -76,17 +84,17 @@ class Chain:
         """Whether the named joint is prismatic."""
         return bool(self.prismatic[self.joint_names.index(joint)])
 
-    def with_limits(self, lower_rad, upper_rad) -> Chain:
+    def with_limits(self, lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike) -> Chain:
         """A copy of the chain with other joint limits (rad)."""
         return dataclasses.replace(
             self, lower_rad=np.array(lower_rad, float), upper_rad=np.array(upper_rad, float)
         )
 
-    def fk_pinocchio(self, t_rad) -> np.ndarray:
+    def fk_pinocchio(self, t_rad: np.ndarray) -> np.ndarray:
         """``T_base_tip`` (4, 4) at joint angles ``t_rad`` (n_joints,), by pinocchio."""
         return self.fk_jacobian_pinocchio(t_rad)[0]
 
-    def fk_jacobian_pinocchio(self, t_rad) -> tuple[np.ndarray, np.ndarray]:
+    def fk_jacobian_pinocchio(self, t_rad: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(T_base_tip (4, 4), J_local (6, n_joints))`` at ``t_rad``, by pinocchio.
 
         Uses ``computeJointJacobians`` + ``updateFramePlacements`` +
@@ -102,13 +110,15 @@ class Chain:
         T = (data.oMf[base_id].inverse() * data.oMf[tip_id]).homogeneous
         return np.array(T), np.array(J)
 
-    def _pinocchio(self) -> tuple:
+    def _pinocchio(self) -> tuple[PinModel, PinModel, int, int]:
         """``(model, data, base_id, tip_id)`` with this chain's placements.
 
         A chain copied with other ``placements`` (``dataclasses.replace``, as the geometry
         levels do) gets a pinocchio model with those joint placements, built once and kept
         (the last few, keyed by the placements) in a cache its copies share.
         """
+        if not self._pin:
+            raise ModelError(f"{self.name}: built without its pinocchio model; load it with load_chain")
         model, data, base_id, tip_id, built_for = self._pin
         if np.array_equal(self.placements, built_for):
             return model, data, base_id, tip_id
@@ -125,7 +135,7 @@ class Chain:
 _MOVED_MODELS = 4  # pinocchio models kept per chain for other placements
 
 
-def _moved_model(model, base_id: int, placements: np.ndarray) -> tuple:
+def _moved_model(model: PinModel, base_id: int, placements: np.ndarray) -> tuple[PinModel, PinModel]:
     """A copy of the reduced ``model`` (and its data) whose joints sit at ``placements`` (n, 4, 4)."""
     import pinocchio as pin
 
@@ -139,7 +149,7 @@ def _moved_model(model, base_id: int, placements: np.ndarray) -> tuple:
     return moved, moved.createData()
 
 
-def _joint_type(jm) -> str | None:
+def _joint_type(jm: PinModel) -> str | None:
     """``"revolute"``, ``"prismatic"`` or None (any other pinocchio joint model)."""
     kind = jm.shortname()
     if jm.nq != 1 or jm.nv != 1:
@@ -151,7 +161,7 @@ def _joint_type(jm) -> str | None:
     return None
 
 
-def _link_frame(model, name: str, what: str, path: Path) -> int:
+def _link_frame(model: PinModel, name: str, what: str, path: Path) -> int:
     import pinocchio as pin
 
     ids = [i for i, f in enumerate(model.frames) if f.name == name and f.type == pin.FrameType.BODY]
@@ -164,7 +174,7 @@ def _link_frame(model, name: str, what: str, path: Path) -> int:
 
 
 @contextmanager
-def _captured_stderr():
+def _captured_stderr() -> Iterator[list[str]]:
     """Collect what C libraries write on file descriptor 2 while the block runs (a list of lines)."""
     lines: list[str] = []
     try:
@@ -184,24 +194,28 @@ def _captured_stderr():
             lines.extend(tmp.read().decode("utf-8", "replace").splitlines())
 
 
-def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None) -> Chain:
-    """Load the chain (revolute and prismatic joints) from ``base_link`` to ``tip_link`` of a URDF file."""
+def _parsed_urdf(path: Path) -> PinModel:
+    """The whole URDF as a pinocchio model; a parse failure as one line with urdfdom's reasons."""
     import pinocchio as pin
 
-    path = Path(urdf_path)
     if not path.is_file():
         raise ModelError(f"URDF file not found: {path} (give a path relative to the setup file)")
     with _captured_stderr() as noise:  # urdfdom prints its reasons on the C stderr: keep them for one line
         try:
             full = pin.buildModelFromUrdf(str(path))
         except Exception as err:  # pinocchio raises bare RuntimeError / ValueError
-            failed = err
+            failed: Exception | None = err
         else:
             failed = None
     if failed is not None:
         reasons = [ln.split("Error:", 1)[1].strip() for ln in noise if "Error:" in ln]
         why = "; ".join(reasons[:2]) or str(failed)
         raise ModelError(f"{path}: cannot be parsed as URDF ({why})") from failed
+    return full
+
+
+def _chain_joints(full: PinModel, base_link: str, tip_link: str, path: Path) -> tuple[list[int], list[str]]:
+    """``(joint ids, joint types)`` from ``base_link`` down to ``tip_link``: revolute and prismatic only."""
     base_f = _link_frame(full, base_link, "base_link", path)
     tip_f = _link_frame(full, tip_link, "tip_link", path)
     base_support = set(full.supports[full.frames[base_f].parentJoint])
@@ -217,12 +231,38 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
     types = []
     for j in chain_ids:
         jm = full.joints[j]
-        types.append(_joint_type(jm))
-        if types[-1] is None:
+        kind = _joint_type(jm)
+        if kind is None:
             raise ModelError(
                 f"{path}: joint '{full.names[j]}' is of type {jm.shortname()}; optcal calibrates "
                 'revolute and prismatic joints (make a joint that never moves type="fixed")'
             )
+        types.append(kind)
+    return chain_ids, types
+
+
+def _link_names(model: PinModel, base_link: str, n: int) -> tuple[str, ...]:
+    """The base link and, per joint, the link it carries (the first body frame at its origin)."""
+    import pinocchio as pin
+
+    names = [base_link]
+    for k in range(1, n + 1):
+        children = [
+            f.name
+            for f in model.frames
+            if f.type == pin.FrameType.BODY and f.parentJoint == k and f.placement.isIdentity()
+        ]
+        names.append(children[0] if children else model.names[k])
+    return tuple(names)
+
+
+def load_chain(urdf_path: str | Path, base_link: str, tip_link: str, name: str | None = None) -> Chain:
+    """Load the chain (revolute and prismatic joints) from ``base_link`` to ``tip_link`` of a URDF file."""
+    import pinocchio as pin
+
+    path = Path(urdf_path)
+    full = _parsed_urdf(path)
+    chain_ids, types = _chain_joints(full, base_link, tip_link, path)
     lock = [j for j in range(1, full.njoints) if j not in chain_ids]
     model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
     data = model.createData()
@@ -246,14 +286,6 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
     T_last_tip = np.array(model.frames[tip_id].placement.homogeneous)
     lower = np.array(model.lowerPositionLimit, dtype=float)
     upper = np.array(model.upperPositionLimit, dtype=float)
-    link_names = [base_link]
-    for k in range(1, n + 1):
-        children = [
-            f.name
-            for f in model.frames
-            if f.type == pin.FrameType.BODY and f.parentJoint == k and f.placement.isIdentity()
-        ]
-        link_names.append(children[0] if children else model.names[k])
     return Chain(
         name=name or path.name,
         joint_names=tuple(model.names[1:]),
@@ -265,7 +297,7 @@ def load_chain(urdf_path, base_link: str, tip_link: str, name: str | None = None
         urdf_path=path,
         base_link=base_link,
         tip_link=tip_link,
-        link_names=tuple(link_names),
+        link_names=_link_names(model, base_link, n),
         joint_types=tuple(types),
         _pin=(model, data, base_id, tip_id, placements.copy()),
     )

@@ -8,27 +8,31 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from optcal.files.frame_names import FrameNames, frame_names
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.parameters import FRAME_COMPONENTS
-from optcal.results.noise_check import NoiseCheck, noise_check
-from optcal.results.outliers import ROBUST_SCALE, OutlierReport
+from optcal.results.fit_records import AppliedTorques, NoiseFromData, TwoStepRecord, fit_records_json
+from optcal.results.joint_compliance import compliance_section
+from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_check, noise_verdict
+from optcal.results.outliers import ROBUST_SCALE, FlaggedPose, OutlierReport
+from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
+from optcal.results.solver_report import SolverReport
 
 __all__ = [
     "JSON_MAX_POSES",
+    "NOMINAL_START",
     "POSE_RESIDUALS_FILE",
     "SCHEMA",
     "STD_KINDS",
     "CalibrationResult",
-    "ResidualStats",
-    "SolverReport",
-    "residual_stats",
 ]
 
 SCHEMA = "optcal.calibration/2"
@@ -40,6 +44,8 @@ POSE_RESIDUALS_FILE = "pose_residuals.csv"
 RPY_SINGULAR_DEG = 1.0  # |pitch| this close to 90 deg: rpy angles are ill-defined, read the matrix
 
 # What a reported std is: one of these, named in the result, its JSON, summary and report.
+NOMINAL_START = "the setup's nominal base and tool, zero offsets"
+"""How a fit started without frames found from the data (:attr:`CalibrationResult.start`)."""
 STD_KINDS = {
     "cramer_rao": "Cramér–Rao: (JᵀJ)⁻¹ of the joint problem under the noise model",
     "residual_scaled": "Cramér–Rao scaled by chi2/dof (noise taken from the residuals)",
@@ -48,76 +54,6 @@ STD_KINDS = {
     "interval; not the joint problem's)",
     "none": "no stds: the solver did not reach a fixed point",
 }
-
-
-@dataclass(frozen=True)
-class ResidualStats:
-    """Per-pose residual norms: position [mm] and orientation angle [deg].
-
-    Attributes:
-        position_mm: (N,) ``|p_model - p_measured|``.
-        orientation_deg: (N,) angle of ``R_measured^T R_model``, or None (position-only).
-    """
-
-    position_mm: np.ndarray
-    orientation_deg: np.ndarray | None
-
-    @staticmethod
-    def _summary(v: np.ndarray) -> dict:
-        return {"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max())}
-
-    def to_json(self) -> dict:
-        out = {"position_mm": self._summary(self.position_mm)}
-        out["orientation_deg"] = None if self.orientation_deg is None else self._summary(self.orientation_deg)
-        return out
-
-
-def residual_stats(problem: IdentificationProblem, x) -> ResidualStats:
-    """Residual norms of ``problem`` at parameters ``x``.
-
-    With several markers a pose's position residual is the rms over its measured
-    markers of ``|p_model - p_measured|``.
-    """
-    e_pos, e_ori = problem.pose_errors(x)
-    seen = problem.marker_seen.sum(axis=1)
-    pos = m_to_mm(np.sqrt(np.sum(e_pos**2, axis=1) / seen))
-    ori = rad_to_deg(np.linalg.norm(e_ori, axis=1)) if problem.use_orientation else None
-    return ResidualStats(pos, ori)
-
-
-@dataclass(frozen=True)
-class SolverReport:
-    """How the solver ended. ``converged`` is checked, never assumed.
-
-    Attributes:
-        converged: solver status OK and a final Gauss-Newton step below
-            ``1e-3`` of every parameter's std.
-        status: the backend's status code; message: its words.
-        n_evaluations: residual evaluations; n_jacobians: Jacobian evaluations.
-        final_step_over_std: max over parameters of |GN step at the solution| / std.
-        optimality: infinity norm of the gradient at the solution.
-    """
-
-    method: str
-    converged: bool
-    status: int
-    message: str
-    n_evaluations: int
-    n_jacobians: int
-    final_step_over_std: float
-    optimality: float
-    iterations: int | None = None
-
-    def to_json(self) -> dict:
-        return {
-            "status": self.status,
-            "message": self.message,
-            "n_evaluations": self.n_evaluations,
-            "n_jacobians": self.n_jacobians,
-            "iterations": self.iterations,
-            "final_step_over_std": self.final_step_over_std,
-            "optimality": self.optimality,
-        }
 
 
 @dataclass(frozen=True)
@@ -139,7 +75,11 @@ class CalibrationResult:
         start: how the start was found (words).
         outliers: studentised pose residuals and the flagged poses.
         loss: ``"linear"`` or the robust loss used.
-        extra: method-specific entries of calibration.json (the two-step's).
+        warnings: what the fit warns of (a reading of the file that fits better, a joint too
+            little excited for the geometry level), set by :func:`optcal.solvers.calibration.calibrate`.
+        two_step: the two-step's record (its echoed offsets and checks); None for ``lm``.
+        applied_torques: how the loads' torques were re-evaluated (a compliance fit), or None.
+        noise_from_data: the noise from the residuals the fit used instead of the setup's, or None.
         words: what to call the robots and frames (set by :func:`optcal.solvers.calibration.calibrate`).
         std_kind: what ``std`` and ``covariance`` are, a key of :data:`STD_KINDS`.
     """
@@ -157,11 +97,14 @@ class CalibrationResult:
     chi2_per_dof: float
     std_from: str = "model"
     x0: np.ndarray | None = None
-    start: str = "the setup's nominal base and tool, zero offsets"
+    start: str = NOMINAL_START
     outliers: OutlierReport | None = None
     loss: str = "linear"
     std_kind: str = "cramer_rao"
-    extra: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    two_step: TwoStepRecord | None = None
+    applied_torques: AppliedTorques | None = None
+    noise_from_data: NoiseFromData | None = None
     words: FrameNames | None = None
 
     @property
@@ -183,6 +126,13 @@ class CalibrationResult:
     def noise_check(self) -> NoiseCheck:
         """Does the noise model fit the residuals (:mod:`optcal.results.noise_check`, the one rule)."""
         return noise_check(self.chi2_per_dof, self.dof)
+
+    @property
+    def noise_verdict(self) -> NoiseVerdict:
+        """:attr:`noise_check` in words, for this fit's method, stds, outliers and loss (the one text
+        the summaries and the reports print)."""
+        flagged = self.outliers is not None and bool(self.outliers.flagged.any())
+        return noise_verdict(self.noise_check, self.solver.method, self.std_from, flagged, self.loss)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -220,13 +170,14 @@ class CalibrationResult:
         out = {}
         for s, name in enumerate(p.session_names):
             rows = p.session_index == s
-            out[name] = tuple(
+            before, after = (
                 ResidualStats(r.position_mm[rows], None if r.orientation_deg is None else r.orientation_deg[rows])
                 for r in (self.before, self.after)
             )
+            out[name] = (before, after)
         return out
 
-    def robot(self) -> dict:
+    def robot(self) -> JsonObject:
         """What was calibrated (``robot`` in calibration.json, checked by ``optcal compare``)."""
         chain, words = self.problem.chain, self.frame_names
         return {
@@ -247,24 +198,23 @@ class CalibrationResult:
             R = C / np.outer(d, d)
         return tuple(self.names[i] for i in est), R
 
-    def outlier_poses(self) -> list[dict]:
+    def outlier_poses(self) -> list[FlaggedPose]:
         """The flagged poses, worst first: label, residuals, statistic, p-value."""
         if self.outliers is None:
             return []
-        rows = []
-        for i in np.flatnonzero(self.outliers.flagged):
-            ori = self.after.orientation_deg
-            rows.append(
-                {
-                    "pose": self.problem.pose_labels[i],
-                    "index": int(i),
-                    "position_mm": float(self.after.position_mm[i]),
-                    "orientation_deg": None if ori is None else float(ori[i]),
-                    "statistic": float(self.outliers.statistic[i]),
-                    "p_value": float(self.outliers.p_value[i]),
-                }
+        ori = self.after.orientation_deg
+        rows = [
+            FlaggedPose(
+                pose=self.problem.pose_labels[i],
+                index=int(i),
+                position_mm=float(self.after.position_mm[i]),
+                orientation_deg=None if ori is None else float(ori[i]),
+                statistic=float(self.outliers.statistic[i]),
+                p_value=float(self.outliers.p_value[i]),
             )
-        return sorted(rows, key=lambda r: -r["statistic"])
+            for i in np.flatnonzero(self.outliers.flagged)
+        ]
+        return sorted(rows, key=lambda r: -r.statistic)
 
     @property
     def per_pose_in_json(self) -> bool:
@@ -277,7 +227,7 @@ class CalibrationResult:
         statistic and p-value; empty cells where there are none)."""
         ori = self.after.orientation_deg
         out = self.outliers
-        columns = {"pose": np.asarray(self.problem.pose_labels, dtype=object)}
+        columns: dict[str, Sequence[str]] = {"pose": self.problem.pose_labels}
         columns["position_mm"] = _numbers(self.after.position_mm)
         columns["orientation_deg"] = _numbers(ori) if ori is not None else _empty(self.problem.n_poses)
         columns["outlier_statistic"] = _numbers(out.statistic) if out is not None else _empty(self.problem.n_poses)
@@ -288,15 +238,15 @@ class CalibrationResult:
         writer.writerows(zip(*columns.values(), strict=True))
         return text.getvalue()
 
-    def _per_pose_json(self) -> tuple[dict, object]:
+    def _per_pose_json(self) -> tuple[JsonObject, JsonValue]:
         """``(pose_residuals_after, statistic_per_pose)`` of the JSON: arrays, or the CSV's name."""
         if not self.per_pose_in_json:
-            ref = {"file": POSE_RESIDUALS_FILE, "n_poses": self.problem.n_poses}
+            ref: JsonObject = {"file": POSE_RESIDUALS_FILE, "n_poses": self.problem.n_poses}
             return (
                 {**ref, "columns": ["pose", "position_mm", "orientation_deg"]},
                 {**ref, "column": "outlier_statistic"},
             )
-        after = {
+        after: JsonObject = {
             "position_mm": [float(v) for v in self.after.position_mm],
             "orientation_deg": None
             if self.after.orientation_deg is None
@@ -305,11 +255,11 @@ class CalibrationResult:
         stats = None if self.outliers is None else [float(v) for v in self.outliers.statistic]
         return after, stats
 
-    def _std_display(self, i: int):
+    def _std_display(self, i: int) -> float | None:
         s = self.std[i]
         return None if not np.isfinite(s) else float(s * self.problem.parameters[i].to_display)
 
-    def _frame_json(self, prefix: str, T: np.ndarray) -> dict:
+    def _frame_json(self, prefix: str, T: np.ndarray) -> JsonObject:
         reg = self.problem.parameters
         xyz, rpy = transform_to_xyz_rpy(T)
         idx = [reg.index(f"{prefix}.{c}") for c in FRAME_COMPONENTS]
@@ -325,8 +275,8 @@ class CalibrationResult:
             "determined_by": [self.identifiability.determined_by[i] for i in idx],
         }
 
-    def to_json(self) -> dict:
-        """The ``optcal.calibration/2`` document (lengths in mm, angles in deg)."""
+    def _estimates_json(self) -> tuple[JsonObject, JsonObject]:
+        """``(offsets, parameters)`` of the JSON: each offset and each parameter in display units."""
         reg = self.problem.parameters
         ident = self.identifiability
         offsets = {}
@@ -349,8 +299,10 @@ class CalibrationResult:
                 "determined_by": ident.determined_by[i],
                 "prior_std": None if p.prior_std is None else float(p.prior_std * p.to_display),
             }
-        names, R = self.correlation()
-        frames = {prefix: self._frame_json(prefix, T) for prefix, _, _, T in self.frame_list()}
+        return offsets, params
+
+    def _sessions_json(self, frames: Mapping[str, JsonValue]) -> JsonObject:
+        """Session name -> its poses, frames and residuals (empty for one session)."""
         sessions = {}
         for s, (name, (before, after)) in enumerate(self.session_residuals().items()):
             sessions[name] = {
@@ -359,21 +311,45 @@ class CalibrationResult:
                 **({"tool": frames[f"tool.{name}"]} if f"tool.{name}" in frames else {}),
                 "residuals": {"before": before.to_json(), "after": after.to_json()},
             }
-        per_pose_after, per_pose_statistic = self._per_pose_json()
-        noise = self.problem.noise
-        markers = {}
+        return sessions
+
+    def _markers_json(self) -> JsonObject:
+        """Marker label -> its calibrated position in the tool frame [mm] and std."""
+        reg = self.problem.parameters
+        markers: dict[str, JsonValue] = {}
         for k, label in enumerate(self.problem.marker_labels):
             idx = [reg.index(f"marker.{label}.{c}") for c in "xyz"]
             markers[label] = {
                 "xyz_mm": [float(v) for v in m_to_mm(self.problem.marker_xyz(self.x)[k])],
                 "std_mm": [self._std_display(i) for i in idx],
-                "determined_by": [ident.determined_by[i] for i in idx],
+                "determined_by": [self.identifiability.determined_by[i] for i in idx],
             }
+        return markers
+
+    def _outlier_test_json(self, per_pose_statistic: JsonValue) -> JsonObject | None:
+        if self.outliers is None:
+            return None
+        return {
+            "statistic": f"studentised pose residual, chi-square with {self.outliers.dof} dof",
+            "alpha": self.outliers.alpha,
+            "threshold_p": self.outliers.alpha / self.problem.n_poses,
+            "statistic_per_pose": per_pose_statistic,
+        }
+
+    def to_json(self) -> JsonObject:
+        """The ``optcal.calibration/2`` document (lengths in mm, angles in deg)."""
+        reg = self.problem.parameters
+        ident = self.identifiability
+        offsets, params = self._estimates_json()
+        names, R = self.correlation()
+        frames = {prefix: self._frame_json(prefix, T) for prefix, _, _, T in self.frame_list()}
+        sessions = self._sessions_json(frames)
+        per_pose_after, per_pose_statistic = self._per_pose_json()
+        noise = self.problem.noise
+        markers = self._markers_json()
         compliance = {}
         if reg.group_indices("compliance").size:
-            from optcal.results.compliance_result import compliance_json  # it builds on this module
-
-            compliance = {"compliance": compliance_json(self)}
+            compliance = {"compliance": compliance_section(reg, self.x, self.std, ident)}
         return {
             "schema": SCHEMA,
             "method": self.solver.method,
@@ -403,19 +379,12 @@ class CalibrationResult:
             "orientation_measured": self.problem.use_orientation,
             "solver": self.solver.to_json(),
             "loss": {"name": self.loss, "scale_sigma": ROBUST_SCALE if self.loss != "linear" else None},
-            "outliers": self.outlier_poses(),
-            "outlier_test": None
-            if self.outliers is None
-            else {
-                "statistic": f"studentised pose residual, chi-square with {self.outliers.dof} dof",
-                "alpha": self.outliers.alpha,
-                "threshold_p": self.outliers.alpha / self.problem.n_poses,
-                "statistic_per_pose": per_pose_statistic,
-            },
+            "outliers": [o.to_json() for o in self.outlier_poses()],
+            "outlier_test": self._outlier_test_json(per_pose_statistic),
             "parameters": params,
             "correlation": {"names": list(names), "matrix": [[float(v) for v in row] for row in R]},
             "pose_residuals_after": per_pose_after,
-            **self.extra,
+            **fit_records_json(self.applied_torques, self.noise_from_data, self.two_step, self.warnings),
         }
 
 

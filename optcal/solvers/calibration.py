@@ -7,25 +7,33 @@ inspect it, then call a solver from :mod:`optcal.solvers`.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from optcal.errors import ArgumentError, SetupError
 from optcal.files.convention_check import check_conventions
 from optcal.files.frame_names import frame_names
-from optcal.files.measurement_file import PoseSet
+from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.excitation import excitation_warnings
 from optcal.identification.identifiability import analyse_identifiability, generic_rank, require_enough_poses
-from optcal.identification.identification_problem import build_problem
 from optcal.identification.initialisation import initial_frames
-from optcal.identification.sessions import pose_sessions, require_session_poses
+from optcal.identification.problem_from_setup import build_problem
+from optcal.identification.session_rank import require_session_poses
+from optcal.identification.sessions import pose_sessions
 from optcal.kinematics.markers import marker_start, most_seen_marker
-from optcal.results.calibration_result import CalibrationResult
+from optcal.results.calibration_result import NOMINAL_START, CalibrationResult
+from optcal.results.fit_records import AppliedTorques, NoiseFromData
 from optcal.results.noise_estimate import METHOD as NOISE_METHOD
 from optcal.results.noise_estimate import robust_noise
 from optcal.solvers import SOLVERS
+
+if TYPE_CHECKING:
+    from optcal.identification.identifiability import Identifiability
+    from optcal.identification.identification_problem import IdentificationProblem
 
 __all__ = ["calibrate"]
 
@@ -62,68 +70,22 @@ def calibrate(
     :class:`~optcal.errors.ConventionError` when the data fit ten times better
     read with other units or another orientation convention (naming the setup keys).
     Warnings (a reading that fits better, a joint too little excited for the
-    geometry level) are in ``result.extra["warnings"]``.
+    geometry level) are in ``result.warnings``.
     """
-    if method not in SOLVERS:
-        raise SetupError(f"unknown method '{method}'; valid: {', '.join(SOLVERS)}")
-    if poses.T_world_tool is None:
-        raise SetupError(f"{poses.source}: calibration needs measured poses (columns x, y, z, and a, b, c)")
-    if setup.parameters.group_indices("compliance").size:
-        _check_loads(setup, poses, method)  # with [model] gravity the limb's weight loads it too
-    if poses.p_markers_m is not None and method != "lm":
-        raise SetupError(
-            f"--method {method} fits one measured point per pose; with several markers use --method lm"
-        )
-    start = None
-    point = poses  # one measured point per pose: with markers, the one seen in most poses
-    if poses.p_markers_m is not None:
-        k, seen = most_seen_marker(poses.p_markers_m)
-        point = dataclasses.replace(poses.subset(np.flatnonzero(seen)), p_markers_m=None, marker_labels=())
-        T_point = point.T_world_tool.copy()
-        T_point[:, :3, 3] = poses.p_markers_m[seen, k]
-        point = dataclasses.replace(point, T_world_tool=T_point)
+    _check_method(setup, poses, method)
     session_names, session_index = pose_sessions(poses)
-    if session_names and method != "lm":
-        raise SetupError(f"--method {method} fits one base frame; with several sessions use --method lm")
-    if session_names:  # the unit and convention checks fit one base: run them on the largest session
-        point_names, point_index = pose_sessions(point)
-        if point_names:
-            biggest = int(np.argmax(np.bincount(point_index)))
-            point = point.subset(np.flatnonzero(point_index == biggest))
-            largest = session_names.index(point_names[biggest])
-        else:  # the point poses are of one session already
-            largest = session_names.index(str(point.extra["session"][0]).strip())
-    q_init, T_init = point.q_rad, point.T_world_tool
+    point, largest = _measured_point(poses, session_names)
     warnings: list[str] = []
     if check_units:
         warnings += check_conventions(setup, point)[1]
     warnings += excitation_warnings(setup, poses.q_rad)
-    session_base0 = None
-    if session_names and setup.base.T_nominal is None:
-        session_base0, start = _session_bases(setup, poses, session_names, session_index)
-        # the tool is then fitted on the largest session (``point``) with that session's base
-        setup = dataclasses.replace(setup, base=dataclasses.replace(setup.base, T_nominal=session_base0[largest]))
-    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        T_wb, T_ft, how = initial_frames(
-            setup.chain,
-            q_init,
-            T_init,
-            poses.has_orientation,
-            setup.base.T_nominal,
-            setup.tool.T_nominal,
-        )
-        setup = dataclasses.replace(
-            setup,
-            base=dataclasses.replace(setup.base, T_nominal=T_wb),
-            tool=dataclasses.replace(setup.tool, T_nominal=T_ft),
-        )
-        start = f"{how}, zero offsets"
+    setup, session_base0, start = _start_frames(setup, poses, point, session_names, session_index, largest)
     problem = build_problem(setup, poses, backend=backend)
     if session_base0 is not None:
         problem = problem.replace(T_world_base0=session_base0)
     if problem.n_markers:
         problem = _marker_nominals(setup, problem)
-        start = (start or "the setup's nominal base and tool, zero offsets") + (
+        start = (start or NOMINAL_START) + (
             "; marker positions in closed form from the data"
         )
     require_session_poses(problem)
@@ -142,17 +104,100 @@ def calibrate(
         if estimate_noise:
             result = _with_noise_from_data(result, ident, std_from, start, loss, kwargs)
     else:
-        if loss != "linear":
-            raise SetupError(
-                f"--loss {loss} needs --method lm (the paper's two-step algorithm has no robust loss)"
-            )
-        if estimate_noise or max_evaluations is not None:
-            raise SetupError("--noise-from-data and --max-evaluations need --method lm")
+        _lm_only(setup, method, loss, noise_from_data, max_evaluations)
         result = SOLVERS[method](problem, ident, std_from=std_from, start=start)
     result = dataclasses.replace(result, words=frame_names(setup.chain, setup.measurer))
     if warnings:
-        result.extra["warnings"] = result.extra.get("warnings", []) + warnings
+        result = dataclasses.replace(result, warnings=(*result.warnings, *warnings))
     return result
+
+
+def _check_method(setup: Setup, poses: PoseSet, method: str) -> None:
+    """Refuse what ``method`` cannot fit on these poses, before any work."""
+    if method not in SOLVERS:
+        raise ArgumentError("method", f"must be one of {', '.join(SOLVERS)}, got '{method}'")
+    if poses.T_world_tool is None:
+        raise SetupError(f"{poses.source}: calibration needs measured poses (columns x, y, z, and a, b, c)")
+    if setup.parameters.group_indices("compliance").size:
+        _check_loads(setup, poses, method)  # with [model] gravity the limb's weight loads it too
+    if poses.p_markers_m is not None and method != "lm":
+        raise ArgumentError("method", f"'{method}' fits one measured point per pose; with several markers use 'lm'")
+    if pose_sessions(poses)[0] and method != "lm":
+        raise ArgumentError("method", f"'{method}' fits one base frame; with several sessions use 'lm'")
+    if method == "two-step" and setup.parameters.group_indices("geom").size:
+        raise ArgumentError(
+            "method",
+            "'two-step' (the paper's algorithm) estimates offsets, base and tool only; use 'lm' for "
+            '[model] geometry = "lengths" or "full"',
+        )
+
+
+def _measured_point(poses: PoseSet, session_names: Sequence[str]) -> tuple[PoseSet, int | None]:
+    """The poses with one measured point each (with markers, the one seen in most poses) and, with
+    several sessions, only the largest session's (the unit and convention checks fit one base);
+    with the index of that session."""
+    point = poses
+    if poses.p_markers_m is not None:
+        k, seen = most_seen_marker(poses.p_markers_m)
+        point = dataclasses.replace(poses.subset(np.flatnonzero(seen)), p_markers_m=None, marker_labels=())
+        T_point = point.measured_T_world_tool.copy()
+        T_point[:, :3, 3] = poses.p_markers_m[seen, k]
+        point = dataclasses.replace(point, T_world_tool=T_point)
+    if not session_names:
+        return point, None
+    point_names, point_index = pose_sessions(point)
+    if point_index is None:  # the point poses are of one session already
+        return point, session_names.index(str(point.extra["session"][0]).strip())
+    biggest = int(np.argmax(np.bincount(point_index)))
+    return point.subset(np.flatnonzero(point_index == biggest)), session_names.index(point_names[biggest])
+
+
+def _start_frames(
+    setup: Setup,
+    poses: PoseSet,
+    point: PoseSet,
+    session_names: Sequence[str],
+    session_index: np.ndarray | None,
+    largest: int | None,
+) -> tuple[Setup, np.ndarray | None, str | None]:
+    """``(setup with nominal base and tool, each session's base (S, 4, 4) or None, how the start was
+    found or None)``: the setup's frames, else found in closed form from the data."""
+    start = session_base0 = None
+    # with several sessions (names, each pose's session and the largest one's all given)
+    if session_index is not None and largest is not None and setup.base.T_nominal is None:
+        session_base0, start = _session_bases(setup, poses, session_names, session_index)
+        # the tool is then fitted on the largest session (``point``) with that session's base
+        setup = dataclasses.replace(setup, base=dataclasses.replace(setup.base, T_nominal=session_base0[largest]))
+    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
+        T_wb, T_ft, how = initial_frames(
+            setup.chain,
+            point.q_rad,
+            point.measured_T_world_tool,
+            poses.has_orientation,
+            setup.base.T_nominal,
+            setup.tool.T_nominal,
+        )
+        setup = dataclasses.replace(
+            setup,
+            base=dataclasses.replace(setup.base, T_nominal=T_wb),
+            tool=dataclasses.replace(setup.tool, T_nominal=T_ft),
+        )
+        start = f"{how}, zero offsets"
+    return setup, session_base0, start
+
+
+def _lm_only(
+    setup: Setup, method: str, loss: str, noise_from_data: bool | None, max_evaluations: int | None
+) -> None:
+    """What only the ``lm`` solver has: a robust loss, noise from the data, an evaluation cap."""
+    if loss != "linear":
+        raise ArgumentError("loss", f"'{loss}' needs method 'lm' (the paper's two-step algorithm has no robust loss)")
+    if noise_from_data:
+        raise ArgumentError("noise_from_data", f"needs method 'lm', not '{method}'")
+    if noise_from_data is None and setup.noise_from_data:
+        raise SetupError(f"{setup.path}: [noise] estimate = true needs method 'lm', not '{method}'")
+    if max_evaluations is not None:
+        raise ArgumentError("max_evaluations", f"caps the 'lm' solver; method '{method}' has none")
 
 
 TORQUE_ITERATIONS = 5  # re-evaluations of tau at the estimate (each contracts by about c·|dtau/dx|)
@@ -169,10 +214,17 @@ def _check_loads(setup: Setup, poses: PoseSet, method: str) -> None:
             "[model] compliance = false"
         )
     if method != "lm":
-        raise SetupError(f"--method {method} does not identify compliances; use --method lm")
+        raise ArgumentError("method", f"'{method}' does not identify compliances ([model] compliance); use 'lm'")
 
 
-def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss, kwargs) -> CalibrationResult:
+def _torques_at_estimate(
+    result: CalibrationResult,
+    ident: Identifiability,
+    std_from: str,
+    start: str | None,
+    loss: str,
+    kwargs: Any,
+) -> CalibrationResult:
     """Refit with ``tau`` re-evaluated at the estimate until it is steady (module
     :mod:`optcal.identification.identification_problem`: tau is data of each fit)."""
     from optcal.solvers import solve_lm
@@ -186,16 +238,16 @@ def _torques_at_estimate(result: CalibrationResult, ident, std_from, start, loss
         if change <= 1e-9 * max(float(np.abs(problem.tau_Nm).max(initial=0.0)), 1.0):
             break
     result = dataclasses.replace(result, before=first.before, x0=first.x0)
-    result.extra["applied_torques"] = {
-        "evaluated_at": "the estimate (re-evaluated after each fit until steady)",
-        "refits": refits,
-        "last_change_Nm": change,
-    }
-    return result
+    return dataclasses.replace(result, applied_torques=AppliedTorques(refits, change))
 
 
 def _with_noise_from_data(
-    result: CalibrationResult, ident, std_from, start, loss, kwargs
+    result: CalibrationResult,
+    ident: Identifiability,
+    std_from: str,
+    start: str | None,
+    loss: str,
+    kwargs: Any,
 ) -> CalibrationResult:
     """Refit with the robust noise of the residuals (two rounds), recording both noise models."""
     model_noise = result.problem.noise
@@ -203,24 +255,19 @@ def _with_noise_from_data(
         noise = robust_noise(result.problem, result.x, ident.n_estimated)
         problem = result.problem.replace(noise=noise)
         result = SOLVERS["lm"](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
-    result.extra["noise_from_data"] = {
-        "method": NOISE_METHOD,
-        "position_mm": float(m_to_mm(noise.sigma_position_m)),
-        "orientation_deg": float(rad_to_deg(noise.sigma_orientation_rad))
-        if problem.use_orientation
-        else None,
-        "setup_noise_model": {
-            "position_mm": float(m_to_mm(model_noise.sigma_position_m)),
-            "orientation_deg": float(rad_to_deg(model_noise.sigma_orientation_rad)),
-        },
-        "used_for": "the fit's weights, the stds and the outlier test",
-    }
-    return result
+    recorded = NoiseFromData(
+        method=NOISE_METHOD,
+        position_mm=float(m_to_mm(noise.sigma_position_m)),
+        orientation_deg=float(rad_to_deg(noise.sigma_orientation_rad)) if problem.use_orientation else None,
+        setup_position_mm=float(m_to_mm(model_noise.sigma_position_m)),
+        setup_orientation_deg=float(rad_to_deg(model_noise.sigma_orientation_rad)),
+    )
+    return dataclasses.replace(result, noise_from_data=recorded)
 
 
-def _marker_nominals(setup: Setup, problem):
+def _marker_nominals(setup: Setup, problem: IdentificationProblem) -> IdentificationProblem:
     """The problem with each marker's nominal position: the setup's, else the closed-form start."""
-    m0 = marker_start(problem.predict(problem.zero()), problem.p_markers_measured, problem.marker_labels)
+    m0 = marker_start(problem.predict(problem.zero()), problem.measured_markers, problem.marker_labels)
     given = getattr(setup, "marker_xyz_m", {}) or {}
     for k, label in enumerate(problem.marker_labels):
         if label in given:
@@ -228,7 +275,9 @@ def _marker_nominals(setup: Setup, problem):
     return problem.replace(marker_xyz0=m0)
 
 
-def _session_bases(setup: Setup, poses: PoseSet, names, index):
+def _session_bases(
+    setup: Setup, poses: PoseSet, names: Sequence[str], index: np.ndarray
+) -> tuple[np.ndarray, str]:
     """Each session's base frame in closed form from its own poses (S, 4, 4), and the words."""
     bases = []
     for s, name in enumerate(names):
@@ -239,7 +288,12 @@ def _session_bases(setup: Setup, poses: PoseSet, names, index):
                 f"{part.n_poses} pose(s) cannot give one in closed form); add [base] xyz_m, rpy_rad"
             )
         T_wb, _, how = initial_frames(
-            setup.chain, part.q_rad, part.T_world_tool, part.has_orientation, None, setup.tool.T_nominal
+            setup.chain,
+            part.q_rad,
+            part.measured_T_world_tool,
+            part.has_orientation,
+            None,
+            setup.tool.T_nominal,
         )
         bases.append(T_wb)
     return np.stack(bases), f"each session's base {how.split(',')[0]} from its own poses, zero offsets"

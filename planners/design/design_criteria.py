@@ -32,9 +32,11 @@ parameter nothing informs) scores ``-inf`` on every criterion.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 from scipy.linalg import solve_triangular
 
 from optcal.errors import ArgumentError
+from optcal.identification.design_information import information_matrix as core_information_matrix
 from optcal.planners.design.design_arguments import (
     as_blocks,
     as_indices,
@@ -77,7 +79,14 @@ def inverse_factor(M: np.ndarray, check: bool = True) -> tuple[np.ndarray, float
     return K, 2.0 * float(np.log(np.diag(L)).sum() + np.log(d).sum())
 
 
-def design_value(M, criterion, n_poses, scale, test_blocks, g_mode) -> float:
+def design_value(
+    M: np.ndarray,
+    criterion: str,
+    n_poses: int,
+    scale: np.ndarray | None,
+    test_blocks: np.ndarray | None,
+    g_mode: str,
+) -> float:
     """Criterion of M (inputs already validated); larger is better, -inf when singular."""
     factor = inverse_factor(M)
     if factor is None:
@@ -94,6 +103,8 @@ def design_value(M, criterion, n_poses, scale, test_blocks, g_mode) -> float:
         var = np.einsum("ij,ij->i", K, K)  # diag(M⁻¹)
         return -float(var @ (scale**2)) if scale is not None else -float(var.sum())
     if criterion == "G":
+        if test_blocks is None:
+            raise ArgumentError("test_blocks", "(T, r, m) is required for criterion 'G'")
         Y = test_blocks.reshape(-1, m) @ K
         var = np.einsum("ij,ij->i", Y, Y).reshape(len(test_blocks), -1).sum(axis=1)
         return -float(var.max() if g_mode == "max" else var.mean())
@@ -108,7 +119,12 @@ def design_value(M, criterion, n_poses, scale, test_blocks, g_mode) -> float:
 
 
 def criterion_value(
-    M, criterion: str, n_poses: int, scale=None, test_blocks=None, g_mode: str = "max"
+    M: npt.ArrayLike,
+    criterion: str,
+    n_poses: int,
+    scale: npt.ArrayLike | None = None,
+    test_blocks: np.ndarray | None = None,
+    g_mode: str = "max",
 ) -> float:
     """Score of an information matrix; LARGER IS BETTER, ``-inf`` for a singular one.
 
@@ -122,24 +138,26 @@ def criterion_value(
     try:
         Mv = np.asarray(M, dtype=float)
     except (TypeError, ValueError) as err:
-        raise ArgumentError("`M` must be a numeric (m, m) array") from err
+        raise ArgumentError("M", "must be a numeric (m, m) array") from err
     if Mv.ndim != 2 or Mv.shape[0] != Mv.shape[1] or Mv.shape[0] < 1:
-        raise ArgumentError(f"`M` must be a square (m, m) matrix, got shape {Mv.shape}")
+        raise ArgumentError("M", f"must be a square (m, m) matrix, got shape {Mv.shape}")
     if not np.isfinite(Mv).all():
-        raise ArgumentError("`M` has non-finite entries")
+        raise ArgumentError("M", "has non-finite entries")
     m = Mv.shape[0]
     n_poses = as_int(n_poses, "n_poses", 1)
     tb = check_criterion(criterion, test_blocks, g_mode, m)
     return design_value(0.5 * (Mv + Mv.T), criterion, n_poses, as_scale(scale, m), tb, g_mode)
 
 
-def information_matrix(blocks, selected, F0=None) -> np.ndarray:
-    """``M(S) = F0 + Σ_{i∈S} A_iᵀ A_i`` (m, m) for blocks (N, r, m) and indices ``selected`` (k,)."""
+def information_matrix(blocks: np.ndarray, selected: np.ndarray, F0: np.ndarray | None = None) -> np.ndarray:
+    """``M(S) = F0 + Σ_{i∈S} A_iᵀ A_i`` (m, m) for blocks (N, r, m) and indices ``selected`` (k,):
+    the arguments checked, then the core's one information matrix
+    (:func:`optcal.identification.design_information.information_matrix`)."""
     A = as_blocks(blocks)
     sel = as_indices(selected, A.shape[0], "selected")
-    return as_prior(F0, A.shape[2]) + gram(A[sel])
+    return core_information_matrix(A[sel], as_prior(F0, A.shape[2]))
 
 
 def gram(A: np.ndarray) -> np.ndarray:
-    flat = A.reshape(-1, A.shape[-1])
-    return flat.T @ flat
+    """``Σ_i A_iᵀ A_i`` (m, m) of blocks (k, r, m): the one information matrix without a prior."""
+    return core_information_matrix(A, np.zeros((A.shape[-1], A.shape[-1])))

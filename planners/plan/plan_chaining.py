@@ -11,23 +11,47 @@ poses' labels follow the kept rows' (measured or not yet), never the same.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import SetupError
+from optcal.files.setup_file import Setup
 from optcal.planners.session.resume import next_labels, other_branch_poses
 from optcal.planners.session.runnable_session import SessionError
 from optcal.planners.session.session_chaining import chain_design
 
+if TYPE_CHECKING:
+    from optcal.identification.design_information import DesignInformation
+    from optcal.planners.design.design_bound import Bound
+    from optcal.planners.plan.plan_settings import PlanSettings
+    from optcal.planners.plan.session_plan import KeptPoses
+    from optcal.planners.pool.feasible_pool import FeasiblePool
+    from optcal.planners.session.resume import Resume
+    from optcal.planners.session.runnable_session import RunnableSession
+
 __all__ = ["chain_plan", "plan_labels"]
 
 
-def plan_labels(runnable, kept, k: int) -> tuple:
+def plan_labels(runnable: RunnableSession | None, kept: KeptPoses | None, k: int) -> tuple[str, ...]:
     """The new poses' labels: the session's, else after the kept ones', else none (1..k)."""
     if runnable is not None:
         return runnable.labels
-    return () if kept is None else next_labels(kept.labels, k)
+    return () if kept is None else tuple(next_labels(kept.labels, k))
 
 
-def chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume):
+def chain_plan(
+    setup: Setup,
+    pool: FeasiblePool,
+    info: DesignInformation,
+    F0: npt.NDArray[np.float64],
+    picked: npt.NDArray[np.int64],
+    bound: Bound,
+    settings: PlanSettings,
+    kept: KeptPoses | None,
+    resume: Resume | None,
+) -> tuple[RunnableSession, npt.NDArray[np.int64], KeptPoses | None]:
     """``(session, final rows, kept)``: the design chained, resumed on the kept poses' bolt-up when
     given (from the last kept pose back to where they began), else from home."""
     n_params = info.estimated.size
@@ -58,7 +82,7 @@ def chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume):
     return runnable, final, kept
 
 
-def _rebolt_notes(resume, pool, picked) -> tuple[str, ...]:
+def _rebolt_notes(resume: Resume | None, pool: FeasiblePool, picked: npt.NDArray[np.int64]) -> tuple[str, ...]:
     """A note naming the design poses only another measurer branch reaches (a new session, a re-bolt)."""
     if resume is None:
         return ()

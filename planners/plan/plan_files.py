@@ -21,23 +21,33 @@ from __future__ import annotations
 
 import csv
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
+from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
 from optcal.files.measurement_file import format_float
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.plan.session_plan import SessionPlan
 
+if TYPE_CHECKING:
+    from optcal.planners.design.load_design import LoadPlan
+
 __all__ = ["plan_csv", "plan_json", "sweep_csv"]
 
+FloatArray = npt.NDArray[np.float64]
+PlanRow = tuple[str, FloatArray, FloatArray, int, FloatArray | None]
+"""``(label, q_rad, q_measurer_rad, measure, wrench or None)`` of one row of ``plan.csv``."""
 
-def _rows(plan: SessionPlan, loads) -> list:
+
+def _rows(plan: SessionPlan, loads: LoadPlan | None) -> list[PlanRow]:
     """``(label, q_rad, q_measurer_rad, measure, wrench or None)`` of every row, in measuring order."""
     labels = plan.pose_labels
     tool = plan.setup.measurements.wrench_frame == "tool"
-    by_pose: dict = {i: [(labels[i], None)] for i in range(plan.n_poses)}
+    by_pose: dict[int, list[tuple[str, FloatArray | None]]] = {i: [(labels[i], None)] for i in range(plan.n_poses)}
     if loads is not None:
         by_pose = {i: [] for i in range(plan.n_poses)}
         for r, i in enumerate(loads.pose_index):
@@ -45,26 +55,28 @@ def _rows(plan: SessionPlan, loads) -> list:
             wrench = (loads.wrench_tool if tool else loads.wrench_world)[r]
             by_pose[int(i)].append((labels[i] if j == 0 else f"{labels[i]}.{j}", wrench))
     s = plan.session
-    vias: dict = {}
-    if s is not None:
-        for v in s.listed_vias():
-            vias.setdefault(int(s.via_after[v]), []).append(v)
-    out = []
+    vias: dict[int, list[PlanRow]] = {}
+    listed = [] if s is None else s.listed_vias()
+    if s is not None and listed:
+        assert s.via_q_rad is not None and s.via_after is not None and s.via_q_measurer_rad is not None
+        for v in listed:
+            row: PlanRow = (f"via{v + 1}", s.via_q_rad[v], s.via_q_measurer_rad[v], 0, None)
+            vias.setdefault(int(s.via_after[v]), []).append(row)
+    out: list[PlanRow] = []
     for m in range(plan.n_poses + 1):
-        for v in vias.get(m, []):
-            out.append((f"via{v + 1}", s.via_q_rad[v], s.via_q_measurer_rad[v], 0, None))
+        out += vias.get(m, [])
         if m < plan.n_poses:
             out += [(label, plan.q_rad[m], plan.q_measurer_rad[m], 1, w) for label, w in by_pose[m]]
     return out
 
 
-def plan_csv(plan: SessionPlan, loads=None) -> str:
+def plan_csv(plan: SessionPlan, loads: LoadPlan | None = None) -> str:
     """The pose list text (see the module docstring); ``loads`` a
     :class:`~optcal.planners.design.load_design.LoadPlan` over the plan's poses, or None."""
     setup = plan.setup
     rows = _rows(plan, loads)
     with_measure = any(r[3] == 0 for r in rows)
-    header = ["pose", *setup.chain.joint_names, *setup.measurer.joint_names]
+    header = ["pose", *setup.chain.joint_names, *setup.planning_measurer().joint_names]
     header += ["pred_x", "pred_y", "pred_z", "pred_a", "pred_b", "pred_c"]
     header += ["measure"] if with_measure else []
     header += ["fx", "fy", "fz", "mx", "my", "mz"] if loads is not None else []
@@ -95,6 +107,8 @@ def plan_json(plan: SessionPlan) -> str:
 def sweep_csv(plan: SessionPlan) -> str:
     """``n_poses`` then one column per parameter: predicted std [deg or mm] against plan size."""
     sweep = plan.sweep
+    if sweep is None:
+        raise ArgumentError("plan", "has no size sweep: plan it with a sweep of sizes")
     names = list(sweep.predicted_std)
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")

@@ -14,17 +14,20 @@ valid; the D-efficiency reports what the separation costs.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.planners.session.session_repair import swap_ranking
 
 __all__ = ["closest_pair", "separate_poses"]
 
+FloatArray = npt.NDArray[np.float64]
 
-def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+
+def _distance(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.abs(a[:, None] - b[None]).max(axis=2)
 
 
-def closest_pair(q_rad: np.ndarray) -> tuple[int, int, float]:
+def closest_pair(q_rad: FloatArray) -> tuple[int, int, float]:
     """``(i, j, distance [rad])`` of the two poses (k, n) closest in the largest-joint-difference metric."""
     d = _distance(q_rad, q_rad)
     np.fill_diagonal(d, np.inf)
@@ -32,14 +35,21 @@ def closest_pair(q_rad: np.ndarray) -> tuple[int, int, float]:
     return int(i), int(j), float(d[i, j])
 
 
-def _log_det_without(blocks, F0, design, i) -> float:
+def _log_det_without(blocks: FloatArray, F0: FloatArray, design: list[int], i: int) -> float:
     keep = [p for k, p in enumerate(design) if k != i]
     B = blocks[keep].reshape(-1, blocks.shape[2])
     sign, val = np.linalg.slogdet(F0 + B.T @ B)
     return float(val) if sign > 0 else -np.inf
 
 
-def separate_poses(q_pool_rad, blocks, F0, picked, min_separation_rad: float, fixed_rad=None):
+def separate_poses(
+    q_pool_rad: npt.ArrayLike,
+    blocks: FloatArray,
+    F0: FloatArray,
+    picked: npt.ArrayLike,
+    min_separation_rad: float,
+    fixed_rad: npt.ArrayLike | None = None,
+) -> tuple[npt.NDArray[np.int64], int]:
     """The design ``picked`` (k,) (pool rows) with every pair at least ``min_separation_rad`` apart,
     and from the poses ``fixed_rad`` (m, n) too (kept ones); returns ``(design (k,), swaps)``.
 
@@ -47,17 +57,17 @@ def separate_poses(q_pool_rad, blocks, F0, picked, min_separation_rad: float, fi
     separation): ``swaps`` counts the replacements made.
     """
     q_pool = np.asarray(q_pool_rad, dtype=float)
-    design = [int(p) for p in picked]
+    design = [int(p) for p in np.asarray(picked).reshape(-1)]
     fixed = np.zeros((0, q_pool.shape[1])) if fixed_rad is None else np.atleast_2d(np.asarray(fixed_rad, float))
     if min_separation_rad <= 0 or not design:
-        return np.array(design, int), 0
-    swaps, stuck = 0, set()
+        return np.array(design, np.int64), 0
+    swaps, stuck = 0, set[int]()
     for _ in range(2 * len(design)):
         Q = q_pool[design]
         d = _distance(Q, Q)
         np.fill_diagonal(d, np.inf)
         near = np.minimum(d.min(axis=1), _distance(Q, fixed).min(axis=1) if fixed.size else np.inf)
-        bad = [i for i in np.flatnonzero(near < min_separation_rad) if i not in stuck]
+        bad = [int(i) for i in np.flatnonzero(near < min_separation_rad) if int(i) not in stuck]
         if not bad:
             break
         # of the poses too close to another, the one whose removal loses least
@@ -70,4 +80,4 @@ def separate_poses(q_pool_rad, blocks, F0, picked, min_separation_rad: float, fi
                 break
         else:
             stuck.add(i)
-    return np.array(design, int), swaps
+    return np.array(design, np.int64), swaps

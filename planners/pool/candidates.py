@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import numpy.typing as npt
 from scipy.stats import qmc
 
 from optcal.errors import ArgumentError
@@ -32,7 +33,7 @@ poses)."""
 
 
 def candidate_pool(
-    lower_rad, upper_rad, n: int, margin_rad: float = 0.0, seed: int = 0
+    lower_rad: npt.ArrayLike, upper_rad: npt.ArrayLike, n: int, margin_rad: float = 0.0, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(q_rad (n, n_joints), source (n,) str)``: a candidate pool inside the shrunk joint box.
 
@@ -43,10 +44,10 @@ def candidate_pool(
     if np.any(lo > hi):
         bad = int(np.flatnonzero(lo > hi)[0])
         raise ArgumentError(
-            f"the joint margin leaves no range for joint {bad + 1}: lower + margin > upper - margin"
+            "margin_rad", f"leaves no range for joint {bad + 1}: lower + margin > upper - margin"
         )
     if n < 1:
-        raise ArgumentError(f"the pool size must be >= 1, got {n}")
+        raise ArgumentError("n", f"(the pool size) must be >= 1, got {n}")
     d = lo.size
     rng = np.random.default_rng(seed)
     counts = {k: round(f * n) for k, f in MIX.items()}

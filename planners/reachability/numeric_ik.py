@@ -22,7 +22,12 @@ from optcal.errors import ArgumentError
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk_jacobian
 from optcal.kinematics.rigid_motion import log_so3, right_jacobian_inv_so3
-from optcal.planners.reachability.reachability import Reachability, _check_limits, _check_poses, _result
+from optcal.planners.reachability.reachability import (
+    Reachability,
+    check_flange_poses,
+    check_joint_limits,
+    reachability_result,
+)
 
 __all__ = ["CONVERGED_M_RAD", "numeric_reachability"]
 
@@ -34,7 +39,9 @@ _LAMBDA_START, _LAMBDA_STALL = 1e-3, 1e8
 _BATCH_PAIRS = 4096  # (target, seed) pairs per batch: FK work arrays of a few MB
 
 
-def _residuals(chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray):
+def _residuals(
+    chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Residuals (B, 6) and their Jacobians (B, 6, n) at configurations q (B, n)."""
     F, J = fk_jacobian(chain, q)
     R_t_T = np.swapaxes(R_t, 1, 2)
@@ -46,7 +53,7 @@ def _residuals(chain: Chain, q: np.ndarray, R_t: np.ndarray, p_t: np.ndarray):
 
 
 def _solve(
-    chain: Chain, T: np.ndarray, q0: np.ndarray, lo, hi, max_iter: int
+    chain: Chain, T: np.ndarray, q0: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, max_iter: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Final configurations (B, n) of projected LM from q0 (B, n) toward targets T (B, 4, 4), and
     their residuals (B, 6)."""
@@ -87,7 +94,14 @@ def _converged(r: np.ndarray) -> np.ndarray:
     )
 
 
-def _multistart(chain, T, seeds, lo, hi, max_iter):
+def _multistart(
+    chain: Chain,
+    T: np.ndarray,
+    seeds: np.ndarray,
+    lo: np.ndarray | float,
+    hi: np.ndarray | float,
+    max_iter: int,
+) -> tuple[np.ndarray, np.ndarray]:
     """Final configurations (N, S, n) and success (N, S) of every (target, seed) pair."""
     N, S, n = seeds.shape
     q = np.empty((N * S, n))
@@ -103,9 +117,9 @@ def _multistart(chain, T, seeds, lo, hi, max_iter):
 
 def numeric_reachability(
     chain: Chain,
-    T_base_flange,
-    lower_rad,
-    upper_rad,
+    T_base_flange: np.ndarray,
+    lower_rad: np.ndarray,
+    upper_rad: np.ndarray,
     margin_rad: float = 0.0,
     n_seeds: int = 8,
     seed: int = 0,
@@ -121,23 +135,23 @@ def numeric_reachability(
     limits: success there gives reason 2 (joint limits), failure reason 1
     (out of reach) -- as far as the seeds found.
     """
-    T = _check_poses(T_base_flange)
+    T = check_flange_poses(T_base_flange)
     n = chain.n_joints
-    lo, hi, margin = _check_limits(lower_rad, upper_rad, margin_rad, n)
+    lo, hi, margin = check_joint_limits(lower_rad, upper_rad, margin_rad, n)
     if int(n_seeds) < 1:
-        raise ArgumentError(f"n_seeds must be a positive integer, got {n_seeds}")
+        raise ArgumentError("n_seeds", f"must be a positive integer, got {n_seeds}")
     if int(max_iter) < 1:
-        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
+        raise ArgumentError("max_iter", f"must be a positive integer, got {max_iter}")
     b_lo, b_hi = lo + margin, hi - margin
     seeds = np.random.default_rng(seed).uniform(b_lo, b_hi, size=(T.shape[0], int(n_seeds), n))
     q, success = _multistart(chain, T, seeds, b_lo, b_hi, int(max_iter))
     m = np.where(success, np.min(np.minimum(q - lo, hi - q), axis=2), -np.inf)
     best = np.argmax(m, axis=1)
     rows = np.arange(T.shape[0])
-    ok = success.any(axis=1)
+    ok = np.asarray(success.any(axis=1))
     reachable = ok.copy()
     rest = np.flatnonzero(~ok)
     if rest.size:
         _, free_success = _multistart(chain, T[rest], seeds[rest], -np.inf, np.inf, int(max_iter))
         reachable[rest] = free_success.any(axis=1)
-    return _result(ok, q[rows, best], m[rows, best], reachable)
+    return reachability_result(ok, q[rows, best], m[rows, best], reachable)

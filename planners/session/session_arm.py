@@ -27,6 +27,7 @@ from optcal.planners.clearance.capsule_clearance import min_clearance, world_cap
 from optcal.planners.clearance.capsule_model import capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.pool.shared_workspace import contact_pairs
+from optcal.planners.reachability.ik_vectors import wrap_angle
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 
 __all__ = [
@@ -108,12 +109,6 @@ class SessionArm:
             clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows], self.bodies)
             reason[rows] = why
         return margin, clearance, reason
-
-
-def wrap_angle(x):
-    """Angles wrapped into [-pi, pi] [rad] (as the closed form wraps its own)."""
-    x = np.asarray(x, dtype=float)
-    return x - 2 * np.pi * np.round(x / (2 * np.pi))
 
 
 def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> np.ndarray:
