@@ -178,3 +178,23 @@ def test_separate_poses_on_a_pool_of_near_copies():
     design = np.array([0, 30, 1, 31, 2, 32])  # three pairs of copies
     out, swaps = separate_poses(pool, blocks, np.eye(4) * 1e-3, design, np.deg2rad(2.0))
     assert swaps == 3 and closest_pair(pool[out])[2] >= np.deg2rad(2.0)
+
+
+def test_without_home_deg_the_start_is_the_first_pose_named_as_such_and_timed_once(planned, tmp_path, capsys):
+    """No [plan] home_deg: the session starts and ends at the list's first measured pose. A message names
+    that pose (never a home the user did not set), and the trajectory has one point per instant."""
+    import yaml
+
+    job, _ = planned
+    q = np.rad2deg(job.session.q_rad[:4])
+    far = [8.2, -11.5, -85.1, 2.0, 28.2, 20.6]  # out of the iiwa's reach on every branch here
+    bad = _list(tmp_path / "bad.csv", np.vstack([far, q]), ["w", "x", "y", "z", "v"])
+    assert main(["plan", "--setup", str(EXAMPLE), "--check", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "pose 'w', the list's first measured pose, where the session starts" in err and "home pose" not in err
+    good = _list(tmp_path / "good.csv", q, ["x", "y", "z", "v"])
+    assert main(["plan", "--setup", str(EXAMPLE), "--check", str(good), "--out", str(tmp_path / "c")]) == 0
+    points = yaml.safe_load((tmp_path / "c" / "leg_trajectory.yaml").read_text())["points"]
+    t = np.array([p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"] for p in points])
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0)  # a controller refuses two points at one instant
+    np.testing.assert_allclose(points[0]["positions"], np.deg2rad(q[0]), atol=1e-12)

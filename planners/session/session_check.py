@@ -105,7 +105,7 @@ def _routed(paths, failing: set, D: np.ndarray) -> tuple[tuple, set]:
     return tuple(out), bad
 
 
-def _proposal(band_arm, nodes, psi, measured, labels, D_all) -> tuple[str, object]:
+def _proposal(band_arm, nodes, psi, measured, labels, D_all, start="home") -> tuple[str, object]:
     """A feasible order of the same measured poses (words, and the tour) or the pose to drop."""
     keep = np.concatenate([[0], np.flatnonzero(measured) + 1])
     D = D_all[np.ix_(keep, keep)] if D_all is not None else move_times(band_arm, nodes[keep], psi[keep])[0]
@@ -113,7 +113,7 @@ def _proposal(band_arm, nodes, psi, measured, labels, D_all) -> tuple[str, objec
     if tour.feasible:
 
         def name(node):
-            return "home" if node == 0 else labels[keep[node] - 1]
+            return start if node == 0 else labels[keep[node] - 1]
 
         steps = [name(0)]
         for p in tour.paths:
@@ -132,8 +132,9 @@ def _proposal(band_arm, nodes, psi, measured, labels, D_all) -> tuple[str, objec
     )
 
 
-def _list_states(setup: Setup, settings, nodes, paths, a):
-    """``(arm, psi, why)``: the branch (from the list's a1..a7 when it has them) and the nodes' elbows."""
+def _list_states(setup: Setup, settings, nodes, paths, a, start: tuple[str, str]):
+    """``(arm, psi, why)``: the branch (from the list's a1..a7 when it has them) and the nodes' elbows;
+    ``start``: what node 0 is, in words, and the fix when the measurer cannot follow there."""
     pa = np.array([p[m] for p in paths for m in range(len(p) - 1)])
     pb = np.array([p[m + 1] for p in paths for m in range(len(p) - 1)])
     given = None if a is None else np.flatnonzero(np.all(np.isfinite(a), axis=1))
@@ -141,10 +142,7 @@ def _list_states(setup: Setup, settings, nodes, paths, a):
     arm, psi, _, why = choose_branch(setup, settings, nodes, np.array([0]), moves=(pa, pb), branches=branches)
     psi = _elbows(arm, nodes, psi, None if a is None else np.vstack([np.full((1, 7), np.nan), a]))
     if why[0] != "ok":
-        raise SessionError(
-            f"the home pose is outside the shared workspace ({TRANSITION_REASONS[why[0]]}); "
-            "set [plan] home_deg to a feasible pose, e.g. one of the list"
-        )
+        raise SessionError(f"{start[0]} is outside the shared workspace ({TRANSITION_REASONS[why[0]]}); {start[1]}")
     return arm, psi, why
 
 
@@ -187,35 +185,45 @@ def check_session(
     """
     settings = session_settings_of(setup) if settings is None else settings
     q = np.atleast_2d(np.asarray(q_rad, dtype=float))
-    labels = [str(x) for x in (labels if labels is not None else range(1, q.shape[0] + 1))]
+    labels = [str(x) for x in (labels if labels is not None and len(labels) else range(1, q.shape[0] + 1))]
     measured = np.ones(q.shape[0], bool) if measure is None else np.asarray(measure, bool)
     a = None if q_measurer_rad is None else np.asarray(q_measurer_rad, dtype=float)
     bad = limits_errors(setup, q, labels)
     if bad:
         raise SessionError("; ".join(bad[:_MAX_LISTED]) + "; fix the list or the setup's [joints] limits_deg")
     home = check_home(setup, home_rad if home_rad is not None else plan_settings(setup).home_rad)
+    start = ("the home pose", "set [plan] home_deg to a feasible pose, e.g. one of the list")
     if home is None and not measured[0]:  # plan.csv: its first row is the session's home
+        start = (f"home, the list's first row '{labels[0]}' (measure 0)",
+                 f"replace row '{labels[0]}' or set [plan] home_deg to a feasible pose")
         home, q, labels, measured = q[0], q[1:], labels[1:], measured[1:]
         a = None if a is None else a[1:]
     if not measured.any():
         raise SessionError("the list has no measured pose (every row has measure 0)")
     nodes = np.vstack([(q[np.argmax(measured)] if home is None else home)[None], q])
+    node0 = tour0 = "home"
+    if home is None:  # no home set: the session starts and ends at the list's first measured pose
+        first = labels[int(np.argmax(measured))]
+        node0, tour0 = f"the start (pose '{first}')", f"start ('{first}')"
+        start = (f"pose '{first}', the list's first measured pose, where the session starts and ends (no [plan] "
+                 "home_deg is set),", f"drop or replace pose '{first}', or set [plan] home_deg to a feasible pose "
+                 "to start from")
     t0 = time.perf_counter()
     order, paths = _paths(measured)
-    arm, psi, why = _list_states(setup, settings, nodes, paths, a)
-    name = ["home", *(f"pose '{x}'" for x in labels)]
+    arm, psi, why = _list_states(setup, settings, nodes, paths, a, start)
+    name = [node0, *(f"pose '{x}'" for x in labels)]
     problems = [f"{name[i]} cannot be measured on the measurer's branch ({TRANSITION_REASONS[why[i]]})"
                 for i in np.flatnonzero(why != "ok")]
     if problems:
         raise SessionError("; ".join(problems[:_MAX_LISTED]) + f"; nearest fix: drop or replace {name[np.flatnonzero(why != 'ok')[0]]}")
     paths, problems, routed, D = _list_moves(arm, nodes, psi, paths, name)
     if problems:
-        fix = _proposal(arm, nodes, psi, measured, labels, D)[0]
+        fix = _proposal(arm, nodes, psi, measured, labels, D, tour0)[0]
         raise SessionError(f"{len(problems)} problem(s): " + "; ".join(problems[:_MAX_LISTED]) + f"; nearest fix: {fix}")
     extra = {"transitions_checked": int(sum(len(p) - 1 for p in paths))}
     labels_in_order = [labels[i] for i in order]
     if routed:  # runnable, passing other poses on the way: the order of least time is offered
-        fix, found = _proposal(arm, nodes, psi, measured, labels, D)
+        fix, found = _proposal(arm, nodes, psi, measured, labels, D, tour0)
         note = f"{len(routed)} move(s) of the list pass other poses on the way ({', '.join(routed[:6])})"
         note += "" if found is None else f"; {fix.replace(' (passing', ', of least time (passing')}"
         extra["notes"] = (note,)
