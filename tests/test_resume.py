@@ -120,3 +120,33 @@ def test_new_labels_never_collide():
     assert next_labels(("3", "4.1", "x9"), 1) == ("4",)
     poses = read_poses(EXAMPLE.parent / "measurements.csv", ("q1", "q2", "q3", "q4", "q5", "q6"))
     assert not set(next_labels(poses.labels, 5)) & set(poses.labels)
+
+
+def _radians_setup(folder):
+    """The example setup with its measurements declared in metres and radians, and that measured file."""
+    from optcal.files.measurement_file import measurements_text
+    from optcal.files.measurement_format import MeasurementFormat
+
+    setup = folder / "setup_rad.toml"
+    setup.write_text(EXAMPLE.read_text() + '\n[measurements]\nlength_unit = "m"\nangle_unit = "rad"\n')
+    poses = read_poses(folder / "measured.csv", ("q1", "q2", "q3", "q4", "q5", "q6"), True)
+    data = folder / "measured_rad.csv"
+    data.write_text(measurements_text(poses, MeasurementFormat(length_unit="m", angle_unit="rad")))
+    return setup, data, poses
+
+
+def test_keep_reads_a_measurement_file_as_calibrate_does(resumed):
+    """[measurements] in metres and radians: the kept file is read with it (issue 29: --keep ignored it)."""
+    from optcal.app.measured_input import read_measured
+    from optcal.files.setup_file import load_setup
+
+    setup_path, data, poses = _radians_setup(resumed)
+    setup = load_setup(setup_path)
+    for required in (False, True):  # plan --keep reads it unrequired, calibrate required: the same poses
+        read, skipped = read_measured(data, setup, required)
+        assert skipped == () and read.labels == poses.labels
+        np.testing.assert_allclose(read.q_rad, poses.q_rad, atol=1e-12)
+        np.testing.assert_allclose(read.T_world_tool, poses.T_world_tool, atol=1e-12)
+    assert main(["plan", "--setup", str(setup_path), "--keep", str(data), "--poses", "3", "--pool", "800",
+                 "--out", str(resumed / "k_rad")]) == 0
+    assert json.loads((resumed / "k_rad" / "plan.json").read_text())["kept"]["n_poses"] == 8

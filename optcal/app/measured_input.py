@@ -22,11 +22,13 @@ __all__ = ["not_measured_words", "read_measured"]
 
 
 def read_measured(path, setup: Setup, require_measurements: bool) -> tuple[PoseSet, tuple[str, ...]]:
-    """A file's measured rows (read with the setup's ``[measurements]`` when measurements are required)
-    and the labels of the rows not measured yet."""
+    """A file's measured rows and the labels of the rows not measured yet. A measurement file (one
+    with the setup's measurement columns, or any file when measurements are required) is read with
+    the setup's ``[measurements]``, as ``calibrate`` reads it; a pose list (joints only, as optcal
+    writes them: degrees) as a pose list."""
     text = read_input_text(Path(path), "data file", DataError, encoding="utf-8-sig")
-    fmt = setup.measurements if require_measurements else None
-    rows = measured_rows(text, fmt)
+    rows = measured_rows(text, setup.measurements)
+    fmt = setup.measurements if require_measurements or rows.has_measurements else None
     poses = parse_poses(
         rows.text,
         setup.chain.joint_names,

@@ -31,11 +31,14 @@ class MeasuredRows:
         not_measured: labels (the ``pose`` column, else the file line) of the rows with every
             measurement cell empty.
         via_poses: labels of the rows with ``measure`` 0.
+        has_measurements: whether the header has measurement columns (a measurement file, or a
+            template to fill), not only a pose list's joints.
     """
 
     text: str
     not_measured: tuple[str, ...] = ()
     via_poses: tuple[str, ...] = ()
+    has_measurements: bool = False
 
 
 def _measurement_columns(header: list[str], fmt: MeasurementFormat) -> list[int]:
@@ -62,7 +65,7 @@ def measured_rows(text: str, fmt: MeasurementFormat | None = None) -> MeasuredRo
         return MeasuredRows(text)
     d = re.escape(delim)
     if measure is None and not re.search(rf"{d}[ \t]*(?:{d}|\r?$)|^[ \t]*{d}", text, re.M):
-        return MeasuredRows(text)  # no empty cell anywhere: every row is measured (the fast path)
+        return MeasuredRows(text, has_measurements=True)  # no empty cell anywhere: every row is measured
     kept, empty, vias = list(lines), [], []  # a row left out becomes a blank line: line numbers stay
     for i in range(first + 1, len(lines)):
         line = lines[i]
@@ -80,5 +83,5 @@ def measured_rows(text: str, fmt: MeasurementFormat | None = None) -> MeasuredRo
             empty.append(name)
             kept[i] = ""
     if not empty and not vias:
-        return MeasuredRows(text)
-    return MeasuredRows("\n".join(kept) + "\n", tuple(empty), tuple(vias))
+        return MeasuredRows(text, has_measurements=bool(cols))
+    return MeasuredRows("\n".join(kept) + "\n", tuple(empty), tuple(vias), bool(cols))
