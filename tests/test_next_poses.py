@@ -79,6 +79,7 @@ def test_a_per_parameter_target_wins_over_its_group_and_the_cap_is_reported():
         ({"offset_rad": 0.1}, "unknown key 'offset_rad'"),
         ({"offset_deg": -1.0}, "target_std.offset_deg must be > 0"),
         ({"offset.q9": 0.1}, "names 'offset.q9', not a parameter"),
+        ({"offset.q1": 0.01}, "target_std.offset.q1 cannot be reached: offset.q1 is held at its nominal by the datum rule"),
     ],
 )
 def test_bad_targets_name_the_key(target, words):

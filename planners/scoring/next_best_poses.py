@@ -126,8 +126,10 @@ class NextBest:
 def parameter_targets(table: dict, info: DesignInformation, where: str = "<string>") -> dict[str, float]:
     """Determined parameter name -> target 1-sigma [deg, mm] from a checked ``target_std`` table.
 
-    A group key (``offset_deg``) targets the group's parameters in that unit; a parameter
-    name wins over its group. A name the model does not have raises :class:`SetupError`.
+    A group key (``offset_deg``) targets the group's estimated parameters in that unit; a parameter
+    name wins over its group. A name the model does not have, a parameter the model does not
+    estimate (held at its nominal by the datum rule, or fixed by a prior std of 0) and a group of
+    such parameters only raise :class:`SetupError`: measuring cannot reach such a target.
     """
     reg = info.problem.parameters
     known = {p.name for p in reg}
@@ -137,6 +139,12 @@ def parameter_targets(table: dict, info: DesignInformation, where: str = "<strin
                 f"{where}: [session] target_std names '{key}', not a parameter of this model; "
                 f"parameters: {', '.join(sorted(known))}"
             )
+    estimated = {reg[int(i)].name for i in info.estimated}
+    for key in table:
+        covers = [p.name for p in reg if key in (p.name, f"{p.group}_{p.unit}")]
+        if covers and not set(covers) & estimated:
+            raise SetupError(f"{where}: [session] target_std.{key} cannot be reached: {_held_words(info, covers)}; "
+                             "no measurement changes that std: drop the key")
     out = {}
     for i in info.estimated:
         p = reg[i]
@@ -144,6 +152,23 @@ def parameter_targets(table: dict, info: DesignInformation, where: str = "<strin
         if target is not None:
             out[p.name] = float(target)
     return out
+
+
+def _held_words(info: DesignInformation, names: list[str]) -> str:
+    """Why parameters are not estimated, in words (the datum rule and what absorbs them, or a fixed prior)."""
+    ident = info.identifiability
+    why = dict(zip(ident.names, ident.determined_by, strict=True))
+    words = []
+    for name in names:
+        if why.get(name) == "convention":
+            absorb = ident.datum_of.get(name, [])
+            words.append(f"{name} is held at its nominal by the datum rule"
+                         + (f", its error absorbed by {', '.join(absorb)}" if absorb else ""))
+        elif why.get(name) == "fixed":
+            words.append(f"{name} is fixed at its nominal (prior std 0 in the setup)")
+        else:
+            words.append(f"{name} is not estimated (the data do not determine it)")
+    return "; ".join(words)
 
 
 def unmet_targets(std: dict, targets: dict) -> tuple[str, ...]:
