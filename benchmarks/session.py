@@ -53,22 +53,35 @@ def _setup(xyz):
     return parse_setup(raw, "<benchmark setup>")
 
 
-def _placement(name: str, xyz, seeds: int, poses: int, pool: int) -> None:
+def cost_law(s) -> float:
+    """The session's move time with the time law [s]."""
+    return float(s.move_time_s.sum())
+
+
+def _placement(name: str, xyz, seeds: int, poses: int, pool: int, first_seed: int = 0, verbose: bool = False) -> None:
     setup = _setup(xyz)
     full = short = 0
-    cost, law, speed, wall, failures = [], [], [], [], []
-    for seed in range(seeds):
+    cost, law, speed, wall, chain, failures = [], [], [], [], [], []
+    for seed in range(first_seed, first_seed + seeds):
         t = time.perf_counter()
         try:
-            s = plan_session(setup, poses, pool_size=pool, seed=seed, session=True).session
+            planned = plan_session(setup, poses, pool_size=pool, seed=seed, session=True)
+            s = planned.session
         except OptcalError as err:
             failures.append(f"seed {seed}: {' '.join(str(err).split())[:140]}")
+            if verbose:
+                print(f"  {failures[-1]}", flush=True)
             continue
         wall.append(time.perf_counter() - t)
+        chain.append(planned.timings_s.get("session", np.nan))
+        if verbose:
+            print(f"  seed {seed}: {'shorter' if s.dropped else 'session'}, D-efficiency cost "
+                  f"{100 * s.d_efficiency_cost:.2f} points, moves {cost_law(s):.0f} s (speed-only "
+                  f"{float(s.move_speed_only_s.sum()):.0f} s), chaining {chain[-1]:.1f} s", flush=True)
         full += not s.dropped
         short += bool(s.dropped)
         cost.append(s.d_efficiency_cost)
-        law.append(float(s.move_time_s.sum()))
+        law.append(cost_law(s))
         speed.append(float(s.move_speed_only_s.sum()))
     n = len(cost)
     print(f"{name}: sessions {full + short}/{seeds} ({short} shorter, poses dropped), failures {len(failures)}")
@@ -78,8 +91,8 @@ def _placement(name: str, xyz, seeds: int, poses: int, pool: int) -> None:
         print(
             f"  D-efficiency cost of chaining: median {np.median(c):.2f} points, worst {c.max():.2f} points; "
             f"move time with the time law {np.mean(law):.0f} s against {np.mean(speed):.0f} s at the speeds alone "
-            f"(ratio median {np.median(ratio):.2f}, worst {ratio.max():.2f}); plan + chain {np.median(wall):.1f} s "
-            "median per seed"
+            f"(ratio median {np.median(ratio):.2f}, worst {ratio.max():.2f}); plan + chain {np.median(wall):.1f} s, "
+            f"chaining alone {np.median(chain):.1f} s median per seed (worst {np.max(chain):.1f} s)"
         )
     for line in failures[:5]:
         print(f"  {line}")
@@ -124,13 +137,17 @@ def main(argv=None) -> None:
     parser.add_argument("--pool", type=int, default=5000)
     parser.add_argument("--no-rate", action="store_true", help="skip the check-rate run")
     parser.add_argument("--only-rate", action="store_true", help="the check-rate run alone")
+    parser.add_argument("--verbose", action="store_true", help="a line per seed as it ends")
+    parser.add_argument("--first-seed", type=int, default=0, help="the first pool seed (default 0)")
+    parser.add_argument("--placement", help="only the placements whose name holds this text (default: all three)")
     args = parser.parse_args(argv)
     if not args.no_rate:
         _check_rate()
     if args.only_rate:
         return
     for name, xyz in PLACEMENTS.items():
-        _placement(name, xyz, args.seeds, args.poses, args.pool)
+        if args.placement is None or args.placement in name:
+            _placement(name, xyz, args.seeds, args.poses, args.pool, args.first_seed, args.verbose)
 
 
 if __name__ == "__main__":

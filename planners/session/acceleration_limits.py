@@ -26,7 +26,7 @@ from optcal.kinematics.chain import Chain
 __all__ = ["model_acceleration_limits"]
 
 
-def _from_sidecar(chain: Chain) -> dict | None:
+def _from_sidecar(chain: Chain) -> dict[str, object] | None:
     """joint name -> deg/s² from ``<stem>.accelerations.toml``, or None when there is no such file."""
     path = chain.urdf_path.with_name(chain.urdf_path.stem + ".accelerations.toml")
     if not path.is_file():
@@ -38,15 +38,15 @@ def _from_sidecar(chain: Chain) -> dict | None:
     return {str(n): v for n, v in zip(names, deg, strict=True)}
 
 
-def _from_urdf(chain: Chain) -> dict:
+def _from_urdf(chain: Chain) -> dict[str, float]:
     """joint name -> rad/s² from ``<limit acceleration>`` attributes of the URDF (may be empty)."""
-    out = {}
+    out: dict[str, float] = {}
     for joint in ET.parse(chain.urdf_path).getroot().iter("joint"):
         limit = joint.find("limit")
         text = None if limit is None else limit.get("acceleration")
         if text is not None:
             try:
-                out[joint.get("name")] = float(text)
+                out[str(joint.get("name"))] = float(text)
             except ValueError:
                 raise ModelError(
                     f"{chain.urdf_path}: joint '{joint.get('name')}' has <limit acceleration=\"{text}\">, "

@@ -10,6 +10,7 @@ limit (``clearance_mm = 0``, ``measurer_margin_deg = 0``, an elbow band of 0).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
@@ -19,7 +20,7 @@ from optcal.planners.plan.plan_settings import plan_settings
 __all__ = ["check_home", "widen_hint"]
 
 
-def check_home(setup: Setup, home_rad) -> np.ndarray | None:
+def check_home(setup: Setup, home_rad: npt.ArrayLike | None) -> np.ndarray | None:
     """The home pose (n,) [rad] checked inside the limb's limits (None passes through)."""
     if home_rad is None:
         return None

@@ -21,6 +21,7 @@ rehearsal drives.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import yaml
@@ -71,7 +72,7 @@ class JointTrajectory:
         return float(self.t_s[-1])
 
 
-def _as_matrix(points: list[dict], key: str, n: int) -> np.ndarray | None:
+def _as_matrix(points: list[dict[str, Any]], key: str, n: int) -> np.ndarray | None:
     rows = [p.get(key) or [] for p in points]
     if all(len(r) == 0 for r in rows):
         return None

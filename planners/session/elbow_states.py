@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.planners.session.session_arm import SessionArm
 
@@ -54,7 +55,7 @@ class ElbowTable:
         return down * step, up * step
 
 
-def elbow_table(session: SessionArm, q_leg_rad, n_psi: int = 72) -> ElbowTable:
+def elbow_table(session: SessionArm, q_leg_rad: npt.ArrayLike, n_psi: int = 72) -> ElbowTable:
     """Sweep ``n_psi`` elbow angles at each pose (k, n) [rad] on the session's branch (see :class:`ElbowTable`)."""
     q = np.atleast_2d(np.asarray(q_leg_rad, dtype=float))
     k = q.shape[0]
@@ -77,7 +78,9 @@ def elbow_table(session: SessionArm, q_leg_rad, n_psi: int = 72) -> ElbowTable:
     return ElbowTable(grid, ok, np.where(ok, least, -np.inf), reason, cells, why)
 
 
-def pose_states(session: SessionArm, q_leg_rad, n_psi: int = 72):
+def pose_states(
+    session: SessionArm, q_leg_rad: npt.ArrayLike, n_psi: int = 72
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The measurer's state at each pose on the session's branch: the elbow angle with most margin.
 
     Sweeps ``n_psi`` elbow angles (:func:`elbow_table`); among those that keep limits and
@@ -91,7 +94,9 @@ def pose_states(session: SessionArm, q_leg_rad, n_psi: int = 72):
     return states_at(session, q, table, np.argmax(table.margin_rad, axis=1))
 
 
-def states_at(session: SessionArm, q, table: ElbowTable, cell):
+def states_at(
+    session: SessionArm, q: np.ndarray, table: ElbowTable, cell: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(psi, q_arm, why)`` of the poses at grid angles ``cell`` (k,)."""
     rows = np.arange(q.shape[0])
     ok = table.ok[rows, cell]

@@ -11,14 +11,17 @@ elbow angle at a node (:func:`with_node_moved`), a via-pose added
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.planners.session.session_arm import SessionArm
-from optcal.planners.session.transition_check import check_transitions
+from optcal.planners.session.transition_check import TransitionCheck, check_transitions
 
 __all__ = ["components", "move_times", "with_node_added", "with_node_moved"]
 
 
-def move_times(arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray):
+def move_times(
+    arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, TransitionCheck]]:
     """All moves between N nodes: duration (N, N) [s] (inf: infeasible) and ``(i, j, verdict)`` of the pairs."""
     N = q_nodes.shape[0]
     i, j = np.triu_indices(N, 1)
@@ -41,16 +44,18 @@ def components(adjacent: np.ndarray) -> np.ndarray:
         while frontier:
             nxt = np.flatnonzero(adjacent[frontier].any(axis=0) & (label < 0))
             label[nxt] = start
-            frontier = list(nxt)
+            frontier = [int(n) for n in nxt]
     return label
 
 
-def _row(arm: SessionArm, Q, P, i: int, others) -> np.ndarray:
+def _row(arm: SessionArm, Q: np.ndarray, P: np.ndarray, i: int, others: np.ndarray) -> np.ndarray:
     v = check_transitions(arm, np.repeat(Q[i][None], others.size, 0), Q[others], np.full(others.size, P[i]), P[others])
     return v.duration_s
 
 
-def with_node_moved(arm: SessionArm, Q, P, D, i: int, q_new, psi_new):
+def with_node_moved(
+    arm: SessionArm, Q: np.ndarray, P: np.ndarray, D: np.ndarray, i: int, q_new: npt.ArrayLike, psi_new: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(Q, P, D)`` with node i at another pose or elbow angle, its moves recomputed."""
     Q, P, D = Q.copy(), P.copy(), D.copy()
     Q[i], P[i] = q_new, psi_new
@@ -59,7 +64,15 @@ def with_node_moved(arm: SessionArm, Q, P, D, i: int, q_new, psi_new):
     return Q, P, D
 
 
-def with_node_added(arm: SessionArm, Q, P, D, q_new, psi_new, times=None):
+def with_node_added(
+    arm: SessionArm,
+    Q: np.ndarray,
+    P: np.ndarray,
+    D: np.ndarray,
+    q_new: npt.ArrayLike,
+    psi_new: float,
+    times: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(Q, P, D)`` with one more node (last), its moves recomputed (or ``times`` (N,) given)."""
     N = Q.shape[0]
     Q2, P2 = np.vstack([Q, np.asarray(q_new)[None]]), np.concatenate([P, [psi_new]])

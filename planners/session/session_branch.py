@@ -13,9 +13,11 @@ feasible nodes and the most joint margin.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 
 import numpy as np
 
+from optcal.errors import ArgumentError
 from optcal.files.setup_file import Setup
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.move_graph import components, move_times
@@ -28,10 +30,18 @@ __all__ = ["choose_branch"]
 _BRANCH_RESOLUTION_RAD = np.deg2rad(5.0)  # the coarse check that ranks the branches
 
 
-def _key(arm: SessionArm, q_nodes, psi, q_arm, ok, must, moves):
+def _key(
+    arm: SessionArm,
+    q_nodes: np.ndarray,
+    psi: np.ndarray,
+    q_arm: np.ndarray,
+    ok: np.ndarray,
+    must: np.ndarray,
+    moves: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[bool, int, int, float]:
     """The ranking key of one branch (larger is better)."""
-    setup = arm.setup
-    lo, hi = setup.measurer.lower_rad, setup.measurer.upper_rad
+    measurer = arm.setup.planning_measurer()
+    lo, hi = measurer.lower_rad, measurer.upper_rad
     if not ok[must].all() or ok.sum() < 2:
         return (False, 0, int(ok.sum()), 0.0)
     rows = np.flatnonzero(ok)
@@ -55,10 +65,10 @@ def choose_branch(
     settings: SessionSettings,
     q_nodes: np.ndarray,
     must: np.ndarray,
-    moves=None,
-    branches=range(8),
-    offset_rad=None,
-):
+    moves: tuple[np.ndarray, np.ndarray] | None = None,
+    branches: Iterable[int] = range(8),
+    offset_rad: np.ndarray | None = None,
+) -> tuple[SessionArm, np.ndarray, np.ndarray, np.ndarray]:
     """``(arm, psi, q_arm, why)``: the branch's :class:`SessionArm` and its states at the nodes (N,).
 
     ``must``: nodes that must be feasible (home); ``moves``: (from, to) node arrays of a fixed
@@ -69,11 +79,13 @@ def choose_branch(
     if len(branches) == 1:  # a resumed session keeps its branch: nothing to rank
         arm = session_arm(setup, settings, branches[0], offset_rad)
         return (arm, *pose_states(arm, q_nodes))
-    best = None
+    best: tuple[tuple[bool, int, int, float], SessionArm, np.ndarray, np.ndarray, np.ndarray] | None = None
     for b in branches:
         arm = session_arm(setup, settings, b, offset_rad)
         psi, q_arm, why = pose_states(arm, q_nodes)
         key = _key(arm, q_nodes, psi, q_arm, why == "ok", must, moves)
         if best is None or key > best[0]:
             best = (key, arm, psi, q_arm, why)
-    return best[1:]
+    if best is None:
+        raise ArgumentError("branches", "must name at least one branch (0..7)")
+    return best[1], best[2], best[3], best[4]

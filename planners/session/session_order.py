@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["INFEASIBLE_S", "SessionOrder", "session_order", "shortest_moves", "shortest_path", "tour_time"]
 
@@ -45,16 +46,16 @@ class SessionOrder:
     """
 
     order: np.ndarray
-    paths: tuple
+    paths: tuple[tuple[int, ...], ...]
     move_time_s: float
-    infeasible: tuple
+    infeasible: tuple[tuple[int, int], ...]
 
     @property
     def feasible(self) -> bool:
         return not self.infeasible
 
 
-def shortest_moves(duration_s: np.ndarray):
+def shortest_moves(duration_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Least times (N, N) [s] over chains of feasible moves, and next hops (N, N) (Floyd-Warshall)."""
     E = np.array(duration_s, dtype=float)
     N = E.shape[0]
@@ -68,7 +69,7 @@ def shortest_moves(duration_s: np.ndarray):
     return E, nxt
 
 
-def shortest_path(nxt: np.ndarray, i: int, j: int) -> tuple:
+def shortest_path(nxt: np.ndarray, i: int, j: int) -> tuple[int, ...]:
     """The nodes (i, …, j) of the quickest chain from i to j, from the next hops of :func:`shortest_moves`."""
     out = [i]
     while out[-1] != j:
@@ -76,14 +77,14 @@ def shortest_path(nxt: np.ndarray, i: int, j: int) -> tuple:
     return tuple(out)
 
 
-def tour_time(duration_s: np.ndarray, order) -> float:
+def tour_time(duration_s: np.ndarray, order: npt.ArrayLike) -> float:
     """Total move time [s] of the tour home -> order -> home (inf if a move is infeasible)."""
     E, _ = shortest_moves(duration_s)
     path = np.concatenate([[0], np.asarray(order) + 1, [0]])
     return float(E[path[:-1], path[1:]].sum())
 
 
-def _nearest_neighbour(C: np.ndarray) -> list:
+def _nearest_neighbour(C: np.ndarray) -> list[int]:
     n = C.shape[0]
     left = set(range(1, n))
     tour, here = [0], 0
@@ -96,7 +97,7 @@ def _nearest_neighbour(C: np.ndarray) -> list:
     return tour
 
 
-def _improve(C: np.ndarray, tour: list, max_passes: int) -> list:
+def _improve(C: np.ndarray, tour: list[int], max_passes: int) -> list[int]:
     """2-opt and or-opt on the closed tour (node 0 first, the return to 0 implicit)."""
     t = np.array(tour + [0])
     for _ in range(max_passes):
@@ -125,11 +126,11 @@ def _improve(C: np.ndarray, tour: list, max_passes: int) -> list:
                 improved = True
         if not improved:
             break
-    return list(t[:-1])
+    return [int(x) for x in t[:-1]]
 
 
 def session_order(
-    duration_s,
+    duration_s: npt.ArrayLike,
     n_required: int | None = None,
     max_passes: int = 100,
     end: int | None = None,

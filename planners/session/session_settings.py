@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +39,9 @@ from optcal.files.units import deg_to_rad
 from optcal.kinematics.chain import Chain
 from optcal.models import MODELS, speeds_path
 from optcal.planners.session.acceleration_limits import model_acceleration_limits
+
+if TYPE_CHECKING:
+    from optcal.files.setup_file import Setup
 
 __all__ = [
     "DEFAULT_ACCELERATION_FRACTION",
@@ -135,7 +139,7 @@ def model_speed_limits_deg_s(chain: Chain) -> dict[str, float] | None:
     return {str(k): float(v) for k, v in table.items()}
 
 
-def _number(value, what: str, where: str, low: float, high: float, low_open: bool) -> float:
+def _number(value: object, what: str, where: str, low: float, high: float, low_open: bool) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise SetupError(f"{where}: [session] {what} must be a finite number, got {value!r}")
     if (value <= low if low_open else value < low) or value > high:
@@ -145,7 +149,7 @@ def _number(value, what: str, where: str, low: float, high: float, low_open: boo
     return float(value)
 
 
-def parse_target_std(table, where: str = "<string>") -> dict[str, float]:
+def parse_target_std(table: object, where: str = "<string>") -> dict[str, float]:
     """``[session] target_std`` (the raw table or None) checked: key -> target 1-sigma [deg, mm].
 
     Keys are :data:`TARGET_GROUPS` or parameter names (``"offset.q4"``); whether a name
@@ -157,7 +161,7 @@ def parse_target_std(table, where: str = "<string>") -> dict[str, float]:
         raise SetupError(
             f"{where}: [session] target_std must be a table, e.g. {{ offset_deg = 0.01, base_mm = 0.05 }}"
         )
-    out = {}
+    out: dict[str, float] = {}
     for key, v in table.items():
         if key not in TARGET_GROUPS and key.split(".")[0] not in _NAME_GROUPS:
             raise SetupError(
@@ -168,7 +172,7 @@ def parse_target_std(table, where: str = "<string>") -> dict[str, float]:
     return out
 
 
-def parse_session(table, limb: Chain, measurer: Chain, where: str = "<string>") -> SessionSettings:
+def parse_session(table: object, limb: Chain, measurer: Chain, where: str = "<string>") -> SessionSettings:
     """Parse the raw ``[session]`` TOML table (or None) for the limb and the measurer chains."""
     table = {} if table is None else table
     if not isinstance(table, dict):
@@ -234,7 +238,9 @@ def parse_session(table, limb: Chain, measurer: Chain, where: str = "<string>") 
     )
 
 
-def _accelerations(table: dict, limb: Chain, measurer: Chain, where: str):
+def _accelerations(
+    table: dict[str, Any], limb: Chain, measurer: Chain, where: str
+) -> tuple[np.ndarray, np.ndarray]:
     """``(limb, measurer)`` acceleration limits [rad/s²]: ``acceleration_deg_s2``, else model data
     (:func:`~optcal.planners.session.acceleration_limits.model_acceleration_limits`), else the
     limb's default; a measurer joint with none is an error naming the key to set."""
@@ -269,7 +275,7 @@ def _accelerations(table: dict, limb: Chain, measurer: Chain, where: str):
     return out[0], out[1]
 
 
-def session_settings_of(setup) -> SessionSettings:
+def session_settings_of(setup: Setup) -> SessionSettings:
     """The ``[session]`` table of a :class:`~optcal.files.setup_file.Setup`, parsed (it needs a measurer)."""
     if setup.measurer is None:
         raise SetupError(f'{setup.path}: a session needs a measurer (e.g. measurer = "iiwa14")')

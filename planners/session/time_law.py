@@ -39,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 
@@ -74,7 +75,7 @@ class TimeLaw:
         s_a = 0.5 * self.rate_1_s[move] * self.accel_time_s[move]
         return np.array([s_a, 1.0 - s_a]) if self.duration_s[move] > 0 else np.array([0.0, 1.0])
 
-    def sample(self, move, t_s):
+    def sample(self, move: npt.ArrayLike, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(s, ṡ, s̈)`` (M,) of moves ``move`` (M,) at times ``t_s`` (M,) from each move's start [s].
 
         Before the start the law holds ``s = 0``, after the end ``s = 1`` (at rest).
@@ -100,7 +101,7 @@ class TimeLaw:
         s = np.where(moving, s, np.where(np.asarray(t_s) > 0, 1.0, 0.0))
         return s, np.where(moving, sd, 0.0), np.where(moving, sdd, 0.0)
 
-    def time_at(self, move, s) -> np.ndarray:
+    def time_at(self, move: npt.ArrayLike, s: npt.ArrayLike) -> np.ndarray:
         """Times (M,) [s] from each move's start at which moves ``move`` (M,) pass ``s`` (M,) in [0, 1]."""
         k = np.broadcast_to(np.asarray(move, dtype=int), np.shape(s))
         target = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
@@ -121,7 +122,7 @@ def _duration(V: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return V, Ta, T
 
 
-def _least_time(d1, d2, v, a):
+def _least_time(d1: np.ndarray, d2: np.ndarray, v: np.ndarray, a: np.ndarray) -> list[np.ndarray]:
     """``(V', A, T_a, T)`` of least T per move over the candidate peak rates (a chunk of moves)."""
     moving = np.any(d1 > 0, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -139,7 +140,9 @@ def _least_time(d1, d2, v, a):
     return [x[rows, best] for x in (Vp, A, Ta, T)]
 
 
-def time_law(d1, d2, speed_rad_s, acceleration_rad_s2) -> TimeLaw:
+def time_law(
+    d1: npt.ArrayLike, d2: npt.ArrayLike, speed_rad_s: npt.ArrayLike, acceleration_rad_s2: npt.ArrayLike
+) -> TimeLaw:
     """The time laws of least duration of T moves within the speed and acceleration limits.
 
     Args:
@@ -177,7 +180,7 @@ def path_derivative_bounds(q_grid: np.ndarray, h: float) -> tuple[np.ndarray, np
     return d1, d2
 
 
-def speed_only_duration(q_grid: np.ndarray, speed_rad_s) -> float:
+def speed_only_duration(q_grid: np.ndarray, speed_rad_s: npt.ArrayLike) -> float:
     """The move's least time [s] under the speed limits alone (every step at the slowest joint's
     speed, no acceleration phases): the model before the time law, for comparison."""
     dq = np.abs(np.diff(np.asarray(q_grid, dtype=float), axis=0))

@@ -9,6 +9,7 @@ motion between two poses [rad] (the slowest joint sets the travel time).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["path_length", "travel_order"]
 
@@ -23,7 +24,7 @@ def path_length(q_rad: np.ndarray, start_rad: np.ndarray) -> float:
     return float(_dist(pts[1:], pts[:-1]).sum())
 
 
-def travel_order(q_rad, start_rad, max_passes: int = 50) -> np.ndarray:
+def travel_order(q_rad: npt.ArrayLike, start_rad: npt.ArrayLike, max_passes: int = 50) -> np.ndarray:
     """Permutation (k,) of the poses ``q_rad`` (k, n) for a short open path from ``start_rad`` (n,)."""
     q = np.asarray(q_rad, dtype=float)
     start = np.asarray(start_rad, dtype=float)
@@ -31,14 +32,14 @@ def travel_order(q_rad, start_rad, max_passes: int = 50) -> np.ndarray:
     if k <= 1:
         return np.arange(k)
     left = list(range(k))
-    order = []
+    visited: list[int] = []
     here = start
     while left:
         d = _dist(q[left], here)
         j = left.pop(int(np.argmin(d)))
-        order.append(j)
+        visited.append(j)
         here = q[j]
-    order = np.array(order)
+    order = np.array(visited)
     pts = np.vstack([start[None], q])  # index 0 = start, pose i at i + 1
     path = np.concatenate([[0], order + 1])
     D = _dist(pts[:, None, :], pts[None, :, :])
