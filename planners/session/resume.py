@@ -21,16 +21,23 @@ needs a new session (a re-bolt, with a tool frame of its own).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
-from optcal.files.measurement_file import PoseSet
-from optcal.files.setup_file import FrameSpec, Setup
+from optcal.files.pose_set import PoseSet
+from optcal.files.setup_file import Setup
+from optcal.files.setup_tables import FrameSpec
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.session_arm import branch_of, closed_form, session_arm
 from optcal.planners.session.session_settings import session_settings_of
+
+if TYPE_CHECKING:
+    from optcal.results.calibration_result import CalibrationResult
 
 __all__ = ["Resume", "measurer_columns", "next_labels", "other_branch_poses", "resume_from"]
 
@@ -56,13 +63,13 @@ class Resume:
     start_rad: np.ndarray
     start_psi: float | None
     end_rad: np.ndarray
-    labels: tuple
+    labels: tuple[str, ...]
 
 
 def measurer_columns(setup: Setup, poses: PoseSet) -> np.ndarray | None:
     """(N, 7) the measurer's joints [rad] from the pose set's columns named after them (NaN where
     a cell is empty or not a number), or None when it has none."""
-    names = [n.lower() for n in setup.measurer.joint_names]
+    names = [n.lower() for n in setup.planning_measurer().joint_names]
     if not all(n in poses.extra for n in names):
         return None
     out = np.full((poses.n_poses, len(names)), np.nan)
@@ -75,7 +82,7 @@ def measurer_columns(setup: Setup, poses: PoseSet) -> np.ndarray | None:
     return out
 
 
-def _at_estimate(setup: Setup, calibration) -> tuple[Setup, np.ndarray | None]:
+def _at_estimate(setup: Setup, calibration: CalibrationResult | None) -> tuple[Setup, np.ndarray | None]:
     if calibration is None:
         return setup, None
     problem, x = calibration.problem, calibration.x
@@ -85,7 +92,9 @@ def _at_estimate(setup: Setup, calibration) -> tuple[Setup, np.ndarray | None]:
     return moved, np.asarray(x[problem.parameters.group_indices("offset")], dtype=float)
 
 
-def resume_from(setup: Setup, poses: PoseSet, calibration=None, taken=()) -> Resume:
+def resume_from(
+    setup: Setup, poses: PoseSet, calibration: CalibrationResult | None = None, taken: Sequence[str] = ()
+) -> Resume:
     """The resume state of the measured rows ``poses`` (in measuring order), at ``calibration``'s
     estimate (a :class:`~optcal.results.calibration_result.CalibrationResult`) or the nominal;
     ``taken``: labels of the file's other rows (not measured yet), which new poses must not reuse."""
@@ -103,12 +112,12 @@ def resume_from(setup: Setup, poses: PoseSet, calibration=None, taken=()) -> Res
     return Resume(at, offset, branch, source, poses.q_rad[-1], psi, end, (*poses.labels, *taken))
 
 
-def next_labels(measured: tuple, n: int) -> tuple[str, ...]:
+def next_labels(measured: Sequence[object], n: int) -> tuple[str, ...]:
     """n labels after the measured ones, none of them taken: the next whole numbers after the largest."""
     taken = {str(x) for x in measured}
     numbers = [int(x) for x in taken if str(x).isdigit()]
     k = max(numbers, default=0)
-    out = []
+    out: list[str] = []
     while len(out) < n:
         k += 1
         if str(k) not in taken:
@@ -116,7 +125,7 @@ def next_labels(measured: tuple, n: int) -> tuple[str, ...]:
     return tuple(out)
 
 
-def other_branch_poses(resume: Resume, q_rad) -> np.ndarray:
+def other_branch_poses(resume: Resume, q_rad: npt.ArrayLike) -> np.ndarray:
     """(k,) poses infeasible on the resumed branch but feasible on another (a re-bolt would measure them)."""
     q = np.atleast_2d(np.asarray(q_rad, dtype=float))
     if resume.branch is None or q.shape[0] == 0:

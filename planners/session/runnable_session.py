@@ -12,11 +12,15 @@ measurements, and what the chaining cost in D-efficiency.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from optcal.errors import OptcalError
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
+
+if TYPE_CHECKING:
+    from optcal.planners.session.timed_move import SessionMotion
 
 __all__ = ["ELBOW_ASSUMPTION", "RunnableSession", "SessionError"]
 
@@ -80,8 +84,8 @@ class RunnableSession:
         transitions_checked: moves checked while chaining; check_seconds: their wall time.
     """
 
-    limb_joint_names: tuple
-    measurer_joint_names: tuple
+    limb_joint_names: tuple[str, ...]
+    measurer_joint_names: tuple[str, ...]
     branch: int
     home_rad: np.ndarray
     measurer_start_rad: np.ndarray
@@ -103,7 +107,7 @@ class RunnableSession:
     resolution_rad: float
     d_efficiency_selected: float | None = None
     d_efficiency_session: float | None = None
-    swaps: tuple = ()
+    swaps: tuple[tuple[int, str], ...] = ()
     transitions_checked: int = 0
     check_seconds: float = 0.0
     waypoint_qd_rad_s: np.ndarray | None = None
@@ -112,18 +116,18 @@ class RunnableSession:
     move_speed_only_s: np.ndarray | None = None
     acceleration_fraction: float | None = None
     elbow_band_rad: float = 0.0
-    pose_labels: tuple = ()
+    pose_labels: tuple[str, ...] = ()
     pose_elbow_rad: np.ndarray | None = None
     pose_elbow_room_rad: np.ndarray | None = None
     via_q_rad: np.ndarray | None = None
     via_after: np.ndarray | None = None
     via_q_measurer_rad: np.ndarray | None = None
     end_rad: np.ndarray | None = None
-    motion: object = None
+    motion: SessionMotion | None = None
     pose_loads: np.ndarray | None = None
-    dropped: tuple = ()
-    warnings: tuple = ()
-    notes: tuple = ()
+    dropped: tuple[tuple[str, str], ...] = ()
+    warnings: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
 
     @property
     def n_poses(self) -> int:
@@ -149,7 +153,7 @@ class RunnableSession:
         return [int(v) for v in np.flatnonzero(far)]
 
     @property
-    def labels(self) -> tuple:
+    def labels(self) -> tuple[str, ...]:
         """(k,) the poses' labels (``"1"`` … ``"k"`` unless the session was given others)."""
         return self.pose_labels or tuple(str(i + 1) for i in range(self.n_poses))
 
@@ -160,16 +164,16 @@ class RunnableSession:
             return None
         return self.d_efficiency_selected - self.d_efficiency_session
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         """The ``session`` entry of ``plan.json`` (deg, mm, s)."""
         xyz = m_to_mm(self.T_world_tool_home[:3, 3])
         abc = matrix_to_kuka_abc_deg(self.T_world_tool_home[None, :3, :3])[0]
 
-        def clear(v):
+        def clear(v: float) -> float | None:
             return None if not np.isfinite(v) else float(m_to_mm(v))
 
         elbow = None
-        if self.pose_elbow_rad is not None:
+        if self.pose_elbow_rad is not None and self.pose_elbow_room_rad is not None:
             elbow = [
                 {"pose": label, "psi_deg": float(rad_to_deg(p)), "room_below_deg": float(rad_to_deg(r[0])),
                  "room_above_deg": float(rad_to_deg(r[1]))}

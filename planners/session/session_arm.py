@@ -16,21 +16,27 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ModelError, SetupError
 from optcal.files.setup_file import Setup
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
-from optcal.planners.clearance.capsule_model import capsules_for
-from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.clearance.capsule_model import CapsuleModel, capsules_for
+from optcal.planners.plan.plan_settings import PlanSettings, plan_settings
 from optcal.planners.pool.shared_workspace import contact_pairs
 from optcal.planners.reachability.ik_vectors import wrap_angle
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 
+if TYPE_CHECKING:
+    from optcal.planners.session.session_settings import SessionSettings
+
 __all__ = [
+    "Bodies",
     "SessionArm",
     "body_clearance",
     "branch_of",
@@ -39,6 +45,10 @@ __all__ = [
     "session_arm",
     "wrap_angle",
 ]
+
+
+Bodies = tuple[PlanSettings, CapsuleModel | None, CapsuleModel | None, set[tuple[int, int]]]
+"""``(plan settings, leg capsules, measurer capsules, excluded pairs)``; the capsules None when unchecked."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,7 +81,7 @@ class SessionArm:
         return self.setup.chain.n_joints
 
     @functools.cached_property
-    def bodies(self):
+    def bodies(self) -> Bodies:
         """The setup's plan settings and capsule models, read once (see :func:`body_clearance`)."""
         return _bodies(self.setup)
 
@@ -79,17 +89,18 @@ class SessionArm:
         """Measurer flange poses (K, 4, 4) [m] that follow the foot at limb configurations (K, n)."""
         s, p = self.setup, self.bodies[0]
         q = q_leg_rad if self.offset_rad is None else q_leg_rad + self.offset_rad
-        return s.base.T_nominal @ fk(s.chain, q) @ s.tool.T_nominal @ inverse_transform(p.T_flange_tcp)
+        T_world_base, T_foot_tool = s.planning_frames()
+        return T_world_base @ fk(s.chain, q) @ T_foot_tool @ inverse_transform(p.T_flange_tcp)
 
     def solve(self, q_leg_rad: np.ndarray, psi_rad: np.ndarray) -> np.ndarray:
         """Measurer configurations (K, 7) [rad] on :attr:`branch` at elbow angles psi (K,); NaN: none."""
         T = self.flange_targets(q_leg_rad)
         return branch_solution(self.arm, T, self.branch, psi_rad)
 
-    def evaluate(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray):
+    def evaluate(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per row (K,): measurer margin [rad], body clearance [m] and the failure reason ("ok")."""
         setup, plan = self.setup, self.bodies[0]
-        leg, meas = setup.chain, setup.measurer
+        leg, meas = setup.chain, setup.planning_measurer()
         K = q_leg_rad.shape[0]
         lo, hi = meas.lower_rad, meas.upper_rad
         solved = np.all(np.isfinite(q_arm_rad), axis=1)
@@ -111,7 +122,7 @@ class SessionArm:
         return margin, clearance, reason
 
 
-def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> np.ndarray:
+def branch_solution(arm: SphericalArm, T_base_flange: npt.ArrayLike, branch: int, psi_rad: npt.ArrayLike) -> np.ndarray:
     """The closed-form solution (K, 7) [rad] on one branch at one elbow angle per target (K,).
 
     ``branch = 4 * elbow + 2 * shoulder + wrist``; NaN rows where the branch has no
@@ -128,29 +139,31 @@ def branch_solution(arm: SphericalArm, T_base_flange, branch: int, psi_rad) -> n
     return wrap_angle(q)
 
 
-def _bodies(setup: Setup):
-    """``(plan settings, leg capsules, measurer capsules, excluded pairs)``; the capsules None when unchecked."""
-    leg, meas, plan = setup.chain, setup.measurer, plan_settings(setup)
+def _bodies(setup: Setup) -> Bodies:
+    """The setup's :data:`Bodies`."""
+    leg, meas, plan = setup.chain, setup.planning_measurer(), plan_settings(setup)
     leg_caps, arm_caps = capsules_for(leg.name), capsules_for(meas.name)
     if not (plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None):
         return plan, None, None, set()
     return plan, leg_caps, arm_caps, contact_pairs(leg_caps, arm_caps, leg, meas)
 
 
-def body_clearance(setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, bodies=None):
+def body_clearance(
+    setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, bodies: Bodies | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Smallest surface distance (K,) [m] between leg, measurer and obstacles, and the reason (K,).
 
     The same bodies, contact exclusions and obstacles as :func:`optcal.planners.pool.shared_workspace.shared_workspace`;
     ``inf`` and "ok" everywhere when the setup checks no clearance. ``bodies``: the setup's capsules
     as :attr:`SessionArm.bodies` holds them (read from the model files when not given).
     """
-    leg, meas = setup.chain, setup.measurer
+    leg, meas = setup.chain, setup.planning_measurer()
     plan, leg_caps, arm_caps, exclude = _bodies(setup) if bodies is None else bodies
     K = q_leg_rad.shape[0]
     why = np.full(K, "ok", dtype=object)
-    if leg_caps is None:
+    if leg_caps is None or arm_caps is None:
         return np.full(K, np.inf), why
-    legs = world_capsules(leg_caps, leg, setup.base.T_nominal, q_leg_rad)
+    legs = world_capsules(leg_caps, leg, setup.planning_frames()[0], q_leg_rad)
     arms = world_capsules(arm_caps, meas, np.eye(4), q_arm_rad)
     dist = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=exclude).distance_m.copy()
     why[dist < plan.clearance_m] = "leg-measurer clearance"
@@ -166,7 +179,7 @@ def body_clearance(setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, b
 def closed_form(setup: Setup) -> SphericalArm:
     """The setup's measurer in closed form; a SetupError naming the fix when it is not of that class."""
     try:
-        return SphericalArm.from_chain(setup.measurer)
+        return SphericalArm.from_chain(setup.planning_measurer())
     except ModelError as err:
         raise SetupError(
             f"{setup.path}: the session check tracks the measurer's closed-form IK, which this measurer "
@@ -175,7 +188,9 @@ def closed_form(setup: Setup) -> SphericalArm:
         ) from None
 
 
-def session_arm(setup: Setup, settings, branch: int, offset_rad=None) -> SessionArm:
+def session_arm(
+    setup: Setup, settings: SessionSettings, branch: int, offset_rad: npt.ArrayLike | None = None
+) -> SessionArm:
     """The :class:`SessionArm` of a setup's ``[session]`` settings
     (:class:`~optcal.planners.session.session_settings.SessionSettings`) on one branch."""
     return SessionArm(
@@ -190,7 +205,7 @@ def session_arm(setup: Setup, settings, branch: int, offset_rad=None) -> Session
     )
 
 
-def branch_of(arm: SphericalArm, q_arm_rad) -> tuple[int, float]:
+def branch_of(arm: SphericalArm, q_arm_rad: npt.ArrayLike) -> tuple[int, float]:
     """``(branch, psi)`` of a measurer configuration (7,) [rad]: the branch whose closed form at
     the configuration's elbow angle gives it back (a measured a1..a7 names the bolt-up's branch)."""
     q = np.asarray(q_arm_rad, dtype=float).reshape(1, 7)

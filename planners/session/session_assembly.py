@@ -14,42 +14,59 @@ same moves out again with the loads a plan added after chaining.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.session.elbow_states import elbow_table
 from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.session_settings import SessionSettings
-from optcal.planners.session.timed_move import SessionMotion, timed_moves
+from optcal.planners.session.timed_move import SessionMotion, TimedMove, Waypoints, timed_moves
 from optcal.planners.session.transition_check import TransitionCheck, check_transitions
 
 __all__ = ["assemble_session", "check_tour", "with_loaded_measurements"]
 
 
-def _pieces(paths) -> tuple[np.ndarray, np.ndarray]:
+Tour = Sequence[Sequence[int]]
+"""The node chains of a tour's moves (ends included)."""
+
+
+def _pieces(paths: Tour) -> tuple[np.ndarray, np.ndarray]:
     pieces = [(p[m], p[m + 1]) for p in paths for m in range(len(p) - 1)]
     return np.array([p[0] for p in pieces], int), np.array([p[1] for p in pieces], int)
 
 
-def check_tour(arm: SessionArm, q_nodes, psi, paths) -> tuple[TransitionCheck, np.ndarray, np.ndarray]:
+def check_tour(
+    arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray, paths: Tour
+) -> tuple[TransitionCheck, np.ndarray, np.ndarray]:
     """Check every piece of the tour's moves with the session's band: ``(verdict, from, to)`` per piece."""
     a, b = _pieces(paths)
     return check_transitions(arm, q_nodes[a], q_nodes[b], psi[a], psi[b]), a, b
 
 
-def _layout(moves, dwell_s: float, loads) -> dict:
+def _layout(
+    moves: Sequence[Sequence[tuple[TimedMove, Waypoints] | None]], dwell_s: float, loads: npt.ArrayLike
+) -> dict[str, Any]:
     """The time line of timed moves (a list per move of ``(TimedMove, Waypoints)``): the arrays of a
     :class:`RunnableSession`; at the end of move m < k the robots measure pose m + 1 (``loads[m]``
     loaded measurements after the unloaded one), standing ``dwell_s`` per measurement."""
     k = len(moves) - 1
-    rows = {n: [] for n in ("t", "q", "qd", "qdd", "qa", "measure", "load")}
-    starts, pieces, ways = [], [], []
+    loads = np.asarray(loads, int)
+    rows: dict[str, list[np.ndarray]] = {n: [] for n in ("t", "q", "qd", "qdd", "qa", "measure", "load")}
+    starts: list[float] = []
+    pieces: list[TimedMove] = []
+    ways: list[Waypoints] = []
     move_t = np.zeros(k + 1)
     clock = 0.0
     for m, move in enumerate(moves):
-        for timed, w in move:
+        for entry in move:
+            if entry is None:
+                raise SessionError("an infeasible move reached the time line (a bug: please report)")
+            timed, w = entry
             starts.append(clock)
             pieces.append(timed)
             ways.append(w)
@@ -87,7 +104,7 @@ def _layout(moves, dwell_s: float, loads) -> dict:
     }
 
 
-def _elbow_room(arm: SessionArm, q_poses, psi) -> np.ndarray:
+def _elbow_room(arm: SessionArm, q_poses: np.ndarray, psi: np.ndarray) -> np.ndarray:
     """(k, 2) how far the elbow may turn below / above the planned angle at each pose [rad]."""
     table = elbow_table(dataclasses.replace(arm, band_rad=0.0), q_poses)
     cell = np.argmin(np.abs(np.angle(np.exp(1j * (table.psi_rad[None] - psi[:, None])))), axis=1)
@@ -95,7 +112,15 @@ def _elbow_room(arm: SessionArm, q_poses, psi) -> np.ndarray:
 
 
 def assemble_session(
-    arm: SessionArm, settings: SessionSettings, q_nodes, psi, order, paths, labels=(), end: int | None = None, **extra
+    arm: SessionArm,
+    settings: SessionSettings,
+    q_nodes: np.ndarray,
+    psi: np.ndarray,
+    order: npt.ArrayLike,
+    paths: Tour,
+    labels: Sequence[object] = (),
+    end: int | None = None,
+    **extra: Any,
 ) -> RunnableSession:
     """The :class:`RunnableSession` of a tour: ``order`` (k,) into nodes 1..k (without the end node),
     ``paths`` the k + 1 node chains of its moves, ``labels`` the poses' labels (k,) in that order,
@@ -107,7 +132,12 @@ def assemble_session(
         t = int(np.flatnonzero(~v.ok)[0])
         raise SessionError(f"move {pa[t]} -> {pb[t]} failed on recheck: {v.words(t)} (a bug: please report)")
     timed = timed_moves(arm, q_nodes[pa], q_nodes[pb], psi[pa], psi[pb], v)
-    moves, piece, move_c, move_m, speed_only = [], 0, [], [], []
+    moves: list[list[tuple[TimedMove, Waypoints] | None]] = []
+    move_c: list[float] = []
+    move_m: list[float] = []
+    speed_only: list[float] = []
+    piece = 0
+    assert v.speed_only_s is not None  # check_transitions sets it
     for p in paths:
         n = len(p) - 1
         moves.append(timed[piece : piece + n])
@@ -115,7 +145,7 @@ def assemble_session(
         move_m.append(float(v.min_margin_rad[piece : piece + n].min()))
         speed_only.append(float(v.speed_only_s[piece : piece + n].sum()))
         piece += n
-    k = len(order)
+    k = len(np.asarray(order))
     layout = _layout(moves, settings.dwell_s, np.zeros(k, int))
     starts, pieces, ways, total = layout.pop("_motion")
     sel = np.asarray(order, int) + 1
@@ -124,18 +154,19 @@ def assemble_session(
         pose_id[int(end)] = k + 1
     q_arm_nodes = arm.solve(q_nodes, psi)
     home = q_nodes[0]
-    via_nodes, via_after = [], []
+    via_nodes: list[int] = []
+    via_after: list[int] = []
     for m, p in enumerate(paths):
         for node in p[1:-1]:
             via_nodes.append(node)
             via_after.append(m)
     return RunnableSession(
         limb_joint_names=tuple(setup.chain.joint_names),
-        measurer_joint_names=tuple(setup.measurer.joint_names),
+        measurer_joint_names=tuple(setup.planning_measurer().joint_names),
         branch=arm.branch,
         home_rad=home,
         measurer_start_rad=q_arm_nodes[0],
-        T_world_tool_home=(setup.base.T_nominal @ fk(setup.chain, home[None]) @ setup.tool.T_nominal)[0],
+        T_world_tool_home=(setup.planning_frames()[0] @ fk(setup.chain, home[None]) @ setup.planning_frames()[1])[0],
         q_rad=q_nodes[sel],
         q_measurer_rad=q_arm_nodes[sel],
         move_from=np.array([pose_id.get(p[0], 0) for p in paths], int),
@@ -163,15 +194,18 @@ def assemble_session(
     )
 
 
-def with_loaded_measurements(session: RunnableSession, loads_per_pose) -> RunnableSession:
+def with_loaded_measurements(session: RunnableSession, loads_per_pose: npt.ArrayLike) -> RunnableSession:
     """The same session with ``loads_per_pose[i]`` (k,) loaded measurements at pose i after its
     unloaded one (the robots stand one more dwell each; the moves are the same, later)."""
     loads = np.asarray(loads_per_pose, int)
     motion = session.motion
-    moves, i = [], 0
+    if motion is None:
+        raise SessionError("the session has no timed moves to lay the loads out on (a bug: please report)")
+    moves: list[list[tuple[TimedMove, Waypoints] | None]] = []
+    i = 0
     for n_via in session.move_n_via:  # the pieces of each move, in order
         n = int(n_via) + 1
-        moves.append(list(zip(motion.moves[i : i + n], motion.waypoints[i : i + n], strict=True)))
+        moves.append([(a, w) for a, w in zip(motion.moves[i : i + n], motion.waypoints[i : i + n], strict=True)])
         i += n
     layout = _layout(moves, session.dwell_s, loads)
     starts, timed, waypoints, total = layout.pop("_motion")

@@ -25,13 +25,19 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.files.measurement_file import format_float
 from optcal.files.units import rad_to_deg
 from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION, RunnableSession
+
+if TYPE_CHECKING:
+    from optcal.files.setup_file import Setup
 
 __all__ = [
     "SessionLoads",
@@ -103,7 +109,9 @@ def leg_trajectory_yaml(session: RunnableSession) -> str:
     t, q = session.t_s, session.waypoint_q_rad
     ns = np.round(t * 1e9)
     idx = np.flatnonzero(np.concatenate([[True], np.diff(ns) > 0]))
-    qd, qdd = session.waypoint_qd_rad_s, session.waypoint_qdd_rad_s2
+    zero = np.zeros_like(q)
+    qd = zero if session.waypoint_qd_rad_s is None else session.waypoint_qd_rad_s
+    qdd = zero if session.waypoint_qdd_rad_s2 is None else session.waypoint_qdd_rad_s2
     lines = ["header:", "  frame_id: ''", "joint_names:"]
     lines += [f"  - {n}" for n in session.limb_joint_names]
     lines.append("points:")
@@ -135,7 +143,16 @@ def measurements_template_csv(session: RunnableSession, loads: SessionLoads | No
     return out.getvalue()
 
 
-def pose_rows_csv(limb_joint_names, measurer_joint_names, rows, prismatic=None) -> str:
+PoseRow = tuple[str, npt.ArrayLike, npt.ArrayLike, int]
+"""``(label, q_rad (n,), q_measurer_rad (7,), measure)`` of one row of a pose list."""
+
+
+def pose_rows_csv(
+    limb_joint_names: Sequence[str],
+    measurer_joint_names: Sequence[str],
+    rows: Sequence[PoseRow],
+    prismatic: npt.ArrayLike | None = None,
+) -> str:
     """A pose list of ``rows`` = ``(label, q_rad (n,), q_measurer_rad (7,), measure)``: label, the limb's
     joints (deg; mm where ``prismatic``), the measurer's joints (deg), and ``measure`` when a row has 0."""
     n = len(limb_joint_names)
@@ -151,19 +168,21 @@ def pose_rows_csv(limb_joint_names, measurer_joint_names, rows, prismatic=None) 
     return out.getvalue()
 
 
-def session_pose_list_csv(session: RunnableSession, setup=None, with_home: bool = True) -> str:
+def session_pose_list_csv(session: RunnableSession, setup: Setup | None = None, with_home: bool = True) -> str:
     """The session as a pose list ``plan --check`` passes (:func:`pose_rows_csv`; ``setup`` for its
     prismatic joints): ``home`` first (measure 0) when home is not the first pose and ``with_home``,
     then the poses in order with the via-poses (measure 0) where the moves pass them (those that
     are not poses of the session: the check passes those by itself)."""
-    rows = []
+    rows: list[PoseRow] = []
     if with_home and (session.n_poses == 0 or np.abs(session.home_rad - session.q_rad[0]).max() > 1e-12):
         rows.append(("home", session.home_rad, session.measurer_start_rad, 0))
-    vias: dict = {}
-    for v in session.listed_vias():
-        vias.setdefault(int(session.via_after[v]), []).append(v)
+    vias: dict[int, list[PoseRow]] = {}
+    q_via, after, a_via = session.via_q_rad, session.via_after, session.via_q_measurer_rad
+    for v in session.listed_vias():  # listed: the three arrays are there
+        assert q_via is not None and after is not None and a_via is not None
+        vias.setdefault(int(after[v]), []).append((f"via{v + 1}", q_via[v], a_via[v], 0))
     for m in range(session.n_poses + 1):
-        rows += [(f"via{v + 1}", session.via_q_rad[v], session.via_q_measurer_rad[v], 0) for v in vias.get(m, [])]
+        rows += vias.get(m, [])
         if m < session.n_poses:
             rows.append((session.labels[m], session.q_rad[m], session.q_measurer_rad[m], 1))
     prismatic = None if setup is None else setup.chain.prismatic
@@ -181,21 +200,23 @@ def session_files(session: RunnableSession, loads: SessionLoads | None = None) -
 
 def session_summary(session: RunnableSession) -> str:
     """A few lines for the terminal: time, least margins, the elbow, the start configuration, repairs."""
-    j = session.to_json()
-    start = ", ".join(f"{k} {v:.1f}" for k, v in j["measurer_start_deg"].items())
-    clear = [c for c in (t["min_clearance_mm"] for t in j["transitions"]) if c is not None]
+    start = ", ".join(
+        f"{k} {v:.1f}" for k, v in zip(session.measurer_joint_names, rad_to_deg(session.measurer_start_rad), strict=True)
+    )
+    clear = [1e3 * c for c in session.move_min_clearance_m if np.isfinite(c)]
     n_meas = session.n_measurements
     loaded = f" ({n_meas - session.n_poses} of them loaded)" if n_meas > session.n_poses else ""
-    speed_only = j["move_time_speed_only_s"]
+    speed_only = None if session.move_speed_only_s is None else float(session.move_speed_only_s.sum())
     lines = [
-        f"session: {session.n_poses} poses, {n_meas} measurements{loaded}, {j['total_time_s'] / 60:.1f} min "
-        f"({j['move_time_s']:.0f} s moving at {100 * session.speed_fraction:.0f} % of the speed and "
+        f"session: {session.n_poses} poses, {n_meas} measurements{loaded}, {session.total_time_s / 60:.1f} min "
+        f"({float(session.move_time_s.sum()):.0f} s moving at {100 * session.speed_fraction:.0f} % of the speed and "
         f"{100 * (session.acceleration_fraction or 0):.0f} % of the acceleration limits"
         + (f", {speed_only:.0f} s at the speeds alone" if speed_only is not None else "")
-        + f"; {session.dwell_s:g} s per measurement), every move checked at {j['resolution_deg']:g} deg",
-        f"  least measurer margin {min(t['min_measurer_margin_deg'] for t in j['transitions']):.1f} deg"
+        + f"; {session.dwell_s:g} s per measurement), every move checked at "
+        f"{float(rad_to_deg(session.resolution_rad)):g} deg",
+        f"  least measurer margin {float(rad_to_deg(np.min(session.move_min_margin_rad))):.1f} deg"
         + (f", least clearance {min(clear):.0f} mm" if clear else "")
-        + f", over an elbow band of +/- {j['elbow_band_deg']:g} deg",
+        + f", over an elbow band of +/- {float(rad_to_deg(session.elbow_band_rad)):g} deg",
         (f"  measurer start (set before bolting the flange to the foot): {start} deg" if session.end_rad is None
          else f"  the measurer stands at (resumed on its bolt-up, at the current estimate): {start} deg"),
         f"  elbow: {ELBOW_ASSUMPTION}",
@@ -211,7 +232,7 @@ def session_summary(session: RunnableSession) -> str:
         lines.append(f"  {n_via} via-pose(s) on the way (no measurement there)")
     lines += [f"  {note}" for note in session.notes]
     if session.swaps:
-        cost = "" if session.d_efficiency_selected is None else (
+        cost = "" if session.d_efficiency_selected is None or session.d_efficiency_session is None else (
             f": D-efficiency {100 * session.d_efficiency_selected:.2f} % -> {100 * session.d_efficiency_session:.2f} %")
         lines.append(f"  {len(session.swaps)} pose(s) swapped to chain the session{cost}")
     return "\n".join(lines)

@@ -21,11 +21,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
-from optcal.planners.session.elbow_states import elbow_table, pose_states, states_at
+from optcal.planners.session.elbow_states import ElbowTable, elbow_table, pose_states, states_at
 from optcal.planners.session.move_graph import with_node_added, with_node_moved
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.transition_check import check_transitions
@@ -42,7 +44,7 @@ ELBOW_ALTERNATIVES = 6  # other elbow angles tried at a pose that links nothing
 _ELBOW_SPREAD_RAD = np.deg2rad(20.0)  # alternatives at least this far apart
 
 
-def _rows(table, n: int):
+def _rows(table: ElbowTable, n: int) -> ElbowTable:
     """The one-pose elbow table repeated for n rows (:func:`~optcal.planners.session.elbow_states.states_at`)."""
     return type(table)(
         table.psi_rad,
@@ -54,7 +56,7 @@ def _rows(table, n: int):
     )
 
 
-def _batches(n: int):
+def _batches(n: int) -> list[tuple[int, int]]:
     """``(start, stop)`` of the swap candidates' batches: the best few first, then :data:`SWAP_BATCH` at a time."""
     edges = [0, min(n, 8), *range(8 + SWAP_BATCH, n, SWAP_BATCH), n]
     return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
@@ -65,7 +67,7 @@ def _logdet(F: np.ndarray) -> float:
     return float(val) if sign > 0 else float("-inf")
 
 
-def swap_ranking(blocks, F0, design: list, drop: int) -> np.ndarray:
+def swap_ranking(blocks: np.ndarray, F0: np.ndarray, design: Sequence[int], drop: int) -> np.ndarray:
     """Pool rows by log det of the design with ``design[drop]`` replaced by each (best first)."""
     keep = [p for i, p in enumerate(design) if i != drop]
     B = blocks[keep].reshape(-1, blocks.shape[2])
@@ -73,7 +75,7 @@ def swap_ranking(blocks, F0, design: list, drop: int) -> np.ndarray:
     C = np.linalg.inv(F)
     S = np.eye(blocks.shape[1]) + blocks @ C @ np.swapaxes(blocks, 1, 2)
     gain = np.linalg.slogdet(S)[1]
-    gain[design] = -np.inf
+    gain[list(design)] = -np.inf
     return np.argsort(-gain)
 
 
@@ -95,17 +97,17 @@ class ChainState:
     q_pool: np.ndarray
     blocks: np.ndarray
     F0: np.ndarray
-    design: list
+    design: list[int]
     Q: np.ndarray
     P: np.ndarray
     D: np.ndarray
     first: int = 1
-    vias: list = field(default_factory=list)
+    vias: list[int] = field(default_factory=list)
     min_separation_rad: float = 0.0
-    removed: set = field(default_factory=set)
-    swaps: list = field(default_factory=list)
-    dropped: list = field(default_factory=list)
-    labels: list = field(default_factory=list)
+    removed: set[int] = field(default_factory=set)
+    swaps: list[tuple[int, str]] = field(default_factory=list)
+    dropped: list[tuple[str, str]] = field(default_factory=list)
+    labels: list[str] = field(default_factory=list)
     checked: int = 0
 
     @property
@@ -118,7 +120,7 @@ class ChainState:
         are then checked with the band)."""
         return dataclasses.replace(self.arm, band_rad=0.0)
 
-    def log_det(self, rows) -> float:
+    def log_det(self, rows: Iterable[int]) -> float:
         B = self.blocks[list(rows)].reshape(-1, self.blocks.shape[2])
         return _logdet(self.F0 + B.T @ B)
 
@@ -165,9 +167,10 @@ class ChainState:
         table = elbow_table(self.arm, self.Q[node][None])
         cells = np.argsort(-table.margin_rad[0])
         cells = cells[np.isfinite(table.margin_rad[0][cells])]
-        tried, picks = [self.P[node]], []
+        tried: list[float] = [float(self.P[node])]
+        picks: list[int] = []
         for c in cells:
-            psi = table.psi_rad[c]
+            psi = float(table.psi_rad[c])
             if min(abs(np.angle(np.exp(1j * (psi - t)))) for t in tried) >= _ELBOW_SPREAD_RAD:
                 tried.append(psi)
                 picks.append(int(c))
@@ -200,13 +203,13 @@ class ChainState:
         d = np.abs(self.q_pool[rows][:, None] - self.q_pool[others][None]).max(axis=2)
         return d.min(axis=1) >= self.min_separation_rad
 
-    def swap(self, i: int, reason: str, reach=None) -> bool:
+    def swap(self, i: int, reason: str, reach: npt.ArrayLike | None = None) -> bool:
         """Replace design pose i by the best-ranked candidate with two feasible moves (one into
         ``reach`` when given), trying up to :data:`SWAP_CANDIDATES`; False when none chains."""
         node = self.first + i
         self.removed.add(self.design[i])
-        ranked = [int(r) for r in swap_ranking(self.blocks, self.F0, self.design, i) if int(r) not in self.removed]
-        ranked = np.array(ranked[:SWAP_CANDIDATES], int)
+        kept = [int(r) for r in swap_ranking(self.blocks, self.F0, self.design, i) if int(r) not in self.removed]
+        ranked = np.array(kept[:SWAP_CANDIDATES], int)
         ranked = ranked[self._separated(ranked, i)]
         others = np.delete(np.arange(self.Q.shape[0]), node)
         targets = others if reach is None else np.asarray(reach, int)

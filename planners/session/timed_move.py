@@ -30,10 +30,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.time_law import TimeLaw, time_law
 from optcal.planners.session.transition_check import (
+    Paths,
     TransitionCheck,
     elbow_change_rad,
     elbow_path,
@@ -80,7 +82,7 @@ class Pace:
         u = np.concatenate([[0.0], np.cumsum(0.5 * (r[1:] + r[:-1]) * h)])
         return cls(s, r / u[-1], u / u[-1])
 
-    def u_of_s(self, s) -> np.ndarray:
+    def u_of_s(self, s: npt.ArrayLike) -> np.ndarray:
         """u (M,) at path parameters s (M,)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
         h = self.s_grid[1] - self.s_grid[0]
@@ -89,7 +91,7 @@ class Pace:
         c = (self.rho[k + 1] - self.rho[k]) / h
         return self.u_grid[k] + self.rho[k] * x + 0.5 * c * x**2
 
-    def s_of_u(self, u):
+    def s_of_u(self, u: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(s, ds/du, d²s/du²)`` (M,) at u (M,) in [0, 1]."""
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         h = self.s_grid[1] - self.s_grid[0]
@@ -140,14 +142,14 @@ class TimedMove:
     law: TimeLaw
     pace: Pace
 
-    def s_at(self, t_s):
+    def s_at(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(s, ṡ, s̈)`` (M,) at times ``t_s`` (M,) from the move's start [1, 1/s, 1/s²]."""
         t = np.asarray(t_s, dtype=float)
         u, ud, udd = self.law.sample(np.zeros(t.size, int), t)
         s, g1, g2 = self.pace.s_of_u(u)
         return s, g1 * ud, g2 * ud**2 + g1 * udd
 
-    def time_at(self, s) -> np.ndarray:
+    def time_at(self, s: npt.ArrayLike) -> np.ndarray:
         """Times (M,) from the move's start [s] at which it passes path parameters s (M,)."""
         u = self.pace.u_of_s(s)
         return self.law.time_at(np.zeros(u.size, int), u)
@@ -156,22 +158,22 @@ class TimedMove:
     def duration_s(self) -> float:
         return float(self.law.duration_s[0])
 
-    def limb_at(self, t_s):
+    def limb_at(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The limb's ``(q, qd, qdd)`` (M, n) [rad, rad/s, rad/s²] at times ``t_s`` (M,) from the move's start."""
         s, sd, sdd = self.s_at(t_s)
         dq = self.q_to_rad - self.q_from_rad
         return self.q_from_rad + s[:, None] * dq, sd[:, None] * dq, sdd[:, None] * dq
 
-    def elbow_at(self, t_s) -> np.ndarray:
+    def elbow_at(self, t_s: npt.ArrayLike) -> np.ndarray:
         """The planned elbow angle (M,) [rad] at times ``t_s`` (M,) from the move's start."""
         s = self.s_at(t_s)[0]
         return elbow_path(self.psi_from_rad, self.dpsi_rad, self.bend_rad, s)
 
 
-def _law(session: SessionArm, sub, m: np.ndarray) -> tuple[TimeLaw, Pace]:
+def _law(session: SessionArm, sub: Paths, m: np.ndarray) -> tuple[TimeLaw, Pace]:
     """The pace and time law of one move from its path on a grid ``_FINE`` times finer than the check's."""
     fine = np.array([_FINE * (int(m[0]) - 1) + 1])
-    _, _, q_leg, q_arm = path_points(session, *sub, fine)
+    _, _, q_leg, q_arm = path_points(session, *sub, m=fine)
     q = np.concatenate([q_leg, q_arm], axis=1)
     pace = Pace.of(q, session.speed_rad_s)
     du = np.diff(pace.u_grid)
@@ -185,26 +187,34 @@ def _law(session: SessionArm, sub, m: np.ndarray) -> tuple[TimeLaw, Pace]:
     return time_law(d1[None], d2[None], session.speed_rad_s, acc), pace
 
 
-def timed_moves(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b, verdict: TransitionCheck):
+def timed_moves(
+    session: SessionArm,
+    qa_leg: npt.ArrayLike,
+    qb_leg: npt.ArrayLike,
+    psi_a: npt.ArrayLike,
+    psi_b: npt.ArrayLike,
+    verdict: TransitionCheck,
+) -> list[tuple[TimedMove, Waypoints] | None]:
     """The feasible moves of a verdict of :func:`~optcal.planners.session.transition_check.check_transitions`
     on the same inputs, timed: a list of T ``(TimedMove, Waypoints)`` (None where infeasible)."""
     qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
-    psi_a = np.asarray(psi_a, float).reshape(-1)
-    dpsi = elbow_change_rad(psi_a, np.asarray(psi_b, float).reshape(-1))
-    out = []
+    psi_from = np.asarray(psi_a, float).reshape(-1)
+    dpsi = elbow_change_rad(psi_from, np.asarray(psi_b, float).reshape(-1))
+    bend = np.zeros(qa.shape[0]) if verdict.bend_rad is None else verdict.bend_rad
+    out: list[tuple[TimedMove, Waypoints] | None] = []
     for t in range(qa.shape[0]):
         if not verdict.ok[t]:
             out.append(None)
             continue
-        sub = (qa[t : t + 1], qb[t : t + 1], psi_a[t : t + 1], dpsi[t : t + 1], verdict.bend_rad[t : t + 1])
+        sub: Paths = (qa[t : t + 1], qb[t : t + 1], psi_from[t : t + 1], dpsi[t : t + 1], bend[t : t + 1])
         m = verdict.n_waypoints[t : t + 1]
         law, pace = _law(session, sub, m)
-        move = TimedMove(qa[t], qb[t], float(psi_a[t]), float(dpsi[t]), float(verdict.bend_rad[t]), law, pace)
+        move = TimedMove(qa[t], qb[t], float(psi_from[t]), float(dpsi[t]), float(bend[t]), law, pace)
         out.append((move, _waypoints(session, sub, m, move)))
     return out
 
 
-def _waypoints(session: SessionArm, sub, m, move: TimedMove) -> Waypoints:
+def _waypoints(session: SessionArm, sub: Paths, m: np.ndarray, move: TimedMove) -> Waypoints:
     """The check's grid plus the law's phase ends, timed, with the limb's rates and the measurer's joints."""
     grid = np.linspace(0.0, 1.0, int(m[0]))
     s = np.unique(np.concatenate([grid, move.pace.s_of_u(move.law.breakpoints(0))[0]]))
@@ -235,11 +245,11 @@ class SessionMotion:
 
     session_arm: SessionArm
     start_s: np.ndarray
-    moves: tuple
+    moves: tuple[TimedMove, ...]
     total_s: float
-    waypoints: tuple = ()
+    waypoints: tuple[Waypoints, ...] = ()
 
-    def at(self, t_s):
+    def at(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(q_leg, qd_leg, qdd_leg, q_arm)`` at times ``t_s`` (M,) [s]: (M, n) ×3 [rad, rad/s, rad/s²]
         and (M, 7) [rad], the measurer at its planned elbow angle."""
         t = np.asarray(t_s, dtype=float)

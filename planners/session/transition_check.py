@@ -36,7 +36,9 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
+from optcal.errors import ArgumentError
 from optcal.planners.pool.shared_workspace import REASON_WORDS
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.session_arm import SessionArm, body_clearance, branch_solution, wrap_angle
@@ -44,6 +46,7 @@ from optcal.planners.session.session_arm import SessionArm, body_clearance, bran
 __all__ = [  # SessionArm, body_clearance, branch_solution, pose_states: where they were (now session_arm, elbow_states)
     "ELBOW_BENDS_RAD",
     "TRANSITION_REASONS",
+    "Paths",
     "SessionArm",
     "TransitionCheck",
     "body_clearance",
@@ -116,7 +119,7 @@ _FIELDS = ("ok", "reason", "fail_fraction", "min_margin_rad", "min_clearance_m",
            "speed_only_s", "in_band")
 
 
-def _grid(m: np.ndarray):
+def _grid(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Flattened (transition index, s) of uniform grids with m[t] points each."""
     idx = np.repeat(np.arange(m.size), m)
     start = np.concatenate([[0], np.cumsum(m)[:-1]])
@@ -124,12 +127,26 @@ def _grid(m: np.ndarray):
     return idx, k / (m[idx] - 1.0)
 
 
-def elbow_path(psi_a, dpsi, bend, s):
+def elbow_path(psi_a: npt.ArrayLike, dpsi: npt.ArrayLike, bend: npt.ArrayLike, s: npt.ArrayLike) -> np.ndarray:
     """The planned elbow angle [rad] at path parameters s: ``psi_a + s dpsi + bend sin(pi s)``."""
-    return psi_a + s * dpsi + bend * np.sin(np.pi * s)
+    s = np.asarray(s, dtype=float)
+    return np.asarray(psi_a) + s * np.asarray(dpsi) + np.asarray(bend) * np.sin(np.pi * s)
 
 
-def path_points(session: SessionArm, qa, qb, psi_a, dpsi, bend, m, shift: float = 0.0):
+Paths = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""``(qa (T, n), qb (T, n), psi_a (T,), dpsi (T,), bend (T,))``: T moves' ends, elbow angles and bends."""
+
+
+def path_points(
+    session: SessionArm,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    psi_a: np.ndarray,
+    dpsi: np.ndarray,
+    bend: np.ndarray,
+    m: np.ndarray,
+    shift: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """T paths on uniform grids of m (T,) points: ``(transition index, s, q_leg, q_arm)``, flattened;
     the elbow at :func:`elbow_path` plus ``shift`` [rad]."""
     idx, s = _grid(m)
@@ -137,7 +154,9 @@ def path_points(session: SessionArm, qa, qb, psi_a, dpsi, bend, m, shift: float 
     return idx, s, q_leg, session.solve(q_leg, elbow_path(psi_a[idx], dpsi[idx], bend[idx], s) + shift)
 
 
-def _steps(idx, q_leg, q_arm, T: int, session: SessionArm):
+def _steps(
+    idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, T: int, session: SessionArm
+) -> tuple[np.ndarray, np.ndarray]:
     """Per transition: the largest joint step [rad] (inf where a waypoint has no solution) and the
     speed-only time [s] along its grid (the order's estimate)."""
     d = np.abs(np.diff(np.concatenate([q_leg, q_arm], axis=1), axis=0))
@@ -150,7 +169,7 @@ def _steps(idx, q_leg, q_arm, T: int, session: SessionArm):
     return big, dt
 
 
-def _first_failure(idx, reason, T: int) -> np.ndarray:
+def _first_failure(idx: np.ndarray, reason: np.ndarray, T: int) -> np.ndarray:
     """Row (T,) of each transition's first failing waypoint, -1 where none fails."""
     first = np.full(T, -1)
     rows = np.flatnonzero(reason != "ok")
@@ -160,7 +179,7 @@ def _first_failure(idx, reason, T: int) -> np.ndarray:
     return first
 
 
-def _jumps(idx, q_leg, q_arm, limit: float) -> np.ndarray:
+def _jumps(idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, limit: float) -> np.ndarray:
     """(N,) waypoints whose largest joint step from the previous one (same transition) exceeds ``limit``."""
     step = np.zeros(idx.size)
     same = idx[1:] == idx[:-1]
@@ -169,13 +188,16 @@ def _jumps(idx, q_leg, q_arm, limit: float) -> np.ndarray:
     return step > limit
 
 
-def _band_verdict(session: SessionArm, sub, m, idx, q_leg, why):
+def _band_verdict(
+    session: SessionArm, sub: Paths, m: np.ndarray, idx: np.ndarray, q_leg: np.ndarray, why: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The refined grid re-checked with the elbow at both ends of the band: ``(why, in_band, margin,
     clearance)`` per waypoint, the band's failures where the plan's own angle passes."""
     in_band = np.zeros(idx.size, bool)
     margins, clears = [], []
+    qa, qb, psi_a, dpsi, bend = sub
     for shift in (-session.band_rad, session.band_rad):
-        _, _, _, q_arm = path_points(session, *sub, m, shift=shift)
+        _, _, _, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m, shift=shift)
         margin, clearance, why_b = session.evaluate(q_leg, q_arm)
         jump = _jumps(idx, q_leg, q_arm, _BAND_JUMP * session.resolution_rad)
         why_b = np.where((why_b == "ok") & jump, "branch change", why_b)
@@ -186,7 +208,9 @@ def _band_verdict(session: SessionArm, sub, m, idx, q_leg, why):
     return why, in_band, np.minimum(*margins), np.minimum(*clears)
 
 
-def _check_paths(session: SessionArm, qa, qb, psi_a, dpsi, bend):
+def _check_paths(
+    session: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, dpsi: np.ndarray, bend: np.ndarray
+) -> TransitionCheck:
     """Check T paths (one elbow-angle bend each): coarse pass, then the refined grid of the survivors."""
     T = qa.shape[0]
     res = session.resolution_rad
@@ -221,8 +245,8 @@ def _check_paths(session: SessionArm, qa, qb, psi_a, dpsi, bend):
     for _ in range(_MAX_REFINE + 1):
         if live.size == 0:
             break
-        sub = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
-        idx, s, q_leg, q_arm = path_points(session, *sub, m)
+        sub: Paths = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
+        idx, s, q_leg, q_arm = path_points(session, *sub, m=m)
         checked += idx.size
         big, dt = _steps(idx, q_leg, q_arm, live.size, session)
         coarse = big > res * (1 + 1e-9)
@@ -259,7 +283,9 @@ def _check_paths(session: SessionArm, qa, qb, psi_a, dpsi, bend):
     return TransitionCheck(n_points_checked=checked, **out)
 
 
-def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b) -> TransitionCheck:
+def check_transitions(
+    session: SessionArm, qa_leg: npt.ArrayLike, qb_leg: npt.ArrayLike, psi_a: npt.ArrayLike, psi_b: npt.ArrayLike
+) -> TransitionCheck:
     """Check T transitions ``qa_leg[t] -> qb_leg[t]`` (T, n) [rad] with elbow angles psi_a -> psi_b (T,).
 
     The elbow angle follows ``psi_a + s wrap(psi_b - psi_a) + c sin(pi s)`` (:func:`elbow_path`)
@@ -270,15 +296,15 @@ def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b) -> Tran
     :func:`optcal.planners.session.timed_move.timed_moves`.
     """
     qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
-    psi_a = np.asarray(psi_a, float).reshape(-1)
-    dpsi = wrap_angle(np.asarray(psi_b, float).reshape(-1) - psi_a)
+    psi_from = np.asarray(psi_a, float).reshape(-1)
+    dpsi = wrap_angle(np.asarray(psi_b, float).reshape(-1) - psi_from)
     T = qa.shape[0]
-    verdict = None
+    verdict: TransitionCheck | None = None
     bend = np.zeros(T)
     left = np.arange(T)
     checked = 0
     for c in ELBOW_BENDS_RAD:  # the straight elbow path first; bends only where it fails
-        v = _check_paths(session, qa[left], qb[left], psi_a[left], dpsi[left], np.full(left.size, c))
+        v = _check_paths(session, qa[left], qb[left], psi_from[left], dpsi[left], np.full(left.size, c))
         checked += v.n_points_checked
         if verdict is None:
             verdict = v
@@ -290,9 +316,11 @@ def check_transitions(session: SessionArm, qa_leg, qb_leg, psi_a, psi_b) -> Tran
         left = left[~v.ok]
         if left.size == 0:
             break
+    if verdict is None:  # no bends to try: a bug of ELBOW_BENDS_RAD
+        raise ArgumentError("ELBOW_BENDS_RAD", "must hold at least the straight elbow path (0)")
     return dataclasses.replace(verdict, n_points_checked=checked, bend_rad=bend)
 
 
-def elbow_change_rad(psi_a, psi_b) -> np.ndarray:
+def elbow_change_rad(psi_a: npt.ArrayLike, psi_b: npt.ArrayLike) -> np.ndarray:
     """The planned elbow path's change ``wrap(psi_b - psi_a)`` [rad] (the straight part of :func:`elbow_path`)."""
     return wrap_angle(np.asarray(psi_b, float) - np.asarray(psi_a, float))
