@@ -28,25 +28,27 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
-from optcal.planners.design.design_bound import d_efficiency
+from optcal.planners.design.design_bound import Bound, d_efficiency
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.chain_limits import check_home, widen_hint
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.move_graph import components, move_times
-from optcal.planners.session.runnable_session import SessionError
-from optcal.planners.session.session_arm import session_arm
+from optcal.planners.session.runnable_session import RunnableSession, SessionError
+from optcal.planners.session.session_arm import SessionArm, session_arm
 from optcal.planners.session.session_assembly import assemble_session, check_tour
 from optcal.planners.session.session_branch import choose_branch
 from optcal.planners.session.session_check import check_session
-from optcal.planners.session.session_order import session_order
+from optcal.planners.session.session_order import SessionOrder, session_order
 from optcal.planners.session.session_repair import ChainState
 from optcal.planners.session.session_settings import SessionSettings, session_settings_of
-from optcal.planners.session.transition_check import TRANSITION_REASONS
+from optcal.planners.session.transition_check import TRANSITION_REASONS, TransitionCheck
 
 __all__ = ["chain_design", "check_session", "session_settings_of"]  # the last two: where they were
 
@@ -58,7 +60,9 @@ def _node_words(i: int, end: int | None = None) -> str:
     return "home" if i == 0 else "the end pose" if i == end else f"pose {i}"
 
 
-def _home_node(setup: Setup, arm, q_pool, home):
+def _home_node(
+    setup: Setup, arm: SessionArm, q_pool: np.ndarray, home: np.ndarray | None
+) -> tuple[np.ndarray, float]:
     """``(home, psi)``: the given home's state, or the feasible candidate nearest the joint box's centre."""
     if home is not None:
         psi, _, why = pose_states(arm, home[None])
@@ -81,7 +85,7 @@ def _home_node(setup: Setup, arm, q_pool, home):
     return q_pool[near[ok[0]]], float(h_psi[ok[0]])
 
 
-def _give_up_early(setup: Setup, D: np.ndarray, graph, first: int) -> None:
+def _give_up_early(setup: Setup, D: np.ndarray, graph: TransitionCheck, first: int) -> None:
     """A SessionError saying why and what to do when repairs cannot help: moves fail almost everywhere
     (fewer than one in ten feasible) and fewer than a quarter of the design's poses link to home."""
     comp = components(np.isfinite(D))
@@ -100,7 +104,7 @@ def _give_up_early(setup: Setup, D: np.ndarray, graph, first: int) -> None:
     )
 
 
-def _repair_gap(state: ChainState, a: int, b: int, end) -> None:
+def _repair_gap(state: ChainState, a: int, b: int, end: int | None) -> None:
     """One repair of the tour's unreachable move a -> b (see :mod:`.session_repair`)."""
     comp = components(np.isfinite(state.D))
     A, B = np.flatnonzero(comp == comp[a]), np.flatnonzero(comp == comp[b])
@@ -132,14 +136,16 @@ def _repair_gap(state: ChainState, a: int, b: int, end) -> None:
         state.drop(i, reason)
 
 
-def _first_node(state: ChainState, home_row) -> int | None:
+def _first_node(state: ChainState, home_row: int | None) -> int | None:
     """The node of the design pose the session is bolted at (measured first), if it is still in the design."""
     if home_row is None or home_row not in state.design:
         return None
     return state.first + state.design.index(home_row)
 
 
-def _tour(state: ChainState, checkers, end, home_row=None):
+def _tour(
+    state: ChainState, checkers: list[SessionArm], end: int | None, home_row: int | None = None
+) -> SessionOrder:
     """The order of least time over the move graph whose moves also hold on every other model of
     ``checkers`` (:class:`SessionArm`, the nominal of a resumed session), repairing the graph as needed."""
     for _ in range(6 * len(state.design) + 10):
@@ -167,23 +173,23 @@ def _tour(state: ChainState, checkers, end, home_row=None):
 
 def chain_design(
     setup: Setup,
-    q_pool_rad,
-    blocks,
-    F0,
-    picked,
-    bound,
+    q_pool_rad: npt.ArrayLike,
+    blocks: np.ndarray,
+    F0: np.ndarray,
+    picked: npt.ArrayLike,
+    bound: Bound | None,
     n_params: int,
     settings: SessionSettings | None = None,
-    start_rad=None,
+    start_rad: npt.ArrayLike | None = None,
     *,
-    end_rad=None,
+    end_rad: npt.ArrayLike | None = None,
     branch: int | None = None,
     start_psi: float | None = None,
-    offset_rad=None,
+    offset_rad: npt.ArrayLike | None = None,
     min_separation_rad: float = 0.0,
-    labels=None,
+    labels: Sequence[str] | None = None,
     also_at: Setup | None = None,
-):
+) -> tuple[RunnableSession, np.ndarray]:
     """Chain the design ``picked`` (k,) (rows of the feasible pool ``q_pool_rad`` (N, n) with
     information blocks (N, r, m) and prior information F0 (m, m)) into a session.
 
@@ -203,7 +209,8 @@ def chain_design(
     settings = session_settings_of(setup) if settings is None else settings
     t0 = time.perf_counter()
     q_pool = np.asarray(q_pool_rad, dtype=float)
-    design = [int(p) for p in picked]
+    design = [int(p) for p in np.asarray(picked).reshape(-1)]
+    k_planned = len(design)
     home = check_home(setup, plan_settings(setup).home_rad if start_rad is None else start_rad)
     end = None if end_rad is None else np.asarray(end_rad, dtype=float)
     arm, Q, psi, why, first, home_pose = _start(
@@ -214,7 +221,7 @@ def chain_design(
     state = ChainState(arm, q_pool, blocks, F0, design, Q, psi.copy(), D, first=first,
                        min_separation_rad=min_separation_rad, labels=list(labels or []), checked=pi.size)
 
-    def eff(rows):
+    def eff(rows: Sequence[int]) -> float | None:
         return None if bound is None else float(d_efficiency(state.log_det(rows), bound, n_params))
 
     eff_selected = eff(design)
@@ -226,7 +233,7 @@ def chain_design(
         order = order[:-1]  # the end node is the last stop, not a pose
     rows = np.array(state.design, int)[order + 1 - first]
     pose_labels = [state.labels[i] for i in order + 1 - first] if state.labels else None
-    warnings = _dropped_warning(state, len(picked), len(rows), eff_selected, eff(list(rows)))
+    warnings = _dropped_warning(state, k_planned, len(rows), eff_selected, eff(list(rows)))
     session = assemble_session(
         arm,
         settings,
@@ -247,27 +254,38 @@ def chain_design(
     return session, rows
 
 
-def _dropped_warning(state: ChainState, k: int, kept: int, eff_selected, eff_session) -> list[str]:
+def _dropped_warning(
+    state: ChainState, k: int, kept: int, eff_selected: float | None, eff_session: float | None
+) -> list[str]:
     """The warning of a shorter session: how many poses it measures, why one was left out, what it costs."""
     if not state.dropped:
         return []
-    cost = "" if eff_selected is None else f"; D-efficiency {100 * eff_selected:.2f} % -> {100 * eff_session:.2f} %"
+    cost = "" if eff_selected is None or eff_session is None else f"; D-efficiency {100 * eff_selected:.2f} % -> {100 * eff_session:.2f} %"
     return [
         f"the session measures {kept} of the {k} planned poses: {len(state.dropped)} left out "
         f"({state.dropped[0][1]}){cost}"
     ]
 
 
-def _start(setup, settings, q_pool, design, home, end, branch, start_psi, offset_rad):
+def _start(
+    setup: Setup,
+    settings: SessionSettings,
+    q_pool: np.ndarray,
+    design: list[int],
+    home: np.ndarray | None,
+    end: np.ndarray | None,
+    branch: int | None,
+    start_psi: float | None,
+    offset_rad: npt.ArrayLike | None,
+) -> tuple[SessionArm, np.ndarray, np.ndarray, np.ndarray, int, int | None]:
     """``(arm, Q, psi, why, first, home_pose)``: the branch, the nodes (home, the end, the design), their
     elbow angles and states; ``home_pose`` the design pose bolted at (None: a given home)."""
     fixed = [home[None]] if home is not None else []
     fixed += [end[None]] if end is not None else []
     nodes = np.vstack([*fixed, q_pool[design]])
     branches = range(8) if branch is None else [int(branch)]
-    arm, psi, _, why = choose_branch(
-        setup, settings, nodes, np.arange(len(fixed)), branches=branches, offset_rad=offset_rad
-    )
+    offset = None if offset_rad is None else np.asarray(offset_rad, dtype=float)
+    arm, psi, _, why = choose_branch(setup, settings, nodes, np.arange(len(fixed)), branches=branches, offset_rad=offset)
     home_pose = None
     if home is None:  # bolt at the feasible design pose nearest the joint box's centre, measured first
         centre = 0.5 * (setup.chain.lower_rad + setup.chain.upper_rad)
@@ -290,7 +308,9 @@ def _start(setup, settings, q_pool, design, home, end, branch, start_psi, offset
     return arm, Q, psi, why, first, home_pose
 
 
-def _feasible_poses(state: ChainState, why, settings, also_at) -> list:
+def _feasible_poses(
+    state: ChainState, why: np.ndarray, settings: SessionSettings, also_at: Setup | None
+) -> list[SessionArm]:
     """Swap (or drop) the design poses infeasible on the branch (and on ``also_at``'s model, the nominal
     of a resumed session); returns the other models every move must hold on."""
     for i in reversed(np.flatnonzero(why != "ok")):
