@@ -188,8 +188,9 @@ def _precision_findings(plan: SessionPlan) -> list[Finding]:
             continue
         worst = max(names, key=std.__getitem__)
         vs = ""
-        if rand is not None and rand.predicted_std.get(worst):
-            vs = f" (random poses: ± {two_digits(rand.predicted_std[worst])} {unit})"
+        r_std = None if rand is None else rand.predicted_std.get(worst)
+        if r_std:
+            vs = f" (random poses: ± {two_digits(r_std)} {unit})"
         largest.append(f"{worst} ± {two_digits(std[worst])} {unit}{vs}")
         if len(names) >= 3:
             median = float(np.median([std[n] for n in names]))

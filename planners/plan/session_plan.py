@@ -24,14 +24,19 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
+from optcal.errors import ArgumentError, IdentifiabilityError
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation, design_information
 from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.observability import ObservabilityIndices
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.planners.design.design_arguments import CRITERIA
 from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
@@ -82,11 +87,11 @@ class DesignSummary:
     n_poses: int
     log_det: float
     d_efficiency: float | None
-    predicted_std: dict
-    observability: object
+    predicted_std: dict[str, float | None]
+    observability: ObservabilityIndices
     indices: np.ndarray | None = None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_poses": self.n_poses,
             "D_log_det": self.log_det,
@@ -108,9 +113,9 @@ class SizeSweep:
 
     sizes: tuple[int, ...]
     log_det: tuple[float, ...]
-    predicted_std: dict
+    predicted_std: dict[str, list[float | None]]
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {"sizes": list(self.sizes), "log_det": list(self.log_det), "predicted_std": self.predicted_std}
 
 
@@ -121,7 +126,7 @@ class TravelLength:
     selection_order_rad: float
     measuring_order_rad: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {"selection_order": self.selection_order_rad, "measuring_order": self.measuring_order_rad}
 
 
@@ -141,14 +146,14 @@ class KeptPoses:
 
     q_rad: np.ndarray
     session_start: str | None = None
-    labels: tuple = ()
+    labels: tuple[str, ...] = ()
     branch_from: str | None = None
 
     @property
     def n_poses(self) -> int:
         return int(self.q_rad.shape[0])
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_poses": self.n_poses,
             "q_deg": np.rad2deg(self.q_rad).tolist(),
@@ -196,28 +201,28 @@ class SessionPlan:
     travel: TravelLength
     information: DesignInformation | None = None
     seed: int = 0
-    timings_s: dict = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
     session: RunnableSession | None = None
     kept: KeptPoses | None = None
     separation_swaps: int = 0
-    labels: tuple = ()
+    labels: tuple[str, ...] = ()
 
     @property
     def n_poses(self) -> int:
         return int(self.q_rad.shape[0])
 
     @property
-    def pose_labels(self) -> tuple:
+    def pose_labels(self) -> tuple[str, ...]:
         """(k,) the poses' labels in measuring order."""
         return self.labels or tuple(str(i + 1) for i in range(self.n_poses))
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         """The ``optcal.plan/2`` document (``plan.json``).
 
         No wall-clock figure is in it (timings are printed, not written), so the same
         inputs and seed give the same bytes on any machine and load.
         """
-        extra = {} if self.session is None else {"session": self.session.to_json()}
+        extra: dict[str, JsonValue] = {} if self.session is None else {"session": self.session.to_json()}
         if self.kept is not None:
             extra["kept"] = self.kept.to_json()
         return {
@@ -238,28 +243,31 @@ class SessionPlan:
         }
 
 
-def design_problem(setup: Setup, q_rad, backend: str = "numpy") -> IdentificationProblem:
+def design_problem(setup: Setup, q_rad: npt.ArrayLike, backend: str = "numpy") -> IdentificationProblem:
     """The setup's identification problem at poses ``q_rad`` without measurements (a design)."""
-    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        raise SetupError(
-            f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
-        )
+    T_world_base, T_foot_tool = setup.planning_frames()
     if setup.parameters.group_indices("geom").size:
         backend = "numpy"  # faster here: geometry errors make a new chain at each evaluation
     return IdentificationProblem(
         setup.chain,
         setup.parameters,
-        q_rad,
-        setup.base.T_nominal,
-        setup.tool.T_nominal,
+        np.asarray(q_rad, dtype=float),
+        T_world_base,
+        T_foot_tool,
         setup.noise,
         backend=backend,
     )
 
 
 def optimised_design(
-    blocks, k: int, F0, criterion: str = "D", test_blocks=None, seed: int = 0, times: dict | None = None
-):
+    blocks: np.ndarray,
+    k: int,
+    F0: np.ndarray,
+    criterion: str = "D",
+    test_blocks: np.ndarray | None = None,
+    seed: int = 0,
+    times: dict[str, float] | None = None,
+) -> tuple[np.ndarray, Bound]:
     """``(design (k,), bound)``: the pool's best k poses on ``criterion`` and the certified D bound.
 
     Greedy, then exchange; for D (and O1, which orders designs of one size as D does) also
@@ -281,7 +289,9 @@ def optimised_design(
     return picked, bound
 
 
-def summarise_design(name: str, info: DesignInformation, idx, bound: Bound | None = None) -> DesignSummary:
+def summarise_design(
+    name: str, info: DesignInformation, idx: npt.ArrayLike, bound: Bound | None = None
+) -> DesignSummary:
     """Score the design ``idx`` (rows of ``info``'s poses): log det, D-efficiency, stds, indices."""
     idx = np.asarray(idx, dtype=int)
     log_det = info.log_det(idx)
@@ -293,7 +303,9 @@ def summarise_design(name: str, info: DesignInformation, idx, bound: Bound | Non
     )
 
 
-def _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep) -> None:
+def _check_plan_arguments(
+    n_poses: object, criterion: str, test_poses_rad: npt.ArrayLike | None, sweep: tuple[int, int] | None
+) -> None:
     if isinstance(n_poses, bool) or not isinstance(n_poses, int | np.integer) or n_poses < 1:
         raise ArgumentError("n_poses", f"must be a whole number >= 1, got {n_poses!r}")
     if criterion not in CRITERIA:
@@ -309,12 +321,15 @@ def _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep) -> None:
             raise ArgumentError("sweep", f"must be (MIN, MAX) poses with 1 <= MIN <= MAX, got {sweep!r}")
 
 
-def _size_sweep(info: DesignInformation, F0, criterion, test_blocks, sweep) -> SizeSweep:
+def _size_sweep(
+    info: DesignInformation, F0: np.ndarray, criterion: str, test_blocks: np.ndarray | None, sweep: tuple[int, int]
+) -> SizeSweep:
     lo, hi = sweep
     hi = min(hi, info.n_poses)
     nested = greedy(info.blocks, hi, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    sizes, log_det = [], []
-    stds = {name: [] for name in info.names}
+    sizes: list[int] = []
+    log_det: list[float] = []
+    stds: dict[str, list[float | None]] = {name: [] for name in info.names}
     for k in range(max(lo, 1), hi + 1):
         sizes.append(k)
         log_det.append(info.log_det(nested[:k]))
@@ -323,18 +338,22 @@ def _size_sweep(info: DesignInformation, F0, criterion, test_blocks, sweep) -> S
     return SizeSweep(tuple(sizes), tuple(log_det), stds)
 
 
+def _silent(step: str, done: int, total: int) -> None:
+    """No progress report."""
+
+
 def plan_session(
     setup: Setup,
     n_poses: int,
     pool_size: int = 20000,
     criterion: str = "D",
     seed: int = 0,
-    test_poses_rad=None,
+    test_poses_rad: npt.ArrayLike | None = None,
     sweep: tuple[int, int] | None = None,
-    progress=None,
+    progress: Callable[[str, int, int], None] | None = None,
     backend: str | None = None,
     session: bool = False,
-    keep_q_rad=None,
+    keep_q_rad: npt.ArrayLike | None = None,
     resume: Resume | None = None,
 ) -> SessionPlan:
     """Plan ``n_poses`` measurement poses for the setup (see the module docstring).
@@ -355,8 +374,8 @@ def plan_session(
     ``progress(step, done, total)``, if given, hears of each step.
     """
     _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep)
-    say = progress or (lambda step, done, total: None)
-    times = {}
+    say = progress or _silent
+    times: dict[str, float] = {}
     chain, settings = setup.chain, plan_settings(setup)
     t = time.perf_counter()
     pool = feasible_pool(
@@ -443,7 +462,8 @@ def plan_session(
         times["session"] = time.perf_counter() - t
         say("session: chaining the poses (every move checked)", 1, 1)
     q_plan = pool.q_rad[final]
-    T_pred = setup.base.T_nominal @ fk(chain, q_plan) @ setup.tool.T_nominal
+    T_world_base, T_foot_tool = setup.planning_frames()
+    T_pred = T_world_base @ fk(chain, q_plan) @ T_foot_tool
     summary = summarise_design("optimised", info, final, bound)
     summary = replace(summary, indices=pool.index[final])
     pool_summary = replace(pool.summary, backend=problem.backend, paper_recipe_feasible_corners=k_c)
