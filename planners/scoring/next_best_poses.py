@@ -26,9 +26,12 @@ continued, pose after pose, until the prediction meets every target or a cap is 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
 from optcal.files.setup_file import Setup
@@ -38,9 +41,9 @@ from optcal.identification.identification_problem import IdentificationProblem
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.pose_separation import separate_poses
-from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
+from optcal.planners.pool.feasible_pool import FeasiblePool, PoolSummary, feasible_pool, without_poses
 from optcal.planners.session.resume import Resume, next_labels, other_branch_poses
-from optcal.planners.session.runnable_session import SessionError
+from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_chaining import chain_design
 from optcal.planners.session.session_settings import TARGET_GROUPS, parse_target_std
 from optcal.planners.session.travel_order import travel_order
@@ -81,17 +84,17 @@ class NextBest:
     joint_names: tuple[str, ...]
     measurer_joint_names: tuple[str, ...]
     n_measured: int
-    std_now: dict
-    std_after: dict
-    targets: dict
+    std_now: dict[str, float | None]
+    std_after: dict[str, float | None]
+    targets: dict[str, float]
     unmet: tuple[str, ...]
     more_needed: int | None
     cap: int
     pool: PoolSummary
-    labels: tuple = ()
-    session: object = None
+    labels: tuple[str, ...] = ()
+    session: RunnableSession | None = None
     rebolt_q_rad: np.ndarray | None = None
-    notes: tuple = ()
+    notes: tuple[str, ...] = ()
 
     @property
     def stop(self) -> bool:
@@ -102,7 +105,7 @@ class NextBest:
     def cap_hit(self) -> bool:
         return bool(self.unmet) and self.more_needed is None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "n_measured": self.n_measured,
             "n_next": int(self.q_rad.shape[0]),
@@ -123,7 +126,7 @@ class NextBest:
         }
 
 
-def parameter_targets(table: dict, info: DesignInformation, where: str = "<string>") -> dict[str, float]:
+def parameter_targets(table: Mapping[str, float], info: DesignInformation, where: str = "<string>") -> dict[str, float]:
     """Determined parameter name -> target 1-sigma [deg, mm] from a checked ``target_std`` table.
 
     A group key (``offset_deg``) targets the group's estimated parameters in that unit; a parameter
@@ -145,7 +148,7 @@ def parameter_targets(table: dict, info: DesignInformation, where: str = "<strin
         if covers and not set(covers) & estimated:
             raise SetupError(f"{where}: [session] target_std.{key} cannot be reached: {_held_words(info, covers)}; "
                              "no measurement changes that std: drop the key")
-    out = {}
+    out: dict[str, float] = {}
     for i in info.estimated:
         p = reg[i]
         target = table.get(p.name, table.get(f"{p.group}_{p.unit}"))
@@ -171,14 +174,17 @@ def _held_words(info: DesignInformation, names: list[str]) -> str:
     return "; ".join(words)
 
 
-def unmet_targets(std: dict, targets: dict) -> tuple[str, ...]:
+def unmet_targets(std: Mapping[str, float | None], targets: Mapping[str, float]) -> tuple[str, ...]:
     """Names whose predicted std (None = undetermined) exceeds the target."""
-    return tuple(n for n, t in targets.items() if std.get(n) is None or std[n] > t)
+    return tuple(n for n, t in targets.items() if (v := std.get(n)) is None or v > t)
 
 
-def poses_to_targets(info: DesignInformation, picked, n_forced: int, targets: dict) -> int | None:
+def poses_to_targets(
+    info: DesignInformation, picked: npt.ArrayLike, n_forced: int, targets: Mapping[str, float]
+) -> int | None:
     """Fewest poses of the nested design ``picked`` after its ``n_forced`` first that meet every target, or None."""
-    F = info.information(np.asarray(picked[:n_forced], dtype=int))
+    picked = np.asarray(picked, dtype=int)
+    F = info.information(picked[:n_forced])
     for j in range(n_forced, len(picked) + 1):
         if j > n_forced:
             B = info.blocks[picked[j - 1]]
@@ -192,7 +198,7 @@ def poses_to_targets(info: DesignInformation, picked, n_forced: int, targets: di
 def next_best_poses(
     setup: Setup,
     problem: IdentificationProblem,
-    x,
+    x: np.ndarray,
     n_next: int,
     identifiability: Identifiability | None = None,
     pool_size: int = 20000,
@@ -269,12 +275,22 @@ def next_best_poses(
     )
 
 
-def _resumed(setup, resume, pool, blocks, F_measured, new, labels, n_params, sep):
+def _resumed(
+    setup: Setup,
+    resume: Resume | None,
+    pool: FeasiblePool,
+    blocks: np.ndarray,
+    F_measured: np.ndarray,
+    new: np.ndarray,
+    labels: tuple[str, ...],
+    n_params: int,
+    sep: float,
+) -> tuple[RunnableSession | None, np.ndarray, tuple[str, ...], np.ndarray | None, list[str]]:
     """``(session, rows, labels, rebolt_q_rad, notes)``: the next poses chained on the resumed bolt-up
     (the session None, with a note, where there is none)."""
     if resume is None:
         return None, new, labels, None, []
-    notes = []
+    notes: list[str] = []
     try:
         rebolt = pool.q_rad[new][other_branch_poses(resume, pool.q_rad[new])]
         notes.append(f"the measurer's branch: {resume.branch_from}")
