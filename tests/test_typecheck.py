@@ -73,9 +73,7 @@ def test_every_core_and_planner_package_is_held_to_the_strict_flags():
     modules = [f"optcal.{c}.any_module" for c in core] + [f"optcal.planners.{p}.any_module" for p in planner]
     modules += ["optcal", "optcal.errors", "optcal.planners"]
     assert len(modules) >= 20  # the folders were found
-    for module in modules:
-        if module.startswith("optcal.planners.session."):
-            continue  # issue 24's folder, typed after its merge
+    for module in modules:  # the session's folder too (issue 24: typed since its merge)
         settings = _settings(module)
         missing = sorted(f for f in STRICT_FLAGS if settings.get(f) is not True)
         assert not missing and settings.get("implicit_reexport") is False, f"{module}: not strict ({missing})"
@@ -87,15 +85,9 @@ def test_the_application_layer_and_the_reports_are_checked_in_basic_mode():
         assert not settings.get("ignore_errors") and not any(settings.get(f) for f in STRICT_FLAGS)
 
 
-def test_the_excluded_modules_exist():
-    """The modules whose errors are not reported (issue 24's, until its merge) are real files."""
-    excluded = [p for o in _overrides() if o.get("ignore_errors") for p in o["module"]]
-    assert excluded
-    for pattern in excluded:
-        parts = pattern.removeprefix("optcal.").split(".")
-        if parts[0] == "planners":
-            parts = ["planners", *parts[1:]]
-        else:
-            parts = ["optcal", *parts]
-        path = ROOT.joinpath(*[p for p in parts if p != "*"])
-        assert path.is_dir() if parts[-1] == "*" else path.with_suffix(".py").is_file(), pattern
+def test_no_module_has_its_errors_ignored():
+    """Issue 24's files, excluded until its merge, are checked like the rest: no override ignores errors."""
+    assert not [o["module"] for o in _overrides() if o.get("ignore_errors")]
+    for module in ("optcal.planners.session.session_chaining", "optcal.planners.plan.session_plan"):
+        assert not [f for f in STRICT_FLAGS if _settings(module).get(f) is not True], module
+    assert not _settings("optcal.app.next_job").get("ignore_errors")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from optcal.app.jobs import _no_copies, _poses, _setup
 from optcal.app.measured_input import not_measured_words, read_measured
@@ -30,6 +31,9 @@ from optcal.files.setup_file import Setup
 from optcal.identification.sessions import pose_sessions
 from optcal.results.calibration_result import CalibrationResult
 from optcal.solvers.calibration import calibrate as _calibrate
+
+if TYPE_CHECKING:
+    from optcal.planners.scoring.next_best_poses import NextBest
 
 __all__ = ["NextPoses", "next_poses"]
 
@@ -47,8 +51,8 @@ class NextPoses:
     setup: Setup
     poses: PoseSet
     calibration: CalibrationResult
-    next: object
-    not_measured: tuple = ()
+    next: NextBest
+    not_measured: tuple[str, ...] = ()
 
     @property
     def warnings(self) -> tuple[str, ...]:
