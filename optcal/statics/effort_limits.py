@@ -9,26 +9,18 @@ attributes; a joint without a positive effort is unlimited (inf).
 from __future__ import annotations
 
 import math
-import tomllib
 import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from optcal.errors import ModelError
 from optcal.kinematics.chain import Chain
+from optcal.kinematics.joint_sidecar import joint_sidecar
 
 __all__ = ["effort_limits"]
 
 
-def _sidecar(chain: Chain) -> dict[str, float] | None:
-    path = chain.urdf_path.with_name(chain.urdf_path.stem + ".torque_limits.toml")
-    if not path.is_file():
-        return None
-    raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    names, values = raw.get("joints"), raw.get("effort_Nm")
-    if not isinstance(names, list) or not isinstance(values, list) or len(names) != len(values):
-        raise ModelError(f"{path}: needs joints = [...] and effort_Nm = [...] of the same length")
-    return dict(zip(names, values, strict=True))
+def _sidecar(chain: Chain) -> dict[str, object] | None:
+    return joint_sidecar(chain, "torque_limits", "effort_Nm")
 
 
 def effort_limits(chain: Chain) -> np.ndarray:

@@ -14,7 +14,6 @@ URDF has no acceleration limit in its specification; robots give them as data:
 from __future__ import annotations
 
 import math
-import tomllib
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -22,20 +21,14 @@ import numpy as np
 from optcal.errors import ModelError
 from optcal.files.units import deg_to_rad
 from optcal.kinematics.chain import Chain
+from optcal.kinematics.joint_sidecar import joint_sidecar
 
 __all__ = ["model_acceleration_limits"]
 
 
 def _from_sidecar(chain: Chain) -> dict[str, object] | None:
     """joint name -> deg/s² from ``<stem>.accelerations.toml``, or None when there is no such file."""
-    path = chain.urdf_path.with_name(chain.urdf_path.stem + ".accelerations.toml")
-    if not path.is_file():
-        return None
-    table = tomllib.loads(path.read_text(encoding="utf-8"))
-    names, deg = table.get("joints"), table.get("acceleration_deg_s2")
-    if not (isinstance(names, list) and isinstance(deg, list) and len(names) == len(deg)):
-        raise ModelError(f"{path}: needs joints = [...] and acceleration_deg_s2 = [...] of the same length")
-    return {str(n): v for n, v in zip(names, deg, strict=True)}
+    return joint_sidecar(chain, "accelerations", "acceleration_deg_s2")
 
 
 def _from_urdf(chain: Chain) -> dict[str, float]:
