@@ -99,11 +99,7 @@ LONG_FUNCTIONS_ALLOWED = {
     ("planners/plan/session_plan.py", "plan_session"),
 }
 # Owned by issues 24/28 too: the private names are defined in files hands-off while they run.
-PRIVATE_IMPORTS_ALLOWED = {
-    ("optcal/app/next_job.py", "optcal.app.jobs._no_copies"),
-    ("optcal/app/next_job.py", "optcal.app.jobs._poses"),
-    ("optcal/app/next_job.py", "optcal.app.jobs._setup"),
-}
+PRIVATE_IMPORTS_ALLOWED: set[tuple[str, str]] = set()  # none left (issue 24 made next_job's public)
 
 
 def _module_of(finding: str) -> str:

@@ -106,6 +106,11 @@ def _poses_and_skipped(data, setup: Setup, require_measurements: bool = False) -
     return read_measured(data, setup, require_measurements)
 
 
+def refuse_copies(poses: PoseSet, allow_duplicates: bool) -> None:
+    """A DataError naming identical measured rows (copies, not measurements) unless ``allow_duplicates``."""
+    _no_copies(poses, allow_duplicates)
+
+
 def _poses(data, setup: Setup, require_measurements: bool = False) -> PoseSet:
     from optcal.app.extract_job import Extract
 

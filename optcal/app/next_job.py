@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from optcal.app.jobs import _no_copies, _poses, _setup
+from optcal.app.jobs import as_poses, as_setup, refuse_copies
 from optcal.app.measured_input import not_measured_words, read_measured
 from optcal.app.output_set import write_output_set
 from optcal.errors import DataError, SetupError
@@ -140,12 +140,12 @@ def next_poses(setup, data, *, n_next: int = 1, pool: int = 20000, seed: int = 0
     from optcal.planners.scoring.next_best_poses import next_best_poses
     from optcal.planners.session.resume import resume_from
 
-    setup = _setup(setup)
+    setup = as_setup(setup)
     if isinstance(data, str | Path):
         poses, not_measured = read_measured(data, setup, require_measurements=True)
     else:
-        poses, not_measured = _poses(data, setup, require_measurements=True), ()
-    _no_copies(poses, allow_duplicates)
+        poses, not_measured = as_poses(data, setup, require_measurements=True), ()
+    refuse_copies(poses, allow_duplicates)
     sessions = pose_sessions(poses)[0]
     if sessions:
         raise DataError(

@@ -111,6 +111,29 @@ def _elbow_room(arm: SessionArm, q_poses: np.ndarray, psi: np.ndarray) -> np.nda
     return np.array([table.free_range_rad(i, int(c)) for i, c in enumerate(cell)])
 
 
+TimedPieces = list[tuple[TimedMove, Waypoints] | None]
+
+
+def _per_move(
+    v: TransitionCheck, timed: TimedPieces, paths: Tour
+) -> tuple[list[TimedPieces], list[float], list[float], list[float]]:
+    """Each move's timed pieces, least clearance [m], least measurer margin [rad] and speed-only time [s]."""
+    moves: list[TimedPieces] = []
+    clear: list[float] = []
+    margin: list[float] = []
+    speed_only: list[float] = []
+    piece = 0
+    assert v.speed_only_s is not None  # check_transitions sets it
+    for p in paths:
+        n = len(p) - 1
+        moves.append(timed[piece : piece + n])
+        clear.append(float(v.min_clearance_m[piece : piece + n].min()))
+        margin.append(float(v.min_margin_rad[piece : piece + n].min()))
+        speed_only.append(float(v.speed_only_s[piece : piece + n].sum()))
+        piece += n
+    return moves, clear, margin, speed_only
+
+
 def assemble_session(
     arm: SessionArm,
     settings: SessionSettings,
@@ -132,19 +155,7 @@ def assemble_session(
         t = int(np.flatnonzero(~v.ok)[0])
         raise SessionError(f"move {pa[t]} -> {pb[t]} failed on recheck: {v.words(t)} (a bug: please report)")
     timed = timed_moves(arm, q_nodes[pa], q_nodes[pb], psi[pa], psi[pb], v)
-    moves: list[list[tuple[TimedMove, Waypoints] | None]] = []
-    move_c: list[float] = []
-    move_m: list[float] = []
-    speed_only: list[float] = []
-    piece = 0
-    assert v.speed_only_s is not None  # check_transitions sets it
-    for p in paths:
-        n = len(p) - 1
-        moves.append(timed[piece : piece + n])
-        move_c.append(float(v.min_clearance_m[piece : piece + n].min()))
-        move_m.append(float(v.min_margin_rad[piece : piece + n].min()))
-        speed_only.append(float(v.speed_only_s[piece : piece + n].sum()))
-        piece += n
+    moves, move_c, move_m, speed_only = _per_move(v, timed, paths)
     k = len(np.asarray(order))
     layout = _layout(moves, settings.dwell_s, np.zeros(k, int))
     starts, pieces, ways, total = layout.pop("_motion")

@@ -210,7 +210,6 @@ def chain_design(
     t0 = time.perf_counter()
     q_pool = np.asarray(q_pool_rad, dtype=float)
     design = [int(p) for p in np.asarray(picked).reshape(-1)]
-    k_planned = len(design)
     home = check_home(setup, plan_settings(setup).home_rad if start_rad is None else start_rad)
     end = None if end_rad is None else np.asarray(end_rad, dtype=float)
     arm, Q, psi, why, first, home_pose = _start(
@@ -233,7 +232,7 @@ def chain_design(
         order = order[:-1]  # the end node is the last stop, not a pose
     rows = np.array(state.design, int)[order + 1 - first]
     pose_labels = [state.labels[i] for i in order + 1 - first] if state.labels else None
-    warnings = _dropped_warning(state, k_planned, len(rows), eff_selected, eff(list(rows)))
+    warnings = _dropped_warning(state, int(np.size(picked)), len(rows), eff_selected, eff(list(rows)))
     session = assemble_session(
         arm,
         settings,
