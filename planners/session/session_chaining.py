@@ -39,7 +39,7 @@ from optcal.planners.design.design_bound import Bound, d_efficiency
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.chain_limits import check_home, widen_hint
 from optcal.planners.session.elbow_states import pose_states
-from optcal.planners.session.move_graph import components, move_times
+from optcal.planners.session.move_graph import components, move_times, with_node_moved
 from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_arm import SessionArm, session_arm
 from optcal.planners.session.session_assembly import assemble_session, check_tour
@@ -83,6 +83,25 @@ def _home_node(
             "branch; set [plan] home_deg to a pose in the shared workspace"
         )
     return q_pool[near[ok[0]]], float(h_psi[ok[0]])
+
+
+def _home_in_main_group(
+    setup: Setup, arm: SessionArm, Q: np.ndarray, psi: np.ndarray, D: np.ndarray, home_pose: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Bolt at a design pose of the largest group the feasible moves link (the one nearest the joint
+    box's centre there): bolted in a small group, every other pose would look unreachable from home
+    and be swapped or dropped. ``home_pose``: the design pose bolted at (node ``1 + home_pose``)."""
+    comp = components(np.isfinite(D))
+    nodes = np.arange(1, Q.shape[0])
+    groups, counts = np.unique(comp[nodes], return_counts=True)
+    main = groups[np.argmax(counts)]
+    if comp[1 + home_pose] == main:
+        return Q, psi, D, home_pose
+    centre = 0.5 * (setup.chain.lower_rad + setup.chain.upper_rad)
+    group = nodes[comp[nodes] == main]
+    pick = int(group[np.argmin(np.abs(Q[group] - centre).max(axis=1))])
+    Q, psi, D = with_node_moved(arm, Q, psi, D, 0, Q[pick], float(psi[pick]))
+    return Q, psi, D, pick - 1
 
 
 def _give_up_early(setup: Setup, D: np.ndarray, graph: TransitionCheck, first: int) -> None:
@@ -212,10 +231,10 @@ def chain_design(
     design = [int(p) for p in np.asarray(picked).reshape(-1)]
     home = check_home(setup, plan_settings(setup).home_rad if start_rad is None else start_rad)
     end = None if end_rad is None else np.asarray(end_rad, dtype=float)
-    arm, Q, psi, why, first, home_pose = _start(
-        setup, settings, q_pool, design, home, end, branch, start_psi, offset_rad
-    )
+    arm, Q, psi, why, first, home_pose = _start(setup, settings, q_pool, design, home, end, branch, start_psi, offset_rad)
     D, (pi, _, graph) = move_times(arm, Q, psi)
+    if home_pose is not None and first == 1:
+        Q, psi, D, home_pose = _home_in_main_group(setup, arm, Q, psi, D, home_pose)
     _give_up_early(setup, D, graph, first)
     state = ChainState(arm, q_pool, blocks, F0, design, Q, psi.copy(), D, first=first,
                        min_separation_rad=min_separation_rad, labels=list(labels or []), checked=pi.size)
@@ -234,12 +253,7 @@ def chain_design(
     pose_labels = [state.labels[i] for i in order + 1 - first] if state.labels else None
     warnings = _dropped_warning(state, int(np.size(picked)), len(rows), eff_selected, eff(list(rows)))
     session = assemble_session(
-        arm,
-        settings,
-        state.Q,
-        state.P,
-        order,
-        tour.paths,
+        arm, settings, state.Q, state.P, order, tour.paths,
         labels=pose_labels or [str(i + 1) for i in range(len(rows))],
         end=1 if first == 2 else None,
         d_efficiency_selected=eff_selected,
