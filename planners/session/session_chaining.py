@@ -7,9 +7,10 @@
 2. **Home**, where the flange is bolted to the foot and the session ends:
    ``[plan] home_deg`` (inside the limb's limits and the shared workspace, else
    a :class:`~optcal.errors.SetupError`); without it, the feasible design pose
-   nearest the centre of the joint box, measured first (so ``plan.csv``'s first
-   row is home, as ``plan --check`` reads a list); a resumed session starts
-   where the robots stand and ends where it began.
+   nearest the centre of the joint box among those of the largest group the
+   feasible moves link (step 3), measured first (so ``plan.csv``'s first row is
+   home, as ``plan --check`` reads a list); a resumed session starts where the
+   robots stand and ends where it began.
 3. **Moves.** Every pair of nodes (home and the poses) is checked once over
    the elbow band (moves are reversible: the same path backwards), vectorised
    (:mod:`.move_graph`).
