@@ -36,3 +36,32 @@ def test_home_moves_into_the_largest_linked_group():
     np.testing.assert_array_equal(D2[1:, 1:], D[1:, 1:])  # the other moves stay as checked
     same = _home_in_main_group(setup, arm, Q2, P2, D2, home_pose)  # already in the largest group
     assert same[3] == home_pose and same[2] is D2
+
+
+def test_a_design_whose_moves_fail_almost_everywhere_is_refused_saying_why():
+    """Fewer than one move in ten feasible and fewer than a quarter of the poses linked to home: exit 2
+    with the counts by reason and the fixes, never a setting already at its limit (clearance_mm 0)."""
+    import pytest
+
+    from optcal.planners.session.runnable_session import SessionError
+    from optcal.planners.session.session_chaining import _give_up_early
+    from optcal.planners.session.transition_check import TransitionCheck
+
+    setup = load_setup(EXAMPLE.parent / "arm_setup.toml")
+    N = 13  # home and 12 poses: 78 moves, 4 feasible
+    D = np.full((N, N), np.inf)
+    np.fill_diagonal(D, 0.0)
+    for i, j in ((1, 2), (3, 4), (5, 6), (7, 8)):
+        D[i, j] = D[j, i] = 1.0
+    i, j = np.triu_indices(N, 1)
+    ok = np.isfinite(D[i, j])
+    reason = np.where(ok, "ok", np.where(np.arange(i.size) % 3, "joint limits", "out of reach"))
+    graph = TransitionCheck(ok, reason, np.full(i.size, np.nan), np.zeros(i.size), np.zeros(i.size),
+                            D[i, j], np.full(i.size, 2), 0)
+    with pytest.raises(SessionError) as err:
+        _give_up_early(setup, D, graph, 1)
+    words = str(err.value)
+    assert "only 4 of 78 moves between them are feasible" in words and "0 of the 12 poses link to home" in words
+    assert "nearest fix" in words and "--no-session" in words and "clearance_mm" not in words
+    D[0, 1:] = D[1:, 0] = 1.0  # every pose links to home: repairs can help, no refusal
+    _give_up_early(setup, D, graph, 1)

@@ -292,15 +292,15 @@ def test_plan_json_and_files_from_the_cli(tmp_path):
         assert (out / name).stat().st_size > 0
 
 
-def test_the_arm_example_says_why_it_does_not_chain_and_what_to_do(tmp_path, capsys):
+def test_the_arm_example_chains_a_shorter_session_and_states_its_cost(tmp_path, capsys):
     """The 6R arm example: its long joint-space moves between poses at its limits leave the iiwa's
-    workspace (a few moves of 300 feasible): exit 2, the counts by reason and the fixes, none of them
-    a setting already at its limit (its clearance_mm is 0)."""
+    workspace for most pairs; bolted in the largest linked group, the chainer measures most of the
+    poses: exit 0, a warning with the poses left out and the D-efficiency lost (issue 24, item 5)."""
     arm = str(EXAMPLE.parent / "arm_setup.toml")
-    assert (
-        main(["plan", "--setup", arm, "--poses", "24", "--pool", "5000", "--out", str(tmp_path / "p")]) == 2
-    )
+    assert main(["plan", "--setup", arm, "--poses", "24", "--pool", "5000", "--out", str(tmp_path / "p")]) == 0
     err = capsys.readouterr().err
-    assert "moves between them are feasible" in err and "nearest fix" in err and "--no-session" in err, err
-    assert "clearance_mm" not in err
-    assert not (tmp_path / "p" / "plan.csv").exists()
+    assert re.search(r"the session measures (\d+) of the 24 planned poses: \d+ left out .*D-efficiency [\d.]+ % -> "
+                     r"[\d.]+ %", err), err
+    session = json.loads((tmp_path / "p" / "plan.json").read_text())["session"]
+    assert 12 < session["D_efficiency_session"] * 100 < session["D_efficiency_selected"] * 100
+    assert len(session["dropped"]) == 24 - len(session["pose_elbow"]) > 0
