@@ -14,7 +14,9 @@ Prints:
   time of the time-optimised order against the travel order (nearest
   neighbour + 2-opt on joint travel) on the same moves.
 
-Run: ``.venv/bin/python benchmarks/session.py [--seeds 50] [--poses 24] [--pool 5000]``
+Run: ``.venv/bin/python benchmarks/session.py [--seeds 50] [--poses 24] [--pool 5000]``; on a shared
+machine split it: ``--placement README --first-seed 10 --seeds 10 --no-rate --verbose`` (a line per
+seed as it ends), one process per placement.
 """
 
 from __future__ import annotations
