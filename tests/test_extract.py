@@ -12,6 +12,7 @@ within 5 ms, and calibrate on the extracted file recover the offsets within 4σ.
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import numpy as np
@@ -120,7 +121,9 @@ def test_the_cli_writes_measurements_calibrate_reads_and_a_report(lab, tmp_path,
     code = main(["extract", "--setup", str(setup_file), "--recording", str(lab[4]), "--plan", str(plan_dir), "--out", str(out), "--report"])
     text = capsys.readouterr().out
     assert code == 0, text
-    assert f"{N_POSES} of {N_POSES} planned rows found" in text and "clock offset (measurer - limb): 0.4" in text
+    assert f"{N_POSES} of {N_POSES} planned rows found" in text
+    offset_s = float(re.search(r"clock offset \(measurer - limb\): ([0-9.]+) s", text).group(1))
+    assert abs(offset_s - 0.4) < 0.005  # the simulated offset, within 5 ms
     assert {p.name for p in out.iterdir()} >= {"measurements.csv", "extract.json", "report.html", "figures"}
     assert (out / "figures" / "timeline.png").read_bytes().startswith(b"\x89PNG")
     assert main(["calibrate", "--setup", str(setup_file), "--data", str(out / "measurements.csv"), "--out", str(tmp_path / "cal")]) == 0
@@ -192,10 +195,10 @@ def _same_within_an_edge_sample(ex, ref) -> None:
 
 def test_iiwa_joint_states_at_1khz_give_the_pose_by_forward_kinematics_on_receive_stamps(tmp_path):
     base = _setup({})
-    plan = read_poses(EXAMPLES / "plan.csv", base.chain.joint_names)
+    centre = np.deg2rad([28.0, 23.0, 28.0, 2.0, -43.0, 23.0])  # poses around it the iiwa follows on one branch
     rng = np.random.default_rng(0)
-    q = plan.q_rad[3] + np.deg2rad(rng.uniform(-15, 15, (5, 6)))
-    q[0] = plan.q_rad[3]
+    q = centre + np.deg2rad(rng.uniform(-15, 15, (5, 6)))
+    q[0] = centre
     q = np.clip(q, base.chain.lower_rad, base.chain.upper_rad)
     truth = load_truth(EXAMPLES / "truth.toml", base)
     s = simulate_session(base, truth, q, measurer="joints", measurer_hz=1000.0, dwell_s=1.2, seed=3)

@@ -93,21 +93,13 @@ LONG_MODULES_ALLOWED = {
     "optcal/app/cli.py",
     "optcal/app/jobs.py",
     "planners/plan/session_plan.py",
-    "planners/session/session_chaining.py",
-    "planners/session/transition_check.py",
 }
 LONG_FUNCTIONS_ALLOWED = {
     ("optcal/app/cli.py", "_parser"),
     ("planners/plan/session_plan.py", "plan_session"),
-    ("planners/session/session_chaining.py", "chain_design"),
 }
 # Owned by issues 24/28 too: the private names are defined in files hands-off while they run.
-PRIVATE_IMPORTS_ALLOWED = {
-    ("optcal/app/next_job.py", "optcal.app.jobs._no_copies"),
-    ("optcal/app/next_job.py", "optcal.app.jobs._poses"),
-    ("optcal/app/next_job.py", "optcal.app.jobs._setup"),
-    ("planners/session/session_chaining.py", "optcal.planners.session.session_order._path"),
-}
+PRIVATE_IMPORTS_ALLOWED: set[tuple[str, str]] = set()  # none left (issue 24 made next_job's public)
 
 
 def _module_of(finding: str) -> str:

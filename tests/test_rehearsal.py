@@ -194,7 +194,7 @@ def test_the_short_session_with_a_held_elbow_is_clear(held):
 
 def test_a_session_through_the_measurer_is_refused_then_rehearsed_into_the_contact():
     """plan --check refuses the move pose 1 -> pose 2; rehearse refuses it too, and --unchecked sees the contact there."""
-    with pytest.raises(SessionError, match="move pose 1 -> pose 2"):
+    with pytest.raises(SessionError, match="move pose '1' -> pose '2'"):
         check_session(ROOT / "examples" / "setup.toml", THROUGH / "poses.csv")
     with pytest.raises(SessionError, match="--unchecked"):
         rehearse(ROOT / "examples" / "setup.toml", THROUGH, record=False)

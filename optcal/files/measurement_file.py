@@ -324,9 +324,13 @@ def write_measurements(
 
 
 def measurements_text(
-    poses: PoseSet, fmt: MeasurementFormat | None = None, prismatic: npt.ArrayLike | None = None
+    poses: PoseSet,
+    fmt: MeasurementFormat | None = None,
+    prismatic: npt.ArrayLike | None = None,
+    carry: tuple[str, ...] = (),
 ) -> str:
-    """Text of a measurement file (see :func:`write_measurements`)."""
+    """Text of a measurement file (see :func:`write_measurements`); ``carry``: columns of ``poses.extra``
+    written as they are (e.g. the measurer's joints of the pose list, as a filled template has them)."""
     if poses.T_world_tool is None:
         raise ArgumentError("poses", "must carry measured tool poses (T_world_tool) to be written as measurements")
     fmt = DEFAULT_FORMAT if fmt is None else fmt
@@ -354,6 +358,9 @@ def measurements_text(
     if poses.wrench is not None:
         header += [fmt.column(c) for c in (*FORCE_COLUMNS, *MOMENT_COLUMNS)]
         cols += [[format_float(v) for v in poses.wrench[:, k]] for k in range(6)]
+    for name in (c for c in carry if c in poses.extra and c not in header):
+        header.append(name)
+        cols.append([str(v) for v in poses.extra[name]])
     return _csv(header, cols)
 
 

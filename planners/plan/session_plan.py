@@ -13,34 +13,44 @@
 6. baselines side by side: random feasible poses and the paper's recipe
    (the joint-box corners shrunk by a margin, kept where feasible);
 7. predicted std of every parameter, against the plan size if asked;
-8. a lab-ready order (:mod:`.travel_order`); with ``session=True``, a runnable
+8. distinct poses: any two at least ``[plan] min_separation_deg`` apart
+   (:mod:`.pose_separation`);
+9. a lab-ready order (:mod:`.travel_order`); with ``session=True``, a runnable
    session instead: one measurer branch, every move checked, the order of least
-   time, repairs priced in D-efficiency (:mod:`.session_chaining`).
+   time, repairs priced in D-efficiency (:mod:`.session_chaining`); resumed
+   (``keep``) on the bolt-up of the kept poses (:mod:`.resume`).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from optcal.errors import ArgumentError, IdentifiabilityError, SetupError
+from optcal.errors import ArgumentError, IdentifiabilityError
+from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation, design_information
 from optcal.identification.identification_problem import IdentificationProblem
+from optcal.identification.observability import ObservabilityIndices
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.planners.design.design_arguments import CRITERIA
 from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy, random_design
 from optcal.planners.design.relaxation_rounding import round_relaxation
+from optcal.planners.plan.plan_chaining import chain_plan, plan_labels
 from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.pose_separation import separate_poses
 from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
 from optcal.planners.pool.paper_recipe import corner_poses
 from optcal.planners.pool.shared_workspace import shared_workspace
-from optcal.planners.session.runnable_session import RunnableSession, SessionError
-from optcal.planners.session.session_chaining import chain_design
+from optcal.planners.session.resume import Resume
+from optcal.planners.session.runnable_session import RunnableSession
 from optcal.planners.session.travel_order import path_length, travel_order
 
 __all__ = [
@@ -77,11 +87,11 @@ class DesignSummary:
     n_poses: int
     log_det: float
     d_efficiency: float | None
-    predicted_std: dict
-    observability: object
+    predicted_std: dict[str, float | None]
+    observability: ObservabilityIndices
     indices: np.ndarray | None = None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_poses": self.n_poses,
             "D_log_det": self.log_det,
@@ -103,9 +113,9 @@ class SizeSweep:
 
     sizes: tuple[int, ...]
     log_det: tuple[float, ...]
-    predicted_std: dict
+    predicted_std: dict[str, list[float | None]]
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {"sizes": list(self.sizes), "log_det": list(self.log_det), "predicted_std": self.predicted_std}
 
 
@@ -116,7 +126,7 @@ class TravelLength:
     selection_order_rad: float
     measuring_order_rad: float
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {"selection_order": self.selection_order_rad, "measuring_order": self.measuring_order_rad}
 
 
@@ -127,21 +137,28 @@ class KeptPoses:
     Attributes:
         q_rad: (k, n) their configurations [rad], in file order.
         session_start: where the runnable session of the new poses starts: ``"last kept pose"``,
-            ``"home"`` (the measurer cannot follow at the last kept pose) or None (no session).
+            ``"home"`` (the measurer cannot follow on from the last kept pose: a new bolt-up) or
+            None (no session).
+        labels: the kept rows' labels (the new poses' labels follow them, never the same).
+        branch_from: where the session's measurer branch comes from (``"measured a1..a7"``,
+            ``"chosen"``), or None.
     """
 
     q_rad: np.ndarray
     session_start: str | None = None
+    labels: tuple[str, ...] = ()
+    branch_from: str | None = None
 
     @property
     def n_poses(self) -> int:
         return int(self.q_rad.shape[0])
 
-    def to_json(self) -> dict:
+    def to_json(self) -> JsonObject:
         return {
             "n_poses": self.n_poses,
             "q_deg": np.rad2deg(self.q_rad).tolist(),
             "session_start": self.session_start,
+            "measurer_branch_from": self.branch_from,
             "note": "the plan's poses are new ones; its stds and criteria include the kept poses",
         }
 
@@ -167,6 +184,8 @@ class SessionPlan:
         timings_s: per stage.
         session: the checked session (:class:`~optcal.planners.session.runnable_session.RunnableSession`), when asked.
         kept: the poses already measured and forced into the design (:class:`KeptPoses`), or None.
+        separation_swaps: poses replaced to keep every two ``[plan] min_separation_deg`` apart.
+        labels: (k,) the poses' labels (``1..k``; after the kept ones' with ``kept``).
     """
 
     setup: Setup
@@ -182,21 +201,28 @@ class SessionPlan:
     travel: TravelLength
     information: DesignInformation | None = None
     seed: int = 0
-    timings_s: dict = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
     session: RunnableSession | None = None
     kept: KeptPoses | None = None
+    separation_swaps: int = 0
+    labels: tuple[str, ...] = ()
 
     @property
     def n_poses(self) -> int:
         return int(self.q_rad.shape[0])
 
-    def to_json(self) -> dict:
+    @property
+    def pose_labels(self) -> tuple[str, ...]:
+        """(k,) the poses' labels in measuring order."""
+        return self.labels or tuple(str(i + 1) for i in range(self.n_poses))
+
+    def to_json(self) -> dict[str, Any]:
         """The ``optcal.plan/2`` document (``plan.json``).
 
         No wall-clock figure is in it (timings are printed, not written), so the same
         inputs and seed give the same bytes on any machine and load.
         """
-        extra = {} if self.session is None else {"session": self.session.to_json()}
+        extra: dict[str, JsonValue] = {} if self.session is None else {"session": self.session.to_json()}
         if self.kept is not None:
             extra["kept"] = self.kept.to_json()
         return {
@@ -217,28 +243,31 @@ class SessionPlan:
         }
 
 
-def design_problem(setup: Setup, q_rad, backend: str = "numpy") -> IdentificationProblem:
+def design_problem(setup: Setup, q_rad: npt.ArrayLike, backend: str = "numpy") -> IdentificationProblem:
     """The setup's identification problem at poses ``q_rad`` without measurements (a design)."""
-    if setup.base.T_nominal is None or setup.tool.T_nominal is None:
-        raise SetupError(
-            f"{setup.path}: planning needs the nominal [base] and [tool] frames (xyz_m, rpy_rad)"
-        )
+    T_world_base, T_foot_tool = setup.planning_frames()
     if setup.parameters.group_indices("geom").size:
         backend = "numpy"  # faster here: geometry errors make a new chain at each evaluation
     return IdentificationProblem(
         setup.chain,
         setup.parameters,
-        q_rad,
-        setup.base.T_nominal,
-        setup.tool.T_nominal,
+        np.asarray(q_rad, dtype=float),
+        T_world_base,
+        T_foot_tool,
         setup.noise,
         backend=backend,
     )
 
 
 def optimised_design(
-    blocks, k: int, F0, criterion: str = "D", test_blocks=None, seed: int = 0, times: dict | None = None
-):
+    blocks: np.ndarray,
+    k: int,
+    F0: np.ndarray,
+    criterion: str = "D",
+    test_blocks: np.ndarray | None = None,
+    seed: int = 0,
+    times: dict[str, float] | None = None,
+) -> tuple[np.ndarray, Bound]:
     """``(design (k,), bound)``: the pool's best k poses on ``criterion`` and the certified D bound.
 
     Greedy, then exchange; for D (and O1, which orders designs of one size as D does) also
@@ -260,7 +289,9 @@ def optimised_design(
     return picked, bound
 
 
-def summarise_design(name: str, info: DesignInformation, idx, bound: Bound | None = None) -> DesignSummary:
+def summarise_design(
+    name: str, info: DesignInformation, idx: npt.ArrayLike, bound: Bound | None = None
+) -> DesignSummary:
     """Score the design ``idx`` (rows of ``info``'s poses): log det, D-efficiency, stds, indices."""
     idx = np.asarray(idx, dtype=int)
     log_det = info.log_det(idx)
@@ -272,7 +303,9 @@ def summarise_design(name: str, info: DesignInformation, idx, bound: Bound | Non
     )
 
 
-def _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep) -> None:
+def _check_plan_arguments(
+    n_poses: object, criterion: str, test_poses_rad: npt.ArrayLike | None, sweep: tuple[int, int] | None
+) -> None:
     if isinstance(n_poses, bool) or not isinstance(n_poses, int | np.integer) or n_poses < 1:
         raise ArgumentError("n_poses", f"must be a whole number >= 1, got {n_poses!r}")
     if criterion not in CRITERIA:
@@ -288,12 +321,15 @@ def _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep) -> None:
             raise ArgumentError("sweep", f"must be (MIN, MAX) poses with 1 <= MIN <= MAX, got {sweep!r}")
 
 
-def _size_sweep(info: DesignInformation, F0, criterion, test_blocks, sweep) -> SizeSweep:
+def _size_sweep(
+    info: DesignInformation, F0: np.ndarray, criterion: str, test_blocks: np.ndarray | None, sweep: tuple[int, int]
+) -> SizeSweep:
     lo, hi = sweep
     hi = min(hi, info.n_poses)
     nested = greedy(info.blocks, hi, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    sizes, log_det = [], []
-    stds = {name: [] for name in info.names}
+    sizes: list[int] = []
+    log_det: list[float] = []
+    stds: dict[str, list[float | None]] = {name: [] for name in info.names}
     for k in range(max(lo, 1), hi + 1):
         sizes.append(k)
         log_det.append(info.log_det(nested[:k]))
@@ -302,18 +338,23 @@ def _size_sweep(info: DesignInformation, F0, criterion, test_blocks, sweep) -> S
     return SizeSweep(tuple(sizes), tuple(log_det), stds)
 
 
+def _silent(step: str, done: int, total: int) -> None:
+    """No progress report."""
+
+
 def plan_session(
     setup: Setup,
     n_poses: int,
     pool_size: int = 20000,
     criterion: str = "D",
     seed: int = 0,
-    test_poses_rad=None,
+    test_poses_rad: npt.ArrayLike | None = None,
     sweep: tuple[int, int] | None = None,
-    progress=None,
+    progress: Callable[[str, int, int], None] | None = None,
     backend: str | None = None,
     session: bool = False,
-    keep_q_rad=None,
+    keep_q_rad: npt.ArrayLike | None = None,
+    resume: Resume | None = None,
 ) -> SessionPlan:
     """Plan ``n_poses`` measurement poses for the setup (see the module docstring).
 
@@ -324,16 +365,17 @@ def plan_session(
     information blocks are folded into the prior information F0 (so the selection, the
     bound, the baselines and every reported std and criterion include them) and the
     ``n_poses`` new poses are chosen from the pool; with ``session`` the new poses are
-    chained from the last kept pose when the measurer can follow there, else from home
-    (``plan.kept.session_start`` says which).
+    chained on the kept poses' bolt-up (``resume``, :func:`.resume.resume_from`: their branch,
+    from the last kept pose back to where they began, at the estimate) when the measurer can
+    follow there, else from home, a new bolt-up (``plan.kept.session_start`` says which).
 
     ``backend`` evaluates the pool's information blocks (default: the fastest
     available for the pool size, :func:`optcal.kinematics.forward_kinematics.fastest_backend`).
     ``progress(step, done, total)``, if given, hears of each step.
     """
     _check_plan_arguments(n_poses, criterion, test_poses_rad, sweep)
-    say = progress or (lambda step, done, total: None)
-    times = {}
+    say = progress or _silent
+    times: dict[str, float] = {}
     chain, settings = setup.chain, plan_settings(setup)
     t = time.perf_counter()
     pool = feasible_pool(
@@ -363,7 +405,8 @@ def plan_session(
         rows = info.evaluated(q_rad=q_keep).blocks.reshape(-1, est.size)
         info = replace(info, prior_rows=np.vstack([info.prior_rows, rows]))  # the kept poses folded into F0
         minimum = max(1, minimum - q_keep.shape[0])
-        kept = KeptPoses(q_keep)
+        kept = KeptPoses(q_keep, labels=() if resume is None else resume.labels,
+                         branch_from=None if resume is None else resume.branch_from)
     if n_poses < minimum:
         raise IdentifiabilityError(
             f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
@@ -378,6 +421,9 @@ def plan_session(
 
     say("selection and bound", 0, 1)
     picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times)
+    picked, n_separated = separate_poses(
+        pool.q_rad, info.blocks, F0, picked, settings.min_separation_rad, None if kept is None else kept.q_rad
+    )
     say("selection and bound", 1, 1)
 
     t = time.perf_counter()
@@ -411,23 +457,13 @@ def plan_session(
     if session:
         t = time.perf_counter()
         say("session: chaining the poses (every move checked)", 0, 1)
-        chained = None
-        if kept is not None:
-            try:  # resume where the measuring stopped
-                chained = chain_design(
-                    setup, pool.q_rad, info.blocks, F0, picked, bound, info.estimated.size, start_rad=kept.q_rad[-1]
-                )
-                kept = replace(kept, session_start="last kept pose")
-            except (SetupError, SessionError):
-                kept = replace(kept, session_start="home")
-        if chained is None:
-            chained = chain_design(setup, pool.q_rad, info.blocks, F0, picked, bound, info.estimated.size)
-        runnable, final = chained
+        runnable, final, kept = chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume)
         travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
         times["session"] = time.perf_counter() - t
         say("session: chaining the poses (every move checked)", 1, 1)
     q_plan = pool.q_rad[final]
-    T_pred = setup.base.T_nominal @ fk(chain, q_plan) @ setup.tool.T_nominal
+    T_world_base, T_foot_tool = setup.planning_frames()
+    T_pred = T_world_base @ fk(chain, q_plan) @ T_foot_tool
     summary = summarise_design("optimised", info, final, bound)
     summary = replace(summary, indices=pool.index[final])
     pool_summary = replace(pool.summary, backend=problem.backend, paper_recipe_feasible_corners=k_c)
@@ -448,4 +484,6 @@ def plan_session(
         times,
         runnable,
         kept,
+        n_separated,
+        plan_labels(runnable, kept, len(final)),
     )

@@ -11,6 +11,12 @@ nearest neighbour from home, improved by 2-opt (segment reversal) and
 or-opt (moving one pose) until no move shortens it. Moves that stay
 infeasible cost :data:`INFEASIBLE_S` each, so the search first removes them
 and then shortens the feasible tour.
+
+A session that ends elsewhere than it starts (a resumed one: from where the
+robots stand to where the session began) names its end node: the tour is then
+the open path start -> poses -> end (the closing move end -> start costs
+nothing, every other move into the start is forbidden; moves are reversible,
+so segment reversals stay exact).
 """
 
 from __future__ import annotations
@@ -18,8 +24,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
-__all__ = ["INFEASIBLE_S", "SessionOrder", "session_order", "shortest_moves", "tour_time"]
+__all__ = ["INFEASIBLE_S", "SessionOrder", "session_order", "shortest_moves", "shortest_path", "tour_time"]
 
 INFEASIBLE_S = 1e7
 """Cost [s] of an infeasible move in the search (larger than any feasible session)."""
@@ -32,22 +39,23 @@ class SessionOrder:
     Attributes:
         order: (k,) pose indices (0-based, into the k poses) in measuring order.
         paths: k + 1 tuples of nodes, one per move (home -> order[0], ..., order[-1] -> home),
-            ends included; more than two nodes where the move passes others (via-poses).
+            ends included; more than two nodes where the move passes others (via-poses); k
+            tuples for a session with an end node (the last ends there).
         move_time_s: total time of the moves [s] (inf if some move is infeasible).
         infeasible: (i, j) node pairs (0 = home, pose p = p + 1) of moves no chain makes feasible.
     """
 
     order: np.ndarray
-    paths: tuple
+    paths: tuple[tuple[int, ...], ...]
     move_time_s: float
-    infeasible: tuple
+    infeasible: tuple[tuple[int, int], ...]
 
     @property
     def feasible(self) -> bool:
         return not self.infeasible
 
 
-def shortest_moves(duration_s: np.ndarray):
+def shortest_moves(duration_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Least times (N, N) [s] over chains of feasible moves, and next hops (N, N) (Floyd-Warshall)."""
     E = np.array(duration_s, dtype=float)
     N = E.shape[0]
@@ -61,21 +69,22 @@ def shortest_moves(duration_s: np.ndarray):
     return E, nxt
 
 
-def _path(nxt: np.ndarray, i: int, j: int) -> tuple:
+def shortest_path(nxt: np.ndarray, i: int, j: int) -> tuple[int, ...]:
+    """The nodes (i, …, j) of the quickest chain from i to j, from the next hops of :func:`shortest_moves`."""
     out = [i]
     while out[-1] != j:
         out.append(int(nxt[out[-1], j]))
     return tuple(out)
 
 
-def tour_time(duration_s: np.ndarray, order) -> float:
+def tour_time(duration_s: np.ndarray, order: npt.ArrayLike) -> float:
     """Total move time [s] of the tour home -> order -> home (inf if a move is infeasible)."""
     E, _ = shortest_moves(duration_s)
     path = np.concatenate([[0], np.asarray(order) + 1, [0]])
     return float(E[path[:-1], path[1:]].sum())
 
 
-def _nearest_neighbour(C: np.ndarray) -> list:
+def _nearest_neighbour(C: np.ndarray) -> list[int]:
     n = C.shape[0]
     left = set(range(1, n))
     tour, here = [0], 0
@@ -88,7 +97,7 @@ def _nearest_neighbour(C: np.ndarray) -> list:
     return tour
 
 
-def _improve(C: np.ndarray, tour: list, max_passes: int) -> list:
+def _improve(C: np.ndarray, tour: list[int], max_passes: int) -> list[int]:
     """2-opt and or-opt on the closed tour (node 0 first, the return to 0 implicit)."""
     t = np.array(tour + [0])
     for _ in range(max_passes):
@@ -117,23 +126,42 @@ def _improve(C: np.ndarray, tour: list, max_passes: int) -> list:
                 improved = True
         if not improved:
             break
-    return list(t[:-1])
+    return [int(x) for x in t[:-1]]
 
 
-def session_order(duration_s, n_required: int | None = None, max_passes: int = 100) -> SessionOrder:
+def session_order(
+    duration_s: npt.ArrayLike,
+    n_required: int | None = None,
+    max_passes: int = 100,
+    end: int | None = None,
+    first: int | None = None,
+) -> SessionOrder:
     """The tour of least estimated time over a (N, N) move-time matrix (node 0 = home).
 
     Nodes ``0 .. n_required - 1`` (default all) are visited; the others are via-poses moves may pass.
+    ``end`` (a required node other than 0): the session ends there instead of returning home; it is
+    then the last of :attr:`SessionOrder.order` and the last path ends at it. ``first``: the node
+    visited first (the pose measured where the session is bolted up).
     """
     E, nxt = shortest_moves(duration_s)
     n = E.shape[0] if n_required is None else int(n_required)
     C = np.where(np.isfinite(E[:n, :n]), E[:n, :n], INFEASIBLE_S)
+    if end is not None:
+        C[:, 0] = 2 * INFEASIBLE_S  # no move back to the start but the free closing one
+        C[end, 0] = 0.0
+    if first is not None:
+        C[0, :] = 2 * INFEASIBLE_S  # out of home only to the first pose
+        C[0, first] = E[0, first] if np.isfinite(E[0, first]) else INFEASIBLE_S
     tour = _improve(C, _nearest_neighbour(C), max_passes)
-    ends = np.array(tour + [0])
+    if first is not None and tour[1] != first:
+        tour = [0, first, *[t for t in tour[1:] if t != first]]
+    if end is not None and tour[-1] != end:  # the search keeps it last; a safeguard
+        tour = [0, *[t for t in tour[1:] if t != end], end]
+    ends = np.array(tour + ([] if end is not None else [0]))
     a, b = ends[:-1], ends[1:]
     bad = tuple((int(i), int(j)) for i, j in zip(a, b, strict=True) if not np.isfinite(E[i, j]))
     paths = tuple(
-        _path(nxt, int(i), int(j)) if np.isfinite(E[i, j]) else (int(i), int(j))
+        shortest_path(nxt, int(i), int(j)) if np.isfinite(E[i, j]) else (int(i), int(j))
         for i, j in zip(a, b, strict=True)
     )
     return SessionOrder(np.array(tour[1:], int) - 1, paths, float(E[a, b].sum()), bad)
