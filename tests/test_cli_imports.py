@@ -20,6 +20,7 @@ SETUP_CHECKS = {
     "optcal.planners.plan",
     "optcal.planners.plan.plan_settings",
     "optcal.planners.session",
+    "optcal.planners.session.acceleration_limits",  # [session] acceleration_deg_s2 checked against the model
     "optcal.planners.session.session_settings",
 }
 

@@ -127,6 +127,7 @@ _CHECK_IGNORES = {
     "--pool": "pool",
     "--seed": "seed",
     "--iso9283": "iso9283",
+    "--cycles": "cycles",
 }
 
 
@@ -188,8 +189,10 @@ def _plan_mode_flags(args) -> None:
         "--test-poses": args.test_poses is not None, "--criterion": args.criterion is not None, "--no-session": args.no_session,
         "--cycles": args.cycles is not None, "--check": args.check is not None, "--iso9283": args.iso9283,
     }
-    mode = "--check" if args.check else "--iso9283" if args.iso9283 else None
-    takes = {"--check": set(), "--iso9283": {"--cycles"}, None: set(given) - {"--cycles", "--check", "--iso9283"}}[mode]
+    if args.check:  # refused by --check itself, every flag it would ignore named (_CHECK_IGNORES)
+        return
+    mode = "--iso9283" if args.iso9283 else None
+    takes = {"--iso9283": {"--cycles"}, None: set(given) - {"--cycles", "--check", "--iso9283"}}[mode]
     ignored = [flag for flag, on in given.items() if on and flag != mode and flag not in takes]
     if ignored:
         what = f"with {mode}" if mode else "without --iso9283"
