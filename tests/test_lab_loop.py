@@ -25,9 +25,13 @@ from optcal.app.rehearse_job import rehearse_plan_folder
 from tests.helpers import EXAMPLE
 
 OFFSETS_DEG = {"q1": 0.25, "q2": -0.05, "q3": -0.075, "q4": 1.6, "q5": -2.1, "q6": -0.3}
-TRUTH = "[offsets_deg]\n" + "".join(f"{j} = {v}\n" for j, v in OFFSETS_DEG.items()) + (
-    "[base]\nxyz_m = [0.95, 0.0, 0.55]\nrpy_rad = [0.0, -1.5708, 0.0]\n"
-    "[tool]\nxyz_m = [0.004, 0.005, 0.074]\nrpy_rad = [-0.017, 3.12, 0.017]\n"
+TRUTH = (
+    "[offsets_deg]\n"
+    + "".join(f"{j} = {v}\n" for j, v in OFFSETS_DEG.items())
+    + (
+        "[base]\nxyz_m = [0.95, 0.0, 0.55]\nrpy_rad = [0.0, -1.5708, 0.0]\n"
+        "[tool]\nxyz_m = [0.004, 0.005, 0.074]\nrpy_rad = [-0.017, 3.12, 0.017]\n"
+    )
 )
 
 
@@ -39,7 +43,9 @@ def test_plan_rehearse_extract_calibrate_recovers_the_true_offsets(tmp_path):
     truth.write_text(TRUTH)
     optcal.plan(setup, 12, pool=4000, seed=0).write(plan_dir)
 
-    bag = rehearse_plan_folder(setup, plan_dir, tmp_path / "rehearsal", truth=truth, seed=1, elbow_stiffness_Nm_rad=50.0)
+    bag = rehearse_plan_folder(
+        setup, plan_dir, tmp_path / "rehearsal", truth=truth, seed=1, elbow_stiffness_Nm_rad=50.0
+    )
     rehearsal = json.loads((tmp_path / "rehearsal" / "rehearsal.json").read_text())
     assert rehearsal["contacts"] == [], rehearsal["headline"]
     assert rehearsal["branch"]["kept"], rehearsal["branch"]
