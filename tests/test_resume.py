@@ -31,6 +31,9 @@ rpy_rad = [0.012, -1.5608, 0.008]
 """
 
 
+pytestmark = pytest.mark.slow  # a 12-pose session planned, measured and resumed (chaining-bound)
+
+
 @pytest.fixture(scope="module")
 def resumed(tmp_path_factory):
     d = tmp_path_factory.mktemp("resume")

@@ -292,6 +292,7 @@ def test_plan_json_and_files_from_the_cli(tmp_path):
         assert (out / name).stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_the_arm_example_chains_a_shorter_session_and_states_its_cost(tmp_path, capsys):
     """The 6R arm example: its long joint-space moves between poses at its limits leave the iiwa's
     workspace for most pairs; bolted in the largest linked group, the chainer measures most of the

@@ -29,7 +29,11 @@ PLACEMENTS = {  # the limb's base in the iiwa's frame [m]: the README's, and two
 DT_S = 1e-3
 
 
-@pytest.fixture(scope="module", params=list(PLACEMENTS))
+# the README's placement in the README's test command, the other two with the slow tests (.ci/run runs both)
+@pytest.fixture(
+    scope="module",
+    params=[p if p == "readme" else pytest.param(p, marks=pytest.mark.slow) for p in PLACEMENTS],
+)
 def played(request):
     setup = leg_setup(
         base={"xyz_m": PLACEMENTS[request.param], "rpy_rad": [0.0, -1.5708, 0.0]}, session={"dwell_s": 1.0}
@@ -87,7 +91,10 @@ def test_the_measurer_follows_continuously_within_its_limits_and_clear(played):
     psi = np.empty(tm.size)
     for m in np.unique(k):
         psi[k == m] = s.motion.moves[m].elbow_at(tm[k == m] - s.motion.start_s[m])
-    lo, hi = setup.measurer.lower_rad + p.measurer_margin_rad, setup.measurer.upper_rad - p.measurer_margin_rad
+    lo, hi = (
+        setup.measurer.lower_rad + p.measurer_margin_rad,
+        setup.measurer.upper_rad - p.measurer_margin_rad,
+    )
     n = setup.chain.n_joints
     for shift in (0.0, -st.elbow_band_rad, st.elbow_band_rad):
         qa = arm.solve(qm, psi + shift)
