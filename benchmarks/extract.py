@@ -37,7 +37,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.app.setup_loading import load_setup  # noqa: E402
-from optcal.files.measurement_file import read_poses  # noqa: E402
 from optcal.recording.message_layout import message_layout  # noqa: E402
 from optcal.synthetic.simulation import load_truth  # noqa: E402
 from tests.recording_session import JOINTS_TOPIC, LBR_NAMES, LIMB_TOPIC, motion, simulate_session  # noqa: E402
@@ -79,10 +78,10 @@ print(json.dumps({
 
 
 def _poses(setup, truth, minutes: float, seed: int = 0) -> np.ndarray:
-    """Random poses about the plan's 4th (one the iiwa follows) for ``minutes`` of session, each move
+    """Random poses about a pose the iiwa follows for ``minutes`` of session, each move
     followed by the iiwa on one branch (checked at 20 Hz; an unreachable pose is drawn again)."""
     rng = np.random.default_rng(seed)
-    centre = read_poses(ROOT / "examples" / "plan.csv", setup.chain.joint_names).q_rad[3]
+    centre = np.deg2rad([28.0, 23.0, 28.0, 2.0, -43.0, 23.0])  # a pose the iiwa follows about (tests/test_extract.py)
     n = int(minutes * 60 / 5.5) + 2  # a 5 s dwell and about a second of move each; trimmed below
     lo, hi = setup.chain.lower_rad, setup.chain.upper_rad
     q = np.clip(centre + np.deg2rad(rng.uniform(-15, 15, (n, 6))), lo, hi)
