@@ -18,6 +18,7 @@ the files the command line writes, all produced before any is written;
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -105,12 +106,12 @@ def _poses_and_skipped(data, setup: Setup, require_measurements: bool = False) -
     time); a file it refuses is read again row by row, leaving out the rows not measured yet (a
     half-filled template) and via-poses: that reader names the error where the file still fails.
     """
+    if not isinstance(data, str | os.PathLike):  # poses already read (or a wrong type, named by _poses)
+        return _poses(data, setup, require_measurements), ()
     try:
         return _poses(data, setup, require_measurements), ()
     except DataError:
-        if isinstance(data, PoseSet | Simulation | Plan) or type(data).__name__ == "Extract":
-            raise
-    return read_measured(data, setup, require_measurements)
+        return read_measured(data, setup, require_measurements)
 
 
 def refuse_copies(poses: PoseSet, allow_duplicates: bool) -> None:
