@@ -16,6 +16,8 @@ is computed by numpy (same numbers, documented in the README).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import numpy.typing as npt
 
@@ -55,15 +57,65 @@ def _joint_rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
 
 
-def _times_joint_rotation(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class _Step:
+    """What one joint of a chain does, read once from its placement and axis (see :func:`_steps`)."""
+
+    shift: np.ndarray  # (3,) the placement's translation
+    shift_nz: np.ndarray  # its nonzero entries
+    turn: np.ndarray | None  # (3, 3) the placement's rotation; None: identity
+    axis: np.ndarray  # (3,) unit axis
+    axis_nz: np.ndarray  # its nonzero entries
+    principal: int  # the axis's index when it is a principal axis (either sign), else -1
+    prismatic: bool
+
+
+_STEPS: dict[bytes, tuple[_Step, ...]] = {}
+_MAX_STEPS = 256  # chains remembered (a geometric calibration moves the placements at each step)
+
+
+def _steps(chain: Chain) -> tuple[_Step, ...]:
+    """The chain's joints as :class:`_Step` s, remembered by their placements, axes and types."""
+    prismatic = chain.prismatic[: len(chain.placements)]  # (a chain cut after a joint keeps all its types)
+    key = chain.placements.tobytes() + chain.axes.tobytes() + prismatic.tobytes()
+    found = _STEPS.get(key)
+    if found is None:
+        found = tuple(
+            _Step(
+                M[:3, 3].copy(),
+                np.flatnonzero(M[:3, 3]),
+                None if np.array_equal(M[:3, :3], np.eye(3)) else M[:3, :3].copy(),
+                np.array(a, dtype=float),
+                np.flatnonzero(a),
+                int(np.flatnonzero(np.abs(a) == 1.0)[0]) if np.count_nonzero(np.abs(a) == 1.0) == 1 else -1,
+                bool(pk),
+            )
+            for M, a, pk in zip(chain.placements, chain.axes, prismatic, strict=True)
+        )
+        if len(_STEPS) >= _MAX_STEPS:
+            _STEPS.clear()
+        _STEPS[key] = found
+    return found
+
+
+def _rotate_nz(R: np.ndarray, v: np.ndarray, nz: np.ndarray) -> np.ndarray:
+    """:func:`~optcal.kinematics.rigid_motion.rotate` with the vector's nonzero entries known."""
+    if nz.size == 0:
+        return np.zeros(R.shape[:-1])
+    out = R[..., nz[0]] * v[nz[0]]
+    for i in nz[1:]:
+        out += R[..., i] * v[i]
+    return out
+
+
+def _times_turn(R: np.ndarray, step: _Step, angle: np.ndarray) -> np.ndarray:
     """``R @ Rot(axis, angle)`` (N, 3, 3), a new array; about a principal axis by mixing two columns."""
-    principal = np.flatnonzero(np.abs(axis) == 1.0)
-    if principal.size != 1:
-        return R @ _joint_rotations(axis, angle)
-    i = int(principal[0])
+    if step.principal < 0:
+        return R @ _joint_rotations(step.axis, angle)
+    i = step.principal
     j, k = (i + 1) % 3, (i + 2) % 3
-    c, s = np.cos(angle)[:, None], (np.sin(angle) * axis[i])[:, None]
-    out = np.empty(np.broadcast_shapes(R.shape, (angle.shape[0], 3, 3)))
+    c, s = np.cos(angle)[:, None], (np.sin(angle) * step.axis[i])[:, None]
+    out = np.empty((angle.shape[0], 3, 3))  # R is (N, 3, 3) here
     Rj, Rk = R[..., j], R[..., k]
     out[..., i] = R[..., i]
     out[..., j] = c * Rj + s * Rk  # Rot e_j = c e_j + s e_k
@@ -83,33 +135,27 @@ def _numpy_chain(
     with ``links`` a list, each joint's child link frame ``(R (N, 3, 3), p (N, 3))`` after it.
     """
     N, n = t.shape
-    prismatic = chain.prismatic
     R = None  # None: identity (skips the products a base-aligned first joint does not need)
     p = np.zeros((N, 3))
     origins = np.empty((n, N, 3))
     axes_base = np.empty((n, N, 3))
-    for k in range(n):
-        M = chain.placements[k]
+    for k, step in enumerate(_steps(chain)):
         if R is None:
-            p = p + M[:3, 3]
-            R = None if np.array_equal(M[:3, :3], np.eye(3)) else np.broadcast_to(M[:3, :3], (N, 3, 3))
+            p = p + step.shift
+            R = None if step.turn is None else np.broadcast_to(step.turn, (N, 3, 3))
         else:
-            if np.any(M[:3, 3]):
-                p = p + rotate(R, M[:3, 3])
-            if not np.array_equal(M[:3, :3], np.eye(3)):
-                R = matmul3(R, M[:3, :3])
+            if step.shift_nz.size:
+                p = p + _rotate_nz(R, step.shift, step.shift_nz)
+            if step.turn is not None:
+                R = matmul3(R, step.turn)
         origins[k] = p
-        axes_base[k] = chain.axes[k] if R is None else rotate(R, chain.axes[k])
+        axes_base[k] = step.axis if R is None else _rotate_nz(R, step.axis, step.axis_nz)
         if frames is not None:
             frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R)
-        if prismatic[k]:  # translate along the axis, keep the rotation
+        if step.prismatic:  # translate along the axis, keep the rotation
             p = p + t[:, k, None] * axes_base[k]
         else:
-            R = (
-                _joint_rotations(chain.axes[k], t[:, k])
-                if R is None
-                else _times_joint_rotation(R, chain.axes[k], t[:, k])
-            )
+            R = _joint_rotations(step.axis, t[:, k]) if R is None else _times_turn(R, step, t[:, k])
         if links is not None:  # (a first prismatic joint on a base-aligned chain leaves R at identity)
             links.append((np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R, p))
     T = np.zeros((N, 4, 4))
@@ -125,7 +171,11 @@ def _numpy_fk_jacobian(chain: Chain, t: np.ndarray) -> tuple[np.ndarray, np.ndar
     T, origins, w = _numpy_chain(chain, t)
     # Tip twist per joint in base axes: w = axis, v = w x (p_tip - origin); then tip axes.
     # A prismatic joint: v = axis, w = 0.
-    v = np.cross(w, T[None, :, :3, 3] - origins)
+    d = T[None, :, :3, 3] - origins
+    v = np.empty_like(w)  # w x d, written out (np.cross costs more than the products on small stacks)
+    v[..., 0] = w[..., 1] * d[..., 2] - w[..., 2] * d[..., 1]
+    v[..., 1] = w[..., 2] * d[..., 0] - w[..., 0] * d[..., 2]
+    v[..., 2] = w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]
     prismatic = chain.prismatic
     if prismatic.any():
         v[prismatic] = w[prismatic]
