@@ -26,7 +26,9 @@ from optcal.kinematics.backend_choice import fastest_backend
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.rigid_motion import matmul3, rotate, skew
 
-__all__ = ["BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames", "link_frames"]
+__all__ = [
+    "BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames", "link_frames", "link_poses",
+]
 
 BACKENDS = ("numpy", "pinocchio", "torch")
 
@@ -206,6 +208,14 @@ def joint_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     F[:, :, :3, 3] = np.swapaxes(origins, 0, 1)
     F[:, :, 3, 3] = 1.0
     return F
+
+
+def link_poses(chain: Chain, t_rad: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each joint's child link frame in the base frame as ``(R (N, 3, 3), p (N, 3))``, base to
+    tip (``chain.link_names[1:]``): :func:`link_frames` without the 4 x 4 matrices."""
+    links: list[tuple[np.ndarray, np.ndarray]] = []
+    _numpy_chain(chain, _check(chain, t_rad), links=links)
+    return links
 
 
 def link_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:

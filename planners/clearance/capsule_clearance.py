@@ -22,6 +22,8 @@ import numpy.typing as npt
 from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import link_frames as fk_link_frames
+from optcal.kinematics.forward_kinematics import link_poses
+from optcal.kinematics.rigid_motion import matmul3
 from optcal.planners.clearance.capsule_model import CapsuleModel
 
 __all__ = ["Clearance", "link_frames", "min_clearance", "segment_distance", "world_capsules"]
@@ -97,16 +99,24 @@ def world_capsules(
     link_of = np.array([chain.link_names.index(link) for link in model.links], dtype=int)
     ends = model.segments_m  # (K, 2, 3)
     out = np.empty((N, len(model), 2, 3))
-    T_links = T[..., None, :, :] @ fk_link_frames(chain, t)  # (N, n + 1, 4, 4) in the world
+    links = link_poses(chain, t)  # the child link of joint k at k - 1; the base (identity) is link 0
+    R_wb, p_wb = T[..., :3, :3], T[..., :3, 3]
+    at_base = T.shape == (4, 4) and np.array_equal(T, np.eye(4))
     for k in np.unique(link_of):
         on_link = np.flatnonzero(link_of == k)
-        R, p = T_links[:, k, :3, :3], T_links[:, k, :3, 3]
-        if on_link.size:
-            pts = ends[on_link].reshape(-1, 3)  # (2m, 3); R x + p, written out: faster than matmul
-            world = p[..., None, :] + R[..., None, :, 0] * pts[:, 0, None]  # (..., 2m, 3)
-            world += R[..., None, :, 1] * pts[:, 1, None]
-            world += R[..., None, :, 2] * pts[:, 2, None]
-            out[:, on_link] = world.reshape(world.shape[:-2] + (on_link.size, 2, 3))
+        if k and at_base:
+            R, p = links[k - 1]
+        elif k == 0:
+            R, p = np.broadcast_to(R_wb, (N, 3, 3)), np.broadcast_to(p_wb, (N, 3))
+        else:  # T_world_base times the link frame, as (R, p)
+            R_l, p_l = links[k - 1]
+            R = matmul3(np.broadcast_to(R_wb, (N, 3, 3)), R_l)
+            p = p_wb + (R_wb[..., 0] * p_l[:, 0, None] + R_wb[..., 1] * p_l[:, 1, None] + R_wb[..., 2] * p_l[:, 2, None])
+        pts = ends[on_link].reshape(-1, 3)  # (2m, 3); R x + p, written out: faster than matmul
+        world = p[..., None, :] + R[..., None, :, 0] * pts[:, 0, None]  # (..., 2m, 3)
+        world += R[..., None, :, 1] * pts[:, 1, None]
+        world += R[..., None, :, 2] * pts[:, 2, None]
+        out[:, on_link] = world.reshape(world.shape[:-2] + (on_link.size, 2, 3))
     return out
 
 
