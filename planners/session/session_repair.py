@@ -30,7 +30,7 @@ import numpy.typing as npt
 from optcal.planners.session.elbow_states import ElbowTable, elbow_table, pose_states, states_at
 from optcal.planners.session.move_graph import with_node_added, with_node_moved
 from optcal.planners.session.session_arm import SessionArm
-from optcal.planners.session.transition_check import check_transitions
+from optcal.planners.session.transition_check import check_transitions, linked_any
 
 __all__ = ["ChainState", "swap_ranking"]
 
@@ -183,9 +183,11 @@ class ChainState:
         p = states_at(self.arm, np.repeat(self.Q[node][None], len(picks), 0), _rows(table, len(picks)),
                       np.array(picks))[0]
         ai, rj = np.repeat(np.arange(len(picks)), reach.size), np.tile(reach, len(picks))
-        v = check_transitions(self.free, np.repeat(self.Q[node][None], ai.size, 0), self.Q[rj], p[ai], self.P[rj])
+        links, _ = linked_any(
+            self.free, np.repeat(self.Q[node][None], ai.size, 0), self.Q[rj], p[ai], self.P[rj], ai, len(picks)
+        )
         self.checked += ai.size
-        for a in np.flatnonzero(v.ok.reshape(len(picks), reach.size).any(axis=1))[:2]:  # then over the band
+        for a in np.flatnonzero(links)[:2]:  # then over the band
             Q, P, D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.Q[node], p[a])
             self.checked += Q.shape[0] - 1
             if np.isfinite(D[node, reach]).any():
@@ -221,10 +223,10 @@ class ChainState:
             if good.size == 0:
                 continue
             ci, tj = np.repeat(good, targets.size), np.tile(targets, good.size)
-            v = check_transitions(self.free, self.q_pool[batch[ci]], self.Q[tj], c_psi[ci], self.P[tj])
+            g = np.repeat(np.arange(good.size), targets.size)
+            links, _ = linked_any(self.free, self.q_pool[batch[ci]], self.Q[tj], c_psi[ci], self.P[tj], g, good.size)
             self.checked += ci.size
-            links = v.ok.reshape(good.size, targets.size).sum(axis=1)
-            for r in good[links >= 1][:_SWAP_TRIES]:  # best-ranked first: its moves over the band, then the rule
+            for r in good[links][:_SWAP_TRIES]:  # best-ranked first: its moves over the band, then the rule
                 Q, P, D = with_node_moved(self.arm, self.Q, self.P, self.D, node, self.q_pool[batch[r]], c_psi[r])
                 self.checked += others.size
                 linked = reach is None or np.isfinite(D[node, targets]).any()

@@ -54,6 +54,7 @@ __all__ = [  # SessionArm, body_clearance, branch_solution, pose_states: where t
     "check_transitions",
     "elbow_change_rad",
     "elbow_path",
+    "linked_any",
     "path_points",
     "pose_states",
 ]
@@ -227,6 +228,9 @@ def _check_paths(
         "in_band": np.zeros(T, bool),
     }
     checked = 0
+    if T == 0:  # no moves: an empty verdict (the grids below need a first waypoint)
+        out["reason"] = out["reason"].astype(str)
+        return TransitionCheck(n_points_checked=0, **out)
     # coarse pass: a failing waypoint fails the path, whatever the resolution
     m = np.maximum(np.ceil(span / (_COARSE * res)).astype(int) + 1, 3)
     idx, s, q_leg, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m)
@@ -319,6 +323,40 @@ def check_transitions(
     if verdict is None:  # no bends to try: a bug of ELBOW_BENDS_RAD
         raise ArgumentError("ELBOW_BENDS_RAD", "must hold at least the straight elbow path (0)")
     return dataclasses.replace(verdict, n_points_checked=checked, bend_rad=bend)
+
+
+def linked_any(
+    session: SessionArm,
+    qa_leg: np.ndarray,
+    qb_leg: np.ndarray,
+    psi_a: np.ndarray,
+    psi_b: np.ndarray,
+    group: np.ndarray,
+    n_groups: int,
+) -> tuple[np.ndarray, int]:
+    """``(linked (n_groups,), checked)``: per group of transitions (``group`` (T,) in 0..n_groups-1),
+    whether :func:`check_transitions` finds any of them feasible, and the waypoints evaluated.
+
+    The same answer for less work: each bend of :data:`ELBOW_BENDS_RAD` is tried only on the
+    transitions of groups no transition has linked yet (a group with a straight move needs no
+    bend on its others).
+    """
+    qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
+    psi_from = np.asarray(psi_a, float).reshape(-1)
+    dpsi = wrap_angle(np.asarray(psi_b, float).reshape(-1) - psi_from)
+    group = np.asarray(group, int).reshape(-1)
+    linked = np.zeros(n_groups, bool)
+    left = np.arange(qa.shape[0])
+    checked = 0
+    for c in ELBOW_BENDS_RAD:
+        left = left[~linked[group[left]]]
+        if left.size == 0:
+            break
+        v = _check_paths(session, qa[left], qb[left], psi_from[left], dpsi[left], np.full(left.size, c))
+        checked += v.n_points_checked
+        linked[group[left[v.ok]]] = True
+        left = left[~v.ok]
+    return linked, checked
 
 
 def elbow_change_rad(psi_a: npt.ArrayLike, psi_b: npt.ArrayLike) -> np.ndarray:
