@@ -17,6 +17,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+import yaml
 
 from optcal.app.setup_loading import parse_setup
 from optcal.files.pose_set import PoseSet
@@ -182,6 +183,8 @@ def truth_vector(setup, offsets, T_wb, T_ft) -> np.ndarray:
     x[reg.group_indices("tool")] = frame_params(setup.tool.T_nominal, T_ft)
     return x
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "setup.toml"
+YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's safe loader where PyYAML has it (as optcal's trajectory reader), ~5x faster on a session's file."""
 
 
 # ---------------------------------------------------------------- URDF files compared

@@ -19,6 +19,8 @@ from optcal.planners.pool.shared_workspace import shared_workspace
 from optcal.planners.session.travel_order import path_length, travel_order
 from tests.helpers import EXAMPLE
 
+pytestmark = pytest.mark.xdist_group("planner")  # its module fixture built once (--dist loadgroup)
+
 
 @pytest.fixture(scope="module")
 def setup():

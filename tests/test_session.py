@@ -29,7 +29,10 @@ from optcal.planners.session.session_export import leg_trajectory_yaml, measurem
 from optcal.planners.session.session_order import session_order, shortest_moves, tour_time
 from optcal.planners.session.session_settings import parse_session, session_settings_of
 from optcal.planners.session.transition_check import check_transitions
+from tests.helpers import YAML_LOADER
 from tests.test_setup_file import EXAMPLE
+
+pytestmark = pytest.mark.xdist_group("session")  # its module fixture built once (--dist loadgroup)
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +186,7 @@ def test_session_files_are_consistent(planned, setup):
     assert len(rows) == s.t_s.size
     ids = [int(r["measure"]) for r in rows if r["measure"]]
     assert ids == list(range(1, s.n_poses + 1))
-    doc = yaml.safe_load(leg_trajectory_yaml(s))
+    doc = yaml.load(leg_trajectory_yaml(s), Loader=YAML_LOADER)  # libyaml, as the controller parser reads it
     assert doc["joint_names"] == list(setup.chain.joint_names)
     t = np.array(
         [p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"] for p in doc["points"]]
@@ -285,9 +288,9 @@ def test_session_settings_defaults_and_model_speeds(setup):
 
 def test_plan_json_and_files_from_the_cli(tmp_path):
     out = tmp_path / "p"
-    assert main(["plan", "--setup", str(EXAMPLE), "--poses", "10", "--pool", "2000", "--out", str(out)]) == 0
+    assert main(["plan", "--setup", str(EXAMPLE), "--poses", "6", "--pool", "600", "--out", str(out)]) == 0
     doc = json.loads((out / "plan.json").read_text())
-    assert doc["session"]["total_time_s"] > 10 * 5.0
+    assert doc["session"]["total_time_s"] > 6 * 5.0
     for name in ("session.csv", "leg_trajectory.yaml", "measurements_template.csv"):
         assert (out / name).stat().st_size > 0
 

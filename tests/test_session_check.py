@@ -14,7 +14,9 @@ from optcal.app.jobs import plan
 from optcal.planners.session.runnable_session import SessionError
 from optcal.planners.session.session_check import check_session
 from optcal.planners.session.session_export import session_pose_list_csv
-from tests.helpers import EXAMPLE, leg_setup
+from tests.helpers import EXAMPLE, YAML_LOADER, leg_setup
+
+pytestmark = pytest.mark.xdist_group("session_check")  # its module fixture built once (--dist loadgroup)
 
 NAMES = ["q1", "q2", "q3", "q4", "q5", "q6"]
 
@@ -194,7 +196,7 @@ def test_without_home_deg_the_start_is_the_first_pose_named_as_such_and_timed_on
     assert "pose 'w', the list's first measured pose, where the session starts" in err and "home pose" not in err
     good = _list(tmp_path / "good.csv", q, ["x", "y", "z", "v"])
     assert main(["plan", "--setup", str(EXAMPLE), "--check", str(good), "--out", str(tmp_path / "c")]) == 0
-    points = yaml.safe_load((tmp_path / "c" / "leg_trajectory.yaml").read_text())["points"]
+    points = yaml.load((tmp_path / "c" / "leg_trajectory.yaml").read_text(), Loader=YAML_LOADER)["points"]
     t = np.array([p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"] for p in points])
     assert t[0] == 0.0 and np.all(np.diff(t) > 0)  # a controller refuses two points at one instant
     np.testing.assert_allclose(points[0]["positions"], np.deg2rad(q[0]), atol=1e-12)

@@ -14,6 +14,8 @@ from optcal.app import jobs
 from optcal.app.setup_loading import parse_setup
 from tests.helpers import leg_raw
 
+pytestmark = pytest.mark.xdist_group("session_loads")  # its module fixture built once (--dist loadgroup)
+
 
 @pytest.fixture(scope="module")
 def loaded():

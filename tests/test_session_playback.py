@@ -21,6 +21,8 @@ from optcal.planners.session.session_export import leg_trajectory_yaml
 from optcal.planners.session.session_settings import session_settings_of
 from tests.helpers import leg_setup
 
+pytestmark = pytest.mark.xdist_group("session_playback")  # its module fixture built once (--dist loadgroup)
+
 PLACEMENTS = {  # the limb's base in the iiwa's frame [m]: the README's, and two others
     "readme": [0.95, 0.0, 0.55],
     "left, lower": [0.9, 0.12, 0.5],

@@ -22,6 +22,8 @@ from optcal.kinematics.chain import load_chain
 from optcal.kinematics.forward_kinematics import fk
 from tests.helpers import assert_only_chain_origins_changed
 
+pytestmark = pytest.mark.xdist_group("tiago_pro")  # its module fixture built once (--dist loadgroup)
+
 DATA = Path(__file__).parent / "data" / "tiago_pro"
 CSV = DATA / "calibration_samples_20260805_1246.csv"
 SHA256 = {
