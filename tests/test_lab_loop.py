@@ -6,11 +6,14 @@ reads the rehearsal's ROS 2 bag as it would a lab's recording; ``calibrate``
 must then find the true offsets within 4 of its reported stds, with residuals
 at the noise model.
 
-The truth's offsets are the paper's Table II offsets scaled by a quarter:
-with the full Table II offsets (q4 6.4 deg, q5 -8.4 deg) the true foot sits
-45-90 mm from the planned one and the plan made at the nominal model does not
-survive it (the rehearsal flags contacts and an iiwa branch change near a
-wrist singularity): the rehearsal's purpose, but not a session to calibrate on.
+Two truths. The paper's Table II offsets scaled by a quarter, on the demo setup
+(no prior: q1 and q6 held by the datum convention). And the full Table II offsets
+(q4 6.4 deg, q5 -8.4 deg: the true foot sits 45-90 mm from the planned one), on
+the demo setup with the prior a lab expecting offsets of that size states
+(``prior_std_deg`` 3 deg on every offset, the tool 3 mm and 0.5 deg per axis: Table
+II and the tool offset lie within [plan] robust_k = 3 of its stds), so the plan
+holds on every prior corner (:mod:`optcal.planners.pool.prior_corners`): the
+rehearsal of the true robot then keeps clear, on its branch.
 """
 
 from __future__ import annotations
@@ -35,12 +38,31 @@ TRUTH = (
 )
 
 
-@pytest.mark.slow
-def test_plan_rehearse_extract_calibrate_recovers_the_true_offsets(tmp_path):
-    setup_text = EXAMPLE.read_text()
-    setup = optcal.load_setup(EXAMPLE)
+FULL_OFFSETS_DEG = {"q1": 1.0, "q2": -0.2, "q3": -0.3, "q4": 6.4, "q5": -8.4, "q6": -1.2}  # Table II
+TOOL_ERROR = ([-4.0, 5.0, 6.0], [-0.98, -1.23, -0.98])  # TRUTH's tool in the nominal tool's axes [mm, deg]
+PRIOR = (3.0, 3.0, 0.5)  # offsets [deg], tool xyz [mm], tool rotation [deg], 1 sigma each
+
+
+def _lab_setup_text() -> str:
+    """The demo setup with the prior of a lab expecting Table II's offsets and a tool a few mm off."""
+    off, mm, deg = PRIOR
+    text = EXAMPLE.read_text().replace(
+        "[tool]                 # nominal T_foot_tool: ankle frame -> iiwa tool frame\n",
+        f"[tool]\nprior_std_xyz_mm = [{mm}, {mm}, {mm}]\nprior_std_rot_deg = [{deg}, {deg}, {deg}]\n",
+    )
+    return text + "\n[offsets]\nprior_std_deg = { " + ", ".join(f"{j} = {off}" for j in FULL_OFFSETS_DEG) + " }\n"
+
+
+def _truth_text(offsets_deg: dict[str, float]) -> str:
+    return "[offsets_deg]\n" + "".join(f"{j} = {v}\n" for j, v in offsets_deg.items()) + TRUTH[TRUTH.index("[base]"):]
+
+
+def _lab_loop(tmp_path, setup_text: str, offsets_deg: dict[str, float]):
+    """Plan 12 poses, rehearse the true robot, extract its bag, calibrate: ``(setup, plan.json, rehearsal, result)``."""
+    (tmp_path / "setup.toml").write_text(setup_text)
+    setup = optcal.load_setup(tmp_path / "setup.toml")
     plan_dir, truth = tmp_path / "plan", tmp_path / "truth.toml"
-    truth.write_text(TRUTH)
+    truth.write_text(_truth_text(offsets_deg))
     optcal.plan(setup, 12, pool=4000, seed=0).write(plan_dir)
 
     bag = rehearse_plan_folder(
@@ -61,10 +83,39 @@ def test_plan_rehearse_extract_calibrate_recovers_the_true_offsets(tmp_path):
 
     result = optcal.calibrate(lab_setup, tmp_path / "extract" / "measurements.csv").result
     assert 0.5 < result.chi2_per_dof < 2.0
+    plan_doc = json.loads((plan_dir / "plan.json").read_text())
+    return setup, plan_doc, rehearsal, result
+
+
+def _z(setup, result, offsets_deg: dict[str, float]) -> dict[str, float]:
+    """(estimate - truth) / std of each offset the calibration gives a std (q1, q6 held by the datum: none)."""
     z = {}
-    for joint, truth_deg in OFFSETS_DEG.items():
+    for joint, truth_deg in offsets_deg.items():
         i = setup.parameters.index(f"offset.{joint}")
-        if result.std[i] > 0:  # q1 and q6 are held by the datum convention
+        if result.std[i] > 0:
             z[joint] = (np.rad2deg(result.x[i]) - truth_deg) / np.rad2deg(result.std[i])
+    return z
+
+
+@pytest.mark.slow
+def test_plan_rehearse_extract_calibrate_recovers_the_true_offsets(tmp_path):
+    setup, _, _, result = _lab_loop(tmp_path, EXAMPLE.read_text(), OFFSETS_DEG)
+    z = _z(setup, result, OFFSETS_DEG)
     assert set(z) == {"q2", "q3", "q4", "q5"}
+    assert all(abs(v) < 4.0 for v in z.values()), z
+
+
+@pytest.mark.slow
+def test_a_plan_robust_to_the_prior_survives_table_ii_and_recovers_it(tmp_path):
+    setup, plan_doc, rehearsal, result = _lab_loop(tmp_path, _lab_setup_text(), FULL_OFFSETS_DEG)
+    # the lab's prior covers the truth: every offset and tool error within robust_k of its std
+    k = plan_doc["session"]["branch_margin"]["prior_corners"]["k"]
+    assert k == 3.0 and plan_doc["session"]["branch_margin"]["prior_corners"]["n_corners"] >= 6
+    assert max(abs(v) for v in FULL_OFFSETS_DEG.values()) <= k * PRIOR[0]
+    assert np.abs(TOOL_ERROR[0]).max() <= k * PRIOR[1] and np.abs(TOOL_ERROR[1]).max() <= k * PRIOR[2]
+    margin = plan_doc["session"]["branch_margin"]
+    assert margin["least_at_prior_corners_deg"] >= margin["required_deg"] == 5.0
+    assert rehearsal["limit_events"] == [] and rehearsal["verdict"] == "clear", rehearsal["headline"]
+    z = _z(setup, result, FULL_OFFSETS_DEG)
+    assert set(z) == set(FULL_OFFSETS_DEG)  # q1 and q6 determined by the prior here
     assert all(abs(v) < 4.0 for v in z.values()), z

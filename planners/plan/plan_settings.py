@@ -38,6 +38,8 @@ PLAN_DEFAULTS = {
     "clearance_mm": 20.0,
     "min_manipulability": 0.0,
     "min_separation_deg": 2.0,
+    "branch_margin_deg": 5.0,
+    "robust_k": 3.0,
 }
 LOAD_KEYS = ("wrench_N", "wrench_Nm", "n_loads", "load_margin")
 PLAN_KEYS = frozenset({*PLAN_DEFAULTS, "home_deg", "home_mm", "obstacles", *LOAD_KEYS})
@@ -65,6 +67,10 @@ class PlanSettings:
             the tool's axes [N, N·m] (None: no loads planned; needs ``[model] compliance``).
         n_loads: loaded rows to plan (None: as many as poses).
         load_margin: fraction of each joint's torque limit kept free (default 0.2).
+        branch_margin_rad: along a session the measurer's branch joints (the iiwa's a2, a4, a6)
+            stay this far from 0, where its closed form changes branch [rad] (0 disables).
+        robust_k: every pose and move also holds on the prior corners, the robots ``robust_k``
+            prior stds from the nominal (:mod:`optcal.planners.pool.prior_corners`; 0: the nominal only).
     """
 
     joint_margin_rad: float
@@ -79,6 +85,8 @@ class PlanSettings:
     n_loads: int | None = None
     load_margin: float = DEFAULT_LOAD_MARGIN
     min_separation_rad: float = float(np.deg2rad(PLAN_DEFAULTS["min_separation_deg"]))
+    branch_margin_rad: float = float(np.deg2rad(PLAN_DEFAULTS["branch_margin_deg"]))
+    robust_k: float = PLAN_DEFAULTS["robust_k"]
 
     @property
     def plans_loads(self) -> bool:
@@ -172,6 +180,10 @@ def plan_settings(setup: Setup) -> PlanSettings:
         min_separation_rad=float(
             deg_to_rad(_nonneg(values["min_separation_deg"], "[plan] min_separation_deg", path))
         ),
+        branch_margin_rad=float(
+            deg_to_rad(_nonneg(values["branch_margin_deg"], "[plan] branch_margin_deg", path))
+        ),
+        robust_k=_nonneg(values["robust_k"], "[plan] robust_k", path),
         home_rad=home,
         obstacles=parse_obstacles(obstacles, path),
         T_flange_tcp=T_tcp,

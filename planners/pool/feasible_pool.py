@@ -20,6 +20,7 @@ from optcal.files.setup_file import Setup
 from optcal.planners.design.design_memo import remembered_per_setup
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.pool.candidates import candidate_pool
+from optcal.planners.pool.prior_corners import corner_setup, prior_corners
 from optcal.planners.pool.shared_workspace import REASON_WORDS, Feasibility, shared_workspace
 
 __all__ = ["MAX_POOL", "FeasiblePool", "PoolSummary", "feasible_pool", "without_poses"]
@@ -112,7 +113,7 @@ def feasible_pool(
             "give a smaller margin"
         )
     q_pool, source = candidate_pool(chain.lower_rad, chain.upper_rad, int(pool_size), margin, seed)
-    feas = shared_workspace(setup, q_pool, progress=progress)
+    feas = _at_prior_corners(setup, q_pool, shared_workspace(setup, q_pool, progress=progress))
     ok = np.flatnonzero(feas.ok)
     summary = PoolSummary(
         size=int(pool_size),
@@ -123,6 +124,21 @@ def feasible_pool(
         clearance_checked=feas.clearance_checked,
     )
     return FeasiblePool(q_pool[ok], feas.q_measurer_rad[ok], ok, feas, summary)
+
+
+def _at_prior_corners(setup: Setup, q_pool: np.ndarray, feas: Feasibility) -> Feasibility:
+    """The verdict with the candidates feasible at the nominal but not on every prior corner's robot
+    (any elbow angle, any branch there: the session then holds one) refused, as "prior corner"."""
+    corners = prior_corners(setup, plan_settings(setup).robust_k)
+    ok, reason = feas.ok.copy(), feas.reason.astype(object)
+    for c in range(corners.n_corners):
+        rows = np.flatnonzero(ok)
+        if rows.size == 0:
+            break
+        other = corner_setup(setup, corners.names, corners.theta[c])
+        bad = rows[~shared_workspace(other, q_pool[rows] + corners.offsets_rad(setup, c)).ok]
+        ok[bad], reason[bad] = False, "prior corner"
+    return replace(feas, ok=ok, reason=reason.astype(str))
 
 
 def without_poses(pool: FeasiblePool, q_rad: npt.ArrayLike, tol_rad: float = 1e-9) -> FeasiblePool:

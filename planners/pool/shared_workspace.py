@@ -44,6 +44,7 @@ REASON_WORDS = {
     "singularity": "the measurer would be too close to a singularity (manipulability below the floor)",
     "leg-measurer clearance": "the leg and the measurer come closer than the clearance",
     "obstacle clearance": "a body comes closer than the clearance to an obstacle",
+    "prior corner": "feasible on the nominal model but not on every robot the setup's prior allows ([plan] robust_k)",
 }
 
 

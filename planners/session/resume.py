@@ -88,7 +88,9 @@ def _at_estimate(setup: Setup, calibration: CalibrationResult | None) -> tuple[S
     problem, x = calibration.problem, calibration.x
     T_wb, T_ft = calibration.frames()
     chain = problem.chain_at(x).with_limits(setup.chain.lower_rad, setup.chain.upper_rad)
-    moved = dataclasses.replace(setup, chain=chain, base=FrameSpec(T_wb), tool=FrameSpec(T_ft))
+    # at the estimate the robot is known to its posterior stds, far inside the prior: no prior corners there
+    raw = {**setup.raw, "plan": {**setup.raw.get("plan", {}), "robust_k": 0.0}}
+    moved = dataclasses.replace(setup, chain=chain, base=FrameSpec(T_wb), tool=FrameSpec(T_ft), raw=raw)
     return moved, np.asarray(x[problem.parameters.group_indices("offset")], dtype=float)
 
 

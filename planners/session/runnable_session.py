@@ -20,6 +20,7 @@ from optcal.errors import OptcalError
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
 
 if TYPE_CHECKING:
+    from optcal.planners.session.branch_margin import BranchMargin
     from optcal.planners.session.timed_move import SessionMotion
 
 __all__ = ["ELBOW_ASSUMPTION", "RunnableSession", "SessionError"]
@@ -78,6 +79,8 @@ class RunnableSession:
         dropped: (label, why) of design poses left out to make the session runnable.
         warnings: what the summary states as warnings (a shorter session, a re-bolt).
         notes: what the summary adds (a quicker order of the same poses).
+        branch_margin: how far the measurer's branch joints stay from 0 along the session, on the model
+            and the prior corners (:class:`~optcal.planners.session.branch_margin.BranchMargin`), or None.
         d_efficiency_selected, d_efficiency_session: D-efficiency of the selected design and of
             the chained one (None when not planned from a pool).
         swaps: (pose id, reason) of the poses the chaining replaced.
@@ -128,6 +131,7 @@ class RunnableSession:
     dropped: tuple[tuple[str, str], ...] = ()
     warnings: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
+    branch_margin: BranchMargin | None = None
 
     @property
     def n_poses(self) -> int:
@@ -191,6 +195,7 @@ class RunnableSession:
             "elbow_band_deg": float(rad_to_deg(self.elbow_band_rad)),
             "elbow": ELBOW_ASSUMPTION,
             "pose_elbow": elbow,
+            **({} if self.branch_margin is None else {"branch_margin": self.branch_margin.to_json()}),
             "ends_at_deg": None
             if self.end_rad is None
             else dict(zip(self.limb_joint_names, rad_to_deg(self.end_rad).tolist(), strict=True)),

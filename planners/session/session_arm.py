@@ -28,6 +28,7 @@ from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
 from optcal.planners.clearance.capsule_model import CapsuleModel, capsules_for
 from optcal.planners.plan.plan_settings import PlanSettings, plan_settings
+from optcal.planners.pool.prior_corners import corner_setup, prior_corners
 from optcal.planners.pool.shared_workspace import contact_pairs
 from optcal.planners.reachability.ik_vectors import wrap_angle
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
@@ -47,6 +48,9 @@ __all__ = [
 ]
 
 
+BRANCH_JOINTS = [1, 3, 5]
+"""The joints whose signs name the closed form's branch (shoulder, elbow, wrist: the iiwa's a2, a4, a6)."""
+
 Bodies = tuple[PlanSettings, CapsuleModel | None, CapsuleModel | None, set[tuple[int, int]]]
 """``(plan settings, leg capsules, measurer capsules, excluded pairs)``; the capsules None when unchecked."""
 
@@ -65,6 +69,9 @@ class SessionArm:
         band_rad: how far the elbow angle may stray from the planned one [rad] (0: the plan only).
         offset_rad: (n_leg,) joint offsets added to the limb's readings for the foot pose (the
             calibration's estimate; None: the nominal, zero).
+        corners: the same measurer on the prior corners' robots
+            (:mod:`optcal.planners.pool.prior_corners`): :meth:`evaluate` also holds each waypoint on
+            every one of them, the measurer at the same elbow angle (none: the model only).
     """
 
     setup: Setup
@@ -75,6 +82,7 @@ class SessionArm:
     acceleration_rad_s2: np.ndarray | None = None
     band_rad: float = 0.0
     offset_rad: np.ndarray | None = None
+    corners: tuple[SessionArm, ...] = ()
 
     @property
     def n_leg(self) -> int:
@@ -111,6 +119,9 @@ class SessionArm:
         leg_out = np.any((q_leg_rad < leg.lower_rad - tol) | (q_leg_rad > leg.upper_rad + tol), axis=1)
         reason = np.full(K, "ok", dtype=object)
         reason[leg_out] = "leg joint limits"
+        with np.errstate(invalid="ignore"):
+            near_branch = np.min(np.abs(q_arm_rad[:, BRANCH_JOINTS]), axis=1) < plan.branch_margin_rad - tol
+        reason[near_branch] = "branch margin"
         reason[margin < plan.measurer_margin_rad - tol] = "joint limits"
         reason[~solved] = "out of reach"
         clearance = np.full(K, np.inf)
@@ -119,7 +130,34 @@ class SessionArm:
             q_body = q_leg_rad[rows] if self.offset_rad is None else q_leg_rad[rows] + self.offset_rad
             clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows], self.bodies)
             reason[rows] = why
+        if self.corners:
+            _at_corners(self, q_leg_rad, q_arm_rad, margin, clearance, reason)
         return margin, clearance, reason
+
+    def branch_margin_rad(self, q_arm_rad: np.ndarray) -> np.ndarray:
+        """(K,) the least of the branch joints' distances to 0 [rad] (NaN where unsolved)."""
+        return np.min(np.abs(q_arm_rad[:, BRANCH_JOINTS]), axis=1)
+
+
+CORNER = " at a prior corner"
+"""Suffix of a waypoint's reason when it fails on a prior corner's robot, not on the model."""
+
+
+def _at_corners(
+    arm: SessionArm, q_leg: np.ndarray, q_arm: np.ndarray, margin: np.ndarray, clearance: np.ndarray,
+    reason: np.ndarray,
+) -> None:
+    """Hold the waypoints still "ok" on every corner of ``arm`` at the same elbow angle; the least margin
+    and clearance and the corner's reason (with :data:`CORNER`) written into the arrays in place."""
+    for corner in arm.corners:
+        rows = np.flatnonzero(reason == "ok")
+        if rows.size == 0:
+            return
+        psi = arm.arm.arm_angle(q_arm[rows])
+        m, c, why = corner.evaluate(q_leg[rows], corner.solve(q_leg[rows], psi))
+        margin[rows], clearance[rows] = np.minimum(margin[rows], m), np.minimum(clearance[rows], c)
+        bad = why != "ok"
+        reason[rows[bad]] = [f"{w}{CORNER}" for w in why[bad]]
 
 
 def branch_solution(arm: SphericalArm, T_base_flange: npt.ArrayLike, branch: int, psi_rad: npt.ArrayLike) -> np.ndarray:
@@ -192,17 +230,18 @@ def session_arm(
     setup: Setup, settings: SessionSettings, branch: int, offset_rad: npt.ArrayLike | None = None
 ) -> SessionArm:
     """The :class:`SessionArm` of a setup's ``[session]`` settings
-    (:class:`~optcal.planners.session.session_settings.SessionSettings`) on one branch."""
-    return SessionArm(
-        setup,
-        closed_form(setup),
-        int(branch),
-        settings.resolution_rad,
-        settings.usable_speed_rad_s,
-        settings.usable_acceleration_rad_s2,
-        settings.elbow_band_rad,
-        None if offset_rad is None else np.asarray(offset_rad, dtype=float),
+    (:class:`~optcal.planners.session.session_settings.SessionSettings`) on one branch, with the
+    setup's prior corners (``[plan] robust_k``, :mod:`optcal.planners.pool.prior_corners`)."""
+    offset = None if offset_rad is None else np.asarray(offset_rad, dtype=float)
+    fields = (closed_form(setup), int(branch), settings.resolution_rad, settings.usable_speed_rad_s,
+              settings.usable_acceleration_rad_s2, settings.elbow_band_rad)
+    pc = prior_corners(setup, plan_settings(setup).robust_k)
+    base = np.zeros(setup.chain.n_joints) if offset is None else offset
+    corners = tuple(
+        SessionArm(corner_setup(setup, pc.names, pc.theta[c]), *fields, base + pc.offsets_rad(setup, c))
+        for c in range(pc.n_corners)
     )
+    return SessionArm(setup, *fields, offset, corners)
 
 
 def branch_of(arm: SphericalArm, q_arm_rad: npt.ArrayLike) -> tuple[int, float]:

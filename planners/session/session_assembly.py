@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.kinematics.forward_kinematics import fk
+from optcal.planners.session.branch_margin import branch_margin
 from optcal.planners.session.elbow_states import elbow_table
 from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_arm import SessionArm
@@ -159,6 +160,7 @@ def assemble_session(
     k = len(np.asarray(order))
     layout = _layout(moves, settings.dwell_s, np.zeros(k, int))
     starts, pieces, ways, total = layout.pop("_motion")
+    margin = branch_margin(arm, layout["t_s"], layout["waypoint_q_rad"], layout["waypoint_q_measurer_rad"])
     sel = np.asarray(order, int) + 1
     pose_id = {0: 0, **{int(node): i + 1 for i, node in enumerate(sel)}}  # 0 home, 1..k the poses, k + 1 the end
     if end is not None:
@@ -200,6 +202,7 @@ def assemble_session(
         end_rad=None if end is None else q_nodes[end],
         motion=SessionMotion(arm, starts, pieces, total, ways),
         pose_loads=np.zeros(k, int),
+        branch_margin=margin,
         **layout,
         **extra,
     )
@@ -220,9 +223,12 @@ def with_loaded_measurements(session: RunnableSession, loads_per_pose: npt.Array
         i += n
     layout = _layout(moves, session.dwell_s, loads)
     starts, timed, waypoints, total = layout.pop("_motion")
+    margin = branch_margin(motion.session_arm, layout["t_s"], layout["waypoint_q_rad"],
+                           layout["waypoint_q_measurer_rad"])
     return dataclasses.replace(
         session,
         pose_loads=loads,
+        branch_margin=margin,
         motion=SessionMotion(motion.session_arm, starts, timed, total, waypoints),
         **layout,
     )

@@ -27,6 +27,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -233,7 +234,8 @@ def chain_design(
     home = check_home(setup, plan_settings(setup).home_rad if start_rad is None else start_rad)
     end = None if end_rad is None else np.asarray(end_rad, dtype=float)
     arm, Q, psi, why, first, home_pose = _start(setup, settings, q_pool, design, home, end, branch, start_psi, offset_rad)
-    D, (pi, _, graph) = move_times(arm, Q, psi)
+    # the graph on the model; the tour's moves on the prior corners too (_tour): checked where they matter
+    D, (pi, _, graph) = move_times(dataclasses.replace(arm, corners=()), Q, psi)
     if home_pose is not None and first == 1:
         Q, psi, D, home_pose = _home_in_main_group(setup, arm, Q, psi, D, home_pose)
     _give_up_early(setup, D, graph, first)
@@ -245,7 +247,7 @@ def chain_design(
 
     eff_selected = eff(design)
     home_row = None if home_pose is None else design[home_pose]
-    checkers = _feasible_poses(state, why[first:], settings, also_at)
+    checkers = ([arm] if arm.corners else []) + _feasible_poses(state, why[first:], settings, also_at)
     tour = _tour(state, checkers, 1 if first == 2 else None, home_row)
     order = np.asarray(tour.order, int)  # node - 1
     if first == 2:

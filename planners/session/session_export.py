@@ -225,6 +225,8 @@ def session_summary(session: RunnableSession) -> str:
         room = rad_to_deg(session.pose_elbow_room_rad.min(axis=1))
         k = int(np.argmin(room))
         lines.append(f"  least elbow room at a pose: {room[k]:.0f} deg (pose {session.labels[k]})")
+    if session.branch_margin is not None:
+        lines.append(f"  {session.branch_margin.summary()}")
     if session.end_rad is not None:
         lines.append("  the session ends at the pose it began at (not where it starts)")
     n_via = int(session.move_n_via.sum())

@@ -41,7 +41,13 @@ import numpy.typing as npt
 from optcal.errors import ArgumentError
 from optcal.planners.pool.shared_workspace import REASON_WORDS
 from optcal.planners.session.elbow_states import pose_states
-from optcal.planners.session.session_arm import SessionArm, body_clearance, branch_solution, wrap_angle
+from optcal.planners.session.session_arm import (
+    CORNER,
+    SessionArm,
+    body_clearance,
+    branch_solution,
+    wrap_angle,
+)
 
 __all__ = [  # SessionArm, body_clearance, branch_solution, pose_states: where they were (now session_arm, elbow_states)
     "ELBOW_BENDS_RAD",
@@ -64,7 +70,12 @@ TRANSITION_REASONS = {
     "leg joint limits": "the leg would pass its joint limits",
     "branch change": ("the measurer would have to jump between IK branches (the path crosses a singularity)"),
     "elbow band": "the measurer's elbow has no room to stray from the planned angle here",
+    "branch margin": "the measurer would come within [plan] branch_margin_deg of a branch change (a2, a4 or a6 near 0)",
 }
+TRANSITION_REASONS.update(
+    {f"{k}{CORNER}": f"{v} on a robot the setup's prior allows (a prior corner, [plan] robust_k)"
+     for k, v in list(TRANSITION_REASONS.items()) if k != "ok"}
+)
 """Words of :attr:`TransitionCheck.reason`."""
 
 _MAX_REFINE = 4  # grid refinements before a jump is called a branch change
@@ -196,6 +207,7 @@ def _band_verdict(
     in_band = np.zeros(idx.size, bool)
     margins, clears = [], []
     qa, qb, psi_a, dpsi, bend = sub
+    session = dataclasses.replace(session, corners=())  # the prior corners hold at the planned elbow angle
     for shift in (-session.band_rad, session.band_rad):
         _, _, _, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m, shift=shift)
         margin, clearance, why_b = session.evaluate(q_leg, q_arm)
