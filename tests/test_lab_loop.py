@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 import optcal
+from optcal.app.cli import main
 from optcal.app.rehearse_job import rehearse_plan_folder
 from tests.helpers import EXAMPLE
 
@@ -43,7 +44,7 @@ TOOL_ERROR = ([-4.0, 5.0, 6.0], [-0.98, -1.23, -0.98])  # TRUTH's tool in the no
 PRIOR = (3.0, 3.0, 0.5)  # offsets [deg], tool xyz [mm], tool rotation [deg], 1 sigma each
 
 
-def _lab_setup_text() -> str:
+def lab_setup_text() -> str:
     """The demo setup with the prior of a lab expecting Table II's offsets and a tool a few mm off."""
     off, mm, deg = PRIOR
     text = EXAMPLE.read_text().replace(
@@ -53,7 +54,7 @@ def _lab_setup_text() -> str:
     return text + "\n[offsets]\nprior_std_deg = { " + ", ".join(f"{j} = {off}" for j in FULL_OFFSETS_DEG) + " }\n"
 
 
-def _truth_text(offsets_deg: dict[str, float]) -> str:
+def truth_text(offsets_deg: dict[str, float]) -> str:
     return "[offsets_deg]\n" + "".join(f"{j} = {v}\n" for j, v in offsets_deg.items()) + TRUTH[TRUTH.index("[base]"):]
 
 
@@ -62,7 +63,7 @@ def _lab_loop(tmp_path, setup_text: str, offsets_deg: dict[str, float]):
     (tmp_path / "setup.toml").write_text(setup_text)
     setup = optcal.load_setup(tmp_path / "setup.toml")
     plan_dir, truth = tmp_path / "plan", tmp_path / "truth.toml"
-    truth.write_text(_truth_text(offsets_deg))
+    truth.write_text(truth_text(offsets_deg))
     optcal.plan(setup, 12, pool=4000, seed=0).write(plan_dir)
 
     bag = rehearse_plan_folder(
@@ -107,7 +108,7 @@ def test_plan_rehearse_extract_calibrate_recovers_the_true_offsets(tmp_path):
 
 @pytest.mark.slow
 def test_a_plan_robust_to_the_prior_survives_table_ii_and_recovers_it(tmp_path):
-    setup, plan_doc, rehearsal, result = _lab_loop(tmp_path, _lab_setup_text(), FULL_OFFSETS_DEG)
+    setup, plan_doc, rehearsal, result = _lab_loop(tmp_path, lab_setup_text(), FULL_OFFSETS_DEG)
     # the lab's prior covers the truth: every offset and tool error within robust_k of its std
     k = plan_doc["session"]["branch_margin"]["prior_corners"]["k"]
     assert k == 3.0 and plan_doc["session"]["branch_margin"]["prior_corners"]["n_corners"] >= 6
@@ -116,6 +117,8 @@ def test_a_plan_robust_to_the_prior_survives_table_ii_and_recovers_it(tmp_path):
     margin = plan_doc["session"]["branch_margin"]
     assert margin["least_at_prior_corners_deg"] >= margin["required_deg"] == 5.0
     assert rehearsal["limit_events"] == [] and rehearsal["verdict"] == "clear", rehearsal["headline"]
+    # plan --check holds the list on the same corners, and passes it
+    assert main(["plan", "--setup", str(tmp_path / "setup.toml"), "--check", str(tmp_path / "plan" / "plan.csv")]) == 0
     z = _z(setup, result, FULL_OFFSETS_DEG)
     assert set(z) == set(FULL_OFFSETS_DEG)  # q1 and q6 determined by the prior here
     assert all(abs(v) < 4.0 for v in z.values()), z

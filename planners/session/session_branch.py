@@ -50,7 +50,9 @@ def _key(
         a, c = moves
         v = check_transitions(dataclasses.replace(arm, band_rad=0.0), q_nodes[a], q_nodes[c], psi[a], psi[c])
         return (True, int(v.ok.sum()), int(ok.sum()), margin)
-    coarse = dataclasses.replace(arm, resolution_rad=_BRANCH_RESOLUTION_RAD, band_rad=0.0, acceleration_rad_s2=None)
+    coarse = dataclasses.replace(  # a cheap proxy: the nominal model only
+        arm, resolution_rad=_BRANCH_RESOLUTION_RAD, band_rad=0.0, acceleration_rad_s2=None, corners=()
+    )
     D, _ = move_times(coarse, q_nodes[rows], psi[rows])
     label = components(np.isfinite(D))
     if must.size:

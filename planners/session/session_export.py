@@ -216,7 +216,9 @@ def session_summary(session: RunnableSession) -> str:
         f"{float(rad_to_deg(session.resolution_rad)):g} deg",
         f"  least measurer margin {float(rad_to_deg(np.min(session.move_min_margin_rad))):.1f} deg"
         + (f", least clearance {min(clear):.0f} mm" if clear else "")
-        + f", over an elbow band of +/- {float(rad_to_deg(session.elbow_band_rad)):g} deg",
+        + f", over an elbow band of +/- {float(rad_to_deg(session.elbow_band_rad)):g} deg"
+        + (f" and {session.branch_margin.corners.n_corners} prior corners"
+           if session.branch_margin is not None and session.branch_margin.corners.n_corners else ""),
         (f"  measurer start (set before bolting the flange to the foot): {start} deg" if session.end_rad is None
          else f"  the measurer stands at (resumed on its bolt-up, at the current estimate): {start} deg"),
         f"  elbow: {ELBOW_ASSUMPTION}",
