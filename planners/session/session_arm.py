@@ -149,12 +149,15 @@ def _at_corners(
 ) -> None:
     """Hold the waypoints still "ok" on every corner of ``arm`` at the same elbow angle; the least margin
     and clearance and the corner's reason (with :data:`CORNER`) written into the arrays in place."""
+    psi = np.full(q_leg.shape[0], np.nan)
+    rows = np.flatnonzero(reason == "ok")
+    if rows.size:
+        psi[rows] = arm.arm.arm_angle(q_arm[rows])  # the rows still ok have a solution
     for corner in arm.corners:
         rows = np.flatnonzero(reason == "ok")
         if rows.size == 0:
             return
-        psi = arm.arm.arm_angle(q_arm[rows])
-        m, c, why = corner.evaluate(q_leg[rows], corner.solve(q_leg[rows], psi))
+        m, c, why = corner.evaluate(q_leg[rows], corner.solve(q_leg[rows], psi[rows]))
         margin[rows], clearance[rows] = np.minimum(margin[rows], m), np.minimum(clearance[rows], c)
         bad = why != "ok"
         reason[rows[bad]] = [f"{w}{CORNER}" for w in why[bad]]
