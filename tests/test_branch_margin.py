@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from optcal.planners.session.branch_margin import branch_margin
 from optcal.planners.session.session_arm import BRANCH_JOINTS, session_arm
 from optcal.planners.session.session_settings import session_settings_of
 from optcal.planners.session.transition_check import check_transitions, path_points
@@ -59,3 +60,31 @@ def test_without_the_margin_the_crossing_is_a_jump_and_the_dip_passes():
     assert _check(_arm(0.0, branch), qa, qb, pa, pb).reason[0] == "branch change"
     branch, qa, qb, pa, pb, _ = MOVES["dips to a2 = 2 deg"]
     assert _check(_arm(0.0, branch), qa, qb, pa, pb).ok[0]
+
+
+def test_the_reported_least_branch_margin_is_the_paths_least_and_where_it_is():
+    branch, qa, qb, pa, pb, dip = MOVES["dips to a2 = 2 deg"]
+    r = np.deg2rad
+    arm = _arm(5.0, branch)
+    _, s, q_leg, q_arm = path_points(arm, r(qa)[None], r(qb)[None], r([pa]), r([pb - pa]), np.zeros(1), np.array([401]))
+    got = branch_margin(arm, 10.0 * s, q_leg, q_arm)  # a 10 s move
+    least = np.abs(q_arm[:, BRANCH_JOINTS])
+    w = int(np.argmin(least[:, dip]))
+    assert got.joint == "a2" and got.least_at_corners_rad is None
+    np.testing.assert_allclose(got.least_rad, least[w, dip], rtol=1e-12)
+    np.testing.assert_allclose(got.at_s, 10.0 * s[w], rtol=1e-12)
+    assert got.to_json()["required_deg"] == pytest.approx(5.0)
+    # with a prior, the corners' robots are in it too: never more margin than the model alone
+    setup = leg_setup(offsets={"prior_std_deg": {"q4": 2.0}})
+    robust = dataclasses.replace(session_arm(setup, session_settings_of(setup), branch), band_rad=0.0)
+    with_corners = branch_margin(robust, 10.0 * s, q_leg, q_arm)
+    assert with_corners.corners.n_corners == 2
+    psi = arm.arm.arm_angle(q_arm)
+    by_hand = [least.min()]
+    for sign in (1.0, -1.0):  # the two corners built by hand: q4 at +- 3 prior stds, the same elbow angle
+        dq = np.zeros(6)
+        dq[3] = sign * np.deg2rad(3 * 2.0)
+        other = dataclasses.replace(arm, offset_rad=dq)
+        by_hand.append(np.nanmin(np.abs(other.solve(q_leg, psi)[:, BRANCH_JOINTS])))
+    np.testing.assert_allclose(with_corners.least_at_corners_rad, min(by_hand), rtol=1e-12)
+    assert with_corners.least_rad == got.least_rad
