@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.app import jobs  # noqa: E402
+import optcal.app as jobs  # noqa: E402
 from optcal.files.measurement_file import write_pose_list  # noqa: E402
 
 SETUP = ROOT / "examples" / "setup.toml"
@@ -40,7 +40,7 @@ _CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
 import optcal.identification.stacked_qr as stacked_qr
-from optcal.app import jobs
+import optcal.app as jobs
 if sys.argv[4] == "dense":
     stacked_qr.DENSE_MAX_ROWS = 10**12
 cal = jobs.calibrate(sys.argv[1], sys.argv[2])
@@ -61,7 +61,7 @@ print(json.dumps({
 
 
 def _measurements(n: int, folder: Path) -> Path:
-    setup = jobs._setup(SETUP)
+    setup = jobs.as_setup(SETUP)
     rng = np.random.default_rng(0)
     c = setup.chain
     q = rng.uniform(c.lower_rad, c.upper_rad, size=(n, c.n_joints))

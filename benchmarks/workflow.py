@@ -185,8 +185,8 @@ def _large(trees: list[Tree], say) -> dict[str, dict[str, float]]:
     if not data.exists():
         say("simulating 1e6 measured rows (once)")
         code = (
-            "import numpy as np; from optcal.app import jobs; from optcal.files.measurement_file import write_pose_list\n"
-            "s = jobs.as_setup('examples/setup.toml'); c = s.chain\n"
+            "import numpy as np; import optcal.app as jobs; from optcal.files.measurement_file import write_pose_list\n"
+            "s = jobs.load_setup('examples/setup.toml'); c = s.chain\n"
             "q = np.random.default_rng(0).uniform(c.lower_rad, c.upper_rad, size=(10**6, c.n_joints))\n"
             f"p = write_pose_list({str(WORK / 'plan_1e6.csv')!r}, c.joint_names, q)\n"
             f"jobs.simulate('examples/setup.toml', p, truth='examples/truth.toml', seed=1).write({str(data)!r})\n"

@@ -11,7 +11,7 @@ import pytest
 from helpers import leg_setup, random_poses, truth_away
 
 from optcal.app.cli import main
-from optcal.app.jobs import compare
+from optcal.app.compare_job import compare
 from optcal.errors import DataError
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem

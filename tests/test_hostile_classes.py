@@ -336,7 +336,7 @@ def test_swapped_columns_are_valid_and_read_swapped(tmp_path):
     (tmp_path / "setup.toml").write_text(
         (EXAMPLES / "setup.toml").read_text() + '\n[measurements]\ncolumns = { x = "y", y = "x" }\n'
     )
-    from optcal.app.jobs import as_poses
+    from optcal.app.job_inputs import as_poses
 
     swapped = as_poses(MEAS, optcal.load_setup(tmp_path / "setup.toml"), require_measurements=True)
     plain = as_poses(MEAS, optcal.load_setup(SETUP), require_measurements=True)

@@ -10,11 +10,11 @@ import json
 import numpy as np
 import pytest
 
+import optcal.app as jobs
 import optcal.files.csv_numbers as csv_numbers
 import optcal.files.measurement_file as measurement_file
 import optcal.identification.stacked_qr as stacked_qr
 import optcal.results.calibration_result as calibration_result
-from optcal.app import jobs
 from optcal.app.cli import main
 from optcal.errors import DataError
 from optcal.files.measurement_file import parse_poses

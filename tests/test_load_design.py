@@ -86,7 +86,7 @@ def test_the_load_plan_determines_every_compliance_better_than_one_load_directio
 
 @pytest.mark.slow
 def test_plan_with_loads_writes_wrench_rows_that_simulate_and_calibrate_use(tmp_path):
-    from optcal.app import jobs
+    import optcal.app as jobs
     from optcal.app.setup_loading import parse_setup
     from optcal.synthetic.simulation import Truth
     from tests.helpers import leg_raw

@@ -112,7 +112,7 @@ def test_keep_forces_the_kept_poses_into_the_design_and_plans_new_ones():
 
 @pytest.mark.slow
 def test_keep_with_a_session_chains_the_new_poses_and_says_where_it_starts(tmp_path):
-    from optcal.app.jobs import plan
+    from optcal.app.plan_job import plan
 
     setup = leg_setup()
     first = plan(setup, 10, pool=800, seed=3, session=False)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from optcal.app import jobs
+import optcal.app as jobs
 from optcal.app.setup_loading import parse_setup
 from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import load_setup

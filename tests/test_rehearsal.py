@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from optcal.app.cli import main
-from optcal.app.jobs import check_session
 from optcal.app.rehearse_job import rehearse, rehearse_plan_folder
+from optcal.app.session_check_job import check_session
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError, DataError
 from optcal.files.units import quaternion_to_matrix

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from optcal.app.cli import main
-from optcal.app.jobs import plan
+from optcal.app.plan_job import plan
 from optcal.planners.session.runnable_session import SessionError
 from optcal.planners.session.session_check import check_session
 from optcal.planners.session.session_export import session_pose_list_csv

@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from optcal.app import jobs
+import optcal.app as jobs
 from optcal.app.setup_loading import parse_setup
 from tests.helpers import leg_raw
 

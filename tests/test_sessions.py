@@ -286,7 +286,7 @@ def test_holdout_and_score_with_sessions(tmp_path, capsys):
     meas = simulate_measurements(setup, _session_poses(setup, 20), _two_session_truth(setup), seed=6)
     path = tmp_path / "m.csv"
     path.write_text(measurements_text(meas))
-    from optcal.app.jobs import calibrate as calibrate_job
+    from optcal.app.calibrate_job import calibrate as calibrate_job
 
     job = calibrate_job(EXAMPLE, path, holdout=0.2, seed=1)
     offsets = next(row for row in job.holdout.levels if row.level == "offsets")

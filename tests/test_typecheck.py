@@ -80,7 +80,7 @@ def test_every_core_and_planner_package_is_held_to_the_strict_flags():
 
 
 def test_the_application_layer_and_the_reports_are_checked_in_basic_mode():
-    for module in ("optcal.app.jobs", "optcal.reports.verdict"):
+    for module in ("optcal.app.plan_job", "optcal.reports.verdict"):
         settings = _settings(module)
         assert not settings.get("ignore_errors") and not any(settings.get(f) for f in STRICT_FLAGS)
 

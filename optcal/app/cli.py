@@ -1,4 +1,4 @@
-"""The ``optcal`` command line: parse, call the jobs (:mod:`optcal.app.jobs`), print, write.
+"""The ``optcal`` command line: parse, call the jobs (``optcal/app/*_job.py``), print, write.
 
 Exit codes: 0 ok; 1 a calibration did not converge (results written,
 flagged); 2 bad input (one line on stderr naming the fix, nothing written);
@@ -141,7 +141,7 @@ def _print_written(out, names) -> None:
 
 
 def _cmd_calibrate(args) -> int:
-    from optcal.app.jobs import calibrate
+    from optcal.app.calibrate_job import calibrate
 
     job = calibrate(
         args.setup,
@@ -171,7 +171,7 @@ def _cmd_calibrate(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from optcal.app.jobs import simulate
+    from optcal.app.simulate_job import simulate
 
     sim = simulate(args.setup, args.plan, truth=args.truth, seed=args.seed, position_only=args.position_only)
     sim.write(args.out)
@@ -200,8 +200,9 @@ def _plan_mode_flags(args) -> None:
 
 
 def _cmd_plan(args) -> int:
-    from optcal.app.jobs import check_session, plan
     from optcal.app.output_set import write_output_set
+    from optcal.app.plan_job import plan
+    from optcal.app.session_check_job import check_session
 
     _plan_mode_flags(args)
 
@@ -264,8 +265,8 @@ def _plan_iso9283(args) -> int:
 
 
 def _cmd_score(args) -> int:
-    from optcal.app.jobs import score
     from optcal.app.output_set import write_output_set
+    from optcal.app.score_job import score
 
     job = score(
         args.setup,
@@ -334,7 +335,7 @@ def _stiffness(text: str) -> float:
 
 
 def _cmd_compare(args) -> int:
-    from optcal.app.jobs import compare
+    from optcal.app.compare_job import compare
 
     job = compare(args.a, args.b, alpha=args.alpha)
     if args.out:

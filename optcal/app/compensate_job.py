@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import yaml
 
-from optcal.app.jobs import as_setup
+from optcal.app.job_inputs import as_setup
 from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text

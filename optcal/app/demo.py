@@ -16,7 +16,7 @@ iiwa base, 0.55 m up, leg horizontal toward the arm):
    table of true against estimated offsets, residuals before/after and the time
    per stage.
 
-Each stage runs the job a lab runs (:mod:`optcal.app.jobs`: ``plan``, ``simulate``, ``score``,
+Each stage runs the job a lab runs (:mod:`optcal.app`: ``plan``, ``simulate``, ``score``,
 ``calibrate``), so the demo's files are the jobs' own.
 """
 
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from optcal.app import jobs
+from optcal.app import calibrate_job, plan_job, score_job, simulate_job
 from optcal.app.output_set import write_output_set
 from optcal.app.setup_loading import parse_setup
 from optcal.files.units import deg_to_rad, rad_to_deg, transform_to_xyz_rpy
@@ -131,25 +131,25 @@ def run_demo(
 ) -> dict:
     """Run the demo, write its files under ``out_dir`` and return the timings [s].
 
-    Each stage is the job a lab runs (:mod:`optcal.app.jobs`): plan, simulate, score, calibrate.
+    Each stage is the job a lab runs (:mod:`optcal.app`): plan, simulate, score, calibrate.
     """
     out = Path(out_dir)
     times: dict[str, float] = {}
     setup = parse_setup(DEMO_SETUP, "<built-in demo setup>")
-    plan = _timed(times, "plan", lambda: jobs.plan(setup, n_poses, pool=pool_size, seed=seed, sweep=(12, 60)))
+    plan = _timed(times, "plan", lambda: plan_job.plan(setup, n_poses, pool=pool_size, seed=seed, sweep=(12, 60)))
     truth = _truth(setup)
-    simulation = _timed(times, "simulate", lambda: jobs.simulate(setup, plan, truth=truth, seed=seed))
+    simulation = _timed(times, "simulate", lambda: simulate_job.simulate(setup, plan, truth=truth, seed=seed))
     # the planner's own pool
-    score = _timed(times, "score the plan", lambda: jobs.score(setup, plan, pool=pool_size, seed=seed))
+    score = _timed(times, "score the plan", lambda: score_job.score(setup, plan, pool=pool_size, seed=seed))
     fits = {
-        "lm": _timed(times, "calibrate lm (data alone)", lambda: jobs.calibrate(setup, simulation)),
+        "lm": _timed(times, "calibrate lm (data alone)", lambda: calibrate_job.calibrate(setup, simulation)),
         "two_step": _timed(
-            times, "calibrate two-step", lambda: jobs.calibrate(setup, simulation, method="two-step")
+            times, "calibrate two-step", lambda: calibrate_job.calibrate(setup, simulation, method="two-step")
         ),
     }
     t0 = time.perf_counter()
     setup_datum = parse_setup(_with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>")
-    fits["lm_with_datum"] = jobs.calibrate(setup_datum, simulation)
+    fits["lm_with_datum"] = calibrate_job.calibrate(setup_datum, simulation)
     times["calibrate lm (with datum)"] = time.perf_counter() - t0
 
     from optcal.reports.demo_report import render_demo_report

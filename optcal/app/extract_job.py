@@ -8,7 +8,7 @@
     cal = optcal.calibrate("setup.toml", ex)
 
 The maths is the core's (:mod:`optcal.recording.extraction`); this layer
-reads the plan (a plan folder, its ``plan.csv``, a :class:`~optcal.app.jobs.Plan`
+reads the plan (a plan folder, its ``plan.csv``, a :class:`~optcal.app.plan_job.Plan`
 or a :class:`~optcal.files.measurement_file.PoseSet`), takes the measured tool
 frame from the setup's ``[measurer_tcp]`` (the planner's table), and writes.
 """
@@ -81,7 +81,7 @@ class Extract:
 def _plan_poses(plan, setup: Setup) -> PoseSet | None:
     if plan is None or isinstance(plan, PoseSet):
         return plan
-    if isinstance(getattr(plan, "poses", None), PoseSet):  # a Plan job's result (optcal.app.jobs)
+    if isinstance(getattr(plan, "poses", None), PoseSet):  # a Plan job's result (optcal.app.plan_job)
         return plan.poses
     path = input_path(plan, "plan", "a plan folder, its plan.csv, a Plan or a PoseSet")
     if path.is_dir():
@@ -98,7 +98,7 @@ def extract(setup, recordings, *, plan=None) -> Extract:
         recordings: a recording or a list of them: ROS 2 bag folders, ``.mcap`` or ``.db3`` files,
             ROS 1 ``.bag`` files, CSV logs.
         plan: the planned session to match the plateaus to: a plan folder (its ``plan.csv``),
-            a pose list file, a :class:`~optcal.app.jobs.Plan` or a :class:`PoseSet` (None: no matching).
+            a pose list file, a :class:`~optcal.app.plan_job.Plan` or a :class:`PoseSet` (None: no matching).
     """
     from optcal.planners.plan.plan_settings import plan_settings
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from optcal.app.jobs import as_poses, as_setup, refuse_copies
+from optcal.app.job_inputs import as_poses, as_setup, refuse_copies
 from optcal.app.measured_input import not_measured_words, read_measured
 from optcal.app.output_set import write_output_set
 from optcal.errors import DataError, SetupError

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from optcal.app.jobs import as_poses, as_setup
+from optcal.app.job_inputs import as_poses, as_setup
 from optcal.app.output_set import write_output_set
 from optcal.errors import DataError
 from optcal.files.atomic_write import json_text
@@ -149,9 +149,9 @@ def validate(setup, calibration, data, *, session: str | None = None, max_evalua
 
     Args:
         setup: a setup file (TOML) or :class:`~optcal.files.setup_file.Setup` (the calibration's).
-        calibration: a ``calibration.json`` (or its folder), a :class:`~optcal.app.jobs.Calibration`,
+        calibration: a ``calibration.json`` (or its folder), a :class:`~optcal.app.calibrate_job.Calibration`,
             a :class:`~optcal.results.calibration_result.CalibrationResult` or a parsed document.
-        data: the validation measurements (file, :class:`PoseSet` or :class:`~optcal.app.jobs.Simulation`);
+        data: the validation measurements (file, :class:`PoseSet` or :class:`~optcal.app.simulate_job.Simulation`);
             a ``cycle`` column or repeated pose labels add the ISO 9283 figures.
         session: the calibration's session whose base the "as is" case uses (needed with several).
         max_evaluations: cap on each re-registration's residual evaluations.
