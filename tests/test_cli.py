@@ -209,11 +209,12 @@ def test_argument_errors_are_one_line_exit_2(argv, expected, tmp_path, capsys):
 
 def test_an_unexpected_error_is_one_line_exit_3_and_debug_shows_the_traceback(monkeypatch, capsys):
     import optcal.app.cli as cli
+    import optcal.app.commands.demo_commands as demo_commands
 
     def boom(args):
         raise RuntimeError("something broke")
 
-    monkeypatch.setattr(cli, "_cmd_models", boom)
+    monkeypatch.setattr(demo_commands, "_cmd_models", boom)
     assert cli.main(["models"]) == 3
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "unexpected error: RuntimeError: something broke" in err and "report" in err

@@ -90,12 +90,9 @@ def test_importing_optcal_and_calibrating_loads_neither_planner_nor_reports():
 
 # Owned by issues 24/28 (hands-off while they run): split after merge.
 LONG_MODULES_ALLOWED = {
-    "optcal/app/cli.py",
-    "optcal/app/jobs.py",
     "planners/plan/session_plan.py",
 }
 LONG_FUNCTIONS_ALLOWED = {
-    ("optcal/app/cli.py", "_parser"),
     ("planners/plan/session_plan.py", "plan_session"),
 }
 # Owned by issues 24/28 too: the private names are defined in files hands-off while they run.

@@ -232,11 +232,12 @@ def test_simulate_touches_nothing_else_in_the_folder_it_writes_into(tmp_path):
 
 def test_sigint_is_one_line_not_a_traceback(monkeypatch, capsys):
     import optcal.app.cli as cli
+    import optcal.app.commands.demo_commands as demo_commands
 
     def interrupted(args):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "_cmd_models", interrupted)
+    monkeypatch.setattr(demo_commands, "_cmd_models", interrupted)
     assert cli.main(["models"]) == 130
     assert capsys.readouterr().err == "optcal: interrupted\n"
     assert signal.getsignal(signal.SIGTERM) is not None

@@ -1,0 +1,1 @@
+"""The ``optcal`` subcommands, a module per group of jobs: arguments and runs."""
