@@ -37,7 +37,7 @@ from optcal.app.setup_loading import load_setup  # noqa: E402
 from optcal.files.pose_set import PoseSet  # noqa: E402
 from optcal.identification.design_information import design_information  # noqa: E402
 from optcal.planners.design.greedy_design import greedy  # noqa: E402
-from optcal.planners.plan.session_plan import design_problem  # noqa: E402
+from optcal.planners.plan.plan_design import design_problem  # noqa: E402
 from optcal.planners.pool.feasible_pool import feasible_pool  # noqa: E402
 from optcal.planners.scoring.next_best_poses import next_best_poses  # noqa: E402
 from optcal.solvers.calibration import calibrate  # noqa: E402

@@ -32,8 +32,8 @@ from optcal.planners.design.design_criteria import information_matrix  # noqa: E
 from optcal.planners.design.fedorov_exchange import exchange  # noqa: E402
 from optcal.planners.design.greedy_design import greedy, random_design  # noqa: E402
 from optcal.planners.design.relaxation_rounding import round_relaxation  # noqa: E402
+from optcal.planners.plan.plan_design import design_problem  # noqa: E402
 from optcal.planners.plan.plan_settings import plan_settings  # noqa: E402
-from optcal.planners.plan.session_plan import design_problem  # noqa: E402
 from optcal.planners.pool.candidates import candidate_pool  # noqa: E402
 from optcal.planners.pool.paper_recipe import corner_poses  # noqa: E402
 from optcal.planners.pool.shared_workspace import shared_workspace  # noqa: E402

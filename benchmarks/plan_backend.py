@@ -26,7 +26,7 @@ t0 = time.perf_counter()
 sys.path.insert(0, {root!r})
 import numpy as np
 from optcal.identification.design_information import design_information
-from optcal.planners.plan.session_plan import design_problem
+from optcal.planners.plan.plan_design import design_problem
 from tests.helpers import leg_setup
 backend, n = sys.argv[1], int(sys.argv[2])
 t_import = time.perf_counter()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 __all__ = ["SessionPlan", "corner_poses", "plan_session"]
 
-_WHERE = {"SessionPlan": "plan.session_plan", "plan_session": "plan.session_plan", "corner_poses": "pool.paper_recipe"}
+_WHERE = {"SessionPlan": "plan.plan_result", "plan_session": "plan.session_plan", "corner_poses": "pool.paper_recipe"}
 
 
 def __getattr__(name: str) -> object:

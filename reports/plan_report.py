@@ -1,6 +1,6 @@
 """The plan report: a planned session on one self-contained page, its figures as PNGs beside it.
 
-The report only reads the :class:`~optcal.planners.plan.session_plan.SessionPlan`; its
+The report only reads the :class:`~optcal.planners.plan.plan_result.SessionPlan`; its
 verdict is :func:`optcal.reports.plan_verdict_rules.plan_verdict`.
 """
 
@@ -40,7 +40,7 @@ from optcal.reports.session_report import session_section
 from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
-    from optcal.planners.plan.session_plan import DesignSummary, SessionPlan
+    from optcal.planners.plan.plan_result import DesignSummary, SessionPlan
 
 __all__ = ["plan_sections", "render_plan_report"]
 
@@ -74,7 +74,7 @@ def _verdict_section(plan: SessionPlan, findings: list[Finding]) -> str:
 
 
 def _indices(design: DesignSummary) -> ObservabilityIndices:
-    """A design's observability indices (typed ``object`` in :mod:`~optcal.planners.plan.session_plan`
+    """A design's observability indices (typed ``object`` in :mod:`~optcal.planners.plan.plan_result`
     until issue 24's rewrite: checked here)."""
     obs = design.observability
     if not isinstance(obs, ObservabilityIndices):

@@ -1,6 +1,6 @@
 """The plan verdict: a fixed set of rules over a planned session (the plan report and summary read it).
 
-The rules only read the :class:`~optcal.planners.plan.session_plan.SessionPlan` (and,
+The rules only read the :class:`~optcal.planners.plan.plan_result.SessionPlan` (and,
 for the words on what no plan can determine, the identifiability analysis of
 the planned poses). The verdict at the top is a fixed set of rules
 (:func:`plan_verdict`):
@@ -28,7 +28,7 @@ from optcal.reports.number_text import percent, two_digits
 from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
 if TYPE_CHECKING:
-    from optcal.planners.plan.session_plan import SessionPlan, SizeSweep
+    from optcal.planners.plan.plan_result import SessionPlan, SizeSweep
 
 __all__ = [
     "ACTION_ORDER",
@@ -225,7 +225,7 @@ def _datum_findings(plan: SessionPlan) -> list[Finding]:
         from optcal.identification.identifiability import (
             analyse_identifiability,  # the planner's dependencies: lazily
         )
-        from optcal.planners.plan.session_plan import design_problem
+        from optcal.planners.plan.plan_design import design_problem
 
         ident = analyse_identifiability(design_problem(plan.setup, plan.q_rad))
         words = {s.split(" ", 1)[0].rstrip(":"): s for s in ident.unidentifiable}

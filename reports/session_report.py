@@ -21,7 +21,7 @@ from optcal.reports.figure_style import AFTER, HIGHLIGHT, INK, MUTED, new_figure
 from optcal.reports.html_page import figure_html, figure_png
 
 if TYPE_CHECKING:  # pragma: no cover
-    from optcal.planners.plan.session_plan import SessionPlan
+    from optcal.planners.plan.plan_result import SessionPlan
 
 __all__ = ["session_section"]
 

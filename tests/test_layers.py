@@ -89,9 +89,7 @@ def test_importing_optcal_and_calibrating_loads_neither_planner_nor_reports():
 # ---------------------------------------------------------------- size, private names, cycles
 
 # Owned by issues 24/28 (hands-off while they run): split after merge.
-LONG_MODULES_ALLOWED = {
-    "planners/plan/session_plan.py",
-}
+LONG_MODULES_ALLOWED: set[str] = set()
 LONG_FUNCTIONS_ALLOWED = {
     ("planners/plan/session_plan.py", "plan_session"),
 }

@@ -11,7 +11,7 @@ from optcal.files.pose_set import PoseSet
 from optcal.identification.design_information import design_information
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.design.greedy_design import greedy
-from optcal.planners.plan.session_plan import design_problem
+from optcal.planners.plan.plan_design import design_problem
 from optcal.planners.pool.feasible_pool import feasible_pool
 from tests.helpers import leg_setup, random_poses
 

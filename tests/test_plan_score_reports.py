@@ -12,7 +12,8 @@ from matplotlib.container import BarContainer
 
 from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import load_setup
-from optcal.planners.plan.session_plan import SizeSweep, plan_session
+from optcal.planners.plan.plan_result import SizeSweep
+from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
 from optcal.reports import pose_figures, positions_figure, sweep_figure
 from optcal.reports.html_report import (

@@ -201,7 +201,7 @@ def test_selection_does_not_depend_on_the_pool_order(setup):
         setup.chain.lower_rad, setup.chain.upper_rad, 1500, plan_settings(setup).joint_margin_rad, seed=2
     )
     feas = shared_workspace(setup, q)
-    from optcal.planners.plan.session_plan import design_problem
+    from optcal.planners.plan.plan_design import design_problem
 
     problem = design_problem(setup, q[feas.ok])
     est = [i for i, n in enumerate(setup.parameters.names) if n not in ("offset.q1", "offset.q6")]

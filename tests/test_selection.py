@@ -359,8 +359,8 @@ def test_clarabel_bounds_a_planner_pool_of_a_few_hundred_candidates():
     ("InsufficientProgress") and the planner fell back to Frank-Wolfe; solved as one dense PSD
     cone it is optimal, valid and as tight as a Frank-Wolfe run to a 1e-7 gap."""
     from optcal.identification.identifiability import analyse_identifiability
+    from optcal.planners.plan.plan_design import design_problem
     from optcal.planners.plan.plan_settings import plan_settings
-    from optcal.planners.plan.session_plan import design_problem
     from optcal.planners.pool.candidates import candidate_pool
     from optcal.planners.pool.shared_workspace import shared_workspace
     from tests.helpers import leg_setup

@@ -27,14 +27,14 @@ from optcal.solvers.calibration import calibrate as _calibrate
 
 if TYPE_CHECKING:
     from optcal.planners.design.load_design import LoadPlan
-    from optcal.planners.plan.session_plan import SessionPlan
+    from optcal.planners.plan.plan_result import SessionPlan
 
 __all__ = ["Plan", "plan"]
 
 
 @dataclass(frozen=True)
 class Plan:
-    """The ``plan`` job's result: the planned session (:class:`optcal.planners.plan.session_plan.SessionPlan`)
+    """The ``plan`` job's result: the planned session (:class:`optcal.planners.plan.plan_result.SessionPlan`)
     and, with ``[plan] wrench_N, wrench_Nm``, its loads (:class:`optcal.planners.design.load_design.LoadPlan`)."""
 
     session: SessionPlan

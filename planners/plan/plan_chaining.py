@@ -25,8 +25,8 @@ from optcal.planners.session.session_chaining import chain_design
 if TYPE_CHECKING:
     from optcal.identification.design_information import DesignInformation
     from optcal.planners.design.design_bound import Bound
+    from optcal.planners.plan.plan_result import KeptPoses
     from optcal.planners.plan.plan_settings import PlanSettings
-    from optcal.planners.plan.session_plan import KeptPoses
     from optcal.planners.pool.feasible_pool import FeasiblePool
     from optcal.planners.session.resume import Resume
     from optcal.planners.session.runnable_session import RunnableSession

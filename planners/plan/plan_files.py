@@ -31,7 +31,7 @@ from optcal.files.atomic_write import json_text
 from optcal.files.measurement_file import format_float
 from optcal.files.units import m_to_mm, matrix_to_kuka_abc_deg, rad_to_deg
 from optcal.kinematics.forward_kinematics import fk
-from optcal.planners.plan.session_plan import SessionPlan
+from optcal.planners.plan.plan_result import SessionPlan
 
 if TYPE_CHECKING:
     from optcal.planners.design.load_design import LoadPlan

@@ -25,282 +25,30 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import replace
 
 import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ArgumentError, IdentifiabilityError
-from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.setup_file import Setup
-from optcal.identification.design_information import DesignInformation, design_information
-from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.observability import ObservabilityIndices
+from optcal.identification.design_information import design_information
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.planners.design.design_arguments import CRITERIA
-from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
-from optcal.planners.design.fedorov_exchange import exchange
-from optcal.planners.design.greedy_design import greedy, random_design
-from optcal.planners.design.relaxation_rounding import round_relaxation
+from optcal.planners.design.design_bound import d_optimal_bound
+from optcal.planners.design.greedy_design import random_design
 from optcal.planners.plan.plan_chaining import chain_plan, plan_labels
+from optcal.planners.plan.plan_design import design_problem, optimised_design, size_sweep, summarise_design
+from optcal.planners.plan.plan_result import KeptPoses, SessionPlan, TravelLength
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.pose_separation import separate_poses
-from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
+from optcal.planners.pool.feasible_pool import feasible_pool, without_poses
 from optcal.planners.pool.paper_recipe import corner_poses
 from optcal.planners.pool.shared_workspace import shared_workspace
 from optcal.planners.session.resume import Resume
-from optcal.planners.session.runnable_session import RunnableSession
 from optcal.planners.session.travel_order import path_length, travel_order
 
-__all__ = [
-    "DesignSummary",
-    "KeptPoses",
-    "SessionPlan",
-    "SizeSweep",
-    "TravelLength",
-    "design_problem",
-    "optimised_design",
-    "plan_session",
-    "summarise_design",
-]
-
-SCHEMA = "optcal.plan/2"
-STD_UNITS = "deg for offsets and rotations, mm for translations"
-
-
-@dataclass(frozen=True)
-class DesignSummary:
-    """One design (the plan or a baseline) scored on the common problem.
-
-    Attributes:
-        name: ``"optimised"``, ``"random"``, ``"paper recipe"``.
-        n_poses: its size.
-        log_det: D criterion (unscaled SI).
-        d_efficiency: against the bound for designs of the same size (None when not computed).
-        predicted_std: parameter name -> predicted 1-sigma in display units (deg, mm).
-        observability: O1-O4, condition number, A (:class:`optcal.identification.observability.ObservabilityIndices`).
-        indices: (k,) rows of the feasible pool (or None for the paper recipe's own poses).
-    """
-
-    name: str
-    n_poses: int
-    log_det: float
-    d_efficiency: float | None
-    predicted_std: dict[str, float | None]
-    observability: ObservabilityIndices
-    indices: np.ndarray | None = None
-
-    def to_json(self) -> JsonObject:
-        return {
-            "n_poses": self.n_poses,
-            "D_log_det": self.log_det,
-            "D_efficiency": self.d_efficiency,
-            "predicted_std": self.predicted_std,
-            "observability": self.observability.to_json(),
-        }
-
-
-@dataclass(frozen=True)
-class SizeSweep:
-    """Predicted precision against the plan size (nested greedy designs).
-
-    Attributes:
-        sizes: plan sizes.
-        log_det: (len(sizes),) D criterion of each.
-        predicted_std: parameter name -> list of predicted 1-sigma [deg, mm], one per size.
-    """
-
-    sizes: tuple[int, ...]
-    log_det: tuple[float, ...]
-    predicted_std: dict[str, list[float | None]]
-
-    def to_json(self) -> JsonObject:
-        return {"sizes": list(self.sizes), "log_det": list(self.log_det), "predicted_std": self.predicted_std}
-
-
-@dataclass(frozen=True)
-class TravelLength:
-    """The largest-joint-motion path length of the plan [rad], as selected and in measuring order."""
-
-    selection_order_rad: float
-    measuring_order_rad: float
-
-    def to_json(self) -> JsonObject:
-        return {"selection_order": self.selection_order_rad, "measuring_order": self.measuring_order_rad}
-
-
-@dataclass(frozen=True)
-class KeptPoses:
-    """Poses already measured, forced into the design (``optcal plan --keep``).
-
-    Attributes:
-        q_rad: (k, n) their configurations [rad], in file order.
-        session_start: where the runnable session of the new poses starts: ``"last kept pose"``,
-            ``"home"`` (the measurer cannot follow on from the last kept pose: a new bolt-up) or
-            None (no session).
-        labels: the kept rows' labels (the new poses' labels follow them, never the same).
-        branch_from: where the session's measurer branch comes from (``"measured a1..a7"``,
-            ``"chosen"``), or None.
-    """
-
-    q_rad: np.ndarray
-    session_start: str | None = None
-    labels: tuple[str, ...] = ()
-    branch_from: str | None = None
-
-    @property
-    def n_poses(self) -> int:
-        return int(self.q_rad.shape[0])
-
-    def to_json(self) -> JsonObject:
-        return {
-            "n_poses": self.n_poses,
-            "q_deg": np.rad2deg(self.q_rad).tolist(),
-            "session_start": self.session_start,
-            "measurer_branch_from": self.branch_from,
-            "note": "the plan's poses are new ones; its stds and criteria include the kept poses",
-        }
-
-
-@dataclass(frozen=True)
-class SessionPlan:
-    """A planned session.
-
-    Attributes:
-        setup: the setup it was planned for.
-        q_rad: (k, n) limb configurations in measuring order.
-        q_measurer_rad: (k, n_measurer) a measurer configuration for each (most margin).
-        T_world_tool: (k, 4, 4) predicted tool poses at the nominal model.
-        plan: the optimised design's summary; baselines: the others.
-        bound: the certificate on every design of k poses from the pool.
-        criterion: the selection criterion.
-        pool: sizes and why candidates failed.
-        sweep: plan size -> predicted stds, or None.
-        travel: joint travel of the plan before and after ordering.
-        information: the feasible pool's information blocks (the design problem), for
-            reports and further designs.
-        seed: the candidate pool's (and the rounding's) seed.
-        timings_s: per stage.
-        session: the checked session (:class:`~optcal.planners.session.runnable_session.RunnableSession`), when asked.
-        kept: the poses already measured and forced into the design (:class:`KeptPoses`), or None.
-        separation_swaps: poses replaced to keep every two ``[plan] min_separation_deg`` apart.
-        labels: (k,) the poses' labels (``1..k``; after the kept ones' with ``kept``).
-    """
-
-    setup: Setup
-    q_rad: np.ndarray
-    q_measurer_rad: np.ndarray
-    T_world_tool: np.ndarray
-    plan: DesignSummary
-    baselines: tuple[DesignSummary, ...]
-    bound: Bound
-    criterion: str
-    pool: PoolSummary
-    sweep: SizeSweep | None
-    travel: TravelLength
-    information: DesignInformation | None = None
-    seed: int = 0
-    timings_s: dict[str, float] = field(default_factory=dict)
-    session: RunnableSession | None = None
-    kept: KeptPoses | None = None
-    separation_swaps: int = 0
-    labels: tuple[str, ...] = ()
-
-    @property
-    def n_poses(self) -> int:
-        return int(self.q_rad.shape[0])
-
-    @property
-    def pose_labels(self) -> tuple[str, ...]:
-        """(k,) the poses' labels in measuring order."""
-        return self.labels or tuple(str(i + 1) for i in range(self.n_poses))
-
-    def to_json(self) -> dict[str, Any]:
-        """The ``optcal.plan/2`` document (``plan.json``).
-
-        No wall-clock figure is in it (timings are printed, not written), so the same
-        inputs and seed give the same bytes on any machine and load.
-        """
-        extra: dict[str, JsonValue] = {} if self.session is None else {"session": self.session.to_json()}
-        if self.kept is not None:
-            extra["kept"] = self.kept.to_json()
-        return {
-            "schema": SCHEMA,
-            "criterion": self.criterion,
-            "n_poses": self.n_poses,
-            "seed": self.seed,
-            "plan": self.plan.to_json(),
-            "bound": self.bound.to_json(),
-            "D_efficiency": self.plan.d_efficiency,
-            "predicted_std": self.plan.predicted_std,
-            "baselines": {d.name: d.to_json() for d in self.baselines},
-            "pool": self.pool.to_json(),
-            "sweep": None if self.sweep is None else self.sweep.to_json(),
-            "travel_rad": self.travel.to_json(),
-            "units": {"predicted_std": STD_UNITS},
-            **extra,
-        }
-
-
-def design_problem(setup: Setup, q_rad: npt.ArrayLike, backend: str = "numpy") -> IdentificationProblem:
-    """The setup's identification problem at poses ``q_rad`` without measurements (a design)."""
-    T_world_base, T_foot_tool = setup.planning_frames()
-    if setup.parameters.group_indices("geom").size:
-        backend = "numpy"  # faster here: geometry errors make a new chain at each evaluation
-    return IdentificationProblem(
-        setup.chain,
-        setup.parameters,
-        np.asarray(q_rad, dtype=float),
-        T_world_base,
-        T_foot_tool,
-        setup.noise,
-        backend=backend,
-    )
-
-
-def optimised_design(
-    blocks: np.ndarray,
-    k: int,
-    F0: np.ndarray,
-    criterion: str = "D",
-    test_blocks: np.ndarray | None = None,
-    seed: int = 0,
-    times: dict[str, float] | None = None,
-) -> tuple[np.ndarray, Bound]:
-    """``(design (k,), bound)``: the pool's best k poses on ``criterion`` and the certified D bound.
-
-    Greedy, then exchange; for D (and O1, which orders designs of one size as D does) also
-    the relaxation's exchange-polished roundings. ``times`` (if given) gets the seconds of
-    "selection" and "bound".
-    """
-    times = {} if times is None else times
-    t = time.perf_counter()
-    picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    times["selection"] = time.perf_counter() - t
-    t = time.perf_counter()
-    bound = d_optimal_bound(blocks, k, F0=F0)
-    times["bound"] = time.perf_counter() - t
-    if criterion in ("D", "O1"):
-        t = time.perf_counter()
-        picked = round_relaxation(blocks, bound.weights, picked, F0=F0, seed=seed)
-        times["selection"] += time.perf_counter() - t
-    return picked, bound
-
-
-def summarise_design(
-    name: str, info: DesignInformation, idx: npt.ArrayLike, bound: Bound | None = None
-) -> DesignSummary:
-    """Score the design ``idx`` (rows of ``info``'s poses): log det, D-efficiency, stds, indices."""
-    idx = np.asarray(idx, dtype=int)
-    log_det = info.log_det(idx)
-    eff = None
-    if bound is not None and np.isfinite(log_det):
-        eff = float(d_efficiency(log_det, bound, info.estimated.size))
-    return DesignSummary(
-        name, int(idx.size), log_det, eff, info.predicted_std(idx), info.observability(idx), idx
-    )
+__all__ = ["plan_session"]
 
 
 def _check_plan_arguments(
@@ -319,23 +67,6 @@ def _check_plan_arguments(
         lo, hi = sweep
         if not 1 <= lo <= hi:
             raise ArgumentError("sweep", f"must be (MIN, MAX) poses with 1 <= MIN <= MAX, got {sweep!r}")
-
-
-def _size_sweep(
-    info: DesignInformation, F0: np.ndarray, criterion: str, test_blocks: np.ndarray | None, sweep: tuple[int, int]
-) -> SizeSweep:
-    lo, hi = sweep
-    hi = min(hi, info.n_poses)
-    nested = greedy(info.blocks, hi, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    sizes: list[int] = []
-    log_det: list[float] = []
-    stds: dict[str, list[float | None]] = {name: [] for name in info.names}
-    for k in range(max(lo, 1), hi + 1):
-        sizes.append(k)
-        log_det.append(info.log_det(nested[:k]))
-        for name, v in info.predicted_std(nested[:k]).items():
-            stds[name].append(v)
-    return SizeSweep(tuple(sizes), tuple(log_det), stds)
 
 
 def _silent(step: str, done: int, total: int) -> None:
@@ -444,7 +175,7 @@ def plan_session(
     if sweep is not None:
         t = time.perf_counter()
         say("size sweep", 0, 1)
-        sweep_out = _size_sweep(info, F0, criterion, test_blocks, sweep)
+        sweep_out = size_sweep(info, F0, criterion, test_blocks, sweep)
         times["sweep"] = time.perf_counter() - t
         say("size sweep", 1, 1)
 

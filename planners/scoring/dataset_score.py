@@ -36,8 +36,8 @@ from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.design.design_bound import d_efficiency
 from optcal.planners.design.greedy_design import greedy
+from optcal.planners.plan.plan_design import optimised_design
 from optcal.planners.plan.plan_settings import plan_settings
-from optcal.planners.plan.session_plan import optimised_design
 from optcal.planners.pool.candidates import candidate_pool
 from optcal.planners.pool.feasible_pool import FeasiblePool, feasible_pool
 from optcal.planners.pool.shared_workspace import REASON_WORDS, shared_workspace

@@ -16,7 +16,7 @@ from optcal.files.units import joint_to_display
 from optcal.identification.design_information import DesignInformation
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.observability import ObservabilityIndices
-from optcal.planners.plan.session_plan import STD_UNITS
+from optcal.planners.plan.plan_result import STD_UNITS
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_verdict
 from optcal.results.outliers import FlaggedPose
