@@ -88,35 +88,16 @@ def test_importing_optcal_and_calibrating_loads_neither_planner_nor_reports():
 
 # ---------------------------------------------------------------- size, private names, cycles
 
-# Owned by issues 24/28 (hands-off while they run): split after merge.
-LONG_MODULES_ALLOWED: set[str] = set()
-LONG_FUNCTIONS_ALLOWED = {
-    ("planners/plan/session_plan.py", "plan_session"),
-}
-# Owned by issues 24/28 too: the private names are defined in files hands-off while they run.
-PRIVATE_IMPORTS_ALLOWED: set[tuple[str, str]] = set()  # none left (issue 24 made next_job's public)
-
-
-def _module_of(finding: str) -> str:
-    return finding.split(":", 1)[0]
-
-
 def test_no_module_over_400_lines():
-    found = rules.long_modules(ROOT)
-    assert {_module_of(f) for f in found} >= LONG_MODULES_ALLOWED, "an allowed long module was split: drop it"
-    assert [f for f in found if _module_of(f) not in LONG_MODULES_ALLOWED] == []
+    assert rules.long_modules(ROOT) == []
 
 
 def test_no_function_over_80_lines():
-    found = {(_module_of(f), f.split(" ")[1].rstrip(":")): f for f in rules.long_functions(ROOT)}
-    assert set(found) >= LONG_FUNCTIONS_ALLOWED, "an allowed long function was split: drop it"
-    assert [f for key, f in found.items() if key not in LONG_FUNCTIONS_ALLOWED] == []
+    assert rules.long_functions(ROOT) == []
 
 
 def test_no_private_name_is_imported_from_another_module():
-    found = {(_module_of(f), f.rsplit(" ", 1)[1]): f for f in rules.private_imports(ROOT)}
-    assert set(found) >= PRIVATE_IMPORTS_ALLOWED, "an allowed private import was made public: drop it"
-    assert [f for key, f in found.items() if key not in PRIVATE_IMPORTS_ALLOWED] == []
+    assert rules.private_imports(ROOT) == []
 
 
 def test_no_import_cycle():

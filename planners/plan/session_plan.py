@@ -32,20 +32,22 @@ import numpy.typing as npt
 
 from optcal.errors import ArgumentError, IdentifiabilityError
 from optcal.files.setup_file import Setup
-from optcal.identification.design_information import design_information
+from optcal.identification.design_information import DesignInformation, design_information
+from optcal.identification.identification_problem import IdentificationProblem
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.planners.design.design_arguments import CRITERIA
-from optcal.planners.design.design_bound import d_optimal_bound
+from optcal.planners.design.design_bound import Bound, d_optimal_bound
 from optcal.planners.design.greedy_design import random_design
 from optcal.planners.plan.plan_chaining import chain_plan, plan_labels
 from optcal.planners.plan.plan_design import design_problem, optimised_design, size_sweep, summarise_design
-from optcal.planners.plan.plan_result import KeptPoses, SessionPlan, TravelLength
-from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.plan_result import DesignSummary, KeptPoses, SessionPlan, SizeSweep, TravelLength
+from optcal.planners.plan.plan_settings import PlanSettings, plan_settings
 from optcal.planners.plan.pose_separation import separate_poses
-from optcal.planners.pool.feasible_pool import feasible_pool, without_poses
+from optcal.planners.pool.feasible_pool import FeasiblePool, feasible_pool, without_poses
 from optcal.planners.pool.paper_recipe import corner_poses
 from optcal.planners.pool.shared_workspace import shared_workspace
 from optcal.planners.session.resume import Resume
+from optcal.planners.session.runnable_session import RunnableSession
 from optcal.planners.session.travel_order import path_length, travel_order
 
 __all__ = ["plan_session"]
@@ -108,47 +110,10 @@ def plan_session(
     say = progress or _silent
     times: dict[str, float] = {}
     chain, settings = setup.chain, plan_settings(setup)
-    t = time.perf_counter()
-    pool = feasible_pool(
-        setup, pool_size, seed, progress=lambda done, total: say("candidate pool: feasibility", done, total)
-    )
-    times["pool and feasibility"] = time.perf_counter() - t
-    if keep_q_rad is not None and np.ndim(keep_q_rad) == 2 and np.shape(keep_q_rad)[1] == chain.n_joints:
-        pool = without_poses(pool, keep_q_rad)  # a new pose is a new pose, not a repeat
-    if pool.size < n_poses:
-        why = ", ".join(f"{v} {k}" for k, v in pool.summary.failed.items())
-        raise IdentifiabilityError(
-            f"only {pool.size} of {pool_size} candidates are feasible ({why}); ask for fewer poses, a larger "
-            "--pool, or move the limb base ([base] xyz_m) within the measurer's reach"
-        )
-    t = time.perf_counter()
-    say("information blocks", 0, 1)
-    backend = fastest_backend(pool.size) if backend is None else backend
-    problem = design_problem(setup, pool.q_rad, backend)
-    info = design_information(problem)
-    est = info.estimated
-    minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1
-    kept = None
-    if keep_q_rad is not None:
-        q_keep = np.asarray(keep_q_rad, dtype=float)
-        if q_keep.ndim != 2 or q_keep.shape[1] != chain.n_joints or q_keep.shape[0] < 1:
-            raise ArgumentError("keep", f"must be poses (k, {chain.n_joints}) of the limb, got shape {q_keep.shape}")
-        rows = info.evaluated(q_rad=q_keep).blocks.reshape(-1, est.size)
-        info = replace(info, prior_rows=np.vstack([info.prior_rows, rows]))  # the kept poses folded into F0
-        minimum = max(1, minimum - q_keep.shape[0])
-        kept = KeptPoses(q_keep, labels=() if resume is None else resume.labels,
-                         branch_from=None if resume is None else resume.branch_from)
-    if n_poses < minimum:
-        raise IdentifiabilityError(
-            f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
-            f"({problem.rows_per_pose} rows per pose): plan at least {minimum} poses (30-64 for useful precision)"
-        )
+    pool = _candidates(setup, n_poses, pool_size, seed, keep_q_rad, say, times)
+    problem, info, kept, test_blocks = _information(setup, pool, n_poses, backend, keep_q_rad, resume, test_poses_rad,
+                                                    say, times)
     F0 = info.F0
-    test_blocks = None
-    if test_poses_rad is not None:
-        test_blocks = info.evaluated(q_rad=test_poses_rad).blocks
-    times["information blocks"] = time.perf_counter() - t
-    say("information blocks", 1, 1)
 
     say("selection and bound", 0, 1)
     picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times)
@@ -157,41 +122,12 @@ def plan_session(
     )
     say("selection and bound", 1, 1)
 
-    t = time.perf_counter()
-    say("baselines (random, paper recipe)", 0, 1)
-    baselines = [summarise_design("random", info, random_design(pool.size, n_poses, seed), bound)]
-    corners = corner_poses(chain.lower_rad, chain.upper_rad, max(settings.joint_margin_rad, np.deg2rad(5.0)))
-    corner_ok = shared_workspace(setup, corners).ok
-    k_c = int(corner_ok.sum())
-    if k_c >= 3:
-        # a looser (still certified) bound is enough to rank a baseline
-        b_c = bound if k_c == n_poses else d_optimal_bound(info.blocks, min(k_c, pool.size), F0=F0, gap_tol=1e-3)
-        recipe = info.evaluated(q_rad=corners[corner_ok])
-        baselines.append(summarise_design("paper recipe", recipe, np.arange(k_c), b_c))
-    times["baselines"] = time.perf_counter() - t
-    say("baselines (random, paper recipe)", 1, 1)
+    baselines, k_c = _baselines(setup, pool, info, F0, bound, n_poses, seed, settings, say, times)
 
-    sweep_out = None
-    if sweep is not None:
-        t = time.perf_counter()
-        say("size sweep", 0, 1)
-        sweep_out = size_sweep(info, F0, criterion, test_blocks, sweep)
-        times["sweep"] = time.perf_counter() - t
-        say("size sweep", 1, 1)
-
-    start = settings.home_rad if settings.home_rad is not None else (chain.lower_rad + chain.upper_rad) / 2
-    q_sel = pool.q_rad[picked]
-    order = travel_order(q_sel, start)
-    travel = TravelLength(path_length(q_sel, start), path_length(q_sel[order], start))
-    final = np.asarray(picked)[order]
-    runnable = None
-    if session:
-        t = time.perf_counter()
-        say("session: chaining the poses (every move checked)", 0, 1)
-        runnable, final, kept = chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume)
-        travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
-        times["session"] = time.perf_counter() - t
-        say("session: chaining the poses (every move checked)", 1, 1)
+    sweep_out = None if sweep is None else _size_sweep(info, F0, criterion, test_blocks, sweep, say, times)
+    final, runnable, kept, travel = _measuring_order(
+        setup, pool, info, F0, picked, bound, settings, kept, resume, session, say, times
+    )
     q_plan = pool.q_rad[final]
     T_world_base, T_foot_tool = setup.planning_frames()
     T_pred = T_world_base @ fk(chain, q_plan) @ T_foot_tool
@@ -218,3 +154,156 @@ def plan_session(
         n_separated,
         plan_labels(runnable, kept, len(final)),
     )
+
+
+def _candidates(
+    setup: Setup,
+    n_poses: int,
+    pool_size: int,
+    seed: int,
+    keep_q_rad: npt.ArrayLike | None,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> FeasiblePool:
+    """The feasible candidate pool, the kept poses left out of it; at least ``n_poses`` or an error."""
+    t = time.perf_counter()
+    pool = feasible_pool(
+        setup, pool_size, seed, progress=lambda done, total: say("candidate pool: feasibility", done, total)
+    )
+    times["pool and feasibility"] = time.perf_counter() - t
+    if keep_q_rad is not None and np.ndim(keep_q_rad) == 2 and np.shape(keep_q_rad)[1] == setup.chain.n_joints:
+        pool = without_poses(pool, keep_q_rad)  # a new pose is a new pose, not a repeat
+    if pool.size < n_poses:
+        why = ", ".join(f"{v} {k}" for k, v in pool.summary.failed.items())
+        raise IdentifiabilityError(
+            f"only {pool.size} of {pool_size} candidates are feasible ({why}); ask for fewer poses, a larger "
+            "--pool, or move the limb base ([base] xyz_m) within the measurer's reach"
+        )
+    return pool
+
+
+def _information(
+    setup: Setup,
+    pool: FeasiblePool,
+    n_poses: int,
+    backend: str | None,
+    keep_q_rad: npt.ArrayLike | None,
+    resume: Resume | None,
+    test_poses_rad: npt.ArrayLike | None,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> tuple[IdentificationProblem, DesignInformation, KeptPoses | None, np.ndarray | None]:
+    """The pool's design problem and information blocks, the kept poses folded into F0, and the test
+    poses' blocks: ``(problem, info, kept, test_blocks)``; an error when ``n_poses`` cannot determine
+    the identifiable parameters."""
+    chain = setup.chain
+    t = time.perf_counter()
+    say("information blocks", 0, 1)
+    backend = fastest_backend(pool.size) if backend is None else backend
+    problem = design_problem(setup, pool.q_rad, backend)
+    info = design_information(problem)
+    est = info.estimated
+    minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1
+    kept = None
+    if keep_q_rad is not None:
+        q_keep = np.asarray(keep_q_rad, dtype=float)
+        if q_keep.ndim != 2 or q_keep.shape[1] != chain.n_joints or q_keep.shape[0] < 1:
+            raise ArgumentError("keep", f"must be poses (k, {chain.n_joints}) of the limb, got shape {q_keep.shape}")
+        rows = info.evaluated(q_rad=q_keep).blocks.reshape(-1, est.size)
+        info = replace(info, prior_rows=np.vstack([info.prior_rows, rows]))  # the kept poses folded into F0
+        minimum = max(1, minimum - q_keep.shape[0])
+        kept = KeptPoses(q_keep, labels=() if resume is None else resume.labels,
+                         branch_from=None if resume is None else resume.branch_from)
+    if n_poses < minimum:
+        raise IdentifiabilityError(
+            f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
+            f"({problem.rows_per_pose} rows per pose): plan at least {minimum} poses (30-64 for useful precision)"
+        )
+    test_blocks = None
+    if test_poses_rad is not None:
+        test_blocks = info.evaluated(q_rad=test_poses_rad).blocks
+    times["information blocks"] = time.perf_counter() - t
+    say("information blocks", 1, 1)
+    return problem, info, kept, test_blocks
+
+
+def _baselines(
+    setup: Setup,
+    pool: FeasiblePool,
+    info: DesignInformation,
+    F0: np.ndarray,
+    bound: Bound,
+    n_poses: int,
+    seed: int,
+    settings: PlanSettings,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> tuple[list[DesignSummary], int]:
+    """The baselines (random feasible poses, the paper's recipe where at least 3 of its corners are
+    feasible) and how many of the recipe's corners are feasible."""
+    chain = setup.chain
+    t = time.perf_counter()
+    say("baselines (random, paper recipe)", 0, 1)
+    baselines = [summarise_design("random", info, random_design(pool.size, n_poses, seed), bound)]
+    corners = corner_poses(chain.lower_rad, chain.upper_rad, max(settings.joint_margin_rad, np.deg2rad(5.0)))
+    corner_ok = shared_workspace(setup, corners).ok
+    k_c = int(corner_ok.sum())
+    if k_c >= 3:
+        # a looser (still certified) bound is enough to rank a baseline
+        b_c = bound if k_c == n_poses else d_optimal_bound(info.blocks, min(k_c, pool.size), F0=F0, gap_tol=1e-3)
+        recipe = info.evaluated(q_rad=corners[corner_ok])
+        baselines.append(summarise_design("paper recipe", recipe, np.arange(k_c), b_c))
+    times["baselines"] = time.perf_counter() - t
+    say("baselines (random, paper recipe)", 1, 1)
+    return baselines, k_c
+
+
+def _size_sweep(
+    info: DesignInformation,
+    F0: np.ndarray,
+    criterion: str,
+    test_blocks: np.ndarray | None,
+    sweep: tuple[int, int],
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> SizeSweep:
+    """The predicted precision against the plan size (:func:`.plan_design.size_sweep`), timed."""
+    t = time.perf_counter()
+    say("size sweep", 0, 1)
+    out = size_sweep(info, F0, criterion, test_blocks, sweep)
+    times["sweep"] = time.perf_counter() - t
+    say("size sweep", 1, 1)
+    return out
+
+
+def _measuring_order(
+    setup: Setup,
+    pool: FeasiblePool,
+    info: DesignInformation,
+    F0: np.ndarray,
+    picked: np.ndarray,
+    bound: Bound,
+    settings: PlanSettings,
+    kept: KeptPoses | None,
+    resume: Resume | None,
+    session: bool,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> tuple[np.ndarray, RunnableSession | None, KeptPoses | None, TravelLength]:
+    """The picked poses in measuring order (the lab-ready travel order, or with ``session`` the
+    runnable session's): ``(final pool rows, runnable session or None, kept, travel)``."""
+    chain = setup.chain
+    start = settings.home_rad if settings.home_rad is not None else (chain.lower_rad + chain.upper_rad) / 2
+    q_sel = pool.q_rad[picked]
+    order = travel_order(q_sel, start)
+    travel = TravelLength(path_length(q_sel, start), path_length(q_sel[order], start))
+    final = np.asarray(picked)[order]
+    runnable = None
+    if session:
+        t = time.perf_counter()
+        say("session: chaining the poses (every move checked)", 0, 1)
+        runnable, final, kept = chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume)
+        travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
+        times["session"] = time.perf_counter() - t
+        say("session: chaining the poses (every move checked)", 1, 1)
+    return final, runnable, kept, travel
