@@ -40,7 +40,7 @@ from optcal.planners.design.greedy_design import greedy  # noqa: E402
 from optcal.planners.plan.plan_design import design_problem  # noqa: E402
 from optcal.planners.pool.feasible_pool import feasible_pool  # noqa: E402
 from optcal.planners.scoring.next_best_poses import next_best_poses  # noqa: E402
-from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.solvers.calibration import solve_calibration  # noqa: E402
 from optcal.synthetic.simulation import load_truth, simulate_measurements  # noqa: E402
 
 TARGET_DEG = 0.01
@@ -62,7 +62,7 @@ def _worst_offset_std_deg(result) -> float:
 
 
 def _reached(setup, measured) -> tuple[bool, object]:
-    result = calibrate(setup, measured)
+    result = solve_calibration(setup, measured)
     return _worst_offset_std_deg(result) <= TARGET_DEG, result
 
 

@@ -219,10 +219,10 @@ def identification_jacobian(n: int = 10**5) -> None:
     import optcal.identification.identification_problem as idp
     import optcal.kinematics.forward_kinematics as fkm
     from optcal.files.pose_set import PoseSet
-    from optcal.files.setup_file import parse_setup
+    from optcal.files.setup_file import setup_from_tables
     from optcal.identification.problem_from_setup import build_problem
 
-    setup = parse_setup(DEMO_SETUP)
+    setup = setup_from_tables(DEMO_SETUP)
     chain = setup.chain
     q = np.random.default_rng(1).uniform(chain.lower_rad, chain.upper_rad, size=(n, chain.n_joints))
     poses = PoseSet(chain.joint_names, q)

@@ -29,7 +29,7 @@ DEMO_SETUP = default_setup_raw()
 
 from optcal.files.measurement_file import write_measurements  # noqa: E402
 from optcal.files.pose_set import PoseSet  # noqa: E402
-from optcal.files.setup_file import parse_setup  # noqa: E402
+from optcal.files.setup_file import setup_from_tables  # noqa: E402
 from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
 from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.kinematics.rigid_motion import frame_error  # noqa: E402
@@ -47,7 +47,7 @@ def best_of(fn, repeat: int) -> float:
 
 
 def main() -> None:
-    setup = parse_setup(DEMO_SETUP)
+    setup = setup_from_tables(DEMO_SETUP)
     chain = setup.chain
     rng = np.random.default_rng(0)
     truth = Truth(

@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from optcal.app.setup_loading import load_setup  # noqa: E402
 from optcal.files.pose_set import PoseSet  # noqa: E402
-from optcal.files.setup_file import parse_setup  # noqa: E402
+from optcal.files.setup_file import setup_from_tables  # noqa: E402
 from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.kinematics.forward_kinematics import fk  # noqa: E402
 from optcal.kinematics.rigid_motion import frame_error, inverse_transform  # noqa: E402
@@ -42,7 +42,7 @@ from optcal.planners.design.load_design import (  # noqa: E402
 from optcal.planners.plan.plan_settings import plan_settings  # noqa: E402
 from optcal.planners.pool.candidates import candidate_pool  # noqa: E402
 from optcal.planners.reachability.measurer import measurer_reachability  # noqa: E402
-from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.solvers.calibration import solve_calibration  # noqa: E402
 from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses  # noqa: E402
 
 K = 40
@@ -54,7 +54,7 @@ def _setups():
     rigid = load_setup(ROOT / "examples" / "setup.toml")
     raw = dict(rigid.raw)
     raw["model"] = {**raw.get("model", {}), "compliance": True}
-    return rigid, parse_setup(raw, rigid.path, (ROOT / "examples"))
+    return rigid, setup_from_tables(raw, rigid.path, (ROOT / "examples"))
 
 
 def _design_std(problem, q, w_world) -> np.ndarray:
@@ -142,7 +142,7 @@ def main() -> None:
     print(f"{'model':<24}{'mean mm':>10}{'rms mm':>10}{'max mm':>10}{'fit rms mm':>12}")
     for name, s in (("with compliance", setup), ("rigid (offsets only)", rigid)):
         t0 = time.perf_counter()
-        result = calibrate(s, meas)
+        result = solve_calibration(s, meas)
         dt = time.perf_counter() - t0
         test = result.problem.replace(
             q_rad=q_test,

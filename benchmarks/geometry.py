@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 from optcal.files.setup_file import with_geometry  # noqa: E402
 from optcal.identification.parameters import GEOMETRY_LEVELS  # noqa: E402
 from optcal.results.holdout import holdout_validation  # noqa: E402
-from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.solvers.calibration import solve_calibration  # noqa: E402
 from optcal.synthetic.simulation import simulate_measurements  # noqa: E402
 from tests.helpers import leg_setup, random_poses  # noqa: E402
 from tests.test_geometry import geometric_truth  # noqa: E402
@@ -44,7 +44,7 @@ def main() -> None:
         s = with_geometry(setup, level)
         t = time.perf_counter()
         for _ in range(3):
-            calibrate(s, meas)
+            solve_calibration(s, meas)
         ms = (time.perf_counter() - t) / 3 * 1e3
         row = table[level]
         ho = row["held_out"]

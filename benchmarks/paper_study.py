@@ -30,13 +30,13 @@ from optcal.models import PAPER_OFFSETS_DEG, default_setup_raw  # noqa: E402
 DEMO_SETUP = default_setup_raw()
 
 from optcal.files.pose_set import PoseSet  # noqa: E402
-from optcal.files.setup_file import parse_setup  # noqa: E402
+from optcal.files.setup_file import setup_from_tables  # noqa: E402
 from optcal.files.units import transform_to_xyz_rpy  # noqa: E402
 from optcal.kinematics.rigid_motion import frame_error  # noqa: E402
 from optcal.planners.plan.session_plan import plan_session  # noqa: E402
 from optcal.planners.pool.paper_recipe import corner_poses  # noqa: E402
 from optcal.planners.pool.shared_workspace import shared_workspace  # noqa: E402
-from optcal.solvers.calibration import calibrate  # noqa: E402
+from optcal.solvers.calibration import solve_calibration  # noqa: E402
 from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "out"
@@ -56,7 +56,7 @@ def _truth(setup, scale=1.0, mm=10.0, deg=2.0, seed=0):
 def _bare(raw):
     raw = copy.deepcopy(raw)
     del raw["base"], raw["tool"]
-    return parse_setup(raw)
+    return setup_from_tables(raw)
 
 
 def table_noise_free(setup, poses):
@@ -71,7 +71,7 @@ def table_noise_free(setup, poses):
         for start, s in (("nominal 10 mm / 2 deg", setup), ("no base/tool at all", _bare(DEMO_SETUP))):
             cells = []
             for method in ("lm", "two-step"):
-                r = calibrate(s, exact, method=method)
+                r = solve_calibration(s, exact, method=method)
                 err = np.rad2deg(np.abs(r.x[1:5] - truth.offsets_rad[1:5])).max()
                 cells += [err, r.after.position_mm.max()]
             rows.append((scale, start, *cells))
@@ -95,13 +95,13 @@ def table_noise(setup, poses, n_seeds):
     for sigma in levels:
         raw = copy.deepcopy(DEMO_SETUP)
         raw["noise"] = {"position_mm": max(sigma, 1e-9), "orientation_deg": max(sigma / 15.0, 1e-11)}
-        s = parse_setup(raw)
+        s = setup_from_tables(raw)
         for method in ("lm", "two-step"):
             errs, stds, times = [], [], []
             for seed in range(n_seeds if sigma > 0 else 1):
                 m = simulate_measurements(s, poses, truth, seed=seed)
                 t = time.perf_counter()
-                r = calibrate(s, m, method=method)
+                r = solve_calibration(s, m, method=method)
                 times.append(time.perf_counter() - t)
                 errs.append(np.rad2deg(r.x[1:5] - truth.offsets_rad[1:5]))
                 stds.append(np.rad2deg(r.std[1:5]))
@@ -177,9 +177,9 @@ def table_unidentifiable(setup, poses):
         ):
             xyz, rpy = transform_to_xyz_rpy(T_true @ np.linalg.inv(T_nom) @ T_off)  # truth moved by mm / deg
             raw[g] = {"xyz_m": xyz.tolist(), "rpy_rad": rpy.tolist()}
-        s = parse_setup(raw)
-        two = calibrate(s, m, method="two-step").to_json()["two_step"]["offsets_as_iterated_deg"]
-        lm = calibrate(s, m).to_json()["offsets"]
+        s = setup_from_tables(raw)
+        two = solve_calibration(s, m, method="two-step").to_json()["two_step"]["offsets_as_iterated_deg"]
+        lm = solve_calibration(s, m).to_json()["offsets"]
         said = "not identifiable" if lm["q1"]["std_deg"] is None and lm["q6"]["std_deg"] is None else "?"
         rows.append((mm, deg, two["q1"], two["q6"]))
         print(
@@ -236,7 +236,7 @@ def plots(levels, results, plan64, recipe):
 
 
 def main(n_seeds: int = 30) -> None:
-    setup = parse_setup(DEMO_SETUP)
+    setup = setup_from_tables(DEMO_SETUP)
     plan = plan_session(setup, 30, pool_size=10000)
     poses = PoseSet(setup.chain.joint_names, plan.q_rad)
     print("== the paper's study on the built-in setup: 30 optimised poses in the shared workspace ==")

@@ -24,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.files.setup_file import read_setup_file  # noqa: E402
 from optcal.identification.identifiability import analyse_identifiability  # noqa: E402
 from optcal.kinematics.forward_kinematics import fk  # noqa: E402
 from optcal.planners.design.design_bound import d_efficiency, d_optimal_bound  # noqa: E402
@@ -44,7 +44,7 @@ K = 30
 
 
 def main() -> None:
-    setup = load_setup(ROOT / "examples" / "setup.toml")
+    setup = read_setup_file(ROOT / "examples" / "setup.toml")
     chain, arm = setup.chain, setup.measurer
     q, _ = candidate_pool(chain.lower_rad, chain.upper_rad, 1000, plan_settings(setup).joint_margin_rad, seed=9)
     T = setup.base.T_nominal @ fk(chain, q) @ setup.tool.T_nominal

@@ -17,14 +17,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from optcal.files.measurement_file import read_poses  # noqa: E402
-from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.files.setup_file import read_setup_file  # noqa: E402
 from optcal.identification.problem_from_setup import build_problem  # noqa: E402
 from optcal.planners.scoring.dataset_score import score_dataset  # noqa: E402
 from optcal.synthetic.monte_carlo import monte_carlo  # noqa: E402
 
 
 def main(n_runs: int = 2000) -> None:
-    setup = load_setup(ROOT / "examples" / "setup.toml")
+    setup = read_setup_file(ROOT / "examples" / "setup.toml")
     poses = read_poses(ROOT / "examples" / "plan.csv", setup.chain.joint_names)
     t = time.perf_counter()
     mc = monte_carlo(build_problem(setup, poses), n_runs, seed=1)

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from optcal.app.setup_loading import parse_setup  # noqa: E402
 from optcal.errors import OptcalError  # noqa: E402
-from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.files.setup_file import read_setup_file  # noqa: E402
 from optcal.models import default_setup_raw  # noqa: E402
 from optcal.planners.plan.session_plan import plan_session  # noqa: E402
 from optcal.planners.session.move_graph import move_times  # noqa: E402
@@ -102,7 +102,7 @@ def _placement(name: str, xyz, seeds: int, poses: int, pool: int, first_seed: in
 
 
 def _check_rate() -> None:
-    setup = load_setup(ROOT / "examples" / "setup.toml")
+    setup = read_setup_file(ROOT / "examples" / "setup.toml")
     settings = session_settings_of(setup)
     s = plan_session(setup, 30, session=True).session
     arm = session_arm(setup, settings, s.branch)

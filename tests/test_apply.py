@@ -14,7 +14,7 @@ import optcal
 from optcal.app.cli import main
 from optcal.errors import DataError, ModelError
 from optcal.files.measurement_file import PoseSet
-from optcal.files.setup_file import parse_setup
+from optcal.files.setup_file import setup_from_tables
 from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.chain import load_chain
 from optcal.kinematics.forward_kinematics import fk
@@ -22,7 +22,7 @@ from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.results.calibrated_full_urdf import BASE_JOINT, WORLD_LINK, calibrated_full_urdf
 from optcal.results.calibrated_model import controller_offsets_yaml
 from optcal.results.calibration_file import calibrated_model
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses
 from tests.helpers import (
     EXAMPLE,
@@ -45,7 +45,7 @@ def _arm_setup(geometry: str = "full"):
         "tool": {"xyz_m": [0.0, 0.0, 0.03], "rpy_rad": [0.0, 0.0, 0.0]},
         "model": {"geometry": geometry},
     }
-    return parse_setup(raw, "<arm setup>")
+    return setup_from_tables(raw, "<arm setup>")
 
 
 def _calibrated_arm(seed: int = 0):
@@ -137,7 +137,7 @@ def test_controller_offsets_of_a_prismatic_joint_are_in_metres():
     offsets_setup = _arm_setup("offsets")
     poses = random_poses(offsets_setup, 30, seed=5)
     true = Truth(np.array([0.002, 0.01, -0.02, 0.015]), offsets_setup.base.T_nominal, offsets_setup.tool.T_nominal)
-    result = calibrate(offsets_setup, simulate_measurements(offsets_setup, poses, true, seed=3))
+    result = solve_calibration(offsets_setup, simulate_measurements(offsets_setup, poses, true, seed=3))
     doc = yaml.safe_load(controller_offsets_yaml(result))
     assert doc["joints"]["r_lift"]["type"] == "prismatic"
     assert doc["joints"]["r_lift"]["offset"] == pytest.approx(result.value("offset.r_lift"), abs=0)

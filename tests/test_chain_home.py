@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from optcal.files.measurement_file import read_poses
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.planners.session.resume import measurer_columns
 from optcal.planners.session.session_arm import branch_of, closed_form, session_arm
 from optcal.planners.session.session_chaining import _home_in_main_group
@@ -15,7 +15,7 @@ from tests.helpers import EXAMPLE
 
 
 def test_home_moves_into_the_largest_linked_group():
-    setup = load_setup(EXAMPLE)
+    setup = read_setup_file(EXAMPLE)
     plan = read_poses(EXAMPLE.parent / "plan.csv", setup.chain.joint_names)
     a = measurer_columns(setup, plan)
     branch, _ = branch_of(closed_form(setup), a[0])
@@ -47,7 +47,7 @@ def test_a_design_whose_moves_fail_almost_everywhere_is_refused_saying_why():
     from optcal.planners.session.session_chaining import _give_up_early
     from optcal.planners.session.transition_check import TransitionCheck
 
-    setup = load_setup(EXAMPLE.parent / "arm_setup.toml")
+    setup = read_setup_file(EXAMPLE.parent / "arm_setup.toml")
     N = 13  # home and 12 poses: 78 moves, 4 feasible
     D = np.full((N, N), np.inf)
     np.fill_diagonal(D, 0.0)

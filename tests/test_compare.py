@@ -16,7 +16,7 @@ from optcal.errors import DataError
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem
 from optcal.results.calibration_comparison import compare_calibrations
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import simulate_measurements
 
 
@@ -52,10 +52,10 @@ def test_compare_flags_a_5_sigma_change_and_not_a_half_sigma_one():
     n_seeds = 25
     for seed in range(n_seeds):
         m_a = simulate_measurements(setup, poses, truth, seed=2 * seed + 1)
-        a = calibrate(setup, m_a, check_units=False).to_json()
+        a = solve_calibration(setup, m_a, check_units=False).to_json()
         for k_sigma in flagged:
             m_b = simulate_measurements(setup, poses, truth_moved(k_sigma), seed=2 * seed + 2)
-            c = compare_calibrations(a, calibrate(setup, m_b, check_units=False).to_json(), alpha=0.01)
+            c = compare_calibrations(a, solve_calibration(setup, m_b, check_units=False).to_json(), alpha=0.01)
             assert c.robot_test.covariance == "full"
             rejected[k_sigma] += not c.robot_test.same
             names = [p.name for p in c.differing("robot")]
@@ -74,8 +74,8 @@ def two_calibrations():
     setup = leg_setup()
     truth = truth_away(setup)
     poses = random_poses(setup, 25, seed=4)
-    a = calibrate(setup, simulate_measurements(setup, poses, truth, seed=1)).to_json()
-    b = calibrate(setup, simulate_measurements(setup, poses, truth, seed=2)).to_json()
+    a = solve_calibration(setup, simulate_measurements(setup, poses, truth, seed=1)).to_json()
+    b = solve_calibration(setup, simulate_measurements(setup, poses, truth, seed=2)).to_json()
     return a, b
 
 
@@ -149,7 +149,7 @@ def test_compare_sessions_reports_frames_apart(two_calibrations):
         one, session_frames={"day1": (one.T_world_base, one.T_foot_tool), "day2": (other.T_world_base, one.T_foot_tool)}
     )
     poses = dataclasses.replace(random_poses(setup, 30, seed=5), extra={"session": ["day1"] * 15 + ["day2"] * 15})
-    two = calibrate(setup, simulate_measurements(setup, poses, truth, seed=3)).to_json()
+    two = solve_calibration(setup, simulate_measurements(setup, poses, truth, seed=3)).to_json()
     a, _ = two_calibrations
     c = compare(a, two)
     assert "base.day1.x" in c.comparison.only_in_b and "base.x" in c.comparison.only_in_a

@@ -10,13 +10,13 @@ import pytest
 from optcal.app.cli import main
 from optcal.errors import DataError, SetupError
 from optcal.files.measurement_file import parse_poses, write_pose_list
-from optcal.files.setup_file import parse_setup
+from optcal.files.setup_file import setup_from_tables
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import frame_error, log_so3
 from optcal.solvers import solve_lm
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.statics.joint_torque import joint_torques
 from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses
 from tests.helpers import EXAMPLE, datum_truth, leg_raw, leg_setup, random_poses, truth_away, truth_vector
@@ -107,7 +107,7 @@ def test_noise_free_recovery_of_compliances_offsets_and_frames(frame):
         simulate_measurements(setup, poses, truth, seed=0),
         T_world_tool=true_poses(setup, poses.q_rad, truth, poses.wrench),
     )
-    result = calibrate(setup, exact)
+    result = solve_calibration(setup, exact)
     assert result.converged
     assert result.identifiability.n_estimated == 22  # 24 less offset.q1 and offset.q6 (the datum)
     np.testing.assert_allclose(result.x, x_true, atol=1e-8)
@@ -145,7 +145,7 @@ def test_stds_are_honest_over_400_seeds():
         assert result.converged
         z.append((result.x[est] - x_true[est]) / result.std[est])
         if seed == 0:
-            full = calibrate(setup, meas)
+            full = solve_calibration(setup, meas)
             shift = (full.x[est] - result.x[est]) / result.std[est]  # calibrate: tau at its estimate
             assert np.abs(shift).max() < 0.02, shift
     z = np.array(z)
@@ -169,7 +169,7 @@ def test_unloaded_data_name_every_compliance_unidentifiable():
             u.startswith(f"compliance.{joint}: no applied torque about {joint}") for u in ident.unidentifiable
         )
     with pytest.raises(SetupError, match=r"compliance = true needs loaded poses.*fx, fy, fz"):
-        calibrate(setup, simulate_measurements(setup, unloaded, truth))
+        solve_calibration(setup, simulate_measurements(setup, unloaded, truth))
 
 
 def test_a_torque_that_never_varies_makes_compliance_an_offset():
@@ -319,7 +319,7 @@ def test_a_prismatic_joints_compliance_is_in_mm_per_N_and_recovered_with_full_ge
             "geometry_prior_deg": 0.5,
         },
     }
-    setup = parse_setup(raw, "<prismatic test>")
+    setup = setup_from_tables(raw, "<prismatic test>")
     assert setup.chain.prismatic.tolist() == [True] + [False] * 5
     comp = np.array([2e-6, 1e-4, 2e-4, 1e-4, 3e-4, 2e-4])  # m/N for the slide, rad/(N·m) for the rest
     truth = Truth(
@@ -333,7 +333,7 @@ def test_a_prismatic_joints_compliance_is_in_mm_per_N_and_recovered_with_full_ge
         simulate_measurements(setup, poses, truth),
         T_world_tool=true_poses(setup, poses.q_rad, truth, poses.wrench),
     )
-    result = calibrate(setup, exact)
+    result = solve_calibration(setup, exact)
     idx = setup.parameters.group_indices("compliance")
     assert result.converged and all(result.identifiability.determined_by[i] == "data" for i in idx)
     np.testing.assert_allclose(result.x[idx], comp, rtol=1e-6)
@@ -362,7 +362,7 @@ def _heavy_leg(tmp_path):
     (tmp_path / "heavy_leg.urdf").write_text(text)
     raw = leg_raw(model={"compliance": True, "gravity": True})
     raw["robot"] = {"urdf": str(tmp_path / "heavy_leg.urdf"), "base_link": "hip", "tip_link": "ankle"}
-    return parse_setup(raw, "<heavy leg>")
+    return setup_from_tables(raw, "<heavy leg>")
 
 
 def test_gravity_torques_are_the_gradient_of_the_links_potential(tmp_path):
@@ -398,7 +398,7 @@ def test_with_gravity_unloaded_data_determine_the_compliances(tmp_path):
     exact = dataclasses.replace(
         simulate_measurements(setup, poses, truth), T_world_tool=true_poses(setup, poses.q_rad, truth)
     )
-    result = calibrate(setup, exact)
+    result = solve_calibration(setup, exact)
     assert result.converged and result.problem.link_masses is not None
     idx = setup.parameters.group_indices("compliance")
     assert [result.identifiability.determined_by[i] for i in idx] == ["data"] * 5 + ["convention"]
@@ -425,7 +425,7 @@ def test_gravity_needs_compliance_and_masses():
 def test_the_report_shows_the_compliances_and_the_deflection_a_rigid_model_leaves():
     from optcal.reports.calibration_report import render_calibration_report
     from optcal.results.compliance_result import loaded_deflections
-    from optcal.solvers.calibration import calibrate
+    from optcal.solvers.calibration import solve_calibration
 
     setup = leg_setup(model={"compliance": True})
     poses = random_poses(setup, 40, seed=8)
@@ -433,7 +433,7 @@ def test_the_report_shows_the_compliances_and_the_deflection_a_rigid_model_leave
     truth = truth_away(setup)
     truth = Truth(truth.offsets_rad, truth.T_world_base, truth.T_foot_tool, compliance=np.array(COMPLIANCE_RAD_PER_NM))
     loaded = dataclasses.replace(poses, wrench=w)
-    result = calibrate(setup, simulate_measurements(setup, loaded, truth, seed=1))
+    result = solve_calibration(setup, simulate_measurements(setup, loaded, truth, seed=1))
     labels, deflection, residual = loaded_deflections(result)
     n_loaded = int(np.count_nonzero(np.any(w != 0, axis=1)))
     assert len(labels) == n_loaded and deflection.shape == residual.shape == (n_loaded,)

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from optcal.files.measurement_file import read_poses
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
 from optcal.reports import calibration_report, figure_workers, html_page, plan_report, score_report
 from optcal.reports.figure_style import PAGE_WIDTH_PX, PNG_DPI, text_box
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from tests.helpers import leg_setup
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,12 +118,12 @@ def calibration():
     poses = read_poses(ROOT / "examples" / "measurements.csv", setup.chain.joint_names, True)
     T = poses.T_world_tool.copy()
     T[5, :3, 3] += 0.003  # one outlier: labelled in two figures
-    return calibrate(setup, dataclasses.replace(poses, T_world_tool=T))
+    return solve_calibration(setup, dataclasses.replace(poses, T_world_tool=T))
 
 
 @pytest.fixture(scope="module")
 def example_setup():
-    return load_setup(ROOT / "examples" / "setup.toml")
+    return read_setup_file(ROOT / "examples" / "setup.toml")
 
 
 def test_the_page_width_is_the_pages():

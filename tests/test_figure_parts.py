@@ -13,7 +13,7 @@ from optcal.files.measurement_file import read_poses
 from optcal.reports import calibration_figures, pose_figures, positions_figure
 from optcal.reports.calibration_report import render_calibration_report
 from optcal.reports.figure_style import HIGHLIGHT, spread_positions
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from tests.helpers import _table_rows, leg_setup
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def result():
     setup = leg_setup()
-    return calibrate(setup, read_poses(ROOT / "examples" / "measurements.csv", setup.chain.joint_names, True))
+    return solve_calibration(setup, read_poses(ROOT / "examples" / "measurements.csv", setup.chain.joint_names, True))
 
 
 def test_spread_positions_keep_the_gap_and_move_least():
@@ -109,11 +109,11 @@ def test_table_one_in_mm_and_deg_with_the_matrix_near_pitch_90(result):
 
 
 def test_both_robots_meet_at_the_planned_tool_point():
-    from optcal.files.setup_file import load_setup
+    from optcal.files.setup_file import read_setup_file
     from optcal.planners.plan.session_plan import plan_session
     from optcal.reports.robot_sticks import session_sticks_mm
 
-    setup = load_setup(ROOT / "examples" / "setup.toml")
+    setup = read_setup_file(ROOT / "examples" / "setup.toml")
     plan = plan_session(setup, 6, pool_size=300)
     sticks = session_sticks_mm(setup, plan.q_rad, plan.q_measurer_rad, [0, 3])
     limb, measurer = sticks.values()

@@ -11,7 +11,7 @@ from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.rigid_motion import frame_error
 from optcal.results.calibrated_model import calibrated_urdf
 from optcal.results.holdout import holdout_validation
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import Truth, simulate_measurements, true_poses
 from tests.helpers import leg_setup, random_poses, truth_away
 
@@ -68,7 +68,7 @@ def test_geometry_problems_evaluate_alike_on_every_backend(backend):
 def test_full_model_of_the_leg_keeps_30_parameters_and_says_what_it_drops():
     setup = with_geometry(leg_setup(), "full")
     problem = build_problem(setup, random_poses(setup, 60))
-    result = calibrate(setup, simulate_measurements(setup, random_poses(setup, 60), geometric_truth(setup)))
+    result = solve_calibration(setup, simulate_measurements(setup, random_poses(setup, 60), geometric_truth(setup)))
     ident = result.identifiability
     assert ident.n_parameters == 54 and ident.rank == 30 and ident.n_estimated == 30  # 4 n + 6 for 6R
     # the parallel pitch axes q3, q4, q5: their placement rotations about y are joint offsets
@@ -82,7 +82,7 @@ def test_full_model_of_the_leg_keeps_30_parameters_and_says_what_it_drops():
 def test_lengths_model_recovers_link_length_errors_within_their_std():
     setup = with_geometry(leg_setup(), "lengths")
     truth = geometric_truth(setup, length_mm=3.0, lengths_only=True)
-    result = calibrate(setup, simulate_measurements(setup, random_poses(setup, 64, seed=2), truth, seed=3))
+    result = solve_calibration(setup, simulate_measurements(setup, random_poses(setup, 64, seed=2), truth, seed=3))
     for joint in ("q4", "q5"):
         k = setup.chain.joint_names.index(joint)
         true_err = np.linalg.norm(truth.chain.placements[k][:3, 3]) - np.linalg.norm(
@@ -109,7 +109,7 @@ def test_full_model_predicts_new_poses_of_the_true_robot_within_its_std():
     """The recovered geometry matches the truth: predictions at unseen poses, datum-free."""
     setup = with_geometry(leg_setup(), "full")
     truth = geometric_truth(setup, seed=1)
-    result = calibrate(setup, simulate_measurements(setup, random_poses(setup, 120, seed=6), truth, seed=7))
+    result = solve_calibration(setup, simulate_measurements(setup, random_poses(setup, 120, seed=6), truth, seed=7))
     new = random_poses(setup, 30, seed=8)
     T_true = true_poses(setup, new.q_rad, truth)
     design = result.problem.replace(q_rad=new.q_rad, T_world_tool_measured=None, pose_labels=None)
@@ -129,7 +129,7 @@ def test_full_model_predicts_new_poses_of_the_true_robot_within_its_std():
 def test_calibrated_urdf_of_the_full_model_reproduces_its_fk(tmp_path):
     setup = with_geometry(leg_setup(), "full")
     poses = random_poses(setup, 60)
-    result = calibrate(setup, simulate_measurements(setup, poses, geometric_truth(setup)))
+    result = solve_calibration(setup, simulate_measurements(setup, poses, geometric_truth(setup)))
     T_wb, T_ft = result.frames()
     offsets = result.x[setup.parameters.group_indices("offset")]
     (tmp_path / "c.urdf").write_text(calibrated_urdf(result.problem.chain_at(result.x), T_wb, T_ft, offsets))

@@ -167,7 +167,7 @@ def test_noise_from_the_data_tracks_the_true_noise_at_any_level_even_none(scale)
     the estimate stays the fit's (each reweighted round starts from it). Noise-free data once gave 13-34 mm."""
     import dataclasses
 
-    from optcal.solvers.calibration import calibrate
+    from optcal.solvers.calibration import solve_calibration
     from optcal.synthetic.simulation import simulate_measurements
     from tests.helpers import leg_setup, random_poses, truth_away
 
@@ -178,7 +178,7 @@ def test_noise_from_the_data_tracks_the_true_noise_at_any_level_even_none(scale)
     )
     poses = simulate_measurements(dataclasses.replace(setup, noise=true), random_poses(setup, 30, seed=2),
                                   truth_away(setup), seed=5)
-    plain, robust = calibrate(setup, poses), calibrate(setup, poses, noise_from_data=True)
+    plain, robust = solve_calibration(setup, poses), solve_calibration(setup, poses, noise_from_data=True)
     got = robust.noise_from_data
     assert got is not None and got.orientation_deg is not None
     want_mm, want_deg = 1e3 * true.sigma_position_m, np.rad2deg(true.sigma_orientation_rad)

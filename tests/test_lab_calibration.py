@@ -5,11 +5,11 @@ import pinocchio as pin
 import pytest
 
 from optcal.files.pose_set import PoseSet
-from optcal.files.setup_file import parse_setup
+from optcal.files.setup_file import setup_from_tables
 from optcal.identification.problem_from_setup import build_problem
 from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
 from optcal.solvers import solve_lm, solve_two_step
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import simulate_measurements, true_poses
 from tests.helpers import datum_truth, leg_raw, leg_setup, random_poses, truth_away, truth_vector
 
@@ -84,12 +84,12 @@ def test_no_initial_guess_gives_the_same_estimate_as_a_good_nominal(omit, orient
     meas = simulate_measurements(
         setup, random_poses(setup, 64, seed=2), truth, seed=4, orientation=orientation
     )
-    ref = calibrate(setup, meas)
+    ref = solve_calibration(setup, meas)
     raw = leg_raw()
     for group in omit:
         del raw[group]
-    bare = parse_setup(raw)
-    result = calibrate(bare, meas)
+    bare = setup_from_tables(raw)
+    result = solve_calibration(bare, meas)
     assert (
         result.converged
         and "zero offsets" in result.start
@@ -118,14 +118,14 @@ def _with_outliers(meas, idx, mm=10.0, seed=1):
 def test_robust_loss_resists_three_10mm_outliers_and_lists_them(loss):
     setup = leg_setup()
     meas = simulate_measurements(setup, random_poses(setup, 64, seed=8), truth_away(setup), seed=2)
-    clean = calibrate(setup, meas)
+    clean = solve_calibration(setup, meas)
     bad = _with_outliers(meas, [5, 20, 40])
-    robust = calibrate(setup, bad, loss=loss)
+    robust = solve_calibration(setup, bad, loss=loss)
     est = clean.identifiability.estimated
     assert robust.converged
     assert np.all(np.abs((robust.x - clean.x)[est]) < 2 * clean.std[est])
     assert sorted(o.pose for o in robust.outlier_poses()) == ["21", "41", "6"]
-    plain = calibrate(setup, bad)
+    plain = solve_calibration(setup, bad)
     assert {"21", "41", "6"} <= {o.pose for o in plain.outlier_poses()}  # flagged all the same
     assert np.any(np.abs((plain.x - clean.x)[est]) > 2 * clean.std[est])  # and they do pull
     assert clean.outlier_poses() == []
@@ -135,7 +135,7 @@ def test_calibrated_urdf_reproduces_the_calibrated_fk(tmp_path):
     setup = leg_setup()
     truth = truth_away(setup)
     poses = random_poses(setup, 40)
-    result = calibrate(setup, simulate_measurements(setup, poses, truth))
+    result = solve_calibration(setup, simulate_measurements(setup, poses, truth))
     T_wb, T_ft = result.frames()
     offsets = result.x[:6] + np.deg2rad([0.7, 0, 0, 0, 0, -0.4])  # non-zero everywhere
     (tmp_path / "c.urdf").write_text(calibrated_urdf(setup.chain, T_wb, T_ft, offsets))

@@ -22,7 +22,7 @@ from optcal.files.units import transform_to_xyz_rpy
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.stacked_qr import stacked_r
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.solvers.covariance import finish_result
 from optcal.solvers.lm import solve_lm
 from optcal.synthetic.simulation import simulate_measurements
@@ -137,11 +137,11 @@ def test_stacked_r_is_the_r_factor_of_the_whole_regression():
 def test_the_threshold_chooses_the_path_and_identifiability_agrees(monkeypatch):
     setup = leg_setup()
     poses = _measured(setup, 300, seed=6)
-    dense = calibrate(setup, poses)
+    dense = solve_calibration(setup, poses)
     ident_dense = dense.identifiability
     monkeypatch.setattr(stacked_qr, "DENSE_MAX_ROWS", 100)  # 300 full poses = 1800 rows: "large"
     assert stacked_qr.is_large(dense.problem)
-    large = calibrate(setup, poses)
+    large = solve_calibration(setup, poses)
     assert large.solver.message.startswith(("Gauss-Newton step", "relative decrease")), large.solver.message
     assert not dense.solver.message.startswith("Gauss-Newton step")
     assert large.identifiability.rank == ident_dense.rank

@@ -78,7 +78,7 @@ def test_the_facades_lazy_calls_may_reach_the_application_layer(tmp_path):
 
 def test_importing_optcal_and_calibrating_loads_neither_planner_nor_reports():
     code = (
-        "import sys, optcal; from optcal.solvers.calibration import calibrate; import optcal.files.setup_file; "
+        "import sys, optcal; from optcal.solvers.calibration import solve_calibration; import optcal.files.setup_file; "
         "print(sorted({m for m in sys.modules if m.startswith(('optcal.planners', 'optcal.reports', 'optcal.app'))}"
         " | ({'matplotlib'} & set(sys.modules))))"
     )

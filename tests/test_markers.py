@@ -10,7 +10,7 @@ from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.parameters import default_registry
 from optcal.identification.problem_from_setup import build_problem
 from optcal.solvers import solve_lm
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import _fd_jacobian, assert_standard_normal, leg_setup, random_poses, truth_away
 
@@ -59,7 +59,7 @@ def test_noise_free_recovery_with_three_markers_predicts_new_poses_exactly(orien
         setup, random_poses(setup, 40, seed=3), truth, orientation=orientation, marker_xyz_m=MARKERS_M
     )
     meas = _drop(meas, np.random.default_rng(1))
-    result = calibrate(setup, meas)
+    result = solve_calibration(setup, meas)
     assert result.converged
     np.testing.assert_allclose(result.after.position_mm, 0.0, atol=1e-6)
     # the tool frame's origin is the convention the markers absorb
@@ -88,7 +88,7 @@ def test_errors_over_std_with_markers_are_standard_normal():
     quiet = leg_setup(noise={"position_mm": 1e-9, "orientation_deg": 1e-9})
     truth = truth_away(setup, mm=5.0, deg=1.0)
     poses = random_poses(setup, 30, seed=4)
-    reference = calibrate(
+    reference = solve_calibration(
         quiet, simulate_measurements(quiet, poses, truth, orientation=False, marker_xyz_m=MARKERS_M)
     )
     x_true = reference.x

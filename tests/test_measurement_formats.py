@@ -6,7 +6,7 @@ import pytest
 from optcal.errors import ConventionError, DataError, SetupError
 from optcal.files.measurement_file import measurements_text, parse_poses
 from optcal.files.measurement_format import parse_measurement_format
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import leg_setup, random_poses, truth_away
 
@@ -28,14 +28,14 @@ def _data(seed=0, n=40):
 @pytest.mark.parametrize("name", list(FORMATS))
 def test_the_same_data_in_each_format_give_the_same_estimate(name):
     setup, meas = _data()
-    reference = calibrate(setup, meas)
+    reference = solve_calibration(setup, meas)
     fmt = parse_measurement_format(FORMATS[name])
     text = measurements_text(meas, fmt)
     if name == "figaroh":
         assert text.splitlines()[0] == "pose,q1,q2,q3,q4,q5,q6,x1,y1,z1,phix1,phiy1,phiz1"
     declared = leg_setup(measurements=FORMATS[name])
     back = parse_poses(text, setup.chain.joint_names, True, fmt=declared.measurements)
-    result = calibrate(declared, back)
+    result = solve_calibration(declared, back)
     assert result.converged
     np.testing.assert_allclose(result.x, reference.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.std, reference.std, rtol=1e-9)
@@ -63,19 +63,19 @@ def _misread(actual: dict, declared: dict):
 def test_positions_in_metres_read_as_mm_are_caught_with_the_fix():
     setup, poses = _misread({"length_unit": "m"}, {})
     with pytest.raises(ConventionError, match=r'set \[measurements\] length_unit = "m" in the setup'):
-        calibrate(setup, poses)
+        solve_calibration(setup, poses)
 
 
 def test_mm_read_as_metres_are_caught_with_the_fix():
     setup, poses = _misread({}, {"length_unit": "m"})
     with pytest.raises(ConventionError, match=r'set \[measurements\] length_unit = "mm" in the setup'):
-        calibrate(setup, poses)
+        solve_calibration(setup, poses)
 
 
 def test_degrees_read_as_radians_are_caught_with_the_fix():
     setup, poses = _misread({}, {"angle_unit": "rad"})
     with pytest.raises(ConventionError, match=r'set \[measurements\] angle_unit = "deg" in the setup'):
-        calibrate(setup, poses)
+        solve_calibration(setup, poses)
 
 
 def test_radians_read_as_degrees_are_refused_by_the_reader_with_the_fix():
@@ -89,7 +89,7 @@ def test_rpy_read_as_kuka_abc_is_caught_with_the_fix():
     setup, poses = _misread({"orientation": "rpy", "columns": {"roll": "a", "pitch": "b", "yaw": "c"}}, {})
     fix = r'orientation = "rpy", columns = \{ roll = "a", pitch = "b", yaw = "c" \} in the setup'
     with pytest.raises(ConventionError, match=fix):
-        calibrate(setup, poses)
+        solve_calibration(setup, poses)
 
 
 def test_abc_read_as_rpy_is_caught_with_the_fix():
@@ -100,7 +100,7 @@ def test_abc_read_as_rpy_is_caught_with_the_fix():
     with pytest.raises(
         ConventionError, match=r'orientation = "kuka_abc", columns = \{ a = "roll", b = "pitch", c = "yaw" \}'
     ):
-        calibrate(setup, poses)
+        solve_calibration(setup, poses)
 
 
 def test_a_figaroh_file_read_with_the_defaults_names_the_units_to_set():
@@ -108,12 +108,12 @@ def test_a_figaroh_file_read_with_the_defaults_names_the_units_to_set():
         {"format": "figaroh"}, {"columns": {"x": "x1", "y": "y1", "z": "z1"}, "angle_unit": "rad"}
     )
     with pytest.raises(ConventionError, match=r'length_unit = "m"'):
-        calibrate(setup, poses)
+        solve_calibration(setup, poses)
 
 
 def test_correct_readings_pass_the_check_silently():
     setup, meas = _data()
-    result = calibrate(setup, meas)
+    result = solve_calibration(setup, meas)
     assert not result.warnings
 
 

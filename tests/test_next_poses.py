@@ -118,7 +118,7 @@ def test_keep_with_a_session_chains_the_new_poses_and_says_where_it_starts(tmp_p
     first = plan(setup, 10, pool=800, seed=3, session=False)
     kept = first.poses.q_rad[:5]
     job = plan(setup, 6, pool=800, seed=3, keep=PoseSet(setup.chain.joint_names, kept))
-    s = job.session
+    s = job.planned
     assert s.kept.session_start in ("last kept pose", "home") and s.session is not None
     if s.kept.session_start == "last kept pose":
         np.testing.assert_allclose(s.session.home_rad, kept[-1])

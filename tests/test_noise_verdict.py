@@ -16,7 +16,7 @@ import pytest
 import optcal.app as jobs
 from optcal.app.setup_loading import parse_setup
 from optcal.files.measurement_file import read_poses
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.planners.scoring.dataset_score import score_dataset
 from optcal.reports import calibration_report, score_report
 from optcal.reports.figure_style import new_figure
@@ -73,7 +73,7 @@ def _words_only(monkeypatch) -> None:
 
 
 def test_a_noise_model_far_too_large_is_the_same_warning_in_summary_and_both_reports(monkeypatch):
-    raw = load_setup(ROOT / "examples" / "setup.toml").raw
+    raw = read_setup_file(ROOT / "examples" / "setup.toml").raw
     raw = {**raw, "noise": {"position_mm": 15.0, "orientation_deg": 1.0}}  # 100x the iiwa's
     raw.pop("measurer")  # the score's pool and bound are not what this test reads
     setup = parse_setup(raw, str(ROOT / "examples" / "setup.toml"), ROOT / "examples")

@@ -11,7 +11,7 @@ import pytest
 from matplotlib.container import BarContainer
 
 from optcal.files.measurement_file import read_poses
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.planners.plan.plan_result import SizeSweep
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
@@ -49,7 +49,7 @@ POOL = 1000  # small pools keep the module fast (the conic bound up to 2000 cand
 
 @pytest.fixture(scope="module")
 def setup():
-    return load_setup(ROOT / "examples" / "setup.toml")
+    return read_setup_file(ROOT / "examples" / "setup.toml")
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from optcal.app.cli import main
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.planners.plan.plan_files import plan_csv
@@ -22,7 +22,7 @@ from tests.helpers import EXAMPLE
 
 @pytest.fixture(scope="module")
 def setup():
-    return load_setup(EXAMPLE)
+    return read_setup_file(EXAMPLE)
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +82,7 @@ def test_an_obstacle_removes_candidates(setup, tmp_path):
         '\n[[plan.obstacles]]\nname = "table"\na_m = [0.2, -1.0, 0.35]\nb_m = [0.2, 1.0, 0.35]\nradius_m = 0.1\n'
     )
     (tmp_path / "s.toml").write_text(text)
-    with_table = load_setup(tmp_path / "s.toml")
+    with_table = read_setup_file(tmp_path / "s.toml")
     q, _ = candidate_pool(
         setup.chain.lower_rad, setup.chain.upper_rad, 1000, plan_settings(setup).joint_margin_rad, seed=0
     )
@@ -217,7 +217,7 @@ def test_selection_does_not_depend_on_the_pool_order(setup):
 
 def test_a_manipulability_floor_keeps_the_measurer_away_from_singularities(setup, tmp_path):
     (tmp_path / "s.toml").write_text(EXAMPLE.read_text() + "\n[plan]\nmin_manipulability = 0.05\n")
-    floored = load_setup(tmp_path / "s.toml")
+    floored = read_setup_file(tmp_path / "s.toml")
     q, _ = candidate_pool(
         setup.chain.lower_rad, setup.chain.upper_rad, 1000, plan_settings(setup).joint_margin_rad, seed=0
     )
@@ -248,7 +248,7 @@ def test_a_measurer_outside_the_closed_form_class_plans_through_the_numeric_ik(t
         'measurer = { urdf = "offset_iiwa.urdf", base_link = "iiwa_link_0", tip_link = "iiwa_flange" }',
     )
     (tmp_path / "s.toml").write_text(text)
-    setup = load_setup(tmp_path / "s.toml")
+    setup = read_setup_file(tmp_path / "s.toml")
     plan = plan_session(setup, 12, pool_size=400, seed=1)
     assert plan.pool.reachability == "numeric"
     T_flange = setup.base.T_nominal @ fk(setup.chain, plan.q_rad) @ setup.tool.T_nominal

@@ -7,14 +7,14 @@ import pytest
 
 from optcal.files.measurement_file import measurements_text, parse_poses
 from optcal.files.measurement_format import parse_measurement_format
-from optcal.files.setup_file import parse_setup
+from optcal.files.setup_file import setup_from_tables
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.problem_from_setup import build_problem
 from optcal.kinematics.chain import load_chain
 from optcal.kinematics.forward_kinematics import fk_jacobian
 from optcal.results.calibrated_model import calibrated_urdf, offsets_csv
 from optcal.solvers import solve_lm
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import Truth, simulate_measurements
 from tests.helpers import _fd_jacobian, assert_standard_normal, random_poses
 
@@ -30,7 +30,7 @@ def arm_setup(**tables):
         "noise": {"position_mm": 0.2, "orientation_deg": 0.02},
     }
     raw.update(tables)
-    return parse_setup(raw, "<prismatic test>")
+    return setup_from_tables(raw, "<prismatic test>")
 
 
 def arm_truth(setup, seed=4):
@@ -99,7 +99,7 @@ def test_prismatic_offset_is_named_in_the_identifiability_analysis():
 def _noise_free_estimate(setup, poses, truth):
     """The truth in the datum convention: the estimate on noise-free data (its fit is exact)."""
     quiet = arm_setup(noise={"position_mm": 1e-9, "orientation_deg": 1e-9})
-    result = calibrate(quiet, simulate_measurements(quiet, poses, truth, seed=0))
+    result = solve_calibration(quiet, simulate_measurements(quiet, poses, truth, seed=0))
     assert result.converged and result.after.position_mm.max() < 1e-7
     return result.x
 
@@ -108,7 +108,7 @@ def test_noise_free_recovery_of_a_prismatic_chain():
     setup = arm_setup(noise={"position_mm": 1e-9, "orientation_deg": 1e-9})
     truth = arm_truth(setup)
     poses = random_poses(setup, 30, seed=3)
-    result = calibrate(setup, simulate_measurements(setup, poses, truth, seed=0))
+    result = solve_calibration(setup, simulate_measurements(setup, poses, truth, seed=0))
     assert result.converged
     # noise 1e-9 mm: the fit is exact to that level
     np.testing.assert_allclose(result.after.position_mm, 0.0, atol=1e-7)
@@ -131,7 +131,7 @@ def test_noise_free_recovery_of_a_prismatic_chain():
         noise={"position_mm": 1e-9, "orientation_deg": 1e-9},
         base={"xyz_m": xyz.tolist(), "rpy_rad": [0.1, -0.2, 2.9], "prior_std_xyz_mm": [0, 0, 0]},
     )
-    result = calibrate(base_known, simulate_measurements(base_known, poses, exact, seed=0))
+    result = solve_calibration(base_known, simulate_measurements(base_known, poses, exact, seed=0))
     assert result.converged
     doc = result.to_json()
     np.testing.assert_allclose(doc["offsets"]["torso_lift"]["value_mm"], 12.0, atol=1e-6)
@@ -161,7 +161,7 @@ def test_calibrated_urdf_keeps_the_joint_prismatic_and_reproduces_the_model(tmp_
         base={"xyz_m": [1.1, 0.2, 0.1], "rpy_rad": [0.1, -0.2, 2.9], "prior_std_xyz_mm": [0.1] * 3},
     )
     poses = random_poses(setup, 40, seed=5)
-    result = calibrate(setup, simulate_measurements(setup, poses, arm_truth(setup), seed=1))
+    result = solve_calibration(setup, simulate_measurements(setup, poses, arm_truth(setup), seed=1))
     T_wb, T_ft = result.frames()
     offsets = result.x[result.problem.parameters.group_indices("offset")]
     text = calibrated_urdf(result.problem.chain_at(result.x), T_wb, T_ft, offsets)

@@ -23,7 +23,7 @@ from optcal.reports.html_report import (
     write_calibration_report,
     write_html,
 )
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import Truth, simulate_measurements
 from tests.helpers import (
     DEMO_SETUP,
@@ -58,20 +58,20 @@ def full_pose():
     T[40, :3, 3] -= 0.003
     labels = list(poses.labels)
     labels[40] = EVIL_LABEL  # must come out escaped
-    return calibrate(setup, dataclasses.replace(poses, T_world_tool=T, labels=tuple(labels)))
+    return solve_calibration(setup, dataclasses.replace(poses, T_world_tool=T, labels=tuple(labels)))
 
 
 @pytest.fixture(scope="module")
 def clean():
     setup = leg_setup()
-    return calibrate(setup, read_poses(ROOT / "examples" / "measurements.csv", setup.chain.joint_names, True))
+    return solve_calibration(setup, read_poses(ROOT / "examples" / "measurements.csv", setup.chain.joint_names, True))
 
 
 @pytest.fixture(scope="module")
 def position_only():
     setup = leg_setup()
     poses = random_poses(setup, 40, seed=2)
-    return calibrate(setup, simulate_measurements(setup, poses, truth_away(setup), seed=1, orientation=False))
+    return solve_calibration(setup, simulate_measurements(setup, poses, truth_away(setup), seed=1, orientation=False))
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,7 @@ def with_datum():
     tool = {**DEMO_SETUP["tool"], "prior_std_xyz_mm": [0.1] * 3, "prior_std_rot_deg": [0.05] * 3}
     setup = leg_setup(base=base, tool=tool)
     truth = Truth(TABLE_II_RAD.copy(), setup.base.T_nominal, setup.tool.T_nominal)
-    return calibrate(setup, simulate_measurements(setup, random_poses(setup, 50, seed=4), truth, seed=2))
+    return solve_calibration(setup, simulate_measurements(setup, random_poses(setup, 50, seed=4), truth, seed=2))
 
 
 @pytest.fixture(scope="module")
@@ -354,7 +354,7 @@ def test_verdict_with_a_datum_has_nothing_held(with_datum):
 def test_verdict_of_the_two_step_baseline_points_to_lm(clean):
     setup = leg_setup()
     poses = read_poses(ROOT / "examples" / "measurements.csv", setup.chain.joint_names, True)
-    two_step = calibrate(setup, poses, method="two-step")
+    two_step = solve_calibration(setup, poses, method="two-step")
     findings = {f.topic: f for f in calibration_verdict(two_step) if f.level == "warn"}
     # unweighted, positions only for the offsets: residuals above the noise by construction
     assert findings["noise"].actions == ("compare with --method lm (the weighted optimum)",)

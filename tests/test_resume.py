@@ -141,10 +141,10 @@ def _radians_setup(folder):
 def test_keep_reads_a_measurement_file_as_calibrate_does(resumed):
     """[measurements] in metres and radians: the kept file is read with it (issue 29: --keep ignored it)."""
     from optcal.app.measured_input import read_measured
-    from optcal.files.setup_file import load_setup
+    from optcal.files.setup_file import read_setup_file
 
     setup_path, data, poses = _radians_setup(resumed)
-    setup = load_setup(setup_path)
+    setup = read_setup_file(setup_path)
     for required in (False, True):  # plan --keep reads it unrequired, calibrate required: the same poses
         read, skipped = read_measured(data, setup, required)
         assert skipped == () and read.labels == poses.labels

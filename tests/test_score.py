@@ -5,7 +5,7 @@ import pytest
 
 from optcal.files.measurement_file import read_poses
 from optcal.files.pose_set import PoseSet
-from optcal.files.setup_file import load_setup, parse_setup
+from optcal.files.setup_file import read_setup_file, setup_from_tables
 from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
@@ -15,7 +15,7 @@ from tests.helpers import EXAMPLE, leg_raw, random_poses
 
 @pytest.fixture(scope="module")
 def setup():
-    return load_setup(EXAMPLE)
+    return read_setup_file(EXAMPLE)
 
 
 def test_predicted_std_matches_a_monte_carlo_of_500_runs_within_15_percent(setup):
@@ -89,7 +89,7 @@ def test_a_tiny_dataset_scores_with_indispensable_poses_and_valid_json(setup, tm
 def test_poses_to_add_without_a_measurer_stay_within_the_limits_and_say_so():
     raw = leg_raw()
     raw.pop("measurer")
-    setup = parse_setup(raw, "<no measurer>")
+    setup = setup_from_tables(raw, "<no measurer>")
     poses = random_poses(setup, 12, seed=4)
     score = score_dataset(setup, poses, add=3, pool_size=500)
     add = score.add

@@ -14,7 +14,7 @@ import yaml
 from optcal.app.cli import main
 from optcal.errors import SetupError
 from optcal.files.measurement_file import parse_poses
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
 from optcal.planners.clearance.capsule_model import capsules_for
@@ -34,7 +34,7 @@ from tests.test_setup_file import EXAMPLE
 
 @pytest.fixture(scope="module")
 def setup():
-    return load_setup(EXAMPLE)
+    return read_setup_file(EXAMPLE)
 
 
 @pytest.fixture(scope="module")
@@ -220,7 +220,7 @@ def test_check_names_the_first_infeasible_move(planned, setup, tmp_path, capsys)
             main(["plan", "--setup", str(with_home), "--check", str(good), "--out", str(tmp_path / "c")]) == 0
         )
         assert (tmp_path / "c" / "session.csv").exists()
-    checked = check_session(load_setup(with_home), s.q_rad[:3], reorder=True)
+    checked = check_session(read_setup_file(with_home), s.q_rad[:3], reorder=True)
     np.testing.assert_allclose(checked.home_rad, s.home_rad, atol=1e-9)
     # a pair no move links, as the checker sees it
     arm = _arm(setup, session_settings_of(setup), s.branch)

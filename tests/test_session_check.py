@@ -43,7 +43,7 @@ def _graph(job):
     """The plan's move graph over its poses (node i = pose i + 1, node 0 = home), on its own branch."""
     from optcal.planners.session.move_graph import move_times
 
-    s = job.session.session
+    s = job.planned.session
     nodes = np.vstack([s.home_rad[None], s.q_rad])
     psi = np.concatenate([[s.pose_elbow_rad[0]], s.pose_elbow_rad])
     return move_times(s.motion.session_arm, nodes, psi)[0]
@@ -53,7 +53,7 @@ def test_the_plan_csv_of_a_plan_passes_its_check(planned, capsys):
     job, out = planned
     capsys.readouterr()
     assert main(["plan", "--setup", str(EXAMPLE), "--check", str(out / "plan.csv"), "--out", str(out / "c")]) == 0
-    s = job.session.session
+    s = job.planned.session
     assert f"{s.n_poses} poses" in capsys.readouterr().out
     rows = list(csv.DictReader(io.StringIO((out / "c" / "session.csv").read_text())))
     assert [r["measure"] for r in rows if r["measure"]] == list(s.labels)  # the plan's labels, its order
@@ -61,11 +61,11 @@ def test_the_plan_csv_of_a_plan_passes_its_check(planned, capsys):
 
 def test_a_pose_outside_the_limbs_limits_is_named_as_such(planned, tmp_path):
     job, _ = planned
-    q = np.rad2deg(job.session.q_rad[:3]).copy()
+    q = np.rad2deg(job.planned.q_rad[:3]).copy()
     q[1, 3] = 125.0  # q4 limits [0, 120]
     q[2, 0] = -31.0
     with pytest.raises(SessionError) as err:
-        check_session(job.session.setup, np.deg2rad(q), labels=["a", "b", "c"])
+        check_session(job.planned.setup, np.deg2rad(q), labels=["a", "b", "c"])
     words = str(err.value)
     assert "pose 'b': q4 = 125 deg is outside the limb's limits [0, 120] deg" in words
     assert "pose 'c': q1 = -31 deg is outside the limb's limits [-30, 30] deg" in words
@@ -74,7 +74,7 @@ def test_a_pose_outside_the_limbs_limits_is_named_as_such(planned, tmp_path):
 
 def test_every_move_nothing_links_is_listed_by_label(planned, tmp_path, capsys):
     job, _ = planned
-    s = job.session.session
+    s = job.planned.session
     D = _graph(job)[1:, 1:]
     found = [(a, b, c) for b in range(s.n_poses) for a in range(s.n_poses) for c in range(s.n_poses)
              if len({a, b, c}) == 3 and np.isinf(D[a, b]) and np.isinf(D[b, c]) and np.isfinite(D[a, c])]
@@ -92,7 +92,7 @@ def test_every_move_nothing_links_is_listed_by_label(planned, tmp_path, capsys):
 
 def test_an_order_that_passes_other_poses_is_runnable_and_reorder_writes_a_quicker_one(planned, tmp_path, capsys):
     job, _ = planned
-    s = job.session.session
+    s = job.planned.session
     D = _graph(job)[1:, 1:]
     order, left = [0], set(range(1, s.n_poses))
     while left:  # each next pose one the last cannot reach directly, where there is one
@@ -117,8 +117,8 @@ def test_an_order_that_passes_other_poses_is_runnable_and_reorder_writes_a_quick
 
 def test_via_rows_are_passed_not_measured(planned, tmp_path):
     job, _ = planned
-    s = job.session.session
-    text = session_pose_list_csv(s, job.session.setup)
+    s = job.planned.session
+    text = session_pose_list_csv(s, job.planned.setup)
     rows = list(csv.DictReader(io.StringIO(text)))
     # mark the third pose a via-pose: it is passed, not measured
     head = list(rows[0])
@@ -186,7 +186,7 @@ def test_without_home_deg_the_start_is_the_first_pose_named_as_such_and_timed_on
     import yaml
 
     job, _ = planned
-    q = np.rad2deg(job.session.q_rad[:4])
+    q = np.rad2deg(job.planned.q_rad[:4])
     far = [8.2, -11.5, -85.1, 2.0, 28.2, 20.6]  # out of the iiwa's reach on every branch here
     bad = _list(tmp_path / "bad.csv", np.vstack([far, q]), ["w", "x", "y", "z", "v"])
     assert main(["plan", "--setup", str(EXAMPLE), "--check", str(bad)]) == 2

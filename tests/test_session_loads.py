@@ -41,7 +41,7 @@ def test_the_template_lists_every_loaded_row_with_its_wrench(loaded):
 
 
 def test_the_time_line_measures_the_loaded_rows(loaded):
-    s = loaded.session.session
+    s = loaded.planned.session
     assert s.n_measurements == s.n_poses + 6
     np.testing.assert_allclose(s.total_time_s, s.move_time_s.sum() + s.n_measurements * s.dwell_s, rtol=1e-12)
     labels = [r["measure"] for r in csv.DictReader(io.StringIO(loaded.files()["session.csv"])) if r["measure"]]
@@ -59,6 +59,6 @@ def test_the_report_and_plan_json_agree_on_the_compliances(loaded):
         np.testing.assert_allclose(doc["predicted_std"][name], v, rtol=1e-9)
     from optcal.reports.plan_verdict_rules import plan_verdict
 
-    findings = plan_verdict(loaded.session)
+    findings = plan_verdict(loaded.planned)
     assert not [f.message for f in findings if "compliance" in f.message and "Not determined" in f.message]
     assert json.loads(json.dumps(doc)) == doc

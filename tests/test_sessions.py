@@ -18,7 +18,7 @@ from optcal.identification.problem_from_setup import build_problem
 from optcal.identification.session_rank import minimum_session_poses
 from optcal.identification.sessions import concatenate_sessions, pose_sessions
 from optcal.kinematics.rigid_motion import frame_error
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import Truth, parse_truth, simulate_measurements
 
 
@@ -130,7 +130,7 @@ def test_noise_free_two_sessions_recover_both_bases_and_the_offsets():
     setup = leg_setup()
     truth = _two_session_truth(setup)
     meas = simulate_measurements(_quiet(setup), _session_poses(setup, 20), truth)
-    result = calibrate(setup, meas)
+    result = solve_calibration(setup, meas)
     assert result.converged
     x_true = _truth_x(setup, result.problem, truth)
     np.testing.assert_allclose(result.x, x_true, rtol=0, atol=1e-8)
@@ -148,7 +148,7 @@ def test_tool_per_session_noise_free_recovery():
         truth, session_frames={**truth.session_frames, "day2": (truth.session_frames["day2"][0], other_tool)}
     )
     meas = simulate_measurements(_quiet(setup), _session_poses(setup, 20), truth)
-    result = calibrate(setup, meas)
+    result = solve_calibration(setup, meas)
     assert "tool.day2.rz" in result.names
     np.testing.assert_allclose(result.x, _truth_x(setup, result.problem, truth), rtol=0, atol=1e-8)
 
@@ -157,7 +157,7 @@ def test_two_sessions_with_noise_within_four_sigma():
     setup = leg_setup()
     truth = _two_session_truth(setup)
     meas = simulate_measurements(setup, _session_poses(setup, 30), truth, seed=5)
-    result = calibrate(setup, meas)
+    result = solve_calibration(setup, meas)
     assert result.converged
     x_true = _truth_x(setup, result.problem, truth)
     by = np.array(result.identifiability.determined_by)
@@ -207,7 +207,7 @@ def test_several_data_files_are_sessions(tmp_path):
     cat = concatenate_sessions(files)
     both = read_poses(tmp_path / "both.csv", setup.chain.joint_names, True)
     assert pose_sessions(cat)[0] == pose_sessions(both)[0] == ("day1", "day2")
-    np.testing.assert_allclose(calibrate(setup, cat).x, calibrate(setup, both).x, atol=1e-12)
+    np.testing.assert_allclose(solve_calibration(setup, cat).x, solve_calibration(setup, both).x, atol=1e-12)
 
 
 def test_session_with_too_few_poses_exits_2_naming_it(tmp_path, capsys):
@@ -220,7 +220,7 @@ def test_session_with_too_few_poses_exits_2_naming_it(tmp_path, capsys):
     path = tmp_path / "m.csv"
     path.write_text(measurements_text(meas))
     with pytest.raises(IdentifiabilityError, match=r"session 'day2' has 1 pose.*at least 3"):
-        calibrate(setup, read_poses(path, setup.chain.joint_names, True))
+        solve_calibration(setup, read_poses(path, setup.chain.joint_names, True))
     from helpers import EXAMPLE
 
     assert main(["calibrate", "--setup", str(EXAMPLE), "--data", str(path), "--out", str(tmp_path / "o")]) == 2
@@ -230,7 +230,7 @@ def test_session_with_too_few_poses_exits_2_naming_it(tmp_path, capsys):
 
 def test_tool_per_session_key_is_read_and_checked():
     raw = leg_raw(session={"tool_per_session": True, "target_std": {"offset_deg": 0.01}})
-    from optcal.files.setup_file import parse_setup as parse_core_tables
+    from optcal.files.setup_file import setup_from_tables as parse_core_tables
 
     assert parse_core_tables(raw, "<t>").tool_per_session is True  # the core leaves the planner's keys to it
     assert parse_setup(leg_raw(), "<t>").tool_per_session is False
@@ -299,5 +299,5 @@ def test_two_step_refuses_several_sessions():
     setup = leg_setup()
     meas = simulate_measurements(setup, _session_poses(setup, 10), _two_session_truth(setup), seed=1)
     with pytest.raises(ArgumentError, match="method 'two-step' fits one base frame; with several sessions use 'lm'") as err:
-        calibrate(setup, meas, method="two-step")
+        solve_calibration(setup, meas, method="two-step")
     assert err.value.argument == "method"  # the command line names its flag: --method 'two-step' fits …

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from optcal.errors import SetupError
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.files.units import transform_from_xyz_rpy
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "setup.toml"
 
 
 def test_the_issue_example_works_verbatim():
-    setup = load_setup(EXAMPLE)
+    setup = read_setup_file(EXAMPLE)
     assert setup.chain.name == "ar601m-leg" and setup.measurer.name == "iiwa14"
     np.testing.assert_allclose(setup.base.T_nominal, transform_from_xyz_rpy([0.95, 0, 0.55], [0, -1.5708, 0]))
     np.testing.assert_allclose(setup.noise.sigma_position_m, 0.15e-3)
@@ -66,14 +66,14 @@ def _write(tmp_path, text):
 )
 def test_bad_setups_name_the_fix(tmp_path, text, message):
     with pytest.raises(SetupError, match=message):
-        load_setup(_write(tmp_path, text))
+        read_setup_file(_write(tmp_path, text))
 
 
 def test_urdf_robot_path_is_relative_to_the_setup_file(tmp_path):
     from optcal.models import MODELS, model_path
 
     (tmp_path / "arm.urdf").write_text(model_path(MODELS["iiwa14"]).read_text())
-    setup = load_setup(
+    setup = read_setup_file(
         _write(
             tmp_path, 'robot = { urdf = "arm.urdf", base_link = "iiwa_link_0", tip_link = "iiwa_flange" }\n'
         )
@@ -83,7 +83,7 @@ def test_urdf_robot_path_is_relative_to_the_setup_file(tmp_path):
 
 
 def test_priors_and_fixed_values_reach_the_registry(tmp_path):
-    setup = load_setup(
+    setup = read_setup_file(
         _write(
             tmp_path,
             EXAMPLE.read_text().replace(

@@ -16,7 +16,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("pytorch_kinematics")
 
 from optcal.errors import ArgumentError  # noqa: E402
-from optcal.files.setup_file import load_setup  # noqa: E402
+from optcal.files.setup_file import read_setup_file  # noqa: E402
 from optcal.kinematics.chain import load_chain, load_registered_chain  # noqa: E402
 from optcal.kinematics.forward_kinematics import BACKENDS, fk, fk_jacobian  # noqa: E402
 from optcal.kinematics.rigid_motion import exp_so3, log_so3  # noqa: E402
@@ -257,7 +257,7 @@ def _python(code: str) -> subprocess.CompletedProcess:
 
 def test_optcal_and_calibrating_do_not_import_torch():
     run = _python(
-        "import optcal, sys; from optcal.solvers.calibration import calibrate; assert 'torch' not in sys.modules"
+        "import optcal, sys; from optcal.solvers.calibration import solve_calibration; assert 'torch' not in sys.modules"
     )
     assert run.returncode == 0, run.stderr
 
@@ -292,9 +292,9 @@ def test_without_torch_the_workspace_runs_on_numpy_and_backend_torch_says_how_to
         "sys.meta_path.insert(0, NoTorch())\n"
         "import numpy as np\n"
         "from optcal.errors import OptcalError\n"
-        "from optcal.files.setup_file import load_setup\n"
+        "from optcal.files.setup_file import read_setup_file\n"
         "from optcal.planners.pool.shared_workspace import shared_workspace\n"
-        f"setup = load_setup({str(EXAMPLE)!r})\n"
+        f"setup = read_setup_file({str(EXAMPLE)!r})\n"
         "q = np.zeros((3, setup.chain.n_joints))\n"
         "print(shared_workspace(setup, q).reason.tolist())\n"
         "try:\n"
@@ -421,7 +421,7 @@ def test_reachability_in_torch_checks_its_inputs(chains, arm):
 
 
 def test_the_shared_workspace_gives_the_same_verdicts_with_the_torch_closed_form():
-    setup = load_setup(EXAMPLE)
+    setup = read_setup_file(EXAMPLE)
     lo, hi = setup.chain.lower_rad, setup.chain.upper_rad
     q, _ = candidate_pool(lo, hi, 3000, plan_settings(setup).joint_margin_rad, seed=4)
     a = shared_workspace(setup, q)
@@ -452,7 +452,7 @@ def test_the_torch_backend_keeps_numeric_ik_outside_the_closed_form_and_is_check
     with pytest.raises(ArgumentError, match="backend must be one of numpy, torch; got 'jax'"):
         measurer_reachability(iiwa, fk(iiwa, q0), iiwa.lower_rad, iiwa.upper_rad, backend="jax")
     with pytest.raises(ArgumentError, match="backend must be one of"):
-        shared_workspace(load_setup(EXAMPLE), np.zeros((0, 6)), backend="cuda")
+        shared_workspace(read_setup_file(EXAMPLE), np.zeros((0, 6)), backend="cuda")
 
 
 def test_the_planner_picks_the_backend_of_least_measured_cost_its_import_included(monkeypatch):

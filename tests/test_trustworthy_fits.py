@@ -12,7 +12,7 @@ from optcal.errors import SetupError
 from optcal.files.measurement_file import write_measurements
 from optcal.files.pose_set import PoseSet
 from optcal.results.holdout import holdout_validation
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.simulation import simulate_measurements
 from tests.helpers import leg_setup, random_poses, truth_away
 
@@ -34,27 +34,27 @@ def _measured(seed=0, n=34, outliers=()):
 
 def test_with_a_too_small_noise_guess_the_outlier_test_flags_most_poses_unless_the_noise_comes_from_the_data():
     meas = _measured()
-    guessed = calibrate(leg_setup(noise=GUESS), meas)
+    guessed = solve_calibration(leg_setup(noise=GUESS), meas)
     assert np.count_nonzero(guessed.outliers.flagged) > meas.n_poses / 2
-    estimated = calibrate(leg_setup(noise=GUESS), meas, noise_from_data=True)
+    estimated = solve_calibration(leg_setup(noise=GUESS), meas, noise_from_data=True)
     assert np.count_nonzero(estimated.outliers.flagged) <= 1
     info = estimated.to_json()["noise_from_data"]
     np.testing.assert_allclose(info["position_mm"], 0.5, rtol=0.25)
     np.testing.assert_allclose(info["orientation_deg"], 0.02, rtol=0.25)
     assert info["setup_noise_model"] == GUESS and "median absolute deviation" in info["method"]
     # the same through the setup key
-    keyed = calibrate(leg_setup(noise={**GUESS, "estimate": True}), meas)
+    keyed = solve_calibration(leg_setup(noise={**GUESS, "estimate": True}), meas)
     np.testing.assert_allclose(keyed.x, estimated.x, rtol=0, atol=1e-12)
     # its stds are the ones the true noise model gives
-    truthful = calibrate(leg_setup(noise=TRUE_NOISE), meas)
+    truthful = solve_calibration(leg_setup(noise=TRUE_NOISE), meas)
     np.testing.assert_allclose(estimated.std, truthful.std, rtol=0.3)
 
 
 def test_noise_from_data_still_finds_gross_outliers_and_makes_huber_converge():
     meas = _measured(outliers=(3, 20))
-    result = calibrate(leg_setup(noise=GUESS), meas, noise_from_data=True)
+    result = solve_calibration(leg_setup(noise=GUESS), meas, noise_from_data=True)
     assert set(np.flatnonzero(result.outliers.flagged)) == {3, 20}
-    huber = calibrate(leg_setup(noise=GUESS), meas, noise_from_data=True, loss="huber")
+    huber = solve_calibration(leg_setup(noise=GUESS), meas, noise_from_data=True, loss="huber")
     assert huber.converged
 
 
@@ -64,10 +64,10 @@ def test_errors_over_std_with_noise_from_data_are_standard_normal():
     truth = truth_away(truth_setup, mm=5.0, deg=1.0)
     poses = random_poses(setup, 40, seed=12)
     quiet = leg_setup(noise={"position_mm": 1e-9, "orientation_deg": 1e-9})
-    x_true = calibrate(quiet, simulate_measurements(quiet, poses, truth), check_units=False).x
+    x_true = solve_calibration(quiet, simulate_measurements(quiet, poses, truth), check_units=False).x
     z = []
     for seed in range(80):
-        result = calibrate(
+        result = solve_calibration(
             setup,
             simulate_measurements(truth_setup, poses, truth, seed=seed),
             noise_from_data=True,
@@ -94,14 +94,14 @@ def _unexcited(n=40, seed=5):
 def test_a_joint_too_little_excited_warns_before_lengths_and_full_with_the_fix():
     truth_setup = leg_setup()
     meas = simulate_measurements(truth_setup, _unexcited(), truth_away(truth_setup), seed=1)
-    result = calibrate(leg_setup(model={"geometry": "full"}), meas)
+    result = solve_calibration(leg_setup(model={"geometry": "full"}), meas)
     warned = [w for w in result.warnings if w.startswith("joint q3 moves over 1 %")]
     assert warned and "geometry_prior_mm" in warned[0] and 'geometry = "offsets"' in warned[0]
-    assert not calibrate(leg_setup(), meas).warnings  # offsets only: nothing to warn
+    assert not solve_calibration(leg_setup(), meas).warnings  # offsets only: nothing to warn
     # free, its geometry is barely determined (stds of millimetres); the priors keep it to their size
     free = result.to_json()["parameters"]
     assert max(free[f"geom.q3.{c}"]["std"] or 0 for c in ("x", "y", "z")) > 3.0
-    held = calibrate(
+    held = solve_calibration(
         leg_setup(model={"geometry": "full", "geometry_prior_mm": 1.0, "geometry_prior_deg": 0.5}), meas
     )
     assert held.converged
@@ -115,9 +115,9 @@ def test_a_joint_too_little_excited_warns_before_lengths_and_full_with_the_fix()
 
 def test_max_evaluations_caps_the_solver_and_is_reported_as_not_converged():
     meas = _measured()
-    capped = calibrate(leg_setup(noise=TRUE_NOISE), meas, max_evaluations=2)
+    capped = solve_calibration(leg_setup(noise=TRUE_NOISE), meas, max_evaluations=2)
     assert not capped.converged and capped.solver.n_evaluations <= 3
-    keyed = calibrate(leg_setup(noise=TRUE_NOISE, model={"max_evaluations": 2}), meas)
+    keyed = solve_calibration(leg_setup(noise=TRUE_NOISE, model={"max_evaluations": 2}), meas)
     assert not keyed.converged
     with pytest.raises(SetupError, match=r"max_evaluations must be a whole number in \[1, 1000000\]"):
         leg_setup(model={"max_evaluations": 0})
@@ -138,9 +138,9 @@ def test_holdout_records_the_split_and_does_not_rank_levels_that_did_not_converg
 
 
 def test_cli_flags_noise_from_data_and_max_evaluations(tmp_path, capsys):
-    from optcal.files.setup_file import load_setup
+    from optcal.files.setup_file import read_setup_file
 
-    setup = load_setup(EXAMPLES_SETUP)
+    setup = read_setup_file(EXAMPLES_SETUP)
     meas = simulate_measurements(setup, random_poses(setup, 30, seed=3), truth_away(setup), seed=0)
     write_measurements(tmp_path / "m.csv", meas)
     args = [

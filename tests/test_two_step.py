@@ -15,7 +15,7 @@ from optcal.kinematics.rigid_motion import exp_so3
 from optcal.reports.calibration_report import render_calibration_report
 from optcal.results.calibration_result import STD_KINDS
 from optcal.solvers import solve_lm, solve_two_step
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.solvers.two_step_equations import (
     fixed_point_covariance,
     fixed_point_equations,
@@ -217,8 +217,8 @@ def test_a_spurious_fixed_point_of_a_seeded_session_is_reported_not_converged(tm
     (truth -8.40, lm -8.399): a stationary point of its own position objective that is not its
     minimum (chi2 207.38 where least squares from the start finds 200.15)."""
     setup, truth, meas = _corner_session(3)
-    two = calibrate(setup, meas, method="two-step")
-    lm = calibrate(setup, meas)
+    two = solve_calibration(setup, meas, method="two-step")
+    lm = solve_calibration(setup, meas)
     assert lm.converged and abs(lm.value("offset.q5") - truth.offsets_rad[4]) < 5 * lm.std_of("offset.q5")
     assert not two.converged
     assert "increments below 1e-12" in two.solver.message  # the alternation itself stopped
@@ -253,7 +253,7 @@ def test_a_spurious_fixed_point_of_a_seeded_session_is_reported_not_converged(tm
 def test_normal_sessions_of_the_same_recipe_are_not_called_spurious():
     for seed in (0, 1, 2, 4):
         setup, _, meas = _corner_session(seed)
-        two = calibrate(setup, meas, method="two-step")
+        two = solve_calibration(setup, meas, method="two-step")
         assert two.converged, (seed, two.solver.message)
 
 
@@ -282,7 +282,7 @@ def test_a_non_converged_two_step_reports_no_stds_never_the_joint_problems():
 def test_every_result_names_its_std_kind_in_json_summary_and_report(kwargs, kind):
     setup = leg_setup()
     meas = simulate_measurements(setup, random_poses(setup, 32, seed=5), truth_away(setup), seed=1)
-    result = calibrate(setup, meas, **kwargs)
+    result = solve_calibration(setup, meas, **kwargs)
     assert result.converged and result.std_kind == kind and kind in STD_KINDS
     assert result.to_json()["std_kind"] == kind
     assert f"kind {kind}: {STD_KINDS[kind]}" in calibration_summary(result)
@@ -307,22 +307,22 @@ def test_the_result_says_where_first_order_stds_are_not_enough():
     doc = solve_two_step(problem).to_json()["two_step"]
     assert doc["first_order_std_reliable"] and doc["first_order_std_change_per_sigma"] < 0.1
     setup, _, meas = _corner_session(0)
-    doc = calibrate(setup, meas, method="two-step").to_json()["two_step"]
+    doc = solve_calibration(setup, meas, method="two-step").to_json()["two_step"]
     assert not doc["first_order_std_reliable"] and doc["first_order_std_change_per_sigma"] > 0.2
 
 
 def test_an_offset_only_a_prior_resolves_is_an_echo_for_the_two_step():
     """The two-step ignores priors: with a base prior (which resolves q1 for lm), its q1 still only
     echoes the start, so it gets no std (it had a meaningless ±0.002 deg)."""
-    from optcal.files.setup_file import parse_setup
+    from optcal.files.setup_file import setup_from_tables
     from tests.helpers import leg_raw
 
     raw = leg_raw()
     raw["base"] = dict(raw["base"], prior_std_xyz_mm=[1.0] * 3, prior_std_rot_deg=[0.1] * 3)
-    setup = parse_setup(raw)
+    setup = setup_from_tables(raw)
     meas = simulate_measurements(setup, random_poses(setup, 48, seed=2), truth_away(setup, 1.0, 0.1), seed=4)
-    lm = calibrate(setup, meas)
-    two = calibrate(setup, meas, method="two-step")
+    lm = solve_calibration(setup, meas)
+    two = solve_calibration(setup, meas, method="two-step")
     assert lm.identifiability.determined_by[0] == "prior" and np.isfinite(lm.std_of("offset.q1"))
     assert two.converged and two.to_json()["offsets"]["q1"]["determined_by"] == "initial guess"
     assert np.isnan(two.std_of("offset.q1")) and two.to_json()["offsets"]["q1"]["std_deg"] is None

@@ -27,7 +27,7 @@ from optcal.results.calibration_file import encoder_words
 from optcal.results.calibration_result import POSE_RESIDUALS_FILE, CalibrationResult
 from optcal.results.compliance_result import compliance_csv, compliance_yaml
 from optcal.results.holdout import HoldoutValidation, holdout_validation
-from optcal.solvers.calibration import calibrate as _calibrate
+from optcal.solvers.calibration import solve_calibration
 
 __all__ = ["Calibration", "calibrate"]
 
@@ -177,7 +177,7 @@ def calibrate(
         warnings.insert(0, not_measured_words(skipped))
     if len(outside) > 10:
         warnings.append(f"… and {len(outside) - 10} more joint values outside the limits")
-    result = _calibrate(
+    result = solve_calibration(
         setup,
         poses,
         method=method,

@@ -159,7 +159,7 @@ def run_demo(
         times,
         "report",
         lambda: render_demo_report(
-            plan.session, score, {k: f.result for k, f in labelled.items()}, dict(PAPER_OFFSETS_DEG), "lm with datum"
+            plan.planned, score, {k: f.result for k, f in labelled.items()}, dict(PAPER_OFFSETS_DEG), "lm with datum"
         ),
     )
     # every fit in its own folder; the plan and the score in theirs; one report for all

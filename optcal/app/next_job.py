@@ -30,7 +30,7 @@ from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.sessions import pose_sessions
 from optcal.results.calibration_result import CalibrationResult
-from optcal.solvers.calibration import calibrate as _calibrate
+from optcal.solvers.calibration import solve_calibration
 
 if TYPE_CHECKING:
     from optcal.planners.scoring.next_best_poses import NextBest
@@ -152,7 +152,7 @@ def next_poses(setup, data, *, n_next: int = 1, pool: int = 20000, seed: int = 0
             f"{poses.source}: has {len(sessions)} sessions ({', '.join(sessions)}); next plans within one "
             "mounting: give the current session's rows"
         )
-    result = _calibrate(setup, poses, method="lm")
+    result = solve_calibration(setup, poses, method="lm")
     try:
         resume = resume_from(setup, poses, result, not_measured) if setup.measurer is not None else None
     except SetupError:  # a measurer without the closed form: no session to resume, the poses alone

@@ -23,7 +23,7 @@ from optcal.files.measured_rows import measured_rows
 from optcal.files.measurement_file import parse_poses
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
-from optcal.solvers.calibration import calibrate as _calibrate
+from optcal.solvers.calibration import solve_calibration
 
 if TYPE_CHECKING:
     from optcal.planners.design.load_design import LoadPlan
@@ -34,16 +34,22 @@ __all__ = ["Plan", "plan"]
 
 @dataclass(frozen=True)
 class Plan:
-    """The ``plan`` job's result: the planned session (:class:`optcal.planners.plan.plan_result.SessionPlan`)
-    and, with ``[plan] wrench_N, wrench_Nm``, its loads (:class:`optcal.planners.design.load_design.LoadPlan`)."""
+    """The ``plan`` job's result.
 
-    session: SessionPlan
+    Attributes:
+        planned: the planned poses, their design and certificate and, unless planned with
+            ``session=False``, their runnable session (``planned.session``)
+            (:class:`optcal.planners.plan.plan_result.SessionPlan`).
+        loads: with ``[plan] wrench_N, wrench_Nm``, the loads (:class:`optcal.planners.design.load_design.LoadPlan`).
+    """
+
+    planned: SessionPlan
     loads: LoadPlan | None = None
 
     @property
     def poses(self) -> PoseSet:
         """The planned rows as a pose list (labels as in ``plan.csv``, with the wrench when loads are planned)."""
-        s = self.session
+        s = self.planned
         if self.loads is None:
             return PoseSet(s.setup.chain.joint_names, s.q_rad, labels=s.pose_labels, source="plan")
         from optcal.planners.plan.plan_files import plan_csv
@@ -52,22 +58,22 @@ class Plan:
         return parse_poses(text, s.setup.chain.joint_names, source="plan", prismatic=s.setup.chain.prismatic)
 
     def to_json(self) -> JsonObject:
-        doc = self.session.to_json()
+        doc = self.planned.to_json()
         if self.loads is not None:
-            doc["loads"] = self.loads.to_json(self.session.setup)
+            doc["loads"] = self.loads.to_json(self.planned.setup)
         return doc
 
     def files(self) -> dict:
         """File name -> text: ``plan.csv``, ``plan.json`` and, with a sweep, ``sweep.csv``."""
         from optcal.planners.plan.plan_files import plan_csv, sweep_csv
 
-        out = {"plan.csv": plan_csv(self.session, self.loads), "plan.json": json_text(self.to_json())}
-        if self.session.sweep is not None:
-            out["sweep.csv"] = sweep_csv(self.session)
-        if self.session.session is not None:
+        out = {"plan.csv": plan_csv(self.planned, self.loads), "plan.json": json_text(self.to_json())}
+        if self.planned.sweep is not None:
+            out["sweep.csv"] = sweep_csv(self.planned)
+        if self.planned.session is not None:
             from optcal.planners.session.session_export import session_files
 
-            out.update(session_files(self.session.session, self._session_loads()))
+            out.update(session_files(self.planned.session, self._session_loads()))
         return out
 
     def _session_loads(self):
@@ -77,13 +83,13 @@ class Plan:
         from optcal.planners.session.session_export import SessionLoads
 
         loaded = np.flatnonzero(np.any(self.loads.wrench_tool != 0, axis=1))
-        tool = self.session.setup.measurements.wrench_frame == "tool"
+        tool = self.planned.setup.measurements.wrench_frame == "tool"
         wrench = (self.loads.wrench_tool if tool else self.loads.wrench_world)[loaded]
         return SessionLoads(self.loads.pose_index[loaded], wrench, "tool" if tool else "world")
 
     @property
     def inputs(self) -> tuple[str, ...]:
-        return (self.session.setup.path,)
+        return (self.planned.setup.path,)
 
     def write(self, out_dir) -> list[Path]:
         return write_output_set(out_dir, self.files(), self.inputs)
@@ -91,7 +97,7 @@ class Plan:
     def render_report(self):
         from optcal.reports.plan_report import render_plan_report
 
-        return render_plan_report(self.session)
+        return render_plan_report(self.planned)
 
     def report(self, out_dir) -> Path:
         """Write the report with the plan's files (one output set); returns the page's path."""
@@ -101,19 +107,19 @@ class Plan:
     def summary(self) -> str:
         from optcal.app.summary import plan_summary
 
-        text = plan_summary(self.session)
-        kept = self.session.kept
+        text = plan_summary(self.planned)
+        kept = self.planned.kept
         if kept is not None:
             start = f"; the session starts at the {kept.session_start}" if kept.session_start else ""
             branch = f" (the measurer's branch: {kept.branch_from})" if kept.branch_from else ""
             text += (
                 f"\nkept {kept.n_poses} measured poses in the design (stds and criteria include them); "
-                f"{self.session.n_poses} new poses planned{start}{branch}"
+                f"{self.planned.n_poses} new poses planned{start}{branch}"
             )
-        if self.session.session is not None:
+        if self.planned.session is not None:
             from optcal.planners.session.session_export import session_summary
 
-            text += "\n" + session_summary(self.session.session)
+            text += "\n" + session_summary(self.planned.session)
         return text
 
 
@@ -203,7 +209,7 @@ def _resume(setup: Setup, kept: PoseSet, taken=()):
     calibration = None
     if kept.T_world_tool is not None:
         try:
-            calibration = _calibrate(setup, kept, method="lm")
+            calibration = solve_calibration(setup, kept, method="lm")
         except OptcalError:
             calibration = None  # too few to calibrate: the nominal model
     try:

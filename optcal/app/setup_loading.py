@@ -1,6 +1,6 @@
 """Load a setup with every table checked: the core's and those the planner owns.
 
-The core (:func:`optcal.files.setup_file.load_setup`) reads the robots, frames,
+The core (:func:`optcal.files.setup_file.read_setup_file`, :func:`~optcal.files.setup_file.setup_from_tables`) reads the robots, frames,
 priors and noise and keeps the planner's tables as written; this loader also
 runs the planner's checks (:func:`optcal.planners.plan.plan_settings.plan_settings`, the ``[session]`` table's
 :func:`optcal.planners.session.session_settings.parse_session`) and the ``[recording]`` table's
@@ -10,9 +10,7 @@ a mistake anywhere in the file is reported before any work, by every command.
 
 from __future__ import annotations
 
-from optcal.files.setup_file import Setup
-from optcal.files.setup_file import load_setup as _load_core
-from optcal.files.setup_file import parse_setup as _parse_core
+from optcal.files.setup_file import Setup, read_setup_file, setup_from_tables
 
 __all__ = ["check_setup", "load_setup", "parse_setup"]
 
@@ -33,9 +31,9 @@ def check_setup(setup: Setup) -> Setup:
 
 def load_setup(path) -> Setup:
     """Read a setup file (TOML) and check every table of it."""
-    return check_setup(_load_core(path))
+    return check_setup(read_setup_file(path))
 
 
 def parse_setup(raw: dict, path: str = "<string>", base_dir=None) -> Setup:
     """Build a :class:`Setup` from a parsed TOML table and check every table of it."""
-    return check_setup(_parse_core(raw, path, base_dir))
+    return check_setup(setup_from_tables(raw, path, base_dir))

@@ -83,7 +83,7 @@ from optcal.identification.noise_model import NoiseModel
 from optcal.identification.parameters import ParameterRegistry, default_registry
 from optcal.kinematics.chain import Chain
 
-__all__ = ["FOREIGN_TABLES", "Setup", "load_setup", "parse_setup", "with_geometry"]
+__all__ = ["FOREIGN_TABLES", "Setup", "read_setup_file", "setup_from_tables", "with_geometry"]
 
 # tables other layers own: kept as written (``Setup.raw``), checked by their owner
 # (the planner's ``[plan]``, ``[measurer_tcp]`` and ``[session]``: optcal.planners.plan.plan_settings),
@@ -190,8 +190,9 @@ class Setup:
         return self.measurer
 
 
-def parse_setup(raw: dict[str, Any], path: str = "<string>", base_dir: Path | None = None) -> Setup:
-    """Build a :class:`Setup` from an already parsed TOML table."""
+def setup_from_tables(raw: dict[str, Any], path: str = "<string>", base_dir: Path | None = None) -> Setup:
+    """Build a :class:`Setup` from an already parsed TOML table, the planner's tables kept as written
+    (:func:`optcal.parse_setup` checks them too)."""
     base_dir = Path(".") if base_dir is None else base_dir
     check_keys("the setup file", raw, {*TABLE_KEYS, *FOREIGN_TABLES}, path)
     if "robot" not in raw:
@@ -246,12 +247,13 @@ def parse_setup(raw: dict[str, Any], path: str = "<string>", base_dir: Path | No
     )
 
 
-def load_setup(path: str | Path) -> Setup:
-    """Read and validate a setup file (TOML)."""
+def read_setup_file(path: str | Path) -> Setup:
+    """Read and validate a setup file (TOML), the planner's tables kept as written
+    (:func:`optcal.load_setup` checks them too)."""
     p = input_path(path, "setup", "a setup file (TOML) or a Setup")
     text = read_input_text(p, "setup file", SetupError)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SetupError(f"{p}: not valid TOML ({err})") from None
-    return parse_setup(raw, str(p), p.parent)
+    return setup_from_tables(raw, str(p), p.parent)

@@ -54,7 +54,7 @@ def calibrated_predictor(
     """``(predict q -> T_world_tool, markers (K, 3) [m, tool frame], None)`` of the model calibrated on
     the kept plateaus, or ``(None, markers, why)``; the markers are zeros (1, 3) without several
     (one marker is the measured point: the tool frame's origin)."""
-    from optcal.solvers.calibration import calibrate
+    from optcal.solvers.calibration import solve_calibration
 
     kept = _distinct([p for p in plateaus if p.kept], tolerance_rad)
     points = np.zeros((1, 3))
@@ -65,7 +65,7 @@ def calibrated_predictor(
     plain = dataclasses.replace(setup, compliance=False, gravity=False)
     plain = with_geometry(plain, "offsets")
     try:
-        result = calibrate(plain, plateau_poses(setup.chain.joint_names, kept), check_units=False)
+        result = solve_calibration(plain, plateau_poses(setup.chain.joint_names, kept), check_units=False)
     except OptcalError as err:
         return None, points, f"the calibration on the plateaus failed ({err})"
     problem, x = result.problem, result.x

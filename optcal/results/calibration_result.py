@@ -78,11 +78,11 @@ class CalibrationResult:
         outliers: studentised pose residuals and the flagged poses.
         loss: ``"linear"`` or the robust loss used.
         warnings: what the fit warns of (a reading of the file that fits better, a joint too
-            little excited for the geometry level), set by :func:`optcal.solvers.calibration.calibrate`.
+            little excited for the geometry level), set by :func:`optcal.solvers.calibration.solve_calibration`.
         two_step: the two-step's record (its echoed offsets and checks); None for ``lm``.
         applied_torques: how the loads' torques were re-evaluated (a compliance fit), or None.
         noise_from_data: the noise from the residuals the fit used instead of the setup's, or None.
-        words: what to call the robots and frames (set by :func:`optcal.solvers.calibration.calibrate`).
+        words: what to call the robots and frames (set by :func:`optcal.solvers.calibration.solve_calibration`).
         std_kind: what ``std`` and ``covariance`` are, a key of :data:`STD_KINDS`.
     """
 

@@ -27,7 +27,7 @@ from optcal.files.setup_file import Setup, with_geometry
 from optcal.identification.parameters import GEOMETRY_LEVELS
 from optcal.identification.sessions import pose_sessions
 from optcal.results.residual_stats import ResidualStats, residual_stats
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 
 __all__ = ["HoldoutLevel", "HoldoutValidation", "holdout_split", "holdout_validation"]
 
@@ -145,7 +145,7 @@ def holdout_validation(
     rows = []
     for level in levels:
         try:
-            result = calibrate(
+            result = solve_calibration(
                 with_geometry(setup, level),
                 poses.subset(train),
                 loss=loss,

@@ -1,6 +1,8 @@
-"""The quick call: setup + poses in, :class:`CalibrationResult` out.
+"""The quick call: setup + poses in, :class:`CalibrationResult` out (:func:`solve_calibration`).
 
-For the full picture build the problem yourself (:func:`build_problem`),
+The ``calibrate`` job (:func:`optcal.calibrate`, ``optcal calibrate``) reads files, refuses copied rows,
+warns of joints outside the limits, adds the held-out validation and writes the files; it calls this
+solve. For the full picture build the problem yourself (:func:`build_problem`),
 inspect it, then call a solver from :mod:`optcal.solvers`.
 """
 
@@ -37,10 +39,10 @@ if TYPE_CHECKING:
     from optcal.identification.identifiability import Identifiability
     from optcal.identification.identification_problem import IdentificationProblem
 
-__all__ = ["calibrate", "check_file_conventions"]
+__all__ = ["check_file_conventions", "solve_calibration"]
 
 
-def calibrate(
+def solve_calibration(
     setup: Setup,
     poses: PoseSet,
     method: str = "lm",
@@ -51,7 +53,7 @@ def calibrate(
     noise_from_data: bool | None = None,
     check_units: bool = True,
 ) -> CalibrationResult:
-    """Calibrate the setup's limb on measured poses.
+    """Calibrate the setup's limb on measured poses (already read: the job :func:`optcal.calibrate` reads files).
 
     A setup without ``[base]`` and/or ``[tool]`` starts from frames found in
     closed form from the data (:mod:`optcal.identification.initialisation`); the result's

@@ -50,7 +50,7 @@ from optcal.planners.scoring.score_result import (
     WeakDirection,
 )
 from optcal.results.calibration_result import CalibrationResult
-from optcal.solvers.calibration import calibrate
+from optcal.solvers.calibration import solve_calibration
 from optcal.synthetic.monte_carlo import monte_carlo
 
 __all__ = ["MAX_MONTE_CARLO", "DatasetScore", "Progress", "score_dataset"]
@@ -148,7 +148,7 @@ def _calibrated(
     if measured:
         say("calibration", 0, 1)
         try:
-            result = calibrate(setup, poses)
+            result = solve_calibration(setup, poses)
         except IdentifiabilityError as err:  # the score exists to diagnose such data: go on at the nominal model
             note = f"not calibrated ({err}); scored as a pose list at the nominal model"
             measured = False

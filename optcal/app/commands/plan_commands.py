@@ -92,8 +92,8 @@ def _cmd_plan(args) -> int:
     if args.report:
         files.update(rendered_report(job, progress_of(args, "plan")))
     write_output_set(args.out, files, (*job.inputs, args.test_poses, args.keep))
-    if job.session.session is not None:
-        print_warnings(job.session.session.warnings)
+    if job.planned.session is not None:
+        print_warnings(job.planned.session.warnings)
     print(job.summary())
     print_written(args.out, [n for n in files if not n.startswith("figures/")])
     return 0
