@@ -6,8 +6,6 @@ Each command: ``add_<command>(sub)`` defines its arguments, ``_cmd_<command>(arg
 
 from __future__ import annotations
 
-import sys
-
 from optcal.app.commands.cli_arguments import (
     add_calibration_arguments,
     add_common,
@@ -15,7 +13,7 @@ from optcal.app.commands.cli_arguments import (
     parse_count,
     sub_command,
 )
-from optcal.app.commands.cli_output import print_written, progress_of, rendered_report
+from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written
 from optcal.errors import ArgumentError
 
 __all__ = ["add_calibrate", "add_compare", "add_compensate", "add_validate"]
@@ -38,16 +36,13 @@ def _cmd_calibrate(args) -> int:
         allow_duplicates=args.allow_duplicates,
         base_joint=args.base_joint,
     )
-    for line in job.warnings:
-        print(f"optcal: warning: {line}", file=sys.stderr)
-    files = job.files()
-    if args.report:
-        files.update(rendered_report(job, progress_of(args, "calibrate")))
+    print_warnings(job.warnings)
+    files = job_files(args, job, "calibrate")
     from optcal.app.output_set import write_output_set
 
     write_output_set(args.out, files, job.inputs)
     print(job.summary())
-    print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    print_written(args.out, listed(files))
     return 0 if job.converged else 1
 
 
@@ -58,14 +53,12 @@ def _cmd_validate(args) -> int:
     if args.report and args.out is None:
         raise ArgumentError("--report", "needs --out DIR (the folder of report.html)")
     job = validate(args.setup, args.calibration, args.data, session=args.session)
-    files = job.files()
-    if args.report:
-        files.update(rendered_report(job, progress_of(args, "validate")))
+    files = job_files(args, job, "validate")
     if args.out is not None:
         write_output_set(args.out, files, job.inputs)
     print(job.summary())
     if args.out is not None:
-        print_written(args.out, [n for n in files if not n.startswith("figures/")])
+        print_written(args.out, listed(files))
     return 0
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["print_warnings", "print_written", "progress_of", "rendered_report"]
+__all__ = ["job_files", "listed", "print_warnings", "print_written", "progress_of"]
 
 
 def progress_of(args, label: str):
@@ -13,13 +13,21 @@ def progress_of(args, label: str):
     return Progress(label, enabled=True if args.progress else None)
 
 
-def rendered_report(job, progress) -> dict:
-    """The job's report files, with its progress line (rendering takes seconds)."""
-    progress("rendering the report", 0, 1)
-    files = job.render_report().files()
-    progress("rendering the report", 1, 1)
+def job_files(args, job, label: str) -> dict:
+    """The job's files and, with ``--report``, its report's (``report.html``, ``figures/``), rendered
+    with a progress line (rendering takes seconds)."""
+    files = job.files()
+    if args.report:
+        progress = progress_of(args, label)
+        progress("rendering the report", 0, 1)
+        files.update(job.render_report().files())
+        progress("rendering the report", 1, 1)
     return files
 
+
+def listed(files, hidden: tuple[str, ...] = ("figures/",)) -> list[str]:
+    """The names the 'wrote' line lists: those under ``hidden`` (the report's figures) not one by one."""
+    return [n for n in files if not n.startswith(hidden)]
 
 
 def print_warnings(lines) -> None:

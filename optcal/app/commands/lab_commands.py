@@ -7,7 +7,7 @@ Each command: ``add_<command>(sub)`` defines its arguments, ``_cmd_<command>(arg
 from __future__ import annotations
 
 from optcal.app.commands.cli_arguments import add_common, parse_stiffness, sub_command
-from optcal.app.commands.cli_output import print_written, progress_of, rendered_report
+from optcal.app.commands.cli_output import job_files, listed, print_written, progress_of
 
 __all__ = ["add_extract", "add_rehearse", "add_simulate"]
 
@@ -37,14 +37,12 @@ def _cmd_rehearse(args) -> int:
         record=not args.no_recording,
         progress=progress_of(args, "rehearse"),
     )
-    files = job.files()
-    if args.report:
-        files.update(rendered_report(job, progress_of(args, "rehearse")))
+    files = job_files(args, job, "rehearse")
     from optcal.app.output_set import write_output_set
 
     write_output_set(args.out, files, job.inputs)
     print(job.summary())
-    print_written(args.out, [n for n in files if not n.startswith(("figures/", "recording/"))] + (["recording/"] if job.bag else []))
+    print_written(args.out, listed(files, ("figures/", "recording/")) + (["recording/"] if job.bag else []))
     return job.exit_code
 
 
@@ -53,12 +51,10 @@ def _cmd_extract(args) -> int:
     from optcal.app.output_set import write_output_set
 
     job = extract(args.setup, args.recording, plan=args.plan)
-    files = job.files()
-    if args.report:
-        files.update(rendered_report(job, progress_of(args, "extract")))
+    files = job_files(args, job, "extract")
     write_output_set(args.out, files, job.inputs)
     print(job.summary())
-    print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    print_written(args.out, listed(files))
     return 0
 
 

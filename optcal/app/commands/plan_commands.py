@@ -7,7 +7,7 @@ Each command: ``add_<command>(sub)`` defines its arguments, ``_cmd_<command>(arg
 from __future__ import annotations
 
 from optcal.app.commands.cli_arguments import add_common, parse_count, parse_sweep, sub_command
-from optcal.app.commands.cli_output import print_warnings, print_written, progress_of, rendered_report
+from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written, progress_of
 from optcal.errors import ArgumentError
 
 __all__ = ["add_plan"]
@@ -88,14 +88,12 @@ def _cmd_plan(args) -> int:
         session=not args.no_session,
         keep=args.keep,
     )
-    files = job.files()
-    if args.report:
-        files.update(rendered_report(job, progress_of(args, "plan")))
+    files = job_files(args, job, "plan")
     write_output_set(args.out, files, (*job.inputs, args.test_poses, args.keep))
     if job.planned.session is not None:
         print_warnings(job.planned.session.warnings)
     print(job.summary())
-    print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    print_written(args.out, listed(files))
     return 0
 
 

@@ -7,7 +7,7 @@ Each command: ``add_<command>(sub)`` defines its arguments, ``_cmd_<command>(arg
 from __future__ import annotations
 
 from optcal.app.commands.cli_arguments import add_common, parse_count, sub_command
-from optcal.app.commands.cli_output import print_warnings, print_written, progress_of, rendered_report
+from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written, progress_of
 
 __all__ = ["add_next", "add_score"]
 
@@ -26,12 +26,10 @@ def _cmd_score(args) -> int:
         progress=progress_of(args, "score"),
         allow_duplicates=args.allow_duplicates,
     )
-    files = job.files()
-    if args.report:
-        files.update(rendered_report(job, progress_of(args, "score")))
+    files = job_files(args, job, "score")
     write_output_set(args.out, files, job.inputs)
     print(job.summary())
-    print_written(args.out, [n for n in files if not n.startswith("figures/")])
+    print_written(args.out, listed(files))
     return 0
 
 
