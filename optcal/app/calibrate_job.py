@@ -10,11 +10,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from optcal.app.job_inputs import as_setup, poses_and_skipped, refuse_copies
+from optcal.app.job_result import ReportedResult
 from optcal.app.measured_input import not_measured_words
-from optcal.app.output_set import write_output_set
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
@@ -33,7 +32,7 @@ __all__ = ["Calibration", "calibrate"]
 
 
 @dataclass(frozen=True)
-class Calibration:
+class Calibration(ReportedResult):
     """The ``calibrate`` job's result.
 
     Attributes:
@@ -104,19 +103,10 @@ class Calibration:
         """The files this result was computed from (never overwritten by its outputs)."""
         return (self.setup.path, *self.poses.source.split(" + "))
 
-    def write(self, out_dir) -> list[Path]:
-        """Write :meth:`files` into ``out_dir`` (:func:`~optcal.app.output_set.write_output_set`); returns the paths."""
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.calibration_report import render_calibration_report
 
         return render_calibration_report(self.result)
-
-    def report(self, out_dir) -> Path:
-        """Write ``out_dir/report.html`` and ``out_dir/figures/`` (with the other files); returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self, truth_offsets_rad=None) -> str:
         from optcal.app.summary import calibration_summary, holdout_summary

@@ -11,11 +11,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from optcal.app.calibrate_job import Calibration
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import WrittenResult
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
 from optcal.results.calibration_comparison import CalibrationComparison, compare_calibrations
@@ -26,7 +25,7 @@ __all__ = ["Comparison", "compare"]
 
 
 @dataclass(frozen=True)
-class Comparison:
+class Comparison(WrittenResult):
     """The ``compare`` job's result: two calibrations compared
     (:class:`~optcal.results.calibration_comparison.CalibrationComparison`)."""
 
@@ -39,9 +38,6 @@ class Comparison:
     def files(self) -> dict:
         """File name -> text: ``compare.json``."""
         return {"compare.json": json_text(self.to_json())}
-
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
 
     def summary(self) -> str:
         from optcal.app.summary import comparison_summary

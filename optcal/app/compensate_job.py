@@ -21,14 +21,13 @@ kept; written as ``compensated_trajectory.yaml``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 import yaml
 
 from optcal.app.job_inputs import as_setup
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import WrittenResult
 from optcal.errors import ArgumentError, DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject, JsonValue
@@ -51,7 +50,7 @@ _STEP = 1e-6  # [rad or m] along a velocity, for the derivative of the compensat
 
 
 @dataclass(frozen=True)
-class Compensation:
+class Compensation(WrittenResult):
     """The ``compensate`` job's result.
 
     Attributes:
@@ -130,9 +129,6 @@ class Compensation:
         if self.trajectory is not None:
             out["compensated_trajectory.yaml"] = trajectory_yaml(self.trajectory)
         return out
-
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
 
     def _max_correction(self) -> dict[str, float]:
         """Joint -> the largest correction over the targets [deg; mm for a prismatic joint]."""

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import ReportedResult
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
@@ -37,7 +37,7 @@ PLAN_FILE = "plan.csv"
 
 
 @dataclass(frozen=True)
-class Extract:
+class Extract(ReportedResult):
     """The ``extract`` job's result: the extraction (:class:`~optcal.recording.extraction_result.Extraction`)."""
 
     extraction: Extraction
@@ -59,18 +59,10 @@ class Extract:
             "extract.json": json_text(self.to_json()),
         }
 
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.extract_report import render_extract_report
 
         return render_extract_report(self.extraction)
-
-    def report(self, out_dir) -> Path:
-        """Write the report with the job's files (one output set); returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
         from optcal.app.extract_summary import extract_summary

@@ -16,13 +16,12 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.app.job_inputs import as_setup
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import WrittenResult
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import format_float
@@ -38,7 +37,7 @@ SCHEMA = "optcal.iso9283_plan/1"
 
 
 @dataclass(frozen=True)
-class Iso9283Test:
+class Iso9283Test(WrittenResult):
     """The ``plan --iso9283`` job's result: the setup and the planned test
     (:class:`~optcal.planners.plan.iso9283_plan.Iso9283Plan`)."""
 
@@ -107,9 +106,6 @@ class Iso9283Test:
     @property
     def inputs(self) -> tuple[str, ...]:
         return (self.setup.path,)
-
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
 
     def summary(self) -> str:
         from optcal.planners.session.session_export import session_summary

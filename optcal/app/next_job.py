@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from optcal.app.job_inputs import as_poses, as_setup, refuse_copies
+from optcal.app.job_result import WrittenResult
 from optcal.app.measured_input import not_measured_words, read_measured
-from optcal.app.output_set import write_output_set
 from optcal.errors import DataError, SetupError
 from optcal.files.atomic_write import json_text
 from optcal.files.pose_set import PoseSet
@@ -39,7 +39,7 @@ __all__ = ["NextPoses", "next_poses"]
 
 
 @dataclass(frozen=True)
-class NextPoses:
+class NextPoses(WrittenResult):
     """The ``next`` job's result.
 
     Attributes:
@@ -82,9 +82,6 @@ class NextPoses:
         if nb.session is not None:
             out.update(session_files(nb.session))
         return out
-
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
 
     def summary(self) -> str:
         nb = self.next

@@ -10,13 +10,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.app.job_inputs import as_poses, as_setup, poses_and_skipped
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import ReportedResult
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
 from optcal.files.measured_rows import measured_rows
@@ -33,7 +32,7 @@ __all__ = ["Plan", "plan"]
 
 
 @dataclass(frozen=True)
-class Plan:
+class Plan(ReportedResult):
     """The ``plan`` job's result.
 
     Attributes:
@@ -91,18 +90,10 @@ class Plan:
     def inputs(self) -> tuple[str, ...]:
         return (self.planned.setup.path,)
 
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.plan_report import render_plan_report
 
         return render_plan_report(self.planned)
-
-    def report(self, out_dir) -> Path:
-        """Write the report with the plan's files (one output set); returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
         from optcal.app.summary import plan_summary

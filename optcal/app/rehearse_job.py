@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import ReportedResult
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
@@ -36,7 +36,7 @@ __all__ = ["Rehearsal", "rehearse", "rehearse_plan_folder"]
 
 
 @dataclass(frozen=True, eq=False)
-class Rehearsal:
+class Rehearsal(ReportedResult):
     """The ``rehearse`` job's result.
 
     Attributes:
@@ -75,18 +75,10 @@ class Rehearsal:
             out["recording.toml"] = self.recording
         return out
 
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.rehearsal_report import render_rehearsal_report
 
         return render_rehearsal_report(self.result)
-
-    def report(self, out_dir) -> Path:
-        """Write the report with the job's files (one output set); returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
         """A few lines for the terminal: the verdict, what each robot did, the recording."""

@@ -10,13 +10,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.app.job_inputs import as_poses, as_setup, refuse_copies
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import ReportedResult
 from optcal.errors import DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
@@ -31,7 +30,7 @@ __all__ = ["Score", "score"]
 
 
 @dataclass(frozen=True)
-class Score:
+class Score(ReportedResult):
     """The ``score`` job's result: the scored dataset (:class:`optcal.planners.scoring.dataset_score.DatasetScore`)."""
 
     score: DatasetScore
@@ -57,18 +56,10 @@ class Score:
     def inputs(self) -> tuple[str, ...]:
         return (self.score.setup.path, self.poses.source)
 
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.score_report import render_score_report
 
         return render_score_report(self.score, setup=self.score.setup, poses=self.poses)
-
-    def report(self, out_dir) -> Path:
-        """Write the report with the score's files (one output set); returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
         from optcal.app.summary import score_summary

@@ -10,11 +10,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from optcal.app.job_inputs import as_poses, as_setup
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import WrittenResult
 from optcal.app.plan_job import Plan
 from optcal.app.simulate_job import Simulation
 from optcal.errors import DataError
@@ -29,7 +28,7 @@ __all__ = ["SessionCheck", "check_session"]
 
 
 @dataclass(frozen=True)
-class SessionCheck:
+class SessionCheck(WrittenResult):
     """The ``plan --check`` job's result: an existing pose order checked as a session (with ``reorder``,
     maybe a feasible order of the same poses: then ``reordered`` is True and ``reordered.csv`` lists it)."""
 
@@ -48,9 +47,6 @@ class SessionCheck:
         if self.reordered:
             out["reordered.csv"] = session_pose_list_csv(self.session, self.setup)
         return out
-
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
 
     def summary(self) -> str:
         from optcal.planners.session.session_export import session_summary

@@ -15,10 +15,9 @@ the nominal robot re-registered the same way (the "before").
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from optcal.app.job_inputs import as_poses, as_setup
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import ReportedResult
 from optcal.errors import DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
@@ -62,7 +61,7 @@ def validation_table(result: ValidationResult) -> list[str]:
 
 
 @dataclass(frozen=True)
-class Validation:
+class Validation(ReportedResult):
     """The ``validate`` job's result.
 
     Attributes:
@@ -97,18 +96,10 @@ class Validation:
         """File name -> text: ``validation.json``."""
         return {"validation.json": json_text(self.to_json())}
 
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.validation_report import render_validation_report
 
         return render_validation_report(self.result)
-
-    def report(self, out_dir) -> Path:
-        """Write ``out_dir/report.html`` and its figures with ``validation.json``; returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
         r = self.result
