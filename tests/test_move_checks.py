@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from optcal.files.setup_file import load_setup
+from optcal.files.setup_file import read_setup_file
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.session_arm import session_arm
 from optcal.planners.session.session_settings import session_settings_of
@@ -15,7 +15,7 @@ from tests.helpers import EXAMPLE
 def _moves(n_poses: int, seed: int, spread_rad: float = 0.4):
     """Random feasible poses of the example (on branch 0), within ``spread_rad`` of a random
     centre (moves short enough to check quickly), and every move between them."""
-    setup = load_setup(EXAMPLE)
+    setup = read_setup_file(EXAMPLE)
     arm = session_arm(setup, session_settings_of(setup), 0)
     rng = np.random.default_rng(seed)
     lo, hi = setup.chain.lower_rad, setup.chain.upper_rad

@@ -11,7 +11,7 @@ from optcal.files.pose_set import PoseSet
 from optcal.identification.design_information import design_information
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.design.greedy_design import greedy
-from optcal.planners.plan.session_plan import design_problem
+from optcal.planners.plan.plan_design import design_problem
 from optcal.planners.pool.feasible_pool import feasible_pool
 from tests.helpers import leg_setup, random_poses
 
@@ -112,13 +112,13 @@ def test_keep_forces_the_kept_poses_into_the_design_and_plans_new_ones():
 
 @pytest.mark.slow
 def test_keep_with_a_session_chains_the_new_poses_and_says_where_it_starts(tmp_path):
-    from optcal.app.jobs import plan
+    from optcal.app.plan_job import plan
 
     setup = leg_setup()
     first = plan(setup, 10, pool=800, seed=3, session=False)
     kept = first.poses.q_rad[:5]
     job = plan(setup, 6, pool=800, seed=3, keep=PoseSet(setup.chain.joint_names, kept))
-    s = job.session
+    s = job.planned
     assert s.kept.session_start in ("last kept pose", "home") and s.session is not None
     if s.kept.session_start == "last kept pose":
         np.testing.assert_allclose(s.session.home_rad, kept[-1])

@@ -8,7 +8,7 @@
     cal = optcal.calibrate("setup.toml", ex)
 
 The maths is the core's (:mod:`optcal.recording.extraction`); this layer
-reads the plan (a plan folder, its ``plan.csv``, a :class:`~optcal.app.jobs.Plan`
+reads the plan (a plan folder, its ``plan.csv``, a :class:`~optcal.app.plan_job.Plan`
 or a :class:`~optcal.files.measurement_file.PoseSet`), takes the measured tool
 frame from the setup's ``[measurer_tcp]`` (the planner's table), and writes.
 """
@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from optcal.app.output_set import write_output_set
+from optcal.app.job_result import ReportedResult
 from optcal.app.setup_loading import load_setup
 from optcal.errors import ArgumentError
 from optcal.files.atomic_write import json_text
@@ -37,7 +37,7 @@ PLAN_FILE = "plan.csv"
 
 
 @dataclass(frozen=True)
-class Extract:
+class Extract(ReportedResult):
     """The ``extract`` job's result: the extraction (:class:`~optcal.recording.extraction_result.Extraction`)."""
 
     extraction: Extraction
@@ -59,18 +59,10 @@ class Extract:
             "extract.json": json_text(self.to_json()),
         }
 
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.extract_report import render_extract_report
 
         return render_extract_report(self.extraction)
-
-    def report(self, out_dir) -> Path:
-        """Write the report with the job's files (one output set); returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
         from optcal.app.extract_summary import extract_summary
@@ -81,7 +73,7 @@ class Extract:
 def _plan_poses(plan, setup: Setup) -> PoseSet | None:
     if plan is None or isinstance(plan, PoseSet):
         return plan
-    if isinstance(getattr(plan, "poses", None), PoseSet):  # a Plan job's result (optcal.app.jobs)
+    if isinstance(getattr(plan, "poses", None), PoseSet):  # a Plan job's result (optcal.app.plan_job)
         return plan.poses
     path = input_path(plan, "plan", "a plan folder, its plan.csv, a Plan or a PoseSet")
     if path.is_dir():
@@ -98,7 +90,7 @@ def extract(setup, recordings, *, plan=None) -> Extract:
         recordings: a recording or a list of them: ROS 2 bag folders, ``.mcap`` or ``.db3`` files,
             ROS 1 ``.bag`` files, CSV logs.
         plan: the planned session to match the plateaus to: a plan folder (its ``plan.csv``),
-            a pose list file, a :class:`~optcal.app.jobs.Plan` or a :class:`PoseSet` (None: no matching).
+            a pose list file, a :class:`~optcal.app.plan_job.Plan` or a :class:`PoseSet` (None: no matching).
     """
     from optcal.planners.plan.plan_settings import plan_settings
 

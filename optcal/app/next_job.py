@@ -21,16 +21,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from optcal.app.jobs import as_poses, as_setup, refuse_copies
+from optcal.app.job_inputs import as_poses, as_setup, refuse_copies
+from optcal.app.job_result import WrittenResult
 from optcal.app.measured_input import not_measured_words, read_measured
-from optcal.app.output_set import write_output_set
 from optcal.errors import DataError, SetupError
 from optcal.files.atomic_write import json_text
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
 from optcal.identification.sessions import pose_sessions
 from optcal.results.calibration_result import CalibrationResult
-from optcal.solvers.calibration import calibrate as _calibrate
+from optcal.solvers.calibration import solve_calibration
 
 if TYPE_CHECKING:
     from optcal.planners.scoring.next_best_poses import NextBest
@@ -39,7 +39,7 @@ __all__ = ["NextPoses", "next_poses"]
 
 
 @dataclass(frozen=True)
-class NextPoses:
+class NextPoses(WrittenResult):
     """The ``next`` job's result.
 
     Attributes:
@@ -82,9 +82,6 @@ class NextPoses:
         if nb.session is not None:
             out.update(session_files(nb.session))
         return out
-
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
 
     def summary(self) -> str:
         nb = self.next
@@ -152,7 +149,7 @@ def next_poses(setup, data, *, n_next: int = 1, pool: int = 20000, seed: int = 0
             f"{poses.source}: has {len(sessions)} sessions ({', '.join(sessions)}); next plans within one "
             "mounting: give the current session's rows"
         )
-    result = _calibrate(setup, poses, method="lm")
+    result = solve_calibration(setup, poses, method="lm")
     try:
         resume = resume_from(setup, poses, result, not_measured) if setup.measurer is not None else None
     except SetupError:  # a measurer without the closed form: no session to resume, the poses alone

@@ -15,10 +15,9 @@ the nominal robot re-registered the same way (the "before").
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
-from optcal.app.jobs import as_poses, as_setup
-from optcal.app.output_set import write_output_set
+from optcal.app.job_inputs import as_poses, as_setup
+from optcal.app.job_result import ReportedResult
 from optcal.errors import DataError
 from optcal.files.atomic_write import json_text
 from optcal.files.json_document import JsonObject
@@ -62,7 +61,7 @@ def validation_table(result: ValidationResult) -> list[str]:
 
 
 @dataclass(frozen=True)
-class Validation:
+class Validation(ReportedResult):
     """The ``validate`` job's result.
 
     Attributes:
@@ -97,18 +96,10 @@ class Validation:
         """File name -> text: ``validation.json``."""
         return {"validation.json": json_text(self.to_json())}
 
-    def write(self, out_dir) -> list[Path]:
-        return write_output_set(out_dir, self.files(), self.inputs)
-
     def render_report(self):
         from optcal.reports.validation_report import render_validation_report
 
         return render_validation_report(self.result)
-
-    def report(self, out_dir) -> Path:
-        """Write ``out_dir/report.html`` and its figures with ``validation.json``; returns the page's path."""
-        write_output_set(out_dir, {**self.files(), **self.render_report().files()}, self.inputs)
-        return Path(out_dir) / "report.html"
 
     def summary(self) -> str:
         r = self.result
@@ -149,9 +140,9 @@ def validate(setup, calibration, data, *, session: str | None = None, max_evalua
 
     Args:
         setup: a setup file (TOML) or :class:`~optcal.files.setup_file.Setup` (the calibration's).
-        calibration: a ``calibration.json`` (or its folder), a :class:`~optcal.app.jobs.Calibration`,
+        calibration: a ``calibration.json`` (or its folder), a :class:`~optcal.app.calibrate_job.Calibration`,
             a :class:`~optcal.results.calibration_result.CalibrationResult` or a parsed document.
-        data: the validation measurements (file, :class:`PoseSet` or :class:`~optcal.app.jobs.Simulation`);
+        data: the validation measurements (file, :class:`PoseSet` or :class:`~optcal.app.simulate_job.Simulation`);
             a ``cycle`` column or repeated pose labels add the ISO 9283 figures.
         session: the calibration's session whose base the "as is" case uses (needed with several).
         max_evaluations: cap on each re-registration's residual evaluations.

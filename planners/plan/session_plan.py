@@ -25,282 +25,32 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import replace
 
 import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ArgumentError, IdentifiabilityError
-from optcal.files.json_document import JsonObject, JsonValue
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation, design_information
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.observability import ObservabilityIndices
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.planners.design.design_arguments import CRITERIA
-from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
-from optcal.planners.design.fedorov_exchange import exchange
-from optcal.planners.design.greedy_design import greedy, random_design
-from optcal.planners.design.relaxation_rounding import round_relaxation
+from optcal.planners.design.design_bound import Bound, d_optimal_bound
+from optcal.planners.design.greedy_design import random_design
 from optcal.planners.plan.plan_chaining import chain_plan, plan_labels
-from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.plan.plan_design import design_problem, optimised_design, size_sweep, summarise_design
+from optcal.planners.plan.plan_result import DesignSummary, KeptPoses, SessionPlan, SizeSweep, TravelLength
+from optcal.planners.plan.plan_settings import PlanSettings, plan_settings
 from optcal.planners.plan.pose_separation import separate_poses
-from optcal.planners.pool.feasible_pool import PoolSummary, feasible_pool, without_poses
+from optcal.planners.pool.feasible_pool import FeasiblePool, feasible_pool, without_poses
 from optcal.planners.pool.paper_recipe import corner_poses
 from optcal.planners.pool.shared_workspace import shared_workspace
 from optcal.planners.session.resume import Resume
 from optcal.planners.session.runnable_session import RunnableSession
 from optcal.planners.session.travel_order import path_length, travel_order
 
-__all__ = [
-    "DesignSummary",
-    "KeptPoses",
-    "SessionPlan",
-    "SizeSweep",
-    "TravelLength",
-    "design_problem",
-    "optimised_design",
-    "plan_session",
-    "summarise_design",
-]
-
-SCHEMA = "optcal.plan/2"
-STD_UNITS = "deg for offsets and rotations, mm for translations"
-
-
-@dataclass(frozen=True)
-class DesignSummary:
-    """One design (the plan or a baseline) scored on the common problem.
-
-    Attributes:
-        name: ``"optimised"``, ``"random"``, ``"paper recipe"``.
-        n_poses: its size.
-        log_det: D criterion (unscaled SI).
-        d_efficiency: against the bound for designs of the same size (None when not computed).
-        predicted_std: parameter name -> predicted 1-sigma in display units (deg, mm).
-        observability: O1-O4, condition number, A (:class:`optcal.identification.observability.ObservabilityIndices`).
-        indices: (k,) rows of the feasible pool (or None for the paper recipe's own poses).
-    """
-
-    name: str
-    n_poses: int
-    log_det: float
-    d_efficiency: float | None
-    predicted_std: dict[str, float | None]
-    observability: ObservabilityIndices
-    indices: np.ndarray | None = None
-
-    def to_json(self) -> JsonObject:
-        return {
-            "n_poses": self.n_poses,
-            "D_log_det": self.log_det,
-            "D_efficiency": self.d_efficiency,
-            "predicted_std": self.predicted_std,
-            "observability": self.observability.to_json(),
-        }
-
-
-@dataclass(frozen=True)
-class SizeSweep:
-    """Predicted precision against the plan size (nested greedy designs).
-
-    Attributes:
-        sizes: plan sizes.
-        log_det: (len(sizes),) D criterion of each.
-        predicted_std: parameter name -> list of predicted 1-sigma [deg, mm], one per size.
-    """
-
-    sizes: tuple[int, ...]
-    log_det: tuple[float, ...]
-    predicted_std: dict[str, list[float | None]]
-
-    def to_json(self) -> JsonObject:
-        return {"sizes": list(self.sizes), "log_det": list(self.log_det), "predicted_std": self.predicted_std}
-
-
-@dataclass(frozen=True)
-class TravelLength:
-    """The largest-joint-motion path length of the plan [rad], as selected and in measuring order."""
-
-    selection_order_rad: float
-    measuring_order_rad: float
-
-    def to_json(self) -> JsonObject:
-        return {"selection_order": self.selection_order_rad, "measuring_order": self.measuring_order_rad}
-
-
-@dataclass(frozen=True)
-class KeptPoses:
-    """Poses already measured, forced into the design (``optcal plan --keep``).
-
-    Attributes:
-        q_rad: (k, n) their configurations [rad], in file order.
-        session_start: where the runnable session of the new poses starts: ``"last kept pose"``,
-            ``"home"`` (the measurer cannot follow on from the last kept pose: a new bolt-up) or
-            None (no session).
-        labels: the kept rows' labels (the new poses' labels follow them, never the same).
-        branch_from: where the session's measurer branch comes from (``"measured a1..a7"``,
-            ``"chosen"``), or None.
-    """
-
-    q_rad: np.ndarray
-    session_start: str | None = None
-    labels: tuple[str, ...] = ()
-    branch_from: str | None = None
-
-    @property
-    def n_poses(self) -> int:
-        return int(self.q_rad.shape[0])
-
-    def to_json(self) -> JsonObject:
-        return {
-            "n_poses": self.n_poses,
-            "q_deg": np.rad2deg(self.q_rad).tolist(),
-            "session_start": self.session_start,
-            "measurer_branch_from": self.branch_from,
-            "note": "the plan's poses are new ones; its stds and criteria include the kept poses",
-        }
-
-
-@dataclass(frozen=True)
-class SessionPlan:
-    """A planned session.
-
-    Attributes:
-        setup: the setup it was planned for.
-        q_rad: (k, n) limb configurations in measuring order.
-        q_measurer_rad: (k, n_measurer) a measurer configuration for each (most margin).
-        T_world_tool: (k, 4, 4) predicted tool poses at the nominal model.
-        plan: the optimised design's summary; baselines: the others.
-        bound: the certificate on every design of k poses from the pool.
-        criterion: the selection criterion.
-        pool: sizes and why candidates failed.
-        sweep: plan size -> predicted stds, or None.
-        travel: joint travel of the plan before and after ordering.
-        information: the feasible pool's information blocks (the design problem), for
-            reports and further designs.
-        seed: the candidate pool's (and the rounding's) seed.
-        timings_s: per stage.
-        session: the checked session (:class:`~optcal.planners.session.runnable_session.RunnableSession`), when asked.
-        kept: the poses already measured and forced into the design (:class:`KeptPoses`), or None.
-        separation_swaps: poses replaced to keep every two ``[plan] min_separation_deg`` apart.
-        labels: (k,) the poses' labels (``1..k``; after the kept ones' with ``kept``).
-    """
-
-    setup: Setup
-    q_rad: np.ndarray
-    q_measurer_rad: np.ndarray
-    T_world_tool: np.ndarray
-    plan: DesignSummary
-    baselines: tuple[DesignSummary, ...]
-    bound: Bound
-    criterion: str
-    pool: PoolSummary
-    sweep: SizeSweep | None
-    travel: TravelLength
-    information: DesignInformation | None = None
-    seed: int = 0
-    timings_s: dict[str, float] = field(default_factory=dict)
-    session: RunnableSession | None = None
-    kept: KeptPoses | None = None
-    separation_swaps: int = 0
-    labels: tuple[str, ...] = ()
-
-    @property
-    def n_poses(self) -> int:
-        return int(self.q_rad.shape[0])
-
-    @property
-    def pose_labels(self) -> tuple[str, ...]:
-        """(k,) the poses' labels in measuring order."""
-        return self.labels or tuple(str(i + 1) for i in range(self.n_poses))
-
-    def to_json(self) -> dict[str, Any]:
-        """The ``optcal.plan/2`` document (``plan.json``).
-
-        No wall-clock figure is in it (timings are printed, not written), so the same
-        inputs and seed give the same bytes on any machine and load.
-        """
-        extra: dict[str, JsonValue] = {} if self.session is None else {"session": self.session.to_json()}
-        if self.kept is not None:
-            extra["kept"] = self.kept.to_json()
-        return {
-            "schema": SCHEMA,
-            "criterion": self.criterion,
-            "n_poses": self.n_poses,
-            "seed": self.seed,
-            "plan": self.plan.to_json(),
-            "bound": self.bound.to_json(),
-            "D_efficiency": self.plan.d_efficiency,
-            "predicted_std": self.plan.predicted_std,
-            "baselines": {d.name: d.to_json() for d in self.baselines},
-            "pool": self.pool.to_json(),
-            "sweep": None if self.sweep is None else self.sweep.to_json(),
-            "travel_rad": self.travel.to_json(),
-            "units": {"predicted_std": STD_UNITS},
-            **extra,
-        }
-
-
-def design_problem(setup: Setup, q_rad: npt.ArrayLike, backend: str = "numpy") -> IdentificationProblem:
-    """The setup's identification problem at poses ``q_rad`` without measurements (a design)."""
-    T_world_base, T_foot_tool = setup.planning_frames()
-    if setup.parameters.group_indices("geom").size:
-        backend = "numpy"  # faster here: geometry errors make a new chain at each evaluation
-    return IdentificationProblem(
-        setup.chain,
-        setup.parameters,
-        np.asarray(q_rad, dtype=float),
-        T_world_base,
-        T_foot_tool,
-        setup.noise,
-        backend=backend,
-    )
-
-
-def optimised_design(
-    blocks: np.ndarray,
-    k: int,
-    F0: np.ndarray,
-    criterion: str = "D",
-    test_blocks: np.ndarray | None = None,
-    seed: int = 0,
-    times: dict[str, float] | None = None,
-) -> tuple[np.ndarray, Bound]:
-    """``(design (k,), bound)``: the pool's best k poses on ``criterion`` and the certified D bound.
-
-    Greedy, then exchange; for D (and O1, which orders designs of one size as D does) also
-    the relaxation's exchange-polished roundings. ``times`` (if given) gets the seconds of
-    "selection" and "bound".
-    """
-    times = {} if times is None else times
-    t = time.perf_counter()
-    picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    times["selection"] = time.perf_counter() - t
-    t = time.perf_counter()
-    bound = d_optimal_bound(blocks, k, F0=F0)
-    times["bound"] = time.perf_counter() - t
-    if criterion in ("D", "O1"):
-        t = time.perf_counter()
-        picked = round_relaxation(blocks, bound.weights, picked, F0=F0, seed=seed)
-        times["selection"] += time.perf_counter() - t
-    return picked, bound
-
-
-def summarise_design(
-    name: str, info: DesignInformation, idx: npt.ArrayLike, bound: Bound | None = None
-) -> DesignSummary:
-    """Score the design ``idx`` (rows of ``info``'s poses): log det, D-efficiency, stds, indices."""
-    idx = np.asarray(idx, dtype=int)
-    log_det = info.log_det(idx)
-    eff = None
-    if bound is not None and np.isfinite(log_det):
-        eff = float(d_efficiency(log_det, bound, info.estimated.size))
-    return DesignSummary(
-        name, int(idx.size), log_det, eff, info.predicted_std(idx), info.observability(idx), idx
-    )
+__all__ = ["plan_session"]
 
 
 def _check_plan_arguments(
@@ -319,23 +69,6 @@ def _check_plan_arguments(
         lo, hi = sweep
         if not 1 <= lo <= hi:
             raise ArgumentError("sweep", f"must be (MIN, MAX) poses with 1 <= MIN <= MAX, got {sweep!r}")
-
-
-def _size_sweep(
-    info: DesignInformation, F0: np.ndarray, criterion: str, test_blocks: np.ndarray | None, sweep: tuple[int, int]
-) -> SizeSweep:
-    lo, hi = sweep
-    hi = min(hi, info.n_poses)
-    nested = greedy(info.blocks, hi, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    sizes: list[int] = []
-    log_det: list[float] = []
-    stds: dict[str, list[float | None]] = {name: [] for name in info.names}
-    for k in range(max(lo, 1), hi + 1):
-        sizes.append(k)
-        log_det.append(info.log_det(nested[:k]))
-        for name, v in info.predicted_std(nested[:k]).items():
-            stds[name].append(v)
-    return SizeSweep(tuple(sizes), tuple(log_det), stds)
 
 
 def _silent(step: str, done: int, total: int) -> None:
@@ -377,47 +110,10 @@ def plan_session(
     say = progress or _silent
     times: dict[str, float] = {}
     chain, settings = setup.chain, plan_settings(setup)
-    t = time.perf_counter()
-    pool = feasible_pool(
-        setup, pool_size, seed, progress=lambda done, total: say("candidate pool: feasibility", done, total)
-    )
-    times["pool and feasibility"] = time.perf_counter() - t
-    if keep_q_rad is not None and np.ndim(keep_q_rad) == 2 and np.shape(keep_q_rad)[1] == chain.n_joints:
-        pool = without_poses(pool, keep_q_rad)  # a new pose is a new pose, not a repeat
-    if pool.size < n_poses:
-        why = ", ".join(f"{v} {k}" for k, v in pool.summary.failed.items())
-        raise IdentifiabilityError(
-            f"only {pool.size} of {pool_size} candidates are feasible ({why}); ask for fewer poses, a larger "
-            "--pool, or move the limb base ([base] xyz_m) within the measurer's reach"
-        )
-    t = time.perf_counter()
-    say("information blocks", 0, 1)
-    backend = fastest_backend(pool.size) if backend is None else backend
-    problem = design_problem(setup, pool.q_rad, backend)
-    info = design_information(problem)
-    est = info.estimated
-    minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1
-    kept = None
-    if keep_q_rad is not None:
-        q_keep = np.asarray(keep_q_rad, dtype=float)
-        if q_keep.ndim != 2 or q_keep.shape[1] != chain.n_joints or q_keep.shape[0] < 1:
-            raise ArgumentError("keep", f"must be poses (k, {chain.n_joints}) of the limb, got shape {q_keep.shape}")
-        rows = info.evaluated(q_rad=q_keep).blocks.reshape(-1, est.size)
-        info = replace(info, prior_rows=np.vstack([info.prior_rows, rows]))  # the kept poses folded into F0
-        minimum = max(1, minimum - q_keep.shape[0])
-        kept = KeptPoses(q_keep, labels=() if resume is None else resume.labels,
-                         branch_from=None if resume is None else resume.branch_from)
-    if n_poses < minimum:
-        raise IdentifiabilityError(
-            f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
-            f"({problem.rows_per_pose} rows per pose): plan at least {minimum} poses (30-64 for useful precision)"
-        )
+    pool = _candidates(setup, n_poses, pool_size, seed, keep_q_rad, say, times)
+    problem, info, kept, test_blocks = _information(setup, pool, n_poses, backend, keep_q_rad, resume, test_poses_rad,
+                                                    say, times)
     F0 = info.F0
-    test_blocks = None
-    if test_poses_rad is not None:
-        test_blocks = info.evaluated(q_rad=test_poses_rad).blocks
-    times["information blocks"] = time.perf_counter() - t
-    say("information blocks", 1, 1)
 
     say("selection and bound", 0, 1)
     picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times)
@@ -426,41 +122,12 @@ def plan_session(
     )
     say("selection and bound", 1, 1)
 
-    t = time.perf_counter()
-    say("baselines (random, paper recipe)", 0, 1)
-    baselines = [summarise_design("random", info, random_design(pool.size, n_poses, seed), bound)]
-    corners = corner_poses(chain.lower_rad, chain.upper_rad, max(settings.joint_margin_rad, np.deg2rad(5.0)))
-    corner_ok = shared_workspace(setup, corners).ok
-    k_c = int(corner_ok.sum())
-    if k_c >= 3:
-        # a looser (still certified) bound is enough to rank a baseline
-        b_c = bound if k_c == n_poses else d_optimal_bound(info.blocks, min(k_c, pool.size), F0=F0, gap_tol=1e-3)
-        recipe = info.evaluated(q_rad=corners[corner_ok])
-        baselines.append(summarise_design("paper recipe", recipe, np.arange(k_c), b_c))
-    times["baselines"] = time.perf_counter() - t
-    say("baselines (random, paper recipe)", 1, 1)
+    baselines, k_c = _baselines(setup, pool, info, F0, bound, n_poses, seed, settings, say, times)
 
-    sweep_out = None
-    if sweep is not None:
-        t = time.perf_counter()
-        say("size sweep", 0, 1)
-        sweep_out = _size_sweep(info, F0, criterion, test_blocks, sweep)
-        times["sweep"] = time.perf_counter() - t
-        say("size sweep", 1, 1)
-
-    start = settings.home_rad if settings.home_rad is not None else (chain.lower_rad + chain.upper_rad) / 2
-    q_sel = pool.q_rad[picked]
-    order = travel_order(q_sel, start)
-    travel = TravelLength(path_length(q_sel, start), path_length(q_sel[order], start))
-    final = np.asarray(picked)[order]
-    runnable = None
-    if session:
-        t = time.perf_counter()
-        say("session: chaining the poses (every move checked)", 0, 1)
-        runnable, final, kept = chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume)
-        travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
-        times["session"] = time.perf_counter() - t
-        say("session: chaining the poses (every move checked)", 1, 1)
+    sweep_out = None if sweep is None else _size_sweep(info, F0, criterion, test_blocks, sweep, say, times)
+    final, runnable, kept, travel = _measuring_order(
+        setup, pool, info, F0, picked, bound, settings, kept, resume, session, say, times
+    )
     q_plan = pool.q_rad[final]
     T_world_base, T_foot_tool = setup.planning_frames()
     T_pred = T_world_base @ fk(chain, q_plan) @ T_foot_tool
@@ -487,3 +154,156 @@ def plan_session(
         n_separated,
         plan_labels(runnable, kept, len(final)),
     )
+
+
+def _candidates(
+    setup: Setup,
+    n_poses: int,
+    pool_size: int,
+    seed: int,
+    keep_q_rad: npt.ArrayLike | None,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> FeasiblePool:
+    """The feasible candidate pool, the kept poses left out of it; at least ``n_poses`` or an error."""
+    t = time.perf_counter()
+    pool = feasible_pool(
+        setup, pool_size, seed, progress=lambda done, total: say("candidate pool: feasibility", done, total)
+    )
+    times["pool and feasibility"] = time.perf_counter() - t
+    if keep_q_rad is not None and np.ndim(keep_q_rad) == 2 and np.shape(keep_q_rad)[1] == setup.chain.n_joints:
+        pool = without_poses(pool, keep_q_rad)  # a new pose is a new pose, not a repeat
+    if pool.size < n_poses:
+        why = ", ".join(f"{v} {k}" for k, v in pool.summary.failed.items())
+        raise IdentifiabilityError(
+            f"only {pool.size} of {pool_size} candidates are feasible ({why}); ask for fewer poses, a larger "
+            "--pool, or move the limb base ([base] xyz_m) within the measurer's reach"
+        )
+    return pool
+
+
+def _information(
+    setup: Setup,
+    pool: FeasiblePool,
+    n_poses: int,
+    backend: str | None,
+    keep_q_rad: npt.ArrayLike | None,
+    resume: Resume | None,
+    test_poses_rad: npt.ArrayLike | None,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> tuple[IdentificationProblem, DesignInformation, KeptPoses | None, np.ndarray | None]:
+    """The pool's design problem and information blocks, the kept poses folded into F0, and the test
+    poses' blocks: ``(problem, info, kept, test_blocks)``; an error when ``n_poses`` cannot determine
+    the identifiable parameters."""
+    chain = setup.chain
+    t = time.perf_counter()
+    say("information blocks", 0, 1)
+    backend = fastest_backend(pool.size) if backend is None else backend
+    problem = design_problem(setup, pool.q_rad, backend)
+    info = design_information(problem)
+    est = info.estimated
+    minimum = (est.size - len(problem.prior_index)) // problem.rows_per_pose + 1
+    kept = None
+    if keep_q_rad is not None:
+        q_keep = np.asarray(keep_q_rad, dtype=float)
+        if q_keep.ndim != 2 or q_keep.shape[1] != chain.n_joints or q_keep.shape[0] < 1:
+            raise ArgumentError("keep", f"must be poses (k, {chain.n_joints}) of the limb, got shape {q_keep.shape}")
+        rows = info.evaluated(q_rad=q_keep).blocks.reshape(-1, est.size)
+        info = replace(info, prior_rows=np.vstack([info.prior_rows, rows]))  # the kept poses folded into F0
+        minimum = max(1, minimum - q_keep.shape[0])
+        kept = KeptPoses(q_keep, labels=() if resume is None else resume.labels,
+                         branch_from=None if resume is None else resume.branch_from)
+    if n_poses < minimum:
+        raise IdentifiabilityError(
+            f"{n_poses} poses cannot determine the {est.size} identifiable parameters "
+            f"({problem.rows_per_pose} rows per pose): plan at least {minimum} poses (30-64 for useful precision)"
+        )
+    test_blocks = None
+    if test_poses_rad is not None:
+        test_blocks = info.evaluated(q_rad=test_poses_rad).blocks
+    times["information blocks"] = time.perf_counter() - t
+    say("information blocks", 1, 1)
+    return problem, info, kept, test_blocks
+
+
+def _baselines(
+    setup: Setup,
+    pool: FeasiblePool,
+    info: DesignInformation,
+    F0: np.ndarray,
+    bound: Bound,
+    n_poses: int,
+    seed: int,
+    settings: PlanSettings,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> tuple[list[DesignSummary], int]:
+    """The baselines (random feasible poses, the paper's recipe where at least 3 of its corners are
+    feasible) and how many of the recipe's corners are feasible."""
+    chain = setup.chain
+    t = time.perf_counter()
+    say("baselines (random, paper recipe)", 0, 1)
+    baselines = [summarise_design("random", info, random_design(pool.size, n_poses, seed), bound)]
+    corners = corner_poses(chain.lower_rad, chain.upper_rad, max(settings.joint_margin_rad, np.deg2rad(5.0)))
+    corner_ok = shared_workspace(setup, corners).ok
+    k_c = int(corner_ok.sum())
+    if k_c >= 3:
+        # a looser (still certified) bound is enough to rank a baseline
+        b_c = bound if k_c == n_poses else d_optimal_bound(info.blocks, min(k_c, pool.size), F0=F0, gap_tol=1e-3)
+        recipe = info.evaluated(q_rad=corners[corner_ok])
+        baselines.append(summarise_design("paper recipe", recipe, np.arange(k_c), b_c))
+    times["baselines"] = time.perf_counter() - t
+    say("baselines (random, paper recipe)", 1, 1)
+    return baselines, k_c
+
+
+def _size_sweep(
+    info: DesignInformation,
+    F0: np.ndarray,
+    criterion: str,
+    test_blocks: np.ndarray | None,
+    sweep: tuple[int, int],
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> SizeSweep:
+    """The predicted precision against the plan size (:func:`.plan_design.size_sweep`), timed."""
+    t = time.perf_counter()
+    say("size sweep", 0, 1)
+    out = size_sweep(info, F0, criterion, test_blocks, sweep)
+    times["sweep"] = time.perf_counter() - t
+    say("size sweep", 1, 1)
+    return out
+
+
+def _measuring_order(
+    setup: Setup,
+    pool: FeasiblePool,
+    info: DesignInformation,
+    F0: np.ndarray,
+    picked: np.ndarray,
+    bound: Bound,
+    settings: PlanSettings,
+    kept: KeptPoses | None,
+    resume: Resume | None,
+    session: bool,
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> tuple[np.ndarray, RunnableSession | None, KeptPoses | None, TravelLength]:
+    """The picked poses in measuring order (the lab-ready travel order, or with ``session`` the
+    runnable session's): ``(final pool rows, runnable session or None, kept, travel)``."""
+    chain = setup.chain
+    start = settings.home_rad if settings.home_rad is not None else (chain.lower_rad + chain.upper_rad) / 2
+    q_sel = pool.q_rad[picked]
+    order = travel_order(q_sel, start)
+    travel = TravelLength(path_length(q_sel, start), path_length(q_sel[order], start))
+    final = np.asarray(picked)[order]
+    runnable = None
+    if session:
+        t = time.perf_counter()
+        say("session: chaining the poses (every move checked)", 0, 1)
+        runnable, final, kept = chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume)
+        travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
+        times["session"] = time.perf_counter() - t
+        say("session: chaining the poses (every move checked)", 1, 1)
+    return final, runnable, kept, travel
