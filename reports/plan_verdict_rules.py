@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from optcal.option_words import option
 from optcal.reports.number_text import percent, two_digits
 from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
 
@@ -152,7 +153,7 @@ def _efficiency_finding(plan: SessionPlan) -> Finding:
     if eff >= EFFICIENCY_GOOD:
         return Finding("ok", "efficiency", head)
     action = (
-        "rerun with a larger --pool (more candidates to choose from); a loose bound also lowers this figure",
+        f"rerun with a larger {option('pool_size')} (more candidates to choose from); a loose bound also lowers this figure",
     )
     return Finding("info" if eff >= EFFICIENCY_LOW else "warn", "efficiency", head, action)
 

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from optcal.option_words import option
 from optcal.reports.number_text import percent, two_digits
 from optcal.reports.plan_verdict_rules import EFFICIENCY_GOOD, EFFICIENCY_LOW
 from optcal.reports.verdict import WEAK_STD_RATIO, Finding, worst_level
@@ -229,7 +230,7 @@ def _measurement_findings(score: DatasetScore, ctx: ScoreContext) -> list[Findin
                 "warn",
                 "outliers",
                 f"{len(flagged)} outlier pose(s) of {score.n_poses}: {labels}.",
-                (f"check or re-measure poses {labels}", "calibrate with --loss huber"),
+                (f"check or re-measure poses {labels}", f"calibrate with {option('loss', 'huber')}"),
             )
         )
     return out

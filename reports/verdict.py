@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.option_words import option
 from optcal.reports.html_page import LEVELS
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.noise_check import CHI2_FAR, CHI2_HIGH, CHI2_LOW
@@ -173,7 +174,7 @@ def _precision_findings(result: CalibrationResult) -> list[Finding]:
         joints = list(dict.fromkeys(reg[i].joint for i, _ in by_data if reg[i].joint))
         where = f", in particular moving {', '.join(joints)} over its whole range" if joints else ""
         if result.solver.method != "lm":
-            where += " (or use --method lm, which weighs every measurement)"
+            where += f" (or use {option('method', 'lm')}, which weighs every measurement)"
         out.append(
             Finding(
                 "warn",
@@ -297,11 +298,11 @@ def _outlier_findings(result: CalibrationResult) -> list[Finding]:
     labels += ", …" if more else ""
     actions: tuple[str, ...]
     if result.solver.method != "lm":
-        actions = ("rerun with --method lm: the outlier test assumes the weighted optimum",)
+        actions = (f"rerun with {option('method', 'lm')}: the outlier test assumes the weighted optimum",)
     elif result.loss == "linear":
-        actions = ("rerun with --loss huber", f"check or re-measure {labels}")
+        actions = (f"rerun with {option('loss', 'huber')}", f"check or re-measure {labels}")
     else:
-        actions = (f"check or re-measure {labels} (under --loss {result.loss} they carry little weight)",)
+        actions = (f"check or re-measure {labels} (under {option('loss', result.loss)} they carry little weight)",)
     return [
         Finding(
             "warn",

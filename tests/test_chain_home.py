@@ -62,6 +62,6 @@ def test_a_design_whose_moves_fail_almost_everywhere_is_refused_saying_why():
         _give_up_early(setup, D, graph, 1)
     words = str(err.value)
     assert "only 4 of 78 moves between them are feasible" in words and "0 of the 12 poses link to home" in words
-    assert "nearest fix" in words and "--no-session" in words and "clearance_mm" not in words
+    assert "nearest fix" in words and "session=False" in words and "clearance_mm" not in words
     D[0, 1:] = D[1:, 0] = 1.0  # every pose links to home: repairs can help, no refusal
     _give_up_early(setup, D, graph, 1)

@@ -46,7 +46,7 @@ def test_the_context_changes_the_advice_not_the_rule():
     far_above = noise_check(2.0 * CHI2_FAR, 500)
     assert "says little about the model" in noise_verdict(far_above, method="two-step").text
     robust_first = noise_verdict(far_above, outliers_flagged=True)
-    assert "--loss huber" in robust_first.text and robust_first.actions == ("rerun with --loss huber",)
+    assert "loss='huber'" in robust_first.text and robust_first.actions == ("rerun with loss='huber'",)  # a Python caller's words
     assert noise_verdict(far_above, outliers_flagged=True, loss="huber").text.startswith("Far above")
     scaled = noise_verdict(noise_check(3.0, 500), std_from="residuals")
     assert "model-based stds are too small" not in scaled.text and "scaled by the residuals" in scaled.text

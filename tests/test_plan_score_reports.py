@@ -201,7 +201,7 @@ def test_plan_verdict_rules(plan):
     assert levels["efficiency"] == "ok" and levels["feasibility"] == "ok" and levels["datum"] == "info"
     weak = dataclasses.replace(plan, plan=dataclasses.replace(plan.plan, d_efficiency=0.7))
     (eff,) = [f for f in plan_verdict(weak) if f.topic == "efficiency"]
-    assert eff.level == "warn" and "--pool" in eff.actions[0]
+    assert eff.level == "warn" and "larger pool_size" in eff.actions[0]
     cramped = dataclasses.replace(
         plan,
         pool=dataclasses.replace(plan.pool, feasible=round(0.05 * plan.pool.size), clearance_checked=False),
@@ -439,10 +439,10 @@ def test_summaries_give_the_right_advice_for_the_two_step_and_for_outliers():
     meas = simulate_measurements(setup, random_poses(setup, 40, seed=2), truth_away(setup), seed=1)
     two = optcal.calibrate(setup, meas, method="two-step").result
     text = calibration_summary(two)
-    assert "--std-from residuals" not in text and "compare with --method lm" in text
+    assert "std_from='residuals'" not in text and "compare with method='lm'" in text
     assert "the two-step estimator is not it" in text.splitlines()[0]
     bad = meas.T_world_tool.copy()
     bad[[3, 11, 17], :3, 3] += 0.01  # three 10 mm outliers
     lm = optcal.calibrate(setup, dataclasses.replace(meas, T_world_tool=bad)).result
     text = calibration_summary(lm)
-    assert "refit with --loss huber before judging the model" in text and "--std-from residuals" not in text
+    assert "refit with loss='huber' before judging the model" in text and "std_from='residuals'" not in text

@@ -196,7 +196,7 @@ def test_a_session_through_the_measurer_is_refused_then_rehearsed_into_the_conta
     """plan --check refuses the move pose 1 -> pose 2; rehearse refuses it too, and --unchecked sees the contact there."""
     with pytest.raises(SessionError, match="move pose '1' -> pose '2'"):
         check_session(ROOT / "examples" / "setup.toml", THROUGH / "poses.csv")
-    with pytest.raises(SessionError, match="--unchecked"):
+    with pytest.raises(SessionError, match="unchecked=True"):  # a Python caller's words (the CLI says --unchecked)
         rehearse(ROOT / "examples" / "setup.toml", THROUGH, record=False)
     job = rehearse(ROOT / "examples" / "setup.toml", THROUGH, unchecked=True, record=False)
     result = job.result

@@ -285,7 +285,7 @@ def test_report_tables_verdict_and_escaping(full_pose, full_report):
     assert "T_world_base" in plain and "T_ankle_tool" in plain and "pitch [deg]" in plain
     assert "x [mm]" in plain
     # the verdict names the outliers and what to do
-    assert "2 outlier pose(s) of 64" in plain and "Rerun with --loss huber." in plain
+    assert "2 outlier pose(s) of 64" in plain and "Rerun with loss='huber'." in plain
     assert "offset.q1 ≡ base rotation about its own z (the q1 axis)" in plain
     assert "Solver converged" in plain
 
@@ -321,7 +321,7 @@ def test_verdict_of_a_clean_calibration(clean):
 
 def test_verdict_outliers_first_then_noise(full_pose):
     steps = next_steps(calibration_verdict(full_pose))
-    assert steps[0] == "rerun with --loss huber"
+    assert steps[0] == "rerun with loss='huber'"
     assert steps[1] in (
         f"check or re-measure poses 6, {EVIL_LABEL}",
         f"check or re-measure poses {EVIL_LABEL}, 6",
@@ -357,7 +357,7 @@ def test_verdict_of_the_two_step_baseline_points_to_lm(clean):
     two_step = solve_calibration(setup, poses, method="two-step")
     findings = {f.topic: f for f in calibration_verdict(two_step) if f.level == "warn"}
     # unweighted, positions only for the offsets: residuals above the noise by construction
-    assert findings["noise"].actions == ("compare with --method lm (the weighted optimum)",)
+    assert findings["noise"].actions == ("compare with method='lm' (the weighted optimum)",)
     assert "model more geometry" not in " ".join(next_steps(calibration_verdict(two_step)))
     assert "offset.q5" in findings["precision"].message  # the README's 19x less precise q5
 
@@ -366,7 +366,7 @@ def test_verdict_rules_on_the_noise_floor_and_the_solver(clean):
     far = calibration_verdict(dataclasses.replace(clean, chi2_per_dof=25.0))
     assert any("model more geometry" in a for a in next_steps(far))
     high = calibration_verdict(dataclasses.replace(clean, chi2_per_dof=3.0))
-    assert "rerun with --std-from residuals for honest stds (if chi²/dof stays above 2)" in next_steps(high)
+    assert "rerun with std_from='residuals' for honest stds (if chi²/dof stays above 2)" in next_steps(high)
     assert _levels(dataclasses.replace(clean, chi2_per_dof=0.2))["noise"] == "info"
     failed = dataclasses.replace(clean, solver=dataclasses.replace(clean.solver, converged=False))
     assert _levels(failed)["solver"] == "fail"

@@ -222,7 +222,7 @@ def test_a_spurious_fixed_point_of_a_seeded_session_is_reported_not_converged(tm
     assert lm.converged and abs(lm.value("offset.q5") - truth.offsets_rad[4]) < 5 * lm.std_of("offset.q5")
     assert not two.converged
     assert "increments below 1e-12" in two.solver.message  # the alternation itself stopped
-    assert "spurious fixed point" in two.solver.message and "use --method lm" in two.solver.message
+    assert "spurious fixed point" in two.solver.message and "use method='lm'" in two.solver.message
     assert abs(two.value("offset.q5") - lm.value("offset.q5")) > np.deg2rad(2.0)
     # a fixed point all the same: it keeps its own covariance, named as such, not the joint problem's
     assert two.std_kind == "two_step_own"
@@ -261,7 +261,7 @@ def test_a_non_converged_two_step_reports_no_stds_never_the_joint_problems():
     *_, problem = _session()
     two = solve_two_step(problem, max_iterations=3)
     assert not two.converged and two.std_kind == "none"
-    assert "--method lm" in two.solver.message
+    assert "method='lm'" in two.solver.message
     assert np.all(np.isnan(two.std)) and np.all(np.isnan(two.covariance))
     doc = two.to_json()
     assert doc["std_kind"] == "none" and "joint_problem_std" not in doc["two_step"]

@@ -20,6 +20,7 @@ from optcal.app.commands.lab_commands import add_extract, add_rehearse, add_simu
 from optcal.app.commands.plan_commands import add_plan
 from optcal.app.commands.score_commands import add_next, add_score
 from optcal.errors import ArgumentError, OptcalError
+from optcal.option_words import worded_as_flags
 
 __all__ = ["main"]
 
@@ -40,7 +41,8 @@ COMMANDS = (
     add_models,
 )
 
-# library argument -> the flag that sets it (for ArgumentError messages)
+# library argument -> the flag that sets it (ArgumentError messages, and the advice of core and
+# planner messages: optcal.option_words)
 _FLAGS = {
     "n_poses": "--poses",
     "pool_size": "--pool",
@@ -65,6 +67,11 @@ _FLAGS = {
     "targets": "--targets",
     "cycles": "--cycles",
     "elbow_stiffness_Nm_rad": "--elbow-stiffness",
+    "plan": "--plan",
+    "base_joint": "--base-joint",
+    # switches: the whole assignment a library caller writes
+    "session=False": "optcal plan --no-session",
+    "unchecked=True": "--unchecked",
 }
 
 
@@ -117,7 +124,8 @@ def _run(argv) -> int:
         parser.print_help()
         return 0
     try:
-        return args.func(args)
+        with worded_as_flags(_FLAGS):
+            return args.func(args)
     except ArgumentError as err:
         flag = _FLAGS.get(err.argument or "")
         print(f"optcal: error: {err.for_flag(flag) if flag else err}", file=sys.stderr)

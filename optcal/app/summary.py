@@ -10,6 +10,7 @@ import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.parameters import FRAME_COMPONENTS
+from optcal.option_words import option
 from optcal.results.calibration_result import STD_KINDS, CalibrationResult
 from optcal.results.compliance_result import compliance_lines
 from optcal.results.noise_check import NoiseVerdict
@@ -189,7 +190,7 @@ def _outlier_lines(result: CalibrationResult) -> list[str]:
     if len(flagged) > 15:
         lines.append(f"  … and {len(flagged) - 15} more")
     if result.loss == "linear" and not _above(result):
-        lines.append("  (rerun with --loss huber to keep them from pulling the estimate)")
+        lines.append(f"  (rerun with {option('loss', 'huber')} to keep them from pulling the estimate)")
     return lines
 
 

@@ -22,6 +22,7 @@ from optcal.errors import DataError
 from optcal.files.convention_check import check_length_unit
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
+from optcal.option_words import option
 from optcal.recording.plan_matching import PlanMatch
 from optcal.recording.plateau_average import Plateau
 from optcal.recording.recording_settings import RecordingSettings
@@ -54,7 +55,7 @@ def require_measurements(
         raise DataError(
             f"no measurement: none of the {len(kept)} kept plateaus is within match_tolerance_deg = "
             f"{np.degrees(settings.match_tolerance_rad):g} of a planned pose (the nearest {nearest:.3g} deg away): "
-            "give the plan this session ran (--plan), raise [recording] match_tolerance_deg, or run without --plan"
+            f"give the plan this session ran ({option('plan')}), raise [recording] match_tolerance_deg, or run without {option('plan')}"
         )
     q = np.array([p.q_rad for p in kept])
     T = np.array([p.T_world_tool for p in kept])

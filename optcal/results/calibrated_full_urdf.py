@@ -37,6 +37,7 @@ from optcal.files.measurement_file import format_float
 from optcal.files.units import transform_from_xyz_rpy, transform_to_xyz_rpy
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.rigid_motion import exp_so3, inverse_transform
+from optcal.option_words import option
 
 __all__ = ["BASE_JOINT", "WORLD_LINK", "calibrated_full_urdf", "origin_changes"]
 
@@ -162,7 +163,7 @@ def _root_to_base(path: Path, base_link: str) -> np.ndarray:
         raise ModelError(
             f"{path}: the chain's base link {base_link!r} hangs below the moving joint {model.names[frame.parentJoint]!r}; "
             "the measured base can be added as a fixed joint only when base_link is fixed to the URDF's root "
-            "(drop --base-joint, or calibrate from the root link)"
+            f"(drop {option('base_joint')}, or calibrate from the root link)"
         )
     return np.array(frame.placement.homogeneous)
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from scipy.special import gammaincc
 
 from optcal.files.json_document import JsonObject
+from optcal.option_words import option
 
 __all__ = [
     "CHI2_FAR",
@@ -127,12 +128,12 @@ def _above(check: NoiseCheck, method: str, std_from: str, outliers_flagged: bool
             "warn",
             f"{level} the noise model; the {method} estimate is not the weighted least-squares optimum, so "
             "this says little about the model.",
-            ("compare with --method lm (the weighted optimum)",),
+            (f"compare with {option('method', 'lm')} (the weighted optimum)",),
         )
     actions: list[str] = []
     if outliers_flagged and loss == "linear":
-        cause = " Outlier poses contribute: refit with --loss huber before judging the model."
-        actions.append("rerun with --loss huber")
+        cause = f" Outlier poses contribute: refit with {option('loss', 'huber')} before judging the model."
+        actions.append(f"rerun with {option('loss', 'huber')}")
     elif check.verdict == "far above":
         cause = " The model misses geometry, or the measurements are bad."
         actions.append(
@@ -144,7 +145,7 @@ def _above(check: NoiseCheck, method: str, std_from: str, outliers_flagged: bool
     text = f"{level} the noise model.{cause}"
     if std_from == "model" and not (outliers_flagged and loss == "linear"):  # the robust refit comes first
         text += " The model-based stds are too small."
-        actions.append(f"rerun with --std-from residuals for honest stds (if chi²/dof stays above {CHI2_HIGH:g})")
+        actions.append(f"rerun with {option('std_from', 'residuals')} for honest stds (if chi²/dof stays above {CHI2_HIGH:g})")
     return NoiseVerdict("warn", text, tuple(actions))
 
 
@@ -158,13 +159,13 @@ def noise_verdict(
     """The words of ``check`` for a fit by ``method`` (``"lm"``, ``"two-step"``) with stds from
     ``std_from`` (``"model"``, ``"residuals"``), outlier poses flagged or not, under ``loss``
     (the rules: the module docstring)."""
-    scaled = " The stds are scaled by the residuals (--std-from residuals)." if std_from == "residuals" else ""
+    scaled = f" The stds are scaled by the residuals ({option('std_from', 'residuals')})." if std_from == "residuals" else ""
     if check.verdict == "far below":
         return NoiseVerdict(
             "warn",
             f"Far below the noise model (chi²/dof < {CHI2_FAR_LOW:g}): it is many times too large and the stds "
             "are as many times too large." + scaled,
-            ("lower [noise] in the setup to the level seen (or rerun with --std-from residuals)",),
+            (f"lower [noise] in the setup to the level seen (or rerun with {option('std_from', 'residuals')})",),
         )
     if check.verdict == "below":
         return NoiseVerdict(

@@ -56,6 +56,7 @@ from optcal.kinematics.rigid_motion import (
     project_so3,
     skew,
 )
+from optcal.option_words import option
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.fit_records import TwoStepChecks, TwoStepRecord
 from optcal.solvers.covariance import finish_result
@@ -300,7 +301,7 @@ def solve_two_step(
         f"increments below {tol:g} after {iteration} iterations"
         if converged
         else f"not converged: largest increment {largest:.3g} after {max_iterations} iterations; "
-        "no stds (there is no fixed point to linearise) — use --method lm"
+        f"no stds (there is no fixed point to linearise) — use {option('method', 'lm')}"
     )
     joint = finish_result(
         problem, ident_2s, x, x0, "two-step", 1 if converged else 0, message, n_evaluations=iteration,

@@ -18,6 +18,7 @@ from optcal.errors import OptcalError
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.initialisation import initial_frames
 from optcal.kinematics.rigid_motion import inverse_transform, log_so3
+from optcal.option_words import option
 from optcal.solvers.two_step_equations import fixed_point_covariance
 
 if TYPE_CHECKING:
@@ -149,7 +150,7 @@ def position_objective_check(
             return (
                 f"at a spurious fixed point: its own objective (position residuals, chi2 {rss_at:.6g}) "
                 f"drops to {rss:.6g} by least squares from {name} — a saddle or a non-global minimum, "
-                "not the data's optimum; use --method lm"
+                f"not the data's optimum; use {option('method', 'lm')}"
             )
     return None
 
@@ -170,5 +171,5 @@ def spurious_fixed_point(z: float, name: str) -> str | None:
     return (
         f"at a spurious fixed point: the joint problem's Gauss-Newton step there is {z:.3g} of the "
         f"two-step's own std ({name}; a genuine two-step estimate stays within {SPURIOUS_STEP_OVER_STD:g}) "
-        "— not the data's optimum; use --method lm"
+        f"— not the data's optimum; use {option('method', 'lm')}"
     )

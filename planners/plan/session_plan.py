@@ -35,6 +35,7 @@ from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation, design_information
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
+from optcal.option_words import option
 from optcal.planners.design.design_arguments import CRITERIA
 from optcal.planners.design.design_bound import Bound, d_optimal_bound
 from optcal.planners.design.greedy_design import random_design
@@ -177,7 +178,7 @@ def _candidates(
         why = ", ".join(f"{v} {k}" for k, v in pool.summary.failed.items())
         raise IdentifiabilityError(
             f"only {pool.size} of {pool_size} candidates are feasible ({why}); ask for fewer poses, a larger "
-            "--pool, or move the limb base ([base] xyz_m) within the measurer's reach"
+            f"{option('pool_size')}, or move the limb base ([base] xyz_m) within the measurer's reach"
         )
     return pool
 

@@ -34,6 +34,7 @@ from optcal.files.input_file import input_path, read_input_text
 from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import Setup
 from optcal.files.units import deg_to_rad
+from optcal.option_words import option
 from optcal.planners.plan.trajectory_file import read_joint_trajectory
 from optcal.planners.session.controller_interpolation import JointTrajectory
 
@@ -227,7 +228,7 @@ def read_planned_session(folder: str | Path, setup: Setup) -> PlannedSession:
     """Read a plan folder (see the module docstring) for ``setup``'s limb and measurer."""
     root = input_path(folder, "plan", "a plan folder (the folder optcal plan wrote)")
     if not root.is_dir():
-        raise DataError(f"{root}: not a folder; --plan names the folder optcal plan wrote (leg_trajectory.yaml, session.csv)")
+        raise DataError(f"{root}: not a folder; {option('plan')} names the folder optcal plan wrote (leg_trajectory.yaml, session.csv)")
     for name in ("leg_trajectory.yaml", "session.csv"):
         if not (root / name).is_file():
             raise DataError(f"{root}: has no {name}; give the folder `optcal plan` wrote (with its session)")

@@ -28,6 +28,7 @@ import numpy.typing as npt
 
 from optcal.errors import SetupError, SolverError
 from optcal.files.units import m_to_mm, quaternion_to_matrix, rad_to_deg
+from optcal.option_words import option
 from optcal.planners.rehearsal.physics_model import MjData, MjModel, PhysicsModel
 from optcal.planners.rehearsal.planned_session import PlannedSession, Segment
 from optcal.planners.rehearsal.rehearsal_settings import RehearsalSettings
@@ -188,7 +189,7 @@ def _unstable(data: MjData, t_s: float, settings: RehearsalSettings) -> SolverEr
     return SolverError(
         f"the rehearsal's simulation went unstable by t = {t_s:.3f} s (MuJoCo: {', '.join(bad)}): "
         f"a stiffness too high for the engine's {settings.timestep_s:g} s step and {settings.control_period_s:g} s "
-        f"control period (elbow {settings.elbow_stiffness_Nm_rad:g} N·m/rad); lower --elbow-stiffness"
+        f"control period (elbow {settings.elbow_stiffness_Nm_rad:g} N·m/rad); lower {option('elbow_stiffness_Nm_rad')}"
     )
 
 

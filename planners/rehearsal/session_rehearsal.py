@@ -24,6 +24,7 @@ from optcal.errors import ModelError, SetupError
 from optcal.files.setup_file import Setup
 from optcal.files.units import m_to_mm
 from optcal.kinematics.chain import Chain
+from optcal.option_words import option
 from optcal.planners.reachability.spherical_arm_ik import SphericalArm
 from optcal.planners.rehearsal.physics_model import PhysicsModel, build_physics_model
 from optcal.planners.rehearsal.planned_session import PlannedSession
@@ -46,7 +47,7 @@ def check_planned_session(setup: Setup, session: PlannedSession) -> None:
     except ModelError as err:
         raise SetupError(
             f"{setup.path}: the session check needs the measurer's closed form ({err}); "
-            "pass --unchecked to rehearse without it"
+            f"pass {option('unchecked', True)} to rehearse without it"
         ) from None
     settings = session_settings_of(setup)
     branch = session.branch if session.branch is not None else int(configuration_branch(arm, session.q_measurer_rad[:1])[0])
@@ -61,7 +62,7 @@ def check_planned_session(setup: Setup, session: PlannedSession) -> None:
         raise SessionError(
             f"{session.folder}/session.csv row {i + 2} (t = {t:.2f} s, {where}): "
             f"{TRANSITION_REASONS.get(str(reason[i]), str(reason[i]))}{extra}; the planner refuses this session "
-            "(optcal plan --check does too); fix the plan, or pass --unchecked to rehearse it anyway"
+            f"(optcal plan --check does too); fix the plan, or pass {option('unchecked', True)} to rehearse it anyway"
         )
 
 

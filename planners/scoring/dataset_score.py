@@ -34,6 +34,7 @@ from optcal.identification.design_information import (
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.problem_from_setup import build_problem
+from optcal.option_words import option
 from optcal.planners.design.design_bound import d_efficiency
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_design import optimised_design
@@ -249,7 +250,7 @@ def _against_the_pool(
     elif add > 0:
         out["add_note"] = (
             f"only {pool.size} of {pool_size} candidates are feasible, fewer than the {add} poses asked for: "
-            "ask for fewer (--add) or a larger pool (--pool)"
+            f"ask for fewer ({option('add')}) or a larger pool ({option('pool_size')})"
         )
     return out
 

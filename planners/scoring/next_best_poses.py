@@ -38,6 +38,7 @@ from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation, design_information
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
+from optcal.option_words import option
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.plan.pose_separation import separate_poses
@@ -224,7 +225,7 @@ def next_best_poses(
     if pool.size < n_next:
         raise IdentifiabilityError(
             f"only {pool.size} of {pool_size} candidates are feasible, fewer than the {n_next} poses asked "
-            "for: ask for fewer (--poses) or a larger pool (--pool)"
+            f"for: ask for fewer ({option('n_next')}) or a larger pool ({option('pool_size')})"
         )
     candidates = measured.evaluated(q_rad=pool.q_rad)
     n = measured.n_poses

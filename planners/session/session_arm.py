@@ -25,6 +25,7 @@ from optcal.errors import ModelError, SetupError
 from optcal.files.setup_file import Setup
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import inverse_transform
+from optcal.option_words import option
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
 from optcal.planners.clearance.capsule_model import CapsuleModel, capsules_for
 from optcal.planners.plan.plan_settings import PlanSettings, plan_settings
@@ -225,7 +226,7 @@ def closed_form(setup: Setup) -> SphericalArm:
         raise SetupError(
             f"{setup.path}: the session check tracks the measurer's closed-form IK, which this measurer "
             f"does not have ({err}); use a spherical-shoulder, spherical-wrist arm such as iiwa14, or plan "
-            "the poses alone (optcal plan --no-session)"
+            f"the poses alone ({option('session', False)})"
         ) from None
 
 

@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
+from optcal.option_words import option
 from optcal.planners.design.design_bound import Bound, d_efficiency
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.chain_limits import check_home, widen_hint
@@ -121,7 +122,7 @@ def _give_up_early(setup: Setup, D: np.ndarray, graph: TransitionCheck, first: i
         f"are feasible on the measurer's branch ({why}); {linked} of the {k} poses link to home; the limb's "
         "straight joint-space moves between poses near its limits leave the measurer's workspace; nearest fix: "
         "plan fewer poses, narrower [joints] limits_deg (shorter moves), the limb's base nearer the measurer "
-        f"([base] xyz_m), {widen_hint(setup)}, or the poses alone (optcal plan --no-session)"
+        f"([base] xyz_m), {widen_hint(setup)}, or the poses alone ({option('session', False)})"
     )
 
 
@@ -152,7 +153,7 @@ def _repair_gap(state: ChainState, a: int, b: int, end: int | None) -> None:
             raise SessionError(
                 f"no runnable session: more than half of the design's poses cannot be chained (the last: "
                 f"{reason}); nearest fix: plan fewer poses, {widen_hint(state.arm.setup)}, or the poses alone "
-                "(optcal plan --no-session)"
+                f"({option('session', False)})"
             )
         state.drop(i, reason)
 
