@@ -27,3 +27,18 @@ def _fresh_designs():
     from optcal.planners.design import design_memo
 
     design_memo.clear()
+
+
+# The longest work is handed out first: with two workers, a long module scheduled last (the
+# session modules sort late) leaves one worker running it alone at the end.
+_LONG_UNGROUPED = ("test_corner_recipe_honesty.py", "test_statistics.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Modules grouped on one worker (``xdist_group``: a costly module fixture) and the longest
+    ungrouped ones first, each in file order (the sort is stable); the same order on every worker."""
+
+    def rank(item) -> int:
+        return 0 if item.get_closest_marker("xdist_group") or item.path.name in _LONG_UNGROUPED else 1
+
+    items.sort(key=rank)
