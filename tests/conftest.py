@@ -31,7 +31,7 @@ def _fresh_designs():
 
 # The longest work is handed out first: with two workers, a long module scheduled last (the
 # session modules sort late) leaves one worker running it alone at the end.
-_LONG_UNGROUPED = ("test_corner_recipe_honesty.py", "test_statistics.py")
+_LONG_UNGROUPED = ("test_corner_recipe_honesty.py", "test_statistics.py")  # (the first: in the slow set)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,14 +1,18 @@
 """Issue 19: the two-step's own stds on the paper's corner recipe, over 1000 placements.
 
-Its own module so that the longest test of the suite starts early on a worker.
+A thousand placements through the valley covariances (25 s): slow-marked, a benchmark-sized
+statistic the brief keeps out of the README's command; `.ci/run` runs it with the slow set. The
+README's command keeps the two-step's honesty over 4000 seeds (tests/test_two_step.py).
 """
 
 import numpy as np
+import pytest
 
 from optcal.identification.identifiability import analyse_identifiability
 from tests.helpers import corner_placements, two_step_fast_paths
 
 
+@pytest.mark.slow
 def test_the_two_step_own_stds_are_honest_on_the_corner_recipe_over_1000_placements():
     """Issue 19's design: 1000 placements (corners 0.5-5 deg inside, base 5 mm / 1 deg, tool
     3 mm / 1 deg away, noise 0.15 mm / 0.01 deg, a session each): rms(error / std) of every
