@@ -100,16 +100,6 @@ def _steps(chain: Chain) -> tuple[_Step, ...]:
     return found
 
 
-def _rotate_nz(R: np.ndarray, v: np.ndarray, nz: np.ndarray) -> np.ndarray:
-    """:func:`~optcal.kinematics.rigid_motion.rotate` with the vector's nonzero entries known."""
-    if nz.size == 0:
-        return np.zeros(R.shape[:-1])
-    out = R[..., nz[0]] * v[nz[0]]
-    for i in nz[1:]:
-        out += R[..., i] * v[i]
-    return out
-
-
 def _times_turn(R: np.ndarray, step: _Step, angle: np.ndarray) -> np.ndarray:
     """``R @ Rot(axis, angle)`` (N, 3, 3), a new array; about a principal axis by mixing two columns."""
     if step.principal < 0:
@@ -147,11 +137,11 @@ def _numpy_chain(
             R = None if step.turn is None else np.broadcast_to(step.turn, (N, 3, 3))
         else:
             if step.shift_nz.size:
-                p = p + _rotate_nz(R, step.shift, step.shift_nz)
+                p = p + rotate(R, step.shift, step.shift_nz)
             if step.turn is not None:
                 R = matmul3(R, step.turn)
         origins[k] = p
-        axes_base[k] = step.axis if R is None else _rotate_nz(R, step.axis, step.axis_nz)
+        axes_base[k] = step.axis if R is None else rotate(R, step.axis, step.axis_nz)
         if frames is not None:
             frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R)
         if step.prismatic:  # translate along the axis, keep the rotation

@@ -39,10 +39,11 @@ def matmul3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return out
 
 
-def rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+def rotate(R: np.ndarray, v: np.ndarray, nonzero: np.ndarray | None = None) -> np.ndarray:
     """``R @ v`` (..., 3) for matrices (..., 3, 3) and one vector (3,), as a sum of the columns
-    ``v`` weights (its zero entries cost nothing; a batched matrix-vector product is slower)."""
-    nz = np.flatnonzero(v)
+    ``v`` weights (its zero entries cost nothing; a batched matrix-vector product is slower);
+    ``nonzero``: ``np.flatnonzero(v)`` when the caller knows it already."""
+    nz = np.flatnonzero(v) if nonzero is None else nonzero
     if nz.size == 0:
         return np.zeros(R.shape[:-1])
     out = R[..., nz[0]] * v[nz[0]]

@@ -299,6 +299,15 @@ def _check_paths(
     return TransitionCheck(n_points_checked=checked, **out)
 
 
+def _moves(
+    qa_leg: npt.ArrayLike, qb_leg: npt.ArrayLike, psi_a: npt.ArrayLike, psi_b: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """T moves as arrays: ``(qa (T, n), qb (T, n), psi_a (T,), the elbow change wrap(psi_b - psi_a) (T,))``."""
+    qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
+    psi_from = np.asarray(psi_a, float).reshape(-1)
+    return qa, qb, psi_from, elbow_change_rad(psi_from, np.asarray(psi_b, float).reshape(-1))
+
+
 def check_transitions(
     session: SessionArm, qa_leg: npt.ArrayLike, qb_leg: npt.ArrayLike, psi_a: npt.ArrayLike, psi_b: npt.ArrayLike
 ) -> TransitionCheck:
@@ -311,9 +320,7 @@ def check_transitions(
     first failure. The timed waypoints of feasible ones:
     :func:`optcal.planners.session.timed_move.timed_moves`.
     """
-    qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
-    psi_from = np.asarray(psi_a, float).reshape(-1)
-    dpsi = wrap_angle(np.asarray(psi_b, float).reshape(-1) - psi_from)
+    qa, qb, psi_from, dpsi = _moves(qa_leg, qb_leg, psi_a, psi_b)
     T = qa.shape[0]
     verdict: TransitionCheck | None = None
     bend = np.zeros(T)
@@ -353,9 +360,7 @@ def linked_any(
     transitions of groups no transition has linked yet (a group with a straight move needs no
     bend on its others).
     """
-    qa, qb = np.atleast_2d(np.asarray(qa_leg, float)), np.atleast_2d(np.asarray(qb_leg, float))
-    psi_from = np.asarray(psi_a, float).reshape(-1)
-    dpsi = wrap_angle(np.asarray(psi_b, float).reshape(-1) - psi_from)
+    qa, qb, psi_from, dpsi = _moves(qa_leg, qb_leg, psi_a, psi_b)
     group = np.asarray(group, int).reshape(-1)
     linked = np.zeros(n_groups, bool)
     left = np.arange(qa.shape[0])
