@@ -2,7 +2,7 @@
 
 Each command runs as a user runs it, a fresh ``optcal`` process from the tree's root, in
 both trees: this checkout (its ``.venv``) and a git worktree of ``--base`` (default
-``da2c037``, main before this work) with its own interpreter environment, made once
+``249661a``, main before this session's speed work) with its own interpreter environment, made once
 under ``benchmarks/out/workflow/``: a venv whose site-packages are this venv's (a ``.pth``
 file; this checkout's editable install left out) plus an editable install of the base
 tree. The two trees' runs alternate (base first, then this one first, ...) so that the
@@ -36,7 +36,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "benchmarks" / "out" / "workflow"
-BASE = "da2c037"
+BASE = "249661a"
 
 # the issue's goals, per row (seconds unless said)
 GOALS = {
