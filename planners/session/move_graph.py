@@ -14,9 +14,16 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.planners.session.session_arm import SessionArm
-from optcal.planners.session.transition_check import TransitionCheck, check_transitions
+from optcal.planners.session.transition_check import (
+    TransitionCheck,
+    bend_trials,
+    check_transitions,
+    elbow_change_rad,
+)
 
-__all__ = ["components", "move_times", "with_node_added", "with_node_moved"]
+__all__ = ["components", "linked_groups", "move_times", "with_node_added", "with_node_moved"]
+
+_NEAREST = 3  # moves to each node's nearest nodes checked first (short moves link most groups)
 
 
 def move_times(
@@ -45,6 +52,34 @@ def components(adjacent: np.ndarray) -> np.ndarray:
             nxt = np.flatnonzero(adjacent[frontier].any(axis=0) & (label < 0))
             label[nxt] = start
             frontier = [int(n) for n in nxt]
+    return label
+
+
+def linked_groups(arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """``components(np.isfinite(move_times(arm, q_nodes, psi)[0]))`` for less work: the same label (N,)
+    (the least node of each group), checking only the moves that can still join two groups.
+
+    A move between nodes of one group changes no group, so it is left out: the straight paths of the
+    moves to each node's nearest nodes first, then the other moves' straight paths, then each bend
+    on the moves still between groups (:func:`~optcal.planners.session.transition_check.bend_trials`).
+    """
+    N = q_nodes.shape[0]
+    label = np.arange(N)
+    i, j = np.triu_indices(N, 1)
+    if i.size == 0:
+        return label
+    gap = np.abs(q_nodes[:, None] - q_nodes[None]).max(axis=2)
+    np.fill_diagonal(gap, np.inf)
+    near = np.zeros((N, N), bool)
+    np.put_along_axis(near, np.argsort(gap, axis=1, kind="stable")[:, :_NEAREST], True, axis=1)
+    first = np.flatnonzero((near | near.T)[i, j])
+    trials = bend_trials(arm, q_nodes[i], q_nodes[j], psi[i], elbow_change_rad(psi[i], psi[j]),
+                         lambda left: label[i[left]] != label[j[left]], first=[first], only_ok=True)
+    for _, tried, v, _ in trials:
+        for a, b in zip(i[tried[v.ok]], j[tried[v.ok]], strict=True):
+            la, lb = label[a], label[b]
+            if la != lb:
+                label[label == max(la, lb)] = min(la, lb)
     return label
 
 

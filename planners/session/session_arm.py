@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from optcal.errors import ModelError, SetupError
+from optcal.errors import ArgumentError, ModelError, SetupError
 from optcal.files.setup_file import Setup
 from optcal.kinematics.forward_kinematics import fk
 from optcal.kinematics.rigid_motion import inverse_transform
@@ -32,7 +32,7 @@ from optcal.planners.plan.plan_settings import PlanSettings, plan_settings
 from optcal.planners.pool.prior_corners import corner_setup, prior_corners
 from optcal.planners.pool.shared_workspace import contact_pairs
 from optcal.planners.reachability.ik_vectors import wrap_angle
-from optcal.planners.reachability.spherical_arm_ik import SphericalArm
+from optcal.planners.reachability.spherical_arm_ik import PreparedPoses, SphericalArm
 
 if TYPE_CHECKING:
     from optcal.planners.session.session_settings import SessionSettings
@@ -44,6 +44,8 @@ __all__ = [
     "branch_of",
     "branch_solution",
     "closed_form",
+    "prepare_targets",
+    "prepared_rows",
     "session_arm",
     "wrap_angle",
 ]
@@ -108,8 +110,24 @@ class SessionArm:
 
     def evaluate(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per row (K,): measurer margin [rad], body clearance [m] and the failure reason ("ok")."""
-        setup, plan = self.setup, self.bodies[0]
-        leg, meas = setup.chain, setup.planning_measurer()
+        setup = self.setup
+        K = q_leg_rad.shape[0]
+        margin, reason = self.limit_reasons(q_leg_rad, q_arm_rad)
+        clearance = np.full(K, np.inf)
+        rows = np.flatnonzero(reason == "ok")
+        if rows.size:
+            q_body = q_leg_rad[rows] if self.offset_rad is None else q_leg_rad[rows] + self.offset_rad
+            clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows], self.bodies)
+            reason[rows] = why
+        if self.corners:
+            _at_corners(self, q_leg_rad, q_arm_rad, margin, clearance, reason)
+        return margin, clearance, reason
+
+    def limit_reasons(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The clearance-free part of :meth:`evaluate` on the model: per row (K,), the measurer margin
+        [rad] and the reason ("ok" where reach, both arms' limits and the branch margin hold)."""
+        plan = self.bodies[0]
+        leg, meas = self.setup.chain, self.setup.planning_measurer()
         K = q_leg_rad.shape[0]
         lo, hi = meas.lower_rad, meas.upper_rad
         solved = np.all(np.isfinite(q_arm_rad), axis=1)
@@ -125,15 +143,7 @@ class SessionArm:
         reason[near_branch] = "branch margin"
         reason[margin < plan.measurer_margin_rad - tol] = "joint limits"
         reason[~solved] = "out of reach"
-        clearance = np.full(K, np.inf)
-        rows = np.flatnonzero(reason == "ok")
-        if rows.size:
-            q_body = q_leg_rad[rows] if self.offset_rad is None else q_leg_rad[rows] + self.offset_rad
-            clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows], self.bodies)
-            reason[rows] = why
-        if self.corners:
-            _at_corners(self, q_leg_rad, q_arm_rad, margin, clearance, reason)
-        return margin, clearance, reason
+        return margin, reason
 
     def branch_margin_rad(self, q_arm_rad: np.ndarray) -> np.ndarray:
         """(K,) the least of the branch joints' distances to 0 [rad] (NaN where unsolved)."""
@@ -164,21 +174,40 @@ def _at_corners(
         reason[rows[bad]] = [f"{w}{CORNER}" for w in why[bad]]
 
 
-def branch_solution(arm: SphericalArm, T_base_flange: npt.ArrayLike, branch: int, psi_rad: npt.ArrayLike) -> np.ndarray:
+def branch_solution(
+    arm: SphericalArm, T_base_flange: npt.ArrayLike | None, branch: int, psi_rad: npt.ArrayLike,
+    prepared: PreparedPoses | None = None,
+) -> np.ndarray:
     """The closed-form solution (K, 7) [rad] on one branch at one elbow angle per target (K,).
 
     ``branch = 4 * elbow + 2 * shoulder + wrist``; NaN rows where the branch has no
-    solution (target out of reach).
+    solution (target out of reach). ``prepared``: the targets' psi-independent data
+    (:func:`prepare_targets`), when already computed (the same numbers; the targets may then be None).
     """
-    T = np.asarray(T_base_flange, dtype=float)
     psi = np.asarray(psi_rad, dtype=float)
-    K = T.shape[0]
     elbow, shoulder, wrist = branch // 4, (branch // 2) % 2, branch % 2
-    prep = arm._prepare(T)
+    prep = prepared
+    if prep is None:
+        if T_base_flange is None:
+            raise ArgumentError("T_base_flange", "is needed when no prepared targets are given")
+        prep = prepare_targets(arm, T_base_flange)
+    K = prep.q4.shape[0]
     rows = np.arange(K)
     q4, sh, wr = arm._element_angles(prep, rows, np.full(K, elbow), psi)
     q = np.stack([t[shoulder] for t in sh] + [q4] + [t[wrist] for t in wr], axis=1)
     return wrap_angle(q)
+
+
+def prepare_targets(arm: SphericalArm, T_base_flange: npt.ArrayLike) -> PreparedPoses:
+    """The psi-independent data of flange targets (K, 4, 4) [m] for :func:`branch_solution` (row by row:
+    a row's numbers do not depend on the others)."""
+    return arm._prepare(np.asarray(T_base_flange, dtype=float))
+
+
+def prepared_rows(prep: PreparedPoses, rows: np.ndarray) -> PreparedPoses:
+    """The rows (index array) of prepared targets."""
+    return PreparedPoses(prep.q4[rows], tuple(v[rows] for v in prep.f0), tuple(v[rows] for v in prep.f3),
+                         prep.R_G[rows], prep.coef[rows])
 
 
 def _bodies(setup: Setup) -> Bodies:

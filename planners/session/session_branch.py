@@ -20,7 +20,7 @@ import numpy as np
 from optcal.errors import ArgumentError
 from optcal.files.setup_file import Setup
 from optcal.planners.session.elbow_states import pose_states
-from optcal.planners.session.move_graph import components, move_times
+from optcal.planners.session.move_graph import linked_groups
 from optcal.planners.session.session_arm import SessionArm, session_arm
 from optcal.planners.session.session_settings import SessionSettings
 from optcal.planners.session.transition_check import check_transitions
@@ -30,36 +30,39 @@ __all__ = ["choose_branch"]
 _BRANCH_RESOLUTION_RAD = np.deg2rad(5.0)  # the coarse check that ranks the branches
 
 
-def _key(
-    arm: SessionArm,
-    q_nodes: np.ndarray,
-    psi: np.ndarray,
-    q_arm: np.ndarray,
-    ok: np.ndarray,
-    must: np.ndarray,
-    moves: tuple[np.ndarray, np.ndarray] | None,
-) -> tuple[bool, int, int, float]:
-    """The ranking key of one branch (larger is better)."""
+Key = tuple[bool, int, int, float]
+"""A branch's ranking key (larger is better): (required nodes feasible, nodes linked, feasible nodes, margin)."""
+
+
+def _bound(arm: SessionArm, q_arm: np.ndarray, ok: np.ndarray, must: np.ndarray, n_moves: int | None) -> tuple[Key, bool]:
+    """``(key, exact)``: the branch's key without its move check, the nodes linked bounded by the nodes
+    feasible (or the moves of a fixed order); ``exact`` where no move check is needed."""
     measurer = arm.setup.planning_measurer()
     lo, hi = measurer.lower_rad, measurer.upper_rad
     if not ok[must].all() or ok.sum() < 2:
-        return (False, 0, int(ok.sum()), 0.0)
+        return (False, 0, int(ok.sum()), 0.0), True
     rows = np.flatnonzero(ok)
     margin = float(np.sum(np.min(np.minimum(q_arm[rows] - lo, hi - q_arm[rows]), axis=1)))
+    return (True, int(ok.sum()) if n_moves is None else n_moves, int(ok.sum()), margin), False
+
+
+def _linked(
+    arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray, ok: np.ndarray, must: np.ndarray,
+    moves: tuple[np.ndarray, np.ndarray] | None,
+) -> int:
+    """The nodes the feasible moves link (the largest group, or home's), or the fixed order's feasible moves."""
     if moves is not None:
         a, c = moves
         v = check_transitions(dataclasses.replace(arm, band_rad=0.0), q_nodes[a], q_nodes[c], psi[a], psi[c])
-        return (True, int(v.ok.sum()), int(ok.sum()), margin)
+        return int(v.ok.sum())
+    rows = np.flatnonzero(ok)
     coarse = dataclasses.replace(  # a cheap proxy: the nominal model only
         arm, resolution_rad=_BRANCH_RESOLUTION_RAD, band_rad=0.0, acceleration_rad_s2=None, corners=()
     )
-    D, _ = move_times(coarse, q_nodes[rows], psi[rows])
-    label = components(np.isfinite(D))
+    label = linked_groups(coarse, q_nodes[rows], psi[rows])
     if must.size:
-        group = int(np.sum(label == label[np.flatnonzero(rows == must[0])[0]]))
-    else:
-        group = int(np.bincount(np.unique(label, return_inverse=True)[1]).max())
-    return (True, group, int(ok.sum()), margin)
+        return int(np.sum(label == label[np.flatnonzero(rows == must[0])[0]]))
+    return int(np.bincount(np.unique(label, return_inverse=True)[1]).max())
 
 
 def choose_branch(
@@ -81,13 +84,23 @@ def choose_branch(
     if len(branches) == 1:  # a resumed session keeps its branch: nothing to rank
         arm = session_arm(setup, settings, branches[0], offset_rad)
         return (arm, *pose_states(arm, q_nodes))
-    best: tuple[tuple[bool, int, int, float], SessionArm, np.ndarray, np.ndarray, np.ndarray] | None = None
+    states = []
     for b in branches:
         arm = session_arm(setup, settings, b, offset_rad)
-        psi, q_arm, why = pose_states(arm, q_nodes)
-        key = _key(arm, q_nodes, psi, q_arm, why == "ok", must, moves)
-        if best is None or key > best[0]:
-            best = (key, arm, psi, q_arm, why)
+        states.append((arm, *pose_states(arm, q_nodes)))
+    n_moves = None if moves is None else int(np.size(moves[0]))
+    bounds = [_bound(arm, q_arm, why == "ok", must, n_moves) for arm, _, q_arm, why in states]
+    # the first branch of the largest key wins; a branch whose bound cannot beat the best so far is not checked
+    best: tuple[Key, int] | None = None
+    for k in sorted(range(len(states)), key=lambda k: (bounds[k][0], -k), reverse=True):
+        key, exact = bounds[k]
+        if best is not None and (key, -k) < (best[0], -best[1]):
+            continue
+        arm, psi, _, why = states[k]
+        if not exact:
+            key = (key[0], _linked(arm, q_nodes, psi, why == "ok", must, moves), key[2], key[3])
+        if best is None or (key, -k) > (best[0], -best[1]):
+            best = (key, k)
     if best is None:
         raise ArgumentError("branches", "must name at least one branch (0..7)")
-    return best[1], best[2], best[3], best[4]
+    return states[best[1]]

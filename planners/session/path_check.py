@@ -1,0 +1,283 @@
+"""One elbow-angle path per move checked: the coarse pass, the refined grid, the elbow band.
+
+:func:`check_paths` checks T moves of the limb, each with one elbow-angle path of the
+measurer (:func:`~optcal.planners.session.bend_paths.elbow_path`, one bend each), as
+:mod:`.transition_check` describes: a coarse pass (a failing waypoint fails the move
+whatever the resolution), then the survivors' grids refined until no joint of either
+arm steps more than the resolution, checked (over the elbow band when one is set).
+Every waypoint of every move is one row of a single batch, and a row's numbers do not
+depend on the others (so a move's verdict does not depend on which moves are checked
+with it). :mod:`.transition_check` tries the bends and groups the moves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from optcal.planners.pool.shared_workspace import REASON_WORDS
+from optcal.planners.reachability.spherical_arm_ik import PreparedPoses
+from optcal.planners.session.bend_paths import coarse_counts, elbow_path, uniform_grid
+from optcal.planners.session.session_arm import CORNER, SessionArm, branch_solution, prepare_targets
+
+__all__ = ["TRANSITION_REASONS", "VERDICT_FIELDS", "Paths", "TransitionCheck", "check_paths", "path_points"]
+
+TRANSITION_REASONS = {
+    **{k: v for k, v in REASON_WORDS.items() if k != "singularity"},
+    "out of reach": "the measurer cannot follow the foot on its branch (out of reach)",
+    "leg joint limits": "the leg would pass its joint limits",
+    "branch change": ("the measurer would have to jump between IK branches (the path crosses a singularity)"),
+    "elbow band": "the measurer's elbow has no room to stray from the planned angle here",
+    "branch margin": "the measurer would come within [plan] branch_margin_deg of a branch change (a2, a4 or a6 near 0)",
+}
+TRANSITION_REASONS.update(
+    {f"{k}{CORNER}": f"{v} on a robot the setup's prior allows (a prior corner, [plan] robust_k)"
+     for k, v in list(TRANSITION_REASONS.items()) if k != "ok"}
+)
+"""Words of :attr:`TransitionCheck.reason`."""
+
+_MAX_REFINE = 4  # grid refinements before a jump is called a branch change
+_MAX_WAYPOINTS = 5000  # per transition: beyond, the measurer's joints race near a singularity
+_MAX_GROWTH = 8  # a grid refined past this many times its first estimate is a jump
+_BAND_JUMP = 3.0  # a band path stepping more than this many resolutions jumps branch
+
+@dataclass(frozen=True)
+class TransitionCheck:
+    """Verdicts of T transitions.
+
+    Attributes:
+        ok: (T,) every waypoint feasible (over the elbow band when one is checked).
+        reason: (T,) keys of :data:`TRANSITION_REASONS` ("ok", or why the first bad waypoint fails).
+        fail_fraction: (T,) path parameter s in [0, 1] of the first bad waypoint (NaN if ok).
+        min_margin_rad: (T,) least distance of the measurer's joints to its hard limits [rad].
+        min_clearance_m: (T,) least body clearance along the path [m] (inf if unchecked).
+        duration_s: (T,) the estimated time of the move [s] (inf if not ok): the speed-only time,
+            what the order is searched on (the session's moves then get their time laws).
+        n_waypoints: (T,) waypoints (both ends included).
+        n_points_checked: total waypoints evaluated, refinements included.
+        bend_rad: (T,) the bend of the elbow-angle path kept (see :func:`check_transitions`).
+        speed_only_s: (T,) the least time under the speed limits alone [s] (inf if not ok).
+        in_band: (T,) where a transition fails, whether it fails only with the elbow off the plan.
+    """
+
+    ok: np.ndarray
+    reason: np.ndarray
+    fail_fraction: np.ndarray
+    min_margin_rad: np.ndarray
+    min_clearance_m: np.ndarray
+    duration_s: np.ndarray
+    n_waypoints: np.ndarray
+    n_points_checked: int
+    bend_rad: np.ndarray | None = None
+    speed_only_s: np.ndarray | None = None
+    in_band: np.ndarray | None = None
+
+    def words(self, t: int) -> str:
+        """Why transition ``t`` fails, in words."""
+        text = TRANSITION_REASONS.get(str(self.reason[t]), str(self.reason[t]))
+        if self.in_band is not None and self.in_band[t]:
+            text += " with the elbow at the edge of its band"
+        return text
+
+
+VERDICT_FIELDS = ("ok", "reason", "fail_fraction", "min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints",
+           "speed_only_s", "in_band")
+
+
+Paths = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""``(qa (T, n), qb (T, n), psi_a (T,), dpsi (T,), bend (T,))``: T moves' ends, elbow angles and bends."""
+
+
+def path_points(
+    session: SessionArm,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    psi_a: np.ndarray,
+    dpsi: np.ndarray,
+    bend: np.ndarray,
+    m: np.ndarray,
+    shift: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """T paths on uniform grids of m (T,) points: ``(transition index, s, q_leg, q_arm)``, flattened;
+    the elbow at :func:`elbow_path` plus ``shift`` [rad]."""
+    return _solved_grid(session, (qa, qb, psi_a, dpsi, bend), m, shift)[:4]
+
+
+def _solved_grid(
+    session: SessionArm, sub: Paths, m: np.ndarray, shift: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, PreparedPoses]:
+    """:func:`path_points` and the flange targets' psi-independent IK data (the grid solved again at
+    other elbow angles by :func:`_at_elbow`)."""
+    qa, qb = sub[0], sub[1]
+    idx, s = uniform_grid(m)
+    q_leg = qa[idx] + s[:, None] * (qb - qa)[idx]
+    prep = prepare_targets(session.arm, session.flange_targets(q_leg))
+    return idx, s, q_leg, _at_elbow(session, sub, idx, s, prep, shift), prep
+
+
+def _at_elbow(
+    session: SessionArm, sub: Paths, idx: np.ndarray, s: np.ndarray, prep: PreparedPoses, shift: float
+) -> np.ndarray:
+    """The measurer (K, 7) [rad] on the prepared grid ``(idx, s)`` with the elbow at :func:`elbow_path` + shift
+    (what :meth:`SessionArm.solve` gives there)."""
+    _, _, psi_a, dpsi, bend = sub
+    psi = elbow_path(psi_a[idx], dpsi[idx], bend[idx], s) + shift
+    return branch_solution(session.arm, None, session.branch, psi, prep)
+
+
+def _steps(
+    idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, T: int, session: SessionArm
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per transition: the largest joint step [rad] (inf where a waypoint has no solution) and the
+    speed-only time [s] along its grid (the order's estimate)."""
+    d = np.abs(np.diff(np.concatenate([q_leg, q_arm], axis=1), axis=0))
+    same = idx[1:] == idx[:-1]
+    d, at = np.where(np.isnan(d[same]), np.inf, d[same]), idx[1:][same]
+    big = np.zeros(T)
+    np.maximum.at(big, at, d.max(axis=1))
+    dt = np.zeros(T)
+    np.add.at(dt, at, (d / session.speed_rad_s).max(axis=1))
+    return big, dt
+
+
+def _first_failure(idx: np.ndarray, reason: np.ndarray, T: int) -> np.ndarray:
+    """Row (T,) of each transition's first failing waypoint, -1 where none fails."""
+    first = np.full(T, -1)
+    rows = np.flatnonzero(reason != "ok")
+    if rows.size:
+        t_bad, pos = np.unique(idx[rows], return_index=True)
+        first[t_bad] = rows[pos]
+    return first
+
+
+def _jumps(idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, limit: float) -> np.ndarray:
+    """(N,) waypoints whose largest joint step from the previous one (same transition) exceeds ``limit``."""
+    step = np.zeros(idx.size)
+    same = idx[1:] == idx[:-1]
+    with np.errstate(invalid="ignore"):
+        step[1:] = np.where(same, np.abs(np.diff(np.concatenate([q_leg, q_arm], 1), axis=0)).max(1), 0)
+    return step > limit
+
+
+def _band_verdict(
+    session: SessionArm, sub: Paths, grid: tuple[np.ndarray, np.ndarray, np.ndarray, PreparedPoses], why: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The refined grid ``(idx, s, q_leg, prepared targets)`` re-checked with the elbow at both ends of the
+    band: ``(why, in_band, margin, clearance)`` per waypoint, the band's failures where the plan's own angle
+    passes."""
+    idx, s, q_leg, prep = grid
+    in_band = np.zeros(idx.size, bool)
+    margins, clears = [], []
+    session = dataclasses.replace(session, corners=())  # the prior corners hold at the planned elbow angle
+    for shift in (-session.band_rad, session.band_rad):
+        q_arm = _at_elbow(session, sub, idx, s, prep, shift)
+        margin, clearance, why_b = session.evaluate(q_leg, q_arm)
+        jump = _jumps(idx, q_leg, q_arm, _BAND_JUMP * session.resolution_rad)
+        why_b = np.where((why_b == "ok") & jump, "branch change", why_b)
+        new = (why == "ok") & (why_b != "ok")
+        why, in_band = np.where(new, why_b, why), in_band | new
+        margins.append(margin)
+        clears.append(clearance)
+    return why, in_band, np.minimum(*margins), np.minimum(*clears)
+
+
+def _evaluate(
+    session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, only_ok: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`SessionArm.evaluate` of waypoints of moves ``idx``; ``only_ok``: the clearance (and the
+    prior corners) left out on the moves a clearance-free reason fails already (their verdict then
+    names one of their failures, not the first; every other move's is the same, row by row)."""
+    if not only_ok:
+        return session.evaluate(q_leg, q_arm)
+    margin, reason = session.limit_reasons(q_leg, q_arm)
+    failed = np.zeros(idx[-1] + 1 if idx.size else 0, bool)
+    failed[idx[reason != "ok"]] = True
+    rows = np.flatnonzero(~failed[idx])
+    clearance = np.full(idx.size, np.inf)
+    if rows.size:
+        margin[rows], clearance[rows], reason[rows] = session.evaluate(q_leg[rows], q_arm[rows])
+    return margin, clearance, reason
+
+
+def check_paths(
+    session: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, dpsi: np.ndarray, bend: np.ndarray,
+    only_ok: bool = False,
+) -> TransitionCheck:
+    """Check T paths (one elbow-angle bend each): coarse pass, then the refined grid of the survivors.
+
+    ``only_ok``: only :attr:`TransitionCheck.ok` and the feasible moves' fields are asked for (see
+    :func:`_evaluate`): a failing move's reason, fraction, margin and clearance may then differ."""
+    T = qa.shape[0]
+    res = session.resolution_rad
+    span = np.abs(qb - qa).max(axis=1)
+    out = {
+        "ok": np.ones(T, bool),
+        "reason": np.full(T, "ok", dtype=object),
+        "fail_fraction": np.full(T, np.nan),
+        "min_margin_rad": np.full(T, np.inf),
+        "min_clearance_m": np.full(T, np.inf),
+        "duration_s": np.full(T, np.inf),
+        "n_waypoints": np.zeros(T, int),
+        "speed_only_s": np.full(T, np.inf),
+        "in_band": np.zeros(T, bool),
+    }
+    checked = 0
+    if T == 0:  # no moves: an empty verdict (the grids below need a first waypoint)
+        out["reason"] = out["reason"].astype(str)
+        return TransitionCheck(n_points_checked=0, **out)
+    # coarse pass: a failing waypoint fails the path, whatever the resolution
+    m = coarse_counts(span, res)
+    idx, s, q_leg, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m)
+    checked += idx.size
+    _, _, why = _evaluate(session, idx, q_leg, q_arm, only_ok)
+    first = _first_failure(idx, why, T)
+    fail = first >= 0
+    out["ok"][fail], out["reason"][fail], out["fail_fraction"][fail] = False, why[first[fail]], s[first[fail]]
+    live = np.flatnonzero(~fail)
+    # refine the survivors until no joint of either arm steps more than the resolution
+    ends = q_arm[np.concatenate([[0], np.cumsum(m)[:-1]])], q_arm[np.cumsum(m) - 1]
+    with np.errstate(invalid="ignore"):
+        arm_span = np.nan_to_num(np.abs(ends[1] - ends[0]).max(axis=1))
+    m = np.maximum(np.ceil(np.maximum(span, arm_span)[live] / res).astype(int) + 1, 2)
+    cap = np.minimum(_MAX_GROWTH * m, _MAX_WAYPOINTS)  # beyond: a jump, not a fast continuous motion
+    for _ in range(_MAX_REFINE + 1):
+        if live.size == 0:
+            break
+        sub: Paths = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
+        idx, s, q_leg, q_arm, prep = _solved_grid(session, sub, m)
+        checked += idx.size
+        big, dt = _steps(idx, q_leg, q_arm, live.size, session)
+        coarse = big > res * (1 + 1e-9)
+        if not coarse.any():
+            break
+        with np.errstate(invalid="ignore", over="ignore"):
+            grow = np.where(np.isfinite(big), np.ceil((m - 1) * big / res * 1.05), np.inf)
+        stuck = coarse & (m >= cap)
+        m = np.where(coarse, np.minimum(np.maximum(grow, m + 1), cap), m).astype(int)
+        if not (coarse & ~stuck).any():
+            break
+    if live.size:
+        margin, clearance, why = _evaluate(session, idx, q_leg, q_arm, only_ok)
+        # still too coarse: the solution jumps (it crosses a singularity where the branch changes)
+        why = np.where((why == "ok") & _jumps(idx, q_leg, q_arm, res * (1 + 1e-9)), "branch change", why)
+        in_band = np.zeros(idx.size, bool)
+        if session.band_rad > 0:
+            why, in_band, m_b, c_b = _band_verdict(session, sub, (idx, s, q_leg, prep), why)
+            margin, clearance = np.minimum(margin, m_b), np.minimum(clearance, c_b)
+            checked += 2 * idx.size
+        first = _first_failure(idx, why, live.size)
+        bad = first >= 0
+        out["ok"][live[bad]] = False
+        out["reason"][live[bad]] = why[first[bad]]
+        out["fail_fraction"][live[bad]] = s[first[bad]]
+        out["in_band"][live[bad]] = in_band[first[bad]]
+        mm, cc = np.full(live.size, np.inf), np.full(live.size, np.inf)
+        np.minimum.at(mm, idx, margin)
+        np.minimum.at(cc, idx, clearance)
+        out["min_margin_rad"][live], out["min_clearance_m"][live] = mm, cc
+        out["duration_s"][live] = out["speed_only_s"][live] = np.where(bad, np.inf, dt)
+        out["n_waypoints"][live] = m
+    out["reason"] = out["reason"].astype(str)
+    return TransitionCheck(n_points_checked=checked, **out)
