@@ -197,25 +197,26 @@ class SphericalArm:
     def _coefficients(
         self, q4: np.ndarray, f0: tuple[np.ndarray, ...], f3: tuple[np.ndarray, ...], R_G: np.ndarray
     ) -> np.ndarray:
-        """(n, 2, 10, 3): shoulder then wrist entries, each ``k0 + k1 cos psi + k2 sin psi``.
+        """(n, e, 10, 3): shoulder then wrist entries, each ``k0 + k1 cos psi + k2 sin psi``, for the e
+        elbow branches of q4 (n, e) (2, or the one a caller asks for).
 
         ``R_s(psi) = u0 u3^T + cos psi (n0 n3^T + b0 b3^T) + sin psi (b0 n3^T - n0 b3^T)``
         and ``R_w = R4^T R_s^T R_G``; the entries of ``X a b^T Y^T`` are ``(X a)_i (Y b)_j``.
         """
-        n = q4.shape[0]
+        n, e = q4.shape
         i, j = _ENTRIES_ROW, _ENTRIES_COL
         F0 = np.stack(f0, axis=1)  # (n, 3, 3): rows u0, n0, b0
         F3 = np.stack(f3, axis=2)  # (n, 2, 3, 3): rows u3, n3, b3
         sh, wr = self._shoulder, self._wrist
         L = small_matmul(F0, sh.X.T)[:, None, :, i]  # (n, 1, 3 vectors, 5)
         R = small_matmul(F3, sh.Y.T)[..., j]
-        coef = np.empty((n, 2, 10, 3))
+        coef = np.empty((n, e, 10, 3))
         outer_terms(L, R, coef[:, :, :5])
         # wrist: L = X_w R4^T a (a in u3, n3, b3), R = Y_w R_G^T b (b in u0, n0, b0)
         a4 = self.elbow_axis
         par = np.outer(wr.X @ a4, a4)
         A = np.concatenate([par, wr.X - par, wr.X @ skew(a4)]).T  # (3, 9)
-        P = small_matmul(F3, A).reshape(n, 2, 3, 3, 3)
+        P = small_matmul(F3, A).reshape(n, e, 3, 3, 3)
         c4, s4 = np.cos(q4)[:, :, None, None], np.sin(q4)[:, :, None, None]
         L = (P[..., 0, :] + c4 * P[..., 1, :] - s4 * P[..., 2, :])[..., i]
         G = small_matmul(R_G, wr.Y.T)  # R_G Y_w^T

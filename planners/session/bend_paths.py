@@ -58,7 +58,7 @@ class BendRefusal:
         m = coarse_counts(np.abs(qb - qa).max(axis=1), session.resolution_rad)
         self.idx, self.s = uniform_grid(m)
         self.q_leg = qa[self.idx] + self.s[:, None] * (qb - qa)[self.idx]
-        self.prep = prepare_targets(session.arm, session.flange_targets(self.q_leg))
+        self.prep = prepare_targets(session.arm, session.flange_targets(self.q_leg), session.branch)
         self.n_points = self.idx.size
 
     def refused(self, moves: np.ndarray, bend: float) -> np.ndarray:

@@ -23,7 +23,7 @@ from optcal.planners.session.transition_check import (
 
 __all__ = ["components", "linked_groups", "move_times", "with_node_added", "with_node_moved"]
 
-_NEAREST = 3  # moves to each node's nearest nodes checked first (short moves link most groups)
+_CHUNK = 2  # straight moves checked at a time, per node: the shortest first (they link most groups)
 
 
 def move_times(
@@ -60,21 +60,17 @@ def linked_groups(arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray) -> np.n
     (the least node of each group), checking only the moves that can still join two groups.
 
     A move between nodes of one group changes no group, so it is left out: the straight paths of the
-    moves to each node's nearest nodes first, then the other moves' straight paths, then each bend
-    on the moves still between groups (:func:`~optcal.planners.session.transition_check.bend_trials`).
+    moves in batches, the shortest first, then each bend on the moves still between groups (:func:`~optcal.planners.session.transition_check.bend_trials`).
     """
     N = q_nodes.shape[0]
     label = np.arange(N)
     i, j = np.triu_indices(N, 1)
     if i.size == 0:
         return label
-    gap = np.abs(q_nodes[:, None] - q_nodes[None]).max(axis=2)
-    np.fill_diagonal(gap, np.inf)
-    near = np.zeros((N, N), bool)
-    np.put_along_axis(near, np.argsort(gap, axis=1, kind="stable")[:, :_NEAREST], True, axis=1)
-    first = np.flatnonzero((near | near.T)[i, j])
+    by_length = np.argsort(np.abs(q_nodes[i] - q_nodes[j]).max(axis=1), kind="stable")
+    chunks = [by_length[k : k + _CHUNK * N] for k in range(0, i.size, _CHUNK * N)]
     trials = bend_trials(arm, q_nodes[i], q_nodes[j], psi[i], elbow_change_rad(psi[i], psi[j]),
-                         lambda left: label[i[left]] != label[j[left]], first=[first], only_ok=True)
+                         lambda left: label[i[left]] != label[j[left]], first=chunks, only_ok=True)
     for _, tried, v, _ in trials:
         for a, b in zip(i[tried[v.ok]], j[tried[v.ok]], strict=True):
             la, lb = label[a], label[b]

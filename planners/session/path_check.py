@@ -113,7 +113,7 @@ def _solved_grid(
     qa, qb = sub[0], sub[1]
     idx, s = uniform_grid(m)
     q_leg = qa[idx] + s[:, None] * (qb - qa)[idx]
-    prep = prepare_targets(session.arm, session.flange_targets(q_leg))
+    prep = prepare_targets(session.arm, session.flange_targets(q_leg), session.branch)
     return idx, s, q_leg, _at_elbow(session, sub, idx, s, prep, shift), prep
 
 

@@ -182,7 +182,8 @@ def branch_solution(
 
     ``branch = 4 * elbow + 2 * shoulder + wrist``; NaN rows where the branch has no
     solution (target out of reach). ``prepared``: the targets' psi-independent data
-    (:func:`prepare_targets`), when already computed (the same numbers; the targets may then be None).
+    (:func:`prepare_targets`, of both elbow branches or of this branch's), when already computed (the
+    same numbers; the targets may then be None).
     """
     psi = np.asarray(psi_rad, dtype=float)
     elbow, shoulder, wrist = branch // 4, (branch // 2) % 2, branch % 2
@@ -190,18 +191,23 @@ def branch_solution(
     if prep is None:
         if T_base_flange is None:
             raise ArgumentError("T_base_flange", "is needed when no prepared targets are given")
-        prep = prepare_targets(arm, T_base_flange)
+        prep = prepare_targets(arm, T_base_flange, branch)
     K = prep.q4.shape[0]
     rows = np.arange(K)
-    q4, sh, wr = arm._element_angles(prep, rows, np.full(K, elbow), psi)
+    q4, sh, wr = arm._element_angles(prep, rows, np.full(K, elbow if prep.q4.shape[1] == 2 else 0), psi)
     q = np.stack([t[shoulder] for t in sh] + [q4] + [t[wrist] for t in wr], axis=1)
     return wrap_angle(q)
 
 
-def prepare_targets(arm: SphericalArm, T_base_flange: npt.ArrayLike) -> PreparedPoses:
-    """The psi-independent data of flange targets (K, 4, 4) [m] for :func:`branch_solution` (row by row:
-    a row's numbers do not depend on the others)."""
-    return arm._prepare(np.asarray(T_base_flange, dtype=float))
+def prepare_targets(arm: SphericalArm, T_base_flange: npt.ArrayLike, branch: int | None = None) -> PreparedPoses:
+    """The psi-independent data of flange targets (K, 4, 4) [m] for :func:`branch_solution`, of both
+    elbow branches or only ``branch``'s (the same numbers; row by row: a row's do not depend on the others)."""
+    T = np.asarray(T_base_flange, dtype=float)
+    if branch is None:
+        return arm._prepare(T)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q4, v0 = arm._elbow_angles(T)
+    return arm._prepare(T, (q4[:, [branch // 4]], v0))
 
 
 def prepared_rows(prep: PreparedPoses, rows: np.ndarray) -> PreparedPoses:
