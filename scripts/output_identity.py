@@ -38,7 +38,7 @@ _TIMING = re.compile(r" *\d+(\.\d+)? s\b")
 # Runs ``python -m optcal`` from the tree given first: ``optcal`` from it (PYTHONPATH), and
 # ``optcal.planners`` / ``optcal.reports`` from its own planners/ and reports/ folders, which the
 # editable install would otherwise take from this checkout whatever PYTHONPATH says.
-_FROM_TREE = """
+TREE_FOLDERS = """
 import importlib.util, runpy, sys
 tree = sys.argv.pop(1)
 class TreeFolders:
@@ -49,6 +49,10 @@ class TreeFolders:
         init = f"{tree}/{folder}/__init__.py"
         return importlib.util.spec_from_file_location(name, init, submodule_search_locations=[f"{tree}/{folder}"])
 sys.meta_path.insert(0, TreeFolders())
+"""
+"""The start of a ``python -c`` program run on the tree given first (its ``optcal.planners`` and
+``optcal.reports``); benchmarks/chaining.py runs its own code after it."""
+_FROM_TREE = TREE_FOLDERS + """
 sys.argv[0] = "optcal"
 runpy.run_module("optcal", run_name="__main__", alter_sys=True)
 """

@@ -184,17 +184,26 @@ def _band_verdict(
 
 
 def _evaluate(
-    session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, only_ok: bool
+    session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, only: str = "all"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:meth:`SessionArm.evaluate` of waypoints of moves ``idx``; ``only_ok``: the clearance (and the
-    prior corners) left out on the moves a clearance-free reason fails already (their verdict then
-    names one of their failures, not the first; every other move's is the same, row by row)."""
-    if not only_ok:
+    """:meth:`SessionArm.evaluate` of waypoints of moves ``idx`` (ascending); the clearance (and the prior
+    corners) left out where a clearance-free reason has decided: ``only="first"`` on the waypoints after
+    each move's first such failure (each move's first failure is the same), ``only="ok"`` on every
+    waypoint of a move such a reason fails (its verdict then names one of its failures, not the first);
+    "all": everywhere. The waypoints evaluated are the same, row by row."""
+    if only == "all":
         return session.evaluate(q_leg, q_arm)
     margin, reason = session.limit_reasons(q_leg, q_arm)
-    failed = np.zeros(idx[-1] + 1 if idx.size else 0, bool)
-    failed[idx[reason != "ok"]] = True
-    rows = np.flatnonzero(~failed[idx])
+    T = idx[-1] + 1 if idx.size else 0
+    bad = np.flatnonzero(reason != "ok")
+    if only == "ok":
+        failed = np.zeros(T, bool)
+        failed[idx[bad]] = True
+        rows = np.flatnonzero(~failed[idx])
+    else:
+        stop = np.full(T, idx.size)  # each move's first failing row (its rows are consecutive)
+        np.minimum.at(stop, idx[bad], bad)
+        rows = np.flatnonzero((np.arange(idx.size) < stop[idx]) & (reason == "ok"))
     clearance = np.full(idx.size, np.inf)
     if rows.size:
         margin[rows], clearance[rows], reason[rows] = session.evaluate(q_leg[rows], q_arm[rows])
@@ -231,7 +240,7 @@ def check_paths(
     m = coarse_counts(span, res)
     idx, s, q_leg, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m)
     checked += idx.size
-    _, _, why = _evaluate(session, idx, q_leg, q_arm, only_ok)
+    _, _, why = _evaluate(session, idx, q_leg, q_arm, "ok" if only_ok else "first")
     first = _first_failure(idx, why, T)
     fail = first >= 0
     out["ok"][fail], out["reason"][fail], out["fail_fraction"][fail] = False, why[first[fail]], s[first[fail]]
@@ -259,7 +268,7 @@ def check_paths(
         if not (coarse & ~stuck).any():
             break
     if live.size:
-        margin, clearance, why = _evaluate(session, idx, q_leg, q_arm, only_ok)
+        margin, clearance, why = _evaluate(session, idx, q_leg, q_arm, "ok" if only_ok else "all")
         # still too coarse: the solution jumps (it crosses a singularity where the branch changes)
         why = np.where((why == "ok") & _jumps(idx, q_leg, q_arm, res * (1 + 1e-9)), "branch change", why)
         in_band = np.zeros(idx.size, bool)

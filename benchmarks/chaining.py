@@ -1,0 +1,141 @@
+"""The plan's session chaining, old code against new in one run, and whether they chain the same session.
+
+Plans the example setup's design once (``--poses`` poses from a pool of ``--pool``,
+this checkout, no session), then chains it (``chain_design``, the session stage of
+``optcal plan``) with this checkout's planner and with a base commit's (a temporary
+git worktree of ``--base``; each tree's own ``planners/``), in alternating
+subprocesses, ``--repeats`` times each. Prints every wall time [s], the median of
+each, the ratio, and a digest of every field of the sessions (timings aside) with
+the pool rows chained: the two must be equal (exit 1 when not).
+
+Also the branch ranking alone (``choose_branch`` on the design's nodes; issue 28's
+"all-pairs coarse check" per branch), old against new the same way.
+
+Run: ``.venv/bin/python benchmarks/chaining.py [--base 249661a] [--repeats 3] [--poses 30] [--pool 20000]``;
+pin the threads (``OPENBLAS_NUM_THREADS=1`` ...) and give the load average with the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pickle
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from output_identity import TREE_FOLDERS  # noqa: E402
+
+# Runs in a subprocess on one tree, after TREE_FOLDERS: optcal.planners from that tree's planners/.
+_CHAIN = """
+import dataclasses, hashlib, pickle, time
+args_file, what = sys.argv[1:3]
+import numpy as np
+from optcal.planners.session.session_chaining import chain_design
+from optcal.planners.session.session_branch import choose_branch
+from optcal.planners.session.session_settings import session_settings_of
+a, k = pickle.load(open(args_file, "rb"))
+
+def enc(v, depth=0):
+    if isinstance(v, np.ndarray):
+        return v.tobytes() if v.dtype != object else repr(v.tolist()).encode()
+    if dataclasses.is_dataclass(v) and depth < 3:
+        return b"|".join(enc(getattr(v, f.name), depth + 1) for f in dataclasses.fields(v)
+                         if f.name not in ("setup", "arm", "check_seconds"))
+    if isinstance(v, (list, tuple)):
+        return b"[" + b",".join(enc(x, depth + 1) for x in v) + b"]"
+    r = repr(v)
+    return b"<object>" if " at 0x" in r else r.encode()
+
+t = time.perf_counter()
+if what == "chain":
+    session, rows = chain_design(*a, **k)
+    out = (session, np.asarray(rows))
+else:
+    setup, q_pool, picked = a[0], a[1], a[4]
+    arm, psi, q_arm, why = choose_branch(setup, session_settings_of(setup), q_pool[picked], np.arange(0))
+    out = (arm.branch, psi, q_arm, why)
+print(time.perf_counter() - t, hashlib.sha256(enc(out)).hexdigest()[:16])
+"""
+
+
+def _chain_args(poses: int, pool: int, path: Path) -> None:
+    """Plan the example's design (no session) and pickle ``chain_design``'s arguments as ``optcal plan`` passes them."""
+    sys.path.insert(0, str(ROOT))
+    from optcal.files.setup_file import read_setup_file
+    from optcal.planners.plan import plan_chaining, session_plan
+
+    setup = read_setup_file(ROOT / "examples" / "setup.toml")
+    caught = []
+
+    def keep(*a, **k):
+        caught.append((a, k))
+        raise _Caught
+
+    plan_chaining.chain_design = keep  # only the arguments: the chaining itself runs in the subprocesses
+    try:
+        session_plan.plan_session(setup, poses, pool_size=pool, session=True)
+    except _Caught:
+        pass
+    with open(path, "wb") as f:
+        pickle.dump(caught[0], f)
+
+
+class _Caught(Exception):
+    pass
+
+
+def _run(tree: Path, args_file: Path, what: str) -> tuple[float, str]:
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "MKL_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, "-c", TREE_FOLDERS + _CHAIN, str(tree), str(args_file), what], cwd=tree, env=env,
+                          capture_output=True, text=True, check=True)
+    seconds, digest = done.stdout.split()[-2:]
+    return float(seconds), digest
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--base", default="249661a", help="the commit to compare with (default: before issue 28a)")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--poses", type=int, default=30)
+    parser.add_argument("--pool", type=int, default=20000)
+    args = parser.parse_args(argv)
+    same = True
+    with tempfile.TemporaryDirectory() as tmp:
+        args_file = Path(tmp) / "chain_args.pkl"
+        _chain_args(args.poses, args.pool, args_file)
+        base = Path(tmp) / "base"
+        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
+        try:
+            for what, title in (("chain", "chain_design (the plan's session stage)"),
+                                ("branch", "choose_branch (the branch ranking)")):
+                times: dict[str, list[float]] = {"old": [], "new": []}
+                digests: dict[str, set[str]] = {"old": set(), "new": set()}
+                for _ in range(args.repeats):  # interleaved: the machine's load falls on both alike
+                    for name, tree in (("old", base), ("new", ROOT)):
+                        t, d = _run(tree, args_file, what)
+                        times[name].append(t)
+                        digests[name].add(d)
+                old, new = statistics.median(times["old"]), statistics.median(times["new"])
+                ok = digests["old"] == digests["new"] and len(digests["new"]) == 1
+                same &= ok
+                print(f"{title}, example setup, {args.poses} poses, pool {args.pool}:")
+                for name in ("old", "new"):
+                    print(f"  {name} ({args.base if name == 'old' else 'this checkout'}): "
+                          f"{' '.join(f'{t:.2f}' for t in times[name])} s, median {locals()[name]:.2f} s, "
+                          f"digest {' '.join(sorted(digests[name]))}")
+                print(f"  ratio old / new {old / new:.2f}; {'identical' if ok else 'DIFFERENT'} results", flush=True)
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
