@@ -117,6 +117,37 @@ def _solved_grid(
     return idx, s, q_leg, _at_elbow(session, sub, idx, s, prep, shift), prep
 
 
+Grid = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, PreparedPoses]
+"""``(m, idx, s, q_leg, q_arm, prepared)``: T paths solved on uniform grids of m (T,) points (:func:`_solved_grid`)."""
+
+
+def _regrid(session: SessionArm, sub: Paths, m: np.ndarray, grid: Grid | None) -> tuple[Grid, int]:
+    """``(grid, rows solved)``: the paths on grids of m points, solving only the paths whose count
+    changed since ``grid`` (the others' rows kept: a row's numbers do not depend on the others)."""
+    if grid is None:
+        idx, s, q_leg, q_arm, prep = _solved_grid(session, sub, m)
+        return (m, idx, s, q_leg, q_arm, prep), idx.size
+    changed = np.flatnonzero(m != grid[0])
+    if changed.size == 0:
+        return (m, *grid[1:]), 0
+    part: Paths = (sub[0][changed], sub[1][changed], sub[2][changed], sub[3][changed], sub[4][changed])
+    new = _solved_grid(session, part, m[changed])
+    old_idx = grid[1]
+    keep = ~np.isin(old_idx, changed)
+    order = np.argsort(np.concatenate([old_idx[keep], changed[new[0]]]), kind="stable")  # by path, then s
+
+    def joined(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.concatenate([a[keep], b])[order]
+
+    idx = joined(old_idx, changed[new[0]])
+    s, q_leg, q_arm = (joined(a, b) for a, b in zip(grid[2:5], new[1:4], strict=True))
+    a, b = grid[5], new[4]
+    prep = PreparedPoses(joined(a.q4, b.q4), tuple(joined(x, y) for x, y in zip(a.f0, b.f0, strict=True)),
+                         tuple(joined(x, y) for x, y in zip(a.f3, b.f3, strict=True)), joined(a.R_G, b.R_G),
+                         joined(a.coef, b.coef))
+    return (m, idx, s, q_leg, q_arm, prep), new[0].size
+
+
 def _at_elbow(
     session: SessionArm, sub: Paths, idx: np.ndarray, s: np.ndarray, prep: PreparedPoses, shift: float
 ) -> np.ndarray:
@@ -251,12 +282,14 @@ def check_paths(
         arm_span = np.nan_to_num(np.abs(ends[1] - ends[0]).max(axis=1))
     m = np.maximum(np.ceil(np.maximum(span, arm_span)[live] / res).astype(int) + 1, 2)
     cap = np.minimum(_MAX_GROWTH * m, _MAX_WAYPOINTS)  # beyond: a jump, not a fast continuous motion
+    sub: Paths = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
+    grid: Grid | None = None
     for _ in range(_MAX_REFINE + 1):
         if live.size == 0:
             break
-        sub: Paths = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
-        idx, s, q_leg, q_arm, prep = _solved_grid(session, sub, m)
-        checked += idx.size
+        grid, new_rows = _regrid(session, sub, m, grid)
+        idx, s, q_leg, q_arm, prep = grid[1:]
+        checked += new_rows
         big, dt = _steps(idx, q_leg, q_arm, live.size, session)
         coarse = big > res * (1 + 1e-9)
         if not coarse.any():
