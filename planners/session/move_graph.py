@@ -3,7 +3,8 @@
 Nodes are limb poses with the measurer's elbow angle there (home, the poses,
 via-poses); an edge is a feasible move, weighted by its time law's duration
 (moves are reversible: the same path backwards). The chainer builds the graph
-once (:func:`move_times`), then repairs it node by node: another pose or another
+once (:func:`move_times`; :func:`linked_groups` finds its groups alone for less
+work), then repairs it node by node: another pose or another
 elbow angle at a node (:func:`with_node_moved`), a via-pose added
 (:func:`with_node_added`).
 """

@@ -241,6 +241,21 @@ def _evaluate(
     return margin, clearance, reason
 
 
+def _all_ok(T: int) -> dict[str, np.ndarray]:
+    """The fields of a verdict of T moves before any check: every move ok, nothing measured yet."""
+    return {
+        "ok": np.ones(T, bool),
+        "reason": np.full(T, "ok", dtype=object),
+        "fail_fraction": np.full(T, np.nan),
+        "min_margin_rad": np.full(T, np.inf),
+        "min_clearance_m": np.full(T, np.inf),
+        "duration_s": np.full(T, np.inf),
+        "n_waypoints": np.zeros(T, int),
+        "speed_only_s": np.full(T, np.inf),
+        "in_band": np.zeros(T, bool),
+    }
+
+
 def check_paths(
     session: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, dpsi: np.ndarray, bend: np.ndarray,
     only_ok: bool = False,
@@ -252,17 +267,7 @@ def check_paths(
     T = qa.shape[0]
     res = session.resolution_rad
     span = np.abs(qb - qa).max(axis=1)
-    out = {
-        "ok": np.ones(T, bool),
-        "reason": np.full(T, "ok", dtype=object),
-        "fail_fraction": np.full(T, np.nan),
-        "min_margin_rad": np.full(T, np.inf),
-        "min_clearance_m": np.full(T, np.inf),
-        "duration_s": np.full(T, np.inf),
-        "n_waypoints": np.zeros(T, int),
-        "speed_only_s": np.full(T, np.inf),
-        "in_band": np.zeros(T, bool),
-    }
+    out = _all_ok(T)
     checked = 0
     if T == 0:  # no moves: an empty verdict (the grids below need a first waypoint)
         out["reason"] = out["reason"].astype(str)

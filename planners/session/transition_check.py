@@ -28,6 +28,11 @@ searched on, is the least time the speed limits allow along the path:
 ``j`` of both arms; the session's moves then get their time laws
 (:mod:`optcal.planners.session.timed_move`: accelerations limited, at rest at
 both ends).
+
+One elbow-angle path is checked by :func:`~optcal.planners.session.path_check.check_paths`;
+:func:`bend_trials` tries the bends in order on the moves the earlier ones fail,
+but for those whose coarse pass with a bend must fail
+(:class:`~optcal.planners.session.bend_paths.BendRefusal`): the same verdicts.
 """
 
 from __future__ import annotations
