@@ -7,7 +7,11 @@ of its measured a1..a7), the chosen one keeps every required node feasible
 (home), then links the most nodes by feasible moves (the largest connected
 group, checked at a coarse 5° resolution without the elbow band: a cheap proxy;
 or, given a fixed order, the most of its moves feasible), then has the most
-feasible nodes and the most joint margin.
+feasible nodes and the most joint margin; the first such branch wins a tie.
+The branches are checked most feasible nodes first, and one whose feasible
+nodes (what it could link at most) cannot beat the best so far is not checked
+(:func:`~optcal.planners.session.move_graph.linked_groups` finds the groups):
+the same choice for less work.
 """
 
 from __future__ import annotations
