@@ -61,7 +61,7 @@ print(json.dumps({
 
 
 def _measurements(n: int, folder: Path) -> Path:
-    setup = jobs.as_setup(SETUP)
+    setup = jobs.load_setup(SETUP)
     rng = np.random.default_rng(0)
     c = setup.chain
     q = rng.uniform(c.lower_rad, c.upper_rad, size=(n, c.n_joints))

@@ -86,9 +86,14 @@ def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt: np.ndarra
             xi[np.ix_(rows, np.arange(6), idx)] = Ad_bt[rows] @ xi_base
 
 
-def _tool_twists(problem: IdentificationProblem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(xi (N, 6, n), T_world_tool (N, 4, 4))``: the local twists of the tool frame ``[v; w]``
-    per unit of each parameter, and the model poses at ``x``."""
+def _tool_twists(
+    problem: IdentificationProblem, x: np.ndarray, model: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(xi (N, 6, n), T_world_tool (N, 4, 4), the model poses (N, 4, 4))``: the local twists of the
+    tool frame ``[v; w]`` per unit of each parameter and the tool poses at ``x`` they are taken at;
+    with ``model``, those poses as :meth:`~optcal.identification.identification_problem.IdentificationProblem.predict`
+    computes them (its products in its order, so the same numbers; the Jacobian's own are grouped otherwise),
+    else the Jacobian's poses again."""
     cols = problem.columns
     N, n = problem.n_poses, problem.n_parameters
     T_wb, T_ft = problem.pose_frames(x)
@@ -104,15 +109,33 @@ def _tool_twists(problem: IdentificationProblem, x: np.ndarray) -> tuple[np.ndar
     if cols.geometry.size:
         _geometry_twists(problem, x, chain, t, T_bf, T_ft, xi)
     _frame_twists(problem, x, T_bt, xi)
-    return xi, T_wb @ T_bt
+    T = T_wb @ T_bt
+    if not model:
+        return xi, T, T
+    return xi, T, T_wb @ T_bf @ T_ft if _fk_is_tip_pose(chain, problem.backend) else problem.predict(x)
+
+
+def _fk_is_tip_pose(chain: Chain, backend: str) -> bool:
+    """Whether ``fk`` of this backend returns ``fk_jacobian``'s tip poses (one code computes both)."""
+    return backend in ("numpy", "pinocchio") or (backend == "torch" and bool(chain.prismatic.any()))
 
 
 def pose_jacobians(problem: IdentificationProblem, x: npt.ArrayLike) -> np.ndarray:
     """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI] at parameters ``x``,
     rows as :meth:`~optcal.identification.identification_problem.IdentificationProblem.data_residual`."""
-    x = np.asarray(x, dtype=float)
+    return _jacobians(problem, np.asarray(x, dtype=float), False)[0]
+
+
+def pose_jacobians_and_model(problem: IdentificationProblem, x: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """``(pose_jacobians(problem, x), the model tool poses (N, 4, 4))``: the poses as
+    :meth:`~optcal.identification.identification_problem.IdentificationProblem.predict` gives them
+    (the same numbers), from the kinematics the Jacobian evaluates anyway."""
+    return _jacobians(problem, np.asarray(x, dtype=float), True)
+
+
+def _jacobians(problem: IdentificationProblem, x: np.ndarray, model: bool) -> tuple[np.ndarray, np.ndarray]:
     N, n = problem.n_poses, problem.n_parameters
-    xi, T = _tool_twists(problem, x)
+    xi, T, T_model = _tool_twists(problem, x, model)
     sigma_p = problem.noise.sigma_position_m
     if problem.n_markers:
         # marker k at m_k in the tool frame moves by v + w x m_k per tool twist [v; w]
@@ -125,8 +148,8 @@ def pose_jacobians(problem: IdentificationProblem, x: npt.ArrayLike) -> np.ndarr
     else:
         J_pos = T[:, :3, :3] @ xi[:, :3, :] / sigma_p
     if not problem.use_orientation:
-        return J_pos
+        return J_pos, T_model
     T_meas = problem.measured_poses(T)
     e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
     J_ori = right_jacobian_inv_so3(e_ori) @ xi[:, 3:, :] / problem.noise.sigma_orientation_rad
-    return np.concatenate([J_pos, J_ori], axis=1)
+    return np.concatenate([J_pos, J_ori], axis=1), T_model

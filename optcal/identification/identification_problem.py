@@ -47,14 +47,15 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ArgumentError
-from optcal.identification.identification_jacobian import pose_jacobians
+from optcal.identification.identification_jacobian import pose_jacobians, pose_jacobians_and_model
 from optcal.identification.noise_model import NoiseModel
 from optcal.identification.parameter_columns import parameter_columns
 from optcal.identification.parameters import ParameterRegistry
+from optcal.identification.pose_errors import model_errors, weighted_rows
 from optcal.identification.problem_copies import pose_subset, replaced
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk
-from optcal.kinematics.rigid_motion import frame_error, log_so3
+from optcal.kinematics.rigid_motion import frame_error
 from optcal.statics.gravity_torque import LinkMasses, gravity_torques
 from optcal.statics.joint_torque import joint_torques
 
@@ -320,15 +321,10 @@ class IdentificationProblem:
         """The measured tool poses (N, 4, 4); for a plan (none measured) ``T_model`` itself."""
         return T_model if self.T_world_tool_measured is None else self.T_world_tool_measured
 
-    def _stack(self, r_pos: np.ndarray, r_ori: np.ndarray) -> np.ndarray:
-        """Pose-major stacking of (N, 3, …) position and orientation blocks."""
-        if not self.use_orientation:
-            return r_pos.reshape((-1,) + r_pos.shape[2:])
-        return np.concatenate([r_pos, r_ori], axis=1).reshape((-1,) + r_pos.shape[2:])
-
     def pose_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unweighted errors: position (N, 3) [m] (with K markers (N, 3K), zero where a
-        marker is missing: see :attr:`marker_seen`) and orientation (N, 3) [rad].
+        marker is missing: see :attr:`marker_seen`) and orientation (N, 3) [rad]
+        (:mod:`optcal.identification.pose_errors`).
 
         Computed in blocks of :data:`POSE_BLOCK` poses (each pose's errors are its own),
         so a large data set's temporaries stay small."""
@@ -336,22 +332,21 @@ class IdentificationProblem:
             blocks = range(0, self.n_poses, POSE_BLOCK)
             parts = [self.pose_block(a, a + POSE_BLOCK).pose_errors(x) for a in blocks]
             return np.concatenate([p for p, _ in parts]), np.concatenate([o for _, o in parts])
-        T = self.predict(x)
-        T_meas = self.measured_poses(T)
-        if self.n_markers:
-            p = T[:, None, :3, 3] + np.einsum("nij,kj->nki", T[:, :3, :3], self.marker_xyz(x))
-            meas = p if self.p_markers_measured is None else self.p_markers_measured
-            e_pos = np.where(self.marker_seen[:, :, None], p - np.nan_to_num(meas), 0.0)
-            e_pos = e_pos.reshape(self.n_poses, -1)
-        else:
-            e_pos = T[:, :3, 3] - T_meas[:, :3, 3]
-        e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
-        return e_pos, e_ori
+        return model_errors(self, self.predict(x), x)
+
+    def weighted_errors(self, errors: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """The weighted data residuals (N * rows_per_pose,) of :meth:`pose_errors`' ``errors``."""
+        return weighted_rows(self, *errors)
 
     def data_residual(self, x: np.ndarray) -> np.ndarray:
         """Weighted data residuals (N * rows_per_pose,) [1]."""
-        e_pos, e_ori = self.pose_errors(x)
-        return self._stack(e_pos / self.noise.sigma_position_m, e_ori / self.noise.sigma_orientation_rad)
+        return weighted_rows(self, *self.pose_errors(x))
+
+    def errors_and_jacobians(self, x: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+        """``(pose_errors(x), pose_jacobians(x))``, the same numbers, the kinematics evaluated once
+        (:func:`~optcal.identification.identification_jacobian.pose_jacobians_and_model`)."""
+        J, T = pose_jacobians_and_model(self, x)
+        return model_errors(self, T, x), J
 
     def pose_jacobians(self, x: np.ndarray) -> np.ndarray:
         """Per-pose blocks of the weighted data Jacobian (N, rows_per_pose, n) [1/SI]

@@ -67,6 +67,7 @@ def stacked_r(
     with_priors: bool = True,
     with_residual: bool = True,
     chunk_poses: int | None = None,
+    errors: list[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> np.ndarray:
     """The R factor of ``[J r]`` (or of ``J`` alone) at parameters ``x``.
 
@@ -78,6 +79,9 @@ def stacked_r(
         with_priors: append the prior rows (never loss-weighted).
         with_residual: append the residual column (``(k + 1) x (k + 1)``; else ``k x k``).
         chunk_poses: poses per chunk (default :data:`CHUNK_POSES`).
+        errors: a list to which each chunk's pose errors at ``x`` are appended (as
+            :meth:`~optcal.identification.identification_problem.IdentificationProblem.pose_errors`
+            gives them), when the residual is computed.
 
     Returns:
         (k + 1, k + 1) upper triangular (rows beyond the data are zero-padded
@@ -85,19 +89,30 @@ def stacked_r(
     """
     x = np.asarray(x, dtype=float)
     cols = np.arange(problem.n_parameters) if columns is None else np.asarray(columns, dtype=int)
-    width = cols.size + int(with_residual)
+    all_columns = np.array_equal(cols, np.arange(problem.n_parameters))
+    k = cols.size
+    width = k + int(with_residual)
     R = np.zeros((0, width))
     for part in pose_chunks(problem, chunk_poses):
-        J = part.data_jacobian(x)[:, cols]
+        m = part.n_data_rows
+        # [R; J r] in one array, in LAPACK's column order (no stacking copies)
+        block = np.empty((R.shape[0] + m, width), order="F")
+        block[: R.shape[0]] = R
         if with_residual or loss != "linear":
-            r = part.data_residual(x)
+            e, J_blocks = part.errors_and_jacobians(x)  # one pass of the kinematics for both
+            J = J_blocks.reshape(m, problem.n_parameters)
+            r = part.weighted_errors(e)
+            if errors is not None:
+                errors.append(e)
             w = loss_weights(r, loss)
-            if loss != "linear":
-                J *= w[:, None]
-            block = np.column_stack([J, r * w]) if with_residual else J
+            J = J if all_columns else J[:, cols]
+            block[R.shape[0] :, :k] = J * w[:, None] if loss != "linear" else J
+            if with_residual:
+                block[R.shape[0] :, k] = r * w
         else:
-            block = J
-        R = r_factor(np.vstack([R, block]))
+            J = part.data_jacobian(x)
+            block[R.shape[0] :, :k] = J if all_columns else J[:, cols]
+        R = r_factor(block)
     if with_priors and problem.prior_index.size:
         P = problem.prior_jacobian()[:, cols]
         block = np.column_stack([P, problem.prior_residual(x)]) if with_residual else P

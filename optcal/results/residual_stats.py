@@ -35,13 +35,16 @@ class ResidualStats:
         return out
 
 
-def residual_stats(problem: IdentificationProblem, x: np.ndarray) -> ResidualStats:
+def residual_stats(
+    problem: IdentificationProblem, x: np.ndarray, errors: tuple[np.ndarray, np.ndarray] | None = None
+) -> ResidualStats:
     """Residual norms of ``problem`` at parameters ``x``.
 
     With several markers a pose's position residual is the rms over its measured
-    markers of ``|p_model - p_measured|``.
+    markers of ``|p_model - p_measured|``. ``errors``: ``problem.pose_errors(x)`` when the
+    caller has them already.
     """
-    e_pos, e_ori = problem.pose_errors(x)
+    e_pos, e_ori = problem.pose_errors(x) if errors is None else errors
     seen = problem.marker_seen.sum(axis=1)
     pos = m_to_mm(np.sqrt(np.sum(e_pos**2, axis=1) / seen))
     ori = rad_to_deg(np.linalg.norm(e_ori, axis=1)) if problem.use_orientation else None

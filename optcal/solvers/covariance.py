@@ -17,7 +17,7 @@ from optcal.errors import ArgumentError, SolverError
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.stacked_qr import is_large, pose_chunks, stacked_r
+from optcal.identification.stacked_qr import CHUNK_POSES, is_large, pose_chunks, stacked_r
 from optcal.results.calibration_result import NOMINAL_START, CalibrationResult
 from optcal.results.outliers import (
     OutlierReport,
@@ -28,6 +28,7 @@ from optcal.results.outliers import (
 )
 from optcal.results.residual_stats import residual_stats
 from optcal.results.solver_report import SolverReport
+from optcal.solvers.evaluations import Evaluations
 
 __all__ = ["STD_FROM", "finish_result"]
 
@@ -52,6 +53,7 @@ def finish_result(
     loss: str = "linear",
     stacked: bool | None = None,
     r_factor: np.ndarray | None = None,
+    evaluations: Evaluations | None = None,
 ) -> CalibrationResult:
     """Covariance, stds, noise estimate and the convergence check at estimate ``x``.
 
@@ -63,6 +65,9 @@ def finish_result(
     ``stacked`` (default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows)
     takes the same quantities from the R factor of ``[J r]`` accumulated over pose
     chunks (``r_factor``, when the solver has it at ``x``), never the whole Jacobian.
+
+    ``evaluations``: the solver's (:class:`~optcal.solvers.evaluations.Evaluations` of ``problem``),
+    whose residuals and Jacobians at ``x0`` and ``x`` are reused; else each is computed here, once.
     """
     if std_from not in STD_FROM:
         raise ArgumentError("std_from", f"must be one of {', '.join(STD_FROM)}, got '{std_from}'")
@@ -71,13 +76,14 @@ def finish_result(
     m_seen = problem.n_observed_rows  # the zero rows of missing markers carry nothing
     dof = max(m_seen + len(problem.prior_index) - len(est), 1)
     stacked = is_large(problem) if stacked is None else stacked
-    lin = _linearised(problem, x, est, loss, stacked, r_factor, method)
+    ev = Evaluations(problem) if evaluations is None else evaluations
+    lin = _linearised(ev, x, est, loss, stacked, r_factor, method)
     s, Vt = lin.s, lin.Vt
     C_est = (Vt.T / s**2) @ Vt
     chi2 = lin.rr / dof
     # unweighted residuals (noise units): a down-weighted outlier must still stand out
     if stacked or lin.J is None or lin.r_raw is None:  # the stacked path keeps no dense rows
-        outliers = _chunked_outliers(problem, x, est, C_est, loss)
+        outliers = _chunked_outliers(problem, x, ev.errors(x), est, C_est, loss)
     else:
         outliers = studentised_outliers(lin.J[:m_data], lin.r_raw[:m_data], C_est, problem.rows_per_pose)
     if std_from == "residuals":
@@ -86,7 +92,7 @@ def finish_result(
     std_est = np.sqrt(np.diag(C_est))
     final_step = float(np.max(np.abs(step) / std_est)) if est.size else 0.0
     cov, std = _full_covariance(problem.n_parameters, est, C_est, std_est, ident)
-    noise_pos, noise_ori = _residual_noise(problem, x, len(est))
+    noise_pos, noise_ori = _residual_noise(problem, ev.errors(x), len(est))
     ok = status > 0 and final_step < CONVERGED_STEP if converged is None else converged
     optimality = float(np.max(np.abs(lin.grad))) if lin.grad.size else 0.0
     report = SolverReport(
@@ -103,8 +109,8 @@ def finish_result(
         std=std,
         covariance=cov,
         solver=report,
-        before=residual_stats(problem, x0),
-        after=residual_stats(problem, x),
+        before=residual_stats(problem, x0, ev.errors(x0)),
+        after=residual_stats(problem, x, ev.errors(x)),
         noise_position_mm=noise_pos,
         noise_orientation_deg=noise_ori,
         chi2_per_dof=chi2,
@@ -148,7 +154,7 @@ class _Linearised(NamedTuple):
 
 
 def _linearised(
-    problem: IdentificationProblem,
+    ev: Evaluations,
     x: np.ndarray,
     est: np.ndarray,
     loss: str,
@@ -159,6 +165,7 @@ def _linearised(
     """The SVD of the weighted Jacobian on ``est`` at ``x``: dense, or from the stacked R factor
     (``J = Q R_J``, ``Q^T r = c``: the SVD of ``R_J`` is that of ``J``, ``U = Q U_R``).
     :class:`~optcal.errors.SolverError` where it is singular."""
+    problem = ev.problem
     if stacked:
         R = stacked_r(problem, x, est, loss) if r_factor is None else r_factor
         U_R, s, Vt = np.linalg.svd(R[:-1, :-1])
@@ -166,10 +173,10 @@ def _linearised(
         lin = _Linearised(s, Vt, U_R.T @ R[:-1, -1], float(R[:, -1] @ R[:, -1]), grad, None, None)
     else:
         m_data = problem.n_data_rows
-        r_raw = problem.residual(x)
+        r_raw = ev.residual(x)
         w = np.ones_like(r_raw)
         w[:m_data] = loss_weights(r_raw[:m_data], loss)
-        J = problem.jacobian(x)[:, est] * w[:, None]
+        J = ev.jacobian(x, est) * w[:, None]
         r = r_raw * w
         U, s, Vt = np.linalg.svd(J, full_matrices=False)
         lin = _Linearised(s, Vt, U.T @ r, float(r @ r), J.T @ r, J, r_raw)
@@ -184,12 +191,12 @@ def _linearised(
 
 
 def _residual_noise(
-    problem: IdentificationProblem, x: np.ndarray, n_estimated: int
+    problem: IdentificationProblem, errors: tuple[np.ndarray, np.ndarray], n_estimated: int
 ) -> tuple[float, float | None]:
-    """Noise seen in the residuals at ``x``: position [mm] and orientation [deg] (None: position-only),
-    corrected for the degrees of freedom the fit used."""
+    """Noise seen in the pose ``errors`` at the estimate: position [mm] and orientation [deg] (None:
+    position-only), corrected for the degrees of freedom the fit used."""
     m_seen = problem.n_observed_rows
-    e_pos, e_ori = problem.pose_errors(x)
+    e_pos, e_ori = errors
     frac = max(m_seen - n_estimated, 1) / m_seen
     n_pos = 3 * int(problem.marker_seen.sum())
     noise_pos = float(m_to_mm(np.sqrt(np.sum(e_pos**2) / n_pos / frac)))
@@ -198,12 +205,19 @@ def _residual_noise(
 
 
 def _chunked_outliers(
-    problem: IdentificationProblem, x: np.ndarray, est: np.ndarray, C_est: np.ndarray, loss: str
+    problem: IdentificationProblem,
+    x: np.ndarray,
+    errors: tuple[np.ndarray, np.ndarray],
+    est: np.ndarray,
+    C_est: np.ndarray,
+    loss: str,
 ) -> OutlierReport:
-    """:func:`~optcal.results.outliers.studentised_outliers` of all poses, one pose chunk at a time."""
+    """:func:`~optcal.results.outliers.studentised_outliers` of all poses, one pose chunk at a time
+    (``errors``: the pose errors at ``x``)."""
     t = []
-    for part in pose_chunks(problem):
-        r_raw = part.data_residual(x)
+    e_pos, e_ori = errors
+    for a, part in zip(range(0, problem.n_poses, CHUNK_POSES), pose_chunks(problem, CHUNK_POSES), strict=True):
+        r_raw = part.weighted_errors((e_pos[a : a + CHUNK_POSES], e_ori[a : a + CHUNK_POSES]))
         J = part.data_jacobian(x)[:, est] * loss_weights(r_raw, loss)[:, None]
         t.append(studentised_statistic(J, r_raw, C_est, problem.rows_per_pose))
     return outlier_report(np.concatenate(t), problem.rows_per_pose)

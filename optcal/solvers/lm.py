@@ -22,6 +22,7 @@ from optcal.identification.stacked_qr import is_large
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.outliers import LOSSES, loss_weights
 from optcal.solvers.covariance import finish_result
+from optcal.solvers.evaluations import Evaluations
 from optcal.solvers.lm_stacked import solve_stacked
 
 if TYPE_CHECKING:  # scipy-stubs names least_squares' result (status, message, nfev) only in its own module
@@ -62,6 +63,7 @@ def solve_lm(
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
     counts = {"f": 0, "j": 0}
+    evaluations = Evaluations(problem)  # the finish reuses the start's and the solution's
 
     def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
@@ -70,11 +72,11 @@ def solve_lm(
 
     def fun(z: np.ndarray) -> np.ndarray:
         counts["f"] += 1
-        return problem.residual(full(z))
+        return evaluations.residual(full(z)).copy()  # scipy's own copy: the kept one stays as computed
 
     def jac(z: np.ndarray) -> np.ndarray:
         counts["j"] += 1
-        return problem.jacobian(full(z))[:, est]
+        return evaluations.jacobian(full(z), est).copy()
 
     if stacked is None:
         stacked = loss == "linear" and is_large(problem)
@@ -110,6 +112,7 @@ def solve_lm(
         std_from=std_from,
         start=start,
         loss=loss,
+        evaluations=evaluations,
     )
 
 
@@ -124,6 +127,8 @@ def _solve_stacked_lm(
 ) -> CalibrationResult:
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
+    evaluations = Evaluations(problem)
+    evaluations.put_errors(big.x, big.errors)
     return finish_result(
         problem,
         ident,
@@ -139,6 +144,7 @@ def _solve_stacked_lm(
         start=start,
         stacked=True,
         r_factor=big.R,
+        evaluations=evaluations,
     )
 
 

@@ -46,6 +46,9 @@ class StackedSolution:
             test, 0 evaluation cap hit.
         message: words; n_evaluations: residual (and Jacobian) passes over the full data.
         R: (k + 1, k + 1) the R factor of ``[J r]`` at ``x`` (estimated columns).
+        errors: the pose errors at ``x`` (position (N, 3 or 3K) [m], orientation (N, 3) [rad]),
+            as :meth:`~optcal.identification.identification_problem.IdentificationProblem.pose_errors`
+            gives them: computed with ``R``, kept for the finish.
     """
 
     x: np.ndarray
@@ -53,6 +56,7 @@ class StackedSolution:
     message: str
     n_evaluations: int
     R: np.ndarray
+    errors: tuple[np.ndarray, np.ndarray]
 
 
 def _gn_step_over_std(R: np.ndarray) -> float:
@@ -63,11 +67,15 @@ def _gn_step_over_std(R: np.ndarray) -> float:
     return float(np.max(np.abs(d) / np.where(std > 0, std, np.inf))) if d.size else 0.0
 
 
+Errors = list[tuple[np.ndarray, np.ndarray]]  # each chunk's pose errors
+
+
 def _solve(
     problem: IdentificationProblem, x0: np.ndarray, est: np.ndarray, max_evaluations: int
-) -> tuple[np.ndarray, int, str, int, np.ndarray]:
+) -> tuple[np.ndarray, int, str, int, np.ndarray, Errors]:
     x = x0.copy()
-    R = stacked_r(problem, x, est)
+    errors: Errors = []
+    R = stacked_r(problem, x, est, errors=errors)
     n_eval = 1
     cost = float(R[:, -1] @ R[:, -1])  # |r|^2 = |c|^2 + rho^2
     D = np.linalg.norm(R[:-1, :-1], axis=0)
@@ -75,24 +83,25 @@ def _solve(
     while True:
         RJ, c = R[:-1, :-1], R[:-1, -1]
         if _gn_step_over_std(R) < STOP_STEP:
-            return x, 1, f"Gauss-Newton step below {STOP_STEP:g} std", n_eval, R
+            return x, 1, f"Gauss-Newton step below {STOP_STEP:g} std", n_eval, R, errors
         if n_eval >= max_evaluations:
-            return x, 0, f"stopped at the cap of {max_evaluations} evaluations", n_eval, R
+            return x, 0, f"stopped at the cap of {max_evaluations} evaluations", n_eval, R, errors
         D = np.maximum(D, np.linalg.norm(RJ, axis=0))
         A = np.vstack([RJ, np.sqrt(lam) * np.diag(np.where(D > 0, D, 1.0))])
         d = np.linalg.lstsq(A, -np.concatenate([c, np.zeros(est.size)]), rcond=None)[0]
         trial = x.copy()
         trial[est] += d
-        R_trial = stacked_r(problem, trial, est)
+        trial_errors: Errors = []
+        R_trial = stacked_r(problem, trial, est, errors=trial_errors)
         n_eval += 1
         cost_trial = float(R_trial[:, -1] @ R_trial[:, -1])
         predicted = float(c @ c - np.sum((RJ @ d + c) ** 2))  # the linear model's decrease
         gain = (cost - cost_trial) / predicted if predicted > 0 and np.isfinite(cost_trial) else -1.0
         small = predicted <= FTOL * cost and abs(cost - cost_trial) <= FTOL * cost
         if np.isfinite(cost_trial) and cost_trial <= cost:
-            x, R, cost = trial, R_trial, cost_trial
+            x, R, cost, errors = trial, R_trial, cost_trial, trial_errors
         if small:  # the decrease left is at rounding level
-            return x, 2, f"relative decrease below {FTOL:g}", n_eval, R
+            return x, 2, f"relative decrease below {FTOL:g}", n_eval, R, errors
         if gain > 0.75:
             lam = max(lam / 3.0, 1e-12)
         elif gain < 0.25:
@@ -115,5 +124,8 @@ def solve_stacked(
     if problem.n_poses > 2 * warm:
         keep = np.linspace(0, problem.n_poses - 1, warm).round().astype(int)
         start = _solve(problem.subset(keep), x0, est, max_evaluations)[0]
-    x, status, message, n_eval, R = _solve(problem, start, est, max_evaluations)
-    return StackedSolution(x, status, message, n_eval, R)
+    x, status, message, n_eval, R, errors = _solve(problem, start, est, max_evaluations)
+    # the chunks' errors joined: the whole set's, as pose_errors gives them
+    e_pos = np.concatenate([p for p, _ in errors])
+    e_ori = np.concatenate([o for _, o in errors])
+    return StackedSolution(x, status, message, n_eval, R, (e_pos, e_ori))

@@ -1,0 +1,82 @@
+"""One solve's evaluations of its problem, kept by parameter vector, so none is computed twice.
+
+A solve evaluates the residuals and the Jacobian at the points its finish
+(:func:`~optcal.solvers.covariance.finish_result`) needs again: the start (the residuals
+before) and the solution (the covariance and stds, the residuals after, the noise they show,
+the outlier test). :class:`Evaluations` keeps the first and the last few, keyed by the bytes
+of the full parameter vector, and hands back the same numbers. It belongs to one solve of one
+problem and is never stored on the problem: its copies
+(:meth:`~optcal.identification.identification_problem.IdentificationProblem.replace`,
+``pose_block``) are other problems with other numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from optcal.identification.identification_problem import IdentificationProblem
+
+__all__ = ["Evaluations"]
+
+Errors = tuple[np.ndarray, np.ndarray]
+
+
+class Evaluations:
+    """The pose errors, residuals and Jacobians of ``problem`` at the points asked for.
+
+    Values handed out are the kept arrays: read them, never write them (the solver's callbacks
+    give scipy copies).
+
+    Attributes:
+        problem: the problem evaluated.
+        keep: how many of the latest points are kept (besides the first).
+    """
+
+    def __init__(self, problem: IdentificationProblem, keep: int = 3) -> None:
+        self.problem = problem
+        self.keep = keep
+        self._errors: dict[bytes, tuple[Errors, np.ndarray | None]] = {}
+        self._jacobians: dict[bytes, np.ndarray] = {}
+
+    @staticmethod
+    def _key(x: npt.ArrayLike, columns: npt.ArrayLike | None = None) -> bytes:
+        key = np.asarray(x, dtype=float).tobytes()
+        return key if columns is None else key + b"|" + np.asarray(columns, dtype=np.int64).tobytes()
+
+    def _remember(self, store: dict[bytes, Any], key: bytes, value: Any) -> None:
+        """Keep ``value`` under ``key``: the first point of the solve (the start) and the latest few."""
+        store[key] = value
+        for old in list(store)[1 : max(len(store) - self.keep, 1)]:
+            del store[old]
+
+    def put_errors(self, x: npt.ArrayLike, errors: Errors) -> None:
+        """Record the pose errors at ``x`` (as :meth:`~IdentificationProblem.pose_errors` gives them)."""
+        self._remember(self._errors, self._key(x), (errors, None))
+
+    def errors(self, x: npt.ArrayLike) -> Errors:
+        """``problem.pose_errors(x)``: position (N, 3 or 3K) [m] and orientation (N, 3) [rad]."""
+        key = self._key(x)
+        if key not in self._errors:
+            self._remember(self._errors, key, (self.problem.pose_errors(np.asarray(x, dtype=float)), None))
+        return self._errors[key][0]
+
+    def residual(self, x: npt.ArrayLike) -> np.ndarray:
+        """``problem.residual(x)``: the weighted data rows of :meth:`errors`, then the prior rows."""
+        key = self._key(x)
+        errors = self.errors(x)
+        r = self._errors[key][1]
+        if r is None:
+            r = np.concatenate([self.problem.weighted_errors(errors), self.problem.prior_residual(x)])
+            self._errors[key] = (errors, r)
+        return r
+
+    def jacobian(self, x: npt.ArrayLike, columns: npt.ArrayLike) -> np.ndarray:
+        """``problem.jacobian(x)[:, columns]`` (data rows, then prior rows)."""
+        key = self._key(x, columns)
+        if key not in self._jacobians:
+            J = self.problem.jacobian(np.asarray(x, dtype=float))[:, np.asarray(columns, dtype=int)]
+            self._remember(self._jacobians, key, J)
+        return self._jacobians[key]
