@@ -62,6 +62,7 @@ SCALE_OFF = 100.0  # a similarity scale this far from 1 is a unit mistake, not a
 SCALE_OK = 3.0  # a reading whose scale is within this factor of 1 is the file's unit
 SHAPE_OK = 0.25  # the similarity fit's rms over the points' spread below which the two clouds are one shape
 _MIN_SPREAD_M = 0.01  # predicted tool points closer together than this say nothing about the unit
+_FK_POSES = 20_000  # poses of one forward kinematics call (bounded temporaries)
 
 
 @dataclass(frozen=True)
@@ -168,7 +169,8 @@ def length_unit_scale(setup: Setup, poses: PoseSet) -> SimilarityFit | None:
     if poses.T_world_tool is None or poses.n_poses < 3:
         return None
     tool = np.eye(4) if setup.tool.T_nominal is None else setup.tool.T_nominal
-    predicted = (fk(setup.chain, poses.q_rad) @ tool)[:, :3, 3]
+    q = poses.q_rad  # a block of poses at a time: fk's temporaries of 10^6 poses take a GB
+    predicted = np.concatenate([(fk(setup.chain, q[a : a + _FK_POSES]) @ tool)[:, :3, 3] for a in range(0, len(q), _FK_POSES)])
     measured = poses.T_world_tool[:, :3, 3]
     if not (np.all(np.isfinite(predicted)) and np.all(np.isfinite(measured))):
         return None

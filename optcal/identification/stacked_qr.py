@@ -49,14 +49,24 @@ def pose_chunks(
         yield problem.pose_block(a, a + chunk_poses)
 
 
-def r_factor(A: np.ndarray) -> np.ndarray:
+def r_factor(A: np.ndarray, overwrite: bool = False) -> np.ndarray:
     """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows);
-    ``A`` itself when it has no more rows than columns."""
+    ``A`` itself when it has no more rows than columns.
+
+    LAPACK's ``dgeqrf`` with its optimal workspace, as ``numpy.linalg.qr(A, mode="r")`` calls it
+    (the same numbers), without numpy's two copies of ``A``; ``overwrite``: a Fortran-ordered
+    ``A`` is factored in place (its contents are lost)."""
     if A.shape[0] <= A.shape[1]:
         return A
-    # numpy's stubs type every mode as a QRResult; mode "r" returns the R factor alone
-    R: np.ndarray = np.linalg.qr(A, mode="r")  # type: ignore[assignment]
-    return R
+    from scipy.linalg import lapack  # numpy's qr copies a 10^5-row block twice: a third of its time
+
+    m, n = A.shape
+    work = lapack.dgeqrf_lwork(m, n)[0]
+    a = A if overwrite and A.flags.f_contiguous and A.dtype == np.float64 else np.array(A, dtype=float, order="F")
+    qr, _, _, info = lapack.dgeqrf(a, lwork=int(work), overwrite_a=True)
+    if info < 0:
+        raise np.linalg.LinAlgError(f"QR factorization: argument {-info} of dgeqrf is illegal")
+    return np.ascontiguousarray(np.triu(qr[:n]))  # numpy's R is C-ordered (products downstream see the same layout)
 
 
 def stacked_r(
@@ -112,7 +122,7 @@ def stacked_r(
         else:
             J = part.data_jacobian(x)
             block[R.shape[0] :, :k] = J if all_columns else J[:, cols]
-        R = r_factor(block)
+        R = r_factor(block, overwrite=True)
     if with_priors and problem.prior_index.size:
         P = problem.prior_jacobian()[:, cols]
         block = np.column_stack([P, problem.prior_residual(x)]) if with_residual else P
