@@ -23,9 +23,11 @@ __all__ = [
     "BLOCK_ROWS",
     "csv_rows",
     "number_block",
+    "numbered_blocks",
     "numbered_lines",
     "parse_block",
     "parse_float",
+    "plain_column",
     "sniff_delimiter",
 ]
 
@@ -108,6 +110,39 @@ def numbered_lines(text: str | Iterable[str]) -> Iterator[tuple[int, str]]:
             number += 1
             if line.strip():
                 yield number, line
+
+
+def numbered_blocks(text: str | Iterable[str], rows: int, first: int = 1) -> Iterator[tuple[np.ndarray, list[str]]]:
+    """:func:`numbered_lines` a block at a time: ``(line numbers (k,) int, lines)`` of the first
+    ``first`` non-blank lines (the header), then of ``rows`` lines each (the last block shorter),
+    without a Python object per line beyond the line itself."""
+    numbers: list[np.ndarray] = []
+    lines: list[str] = []
+    size, want, number = 0, first, 0
+    for piece in _pieces(text) if isinstance(text, str) else text:
+        got = piece.splitlines()
+        kept = [line for line in got if line.strip()]
+        if len(kept) == len(got):
+            at = np.arange(number + 1, number + len(got) + 1)
+        else:
+            at = number + 1 + np.flatnonzero([bool(line.strip()) for line in got])
+        number += len(got)
+        numbers.append(at)
+        lines += kept
+        size += len(kept)
+        while size >= want:
+            joined = np.concatenate(numbers)
+            yield joined[:want], lines[:want]
+            numbers, lines, size = [joined[want:]], lines[want:], size - want
+            want = rows
+    if size:
+        yield np.concatenate(numbers), lines
+
+
+def plain_column(lines: list[str], delim: str, k: int) -> list[str]:
+    """Field ``k`` of each of ``lines`` that :func:`number_block` read (plain: no quotes, each its
+    header's number of fields, so a field is what lies between delimiters)."""
+    return [line.split(delim, k + 1)[k] for line in lines]
 
 
 def _pieces(text: str) -> Iterator[str]:

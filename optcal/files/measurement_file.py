@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import csv
 import io
-import itertools
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,8 +35,9 @@ from optcal.files.csv_numbers import (
     BLOCK_ROWS,
     csv_rows,
     number_block,
-    numbered_lines,
+    numbered_blocks,
     parse_block,
+    plain_column,
     sniff_delimiter,
 )
 from optcal.files.input_file import input_path, input_text_pieces
@@ -191,33 +191,32 @@ def _layout(
 
 
 def _read_rows(
-    lines: Iterable[tuple[int, str]], delim: str, layout: _Layout, source: str
+    blocks: Iterable[tuple[np.ndarray, list[str]]], delim: str, layout: _Layout, source: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, dict[str, list[str]]]:
     """``(values, marker values, wrench or None, file line of each row, other columns)`` of the data rows,
-    read in blocks of :data:`~optcal.files.csv_numbers.BLOCK_ROWS` (bounded memory)."""
+    read in ``blocks`` of :data:`~optcal.files.csv_numbers.BLOCK_ROWS` lines (bounded memory)."""
     header, seen = layout.header, layout.seen
     used = set(layout.numeric) | set(layout.marker_cols) | set(layout.wrench_cols)
     extra: dict[str, list[str]] = {header[k]: [] for k in range(len(header)) if header[k] not in used}
     parts, wrench_parts, line_no = [], [], []  # line_no: an array per block (a list of 10^6 ints is 36 MB)
-    while block := list(itertools.islice(lines, BLOCK_ROWS)):
-        numbers = [n for n, _ in block]
-        texts = [ln for _, ln in block]
+    for at, texts in blocks:
+        numbers = at.tolist()
         fast = None
         if not layout.marker_cols:  # plain numbers in one C call; anything else cell by cell
             fast = number_block(texts, delim, len(header), [seen[c] for c in layout.numeric])
         if fast is None:
-            rows = csv_rows(block, delim, source)
+            rows = csv_rows(zip(numbers, texts, strict=True), delim, source)
             parts.append(parse_block(rows, numbers, header, seen, layout.numeric, layout.marker_cols, source))
         else:
-            parts.append((fast, np.full((len(block), 0), np.nan)))
+            parts.append((fast, np.full((len(texts), 0), np.nan)))
             # plain lines (no quotes): csv's fields are the delimiter's splits
-            rows = [t.split(delim) for t in texts] if layout.wrench_cols or extra else []
+            rows = [t.split(delim) for t in texts] if layout.wrench_cols else []
         if layout.wrench_cols:
             wrench_parts.append(wrench_rows(rows, numbers, layout.wrench_cols, seen, source))
-        line_no.append(np.array(numbers))
+        line_no.append(at)
         for name, cells in extra.items():
             k = seen[name]
-            cells.extend(row[k] for row in rows)
+            cells.extend(plain_column(texts, delim, k) if fast is not None and not rows else [row[k] for row in rows])
     if not parts:
         raise DataError(f"{source}: the file has a header but no data rows")
     values = np.concatenate([v for v, _ in parts])
@@ -259,15 +258,16 @@ def parse_poses(
     :class:`PoseSet` (arguments as :func:`read_poses`)."""
     fmt = DEFAULT_FORMAT if fmt is None else fmt
     slides = np.zeros(len(joint_names), bool) if prismatic is None else np.asarray(prismatic, bool)
-    lines = numbered_lines(text)
-    first = next(lines, None)
+    blocks = numbered_blocks(text, BLOCK_ROWS, first=1)
+    head = next(blocks, None)
+    first = None if head is None else (int(head[0][0]), head[1][0])
     if first is None:
         raise DataError(
             f"{source}: the file is empty; expected a header row with {', '.join(joint_names)}, x, y, z"
         )
     delim, header, seen = _header(first, source)
     layout = _layout(header, seen, joint_names, fmt, require_measurements, source)
-    values, mvalues, wrench, rows_at, extra = _read_rows(lines, delim, layout, source)
+    values, mvalues, wrench, rows_at, extra = _read_rows(blocks, delim, layout, source)
     line_no = np.concatenate([[first[0]], rows_at])  # the file line of the header and of each data row
     q_raw = values[:, : len(joint_names)]
     if fmt.angle_unit == "deg" and not slides.all():

@@ -235,9 +235,15 @@ class CalibrationResult:
         text = io.StringIO()
         writer = csv.writer(text, lineterminator="\n")  # quotes a label with a comma or a quote
         writer.writerow(["pose", *values])
+        every_label = "".join(labels)
+        plain = not any(c in every_label for c in ',"\r\n')  # then csv writes each cell as it is
         for a, b in ((a, min(n, a + _CSV_BLOCK)) for a in range(0, n, _CSV_BLOCK)):  # text a block at a time
             cells = [_numbers(v[a:b]) if v is not None else _empty(b - a) for v in values.values()]
-            writer.writerows(zip(labels[a:b], *cells, strict=True))
+            if plain:
+                text.write("\n".join(map(",".join, zip(labels[a:b], *cells, strict=True))))
+                text.write("\n")
+            else:
+                writer.writerows(zip(labels[a:b], *cells, strict=True))
         return text.getvalue()
 
     def _per_pose_json(self) -> tuple[JsonObject, JsonValue]:
