@@ -32,7 +32,8 @@ class Evaluations:
 
     Attributes:
         problem: the problem evaluated.
-        keep: how many of the latest points are kept (besides the first).
+        keep: how many of the latest points' errors and residuals are kept (besides the first);
+            of the Jacobians (the largest arrays) only the latest.
     """
 
     def __init__(self, problem: IdentificationProblem, keep: int = 3) -> None:
@@ -46,21 +47,22 @@ class Evaluations:
         key = np.asarray(x, dtype=float).tobytes()
         return key if columns is None else key + b"|" + np.asarray(columns, dtype=np.int64).tobytes()
 
-    def _remember(self, store: dict[bytes, Any], key: bytes, value: Any) -> None:
-        """Keep ``value`` under ``key``: the first point of the solve (the start) and the latest few."""
+    @staticmethod
+    def _remember(store: dict[bytes, Any], key: bytes, value: Any, keep: int, pin_first: bool) -> None:
+        """Keep ``value`` under ``key``, and of the others the latest ``keep`` (and the first: the start)."""
         store[key] = value
-        for old in list(store)[1 : max(len(store) - self.keep, 1)]:
+        for old in list(store)[int(pin_first) : max(len(store) - keep, int(pin_first))]:
             del store[old]
 
     def put_errors(self, x: npt.ArrayLike, errors: Errors) -> None:
         """Record the pose errors at ``x`` (as :meth:`~IdentificationProblem.pose_errors` gives them)."""
-        self._remember(self._errors, self._key(x), (errors, None))
+        self._remember(self._errors, self._key(x), (errors, None), self.keep, True)
 
     def errors(self, x: npt.ArrayLike) -> Errors:
         """``problem.pose_errors(x)``: position (N, 3 or 3K) [m] and orientation (N, 3) [rad]."""
         key = self._key(x)
         if key not in self._errors:
-            self._remember(self._errors, key, (self.problem.pose_errors(np.asarray(x, dtype=float)), None))
+            self._remember(self._errors, key, (self.problem.pose_errors(np.asarray(x, dtype=float)), None), self.keep, True)
         return self._errors[key][0]
 
     def residual(self, x: npt.ArrayLike) -> np.ndarray:
@@ -78,5 +80,5 @@ class Evaluations:
         key = self._key(x, columns)
         if key not in self._jacobians:
             J = self.problem.jacobian(np.asarray(x, dtype=float))[:, np.asarray(columns, dtype=int)]
-            self._remember(self._jacobians, key, J)
+            self._remember(self._jacobians, key, J, 1, False)  # the finish asks for the latest (scipy's last call)
         return self._jacobians[key]

@@ -1,0 +1,104 @@
+"""Benchmark of many small ``lm`` solves (the 1000-seed statistics test's loop), this tree against a base commit.
+
+The loop of ``tests/test_statistics.py``: four noise levels, 250 seeds each, 48 poses, each
+problem solved by :func:`optcal.solvers.solve_lm` from the truth (identifiability precomputed,
+problems built before the clock starts). It runs in a fresh process per tree, optcal from
+that tree: this checkout (``new``) and a git worktree of ``--base`` (``old``, default
+``249661a``, main before issue 28's solver work), alternating over ``--repeats`` (the
+minimum printed), with whether the two gave the same estimates, stds, covariances and
+residuals bit for bit. Issue 28: ``finish_result`` evaluated ``pose_errors`` at the solution
+three to four more times, about a third of each small solve.
+
+Run: ``.venv/bin/python benchmarks/seed_solves.py [--base REF] [--repeats 3] [--seeds 250]``
+(pin BLAS threads: ``OPENBLAS_NUM_THREADS=1``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_CHILD = r"""
+import hashlib, json, sys, time
+tree = sys.argv[1]
+sys.path.insert(0, tree)
+import numpy as np
+from optcal.identification.identifiability import analyse_identifiability
+from optcal.identification.problem_from_setup import build_problem
+from optcal.solvers import solve_lm
+from optcal.synthetic.simulation import simulate_measurements
+sys.path.insert(0, sys.argv[3])  # tests.helpers of this checkout (the same in both trees)
+from tests.helpers import datum_truth, leg_setup, random_poses, truth_away, truth_vector
+work = []
+for level, sigma_mm in enumerate((0.1, 0.25, 0.5, 1.0)):
+    setup = leg_setup(noise={"position_mm": sigma_mm, "orientation_deg": sigma_mm / 15.0})
+    poses = random_poses(setup, 48, seed=100 + level)
+    truth = truth_away(setup, mm=5.0, deg=1.0, seed=level)
+    x_true = truth_vector(setup, *datum_truth(setup, truth))
+    ident = analyse_identifiability(build_problem(setup, poses))
+    for seed in range(int(sys.argv[2])):
+        work.append((build_problem(setup, simulate_measurements(setup, poses, truth, seed=1000 * level + seed)), ident, x_true))
+digest = hashlib.sha1()
+t0, c0 = time.perf_counter(), time.process_time()
+for problem, ident, x_true in work:
+    r = solve_lm(problem, ident, x0=x_true)
+    for v in (r.x, r.std, r.covariance, r.after.position_mm, r.before.position_mm, r.outliers.statistic,
+              [r.chi2_per_dof, r.noise_position_mm, r.solver.final_step_over_std, r.solver.n_evaluations]):
+        digest.update(np.asarray(v, dtype=float).tobytes())
+seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+import optcal
+print(json.dumps({"seconds": seconds, "cpu": cpu, "solves": len(work), "digest": digest.hexdigest(), "optcal": optcal.__file__}))
+"""
+
+
+def _run(tree: Path, seeds: int) -> dict:
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(tree), str(seeds), str(ROOT)],
+        capture_output=True, text=True, env=env, cwd=tree, check=True,
+    )
+    run = json.loads(done.stdout.strip().splitlines()[-1])
+    if not run["optcal"].startswith(str(tree)):
+        raise RuntimeError(f"the child imported {run['optcal']}, not the tree {tree}")
+    return run
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", default="249661a", help="the commit to compare with")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per tree (alternating; the fastest printed)")
+    ap.add_argument("--seeds", type=int, default=250, help="seeds per noise level")
+    args = ap.parse_args(argv)
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
+        try:
+            trees = {"old": base, "new": ROOT}
+            runs: dict[str, list[dict]] = {"old": [], "new": []}
+            for k in range(args.repeats):
+                for name in ("old", "new") if k % 2 == 0 else ("new", "old"):
+                    runs[name].append(_run(trees[name], args.seeds))
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=False)
+    best = {name: min(rs, key=lambda r: r["cpu"]) for name, rs in runs.items()}
+    same = len({r["digest"] for rs in runs.values() for r in rs}) == 1
+    n = best["new"]["solves"]
+    print(f"{n} solves   {'wall s':>8} {'cpu s':>8} {'ms/solve (cpu)':>15}")
+    for name, r in best.items():
+        print(f"{name:>10} {r['seconds']:>8.2f} {r['cpu']:>8.2f} {1000 * r['cpu'] / n:>15.2f}")
+    print(f"old / new (cpu): {best['old']['cpu'] / best['new']['cpu']:.2f}; results "
+          f"{'bit-identical' if same else 'DIFFER'} (sha1 {hashlib.sha1(best['new']['digest'].encode()).hexdigest()[:8]})")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
