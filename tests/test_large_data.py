@@ -214,6 +214,22 @@ def test_pose_labels_with_commas_are_quoted_in_the_csv(monkeypatch):
     assert [r["pose"] for r in csv.DictReader(io.StringIO(text))] == list(poses.labels)
 
 
+def test_the_csv_of_plain_labels_is_what_the_csv_writer_writes(monkeypatch):
+    setup = leg_setup()
+    poses = _measured(setup, 30, seed=8)
+    poses = dataclasses.replace(poses, labels=tuple(f"p {i}'" for i in range(30)))  # nothing to quote
+    monkeypatch.setattr(calibration_result, "JSON_MAX_POSES", 10)
+    monkeypatch.setattr(calibration_result, "_CSV_BLOCK", 7)  # several blocks
+    r = jobs.calibrate(setup, poses).result
+    text = r.pose_residuals_csv()
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["pose", "position_mm", "orientation_deg", "outlier_statistic", "outlier_p_value"])
+    rows = zip(r.after.position_mm, r.after.orientation_deg, r.outliers.statistic, r.outliers.p_value, strict=True)
+    writer.writerows((label, *map(repr, map(float, row))) for label, row in zip(poses.labels, rows, strict=True))
+    assert text == out.getvalue()
+
+
 def _file(rows: int) -> str:
     lines = ["q1,q2,q3,q4,q5,q6,x,y,z"]
     lines += [

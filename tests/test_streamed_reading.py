@@ -9,7 +9,7 @@ import pytest
 
 import optcal.files.input_file as input_file
 from optcal.errors import DataError
-from optcal.files.csv_numbers import number_block, numbered_lines
+from optcal.files.csv_numbers import number_block, numbered_blocks, numbered_lines, plain_column
 from optcal.files.measurement_file import read_poses
 
 TEXT = "\ufeffpose,q1,q2\r\n1,1.5,-2e-3\r\n\r\nzwei,+.5,7.\n3,1e+2,-0.0\rvier,3,4\n5,6,7"
@@ -26,6 +26,27 @@ def test_the_pieces_are_the_text_and_its_lines_are_numbered_as_the_whole_text_nu
     assert list(numbered_lines(iter(pieces))) == list(numbered_lines(whole)) == [
         (n, line) for n, line in enumerate(whole.splitlines(), start=1) if line.strip()
     ]
+
+
+@pytest.mark.parametrize("piece_bytes", [7, 1 << 22])
+def test_the_blocks_are_the_numbered_lines_in_blocks(tmp_path, monkeypatch, piece_bytes):
+    path = tmp_path / "m.csv"
+    path.write_bytes(TEXT.encode("utf-8") + "\n\n6,ä,1\n   \n7,8,9\n".encode())
+    monkeypatch.setattr(input_file, "PIECE_BYTES", piece_bytes)
+    lines = list(numbered_lines(input_file.input_text_pieces(path, "data file", DataError, encoding="utf-8-sig")))
+    pieces = input_file.input_text_pieces(path, "data file", DataError, encoding="utf-8-sig")
+    blocks = list(numbered_blocks(pieces, 3, first=1))
+    assert [len(b) for _, b in blocks] == [1, 3, 3, 1]  # the header, then three lines a block
+    assert [(int(n), line) for at, block in blocks for n, line in zip(at, block, strict=True)] == lines
+    assert all(at.dtype.kind == "i" for at, _ in blocks)
+    whole = input_file.read_input_text(path, "data file", DataError, encoding="utf-8-sig")
+    assert [(int(n), t) for at, b in numbered_blocks(whole, 2) for n, t in zip(at, b, strict=True)] == lines
+
+
+def test_a_plain_column_is_the_field_csv_reads():
+    lines = ["p1,1.5,,x y", ",2,3,", "a b,c,d,e"]
+    for k in range(4):
+        assert plain_column(lines, ",", k) == [line.split(",")[k] for line in lines]
 
 
 def test_a_byte_that_is_not_utf8_is_named_where_it_is_in_the_file(tmp_path, monkeypatch):

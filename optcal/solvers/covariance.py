@@ -17,7 +17,7 @@ from optcal.errors import ArgumentError, SolverError
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.identification.stacked_qr import CHUNK_POSES, is_large, pose_chunks, stacked_r
+from optcal.identification.stacked_qr import is_large, pose_chunks, stacked_r
 from optcal.results.calibration_result import NOMINAL_START, CalibrationResult
 from optcal.results.outliers import (
     OutlierReport,
@@ -215,9 +215,11 @@ def _chunked_outliers(
     """:func:`~optcal.results.outliers.studentised_outliers` of all poses, one pose chunk at a time
     (``errors``: the pose errors at ``x``)."""
     t = []
-    e_pos, e_ori = errors
-    for a, part in zip(range(0, problem.n_poses, CHUNK_POSES), pose_chunks(problem, CHUNK_POSES), strict=True):
-        r_raw = part.weighted_errors((e_pos[a : a + CHUNK_POSES], e_ori[a : a + CHUNK_POSES]))
+    (e_pos, e_ori), a = errors, 0
+    for part in pose_chunks(problem):
+        b = a + part.n_poses
+        r_raw = part.weighted_errors((e_pos[a:b], e_ori[a:b]))
+        a = b
         J = part.data_jacobian(x)[:, est] * loss_weights(r_raw, loss)[:, None]
         t.append(studentised_statistic(J, r_raw, C_est, problem.rows_per_pose))
     return outlier_report(np.concatenate(t), problem.rows_per_pose)
