@@ -61,14 +61,21 @@ def _geometry_twists(
         xi[:, :, i] = local @ to_tool[int(k)]
 
 
+def _columns(idx: np.ndarray) -> np.ndarray | slice:
+    """``idx`` as a slice when it is a run of consecutive columns (a strided write, not a scatter)."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
 def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt: np.ndarray, xi: np.ndarray) -> None:
     """Fill ``xi``'s base and tool columns, each session's on that session's poses only."""
     cols = problem.columns
     for s, idx in enumerate(cols.tool):
         phi_t = x[idx[3:]]
         if len(cols.tool) == 1:
-            xi[:, :3, idx[:3]] = exp_so3(phi_t).T
-            xi[:, 3:, idx[3:]] = right_jacobian_so3(phi_t)
+            xi[:, :3, _columns(idx[:3])] = exp_so3(phi_t).T
+            xi[:, 3:, _columns(idx[3:])] = right_jacobian_so3(phi_t)
         else:
             rows = np.flatnonzero(problem.tool_session_index == s)
             xi[np.ix_(rows, np.arange(3), idx[:3])] = exp_so3(phi_t).T
@@ -80,7 +87,7 @@ def _frame_twists(problem: IdentificationProblem, x: np.ndarray, T_bt: np.ndarra
         xi_base[:3, :3] = exp_so3(phi_b).T
         xi_base[3:, 3:] = right_jacobian_so3(phi_b)
         if len(cols.base) == 1:
-            xi[:, :, idx] = Ad_bt @ xi_base
+            xi[:, :, _columns(idx)] = Ad_bt @ xi_base
         else:
             rows = np.flatnonzero(problem.session_index == s)
             xi[np.ix_(rows, np.arange(6), idx)] = Ad_bt[rows] @ xi_base
@@ -102,7 +109,7 @@ def _tool_twists(
     T_bf, J_tip = fk_jacobian(chain, t, problem.backend)
     T_bt = T_bf @ T_ft  # base (corrected) -> tool
     xi = np.zeros((N, 6, n))
-    xi[:, :, cols.offset] = adjoint_inverse(T_ft) @ J_tip[:, :, cols.offset_joints]
+    xi[:, :, _columns(cols.offset)] = adjoint_inverse(T_ft) @ J_tip[:, :, _columns(cols.offset_joints)]
     if cols.compliance.size:  # d t_k / d c_k = tau_k: joint k's column times its torque
         tau = problem.tau_Nm[:, cols.compliance_joints]
         xi[:, :, cols.compliance] = (adjoint_inverse(T_ft) @ J_tip[:, :, cols.compliance_joints]) * tau[:, None, :]
@@ -146,10 +153,17 @@ def _jacobians(problem: IdentificationProblem, x: np.ndarray, model: bool) -> tu
         J_pos *= problem.marker_seen[:, :, None, None]
         J_pos = J_pos.reshape(N, 3 * problem.n_markers, n) / sigma_p
     else:
-        J_pos = T[:, :3, :3] @ xi[:, :3, :] / sigma_p
+        J = np.empty((N, problem.rows_per_pose, n))  # the position rows, then the orientation rows, in place
+        J_pos = J[:, :3]
+        np.matmul(T[:, :3, :3], xi[:, :3, :], out=J_pos)
+        J_pos /= sigma_p
     if not problem.use_orientation:
-        return J_pos, T_model
+        return J_pos if problem.n_markers else J, T_model
     T_meas = problem.measured_poses(T)
     e_ori = log_so3(np.swapaxes(T_meas[:, :3, :3], 1, 2) @ T[:, :3, :3])
-    J_ori = right_jacobian_inv_so3(e_ori) @ xi[:, 3:, :] / problem.noise.sigma_orientation_rad
-    return np.concatenate([J_pos, J_ori], axis=1), T_model
+    sigma_o = problem.noise.sigma_orientation_rad
+    if problem.n_markers:
+        return np.concatenate([J_pos, right_jacobian_inv_so3(e_ori) @ xi[:, 3:, :] / sigma_o], axis=1), T_model
+    np.matmul(right_jacobian_inv_so3(e_ori), xi[:, 3:, :], out=J[:, 3:])
+    J[:, 3:] /= sigma_o
+    return J, T_model
