@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import optcal.identification.stacked_qr as stacked_qr
+from optcal.errors import ArgumentError
 from optcal.identification.identifiability import analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.problem_from_setup import build_problem
@@ -154,3 +155,12 @@ def test_r_factor_is_numpys_r_bit_for_bit_and_leaves_its_input(shape):
     assert R.flags.c_contiguous
     F = np.asfortranarray(A)
     np.testing.assert_array_equal(r_factor(F, overwrite=True), expected, strict=True)
+
+
+def test_a_finish_refuses_the_evaluations_of_another_problem():
+    problem = _problem("full pose")
+    ident = analyse_identifiability(problem)
+    other = problem.replace(noise=dataclasses.replace(problem.noise, sigma_position_m=1e-3))
+    x0 = problem.zero()
+    with pytest.raises(ArgumentError, match="evaluations"):
+        finish_result(problem, ident, x0, x0, "lm", 1, "", 1, 1, evaluations=Evaluations(other))

@@ -344,7 +344,8 @@ class IdentificationProblem:
 
     def errors_and_jacobians(self, x: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
         """``(pose_errors(x), pose_jacobians(x))``, the same numbers, the kinematics evaluated once
-        (:func:`~optcal.identification.identification_jacobian.pose_jacobians_and_model`)."""
+        (:func:`~optcal.identification.identification_jacobian.pose_jacobians_and_model`); all poses
+        at once, so for a block of them (:meth:`pose_block`, as the stacked R factor takes them)."""
         J, T = pose_jacobians_and_model(self, x)
         return model_errors(self, T, x), J
 

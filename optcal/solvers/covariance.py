@@ -76,6 +76,8 @@ def finish_result(
     m_seen = problem.n_observed_rows  # the zero rows of missing markers carry nothing
     dof = max(m_seen + len(problem.prior_index) - len(est), 1)
     stacked = is_large(problem) if stacked is None else stacked
+    if evaluations is not None and evaluations.problem is not problem:
+        raise ArgumentError("evaluations", "must be of the problem being finished (the solver's own Evaluations)")
     ev = Evaluations(problem) if evaluations is None else evaluations
     lin = _linearised(ev, x, est, loss, stacked, r_factor, method)
     s, Vt = lin.s, lin.Vt
