@@ -15,6 +15,7 @@ import optcal.files.csv_numbers as csv_numbers
 import optcal.files.measurement_file as measurement_file
 import optcal.identification.stacked_qr as stacked_qr
 import optcal.results.calibration_result as calibration_result
+import optcal.results.pose_residuals_file as pose_residuals_file
 from optcal.app.cli import main
 from optcal.errors import DataError
 from optcal.files.measurement_file import parse_poses
@@ -219,7 +220,7 @@ def test_the_csv_of_plain_labels_is_what_the_csv_writer_writes(monkeypatch):
     poses = _measured(setup, 30, seed=8)
     poses = dataclasses.replace(poses, labels=tuple(f"p {i}'" for i in range(30)))  # nothing to quote
     monkeypatch.setattr(calibration_result, "JSON_MAX_POSES", 10)
-    monkeypatch.setattr(calibration_result, "_CSV_BLOCK", 7)  # several blocks
+    monkeypatch.setattr(pose_residuals_file, "CSV_BLOCK", 7)  # several blocks
     r = jobs.calibrate(setup, poses).result
     text = r.pose_residuals_csv()
     out = io.StringIO()

@@ -6,8 +6,6 @@ Schema ``optcal.calibration/2`` (written by ``optcal calibrate`` as
 
 from __future__ import annotations
 
-import csv
-import io
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -24,6 +22,7 @@ from optcal.results.fit_records import AppliedTorques, NoiseFromData, TwoStepRec
 from optcal.results.joint_compliance import compliance_section
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_check, noise_verdict
 from optcal.results.outliers import ROBUST_SCALE, FlaggedPose, OutlierReport
+from optcal.results.pose_residuals_file import pose_rows_csv
 from optcal.results.residual_stats import ResidualStats, residual_stats  # noqa: F401 (their old home)
 from optcal.results.solver_report import SolverReport
 
@@ -42,7 +41,6 @@ SCHEMA = "optcal.calibration/2"
 # would make an 80 MB JSON).
 JSON_MAX_POSES = 10_000
 POSE_RESIDUALS_FILE = "pose_residuals.csv"
-_CSV_BLOCK = 50_000  # rows of POSE_RESIDUALS_FILE formatted at a time
 RPY_SINGULAR_DEG = 1.0  # |pitch| this close to 90 deg: rpy angles are ill-defined, read the matrix
 
 # What a reported std is: one of these, named in the result, its JSON, summary and report.
@@ -227,24 +225,12 @@ class CalibrationResult:
     def pose_residuals_csv(self) -> str:
         """``pose_residuals.csv``: one row per pose (label, residuals after [mm, deg], outlier
         statistic and p-value; empty cells where there are none)."""
-        out, n, labels = self.outliers, self.problem.n_poses, self.problem.pose_labels
+        out, labels = self.outliers, self.problem.pose_labels
         values: dict[str, np.ndarray | None] = {"position_mm": self.after.position_mm}
         values["orientation_deg"] = self.after.orientation_deg
         values["outlier_statistic"] = None if out is None else out.statistic
         values["outlier_p_value"] = None if out is None else out.p_value
-        text = io.StringIO()
-        writer = csv.writer(text, lineterminator="\n")  # quotes a label with a comma or a quote
-        writer.writerow(["pose", *values])
-        every_label = "".join(labels)
-        plain = not any(c in every_label for c in ',"\r\n')  # then csv writes each cell as it is
-        for a, b in ((a, min(n, a + _CSV_BLOCK)) for a in range(0, n, _CSV_BLOCK)):  # text a block at a time
-            cells = [_numbers(v[a:b]) if v is not None else _empty(b - a) for v in values.values()]
-            if plain:
-                text.write("\n".join(map(",".join, zip(labels[a:b], *cells, strict=True))))
-                text.write("\n")
-            else:
-                writer.writerows(zip(labels[a:b], *cells, strict=True))
-        return text.getvalue()
+        return pose_rows_csv(labels, values)
 
     def _per_pose_json(self) -> tuple[JsonObject, JsonValue]:
         """``(pose_residuals_after, statistic_per_pose)`` of the JSON: arrays, or the CSV's name."""
@@ -396,11 +382,3 @@ class CalibrationResult:
             **fit_records_json(self.applied_torques, self.noise_from_data, self.two_step, self.warnings),
         }
 
-
-def _numbers(v: np.ndarray) -> list[str]:
-    """Shortest round-trip text of each float (as the JSON writes them)."""
-    return list(map(repr, np.asarray(v, dtype=float).tolist()))
-
-
-def _empty(n: int) -> list[str]:
-    return [""] * n

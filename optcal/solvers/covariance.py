@@ -64,10 +64,8 @@ def finish_result(
 
     ``stacked`` (default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows)
     takes the same quantities from the R factor of ``[J r]`` accumulated over pose
-    chunks (``r_factor``, when the solver has it at ``x``), never the whole Jacobian.
-
-    ``evaluations``: the solver's (:class:`~optcal.solvers.evaluations.Evaluations` of ``problem``),
-    whose residuals and Jacobians at ``x0`` and ``x`` are reused; else each is computed here, once.
+    chunks (``r_factor``, when the solver has it at ``x``), never the whole Jacobian. ``evaluations``:
+    the solver's :class:`~optcal.solvers.evaluations.Evaluations` (its points reused), else a fresh one.
     """
     if std_from not in STD_FROM:
         raise ArgumentError("std_from", f"must be one of {', '.join(STD_FROM)}, got '{std_from}'")
@@ -76,9 +74,7 @@ def finish_result(
     m_seen = problem.n_observed_rows  # the zero rows of missing markers carry nothing
     dof = max(m_seen + len(problem.prior_index) - len(est), 1)
     stacked = is_large(problem) if stacked is None else stacked
-    if evaluations is not None and evaluations.problem is not problem:
-        raise ArgumentError("evaluations", "must be of the problem being finished (the solver's own Evaluations)")
-    ev = Evaluations(problem) if evaluations is None else evaluations
+    ev = Evaluations.of(problem, evaluations)
     lin = _linearised(ev, x, est, loss, stacked, r_factor, method)
     s, Vt = lin.s, lin.Vt
     C_est = (Vt.T / s**2) @ Vt
@@ -101,9 +97,6 @@ def finish_result(
         method, bool(ok and np.all(np.isfinite(x))), int(status), message, int(n_evaluations),
         int(n_jacobians), final_step, optimality, iterations,
     )
-    std_kind = "cramer_rao"
-    if loss != "linear" or std_from == "residuals":
-        std_kind = "robust" if loss != "linear" else "residual_scaled"
     return CalibrationResult(
         problem=problem,
         identifiability=ident,
@@ -121,8 +114,15 @@ def finish_result(
         outliers=outliers,
         loss=loss,
         start=NOMINAL_START if start is None else start,
-        std_kind=std_kind,
+        std_kind=_std_kind(loss, std_from),
     )
+
+
+def _std_kind(loss: str, std_from: str) -> str:
+    """What the stds are (a key of :data:`~optcal.results.calibration_result.STD_KINDS`)."""
+    if loss != "linear":
+        return "robust"
+    return "residual_scaled" if std_from == "residuals" else "cramer_rao"
 
 
 def _full_covariance(

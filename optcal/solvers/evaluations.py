@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from optcal.errors import ArgumentError
 from optcal.identification.identification_problem import IdentificationProblem
 
 __all__ = ["Evaluations"]
@@ -41,6 +42,16 @@ class Evaluations:
         self.keep = keep
         self._errors: dict[bytes, tuple[Errors, np.ndarray | None]] = {}
         self._jacobians: dict[bytes, np.ndarray] = {}
+
+    @classmethod
+    def of(cls, problem: IdentificationProblem, evaluations: Evaluations | None) -> Evaluations:
+        """``evaluations`` (a solver's, of ``problem``: :class:`~optcal.errors.ArgumentError` for
+        another problem's), or a fresh one of ``problem``."""
+        if evaluations is None:
+            return cls(problem)
+        if evaluations.problem is not problem:
+            raise ArgumentError("evaluations", "must be of the problem being finished (the solver's own Evaluations)")
+        return evaluations
 
     @staticmethod
     def _key(x: npt.ArrayLike, columns: npt.ArrayLike | None = None) -> bytes:

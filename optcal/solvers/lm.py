@@ -52,18 +52,16 @@ def solve_lm(
         max_evaluations: cap on residual evaluations; hitting it is reported as not converged.
         loss: ``"linear"`` (MINPACK LM) or a robust loss ``"huber"``, ``"soft_l1"``,
             ``"cauchy"`` (scipy TRF) on the data rows, scale ``ROBUST_SCALE`` sigma.
-        stacked: solve on the R factor accumulated over pose chunks
-            (:mod:`.lm_stacked`, memory of one chunk) instead of MINPACK on the dense
-            Jacobian; default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows
-            with the linear loss (robust losses always take the dense path).
+        stacked: solve on the R factor accumulated over pose chunks (:mod:`.lm_stacked`, memory of one
+            chunk) instead of MINPACK on the dense Jacobian; default: above
+            :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows with the linear loss (a robust loss: always dense).
     """
     if loss not in LOSSES:
         raise ArgumentError("loss", f"must be one of {', '.join(LOSSES)}, got '{loss}'")
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
-    counts = {"f": 0, "j": 0}
-    evaluations = Evaluations(problem)  # the finish reuses the start's and the solution's
+    counts, evaluations = {"f": 0, "j": 0}, Evaluations(problem)  # the finish reuses the start's and the solution's
 
     def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
