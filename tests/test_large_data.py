@@ -15,6 +15,7 @@ import optcal.files.csv_numbers as csv_numbers
 import optcal.files.measurement_file as measurement_file
 import optcal.identification.stacked_qr as stacked_qr
 import optcal.results.calibration_result as calibration_result
+import optcal.results.pose_residuals_file as pose_residuals_file
 from optcal.app.cli import main
 from optcal.errors import DataError
 from optcal.files.measurement_file import parse_poses
@@ -212,6 +213,22 @@ def test_pose_labels_with_commas_are_quoted_in_the_csv(monkeypatch):
     monkeypatch.setattr(calibration_result, "JSON_MAX_POSES", 10)
     text = jobs.calibrate(setup, poses).files()["pose_residuals.csv"]
     assert [r["pose"] for r in csv.DictReader(io.StringIO(text))] == list(poses.labels)
+
+
+def test_the_csv_of_plain_labels_is_what_the_csv_writer_writes(monkeypatch):
+    setup = leg_setup()
+    poses = _measured(setup, 30, seed=8)
+    poses = dataclasses.replace(poses, labels=tuple(f"p {i}'" for i in range(30)))  # nothing to quote
+    monkeypatch.setattr(calibration_result, "JSON_MAX_POSES", 10)
+    monkeypatch.setattr(pose_residuals_file, "CSV_BLOCK", 7)  # several blocks
+    r = jobs.calibrate(setup, poses).result
+    text = r.pose_residuals_csv()
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["pose", "position_mm", "orientation_deg", "outlier_statistic", "outlier_p_value"])
+    rows = zip(r.after.position_mm, r.after.orientation_deg, r.outliers.statistic, r.outliers.p_value, strict=True)
+    writer.writerows((label, *map(repr, map(float, row))) for label, row in zip(poses.labels, rows, strict=True))
+    assert text == out.getvalue()
 
 
 def _file(rows: int) -> str:

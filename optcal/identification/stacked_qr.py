@@ -49,14 +49,24 @@ def pose_chunks(
         yield problem.pose_block(a, a + chunk_poses)
 
 
-def r_factor(A: np.ndarray) -> np.ndarray:
+def r_factor(A: np.ndarray, overwrite: bool = False) -> np.ndarray:
     """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows);
-    ``A`` itself when it has no more rows than columns."""
+    ``A`` itself when it has no more rows than columns.
+
+    LAPACK's ``dgeqrf`` with its optimal workspace, as ``numpy.linalg.qr(A, mode="r")`` calls it
+    (the same numbers), without numpy's two copies of ``A``; ``overwrite``: a Fortran-ordered
+    ``A`` is factored in place (its contents are lost)."""
     if A.shape[0] <= A.shape[1]:
         return A
-    # numpy's stubs type every mode as a QRResult; mode "r" returns the R factor alone
-    R: np.ndarray = np.linalg.qr(A, mode="r")  # type: ignore[assignment]
-    return R
+    from scipy.linalg import lapack  # numpy's qr copies a 10^5-row block twice: a third of its time
+
+    m, n = A.shape
+    work = lapack.dgeqrf_lwork(m, n)[0]
+    a = A if overwrite and A.flags.f_contiguous and A.dtype == np.float64 else np.array(A, dtype=float, order="F")
+    qr, _, _, info = lapack.dgeqrf(a, lwork=int(work), overwrite_a=True)
+    if info < 0:
+        raise np.linalg.LinAlgError(f"QR factorization: argument {-info} of dgeqrf is illegal")
+    return np.ascontiguousarray(np.triu(qr[:n]))  # numpy's R is C-ordered (products downstream see the same layout)
 
 
 def stacked_r(
@@ -67,6 +77,7 @@ def stacked_r(
     with_priors: bool = True,
     with_residual: bool = True,
     chunk_poses: int | None = None,
+    errors: list[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> np.ndarray:
     """The R factor of ``[J r]`` (or of ``J`` alone) at parameters ``x``.
 
@@ -78,6 +89,9 @@ def stacked_r(
         with_priors: append the prior rows (never loss-weighted).
         with_residual: append the residual column (``(k + 1) x (k + 1)``; else ``k x k``).
         chunk_poses: poses per chunk (default :data:`CHUNK_POSES`).
+        errors: a list to which each chunk's pose errors at ``x`` are appended (as
+            :meth:`~optcal.identification.identification_problem.IdentificationProblem.pose_errors`
+            gives them), when the residual is computed.
 
     Returns:
         (k + 1, k + 1) upper triangular (rows beyond the data are zero-padded
@@ -85,19 +99,30 @@ def stacked_r(
     """
     x = np.asarray(x, dtype=float)
     cols = np.arange(problem.n_parameters) if columns is None else np.asarray(columns, dtype=int)
-    width = cols.size + int(with_residual)
+    all_columns = np.array_equal(cols, np.arange(problem.n_parameters))
+    k = cols.size
+    width = k + int(with_residual)
     R = np.zeros((0, width))
     for part in pose_chunks(problem, chunk_poses):
-        J = part.data_jacobian(x)[:, cols]
+        m = part.n_data_rows
+        # [R; J r] in one array, in LAPACK's column order (no stacking copies)
+        block = np.empty((R.shape[0] + m, width), order="F")
+        block[: R.shape[0]] = R
         if with_residual or loss != "linear":
-            r = part.data_residual(x)
+            e, J_blocks = part.errors_and_jacobians(x)  # one pass of the kinematics for both
+            J = J_blocks.reshape(m, problem.n_parameters)
+            r = part.weighted_errors(e)
+            if errors is not None:
+                errors.append(e)
             w = loss_weights(r, loss)
-            if loss != "linear":
-                J *= w[:, None]
-            block = np.column_stack([J, r * w]) if with_residual else J
+            J = J if all_columns else J[:, cols]
+            block[R.shape[0] :, :k] = J * w[:, None] if loss != "linear" else J
+            if with_residual:
+                block[R.shape[0] :, k] = r * w
         else:
-            block = J
-        R = r_factor(np.vstack([R, block]))
+            J = part.data_jacobian(x)
+            block[R.shape[0] :, :k] = J if all_columns else J[:, cols]
+        R = r_factor(block, overwrite=True)
     if with_priors and problem.prior_index.size:
         P = problem.prior_jacobian()[:, cols]
         block = np.column_stack([P, problem.prior_residual(x)]) if with_residual else P

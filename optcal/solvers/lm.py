@@ -22,6 +22,7 @@ from optcal.identification.stacked_qr import is_large
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.outliers import LOSSES, loss_weights
 from optcal.solvers.covariance import finish_result
+from optcal.solvers.evaluations import Evaluations
 from optcal.solvers.lm_stacked import solve_stacked
 
 if TYPE_CHECKING:  # scipy-stubs names least_squares' result (status, message, nfev) only in its own module
@@ -51,17 +52,16 @@ def solve_lm(
         max_evaluations: cap on residual evaluations; hitting it is reported as not converged.
         loss: ``"linear"`` (MINPACK LM) or a robust loss ``"huber"``, ``"soft_l1"``,
             ``"cauchy"`` (scipy TRF) on the data rows, scale ``ROBUST_SCALE`` sigma.
-        stacked: solve on the R factor accumulated over pose chunks
-            (:mod:`.lm_stacked`, memory of one chunk) instead of MINPACK on the dense
-            Jacobian; default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows
-            with the linear loss (robust losses always take the dense path).
+        stacked: solve on the R factor accumulated over pose chunks (:mod:`.lm_stacked`, memory of one
+            chunk) instead of MINPACK on the dense Jacobian; default: above
+            :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows with the linear loss (a robust loss: always dense).
     """
     if loss not in LOSSES:
         raise ArgumentError("loss", f"must be one of {', '.join(LOSSES)}, got '{loss}'")
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
-    counts = {"f": 0, "j": 0}
+    counts, evaluations = {"f": 0, "j": 0}, Evaluations(problem)  # the finish reuses the start's and the solution's
 
     def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
@@ -70,11 +70,11 @@ def solve_lm(
 
     def fun(z: np.ndarray) -> np.ndarray:
         counts["f"] += 1
-        return problem.residual(full(z))
+        return evaluations.residual(full(z)).copy()  # scipy's own copy: the kept one stays as computed
 
     def jac(z: np.ndarray) -> np.ndarray:
         counts["j"] += 1
-        return problem.jacobian(full(z))[:, est]
+        return evaluations.jacobian(full(z), est).copy()
 
     if stacked is None:
         stacked = loss == "linear" and is_large(problem)
@@ -110,6 +110,7 @@ def solve_lm(
         std_from=std_from,
         start=start,
         loss=loss,
+        evaluations=evaluations,
     )
 
 
@@ -124,6 +125,8 @@ def _solve_stacked_lm(
 ) -> CalibrationResult:
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
+    evaluations = Evaluations(problem)
+    evaluations.put_errors(big.x, big.errors)
     return finish_result(
         problem,
         ident,
@@ -139,6 +142,7 @@ def _solve_stacked_lm(
         start=start,
         stacked=True,
         r_factor=big.R,
+        evaluations=evaluations,
     )
 
 
