@@ -10,7 +10,8 @@ what the data cannot identify and the solver's report.
 from __future__ import annotations
 
 import html
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from optcal.reports.calibration_tables import (
     residuals_table,
     rms,
 )
-from optcal.reports.figure_workers import render_all
+from optcal.reports.figure_workers import render_named
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -38,7 +39,12 @@ from optcal.results.calibration_result import STD_KINDS, CalibrationResult
 from optcal.results.compliance_result import joint_compliances, loaded_deflections
 from optcal.solvers.two_step_valley import valley_note
 
-__all__ = ["calibration_sections", "render_calibration_report", "write_calibration_report"]
+__all__ = [
+    "calibration_figure_calls",
+    "calibration_sections",
+    "render_calibration_report",
+    "write_calibration_report",
+]
 
 
 # ---------------------------------------------------------------- report sections
@@ -160,9 +166,23 @@ _FIGURES = (
 )
 
 
-def _compliance_sections(result: CalibrationResult, pngs: dict) -> list[tuple[str, str]]:
+def _figure_png(name: str, result: CalibrationResult) -> bytes:
+    return figure_png(getattr(figures, name)(result))
+
+
+def _loaded_deflection_png(result: CalibrationResult) -> bytes:
+    labels, deflection, residual = loaded_deflections(result)
+    fig = pose_figures.pose_bars(
+        list(labels),
+        {"deflection a rigid model leaves [mm]": deflection, "residual after [mm]": residual},
+        title="Loaded poses: the tool deflection the compliances explain, and what is left",
+    )
+    return figure_png(fig)
+
+
+def _compliance_sections(result: CalibrationResult, pngs: Mapping[str, bytes]) -> list[tuple[str, str]]:
     """With ``[model] compliance``: each joint's compliance and stiffness, and the deflection of the loaded
-    poses a rigid model would leave against the calibrated model's residual (adds its figure to ``pngs``)."""
+    poses a rigid model would leave against the calibrated model's residual (its figure from ``pngs``)."""
     rows = joint_compliances(result)
     if not rows:
         return []
@@ -183,12 +203,6 @@ def _compliance_sections(result: CalibrationResult, pngs: dict) -> list[tuple[st
     labels, deflection, residual = loaded_deflections(result)
     body = table
     if len(labels):
-        fig = pose_figures.pose_bars(
-            list(labels),
-            {"deflection a rigid model leaves [mm]": deflection, "residual after [mm]": residual},
-            title="Loaded poses: the tool deflection the compliances explain, and what is left",
-        )
-        pngs["loaded_deflection"] = figure_png(fig)
         body += figure_html(
             pngs["loaded_deflection"],
             "loaded deflection",
@@ -197,6 +211,22 @@ def _compliance_sections(result: CalibrationResult, pngs: dict) -> list[tuple[st
             f"{residual.mean():.3f} mm).",
         )
     return [("Joint compliance and deflection under load", body)]
+
+
+def calibration_figure_calls(
+    result: CalibrationResult,
+    offset_reference_deg: Mapping[str, float] | None = None,
+    offset_reference_label: str = "reference",
+) -> dict[str, Callable[[], bytes]]:
+    """Figure name -> the call that draws it (PNG bytes), one per figure of :func:`calibration_sections`
+    (arguments as there), to be drawn in any order or process."""
+    calls: dict[str, Callable[[], bytes]] = {name: partial(_figure_png, name, result) for name, _, _ in _FIGURES}
+    calls["offset_errorbars"] = lambda: figure_png(
+        figures.offset_errorbars(result, offset_reference_deg, offset_reference_label)
+    )
+    if joint_compliances(result) and len(loaded_deflections(result)[0]):
+        calls["loaded_deflection"] = lambda: _loaded_deflection_png(result)
+    return calls
 
 
 def render_calibration_report(
@@ -225,13 +255,16 @@ def calibration_sections(
     result: CalibrationResult,
     offset_reference_deg: Mapping[str, float] | None = None,
     offset_reference_label: str = "reference",
+    pngs: Mapping[str, bytes] | None = None,
 ) -> tuple[list, dict, str]:
-    """``(sections, figures, subtitle)`` of the calibration report (arguments as :func:`render_calibration_report`)."""
-    drawn = {
-        "offset_errorbars": lambda r: figures.offset_errorbars(r, offset_reference_deg, offset_reference_label)
-    }
-    draw = [drawn.get(name, getattr(figures, name)) for name, _, _ in _FIGURES]
-    pngs = dict(zip([name for name, _, _ in _FIGURES], render_all([lambda d=d: figure_png(d(result)) for d in draw]), strict=True))
+    """``(sections, figures, subtitle)`` of the calibration report (arguments as :func:`render_calibration_report`).
+
+    ``pngs``: the values of :func:`calibration_figure_calls` where the caller drew them (the demo, with its
+    other figures); None: drawn here.
+    """
+    if pngs is None:
+        pngs = render_named(calibration_figure_calls(result, offset_reference_deg, offset_reference_label))
+    pngs = dict(pngs)
     findings = calibration_verdict(result)
     fig_html = "".join(
         figure_html(pngs[name], name.replace("_", " "), caption, width) for name, caption, width in _FIGURES

@@ -11,15 +11,16 @@ chosen calibration's sections follow, as their own reports show them
 from __future__ import annotations
 
 import html
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from optcal.reports.calibration_report import calibration_sections
-from optcal.reports.figure_workers import render_all
+from optcal.reports.calibration_report import calibration_figure_calls, calibration_sections
+from optcal.reports.figure_workers import render_named
 from optcal.reports.html_page import RenderedReport, html_table, render_page
-from optcal.reports.plan_report import plan_sections
-from optcal.reports.score_report import score_sections
+from optcal.reports.plan_report import plan_figure_calls, plan_sections
+from optcal.reports.score_report import score_figure_calls, score_sections
 
 if TYPE_CHECKING:
     from optcal.results.calibration_result import CalibrationResult
@@ -84,20 +85,26 @@ def render_demo_report(plan, score, fits: dict, truth_offsets_deg: dict, main: s
     """The demo's page: ``fits`` label -> :class:`~optcal.results.calibration_result.CalibrationResult` (``main`` is
     the one whose sections are shown), ``truth_offsets_deg`` joint -> the simulated robot's offset [deg]."""
     sections = [("Every fit against the truth", _truth_section(fits, truth_offsets_deg, main))]
+    parts: dict[str, tuple[str, Mapping[str, Callable[[], bytes | None]], Callable[[dict], tuple]]] = {
+        "plan": ("Plan", plan_figure_calls(plan), lambda drawn: plan_sections(plan, drawn)),
+        "score": (
+            "Score of the plan",
+            score_figure_calls(score.score, setup=score.score.setup, poses=score.poses),
+            lambda drawn: score_sections(score.score, setup=score.score.setup, poses=score.poses, pngs=drawn),
+        ),
+        "calibration": (
+            f"Calibration ({main})",
+            calibration_figure_calls(fits[main], truth_offsets_deg, "truth"),
+            lambda drawn: calibration_sections(fits[main], truth_offsets_deg, "truth", pngs=drawn),
+        ),
+    }
+    # every figure of the three parts its own call, shared among the workers (reports/figure_workers.py)
+    drawn = render_named({(key, name): call for key, (_, calls, _) in parts.items() for name, call in calls.items()})
     pngs: dict[str, bytes] = {}
-    # each part in its own worker (reports/figure_workers.py), its figures drawn there in turn
-    drawn = render_all(
-        [
-            lambda: plan_sections(plan),
-            lambda: score_sections(score.score, setup=score.score.setup, poses=score.poses),
-            lambda: calibration_sections(fits[main], truth_offsets_deg, "truth"),
-        ]
-    )
-    parts = tuple(zip(("Plan", "Score of the plan", f"Calibration ({main})"), drawn, strict=True))
-    for prefix, (part, figures, _) in parts:
+    for key, (prefix, _, sections_of) in parts.items():
+        part, figures, _ = sections_of({name: png for (k, name), png in drawn.items() if k == key})
         for heading, body in part:
             sections.append((f"{prefix}: {heading}" if heading else prefix, body))
-        key = prefix.split()[0].lower()
         pngs.update({f"{key}_{name}": png for name, png in figures.items()})
     page = render_page(
         "optcal demo report",

@@ -6,6 +6,8 @@ so no global figure state is created or leaked.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -22,6 +24,7 @@ __all__ = [
     "PNG_DPI",
     "TEXT_PT",
     "TITLE_PT",
+    "laid_out",
     "new_figure",
     "pose_ticks",
     "spread_positions",
@@ -47,6 +50,22 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def laid_out(fig: Figure):
+    """Run ``fig``'s layout engine without drawing; the canvas' renderer, where text boxes can be measured.
+
+    What a full ``fig.canvas.draw()`` leaves for measuring (the axes where the layout puts them, the
+    transforms, the text extents) at a fraction of its cost: nothing is rasterised.
+    """
+    renderer = cast(FigureCanvasAgg, fig.canvas).get_renderer()
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+    for ax in fig.axes:  # as each axes' draw does first (a 3-D box shrinks to its aspect here)
+        locator = ax.get_axes_locator()
+        ax.apply_aspect(None if locator is None else locator(ax, renderer))
+    return renderer
 
 
 def style_axes(ax) -> None:

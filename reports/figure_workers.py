@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TypeVar, cast
 
-__all__ = ["available_cores", "render_all"]
+__all__ = ["available_cores", "render_all", "render_named"]
 
+K = TypeVar("K")
 T = TypeVar("T")
 
 # the calls of the running render_all, inherited by its forked children (never pickled: closures
@@ -54,3 +55,12 @@ def render_all(calls: Sequence[Callable[[], T]], workers: int | None = None) -> 
             return cast(list[T], pool.map(_call, range(n), chunksize=1))
     finally:
         _CALLS = None
+
+
+def render_named(calls: Mapping[K, Callable[[], T]], workers: int | None = None) -> dict[K, T]:
+    """``{name: call() for name, call in calls.items()}``, drawn as :func:`render_all` draws (in order).
+
+    The figures of a report, each its own call: the workers share them one figure at a time, so a
+    report of many figures keeps every core busy to its end (the demo's 14 among 2 workers).
+    """
+    return dict(zip(calls, render_all(list(calls.values()), workers), strict=True))

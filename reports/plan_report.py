@@ -7,15 +7,16 @@ verdict is :func:`optcal.reports.plan_verdict_rules.plan_verdict`.
 from __future__ import annotations
 
 import html
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Mapping
+from functools import partial
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
-from optcal.reports.figure_workers import render_all
+from optcal.reports.figure_workers import render_named
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -36,13 +37,13 @@ from optcal.reports.plan_verdict_rules import (
 )
 from optcal.reports.pose_figures import joint_strip_values
 from optcal.reports.robot_sticks import session_sticks_mm
-from optcal.reports.session_report import session_section
+from optcal.reports.session_report import session_figure_calls, session_section
 from optcal.reports.verdict import Finding, next_steps
 
 if TYPE_CHECKING:
     from optcal.planners.plan.plan_result import DesignSummary, SessionPlan
 
-__all__ = ["plan_sections", "render_plan_report"]
+__all__ = ["plan_figure_calls", "plan_sections", "render_plan_report"]
 
 
 # ---------------------------------------------------------------- sections
@@ -118,44 +119,56 @@ def _designs_section(plan: SessionPlan) -> str:
     return compare + table + note
 
 
-def _sweep_figures(plan: SessionPlan) -> list[tuple[str, bytes, str]]:
-    if plan.sweep is None:
-        return []
-    units = parameter_units(plan)
-    n = int(plan.q_rad.shape[0])
-    adv = plan_size_advice(plan.sweep, n)
-    marks = {f"plan: {n}": n}
-    if adv is not None and adv.n_poses != n and not adv.still_improving:
-        marks[f"gains < {100 * adv.gain:.0f} % beyond {adv.n_poses}"] = adv.n_poses
-    out = []
-    for unit, what in (("deg", "offsets and rotations"), ("mm", "translations")):
-        stds = {k: v for k, v in plan.sweep.predicted_std.items() if units.get(k) == unit}
-        if not stds:
-            continue
-        fig = figures.sweep_plot(
-            plan.sweep.sizes,
+def _sweep_png(sizes, stds: dict, unit: str, what: str, marks: dict) -> bytes:
+    return figure_png(
+        figures.sweep_plot(
+            sizes,
             stds,
             ylabel=f"predicted 1σ [{unit}]",
             title=f"Predicted std of the {what} against the number of poses",
             marks=marks,
         )
+    )
+
+
+def _sweep_figures(plan: SessionPlan) -> list[tuple[str, Callable[[], bytes], str]]:
+    """``(name, the call that draws it, caption)`` of each sweep figure (none without a sweep)."""
+    if plan.sweep is None:
+        return []
+    sweep = plan.sweep
+    units = parameter_units(plan)
+    n = int(plan.q_rad.shape[0])
+    adv = plan_size_advice(sweep, n)
+    marks = {f"plan: {n}": n}
+    if adv is not None and adv.n_poses != n and not adv.still_improving:
+        marks[f"gains < {100 * adv.gain:.0f} % beyond {adv.n_poses}"] = adv.n_poses
+    out: list[tuple[str, Callable[[], bytes], str]] = []
+    for unit, what in (("deg", "offsets and rotations"), ("mm", "translations")):
+        stds = {k: v for k, v in sweep.predicted_std.items() if units.get(k) == unit}
+        if not stds:
+            continue
+
         caption = (
             f"Predicted 1σ [{unit}] of the {what} for nested greedy plans of each size (log scale; the plan "
             "itself is also improved by exchange). Dashed: the plan's size and the size beyond which each added "
             f"pose improves every std by less than {100 * SIZE_GAIN:.0f} %."
         )
-        out.append((f"sweep_{unit}", figure_png(fig), caption))
+        out.append((f"sweep_{unit}", partial(_sweep_png, sweep.sizes, stds, unit, what, marks), caption))
     return out
 
 
-def _coverage_figures(plan: SessionPlan) -> list[tuple[str, bytes, str]]:
+def _strips_png(plan: SessionPlan) -> bytes:
     chain = plan.setup.chain
-    k = plan.q_rad.shape[0]
     strips = figures.joint_strips(
         *joint_strip_values(plan.q_rad, chain.lower_rad, chain.upper_rad, chain.joint_names, chain.prismatic),
-        title=f"Joint coverage: the {k} planned poses against the joint limits",
+        title=f"Joint coverage: the {plan.q_rad.shape[0]} planned poses against the joint limits",
         margin_deg=float(np.rad2deg(plan_settings(plan.setup).joint_margin_rad)),
     )
+    return figure_png(strips)
+
+
+def _positions_png(plan: SessionPlan) -> bytes:
+    k = plan.q_rad.shape[0]
     landmarks = {"iiwa base": np.zeros(3)}
     if plan.setup.base.T_nominal is not None:
         landmarks["limb base"] = 1000.0 * plan.setup.base.T_nominal[:3, 3]
@@ -171,16 +184,28 @@ def _coverage_figures(plan: SessionPlan) -> list[tuple[str, bytes, str]]:
         title="Planned tool positions in the iiwa base frame (nominal model)",
         sticks=sticks,
     )
-    return [
-        ("joint_coverage", figure_png(strips), "Planned joint angles against the limb's joint limits."),
-        (
-            "tool_positions_3d",
-            figure_png(positions),
-            "Predicted tool positions of the planned poses in the iiwa base frame, coloured and joined in "
-            "measuring order; squares: the iiwa base and the limb base; both robots drawn as stick figures "
-            "at the first, a middle and the last pose.",
-        ),
-    ]
+    return figure_png(positions)
+
+
+_COVERAGE = (
+    ("joint_coverage", _strips_png, "Planned joint angles against the limb's joint limits."),
+    (
+        "tool_positions_3d",
+        _positions_png,
+        "Predicted tool positions of the planned poses in the iiwa base frame, coloured and joined in "
+        "measuring order; squares: the iiwa base and the limb base; both robots drawn as stick figures "
+        "at the first, a middle and the last pose.",
+    ),
+)
+
+
+def plan_figure_calls(plan: SessionPlan) -> dict[str, Callable[[], bytes]]:
+    """Figure name -> the call that draws it (PNG bytes), one per figure of :func:`plan_sections`, to be
+    drawn in any order or process (the sweep's, the coverage's, the session's)."""
+    calls = {name: draw for name, draw, _ in _sweep_figures(plan)}
+    calls.update({name: (lambda draw=draw: draw(plan)) for name, draw, _ in _COVERAGE})
+    calls.update(session_figure_calls(plan))
+    return calls
 
 
 def _poses_section(plan: SessionPlan) -> str:
@@ -245,19 +270,20 @@ def render_plan_report(plan: SessionPlan) -> RenderedReport:
     return RenderedReport(page, pngs)
 
 
-def plan_sections(plan: SessionPlan) -> tuple[list, dict, str]:
+def plan_sections(plan: SessionPlan, pngs: Mapping[str, bytes] | None = None) -> tuple[list, dict, str]:
     """``(sections, figures, subtitle)`` of the plan report: ``(heading, html)`` pairs and name -> PNG.
 
     Sections: the verdict (:func:`plan_verdict`), the predicted precision of
     the plan and the baselines, the plan size (with a sweep), the coverage of
     the joint ranges and of the workspace, the pose list, the candidate pool
-    and the certificate. ``.write(out_dir)`` writes ``report.html`` and ``figures/``.
+    and the certificate. ``pngs``: the values of :func:`plan_figure_calls` where the caller drew them
+    (the demo, with its other figures); None: drawn here.
     """
     findings = plan_verdict(plan)
-    # the figures drawn in parallel (reports/figure_workers.py), the sections assembled after
-    calls: list[Callable[[], Any]] = [lambda: _sweep_figures(plan), lambda: _coverage_figures(plan), lambda: session_section(plan)]
-    sweep, coverage, (session_html, session_pngs) = render_all(calls)
-    pngs = {name: png for name, png, _ in (*sweep, *coverage)}
+    pngs = render_named(plan_figure_calls(plan)) if pngs is None else dict(pngs)
+    sweep = [(name, pngs[name], caption) for name, _, caption in _sweep_figures(plan)]
+    coverage = [(name, pngs[name], caption) for name, _, caption in _COVERAGE]
+    session_html, _ = session_section(plan, pngs)
 
     def figs(items, widths=None):
         return "".join(
@@ -270,7 +296,6 @@ def plan_sections(plan: SessionPlan) -> tuple[list, dict, str]:
         sections.append(("Plan size", figs(sweep)))
     if session_html:
         sections.append(("Session", session_html))
-        pngs.update(session_pngs)
     sections += [
         ("Coverage", figs(coverage, {"tool_positions_3d": 760})),
         ("Pose list", _poses_section(plan)),

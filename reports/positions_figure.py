@@ -19,6 +19,7 @@ from optcal.reports.figure_style import (
     OUTLIER,
     TEXT_PT,
     TITLE_PT,
+    laid_out,
     new_figure,
     text_box,
 )
@@ -48,8 +49,7 @@ def spread_picks(p: np.ndarray, n: int, first: np.ndarray) -> list[int]:
 
 def _drop_overlapping(fig, fixed, texts) -> None:
     """Hide each of ``texts`` whose box overlaps one of ``fixed`` or one kept before it, or leaves the canvas."""
-    fig.canvas.draw()
-    renderer = fig.canvas.get_renderer()
+    renderer = laid_out(fig)
     kept = [text_box(t, renderer) for t in fixed if t.get_visible()]
     for t in texts:
         box = text_box(t, renderer)

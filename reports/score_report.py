@@ -13,14 +13,15 @@ poses to add, the joint coverage, the Monte Carlo and the calibration's figures.
 from __future__ import annotations
 
 import html
-from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Mapping, Sequence
+from functools import partial
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.reports import figures
-from optcal.reports.figure_workers import render_all
+from optcal.reports.figure_workers import render_named
 from optcal.reports.html_page import (
     RenderedReport,
     cards_html,
@@ -39,9 +40,10 @@ if TYPE_CHECKING:
     from optcal.files.pose_set import PoseSet
     from optcal.files.setup_file import Setup
     from optcal.planners.scoring.score_result import DatasetScore, PoseLeverage, PosesToAdd
+    from optcal.results.calibration_result import CalibrationResult
     from optcal.synthetic.monte_carlo import MonteCarlo
 
-__all__ = ["render_score_report", "score_sections"]
+__all__ = ["render_score_report", "score_figure_calls", "score_sections"]
 
 # the order of "what to do next": a fix of the data before a refit, before more data
 _ACTION_ORDER = (
@@ -151,8 +153,8 @@ def _leverage(
     return entries, top, order
 
 
-def _leverage_figure(score: DatasetScore, ctx: ScoreContext) -> tuple[bytes, str]:
-    entries, top, order = _leverage(score, ctx)
+def _leverage_png(score: DatasetScore, ctx: ScoreContext) -> bytes:
+    entries, top, _ = _leverage(score, ctx)
     pct = [np.inf if e.worst_std_increase_percent is None else e.worst_std_increase_percent for e in entries]
     fig = pose_bars(
         [e.pose for e in entries],
@@ -164,12 +166,15 @@ def _leverage_figure(score: DatasetScore, ctx: ScoreContext) -> tuple[bytes, str
         top=len(top),
         title="Leverage of each pose: what removing it costs",
     )
-    caption = (
-        f"Each pose's leverage, {order}: the drop of log det without it and the largest increase of a "
-        "predicted std; orange: the three tallest bars of each panel (the two measures can rank poses "
-        "differently)."
+    return figure_png(fig)
+
+
+def _leverage_caption(score: DatasetScore, ctx: ScoreContext) -> str:
+    return (
+        f"Each pose's leverage, {_leverage(score, ctx)[2]}: the drop of log det without it and the largest "
+        "increase of a predicted std; orange: the three tallest bars of each panel (the two measures can rank "
+        "poses differently)."
     )
-    return figure_png(fig), caption
 
 
 def _increase(pct) -> str:
@@ -274,12 +279,11 @@ def render_score_report(
     return RenderedReport(page, pngs)
 
 
-def _coverage_section(score: DatasetScore, ctx: ScoreContext, setup: Setup | None, pngs: dict) -> str:
-    """The joint coverage of the data and the poses to add against the limits ("" without joint angles);
-    adds its figure to ``pngs``."""
+def _coverage_png(score: DatasetScore, ctx: ScoreContext, setup: Setup | None) -> bytes | None:
+    """The joint coverage of the data and the poses to add against the limits (None without joint angles)."""
     add_q = None if score.add is None else score.add.q_rad
     if ctx.chain is None or (ctx.q_rad is None and add_q is None):
-        return ""
+        return None
     parts = [q for q in (ctx.q_rad, add_q) if q is not None]
     q_deg, lower, upper, names = joint_strip_values(
         np.vstack(parts), ctx.chain.lower_rad, ctx.chain.upper_rad, ctx.chain.joint_names, ctx.chain.prismatic
@@ -296,36 +300,53 @@ def _coverage_section(score: DatasetScore, ctx: ScoreContext, setup: Setup | Non
         margin_deg=None if setup is None else float(np.rad2deg(plan_settings(setup).joint_margin_rad)),
         title=f"Joint coverage: {n_data} poses" + (f" and {int(added.sum())} to add" if added.any() else ""),
     )
-    pngs["joint_coverage"] = figure_png(fig)
+    return figure_png(fig)
+
+
+def _coverage_html(png: bytes, setup: Setup | None) -> str:
     return figure_html(
-        pngs["joint_coverage"],
+        png,
         "joint coverage",
         "Joint angles of the data (and the poses to add) against the limits"
         + ("; dotted: the planner's joint margin." if setup is not None else "."),
     )
 
 
-def _calibration_section(score: DatasetScore, pngs: dict) -> str:
-    """The figures of the measurement file's calibration (adds them to ``pngs``)."""
-    cal_html = []
-    for name, caption, width in _CALIBRATION_FIGURES:
-        pngs[name] = figure_png(getattr(figures, name)(score.calibration))
-        cal_html.append(figure_html(pngs[name], name.replace("_", " "), caption, width))
+def _calibration_png(name: str, calibration: CalibrationResult) -> bytes:
+    return figure_png(getattr(figures, name)(calibration))
+
+
+def _calibration_html(pngs: dict) -> str:
+    """The figures of the measurement file's calibration."""
     note = (
         '<p class="note">The calibration of the measurement file with the setup (method lm); '
         "<code>optcal calibrate --report</code> gives its full report.</p>"
     )
-    return note + "".join(cal_html)
+    return note + "".join(
+        figure_html(pngs[name], name.replace("_", " "), caption, width) for name, caption, width in _CALIBRATION_FIGURES
+    )
 
 
-def _with_figures(section: Callable[..., str], *args: object) -> tuple[str, dict]:
-    """``(html, figures)`` of a section function that adds its figures to a dict it is given."""
-    pngs: dict = {}
-    return section(*args, pngs), pngs
+def score_figure_calls(
+    score: DatasetScore, setup: Setup | None = None, poses: PoseSet | None = None
+) -> dict[str, Callable[[], bytes | None]]:
+    """Figure name -> the call that draws it (PNG bytes; the coverage's None without joint angles), one
+    call per figure of :func:`score_sections` (arguments as there), to be drawn in any order or process."""
+    ctx = ScoreContext(score, setup, poses)
+    calls: dict[str, Callable[[], bytes | None]] = {
+        "leverage": lambda: _leverage_png(score, ctx),
+        "joint_coverage": lambda: _coverage_png(score, ctx, setup),
+    }
+    if score.calibration is not None:
+        calls.update({name: partial(_calibration_png, name, score.calibration) for name, _, _ in _CALIBRATION_FIGURES})
+    return calls
 
 
 def score_sections(
-    score: DatasetScore, setup: Setup | None = None, poses: PoseSet | None = None
+    score: DatasetScore,
+    setup: Setup | None = None,
+    poses: PoseSet | None = None,
+    pngs: Mapping[str, bytes | None] | None = None,
 ) -> tuple[list, dict, str]:
     """``(sections, figures, subtitle)`` of the score report.
 
@@ -339,38 +360,30 @@ def score_sections(
 
     Sections: the verdict (:func:`score_verdict`), the predicted precision (and
     after adding), the weakest directions, the leverage of each pose, the poses
-    to add, the joint coverage, the Monte Carlo and the calibration's figures.
-    ``.write(out_dir)`` writes ``report.html`` and ``figures/``.
+    to add, the joint coverage, the Monte Carlo and the calibration's figures. ``pngs``: the values of
+    :func:`score_figure_calls` where the caller drew them (the demo, with its other figures); None: drawn here.
     """
     ctx = ScoreContext(score, setup, poses)
     findings = score_verdict(score, setup)
-    # the figures drawn in parallel (reports/figure_workers.py), the sections assembled after
-    calls: list[Callable[[], Any]] = [
-        lambda: _leverage_figure(score, ctx),
-        lambda: _with_figures(_coverage_section, score, ctx, setup),
-        lambda: _with_figures(_calibration_section, score) if score.calibration is not None else ("", {}),
-    ]
-    drawn = render_all(calls)
-    (leverage_png, leverage_caption), (coverage, coverage_pngs), (calibration, calibration_pngs) = drawn
-    pngs = {"leverage": leverage_png, **coverage_pngs}
+    drawn = render_named(score_figure_calls(score, setup, poses)) if pngs is None else dict(pngs)
+    pngs = {name: png for name, png in drawn.items() if png is not None}
     sections = [
         ("", _verdict_section(score, findings)),
         ("Predicted precision", _precision_section(score, ctx)),
         ("Weakest directions", _weakest_section(score)),
         (
             "Leverage of each pose",
-            figure_html(leverage_png, "leverage", leverage_caption) + _leverage_table(score),
+            figure_html(pngs["leverage"], "leverage", _leverage_caption(score, ctx)) + _leverage_table(score),
         ),
     ]
     if score.add is not None:
         sections.append((f"Poses to add ({score.add.k})", _add_section(score.add, ctx)))
-    if coverage:
-        sections.append(("Joint coverage", coverage))
+    if "joint_coverage" in pngs:
+        sections.append(("Joint coverage", _coverage_html(pngs["joint_coverage"], setup)))
     if score.monte_carlo is not None:
         sections.append(("Monte Carlo", _monte_carlo_section(score.monte_carlo, ctx)))
     if score.calibration is not None:
-        pngs.update(calibration_pngs)
-        sections.append(("Calibration of the measurements", calibration))
+        sections.append(("Calibration of the measurements", _calibration_html(pngs)))
     subtitle = (
         f"{score.n_poses} poses from {score.source} ({'measured' if score.measured else 'pose list'}, "
         f"{'full pose' if score.use_orientation else 'position only'}); evaluated at {score.evaluated_at}"

@@ -10,6 +10,7 @@ and the foot pose to bolt at. Estimates nothing.
 from __future__ import annotations
 
 import html
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,7 +24,7 @@ from optcal.reports.html_page import figure_html, figure_png
 if TYPE_CHECKING:  # pragma: no cover
     from optcal.planners.plan.plan_result import SessionPlan
 
-__all__ = ["session_section"]
+__all__ = ["session_figure_calls", "session_section"]
 
 
 def _timeline(session):
@@ -65,18 +66,33 @@ def _margins(session, margin_floor_deg: float, clearance_floor_mm: float):
     return fig
 
 
-def session_section(plan: SessionPlan) -> tuple[str, dict[str, bytes]]:
-    """HTML of the session section and its PNGs (name -> bytes); empty without a session."""
+def _floors(plan: SessionPlan) -> tuple[float, float]:
+    """The setup's floors: the measurer's joint margin [deg] and the body clearance [mm]."""
+    settings = plan_settings(plan.setup)
+    return float(rad_to_deg(settings.measurer_margin_rad)), float(m_to_mm(settings.clearance_m))
+
+
+def session_figure_calls(plan: SessionPlan) -> dict[str, Callable[[], bytes]]:
+    """Figure name -> the call that draws it (PNG bytes) for :func:`session_section`; empty without a session."""
+    s = plan.session
+    if s is None:
+        return {}
+    return {
+        "session_timeline": lambda: figure_png(_timeline(s)),
+        "session_margins": lambda: figure_png(_margins(s, *_floors(plan))),
+    }
+
+
+def session_section(plan: SessionPlan, pngs: Mapping[str, bytes] | None = None) -> tuple[str, dict[str, bytes]]:
+    """HTML of the session section and its PNGs (name -> bytes); empty without a session.
+
+    ``pngs``: the values of :func:`session_figure_calls` where the caller drew them; None: drawn here.
+    """
     s = plan.session
     if s is None:
         return "", {}
-    setup = plan.setup
-    floor_deg = float(rad_to_deg(plan_settings(setup).measurer_margin_rad))
-    floor_mm = float(m_to_mm(plan_settings(setup).clearance_m))
-    pngs = {
-        "session_timeline": figure_png(_timeline(s)),
-        "session_margins": figure_png(_margins(s, floor_deg, floor_mm)),
-    }
+    floor_deg, floor_mm = _floors(plan)
+    pngs = {name: call() for name, call in session_figure_calls(plan).items()} if pngs is None else dict(pngs)
     j = s.to_json()
     start = ", ".join(f"{k} = {v:.2f}" for k, v in j["measurer_start_deg"].items())
     home = ", ".join(f"{k} = {v:.2f}" for k, v in j["home_deg"].items())

@@ -19,6 +19,7 @@ from optcal.reports.figure_style import (
     MUTED,
     TEXT_PT,
     TITLE_PT,
+    laid_out,
     new_figure,
     spread_positions,
     style_axes,
@@ -165,9 +166,8 @@ def _label_ends(fig, axes, ends) -> None:
             placed.append((ax, text, y))
     if not placed:
         return
-    fig.canvas.draw()
+    renderer = laid_out(fig)
     fig.set_layout_engine("none")  # freeze the axes where the layout put them
-    renderer = fig.canvas.get_renderer()
     for ax in axes:
         mine = [(t, y) for a, t, y in placed if a is ax]
         if not mine:

@@ -1,0 +1,148 @@
+"""Rendering the reports: the reports/ of a base commit against this checkout's, in the same run.
+
+    .venv/bin/python benchmarks/report.py [--base 249661a] [--repeats 3] [--pool 10000]
+
+Computes once, with this checkout, what each report reads: the calibration of
+``examples/measurements.csv`` (``calibrate --report``), a 30-pose plan of the example setup
+with a sweep 10:80 (``plan --report``), the score of the measurement file with ``--add 5
+--monte-carlo 200`` (``score --report``) and the demo's stages (``optcal demo``'s report:
+the plan, its score and the fits of its simulated session; ``--pool`` candidates). Then
+renders each report in a fresh process per run, alternating the two trees (``reports/`` of
+``--base``, exported with ``git archive``, or this checkout's; everything else is this
+checkout's), and prints per report kind the median over the repeats of the report modules'
+import and of the rendering (wall clock and the CPU of the process and its figure workers), old
+against new, with the ratio. The load average is printed: the machine's other work shows in the
+wall clock, less in the CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import pickle
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+KINDS = ("calibrate", "plan", "score", "demo")
+
+# The child: optcal.reports from the tree given (a finder ahead of the editable install's), the
+# inputs unpickled, the report's module imported and the report rendered, both timed.
+_CHILD = """
+import importlib.util, json, os, pickle, sys, time
+reports, inputs, kind = sys.argv[1:4]
+class TreeReports:
+    def find_spec(self, name, path=None, target=None):
+        if name != "optcal.reports":
+            return None
+        return importlib.util.spec_from_file_location(
+            name, f"{reports}/__init__.py", submodule_search_locations=[reports])
+sys.meta_path.insert(0, TreeReports())
+with open(inputs, "rb") as f:
+    job = pickle.load(f)[kind]
+t0, c0 = time.perf_counter(), time.process_time()
+module = importlib.import_module("optcal.reports." + {
+    "calibrate": "calibration_report", "plan": "plan_report", "score": "score_report", "demo": "demo_report"}[kind])
+t1 = time.perf_counter()
+report = module.render_demo_report(*job) if kind == "demo" else job.render_report()
+t2 = time.perf_counter()
+children = os.times()
+cpu = time.process_time() - c0 + children.children_user + children.children_system
+assert report.figures and report.html
+print(json.dumps({"import": t1 - t0, "render": t2 - t1, "wall": t2 - t0, "cpu": cpu}))
+"""
+
+
+def _demo_inputs(pool: int) -> tuple:
+    """The arguments the demo gives its report (its stages run once, into a folder thrown away)."""
+    from optcal.app.demo import run_demo
+    from optcal.reports import demo_report
+
+    captured = []
+    real = demo_report.render_demo_report
+
+    def capture(*args):
+        captured.append(args)
+        return real(*args)
+
+    demo_report.render_demo_report = capture
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            run_demo(Path(out) / "demo", pool_size=pool, echo=lambda *_: None)
+    finally:
+        demo_report.render_demo_report = real
+    return captured[0]
+
+
+def inputs(kinds: list[str], pool: int) -> dict:
+    """Per report kind what it reads: a job (its ``render_report()``) or the demo's arguments."""
+    import optcal
+
+    setup = optcal.load_setup(ROOT / "examples" / "setup.toml")
+    data = ROOT / "examples" / "measurements.csv"
+    make = {
+        "calibrate": lambda: optcal.calibrate(setup, data),
+        "plan": lambda: optcal.plan(setup, 30, sweep=(10, 80)),
+        "score": lambda: optcal.score(setup, data, add=5, monte_carlo=200),
+        "demo": lambda: _demo_inputs(pool),
+    }
+    return {kind: make[kind]() for kind in kinds}
+
+
+def base_reports(ref: str, into: Path) -> Path:
+    """``reports/`` of ``ref`` exported into ``into`` (no worktree: only this folder differs)."""
+    tar = subprocess.run(["git", "archive", ref, "reports"], cwd=ROOT, capture_output=True, check=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(tar)) as t:
+        t.extractall(into, filter="data")
+    return into / "reports"
+
+
+def run_once(reports: Path, inputs_file: Path, kind: str) -> dict:
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(reports), str(inputs_file), kind],
+        cwd=ROOT, env=env, capture_output=True, text=True, check=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--base", default="249661a", help="the commit whose reports/ is 'old'")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--pool", type=int, default=10000, help="the demo's pool of candidates")
+    parser.add_argument("--kinds", default=",".join(KINDS), help="comma-separated, of " + ", ".join(KINDS))
+    args = parser.parse_args(argv)
+    kinds = [k for k in args.kinds.split(",") if k]
+    if not set(kinds) <= set(KINDS):
+        parser.error(f"--kinds: {', '.join(sorted(set(kinds) - set(KINDS)))} unknown; give some of {', '.join(KINDS)}")
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"old": base_reports(args.base, Path(tmp) / "base"), "new": ROOT / "reports"}
+        inputs_file = Path(tmp) / "inputs.pkl"
+        inputs_file.write_bytes(pickle.dumps(inputs(kinds, args.pool)))
+        print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; cores {os.cpu_count()}")
+        times: dict = {k: {t: [] for t in trees} for k in kinds}
+        for _ in range(args.repeats):
+            for kind in kinds:
+                for tree, reports in trees.items():  # alternated: both see the same load
+                    times[kind][tree].append(run_once(reports, inputs_file, kind))
+        print(f"load average after:  {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(f"median of {args.repeats} runs per tree (old: reports/ of {args.base}; new: this checkout's) [s]")
+    print(f"{'report':<10} {'what':<22} {'old':>7} {'new':>7} {'new/old':>8}")
+    for kind in kinds:
+        for what, label in (("import", "import of the report"), ("render", "render (wall)"),
+                            ("wall", "import + render (wall)"), ("cpu", "CPU, workers included")):
+            old, new = (statistics.median(r[what] for r in times[kind][t]) for t in ("old", "new"))
+            print(f"{kind:<10} {label:<22} {old:7.2f} {new:7.2f} {new / old:8.2f}")
+
+
+if __name__ == "__main__":
+    main()
