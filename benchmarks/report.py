@@ -1,6 +1,7 @@
 """Rendering the reports: the reports/ of a base commit against this checkout's, in the same run.
 
-    .venv/bin/python benchmarks/report.py [--base 249661a] [--repeats 3] [--pool 10000]
+    .venv/bin/python benchmarks/report.py [--base 249661a] [--repeats 3] [--pool 10000] [--serial]
+                                          [--kinds calibrate,plan,score,demo] [--inputs FILE]
 
 Computes once, with this checkout, what each report reads: the calibration of
 ``examples/measurements.csv`` (``calibrate --report``), a 30-pose plan of the example setup
@@ -12,7 +13,9 @@ renders each report in a fresh process per run, alternating the two trees (``rep
 checkout's), and prints per report kind the median over the repeats of the report modules'
 import and of the rendering (wall clock and the CPU of the process and its figure workers), old
 against new, with the ratio. The load average is printed: the machine's other work shows in the
-wall clock, less in the CPU.
+wall clock, less in the CPU. ``--serial``: every figure drawn in the report's own process (the
+work itself, apart from how the workers share it); ``--inputs FILE``: the inputs kept in FILE and
+read from it on the next run (all kinds at once).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ KINDS = ("calibrate", "plan", "score", "demo")
 # inputs unpickled, the report's module imported and the report rendered, both timed.
 _CHILD = """
 import importlib.util, json, os, pickle, sys, time
-reports, inputs, kind = sys.argv[1:4]
+reports, inputs, kind, serial = sys.argv[1:5]
 class TreeReports:
     def find_spec(self, name, path=None, target=None):
         if name != "optcal.reports":
@@ -49,6 +52,8 @@ sys.meta_path.insert(0, TreeReports())
 with open(inputs, "rb") as f:
     job = pickle.load(f)[kind]
 t0, c0 = time.perf_counter(), time.process_time()
+if serial == "1":  # one process draws every figure: the work itself, without the workers' share of the load
+    importlib.import_module("optcal.reports.figure_workers").available_cores = lambda: 1
 module = importlib.import_module("optcal.reports." + {
     "calibrate": "calibration_report", "plan": "plan_report", "score": "score_report", "demo": "demo_report"}[kind])
 t1 = time.perf_counter()
@@ -105,10 +110,10 @@ def base_reports(ref: str, into: Path) -> Path:
     return into / "reports"
 
 
-def run_once(reports: Path, inputs_file: Path, kind: str) -> dict:
+def run_once(reports: Path, inputs_file: Path, kind: str, serial: bool = False) -> dict:
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     done = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(reports), str(inputs_file), kind],
+        [sys.executable, "-c", _CHILD, str(reports), str(inputs_file), kind, "1" if serial else "0"],
         cwd=ROOT, env=env, capture_output=True, text=True, check=True,
     )
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -120,22 +125,26 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--pool", type=int, default=10000, help="the demo's pool of candidates")
     parser.add_argument("--kinds", default=",".join(KINDS), help="comma-separated, of " + ", ".join(KINDS))
+    parser.add_argument("--serial", action="store_true", help="every figure drawn in the report's own process")
+    parser.add_argument("--inputs", type=Path, help="a pickle of the inputs: read if it exists, else made and kept")
     args = parser.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
     if not set(kinds) <= set(KINDS):
         parser.error(f"--kinds: {', '.join(sorted(set(kinds) - set(KINDS)))} unknown; give some of {', '.join(KINDS)}")
     with tempfile.TemporaryDirectory() as tmp:
         trees = {"old": base_reports(args.base, Path(tmp) / "base"), "new": ROOT / "reports"}
-        inputs_file = Path(tmp) / "inputs.pkl"
-        inputs_file.write_bytes(pickle.dumps(inputs(kinds, args.pool)))
+        inputs_file = args.inputs or Path(tmp) / "inputs.pkl"
+        if not inputs_file.exists():
+            inputs_file.write_bytes(pickle.dumps(inputs(list(KINDS) if args.inputs else kinds, args.pool)))
         print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; cores {os.cpu_count()}")
         times: dict = {k: {t: [] for t in trees} for k in kinds}
         for _ in range(args.repeats):
             for kind in kinds:
                 for tree, reports in trees.items():  # alternated: both see the same load
-                    times[kind][tree].append(run_once(reports, inputs_file, kind))
+                    times[kind][tree].append(run_once(reports, inputs_file, kind, args.serial))
         print(f"load average after:  {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
-    print(f"median of {args.repeats} runs per tree (old: reports/ of {args.base}; new: this checkout's) [s]")
+    how = "one process drawing every figure" if args.serial else "figures drawn by the report's workers"
+    print(f"median of {args.repeats} runs per tree (old: reports/ of {args.base}; new: this checkout's), {how} [s]")
     print(f"{'report':<10} {'what':<22} {'old':>7} {'new':>7} {'new/old':>8}")
     for kind in kinds:
         for what, label in (("import", "import of the report"), ("render", "render (wall)"),

@@ -85,7 +85,7 @@ def render_demo_report(plan, score, fits: dict, truth_offsets_deg: dict, main: s
     """The demo's page: ``fits`` label -> :class:`~optcal.results.calibration_result.CalibrationResult` (``main`` is
     the one whose sections are shown), ``truth_offsets_deg`` joint -> the simulated robot's offset [deg]."""
     sections = [("Every fit against the truth", _truth_section(fits, truth_offsets_deg, main))]
-    parts: dict[str, tuple[str, Mapping[str, Callable[[], bytes | None]], Callable[[dict], tuple]]] = {
+    parts: dict[str, tuple[str, Mapping[str, Callable[[], bytes]], Callable[[dict], tuple]]] = {
         "plan": ("Plan", plan_figure_calls(plan), lambda drawn: plan_sections(plan, drawn)),
         "score": (
             "Score of the plan",

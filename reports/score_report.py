@@ -279,8 +279,9 @@ def render_score_report(
     return RenderedReport(page, pngs)
 
 
-def _coverage_png(score: DatasetScore, ctx: ScoreContext, setup: Setup | None) -> bytes | None:
-    """The joint coverage of the data and the poses to add against the limits (None without joint angles)."""
+def _coverage_strips(score: DatasetScore, ctx: ScoreContext, setup: Setup | None) -> dict | None:
+    """The arguments of the joint coverage's :func:`joint_strips`: the data and the poses to add against
+    the limits (None without a chain or joint angles)."""
     add_q = None if score.add is None else score.add.q_rad
     if ctx.chain is None or (ctx.q_rad is None and add_q is None):
         return None
@@ -290,17 +291,16 @@ def _coverage_png(score: DatasetScore, ctx: ScoreContext, setup: Setup | None) -
     )
     n_data = 0 if ctx.q_rad is None else ctx.q_rad.shape[0]
     added = np.arange(q_deg.shape[0]) >= n_data
-    fig = joint_strips(
-        q_deg,
-        lower,
-        upper,
-        names,
-        highlight=added if added.any() else None,
-        highlight_label="poses to add",
-        margin_deg=None if setup is None else float(np.rad2deg(plan_settings(setup).joint_margin_rad)),
-        title=f"Joint coverage: {n_data} poses" + (f" and {int(added.sum())} to add" if added.any() else ""),
-    )
-    return figure_png(fig)
+    return {
+        "q_deg": q_deg,
+        "lower_deg": lower,
+        "upper_deg": upper,
+        "names": names,
+        "highlight": added if added.any() else None,
+        "highlight_label": "poses to add",
+        "margin_deg": None if setup is None else float(np.rad2deg(plan_settings(setup).joint_margin_rad)),
+        "title": f"Joint coverage: {n_data} poses" + (f" and {int(added.sum())} to add" if added.any() else ""),
+    }
 
 
 def _coverage_html(png: bytes, setup: Setup | None) -> str:
@@ -329,14 +329,14 @@ def _calibration_html(pngs: dict) -> str:
 
 def score_figure_calls(
     score: DatasetScore, setup: Setup | None = None, poses: PoseSet | None = None
-) -> dict[str, Callable[[], bytes | None]]:
-    """Figure name -> the call that draws it (PNG bytes; the coverage's None without joint angles), one
-    call per figure of :func:`score_sections` (arguments as there), to be drawn in any order or process."""
+) -> dict[str, Callable[[], bytes]]:
+    """Figure name -> the call that draws it (PNG bytes), one per figure of :func:`score_sections`
+    (arguments as there), to be drawn in any order or process."""
     ctx = ScoreContext(score, setup, poses)
-    calls: dict[str, Callable[[], bytes | None]] = {
-        "leverage": lambda: _leverage_png(score, ctx),
-        "joint_coverage": lambda: _coverage_png(score, ctx, setup),
-    }
+    calls: dict[str, Callable[[], bytes]] = {"leverage": lambda: _leverage_png(score, ctx)}
+    strips = _coverage_strips(score, ctx, setup)
+    if strips is not None:
+        calls["joint_coverage"] = lambda: figure_png(joint_strips(**strips))
     if score.calibration is not None:
         calls.update({name: partial(_calibration_png, name, score.calibration) for name, _, _ in _CALIBRATION_FIGURES})
     return calls
@@ -346,7 +346,7 @@ def score_sections(
     score: DatasetScore,
     setup: Setup | None = None,
     poses: PoseSet | None = None,
-    pngs: Mapping[str, bytes | None] | None = None,
+    pngs: Mapping[str, bytes] | None = None,
 ) -> tuple[list, dict, str]:
     """``(sections, figures, subtitle)`` of the score report.
 
@@ -365,8 +365,7 @@ def score_sections(
     """
     ctx = ScoreContext(score, setup, poses)
     findings = score_verdict(score, setup)
-    drawn = render_named(score_figure_calls(score, setup, poses)) if pngs is None else dict(pngs)
-    pngs = {name: png for name, png in drawn.items() if png is not None}
+    pngs = render_named(score_figure_calls(score, setup, poses)) if pngs is None else dict(pngs)
     sections = [
         ("", _verdict_section(score, findings)),
         ("Predicted precision", _precision_section(score, ctx)),

@@ -1,8 +1,10 @@
 """The parts of the report figures: labels pushed apart, the tallest bars, the limb's stick figure,
-margins on the coverage strips, Table I near pitch ±90°."""
+margins on the coverage strips, Table I near pitch ±90°, the layout measured without drawing, the
+figures drawn apart from their sections."""
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +13,13 @@ from matplotlib.container import BarContainer
 
 from optcal.files.measurement_file import read_poses
 from optcal.reports import calibration_figures, pose_figures, positions_figure
-from optcal.reports.calibration_report import render_calibration_report
-from optcal.reports.figure_style import HIGHLIGHT, spread_positions
+from optcal.reports.calibration_report import (
+    calibration_figure_calls,
+    calibration_sections,
+    render_calibration_report,
+)
+from optcal.reports.figure_style import HIGHLIGHT, laid_out, new_figure, spread_positions, text_box
+from optcal.reports.html_page import PNG_SIGNATURE, png_data_uri
 from optcal.solvers.calibration import solve_calibration
 from tests.helpers import _table_rows, leg_setup
 
@@ -131,9 +138,46 @@ def test_both_robots_meet_at_the_planned_tool_point():
 
 
 def test_the_calibration_report_draws_a_given_offset_reference(result):
-    plain = render_calibration_report(result).figures
-    with_ref = render_calibration_report(result, {"q2": -0.2}, "paper").figures
-    assert with_ref["offset_errorbars"] != plain["offset_errorbars"]
-    assert {k: v for k, v in with_ref.items() if k != "offset_errorbars"} == {
-        k: v for k, v in plain.items() if k != "offset_errorbars"
-    }
+    plain = calibration_figure_calls(result)
+    with_ref = calibration_figure_calls(result, {"q2": -0.2}, "paper")
+    assert list(with_ref) == list(plain)
+    assert with_ref["offset_errorbars"]() != plain["offset_errorbars"]()
+    # the other figures are drawn by the same calls on the same result: the reference reaches none of them
+    others = [name for name in plain if name != "offset_errorbars"]
+    assert [(with_ref[n].func, with_ref[n].args) for n in others] == [(plain[n].func, plain[n].args) for n in others]
+
+
+def _fake_png(width: int, height: int) -> bytes:
+    """The bytes a figure's HTML reads: the PNG signature and an IHDR chunk with the size."""
+    return PNG_SIGNATURE + b"\x00\x00\x00\rIHDR" + struct.pack(">II", width, height) + b"\x08\x06\x00\x00\x00"
+
+
+def test_the_calibration_sections_embed_the_figures_drawn_elsewhere(result):
+    # what the demo does: every figure drawn with its other figures, the sections built from their PNGs
+    pngs = {name: _fake_png(100 + i, 50) for i, name in enumerate(calibration_figure_calls(result))}
+    sections, figures, _ = calibration_sections(result, pngs=pngs)
+    assert figures == pngs
+    page = "".join(body for _, body in sections)
+    for name, png in pngs.items():
+        assert page.count(png_data_uri(png)) == 1, name
+        assert f'width="{100 + list(pngs).index(name)}" height="50"' in page
+
+
+def test_laid_out_leaves_the_text_boxes_a_full_draw_leaves():
+    def figure():
+        fig = new_figure(6.0, 5.0)
+        ax = fig.add_subplot(projection="3d")
+        ax.plot([0, 1000], [0, 200], [0, 500])
+        ax.set_box_aspect((1000, 200, 500), zoom=0.86)  # the box shrinks to its aspect when laid out
+        ax.set_title("title")
+        labels = [ax.text(x, 0, x / 2, f" {x}") for x in (0, 300, 700)]
+        flat = fig.add_axes((0.05, 0.05, 0.2, 0.2))
+        labels.append(flat.text(0.5, 0.5, "2-D"))
+        return fig, labels
+
+    drawn, drawn_labels = figure()
+    drawn.canvas.draw()
+    boxes = [text_box(t, drawn.canvas.get_renderer()).bounds for t in drawn_labels]
+    fig, labels = figure()
+    renderer = laid_out(fig)
+    np.testing.assert_allclose([text_box(t, renderer).bounds for t in labels], boxes, rtol=0, atol=1e-9)

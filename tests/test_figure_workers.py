@@ -8,7 +8,7 @@ import os
 import pytest
 
 from optcal.reports import figures
-from optcal.reports.figure_workers import render_all
+from optcal.reports.figure_workers import render_all, render_named
 from optcal.reports.html_page import figure_png
 
 
@@ -24,6 +24,15 @@ def test_the_calls_run_in_other_processes_and_come_back_in_order():
     assert render_all([lambda v=v: _pid_and(v) for v in range(3)], workers=1) == [(os.getpid(), v) for v in range(3)]
     nested = render_all([lambda: render_all([lambda: os.getpid(), lambda: os.getpid()]) for _ in range(2)], workers=2)
     assert all(len(set(pids)) == 1 for pids in nested)
+
+
+def test_named_calls_come_back_under_their_names_in_their_order():
+    names = ["c", "a", ("plan", "b"), "d"]
+    out = render_named({name: (lambda name=name: (name, os.getpid())) for name in names}, workers=2)
+    assert list(out) == names
+    assert all(out[name][0] == name for name in names)
+    assert os.getpid() not in {pid for _, pid in out.values()}
+    assert render_named({}) == {}
 
 
 def test_an_error_in_a_worker_is_raised_here():

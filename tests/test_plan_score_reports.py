@@ -16,6 +16,7 @@ from optcal.planners.plan.plan_result import SizeSweep
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
 from optcal.reports import pose_figures, positions_figure, sweep_figure
+from optcal.reports.html_page import png_data_uri, render_page
 from optcal.reports.html_report import (
     RenderedReport,
     calibration_verdict,
@@ -25,7 +26,9 @@ from optcal.reports.html_report import (
     render_score_report,
     score_verdict,
 )
+from optcal.reports.plan_report import plan_figure_calls, plan_sections
 from optcal.reports.plan_verdict_rules import SIZE_GAIN, plan_size_advice
+from optcal.reports.score_report import score_figure_calls, score_sections
 from optcal.results.noise_check import noise_check
 from optcal.results.outliers import FlaggedPose
 from tests.helpers import (
@@ -138,6 +141,30 @@ def test_every_image_is_a_non_blank_png_saved_beside_the_report(report, request)
     saved = sorted((path.parent / "figures").glob("*.png"))
     assert {p.read_bytes() for p in saved} == {png for png, _ in images} and len(saved) == len(images)
     _assert_images_decode(images)
+
+
+@pytest.mark.parametrize(
+    ("report", "calls"),
+    [
+        ("plan_report", lambda plan, measured, setup: plan_figure_calls(plan)),
+        ("measured_report", lambda plan, measured, setup: score_figure_calls(measured, setup=setup)),
+    ],
+)
+def test_each_figure_is_its_own_call_and_the_sections_embed_what_it_drew(report, calls, plan, measured, setup, request):
+    # the names of the calls are the report's figures: what the demo draws with its other figures
+    path = request.getfixturevalue(report)
+    saved = {p.stem: p.read_bytes() for p in (path.parent / "figures").glob("*.png")}
+    named = calls(plan, measured, setup)
+    assert set(named) == set(saved)
+    # sections built from PNGs drawn elsewhere embed exactly those (the same page as when drawn here)
+    if report == "plan_report":
+        sections, figures, _ = plan_sections(plan, pngs=saved)
+    else:
+        sections, figures, _ = score_sections(measured, setup=setup, pngs=saved)
+    assert figures == saved
+    page = "".join(body for _, body in sections)
+    assert all(page.count(png_data_uri(png)) == 1 for png in saved.values())
+    assert render_page("t", sections, "s").count("<img") == len(saved)
 
 
 # ---------------------------------------------------------------- the plan report
