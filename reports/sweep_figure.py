@@ -144,7 +144,7 @@ def _label_marks(ax, marks: dict, x_lo: float, x_hi: float) -> None:
 def _label_ends(fig, axes, ends) -> None:
     """Name each line at its end, right of the axes; names pushed apart vertically (display px).
 
-    Drawn once with the names at their wished height so the layout leaves room for
+    Laid out once (not drawn) with the names at their wished height so the layout leaves room for
     them, the layout then frozen, and the names spread by :func:`spread_positions`.
     """
     placed = []
