@@ -22,7 +22,6 @@ from optcal.files.measured_rows import measured_rows
 from optcal.files.measurement_file import parse_poses
 from optcal.files.pose_set import PoseSet
 from optcal.files.setup_file import Setup
-from optcal.solvers.calibration import solve_calibration
 
 if TYPE_CHECKING:
     from optcal.planners.design.load_design import LoadPlan
@@ -196,6 +195,7 @@ def _resume(setup: Setup, kept: PoseSet, taken=()):
     at the calibration of the kept measurements when they calibrate, else at the nominal."""
     from optcal.errors import OptcalError
     from optcal.planners.session.resume import resume_from
+    from optcal.solvers.calibration import solve_calibration  # only to resume: plan itself needs no solver
 
     calibration = None
     if kept.T_world_tool is not None:

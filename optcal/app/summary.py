@@ -15,7 +15,6 @@ from optcal.results.calibration_result import STD_KINDS, CalibrationResult
 from optcal.results.compliance_result import compliance_lines
 from optcal.results.noise_check import NoiseVerdict
 from optcal.results.residual_stats import ResidualStats
-from optcal.solvers.two_step_valley import valley_note
 
 __all__ = [
     "calibration_summary",
@@ -160,6 +159,8 @@ def _noise_lines(result: CalibrationResult) -> list[str]:
         f"chi2/dof = {result.chi2_per_dof:.3f}; stds from the {result.std_from}, "
         f"kind {result.std_kind}: {STD_KINDS[result.std_kind]}"
     ]
+    from optcal.solvers.two_step_valley import valley_note  # lazily: it imports every solver (scipy.optimize)
+
     valley = valley_note(result.two_step)
     if valley:
         lines.append(f"  two-step stds: {valley}")

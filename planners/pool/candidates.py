@@ -17,9 +17,9 @@ import itertools
 
 import numpy as np
 import numpy.typing as npt
-from scipy.stats import qmc
 
 from optcal.errors import ArgumentError
+from optcal.planners.pool.sobol_points import scrambled_sobol
 
 __all__ = ["MIX", "candidate_pool"]
 
@@ -77,7 +77,7 @@ def candidate_pool(
         parts.append(rng.uniform(size=(counts["uniform"], d)))
     if counts["sobol"]:
         m = int(np.ceil(np.log2(counts["sobol"])))  # Sobol is balanced in powers of 2: take a prefix
-        parts.append(qmc.Sobol(d, scramble=True, seed=rng).random_base2(m)[: counts["sobol"]])
+        parts.append(scrambled_sobol(d, m, rng)[: counts["sobol"]])  # scipy.stats.qmc's points, unimported
     for key in MIX:
         sources += [key] * counts[key]
     unit = np.concatenate(parts)

@@ -1,0 +1,100 @@
+"""Scrambled Sobol' points in numpy, bit-identical to ``scipy.stats.qmc.Sobol(d, scramble=True, rng=...)``.
+
+Importing ``scipy.stats`` costs 0.6-1.2 s (it parses the docstrings of every distribution),
+more than the planner's whole selection; the candidate pool needs only one scrambled Sobol'
+draw. This module computes the same points from scipy's own direction numbers (Joe and Kuo,
+criterion D(6), the ``_sobol_direction_numbers.npz`` file that scipy ships) with the same
+random draws in the same order:
+
+- the engine draws from a child of the given generator (``rng.spawn(1)[0]``), as scipy does;
+- shift: ``d x bits`` random bits (``integers(2, dtype=uint32)``), read as integers;
+- linear matrix scramble (LMS): lower-triangular random bit matrices with unit diagonal
+  multiply each direction number's bits (mod 2);
+- the points are the Gray-code XOR sums of the scrambled direction numbers, shifted, times
+  ``2**-bits`` (exact in float64).
+
+Every step is integer arithmetic, so the points are equal, not close;
+``tests/test_sobol_points.py`` holds them to scipy's for several dimensions, sizes and seeds.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from optcal.errors import ArgumentError
+
+__all__ = ["BITS", "scrambled_sobol"]
+
+BITS = 30  # scipy's default: 2**30 points at most
+_MAXDIM = 21201  # dimensions of the direction numbers
+
+
+@functools.cache
+def _direction_numbers() -> tuple[np.ndarray, np.ndarray]:
+    """``(poly (21201,), vinit (21201, 18))`` as scipy stores them (uint32)."""
+    spec = importlib.util.find_spec("scipy")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("scipy is not installed: the Sobol' direction numbers come with it (pip install scipy)")
+    path = Path(next(iter(spec.submodule_search_locations))) / "stats" / "_sobol_direction_numbers.npz"
+    with np.load(path) as dns:
+        return dns["poly"].astype(np.uint32), dns["vinit"].astype(np.uint32)
+
+
+def _direction_matrix(d: int) -> np.ndarray:
+    """The unscrambled direction numbers ``v`` (d, BITS) uint32 (Bratley and Fox's recurrence)."""
+    poly, vinit = _direction_numbers()
+    v = np.zeros((d, BITS), dtype=np.int64)
+    v[0] = 1
+    for j in range(1, d):
+        p = int(poly[j])
+        deg = p.bit_length() - 1
+        row = [int(x) for x in vinit[j, :deg]]
+        for n in range(deg, BITS):
+            new = row[n - deg]
+            for k in range(deg):
+                if (p >> (deg - 1 - k)) & 1:
+                    new ^= row[n - k - 1] << (k + 1)
+            row.append(new)
+        v[j] = row[:BITS]
+    return (v << np.arange(BITS - 1, -1, -1)).astype(np.uint32)
+
+
+def _bits_of(x: np.ndarray) -> np.ndarray:
+    """(..., BITS) the bits of uint32 ``x`` (...), least significant first."""
+    return ((x[..., None] >> np.arange(BITS, dtype=np.uint32)) & 1).astype(np.int64)
+
+
+def scrambled_sobol(d: int, m: int, rng: np.random.Generator) -> np.ndarray:
+    """The first ``2**m`` points (2**m, d) in [0, 1) of a scrambled Sobol' sequence.
+
+    The same points as ``scipy.stats.qmc.Sobol(d, scramble=True, rng=rng).random_base2(m)``,
+    and the same use of ``rng`` (one child spawned from its seed sequence).
+    """
+    if isinstance(d, bool) or not isinstance(d, int | np.integer) or not 1 <= d <= _MAXDIM:
+        raise ArgumentError("d", f"must be a whole number from 1 to {_MAXDIM}, got {d!r}")
+    if isinstance(m, bool) or not isinstance(m, int | np.integer) or not 0 <= m <= BITS:
+        raise ArgumentError("m", f"must be a whole number from 0 to {BITS} (2**m points), got {m!r}")
+    if not isinstance(rng, np.random.Generator):
+        raise ArgumentError("rng", f"must be a numpy Generator, got {type(rng).__name__}")
+    child = rng.spawn(1)[0]
+    shift = child.integers(2, size=(d, BITS), dtype=np.uint32) @ (np.uint32(2) ** np.arange(BITS, dtype=np.uint32))
+    ltm = np.tril(child.integers(2, size=(d, BITS, BITS), dtype=np.uint32)).astype(np.int64)
+    ltm[:, np.arange(BITS), np.arange(BITS)] = 1
+    # LMS: bit b of a scrambled number is the parity of row (BITS-1-b) of ltm, whose column c
+    # weighs bit (BITS-1-c), against the number's bits
+    flip = ltm[:, ::-1, ::-1]  # flip[d, b, c]: row BITS-1-b, column BITS-1-c
+    v_bits = _bits_of(_direction_matrix(d))  # (d, j, c)
+    scrambled = (np.einsum("dbc,djc->djb", flip, v_bits) & 1) << np.arange(BITS)
+    sv = scrambled.sum(axis=2).astype(np.uint32)  # (d, BITS)
+    n = 2**m
+    k = np.arange(n, dtype=np.uint32)
+    gray = k ^ (k >> 1)
+    quasi = np.broadcast_to(shift.astype(np.uint32), (n, d)).copy()
+    for b in range(min(m, BITS)):
+        on = ((gray >> b) & 1).astype(bool)
+        quasi[on] ^= sv[:, b]
+    return quasi * (1.0 / 2**BITS)

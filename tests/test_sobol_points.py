@@ -1,0 +1,58 @@
+"""The candidate pool's Sobol' points (issue 28): numpy's own, equal to scipy.stats.qmc's bit for bit,
+without importing scipy.stats."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import qmc
+
+from optcal.errors import ArgumentError
+from optcal.planners.pool.sobol_points import scrambled_sobol
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("d", [1, 2, 6, 7, 40])
+def test_points_and_the_generator_left_are_scipys(d):
+    for m in (0, 1, 5, 10):
+        for seed in (0, 7):
+            ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+            a = scrambled_sobol(d, m, ours)
+            b = qmc.Sobol(d, scramble=True, rng=theirs).random_base2(m)
+            assert a.dtype == b.dtype and a.shape == b.shape == (2**m, d)
+            np.testing.assert_array_equal(a, b)
+            # the parent generator is left as scipy leaves it (a child spawned, no draws)
+            np.testing.assert_array_equal(ours.uniform(size=4), theirs.uniform(size=4))
+
+
+def test_points_are_a_low_discrepancy_net():
+    # every elementary interval of one dimension holds exactly one of 2**m points: a (0, m, 1)-net
+    x = scrambled_sobol(3, 8, np.random.default_rng(1))
+    for j in range(3):
+        np.testing.assert_array_equal(np.bincount(np.floor(x[:, j] * 256).astype(int), minlength=256), 1)
+
+
+def test_bad_arguments_name_the_rule():
+    rng = np.random.default_rng(0)
+    with pytest.raises(ArgumentError, match=r"^d must"):
+        scrambled_sobol(0, 3, rng)
+    with pytest.raises(ArgumentError, match=r"^m must"):
+        scrambled_sobol(2, 31, rng)
+    with pytest.raises(ArgumentError, match=r"^rng must"):
+        scrambled_sobol(2, 3, 0)  # type: ignore[arg-type]
+
+
+def test_the_candidate_pool_does_not_import_scipy_stats():
+    code = (
+        "import sys\n"
+        "from optcal.planners.pool.candidates import candidate_pool\n"
+        "candidate_pool([0.0] * 6, [1.0] * 6, 2000)\n"
+        "print('scipy.stats' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert done.stdout.split()[-1] == "False"
