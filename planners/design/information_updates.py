@@ -14,7 +14,14 @@ import numpy as np
 from optcal.errors import ArgumentError
 from optcal.planners.design.design_criteria import inverse_factor
 
-__all__ = ["GAIN_CHUNK_FLOATS", "chunks", "logdet_unit_spd", "ridge_start", "symmetric_inverse"]
+__all__ = [
+    "GAIN_CHUNK_FLOATS",
+    "chunks",
+    "logdet_unit_spd",
+    "logdet_unit_spd_last",
+    "ridge_start",
+    "symmetric_inverse",
+]
 
 # Candidate chunks hold about this many floats per temporary (32 MB), whatever N is.
 _CHUNK_FLOATS = 1 << 22
@@ -48,14 +55,21 @@ def logdet_unit_spd(S: np.ndarray) -> np.ndarray:
     vectorised over the stack with the stack axis last: ~3x faster than
     ``np.linalg.slogdet``, which factors one small matrix at a time.
     """
-    n, r, _ = S.shape
-    L = np.ascontiguousarray(S.transpose(1, 2, 0))
-    out = np.zeros(n)
+    return logdet_unit_spd_last(np.ascontiguousarray(S.transpose(1, 2, 0)))
+
+
+def logdet_unit_spd_last(L: np.ndarray) -> np.ndarray:
+    """:func:`logdet_unit_spd` of matrices stored with the stack axes last: L (r, r, ...) -> (...).
+
+    L is overwritten (by its elimination).
+    """
+    r = L.shape[0]
+    out = np.zeros(L.shape[2:])
     for j in range(r):
         d = L[j, j]
         out += np.log(d)
         if j < r - 1:
-            L[j + 1 :, j + 1 :] -= (L[j + 1 :, j] / d)[:, None, :] * L[j, None, j + 1 :]
+            L[j + 1 :, j + 1 :] -= (L[j + 1 :, j] / d)[:, None] * L[j, None, j + 1 :]
     return out
 
 

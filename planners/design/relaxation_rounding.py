@@ -23,7 +23,7 @@ from optcal.errors import ArgumentError
 from optcal.planners.design.design_arguments import as_blocks, as_indices, as_int, as_prior
 from optcal.planners.design.design_criteria import gram
 from optcal.planners.design.design_memo import remembered
-from optcal.planners.design.fedorov_exchange import exchange
+from optcal.planners.design.lockstep_exchange import exchange_each
 
 __all__ = ["round_relaxation"]
 
@@ -76,10 +76,10 @@ def round_relaxation(
         p = w_r**alpha + 1e-6
         probs.append(p / p.sum())
     rng = np.random.default_rng(seed)
+    starts = np.array([rng.choice(allowed, size=k, replace=False, p=probs[r % len(probs)]) for r in range(rounds)])
+    polished = exchange_each(A, starts, F0, allowed)  # exchange(A, start, F0, candidate_subset=allowed), together
     best, best_value = incumbent, _logdet(A, F0, incumbent)
-    for r in range(rounds):
-        start = rng.choice(allowed, size=k, replace=False, p=probs[r % len(probs)])
-        candidate = exchange(A, start, F0, candidate_subset=allowed)
+    for candidate in polished:
         value = _logdet(A, F0, candidate)
         if value > best_value + 1e-12 * abs(best_value):
             best, best_value = candidate, value
