@@ -8,6 +8,7 @@ Works on whitened blocks (``M_ref = I``); every returned weight vector is certif
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -29,25 +30,22 @@ _WORKING_PER_POSE = 8
 
 def _line_search(mu: np.ndarray, step_max: float) -> tuple[float, float]:
     """Maximise ``φ(γ) = Σ log(1 + γ μ)`` on [0, step_max]; returns (γ, φ(γ)). φ'(0) > 0 assumed."""
-
-    def slope(x: float) -> float:
-        den = 1.0 + x * mu
-        return -np.inf if (den <= 0).any() else float((mu / den).sum())
-
-    if slope(step_max) >= 0:
+    den = 1.0 + step_max * mu
+    if den.min() > 0 and float((mu / den).sum()) >= 0:
         step = step_max
     else:
+        mu2 = mu**2
         lo, hi = 0.0, step_max
         step = 0.5 * step_max
         for _ in range(100):
-            s = slope(step)
+            den = 1.0 + step * mu
+            s = -math.inf if den.min() <= 0 else float((mu / den).sum())
             if s > 0:
                 lo = step
             else:
                 hi = step
-            den = 1.0 + step * mu
-            curv = float((mu**2 / den**2).sum())
-            newton = step + s / curv if np.isfinite(s) and curv > 0 else -1.0
+            curv = float((mu2 / den**2).sum())
+            newton = step + s / curv if math.isfinite(s) and curv > 0 else -1.0
             step = newton if lo < newton < hi else 0.5 * (lo + hi)
             if hi - lo <= 1e-12 * step_max or abs(s) <= 1e-14:
                 break
@@ -57,13 +55,18 @@ def _line_search(mu: np.ndarray, step_max: float) -> tuple[float, float]:
 def _fw_inner(
     A: np.ndarray, F0: np.ndarray, k: int, w: np.ndarray, tol: float, deadline: float, max_iter: int = 20000
 ) -> tuple[np.ndarray, float]:
-    """Pairwise / away-step Frank-Wolfe on a working set A (n, r, m) from feasible w (n,)."""
+    """Pairwise / away-step Frank-Wolfe on a working set A (n, r, m) from feasible w (n,).
+
+    ``Σ w_i F_i`` is ``np.tensordot(w, F, 1)`` computed as tensordot does (one ``dot`` of the
+    flattened F), without its argument handling, as are the steps' ``Σ d_i F_i``.
+    """
     n, r, m = A.shape
-    F = np.einsum("nri,nrj->nij", A, A)
+    F = np.einsum("nri,nrj->nij", A, A).reshape(n, m * m)
+    flat = A.reshape(-1, m)
     gap = np.inf
     for it in range(max_iter):
-        Linv, _ = information_factor(F0 + np.tensordot(w, F, 1))
-        Z = A.reshape(-1, m) @ Linv.T
+        Linv, _ = information_factor(F0 + np.dot(w.reshape(1, n), F).reshape(m, m))
+        Z = flat @ Linv.T
         g = np.einsum("ij,ij->i", Z, Z).reshape(n, r).sum(axis=1)
         order = np.argsort(-g, kind="stable")
         s = np.zeros(n)
@@ -82,7 +85,7 @@ def _fw_inner(
             if step_max <= 0 or float(g @ d) <= 0:
                 continue
             nz = np.flatnonzero(d)
-            Delta = np.tensordot(d[nz], F[nz], 1)
+            Delta = np.dot(d[nz].reshape(1, nz.size), F[nz]).reshape(m, m)
             mu = np.linalg.eigvalsh(Linv @ Delta @ Linv.T)
             step, rise = _line_search(mu, step_max)
             if rise > best[0]:
