@@ -10,11 +10,24 @@ as m and rad columns are). Prints, per pool size N (k = 30 poses):
 - D-efficiency against the bound of greedy, greedy + exchange, + rounding and the random
   baseline (mean and best of 5 random designs), measured in the same run.
 
-Run: ``.venv/bin/python benchmarks/selection.py``
+With ``--against REF`` (issue 28) instead: the stages of the example setup's plan (the
+candidate pool of 20000 and its feasibility, the information blocks, greedy, exchange, the
+certified bound for 30 poses, the relaxation's roundings, the paper recipe's looser bound for
+28 poses, and the import of the planner's design modules), timed in fresh processes of this
+tree and of a git worktree of REF, alternating (old first, then new first, ...), each figure
+the median of ``--repeats``; printed as old, new and old / new, with whether both trees
+picked the same poses and certified the same bound (bit for bit).
+
+Run: ``.venv/bin/python benchmarks/selection.py [--against REF [--repeats 5]]``
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -83,5 +96,90 @@ def main() -> None:
             )
 
 
+# One tree's stages, run by a fresh interpreter: ``optcal`` from the tree given first (PYTHONPATH) and
+# its planners/ folder for ``optcal.planners`` (the editable install would take this checkout's).
+_STAGES = """
+import importlib.util, json, sys, time
+tree = sys.argv[1]
+class TreeFolders:
+    def find_spec(self, name, path=None, target=None):
+        if name != "optcal.planners":
+            return None
+        init = f"{tree}/planners/__init__.py"
+        return importlib.util.spec_from_file_location(name, init, submodule_search_locations=[f"{tree}/planners"])
+sys.meta_path.insert(0, TreeFolders())
+t = {}
+c = time.perf_counter()
+from optcal.files.setup_file import read_setup_file
+from optcal.identification.design_information import design_information
+from optcal.planners.design.design_bound import d_optimal_bound
+from optcal.planners.design.fedorov_exchange import exchange
+from optcal.planners.design.greedy_design import greedy
+from optcal.planners.design.relaxation_rounding import round_relaxation
+from optcal.planners.plan.plan_design import design_problem
+from optcal.planners.pool.feasible_pool import feasible_pool
+t["import of the planner"] = time.perf_counter() - c
+setup = read_setup_file(f"{tree}/examples/setup.toml")
+def timed(name, fn):
+    c = time.perf_counter()
+    out = fn()
+    t[name] = time.perf_counter() - c
+    return out
+pool = timed("pool and feasibility", lambda: feasible_pool(setup, 20000, 0))
+info = timed("information blocks", lambda: design_information(design_problem(setup, pool.q_rad)))
+A, F0 = info.blocks, info.F0
+g = timed("greedy", lambda: greedy(A, 30, F0=F0))
+x = timed("exchange", lambda: exchange(A, g, F0=F0))
+b = timed("bound (30 poses)", lambda: d_optimal_bound(A, 30, F0=F0))
+r = timed("roundings (32)", lambda: round_relaxation(A, b.weights, x, F0=F0))
+b28 = timed("bound (28 poses, gap 1e-3)", lambda: d_optimal_bound(A, 28, F0=F0, gap_tol=1e-3))
+print(json.dumps({"t": t, "result": [g.tolist(), x.tolist(), r.tolist(), b.weights.tolist(), b.logdet_upper,
+                  b.relaxed_logdet, b.gap, b28.logdet_upper, b28.gap]}))
+"""
+
+
+def _stages(tree: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, "-c", _STAGES, str(tree)], cwd=tree, env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def against(ref: str, repeats: int) -> None:
+    """The example plan's stages, this tree against a worktree of ``ref`` (see the module docstring)."""
+    base = ROOT / "benchmarks" / "out" / "selection_base"
+    if base.exists():
+        subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), ref], cwd=ROOT, check=True)
+    try:
+        runs: dict[str, list[dict]] = {"old": [], "new": []}
+        load = os.getloadavg()[0]
+        for i in range(repeats):
+            for name in ("old", "new") if i % 2 == 0 else ("new", "old"):
+                runs[name].append(_stages(base if name == "old" else ROOT))
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    print(f"== the example plan's stages (20000 candidates, 30 poses): {ref} against this tree, median of {repeats} ==")
+    print(f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
+    print(f"{'stage':<28} {'old s':>8} {'new s':>8} {'old/new':>8}")
+    total = {"old": 0.0, "new": 0.0}
+    for stage in runs["old"][0]["t"]:
+        old = statistics.median(r["t"][stage] for r in runs["old"])
+        new = statistics.median(r["t"][stage] for r in runs["new"])
+        total["old"], total["new"] = total["old"] + old, total["new"] + new
+        print(f"{stage:<28} {old:8.3f} {new:8.3f} {old / new:8.2f}")
+    print(f"{'all of them':<28} {total['old']:8.3f} {total['new']:8.3f} {total['old'] / total['new']:8.2f}")
+    same = all(r["result"] == runs["old"][0]["result"] for r in runs["old"] + runs["new"])
+    print("designs and bounds bit-identical in both trees:", "yes" if same else "NO")
+
+
 if __name__ == "__main__":
-    main()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--against", metavar="REF", help="time the example plan's stages against this commit")
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    if args.against:
+        against(args.against, args.repeats)
+    else:
+        main()

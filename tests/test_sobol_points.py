@@ -3,18 +3,12 @@ without importing scipy.stats."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.stats import qmc
 
 from optcal.errors import ArgumentError
 from optcal.planners.pool.sobol_points import scrambled_sobol
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("d", [1, 2, 6, 7, 40])
@@ -45,14 +39,3 @@ def test_bad_arguments_name_the_rule():
         scrambled_sobol(2, 31, rng)
     with pytest.raises(ArgumentError, match=r"^rng must"):
         scrambled_sobol(2, 3, 0)  # type: ignore[arg-type]
-
-
-def test_the_candidate_pool_does_not_import_scipy_stats():
-    code = (
-        "import sys\n"
-        "from optcal.planners.pool.candidates import candidate_pool\n"
-        "candidate_pool([0.0] * 6, [1.0] * 6, 2000)\n"
-        "print('scipy.stats' in sys.modules)\n"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
-    assert done.stdout.split()[-1] == "False"

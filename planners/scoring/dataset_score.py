@@ -51,8 +51,6 @@ from optcal.planners.scoring.score_result import (
     WeakDirection,
 )
 from optcal.results.calibration_result import CalibrationResult
-from optcal.solvers.calibration import solve_calibration
-from optcal.synthetic.monte_carlo import monte_carlo
 
 __all__ = ["MAX_MONTE_CARLO", "DatasetScore", "Progress", "score_dataset"]
 
@@ -147,6 +145,9 @@ def _calibrated(
     result: CalibrationResult | None = None
     note: str | None = None
     if measured:
+        # lazily: a pose list needs no solver (scipy.optimize)
+        from optcal.solvers.calibration import solve_calibration
+
         say("calibration", 0, 1)
         try:
             result = solve_calibration(setup, poses)
@@ -323,6 +324,8 @@ def score_dataset(
         times["poses to add"] = time.perf_counter() - t
     mc = None
     if monte_carlo_runs > 0:
+        from optcal.synthetic.monte_carlo import monte_carlo
+
         t = time.perf_counter()
         mc = monte_carlo(
             info.problem, monte_carlo_runs, x_true=x, seed=seed,

@@ -7,6 +7,7 @@ the printed summary read it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,7 +21,9 @@ from optcal.planners.plan.plan_result import STD_UNITS
 from optcal.results.calibration_result import CalibrationResult
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_verdict
 from optcal.results.outliers import FlaggedPose
-from optcal.synthetic.monte_carlo import MonteCarlo
+
+if TYPE_CHECKING:  # a type only: importing it imports every solver (scipy.optimize)
+    from optcal.synthetic.monte_carlo import MonteCarlo
 
 __all__ = [
     "SCHEMA",
