@@ -20,11 +20,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 from optcal.errors import ArgumentError, SolverError
 from optcal.files.json_document import JsonObject
 from optcal.planners.design.design_arguments import as_blocks, as_int, as_prior
+from optcal.planners.design.design_criteria import lower_inverse
 from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
 from optcal.planners.design.relaxation_certificate import certificate, project_capped_simplex, weighted_gram
@@ -195,7 +195,7 @@ def _whitener(M_ref: np.ndarray, m: int) -> tuple[np.ndarray, float]:
             "directions: every design is singular"
         )
     L = np.linalg.cholesky(Me)
-    T = solve_triangular(L, np.eye(m), lower=True).T / d[:, None]
+    T = lower_inverse(L).T / d[:, None]
     return T, 2.0 * float(np.log(np.diag(L)).sum() + np.log(d).sum())
 
 

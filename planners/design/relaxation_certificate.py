@@ -9,9 +9,9 @@ the k largest ∇f_i) - ∇f·w`` bounds f over the whole feasible set
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dtrtrs
 
 from optcal.errors import SolverError
+from optcal.planners.design.design_criteria import lower_inverse
 from optcal.planners.design.information_updates import chunks
 
 __all__ = [
@@ -47,20 +47,12 @@ def relaxation_gradient(A: np.ndarray, Linv: np.ndarray) -> np.ndarray:
 
 
 def information_factor(M: np.ndarray) -> tuple[np.ndarray, float]:
-    """``L⁻¹`` and ``log det M`` for a PD M (whitened, so plain Cholesky is well conditioned).
-
-    ``L⁻¹`` is ``scipy.linalg.solve_triangular(L, I, lower=True)``'s, bit for bit: the same LAPACK
-    call (``trtrs`` on the C-ordered factor's transpose) without its input checks, which cost more
-    than the solve at this size (Frank-Wolfe calls this at every iteration).
-    """
+    """``L⁻¹`` and ``log det M`` for a PD M (whitened, so plain Cholesky is well conditioned)."""
     try:
         L = np.linalg.cholesky(M)
     except np.linalg.LinAlgError as err:
         raise SolverError("relaxed information matrix M(w) is not positive definite") from err
-    Linv, info = dtrtrs(L.T, np.eye(len(M)), lower=0, trans=1)
-    if info != 0:
-        raise SolverError("relaxed information matrix M(w) is not positive definite")
-    return Linv, 2.0 * float(np.log(np.diag(L)).sum())
+    return lower_inverse(L), 2.0 * float(np.log(np.diag(L)).sum())
 
 
 def top_k_sum(g: np.ndarray, k: int) -> float:

@@ -1,0 +1,31 @@
+"""The speed work's rewrites of the selection's linear algebra are exact (issue 28): the same
+floating-point results as the calls they replace, so plans and certificates keep their bytes."""
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from optcal.planners.design.design_criteria import lower_inverse
+from optcal.planners.design.information_updates import logdet_unit_spd, logdet_unit_spd_last
+
+
+def test_lower_inverse_is_solve_triangular_bit_for_bit():
+    rng = np.random.default_rng(0)
+    for m in (1, 2, 5, 16, 40):
+        for _ in range(10):
+            X = rng.standard_normal((m, m + 3))
+            L = np.linalg.cholesky(X @ X.T + 1e-3 * np.eye(m))
+            for order in (L, np.asfortranarray(L)):
+                ours, theirs = lower_inverse(order), solve_triangular(order, np.eye(m), lower=True)
+                np.testing.assert_array_equal(ours, theirs)
+                assert ours.flags.f_contiguous == theirs.flags.f_contiguous  # what follows sees the same layout
+                np.testing.assert_allclose(ours @ order, np.eye(m), atol=1e-8)
+
+
+def test_stack_last_logdet_is_the_stacked_one_and_slogdet():
+    rng = np.random.default_rng(1)
+    W = rng.standard_normal((3, 7, 6, 16))
+    S = np.eye(6) + np.matmul(W, W.transpose(0, 1, 3, 2))  # (3, 7, 6, 6), S ⪰ I
+    last = logdet_unit_spd_last(np.ascontiguousarray(S.transpose(2, 3, 0, 1)))
+    assert last.shape == (3, 7)
+    np.testing.assert_array_equal(last.reshape(-1), logdet_unit_spd(S.reshape(-1, 6, 6)))
+    np.testing.assert_allclose(last, np.linalg.slogdet(S)[1], rtol=1e-12)
