@@ -81,14 +81,15 @@ def _fw_inner(
         if need > 0 and frac.size:
             v[frac[np.argsort(g[frac], kind="stable")[:need]]] = 1.0
         best = (0.0, 0.0, None)
-        for d, step_max in ((s - w, 1.0), (s - v, _pairwise_max(w, s - v))):
+        pairwise = s - v
+        for d, step_max in ((s - w, 1.0), (pairwise, _pairwise_max(w, pairwise))):
             slope = float(g @ d)  # φ'(0) = Σ μ
             if step_max <= 0 or slope <= 0:
                 continue
             # φ is concave, φ(γ) <= γ φ'(0): a direction that cannot beat the best rise found is not
             # searched (its rise would not replace the best). The slack covers the rounding of Σ μ
             # against ∇f·d (each term's error is below 1e-15 of Σ |d_i| ∇f_i).
-            if step_max * (slope + 1e-10 * float(g @ np.abs(d))) < best[0]:
+            if best[0] > 0 and step_max * (slope + 1e-10 * float(g @ np.abs(d))) < best[0]:
                 continue
             nz = np.flatnonzero(d)
             Delta = np.dot(d[nz].reshape(1, nz.size), F[nz]).reshape(m, m)
