@@ -15,8 +15,10 @@ candidate pool of 20000 and its feasibility, the information blocks, greedy, exc
 certified bound for 30 poses, the relaxation's roundings, the paper recipe's looser bound for
 28 poses, and the import of the planner's design modules), timed in fresh processes of this
 tree and of a git worktree of REF, alternating (old first, then new first, ...), each figure
-the median of ``--repeats``; printed as old, new and old / new, with whether both trees
-picked the same poses and certified the same bound (bit for bit).
+the median of ``--repeats``; printed as old, new (computed: ``OPTCAL_CACHE=off``) and old / new,
+and this tree again reading the designs an earlier process stored on disk
+(planners/design/design_store.py), with whether every run picked the same poses and certified
+the same bound (bit for bit).
 
 Run: ``.venv/bin/python benchmarks/selection.py [--against REF [--repeats 5]]``
 """
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -138,8 +141,11 @@ print(json.dumps({"t": t, "result": [g.tolist(), x.tolist(), r.tolist(), b.weigh
 """
 
 
-def _stages(tree: Path) -> dict:
+def _stages(tree: Path, store: Path | None = None) -> dict:
+    """One tree's stages; with ``store``, the designs stored on disk there (planners/design/design_store.py),
+    else computed (``OPTCAL_CACHE=off``)."""
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    env.update({"OPTCAL_CACHE": "on", "OPTCAL_CACHE_DIR": str(store)} if store else {"OPTCAL_CACHE": "off"})
     done = subprocess.run(
         [sys.executable, "-c", _STAGES, str(tree)], cwd=tree, env=env, capture_output=True, text=True, check=True
     )
@@ -153,24 +159,31 @@ def against(ref: str, repeats: int) -> None:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
     subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), ref], cwd=ROOT, check=True)
     try:
-        runs: dict[str, list[dict]] = {"old": [], "new": []}
+        runs: dict[str, list[dict]] = {"old": [], "new": [], "stored": []}
         load = os.getloadavg()[0]
+        store = ROOT / "benchmarks" / "out" / "selection_store"
+        shutil.rmtree(store, ignore_errors=True)
+        _stages(ROOT, store)  # fills the store: what a plan leaves for the next plan or score
         for i in range(repeats):
-            for name in ("old", "new") if i % 2 == 0 else ("new", "old"):
-                runs[name].append(_stages(base if name == "old" else ROOT))
+            for name in ("old", "new", "stored") if i % 2 == 0 else ("stored", "new", "old"):
+                runs[name].append(_stages(base if name == "old" else ROOT, store if name == "stored" else None))
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
     print(f"== the example plan's stages (20000 candidates, 30 poses): {ref} against this tree, median of {repeats} ==")
     print(f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
-    print(f"{'stage':<28} {'old s':>8} {'new s':>8} {'old/new':>8}")
-    total = {"old": 0.0, "new": 0.0}
+    print("(new: computed, OPTCAL_CACHE=off; stored: the same tree reading what an earlier process stored)")
+    print(f"{'stage':<28} {'old s':>8} {'new s':>8} {'old/new':>8} {'stored s':>9}")
+    total = {"old": 0.0, "new": 0.0, "stored": 0.0}
     for stage in runs["old"][0]["t"]:
-        old = statistics.median(r["t"][stage] for r in runs["old"])
-        new = statistics.median(r["t"][stage] for r in runs["new"])
-        total["old"], total["new"] = total["old"] + old, total["new"] + new
-        print(f"{stage:<28} {old:8.3f} {new:8.3f} {old / new:8.2f}")
-    print(f"{'all of them':<28} {total['old']:8.3f} {total['new']:8.3f} {total['old'] / total['new']:8.2f}")
-    same = all(r["result"] == runs["old"][0]["result"] for r in runs["old"] + runs["new"])
+        t = {name: statistics.median(r["t"][stage] for r in runs[name]) for name in total}
+        for name in total:
+            total[name] += t[name]
+        print(f"{stage:<28} {t['old']:8.3f} {t['new']:8.3f} {t['old'] / t['new']:8.2f} {t['stored']:9.3f}")
+    print(
+        f"{'all of them':<28} {total['old']:8.3f} {total['new']:8.3f} {total['old'] / total['new']:8.2f}"
+        f" {total['stored']:9.3f}"
+    )
+    same = all(r["result"] == runs["old"][0]["result"] for r in runs["old"] + runs["new"] + runs["stored"])
     print("designs and bounds bit-identical in both trees:", "yes" if same else "NO")
 
 

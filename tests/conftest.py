@@ -6,6 +6,9 @@ import os
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# no design stored on disk across runs (planners/design/design_store.py): every test computes its own
+# (tests/test_design_store.py turns it on in a folder of its own)
+os.environ["OPTCAL_CACHE"] = "off"
 
 import pytest  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402

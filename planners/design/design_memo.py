@@ -8,19 +8,25 @@ greedy selection, certified bound and roundings, from bit-identical blocks.
 value of a repeated call (arrays copied, so a caller cannot change what is stored);
 :func:`remembered_per_setup` keys by the setup object itself (alive, the same object:
 a :class:`~optcal.files.setup_file.Setup` is immutable) and the other arguments. Only
-the last :data:`MAX_ENTRIES` calls are kept. Nothing is stored across processes.
+the last :data:`MAX_ENTRIES` calls are kept. Across processes, :func:`remembered` calls are
+also stored on disk (:mod:`~optcal.planners.design.design_store`: keyed by every input and the
+code, ``OPTCAL_CACHE=off`` turns it off); :func:`remembered_per_setup` calls are not (a setup
+is more than its arrays).
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import inspect
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from typing import Any, Concatenate, ParamSpec, TypeVar, cast
 
 import numpy as np
+
+from optcal.planners.design import design_store
 
 __all__ = ["MAX_ENTRIES", "clear", "remembered", "remembered_per_setup"]
 
@@ -65,12 +71,20 @@ def _lookup(key: tuple[object, ...], compute: Callable[[], _R]) -> _R:
 
 
 def remembered(fn: Callable[_P, _R]) -> Callable[_P, _R]:
-    """``fn`` with its calls remembered by the content of every argument."""
+    """``fn`` with its calls remembered by the content of every argument (in the process, and on
+    disk unless the call has a wall-clock limit ``time_limit_s``)."""
+    signature = inspect.signature(fn)
+    name = f"{fn.__module__}.{fn.__qualname__}"
 
     @functools.wraps(fn)
     def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
-        key = (fn.__module__, fn.__qualname__, _digest([*args, *sorted(kwargs.items())]))
-        return _lookup(key, lambda: fn(*args, **kwargs))
+        digest = _digest([*args, *sorted(kwargs.items())])
+        timed = signature.bind(*args, **kwargs).arguments.get("time_limit_s") is not None
+
+        def compute() -> _R:
+            return design_store.fetch(name, digest, lambda: fn(*args, **kwargs), storable=not timed)
+
+        return _lookup((fn.__module__, fn.__qualname__, digest), compute)
 
     return wrapper
 

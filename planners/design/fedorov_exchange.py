@@ -21,6 +21,7 @@ from optcal.planners.design.design_arguments import (
     check_ridge,
 )
 from optcal.planners.design.design_criteria import design_value, gram
+from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.information_updates import ridge_start
 from optcal.planners.design.swap_ratios import SwapScorer
 
@@ -34,6 +35,7 @@ _REL_TOL = 1e-9
 _SHORTLIST = 32
 
 
+@remembered  # a plan and its score share the polished selection (design_memo.py)
 def exchange(
     blocks: np.ndarray,
     selected: np.ndarray,
