@@ -88,13 +88,17 @@ def source_digest(design_folder: Path) -> str:
 
 @functools.cache
 def code_version() -> str:
-    """:func:`source_digest` of this package's design modules (read once a process)."""
-    return source_digest(Path(__file__).resolve().parent)
+    """:func:`source_digest` of this package's design modules (read once a process); "" when
+    they cannot be read (then nothing is stored)."""
+    try:
+        return source_digest(Path(__file__).resolve().parent)
+    except OSError:
+        return ""
 
 
 def fetch(name: str, digest: str, compute: Callable[[], _R], storable: bool = True) -> _R:
     """The stored value of ``name`` called with arguments of ``digest``, else ``compute()`` (then stored)."""
-    if not (storable and enabled()):
+    if not (storable and enabled() and code_version()):
         return compute()
     key = hashlib.blake2b(f"{name}|{digest}|{code_version()}".encode(), digest_size=20).hexdigest()
     path = folder() / f"{key}.npz"
