@@ -101,8 +101,9 @@ def test_poses_to_add_without_a_measurer_stay_within_the_limits_and_say_so():
 
 
 def test_the_score_imports_neither_the_solvers_nor_scipy_stats():
-    # issue 28: scipy.optimize (the solvers: for measurement files and --monte-carlo) and scipy.stats
-    # (0.6 s each) are imported only by what needs them; the candidate pool's Sobol' points are numpy's
+    # issue 28: scipy.optimize (the solvers: for measurement files and --monte-carlo), scipy.special
+    # (the noise and outlier tests of measurements) and scipy.stats (0.3-0.6 s each) are imported
+    # only by what needs them; the candidate pool's Sobol' points are numpy's
     import subprocess
     import sys
 
@@ -111,7 +112,7 @@ def test_the_score_imports_neither_the_solvers_nor_scipy_stats():
         "import optcal.app.score_job, optcal.planners.scoring.dataset_score, optcal.planners.plan.plan_design\n"
         "from optcal.planners.pool.candidates import candidate_pool\n"
         "candidate_pool([0.0] * 6, [1.0] * 6, 2000)\n"
-        "print(sorted(m for m in ('scipy.optimize', 'scipy.stats', 'cvxpy') if m in sys.modules))\n"
+        "print(sorted(m for m in ('scipy.optimize', 'scipy.special', 'scipy.stats', 'cvxpy') if m in sys.modules))\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.splitlines()[-1] == "[]"

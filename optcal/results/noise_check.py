@@ -34,8 +34,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scipy.special import gammaincc
-
 from optcal.files.json_document import JsonObject
 from optcal.option_words import option
 
@@ -89,6 +87,9 @@ class NoiseCheck:
 def noise_check(chi2_per_dof: float, dof: int) -> NoiseCheck:
     """The verdict on ``chi2_per_dof`` with ``dof`` degrees of freedom (see the module docstring)."""
     dof = max(int(dof), 1)
+    # lazily: scipy.special costs 0.3 s to import, and the planner and score never need it
+    from scipy.special import gammaincc
+
     p = float(gammaincc(dof / 2.0, chi2_per_dof * dof / 2.0))
     if chi2_per_dof > CHI2_FAR:
         verdict = "far above"

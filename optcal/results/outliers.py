@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import gammaincc
 
 from optcal.errors import ArgumentError
 from optcal.files.json_document import JsonObject
@@ -126,6 +125,9 @@ def studentised_statistic(
 
 def outlier_report(statistic: np.ndarray, rows_per_pose: int) -> OutlierReport:
     """p-values and Bonferroni flags of the (N,) studentised statistics of all poses."""
+    # lazily: scipy.special costs 0.3 s to import, and the planner and score never need it
+    from scipy.special import gammaincc
+
     t = np.asarray(statistic, dtype=float)
     p = gammaincc(rows_per_pose / 2.0, t / 2.0)  # chi-square upper tail
     return OutlierReport(t, p, p < ALPHA / t.size, rows_per_pose)
