@@ -15,7 +15,8 @@ candidate pool of 20000 and its feasibility, the information blocks, greedy, exc
 certified bound for 30 poses, the relaxation's roundings, the paper recipe's looser bound for
 28 poses, and the import of the planner's design modules), timed in fresh processes of this
 tree and of a git worktree of REF, alternating (old first, then new first, ...), each figure
-the median of ``--repeats``; printed as old, new (computed: ``OPTCAL_CACHE=off``) and old / new,
+the median of ``--repeats`` in CPU seconds of the process (one BLAS thread: its compute, less
+hostage to other users' load than wall time); printed as old, new (computed: ``OPTCAL_CACHE=off``) and old / new,
 and this tree again reading the designs an earlier process stored on disk
 (planners/design/design_store.py), with whether every run picked the same poses and certified
 the same bound (bit for bit).
@@ -112,7 +113,7 @@ class TreeFolders:
         return importlib.util.spec_from_file_location(name, init, submodule_search_locations=[f"{tree}/planners"])
 sys.meta_path.insert(0, TreeFolders())
 t = {}
-c = time.perf_counter()
+c = time.process_time()
 from optcal.files.setup_file import read_setup_file
 from optcal.identification.design_information import design_information
 from optcal.planners.design.design_bound import d_optimal_bound
@@ -121,12 +122,12 @@ from optcal.planners.design.greedy_design import greedy
 from optcal.planners.design.relaxation_rounding import round_relaxation
 from optcal.planners.plan.plan_design import design_problem
 from optcal.planners.pool.feasible_pool import feasible_pool
-t["import of the planner"] = time.perf_counter() - c
+t["import of the planner"] = time.process_time() - c
 setup = read_setup_file(f"{tree}/examples/setup.toml")
 def timed(name, fn):
-    c = time.perf_counter()
+    c = time.process_time()
     out = fn()
-    t[name] = time.perf_counter() - c
+    t[name] = time.process_time() - c
     return out
 pool = timed("pool and feasibility", lambda: feasible_pool(setup, 20000, 0))
 info = timed("information blocks", lambda: design_information(design_problem(setup, pool.q_rad)))
@@ -172,7 +173,7 @@ def against(ref: str, repeats: int) -> None:
     print(f"== the example plan's stages (20000 candidates, 30 poses): {ref} against this tree, median of {repeats} ==")
     print(f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
     print("(new: computed, OPTCAL_CACHE=off; stored: the same tree reading what an earlier process stored)")
-    print(f"{'stage':<28} {'old s':>8} {'new s':>8} {'old/new':>8} {'stored s':>9}")
+    print(f"{'stage (CPU s)':<28} {'old s':>8} {'new s':>8} {'old/new':>8} {'stored s':>9}")
     total = {"old": 0.0, "new": 0.0, "stored": 0.0}
     for stage in runs["old"][0]["t"]:
         t = {name: statistics.median(r["t"][stage] for r in runs[name]) for name in total}
