@@ -9,9 +9,9 @@ the k largest ∇f_i) - ∇f·w`` bounds f over the whole feasible set
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 from optcal.errors import SolverError
+from optcal.planners.design.design_criteria import lower_inverse
 from optcal.planners.design.information_updates import chunks
 
 __all__ = [
@@ -52,7 +52,7 @@ def information_factor(M: np.ndarray) -> tuple[np.ndarray, float]:
         L = np.linalg.cholesky(M)
     except np.linalg.LinAlgError as err:
         raise SolverError("relaxed information matrix M(w) is not positive definite") from err
-    return solve_triangular(L, np.eye(len(M)), lower=True), 2.0 * float(np.log(np.diag(L)).sum())
+    return lower_inverse(L), 2.0 * float(np.log(np.diag(L)).sum())
 
 
 def top_k_sum(g: np.ndarray, k: int) -> float:
