@@ -30,9 +30,13 @@ __all__ = ["Clearance", "link_frames", "min_clearance", "segment_distance", "wor
 
 # A segment shorter than 1e-12 m is a point (its squared length would divide).
 _POINT_LENGTH2_M2 = 1e-24
-# Pose chunks hold about this many capsule pairs: ~30 temporaries of 3 x 8 bytes each
-# stay a few tens of MB and mostly in cache, whatever N is.
-_PAIRS_PER_CHUNK = 1 << 13
+# Pose chunks hold about this many capsule pairs: a few temporaries of 3 x 8 bytes each for the
+# bounds, the exact distances only for the pairs that may be the closest (a sixth or so): a few MB
+# whatever N is.
+_PAIRS_PER_CHUNK = 1 << 17
+# A pair whose bounding-sphere lower bound exceeds a computed pair distance by more than this
+# is not measured exactly (far above the rounding of either at metre scale, far below any clearance).
+_PRUNE_TOL_M = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -251,7 +255,7 @@ def min_clearance(
         B: (N, L, 2, 3) moving capsules, or (L, 2, 3) static ones (obstacles) [m].
         radius_B: (L,) radii [m].
         exclude: (k, l) pairs not to check (bodies bolted together, adjacent links).
-        chunk_size: poses per chunk; default: about 2^13 capsule pairs per chunk,
+        chunk_size: poses per chunk; default: about 2^17 capsule pairs per chunk,
             so memory stays bounded for any N. The result does not depend on it.
 
     Returns:
@@ -280,18 +284,61 @@ def min_clearance(
         return Clearance(distance, pair)
     step = int(chunk_size) if chunk_size is not None else max(1, _PAIRS_PER_CHUNK // kk.size)
     radii = rA[kk] + rB[ll]
-    if B.ndim == 3:  # static: one (3, 1, P) copy broadcast over every chunk
-        q0, d2, e = _components(B[ll][None])
+    spheres = _spheres(A), _spheres(B)
     for start in range(0, N, step):
-        stop = min(start + step, N)
-        p0, d1, a = _components(A[start:stop])  # (3, n, K), (n, K)
-        p0, d1, a = p0[:, :, kk], d1[:, :, kk], a[:, kk]
-        if B.ndim == 4:
-            q0, d2, e = _components(B[start:stop])
-            q0, d2, e = q0[:, :, ll], d2[:, :, ll], e[:, ll]
-        surface = _segment_distance(p0, d1, a, q0, d2, e) - radii  # (n, P)
+        sl = slice(start, min(start + step, N))
+        surface = _pair_distances(A, B, sl, spheres, (kk, ll, radii))  # (n, P)
         j = np.argmin(surface, axis=1)
-        distance[start:stop] = surface[np.arange(stop - start), j]
-        pair[start:stop, 0] = kk[j]
-        pair[start:stop, 1] = ll[j]
+        distance[sl] = surface[np.arange(surface.shape[0]), j]
+        pair[sl, 0] = kk[j]
+        pair[sl, 1] = ll[j]
     return Clearance(distance, pair)
+
+
+Spheres = tuple[np.ndarray, np.ndarray]
+"""Bounding spheres of segments (..., 2, 3): centres (3, ...) component-first and radii (...)."""
+
+
+def _spheres(S: np.ndarray) -> Spheres:
+    """The bounding spheres of segments (..., 2, 3)."""
+    a, b = np.moveaxis(S[..., 0, :], -1, 0), np.moveaxis(S[..., 1, :], -1, 0)
+    d = b - a
+    return 0.5 * (a + b), 0.5 * np.sqrt(_dot(d, d))
+
+
+def _pair_distances(
+    A: np.ndarray, B: np.ndarray, sl: slice, spheres: tuple[Spheres, Spheres],
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> np.ndarray:
+    """(n, P) surface distances of the pairs ``(kk, ll, radii)`` at poses ``sl`` of A (N, K, 2, 3) and B
+    (N, L, 2, 3) or static (L, 2, 3), exact where a pair can be the closest, ``inf`` where it cannot.
+
+    Per pose, the pair of least bounding-sphere upper bound is measured first; a pair whose lower
+    bound (the spheres' gap) exceeds that distance by more than :data:`_PRUNE_TOL_M` is farther than
+    the closest pair, so it is not measured. The others' distances are the numbers a full measurement
+    gives, element by element: the least and its first pair are the same."""
+    kk, ll, radii = pairs
+    (cA, hA), (cB, hB) = spheres
+    cA, hA = cA[:, sl][:, :, kk], hA[sl][:, kk]
+    cB, hB = (cB[:, sl][:, :, ll], hB[sl][:, ll]) if B.ndim == 4 else (cB[:, None, ll], hB[None, ll])
+    g = cA - cB
+    gap = np.sqrt(_dot(g, g))
+    reach = hA + hB
+    rows = np.arange(gap.shape[0])
+    first = np.argmin(gap + reach - radii, axis=1)
+    surface = np.full(gap.shape, np.inf)
+    surface[rows, first] = _measured(A, B, pairs, sl.start + rows, first)
+    near = gap - reach - radii <= surface[rows, first][:, None] + _PRUNE_TOL_M
+    near[rows, first] = False
+    r, p = np.nonzero(near)
+    surface[r, p] = _measured(A, B, pairs, sl.start + r, p)
+    return surface
+
+
+def _measured(
+    A: np.ndarray, B: np.ndarray, pairs: tuple[np.ndarray, np.ndarray, np.ndarray], r: np.ndarray, p: np.ndarray
+) -> np.ndarray:
+    """Surface distances (M,) of pairs p (M,) at poses r (M,) (see :func:`_pair_distances`)."""
+    kk, ll, radii = pairs
+    SB = B[r, ll[p]] if B.ndim == 4 else B[ll[p]]
+    return _segment_distance(*_components(A[r, kk[p]]), *_components(SB)) - radii[p]

@@ -19,20 +19,13 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from optcal.planners.session.session_arm import SessionArm, branch_solution, prepare_targets, prepared_rows
+from optcal.planners.session.leg_grids import LegGrids
+from optcal.planners.session.session_arm import SessionArm, branch_solution, prepared_rows
 
-__all__ = ["COARSE_STEPS", "BendRefusal", "coarse_counts", "elbow_path", "uniform_grid"]
+__all__ = ["COARSE_STEPS", "BendRefusal", "coarse_counts", "elbow_path"]
 
 COARSE_STEPS = 5.0
 """The coarse pass steps this many resolutions in the limb's joints."""
-
-
-def uniform_grid(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Flattened (transition index, s) of uniform grids with m[t] points each."""
-    idx = np.repeat(np.arange(m.size), m)
-    start = np.concatenate([[0], np.cumsum(m)[:-1]])
-    k = np.arange(idx.size) - start[idx]
-    return idx, k / (m[idx] - 1.0)
 
 
 def coarse_counts(span: np.ndarray, resolution_rad: float) -> np.ndarray:
@@ -53,12 +46,12 @@ class BendRefusal:
     reason of :meth:`SessionArm.limit_reasons` (so the move's check with that bend fails).
     """
 
-    def __init__(self, session: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, dpsi: np.ndarray):
+    def __init__(self, session: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, dpsi: np.ndarray,
+                 grids: LegGrids | None = None):
         self.session, self.psi_a, self.dpsi = session, psi_a, dpsi
         m = coarse_counts(np.abs(qb - qa).max(axis=1), session.resolution_rad)
-        self.idx, self.s = uniform_grid(m)
-        self.q_leg = qa[self.idx] + self.s[:, None] * (qb - qa)[self.idx]
-        self.prep = prepare_targets(session.arm, session.flange_targets(self.q_leg), session.branch)
+        grids = LegGrids(session, qa, qb) if grids is None else grids  # the limb's side, where kept
+        self.idx, self.s, self.q_leg, self.prep = grids.grid(m)
         self.n_points = self.idx.size
 
     def refused(self, moves: np.ndarray, bend: float) -> np.ndarray:

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from optcal.planners.session.session_arm import SessionArm
+from optcal.planners.session.leg_grids import LegCapsules
+from optcal.planners.session.session_arm import SessionArm, branch_solution, prepare_targets, prepared_rows
 
 __all__ = ["ElbowTable", "elbow_table", "pose_states", "states_at"]
 
@@ -60,9 +61,13 @@ def elbow_table(session: SessionArm, q_leg_rad: npt.ArrayLike, n_psi: int = 72) 
     q = np.atleast_2d(np.asarray(q_leg_rad, dtype=float))
     k = q.shape[0]
     grid = np.linspace(-np.pi, np.pi, int(n_psi), endpoint=False)
-    Q = np.repeat(q, grid.size, axis=0)
-    q_arm = session.solve(Q, np.tile(grid, k))
-    margin, _, reason = session.evaluate(Q, q_arm)
+    pose = np.repeat(np.arange(k), grid.size)
+    Q = q[pose]
+    # the flange targets' IK data and the limb's capsules once per pose (the same numbers as per row)
+    prep = prepare_targets(session.arm, session.flange_targets(q), session.branch)
+    q_arm = branch_solution(session.arm, None, session.branch, np.tile(grid, k), prepared_rows(prep, pose))
+    legs = LegCapsules(session, q)
+    margin, _, reason = session.evaluate(Q, q_arm, lambda rows: legs.at(pose[rows]))
     reason = reason.reshape(k, grid.size)
     plain = reason == "ok"
     margin = margin.reshape(k, grid.size)

@@ -19,8 +19,9 @@ import numpy as np
 
 from optcal.planners.pool.shared_workspace import REASON_WORDS
 from optcal.planners.reachability.spherical_arm_ik import PreparedPoses
-from optcal.planners.session.bend_paths import coarse_counts, elbow_path, uniform_grid
-from optcal.planners.session.session_arm import CORNER, SessionArm, branch_solution, prepare_targets
+from optcal.planners.session.bend_paths import coarse_counts, elbow_path
+from optcal.planners.session.leg_grids import LegCapsules, LegGrids
+from optcal.planners.session.session_arm import CORNER, SessionArm, branch_solution
 
 __all__ = ["TRANSITION_REASONS", "VERDICT_FIELDS", "Paths", "TransitionCheck", "check_paths", "path_points"]
 
@@ -99,21 +100,21 @@ def path_points(
     bend: np.ndarray,
     m: np.ndarray,
     shift: float = 0.0,
+    grids: LegGrids | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """T paths on uniform grids of m (T,) points: ``(transition index, s, q_leg, q_arm)``, flattened;
-    the elbow at :func:`elbow_path` plus ``shift`` [rad]."""
-    return _solved_grid(session, (qa, qb, psi_a, dpsi, bend), m, shift)[:4]
+    the elbow at :func:`elbow_path` plus ``shift`` [rad]. ``grids``: the limb's side of these T
+    moves' grids where kept (:class:`~optcal.planners.session.leg_grids.LegGrids`; the same numbers)."""
+    return _solved_grid(session, (qa, qb, psi_a, dpsi, bend), m, shift, grids)[:4]
 
 
 def _solved_grid(
-    session: SessionArm, sub: Paths, m: np.ndarray, shift: float = 0.0
+    session: SessionArm, sub: Paths, m: np.ndarray, shift: float = 0.0, grids: LegGrids | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, PreparedPoses]:
     """:func:`path_points` and the flange targets' psi-independent IK data (the grid solved again at
     other elbow angles by :func:`_at_elbow`)."""
-    qa, qb = sub[0], sub[1]
-    idx, s = uniform_grid(m)
-    q_leg = qa[idx] + s[:, None] * (qb - qa)[idx]
-    prep = prepare_targets(session.arm, session.flange_targets(q_leg), session.branch)
+    grids = LegGrids(session, sub[0], sub[1]) if grids is None else grids
+    idx, s, q_leg, prep = grids.grid(m)
     return idx, s, q_leg, _at_elbow(session, sub, idx, s, prep, shift), prep
 
 
@@ -121,17 +122,17 @@ Grid = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, Prepare
 """``(m, idx, s, q_leg, q_arm, prepared)``: T paths solved on uniform grids of m (T,) points (:func:`_solved_grid`)."""
 
 
-def _regrid(session: SessionArm, sub: Paths, m: np.ndarray, grid: Grid | None) -> tuple[Grid, int]:
+def _regrid(session: SessionArm, sub: Paths, m: np.ndarray, grid: Grid | None, grids: LegGrids) -> tuple[Grid, int]:
     """``(grid, rows solved)``: the paths on grids of m points, solving only the paths whose count
     changed since ``grid`` (the others' rows kept: a row's numbers do not depend on the others)."""
     if grid is None:
-        idx, s, q_leg, q_arm, prep = _solved_grid(session, sub, m)
+        idx, s, q_leg, q_arm, prep = _solved_grid(session, sub, m, grids=grids)
         return (m, idx, s, q_leg, q_arm, prep), idx.size
     changed = np.flatnonzero(m != grid[0])
     if changed.size == 0:
         return (m, *grid[1:]), 0
     part: Paths = (sub[0][changed], sub[1][changed], sub[2][changed], sub[3][changed], sub[4][changed])
-    new = _solved_grid(session, part, m[changed])
+    new = _solved_grid(session, part, m[changed], grids=grids.of(changed))
     old_idx = grid[1]
     keep = ~np.isin(old_idx, changed)
     order = np.argsort(np.concatenate([old_idx[keep], changed[new[0]]]), kind="stable")  # by path, then s
@@ -193,18 +194,19 @@ def _jumps(idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, limit: float) 
 
 
 def _band_verdict(
-    session: SessionArm, sub: Paths, grid: tuple[np.ndarray, np.ndarray, np.ndarray, PreparedPoses], why: np.ndarray
+    session: SessionArm, sub: Paths, grid: tuple[np.ndarray, np.ndarray, np.ndarray, PreparedPoses], why: np.ndarray,
+    legs: LegCapsules,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The refined grid ``(idx, s, q_leg, prepared targets)`` re-checked with the elbow at both ends of the
     band: ``(why, in_band, margin, clearance)`` per waypoint, the band's failures where the plan's own angle
-    passes."""
+    passes; ``legs``: the limb's capsules on the grid (placed once for the three elbow paths)."""
     idx, s, q_leg, prep = grid
     in_band = np.zeros(idx.size, bool)
     margins, clears = [], []
     session = dataclasses.replace(session, corners=())  # the prior corners hold at the planned elbow angle
     for shift in (-session.band_rad, session.band_rad):
         q_arm = _at_elbow(session, sub, idx, s, prep, shift)
-        margin, clearance, why_b = session.evaluate(q_leg, q_arm)
+        margin, clearance, why_b = session.evaluate(q_leg, q_arm, legs.at)
         jump = _jumps(idx, q_leg, q_arm, _BAND_JUMP * session.resolution_rad)
         why_b = np.where((why_b == "ok") & jump, "branch change", why_b)
         new = (why == "ok") & (why_b != "ok")
@@ -215,15 +217,17 @@ def _band_verdict(
 
 
 def _evaluate(
-    session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, only: str = "all"
+    session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, only: str = "all",
+    legs: LegCapsules | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`SessionArm.evaluate` of waypoints of moves ``idx`` (ascending); the clearance (and the prior
     corners) left out where a clearance-free reason has decided: ``only="first"`` on the waypoints after
     each move's first such failure (each move's first failure is the same), ``only="ok"`` on every
     waypoint of a move such a reason fails (its verdict then names one of its failures, not the first);
-    "all": everywhere. The waypoints evaluated are the same, row by row."""
+    "all": everywhere. The waypoints evaluated are the same, row by row. ``legs``: the limb's capsules
+    at the waypoints where kept."""
     if only == "all":
-        return session.evaluate(q_leg, q_arm)
+        return session.evaluate(q_leg, q_arm, None if legs is None else legs.at)
     margin, reason = session.limit_reasons(q_leg, q_arm)
     T = idx[-1] + 1 if idx.size else 0
     bad = np.flatnonzero(reason != "ok")
@@ -237,7 +241,8 @@ def _evaluate(
         rows = np.flatnonzero((np.arange(idx.size) < stop[idx]) & (reason == "ok"))
     clearance = np.full(idx.size, np.inf)
     if rows.size:
-        margin[rows], clearance[rows], reason[rows] = session.evaluate(q_leg[rows], q_arm[rows])
+        at = None if legs is None else (lambda r: legs.at(rows[r]))
+        margin[rows], clearance[rows], reason[rows] = session.evaluate(q_leg[rows], q_arm[rows], at)
     return margin, clearance, reason
 
 
@@ -258,12 +263,14 @@ def _all_ok(T: int) -> dict[str, np.ndarray]:
 
 def check_paths(
     session: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, dpsi: np.ndarray, bend: np.ndarray,
-    only_ok: bool = False,
+    only_ok: bool = False, grids: LegGrids | None = None,
 ) -> TransitionCheck:
     """Check T paths (one elbow-angle bend each): coarse pass, then the refined grid of the survivors.
 
     ``only_ok``: only :attr:`TransitionCheck.ok` and the feasible moves' fields are asked for (see
-    :func:`_evaluate`): a failing move's reason, fraction, margin and clearance may then differ."""
+    :func:`_evaluate`): a failing move's reason, fraction, margin and clearance may then differ.
+    ``grids``: the limb's side of these T moves' grids, kept for other checks of the same moves
+    (:class:`~optcal.planners.session.leg_grids.LegGrids`; the same verdicts)."""
     T = qa.shape[0]
     res = session.resolution_rad
     span = np.abs(qb - qa).max(axis=1)
@@ -274,7 +281,8 @@ def check_paths(
         return TransitionCheck(n_points_checked=0, **out)
     # coarse pass: a failing waypoint fails the path, whatever the resolution
     m = coarse_counts(span, res)
-    idx, s, q_leg, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m)
+    grids = LegGrids(session, qa, qb) if grids is None else grids
+    idx, s, q_leg, q_arm = path_points(session, qa, qb, psi_a, dpsi, bend, m, grids=grids)
     checked += idx.size
     _, _, why = _evaluate(session, idx, q_leg, q_arm, "ok" if only_ok else "first")
     first = _first_failure(idx, why, T)
@@ -289,10 +297,11 @@ def check_paths(
     cap = np.minimum(_MAX_GROWTH * m, _MAX_WAYPOINTS)  # beyond: a jump, not a fast continuous motion
     sub: Paths = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
     grid: Grid | None = None
+    live_grids = grids.of(live)
     for _ in range(_MAX_REFINE + 1):
         if live.size == 0:
             break
-        grid, new_rows = _regrid(session, sub, m, grid)
+        grid, new_rows = _regrid(session, sub, m, grid, live_grids)
         idx, s, q_leg, q_arm, prep = grid[1:]
         checked += new_rows
         big, dt = _steps(idx, q_leg, q_arm, live.size, session)
@@ -306,12 +315,13 @@ def check_paths(
         if not (coarse & ~stuck).any():
             break
     if live.size:
-        margin, clearance, why = _evaluate(session, idx, q_leg, q_arm, "ok" if only_ok else "all")
+        legs = LegCapsules(session, q_leg)
+        margin, clearance, why = _evaluate(session, idx, q_leg, q_arm, "ok" if only_ok else "all", legs)
         # still too coarse: the solution jumps (it crosses a singularity where the branch changes)
         why = np.where((why == "ok") & _jumps(idx, q_leg, q_arm, res * (1 + 1e-9)), "branch change", why)
         in_band = np.zeros(idx.size, bool)
         if session.band_rad > 0:
-            why, in_band, m_b, c_b = _band_verdict(session, sub, (idx, s, q_leg, prep), why)
+            why, in_band, m_b, c_b = _band_verdict(session, sub, (idx, s, q_leg, prep), why, legs)
             margin, clearance = np.minimum(margin, m_b), np.minimum(clearance, c_b)
             checked += 2 * idx.size
         first = _first_failure(idx, why, live.size)

@@ -15,6 +15,7 @@ limits, the limb's limits, and the body clearance (capsules of
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -44,6 +45,7 @@ __all__ = [
     "branch_of",
     "branch_solution",
     "closed_form",
+    "leg_capsules",
     "prepare_targets",
     "prepared_rows",
     "session_arm",
@@ -56,6 +58,9 @@ BRANCH_JOINTS = [1, 3, 5]
 
 Bodies = tuple[PlanSettings, CapsuleModel | None, CapsuleModel | None, set[tuple[int, int]]]
 """``(plan settings, leg capsules, measurer capsules, excluded pairs)``; the capsules None when unchecked."""
+
+LegsAt = Callable[[np.ndarray], np.ndarray | None]
+"""``legs(rows)``: the limb's capsules (len(rows), K, 2, 3) [m] at rows of a batch of waypoints."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,8 +113,13 @@ class SessionArm:
         T = self.flange_targets(q_leg_rad)
         return branch_solution(self.arm, T, self.branch, psi_rad)
 
-    def evaluate(self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per row (K,): measurer margin [rad], body clearance [m] and the failure reason ("ok")."""
+    def evaluate(
+        self, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, legs: LegsAt | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per row (K,): measurer margin [rad], body clearance [m] and the failure reason ("ok").
+
+        ``legs(rows)``: the limb's capsules (:func:`leg_capsules`) at those rows of ``q_leg_rad``,
+        when they are kept (the same numbers; computed here when not given)."""
         setup = self.setup
         K = q_leg_rad.shape[0]
         margin, reason = self.limit_reasons(q_leg_rad, q_arm_rad)
@@ -117,7 +127,8 @@ class SessionArm:
         rows = np.flatnonzero(reason == "ok")
         if rows.size:
             q_body = q_leg_rad[rows] if self.offset_rad is None else q_leg_rad[rows] + self.offset_rad
-            clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows], self.bodies)
+            caps = None if legs is None else legs(rows)
+            clearance[rows], why = body_clearance(setup, q_body, q_arm_rad[rows], self.bodies, caps)
             reason[rows] = why
         if self.corners:
             _at_corners(self, q_leg_rad, q_arm_rad, margin, clearance, reason)
@@ -225,14 +236,26 @@ def _bodies(setup: Setup) -> Bodies:
     return plan, leg_caps, arm_caps, contact_pairs(leg_caps, arm_caps, leg, meas)
 
 
+def leg_capsules(session: SessionArm, q_leg_rad: np.ndarray) -> np.ndarray | None:
+    """The limb's capsules (K, L, 2, 3) [m] in the world at its configurations (K, n) [rad] (the
+    session's joint offsets added), as :func:`body_clearance` places them; None when unchecked."""
+    setup, leg_caps = session.setup, session.bodies[1]
+    if leg_caps is None or session.bodies[2] is None:
+        return None
+    q = q_leg_rad if session.offset_rad is None else q_leg_rad + session.offset_rad
+    return world_capsules(leg_caps, setup.chain, setup.planning_frames()[0], q)
+
+
 def body_clearance(
-    setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, bodies: Bodies | None = None
+    setup: Setup, q_leg_rad: np.ndarray, q_arm_rad: np.ndarray, bodies: Bodies | None = None,
+    legs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Smallest surface distance (K,) [m] between leg, measurer and obstacles, and the reason (K,).
 
     The same bodies, contact exclusions and obstacles as :func:`optcal.planners.pool.shared_workspace.shared_workspace`;
     ``inf`` and "ok" everywhere when the setup checks no clearance. ``bodies``: the setup's capsules
-    as :attr:`SessionArm.bodies` holds them (read from the model files when not given).
+    as :attr:`SessionArm.bodies` holds them (read from the model files when not given); ``legs``:
+    the limb's capsules at ``q_leg_rad`` (:func:`leg_capsules`) when already placed.
     """
     leg, meas = setup.chain, setup.planning_measurer()
     plan, leg_caps, arm_caps, exclude = _bodies(setup) if bodies is None else bodies
@@ -240,7 +263,8 @@ def body_clearance(
     why = np.full(K, "ok", dtype=object)
     if leg_caps is None or arm_caps is None:
         return np.full(K, np.inf), why
-    legs = world_capsules(leg_caps, leg, setup.planning_frames()[0], q_leg_rad)
+    if legs is None:
+        legs = world_capsules(leg_caps, leg, setup.planning_frames()[0], q_leg_rad)
     arms = world_capsules(arm_caps, meas, np.eye(4), q_arm_rad)
     dist = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=exclude).distance_m.copy()
     why[dist < plan.clearance_m] = "leg-measurer clearance"

@@ -170,21 +170,26 @@ class TimedMove:
         return elbow_path(self.psi_from_rad, self.dpsi_rad, self.bend_rad, s)
 
 
-def _law(session: SessionArm, sub: Paths, m: np.ndarray) -> tuple[TimeLaw, Pace]:
-    """The pace and time law of one move from its path on a grid ``_FINE`` times finer than the check's."""
-    fine = np.array([_FINE * (int(m[0]) - 1) + 1])
+def _laws(session: SessionArm, sub: Paths, m: np.ndarray) -> list[tuple[TimeLaw, Pace]]:
+    """The pace and time law of each move from its path on a grid ``_FINE`` times finer than the check's
+    (every move's grid solved in one batch: a row's numbers do not depend on the others)."""
+    fine = _FINE * (np.asarray(m, int) - 1) + 1
     _, _, q_leg, q_arm = path_points(session, *sub, m=fine)
-    q = np.concatenate([q_leg, q_arm], axis=1)
-    pace = Pace.of(q, session.speed_rad_s)
-    du = np.diff(pace.u_grid)
-    dq_du = np.diff(q, axis=0) / du[:, None]  # on the segments
-    d2 = np.diff(dq_du, axis=0) / (0.5 * (du[1:] + du[:-1]))[:, None]
-    d1 = _MARGIN * np.abs(dq_du).max(axis=0)
-    d2 = _MARGIN * (np.abs(d2).max(axis=0) if d2.size else np.zeros(q.shape[1]))
+    q_all = np.concatenate([q_leg, q_arm], axis=1)
     acc = session.acceleration_rad_s2
     if acc is None:  # speed-only: a law whose accelerations are effectively unbounded
-        acc = np.full(d1.size, 1e12)
-    return time_law(d1[None], d2[None], session.speed_rad_s, acc), pace
+        acc = np.full(q_all.shape[1], 1e12)
+    out = []
+    for a, b in zip(np.cumsum(fine) - fine, np.cumsum(fine), strict=True):
+        q = q_all[a:b]
+        pace = Pace.of(q, session.speed_rad_s)
+        du = np.diff(pace.u_grid)
+        dq_du = np.diff(q, axis=0) / du[:, None]  # on the segments
+        d2 = np.diff(dq_du, axis=0) / (0.5 * (du[1:] + du[:-1]))[:, None]
+        d1 = _MARGIN * np.abs(dq_du).max(axis=0)
+        d2 = _MARGIN * (np.abs(d2).max(axis=0) if d2.size else np.zeros(q.shape[1]))
+        out.append((time_law(d1[None], d2[None], session.speed_rad_s, acc), pace))
+    return out
 
 
 def timed_moves(
@@ -201,34 +206,48 @@ def timed_moves(
     psi_from = np.asarray(psi_a, float).reshape(-1)
     dpsi = elbow_change_rad(psi_from, np.asarray(psi_b, float).reshape(-1))
     bend = np.zeros(qa.shape[0]) if verdict.bend_rad is None else verdict.bend_rad
-    out: list[tuple[TimedMove, Waypoints] | None] = []
-    for t in range(qa.shape[0]):
-        if not verdict.ok[t]:
-            out.append(None)
-            continue
-        sub: Paths = (qa[t : t + 1], qb[t : t + 1], psi_from[t : t + 1], dpsi[t : t + 1], bend[t : t + 1])
-        m = verdict.n_waypoints[t : t + 1]
-        law, pace = _law(session, sub, m)
-        move = TimedMove(qa[t], qb[t], float(psi_from[t]), float(dpsi[t]), float(bend[t]), law, pace)
-        out.append((move, _waypoints(session, sub, m, move)))
+    out: list[tuple[TimedMove, Waypoints] | None] = [None] * qa.shape[0]
+    ok = np.flatnonzero(verdict.ok)
+    if ok.size == 0:
+        return out
+    m = verdict.n_waypoints[ok]
+    laws = _laws(session, (qa[ok], qb[ok], psi_from[ok], dpsi[ok], bend[ok]), m)
+    moves = [TimedMove(qa[t], qb[t], float(psi_from[t]), float(dpsi[t]), float(bend[t]), law, pace)
+             for t, (law, pace) in zip(ok, laws, strict=True)]
+    for t, move, way in zip(ok, moves, _waypoints(session, m, moves), strict=True):
+        out[t] = (move, way)
     return out
 
 
-def _waypoints(session: SessionArm, sub: Paths, m: np.ndarray, move: TimedMove) -> Waypoints:
-    """The check's grid plus the law's phase ends, timed, with the limb's rates and the measurer's joints."""
-    grid = np.linspace(0.0, 1.0, int(m[0]))
-    s = np.unique(np.concatenate([grid, move.pace.s_of_u(move.law.breakpoints(0))[0]]))
-    t = move.time_at(s)
-    t[0], t[-1] = 0.0, move.duration_s  # exactly at rest at both ends (u(1) may round below 1)
-    keep = np.concatenate([[True], np.diff(t) > _MIN_DT_S])
-    keep[-1] = True
-    if keep.sum() > 1 and t[-1] - t[keep][-2] <= _MIN_DT_S:  # the end wins over a point just before it
-        keep[np.flatnonzero(keep)[-2]] = False
-    s, t = s[keep], t[keep]
-    q, qd, qdd = move.limb_at(t)
-    q = move.q_from_rad + s[:, None] * (move.q_to_rad - move.q_from_rad)  # exactly the checked points
-    psi = elbow_path(move.psi_from_rad, move.dpsi_rad, move.bend_rad, s)
-    return Waypoints(s, t, q, qd, qdd, session.solve(q, psi))
+def _waypoints(session: SessionArm, m: np.ndarray, moves: list[TimedMove]) -> list[Waypoints]:
+    """Each move's waypoints: the check's grid of m (len(moves),) points plus the law's phase ends, timed,
+    with the limb's rates and the measurer's joints (the times and the measurer's IK of every move in
+    one batch: an element's numbers do not depend on the others)."""
+    s_all = []
+    for move, mm in zip(moves, m, strict=True):
+        grid = np.linspace(0.0, 1.0, int(mm))
+        s_all.append(np.unique(np.concatenate([grid, move.pace.s_of_u(move.law.breakpoints(0))[0]])))
+    laws = [move.law for move in moves]
+    joined = TimeLaw(*(np.concatenate([getattr(law, f) for law in laws]) for f in
+                       ("rate_1_s", "acceleration_1_s2", "accel_time_s", "duration_s")))
+    which = np.repeat(np.arange(len(moves)), [s.size for s in s_all])
+    t_all = joined.time_at(which, np.concatenate([move.pace.u_of_s(s) for move, s in zip(moves, s_all, strict=True)]))
+    parts = []
+    for k, (move, s) in enumerate(zip(moves, s_all, strict=True)):
+        t = t_all[which == k]
+        t[0], t[-1] = 0.0, move.duration_s  # exactly at rest at both ends (u(1) may round below 1)
+        keep = np.concatenate([[True], np.diff(t) > _MIN_DT_S])
+        keep[-1] = True
+        if keep.sum() > 1 and t[-1] - t[keep][-2] <= _MIN_DT_S:  # the end wins over a point just before it
+            keep[np.flatnonzero(keep)[-2]] = False
+        s, t = s[keep], t[keep]
+        q, qd, qdd = move.limb_at(t)
+        q = move.q_from_rad + s[:, None] * (move.q_to_rad - move.q_from_rad)  # exactly the checked points
+        psi = elbow_path(move.psi_from_rad, move.dpsi_rad, move.bend_rad, s)
+        parts.append((s, t, q, qd, qdd, psi))
+    q_arm = session.solve(np.concatenate([p[2] for p in parts]), np.concatenate([p[5] for p in parts]))
+    stops = np.cumsum([p[0].size for p in parts])
+    return [Waypoints(s, t, q, qd, qdd, q_arm[b - s.size : b]) for (s, t, q, qd, qdd, _), b in zip(parts, stops, strict=True)]
 
 
 @dataclass(frozen=True, eq=False)

@@ -38,6 +38,7 @@ but for those whose coarse pass with a bend must fail
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
@@ -46,6 +47,7 @@ import numpy.typing as npt
 from optcal.errors import ArgumentError
 from optcal.planners.session.bend_paths import BendRefusal, elbow_path
 from optcal.planners.session.elbow_states import pose_states
+from optcal.planners.session.leg_grids import LegGrids
 from optcal.planners.session.path_check import (
     TRANSITION_REASONS,
     VERDICT_FIELDS,
@@ -143,6 +145,7 @@ def bend_trials(
     bends' failures are never kept)."""
     T = qa.shape[0]
     left = np.arange(T)
+    grids = LegGrids(session, qa, qb)  # the limb's side of each move's grids, shared by its bends
     refusal: BendRefusal | None = None
     at = np.full(T, -1)
     straight = np.zeros(T, bool)  # checked straight already (``first``)
@@ -150,7 +153,8 @@ def bend_trials(
         tried = np.intersect1d(left, chunk)
         tried = tried[needed(tried)] if needed is not None else tried
         c0 = ELBOW_BENDS_RAD[0]
-        v = check_paths(session, qa[tried], qb[tried], psi_from[tried], dpsi[tried], np.full(tried.size, c0), only_ok)
+        v = check_paths(session, qa[tried], qb[tried], psi_from[tried], dpsi[tried], np.full(tried.size, c0), only_ok,
+                        grids.of(tried))
         yield float(c0), tried, v, 0
         straight[tried] = True
         left = left[~np.isin(left, tried[v.ok])]
@@ -162,11 +166,11 @@ def bend_trials(
         tried, extra = left[~straight[left]], 0
         if k > 0:
             if refusal is None:
-                refusal = BendRefusal(session, qa[left], qb[left], psi_from[left], dpsi[left])
+                refusal = BendRefusal(session, qa[left], qb[left], psi_from[left], dpsi[left], grids.of(left))
                 at[left], extra = np.arange(left.size), refusal.n_points
             tried = left[~refusal.refused(at[left], float(c))]
         v = check_paths(session, qa[tried], qb[tried], psi_from[tried], dpsi[tried], np.full(tried.size, c),
-                        only_ok or k > 0)
+                        only_ok or k > 0, grids.of(tried))
         yield float(c), tried, v, extra
         left = left[~np.isin(left, tried[v.ok])]
 
@@ -183,19 +187,36 @@ def linked_any(
     """``(linked (n_groups,), checked)``: per group of transitions (``group`` (T,) in 0..n_groups-1),
     whether :func:`check_transitions` finds any of them feasible, and the waypoints evaluated.
 
-    The same answer for less work: each bend of :data:`ELBOW_BENDS_RAD` is tried only on the
-    transitions of groups no transition has linked yet (a group with a straight move needs no
-    bend on its others).
+    The same answer for less work: the straight paths are checked each group's shortest moves
+    first (:data:`_LINK_RANKS`), and each later batch and each bend of :data:`ELBOW_BENDS_RAD`
+    only on the transitions of groups no transition has linked yet (a group with one feasible
+    move needs no check of its others).
     """
     qa, qb, psi_from, dpsi = _moves(qa_leg, qb_leg, psi_a, psi_b)
     group = np.asarray(group, int).reshape(-1)
     linked = np.zeros(n_groups, bool)
     checked = 0
     needed = lambda left: ~linked[group[left]]  # noqa: E731
-    for _, tried, v, extra in bend_trials(session, qa, qb, psi_from, dpsi, needed, only_ok=True):
+    first = _shortest_first(np.abs(qb - qa).max(axis=1) if qa.size else np.zeros(0), group)
+    for _, tried, v, extra in bend_trials(session, qa, qb, psi_from, dpsi, needed, first, only_ok=True):
         checked += v.n_points_checked + extra
         linked[group[tried[v.ok]]] = True
     return linked, checked
+
+
+_LINK_RANKS = (0, 2, 6)
+"""The straight batches of :func:`linked_any`: each group's moves of these ranks by length on (the
+shortest 2, the next 4, the rest)."""
+
+
+def _shortest_first(length: np.ndarray, group: np.ndarray) -> list[np.ndarray]:
+    """Transitions (indices) in batches by their rank of ``length`` within their group (:data:`_LINK_RANKS`)."""
+    order = np.lexsort((length, group))  # by group, the shortest first
+    g = group[order]
+    starts = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]])) if g.size else np.zeros(0, int)
+    rank = np.arange(g.size) - np.repeat(starts, np.diff(np.concatenate([starts, [g.size]])))
+    edges = [*_LINK_RANKS, np.inf]
+    return [np.sort(order[(rank >= a) & (rank < b)]) for a, b in itertools.pairwise(edges)]
 
 
 def elbow_change_rad(psi_a: npt.ArrayLike, psi_b: npt.ArrayLike) -> np.ndarray:
