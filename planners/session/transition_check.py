@@ -213,8 +213,9 @@ def _shortest_first(length: np.ndarray, group: np.ndarray) -> list[np.ndarray]:
     """Transitions (indices) in batches by their rank of ``length`` within their group (:data:`_LINK_RANKS`)."""
     order = np.lexsort((length, group))  # by group, the shortest first
     g = group[order]
-    starts = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]])) if g.size else np.zeros(0, int)
-    rank = np.arange(g.size) - np.repeat(starts, np.diff(np.concatenate([starts, [g.size]])))
+    new_group = np.concatenate([[True], g[1:] != g[:-1]]) if g.size else np.zeros(0, bool)
+    starts = np.flatnonzero(new_group)
+    rank = np.arange(g.size) - starts[np.cumsum(new_group) - 1]
     edges = [*_LINK_RANKS, np.inf]
     return [np.sort(order[(rank >= a) & (rank < b)]) for a, b in itertools.pairwise(edges)]
 
