@@ -116,15 +116,23 @@ def test_pairs_left_unmeasured_cannot_be_the_closest(monkeypatch):
     B[:, 5] = B[:, 2]  # ties: the first pair of the least distance wins
     B[::3, 6] = A[::3, 1] + 0.001  # and one pair nearly touching, among many close ones
     rA, rB = rng.uniform(0.02, 0.08, 4), rng.uniform(0.02, 0.08, 8)
-    rB[5] = rB[2]
-    exclude = [(0, 0), (3, 7)]
-    kk, ll = np.nonzero(~np.isin(np.arange(32).reshape(4, 8), [0, 31]))
+    rB[5], rB[7] = rB[2], rB[4]
+    # rows where the closest pair's bound is tight but its upper bound loose: a point of A 0.1 m from
+    # the end of a long segment of B along their line, a point of B 0.10002 m away (its bounds exact)
+    far, o = np.arange(200), rng.uniform(-1.0, 1.0, (200, 1, 3))
+    A[far], B[far] = A[far] + 10.0, B[far] - 10.0
+    A[far, 3] = o + [[0.0, 0.0, 0.0], [1e-9, 0.0, 0.0]]
+    B[far, 4] = o + [[0.0, 0.10002, 0.0], [0.0, 0.10002, 1e-9]]
+    B[far, 7] = o + [[0.1, 0.0, 0.0], [1.1, 0.0, 0.0]]
+    exclude = [(0, 0), (2, 7)]
+    kk, ll = np.nonzero(~np.isin(np.arange(32).reshape(4, 8), [0, 23]))
     surface = segment_distance(A[:, kk], B[:, ll]) - (rA[kk] + rB[ll])  # every pair measured
     j = np.argmin(surface, axis=1)
     got = min_clearance(A, rA, B, rB, exclude=exclude)
     assert _same(got.distance_m, surface[np.arange(3000), j])
     assert _same(got.pair, np.stack([kk[j], ll[j]], axis=1))
     assert np.sum(ll[j] == 2) > 20 and not np.any(ll[j] == 5)  # ties (capsules 2 and 5 of B) go to the first
+    assert np.all(ll[j[far]] == 7)
     static = min_clearance(A, rA, B[0], rB, exclude=exclude)  # obstacles: one set for every pose
     s_surface = segment_distance(A[:, kk], B[0][ll]) - (rA[kk] + rB[ll])
     assert _same(static.distance_m, s_surface.min(axis=1))
