@@ -118,16 +118,17 @@ def _solved_grid(
     return idx, s, q_leg, _at_elbow(session, sub, idx, s, prep, shift), prep
 
 
-Grid = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, PreparedPoses]
-"""``(m, idx, s, q_leg, q_arm, prepared)``: T paths solved on uniform grids of m (T,) points (:func:`_solved_grid`)."""
+Grid = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""``(m, idx, s, q_leg, q_arm)``: T paths solved on uniform grids of m (T,) points (:func:`_solved_grid`;
+the prepared targets stay in the :class:`~optcal.planners.session.leg_grids.LegGrids`)."""
 
 
 def _regrid(session: SessionArm, sub: Paths, m: np.ndarray, grid: Grid | None, grids: LegGrids) -> tuple[Grid, int]:
     """``(grid, rows solved)``: the paths on grids of m points, solving only the paths whose count
     changed since ``grid`` (the others' rows kept: a row's numbers do not depend on the others)."""
     if grid is None:
-        idx, s, q_leg, q_arm, prep = _solved_grid(session, sub, m, grids=grids)
-        return (m, idx, s, q_leg, q_arm, prep), idx.size
+        idx, s, q_leg, q_arm, _ = _solved_grid(session, sub, m, grids=grids)
+        return (m, idx, s, q_leg, q_arm), idx.size
     changed = np.flatnonzero(m != grid[0])
     if changed.size == 0:
         return (m, *grid[1:]), 0
@@ -142,11 +143,7 @@ def _regrid(session: SessionArm, sub: Paths, m: np.ndarray, grid: Grid | None, g
 
     idx = joined(old_idx, changed[new[0]])
     s, q_leg, q_arm = (joined(a, b) for a, b in zip(grid[2:5], new[1:4], strict=True))
-    a, b = grid[5], new[4]
-    prep = PreparedPoses(joined(a.q4, b.q4), tuple(joined(x, y) for x, y in zip(a.f0, b.f0, strict=True)),
-                         tuple(joined(x, y) for x, y in zip(a.f3, b.f3, strict=True)), joined(a.R_G, b.R_G),
-                         joined(a.coef, b.coef))
-    return (m, idx, s, q_leg, q_arm, prep), new[0].size
+    return (m, idx, s, q_leg, q_arm), new[0].size
 
 
 def _at_elbow(
@@ -302,7 +299,7 @@ def check_paths(
         if live.size == 0:
             break
         grid, new_rows = _regrid(session, sub, m, grid, live_grids)
-        idx, s, q_leg, q_arm, prep = grid[1:]
+        idx, s, q_leg, q_arm = grid[1:]
         checked += new_rows
         big, dt = _steps(idx, q_leg, q_arm, live.size, session)
         coarse = big > res * (1 + 1e-9)
@@ -321,6 +318,8 @@ def check_paths(
         why = np.where((why == "ok") & _jumps(idx, q_leg, q_arm, res * (1 + 1e-9)), "branch change", why)
         in_band = np.zeros(idx.size, bool)
         if session.band_rad > 0:
+            assert grid is not None  # live moves were gridded
+            prep = live_grids.grid(grid[0])[3]  # the grid's prepared targets, kept in the store
             why, in_band, m_b, c_b = _band_verdict(session, sub, (idx, s, q_leg, prep), why, legs)
             margin, clearance = np.minimum(margin, m_b), np.minimum(clearance, c_b)
             checked += 2 * idx.size
