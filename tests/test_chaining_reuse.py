@@ -71,6 +71,11 @@ def test_kept_leg_grids_are_the_grids_solved_afresh(example, monkeypatch):
                 for u, v in zip(x, y, strict=True) if isinstance(x, tuple) else [(x, y)]:
                     assert _same(u, v)
         assert asked / 4 < kept < asked  # rows served from the store, and rows solved for it
+    monkeypatch.setattr(leg_grids, "MAX_KEPT_ROWS", 30)  # a full store solves afresh what it cannot keep
+    store = LegGrids(arm, qa, qb)
+    for moves, m in ((np.arange(6), np.full(6, 4)), (np.arange(3, 12), np.full(9, 4))):
+        got, fresh = store.of(moves).grid(m), LegGrids(arm, qa[moves], qb[moves]).grid(m)
+        assert _same(got[2], fresh[2]) and _same(got[3].coef, fresh[3].coef)
 
 
 def test_the_limbs_capsules_placed_once_are_those_placed_per_evaluation(example):

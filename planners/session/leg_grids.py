@@ -26,6 +26,15 @@ __all__ = ["LegCapsules", "LegGrids", "uniform_grid"]
 Grid = tuple[np.ndarray, np.ndarray, PreparedPoses]
 """``(s (m,), q_leg (m, n), prepared)`` of one move's grid."""
 
+MAX_KEPT_ROWS = 250_000
+"""Waypoints a store keeps at most (about 0.5 kB each); beyond, grids are solved and not kept."""
+
+
+class _Store(dict[tuple[int, int], Grid]):
+    """The grids kept, by (move, m), and how many waypoints they hold."""
+
+    rows = 0
+
 
 def uniform_grid(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Flattened (transition index, s) of uniform grids with m[t] points each."""
@@ -55,10 +64,10 @@ class LegGrids:
     """
 
     def __init__(self, session: SessionArm, qa: np.ndarray, qb: np.ndarray,
-                 moves: np.ndarray | None = None, store: dict[tuple[int, int], Grid] | None = None):
+                 moves: np.ndarray | None = None, store: _Store | None = None):
         self.session, self.qa, self.qb = session, qa, qb
         self.moves = np.arange(qa.shape[0]) if moves is None else np.asarray(moves, int)
-        self._store: dict[tuple[int, int], Grid] = {} if store is None else store
+        self._store = _Store() if store is None else store
 
     def of(self, moves: np.ndarray) -> LegGrids:
         """The view of the moves ``moves`` (indices into this view), sharing the store."""
@@ -76,6 +85,8 @@ class LegGrids:
         if missing:
             at = np.array(missing)
             self._keep([keys[k] for k in missing], *self._solve(self.moves[at], m[at]))
+        if any(key not in self._store for key in keys):  # the store is full: solved afresh
+            return self._solve(self.moves, m)
         grids = [self._store[key] for key in keys]
         idx = np.repeat(np.arange(m.size), m)
         return (idx, np.concatenate([g[0] for g in grids]), np.concatenate([g[1] for g in grids]),
@@ -91,6 +102,9 @@ class LegGrids:
 
     def _keep(self, keys: list[tuple[int, int]], idx: np.ndarray, s: np.ndarray, q_leg: np.ndarray,
               prep: PreparedPoses) -> None:
+        if self._store.rows + idx.size > MAX_KEPT_ROWS:
+            return
+        self._store.rows += idx.size
         stops = np.cumsum(np.bincount(idx, minlength=len(keys)))
         for key, a, b in zip(keys, np.concatenate([[0], stops[:-1]]), stops, strict=True):
             sl = slice(int(a), int(b))
