@@ -20,7 +20,8 @@ from optcal.files.setup_file import read_setup_file
 from optcal.planners.clearance.capsule_clearance import min_clearance, segment_distance
 from optcal.planners.session import leg_grids
 from optcal.planners.session.elbow_states import elbow_table, pose_states
-from optcal.planners.session.leg_grids import LegCapsules, LegGrids
+from optcal.planners.session.leg_grids import GridStore, LegCapsules, LegGrids
+from optcal.planners.session.move_graph import linked_groups
 from optcal.planners.session.session_arm import session_arm
 from optcal.planners.session.session_settings import session_settings_of
 from optcal.planners.session.timed_move import timed_moves
@@ -186,3 +187,18 @@ def test_moves_timed_in_one_batch_are_the_moves_timed_one_by_one(example):
         for f in dataclasses.fields(m1.law):
             assert _same(getattr(m1.law, f.name), getattr(m2.law, f.name)), f.name
         assert _same(m1.pace.rho, m2.pace.rho)
+
+
+def test_grids_kept_across_the_branch_ranking_give_each_branch_its_groups(example):
+    setup, settings = example
+    rng = np.random.default_rng(12)
+    lo, hi = setup.chain.lower_rad, setup.chain.upper_rad
+    q = np.clip(rng.uniform(lo + 0.3 * (hi - lo), hi - 0.3 * (hi - lo)) + rng.uniform(-1.0, 1.0, (30, lo.size)), lo, hi)
+    store = GridStore()
+    for branch in (0, 1, 3):  # one elbow sign: each branch its own feasible nodes, one store
+        arm = dataclasses.replace(session_arm(setup, settings, branch), resolution_rad=np.deg2rad(5.0), band_rad=0.0)
+        psi, _, why = pose_states(arm, q)
+        rows = np.flatnonzero(why == "ok")[branch : branch + 10]
+        kept = linked_groups(arm, q[rows], psi[rows], store, rows)
+        np.testing.assert_array_equal(kept, linked_groups(arm, q[rows], psi[rows]))
+    assert store.rows > 0

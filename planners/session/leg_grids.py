@@ -21,7 +21,7 @@ import numpy as np
 from optcal.planners.reachability.spherical_arm_ik import PreparedPoses
 from optcal.planners.session.session_arm import SessionArm, leg_capsules, prepare_targets
 
-__all__ = ["LegCapsules", "LegGrids", "uniform_grid"]
+__all__ = ["GridStore", "LegCapsules", "LegGrids", "uniform_grid"]
 
 Grid = tuple[np.ndarray, np.ndarray, PreparedPoses]
 """``(s (m,), q_leg (m, n), prepared)`` of one move's grid."""
@@ -30,8 +30,9 @@ MAX_KEPT_ROWS = 250_000
 """Waypoints a store keeps at most (about 0.5 kB each); beyond, grids are solved and not kept."""
 
 
-class _Store(dict[tuple[int, int], Grid]):
-    """The grids kept, by (move, m), and how many waypoints they hold."""
+class GridStore(dict[tuple[int, int], Grid]):
+    """The grids kept, by (move key, m), and how many waypoints they hold. One store serves sessions of
+    one setup, joint offset and elbow branch (``branch // 4``): the limb's side is theirs alike."""
 
     rows = 0
 
@@ -60,23 +61,26 @@ class LegGrids:
     """The limb's side of T moves ``qa -> qb`` (T, n) on uniform grids, kept per (move, m).
 
     ``of(moves)``: the same store for a subset of the moves (its indices local to it);
-    ``grid(m)``: ``(idx, s, q_leg, prepared)`` of every move of the view on m[t] points.
+    ``grid(m)``: ``(idx, s, q_leg, prepared)`` of every move of the view on m[t] points. ``store``
+    and ``keys`` (T,): a store shared with other moves of the same setup (:class:`GridStore`) and the
+    moves' keys in it (the same key: the same ends; default: their indices).
     """
 
-    def __init__(self, session: SessionArm, qa: np.ndarray, qb: np.ndarray,
-                 moves: np.ndarray | None = None, store: _Store | None = None):
+    def __init__(self, session: SessionArm, qa: np.ndarray, qb: np.ndarray, moves: np.ndarray | None = None,
+                 store: GridStore | None = None, keys: np.ndarray | None = None):
         self.session, self.qa, self.qb = session, qa, qb
         self.moves = np.arange(qa.shape[0]) if moves is None else np.asarray(moves, int)
-        self._store = _Store() if store is None else store
+        self._store = GridStore() if store is None else store
+        self._keys = np.arange(qa.shape[0]) if keys is None else np.asarray(keys, int)
 
     def of(self, moves: np.ndarray) -> LegGrids:
         """The view of the moves ``moves`` (indices into this view), sharing the store."""
-        return LegGrids(self.session, self.qa, self.qb, self.moves[np.asarray(moves, int)], self._store)
+        return LegGrids(self.session, self.qa, self.qb, self.moves[np.asarray(moves, int)], self._store, self._keys)
 
     def grid(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, PreparedPoses]:
         """``(idx, s, q_leg, prepared)`` flattened over the view's moves on grids of m (len(moves),) points."""
         m = np.asarray(m, int)
-        keys = [(int(t), int(c)) for t, c in zip(self.moves, m, strict=True)]
+        keys = [(int(t), int(c)) for t, c in zip(self._keys[self.moves], m, strict=True)]
         missing = [k for k, key in enumerate(keys) if key not in self._store]
         if len(missing) == len(keys):  # nothing kept: one batch, as computed afresh
             idx, s, q_leg, prep = self._solve(self.moves, m)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from optcal.planners.session.leg_grids import GridStore, LegGrids
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.transition_check import (
     TransitionCheck,
@@ -56,9 +57,15 @@ def components(adjacent: np.ndarray) -> np.ndarray:
     return label
 
 
-def linked_groups(arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray) -> np.ndarray:
+def linked_groups(
+    arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray, store: GridStore | None = None,
+    node_keys: np.ndarray | None = None,
+) -> np.ndarray:
     """``components(np.isfinite(move_times(arm, q_nodes, psi)[0]))`` for less work: the same label (N,)
     (the least node of each group), checking only the moves that can still join two groups.
+    ``store``, ``node_keys`` (N,): the limb's side of the moves' grids kept with other checks' (the
+    branch ranking's, of the same nodes: :class:`~optcal.planners.session.leg_grids.GridStore`),
+    the nodes' keys there (below 2**31; a move's key is made of its ends').
 
     A move between nodes of one group changes no group, so it is left out: the straight paths of the
     moves in batches, the shortest first, then each bend on the moves still between groups (:func:`~optcal.planners.session.transition_check.bend_trials`).
@@ -70,8 +77,10 @@ def linked_groups(arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray) -> np.n
         return label
     by_length = np.argsort(np.abs(q_nodes[i] - q_nodes[j]).max(axis=1), kind="stable")
     chunks = [by_length[k : k + _CHUNK * N] for k in range(0, i.size, _CHUNK * N)]
+    keys = np.arange(N, dtype=np.int64) if node_keys is None else np.asarray(node_keys, np.int64)
+    grids = LegGrids(arm, q_nodes[i], q_nodes[j], store=store, keys=(keys[i] << 32) + keys[j])
     trials = bend_trials(arm, q_nodes[i], q_nodes[j], psi[i], elbow_change_rad(psi[i], psi[j]),
-                         lambda left: label[i[left]] != label[j[left]], first=chunks, only_ok=True)
+                         lambda left: label[i[left]] != label[j[left]], first=chunks, only_ok=True, grids=grids)
     for _, tried, v, _ in trials:
         for a, b in zip(i[tried[v.ok]], j[tried[v.ok]], strict=True):
             la, lb = label[a], label[b]

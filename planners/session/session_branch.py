@@ -24,6 +24,7 @@ import numpy as np
 from optcal.errors import ArgumentError
 from optcal.files.setup_file import Setup
 from optcal.planners.session.elbow_states import pose_states
+from optcal.planners.session.leg_grids import GridStore
 from optcal.planners.session.move_graph import linked_groups
 from optcal.planners.session.session_arm import SessionArm, session_arm
 from optcal.planners.session.session_settings import SessionSettings
@@ -52,9 +53,10 @@ def _bound(arm: SessionArm, q_arm: np.ndarray, ok: np.ndarray, must: np.ndarray,
 
 def _linked(
     arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray, ok: np.ndarray, must: np.ndarray,
-    moves: tuple[np.ndarray, np.ndarray] | None,
+    moves: tuple[np.ndarray, np.ndarray] | None, stores: dict[int, GridStore],
 ) -> int:
-    """The nodes the feasible moves link (the largest group, or home's), or the fixed order's feasible moves."""
+    """The nodes the feasible moves link (the largest group, or home's), or the fixed order's feasible moves;
+    ``stores``: the limb's side of the moves' grids kept for the other branches, per elbow branch."""
     if moves is not None:
         a, c = moves
         v = check_transitions(dataclasses.replace(arm, band_rad=0.0), q_nodes[a], q_nodes[c], psi[a], psi[c])
@@ -63,7 +65,8 @@ def _linked(
     coarse = dataclasses.replace(  # a cheap proxy: the nominal model only
         arm, resolution_rad=_BRANCH_RESOLUTION_RAD, band_rad=0.0, acceleration_rad_s2=None, corners=()
     )
-    label = linked_groups(coarse, q_nodes[rows], psi[rows])
+    store = stores.setdefault(arm.branch // 4, GridStore())  # the limb's side: the same on every branch of an elbow
+    label = linked_groups(coarse, q_nodes[rows], psi[rows], store, rows)
     if must.size:
         return int(np.sum(label == label[np.flatnonzero(rows == must[0])[0]]))
     return int(np.bincount(np.unique(label, return_inverse=True)[1]).max())
@@ -96,13 +99,14 @@ def choose_branch(
     bounds = [_bound(arm, q_arm, why == "ok", must, n_moves) for arm, _, q_arm, why in states]
     # the first branch of the largest key wins; a branch whose bound cannot beat the best so far is not checked
     best: tuple[Key, int] | None = None
+    stores: dict[int, GridStore] = {}
     for k in sorted(range(len(states)), key=lambda k: (bounds[k][0], -k), reverse=True):
         key, exact = bounds[k]
         if best is not None and (key, -k) < (best[0], -best[1]):
             continue
         arm, psi, _, why = states[k]
         if not exact:
-            key = (key[0], _linked(arm, q_nodes, psi, why == "ok", must, moves), key[2], key[3])
+            key = (key[0], _linked(arm, q_nodes, psi, why == "ok", must, moves, stores), key[2], key[3])
         if best is None or (key, -k) > (best[0], -best[1]):
             best = (key, k)
     if best is None:

@@ -134,6 +134,7 @@ def bend_trials(
     needed: Callable[[np.ndarray], np.ndarray] | None = None,
     first: Sequence[np.ndarray] = (),
     only_ok: bool = False,
+    grids: LegGrids | None = None,
 ) -> Iterator[tuple[float, np.ndarray, TransitionCheck, int]]:
     """``(bend, moves, verdict, extra points)`` per bend of :data:`ELBOW_BENDS_RAD` in order: the bend
     checked (:func:`check_paths`) on the moves no earlier bend kept (and, given ``needed(moves) -> mask``,
@@ -142,10 +143,11 @@ def bend_trials(
     waypoints are the extra points). The same verdicts as checking every bend on every move left.
     ``first``: moves whose straight path is checked before the others' (``needed`` asked again after);
     ``only_ok``: only feasibility asked for, the straight pass's failures too (:func:`check_paths`; the
-    bends' failures are never kept)."""
+    bends' failures are never kept); ``grids``: the limb's side of the T moves' grids where kept with
+    other moves' (:class:`~optcal.planners.session.leg_grids.LegGrids`; by default kept for these)."""
     T = qa.shape[0]
     left = np.arange(T)
-    grids = LegGrids(session, qa, qb)  # the limb's side of each move's grids, shared by its bends
+    grids = LegGrids(session, qa, qb) if grids is None else grids  # the limb's side, shared by the bends
     refusal: BendRefusal | None = None
     at = np.full(T, -1)
     straight = np.zeros(T, bool)  # checked straight already (``first``)
