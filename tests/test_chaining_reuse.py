@@ -204,4 +204,4 @@ def test_grids_kept_across_the_branch_ranking_give_each_branch_its_groups(exampl
     assert store.rows > 0
     for (key, m), (s, q_leg, _) in store.items():  # each grid kept under its move's key: that move's
         a, b = key >> 32, key & 0xFFFFFFFF
-        assert _same(q_leg, q[a] + np.linspace(0.0, 1.0, m)[:, None] * (q[b] - q[a])) and s.size == m
+        assert _same(q_leg, q[a] + (np.arange(m) / (m - 1.0))[:, None] * (q[b] - q[a])) and s.size == m
