@@ -4,9 +4,10 @@ Plans the example setup's design once (``--poses`` poses from a pool of ``--pool
 this checkout, no session), then chains it (``chain_design``, the session stage of
 ``optcal plan``) with this checkout's planner and with a base commit's (a temporary
 git worktree of ``--base``; each tree's own ``planners/``), in alternating
-subprocesses, ``--repeats`` times each. Prints every wall time [s], the median of
-each, the ratio, and a digest of every field of the sessions (timings aside) with
-the pool rows chained: the two must be equal (exit 1 when not).
+subprocesses, ``--repeats`` times each. Prints every wall time and CPU time [s] (on a
+shared machine the wall times sway with the others' load), the median of each, the
+ratios, and a digest of every field of the sessions (timings aside) with the pool rows
+chained: the two must be equal (exit 1 when not).
 
 Also the branch ranking alone (``choose_branch`` on the design's nodes; issue 28's
 "all-pairs coarse check" per branch), old against new the same way.
@@ -52,7 +53,7 @@ def enc(v, depth=0):
     r = repr(v)
     return b"<object>" if " at 0x" in r else r.encode()
 
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 if what == "chain":
     session, rows = chain_design(*a, **k)
     out = (session, np.asarray(rows))
@@ -60,7 +61,7 @@ else:
     setup, q_pool, picked = a[0], a[1], a[4]
     arm, psi, q_arm, why = choose_branch(setup, session_settings_of(setup), q_pool[picked], np.arange(0))
     out = (arm.branch, psi, q_arm, why)
-print(time.perf_counter() - t, hashlib.sha256(enc(out)).hexdigest()[:16])
+print(time.perf_counter() - t, time.process_time() - c, hashlib.sha256(enc(out)).hexdigest()[:16])
 """
 
 
@@ -90,13 +91,13 @@ class _Caught(Exception):
     pass
 
 
-def _run(tree: Path, args_file: Path, what: str) -> tuple[float, str]:
+def _run(tree: Path, args_file: Path, what: str) -> tuple[float, float, str]:
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1"}
     done = subprocess.run([sys.executable, "-c", TREE_FOLDERS + _CHAIN, str(tree), str(args_file), what], cwd=tree, env=env,
                           capture_output=True, text=True, check=True)
-    seconds, digest = done.stdout.split()[-2:]
-    return float(seconds), digest
+    seconds, cpu, digest = done.stdout.split()[-3:]
+    return float(seconds), float(cpu), digest
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,11 +117,13 @@ def main(argv: list[str] | None = None) -> int:
             for what, title in (("chain", "chain_design (the plan's session stage)"),
                                 ("branch", "choose_branch (the branch ranking)")):
                 times: dict[str, list[float]] = {"old": [], "new": []}
+                cpus: dict[str, list[float]] = {"old": [], "new": []}
                 digests: dict[str, set[str]] = {"old": set(), "new": set()}
                 for _ in range(args.repeats):  # interleaved: the machine's load falls on both alike
                     for name, tree in (("old", base), ("new", ROOT)):
-                        t, d = _run(tree, args_file, what)
+                        t, c, d = _run(tree, args_file, what)
                         times[name].append(t)
+                        cpus[name].append(c)
                         digests[name].add(d)
                 old, new = statistics.median(times["old"]), statistics.median(times["new"])
                 ok = digests["old"] == digests["new"] and len(digests["new"]) == 1
@@ -128,9 +131,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{title}, example setup, {args.poses} poses, pool {args.pool}:")
                 for name in ("old", "new"):
                     print(f"  {name} ({args.base if name == 'old' else 'this checkout'}): "
-                          f"{' '.join(f'{t:.2f}' for t in times[name])} s, median {locals()[name]:.2f} s, "
+                          f"{' '.join(f'{t:.2f}' for t in times[name])} s, median {locals()[name]:.2f} s; "
+                          f"CPU {' '.join(f'{t:.2f}' for t in cpus[name])} s, median {statistics.median(cpus[name]):.2f} s; "
                           f"digest {' '.join(sorted(digests[name]))}")
-                print(f"  ratio old / new {old / new:.2f}; {'identical' if ok else 'DIFFERENT'} results", flush=True)
+                cpu_ratio = statistics.median(cpus["old"]) / statistics.median(cpus["new"])
+                print(f"  ratio old / new {old / new:.2f} (wall), {cpu_ratio:.2f} (CPU: less swayed by the other "
+                      f"processes); {'identical' if ok else 'DIFFERENT'} results", flush=True)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
