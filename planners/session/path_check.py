@@ -294,12 +294,12 @@ def check_paths(
     cap = np.minimum(_MAX_GROWTH * m, _MAX_WAYPOINTS)  # beyond: a jump, not a fast continuous motion
     sub: Paths = (qa[live], qb[live], psi_a[live], dpsi[live], bend[live])
     grid: Grid | None = None
-    live_grids = grids.of(live)
+    live_grids, gridded = grids.of(live), m
     for _ in range(_MAX_REFINE + 1):
         if live.size == 0:
             break
         grid, new_rows = _regrid(session, sub, m, grid, live_grids)
-        idx, s, q_leg, q_arm = grid[1:]
+        gridded, idx, s, q_leg, q_arm = grid
         checked += new_rows
         big, dt = _steps(idx, q_leg, q_arm, live.size, session)
         coarse = big > res * (1 + 1e-9)
@@ -318,8 +318,7 @@ def check_paths(
         why = np.where((why == "ok") & _jumps(idx, q_leg, q_arm, res * (1 + 1e-9)), "branch change", why)
         in_band = np.zeros(idx.size, bool)
         if session.band_rad > 0:
-            assert grid is not None  # live moves were gridded
-            prep = live_grids.grid(grid[0])[3]  # the grid's prepared targets, kept in the store
+            prep = live_grids.grid(gridded)[3]  # the grid's prepared targets, kept in the store
             why, in_band, m_b, c_b = _band_verdict(session, sub, (idx, s, q_leg, prep), why, legs)
             margin, clearance = np.minimum(margin, m_b), np.minimum(clearance, c_b)
             checked += 2 * idx.size
