@@ -74,6 +74,31 @@ def fixed_point_equations(
 _BATCH_ROWS = 1 << 16
 
 
+def _batched_terms(
+    problem: IdentificationProblem,
+    X: np.ndarray,
+    T_exp: np.ndarray,
+    unknowns: np.ndarray,
+    q_rad: npt.ArrayLike | None,
+    also: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(psi_x (S, m, K), other)`` from one :class:`~.two_step_terms.EstimatingTerms` per batch of
+    sessions: ``other`` is ``psi`` (S, m) where ``also == "psi"``, ``psi_y`` (S, m, N * rows) where
+    ``also == "psi_y"`` (the terms at one point built once, not once per quantity)."""
+    per_batch = max(1, _BATCH_ROWS // (problem.n_poses * max(1, unknowns.size)))
+    q = joint_readings(problem, X.shape[0], q_rad)
+    noise = problem.noise
+    parts, others = [], []
+    for lo in range(0, X.shape[0], per_batch):
+        terms = EstimatingTerms(problem, X[lo : lo + per_batch], T_exp[lo : lo + per_batch], q_rad=q[lo : lo + per_batch])
+        parts.append(terms.psi_x(unknowns))
+        if also == "psi":
+            others.append(terms.psi())
+        else:
+            others.append(terms.psi_y(noise.sigma_position_m, noise.sigma_orientation_rad))
+    return np.concatenate(parts), np.concatenate(others)
+
+
 def _psi_x(
     problem: IdentificationProblem,
     X: np.ndarray,
@@ -107,9 +132,8 @@ def fixed_point_sensitivity(
     X = np.atleast_2d(np.asarray(X, dtype=float))
     T_exp = np.asarray(T_exp, dtype=float)
     unknowns = np.asarray(unknowns, dtype=int)
-    noise = problem.noise
-    psi_y = EstimatingTerms(problem, X, T_exp, q_rad=q_rad).psi_y(noise.sigma_position_m, noise.sigma_orientation_rad)
-    return -np.linalg.pinv(_psi_x(problem, X, T_exp, unknowns, q_rad=q_rad), rcond=1e-10) @ psi_y
+    psi_x, psi_y = _batched_terms(problem, X, T_exp, unknowns, q_rad, "psi_y")
+    return -np.linalg.pinv(psi_x, rcond=1e-10) @ psi_y
 
 
 def fixed_point_covariance(
@@ -171,8 +195,10 @@ def solve_fixed_points(
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     X = np.tile(x0, (S, 1)) if x0.ndim == 1 else x0.copy()
     q = joint_readings(problem, S, q_rad)
+    psi_start = None  # psi at the start where its terms are built for the chord matrices anyway
     if chord_per_session or q_rad is not None:
-        K = np.linalg.pinv(_psi_x(problem, X, T_exp, unknowns, q_rad=q), rcond=1e-10)
+        J_start, psi_start = _batched_terms(problem, X, T_exp, unknowns, q, "psi")
+        K = np.linalg.pinv(J_start, rcond=1e-10)
     else:
         K = np.linalg.pinv(_psi_x(problem, X[:1], T_exp[:1], unknowns)[0], rcond=1e-10)
     done = np.zeros(S, dtype=bool)
@@ -184,15 +210,15 @@ def solve_fixed_points(
         Xt, Tt, qt = X[todo], T_exp[todo], q[todo]
         with np.errstate(all="ignore"):  # a diverging session overflows: caught below
             if k < max_iterations // 2:
-                step = _chord_steps(EstimatingTerms(problem, Xt, Tt, q_rad=qt).psi(), K if K.ndim == 2 else K[todo])
+                psi = psi_start if k == 0 and psi_start is not None else EstimatingTerms(problem, Xt, Tt, q_rad=qt).psi()
+                step = _chord_steps(psi, K if K.ndim == 2 else K[todo])
             else:  # sessions the chord leaves behind (estimates far from x0): Newton's method
-                J = _psi_x(problem, Xt, Tt, unknowns, q_rad=qt)
+                J, psi = _batched_terms(problem, Xt, Tt, unknowns, qt, "psi")
                 finite = np.isfinite(J).all(axis=(1, 2))
                 step = np.full((todo.size, unknowns.size), np.nan)
                 if finite.any():
                     Jp = np.linalg.pinv(J[finite], rcond=1e-10)
-                    psi = EstimatingTerms(problem, Xt[finite], Tt[finite], q_rad=qt[finite]).psi()
-                    step[finite] = -(Jp @ psi[..., None])[..., 0]
+                    step[finite] = -(Jp @ psi[finite][..., None])[..., 0]
         bad = ~np.isfinite(step).all(axis=1) | (np.abs(step).max(axis=1, initial=0.0) > 1e3)
         diverged[todo[bad]] = True
         step[bad] = 0.0

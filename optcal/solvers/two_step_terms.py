@@ -59,6 +59,14 @@ def limb_kinematics(
     return fk_jacobian(chain, t.reshape(X.shape[0] * problem.n_poses, -1))
 
 
+def cross3(a: np.ndarray, b: np.ndarray, axis: int = 2) -> np.ndarray:
+    """``np.cross(a, b, axis=axis)`` of two broadcastable arrays whose ``axis`` has length 3,
+    written out (the same products and differences, in the same order, without its copies)."""
+    a0, a1, a2 = (np.moveaxis(a, axis, 0)[i] for i in range(3))
+    b0, b1, b2 = (np.moveaxis(b, axis, 0)[i] for i in range(3))
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=axis)
+
+
 def _times(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``R @ v`` (..., 3) for (..., 3, 3) and (..., 3), as broadcast products."""
     return R[..., 0] * v[..., 0, None] + R[..., 1] * v[..., 1, None] + R[..., 2] * v[..., 2, None]
@@ -171,39 +179,45 @@ class EstimatingTerms:
 
     def _moves(self, unknowns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per unknown (last axis, K): ``d dp`` (S, N, 3, K), ``d p_r``, the left increment ``a`` of
-        ``R_r``, ``c`` with ``dP = -[c]x P``, and ``d J_pos`` (S, N, 3, k, K)."""
+        ``R_r``, ``c`` with ``dP = -[c]x P``, and ``d J_pos`` (S, N, 3, k, K); each column written
+        whole and the columns stacked (strided writes into the last axis cost more)."""
         reg = self.problem.parameters
         S, N = self.dp.shape[:2]
-        K, k = unknowns.size, self.joints.size
-        ddp, dpr, a, c = (np.zeros((S, N, 3, K)) for _ in range(4))
-        dJ = np.zeros((S, N, 3, k, K))
+        k = self.joints.size
+        zero, zero_J = np.zeros((S, N, 3)), np.zeros((S, N, 3, k))
+        cols: tuple[list[np.ndarray], ...] = ([], [], [], [], [])  # ddp, dpr, a, c, dJ
         base, tool, off = (list(reg.group_indices(g)) for g in ("base", "tool", "offset"))
         Jr_base = right_jacobian_so3(self.X[:, base[3:]])
         Jr_tool = right_jacobian_so3(self.X[:, tool[3:]])
         R_bf_ft0 = matmul3(self.R_bf, self.problem.T_foot_tool0[:3, :3])
         omega = self.omega
-        for col, u in enumerate(unknowns.tolist()):
+        for u in unknowns.tolist():
+            ddp, dpr, a, c, dJ = zero, zero, zero, zero, zero_J
             if u in base and base.index(u) < 3:
-                ddp[..., col] = -self.E_base[:, None, base.index(u), :]
+                ddp = np.broadcast_to(-self.E_base[:, None, base.index(u), :], (S, N, 3))
             elif u in base:
                 w = Jr_base[:, None, :, base.index(u) - 3]
-                ddp[..., col] = np.cross(self.p_d, w)
-                c[..., col] = _transposed_times(self.R_r, w)
+                ddp = cross3(self.p_d, w, axis=-1)
+                c = _transposed_times(self.R_r, w)
             elif u in tool and tool.index(u) < 3:
-                dpr[..., col] = R_bf_ft0[..., tool.index(u)]
-                dJ[..., col] = np.cross(omega, dpr[..., col, None], axis=2)
+                dpr = R_bf_ft0[..., tool.index(u)]
+                dJ = cross3(omega, dpr[..., None])
             elif u in tool:
                 w = Jr_tool[:, None, :, tool.index(u) - 3]
-                a[..., col] = _times(self.R_r, w)
-                c[..., col] = w
+                a = _times(self.R_r, w)
+                c = np.broadcast_to(w, (S, N, 3))
             else:  # an offset: the tool point moves on its joint, the joints after it turn
                 ko = off.index(u)
-                dpr[..., col] = self.J_pos[..., ko]
-                a[..., col] = omega[..., ko]
-                c[..., col] = _transposed_times(self.R_r, omega[..., ko])
+                dpr = self.J_pos[..., ko]
+                a = omega[..., ko]
+                c = _transposed_times(self.R_r, omega[..., ko])
                 after = self.joints > self.joints[ko]
-                dJ[..., after, col] = np.cross(omega[..., ko, None], self.J_pos[..., after], axis=2)
-                dJ[..., ~after, col] = np.cross(omega[..., ~after], self.J_pos[..., ko, None], axis=2)
+                dJ = np.zeros((S, N, 3, k))
+                dJ[..., after] = cross3(omega[..., ko, None], self.J_pos[..., after])
+                dJ[..., ~after] = cross3(omega[..., ~after], self.J_pos[..., ko, None])
+            for out, col in zip(cols, (ddp, dpr, a, c, dJ), strict=True):
+                out.append(col)
+        ddp, dpr, a, c, dJ = (np.stack(col, axis=-1) for col in cols)
         return ddp - dpr, dpr, a, c, dJ
 
     def psi_x(self, unknowns: npt.ArrayLike) -> np.ndarray:
@@ -213,8 +227,8 @@ class EstimatingTerms:
         dp = self.dp[..., None]
         rows = [
             ddp.sum(1),
-            (np.cross(dpr, dp, axis=2) + np.cross(self.p_r[..., None], ddp, axis=2)).sum(1),
-            np.einsum("snji,snjk->sik", self.R_r, np.cross(dp, a, axis=2) + ddp),
+            (cross3(dpr, dp) + cross3(self.p_r[..., None], ddp)).sum(1),
+            np.einsum("snji,snjk->sik", self.R_r, cross3(dp, a) + ddp),
         ]
         if self.use_orientation:  # vee(skew([c]x P)) = (tr(P) I - P) c
             G = _skew_part_of_times_skew(np.swapaxes(self.P, -1, -2))
