@@ -126,6 +126,30 @@ def test_the_stacked_solve_hands_its_pose_errors_at_the_solution_to_the_finish(m
     _assert_same_result(result, fresh)
 
 
+@pytest.mark.parametrize("stacked", [False, True])
+def test_the_solve_takes_what_the_analysis_evaluated_at_its_start_and_gets_the_same_result(stacked, monkeypatch):
+    problem = _problem("sessions", n=300) if stacked else _problem("full pose")
+    if stacked:  # the stacked path at a small size, several chunks
+        monkeypatch.setattr(stacked_qr, "CHUNK_POSES", 64)
+        monkeypatch.setattr(stacked_qr, "DENSE_MAX_ROWS", 600)
+    x0 = problem.zero()
+    plain_ident = analyse_identifiability(problem)
+    plain = solve_lm(problem, plain_ident, x0=x0)
+    counted = _counted(monkeypatch)
+    seen: dict = {}
+    ident = analyse_identifiability(problem, seen=seen)
+    assert sorted(seen) == (["errors"] if stacked else ["data_jacobian", "errors"])
+    result = solve_lm(problem, ident, x0=x0, evaluations=Evaluations.seen_at(problem, x0, seen))
+    # neither the start's errors nor its Jacobian computed again: the analysis's pass gave them
+    assert x0.tobytes() not in counted["errors"] and x0.tobytes() not in counted["jacobian"]
+    assert counted["errors"] or stacked  # the counter sees the solve's other points
+    for mine, ref in zip(seen["errors"], problem.pose_errors(x0), strict=True):
+        np.testing.assert_array_equal(mine, ref, strict=True)
+    assert (ident.rank, ident.determined_by) == (plain_ident.rank, plain_ident.determined_by)
+    np.testing.assert_array_equal(ident.estimated, plain_ident.estimated, strict=True)
+    _assert_same_result(result, plain)
+
+
 def test_evaluations_keep_the_start_and_the_latest_points():
     problem = _problem("full pose")
     ev = Evaluations(problem, keep=2)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -158,16 +159,29 @@ def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str |
 
 
 def analyse_identifiability(
-    problem: IdentificationProblem, x: npt.ArrayLike | None = None
+    problem: IdentificationProblem, x: npt.ArrayLike | None = None, seen: dict[str, Any] | None = None
 ) -> Identifiability:
-    """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal)."""
+    """Rank, identifiable parameters and the datum of ``problem`` at ``x`` (default nominal).
+
+    ``seen``: a dict that gets what the analysis evaluated at ``x`` on the way, for a solver that
+    starts there (no second pass over the data): ``"errors"``, the pose errors (as
+    :meth:`~optcal.identification.identification_problem.IdentificationProblem.pose_errors` gives
+    them), and, below the stacked path's size, ``"data_jacobian"`` (as ``data_jacobian`` gives it).
+    """
     x = problem.zero() if x is None else np.asarray(x, dtype=float)
     params = problem.parameters
     names = params.names
     n = len(names)
     # Rank questions about column subsets of a tall matrix are answered on its R factor.
     if is_large(problem):  # accumulated over pose chunks: the same R, never the whole Jacobian
-        J = stacked_r(problem, x, with_priors=False, with_residual=False)
+        chunks: list[tuple[np.ndarray, np.ndarray]] | None = None if seen is None else []
+        J = stacked_r(problem, x, with_priors=False, with_residual=False, errors=chunks)
+        if seen is not None and chunks is not None:
+            seen["errors"] = (np.concatenate([e for e, _ in chunks]), np.concatenate([o for _, o in chunks]))
+    elif seen is not None:  # the errors and the Jacobian in one pass of the kinematics
+        seen["errors"], J_blocks = problem.errors_and_jacobians(x)
+        seen["data_jacobian"] = J_blocks.reshape(problem.n_data_rows, problem.n_parameters)
+        J = r_factor(seen["data_jacobian"])
     else:
         J = r_factor(problem.data_jacobian(x))
     rank, s, V = numerical_rank(J)

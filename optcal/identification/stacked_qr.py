@@ -91,7 +91,7 @@ def stacked_r(
         chunk_poses: poses per chunk (default :data:`CHUNK_POSES`).
         errors: a list to which each chunk's pose errors at ``x`` are appended (as
             :meth:`~optcal.identification.identification_problem.IdentificationProblem.pose_errors`
-            gives them), when the residual is computed.
+            gives them; without the residual too, from the same pass as the Jacobian).
 
     Returns:
         (k + 1, k + 1) upper triangular (rows beyond the data are zero-padded
@@ -108,7 +108,7 @@ def stacked_r(
         # [R; J r] in one array, in LAPACK's column order (no stacking copies)
         block = np.empty((R.shape[0] + m, width), order="F")
         block[: R.shape[0]] = R
-        if with_residual or loss != "linear":
+        if with_residual or loss != "linear" or errors is not None:
             e, J_blocks = part.errors_and_jacobians(x)  # one pass of the kinematics for both
             J = J_blocks.reshape(m, problem.n_parameters)
             r = part.weighted_errors(e)

@@ -34,6 +34,7 @@ from optcal.results.fit_records import AppliedTorques, NoiseFromData
 from optcal.results.noise_estimate import METHOD as NOISE_METHOD
 from optcal.results.noise_estimate import robust_noise
 from optcal.solvers import SOLVERS
+from optcal.solvers.evaluations import Evaluations
 
 if TYPE_CHECKING:
     from optcal.identification.identifiability import Identifiability
@@ -94,7 +95,8 @@ def solve_calibration(
             "; marker positions in closed form from the data"
         )
     require_session_poses(problem)
-    ident = analyse_identifiability(problem)
+    seen: dict[str, Any] = {}  # what the analysis evaluates at the nominal start: the lm solve starts there
+    ident = analyse_identifiability(problem, seen=seen)
     _something_to_estimate(setup, ident)
     require_session_poses(problem, ident)
     require_enough_poses(problem, ident, generic_rank(problem))
@@ -104,7 +106,8 @@ def solve_calibration(
         raise ArgumentError("max_evaluations", f"must be a whole number in [1, {MAX_EVALUATIONS}], got {cap!r}")
     if method == "lm":
         kwargs = {} if cap is None else {"max_evaluations": cap}
-        result = SOLVERS[method](problem, ident, std_from=std_from, start=start, loss=loss, **kwargs)
+        at_start = Evaluations.seen_at(problem, problem.zero(), seen)
+        result = SOLVERS[method](problem, ident, std_from=std_from, start=start, loss=loss, evaluations=at_start, **kwargs)
         if problem.parameters.group_indices("compliance").size:
             result = _torques_at_estimate(result, ident, std_from, start, loss, kwargs)
         if estimate_noise:

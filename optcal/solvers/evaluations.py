@@ -42,6 +42,7 @@ class Evaluations:
         self.keep = keep
         self._errors: dict[bytes, tuple[Errors, np.ndarray | None]] = {}
         self._jacobians: dict[bytes, np.ndarray] = {}
+        self._data_jacobian: tuple[bytes, np.ndarray] | None = None
 
     @classmethod
     def of(cls, problem: IdentificationProblem, evaluations: Evaluations | None) -> Evaluations:
@@ -51,6 +52,18 @@ class Evaluations:
             return cls(problem)
         if evaluations.problem is not problem:
             raise ArgumentError("evaluations", "must be of the problem being finished (the solver's own Evaluations)")
+        return evaluations
+
+    @classmethod
+    def seen_at(cls, problem: IdentificationProblem, x: npt.ArrayLike, seen: dict[str, Any]) -> Evaluations:
+        """A fresh one of ``problem`` holding what was evaluated at ``x`` on the way (the ``seen`` of
+        :func:`~optcal.identification.identifiability.analyse_identifiability` there: the pose errors,
+        the data Jacobian), for a solve that starts at ``x``."""
+        evaluations = cls(problem)
+        if "errors" in seen:
+            evaluations.put_errors(x, seen["errors"])
+        if "data_jacobian" in seen:
+            evaluations.put_data_jacobian(x, seen["data_jacobian"])
         return evaluations
 
     @staticmethod
@@ -86,10 +99,20 @@ class Evaluations:
             self._errors[key] = (errors, r)
         return r
 
+    def put_data_jacobian(self, x: npt.ArrayLike, J_data: np.ndarray) -> None:
+        """Record the data Jacobian at ``x`` (as :meth:`~IdentificationProblem.data_jacobian` gives
+        it), for the first :meth:`jacobian` there (then dropped)."""
+        self._data_jacobian = (self._key(x), J_data)
+
     def jacobian(self, x: npt.ArrayLike, columns: npt.ArrayLike) -> np.ndarray:
         """``problem.jacobian(x)[:, columns]`` (data rows, then prior rows)."""
         key = self._key(x, columns)
         if key not in self._jacobians:
-            J = self.problem.jacobian(np.asarray(x, dtype=float))[:, np.asarray(columns, dtype=int)]
+            given, self._data_jacobian = self._data_jacobian, None
+            if given is not None and given[0] == self._key(x):  # problem.jacobian's numbers, not computed again
+                full = np.vstack([given[1], self.problem.prior_jacobian()])
+            else:
+                full = self.problem.jacobian(np.asarray(x, dtype=float))
+            J = full[:, np.asarray(columns, dtype=int)]
             self._remember(self._jacobians, key, J, 1, False)  # the finish asks for the latest (scipy's last call)
         return self._jacobians[key]

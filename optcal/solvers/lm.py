@@ -41,6 +41,7 @@ def solve_lm(
     start: str | None = None,
     loss: str = "linear",
     stacked: bool | None = None,
+    evaluations: Evaluations | None = None,
 ) -> CalibrationResult:
     """Solve ``problem`` jointly over all estimated parameters.
 
@@ -55,13 +56,16 @@ def solve_lm(
         stacked: solve on the R factor accumulated over pose chunks (:mod:`.lm_stacked`, memory of one
             chunk) instead of MINPACK on the dense Jacobian; default: above
             :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows with the linear loss (a robust loss: always dense).
+        evaluations: the problem's :class:`~optcal.solvers.evaluations.Evaluations` holding what was
+            already evaluated (e.g. at ``x0`` by the identifiability analysis), else a fresh one.
     """
     if loss not in LOSSES:
         raise ArgumentError("loss", f"must be one of {', '.join(LOSSES)}, got '{loss}'")
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
-    counts, evaluations = {"f": 0, "j": 0}, Evaluations(problem)  # the finish reuses the start's and the solution's
+    counts = {"f": 0, "j": 0}
+    evaluations = Evaluations.of(problem, evaluations)  # the finish reuses the start's and the solution's
 
     def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
@@ -81,7 +85,7 @@ def solve_lm(
     if stacked and loss != "linear":
         raise ArgumentError("loss", f"'{loss}' needs the dense solver; the stacked one fits the linear loss only")
     if stacked:
-        return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start)
+        return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start, evaluations)
     sol: LeastSquaresResult
     if loss == "linear":
         sol = _minpack(fun, x0[est], jac, max_evaluations)
@@ -122,10 +126,10 @@ def _solve_stacked_lm(
     max_evaluations: int,
     std_from: str,
     start: str | None,
+    evaluations: Evaluations,
 ) -> CalibrationResult:
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
-    evaluations = Evaluations(problem)
     evaluations.put_errors(big.x, big.errors)
     return finish_result(
         problem,
