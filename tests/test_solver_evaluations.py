@@ -150,6 +150,39 @@ def test_the_solve_takes_what_the_analysis_evaluated_at_its_start_and_gets_the_s
     _assert_same_result(result, plain)
 
 
+@pytest.mark.parametrize("budget", [None, 0])
+def test_the_stacked_solve_keeps_its_last_jacobians_for_the_outlier_test_within_the_budget(budget, monkeypatch):
+    import optcal.solvers.lm_stacked as lm_stacked
+
+    problem = _problem("full pose", n=300)
+    ident = analyse_identifiability(problem)
+    monkeypatch.setattr(stacked_qr, "CHUNK_POSES", 64)  # several chunks
+    if budget is not None:
+        monkeypatch.setattr(lm_stacked, "KEEP_JACOBIANS_BYTES", budget)
+    est = np.flatnonzero(ident.estimated)
+    big = solve_stacked(problem, problem.zero(), est)
+    assert (big.jacobians is None) == (budget == 0)
+    if big.jacobians is not None:  # the last pass's, at the solution: data_jacobian's numbers
+        np.testing.assert_array_equal(np.concatenate(big.jacobians), problem.data_jacobian(big.x)[:, est], strict=True)
+    at: list[bytes] = []
+    data_jacobian = IdentificationProblem.data_jacobian
+
+    def counted(self, x):
+        at.append(np.asarray(x, float).tobytes())
+        return data_jacobian(self, x)
+
+    monkeypatch.setattr(IdentificationProblem, "data_jacobian", counted)
+    result = solve_lm(problem, ident, stacked=True)
+    # the finish's outlier test computes the Jacobian at the solution only where none was kept
+    assert at.count(result.x.tobytes()) == (5 if budget == 0 else 0)
+    s = result.solver
+    fresh = finish_result(
+        problem, ident, result.x, problem.zero(), "lm", s.status, s.message, s.n_evaluations, s.n_jacobians,
+        iterations=s.iterations, stacked=True, r_factor=big.R,
+    )
+    _assert_same_result(result, fresh)
+
+
 def test_evaluations_keep_the_start_and_the_latest_points():
     problem = _problem("full pose")
     ev = Evaluations(problem, keep=2)

@@ -158,6 +158,22 @@ def _axis_words(problem: IdentificationProblem, joint: str, group: str) -> str |
     return f"{group} rotation about {words}"
 
 
+def _jacobian_r(problem: IdentificationProblem, x: np.ndarray, seen: dict[str, Any] | None) -> np.ndarray:
+    """The R factor of the data Jacobian at ``x`` (rank questions about column subsets of a tall
+    matrix are answered on it), filling ``seen`` as :func:`analyse_identifiability` says."""
+    if is_large(problem):  # accumulated over pose chunks: the same R, never the whole Jacobian
+        chunks: list[tuple[np.ndarray, np.ndarray]] | None = None if seen is None else []
+        R = stacked_r(problem, x, with_priors=False, with_residual=False, errors=chunks)
+        if seen is not None and chunks is not None:
+            seen["errors"] = (np.concatenate([e for e, _ in chunks]), np.concatenate([o for _, o in chunks]))
+        return R
+    if seen is None:
+        return r_factor(problem.data_jacobian(x))
+    seen["errors"], J_blocks = problem.errors_and_jacobians(x)  # one pass of the kinematics for both
+    seen["data_jacobian"] = J_blocks.reshape(problem.n_data_rows, problem.n_parameters)
+    return r_factor(seen["data_jacobian"])
+
+
 def analyse_identifiability(
     problem: IdentificationProblem, x: npt.ArrayLike | None = None, seen: dict[str, Any] | None = None
 ) -> Identifiability:
@@ -172,18 +188,7 @@ def analyse_identifiability(
     params = problem.parameters
     names = params.names
     n = len(names)
-    # Rank questions about column subsets of a tall matrix are answered on its R factor.
-    if is_large(problem):  # accumulated over pose chunks: the same R, never the whole Jacobian
-        chunks: list[tuple[np.ndarray, np.ndarray]] | None = None if seen is None else []
-        J = stacked_r(problem, x, with_priors=False, with_residual=False, errors=chunks)
-        if seen is not None and chunks is not None:
-            seen["errors"] = (np.concatenate([e for e, _ in chunks]), np.concatenate([o for _, o in chunks]))
-    elif seen is not None:  # the errors and the Jacobian in one pass of the kinematics
-        seen["errors"], J_blocks = problem.errors_and_jacobians(x)
-        seen["data_jacobian"] = J_blocks.reshape(problem.n_data_rows, problem.n_parameters)
-        J = r_factor(seen["data_jacobian"])
-    else:
-        J = r_factor(problem.data_jacobian(x))
+    J = _jacobian_r(problem, x, seen)
     rank, s, V = numerical_rank(J)
     null = V[:, rank:]
     identifiable = np.linalg.norm(null, axis=1) < 1e-6 if null.size else np.ones(n, bool)

@@ -78,6 +78,7 @@ def stacked_r(
     with_residual: bool = True,
     chunk_poses: int | None = None,
     errors: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    jacobians: list[np.ndarray] | None = None,
 ) -> np.ndarray:
     """The R factor of ``[J r]`` (or of ``J`` alone) at parameters ``x``.
 
@@ -92,6 +93,8 @@ def stacked_r(
         errors: a list to which each chunk's pose errors at ``x`` are appended (as
             :meth:`~optcal.identification.identification_problem.IdentificationProblem.pose_errors`
             gives them; without the residual too, from the same pass as the Jacobian).
+        jacobians: a list to which each chunk's data Jacobian on ``columns`` is appended (as
+            ``data_jacobian(x)[:, columns]`` gives it, before any loss weights; held, not copied).
 
     Returns:
         (k + 1, k + 1) upper triangular (rows beyond the data are zero-padded
@@ -121,7 +124,10 @@ def stacked_r(
                 block[R.shape[0] :, k] = r * w
         else:
             J = part.data_jacobian(x)
-            block[R.shape[0] :, :k] = J if all_columns else J[:, cols]
+            J = J if all_columns else J[:, cols]
+            block[R.shape[0] :, :k] = J
+        if jacobians is not None:
+            jacobians.append(J)
         R = r_factor(block, overwrite=True)
     if with_priors and problem.prior_index.size:
         P = problem.prior_jacobian()[:, cols]

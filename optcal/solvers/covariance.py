@@ -81,7 +81,7 @@ def finish_result(
     chi2 = lin.rr / dof
     # unweighted residuals (noise units): a down-weighted outlier must still stand out
     if stacked or lin.J is None or lin.r_raw is None:  # the stacked path keeps no dense rows
-        outliers = _chunked_outliers(problem, x, ev.errors(x), est, C_est, loss)
+        outliers = _chunked_outliers(problem, x, ev.errors(x), est, C_est, loss, ev.chunk_jacobians(x, est))
     else:
         outliers = studentised_outliers(lin.J[:m_data], lin.r_raw[:m_data], C_est, problem.rows_per_pose)
     if std_from == "residuals":
@@ -213,15 +213,21 @@ def _chunked_outliers(
     est: np.ndarray,
     C_est: np.ndarray,
     loss: str,
+    jacobians: list[np.ndarray] | None = None,
 ) -> OutlierReport:
     """:func:`~optcal.results.outliers.studentised_outliers` of all poses, one pose chunk at a time
-    (``errors``: the pose errors at ``x``)."""
+    (``errors``: the pose errors at ``x``; ``jacobians``: each chunk's data Jacobian on ``est`` at
+    ``x`` where the solve kept them, else computed)."""
     t = []
     (e_pos, e_ori), a = errors, 0
-    for part in pose_chunks(problem):
+    chunks = list(pose_chunks(problem))
+    if jacobians is not None and [J.shape[0] for J in jacobians] != [part.n_data_rows for part in chunks]:
+        jacobians = None  # chunked otherwise: computed here
+    for k, part in enumerate(chunks):
         b = a + part.n_poses
         r_raw = part.weighted_errors((e_pos[a:b], e_ori[a:b]))
         a = b
-        J = part.data_jacobian(x)[:, est] * loss_weights(r_raw, loss)[:, None]
+        J_est = part.data_jacobian(x)[:, est] if jacobians is None else jacobians[k]
+        J = J_est * loss_weights(r_raw, loss)[:, None]
         t.append(studentised_statistic(J, r_raw, C_est, problem.rows_per_pose))
     return outlier_report(np.concatenate(t), problem.rows_per_pose)

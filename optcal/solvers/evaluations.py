@@ -43,6 +43,7 @@ class Evaluations:
         self._errors: dict[bytes, tuple[Errors, np.ndarray | None]] = {}
         self._jacobians: dict[bytes, np.ndarray] = {}
         self._data_jacobian: tuple[bytes, np.ndarray] | None = None
+        self._chunk_jacobians: tuple[bytes, list[np.ndarray]] | None = None
 
     @classmethod
     def of(cls, problem: IdentificationProblem, evaluations: Evaluations | None) -> Evaluations:
@@ -98,6 +99,16 @@ class Evaluations:
             r = np.concatenate([self.problem.weighted_errors(errors), self.problem.prior_residual(x)])
             self._errors[key] = (errors, r)
         return r
+
+    def put_chunk_jacobians(self, x: npt.ArrayLike, columns: npt.ArrayLike, chunks: list[np.ndarray]) -> None:
+        """Record each pose chunk's data Jacobian on ``columns`` at ``x`` (the stacked solve's
+        last pass, chunked as :func:`~optcal.identification.stacked_qr.pose_chunks`)."""
+        self._chunk_jacobians = (self._key(x, columns), chunks)
+
+    def chunk_jacobians(self, x: npt.ArrayLike, columns: npt.ArrayLike) -> list[np.ndarray] | None:
+        """The chunks' data Jacobians on ``columns`` at ``x`` recorded by :meth:`put_chunk_jacobians`, or None."""
+        kept = self._chunk_jacobians
+        return kept[1] if kept is not None and kept[0] == self._key(x, columns) else None
 
     def put_data_jacobian(self, x: npt.ArrayLike, J_data: np.ndarray) -> None:
         """Record the data Jacobian at ``x`` (as :meth:`~IdentificationProblem.data_jacobian` gives

@@ -53,19 +53,16 @@ def solve_lm(
         max_evaluations: cap on residual evaluations; hitting it is reported as not converged.
         loss: ``"linear"`` (MINPACK LM) or a robust loss ``"huber"``, ``"soft_l1"``,
             ``"cauchy"`` (scipy TRF) on the data rows, scale ``ROBUST_SCALE`` sigma.
-        stacked: solve on the R factor accumulated over pose chunks (:mod:`.lm_stacked`, memory of one
-            chunk) instead of MINPACK on the dense Jacobian; default: above
-            :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows with the linear loss (a robust loss: always dense).
-        evaluations: the problem's :class:`~optcal.solvers.evaluations.Evaluations` holding what was
-            already evaluated (e.g. at ``x0`` by the identifiability analysis), else a fresh one.
+        stacked: solve on the R factor accumulated over pose chunks (:mod:`.lm_stacked`, memory of one chunk), not
+            MINPACK; default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` rows, linear loss only.
+        evaluations: its :class:`~optcal.solvers.evaluations.Evaluations` with what was evaluated already (at ``x0``).
     """
     if loss not in LOSSES:
         raise ArgumentError("loss", f"must be one of {', '.join(LOSSES)}, got '{loss}'")
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
-    counts = {"f": 0, "j": 0}
-    evaluations = Evaluations.of(problem, evaluations)  # the finish reuses the start's and the solution's
+    counts, evaluations = {"f": 0, "j": 0}, Evaluations.of(problem, evaluations)  # the finish reuses its points
 
     def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
@@ -108,8 +105,7 @@ def solve_lm(
         "lm",
         sol.status,
         sol.message,
-        counts["f"],
-        counts["j"],
+        counts["f"], counts["j"],
         iterations=counts["j"],  # MINPACK evaluates one Jacobian per iteration
         std_from=std_from,
         start=start,
@@ -131,6 +127,8 @@ def _solve_stacked_lm(
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
     evaluations.put_errors(big.x, big.errors)
+    if big.jacobians is not None:
+        evaluations.put_chunk_jacobians(big.x, est, big.jacobians)
     return finish_result(
         problem,
         ident,

@@ -29,12 +29,16 @@ import numpy.typing as npt
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.stacked_qr import stacked_r
 
-__all__ = ["STOP_STEP", "WARM_START_FRACTION", "WARM_START_POSES", "StackedSolution", "solve_stacked"]
+__all__ = ["KEEP_JACOBIANS_BYTES", "STOP_STEP", "WARM_START_FRACTION", "WARM_START_POSES", "StackedSolution", "solve_stacked"]
 
 STOP_STEP = 1e-7  # stop when |Gauss-Newton step| < STOP_STEP * std for every parameter
 FTOL = 1e-12  # or when the actual and predicted relative decreases are both below it (MINPACK's ftol)
 WARM_START_POSES = 5_000
 WARM_START_FRACTION = 0.05
+# The chunks' Jacobians of the latest pass are kept (for the finish's outlier test: no pass of its
+# own) while they take at most this much; a trial pass holds a second set (10^5 full poses, 16
+# columns: 77 MB each; 10^6: 768 MB, not kept)
+KEEP_JACOBIANS_BYTES = 200 * 2**20
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,8 @@ class StackedSolution:
         errors: the pose errors at ``x`` (position (N, 3 or 3K) [m], orientation (N, 3) [rad]),
             as :meth:`~optcal.identification.identification_problem.IdentificationProblem.pose_errors`
             gives them: computed with ``R``, kept for the finish.
+        jacobians: each pose chunk's data Jacobian on the estimated columns at ``x`` (computed with
+            ``R``), or None where they would take more than :data:`KEEP_JACOBIANS_BYTES`.
     """
 
     x: np.ndarray
@@ -57,6 +63,7 @@ class StackedSolution:
     n_evaluations: int
     R: np.ndarray
     errors: tuple[np.ndarray, np.ndarray]
+    jacobians: list[np.ndarray] | None = None
 
 
 def _gn_step_over_std(R: np.ndarray) -> float:
@@ -72,10 +79,12 @@ Errors = list[tuple[np.ndarray, np.ndarray]]  # each chunk's pose errors
 
 def _solve(
     problem: IdentificationProblem, x0: np.ndarray, est: np.ndarray, max_evaluations: int
-) -> tuple[np.ndarray, int, str, int, np.ndarray, Errors]:
+) -> tuple[np.ndarray, int, str, int, np.ndarray, Errors, list[np.ndarray] | None]:
     x = x0.copy()
     errors: Errors = []
-    R = stacked_r(problem, x, est, errors=errors)
+    keep = problem.n_data_rows * est.size * 8 <= KEEP_JACOBIANS_BYTES
+    J: list[np.ndarray] | None = [] if keep else None
+    R = stacked_r(problem, x, est, errors=errors, jacobians=J)
     n_eval = 1
     cost = float(R[:, -1] @ R[:, -1])  # |r|^2 = |c|^2 + rho^2
     D = np.linalg.norm(R[:-1, :-1], axis=0)
@@ -83,25 +92,27 @@ def _solve(
     while True:
         RJ, c = R[:-1, :-1], R[:-1, -1]
         if _gn_step_over_std(R) < STOP_STEP:
-            return x, 1, f"Gauss-Newton step below {STOP_STEP:g} std", n_eval, R, errors
+            return x, 1, f"Gauss-Newton step below {STOP_STEP:g} std", n_eval, R, errors, J
         if n_eval >= max_evaluations:
-            return x, 0, f"stopped at the cap of {max_evaluations} evaluations", n_eval, R, errors
+            return x, 0, f"stopped at the cap of {max_evaluations} evaluations", n_eval, R, errors, J
         D = np.maximum(D, np.linalg.norm(RJ, axis=0))
         A = np.vstack([RJ, np.sqrt(lam) * np.diag(np.where(D > 0, D, 1.0))])
         d = np.linalg.lstsq(A, -np.concatenate([c, np.zeros(est.size)]), rcond=None)[0]
         trial = x.copy()
         trial[est] += d
         trial_errors: Errors = []
-        R_trial = stacked_r(problem, trial, est, errors=trial_errors)
+        J_trial: list[np.ndarray] | None = [] if keep else None
+        R_trial = stacked_r(problem, trial, est, errors=trial_errors, jacobians=J_trial)
         n_eval += 1
         cost_trial = float(R_trial[:, -1] @ R_trial[:, -1])
         predicted = float(c @ c - np.sum((RJ @ d + c) ** 2))  # the linear model's decrease
         gain = (cost - cost_trial) / predicted if predicted > 0 and np.isfinite(cost_trial) else -1.0
         small = predicted <= FTOL * cost and abs(cost - cost_trial) <= FTOL * cost
         if np.isfinite(cost_trial) and cost_trial <= cost:
-            x, R, cost, errors = trial, R_trial, cost_trial, trial_errors
+            x, R, cost, errors, J = trial, R_trial, cost_trial, trial_errors, J_trial
+        del J_trial
         if small:  # the decrease left is at rounding level
-            return x, 2, f"relative decrease below {FTOL:g}", n_eval, R, errors
+            return x, 2, f"relative decrease below {FTOL:g}", n_eval, R, errors, J
         if gain > 0.75:
             lam = max(lam / 3.0, 1e-12)
         elif gain < 0.25:
@@ -124,8 +135,8 @@ def solve_stacked(
     if problem.n_poses > 2 * warm:
         keep = np.linspace(0, problem.n_poses - 1, warm).round().astype(int)
         start = _solve(problem.subset(keep), x0, est, max_evaluations)[0]
-    x, status, message, n_eval, R, errors = _solve(problem, start, est, max_evaluations)
+    x, status, message, n_eval, R, errors, J = _solve(problem, start, est, max_evaluations)
     # the chunks' errors joined: the whole set's, as pose_errors gives them
     e_pos = np.concatenate([p for p, _ in errors])
     e_ori = np.concatenate([o for _, o in errors])
-    return StackedSolution(x, status, message, n_eval, R, (e_pos, e_ori))
+    return StackedSolution(x, status, message, n_eval, R, (e_pos, e_ori), J)
