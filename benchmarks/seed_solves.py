@@ -59,11 +59,12 @@ print(json.dumps({"seconds": seconds, "cpu": cpu, "solves": len(work), "digest":
 """
 
 
-def _run(tree: Path, seeds: int) -> dict:
+def run_in_tree(child: str, tree: Path, *args: str) -> dict:
+    """The JSON line a benchmark ``child`` program prints, run in a fresh process with optcal from
+    ``tree`` (its first argument; then ``args``; BLAS threads pinned)."""
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     done = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(tree), str(seeds), str(ROOT)],
-        capture_output=True, text=True, env=env, cwd=tree, check=True,
+        [sys.executable, "-c", child, str(tree), *args], capture_output=True, text=True, env=env, cwd=tree, check=True
     )
     run = json.loads(done.stdout.strip().splitlines()[-1])
     if not run["optcal"].startswith(str(tree)):
@@ -71,33 +72,55 @@ def _run(tree: Path, seeds: int) -> dict:
     return run
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", default="249661a", help="the commit to compare with")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per tree (alternating; the fastest printed)")
-    ap.add_argument("--seeds", type=int, default=250, help="seeds per noise level")
-    args = ap.parse_args(argv)
-    print(f"load average before: {os.getloadavg()[0]:.2f}")
+def old_and_new(child: str, base_ref: str, repeats: int, *args: str) -> dict[str, list[dict]]:
+    """``child``'s runs (:func:`run_in_tree`) for a git worktree of ``base_ref`` (``old``) and this
+    checkout (``new``), alternating over ``repeats`` (the order flipped each round)."""
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"
-        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
+        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), base_ref], cwd=ROOT, check=True)
         try:
             trees = {"old": base, "new": ROOT}
             runs: dict[str, list[dict]] = {"old": [], "new": []}
-            for k in range(args.repeats):
+            for k in range(repeats):
                 for name in ("old", "new") if k % 2 == 0 else ("new", "old"):
-                    runs[name].append(_run(trees[name], args.seeds))
+                    runs[name].append(run_in_tree(child, trees[name], *args))
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=False)
+    return runs
+
+
+def old_new_parser(doc: str, base: str, repeats: int) -> argparse.ArgumentParser:
+    """A benchmark's command line with ``--base`` and ``--repeats`` (:func:`old_and_new`)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--base", default=base, help="the commit to compare with")
+    ap.add_argument("--repeats", type=int, default=repeats, help="runs per tree (alternating; the fastest printed)")
+    return ap
+
+
+def fastest(runs: dict[str, list[dict]]) -> tuple[dict[str, dict], bool]:
+    """Each tree's run of least CPU time, and whether every run's ``digest`` is the same."""
     best = {name: min(rs, key=lambda r: r["cpu"]) for name, rs in runs.items()}
-    same = len({r["digest"] for rs in runs.values() for r in rs}) == 1
+    return best, len({r["digest"] for rs in runs.values() for r in rs}) == 1
+
+
+def print_ratio(best: dict[str, dict], same: bool, note: str = "") -> None:
+    """The last lines: old / new in CPU time, whether the results are bit-identical, the load."""
+    print(f"old / new (cpu): {best['old']['cpu'] / best['new']['cpu']:.2f}; results "
+          f"{'bit-identical' if same else 'DIFFER'}{note}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+def main(argv=None) -> None:
+    ap = old_new_parser(__doc__, "249661a", 3)
+    ap.add_argument("--seeds", type=int, default=250, help="seeds per noise level")
+    args = ap.parse_args(argv)
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
+    best, same = fastest(old_and_new(_CHILD, args.base, args.repeats, str(args.seeds), str(ROOT)))
     n = best["new"]["solves"]
     print(f"{n} solves   {'wall s':>8} {'cpu s':>8} {'ms/solve (cpu)':>15}")
     for name, r in best.items():
         print(f"{name:>10} {r['seconds']:>8.2f} {r['cpu']:>8.2f} {1000 * r['cpu'] / n:>15.2f}")
-    print(f"old / new (cpu): {best['old']['cpu'] / best['new']['cpu']:.2f}; results "
-          f"{'bit-identical' if same else 'DIFFER'} (sha1 {hashlib.sha1(best['new']['digest'].encode()).hexdigest()[:8]})")
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    print_ratio(best, same, f" (sha1 {hashlib.sha1(best['new']['digest'].encode()).hexdigest()[:8]})")
 
 
 if __name__ == "__main__":

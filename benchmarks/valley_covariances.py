@@ -16,15 +16,14 @@ Run: ``.venv/bin/python benchmarks/valley_covariances.py [--base REF] [--repeats
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from seed_solves import fastest, old_and_new, old_new_parser, print_ratio  # noqa: E402  (this checkout against a base, alternating)
 
 _CHILD = r"""
 import hashlib, json, sys, time
@@ -50,44 +49,18 @@ print(json.dumps({"seconds": seconds, "cpu": cpu, "digest": digest.hexdigest(), 
 """
 
 
-def _run(tree: Path, placements: int) -> dict:
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    done = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(tree), str(placements), str(ROOT)],
-        capture_output=True, text=True, env=env, cwd=tree, check=True,
-    )
-    run = json.loads(done.stdout.strip().splitlines()[-1])
-    if not run["optcal"].startswith(str(tree)):
-        raise RuntimeError(f"the child imported {run['optcal']}, not the tree {tree}")
-    return run
-
-
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", default="b1e239d", help="the commit to compare with")
-    ap.add_argument("--repeats", type=int, default=2, help="runs per tree (alternating; the fastest printed)")
+    ap = old_new_parser(__doc__, "b1e239d", 2)
     ap.add_argument("--placements", type=int, default=1000, help="corner-recipe placements")
     args = ap.parse_args(argv)
     print(f"load average before: {os.getloadavg()[0]:.2f}")
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "base"
-        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
-        try:
-            trees = {"old": base, "new": ROOT}
-            runs: dict[str, list[dict]] = {"old": [], "new": []}
-            for k in range(args.repeats):
-                for name in ("old", "new") if k % 2 == 0 else ("new", "old"):
-                    runs[name].append(_run(trees[name], args.placements))
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=False)
-    best = {name: min(rs, key=lambda r: r["cpu"]) for name, rs in runs.items()}
-    same = len({r["digest"] for rs in runs.values() for r in rs}) == 1
+    runs = old_and_new(_CHILD, args.base, args.repeats, str(args.placements), str(ROOT))
+    best, same = fastest(runs)
     print(f"{args.placements} placements {'wall s':>8} {'cpu s':>8} {'found':>6} {'max |rms - 1|':>14}")
-    for name, r in best.items():
+    for name in ("old", "new"):
+        r = best[name]
         print(f"{name:>21} {r['seconds']:>8.2f} {r['cpu']:>8.2f} {r['found']:>6} {r['worst']:>14.4f}")
-    print(f"old / new (cpu): {best['old']['cpu'] / best['new']['cpu']:.2f}; results "
-          f"{'bit-identical' if same else 'DIFFER'}")
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    print_ratio(best, same)
 
 
 if __name__ == "__main__":
