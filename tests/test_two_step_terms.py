@@ -61,3 +61,16 @@ def test_the_valley_of_many_placements_at_once_is_each_placements_own():
         np.testing.assert_allclose(batch[p].covariance, valley.covariance, rtol=1e-7, atol=0)
         np.testing.assert_allclose(batch[p].interval, valley.interval, rtol=1e-7)
         assert batch[p].corrected == valley.corrected and batch[p].capped == valley.capped
+
+
+def test_the_written_out_cross_product_is_numpys_bit_for_bit():
+    """``cross3`` (the derivative's cross products without np.cross's copies) gives np.cross's
+    numbers exactly, broadcast either way and along a middle axis or the last."""
+    from optcal.solvers.two_step_terms import cross3
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(4, 5, 3, 2)), rng.normal(size=(4, 5, 3, 1))
+    np.testing.assert_array_equal(cross3(a, b), np.cross(a, b, axis=2), strict=True)
+    np.testing.assert_array_equal(cross3(b, a), np.cross(b, a, axis=2), strict=True)
+    p, w = rng.normal(size=(4, 5, 3)), rng.normal(size=(4, 1, 3))
+    np.testing.assert_array_equal(cross3(p, w, axis=-1), np.cross(p, w), strict=True)

@@ -60,11 +60,17 @@ def limb_kinematics(
 
 
 def cross3(a: np.ndarray, b: np.ndarray, axis: int = 2) -> np.ndarray:
-    """``np.cross(a, b, axis=axis)`` of two broadcastable arrays whose ``axis`` has length 3,
-    written out (the same products and differences, in the same order, without its copies)."""
-    a0, a1, a2 = (np.moveaxis(a, axis, 0)[i] for i in range(3))
-    b0, b1, b2 = (np.moveaxis(b, axis, 0)[i] for i in range(3))
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=axis)
+    """``np.cross(a, b, axis=axis)`` of two broadcastable arrays of one rank whose ``axis`` has
+    length 3, written out (the same products and differences, in the same order, without its copies)."""
+    lead = (slice(None),) * (axis % a.ndim)
+    a0, a1, a2 = (a[lead + (i,)] for i in range(3))
+    b0, b1, b2 = (b[lead + (i,)] for i in range(3))
+    first = a1 * b2 - a2 * b1
+    out = np.empty(first.shape[: len(lead)] + (3,) + first.shape[len(lead) :])
+    out[lead + (0,)] = first
+    out[lead + (1,)] = a2 * b0 - a0 * b2
+    out[lead + (2,)] = a0 * b1 - a1 * b0
+    return out
 
 
 def _times(R: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -125,7 +131,7 @@ class EstimatingTerms:
         self.R_r = matmul3(self.R_bf, R_ft[:, None])  # (S, N, 3, 3)
         self.p_r = T_bf[..., :3, 3] + _times(self.R_bf, p_ft[:, None])  # (S, N, 3)
         # the tool origin's velocity in base axes per offset: R_bf (v_tip + w_tip x p_ft)
-        v_at_tool = J_tip[..., :3, :] + np.cross(J_tip[..., 3:, :], p_ft[:, None, :, None], axis=2)
+        v_at_tool = J_tip[..., :3, :] + cross3(J_tip[..., 3:, :], p_ft[:, None, :, None])
         self.J_pos = matmul3(self.R_bf, v_at_tool)  # (S, N, 3, k) [m/rad]
         self._omega_tip = J_tip[..., 3:, :]
         self.p_d = _times(self.R_wb_T[:, None], T_exp[..., :3, 3] - p_wb[:, None])
@@ -139,7 +145,7 @@ class EstimatingTerms:
         dp = self.dp
         rows = [
             dp.sum(1),
-            np.cross(self.p_r, dp).sum(1),  # [p_r x]^T^T dp = p_r x dp
+            cross3(self.p_r, dp, axis=-1).sum(1),  # [p_r x]^T^T dp = p_r x dp
             _transposed_times(self.R_r, dp).sum(1),
         ]
         if self.use_orientation:
@@ -180,19 +186,21 @@ class EstimatingTerms:
     def _moves(self, unknowns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per unknown (last axis, K): ``d dp`` (S, N, 3, K), ``d p_r``, the left increment ``a`` of
         ``R_r``, ``c`` with ``dP = -[c]x P``, and ``d J_pos`` (S, N, 3, k, K); each column written
-        whole and the columns stacked (strided writes into the last axis cost more)."""
+        whole and the columns stacked (strided writes into the last axis cost more), ``d J_pos``'s
+        columns written in place (most are zero)."""
         reg = self.problem.parameters
         S, N = self.dp.shape[:2]
         k = self.joints.size
-        zero, zero_J = np.zeros((S, N, 3)), np.zeros((S, N, 3, k))
-        cols: tuple[list[np.ndarray], ...] = ([], [], [], [], [])  # ddp, dpr, a, c, dJ
+        zero = np.zeros((S, N, 3))
+        cols: tuple[list[np.ndarray], ...] = ([], [], [], [])  # ddp, dpr, a, c
+        dJ_all = np.zeros((S, N, 3, k, unknowns.size))  # zero but for the tool's position and the offsets
         base, tool, off = (list(reg.group_indices(g)) for g in ("base", "tool", "offset"))
         Jr_base = right_jacobian_so3(self.X[:, base[3:]])
         Jr_tool = right_jacobian_so3(self.X[:, tool[3:]])
         R_bf_ft0 = matmul3(self.R_bf, self.problem.T_foot_tool0[:3, :3])
         omega = self.omega
-        for u in unknowns.tolist():
-            ddp, dpr, a, c, dJ = zero, zero, zero, zero, zero_J
+        for col, u in enumerate(unknowns.tolist()):
+            ddp, dpr, a, c, dJ = zero, zero, zero, zero, dJ_all[..., col]
             if u in base and base.index(u) < 3:
                 ddp = np.broadcast_to(-self.E_base[:, None, base.index(u), :], (S, N, 3))
             elif u in base:
@@ -201,7 +209,7 @@ class EstimatingTerms:
                 c = _transposed_times(self.R_r, w)
             elif u in tool and tool.index(u) < 3:
                 dpr = R_bf_ft0[..., tool.index(u)]
-                dJ = cross3(omega, dpr[..., None])
+                dJ[...] = cross3(omega, dpr[..., None])
             elif u in tool:
                 w = Jr_tool[:, None, :, tool.index(u) - 3]
                 a = _times(self.R_r, w)
@@ -212,13 +220,12 @@ class EstimatingTerms:
                 a = omega[..., ko]
                 c = _transposed_times(self.R_r, omega[..., ko])
                 after = self.joints > self.joints[ko]
-                dJ = np.zeros((S, N, 3, k))
                 dJ[..., after] = cross3(omega[..., ko, None], self.J_pos[..., after])
                 dJ[..., ~after] = cross3(omega[..., ~after], self.J_pos[..., ko, None])
-            for out, col in zip(cols, (ddp, dpr, a, c, dJ), strict=True):
-                out.append(col)
-        ddp, dpr, a, c, dJ = (np.stack(col, axis=-1) for col in cols)
-        return ddp - dpr, dpr, a, c, dJ
+            for out, column in zip(cols, (ddp, dpr, a, c), strict=True):
+                out.append(column)
+        ddp, dpr, a, c = (np.stack(column, axis=-1) for column in cols)
+        return ddp - dpr, dpr, a, c, dJ_all
 
     def psi_x(self, unknowns: npt.ArrayLike) -> np.ndarray:
         """(S, m, len(unknowns)) derivative of ``psi`` in the parameters ``unknowns`` (module docstring)."""
