@@ -78,11 +78,11 @@ Errors = list[tuple[np.ndarray, np.ndarray]]  # each chunk's pose errors
 
 
 def _solve(
-    problem: IdentificationProblem, x0: np.ndarray, est: np.ndarray, max_evaluations: int
+    problem: IdentificationProblem, x0: np.ndarray, est: np.ndarray, max_evaluations: int, finish: bool = True
 ) -> tuple[np.ndarray, int, str, int, np.ndarray, Errors, list[np.ndarray] | None]:
     x = x0.copy()
     errors: Errors = []
-    keep = problem.n_data_rows * est.size * 8 <= KEEP_JACOBIANS_BYTES
+    keep = finish and problem.n_data_rows * est.size * 8 <= KEEP_JACOBIANS_BYTES  # (not for the warm start)
     J: list[np.ndarray] | None = [] if keep else None
     R = stacked_r(problem, x, est, errors=errors, jacobians=J)
     n_eval = 1
@@ -134,7 +134,7 @@ def solve_stacked(
     warm = max(WARM_START_POSES, int(WARM_START_FRACTION * problem.n_poses))
     if problem.n_poses > 2 * warm:
         keep = np.linspace(0, problem.n_poses - 1, warm).round().astype(int)
-        start = _solve(problem.subset(keep), x0, est, max_evaluations)[0]
+        start = _solve(problem.subset(keep), x0, est, max_evaluations, finish=False)[0]
     x, status, message, n_eval, R, errors, J = _solve(problem, start, est, max_evaluations)
     # the chunks' errors joined: the whole set's, as pose_errors gives them
     e_pos = np.concatenate([p for p, _ in errors])
