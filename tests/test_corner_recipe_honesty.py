@@ -1,6 +1,7 @@
 """Issue 19: the two-step's own stds on the paper's corner recipe, over 1000 placements.
 
-A thousand placements through the valley covariances (25 s): slow-marked, a benchmark-sized
+A thousand placements through the valley covariances (36 s at a load of 3-4, b1e239d 51 s; issue 28:
+benchmarks/valley_covariances.py): slow-marked, a benchmark-sized
 statistic the brief keeps out of the README's command; `.ci/run` runs it with the slow set. The
 README's command keeps the two-step's honesty over 4000 seeds (tests/test_two_step.py).
 """
