@@ -41,6 +41,7 @@ def solve_lm(
     start: str | None = None,
     loss: str = "linear",
     stacked: bool | None = None,
+    evaluations: Evaluations | None = None,
 ) -> CalibrationResult:
     """Solve ``problem`` jointly over all estimated parameters.
 
@@ -52,16 +53,16 @@ def solve_lm(
         max_evaluations: cap on residual evaluations; hitting it is reported as not converged.
         loss: ``"linear"`` (MINPACK LM) or a robust loss ``"huber"``, ``"soft_l1"``,
             ``"cauchy"`` (scipy TRF) on the data rows, scale ``ROBUST_SCALE`` sigma.
-        stacked: solve on the R factor accumulated over pose chunks (:mod:`.lm_stacked`, memory of one
-            chunk) instead of MINPACK on the dense Jacobian; default: above
-            :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` data rows with the linear loss (a robust loss: always dense).
+        stacked: solve on the R factor accumulated over pose chunks (:mod:`.lm_stacked`, memory of one chunk), not
+            MINPACK; default: above :data:`~optcal.identification.stacked_qr.DENSE_MAX_ROWS` rows, linear loss only.
+        evaluations: its :class:`~optcal.solvers.evaluations.Evaluations` with what was evaluated already (at ``x0``).
     """
     if loss not in LOSSES:
         raise ArgumentError("loss", f"must be one of {', '.join(LOSSES)}, got '{loss}'")
     x0 = problem.zero() if x0 is None else np.asarray(x0, dtype=float)
     ident = analyse_identifiability(problem, x0) if identifiability is None else identifiability
     est = np.flatnonzero(ident.estimated)
-    counts, evaluations = {"f": 0, "j": 0}, Evaluations(problem)  # the finish reuses the start's and the solution's
+    counts, evaluations = {"f": 0, "j": 0}, Evaluations.of(problem, evaluations)  # the finish reuses its points
 
     def full(z: np.ndarray) -> np.ndarray:
         x = x0.copy()
@@ -81,7 +82,7 @@ def solve_lm(
     if stacked and loss != "linear":
         raise ArgumentError("loss", f"'{loss}' needs the dense solver; the stacked one fits the linear loss only")
     if stacked:
-        return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start)
+        return _solve_stacked_lm(problem, ident, x0, est, max_evaluations, std_from, start, evaluations)
     sol: LeastSquaresResult
     if loss == "linear":
         sol = _minpack(fun, x0[est], jac, max_evaluations)
@@ -104,8 +105,7 @@ def solve_lm(
         "lm",
         sol.status,
         sol.message,
-        counts["f"],
-        counts["j"],
+        counts["f"], counts["j"],
         iterations=counts["j"],  # MINPACK evaluates one Jacobian per iteration
         std_from=std_from,
         start=start,
@@ -122,11 +122,13 @@ def _solve_stacked_lm(
     max_evaluations: int,
     std_from: str,
     start: str | None,
+    evaluations: Evaluations,
 ) -> CalibrationResult:
     """LM on the R factor accumulated over pose chunks (:mod:`.lm_stacked`), finished from it."""
     big = solve_stacked(problem, x0, est, max_evaluations)
-    evaluations = Evaluations(problem)
     evaluations.put_errors(big.x, big.errors)
+    if big.jacobians is not None:
+        evaluations.put_chunk_jacobians(big.x, est, big.jacobians)
     return finish_result(
         problem,
         ident,

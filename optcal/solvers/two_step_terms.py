@@ -59,6 +59,20 @@ def limb_kinematics(
     return fk_jacobian(chain, t.reshape(X.shape[0] * problem.n_poses, -1))
 
 
+def cross3(a: np.ndarray, b: np.ndarray, axis: int = 2) -> np.ndarray:
+    """``np.cross(a, b, axis=axis)`` of two broadcastable arrays of one rank whose ``axis`` has
+    length 3, written out (the same products and differences, in the same order, without its copies)."""
+    lead = (slice(None),) * (axis % a.ndim)
+    a0, a1, a2 = (a[lead + (i,)] for i in range(3))
+    b0, b1, b2 = (b[lead + (i,)] for i in range(3))
+    first = a1 * b2 - a2 * b1
+    out = np.empty(first.shape[: len(lead)] + (3,) + first.shape[len(lead) :])
+    out[lead + (0,)] = first
+    out[lead + (1,)] = a2 * b0 - a0 * b2
+    out[lead + (2,)] = a0 * b1 - a1 * b0
+    return out
+
+
 def _times(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``R @ v`` (..., 3) for (..., 3, 3) and (..., 3), as broadcast products."""
     return R[..., 0] * v[..., 0, None] + R[..., 1] * v[..., 1, None] + R[..., 2] * v[..., 2, None]
@@ -117,7 +131,7 @@ class EstimatingTerms:
         self.R_r = matmul3(self.R_bf, R_ft[:, None])  # (S, N, 3, 3)
         self.p_r = T_bf[..., :3, 3] + _times(self.R_bf, p_ft[:, None])  # (S, N, 3)
         # the tool origin's velocity in base axes per offset: R_bf (v_tip + w_tip x p_ft)
-        v_at_tool = J_tip[..., :3, :] + np.cross(J_tip[..., 3:, :], p_ft[:, None, :, None], axis=2)
+        v_at_tool = J_tip[..., :3, :] + cross3(J_tip[..., 3:, :], p_ft[:, None, :, None])
         self.J_pos = matmul3(self.R_bf, v_at_tool)  # (S, N, 3, k) [m/rad]
         self._omega_tip = J_tip[..., 3:, :]
         self.p_d = _times(self.R_wb_T[:, None], T_exp[..., :3, 3] - p_wb[:, None])
@@ -131,7 +145,7 @@ class EstimatingTerms:
         dp = self.dp
         rows = [
             dp.sum(1),
-            np.cross(self.p_r, dp).sum(1),  # [p_r x]^T^T dp = p_r x dp
+            cross3(self.p_r, dp, axis=-1).sum(1),  # [p_r x]^T^T dp = p_r x dp
             _transposed_times(self.R_r, dp).sum(1),
         ]
         if self.use_orientation:
@@ -171,40 +185,47 @@ class EstimatingTerms:
 
     def _moves(self, unknowns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per unknown (last axis, K): ``d dp`` (S, N, 3, K), ``d p_r``, the left increment ``a`` of
-        ``R_r``, ``c`` with ``dP = -[c]x P``, and ``d J_pos`` (S, N, 3, k, K)."""
+        ``R_r``, ``c`` with ``dP = -[c]x P``, and ``d J_pos`` (S, N, 3, k, K); each column written
+        whole and the columns stacked (strided writes into the last axis cost more), ``d J_pos``'s
+        columns written in place (most are zero)."""
         reg = self.problem.parameters
         S, N = self.dp.shape[:2]
-        K, k = unknowns.size, self.joints.size
-        ddp, dpr, a, c = (np.zeros((S, N, 3, K)) for _ in range(4))
-        dJ = np.zeros((S, N, 3, k, K))
+        k = self.joints.size
+        zero = np.zeros((S, N, 3))
+        cols: tuple[list[np.ndarray], ...] = ([], [], [], [])  # ddp, dpr, a, c
+        dJ_all = np.zeros((S, N, 3, k, unknowns.size))  # zero but for the tool's position and the offsets
         base, tool, off = (list(reg.group_indices(g)) for g in ("base", "tool", "offset"))
         Jr_base = right_jacobian_so3(self.X[:, base[3:]])
         Jr_tool = right_jacobian_so3(self.X[:, tool[3:]])
         R_bf_ft0 = matmul3(self.R_bf, self.problem.T_foot_tool0[:3, :3])
         omega = self.omega
         for col, u in enumerate(unknowns.tolist()):
+            ddp, dpr, a, c, dJ = zero, zero, zero, zero, dJ_all[..., col]
             if u in base and base.index(u) < 3:
-                ddp[..., col] = -self.E_base[:, None, base.index(u), :]
+                ddp = np.broadcast_to(-self.E_base[:, None, base.index(u), :], (S, N, 3))
             elif u in base:
                 w = Jr_base[:, None, :, base.index(u) - 3]
-                ddp[..., col] = np.cross(self.p_d, w)
-                c[..., col] = _transposed_times(self.R_r, w)
+                ddp = cross3(self.p_d, w, axis=-1)
+                c = _transposed_times(self.R_r, w)
             elif u in tool and tool.index(u) < 3:
-                dpr[..., col] = R_bf_ft0[..., tool.index(u)]
-                dJ[..., col] = np.cross(omega, dpr[..., col, None], axis=2)
+                dpr = R_bf_ft0[..., tool.index(u)]
+                dJ[...] = cross3(omega, dpr[..., None])
             elif u in tool:
                 w = Jr_tool[:, None, :, tool.index(u) - 3]
-                a[..., col] = _times(self.R_r, w)
-                c[..., col] = w
+                a = _times(self.R_r, w)
+                c = np.broadcast_to(w, (S, N, 3))
             else:  # an offset: the tool point moves on its joint, the joints after it turn
                 ko = off.index(u)
-                dpr[..., col] = self.J_pos[..., ko]
-                a[..., col] = omega[..., ko]
-                c[..., col] = _transposed_times(self.R_r, omega[..., ko])
+                dpr = self.J_pos[..., ko]
+                a = omega[..., ko]
+                c = _transposed_times(self.R_r, omega[..., ko])
                 after = self.joints > self.joints[ko]
-                dJ[..., after, col] = np.cross(omega[..., ko, None], self.J_pos[..., after], axis=2)
-                dJ[..., ~after, col] = np.cross(omega[..., ~after], self.J_pos[..., ko, None], axis=2)
-        return ddp - dpr, dpr, a, c, dJ
+                dJ[..., after] = cross3(omega[..., ko, None], self.J_pos[..., after])
+                dJ[..., ~after] = cross3(omega[..., ~after], self.J_pos[..., ko, None])
+            for out, column in zip(cols, (ddp, dpr, a, c), strict=True):
+                out.append(column)
+        ddp, dpr, a, c = (np.stack(column, axis=-1) for column in cols)
+        return ddp - dpr, dpr, a, c, dJ_all
 
     def psi_x(self, unknowns: npt.ArrayLike) -> np.ndarray:
         """(S, m, len(unknowns)) derivative of ``psi`` in the parameters ``unknowns`` (module docstring)."""
@@ -213,8 +234,8 @@ class EstimatingTerms:
         dp = self.dp[..., None]
         rows = [
             ddp.sum(1),
-            (np.cross(dpr, dp, axis=2) + np.cross(self.p_r[..., None], ddp, axis=2)).sum(1),
-            np.einsum("snji,snjk->sik", self.R_r, np.cross(dp, a, axis=2) + ddp),
+            (cross3(dpr, dp) + cross3(self.p_r[..., None], ddp)).sum(1),
+            np.einsum("snji,snjk->sik", self.R_r, cross3(dp, a) + ddp),
         ]
         if self.use_orientation:  # vee(skew([c]x P)) = (tr(P) I - P) c
             G = _skew_part_of_times_skew(np.swapaxes(self.P, -1, -2))
