@@ -21,6 +21,7 @@ from matplotlib.ticker import MaxNLocator
 from scipy.special import gammaincinv, gammaln
 
 from optcal.files.units import m_to_mm, rad_to_deg
+from optcal.reports.figure_layout import fit_grid, text_size_pt
 from optcal.reports.figure_style import (
     AFTER,
     BEFORE,
@@ -83,7 +84,8 @@ def _mark_noise(ax, sigma: float, unit: str, vertical: bool) -> None:
     lo, hi = (b * sigma for b in _NOISE_BAND)
     mean = _NOISE_MEAN * sigma
     label = f"noise model: mean {mean:.3g} {unit} (σ = {sigma:.3g} {unit}/axis), 5–95 % band"
-    if vertical:
+    if vertical:  # the histograms, side by side: each legend in half the page's width
+        label = label.replace(" (σ", "\n(σ")
         ax.axvspan(lo, hi, color=NOISE, alpha=0.10, linewidth=0, zorder=0)
         ax.axvline(mean, color=NOISE, linestyle="--", linewidth=1.3, label=label)
     else:
@@ -124,6 +126,7 @@ def residual_histograms(result: CalibrationResult) -> Figure:
         ax.set_title(f"{name.capitalize()} residuals, {len(after)} poses", fontsize=TITLE_PT, color=INK)
         style_axes(ax)
         ax.legend(fontsize=TEXT_PT, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2))
+    fit_grid(fig)  # the legends go just under the x labels
     return fig
 
 
@@ -149,6 +152,7 @@ def correlation_heatmap(result: CalibrationResult) -> Figure:
             0.5, 0.5, "no estimated parameter with a std", ha="center", va="center", transform=ax.transAxes
         )
         ax.set_axis_off()
+        fit_grid(fig)
         return fig
     image = ax.imshow(np.nan_to_num(R), cmap="RdBu_r", vmin=-1.0, vmax=1.0, interpolation="nearest")
     ax.set_xticks(range(n), names, rotation=90, fontsize=TEXT_PT)
@@ -168,10 +172,23 @@ def correlation_heatmap(result: CalibrationResult) -> Figure:
                     fontweight="bold" if abs(r) > 0.95 else "normal",
                 )
     ax.set_title("Correlation of the estimated parameters", fontsize=TITLE_PT, color=INK)
-    cbar = fig.colorbar(image, ax=ax, shrink=0.8)
-    cbar.ax.tick_params(labelsize=TEXT_PT)
-    cbar.set_label("correlation", fontsize=TEXT_PT)
+    _colour_bar_right(fig, ax, image, "correlation")
     return fig
+
+
+def _colour_bar_right(fig, ax, image, label: str) -> None:
+    """The grid laid out with room on the right for a colour bar, the bar beside the image (80 % of its height)."""
+    bar_pt, pad_pt = 14.0, 10.0
+    ticks = max(text_size_pt(s, TEXT_PT)[0] for s in ("−1.00", "0.75"))
+    room = bar_pt + pad_pt + 7.0 + ticks + 4.0 + text_size_pt(label, TEXT_PT)[1]
+    fit_grid(fig, [ax], reserve_pt=(0.0, room, 0.0, 0.0))
+    ax.apply_aspect()
+    pos = ax.get_position(original=False)
+    W, _ = (v * 72.0 for v in fig.get_size_inches())
+    cax = fig.add_axes((pos.x1 + pad_pt / W, pos.y0 + 0.1 * pos.height, bar_pt / W, 0.8 * pos.height))
+    cbar = fig.colorbar(image, cax=cax)
+    cbar.ax.tick_params(labelsize=TEXT_PT)
+    cbar.set_label(label, fontsize=TEXT_PT)
 
 
 def pose_residual_bars(result: CalibrationResult) -> Figure:
@@ -217,6 +234,7 @@ def pose_residual_bars(result: CalibrationResult) -> Figure:
     fig.suptitle("Residual per pose after calibration", fontsize=TITLE_PT, color=INK)
     pose_ticks(axes[-1], labels)
     axes[-1].set_xlabel("pose", fontsize=9)
+    fit_grid(fig)
     return fig
 
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from optcal.recording.extraction_result import Extraction
+from optcal.reports.figure_layout import fit_grid
 from optcal.reports.figure_style import (
     AFTER,
     HIGHLIGHT,
@@ -65,6 +66,7 @@ def extract_timeline(ex: Extraction):
         color=INK,
         loc="left",
     )
+    fit_grid(fig)
     return fig
 
 

@@ -47,16 +47,19 @@ PAGE_WIDTH_PX = 1016  # html_page: body max-width 1080 px (border-box) less 2 x 
 
 
 def new_figure(width_in: float, height_in: float) -> Figure:
-    fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+    """A figure without a layout engine: its figure function places the axes (:mod:`optcal.reports.figure_layout`)."""
+    fig = Figure(figsize=(width_in, height_in), dpi=100)
     FigureCanvasAgg(fig)
     return fig
 
 
 def laid_out(fig: Figure):
-    """Run ``fig``'s layout engine without drawing; the canvas' renderer, where text boxes can be measured.
+    """The canvas' renderer, where text boxes can be measured, the axes where a draw puts them (without drawing).
 
-    What a full ``fig.canvas.draw()`` leaves for measuring (the axes where the layout puts them, the
-    transforms, the text extents) at a fraction of its cost: nothing is rasterised.
+    What a full ``fig.canvas.draw()`` leaves for measuring (the axes shrunk to their aspect, the
+    transforms, the text extents) at a fraction of its cost: nothing is rasterised. The figure's
+    layout (:func:`optcal.reports.figure_layout.fit_grid`) comes first; a layout engine, if one was
+    set, runs here.
     """
     renderer = cast(FigureCanvasAgg, fig.canvas).get_renderer()
     engine = fig.get_layout_engine()

@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
+from optcal.reports.figure_layout import fit_grid
 from optcal.reports.figure_style import AFTER, INK, MUTED, TEXT_PT, TITLE_PT, new_figure, style_axes
 from optcal.reports.html_page import decimals_for_std
 from optcal.results.calibration_result import CalibrationResult
@@ -58,6 +59,7 @@ def offset_errorbars(
         axes[0].set_ylabel("offset dq [deg]", fontsize=TEXT_PT)
     _legend(fig, shown_reference, any(by[i] == "convention" for i in idx), reference_label)
     fig.suptitle("Joint offsets dq [deg] (t = q + dq), each on its own scale", fontsize=TITLE_PT, color=INK)
+    fit_grid(fig)
     return fig
 
 

@@ -17,6 +17,7 @@ from matplotlib.patches import Patch
 
 from optcal.errors import ArgumentError
 from optcal.files.units import joint_to_display
+from optcal.reports.figure_layout import fit_grid
 from optcal.reports.figure_style import (
     AFTER,
     HIGHLIGHT,
@@ -182,6 +183,7 @@ def joint_strips(
         "; dotted: the planning margin" if margin is not None else ""
     )
     axes[-1].set_xlabel(xlabel, fontsize=TEXT_PT)
+    fit_grid(fig)
     return fig
 
 
@@ -253,6 +255,7 @@ def pose_bars(
         fig.suptitle(title, fontsize=TITLE_PT, color=INK)
     pose_ticks(axes[-1], labels)
     axes[-1].set_xlabel("pose", fontsize=TEXT_PT)
+    fit_grid(fig)
     return fig
 
 

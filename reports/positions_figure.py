@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from optcal.errors import ArgumentError
+from optcal.reports.figure_layout import PAD_PT, text_size_pt
 from optcal.reports.figure_style import (
     AFTER,
     HIGHLIGHT,
@@ -124,11 +125,10 @@ def positions_3d(
         ax.plot(*([v] for v in xyz), marker="s", color=INK, markersize=5, linestyle="none")
         ax.text(*xyz, f"  {name}", color=INK, fontsize=TEXT_PT)
     if flagged.any() or (path and k > 1) or lines:
-        ax.legend(fontsize=TEXT_PT, frameon=False, loc="upper left", bbox_to_anchor=(0.0, 1.02))
+        ax.legend(fontsize=TEXT_PT, frameon=False, loc="upper left", bbox_to_anchor=(0.0, 1.0))
     extent = np.vstack([p_mm, *marks.values(), *(line for ls in lines.values() for line in ls)])
     _axes_3d(ax, extent, title)
-    if values is not None:
-        _colour_bar(fig, ax, points, values, value_label, bool(flagged.any()))
+    _place(fig, ax, points if values is not None else None, values, value_label, bool(flagged.any()))
     if numbers:
         _drop_overlapping(fig, [t for t in ax.texts if t not in numbers], numbers)
     return fig
@@ -210,8 +210,26 @@ def _axes_3d(ax, extent: np.ndarray, title: str) -> None:
     ax.set_title(title, fontsize=TITLE_PT, color=INK)
 
 
-def _colour_bar(fig, ax, points, values: np.ndarray, value_label: str, flagged: bool) -> None:
-    cbar = fig.colorbar(points, ax=ax, shrink=0.55, pad=0.0, fraction=0.04, extend="max" if flagged else "neither")
+_BAR_PT = 12.0  # the colour bar's width
+
+
+def _place(fig, ax, points, values, value_label: str, flagged: bool) -> None:
+    """The 3-D axes under its title, a colour bar (if ``points`` is given: its label on the right) beside it."""
+    W, H = (v * 72.0 for v in fig.get_size_inches())
+    top = PAD_PT + text_size_pt(ax.get_title(), TITLE_PT)[1] + 6.0
+    right = PAD_PT
+    if points is not None:
+        ticks = max(text_size_pt(f"{v:.3g}", TEXT_PT)[0] for v in (np.nanmin(values), np.nanmax(values), 0.125))
+        right += _BAR_PT + 7.0 + ticks + 4.0 + text_size_pt(value_label, TEXT_PT)[1]
+    ax.set_position((0.0, 0.0, 1.0 - right / W, 1.0 - top / H))
+    if points is not None:
+        height = 0.55 * (1.0 - top / H)
+        cax = fig.add_axes((1.0 - right / W, 0.5 * (1.0 - top / H - height), _BAR_PT / W, height))
+        _colour_bar(fig, cax, points, values, value_label, flagged)
+
+
+def _colour_bar(fig, cax, points, values: np.ndarray, value_label: str, flagged: bool) -> None:
+    cbar = fig.colorbar(points, cax=cax, extend="max" if flagged else "neither")
     cbar.set_label(value_label, fontsize=TEXT_PT)
     cbar.ax.tick_params(labelsize=TEXT_PT)
     if np.array_equal(values, np.round(values)):  # counts, orders: integer ticks

@@ -16,7 +16,8 @@ import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.planners.rehearsal.rehearsal_result import MoveReport, RehearsalResult, deg_or_none, mm_or_none
-from optcal.reports.figure_style import AFTER, HIGHLIGHT, MUTED, OUTLIER, new_figure, style_axes
+from optcal.reports.figure_layout import fit_grid
+from optcal.reports.figure_style import AFTER, HIGHLIGHT, MUTED, OUTLIER, TEXT_PT, new_figure, style_axes
 from optcal.reports.html_page import (
     RenderedReport,
     figure_html,
@@ -50,18 +51,19 @@ def rehearsal_timeline_figure(result: RehearsalResult):
     touching = clear < 0
     if touching.any():
         axes[2].plot(tl.t_s[touching], clear[touching], ".", color=OUTLIER, ms=3, label="contact")
-        axes[2].legend(fontsize=8, frameon=False, loc="upper right")
+        axes[2].legend(fontsize=TEXT_PT, frameon=False, loc="upper right")
     axes[2].axhline(0.0, color=OUTLIER, lw=0.8, ls="--")
     axes[2].set_ylabel("least body\ndistance [mm]")
     axes[3].plot(tl.t_s, 100 * tl.limb_torque_fraction, color=AFTER, lw=1.0, label="limb")
     axes[3].plot(tl.t_s, 100 * tl.measurer_torque_fraction, color=HIGHLIGHT, lw=1.0, label="measurer")
     axes[3].axhline(100.0, color=OUTLIER, lw=0.8, ls="--")
     axes[3].set_ylabel("largest torque\n[% of limit]")
-    axes[3].legend(fontsize=8, frameon=False, loc="upper right", ncol=2)
+    axes[3].legend(fontsize=TEXT_PT, frameon=False, loc="upper right", ncol=2)
     axes[3].set_xlabel("time from the session's start [s] (shaded: dwells; thin lines: moves begin)")
     for ax in axes:
         _mark_moves(ax, result)
         style_axes(ax)
+    fit_grid(fig)
     return fig
 
 

@@ -18,7 +18,8 @@ import numpy as np
 from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION
-from optcal.reports.figure_style import AFTER, HIGHLIGHT, INK, MUTED, new_figure, style_axes
+from optcal.reports.figure_layout import fit_grid
+from optcal.reports.figure_style import AFTER, HIGHLIGHT, MUTED, TEXT_PT, new_figure, pose_ticks, style_axes
 from optcal.reports.html_page import figure_html, figure_png
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -41,9 +42,10 @@ def _timeline(session):
         for x in t_min[at]:
             ax.axvline(x, color=MUTED, lw=0.4, alpha=0.5)
         ax.set_ylabel(label)
-        ax.legend(ncol=len(names), fontsize=7, loc="upper right", frameon=False)
+        ax.legend(ncol=len(names), fontsize=TEXT_PT, loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False)
         style_axes(ax)
     axes[1].set_xlabel("time from the start [min] (thin lines: measurements)")
+    fit_grid(fig)
     return fig
 
 
@@ -59,10 +61,11 @@ def _margins(session, margin_floor_deg: float, clearance_floor_mm: float):
     axes[1].axhline(clearance_floor_mm, color=HIGHLIGHT, ls="--", lw=1)
     axes[1].set_ylabel("least body\nclearance [mm]")
     labels = [f"{a}→{b}" for a, b in zip(session.move_from, session.move_to, strict=True)]
-    axes[1].set_xticks(x, labels, rotation=90, fontsize=6, color=INK)
-    axes[1].set_xlabel("move (0 = home)")
     for ax in axes:
         style_axes(ax)
+    pose_ticks(axes[1], labels)  # every k-th move's label, at most 40, at TEXT_PT
+    axes[1].set_xlabel("move (0 = home)")
+    fit_grid(fig)
     return fig
 
 

@@ -14,6 +14,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormat
 from matplotlib.transforms import blended_transform_factory
 
 from optcal.errors import ArgumentError
+from optcal.reports.figure_layout import fit_grid
 from optcal.reports.figure_style import (
     INK,
     MUTED,
@@ -164,10 +165,10 @@ def _label_ends(fig, axes, ends) -> None:
                 arrowprops={"arrowstyle": "-", "color": colour, "linewidth": 0.6, "shrinkA": 1, "shrinkB": 3},
             )
             placed.append((ax, text, y))
+    fit_grid(fig, axes)  # room on the right for the names
     if not placed:
         return
     renderer = laid_out(fig)
-    fig.set_layout_engine("none")  # freeze the axes where the layout put them
     for ax in axes:
         mine = [(t, y) for a, t, y in placed if a is ax]
         if not mine:

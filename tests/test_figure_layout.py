@@ -15,7 +15,14 @@ from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import read_setup_file
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
-from optcal.reports import calibration_report, figure_workers, html_page, plan_report, score_report
+from optcal.reports import (
+    calibration_report,
+    figure_workers,
+    html_page,
+    plan_report,
+    score_report,
+    session_report,
+)
 from optcal.reports.figure_style import PAGE_WIDTH_PX, PNG_DPI, text_box
 from optcal.solvers.calibration import solve_calibration
 from tests.helpers import leg_setup
@@ -80,6 +87,22 @@ def _texts(fig):
     return unique
 
 
+def _legends(fig):
+    """(group, Legend) of every visible legend: an axes' own (its group), the figure's."""
+    out = [(id(ax), ax.get_legend()) for ax in fig.axes if ax.get_legend() is not None]
+    out += [("figure", legend) for legend in fig.legends]
+    return [(g, legend) for g, legend in out if legend.get_visible()]
+
+
+def _overlap(a, b) -> bool:
+    return min(a.x1, b.x1) - max(a.x0, b.x0) > SLACK_PX and min(a.y1, b.y1) - max(a.y0, b.y0) > SLACK_PX
+
+
+def _inside(b, canvas) -> bool:
+    return (b.x0 >= canvas.x0 - SLACK_PX and b.y0 >= canvas.y0 - SLACK_PX
+            and b.x1 <= canvas.x1 + SLACK_PX and b.y1 <= canvas.y1 + SLACK_PX)
+
+
 def _problems(fig, scale: float) -> list[str]:
     texts = _texts(
         fig
@@ -92,19 +115,24 @@ def _problems(fig, scale: float) -> list[str]:
     for _, t, b in boxes:
         if t.get_fontsize() * scale < MIN_PT - 1e-9:
             found.append(f"{t.get_text()!r} is {t.get_fontsize() * scale:.1f} pt at the page's width")
-        if (
-            b.x0 < canvas.x0 - SLACK_PX
-            or b.y0 < canvas.y0 - SLACK_PX
-            or b.x1 > canvas.x1 + SLACK_PX
-            or (b.y1 > canvas.y1 + SLACK_PX)
-        ):
+        if not _inside(b, canvas):
             found.append(f"{t.get_text()!r} leaves the canvas ({b.extents.round()} in {canvas.extents})")
+    areas = [(id(ax), ax.get_window_extent(renderer)) for ax in fig.axes if ax.get_visible() and ax.axison]
+    for g, t, b in boxes:  # no text on another axes' area (a neighbour's panel, a colour bar)
+        for other, area in areas:
+            if other != g and _overlap(b, area):
+                found.append(f"{t.get_text()!r} lies on another axes ({b.extents.round()} on {area.extents.round()})")
+    for g, legend in _legends(fig):  # a legend's frame: on the canvas, off the other axes
+        b = legend.get_window_extent(renderer)
+        if not _inside(b, canvas):
+            found.append(f"a legend leaves the canvas ({b.extents.round()} in {canvas.extents})")
+        for other, area in areas:
+            if other != g and _overlap(b, area):
+                found.append(f"a legend lies on another axes ({b.extents.round()} on {area.extents.round()})")
     for (g1, t1, b1), (g2, t2, b2) in itertools.combinations(boxes, 2):
         if g1 != g2:
             continue
-        dx = min(b1.x1, b2.x1) - max(b1.x0, b2.x0)
-        dy = min(b1.y1, b2.y1) - max(b1.y0, b2.y0)
-        if dx > SLACK_PX and dy > SLACK_PX:
+        if _overlap(b1, b2):
             found.append(f"{t1.get_text()!r} overlaps {t2.get_text()!r}")
     return found
 
@@ -150,6 +178,50 @@ def test_plan_report_figures_are_readable(example_setup, monkeypatch):
     assert problems == [], "\n".join(problems)
 
 
+def _stub_session_plan(setup):
+    """A plan with the session fields the session figures read: the example's 30-pose waypoints
+    (``examples/through_iiwa/session.csv``) and 31 moves with margins and clearances."""
+    from types import SimpleNamespace
+
+    table = np.genfromtxt(ROOT / "examples" / "through_iiwa" / "session.csv", delimiter=",", names=True)
+    limb, measurer = [f"q{i}" for i in range(1, 7)], [f"a{i}" for i in range(1, 8)]
+    rng = np.random.default_rng(0)
+    n_moves = 31
+    order = [0, *rng.permutation(np.arange(1, 31)), 0]
+    session = SimpleNamespace(
+        t_s=table["t_s"],
+        waypoint_q_rad=np.deg2rad(np.column_stack([table[n] for n in limb])),
+        waypoint_q_measurer_rad=np.deg2rad(np.column_stack([table[n] for n in measurer])),
+        limb_joint_names=limb,
+        measurer_joint_names=measurer,
+        waypoint_measure=np.nan_to_num(table["measure"]),
+        move_time_s=rng.uniform(2.0, 9.0, n_moves),
+        move_min_margin_rad=np.deg2rad(rng.uniform(5.0, 60.0, n_moves)),
+        move_min_clearance_m=np.where(np.arange(n_moves) == 3, np.inf, rng.uniform(0.02, 0.3, n_moves)),
+        move_from=order[:-1],
+        move_to=order[1:],
+    )
+    return SimpleNamespace(session=session, setup=setup)
+
+
+def test_plan_report_session_figures_are_readable(example_setup, monkeypatch):
+    figs = {}
+    real_png = session_report.figure_png
+
+    def png(fig, *args, **kwargs):
+        data = real_png(fig, *args, **kwargs)
+        figs[data] = fig
+        return data
+
+    monkeypatch.setattr(session_report, "figure_png", png)
+    calls = session_report.session_figure_calls(_stub_session_plan(example_setup))
+    drawn = {name: figs[call()] for name, call in calls.items()}
+    assert set(drawn) == {"session_timeline", "session_margins"}
+    scale = PAGE_WIDTH_PX / max(PAGE_WIDTH_PX, drawn["session_timeline"].get_figwidth() * PNG_DPI)
+    problems = [f"{name}: {p}" for name, fig in drawn.items() for p in _problems(fig, scale)]
+    assert problems == [], "\n".join(problems)
+
+
 def test_score_report_figures_are_readable(example_setup, monkeypatch):
     poses = read_poses(ROOT / "examples" / "measurements_plan.csv", example_setup.chain.joint_names)
     score = score_dataset(example_setup, poses, add=3, pool_size=600, monte_carlo_runs=5, seed=1)
@@ -170,7 +242,15 @@ def test_the_check_catches_overlap_small_text_and_clipping():
     ax.text(0.5, 0.5, "another label", fontsize=10)
     ax.text(0.1, 0.1, "tiny", fontsize=6)
     ax.text(3.0, 0.5, "off the canvas", fontsize=10)
+    lines = ax.plot([0, 1], label="a legend")
+    other = fig.add_axes((0.75, 0.75, 0.2, 0.2))
+    ax.legend(handles=lines, loc="upper left", bbox_to_anchor=(0.8, 0.9), bbox_transform=fig.transFigure)
+    fig.legend(handles=lines, loc="upper right", bbox_to_anchor=(0.05, 0.5))
+    other.set_title("a title on the first axes", fontsize=10, y=-1.0)
     found = _problems(fig, 1.0)
+    assert any("'a title on the first axes' lies on another axes" in p for p in found)
+    assert any(p.startswith("a legend leaves the canvas") for p in found)
+    assert any(p.startswith("a legend lies on another axes") for p in found)
     assert any("overlaps" in p for p in found)
     assert any("'tiny' is 6.0 pt" in p for p in found)
     assert any("'off the canvas' leaves the canvas" in p for p in found)
