@@ -14,6 +14,7 @@ depend on the axes' size, and so do the legends wider than their axes. All sizes
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 
 import numpy as np
@@ -37,14 +38,27 @@ def _renderer() -> RendererAgg:
     return RendererAgg(1, 1, 72)  # at 72 dpi a pixel is a point
 
 
+@lru_cache(maxsize=64)
+def _font(size: float, weight: str) -> FontProperties:
+    return FontProperties(size=size, weight=weight)
+
+
+def _plain(math: str) -> str:
+    """A math text's characters as plain text (``$\\mathdefault{2\\times10^{-1}}$`` -> ``2×10-1``): its exponents
+    at full size, so a little wider than typeset (parsing the math would cost ~10 ms a label)."""
+    text = math.replace("$", "").replace("\\mathdefault", "").replace("\\times", "×").replace("\\cdot", "·")
+    return re.sub(r"[{}^_\\]", "", text)
+
+
 @lru_cache(maxsize=8192)
 def _line_pt(line: str, size: float, weight: str) -> tuple[float, float]:
-    """Width and height [pt] of one line of text (the font's metrics, no drawing)."""
+    """Width and height [pt] of one line of text (the font's metrics, no drawing); math (a log axis'
+    ``10^{-1}``) as its plain characters, half a line taller for the exponents."""
     if not line:
         return 0.0, _LINE_EM * size
-    prop = FontProperties(size=size, weight=weight)
-    w, h, _ = _renderer().get_text_width_height_descent(line, prop, ismath=is_math_text(line))
-    return w * _SLACK, max(_LINE_EM * size, 1.1 * h)
+    math = is_math_text(line)
+    w, h, _ = _renderer().get_text_width_height_descent(_plain(line) if math else line, _font(size, weight), False)
+    return w * _SLACK, max(_LINE_EM * size, 1.1 * h) * (1.5 if math else 1.0)
 
 
 def text_size_pt(text: str, size: float, rotation: float = 0.0, weight: str = "normal") -> tuple[float, float]:
