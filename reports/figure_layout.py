@@ -53,12 +53,12 @@ def _plain(math: str) -> str:
 @lru_cache(maxsize=8192)
 def _line_pt(line: str, size: float, weight: str) -> tuple[float, float]:
     """Width and height [pt] of one line of text (the font's metrics, no drawing); math (a log axis'
-    ``10^{-1}``) as its plain characters, half a line taller for the exponents."""
+    ``10^{-1}``) as its plain characters, a third of a line taller for the exponents."""
     if not line:
         return 0.0, _LINE_EM * size
     math = is_math_text(line)
     w, h, _ = _renderer().get_text_width_height_descent(_plain(line) if math else line, _font(size, weight), False)
-    return w * _SLACK, max(_LINE_EM * size, 1.1 * h) * (1.5 if math else 1.0)
+    return w * _SLACK, max(_LINE_EM * size, 1.1 * h) * (1.3 if math else 1.0)
 
 
 def text_size_pt(text: str, size: float, rotation: float = 0.0, weight: str = "normal") -> tuple[float, float]:
