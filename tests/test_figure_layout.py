@@ -1,5 +1,7 @@
-"""Every figure of the three reports: no text box overlaps another in its axes, all stay on the canvas,
-and every text is >= 9 pt when the figure is shown at the page's width."""
+"""Every figure of the reports (calibration, plan with its session figures, score, rehearsal): no text box
+overlaps another in its axes or lies on another axes' area (a neighbouring panel, a colour bar), every
+text and legend stays on the canvas, and every text is >= 9 pt when the figure is shown at the page's
+width. Each figure is drawn once, as the page shows it."""
 
 from __future__ import annotations
 
@@ -256,3 +258,31 @@ def test_the_check_catches_overlap_small_text_and_clipping():
     assert any("'off the canvas' leaves the canvas" in p for p in found)
     assert _problems(fig, 0.5)  # 10 pt shown at half size
     assert np.isfinite(PAGE_WIDTH_PX)
+
+
+def test_rehearsal_report_figure_is_readable():
+    """The rehearsal's time lines over a 5-minute session of stand-in values (contacts and both torques
+    shown, so every legend is drawn): the fields the figure reads."""
+    from types import SimpleNamespace
+
+    from optcal.reports.rehearsal_report import rehearsal_timeline_figure
+
+    t = np.linspace(0.0, 300.0, 3000)
+    timeline = SimpleNamespace(
+        t_s=t,
+        deviation_rad=1e-3 * np.abs(np.sin(t / 7)),
+        elbow_drift_rad=2e-3 * np.sin(t / 11),
+        clearance_m=0.05 + 0.06 * np.sin(t / 13),  # below 0 in places: contacts
+        limb_torque_fraction=0.5 + 0.3 * np.sin(t / 5),
+        measurer_torque_fraction=0.4 + 0.2 * np.cos(t / 9),
+    )
+    result = SimpleNamespace(
+        timeline=timeline,
+        dwells=[SimpleNamespace(start_s=s, end_s=s + 5.0) for s in range(0, 300, 20)],
+        moves=[SimpleNamespace(start_s=s + 5.0) for s in range(0, 300, 20)],
+    )
+    fig = rehearsal_timeline_figure(result)
+    assert len(fig.axes) == 4 and fig.axes[2].get_legend() is not None
+    scale = PAGE_WIDTH_PX / max(PAGE_WIDTH_PX, fig.get_figwidth() * PNG_DPI)
+    problems = _problems(fig, scale)
+    assert problems == [], "\n".join(problems)
