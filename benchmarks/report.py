@@ -1,7 +1,7 @@
 """Rendering the reports: the reports/ of a base commit against this checkout's, in the same run.
 
     .venv/bin/python benchmarks/report.py [--base 249661a] [--repeats 3] [--pool 10000] [--serial]
-                                          [--kinds calibrate,plan,score,demo] [--inputs FILE]
+                                          [--kinds calibrate,plan,score,demo] [--inputs FILE] [--calls]
 
 Computes once, with this checkout, what each report reads: the calibration of
 ``examples/measurements.csv`` (``calibrate --report``), a 30-pose plan of the example setup
@@ -14,7 +14,9 @@ checkout's), and prints per report kind the median over the repeats of the repor
 import and of the rendering (wall clock and the CPU of the process and its figure workers), old
 against new, with the ratio. The load average is printed: the machine's other work shows in the
 wall clock, less in the CPU. ``--serial``: every figure drawn in the report's own process (the
-work itself, apart from how the workers share it); ``--inputs FILE``: the inputs kept in FILE and
+work itself, apart from how the workers share it); ``--calls``: instead of timing, the render profiled
+once per tree in one process, its function calls, figure draws, constrained layouts and text
+layouts counted; ``--inputs FILE``: the inputs kept in FILE and
 read from it on the next run (all kinds at once).
 """
 
@@ -52,6 +54,21 @@ sys.meta_path.insert(0, TreeReports())
 with open(inputs, "rb") as f:
     job = pickle.load(f)[kind]
 t0, c0 = time.perf_counter(), time.process_time()
+if serial == "calls":  # one process, profiled: the function calls of the render and the figures' draws
+    import cProfile, pstats
+    importlib.import_module("optcal.reports.figure_workers").available_cores = lambda: 1
+    module = importlib.import_module("optcal.reports." + {
+        "calibrate": "calibration_report", "plan": "plan_report", "score": "score_report", "demo": "demo_report"}[kind])
+    profile = cProfile.Profile()
+    profile.enable()
+    report = module.render_demo_report(*job) if kind == "demo" else job.render_report()
+    profile.disable()
+    stats = pstats.Stats(profile).stats
+    count = lambda suffix, name: sum(v[1] for k, v in stats.items() if k[0].endswith(suffix) and k[2] == name)
+    print(json.dumps({"calls": sum(v[1] for v in stats.values()), "draws": count("figure.py", "draw"),
+                      "layouts": count("_constrained_layout.py", "do_constrained_layout"),
+                      "text layouts": count("text.py", "_get_layout"), "figures": len(report.figures)}))
+    sys.exit(0)
 if serial == "1":  # one process draws every figure: the work itself, without the workers' share of the load
     importlib.import_module("optcal.reports.figure_workers").available_cores = lambda: 1
 module = importlib.import_module("optcal.reports." + {
@@ -110,13 +127,26 @@ def base_reports(ref: str, into: Path) -> Path:
     return into / "reports"
 
 
-def run_once(reports: Path, inputs_file: Path, kind: str, serial: bool = False) -> dict:
+def run_once(reports: Path, inputs_file: Path, kind: str, serial: bool | str = False) -> dict:
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    mode = serial if isinstance(serial, str) else "1" if serial else "0"
     done = subprocess.run(
-        [sys.executable, "-c", _CHILD, str(reports), str(inputs_file), kind, "1" if serial else "0"],
+        [sys.executable, "-c", _CHILD, str(reports), str(inputs_file), kind, mode],
         cwd=ROOT, env=env, capture_output=True, text=True, check=True,
     )
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def print_calls(trees: dict, inputs_file: Path, kinds: list[str], base: str) -> None:
+    """Per report kind, old against new: the render's function calls (cProfile, one process), figure draws,
+    constrained layouts and text layouts."""
+    print(f"one process, profiled (old: reports/ of {base}; new: this checkout's)")
+    print(f"{'report':<10} {'what':<14} {'old':>9} {'new':>9} {'new/old':>8}")
+    for kind in kinds:
+        old, new = (run_once(trees[t], inputs_file, kind, "calls") for t in ("old", "new"))
+        for what in ("figures", "draws", "layouts", "text layouts", "calls"):
+            ratio = f"{new[what] / old[what]:8.2f}" if old[what] else "       -"
+            print(f"{kind:<10} {what:<14} {old[what]:9d} {new[what]:9d} {ratio}")
 
 
 def main(argv=None) -> None:
@@ -126,6 +156,7 @@ def main(argv=None) -> None:
     parser.add_argument("--pool", type=int, default=10000, help="the demo's pool of candidates")
     parser.add_argument("--kinds", default=",".join(KINDS), help="comma-separated, of " + ", ".join(KINDS))
     parser.add_argument("--serial", action="store_true", help="every figure drawn in the report's own process")
+    parser.add_argument("--calls", action="store_true", help="count calls (cProfile, one process) instead of timing")
     parser.add_argument("--inputs", type=Path, help="a pickle of the inputs: read if it exists, else made and kept")
     args = parser.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
@@ -136,6 +167,9 @@ def main(argv=None) -> None:
         inputs_file = args.inputs or Path(tmp) / "inputs.pkl"
         if not inputs_file.exists():
             inputs_file.write_bytes(pickle.dumps(inputs(list(KINDS) if args.inputs else kinds, args.pool)))
+        if args.calls:
+            print_calls(trees, inputs_file, kinds, args.base)
+            return
         print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; cores {os.cpu_count()}")
         times: dict = {k: {t: [] for t in trees} for k in kinds}
         for _ in range(args.repeats):
