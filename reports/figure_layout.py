@@ -214,7 +214,7 @@ def fit_grid(fig, axes=None, reserve_pt=(0.0, 0.0, 0.0, 0.0), rounds: int = 3) -
     right, bottom, top) [pt] the caller fills itself (a colour bar). Legends anchored below an axes are
     moved to just under its x labels.
     """
-    axes = [ax for ax in (fig.axes if axes is None else axes) if ax.get_visible()]
+    axes = [ax for ax in (fig.axes if axes is None else axes) if ax.get_visible() and ax.get_subplotspec() is not None]
     if not axes:
         return
     grid = axes[0].get_subplotspec().get_gridspec()
