@@ -113,7 +113,6 @@ def test_python_dash_m_runs_the_same_cli():
     assert "ar601m-leg" in proc.stdout and "iiwa14" in proc.stdout
 
 
-@pytest.mark.slow  # the whole demo, its plan's session chaining included (issue 24 rewrites it)
 def test_demo_runs_the_whole_workflow(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
     text = capsys.readouterr().out

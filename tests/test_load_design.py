@@ -84,7 +84,6 @@ def test_the_load_plan_determines_every_compliance_better_than_one_load_directio
         plan_loads(build_problem(leg_setup(), PoseSet(setup.chain.joint_names, q[:1])), q, ok, W, 30)
 
 
-@pytest.mark.slow
 def test_plan_with_loads_writes_wrench_rows_that_simulate_and_calibrate_use(tmp_path):
     import optcal.app as jobs
     from optcal.app.setup_loading import parse_setup

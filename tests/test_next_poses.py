@@ -110,7 +110,6 @@ def test_keep_forces_the_kept_poses_into_the_design_and_plans_new_ones():
     np.testing.assert_allclose(doc["kept"]["q_deg"], np.rad2deg(kept))
 
 
-@pytest.mark.slow
 def test_keep_with_a_session_chains_the_new_poses_and_says_where_it_starts(tmp_path):
     from optcal.app.plan_job import plan
 
@@ -152,7 +151,6 @@ def test_the_commands_write_next_csv_and_a_plan_with_kept_poses(tmp_path, capsys
     assert rc == 2
 
 
-@pytest.mark.slow
 def test_next_never_repeats_a_measured_pose_even_when_the_pool_holds_it():
     setup = leg_setup()
     pool = feasible_pool(setup, 1500, 0)

@@ -30,8 +30,7 @@ xyz_m = [0.953, 0.004, 0.547]
 rpy_rad = [0.012, -1.5608, 0.008]
 """
 
-
-pytestmark = pytest.mark.slow  # a 12-pose session planned, measured and resumed (chaining-bound)
+pytestmark = pytest.mark.xdist_group("resume")  # its module fixture built once (--dist loadgroup)
 
 
 @pytest.fixture(scope="module")

@@ -31,11 +31,7 @@ PLACEMENTS = {  # the limb's base in the iiwa's frame [m]: the README's, and two
 DT_S = 1e-3
 
 
-# the README's placement in the README's test command, the other two with the slow tests (.ci/run runs both)
-@pytest.fixture(
-    scope="module",
-    params=[p if p == "readme" else pytest.param(p, marks=pytest.mark.slow) for p in PLACEMENTS],
-)
+@pytest.fixture(scope="module", params=list(PLACEMENTS))
 def played(request):
     setup = leg_setup(
         base={"xyz_m": PLACEMENTS[request.param], "rpy_rad": [0.0, -1.5708, 0.0]}, session={"dwell_s": 1.0}
