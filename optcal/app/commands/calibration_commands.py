@@ -14,12 +14,14 @@ from optcal.app.commands.cli_arguments import (
     sub_command,
 )
 from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written
+from optcal.app.commands.shallow_imports import shallow_imports
 from optcal.errors import ArgumentError
 
 __all__ = ["add_calibrate", "add_compare", "add_compensate", "add_validate"]
 
 
 def _cmd_calibrate(args) -> int:
+    shallow_imports()
     from optcal.app.calibrate_job import calibrate
 
     job = calibrate(
