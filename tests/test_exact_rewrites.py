@@ -4,8 +4,8 @@ floating-point results as the calls they replace, so plans and certificates keep
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from optcal.planners.design.design_criteria import lower_inverse
 from optcal.planners.design.information_updates import logdet_unit_spd, logdet_unit_spd_last
+from optcal.planners.design.triangular_solve import lower_inverse
 
 
 def test_lower_inverse_is_solve_triangular_bit_for_bit():
@@ -29,3 +29,20 @@ def test_stack_last_logdet_is_the_stacked_one_and_slogdet():
     assert last.shape == (3, 7)
     np.testing.assert_array_equal(last.reshape(-1), logdet_unit_spd(S.reshape(-1, 6, 6)))
     np.testing.assert_allclose(last, np.linalg.slogdet(S)[1], rtol=1e-12)
+
+
+def test_the_selection_imports_no_scipy_and_calls_scipys_own_lapack():
+    """The planner's selection and the score do not import scipy (0.3-0.5 s), yet invert triangles with
+    the routine scipy's wrapper calls (the bit-for-bit test above holds it against solve_triangular)."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys; import optcal.planners.scoring.dataset_score, optcal.planners.plan.plan_design\n"
+        "from optcal.planners.design.triangular_solve import lapack_source\n"
+        "print(lapack_source()); print(sorted(m for m in sys.modules if m.startswith('scipy')))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.splitlines()
+    if sys.platform.startswith("linux"):  # scipy's Linux wheels ship the OpenBLAS it is loaded from
+        assert out[0] == "scipy's OpenBLAS through ctypes"
+    assert out[1] == "[]"

@@ -200,7 +200,7 @@ def test_evaluations_keep_the_start_and_the_latest_points():
     np.testing.assert_array_equal(J, problem.jacobian(xs[1])[:, est], strict=True)
 
 
-@pytest.mark.parametrize("shape", [(5000, 17), (300, 54), (7, 6), (4, 6)])
+@pytest.mark.parametrize("shape", [(15000, 17), (5000, 17), (300, 54), (7, 6), (4, 6)])  # LAPACK beyond 2e5 entries, numpy below
 def test_r_factor_is_numpys_r_bit_for_bit_and_leaves_its_input(shape):
     rng = np.random.default_rng(0)
     A = rng.normal(size=shape) * rng.uniform(1e-3, 1e3, size=shape[1])

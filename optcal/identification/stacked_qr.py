@@ -17,6 +17,7 @@ whole matrix (no squared condition number, unlike summing ``J^T J``).
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
 
 import numpy as np
@@ -49,15 +50,26 @@ def pose_chunks(
         yield problem.pose_block(a, a + chunk_poses)
 
 
+# entries of a block up to which numpy's qr factors it (its two copies cheaper than dgeqrf's call), and up
+# to which it does while scipy.linalg is not imported (the copies cheaper than importing it)
+_NUMPY_QR_MAX = 200_000
+_NUMPY_QR_UNIMPORTED = 20_000_000
+
+
 def r_factor(A: np.ndarray, overwrite: bool = False) -> np.ndarray:
     """The R factor of ``A`` (same column-subset ranks and singular values, fewer rows);
     ``A`` itself when it has no more rows than columns.
 
     LAPACK's ``dgeqrf`` with its optimal workspace, as ``numpy.linalg.qr(A, mode="r")`` calls it
     (the same numbers), without numpy's two copies of ``A``; ``overwrite``: a Fortran-ordered
-    ``A`` is factored in place (its contents are lost)."""
+    ``A`` is factored in place (its contents are lost). Blocks of up to :data:`_NUMPY_QR_MAX`
+    entries, and up to :data:`_NUMPY_QR_UNIMPORTED` while nothing has imported ``scipy.linalg``
+    (a plan's pool, a score's poses), are factored by numpy's qr itself: importing
+    ``scipy.linalg`` costs 0.3-0.5 s, numpy's copies of a million entries a few ms."""
     if A.shape[0] <= A.shape[1]:
         return A
+    if A.size <= _NUMPY_QR_MAX or (A.size <= _NUMPY_QR_UNIMPORTED and "scipy.linalg" not in sys.modules):
+        return np.asarray(np.linalg.qr(A, mode="r"))  # mode "r": R alone (the same array, no copy)
     from scipy.linalg import lapack  # numpy's qr copies a 10^5-row block twice: a third of its time
 
     m, n = A.shape

@@ -24,10 +24,10 @@ import numpy as np
 from optcal.errors import ArgumentError, SolverError
 from optcal.files.json_document import JsonObject
 from optcal.planners.design.design_arguments import as_blocks, as_int, as_prior
-from optcal.planners.design.design_criteria import lower_inverse
 from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
 from optcal.planners.design.relaxation_certificate import certificate, project_capped_simplex, weighted_gram
+from optcal.planners.design.triangular_solve import lower_inverse
 
 __all__ = ["Bound", "d_efficiency", "d_optimal_bound"]
 

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg.lapack import dtrtrs
 
 from optcal.errors import ArgumentError
 from optcal.identification.design_information import information_matrix as core_information_matrix
@@ -45,6 +44,7 @@ from optcal.planners.design.design_arguments import (
     as_scale,
     check_criterion,
 )
+from optcal.planners.design.triangular_solve import lower_inverse
 
 __all__ = [
     "criterion_value",
@@ -52,28 +52,10 @@ __all__ = [
     "gram",
     "information_matrix",
     "inverse_factor",
-    "lower_inverse",
 ]
 
 # Smallest eigenvalue of the Jacobi-scaled (unit-diagonal) M below which M counts as singular.
 _SINGULAR_EIG = 1e-12
-
-
-def lower_inverse(L: np.ndarray) -> np.ndarray:
-    """``L⁻¹`` (m, m) of a lower-triangular L with a nonzero diagonal (e.g. a Cholesky factor).
-
-    ``scipy.linalg.solve_triangular(L, I, lower=True)``, bit for bit: its LAPACK call (``trtrs``,
-    on L's transpose when L is C-ordered) without its input checks, which cost more than the
-    solve at the planner's sizes (called at every exchange candidate and Frank-Wolfe iteration).
-    """
-    eye = np.eye(len(L))
-    if L.flags.f_contiguous:
-        Linv, info = dtrtrs(L, eye, lower=1, trans=0)
-    else:
-        Linv, info = dtrtrs(L.T, eye, lower=0, trans=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"singular triangular factor: zero at diagonal {info - 1}")
-    return Linv
 
 
 def inverse_factor(M: np.ndarray, check: bool = True) -> tuple[np.ndarray, float] | None:

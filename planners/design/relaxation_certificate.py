@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from optcal.errors import SolverError
-from optcal.planners.design.design_criteria import lower_inverse
 from optcal.planners.design.information_updates import chunks
+from optcal.planners.design.triangular_solve import lower_inverse
 
 __all__ = [
     "certificate",
