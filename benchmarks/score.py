@@ -5,10 +5,25 @@ the empirical std and RMSE of 2000 simulated sessions calibrated with lm, and
 their ratio; and the time of a full `score` of the plan.
 
 Run: ``.venv/bin/python benchmarks/score.py [runs]``
+
+With ``--against REF [--repeats 5]`` (issue 28) instead: the whole ``optcal score`` of
+``examples/plan.csv`` and ``optcal plan --poses 30 --no-session`` as a user runs them, in fresh
+processes of this tree and of a git worktree of REF (its own ``planners/`` and ``reports/``, as
+scripts/output_identity.py runs them), alternating (old first, then new first, ...), with one
+BLAS thread and ``OPTCAL_CACHE=off`` (computed, not read back); per command the median wall time
+and the median CPU time of the process, old, new and old / new, the load average, and whether
+both trees wrote the same files byte for byte.
 """
 
 from __future__ import annotations
 
+import argparse
+import filecmp
+import os
+import resource
+import shutil
+import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -46,5 +61,72 @@ def main(n_runs: int = 2000) -> None:
     print(f"score of the plan with --add 5 (pool 20000): {time.perf_counter() - t:.1f} s")
 
 
+COMMANDS = {
+    "score of examples/plan.csv": "score --setup examples/setup.toml --data examples/plan.csv --out {o}",
+    "plan --poses 30 --no-session": "plan --setup examples/setup.toml --poses 30 --no-session --out {o}",
+}
+
+
+def _command(tree: Path, cmd: str, out: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of one ``optcal`` command run from ``tree``."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from output_identity import TREE_FOLDERS
+
+    program = TREE_FOLDERS + 'sys.argv[0] = "optcal"\nrunpy.run_module("optcal", run_name="__main__", alter_sys=True)\n'
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "MKL_NUM_THREADS": "1", "OPTCAL_CACHE": "off"}
+    shutil.rmtree(out, ignore_errors=True)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-c", program, str(tree), *cmd.format(o=out).split()], cwd=tree, env=env,
+                   check=True, capture_output=True)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def _same_files(a: Path, b: Path) -> bool:
+    names = sorted(p.name for p in a.iterdir())
+    return names == sorted(p.name for p in b.iterdir()) and all(filecmp.cmp(a / n, b / n, shallow=False) for n in names)
+
+
+def against(ref: str, repeats: int) -> None:
+    """The two commands, this tree against a worktree of ``ref`` (see the module docstring)."""
+    work = ROOT / "benchmarks" / "out" / "score_against"
+    base = work / "base"
+    if base.exists():
+        subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    work.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), ref], cwd=ROOT, check=True)
+    load = os.getloadavg()[0]
+    runs: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    same = True
+    try:
+        for i in range(repeats):
+            for j, (name, cmd) in enumerate(COMMANDS.items()):
+                for tree in (("old", "new") if i % 2 == 0 else ("new", "old")):
+                    out = work / f"{tree}_{j}"
+                    runs.setdefault((name, tree), []).append(_command(base if tree == "old" else ROOT, cmd, out))
+                same &= _same_files(work / f"old_{j}", work / f"new_{j}")
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    print(f"== whole commands: {ref} (old) against this tree (new), OPTCAL_CACHE=off, median of {repeats} ==")
+    print(f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
+    print(f"{'command':<30} {'old wall':>9} {'new wall':>9} {'ratio':>6} {'old CPU':>8} {'new CPU':>8} {'ratio':>6}")
+    for name in COMMANDS:
+        old = [statistics.median(v) for v in zip(*runs[(name, "old")], strict=True)]
+        new = [statistics.median(v) for v in zip(*runs[(name, "new")], strict=True)]
+        print(f"{name:<30} {old[0]:9.2f} {new[0]:9.2f} {old[0] / new[0]:6.2f} {old[1]:8.2f} {new[1]:8.2f}"
+              f" {old[1] / new[1]:6.2f}")
+    print("every file written the same in both trees:", "yes" if same else "NO")
+
+
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 2000)
+    if len(sys.argv) > 1 and sys.argv[1].startswith("--"):
+        parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+        parser.add_argument("--against", metavar="REF", required=True, help="time both commands against this commit")
+        parser.add_argument("--repeats", type=int, default=5)
+        args = parser.parse_args()
+        against(args.against, args.repeats)
+    else:
+        main(int(sys.argv[1]) if len(sys.argv) > 1 else 2000)

@@ -14,7 +14,9 @@ def test_lower_inverse_is_solve_triangular_bit_for_bit():
         for _ in range(10):
             X = rng.standard_normal((m, m + 3))
             L = np.linalg.cholesky(X @ X.T + 1e-3 * np.eye(m))
-            for order in (L, np.asfortranarray(L)):
+            strided = np.zeros((m, 2 * m))
+            strided[:, ::2] = L
+            for order in (L, np.asfortranarray(L), strided[:, ::2]):
                 ours, theirs = lower_inverse(order), solve_triangular(order, np.eye(m), lower=True)
                 np.testing.assert_array_equal(ours, theirs)
                 assert ours.flags.f_contiguous == theirs.flags.f_contiguous  # what follows sees the same layout

@@ -18,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import importlib.util
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -25,7 +26,8 @@ import numpy as np
 
 __all__ = ["lapack_source", "lower_inverse"]
 
-_Solve = Callable[[np.ndarray, np.ndarray, bool, bool], int]
+_Inverse = Callable[[np.ndarray], tuple[np.ndarray, int]]  # L -> (L⁻¹ Fortran-ordered, LAPACK's info)
+_Workspace = tuple[np.ndarray, np.ndarray, np.ndarray, ctypes.c_int, tuple[object, ...], tuple[object, ...]]
 _INT = ctypes.c_int  # scipy's OpenBLAS has the 32-bit LAPACK interface (its symbols carry no "64_")
 _CHARS = {True: ctypes.c_char_p(b"L"), False: ctypes.c_char_p(b"U")}
 _TRANS = {False: ctypes.c_char_p(b"N"), True: ctypes.c_char_p(b"T")}
@@ -45,26 +47,39 @@ def _shipped_openblas() -> list[Path]:
 
 
 class _OpenblasTrtrs:
-    """``dtrtrs`` of a loaded OpenBLAS through ctypes: ``solve(a, b, lower, trans) -> info``, ``b``
-    (Fortran-ordered, (n, nrhs)) overwritten by the solution of ``op(a) x = b``, ``a`` Fortran-ordered (n, n)."""
+    """``dtrtrs`` of a loaded OpenBLAS through ctypes, on workspaces kept per size: the factor is
+    copied into one (its memory as it is: C-ordered as C, else as Fortran), the identity into
+    another, and the solution copied out; the pointers and arguments are made once per size."""
 
     def __init__(self, routine: Callable[..., None]) -> None:
         self._routine = routine
-        self._n, self._nrhs, self._lda, self._ldb, self._info = (_INT() for _ in range(5))
-        self._refs = [ctypes.byref(v) for v in (self._n, self._nrhs, self._lda, self._ldb, self._info)]
+        self._lock = threading.Lock()
+        self._sizes: dict[int, _Workspace] = {}
 
-    def __call__(self, a: np.ndarray, b: np.ndarray, lower: bool, trans: bool) -> int:
-        self._n.value, self._nrhs.value = a.shape[0], b.shape[1]
-        self._lda.value = self._ldb.value = max(1, a.shape[0])
-        n, nrhs, lda, ldb, info = self._refs
-        self._routine(
-            _CHARS[lower], _TRANS[trans], _DIAG, n, nrhs, ctypes.c_void_p(a.ctypes.data), lda,
-            ctypes.c_void_p(b.ctypes.data), ldb, info, _ONE, _ONE, _ONE,
-        )
-        return int(self._info.value)
+    def _workspace(self, m: int) -> _Workspace:
+        if m not in self._sizes:
+            a = np.zeros((m, m))  # C-ordered: the factor's memory, read column-major by LAPACK
+            x = np.zeros((m, m), order="F")
+            eye = np.asfortranarray(np.eye(m))
+            n, info = _INT(m), _INT()
+            dims = (ctypes.byref(n), ctypes.byref(n), ctypes.c_void_p(a.ctypes.data), ctypes.byref(n),
+                    ctypes.c_void_p(x.ctypes.data), ctypes.byref(n), ctypes.byref(info), _ONE, _ONE, _ONE)
+            on_c = (_CHARS[False], _TRANS[True], _DIAG, *dims)  # memory of a C-ordered L: Lᵀ column-major
+            on_f = (_CHARS[True], _TRANS[False], _DIAG, *dims)  # memory of a Fortran-ordered L: L itself
+            self._sizes[m] = (a, x, eye, info, on_c, on_f)
+        return self._sizes[m]
+
+    def __call__(self, L: np.ndarray) -> tuple[np.ndarray, int]:
+        a, x, eye, info, on_c, on_f = self._workspace(len(L))
+        fortran = L.flags.f_contiguous
+        with self._lock:  # the workspaces are shared: one solve at a time
+            a[...] = L.T if fortran else L
+            x[...] = eye
+            self._routine(*(on_f if fortran else on_c))
+            return x.copy(order="F"), int(info.value)
 
 
-def _ctypes_solve() -> _Solve | None:
+def _ctypes_solve() -> _Inverse | None:
     """scipy's OpenBLAS's ``dtrtrs`` (:class:`_OpenblasTrtrs`), or None where it is not found."""
     for path in _shipped_openblas():
         try:
@@ -76,19 +91,22 @@ def _ctypes_solve() -> _Solve | None:
     return None
 
 
-def _scipy_solve() -> _Solve:
+def _scipy_solve() -> _Inverse:
     from scipy.linalg.lapack import dtrtrs  # the fallback: the same routine, its package imported
 
-    def solve(a: np.ndarray, b: np.ndarray, lower: bool, trans: bool) -> int:
-        x, info = dtrtrs(a, b, lower=int(lower), trans=int(trans))
-        b[...] = x
-        return int(info)
+    def inverse(L: np.ndarray) -> tuple[np.ndarray, int]:
+        eye = np.eye(len(L))
+        if L.flags.f_contiguous:
+            x, info = dtrtrs(L, eye, lower=1, trans=0)
+        else:
+            x, info = dtrtrs(L.T, eye, lower=0, trans=1)
+        return x, int(info)
 
-    return solve
+    return inverse
 
 
 @functools.cache
-def _solver() -> tuple[_Solve, str]:
+def _solver() -> tuple[_Inverse, str]:
     found = _ctypes_solve()
     return (found, "scipy's OpenBLAS through ctypes") if found else (_scipy_solve(), "scipy.linalg.lapack")
 
@@ -105,14 +123,7 @@ def lower_inverse(L: np.ndarray) -> np.ndarray:
     L (``uplo="L"``) when L is Fortran-ordered, else on L's memory read column-major, i.e. on Lᵀ
     (``uplo="U"``, ``trans="T"``). Raises ``np.linalg.LinAlgError`` on a zero on the diagonal.
     """
-    solve, _ = _solver()
-    m = len(L)
-    X = np.asfortranarray(np.eye(m))
-    if L.flags.f_contiguous:
-        info = solve(L, X, True, False)
-    else:
-        a = L.T if L.flags.c_contiguous else np.asfortranarray(L.T)
-        info = solve(a, X, False, True)
+    X, info = _solver()[0](np.asarray(L, dtype=float))
     if info != 0:
         raise np.linalg.LinAlgError(f"singular triangular factor: zero at diagonal {info - 1}")
     return X
