@@ -48,3 +48,22 @@ def test_the_selection_imports_no_scipy_and_calls_scipys_own_lapack():
     if sys.platform.startswith("linux"):  # scipy's Linux wheels ship the OpenBLAS it is loaded from
         assert out[0] == "scipy's OpenBLAS through ctypes"
     assert out[1] == "[]"
+
+
+def test_frank_wolfe_on_the_information_gradient_takes_the_blocks_gradients_steps():
+    """∇f from the flattened informations (<M⁻¹, F_i>) differs from the blocks' ‖A_i L⁻ᵀ‖² in the last
+    bits only: every Frank-Wolfe decision, hence every weight, is the same bit for bit."""
+    from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
+    from optcal.planners.design.relaxation_certificate import relaxation_gradient
+
+    rng = np.random.default_rng(3)
+    for n, m, k, prior in ((1200, 12, 10, 0.0), (900, 16, 24, 1e-2)):
+        q = rng.uniform(-np.pi, np.pi, size=(n, 4))
+        features = np.concatenate([np.cos(q), np.sin(q), np.sin(q[:, ::-1] + q), np.ones((n, 1))], axis=1)
+        A = (features @ rng.standard_normal((6 * m, features.shape[1])).T).reshape(n, 6, m)
+        A /= np.sqrt(np.einsum("nri,nri->i", A, A) / n * k)  # roughly whitened, as d_optimal_bound's are
+        F0 = prior * np.eye(m)
+        fast, status = frank_wolfe(A, F0, k, 1e-4 * m, np.inf)
+        plain, _ = frank_wolfe(A, F0, k, 1e-4 * m, np.inf, gradient=lambda A, F, Linv: relaxation_gradient(A, Linv))
+        assert status == "converged"
+        np.testing.assert_array_equal(fast, plain)

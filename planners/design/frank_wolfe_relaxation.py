@@ -10,17 +10,18 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
-from optcal.planners.design.relaxation_certificate import (
-    certificate,
-    information_factor,
-    relaxation_gradient,
-    weighted_gram,
-)
+from optcal.errors import SolverError
+from optcal.planners.design.relaxation_certificate import certificate, relaxation_gradient, weighted_gram
+from optcal.planners.design.triangular_solve import lower_inverse
 
-__all__ = ["frank_wolfe"]
+__all__ = ["Gradient", "frank_wolfe", "information_gradient"]
+
+Gradient = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``gradient(A (n, r, m), F (n, m²), L⁻¹ (m, m)) -> ∇f (n,)`` on Frank-Wolfe's working set."""
 
 # Weights this close to 0 or 1 are snapped there (keeps the face of w, hence away steps, exact).
 _SNAP = 1e-12
@@ -52,22 +53,34 @@ def _line_search(mu: np.ndarray, step_max: float) -> tuple[float, float]:
     return step, float(np.log1p(step * mu).sum())
 
 
+def information_gradient(A: np.ndarray, F: np.ndarray, Linv: np.ndarray) -> np.ndarray:
+    """``∇f_i = trace(M⁻¹ F_i) = <M⁻¹, F_i>`` (n,) from the flattened informations F (n, m²) and
+    ``L⁻¹`` (``M = L Lᵀ``): one (n, m²) product, a sixth of the blocks' ``‖A_i L⁻ᵀ‖²`` (n r m²
+    against n m², r = 6) (:func:`~optcal.planners.design.relaxation_certificate.relaxation_gradient`,
+    which the certificate keeps). The two differ in the last bits only; the iterates take the same
+    decisions from either (tested: the same weights bit for bit)."""
+    return F @ (Linv.T @ Linv).reshape(-1)
+
+
 def _fw_inner(
-    A: np.ndarray, F0: np.ndarray, k: int, w: np.ndarray, tol: float, deadline: float, max_iter: int = 20000
+    A: np.ndarray, F0: np.ndarray, k: int, w: np.ndarray, tol: float, deadline: float, gradient: Gradient,
+    max_iter: int = 20000,
 ) -> tuple[np.ndarray, float]:
     """Pairwise / away-step Frank-Wolfe on a working set A (n, r, m) from feasible w (n,).
 
     ``Σ w_i F_i`` is ``np.tensordot(w, F, 1)`` computed as tensordot does (one ``dot`` of the
-    flattened F), without its argument handling, as are the steps' ``Σ d_i F_i``.
+    flattened F), without its argument handling, as are the steps' ``Σ d_i F_i``; ∇f by ``gradient``.
     """
-    n, r, m = A.shape
+    n, _, m = A.shape
     F = np.einsum("nri,nrj->nij", A, A).reshape(n, m * m)
-    flat = A.reshape(-1, m)
     gap = np.inf
     for it in range(max_iter):
-        Linv, _ = information_factor(F0 + np.dot(w.reshape(1, n), F).reshape(m, m))
-        Z = flat @ Linv.T
-        g = np.einsum("ij,ij->i", Z, Z).reshape(n, r).sum(axis=1)
+        try:  # information_factor's L⁻¹, without the log det the iterations do not use
+            L = np.linalg.cholesky(F0 + np.dot(w.reshape(1, n), F).reshape(m, m))
+        except np.linalg.LinAlgError as err:
+            raise SolverError("relaxed information matrix M(w) is not positive definite") from err
+        Linv = lower_inverse(L)
+        g = gradient(A, F, Linv)
         order = np.argsort(-g, kind="stable")
         s = np.zeros(n)
         s[order[:k]] = 1.0
@@ -112,14 +125,16 @@ def _pairwise_max(w: np.ndarray, d: np.ndarray) -> float:
 
 
 def frank_wolfe(
-    Aw: np.ndarray, F0w: np.ndarray, k: int, tol: float, deadline: float
+    Aw: np.ndarray, F0w: np.ndarray, k: int, tol: float, deadline: float, gradient: Gradient = information_gradient
 ) -> tuple[np.ndarray, str]:
     """Frank-Wolfe with a working set: inner pairwise FW on few candidates, full-pool gradient outside.
 
     The optimum is mostly 0/1 with few fractional weights, so the inner problem
     runs on the candidates that can matter; each outer round evaluates ∇f on the
     full pool (chunked) and adds the candidates whose gradient would enter the
-    top k. The returned w's certificate is always the full pool's.
+    top k. The returned w's certificate is always the full pool's. ``gradient(A, F, L⁻¹)``: ∇f on
+    the working set (:func:`information_gradient`; the tests pass the blocks' own,
+    ``lambda A, F, Linv: relaxation_gradient(A, Linv)``, and get the same weights).
     """
     N = Aw.shape[0]
     size = min(N, max(_WORKING_PER_POSE * k, 256))
@@ -132,7 +147,7 @@ def frank_wolfe(
         size = min(N, 2 * size)
     status = "max iterations"
     for _ in range(1000):
-        ww, _ = _fw_inner(Aw[work], F0w, k, ww, 0.25 * tol, deadline)
+        ww, _ = _fw_inner(Aw[work], F0w, k, ww, 0.25 * tol, deadline, gradient)
         w = np.zeros(N)
         w[work] = ww
         _, gap, g = certificate(Aw, F0w, w, k)
