@@ -58,3 +58,31 @@ def test_the_planners_greedy_is_the_same_remembered_or_not():
     first = greedy(blocks, 12)
     np.testing.assert_array_equal(greedy(blocks, 12), first)
     np.testing.assert_array_equal(greedy.__wrapped__(blocks, 12), first)
+
+
+def test_a_frozen_array_is_digested_once_and_a_writeable_one_at_every_call(monkeypatch):
+    calls = []
+
+    @design_memo.remembered
+    def total(a):
+        calls.append(1)
+        return float(a.sum())
+
+    design_memo.clear()
+    a = np.arange(12.0).reshape(3, 4)
+    hashed = []
+    real = design_memo.hashlib.blake2b
+
+    def counted(*args, **kwargs):
+        hashed.append(args[0] if args else b"")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(design_memo.hashlib, "blake2b", counted)
+    still = design_memo.frozen(a)
+    assert not still.flags.writeable and still.base is None
+    assert total(still) == total(a) == total(still) == 66.0  # one key: the content's
+    assert calls == [1]
+    arrays = [h for h in hashed if h.startswith(b"array")]
+    assert len(arrays) == 2  # the frozen copy once, the writeable original once
+    a[0, 0] = 100.0  # a writeable array is digested again at every call: its change is seen
+    assert total(a) == 166.0 and calls == [1, 1]

@@ -28,10 +28,12 @@ import numpy as np
 
 from optcal.planners.design import design_store
 
-__all__ = ["MAX_ENTRIES", "clear", "remembered", "remembered_per_setup"]
+__all__ = ["MAX_ENTRIES", "clear", "frozen", "remembered", "remembered_per_setup"]
 
 MAX_ENTRIES = 16
 _STORE: OrderedDict[tuple[object, ...], tuple[weakref.ref[Any] | None, object]] = OrderedDict()
+# digests of frozen arrays by id (with a reference that says whether it is still that array)
+_DIGESTS: dict[int, tuple[weakref.ref[np.ndarray], bytes]] = {}
 _P = ParamSpec("_P")
 _R = TypeVar("_R")
 _S = TypeVar("_S")
@@ -42,15 +44,38 @@ def clear() -> None:
     _STORE.clear()
 
 
+def frozen(a: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``a`` that owns its memory: the memo digests its content once (the
+    selection's four calls on one pool's 7 MB of blocks: 10 ms each). Hand it only to calls that
+    do not keep it, and never make it writeable again."""
+    out = np.array(a, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+def _array_digest(a: np.ndarray) -> bytes:
+    """The content digest of an array; of a :func:`frozen` one (read-only, owning its memory)
+    computed once while it lives."""
+    still = not a.flags.writeable and a.base is None
+    if still and id(a) in _DIGESTS:
+        ref, known = _DIGESTS[id(a)]
+        if ref() is a:
+            return known
+    c = np.ascontiguousarray(a)
+    h = hashlib.blake2b(f"array {c.dtype} {c.shape}".encode(), digest_size=16)
+    h.update(c.view(np.uint8).reshape(-1).data)
+    digest = h.digest()
+    if still:
+        _DIGESTS[id(a)] = (weakref.ref(a), digest)
+        while len(_DIGESTS) > MAX_ENTRIES:
+            _DIGESTS.pop(next(iter(_DIGESTS)))
+    return digest
+
+
 def _digest(values: Iterable[object]) -> str:
     h = hashlib.blake2b(digest_size=16)
     for v in values:
-        if isinstance(v, np.ndarray):
-            a = np.ascontiguousarray(v)
-            h.update(f"array {a.dtype} {a.shape}".encode())
-            h.update(a.view(np.uint8).reshape(-1).data)
-        else:
-            h.update(repr(v).encode())
+        h.update(_array_digest(v) if isinstance(v, np.ndarray) else repr(v).encode())
         h.update(b"|")
     return h.hexdigest()
 

@@ -13,6 +13,7 @@ from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
+from optcal.planners.design.design_memo import frozen
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.design.relaxation_rounding import round_relaxation
@@ -54,6 +55,7 @@ def optimised_design(
     """
     times = {} if times is None else times
     t = time.perf_counter()
+    blocks = frozen(np.asarray(blocks, dtype=float))  # the four remembered calls digest the pool once
     picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
     picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
     times["selection"] = time.perf_counter() - t
