@@ -28,7 +28,6 @@ import dataclasses
 import functools
 import hashlib
 import importlib
-import importlib.metadata
 import importlib.util
 import json
 import os
@@ -76,11 +75,13 @@ def source_digest(design_folder: Path) -> str:
     for path in sources:
         h.update(path.name.encode())
         h.update(path.read_bytes())
+    from importlib import metadata  # lazily: 15 ms, and only a stored design's key needs it
+
     versions = [sys.version]
     for package in ("numpy", "scipy", "cvxpy", "clarabel"):
         try:
-            versions.append(f"{package} {importlib.metadata.version(package)}")
-        except importlib.metadata.PackageNotFoundError:
+            versions.append(f"{package} {metadata.version(package)}")
+        except metadata.PackageNotFoundError:
             versions.append(f"{package} absent")
     h.update("\n".join(versions).encode())
     return h.hexdigest()
