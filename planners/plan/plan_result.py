@@ -4,7 +4,7 @@ poses, the runnable session; ``plan.json`` (schema ``optcal.plan/2``) written fr
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,7 +14,9 @@ from optcal.identification.design_information import DesignInformation
 from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.design.design_bound import Bound
 from optcal.planners.pool.feasible_pool import PoolSummary
-from optcal.planners.session.runnable_session import RunnableSession
+
+if TYPE_CHECKING:  # a field's type only: a plan without its session (and a score) need not import the session
+    from optcal.planners.session.runnable_session import RunnableSession
 
 __all__ = ["SCHEMA", "STD_UNITS", "DesignSummary", "KeptPoses", "SessionPlan", "SizeSweep", "TravelLength"]
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -39,7 +40,6 @@ from optcal.option_words import option
 from optcal.planners.design.design_arguments import CRITERIA
 from optcal.planners.design.design_bound import Bound, d_optimal_bound
 from optcal.planners.design.greedy_design import random_design
-from optcal.planners.plan.plan_chaining import chain_plan, plan_labels
 from optcal.planners.plan.plan_design import design_problem, optimised_design, size_sweep, summarise_design
 from optcal.planners.plan.plan_result import DesignSummary, KeptPoses, SessionPlan, SizeSweep, TravelLength
 from optcal.planners.plan.plan_settings import PlanSettings, plan_settings
@@ -47,9 +47,11 @@ from optcal.planners.plan.pose_separation import separate_poses
 from optcal.planners.pool.feasible_pool import FeasiblePool, feasible_pool, without_poses
 from optcal.planners.pool.paper_recipe import corner_poses
 from optcal.planners.pool.shared_workspace import shared_workspace
-from optcal.planners.session.resume import Resume
-from optcal.planners.session.runnable_session import RunnableSession
 from optcal.planners.session.travel_order import path_length, travel_order
+
+if TYPE_CHECKING:  # types only: the chaining (and the session's modules, 0.1-0.2 s) load when a session is asked for
+    from optcal.planners.session.resume import Resume
+    from optcal.planners.session.runnable_session import RunnableSession
 
 __all__ = ["plan_session"]
 
@@ -153,8 +155,17 @@ def plan_session(
         runnable,
         kept,
         n_separated,
-        plan_labels(runnable, kept, len(final)),
+        _labels(runnable, kept, len(final)),
     )
+
+
+def _labels(runnable: RunnableSession | None, kept: KeptPoses | None, k: int) -> tuple[str, ...]:
+    """The new poses' labels (:func:`.plan_chaining.plan_labels`): none without a session or kept poses."""
+    if runnable is None and kept is None:
+        return ()
+    from optcal.planners.plan.plan_chaining import plan_labels
+
+    return plan_labels(runnable, kept, k)
 
 
 def _candidates(
@@ -303,6 +314,8 @@ def _measuring_order(
     if session:
         t = time.perf_counter()
         say("session: chaining the poses (every move checked)", 0, 1)
+        from optcal.planners.plan.plan_chaining import chain_plan  # lazily: the session's modules
+
         runnable, final, kept = chain_plan(setup, pool, info, F0, picked, bound, settings, kept, resume)
         travel = TravelLength(travel.selection_order_rad, path_length(pool.q_rad[final], start))
         times["session"] = time.perf_counter() - t
