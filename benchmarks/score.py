@@ -10,9 +10,10 @@ With ``--against REF [--repeats 5]`` (issue 28) instead: the whole ``optcal scor
 ``examples/plan.csv`` and ``optcal plan --poses 30 --no-session`` as a user runs them, in fresh
 processes of this tree and of a git worktree of REF (its own ``planners/`` and ``reports/``, as
 scripts/output_identity.py runs them), alternating (old first, then new first, ...), with one
-BLAS thread and ``OPTCAL_CACHE=off`` (computed, not read back); per command the median wall time
-and the median CPU time of the process, old, new and old / new, the load average, and whether
-both trees wrote the same files byte for byte.
+BLAS thread and ``OPTCAL_CACHE=off`` (computed, not read back), and again reading the designs an
+earlier run of the same tree stored on disk (each tree its own folder, filled before the timed
+runs); per command the median wall time and the median CPU time of the process, old, new and
+old / new, the load average, and whether both trees wrote the same files byte for byte.
 """
 
 from __future__ import annotations
@@ -67,14 +68,17 @@ COMMANDS = {
 }
 
 
-def _command(tree: Path, cmd: str, out: Path) -> tuple[float, float]:
-    """(wall, CPU) seconds of one ``optcal`` command run from ``tree``."""
+def _command(tree: Path, cmd: str, out: Path, store: Path | None = None) -> tuple[float, float]:
+    """(wall, CPU) seconds of one ``optcal`` command run from ``tree``; with ``store``, the designs
+    stored on disk there (planners/design/design_store.py), else computed (``OPTCAL_CACHE=off``)."""
     sys.path.insert(0, str(ROOT / "scripts"))
     from output_identity import TREE_FOLDERS
 
     program = TREE_FOLDERS + 'sys.argv[0] = "optcal"\nrunpy.run_module("optcal", run_name="__main__", alter_sys=True)\n'
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1", "OPTCAL_CACHE": "off"}
+    if store is not None:
+        env.update(OPTCAL_CACHE="on", OPTCAL_CACHE_DIR=str(store))
     shutil.rmtree(out, ignore_errors=True)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
@@ -101,12 +105,19 @@ def against(ref: str, repeats: int) -> None:
     load = os.getloadavg()[0]
     runs: dict[tuple[str, str], list[tuple[float, float]]] = {}
     same = True
+    trees = {"old": base, "new": ROOT}
+    stores = {tree: work / f"store_{tree}" for tree in trees}
     try:
+        for tree, store in stores.items():  # what an earlier plan leaves for a score (and a re-run)
+            shutil.rmtree(store, ignore_errors=True)
+            for j, cmd in enumerate(COMMANDS.values()):
+                _command(trees[tree], cmd, work / f"{tree}_{j}", store)
         for i in range(repeats):
             for j, (name, cmd) in enumerate(COMMANDS.items()):
                 for tree in (("old", "new") if i % 2 == 0 else ("new", "old")):
                     out = work / f"{tree}_{j}"
-                    runs.setdefault((name, tree), []).append(_command(base if tree == "old" else ROOT, cmd, out))
+                    runs.setdefault((name, tree), []).append(_command(trees[tree], cmd, out))
+                    runs.setdefault((name, f"{tree} stored"), []).append(_command(trees[tree], cmd, out, stores[tree]))
                 same &= _same_files(work / f"old_{j}", work / f"new_{j}")
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
@@ -114,10 +125,11 @@ def against(ref: str, repeats: int) -> None:
     print(f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
     print(f"{'command':<30} {'old wall':>9} {'new wall':>9} {'ratio':>6} {'old CPU':>8} {'new CPU':>8} {'ratio':>6}")
     for name in COMMANDS:
-        old = [statistics.median(v) for v in zip(*runs[(name, "old")], strict=True)]
-        new = [statistics.median(v) for v in zip(*runs[(name, "new")], strict=True)]
-        print(f"{name:<30} {old[0]:9.2f} {new[0]:9.2f} {old[0] / new[0]:6.2f} {old[1]:8.2f} {new[1]:8.2f}"
-              f" {old[1] / new[1]:6.2f}")
+        for label, suffix in ((name, ""), ("  designs stored on disk", " stored")):
+            old = [statistics.median(v) for v in zip(*runs[(name, "old" + suffix)], strict=True)]
+            new = [statistics.median(v) for v in zip(*runs[(name, "new" + suffix)], strict=True)]
+            print(f"{label:<30} {old[0]:9.2f} {new[0]:9.2f} {old[0] / new[0]:6.2f} {old[1]:8.2f} {new[1]:8.2f}"
+                  f" {old[1] / new[1]:6.2f}")
     print("every file written the same in both trees:", "yes" if same else "NO")
 
 
