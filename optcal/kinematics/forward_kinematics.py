@@ -24,10 +24,11 @@ import numpy.typing as npt
 from optcal.errors import ArgumentError
 from optcal.kinematics.backend_choice import fastest_backend
 from optcal.kinematics.chain import Chain
-from optcal.kinematics.rigid_motion import matmul3, rotate, skew
+from optcal.kinematics.rigid_motion import skew
 
 __all__ = [
-    "BACKENDS", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames", "link_frames", "link_poses",
+    "BACKENDS", "Columns", "fastest_backend", "fk", "fk_jacobian", "joint_axes", "joint_frames", "link_columns", "link_frames",
+    "link_poses",
 ]
 
 BACKENDS = ("numpy", "pinocchio", "torch")
@@ -100,61 +101,101 @@ def _steps(chain: Chain) -> tuple[_Step, ...]:
     return found
 
 
-def _times_turn(R: np.ndarray, step: _Step, angle: np.ndarray) -> np.ndarray:
-    """``R @ Rot(axis, angle)`` (N, 3, 3), a new array; about a principal axis by mixing two columns."""
+Columns = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""A stack of rotations (N, 3, 3) as its three columns (N, 3) each: the products below on contiguous rows
+(the columns of an (N, 3, 3) array are strided), element by element the same arithmetic."""
+
+
+def _stacked(cols: Columns) -> np.ndarray:
+    """The rotations (N, 3, 3) of their columns."""
+    return np.stack(cols, axis=-1)
+
+
+def _columns(R: np.ndarray) -> Columns:
+    return R[..., 0], R[..., 1], R[..., 2]
+
+
+def _rotate(cols: Columns, v: np.ndarray, nz: np.ndarray) -> np.ndarray:
+    """:func:`~optcal.kinematics.rigid_motion.rotate` of rotations given by their columns."""
+    if nz.size == 0:
+        return np.zeros(cols[0].shape)
+    out = cols[nz[0]] * v[nz[0]]
+    for i in nz[1:]:
+        out += cols[i] * v[i]
+    return out
+
+
+def _times_matrix(cols: Columns, B: np.ndarray) -> Columns:
+    """The columns of ``matmul3(R, B)`` for a constant B (3, 3): the same products, summed in the same order."""
+    out = []
+    for j in range(3):
+        c = cols[0] * B[0, j]
+        c += cols[1] * B[1, j]
+        c += cols[2] * B[2, j]
+        out.append(c)
+    return out[0], out[1], out[2]
+
+
+def _times_turn(cols: Columns, step: _Step, angle: np.ndarray) -> Columns:
+    """The columns of ``R @ Rot(axis, angle)`` (new arrays but the one a principal axis keeps); about a
+    principal axis by mixing two columns."""
     if step.principal < 0:
-        return R @ _joint_rotations(step.axis, angle)
+        return _columns(_stacked(cols) @ _joint_rotations(step.axis, angle))
     i = step.principal
     j, k = (i + 1) % 3, (i + 2) % 3
     c, s = np.cos(angle)[:, None], (np.sin(angle) * step.axis[i])[:, None]
-    out = np.empty((angle.shape[0], 3, 3))  # R is (N, 3, 3) here
-    Rj, Rk = R[..., j], R[..., k]
-    out[..., i] = R[..., i]
-    out[..., j] = c * Rj + s * Rk  # Rot e_j = c e_j + s e_k
-    out[..., k] = c * Rk - s * Rj  # Rot e_k = c e_k - s e_j
-    return out
+    out = list(cols)
+    Rj, Rk = cols[j], cols[k]
+    out[j] = c * Rj + s * Rk  # Rot e_j = c e_j + s e_k
+    out[k] = c * Rk - s * Rj  # Rot e_k = c e_k - s e_j
+    return out[0], out[1], out[2]
 
 
 def _numpy_chain(
     chain: Chain,
     t: np.ndarray,
     frames: list[np.ndarray] | None = None,
-    links: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    links: list[tuple[Columns, np.ndarray]] | None = None,
+    axes: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tip poses (N, 4, 4) and each joint's origin and axis in base axes (n, N, 3).
 
     With ``frames`` a list, each joint's rotation before its motion (N, 3, 3) is appended;
-    with ``links`` a list, each joint's child link frame ``(R (N, 3, 3), p (N, 3))`` after it.
+    with ``links`` a list, each joint's child link frame ``(R's columns (3 x (N, 3)), p (N, 3))`` after it.
+    ``axes=False``: the origins and axes are not filled in (uninitialised; the prismatic joints' axes
+    aside, the tip poses and frames do not use them).
     """
     N, n = t.shape
-    R = None  # None: identity (skips the products a base-aligned first joint does not need)
+    R: Columns | None = None  # None: identity (skips the products a base-aligned first joint does not need)
     p = np.zeros((N, 3))
     origins = np.empty((n, N, 3))
     axes_base = np.empty((n, N, 3))
     for k, step in enumerate(_steps(chain)):
         if R is None:
             p = p + step.shift
-            R = None if step.turn is None else np.broadcast_to(step.turn, (N, 3, 3))
+            R = None if step.turn is None else _columns(np.broadcast_to(step.turn, (N, 3, 3)))
         else:
             if step.shift_nz.size:
-                p = p + rotate(R, step.shift, step.shift_nz)
+                p = p + _rotate(R, step.shift, step.shift_nz)
             if step.turn is not None:
-                R = matmul3(R, step.turn)
-        origins[k] = p
-        axes_base[k] = step.axis if R is None else rotate(R, step.axis, step.axis_nz)
+                R = _times_matrix(R, step.turn)
+        if axes or step.prismatic:
+            origins[k] = p
+            axes_base[k] = step.axis if R is None else _rotate(R, step.axis, step.axis_nz)
         if frames is not None:
-            frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R)
+            frames.append(np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else _stacked(R))
         if step.prismatic:  # translate along the axis, keep the rotation
             p = p + t[:, k, None] * axes_base[k]
         else:
-            R = _joint_rotations(step.axis, t[:, k]) if R is None else _times_turn(R, step, t[:, k])
+            R = _columns(_joint_rotations(step.axis, t[:, k])) if R is None else _times_turn(R, step, t[:, k])
         if links is not None:  # (a first prismatic joint on a base-aligned chain leaves R at identity)
-            links.append((np.broadcast_to(np.eye(3), (N, 3, 3)) if R is None else R, p))
+            links.append((_columns(np.broadcast_to(np.eye(3), (N, 3, 3))) if R is None else R, p))
     T = np.zeros((N, 4, 4))
     if R is None:
-        R = np.broadcast_to(np.eye(3), (N, 3, 3))
-    T[:, :3, :3] = matmul3(R, chain.T_last_tip[:3, :3])
-    T[:, :3, 3] = p + rotate(R, chain.T_last_tip[:3, 3])
+        R = _columns(np.broadcast_to(np.eye(3), (N, 3, 3)))
+    for j, col in enumerate(_times_matrix(R, chain.T_last_tip[:3, :3])):
+        T[:, :3, j] = col
+    T[:, :3, 3] = p + _rotate(R, chain.T_last_tip[:3, 3], np.flatnonzero(chain.T_last_tip[:3, 3]))
     T[:, 3, 3] = 1.0
     return T, origins, axes_base
 
@@ -203,8 +244,14 @@ def joint_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
 def link_poses(chain: Chain, t_rad: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """Each joint's child link frame in the base frame as ``(R (N, 3, 3), p (N, 3))``, base to
     tip (``chain.link_names[1:]``): :func:`link_frames` without the 4 x 4 matrices."""
-    links: list[tuple[np.ndarray, np.ndarray]] = []
-    _numpy_chain(chain, _check(chain, t_rad), links=links)
+    return [(_stacked(cols), p) for cols, p in link_columns(chain, t_rad)]
+
+
+def link_columns(chain: Chain, t_rad: np.ndarray) -> list[tuple[Columns, np.ndarray]]:
+    """:func:`link_poses` with each rotation as its three columns ``(R[..., 0], R[..., 1], R[..., 2])``
+    (N, 3) each, contiguous: the same numbers, without stacking them."""
+    links: list[tuple[Columns, np.ndarray]] = []
+    _numpy_chain(chain, _check(chain, t_rad), links=links, axes=False)
     return links
 
 
@@ -213,12 +260,13 @@ def link_frames(chain: Chain, t_rad: np.ndarray) -> np.ndarray:
     index k the child link of joint k (``chain.link_names[k]``); the last one times
     ``chain.T_last_tip`` is :func:`fk`."""
     t = _check(chain, t_rad)
-    links: list[tuple[np.ndarray, np.ndarray]] = []
-    _numpy_chain(chain, t, links=links)
+    links: list[tuple[Columns, np.ndarray]] = []
+    _numpy_chain(chain, t, links=links, axes=False)
     T = np.zeros((t.shape[0], t.shape[1] + 1, 4, 4))
     T[:, 0] = np.eye(4)
     for k, (R, p) in enumerate(links, start=1):
-        T[:, k, :3, :3] = R
+        for j in range(3):
+            T[:, k, :3, j] = R[j]
         T[:, k, :3, 3] = p
     T[:, 1:, 3, 3] = 1.0
     return T
@@ -234,13 +282,13 @@ def fk(chain: Chain, t_rad: np.ndarray, backend: str = "numpy") -> np.ndarray:
     """``T_base_tip`` (N, 4, 4) at joint angles ``t_rad`` (N, n_joints) [rad]."""
     t = _check(chain, t_rad)
     if backend == "numpy":
-        return _numpy_chain(chain, t)[0]
+        return _numpy_chain(chain, t, axes=False)[0]
     if backend == "torch" and not chain.prismatic.any():
         from optcal.kinematics.torch_kinematics import fk_torch  # lazy: torch is optional
 
         return fk_torch(chain, t)
     if backend == "torch":
-        return _numpy_chain(chain, t)[0]
+        return _numpy_chain(chain, t, axes=False)[0]
     return fk_jacobian(chain, t, backend)[0]
 
 

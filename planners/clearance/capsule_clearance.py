@@ -21,9 +21,8 @@ import numpy.typing as npt
 
 from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
+from optcal.kinematics.forward_kinematics import Columns, link_columns
 from optcal.kinematics.forward_kinematics import link_frames as fk_link_frames
-from optcal.kinematics.forward_kinematics import link_poses
-from optcal.kinematics.rigid_motion import matmul3
 from optcal.planners.clearance.capsule_model import CapsuleModel
 
 __all__ = ["Clearance", "link_frames", "min_clearance", "segment_distance", "world_capsules"]
@@ -103,25 +102,47 @@ def world_capsules(
     link_of = np.array([chain.link_names.index(link) for link in model.links], dtype=int)
     ends = model.segments_m  # (K, 2, 3)
     out = np.empty((N, len(model), 2, 3))
-    links = link_poses(chain, t)  # the child link of joint k at k - 1; the base (identity) is link 0
+    links = link_columns(chain, t)  # the child link of joint k at k - 1; the base (identity) is link 0
     R_wb, p_wb = T[..., :3, :3], T[..., :3, 3]
     at_base = T.shape == (4, 4) and np.array_equal(T, np.eye(4))
     for k in np.unique(link_of):
         on_link = np.flatnonzero(link_of == k)
+        pts = ends[on_link].reshape(-1, 3)  # (2m, 3)
+        used = [int(c) for c in np.flatnonzero(np.any(pts != 0.0, axis=0))]  # the axes the ends lie along
         if k and at_base:
-            R, p = links[k - 1]
+            R_l, p = links[k - 1]
+            columns = [R_l[c] for c in used]
         elif k == 0:
-            R, p = np.broadcast_to(R_wb, (N, 3, 3)), np.broadcast_to(p_wb, (N, 3))
-        else:  # T_world_base times the link frame, as (R, p)
+            p = np.broadcast_to(p_wb, (N, 3))
+            columns = [np.broadcast_to(R_wb[..., c], (N, 3)) for c in used]
+        else:  # T_world_base times the link frame, as (R, p): the columns the ends need
             R_l, p_l = links[k - 1]
-            R = matmul3(np.broadcast_to(R_wb, (N, 3, 3)), R_l)
+            columns = [_column(R_wb, R_l, c) for c in used]
             p = p_wb + (R_wb[..., 0] * p_l[:, 0, None] + R_wb[..., 1] * p_l[:, 1, None] + R_wb[..., 2] * p_l[:, 2, None])
-        pts = ends[on_link].reshape(-1, 3)  # (2m, 3); R x + p, written out: faster than matmul
-        world = p[..., None, :] + R[..., None, :, 0] * pts[:, 0, None]  # (..., 2m, 3)
-        world += R[..., None, :, 1] * pts[:, 1, None]
-        world += R[..., None, :, 2] * pts[:, 2, None]
-        out[:, on_link] = world.reshape(world.shape[:-2] + (on_link.size, 2, 3))
+        out[:, on_link] = _placed(p, columns, pts[:, used]).reshape(N, on_link.size, 2, 3)
     return out
+
+
+def _column(R_wb: np.ndarray, R_l: Columns, c: int) -> np.ndarray:
+    """Column c (N, 3) of ``matmul3(R_wb, R_l)`` (R_wb (3, 3) or (N, 3, 3), R_l by its columns): the same
+    products summed in the same order, the other two columns not computed."""
+    out = R_wb[..., :, 0] * R_l[c][:, 0, None]
+    out += R_wb[..., :, 1] * R_l[c][:, 1, None]
+    out += R_wb[..., :, 2] * R_l[c][:, 2, None]
+    return out
+
+
+def _placed(p: np.ndarray, columns: list[np.ndarray], pts: np.ndarray) -> np.ndarray:
+    """``p + R pts`` (N, M, 3) of points (M, 3) in a frame (R (N, 3, 3), p (N, 3)), written out as the sum
+    of R's columns ``columns`` (N, 3) weighted by the points' coordinates along them (M, len(columns)),
+    in axis order: the columns of axes no point leaves out, whose terms are exact zeros (and the
+    sums the same numbers, up to the sign of a zero coordinate)."""
+    if not columns:
+        return np.repeat(p[:, None, :], pts.shape[0], axis=1)
+    world = p[:, None, :] + columns[0][:, None, :] * pts[:, 0, None]
+    for c in range(1, len(columns)):
+        world += columns[c][:, None, :] * pts[:, c, None]
+    return world
 
 
 # ---------------------------------------------------------------- distances
