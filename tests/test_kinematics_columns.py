@@ -22,7 +22,7 @@ from optcal.kinematics import forward_kinematics as fkm
 from optcal.kinematics.chain import load_chain, load_registered_chain
 from optcal.kinematics.rigid_motion import matmul3, rotate
 from optcal.planners.clearance import capsule_clearance
-from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
+from optcal.planners.clearance.capsule_clearance import min_clearance, segment_distance, world_capsules
 from optcal.planners.clearance.capsule_model import capsules_for
 
 DATA = Path(__file__).parent / "data"
@@ -191,3 +191,34 @@ def test_capsules_placed_from_the_columns_they_need_are_the_plain_ones(chains, m
     placed = capsule_clearance._placed
     monkeypatch.setattr(capsule_clearance, "_placed", lambda p, cols, pts: placed(p, cols[:2], pts[:, :2]))
     assert not np.array_equal(world_capsules(leg_caps, leg, T_wb, t_leg), plain_legs)
+
+
+def _plain_min_clearance(A, rA, B, rB, exclude=()):
+    """Every pair measured (no pruning), per pose the least and its first pair."""
+    K, L = A.shape[1], B.shape[-3]
+    keep = np.ones((K, L), bool)
+    for i, j in exclude:
+        keep[i, j] = False
+    kk, ll = np.nonzero(keep)
+    SB = B[:, ll] if B.ndim == 4 else np.broadcast_to(B[ll], (A.shape[0], ll.size, 2, 3))
+    surface = segment_distance(A[:, kk], SB) - (rA[kk] + rB[ll])
+    j = np.argmin(surface, axis=1)
+    return surface[np.arange(A.shape[0]), j], np.stack([kk[j], ll[j]], axis=1)
+
+
+def test_pair_first_pruned_clearance_is_every_pair_measured(chains, monkeypatch):
+    rng = np.random.default_rng(7)
+    N, K, L = 300, 5, 7
+    A = rng.uniform(-0.4, 0.4, (N, K, 2, 3))
+    A[:, 0, 1] = A[:, 0, 0]  # a point capsule
+    B = A[:, :3].repeat(3, axis=1)[:, :L] + rng.normal(scale=0.05, size=(N, L, 2, 3))  # near A: pruning decides
+    rA, rB = rng.uniform(0.01, 0.1, K), rng.uniform(0.01, 0.1, L)
+    static = rng.uniform(-0.5, 0.5, (L, 2, 3))
+    for other, exclude, chunk in ((B, [(0, 0), (2, 3)], None), (B, (), 17), (static, [(1, 1)], None)):
+        got = min_clearance(A, rA, other, rB, exclude=exclude, chunk_size=chunk)
+        d, pair = _plain_min_clearance(A, rA, other, rB, exclude)
+        assert _same(got.distance_m, d) and np.array_equal(got.pair, pair)
+    # a pruning that drops pairs nearer than the closest measured (a negative margin) fails the comparison
+    monkeypatch.setattr(capsule_clearance, "_PRUNE_TOL_M", -0.05)
+    got = min_clearance(A, rA, B, rB)
+    assert not _same(got.distance_m, _plain_min_clearance(A, rA, B, rB)[0])

@@ -207,9 +207,10 @@ def _segment_distance(
 
 
 def _components(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Start points and directions (3, ...) and squared lengths (...) of segments (..., 2, 3)."""
-    p0 = np.moveaxis(S[..., 0, :], -1, 0)
-    d = np.moveaxis(S[..., 1, :] - S[..., 0, :], -1, 0)
+    """Start points and directions (3, ...) and squared lengths (...) of segments (..., 2, 3), the
+    components contiguous (the distance's forty-odd products then run on contiguous rows)."""
+    p0 = np.ascontiguousarray(np.moveaxis(S[..., 0, :], -1, 0))
+    d = np.ascontiguousarray(np.moveaxis(S[..., 1, :], -1, 0)) - p0
     return p0, d, _dot(d, d)
 
 
@@ -317,14 +318,18 @@ def min_clearance(
 
 
 Spheres = tuple[np.ndarray, np.ndarray]
-"""Bounding spheres of segments (..., 2, 3): centres (3, ...) component-first and radii (...)."""
+"""Bounding spheres of K segments (N, K, 2, 3), or of static ones (K, 2, 3): centres (K, 3, N) and radii
+(K, N) capsule-first (N = 1 for static ones), contiguous: a pair's numbers are then rows to copy."""
 
 
 def _spheres(S: np.ndarray) -> Spheres:
-    """The bounding spheres of segments (..., 2, 3)."""
-    a, b = np.moveaxis(S[..., 0, :], -1, 0), np.moveaxis(S[..., 1, :], -1, 0)
-    d = b - a
-    return 0.5 * (a + b), 0.5 * np.sqrt(_dot(d, d))
+    """The bounding spheres of segments (N, K, 2, 3) or (K, 2, 3) (see :data:`Spheres`)."""
+    S = S[None] if S.ndim == 3 else S
+    a, b = S[:, :, 0, :].transpose(1, 2, 0), S[:, :, 1, :].transpose(1, 2, 0)  # (K, 3, N) views
+    centre = np.add(a, b, out=np.empty(a.shape))
+    centre *= 0.5  # 0.5 (a + b)
+    d = np.subtract(b, a, out=np.empty(a.shape)).swapaxes(0, 1)  # component-first (3, K, N)
+    return centre, 0.5 * np.sqrt(_dot(d, d))
 
 
 def _pair_distances(
@@ -337,23 +342,25 @@ def _pair_distances(
     Per pose, the pair of least bounding-sphere upper bound is measured first; a pair whose lower
     bound (the spheres' gap) exceeds that distance by more than :data:`_PRUNE_TOL_M` is farther than
     the closest pair, so it is not measured. The others' distances are the numbers a full measurement
-    gives, element by element: the least and its first pair are the same."""
+    gives, element by element: the least and its first pair are the same. Computed pair-first (P, n)
+    and returned transposed."""
     kk, ll, radii = pairs
     (cA, hA), (cB, hB) = spheres
-    cA, hA = cA[:, sl][:, :, kk], hA[sl][:, kk]
-    cB, hB = (cB[:, sl][:, :, ll], hB[sl][:, ll]) if B.ndim == 4 else (cB[:, None, ll], hB[None, ll])
-    g = cA - cB
+    cA, hA = cA[:, :, sl][kk], hA[:, sl][kk]  # (P, 3, n), (P, n)
+    cB, hB = (cB[:, :, sl][ll], hB[:, sl][ll]) if B.ndim == 4 else (cB[ll], hB[ll])  # static: n = 1
+    g = (cA - cB).swapaxes(0, 1)
     gap = np.sqrt(_dot(g, g))
     reach = hA + hB
-    rows = np.arange(gap.shape[0])
-    first = np.argmin(gap + reach - radii, axis=1)
+    r_pair = radii[:, None]
+    cols = np.arange(gap.shape[1])
+    first = np.argmin(gap + reach - r_pair, axis=0)
     surface = np.full(gap.shape, np.inf)
-    surface[rows, first] = _measured(A, B, pairs, sl.start + rows, first)
-    near = gap - reach - radii <= surface[rows, first][:, None] + _PRUNE_TOL_M
-    near[rows, first] = False
-    r, p = np.nonzero(near)
-    surface[r, p] = _measured(A, B, pairs, sl.start + r, p)
-    return surface
+    surface[first, cols] = _measured(A, B, pairs, sl.start + cols, first)
+    near = gap - reach - r_pair <= surface[first, cols][None, :] + _PRUNE_TOL_M
+    near[first, cols] = False
+    p, r = np.nonzero(near)
+    surface[p, r] = _measured(A, B, pairs, sl.start + r, p)
+    return surface.T
 
 
 def _measured(
