@@ -204,13 +204,28 @@ def load_capsules(path: str | Path, chain: Chain) -> CapsuleModel:
     return _parse_capsules(_parse_toml(text, str(p)), str(p), chain)
 
 
+_BUILT_IN: dict[str, CapsuleModel | None] = {}
+
+
 def capsules_for(chain_name: str) -> CapsuleModel | None:
     """The built-in capsule model of a registered chain (``"ar601m-leg"``, ``"iiwa14"``).
 
     The file is ``<urdf stem>.capsules.toml`` beside the model's URDF in
     ``optcal/models``. Returns None for a name that is not a built-in model
-    (a user's URDF chain) or a model without a capsule file.
+    (a user's URDF chain) or a model without a capsule file. Read once per name (a session check
+    asks for it on every setup it holds: the file's parse and its chain cost milliseconds each time);
+    the model's arrays are read-only.
     """
+    if chain_name not in _BUILT_IN:
+        model = _read_built_in(chain_name)
+        if model is not None:
+            for array in (model.a_m, model.b_m, model.radius_m):
+                array.setflags(write=False)
+        _BUILT_IN[chain_name] = model
+    return _BUILT_IN[chain_name]
+
+
+def _read_built_in(chain_name: str) -> CapsuleModel | None:
     entry = MODELS.get(chain_name)
     if entry is None:
         return None

@@ -16,6 +16,7 @@ __all__ = [
     "EDGE_TOL",
     "TWO_PI",
     "axis_rotations",
+    "cross",
     "joint_margin",
     "orthonormal_frame",
     "outer_terms",
@@ -29,6 +30,16 @@ EDGE_TOL = 1e-12  # acos arguments this far beyond +-1 still count (rounding at 
 
 
 TWO_PI = 2.0 * np.pi
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of broadcastable (..., 3) arrays, written out: numpy's own products and
+    differences (``a1 b2 - a2 b1``, ...), without its axis handling (the IK calls it on every batch)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a[..., 1] * b[..., 2], a[..., 2] * b[..., 1], out=out[..., 0])
+    np.subtract(a[..., 2] * b[..., 0], a[..., 0] * b[..., 2], out=out[..., 1])
+    np.subtract(a[..., 0] * b[..., 1], a[..., 1] * b[..., 0], out=out[..., 2])
+    return out
 
 
 def unit(v: np.ndarray) -> np.ndarray:
@@ -58,7 +69,7 @@ def rodrigues(axis: np.ndarray, angle: npt.ArrayLike, v: np.ndarray) -> np.ndarr
     """``Rot(axis, angle) v`` for a fixed unit axis (3,), angles (...), vectors (..., 3)."""
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
     par = np.einsum("...i,i->...", v, axis)[..., None] * axis
-    return par + c * (v - par) + s * np.cross(axis, v)
+    return par + c * (v - par) + s * cross(axis, v)
 
 
 def axis_rotations(axis: np.ndarray, angle: npt.ArrayLike) -> np.ndarray:

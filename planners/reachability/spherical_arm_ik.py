@@ -40,6 +40,7 @@ from optcal.planners.reachability.ik_vectors import (
     BLAS_ONE_THREAD,
     EDGE_TOL,
     axis_rotations,
+    cross,
     orthonormal_frame,
     outer_terms,
     rodrigues,
@@ -153,17 +154,17 @@ class SphericalArm:
         u3 = unit(rodrigues(a4, q4, r) - p)
         n3 = a4 - np.einsum("...i,i->...", u3, a4)[..., None] * u3
         size = np.linalg.norm(n3, axis=-1, keepdims=True)
-        fallback = unit(np.cross(u3, orthonormal_frame(a4)[1]))  # axis 4 along SW: any normal
+        fallback = unit(cross(u3, orthonormal_frame(a4)[1]))  # axis 4 along SW: any normal
         n3 = np.where(size > 1e-6, n3 / np.maximum(size, 1e-300), fallback)
-        return u3, n3, np.cross(u3, n3)
+        return u3, n3, cross(u3, n3)
 
     def _target_frame(self, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u0, n0, b0) (N, 3): target SW direction and the psi = 0 normal (SW x axis 1, or axis 2)."""
         u0 = unit(v0)
-        n0 = np.cross(u0, self._axes[0])
-        n0_alt = np.cross(u0, self._axes[1])
+        n0 = cross(u0, self._axes[0])
+        n0_alt = cross(u0, self._axes[1])
         n0 = unit(np.where(np.linalg.norm(n0, axis=1, keepdims=True) > 1e-3, n0, n0_alt))
-        return u0, n0, np.cross(u0, n0)
+        return u0, n0, cross(u0, n0)
 
     def _wrist_vector(self, T: np.ndarray) -> np.ndarray:
         """Shoulder-to-wrist vectors (N, 3) [m] of flange poses (N, 4, 4)."""

@@ -147,19 +147,22 @@ class SessionArm:
         margin = np.where(solved, margin, -np.inf)
         tol = 1e-12
         leg_out = np.any((q_leg_rad < leg.lower_rad - tol) | (q_leg_rad > leg.upper_rad + tol), axis=1)
-        reason = np.full(K, "ok", dtype=object)
-        reason[leg_out] = "leg joint limits"
+        code = np.zeros(K, np.intp)  # index into LIMIT_REASONS: a later reason overrides an earlier one
+        code[leg_out] = 1
         with np.errstate(invalid="ignore"):
             near_branch = np.min(np.abs(q_arm_rad[:, BRANCH_JOINTS]), axis=1) < plan.branch_margin_rad - tol
-        reason[near_branch] = "branch margin"
-        reason[margin < plan.measurer_margin_rad - tol] = "joint limits"
-        reason[~solved] = "out of reach"
-        return margin, reason
+        code[near_branch] = 2
+        code[margin < plan.measurer_margin_rad - tol] = 3
+        code[~solved] = 4
+        return margin, LIMIT_REASONS[code]
 
     def branch_margin_rad(self, q_arm_rad: np.ndarray) -> np.ndarray:
         """(K,) the least of the branch joints' distances to 0 [rad] (NaN where unsolved)."""
         return np.min(np.abs(q_arm_rad[:, BRANCH_JOINTS]), axis=1)
 
+
+LIMIT_REASONS = np.array(["ok", "leg joint limits", "branch margin", "joint limits", "out of reach"], dtype=object)
+"""The reasons of :meth:`SessionArm.limit_reasons`, each overriding those before it where both hold."""
 
 CORNER = " at a prior corner"
 """Suffix of a waypoint's reason when it fails on a prior corner's robot, not on the model."""
