@@ -10,9 +10,13 @@ ratios, and a digest of every field of the sessions (timings aside) with the poo
 chained: the two must be equal (exit 1 when not).
 
 Also the branch ranking alone (``choose_branch`` on the design's nodes; issue 28's
-"all-pairs coarse check" per branch), old against new the same way.
+"all-pairs coarse check" per branch), old against new the same way; and (``--kernels``) the
+per-waypoint kernels the check runs on every batch (forward kinematics, capsule placement, clearance,
+the IK's preparation and solution, the limit reasons, a whole waypoint evaluation), CPU time per
+1000 waypoints (the least of the repeats, each a mean of many calls: little swayed by the load), with a
+digest of their outputs (equal in both trees).
 
-Run: ``.venv/bin/python benchmarks/chaining.py [--base 249661a] [--repeats 3] [--poses 30] [--pool 20000]``;
+Run: ``.venv/bin/python benchmarks/chaining.py [--base 249661a] [--repeats 3] [--poses 30] [--pool 20000] [--kernels]``;
 pin the threads (``OPENBLAS_NUM_THREADS=1`` ...) and give the load average with the figures.
 """
 
@@ -57,6 +61,47 @@ t, c = time.perf_counter(), time.process_time()
 if what == "chain":
     session, rows = chain_design(*a, **k)
     out = (session, np.asarray(rows))
+elif what == "kernels":
+    import json
+    from optcal.kinematics.forward_kinematics import fk
+    from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
+    from optcal.planners.session import session_arm as sa
+    setup, q_pool = a[0], np.asarray(a[1])
+    arm = sa.session_arm(setup, session_settings_of(setup), 0)
+    rng = np.random.default_rng(0)
+    i, j = rng.integers(0, q_pool.shape[0], (2, 20))
+    s = np.linspace(0.0, 1.0, 50)  # 20 moves of 50 waypoints: a check's batch
+    q = (q_pool[i][:, None] + s[:, None] * (q_pool[j] - q_pool[i])[:, None]).reshape(-1, q_pool.shape[1])
+    T = arm.flange_targets(q)
+    prep = sa.prepare_targets(arm.arm, T, arm.branch)
+    psi = rng.uniform(-np.pi, np.pi, q.shape[0])
+    qa = sa.branch_solution(arm.arm, None, arm.branch, psi, prep)
+    plan, lc, ac, ex = arm.bodies
+    meas, T_wb = setup.planning_measurer(), setup.planning_frames()[0]
+    legs, arms = world_capsules(lc, setup.chain, T_wb, q), world_capsules(ac, meas, np.eye(4), qa)
+    kernels = {
+        "fk (leg)": lambda: fk(setup.chain, q), "fk (iiwa)": lambda: fk(meas, qa),
+        "capsules (leg)": lambda: world_capsules(lc, setup.chain, T_wb, q),
+        "capsules (iiwa)": lambda: world_capsules(ac, meas, np.eye(4), qa),
+        "min_clearance": lambda: min_clearance(legs, lc.radius_m, arms, ac.radius_m, exclude=ex).distance_m,
+        "flange_targets": lambda: arm.flange_targets(q),
+        "prepare_targets": lambda: sa.prepare_targets(arm.arm, T, arm.branch).coef,
+        "branch_solution": lambda: sa.branch_solution(arm.arm, None, arm.branch, psi, prep),
+        "limit_reasons": lambda: arm.limit_reasons(q, qa),
+        "evaluate (a waypoint)": lambda: arm.evaluate(q, qa),
+    }
+    times, outs = {}, []
+    for name, f in kernels.items():
+        outs.append(f())
+        best = np.inf
+        for _ in range(5):
+            c0 = time.process_time()
+            for _ in range(40):
+                f()
+            best = min(best, (time.process_time() - c0) / 40)
+        times[name] = 1e6 * best * 1000 / q.shape[0]
+    print(json.dumps(times))
+    out = outs
 else:
     setup, q_pool, picked = a[0], a[1], a[4]
     arm, psi, q_arm, why = choose_branch(setup, session_settings_of(setup), q_pool[picked], np.arange(0))
@@ -91,12 +136,35 @@ class _Caught(Exception):
     pass
 
 
-def _run(tree: Path, args_file: Path, what: str) -> tuple[float, float, str]:
+def _kernels(base: Path, args_file: Path, repeats: int, label: str) -> bool:
+    """The per-waypoint kernels, old against new (alternating subprocesses): CPU µs per 1000 waypoints."""
+    import json
+
+    got: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
+    digests: dict[str, set[str]] = {"old": set(), "new": set()}
+    for _ in range(repeats):
+        for name, tree in (("old", base), ("new", ROOT)):
+            done = _output(tree, args_file, "kernels")
+            got[name].append(json.loads(done.splitlines()[-2]))
+            digests[name].add(done.split()[-1])
+    ok = digests["old"] == digests["new"] and len(digests["new"]) == 1
+    print(f"per-waypoint kernels, CPU us per 1000 waypoints (the least of {repeats} runs), old ({label}) / new:")
+    for k in got["new"][0]:
+        old, new = min(r[k] for r in got["old"]), min(r[k] for r in got["new"])
+        print(f"  {k:24s} {old:8.0f} {new:8.0f}   ratio {old / new:.2f}")
+    print(f"  outputs: {'identical' if ok else 'DIFFERENT'} (digests {' '.join(sorted(digests['new']))})", flush=True)
+    return ok
+
+
+def _output(tree: Path, args_file: Path, what: str) -> str:
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1"}
-    done = subprocess.run([sys.executable, "-c", TREE_FOLDERS + _CHAIN, str(tree), str(args_file), what], cwd=tree, env=env,
-                          capture_output=True, text=True, check=True)
-    seconds, cpu, digest = done.stdout.split()[-3:]
+    return subprocess.run([sys.executable, "-c", TREE_FOLDERS + _CHAIN, str(tree), str(args_file), what], cwd=tree,
+                          env=env, capture_output=True, text=True, check=True).stdout
+
+
+def _run(tree: Path, args_file: Path, what: str) -> tuple[float, float, str]:
+    seconds, cpu, digest = _output(tree, args_file, what).split()[-3:]
     return float(seconds), float(cpu), digest
 
 
@@ -106,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--poses", type=int, default=30)
     parser.add_argument("--pool", type=int, default=20000)
+    parser.add_argument("--kernels", action="store_true", help="also the per-waypoint kernels, CPU per 1000 waypoints")
     args = parser.parse_args(argv)
     same = True
     with tempfile.TemporaryDirectory() as tmp:
@@ -114,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
         base = Path(tmp) / "base"
         subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
         try:
+            if args.kernels:
+                same &= _kernels(base, args_file, args.repeats, args.base)
             for what, title in (("chain", "chain_design (the plan's session stage)"),
                                 ("branch", "choose_branch (the branch ranking)")):
                 times: dict[str, list[float]] = {"old": [], "new": []}
