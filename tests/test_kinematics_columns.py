@@ -189,7 +189,7 @@ def test_capsules_placed_from_the_columns_they_need_are_the_plain_ones(chains, m
     assert _same(got.distance_m, plain.distance_m) and np.array_equal(got.pair, plain.pair)
     # a shortcut leaving out an axis some end lies along (the ankle capsules lie along all three) fails
     placed = capsule_clearance._placed
-    monkeypatch.setattr(capsule_clearance, "_placed", lambda p, cols, pts: placed(p, cols[:2], pts[..., :2]))
+    monkeypatch.setattr(capsule_clearance, "_placed", lambda p, cols, pts: placed(p, cols[:2], pts[:, :2]))
     assert not np.array_equal(world_capsules(leg_caps, leg, T_wb, t_leg), plain_legs)
 
 

@@ -105,11 +105,10 @@ def world_capsules(
     links = link_columns(chain, t)  # the child link of joint k at k - 1; the base (identity) is link 0
     R_wb, p_wb = T[..., :3, :3], T[..., :3, 3]
     at_base = T.shape == (4, 4) and np.array_equal(T, np.eye(4))
-    frames: dict[tuple[int, ...], list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]]] = {}
     for k in np.unique(link_of):
         on_link = np.flatnonzero(link_of == k)
         pts = ends[on_link].reshape(-1, 3)  # (2m, 3)
-        used = tuple(int(c) for c in np.flatnonzero(np.any(pts != 0.0, axis=0)))  # the axes the ends lie along
+        used = [int(c) for c in np.flatnonzero(np.any(pts != 0.0, axis=0))]  # the axes the ends lie along
         if k and at_base:
             R_l, p = links[k - 1]
             columns = [R_l[c] for c in used]
@@ -120,14 +119,7 @@ def world_capsules(
             R_l, p_l = links[k - 1]
             columns = [_column(R_wb, R_l, c) for c in used]
             p = p_wb + (R_wb[..., 0] * p_l[:, 0, None] + R_wb[..., 1] * p_l[:, 1, None] + R_wb[..., 2] * p_l[:, 2, None])
-        frames.setdefault(used, []).append((on_link, p, columns))
-    for used, group in frames.items():  # the links whose ends lie along the same axes, placed at once
-        caps = np.concatenate([on_link for on_link, _, _ in group])
-        at = np.repeat(np.arange(len(group)), [on_link.size for on_link, _, _ in group])  # each capsule's link
-        each = slice(None) if at.size == len(group) else at
-        p = np.stack([g[1] for g in group], axis=1)[:, each]  # (N, M, 3)
-        columns = [np.stack([g[2][c] for g in group], axis=1)[:, each] for c in range(len(used))]
-        out[:, caps] = _placed(p, columns, ends[caps][:, :, list(used)])
+        out[:, on_link] = _placed(p, columns, pts[:, used]).reshape(N, on_link.size, 2, 3)
     return out
 
 
@@ -141,16 +133,15 @@ def _column(R_wb: np.ndarray, R_l: Columns, c: int) -> np.ndarray:
 
 
 def _placed(p: np.ndarray, columns: list[np.ndarray], pts: np.ndarray) -> np.ndarray:
-    """``p + R x`` (N, M, 2, 3) of M capsules' end points x (M, 2, 3) in their links' frames (R (N, M, 3, 3),
-    p (N, M, 3)), written out as the sum of R's columns ``columns`` (N, M, 3) weighted by the points'
-    coordinates along them (``pts`` (M, 2, len(columns))), in axis order: the columns of axes no point
-    leaves out, whose terms are exact zeros (the sums the same numbers, up to the sign of a zero
-    coordinate)."""
+    """``p + R pts`` (N, M, 3) of points (M, 3) in a frame (R (N, 3, 3), p (N, 3)), written out as the sum
+    of R's columns ``columns`` (N, 3) weighted by the points' coordinates along them (M, len(columns)),
+    in axis order: the columns of axes no point leaves out, whose terms are exact zeros (and the
+    sums the same numbers, up to the sign of a zero coordinate)."""
     if not columns:
-        return np.repeat(p[:, :, None, :], 2, axis=2)
-    world = p[:, :, None, :] + columns[0][:, :, None, :] * pts[:, :, 0, None]
+        return np.repeat(p[:, None, :], pts.shape[0], axis=1)
+    world = p[:, None, :] + columns[0][:, None, :] * pts[:, 0, None]
     for c in range(1, len(columns)):
-        world += columns[c][:, :, None, :] * pts[:, :, c, None]
+        world += columns[c][:, None, :] * pts[:, c, None]
     return world
 
 
