@@ -21,9 +21,8 @@ import numpy.typing as npt
 
 from optcal.errors import ArgumentError, ModelError
 from optcal.kinematics.chain import Chain
+from optcal.kinematics.forward_kinematics import Columns, link_columns
 from optcal.kinematics.forward_kinematics import link_frames as fk_link_frames
-from optcal.kinematics.forward_kinematics import link_poses
-from optcal.kinematics.rigid_motion import matmul3
 from optcal.planners.clearance.capsule_model import CapsuleModel
 
 __all__ = ["Clearance", "link_frames", "min_clearance", "segment_distance", "world_capsules"]
@@ -103,25 +102,47 @@ def world_capsules(
     link_of = np.array([chain.link_names.index(link) for link in model.links], dtype=int)
     ends = model.segments_m  # (K, 2, 3)
     out = np.empty((N, len(model), 2, 3))
-    links = link_poses(chain, t)  # the child link of joint k at k - 1; the base (identity) is link 0
+    links = link_columns(chain, t)  # the child link of joint k at k - 1; the base (identity) is link 0
     R_wb, p_wb = T[..., :3, :3], T[..., :3, 3]
     at_base = T.shape == (4, 4) and np.array_equal(T, np.eye(4))
     for k in np.unique(link_of):
         on_link = np.flatnonzero(link_of == k)
+        pts = ends[on_link].reshape(-1, 3)  # (2m, 3)
+        used = [int(c) for c in np.flatnonzero(np.any(pts != 0.0, axis=0))]  # the axes the ends lie along
         if k and at_base:
-            R, p = links[k - 1]
+            R_l, p = links[k - 1]
+            columns = [R_l[c] for c in used]
         elif k == 0:
-            R, p = np.broadcast_to(R_wb, (N, 3, 3)), np.broadcast_to(p_wb, (N, 3))
-        else:  # T_world_base times the link frame, as (R, p)
+            p = np.broadcast_to(p_wb, (N, 3))
+            columns = [np.broadcast_to(R_wb[..., c], (N, 3)) for c in used]
+        else:  # T_world_base times the link frame, as (R, p): the columns the ends need
             R_l, p_l = links[k - 1]
-            R = matmul3(np.broadcast_to(R_wb, (N, 3, 3)), R_l)
+            columns = [_column(R_wb, R_l, c) for c in used]
             p = p_wb + (R_wb[..., 0] * p_l[:, 0, None] + R_wb[..., 1] * p_l[:, 1, None] + R_wb[..., 2] * p_l[:, 2, None])
-        pts = ends[on_link].reshape(-1, 3)  # (2m, 3); R x + p, written out: faster than matmul
-        world = p[..., None, :] + R[..., None, :, 0] * pts[:, 0, None]  # (..., 2m, 3)
-        world += R[..., None, :, 1] * pts[:, 1, None]
-        world += R[..., None, :, 2] * pts[:, 2, None]
-        out[:, on_link] = world.reshape(world.shape[:-2] + (on_link.size, 2, 3))
+        out[:, on_link] = _placed(p, columns, pts[:, used]).reshape(N, on_link.size, 2, 3)
     return out
+
+
+def _column(R_wb: np.ndarray, R_l: Columns, c: int) -> np.ndarray:
+    """Column c (N, 3) of ``matmul3(R_wb, R_l)`` (R_wb (3, 3) or (N, 3, 3), R_l by its columns): the same
+    products summed in the same order, the other two columns not computed."""
+    out = R_wb[..., :, 0] * R_l[c][:, 0, None]
+    out += R_wb[..., :, 1] * R_l[c][:, 1, None]
+    out += R_wb[..., :, 2] * R_l[c][:, 2, None]
+    return out
+
+
+def _placed(p: np.ndarray, columns: list[np.ndarray], pts: np.ndarray) -> np.ndarray:
+    """``p + R pts`` (N, M, 3) of points (M, 3) in a frame (R (N, 3, 3), p (N, 3)), written out as the sum
+    of R's columns ``columns`` (N, 3) weighted by the points' coordinates along them (M, len(columns)),
+    in axis order: the columns of axes no point leaves out, whose terms are exact zeros (and the
+    sums the same numbers, up to the sign of a zero coordinate)."""
+    if not columns:
+        return np.repeat(p[:, None, :], pts.shape[0], axis=1)
+    world = p[:, None, :] + columns[0][:, None, :] * pts[:, 0, None]
+    for c in range(1, len(columns)):
+        world += columns[c][:, None, :] * pts[:, c, None]
+    return world
 
 
 # ---------------------------------------------------------------- distances
@@ -186,9 +207,10 @@ def _segment_distance(
 
 
 def _components(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Start points and directions (3, ...) and squared lengths (...) of segments (..., 2, 3)."""
-    p0 = np.moveaxis(S[..., 0, :], -1, 0)
-    d = np.moveaxis(S[..., 1, :] - S[..., 0, :], -1, 0)
+    """Start points and directions (3, ...) and squared lengths (...) of segments (..., 2, 3), the
+    components contiguous (the distance's forty-odd products then run on contiguous rows)."""
+    p0 = np.ascontiguousarray(np.moveaxis(S[..., 0, :], -1, 0))
+    d = np.ascontiguousarray(np.moveaxis(S[..., 1, :], -1, 0)) - p0
     return p0, d, _dot(d, d)
 
 
@@ -296,14 +318,18 @@ def min_clearance(
 
 
 Spheres = tuple[np.ndarray, np.ndarray]
-"""Bounding spheres of segments (..., 2, 3): centres (3, ...) component-first and radii (...)."""
+"""Bounding spheres of K segments (N, K, 2, 3), or of static ones (K, 2, 3): centres (K, 3, N) and radii
+(K, N) capsule-first (N = 1 for static ones), contiguous: a pair's numbers are then rows to copy."""
 
 
 def _spheres(S: np.ndarray) -> Spheres:
-    """The bounding spheres of segments (..., 2, 3)."""
-    a, b = np.moveaxis(S[..., 0, :], -1, 0), np.moveaxis(S[..., 1, :], -1, 0)
-    d = b - a
-    return 0.5 * (a + b), 0.5 * np.sqrt(_dot(d, d))
+    """The bounding spheres of segments (N, K, 2, 3) or (K, 2, 3) (see :data:`Spheres`)."""
+    S = S[None] if S.ndim == 3 else S
+    a, b = S[:, :, 0, :].transpose(1, 2, 0), S[:, :, 1, :].transpose(1, 2, 0)  # (K, 3, N) views
+    centre = np.add(a, b, out=np.empty(a.shape))
+    centre *= 0.5  # 0.5 (a + b)
+    d = np.subtract(b, a, out=np.empty(a.shape)).swapaxes(0, 1)  # component-first (3, K, N)
+    return centre, 0.5 * np.sqrt(_dot(d, d))
 
 
 def _pair_distances(
@@ -316,23 +342,25 @@ def _pair_distances(
     Per pose, the pair of least bounding-sphere upper bound is measured first; a pair whose lower
     bound (the spheres' gap) exceeds that distance by more than :data:`_PRUNE_TOL_M` is farther than
     the closest pair, so it is not measured. The others' distances are the numbers a full measurement
-    gives, element by element: the least and its first pair are the same."""
+    gives, element by element: the least and its first pair are the same. Computed pair-first (P, n)
+    and returned transposed."""
     kk, ll, radii = pairs
     (cA, hA), (cB, hB) = spheres
-    cA, hA = cA[:, sl][:, :, kk], hA[sl][:, kk]
-    cB, hB = (cB[:, sl][:, :, ll], hB[sl][:, ll]) if B.ndim == 4 else (cB[:, None, ll], hB[None, ll])
-    g = cA - cB
+    cA, hA = cA[:, :, sl][kk], hA[:, sl][kk]  # (P, 3, n), (P, n)
+    cB, hB = (cB[:, :, sl][ll], hB[:, sl][ll]) if B.ndim == 4 else (cB[ll], hB[ll])  # static: n = 1
+    g = (cA - cB).swapaxes(0, 1)
     gap = np.sqrt(_dot(g, g))
     reach = hA + hB
-    rows = np.arange(gap.shape[0])
-    first = np.argmin(gap + reach - radii, axis=1)
+    r_pair = radii[:, None]
+    cols = np.arange(gap.shape[1])
+    first = np.argmin(gap + reach - r_pair, axis=0)
     surface = np.full(gap.shape, np.inf)
-    surface[rows, first] = _measured(A, B, pairs, sl.start + rows, first)
-    near = gap - reach - radii <= surface[rows, first][:, None] + _PRUNE_TOL_M
-    near[rows, first] = False
-    r, p = np.nonzero(near)
-    surface[r, p] = _measured(A, B, pairs, sl.start + r, p)
-    return surface
+    surface[first, cols] = _measured(A, B, pairs, sl.start + cols, first)
+    near = gap - reach - r_pair <= surface[first, cols][None, :] + _PRUNE_TOL_M
+    near[first, cols] = False
+    p, r = np.nonzero(near)
+    surface[p, r] = _measured(A, B, pairs, sl.start + r, p)
+    return surface.T
 
 
 def _measured(
