@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from optcal.errors import ArgumentError
-from optcal.planners.reachability.ik_vectors import joint_margin, wrap_angle
+from optcal.planners.reachability.ik_vectors import ATAN_APPROX_TOL, joint_margin, wrap_angle
 from optcal.planners.reachability.reachability import (
     Reachability,
     check_flange_poses,
@@ -29,6 +29,7 @@ from optcal.planners.reachability.spherical_arm_ik import (
 __all__ = ["reachability"]
 
 _BLOCK = 128  # poses per psi sweep: keeps its (poses x 2 x n_psi) arrays in cache
+PRETEST = True  # rank by the libm-free bounds first, exact margins only where the maximum may be
 
 
 def _reach_block(
@@ -44,14 +45,7 @@ def _reach_block(
     m4[np.isnan(m4)] = -np.inf
     with np.errstate(invalid="ignore"):
         vals = arm._sweep_values(prep, psi, SWEEP_DTYPE)
-        # max over (shoulder, wrist) branches of min(m4, ms, mw) = min(m4, max ms, max mw)
-        ms, s_lock = arm._shoulder.best_margin(vals[:5], mid[:3], half[:3])  # (n, 2, M)
-        mw, w_lock = arm._wrist.best_margin(vals[5:], mid[4:], half[4:])
-    if s_lock.any() or w_lock.any():
-        locked = np.nonzero(s_lock | w_lock)
-        m_s, m_w, _ = _branch_margins(arm, prep, locked[0], locked[1], psi[locked[2]], mid, half)
-        ms[locked], mw[locked] = m_s.max(axis=0), m_w.max(axis=0)
-    inner = np.minimum(ms, mw, out=ms)  # (n, 2, M): margin of all joints but the elbow
+        inner = _inner_margins(arm, prep, vals, psi, mid, half, candidates=PRETEST)
     # total = min(m4, inner) with ties (the psi-independent elbow margin binds) going to the psi
     # that leaves the other joints the most room: within an elbow branch that is always the psi
     # of the largest inner margin, so only the two branches' best are compared
@@ -66,6 +60,49 @@ def _reach_block(
     )
     top = total[rows[:, 0], e]
     return top, e, psi[m_arg[rows[:, 0], e]]
+
+
+def _inner_margins(
+    arm: SphericalArm,
+    prep: PreparedPoses,
+    vals: np.ndarray,
+    psi: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
+    candidates: bool = True,
+) -> np.ndarray:
+    """(n, 2, M): margin of all joints but the elbow per element, as the sweep ranks it.
+
+    max over (shoulder, wrist) branches of min(m4, ms, mw) = min(m4, max ms, max mw); locked
+    elements recomputed exactly. With ``candidates`` (and groups :meth:`SphericalGroup.margin_bound`
+    serves) only the elements that may hold the maximum of their (pose, elbow branch) are
+    computed, the others are -inf: an element within ``ATAN_APPROX_TOL`` of its margin cannot
+    be the maximum unless its bound is within twice that of the largest bound, so the maximum's
+    value and its first index along psi are the full computation's, bit for bit.
+    """
+    s_bound = arm._shoulder.margin_bound(vals[:5], mid[:3], half[:3]) if candidates else None
+    w_bound = arm._wrist.margin_bound(vals[5:], mid[4:], half[4:]) if s_bound is not None else None
+    cand: tuple[np.ndarray, ...] | None = None
+    inner = vals
+    if s_bound is not None and w_bound is not None:
+        bound = np.minimum(s_bound[0], w_bound[0])
+        free = ~(s_bound[1] | w_bound[1] | np.isnan(bound))
+        top = np.max(np.where(free, bound, -np.inf), axis=2, keepdims=True)
+        cand = np.nonzero(~free | (bound >= top - 2.0 * ATAN_APPROX_TOL))
+        inner = vals[:, cand[0], cand[1], cand[2]]
+    ms, s_lock = arm._shoulder.best_margin(inner[:5], mid[:3], half[:3])
+    mw, w_lock = arm._wrist.best_margin(inner[5:], mid[4:], half[4:])
+    if s_lock.any() or w_lock.any():
+        locked = np.nonzero(s_lock | w_lock)
+        at = locked if cand is None else tuple(c[locked] for c in cand)
+        m_s, m_w, _ = _branch_margins(arm, prep, at[0], at[1], psi[at[2]], mid, half)
+        ms[locked], mw[locked] = m_s.max(axis=0), m_w.max(axis=0)
+    inner = np.minimum(ms, mw, out=ms)
+    if cand is None:
+        return inner
+    full = np.full(vals.shape[1:], -np.inf, dtype=inner.dtype)
+    full[cand] = inner
+    return full
 
 
 def _reach_winners(

@@ -12,9 +12,11 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "ATAN_APPROX_TOL",
     "BLAS_ONE_THREAD",
     "EDGE_TOL",
     "TWO_PI",
+    "abs_atan2_approx",
     "axis_rotations",
     "cross",
     "joint_margin",
@@ -105,3 +107,44 @@ def joint_margin(theta: np.ndarray, mid: float, half: float) -> np.ndarray:
     """Distance (...) [rad] of angles in [-pi, pi] to the limits ``mid ± half``, modulo 2 pi."""
     m = np.abs(theta if mid == 0.0 else wrap_angle(theta - mid))
     return np.subtract(half, m, out=m)
+
+
+# Abramowitz & Stegun 4.4.47: atan t = t (a1 + a3 t^2 + ... + a9 t^8) on [0, 1], error <= 1e-5
+_ATAN_POLY = (0.9998660, -0.3302995, 0.1801410, -0.0851330, 0.0208351)
+ATAN_APPROX_TOL = 1e-4  # rad: the polynomial's 1.15e-5 and float32 rounding (~1e-6), with room to spare
+
+
+def abs_atan2_approx(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``|atan2(y, x)|`` (...) within :data:`ATAN_APPROX_TOL`, in the inputs' dtype, without libm.
+
+    Arithmetic only (numpy's float32 ``arctan2`` is a scalar libm call, ~30 ns an element here):
+    for bounds, never for a value kept. NaN where both are 0 (the sign of a zero ``x`` decides
+    ``atan2``) or either is NaN.
+    """
+    ay, ax = np.abs(y), np.abs(x)
+    hi = np.maximum(ay, ax)
+    t = np.minimum(ay, ax)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        np.divide(t, hi, out=t)
+    t2 = t * t
+    a1, a3, a5, a7, a9 = _ATAN_POLY
+    p = t2 * a9
+    for a in (a7, a5, a3):
+        p += a
+        p *= t2
+    p += a1
+    p *= t
+    # the octant (ay > ax: pi/2 - p) and the half-plane (x < 0: pi - p) as c - sign * (c - p), the
+    # sign flipped by its bit, not by masks (mispredicted: 25x slower) or np.copysign (4x slower)
+    np.subtract(np.pi / 4, p, out=p)
+    _times_sign(p, ax - ay)
+    p += np.pi / 4  # pi/2 - (pi/4 - sign (pi/4 - p))
+    _times_sign(p, x)
+    return np.subtract(np.pi / 2, p, out=p)
+
+
+def _times_sign(v: np.ndarray, s: np.ndarray) -> None:
+    """``v *= sign(s)`` in place (-0.0 counts as negative): an exact flip of the sign bits."""
+    ints = np.dtype(f"i{v.dtype.itemsize}")
+    bit = np.bitwise_and(np.ascontiguousarray(s, dtype=v.dtype).view(ints), np.iinfo(ints).min)
+    np.bitwise_xor(v.view(ints), bit, out=v.view(ints))

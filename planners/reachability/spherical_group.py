@@ -17,6 +17,7 @@ import numpy.typing as npt
 from optcal.errors import ModelError
 from optcal.planners.reachability.ik_vectors import (
     EDGE_TOL,
+    abs_atan2_approx,
     axis_rotations,
     joint_margin,
     orthonormal_frame,
@@ -206,6 +207,33 @@ class SphericalGroup:
         np.minimum(plus, mb[0], out=plus)
         np.minimum(minus, mb[1], out=minus)
         return np.maximum(plus, minus, out=plus), locked
+
+    def margin_bound(
+        self, vals: np.ndarray, mid: np.ndarray, half: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`best_margin` within ``ATAN_APPROX_TOL`` wherever it is not locked, without a libm call.
+
+        Returns ``(margin, locked)``, ``locked`` the very mask :meth:`best_margin` returns (there the
+        margin means nothing); NaN where an entry is NaN or an angle's two arguments are 0. Each
+        angle is :func:`~.ik_vectors.abs_atan2_approx`'s and the margin is 1-Lipschitz in each,
+        hence the tolerance. None outside the Euler form with centred outer limits and the middle
+        one at ``phi`` (then only :meth:`best_margin` serves).
+        """
+        mid, half = np.asarray(mid).tolist(), np.asarray(half).tolist()
+        if not (self.euler and mid[0] == 0.0 and mid[2] == 0.0 and self.phi == mid[1]):
+            return None
+        g, ux, uy, wx, wy = vals
+        sd = np.sqrt(ux * ux + uy * uy)
+        locked = sd < _lock_size(sd.dtype)
+        scale = float(np.hypot(*self.v_fold[:, 2]))
+        if scale != 1.0:
+            sd /= scale
+        x = g if (self.k0 == 0.0 and self.rho == 1.0) else (g - self.k0) / self.rho
+        delta, da, dc = abs_atan2_approx(sd, x), abs_atan2_approx(uy, ux), abs_atan2_approx(wy, wx)
+        best = np.maximum(
+            np.minimum(half[0] - da, half[2] - dc), np.minimum(da + (half[0] - np.pi), dc + (half[2] - np.pi))
+        )
+        return np.minimum(best, half[1] - delta), locked
 
     def _delta(self, g: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Euler form: delta = |tb - phi| (...) in [0, pi] and the locked mask.
