@@ -11,6 +11,13 @@ Targets (issue 4): IK >= 2e5 targets/s; 30 of 2e5 selected in <= 2 s; at 2e4,
 D-efficiency >= 0.999 of the certified bound.
 
 Run: ``.venv/bin/python benchmarks/plan.py``
+
+With ``--against REF [--repeats 7]`` (issue 28) instead: the feasible pool of the example setup
+(20000 candidates: ``feasible_pool``, its memo cleared) and the measurer's reachability of its
+targets alone, in fresh processes of this tree and of a git worktree of REF (its own
+``planners/``, as scripts/output_identity.py runs them), alternating old and new, one BLAS thread,
+``OPTCAL_CACHE=off``; per step the best and median CPU and wall time of 3 calls a process, old,
+new and old / new, the load average, and whether both trees gave the same pool bit for bit.
 """
 
 from __future__ import annotations
@@ -110,5 +117,95 @@ def main() -> None:
     )
 
 
+_POOL_PROBE = """
+import hashlib, json, time
+import numpy as np
+from optcal.files.setup_file import read_setup_file
+from optcal.kinematics.forward_kinematics import fk
+from optcal.kinematics.rigid_motion import inverse_transform
+from optcal.planners.design import design_memo
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.pool.candidates import candidate_pool
+from optcal.planners.pool.feasible_pool import feasible_pool
+from optcal.planners.reachability.measurer import measurer_reachability
+setup = read_setup_file("examples/setup.toml")
+chain, plan, arm = setup.chain, plan_settings(setup), setup.planning_measurer()
+q, _ = candidate_pool(chain.lower_rad, chain.upper_rad, 20000, plan.joint_margin_rad, 0)
+T_world_base, T_foot_tool = setup.planning_frames()
+T = T_world_base @ fk(chain, q) @ T_foot_tool @ inverse_transform(plan.T_flange_tcp)
+def pool():
+    design_memo.clear()
+    return feasible_pool(setup, 20000, 0)
+def reach():
+    return measurer_reachability(arm, T, arm.lower_rad, arm.upper_rad, margin_rad=plan.measurer_margin_rad)[0]
+out = {}
+for name, f in (("feasible pool (20000 candidates)", pool), ("reachability alone", reach)):
+    times = []
+    for _ in range(3):
+        c, t = time.process_time(), time.perf_counter()
+        r = f()
+        times.append((time.perf_counter() - t, time.process_time() - c))
+    out[name] = times
+f = pool().feasibility
+h = hashlib.sha256()
+for a in (f.ok, f.q_measurer_rad, f.measurer_margin_rad, f.clearance_m, f.reason):
+    h.update(np.ascontiguousarray(a).tobytes())
+out["digest"] = h.hexdigest()
+print(json.dumps(out))
+"""
+
+
+def _pool_times(tree: Path) -> dict:
+    import json
+    import os
+    import subprocess
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from output_identity import TREE_FOLDERS
+
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "MKL_NUM_THREADS": "1", "OPTCAL_CACHE": "off"}
+    done = subprocess.run([sys.executable, "-c", TREE_FOLDERS + _POOL_PROBE, str(tree)], cwd=tree, env=env,
+                          check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def against(ref: str, repeats: int) -> None:
+    """The feasible pool, this tree against a worktree of ``ref`` (see the module docstring)."""
+    import os
+    import statistics
+    import subprocess
+
+    base = ROOT / "benchmarks" / "out" / "plan_against"
+    if base.exists():
+        subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), ref], cwd=ROOT, check=True)
+    load = os.getloadavg()[0]
+    runs: dict[str, list[dict]] = {"old": [], "new": []}
+    try:
+        for i in range(repeats):
+            for tree in ("old", "new") if i % 2 == 0 else ("new", "old"):
+                runs[tree].append(_pool_times(base if tree == "old" else ROOT))
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    print(f"== feasible pool: {ref} (old) against this tree (new), {repeats} processes each, 3 calls a process ==")
+    print(f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
+    print(f"{'step':<34} {'':>6} {'old wall':>9} {'new wall':>9} {'ratio':>6} {'old CPU':>8} {'new CPU':>8} {'ratio':>6}")
+    for step in (k for k in runs["new"][0] if k != "digest"):
+        for label, pick in (("best", min), ("median", statistics.median)):
+            old, new = ([pick(t[j] for r in runs[tree] for t in r[step]) for j in (0, 1)] for tree in ("old", "new"))
+            print(f"{step if label == 'best' else '':<34} {label:>6} {old[0]:9.3f} {new[0]:9.3f} {old[0] / new[0]:6.2f}"
+                  f" {old[1]:8.3f} {new[1]:8.3f} {old[1] / new[1]:6.2f}")
+    digests = {r["digest"] for tree in runs.values() for r in tree}
+    print("the same pool in both trees, bit for bit:", "yes" if len(digests) == 1 else "NO")
+
+
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    cli = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    cli.add_argument("--against", metavar="REF", help="time the feasible pool against this commit instead")
+    cli.add_argument("--repeats", type=int, default=7, help="processes of each tree (with --against)")
+    given = cli.parse_args()
+    main() if given.against is None else against(given.against, given.repeats)

@@ -78,6 +78,7 @@ class Feasibility:
 
 
 CONTACT_JOINTS = 2
+_REASON_WORDS_BY_CODE = np.array([REASONS[k] for k in range(max(REASONS) + 1)], dtype=object)  # code -> word
 
 
 def contact_pairs(
@@ -142,7 +143,7 @@ def shared_workspace(
             arm, T_target, arm.lower_rad, arm.upper_rad, margin_rad=plan.measurer_margin_rad, backend=backend
         )
         q_arm[sl], margin[sl] = reach.q_rad, reach.margin_rad
-        reason[sl] = [REASONS[int(k)] for k in reach.reason]
+        reason[sl] = _REASON_WORDS_BY_CODE[reach.reason]
         if plan.min_manipulability > 0 and reach.ok.any():
             rows = np.flatnonzero(reach.ok)
             J = fk_jacobian(arm, reach.q_rad[rows])[1]

@@ -143,8 +143,11 @@ def abs_atan2_approx(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.subtract(np.pi / 2, p, out=p)
 
 
+_SIGN_BITS = {size: (np.dtype(f"i{size}"), np.iinfo(f"i{size}").min) for size in (2, 4, 8)}
+
+
 def _times_sign(v: np.ndarray, s: np.ndarray) -> None:
     """``v *= sign(s)`` in place (-0.0 counts as negative): an exact flip of the sign bits."""
-    ints = np.dtype(f"i{v.dtype.itemsize}")
-    bit = np.bitwise_and(np.ascontiguousarray(s, dtype=v.dtype).view(ints), np.iinfo(ints).min)
+    ints, sign_bit = _SIGN_BITS[v.dtype.itemsize]
+    bit = np.bitwise_and(np.ascontiguousarray(s, dtype=v.dtype).view(ints), sign_bit)
     np.bitwise_xor(v.view(ints), bit, out=v.view(ints))
