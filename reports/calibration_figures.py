@@ -108,12 +108,15 @@ def residual_histograms(result: CalibrationResult) -> Figure:
         lo = positive.min() / 1.5 if positive.size else 1e-6
         hi = max(positive.max() * 1.5 if positive.size else 1.0, lo * 10)
         bins = np.geomspace(lo, hi, 41)
+        # each histogram one filled outline (stepfilled), not a patch per bin: the same area, a tenth of the artists
         ax.hist(
-            np.clip(before, lo, hi), bins=bins, color=BEFORE, label=f"before (rms {_rms(before):.3g} {unit})"
+            np.clip(before, lo, hi), bins=bins, histtype="stepfilled", color=BEFORE,
+            label=f"before (rms {_rms(before):.3g} {unit})",
         )
         ax.hist(
             np.clip(after, lo, hi),
             bins=bins,
+            histtype="stepfilled",
             color=AFTER,
             alpha=0.85,
             label=f"after (rms {_rms(after):.3g} {unit})",
@@ -123,7 +126,7 @@ def residual_histograms(result: CalibrationResult) -> Figure:
         ax.set_xlabel(f"per-pose {name} residual norm [{unit}]", fontsize=9)
         ax.set_ylabel("poses", fontsize=9)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.set_title(f"{name.capitalize()} residuals, {len(after)} poses", fontsize=TITLE_PT, color=INK)
+        ax.set_title(f"{name.capitalize()} residuals, {len(after)} poses", fontsize=TITLE_PT, color=INK, y=1.0)
         style_axes(ax)
         ax.legend(fontsize=TEXT_PT, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     fit_grid(fig)  # the legends go just under the x labels
@@ -171,7 +174,7 @@ def correlation_heatmap(result: CalibrationResult) -> Figure:
                     color="white" if abs(r) > 0.7 else INK,
                     fontweight="bold" if abs(r) > 0.95 else "normal",
                 )
-    ax.set_title("Correlation of the estimated parameters", fontsize=TITLE_PT, color=INK)
+    ax.set_title("Correlation of the estimated parameters", fontsize=TITLE_PT, color=INK, y=1.0)
     _colour_bar_right(fig, ax, image, "correlation")
     return fig
 

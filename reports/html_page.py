@@ -46,10 +46,20 @@ LEVELS = ("ok", "info", "warn", "fail")  # a verdict line's level, mildest first
 # ---------------------------------------------------------------- PNG
 
 
+PNG_COMPRESS_LEVEL = 3  # zlib's: 6 (matplotlib's) packs these figures 6 % tighter at 1.4x the encoding time
+
+
 def figure_png(fig, dpi: int = 110) -> bytes:
-    """The PNG bytes of a matplotlib ``Figure`` (white background, no timestamp)."""
+    """The PNG bytes of a matplotlib ``Figure`` (white background, no timestamp): RGB, without the alpha channel
+    (opaque on white, every pixel's alpha is 255), the resolution (``dpi``) in its pHYs chunk, as savefig's."""
+    from PIL import Image  # matplotlib's own dependency: it writes its PNGs with it
+
+    fig.savefig(BytesIO(), format="rgba", dpi=dpi, facecolor="white")  # draws into the canvas' renderer
+    rgba = np.asarray(fig.canvas.buffer_rgba())  # (height, width, 4), the renderer's buffer at ``dpi``
     buf = BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, facecolor="white", metadata={"Software": None})
+    Image.fromarray(np.ascontiguousarray(rgba[:, :, :3])).save(
+        buf, format="png", dpi=(dpi, dpi), compress_level=PNG_COMPRESS_LEVEL
+    )
     return buf.getvalue()
 
 

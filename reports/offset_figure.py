@@ -119,7 +119,10 @@ def _panel(ax, value: float, std: float, how: str, ref, joint: str) -> None:
     if how == "convention" and ref is None:
         ax.set_yticks([0.0])
     ax.yaxis.get_major_formatter().set_useOffset(False)
-    ax.set_title(joint, fontsize=TITLE_PT, color=INK)
+    # pinned at the top (matplotlib's own place, without measuring the y axis for it) unless the y labels may take
+    # a ×10^n above the axes (scientific notation: largest |tick| < 1e-4 or >= 1e6), which would push it up
+    pinned = 1e-3 <= max(abs(lo - pad), abs(hi + pad)) < 1e5
+    ax.set_title(joint, fontsize=TITLE_PT, color=INK, y=1.0 if pinned else None)
     ax.set_xlabel(words, fontsize=TEXT_PT, color=MUTED if how in ("convention", "fixed") else INK)
     style_axes(ax)
     ax.grid(False, axis="x")

@@ -38,9 +38,8 @@ def _timeline(session):
     ):
         for j, name in enumerate(names):
             ax.plot(t_min, rad_to_deg(q[:, j]), lw=1.0, label=name)
-        at = session.waypoint_measure > 0
-        for x in t_min[at]:
-            ax.axvline(x, color=MUTED, lw=0.4, alpha=0.5)
+        at = session.waypoint_measure > 0  # one line per measurement, all in one collection
+        ax.vlines(t_min[at], 0.0, 1.0, transform=ax.get_xaxis_transform(), colors=MUTED, lw=0.4, alpha=0.5)
         ax.set_ylabel(label)
         ax.legend(ncol=len(names), fontsize=TEXT_PT, loc="lower right", bbox_to_anchor=(1.0, 1.0), frameon=False)
         style_axes(ax)

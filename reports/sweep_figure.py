@@ -107,7 +107,7 @@ def sweep_plot(
             _log_ticks(ax, lo, hi)
         ax.set_ylabel(ylabel, fontsize=TEXT_PT)
         if what:
-            ax.set_title(what, fontsize=TEXT_PT + 0.5, color=INK, loc="left")
+            ax.set_title(what, fontsize=TEXT_PT + 0.5, color=INK, loc="left", y=1.0)
         style_axes(ax)
         ax.grid(True, which="minor", color="#f1f3f5", linewidth=0.4)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
