@@ -1,7 +1,7 @@
 """Rendering the reports: the reports/ of a base commit against this checkout's, in the same run.
 
     .venv/bin/python benchmarks/report.py [--base 249661a] [--repeats 3] [--pool 10000] [--serial]
-                                          [--kinds calibrate,plan,score,demo] [--inputs FILE] [--calls]
+                                          [--kinds calibrate,plan,score,demo] [--inputs FILE] [--calls] [--demo]
 
 Computes once, with this checkout, what each report reads: the calibration of
 ``examples/measurements.csv`` (``calibrate --report``), a 30-pose plan of the example setup
@@ -18,6 +18,12 @@ work itself, apart from how the workers share it); ``--calls``: instead of timin
 once per tree in one process, its function calls, figure draws, constrained layouts and text
 layouts counted; ``--inputs FILE``: the inputs kept in FILE and
 read from it on the next run (all kinds at once).
+
+``--demo``: instead, the whole ``optcal demo`` in both trees (``optcal/``, ``planners/`` and
+``reports/`` of ``--base`` against this checkout's), alternating, a fresh process each, with
+the design cache off: the median of each stage as the demo times it (the report stage among them:
+the demo starts its plan's and score's figures while it goes on computing), the whole process and
+its CPU with its figure workers'.
 """
 
 from __future__ import annotations
@@ -91,9 +97,9 @@ def _demo_inputs(pool: int) -> tuple:
     captured = []
     real = demo_report.render_demo_report
 
-    def capture(*args):
+    def capture(*args, **kwargs):  # the figures the demo started drawing are not kept: only what they draw
         captured.append(args)
-        return real(*args)
+        return real(*args, **kwargs)
 
     demo_report.render_demo_report = capture
     try:
@@ -127,6 +133,59 @@ def base_reports(ref: str, into: Path) -> Path:
     return into / "reports"
 
 
+# The child of --demo: optcal, its planners and its reports from the tree given, the demo run, its stages timed.
+_DEMO_CHILD = """
+import importlib.util, json, os, sys, time
+tree, out, pool = sys.argv[1], sys.argv[2], int(sys.argv[3])
+FOLDERS = {"optcal": "optcal", "optcal.planners": "planners", "optcal.reports": "reports"}
+class Tree:
+    def find_spec(self, name, path=None, target=None):
+        if name not in FOLDERS:
+            return None
+        where = f"{tree}/{FOLDERS[name]}"
+        return importlib.util.spec_from_file_location(name, f"{where}/__init__.py", submodule_search_locations=[where])
+sys.meta_path.insert(0, Tree())
+t0, c0 = time.perf_counter(), time.process_time()
+from optcal.app.demo import run_demo
+assert run_demo.__code__.co_filename.startswith(tree)
+times = run_demo(out, pool_size=pool, echo=lambda *_: None)
+children = os.times()
+times["whole process (wall)"] = time.perf_counter() - t0
+times["CPU, workers included"] = time.process_time() - c0 + children.children_user + children.children_system
+print(json.dumps(times))
+"""
+
+
+def base_tree(ref: str, into: Path) -> Path:
+    """``optcal/``, ``planners/`` and ``reports/`` of ``ref``, exported into ``into``."""
+    tar = subprocess.run(["git", "archive", ref, "optcal", "planners", "reports"], cwd=ROOT, capture_output=True,
+                         check=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(tar)) as t:
+        t.extractall(into, filter="data")
+    return into
+
+
+def compare_demo(base: str, repeats: int, pool: int) -> None:
+    """``optcal demo`` in both trees, alternating, a fresh process each: per stage the median, old against new."""
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "OPTCAL_CACHE": "off"}
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"old": base_tree(base, Path(tmp) / "base"), "new": ROOT}
+        print(f"load average before: {' '.join(f'{v:.2f}' for v in os.getloadavg())}; cores {os.cpu_count()}")
+        runs: dict = {t: [] for t in trees}
+        for r in range(repeats):
+            for tree in (("old", "new") if r % 2 == 0 else ("new", "old")):  # alternated: both see the same load
+                done = subprocess.run([sys.executable, "-c", _DEMO_CHILD, str(trees[tree]), f"{tmp}/demo_{tree}",
+                                       str(pool)], cwd=ROOT, env=env, capture_output=True, text=True, check=True)
+                runs[tree].append(json.loads(done.stdout.strip().splitlines()[-1]))
+        print(f"load average after:  {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(f"optcal demo, median of {repeats} runs per tree (old: {base}; new: this checkout) [s]")
+    print(f"{'stage':<30} {'old':>7} {'new':>7} {'new/old':>8}")
+    for stage in runs["new"][0]:
+        old, new = (statistics.median(r[stage] for r in runs[t]) for t in ("old", "new"))
+        print(f"{stage:<30} {old:7.2f} {new:7.2f} {new / old:8.2f}")
+
+
 def run_once(reports: Path, inputs_file: Path, kind: str, serial: bool | str = False) -> dict:
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     mode = serial if isinstance(serial, str) else "1" if serial else "0"
@@ -158,7 +217,12 @@ def main(argv=None) -> None:
     parser.add_argument("--serial", action="store_true", help="every figure drawn in the report's own process")
     parser.add_argument("--calls", action="store_true", help="count calls (cProfile, one process) instead of timing")
     parser.add_argument("--inputs", type=Path, help="a pickle of the inputs: read if it exists, else made and kept")
+    parser.add_argument("--demo", action="store_true",
+                        help="instead: the whole demo in both trees (optcal/, planners/, reports/), its stages")
     args = parser.parse_args(argv)
+    if args.demo:
+        compare_demo(args.base, args.repeats, args.pool)
+        return
     kinds = [k for k in args.kinds.split(",") if k]
     if not set(kinds) <= set(KINDS):
         parser.error(f"--kinds: {', '.join(sorted(set(kinds) - set(KINDS)))} unknown; give some of {', '.join(KINDS)}")

@@ -119,9 +119,14 @@ def test_residual_histograms_before_after_and_the_noise_level(kind, request):
     n = 2 if result.problem.use_orientation else 1
     fig = _check(calibration_figures.residual_histograms(result), n)
     for ax in fig.axes:
-        bars = [c for c in ax.containers if isinstance(c, BarContainer)]
-        assert len(bars) == 2  # before, after
-        assert sum(sum(p.get_height() for p in c) for c in bars) == 2 * result.problem.n_poses
+        # before, after: one stepfilled outline each, (bin edge, count) pairs along its top, back along 0
+        outlines = [p for p in ax.patches if p.get_label().startswith(("before (rms", "after (rms"))]
+        assert len(outlines) == 2
+        for outline in outlines:
+            xy = outline.get_xy()
+            bins = (len(xy) - 1) // 4
+            assert xy[1 : 2 * bins : 2, 1].sum() == result.problem.n_poses
+            np.testing.assert_array_equal(xy[1 : 2 * bins : 2, 1], xy[2 : 2 * bins + 1 : 2, 1])
         assert [ln.get_label() for ln in ax.get_lines() if ln.get_label().startswith("noise model")]
         assert ax.get_xscale() == "log"
     assert "position" in fig.axes[0].get_xlabel() and "[mm]" in fig.axes[0].get_xlabel()
