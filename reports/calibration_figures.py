@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 from scipy.special import gammaincinv, gammaln
 
 from optcal.files.units import m_to_mm, rad_to_deg
@@ -123,6 +123,8 @@ def residual_histograms(result: CalibrationResult) -> Figure:
         )
         _mark_noise(ax, sigma, unit, vertical=True)
         ax.set_xscale("log")
+        # 0.1, 1, 10 (the sweep's style), not 10^-1, 10^0, 10^1 typeset as math (its parser: 3 % of the demo's figures)
+        ax.xaxis.set_major_formatter(FuncFormatter(_plain_number))
         ax.set_xlabel(f"per-pose {name} residual norm [{unit}]", fontsize=9)
         ax.set_ylabel("poses", fontsize=9)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
@@ -131,6 +133,10 @@ def residual_histograms(result: CalibrationResult) -> Figure:
         ax.legend(fontsize=TEXT_PT, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     fit_grid(fig)  # the legends go just under the x labels
     return fig
+
+
+def _plain_number(v: float, _pos=None) -> str:
+    return f"{v:g}"
 
 
 def _rms(v: np.ndarray) -> float:

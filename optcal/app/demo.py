@@ -133,49 +133,47 @@ def run_demo(
 
     Each stage is the job a lab runs (:mod:`optcal.app`): plan, simulate, score, calibrate.
     """
-    from optcal.reports.demo_report import DemoFigures
-
-    with DemoFigures() as figures:  # each part's figures drawn from the moment its result is known
-        return _run_stages(Path(out_dir), seed, n_poses, pool_size, echo, figures)
-
-
-def _run_stages(out: Path, seed: int, n_poses: int, pool_size: int, echo, figures) -> dict:
-    """:func:`run_demo`'s stages, the report's figures started in ``figures`` (a DemoFigures) as they can be."""
+    out = Path(out_dir)
     times: dict[str, float] = {}
     setup = parse_setup(DEMO_SETUP, "<built-in demo setup>")
     plan = _timed(times, "plan", lambda: plan_job.plan(setup, n_poses, pool=pool_size, seed=seed, sweep=(12, 60)))
-    figures.add_plan(plan.planned)  # drawn while the demo simulates, scores and calibrates
-    truth = _truth(setup)
-    simulation = _timed(times, "simulate", lambda: simulate_job.simulate(setup, plan, truth=truth, seed=seed))
-    # the planner's own pool
-    score = _timed(times, "score the plan", lambda: score_job.score(setup, plan, pool=pool_size, seed=seed))
-    figures.add_score(score)
-    fits = {
-        "lm": _timed(times, "calibrate lm (data alone)", lambda: calibrate_job.calibrate(setup, simulation)),
-        "two_step": _timed(
-            times, "calibrate two-step", lambda: calibrate_job.calibrate(setup, simulation, method="two-step")
-        ),
-    }
-    t0 = time.perf_counter()
-    setup_datum = parse_setup(_with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>")
-    fits["lm_with_datum"] = calibrate_job.calibrate(setup_datum, simulation)
-    times["calibrate lm (with datum)"] = time.perf_counter() - t0
 
-    from optcal.reports.demo_report import render_demo_report
+    from optcal.reports.demo_report import DemoFigures, render_demo_report
 
-    labelled = dict(zip(("lm, data alone", "two-step, data alone", "lm with datum"), fits.values(), strict=True))
-    report = _timed(
-        times,
-        "report",
-        lambda: render_demo_report(
-            plan.planned,
-            score,
-            {k: f.result for k, f in labelled.items()},
-            dict(PAPER_OFFSETS_DEG),
-            "lm with datum",
-            figures=figures,
-        ),
-    )
+    figures = DemoFigures()  # each part's figures drawn from the moment its result is known
+    try:
+        figures.add_plan(plan.planned)  # drawn while the demo simulates, scores and calibrates
+        truth = _truth(setup)
+        simulation = _timed(times, "simulate", lambda: simulate_job.simulate(setup, plan, truth=truth, seed=seed))
+        # the planner's own pool
+        score = _timed(times, "score the plan", lambda: score_job.score(setup, plan, pool=pool_size, seed=seed))
+        figures.add_score(score)
+        fits = {
+            "lm": _timed(times, "calibrate lm (data alone)", lambda: calibrate_job.calibrate(setup, simulation)),
+            "two_step": _timed(
+                times, "calibrate two-step", lambda: calibrate_job.calibrate(setup, simulation, method="two-step")
+            ),
+        }
+        t0 = time.perf_counter()
+        setup_datum = parse_setup(_with_datum(DEMO_SETUP, truth, np.random.default_rng(seed + 1)), "<demo + datum>")
+        fits["lm_with_datum"] = calibrate_job.calibrate(setup_datum, simulation)
+        times["calibrate lm (with datum)"] = time.perf_counter() - t0
+
+        labelled = dict(zip(("lm, data alone", "two-step, data alone", "lm with datum"), fits.values(), strict=True))
+        report = _timed(
+            times,
+            "report",
+            lambda: render_demo_report(
+                plan.planned,
+                score,
+                {k: f.result for k, f in labelled.items()},
+                dict(PAPER_OFFSETS_DEG),
+                "lm with datum",
+                figures=figures,
+            ),
+        )
+    finally:
+        figures.close()  # a stage failed: the figures started are given up
     # every fit in its own folder; the plan and the score in theirs; one report for all
     files = {f"plan/{name}": text for name, text in plan.files().items()}
     files.update({f"score/{name}": text for name, text in score.files().items()})
