@@ -57,9 +57,7 @@ def figure_png(fig, dpi: int = 110) -> bytes:
     fig.savefig(BytesIO(), format="rgba", dpi=dpi, facecolor="white")  # draws into the canvas' renderer
     rgba = np.asarray(fig.canvas.buffer_rgba())  # (height, width, 4), the renderer's buffer at ``dpi``
     buf = BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgba[:, :, :3])).save(
-        buf, format="png", dpi=(dpi, dpi), compress_level=PNG_COMPRESS_LEVEL
-    )
+    Image.fromarray(rgba).convert("RGB").save(buf, format="png", dpi=(dpi, dpi), compress_level=PNG_COMPRESS_LEVEL)
     return buf.getvalue()
 
 
