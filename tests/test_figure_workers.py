@@ -65,10 +65,19 @@ def test_a_batch_is_drawn_in_the_background_before_it_is_collected(tmp_path):
         batch.add({("score", n): (lambda n=n: drawn(f"score {n}")) for n in "xy"})  # a newer worker knows these
         for n in "xy":
             _wait_for(tmp_path / f"score {n}")
-        out = batch.results()
-    assert list(out) == [("plan", "a"), ("plan", "b"), ("plan", "c"), ("score", "x"), ("score", "y")]
-    assert [name for name, _ in out.values()] == ["plan a", "plan b", "plan c", "score x", "score y"]
-    assert os.getpid() not in {pid for _, pid in out.values()}
+
+        def first():  # the calibration's: one drawn here, one by the newest worker, the first waiting for the second
+            _wait_for(tmp_path / "calibration second")
+            return drawn("calibration first")
+
+        batch.add({("calibration", "first"): first, ("calibration", "second"): lambda: drawn("calibration second")})
+        out = batch.results()  # what this process drew first, in its place among the others
+    assert list(out) == [("plan", "a"), ("plan", "b"), ("plan", "c"), ("score", "x"), ("score", "y"),
+                         ("calibration", "first"), ("calibration", "second")]
+    assert [name for name, _ in out.values()] == ["plan a", "plan b", "plan c", "score x", "score y",
+                                                  "calibration first", "calibration second"]
+    pids = [pid for _, pid in out.values()]
+    assert os.getpid() not in pids[:5] and os.getpid() in pids[5:] and len(set(pids[5:])) == 2
 
 
 def test_named_calls_come_back_under_their_names_in_their_order():
