@@ -16,6 +16,7 @@ Read with ``ast``: every import, lazy (function-level) and relative ones include
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,15 +59,23 @@ class Import:
 
 
 def modules(root: Path) -> list[Module]:
-    out = []
+    """Every source file under ``root``'s folders, parsed; the parse of the same texts is reused (each
+    rule scans the whole tree: one parse per process instead of one per rule)."""
+    files = []
     for folder, package in FOLDERS.items():
         for path in sorted((root / folder).rglob("*.py")):
             parts = list(path.relative_to(root / folder).with_suffix("").parts)
             if parts[-1] == "__init__":
                 parts = parts[:-1]
-            text = path.read_text(encoding="utf-8")
-            out.append(Module(path, ".".join([package, *parts]), ast.parse(text), len(text.splitlines())))
-    return out
+            files.append((path, ".".join([package, *parts]), path.read_text(encoding="utf-8")))
+    return list(_parsed(tuple(files)))
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed(files: tuple[tuple[Path, str, str], ...]) -> tuple[Module, ...]:
+    """The modules of ``(path, name, text)`` triples: keyed by the texts themselves, so an edited file
+    is parsed again."""
+    return tuple(Module(path, name, ast.parse(text), len(text.splitlines())) for path, name, text in files)
 
 
 def layer(name: str) -> str | None:
@@ -102,7 +111,16 @@ def _type_checking_nodes(tree: ast.Module) -> set[int]:
 
 
 def imports(module: Module) -> Iterator[Import]:
-    """Every import of a module, with absolute names."""
+    """Every import of a module, with absolute names (found once per parsed module)."""
+    return iter(_imports_of(module))
+
+
+@functools.lru_cache(maxsize=4096)
+def _imports_of(module: Module) -> tuple[Import, ...]:
+    return tuple(_scan_imports(module))
+
+
+def _scan_imports(module: Module) -> Iterator[Import]:
     package = module.name.split(".")
     if module.path.name != "__init__.py":
         package = package[:-1]

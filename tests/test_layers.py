@@ -151,3 +151,13 @@ def test_the_cycle_rule_finds_a_planted_circle_but_not_a_type_only_import(tmp_pa
         },
     )
     assert rules.import_cycles(root) == [["optcal.kin.a", "optcal.kin.b", "optcal.kin.c"]]
+
+
+def test_a_file_edited_between_two_scans_is_read_again(tmp_path):
+    """The scans share one parse of the same texts (tests/source_rules.py): an edit is a new text."""
+    root = _plant(tmp_path, {"optcal/kin/chain.py": "x = 1\n", "optcal/app/jobs.py": ""})
+    assert rules.layer_violations(root) == [] and rules.import_cycles(root) == []
+    (root / "optcal/kin/chain.py").write_text("from optcal.app import jobs\n")
+    assert rules.layer_violations(root) == ["optcal/kin/chain.py:1 (core) imports optcal.app.jobs (app)"]
+    (root / "optcal/app/jobs.py").write_text("from optcal.kin import chain\n")
+    assert rules.import_cycles(root) == [["optcal.app.jobs", "optcal.kin.chain"]]
