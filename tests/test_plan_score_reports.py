@@ -31,6 +31,7 @@ from optcal.reports.plan_verdict_rules import SIZE_GAIN, plan_size_advice
 from optcal.reports.score_report import score_figure_calls, score_sections
 from optcal.results.noise_check import noise_check
 from optcal.results.outliers import FlaggedPose
+from tests.fixture_cache import cached
 from tests.helpers import (
     EXAMPLE,
     _assert_images_decode,
@@ -56,22 +57,26 @@ def setup():
 
 
 @pytest.fixture(scope="module")
-def plan(setup):
-    return plan_session(setup, 20, pool_size=POOL, sweep=(15, 30))
+def plan(setup, pytestconfig):
+    # the three values kept between runs: tests/fixture_cache.py (the reports are drawn every run)
+    return cached(pytestconfig, "test_plan_score_reports.plan",
+                  lambda: plan_session(setup, 20, pool_size=POOL, sweep=(15, 30)))
 
 
 @pytest.fixture(scope="module")
-def measured(setup):
+def measured(setup, pytestconfig):
     """The example measurements of an optimised plan: calibrated, 5 poses to add, a Monte Carlo."""
     poses = read_poses(ROOT / "examples" / "measurements_plan.csv", setup.chain.joint_names)
-    return score_dataset(setup, poses, add=5, pool_size=POOL, monte_carlo_runs=20, seed=1)
+    return cached(pytestconfig, "test_plan_score_reports.measured",
+                  lambda: score_dataset(setup, poses, add=5, pool_size=POOL, monte_carlo_runs=20, seed=1))
 
 
 @pytest.fixture(scope="module")
-def pose_list(setup):
+def pose_list(setup, pytestconfig):
     poses = read_poses(ROOT / "examples" / "plan.csv", setup.chain.joint_names)
     poses = dataclasses.replace(poses, source=EVIL)  # must come out escaped
-    return poses, score_dataset(setup, poses, pool_size=POOL)
+    return poses, cached(pytestconfig, "test_plan_score_reports.pose_list",
+                         lambda: score_dataset(setup, poses, pool_size=POOL))
 
 
 def _written(report: RenderedReport, tmp_path_factory, name: str) -> Path:

@@ -17,6 +17,7 @@ from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.pool.candidates import candidate_pool
 from optcal.planners.pool.shared_workspace import shared_workspace
 from optcal.planners.session.travel_order import path_length, travel_order
+from tests.fixture_cache import cached
 from tests.helpers import EXAMPLE
 
 pytestmark = pytest.mark.xdist_group("planner")  # its module fixture built once (--dist loadgroup)
@@ -28,8 +29,10 @@ def setup():
 
 
 @pytest.fixture(scope="module")
-def small_plan(setup):
-    return plan_session(setup, 20, pool_size=1500, seed=1, sweep=(18, 21))
+def small_plan(setup, pytestconfig):
+    # kept between runs: tests/fixture_cache.py
+    return cached(pytestconfig, "test_planner.small_plan",
+                  lambda: plan_session(setup, 20, pool_size=1500, seed=1, sweep=(18, 21)))
 
 
 def test_candidates_are_reproducible_inside_the_margin_and_biased_to_the_limits(setup):

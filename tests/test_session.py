@@ -29,6 +29,7 @@ from optcal.planners.session.session_export import leg_trajectory_yaml, measurem
 from optcal.planners.session.session_order import session_order, shortest_moves, tour_time
 from optcal.planners.session.session_settings import parse_session, session_settings_of
 from optcal.planners.session.transition_check import check_transitions
+from tests.fixture_cache import cached
 from tests.helpers import YAML_LOADER
 from tests.test_setup_file import EXAMPLE
 
@@ -41,9 +42,10 @@ def setup():
 
 
 @pytest.fixture(scope="module")
-def planned(setup):
-    """The issue's case: 30 poses on the example setup, chained into a session."""
-    return plan_session(setup, 30, session=True)
+def planned(setup, pytestconfig):
+    """The issue's case: 30 poses on the example setup, chained into a session (kept between runs:
+    tests/fixture_cache.py)."""
+    return cached(pytestconfig, "test_session.planned", lambda: plan_session(setup, 30, session=True))
 
 
 def _foot_flange(setup, q_leg):

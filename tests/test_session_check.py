@@ -14,6 +14,7 @@ from optcal.app.plan_job import plan
 from optcal.planners.session.runnable_session import SessionError
 from optcal.planners.session.session_check import check_session
 from optcal.planners.session.session_export import session_pose_list_csv
+from tests.fixture_cache import cached
 from tests.helpers import EXAMPLE, YAML_LOADER, leg_setup
 
 pytestmark = pytest.mark.xdist_group("session_check")  # its module fixture built once (--dist loadgroup)
@@ -22,9 +23,9 @@ NAMES = ["q1", "q2", "q3", "q4", "q5", "q6"]
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
+def planned(tmp_path_factory, pytestconfig):
     out = tmp_path_factory.mktemp("checked")
-    job = plan(EXAMPLE, 8, pool=600, seed=5)
+    job = cached(pytestconfig, "test_session_check.planned", lambda: plan(EXAMPLE, 8, pool=600, seed=5))
     job.write(out)
     return job, out
 

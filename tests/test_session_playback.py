@@ -19,6 +19,7 @@ from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.session.controller_interpolation import parse_joint_trajectory_yaml, sample_trajectory
 from optcal.planners.session.session_export import leg_trajectory_yaml
 from optcal.planners.session.session_settings import session_settings_of
+from tests.fixture_cache import cached
 from tests.helpers import leg_setup
 
 pytestmark = pytest.mark.xdist_group("session_playback")  # its module fixture built once (--dist loadgroup)
@@ -36,7 +37,11 @@ def played(request):
     setup = leg_setup(
         base={"xyz_m": PLACEMENTS[request.param], "rpy_rad": [0.0, -1.5708, 0.0]}, session={"dwell_s": 1.0}
     )
-    s = plan_session(setup, 6, pool_size=800, seed=2, session=True).session
+    s = cached(  # kept between runs: tests/fixture_cache.py
+        request.config,
+        f"test_session_playback.played[{request.param}]",
+        lambda: plan_session(setup, 6, pool_size=800, seed=2, session=True).session,
+    )
     traj = parse_joint_trajectory_yaml(leg_trajectory_yaml(s))  # the file, as the controller reads it
     t = np.arange(0.0, traj.duration_s + 0.2, DT_S)
     q, qd, qdd = sample_trajectory(traj, t)
