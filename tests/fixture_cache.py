@@ -84,6 +84,24 @@ def cached(config, name: str, compute: Callable[[], T]) -> T:
     return value
 
 
+def cached_folder(config, name: str, build: Callable[[Path], None], folder: Path) -> Path:
+    """``folder`` as ``build(folder)`` fills it: built, or its files (paths and bytes) written back
+    from the last build under the same key. What it writes must not name ``folder`` itself."""
+
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def built() -> dict[str, bytes]:
+        build(folder)
+        return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+    for rel, data in cached(config, name, built).items():
+        path = folder / rel
+        if not path.exists():  # (built here: already there)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
+    return folder
+
+
 def _prune(store: Path) -> None:
     """The newest :data:`KEEP` values kept (the other worker may be removing some at the same time)."""
     dated = []

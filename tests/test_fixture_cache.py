@@ -92,3 +92,21 @@ def test_the_key_changes_with_every_source_file_but_not_with_bytecode(tmp_path):
     seen.add(fixture_cache.tree_digest(tmp_path))
     assert len(seen) == len(fixture_cache.FOLDERS) + 2
     assert fixture_cache.source_key() == fixture_cache.tree_digest(fixture_cache.ROOT)
+
+
+def test_a_folder_is_built_once_and_written_back_file_for_file(tmp_path, monkeypatch):
+    monkeypatch.delenv("OPTCAL_TEST_CACHE", raising=False)
+    config, builds = _Config(tmp_path / "cache"), []
+
+    def build(folder):
+        builds.append(folder)
+        (folder / "plan").mkdir()
+        (folder / "plan" / "plan.csv").write_bytes(b"pose,q1\n1,0.5\n")
+        (folder / ".manifest").write_text("plan.csv\n")
+
+    first = fixture_cache.cached_folder(config, "f", build, tmp_path / "a")
+    again = fixture_cache.cached_folder(config, "f", build, tmp_path / "b")
+    assert builds == [tmp_path / "a"] and again == tmp_path / "b"
+    files = {str(p.relative_to(again)): p.read_bytes() for p in again.rglob("*") if p.is_file()}
+    assert files == {str(p.relative_to(first)): p.read_bytes() for p in first.rglob("*") if p.is_file()}
+    assert files == {"plan/plan.csv": b"pose,q1\n1,0.5\n", ".manifest": b"plan.csv\n"}

@@ -20,6 +20,7 @@ from optcal.files.measurement_file import read_poses
 from optcal.kinematics.forward_kinematics import fk
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.resume import next_labels
+from tests.fixture_cache import cached_folder
 from tests.helpers import EXAMPLE
 
 TRUTH = """[offsets_deg]
@@ -34,8 +35,12 @@ pytestmark = pytest.mark.xdist_group("resume")  # its module fixture built once 
 
 
 @pytest.fixture(scope="module")
-def resumed(tmp_path_factory):
-    d = tmp_path_factory.mktemp("resume")
+def resumed(tmp_path_factory, pytestconfig):
+    """The folder the commands wrote (kept between runs: tests/fixture_cache.py; no file names it)."""
+    return cached_folder(pytestconfig, "test_resume.resumed", _resume, tmp_path_factory.mktemp("resume"))
+
+
+def _resume(d):
     (d / "truth.toml").write_text(TRUTH)
     setup = str(EXAMPLE)
     assert main(["plan", "--setup", setup, "--poses", "12", "--pool", "800", "--out", str(d / "plan")]) == 0
@@ -45,7 +50,6 @@ def resumed(tmp_path_factory):
     (d / "measured.csv").write_text("\n".join(lines[:9]) + "\n")  # the first 8 measured
     assert main(["next", "--setup", setup, "--data", str(d / "measured.csv"), "--out", str(d / "next"),
                  "--poses", "3", "--pool", "800"]) == 0
-    return d
 
 
 def _rows(path):
