@@ -27,6 +27,7 @@ from optcal.reports import (
 )
 from optcal.reports.figure_style import PAGE_WIDTH_PX, PNG_DPI, text_box
 from optcal.solvers.calibration import solve_calibration
+from tests.fixture_cache import cached
 from tests.helpers import leg_setup
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -172,8 +173,10 @@ def test_calibration_report_figures_are_readable(calibration, monkeypatch):
     assert problems == [], "\n".join(problems)
 
 
-def test_plan_report_figures_are_readable(example_setup, monkeypatch):
-    plan = plan_session(example_setup, 12, pool_size=600, sweep=(10, 16))
+def test_plan_report_figures_are_readable(example_setup, monkeypatch, pytestconfig):
+    # the plan drawn kept between runs (tests/fixture_cache.py); its figures drawn every run
+    plan = cached(pytestconfig, "test_figure_layout.plan",
+                  lambda: plan_session(example_setup, 12, pool_size=600, sweep=(10, 16)))
     figs = _captured(plan_report, lambda: plan_report.render_plan_report(plan), monkeypatch)
     assert {name for name, _, _ in figs} >= {"sweep_deg", "sweep_mm", "joint_coverage", "tool_positions_3d"}
     problems = [f"{name}: {p}" for name, fig, scale in figs for p in _problems(fig, scale)]

@@ -10,6 +10,7 @@ from optcal.identification.problem_from_setup import build_problem
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
 from optcal.synthetic.monte_carlo import monte_carlo
+from tests.fixture_cache import cached
 from tests.helpers import EXAMPLE, leg_raw, random_poses
 
 
@@ -25,8 +26,9 @@ def test_predicted_std_matches_a_monte_carlo_of_500_runs_within_15_percent(setup
     np.testing.assert_allclose(mc.empirical_std / mc.predicted_std, 1.0, atol=0.15)
 
 
-def test_score_of_a_plan_reports_the_plans_criteria(setup):
-    plan = plan_session(setup, 20, pool_size=1000, seed=2)
+def test_score_of_a_plan_reports_the_plans_criteria(setup, pytestconfig):
+    # the plan kept between runs (tests/fixture_cache.py); the score of its poses computed every run
+    plan = cached(pytestconfig, "test_score.plan", lambda: plan_session(setup, 20, pool_size=1000, seed=2))
     poses = PoseSet(setup.chain.joint_names, plan.q_rad, labels=tuple(str(i + 1) for i in range(20)))
     doc = score_dataset(setup, poses, pool_size=1000, seed=2).to_json()
     ours, theirs = doc["criteria"], plan.plan.observability.to_json()

@@ -12,17 +12,19 @@ import pytest
 
 import optcal.app as jobs
 from optcal.app.setup_loading import parse_setup
+from tests.fixture_cache import cached
 from tests.helpers import leg_raw
 
 pytestmark = pytest.mark.xdist_group("session_loads")  # its module fixture built once (--dist loadgroup)
 
 
 @pytest.fixture(scope="module")
-def loaded():
+def loaded(pytestconfig):
     raw = leg_raw(model={"compliance": True})
     raw["plan"] = {"wrench_N": 40.0, "wrench_Nm": 8.0, "n_loads": 6}
     raw["session"] = {"dwell_s": 2.0}
-    return jobs.plan(parse_setup(raw, "<loads>"), 8, pool=600, seed=1)
+    # kept between runs: tests/fixture_cache.py
+    return cached(pytestconfig, "test_session_loads.loaded", lambda: jobs.plan(parse_setup(raw, "<loads>"), 8, pool=600, seed=1))
 
 
 def test_the_template_lists_every_loaded_row_with_its_wrench(loaded):
