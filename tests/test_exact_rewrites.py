@@ -23,6 +23,25 @@ def test_lower_inverse_is_solve_triangular_bit_for_bit():
                 np.testing.assert_allclose(ours @ order, np.eye(m), atol=1e-8)
 
 
+def test_the_fallback_where_scipys_openblas_is_not_found_is_solve_triangular_too(monkeypatch):
+    """Another platform, or a scipy built against another LAPACK: scipy.linalg.lapack's dtrtrs, the same bits."""
+    from optcal.planners.design import triangular_solve
+
+    monkeypatch.setattr(triangular_solve, "_ctypes_solve", lambda: None)
+    triangular_solve._solver.cache_clear()
+    try:
+        assert triangular_solve.lapack_source() == "scipy.linalg.lapack"
+        rng = np.random.default_rng(2)
+        X = rng.standard_normal((7, 9))
+        L = np.linalg.cholesky(X @ X.T + 1e-3 * np.eye(7))
+        strided = np.zeros((7, 14))
+        strided[:, ::2] = L
+        for order in (L, np.asfortranarray(L), strided[:, ::2]):
+            np.testing.assert_array_equal(lower_inverse(order), solve_triangular(order, np.eye(7), lower=True))
+    finally:
+        triangular_solve._solver.cache_clear()  # the next call finds scipy's OpenBLAS again
+
+
 def test_stack_last_logdet_is_the_stacked_one_and_slogdet():
     rng = np.random.default_rng(1)
     W = rng.standard_normal((3, 7, 6, 16))

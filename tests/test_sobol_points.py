@@ -24,6 +24,19 @@ def test_points_and_the_generator_left_are_scipys(d):
             np.testing.assert_array_equal(ours.uniform(size=4), theirs.uniform(size=4))
 
 
+def test_without_scipys_table_scipys_engine_draws_the_same(monkeypatch):
+    """scipy moved its direction numbers' file: its own engine, the same points and generator left."""
+    from optcal.planners.pool import sobol_points
+
+    def moved():
+        raise FileNotFoundError("_sobol_direction_numbers.npz")
+
+    monkeypatch.setattr(sobol_points, "_direction_numbers", moved)
+    ours, theirs = np.random.default_rng(3), np.random.default_rng(3)
+    np.testing.assert_array_equal(scrambled_sobol(6, 5, ours), qmc.Sobol(6, scramble=True, rng=theirs).random_base2(5))
+    np.testing.assert_array_equal(ours.uniform(size=4), theirs.uniform(size=4))
+
+
 def test_points_are_a_low_discrepancy_net():
     # every elementary interval of one dimension holds exactly one of 2**m points: a (0, m, 1)-net
     x = scrambled_sobol(3, 8, np.random.default_rng(1))

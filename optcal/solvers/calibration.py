@@ -95,7 +95,8 @@ def solve_calibration(
             "; marker positions in closed form from the data"
         )
     require_session_poses(problem)
-    seen: dict[str, Any] = {}  # what the analysis evaluates at the nominal start: the lm solve starts there
+    # what the analysis evaluates at the nominal start, kept for the lm solve, which starts there
+    seen: dict[str, Any] | None = {} if method == "lm" else None
     ident = analyse_identifiability(problem, seen=seen)
     _something_to_estimate(setup, ident)
     require_session_poses(problem, ident)
@@ -106,7 +107,7 @@ def solve_calibration(
         raise ArgumentError("max_evaluations", f"must be a whole number in [1, {MAX_EVALUATIONS}], got {cap!r}")
     if method == "lm":
         kwargs = {} if cap is None else {"max_evaluations": cap}
-        at_start = Evaluations.seen_at(problem, problem.zero(), seen)
+        at_start = Evaluations.seen_at(problem, problem.zero(), seen or {})
         result = SOLVERS[method](problem, ident, std_from=std_from, start=start, loss=loss, evaluations=at_start, **kwargs)
         if problem.parameters.group_indices("compliance").size:
             result = _torques_at_estimate(result, ident, std_from, start, loss, kwargs)

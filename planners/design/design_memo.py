@@ -50,26 +50,27 @@ def frozen(a: np.ndarray) -> np.ndarray:
     do not keep it, and never make it writeable again."""
     out = np.array(a, copy=True)
     out.flags.writeable = False
+    _DIGESTS[id(out)] = (weakref.ref(out), _content_digest(out))
+    while len(_DIGESTS) > MAX_ENTRIES:
+        _DIGESTS.pop(next(iter(_DIGESTS)))
     return out
 
 
-def _array_digest(a: np.ndarray) -> bytes:
-    """The content digest of an array; of a :func:`frozen` one (read-only, owning its memory)
-    computed once while it lives."""
-    still = not a.flags.writeable and a.base is None
-    if still and id(a) in _DIGESTS:
-        ref, known = _DIGESTS[id(a)]
-        if ref() is a:
-            return known
+def _content_digest(a: np.ndarray) -> bytes:
     c = np.ascontiguousarray(a)
     h = hashlib.blake2b(f"array {c.dtype} {c.shape}".encode(), digest_size=16)
     h.update(c.view(np.uint8).reshape(-1).data)
-    digest = h.digest()
-    if still:
-        _DIGESTS[id(a)] = (weakref.ref(a), digest)
-        while len(_DIGESTS) > MAX_ENTRIES:
-            _DIGESTS.pop(next(iter(_DIGESTS)))
-    return digest
+    return h.digest()
+
+
+def _array_digest(a: np.ndarray) -> bytes:
+    """The content digest of an array: of a :func:`frozen` one, as it was made (only arrays made by
+    :func:`frozen` are remembered; any other is digested at every call)."""
+    if id(a) in _DIGESTS:
+        ref, known = _DIGESTS[id(a)]
+        if ref() is a and not a.flags.writeable:
+            return known
+    return _content_digest(a)
 
 
 def _digest(values: Iterable[object]) -> str:

@@ -147,7 +147,7 @@ def _write(path: Path, value: object) -> None:
             payload: dict[str, Any] = {"header": np.array(json.dumps(header)), **arrays}
             np.savez(f, **payload)
         os.replace(tmp, path)
-    except OSError:
+    except (OSError, TypeError, ValueError):  # a full disk, or a field json or npz cannot hold: not stored
         Path(tmp).unlink(missing_ok=True)
         return
     _prune(path.parent)

@@ -23,12 +23,10 @@ from optcal.planners.design.design_arguments import (
 from optcal.planners.design.design_criteria import design_value, gram
 from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.information_updates import ridge_start
-from optcal.planners.design.swap_ratios import SwapScorer
+from optcal.planners.design.swap_ratios import LOGDET_TOL, SwapScorer
 
 __all__ = ["exchange"]
 
-# A swap must raise log det by more than this (rounding of the closed form is ~1e-13).
-_LOGDET_TOL = 1e-9
 # A swap must raise any other criterion by more than this, relative to its magnitude.
 _REL_TOL = 1e-9
 # Shortlist of swap-in candidates (best by D ratio) evaluated directly for non-D criteria.
@@ -153,7 +151,7 @@ def _exchange_logdet(
     def pick(scorer: SwapScorer, sel: np.ndarray, p: int, blocked: np.ndarray) -> int:
         nonlocal M
         j = sel[p]
-        pos, _ = scorer.best(j, blocked, 1, _LOGDET_TOL)
+        pos, _ = scorer.best(j, blocked, 1, LOGDET_TOL)
         if not pos.size:
             return -1
         i = int(allowed[pos[0]])

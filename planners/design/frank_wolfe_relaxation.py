@@ -14,9 +14,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from optcal.errors import SolverError
-from optcal.planners.design.relaxation_certificate import certificate, relaxation_gradient, weighted_gram
-from optcal.planners.design.triangular_solve import lower_inverse
+from optcal.planners.design.relaxation_certificate import (
+    certificate,
+    inverse_factor,
+    relaxation_gradient,
+    weighted_gram,
+)
 
 __all__ = ["Gradient", "frank_wolfe", "information_gradient"]
 
@@ -75,11 +78,7 @@ def _fw_inner(
     F = np.einsum("nri,nrj->nij", A, A).reshape(n, m * m)
     gap = np.inf
     for it in range(max_iter):
-        try:  # information_factor's L⁻¹, without the log det the iterations do not use
-            L = np.linalg.cholesky(F0 + np.dot(w.reshape(1, n), F).reshape(m, m))
-        except np.linalg.LinAlgError as err:
-            raise SolverError("relaxed information matrix M(w) is not positive definite") from err
-        Linv = lower_inverse(L)
+        Linv = inverse_factor(F0 + np.dot(w.reshape(1, n), F).reshape(m, m))  # (no log det: unused here)
         g = gradient(A, F, Linv)
         order = np.argsort(-g, kind="stable")
         s = np.zeros(n)

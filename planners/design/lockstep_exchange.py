@@ -24,12 +24,10 @@ import numpy as np
 
 from optcal.planners.design.design_criteria import design_value, gram
 from optcal.planners.design.information_updates import logdet_unit_spd_last, ridge_start, symmetric_inverse
-from optcal.planners.design.swap_ratios import SwapScorer
+from optcal.planners.design.swap_ratios import LOGDET_TOL, SINGULAR_REST, SwapScorer
 
 __all__ = ["exchange_each"]
 
-_LOGDET_TOL = 1e-9  # a swap must raise log det by more than this (as in fedorov_exchange)
-_SINGULAR_REST = 1e-6  # below this eigenvalue of I - G_jj, the scorer's other form (as in swap_ratios)
 
 
 def exchange_each(
@@ -63,7 +61,7 @@ def exchange_each(
         js = sel[x, at[x]]
         picks = _best_swaps(A, flat, Minv[x], S[:, :, x], js, in_design[x][:, allowed])
         for t in np.flatnonzero(picks == -2):  # j alone informs a direction: the scorer's own form
-            pos, _ = SwapScorer(A, allowed, M[x[t]]).best(int(js[t]), in_design[x[t], allowed], 1, _LOGDET_TOL)
+            pos, _ = SwapScorer(A, allowed, M[x[t]]).best(int(js[t]), in_design[x[t], allowed], 1, LOGDET_TOL)
             picks[t] = pos[0] if pos.size else -1
         for t in np.flatnonzero(picks >= 0):
             e, i, j = x[t], int(allowed[picks[t]]), int(js[t])
@@ -119,7 +117,7 @@ def _best_swaps(
     P = np.matmul(A[js], Minv)  # A_j M⁻¹ (X, r, m)
     rest = np.eye(r) - np.matmul(P, A[js].transpose(0, 2, 1))
     lam = np.linalg.eigvalsh(rest)
-    regular = lam[:, 0] > _SINGULAR_REST
+    regular = lam[:, 0] > SINGULAR_REST
     out = np.full(X, -2, dtype=np.intp)
     rows = np.flatnonzero(regular)
     if not rows.size:
@@ -133,5 +131,5 @@ def _best_swaps(
     ratio = logdet_unit_spd_last(T) + np.log(lam[rows]).sum(axis=1)[:, None]
     ratio[blocked[rows]] = -np.inf
     best = np.argmax(ratio, axis=1)
-    out[rows] = np.where(ratio[np.arange(rows.size), best] > _LOGDET_TOL, best, -1)
+    out[rows] = np.where(ratio[np.arange(rows.size), best] > LOGDET_TOL, best, -1)
     return out

@@ -17,6 +17,7 @@ from optcal.planners.design.triangular_solve import lower_inverse
 __all__ = [
     "certificate",
     "information_factor",
+    "inverse_factor",
     "project_capped_simplex",
     "relaxation_gradient",
     "top_k_sum",
@@ -46,12 +47,21 @@ def relaxation_gradient(A: np.ndarray, Linv: np.ndarray) -> np.ndarray:
     return g
 
 
-def information_factor(M: np.ndarray) -> tuple[np.ndarray, float]:
-    """``L⁻¹`` and ``log det M`` for a PD M (whitened, so plain Cholesky is well conditioned)."""
+def _cholesky(M: np.ndarray) -> np.ndarray:
     try:
-        L = np.linalg.cholesky(M)
+        return np.linalg.cholesky(M)
     except np.linalg.LinAlgError as err:
         raise SolverError("relaxed information matrix M(w) is not positive definite") from err
+
+
+def inverse_factor(M: np.ndarray) -> np.ndarray:
+    """``L⁻¹`` of :func:`information_factor` alone (no log det)."""
+    return lower_inverse(_cholesky(M))
+
+
+def information_factor(M: np.ndarray) -> tuple[np.ndarray, float]:
+    """``L⁻¹`` and ``log det M`` for a PD M (whitened, so plain Cholesky is well conditioned)."""
+    L = _cholesky(M)
     return lower_inverse(L), 2.0 * float(np.log(np.diag(L)).sum())
 
 

@@ -14,7 +14,12 @@ from optcal.planners.design.information_updates import (
     symmetric_inverse,
 )
 
-__all__ = ["SwapScorer"]
+__all__ = ["LOGDET_TOL", "SINGULAR_REST", "SwapScorer"]
+
+LOGDET_TOL = 1e-9
+"""A swap must raise log det by more than this (rounding of the closed form is ~1e-13)."""
+SINGULAR_REST = 1e-6
+"""Below this least eigenvalue of ``I - G_jj`` a swap's ratio is taken by its other, solve-based form."""
 
 
 class SwapScorer:
@@ -50,7 +55,7 @@ class SwapScorer:
         S = np.eye(r) + np.matmul(W, W.transpose(0, 2, 1))
         rest = np.eye(len(Gjj)) - Gjj
         lam = np.linalg.eigvalsh(rest)
-        if lam[0] > 1e-6:
+        if lam[0] > SINGULAR_REST:
             R = np.linalg.cholesky(np.linalg.inv(rest))
             H = (W.reshape(-1, m) @ (wj.T @ R)).reshape(-1, r, len(Gjj))
             return logdet_unit_spd(S + np.matmul(H, H.transpose(0, 2, 1))) + float(np.log(lam).sum())

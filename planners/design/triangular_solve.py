@@ -1,7 +1,7 @@
 """The inverse of a triangular factor by LAPACK's ``dtrtrs``, without importing ``scipy.linalg``.
 
 The selection inverts a Cholesky factor at every greedy, exchange and Frank-Wolfe step
-(:func:`optcal.planners.design.design_criteria.lower_inverse`); the plans and certificates keep
+(:func:`lower_inverse`); the plans and certificates keep
 their bytes only if it is the very call ``scipy.linalg.solve_triangular(L, I, lower=True)``
 makes. Importing ``scipy.linalg`` for it costs 0.3-0.5 s (the package imports scipy's
 array-API layer, which imports ``numpy.testing`` and ``numpy.f2py``), more than every

@@ -80,6 +80,12 @@ def scrambled_sobol(d: int, m: int, rng: np.random.Generator) -> np.ndarray:
         raise ArgumentError("m", f"must be a whole number from 0 to {BITS} (2**m points), got {m!r}")
     if not isinstance(rng, np.random.Generator):
         raise ArgumentError("rng", f"must be a numpy Generator, got {type(rng).__name__}")
+    try:
+        directions = _direction_matrix(d)
+    except (OSError, KeyError):  # scipy moved or renamed its table: its own engine, the same points
+        from scipy.stats import qmc
+
+        return qmc.Sobol(d, scramble=True, rng=rng).random_base2(m)
     child = rng.spawn(1)[0]
     shift = child.integers(2, size=(d, BITS), dtype=np.uint32) @ (np.uint32(2) ** np.arange(BITS, dtype=np.uint32))
     ltm = np.tril(child.integers(2, size=(d, BITS, BITS), dtype=np.uint32)).astype(np.int64)
@@ -87,7 +93,7 @@ def scrambled_sobol(d: int, m: int, rng: np.random.Generator) -> np.ndarray:
     # LMS: bit b of a scrambled number is the parity of row (BITS-1-b) of ltm, whose column c
     # weighs bit (BITS-1-c), against the number's bits
     flip = ltm[:, ::-1, ::-1]  # flip[d, b, c]: row BITS-1-b, column BITS-1-c
-    v_bits = _bits_of(_direction_matrix(d))  # (d, j, c)
+    v_bits = _bits_of(directions)  # (d, j, c)
     scrambled = (np.einsum("dbc,djc->djb", flip, v_bits) & 1) << np.arange(BITS)
     sv = scrambled.sum(axis=2).astype(np.uint32)  # (d, BITS)
     n = 2**m

@@ -65,7 +65,8 @@ class PreparedPoses(NamedTuple):
     R_G: np.ndarray  # (n, 3, 3): flange rotation times the zero-config one transposed
     coef: np.ndarray  # (n, 2, 10, 3)
 
-    def rows(self, sl: slice) -> PreparedPoses:
+    def rows(self, sl: slice | np.ndarray) -> PreparedPoses:
+        """The poses ``sl`` (a slice or an index array) of the batch."""
         return PreparedPoses(
             self.q4[sl],
             tuple(v[sl] for v in self.f0),

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.planners.session.leg_grids import LegGrids
-from optcal.planners.session.session_arm import SessionArm, branch_solution, prepared_rows
+from optcal.planners.session.session_arm import SessionArm, branch_solution
 
 __all__ = ["COARSE_STEPS", "BendRefusal", "coarse_counts", "elbow_path"]
 
@@ -61,9 +61,9 @@ class BendRefusal:
         if rows.size == 0:
             return np.zeros(moves.size, bool)
         idx, s = self.idx[rows], self.s[rows]
-        psi = elbow_path(self.psi_a[idx], self.dpsi[idx], bend, s) + 0.0  # as path_points shifts it
+        psi = elbow_path(self.psi_a[idx], self.dpsi[idx], bend, s) + 0.0  # as _at_elbow adds its shift (-0.0 -> 0.0)
         arm = self.session
-        q_arm = branch_solution(arm.arm, None, arm.branch, psi, prepared_rows(self.prep, rows))
+        q_arm = branch_solution(arm.arm, None, arm.branch, psi, self.prep.rows(rows))
         _, reason = arm.limit_reasons(self.q_leg[rows], q_arm)
         bad = np.zeros(self.psi_a.size, bool)
         bad[idx[reason != "ok"]] = True

@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.planners.session.leg_grids import LegCapsules
-from optcal.planners.session.session_arm import SessionArm, branch_solution, prepare_targets, prepared_rows
+from optcal.planners.session.session_arm import SessionArm, branch_solution, prepare_targets
 
 __all__ = ["ElbowTable", "elbow_table", "pose_states", "states_at"]
 
@@ -65,7 +65,7 @@ def elbow_table(session: SessionArm, q_leg_rad: npt.ArrayLike, n_psi: int = 72) 
     Q = q[pose]
     # the flange targets' IK data and the limb's capsules once per pose (the same numbers as per row)
     prep = prepare_targets(session.arm, session.flange_targets(q), session.branch)
-    q_arm = branch_solution(session.arm, None, session.branch, np.tile(grid, k), prepared_rows(prep, pose))
+    q_arm = branch_solution(session.arm, None, session.branch, np.tile(grid, k), prep.rows(pose))
     legs = LegCapsules(session, q)
     margin, _, reason = session.evaluate(Q, q_arm, lambda rows: legs.at(pose[rows]))
     reason = reason.reshape(k, grid.size)

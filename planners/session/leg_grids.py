@@ -84,14 +84,15 @@ class LegGrids:
         missing = [k for k, key in enumerate(keys) if key not in self._store]
         if len(missing) == len(keys):  # nothing kept: one batch, as computed afresh
             idx, s, q_leg, prep = self._solve(self.moves, m)
-            self._keep(keys, idx, s, q_leg, prep)
+            if self._store.rows + idx.size <= MAX_KEPT_ROWS:
+                self._keep(keys, _per_move(idx, s, q_leg, prep))
             return idx, s, q_leg, prep
-        if missing:
+        fresh: dict[tuple[int, int], Grid] = {}
+        if missing:  # solved once; joined from here where the store is full
             at = np.array(missing)
-            self._keep([keys[k] for k in missing], *self._solve(self.moves[at], m[at]))
-        if any(key not in self._store for key in keys):  # the store is full: solved afresh
-            return self._solve(self.moves, m)
-        grids = [self._store[key] for key in keys]
+            fresh = dict(zip([keys[k] for k in missing], _per_move(*self._solve(self.moves[at], m[at])), strict=True))
+            self._keep(list(fresh), list(fresh.values()))
+        grids = [self._store[key] if key in self._store else fresh[key] for key in keys]
         idx = np.repeat(np.arange(m.size), m)
         return (idx, np.concatenate([g[0] for g in grids]), np.concatenate([g[1] for g in grids]),
                 _joined([g[2] for g in grids]))
@@ -104,15 +105,20 @@ class LegGrids:
         prep = prepare_targets(session.arm, session.flange_targets(q_leg), session.branch)
         return idx, s, q_leg, prep
 
-    def _keep(self, keys: list[tuple[int, int]], idx: np.ndarray, s: np.ndarray, q_leg: np.ndarray,
-              prep: PreparedPoses) -> None:
-        if self._store.rows + idx.size > MAX_KEPT_ROWS:
+    def _keep(self, keys: list[tuple[int, int]], grids: list[Grid]) -> None:
+        """The moves' grids kept, all or none (none where the store would hold more than its cap)."""
+        rows = sum(g[0].size for g in grids)
+        if self._store.rows + rows > MAX_KEPT_ROWS:
             return
-        self._store.rows += idx.size
-        stops = np.cumsum(np.bincount(idx, minlength=len(keys)))
-        for key, a, b in zip(keys, np.concatenate([[0], stops[:-1]]), stops, strict=True):
-            sl = slice(int(a), int(b))
-            self._store[key] = (s[sl], q_leg[sl], prep.rows(sl))
+        self._store.rows += rows
+        self._store.update(zip(keys, grids, strict=True))
+
+
+def _per_move(idx: np.ndarray, s: np.ndarray, q_leg: np.ndarray, prep: PreparedPoses) -> list[Grid]:
+    """A flattened grid of T moves (``idx`` sorted by move, every move with rows) as T ``(s, q_leg, prep)``."""
+    stops = np.cumsum(np.bincount(idx))
+    return [(s[a:b], q_leg[a:b], prep.rows(slice(a, b)))
+            for a, b in zip(np.concatenate([[0], stops[:-1]]).tolist(), stops.tolist(), strict=True)]
 
 
 class LegCapsules:

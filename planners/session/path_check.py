@@ -99,23 +99,22 @@ def path_points(
     dpsi: np.ndarray,
     bend: np.ndarray,
     m: np.ndarray,
-    shift: float = 0.0,
     grids: LegGrids | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """T paths on uniform grids of m (T,) points: ``(transition index, s, q_leg, q_arm)``, flattened;
-    the elbow at :func:`elbow_path` plus ``shift`` [rad]. ``grids``: the limb's side of these T
+    the elbow at :func:`elbow_path`. ``grids``: the limb's side of these T
     moves' grids where kept (:class:`~optcal.planners.session.leg_grids.LegGrids`; the same numbers)."""
-    return _solved_grid(session, (qa, qb, psi_a, dpsi, bend), m, shift, grids)[:4]
+    return _solved_grid(session, (qa, qb, psi_a, dpsi, bend), m, grids)[:4]
 
 
 def _solved_grid(
-    session: SessionArm, sub: Paths, m: np.ndarray, shift: float = 0.0, grids: LegGrids | None = None
+    session: SessionArm, sub: Paths, m: np.ndarray, grids: LegGrids | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, PreparedPoses]:
     """:func:`path_points` and the flange targets' psi-independent IK data (the grid solved again at
     other elbow angles by :func:`_at_elbow`)."""
     grids = LegGrids(session, sub[0], sub[1]) if grids is None else grids
     idx, s, q_leg, prep = grids.grid(m)
-    return idx, s, q_leg, _at_elbow(session, sub, idx, s, prep, shift), prep
+    return idx, s, q_leg, _at_elbow(session, sub, idx, s, prep, 0.0), prep
 
 
 Grid = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -318,7 +317,7 @@ def check_paths(
         why = np.where((why == "ok") & _jumps(idx, q_leg, q_arm, res * (1 + 1e-9)), "branch change", why)
         in_band = np.zeros(idx.size, bool)
         if session.band_rad > 0:
-            prep = live_grids.grid(gridded)[3]  # the grid's prepared targets, kept in the store
+            prep = live_grids.grid(gridded)[3]  # the grid's prepared targets: from the store (solved again where it is full)
             why, in_band, m_b, c_b = _band_verdict(session, sub, (idx, s, q_leg, prep), why, legs)
             margin, clearance = np.minimum(margin, m_b), np.minimum(clearance, c_b)
             checked += 2 * idx.size

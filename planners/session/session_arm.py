@@ -47,7 +47,6 @@ __all__ = [
     "closed_form",
     "leg_capsules",
     "prepare_targets",
-    "prepared_rows",
     "session_arm",
     "wrap_angle",
 ]
@@ -222,12 +221,6 @@ def prepare_targets(arm: SphericalArm, T_base_flange: npt.ArrayLike, branch: int
     with np.errstate(invalid="ignore", divide="ignore"):
         q4, v0 = arm._elbow_angles(T)
     return arm._prepare(T, (q4[:, [branch // 4]], v0))
-
-
-def prepared_rows(prep: PreparedPoses, rows: np.ndarray) -> PreparedPoses:
-    """The rows (index array) of prepared targets."""
-    return PreparedPoses(prep.q4[rows], tuple(v[rows] for v in prep.f0), tuple(v[rows] for v in prep.f3),
-                         prep.R_G[rows], prep.coef[rows])
 
 
 def _bodies(setup: Setup) -> Bodies:

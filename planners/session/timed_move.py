@@ -170,26 +170,27 @@ class TimedMove:
         return elbow_path(self.psi_from_rad, self.dpsi_rad, self.bend_rad, s)
 
 
-def _laws(session: SessionArm, sub: Paths, m: np.ndarray) -> list[tuple[TimeLaw, Pace]]:
-    """The pace and time law of each move from its path on a grid ``_FINE`` times finer than the check's
-    (every move's grid solved in one batch: a row's numbers do not depend on the others)."""
+def _laws(session: SessionArm, sub: Paths, m: np.ndarray) -> tuple[TimeLaw, list[Pace]]:
+    """The time laws of the T moves and each move's pace, from its path on a grid ``_FINE`` times finer
+    than the check's (every move's grid solved and every law found in one batch: a row's numbers do not
+    depend on the others)."""
     fine = _FINE * (np.asarray(m, int) - 1) + 1
     _, _, q_leg, q_arm = path_points(session, *sub, m=fine)
     q_all = np.concatenate([q_leg, q_arm], axis=1)
     acc = session.acceleration_rad_s2
     if acc is None:  # speed-only: a law whose accelerations are effectively unbounded
         acc = np.full(q_all.shape[1], 1e12)
-    out = []
+    paces, d1s, d2s = [], [], []
     for a, b in zip(np.cumsum(fine) - fine, np.cumsum(fine), strict=True):
         q = q_all[a:b]
         pace = Pace.of(q, session.speed_rad_s)
         du = np.diff(pace.u_grid)
         dq_du = np.diff(q, axis=0) / du[:, None]  # on the segments
         d2 = np.diff(dq_du, axis=0) / (0.5 * (du[1:] + du[:-1]))[:, None]
-        d1 = _MARGIN * np.abs(dq_du).max(axis=0)
-        d2 = _MARGIN * (np.abs(d2).max(axis=0) if d2.size else np.zeros(q.shape[1]))
-        out.append((time_law(d1[None], d2[None], session.speed_rad_s, acc), pace))
-    return out
+        d1s.append(_MARGIN * np.abs(dq_du).max(axis=0))
+        d2s.append(_MARGIN * (np.abs(d2).max(axis=0) if d2.size else np.zeros(q.shape[1])))
+        paces.append(pace)
+    return time_law(np.stack(d1s), np.stack(d2s), session.speed_rad_s, acc), paces
 
 
 def timed_moves(
@@ -211,15 +212,21 @@ def timed_moves(
     if ok.size == 0:
         return out
     m = verdict.n_waypoints[ok]
-    laws = _laws(session, (qa[ok], qb[ok], psi_from[ok], dpsi[ok], bend[ok]), m)
-    moves = [TimedMove(qa[t], qb[t], float(psi_from[t]), float(dpsi[t]), float(bend[t]), law, pace)
-             for t, (law, pace) in zip(ok, laws, strict=True)]
-    for t, move, way in zip(ok, moves, _waypoints(session, m, moves), strict=True):
+    laws, paces = _laws(session, (qa[ok], qb[ok], psi_from[ok], dpsi[ok], bend[ok]), m)
+    moves = [TimedMove(qa[t], qb[t], float(psi_from[t]), float(dpsi[t]), float(bend[t]), _one(laws, k), pace)
+             for k, (t, pace) in enumerate(zip(ok, paces, strict=True))]
+    for t, move, way in zip(ok, moves, _waypoints(session, m, moves, laws), strict=True):
         out[t] = (move, way)
     return out
 
 
-def _waypoints(session: SessionArm, m: np.ndarray, moves: list[TimedMove]) -> list[Waypoints]:
+def _one(laws: TimeLaw, k: int) -> TimeLaw:
+    """Move ``k``'s law alone."""
+    return TimeLaw(laws.rate_1_s[k:k + 1], laws.acceleration_1_s2[k:k + 1], laws.accel_time_s[k:k + 1],
+                   laws.duration_s[k:k + 1])
+
+
+def _waypoints(session: SessionArm, m: np.ndarray, moves: list[TimedMove], laws: TimeLaw) -> list[Waypoints]:
     """Each move's waypoints: the check's grid of m (len(moves),) points plus the law's phase ends, timed,
     with the limb's rates and the measurer's joints (the times and the measurer's IK of every move in
     one batch: an element's numbers do not depend on the others)."""
@@ -227,11 +234,8 @@ def _waypoints(session: SessionArm, m: np.ndarray, moves: list[TimedMove]) -> li
     for move, mm in zip(moves, m, strict=True):
         grid = np.linspace(0.0, 1.0, int(mm))
         s_all.append(np.unique(np.concatenate([grid, move.pace.s_of_u(move.law.breakpoints(0))[0]])))
-    laws = [move.law for move in moves]
-    joined = TimeLaw(*(np.concatenate([getattr(law, f) for law in laws]) for f in
-                       ("rate_1_s", "acceleration_1_s2", "accel_time_s", "duration_s")))
     which = np.repeat(np.arange(len(moves)), [s.size for s in s_all])
-    t_all = joined.time_at(which, np.concatenate([move.pace.u_of_s(s) for move, s in zip(moves, s_all, strict=True)]))
+    t_all = laws.time_at(which, np.concatenate([move.pace.u_of_s(s) for move, s in zip(moves, s_all, strict=True)]))
     parts = []
     for k, (move, s) in enumerate(zip(moves, s_all, strict=True)):
         t = t_all[which == k]
