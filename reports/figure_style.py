@@ -58,13 +58,9 @@ def laid_out(fig: Figure):
 
     What a full ``fig.canvas.draw()`` leaves for measuring (the axes shrunk to their aspect, the
     transforms, the text extents) at a fraction of its cost: nothing is rasterised. The figure's
-    layout (:func:`optcal.reports.figure_layout.fit_grid`) comes first; a layout engine, if one was
-    set, runs here.
+    layout (:func:`optcal.reports.figure_layout.fit_grid`) comes first (figures have no layout engine).
     """
     renderer = cast(FigureCanvasAgg, fig.canvas).get_renderer()
-    engine = fig.get_layout_engine()
-    if engine is not None:
-        engine.execute(fig)
     for ax in fig.axes:  # as each axes' draw does first (a 3-D box shrinks to its aspect here)
         locator = ax.get_axes_locator()
         ax.apply_aspect(None if locator is None else locator(ax, renderer))

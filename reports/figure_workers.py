@@ -19,6 +19,7 @@ runs in threads. Everything is drawn here instead where forking is not available
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.connection
 import os
 import pickle
 import traceback
@@ -91,8 +92,19 @@ def _worker(calls: Sequence[Callable[[], Any]], counter, slots, conn) -> None:
     conn.close()
 
 
-def _received(process, receive) -> list:
-    """What a worker drew, once it has sent it; a worker that died first (killed, out of memory) is an error."""
+def _received(process, receive, others: Sequence[Any]) -> list:
+    """What a worker drew, once it has sent it. A worker that died first (killed, out of memory) is an
+    error, this one or any of ``others`` (the batch's other processes: one may have died holding the
+    core this one waits for)."""
+    watched = {p.sentinel: p for p in others if p is not process}
+    while True:
+        ready = multiprocessing.connection.wait([receive, *watched])
+        if receive in ready:
+            break
+        for sentinel in ready:
+            dead = watched.pop(sentinel)
+            if dead.exitcode:  # 0: it sent what it drew and ended
+                raise RuntimeError(f"a figure worker ended (exit code {dead.exitcode}) before sending its figures")
     try:
         done = receive.recv()
     except EOFError:
@@ -123,19 +135,20 @@ class FigureBatch(Generic[K, T]):
             self._slots = ctx.BoundedSemaphore(self._cores - 1)  # this process draws too, in results()
 
     def add(self, calls: Mapping[K, Callable[[], T]]) -> None:
-        """Queue ``calls`` (key -> a call whose value pickles: PNG bytes do) and fork a worker that knows them."""
+        """Queue ``calls`` (key -> a call whose value pickles: PNG bytes do) and fork workers that know
+        them: one a core but this process's, at most one a call (they share the calls through the counter)."""
         if not calls:
             return
         self._keys += list(calls)
         self._calls += list(calls.values())
         if self._forks:
-            receive, send = self._ctx.Pipe(duplex=False)
-            process = self._ctx.Process(
-                target=_worker, args=(list(self._calls), self._counter, self._slots, send), daemon=True
-            )
-            process.start()
-            send.close()
-            self._workers.append((process, receive))
+            known = list(self._calls)
+            for _ in range(min(self._cores - 1, len(calls))):
+                receive, send = self._ctx.Pipe(duplex=False)
+                process = self._ctx.Process(target=_worker, args=(known, self._counter, self._slots, send), daemon=True)
+                process.start()
+                send.close()
+                self._workers.append((process, receive))
 
     def results(self) -> dict[K, T]:
         """Every call's value by its key, in the order added; the first failed call's error raised here."""
@@ -143,8 +156,9 @@ class FigureBatch(Generic[K, T]):
         try:
             if self._forks:
                 _draw(self._calls, self._counter, done)
+                processes = [process for process, _ in self._workers]
                 for process, receive in self._workers:
-                    done += _received(process, receive)
+                    done += _received(process, receive, processes)
                 self._workers = []
             else:
                 done = [(i, True, call()) for i, call in enumerate(self._calls)]
@@ -175,9 +189,7 @@ class FigureBatch(Generic[K, T]):
 def render_all(calls: Sequence[Callable[[], T]], workers: int | None = None) -> list[T]:
     """``[call() for call in calls]``, the calls shared between this process and forked workers, ``workers``
     processes in all (default: one per available core); each value must pickle (bytes do)."""
-    batch: FigureBatch[int, T] = FigureBatch(min(len(calls), available_cores() if workers is None else workers) or 1)
-    batch.add(dict(enumerate(calls)))
-    return list(batch.results().values())
+    return list(render_named(dict(enumerate(calls)), workers).values())
 
 
 def render_named(calls: Mapping[K, Callable[[], T]], workers: int | None = None) -> dict[K, T]:

@@ -12,4 +12,4 @@ fi
 # PYTHONDONTWRITEBYTECODE is set (as on CI machines here) Python never writes it, so every
 # `optcal` run and test process would compile the modules it imports again (~0.3 s of a score).
 # Python checks each .pyc against its source, so an edited module is simply compiled in memory.
-.venv/bin/python -m compileall -q -j 0 optcal planners reports tests scripts benchmarks >/dev/null
+.venv/bin/python -m compileall -q -j 0 -x '/benchmarks/out/' optcal planners reports tests scripts benchmarks >/dev/null

@@ -26,6 +26,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
+from optcal.files.atomic_write import write_bytes_atomic
+
 T = TypeVar("T")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,9 +79,7 @@ def cached(config, name: str, compute: Callable[[], T]) -> T:
     except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError):
         pass  # not kept yet, or unreadable: computed
     value = compute()
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
-    os.replace(tmp, path)  # atomic: the other worker reads the whole value or none
+    write_bytes_atomic(path, pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))  # the other worker reads all or none
     _prune(store)
     return value
 
