@@ -1,4 +1,4 @@
-"""Figures drawn in forked workers (reports/figure_workers.py): the values of the calls, in order, drawn here
+"""Figures drawn in forked workers (optcal/forked_calls.py, reports/figure_workers.py): the values of the calls, in order, drawn here
 and in a worker at once, in the background before they are collected, the PNGs byte for byte those drawn
 here, an error raised as here, a nested call run in its process, a batch given up stopped."""
 
