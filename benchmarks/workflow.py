@@ -13,11 +13,12 @@ Rows: ``--version``, ``--help``; ``calibrate`` on ``examples/measurements.csv`` 
 import floor of numpy, scipy.optimize and pinocchio beside it); ``plan --poses 30`` with
 the session (left out by ``--no-session-row``: issue 24 rewrites the chaining) and
 ``--no-session`` (their stage times as the plan prints them); ``score`` of
-``examples/plan.csv``; a report (``calibrate --report`` less ``calibrate``; the demo's
-report stage); ``demo``. With ``--large``: ``calibrate`` of 1e6 measured rows (time and
+``examples/plan.csv`` (and, where one tree has ``--compare-plan``, ``score`` with its
+comparison plan: that option there, the other tree's default); a report (``calibrate
+--report`` less ``calibrate``; the demo's report stage); ``demo``. With ``--large``: ``calibrate`` of 1e6 measured rows (time and
 peak RSS); with ``--tests``: the README's test command (``pytest -q``) in each tree.
 
-Run: ``.venv/bin/python benchmarks/workflow.py [--base REF] [--repeats 3] [--no-session-row] [--large] [--tests]``
+Run: ``.venv/bin/python benchmarks/workflow.py [--base REF] [--repeats 3] [--no-session-row] [--large] [--tests] [--extra-only]``
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ GOALS = {
     "plan --poses 30 (with session)": "<= 3",
     "plan --no-session": "<= 1.5",
     "score of a 30-pose plan": "<= 1",
+    "score with the comparison plan (old: its default)": "",
     "report (calibrate --report - calibrate)": "<= 2",
     "report stage of the demo": "<= 2",
     "demo": "<= 12",
@@ -148,6 +150,11 @@ def _rows(trees: list[Tree], repeats: int, say, session: bool = True) -> dict[st
         return str(folder)
 
     cal = ["calibrate", "--setup", "examples/setup.toml", "--data", "examples/measurements.csv"]
+    # `score` plans its comparison design only with --compare-plan where the tree has that option
+    compare_plan = {t.name: (["--compare-plan"] if "--compare-plan" in run(t, ["score", "--help"]).stdout else [])
+                    for t in trees}
+    if not any(compare_plan.values()):
+        compare_plan = {}
     for r in range(repeats):
         order = trees if r % 2 == 0 else trees[::-1]
         say(f"round {r + 1} of {repeats}")
@@ -160,9 +167,11 @@ def _rows(trees: list[Tree], repeats: int, say, session: bool = True) -> dict[st
             note("calibrate (whole process)", tree, plain)
             report = run(tree, [*cal, "--out", out_dir(tree, "cal_report"), "--report"]).seconds
             note("report (calibrate --report - calibrate)", tree, report - plain)
-            note("score of a 30-pose plan", tree, run(
-                tree, ["score", "--setup", "examples/setup.toml", "--data", "examples/plan.csv", "--out", out_dir(tree, "score")]
-            ).seconds)
+            score = ["score", "--setup", "examples/setup.toml", "--data", "examples/plan.csv"]
+            note("score of a 30-pose plan", tree, run(tree, [*score, "--out", out_dir(tree, "score")]).seconds)
+            if tree.name in compare_plan:  # the comparison plan asked for where it is no longer the default
+                note("score with the comparison plan (old: its default)", tree,
+                     run(tree, [*score, *compare_plan[tree.name], "--out", out_dir(tree, "score_plan")]).seconds)
             p = run(tree, ["plan", "--setup", "examples/setup.toml", "--poses", "30", "--no-session", "--out", out_dir(tree, "plan_ns")])
             note("plan --no-session", tree, p.seconds)
             for stage in ("pool and feasibility", "selection", "bound", "baselines"):
@@ -218,6 +227,7 @@ def main(argv=None) -> None:
     ap.add_argument("--no-session-row", action="store_true", help="leave out `plan` with the session (issue 24's)")
     ap.add_argument("--large", action="store_true", help="also calibrate 1e6 measured rows (minutes)")
     ap.add_argument("--tests", action="store_true", help="also run the README's test command in each tree (minutes)")
+    ap.add_argument("--extra-only", action="store_true", help="only the rows of --large and --tests")
     args = ap.parse_args(argv)
 
     def say(text: str) -> None:
@@ -231,7 +241,7 @@ def main(argv=None) -> None:
         run(tree, ["--version"])
         run(tree, ["calibrate", "--setup", "examples/setup.toml", "--data", "examples/measurements.csv",
                    "--out", str(WORK / "runs" / "warm"), "--report"])
-    rows = _rows(trees, args.repeats, say, session=not args.no_session_row)
+    rows = {} if args.extra_only else _rows(trees, args.repeats, say, session=not args.no_session_row)
     if args.large:
         rows.update(_large(trees, say))
     if args.tests:
