@@ -208,6 +208,43 @@ def test_session_files_are_consistent(planned, setup):
     assert {"x", "y", "z", "a", "b", "c"} <= set(j["bolt_at"])
 
 
+def _plain_session_csv(s):
+    """session.csv written a value at a time through csv.writer (what session_csv replaces)."""
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(["t_s", *s.limb_joint_names, *s.measurer_joint_names, "measure"])
+    q, a = np.rad2deg(s.waypoint_q_rad), np.rad2deg(s.waypoint_q_measurer_rad)
+    load = s.waypoint_load if s.waypoint_load is not None else np.zeros(s.t_s.size, int)
+    for i, (m, lo) in enumerate(zip(s.waypoint_measure, load, strict=True)):
+        label = "" if m == 0 else s.labels[m - 1] if lo == 0 else f"{s.labels[m - 1]}.{lo}"
+        w.writerow([repr(float(s.t_s[i])), *(repr(float(v)) for v in q[i]), *(repr(float(v)) for v in a[i]), label])
+    return out.getvalue()
+
+
+def _plain_yaml_points(s):
+    """leg_trajectory.yaml's points written a value at a time."""
+    lines = []
+    for i in np.flatnonzero(np.concatenate([[True], np.diff(np.round(s.t_s * 1e9)) > 0])):
+        for key, v in (("  - positions", s.waypoint_q_rad), ("    velocities", s.waypoint_qd_rad_s),
+                       ("    accelerations", s.waypoint_qdd_rad_s2)):
+            lines.append(f"{key}: [" + ", ".join(repr(float(x)) for x in v[i]) + "]")
+        sec = int(np.floor(float(s.t_s[i])))
+        nsec = round((float(s.t_s[i]) - sec) * 1e9)
+        sec, nsec = (sec + 1, nsec - 1_000_000_000) if nsec >= 1_000_000_000 else (sec, nsec)
+        lines.append(f"    time_from_start: {{sec: {sec}, nanosec: {nsec}}}")
+    return "\n".join(lines) + "\n"
+
+
+def test_session_files_are_the_plain_writing_of_every_value(planned):
+    """The files written a column at a time (each distinct float formatted once, rows joined) are,
+    byte for byte, those written value by value through csv.writer, labels that need quoting too."""
+    s = planned.session
+    labels = tuple(f'pose "{i}", left' if i % 2 else f"p{i}" for i in range(s.n_poses))
+    for session in (s, dataclasses.replace(s, pose_labels=labels)):
+        assert session_csv(session) == _plain_session_csv(session)
+    assert leg_trajectory_yaml(s).split("points:\n")[1] == _plain_yaml_points(s)
+
+
 def test_check_names_the_first_infeasible_move(planned, setup, tmp_path, capsys):
     s = planned.session
     names = list(setup.chain.joint_names)

@@ -40,6 +40,7 @@ from optcal.files.csv_numbers import (
     plain_column,
     sniff_delimiter,
 )
+from optcal.files.float_text import format_float
 from optcal.files.input_file import input_path, input_text_pieces
 from optcal.files.measurement_columns import (
     FORCE_COLUMNS,
@@ -73,11 +74,6 @@ __all__ = [
     "write_measurements",
     "write_pose_list",
 ]
-
-
-def format_float(v: float) -> str:
-    """Shortest round-trip representation of a float."""
-    return repr(float(v))
 
 
 def read_poses(

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from optcal.files.measurement_file import format_float
+from optcal.files.float_text import format_float, format_floats
 from optcal.files.units import rad_to_deg
 from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION, RunnableSession
 
@@ -79,15 +79,30 @@ def _measure_labels(session: RunnableSession) -> list[str]:
     return out
 
 
+def _csv_cells(texts: Sequence[str]) -> dict[str, str]:
+    """Each distinct text as the cell :mod:`csv` writes of it (quoted where it holds a comma, a quote or a
+    line break)."""
+    cells = {}
+    for text in set(texts):
+        out = io.StringIO()
+        csv.writer(out, lineterminator="\n").writerow([text, ""])
+        cells[text] = out.getvalue()[:-2]  # less the empty last cell's "," and the line end
+    return cells
+
+
 def session_csv(session: RunnableSession) -> str:
     """The waypoint table (see the module docstring)."""
     out = io.StringIO()
-    w = csv.writer(out, lineterminator="\n")
-    w.writerow(["t_s", *session.limb_joint_names, *session.measurer_joint_names, "measure"])
-    q = rad_to_deg(session.waypoint_q_rad)
-    a = rad_to_deg(session.waypoint_q_measurer_rad)
-    for i, label in enumerate(_measure_labels(session)):
-        w.writerow([format_float(session.t_s[i]), *map(format_float, q[i]), *map(format_float, a[i]), label])
+    csv.writer(out, lineterminator="\n").writerow(
+        ["t_s", *session.limb_joint_names, *session.measurer_joint_names, "measure"]
+    )
+    t = format_floats(session.t_s)
+    q = format_floats(rad_to_deg(session.waypoint_q_rad))
+    a = format_floats(rad_to_deg(session.waypoint_q_measurer_rad))
+    labels = _measure_labels(session)
+    cell = _csv_cells(labels)
+    # the numbers need no quoting: each row joined as csv.writer would write it
+    out.writelines([",".join([t[i], *q[i], *a[i], cell[label]]) + "\n" for i, label in enumerate(labels)])
     return out.getvalue()
 
 
@@ -115,11 +130,12 @@ def leg_trajectory_yaml(session: RunnableSession) -> str:
     lines = ["header:", "  frame_id: ''", "joint_names:"]
     lines += [f"  - {n}" for n in session.limb_joint_names]
     lines.append("points:")
-    for i in idx:
-        sec, nsec = _time(float(t[i]))
-        lines.append("  - positions: [" + ", ".join(format_float(v) for v in q[i]) + "]")
-        lines.append("    velocities: [" + ", ".join(format_float(v) for v in qd[i]) + "]")
-        lines.append("    accelerations: [" + ", ".join(format_float(v) for v in qdd[i]) + "]")
+    rows = zip(format_floats(q[idx]), format_floats(qd[idx]), format_floats(qdd[idx]), t[idx].tolist(), strict=True)
+    for p, v, acc, ti in rows:
+        sec, nsec = _time(ti)
+        lines.append("  - positions: [" + ", ".join(p) + "]")
+        lines.append("    velocities: [" + ", ".join(v) + "]")
+        lines.append("    accelerations: [" + ", ".join(acc) + "]")
         lines.append(f"    time_from_start: {{sec: {sec}, nanosec: {nsec}}}")
     return "\n".join(lines) + "\n"
 
