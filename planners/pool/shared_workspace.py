@@ -12,7 +12,9 @@ For each candidate leg configuration q:
    excluded;
 3. optionally, the measurer's manipulability ``sqrt(det(J J^T))`` stays above
    ``[plan] min_manipulability`` (away from its singularities).
-Vectorised, in chunks, with an optional progress callback.
+Vectorised, in chunks, with an optional progress callback; a large pool's candidates are shared
+between the cores (forked workers: each row's verdict is computed on its own, so the verdicts are
+bit for bit those of one process).
 """
 
 from __future__ import annotations
@@ -21,18 +23,25 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import numpy.typing as npt
 
 from optcal.files.setup_file import Setup
+from optcal.forked_calls import available_cores, call_all
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk, fk_jacobian
 from optcal.kinematics.rigid_motion import inverse_transform
 from optcal.planners.clearance.capsule_clearance import min_clearance, world_capsules
 from optcal.planners.clearance.capsule_model import CapsuleModel, capsules_for
 from optcal.planners.plan.plan_settings import plan_settings
-from optcal.planners.reachability.measurer import check_reachability_backend, measurer_reachability
+from optcal.planners.reachability.measurer import (
+    CLOSED_FORM_METHOD,
+    check_reachability_backend,
+    measurer_reachability,
+    reachability_method,
+)
 from optcal.planners.reachability.reachability import REASONS
 
 __all__ = ["REASON_WORDS", "Feasibility", "contact_pairs", "shared_workspace"]
@@ -78,7 +87,17 @@ class Feasibility:
 
 
 CONTACT_JOINTS = 2
-_REASON_WORDS_BY_CODE = np.array([REASONS[k] for k in range(max(REASONS) + 1)], dtype=object)  # code -> word
+_REASONS = tuple(k for k in REASON_WORDS if k != "prior corner")  # a verdict's reason codes -> their keys
+_FROM_REACH = np.array([_REASONS.index(REASONS[k]) for k in range(max(REASONS) + 1)], dtype=np.int8)
+_OK, _SINGULAR, _BODIES, _OBSTACLE = (
+    _REASONS.index(k) for k in ("ok", "singularity", "leg-measurer clearance", "obstacle clearance")
+)
+
+
+def _reason_keys(codes: np.ndarray) -> np.ndarray:
+    """The reason codes' keys, a string array as wide as the longest key among them."""
+    used, where = np.unique(codes, return_inverse=True)
+    return np.array([_REASONS[c] for c in used.tolist()], dtype=str)[where.reshape(-1)]
 
 
 def contact_pairs(
@@ -101,6 +120,80 @@ def contact_pairs(
     return pairs
 
 
+@dataclass(frozen=True)
+class _Bodies:
+    """What every candidate's verdict needs of the setup: the measurer, the frames, the settings, the capsules."""
+
+    setup: Setup
+    backend: str
+    leg_caps: CapsuleModel | None
+    arm_caps: CapsuleModel | None
+    exclude: set[tuple[int, int]]
+
+    @classmethod
+    def of(cls, setup: Setup, backend: str) -> _Bodies:
+        leg, arm = setup.chain, setup.planning_measurer()
+        leg_caps, arm_caps = capsules_for(leg.name), capsules_for(arm.name)
+        if plan_settings(setup).clearance_m > 0 and leg_caps is not None and arm_caps is not None:
+            return cls(setup, backend, leg_caps, arm_caps, contact_pairs(leg_caps, arm_caps, leg, arm))
+        return cls(setup, backend, None, None, set())  # the bodies are not checked
+
+
+Verdicts = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]
+"""``(ok, q_measurer_rad, margin_rad, clearance_m, reason (codes), method)`` of some candidates."""
+
+
+def _verdicts(bodies: _Bodies, q: np.ndarray) -> Verdicts:
+    """The shared-workspace verdicts of candidates ``q`` (N, n) [rad], each row on its own: the numbers of
+    a row do not depend on the rows beside it (the closed form's; the numeric IK draws its seeds per call)."""
+    setup, plan, leg, arm = bodies.setup, plan_settings(bodies.setup), bodies.setup.chain, bodies.setup.planning_measurer()
+    T_world_base, T_foot_tool = setup.planning_frames()
+    N = q.shape[0]
+    clearance = np.full(N, np.inf)
+    T_target = T_world_base @ fk(leg, q) @ T_foot_tool @ inverse_transform(plan.T_flange_tcp)
+    reach, method = measurer_reachability(
+        arm, T_target, arm.lower_rad, arm.upper_rad, margin_rad=plan.measurer_margin_rad, backend=bodies.backend
+    )
+    reason = _FROM_REACH[reach.reason]
+    if plan.min_manipulability > 0 and reach.ok.any():
+        rows = np.flatnonzero(reach.ok)
+        J = fk_jacobian(arm, reach.q_rad[rows])[1]
+        w = np.sqrt(np.clip(np.linalg.det(J @ np.swapaxes(J, 1, 2)), 0.0, None))
+        low = rows[w < plan.min_manipulability]
+        reason[low] = _SINGULAR
+        reach.ok[low] = False
+    good = np.flatnonzero(reach.ok)
+    leg_caps, arm_caps = bodies.leg_caps, bodies.arm_caps
+    if leg_caps is not None and arm_caps is not None and good.size:
+        legs = world_capsules(leg_caps, leg, T_world_base, q[good])
+        arms = world_capsules(arm_caps, arm, np.eye(4), reach.q_rad[good])
+        dist = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=bodies.exclude).distance_m.copy()
+        why = np.where(dist < plan.clearance_m, _BODIES, _OK).astype(np.int8)
+        if len(plan.obstacles):
+            for caps, r in ((legs, leg_caps.radius_m), (arms, arm_caps.radius_m)):
+                c_obs = min_clearance(caps, r, plan.obstacles.segments_m, plan.obstacles.radius_m)
+                why[(c_obs.distance_m < plan.clearance_m) & (why == _OK)] = _OBSTACLE
+                dist = np.minimum(dist, c_obs.distance_m)
+        clearance[good] = dist
+        reason[good] = why
+    return reason == _OK, reach.q_rad, reach.margin_rad, clearance, reason, method
+
+
+SPLIT_MIN = 4096
+"""Candidates from which the closed form's verdicts are shared between the cores (forked workers):
+fewer cost less than a fork."""
+
+
+def _rounds(bodies: _Bodies, N: int, chunk_size: int, cores: int) -> list[list[slice]]:
+    """The candidates' parts, in rounds computed at once (one part a core): ``chunk_size`` rows each
+    where the verdicts stay in this process (one core, few candidates, torch, the numeric IK: its
+    seeds are drawn per part), else the rows shared evenly between the cores, at most ``chunk_size`` a part."""
+    arm = bodies.setup.planning_measurer()
+    shared = cores > 1 and N >= SPLIT_MIN and reachability_method(arm, bodies.backend) == CLOSED_FORM_METHOD
+    size = min(chunk_size, -(-N // cores)) if shared else chunk_size
+    parts = [slice(start, min(start + size, N)) for start in range(0, N, size)]
+    per_round = cores if shared else 1
+    return [parts[k : k + per_round] for k in range(0, len(parts), per_round)]
 
 
 def shared_workspace(
@@ -109,66 +202,34 @@ def shared_workspace(
     chunk_size: int = 20000,
     progress: Callable[[int, int], None] | None = None,
     backend: str = "numpy",
+    workers: int | None = None,
 ) -> Feasibility:
     """Feasibility of leg configurations ``q_rad`` (N, n) [rad] in the setup's shared workspace.
 
     backend: the closed-form reachability's, ``"numpy"`` (default) or ``"torch"``
     (:func:`optcal.planners.reachability.measurer.measurer_reachability`; the same verdicts, torch optional);
-    a measurer outside the closed form's class uses numeric IK either way.
+    a measurer outside the closed form's class uses numeric IK either way. ``workers``: the processes
+    that share the closed form's candidates (default: one a core, :func:`optcal.forked_calls.call_all`;
+    the verdicts are the same whatever the number, bit for bit); the others are checked here,
+    ``chunk_size`` at a time.
     """
     check_reachability_backend(backend)
-    arm = setup.planning_measurer()
-    T_world_base, T_foot_tool = setup.planning_frames()
     t0 = time.perf_counter()
-    leg, plan = setup.chain, plan_settings(setup)
     q = np.asarray(q_rad, dtype=float)
     N = q.shape[0]
-    leg_caps, arm_caps = capsules_for(leg.name), capsules_for(arm.name)
-    check = plan.clearance_m > 0 and leg_caps is not None and arm_caps is not None
-    exclude: set[tuple[int, int]] = set()
-    if check and leg_caps is not None and arm_caps is not None:
-        exclude = contact_pairs(leg_caps, arm_caps, leg, arm)
-    obstacles = plan.obstacles
-    ok = np.zeros(N, bool)
-    q_arm = np.full((N, arm.n_joints), np.nan)
-    margin = np.full(N, -np.inf)
-    clearance = np.full(N, np.inf)
-    reason = np.empty(N, dtype=object)
-    T_tcp_inv = inverse_transform(plan.T_flange_tcp)
-    method = ""
-    for start in range(0, N, chunk_size):
-        sl = slice(start, min(start + chunk_size, N))
-        T_target = T_world_base @ fk(leg, q[sl]) @ T_foot_tool @ T_tcp_inv
-        reach, method = measurer_reachability(
-            arm, T_target, arm.lower_rad, arm.upper_rad, margin_rad=plan.measurer_margin_rad, backend=backend
-        )
-        q_arm[sl], margin[sl] = reach.q_rad, reach.margin_rad
-        reason[sl] = _REASON_WORDS_BY_CODE[reach.reason]
-        if plan.min_manipulability > 0 and reach.ok.any():
-            rows = np.flatnonzero(reach.ok)
-            J = fk_jacobian(arm, reach.q_rad[rows])[1]
-            w = np.sqrt(np.clip(np.linalg.det(J @ np.swapaxes(J, 1, 2)), 0.0, None))
-            low = rows[w < plan.min_manipulability]
-            reason[start + low] = "singularity"
-            reach.ok[low] = False
-        good = np.flatnonzero(reach.ok) + start
-        if check and leg_caps is not None and arm_caps is not None and good.size:
-            legs = world_capsules(leg_caps, leg, T_world_base, q[good])
-            arms = world_capsules(arm_caps, arm, np.eye(4), q_arm[good])
-            c_body = min_clearance(legs, leg_caps.radius_m, arms, arm_caps.radius_m, exclude=exclude)
-            dist = c_body.distance_m.copy()
-            why = np.where(dist < plan.clearance_m, "leg-measurer clearance", "ok").astype(object)
-            if len(obstacles):
-                for caps, r in ((legs, leg_caps.radius_m), (arms, arm_caps.radius_m)):
-                    c_obs = min_clearance(caps, r, obstacles.segments_m, obstacles.radius_m)
-                    hit = (c_obs.distance_m < plan.clearance_m) & (why == "ok")
-                    why[hit] = "obstacle clearance"
-                    dist = np.minimum(dist, c_obs.distance_m)
-            clearance[good] = dist
-            reason[good] = why
-        ok[sl] = reason[sl] == "ok"
+    bodies = _Bodies.of(setup, backend)
+    cores = available_cores() if workers is None else max(1, int(workers))
+    done: list[Verdicts] = []
+    for parts in _rounds(bodies, N, chunk_size, cores):
+        done += call_all([partial(_verdicts, bodies, q[sl]) for sl in parts], workers=len(parts))
         if progress is not None:
-            progress(min(start + chunk_size, N), N)
+            progress(parts[-1].stop, N)
+    arm = setup.planning_measurer()
+    if not done:
+        done = [(np.zeros(0, bool), np.full((0, arm.n_joints), np.nan), np.full(0, -np.inf), np.full(0, np.inf),
+                 np.zeros(0, np.int8), "")]
+    ok, q_arm, margin, clearance, reason = (np.concatenate([d[k] for d in done]) for k in range(5))
     return Feasibility(
-        ok, q_arm, margin, clearance, reason.astype(str), method, check, time.perf_counter() - t0
+        ok, q_arm, margin, clearance, _reason_keys(reason), done[-1][5], bodies.leg_caps is not None,
+        time.perf_counter() - t0,
     )

@@ -20,6 +20,7 @@ __all__ = [
     "REACHABILITY_BACKENDS",
     "check_reachability_backend",
     "measurer_reachability",
+    "reachability_method",
 ]
 
 CLOSED_FORM_METHOD = "closed-form (spherical shoulder and wrist, elbow angle swept)"
@@ -38,6 +39,16 @@ def check_reachability_backend(backend: object) -> str:
     if not isinstance(backend, str) or backend not in REACHABILITY_BACKENDS:
         raise ArgumentError("backend", f"must be one of {', '.join(REACHABILITY_BACKENDS)}; got {backend!r}")
     return backend
+
+
+def reachability_method(chain: Chain, backend: str = "numpy") -> str:
+    """The name of the method :func:`measurer_reachability` uses for ``chain`` with ``backend``."""
+    check_reachability_backend(backend)
+    try:
+        SphericalArm.from_chain(chain)
+    except ModelError:
+        return NUMERIC_METHOD
+    return CLOSED_FORM_TORCH_METHOD if backend == "torch" else CLOSED_FORM_METHOD
 
 
 def measurer_reachability(

@@ -1,0 +1,65 @@
+"""Issue 28: the feasible pool's candidates shared between the cores (forked workers) give the verdicts of
+one process, bit for bit; the numeric IK (its seeds drawn per call) is never shared."""
+
+import pytest
+
+import optcal.forked_calls as forked_calls
+import optcal.planners.pool.shared_workspace as sw
+from optcal.files.setup_file import read_setup_file
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.pool.candidates import candidate_pool
+from tests.test_setup_file import EXAMPLE
+
+FIELDS = ("ok", "q_measurer_rad", "measurer_margin_rad", "clearance_m", "reason")
+
+
+def _bits(feas):
+    out = []
+    for f in FIELDS:
+        a = getattr(feas, f)
+        out.append((a.dtype.str, a.shape, a.tobytes()))  # floats by their bits: NaN and -0.0 included
+    return out, feas.method, feas.clearance_checked
+
+
+@pytest.fixture(scope="module")
+def candidates(tmp_path_factory):
+    """The example's setup with a manipulability floor and a table: every verdict's branch is taken."""
+    path = tmp_path_factory.mktemp("split") / "s.toml"
+    path.write_text(EXAMPLE.read_text() + "\n[plan]\nmin_manipulability = 0.05\n" + (
+        '\n[[plan.obstacles]]\nname = "table"\na_m = [0.2, -1.0, 0.35]\nb_m = [0.2, 1.0, 0.35]\nradius_m = 0.1\n'
+    ))
+    setup = read_setup_file(path)
+    chain = setup.chain
+    q, _ = candidate_pool(chain.lower_rad, chain.upper_rad, sw.SPLIT_MIN + 905, plan_settings(setup).joint_margin_rad, 0)
+    return setup, q
+
+
+def test_shared_between_cores_the_verdicts_are_those_of_one_process(candidates, monkeypatch):
+    setup, q = candidates
+    parts = []
+    real = forked_calls.call_all
+    monkeypatch.setattr(sw, "call_all", lambda calls, workers=None: parts.append(len(calls)) or real(calls, workers))
+    one = sw.shared_workspace(setup, q, workers=1)
+    assert parts == [1] and forked_calls.available_cores() >= 1
+    assert set(one.reason) == set(sw.REASON_WORDS) - {"prior corner"}  # every branch taken
+    parts.clear()
+    two = sw.shared_workspace(setup, q, workers=2)
+    assert parts == [2]  # the two halves, one round
+    assert _bits(two) == _bits(one)
+    parts.clear()
+    odd = sw.shared_workspace(setup, q, workers=3, chunk_size=1200)  # five parts of 1200 rows or fewer, three a round
+    assert parts == [3, 2]
+    assert _bits(odd) == _bits(one)
+
+
+def test_few_candidates_and_the_numeric_ik_stay_in_this_process(candidates, monkeypatch):
+    setup, q = candidates
+    rounds = []
+    monkeypatch.setattr(sw, "call_all", lambda calls, workers=None: rounds.append(len(calls)) or [c() for c in calls])
+    sw.shared_workspace(setup, q[: sw.SPLIT_MIN - 1], workers=2)
+    assert rounds == [1]
+    chain = setup.planning_measurer()
+    monkeypatch.setattr(sw, "reachability_method", lambda arm, backend: "numeric" if arm is chain else "?")
+    rounds.clear()
+    sw.shared_workspace(setup, q, workers=2, chunk_size=2000)  # per chunk, as one process computes them
+    assert rounds == [1, 1, 1]
