@@ -50,6 +50,25 @@ def test_information_grows_with_poses_and_ignores_order():
     np.testing.assert_allclose(shuffled.information(), F_all, rtol=1e-12, atol=1e-6)
 
 
+def test_design_information_blocks_are_the_designs_jacobian_bit_for_bit():
+    """A plan's blocks come from the identifiability analysis's own evaluation (issue 28): the same bits
+    as the design's pose Jacobians; a measured problem's (whose orientation rows depend on the
+    measurements) are still the design's, not the data's."""
+    from optcal.files.pose_set import PoseSet
+    from optcal.synthetic.simulation import true_poses
+
+    setup = leg_setup()
+    poses = random_poses(setup, 40, seed=5)
+    measured = PoseSet(poses.joint_names, poses.q_rad, true_poses(setup, poses.q_rad, truth_away(setup)), True)
+    for problem in (build_problem(setup, poses), build_problem(setup, measured)):
+        x = problem.zero()
+        info = design_information(problem, x)
+        est = np.flatnonzero(info.identifiability.estimated)
+        plain = problem.replace(T_world_tool_measured=None).pose_jacobians(x)[:, :, est]
+        assert info.blocks.shape == plain.shape and info.blocks.tobytes() == plain.tobytes()
+    assert problem.pose_jacobians(x).tobytes() != problem.replace(T_world_tool_measured=None).pose_jacobians(x).tobytes()
+
+
 def test_residual_is_zero_at_the_truth_and_rows_are_noise_weighted():
     setup = leg_setup()
     poses = random_poses(setup, 8)

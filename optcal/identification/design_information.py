@@ -12,6 +12,7 @@ a small product (no forward kinematics per design).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -148,8 +149,13 @@ def design_information(
     poses (a design); ``identifiability`` defaults to the analysis of ``problem`` at ``x``.
     """
     x = problem.zero() if x is None else np.asarray(x, dtype=float)
-    ident = analyse_identifiability(problem, x) if identifiability is None else identifiability
+    seen: dict[str, Any] = {}
+    if identifiability is not None:
+        ident = identifiability
+    else:  # a plan's data Jacobian is its design's: the analysis's evaluation serves the blocks too
+        ident = analyse_identifiability(problem, x, seen if problem.T_world_tool_measured is None else None)
     est = np.flatnonzero(ident.estimated)
     design = problem.replace(T_world_tool_measured=None)
-    blocks = design.pose_jacobians(x)[:, :, est]
+    J = seen.get("data_jacobian")  # none where measured, or on the stacked path (a large problem)
+    blocks = (design.pose_jacobians(x) if J is None else J.reshape(problem.n_poses, -1, problem.n_parameters))[:, :, est]
     return DesignInformation(design, ident, x, est, blocks, design.prior_jacobian()[:, est])

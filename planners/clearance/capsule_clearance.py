@@ -105,7 +105,7 @@ def world_capsules(
     links = link_columns(chain, t)  # the child link of joint k at k - 1; the base (identity) is link 0
     R_wb, p_wb = T[..., :3, :3], T[..., :3, 3]
     at_base = T.shape == (4, 4) and np.array_equal(T, np.eye(4))
-    for k in np.unique(link_of):
+    for k in sorted(set(link_of.tolist())):  # np.unique would import numpy.ma (numpy 2.4)
         on_link = np.flatnonzero(link_of == k)
         pts = ends[on_link].reshape(-1, 3)  # (2m, 3)
         used = [int(c) for c in np.flatnonzero(np.any(pts != 0.0, axis=0))]  # the axes the ends lie along

@@ -119,7 +119,7 @@ def feasible_pool(
         size=int(pool_size),
         feasible=int(ok.size),
         failed={REASON_WORDS.get(k, k): int(v) for k, v in feas.counts().items() if k != "ok"},
-        feasible_by_source={str(s): int(np.sum(feas.ok & (source == s))) for s in np.unique(source)},
+        feasible_by_source={str(s): int(np.sum(feas.ok & (source == s))) for s in sorted(set(source.tolist()))},
         reachability=feas.method,
         clearance_checked=feas.clearance_checked,
     )
