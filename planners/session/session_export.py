@@ -27,6 +27,7 @@ import csv
 import io
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -34,6 +35,7 @@ import numpy.typing as npt
 
 from optcal.files.float_text import format_float, format_floats
 from optcal.files.units import rad_to_deg
+from optcal.forked_calls import call_named
 from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION, RunnableSession
 
 if TYPE_CHECKING:
@@ -206,12 +208,13 @@ def session_pose_list_csv(session: RunnableSession, setup: Setup | None = None, 
 
 
 def session_files(session: RunnableSession, loads: SessionLoads | None = None) -> dict[str, str]:
-    """File name -> text of every session file."""
-    return {
-        "session.csv": session_csv(session),
-        "leg_trajectory.yaml": leg_trajectory_yaml(session),
-        "measurements_template.csv": measurements_template_csv(session, loads),
-    }
+    """File name -> text of every session file; the two long ones written at once on two cores where
+    there are (:func:`optcal.forked_calls.call_named`: the same texts)."""
+    files = call_named({
+        "session.csv": partial(session_csv, session),
+        "leg_trajectory.yaml": partial(leg_trajectory_yaml, session),
+    })
+    return {**files, "measurements_template.csv": measurements_template_csv(session, loads)}
 
 
 def session_summary(session: RunnableSession) -> str:

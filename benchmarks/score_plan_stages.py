@@ -1,0 +1,212 @@
+"""What a user of ``optcal score`` and ``optcal plan`` waits for besides the design and the chaining, old against new.
+
+Issue 28's stages of the feasible pool, the score's other stages and imports, and the plan's
+export, each timed in fresh processes of this tree and of a git worktree of ``--base`` (each
+tree's own ``planners/``, as scripts/output_identity.py runs them), alternating (old first, then
+new first, ...), ``--repeats`` times, one BLAS thread and ``OPTCAL_CACHE=off``:
+
+- ``score``: ``optcal score --setup examples/setup.toml --data examples/plan.csv`` as the CLI
+  runs it, in one process: the imports, the setup and data, the problem and its indices, the
+  feasible pool, the dataset's own poses' workspace, the pool's information blocks, the optimised
+  design of the same size (another engineer's work: shown, not counted in "the rest"), the rest of
+  the scoring (weakest directions, leverage), score.json, the summary and the writing; and the
+  whole process from outside;
+- ``plan``: the plan's feasible pool (``feasible_pool(setup, 20000)``), its information blocks
+  (``design_information`` of the pool as ``plan_session`` makes them) and the session's export
+  (``session_files`` of the example's 30-pose session, planned once here and pickled).
+
+Per stage the median wall time, the median CPU time (this process and its forked workers), old,
+new and the ratio; the load average before and after; and whether both trees gave the same bytes
+(score.json, the pool, the blocks, the session files): exit 1 when not.
+
+Run: ``.venv/bin/python benchmarks/score_plan_stages.py --base 52d7b98 [--repeats 5]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from output_identity import TREE_FOLDERS  # noqa: E402
+
+# Runs in a subprocess on one tree, after TREE_FOLDERS; argv: tree (popped), what, out folder, session pickle.
+_STAGES = """
+import hashlib, json, os, time
+stages = {}
+
+def cpu():
+    t = os.times()
+    return time.process_time() + t.children_user + t.children_system
+
+def add(name, wall, used):
+    s = stages.setdefault(name, [0.0, 0.0])
+    s[0] += wall
+    s[1] += used
+
+def timed(name, f):
+    def wrapper(*a, **k):
+        t, c = time.perf_counter(), cpu()
+        try:
+            return f(*a, **k)
+        finally:
+            add(name, time.perf_counter() - t, cpu() - c)
+    return wrapper
+
+last = [time.perf_counter(), cpu()]
+def mark(name):
+    t, c = time.perf_counter(), cpu()
+    add(name, t - last[0], c - last[1])
+    last[:] = [t, c]
+
+what, out, session_file = sys.argv[1], sys.argv[2], sys.argv[3]
+digest = hashlib.sha256()
+if what == "score":
+    import optcal.app.cli
+    mark("import: the CLI")
+    from optcal.app.output_set import write_output_set
+    from optcal.app import score_job
+    import optcal.planners.scoring.dataset_score as ds
+    mark("import: the score job")
+    score_job.as_setup = timed("setup and data", score_job.as_setup)
+    score_job.as_poses = timed("setup and data", score_job.as_poses)
+    inner = {"feasible pool": "feasible_pool", "own poses' workspace": "shared_workspace",
+             "problem and indices": "design_information", "optimised design (not this work)": "optimised_design"}
+    for name, attr in inner.items():
+        setattr(ds, attr, timed(name, getattr(ds, attr)))
+    ds.build_problem = timed("problem and indices", ds.build_problem)
+    ds.DesignInformation.evaluated = timed("pool information blocks", ds.DesignInformation.evaluated)
+    job = score_job.score("examples/setup.toml", "examples/plan.csv")
+    mark("score_dataset")
+    files = job.files()
+    mark("score.json")
+    job.summary()
+    mark("summary")
+    write_output_set(out, files, job.inputs)
+    mark("writing")
+    inside = sum(stages[k][0] for k in (*inner, "setup and data", "pool information blocks") if k in stages)
+    used = sum(stages[k][1] for k in (*inner, "setup and data", "pool information blocks") if k in stages)
+    wall, c = stages.pop("score_dataset")
+    stages["the rest of the scoring"] = [wall - inside, c - used]
+    digest.update(files["score.json"].encode())
+else:
+    import pickle
+    import numpy as np
+    from optcal.files.setup_file import read_setup_file
+    from optcal.identification.design_information import design_information
+    from optcal.kinematics.forward_kinematics import fastest_backend
+    from optcal.planners.plan.plan_design import design_problem
+    from optcal.planners.pool.feasible_pool import feasible_pool
+    from optcal.planners.session.session_export import session_files
+    setup = read_setup_file("examples/setup.toml")
+    mark("imports and setup")
+    pool = feasible_pool(setup, 20000)
+    mark("feasible pool")
+    info = design_information(design_problem(setup, pool.q_rad, fastest_backend(pool.size)))
+    mark("information blocks")
+    with open(session_file, "rb") as f:
+        session, loads = pickle.load(f)
+    mark("(the session unpickled)")
+    texts = session_files(session, loads)
+    mark("session export")
+    for a in (pool.q_rad, pool.q_measurer_rad, pool.index, pool.feasibility.reason, info.blocks):
+        digest.update(np.ascontiguousarray(a).tobytes())
+    for name in sorted(texts):
+        digest.update(texts[name].encode())
+print(json.dumps({"stages": stages, "digest": digest.hexdigest()[:16]}))
+"""
+
+
+def _session(path: Path) -> None:
+    """Plan the example's 30-pose session with this checkout and pickle it with its loads."""
+    code = (
+        "import pickle, sys\nfrom optcal.app.plan_job import plan\n"
+        "job = plan('examples/setup.toml', 30)\n"
+        "with open(sys.argv[1], 'wb') as f:\n    pickle.dump((job.planned.session, job._session_loads()), f)\n"
+    )
+    subprocess.run([sys.executable, "-c", code, str(path)], cwd=ROOT, env=_env(ROOT), check=True)
+
+
+def _env(tree: Path) -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+           "MKL_NUM_THREADS": "1", "OPTCAL_CACHE": "off"}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # as a user runs it: bytecode written and read
+    return env
+
+
+def _run(tree: Path, what: str, out: Path, session: Path) -> dict:
+    """One fresh process of ``what`` on ``tree``: its stages, its digest and, from outside, its whole wall and CPU."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", TREE_FOLDERS + _STAGES, str(tree), what, str(out), str(session)],
+                          cwd=tree, env=_env(tree), capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(f"{what} on {tree} failed:\n{done.stderr}")
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    result = json.loads(done.stdout.splitlines()[-1])
+    used = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    result["stages"]["the whole process (from outside)"] = [wall, used]
+    return result
+
+
+def _report(what: str, runs: dict[str, list[dict]], base: str) -> bool:
+    digests = {name: {r["digest"] for r in got} for name, got in runs.items()}
+    same = digests["old"] == digests["new"] and len(digests["new"]) == 1
+    print(f"{what}: median of {len(runs['new'])} runs, wall / CPU (with forked workers) [s]; old = {base}")
+    print(f"  {'stage':40s} {'old wall':>9s} {'new wall':>9s} {'ratio':>6s}   {'old CPU':>8s} {'new CPU':>8s} {'ratio':>6s}")
+    for stage in runs["new"][0]["stages"]:
+        row = []
+        for k in (0, 1):
+            old = statistics.median(r["stages"].get(stage, [0.0, 0.0])[k] for r in runs["old"])
+            new = statistics.median(r["stages"][stage][k] for r in runs["new"])
+            row.append((old, new, old / new if new > 0 else float("nan")))
+        (ow, nw, rw), (oc, nc, rc) = row
+        print(f"  {stage:40s} {ow:9.3f} {nw:9.3f} {rw:6.2f}   {oc:8.3f} {nc:8.3f} {rc:6.2f}")
+    print(f"  outputs: {'identical' if same else 'DIFFERENT'} (digests old {' '.join(sorted(digests['old']))}, "
+          f"new {' '.join(sorted(digests['new']))})", flush=True)
+    return same
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--base", default="52d7b98", help="the commit to compare with (default: before this round)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--only", choices=["score", "plan"], help="one of the two (default: both)")
+    args = parser.parse_args(argv)
+    load = os.getloadavg()
+    same = True
+    with tempfile.TemporaryDirectory() as tmp:
+        session = Path(tmp) / "session.pkl"
+        _session(session)
+        base = Path(tmp) / "base"
+        subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
+        try:
+            for what in ("score", "plan"):
+                if args.only not in (None, what):
+                    continue
+                runs: dict[str, list[dict]] = {"old": [], "new": []}
+                for k in range(args.repeats):  # interleaved, the order swapped each time: the load falls on both
+                    order = (("old", base), ("new", ROOT)) if k % 2 == 0 else (("new", ROOT), ("old", base))
+                    for name, tree in order:
+                        runs[name].append(_run(tree, what, Path(tmp) / f"{what}_{name}_{k}", session))
+                same &= _report(what, runs, args.base)
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
+    print(f"load average before {' '.join(f'{x:.2f}' for x in load)}, after "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores)")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
