@@ -28,13 +28,26 @@ def test_without_scipys_table_scipys_engine_draws_the_same(monkeypatch):
     """scipy moved its direction numbers' file: its own engine, the same points and generator left."""
     from optcal.planners.pool import sobol_points
 
-    def moved():
+    def moved(d):
         raise FileNotFoundError("_sobol_direction_numbers.npz")
 
     monkeypatch.setattr(sobol_points, "_direction_numbers", moved)
     ours, theirs = np.random.default_rng(3), np.random.default_rng(3)
     np.testing.assert_array_equal(scrambled_sobol(6, 5, ours), qmc.Sobol(6, scramble=True, rng=theirs).random_base2(5))
     np.testing.assert_array_equal(ours.uniform(size=4), theirs.uniform(size=4))
+
+
+@pytest.mark.parametrize("d", [1, 6, 40])
+def test_the_points_come_from_the_table_read_in_part_not_from_scipys_engine(d, monkeypatch):
+    """Only the table's leading part is read (issue 28): the same points, and never scipy's engine."""
+    import sys
+
+    from optcal.planners.pool import sobol_points
+
+    want = qmc.Sobol(d, scramble=True, rng=np.random.default_rng(4)).random_base2(6)
+    sobol_points._direction_numbers.cache_clear()
+    monkeypatch.setitem(sys.modules, "scipy.stats", None)  # the fallback's import fails
+    np.testing.assert_array_equal(scrambled_sobol(d, 6, np.random.default_rng(4)), want)
 
 
 def test_points_are_a_low_discrepancy_net():

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import importlib.util
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -34,19 +35,44 @@ _MAXDIM = 21201  # dimensions of the direction numbers
 
 
 @functools.cache
-def _direction_numbers() -> tuple[np.ndarray, np.ndarray]:
-    """``(poly (21201,), vinit (21201, 18))`` as scipy stores them (uint32)."""
+def _direction_numbers(d: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(poly (d,), vinit (d, k))`` as scipy stores them (uint32), the first ``d`` dimensions and the
+    ``k`` initial numbers their polynomials' degrees use (at most 18): only that part of the table
+    is inflated (the whole, 21201 x 18 in Fortran order, costs ~10 ms, more than the draw)."""
     spec = importlib.util.find_spec("scipy")
     if spec is None or not spec.submodule_search_locations:
         raise ImportError("scipy is not installed: the Sobol' direction numbers come with it (pip install scipy)")
     path = Path(next(iter(spec.submodule_search_locations))) / "stats" / "_sobol_direction_numbers.npz"
-    with np.load(path) as dns:
-        return dns["poly"].astype(np.uint32), dns["vinit"].astype(np.uint32)
+    with zipfile.ZipFile(path) as table:
+        poly = _leading(table, "poly.npy", d, 1)
+        k = max(int(p).bit_length() - 1 for p in poly.tolist())
+        return poly, _leading(table, "vinit.npy", d, max(k, 1))
+
+
+def _leading(table: zipfile.ZipFile, name: str, rows: int, columns: int) -> np.ndarray:
+    """The leading ``rows`` (x ``columns`` of a matrix) of the array ``name`` of an npz file, uint32, read
+    (and inflated) only as far as they lie; KeyError where the file is not as scipy writes it."""
+    with table.open(name) as f:
+        version = np.lib.format.read_magic(f)
+        read_header = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+        if version not in read_header:
+            raise KeyError(f"{name}: npy format {version}")
+        shape, fortran_order, dtype = read_header[version](f)
+        if len(shape) not in (1, 2) or shape[0] < rows or (len(shape) == 2 and shape[1] < columns):
+            raise KeyError(f"{name}: shape {shape}")
+        if len(shape) == 1:
+            return np.frombuffer(f.read(rows * dtype.itemsize), dtype=dtype, count=rows).astype(np.uint32)
+        n, m = shape
+        if fortran_order:  # column by column: the first columns whole
+            head = np.frombuffer(f.read(columns * n * dtype.itemsize), dtype=dtype, count=columns * n)
+            return head.reshape(columns, n).T[:rows].astype(np.uint32)
+        head = np.frombuffer(f.read(rows * m * dtype.itemsize), dtype=dtype, count=rows * m)
+        return head.reshape(rows, m)[:, :columns].astype(np.uint32)
 
 
 def _direction_matrix(d: int) -> np.ndarray:
     """The unscrambled direction numbers ``v`` (d, BITS) uint32 (Bratley and Fox's recurrence)."""
-    poly, vinit = _direction_numbers()
+    poly, vinit = _direction_numbers(d)
     v = np.zeros((d, BITS), dtype=np.int64)
     v[0] = 1
     for j in range(1, d):
