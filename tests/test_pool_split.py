@@ -5,6 +5,7 @@ import pytest
 
 import optcal.forked_calls as forked_calls
 import optcal.planners.pool.shared_workspace as sw
+from optcal.errors import ArgumentError
 from optcal.files.setup_file import read_setup_file
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.pool.candidates import candidate_pool
@@ -50,6 +51,13 @@ def test_shared_between_cores_the_verdicts_are_those_of_one_process(candidates, 
     odd = sw.shared_workspace(setup, q, workers=3, chunk_size=1200)  # five parts of 1200 rows or fewer, three a round
     assert parts == [3, 2]
     assert _bits(odd) == _bits(one)
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, True, "2"])
+def test_a_bad_worker_count_names_the_rule(candidates, workers):
+    setup, q = candidates
+    with pytest.raises(ArgumentError, match=r"^workers must be a whole number"):
+        sw.shared_workspace(setup, q[:3], workers=workers)
 
 
 def test_few_candidates_and_the_numeric_ik_stay_in_this_process(candidates, monkeypatch):

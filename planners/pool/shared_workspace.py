@@ -28,6 +28,7 @@ from functools import partial
 import numpy as np
 import numpy.typing as npt
 
+from optcal.errors import ArgumentError
 from optcal.files.setup_file import Setup
 from optcal.forked_calls import available_cores, call_all
 from optcal.kinematics.chain import Chain
@@ -214,11 +215,13 @@ def shared_workspace(
     ``chunk_size`` at a time.
     """
     check_reachability_backend(backend)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1):
+        raise ArgumentError("workers", f"must be a whole number of processes >= 1 (or None: one a core), got {workers!r}")
     t0 = time.perf_counter()
     q = np.asarray(q_rad, dtype=float)
     N = q.shape[0]
     bodies = _Bodies.of(setup, backend)
-    cores = available_cores() if workers is None else max(1, int(workers))
+    cores = available_cores() if workers is None else int(workers)
     done: list[Verdicts] = []
     for parts in _rounds(bodies, N, chunk_size, cores):
         done += call_all([partial(_verdicts, bodies, q[sl]) for sl in parts], workers=len(parts))
