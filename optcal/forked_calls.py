@@ -24,7 +24,7 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, TypeVar
 
-__all__ = ["ForkedCalls", "available_cores", "call_all", "call_named"]
+__all__ = ["ForkedCalls", "available_cores", "call_all", "call_named", "idle_cores"]
 
 K = TypeVar("K")
 T = TypeVar("T")
@@ -39,6 +39,19 @@ def available_cores() -> int:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not Linux
         return os.cpu_count() or 1
+
+
+def idle_cores() -> int:
+    """The available cores less those other work keeps busy (the 1-minute load average, rounded), at
+    least 1: the processes a batch of calls can keep busy without waiting for each other's core.
+    A batch split between more processes than there are idle cores costs more than it saves
+    (the forks, the copies of the pages written while they run, the values sent back)."""
+    cores = available_cores()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # not available here: every core counts as idle
+        return cores
+    return max(1, min(cores, round(cores - load)))
 
 
 def _forkable() -> bool:

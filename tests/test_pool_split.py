@@ -53,6 +53,30 @@ def test_shared_between_cores_the_verdicts_are_those_of_one_process(candidates, 
     assert _bits(odd) == _bits(one)
 
 
+def test_by_default_the_candidates_are_shared_between_the_idle_cores(candidates, monkeypatch):
+    setup, q = candidates
+    parts = []
+    monkeypatch.setattr(sw, "call_all", lambda calls, workers=None: parts.append(len(calls)) or [c() for c in calls])
+    monkeypatch.setattr(sw, "SPLIT_MIN", 12)
+    for idle in (1, 2, 3):
+        monkeypatch.setattr(sw, "idle_cores", lambda idle=idle: idle)
+        sw.shared_workspace(setup, q[:12])
+    assert parts == [1, 2, 3]
+
+
+def test_idle_cores_are_the_cores_less_the_load_average(monkeypatch):
+    monkeypatch.setattr(forked_calls, "available_cores", lambda: 4)
+    for load, idle in ((0.0, 4), (0.4, 4), (1.4, 3), (1.6, 2), (3.2, 1), (9.0, 1)):
+        monkeypatch.setattr(forked_calls.os, "getloadavg", lambda load=load: (load, 0.0, 0.0))
+        assert forked_calls.idle_cores() == idle
+
+    def unknown():
+        raise OSError("no load average here")
+
+    monkeypatch.setattr(forked_calls.os, "getloadavg", unknown)
+    assert forked_calls.idle_cores() == 4
+
+
 @pytest.mark.parametrize("workers", [0, -1, 1.5, True, "2"])
 def test_a_bad_worker_count_names_the_rule(candidates, workers):
     setup, q = candidates

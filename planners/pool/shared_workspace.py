@@ -30,7 +30,7 @@ import numpy.typing as npt
 
 from optcal.errors import ArgumentError
 from optcal.files.setup_file import Setup
-from optcal.forked_calls import available_cores, call_all
+from optcal.forked_calls import call_all, idle_cores
 from optcal.kinematics.chain import Chain
 from optcal.kinematics.forward_kinematics import fk, fk_jacobian
 from optcal.kinematics.rigid_motion import inverse_transform
@@ -210,9 +210,9 @@ def shared_workspace(
     backend: the closed-form reachability's, ``"numpy"`` (default) or ``"torch"``
     (:func:`optcal.planners.reachability.measurer.measurer_reachability`; the same verdicts, torch optional);
     a measurer outside the closed form's class uses numeric IK either way. ``workers``: the processes
-    that share the closed form's candidates (default: one a core, :func:`optcal.forked_calls.call_all`;
-    the verdicts are the same whatever the number, bit for bit); the others are checked here,
-    ``chunk_size`` at a time.
+    that share the closed form's candidates (:func:`optcal.forked_calls.call_all`; default: one an
+    idle core, :func:`optcal.forked_calls.idle_cores`; the verdicts are the same whatever the
+    number, bit for bit); the others are checked here, ``chunk_size`` at a time.
     """
     check_reachability_backend(backend)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1):
@@ -221,7 +221,7 @@ def shared_workspace(
     q = np.asarray(q_rad, dtype=float)
     N = q.shape[0]
     bodies = _Bodies.of(setup, backend)
-    cores = available_cores() if workers is None else int(workers)
+    cores = idle_cores() if workers is None else int(workers)
     done: list[Verdicts] = []
     for parts in _rounds(bodies, N, chunk_size, cores):
         done += call_all([partial(_verdicts, bodies, q[sl]) for sl in parts], workers=len(parts))

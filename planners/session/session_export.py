@@ -35,7 +35,7 @@ import numpy.typing as npt
 
 from optcal.files.float_text import format_float, format_floats
 from optcal.files.units import rad_to_deg
-from optcal.forked_calls import call_named
+from optcal.forked_calls import call_named, idle_cores
 from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION, RunnableSession
 
 if TYPE_CHECKING:
@@ -208,12 +208,12 @@ def session_pose_list_csv(session: RunnableSession, setup: Setup | None = None, 
 
 
 def session_files(session: RunnableSession, loads: SessionLoads | None = None) -> dict[str, str]:
-    """File name -> text of every session file; the two long ones written at once on two cores where
-    there are (:func:`optcal.forked_calls.call_named`: the same texts)."""
+    """File name -> text of every session file; the two long ones written at once where two cores are
+    idle (:func:`optcal.forked_calls.call_named`, :func:`optcal.forked_calls.idle_cores`: the same texts)."""
     files = call_named({
         "session.csv": partial(session_csv, session),
         "leg_trajectory.yaml": partial(leg_trajectory_yaml, session),
-    })
+    }, idle_cores())
     return {**files, "measurements_template.csv": measurements_template_csv(session, loads)}
 
 
