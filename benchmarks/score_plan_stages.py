@@ -13,7 +13,10 @@ new first, ...), ``--repeats`` times, one BLAS thread and ``OPTCAL_CACHE=off``:
   whole process from outside;
 - ``plan``: the plan's feasible pool (``feasible_pool(setup, 20000)``), its information blocks
   (``design_information`` of the pool as ``plan_session`` makes them) and the session's export
-  (``session_files`` of the example's 30-pose session, planned once here and pickled).
+  (``session_files`` of the example's 30-pose session, planned once here and pickled); in the new
+  tree also the pool and the export with one and with two cores forced (by default they take the
+  idle cores, ``optcal.forked_calls.idle_cores``, which the load decides), each checked equal to
+  the default's.
 
 Per stage the median wall time, the median CPU time (this process and its forked workers), old,
 new and the ratio; the load average before and after; and whether both trees gave the same bytes
@@ -123,6 +126,19 @@ else:
         digest.update(np.ascontiguousarray(a).tobytes())
     for name in sorted(texts):
         digest.update(texts[name].encode())
+    import optcal.forked_calls as fc
+    if hasattr(fc, "idle_cores"):  # this round's trees: the split forced each way (the default follows the load)
+        import optcal.planners.pool.shared_workspace as sw
+        import optcal.planners.session.session_export as se
+        for cores in (1, 2):
+            sw.idle_cores = se.idle_cores = lambda cores=cores: cores
+            mark("(between)")
+            same = feasible_pool.__wrapped__(setup, 20000)
+            mark(f"feasible pool, {cores} core(s) forced")
+            same_texts = session_files(session, loads)
+            mark(f"session export, {cores} core(s) forced")
+            assert same_texts == texts and same.q_measurer_rad.tobytes() == pool.q_measurer_rad.tobytes()
+        stages.pop("(between)")
 print(json.dumps({"stages": stages, "digest": digest.hexdigest()[:16]}))
 """
 
@@ -166,9 +182,13 @@ def _report(what: str, runs: dict[str, list[dict]], base: str) -> bool:
     print(f"{what}: median of {len(runs['new'])} runs, wall / CPU (with forked workers) [s]; old = {base}")
     print(f"  {'stage':40s} {'old wall':>9s} {'new wall':>9s} {'ratio':>6s}   {'old CPU':>8s} {'new CPU':>8s} {'ratio':>6s}")
     for stage in runs["new"][0]["stages"]:
+        if stage not in runs["old"][0]["stages"]:  # forced settings only the new tree has
+            nw, nc = (statistics.median(r["stages"][stage][k] for r in runs["new"]) for k in (0, 1))
+            print(f"  {stage:40s} {'-':>9s} {nw:9.3f} {'':6s}   {'-':>8s} {nc:8.3f}")
+            continue
         row = []
         for k in (0, 1):
-            old = statistics.median(r["stages"].get(stage, [0.0, 0.0])[k] for r in runs["old"])
+            old = statistics.median(r["stages"][stage][k] for r in runs["old"])
             new = statistics.median(r["stages"][stage][k] for r in runs["new"])
             row.append((old, new, old / new if new > 0 else float("nan")))
         (ow, nw, rw), (oc, nc, rc) = row

@@ -16,8 +16,6 @@ inside a call itself (no nested forks). Reports draw their figures so
 
 from __future__ import annotations
 
-import multiprocessing
-import multiprocessing.connection
 import os
 import pickle
 import traceback
@@ -55,6 +53,8 @@ def idle_cores() -> int:
 
 
 def _forkable() -> bool:
+    import multiprocessing  # here: a batch run in this process alone imports none of it (~10 ms)
+
     return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
 
 
@@ -107,6 +107,8 @@ def _received(process, receive, others: Sequence[Any]) -> list:
     """What a worker drew, once it has sent it. A worker that died first (killed, out of memory) is an
     error, this one or any of ``others`` (the batch's other processes: one may have died holding the
     core this one waits for)."""
+    import multiprocessing.connection
+
     watched = {p.sentinel: p for p in others if p is not process}
     while True:
         ready = multiprocessing.connection.wait([receive, *watched])
@@ -140,6 +142,8 @@ class ForkedCalls(Generic[K, T]):
         self._forks = self._cores > 1 and _forkable() and not _in_call
         self._workers: list[tuple[Any, Any]] = []  # (process, receiving end)
         if self._forks:
+            import multiprocessing
+
             ctx = multiprocessing.get_context("fork")
             self._ctx = ctx
             self._counter = ctx.Value("q", 0)
