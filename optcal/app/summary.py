@@ -6,15 +6,19 @@ same rules as the reports' verdicts, in the same words (:func:`optcal.results.no
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from optcal.files.units import m_to_mm, rad_to_deg, transform_to_xyz_rpy
 from optcal.identification.parameters import FRAME_COMPONENTS
 from optcal.option_words import option
-from optcal.results.calibration_result import STD_KINDS, CalibrationResult
 from optcal.results.compliance_result import compliance_lines
 from optcal.results.noise_check import NoiseVerdict
 from optcal.results.residual_stats import ResidualStats
+
+if TYPE_CHECKING:  # a type only: a score or a plan summarises no calibration (its module costs ~15 ms)
+    from optcal.results.calibration_result import CalibrationResult
 
 __all__ = [
     "calibration_summary",
@@ -151,6 +155,8 @@ def _residual_lines(result: CalibrationResult) -> list[str]:
 
 def _noise_lines(result: CalibrationResult) -> list[str]:
     """The noise seen against the model, chi²/dof, what the stds are."""
+    from optcal.results.calibration_result import STD_KINDS  # lazily: see the imports
+
     noise = result.problem.noise
     ori = f", {result.noise_orientation_deg:.4g} deg" if result.noise_orientation_deg is not None else ""
     lines = [

@@ -13,13 +13,16 @@ from __future__ import annotations
 
 import csv
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import format_float
-from optcal.results.calibration_result import CalibrationResult
 from optcal.results.joint_compliance import JointCompliance, compliance_section, compliances_at
+
+if TYPE_CHECKING:  # a type only: the summaries import this module where no calibration is made
+    from optcal.results.calibration_result import CalibrationResult
 
 __all__ = [
     "JointCompliance",

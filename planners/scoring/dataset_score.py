@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 
@@ -50,7 +50,9 @@ from optcal.planners.scoring.score_result import (
     PosesToAdd,
     WeakDirection,
 )
-from optcal.results.calibration_result import CalibrationResult
+
+if TYPE_CHECKING:  # a type only: a pose list's score needs no calibration result
+    from optcal.results.calibration_result import CalibrationResult
 
 __all__ = ["MAX_MONTE_CARLO", "DatasetScore", "Progress", "score_dataset"]
 

@@ -18,11 +18,12 @@ from optcal.identification.design_information import DesignInformation
 from optcal.identification.identifiability import Identifiability
 from optcal.identification.observability import ObservabilityIndices
 from optcal.planners.plan.plan_result import STD_UNITS
-from optcal.results.calibration_result import CalibrationResult
 from optcal.results.noise_check import NoiseCheck, NoiseVerdict, noise_verdict
 from optcal.results.outliers import FlaggedPose
 
-if TYPE_CHECKING:  # a type only: importing it imports every solver (scipy.optimize)
+if TYPE_CHECKING:  # types only: the Monte Carlo imports every solver (scipy.optimize); a pose list's score
+    # needs no calibration result (~15 ms of imports)
+    from optcal.results.calibration_result import CalibrationResult
     from optcal.synthetic.monte_carlo import MonteCarlo
 
 __all__ = [
