@@ -21,6 +21,7 @@ from optcal.errors import ArgumentError
 from optcal.identification.identifiability import Identifiability, analyse_identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.observability import ObservabilityIndices, indices_of_jacobian
+from optcal.identification.stacked_qr import is_large
 
 __all__ = ["DesignInformation", "design_information", "information_matrix", "predicted_covariance"]
 
@@ -152,10 +153,12 @@ def design_information(
     seen: dict[str, Any] = {}
     if identifiability is not None:
         ident = identifiability
-    else:  # a plan's data Jacobian is its design's: the analysis's evaluation serves the blocks too
-        ident = analyse_identifiability(problem, x, seen if problem.T_world_tool_measured is None else None)
+    else:  # a plan's data Jacobian is its design's: the analysis's evaluation serves the blocks too (but on
+        # the stacked path, which keeps no Jacobian)
+        plan = problem.T_world_tool_measured is None and not is_large(problem)
+        ident = analyse_identifiability(problem, x, seen if plan else None)
     est = np.flatnonzero(ident.estimated)
     design = problem.replace(T_world_tool_measured=None)
-    J = seen.get("data_jacobian")  # none where measured, or on the stacked path (a large problem)
+    J = seen.get("data_jacobian")
     blocks = (design.pose_jacobians(x) if J is None else J.reshape(problem.n_poses, -1, problem.n_parameters))[:, :, est]
     return DesignInformation(design, ident, x, est, blocks, design.prior_jacobian()[:, est])
