@@ -18,7 +18,8 @@ new first, ...), ``--repeats`` times, one BLAS thread and ``OPTCAL_CACHE=off``:
   idle cores, ``optcal.forked_calls.idle_cores``, which the load decides), each checked equal to
   the default's.
 
-Per stage the median wall time, the median CPU time (this process and its forked workers), old,
+Each tree runs once untimed first (its bytecode written: a fresh worktree has none). Per stage
+the median wall time, the median CPU time (this process and its forked workers), old,
 new and the ratio; the load average before and after; and whether both trees gave the same bytes
 (score.json, the pool, the blocks, the session files): exit 1 when not.
 
@@ -216,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
                 if args.only not in (None, what):
                     continue
                 runs: dict[str, list[dict]] = {"old": [], "new": []}
+                for name, tree in (("old", base), ("new", ROOT)):  # untimed: each tree's bytecode written first
+                    _run(tree, what, Path(tmp) / f"{what}_{name}_warm", session)
                 for k in range(args.repeats):  # interleaved, the order swapped each time: the load falls on both
                     order = (("old", base), ("new", ROOT)) if k % 2 == 0 else (("new", ROOT), ("old", base))
                     for name, tree in order:
