@@ -18,6 +18,11 @@ new first, ...), ``--repeats`` times, one BLAS thread and ``OPTCAL_CACHE=off``:
   idle cores, ``optcal.forked_calls.idle_cores``, which the load decides), each checked equal to
   the default's.
 
+- ``in-process`` (first): the functions changed (``shared_workspace`` on one core,
+  ``design_information``, ``session_files`` on one core), the base's modules loaded beside this
+  tree's in one process and called alternately: least and median wall and CPU, and whether they
+  return the same (less swayed by the others' load than fresh processes are).
+
 Each tree runs once untimed first (its bytecode written: a fresh worktree has none). Per stage
 the median wall time, the median CPU time (this process and its forked workers), old,
 new and the ratio; the load average before and after; and whether both trees gave the same bytes
@@ -144,6 +149,81 @@ print(json.dumps({"stages": stages, "digest": digest.hexdigest()[:16]}))
 """
 
 
+# Runs in one process of this tree; argv: base tree, session pickle, repeats. The changed functions of
+# the base (its shared_workspace, design_information and session_export modules, loaded under other
+# names beside this tree's) against this tree's, alternating call by call.
+_IN_PROCESS = """
+import importlib.util, json, pickle, statistics, sys, time
+import numpy as np
+base, session_file, repeats = sys.argv[1], sys.argv[2], int(sys.argv[3])
+
+def old(name, rel):
+    spec = importlib.util.spec_from_file_location(name, f"{base}/{rel}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+from optcal.files.setup_file import read_setup_file
+from optcal.identification import design_information as new_di
+from optcal.planners.plan.plan_design import design_problem
+from optcal.planners.pool import shared_workspace as new_sw
+from optcal.planners.pool.candidates import candidate_pool
+from optcal.planners.plan.plan_settings import plan_settings
+from optcal.planners.session import session_export as new_se
+old_sw = old("old_shared_workspace", "planners/pool/shared_workspace.py")
+old_di = old("old_design_information", "optcal/identification/design_information.py")
+old_se = old("old_session_export", "planners/session/session_export.py")
+setup = read_setup_file("examples/setup.toml")
+chain = setup.chain
+q, _ = candidate_pool(chain.lower_rad, chain.upper_rad, 20000, plan_settings(setup).joint_margin_rad, 0)
+feasible = q[new_sw.shared_workspace(setup, q, workers=1).ok]
+problem = design_problem(setup, feasible, "numpy")
+with open(session_file, "rb") as f:
+    session, loads = pickle.load(f)
+new_se.idle_cores = lambda: 1  # one process: the computation, not the split
+cases = {
+    "feasible pool (shared_workspace, 20000)": (lambda: old_sw.shared_workspace(setup, q),
+                                                lambda: new_sw.shared_workspace(setup, q, workers=1)),
+    "information blocks (design_information)": (lambda: old_di.design_information(problem).blocks,
+                                                lambda: new_di.design_information(problem).blocks),
+    "session export (session_files)": (lambda: old_se.session_files(session, loads),
+                                       lambda: new_se.session_files(session, loads)),
+}
+out = {}
+for name, (f_old, f_new) in cases.items():
+    a, b = f_old(), f_new()
+    same = (a == b) if isinstance(a, dict) else (a.ok.tobytes() == b.ok.tobytes() and
+        a.q_measurer_rad.tobytes() == b.q_measurer_rad.tobytes() and list(a.reason) == list(b.reason)
+        if hasattr(a, "ok") else a.tobytes() == b.tobytes())
+    times = {"old": [], "new": []}
+    for k in range(repeats):
+        for which, f in ((("old", f_old), ("new", f_new)) if k % 2 == 0 else (("new", f_new), ("old", f_old))):
+            t, c = time.perf_counter(), time.process_time()
+            f()
+            times[which].append((time.perf_counter() - t, time.process_time() - c))
+    out[name] = {"same": bool(same), **{w: [min(x[i] for x in v) for i in (0, 1)] + [statistics.median(x[i] for x in v)
+                 for i in (0, 1)] for w, v in times.items()}}
+print(json.dumps(out))
+"""
+
+
+def _in_process(base: Path, session: Path, repeats: int, ref: str) -> bool:
+    """The changed functions, old (``ref``) against new in one process, alternating: least and median."""
+    done = subprocess.run([sys.executable, "-c", _IN_PROCESS, str(base), str(session), str(repeats)], cwd=ROOT,
+                          env=_env(ROOT), capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(f"the in-process comparison failed:\n{done.stderr}")
+    got = json.loads(done.stdout.splitlines()[-1])
+    print(f"in one process, old ({ref}) and new alternating, {repeats} calls each, one core: least / median [s]")
+    print(f"  {'function':42s} {'old wall':>15s} {'new wall':>15s} {'old CPU':>15s} {'new CPU':>15s}  ratio")
+    for name, r in got.items():
+        (ow, oc, mow, moc), (nw, nc, mnw, mnc) = r["old"], r["new"]
+        print(f"  {name:42s} {ow:7.3f} {mow:7.3f} {nw:7.3f} {mnw:7.3f} {oc:7.3f} {moc:7.3f} {nc:7.3f} {mnc:7.3f}  "
+              f"{moc / mnc:.2f} (median CPU){'' if r['same'] else '  DIFFERENT'}")
+    return all(r["same"] for r in got.values())
+
+
 def _session(path: Path) -> None:
     """Plan the example's 30-pose session with this checkout and pickle it with its loads."""
     code = (
@@ -203,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default="52d7b98", help="the commit to compare with (default: before this round)")
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--only", choices=["score", "plan"], help="one of the two (default: both)")
+    parser.add_argument("--only", choices=["in-process", "score", "plan"], help="one of the three (default: all)")
     args = parser.parse_args(argv)
     load = os.getloadavg()
     same = True
@@ -213,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
         base = Path(tmp) / "base"
         subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
         try:
+            if args.only in (None, "in-process"):
+                same &= _in_process(base, session, args.repeats, args.base)
             for what in ("score", "plan"):
                 if args.only not in (None, what):
                     continue
