@@ -16,15 +16,13 @@ inside a call itself (no nested forks). Reports draw their figures so
 
 from __future__ import annotations
 
-import multiprocessing
-import multiprocessing.connection
 import os
 import pickle
 import traceback
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, TypeVar
 
-__all__ = ["ForkedCalls", "available_cores", "call_all", "call_named"]
+__all__ = ["ForkedCalls", "available_cores", "call_all", "call_named", "idle_cores"]
 
 K = TypeVar("K")
 T = TypeVar("T")
@@ -41,7 +39,22 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def idle_cores() -> int:
+    """The available cores less those other work keeps busy (the 1-minute load average, rounded), at
+    least 1: the processes a batch of calls can keep busy without waiting for each other's core.
+    A batch split between more processes than there are idle cores costs more than it saves
+    (the forks, the copies of the pages written while they run, the values sent back)."""
+    cores = available_cores()
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # not available here: every core counts as idle
+        return cores
+    return max(1, min(cores, round(cores - load)))
+
+
 def _forkable() -> bool:
+    import multiprocessing  # here: a batch run in this process alone imports none of it (~10 ms)
+
     return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
 
 
@@ -94,6 +107,8 @@ def _received(process, receive, others: Sequence[Any]) -> list:
     """What a worker drew, once it has sent it. A worker that died first (killed, out of memory) is an
     error, this one or any of ``others`` (the batch's other processes: one may have died holding the
     core this one waits for)."""
+    import multiprocessing.connection
+
     watched = {p.sentinel: p for p in others if p is not process}
     while True:
         ready = multiprocessing.connection.wait([receive, *watched])
@@ -127,6 +142,8 @@ class ForkedCalls(Generic[K, T]):
         self._forks = self._cores > 1 and _forkable() and not _in_call
         self._workers: list[tuple[Any, Any]] = []  # (process, receiving end)
         if self._forks:
+            import multiprocessing
+
             ctx = multiprocessing.get_context("fork")
             self._ctx = ctx
             self._counter = ctx.Value("q", 0)
