@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from optcal.planners.session.leg_grids import GridStore, LegGrids
 from optcal.planners.session.session_arm import SessionArm
+from optcal.planners.session.split_checks import check_split
 from optcal.planners.session.transition_check import (
     TransitionCheck,
     bend_trials,
@@ -31,10 +32,11 @@ _CHUNK = 2  # straight moves checked at a time, per node: the shortest first (th
 def move_times(
     arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, TransitionCheck]]:
-    """All moves between N nodes: duration (N, N) [s] (inf: infeasible) and ``(i, j, verdict)`` of the pairs."""
+    """All moves between N nodes: duration (N, N) [s] (inf: infeasible) and ``(i, j, verdict)`` of the pairs
+    (the moves shared between the cores: :func:`~optcal.planners.session.split_checks.check_split`)."""
     N = q_nodes.shape[0]
     i, j = np.triu_indices(N, 1)
-    v = check_transitions(arm, q_nodes[i], q_nodes[j], psi[i], psi[j])
+    v = check_split(arm, q_nodes[i], q_nodes[j], psi[i], psi[j])
     D = np.full((N, N), np.inf)
     D[i, j] = D[j, i] = v.duration_s
     np.fill_diagonal(D, 0.0)

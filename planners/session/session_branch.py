@@ -17,10 +17,13 @@ the same choice for less work.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+import functools
+import multiprocessing
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
+import optcal.forked_calls as forked_calls
 from optcal.errors import ArgumentError
 from optcal.files.setup_file import Setup
 from optcal.planners.session.elbow_states import pose_states
@@ -97,18 +100,60 @@ def choose_branch(
         states.append((arm, *pose_states(arm, q_nodes)))
     n_moves = None if moves is None else int(np.size(moves[0]))
     bounds = [_bound(arm, q_arm, why == "ok", must, n_moves) for arm, _, q_arm, why in states]
-    # the first branch of the largest key wins; a branch whose bound cannot beat the best so far is not checked
-    best: tuple[Key, int] | None = None
     stores: dict[int, GridStore] = {}
-    for k in sorted(range(len(states)), key=lambda k: (bounds[k][0], -k), reverse=True):
-        key, exact = bounds[k]
-        if best is not None and (key, -k) < (best[0], -best[1]):
-            continue
+
+    def key_of(k: int) -> Key:
         arm, psi, _, why = states[k]
-        if not exact:
-            key = (key[0], _linked(arm, q_nodes, psi, why == "ok", must, moves, stores), key[2], key[3])
-        if best is None or (key, -k) > (best[0], -best[1]):
-            best = (key, k)
+        key, exact = bounds[k]
+        return key if exact else (key[0], _linked(arm, q_nodes, psi, why == "ok", must, moves, stores), key[2], key[3])
+
+    best = _ranked(bounds, key_of)
     if best is None:
         raise ArgumentError("branches", "must name at least one branch (0..7)")
-    return states[best[1]]
+    return states[best]
+
+
+def _ranked(bounds: list[tuple[Key, bool]], key_of: Callable[[int], Key]) -> int | None:
+    """The branch of the largest ``(key, -k)``, ``key_of(k)`` found for each but those whose bound cannot
+    beat the best found so far, largest bound first: on every core (:mod:`optcal.forked_calls`), the best
+    so far shared (:class:`_Best`); on one core, one after the other. The same branch either way: the
+    branch of the largest key is never skipped (its bound is at least its key, the best so far at most it)."""
+    best = _Best()
+
+    def ranked(k: int) -> tuple[Key, int] | None:
+        if best.beats((bounds[k][0], -k)):
+            return None
+        found = (key_of(k), -k)
+        best.offer(found)
+        return found
+
+    order = sorted(range(len(bounds)), key=lambda k: (bounds[k][0], -k), reverse=True)
+    found = [f for f in forked_calls.call_all([functools.partial(ranked, k) for k in order]) if f is not None]
+    return -max(found)[1] if found else None
+
+
+class _Best:
+    """The largest ``(key, -k)`` found so far, in shared memory (forked workers see it) as floats
+    (exact: flags, counts and margins compare the same)."""
+
+    def __init__(self) -> None:
+        self._value = multiprocessing.Array("d", 5)
+        self._value[0] = -np.inf  # none yet
+
+    def _floats_now(self) -> tuple[float, ...]:
+        return tuple(float(self._value[i]) for i in range(5))
+
+    def beats(self, bound: tuple[Key, int]) -> bool:
+        """Whether the best so far beats ``bound`` (a branch whose bound it beats cannot win)."""
+        with self._value.get_lock():
+            return self._value[0] > -np.inf and _floats(bound) < self._floats_now()
+
+    def offer(self, found: tuple[Key, int]) -> None:
+        with self._value.get_lock():
+            if self._value[0] == -np.inf or _floats(found) > self._floats_now():
+                self._value[:] = list(_floats(found))
+
+
+def _floats(found: tuple[Key, int]) -> tuple[float, ...]:
+    (ok, linked, feasible, margin), minus_k = found
+    return float(ok), float(linked), float(feasible), float(margin), float(minus_k)

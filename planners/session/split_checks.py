@@ -1,0 +1,61 @@
+"""Transition checks shared between the cores: the moves split, the same verdicts.
+
+A move's verdict does not depend on the moves checked with it (every waypoint is a
+row of its own; :mod:`.path_check`), so T moves can be checked in parts, one part a
+core (:mod:`optcal.forked_calls`: forked workers, the values pickled back), and the
+parts' verdicts put back in the moves' order: the same numbers, bit for bit, as one
+:func:`~optcal.planners.session.transition_check.check_transitions` of them all
+(``tests/test_split_checks.py`` holds them against each other). On one core, or for
+fewer than :data:`MIN_SPLIT` moves, it is that one call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+import optcal.forked_calls as forked_calls
+from optcal.planners.session.session_arm import SessionArm
+from optcal.planners.session.transition_check import TransitionCheck, check_transitions
+
+__all__ = ["MIN_SPLIT", "check_split", "joined_checks", "parts_of"]
+
+MIN_SPLIT = 64
+"""Moves below which a check is not split (forking a worker costs ~10 ms, a move ~2 ms)."""
+
+
+def parts_of(T: int, parts: int) -> list[np.ndarray]:
+    """The moves 0..T-1 dealt round into ``parts`` parts (each a mix of short and long moves)."""
+    return [np.arange(p, T, parts) for p in range(parts) if p < T]
+
+
+def joined_checks(parts: Sequence[np.ndarray], checks: Sequence[TransitionCheck]) -> TransitionCheck:
+    """One verdict of the moves of ``parts`` (indices covering 0..T-1 once) from their parts' verdicts."""
+    at = np.argsort(np.concatenate(parts), kind="stable")
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(TransitionCheck):
+        values = [getattr(c, f.name) for c in checks]
+        if f.name == "n_points_checked":
+            fields[f.name] = int(sum(values))
+        elif values[0] is None:
+            fields[f.name] = None
+        else:
+            fields[f.name] = np.concatenate(values)[at]
+    return TransitionCheck(**fields)
+
+
+def check_split(
+    arm: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, psi_b: np.ndarray, cores: int | None = None
+) -> TransitionCheck:
+    """:func:`check_transitions` of T moves (T, n), the moves shared between ``cores`` processes (default:
+    every available core) where there are at least :data:`MIN_SPLIT`: the same verdict."""
+    T = int(np.shape(qa)[0])
+    cores = forked_calls.available_cores() if cores is None else cores
+    if cores < 2 or T < MIN_SPLIT:
+        return check_transitions(arm, qa, qb, psi_a, psi_b)
+    parts = parts_of(T, cores)
+    checks = forked_calls.call_all([lambda p=p: check_transitions(arm, qa[p], qb[p], psi_a[p], psi_b[p]) for p in parts], cores)
+    return joined_checks(parts, checks)
