@@ -9,6 +9,9 @@ shared machine the wall times sway with the others' load), the median of each, t
 ratios, and a digest of every field of the sessions (timings aside) with the pool rows
 chained: the two must be equal (exit 1 when not).
 
+Each is also run on this checkout pinned to one core (``new, 1 core``: its forked workers then run
+nothing; every call runs in the process itself), and every CPU time counts the forked workers too.
+
 Also the branch ranking alone (``choose_branch`` on the design's nodes; issue 28's
 "all-pairs coarse check" per branch), old against new the same way; and (``--kernels``) the
 per-waypoint kernels the check runs on every batch (forward kinematics, capsule placement, clearance,
@@ -57,7 +60,13 @@ def enc(v, depth=0):
     r = repr(v)
     return b"<object>" if " at 0x" in r else r.encode()
 
-t, c = time.perf_counter(), time.process_time()
+import resource
+
+def cpu_s():  # this process's and its ended children's (the forked workers)
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + r.ru_utime + r.ru_stime
+
+t, c = time.perf_counter(), cpu_s()
 if what == "chain":
     session, rows = chain_design(*a, **k)
     out = (session, np.asarray(rows))
@@ -106,7 +115,7 @@ else:
     setup, q_pool, picked = a[0], a[1], a[4]
     arm, psi, q_arm, why = choose_branch(setup, session_settings_of(setup), q_pool[picked], np.arange(0))
     out = (arm.branch, psi, q_arm, why)
-print(time.perf_counter() - t, time.process_time() - c, hashlib.sha256(enc(out)).hexdigest()[:16])
+print(time.perf_counter() - t, cpu_s() - c, hashlib.sha256(enc(out)).hexdigest()[:16])
 """
 
 
@@ -156,16 +165,54 @@ def _kernels(base: Path, args_file: Path, repeats: int, label: str) -> bool:
     return ok
 
 
-def _output(tree: Path, args_file: Path, what: str) -> str:
+def _one_core() -> None:
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def _output(tree: Path, args_file: Path, what: str, one_core: bool = False) -> str:
+    """The subprocess's output; ``one_core``: pinned to one core (this checkout's forked workers then run
+    nothing: every call in the process itself)."""
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1"}
     return subprocess.run([sys.executable, "-c", TREE_FOLDERS + _CHAIN, str(tree), str(args_file), what], cwd=tree,
-                          env=env, capture_output=True, text=True, check=True).stdout
+                          env=env, capture_output=True, text=True, check=True,
+                          preexec_fn=_one_core if one_core else None).stdout
 
 
-def _run(tree: Path, args_file: Path, what: str) -> tuple[float, float, str]:
-    seconds, cpu, digest = _output(tree, args_file, what).split()[-3:]
+def _run(tree: Path, args_file: Path, what: str, one_core: bool = False) -> tuple[float, float, str]:
+    """``(wall [s], CPU [s], digest)``; the CPU is the process's and its forked workers'."""
+    seconds, cpu, digest = _output(tree, args_file, what, one_core).split()[-3:]
     return float(seconds), float(cpu), digest
+
+
+_RUNS = (("old", False), ("new", False), ("new, 1 core", True))
+"""The runs compared: the base and this checkout on every core, and this checkout on one core."""
+
+
+def _compare(what: str, title: str, base: Path, args_file: Path, args: argparse.Namespace) -> bool:
+    """One measurement, old against new (and new on one core), interleaved; True where the results are identical."""
+    times: dict[str, list[float]] = {name: [] for name, _ in _RUNS}
+    cpus: dict[str, list[float]] = {name: [] for name, _ in _RUNS}
+    digests: dict[str, set[str]] = {name: set() for name, _ in _RUNS}
+    for _ in range(args.repeats):  # interleaved: the machine's load falls on all alike
+        for name, one_core in _RUNS:
+            t, c, d = _run(base if name == "old" else ROOT, args_file, what, one_core)
+            times[name].append(t)
+            cpus[name].append(c)
+            digests[name].add(d)
+    ok = len(set().union(*digests.values())) == 1
+    print(f"{title}, example setup, {args.poses} poses, pool {args.pool}, load {os.getloadavg()[0]:.2f}:")
+    for name, _ in _RUNS:
+        label = args.base if name == "old" else "this checkout" + (", one core" if name != "new" else ", every core")
+        print(f"  {name} ({label}): {' '.join(f'{t:.2f}' for t in times[name])} s, median "
+              f"{statistics.median(times[name]):.2f} s; CPU {' '.join(f'{t:.2f}' for t in cpus[name])} s, median "
+              f"{statistics.median(cpus[name]):.2f} s; digest {' '.join(sorted(digests[name]))}")
+    old = statistics.median(times["old"])
+    print(f"  ratio old / new {old / statistics.median(times['new']):.2f} (wall, every core), "
+          f"{old / statistics.median(times['new, 1 core']):.2f} (wall, one core), "
+          f"{statistics.median(cpus['old']) / statistics.median(cpus['new, 1 core']):.2f} (CPU, one core); "
+          f"{'identical' if ok else 'DIFFERENT'} results", flush=True)
+    return ok
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -187,27 +234,7 @@ def main(argv: list[str] | None = None) -> int:
                 same &= _kernels(base, args_file, args.repeats, args.base)
             for what, title in (("chain", "chain_design (the plan's session stage)"),
                                 ("branch", "choose_branch (the branch ranking)")):
-                times: dict[str, list[float]] = {"old": [], "new": []}
-                cpus: dict[str, list[float]] = {"old": [], "new": []}
-                digests: dict[str, set[str]] = {"old": set(), "new": set()}
-                for _ in range(args.repeats):  # interleaved: the machine's load falls on both alike
-                    for name, tree in (("old", base), ("new", ROOT)):
-                        t, c, d = _run(tree, args_file, what)
-                        times[name].append(t)
-                        cpus[name].append(c)
-                        digests[name].add(d)
-                old, new = statistics.median(times["old"]), statistics.median(times["new"])
-                ok = digests["old"] == digests["new"] and len(digests["new"]) == 1
-                same &= ok
-                print(f"{title}, example setup, {args.poses} poses, pool {args.pool}:")
-                for name in ("old", "new"):
-                    print(f"  {name} ({args.base if name == 'old' else 'this checkout'}): "
-                          f"{' '.join(f'{t:.2f}' for t in times[name])} s, median {locals()[name]:.2f} s; "
-                          f"CPU {' '.join(f'{t:.2f}' for t in cpus[name])} s, median {statistics.median(cpus[name]):.2f} s; "
-                          f"digest {' '.join(sorted(digests[name]))}")
-                cpu_ratio = statistics.median(cpus["old"]) / statistics.median(cpus["new"])
-                print(f"  ratio old / new {old / new:.2f} (wall), {cpu_ratio:.2f} (CPU: less swayed by the other "
-                      f"processes); {'identical' if ok else 'DIFFERENT'} results", flush=True)
+                same &= _compare(what, title, base, args_file, args)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -17,8 +17,10 @@ import pytest
 from optcal import forked_calls
 from optcal.files.setup_file import read_setup_file
 from optcal.planners.plan import plan_chaining, session_plan
-from optcal.planners.session import session_branch, split_checks
+from optcal.planners.session import session_branch, session_chaining, split_checks
+from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.session_arm import session_arm
+from optcal.planners.session.session_branch import choose_branch
 from optcal.planners.session.session_chaining import chain_design
 from optcal.planners.session.session_settings import session_settings_of
 from optcal.planners.session.transition_check import TransitionCheck, check_transitions
@@ -113,6 +115,8 @@ def test_the_branch_ranking_is_the_same_on_one_core_and_two(monkeypatch):
 
 
 def _chain_args(setup, poses: int, pool: int):
+    """``chain_design``'s arguments as ``optcal plan`` passes them, one design pose replaced by a pool pose
+    infeasible on the branch the design is chained on (so a pose is swapped)."""
     caught = []
 
     class Caught(Exception):
@@ -130,24 +134,38 @@ def _chain_args(setup, poses: int, pool: int):
         pass
     finally:
         plan_chaining.chain_design = orig
-    return caught[0]
+    a, k = caught[0]
+    q_pool, picked = a[1], np.array(a[4])
+    arm = choose_branch(setup, session_settings_of(setup), q_pool[picked], np.arange(0))[0]
+    bad = np.flatnonzero(pose_states(arm, q_pool)[2] != "ok")
+    picked[3] = bad[~np.isin(bad, picked)][0]
+    return (*a[:4], picked, *a[5:]), k
 
 
-def _chained(a, k, cores: int, monkeypatch) -> tuple[bytes, np.ndarray, int]:
-    """``(the session's bytes, its pool rows, its poses)`` chained on ``cores`` cores, every check split."""
-    monkeypatch.setattr(split_checks, "MIN_SPLIT", 8)  # the move graph's 36 moves split too
+def _chained(a, k, cores: int, monkeypatch, split: int = 8) -> tuple[bytes, np.ndarray, int, int]:
+    """``(the session's bytes, its pool rows, its poses, its swaps)`` chained on ``cores`` cores, the checks
+    of ``split`` moves or more split (8: the move graph's 21 too)."""
+    monkeypatch.setattr(split_checks, "MIN_SPLIT", split)
     monkeypatch.setattr(forked_calls, "available_cores", lambda: cores)
     session, rows = chain_design(*a, **k)
-    return _bytes(dataclasses.replace(session, check_seconds=0.0)), np.asarray(rows), session.n_poses
+    return _bytes(dataclasses.replace(session, check_seconds=0.0)), np.asarray(rows), session.n_poses, len(session.swaps)
 
 
-def test_a_session_chained_on_two_cores_is_the_one_core_session(example, monkeypatch, pytestconfig):
+@pytest.mark.parametrize("ahead", ["taken", "given up"])
+def test_a_session_chained_on_two_cores_is_the_one_core_session(example, monkeypatch, pytestconfig, ahead):
+    """Forked, the swaps found beside the graph taken; or found here (the graph not split) and given up
+    (as where home moves): the one-core session either way, the chain not changed by what was given up."""
     setup, _ = example
-    a, k = cached(pytestconfig, "test_split_checks.chain_args", lambda: _chain_args(setup, 8, 400))
+    a, k = cached(pytestconfig, "test_split_checks.chain_args", lambda: _chain_args(setup, 6, 300))
     with monkeypatch.context() as m:  # kept between runs (a deterministic value: tests/fixture_cache.py)
         one = cached(pytestconfig, "test_split_checks.one_core", lambda: _chained(a, k, 1, m))
-    two = _chained(a, k, 2, monkeypatch)
-    assert one[2] == 8 and np.array_equal(one[1], two[1])
+    taken = []
+    take = session_chaining._take_swaps
+    monkeypatch.setattr(session_chaining, "_take_swaps",
+                        lambda *x: taken.append(take(*x) if ahead == "taken" else False) or taken[-1])
+    two = _chained(a, k, 2, monkeypatch, 8 if ahead == "taken" else 1000)
+    assert one[2] == 6 and one[3] >= 1 and taken == [ahead == "taken"]  # a pose swapped, found beside the graph
+    assert np.array_equal(one[1], two[1])
     assert one[0] == two[0]  # every field, the motion's timed moves and waypoints too
 
 

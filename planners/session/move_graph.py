@@ -11,12 +11,15 @@ elbow angle at a node (:func:`with_node_moved`), a via-pose added
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TypeVar
+
 import numpy as np
 import numpy.typing as npt
 
 from optcal.planners.session.leg_grids import GridStore, LegGrids
 from optcal.planners.session.session_arm import SessionArm
-from optcal.planners.session.split_checks import check_split
+from optcal.planners.session.split_checks import check_beside
 from optcal.planners.session.transition_check import (
     TransitionCheck,
     bend_trials,
@@ -24,7 +27,9 @@ from optcal.planners.session.transition_check import (
     elbow_change_rad,
 )
 
-__all__ = ["components", "linked_groups", "move_times", "with_node_added", "with_node_moved"]
+__all__ = ["components", "linked_groups", "move_times", "move_times_beside", "with_node_added", "with_node_moved"]
+
+T = TypeVar("T")
 
 _CHUNK = 2  # straight moves checked at a time, per node: the shortest first (they link most groups)
 
@@ -34,13 +39,21 @@ def move_times(
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, TransitionCheck]]:
     """All moves between N nodes: duration (N, N) [s] (inf: infeasible) and ``(i, j, verdict)`` of the pairs
     (the moves shared between the cores: :func:`~optcal.planners.session.split_checks.check_split`)."""
+    return move_times_beside(arm, q_nodes, psi, None)[0]
+
+
+def move_times_beside(
+    arm: SessionArm, q_nodes: np.ndarray, psi: np.ndarray, beside: Callable[[], T] | None
+) -> tuple[tuple[np.ndarray, tuple[np.ndarray, np.ndarray, TransitionCheck]], T | None]:
+    """``(move_times(...), beside())``: the call ``beside`` run beside the moves' checks, on another core
+    (:func:`~optcal.planners.session.split_checks.check_beside`)."""
     N = q_nodes.shape[0]
     i, j = np.triu_indices(N, 1)
-    v = check_split(arm, q_nodes[i], q_nodes[j], psi[i], psi[j])
+    v, value = check_beside(arm, q_nodes[i], q_nodes[j], psi[i], psi[j], beside)
     D = np.full((N, N), np.inf)
     D[i, j] = D[j, i] = v.duration_s
     np.fill_diagonal(D, 0.0)
-    return D, (i, j, v)
+    return (D, (i, j, v)), value
 
 
 def components(adjacent: np.ndarray) -> np.ndarray:

@@ -30,11 +30,12 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
+import optcal.forked_calls as forked_calls
 from optcal.errors import SetupError
 from optcal.files.setup_file import Setup
 from optcal.option_words import option
@@ -42,7 +43,7 @@ from optcal.planners.design.design_bound import Bound, d_efficiency
 from optcal.planners.plan.plan_settings import plan_settings
 from optcal.planners.session.chain_limits import check_home, widen_hint
 from optcal.planners.session.elbow_states import pose_states
-from optcal.planners.session.move_graph import components, move_times, with_node_moved
+from optcal.planners.session.move_graph import components, move_times_beside, with_node_moved
 from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_arm import SessionArm, session_arm
 from optcal.planners.session.session_assembly import assemble_session, check_tour
@@ -236,19 +237,24 @@ def chain_design(
     end = None if end_rad is None else np.asarray(end_rad, dtype=float)
     arm, Q, psi, why, first, home_pose = _start(setup, settings, q_pool, design, home, end, branch, start_psi, offset_rad)
     # the graph on the model; the tour's moves on the prior corners too (_tour): checked where they matter
-    D, (pi, _, graph) = move_times(dataclasses.replace(arm, corners=()), Q, psi)
+    bolted = ChainState(arm, q_pool, blocks, F0, design, Q, psi.copy(), np.full((Q.shape[0],) * 2, np.nan),
+                        first=first, min_separation_rad=min_separation_rad, labels=list(labels or []))
+    ahead = dataclasses.replace(bolted, design=list(design), labels=list(bolted.labels), vias=[], removed=set(),
+                                swaps=[], dropped=[])  # its own lists: it may run here
+    swaps = _swaps_ahead(ahead, why[first:], settings, also_at)  # on another core, beside the graph's checks
+    (D, (pi, _, graph)), found = move_times_beside(dataclasses.replace(arm, corners=()), Q, psi, swaps)
     if home_pose is not None and first == 1:
         Q, psi, D, home_pose = _home_in_main_group(setup, arm, Q, psi, D, home_pose)
     _give_up_early(setup, D, graph, first)
-    state = ChainState(arm, q_pool, blocks, F0, design, Q, psi.copy(), D, first=first,
-                       min_separation_rad=min_separation_rad, labels=list(labels or []), checked=pi.size)
+    state = dataclasses.replace(bolted, Q=Q, P=psi.copy(), D=D, checked=pi.size)
 
     def eff(rows: Sequence[int]) -> float | None:
         return None if bound is None else float(d_efficiency(state.log_det(rows), bound, n_params))
 
     eff_selected = eff(design)
     home_row = None if home_pose is None else design[home_pose]
-    checkers = ([arm] if arm.corners else []) + _feasible_poses(state, why[first:], settings, also_at)
+    swapped = found is not None and Q is bolted.Q and _take_swaps(state, found)  # home moved: swapped again
+    checkers = ([arm] if arm.corners else []) + ([] if swapped else _feasible_poses(state, why[first:], settings, also_at))
     tour = _tour(state, checkers, 1 if first == 2 else None, home_row)
     order = np.asarray(tour.order, int)  # node - 1
     if first == 2:
@@ -343,3 +349,38 @@ def _feasible_poses(
         if not state.swap(int(i), reason):
             state.drop(int(i), reason)
     return [other]
+
+
+Swapped = tuple[list[int], np.ndarray, np.ndarray, np.ndarray, set[int], list[tuple[int, str]], int, int]
+"""The swaps of :func:`_feasible_poses` found ahead: the design, the nodes, their elbow angles, the rows of
+the move graph they wrote (NaN elsewhere), the pool rows tried, the swaps, the poses dropped, the moves checked."""
+
+
+def _swaps_ahead(
+    ahead: ChainState, why: np.ndarray, settings: SessionSettings, also_at: Setup | None
+) -> Callable[[], Swapped] | None:
+    """A call swapping the design's poses infeasible on the branch (:func:`_feasible_poses`) on ``ahead``,
+    a copy of the chain whose move graph is not known yet (NaN: a swap writes its pose's row of the graph,
+    and reads nothing else of it), to run beside the graph's checks on another core; None where none
+    is needed, on one core, or with a second model."""
+    if also_at is not None or (why == "ok").all() or forked_calls.available_cores() < 2:
+        return None
+
+    def swapped() -> Swapped:
+        _feasible_poses(ahead, why, settings, None)
+        return (ahead.design, ahead.Q, ahead.P, ahead.D, ahead.removed, ahead.swaps, len(ahead.dropped),
+                ahead.checked)
+
+    return swapped
+
+
+def _take_swaps(state: ChainState, ahead: Swapped) -> bool:
+    """The swaps found ahead put in ``state`` (the graph's rows they wrote over the graph): what
+    :func:`_feasible_poses` does on it, number for number; False (nothing changed) where a pose was dropped."""
+    design, Q, P, D, removed, swaps, dropped, checked = ahead
+    if dropped:
+        return False
+    state.design[:] = design
+    state.Q, state.P, state.D = Q, P, np.where(np.isnan(D), state.D, D)
+    state.removed, state.swaps, state.checked = removed, swaps, state.checked + checked
+    return True

@@ -12,8 +12,8 @@ fewer than :data:`MIN_SPLIT` moves, it is that one call.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -21,7 +21,9 @@ import optcal.forked_calls as forked_calls
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.transition_check import TransitionCheck, check_transitions
 
-__all__ = ["MIN_SPLIT", "check_split", "joined_checks", "parts_of"]
+__all__ = ["MIN_SPLIT", "check_beside", "check_split", "joined_checks", "parts_of"]
+
+T = TypeVar("T")
 
 MIN_SPLIT = 64
 """Moves below which a check is not split (forking a worker costs ~10 ms, a move ~2 ms)."""
@@ -52,10 +54,21 @@ def check_split(
 ) -> TransitionCheck:
     """:func:`check_transitions` of T moves (T, n), the moves shared between ``cores`` processes (default:
     every available core) where there are at least :data:`MIN_SPLIT`: the same verdict."""
-    T = int(np.shape(qa)[0])
+    return check_beside(arm, qa, qb, psi_a, psi_b, None, cores)[0]
+
+
+def check_beside(
+    arm: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, psi_b: np.ndarray,
+    beside: Callable[[], T] | None, cores: int | None = None,
+) -> tuple[TransitionCheck, T | None]:
+    """``(verdict, beside())``: :func:`check_split`, the call ``beside`` (independent work, or None) run
+    first, the moves then shared in more parts (the cores stay busy to the end)."""
+    T_ = int(np.shape(qa)[0])
     cores = forked_calls.available_cores() if cores is None else cores
-    if cores < 2 or T < MIN_SPLIT:
-        return check_transitions(arm, qa, qb, psi_a, psi_b)
-    parts = parts_of(T, cores)
-    checks = forked_calls.call_all([lambda p=p: check_transitions(arm, qa[p], qb[p], psi_a[p], psi_b[p]) for p in parts], cores)
-    return joined_checks(parts, checks)
+    if cores < 2 or T_ < MIN_SPLIT:
+        return check_transitions(arm, qa, qb, psi_a, psi_b), None if beside is None else beside()
+    parts = parts_of(T_, cores if beside is None else 2 * cores)
+    calls: list[Callable[[], Any]] = [] if beside is None else [beside]
+    calls += [lambda p=p: check_transitions(arm, qa[p], qb[p], psi_a[p], psi_b[p]) for p in parts]
+    values = forked_calls.call_all(calls, cores)
+    return joined_checks(parts, values[len(calls) - len(parts) :]), None if beside is None else values[0]
