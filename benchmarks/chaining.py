@@ -28,10 +28,12 @@ from __future__ import annotations
 import argparse
 import os
 import pickle
+import resource
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -179,40 +181,62 @@ def _output(tree: Path, args_file: Path, what: str, one_core: bool = False) -> s
                           preexec_fn=_one_core if one_core else None).stdout
 
 
-def _run(tree: Path, args_file: Path, what: str, one_core: bool = False) -> tuple[float, float, str]:
-    """``(wall [s], CPU [s], digest)``; the CPU is the process's and its forked workers'."""
+def _busy_s() -> float:
+    """CPU seconds the whole machine has been busy (every process, every core: ``/proc/stat``)."""
+    with open("/proc/stat") as f:
+        user, nice, system, _idle, _iowait, irq, softirq, steal = (int(x) for x in f.readline().split()[1:9])
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+def _children_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(tree: Path, args_file: Path, what: str, one_core: bool = False) -> tuple[float, float, str, float]:
+    """``(wall [s], CPU [s], digest, others [s])``; the CPU is the process's and its forked workers'; others:
+    what the other processes of the machine ran meanwhile, CPU seconds per second (0: a quiet machine;
+    1: another process kept a core busy)."""
+    busy, ours, t = _busy_s(), _children_s(), time.perf_counter()
     seconds, cpu, digest = _output(tree, args_file, what, one_core).split()[-3:]
-    return float(seconds), float(cpu), digest
+    others = (_busy_s() - busy - (_children_s() - ours)) / (time.perf_counter() - t)
+    return float(seconds), float(cpu), digest, max(others, 0.0)
 
 
 _RUNS = (("old", False), ("new", False), ("new, 1 core", True))
 """The runs compared: the base and this checkout on every core, and this checkout on one core."""
 
+QUIET = 0.15
+"""The other processes' load (CPU seconds per second) under which a run counts as quiet."""
+
 
 def _compare(what: str, title: str, base: Path, args_file: Path, args: argparse.Namespace) -> bool:
-    """One measurement, old against new (and new on one core), interleaved; True where the results are identical."""
-    times: dict[str, list[float]] = {name: [] for name, _ in _RUNS}
-    cpus: dict[str, list[float]] = {name: [] for name, _ in _RUNS}
-    digests: dict[str, set[str]] = {name: set() for name, _ in _RUNS}
+    """One measurement, old against new (and new on one core), interleaved; True where the results are identical.
+    Prints every run's wall and CPU time and the others' load during it, the medians of all runs, and of the
+    quiet ones (the other processes under :data:`QUIET` of a core), where there are."""
+    runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in _RUNS}
+    digests: set[str] = set()
     for _ in range(args.repeats):  # interleaved: the machine's load falls on all alike
         for name, one_core in _RUNS:
-            t, c, d = _run(base if name == "old" else ROOT, args_file, what, one_core)
-            times[name].append(t)
-            cpus[name].append(c)
-            digests[name].add(d)
-    ok = len(set().union(*digests.values())) == 1
+            t, c, d, others = _run(base if name == "old" else ROOT, args_file, what, one_core)
+            runs[name].append((t, c, others))
+            digests.add(d)
     print(f"{title}, example setup, {args.poses} poses, pool {args.pool}, load {os.getloadavg()[0]:.2f}:")
     for name, _ in _RUNS:
         label = args.base if name == "old" else "this checkout" + (", one core" if name != "new" else ", every core")
-        print(f"  {name} ({label}): {' '.join(f'{t:.2f}' for t in times[name])} s, median "
-              f"{statistics.median(times[name]):.2f} s; CPU {' '.join(f'{t:.2f}' for t in cpus[name])} s, median "
-              f"{statistics.median(cpus[name]):.2f} s; digest {' '.join(sorted(digests[name]))}")
-    old = statistics.median(times["old"])
-    print(f"  ratio old / new {old / statistics.median(times['new']):.2f} (wall, every core), "
-          f"{old / statistics.median(times['new, 1 core']):.2f} (wall, one core), "
-          f"{statistics.median(cpus['old']) / statistics.median(cpus['new, 1 core']):.2f} (CPU, one core); "
-          f"{'identical' if ok else 'DIFFERENT'} results", flush=True)
-    return ok
+        print(f"  {name} ({label}): wall/CPU/others " + " ".join(f"{t:.2f}/{c:.2f}/{o:.2f}" for t, c, o in runs[name]))
+    for which, keep in (("all runs", lambda o: True), (f"quiet runs (others < {QUIET})", lambda o: o < QUIET)):
+        med = {name: [statistics.median(x) for x in zip(*[r[:2] for r in rs if keep(r[2])], strict=True)]
+               for name, rs in runs.items()}
+        if any(len(m) < 2 for m in med.values()):
+            print(f"  {which}: none of some run")
+            continue
+        print(f"  {which}, medians wall/CPU [s]: " + ", ".join(f"{n} {m[0]:.2f}/{m[1]:.2f}" for n, m in med.items())
+              + f"; old / new {med['old'][0] / med['new'][0]:.2f} (wall, every core), "
+              f"{med['old'][0] / med['new, 1 core'][0]:.2f} (wall, one core), "
+              f"{med['old'][1] / med['new, 1 core'][1]:.2f} (CPU, one core)")
+    print(f"  {'identical' if len(digests) == 1 else 'DIFFERENT'} results (digests {' '.join(sorted(digests))})", flush=True)
+    return len(digests) == 1
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,7 +17,7 @@ import pytest
 from optcal import forked_calls
 from optcal.files.setup_file import read_setup_file
 from optcal.planners.plan import plan_chaining, session_plan
-from optcal.planners.session import session_branch, session_chaining, split_checks
+from optcal.planners.session import session_branch, session_chaining, session_repair, split_checks
 from optcal.planners.session.elbow_states import pose_states
 from optcal.planners.session.session_arm import session_arm
 from optcal.planners.session.session_branch import choose_branch
@@ -186,3 +186,35 @@ def _bytes(session) -> bytes:
         else:
             out.append(b"<object>" if " at 0x" in repr(v) else repr(v).encode())
     return b"|".join(out)
+
+
+@pytest.mark.parametrize("via_ok", [True, False])
+@pytest.mark.parametrize("elbow_ok", [True, False])
+def test_a_via_and_an_elbow_tried_at_once_are_tried_one_after_the_other(monkeypatch, via_ok, elbow_ok):
+    """The repair's via-pose and other elbow angle tried on two cores (``ChainState.via_or_elbow``): the
+    chain and the moves counted are those of trying them one after the other, whichever links."""
+
+    def add_via(self, A, B):  # counts its checks whether it links or not, changes the chain where it links
+        self.checked += 3 + A.size
+        if via_ok:
+            self.Q, self.D = self.Q + 1.0, self.D * 2.0
+            self.vias.append(int(B[0]))
+        return via_ok
+
+    def other_elbow(self, node, reach):
+        self.checked += 5 + node
+        if elbow_ok:
+            self.P = self.P.copy()
+            self.P[node] += 0.5
+        return elbow_ok
+
+    monkeypatch.setattr(session_repair.ChainState, "add_via", add_via)
+    monkeypatch.setattr(session_repair.ChainState, "other_elbow", other_elbow)
+    got = []
+    for cores in (1, 2):
+        monkeypatch.setattr(forked_calls, "available_cores", lambda c=cores: c)
+        state = session_repair.ChainState(None, np.zeros((4, 2)), np.zeros((4, 1, 2)), np.eye(2), [0, 1],
+                                          np.zeros((3, 2)), np.zeros(3), np.ones((3, 3)), checked=10)
+        ok = state.via_or_elbow(np.array([0, 1]), np.array([2]), True, 2, np.array([1]))
+        got.append((ok, state.Q.tobytes(), state.P.tobytes(), state.D.tobytes(), state.vias, state.checked))
+    assert got[0] == got[1] and got[0][0] == (via_ok or elbow_ok)

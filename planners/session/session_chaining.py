@@ -131,22 +131,21 @@ def _repair_gap(state: ChainState, a: int, b: int, end: int | None) -> None:
     """One repair of the tour's unreachable move a -> b (see :mod:`.session_repair`)."""
     comp = components(np.isfinite(state.D))
     A, B = np.flatnonzero(comp == comp[a]), np.flatnonzero(comp == comp[b])
-    if len(state.vias) < _MAX_VIAS and state.add_via(A, B):
-        return
     if 0 in A:
         small, main = b, A
     elif 0 in B:
         small, main = a, B
     else:
         small, main = (a, B) if np.sum(A < state.n_required) <= np.sum(B < state.n_required) else (b, A)
+    main = main[main < state.n_required]
+    # a via-pose, else another elbow angle at the pose left out (both tried at once on two cores)
+    if state.via_or_elbow(A, B, len(state.vias) < _MAX_VIAS, int(small) if small >= state.first else None, main):
+        return
     if small < state.first:  # the end pose links nothing: nothing to swap or drop
         raise SessionError(
             f"the session's end pose cannot be reached from its start on the measurer's branch "
             f"(no chain of feasible moves); nearest fix: {widen_hint(state.arm.setup)}"
         )
-    main = main[main < state.n_required]
-    if state.other_elbow(int(small), main):
-        return
     reason = f"no feasible chain of moves reaches it from {_node_words(b if small == a else a, end)}"
     i = int(small) - state.first
     if not state.swap(i, reason, reach=main):
@@ -239,9 +238,7 @@ def chain_design(
     # the graph on the model; the tour's moves on the prior corners too (_tour): checked where they matter
     bolted = ChainState(arm, q_pool, blocks, F0, design, Q, psi.copy(), np.full((Q.shape[0],) * 2, np.nan),
                         first=first, min_separation_rad=min_separation_rad, labels=list(labels or []))
-    ahead = dataclasses.replace(bolted, design=list(design), labels=list(bolted.labels), vias=[], removed=set(),
-                                swaps=[], dropped=[])  # its own lists: it may run here
-    swaps = _swaps_ahead(ahead, why[first:], settings, also_at)  # on another core, beside the graph's checks
+    swaps = _swaps_ahead(bolted, why[first:], settings, also_at)  # on another core, beside the graph's checks
     (D, (pi, _, graph)), found = move_times_beside(dataclasses.replace(arm, corners=()), Q, psi, swaps)
     if home_pose is not None and first == 1:
         Q, psi, D, home_pose = _home_in_main_group(setup, arm, Q, psi, D, home_pose)
@@ -357,14 +354,16 @@ the move graph they wrote (NaN elsewhere), the pool rows tried, the swaps, the p
 
 
 def _swaps_ahead(
-    ahead: ChainState, why: np.ndarray, settings: SessionSettings, also_at: Setup | None
+    bolted: ChainState, why: np.ndarray, settings: SessionSettings, also_at: Setup | None
 ) -> Callable[[], Swapped] | None:
-    """A call swapping the design's poses infeasible on the branch (:func:`_feasible_poses`) on ``ahead``,
-    a copy of the chain whose move graph is not known yet (NaN: a swap writes its pose's row of the graph,
+    """A call swapping the design's poses infeasible on the branch (:func:`_feasible_poses`) on a copy of
+    ``bolted``, the chain whose move graph is not known yet (NaN: a swap writes its pose's row of the graph,
     and reads nothing else of it), to run beside the graph's checks on another core; None where none
     is needed, on one core, or with a second model."""
     if also_at is not None or (why == "ok").all() or forked_calls.available_cores() < 2:
         return None
+    ahead = dataclasses.replace(bolted, design=list(bolted.design), labels=list(bolted.labels), vias=[], removed=set(),
+                                swaps=[], dropped=[])  # its own lists: it may run in this process
 
     def swapped() -> Swapped:
         _feasible_poses(ahead, why, settings, None)

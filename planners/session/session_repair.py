@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+import optcal.forked_calls as forked_calls
 from optcal.planners.session.elbow_states import ElbowTable, elbow_table, pose_states, states_at
 from optcal.planners.session.move_graph import with_node_added, with_node_moved
 from optcal.planners.session.session_arm import SessionArm
@@ -194,6 +195,31 @@ class ChainState:
                 self.Q, self.P, self.D = Q, P, D
                 return True
         return False
+
+    # ---------------------------------------------------------------- both at once
+
+    def via_or_elbow(self, A: np.ndarray, B: np.ndarray, via: bool, node: int | None, reach: np.ndarray) -> bool:
+        """``(via and add_via(A, B)) or (node is not None and other_elbow(node, reach))``, the two tried at
+        once where both may be (one each on its own copy of the chain, on two cores: :mod:`optcal.forked_calls`);
+        the same chain and the same moves counted as one after the other."""
+        if not via or node is None or forked_calls.available_cores() < 2:
+            return (via and self.add_via(A, B)) or (node is not None and self.other_elbow(node, reach))
+        start = self.checked
+        tries = [dataclasses.replace(self, vias=list(self.vias)) for _ in range(2)]
+        (via_ok, v), (elbow_ok, e) = forked_calls.call_all([
+            lambda: (tries[0].add_via(A, B), tries[0]._outcome()),
+            lambda: (tries[1].other_elbow(node, reach), tries[1]._outcome()),
+        ])
+        if via_ok:
+            self.Q, self.P, self.D, self.vias, self.checked = v
+            return True
+        self.checked += v[4] - start + e[4] - start  # the via's checks, then the elbow's
+        if elbow_ok:
+            self.Q, self.P, self.D = e[:3]
+        return bool(elbow_ok)
+
+    def _outcome(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int], int]:
+        return self.Q, self.P, self.D, self.vias, self.checked
 
     # ---------------------------------------------------------------- swaps and drops
 
