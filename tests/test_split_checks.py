@@ -144,8 +144,9 @@ def _chain_args(setup, poses: int, pool: int):
 
 def _chained(a, k, cores: int, monkeypatch, split: int = 8) -> tuple[bytes, np.ndarray, int, int]:
     """``(the session's bytes, its pool rows, its poses, its swaps)`` chained on ``cores`` cores, the checks
-    of ``split`` moves or more split (8: the move graph's 21 too)."""
+    of ``split`` moves or more split (8: the move graph's 21 too, and the tour's checked and timed moves)."""
     monkeypatch.setattr(split_checks, "MIN_SPLIT", split)
+    monkeypatch.setattr(split_checks, "MIN_TIMED", split)
     monkeypatch.setattr(forked_calls, "available_cores", lambda: cores)
     session, rows = chain_design(*a, **k)
     return _bytes(dataclasses.replace(session, check_seconds=0.0)), np.asarray(rows), session.n_poses, len(session.swaps)

@@ -26,7 +26,8 @@ from optcal.planners.session.elbow_states import elbow_table
 from optcal.planners.session.runnable_session import RunnableSession, SessionError
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.session_settings import SessionSettings
-from optcal.planners.session.timed_move import SessionMotion, TimedMove, Waypoints, timed_moves
+from optcal.planners.session.split_checks import timed_split
+from optcal.planners.session.timed_move import SessionMotion, TimedMove, Waypoints
 from optcal.planners.session.transition_check import TransitionCheck, check_transitions
 
 __all__ = ["assemble_session", "check_tour", "with_loaded_measurements"]
@@ -151,11 +152,11 @@ def assemble_session(
     ``end`` the end node when the session does not return home. Every piece is re-checked over the
     elbow band (a failure is a bug of the caller: the tour was checked before)."""
     setup = arm.setup
-    v, pa, pb = check_tour(arm, q_nodes, psi, paths)
+    pa, pb = _pieces(paths)
+    v, timed = timed_split(arm, q_nodes[pa], q_nodes[pb], psi[pa], psi[pb])  # checked and timed on every core
     if not v.ok.all():
         t = int(np.flatnonzero(~v.ok)[0])
         raise SessionError(f"move {pa[t]} -> {pb[t]} failed on recheck: {v.words(t)} (a bug: please report)")
-    timed = timed_moves(arm, q_nodes[pa], q_nodes[pb], psi[pa], psi[pb], v)
     moves, move_c, move_m, speed_only = _per_move(v, timed, paths)
     k = len(np.asarray(order))
     layout = _layout(moves, settings.dwell_s, np.zeros(k, int))

@@ -19,14 +19,18 @@ import numpy as np
 
 import optcal.forked_calls as forked_calls
 from optcal.planners.session.session_arm import SessionArm
+from optcal.planners.session.timed_move import TimedMove, Waypoints, timed_moves
 from optcal.planners.session.transition_check import TransitionCheck, check_transitions
 
-__all__ = ["MIN_SPLIT", "check_beside", "check_split", "joined_checks", "parts_of"]
+__all__ = ["MIN_SPLIT", "MIN_TIMED", "check_beside", "check_split", "joined_checks", "parts_of", "timed_split"]
 
 T = TypeVar("T")
 
 MIN_SPLIT = 64
 """Moves below which a check is not split (forking a worker costs ~10 ms, a move ~2 ms)."""
+
+MIN_TIMED = 16
+"""Moves below which a check and its timing are not split (a move checked over the band and timed ~10 ms)."""
 
 
 def parts_of(T: int, parts: int) -> list[np.ndarray]:
@@ -72,3 +76,28 @@ def check_beside(
     calls += [lambda p=p: check_transitions(arm, qa[p], qb[p], psi_a[p], psi_b[p]) for p in parts]
     values = forked_calls.call_all(calls, cores)
     return joined_checks(parts, values[len(calls) - len(parts) :]), None if beside is None else values[0]
+
+
+def timed_split(
+    arm: SessionArm, qa: np.ndarray, qb: np.ndarray, psi_a: np.ndarray, psi_b: np.ndarray, cores: int | None = None
+) -> tuple[TransitionCheck, list[tuple[TimedMove, Waypoints] | None]]:
+    """``(verdict, timed)``: :func:`check_transitions` of T moves and their :func:`timed_moves`, the moves
+    shared between ``cores`` processes (default: every available core) where there are at least
+    :data:`MIN_TIMED`: the same verdict and the same timed moves (a move's law, waypoints and measurer
+    joints do not depend on the other moves)."""
+    T_ = int(np.shape(qa)[0])
+    cores = forked_calls.available_cores() if cores is None else cores
+
+    def timed(p: np.ndarray | slice) -> tuple[TransitionCheck, list[tuple[TimedMove, Waypoints] | None]]:
+        v = check_transitions(arm, qa[p], qb[p], psi_a[p], psi_b[p])
+        return v, timed_moves(arm, qa[p], qb[p], psi_a[p], psi_b[p], v)
+
+    if cores < 2 or T_ < MIN_TIMED:
+        return timed(slice(None))
+    parts = parts_of(T_, cores)
+    done = forked_calls.call_all([lambda p=p: timed(p) for p in parts], cores)
+    out: list[tuple[TimedMove, Waypoints] | None] = [None] * T_
+    for p, (_, moves) in zip(parts, done, strict=True):
+        for t, move in zip(p.tolist(), moves, strict=True):
+            out[t] = move
+    return joined_checks(parts, [v for v, _ in done]), out
