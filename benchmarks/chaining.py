@@ -19,7 +19,10 @@ the IK's preparation and solution, the limit reasons, a whole waypoint evaluatio
 1000 waypoints (the least of the repeats, each a mean of many calls: little swayed by the load), with a
 digest of their outputs (equal in both trees).
 
-Run: ``.venv/bin/python benchmarks/chaining.py [--base 249661a] [--repeats 3] [--poses 30] [--pool 20000] [--kernels]``;
+``--plan`` (``--only-plan``: it alone): also the whole ``optcal plan --poses N`` command (with the session,
+``OPTCAL_CACHE=off``), its wall time and printed session stage, old against new the same way.
+
+Run: ``.venv/bin/python benchmarks/chaining.py [--base 249661a] [--repeats 3] [--poses 30] [--pool 20000] [--kernels] [--plan]``;
 pin the threads (``OPENBLAS_NUM_THREADS=1`` ...) and give the load average with the figures.
 """
 
@@ -239,6 +242,47 @@ def _compare(what: str, title: str, base: Path, args_file: Path, args: argparse.
     return len(digests) == 1
 
 
+_PLAN = TREE_FOLDERS + """
+sys.argv[0] = "optcal"
+runpy.run_module("optcal", run_name="__main__", alter_sys=True)
+"""
+
+
+def _plan(base: Path, args: argparse.Namespace, tmp: Path) -> None:
+    """The whole ``optcal plan --poses N`` (with the session, designs computed: ``OPTCAL_CACHE=off``), old
+    against new (and new on one core), interleaved: the process's wall time and its printed session stage."""
+    import re
+
+    runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in _RUNS}
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "OPTCAL_CACHE": "off"}
+    for r in range(args.repeats):
+        for name, one_core in _RUNS:
+            tree = base if name == "old" else ROOT
+            out = tmp / f"plan-{name.replace(', ', '-').replace(' ', '')}-{r}"
+            cmd = [sys.executable, "-c", _PLAN, str(tree), "plan", "--setup", "examples/setup.toml", "--poses",
+                   str(args.poses), "--out", str(out)]
+            busy, ours, t = _busy_s(), _children_s(), time.perf_counter()
+            done = subprocess.run(cmd, cwd=tree, env={**env, "PYTHONPATH": str(tree)}, capture_output=True, text=True,
+                                  check=True, preexec_fn=_one_core if one_core else None)
+            wall = time.perf_counter() - t
+            others = max((_busy_s() - busy - (_children_s() - ours)) / wall, 0.0)
+            stage = re.search(r"session (\d+\.\d+) s", done.stdout)
+            runs[name].append((wall, float(stage.group(1)) if stage else float("nan"), others))
+    print(f"optcal plan --poses {args.poses} (OPTCAL_CACHE=off), load {os.getloadavg()[0]:.2f}:")
+    for name, _ in _RUNS:
+        print(f"  {name}: whole/session stage/others " + " ".join(f"{w:.2f}/{s:.2f}/{o:.2f}" for w, s, o in runs[name]))
+    for which, keep in (("all runs", lambda o: True), (f"quiet runs (others < {QUIET})", lambda o: o < QUIET)):
+        med = {n: [statistics.median(x) for x in zip(*[r[:2] for r in rs if keep(r[2])], strict=True)]
+               for n, rs in runs.items()}
+        if any(len(m) < 2 for m in med.values()):
+            print(f"  {which}: none of some run")
+            continue
+        print(f"  {which}, medians whole/session [s]: " + ", ".join(f"{n} {m[0]:.2f}/{m[1]:.2f}" for n, m in med.items())
+              + f"; session old / new {med['old'][1] / med['new'][1]:.2f} (every core), "
+              f"{med['old'][1] / med['new, 1 core'][1]:.2f} (one core)", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default="249661a", help="the commit to compare with (default: before issue 28a)")
@@ -246,6 +290,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--poses", type=int, default=30)
     parser.add_argument("--pool", type=int, default=20000)
     parser.add_argument("--kernels", action="store_true", help="also the per-waypoint kernels, CPU per 1000 waypoints")
+    parser.add_argument("--plan", action="store_true", help="also the whole optcal plan command and its session stage")
+    parser.add_argument("--only-plan", action="store_true", help="the whole optcal plan command alone")
     args = parser.parse_args(argv)
     same = True
     with tempfile.TemporaryDirectory() as tmp:
@@ -254,10 +300,12 @@ def main(argv: list[str] | None = None) -> int:
         base = Path(tmp) / "base"
         subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
         try:
+            if args.plan or args.only_plan:
+                _plan(base, args, Path(tmp))
             if args.kernels:
                 same &= _kernels(base, args_file, args.repeats, args.base)
-            for what, title in (("chain", "chain_design (the plan's session stage)"),
-                                ("branch", "choose_branch (the branch ranking)")):
+            for what, title in (() if args.only_plan else (("chain", "chain_design (the plan's session stage)"),
+                                                           ("branch", "choose_branch (the branch ranking)"))):
                 same &= _compare(what, title, base, args_file, args)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
