@@ -191,6 +191,17 @@ def _busy_s() -> float:
     return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
 
 
+def wait_quiet(seconds: float) -> None:
+    """Wait (up to ``seconds``) until the machine's other processes have run under :data:`QUIET` of a core
+    for half a second: runs on a shared machine then start when the others pause."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        busy = _busy_s()
+        time.sleep(0.5)
+        if (_busy_s() - busy) / 0.5 < QUIET:
+            return
+
+
 def _children_s() -> float:
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
@@ -200,6 +211,7 @@ def _run(tree: Path, args_file: Path, what: str, one_core: bool = False) -> tupl
     """``(wall [s], CPU [s], digest, others [s])``; the CPU is the process's and its forked workers'; others:
     what the other processes of the machine ran meanwhile, CPU seconds per second (0: a quiet machine;
     1: another process kept a core busy)."""
+    wait_quiet(_WAIT_S)
     busy, ours, t = _busy_s(), _children_s(), time.perf_counter()
     seconds, cpu, digest = _output(tree, args_file, what, one_core).split()[-3:]
     others = (_busy_s() - busy - (_children_s() - ours)) / (time.perf_counter() - t)
@@ -211,6 +223,8 @@ _RUNS = (("old", False), ("new", False), ("new, 1 core", True))
 
 QUIET = 0.15
 """The other processes' load (CPU seconds per second) under which a run counts as quiet."""
+
+_WAIT_S = 0.0  # --quiet-wait: how long each run waits for the others to pause
 
 
 def _compare(what: str, title: str, base: Path, args_file: Path, args: argparse.Namespace) -> bool:
@@ -262,6 +276,7 @@ def _plan(base: Path, args: argparse.Namespace, tmp: Path) -> None:
             out = tmp / f"plan-{name.replace(', ', '-').replace(' ', '')}-{r}"
             cmd = [sys.executable, "-c", _PLAN, str(tree), "plan", "--setup", "examples/setup.toml", "--poses",
                    str(args.poses), "--out", str(out)]
+            wait_quiet(_WAIT_S)
             busy, ours, t = _busy_s(), _children_s(), time.perf_counter()
             done = subprocess.run(cmd, cwd=tree, env={**env, "PYTHONPATH": str(tree)}, capture_output=True, text=True,
                                   check=True, preexec_fn=_one_core if one_core else None)
@@ -292,7 +307,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--kernels", action="store_true", help="also the per-waypoint kernels, CPU per 1000 waypoints")
     parser.add_argument("--plan", action="store_true", help="also the whole optcal plan command and its session stage")
     parser.add_argument("--only-plan", action="store_true", help="the whole optcal plan command alone")
+    parser.add_argument("--quiet-wait", type=float, default=0.0,
+                        help="seconds each run waits at most for the machine's other processes to pause")
+    parser.add_argument("--skip-branch", action="store_true", help="not the branch ranking alone")
     args = parser.parse_args(argv)
+    global _WAIT_S
+    _WAIT_S = args.quiet_wait
     same = True
     with tempfile.TemporaryDirectory() as tmp:
         args_file = Path(tmp) / "chain_args.pkl"
@@ -304,8 +324,9 @@ def main(argv: list[str] | None = None) -> int:
                 _plan(base, args, Path(tmp))
             if args.kernels:
                 same &= _kernels(base, args_file, args.repeats, args.base)
-            for what, title in (() if args.only_plan else (("chain", "chain_design (the plan's session stage)"),
-                                                           ("branch", "choose_branch (the branch ranking)"))):
+            chains = [] if args.only_plan else [("chain", "chain_design (the plan's session stage)")]
+            chains += [] if args.only_plan or args.skip_branch else [("branch", "choose_branch (the branch ranking)")]
+            for what, title in chains:
                 same &= _compare(what, title, base, args_file, args)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
