@@ -219,3 +219,28 @@ def test_a_via_and_an_elbow_tried_at_once_are_tried_one_after_the_other(monkeypa
         ok = state.via_or_elbow(np.array([0, 1]), np.array([2]), True, 2, np.array([1]))
         got.append((ok, state.Q.tobytes(), state.P.tobytes(), state.D.tobytes(), state.vias, state.checked))
     assert got[0] == got[1] and got[0][0] == (via_ok or elbow_ok)
+
+
+@pytest.mark.parametrize("via_ok", [True, False])
+def test_an_elbow_that_fails_fails_as_one_after_the_other(monkeypatch, via_ok):
+    """An error of the other elbow angle tried beside the via-pose is raised only where it is raised one
+    after the other: where the via-pose does not link."""
+
+    def add_via(self, A, B):
+        self.checked += 1
+        return via_ok
+
+    def other_elbow(self, node, reach):
+        raise ValueError("elbow")
+
+    monkeypatch.setattr(session_repair.ChainState, "add_via", add_via)
+    monkeypatch.setattr(session_repair.ChainState, "other_elbow", other_elbow)
+    for cores in (1, 2):
+        monkeypatch.setattr(forked_calls, "available_cores", lambda c=cores: c)
+        state = session_repair.ChainState(None, np.zeros((4, 2)), np.zeros((4, 1, 2)), np.eye(2), [0, 1],
+                                          np.zeros((3, 2)), np.zeros(3), np.ones((3, 3)))
+        if via_ok:
+            assert state.via_or_elbow(np.array([0]), np.array([2]), True, 2, np.array([1])) and state.checked == 1
+        else:
+            with pytest.raises(ValueError, match="elbow"):
+                state.via_or_elbow(np.array([0]), np.array([2]), True, 2, np.array([1]))

@@ -355,18 +355,22 @@ the move graph they wrote (NaN elsewhere), the pool rows tried, the swaps, the p
 
 def _swaps_ahead(
     bolted: ChainState, why: np.ndarray, settings: SessionSettings, also_at: Setup | None
-) -> Callable[[], Swapped] | None:
+) -> Callable[[], Swapped | None] | None:
     """A call swapping the design's poses infeasible on the branch (:func:`_feasible_poses`) on a copy of
     ``bolted``, the chain whose move graph is not known yet (NaN: a swap writes its pose's row of the graph,
     and reads nothing else of it), to run beside the graph's checks on another core; None where none
-    is needed, on one core, or with a second model."""
+    is needed, on one core, or with a second model. The call gives None where the swaps fail (they are then
+    done again after the graph, so that its errors come first, as on one core)."""
     if also_at is not None or (why == "ok").all() or forked_calls.available_cores() < 2:
         return None
     ahead = dataclasses.replace(bolted, design=list(bolted.design), labels=list(bolted.labels), vias=[], removed=set(),
                                 swaps=[], dropped=[])  # its own lists: it may run in this process
 
-    def swapped() -> Swapped:
-        _feasible_poses(ahead, why, settings, None)
+    def swapped() -> Swapped | None:
+        try:
+            _feasible_poses(ahead, why, settings, None)
+        except Exception:  # raised again where it is raised on one core
+            return None
         return (ahead.design, ahead.Q, ahead.P, ahead.D, ahead.removed, ahead.swaps, len(ahead.dropped),
                 ahead.checked)
 

@@ -206,13 +206,20 @@ class ChainState:
             return (via and self.add_via(A, B)) or (node is not None and self.other_elbow(node, reach))
         start = self.checked
         tries = [dataclasses.replace(self, vias=list(self.vias)) for _ in range(2)]
-        (via_ok, v), (elbow_ok, e) = forked_calls.call_all([
-            lambda: (tries[0].add_via(A, B), tries[0]._outcome()),
-            lambda: (tries[1].other_elbow(node, reach), tries[1]._outcome()),
-        ])
+
+        def elbow() -> tuple[bool | None, tuple[np.ndarray, np.ndarray, np.ndarray, list[int], int]]:
+            try:
+                return tries[1].other_elbow(node, reach), tries[1]._outcome()
+            except Exception:  # raised again below where one after the other raises it
+                return None, tries[1]._outcome()
+
+        (via_ok, v), (elbow_ok, e) = forked_calls.call_all([lambda: (tries[0].add_via(A, B), tries[0]._outcome()), elbow])
         if via_ok:
             self.Q, self.P, self.D, self.vias, self.checked = v
             return True
+        if elbow_ok is None:  # the elbow's error, raised here as one after the other raises it
+            self.checked = v[4]
+            return self.other_elbow(node, reach)
         self.checked += v[4] - start + e[4] - start  # the via's checks, then the elbow's
         if elbow_ok:
             self.Q, self.P, self.D = e[:3]
