@@ -94,10 +94,8 @@ def choose_branch(
     if len(branches) == 1:  # a resumed session keeps its branch: nothing to rank
         arm = session_arm(setup, settings, branches[0], offset_rad)
         return (arm, *pose_states(arm, q_nodes))
-    states = []
-    for b in branches:
-        arm = session_arm(setup, settings, b, offset_rad)
-        states.append((arm, *pose_states(arm, q_nodes)))
+    arms = [session_arm(setup, settings, b, offset_rad) for b in branches]
+    states = [(arm, *s) for arm, s in zip(arms, _states(arms, q_nodes), strict=True)]
     n_moves = None if moves is None else int(np.size(moves[0]))
     bounds = [_bound(arm, q_arm, why == "ok", must, n_moves) for arm, _, q_arm, why in states]
     stores: dict[int, GridStore] = {}
@@ -111,6 +109,16 @@ def choose_branch(
     if best is None:
         raise ArgumentError("branches", "must name at least one branch (0..7)")
     return states[best]
+
+
+def _states(arms: list[SessionArm], q_nodes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """:func:`pose_states` of the nodes on each branch, the branches shared between the cores."""
+    parts = [list(range(k, len(arms), 2)) for k in range(min(2, len(arms)))]
+    if forked_calls.available_cores() < 2 or len(parts) < 2:
+        return [pose_states(arm, q_nodes) for arm in arms]
+    done = forked_calls.call_all([lambda p=p: [pose_states(arms[k], q_nodes) for k in p] for p in parts])
+    found = {k: s for p, states in zip(parts, done, strict=True) for k, s in zip(p, states, strict=True)}
+    return [found[k] for k in range(len(arms))]
 
 
 def _ranked(bounds: list[tuple[Key, bool]], key_of: Callable[[int], Key]) -> int | None:
