@@ -9,6 +9,9 @@ shared machine the wall times sway with the others' load), the median of each, t
 ratios, and a digest of every field of the sessions (timings aside) with the pool rows
 chained: the two must be equal (exit 1 when not).
 
+Each is also run on this checkout pinned to one core (``new, 1 core``: its forked workers then run
+nothing; every call runs in the process itself), and every CPU time counts the forked workers too.
+
 Also the branch ranking alone (``choose_branch`` on the design's nodes; issue 28's
 "all-pairs coarse check" per branch), old against new the same way; and (``--kernels``) the
 per-waypoint kernels the check runs on every batch (forward kinematics, capsule placement, clearance,
@@ -16,7 +19,10 @@ the IK's preparation and solution, the limit reasons, a whole waypoint evaluatio
 1000 waypoints (the least of the repeats, each a mean of many calls: little swayed by the load), with a
 digest of their outputs (equal in both trees).
 
-Run: ``.venv/bin/python benchmarks/chaining.py [--base 249661a] [--repeats 3] [--poses 30] [--pool 20000] [--kernels]``;
+``--plan`` (``--only-plan``: it alone): also the whole ``optcal plan --poses N`` command (with the session,
+``OPTCAL_CACHE=off``), its wall time and printed session stage, old against new the same way.
+
+Run: ``.venv/bin/python benchmarks/chaining.py [--base 249661a] [--repeats 3] [--poses 30] [--pool 20000] [--kernels] [--plan]``;
 pin the threads (``OPENBLAS_NUM_THREADS=1`` ...) and give the load average with the figures.
 """
 
@@ -25,10 +31,12 @@ from __future__ import annotations
 import argparse
 import os
 import pickle
+import resource
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +65,13 @@ def enc(v, depth=0):
     r = repr(v)
     return b"<object>" if " at 0x" in r else r.encode()
 
-t, c = time.perf_counter(), time.process_time()
+import resource
+
+def cpu_s():  # this process's and its ended children's (the forked workers)
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + r.ru_utime + r.ru_stime
+
+t, c = time.perf_counter(), cpu_s()
 if what == "chain":
     session, rows = chain_design(*a, **k)
     out = (session, np.asarray(rows))
@@ -106,7 +120,7 @@ else:
     setup, q_pool, picked = a[0], a[1], a[4]
     arm, psi, q_arm, why = choose_branch(setup, session_settings_of(setup), q_pool[picked], np.arange(0))
     out = (arm.branch, psi, q_arm, why)
-print(time.perf_counter() - t, time.process_time() - c, hashlib.sha256(enc(out)).hexdigest()[:16])
+print(time.perf_counter() - t, cpu_s() - c, hashlib.sha256(enc(out)).hexdigest()[:16])
 """
 
 
@@ -156,16 +170,132 @@ def _kernels(base: Path, args_file: Path, repeats: int, label: str) -> bool:
     return ok
 
 
-def _output(tree: Path, args_file: Path, what: str) -> str:
+def _one_core() -> None:
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def _output(tree: Path, args_file: Path, what: str, one_core: bool = False) -> str:
+    """The subprocess's output; ``one_core``: pinned to one core (this checkout's forked workers then run
+    nothing: every call in the process itself)."""
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1"}
     return subprocess.run([sys.executable, "-c", TREE_FOLDERS + _CHAIN, str(tree), str(args_file), what], cwd=tree,
-                          env=env, capture_output=True, text=True, check=True).stdout
+                          env=env, capture_output=True, text=True, check=True,
+                          preexec_fn=_one_core if one_core else None).stdout
 
 
-def _run(tree: Path, args_file: Path, what: str) -> tuple[float, float, str]:
-    seconds, cpu, digest = _output(tree, args_file, what).split()[-3:]
-    return float(seconds), float(cpu), digest
+def _busy_s() -> float:
+    """CPU seconds the whole machine has been busy (every process, every core: ``/proc/stat``)."""
+    with open("/proc/stat") as f:
+        user, nice, system, _idle, _iowait, irq, softirq, steal = (int(x) for x in f.readline().split()[1:9])
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+def wait_quiet(seconds: float) -> None:
+    """Wait (up to ``seconds``) until the machine's other processes have run under :data:`QUIET` of a core
+    for half a second: runs on a shared machine then start when the others pause."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        busy = _busy_s()
+        time.sleep(0.5)
+        if (_busy_s() - busy) / 0.5 < QUIET:
+            return
+
+
+def _children_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(tree: Path, args_file: Path, what: str, one_core: bool = False) -> tuple[float, float, str, float]:
+    """``(wall [s], CPU [s], digest, others [s])``; the CPU is the process's and its forked workers'; others:
+    what the other processes of the machine ran meanwhile, CPU seconds per second (0: a quiet machine;
+    1: another process kept a core busy)."""
+    wait_quiet(_WAIT_S)
+    busy, ours, t = _busy_s(), _children_s(), time.perf_counter()
+    seconds, cpu, digest = _output(tree, args_file, what, one_core).split()[-3:]
+    others = (_busy_s() - busy - (_children_s() - ours)) / (time.perf_counter() - t)
+    return float(seconds), float(cpu), digest, max(others, 0.0)
+
+
+_RUNS = (("old", False), ("new", False), ("new, 1 core", True))
+"""The runs compared: the base and this checkout on every core, and this checkout on one core."""
+
+QUIET = 0.15
+"""The other processes' load (CPU seconds per second) under which a run counts as quiet."""
+
+_WAIT_S = 0.0  # --quiet-wait: how long each run waits for the others to pause
+
+
+def _compare(what: str, title: str, base: Path, args_file: Path, args: argparse.Namespace) -> bool:
+    """One measurement, old against new (and new on one core), interleaved; True where the results are identical.
+    Prints every run's wall and CPU time and the others' load during it, the medians of all runs, and of the
+    quiet ones (the other processes under :data:`QUIET` of a core), where there are."""
+    runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in _RUNS}
+    digests: set[str] = set()
+    for _ in range(args.repeats):  # interleaved: the machine's load falls on all alike
+        for name, one_core in _RUNS:
+            t, c, d, others = _run(base if name == "old" else ROOT, args_file, what, one_core)
+            runs[name].append((t, c, others))
+            digests.add(d)
+    print(f"{title}, example setup, {args.poses} poses, pool {args.pool}, load {os.getloadavg()[0]:.2f}:")
+    for name, _ in _RUNS:
+        label = args.base if name == "old" else "this checkout" + (", one core" if name != "new" else ", every core")
+        print(f"  {name} ({label}): wall/CPU/others " + " ".join(f"{t:.2f}/{c:.2f}/{o:.2f}" for t, c, o in runs[name]))
+    for which, keep in (("all runs", lambda o: True), (f"quiet runs (others < {QUIET})", lambda o: o < QUIET)):
+        med = {name: [statistics.median(x) for x in zip(*[r[:2] for r in rs if keep(r[2])], strict=True)]
+               for name, rs in runs.items()}
+        if any(len(m) < 2 for m in med.values()):
+            print(f"  {which}: none of some run")
+            continue
+        print(f"  {which}, medians wall/CPU [s]: " + ", ".join(f"{n} {m[0]:.2f}/{m[1]:.2f}" for n, m in med.items())
+              + f"; old / new {med['old'][0] / med['new'][0]:.2f} (wall, every core), "
+              f"{med['old'][0] / med['new, 1 core'][0]:.2f} (wall, one core), "
+              f"{med['old'][1] / med['new, 1 core'][1]:.2f} (CPU, one core)")
+    print(f"  {'identical' if len(digests) == 1 else 'DIFFERENT'} results (digests {' '.join(sorted(digests))})", flush=True)
+    return len(digests) == 1
+
+
+_PLAN = TREE_FOLDERS + """
+sys.argv[0] = "optcal"
+runpy.run_module("optcal", run_name="__main__", alter_sys=True)
+"""
+
+
+def _plan(base: Path, args: argparse.Namespace, tmp: Path) -> None:
+    """The whole ``optcal plan --poses N`` (with the session, designs computed: ``OPTCAL_CACHE=off``), old
+    against new (and new on one core), interleaved: the process's wall time and its printed session stage."""
+    import re
+
+    runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in _RUNS}
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "OPTCAL_CACHE": "off"}
+    for r in range(args.repeats):
+        for name, one_core in _RUNS:
+            tree = base if name == "old" else ROOT
+            out = tmp / f"plan-{name.replace(', ', '-').replace(' ', '')}-{r}"
+            cmd = [sys.executable, "-c", _PLAN, str(tree), "plan", "--setup", "examples/setup.toml", "--poses",
+                   str(args.poses), "--out", str(out)]
+            wait_quiet(_WAIT_S)
+            busy, ours, t = _busy_s(), _children_s(), time.perf_counter()
+            done = subprocess.run(cmd, cwd=tree, env={**env, "PYTHONPATH": str(tree)}, capture_output=True, text=True,
+                                  check=True, preexec_fn=_one_core if one_core else None)
+            wall = time.perf_counter() - t
+            others = max((_busy_s() - busy - (_children_s() - ours)) / wall, 0.0)
+            stage = re.search(r"session (\d+\.\d+) s", done.stdout)
+            runs[name].append((wall, float(stage.group(1)) if stage else float("nan"), others))
+    print(f"optcal plan --poses {args.poses} (OPTCAL_CACHE=off), load {os.getloadavg()[0]:.2f}:")
+    for name, _ in _RUNS:
+        print(f"  {name}: whole/session stage/others " + " ".join(f"{w:.2f}/{s:.2f}/{o:.2f}" for w, s, o in runs[name]))
+    for which, keep in (("all runs", lambda o: True), (f"quiet runs (others < {QUIET})", lambda o: o < QUIET)):
+        med = {n: [statistics.median(x) for x in zip(*[r[:2] for r in rs if keep(r[2])], strict=True)]
+               for n, rs in runs.items()}
+        if any(len(m) < 2 for m in med.values()):
+            print(f"  {which}: none of some run")
+            continue
+        print(f"  {which}, medians whole/session [s]: " + ", ".join(f"{n} {m[0]:.2f}/{m[1]:.2f}" for n, m in med.items())
+              + f"; session old / new {med['old'][1] / med['new'][1]:.2f} (every core), "
+              f"{med['old'][1] / med['new, 1 core'][1]:.2f} (one core)", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -175,7 +305,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--poses", type=int, default=30)
     parser.add_argument("--pool", type=int, default=20000)
     parser.add_argument("--kernels", action="store_true", help="also the per-waypoint kernels, CPU per 1000 waypoints")
+    parser.add_argument("--plan", action="store_true", help="also the whole optcal plan command and its session stage")
+    parser.add_argument("--only-plan", action="store_true", help="the whole optcal plan command alone")
+    parser.add_argument("--quiet-wait", type=float, default=0.0,
+                        help="seconds each run waits at most for the machine's other processes to pause")
+    parser.add_argument("--skip-branch", action="store_true", help="not the branch ranking alone")
     args = parser.parse_args(argv)
+    global _WAIT_S
+    _WAIT_S = args.quiet_wait
     same = True
     with tempfile.TemporaryDirectory() as tmp:
         args_file = Path(tmp) / "chain_args.pkl"
@@ -183,31 +320,14 @@ def main(argv: list[str] | None = None) -> int:
         base = Path(tmp) / "base"
         subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), args.base], cwd=ROOT, check=True)
         try:
+            if args.plan or args.only_plan:
+                _plan(base, args, Path(tmp))
             if args.kernels:
                 same &= _kernels(base, args_file, args.repeats, args.base)
-            for what, title in (("chain", "chain_design (the plan's session stage)"),
-                                ("branch", "choose_branch (the branch ranking)")):
-                times: dict[str, list[float]] = {"old": [], "new": []}
-                cpus: dict[str, list[float]] = {"old": [], "new": []}
-                digests: dict[str, set[str]] = {"old": set(), "new": set()}
-                for _ in range(args.repeats):  # interleaved: the machine's load falls on both alike
-                    for name, tree in (("old", base), ("new", ROOT)):
-                        t, c, d = _run(tree, args_file, what)
-                        times[name].append(t)
-                        cpus[name].append(c)
-                        digests[name].add(d)
-                old, new = statistics.median(times["old"]), statistics.median(times["new"])
-                ok = digests["old"] == digests["new"] and len(digests["new"]) == 1
-                same &= ok
-                print(f"{title}, example setup, {args.poses} poses, pool {args.pool}:")
-                for name in ("old", "new"):
-                    print(f"  {name} ({args.base if name == 'old' else 'this checkout'}): "
-                          f"{' '.join(f'{t:.2f}' for t in times[name])} s, median {locals()[name]:.2f} s; "
-                          f"CPU {' '.join(f'{t:.2f}' for t in cpus[name])} s, median {statistics.median(cpus[name]):.2f} s; "
-                          f"digest {' '.join(sorted(digests[name]))}")
-                cpu_ratio = statistics.median(cpus["old"]) / statistics.median(cpus["new"])
-                print(f"  ratio old / new {old / new:.2f} (wall), {cpu_ratio:.2f} (CPU: less swayed by the other "
-                      f"processes); {'identical' if ok else 'DIFFERENT'} results", flush=True)
+            chains = [] if args.only_plan else [("chain", "chain_design (the plan's session stage)")]
+            chains += [] if args.only_plan or args.skip_branch else [("branch", "choose_branch (the branch ranking)")]
+            for what, title in chains:
+                same &= _compare(what, title, base, args_file, args)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
