@@ -7,13 +7,15 @@ their ratio; and the time of a full `score` of the plan.
 Run: ``.venv/bin/python benchmarks/score.py [runs]``
 
 With ``--against REF [--repeats 5]`` (issue 28) instead: the whole ``optcal score`` of
-``examples/plan.csv`` and ``optcal plan --poses 30 --no-session`` as a user runs them, in fresh
+``examples/plan.csv`` (this tree's also with ``--compare-plan``, the old tree's plain score, which
+always planned the comparison design) and ``optcal plan --poses 30 --no-session`` as a user runs them, in fresh
 processes of this tree and of a git worktree of REF (its own ``planners/`` and ``reports/``, as
 scripts/output_identity.py runs them), alternating (old first, then new first, ...), with one
 BLAS thread and ``OPTCAL_CACHE=off`` (computed, not read back), and again reading the designs an
 earlier run of the same tree stored on disk (each tree its own folder, filled before the timed
 runs); per command the median wall time and the median CPU time of the process, old, new and
-old / new, the load average, and whether both trees wrote the same files byte for byte.
+old / new (CPU: the process and its forked workers), the load average, and whether both trees
+wrote the same files byte for byte.
 """
 
 from __future__ import annotations
@@ -62,13 +64,18 @@ def main(n_runs: int = 2000) -> None:
     print(f"score of the plan with --add 5 (pool 20000): {time.perf_counter() - t:.1f} s")
 
 
+_SCORE = "score --setup examples/setup.toml --data examples/plan.csv --out {o}"
+_PLAN = "plan --setup examples/setup.toml --poses 30 --no-session --out {o}"
+# name -> (the old tree's command, this tree's): since issue 28's round 3 the score compares with the
+# certified bound only unless --compare-plan (the old score always planned the comparison design)
 COMMANDS = {
-    "score of examples/plan.csv": "score --setup examples/setup.toml --data examples/plan.csv --out {o}",
-    "plan --poses 30 --no-session": "plan --setup examples/setup.toml --poses 30 --no-session --out {o}",
+    "score of examples/plan.csv": (_SCORE, _SCORE),
+    "  new with --compare-plan": (_SCORE, _SCORE + " --compare-plan"),
+    "plan --poses 30 --no-session": (_PLAN, _PLAN),
 }
 
 
-def _command(tree: Path, cmd: str, out: Path, store: Path | None = None) -> tuple[float, float]:
+def _command(tree: Path, cmd: str, out: Path, store: Path | None = None) -> tuple[float, float, float]:
     """(wall, CPU) seconds of one ``optcal`` command run from ``tree``; with ``store``, the designs
     stored on disk there (planners/design/design_store.py), else computed (``OPTCAL_CACHE=off``)."""
     sys.path.insert(0, str(ROOT / "scripts"))
@@ -86,7 +93,7 @@ def _command(tree: Path, cmd: str, out: Path, store: Path | None = None) -> tupl
                    check=True, capture_output=True)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), os.getloadavg()[0]
 
 
 def _same_files(a: Path, b: Path) -> bool:
@@ -103,34 +110,40 @@ def against(ref: str, repeats: int) -> None:
     work.mkdir(parents=True, exist_ok=True)
     subprocess.run(["git", "worktree", "add", "--detach", "-q", str(base), ref], cwd=ROOT, check=True)
     load = os.getloadavg()[0]
-    runs: dict[tuple[str, str], list[tuple[float, float]]] = {}
-    same = True
+    runs: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
+    same: dict[str, bool] = {}
     trees = {"old": base, "new": ROOT}
     stores = {tree: work / f"store_{tree}" for tree in trees}
     try:
         for tree, store in stores.items():  # what an earlier plan leaves for a score (and a re-run)
             shutil.rmtree(store, ignore_errors=True)
-            for j, cmd in enumerate(COMMANDS.values()):
-                _command(trees[tree], cmd, work / f"{tree}_{j}", store)
+            for j, cmds in enumerate(COMMANDS.values()):
+                _command(trees[tree], cmds[tree == "new"], work / f"{tree}_{j}", store)
         for i in range(repeats):
-            for j, (name, cmd) in enumerate(COMMANDS.items()):
+            for j, (name, cmds) in enumerate(COMMANDS.items()):
                 for tree in (("old", "new") if i % 2 == 0 else ("new", "old")):
-                    out = work / f"{tree}_{j}"
+                    out, cmd = work / f"{tree}_{j}", cmds[tree == "new"]
                     runs.setdefault((name, tree), []).append(_command(trees[tree], cmd, out))
                     runs.setdefault((name, f"{tree} stored"), []).append(_command(trees[tree], cmd, out, stores[tree]))
-                same &= _same_files(work / f"old_{j}", work / f"new_{j}")
+                same[name] = _same_files(work / f"old_{j}", work / f"new_{j}")
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, check=True)
     print(f"== whole commands: {ref} (old) against this tree (new), OPTCAL_CACHE=off, median of {repeats} ==")
     print(f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after")
-    print(f"{'command':<30} {'old wall':>9} {'new wall':>9} {'ratio':>6} {'old CPU':>8} {'new CPU':>8} {'ratio':>6}")
+    print("wall and CPU (the process and its forked workers): medians; min wall in brackets; load: the 1-min average")
+    print(f"{'command':<30} {'old wall':>13} {'new wall':>13} {'ratio':>6} {'old CPU':>8} {'new CPU':>8} {'ratio':>6}"
+          f" {'load':>5} {'same files':>10}")
     for name in COMMANDS:
-        for label, suffix in ((name, ""), ("  designs stored on disk", " stored")):
-            old = [statistics.median(v) for v in zip(*runs[(name, "old" + suffix)], strict=True)]
-            new = [statistics.median(v) for v in zip(*runs[(name, "new" + suffix)], strict=True)]
-            print(f"{label:<30} {old[0]:9.2f} {new[0]:9.2f} {old[0] / new[0]:6.2f} {old[1]:8.2f} {new[1]:8.2f}"
-                  f" {old[1] / new[1]:6.2f}")
-    print("every file written the same in both trees:", "yes" if same else "NO")
+        for label, suffix in ((name, ""), ("    designs stored on disk", " stored")):
+            old_runs, new_runs = runs[(name, "old" + suffix)], runs[(name, "new" + suffix)]
+            old = [statistics.median(v) for v in zip(*old_runs, strict=True)]
+            new = [statistics.median(v) for v in zip(*new_runs, strict=True)]
+            lo_old, lo_new = min(r[0] for r in old_runs), min(r[0] for r in new_runs)
+            print(f"{label:<30} {old[0]:5.2f} ({lo_old:4.2f}) {new[0]:5.2f} ({lo_new:4.2f}) {old[0] / new[0]:6.2f}"
+                  f" {old[1]:8.2f} {new[1]:8.2f} {old[1] / new[1]:6.2f} {(old[2] + new[2]) / 2:5.2f}"
+                  f" {('yes' if same[name] else 'NO') if not suffix else '':>10}")
+    print("same files: the last run's files of both trees byte for byte (the score without --compare-plan and the plan")
+    print("differ by design since issue 28's tolerance and score changes: see the issue's note)")
 
 
 if __name__ == "__main__":

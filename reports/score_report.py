@@ -77,7 +77,8 @@ def _verdict_section(score: DatasetScore, findings: list[Finding]) -> str:
     cards = [
         ("poses", f"{score.n_poses} ({'measured' if score.measured else 'pose list'})"),
         ("rank / parameters", f"{ident.rank} / {ident.n_parameters}"),
-        ("D-efficiency vs optimised plan", "—" if eff is None else percent(eff.vs_optimised_plan)),
+        ("D-efficiency vs optimised plan", "—" if eff is None or eff.vs_optimised_plan is None
+         else percent(eff.vs_optimised_plan)),
         ("D-efficiency vs certified bound", "—" if eff is None else percent(eff.vs_bound)),
     ]
     if meas is not None:

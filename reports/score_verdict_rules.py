@@ -12,9 +12,10 @@ of rules (:func:`score_verdict`):
   what not (in words) -> info when something is not identifiable;
 - precision: the largest predicted std of each unit; one above
   ``WEAK_STD_RATIO`` times the median of its unit -> warn, add poses;
-- efficiency: D-efficiency against an optimised plan of the same size
-  ``>= EFFICIENCY_GOOD`` -> ok, ``>= EFFICIENCY_LOW`` -> info, below -> warn;
-  and against the certified bound;
+- efficiency: D-efficiency against an optimised plan of the same size (when the score
+  planned one: ``compare_plan``), else against the certified bound (which no plan beats,
+  so the level is never better than the plan's would be) ``>= EFFICIENCY_GOOD`` -> ok,
+  ``>= EFFICIENCY_LOW`` -> info, below -> warn;
 - noise (measured): the one rule and its words, as the calibration report and the summaries
   give them (:func:`optcal.results.noise_check.noise_verdict`);
 - outliers (measured): any flagged pose -> warn;
@@ -150,16 +151,24 @@ def _efficiency_finding(score: DatasetScore) -> Finding:
         )
     n = score.n_poses
     inside = score.in_shared_workspace
-    msg = (
-        f"D-efficiency {percent(eff.vs_optimised_plan)} of an optimised plan of the same size ({n} poses; it "
-        f"reaches {percent(eff.optimised_plan_vs_bound)} of the bound), {percent(eff.vs_bound)} of the certified "
-        f"bound ({eff.bound_kind}; feasible pool {eff.pool_feasible} of {eff.pool_size})."
-    )
+    if eff.vs_optimised_plan is not None and eff.optimised_plan_vs_bound is not None:
+        msg = (
+            f"D-efficiency {percent(eff.vs_optimised_plan)} of an optimised plan of the same size ({n} poses; it "
+            f"reaches {percent(eff.optimised_plan_vs_bound)} of the bound), {percent(eff.vs_bound)} of the certified "
+            f"bound ({eff.bound_kind}; feasible pool {eff.pool_feasible} of {eff.pool_size})."
+        )
+        v = eff.vs_optimised_plan
+    else:  # no plan compared: the bound, which no plan of this size from the pool beats
+        msg = (
+            f"D-efficiency {percent(eff.vs_bound)} of the certified bound for {n} poses ({eff.bound_kind}; feasible "
+            f"pool {eff.pool_feasible} of {eff.pool_size}): no plan of this size from the pool does better than "
+            f"the bound (an optimised plan is compared with {option('compare_plan', True)})."
+        )
+        v = eff.vs_bound
     if inside is not None and inside < n:
         msg += (
             f" Only {inside} of the {n} poses lie in the shared workspace: the dataset can exceed the bound."
         )
-    v = eff.vs_optimised_plan
     if v >= EFFICIENCY_GOOD:
         return Finding("ok", "efficiency", msg)
     action = (

@@ -65,10 +65,12 @@ def plan(setup, pytestconfig):
 
 @pytest.fixture(scope="module")
 def measured(setup, pytestconfig):
-    """The example measurements of an optimised plan: calibrated, 5 poses to add, a Monte Carlo."""
+    """The example measurements of an optimised plan: calibrated, 5 poses to add, a Monte Carlo, compared
+    with an optimised plan of the same size."""
     poses = read_poses(ROOT / "examples" / "measurements_plan.csv", setup.chain.joint_names)
     return cached(pytestconfig, "test_plan_score_reports.measured",
-                  lambda: score_dataset(setup, poses, add=5, pool_size=POOL, monte_carlo_runs=20, seed=1))
+                  lambda: score_dataset(setup, poses, add=5, pool_size=POOL, monte_carlo_runs=20, seed=1,
+                                        compare_plan=True))
 
 
 @pytest.fixture(scope="module")
@@ -326,7 +328,11 @@ def test_score_report_of_a_pose_list_escapes_and_leaves_out_what_it_lacks(pose_l
     assert EVIL not in text and EVIL in " ".join(_parse(text).text)
     headings = _headings(text)
     assert "Monte Carlo" not in headings and "Calibration of the measurements" not in headings
-    assert "chi² / dof" not in _cards(text)
+    cards = _cards(text)
+    assert "chi² / dof" not in cards
+    # scored without --compare-plan: the bound alone
+    assert cards["D-efficiency vs optimised plan"] == "—" and score.efficiency.vs_optimised_plan is None
+    np.testing.assert_allclose(_pct(cards["D-efficiency vs certified bound"]), score.efficiency.vs_bound, atol=5e-4)
     # without setup and poses the score alone still renders: units from its rule, no coverage
     bare = render_score_report(score)
     assert sorted(bare.figures) == ["leverage"]
@@ -345,6 +351,13 @@ def test_score_verdict_rules(measured):
         "monte carlo": "ok",
         "add": "info",
     }
+    # without the comparison plan the rule reads the bound, which no plan beats: never a better level
+    eff = measured.efficiency
+    for vs_bound, level in ((eff.vs_bound, "ok"), (0.9, "info"), (0.7, "warn")):
+        bare = dataclasses.replace(eff, vs_optimised_plan=None, optimised_plan_vs_bound=None, vs_bound=vs_bound)
+        (found,) = [f for f in score_verdict(dataclasses.replace(measured, efficiency=bare)) if f.topic == "efficiency"]
+        assert found.level == level and "of the certified bound" in found.message
+        assert "compare_plan=True" in found.message and "optimised plan of the same size" not in found.message
     meas, mc = measured.measurements, measured.monte_carlo
     k4 = mc.names.index("offset.q4")
     empirical = mc.empirical_std.copy()

@@ -30,7 +30,7 @@ def test_score_of_a_plan_reports_the_plans_criteria(setup, pytestconfig):
     # the plan kept between runs (tests/fixture_cache.py); the score of its poses computed every run
     plan = cached(pytestconfig, "test_score.plan", lambda: plan_session(setup, 20, pool_size=1000, seed=2))
     poses = PoseSet(setup.chain.joint_names, plan.q_rad, labels=tuple(str(i + 1) for i in range(20)))
-    doc = score_dataset(setup, poses, pool_size=1000, seed=2).to_json()
+    doc = score_dataset(setup, poses, pool_size=1000, seed=2, compare_plan=True).to_json()
     ours, theirs = doc["criteria"], plan.plan.observability.to_json()
     for key in ("O1", "O2", "O3", "O4", "condition_number", "D_log_det", "A_trace_inverse"):
         np.testing.assert_allclose(ours[key], theirs[key], rtol=1e-9, err_msg=key)

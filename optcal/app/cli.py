@@ -72,6 +72,7 @@ _FLAGS = {
     # switches: the whole assignment a library caller writes
     "session=False": "optcal plan --no-session",
     "unchecked=True": "--unchecked",
+    "compare_plan=True": "--compare-plan",
 }
 
 

@@ -145,8 +145,11 @@ def run_demo(
         figures.add_plan(plan.planned)  # drawn while the demo simulates, scores and calibrates
         truth = _truth(setup)
         simulation = _timed(times, "simulate", lambda: simulate_job.simulate(setup, plan, truth=truth, seed=seed))
-        # the planner's own pool
-        score = _timed(times, "score the plan", lambda: score_job.score(setup, plan, pool=pool_size, seed=seed))
+        # the planner's own pool; the optimised plan of the same size is the plan's own selection (remembered:
+        # design_memo.py), so comparing with it costs nothing here
+        score = _timed(
+            times, "score the plan", lambda: score_job.score(setup, plan, pool=pool_size, seed=seed, compare_plan=True)
+        )
         figures.add_score(score)
         fits = {
             "lm": _timed(times, "calibrate lm (data alone)", lambda: calibrate_job.calibrate(setup, simulation)),

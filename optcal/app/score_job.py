@@ -77,8 +77,13 @@ def score(
     seed: int = 0,
     progress=None,
     allow_duplicates: bool = False,
+    compare_plan: bool = False,
 ) -> Score:
-    """Score a pose list or measurement file (``optcal score``): precision, gaps, poses to add."""
+    """Score a pose list or measurement file (``optcal score``): precision, gaps, poses to add.
+
+    The D-efficiency is against the certified bound; ``compare_plan`` (``--compare-plan``) also plans
+    an optimised plan of the same size and compares against it (~1 s more).
+    """
     from optcal.planners.scoring.dataset_score import score_dataset
 
     setup = as_setup(setup)
@@ -92,7 +97,8 @@ def score(
         )
     return Score(
         score_dataset(
-            setup, poses, add=add, pool_size=pool, monte_carlo_runs=monte_carlo, seed=seed, progress=progress
+            setup, poses, add=add, pool_size=pool, monte_carlo_runs=monte_carlo, seed=seed, progress=progress,
+            compare_plan=compare_plan,
         ),
         poses,
     )

@@ -271,6 +271,30 @@ def holdout_summary(holdout) -> str:
     return "\n".join(lines)
 
 
+def _efficiency_lines(score) -> list[str]:
+    """The score summary's D-efficiency: against the bound, and an optimised plan when one was compared."""
+    eff = score.efficiency
+    if eff is None:
+        return []
+    plan = eff.vs_optimised_plan
+    against_plan = "" if plan is None else f"{100 * plan:.1f} % of an optimised plan of the same size, "
+    lines = [
+        f"D-efficiency {against_plan}{100 * eff.vs_bound:.1f} % of the certified bound "
+        f"({score.in_shared_workspace} of the {score.n_poses} poses lie in the shared workspace)"
+    ]
+    if eff.vs_optimised_plan is None:
+        lines.append(
+            f"  (no plan of this size from the pool can beat the bound; {option('compare_plan', True)} also plans "
+            "one to compare)"
+        )
+    if eff.beats_the_bound:
+        lines.append(
+            "  (above 100 %: the bound covers designs drawn from the scored pool, and these poses are not "
+            "all from it)"
+        )
+    return lines
+
+
 def score_summary(score) -> str:
     """The score summary (:class:`optcal.planners.scoring.dataset_score.DatasetScore`): what the data determine, how well, what to add."""
     ident, crit = score.identifiability, score.criteria
@@ -286,18 +310,7 @@ def score_summary(score) -> str:
     if ident.unidentifiable:
         lines.append("Not identifiable from these poses:")
         lines += [f"  {u}" for u in ident.unidentifiable]
-    eff = score.efficiency
-    if eff is not None:
-        lines.append(
-            f"D-efficiency {100 * eff.vs_optimised_plan:.1f} % of an optimised plan of the same size, "
-            f"{100 * eff.vs_bound:.1f} % of the certified bound "
-            f"({score.in_shared_workspace} of the {score.n_poses} poses lie in the shared workspace)"
-        )
-        if eff.beats_the_bound:
-            lines.append(
-                "  (above 100 %: the bound covers designs drawn from the scored pool, and these poses are not "
-                "all from it)"
-            )
+    lines += _efficiency_lines(score)
     add = score.add
     lines.append("Predicted std (noise model and priors)" + ("                after adding" if add else ""))
     for name, v in score.predicted_std.items():

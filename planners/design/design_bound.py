@@ -29,7 +29,7 @@ from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
 from optcal.planners.design.relaxation_certificate import certificate, project_capped_simplex, weighted_gram
 from optcal.planners.design.triangular_solve import lower_inverse
 
-__all__ = ["Bound", "d_efficiency", "d_optimal_bound"]
+__all__ = ["Bound", "d_efficiency", "d_optimal_bound", "solved_by_frank_wolfe"]
 
 METHODS = ("auto", "conic", "frank-wolfe")
 # Statuses of cvxpy whose weights are used (the certificate makes any feasible w sound).
@@ -82,6 +82,13 @@ def d_efficiency(logdet_design: float, bound: Bound, m: int) -> float:
     return float(np.exp((logdet_design - bound.logdet_upper) / m))
 
 
+def solved_by_frank_wolfe(n_candidates: int, method: str = "auto", max_conic_candidates: int = 2000) -> bool:
+    """Whether :func:`d_optimal_bound` of ``n_candidates`` solves by Frank-Wolfe (numpy alone) rather than by
+    the conic solver (first): only such a bound may be computed in a forked worker, since Clarabel's thread
+    pool (rayon) is not fork-safe (a child of a process that has solved a conic bound waits forever in it)."""
+    return method == "frank-wolfe" or (method == "auto" and n_candidates > max_conic_candidates)
+
+
 @remembered  # a plan and its score share one bound (design_memo.py)
 def d_optimal_bound(
     blocks: np.ndarray,
@@ -91,7 +98,7 @@ def d_optimal_bound(
     solver: str = "CLARABEL",
     max_conic_candidates: int = 2000,
     time_limit_s: float | None = None,
-    gap_tol: float = 1e-4,
+    gap_tol: float = 1e-3,
 ) -> Bound:
     """Solve the D-optimal relaxation and certify an upper bound on log det of any k-pose design.
 
@@ -104,9 +111,9 @@ def d_optimal_bound(
     the same bound on any machine and load; time_limit_s (None: none) adds an
     explicit wall-time limit [s] (the bound stays certified when it stops early, only
     looser, and ``status`` says "time limit").
-    gap_tol: Frank-Wolfe stops when ``gap <= gap_tol · m``, i.e. when the
-    D-efficiencies computed against the bound are within a factor
-    ``exp(gap_tol)`` of those against the relaxation's optimum.
+    gap_tol: Frank-Wolfe stops at ``gap <= gap_tol · m``: D-efficiencies against the bound are within
+    ``exp(-gap_tol)`` of those against the relaxation's optimum (1e-3: at most 0.1 % low; on the example
+    pool 300 iterations, 0.15 s, 6e-4 above 1e-4's bound in log det: 0.004 %; certified at any tolerance).
 
     Raises ValueError on bad arguments or a pool that, even with F0, leaves a
     parameter undetermined (then every design is singular), and SolverError
@@ -124,7 +131,7 @@ def d_optimal_bound(
         raise ArgumentError("time_limit_s", f"must be None or finite and > 0, got {time_limit_s!r}")
     if not (np.isfinite(gap_tol) and gap_tol > 0):
         raise ArgumentError("gap_tol", f"must be finite and > 0, got {gap_tol!r}")
-    use_conic = method == "conic" or (method == "auto" and N <= max_conic_candidates)
+    use_conic = not solved_by_frank_wolfe(N, method, max_conic_candidates)
     if use_conic:
         solver = _check_solver(solver)
     deadline = np.inf if time_limit_s is None else t0 + time_limit_s

@@ -4,6 +4,7 @@ summary, and the predicted precision against the plan size."""
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -12,8 +13,8 @@ import numpy.typing as npt
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound
-from optcal.planners.design.design_memo import frozen
+from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound, solved_by_frank_wolfe
+from optcal.planners.design.design_memo import Started, frozen
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.design.relaxation_rounding import round_relaxation
@@ -46,22 +47,31 @@ def optimised_design(
     test_blocks: np.ndarray | None = None,
     seed: int = 0,
     times: dict[str, float] | None = None,
+    started: Started[Bound] | None = None,
 ) -> tuple[np.ndarray, Bound]:
     """``(design (k,), bound)``: the pool's best k poses on ``criterion`` and the certified D bound.
 
     Greedy, then exchange; for D (and O1, which orders designs of one size as D does) also
-    the relaxation's exchange-polished roundings. ``times`` (if given) gets the seconds of
-    "selection" and "bound".
+    the relaxation's exchange-polished roundings, which start from the bound's weights. The
+    bound does not depend on greedy and exchange: it is computed on another core meanwhile
+    (:class:`~.design_memo.Started`, the same value bit for bit as computed here; a conic bound,
+    up to 2000 candidates, here after them), added to ``started`` when given (the caller's other
+    calls, run there too). ``times`` (if given)
+    gets the seconds of "selection" and "bound" (the wait for the bound after exchange).
     """
     times = {} if times is None else times
     t = time.perf_counter()
     blocks = frozen(np.asarray(blocks, dtype=float))  # the four remembered calls digest the pool once
-    picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
-    times["selection"] = time.perf_counter() - t
-    t = time.perf_counter()
-    bound = d_optimal_bound(blocks, k, F0=F0)
-    times["bound"] = time.perf_counter() - t
+    with contextlib.ExitStack() as stack:
+        if started is None:
+            started = stack.enter_context(Started())
+        started.add({"bound": (d_optimal_bound, (blocks, k), {"F0": F0})}, in_process=not solved_by_frank_wolfe(len(blocks)))
+        picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
+        picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
+        times["selection"] = time.perf_counter() - t
+        t = time.perf_counter()
+        bound = started.value("bound")
+        times["bound"] = time.perf_counter() - t
     if criterion in ("D", "O1"):
         t = time.perf_counter()
         picked = round_relaxation(blocks, bound.weights, picked, F0=F0, seed=seed)

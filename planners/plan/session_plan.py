@@ -38,7 +38,8 @@ from optcal.identification.identification_problem import IdentificationProblem
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.option_words import option
 from optcal.planners.design.design_arguments import CRITERIA
-from optcal.planners.design.design_bound import Bound, d_optimal_bound
+from optcal.planners.design.design_bound import Bound, d_optimal_bound, solved_by_frank_wolfe
+from optcal.planners.design.design_memo import Started
 from optcal.planners.design.greedy_design import random_design
 from optcal.planners.plan.plan_design import design_problem, optimised_design, size_sweep, summarise_design
 from optcal.planners.plan.plan_result import DesignSummary, KeptPoses, SessionPlan, SizeSweep, TravelLength
@@ -119,13 +120,14 @@ def plan_session(
     F0 = info.F0
 
     say("selection and bound", 0, 1)
-    picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times)
-    picked, n_separated = separate_poses(
-        pool.q_rad, info.blocks, F0, picked, settings.min_separation_rad, None if kept is None else kept.q_rad
-    )
-    say("selection and bound", 1, 1)
-
-    baselines, k_c = _baselines(setup, pool, info, F0, bound, n_poses, seed, settings, say, times)
+    with Started[Bound]() as started:  # the bounds on another core while the selection runs here
+        corners, corner_ok = _recipe_corners(setup, settings, info, F0, n_poses, pool.size, started)
+        picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times, started)
+        picked, n_separated = separate_poses(
+            pool.q_rad, info.blocks, F0, picked, settings.min_separation_rad, None if kept is None else kept.q_rad
+        )
+        say("selection and bound", 1, 1)
+        baselines = _baselines(info, corners, corner_ok, bound, n_poses, pool.size, seed, started, say, times)
 
     sweep_out = None if sweep is None else _size_sweep(info, F0, criterion, test_blocks, sweep, say, times)
     final, runnable, kept, travel = _measuring_order(
@@ -136,7 +138,7 @@ def plan_session(
     T_pred = T_world_base @ fk(chain, q_plan) @ T_foot_tool
     summary = summarise_design("optimised", info, final, bound)
     summary = replace(summary, indices=pool.index[final])
-    pool_summary = replace(pool.summary, backend=problem.backend, paper_recipe_feasible_corners=k_c)
+    pool_summary = replace(pool.summary, backend=problem.backend, paper_recipe_feasible_corners=int(corner_ok.sum()))
     return SessionPlan(
         setup,
         q_plan,
@@ -239,35 +241,54 @@ def _information(
     return problem, info, kept, test_blocks
 
 
-def _baselines(
+def _recipe_corners(
     setup: Setup,
-    pool: FeasiblePool,
+    settings: PlanSettings,
     info: DesignInformation,
     F0: np.ndarray,
-    bound: Bound,
     n_poses: int,
-    seed: int,
-    settings: PlanSettings,
-    say: Callable[[str, int, int], None],
-    times: dict[str, float],
-) -> tuple[list[DesignSummary], int]:
-    """The baselines (random feasible poses, the paper's recipe where at least 3 of its corners are
-    feasible) and how many of the recipe's corners are feasible."""
+    pool_size: int,
+    started: Started[Bound],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The paper recipe's corners and which are feasible; the bound of that size started (when it is
+    another size than the plan's and at least 3 corners are feasible)."""
     chain = setup.chain
-    t = time.perf_counter()
-    say("baselines (random, paper recipe)", 0, 1)
-    baselines = [summarise_design("random", info, random_design(pool.size, n_poses, seed), bound)]
     corners = corner_poses(chain.lower_rad, chain.upper_rad, max(settings.joint_margin_rad, np.deg2rad(5.0)))
     corner_ok = shared_workspace(setup, corners).ok
     k_c = int(corner_ok.sum())
+    if k_c >= 3 and k_c != n_poses:
+        started.add(
+            {"paper recipe bound": (d_optimal_bound, (info.blocks, min(k_c, pool_size)), {"F0": F0})},
+            in_process=not solved_by_frank_wolfe(pool_size),
+        )
+    return corners, corner_ok
+
+
+def _baselines(
+    info: DesignInformation,
+    corners: np.ndarray,
+    corner_ok: np.ndarray,
+    bound: Bound,
+    n_poses: int,
+    pool_size: int,
+    seed: int,
+    started: Started[Bound],
+    say: Callable[[str, int, int], None],
+    times: dict[str, float],
+) -> list[DesignSummary]:
+    """The baselines: random feasible poses, the paper's recipe where at least 3 of its corners are
+    feasible (against the bound of its size, :func:`_recipe_corners`)."""
+    t = time.perf_counter()
+    say("baselines (random, paper recipe)", 0, 1)
+    baselines = [summarise_design("random", info, random_design(pool_size, n_poses, seed), bound)]
+    k_c = int(corner_ok.sum())
     if k_c >= 3:
-        # a looser (still certified) bound is enough to rank a baseline
-        b_c = bound if k_c == n_poses else d_optimal_bound(info.blocks, min(k_c, pool.size), F0=F0, gap_tol=1e-3)
+        b_c = bound if k_c == n_poses else started.value("paper recipe bound")
         recipe = info.evaluated(q_rad=corners[corner_ok])
         baselines.append(summarise_design("paper recipe", recipe, np.arange(k_c), b_c))
     times["baselines"] = time.perf_counter() - t
     say("baselines (random, paper recipe)", 1, 1)
-    return baselines, k_c
+    return baselines
 
 
 def _size_sweep(

@@ -5,8 +5,11 @@ estimate when the file has measurements, else at the nominal model):
 - the observability indices and the identifiability (rank, directions in words);
 - every parameter's predicted std from the noise model and priors (null where
   nothing determines it);
-- D-efficiency against an optimised plan of the same size for the same setup
-  and against the planner's certified bound (when the setup has a measurer);
+- D-efficiency against the planner's certified bound for designs of the same size
+  from the feasible pool (when the setup has a measurer): no plan of that size can
+  do better than the bound, so it says how much any plan could gain; with
+  ``compare_plan`` also against an optimised plan of the same size (as ``optcal plan``
+  would choose: greedy, exchange and 32 roundings, ~1 s of CPU more);
 - the weakest parameter directions; each pose's leverage (how much the
   precision drops without it); the best feasible poses to add;
 - with measurements: the residual-based noise estimate, outliers and whether
@@ -35,7 +38,7 @@ from optcal.identification.identifiability import Identifiability
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.identification.problem_from_setup import build_problem
 from optcal.option_words import option
-from optcal.planners.design.design_bound import d_efficiency
+from optcal.planners.design.design_bound import d_efficiency, d_optimal_bound
 from optcal.planners.design.greedy_design import greedy
 from optcal.planners.plan.plan_design import optimised_design
 from optcal.planners.plan.plan_settings import plan_settings
@@ -112,7 +115,9 @@ class _PoolFindings(TypedDict, total=False):
     efficiency_note: str | None
 
 
-def _check_score_arguments(add: object, pool_size: object, monte_carlo_runs: object) -> None:
+def _check_score_arguments(add: object, pool_size: object, monte_carlo_runs: object, compare_plan: object) -> None:
+    if not isinstance(compare_plan, bool | np.bool_):
+        raise ArgumentError("compare_plan", f"must be True or False, got {compare_plan!r}")
     for name, v in (("add", add), ("monte_carlo_runs", monte_carlo_runs)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ArgumentError(name, f"must be a whole number >= 0, got {v!r}")
@@ -178,17 +183,23 @@ def _efficiency(
     measured: bool,
     pool_size: int,
     seed: int,
+    compare_plan: bool,
 ) -> Efficiency:
-    """D-efficiency of the dataset against an optimised plan of its size (as ``optcal plan``) and the bound."""
-    best, bound = optimised_design(pool_info.blocks, n, info.F0, seed=seed)
-    ld_best = pool_info.log_det(best)
+    """D-efficiency of the dataset against the certified bound and, with ``compare_plan``, an optimised
+    plan of its size (as ``optcal plan``: its selection, the bound computed meanwhile on another core)."""
+    best = None
+    if compare_plan:
+        best, bound = optimised_design(pool_info.blocks, n, info.F0, seed=seed)
+    else:  # the same call as the plan's (optimised_design's): one remembered bound
+        bound = d_optimal_bound(pool_info.blocks, n, F0=info.F0)
     # compare the dataset at the nominal model too
     nominal_ld = info.evaluated(x=info.problem.zero()).log_det() if measured else info.log_det()
     m = info.estimated.size
+    ld_best = None if best is None else pool_info.log_det(best)
     return Efficiency(
-        float(np.exp((nominal_ld - ld_best) / m)),
+        None if ld_best is None else float(np.exp((nominal_ld - ld_best) / m)),
         float(d_efficiency(nominal_ld, bound, m)),
-        float(d_efficiency(ld_best, bound, m)),
+        None if ld_best is None else float(d_efficiency(ld_best, bound, m)),
         bound.kind,
         pool_size,
         pool.size,
@@ -203,6 +214,7 @@ def _against_the_pool(
     add: int,
     pool_size: int,
     seed: int,
+    compare_plan: bool,
     say: Progress,
     times: dict[str, float],
 ) -> _PoolFindings:
@@ -230,10 +242,11 @@ def _against_the_pool(
         )
     elif pool.size >= poses.n_poses and pool_info is not None:
         t = time.perf_counter()
-        say("optimised plan of the same size and bound", 0, 1)
-        out["efficiency"] = _efficiency(info, pool_info, pool, poses.n_poses, measured, pool_size, seed)
-        times["optimised plan and bound"] = time.perf_counter() - t
-        say("optimised plan of the same size and bound", 1, 1)
+        step = "optimised plan of the same size and bound" if compare_plan else "certified bound"
+        say(step, 0, 1)
+        out["efficiency"] = _efficiency(info, pool_info, pool, poses.n_poses, measured, pool_size, seed, compare_plan)
+        times["optimised plan and bound" if compare_plan else "bound"] = time.perf_counter() - t
+        say(step, 1, 1)
     if add > 0 and pool.size >= add and pool_info is not None:
         t = time.perf_counter()
         all_blocks = np.concatenate([info.blocks, pool_info.blocks])
@@ -285,12 +298,15 @@ def score_dataset(
     monte_carlo_runs: int = 0,
     seed: int = 0,
     progress: Progress | None = None,
+    compare_plan: bool = False,
 ) -> DatasetScore:
     """Score a pose list or measurement file (see the module docstring).
 
-    ``progress(step, done, total)``, if given, hears of each step.
+    ``compare_plan``: also plan an optimised plan of the same size and compare with it (the
+    ``Efficiency`` figures None without it). ``progress(step, done, total)`` hears of each step.
     """
-    _check_score_arguments(add, pool_size, monte_carlo_runs)
+    _check_score_arguments(add, pool_size, monte_carlo_runs, compare_plan)
+    compare_plan = bool(compare_plan)
     say: Progress = progress or (lambda step, done, total: None)
     times: dict[str, float] = {}
     t = time.perf_counter()
@@ -317,7 +333,7 @@ def score_dataset(
         "efficiency_note": None,
     }
     if setup.measurer is not None:
-        found.update(_against_the_pool(setup, poses, info, measured, add, pool_size, seed, say, times))
+        found.update(_against_the_pool(setup, poses, info, measured, add, pool_size, seed, compare_plan, say, times))
     elif add > 0:
         t = time.perf_counter()
         found.update(_within_the_limits(setup, info, x, add, pool_size, seed))

@@ -26,6 +26,7 @@ if TYPE_CHECKING:  # a type only: importing it imports every solver (scipy.optim
     from optcal.synthetic.monte_carlo import MonteCarlo
 
 __all__ = [
+    "COMPARE_PLAN_NOTE",
     "SCHEMA",
     "DatasetScore",
     "Efficiency",
@@ -86,21 +87,29 @@ class PoseLeverage:
         }
 
 
+COMPARE_PLAN_NOTE = (
+    "vs_optimised_plan and optimised_plan_vs_bound not computed: optcal score --compare-plan (compare_plan=True "
+    "in Python) also plans an optimised plan of the same size; vs_bound already says how much any plan of that "
+    "size from the pool could gain (vs_optimised_plan >= vs_bound)"
+)
+
+
 @dataclass(frozen=True)
 class Efficiency:
     """D-efficiency of the dataset at the nominal model.
 
     Attributes:
-        vs_optimised_plan: against an optimised plan of the same size from the feasible pool.
+        vs_optimised_plan: against an optimised plan of the same size from the feasible pool
+            (None unless asked for: ``compare_plan``; it is at least ``vs_bound``).
         vs_bound: against the certified bound for designs of that size from the pool.
-        optimised_plan_vs_bound: the optimised plan's own.
+        optimised_plan_vs_bound: the optimised plan's own (None with ``vs_optimised_plan``).
         bound_kind: how the bound was obtained.
         pool_size, pool_feasible: the candidate pool.
     """
 
-    vs_optimised_plan: float
+    vs_optimised_plan: float | None
     vs_bound: float
-    optimised_plan_vs_bound: float
+    optimised_plan_vs_bound: float | None
     bound_kind: str
     pool_size: int
     pool_feasible: int
@@ -109,15 +118,22 @@ class Efficiency:
     def beats_the_bound(self) -> bool:
         return self.vs_bound > 1.0
 
+    @property
+    def compared_with_a_plan(self) -> bool:
+        return self.vs_optimised_plan is not None
+
     def to_json(self) -> JsonObject:
+        note = (
+            "all at the nominal model; the bound covers designs drawn from the feasible pool: "
+            "a dataset with poses outside the shared workspace can exceed it"
+        )
         return {
             "vs_optimised_plan": self.vs_optimised_plan,
             "vs_bound": self.vs_bound,
             "optimised_plan_vs_bound": self.optimised_plan_vs_bound,
             "bound_kind": self.bound_kind,
             "pool": {"size": self.pool_size, "feasible": self.pool_feasible},
-            "note": "all at the nominal model; the bound covers designs drawn from the feasible pool: "
-            "a dataset with poses outside the shared workspace can exceed it",
+            "note": note if self.compared_with_a_plan else f"{note}; {COMPARE_PLAN_NOTE}",
         }
 
 
@@ -210,7 +226,7 @@ class DatasetScore:
         leverage: per pose, largest log det drop first (indispensable poses first).
         in_shared_workspace: how many poses lie in the shared workspace (None without a measurer).
         outside_workspace: labels of the poses outside it, with why (empty without a measurer).
-        efficiency: against an optimised plan and the bound (None without a measurer
+        efficiency: against the bound, and an optimised plan if asked (None without a measurer
             or with too few feasible candidates).
         add: the poses to add (None unless asked and possible).
         add_note: why poses were not added, or how they were chosen, in words (or None).

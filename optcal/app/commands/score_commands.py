@@ -25,6 +25,7 @@ def _cmd_score(args) -> int:
         seed=args.seed,
         progress=progress_of(args, "score"),
         allow_duplicates=args.allow_duplicates,
+        compare_plan=args.compare_plan,
     )
     files = job_files(args, job, "score")
     write_output_set(args.out, files, job.inputs)
@@ -53,8 +54,9 @@ def add_score(sub) -> None:
         "score",
         "score a pose list or measurement file: precision, gaps, poses to add",
         "Score a dataset: observability, the predicted std of every parameter, what cannot be identified, "
-        "D-efficiency against an optimised plan and the bound, each pose's leverage, the best poses to add; "
-        "with measurements the noise check and outliers. Writes score.json (and add.csv) into --out.",
+        "D-efficiency against the certified bound (no plan of that size from the pool can beat it; with "
+        "--compare-plan also against an optimised plan of the same size), each pose's leverage, the best poses "
+        "to add; with measurements the noise check and outliers. Writes score.json (and add.csv) into --out.",
         "optcal score --setup examples/setup.toml --data examples/measurements.csv --out out/score --add 5",
     )
     p.add_argument("--setup", required=True, help="setup file (TOML)")
@@ -69,6 +71,12 @@ def add_score(sub) -> None:
         type=parse_count(0),
         default=0,
         help="simulate N sessions: empirical vs predicted std (default 0)",
+    )
+    p.add_argument(
+        "--compare-plan",
+        action="store_true",
+        help="also plan an optimised plan of the same size and give the D-efficiency against it (~1 s more; "
+        "default: against the certified bound only, which no plan can beat)",
     )
     p.add_argument("--report", action="store_true", help="also write report.html and figures/")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
