@@ -21,7 +21,10 @@ and this tree again reading the designs an earlier process stored on disk
 (planners/design/design_store.py), with whether every run picked the same poses and certified
 the same bound (bit for bit).
 
-Run: ``.venv/bin/python benchmarks/selection.py [--against REF [--repeats 5]]``
+With ``--cores`` instead: the example plan's selection and bounds on one core against two (the
+bounds and the roundings' exchanges in forked workers), interleaved in one process.
+
+Run: ``.venv/bin/python benchmarks/selection.py [--against REF | --cores] [--repeats 5]``
 """
 
 from __future__ import annotations
@@ -188,12 +191,57 @@ def against(ref: str, repeats: int) -> None:
     print("designs and bounds bit-identical in both trees:", "yes" if same else "NO")
 
 
+def cores(repeats: int) -> None:
+    """The example plan's selection and bound (``optimised_design`` with the paper recipe's bound started
+    beside it, as ``plan_session`` runs them) on one core against two (forked workers), interleaved
+    in this process: wall, CPU of this process and of its workers, and whether the results are identical."""
+    import resource
+
+    from optcal import forked_calls
+    from optcal.files.setup_file import read_setup_file
+    from optcal.identification.design_information import design_information
+    from optcal.planners.design import design_memo
+    from optcal.planners.design.design_bound import d_optimal_bound
+    from optcal.planners.plan.plan_design import design_problem, optimised_design
+    from optcal.planners.pool.feasible_pool import feasible_pool
+
+    setup = read_setup_file(ROOT / "examples" / "setup.toml")
+    pool = feasible_pool(setup, 20000, 0)
+    info = design_information(design_problem(setup, pool.q_rad))
+    runs: dict[int, list[tuple[float, float, float]]] = {1: [], 2: []}
+    results: dict[int, list[tuple[list[int], float, float]]] = {1: [], 2: []}
+    for i in range(repeats):
+        for n in (1, 2) if i % 2 == 0 else (2, 1):
+            forked_calls.available_cores = lambda n=n: n  # type: ignore[assignment]
+            design_memo.clear()
+            before, c0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.process_time(), time.perf_counter()
+            with design_memo.Started() as started:
+                started.add({"recipe": (d_optimal_bound, (info.blocks, 28), {"F0": info.F0})})
+                picked, bound = optimised_design(info.blocks, 30, info.F0, started=started)
+                recipe = started.value("recipe")
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            runs[n].append((wall, cpu, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)))
+            results[n].append((picked.tolist(), bound.logdet_upper, recipe.logdet_upper))
+    print(f"== the example plan's selection, bound and recipe bound: 1 core against 2, median of {repeats} ==")
+    print(f"load average {os.getloadavg()[0]:.2f}")
+    print(f"{'cores':<6} {'wall':>7} {'min wall':>9} {'CPU here':>9} {'CPU workers':>12}")
+    for n in (1, 2):
+        med = [statistics.median(v) for v in zip(*runs[n], strict=True)]
+        print(f"{n:<6} {med[0]:7.3f} {min(r[0] for r in runs[n]):9.3f} {med[1]:9.3f} {med[2]:12.3f}")
+    same = all(r == results[1][0] for r in results[1] + results[2])
+    print("designs and bounds bit-identical on 1 and 2 cores:", "yes" if same else "NO")
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--against", metavar="REF", help="time the example plan's stages against this commit")
+    parser.add_argument("--cores", action="store_true", help="the example's selection on one core against two")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     if args.against:
         against(args.against, args.repeats)
+    elif args.cores:
+        cores(args.repeats)
     else:
         main()

@@ -1,7 +1,7 @@
-"""The selection's independent computations on another core (issue 28): the certified bound while greedy
-and exchange run (design_memo.Started), the roundings' exchanges shared between the cores; each bit for
-bit what one core computes, the bound remembered here as if computed here; and the score that plans
-no comparison design unless asked (compare_plan)."""
+"""The selection's independent computation on another core (issue 28): the certified bound while greedy
+and exchange run (design_memo.Started), bit for bit what one core computes and remembered here as if
+computed here, a conic bound never in a forked worker; and the score that plans no comparison design
+unless asked (compare_plan)."""
 
 from __future__ import annotations
 
@@ -13,9 +13,7 @@ from optcal.errors import ArgumentError
 from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import read_setup_file
 from optcal.planners.design import design_bound, design_memo
-from optcal.planners.design import relaxation_rounding as rr
 from optcal.planners.design.design_bound import d_optimal_bound
-from optcal.planners.design.lockstep_exchange import exchange_each
 from optcal.planners.plan import plan_design
 from optcal.planners.plan.plan_design import optimised_design
 from optcal.planners.pool.feasible_pool import feasible_pool
@@ -96,32 +94,6 @@ def test_a_conic_bound_is_computed_here_never_in_a_forked_worker(monkeypatch):
         assert seen == []  # named only: computed when asked for, here
         bound = started.value("here")
     assert seen == [4] and d_optimal_bound(A, 4, F0=F0) is bound  # and remembered
-
-
-def test_the_roundings_shared_between_cores_are_those_of_one_core(monkeypatch):
-    A, F0 = _pool(400, seed=4, r=6, m=12)
-    rng = np.random.default_rng(5)
-    allowed = rng.permutation(400)[:120]
-    starts = np.array([rng.choice(allowed, size=10, replace=False) for _ in range(9)])
-    one = exchange_each(A, starts, F0, allowed)
-    assert (one != starts).any()  # the exchanges swap: the comparison sees them
-    sizes: list[int] = []
-    plain = rr.exchange_each
-
-    def counted(A, starts, F0, allowed):
-        sizes.append(len(starts))
-        return plain(A, starts, F0, allowed)
-
-    monkeypatch.setattr(rr, "exchange_each", counted)
-    _cores(monkeypatch, 2)
-    np.testing.assert_array_equal(rr._polished(A, starts, F0, allowed), one)
-    assert sizes and all(s < len(starts) for s in sizes)  # split: this process polished a part only
-    design_memo.clear()
-    w = d_optimal_bound(A, 10, F0=F0, method="frank-wolfe").weights
-    two = rr.round_relaxation(A, w, starts[0], F0=F0, rounds=6)
-    _cores(monkeypatch, 1)
-    design_memo.clear()
-    np.testing.assert_array_equal(rr.round_relaxation(A, w, starts[0], F0=F0, rounds=6), two)
 
 
 @pytest.fixture(scope="module")

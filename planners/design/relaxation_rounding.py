@@ -11,13 +11,10 @@ is kept, so the result never scores below the incumbent.
 
 Reproducible and independent of the pool's order: candidates are ranked by
 their content (a fixed projection of their blocks), the probabilities come from
-the weights rounded to 1e-3, and the random draws from ``seed``. The roundings
-are polished on every core (forked workers), with the same result as on one.
+the weights rounded to 1e-3, and the random draws from ``seed``.
 """
 
 from __future__ import annotations
-
-import functools
 
 import numpy as np
 import numpy.typing as npt
@@ -44,20 +41,6 @@ def _content_order(A: np.ndarray, idx: np.ndarray) -> np.ndarray:
     flat = A[idx].reshape(idx.size, -1)
     key = flat @ np.random.default_rng(12345).standard_normal(flat.shape[1])
     return idx[np.argsort(key, kind="stable")]
-
-
-def _polished(A: np.ndarray, starts: np.ndarray, F0: np.ndarray, allowed: np.ndarray) -> np.ndarray:
-    """``exchange(A, start, F0, candidate_subset=allowed)`` of every row of ``starts`` (R, k), in lockstep
-    (:func:`exchange_each`), the rows shared between the cores (forked workers,
-    :func:`optcal.forked_calls.call_all`): no exchange depends on another, so the rows are the same
-    however they are grouped (tested bit for bit)."""
-    from optcal.forked_calls import available_cores, call_all  # lazily: multiprocessing only where used
-
-    parts = min(available_cores(), len(starts))
-    if parts <= 1:
-        return exchange_each(A, starts, F0, allowed)
-    groups = np.array_split(starts, parts)
-    return np.concatenate(call_all([functools.partial(exchange_each, A, g, F0, allowed) for g in groups]))
 
 
 @remembered  # a plan and its score share the roundings (design_memo.py)
@@ -94,7 +77,7 @@ def round_relaxation(
         probs.append(p / p.sum())
     rng = np.random.default_rng(seed)
     starts = np.array([rng.choice(allowed, size=k, replace=False, p=probs[r % len(probs)]) for r in range(rounds)])
-    polished = _polished(A, starts, F0, allowed)
+    polished = exchange_each(A, starts, F0, allowed)  # exchange(A, start, F0, candidate_subset=allowed), together
     best, best_value = incumbent, _logdet(A, F0, incumbent)
     for candidate in polished:
         value = _logdet(A, F0, candidate)
