@@ -282,17 +282,13 @@ def _efficiency_lines(score) -> list[str]:
     eff = score.efficiency
     if eff is None:
         return []
-    plan = eff.vs_optimised_plan
-    against_plan = "" if plan is None else f"{100 * plan:.1f} % of an optimised plan of the same size, "
-    lines = [
-        f"D-efficiency {against_plan}{100 * eff.vs_bound:.1f} % of the certified bound "
-        f"({score.in_shared_workspace} of the {score.n_poses} poses lie in the shared workspace)"
-    ]
-    if eff.vs_optimised_plan is None:
-        lines.append(
-            f"  (no plan of this size from the pool can beat the bound; {option('compare_plan', True)} also plans "
-            "one to compare)"
-        )
+    vs_plan = eff.vs_optimised_plan
+    plan = "" if vs_plan is None else f"{100 * vs_plan:.1f} % of an optimised plan of the same size, "
+    lines = [f"D-efficiency {plan}{100 * eff.vs_bound:.1f} % of the certified bound "
+             f"({score.in_shared_workspace} of the {score.n_poses} poses lie in the shared workspace)"]
+    if not plan:
+        lines.append(f"  (no plan of this size from the pool can beat the bound; "
+                     f"{option('compare_plan', True)} also plans one to compare)")
     if eff.beats_the_bound:
         lines.append(
             "  (above 100 %: the bound covers designs drawn from the scored pool, and these poses are not "
