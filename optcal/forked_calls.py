@@ -32,11 +32,20 @@ _in_call = False  # True while this process runs a call (in a worker, or here in
 
 
 def available_cores() -> int:
-    """The cores this process may run on."""
+    """The cores this process may run on, at most ``OPTCAL_CORES`` where that is set (a whole number >= 1:
+    ``OPTCAL_CORES=1`` runs every call here, e.g. beside a robot's controller or parallel test workers)."""
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not Linux
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    limit = os.environ.get("OPTCAL_CORES", "").strip()
+    if not limit:
+        return cores
+    if not limit.isdigit() or int(limit) < 1:
+        from optcal.errors import ArgumentError  # lazily: this module imports nothing of optcal otherwise
+
+        raise ArgumentError("OPTCAL_CORES", f"must be a whole number >= 1 (or unset: every core), got {limit!r}")
+    return min(cores, int(limit))
 
 
 def idle_cores() -> int:

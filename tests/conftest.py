@@ -9,6 +9,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 # no design stored on disk across runs (planners/design/design_store.py): every test computes its own
 # (tests/test_design_store.py turns it on in a folder of its own)
 os.environ["OPTCAL_CACHE"] = "off"
+# parallel test workers keep every core busy: optcal's own forked calls (optcal/forked_calls.py) would
+# only oversubscribe them; the tests of the forked paths set the cores they need
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ.setdefault("OPTCAL_CORES", "1")
 
 import pytest  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
