@@ -84,6 +84,7 @@ def _command(tree: Path, cmd: str, out: Path, store: Path | None = None) -> tupl
     program = TREE_FOLDERS + 'sys.argv[0] = "optcal"\nrunpy.run_module("optcal", run_name="__main__", alter_sys=True)\n'
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
            "MKL_NUM_THREADS": "1", "OPTCAL_CACHE": "off"}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's interpreter caches bytecode (the base tree's too): measure that
     if store is not None:
         env.update(OPTCAL_CACHE="on", OPTCAL_CACHE_DIR=str(store))
     shutil.rmtree(out, ignore_errors=True)
