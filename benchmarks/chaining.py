@@ -227,6 +227,17 @@ QUIET = 0.15
 _WAIT_S = 0.0  # --quiet-wait: how long each run waits for the others to pause
 
 
+def _medians(runs: dict[str, list[tuple[float, float, float]]]) -> list[tuple[str, dict[str, list[float]] | None]]:
+    """``(which, {name: [median of field 0, of field 1]})`` over all runs and over the quiet ones (the third
+    field, the others' load, under :data:`QUIET`); None where some run has none of them."""
+    out: list[tuple[str, dict[str, list[float]] | None]] = []
+    for which, keep in (("all runs", lambda o: True), (f"quiet runs (others < {QUIET})", lambda o: o < QUIET)):
+        med = {name: [statistics.median(x) for x in zip(*[r[:2] for r in rs if keep(r[2])], strict=True)]
+               for name, rs in runs.items()}
+        out.append((which, None if any(len(m) < 2 for m in med.values()) else med))
+    return out
+
+
 def _compare(what: str, title: str, base: Path, args_file: Path, args: argparse.Namespace) -> bool:
     """One measurement, old against new (and new on one core), interleaved; True where the results are identical.
     Prints every run's wall and CPU time and the others' load during it, the medians of all runs, and of the
@@ -242,10 +253,8 @@ def _compare(what: str, title: str, base: Path, args_file: Path, args: argparse.
     for name, _ in _RUNS:
         label = args.base if name == "old" else "this checkout" + (", one core" if name != "new" else ", every core")
         print(f"  {name} ({label}): wall/CPU/others " + " ".join(f"{t:.2f}/{c:.2f}/{o:.2f}" for t, c, o in runs[name]))
-    for which, keep in (("all runs", lambda o: True), (f"quiet runs (others < {QUIET})", lambda o: o < QUIET)):
-        med = {name: [statistics.median(x) for x in zip(*[r[:2] for r in rs if keep(r[2])], strict=True)]
-               for name, rs in runs.items()}
-        if any(len(m) < 2 for m in med.values()):
+    for which, med in _medians(runs):
+        if med is None:
             print(f"  {which}: none of some run")
             continue
         print(f"  {which}, medians wall/CPU [s]: " + ", ".join(f"{n} {m[0]:.2f}/{m[1]:.2f}" for n, m in med.items())
@@ -287,10 +296,8 @@ def _plan(base: Path, args: argparse.Namespace, tmp: Path) -> None:
     print(f"optcal plan --poses {args.poses} (OPTCAL_CACHE=off), load {os.getloadavg()[0]:.2f}:")
     for name, _ in _RUNS:
         print(f"  {name}: whole/session stage/others " + " ".join(f"{w:.2f}/{s:.2f}/{o:.2f}" for w, s, o in runs[name]))
-    for which, keep in (("all runs", lambda o: True), (f"quiet runs (others < {QUIET})", lambda o: o < QUIET)):
-        med = {n: [statistics.median(x) for x in zip(*[r[:2] for r in rs if keep(r[2])], strict=True)]
-               for n, rs in runs.items()}
-        if any(len(m) < 2 for m in med.values()):
+    for which, med in _medians(runs):
+        if med is None:
             print(f"  {which}: none of some run")
             continue
         print(f"  {which}, medians whole/session [s]: " + ", ".join(f"{n} {m[0]:.2f}/{m[1]:.2f}" for n, m in med.items())
