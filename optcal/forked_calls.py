@@ -22,7 +22,7 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, TypeVar
 
-__all__ = ["ForkedCalls", "available_cores", "call_all", "call_named", "idle_cores"]
+__all__ = ["ForkedCalls", "available_cores", "call_all", "call_named", "idle_cores", "will_fork"]
 
 K = TypeVar("K")
 T = TypeVar("T")
@@ -67,10 +67,16 @@ def _forkable() -> bool:
     return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
 
 
+def will_fork(workers: int | None = None) -> bool:
+    """Whether a batch of ``workers`` processes (default: every available core) forks any: more than one,
+    forking available, and not inside a call already. Callers that prepare work for other cores ask this."""
+    return (available_cores() if workers is None else workers) > 1 and _forkable() and not _in_call
+
+
 def _sendable(exc: BaseException) -> BaseException:
-    """``exc``, or where it does not pickle a RuntimeError with its text and traceback."""
+    """``exc``, or where it does not travel (pickle there and back) a RuntimeError with its text and traceback."""
     try:
-        pickle.dumps(exc)
+        pickle.loads(pickle.dumps(exc))
         return exc
     except Exception:  # anything unpicklable travels as text
         text = "".join(traceback.format_exception(exc))
@@ -148,7 +154,7 @@ class ForkedCalls(Generic[K, T]):
         self._cores = available_cores() if workers is None else max(1, workers)
         self._keys: list[K] = []
         self._calls: list[Callable[[], T]] = []
-        self._forks = self._cores > 1 and _forkable() and not _in_call
+        self._forks = will_fork(self._cores)
         self._workers: list[tuple[Any, Any]] = []  # (process, receiving end)
         if self._forks:
             import multiprocessing
@@ -183,6 +189,7 @@ class ForkedCalls(Generic[K, T]):
                 processes = [process for process, _ in self._workers]
                 for process, receive in self._workers:
                     done += _received(process, receive, processes)
+                    receive.close()
                 self._workers = []
             else:
                 done = [(i, True, call()) for i, call in enumerate(self._calls)]

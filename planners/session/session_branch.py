@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import multiprocessing
 from collections.abc import Callable, Iterable
 
 import numpy as np
@@ -114,7 +113,7 @@ def choose_branch(
 def _states(arms: list[SessionArm], q_nodes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """:func:`pose_states` of the nodes on each branch, the branches shared between the cores."""
     parts = [list(range(k, len(arms), 2)) for k in range(min(2, len(arms)))]
-    if forked_calls.available_cores() < 2 or len(parts) < 2:
+    if not forked_calls.will_fork() or len(parts) < 2:
         return [pose_states(arm, q_nodes) for arm in arms]
     done = forked_calls.call_all([lambda p=p: [pose_states(arms[k], q_nodes) for k in p] for p in parts])
     found = {k: s for p, states in zip(parts, done, strict=True) for k, s in zip(p, states, strict=True)}
@@ -145,7 +144,10 @@ class _Best:
     (exact: flags, counts and margins compare the same)."""
 
     def __init__(self) -> None:
-        self._value = multiprocessing.Array("d", 5)
+        import multiprocessing  # here: a plan's other modules import none of it unless they fork (~10 ms)
+
+        # the context the workers fork with (the default where nothing forks: no fork on some systems)
+        self._value = multiprocessing.get_context("fork" if forked_calls.will_fork() else None).Array("d", 5)
         self._value[0] = -np.inf  # none yet
 
     def _floats_now(self) -> tuple[float, ...]:

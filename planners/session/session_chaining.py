@@ -361,7 +361,7 @@ def _swaps_ahead(
     and reads nothing else of it), to run beside the graph's checks on another core; None where none
     is needed, on one core, or with a second model. The call gives None where the swaps fail (they are then
     done again after the graph, so that its errors come first, as on one core)."""
-    if also_at is not None or (why == "ok").all() or forked_calls.available_cores() < 2:
+    if also_at is not None or (why == "ok").all() or not forked_calls.will_fork():
         return None
     ahead = dataclasses.replace(bolted, design=list(bolted.design), labels=list(bolted.labels), vias=[], removed=set(),
                                 swaps=[], dropped=[])  # its own lists: it may run in this process

@@ -202,7 +202,7 @@ class ChainState:
         """``(via and add_via(A, B)) or (node is not None and other_elbow(node, reach))``, the two tried at
         once where both may be (one each on its own copy of the chain, on two cores: :mod:`optcal.forked_calls`);
         the same chain and the same moves counted as one after the other."""
-        if not via or node is None or forked_calls.available_cores() < 2:
+        if not via or node is None or not forked_calls.will_fork():
             return (via and self.add_via(A, B)) or (node is not None and self.other_elbow(node, reach))
         start = self.checked
         tries = [dataclasses.replace(self, vias=list(self.vias)) for _ in range(2)]

@@ -69,7 +69,7 @@ def check_beside(
     first, the moves then shared in more parts (the cores stay busy to the end)."""
     T_ = int(np.shape(qa)[0])
     cores = forked_calls.available_cores() if cores is None else cores
-    if cores < 2 or T_ < MIN_SPLIT:
+    if not forked_calls.will_fork(cores) or T_ < MIN_SPLIT:
         return check_transitions(arm, qa, qb, psi_a, psi_b), None if beside is None else beside()
     parts = parts_of(T_, cores if beside is None else 2 * cores)
     calls: list[Callable[[], Any]] = [] if beside is None else [beside]
@@ -92,7 +92,7 @@ def timed_split(
         v = check_transitions(arm, qa[p], qb[p], psi_a[p], psi_b[p])
         return v, timed_moves(arm, qa[p], qb[p], psi_a[p], psi_b[p], v)
 
-    if cores < 2 or T_ < MIN_TIMED:
+    if not forked_calls.will_fork(cores) or T_ < MIN_TIMED:
         return timed(slice(None))
     parts = parts_of(T_, cores)
     done = forked_calls.call_all([lambda p=p: timed(p) for p in parts], cores)
