@@ -57,12 +57,18 @@ class TreeReports:
         return importlib.util.spec_from_file_location(
             name, f"{reports}/__init__.py", submodule_search_locations=[reports])
 sys.meta_path.insert(0, TreeReports())
+def one_core():  # the cores the figure workers see, in this tree (optcal.forked_calls) or an older one (figure_workers)
+    for name in ("optcal.forked_calls", "optcal.reports.figure_workers"):
+        try:
+            importlib.import_module(name).available_cores = lambda: 1
+        except ImportError:
+            pass
 with open(inputs, "rb") as f:
     job = pickle.load(f)[kind]
 t0, c0 = time.perf_counter(), time.process_time()
 if serial == "calls":  # one process, profiled: the function calls of the render and the figures' draws
     import cProfile, pstats
-    importlib.import_module("optcal.reports.figure_workers").available_cores = lambda: 1
+    one_core()
     module = importlib.import_module("optcal.reports." + {
         "calibrate": "calibration_report", "plan": "plan_report", "score": "score_report", "demo": "demo_report"}[kind])
     profile = cProfile.Profile()
@@ -76,7 +82,7 @@ if serial == "calls":  # one process, profiled: the function calls of the render
                       "text layouts": count("text.py", "_get_layout"), "figures": len(report.figures)}))
     sys.exit(0)
 if serial == "1":  # one process draws every figure: the work itself, without the workers' share of the load
-    importlib.import_module("optcal.reports.figure_workers").available_cores = lambda: 1
+    one_core()
 module = importlib.import_module("optcal.reports." + {
     "calibrate": "calibration_report", "plan": "plan_report", "score": "score_report", "demo": "demo_report"}[kind])
 t1 = time.perf_counter()

@@ -22,7 +22,7 @@ and this tree again reading the designs an earlier process stored on disk
 the same bound (bit for bit).
 
 With ``--cores`` instead: the example plan's selection and bounds on one core against two (the
-bounds and the roundings' exchanges in forked workers), interleaved in one process.
+bounds in a forked worker beside greedy and exchange), interleaved in one process.
 
 Run: ``.venv/bin/python benchmarks/selection.py [--against REF | --cores] [--repeats 5]``
 """

@@ -119,7 +119,7 @@ def _worker(calls: Sequence[Callable[[], Any]], counter, slots, conn) -> None:
 
 
 def _received(process, receive, others: Sequence[Any]) -> list:
-    """What a worker drew, once it has sent it. A worker that died first (killed, out of memory) is an
+    """What a worker computed, once it has sent it. A worker that died first (killed, out of memory) is an
     error, this one or any of ``others`` (the batch's other processes: one may have died holding the
     core this one waits for)."""
     import multiprocessing.connection

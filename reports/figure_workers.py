@@ -9,30 +9,17 @@ calibrating); the PNG bytes are those a call in this process draws.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from typing import TypeVar
-
-from optcal.forked_calls import ForkedCalls, available_cores, call_named
+from optcal.forked_calls import ForkedCalls, available_cores, call_all, call_named
 
 __all__ = ["FigureBatch", "available_cores", "render_all", "render_named"]
-
-K = TypeVar("K")
-T = TypeVar("T")
 
 FigureBatch = ForkedCalls
 """Drawing calls in forked workers (:class:`~optcal.forked_calls.ForkedCalls`)."""
 
+render_all = call_all
+"""``[call() for call in calls]``, the figures shared between this process and forked workers
+(:func:`~optcal.forked_calls.call_all`); each value must pickle (PNG bytes do)."""
 
-def render_all(calls: Sequence[Callable[[], T]], workers: int | None = None) -> list[T]:
-    """``[call() for call in calls]``, drawn as :func:`render_named` draws (in order)."""
-    return list(render_named(dict(enumerate(calls)), workers).values())
-
-
-def render_named(calls: Mapping[K, Callable[[], T]], workers: int | None = None) -> dict[K, T]:
-    """``{name: call() for name, call in calls.items()}``, the calls shared between this process and forked
-    workers, ``workers`` processes in all (default: one per available core); each value must pickle (bytes do).
-
-    The figures of a report, each its own call: the processes share them one figure at a time, so a
-    report of many figures keeps every core busy to its end (the demo's 14 between 2 processes).
-    """
-    return call_named(calls, available_cores() if workers is None else workers)
+render_named = call_named
+"""``{name: call()}``, drawn one figure at a time by every process (:func:`~optcal.forked_calls.call_named`):
+a report of many figures keeps every core busy to its end (the demo's 14 between 2 processes)."""

@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from optcal import forked_calls
 from optcal.files.measurement_file import read_poses
 from optcal.files.setup_file import read_setup_file
 from optcal.planners.plan.session_plan import plan_session
 from optcal.planners.scoring.dataset_score import score_dataset
 from optcal.reports import (
     calibration_report,
-    figure_workers,
     html_page,
     plan_report,
     score_report,
@@ -51,7 +51,7 @@ def _captured(module, render, monkeypatch):
 
     monkeypatch.setattr(module, "figure_png", png)
     monkeypatch.setattr(module, "figure_html", fig_html)
-    monkeypatch.setattr(figure_workers, "available_cores", lambda: 1)  # drawn here, where they are captured
+    monkeypatch.setattr(forked_calls, "available_cores", lambda: 1)  # drawn here, where they are captured
     report = render()
     out = []
     for name, data in report.figures.items():

@@ -286,7 +286,7 @@ def _efficiency_lines(score) -> list[str]:
     plan = "" if vs_plan is None else f"{100 * vs_plan:.1f} % of an optimised plan of the same size, "
     lines = [f"D-efficiency {plan}{100 * eff.vs_bound:.1f} % of the certified bound "
              f"({score.in_shared_workspace} of the {score.n_poses} poses lie in the shared workspace)"]
-    if not plan:
+    if not eff.compared_with_a_plan:
         lines.append(f"  (no plan of this size from the pool can beat the bound; "
                      f"{option('compare_plan', True)} also plans one to compare)")
     if eff.beats_the_bound:

@@ -24,12 +24,12 @@ import numpy as np
 from optcal.errors import ArgumentError, SolverError
 from optcal.files.json_document import JsonObject
 from optcal.planners.design.design_arguments import as_blocks, as_int, as_prior
-from optcal.planners.design.design_memo import remembered
+from optcal.planners.design.design_memo import Started, remembered
 from optcal.planners.design.frank_wolfe_relaxation import frank_wolfe
 from optcal.planners.design.relaxation_certificate import certificate, project_capped_simplex, weighted_gram
 from optcal.planners.design.triangular_solve import lower_inverse
 
-__all__ = ["Bound", "d_efficiency", "d_optimal_bound", "solved_by_frank_wolfe"]
+__all__ = ["Bound", "d_efficiency", "d_optimal_bound", "solved_by_frank_wolfe", "start_bound"]
 
 METHODS = ("auto", "conic", "frank-wolfe")
 # Statuses of cvxpy whose weights are used (the certificate makes any feasible w sound).
@@ -87,6 +87,16 @@ def solved_by_frank_wolfe(n_candidates: int, method: str = "auto", max_conic_can
     the conic solver (first): only such a bound may be computed in a forked worker, since Clarabel's thread
     pool (rayon) is not fork-safe (a child of a process that has solved a conic bound waits forever in it)."""
     return method == "frank-wolfe" or (method == "auto" and n_candidates > max_conic_candidates)
+
+
+def start_bound(started: Started[Bound], name: str, blocks: np.ndarray, k: int, F0: np.ndarray | None = None,
+                **options: object) -> None:
+    """Start ``d_optimal_bound(blocks, k, F0=F0, **options)`` in ``started`` as ``name``: in a forked worker
+    where it solves by Frank-Wolfe, here (when its value is asked for) where the conic solver may run
+    (:func:`solved_by_frank_wolfe`, decided from the call's own ``method`` and ``max_conic_candidates``)."""
+    method, most = options.get("method", "auto"), options.get("max_conic_candidates", 2000)
+    forkable = solved_by_frank_wolfe(len(blocks), str(method), int(most) if isinstance(most, int) else 2000)
+    started.add({name: (d_optimal_bound, (blocks, k), {"F0": F0, **options})}, in_process=not forkable)
 
 
 @remembered  # a plan and its score share one bound (design_memo.py)

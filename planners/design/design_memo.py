@@ -151,9 +151,9 @@ class Started(Generic[_R]):
     gives, bit for bit (the same code on the same data in a copy of this process, pickled back,
     its arrays read-only as a computed value's), and remembers each here as a call here would
     (later calls, e.g. a score after a plan, find them). On one core, where forking is not
-    available, or inside a forked call, the calls run here in :meth:`value`. The worker stores
-    its values on disk as a call here would (the store writes atomically, one file per key, and
-    this process does not store those keys). Use as a context manager: a worker never collected
+    available, or inside a forked call, the calls run here in :meth:`value`. Whichever process runs a
+    call stores its value on disk as a call here would (the store writes atomically, one file per
+    key, so a value stored twice is the same file). Use as a context manager: a worker never collected
     is stopped.
     """
 

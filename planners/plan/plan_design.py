@@ -13,7 +13,7 @@ import numpy.typing as npt
 from optcal.files.setup_file import Setup
 from optcal.identification.design_information import DesignInformation
 from optcal.identification.identification_problem import IdentificationProblem
-from optcal.planners.design.design_bound import Bound, d_efficiency, d_optimal_bound, solved_by_frank_wolfe
+from optcal.planners.design.design_bound import Bound, d_efficiency, start_bound
 from optcal.planners.design.design_memo import Started, frozen
 from optcal.planners.design.fedorov_exchange import exchange
 from optcal.planners.design.greedy_design import greedy
@@ -65,7 +65,7 @@ def optimised_design(
     with contextlib.ExitStack() as stack:
         if started is None:
             started = stack.enter_context(Started())
-        started.add({"bound": (d_optimal_bound, (blocks, k), {"F0": F0})}, in_process=not solved_by_frank_wolfe(len(blocks)))
+        start_bound(started, "bound", blocks, k, F0)
         picked = greedy(blocks, k, F0=F0, criterion=criterion, test_blocks=test_blocks)
         picked = exchange(blocks, picked, F0=F0, criterion=criterion, test_blocks=test_blocks)
         times["selection"] = time.perf_counter() - t

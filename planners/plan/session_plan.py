@@ -38,7 +38,7 @@ from optcal.identification.identification_problem import IdentificationProblem
 from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.option_words import option
 from optcal.planners.design.design_arguments import CRITERIA
-from optcal.planners.design.design_bound import Bound, d_optimal_bound, solved_by_frank_wolfe
+from optcal.planners.design.design_bound import Bound, start_bound
 from optcal.planners.design.design_memo import Started
 from optcal.planners.design.greedy_design import random_design
 from optcal.planners.plan.plan_design import design_problem, optimised_design, size_sweep, summarise_design
@@ -257,10 +257,7 @@ def _recipe_corners(
     corner_ok = shared_workspace(setup, corners).ok
     k_c = int(corner_ok.sum())
     if k_c >= 3 and k_c != n_poses:
-        started.add(
-            {"paper recipe bound": (d_optimal_bound, (info.blocks, min(k_c, pool_size)), {"F0": F0})},
-            in_process=not solved_by_frank_wolfe(pool_size),
-        )
+        start_bound(started, "paper recipe bound", info.blocks, min(k_c, pool_size), F0)
     return corners, corner_ok
 
 

@@ -238,7 +238,7 @@ def _against_the_pool(
     blind = _pool_blind_spots(info, pool_info)
     if blind:
         out["efficiency_note"] = (
-            f"not compared with an optimised plan: the candidate pool's poses are unloaded and cannot "
+            f"no D-efficiency (neither the bound nor an optimised plan): the candidate pool's poses are unloaded and cannot "
             f"determine {', '.join(blind)} (the dataset's loads do); optcal plan with [plan] wrench_N / "
             "wrench_Nm plans loaded poses"
         )

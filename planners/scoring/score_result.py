@@ -231,7 +231,7 @@ class DatasetScore:
             or with too few feasible candidates).
         add: the poses to add (None unless asked and possible).
         add_note: why poses were not added, or how they were chosen, in words (or None).
-        efficiency_note: why there is no efficiency against an optimised plan, in words (or None).
+        efficiency_note: why there is no D-efficiency (neither the bound nor a plan), in words (or None).
         calibration_note: why a measurement file was scored as a pose list (too few poses to
             calibrate), or None.
         measurements: what the measurements say (None for a pose list).
