@@ -22,7 +22,7 @@ import traceback
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Generic, TypeVar
 
-__all__ = ["ForkedCalls", "available_cores", "call_all", "call_named", "idle_cores", "will_fork"]
+__all__ = ["ForkedCalls", "available_cores", "busy_elsewhere", "call_all", "call_named", "idle_cores", "will_fork"]
 
 K = TypeVar("K")
 T = TypeVar("T")
@@ -49,16 +49,39 @@ def available_cores() -> int:
 
 
 def idle_cores() -> int:
-    """The available cores less those other work keeps busy (the 1-minute load average, rounded), at
-    least 1: the processes a batch of calls can keep busy without waiting for each other's core.
-    A batch split between more processes than there are idle cores costs more than it saves
-    (the forks, the copies of the pages written while they run, the values sent back)."""
+    """The available cores less those other work keeps busy now (:func:`busy_elsewhere`), at least 1:
+    the processes a short batch of calls can keep busy without waiting for each other's core.
+    A short batch split between more processes than there are idle cores costs more than it saves
+    (the forks, the copies of the pages written while they run, the values sent back); long calls
+    (the chaining's, the bounds, the figures) fork onto every available core, since a worker gains
+    a share of a busy core too (:class:`ForkedCalls`' default)."""
     cores = available_cores()
+    busy = busy_elsewhere()
+    if busy is None:  # no instantaneous count here: the 1-minute load average, rounded
+        try:
+            busy = round(os.getloadavg()[0])
+        except (AttributeError, OSError):  # not available either: every core counts as idle
+            return cores
+    return max(1, min(cores, cores - busy))
+
+
+_LOADAVG = "/proc/loadavg"
+_READS = 5  # reads of the runnable count: its smallest is the work that stays on a core
+
+
+def busy_elsewhere() -> int | None:
+    """The tasks running now besides this one: the smallest of a few reads of the kernel's count of
+    runnable tasks (``/proc/loadavg``'s fourth field), this process's reading thread taken off; None
+    where there is no such count (not Linux). Unlike the load average it does not lag: a benchmark's
+    or a plan's own processes of the last minute, ended, do not count."""
     try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # not available here: every core counts as idle
-        return cores
-    return max(1, min(cores, round(cores - load)))
+        reads = []
+        for _ in range(_READS):
+            with open(_LOADAVG, "rb") as f:
+                reads.append(int(f.read().split()[3].split(b"/")[0]))
+    except (OSError, ValueError, IndexError):
+        return None
+    return max(0, min(reads) - 1)
 
 
 def _forkable() -> bool:

@@ -95,3 +95,21 @@ def test_the_key_covers_the_design_code(tmp_path):
     source = tmp_path / "design" / "fedorov_exchange.py"
     source.write_text(source.read_text() + "\n# one more line\n")
     assert design_store.source_digest(tmp_path / "design") != before
+
+
+def test_the_key_covers_the_blas_kernel_and_its_threads(tmp_path, monkeypatch):
+    import shutil
+    from pathlib import Path
+
+    import threadpoolctl
+
+    shutil.copytree(Path(design_store.__file__).parent, tmp_path / "design")
+    with threadpoolctl.threadpool_limits(1, user_api="blas"):
+        one = design_store.blas_kernels()
+        before = design_store.source_digest(tmp_path / "design")
+    assert one and all(k.startswith("blas ") and k.endswith(" threads 1") for k in one)
+    with threadpoolctl.threadpool_limits(2, user_api="blas"):  # two threads where the library allows two
+        if design_store.blas_kernels() != one:
+            assert design_store.source_digest(tmp_path / "design") != before
+    monkeypatch.setattr(design_store, "blas_kernels", lambda: ["blas openblas SkylakeX threads 1"])
+    assert design_store.source_digest(tmp_path / "design") != before

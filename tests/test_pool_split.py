@@ -1,6 +1,11 @@
 """Issue 28: the feasible pool's candidates shared between the cores (forked workers) give the verdicts of
 one process, bit for bit; the numeric IK (its seeds drawn per call) is never shared."""
 
+import os
+import subprocess
+import sys
+import time
+
 import pytest
 
 import optcal.forked_calls as forked_calls
@@ -64,8 +69,17 @@ def test_by_default_the_candidates_are_shared_between_the_idle_cores(candidates,
     assert parts == [1, 2, 3]
 
 
-def test_idle_cores_are_the_cores_less_the_load_average(monkeypatch):
+def test_idle_cores_are_the_cores_less_the_tasks_running_elsewhere_now(monkeypatch):
     monkeypatch.setattr(forked_calls, "available_cores", lambda: 4)
+    monkeypatch.setattr(forked_calls.os, "getloadavg", lambda: (9.0, 9.0, 9.0))  # lagging: not asked
+    for busy, idle in ((0, 4), (1, 3), (3, 1), (4, 1), (9, 1)):
+        monkeypatch.setattr(forked_calls, "busy_elsewhere", lambda busy=busy: busy)
+        assert forked_calls.idle_cores() == idle
+
+
+def test_without_a_runnable_count_the_load_average_decides(monkeypatch):
+    monkeypatch.setattr(forked_calls, "available_cores", lambda: 4)
+    monkeypatch.setattr(forked_calls, "busy_elsewhere", lambda: None)
     for load, idle in ((0.0, 4), (0.4, 4), (1.4, 3), (1.6, 2), (3.2, 1), (9.0, 1)):
         monkeypatch.setattr(forked_calls.os, "getloadavg", lambda load=load: (load, 0.0, 0.0))
         assert forked_calls.idle_cores() == idle
@@ -75,6 +89,37 @@ def test_idle_cores_are_the_cores_less_the_load_average(monkeypatch):
 
     monkeypatch.setattr(forked_calls.os, "getloadavg", unknown)
     assert forked_calls.idle_cores() == 4
+
+
+def test_busy_elsewhere_is_the_smallest_runnable_count_read_less_this_reader(tmp_path, monkeypatch):
+    reads = iter(["3/120", "2/120", "4/121", "3/120", "2/119"])
+    real_open = open
+
+    def counted(path, mode="r"):
+        (tmp_path / "loadavg").write_text(f"0.52 1.28 1.46 {next(reads)} 26817\n")
+        return real_open(tmp_path / "loadavg", mode)
+
+    monkeypatch.setattr(forked_calls, "open", counted, raising=False)
+    assert forked_calls.busy_elsewhere() == 1  # min 2, this reader taken off
+    monkeypatch.setattr(forked_calls, "_LOADAVG", str(tmp_path / "absent"))
+    monkeypatch.delattr(forked_calls, "open")
+    assert forked_calls.busy_elsewhere() is None
+    (tmp_path / "garbled").write_text("no fields here\n")
+    monkeypatch.setattr(forked_calls, "_LOADAVG", str(tmp_path / "garbled"))
+    assert forked_calls.busy_elsewhere() is None
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/loadavg"), reason="the runnable count is Linux's")
+def test_a_process_spinning_beside_this_one_is_counted():
+    spinner = subprocess.Popen([sys.executable, "-c", "import time\nt = time.time() + 5\nwhile time.time() < t: pass"])
+    try:
+        deadline = time.monotonic() + 3
+        while forked_calls.busy_elsewhere() < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert forked_calls.busy_elsewhere() >= 1
+    finally:
+        spinner.kill()
+        spinner.wait()
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, True, "2"])

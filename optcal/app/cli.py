@@ -108,8 +108,12 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Entry point; returns the exit code (0 ok, 1 not converged, 2 bad input, 3 unexpected error).
 
-    Output into a pipe its reader closed (``| head -1``) is dropped quietly: the command's own code."""
+    Output into a pipe its reader closed (``| head -1``) is dropped quietly: the command's own code.
+    BLAS runs on one thread unless the user set a count (:mod:`optcal.app.blas_threads`)."""
+    from optcal.app.blas_threads import one_blas_thread
     from optcal.app.closed_pipe import closed_pipe_tolerated
+
+    one_blas_thread()
 
     with closed_pipe_tolerated():
         return _run(argv)

@@ -40,7 +40,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["MAX_FILES", "code_version", "enabled", "fetch", "folder", "source_digest"]
+__all__ = ["MAX_FILES", "blas_kernels", "code_version", "enabled", "fetch", "folder", "source_digest"]
 
 MAX_FILES = 256  # stored designs kept (the oldest removed beyond)
 
@@ -83,8 +83,19 @@ def source_digest(design_folder: Path) -> str:
             versions.append(f"{package} {metadata.version(package)}")
         except metadata.PackageNotFoundError:
             versions.append(f"{package} absent")
+    versions += blas_kernels()
     h.update("\n".join(versions).encode())
     return h.hexdigest()
+
+
+def blas_kernels() -> list[str]:
+    """The loaded BLAS libraries' kind, kernel (the CPU architecture they chose) and thread count, once each
+    (numpy's and scipy's OpenBLAS alike: the same whether scipy's is loaded yet or not)."""
+    import threadpoolctl  # lazily: 3 ms, and the libraries' query 6 ms, only where a key is made
+
+    found = {(i.get("internal_api"), i.get("architecture"), i.get("num_threads"))
+             for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas"}
+    return sorted(f"blas {api} {kernel} threads {threads}" for api, kernel, threads in found)
 
 
 @functools.cache
