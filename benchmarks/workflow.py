@@ -12,7 +12,9 @@ runs, printed as old, new and old / new, with the load average before and after.
 Rows: ``--version``, ``--help``; ``calibrate`` on ``examples/measurements.csv`` (with the
 import floor of numpy, scipy.optimize and pinocchio beside it); ``plan --poses 30`` with
 the session (left out by ``--no-session-row``: issue 24 rewrites the chaining) and
-``--no-session`` (their stage times as the plan prints them); ``score`` of
+``--no-session`` (their stage times as the plan prints them), and the plan once more with no
+BLAS thread count in its environment, as a user's shell has it (every other row runs with
+BLAS pinned to one thread); ``score`` of
 ``examples/plan.csv`` (and, where one tree has ``--compare-plan``, ``score`` with its
 comparison plan: that option there, the other tree's default); a report (``calibrate
 --report`` less ``calibrate``; the demo's report stage); ``demo``. With ``--large``: ``calibrate`` of 1e6 measured rows (time and
@@ -45,6 +47,7 @@ GOALS = {
     "optcal --help": "<= 0.3",
     "calibrate (whole process)": "<= floor + 0.3",
     "plan --poses 30 (with session)": "<= 3",
+    "plan --poses 30, no BLAS thread count set": "<= 3",
     "plan --no-session": "<= 1.5",
     "score of a 30-pose plan": "<= 1",
     "score with the comparison plan (old: its default)": "",
@@ -73,8 +76,15 @@ class Run:
     stdout: str
 
 
-def _env() -> dict:
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+_BLAS_COUNTS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "GOTO_NUM_THREADS")
+
+
+def _env(blas_pinned: bool = True) -> dict:
+    """The timed processes' environment: BLAS on one thread (``blas_pinned``) or, as in a user's shell, no
+    thread count set (the new tree's command line then pins it itself: optcal/app/blas_threads.py)."""
+    env = {k: v for k, v in os.environ.items() if k not in _BLAS_COUNTS}
+    if blas_pinned:
+        env.update({"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's interpreter caches bytecode: measure that
     env.pop("PYTHONPATH", None)
     return env
@@ -115,11 +125,11 @@ def base_tree(ref: str) -> Tree:
     return Tree(f"base {commit[:7]}", tree, venv / "bin")
 
 
-def run(tree: Tree, args: list[str], program: str = "optcal") -> Run:
-    """One fresh process of ``program ARGS`` in the tree's root: wall seconds, its own peak RSS."""
+def run(tree: Tree, args: list[str], program: str = "optcal", blas_pinned: bool = True) -> Run:
+    """One fresh process of ``program ARGS`` in the tree's root: wall seconds, its own peak RSS (:func:`_env`)."""
     with open(WORK / "last.stdout", "w+b") as out:
         t = time.perf_counter()
-        child = subprocess.Popen([str(tree.bin / program), *args], cwd=tree.root, env=_env(), stdout=out, stderr=subprocess.STDOUT)
+        child = subprocess.Popen([str(tree.bin / program), *args], cwd=tree.root, env=_env(blas_pinned), stdout=out, stderr=subprocess.STDOUT)
         _, status, usage = os.wait4(child.pid, 0)
         seconds = time.perf_counter() - t
         child.returncode = os.waitstatus_to_exitcode(status)
@@ -180,6 +190,9 @@ def _rows(trees: list[Tree], repeats: int, say, session: bool = True) -> dict[st
                 p = run(tree, ["plan", "--setup", "examples/setup.toml", "--poses", "30", "--out", out_dir(tree, "plan")])
                 note("plan --poses 30 (with session)", tree, p.seconds)
                 note("  plan stage: session", tree, _stage(p.stdout, "session"))
+                p = run(tree, ["plan", "--setup", "examples/setup.toml", "--poses", "30", "--out", out_dir(tree, "plan_user")],
+                        blas_pinned=False)
+                note("plan --poses 30, no BLAS thread count set", tree, p.seconds)
             d = run(tree, ["demo", "--out", out_dir(tree, "demo")])
             note("demo", tree, d.seconds)
             for stage in ("plan", "score the plan", "report"):
