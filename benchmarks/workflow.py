@@ -7,7 +7,8 @@ under ``benchmarks/out/workflow/``: a venv whose site-packages are this venv's (
 file; this checkout's editable install left out) plus an editable install of the base
 tree. The two trees' runs alternate (base first, then this one first, ...) so that the
 load of other users falls on both alike; each figure is the median of ``--repeats``
-runs, printed as old, new and old / new, with the load average before and after.
+runs, printed as old, new and old / new, with the load average before and after. Designs are
+computed in every run (``OPTCAL_CACHE=off``: the old tree stores none, and a repeat would read them).
 
 Rows: ``--version``, ``--help``; ``calibrate`` on ``examples/measurements.csv`` (with the
 import floor of numpy, scipy.optimize and pinocchio beside it); ``plan --poses 30`` with
@@ -85,6 +86,7 @@ def _env(blas_pinned: bool = True) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in _BLAS_COUNTS}
     if blas_pinned:
         env.update({"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+    env["OPTCAL_CACHE"] = "off"  # designs computed as in a first run, not read back from an earlier one's store
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's interpreter caches bytecode: measure that
     env.pop("PYTHONPATH", None)
     return env
