@@ -113,3 +113,23 @@ def test_the_key_covers_the_blas_kernel_and_its_threads(tmp_path, monkeypatch):
             assert design_store.source_digest(tmp_path / "design") != before
     monkeypatch.setattr(design_store, "blas_kernels", lambda: ["blas openblas SkylakeX threads 1"])
     assert design_store.source_digest(tmp_path / "design") != before
+
+
+def test_a_started_call_stored_on_disk_is_read_here_without_a_worker(store, monkeypatch):
+    from optcal import forked_calls
+
+    monkeypatch.setattr(forked_calls, "available_cores", lambda: 2)
+    A = np.random.default_rng(1).normal(size=(2100, 3, 8))  # Frank-Wolfe: a worker would be forked for it
+    F0 = np.eye(8) * 1e-3
+    first = d_optimal_bound(A, 6, F0=F0)
+    design_memo.clear()  # as a new process: only the disk remembers
+    forks = []
+    monkeypatch.setattr(forked_calls.ForkedCalls, "add", lambda self, calls: forks.append(list(calls)))
+    with design_memo.Started({"bound": (d_optimal_bound, (A, 6), {"F0": F0})}) as started:
+        started.add({"new": (d_optimal_bound, (A, 7), {"F0": F0})})  # not stored: started in a worker
+        assert forks == [["new"]]
+        assert started._batch is not None
+        started._batch.results = lambda: {"new": d_optimal_bound.__wrapped__(A, 7, F0=F0)}
+        again = started.value("bound")
+    assert again.to_json() == first.to_json() and np.array_equal(again.weights, first.weights)
+    assert not again.weights.flags.writeable and d_optimal_bound(A, 6, F0=F0) is again  # remembered here

@@ -168,7 +168,8 @@ class Started(Generic[_R]):
     def add(self, calls: Mapping[str, _Call[_R]], in_process: bool = False) -> None:
         """Start ``calls`` (name -> ``(fn, args, kwargs)``), those not remembered here yet; with
         ``in_process``, only name them: each runs here when its value is asked for (code that must
-        not run in a forked child, e.g. a solver with its own thread pool)."""
+        not run in a forked child, e.g. a solver with its own thread pool). A call stored on disk
+        is read here too, when asked for (reading a file costs less than forking a worker)."""
         if self._collected:
             raise RuntimeError("Started.add after Started.value: start every call before taking a value")
         todo = {}
@@ -178,7 +179,7 @@ class Started(Generic[_R]):
             self._keys[name] = key = _key(fn.__wrapped__, args, kwargs)  # type: ignore[attr-defined]
             if key in _STORE:  # remembered here already: nothing to start
                 self._values[name] = _lookup(key, _no_value)
-            elif in_process:
+            elif in_process or _on_disk(key, kwargs):
                 self._here[name] = functools.partial(fn, *args, **kwargs)
             else:
                 todo[name] = functools.partial(fn, *args, **kwargs)
@@ -212,6 +213,11 @@ class Started(Generic[_R]):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _on_disk(key: tuple[object, ...], kwargs: Mapping[str, object]) -> bool:
+    """Whether the call of ``key`` is stored on disk (:func:`remembered` stores calls without a wall-clock limit)."""
+    return kwargs.get("time_limit_s") is None and design_store.stored(f"{key[0]}.{key[1]}", str(key[2]))
 
 
 def _no_value() -> Any:

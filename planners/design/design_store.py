@@ -40,7 +40,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["MAX_FILES", "blas_kernels", "code_version", "enabled", "fetch", "folder", "source_digest"]
+__all__ = ["MAX_FILES", "blas_kernels", "code_version", "enabled", "fetch", "folder", "source_digest", "stored"]
 
 MAX_FILES = 256  # stored designs kept (the oldest removed beyond)
 
@@ -108,12 +108,21 @@ def code_version() -> str:
         return ""
 
 
+def _path(name: str, digest: str) -> Path:
+    key = hashlib.blake2b(f"{name}|{digest}|{code_version()}".encode(), digest_size=20).hexdigest()
+    return folder() / f"{key}.npz"
+
+
+def stored(name: str, digest: str) -> bool:
+    """Whether :func:`fetch` of ``name`` with arguments of ``digest`` would find a file (read or not)."""
+    return enabled() and bool(code_version()) and _path(name, digest).is_file()
+
+
 def fetch(name: str, digest: str, compute: Callable[[], _R], storable: bool = True) -> _R:
     """The stored value of ``name`` called with arguments of ``digest``, else ``compute()`` (then stored)."""
     if not (storable and enabled() and code_version()):
         return compute()
-    key = hashlib.blake2b(f"{name}|{digest}|{code_version()}".encode(), digest_size=20).hexdigest()
-    path = folder() / f"{key}.npz"
+    path = _path(name, digest)
     value = _read(path)
     if value is None:
         value = compute()
