@@ -37,6 +37,34 @@ def test_without_scipys_table_scipys_engine_draws_the_same(monkeypatch):
     np.testing.assert_array_equal(ours.uniform(size=4), theirs.uniform(size=4))
 
 
+@pytest.mark.parametrize("damage", ["not a zip", "truncated", "short member"])
+def test_a_damaged_table_falls_back_on_scipys_engine(damage, tmp_path, monkeypatch):
+    """scipy's copy of the table cannot be read (not a zip file, cut short, a member too short): scipy's
+    own engine, the same points, never a traceback."""
+    import zipfile
+
+    from optcal.planners.pool import sobol_points
+
+    table = sobol_points._table_path()
+    bad = tmp_path / "table.npz"
+    if damage == "not a zip":
+        bad.write_bytes(b"this is not a zip file" * 10)
+    elif damage == "truncated":
+        bad.write_bytes(table.read_bytes()[: table.stat().st_size // 2])
+    else:  # every member there, but poly.npy's data cut to its header and a few bytes
+        with zipfile.ZipFile(table) as src, zipfile.ZipFile(bad, "w") as dst:
+            for name in src.namelist():
+                data = src.read(name)
+                dst.writestr(name, data[:140] if name == "poly.npy" else data)
+    sobol_points._direction_numbers.cache_clear()
+    monkeypatch.setattr(sobol_points, "_table_path", lambda: bad)
+    try:
+        want = qmc.Sobol(7, scramble=True, rng=np.random.default_rng(5)).random_base2(4)
+        np.testing.assert_array_equal(scrambled_sobol(7, 4, np.random.default_rng(5)), want)
+    finally:
+        sobol_points._direction_numbers.cache_clear()
+
+
 @pytest.mark.parametrize("d", [1, 6, 40])
 def test_the_points_come_from_the_table_read_in_part_not_from_scipys_engine(d, monkeypatch):
     """Only the table's leading part is read (issue 28): the same points, and never scipy's engine."""

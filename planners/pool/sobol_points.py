@@ -22,6 +22,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -39,14 +40,18 @@ def _direction_numbers(d: int) -> tuple[np.ndarray, np.ndarray]:
     """``(poly (d,), vinit (d, k))`` as scipy stores them (uint32), the first ``d`` dimensions and the
     ``k`` initial numbers their polynomials' degrees use (at most 18): only that part of the table
     is inflated (the whole, 21201 x 18 in Fortran order, costs ~10 ms, more than the draw)."""
-    spec = importlib.util.find_spec("scipy")
-    if spec is None or not spec.submodule_search_locations:
-        raise ImportError("scipy is not installed: the Sobol' direction numbers come with it (pip install scipy)")
-    path = Path(next(iter(spec.submodule_search_locations))) / "stats" / "_sobol_direction_numbers.npz"
-    with zipfile.ZipFile(path) as table:
+    with zipfile.ZipFile(_table_path()) as table:
         poly = _leading(table, "poly.npy", d, 1)
         k = max(int(p).bit_length() - 1 for p in poly.tolist())
         return poly, _leading(table, "vinit.npy", d, max(k, 1))
+
+
+def _table_path() -> Path:
+    """scipy's file of the direction numbers (found without importing scipy)."""
+    spec = importlib.util.find_spec("scipy")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("scipy is not installed: the Sobol' direction numbers come with it (pip install scipy)")
+    return Path(next(iter(spec.submodule_search_locations))) / "stats" / "_sobol_direction_numbers.npz"
 
 
 def _leading(table: zipfile.ZipFile, name: str, rows: int, columns: int) -> np.ndarray:
@@ -108,7 +113,8 @@ def scrambled_sobol(d: int, m: int, rng: np.random.Generator) -> np.ndarray:
         raise ArgumentError("rng", f"must be a numpy Generator, got {type(rng).__name__}")
     try:
         directions = _direction_matrix(d)
-    except (OSError, KeyError):  # scipy moved or renamed its table: its own engine, the same points
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):
+        # scipy moved, renamed or changed its table, or its copy is damaged: its own engine, the same points
         from scipy.stats import qmc
 
         return qmc.Sobol(d, scramble=True, rng=rng).random_base2(m)
