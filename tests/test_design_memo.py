@@ -86,3 +86,16 @@ def test_a_frozen_array_is_digested_once_and_a_writeable_one_at_every_call(monke
     assert len(arrays) == 2  # the frozen copy once, the writeable original once
     a[0, 0] = 100.0  # a writeable array is digested again at every call: its change is seen
     assert total(a) == 166.0 and calls == [1, 1]
+
+
+def test_a_frozen_array_frozen_again_is_itself_not_another_copy(monkeypatch):
+    a = np.arange(24.0).reshape(2, 3, 4)
+    once = design_memo.frozen(a)
+    digested = []
+    monkeypatch.setattr(design_memo, "_content_digest", lambda x: digested.append(1) or b"")
+    assert design_memo.frozen(once) is once and digested == []  # neither copied nor digested again
+    view = once[:]  # read-only too, but not the array frozen() made: a copy of its own
+    again = design_memo.frozen(view)
+    assert again is not view and again is not once and digested == [1]
+    b = np.arange(24.0).reshape(2, 3, 4)  # writeable: always copied
+    assert design_memo.frozen(b) is not b

@@ -50,7 +50,9 @@ def clear() -> None:
 def frozen(a: np.ndarray) -> np.ndarray:
     """A read-only copy of ``a`` that owns its memory: the memo digests its content once (the
     selection's four calls on one pool's 7 MB of blocks: 10 ms each). Hand it only to calls that
-    do not keep it, and never make it writeable again."""
+    do not keep it, and never make it writeable again. An array made by :func:`frozen` is returned as it is."""
+    if id(a) in _DIGESTS and _DIGESTS[id(a)][0]() is a and not a.flags.writeable:
+        return a
     out = np.array(a, copy=True)
     out.flags.writeable = False
     _DIGESTS[id(out)] = (weakref.ref(out), _content_digest(out))

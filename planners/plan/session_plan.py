@@ -39,7 +39,7 @@ from optcal.kinematics.forward_kinematics import fastest_backend, fk
 from optcal.option_words import option
 from optcal.planners.design.design_arguments import CRITERIA
 from optcal.planners.design.design_bound import Bound, start_bound
-from optcal.planners.design.design_memo import Started
+from optcal.planners.design.design_memo import Started, frozen
 from optcal.planners.design.greedy_design import random_design
 from optcal.planners.plan.plan_design import design_problem, optimised_design, size_sweep, summarise_design
 from optcal.planners.plan.plan_result import DesignSummary, KeptPoses, SessionPlan, SizeSweep, TravelLength
@@ -120,9 +120,10 @@ def plan_session(
     F0 = info.F0
 
     say("selection and bound", 0, 1)
+    blocks = frozen(info.blocks)  # the remembered calls below digest the pool's blocks once
     with Started[Bound]() as started:  # the bounds on another core while the selection runs here
-        corners, corner_ok = _recipe_corners(setup, settings, info, F0, n_poses, pool.size, started)
-        picked, bound = optimised_design(info.blocks, n_poses, F0, criterion, test_blocks, seed, times, started)
+        corners, corner_ok = _recipe_corners(setup, settings, blocks, F0, n_poses, pool.size, started)
+        picked, bound = optimised_design(blocks, n_poses, F0, criterion, test_blocks, seed, times, started)
         picked, n_separated = separate_poses(
             pool.q_rad, info.blocks, F0, picked, settings.min_separation_rad, None if kept is None else kept.q_rad
         )
@@ -244,7 +245,7 @@ def _information(
 def _recipe_corners(
     setup: Setup,
     settings: PlanSettings,
-    info: DesignInformation,
+    blocks: np.ndarray,
     F0: np.ndarray,
     n_poses: int,
     pool_size: int,
@@ -257,7 +258,7 @@ def _recipe_corners(
     corner_ok = shared_workspace(setup, corners).ok
     k_c = int(corner_ok.sum())
     if k_c >= 3 and k_c != n_poses:
-        start_bound(started, "paper recipe bound", info.blocks, min(k_c, pool_size), F0)
+        start_bound(started, "paper recipe bound", blocks, min(k_c, pool_size), F0)
     return corners, corner_ok
 
 
