@@ -99,3 +99,19 @@ def test_a_frozen_array_frozen_again_is_itself_not_another_copy(monkeypatch):
     assert again is not view and again is not once and digested == [1]
     b = np.arange(24.0).reshape(2, 3, 4)  # writeable: always copied
     assert design_memo.frozen(b) is not b
+
+
+def test_sorted_distinct_is_numpys_unique_without_numpy_ma():
+    import subprocess
+    import sys
+
+    from optcal.planners.design.design_arguments import sorted_distinct
+
+    rng = np.random.default_rng(0)
+    for a in (np.zeros(0, int), np.array([5]), rng.integers(-3, 4, 50), rng.integers(0, 10**6, 1000), rng.normal(size=20)):
+        want = np.unique(a)
+        got = sorted_distinct(a)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+    code = ("import sys, numpy as np; from optcal.planners.design.design_arguments import sorted_distinct, as_indices;"
+            "sorted_distinct(np.array([3, 1, 3])); as_indices([2, 0, 1], 3, 'x'); print('numpy.ma' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"

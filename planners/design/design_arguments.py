@@ -22,6 +22,7 @@ __all__ = [
     "as_scale",
     "check_criterion",
     "check_ridge",
+    "sorted_distinct",
 ]
 
 CRITERIA = ("D", "A", "E", "O1", "O2", "O3", "O4", "G")
@@ -52,6 +53,13 @@ def as_int(value: object, name: str, low: int, high: int | None = None) -> int:
     return number
 
 
+def sorted_distinct(a: np.ndarray) -> np.ndarray:
+    """``np.unique(a)`` of a 1-D array, without the import of ``numpy.ma`` (~15 ms) that numpy 2.4's
+    ``unique`` makes for its masked-array check (the same values, sorted)."""
+    s = np.sort(np.asarray(a).reshape(-1))
+    return s[np.concatenate([[True], s[1:] != s[:-1]])] if s.size else s
+
+
 def as_indices(indices: npt.ArrayLike, n: int, name: str) -> np.ndarray:
     a = np.asarray(indices)
     if a.size == 0:
@@ -62,7 +70,7 @@ def as_indices(indices: npt.ArrayLike, n: int, name: str) -> np.ndarray:
         )
     if a.min() < 0 or a.max() >= n:
         raise ArgumentError(name, f"has indices outside [0, {n - 1}]: {a[(a < 0) | (a >= n)].tolist()}")
-    if np.unique(a).size != a.size:
+    if sorted_distinct(a).size != a.size:
         raise ArgumentError(name, "has repeated indices (a design holds distinct poses)")
     return a.astype(np.intp)
 

@@ -75,7 +75,7 @@ def exchange(
     max_sweeps = as_int(max_sweeps, "max_sweeps", 0)
     shortlist = as_int(shortlist, "shortlist", 1)
     forced = as_indices(forced, N, "forced")
-    if not np.isin(forced, sel).all():
+    if forced.size and not np.isin(forced, sel).all():  # (np.isin imports numpy.ma, ~15 ms: only where forced)
         raise ArgumentError("forced", "must be a subset of `selected`")
     allowed = (
         np.arange(N) if candidate_subset is None else as_indices(candidate_subset, N, "candidate_subset")

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ArgumentError
-from optcal.planners.design.design_arguments import as_blocks, as_indices, as_int, as_prior
+from optcal.planners.design.design_arguments import as_blocks, as_indices, as_int, as_prior, sorted_distinct
 from optcal.planners.design.design_criteria import gram
 from optcal.planners.design.design_memo import remembered
 from optcal.planners.design.lockstep_exchange import exchange_each
@@ -67,7 +67,7 @@ def round_relaxation(
     rounds = as_int(rounds, "rounds", 0)
     F0 = as_prior(F0, m)
     k = incumbent.size
-    allowed = _content_order(A, np.union1d(np.flatnonzero(w > _SUPPORT_TOL), incumbent))
+    allowed = _content_order(A, sorted_distinct(np.concatenate([np.flatnonzero(w > _SUPPORT_TOL), incumbent])))
     if allowed.size <= k or rounds == 0:
         return incumbent
     w_r = np.round(np.clip(w[allowed], 0.0, 1.0), 3)
