@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from optcal.planners.session.session_repair import swap_ranking
+from optcal.planners.design.swap_ranking import swap_ranking
 
 __all__ = ["closest_pair", "separate_poses"]
 

@@ -21,19 +21,20 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
 import optcal.forked_calls as forked_calls
+from optcal.planners.design.swap_ranking import swap_ranking
 from optcal.planners.session.elbow_states import ElbowTable, elbow_table, pose_states, states_at
 from optcal.planners.session.move_graph import with_node_added, with_node_moved
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.transition_check import check_transitions, linked_any
 
-__all__ = ["ChainState", "swap_ranking"]
+__all__ = ["ChainState", "swap_ranking"]  # swap_ranking: where it was (planners/design/swap_ranking.py)
 
 SWAP_BATCH = 48  # pool candidates (best log det first) checked at a time per swap
 SWAP_CANDIDATES = 192  # pool candidates tried per swap at most
@@ -66,18 +67,6 @@ def _batches(n: int) -> list[tuple[int, int]]:
 def _logdet(F: np.ndarray) -> float:
     sign, val = np.linalg.slogdet(F)
     return float(val) if sign > 0 else float("-inf")
-
-
-def swap_ranking(blocks: np.ndarray, F0: np.ndarray, design: Sequence[int], drop: int) -> np.ndarray:
-    """Pool rows by log det of the design with ``design[drop]`` replaced by each (best first)."""
-    keep = [p for i, p in enumerate(design) if i != drop]
-    B = blocks[keep].reshape(-1, blocks.shape[2])
-    F = F0 + B.T @ B
-    C = np.linalg.inv(F)
-    S = np.eye(blocks.shape[1]) + blocks @ C @ np.swapaxes(blocks, 1, 2)
-    gain = np.linalg.slogdet(S)[1]
-    gain[list(design)] = -np.inf
-    return np.argsort(-gain)
 
 
 @dataclass

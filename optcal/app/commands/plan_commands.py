@@ -49,12 +49,12 @@ def _plan_mode_flags(args) -> None:
 
 def _cmd_plan(args) -> int:
     from optcal.app.output_set import write_output_set
-    from optcal.app.plan_job import plan
-    from optcal.app.session_check_job import check_session
 
     _plan_mode_flags(args)
 
     if args.check:
+        from optcal.app.session_check_job import check_session  # here: a plan does not import it (~10 ms)
+
         ignored = [flag for flag, given in _CHECK_IGNORES.items() if getattr(args, given) not in (None, False)]
         if ignored:
             raise ArgumentError(
@@ -75,6 +75,8 @@ def _cmd_plan(args) -> int:
         return _plan_iso9283(args)
     if args.poses is None or args.out is None:
         raise ArgumentError("--poses N and --out DIR", "are required (or --check LIST.csv to check an existing order)")
+    from optcal.app.plan_job import plan
+
     job = plan(
         args.setup,
         args.poses,
