@@ -117,10 +117,9 @@ def plan_session(
     pool = _candidates(setup, n_poses, pool_size, seed, keep_q_rad, say, times)
     problem, info, kept, test_blocks = _information(setup, pool, n_poses, backend, keep_q_rad, resume, test_poses_rad,
                                                     say, times)
-    F0 = info.F0
+    F0, blocks = info.F0, frozen(info.blocks)  # the remembered calls below digest the pool's blocks once
 
     say("selection and bound", 0, 1)
-    blocks = frozen(info.blocks)  # the remembered calls below digest the pool's blocks once
     with Started[Bound]() as started:  # the bounds on another core while the selection runs here
         corners, corner_ok = _recipe_corners(setup, settings, blocks, F0, n_poses, pool.size, started)
         picked, bound = optimised_design(blocks, n_poses, F0, criterion, test_blocks, seed, times, started)
