@@ -181,3 +181,30 @@ def test_a_coarse_failure_is_the_first_failing_waypoint_of_the_coarse_grid(examp
         assert v.reason[t] == why[bad[0]] and v.fail_fraction[t] == s[bad[0]]
         decided_later += "clearance" in why[bad[0]] and any("clearance" not in w for w in why[bad[1:]])
     assert coarse.size >= 20 and decided_later >= 2
+
+
+def test_a_move_failing_on_a_refined_grid_is_not_refined_further(example, monkeypatch):
+    """Feasibility-only checks stop refining a move once a waypoint of its grid fails a clearance-free reason
+    (it fails at any resolution): the verdicts and the feasible moves' numbers of refining every move to
+    the end, for fewer waypoints (the moves it stops are there)."""
+    import optcal.planners.session.path_check as path_check
+
+    setup, settings = example
+    arm = session_arm(setup, settings, 0)
+    q, psi = _nodes(setup, arm, 10, seed=3, spread_rad=0.9)
+    i, j = np.triu_indices(q.shape[0], 1)
+    dpsi = elbow_change_rad(psi[i], psi[j])
+    stopping = path_check._failing
+    saved = 0
+    for c in ELBOW_BENDS_RAD[:2]:
+        bend = np.full(i.size, c)
+        monkeypatch.setattr(path_check, "_failing", lambda session, idx, q_leg, q_arm, T: np.zeros(T, bool))
+        every = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
+        monkeypatch.setattr(path_check, "_failing", stopping)
+        fast = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
+        assert _same(fast.ok, every.ok)
+        for name in ("min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints"):
+            assert _same(getattr(fast, name)[every.ok], getattr(every, name)[every.ok]), name
+        saved += every.n_points_checked - fast.n_points_checked
+        assert fast.n_points_checked <= every.n_points_checked
+    assert saved > 0  # some moves stopped early

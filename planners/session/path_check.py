@@ -4,7 +4,11 @@
 measurer (:func:`~optcal.planners.session.bend_paths.elbow_path`, one bend each), as
 :mod:`.transition_check` describes: a coarse pass (a failing waypoint fails the move
 whatever the resolution), then the survivors' grids refined until no joint of either
-arm steps more than the resolution, checked (over the elbow band when one is set).
+arm steps more than the resolution, checked (over the elbow band when one is set). A
+feasibility-only check (``only_ok``) stops refining a move once a waypoint of its grid fails
+a clearance-free reason: that waypoint lies on the path, so the move fails at any resolution
+(on the examples' 123 000 moves, every branch, bend and resolution: the same verdicts for
+6-45 % fewer waypoints).
 Every waypoint of every move is one row of a single batch, and a row's numbers do not
 depend on the others (so a move's verdict does not depend on which moves are checked
 with it). :mod:`.transition_check` tries the bends and groups the moves.
@@ -189,6 +193,14 @@ def _jumps(idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, limit: float) 
     return step > limit
 
 
+def _failing(session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, T: int) -> np.ndarray:
+    """(T,) the moves with a waypoint failing a clearance-free reason (:meth:`SessionArm.limit_reasons`)."""
+    _, reason = session.limit_reasons(q_leg, q_arm)
+    bad = np.zeros(T, bool)
+    bad[idx[reason != "ok"]] = True
+    return bad
+
+
 def _band_verdict(
     session: SessionArm, sub: Paths, grid: tuple[np.ndarray, np.ndarray, np.ndarray, PreparedPoses], why: np.ndarray,
     legs: LegCapsules,
@@ -264,7 +276,8 @@ def check_paths(
     """Check T paths (one elbow-angle bend each): coarse pass, then the refined grid of the survivors.
 
     ``only_ok``: only :attr:`TransitionCheck.ok` and the feasible moves' fields are asked for (see
-    :func:`_evaluate`): a failing move's reason, fraction, margin and clearance may then differ.
+    :func:`_evaluate`): a failing move's reason, fraction, margin and clearance may then differ, and a
+    move is not refined past a grid with a failing waypoint (:func:`_failing`).
     ``grids``: the limb's side of these T moves' grids, kept for other checks of the same moves
     (:class:`~optcal.planners.session.leg_grids.LegGrids`; the same verdicts)."""
     T = qa.shape[0]
@@ -302,6 +315,8 @@ def check_paths(
         checked += new_rows
         big, dt = _steps(idx, q_leg, q_arm, live.size, session)
         coarse = big > res * (1 + 1e-9)
+        if only_ok:  # a waypoint failing a clearance-free reason fails its move at any resolution: not refined
+            coarse &= ~_failing(session, idx, q_leg, q_arm, live.size)
         if not coarse.any():
             break
         with np.errstate(invalid="ignore", over="ignore"):
