@@ -275,9 +275,8 @@ def check_paths(
 ) -> TransitionCheck:
     """Check T paths (one elbow-angle bend each): coarse pass, then the refined grid of the survivors.
 
-    ``only_ok``: only :attr:`TransitionCheck.ok` and the feasible moves' fields are asked for (see
-    :func:`_evaluate`): a failing move's reason, fraction, margin and clearance may then differ, and a
-    move is not refined past a grid with a failing waypoint (:func:`_failing`).
+    ``only_ok``: only :attr:`TransitionCheck.ok` and the feasible moves' fields are asked for (:func:`_evaluate`,
+    :func:`_failing`): a failing move's reason, fraction, margin and clearance may then differ.
     ``grids``: the limb's side of these T moves' grids, kept for other checks of the same moves
     (:class:`~optcal.planners.session.leg_grids.LegGrids`; the same verdicts)."""
     T = qa.shape[0]
