@@ -3,7 +3,7 @@
 OpenBLAS (numpy's and scipy's) splits a matrix product between threads when the
 matrices are large enough, and its result then depends on how many threads
 share it (another order of the sums): unpinned, ``optcal plan`` on the example
-took 7.0 s against 5.5 s pinned on 2 cores (its threads spin beside the forked
+took 6.9 s against 4.6 s pinned on 2 cores (its threads spin beside the forked
 workers), and its plan came out in another order with a bound 1e-5 apart. The
 command line therefore runs BLAS on one thread unless the user set a thread
 count (any of :data:`USER_COUNTS`; OpenBLAS falls back on ``OMP_NUM_THREADS``): the
