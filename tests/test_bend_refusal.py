@@ -198,7 +198,7 @@ def test_a_move_failing_on_a_refined_grid_is_not_refined_further(example, monkey
     saved = 0
     for c in ELBOW_BENDS_RAD[:2]:
         bend = np.full(i.size, c)
-        monkeypatch.setattr(path_check, "_failing", lambda session, idx, q_leg, q_arm, T: np.zeros(T, bool))
+        monkeypatch.setattr(path_check, "_failing", lambda session, idx, q_leg, q_arm, among: np.zeros(among.size, bool))
         every = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
         monkeypatch.setattr(path_check, "_failing", stopping)
         fast = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)

@@ -51,7 +51,7 @@ def frozen(a: np.ndarray) -> np.ndarray:
     """A read-only copy of ``a`` that owns its memory: the memo digests its content once (the
     selection's four calls on one pool's 7 MB of blocks: 10 ms each). Hand it only to calls that
     do not keep it, and never make it writeable again. An array made by :func:`frozen` is returned as it is."""
-    if id(a) in _DIGESTS and _DIGESTS[id(a)][0]() is a and not a.flags.writeable:
+    if _frozen_digest(a) is not None:
         return a
     out = np.array(a, copy=True)
     out.flags.writeable = False
@@ -68,14 +68,17 @@ def _content_digest(a: np.ndarray) -> bytes:
     return h.digest()
 
 
+def _frozen_digest(a: np.ndarray) -> bytes | None:
+    """The digest :func:`frozen` made of ``a``, None where ``a`` is not an array it made (or made writeable)."""
+    ref, known = _DIGESTS.get(id(a), (None, None))
+    return known if ref is not None and ref() is a and not a.flags.writeable else None
+
+
 def _array_digest(a: np.ndarray) -> bytes:
     """The content digest of an array: of a :func:`frozen` one, as it was made (only arrays made by
     :func:`frozen` are remembered; any other is digested at every call)."""
-    if id(a) in _DIGESTS:
-        ref, known = _DIGESTS[id(a)]
-        if ref() is a and not a.flags.writeable:
-            return known
-    return _content_digest(a)
+    known = _frozen_digest(a)
+    return _content_digest(a) if known is None else known
 
 
 def _digest(values: Iterable[object]) -> str:
@@ -105,11 +108,15 @@ def _key(fn: Callable[..., object], args: tuple[object, ...], kwargs: Mapping[st
     return (fn.__module__, fn.__qualname__, _digest([*args, *sorted(kwargs.items())]))
 
 
+def _stored_as(key: tuple[object, ...]) -> tuple[str, str]:
+    """``(name, digest)`` of a call's key in the disk store (:func:`~.design_store.fetch`)."""
+    return f"{key[0]}.{key[1]}", str(key[2])
+
+
 def remembered(fn: Callable[_P, _R]) -> Callable[_P, _R]:
     """``fn`` with its calls remembered by the content of every argument (in the process, and on
     disk unless the call has a wall-clock limit ``time_limit_s``)."""
     signature = inspect.signature(fn)
-    name = f"{fn.__module__}.{fn.__qualname__}"
 
     @functools.wraps(fn)
     def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
@@ -117,7 +124,7 @@ def remembered(fn: Callable[_P, _R]) -> Callable[_P, _R]:
         timed = signature.bind(*args, **kwargs).arguments.get("time_limit_s") is not None
 
         def compute() -> _R:
-            return design_store.fetch(name, str(key[2]), lambda: fn(*args, **kwargs), storable=not timed)
+            return design_store.fetch(*_stored_as(key), lambda: fn(*args, **kwargs), storable=not timed)
 
         return _lookup(key, compute)
 
@@ -181,7 +188,7 @@ class Started(Generic[_R]):
             self._keys[name] = key = _key(fn.__wrapped__, args, kwargs)  # type: ignore[attr-defined]
             if key in _STORE:  # remembered here already: nothing to start
                 self._values[name] = _lookup(key, _no_value)
-            elif in_process or _on_disk(key, kwargs):
+            elif in_process or design_store.stored(*_stored_as(key)):  # (a timed call is never stored)
                 self._here[name] = functools.partial(fn, *args, **kwargs)
             else:
                 todo[name] = functools.partial(fn, *args, **kwargs)
@@ -215,11 +222,6 @@ class Started(Generic[_R]):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _on_disk(key: tuple[object, ...], kwargs: Mapping[str, object]) -> bool:
-    """Whether the call of ``key`` is stored on disk (:func:`remembered` stores calls without a wall-clock limit)."""
-    return kwargs.get("time_limit_s") is None and design_store.stored(f"{key[0]}.{key[1]}", str(key[2]))
 
 
 def _no_value() -> Any:

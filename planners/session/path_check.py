@@ -193,11 +193,15 @@ def _jumps(idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, limit: float) 
     return step > limit
 
 
-def _failing(session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, T: int) -> np.ndarray:
-    """(T,) the moves with a waypoint failing a clearance-free reason (:meth:`SessionArm.limit_reasons`)."""
-    _, reason = session.limit_reasons(q_leg, q_arm)
-    bad = np.zeros(T, bool)
-    bad[idx[reason != "ok"]] = True
+def _failing(
+    session: SessionArm, idx: np.ndarray, q_leg: np.ndarray, q_arm: np.ndarray, among: np.ndarray
+) -> np.ndarray:
+    """(T,) the moves of ``among`` (T,) with a waypoint failing a clearance-free reason
+    (:meth:`SessionArm.limit_reasons`, evaluated on those moves' waypoints only)."""
+    rows = np.flatnonzero(among[idx])
+    _, reason = session.limit_reasons(q_leg[rows], q_arm[rows])
+    bad = np.zeros(among.size, bool)
+    bad[idx[rows[reason != "ok"]]] = True
     return bad
 
 
@@ -315,7 +319,7 @@ def check_paths(
         big, dt = _steps(idx, q_leg, q_arm, live.size, session)
         coarse = big > res * (1 + 1e-9)
         if only_ok:  # a waypoint failing a clearance-free reason fails its move at any resolution: not refined
-            coarse &= ~_failing(session, idx, q_leg, q_arm, live.size)
+            coarse &= ~_failing(session, idx, q_leg, q_arm, coarse)
         if not coarse.any():
             break
         with np.errstate(invalid="ignore", over="ignore"):
