@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -256,12 +257,17 @@ def test_a_compensated_trajectory_as_the_controller_plays_it(tmp_path):
 
 
 def test_a_target_beyond_the_joint_limits_is_refused_by_name(tmp_path):
-    setup, _, cal = _leg_case()
+    setup, truth, cal = _leg_case()
     q_c = _mid_range(setup, 3, seed=9)
     k = setup.chain.joint_names.index("q5")
     q_c[1, k] = setup.chain.upper_rad[k]  # the calibration says q5 reads 8.4 deg low: beyond the limit
-    with pytest.raises(DataError, match=r"target 2 is not reached within the joint limits .*q5 at their limits"):
+    with pytest.raises(DataError, match=r"target 2 is not reached within the joint limits .*q5 at their limits") as err:
         optcal.compensate(setup, cal, targets=PoseSet(setup.chain.joint_names, q_c, labels=("1", "2", "3")))
+    # how far inside the limit it was commanded, what the calibration asks of the joint there, and the fix
+    asked = re.search(r"q5 commanded (\S+) deg inside its upper limit, the calibration asks (\S+) deg", str(err.value))
+    assert asked is not None and float(asked.group(1)) == 0.0, str(err.value)
+    assert float(asked.group(2)) == pytest.approx(-np.rad2deg(truth.offsets_rad[k]), abs=0.05), str(err.value)
+    assert "inside the joint limits" in str(err.value) and "--iso9283" in str(err.value)
     with pytest.raises(optcal.ArgumentError, match="give exactly one"):
         optcal.compensate(setup, cal)
     # the command: exit 2, one line naming the file and the target, nothing written

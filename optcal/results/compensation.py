@@ -84,6 +84,44 @@ def predicted_pose_std(
     return std[:, :3], std[:, 3:]
 
 
+def _refusal(
+    problem: IdentificationProblem, x: np.ndarray, q_start: np.ndarray, q: np.ndarray, missed: np.ndarray,
+    pos: np.ndarray, ori: np.ndarray,
+) -> str:
+    """The refusal of the first missed target: what is left, each joint held at its limit with how far inside
+    that limit the target was commanded and the correction the calibration asks of it there (first order:
+    ``q_c - t(q_c)``, ``t`` the calibrated joint angles at the command), and the fix."""
+    chain = problem.chain
+    i = int(missed[0])
+    held = []
+    for k in range(chain.n_joints):
+        lo, hi = abs(q[i, k] - chain.lower_rad[k]), abs(q[i, k] - chain.upper_rad[k])
+        if min(lo, hi) < 1e-9:
+            held.append((k, chain.lower_rad[k] if lo <= hi else chain.upper_rad[k], "lower" if lo <= hi else "upper"))
+    text = (
+        f"target {problem.pose_labels[i]} is not reached within the joint limits (left {m_to_mm(pos[i]):.3g} mm, "
+        f"{rad_to_deg(ori[i]):.3g} deg"
+    )
+    if not held:
+        return text + f"; {missed.size} target(s) in all): move it inside the workspace"
+    t_c = problem.subset([i]).replace(q_rad=q_start[[i]]).joint_angles(x)[0]
+    parts, needed = [], 0.0
+    for k, limit, side in held:
+        room, asked = rad_to_deg(abs(limit - q_start[i, k])), rad_to_deg(q_start[i, k] - t_c[k])
+        needed = max(needed, float(abs(asked)))
+        parts.append(
+            f"{chain.joint_names[k]} commanded {room:.3g} deg inside its {side} limit, the calibration asks "
+            f"{asked:+.3g} deg of it there"
+        )
+    names = ", ".join(chain.joint_names[k] for k, _, _ in held)
+    return (
+        text + f"; joint(s) {names} at their limits: {'; '.join(parts)}; {missed.size} target(s) in all): "
+        f"keep the targets more than the calibration's correction (here {needed:.3g} deg) inside the joint "
+        "limits; a calibration session's poses sit at the limits by design: compensate the poses the robot "
+        "works at (e.g. an ISO 9283 plan, `optcal plan --iso9283`)"
+    )
+
+
 def compensate_targets(
     problem: IdentificationProblem,
     x: np.ndarray,
@@ -103,24 +141,13 @@ def compensate_targets(
         position_only: targets without orientation (the limb's extra freedom kept nearest the start).
         tolerance: the largest position [m] and rotation [rad] error of a reached target.
     """
-    chain = problem.chain
     q, steps = target_joints(problem, x, q_start_rad, position_only)
     final = problem.replace(q_rad=q)
     e_pos, e_ori = final.pose_errors(x)
     pos, ori = np.linalg.norm(e_pos, axis=1), np.linalg.norm(e_ori, axis=1)
     missed = np.flatnonzero((pos > tolerance) | ((ori > tolerance) & (not position_only)))
     if missed.size:
-        i = int(missed[0])
-        at = [
-            chain.joint_names[k]
-            for k in range(chain.n_joints)
-            if min(abs(q[i, k] - chain.lower_rad[k]), abs(q[i, k] - chain.upper_rad[k])) < 1e-9
-        ]
-        where = f"; joint(s) {', '.join(at)} at their limits" if at else ""
-        raise DataError(
-            f"target {problem.pose_labels[i]} is not reached within the joint limits (left {m_to_mm(pos[i]):.3g} mm, "
-            f"{rad_to_deg(ori[i]):.3g} deg{where}; {missed.size} target(s) in all): move it inside the workspace"
-        )
+        raise DataError(_refusal(problem, x, np.asarray(q_start_rad, dtype=float), q, missed, pos, ori))
     n = problem.n_parameters
     std_p, std_o = predicted_pose_std(final, x, np.zeros((n, n)) if covariance is None else covariance)
     return CompensationResult(
