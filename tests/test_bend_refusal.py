@@ -208,3 +208,29 @@ def test_a_move_failing_on_a_refined_grid_is_not_refined_further(example, monkey
         saved += every.n_points_checked - fast.n_points_checked
         assert fast.n_points_checked <= every.n_points_checked
     assert saved > 0  # some moves stopped early
+
+
+def test_the_band_is_checked_only_on_moves_still_feasible(example, monkeypatch):
+    """Feasibility-only checks take each end of the elbow band only on the moves no waypoint fails yet: the
+    verdicts and the feasible moves' numbers of checking the band on every move, for fewer waypoints."""
+    import optcal.planners.session.path_check as path_check
+
+    setup, settings = example
+    arm = session_arm(setup, settings, 0)
+    assert arm.band_rad > 0
+    q, psi = _nodes(setup, arm, 10, seed=3, spread_rad=0.9)
+    i, j = np.triu_indices(q.shape[0], 1)
+    dpsi = elbow_change_rad(psi[i], psi[j])
+    restricted = path_check._band_verdict
+    saved = 0
+    for c in ELBOW_BENDS_RAD[:3]:
+        bend = np.full(i.size, c)
+        monkeypatch.setattr(path_check, "_band_verdict", lambda *args: restricted(*args[:5]))
+        every = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
+        monkeypatch.setattr(path_check, "_band_verdict", restricted)
+        fast = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
+        assert _same(fast.ok, every.ok)
+        for name in ("min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints", "speed_only_s"):
+            assert _same(getattr(fast, name)[every.ok], getattr(every, name)[every.ok]), name
+        saved += every.n_points_checked - fast.n_points_checked
+    assert saved > 0  # moves failing before the band (or at its first end) were not taken to its ends

@@ -207,25 +207,37 @@ def _failing(
 
 def _band_verdict(
     session: SessionArm, sub: Paths, grid: tuple[np.ndarray, np.ndarray, np.ndarray, PreparedPoses], why: np.ndarray,
-    legs: LegCapsules,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    legs: LegCapsules, only_ok: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """The refined grid ``(idx, s, q_leg, prepared targets)`` re-checked with the elbow at both ends of the
-    band: ``(why, in_band, margin, clearance)`` per waypoint, the band's failures where the plan's own angle
-    passes; ``legs``: the limb's capsules on the grid (placed once for the three elbow paths)."""
+    band: ``(why, in_band, margin, clearance)`` per waypoint and the waypoints evaluated, the band's failures where the plan's own angle
+    passes; ``legs``: the limb's capsules on the grid (placed once for the three elbow paths). ``only_ok``:
+    each end of the band only on the moves no waypoint fails yet (a failing move fails whatever the band
+    adds; its waypoints keep the margin and clearance they had, ``inf`` from the band)."""
     idx, s, q_leg, prep = grid
     in_band = np.zeros(idx.size, bool)
-    margins, clears = [], []
+    margin_b, clear_b = np.full(idx.size, np.inf), np.full(idx.size, np.inf)
+    evaluated = 0
     session = dataclasses.replace(session, corners=())  # the prior corners hold at the planned elbow angle
     for shift in (-session.band_rad, session.band_rad):
-        q_arm = _at_elbow(session, sub, idx, s, prep, shift)
-        margin, clearance, why_b = session.evaluate(q_leg, q_arm, legs.at)
-        jump = _jumps(idx, q_leg, q_arm, _BAND_JUMP * session.resolution_rad)
+        rows = np.arange(idx.size)
+        if only_ok:
+            failed = np.zeros(idx[-1] + 1 if idx.size else 0, bool)
+            failed[idx[why != "ok"]] = True
+            rows = np.flatnonzero(~failed[idx])
+            if rows.size == 0:
+                break
+        i_r, evaluated = idx[rows], evaluated + rows.size
+        q_arm = _at_elbow(session, sub, i_r, s[rows], prep if rows.size == idx.size else prep.rows(rows), shift)
+        at = legs.at if rows.size == idx.size else (lambda r, rows=rows: legs.at(rows[r]))
+        margin, clearance, why_b = session.evaluate(q_leg[rows], q_arm, at)
+        jump = _jumps(i_r, q_leg[rows], q_arm, _BAND_JUMP * session.resolution_rad)
         why_b = np.where((why_b == "ok") & jump, "branch change", why_b)
-        new = (why == "ok") & (why_b != "ok")
-        why, in_band = np.where(new, why_b, why), in_band | new
-        margins.append(margin)
-        clears.append(clearance)
-    return why, in_band, np.minimum(*margins), np.minimum(*clears)
+        new = (why[rows] == "ok") & (why_b != "ok")
+        why, in_band = why.copy(), in_band.copy()
+        why[rows], in_band[rows] = np.where(new, why_b, why[rows]), in_band[rows] | new
+        margin_b[rows], clear_b[rows] = np.minimum(margin_b[rows], margin), np.minimum(clear_b[rows], clearance)
+    return why, in_band, margin_b, clear_b, evaluated
 
 
 def _evaluate(
@@ -336,9 +348,9 @@ def check_paths(
         in_band = np.zeros(idx.size, bool)
         if session.band_rad > 0:
             prep = live_grids.grid(gridded)[3]  # the grid's prepared targets: from the store (solved again where it is full)
-            why, in_band, m_b, c_b = _band_verdict(session, sub, (idx, s, q_leg, prep), why, legs)
+            why, in_band, m_b, c_b, evaluated = _band_verdict(session, sub, (idx, s, q_leg, prep), why, legs, only_ok)
             margin, clearance = np.minimum(margin, m_b), np.minimum(clearance, c_b)
-            checked += 2 * idx.size
+            checked += evaluated
         first = _first_failure(idx, why, live.size)
         bad = first >= 0
         out["ok"][live[bad]] = False
