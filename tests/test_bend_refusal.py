@@ -183,36 +183,10 @@ def test_a_coarse_failure_is_the_first_failing_waypoint_of_the_coarse_grid(examp
     assert coarse.size >= 20 and decided_later >= 2
 
 
-def test_a_move_failing_on_a_refined_grid_is_not_refined_further(example, monkeypatch):
-    """Feasibility-only checks stop refining a move once a waypoint of its grid fails a clearance-free reason
-    (it fails at any resolution): the verdicts and the feasible moves' numbers of refining every move to
-    the end, for fewer waypoints (the moves it stops are there)."""
-    import optcal.planners.session.path_check as path_check
-
-    setup, settings = example
-    arm = session_arm(setup, settings, 0)
-    q, psi = _nodes(setup, arm, 10, seed=3, spread_rad=0.9)
-    i, j = np.triu_indices(q.shape[0], 1)
-    dpsi = elbow_change_rad(psi[i], psi[j])
-    stopping = path_check._failing
-    saved = 0
-    for c in ELBOW_BENDS_RAD[:2]:
-        bend = np.full(i.size, c)
-        monkeypatch.setattr(path_check, "_failing", lambda session, idx, q_leg, q_arm, among: np.zeros(among.size, bool))
-        every = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
-        monkeypatch.setattr(path_check, "_failing", stopping)
-        fast = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
-        assert _same(fast.ok, every.ok)
-        for name in ("min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints"):
-            assert _same(getattr(fast, name)[every.ok], getattr(every, name)[every.ok]), name
-        saved += every.n_points_checked - fast.n_points_checked
-        assert fast.n_points_checked <= every.n_points_checked
-    assert saved > 0  # some moves stopped early
-
-
-def test_the_band_is_checked_only_on_moves_still_feasible(example, monkeypatch):
-    """Feasibility-only checks take each end of the elbow band only on the moves no waypoint fails yet: the
-    verdicts and the feasible moves' numbers of checking the band on every move, for fewer waypoints."""
+def _shortcut_saves(example, monkeypatch, name: str, plain, bends: int, fields: tuple[str, ...]) -> int:
+    """Feasibility-only checks of the moves among 10 poses with ``path_check.<name>`` as it is and as ``plain``
+    (the shortcut off), for the first ``bends`` bends: the same verdicts and the same ``fields`` of the
+    feasible moves, never more waypoints; returns the waypoints the shortcut saved."""
     import optcal.planners.session.path_check as path_check
 
     setup, settings = example
@@ -221,16 +195,39 @@ def test_the_band_is_checked_only_on_moves_still_feasible(example, monkeypatch):
     q, psi = _nodes(setup, arm, 10, seed=3, spread_rad=0.9)
     i, j = np.triu_indices(q.shape[0], 1)
     dpsi = elbow_change_rad(psi[i], psi[j])
-    restricted = path_check._band_verdict
+    shortcut = getattr(path_check, name)
     saved = 0
-    for c in ELBOW_BENDS_RAD[:3]:
+    for c in ELBOW_BENDS_RAD[:bends]:
         bend = np.full(i.size, c)
-        monkeypatch.setattr(path_check, "_band_verdict", lambda *args: restricted(*args[:5]))
+        monkeypatch.setattr(path_check, name, plain(shortcut))
         every = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
-        monkeypatch.setattr(path_check, "_band_verdict", restricted)
+        monkeypatch.setattr(path_check, name, shortcut)
         fast = check_paths(arm, q[i], q[j], psi[i], dpsi, bend, only_ok=True)
         assert _same(fast.ok, every.ok)
-        for name in ("min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints", "speed_only_s"):
-            assert _same(getattr(fast, name)[every.ok], getattr(every, name)[every.ok]), name
+        for field in fields:
+            assert _same(getattr(fast, field)[every.ok], getattr(every, field)[every.ok]), field
         saved += every.n_points_checked - fast.n_points_checked
+        assert fast.n_points_checked <= every.n_points_checked
+    return saved
+
+
+def test_a_move_failing_on_a_refined_grid_is_not_refined_further(example, monkeypatch):
+    """Feasibility-only checks stop refining a move once a waypoint of its grid fails a clearance-free reason
+    (it fails at any resolution): the verdicts and the feasible moves' numbers of refining every move to
+    the end, for fewer waypoints (the moves it stops are there)."""
+    fields = ("min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints")
+    saved = _shortcut_saves(
+        example, monkeypatch, "_failing", lambda _: lambda session, idx, q_leg, q_arm, among: np.zeros(among.size, bool),
+        2, fields,
+    )
+    assert saved > 0  # some moves stopped early
+
+
+def test_the_band_is_checked_only_on_moves_still_feasible(example, monkeypatch):
+    """Feasibility-only checks take each end of the elbow band only on the moves no waypoint fails yet: the
+    verdicts and the feasible moves' numbers of checking the band on every move, for fewer waypoints."""
+    fields = ("min_margin_rad", "min_clearance_m", "duration_s", "n_waypoints", "speed_only_s")
+    saved = _shortcut_saves(
+        example, monkeypatch, "_band_verdict", lambda restricted: lambda *args: restricted(*args[:5]), 3, fields
+    )
     assert saved > 0  # moves failing before the band (or at its first end) were not taken to its ends
