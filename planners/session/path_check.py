@@ -210,10 +210,10 @@ def _band_verdict(
     legs: LegCapsules, only_ok: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """The refined grid ``(idx, s, q_leg, prepared targets)`` re-checked with the elbow at both ends of the
-    band: ``(why, in_band, margin, clearance)`` per waypoint and the waypoints evaluated, the band's failures where the plan's own angle
-    passes; ``legs``: the limb's capsules on the grid (placed once for the three elbow paths). ``only_ok``:
-    each end of the band only on the moves no waypoint fails yet (a failing move fails whatever the band
-    adds; its waypoints keep the margin and clearance they had, ``inf`` from the band)."""
+    band: ``(why, in_band, margin, clearance)`` per waypoint (the band's failures where the plan's own angle
+    passes) and the number of waypoints evaluated; ``legs``: the limb's capsules on the grid (placed once for
+    the three elbow paths). ``only_ok``: each end of the band only on the moves no waypoint fails yet (a
+    failing move fails whatever the band adds; its waypoints get ``inf`` margin and clearance from the band)."""
     idx, s, q_leg, prep = grid
     in_band = np.zeros(idx.size, bool)
     margin_b, clear_b = np.full(idx.size, np.inf), np.full(idx.size, np.inf)
