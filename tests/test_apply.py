@@ -219,7 +219,7 @@ def _trajectory_yaml(setup, n: int = 7) -> str:
     return yaml.safe_dump({"joint_names": list(setup.chain.joint_names), "points": points})
 
 
-def test_a_compensated_trajectory_as_the_controller_plays_it(tmp_path):
+def test_a_compensated_trajectory_as_the_controller_plays_it(tmp_path, monkeypatch):
     """The consumer's view: both trajectories sampled at 1 kHz as joint_trajectory_controller
     interpolates them (cubic Hermite); between the points too, the calibrated model on the
     compensated path follows the nominal model on the commanded one, within the joint limits."""
@@ -233,8 +233,13 @@ def test_a_compensated_trajectory_as_the_controller_plays_it(tmp_path):
     path.write_text(_trajectory_yaml(setup))
     (tmp_path / "cal").mkdir()
     cal.write(tmp_path / "cal")
+    from optcal.app.compensate_job import Compensation
+
+    made, files = [], Compensation.files
+    monkeypatch.setattr(Compensation, "files", lambda job: made.append(1) or files(job))
     assert main(["compensate", "--setup", str(EXAMPLE), "--calibration", str(tmp_path / "cal"),
                  "--trajectory", str(path), "--out", str(tmp_path / "comp")]) == 0  # fmt: skip
+    assert len(made) == 1  # written and listed from one rendering (a long trajectory's YAML takes seconds)
     assert sorted(p.name for p in (tmp_path / "comp").iterdir() if not p.name.startswith(".")) == [
         "compensated.csv", "compensated_trajectory.yaml", "compensation.json"
     ]  # fmt: skip

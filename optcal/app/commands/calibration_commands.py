@@ -66,25 +66,29 @@ def _cmd_validate(args) -> int:
 
 def _cmd_compensate(args) -> int:
     from optcal.app.compensate_job import compensate
+    from optcal.app.output_set import write_output_set
 
     job = compensate(
         args.setup, args.calibration, targets=args.targets, trajectory=args.trajectory, session=args.session
     )
-    job.write(args.out)
+    files = job.files()  # once: a trajectory's YAML and JSON take seconds to write out
+    write_output_set(args.out, files, job.inputs)
     print(job.summary())
-    print_written(args.out, list(job.files()))
+    print_written(args.out, list(files))
     return 0
 
 
 def _cmd_compare(args) -> int:
     from optcal.app.compare_job import compare
+    from optcal.app.output_set import write_output_set
 
     job = compare(args.a, args.b, alpha=args.alpha)
+    files = job.files() if args.out else {}
     if args.out:
-        job.write(args.out)
+        write_output_set(args.out, files, job.inputs)
     print(job.summary())
     if args.out:
-        print_written(args.out, list(job.files()))
+        print_written(args.out, list(files))
     return 0
 
 

@@ -66,8 +66,9 @@ def _cmd_plan(args) -> int:
         print_warnings(checked.session.warnings)
         print(checked.summary())
         if args.out is not None:
-            write_output_set(args.out, checked.files(), checked.inputs)
-            print_written(args.out, list(checked.files()))
+            files = checked.files()  # once: the session's files take a while to write out
+            write_output_set(args.out, files, checked.inputs)
+            print_written(args.out, list(files))
         return 0
     if args.reorder:
         raise ArgumentError("--reorder", "goes with --check LIST.csv")
@@ -106,9 +107,10 @@ def _plan_iso9283(args) -> int:
     if args.out is None:
         raise ArgumentError("--iso9283", "needs --out DIR (the folder of the plan and its session)")
     job = plan_iso9283(args.setup, cycles=30 if args.cycles is None else args.cycles, seed=0 if args.seed is None else args.seed)
-    write_output_set(args.out, job.files(), job.inputs)
+    files = job.files()  # once: the session's files take a while to write out
+    write_output_set(args.out, files, job.inputs)
     print(job.summary())
-    print_written(args.out, list(job.files()))
+    print_written(args.out, list(files))
     return 0
 
 

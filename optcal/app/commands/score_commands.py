@@ -36,14 +36,16 @@ def _cmd_score(args) -> int:
 
 def _cmd_next(args) -> int:
     from optcal.app.next_job import next_poses
+    from optcal.app.output_set import write_output_set
 
     job = next_poses(
         args.setup, args.data, n_next=args.poses, pool=args.pool, seed=args.seed, allow_duplicates=args.allow_duplicates
     )
-    job.write(args.out)
+    files = job.files()  # once: with a session, its files take a while to write out
+    write_output_set(args.out, files, job.inputs)
     print_warnings(job.warnings)
     print(job.summary())
-    print_written(args.out, list(job.files()))
+    print_written(args.out, list(files))
     return 0 if job.calibration.converged else 1
 
 
