@@ -144,6 +144,13 @@ def test_controller_offsets_of_a_prismatic_joint_are_in_metres():
     assert doc["joints"]["r_lift"]["offset"] == pytest.approx(result.value("offset.r_lift"), abs=0)
     assert doc["joints"]["r_lift"]["offset_mm"] == pytest.approx(1000 * result.value("offset.r_lift"))
     assert doc["joints"]["r_shoulder"]["offset_deg"] == pytest.approx(np.rad2deg(result.value("offset.r_shoulder")))
+    # an offset and a std like 1e-05 are written 1.0e-05: PyYAML (YAML 1.1, ROS 2's Python tools) reads them as floats
+    i = result.problem.parameters.names.index("offset.r_lift")
+    x, std = result.x.copy(), result.std.copy()
+    x[i], std[i] = 1e-05, 2e-07
+    tiny = yaml.safe_load(controller_offsets_yaml(dataclasses.replace(result, x=x, std=std)))
+    assert tiny["joint_offsets"]["r_lift"] == 1e-05 and tiny["joints"]["r_lift"]["offset"] == 1e-05
+    assert tiny["joints"]["r_lift"]["std"] == 2e-07 and isinstance(tiny["joints"]["r_lift"]["offset_mm"], float)
 
 
 # ------------------------------------------------------------------ compensation

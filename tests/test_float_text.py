@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from optcal.errors import ArgumentError
-from optcal.files.float_text import format_float, format_floats
+from optcal.files.float_text import format_float, format_floats, yaml_float, yaml_floats
 
 
 def _plain(a):
@@ -41,3 +41,19 @@ def test_integers_and_a_scalar():
     assert format_floats([1, 2]) == ["1.0", "2.0"]
     with pytest.raises(ArgumentError, match="format_float"):
         format_floats(3.0)
+
+
+def test_yaml_floats_read_back_as_the_same_floats_in_yaml_1_1():
+    """PyYAML (YAML 1.1, which ROS 2's Python tools parse messages and parameters with) reads an exponent
+    without a point (``1e-05``) as a string: the YAML writing puts a point in it, the float unchanged."""
+    import yaml
+
+    rng = np.random.default_rng(5)
+    finite = [v for v in TRICKY if np.isfinite(v)] + [1e-05, -2e-07, 1e20, 3e-300, 1.25e-05, 1e16, 0.0001]
+    values = np.array(finite + list(rng.normal(size=40) * 10.0 ** rng.integers(-12, 20, size=40)))
+    for text, v in zip(yaml_floats(values), values.tolist(), strict=True):
+        read = yaml.safe_load(text)
+        assert isinstance(read, float) and np.float64(read).tobytes() == np.float64(v).tobytes(), (text, v)
+        assert text == yaml_float(v) and float(format_float(v)) == float(text)
+    assert yaml_floats(np.tile(values, 3)) == [yaml_float(v) for v in np.tile(values, 3)]  # the distinct-value path
+    assert yaml_float(1e-05) == "1.0e-05" and yaml_float(0.5) == "0.5" and yaml.safe_load("1e-05") == "1e-05"

@@ -13,6 +13,7 @@ import yaml
 
 from optcal.app.cli import main
 from optcal.errors import SetupError
+from optcal.files.float_text import yaml_float
 from optcal.files.measurement_file import parse_poses
 from optcal.files.setup_file import read_setup_file
 from optcal.kinematics.forward_kinematics import fk
@@ -227,7 +228,7 @@ def _plain_yaml_points(s):
     for i in np.flatnonzero(np.concatenate([[True], np.diff(np.round(s.t_s * 1e9)) > 0])):
         for key, v in (("  - positions", s.waypoint_q_rad), ("    velocities", s.waypoint_qd_rad_s),
                        ("    accelerations", s.waypoint_qdd_rad_s2)):
-            lines.append(f"{key}: [" + ", ".join(repr(float(x)) for x in v[i]) + "]")
+            lines.append(f"{key}: [" + ", ".join(yaml_float(x) for x in v[i]) + "]")
         sec = int(np.floor(float(s.t_s[i])))
         nsec = round((float(s.t_s[i]) - sec) * 1e9)
         sec, nsec = (sec + 1, nsec - 1_000_000_000) if nsec >= 1_000_000_000 else (sec, nsec)
@@ -243,6 +244,20 @@ def test_session_files_are_the_plain_writing_of_every_value(planned):
     for session in (s, dataclasses.replace(s, pose_labels=labels)):
         assert session_csv(session) == _plain_session_csv(session)
     assert leg_trajectory_yaml(s).split("points:\n")[1] == _plain_yaml_points(s)
+
+
+def test_leg_trajectory_reads_as_floats_in_yaml_1_1(planned):
+    """ROS 2's Python tools parse a message's YAML with PyYAML (YAML 1.1), which reads ``1e-05`` as a
+    string: a rate that small (here forced onto one point) is written with a point, and every number of the
+    file reads back as the float it is."""
+    s = planned.session
+    qd = s.waypoint_qd_rad_s.copy()
+    moving = int(np.flatnonzero(np.abs(qd).max(axis=1) > 0)[0])
+    qd[moving, 0], qd[moving, 1] = 1e-05, -2e-07
+    doc = yaml.safe_load(leg_trajectory_yaml(dataclasses.replace(s, waypoint_qd_rad_s=qd)))
+    numbers = [v for p in doc["points"] for key in ("positions", "velocities", "accelerations") for v in p[key]]
+    assert all(isinstance(v, float) for v in numbers)
+    assert 1e-05 in numbers and -2e-07 in numbers
 
 
 def test_check_names_the_first_infeasible_move(planned, setup, tmp_path, capsys):

@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from optcal.errors import ModelError
+from optcal.files.float_text import yaml_float
 from optcal.files.measurement_file import format_float
 from optcal.files.units import transform_to_xyz_rpy
 from optcal.kinematics.chain import Chain
@@ -65,7 +66,7 @@ def controller_offsets_yaml(result: CalibrationResult) -> str:
     """
 
     def num(v: float) -> str:
-        return "null" if not np.isfinite(v) else format_float(v)
+        return "null" if not np.isfinite(v) else yaml_float(v)
 
     reg = result.problem.parameters
     idx = reg.group_indices("offset")
@@ -83,7 +84,7 @@ def controller_offsets_yaml(result: CalibrationResult) -> str:
         "units: {revolute: rad, prismatic: m}",
         "joint_offsets:",
     ]
-    lines += [f"  {json.dumps(reg[i].joint)}: {format_float(result.x[i])}" for i in idx]  # quoted: any name reads
+    lines += [f"  {json.dumps(reg[i].joint)}: {yaml_float(result.x[i])}" for i in idx]  # quoted: any name reads
     lines.append("joints:")
     for i in idx:
         p = reg[i]
@@ -92,9 +93,9 @@ def controller_offsets_yaml(result: CalibrationResult) -> str:
         lines += [
             f"  {json.dumps(p.joint)}:",
             f"    type: {'prismatic' if prismatic else 'revolute'}",
-            f"    offset: {format_float(result.x[i])}",
+            f"    offset: {yaml_float(result.x[i])}",
             f"    std: {num(result.std[i])}",
-            f"    offset_{unit}: {format_float(result.x[i] * p.to_display)}",
+            f"    offset_{unit}: {yaml_float(result.x[i] * p.to_display)}",
             f"    std_{unit}: {num(result.std[i] * p.to_display)}",
             f"    determined_by: {determined[i]}",
         ]

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from optcal.files.float_text import yaml_float
 from optcal.files.json_document import JsonObject
 from optcal.files.measurement_file import format_float
 from optcal.results.joint_compliance import JointCompliance, compliance_section, compliances_at
@@ -71,7 +72,7 @@ def compliance_yaml(result: CalibrationResult, urdf_name: str = "calibrated.urdf
     """YAML of the compliances beside ``calibrated.urdf`` (SI and display units; null = undetermined)."""
 
     def num(v: float) -> str:
-        return "null" if not np.isfinite(v) else format_float(v)
+        return "null" if not np.isfinite(v) else yaml_float(v)
 
     lines = [
         f"# joint compliances of {urdf_name}, identified by optcal: t = q + dq + c * tau,",

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from optcal.files.float_text import format_float, format_floats
+from optcal.files.float_text import format_float, format_floats, yaml_floats
 from optcal.files.units import rad_to_deg
 from optcal.forked_calls import call_named, idle_cores
 from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION, RunnableSession
@@ -132,7 +132,8 @@ def leg_trajectory_yaml(session: RunnableSession) -> str:
     lines = ["header:", "  frame_id: ''", "joint_names:"]
     lines += [f"  - {n}" for n in session.limb_joint_names]
     lines.append("points:")
-    rows = zip(format_floats(q[idx]), format_floats(qd[idx]), format_floats(qdd[idx]), t[idx].tolist(), strict=True)
+    # (a point in every exponent: PyYAML, which ROS 2's Python tools parse messages with, reads 1e-05 as a string)
+    rows = zip(yaml_floats(q[idx]), yaml_floats(qd[idx]), yaml_floats(qdd[idx]), t[idx].tolist(), strict=True)
     for p, v, acc, ti in rows:
         sec, nsec = _time(ti)
         lines.append("  - positions: [" + ", ".join(p) + "]")
