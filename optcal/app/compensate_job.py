@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-import yaml
 
 from optcal.app.job_inputs import as_setup
 from optcal.app.job_result import WrittenResult
@@ -127,7 +126,9 @@ class Compensation(WrittenResult):
             "compensation.json": json_text(self.to_json()),
         }
         if self.trajectory is not None:
-            out["compensated_trajectory.yaml"] = trajectory_yaml(self.trajectory)
+            from optcal.planners.session.trajectory_yaml import joint_trajectory_yaml
+
+            out["compensated_trajectory.yaml"] = joint_trajectory_yaml(self.trajectory)
         return out
 
     def _max_correction(self) -> dict[str, float]:
@@ -154,23 +155,6 @@ class Compensation(WrittenResult):
                 f"{np.linalg.norm(r.predicted_std_mm, axis=1).max():.3g} mm",
             ]
         )
-
-
-def trajectory_yaml(traj: JointTrajectory) -> str:
-    """A :class:`JointTrajectory` as ROS 2 ``trajectory_msgs/JointTrajectory`` YAML (the fields it carries)."""
-    points = []
-    for k in range(traj.t_s.size):
-        sec = int(np.floor(traj.t_s[k]))
-        point: dict[str, object] = {"positions": [float(v) for v in traj.positions[k]]}
-        for key in ("velocities", "accelerations"):
-            arr = getattr(traj, key)
-            if arr is not None:
-                point[key] = [float(v) for v in arr[k]]
-        point["time_from_start"] = {"sec": sec, "nanosec": round((traj.t_s[k] - sec) * 1e9)}
-        points.append(point)
-    doc = {"header": {"frame_id": ""}, "joint_names": list(traj.joint_names), "points": points}
-    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's emitter: 1e4 points in a second, not a minute
-    return yaml.dump(doc, Dumper=dumper, default_flow_style=None, sort_keys=False, width=1 << 16)
 
 
 def _problem(setup: Setup, model: CalibratedModel, poses: PoseSet, session) -> tuple[IdentificationProblem, str]:

@@ -33,10 +33,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from optcal.files.float_text import format_float, format_floats, yaml_floats
+from optcal.files.float_text import format_float, format_floats
 from optcal.files.units import rad_to_deg
 from optcal.forked_calls import call_named, idle_cores
+from optcal.planners.session.controller_interpolation import JointTrajectory
 from optcal.planners.session.runnable_session import ELBOW_ASSUMPTION, RunnableSession
+from optcal.planners.session.trajectory_yaml import joint_trajectory_yaml
 
 if TYPE_CHECKING:
     from optcal.files.setup_file import Setup
@@ -108,16 +110,9 @@ def session_csv(session: RunnableSession) -> str:
     return out.getvalue()
 
 
-def _time(t: float) -> tuple[int, int]:
-    sec = int(np.floor(t))
-    nsec = round((t - sec) * 1e9)
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return sec, nsec
-
-
 def leg_trajectory_yaml(session: RunnableSession) -> str:
-    """The limb's path as a ROS 2 ``trajectory_msgs/JointTrajectory`` message in YAML.
+    """The limb's path as a ROS 2 ``trajectory_msgs/JointTrajectory`` message in YAML
+    (:func:`~optcal.planners.session.trajectory_yaml.joint_trajectory_yaml`).
 
     The waypoints of ``session.csv`` whose time is later than the previous one (the
     dwell at a pose shows as two points with the same positions, at rest), each with
@@ -129,18 +124,8 @@ def leg_trajectory_yaml(session: RunnableSession) -> str:
     zero = np.zeros_like(q)
     qd = zero if session.waypoint_qd_rad_s is None else session.waypoint_qd_rad_s
     qdd = zero if session.waypoint_qdd_rad_s2 is None else session.waypoint_qdd_rad_s2
-    lines = ["header:", "  frame_id: ''", "joint_names:"]
-    lines += [f"  - {n}" for n in session.limb_joint_names]
-    lines.append("points:")
-    # (a point in every exponent: PyYAML, which ROS 2's Python tools parse messages with, reads 1e-05 as a string)
-    rows = zip(yaml_floats(q[idx]), yaml_floats(qd[idx]), yaml_floats(qdd[idx]), t[idx].tolist(), strict=True)
-    for p, v, acc, ti in rows:
-        sec, nsec = _time(ti)
-        lines.append("  - positions: [" + ", ".join(p) + "]")
-        lines.append("    velocities: [" + ", ".join(v) + "]")
-        lines.append("    accelerations: [" + ", ".join(acc) + "]")
-        lines.append(f"    time_from_start: {{sec: {sec}, nanosec: {nsec}}}")
-    return "\n".join(lines) + "\n"
+    traj = JointTrajectory(tuple(session.limb_joint_names), t[idx], q[idx], qd[idx], qdd[idx])
+    return joint_trajectory_yaml(traj)
 
 
 def measurements_template_csv(session: RunnableSession, loads: SessionLoads | None = None) -> str:
