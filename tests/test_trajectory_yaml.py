@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 import yaml
 
-from optcal.planners.session.controller_interpolation import JointTrajectory, parse_joint_trajectory_yaml
+from optcal.planners.session.controller_interpolation import (
+    JointTrajectory,
+    parse_joint_trajectory_yaml,
+    written_trajectory,
+    yaml_trajectory,
+)
 from optcal.planners.session.trajectory_yaml import joint_trajectory_yaml, time_from_start
 
 
@@ -50,3 +55,42 @@ def test_the_written_trajectory_reads_back_number_for_number(rates):
 def test_time_from_start_carries_rounded_nanoseconds():
     assert time_from_start(2.9999999996) == (3, 0)
     assert time_from_start(1.25) == (1, 250_000_000) and time_from_start(0.0) == (0, 0)
+
+
+def _same(a: JointTrajectory, b: JointTrajectory) -> bool:
+    def bits(x):
+        return None if x is None else (x.shape, x.tobytes())
+
+    return a.joint_names == b.joint_names and all(
+        bits(getattr(a, f)) == bits(getattr(b, f)) for f in ("t_s", "positions", "velocities", "accelerations")
+    )
+
+
+@pytest.mark.parametrize("rates", [0, 1, 2])
+def test_the_fast_reading_is_the_yaml_reading(rates):
+    """A file in the layout optcal writes is read by regular expressions: bit for bit what PyYAML reads; any
+    other text (quoted or YAML-word names, numbers YAML 1.1 reads otherwise, spacing, comments) goes to PyYAML."""
+    traj = _trajectory(["q1", "q2", "hip_pitch"], rates, seed=rates)
+    text = joint_trajectory_yaml(traj)
+    fast = written_trajectory(text)
+    assert fast is not None and _same(fast, yaml_trajectory(text))
+    assert fast.positions.tobytes() == traj.positions.tobytes()  # (the times: to the nanosecond)
+    old_style = text.replace("1.0e-05", "1e-05")  # as optcal wrote it before: a string to YAML 1.1, numpy reads it
+    assert "1e-05" in old_style and _same(written_trajectory(old_style), yaml_trajectory(old_style))
+    others = [
+        text.replace("  - q2\n", '  - "q2"\n'),  # quoted
+        text.replace("  - q2\n", "  - yes\n"),  # a bool to YAML 1.1
+        text.replace("sec: 0,", "sec: 00,", 1),  # a leading zero (octal to YAML 1.1)
+        text.replace("positions: [", "positions: [ ", 1),
+        text + "# a comment\n",
+        text.replace("\n", "\r\n"),
+        text.replace("    time_from_start", "    effort: [0.0, 0.0, 0.0]\n    time_from_start", 1),
+    ]
+    for other in others:
+        assert written_trajectory(other) is None, other[:200]
+        parse_joint_trajectory_yaml(other)  # still read, through PyYAML
+    if rates:  # a point without the others' rates: PyYAML's reading, and its error
+        dropped = text.replace("    velocities:", "    dropped:", 1)
+        assert written_trajectory(dropped) is None
+    short = text.replace(", ", ",  ", 1)
+    assert written_trajectory(short) is None

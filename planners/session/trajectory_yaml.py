@@ -3,7 +3,8 @@
 ``leg_trajectory.yaml`` (``plan``) and ``compensated_trajectory.yaml`` (``compensate --trajectory``) share
 it: block style, one line per vector, each number the shortest text that reads back to the same float in
 YAML 1.1 (:func:`~optcal.files.float_text.yaml_floats`), ``time_from_start`` as whole seconds and
-nanoseconds. :func:`~optcal.planners.session.controller_interpolation.parse_joint_trajectory_yaml` reads it.
+nanoseconds. :func:`~optcal.planners.session.controller_interpolation.parse_joint_trajectory_yaml` reads it
+(a file in exactly this layout by regular expressions, :func:`~.controller_interpolation.written_trajectory`).
 """
 
 from __future__ import annotations
@@ -14,12 +15,11 @@ import re
 import numpy as np
 
 from optcal.files.float_text import yaml_floats
-from optcal.planners.session.controller_interpolation import JointTrajectory
+from optcal.planners.session.controller_interpolation import YAML_WORDS, JointTrajectory
 
 __all__ = ["joint_trajectory_yaml", "time_from_start"]
 
 _PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_YAML_WORDS = {"y", "yes", "n", "no", "true", "false", "on", "off", "null"}  # YAML 1.1 reads these as bool / null
 
 
 def time_from_start(t_s: float) -> tuple[int, int]:
@@ -33,7 +33,7 @@ def time_from_start(t_s: float) -> tuple[int, int]:
 
 def _name(name: str) -> str:
     """A joint name as YAML reads it back as that string: plain, or double-quoted (JSON's quoting is YAML's)."""
-    return name if _PLAIN_NAME.match(name) and name.lower() not in _YAML_WORDS else json.dumps(name)
+    return name if _PLAIN_NAME.match(name) and name.lower() not in YAML_WORDS else json.dumps(name)
 
 
 def joint_trajectory_yaml(traj: JointTrajectory) -> str:
@@ -48,3 +48,4 @@ def joint_trajectory_yaml(traj: JointTrajectory) -> str:
         sec, nsec = time_from_start(t)
         lines.append(f"    time_from_start: {{sec: {sec}, nanosec: {nsec}}}")
     return "\n".join(lines) + "\n"
+
