@@ -37,7 +37,6 @@ from optcal.files.units import m_to_mm, rad_to_deg
 from optcal.identification.identification_problem import IdentificationProblem
 from optcal.results.calibration_file import CalibratedModel, calibrated_model
 from optcal.results.compensation import CompensationResult, compensate_targets
-from optcal.solvers.calibration import check_file_conventions
 
 if TYPE_CHECKING:
     from optcal.planners.session.controller_interpolation import JointTrajectory
@@ -161,6 +160,9 @@ def _problem(setup: Setup, model: CalibratedModel, poses: PoseSet, session) -> t
     """The calibrated model on the targets (given tool poses, else the nominal model's at the joints)."""
     problem = model.problem(setup, poses, session)
     if poses.T_world_tool is not None:
+        # (imported here: it loads scipy.optimize, 0.4 s, which targets at the commanded joints do not need)
+        from optcal.solvers.calibration import check_file_conventions
+
         check_file_conventions(setup, poses)  # targets in metres read as mm: "not reached" would hide the unit
         return problem, "poses"
     T = problem.predict(problem.zero())  # nominal robot (rigid), calibrated frames, at the commanded joints
