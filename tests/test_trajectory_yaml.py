@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import yaml
@@ -89,6 +91,8 @@ def test_the_fast_reading_is_the_yaml_reading(rates):
     for other in others:
         assert written_trajectory(other) is None, other[:200]
         parse_joint_trajectory_yaml(other)  # still read, through PyYAML
+    integer = re.sub(r"positions: \[[^,\]]*", "positions: [-0", text, count=1)  # YAML 1.1: the integer 0, +0.0
+    assert written_trajectory(integer) is None and np.signbit(yaml_trajectory(integer).positions[0, 0]) == 0
     if rates:  # a point without the others' rates: PyYAML's reading, and its error
         dropped = text.replace("    velocities:", "    dropped:", 1)
         assert written_trajectory(dropped) is None

@@ -169,7 +169,8 @@ def sample_trajectory(traj: JointTrajectory, t_s: np.ndarray) -> tuple[np.ndarra
     return q, qd, qdd
 
 
-_NUMBER = r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?"
+# a point or an exponent in every number: YAML 1.1 reads "-0" as the integer 0, which numpy makes +0.0, not -0.0
+_NUMBER = r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+(?:[eE][-+]?[0-9]+)?|[eE][-+]?[0-9]+)"
 _VECTOR = rf"\[({_NUMBER}(?:, {_NUMBER})*)\]"
 _HEAD = re.compile(r"header:\n  frame_id: ''\njoint_names:\n((?:  - [A-Za-z_][A-Za-z0-9_]*\n)+)points:\n")
 _POINT = re.compile(
