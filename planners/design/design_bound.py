@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -94,8 +95,8 @@ def start_bound(started: Started[Bound], name: str, blocks: np.ndarray, k: int, 
     """Start ``d_optimal_bound(blocks, k, F0=F0, **options)`` in ``started`` as ``name``: in a forked worker
     where it solves by Frank-Wolfe, here (when its value is asked for) where the conic solver may run
     (:func:`solved_by_frank_wolfe`, decided from the call's own ``method`` and ``max_conic_candidates``)."""
-    method, most = options.get("method", "auto"), options.get("max_conic_candidates", 2000)
-    forkable = solved_by_frank_wolfe(len(blocks), str(method), int(most) if isinstance(most, int) else 2000)
+    choice: dict[str, Any] = {key: options[key] for key in ("method", "max_conic_candidates") if key in options}
+    forkable = solved_by_frank_wolfe(len(blocks), **choice)
     started.add({name: (d_optimal_bound, (blocks, k), {"F0": F0, **options})}, in_process=not forkable)
 
 

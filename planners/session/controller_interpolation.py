@@ -29,9 +29,18 @@ import yaml
 
 from optcal.errors import DataError
 
-__all__ = ["YAML_WORDS", "JointTrajectory", "parse_joint_trajectory_yaml", "sample_trajectory", "written_trajectory",
-           "yaml_trajectory"]
+__all__ = [
+    "PLAIN_NAME",
+    "YAML_WORDS",
+    "JointTrajectory",
+    "parse_joint_trajectory_yaml",
+    "sample_trajectory",
+    "written_trajectory",
+    "yaml_trajectory",
+]
 
+PLAIN_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
+"""A joint name written unquoted (and read fast, :func:`written_trajectory`), unless one of :data:`YAML_WORDS`."""
 YAML_WORDS = {"y", "yes", "n", "no", "true", "false", "on", "off", "null"}
 """Plain words YAML 1.1 reads as a bool or null (in any case): a joint name among them is written quoted."""
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's safe loader: ~20x faster on long trajectories
@@ -172,7 +181,7 @@ def sample_trajectory(traj: JointTrajectory, t_s: np.ndarray) -> tuple[np.ndarra
 # a point or an exponent in every number: YAML 1.1 reads "-0" as the integer 0, which numpy makes +0.0, not -0.0
 _NUMBER = r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+(?:[eE][-+]?[0-9]+)?|[eE][-+]?[0-9]+)"
 _VECTOR = rf"\[({_NUMBER}(?:, {_NUMBER})*)\]"
-_HEAD = re.compile(r"header:\n  frame_id: ''\njoint_names:\n((?:  - [A-Za-z_][A-Za-z0-9_]*\n)+)points:\n")
+_HEAD = re.compile(rf"header:\n  frame_id: ''\njoint_names:\n((?:  - {PLAIN_NAME}\n)+)points:\n")
 _POINT = re.compile(
     rf"  - positions: {_VECTOR}\n(?:    velocities: {_VECTOR}\n)?(?:    accelerations: {_VECTOR}\n)?"
     r"    time_from_start: \{sec: (0|[1-9][0-9]*), nanosec: (0|[1-9][0-9]*)\}\n"

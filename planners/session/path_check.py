@@ -215,29 +215,32 @@ def _band_verdict(
     the three elbow paths). ``only_ok``: each end of the band only on the moves no waypoint fails yet (a
     failing move fails whatever the band adds; its waypoints get ``inf`` margin and clearance from the band)."""
     idx, s, q_leg, prep = grid
-    in_band = np.zeros(idx.size, bool)
+    why, in_band = why.copy(), np.zeros(idx.size, bool)  # filled in place (the caller's array left as it is)
     margin_b, clear_b = np.full(idx.size, np.inf), np.full(idx.size, np.inf)
     evaluated = 0
     session = dataclasses.replace(session, corners=())  # the prior corners hold at the planned elbow angle
     for shift in (-session.band_rad, session.band_rad):
-        rows = np.arange(idx.size)
-        if only_ok:
-            failed = np.zeros(idx[-1] + 1 if idx.size else 0, bool)
-            failed[idx[why != "ok"]] = True
-            rows = np.flatnonzero(~failed[idx])
-            if rows.size == 0:
-                break
+        rows = np.flatnonzero(~_failed_moves(idx, why)[idx]) if only_ok else np.arange(idx.size)
+        if rows.size == 0:
+            break
         i_r, evaluated = idx[rows], evaluated + rows.size
-        q_arm = _at_elbow(session, sub, i_r, s[rows], prep if rows.size == idx.size else prep.rows(rows), shift)
-        at = legs.at if rows.size == idx.size else (lambda r, rows=rows: legs.at(rows[r]))
+        whole = rows.size == idx.size
+        q_arm = _at_elbow(session, sub, i_r, s[rows], prep if whole else prep.rows(rows), shift)
+        at = legs.at if whole else (lambda r, rows=rows: legs.at(rows[r]))
         margin, clearance, why_b = session.evaluate(q_leg[rows], q_arm, at)
         jump = _jumps(i_r, q_leg[rows], q_arm, _BAND_JUMP * session.resolution_rad)
         why_b = np.where((why_b == "ok") & jump, "branch change", why_b)
         new = (why[rows] == "ok") & (why_b != "ok")
-        why, in_band = why.copy(), in_band.copy()
         why[rows], in_band[rows] = np.where(new, why_b, why[rows]), in_band[rows] | new
         margin_b[rows], clear_b[rows] = np.minimum(margin_b[rows], margin), np.minimum(clear_b[rows], clearance)
     return why, in_band, margin_b, clear_b, evaluated
+
+
+def _failed_moves(idx: np.ndarray, why: np.ndarray) -> np.ndarray:
+    """(T,) the moves with a failing waypoint, of waypoints ``idx`` (ascending) and their reasons ``why``."""
+    failed = np.zeros(idx[-1] + 1 if idx.size else 0, bool)
+    failed[idx[why != "ok"]] = True
+    return failed
 
 
 def _evaluate(
@@ -256,9 +259,7 @@ def _evaluate(
     T = idx[-1] + 1 if idx.size else 0
     bad = np.flatnonzero(reason != "ok")
     if only == "ok":
-        failed = np.zeros(T, bool)
-        failed[idx[bad]] = True
-        rows = np.flatnonzero(~failed[idx])
+        rows = np.flatnonzero(~_failed_moves(idx, reason)[idx])
     else:
         stop = np.full(T, idx.size)  # each move's first failing row (its rows are consecutive)
         np.minimum.at(stop, idx[bad], bad)

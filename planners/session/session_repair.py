@@ -34,7 +34,7 @@ from optcal.planners.session.move_graph import with_node_added, with_node_moved
 from optcal.planners.session.session_arm import SessionArm
 from optcal.planners.session.transition_check import check_transitions, linked_any
 
-__all__ = ["ChainState", "swap_ranking"]  # swap_ranking: where it was (planners/design/swap_ranking.py)
+__all__ = ["ChainState"]
 
 SWAP_BATCH = 48  # pool candidates (best log det first) checked at a time per swap
 SWAP_CANDIDATES = 192  # pool candidates tried per swap at most

@@ -15,11 +15,11 @@ import re
 import numpy as np
 
 from optcal.files.float_text import yaml_floats
-from optcal.planners.session.controller_interpolation import YAML_WORDS, JointTrajectory
+from optcal.planners.session.controller_interpolation import PLAIN_NAME, YAML_WORDS, JointTrajectory
 
 __all__ = ["joint_trajectory_yaml", "time_from_start"]
 
-_PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_PLAIN_NAME = re.compile(rf"{PLAIN_NAME}\Z")
 
 
 def time_from_start(t_s: float) -> tuple[int, int]:

@@ -13,7 +13,7 @@ from optcal.app.commands.cli_arguments import (
     parse_count,
     sub_command,
 )
-from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written
+from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written, written_names
 from optcal.app.commands.shallow_imports import shallow_imports
 from optcal.errors import ArgumentError
 
@@ -66,29 +66,24 @@ def _cmd_validate(args) -> int:
 
 def _cmd_compensate(args) -> int:
     from optcal.app.compensate_job import compensate
-    from optcal.app.output_set import write_output_set
 
     job = compensate(
         args.setup, args.calibration, targets=args.targets, trajectory=args.trajectory, session=args.session
     )
-    files = job.files()  # once: a trajectory's YAML and JSON take seconds to write out
-    write_output_set(args.out, files, job.inputs)
+    names = written_names(args.out, job)
     print(job.summary())
-    print_written(args.out, list(files))
+    print_written(args.out, names)
     return 0
 
 
 def _cmd_compare(args) -> int:
     from optcal.app.compare_job import compare
-    from optcal.app.output_set import write_output_set
 
     job = compare(args.a, args.b, alpha=args.alpha)
-    files = job.files() if args.out else {}
-    if args.out:
-        write_output_set(args.out, files, job.inputs)
+    names = written_names(args.out, job) if args.out else []
     print(job.summary())
     if args.out:
-        print_written(args.out, list(files))
+        print_written(args.out, names)
     return 0
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["job_files", "listed", "print_warnings", "print_written", "progress_of"]
+__all__ = ["job_files", "listed", "print_warnings", "print_written", "progress_of", "written_names"]
 
 
 def progress_of(args, label: str):
@@ -37,3 +37,11 @@ def print_warnings(lines) -> None:
 
 def print_written(out, names) -> None:
     print(f"wrote {out}/" + ", ".join(names))
+
+
+def written_names(out, job) -> list[str]:
+    """Write the job's files into ``out`` (``job.write``: rendered once) and return their names, for
+    :func:`print_written` (a second ``job.files()`` would render a long trajectory's YAML and JSON again)."""
+    from pathlib import Path
+
+    return [p.relative_to(Path(out)).as_posix() for p in job.write(out)]

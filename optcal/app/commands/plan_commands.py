@@ -7,7 +7,14 @@ Each command: ``add_<command>(sub)`` defines its arguments, ``_cmd_<command>(arg
 from __future__ import annotations
 
 from optcal.app.commands.cli_arguments import add_common, parse_count, parse_sweep, sub_command
-from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written, progress_of
+from optcal.app.commands.cli_output import (
+    job_files,
+    listed,
+    print_warnings,
+    print_written,
+    progress_of,
+    written_names,
+)
 from optcal.errors import ArgumentError
 
 __all__ = ["add_plan"]
@@ -66,9 +73,7 @@ def _cmd_plan(args) -> int:
         print_warnings(checked.session.warnings)
         print(checked.summary())
         if args.out is not None:
-            files = checked.files()  # once: the session's files take a while to write out
-            write_output_set(args.out, files, checked.inputs)
-            print_written(args.out, list(files))
+            print_written(args.out, written_names(args.out, checked))
         return 0
     if args.reorder:
         raise ArgumentError("--reorder", "goes with --check LIST.csv")
@@ -102,15 +107,13 @@ def _cmd_plan(args) -> int:
 
 def _plan_iso9283(args) -> int:
     from optcal.app.iso9283_job import plan_iso9283
-    from optcal.app.output_set import write_output_set
 
     if args.out is None:
         raise ArgumentError("--iso9283", "needs --out DIR (the folder of the plan and its session)")
     job = plan_iso9283(args.setup, cycles=30 if args.cycles is None else args.cycles, seed=0 if args.seed is None else args.seed)
-    files = job.files()  # once: the session's files take a while to write out
-    write_output_set(args.out, files, job.inputs)
+    names = written_names(args.out, job)
     print(job.summary())
-    print_written(args.out, list(files))
+    print_written(args.out, names)
     return 0
 
 

@@ -7,7 +7,14 @@ Each command: ``add_<command>(sub)`` defines its arguments, ``_cmd_<command>(arg
 from __future__ import annotations
 
 from optcal.app.commands.cli_arguments import add_common, parse_count, sub_command
-from optcal.app.commands.cli_output import job_files, listed, print_warnings, print_written, progress_of
+from optcal.app.commands.cli_output import (
+    job_files,
+    listed,
+    print_warnings,
+    print_written,
+    progress_of,
+    written_names,
+)
 
 __all__ = ["add_next", "add_score"]
 
@@ -36,16 +43,14 @@ def _cmd_score(args) -> int:
 
 def _cmd_next(args) -> int:
     from optcal.app.next_job import next_poses
-    from optcal.app.output_set import write_output_set
 
     job = next_poses(
         args.setup, args.data, n_next=args.poses, pool=args.pool, seed=args.seed, allow_duplicates=args.allow_duplicates
     )
-    files = job.files()  # once: with a session, its files take a while to write out
-    write_output_set(args.out, files, job.inputs)
+    names = written_names(args.out, job)
     print_warnings(job.warnings)
     print(job.summary())
-    print_written(args.out, list(files))
+    print_written(args.out, names)
     return 0 if job.calibration.converged else 1
 
 
