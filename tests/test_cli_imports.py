@@ -62,8 +62,9 @@ def test_calibrate_loads_neither_the_planner_nor_the_reports(tmp_path):
 def test_compensate_of_commanded_joints_loads_no_solver(tmp_path):
     """Targets at the commanded joints (no tool poses to check the units of) need no least-squares solver:
     scipy.optimize (0.4 s) is not imported."""
-    assert _loaded_after(["calibrate", "--setup", "examples/setup.toml", "--data", "examples/measurements.csv",
-                          "--out", str(tmp_path / "cal")])["rc"] == 0  # fmt: skip
+    import optcal
+
+    optcal.calibrate(str(ROOT / "examples/setup.toml"), str(ROOT / "examples/measurements.csv")).write(tmp_path / "cal")
     loaded = _loaded_after(["compensate", "--setup", "examples/setup.toml", "--calibration", str(tmp_path / "cal"),
                             "--targets", "examples/targets.csv", "--out", str(tmp_path / "comp")])  # fmt: skip
     assert loaded["rc"] == 0 and (tmp_path / "comp" / "compensated.csv").exists()

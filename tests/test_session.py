@@ -254,7 +254,10 @@ def test_leg_trajectory_reads_as_floats_in_yaml_1_1(planned):
     qd = s.waypoint_qd_rad_s.copy()
     moving = int(np.flatnonzero(np.abs(qd).max(axis=1) > 0)[0])
     qd[moving, 0], qd[moving, 1] = 1e-05, -2e-07
-    doc = yaml.safe_load(leg_trajectory_yaml(dataclasses.replace(s, waypoint_qd_rad_s=qd)))
+    # libyaml's parser, PyYAML's YAML 1.1 resolver (the pure-Python SafeLoader's, which reads 1e-05 as a string
+    # too: the same types, 6x faster on the 5000 points)
+    doc = yaml.load(leg_trajectory_yaml(dataclasses.replace(s, waypoint_qd_rad_s=qd)), Loader=yaml.CSafeLoader)
+    assert yaml.load("1e-05", Loader=yaml.CSafeLoader) == yaml.safe_load("1e-05") == "1e-05"
     numbers = [v for p in doc["points"] for key in ("positions", "velocities", "accelerations") for v in p[key]]
     assert all(isinstance(v, float) for v in numbers)
     assert 1e-05 in numbers and -2e-07 in numbers
